@@ -1,0 +1,35 @@
+# Each target bootstraps .venv on a fresh machine (Python 3.11 + pip only).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench graphviz clean
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+# pydot renders block diagrams with Graphviz's `dot` (Debian package `graphviz`).
+graphviz:
+	@if ! command -v dot >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing Debian's graphviz"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz >/dev/null; \
+	  else \
+	    echo "Graphviz 'dot' is missing: run 'sudo apt-get install graphviz' (block-diagram SVGs are skipped until then)"; \
+	  fi; \
+	fi
+
+demo: $(STAMP) graphviz
+	$(PY) diagrams/kinematics_demo.py
+
+test: $(STAMP) graphviz
+	$(PY) -m pytest -q
+
+bench: $(STAMP) graphviz
+	$(PY) -m continuum_drake.bench
+
+clean:
+	rm -rf out $(VENV)

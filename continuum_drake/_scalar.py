@@ -1,0 +1,75 @@
+"""Scalar helpers shared by the scalar-generic (float, AutoDiffXd, Expression) code.
+
+Branches that depend on a value (series expansions near a singularity) must be taken
+on the value for float and AutoDiffXd and symbolically (``if_then_else``) for
+Expression, so that a symbolic result stays valid everywhere.
+"""
+
+import math
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake import symbolic
+from pydrake.symbolic import Expression, Variable, if_then_else
+
+
+def is_symbolic(x):
+    """True if ``x`` is a pydrake symbolic Expression or Variable."""
+    return isinstance(x, (Expression, Variable))
+
+
+def numeric_value(x):
+    """The float value of a scalar, or None for a non-constant Expression."""
+    if isinstance(x, AutoDiffXd):
+        return x.value()
+    if is_symbolic(x):
+        e = Expression(x) if isinstance(x, Variable) else x
+        if len(e.GetVariables()) == 0:
+            return e.Evaluate()
+        return None
+    return float(x)
+
+
+def select_below(t, threshold, below, above):
+    """``below(t)`` where t < threshold, else ``above(t)``; symbolic-safe.
+
+    ``below`` and ``above`` are callables so that only the needed branch is evaluated
+    for float and AutoDiffXd (the other may be singular there).
+    """
+    if is_symbolic(t):
+        t = Expression(t) if isinstance(t, Variable) else t
+        return if_then_else(t < threshold, below(t), above(t))
+    value = t.value() if isinstance(t, AutoDiffXd) else t
+    return below(t) if value < threshold else above(t)
+
+
+def sqrt(x):
+    """Square root for float, AutoDiffXd and Expression (numpy warns on Expression)."""
+    if is_symbolic(x):
+        return symbolic.sqrt(x)
+    return np.sqrt(x)
+
+
+def check_finite(name, *values):
+    """Raise ValueError naming ``name`` if any numeric value is NaN or infinite."""
+    for x in values:
+        for xi in np.ravel(np.asarray(x, dtype=object)):
+            value = numeric_value(xi)
+            if value is not None and not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value}")
+
+
+def check_positive(name, x):
+    """Raise ValueError naming ``name`` unless x is finite and > 0 (symbolic passes)."""
+    check_finite(name, x)
+    value = numeric_value(x)
+    if value is not None and not value > 0:
+        raise ValueError(f"{name} must be > 0, got {value}")
+
+
+def as_array(values):
+    """np.array of scalars: float dtype when all are floats, object dtype otherwise."""
+    flat = list(values)
+    if all(isinstance(x, (float, int, np.floating, np.integer)) for x in flat):
+        return np.array(flat, dtype=float)
+    return np.array(flat, dtype=object)

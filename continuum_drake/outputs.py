@@ -1,0 +1,30 @@
+"""Writing result files atomically: a crash or a Ctrl-C never leaves a partial file."""
+
+import os
+import tempfile
+
+
+def write_text_atomic(path, text):
+    """Write text to path via a temporary file and rename, so a crash leaves no partial file."""
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp_", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def save_figure_atomic(fig, path, **kwargs):
+    """fig.savefig to path through a temporary file in the same directory."""
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    root, ext = os.path.splitext(path)
+    tmp = f"{root}.tmp{ext}"
+    fig.savefig(tmp, **kwargs)
+    os.replace(tmp, path)

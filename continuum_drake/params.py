@@ -1,0 +1,221 @@
+"""Validated, frozen parameter sets for robots and devices, with the dissertation's presets.
+
+Values quoted from the dissertation carry their source (table or section). Values it does
+not give are chosen to be physically plausible and are marked "chosen".
+"""
+
+import math
+from dataclasses import dataclass, field
+
+
+def _require(name, value, condition, accepted):
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and condition(value)):
+        raise ValueError(f"{name} must be {accepted}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SectionParams:
+    """One continuum section.
+
+    Stiffness and damping are per joint of the two-segment piece-wise model of Ch. 3
+    (Table 3.1); ``continuum_drake.pcc`` documents how they scale with segment count.
+    """
+
+    mass: float
+    """Section mass [kg], > 0."""
+    length: float
+    """Backbone arc length [m], > 0; for an extensible section the spring's rest length."""
+    radius: float
+    """Section (cylinder) radius [m], > 0, used for the inertia of eq. 3.9."""
+    k_u: float
+    """Bending stiffness of each u joint [N m/rad], >= 0."""
+    k_v: float
+    """Bending stiffness of each v joint [N m/rad], >= 0."""
+    b_u: float
+    """Bending damping of each u joint [N m s/rad], >= 0."""
+    b_v: float
+    """Bending damping of each v joint [N m s/rad], >= 0."""
+    d: float
+    """Actuator (tendon or muscle) offset from the backbone [m], > 0 (eq. 2.6-2.8)."""
+    s_min: float | None = None
+    """Shortest arc length [m] of an extensible section; None for a fixed-length one."""
+    s_max: float | None = None
+    """Longest arc length [m] of an extensible section; None for a fixed-length one."""
+    k_s: float = 0.0
+    """Axial stiffness [N/m] about ``length``, >= 0 (extensible sections)."""
+    b_s: float = 0.0
+    """Axial damping [N s/m], >= 0 (extensible sections)."""
+    name: str = ""
+    """Human-readable label, e.g. "proximal"."""
+
+    def __post_init__(self):
+        positive = (lambda x: x > 0, "finite and > 0")
+        nonnegative = (lambda x: x >= 0, "finite and >= 0")
+        for attr, (cond, accepted) in {
+            "mass": positive,
+            "length": positive,
+            "radius": positive,
+            "d": positive,
+            "k_u": nonnegative,
+            "k_v": nonnegative,
+            "b_u": nonnegative,
+            "b_v": nonnegative,
+            "k_s": nonnegative,
+            "b_s": nonnegative,
+        }.items():
+            _require(attr, getattr(self, attr), cond, accepted)
+        if (self.s_min is None) != (self.s_max is None):
+            raise ValueError("s_min and s_max must both be given (extensible) or both be None")
+        if self.s_min is not None:
+            _require("s_min", self.s_min, lambda x: 0 < x <= self.length, f"in (0, length={self.length}]")
+            _require("s_max", self.s_max, lambda x: x >= self.length, f">= length={self.length}")
+
+    @property
+    def extensible(self):
+        """True when the section has an extension range."""
+        return self.s_min is not None
+
+
+# Table 3.1: the OctArm's middle ("proximal") and tip ("distal") sections in Ch. 3.
+# d (muscle offset) is not given: chosen as 2/3 of the section radius.
+OCTARM_CH3 = (
+    SectionParams(mass=0.60, length=0.19, radius=0.045, k_u=2.4, k_v=2.4, b_u=0.6, b_v=0.6,
+                  d=0.030, name="proximal"),
+    SectionParams(mass=0.25, length=0.19, radius=0.03, k_u=1.13, k_v=1.13, b_u=0.15, b_v=0.15,
+                  d=0.020, name="distal"),
+)
+"""The two sections of Table 3.1, proximal then distal."""
+
+
+def _extensible(section, name, k_s, b_s, extension=0.30):
+    """An extensible copy whose range [s_min, (1 + extension) s_min] is centred on length.
+
+    Ch. 3.4 initialises each section halfway between its shortest and longest length, so
+    Table 3.1's 0.19 m is taken as the mid-range length; 2.2.9.1 gives the ~30% extension.
+    """
+    s_min = section.length / (1.0 + extension / 2.0)
+    return SectionParams(
+        mass=section.mass, length=section.length, radius=section.radius,
+        k_u=section.k_u, k_v=section.k_v, b_u=section.b_u, b_v=section.b_v, d=section.d,
+        s_min=s_min, s_max=s_min * (1.0 + extension), k_s=k_s, b_s=b_s, name=name,
+    )
+
+
+# Three extensible sections for teleoperation (2.2.9) and KMF (4.2). The base section is not
+# in Table 3.1: chosen heavier, wider and stiffer than the middle one. Axial stiffness and
+# damping are chosen (the dissertation gives none): a section hanging under its own and the
+# distal sections' weight then stretches by about 1 cm.
+OCTARM = (
+    _extensible(
+        SectionParams(mass=1.0, length=0.19, radius=0.055, k_u=4.0, k_v=4.0, b_u=1.0, b_v=1.0,
+                      d=0.037),
+        "base", k_s=1500.0, b_s=60.0),
+    _extensible(OCTARM_CH3[0], "middle", k_s=900.0, b_s=36.0),
+    _extensible(OCTARM_CH3[1], "tip", k_s=400.0, b_s=16.0),
+)
+"""The 3-section, 9 DoF extensible OctArm, base to tip."""
+
+
+@dataclass(frozen=True)
+class HaptOctParams:
+    """The HaptOct master device (2.2.1-2.2.3)."""
+
+    num_sections: int = 3
+    """Continuum sections, each with three measurement cables (2.2.1)."""
+    rest_length: float = 0.10
+    """Section length at rest [m] (2.2.1)."""
+    max_extension: float = 1.0
+    """Extension beyond rest length the device allows, as a fraction (100%, 2.2.1)."""
+    max_bend: float = math.pi
+    """Largest bend angle theta per section [rad] (about 180 degrees, 2.2.1)."""
+    cable_offset: float = 0.015
+    """Cable radius d from the section's centre [m]; chosen (not given)."""
+    encoder_counts_per_turn: int = 2000
+    """HEDS-5540 counts per spool turn (2.2.3)."""
+    spool_diameter: float = 0.0254
+    """Cable spool diameter [m] (2.2.3)."""
+    section_mass: float = 0.02
+    """Moving mass per section [kg]; chosen (a light spring-and-spacer section)."""
+
+    def __post_init__(self):
+        _require("num_sections", self.num_sections, lambda x: int(x) == x and x >= 1, "an integer >= 1")
+        _require("rest_length", self.rest_length, lambda x: x > 0, "finite and > 0")
+        _require("max_extension", self.max_extension, lambda x: x >= 0, "finite and >= 0")
+        _require("max_bend", self.max_bend, lambda x: 0 < x <= 2 * math.pi, "in (0, 2 pi]")
+        _require("cable_offset", self.cable_offset, lambda x: x > 0, "finite and > 0")
+        _require("encoder_counts_per_turn", self.encoder_counts_per_turn, lambda x: x >= 1, ">= 1")
+        _require("spool_diameter", self.spool_diameter, lambda x: x > 0, "finite and > 0")
+        _require("section_mass", self.section_mass, lambda x: x > 0, "finite and > 0")
+
+    @property
+    def encoder_resolution(self):
+        """Cable length per encoder count [m]: pi * spool_diameter / counts (39.9 um)."""
+        return math.pi * self.spool_diameter / self.encoder_counts_per_turn
+
+    @property
+    def max_length(self):
+        """Longest section length [m]: rest_length * (1 + max_extension)."""
+        return self.rest_length * (1.0 + self.max_extension)
+
+
+HAPTOCT = HaptOctParams()
+"""The HaptOct as built (2.2)."""
+
+
+@dataclass(frozen=True)
+class TendrilParams:
+    """The Gazebo Tendril of 2.3.1 and 4.1.3: universal-joint chain with spacers.
+
+    Element dimensions, masses, joint limits and damping are the SDF excerpt's (2.3.1).
+    The excerpt's inertias (ixx = 3.6e-4 kg m^2 for a 0.5 g, 8.7 cm rod) are far larger
+    than a solid cylinder's; they are recorded here but the Drake model should use the
+    geometric inertia. Segment counts are chosen so the per-axis limit of 0.314 rad lets the
+    proximal section bend +-90 degrees and the distal +-180 degrees (4.1.5).
+    """
+
+    sections: tuple = field(default_factory=lambda: (
+        SectionParams(mass=5 * 0.0059, length=5 * 0.09, radius=0.002, k_u=0.02, k_v=0.02,
+                      b_u=0.002, b_v=0.002, d=0.006, name="proximal"),
+        SectionParams(mass=10 * 0.0059, length=10 * 0.09, radius=0.002, k_u=0.02, k_v=0.02,
+                      b_u=0.002, b_v=0.002, d=0.006, name="distal"),
+    ))
+    """Proximal and distal sections; mass = segments * (rod + spacer); stiffness chosen."""
+    segments_per_section: tuple = (5, 10)
+    """Universal joints (backbone elements) per section."""
+    rod_length: float = 0.087
+    """Backbone cylinder length [m] (SDF excerpt)."""
+    rod_radius: float = 0.002
+    """Backbone cylinder radius [m]."""
+    rod_mass: float = 0.0005
+    """Backbone cylinder mass [kg]."""
+    spacer_length: float = 0.003
+    """Spacer disk thickness [m]."""
+    spacer_radius: float = 0.008
+    """Spacer disk radius [m]."""
+    spacer_mass: float = 0.0054
+    """Spacer disk mass [kg]."""
+    joint_limit: float = math.pi / 10
+    """Universal-joint limit on each axis [rad], symmetric: the excerpt's 0.314, read as pi/10."""
+    joint_damping: float = 0.002
+    """Universal-joint damping on each axis [N m s/rad]."""
+    excerpt_rod_inertia: tuple = (3.6e-4, 3.6e-4, 1.9e-5)
+    """The SDF excerpt's (ixx, iyy, izz) for the rod [kg m^2], kept for reference only."""
+
+    def __post_init__(self):
+        if len(self.sections) != len(self.segments_per_section):
+            raise ValueError("sections and segments_per_section must have the same length")
+        for n in self.segments_per_section:
+            _require("segments_per_section", n, lambda x: int(x) == x and x >= 1, "integers >= 1")
+        for attr in ("rod_length", "rod_radius", "rod_mass", "spacer_length", "spacer_radius",
+                     "spacer_mass", "joint_limit"):
+            _require(attr, getattr(self, attr), lambda x: x > 0, "finite and > 0")
+        _require("joint_damping", self.joint_damping, lambda x: x >= 0, "finite and >= 0")
+
+    @property
+    def element_length(self):
+        """Length of one rod plus its spacer [m]."""
+        return self.rod_length + self.spacer_length
+
+
+TENDRIL = TendrilParams()
+"""The two-section Tendril of the search study (4.1)."""

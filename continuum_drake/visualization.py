@@ -1,0 +1,127 @@
+"""Drawing multi-section constant-curvature robots: Meshcat (the RViz model of 2.3.2),
+self-contained HTML replays, and matplotlib figures.
+"""
+
+import numpy as np
+
+from continuum_drake.kinematics import robot_backbone_points, section_transforms
+from continuum_drake.outputs import write_text_atomic
+
+SECTION_COLORS = [
+    (0.85, 0.33, 0.10),
+    (0.00, 0.45, 0.74),
+    (0.47, 0.67, 0.19),
+    (0.49, 0.18, 0.56),
+    (0.93, 0.69, 0.13),
+]
+
+
+def _check_q(q):
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 2 or q.shape[1] != 3:
+        raise ValueError(f"q must be an (N, 3) array of (u, v, s) per section, got shape {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError("q must be finite")
+    return q
+
+
+class MeshcatRobotDrawer:
+    """Draws a multi-section constant-curvature robot in Meshcat.
+
+    The backbone of each section is a row of spheres (radius = that section's radius [m])
+    and each section tip carries a thin disk; optional triads show the section frames.
+    Create once, then call ``draw(q)`` as often as needed (e.g. once per recorded frame).
+    """
+
+    def __init__(self, meshcat, radii, points_per_section=15, prefix="robot", frames=False):
+        from pydrake.geometry import Cylinder, Rgba, Sphere
+
+        if points_per_section < 2:
+            raise ValueError(f"points_per_section must be >= 2, got {points_per_section}")
+        self.meshcat = meshcat
+        self.radii = [float(r) for r in radii]
+        if not self.radii or min(self.radii) <= 0:
+            raise ValueError(f"radii must be a non-empty list of positive radii [m], got {radii}")
+        self.points_per_section = int(points_per_section)
+        self.prefix = prefix
+        self.frames = frames
+        for i, r in enumerate(self.radii):
+            rgba = Rgba(*SECTION_COLORS[i % len(SECTION_COLORS)], 1.0)
+            for j in range(self.points_per_section - 1):
+                meshcat.SetObject(f"{prefix}/section{i}/ball{j}", Sphere(r), rgba)
+            meshcat.SetObject(f"{prefix}/section{i}/tip_disk", Cylinder(1.3 * r, 0.004),
+                              Rgba(0.2, 0.2, 0.2, 1.0))
+            if frames:
+                self._add_triad(f"{prefix}/section{i}/tip_disk/triad", 4 * r)
+        meshcat.SetObject(f"{prefix}/base", Cylinder(1.5 * self.radii[0], 0.01), Rgba(0.3, 0.3, 0.3, 1.0))
+
+    def draw(self, q, time=None):
+        """Place the robot at q, an (N, 3) array of (u, v, s) per section [rad, rad, m].
+
+        With ``time`` given, the poses are written into the Meshcat recording at that time.
+        """
+        from pydrake.math import RigidTransform, RotationMatrix
+
+        q = _check_q(q)
+        if q.shape[0] != len(self.radii):
+            raise ValueError(f"q has {q.shape[0]} sections, the drawer {len(self.radii)}")
+        points = robot_backbone_points(q, self.points_per_section)
+        tips = section_transforms(q)
+        kwargs = {} if time is None else {"time_in_recording": time}
+        per = self.points_per_section - 1
+        for i in range(q.shape[0]):
+            for j in range(per):
+                self.meshcat.SetTransform(f"{self.prefix}/section{i}/ball{j}",
+                                          RigidTransform(points[1 + i * per + j]), **kwargs)
+            pose = RigidTransform(RotationMatrix(tips[i][:3, :3]), tips[i][:3, 3])
+            self.meshcat.SetTransform(f"{self.prefix}/section{i}/tip_disk", pose, **kwargs)
+
+    def _add_triad(self, path, length):
+        """x, y, z axes (red, green, blue) of a frame as thin cylinders, each ``length`` [m]."""
+        from pydrake.geometry import Cylinder, Rgba
+        from pydrake.math import RigidTransform, RollPitchYaw
+
+        half = length / 2
+        axes = {
+            "x": (RollPitchYaw(0, np.pi / 2, 0), [half, 0, 0], Rgba(1, 0, 0, 1)),
+            "y": (RollPitchYaw(np.pi / 2, 0, 0), [0, half, 0], Rgba(0, 1, 0, 1)),
+            "z": (RollPitchYaw(0, 0, 0), [0, 0, half], Rgba(0, 0, 1, 1)),
+        }
+        for name, (rpy, offset, rgba) in axes.items():
+            self.meshcat.SetObject(f"{path}/{name}", Cylinder(length / 20, length), rgba)
+            self.meshcat.SetTransform(f"{path}/{name}", RigidTransform(rpy, offset))
+
+
+def save_static_html(meshcat, path):
+    """Write Meshcat's self-contained replay page (``meshcat.StaticHtml()``) atomically."""
+    write_text_atomic(path, meshcat.StaticHtml())
+
+
+def plot_robot_3d(ax, q, points_per_section=30, label=None, alpha=1.0):
+    """Draw the backbone of q ((N, 3) Allen parameters) on a matplotlib 3D axis.
+
+    Sections are coloured as in Meshcat; section tips are marked with dots.
+    """
+    q = _check_q(q)
+    points = robot_backbone_points(q, points_per_section)
+    per = points_per_section - 1
+    for i in range(q.shape[0]):
+        seg = points[i * per: (i + 1) * per + 1]
+        ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=SECTION_COLORS[i % len(SECTION_COLORS)],
+                lw=3, alpha=alpha, label=label if i == 0 else None)
+    tips = points[per::per]
+    ax.scatter(tips[:, 0], tips[:, 1], tips[:, 2], color="k", s=8, alpha=alpha)
+    return points
+
+
+def set_axes_equal(ax, points):
+    """Equal scaling on a 3D axis around the given (M, 3) points."""
+    points = np.asarray(points)
+    centre = 0.5 * (points.max(axis=0) + points.min(axis=0))
+    half = 0.5 * max(np.ptp(points, axis=0).max(), 1e-3)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
