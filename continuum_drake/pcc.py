@@ -1,0 +1,434 @@
+"""Piece-wise constant-curvature (PCC) rigid-link dynamics (Ch. 3.1-3.2).
+
+``PccModel`` holds the dissertation's algorithms (Euler-Lagrange eq. 3.8-3.31 and the
+recursive Newton-Euler Algorithm 1, eq. 3.32-3.48) as scalar-generic functions;
+``PccPlant`` (in ``continuum_drake.pcc_plant``) is the Drake LeafSystem built from it.
+
+Geometry. Each section is split into ``segments_per_section`` rigid cylinders of equal
+length. Segment j has a u joint (rotation about its base frame's x axis), then a v joint
+(about the rotated y axis), then a translation along the new z axis by the segment length
+(eq. 3.1-3.4, H = H_u H_v H_s). The segment's cylinder (eq. 3.9: mass m/n, radius r, height
+l0 = L/n) has its centre of mass l0/2 behind the segment's tip: the middle of the segment at
+its rest length. In an extensible section the segment length is s/n, s the section's arc
+length, and the cylinder rides with the tip (its centre of mass stays l0/2 behind it).
+
+Gravity. ``gravity`` is the gravitational acceleration in the base frame, the way a dropped
+mass falls; the straight backbone lies along the base's +z. The dissertation's Ch. 3
+experiments hang the robot (eq. 3.51: potential energy grows with bending), which is
+``gravity=(0, 0, 9.81)``, the default here; Algorithm 1's base acceleration is then
+-gravity.
+
+Stiffness and damping scaling. Table 3.1 gives per-joint values for the two-segment model.
+A section's n joints act in series, so for n segments each joint gets k n / 2 and b n / 2:
+the section keeps the stiffness (and damping) of Table 3.1's two-joint section.
+(n = 1, the chord model of 3.1.1, has k / 2 per joint.)
+
+Coordinates. Non-extensible: q = [u_1, v_1, u_2, v_2, ...] (eq. 3.7), one (u, v) pair per
+segment, base to tip. Extensible: each section's joint angles are followed by its arc
+length s_i [m]. Internally every segment also has a "full" translation coordinate, its
+length l_j; q_full = B q + b0 maps the shared coordinates onto the full chain.
+"""
+
+import numpy as np
+
+from continuum_drake.kinematics import tendon_lengths as _section_tendon_lengths
+from continuum_drake.linalg import cross, is_float_array, rot_x, rot_y, skew, solve_spd
+from continuum_drake.params import SectionParams
+
+HANGING = (0.0, 0.0, 9.81)
+"""Gravity of the dissertation's Ch. 3 experiments: the robot hangs along +z [m/s^2]."""
+
+_EX = np.array([1.0, 0.0, 0.0])
+_EY = np.array([0.0, 1.0, 0.0])
+_EZ = np.array([0.0, 0.0, 1.0])
+
+
+class PccModel:
+    """The PCC rigid-link model of a multi-section continuum robot.
+
+    Args:
+        sections: sequence of ``SectionParams``, base to tip.
+        segments_per_section: rigid segments per section (1: chord model of 3.1.1;
+            2: the dissertation's piece-wise model; more: finer chains).
+        extensible: add one arc-length coordinate per section (needs s_min/s_max and
+            k_s, b_s in every section's parameters).
+        gravity: gravitational acceleration in the base frame [m/s^2]; default hanging.
+    """
+
+    def __init__(self, sections, segments_per_section=2, extensible=False, gravity=HANGING):
+        sections = tuple(sections)
+        if not sections or not all(isinstance(s, SectionParams) for s in sections):
+            raise ValueError("sections must be a non-empty sequence of SectionParams")
+        if int(segments_per_section) != segments_per_section or segments_per_section < 1:
+            raise ValueError(f"segments_per_section must be an integer >= 1, got {segments_per_section}")
+        gravity = np.asarray(gravity, dtype=float)
+        if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
+            raise ValueError(f"gravity must be a finite 3-vector [m/s^2], got {gravity}")
+        if extensible:
+            for i, s in enumerate(sections):
+                if not s.extensible:
+                    raise ValueError(f"extensible=True needs s_min/s_max in sections[{i}]")
+        self.sections = sections
+        self.segments_per_section = n = int(segments_per_section)
+        self.extensible = bool(extensible)
+        self.gravity = gravity
+        self.num_sections = N = len(sections)
+        self.num_segments = S = N * n
+        per_section = 2 * n + (1 if extensible else 0)
+        self.nq = N * per_section
+
+        # Per-segment physical constants.
+        self.segment_section = np.repeat(np.arange(N), n)
+        self.segment_mass = np.array([s.mass / n for s in sections for _ in range(n)])
+        self.segment_rest_length = np.array([s.length / n for s in sections for _ in range(n)])
+        self.segment_radius = np.array([s.radius for s in sections for _ in range(n)])
+        # Eq. 3.9 about the centre of mass: solid cylinder of the segment's own length.
+        m, r, h = self.segment_mass, self.segment_radius, self.segment_rest_length
+        transverse = m * (3 * r**2 + h**2) / 12.0
+        self.segment_inertia = np.stack([transverse, transverse, m * r**2 / 2.0], axis=1)
+
+        # Index maps and per-coordinate stiffness, damping and rest values.
+        self.u_index = np.zeros(S, dtype=int)
+        self.v_index = np.zeros(S, dtype=int)
+        self.s_index = np.full(N, -1, dtype=int)
+        stiffness = np.zeros(self.nq)
+        damping = np.zeros(self.nq)
+        rest = np.zeros(self.nq)
+        for i, sec in enumerate(sections):
+            start = i * per_section
+            for k in range(n):
+                j = i * n + k
+                self.u_index[j] = start + 2 * k
+                self.v_index[j] = start + 2 * k + 1
+                stiffness[[start + 2 * k, start + 2 * k + 1]] = [sec.k_u * n / 2.0, sec.k_v * n / 2.0]
+                damping[[start + 2 * k, start + 2 * k + 1]] = [sec.b_u * n / 2.0, sec.b_v * n / 2.0]
+            if extensible:
+                self.s_index[i] = start + 2 * n
+                stiffness[start + 2 * n] = sec.k_s
+                damping[start + 2 * n] = sec.b_s
+                rest[start + 2 * n] = sec.length
+        self.stiffness = stiffness
+        self.damping = damping
+        self.rest_q = rest
+
+        # q_full = B q + b0; full coordinates are (u_j, v_j, l_j) per segment.
+        B = np.zeros((3 * S, self.nq))
+        b0 = np.zeros(3 * S)
+        for j in range(S):
+            B[3 * j, self.u_index[j]] = 1.0
+            B[3 * j + 1, self.v_index[j]] = 1.0
+            if extensible:
+                B[3 * j + 2, self.s_index[self.segment_section[j]]] = 1.0 / n
+            else:
+                b0[3 * j + 2] = self.segment_rest_length[j]
+        self.B = B
+        self.b0 = b0
+        self._active_full = np.flatnonzero(np.any(B != 0, axis=1))
+        # Joint-type masks over the full coordinates; body j is moved by full joints <= 3j+2.
+        f = np.arange(3 * S)
+        self._is_revolute = (f % 3 != 2).astype(float)
+        self._is_prismatic = (f % 3 == 2).astype(float)
+        self._full_segment = f // 3
+        self._moves_body = (f[None, :] <= 3 * np.arange(S)[:, None] + 2).astype(float)  # (S, 3S)
+
+    # ------------------------------------------------------------------ helpers
+    def default_q(self):
+        """Straight configuration (extensible sections at their rest length)."""
+        return self.rest_q.copy()
+
+    def _check(self, name, x):
+        x = np.asarray(x)
+        if x.shape != (self.nq,):
+            raise ValueError(f"{name} must have shape ({self.nq},), got {x.shape}")
+        if is_float_array(x) and not np.all(np.isfinite(x)):
+            raise ValueError(f"{name} must be finite, got {x}")
+        return x
+
+    def full_coordinates(self, q):
+        """q_full = B q + b0: (u_j, v_j, l_j) for every segment."""
+        q = self._check("q", q)
+        return self.B @ q + self.b0
+
+    def _chain(self, q):
+        """World (base-frame) kinematics of every segment.
+
+        Returns dict with R (S, 3, 3) orientations, base (S, 3) joint origins, tip (S, 3),
+        com (S, 3), axes (3S, 3) of the full joints, origins (3S, 3).
+        """
+        qf = self.full_coordinates(q)
+        S = self.num_segments
+        R = np.eye(3)
+        o = np.zeros(3)
+        Rs, bases, tips, coms, axes = [], [], [], [], []
+        for j in range(S):
+            u, v, length = qf[3 * j], qf[3 * j + 1], qf[3 * j + 2]
+            e_u = R[:, 0]
+            Ru = R @ rot_x(u)
+            e_v = Ru[:, 1]
+            Rj = Ru @ rot_y(v)
+            e_s = Rj[:, 2]
+            tip = o + e_s * length
+            Rs.append(Rj)
+            bases.append(o)
+            tips.append(tip)
+            coms.append(tip - e_s * (self.segment_rest_length[j] / 2.0))
+            axes.extend([e_u, e_v, e_s])
+            R, o = Rj, tip
+        bases = np.array(bases)
+        return {
+            "R": np.array(Rs),
+            "base": bases,
+            "tip": np.array(tips),
+            "com": np.array(coms),
+            "axes": np.array(axes),
+            "origins": np.repeat(bases, 3, axis=0),
+        }
+
+    def _body_jacobians(self, chain, j):
+        """Full-coordinate Jacobians (3S, 3) of body j's COM velocity and angular velocity."""
+        mask = self._moves_body[j]
+        rev = mask * self._is_revolute
+        pri = mask * self._is_prismatic
+        E, O = chain["axes"], chain["origins"]
+        Jv = rev[:, None] * cross(E, chain["com"][j] - O) + pri[:, None] * E
+        Jw = rev[:, None] * E
+        return Jv, Jw
+
+    def _world_inertia(self, chain, j):
+        R = chain["R"][j]
+        return (R * self.segment_inertia[j]) @ R.T
+
+    # ------------------------------------------------------------------ kinematics
+    def segment_transforms(self, q):
+        """Base -> segment-tip 4x4 transforms, base to tip (eq. 3.4 composed)."""
+        c = self._chain(q)
+        out = []
+        for R, p in zip(c["R"], c["tip"]):
+            out.append(np.vstack([np.hstack([R, p.reshape(3, 1)]), np.array([[0.0, 0.0, 0.0, 1.0]])]))
+        return out
+
+    def backbone_points(self, q):
+        """(S + 1, 3) base origin and segment tip positions [m], base to tip."""
+        c = self._chain(q)
+        return np.vstack([np.zeros((1, 3)), c["tip"]])
+
+    def tip_position(self, q):
+        """Position of the last segment's tip [m]."""
+        return self._chain(q)["tip"][-1]
+
+    def section_bends(self, q):
+        """Per section the summed (u, v) of its joints, and s when extensible: (N, 2) or (N, 3)."""
+        q = self._check("q", q)
+        n = self.segments_per_section
+        rows = []
+        for i in range(self.num_sections):
+            js = range(i * n, (i + 1) * n)
+            row = [sum(q[self.u_index[j]] for j in js), sum(q[self.v_index[j]] for j in js)]
+            if self.extensible:
+                row.append(q[self.s_index[i]])
+            rows.append(row)
+        return np.array(rows)
+
+    def section_arc_lengths(self, q):
+        """Arc length of every section [m]: s_i when extensible, else its fixed length."""
+        if self.extensible:
+            q = self._check("q", q)
+            return np.array([q[k] for k in self.s_index])
+        return np.array([sec.length for sec in self.sections])
+
+    def tendon_lengths(self, q):
+        """(3N,) tendon (muscle) lengths [m], 3 per section from eq. 2.6-2.8 with the section's d.
+
+        Uses each section's summed (u, v) and its arc length.
+        """
+        bends = self.section_bends(q)
+        lengths = self.section_arc_lengths(q)
+        out = []
+        for i, sec in enumerate(self.sections):
+            out.extend(_section_tendon_lengths(bends[i][0], bends[i][1], lengths[i], sec.d))
+        return np.array(out)
+
+    # ------------------------------------------------------------------ Euler-Lagrange
+    def mass_matrix(self, q):
+        """M(q), eq. 3.10-3.13: sum_j J_j^T diag(m_j I3, I_j) J_j, projected by B."""
+        c = self._chain(q)
+        M = 0.0
+        for j in range(self.num_segments):
+            Jv, Jw = self._body_jacobians(c, j)
+            M = M + self.segment_mass[j] * (Jv @ Jv.T) + Jw @ self._world_inertia(c, j) @ Jw.T
+        return self.B.T @ M @ self.B
+
+    def mass_matrix_derivatives(self, q):
+        """dM/dq as an (nq, nq, nq) array D with D[k] = dM/dq_k (analytic)."""
+        c = self._chain(q)
+        E, O = c["axes"], c["origins"]
+        nf = E.shape[0]
+        rev, pri, seg = self._is_revolute, self._is_prismatic, self._full_segment
+        f = np.arange(nf)
+        jac = [self._body_jacobians(c, j) for j in range(self.num_segments)]
+        inertia = [self._world_inertia(c, j) for j in range(self.num_segments)]
+        dM_full = {}
+        for g in self._active_full:
+            e_g, o_g = E[g], O[g]
+            # d(axis_f)/dq_g: joint g rotates every later axis (prismatic g rotates nothing).
+            dE = (rev[g] * (f > g))[:, None] * cross(e_g, E) if rev[g] else 0.0 * E
+            # d(origin_f)/dq_g: g moves the bases of later segments.
+            later = (seg > seg[g]).astype(float)[:, None]
+            dO = later * (cross(e_g, O - o_g) if rev[g] else np.tile(e_g, (nf, 1)))
+            total = 0.0
+            for j in range(self.num_segments):
+                mask = self._moves_body[j]
+                if not mask[g]:
+                    dc = 0.0 * e_g
+                    dI = 0.0 * inertia[j]
+                elif rev[g]:
+                    dc = cross(e_g, c["com"][j] - o_g)
+                    K = skew(e_g)
+                    dI = K @ inertia[j] - inertia[j] @ K
+                else:
+                    dc = e_g
+                    dI = 0.0 * inertia[j]
+                rmask = (mask * rev)[:, None]
+                pmask = (mask * pri)[:, None]
+                Jv, Jw = jac[j]
+                dJv = rmask * (cross(dE, c["com"][j] - O) + cross(E, dc - dO)) + pmask * dE
+                dJw = rmask * dE
+                m = self.segment_mass[j]
+                total = total + m * (dJv @ Jv.T + Jv @ dJv.T) + dJw @ inertia[j] @ Jw.T \
+                    + Jw @ dI @ Jw.T + Jw @ inertia[j] @ dJw.T
+            dM_full[g] = total
+        D = []
+        for k in range(self.nq):
+            acc = 0.0
+            for g in self._active_full:
+                if self.B[g, k] != 0.0:
+                    acc = acc + self.B[g, k] * (self.B.T @ dM_full[g] @ self.B)
+            D.append(acc)
+        return np.array(D)
+
+    def coriolis_matrix(self, q, qd):
+        """C(q, qd) by Christoffel symbols, eq. 3.18-3.19 (dM/dt - 2C is skew, eq. 3.20)."""
+        qd = self._check("qd", qd)
+        D = self.mass_matrix_derivatives(q)  # D[i, k, j] = d m_kj / d q_i
+        term1 = np.tensordot(qd, D, axes=(0, 0))  # sum_i dm_kj/dq_i qd_i
+        term2 = np.tensordot(D, qd, axes=(2, 0)).T  # sum_i dm_ki/dq_j qd_i -> [k, j]
+        term3 = np.tensordot(D, qd, axes=(1, 0))  # sum_i dm_ij/dq_k qd_i -> [k, j]
+        return 0.5 * (term1 + term2 - term3)
+
+    def gravity_forces(self, q):
+        """G(q) = dP_g/dq, eq. 3.21 and 3.29 [N m or N]."""
+        c = self._chain(q)
+        G = 0.0
+        for j in range(self.num_segments):
+            Jv, _ = self._body_jacobians(c, j)
+            G = G - self.segment_mass[j] * (Jv @ self.gravity)
+        return self.B.T @ G
+
+    def elastic_forces(self, q):
+        """E(q) = K (q - q_rest), eq. 3.22 and 3.30 (axial springs about each rest length)."""
+        q = self._check("q", q)
+        return self.stiffness * (q - self.rest_q)
+
+    def damping_forces(self, qd):
+        """R(qd) = D qd, eq. 3.23 and 3.31 (Rayleigh dissipation)."""
+        qd = self._check("qd", qd)
+        return self.damping * qd
+
+    def kinetic_energy(self, q, qd):
+        """K = qd^T M(q) qd / 2, eq. 3.10 [J]."""
+        qd = self._check("qd", qd)
+        return 0.5 * qd @ self.mass_matrix(q) @ qd
+
+    def potential_energy(self, q):
+        """P_g + P_e, eq. 3.21-3.22 [J]; P_g = -sum m_j gravity . com_j (zero at the base)."""
+        c = self._chain(q)
+        q = np.asarray(q)
+        Pg = -sum(self.segment_mass[j] * (c["com"][j] @ self.gravity) for j in range(self.num_segments))
+        dq = q - self.rest_q
+        return Pg + 0.5 * dq @ (self.stiffness * dq)
+
+    # ------------------------------------------------------------------ Newton-Euler
+    def inverse_dynamics(self, q, qd, qdd):
+        """tau = M qdd + C qd + G + E + R by the recursive Newton-Euler Algorithm 1.
+
+        Forward recursion (eq. 3.38-3.45) in each link's own frame with base acceleration
+        -gravity, backward recursion (eq. 3.46-3.47), joint torques with springs and
+        dampers (eq. 3.48); axial forces for the arc-length coordinates. Eq. 3.36 prints
+        N = I omega + ...; the Euler equation used here is N = I alpha + omega x (I omega).
+        """
+        q = self._check("q", q)
+        qd = self._check("qd", qd)
+        qdd = self._check("qdd", qdd)
+        qf = self.B @ q + self.b0
+        qdf = self.B @ qd
+        qddf = self.B @ qdd
+        S = self.num_segments
+        w = np.zeros(3)
+        dw = np.zeros(3)
+        a = -self.gravity
+        links = []
+        for j in range(S):
+            u, v, length = qf[3 * j], qf[3 * j + 1], qf[3 * j + 2]
+            ud, vd, ld = qdf[3 * j], qdf[3 * j + 1], qdf[3 * j + 2]
+            udd, vdd, ldd = qddf[3 * j], qddf[3 * j + 1], qddf[3 * j + 2]
+            Ru, Rv = rot_x(u), rot_y(v)
+            # u joint (eq. 3.38-3.41, odd i): rotation about the parent's x axis.
+            w_u = Ru.T @ (w + _EX * ud)
+            dw_u = Ru.T @ (dw + _EX * udd + cross(w, _EX * ud))
+            a_u = Ru.T @ a
+            # v joint (even i): rotation about the u frame's y axis.
+            w_v = Rv.T @ (w_u + _EY * vd)
+            dw_v = Rv.T @ (dw_u + _EY * vdd + cross(w_u, _EY * vd))
+            a_v = Rv.T @ a_u
+            # Translation along z by the segment length (p* of eq. 3.40-3.41).
+            p = _EZ * length
+            a_b = a_v + cross(dw_v, p) + cross(w_v, cross(w_v, p)) + 2.0 * cross(w_v, _EZ * ld) + _EZ * ldd
+            # Centre of mass l0/2 behind the tip (s-hat of eq. 3.42-3.43).
+            r_c = -_EZ * (self.segment_rest_length[j] / 2.0)
+            a_c = a_b + cross(dw_v, r_c) + cross(w_v, cross(w_v, r_c))
+            inertia = self.segment_inertia[j]
+            F = self.segment_mass[j] * a_c  # eq. 3.44
+            N = inertia * dw_v + cross(w_v, inertia * w_v)  # eq. 3.45
+            links.append((Ru, Rv, p, r_c, F, N))
+            w, dw, a = w_v, dw_v, a_b
+        tau_full = [None] * (3 * S)
+        f_next = np.zeros(3)  # force/moment through the next segment's u joint, in its U frame
+        n_next = np.zeros(3)
+        Ru_next = np.eye(3)
+        for j in reversed(range(S)):
+            Ru, Rv, p, r_c, F, N = links[j]
+            # Body frame (segment tip), eq. 3.46-3.47: the next joint sits at this origin.
+            f_b = Ru_next @ f_next + F
+            n_b = Ru_next @ n_next + cross(r_c, F) + N
+            tau_full[3 * j + 2] = f_b[2]
+            # Across the translation to the v frame (origin at the segment base).
+            f_v = f_b
+            n_v = n_b + cross(p, f_b)
+            tau_full[3 * j + 1] = n_v[1]  # eq. 3.48, even i
+            f_next = Rv @ f_v
+            n_next = Rv @ n_v
+            tau_full[3 * j] = n_next[0]  # eq. 3.48, odd i
+            Ru_next = Ru
+        tau = self.B.T @ np.array(tau_full)
+        return tau + self.elastic_forces(q) + self.damping_forces(qd)
+
+    def forward_dynamics(self, q, qd, tau, method="newton_euler"):
+        """qdd from M qdd + C qd + G + E + R = tau.
+
+        method "newton_euler": bias terms from ``inverse_dynamics(q, qd, 0)``;
+        "euler_lagrange": from ``coriolis_matrix``, ``gravity_forces``, ``elastic_forces``
+        and ``damping_forces``. Both use ``mass_matrix``.
+        """
+        tau = self._check("tau", tau)
+        if method == "newton_euler":
+            bias = self.inverse_dynamics(q, qd, 0.0 * np.asarray(qd))
+        elif method == "euler_lagrange":
+            bias = (self.coriolis_matrix(q, qd) @ qd + self.gravity_forces(q)
+                    + self.elastic_forces(q) + self.damping_forces(qd))
+        else:
+            raise ValueError(f"method must be 'newton_euler' or 'euler_lagrange', got {method!r}")
+        return solve_spd(self.mass_matrix(q), tau - bias)
+
+    def static_residual(self, q, tau):
+        """E(q) + G(q) - tau: zero at a static equilibrium under constant tau."""
+        return self.elastic_forces(q) + self.gravity_forces(q) - self._check("tau", tau)
