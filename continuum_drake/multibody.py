@@ -34,11 +34,12 @@ def _axis(tag, xyz, damping, lower=-JOINT_LIMIT, upper=JOINT_LIMIT):
             f"</dynamics></{tag}>")
 
 
-def to_sdf(model, name="pcc_robot"):
+def to_sdf(model, name="pcc_robot", joint_damping=True):
     """SDFormat 1.9 text of a ``PccModel``'s chain (fixed to the world at the base).
 
     Link ``seg{j}``'s frame is at segment j's base in the straight rest configuration;
-    its centre of mass is l0/2 along z (eq. 3.9 inertia about it).
+    its centre of mass is l0/2 along z (eq. 3.9 inertia about it). With
+    ``joint_damping=False`` the joints carry no damping (for callers that apply it).
     """
     parts = [f'<?xml version="1.0"?>\n<sdf version="1.9">\n<model name="{name}">']
     z = 0.0
@@ -49,7 +50,7 @@ def to_sdf(model, name="pcc_robot"):
         r = model.segment_radius[j]
         ixx, iyy, izz = model.segment_inertia[j]
         n = model.segments_per_section
-        b_u = sec.b_u * n / 2.0
+        b_u = sec.b_u * n / 2.0 if joint_damping else 0.0
         universal_child = f"ext{j}" if model.extensible else f"seg{j}"
         if model.extensible:
             parts.append(f'<link name="ext{j}"><pose>0 0 {z:.17g} 0 0 0</pose>'
@@ -145,9 +146,9 @@ class JointSprings(LeafSystem):
         output.SetFromVector(-self.stiffness * (x[:n] - self.rest) - self.damping * x[n:])
 
 
-def parse_plant(model, plant):
+def parse_plant(model, plant, joint_damping=True):
     """Parse ``to_sdf(model)`` into an unfinalized plant, set gravity, and finalize it."""
-    Parser(plant).AddModelsFromString(to_sdf(model), "sdf")
+    Parser(plant).AddModelsFromString(to_sdf(model, joint_damping=joint_damping), "sdf")
     plant.mutable_gravity_field().set_gravity_vector(model.gravity)
     plant.Finalize()
     return plant
@@ -196,8 +197,9 @@ def make_multibody_diagram(model, time_step=0.0):
 
 
 def internal_plant(model):
-    """A finalized MultibodyPlant<double> of the model without SceneGraph, for algebra."""
-    return parse_plant(model, MultibodyPlant(0.0))
+    """A finalized MultibodyPlant<double> of the model without SceneGraph or joint damping,
+    for algebra (the caller applies springs and dampers)."""
+    return parse_plant(model, MultibodyPlant(0.0), joint_damping=False)
 
 
 __all__ = ["to_sdf", "JointSprings", "make_multibody_plant", "make_multibody_diagram",

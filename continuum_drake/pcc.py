@@ -432,3 +432,162 @@ class PccModel:
     def static_residual(self, q, tau):
         """E(q) + G(q) - tau: zero at a static equilibrium under constant tau."""
         return self.elastic_forces(q) + self.gravity_forces(q) - self._check("tau", tau)
+
+
+# ====================================================================== Drake plant
+from pydrake.autodiffutils import AutoDiffXd  # noqa: E402
+from pydrake.symbolic import Expression  # noqa: E402
+from pydrake.systems.framework import ContinuousStateIndex, LeafSystem_  # noqa: E402
+from pydrake.systems.scalar_conversion import TemplateSystem  # noqa: E402
+
+DYNAMICS = ("multibody", "newton_euler", "euler_lagrange")
+
+
+@TemplateSystem.define("PccPlant_")
+def PccPlant_(T):
+    class Impl(LeafSystem_[T]):
+        """The PCC robot as a continuous-time Drake system, state x = [q, qd].
+
+        .. pydrake_system::
+
+            name: PccPlant
+            input_ports:
+            - tau
+            - external_forces
+            output_ports:
+            - state
+            - q
+            - section_bends
+            - tendon_lengths
+            - backbone_points
+            - tip_position
+
+        Inputs: ``tau`` (nq) generalized forces, joint torques [N m] on u/v joints and axial
+        forces [N] on arc-length coordinates; ``external_forces`` (nq, same units) for
+        contact and disturbances, zero when unconnected. Outputs: ``state`` [q; qd];
+        ``q``; ``section_bends`` (N x 2, or N x 3 with s, flattened) the summed (u, v) of each
+        section's joints [rad] (and s [m]); ``tendon_lengths`` (3N) [m] by eq. 2.6-2.8;
+        ``backbone_points`` ((S+1) x 3 flattened, base then segment tips) [m];
+        ``tip_position`` (3) [m]. Outputs depend on the state only (no feedthrough).
+
+        ``dynamics`` selects how M qdd = tau - C qd - G - E - R is evaluated:
+        "multibody" (default, fastest): M, C qd and G from Drake's MultibodyPlant algebra on
+        an internal context of the same chain (``to_sdf``); "newton_euler": the
+        dissertation's Algorithm 1 for the bias terms; "euler_lagrange": eq. 3.26 with
+        Christoffel symbols. All agree to rounding (tests/test_pcc.py).
+        """
+
+        def _construct(self, model, dynamics="multibody", converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(model, PccModel):
+                raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
+            if dynamics not in DYNAMICS:
+                raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
+            self.model = model
+            self.dynamics = dynamics
+            nq = model.nq
+            self.DeclareContinuousState(nq, nq, 0)
+            self._tau_port = self.DeclareVectorInputPort("tau", nq)
+            self._external_port = self.DeclareVectorInputPort("external_forces", nq)
+            self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
+            state_only = {self.xc_ticket()}
+            N = model.num_sections
+            self.DeclareVectorOutputPort("q", nq, self._calc_q, prerequisites_of_calc=state_only)
+            width = 3 if model.extensible else 2
+            self.DeclareVectorOutputPort(
+                "section_bends", N * width,
+                lambda c, o: o.SetFromVector(model.section_bends(self._q(c)).reshape(-1)),
+                prerequisites_of_calc=state_only)
+            self.DeclareVectorOutputPort(
+                "tendon_lengths", 3 * N, lambda c, o: o.SetFromVector(model.tendon_lengths(self._q(c))),
+                prerequisites_of_calc=state_only)
+            self.DeclareVectorOutputPort(
+                "backbone_points", 3 * (model.num_segments + 1),
+                lambda c, o: o.SetFromVector(model.backbone_points(self._q(c)).reshape(-1)),
+                prerequisites_of_calc=state_only)
+            self.DeclareVectorOutputPort(
+                "tip_position", 3, lambda c, o: o.SetFromVector(model.tip_position(self._q(c))),
+                prerequisites_of_calc=state_only)
+            if dynamics == "multibody":
+                self._setup_multibody()
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.model, other.dynamics, converter=converter)
+
+        def _setup_multibody(self):
+            from continuum_drake.multibody import internal_plant, multibody_projection
+
+            plant = internal_plant(self.model)
+            if T == AutoDiffXd:
+                plant = plant.ToAutoDiffXd()
+            elif T == Expression:
+                plant = plant.ToSymbolic()
+            self._plant = plant
+            self._plant_context = plant.CreateDefaultContext()
+            P, p0 = multibody_projection(self.model)
+            self._projection = None if not self.model.extensible else (P, p0)
+            if self._projection is None:
+                # Same coordinates: let the plant's own forward dynamics (C++) do the solve.
+                self._applied = plant.get_applied_generalized_force_input_port().FixValue(
+                    self._plant_context, np.zeros(self.model.nq))
+            self._stiffness = self.model.stiffness
+            self._damping = self.model.damping
+            self._rest = self.model.rest_q
+
+        # ---------------------------------------------------------------- helpers
+        def _q(self, context):
+            return context.get_continuous_state_vector().CopyToVector()[: self.model.nq]
+
+        def _calc_q(self, context, output):
+            output.SetFromVector(self._q(context))
+
+        def _generalized_force(self, context):
+            tau = self._tau_port.Eval(context)
+            if self._external_port.HasValue(context):
+                tau = tau + self._external_port.Eval(context)
+            if T == float and not np.all(np.isfinite(tau)):
+                name = "tau" if not np.all(np.isfinite(self._tau_port.Eval(context))) else "external_forces"
+                raise ValueError(f"PccPlant input port '{name}' is not finite: {tau}")
+            return tau
+
+        def _multibody_accelerations(self, q, qd, tau):
+            plant, ctx = self._plant, self._plant_context
+            net = tau - self._stiffness * (q - self._rest) - self._damping * qd
+            if self._projection is None:
+                plant.SetPositionsAndVelocities(ctx, np.concatenate([q, qd]))
+                self._applied.GetMutableData().get_mutable_value().SetFromVector(net)
+                return plant.EvalTimeDerivatives(ctx).CopyToVector()[self.model.nq:]
+            P, p0 = self._projection
+            plant.SetPositionsAndVelocities(ctx, np.concatenate([P @ q + p0, P @ qd]))
+            M = P.T @ plant.CalcMassMatrix(ctx) @ P
+            rhs = P.T @ (plant.CalcGravityGeneralizedForces(ctx) - plant.CalcBiasTerm(ctx)) + net
+            return solve_spd(M, rhs)
+
+        def accelerations(self, q, qd, tau):
+            """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau."""
+            if self.dynamics == "multibody":
+                return self._multibody_accelerations(q, qd, tau)
+            return self.model.forward_dynamics(q, qd, tau, method=self.dynamics)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            nq = self.model.nq
+            q, qd = x[:nq], x[nq:]
+            qdd = self.accelerations(q, qd, self._generalized_force(context))
+            derivatives.get_mutable_vector().SetFromVector(np.concatenate([qd, qdd]))
+
+        def set_configuration(self, context, q, qd=None):
+            """Write q (and qd, default zero) into a context of this plant."""
+            q = self.model._check("q", np.asarray(q, dtype=float))
+            qd = np.zeros_like(q) if qd is None else self.model._check("qd", np.asarray(qd, dtype=float))
+            context.SetContinuousState(np.concatenate([q, qd]))
+
+        def SetDefaultState(self, context, state):
+            state.get_mutable_continuous_state().SetFromVector(
+                np.concatenate([self.model.rest_q, np.zeros(self.model.nq)]))
+
+    return Impl
+
+
+PccPlant = PccPlant_[None]
+"""PccPlant(model, dynamics="multibody"): see ``PccPlant_``."""
