@@ -97,7 +97,86 @@ def bench_kinematics():
     ]
 
 
-BENCHMARKS = [bench_kinematics]
+def bench_pcc():
+    """Experiment 4 (2 sections x 2 segments, 8 DoF) and the 3-section extensible OctArm.
+
+    Real-time factors with the experiments' default integrator; the 2-section run is checked
+    against an error-controlled reference (runge_kutta3, accuracy 1e-8) at every logged
+    sample, and timed against the same experiment on make_multibody_diagram.
+    """
+    from continuum_drake.params import OCTARM
+    from continuum_drake.pcc import PccModel
+    from continuum_drake.pcc_experiments import (
+        DEFAULT_INTEGRATOR,
+        TABLE_3_2,
+        build_experiment_diagram,
+        every_section_step,
+        run_experiment,
+        simulate,
+    )
+
+    experiment = TABLE_3_2[3]
+    reference = {"scheme": "runge_kutta3", "accuracy": 1e-8, "max_step": 0.01}
+    _, t_ref, x_ref, _ = run_experiment(experiment, integrator=reference)
+
+    def best_of(plant, repeats=3):
+        best = None
+        for _ in range(repeats):
+            model, t, x, stats = run_experiment(experiment, plant=plant)
+            if best is None or stats["real_time_factor"] > best[1]["real_time_factor"]:
+                best = (x, stats)
+        return best
+
+    x_pcc, pcc = best_of("pcc")
+    _, mbp = best_of("multibody")
+    if x_pcc.shape != x_ref.shape:
+        raise RuntimeError("reference and benchmark runs logged different sample counts")
+    error = np.abs(x_pcc[:, :8] - x_ref[:, :8]).max()
+    settings = ", ".join(f"{k}={v}" for k, v in DEFAULT_INTEGRATOR.items())
+
+    model3 = PccModel(OCTARM, 2, extensible=True)
+    best3 = 0.0
+    for _ in range(3):
+        diagram, logger = build_experiment_diagram(model3, every_section_step(model3, 1.0, 2.0))
+        best3 = max(best3, simulate(diagram, logger, 20.0)[2]["real_time_factor"])
+    return [
+        result("pcc_rtf_2section", pcc["real_time_factor"], "sim s / wall s", f"target >= 20; {settings}"),
+        result("pcc_rtf_2section_max_error_rad", error, "rad",
+               "max |q - q_ref| over the trajectory; reference runge_kutta3 accuracy 1e-8"),
+        result("pcc_rtf_2section_vs_multibody", pcc["real_time_factor"] / mbp["real_time_factor"], "ratio",
+               f"make_multibody_diagram, same integrator ({mbp['real_time_factor']:.1f} x real time); target >= 0.5",
+               pcc["real_time_factor"] / mbp["real_time_factor"]),
+        result("pcc_rtf_3section_extensible", best3, "sim s / wall s",
+               "OCTARM preset, 2 segments/section, 1 N m v-step on every section + 2 N axial; target >= 10"),
+    ]
+
+
+def bench_newton_euler():
+    """PccModel.inverse_dynamics (Algorithm 1, Python) against MultibodyPlant.CalcInverseDynamics."""
+    from pydrake.multibody.tree import MultibodyForces
+
+    from continuum_drake.multibody import internal_plant
+    from continuum_drake.params import OCTARM_CH3
+    from continuum_drake.pcc import PccModel
+
+    model = PccModel(OCTARM_CH3)
+    rng = np.random.default_rng(0)
+    q, qd, qdd = (rng.standard_normal(8) for _ in range(3))
+    plant = internal_plant(model)
+    context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(context, np.concatenate([q, qd]))
+    forces = MultibodyForces(plant)
+    plant.CalcForceElementsContribution(context, forces)  # gravity
+    tau_drake = plant.CalcInverseDynamics(context, qdd, forces)
+    tau_ne = model.inverse_dynamics(q, qd, qdd) - model.elastic_forces(q) - model.damping_forces(qd)
+    np.testing.assert_allclose(tau_ne, tau_drake, atol=1e-12)
+    t_ne = time_per_call(lambda: model.inverse_dynamics(q, qd, qdd))
+    t_drake = time_per_call(lambda: plant.CalcInverseDynamics(context, qdd, forces))
+    return [result("newton_euler_inverse_dynamics_us", 1e6 * t_ne, "us/call",
+                   "MultibodyPlant.CalcInverseDynamics (C++, from Python), 8 DoF", t_ne / t_drake)]
+
+
+BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler]
 
 
 def format_table(report):

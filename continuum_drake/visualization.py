@@ -125,3 +125,57 @@ def set_axes_equal(ax, points):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
+
+
+class MeshcatSegmentDrawer:
+    """Draws a ``PccModel``'s rigid segments as cylinders in Meshcat (one per segment).
+
+    ``draw(q, time=None)`` places them at joint angles q; with ``time`` the poses go into
+    the current Meshcat recording (for ``save_static_html`` replays).
+    """
+
+    def __init__(self, meshcat, model, prefix="pcc"):
+        from pydrake.geometry import Cylinder, Rgba, Sphere
+        from pydrake.math import RigidTransform, RollPitchYaw
+
+        self.meshcat = meshcat
+        self.model = model
+        self.prefix = prefix
+        if model.gravity[2] > 0:
+            # A hanging robot (gravity along its +z): show it hanging from a base above.
+            height = sum(s.length for s in model.sections) * 1.1
+            meshcat.SetTransform(prefix, RigidTransform(RollPitchYaw(np.pi, 0, 0), [0, 0, height]))
+        for j in range(model.num_segments):
+            color = SECTION_COLORS[model.segment_section[j] % len(SECTION_COLORS)]
+            meshcat.SetObject(f"{prefix}/seg{j}", Cylinder(model.segment_radius[j], model.segment_rest_length[j]),
+                              Rgba(*color, 1.0))
+            meshcat.SetObject(f"{prefix}/joint{j}", Sphere(0.8 * model.segment_radius[j]), Rgba(0.2, 0.2, 0.2, 1.0))
+
+    def draw(self, q, time=None):
+        from pydrake.math import RigidTransform, RotationMatrix
+
+        kwargs = {} if time is None else {"time_in_recording": time}
+        chain = self.model.segment_transforms(np.asarray(q, dtype=float))
+        base = np.zeros(3)
+        for j, H in enumerate(chain):
+            R = RotationMatrix(H[:3, :3])
+            centre = H[:3, 3] - H[:3, 2] * (self.model.segment_rest_length[j] / 2.0)
+            self.meshcat.SetTransform(f"{self.prefix}/seg{j}", RigidTransform(R, centre), **kwargs)
+            self.meshcat.SetTransform(f"{self.prefix}/joint{j}", RigidTransform(base), **kwargs)
+            base = H[:3, 3]
+
+
+def record_pcc_replay(meshcat, model, times, qs, path, frame_period=0.05):
+    """Write a self-contained Meshcat replay of a PCC trajectory (q rows at times) to path."""
+    drawer = MeshcatSegmentDrawer(meshcat, model)
+    meshcat.StartRecording(frames_per_second=1.0 / frame_period, set_visualizations_while_recording=False)
+    next_time = -np.inf
+    for t, q in zip(times, qs):
+        if t >= next_time:
+            drawer.draw(q, time=float(t))
+            next_time = t + frame_period
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    save_static_html(meshcat, path)
+    meshcat.Delete()
+    meshcat.DeleteRecording()

@@ -105,4 +105,4 @@ def test_experiment_7_proximal_tip_traces_a_closed_loop(runs):
     # A loop, not a line: the x-y projection encloses area (shoelace formula).
     x, y = loop[:, 0], loop[:, 1]
     area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
-    assert area > 1e-4  # m^2
+    assert area > 0.01  # m^2 (about 0.05 here)
