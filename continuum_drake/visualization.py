@@ -179,3 +179,23 @@ def record_pcc_replay(meshcat, model, times, qs, path, frame_period=0.05):
     save_static_html(meshcat, path)
     meshcat.Delete()
     meshcat.DeleteRecording()
+
+
+def diagram_svg(diagram, max_depth=1):
+    """SVG text of a Drake Diagram's block diagram (Graphviz via pydot).
+
+    Raises RuntimeError naming the fix when Graphviz's ``dot`` is not installed.
+    """
+    import shutil
+
+    import pydot
+
+    if shutil.which("dot") is None:
+        raise RuntimeError("Graphviz 'dot' is not installed: run 'apt-get install graphviz' (or 'make test' as root)")
+    (graph,) = pydot.graph_from_dot_data(diagram.GetGraphvizString(max_depth=max_depth))
+    return graph.create_svg().decode()
+
+
+def save_diagram_svg(diagram, path, max_depth=1):
+    """Write ``diagram_svg(diagram)`` to path atomically."""
+    write_text_atomic(path, diagram_svg(diagram, max_depth))

@@ -29,7 +29,8 @@ from continuum_drake.pcc_experiments import (  # noqa: E402
     experiment_torques,
     run_experiment,
 )
-from continuum_drake.visualization import SECTION_COLORS, record_pcc_replay  # noqa: E402
+from continuum_drake.pcc_experiments import build_experiment_diagram, experiment_model  # noqa: E402
+from continuum_drake.visualization import SECTION_COLORS, record_pcc_replay, save_diagram_svg  # noqa: E402
 
 SECTION_NAMES = ("proximal", "distal")
 
@@ -107,6 +108,9 @@ def main(argv=None):
     parser.add_argument("--duration", type=float, default=DEFAULT_DURATION, help="simulated seconds")
     parser.add_argument("--only", nargs="*", help="experiment slugs, e.g. exp1 exp5_damped")
     parser.add_argument("--no-html", action="store_true", help="skip the Meshcat replays")
+    parser.add_argument("--svg", default=os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                                      "pcc_step_response.svg"),
+                        help="where to write the block diagram ('' to skip)")
     args = parser.parse_args(argv)
     if not args.duration > STEP_TIME:
         parser.error(f"--duration must exceed the step time {STEP_TIME} s")
@@ -120,6 +124,10 @@ def main(argv=None):
 
         meshcat = Meshcat()
     os.makedirs(args.out, exist_ok=True)
+    if args.svg:
+        model = experiment_model(experiments[0])
+        diagram, _ = build_experiment_diagram(model, experiment_torques(model, experiments[0]))
+        save_diagram_svg(diagram, args.svg)
     print(f"integrator: {DEFAULT_INTEGRATOR}", file=sys.stderr)
     rows = []
     for k, experiment in enumerate(experiments):

@@ -1,0 +1,94 @@
+"""Writes the chapter notebooks from the cell sources below (run after editing them).
+
+    python notebooks/make_notebooks.py
+"""
+
+import os
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+CH3 = [
+    new_markdown_cell("""# Chapter 3: piece-wise constant-curvature dynamics
+
+The two-section OctArm of Table 3.1 as a `PccPlant` (2 segments per section, 8 DoF), hanging
+(`gravity = (0, 0, 9.81)`: the straight backbone points along +z, the way a dropped mass falls).
+This notebook checks the dissertation's two derivations against each other and against Drake,
+runs one Table 3.2 experiment, and linearises the plant.
+
+Set `CD_NOTEBOOK_DURATION` (seconds) for a shorter run; the tests do."""),
+    new_code_cell("""import os
+import numpy as np
+import matplotlib.pyplot as plt
+from IPython.display import SVG, display
+
+from continuum_drake.params import OCTARM_CH3
+from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.pcc_experiments import (TABLE_3_2, build_experiment_diagram, experiment_model,
+                                             experiment_torques, simulate)
+from continuum_drake.visualization import diagram_svg, MeshcatSegmentDrawer
+
+DURATION = float(os.environ.get("CD_NOTEBOOK_DURATION", 20.0))
+model = PccModel(OCTARM_CH3)
+print(f"nq = {model.nq}, per-joint stiffness = {model.stiffness}")"""),
+    new_markdown_cell("""## Euler-Lagrange (eq. 3.26) and Newton-Euler (Algorithm 1) agree
+
+At a random state, M qdd + C qd + G + E + R from the closed form equals the recursive
+Newton-Euler torque; M is symmetric positive definite and dM/dt - 2C is skew-symmetric (eq. 3.20)."""),
+    new_code_cell("""rng = np.random.default_rng(0)
+q, qd, qdd = (rng.standard_normal(model.nq) * 0.5 for _ in range(3))
+tau_el = (model.mass_matrix(q) @ qdd + model.coriolis_matrix(q, qd) @ qd + model.gravity_forces(q)
+          + model.elastic_forces(q) + model.damping_forces(qd))
+tau_ne = model.inverse_dynamics(q, qd, qdd)
+N = np.tensordot(qd, model.mass_matrix_derivatives(q), axes=(0, 0)) - 2 * model.coriolis_matrix(q, qd)
+print("max |tau_EL - tau_NE| =", np.abs(tau_el - tau_ne).max())
+print("min eig M =", np.linalg.eigvalsh(model.mass_matrix(q)).min())
+print("max |N + N^T| =", np.abs(N + N.T).max())"""),
+    new_markdown_cell("## Experiment 4 of Table 3.2 as a Drake diagram"),
+    new_code_cell("""experiment = TABLE_3_2[3]
+exp_model = experiment_model(experiment)
+diagram, logger = build_experiment_diagram(exp_model, experiment_torques(exp_model, experiment))
+display(SVG(diagram_svg(diagram)))
+t, x, stats = simulate(diagram, logger, DURATION)
+print(f"{stats['real_time_factor']:.1f} x real time, {stats['steps']} steps")
+fig, ax = plt.subplots(figsize=(8, 3.5))
+for j in range(exp_model.num_segments):
+    ax.plot(t, x[:, exp_model.v_index[j]], label=f"v{j + 1}")
+ax.set_xlabel("time [s]"); ax.set_ylabel("joint angle [rad]"); ax.legend(); ax.grid(alpha=0.3)
+q_end = x[-1, :exp_model.nq]
+print("proximal bend", exp_model.section_bends(q_end)[0], "distal bend", exp_model.section_bends(q_end)[1])"""),
+    new_markdown_cell("""## Linearisation at the hanging equilibrium
+
+Drake's `Linearize` works on the plant alone (it converts it to AutoDiffXd). The heavy
+damping of the light segments makes the plant stiff: eigenvalues reach about -3100 1/s while
+the slow modes sit near -6 +- 8j 1/s, which is why the experiments integrate with an
+L-stable implicit method (`radau3`)."""),
+    new_code_cell("""from pydrake.systems.primitives import Linearize
+from pydrake.systems.framework import OutputPortSelection
+plant = PccPlant(model)
+context = plant.CreateDefaultContext()
+plant.GetInputPort("tau").FixValue(context, np.zeros(model.nq))
+linear = Linearize(plant, context, input_port_index=plant.GetInputPort("tau").get_index(),
+                   output_port_index=OutputPortSelection.kNoOutput)
+eigenvalues = np.linalg.eigvals(linear.A())
+print(np.sort_complex(eigenvalues))"""),
+    new_markdown_cell("## Meshcat (open the printed URL while the kernel runs)"),
+    new_code_cell("""from pydrake.geometry import Meshcat
+meshcat = Meshcat()
+print("live view:", meshcat.web_url())
+MeshcatSegmentDrawer(meshcat, exp_model).draw(q_end)"""),
+]
+
+
+def main():
+    for name, cells in {"ch3_dynamics": CH3}.items():
+        nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
+                                                                "language": "python"}})
+        nbformat.write(nb, os.path.join(HERE, f"{name}.ipynb"))
+        print(f"wrote notebooks/{name}.ipynb")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,26 @@
+"""Every chapter notebook runs top to bottom (short settings)."""
+
+import glob
+import os
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+NOTEBOOKS = sorted(glob.glob(os.path.join(ROOT, "notebooks", "*.ipynb")))
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[os.path.basename(p) for p in NOTEBOOKS])
+def test_notebook_executes(path, monkeypatch):
+    monkeypatch.setenv("CD_NOTEBOOK_DURATION", "6")
+    nb = nbformat.read(path, as_version=4)
+    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": ROOT}}).execute()
+    outputs = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    assert "Traceback" not in outputs
+    if "ch3_dynamics" in path:
+        assert "max |tau_EL - tau_NE|" in outputs and "live view:" in outputs
+
+
+def test_there_is_a_chapter_3_notebook():
+    assert any(p.endswith("ch3_dynamics.ipynb") for p in NOTEBOOKS)
