@@ -113,10 +113,11 @@ def test_scalar_conversion(model, dynamics):
     assert symbolic.num_continuous_states() == 16
 
 
-def test_symbolic_plant_evaluates_like_float(model):
+@pytest.mark.parametrize("dynamics", ["multibody", "newton_euler", "euler_lagrange"])
+def test_symbolic_plant_evaluates_like_float(model, dynamics):
     from pydrake.symbolic import Evaluate
 
-    plant = PccPlant(model, "newton_euler")
+    plant = PccPlant(model, dynamics)
     q = np.array([0.1, 0.2, 0.3, -0.1, 0.05, 0.0, -0.2, 0.4])
     expected = plant.EvalTimeDerivatives(fixed_context(plant, q)).CopyToVector()
     sym = plant.ToSymbolic()
