@@ -1,0 +1,362 @@
+"""Minimum-energy estimate of the curvature distribution inside each section (Ch. 3.3).
+
+String encoders (or tendon lengths) give each section's total bend (U_i, V_i), the sum of its
+joints' angles; how the bend is distributed over the section's segments is unobservable.
+Section 3.3 takes the distribution with the least potential energy (springs plus gravity).
+
+Two methods:
+
+* ``"sequential"`` (the dissertation's, eq. 3.49-3.57): section by section, distal to
+  proximal, each section bending in the single plane of its measured bend (assumption 1);
+  the base orientation of a section is the product of the proximal sections' measured bends,
+  which splits gravity into the in-plane part (theta* of eq. 3.53-3.54) and the normal part
+  (the cos(theta^N) factor of eq. 3.55-3.56); the distal sections load the section's tip.
+  One unknown per section, the split theta_i1 (theta_i2 = theta_i - theta_i1), solved by a
+  bracketed Newton iteration on the analytic derivative of eq. 3.57 (the dissertation used
+  MATLAB's fminsearch). Needs two segments per section.
+* ``"joint"``: the model's full potential (springs plus gravity through the model's own
+  kinematics: no planar or small-angle projection) minimised over every joint at once,
+  subject to every section's measured (U_i, V_i), by ``scipy.optimize.minimize``
+  (trust-exact) in the null space of the constraints, with the analytic gradient E + G and a
+  Hessian from differences of that gradient.
+
+Both give exactly constant curvature without gravity. Under equal torques on a section's
+joints (the dissertation's actuation) the static equilibrium is a stationary point of the
+constrained problem (the Lagrange multipliers are the common joint torques), so "joint"
+recovers it to solver tolerance, and so does "sequential" for planar configurations.
+"""
+
+import logging
+import math
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from continuum_drake.kinematics import allen_from_tendons
+from continuum_drake.pcc import PccModel
+
+METHODS = ("sequential", "joint")
+DEFAULT_MAX_BEND = math.pi
+"""Largest accepted total bend theta_i of a section [rad]."""
+
+_log = logging.getLogger(__name__)
+
+
+class EstimationError(ValueError):
+    """A measurement the estimator cannot explain (out of range, wrong shape, not finite)."""
+
+
+class CurvatureEstimator:
+    """Reusable minimum-energy estimator for one ``PccModel`` (see module docstring).
+
+    ``estimate(section_bends, warm_start=None)`` returns (q, info) with info["converged"],
+    info["iterations"] and info["gradient_norm"] [N m].
+    """
+
+    def __init__(self, model, method="joint", max_bend=DEFAULT_MAX_BEND, tolerance=1e-9):
+        if not isinstance(model, PccModel):
+            raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        if method == "sequential" and model.segments_per_section != 2:
+            raise ValueError("method='sequential' (one split per section) needs segments_per_section=2, "
+                             f"got {model.segments_per_section}")
+        if not (0 < max_bend <= 2 * math.pi):
+            raise ValueError(f"max_bend must be in (0, 2 pi] rad, got {max_bend}")
+        if not tolerance > 0:
+            raise ValueError(f"tolerance must be > 0, got {tolerance}")
+        self.model = model
+        self.method = method
+        self.max_bend = float(max_bend)
+        self.tolerance = float(tolerance)
+        self._width = 3 if model.extensible else 2
+        if method == "joint":
+            self._setup_joint()
+        else:
+            self._setup_sequential()
+
+    # ------------------------------------------------------------------ input checks
+    def check_bends(self, section_bends):
+        """(N, 2) or (N, 3) array of measured (U, V[, s]); raises EstimationError naming the section."""
+        model = self.model
+        bends = np.asarray(section_bends, dtype=float)
+        if bends.size == model.num_sections * self._width and bends.ndim == 1:
+            bends = bends.reshape(model.num_sections, self._width)
+        if bends.shape != (model.num_sections, self._width):
+            raise EstimationError(f"section_bends must have shape ({model.num_sections}, {self._width}), "
+                                  f"got {bends.shape}")
+        for i, row in enumerate(bends):
+            if not np.all(np.isfinite(row)):
+                raise EstimationError(f"section {i}: measured bend is not finite: {row}")
+            theta = math.hypot(row[0], row[1])
+            if theta > self.max_bend:
+                raise EstimationError(f"section {i}: measured bend {theta:.4f} rad exceeds max_bend "
+                                      f"{self.max_bend:.4f} rad")
+            if model.extensible:
+                sec = model.sections[i]
+                if not sec.s_min <= row[2] <= sec.s_max:
+                    raise EstimationError(f"section {i}: measured arc length {row[2]:.4f} m outside "
+                                          f"[{sec.s_min:.4f}, {sec.s_max:.4f}] m")
+        return bends
+
+    def constant_curvature(self, bends):
+        """q with each section's bend split equally over its segments (the seed)."""
+        model = self.model
+        q = model.default_q()
+        n = model.segments_per_section
+        for j in range(model.num_segments):
+            i = model.segment_section[j]
+            q[model.u_index[j]] = bends[i, 0] / n
+            q[model.v_index[j]] = bends[i, 1] / n
+        if model.extensible:
+            q[model.s_index] = bends[:, 2]
+        return q
+
+    def estimate(self, section_bends, warm_start=None):
+        bends = self.check_bends(section_bends)
+        if self.method == "sequential":
+            return self._sequential(bends)
+        return self._joint(bends, warm_start)
+
+    # ------------------------------------------------------------------ sequential
+    def _setup_sequential(self):
+        """Per-section constants of eq. 3.57, precomputed so a solve is plain float math."""
+        model = self.model
+        self._sections = []
+        for i, sec in enumerate(model.sections):
+            j1, j2 = 2 * i, 2 * i + 1
+            self._sections.append((
+                model.u_index[j1], model.v_index[j1], model.u_index[j2], model.v_index[j2],
+                model.stiffness[model.u_index[j1]], model.stiffness[model.v_index[j1]],
+                model.segment_mass[j1], model.segment_mass[j2], model.segment_rest_length[j1],
+                sum(s.mass for s in model.sections[i + 1:]), sec.length))
+
+    def _sequential(self, bends):
+        model = self.model
+        q = model.default_q()
+        if model.extensible:
+            q[model.s_index] = bends[:, 2]
+        tol = self.tolerance
+        # Gravity expressed in each section's base frame, from the measured proximal bends
+        # (exact for planar robots: the tip rotation of a planar section is its total bend).
+        gx, gy, gz = (float(c) for c in model.gravity)
+        g_in_base = []
+        for i in range(model.num_sections):
+            g_in_base.append((gx, gy, gz))
+            U, V = float(bends[i, 0]), float(bends[i, 1])
+            theta = math.hypot(U, V)
+            if theta > 0:
+                # Rotate the vector by the inverse of the section's rotation (axis (U, V, 0)).
+                kx, ky = U / theta, V / theta
+                c, s_ = math.cos(theta), -math.sin(theta)
+                dot = kx * gx + ky * gy
+                cx, cy, cz = ky * gz, -kx * gz, kx * gy - ky * gx  # k x g
+                gx, gy, gz = (gx * c + cx * s_ + kx * dot * (1 - c), gy * c + cy * s_ + ky * dot * (1 - c),
+                              gz * c + cz * s_)
+        iterations, worst, converged = 0, 0.0, True
+        for i in reversed(range(model.num_sections)):  # distal to proximal, as in 3.3.1
+            iu1, iv1, iu2, iv2, k_u, k_v, m1, m2, l0, load, rest_length = self._sections[i]
+            U, V = float(bends[i, 0]), float(bends[i, 1])
+            theta = math.hypot(U, V)
+            if theta < 1e-15:
+                continue  # straight section: both joints zero
+            gxb, gyb, gzb = g_in_base[i]
+            g_d = (V * gxb - U * gyb) / theta  # along the bending direction (phi)
+            length = (float(bends[i, 2]) if model.extensible else rest_length) / 2.0
+            W = m1 * (length - l0 / 2.0) + (m2 + load) * length
+            k = (k_u * U * U + k_v * V * V) / (theta * theta)  # stiffness in the bending plane
+            a, its, residual = _bracketed_newton(k, W, gzb, g_d, theta, tol)
+            iterations += its
+            worst = max(worst, abs(residual))
+            converged = converged and abs(residual) <= tol * max(1.0, k)
+            q[iu1], q[iv1] = U / theta * a, V / theta * a
+            q[iu2], q[iv2] = U / theta * (theta - a), V / theta * (theta - a)
+        return q, {"converged": converged, "iterations": iterations, "gradient_norm": worst}
+
+    # ------------------------------------------------------------------ joint
+    def _setup_joint(self):
+        from continuum_drake.multibody import internal_plant, multibody_projection
+
+        model = self.model
+        rows = []
+        for i in range(model.num_sections):
+            js = range(i * model.segments_per_section, (i + 1) * model.segments_per_section)
+            for index in (model.u_index, model.v_index):
+                row = np.zeros(model.nq)
+                row[index[list(js)]] = 1.0
+                rows.append(row)
+            if model.extensible:
+                row = np.zeros(model.nq)
+                row[model.s_index[i]] = 1.0
+                rows.append(row)
+        self._Z = scipy.linalg.null_space(np.array(rows))  # q = q_p + Z z keeps every measurement
+        self._plant = internal_plant(model)
+        self._context = self._plant.CreateDefaultContext()
+        self._P, self._p0 = multibody_projection(model)
+
+    def _gravity(self, q):
+        """(P_g, G) from Drake's multibody algebra: potential [J] and dP_g/dq [N m or N]."""
+        self._plant.SetPositions(self._context, self._P @ q + self._p0)
+        potential = self._plant.CalcPotentialEnergy(self._context)
+        G = -self._P.T @ self._plant.CalcGravityGeneralizedForces(self._context)
+        return potential, G
+
+    def _joint(self, bends, warm_start):
+        model = self.model
+        Z = self._Z
+        q_p = self.constant_curvature(bends)
+        k, rest = model.stiffness, model.rest_q
+        z = np.zeros(Z.shape[1]) if warm_start is None else Z.T @ (np.asarray(warm_start, dtype=float) - q_p)
+        KZ = Z.T @ (k[:, None] * Z)
+
+        def energy(z):
+            q = q_p + Z @ z
+            potential, G = self._gravity(q)
+            dq = q - rest
+            return potential + 0.5 * dq @ (k * dq), Z.T @ (G + k * dq), q
+
+        def hessian(q):
+            h = 1e-6
+            H = np.empty_like(KZ)
+            for c in range(Z.shape[1]):
+                H[:, c] = Z.T @ (self._gravity(q + h * Z[:, c])[1] - self._gravity(q - h * Z[:, c])[1]) / (2 * h)
+            return KZ + 0.5 * (H + H.T)
+
+        # Damped Newton with a backtracking line search on the energy; the Hessian (springs
+        # plus a central difference of the analytic gravity gradient) is positive definite
+        # near the hanging minimum. Falls back to scipy's trust-region solver otherwise.
+        value, gradient, q = energy(z)
+        for iteration in range(30):
+            if np.abs(gradient).max() <= self.tolerance:
+                return q, {"converged": True, "iterations": iteration, "gradient_norm": float(np.abs(gradient).max())}
+            try:
+                factor = scipy.linalg.cho_factor(hessian(q))
+            except np.linalg.LinAlgError:
+                break
+            step = -scipy.linalg.cho_solve(factor, gradient)
+            t = 1.0
+            while t > 1e-8:
+                trial = energy(z + t * step)
+                if trial[0] <= value + 1e-4 * t * (gradient @ step):
+                    break
+                t *= 0.5
+            z = z + t * step
+            value, gradient, q = trial
+        result = scipy.optimize.minimize(lambda x: energy(x)[:2], z, jac=True, hess=lambda x: hessian(q_p + Z @ x),
+                                         method="trust-exact", options={"gtol": self.tolerance, "maxiter": 200})
+        q = q_p + Z @ result.x
+        gradient_norm = float(np.abs(result.jac).max()) if result.jac.size else 0.0
+        return q, {"converged": gradient_norm <= self.tolerance, "iterations": 30 + int(result.nit),
+                   "gradient_norm": gradient_norm}
+
+
+def _bracketed_newton(k, W, g_z, g_d, theta, tolerance, max_iterations=60):
+    """Split a of eq. 3.57: root of dPi/da = k (2a - theta) - W (g_d cos a - g_z sin a).
+
+    The spring term dominates beyond |a - theta/2| = W |g| / 2k, which brackets the root;
+    Newton steps that leave the bracket are replaced by bisection. Returns (a, iterations,
+    dPi/da at a [N m]).
+    """
+    if k <= 0:
+        raise EstimationError("the sequential split needs a positive bending stiffness")
+    w = 1.01 * W * math.hypot(g_z, g_d) / (2 * k) + 1e-12
+    lo, hi = theta / 2 - w, theta / 2 + w
+    a = theta / 2
+    for iteration in range(max_iterations):
+        sin_a, cos_a = math.sin(a), math.cos(a)
+        f = k * (2 * a - theta) - W * (g_d * cos_a - g_z * sin_a)
+        if abs(f) <= tolerance:
+            return a, iteration, f
+        if f > 0:
+            hi = a
+        else:
+            lo = a
+        slope = 2 * k + W * (g_d * sin_a + g_z * cos_a)
+        step = a - f / slope if slope > 0 else lo - 1.0
+        a = step if lo < step < hi else 0.5 * (lo + hi)
+        if hi - lo < 1e-15:
+            break
+    return a, max_iterations, k * (2 * a - theta) - W * (g_d * math.cos(a) - g_z * math.sin(a))
+
+
+def estimate_curvature_distribution(model, section_bends, method="joint", warm_start=None):
+    """Joint angles q (``PccModel`` layout) of least potential energy with the measured bends.
+
+    ``section_bends``: (N, 2) measured total (U_i, V_i) per section [rad] (the sum of its
+    joints' angles, as ``PccPlant``'s ``section_bends`` output), (N, 3) with s [m] when
+    extensible. Raises ``EstimationError`` (a ValueError) naming the section for a bend beyond
+    ``DEFAULT_MAX_BEND`` or a non-finite value; warns when the solver does not converge.
+    """
+    q, info = CurvatureEstimator(model, method).estimate(section_bends, warm_start)
+    if not info["converged"]:
+        _log.warning("curvature estimate did not converge: %s", info)
+    return q
+
+
+class MinimumEnergyEstimator(LeafSystem):
+    """Section 3.3's estimator as a Drake system.
+
+    .. pydrake_system::
+
+        name: MinimumEnergyEstimator
+        input_ports:
+        - section_bends (or tendon_lengths)
+        output_ports:
+        - q_estimate
+        - converged
+
+    Input ``section_bends`` (N x 2 flattened [rad], N x 3 with s [m] when extensible), or with
+    ``input="tendon_lengths"`` the 3N tendon lengths [m] converted per section by Table 2.1
+    (``allen_from_tendons`` with each section's d). Output ``q_estimate`` (nq) and
+    ``converged`` (1.0 when the last solve met the tolerance, else 0.0; unconverged solves
+    are also logged). Each solve warm-starts from the previous solution (kept in the system,
+    not in the context: it changes the iteration count, never the answer beyond tolerance).
+    Bad measurements raise ``EstimationError`` naming the section.
+    """
+
+    def __init__(self, model, method="joint", input="section_bends", max_bend=DEFAULT_MAX_BEND):
+        super().__init__()
+        if input not in ("section_bends", "tendon_lengths"):
+            raise ValueError(f"input must be 'section_bends' or 'tendon_lengths', got {input!r}")
+        self.estimator = CurvatureEstimator(model, method, max_bend)
+        self.model = model
+        self.input_kind = input
+        width = 3 if model.extensible else 2
+        size = model.num_sections * (3 if input == "tendon_lengths" else width)
+        self._input = self.DeclareVectorInputPort(input, size)
+        self._last = None
+        self.DeclareVectorOutputPort("q_estimate", BasicVector(model.nq), self._calc_q)
+        self.DeclareVectorOutputPort("converged", BasicVector(1), self._calc_converged)
+        self._cache_key = None
+        self._cache = None
+
+    def _bends(self, measurement):
+        if not np.all(np.isfinite(measurement)):
+            raise EstimationError(f"MinimumEnergyEstimator input port '{self.input_kind}' is not finite: "
+                                  f"{measurement}")
+        if self.input_kind == "section_bends":
+            return measurement
+        rows = []
+        for i, sec in enumerate(self.model.sections):
+            u, v, s = allen_from_tendons(measurement[3 * i: 3 * i + 3], sec.d)
+            rows.append([u, v, s] if self.model.extensible else [u, v])
+        return np.array(rows)
+
+    def _solve(self, context):
+        measurement = np.array(self._input.Eval(context), dtype=float)
+        key = measurement.tobytes()
+        if key != self._cache_key:
+            q, info = self.estimator.estimate(self._bends(measurement), warm_start=self._last)
+            if not info["converged"]:
+                _log.warning("MinimumEnergyEstimator: solve did not converge at t = %g: %s", context.get_time(), info)
+            self._last = q
+            self._cache_key, self._cache = key, (q, info)
+        return self._cache
+
+    def _calc_q(self, context, output):
+        output.SetFromVector(self._solve(context)[0])
+
+    def _calc_converged(self, context, output):
+        output.SetFromVector([1.0 if self._solve(context)[1]["converged"] else 0.0])
