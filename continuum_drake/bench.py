@@ -176,7 +176,40 @@ def bench_newton_euler():
                    "MultibodyPlant.CalcInverseDynamics (C++, from Python), 8 DoF", t_ne / t_drake)]
 
 
-BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler]
+def bench_estimator():
+    """Minimum-energy estimator (Ch. 3.3): sequential (2 sections) and joint (3 sections)."""
+    from continuum_drake.estimator import CurvatureEstimator
+    from continuum_drake.params import OCTARM_CH3
+    from continuum_drake.pcc import PccModel
+
+    model = PccModel(OCTARM_CH3)
+    bends = np.array([[0.35, 0.6], [-0.8, 0.9]])  # spatial bends in both sections
+    ours = CurvatureEstimator(model, "sequential")
+    reference = CurvatureEstimator(model, "sequential", solver="nelder-mead")
+    q_ours, q_ref = ours.estimate(bends)[0], reference.estimate(bends)[0]
+    agreement = np.abs(q_ours - q_ref).max()
+    if agreement > 1e-8:
+        raise RuntimeError(f"Nelder-Mead and Newton splits differ by {agreement:.1e} rad")
+    t_ours = time_per_call(lambda: ours.estimate(bends))
+    t_ref = time_per_call(lambda: reference.estimate(bends))
+
+    model3 = PccModel((OCTARM_CH3[0], OCTARM_CH3[0], OCTARM_CH3[1]))
+    bends3 = np.array([[0.2, 0.3], [-0.4, 0.1], [0.6, 0.6]])
+    joint = CurvatureEstimator(model3, "joint")
+    q3 = joint.estimate(bends3)[0]
+    t_joint = time_per_call(lambda: joint.estimate(bends3))
+    t_warm = time_per_call(lambda: joint.estimate(bends3, warm_start=q3))
+    return [
+        result("estimator_sequential_us", 1e6 * t_ours, "us/estimate", "2 sections, spatial bends, tolerance 1e-9 N m"),
+        result("estimator_speedup_vs_nelder_mead", t_ref / t_ours, "ratio",
+               f"scipy Nelder-Mead on eq. 3.57 per section ({1e6 * t_ref:.0f} us), splits agree to "
+               f"{agreement:.0e} rad; target >= 20", t_ref / t_ours),
+        result("estimator_joint_us", 1e6 * t_joint, "us/estimate", "3 sections, cold start; target <= 2000"),
+        result("estimator_joint_warm_us", 1e6 * t_warm, "us/estimate", "3 sections, warm-started at the answer"),
+    ]
+
+
+BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator]
 
 
 def format_table(report):

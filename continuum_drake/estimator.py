@@ -55,7 +55,7 @@ class CurvatureEstimator:
     info["iterations"] and info["gradient_norm"] [N m].
     """
 
-    def __init__(self, model, method="joint", max_bend=DEFAULT_MAX_BEND, tolerance=1e-9):
+    def __init__(self, model, method="joint", max_bend=DEFAULT_MAX_BEND, tolerance=1e-9, solver="newton"):
         if not isinstance(model, PccModel):
             raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
         if method not in METHODS:
@@ -67,6 +67,9 @@ class CurvatureEstimator:
             raise ValueError(f"max_bend must be in (0, 2 pi] rad, got {max_bend}")
         if not tolerance > 0:
             raise ValueError(f"tolerance must be > 0, got {tolerance}")
+        if solver not in ("newton", "nelder-mead"):
+            raise ValueError(f"solver must be 'newton' or 'nelder-mead', got {solver!r}")
+        self.solver = solver
         self.model = model
         self.method = method
         self.max_bend = float(max_bend)
@@ -167,7 +170,10 @@ class CurvatureEstimator:
             length = (float(bends[i, 2]) if model.extensible else rest_length) / 2.0
             W = m1 * (length - l0 / 2.0) + (m2 + load) * length
             k = (k_u * U * U + k_v * V * V) / (theta * theta)  # stiffness in the bending plane
-            a, its, residual = _bracketed_newton(k, W, gzb, g_d, theta, tol)
+            if self.solver == "newton":
+                a, its, residual = _bracketed_newton(k, W, gzb, g_d, theta, tol)
+            else:
+                a, its, residual = _nelder_mead_split(k, W, gzb, g_d, theta, tol)
             iterations += its
             worst = max(worst, abs(residual))
             converged = converged and abs(residual) <= tol * max(1.0, k)
@@ -281,6 +287,20 @@ def _bracketed_newton(k, W, g_z, g_d, theta, tolerance, max_iterations=60):
     return a, max_iterations, k * (2 * a - theta) - W * (g_d * math.cos(a) - g_z * math.sin(a))
 
 
+def _nelder_mead_split(k, W, g_z, g_d, theta, tolerance):
+    """The dissertation's route for the same split: derivative-free Nelder-Mead (fminsearch)
+    on eq. 3.57 itself, seeded with constant curvature. For benchmarks and comparison."""
+
+    def energy(x):
+        a = x[0]
+        return 0.5 * k * (a * a + (theta - a) ** 2) - W * (g_z * math.cos(a) + g_d * math.sin(a))
+
+    result = scipy.optimize.minimize(energy, [theta / 2], method="Nelder-Mead",
+                                     options={"xatol": tolerance / max(k, 1.0), "fatol": 1e-16, "maxiter": 2000})
+    a = float(result.x[0])
+    return a, int(result.nfev), k * (2 * a - theta) - W * (g_d * math.cos(a) - g_z * math.sin(a))
+
+
 def estimate_curvature_distribution(model, section_bends, method="joint", warm_start=None):
     """Joint angles q (``PccModel`` layout) of least potential energy with the measured bends.
 
@@ -360,3 +380,26 @@ class MinimumEnergyEstimator(LeafSystem):
 
     def _calc_converged(self, context, output):
         output.SetFromVector([1.0 if self._solve(context)[1]["converged"] else 0.0])
+
+
+def _angle_between(Ra, Rb):
+    """Rotation angle of Ra^T Rb [rad], from ||Ra - Rb||_F = 2 sqrt(2) sin(angle / 2)
+    (accurate for small angles, unlike acos of the trace)."""
+    return 2.0 * math.asin(min(1.0, np.linalg.norm(Ra - Rb) / (2.0 * math.sqrt(2.0))))
+
+
+def orientation_errors(model, q_estimate, q_true):
+    """(N, 2) angles [rad] between estimated and true mid-point and tip orientations of each
+    section, relative to that section's base: what three IMUs per section (base, mid-point,
+    tip) measure in 3.3.2."""
+    est, true = model.segment_transforms(q_estimate), model.segment_transforms(q_true)
+    n = model.segments_per_section
+    errors = []
+    for i in range(model.num_sections):
+        base_est = np.eye(3) if i == 0 else est[i * n - 1][:3, :3]
+        base_true = np.eye(3) if i == 0 else true[i * n - 1][:3, :3]
+        row = []
+        for j in (i * n + n // 2 - 1, (i + 1) * n - 1):
+            row.append(_angle_between(base_est.T @ est[j][:3, :3], base_true.T @ true[j][:3, :3]))
+        errors.append(row)
+    return np.array(errors)
