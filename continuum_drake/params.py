@@ -103,15 +103,17 @@ def _extensible(section, name, k_s, b_s, extension=0.30):
 
 # Three extensible sections for teleoperation (2.2.9) and KMF (4.2). The base section is not
 # in Table 3.1: chosen heavier, wider and stiffer than the middle one. Axial stiffness and
-# damping are chosen (the dissertation gives none): a section hanging under its own and the
-# distal sections' weight then stretches by about 1 cm.
+# damping are chosen (the dissertation gives none) so that the muscles of
+# ``continuum_drake.slave.MuscleParams`` span each section's extension range
+# (k_s (s_max - s_min) / 2 = 3 x the muscle force at full pressure); hanging, the distal
+# sections' weight then stretches the base section by about 2.5 mm.
 OCTARM = (
     _extensible(
         SectionParams(mass=1.0, length=0.19, radius=0.055, k_u=4.0, k_v=4.0, b_u=1.0, b_v=1.0,
                       d=0.037),
-        "base", k_s=1500.0, b_s=60.0),
-    _extensible(OCTARM_CH3[0], "middle", k_s=900.0, b_s=36.0),
-    _extensible(OCTARM_CH3[1], "tip", k_s=400.0, b_s=16.0),
+        "base", k_s=7200.0, b_s=290.0),
+    _extensible(OCTARM_CH3[0], "middle", k_s=4800.0, b_s=190.0),
+    _extensible(OCTARM_CH3[1], "tip", k_s=3000.0, b_s=120.0),
 )
 """The 3-section, 9 DoF extensible OctArm, base to tip."""
 

@@ -437,7 +437,7 @@ class PccModel:
 # ====================================================================== Drake plant
 from pydrake.autodiffutils import AutoDiffXd  # noqa: E402
 from pydrake.symbolic import Expression  # noqa: E402
-from pydrake.systems.framework import ContinuousStateIndex, LeafSystem_  # noqa: E402
+from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_  # noqa: E402
 from pydrake.systems.scalar_conversion import TemplateSystem  # noqa: E402
 
 DYNAMICS = ("multibody", "newton_euler", "euler_lagrange")
@@ -486,7 +486,9 @@ def PccPlant_(T):
             self.model = model
             self.dynamics = dynamics
             nq = model.nq
-            self.DeclareContinuousState(nq, nq, 0)
+            # The model vector sets the default state: straight, at rest length.
+            self.DeclareContinuousState(
+                BasicVector_[T](np.concatenate([model.rest_q, np.zeros(nq)])), nq, nq, 0)
             self._tau_port = self.DeclareVectorInputPort("tau", nq)
             self._external_port = self.DeclareVectorInputPort("external_forces", nq)
             self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
@@ -581,10 +583,6 @@ def PccPlant_(T):
             q = self.model._check("q", np.asarray(q, dtype=float))
             qd = np.zeros_like(q) if qd is None else self.model._check("qd", np.asarray(qd, dtype=float))
             context.SetContinuousState(np.concatenate([q, qd]))
-
-        def SetDefaultState(self, context, state):
-            state.get_mutable_continuous_state().SetFromVector(
-                np.concatenate([self.model.rest_q, np.zeros(self.model.nq)]))
 
     return Impl
 

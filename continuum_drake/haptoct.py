@@ -1,0 +1,424 @@
+"""The HaptOct master (2.2): device, operator's hand, impedance display, master kinematics.
+
+Coordinates. The device is three continuum sections, each described by Allen (u, v, s)
+(2.1) and measured by three cables at radius d (``HaptOctParams.cable_offset``) whose
+lengths follow eq. 2.6-2.8. A cable can only pull: its tension F >= 0 opposes that cable's
+extension, i.e. acts on the section as the generalized force -J(d)^T F, J the tendon Jacobian.
+
+Rates. The device and its impedance display run at the on-board rate (2.5 kHz, 2.2.5) as
+periodic discrete systems: the device's low inertia and heavy (friction) damping are
+integrated there by semi-implicit Euler, which is unconditionally stable for the damping.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from continuum_drake.kinematics import allen_from_tendons, tendon_jacobian
+from continuum_drake.params import HAPTOCT, HaptOctParams
+
+HAPTIC_RATE = 2500.0
+"""On-board refresh rate of the HaptOct's impedance loop (2.2.5) [Hz]."""
+
+
+def _positive(name, value, allow_zero=False):
+    ok = isinstance(value, (int, float)) and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        raise ValueError(f"{name} must be a finite {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class DeviceDynamics:
+    """Low inertia and friction-like damping of each HaptOct section (chosen values)."""
+
+    bend_inertia: float = 7e-5
+    """Inertia of a section about its bending axes [kg m^2] (20 g, 10 cm: m L^2 / 3)."""
+    axial_mass: float = 0.02
+    """Moving mass along a section's length [kg]."""
+    bend_damping: float = 0.05
+    """Damping on bending rates [N m s/rad] (friction holds the shape, 2.2.1)."""
+    axial_damping: float = 5.0
+    """Damping on extension rate [N s/m]."""
+
+    def __post_init__(self):
+        for name in ("bend_inertia", "axial_mass", "bend_damping", "axial_damping"):
+            _positive(name, getattr(self, name))
+
+
+class HaptOctDevice(LeafSystem):
+    """The HaptOct's 3-section, 9-cable continuum interface.
+
+    .. pydrake_system::
+
+        name: HaptOctDevice
+        input_ports:
+        - operator_force
+        - cable_forces
+        output_ports:
+        - cable_lengths
+        - configuration
+        - state
+
+    ``operator_force`` (3N): generalized force of the hand on (u, v, s) of each section
+    [N m, N m, N]; ``cable_forces`` (3N) cable tensions [N] (negative values are treated as
+    zero: cables only pull). ``cable_lengths`` (3N) [m] quantized to the encoder resolution
+    (39.9 um); ``configuration`` (3N) (u, v, s) per section; ``state`` [q; qd] (6N). Mechanical
+    stops keep s in [rest_length, max_length] and each section's bend below max_bend.
+    """
+
+    def __init__(self, params=HAPTOCT, dynamics=DeviceDynamics(), rate=HAPTIC_RATE, initial=None):
+        super().__init__()
+        if not isinstance(params, HaptOctParams):
+            raise ValueError("params must be a HaptOctParams")
+        _positive("rate", rate)
+        self.params = params
+        self.dynamics = dynamics
+        self.h = 1.0 / rate
+        N = params.num_sections
+        self.N = N
+        self.J = tendon_jacobian(params.cable_offset)
+        self._mass = np.tile([dynamics.bend_inertia, dynamics.bend_inertia, dynamics.axial_mass], N)
+        self._damping = np.tile([dynamics.bend_damping, dynamics.bend_damping, dynamics.axial_damping], N)
+        q0 = np.tile([0.0, 0.0, params.rest_length], N) if initial is None else np.asarray(initial, dtype=float)
+        if q0.shape != (3 * N,):
+            raise ValueError(f"initial must have shape ({3 * N},)")
+        self._operator = self.DeclareVectorInputPort("operator_force", 3 * N)
+        self._cables = self.DeclareVectorInputPort("cable_forces", 3 * N)
+        self.DeclareDiscreteState(np.concatenate([q0, np.zeros(3 * N)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.h, 0.0, self._update)
+        state_only = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("cable_lengths", BasicVector(3 * N), self._calc_lengths,
+                                     prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("configuration", BasicVector(3 * N),
+                                     lambda c, o: o.SetFromVector(c.get_discrete_state(0).get_value()[: 3 * N]),
+                                     prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("state", BasicVector(6 * N),
+                                     lambda c, o: o.SetFromVector(c.get_discrete_state(0).get_value()),
+                                     prerequisites_of_calc=state_only)
+
+    def cable_lengths(self, q):
+        """Exact cable lengths (3N) [m] for configuration q (3N) by eq. 2.6-2.8."""
+        q = np.asarray(q).reshape(self.N, 3)
+        return (q @ self.J.T).ravel()
+
+    def quantize(self, lengths):
+        """Encoder reading: lengths rounded to whole counts of the encoder resolution."""
+        res = self.params.encoder_resolution
+        return np.round(np.asarray(lengths) / res) * res
+
+    def _calc_lengths(self, context, output):
+        q = context.get_discrete_state(0).get_value()[: 3 * self.N]
+        output.SetFromVector(self.quantize(self.cable_lengths(q)))
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(0).get_value()
+        n = 3 * self.N
+        q, qd = x[:n], x[n:]
+        f_op = np.asarray(self._operator.Eval(context))
+        f_cable = np.maximum(np.asarray(self._cables.Eval(context)), 0.0)
+        if not (np.all(np.isfinite(f_op)) and np.all(np.isfinite(f_cable))):
+            name = "operator_force" if not np.all(np.isfinite(f_op)) else "cable_forces"
+            raise ValueError(f"HaptOctDevice input port '{name}' is not finite")
+        generalized = f_op - (f_cable.reshape(self.N, 3) @ self.J).ravel()
+        h = self.h
+        qd_new = (qd + h * generalized / self._mass) / (1.0 + h * self._damping / self._mass)
+        q_new = q + h * qd_new
+        q_new, qd_new = self._stops(q_new, qd_new)
+        discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([q_new, qd_new]))
+
+    def _stops(self, q, qd):
+        p = self.params
+        q = q.reshape(self.N, 3).copy()
+        qd = qd.reshape(self.N, 3).copy()
+        for i in range(self.N):
+            s = q[i, 2]
+            if s < p.rest_length or s > p.max_length:
+                q[i, 2] = min(max(s, p.rest_length), p.max_length)
+                qd[i, 2] = 0.0
+            theta = math.hypot(q[i, 0], q[i, 1])
+            if theta > p.max_bend:
+                q[i, :2] *= p.max_bend / theta
+                qd[i, :2] = 0.0
+        return q.ravel(), qd.ravel()
+
+
+@dataclass(frozen=True)
+class OperatorParams:
+    """A human hand as a spring-damper on each section's (u, v, s) (chosen values).
+
+    Fingers on a 10 cm section: about 300 N/m along it and, at the section's tip, about
+    300 N/m x (0.1 m)^2 = 3 N m/rad in bending; damping about 10 N s/m (arm and hand
+    impedance in the literature spans 100-1000 N/m and 5-30 N s/m).
+    """
+
+    bend_stiffness: float = 3.0
+    """[N m/rad]"""
+    bend_damping: float = 0.1
+    """[N m s/rad]"""
+    axial_stiffness: float = 300.0
+    """[N/m]"""
+    axial_damping: float = 10.0
+    """[N s/m]"""
+
+    def __post_init__(self):
+        for name in ("bend_stiffness", "axial_stiffness"):
+            _positive(name, getattr(self, name))
+        for name in ("bend_damping", "axial_damping"):
+            _positive(name, getattr(self, name), allow_zero=True)
+
+
+class Operator(LeafSystem):
+    """The operator's hand pulling the device towards an intended configuration trajectory.
+
+    .. pydrake_system::
+
+        name: Operator
+        input_ports:
+        - device_state
+        output_ports:
+        - force
+
+    ``intent(t)`` returns the intended (u, v, s) per section (3N) and its rate. ``force``
+    (3N) = K (q_intent - q) + B (qd_intent - qd) is what the hand applies to the device and,
+    reversed, what it feels (the interaction force; log this port).
+    """
+
+    def __init__(self, intent, num_sections=3, params=OperatorParams()):
+        super().__init__()
+        if not callable(intent):
+            raise ValueError("intent must be a callable t -> (q_intent, qd_intent)")
+        self.intent = intent
+        self.params = params
+        n = 3 * num_sections
+        self.n = n
+        self._k = np.tile([params.bend_stiffness, params.bend_stiffness, params.axial_stiffness], num_sections)
+        self._b = np.tile([params.bend_damping, params.bend_damping, params.axial_damping], num_sections)
+        self._state = self.DeclareVectorInputPort("device_state", 2 * n)
+        self.DeclareVectorOutputPort("force", BasicVector(n), self._calc)
+
+    def _calc(self, context, output):
+        x = self._state.Eval(context)
+        q_d, qd_d = self.intent(context.get_time())
+        output.SetFromVector(self._k * (q_d - x[: self.n]) + self._b * (qd_d - x[self.n:]))
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A virtual obstacle in configuration space (eq. 2.10 generalised).
+
+    Forbids ``axis`` ("u" or "v") of ``section`` beyond ``limit`` [rad] on the side ``side``
+    (+1: values above the limit are forbidden, -1: values below). ``gain`` [N/rad] per unit
+    of penetration.
+    """
+
+    section: int
+    axis: str
+    limit: float = 0.0
+    side: int = 1
+    gain: float = 20.0
+
+    def __post_init__(self):
+        if self.axis not in ("u", "v"):
+            raise ValueError(f"axis must be 'u' or 'v', got {self.axis!r}")
+        if self.side not in (1, -1):
+            raise ValueError(f"side must be +1 or -1, got {self.side!r}")
+        if not (isinstance(self.section, int) and self.section >= 0):
+            raise ValueError(f"section must be a non-negative int, got {self.section!r}")
+        _positive("gain", self.gain)
+        if not math.isfinite(self.limit):
+            raise ValueError(f"limit must be finite, got {self.limit}")
+
+
+@dataclass(frozen=True)
+class ImpedanceParams:
+    """Gains of the impedance display, eq. 2.4-2.5 and 2.10 (per cable)."""
+
+    C_e: float = 400.0
+    """Force per unit slave error [N/m] (of master cable length)."""
+    C_de: float = 5.0
+    """Force per unit error rate [N s/m]."""
+    C_max: float = 300.0
+    """Force per unit over-extension beyond l_max [N/m]."""
+    l_max: tuple = (0.20, 0.20, 0.20)
+    """Maximum cable length per section [m] (default: the device's 100% extension)."""
+    force_limit: float = 8.0
+    """Largest cable tension the motors produce [N]."""
+    bounds: tuple = ()
+    """Virtual obstacles (``Bound``)."""
+
+    def __post_init__(self):
+        for name in ("C_e", "C_de", "C_max"):
+            _positive(name, getattr(self, name), allow_zero=True)
+        _positive("force_limit", self.force_limit)
+        if not all(isinstance(x, (int, float)) and x > 0 for x in self.l_max):
+            raise ValueError(f"l_max must be positive lengths [m] per section, got {self.l_max}")
+        if not all(isinstance(b, Bound) for b in self.bounds):
+            raise ValueError("bounds must be Bound instances")
+
+
+class HaptOctImpedance(LeafSystem):
+    """The impedance display of 2.2.6-2.2.7 at the on-board rate.
+
+    .. pydrake_system::
+
+        name: HaptOctImpedance
+        input_ports:
+        - cable_lengths
+        - slave_error
+        output_ports:
+        - cable_forces
+
+    Every 1/rate s, per cable: F = C_e e + C_de de + C_max (l - l_max) H(l - l_max) + the
+    bound terms, limited to [0, force_limit] [N]. ``slave_error`` (3N) [m] is the per-cable
+    error L(q_master) - L(q_slave) in master cable units, held between packets; ``de`` is
+    estimated per packet: when a new value arrives, the difference from the previous packet
+    over the time between their arrivals, held until the next one (a derivative of the held
+    signal would be zero between packets and impulsive at each). A bound on section i's u or
+    v with penetration p > 0 adds gain p max(0, dl_k/dp) / d on each cable k of that section:
+    the cables whose length grows with the penetration pull, in proportion, and none pushes.
+    """
+
+    def __init__(self, params=ImpedanceParams(), device=HAPTOCT, rate=HAPTIC_RATE):
+        super().__init__()
+        if not isinstance(params, ImpedanceParams):
+            raise ValueError("params must be an ImpedanceParams")
+        _positive("rate", rate)
+        N = device.num_sections
+        if len(params.l_max) != N:
+            raise ValueError(f"l_max needs one length per section ({N})")
+        for b in params.bounds:
+            if b.section >= N:
+                raise ValueError(f"bound section {b.section} out of range (device has {N} sections)")
+        self.params = params
+        self.device = device
+        self.N = N
+        self.d = device.cable_offset
+        self._l_max = np.repeat(params.l_max, 3)
+        J = tendon_jacobian(self.d)
+        self._bound_rows = [(b, J[:, 0 if b.axis == "u" else 1] * b.side / self.d) for b in params.bounds]
+        n = 3 * N
+        self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
+        self._error = self.DeclareVectorInputPort("slave_error", n)
+        # State: [forces, last packet value, de estimate, time of last packet]
+        self.DeclareDiscreteState(np.concatenate([np.zeros(3 * n), [-1.0]]))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
+        self.DeclareVectorOutputPort("cable_forces", BasicVector(n),
+                                     lambda c, o: o.SetFromVector(c.get_discrete_state(0).get_value()[:n]),
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def forces(self, lengths, error, error_rate):
+        """Cable forces [N] (3N) for given lengths, error and error rate."""
+        p = self.params
+        over = lengths - self._l_max
+        F = p.C_e * error + p.C_de * error_rate + p.C_max * np.where(over > 0, over, 0.0)
+        for bound, rows in self._bound_rows:
+            i = bound.section
+            u, v, _ = allen_from_tendons(lengths[3 * i: 3 * i + 3], self.d)
+            value = u if bound.axis == "u" else v
+            penetration = bound.side * (value - bound.limit)
+            if penetration > 0:
+                F[3 * i: 3 * i + 3] += bound.gain * penetration * np.maximum(rows, 0.0)
+        return np.clip(F, 0.0, p.force_limit)
+
+    def _update(self, context, discrete_state):
+        n = 3 * self.N
+        x = context.get_discrete_state(0).get_value()
+        last, rate, t_last = x[n: 2 * n], x[2 * n: 3 * n], x[3 * n]
+        lengths = np.asarray(self._lengths.Eval(context))
+        error = np.asarray(self._error.Eval(context))
+        if not np.all(np.isfinite(error)):
+            raise ValueError(f"HaptOctImpedance input port 'slave_error' is not finite: {error}")
+        if not np.all(np.isfinite(lengths)):
+            raise ValueError(f"HaptOctImpedance input port 'cable_lengths' is not finite: {lengths}")
+        t = context.get_time()
+        if np.any(error != last):
+            if t_last >= 0:
+                rate = (error - last) / max(t - t_last, 1e-9)
+            last, t_last = error.copy(), t
+        forces = self.forces(lengths, error, rate)
+        discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([forces, last, rate, [t_last]]))
+
+
+@dataclass(frozen=True)
+class KinematicScaling:
+    """Master (u, v, s) -> slave (U, V, s) per section (2.2.7).
+
+    Bends map one to one; the master's arc length from ``rest_length`` to ``master_max``
+    maps linearly onto the slave section's [s_min, s_max].
+    """
+
+    rest_length: float
+    master_max: tuple
+    slave_range: tuple
+
+    def matrices(self):
+        """(G, g0): slave q = G master q + g0 (3N), G block diagonal."""
+        N = len(self.slave_range)
+        G = np.zeros((3 * N, 3 * N))
+        g0 = np.zeros(3 * N)
+        for i, ((s_min, s_max), m_max) in enumerate(zip(self.slave_range, self.master_max)):
+            scale = (s_max - s_min) / (m_max - self.rest_length)
+            G[3 * i, 3 * i] = G[3 * i + 1, 3 * i + 1] = 1.0
+            G[3 * i + 2, 3 * i + 2] = scale
+            g0[3 * i + 2] = s_min - scale * self.rest_length
+        return G, g0
+
+
+def default_scaling(slave_sections, device=HAPTOCT, master_max=None):
+    """Scaling with the master's extension range matched to the slave's (e.g. 30%: 13 cm)."""
+    if master_max is None:
+        master_max = tuple(device.rest_length * s.s_max / s.s_min for s in slave_sections)
+    return KinematicScaling(device.rest_length, tuple(master_max), tuple((s.s_min, s.s_max) for s in slave_sections))
+
+
+class MasterKinematics(LeafSystem):
+    """Cable lengths -> the slave's commanded configuration (2.2.7).
+
+    .. pydrake_system::
+
+        name: MasterKinematics
+        input_ports:
+        - cable_lengths
+        output_ports:
+        - command
+
+    (u, v, s) per section by Table 2.1 (``allen_from_tendons``), then ``KinematicScaling``.
+    """
+
+    def __init__(self, scaling, device=HAPTOCT):
+        super().__init__()
+        self.device = device
+        self.G, self.g0 = scaling.matrices()
+        n = 3 * device.num_sections
+        if self.G.shape != (n, n):
+            raise ValueError("scaling must cover every device section")
+        self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
+        self.DeclareVectorOutputPort("command", BasicVector(n), self._calc)
+
+    def master_configuration(self, lengths):
+        d = self.device.cable_offset
+        return np.concatenate([allen_from_tendons(lengths[3 * i: 3 * i + 3], d)
+                               for i in range(self.device.num_sections)])
+
+    def _calc(self, context, output):
+        output.SetFromVector(self.G @ self.master_configuration(np.asarray(self._lengths.Eval(context))) + self.g0)
+
+
+def error_to_master_matrix(scaling, slave_sections, device=HAPTOCT):
+    """(3N, 3N) E with e_master = E e_slave: slave per-cable errors (slave muscle units, eq.
+    2.6-2.8 with the slave's d) -> the same configuration error in master cable units."""
+    G, _ = scaling.matrices()
+    N = device.num_sections
+    E = np.zeros((3 * N, 3 * N))
+    Jm = tendon_jacobian(device.cable_offset)
+    for i, sec in enumerate(slave_sections):
+        block = slice(3 * i, 3 * i + 3)
+        E[block, block] = Jm @ np.linalg.inv(G[block, block]) @ np.linalg.inv(tendon_jacobian(sec.d))
+    return E
+
+
+__all__ = ["HAPTIC_RATE", "DeviceDynamics", "HaptOctDevice", "OperatorParams", "Operator", "Bound",
+           "ImpedanceParams", "HaptOctImpedance", "KinematicScaling", "default_scaling", "MasterKinematics",
+           "error_to_master_matrix"]

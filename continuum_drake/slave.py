@@ -1,0 +1,320 @@
+"""The OctArm slave (2.2.8-2.2.9): McKibben muscle actuation, configuration controller,
+and a compliant planar surface.
+
+Muscles. Each section has three extending McKibben muscles at 0, 120 and 240 degrees and
+radius d (eq. 2.6-2.8). Muscle i of a section pushes with F_i = c_p (p_i - p_rest) [N]
+relative to the rest pressure p_rest at which the section sits at its spring rest length
+(the mid-range length of Table 3.1, Ch. 3.4), so that pressures in [0, p_max] span the
+section's extension range. The section's generalized forces are J(d)^T F (J the tendon
+Jacobian d(l1, l2, l3)/d(U, V, s)); the PCC model applies the section torque on every u
+(or v) joint of the section, since U = sum of u_j.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.primitives import AffineSystem, Saturation
+
+from continuum_drake.kinematics import allen_from_tendons, tendon_jacobian, tendon_lengths
+from continuum_drake.pcc import PccModel
+
+P_MAX = 0.55e6
+"""Largest muscle pressure [Pa] (about 80 psi; chosen, plausible for the OctArm)."""
+
+
+@dataclass(frozen=True)
+class MuscleParams:
+    """McKibben muscles of a multi-section arm."""
+
+    p_max: float = P_MAX
+    """Largest pressure [Pa]; pressures are limited to [0, p_max]."""
+    max_force: tuple = (60.0, 40.0, 25.0)
+    """Force of one muscle at p_max (relative to p_rest) per section, base to tip [N]; chosen
+    with ``OCTARM``'s axial stiffness so that all three muscles from 0 to p_max span the
+    section's extension range: k_s (s_max - s_min) / 2 = 3 max_force."""
+
+    def __post_init__(self):
+        if not (math.isfinite(self.p_max) and self.p_max > 0):
+            raise ValueError(f"p_max must be > 0 Pa, got {self.p_max}")
+        if not all(math.isfinite(f) and f > 0 for f in self.max_force):
+            raise ValueError(f"max_force must be positive forces [N], got {self.max_force}")
+
+    @property
+    def p_rest(self):
+        """Pressure at which a muscle exerts no net force [Pa]: p_max / 2."""
+        return self.p_max / 2.0
+
+    def force_per_pressure(self, section):
+        """c_p [N/Pa] of a section's muscles: max_force / (p_max - p_rest)."""
+        return self.max_force[section] / (self.p_max - self.p_rest)
+
+
+def section_force_map(model):
+    """(nq, 3N) matrix S with tau = S [tau_U, tau_V, tau_s] per section.
+
+    Each section's (U, V) torque goes on every u (v) joint of the section, its axial force on
+    its arc length.
+    """
+    S = np.zeros((model.nq, 3 * model.num_sections))
+    n = model.segments_per_section
+    for i in range(model.num_sections):
+        for j in range(i * n, (i + 1) * n):
+            S[model.u_index[j], 3 * i] = 1.0
+            S[model.v_index[j], 3 * i + 1] = 1.0
+        if model.extensible:
+            S[model.s_index[i], 3 * i + 2] = 1.0
+    return S
+
+
+def muscle_to_generalized(model, muscles=MuscleParams()):
+    """(nq, 3N) matrix A with tau = A F, F the 3N muscle forces [N] (J(d)^T per section)."""
+    if len(muscles.max_force) < model.num_sections:
+        raise ValueError(f"muscles.max_force needs {model.num_sections} entries")
+    J = np.zeros((3 * model.num_sections, 3 * model.num_sections))
+    for i, sec in enumerate(model.sections):
+        J[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(sec.d).T
+    return section_force_map(model) @ J
+
+
+def make_muscle_actuation(model, muscles=MuscleParams()):
+    """Pressures (3N, Pa) -> generalized forces (nq) as a Drake AffineSystem (C++):
+    tau = A C (p - p_rest), C = diag(c_p). Put a ``make_pressure_saturation`` before it."""
+    A = muscle_to_generalized(model, muscles)
+    c = np.repeat([muscles.force_per_pressure(i) for i in range(model.num_sections)], 3)
+    D = A * c
+    y0 = -D @ np.full(3 * model.num_sections, muscles.p_rest)
+    system = AffineSystem(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros(0),
+                          np.zeros((model.nq, 0)), D, y0)
+    system.set_name("muscle_actuation")
+    return system
+
+
+def make_pressure_saturation(model, muscles=MuscleParams()):
+    """Limits every muscle pressure to [0, p_max] (Drake Saturation)."""
+    n = 3 * model.num_sections
+    system = Saturation(np.zeros(n), np.full(n, muscles.p_max))
+    system.set_name("pressure_saturation")
+    return system
+
+
+@dataclass(frozen=True)
+class SlaveControllerParams:
+    """Gains of the slave's configuration controller in section coordinates (U, V, s)."""
+
+    rate: float = 250.0
+    """Control (update) rate [Hz]."""
+    kp_bend: float = 6.0
+    """Proportional gain on bend error [N m/rad], on top of spring feedforward."""
+    kd_bend: float = 0.4
+    """Damping gain on bend rate [N m s/rad]."""
+    kp_axial: float = 2000.0
+    """Proportional gain on arc-length error [N/m]."""
+    kd_axial: float = 40.0
+    """Damping gain on arc-length rate [N s/m]."""
+    velocity_filter: float = 0.02
+    """Time constant of the first-order filter on finite-difference rates [s]."""
+    watchdog_timeout: float = 0.5
+    """Command age beyond which the last good command is held and flagged [s]."""
+
+    def __post_init__(self):
+        for name in ("rate", "kp_bend", "kd_bend", "kp_axial", "kd_axial", "velocity_filter", "watchdog_timeout"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0) or (name in ("rate", "watchdog_timeout") and value <= 0):
+                raise ValueError(f"{name} must be a finite {'positive' if name in ('rate', 'watchdog_timeout') else 'non-negative'} "
+                                 f"number, got {value!r}")
+
+
+class SlaveController(LeafSystem):
+    """Closed-loop control of the slave to the commanded configuration (2.2.8).
+
+    .. pydrake_system::
+
+        name: SlaveController
+        input_ports:
+        - command
+        - command_age
+        - muscle_lengths
+        output_ports:
+        - pressures
+        - error
+        - watchdog
+
+    ``command`` (3N): (U, V, s) per section [rad, rad, m] in the slave's range;
+    ``command_age`` [s] from the link; ``muscle_lengths`` (3N) [m] measured locally (l_s of
+    Fig. 2.7), converted to the slave configuration by Table 2.1. Every 1/rate s the
+    controller computes per section tau = K (q_cmd - q_rest) + Kp (q_cmd - q_s) - Kd qd_s
+    (spring feedforward, PD; rates by filtered differences), muscle forces F = J(d)^-T tau and
+    pressures p = p_rest + F / c_p limited to [0, p_max]. Outputs (held between updates):
+    ``pressures`` (3N) [Pa]; ``error`` (3N) [m], the per-cable errors
+    L(q_cmd) - l_s by eq. 2.6-2.8 in the slave's muscle units; ``watchdog`` 1.0 while the
+    command is older than the timeout (the last fresh command is then held), else 0.0.
+    """
+
+    def __init__(self, model, muscles=MuscleParams(), params=SlaveControllerParams()):
+        super().__init__()
+        if not isinstance(model, PccModel) or not model.extensible:
+            raise ValueError("SlaveController needs an extensible PccModel")
+        self.model = model
+        self.muscles = muscles
+        self.params = params
+        N = model.num_sections
+        self.N = N
+        self._d = np.array([sec.d for sec in model.sections])
+        self._J_inv_T = [np.linalg.inv(tendon_jacobian(d).T) for d in self._d]
+        self._c_p = np.array([muscles.force_per_pressure(i) for i in range(N)])
+        # Section stiffness for feedforward: n joints of k n / 2 in series, axial k_s.
+        self._k_section = np.array([[sec.k_u / 2.0, sec.k_v / 2.0, sec.k_s] for sec in model.sections])
+        self._rest = np.array([[0.0, 0.0, sec.length] for sec in model.sections])
+        self._limits = np.array([[sec.s_min, sec.s_max] for sec in model.sections])
+        gains = np.array([params.kp_bend, params.kp_bend, params.kp_axial])
+        self._kp = np.tile(gains, (N, 1))
+        self._kd = np.tile([params.kd_bend, params.kd_bend, params.kd_axial], (N, 1))
+        self._h = 1.0 / params.rate
+        self._alpha = self._h / (self._h + params.velocity_filter)
+        self._command = self.DeclareVectorInputPort("command", 3 * N)
+        self._age = self.DeclareVectorInputPort("command_age", 1)
+        self._lengths = self.DeclareVectorInputPort("muscle_lengths", 3 * N)
+        # Discrete state: [held command, last measured q, filtered rate, pressures, error, watchdog, started]
+        self._sizes = [3 * N, 3 * N, 3 * N, 3 * N, 3 * N, 1, 1]
+        self._offsets = np.cumsum([0] + self._sizes)
+        initial = np.concatenate([self._rest.ravel(), self._rest.ravel(), np.zeros(3 * N),
+                                  np.full(3 * N, muscles.p_rest), np.zeros(3 * N), [0.0], [0.0]])
+        self._state = self.DeclareDiscreteState(initial)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
+        for name, k in (("pressures", 3), ("error", 4), ("watchdog", 5)):
+            a, b = self._offsets[k], self._offsets[k + 1]
+            self.DeclareVectorOutputPort(
+                name, BasicVector(b - a),
+                lambda context, output, a=a, b=b: output.SetFromVector(
+                    context.get_discrete_state(0).get_value()[a:b]),
+                prerequisites_of_calc={self.xd_ticket()})
+
+    def slave_configuration(self, muscle_lengths):
+        """(N, 3) slave (U, V, s) from muscle lengths by Table 2.1."""
+        l = np.asarray(muscle_lengths, dtype=float).reshape(self.N, 3)
+        return np.array([allen_from_tendons(l[i], self._d[i]) for i in range(self.N)])
+
+    def pressures_for(self, q_cmd, q_s, qd_s):
+        """Muscle pressures [Pa] (3N) from the control law, limited to [0, p_max]."""
+        tau = self._k_section * (q_cmd - self._rest) + self._kp * (q_cmd - q_s) - self._kd * qd_s
+        p = np.empty((self.N, 3))
+        for i in range(self.N):
+            p[i] = self.muscles.p_rest + self._J_inv_T[i] @ tau[i] / self._c_p[i]
+        return np.clip(p, 0.0, self.muscles.p_max).ravel()
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(0).get_value()
+        o = self._offsets
+        held, last_q, rate = (x[o[k]: o[k + 1]].reshape(self.N, 3) for k in range(3))
+        started = x[o[6]] > 0
+        age = self._age.Eval(context)[0]
+        command = np.asarray(self._command.Eval(context), dtype=float)
+        lengths = np.asarray(self._lengths.Eval(context), dtype=float)
+        if not np.all(np.isfinite(command)):
+            raise ValueError(f"SlaveController input port 'command' is not finite: {command}")
+        if not np.all(np.isfinite(lengths)):
+            raise ValueError(f"SlaveController input port 'muscle_lengths' is not finite: {lengths}")
+        stale = age > self.params.watchdog_timeout
+        if not stale:
+            held = command.reshape(self.N, 3).copy()
+            held[:, 2] = np.clip(held[:, 2], self._limits[:, 0], self._limits[:, 1])
+        q_s = self.slave_configuration(lengths)
+        if started:
+            rate = (1 - self._alpha) * rate + self._alpha * (q_s - last_q) / self._h
+        pressures = self.pressures_for(held, q_s, rate)
+        error = np.concatenate([tendon_lengths(*held[i], self._d[i]) for i in range(self.N)]) - lengths
+        discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([
+            held.ravel(), q_s.ravel(), rate.ravel(), pressures, error, [1.0 if stale else 0.0], [1.0]]))
+
+
+@dataclass(frozen=True)
+class SurfaceParams:
+    """A compliant, frictionless plane: contact force k * penetration + b * penetration rate."""
+
+    point: tuple = (0.0, 0.0, 0.0)
+    """A point on the plane [m] (base frame)."""
+    normal: tuple = (-1.0, 0.0, 0.0)
+    """Unit normal pointing into the free side; the solid lies opposite it."""
+    stiffness: float = 3000.0
+    """Contact stiffness [N/m] per backbone point."""
+    damping: float = 30.0
+    """Contact damping [N s/m] per backbone point (only while penetrating, never pulling)."""
+    radius: tuple = field(default=())
+    """Per backbone point, the backbone's radius [m] to add to the point's clearance; () = 0."""
+
+    def __post_init__(self):
+        n = np.asarray(self.normal, dtype=float)
+        if n.shape != (3,) or not np.isclose(np.linalg.norm(n), 1.0):
+            raise ValueError(f"normal must be a unit 3-vector, got {self.normal}")
+        if not (self.stiffness > 0 and self.damping >= 0):
+            raise ValueError("stiffness must be > 0 and damping >= 0")
+
+
+class PlanarSurface(LeafSystem):
+    """Compliant unilateral contact between a PCC robot's backbone points and a plane.
+
+    .. pydrake_system::
+
+        name: PlanarSurface
+        input_ports:
+        - state
+        output_ports:
+        - generalized_force
+        - contact_force
+
+    ``state`` is the PccPlant's [q; qd]. Each segment tip (the backbone points after the
+    base) that penetrates the plane by delta > 0 is pushed out along the normal with
+    max(0, k delta + b delta_dot) [N]; ``generalized_force`` (nq) = sum J_k^T f_k, for the
+    plant's ``external_forces``; ``contact_force`` (1) the total normal force [N].
+    Kinematics from Drake's multibody algebra on an internal context.
+    """
+
+    def __init__(self, model, params=SurfaceParams()):
+        super().__init__()
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        from continuum_drake.multibody import internal_plant, multibody_projection
+
+        self.model = model
+        self.params = params
+        self._plant = internal_plant(model)
+        self._context = self._plant.CreateDefaultContext()
+        self._P, self._p0 = multibody_projection(model)
+        self._frames = [self._plant.GetBodyByName(f"seg{j}").body_frame() for j in range(model.num_segments)]
+        self._tips = [np.array([[0.0], [0.0], [model.segment_rest_length[j]]]) for j in range(model.num_segments)]
+        self._normal = np.asarray(params.normal, dtype=float)
+        self._offset = float(self._normal @ np.asarray(params.point, dtype=float))
+        self._radius = np.zeros(model.num_segments) if not params.radius else np.asarray(params.radius, dtype=float)
+        self._wrt = JacobianWrtVariable.kV
+        nq = model.nq
+        self._state = self.DeclareVectorInputPort("state", 2 * nq)
+        self.DeclareVectorOutputPort("generalized_force", BasicVector(nq), self._calc_force)
+        self.DeclareVectorOutputPort("contact_force", BasicVector(1), self._calc_total)
+
+    def _contacts(self, context):
+        x = self._state.Eval(context)
+        nq = self.model.nq
+        q, qd = x[:nq], x[nq:]
+        plant, pc, world = self._plant, self._context, self._plant.world_frame()
+        plant.SetPositionsAndVelocities(pc, np.concatenate([self._P @ q + self._p0, self._P @ qd]))
+        tau = np.zeros(nq)
+        total = 0.0
+        for frame, tip, radius in zip(self._frames, self._tips, self._radius):
+            p = plant.CalcPointsPositions(pc, frame, tip, world)[:, 0]
+            depth = self._offset - self._normal @ p + radius
+            if depth <= 0:
+                continue
+            J = plant.CalcJacobianTranslationalVelocity(pc, self._wrt, frame, tip, world, world) @ self._P
+            rate = -self._normal @ (J @ qd)
+            force = max(0.0, self.params.stiffness * depth + self.params.damping * rate)
+            tau += J.T @ (force * self._normal)
+            total += force
+        return tau, total
+
+    def _calc_force(self, context, output):
+        output.SetFromVector(self._contacts(context)[0])
+
+    def _calc_total(self, context, output):
+        output.SetFromVector([self._contacts(context)[1]])
