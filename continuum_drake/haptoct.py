@@ -37,9 +37,9 @@ class DeviceDynamics:
     """Inertia of a section about its bending axes [kg m^2] (20 g, 10 cm: m L^2 / 3)."""
     axial_mass: float = 0.02
     """Moving mass along a section's length [kg]."""
-    bend_damping: float = 0.05
+    bend_damping: float = 0.3
     """Damping on bending rates [N m s/rad] (friction holds the shape, 2.2.1)."""
-    axial_damping: float = 5.0
+    axial_damping: float = 50.0
     """Damping on extension rate [N s/m]."""
 
     def __post_init__(self):
@@ -59,13 +59,14 @@ class HaptOctDevice(LeafSystem):
         output_ports:
         - cable_lengths
         - configuration
-        - state
+        - velocity
 
     ``operator_force`` (3N): generalized force of the hand on (u, v, s) of each section
     [N m, N m, N]; ``cable_forces`` (3N) cable tensions [N] (negative values are treated as
     zero: cables only pull). ``cable_lengths`` (3N) [m] quantized to the encoder resolution
-    (39.9 um); ``configuration`` (3N) (u, v, s) per section; ``state`` [q; qd] (6N). Mechanical
-    stops keep s in [rest_length, max_length] and each section's bend below max_bend.
+    (39.9 um); ``configuration`` (3N) (u, v, s) per section; ``velocity`` (3N) their rates.
+    Mechanical stops keep s in [rest_length, max_length] and each section's bend below
+    max_bend. All outputs are discrete state (no feedthrough).
     """
 
     def __init__(self, params=HAPTOCT, dynamics=DeviceDynamics(), rate=HAPTIC_RATE, initial=None):
@@ -75,73 +76,64 @@ class HaptOctDevice(LeafSystem):
         _positive("rate", rate)
         self.params = params
         self.dynamics = dynamics
-        self.h = 1.0 / rate
+        self.h = h = 1.0 / rate
         N = params.num_sections
         self.N = N
         self.J = tendon_jacobian(params.cable_offset)
-        self._mass = np.tile([dynamics.bend_inertia, dynamics.bend_inertia, dynamics.axial_mass], N)
-        self._damping = np.tile([dynamics.bend_damping, dynamics.bend_damping, dynamics.axial_damping], N)
+        self._J_block = np.kron(np.eye(N), self.J)  # lengths = J_block q
+        mass = np.tile([dynamics.bend_inertia, dynamics.bend_inertia, dynamics.axial_mass], N)
+        damping = np.tile([dynamics.bend_damping, dynamics.bend_damping, dynamics.axial_damping], N)
+        # Semi-implicit Euler: qd+ = (qd + h f / m) / (1 + h b / m), q+ = q + h qd+.
+        self._keep = 1.0 / (1.0 + h * damping / mass)
+        self._gain = (h / mass) * self._keep
         q0 = np.tile([0.0, 0.0, params.rest_length], N) if initial is None else np.asarray(initial, dtype=float)
         if q0.shape != (3 * N,):
             raise ValueError(f"initial must have shape ({3 * N},)")
         self._operator = self.DeclareVectorInputPort("operator_force", 3 * N)
         self._cables = self.DeclareVectorInputPort("cable_forces", 3 * N)
-        self.DeclareDiscreteState(np.concatenate([q0, np.zeros(3 * N)]))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.h, 0.0, self._update)
-        state_only = {self.xd_ticket()}
-        self.DeclareVectorOutputPort("cable_lengths", BasicVector(3 * N), self._calc_lengths,
-                                     prerequisites_of_calc=state_only)
-        self.DeclareVectorOutputPort("configuration", BasicVector(3 * N),
-                                     lambda c, o: o.SetFromVector(c.get_discrete_state(0).get_value()[: 3 * N]),
-                                     prerequisites_of_calc=state_only)
-        self.DeclareVectorOutputPort("state", BasicVector(6 * N),
-                                     lambda c, o: o.SetFromVector(c.get_discrete_state(0).get_value()),
-                                     prerequisites_of_calc=state_only)
+        groups = [self.DeclareDiscreteState(q0), self.DeclareDiscreteState(np.zeros(3 * N)),
+                  self.DeclareDiscreteState(self.quantize(self.cable_lengths(q0)))]
+        self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._update)
+        self.DeclareStateOutputPort("cable_lengths", groups[2])
+        self.DeclareStateOutputPort("configuration", groups[0])
+        self.DeclareStateOutputPort("velocity", groups[1])
 
     def cable_lengths(self, q):
         """Exact cable lengths (3N) [m] for configuration q (3N) by eq. 2.6-2.8."""
-        q = np.asarray(q).reshape(self.N, 3)
-        return (q @ self.J.T).ravel()
+        return self._J_block @ np.asarray(q, dtype=float)
 
     def quantize(self, lengths):
         """Encoder reading: lengths rounded to whole counts of the encoder resolution."""
         res = self.params.encoder_resolution
         return np.round(np.asarray(lengths) / res) * res
 
-    def _calc_lengths(self, context, output):
-        q = context.get_discrete_state(0).get_value()[: 3 * self.N]
-        output.SetFromVector(self.quantize(self.cable_lengths(q)))
-
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state(0).get_value()
-        n = 3 * self.N
-        q, qd = x[:n], x[n:]
-        f_op = np.asarray(self._operator.Eval(context))
-        f_cable = np.maximum(np.asarray(self._cables.Eval(context)), 0.0)
-        if not (np.all(np.isfinite(f_op)) and np.all(np.isfinite(f_cable))):
-            name = "operator_force" if not np.all(np.isfinite(f_op)) else "cable_forces"
+        q = context.get_discrete_state(0).get_value()
+        qd = context.get_discrete_state(1).get_value()
+        f_op = self._operator.Eval(context)
+        f_cable = np.maximum(self._cables.Eval(context), 0.0)
+        if not math.isfinite(f_op.sum() + f_cable.sum()):
+            name = "operator_force" if not math.isfinite(f_op.sum()) else "cable_forces"
             raise ValueError(f"HaptOctDevice input port '{name}' is not finite")
-        generalized = f_op - (f_cable.reshape(self.N, 3) @ self.J).ravel()
-        h = self.h
-        qd_new = (qd + h * generalized / self._mass) / (1.0 + h * self._damping / self._mass)
-        q_new = q + h * qd_new
-        q_new, qd_new = self._stops(q_new, qd_new)
-        discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([q_new, qd_new]))
+        qd_new = self._keep * qd + self._gain * (f_op - f_cable @ self._J_block)
+        q_new = q + self.h * qd_new
+        self._stops(q_new, qd_new)
+        discrete_state.get_mutable_vector(0).SetFromVector(q_new)
+        discrete_state.get_mutable_vector(1).SetFromVector(qd_new)
+        discrete_state.get_mutable_vector(2).SetFromVector(self.quantize(self._J_block @ q_new))
 
     def _stops(self, q, qd):
+        """Mechanical stops, in place: s in [rest_length, max_length], bend <= max_bend."""
         p = self.params
-        q = q.reshape(self.N, 3).copy()
-        qd = qd.reshape(self.N, 3).copy()
         for i in range(self.N):
-            s = q[i, 2]
+            s = q[3 * i + 2]
             if s < p.rest_length or s > p.max_length:
-                q[i, 2] = min(max(s, p.rest_length), p.max_length)
-                qd[i, 2] = 0.0
-            theta = math.hypot(q[i, 0], q[i, 1])
+                q[3 * i + 2] = min(max(s, p.rest_length), p.max_length)
+                qd[3 * i + 2] = 0.0
+            theta = math.hypot(q[3 * i], q[3 * i + 1])
             if theta > p.max_bend:
-                q[i, :2] *= p.max_bend / theta
-                qd[i, :2] = 0.0
-        return q.ravel(), qd.ravel()
+                q[3 * i: 3 * i + 2] *= p.max_bend / theta
+                qd[3 * i: 3 * i + 2] = 0.0
 
 
 @dataclass(frozen=True)
@@ -176,7 +168,8 @@ class Operator(LeafSystem):
 
         name: Operator
         input_ports:
-        - device_state
+        - device_configuration
+        - device_velocity
         output_ports:
         - force
 
@@ -195,13 +188,13 @@ class Operator(LeafSystem):
         self.n = n
         self._k = np.tile([params.bend_stiffness, params.bend_stiffness, params.axial_stiffness], num_sections)
         self._b = np.tile([params.bend_damping, params.bend_damping, params.axial_damping], num_sections)
-        self._state = self.DeclareVectorInputPort("device_state", 2 * n)
+        self._q = self.DeclareVectorInputPort("device_configuration", n)
+        self._qd = self.DeclareVectorInputPort("device_velocity", n)
         self.DeclareVectorOutputPort("force", BasicVector(n), self._calc)
 
     def _calc(self, context, output):
-        x = self._state.Eval(context)
         q_d, qd_d = self.intent(context.get_time())
-        output.SetFromVector(self._k * (q_d - x[: self.n]) + self._b * (qd_d - x[self.n:]))
+        output.SetFromVector(self._k * (q_d - self._q.Eval(context)) + self._b * (qd_d - self._qd.Eval(context)))
 
 
 @dataclass(frozen=True)
@@ -235,10 +228,13 @@ class Bound:
 class ImpedanceParams:
     """Gains of the impedance display, eq. 2.4-2.5 and 2.10 (per cable)."""
 
-    C_e: float = 400.0
+    C_e: float = 1500.0
     """Force per unit slave error [N/m] (of master cable length)."""
-    C_de: float = 5.0
+    C_de: float = 10.0
     """Force per unit error rate [N s/m]."""
+    error_deadband: float = 0.0
+    """Errors smaller than this [m] are not displayed; larger ones are reduced by it (the
+    slave's tracking noise is then not felt as an obstacle)."""
     C_max: float = 300.0
     """Force per unit over-extension beyond l_max [N/m]."""
     l_max: tuple = (0.20, 0.20, 0.20)
@@ -249,7 +245,7 @@ class ImpedanceParams:
     """Virtual obstacles (``Bound``)."""
 
     def __post_init__(self):
-        for name in ("C_e", "C_de", "C_max"):
+        for name in ("C_e", "C_de", "C_max", "error_deadband"):
             _positive(name, getattr(self, name), allow_zero=True)
         _positive("force_limit", self.force_limit)
         if not all(isinstance(x, (int, float)) and x > 0 for x in self.l_max):
@@ -271,7 +267,7 @@ class HaptOctImpedance(LeafSystem):
         - cable_forces
 
     Every 1/rate s, per cable: F = C_e e + C_de de + C_max (l - l_max) H(l - l_max) + the
-    bound terms, limited to [0, force_limit] [N]. ``slave_error`` (3N) [m] is the per-cable
+    bound terms, limited to [0, force_limit] [N] (e first reduced by ``error_deadband``). ``slave_error`` (3N) [m] is the per-cable
     error L(q_master) - L(q_slave) in master cable units, held between packets; ``de`` is
     estimated per packet: when a new value arrives, the difference from the previous packet
     over the time between their arrivals, held until the next one (a derivative of the held
@@ -297,48 +293,48 @@ class HaptOctImpedance(LeafSystem):
         self.d = device.cable_offset
         self._l_max = np.repeat(params.l_max, 3)
         J = tendon_jacobian(self.d)
-        self._bound_rows = [(b, J[:, 0 if b.axis == "u" else 1] * b.side / self.d) for b in params.bounds]
+        self._config_of_lengths = np.linalg.inv(J)  # (u, v, s) = J^-1 l per section (Table 2.1)
+        self._bounds = [(b, 3 * b.section, 0 if b.axis == "u" else 1,
+                         np.maximum(J[:, 0 if b.axis == "u" else 1] * b.side / self.d, 0.0)) for b in params.bounds]
         n = 3 * N
+        self.n = n
         self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
         self._error = self.DeclareVectorInputPort("slave_error", n)
-        # State: [forces, last packet value, de estimate, time of last packet]
-        self.DeclareDiscreteState(np.concatenate([np.zeros(3 * n), [-1.0]]))
+        forces = self.DeclareDiscreteState(np.zeros(n))
+        # Memory: [last packet value, de estimate, time of the last packet (-1: none yet)]
+        self.DeclareDiscreteState(np.concatenate([np.zeros(2 * n), [-1.0]]))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
-        self.DeclareVectorOutputPort("cable_forces", BasicVector(n),
-                                     lambda c, o: o.SetFromVector(c.get_discrete_state(0).get_value()[:n]),
-                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareStateOutputPort("cable_forces", forces)
 
     def forces(self, lengths, error, error_rate):
         """Cable forces [N] (3N) for given lengths, error and error rate."""
         p = self.params
         over = lengths - self._l_max
-        F = p.C_e * error + p.C_de * error_rate + p.C_max * np.where(over > 0, over, 0.0)
-        for bound, rows in self._bound_rows:
-            i = bound.section
-            u, v, _ = allen_from_tendons(lengths[3 * i: 3 * i + 3], self.d)
-            value = u if bound.axis == "u" else v
+        if p.error_deadband > 0:
+            error = np.sign(error) * np.maximum(np.abs(error) - p.error_deadband, 0.0)
+        F = p.C_e * error + p.C_de * error_rate + p.C_max * np.maximum(over, 0.0)
+        for bound, k, axis, pulls in self._bounds:
+            value = self._config_of_lengths[axis] @ lengths[k: k + 3]
             penetration = bound.side * (value - bound.limit)
             if penetration > 0:
-                F[3 * i: 3 * i + 3] += bound.gain * penetration * np.maximum(rows, 0.0)
+                F[k: k + 3] += bound.gain * penetration * pulls
         return np.clip(F, 0.0, p.force_limit)
 
     def _update(self, context, discrete_state):
-        n = 3 * self.N
-        x = context.get_discrete_state(0).get_value()
-        last, rate, t_last = x[n: 2 * n], x[2 * n: 3 * n], x[3 * n]
-        lengths = np.asarray(self._lengths.Eval(context))
-        error = np.asarray(self._error.Eval(context))
-        if not np.all(np.isfinite(error)):
-            raise ValueError(f"HaptOctImpedance input port 'slave_error' is not finite: {error}")
-        if not np.all(np.isfinite(lengths)):
-            raise ValueError(f"HaptOctImpedance input port 'cable_lengths' is not finite: {lengths}")
-        t = context.get_time()
-        if np.any(error != last):
+        n = self.n
+        memory = context.get_discrete_state(1).get_value()
+        lengths = self._lengths.Eval(context)
+        error = self._error.Eval(context)
+        if not math.isfinite(error.sum() + lengths.sum()):
+            name = "slave_error" if not math.isfinite(error.sum()) else "cable_lengths"
+            raise ValueError(f"HaptOctImpedance input port '{name}' is not finite")
+        rate = memory[n: 2 * n]
+        if (error != memory[:n]).any():  # a new packet: estimate de over the inter-arrival time
+            t, t_last = context.get_time(), memory[2 * n]
             if t_last >= 0:
-                rate = (error - last) / max(t - t_last, 1e-9)
-            last, t_last = error.copy(), t
-        forces = self.forces(lengths, error, rate)
-        discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([forces, last, rate, [t_last]]))
+                rate = (error - memory[:n]) / max(t - t_last, 1e-9)
+            discrete_state.get_mutable_vector(1).SetFromVector(np.concatenate([error, rate, [t]]))
+        discrete_state.get_mutable_vector(0).SetFromVector(self.forces(lengths, error, rate))
 
 
 @dataclass(frozen=True)

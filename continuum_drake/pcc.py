@@ -31,7 +31,6 @@ length l_j; q_full = B q + b0 maps the shared coordinates onto the full chain.
 
 import numpy as np
 
-from continuum_drake.kinematics import tendon_lengths as _section_tendon_lengths
 from continuum_drake.linalg import cross, is_float_array, rot_x, rot_y, skew, solve_spd
 from continuum_drake.params import SectionParams
 
@@ -123,6 +122,29 @@ class PccModel:
                 b0[3 * j + 2] = self.segment_rest_length[j]
         self.B = B
         self.b0 = b0
+        # section_bends and tendon_lengths are affine in q: rows = bend_map q + bend_offset.
+        width = 3 if extensible else 2
+        bend_map = np.zeros((N * width, self.nq))
+        for j in range(S):
+            i = self.segment_section[j]
+            bend_map[i * width, self.u_index[j]] = 1.0
+            bend_map[i * width + 1, self.v_index[j]] = 1.0
+        tendon_map = np.zeros((3 * N, self.nq))
+        tendon_offset = np.zeros(3 * N)
+        from continuum_drake.kinematics import tendon_jacobian
+
+        for i, sec in enumerate(sections):
+            J = tendon_jacobian(sec.d)
+            rows = slice(3 * i, 3 * i + 3)
+            if extensible:
+                bend_map[i * width + 2, self.s_index[i]] = 1.0
+                tendon_map[rows] = J @ bend_map[i * width: i * width + 3]
+            else:
+                tendon_map[rows] = J[:, :2] @ bend_map[i * width: i * width + 2]
+                tendon_offset[rows] = J[:, 2] * sec.length
+        self._bend_map = bend_map
+        self._tendon_map = tendon_map
+        self._tendon_offset = tendon_offset
         self._active_full = np.flatnonzero(np.any(B != 0, axis=1))
         # Joint-type masks over the full coordinates; body j is moved by full joints <= 3j+2.
         f = np.arange(3 * S)
@@ -219,15 +241,7 @@ class PccModel:
     def section_bends(self, q):
         """Per section the summed (u, v) of its joints, and s when extensible: (N, 2) or (N, 3)."""
         q = self._check("q", q)
-        n = self.segments_per_section
-        rows = []
-        for i in range(self.num_sections):
-            js = range(i * n, (i + 1) * n)
-            row = [sum(q[self.u_index[j]] for j in js), sum(q[self.v_index[j]] for j in js)]
-            if self.extensible:
-                row.append(q[self.s_index[i]])
-            rows.append(row)
-        return np.array(rows)
+        return (self._bend_map @ q).reshape(self.num_sections, -1)
 
     def section_arc_lengths(self, q):
         """Arc length of every section [m]: s_i when extensible, else its fixed length."""
@@ -239,14 +253,10 @@ class PccModel:
     def tendon_lengths(self, q):
         """(3N,) tendon (muscle) lengths [m], 3 per section from eq. 2.6-2.8 with the section's d.
 
-        Uses each section's summed (u, v) and its arc length.
+        Uses each section's summed (u, v) and its arc length (affine in q).
         """
-        bends = self.section_bends(q)
-        lengths = self.section_arc_lengths(q)
-        out = []
-        for i, sec in enumerate(self.sections):
-            out.extend(_section_tendon_lengths(bends[i][0], bends[i][1], lengths[i], sec.d))
-        return np.array(out)
+        q = self._check("q", q)
+        return self._tendon_map @ q + self._tendon_offset
 
     # ------------------------------------------------------------------ Euler-Lagrange
     def mass_matrix(self, q):
@@ -435,6 +445,9 @@ class PccModel:
 
 
 # ====================================================================== Drake plant
+import math  # noqa: E402
+
+from scipy.linalg.lapack import dposv as _dposv  # noqa: E402
 from pydrake.autodiffutils import AutoDiffXd  # noqa: E402
 from pydrake.symbolic import Expression  # noqa: E402
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_  # noqa: E402
@@ -527,7 +540,9 @@ def PccPlant_(T):
             self._plant = plant
             self._plant_context = plant.CreateDefaultContext()
             P, p0 = multibody_projection(self.model)
-            self._projection = None if not self.model.extensible else (P, p0)
+            zeros = np.zeros_like(P)
+            self._projection = None if not self.model.extensible else (
+                P, np.block([[P, zeros], [zeros, P]]), np.concatenate([p0, np.zeros_like(p0)]))
             if self._projection is None:
                 # Same coordinates: let the plant's own forward dynamics (C++) do the solve.
                 self._applied = plant.get_applied_generalized_force_input_port().FixValue(
@@ -535,6 +550,7 @@ def PccPlant_(T):
             self._stiffness = self.model.stiffness
             self._damping = self.model.damping
             self._rest = self.model.rest_q
+            self._has_gravity = bool(np.any(self.model.gravity != 0))
 
         # ---------------------------------------------------------------- helpers
         def _q(self, context):
@@ -547,22 +563,30 @@ def PccPlant_(T):
             tau = self._tau_port.Eval(context)
             if self._external_port.HasValue(context):
                 tau = tau + self._external_port.Eval(context)
-            if T == float and not np.all(np.isfinite(tau)):
+            if T == float and not math.isfinite(tau.sum()):  # a NaN or inf anywhere
                 name = "tau" if not np.all(np.isfinite(self._tau_port.Eval(context))) else "external_forces"
                 raise ValueError(f"PccPlant input port '{name}' is not finite: {tau}")
             return tau
 
-        def _multibody_accelerations(self, q, qd, tau):
+        def _multibody_accelerations(self, q, qd, tau, x=None):
             plant, ctx = self._plant, self._plant_context
             net = tau - self._stiffness * (q - self._rest) - self._damping * qd
             if self._projection is None:
-                plant.SetPositionsAndVelocities(ctx, np.concatenate([q, qd]))
+                plant.SetPositionsAndVelocities(ctx, np.concatenate([q, qd]) if x is None else x)
                 self._applied.GetMutableData().get_mutable_value().SetFromVector(net)
                 return plant.EvalTimeDerivatives(ctx).CopyToVector()[self.model.nq:]
-            P, p0 = self._projection
-            plant.SetPositionsAndVelocities(ctx, np.concatenate([P @ q + p0, P @ qd]))
+            P, P2, p02 = self._projection
+            if x is None:
+                x = np.concatenate([q, qd])
+            plant.SetPositionsAndVelocities(ctx, P2 @ x + p02)
             M = P.T @ plant.CalcMassMatrix(ctx) @ P
-            rhs = P.T @ (plant.CalcGravityGeneralizedForces(ctx) - plant.CalcBiasTerm(ctx)) + net
+            rhs = net - P.T @ plant.CalcBiasTerm(ctx)
+            if self._has_gravity:
+                rhs = rhs + P.T @ plant.CalcGravityGeneralizedForces(ctx)
+            if T == float:
+                _, qdd, info = _dposv(M, rhs)
+                if info == 0:
+                    return qdd
             return solve_spd(M, rhs)
 
         def accelerations(self, q, qd, tau):
@@ -575,7 +599,11 @@ def PccPlant_(T):
             x = context.get_continuous_state_vector().CopyToVector()
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
-            qdd = self.accelerations(q, qd, self._generalized_force(context))
+            tau = self._generalized_force(context)
+            if self.dynamics == "multibody":
+                qdd = self._multibody_accelerations(q, qd, tau, x)
+            else:
+                qdd = self.accelerations(q, qd, tau)
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qd, qdd]))
 
         def set_configuration(self, context, q, qd=None):

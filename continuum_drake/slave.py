@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import AffineSystem, Saturation
 
-from continuum_drake.kinematics import allen_from_tendons, tendon_jacobian, tendon_lengths
+from continuum_drake.kinematics import tendon_jacobian
 from continuum_drake.pcc import PccModel
 
 P_MAX = 0.55e6
@@ -105,9 +105,9 @@ class SlaveControllerParams:
 
     rate: float = 250.0
     """Control (update) rate [Hz]."""
-    kp_bend: float = 6.0
+    kp_bend: float = 15.0
     """Proportional gain on bend error [N m/rad], on top of spring feedforward."""
-    kd_bend: float = 0.4
+    kd_bend: float = 0.6
     """Damping gain on bend rate [N m s/rad]."""
     kp_axial: float = 2000.0
     """Proportional gain on arc-length error [N/m]."""
@@ -162,8 +162,13 @@ class SlaveController(LeafSystem):
         N = model.num_sections
         self.N = N
         self._d = np.array([sec.d for sec in model.sections])
-        self._J_inv_T = [np.linalg.inv(tendon_jacobian(d).T) for d in self._d]
-        self._c_p = np.array([muscles.force_per_pressure(i) for i in range(N)])
+        self._J_block = np.zeros((3 * N, 3 * N))
+        for i, d in enumerate(self._d):
+            self._J_block[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(d)
+        self._J_block_inv = np.linalg.inv(self._J_block)  # Table 2.1: (U, V, s) = J^-1 l
+        # pressures = p_rest + P_map tau (tau the (U, V, s) forces of every section)
+        self._pressure_map = np.linalg.inv(self._J_block.T) / np.repeat(
+            [muscles.force_per_pressure(i) for i in range(N)], 3)[:, None]
         # Section stiffness for feedforward: n joints of k n / 2 in series, axial k_s.
         self._k_section = np.array([[sec.k_u / 2.0, sec.k_v / 2.0, sec.k_s] for sec in model.sections])
         self._rest = np.array([[0.0, 0.0, sec.length] for sec in model.sections])
@@ -192,17 +197,14 @@ class SlaveController(LeafSystem):
                 prerequisites_of_calc={self.xd_ticket()})
 
     def slave_configuration(self, muscle_lengths):
-        """(N, 3) slave (U, V, s) from muscle lengths by Table 2.1."""
-        l = np.asarray(muscle_lengths, dtype=float).reshape(self.N, 3)
-        return np.array([allen_from_tendons(l[i], self._d[i]) for i in range(self.N)])
+        """(N, 3) slave (U, V, s) from muscle lengths by Table 2.1 (linear: J^-1 l)."""
+        return (self._J_block_inv @ np.asarray(muscle_lengths, dtype=float)).reshape(self.N, 3)
 
     def pressures_for(self, q_cmd, q_s, qd_s):
         """Muscle pressures [Pa] (3N) from the control law, limited to [0, p_max]."""
         tau = self._k_section * (q_cmd - self._rest) + self._kp * (q_cmd - q_s) - self._kd * qd_s
-        p = np.empty((self.N, 3))
-        for i in range(self.N):
-            p[i] = self.muscles.p_rest + self._J_inv_T[i] @ tau[i] / self._c_p[i]
-        return np.clip(p, 0.0, self.muscles.p_max).ravel()
+        p = self.muscles.p_rest + self._pressure_map @ tau.ravel()
+        return np.clip(p, 0.0, self.muscles.p_max)
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(0).get_value()
@@ -224,7 +226,7 @@ class SlaveController(LeafSystem):
         if started:
             rate = (1 - self._alpha) * rate + self._alpha * (q_s - last_q) / self._h
         pressures = self.pressures_for(held, q_s, rate)
-        error = np.concatenate([tendon_lengths(*held[i], self._d[i]) for i in range(self.N)]) - lengths
+        error = self._J_block @ held.ravel() - lengths  # L(q_cmd) - l_s, eq. 2.6-2.8
         discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([
             held.ravel(), q_s.ravel(), rate.ravel(), pressures, error, [1.0 if stale else 0.0], [1.0]]))
 
@@ -287,28 +289,38 @@ class PlanarSurface(LeafSystem):
         self._normal = np.asarray(params.normal, dtype=float)
         self._offset = float(self._normal @ np.asarray(params.point, dtype=float))
         self._radius = np.zeros(model.num_segments) if not params.radius else np.asarray(params.radius, dtype=float)
+        if self._radius.shape != (model.num_segments,):
+            raise ValueError(f"radius needs one value per backbone point ({model.num_segments})")
         self._wrt = JacobianWrtVariable.kV
         nq = model.nq
+        self._P2 = np.block([[self._P, np.zeros_like(self._P)], [np.zeros_like(self._P), self._P]])
+        self._p02 = np.concatenate([self._p0, np.zeros_like(self._p0)])
+        self._zero = np.zeros(nq)
+        self._poses = self._plant.get_body_poses_output_port()
+        self._body_indices = [int(self._plant.GetBodyByName(f"seg{j}").index()) for j in range(model.num_segments)]
+        self._tip_length = model.segment_rest_length
         self._state = self.DeclareVectorInputPort("state", 2 * nq)
         self.DeclareVectorOutputPort("generalized_force", BasicVector(nq), self._calc_force)
         self.DeclareVectorOutputPort("contact_force", BasicVector(1), self._calc_total)
 
     def _contacts(self, context):
         x = self._state.Eval(context)
-        nq = self.model.nq
-        q, qd = x[:nq], x[nq:]
-        plant, pc, world = self._plant, self._context, self._plant.world_frame()
-        plant.SetPositionsAndVelocities(pc, np.concatenate([self._P @ q + self._p0, self._P @ qd]))
-        tau = np.zeros(nq)
+        plant, pc = self._plant, self._context
+        plant.SetPositionsAndVelocities(pc, self._P2 @ x + self._p02)
+        poses = self._poses.Eval(pc)
+        X = np.array([poses[i].GetAsMatrix34() for i in self._body_indices])  # (S, 3, 4)
+        tips = X[:, :, 3] + X[:, :, 2] * self._tip_length[:, None]
+        depths = self._offset + self._radius - tips @ self._normal
+        if depths.max() <= 0:
+            return self._zero, 0.0
+        tau = np.zeros(self.model.nq)
         total = 0.0
-        for frame, tip, radius in zip(self._frames, self._tips, self._radius):
-            p = plant.CalcPointsPositions(pc, frame, tip, world)[:, 0]
-            depth = self._offset - self._normal @ p + radius
-            if depth <= 0:
-                continue
-            J = plant.CalcJacobianTranslationalVelocity(pc, self._wrt, frame, tip, world, world) @ self._P
-            rate = -self._normal @ (J @ qd)
-            force = max(0.0, self.params.stiffness * depth + self.params.damping * rate)
+        world = plant.world_frame()
+        for k in np.flatnonzero(depths > 0):
+            J = plant.CalcJacobianTranslationalVelocity(pc, self._wrt, self._frames[k], self._tips[k], world,
+                                                        world) @ self._P
+            rate = -self._normal @ (J @ x[self.model.nq:])
+            force = max(0.0, self.params.stiffness * depths[k] + self.params.damping * rate)
             tau += J.T @ (force * self._normal)
             total += force
         return tau, total

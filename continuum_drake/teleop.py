@@ -1,0 +1,377 @@
+"""Bilateral teleoperation of the OctArm by the HaptOct (Fig. 2.7) and experiments 1-3 (2.2.9).
+
+``build_teleoperation_diagram(config)`` wires, as one Drake Diagram:
+
+    Operator -> HaptOctDevice -> cable_lengths -> HaptOctImpedance -> cable_forces -> device
+                                      |                      ^
+                              MasterKinematics          error scaling (MatrixGain)
+                                      |                      ^
+                          NetworkLink (master->slave)   NetworkLink (slave->master)
+                                      |                      |
+                 SlaveController -> pressure saturation -> muscles -> PccPlant (OctArm)
+                        ^  (error) ------------------------------------------'
+                        '-- tendon_lengths (muscle lengths) <- PccPlant <-> PlanarSurface
+
+The slave lies on a frictionless table that carries its weight (the experiments of 2.2.9),
+so it is simulated without gravity.
+
+Integration: the 2.5 kHz haptic loop bounds every continuous step to 0.4 ms, well inside
+the stability limit of an explicit method for the slave (fastest eigenvalue about -4100 1/s:
+h |lambda| = 1.6). The default is Drake's semi-explicit Euler at the haptic period (one
+derivative evaluation per step), checked in ``make bench`` against runge_kutta3 at 0.1 ms
+(``teleop_max_error_rad``).
+"""
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, MatrixGain
+
+from continuum_drake.haptoct import (
+    HAPTIC_RATE,
+    Bound,
+    DeviceDynamics,
+    HaptOctDevice,
+    HaptOctImpedance,
+    ImpedanceParams,
+    MasterKinematics,
+    Operator,
+    OperatorParams,
+    default_scaling,
+    error_to_master_matrix,
+)
+from continuum_drake.network import LinkParams, NetworkLink
+from continuum_drake.params import HAPTOCT, OCTARM
+from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.slave import (
+    MuscleParams,
+    PlanarSurface,
+    SlaveController,
+    SlaveControllerParams,
+    SurfaceParams,
+    make_muscle_actuation,
+    make_pressure_saturation,
+)
+
+EXPERIMENTS = ("max_length", "known_obstacle", "unknown_obstacle")
+DISTAL = 2
+LOG_PERIOD = 0.01
+SWEEP_PERIOD = 8.0
+"""Period of one sweep of the distal section through all directions in experiment 3 [s]."""
+
+
+def master_hold():
+    """Master configuration (3N) that commands the slave's rest configuration: straight, each
+    section at the length the scaling maps onto the slave section's spring rest length."""
+    sections = OCTARM
+    G, g0 = default_scaling(sections).matrices()
+    rest_command = np.concatenate([[0.0, 0.0, sec.length] for sec in sections])
+    return np.linalg.solve(G, rest_command - g0)
+
+
+def sweep_intent(section, theta, period, start, hold=None, ramp=1.0, alternate=False):
+    """Intent rotating one master section's bending direction phi through all directions.
+
+    The other coordinates stay at ``hold`` (default ``master_hold()``); theta [rad] is reached
+    after a ``ramp`` s ease-in from ``start`` [s]; phi = 2 pi (t - start) / period, or with
+    ``alternate`` back and forth (one full turn each way per period), as an operator
+    exploring an unknown obstacle would, which also cancels the lag's bias in what is felt.
+    """
+
+    rest_q = master_hold() if hold is None else np.asarray(hold, dtype=float)
+    zero = np.zeros_like(rest_q)
+
+    def intent(t):
+        if t <= start:
+            return rest_q, zero
+        q, qd = rest_q.copy(), zero.copy()
+        tau = t - start
+        a = min(tau / ramp, 1.0)
+        da = 1.0 / ramp if tau < ramp else 0.0
+        w = 2 * math.pi / period
+        phi = w * tau
+        if alternate and int(tau // period) % 2 == 1:
+            phi, w = 2 * math.pi * (1 - (tau % period) / period), -w
+        # Allen: u = -theta sin(phi), v = theta cos(phi)
+        q[3 * section] = -theta * a * math.sin(phi)
+        q[3 * section + 1] = theta * a * math.cos(phi)
+        qd[3 * section] = -theta * (da * math.sin(phi) + a * w * math.cos(phi))
+        qd[3 * section + 1] = theta * (da * math.cos(phi) - a * w * math.sin(phi))
+        return q, qd
+
+    return intent
+
+
+def extension_intent(section, target, bend, start, duration, hold=None):
+    """Intent extending one section from ``hold`` to ``target`` [m] with a slight v bend [rad]."""
+
+    rest_q = master_hold() if hold is None else np.asarray(hold, dtype=float)
+    zero = np.zeros_like(rest_q)
+    rest_length = rest_q[3 * section + 2]
+
+    def intent(t):
+        if t <= start:
+            return rest_q, zero
+        q, qd = rest_q.copy(), zero.copy()
+        f = min((t - start) / duration, 1.0)
+        rate = 1.0 / duration if t - start < duration else 0.0
+        smooth = 0.5 - 0.5 * math.cos(math.pi * f)
+        dsmooth = 0.5 * math.pi * math.sin(math.pi * f) * rate
+        q[3 * section + 2] = rest_length + (target - rest_length) * smooth
+        qd[3 * section + 2] = (target - rest_length) * dsmooth
+        q[3 * section + 1] = bend * smooth
+        qd[3 * section + 1] = bend * dsmooth
+        return q, qd
+
+    return intent
+
+
+@dataclass(frozen=True)
+class TeleopConfig:
+    """Everything that defines one teleoperation run."""
+
+    experiment: str = "unknown_obstacle"
+    duration: float = 24.0
+    """Simulated time [s]."""
+    impedance: ImpedanceParams = field(default_factory=ImpedanceParams)
+    device: DeviceDynamics = field(default_factory=DeviceDynamics)
+    operator: OperatorParams = field(default_factory=OperatorParams)
+    master_to_slave: LinkParams = field(default_factory=LinkParams)
+    slave_to_master: LinkParams = field(default_factory=lambda: LinkParams(seed=1))
+    slave_controller: SlaveControllerParams = field(default_factory=SlaveControllerParams)
+    muscles: MuscleParams = field(default_factory=MuscleParams)
+    surface: SurfaceParams | None = None
+    """The plane the slave lies against (experiment 3), or None."""
+    with_slave: bool = True
+    """False for the purely virtual experiments (1, 2): the slave error is then zero."""
+    haptic_rate: float = HAPTIC_RATE
+    integrator: str = "semi_explicit_euler"
+    """Drake integrator scheme for the slave's continuous state (see module docstring)."""
+    max_step: float = 1.0 / HAPTIC_RATE
+    segments_per_section: int = 2
+    intent: object = None
+    """Callable t -> (q_intent, qd_intent) for the operator."""
+
+    def __post_init__(self):
+        if self.experiment not in EXPERIMENTS + ("custom",):
+            raise ValueError(f"experiment must be one of {EXPERIMENTS}, got {self.experiment!r}")
+        if not (isinstance(self.duration, (int, float)) and self.duration > 0 and math.isfinite(self.duration)):
+            raise ValueError(f"duration must be a positive number of seconds, got {self.duration!r}")
+        if not callable(self.intent):
+            raise ValueError("intent must be a callable t -> (q, qd)")
+
+
+def experiment_config(experiment, one_way_delay=0.0, duration=None, seed=0, **changes):
+    """The TeleopConfig of one of 2.2.9's experiments (see EXPERIMENTS)."""
+    if experiment not in EXPERIMENTS:
+        raise ValueError(f"experiment must be one of {EXPERIMENTS}, got {experiment!r}")
+    if not (isinstance(one_way_delay, (int, float)) and one_way_delay >= 0):
+        raise ValueError(f"one_way_delay must be >= 0 s, got {one_way_delay!r}")
+    links = dict(master_to_slave=LinkParams(delay=one_way_delay, seed=seed),
+                 slave_to_master=LinkParams(delay=one_way_delay, seed=seed + 1))
+    if experiment == "max_length":
+        # 2.2.9.1: l_max = 13 cm on the distal cables; extend past it with a slight bend.
+        config = TeleopConfig(
+            experiment=experiment, duration=10.0 if duration is None else duration, with_slave=False,
+            impedance=ImpedanceParams(l_max=(0.20, 0.20, 0.13)),
+            intent=extension_intent(DISTAL, target=0.145, bend=0.06, start=1.0, duration=6.0), **links)
+    elif experiment == "known_obstacle":
+        # 2.2.9.2: positive u of the distal section forbidden; sweep all directions twice.
+        config = TeleopConfig(
+            experiment=experiment, duration=12.0 if duration is None else duration, with_slave=False,
+            impedance=ImpedanceParams(bounds=(Bound(DISTAL, "u", 0.0, +1, gain=20.0),)),
+            intent=sweep_intent(DISTAL, theta=0.6, period=5.0, start=1.0), **links)
+    else:
+        # 2.2.9.3: the slave lies against a plane containing its straight backbone; bending
+        # towards +x (v > 0) is blocked. Four sweeps of the distal section.
+        config = TeleopConfig(
+            experiment=experiment, duration=2.0 + 4 * SWEEP_PERIOD + 1.0 if duration is None else duration,
+            surface=SurfaceParams(point=(0.0, 0.0, 0.0), normal=(-1.0, 0.0, 0.0)),
+            impedance=ImpedanceParams(error_deadband=3e-4),
+            intent=sweep_intent(DISTAL, theta=0.6, period=SWEEP_PERIOD, start=2.0, alternate=True), **links)
+    return replace(config, **changes) if changes else config
+
+
+def slave_model(config):
+    """The extensible 3-section OctArm, gravity-free (on its table)."""
+    return PccModel(OCTARM, config.segments_per_section, extensible=True, gravity=(0.0, 0.0, 0.0))
+
+
+def build_teleoperation_diagram(config):
+    """Build the Fig. 2.7 loop. Returns (diagram, handles): handles maps names to subsystems
+    (device, operator, impedance, master_kinematics, link_m2s, link_s2m, controller, plant,
+    surface) and loggers."""
+    builder = DiagramBuilder()
+    h = {}
+    N = HAPTOCT.num_sections
+    model = slave_model(config)
+    scaling = default_scaling(model.sections)
+    h["device"] = device = builder.AddNamedSystem(
+        "haptoct_device", HaptOctDevice(dynamics=config.device, rate=config.haptic_rate,
+                                        initial=config.intent(0.0)[0]))
+    h["operator"] = operator = builder.AddNamedSystem("operator", Operator(config.intent, N, config.operator))
+    h["impedance"] = impedance = builder.AddNamedSystem(
+        "impedance", HaptOctImpedance(config.impedance, rate=config.haptic_rate))
+    builder.Connect(device.GetOutputPort("configuration"), operator.GetInputPort("device_configuration"))
+    builder.Connect(device.GetOutputPort("velocity"), operator.GetInputPort("device_velocity"))
+    builder.Connect(operator.GetOutputPort("force"), device.GetInputPort("operator_force"))
+    builder.Connect(device.GetOutputPort("cable_lengths"), impedance.GetInputPort("cable_lengths"))
+    builder.Connect(impedance.GetOutputPort("cable_forces"), device.GetInputPort("cable_forces"))
+    h["master_kinematics"] = master = builder.AddNamedSystem("master_kinematics", MasterKinematics(scaling))
+    builder.Connect(device.GetOutputPort("cable_lengths"), master.GetInputPort("cable_lengths"))
+    rest_command = np.concatenate([[0.0, 0.0, s.length] for s in model.sections])
+    h["link_m2s"] = link_m2s = builder.AddNamedSystem(
+        "link_master_to_slave", NetworkLink(3 * N, config.master_to_slave, initial=rest_command))
+    builder.Connect(master.GetOutputPort("command"), link_m2s.GetInputPort("input"))
+    h["link_s2m"] = link_s2m = builder.AddNamedSystem("link_slave_to_master", NetworkLink(3 * N, config.slave_to_master))
+    h["error_scaling"] = to_master = builder.AddNamedSystem(
+        "error_to_master", MatrixGain(error_to_master_matrix(scaling, model.sections)))
+    builder.Connect(link_s2m.GetOutputPort("output"), to_master.get_input_port(0))
+    builder.Connect(to_master.get_output_port(0), impedance.GetInputPort("slave_error"))
+    h["model"] = model
+    if config.with_slave:
+        h["plant"] = plant = builder.AddNamedSystem("octarm", PccPlant(model))
+        h["controller"] = controller = builder.AddNamedSystem(
+            "slave_controller", SlaveController(model, config.muscles, config.slave_controller))
+        saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, config.muscles))
+        muscles = builder.AddNamedSystem("muscles", make_muscle_actuation(model, config.muscles))
+        builder.Connect(link_m2s.GetOutputPort("output"), controller.GetInputPort("command"))
+        builder.Connect(link_m2s.GetOutputPort("age"), controller.GetInputPort("command_age"))
+        builder.Connect(plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
+        builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
+        builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
+        builder.Connect(muscles.get_output_port(0), plant.GetInputPort("tau"))
+        builder.Connect(controller.GetOutputPort("error"), link_s2m.GetInputPort("input"))
+        if config.surface is not None:
+            h["surface"] = surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
+            builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
+            builder.Connect(surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces"))
+            h["log_contact"] = LogVectorOutput(surface.GetOutputPort("contact_force"), builder, LOG_PERIOD)
+        h["log_slave"] = LogVectorOutput(plant.GetOutputPort("section_bends"), builder, LOG_PERIOD)
+        h["log_slave_state"] = LogVectorOutput(plant.GetOutputPort("state"), builder, LOG_PERIOD)
+        h["log_pressures"] = LogVectorOutput(saturation.get_output_port(0), builder, LOG_PERIOD)
+        h["log_watchdog"] = LogVectorOutput(controller.GetOutputPort("watchdog"), builder, LOG_PERIOD)
+    else:
+        zero = builder.AddNamedSystem("no_slave", MatrixGain(np.zeros((3 * N, 3 * N))))
+        builder.Connect(master.GetOutputPort("command"), zero.get_input_port(0))
+        builder.Connect(zero.get_output_port(0), link_s2m.GetInputPort("input"))
+    h["log_master"] = LogVectorOutput(device.GetOutputPort("configuration"), builder, LOG_PERIOD)
+    h["log_lengths"] = LogVectorOutput(device.GetOutputPort("cable_lengths"), builder, LOG_PERIOD)
+    h["log_forces"] = LogVectorOutput(impedance.GetOutputPort("cable_forces"), builder, LOG_PERIOD)
+    h["log_hand"] = LogVectorOutput(operator.GetOutputPort("force"), builder, LOG_PERIOD)
+    h["log_command"] = LogVectorOutput(link_m2s.GetOutputPort("output"), builder, LOG_PERIOD)
+    h["log_error"] = LogVectorOutput(to_master.get_output_port(0), builder, LOG_PERIOD)
+    diagram = builder.Build()
+    diagram.set_name("teleoperation")
+    return diagram, h
+
+
+@dataclass
+class TeleopResult:
+    """Logged signals (time rows) and summary numbers of one run."""
+
+    config: TeleopConfig
+    times: np.ndarray
+    signals: dict
+    summary: dict
+    wall_time: float
+    model: PccModel
+
+    @property
+    def real_time_factor(self):
+        return self.config.duration / self.wall_time
+
+
+def simulate_teleoperation(config, diagram=None, handles=None, progress=None):
+    """Run a config; returns TeleopResult. ``progress(t)`` is called every simulated second."""
+    if diagram is None:
+        diagram, handles = build_teleoperation_diagram(config)
+    simulator = Simulator(diagram)
+    integrator = ResetIntegratorFromFlags(simulator, config.integrator, config.max_step)
+    if config.integrator != "semi_explicit_euler" and hasattr(integrator, "set_fixed_step_mode"):
+        if integrator.supports_error_estimation():
+            integrator.set_fixed_step_mode(True)
+    simulator.Initialize()
+    start = time.perf_counter()
+    t = 0.0
+    while t < config.duration:
+        t = min(config.duration, t + 1.0)
+        simulator.AdvanceTo(t)
+        if progress is not None:
+            progress(t)
+    wall = time.perf_counter() - start
+    context = simulator.get_context()
+    signals = {}
+    times = None
+    for name, logger in handles.items():
+        if name.startswith("log_"):
+            log = logger.FindLog(context)
+            times = log.sample_times() if times is None else times
+            signals[name[4:]] = log.data().T
+    result = TeleopResult(config, times, signals, {}, wall, handles["model"])
+    result.summary = summarize(result)
+    return result
+
+
+def run_teleoperation(experiment, one_way_delay=0.0, duration=None, seed=0, progress=None, **changes):
+    """Run one of EXPERIMENTS; returns a TeleopResult with ``summary``."""
+    return simulate_teleoperation(experiment_config(experiment, one_way_delay, duration, seed, **changes),
+                                  progress=progress)
+
+
+def bending_direction(u, v):
+    """Allen bending direction phi = atan2(-u, v) [rad] (Table 2.1)."""
+    return np.arctan2(-u, v)
+
+
+def summarize(result):
+    """Summary figures of a run (see ``diagrams/teleoperation.py``)."""
+    s = result.signals
+    forces = s["forces"]
+    distal = forces[:, 3 * DISTAL: 3 * DISTAL + 3]
+    summary = {"max_cable_force_N": float(forces.max()), "min_cable_force_N": float(forces.min()),
+               "real_time_factor": result.config.duration / result.wall_time,
+               "finite": bool(all(np.all(np.isfinite(x)) for x in s.values()))}
+    q_m = s["master"]
+    if result.config.experiment == "max_length":
+        l_max = result.config.impedance.l_max[DISTAL]
+        lengths = s["lengths"][:, 3 * DISTAL: 3 * DISTAL + 3]
+        over = lengths - l_max
+        beyond = over.max(axis=1) > 0.005
+        summary["max_overextension_m"] = float(over.max())
+        summary["min_force_when_5mm_beyond_N"] = float(distal[beyond].min()) if np.any(beyond) else 0.0
+        # Proportionality: force over overextension, per cable, where beyond.
+        ratios = [float(np.median(distal[over[:, k] > 0.005, k] / over[over[:, k] > 0.005, k]))
+                  for k in range(3) if np.any(over[:, k] > 0.005)]
+        summary["force_per_overextension_N_per_m"] = ratios
+    if result.config.experiment in ("known_obstacle", "unknown_obstacle"):
+        # The force felt now answers the command sent one round trip ago: pair each force
+        # sample with the master's bending direction of that time.
+        round_trip = result.config.master_to_slave.delay + result.config.slave_to_master.delay
+        lag = int(round(round_trip / (result.times[1] - result.times[0]))) if len(result.times) > 1 else 0
+        q_then = np.vstack([np.repeat(q_m[:1], lag, axis=0), q_m[: len(q_m) - lag]]) if lag else q_m
+        u, v = q_then[:, 3 * DISTAL], q_then[:, 3 * DISTAL + 1]
+        magnitude = forces.sum(axis=1)  # every cable: the slave's whole body reports the contact
+        theta = np.hypot(u, v)
+        moving = theta > 0.1
+        weights = magnitude * moving
+        unit = np.stack([u, v], axis=1) / np.maximum(theta, 1e-12)[:, None]
+        if weights.sum() > 0:
+            inferred = (weights[:, None] * unit).sum(axis=0)
+            true_normal = np.array([1.0, 0.0]) if result.config.experiment == "known_obstacle" else np.array([0.0, 1.0])
+            cosine = inferred @ true_normal / np.linalg.norm(inferred)
+            summary["obstacle_direction_error_deg"] = float(np.degrees(np.arccos(np.clip(cosine, -1, 1))))
+        if result.config.experiment == "known_obstacle":
+            summary["force_while_u_nonpositive_N"] = float(distal[u <= -1e-3].max()) if np.any(u <= -1e-3) else 0.0
+            summary["cable1_max_N"] = float(distal[:, 0].max())
+            summary["cable3_max_N"] = float(distal[:, 2].max())
+        else:
+            contact = s["contact"][:, 0] > 0
+            impulse = magnitude.sum()
+            summary["contact_force_fraction"] = float(magnitude[contact].sum() / impulse) if impulse > 0 else 0.0
+            summary["max_contact_force_N"] = float(s["contact"].max())
+    return summary
