@@ -177,8 +177,8 @@ def experiment_config(experiment, one_way_delay=0.0, duration=None, seed=0, **ch
         # 2.2.9.1: l_max = 13 cm on the distal cables; extend past it with a slight bend.
         config = TeleopConfig(
             experiment=experiment, duration=10.0 if duration is None else duration, with_slave=False,
-            impedance=ImpedanceParams(l_max=(0.20, 0.20, 0.13)),
-            intent=extension_intent(DISTAL, target=0.145, bend=0.06, start=1.0, duration=6.0), **links)
+            impedance=ImpedanceParams(l_max=(0.20, 0.20, 0.13), C_max=400.0),
+            intent=extension_intent(DISTAL, target=0.175, bend=0.06, start=1.0, duration=6.0), **links)
     elif experiment == "known_obstacle":
         # 2.2.9.2: positive u of the distal section forbidden; sweep all directions twice.
         config = TeleopConfig(
@@ -348,6 +348,7 @@ def summarize(result):
         ratios = [float(np.median(distal[over[:, k] > 0.005, k] / over[over[:, k] > 0.005, k]))
                   for k in range(3) if np.any(over[:, k] > 0.005)]
         summary["force_per_overextension_N_per_m"] = ratios
+        summary["final_distal_forces_N"] = [float(f) for f in distal[-1]]
     if result.config.experiment in ("known_obstacle", "unknown_obstacle"):
         # The force felt now answers the command sent one round trip ago: pair each force
         # sample with the master's bending direction of that time.
