@@ -488,24 +488,42 @@ def PccPlant_(T):
         an internal context of the same chain (``to_sdf``); "newton_euler": the
         dissertation's Algorithm 1 for the bias terms; "euler_lagrange": eq. 3.26 with
         Christoffel symbols. All agree to rounding (tests/test_pcc.py).
+
+        ``time_step`` (default 0: continuous) > 0 makes the plant a discrete system, like
+        MultibodyPlant's discrete mode, updated every time_step [s] by a semi-implicit Euler
+        step with the linear springs and dampers implicit:
+        (M + h D + h^2 K) qd+ = M qd + h (tau - C qd - G - K (q - q_rest)), q+ = q + h qd+.
+        It is stable for the stiff damping of light segments at millisecond steps, its
+        fixed points are exactly the static equilibria, and it lets a diagram with fast
+        periodic events (the 2.5 kHz haptic loop) run without restarting an integrator at
+        every event.
         """
 
-        def _construct(self, model, dynamics="multibody", converter=None):
+        def _construct(self, model, dynamics="multibody", time_step=0.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(model, PccModel):
                 raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
             if dynamics not in DYNAMICS:
                 raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
+            if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step >= 0):
+                raise ValueError(f"time_step must be >= 0 s (0: continuous), got {time_step!r}")
             self.model = model
             self.dynamics = dynamics
+            self.time_step = float(time_step)
             nq = model.nq
             # The model vector sets the default state: straight, at rest length.
-            self.DeclareContinuousState(
-                BasicVector_[T](np.concatenate([model.rest_q, np.zeros(nq)])), nq, nq, 0)
+            x0 = np.concatenate([model.rest_q, np.zeros(nq)])
             self._tau_port = self.DeclareVectorInputPort("tau", nq)
             self._external_port = self.DeclareVectorInputPort("external_forces", nq)
-            self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
-            state_only = {self.xc_ticket()}
+            if self.time_step > 0:
+                index = self.DeclareDiscreteState(BasicVector_[T](x0))
+                self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._discrete_update)
+                self.DeclareStateOutputPort("state", index)
+                state_only = {self.xd_ticket()}
+            else:
+                self.DeclareContinuousState(BasicVector_[T](x0), nq, nq, 0)
+                self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
+                state_only = {self.xc_ticket()}
             N = model.num_sections
             self.DeclareVectorOutputPort("q", nq, self._calc_q, prerequisites_of_calc=state_only)
             width = 3 if model.extensible else 2
@@ -527,7 +545,7 @@ def PccPlant_(T):
                 self._setup_multibody()
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, other.dynamics, converter=converter)
+            Impl._construct(self, other.model, other.dynamics, other.time_step, converter=converter)
 
         def _setup_multibody(self):
             from continuum_drake.multibody import internal_plant, multibody_projection
@@ -553,8 +571,13 @@ def PccPlant_(T):
             self._has_gravity = bool(np.any(self.model.gravity != 0))
 
         # ---------------------------------------------------------------- helpers
+        def _x(self, context):
+            if self.time_step > 0:
+                return context.get_discrete_state(0).CopyToVector()
+            return context.get_continuous_state_vector().CopyToVector()
+
         def _q(self, context):
-            return context.get_continuous_state_vector().CopyToVector()[: self.model.nq]
+            return self._x(context)[: self.model.nq]
 
         def _calc_q(self, context, output):
             output.SetFromVector(self._q(context))
@@ -589,6 +612,50 @@ def PccPlant_(T):
                     return qdd
             return solve_spd(M, rhs)
 
+        def _mass_and_bias(self, q, qd, x):
+            """M(q) and C(q, qd) qd + G(q) (springs and dampers excluded)."""
+            if self.dynamics != "multibody":
+                M = self.model.mass_matrix(q)
+                if self.dynamics == "newton_euler":
+                    bias = (self.model.inverse_dynamics(q, qd, 0.0 * qd) - self.model.elastic_forces(q)
+                            - self.model.damping_forces(qd))
+                else:
+                    bias = self.model.coriolis_matrix(q, qd) @ qd + self.model.gravity_forces(q)
+                return M, bias
+            plant, ctx = self._plant, self._plant_context
+            if self._projection is None:
+                plant.SetPositionsAndVelocities(ctx, x)
+                M = plant.CalcMassMatrix(ctx)
+                bias = plant.CalcBiasTerm(ctx)
+                if self._has_gravity:
+                    bias = bias - plant.CalcGravityGeneralizedForces(ctx)
+                return M, bias
+            P, P2, p02 = self._projection
+            plant.SetPositionsAndVelocities(ctx, P2 @ x + p02)
+            bias = plant.CalcBiasTerm(ctx)
+            if self._has_gravity:
+                bias = bias - plant.CalcGravityGeneralizedForces(ctx)
+            return P.T @ plant.CalcMassMatrix(ctx) @ P, P.T @ bias
+
+        def _discrete_update(self, context, discrete_state):
+            x = context.get_discrete_state(0).CopyToVector()
+            nq = self.model.nq
+            q, qd = x[:nq], x[nq:]
+            h = self.time_step
+            tau = self._generalized_force(context)
+            M, bias = self._mass_and_bias(q, qd, x)
+            k, b = self.model.stiffness, self.model.damping
+            A = M + np.diag(h * b + h * h * k)
+            rhs = M @ qd + h * (tau - bias - k * (q - self.model.rest_q))
+            qd_new = None
+            if T == float:
+                _, qd_new, info = _dposv(A, rhs)
+                if info != 0:
+                    qd_new = None
+            if qd_new is None:
+                qd_new = solve_spd(A, rhs)
+            discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([q + h * qd_new, qd_new]))
+
         def accelerations(self, q, qd, tau):
             """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau."""
             if self.dynamics == "multibody":
@@ -610,10 +677,13 @@ def PccPlant_(T):
             """Write q (and qd, default zero) into a context of this plant."""
             q = self.model._check("q", np.asarray(q, dtype=float))
             qd = np.zeros_like(q) if qd is None else self.model._check("qd", np.asarray(qd, dtype=float))
-            context.SetContinuousState(np.concatenate([q, qd]))
+            if self.time_step > 0:
+                context.SetDiscreteState(0, np.concatenate([q, qd]))
+            else:
+                context.SetContinuousState(np.concatenate([q, qd]))
 
     return Impl
 
 
 PccPlant = PccPlant_[None]
-"""PccPlant(model, dynamics="multibody"): see ``PccPlant_``."""
+"""PccPlant(model, dynamics="multibody", time_step=0.0): see ``PccPlant_``."""

@@ -15,11 +15,12 @@
 The slave lies on a frictionless table that carries its weight (the experiments of 2.2.9),
 so it is simulated without gravity.
 
-Integration: the 2.5 kHz haptic loop bounds every continuous step to 0.4 ms, well inside
-the stability limit of an explicit method for the slave (fastest eigenvalue about -4100 1/s:
-h |lambda| = 1.6). The default is Drake's semi-explicit Euler at the haptic period (one
-derivative evaluation per step), checked in ``make bench`` against runge_kutta3 at 0.1 ms
-(``teleop_max_error_rad``).
+Time stepping: with a continuous slave, the 2.5 kHz haptic events would restart its
+integrator every 0.4 ms. The slave is therefore a discrete PccPlant (``time_step`` 2 ms,
+semi-implicit with implicit springs and dampers, stable for its fastest eigenvalue of about
+-4100 1/s), like MultibodyPlant's discrete mode; the diagram then has no continuous state.
+``make bench`` checks the slave's response against a continuous runge_kutta3 run
+(``teleop_slave_max_error_rad``). ``slave_time_step=0`` restores the continuous plant.
 """
 
 import math
@@ -60,6 +61,8 @@ from continuum_drake.slave import (
 EXPERIMENTS = ("max_length", "known_obstacle", "unknown_obstacle")
 DISTAL = 2
 LOG_PERIOD = 0.01
+SLAVE_TIME_STEP = 0.002
+"""Default update period of the discrete slave plant [s] (5 haptic periods)."""
 SWEEP_PERIOD = 8.0
 """Period of one sweep of the distal section through all directions in experiment 3 [s]."""
 
@@ -149,8 +152,10 @@ class TeleopConfig:
     with_slave: bool = True
     """False for the purely virtual experiments (1, 2): the slave error is then zero."""
     haptic_rate: float = HAPTIC_RATE
+    slave_time_step: float = SLAVE_TIME_STEP
+    """Update period of the discrete PccPlant slave [s]; 0 makes it continuous (then
+    ``integrator`` at ``max_step`` integrates it)."""
     integrator: str = "semi_explicit_euler"
-    """Drake integrator scheme for the slave's continuous state (see module docstring)."""
     max_step: float = 1.0 / HAPTIC_RATE
     segments_per_section: int = 2
     intent: object = None
@@ -234,7 +239,7 @@ def build_teleoperation_diagram(config):
     builder.Connect(to_master.get_output_port(0), impedance.GetInputPort("slave_error"))
     h["model"] = model
     if config.with_slave:
-        h["plant"] = plant = builder.AddNamedSystem("octarm", PccPlant(model))
+        h["plant"] = plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.slave_time_step))
         h["controller"] = controller = builder.AddNamedSystem(
             "slave_controller", SlaveController(model, config.muscles, config.slave_controller))
         saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, config.muscles))
@@ -291,8 +296,8 @@ def simulate_teleoperation(config, diagram=None, handles=None, progress=None):
     if diagram is None:
         diagram, handles = build_teleoperation_diagram(config)
     simulator = Simulator(diagram)
-    integrator = ResetIntegratorFromFlags(simulator, config.integrator, config.max_step)
-    if config.integrator != "semi_explicit_euler" and hasattr(integrator, "set_fixed_step_mode"):
+    if config.slave_time_step == 0:
+        integrator = ResetIntegratorFromFlags(simulator, config.integrator, config.max_step)
         if integrator.supports_error_estimation():
             integrator.set_fixed_step_mode(True)
     simulator.Initialize()
