@@ -241,6 +241,9 @@ class ImpedanceParams:
     """Maximum cable length per section [m] (default: the device's 100% extension)."""
     force_limit: float = 8.0
     """Largest cable tension the motors produce [N]."""
+    force_rate_limit: float = 800.0
+    """Largest change of a cable force [N/s] (default: 10% of force_limit per ms), so that a
+    packet arriving after an outage is not felt as a jolt."""
     bounds: tuple = ()
     """Virtual obstacles (``Bound``)."""
 
@@ -248,6 +251,7 @@ class ImpedanceParams:
         for name in ("C_e", "C_de", "C_max", "error_deadband"):
             _positive(name, getattr(self, name), allow_zero=True)
         _positive("force_limit", self.force_limit)
+        _positive("force_rate_limit", self.force_rate_limit)
         if not all(isinstance(x, (int, float)) and x > 0 for x in self.l_max):
             raise ValueError(f"l_max must be positive lengths [m] per section, got {self.l_max}")
         if not all(isinstance(b, Bound) for b in self.bounds):
@@ -267,7 +271,8 @@ class HaptOctImpedance(LeafSystem):
         - cable_forces
 
     Every 1/rate s, per cable: F = C_e e + C_de de + C_max (l - l_max) H(l - l_max) + the
-    bound terms, limited to [0, force_limit] [N] (e first reduced by ``error_deadband``). ``slave_error`` (3N) [m] is the per-cable
+    bound terms, limited to [0, force_limit] [N] (e first reduced by ``error_deadband``);
+    each force then moves towards that value by at most force_rate_limit / rate per update. ``slave_error`` (3N) [m] is the per-cable
     error L(q_master) - L(q_slave) in master cable units, held between packets; ``de`` is
     estimated per packet: when a new value arrives, the difference from the previous packet
     over the time between their arrivals, held until the next one (a derivative of the held
@@ -305,6 +310,7 @@ class HaptOctImpedance(LeafSystem):
         self.DeclareDiscreteState(np.concatenate([np.zeros(2 * n), [-1.0]]))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
         self.DeclareStateOutputPort("cable_forces", forces)
+        self._max_step = params.force_rate_limit / rate
 
     def forces(self, lengths, error, error_rate):
         """Cable forces [N] (3N) for given lengths, error and error rate."""
@@ -334,7 +340,10 @@ class HaptOctImpedance(LeafSystem):
             if t_last >= 0:
                 rate = (error - memory[:n]) / max(t - t_last, 1e-9)
             discrete_state.get_mutable_vector(1).SetFromVector(np.concatenate([error, rate, [t]]))
-        discrete_state.get_mutable_vector(0).SetFromVector(self.forces(lengths, error, rate))
+        previous = context.get_discrete_state(0).get_value()
+        step = self._max_step
+        target = self.forces(lengths, error, rate)
+        discrete_state.get_mutable_vector(0).SetFromVector(previous + np.clip(target - previous, -step, step))
 
 
 @dataclass(frozen=True)

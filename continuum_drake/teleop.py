@@ -158,6 +158,8 @@ class TeleopConfig:
     integrator: str = "semi_explicit_euler"
     max_step: float = 1.0 / HAPTIC_RATE
     segments_per_section: int = 2
+    log_period: float = LOG_PERIOD
+    """Sampling period of every logged signal [s]."""
     intent: object = None
     """Callable t -> (q_intent, qd_intent) for the operator."""
 
@@ -255,21 +257,21 @@ def build_teleoperation_diagram(config):
             h["surface"] = surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
             builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
             builder.Connect(surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces"))
-            h["log_contact"] = LogVectorOutput(surface.GetOutputPort("contact_force"), builder, LOG_PERIOD)
-        h["log_slave"] = LogVectorOutput(plant.GetOutputPort("section_bends"), builder, LOG_PERIOD)
-        h["log_slave_state"] = LogVectorOutput(plant.GetOutputPort("state"), builder, LOG_PERIOD)
-        h["log_pressures"] = LogVectorOutput(saturation.get_output_port(0), builder, LOG_PERIOD)
-        h["log_watchdog"] = LogVectorOutput(controller.GetOutputPort("watchdog"), builder, LOG_PERIOD)
+            h["log_contact"] = LogVectorOutput(surface.GetOutputPort("contact_force"), builder, config.log_period)
+        h["log_slave"] = LogVectorOutput(plant.GetOutputPort("section_bends"), builder, config.log_period)
+        h["log_slave_state"] = LogVectorOutput(plant.GetOutputPort("state"), builder, config.log_period)
+        h["log_pressures"] = LogVectorOutput(saturation.get_output_port(0), builder, config.log_period)
+        h["log_watchdog"] = LogVectorOutput(controller.GetOutputPort("watchdog"), builder, config.log_period)
     else:
         zero = builder.AddNamedSystem("no_slave", MatrixGain(np.zeros((3 * N, 3 * N))))
         builder.Connect(master.GetOutputPort("command"), zero.get_input_port(0))
         builder.Connect(zero.get_output_port(0), link_s2m.GetInputPort("input"))
-    h["log_master"] = LogVectorOutput(device.GetOutputPort("configuration"), builder, LOG_PERIOD)
-    h["log_lengths"] = LogVectorOutput(device.GetOutputPort("cable_lengths"), builder, LOG_PERIOD)
-    h["log_forces"] = LogVectorOutput(impedance.GetOutputPort("cable_forces"), builder, LOG_PERIOD)
-    h["log_hand"] = LogVectorOutput(operator.GetOutputPort("force"), builder, LOG_PERIOD)
-    h["log_command"] = LogVectorOutput(link_m2s.GetOutputPort("output"), builder, LOG_PERIOD)
-    h["log_error"] = LogVectorOutput(to_master.get_output_port(0), builder, LOG_PERIOD)
+    h["log_master"] = LogVectorOutput(device.GetOutputPort("configuration"), builder, config.log_period)
+    h["log_lengths"] = LogVectorOutput(device.GetOutputPort("cable_lengths"), builder, config.log_period)
+    h["log_forces"] = LogVectorOutput(impedance.GetOutputPort("cable_forces"), builder, config.log_period)
+    h["log_hand"] = LogVectorOutput(operator.GetOutputPort("force"), builder, config.log_period)
+    h["log_command"] = LogVectorOutput(link_m2s.GetOutputPort("output"), builder, config.log_period)
+    h["log_error"] = LogVectorOutput(to_master.get_output_port(0), builder, config.log_period)
     diagram = builder.Build()
     diagram.set_name("teleoperation")
     return diagram, h
