@@ -241,9 +241,11 @@ class ImpedanceParams:
     """Maximum cable length per section [m] (default: the device's 100% extension)."""
     force_limit: float = 8.0
     """Largest cable tension the motors produce [N]."""
-    force_rate_limit: float = 800.0
-    """Largest change of a cable force [N/s] (default: 10% of force_limit per ms), so that a
-    packet arriving after an outage is not felt as a jolt."""
+    force_rate_limit: float = 600.0
+    """Largest change of a cable force [N/s] (default 0.6 N/ms, 7.5% of the default
+    force_limit: any 1 ms window holds at most three 2.5 kHz updates, so a force never
+    changes by more than 10% of force_limit per ms), so that a packet arriving after an
+    outage is not felt as a jolt."""
     bounds: tuple = ()
     """Virtual obstacles (``Bound``)."""
 
