@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench graphviz clean
+.PHONY: demo kinematics-demo test bench graphviz clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,7 +22,11 @@ graphviz:
 	  fi; \
 	fi
 
+# The project's main job: bilateral teleoperation with the Houston-Clemson delay (2.4).
 demo: $(STAMP) graphviz
+	$(PY) diagrams/teleoperation.py unknown_obstacle --delay 0.1
+
+kinematics-demo: $(STAMP) graphviz
 	$(PY) diagrams/kinematics_demo.py
 
 test: $(STAMP) graphviz

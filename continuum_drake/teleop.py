@@ -208,11 +208,15 @@ def slave_model(config):
     return PccModel(OCTARM, config.segments_per_section, extensible=True, gravity=(0.0, 0.0, 0.0))
 
 
-def build_teleoperation_diagram(config):
+def build_teleoperation_diagram(config, with_loggers=True):
     """Build the Fig. 2.7 loop. Returns (diagram, handles): handles maps names to subsystems
     (device, operator, impedance, master_kinematics, link_m2s, link_s2m, controller, plant,
-    surface) and loggers."""
+    surface) and, with ``with_loggers``, "log_*" VectorLogSinks (every ``config.log_period``)."""
     builder = DiagramBuilder()
+
+    def log(port):
+        return LogVectorOutput(port, builder, config.log_period) if with_loggers else None
+
     h = {}
     N = HAPTOCT.num_sections
     model = slave_model(config)
@@ -257,24 +261,24 @@ def build_teleoperation_diagram(config):
             h["surface"] = surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
             builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
             builder.Connect(surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces"))
-            h["log_contact"] = LogVectorOutput(surface.GetOutputPort("contact_force"), builder, config.log_period)
-        h["log_slave"] = LogVectorOutput(plant.GetOutputPort("section_bends"), builder, config.log_period)
-        h["log_slave_state"] = LogVectorOutput(plant.GetOutputPort("state"), builder, config.log_period)
-        h["log_pressures"] = LogVectorOutput(saturation.get_output_port(0), builder, config.log_period)
-        h["log_watchdog"] = LogVectorOutput(controller.GetOutputPort("watchdog"), builder, config.log_period)
+            h["log_contact"] = log(surface.GetOutputPort("contact_force"))
+        h["log_slave"] = log(plant.GetOutputPort("section_bends"))
+        h["log_slave_state"] = log(plant.GetOutputPort("state"))
+        h["log_pressures"] = log(saturation.get_output_port(0))
+        h["log_watchdog"] = log(controller.GetOutputPort("watchdog"))
     else:
         zero = builder.AddNamedSystem("no_slave", MatrixGain(np.zeros((3 * N, 3 * N))))
         builder.Connect(master.GetOutputPort("command"), zero.get_input_port(0))
         builder.Connect(zero.get_output_port(0), link_s2m.GetInputPort("input"))
-    h["log_master"] = LogVectorOutput(device.GetOutputPort("configuration"), builder, config.log_period)
-    h["log_lengths"] = LogVectorOutput(device.GetOutputPort("cable_lengths"), builder, config.log_period)
-    h["log_forces"] = LogVectorOutput(impedance.GetOutputPort("cable_forces"), builder, config.log_period)
-    h["log_hand"] = LogVectorOutput(operator.GetOutputPort("force"), builder, config.log_period)
-    h["log_command"] = LogVectorOutput(link_m2s.GetOutputPort("output"), builder, config.log_period)
-    h["log_error"] = LogVectorOutput(to_master.get_output_port(0), builder, config.log_period)
+    h["log_master"] = log(device.GetOutputPort("configuration"))
+    h["log_lengths"] = log(device.GetOutputPort("cable_lengths"))
+    h["log_forces"] = log(impedance.GetOutputPort("cable_forces"))
+    h["log_hand"] = log(operator.GetOutputPort("force"))
+    h["log_command"] = log(link_m2s.GetOutputPort("output"))
+    h["log_error"] = log(to_master.get_output_port(0))
     diagram = builder.Build()
     diagram.set_name("teleoperation")
-    return diagram, h
+    return diagram, {k: v for k, v in h.items() if v is not None}
 
 
 @dataclass
@@ -300,8 +304,8 @@ def simulate_teleoperation(config, diagram=None, handles=None, progress=None):
     simulator = Simulator(diagram)
     if config.slave_time_step == 0:
         integrator = ResetIntegratorFromFlags(simulator, config.integrator, config.max_step)
-        if integrator.supports_error_estimation():
-            integrator.set_fixed_step_mode(True)
+        if config.integrator not in ("semi_explicit_euler", "explicit_euler", "runge_kutta2"):
+            integrator.set_fixed_step_mode(True)  # error-controlled schemes: fixed max_step
     simulator.Initialize()
     start = time.perf_counter()
     t = 0.0

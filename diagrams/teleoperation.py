@@ -178,7 +178,7 @@ def run(experiment, delay, duration, out, meshcat, svg):
     if svg:
         from continuum_drake.visualization import save_diagram_svg
 
-        save_diagram_svg(diagram, svg)
+        save_diagram_svg(build_teleoperation_diagram(config, with_loggers=False)[0], svg)
 
     def progress(t):
         print(f"\r  {experiment}: {t:5.1f} / {config.duration:.1f} s simulated", end="", file=sys.stderr, flush=True)

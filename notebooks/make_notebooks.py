@@ -81,9 +81,59 @@ print("live view:", meshcat.web_url())
 MeshcatSegmentDrawer(meshcat, exp_model).draw(q_end)"""),
 ]
 
+CH2 = [
+    new_markdown_cell("""# Chapter 2: bilateral teleoperation of the OctArm with the HaptOct
+
+The loop of Fig. 2.7 as one Drake diagram: the operator's hand drives the HaptOct; its cable
+lengths become the OctArm's commanded configuration over a 26 Hz link with a one-way delay; the
+slave's per-cable errors come back and the 2.5 kHz impedance display turns them into cable
+forces. Here: experiment 3 of 2.2.9 (an unknown plane next to the slave), with the 0.1 s
+Houston-Clemson delay of 2.4.
+
+Set `CD_NOTEBOOK_DURATION` (seconds) for a shorter run; the tests do."""),
+    new_code_cell("""import os
+import numpy as np
+import matplotlib.pyplot as plt
+from IPython.display import SVG, display
+
+from continuum_drake.teleop import (DISTAL, build_teleoperation_diagram, experiment_config,
+                                    simulate_teleoperation, bending_direction)
+from continuum_drake.visualization import diagram_svg
+
+duration = float(os.environ.get("CD_NOTEBOOK_DURATION", 35.0))
+config = experiment_config("unknown_obstacle", one_way_delay=0.1, duration=duration)
+display(SVG(diagram_svg(build_teleoperation_diagram(config, with_loggers=False)[0])))"""),
+    new_code_cell("""result = simulate_teleoperation(config)
+print(f"{config.duration:g} s simulated at {result.real_time_factor:.1f} x real time")
+for key, value in result.summary.items():
+    print(f"  {key}: {value}")"""),
+    new_markdown_cell("""## What the operator feels
+
+Fig. 2.11b found the raw forces hard to read. Plotted against the master's bending direction,
+they point at the obstacle (the plane blocks bending towards +x, phi = 0)."""),
+    new_code_cell("""s = result.signals
+q = s["master"][:, 3 * DISTAL: 3 * DISTAL + 2]
+total = s["forces"].sum(axis=1)
+fig = plt.figure(figsize=(10, 3.8))
+ax = fig.add_subplot(1, 2, 1)
+ax.plot(result.times, q[:, 0], label="u"); ax.plot(result.times, q[:, 1], label="v")
+ax.plot(result.times, total / max(total.max(), 1e-9) * 0.6, label="total force (scaled)", alpha=0.6)
+ax.set_xlabel("time [s]"); ax.legend(); ax.grid(alpha=0.3)
+polar = fig.add_subplot(1, 2, 2, projection="polar")
+moving = np.hypot(q[:, 0], q[:, 1]) > 0.1
+polar.scatter(bending_direction(q[moving, 0], q[moving, 1]), total[moving], s=3, c="tab:red")
+polar.set_title("force [N] vs bending direction")"""),
+    new_markdown_cell("## Meshcat (open the printed URL while the kernel runs)"),
+    new_code_cell("""from pydrake.geometry import Meshcat
+from continuum_drake.visualization import MeshcatSegmentDrawer
+meshcat = Meshcat()
+print("live view:", meshcat.web_url())
+MeshcatSegmentDrawer(meshcat, result.model).draw(s["slave_state"][-1, :result.model.nq])"""),
+]
+
 
 def main():
-    for name, cells in {"ch3_dynamics": CH3}.items():
+    for name, cells in {"ch2_teleoperation": CH2, "ch3_dynamics": CH3}.items():
         nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
                                                                 "language": "python"}})
         nbformat.write(nb, os.path.join(HERE, f"{name}.ipynb"))

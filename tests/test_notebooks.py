@@ -13,14 +13,17 @@ NOTEBOOKS = sorted(glob.glob(os.path.join(ROOT, "notebooks", "*.ipynb")))
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[os.path.basename(p) for p in NOTEBOOKS])
 def test_notebook_executes(path, monkeypatch):
-    monkeypatch.setenv("CD_NOTEBOOK_DURATION", "6")
+    monkeypatch.setenv("CD_NOTEBOOK_DURATION", "8")
     nb = nbformat.read(path, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": ROOT}}).execute()
     outputs = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
     assert "Traceback" not in outputs
     if "ch3_dynamics" in path:
         assert "max |tau_EL - tau_NE|" in outputs and "live view:" in outputs
+    if "ch2_teleoperation" in path:
+        assert "obstacle_direction_error_deg" in outputs and "live view:" in outputs
 
 
-def test_there_is_a_chapter_3_notebook():
-    assert any(p.endswith("ch3_dynamics.ipynb") for p in NOTEBOOKS)
+def test_chapter_notebooks_exist():
+    names = {os.path.basename(p) for p in NOTEBOOKS}
+    assert {"ch2_teleoperation.ipynb", "ch3_dynamics.ipynb"} <= names
