@@ -48,37 +48,29 @@ def diagram_accelerations(model, q, qd, tau):
     return np.linalg.solve(M, rhs)
 
 
-@pytest.mark.parametrize("sections", [OCTARM_CH3[:1], OCTARM_CH3, THREE_SECTIONS], ids=["1sec", "2sec", "3sec"])
-@pytest.mark.parametrize("segments", [1, 2, 4])
-def test_accelerations_match_multibody_plant(sections, segments):
-    model = PccModel(sections, segments)
-    for seed in range(3):
-        q, qd, tau = random_state(model, seed)
+def assert_plant_matches_multibody(model, seeds, scale):
+    """Every PccPlant dynamics option gives make_multibody_diagram's accelerations to 1e-8."""
+    for seed in range(seeds):
+        q, qd, tau = random_state(model, seed, scale)
         reference = diagram_accelerations(model, q, qd, tau)
-        scale = np.abs(reference).max()
         for dynamics in ("multibody", "newton_euler", "euler_lagrange"):
             plant = PccPlant(model, dynamics)
             context = plant.CreateDefaultContext()
             plant.set_configuration(context, q, qd)
             plant.GetInputPort("tau").FixValue(context, tau)
             qdd = plant.EvalTimeDerivatives(context).CopyToVector()[model.nq:]
-            assert np.abs(qdd - reference).max() <= 1e-8 * scale, dynamics
+            assert np.abs(qdd - reference).max() <= 1e-8 * np.abs(reference).max(), dynamics
+
+
+@pytest.mark.parametrize("sections", [OCTARM_CH3[:1], OCTARM_CH3, THREE_SECTIONS], ids=["1sec", "2sec", "3sec"])
+@pytest.mark.parametrize("segments", [1, 2, 4])
+def test_accelerations_match_multibody_plant(sections, segments):
+    assert_plant_matches_multibody(PccModel(sections, segments), seeds=3, scale=0.4)
 
 
 @pytest.mark.parametrize("segments", [1, 2, 4])
 def test_extensible_accelerations_match_projected_prismatic_chain(segments):
-    model = PccModel(OCTARM, segments, extensible=True)
-    for seed in range(2):
-        q, qd, tau = random_state(model, seed, scale=0.3)
-        reference = diagram_accelerations(model, q, qd, tau)
-        scale = np.abs(reference).max()
-        for dynamics in ("multibody", "newton_euler", "euler_lagrange"):
-            plant = PccPlant(model, dynamics)
-            context = plant.CreateDefaultContext()
-            plant.set_configuration(context, q, qd)
-            plant.GetInputPort("tau").FixValue(context, tau)
-            qdd = plant.EvalTimeDerivatives(context).CopyToVector()[model.nq:]
-            assert np.abs(qdd - reference).max() <= 1e-8 * scale, dynamics
+    assert_plant_matches_multibody(PccModel(OCTARM, segments, extensible=True), seeds=2, scale=0.3)
 
 
 @pytest.mark.parametrize("model", [PccModel(OCTARM_CH3), PccModel(OCTARM_CH3, 3), PccModel(OCTARM, extensible=True)],
