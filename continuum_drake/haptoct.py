@@ -98,6 +98,16 @@ class HaptOctDevice(LeafSystem):
         self.DeclareStateOutputPort("configuration", groups[0])
         self.DeclareStateOutputPort("velocity", groups[1])
 
+    def set_configuration(self, context, q, qd=None):
+        """Put the device at configuration q (3N) with rates qd (default 0) in a context,
+        its encoder reading included."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (3 * self.N,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be a finite vector of size {3 * self.N}")
+        context.SetDiscreteState(0, q)
+        context.SetDiscreteState(1, np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float))
+        context.SetDiscreteState(2, self.quantize(self.cable_lengths(q)))
+
     def cable_lengths(self, q):
         """Exact cable lengths (3N) [m] for configuration q (3N) by eq. 2.6-2.8."""
         return self._J_block @ np.asarray(q, dtype=float)
@@ -232,6 +242,9 @@ class ImpedanceParams:
     """Force per unit slave error [N/m] (of master cable length)."""
     C_de: float = 10.0
     """Force per unit error rate [N s/m]."""
+    pretension: float = 0.0
+    """Constant tension added to every cable [N] (keeps cables taut, so that the display is
+    linear about rest: the operating point of ``continuum_drake.analysis``)."""
     error_deadband: float = 0.0
     """Errors smaller than this [m] are not displayed; larger ones are reduced by it (the
     slave's tracking noise is then not felt as an obstacle)."""
@@ -250,7 +263,7 @@ class ImpedanceParams:
     """Virtual obstacles (``Bound``)."""
 
     def __post_init__(self):
-        for name in ("C_e", "C_de", "C_max", "error_deadband"):
+        for name in ("C_e", "C_de", "C_max", "error_deadband", "pretension"):
             _positive(name, getattr(self, name), allow_zero=True)
         _positive("force_limit", self.force_limit)
         _positive("force_rate_limit", self.force_rate_limit)
@@ -320,7 +333,7 @@ class HaptOctImpedance(LeafSystem):
         over = lengths - self._l_max
         if p.error_deadband > 0:
             error = np.sign(error) * np.maximum(np.abs(error) - p.error_deadband, 0.0)
-        F = p.C_e * error + p.C_de * error_rate + p.C_max * np.maximum(over, 0.0)
+        F = p.pretension + p.C_e * error + p.C_de * error_rate + p.C_max * np.maximum(over, 0.0)
         for bound, k, axis, pulls in self._bounds:
             value = self._config_of_lengths[axis] @ lengths[k: k + 3]
             penetration = bound.side * (value - bound.limit)

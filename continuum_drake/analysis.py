@@ -1,0 +1,381 @@
+"""Delay and stability analysis of the sampled-data teleoperation loop (Fig. 2.7).
+
+The loop is multi-rate: the HaptOct and its impedance display update every h = 0.4 ms
+(2.5 kHz), the slave plant every 2 ms, its controller every 4 ms, and the link samples every
+96 h (26.04 Hz: 26 Hz rounded to whole haptic periods, as ``analysis_config`` sets it) and
+delivers after d = delay / h periods. Drake's ``Linearize`` takes one rate only, so
+``linearize_teleoperation`` assembles the loop itself as one linear system at the fastest
+rate, time-varying with the period of the slowest schedule (the hyperperiod, 480 h = 0.192 s):
+
+* Drake's ``Linearize`` of the slave plant (discrete ``PccPlant``) and the muscle map, and
+  difference Jacobians of the ``SlaveController`` update, the operator and the master
+  kinematics (Python systems without scalar conversion; linear at the operating point);
+* the HaptOct device's semi-implicit Euler step and the impedance display's error, packet
+  rate and force laws, which are linear by construction (written from their coefficients);
+* each link as a shift register of the packets in flight, read at the tick each packet arrives.
+
+The operating point is the rest configuration with every cable in tension (pretension inside
+(0, force_limit), no error deadband, no contact, no slew limiting): there the display is the
+linear law F = C_e e + C_de de, and small perturbations stay linear. Stability of the periodic
+system is the spectral radius of its monodromy matrix Phi (the product of one hyperperiod's
+per-tick maps): the loop's perturbations grow like exp(sigma t), sigma = ln rho(Phi) / T.
+All 9 cables and 3 sections are one coupled loop here.
+"""
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.systems.framework import OutputPortSelection
+from pydrake.systems.primitives import Linearize
+
+from continuum_drake.haptoct import HAPTIC_RATE, ImpedanceParams
+from continuum_drake.network import LinkParams
+
+LINK_TICKS = 96
+"""Link period in haptic ticks (2500 / 96 = 26.04 Hz)."""
+
+
+def analysis_config(one_way_delay=0.1, C_e=None, C_de=None, pretension=10.0, force_limit=20.0, duration=4.0,
+                    **changes):
+    """A teleoperation config at the linear operating point: the operator holds the master
+    still (the intent offsets the pretension), no plane, no deadband, link at 2500/96 Hz and
+    delays rounded to whole haptic ticks."""
+    from continuum_drake.teleop import experiment_config, master_hold
+
+    impedance = ImpedanceParams(C_e=1500.0 if C_e is None else C_e, C_de=10.0 if C_de is None else C_de,
+                                pretension=pretension, force_limit=force_limit, error_deadband=0.0,
+                                force_rate_limit=1e6)
+    h = 1.0 / HAPTIC_RATE
+    delay = round(one_way_delay / h) * h
+    links = dict(master_to_slave=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=0),
+                 slave_to_master=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=1))
+    config = experiment_config("unknown_obstacle", duration=duration, surface=None, impedance=impedance, **links)
+    hold = master_hold()
+    axial = config.operator.axial_stiffness
+    intent_q = hold.copy()
+    intent_q[2::3] += 3 * pretension / axial  # the hand balances the cables' pretension
+    zero = np.zeros_like(hold)
+    return replace(config, intent=lambda t: (intent_q, zero), **changes)
+
+
+@dataclass
+class LinearTeleoperation:
+    """The loop as a periodic linear system: x_{k+1} = A_k x_k, k modulo ``period`` ticks."""
+
+    maps: list
+    """(rows, matrix) per tick of the hyperperiod: x+[rows] = matrix @ x, other rows held."""
+    size: int
+    period: int
+    h: float
+    blocks: dict
+    """name -> slice of the state vector."""
+
+    def monodromy(self):
+        """Phi = A_{T-1} ... A_0 over one hyperperiod."""
+        X = np.eye(self.size)
+        for rows, matrix in self.maps:
+            X[rows] = matrix @ X
+        return X
+
+    def step(self, x, k):
+        rows, matrix = self.maps[k % self.period]
+        x = x.copy()
+        x[rows] = matrix @ x
+        return x
+
+    def spectral_radius(self):
+        return float(np.abs(np.linalg.eigvals(self.monodromy())).max())
+
+    def growth_rate(self):
+        """sigma [1/s]: perturbations grow (or decay, < 0) like exp(sigma t)."""
+        return math.log(self.spectral_radius()) / (self.period * self.h)
+
+
+def _linearize(system, context, input_port, output_port=OutputPortSelection.kNoOutput):
+    return Linearize(system, context, input_port_index=system.GetInputPort(input_port).get_index(),
+                     output_port_index=output_port)
+
+
+def _difference_jacobian(f, x0, step=1e-6):
+    """Central-difference Jacobian of f at x0 (exact up to rounding for the piecewise-linear
+    Python systems, which are linear at an interior operating point)."""
+    x0 = np.asarray(x0, dtype=float)
+    columns = []
+    for i in range(x0.size):
+        dx = np.zeros_like(x0)
+        dx[i] = step
+        columns.append((np.asarray(f(x0 + dx)) - np.asarray(f(x0 - dx))) / (2 * step))
+    return np.array(columns).T
+
+
+def _discrete_update_jacobians(system, context, inputs):
+    """(A, {port: B}) of a LeafSystem's unique periodic discrete update (one state group)."""
+    x0 = context.get_discrete_state(0).CopyToVector()
+    values = {name: np.array(system.GetInputPort(name).Eval(context)) for name in inputs}
+
+    def update(x=None, **override):
+        c = context.Clone()
+        if x is not None:
+            c.SetDiscreteState(0, x)
+        for name, value in override.items():
+            system.GetInputPort(name).FixValue(c, value)
+        return system.EvalUniquePeriodicDiscreteUpdate(c).get_vector(0).CopyToVector()
+
+    A = _difference_jacobian(lambda x: update(x), x0)
+    B = {name: _difference_jacobian(lambda u, name=name: update(**{name: u}), values[name]) for name in inputs}
+    return A, B
+
+
+def _feedthrough_jacobian(system, context, input_port, output_port):
+    value = np.array(system.GetInputPort(input_port).Eval(context))
+
+    def output(u):
+        c = context.Clone()
+        system.GetInputPort(input_port).FixValue(c, u)
+        return system.GetOutputPort(output_port).Eval(c)
+
+    return _difference_jacobian(output, value)
+
+
+def linearize_teleoperation(config, operating_point=None):
+    """The Fig. 2.7 loop of ``config`` (an ``analysis_config``) linearised at the operating
+    point: ``operating_point`` may give the slave plant's state x_p (default: its rest state).
+    Returns a ``LinearTeleoperation``."""
+    from continuum_drake.teleop import build_teleoperation_diagram
+
+    if config.surface is not None:
+        raise ValueError("the linear analysis is of free motion: config.surface must be None")
+    if config.impedance.error_deadband != 0:
+        raise ValueError("the linear analysis needs impedance.error_deadband = 0")
+    h = 1.0 / config.haptic_rate
+    link_ticks = _ticks(1.0 / config.master_to_slave.rate, h, "link period")
+    if _ticks(1.0 / config.slave_to_master.rate, h, "link period") != link_ticks:
+        raise ValueError("both links must have the same rate")
+    d_m2s = _ticks(config.master_to_slave.delay, h, "delay", allow_zero=True)
+    d_s2m = _ticks(config.slave_to_master.delay, h, "delay", allow_zero=True)
+    plant_ticks = _ticks(config.slave_time_step, h, "slave_time_step")
+    controller_ticks = _ticks(1.0 / config.slave_controller.rate, h, "controller period")
+    period = math.lcm(link_ticks, plant_ticks, controller_ticks)
+
+    diagram, hd = build_teleoperation_diagram(config, with_loggers=False)
+    model, device, impedance = hd["model"], hd["device"], hd["impedance"]
+    plant, controller = hd["plant"], hd["controller"]
+    n9 = 3 * device.N
+
+    # Drake linearisations of the subsystems, one at a time.
+    pc = plant.CreateDefaultContext()
+    if operating_point is not None:
+        plant.set_configuration(pc, operating_point[: model.nq], operating_point[model.nq:])
+    plant.GetInputPort("tau").FixValue(pc, np.zeros(model.nq))
+    plant.GetInputPort("external_forces").FixValue(pc, np.zeros(model.nq))
+    lp = _linearize(plant, pc, "tau")
+    A_p, B_p = lp.A(), lp.B()
+    muscles = diagram.GetSubsystemByName("muscles")
+    mc = muscles.CreateDefaultContext()
+    muscles.get_input_port(0).FixValue(mc, np.full(n9, config.muscles.p_rest))
+    D_m = Linearize(muscles, mc).D()
+    cc = controller.CreateDefaultContext()
+    x_p0 = pc.get_discrete_state(0).CopyToVector()
+    rest_lengths = model.tendon_lengths(x_p0[: model.nq])
+    started = np.zeros(cc.get_discrete_state(0).size())
+    started[-1] = 1.0
+    x_c0 = cc.get_discrete_state(0).CopyToVector() + started
+    cc.SetDiscreteState(0, x_c0)
+    rest_command = model.section_bends(x_p0[: model.nq]).ravel()
+    controller.GetInputPort("command").FixValue(cc, rest_command)
+    controller.GetInputPort("command_age").FixValue(cc, [0.0])
+    controller.GetInputPort("muscle_lengths").FixValue(cc, rest_lengths)
+    A_c, B_c = _discrete_update_jacobians(controller, cc, ["command", "muscle_lengths"])
+    B_cmd, B_len = B_c["command"], B_c["muscle_lengths"]
+    o = controller._offsets
+    pressures_rows, error_rows = slice(o[3], o[4]), slice(o[4], o[5])
+    operator = hd["operator"]
+    oc = operator.CreateDefaultContext()
+    q_hold = config.intent(0.0)[0]
+    operator.GetInputPort("device_configuration").FixValue(oc, q_hold)
+    operator.GetInputPort("device_velocity").FixValue(oc, np.zeros(n9))
+    D_op_q = _feedthrough_jacobian(operator, oc, "device_configuration", "force")
+    D_op_qd = _feedthrough_jacobian(operator, oc, "device_velocity", "force")
+    master = hd["master_kinematics"]
+    mkc = master.CreateDefaultContext()
+    master.GetInputPort("cable_lengths").FixValue(mkc, device.cable_lengths(q_hold))
+    D_mk = _feedthrough_jacobian(master, mkc, "cable_lengths", "command") @ device._J_block  # from device q
+    E = diagram.GetSubsystemByName("error_to_master").D()
+    T_p = np.hstack([model._tendon_map, np.zeros((n9, model.nq))])  # muscle lengths from x_p
+
+    # State layout.
+    n_buf_m = (d_m2s + link_ticks - 1) // link_ticks + 2
+    n_buf_s = (d_s2m + link_ticks - 1) // link_ticks + 2
+    sizes = [("dev_q", n9), ("dev_qd", n9), ("imp_F", n9), ("imp_last", n9), ("imp_rate", n9),
+             ("m2s", n_buf_m * n9), ("s2m", n_buf_s * n9), ("ctrl", A_c.shape[0]), ("plant", A_p.shape[0])]
+    blocks, start = {}, 0
+    for name, size in sizes:
+        blocks[name] = slice(start, start + size)
+        start += size
+    n = start
+
+    def sel(name, index=None):
+        """Selection matrix of a block (or of buffer entry ``index``)."""
+        S = np.zeros((blocks[name].stop - blocks[name].start if index is None else n9, n))
+        b = blocks[name]
+        if index is None:
+            S[:, b] = np.eye(b.stop - b.start)
+        else:
+            S[:, b.start + index * n9: b.start + (index + 1) * n9] = np.eye(n9)
+        return S
+
+    keep, gain, Jb = device._keep, device._gain, device._J_block
+    p = config.impedance
+    T_link = link_ticks * h
+
+    def buffer_output(name, k, d):
+        """Selection of the packet a link holds at tick k (pre-update), or None before any."""
+        last_sent = link_ticks * ((k - 1) // link_ticks)
+        visible = link_ticks * ((k - max(d, 1)) // link_ticks)
+        index = (last_sent - visible) // link_ticks
+        return sel(name, index)
+
+    maps = []
+    for k in range(period):
+        rows, rows_matrix = [], []
+        # Device (semi-implicit Euler) with operator and cable forces from pre-update values.
+        f_op = D_op_q @ sel("dev_q") + D_op_qd @ sel("dev_qd")
+        qd_new = keep[:, None] * sel("dev_qd") + gain[:, None] * (f_op - Jb.T @ sel("imp_F"))
+        rows_matrix += [sel("dev_q") + h * qd_new, qd_new]
+        rows += [blocks["dev_q"], blocks["dev_qd"]]
+        # Impedance: per-packet rate when a new packet shows at the input, then the force law.
+        e = E @ buffer_output("s2m", k, d_s2m)
+        if (k - max(d_s2m, 1)) % link_ticks == 0:
+            rate = (e - sel("imp_last")) / T_link
+            last = e
+        else:
+            rate, last = sel("imp_rate"), sel("imp_last")
+        rows_matrix += [p.C_e * e + p.C_de * rate, last, rate]
+        rows += [blocks["imp_F"], blocks["imp_last"], blocks["imp_rate"]]
+        if k % link_ticks == 0:  # both links sample; shift registers advance
+            for name, source, count in (("m2s", D_mk @ sel("dev_q"), n_buf_m),
+                                        ("s2m", sel("ctrl")[error_rows], n_buf_s)):
+                entries = [source] + [sel(name, j) for j in range(count - 1)]
+                rows_matrix.append(np.vstack(entries))
+                rows.append(blocks[name])
+        if k % controller_ticks == 0:
+            command = buffer_output("m2s", k, d_m2s)
+            rows_matrix.append(A_c @ sel("ctrl") + B_cmd @ command + B_len @ T_p @ sel("plant"))
+            rows.append(blocks["ctrl"])
+        if k % plant_ticks == 0:
+            rows_matrix.append(A_p @ sel("plant") + B_p @ D_m @ sel("ctrl")[pressures_rows])
+            rows.append(blocks["plant"])
+        index = np.concatenate([np.arange(r.start, r.stop) for r in rows])
+        maps.append((index, np.vstack(rows_matrix)))
+    return LinearTeleoperation(maps, n, period, h, blocks)
+
+
+def _ticks(duration, h, name, allow_zero=False):
+    ticks = duration / h
+    if abs(ticks - round(ticks)) > 1e-6 or (round(ticks) < 1 and not allow_zero):
+        raise ValueError(f"{name} ({duration} s) must be a whole number of haptic periods ({h} s)")
+    return int(round(ticks))
+
+
+def simulate_perturbation(config, perturbation=None, duration=None):
+    """Run the nonlinear diagram of ``config`` from the operating point with the master's
+    configuration offset by ``perturbation`` (3N)
+    (default 0.01 rad on every u and v and 1 mm on every s).
+    Returns (times [s], deviation [rad or m]: the largest |q_master - q_hold| at each sample)."""
+    from pydrake.systems.analysis import Simulator
+
+    from continuum_drake.teleop import build_teleoperation_diagram, master_hold
+
+    diagram, handles = build_teleoperation_diagram(config)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    device = handles["device"]
+    dc = device.GetMyMutableContextFromRoot(context)
+    q_hold = master_hold()  # the equilibrium: the hand's offset balances the pretension
+    if perturbation is None:
+        perturbation = np.tile([0.01, 0.01, 0.001], 3)
+    device.set_configuration(dc, q_hold + perturbation)
+    impedance = handles["impedance"]
+    impedance.GetMyMutableContextFromRoot(context).SetDiscreteState(
+        0, np.full(3 * device.N, config.impedance.pretension))  # start in tension, no jolt
+    simulator.AdvanceTo(config.duration if duration is None else duration)
+    log = handles["log_master"].FindLog(context)
+    deviation = np.abs(log.data().T - q_hold).max(axis=1)
+    return log.sample_times(), deviation
+
+
+def envelope(times, deviation, window=0.25):
+    """(centres, peaks): the largest |deviation| in consecutive windows [s]."""
+    edges = np.arange(times[0], times[-1] - window / 2, window)
+    centres = edges + window / 2
+    peaks = np.array([deviation[(times >= a) & (times < a + window)].max() for a in edges])
+    return centres, peaks
+
+
+def measured_growth_rate(times, deviation, start, stop, window=0.25):
+    """Growth rate [1/s] of the deviation's envelope: the slope of log(peak per window)
+    against time over [start, stop] s."""
+    centres, peaks = envelope(times, deviation, window)
+    mask = (centres >= start) & (centres <= stop) & (peaks > 0)
+    if mask.sum() < 3:
+        raise ValueError("fewer than three envelope windows in [start, stop]")
+    slope, _ = np.polyfit(centres[mask], np.log(peaks[mask]), 1)
+    return float(slope)
+
+
+def linear_response(linear, perturbation, duration, sample_period=0.01):
+    """(times, deviation) of the linear model from a master perturbation (as
+    ``simulate_perturbation`` reports the nonlinear one)."""
+    x = np.zeros(linear.size)
+    x[linear.blocks["dev_q"]] = perturbation
+    every = int(round(sample_period / linear.h))
+    times, deviation = [], []
+    for k in range(int(round(duration / linear.h)) + 1):
+        if k % every == 0:
+            times.append(k * linear.h)
+            deviation.append(np.abs(x[linear.blocks["dev_q"]]).max())
+        x = linear.step(x, k)
+    return np.array(times), np.array(deviation)
+
+
+def validate_point(config, perturbation, start, stop):
+    """Linear prediction vs nonlinear simulation at one point: returns dict with sigma (from
+    rho(Phi)), the envelope rates of the linear and the nonlinear responses over
+    [start, stop] s, and the two stability verdicts."""
+    linear = linearize_teleoperation(config)
+    sigma = linear.growth_rate()
+    t_lin, d_lin = linear_response(linear, perturbation, stop + 0.25)
+    t_nl, d_nl = simulate_perturbation(config, perturbation, stop + 0.25)
+    measured = measured_growth_rate(t_nl, d_nl, start, stop)
+    return {"sigma_linear": sigma, "envelope_rate_linear": measured_growth_rate(t_lin, d_lin, start, stop),
+            "envelope_rate_nonlinear": measured, "stable_linear": sigma < 0, "stable_nonlinear": measured < 0,
+            "times": t_nl, "deviation_nonlinear": d_nl, "deviation_linear": d_lin[: len(t_nl)]}
+
+
+def delay_stability_map(config_for, one_way_delays, gains):
+    """Spectral radius rho(Phi) (per hyperperiod) over a grid.
+
+    ``config_for(delay, gain)`` returns the analysis config of one grid point (for example
+    ``lambda d, g: analysis_config(d, C_e=g)``). Returns (rho, sigma) arrays of shape
+    (len(one_way_delays), len(gains)); sigma [1/s] the growth rates.
+    """
+    rho = np.zeros((len(one_way_delays), len(gains)))
+    sigma = np.zeros_like(rho)
+    for i, delay in enumerate(one_way_delays):
+        for j, gain in enumerate(gains):
+            linear = linearize_teleoperation(config_for(delay, gain))
+            rho[i, j] = linear.spectral_radius()
+            sigma[i, j] = math.log(rho[i, j]) / (linear.period * linear.h)
+    return rho, sigma
+
+
+def critical_value(values, rho):
+    """The first value along a 1-D sweep where rho crosses 1 (linear interpolation in log rho),
+    or None if the sweep never crosses."""
+    log_rho = np.log(np.asarray(rho))
+    for k in range(1, len(values)):
+        if log_rho[k - 1] < 0 <= log_rho[k]:
+            f = -log_rho[k - 1] / (log_rho[k] - log_rho[k - 1])
+            return float(values[k - 1] + f * (values[k] - values[k - 1]))
+    return None
