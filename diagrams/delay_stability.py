@@ -1,0 +1,146 @@
+"""Delay and stability of the direct force-reflecting teleoperation loop (2.4, 5.1.1).
+
+Linearises the multi-rate loop of Fig. 2.7 (2.5 kHz haptic, 26 Hz link, 2 ms slave, 4 ms
+controller) about rest and maps its stability: spectral radius of the monodromy over
+one-way delay x C_e and C_e x C_de, the critical delay of each C_e, the largest C_e stable at
+0.1 s, and three points checked against the nonlinear diagram. Also the largest passive wall
+stiffness rendered locally (2.5 kHz) and over the link (26 Hz) by Colgate and Schenkel's
+b > K T / 2 + B. Writes out/delay_stability/*.png and results.json.
+
+    python diagrams/delay_stability.py [--quick] [--out out/delay_stability]
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from continuum_drake.analysis import (  # noqa: E402
+    analysis_config,
+    critical_value,
+    delay_stability_map,
+    validate_point,
+)
+from continuum_drake.haptoct import HAPTIC_RATE, DeviceDynamics  # noqa: E402
+from continuum_drake.network import DEFAULT_LINK_RATE  # noqa: E402
+from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
+
+VALIDATION = (  # (label, delay [s], C_e [N/m], perturbation amplitude, window [s])
+    ("clearly stable", 0.1, 300.0, 0.02, (1.0, 3.0)),
+    ("near critical", 0.1, 470.0, 0.01, (1.0, 5.0)),
+    ("clearly unstable", 0.1, 800.0, 0.0005, (0.5, 2.5)),
+)
+
+
+def progress(done, total, label):
+    print(f"\r  {label}: {done}/{total}", end="" if done < total else "\n", file=sys.stderr, flush=True)
+
+
+def run_map(delays, gains, config_for, label):
+    rho = np.zeros((len(delays), len(gains)))
+    for i, d in enumerate(delays):
+        rho[i] = delay_stability_map(config_for, [d], gains)[0][0]
+        progress(i + 1, len(delays), label)
+    return rho
+
+
+def plot_map(x, y, rho, xlabel, ylabel, title, path, xlog=True):
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    sigma = np.log(rho) / 0.192
+    mesh = ax.pcolormesh(x, y, sigma, shading="auto", cmap="RdBu_r", vmin=-6, vmax=6)
+    ax.contour(x, y, rho, levels=[1.0], colors="k", linewidths=1.5)
+    fig.colorbar(mesh, ax=ax, label="growth rate sigma [1/s] (black: rho = 1)")
+    if xlog:
+        ax.set_xscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=os.path.join("out", "delay_stability"))
+    parser.add_argument("--quick", action="store_true", help="coarse grids, no validation runs")
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    n = 5 if args.quick else 13
+    delays = np.linspace(0.0, 0.3, n)
+    gains = np.geomspace(100.0, 3000.0, n)
+    print("[1/4] delay x C_e map (C_de = 10 N s/m)", file=sys.stderr)
+    rho_delay = run_map(delays, gains, lambda d, g: analysis_config(d, C_e=g), "delays")
+    plot_map(gains, delays, rho_delay, "C_e [N/m]", "one-way delay [s]",
+             "Direct force reflection, 2.5 kHz haptic / 26 Hz link", os.path.join(args.out, "map_delay_Ce.png"))
+    print("[2/4] C_e x C_de map at 0.1 s", file=sys.stderr)
+    rates = np.linspace(0.0, 40.0, n)
+    rho_rate = run_map(rates, gains, lambda cde, g: analysis_config(0.1, C_e=g, C_de=cde), "C_de values")
+    plot_map(gains, rates, rho_rate, "C_e [N/m]", "C_de [N s/m]", "At 0.1 s one-way delay",
+             os.path.join(args.out, "map_Ce_Cde.png"))
+    critical_delay = [critical_value(delays, rho_delay[:, j]) for j in range(len(gains))]
+    fine = np.geomspace(100.0, 3000.0, 25 if args.quick else 60)
+    rho_fine = delay_stability_map(lambda d, g: analysis_config(d, C_e=g), [0.1], fine)[0][0]
+    largest = critical_value(fine, rho_fine)
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    ax.plot(gains, [np.nan if c is None else c for c in critical_delay], "o-")
+    ax.set_xscale("log")
+    ax.set_xlabel("C_e [N/m]")
+    ax.set_ylabel("critical one-way delay [s]")
+    ax.set_title("Smallest unstable delay per gain (none plotted: stable over 0-0.3 s)", fontsize=10)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure_atomic(fig, os.path.join(args.out, "critical_delay.png"), dpi=110)
+    plt.close(fig)
+
+    # Colgate-Schenkel: passive iff b > K T / 2 + B, i.e. K_max = 2 (b - B) / T (B = 0 here).
+    b_axial = DeviceDynamics().axial_damping / 3  # the device's axial damping shared by its 3 cables
+    walls = {"local_2500Hz_N_per_m": 2 * b_axial * HAPTIC_RATE,
+             "over_link_26Hz_N_per_m": 2 * b_axial * DEFAULT_LINK_RATE}
+    results = {"delays_s": delays.tolist(), "C_e_N_per_m": gains.tolist(), "rho_delay_Ce": rho_delay.tolist(),
+               "C_de_N_s_per_m": rates.tolist(), "rho_Ce_Cde": rho_rate.tolist(),
+               "critical_delay_s": critical_delay, "largest_stable_C_e_at_0.1s": largest,
+               "error_force_for_9mm_at_that_C_e_N": None if largest is None else largest * 0.009,
+               "passive_wall_stiffness": walls}
+    if not args.quick:
+        print("[3/4] validation against the nonlinear diagram", file=sys.stderr)
+        fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+        checks = []
+        for k, (label, delay, ce, amp, (t0, t1)) in enumerate(VALIDATION):
+            r = validate_point(analysis_config(delay, C_e=ce, duration=t1 + 0.5), np.tile([amp, amp, amp / 10], 3), t0, t1)
+            checks.append({"label": label, "delay_s": delay, "C_e": ce, "window_s": [t0, t1],
+                           **{key: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v)) for key, v in r.items()
+                              if not isinstance(v, np.ndarray)}})
+            axes[k].semilogy(r["times"], r["deviation_nonlinear"], label="nonlinear diagram")
+            axes[k].semilogy(r["times"], r["deviation_linear"], "--", label="linear model")
+            axes[k].axvspan(t0, t1, color="0.9")
+            axes[k].set_title(f"{label}: C_e {ce:g}, sigma {r['sigma_linear']:+.2f} vs {r['envelope_rate_nonlinear']:+.2f}",
+                              fontsize=9)
+            axes[k].set_xlabel("time [s]")
+            progress(k + 1, len(VALIDATION), "points")
+        axes[0].set_ylabel("largest master deviation")
+        axes[0].legend(fontsize=8)
+        fig.tight_layout()
+        save_figure_atomic(fig, os.path.join(args.out, "validation.png"), dpi=110)
+        plt.close(fig)
+        results["validation"] = checks
+    print("[4/4] writing results", file=sys.stderr)
+    results["wall_time_s"] = time.perf_counter() - start
+    write_text_atomic(os.path.join(args.out, "results.json"), json.dumps(results, indent=2) + "\n")
+    print(f"largest C_e stable at 0.1 s one-way delay: {largest:.0f} N/m" if largest else "no crossing found")
+    for c in results.get("validation", []):
+        print(f"  {c['label']:<17} sigma linear {c['sigma_linear']:+.3f} 1/s, nonlinear {c['envelope_rate_nonlinear']:+.3f} 1/s")
+    print(f"passive wall stiffness: {walls['local_2500Hz_N_per_m']:.0f} N/m locally, "
+          f"{walls['over_link_26Hz_N_per_m']:.0f} N/m over the link")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
