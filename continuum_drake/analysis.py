@@ -43,7 +43,7 @@ def analysis_config(one_way_delay=0.1, C_e=None, C_de=None, pretension=10.0, for
     delays rounded to whole haptic ticks."""
     from continuum_drake.teleop import experiment_config, master_hold
 
-    impedance = ImpedanceParams(C_e=1500.0 if C_e is None else C_e, C_de=10.0 if C_de is None else C_de,
+    impedance = ImpedanceParams(C_e=450.0 if C_e is None else C_e, C_de=10.0 if C_de is None else C_de,
                                 pretension=pretension, force_limit=force_limit, error_deadband=0.0,
                                 force_rate_limit=1e6)
     h = 1.0 / HAPTIC_RATE

@@ -238,8 +238,11 @@ class Bound:
 class ImpedanceParams:
     """Gains of the impedance display, eq. 2.4-2.5 and 2.10 (per cable)."""
 
-    C_e: float = 1500.0
-    """Force per unit slave error [N/m] (of master cable length)."""
+    C_e: float = 450.0
+    """Force per unit slave error [N/m] (of master cable length). The default is just below
+    the largest gain for which the direct loop is stable at 0.1 s one-way delay (467 N/m,
+    ``diagrams/delay_stability.py``); at 1500 N/m it is unstable even without delay (the 26 Hz
+    link's sample-and-hold)."""
     C_de: float = 10.0
     """Force per unit error rate [N s/m]."""
     pretension: float = 0.0
