@@ -137,3 +137,141 @@ class NetworkLink(LeafSystem):
         t = context.get_time()
         sent = self._newest(context.get_abstract_state(0).get_value(), t)[1]
         output.SetFromVector([t if sent == -math.inf else t - sent])
+
+
+@dataclass(frozen=True)
+class WaveParams:
+    """A wave-variable channel (Niemeyer and Slotine 1991, 2004) per cable."""
+
+    b: float = 40.0
+    """Wave impedance [N s/m] per cable: felt free-space mass about b T, contact stiffness
+    about b / T (T the one-way delay)."""
+    drift_gain: float = 0.5
+    """Position-drift correction [1/s]: the slave's command relaxes towards the master's
+    (transmitted) cable lengths at this rate."""
+    passivity_control: bool = True
+    """Hannaford-Ryu time-domain passivity controller on the master port."""
+
+    def __post_init__(self):
+        for name in ("b", "drift_gain"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0) or (name == "b" and value == 0):
+                raise ValueError(f"{name} must be {'> 0' if name == 'b' else '>= 0'}, got {value!r}")
+
+
+class WaveMaster(LeafSystem):
+    """Master end of a wave channel with a passivity observer and controller.
+
+    .. pydrake_system::
+
+        name: WaveMaster
+        input_ports:
+        - master_velocity
+        - master_position
+        - wave_in
+        output_ports:
+        - wave_out
+        - master_force
+        - observed_energy
+
+    Per cable (velocity xdot [m/s] of the master cable, received wave v):
+    F = b xdot - sqrt(2b) v and u = (b xdot + F) / sqrt(2b) = sqrt(2b) xdot - v, sent with the
+    master cable positions for drift correction (``wave_out`` = [u, x]). Every update the
+    observer accumulates E += dT F_applied . xdot (the energy the operator put into the channel;
+    F_applied is F after the pretension and the [0, force_limit] limits that cables impose);
+    with the controller on, when E would turn negative it adds the damping
+    alpha = -E / (dT |xdot|^2) that restores E = 0 (Hannaford and Ryu 2002). ``master_force``
+    is pretension + F_applied [N] (for the device's cable_forces), ``observed_energy`` E [J].
+    """
+
+    def __init__(self, size, params=WaveParams(), rate=2500.0, pretension=3.0, force_limit=8.0):
+        super().__init__()
+        self.size, self.params = int(size), params
+        self.dt = 1.0 / rate
+        self.pretension, self.force_limit = float(pretension), float(force_limit)
+        if not 0 <= pretension < force_limit:
+            raise ValueError("pretension must be in [0, force_limit)")
+        self._xdot = self.DeclareVectorInputPort("master_velocity", self.size)
+        self._x = self.DeclareVectorInputPort("master_position", self.size)
+        self._v = self.DeclareVectorInputPort("wave_in", self.size)
+        self.DeclareVectorOutputPort("wave_out", BasicVector(2 * self.size), self._calc_wave)
+        forces = self.DeclareDiscreteState(np.full(self.size, self.pretension))
+        energy = self.DeclareDiscreteState(np.zeros(1))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
+        self.DeclareStateOutputPort("master_force", forces)
+        self.DeclareStateOutputPort("observed_energy", energy)
+
+    def _calc_wave(self, context, output):
+        b = self.params.b
+        xdot = self._xdot.Eval(context)
+        output.SetFromVector(np.concatenate([math.sqrt(2 * b) * xdot - self._v.Eval(context), self._x.Eval(context)]))
+
+    def _update(self, context, discrete_state):
+        b = self.params.b
+        xdot, v = self._xdot.Eval(context), self._v.Eval(context)
+        if not math.isfinite(xdot.sum() + v.sum()):
+            raise ValueError("WaveMaster input 'master_velocity' or 'wave_in' is not finite")
+        F = b * xdot - math.sqrt(2 * b) * v
+        applied = np.clip(self.pretension + F, 0.0, self.force_limit) - self.pretension
+        energy = context.get_discrete_state(1).get_value()[0] + self.dt * float(applied @ xdot)
+        speed2 = float(xdot @ xdot)
+        if self.params.passivity_control and energy < 0 and speed2 > 1e-12:
+            alpha = -energy / (self.dt * speed2)
+            damped = np.clip(self.pretension + applied + alpha * xdot, 0.0, self.force_limit) - self.pretension
+            energy += self.dt * float((damped - applied) @ xdot)
+            applied = damped
+        discrete_state.get_mutable_vector(0).SetFromVector(self.pretension + applied)
+        discrete_state.get_mutable_vector(1).SetFromVector([energy])
+
+
+class WaveSlave(LeafSystem):
+    """Slave end of a wave channel: wave in, position command out, matched coupling.
+
+    .. pydrake_system::
+
+        name: WaveSlave
+        input_ports:
+        - wave_in
+        - slave_position
+        output_ports:
+        - wave_out
+        - command
+
+    ``wave_in`` = [u, x_master] from the link; ``slave_position`` x_s, the slave's cable
+    lengths in master units [m]. The slave side couples its command x_d to the slave through
+    F_s = C (x_d - x_s) [N] (C = ``coupling``) and moves the command with the wave velocity
+    xdot_d = (sqrt(2b) u - F_s) / b, integrated implicitly (stable for any C dt / b) every
+    1/rate s, with the drift correction drift_gain (x_master - x_d). ``wave_out``
+    v = u - sqrt(2 / b) F_s; ``command`` x_d [m].
+    """
+
+    def __init__(self, size, initial_command, params=WaveParams(), rate=250.0, coupling=450.0):
+        super().__init__()
+        self.size, self.params = int(size), params
+        self.dt = 1.0 / rate
+        if not coupling > 0:
+            raise ValueError(f"coupling must be > 0 N/m, got {coupling}")
+        self.coupling = float(coupling)
+        self._u = self.DeclareVectorInputPort("wave_in", 2 * self.size)
+        self._xs = self.DeclareVectorInputPort("slave_position", self.size)
+        command = self.DeclareDiscreteState(np.asarray(initial_command, dtype=float))
+        self.DeclareVectorOutputPort("wave_out", BasicVector(self.size), self._calc_wave,
+                                     prerequisites_of_calc={self.xd_ticket(), self._u.ticket(), self._xs.ticket()})
+        self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
+        self.DeclareStateOutputPort("command", command)
+
+    def _calc_wave(self, context, output):
+        u = self._u.Eval(context)[: self.size]
+        force = self.coupling * (context.get_discrete_state(0).get_value() - self._xs.Eval(context))
+        output.SetFromVector(u - math.sqrt(2.0 / self.params.b) * force)
+
+    def _update(self, context, discrete_state):
+        b, C, dt = self.params.b, self.coupling, self.dt
+        packet, x_s = self._u.Eval(context), self._xs.Eval(context)
+        if not math.isfinite(packet.sum() + x_s.sum()):
+            raise ValueError("WaveSlave input 'wave_in' or 'slave_position' is not finite")
+        u, x_master = packet[: self.size], packet[self.size:]
+        x_d = context.get_discrete_state(0).get_value()
+        drift = self.params.drift_gain * (x_master - x_d)
+        discrete_state.get_mutable_vector(0).SetFromVector(
+            (x_d + dt * ((math.sqrt(2 * b) * u + C * x_s) / b + drift)) / (1.0 + dt * C / b))

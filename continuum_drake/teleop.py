@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, MatrixGain
+from pydrake.systems.primitives import Adder, AffineSystem, ConstantVectorSource, LogVectorOutput, MatrixGain
 
 from continuum_drake.haptoct import (
     HAPTIC_RATE,
@@ -45,7 +45,8 @@ from continuum_drake.haptoct import (
     default_scaling,
     error_to_master_matrix,
 )
-from continuum_drake.network import LinkParams, NetworkLink
+from continuum_drake.network import LinkParams, NetworkLink, WaveMaster, WaveParams, WaveSlave
+from continuum_drake.kinematics import tendon_jacobian, tendon_lengths
 from continuum_drake.params import HAPTOCT, OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.slave import (
@@ -160,6 +161,12 @@ class TeleopConfig:
     segments_per_section: int = 2
     log_period: float = LOG_PERIOD
     """Sampling period of every logged signal [s]."""
+    channel: str = "direct"
+    """"direct": position forward, error-force back (2.2.6, Fig. 2.7); "wave": wave
+    variables per cable with a passivity controller (``continuum_drake.network.WaveMaster``)."""
+    wave: WaveParams = field(default_factory=WaveParams)
+    wave_pretension: float = 3.0
+    """Cable pretension of the wave scheme [N] (keeps its bilateral forces inside [0, limit])."""
     intent: object = None
     """Callable t -> (q_intent, qd_intent) for the operator."""
 
@@ -170,6 +177,8 @@ class TeleopConfig:
             raise ValueError(f"duration must be a positive number of seconds, got {self.duration!r}")
         if not callable(self.intent):
             raise ValueError("intent must be a callable t -> (q, qd)")
+        if self.channel not in ("direct", "wave"):
+            raise ValueError(f"channel must be 'direct' or 'wave', got {self.channel!r}")
 
 
 def experiment_config(experiment, one_way_delay=0.0, duration=None, seed=0, **changes):
@@ -224,25 +233,85 @@ def build_teleoperation_diagram(config, with_loggers=True):
     h["device"] = device = builder.AddNamedSystem(
         "haptoct_device", HaptOctDevice(dynamics=config.device, rate=config.haptic_rate,
                                         initial=config.intent(0.0)[0]))
-    h["operator"] = operator = builder.AddNamedSystem("operator", Operator(config.intent, N, config.operator))
+    intent = config.intent
+    if config.channel == "wave":
+        # The hand also balances the wave scheme's constant cable pretension (3 cables each).
+        offset = np.tile([0.0, 0.0, 3 * config.wave_pretension / config.operator.axial_stiffness], N)
+        intent = lambda t, base=config.intent: (base(t)[0] + offset, base(t)[1])  # noqa: E731
+    h["operator"] = operator = builder.AddNamedSystem("operator", Operator(intent, N, config.operator))
     h["impedance"] = impedance = builder.AddNamedSystem(
         "impedance", HaptOctImpedance(config.impedance, rate=config.haptic_rate))
     builder.Connect(device.GetOutputPort("configuration"), operator.GetInputPort("device_configuration"))
     builder.Connect(device.GetOutputPort("velocity"), operator.GetInputPort("device_velocity"))
     builder.Connect(operator.GetOutputPort("force"), device.GetInputPort("operator_force"))
     builder.Connect(device.GetOutputPort("cable_lengths"), impedance.GetInputPort("cable_lengths"))
-    builder.Connect(impedance.GetOutputPort("cable_forces"), device.GetInputPort("cable_forces"))
     h["master_kinematics"] = master = builder.AddNamedSystem("master_kinematics", MasterKinematics(scaling))
     builder.Connect(device.GetOutputPort("cable_lengths"), master.GetInputPort("cable_lengths"))
     rest_command = np.concatenate([[0.0, 0.0, s.length] for s in model.sections])
-    h["link_m2s"] = link_m2s = builder.AddNamedSystem(
-        "link_master_to_slave", NetworkLink(3 * N, config.master_to_slave, initial=rest_command))
-    builder.Connect(master.GetOutputPort("command"), link_m2s.GetInputPort("input"))
-    h["link_s2m"] = link_s2m = builder.AddNamedSystem("link_slave_to_master", NetworkLink(3 * N, config.slave_to_master))
-    h["error_scaling"] = to_master = builder.AddNamedSystem(
-        "error_to_master", MatrixGain(error_to_master_matrix(scaling, model.sections)))
-    builder.Connect(link_s2m.GetOutputPort("output"), to_master.get_input_port(0))
-    builder.Connect(to_master.get_output_port(0), impedance.GetInputPort("slave_error"))
+    E = error_to_master_matrix(scaling, model.sections)
+    if config.channel == "direct":
+        h["link_m2s"] = link_m2s = builder.AddNamedSystem(
+            "link_master_to_slave", NetworkLink(3 * N, config.master_to_slave, initial=rest_command))
+        builder.Connect(master.GetOutputPort("command"), link_m2s.GetInputPort("input"))
+        h["link_s2m"] = link_s2m = builder.AddNamedSystem(
+            "link_slave_to_master", NetworkLink(3 * N, config.slave_to_master))
+        h["error_scaling"] = to_master = builder.AddNamedSystem("error_to_master", MatrixGain(E))
+        builder.Connect(link_s2m.GetOutputPort("output"), to_master.get_input_port(0))
+        builder.Connect(to_master.get_output_port(0), impedance.GetInputPort("slave_error"))
+        command_port, error_sink = link_m2s.GetOutputPort("output"), link_s2m.GetInputPort("input")
+        error_log = to_master.get_output_port(0)
+    else:
+        master_lengths = device.cable_lengths(config.intent(0.0)[0])
+        h["wave_master"] = wave_m = builder.AddNamedSystem(
+            "wave_master", WaveMaster(3 * N, config.wave, config.haptic_rate, config.wave_pretension,
+                                      config.impedance.force_limit))
+        velocity = builder.AddNamedSystem("cable_velocity", MatrixGain(device._J_block))
+        builder.Connect(device.GetOutputPort("velocity"), velocity.get_input_port(0))
+        builder.Connect(velocity.get_output_port(0), wave_m.GetInputPort("master_velocity"))
+        builder.Connect(device.GetOutputPort("cable_lengths"), wave_m.GetInputPort("master_position"))
+        h["link_m2s"] = link_m2s = builder.AddNamedSystem(
+            "link_master_to_slave", NetworkLink(6 * N, config.master_to_slave,
+                                                initial=np.concatenate([np.zeros(3 * N), master_lengths])))
+        builder.Connect(wave_m.GetOutputPort("wave_out"), link_m2s.GetInputPort("input"))
+        h["link_s2m"] = link_s2m = builder.AddNamedSystem(
+            "link_slave_to_master", NetworkLink(3 * N, config.slave_to_master))
+        builder.Connect(link_s2m.GetOutputPort("output"), wave_m.GetInputPort("wave_in"))
+        h["wave_slave"] = wave_s = builder.AddNamedSystem(
+            "wave_slave", WaveSlave(3 * N, master_lengths, config.wave, config.slave_controller.rate,
+                                    coupling=config.impedance.C_e))
+        builder.Connect(link_m2s.GetOutputPort("output"), wave_s.GetInputPort("wave_in"))
+        builder.Connect(wave_s.GetOutputPort("wave_out"), link_s2m.GetInputPort("input"))
+        # The slave follows the wave command (cable lengths in master units) through the
+        # same kinematics and scaling as the direct scheme (affine: Table 2.1 is linear).
+        G, g0 = scaling.matrices()
+        K = G @ np.linalg.inv(device._J_block)
+        to_command = builder.AddNamedSystem("wave_command", AffineSystem(
+            np.zeros((0, 0)), np.zeros((0, 3 * N)), np.zeros(0), np.zeros((3 * N, 0)), K, g0))
+        builder.Connect(wave_s.GetOutputPort("command"), to_command.get_input_port(0))
+        # The slave's cable lengths in master units: x_s = J_m G^-1 (J_s^-1 l_s - g0), affine.
+        J_s = np.zeros((3 * N, 3 * N))
+        for i, sec in enumerate(model.sections):
+            J_s[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(sec.d)
+        back = device._J_block @ np.linalg.inv(G)
+        to_master_units = builder.AddNamedSystem("slave_position", AffineSystem(
+            np.zeros((0, 0)), np.zeros((0, 3 * N)), np.zeros(0), np.zeros((3 * N, 0)),
+            back @ np.linalg.inv(J_s), -back @ g0))
+        builder.Connect(to_master_units.get_output_port(0), wave_s.GetInputPort("slave_position"))
+        # Local display terms (max length, virtual bounds) still come from the impedance.
+        no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(3 * N)))
+        builder.Connect(no_error.get_output_port(0), impedance.GetInputPort("slave_error"))
+        total = builder.AddNamedSystem("cable_force_sum", Adder(2, 3 * N))
+        command_port, error_sink = to_command.get_output_port(0), None
+        error_log = wave_s.GetOutputPort("wave_out")
+        h["log_energy"] = log(wave_m.GetOutputPort("observed_energy"))
+    if config.channel == "direct":
+        builder.Connect(impedance.GetOutputPort("cable_forces"), device.GetInputPort("cable_forces"))
+        force_port = impedance.GetOutputPort("cable_forces")
+    else:
+        builder.Connect(impedance.GetOutputPort("cable_forces"), total.get_input_port(0))
+        builder.Connect(wave_m.GetOutputPort("master_force"), total.get_input_port(1))
+        builder.Connect(total.get_output_port(0), device.GetInputPort("cable_forces"))
+        force_port = total.get_output_port(0)
     h["model"] = model
     if config.with_slave:
         h["plant"] = plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.slave_time_step))
@@ -250,13 +319,16 @@ def build_teleoperation_diagram(config, with_loggers=True):
             "slave_controller", SlaveController(model, config.muscles, config.slave_controller))
         saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, config.muscles))
         muscles = builder.AddNamedSystem("muscles", make_muscle_actuation(model, config.muscles))
-        builder.Connect(link_m2s.GetOutputPort("output"), controller.GetInputPort("command"))
+        builder.Connect(command_port, controller.GetInputPort("command"))
         builder.Connect(link_m2s.GetOutputPort("age"), controller.GetInputPort("command_age"))
         builder.Connect(plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
         builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
         builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
         builder.Connect(muscles.get_output_port(0), plant.GetInputPort("tau"))
-        builder.Connect(controller.GetOutputPort("error"), link_s2m.GetInputPort("input"))
+        if error_sink is not None:
+            builder.Connect(controller.GetOutputPort("error"), error_sink)
+        else:
+            builder.Connect(plant.GetOutputPort("tendon_lengths"), to_master_units.get_input_port(0))
         if config.surface is not None:
             h["surface"] = surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
             builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
@@ -267,15 +339,19 @@ def build_teleoperation_diagram(config, with_loggers=True):
         h["log_pressures"] = log(saturation.get_output_port(0))
         h["log_watchdog"] = log(controller.GetOutputPort("watchdog"))
     else:
-        zero = builder.AddNamedSystem("no_slave", MatrixGain(np.zeros((3 * N, 3 * N))))
-        builder.Connect(master.GetOutputPort("command"), zero.get_input_port(0))
-        builder.Connect(zero.get_output_port(0), link_s2m.GetInputPort("input"))
+        if error_sink is not None:
+            zero = builder.AddNamedSystem("no_slave", ConstantVectorSource(np.zeros(3 * N)))
+            builder.Connect(zero.get_output_port(0), error_sink)
+        else:
+            still = builder.AddNamedSystem("no_slave", ConstantVectorSource(
+                np.concatenate([tendon_lengths(0.0, 0.0, sec.length, sec.d) for sec in model.sections])))
+            builder.Connect(still.get_output_port(0), to_master_units.get_input_port(0))
     h["log_master"] = log(device.GetOutputPort("configuration"))
     h["log_lengths"] = log(device.GetOutputPort("cable_lengths"))
-    h["log_forces"] = log(impedance.GetOutputPort("cable_forces"))
+    h["log_forces"] = log(force_port)
     h["log_hand"] = log(operator.GetOutputPort("force"))
-    h["log_command"] = log(link_m2s.GetOutputPort("output"))
-    h["log_error"] = log(to_master.get_output_port(0))
+    h["log_command"] = log(command_port)
+    h["log_error"] = log(error_log)
     diagram = builder.Build()
     diagram.set_name("teleoperation")
     return diagram, {k: v for k, v in h.items() if v is not None}
@@ -343,10 +419,14 @@ def summarize(result):
     """Summary figures of a run (see ``diagrams/teleoperation.py``)."""
     s = result.signals
     forces = s["forces"]
+    if result.config.channel == "wave":  # what the operator feels beyond the constant pretension
+        forces = np.maximum(forces - result.config.wave_pretension, 0.0)
     distal = forces[:, 3 * DISTAL: 3 * DISTAL + 3]
     summary = {"max_cable_force_N": float(forces.max()), "min_cable_force_N": float(forces.min()),
                "real_time_factor": result.config.duration / result.wall_time,
                "finite": bool(all(np.all(np.isfinite(x)) for x in s.values()))}
+    if "energy" in s:
+        summary["min_observed_energy_J"] = float(s["energy"].min())
     q_m = s["master"]
     if result.config.experiment == "max_length":
         l_max = result.config.impedance.l_max[DISTAL]
@@ -381,7 +461,7 @@ def summarize(result):
             summary["force_while_u_nonpositive_N"] = float(distal[u <= -1e-3].max()) if np.any(u <= -1e-3) else 0.0
             summary["cable1_max_N"] = float(distal[:, 0].max())
             summary["cable3_max_N"] = float(distal[:, 2].max())
-        else:
+        elif "contact" in s:
             contact = s["contact"][:, 0] > 0
             impulse = magnitude.sum()
             summary["contact_force_fraction"] = float(magnitude[contact].sum() / impulse) if impulse > 0 else 0.0
