@@ -143,9 +143,10 @@ class NetworkLink(LeafSystem):
 class WaveParams:
     """A wave-variable channel (Niemeyer and Slotine 1991, 2004) per cable."""
 
-    b: float = 40.0
-    """Wave impedance [N s/m] per cable: felt free-space mass about b T, contact stiffness
-    about b / T (T the one-way delay)."""
+    b: float = 20.0
+    """Wave impedance [N s/m] per cable, matched to the slave side (its coupling C times the
+    slave's tracking time constant, about 450 N/m x 0.05 s): felt free-space mass about b T,
+    contact stiffness about b / T (T the one-way delay)."""
     drift_gain: float = 0.5
     """Position-drift correction [1/s]: the slave's command relaxes towards the master's
     (transmitted) cable lengths at this rate."""
@@ -157,6 +158,16 @@ class WaveParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0) or (name == "b" and value == 0):
                 raise ValueError(f"{name} must be {'> 0' if name == 'b' else '>= 0'}, got {value!r}")
+
+
+def _window_mean(context, integral_group, mark_group):
+    """Mean of a wave over the updates since the last link sample, from its running integral
+    (the group holds [integral of the wave, integrated time])."""
+    integral = context.get_discrete_state(integral_group).get_value()
+    mark = context.get_discrete_state(mark_group).get_value()
+    n = integral.size - 1
+    elapsed = integral[n] - mark[n]
+    return (integral[:n] - mark[:n]) / elapsed if elapsed > 0 else np.zeros(n)
 
 
 class WaveMaster(LeafSystem):
@@ -174,37 +185,48 @@ class WaveMaster(LeafSystem):
         - master_force
         - observed_energy
 
-    Per cable (velocity xdot [m/s] of the master cable, received wave v):
-    F = b xdot - sqrt(2b) v and u = (b xdot + F) / sqrt(2b) = sqrt(2b) xdot - v, sent with the
-    master cable positions for drift correction (``wave_out`` = [u, x]). Every update the
-    observer accumulates E += dT F_applied . xdot (the energy the operator put into the channel;
-    F_applied is F after the pretension and the [0, force_limit] limits that cables impose);
+    Per cable (velocity xdot [m/s] of the master cable, received wave v), every 1/rate s:
+    F = b xdot - sqrt(2b) v, u = (b xdot + F) / sqrt(2b) = sqrt(2b) xdot - v. What is sent at
+    each link sample is the mean of u over the link period just ended (``wave_out`` =
+    [mean u, x_master]): by Cauchy-Schwarz a held mean carries no more energy than the wave it
+    replaces, so sampling does not break the channel's passivity for a constant delay.
+    The observer accumulates E += dT F_applied . xdot (the energy the operator has put into
+    the channel; F_applied after the pretension and the [0, force_limit] a cable allows);
     with the controller on, when E would turn negative it adds the damping
-    alpha = -E / (dT |xdot|^2) that restores E = 0 (Hannaford and Ryu 2002). ``master_force``
-    is pretension + F_applied [N] (for the device's cable_forces), ``observed_energy`` E [J].
+    alpha = -E / (dT |xdot|^2) that restores it (Hannaford and Ryu 2002), which also covers
+    jitter and loss. ``master_force`` is pretension + F_applied [N], ``observed_energy`` E [J].
     """
 
-    def __init__(self, size, params=WaveParams(), rate=2500.0, pretension=3.0, force_limit=8.0):
+    def __init__(self, size, params=WaveParams(), rate=2500.0, pretension=3.0, force_limit=8.0,
+                 link_rate=DEFAULT_LINK_RATE):
         super().__init__()
         self.size, self.params = int(size), params
         self.dt = 1.0 / rate
         self.pretension, self.force_limit = float(pretension), float(force_limit)
         if not 0 <= pretension < force_limit:
             raise ValueError("pretension must be in [0, force_limit)")
-        self._xdot = self.DeclareVectorInputPort("master_velocity", self.size)
-        self._x = self.DeclareVectorInputPort("master_position", self.size)
-        self._v = self.DeclareVectorInputPort("wave_in", self.size)
-        self.DeclareVectorOutputPort("wave_out", BasicVector(2 * self.size), self._calc_wave)
-        forces = self.DeclareDiscreteState(np.full(self.size, self.pretension))
+        n = self.size
+        self._xdot = self.DeclareVectorInputPort("master_velocity", n)
+        self._x = self.DeclareVectorInputPort("master_position", n)
+        self._v = self.DeclareVectorInputPort("wave_in", n)
+        forces = self.DeclareDiscreteState(np.full(n, self.pretension))
         energy = self.DeclareDiscreteState(np.zeros(1))
+        self.DeclareDiscreteState(np.zeros(n + 1))  # 2: running integral of u, integrated time
+        self.DeclareDiscreteState(np.zeros(n + 1))  # 3: group 2 at the last link sample
+        self.DeclareDiscreteState(np.zeros(n))  # 4: mean u of the last completed link period
         self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / link_rate, 0.0, self._close_window)
+        self.DeclareVectorOutputPort("wave_out", BasicVector(2 * n), self._calc_wave,
+                                     prerequisites_of_calc={self.xd_ticket(), self._x.ticket()})
         self.DeclareStateOutputPort("master_force", forces)
         self.DeclareStateOutputPort("observed_energy", energy)
 
     def _calc_wave(self, context, output):
-        b = self.params.b
-        xdot = self._xdot.Eval(context)
-        output.SetFromVector(np.concatenate([math.sqrt(2 * b) * xdot - self._v.Eval(context), self._x.Eval(context)]))
+        output.SetFromVector(np.concatenate([context.get_discrete_state(4).get_value(), self._x.Eval(context)]))
+
+    def _close_window(self, context, discrete_state):
+        discrete_state.get_mutable_vector(4).SetFromVector(_window_mean(context, 2, 3))
+        discrete_state.get_mutable_vector(3).SetFromVector(context.get_discrete_state(2).get_value())
 
     def _update(self, context, discrete_state):
         b = self.params.b
@@ -220,8 +242,11 @@ class WaveMaster(LeafSystem):
             damped = np.clip(self.pretension + applied + alpha * xdot, 0.0, self.force_limit) - self.pretension
             energy += self.dt * float((damped - applied) @ xdot)
             applied = damped
+        u = math.sqrt(2 * b) * xdot - v
         discrete_state.get_mutable_vector(0).SetFromVector(self.pretension + applied)
         discrete_state.get_mutable_vector(1).SetFromVector([energy])
+        discrete_state.get_mutable_vector(2).SetFromVector(
+            context.get_discrete_state(2).get_value() + self.dt * np.append(u, 1.0))
 
 
 class WaveSlave(LeafSystem):
@@ -238,32 +263,36 @@ class WaveSlave(LeafSystem):
         - command
 
     ``wave_in`` = [u, x_master] from the link; ``slave_position`` x_s, the slave's cable
-    lengths in master units [m]. The slave side couples its command x_d to the slave through
-    F_s = C (x_d - x_s) [N] (C = ``coupling``) and moves the command with the wave velocity
-    xdot_d = (sqrt(2b) u - F_s) / b, integrated implicitly (stable for any C dt / b) every
-    1/rate s, with the drift correction drift_gain (x_master - x_d). ``wave_out``
-    v = u - sqrt(2 / b) F_s; ``command`` x_d [m].
+    lengths in master units [m]. Every 1/rate s the command x_d is coupled to the slave by
+    F_s = C (x_d - x_s) [N] (C = ``coupling``) and moves with the wave velocity
+    xdot_d = (sqrt(2b) u - F_s) / b, integrated implicitly (stable for any C dt / b), plus the
+    drift correction drift_gain (x_master - x_d). The returning wave v = u - sqrt(2 / b) F_s is
+    sent as its mean over each link period (``wave_out``); ``command`` x_d [m].
     """
 
-    def __init__(self, size, initial_command, params=WaveParams(), rate=250.0, coupling=450.0):
+    def __init__(self, size, initial_command, params=WaveParams(), rate=2500.0, coupling=450.0,
+                 link_rate=DEFAULT_LINK_RATE):
         super().__init__()
         self.size, self.params = int(size), params
         self.dt = 1.0 / rate
         if not coupling > 0:
             raise ValueError(f"coupling must be > 0 N/m, got {coupling}")
         self.coupling = float(coupling)
-        self._u = self.DeclareVectorInputPort("wave_in", 2 * self.size)
-        self._xs = self.DeclareVectorInputPort("slave_position", self.size)
+        n = self.size
+        self._u = self.DeclareVectorInputPort("wave_in", 2 * n)
+        self._xs = self.DeclareVectorInputPort("slave_position", n)
         command = self.DeclareDiscreteState(np.asarray(initial_command, dtype=float))
-        self.DeclareVectorOutputPort("wave_out", BasicVector(self.size), self._calc_wave,
-                                     prerequisites_of_calc={self.xd_ticket(), self._u.ticket(), self._xs.ticket()})
+        self.DeclareDiscreteState(np.zeros(n + 1))  # 1: running integral of v, integrated time
+        self.DeclareDiscreteState(np.zeros(n + 1))  # 2: group 1 at the last link sample
+        mean = self.DeclareDiscreteState(np.zeros(n))  # 3: mean v of the last completed period
         self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / link_rate, 0.0, self._close_window)
+        self.DeclareStateOutputPort("wave_out", mean)
         self.DeclareStateOutputPort("command", command)
 
-    def _calc_wave(self, context, output):
-        u = self._u.Eval(context)[: self.size]
-        force = self.coupling * (context.get_discrete_state(0).get_value() - self._xs.Eval(context))
-        output.SetFromVector(u - math.sqrt(2.0 / self.params.b) * force)
+    def _close_window(self, context, discrete_state):
+        discrete_state.get_mutable_vector(3).SetFromVector(_window_mean(context, 1, 2))
+        discrete_state.get_mutable_vector(2).SetFromVector(context.get_discrete_state(1).get_value())
 
     def _update(self, context, discrete_state):
         b, C, dt = self.params.b, self.coupling, self.dt
@@ -273,5 +302,7 @@ class WaveSlave(LeafSystem):
         u, x_master = packet[: self.size], packet[self.size:]
         x_d = context.get_discrete_state(0).get_value()
         drift = self.params.drift_gain * (x_master - x_d)
-        discrete_state.get_mutable_vector(0).SetFromVector(
-            (x_d + dt * ((math.sqrt(2 * b) * u + C * x_s) / b + drift)) / (1.0 + dt * C / b))
+        x_new = (x_d + dt * ((math.sqrt(2 * b) * u + C * x_s) / b + drift)) / (1.0 + dt * C / b)
+        v = u - math.sqrt(2.0 / b) * C * (x_new - x_s)
+        discrete_state.get_mutable_vector(0).SetFromVector(x_new)
+        discrete_state.get_mutable_vector(1).SetFromVector(context.get_discrete_state(1).get_value() + dt * np.append(v, 1.0))

@@ -188,7 +188,9 @@ def experiment_config(experiment, one_way_delay=0.0, duration=None, seed=0, **ch
     if not (isinstance(one_way_delay, (int, float)) and one_way_delay >= 0):
         raise ValueError(f"one_way_delay must be >= 0 s, got {one_way_delay!r}")
     links = dict(master_to_slave=LinkParams(delay=one_way_delay, seed=seed),
-                 slave_to_master=LinkParams(delay=one_way_delay, seed=seed + 1))
+                 slave_to_master=LinkParams(delay=one_way_delay, seed=seed + 1),
+                 # The watchdog allows for the nominal delay: it flags commands older than that.
+                 slave_controller=SlaveControllerParams(watchdog_timeout=one_way_delay + 0.5))
     if experiment == "max_length":
         # 2.2.9.1: l_max = 13 cm on the distal cables; extend past it with a slight bend.
         config = TeleopConfig(
@@ -264,7 +266,7 @@ def build_teleoperation_diagram(config, with_loggers=True):
         master_lengths = device.cable_lengths(config.intent(0.0)[0])
         h["wave_master"] = wave_m = builder.AddNamedSystem(
             "wave_master", WaveMaster(3 * N, config.wave, config.haptic_rate, config.wave_pretension,
-                                      config.impedance.force_limit))
+                                      config.impedance.force_limit, link_rate=config.master_to_slave.rate))
         velocity = builder.AddNamedSystem("cable_velocity", MatrixGain(device._J_block))
         builder.Connect(device.GetOutputPort("velocity"), velocity.get_input_port(0))
         builder.Connect(velocity.get_output_port(0), wave_m.GetInputPort("master_velocity"))
@@ -277,8 +279,8 @@ def build_teleoperation_diagram(config, with_loggers=True):
             "link_slave_to_master", NetworkLink(3 * N, config.slave_to_master))
         builder.Connect(link_s2m.GetOutputPort("output"), wave_m.GetInputPort("wave_in"))
         h["wave_slave"] = wave_s = builder.AddNamedSystem(
-            "wave_slave", WaveSlave(3 * N, master_lengths, config.wave, config.slave_controller.rate,
-                                    coupling=config.impedance.C_e))
+            "wave_slave", WaveSlave(3 * N, master_lengths, config.wave, config.haptic_rate,
+                                    coupling=config.impedance.C_e, link_rate=config.slave_to_master.rate))
         builder.Connect(link_m2s.GetOutputPort("output"), wave_s.GetInputPort("wave_in"))
         builder.Connect(wave_s.GetOutputPort("wave_out"), link_s2m.GetInputPort("input"))
         # The slave follows the wave command (cable lengths in master units) through the

@@ -18,18 +18,22 @@ def master_context(params, xdot, v):
 
 
 def update(system, context, n=1):
-    for _ in range(n):
-        context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context).Clone())
+    """n haptic periods of the system (its haptic and link-window events) from the context's time."""
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(context.get_time() + n * 4e-4 + 1e-9)
 
 
 def test_wave_transform_power_identity():
     b = 40.0
     xdot, v = np.array([0.03, -0.02]), np.array([0.1, 0.05])
     master, context = master_context(WaveParams(b=b, passivity_control=False), xdot, v)
+    update(master, context, 100)  # past one link period: wave_out holds the window's mean u
     u = master.GetOutputPort("wave_out").Eval(context)[:2]
-    update(master, context)
     F = master.GetOutputPort("master_force").Eval(context) - 3.0
     np.testing.assert_allclose(F, b * xdot - math.sqrt(2 * b) * v)
+    np.testing.assert_allclose(u, math.sqrt(2 * b) * xdot - v, rtol=1e-9)
     np.testing.assert_allclose(F * xdot, (u**2 - v**2) / 2, atol=1e-12)  # power = (u^2 - v^2) / 2
 
 
@@ -39,8 +43,8 @@ def test_passivity_controller_keeps_observed_energy_non_negative(control):
     master, context = master_context(WaveParams(b=40.0, passivity_control=control), np.array([0.02, 0.0]),
                                      np.array([0.2, 0.0]))
     energies = []
-    for _ in range(200):
-        update(master, context)
+    for _ in range(40):
+        update(master, context, 5)
         energies.append(master.GetOutputPort("observed_energy").Eval(context)[0])
     if control:
         assert min(energies) >= -1e-12
@@ -49,7 +53,7 @@ def test_passivity_controller_keeps_observed_energy_non_negative(control):
 
 
 def test_slave_end_is_stable_for_stiff_couplings():
-    slave = WaveSlave(1, [0.1], WaveParams(b=1.0, drift_gain=0.0), rate=250.0, coupling=1e5)  # C dt / b = 400
+    slave = WaveSlave(1, [0.1], WaveParams(b=1.0, drift_gain=0.0), rate=2500.0, coupling=1e5)  # C dt / b = 40
     context = slave.CreateDefaultContext()
     slave.GetInputPort("wave_in").FixValue(context, [0.0, 0.1])
     slave.GetInputPort("slave_position").FixValue(context, [0.12])
@@ -57,3 +61,14 @@ def test_slave_end_is_stable_for_stiff_couplings():
     assert slave.GetOutputPort("command").Eval(context)[0] == pytest.approx(0.12, abs=1e-6)
     with pytest.raises(ValueError, match="b"):
         WaveParams(b=0.0)
+
+
+def test_wave_teleoperation_at_half_a_second_keeps_observed_energy_non_negative():
+    from continuum_drake.teleop import run_teleoperation
+
+    result = run_teleoperation("unknown_obstacle", one_way_delay=0.5, duration=14.0, channel="wave")
+    s = result.signals
+    assert result.summary["finite"]
+    assert s["energy"].min() >= -1e-9
+    assert np.abs(s["slave"][:, 6:8]).max() < 1.0  # bounded: follows the +-0.6 rad sweep
+    assert np.abs(s["slave"][:, 6:8]).max() > 0.3  # ... and does follow it
