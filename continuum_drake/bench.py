@@ -236,7 +236,21 @@ def bench_teleoperation():
     ]
 
 
-BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation]
+def bench_stability_map():
+    """delay_stability_map grid points per second (linearise the 3-section loop + eigenvalues of
+    its 480-tick monodromy), on a 3 x 3 grid of one-way delay x C_e."""
+    from continuum_drake.analysis import analysis_config, delay_stability_map
+
+    delays, gains = [0.0, 0.1, 0.2], [200.0, 450.0, 900.0]
+    start = time.perf_counter()
+    delay_stability_map(lambda d, g: analysis_config(d, C_e=g), delays, gains)
+    elapsed = time.perf_counter() - start
+    return [result("stability_map_points_per_s", len(delays) * len(gains) / elapsed, "points/s",
+                   "3 x 3 grid, 0-0.2 s one-way delay, 158-230 states, 480-tick hyperperiod")]
+
+
+BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
+              bench_stability_map]
 
 
 def format_table(report):

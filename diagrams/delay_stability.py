@@ -29,8 +29,16 @@ from continuum_drake.analysis import (  # noqa: E402
     validate_point,
 )
 from continuum_drake.haptoct import HAPTIC_RATE, DeviceDynamics  # noqa: E402
-from continuum_drake.network import DEFAULT_LINK_RATE  # noqa: E402
+from continuum_drake.network import DEFAULT_LINK_RATE, LinkParams, WaveParams  # noqa: E402
+from continuum_drake.teleop import DISTAL, run_teleoperation  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
+
+WAVE_CASES = (  # (label, one-way delay [s], jitter [s])
+    ("0.1 s", 0.1, 0.0),
+    ("0.5 s", 0.5, 0.0),
+    ("2 s", 2.0, 0.0),
+    ("0.5 s + 50 ms jitter", 0.5, 0.05),
+)
 
 VALIDATION = (  # (label, delay [s], C_e [N/m], perturbation amplitude, window [s])
     ("clearly stable", 0.1, 300.0, 0.02, (1.0, 3.0)),
@@ -67,6 +75,45 @@ def plot_map(x, y, rho, xlabel, ylabel, title, path, xlog=True):
     plt.close(fig)
 
 
+def run_wave_cases(out):
+    """Experiment 3 over the wave channel: stability, observed energy and the costs."""
+    b = WaveParams().b
+    cases = []
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    for k, (label, delay, jitter) in enumerate(WAVE_CASES):
+        result = run_teleoperation(
+            "unknown_obstacle", one_way_delay=delay, channel="wave",
+            master_to_slave=LinkParams(delay=delay, jitter=jitter, seed=0),
+            slave_to_master=LinkParams(delay=delay, jitter=jitter, seed=1))
+        s, t = result.signals, result.times
+        lag = int(round(delay / (t[1] - t[0])))
+        late = t > t[-1] - 8.0
+        master_then = np.vstack([np.repeat(s["master"][:1], lag, axis=0), s["master"][: len(t) - lag]])
+        drift = np.abs(s["command"][late, 3 * DISTAL: 3 * DISTAL + 2]
+                       - master_then[late, 3 * DISTAL: 3 * DISTAL + 2]).mean()
+        bend = np.abs(s["slave"][:, 3 * DISTAL: 3 * DISTAL + 2]).max()
+        cases.append({"label": label, "delay_s": delay, "jitter_s": jitter,
+                      "stable": bool(result.summary["finite"] and bend < 1.0),
+                      "max_slave_bend_rad": float(bend),
+                      "min_observed_energy_J": float(s["energy"].min()),
+                      "felt_mass_kg": b * delay, "felt_stiffness_N_per_m": b / delay,
+                      "position_drift_rad": float(drift),
+                      "obstacle_direction_error_deg": result.summary.get("obstacle_direction_error_deg", float("nan")),
+                      "contact_force_fraction": result.summary.get("contact_force_fraction", float("nan")),
+                      "real_time_factor": result.real_time_factor})
+        ax.plot(t, s["energy"][:, 0], label=label)
+        progress(k + 1, len(WAVE_CASES), "wave cases")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("observed energy E [J]")
+    ax.set_title(f"Wave channel (b = {b:g} N s/m per cable) with passivity control", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure_atomic(fig, os.path.join(out, "wave_energy.png"), dpi=110)
+    plt.close(fig)
+    return cases
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=os.path.join("out", "delay_stability"))
@@ -76,11 +123,11 @@ def main(argv=None):
     n = 5 if args.quick else 13
     delays = np.linspace(0.0, 0.3, n)
     gains = np.geomspace(100.0, 3000.0, n)
-    print("[1/4] delay x C_e map (C_de = 10 N s/m)", file=sys.stderr)
+    print("[1/5] delay x C_e map (C_de = 10 N s/m)", file=sys.stderr)
     rho_delay = run_map(delays, gains, lambda d, g: analysis_config(d, C_e=g), "delays")
     plot_map(gains, delays, rho_delay, "C_e [N/m]", "one-way delay [s]",
              "Direct force reflection, 2.5 kHz haptic / 26 Hz link", os.path.join(args.out, "map_delay_Ce.png"))
-    print("[2/4] C_e x C_de map at 0.1 s", file=sys.stderr)
+    print("[2/5] C_e x C_de map at 0.1 s", file=sys.stderr)
     rates = np.linspace(0.0, 40.0, n)
     rho_rate = run_map(rates, gains, lambda cde, g: analysis_config(0.1, C_e=g, C_de=cde), "C_de values")
     plot_map(gains, rates, rho_rate, "C_e [N/m]", "C_de [N s/m]", "At 0.1 s one-way delay",
@@ -110,7 +157,7 @@ def main(argv=None):
                "error_force_for_9mm_at_that_C_e_N": None if largest is None else largest * 0.009,
                "passive_wall_stiffness": walls}
     if not args.quick:
-        print("[3/4] validation against the nonlinear diagram", file=sys.stderr)
+        print("[3/5] validation against the nonlinear diagram", file=sys.stderr)
         fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
         checks = []
         for k, (label, delay, ce, amp, (t0, t1)) in enumerate(VALIDATION):
@@ -131,12 +178,18 @@ def main(argv=None):
         save_figure_atomic(fig, os.path.join(args.out, "validation.png"), dpi=110)
         plt.close(fig)
         results["validation"] = checks
-    print("[4/4] writing results", file=sys.stderr)
+        print("[4/5] wave-variable channel with passivity control, experiment 3", file=sys.stderr)
+        results["wave"] = run_wave_cases(args.out)
+    print("[5/5] writing results", file=sys.stderr)
     results["wall_time_s"] = time.perf_counter() - start
     write_text_atomic(os.path.join(args.out, "results.json"), json.dumps(results, indent=2) + "\n")
     print(f"largest C_e stable at 0.1 s one-way delay: {largest:.0f} N/m" if largest else "no crossing found")
     for c in results.get("validation", []):
         print(f"  {c['label']:<17} sigma linear {c['sigma_linear']:+.3f} 1/s, nonlinear {c['envelope_rate_nonlinear']:+.3f} 1/s")
+    for c in results.get("wave", []):
+        print(f"  wave {c['label']:<22} stable {c['stable']}, min energy {c['min_observed_energy_J']:.2e} J, "
+              f"felt mass {c['felt_mass_kg']:.0f} kg, contact stiffness {c['felt_stiffness_N_per_m']:.0f} N/m, "
+              f"drift {c['position_drift_rad']:.3f} rad, obstacle direction error {c['obstacle_direction_error_deg']:.1f} deg")
     print(f"passive wall stiffness: {walls['local_2500Hz_N_per_m']:.0f} N/m locally, "
           f"{walls['over_link_26Hz_N_per_m']:.0f} N/m over the link")
     print(f"wrote {args.out}")

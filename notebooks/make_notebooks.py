@@ -131,9 +131,42 @@ print("live view:", meshcat.web_url())
 MeshcatSegmentDrawer(meshcat, result.model).draw(s["slave_state"][-1, :result.model.nq])"""),
 ]
 
+CH2_DELAY = [
+    new_markdown_cell("""# Chapter 2: delay and stability of the teleoperation loop
+
+The dissertation left the effect of delay open (2.4, 5.1.1). `continuum_drake.analysis`
+linearises the multi-rate loop of Fig. 2.7 (2.5 kHz haptic, 26 Hz link, 2 ms slave, 4 ms
+controller) as one periodic linear system and measures stability by the spectral radius of its
+monodromy (one 0.192 s hyperperiod). Set `CD_NOTEBOOK_QUICK=1` for coarse grids (the tests do)."""),
+    new_code_cell("""import os
+import numpy as np
+import matplotlib.pyplot as plt
+from continuum_drake.analysis import (analysis_config, critical_value, delay_stability_map,
+                                      linearize_teleoperation, validate_point)
+quick = os.environ.get("CD_NOTEBOOK_QUICK") == "1"
+gains = np.geomspace(100, 3000, 5 if quick else 10)
+delays = np.linspace(0.0, 0.3, 4 if quick else 10)
+rho, sigma = delay_stability_map(lambda d, g: analysis_config(d, C_e=g), delays, gains)
+fig, ax = plt.subplots(figsize=(6, 4))
+mesh = ax.pcolormesh(gains, delays, sigma, shading="auto", cmap="RdBu_r", vmin=-6, vmax=6)
+ax.contour(gains, delays, rho, levels=[1.0], colors="k")
+ax.set_xscale("log"); ax.set_xlabel("C_e [N/m]"); ax.set_ylabel("one-way delay [s]")
+fig.colorbar(mesh, label="growth rate [1/s]")
+fine = np.geomspace(100, 3000, 15 if quick else 40)
+rho_fine = delay_stability_map(lambda d, g: analysis_config(d, C_e=g), [0.1], fine)[0][0]
+print("largest C_e stable at 0.1 s one-way delay:", critical_value(fine, rho_fine), "N/m")"""),
+    new_markdown_cell("## The linear prediction against the nonlinear diagram"),
+    new_code_cell("""check = validate_point(analysis_config(0.1, C_e=300.0, duration=3.5), np.tile([0.02, 0.02, 0.002], 3), 1.0, 3.0)
+print({k: v for k, v in check.items() if not isinstance(v, np.ndarray)})
+plt.figure(figsize=(6, 3))
+plt.semilogy(check["times"], check["deviation_nonlinear"], label="nonlinear diagram")
+plt.semilogy(check["times"], check["deviation_linear"], "--", label="linear model")
+plt.xlabel("time [s]"); plt.legend()"""),
+]
+
 
 def main():
-    for name, cells in {"ch2_teleoperation": CH2, "ch3_dynamics": CH3}.items():
+    for name, cells in {"ch2_teleoperation": CH2, "ch2_delay_stability": CH2_DELAY, "ch3_dynamics": CH3}.items():
         nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
                                                                 "language": "python"}})
         nbformat.write(nb, os.path.join(HERE, f"{name}.ipynb"))

@@ -14,6 +14,7 @@ NOTEBOOKS = sorted(glob.glob(os.path.join(ROOT, "notebooks", "*.ipynb")))
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[os.path.basename(p) for p in NOTEBOOKS])
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("CD_NOTEBOOK_DURATION", "8")
+    monkeypatch.setenv("CD_NOTEBOOK_QUICK", "1")
     nb = nbformat.read(path, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": ROOT}}).execute()
     outputs = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
@@ -22,8 +23,10 @@ def test_notebook_executes(path, monkeypatch):
         assert "max |tau_EL - tau_NE|" in outputs and "live view:" in outputs
     if "ch2_teleoperation" in path:
         assert "obstacle_direction_error_deg" in outputs and "live view:" in outputs
+    if "ch2_delay_stability" in path:
+        assert "largest C_e stable at 0.1 s one-way delay" in outputs and "sigma_linear" in outputs
 
 
 def test_chapter_notebooks_exist():
     names = {os.path.basename(p) for p in NOTEBOOKS}
-    assert {"ch2_teleoperation.ipynb", "ch3_dynamics.ipynb"} <= names
+    assert {"ch2_teleoperation.ipynb", "ch2_delay_stability.ipynb", "ch3_dynamics.ipynb"} <= names
