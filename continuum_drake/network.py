@@ -306,3 +306,75 @@ class WaveSlave(LeafSystem):
         v = u - math.sqrt(2.0 / b) * C * (x_new - x_s)
         discrete_state.get_mutable_vector(0).SetFromVector(x_new)
         discrete_state.get_mutable_vector(1).SetFromVector(context.get_discrete_state(1).get_value() + dt * np.append(v, 1.0))
+
+
+class PassivityObserver(LeafSystem):
+    """Time-domain passivity observer of a one-port (Hannaford and Ryu 2002).
+
+    .. pydrake_system::
+
+        name: PassivityObserver
+        input_ports:
+        - force
+        - velocity
+        output_ports:
+        - observed_energy
+
+    Every 1/rate s: E += dT force . velocity [J], the energy that has flowed into the port
+    (force [N] and velocity [m/s] per channel, same sign convention). A passive port keeps
+    E >= -E(0). ``WaveMaster`` runs the same observer with its controller on the master port;
+    this one watches any port, e.g. the direct scheme's cables.
+    """
+
+    def __init__(self, size, rate=2500.0):
+        super().__init__()
+        self.dt = 1.0 / rate
+        self._force = self.DeclareVectorInputPort("force", size)
+        self._velocity = self.DeclareVectorInputPort("velocity", size)
+        energy = self.DeclareDiscreteState(np.zeros(1))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
+        self.DeclareStateOutputPort("observed_energy", energy)
+
+    def _update(self, context, discrete_state):
+        power = float(self._force.Eval(context) @ self._velocity.Eval(context))
+        if not math.isfinite(power):
+            raise ValueError("PassivityObserver inputs 'force' and 'velocity' must be finite")
+        discrete_state.get_mutable_vector(0).SetFromVector(context.get_discrete_state(0).get_value() + self.dt * power)
+
+
+def WaveVariableLink(size, params=WaveParams(), master_to_slave=LinkParams(), slave_to_master=LinkParams(seed=1),
+                     initial_master_position=None, haptic_rate=2500.0, pretension=3.0, force_limit=8.0,
+                     coupling=450.0):
+    """The wave-variable channel as one Diagram: WaveMaster -> NetworkLink -> WaveSlave ->
+    NetworkLink -> WaveMaster (Niemeyer and Slotine; Anderson and Spong's scattering).
+
+    Exported inputs ``master_velocity``, ``master_position`` (cable rates [m/s] and lengths
+    [m] of the master), ``slave_position`` (the slave's cable lengths in master units [m]);
+    outputs ``master_force`` (cable forces [N]), ``observed_energy`` [J], ``command`` (the
+    slave's cable-length command [m]) and ``command_age`` [s].
+    """
+    from pydrake.systems.framework import DiagramBuilder
+
+    x0 = np.zeros(size) if initial_master_position is None else np.asarray(initial_master_position, dtype=float)
+    builder = DiagramBuilder()
+    master = builder.AddNamedSystem("wave_master", WaveMaster(size, params, haptic_rate, pretension, force_limit,
+                                                             link_rate=master_to_slave.rate))
+    forward = builder.AddNamedSystem("link_master_to_slave", NetworkLink(2 * size, master_to_slave,
+                                                                         initial=np.concatenate([np.zeros(size), x0])))
+    back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(size, slave_to_master))
+    slave = builder.AddNamedSystem("wave_slave", WaveSlave(size, x0, params, haptic_rate, coupling,
+                                                           link_rate=slave_to_master.rate))
+    builder.Connect(master.GetOutputPort("wave_out"), forward.GetInputPort("input"))
+    builder.Connect(forward.GetOutputPort("output"), slave.GetInputPort("wave_in"))
+    builder.Connect(slave.GetOutputPort("wave_out"), back.GetInputPort("input"))
+    builder.Connect(back.GetOutputPort("output"), master.GetInputPort("wave_in"))
+    builder.ExportInput(master.GetInputPort("master_velocity"), "master_velocity")
+    builder.ExportInput(master.GetInputPort("master_position"), "master_position")
+    builder.ExportInput(slave.GetInputPort("slave_position"), "slave_position")
+    builder.ExportOutput(master.GetOutputPort("master_force"), "master_force")
+    builder.ExportOutput(master.GetOutputPort("observed_energy"), "observed_energy")
+    builder.ExportOutput(slave.GetOutputPort("command"), "command")
+    builder.ExportOutput(forward.GetOutputPort("age"), "command_age")
+    diagram = builder.Build()
+    diagram.set_name("wave_variable_link")
+    return diagram

@@ -45,7 +45,7 @@ from continuum_drake.haptoct import (
     default_scaling,
     error_to_master_matrix,
 )
-from continuum_drake.network import LinkParams, NetworkLink, WaveMaster, WaveParams, WaveSlave
+from continuum_drake.network import LinkParams, NetworkLink, WaveParams, WaveVariableLink
 from continuum_drake.kinematics import tendon_jacobian, tendon_lengths
 from continuum_drake.params import HAPTOCT, OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
@@ -261,35 +261,24 @@ def build_teleoperation_diagram(config, with_loggers=True):
         builder.Connect(link_s2m.GetOutputPort("output"), to_master.get_input_port(0))
         builder.Connect(to_master.get_output_port(0), impedance.GetInputPort("slave_error"))
         command_port, error_sink = link_m2s.GetOutputPort("output"), link_s2m.GetInputPort("input")
+        age_port = link_m2s.GetOutputPort("age")
         error_log = to_master.get_output_port(0)
     else:
         master_lengths = device.cable_lengths(config.intent(0.0)[0])
-        h["wave_master"] = wave_m = builder.AddNamedSystem(
-            "wave_master", WaveMaster(3 * N, config.wave, config.haptic_rate, config.wave_pretension,
-                                      config.impedance.force_limit, link_rate=config.master_to_slave.rate))
+        h["wave_link"] = wave = builder.AddNamedSystem("wave_variable_link", WaveVariableLink(
+            3 * N, config.wave, config.master_to_slave, config.slave_to_master, master_lengths,
+            config.haptic_rate, config.wave_pretension, config.impedance.force_limit, config.impedance.C_e))
         velocity = builder.AddNamedSystem("cable_velocity", MatrixGain(device._J_block))
         builder.Connect(device.GetOutputPort("velocity"), velocity.get_input_port(0))
-        builder.Connect(velocity.get_output_port(0), wave_m.GetInputPort("master_velocity"))
-        builder.Connect(device.GetOutputPort("cable_lengths"), wave_m.GetInputPort("master_position"))
-        h["link_m2s"] = link_m2s = builder.AddNamedSystem(
-            "link_master_to_slave", NetworkLink(6 * N, config.master_to_slave,
-                                                initial=np.concatenate([np.zeros(3 * N), master_lengths])))
-        builder.Connect(wave_m.GetOutputPort("wave_out"), link_m2s.GetInputPort("input"))
-        h["link_s2m"] = link_s2m = builder.AddNamedSystem(
-            "link_slave_to_master", NetworkLink(3 * N, config.slave_to_master))
-        builder.Connect(link_s2m.GetOutputPort("output"), wave_m.GetInputPort("wave_in"))
-        h["wave_slave"] = wave_s = builder.AddNamedSystem(
-            "wave_slave", WaveSlave(3 * N, master_lengths, config.wave, config.haptic_rate,
-                                    coupling=config.impedance.C_e, link_rate=config.slave_to_master.rate))
-        builder.Connect(link_m2s.GetOutputPort("output"), wave_s.GetInputPort("wave_in"))
-        builder.Connect(wave_s.GetOutputPort("wave_out"), link_s2m.GetInputPort("input"))
+        builder.Connect(velocity.get_output_port(0), wave.GetInputPort("master_velocity"))
+        builder.Connect(device.GetOutputPort("cable_lengths"), wave.GetInputPort("master_position"))
         # The slave follows the wave command (cable lengths in master units) through the
         # same kinematics and scaling as the direct scheme (affine: Table 2.1 is linear).
         G, g0 = scaling.matrices()
         K = G @ np.linalg.inv(device._J_block)
         to_command = builder.AddNamedSystem("wave_command", AffineSystem(
             np.zeros((0, 0)), np.zeros((0, 3 * N)), np.zeros(0), np.zeros((3 * N, 0)), K, g0))
-        builder.Connect(wave_s.GetOutputPort("command"), to_command.get_input_port(0))
+        builder.Connect(wave.GetOutputPort("command"), to_command.get_input_port(0))
         # The slave's cable lengths in master units: x_s = J_m G^-1 (J_s^-1 l_s - g0), affine.
         J_s = np.zeros((3 * N, 3 * N))
         for i, sec in enumerate(model.sections):
@@ -298,20 +287,21 @@ def build_teleoperation_diagram(config, with_loggers=True):
         to_master_units = builder.AddNamedSystem("slave_position", AffineSystem(
             np.zeros((0, 0)), np.zeros((0, 3 * N)), np.zeros(0), np.zeros((3 * N, 0)),
             back @ np.linalg.inv(J_s), -back @ g0))
-        builder.Connect(to_master_units.get_output_port(0), wave_s.GetInputPort("slave_position"))
+        builder.Connect(to_master_units.get_output_port(0), wave.GetInputPort("slave_position"))
         # Local display terms (max length, virtual bounds) still come from the impedance.
         no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(3 * N)))
         builder.Connect(no_error.get_output_port(0), impedance.GetInputPort("slave_error"))
         total = builder.AddNamedSystem("cable_force_sum", Adder(2, 3 * N))
         command_port, error_sink = to_command.get_output_port(0), None
-        error_log = wave_s.GetOutputPort("wave_out")
-        h["log_energy"] = log(wave_m.GetOutputPort("observed_energy"))
+        age_port = wave.GetOutputPort("command_age")
+        error_log = wave.GetOutputPort("master_force")
+        h["log_energy"] = log(wave.GetOutputPort("observed_energy"))
     if config.channel == "direct":
         builder.Connect(impedance.GetOutputPort("cable_forces"), device.GetInputPort("cable_forces"))
         force_port = impedance.GetOutputPort("cable_forces")
     else:
         builder.Connect(impedance.GetOutputPort("cable_forces"), total.get_input_port(0))
-        builder.Connect(wave_m.GetOutputPort("master_force"), total.get_input_port(1))
+        builder.Connect(wave.GetOutputPort("master_force"), total.get_input_port(1))
         builder.Connect(total.get_output_port(0), device.GetInputPort("cable_forces"))
         force_port = total.get_output_port(0)
     h["model"] = model
@@ -322,7 +312,7 @@ def build_teleoperation_diagram(config, with_loggers=True):
         saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, config.muscles))
         muscles = builder.AddNamedSystem("muscles", make_muscle_actuation(model, config.muscles))
         builder.Connect(command_port, controller.GetInputPort("command"))
-        builder.Connect(link_m2s.GetOutputPort("age"), controller.GetInputPort("command_age"))
+        builder.Connect(age_port, controller.GetInputPort("command_age"))
         builder.Connect(plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
         builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
         builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))

@@ -72,3 +72,26 @@ def test_wave_teleoperation_at_half_a_second_keeps_observed_energy_non_negative(
     assert s["energy"].min() >= -1e-9
     assert np.abs(s["slave"][:, 6:8]).max() < 1.0  # bounded: follows the +-0.6 rad sweep
     assert np.abs(s["slave"][:, 6:8]).max() > 0.3  # ... and does follow it
+
+
+def test_passivity_observer_integrates_port_power():
+    from continuum_drake.network import PassivityObserver
+
+    observer = PassivityObserver(2, rate=1000.0)
+    context = observer.CreateDefaultContext()
+    observer.GetInputPort("force").FixValue(context, [2.0, -1.0])
+    observer.GetInputPort("velocity").FixValue(context, [0.5, 0.5])
+    update(observer, context, 1)  # 0.4 ms: one update at t = 0
+    assert observer.GetOutputPort("observed_energy").Eval(context)[0] == pytest.approx(1e-3 * 0.5)
+
+
+def test_wave_variable_link_is_one_diagram_with_named_ports():
+    from continuum_drake.network import LinkParams, WaveVariableLink
+
+    link = WaveVariableLink(9, master_to_slave=LinkParams(delay=0.5), initial_master_position=np.full(9, 0.115))
+    inputs = {link.get_input_port(i).get_name() for i in range(link.num_input_ports())}
+    outputs = {link.get_output_port(i).get_name() for i in range(link.num_output_ports())}
+    assert inputs == {"master_velocity", "master_position", "slave_position"}
+    assert outputs == {"master_force", "observed_energy", "command", "command_age"}
+    context = link.CreateDefaultContext()
+    np.testing.assert_allclose(link.GetOutputPort("command").Eval(context), 0.115)
