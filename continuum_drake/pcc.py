@@ -663,6 +663,8 @@ def PccPlant_(T):
             return self.model.forward_dynamics(q, qd, tau, method=self.dynamics)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if self.time_step > 0:
+                return  # discrete mode: no continuous state (other systems in a diagram may have some)
             x = context.get_continuous_state_vector().CopyToVector()
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]

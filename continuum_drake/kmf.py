@@ -1,0 +1,303 @@
+"""Kinematic-Model-Free control (Ch. 4.2; Kormushev et al.), adapted to the OctArm.
+
+Primitives (eq. 4.10) are held for d_p = 1 s. The memory stores each executed primitive with
+the tip position where it started and the displacement it produced; a new primitive is the
+weighted affine combination of the k nearest remembered primitives (by start position) whose
+displacements combine to the desired one (eq. 4.12-4.17). Erratum (docs/errata.md): eq.
+4.13-4.14 print the ones as a first *column* of A_1 and A_2; they are read here as a first
+*row* of A_2 with a leading 1 in b_2, so the weights sum to one and the prediction is exact for
+a plant that is locally affine in its primitives.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+from scipy.spatial import cKDTree
+
+from continuum_drake.kinematics import tendon_jacobian
+
+
+class KmfMemory:
+    """Executed primitives: start position (3), primitive (n), measured displacement (3).
+
+    ``predict`` uses a KD-tree over the start positions (rebuilt lazily after additions), so a
+    prediction stays fast as the memory grows. ``forget_mispredicting`` implements memory
+    management (5.1.4): primitives whose neighbourhood keeps mispredicting lose weight.
+    """
+
+    def __init__(self, num_primitives, weight_scale=0.02):
+        if int(num_primitives) != num_primitives or num_primitives < 1:
+            raise ValueError(f"num_primitives must be a positive integer, got {num_primitives}")
+        if not weight_scale > 0:
+            raise ValueError(f"weight_scale must be > 0 m, got {weight_scale}")
+        self.n = int(num_primitives)
+        self.weight_scale = float(weight_scale)
+        self._starts, self._primitives, self._displacements, self._trust = [], [], [], []
+        self._tree = None
+
+    def __len__(self):
+        return len(self._starts)
+
+    def add(self, start, primitive, displacement):
+        start, primitive, displacement = (np.asarray(x, dtype=float) for x in (start, primitive, displacement))
+        if start.shape != (3,) or displacement.shape != (3,) or primitive.shape != (self.n,):
+            raise ValueError(f"add needs start (3,), primitive ({self.n},), displacement (3,)")
+        if not (np.all(np.isfinite(start)) and np.all(np.isfinite(primitive)) and np.all(np.isfinite(displacement))):
+            raise ValueError("add: start, primitive and displacement must be finite")
+        self._starts.append(start)
+        self._primitives.append(primitive)
+        self._displacements.append(displacement)
+        self._trust.append(1.0)
+        self._tree = None
+
+    def _neighbours(self, position, k):
+        if self._tree is None:
+            self._tree = cKDTree(np.array(self._starts))
+            self._P = np.array(self._primitives)
+            self._D = np.array(self._displacements)
+        k = min(int(k), len(self))
+        distances, index = self._tree.query(position, k=k)
+        return np.atleast_1d(distances), np.atleast_1d(index)
+
+    def predict(self, position, desired_displacement, k=10):
+        """Primitive expected to move the tip from ``position`` by ``desired_displacement``.
+
+        Weighted least squares over the k nearest primitives (eq. 4.12-4.17, first-row reading):
+        minimise |x| subject to [1 ... 1; D] W x = [1; b_2] in the least-squares sense, with
+        W = diag(w_i), w_i = trust_i exp(-(r_i / weight_scale)^2); the primitive is P W x.
+        """
+        if len(self) == 0:
+            raise ValueError("the memory is empty: explore first")
+        position = np.asarray(position, dtype=float)
+        desired = np.asarray(desired_displacement, dtype=float)
+        distances, index = self._neighbours(position, k)
+        trust = np.array(self._trust)[index]
+        w = trust * np.exp(-(distances / self.weight_scale) ** 2) + 1e-12
+        A2 = np.vstack([np.ones(len(index)), self._D[index].T]) * w
+        b2 = np.concatenate([[1.0], desired])
+        x, *_ = np.linalg.lstsq(A2, b2, rcond=None)
+        return (self._P[index].T * w) @ x
+
+    def forget_mispredicting(self, position, k, factor=0.5):
+        """Halve (``factor``) the trust of the k primitives nearest ``position``."""
+        if len(self):
+            _, index = self._neighbours(position, k)
+            for i in index:
+                self._trust[i] *= factor
+
+
+# ------------------------------------------------------------------ mappings (4.2.4)
+MAPPINGS = ("3dof", "4dof", "6dof", "9dof")
+
+
+def mapping_matrix(mapping, num_sections=3):
+    """(3N, n) matrix from the KMF primitive to per-section (tau_u, tau_v, tau_s).
+
+    3dof: all sections the same (eq. 4.24); 4dof: base and middle joined, no extension
+    (eq. 4.25); 6dof: every section, no extension (eq. 4.26); 9dof: every section's u, v, s.
+    """
+    N = num_sections
+    if mapping == "3dof":
+        return np.tile(np.eye(3), (N, 1))
+    if mapping == "4dof":
+        M = np.zeros((3 * N, 4))
+        for i in range(N):
+            j = 0 if i < N - 1 else 2
+            M[3 * i, j], M[3 * i + 1, j + 1] = 1.0, 1.0
+        return M
+    if mapping == "6dof":
+        M = np.zeros((3 * N, 2 * N))
+        for i in range(N):
+            M[3 * i, 2 * i], M[3 * i + 1, 2 * i + 1] = 1.0, 1.0
+        return M
+    if mapping == "9dof":
+        return np.eye(3 * N)
+    raise ValueError(f"mapping must be one of {MAPPINGS}, got {mapping!r}")
+
+
+@dataclass(frozen=True)
+class IntegratorParams:
+    """Primitive integration into muscle pressures (eq. 4.21-4.23)."""
+
+    p_min: float = 0.0
+    """Lowest pressure [Pa]."""
+    p_max: float = 0.55e6
+    """Highest pressure [Pa]."""
+    p_start: float = 0.275e6
+    """Initial pressure of every muscle [Pa] (mid range: the sections at mid length, 4.2.4.2)."""
+    max_pair_difference: float = 0.3e6
+    """Dynamic saturation (4.3.1): muscles 2 and 3 of a section differ by at most this [Pa]."""
+
+    def __post_init__(self):
+        if not (self.p_min < self.p_start < self.p_max and self.max_pair_difference > 0):
+            raise ValueError("need p_min < p_start < p_max and max_pair_difference > 0")
+
+
+class PrimitiveIntegrator(LeafSystem):
+    """Integrates the KMF primitive into the 3N muscle pressures (eq. 4.21-4.23).
+
+    .. pydrake_system::
+
+        name: PrimitiveIntegrator
+        input_ports:
+        - primitive
+        output_ports:
+        - pressures
+
+    ``primitive`` (n) is mapped to per-section (tau_u, tau_v, tau_s) by ``mapping_matrix``;
+    every 1/rate s each section's pressures grow by dt (tau_s - d tau_v, tau_s + d tau_v / 2 +
+    sqrt(3) d tau_u / 2, tau_s + d tau_v / 2 - sqrt(3) d tau_u / 2) [Pa/s] with d the section's
+    muscle radius, are limited to [p_min, p_max], and muscles 2 and 3 are kept within
+    ``max_pair_difference`` of each other (dynamic saturation, 4.3.1).
+    """
+
+    def __init__(self, sections, mapping, params=IntegratorParams(), rate=100.0):
+        super().__init__()
+        self.M = mapping_matrix(mapping, len(sections))
+        self.params = params
+        self.dt = 1.0 / rate
+        N = len(sections)
+        self.N = N
+        # Eq. 4.21-4.23 is the tendon Jacobian applied to (tau_u, tau_v, tau_s).
+        blocks = np.zeros((3 * N, 3 * N))
+        for i, sec in enumerate(sections):
+            blocks[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(sec.d)
+        self._rate_map = blocks @ self.M
+        self._primitive = self.DeclareVectorInputPort("primitive", self.M.shape[1])
+        pressures = self.DeclareDiscreteState(np.full(3 * N, params.p_start))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
+        self.DeclareStateOutputPort("pressures", pressures)
+
+    def _update(self, context, discrete_state):
+        tau = self._primitive.Eval(context)
+        if not math.isfinite(tau.sum()):
+            raise ValueError("PrimitiveIntegrator input port 'primitive' is not finite")
+        p = context.get_discrete_state(0).get_value() + self.dt * (self._rate_map @ tau)
+        p = np.clip(p, self.params.p_min, self.params.p_max).reshape(self.N, 3)
+        gap = self.params.max_pair_difference
+        mid = 0.5 * (p[:, 1] + p[:, 2])
+        diff = np.clip(p[:, 1] - p[:, 2], -gap, gap)
+        p[:, 1], p[:, 2] = mid + diff / 2, mid - diff / 2
+        discrete_state.get_mutable_vector(0).SetFromVector(p.ravel())
+
+
+@dataclass(frozen=True)
+class KmfParams:
+    """KMF controller settings (4.2, 4.2.5)."""
+
+    primitive_duration: float = 1.0
+    """d_p [s] (eq. 4.10)."""
+    k: int = 12
+    """Nearest primitives used by a prediction."""
+    step: float = 0.03
+    """Largest desired displacement per primitive [m] (a bounded step towards the goal)."""
+    reach_radius: float = 0.02
+    """A goal is reached within this distance [m] (4.2.5)."""
+    explore_primitives: int = 12
+    """Random primitives at the start."""
+    explore_magnitude: float = 0.02e6
+    """Size of an exploratory primitive [Pa/s per unit] (uniform in +-magnitude)."""
+    max_primitive: float = 0.05e6
+    """Largest primitive component [Pa/s]."""
+    mispredict_threshold: float = 0.02
+    """Re-explore when the displacement misses its prediction by more than this [m]."""
+    settle_time: float = 1.0
+    """Pause after reaching a goal, to settle [s] (4.2.5)."""
+    next_goal_pause: float = 2.0
+    """Pause before the next goal [s] (4.2.5)."""
+    seed: int = 0
+
+
+class KmfController(LeafSystem):
+    """The KMF controller: every d_p seconds reads the tip and outputs the next primitive.
+
+    .. pydrake_system::
+
+        name: KmfController
+        input_ports:
+        - tip_position
+        output_ports:
+        - primitive
+        - goal_index
+
+    ``tip_position`` (3) [m] in the camera frame (NaN or missing marks no measurement: the
+    controller then holds still). ``goals`` is the path (G, 3). The memory (``KmfMemory``) is
+    kept on the controller, outside Drake state, as the design asks for growing data.
+    ``primitive`` (n) [Pa/s]; ``goal_index`` the goal being approached (G when done).
+    """
+
+    def __init__(self, num_primitives, goals, params=KmfParams(), scale=None):
+        super().__init__()
+        self.params = params
+        # Per-component size of a primitive (bending components need 1/d more pressure rate
+        # than extension ones for a comparable motion, eq. 4.21-4.23).
+        self.scale = np.ones(int(num_primitives)) if scale is None else np.asarray(scale, dtype=float)
+        self.goals = np.asarray(goals, dtype=float)
+        if self.goals.ndim != 2 or self.goals.shape[1] != 3:
+            raise ValueError("goals must be a (G, 3) array [m]")
+        self.n = int(num_primitives)
+        self.memory = KmfMemory(self.n)
+        self.rng = np.random.default_rng(params.seed)
+        self.log = []  # (time, position, goal index, primitive, explored)
+        self.explorations = 0
+        self._tip = self.DeclareVectorInputPort("tip_position", 3)
+        self._state = self.DeclareAbstractState(AbstractValue.Make({
+            "primitive": np.zeros(self.n), "start": None, "predicted": None, "goal": 0,
+            "explore_left": params.explore_primitives, "pause_until": 0.0}))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(params.primitive_duration, 0.0, self._update)
+        self.DeclareVectorOutputPort("primitive", BasicVector(self.n), self._calc_primitive,
+                                     prerequisites_of_calc={self.all_state_ticket()})
+        self.DeclareVectorOutputPort("goal_index", BasicVector(1), self._calc_goal,
+                                     prerequisites_of_calc={self.all_state_ticket()})
+
+    def _calc_primitive(self, context, output):
+        output.SetFromVector(context.get_abstract_state(0).get_value()["primitive"])
+
+    def _calc_goal(self, context, output):
+        output.SetFromVector([context.get_abstract_state(0).get_value()["goal"]])
+
+    def _random_primitive(self):
+        return self.rng.uniform(-1.0, 1.0, self.n) * self.params.explore_magnitude * self.scale
+
+    def _update(self, context, state):
+        p = self.params
+        t = context.get_time()
+        s = dict(context.get_abstract_state(0).get_value())
+        tip = np.array(self._tip.Eval(context), dtype=float)
+        seen = np.all(np.isfinite(tip))
+        # Record the primitive that just ended.
+        if s["start"] is not None and seen:
+            displacement = tip - s["start"]
+            self.memory.add(s["start"], s["primitive"], displacement)
+            if s["predicted"] is not None and np.linalg.norm(displacement - s["predicted"]) > p.mispredict_threshold:
+                self.memory.forget_mispredicting(s["start"], p.k)
+                s["explore_left"] += 1  # prediction failed here: explore locally again
+        s["start"], s["predicted"], s["primitive"] = None, None, np.zeros(self.n)
+        if not seen or s["goal"] >= len(self.goals) or t < s["pause_until"]:
+            state.get_mutable_abstract_state(0).set_value(s)
+            return
+        goal = self.goals[s["goal"]]
+        to_goal = goal - tip
+        distance = np.linalg.norm(to_goal)
+        if distance <= p.reach_radius and s["explore_left"] == 0:
+            s["goal"] += 1
+            s["pause_until"] = t + p.settle_time + p.next_goal_pause
+            state.get_mutable_abstract_state(0).set_value(s)
+            return
+        explored = s["explore_left"] > 0 or len(self.memory) < self.n + 1
+        if explored:
+            primitive = self._random_primitive()
+            s["explore_left"] = max(0, s["explore_left"] - 1)
+            self.explorations += 1
+            predicted = None
+        else:
+            desired = to_goal if distance <= p.step else to_goal * (p.step / distance)
+            primitive = self.memory.predict(tip, desired, p.k)
+            predicted = desired
+        primitive = np.clip(primitive, -p.max_primitive * self.scale, p.max_primitive * self.scale)
+        s["primitive"], s["start"], s["predicted"] = primitive, tip, predicted
+        self.log.append((t, tip.copy(), s["goal"], primitive.copy(), explored))
+        state.get_mutable_abstract_state(0).set_value(s)
