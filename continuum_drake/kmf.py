@@ -192,7 +192,7 @@ class KmfParams:
     """d_p [s] (eq. 4.10)."""
     k: int = 12
     """Nearest primitives used by a prediction."""
-    step: float = 0.03
+    step: float = 0.04
     """Largest desired displacement per primitive [m] (a bounded step towards the goal)."""
     reach_radius: float = 0.02
     """A goal is reached within this distance [m] (4.2.5)."""
@@ -202,7 +202,7 @@ class KmfParams:
     """Size of an exploratory primitive [Pa/s per unit] (uniform in +-magnitude)."""
     max_primitive: float = 0.05e6
     """Largest primitive component [Pa/s]."""
-    mispredict_threshold: float = 0.02
+    mispredict_threshold: float = 0.03
     """Re-explore when the displacement misses its prediction by more than this [m]."""
     settle_time: float = 1.0
     """Pause after reaching a goal, to settle [s] (4.2.5)."""

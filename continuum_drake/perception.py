@@ -11,10 +11,10 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 # Camera frame C in the arm's base frame B: base x = camera x, base y = camera z + 0.85 m,
-# base z (down, along the hanging arm) = 1.40 m - camera y. The 4.2.5 line
-# (-0.2..0.2, 0.95, -0.85) then lies 0.45 m below the base, in the base's x-z plane.
+# base z (down, along the hanging arm) = 1.45 m - camera y. The 4.2.5 line
+# (-0.2..0.2, 0.95, -0.85) then lies 0.50 m below the base, in the base x-z plane.
 KMF_CAMERA = RigidTransform(RotationMatrix(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])),
-                            [0.0, 0.85, 1.40])
+                            [0.0, 0.85, 1.45])
 """X_BC: pose of the camera in the arm's base frame."""
 
 
