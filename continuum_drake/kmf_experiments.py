@@ -32,13 +32,15 @@ def line_path():
     return np.column_stack([xs, np.full(xs.size, 0.95), np.full(xs.size, -0.85)])
 
 
-def lemniscate_path(a=0.18, offset=0.05, points=19):
-    """A lemniscate of Bernoulli (half-width a [m]) of ``points`` goals, start = end, in a plane
-    parallel to the arm's local XZ plane and ``offset`` [m] from it (camera frame)."""
+def lemniscate_path(a=0.15, centre_height=0.90, offset=0.05, points=19):
+    """A lemniscate of Bernoulli (half-width a [m]) of ``points`` goals (start = end, about
+    5 cm apart), centred at camera height ``centre_height`` [m], in a plane parallel to the
+    arm's local XZ plane and ``offset`` [m] from it (camera frame). The centre is chosen inside
+    the hanging arm's reach (the dissertation does not give the lemniscate's coordinates)."""
     t = np.linspace(0.0, 2 * np.pi, points)
     x = a * np.cos(t) / (1 + np.sin(t) ** 2)
     y = a * np.sin(t) * np.cos(t) / (1 + np.sin(t) ** 2)
-    return np.column_stack([x, 0.95 + y, np.full(points, -0.85 + offset)])
+    return np.column_stack([x, centre_height + y, np.full(points, -0.85 + offset)])
 
 
 def primitive_scale(mapping, sections=OCTARM):
