@@ -249,8 +249,27 @@ def bench_stability_map():
                    "3 x 3 grid, 0-0.2 s one-way delay, 158-230 states, 480-tick hyperperiod")]
 
 
+def bench_kmf():
+    """KmfMemory.predict with 10,000 primitives; the 3 DoF line's real-time factor."""
+    from continuum_drake.kmf import KmfMemory
+    from continuum_drake.kmf_experiments import run_kmf
+
+    rng = np.random.default_rng(0)
+    memory = KmfMemory(3)
+    for _ in range(10000):
+        memory.add(rng.uniform(-0.3, 0.3, 3), rng.uniform(-1, 1, 3), rng.normal(0, 0.01, 3))
+    position, desired = np.zeros(3), np.array([0.01, 0.0, 0.0])
+    memory.predict(position, desired)  # builds the KD-tree once
+    t_predict = time_per_call(lambda: memory.predict(position, desired, 12))
+    run = run_kmf("3dof")
+    return [result("kmf_predict_ms_10k", 1e3 * t_predict, "ms/predict", "k = 12 nearest of 10,000; target <= 1"),
+            result("kmf_rtf", run.summary["real_time_factor"], "sim s / wall s",
+                   f"3 DoF line ({run.summary['goals_reached']}/17 goals) with the ideal camera (the rendered "
+                   "RgbdSensor camera is not built yet); target >= 5")]
+
+
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
-              bench_stability_map]
+              bench_stability_map, bench_kmf]
 
 
 def format_table(report):

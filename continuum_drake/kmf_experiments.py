@@ -32,7 +32,7 @@ def line_path():
     return np.column_stack([xs, np.full(xs.size, 0.95), np.full(xs.size, -0.85)])
 
 
-def lemniscate_path(a=0.15, centre_height=0.90, offset=0.05, points=19):
+def lemniscate_path(a=0.15, centre_height=0.94, offset=0.05, points=19):
     """A lemniscate of Bernoulli (half-width a [m]) of ``points`` goals (start = end, about
     5 cm apart), centred at camera height ``centre_height`` [m], in a plane parallel to the
     arm's local XZ plane and ``offset`` [m] from it (camera frame). The centre is chosen inside
