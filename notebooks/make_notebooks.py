@@ -164,9 +164,31 @@ plt.semilogy(check["times"], check["deviation_linear"], "--", label="linear mode
 plt.xlabel("time [s]"); plt.legend()"""),
 ]
 
+CH4_KMF = [
+    new_markdown_cell("""# Chapter 4.2: Kinematic-Model-Free control of the OctArm
+
+KMF learns, primitive by primitive, how the tip moves, and combines the nearest remembered
+primitives (eq. 4.12-4.17) to step towards each goal. Here: the 3 DoF mapping on the line of
+4.2.5 (`CD_NOTEBOOK_QUICK=1`: its first 4 goals only)."""),
+    new_code_cell("""import os
+import numpy as np
+import matplotlib.pyplot as plt
+from continuum_drake.kmf_experiments import line_path, run_kmf
+goals = line_path()[:4] if os.environ.get("CD_NOTEBOOK_QUICK") == "1" else line_path()
+run = run_kmf("3dof", goals=goals, duration=300.0)
+print(run.summary)
+seen = np.all(np.isfinite(run.tip), axis=1)
+fig, ax = plt.subplots(figsize=(5, 4))
+ax.plot(run.tip[seen, 0], run.tip[seen, 1], lw=0.8, label="tip")
+for p in goals:
+    ax.add_patch(plt.Circle((p[0], p[1]), 0.02, color="tab:green", alpha=0.2))
+ax.plot(goals[:, 0], goals[:, 1], "k.", label="goals"); ax.invert_yaxis(); ax.set_aspect("equal"); ax.legend()"""),
+]
+
 
 def main():
-    for name, cells in {"ch2_teleoperation": CH2, "ch2_delay_stability": CH2_DELAY, "ch3_dynamics": CH3}.items():
+    for name, cells in {"ch2_teleoperation": CH2, "ch2_delay_stability": CH2_DELAY, "ch3_dynamics": CH3,
+                        "ch4_kmf": CH4_KMF}.items():
         nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
                                                                 "language": "python"}})
         nbformat.write(nb, os.path.join(HERE, f"{name}.ipynb"))
