@@ -239,7 +239,10 @@ def build_teleoperation_diagram(config, with_loggers=True):
     if config.channel == "wave":
         # The hand also balances the wave scheme's constant cable pretension (3 cables each).
         offset = np.tile([0.0, 0.0, 3 * config.wave_pretension / config.operator.axial_stiffness], N)
-        intent = lambda t, base=config.intent: (base(t)[0] + offset, base(t)[1])  # noqa: E731
+
+        def intent(t, base=config.intent):
+            q, qd = base(t)
+            return q + offset, qd
     h["operator"] = operator = builder.AddNamedSystem("operator", Operator(intent, N, config.operator))
     h["impedance"] = impedance = builder.AddNamedSystem(
         "impedance", HaptOctImpedance(config.impedance, rate=config.haptic_rate))
