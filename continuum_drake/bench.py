@@ -264,8 +264,8 @@ def bench_kmf():
     run = run_kmf("3dof")
     return [result("kmf_predict_ms_10k", 1e3 * t_predict, "ms/predict", "k = 12 nearest of 10,000; target <= 1"),
             result("kmf_rtf", run.summary["real_time_factor"], "sim s / wall s",
-                   f"3 DoF line ({run.summary['goals_reached']}/17 goals) with the ideal camera (the rendered "
-                   "RgbdSensor camera is not built yet); target >= 5")]
+                   f"3 DoF line ({run.summary['goals_reached']}/17 goals) with the rendered camera "
+                   "(RgbdSensor + VTK, 320 x 240 at 10 Hz); target >= 5")]
 
 
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,

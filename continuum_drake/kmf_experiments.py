@@ -3,8 +3,9 @@
 The plant is the extensible 3-section OctArm hanging (gravity along +z of its base), as a
 discrete ``PccPlant`` (2 ms); muscle pressures come from the ``PrimitiveIntegrator`` through
 pressure regulators (first-order lag) and the [0, p_max] limits; the tip is tracked by an
-``IdealCamera`` (the rendered camera is not built yet) whose pose ``KMF_CAMERA`` puts the
-dissertation's paths, given in the camera frame, into the arm's workspace.
+rendered camera (``perception.add_rendered_camera``: RgbdSensor, RenderEngineVtk, a red
+marker on the tip found by hue filtering) or an ``IdealCamera``; the camera frame
+``KMF_CAMERA`` puts the dissertation's paths, given in the camera frame, into the arm's workspace.
 """
 
 import time
@@ -18,7 +19,7 @@ from pydrake.systems.primitives import FirstOrderLowPassFilter, LogVectorOutput
 from continuum_drake.kmf import IntegratorParams, KmfController, KmfParams, PrimitiveIntegrator, mapping_matrix
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
-from continuum_drake.perception import KMF_CAMERA, IdealCamera
+from continuum_drake.perception import KMF_CAMERA, IdealCamera, add_rendered_camera
 from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation
 
 REGULATOR_TIME_CONSTANT = 0.1
@@ -64,8 +65,13 @@ class KmfRun:
     summary: dict = field(default_factory=dict)
 
 
-def build_kmf_diagram(mapping, goals, params=KmfParams(), leak=0.0, time_step=0.002, camera_noise=0.0):
-    """The KMF loop. ``leak`` [Pa] is subtracted from the distal section's muscle 1 (4.3.1)."""
+def build_kmf_diagram(mapping, goals, params=KmfParams(), leak=0.0, time_step=0.002, camera_noise=0.0,
+                      camera="rendered"):
+    """The KMF loop. ``leak`` [Pa] is subtracted from the distal section's muscle 1 (4.3.1).
+    ``camera`` "rendered" (RgbdSensor + RenderEngineVtk + hue-filtered marker tracking) or
+    "ideal" (projection of the true tip)."""
+    if camera not in ("rendered", "ideal"):
+        raise ValueError(f"camera must be 'rendered' or 'ideal', got {camera!r}")
     model = PccModel(OCTARM, 2, extensible=True, gravity=(0.0, 0.0, 9.81))
     muscles = MuscleParams()
     builder = DiagramBuilder()
@@ -75,7 +81,12 @@ def build_kmf_diagram(mapping, goals, params=KmfParams(), leak=0.0, time_step=0.
     regulators = builder.AddNamedSystem("regulators", FirstOrderLowPassFilter(REGULATOR_TIME_CONSTANT, 9))
     saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, muscles))
     actuation = builder.AddNamedSystem("muscles", make_muscle_actuation(model, muscles))
-    camera = builder.AddNamedSystem("camera", IdealCamera(KMF_CAMERA, noise=camera_noise, seed=params.seed))
+    if camera == "ideal":
+        camera_system = builder.AddNamedSystem("camera", IdealCamera(KMF_CAMERA, noise=camera_noise, seed=params.seed))
+        builder.Connect(plant.GetOutputPort("tip_position"), camera_system.GetInputPort("tip_position"))
+    else:
+        camera_system = add_rendered_camera(builder, model, plant.GetOutputPort("state"), noise=camera_noise,
+                                            seed=params.seed)
     controller = builder.AddNamedSystem("kmf", KmfController(
         mapping_matrix(mapping).shape[1], goals, params, scale=primitive_scale(mapping)))
     builder.Connect(controller.GetOutputPort("primitive"), integrator.GetInputPort("primitive"))
@@ -94,19 +105,18 @@ def build_kmf_diagram(mapping, goals, params=KmfParams(), leak=0.0, time_step=0.
         builder.Connect(regulators.get_output_port(0), saturation.get_input_port(0))
     builder.Connect(saturation.get_output_port(0), actuation.get_input_port(0))
     builder.Connect(actuation.get_output_port(0), plant.GetInputPort("tau"))
-    builder.Connect(plant.GetOutputPort("tip_position"), camera.GetInputPort("tip_position"))
-    builder.Connect(camera.GetOutputPort("measured_position"), controller.GetInputPort("tip_position"))
-    tip_log = LogVectorOutput(camera.GetOutputPort("measured_position"), builder, 0.1)
+    builder.Connect(camera_system.GetOutputPort("measured_position"), controller.GetInputPort("tip_position"))
+    tip_log = LogVectorOutput(camera_system.GetOutputPort("measured_position"), builder, 0.1)
     goal_log = LogVectorOutput(controller.GetOutputPort("goal_index"), builder, 0.1)
     diagram = builder.Build()
     return diagram, {"plant": plant, "controller": controller, "regulators": regulators, "tip": tip_log,
                      "goal": goal_log, "model": model}
 
 
-def run_kmf(mapping="3dof", goals=None, duration=300.0, params=KmfParams(), leak=0.0):
+def run_kmf(mapping="3dof", goals=None, duration=300.0, params=KmfParams(), leak=0.0, camera="rendered"):
     """Run KMF until every goal is reached or ``duration`` [s]; returns a ``KmfRun``."""
     goals = line_path() if goals is None else np.asarray(goals, dtype=float)
-    diagram, h = build_kmf_diagram(mapping, goals, params, leak)
+    diagram, h = build_kmf_diagram(mapping, goals, params, leak, camera=camera)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     reg = h["regulators"]

@@ -99,8 +99,36 @@ def test_controller_holds_still_without_a_measurement():
     assert len(controller.memory) == 0 and state is not None
 
 
+def test_rendered_camera_finds_the_marker_where_the_ideal_camera_says():
+    from pydrake.systems.framework import DiagramBuilder
+
+    from continuum_drake.pcc import PccModel, PccPlant
+    from continuum_drake.perception import add_rendered_camera
+
+    model = PccModel(OCTARM, 2, extensible=True)
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(PccPlant(model, time_step=0.002))
+    tracker = add_rendered_camera(builder, model, plant.GetOutputPort("state"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    sensor = diagram.GetSubsystemByName("rgbd_sensor")
+    ideal = IdealCamera(KMF_CAMERA)
+    bent = model.default_q()
+    bent[model.v_index] = 0.15
+    bent[model.u_index] = -0.05
+    for q in (model.default_q(), bent):
+        plant.set_configuration(pc, q)
+        sc = sensor.GetMyContextFromRoot(context)
+        rgba = np.array(sensor.color_image_output_port().Eval(sc).data, copy=False)
+        depth = np.array(sensor.depth_image_32F_output_port().Eval(sc).data, copy=False)[:, :, 0]
+        measured = tracker.locate(rgba, depth)
+        assert np.linalg.norm(measured - ideal.measure(model.tip_position(q))) < 0.01
+    assert np.all(np.isnan(tracker.locate(np.zeros_like(rgba), depth)))  # no marker in view
+
+
 def test_three_dof_kmf_reaches_the_first_goals_of_the_line():
-    run = run_kmf("3dof", goals=line_path()[:3], duration=90.0)
+    run = run_kmf("3dof", goals=line_path()[:3], duration=90.0, camera="ideal")
     s = run.summary
     assert s["goals_reached"] == 3
     assert s["mean_error_at_goal_m"] < 0.02
