@@ -159,7 +159,7 @@ def linearize_teleoperation(config, operating_point=None):
     period = math.lcm(link_ticks, plant_ticks, controller_ticks)
 
     diagram, hd = build_teleoperation_diagram(config, with_loggers=False)
-    model, device, impedance = hd["model"], hd["device"], hd["impedance"]
+    model, device = hd["model"], hd["device"]
     plant, controller = hd["plant"], hd["controller"]
     n9 = 3 * device.N
 

@@ -8,7 +8,7 @@ the hanging OctArm's workspace.
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 # Camera frame C in the arm's base frame B: base x = camera x, base y = camera z + 0.85 m,
 # base z (down, along the hanging arm) = 1.45 m - camera y. The 4.2.5 line

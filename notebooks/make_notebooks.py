@@ -141,8 +141,7 @@ monodromy (one 0.192 s hyperperiod). Set `CD_NOTEBOOK_QUICK=1` for coarse grids 
     new_code_cell("""import os
 import numpy as np
 import matplotlib.pyplot as plt
-from continuum_drake.analysis import (analysis_config, critical_value, delay_stability_map,
-                                      linearize_teleoperation, validate_point)
+from continuum_drake.analysis import analysis_config, critical_value, delay_stability_map, validate_point
 quick = os.environ.get("CD_NOTEBOOK_QUICK") == "1"
 gains = np.geomspace(100, 3000, 5 if quick else 10)
 delays = np.linspace(0.0, 0.3, 4 if quick else 10)

@@ -1,6 +1,5 @@
 """KMF (Ch. 4.2): memory prediction, primitive integration, mappings, camera, a short run."""
 
-import math
 
 import numpy as np
 import pytest
