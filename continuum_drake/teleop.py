@@ -13,7 +13,10 @@
                         '-- tendon_lengths (muscle lengths) <- PccPlant <-> PlanarSurface
 
 The slave lies on a frictionless table that carries its weight (the experiments of 2.2.9),
-so it is simulated without gravity.
+so it is simulated without gravity. ``TeleopConfig.channel = "wave"`` replaces the two links
+and the error feedback by a ``network.WaveVariableLink`` (wave variables per cable, passivity
+controller on the master port); see ``continuum_drake.analysis`` for why the direct scheme
+needs C_e below about 470 N/m at 0.1 s delay.
 
 Time stepping: with a continuous slave, the 2.5 kHz haptic events would restart its
 integrator every 0.4 ms. The slave is therefore a discrete PccPlant (``time_step`` 2 ms,
