@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from continuum_drake.kinematics import allen_from_tendons, tendon_jacobian
+from continuum_drake.kinematics import allen_from_tendons, block_tendon_jacobian, tendon_jacobian
 from continuum_drake.params import HAPTOCT, HaptOctParams
 
 HAPTIC_RATE = 2500.0
@@ -80,7 +80,7 @@ class HaptOctDevice(LeafSystem):
         N = params.num_sections
         self.N = N
         self.J = tendon_jacobian(params.cable_offset)
-        self._J_block = np.kron(np.eye(N), self.J)  # lengths = J_block q
+        self._J_block = block_tendon_jacobian([params.cable_offset] * N)  # lengths = J_block q
         mass = np.tile([dynamics.bend_inertia, dynamics.bend_inertia, dynamics.axial_mass], N)
         damping = np.tile([dynamics.bend_damping, dynamics.bend_damping, dynamics.axial_damping], N)
         # Semi-implicit Euler: qd+ = (qd + h f / m) / (1 + h b / m), q+ = q + h qd+.

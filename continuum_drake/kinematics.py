@@ -161,6 +161,16 @@ def tendon_jacobian(d):
     )
 
 
+def block_tendon_jacobian(offsets):
+    """Block-diagonal (3N, 3N) tendon Jacobian of N sections with tendon radii ``offsets`` [m]:
+    the N sections' tendon lengths are this matrix times their stacked (u, v, s)."""
+    offsets = list(offsets)
+    J = np.zeros((3 * len(offsets), 3 * len(offsets)))
+    for i, d in enumerate(offsets):
+        J[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(d)
+    return J
+
+
 def _check_tendons(l, d):
     l = np.asarray(l)
     if l.shape != (3,):
@@ -278,6 +288,7 @@ __all__ = [
     "jones_to_allen",
     "tendon_lengths",
     "tendon_jacobian",
+    "block_tendon_jacobian",
     "allen_from_tendons",
     "jones_from_tendons",
     "backbone_points",

@@ -17,7 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 from scipy.spatial import cKDTree
 
-from continuum_drake.kinematics import tendon_jacobian
+from continuum_drake.kinematics import block_tendon_jacobian
 
 
 class KmfMemory:
@@ -162,10 +162,7 @@ class PrimitiveIntegrator(LeafSystem):
         N = len(sections)
         self.N = N
         # Eq. 4.21-4.23 is the tendon Jacobian applied to (tau_u, tau_v, tau_s).
-        blocks = np.zeros((3 * N, 3 * N))
-        for i, sec in enumerate(sections):
-            blocks[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(sec.d)
-        self._rate_map = blocks @ self.M
+        self._rate_map = block_tendon_jacobian([sec.d for sec in sections]) @ self.M
         self._primitive = self.DeclareVectorInputPort("primitive", self.M.shape[1])
         pressures = self.DeclareDiscreteState(np.full(3 * N, params.p_start))
         self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)

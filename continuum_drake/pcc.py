@@ -598,14 +598,9 @@ def PccPlant_(T):
                 plant.SetPositionsAndVelocities(ctx, np.concatenate([q, qd]) if x is None else x)
                 self._applied.GetMutableData().get_mutable_value().SetFromVector(net)
                 return plant.EvalTimeDerivatives(ctx).CopyToVector()[self.model.nq:]
-            P, P2, p02 = self._projection
-            if x is None:
-                x = np.concatenate([q, qd])
-            plant.SetPositionsAndVelocities(ctx, P2 @ x + p02)
-            M = P.T @ plant.CalcMassMatrix(ctx) @ P
-            rhs = net - P.T @ plant.CalcBiasTerm(ctx)
-            if self._has_gravity:
-                rhs = rhs + P.T @ plant.CalcGravityGeneralizedForces(ctx)
+            # Shared arc lengths: the full chain's M and bias projected onto q (q_full = P q + p0).
+            M, bias = self._mass_and_bias(q, qd, np.concatenate([q, qd]) if x is None else x)
+            rhs = net - bias
             if T == float:
                 _, qdd, info = _dposv(M, rhs)
                 if info == 0:

@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import AffineSystem, Saturation
 
-from continuum_drake.kinematics import tendon_jacobian
+from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.pcc import PccModel
 
 P_MAX = 0.55e6
@@ -72,10 +72,7 @@ def muscle_to_generalized(model, muscles=MuscleParams()):
     """(nq, 3N) matrix A with tau = A F, F the 3N muscle forces [N] (J(d)^T per section)."""
     if len(muscles.max_force) < model.num_sections:
         raise ValueError(f"muscles.max_force needs {model.num_sections} entries")
-    J = np.zeros((3 * model.num_sections, 3 * model.num_sections))
-    for i, sec in enumerate(model.sections):
-        J[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(sec.d).T
-    return section_force_map(model) @ J
+    return section_force_map(model) @ block_tendon_jacobian([sec.d for sec in model.sections]).T
 
 
 def make_muscle_actuation(model, muscles=MuscleParams()):
@@ -162,9 +159,7 @@ class SlaveController(LeafSystem):
         N = model.num_sections
         self.N = N
         self._d = np.array([sec.d for sec in model.sections])
-        self._J_block = np.zeros((3 * N, 3 * N))
-        for i, d in enumerate(self._d):
-            self._J_block[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(d)
+        self._J_block = block_tendon_jacobian(self._d)
         self._J_block_inv = np.linalg.inv(self._J_block)  # Table 2.1: (U, V, s) = J^-1 l
         # pressures = p_rest + P_map tau (tau the (U, V, s) forces of every section)
         self._pressure_map = np.linalg.inv(self._J_block.T) / np.repeat(

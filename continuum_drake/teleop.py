@@ -49,7 +49,7 @@ from continuum_drake.haptoct import (
     error_to_master_matrix,
 )
 from continuum_drake.network import LinkParams, NetworkLink, WaveParams, WaveVariableLink
-from continuum_drake.kinematics import tendon_jacobian, tendon_lengths
+from continuum_drake.kinematics import block_tendon_jacobian, tendon_lengths
 from continuum_drake.params import HAPTOCT, OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.slave import (
@@ -286,9 +286,7 @@ def build_teleoperation_diagram(config, with_loggers=True):
             np.zeros((0, 0)), np.zeros((0, 3 * N)), np.zeros(0), np.zeros((3 * N, 0)), K, g0))
         builder.Connect(wave.GetOutputPort("command"), to_command.get_input_port(0))
         # The slave's cable lengths in master units: x_s = J_m G^-1 (J_s^-1 l_s - g0), affine.
-        J_s = np.zeros((3 * N, 3 * N))
-        for i, sec in enumerate(model.sections):
-            J_s[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(sec.d)
+        J_s = block_tendon_jacobian([sec.d for sec in model.sections])
         back = device._J_block @ np.linalg.inv(G)
         to_master_units = builder.AddNamedSystem("slave_position", AffineSystem(
             np.zeros((0, 0)), np.zeros((0, 3 * N)), np.zeros(0), np.zeros((3 * N, 0)),
