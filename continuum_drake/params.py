@@ -5,7 +5,7 @@ not give are chosen to be physically plausible and are marked "chosen".
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 
 def _require(name, value, condition, accepted):
@@ -166,57 +166,75 @@ HAPTOCT = HaptOctParams()
 
 @dataclass(frozen=True)
 class TendrilParams:
-    """The Gazebo Tendril of 2.3.1 and 4.1.3: universal-joint chain with spacers.
+    """The Gazebo Tendril of 2.3.1 and 4.1.3: a chain of universal joints, each followed by a
+    carbon-fibre backbone cylinder and a spacer disk (one "element").
 
-    Element dimensions, masses, joint limits and damping are the SDF excerpt's (2.3.1).
-    The excerpt's inertias (ixx = 3.6e-4 kg m^2 for a 0.5 g, 8.7 cm rod) are far larger
-    than a solid cylinder's; they are recorded here but the Drake model should use the
-    geometric inertia. Segment counts are chosen so the per-axis limit of 0.314 rad lets the
-    proximal section bend +-90 degrees and the distal +-180 degrees (4.1.5).
+    Radii, masses, the spacer thickness, the excerpt's inertias, joint limits and damping are
+    the SDF excerpt's (2.3.1). Segment counts are chosen so the per-axis limit of 0.314 rad
+    lets the proximal section bend +-90 degrees and the distal +-180 degrees (4.1.5) with the
+    bend spread evenly over its joints. Section lengths are chosen (the dissertation does not
+    give them): with 0.5 m each, three of the 15 planar states see the 4.1.5 goal, at three
+    different sizes, as in the dissertation (``diagrams/search_study.py`` prints them).
+    The rod length of a section is its element length less the spacer.
     """
 
-    sections: tuple = field(default_factory=lambda: (
-        SectionParams(mass=5 * 0.0059, length=5 * 0.09, radius=0.002, k_u=0.02, k_v=0.02,
-                      b_u=0.002, b_v=0.002, d=0.006, name="proximal"),
-        SectionParams(mass=10 * 0.0059, length=10 * 0.09, radius=0.002, k_u=0.02, k_v=0.02,
-                      b_u=0.002, b_v=0.002, d=0.006, name="distal"),
-    ))
-    """Proximal and distal sections; mass = segments * (rod + spacer); stiffness chosen."""
+    section_lengths: tuple = (0.5, 0.5)
+    """Proximal and distal arc length [m] (chosen)."""
     segments_per_section: tuple = (5, 10)
-    """Universal joints (backbone elements) per section."""
-    rod_length: float = 0.087
-    """Backbone cylinder length [m] (SDF excerpt)."""
+    """Universal joints (elements) per section."""
     rod_radius: float = 0.002
-    """Backbone cylinder radius [m]."""
+    """Backbone cylinder radius [m] (SDF excerpt)."""
     rod_mass: float = 0.0005
-    """Backbone cylinder mass [kg]."""
+    """Backbone cylinder mass [kg] per element (SDF excerpt)."""
+    rod_inertia: tuple = (3.6e-4, 3.6e-4, 1.9e-5)
+    """The excerpt's rod (ixx, iyy, izz) about its centre [kg m^2]: far above a solid 0.5 g
+    cylinder's (Gazebo needs the padding to stay stable); ``inertia="geometric"`` in
+    ``tendril.tendril_sdf`` uses the solid cylinder instead."""
     spacer_length: float = 0.003
     """Spacer disk thickness [m]."""
     spacer_radius: float = 0.008
     """Spacer disk radius [m]."""
     spacer_mass: float = 0.0054
     """Spacer disk mass [kg]."""
+    spacer_inertia: tuple = (7.0e-4, 7.0e-4, 1.3e-3)
+    """The excerpt's spacer (ixx, iyy, izz) [kg m^2]."""
     joint_limit: float = math.pi / 10
     """Universal-joint limit on each axis [rad], symmetric: the excerpt's 0.314, read as pi/10."""
     joint_damping: float = 0.002
-    """Universal-joint damping on each axis [N m s/rad]."""
-    excerpt_rod_inertia: tuple = (3.6e-4, 3.6e-4, 1.9e-5)
-    """The SDF excerpt's (ixx, iyy, izz) for the rod [kg m^2], kept for reference only."""
+    """Universal-joint damping on each axis [N m s/rad] (SDF excerpt)."""
+    joint_stiffness: tuple = (0.05, 0.02)
+    """Torsional spring on each joint axis, per section [N m/rad] (the ``jointSpring2``
+    plugin, Fig. 2.13; chosen)."""
 
     def __post_init__(self):
-        if len(self.sections) != len(self.segments_per_section):
-            raise ValueError("sections and segments_per_section must have the same length")
+        sizes = {len(self.section_lengths), len(self.segments_per_section), len(self.joint_stiffness)}
+        if len(sizes) != 1:
+            raise ValueError("section_lengths, segments_per_section and joint_stiffness must have "
+                             "one entry per section")
         for n in self.segments_per_section:
             _require("segments_per_section", n, lambda x: int(x) == x and x >= 1, "integers >= 1")
-        for attr in ("rod_length", "rod_radius", "rod_mass", "spacer_length", "spacer_radius",
-                     "spacer_mass", "joint_limit"):
+        for k in self.joint_stiffness:
+            _require("joint_stiffness", k, lambda x: x >= 0, "finite and >= 0")
+        for attr in ("rod_radius", "rod_mass", "spacer_length", "spacer_radius", "spacer_mass",
+                     "joint_limit"):
             _require(attr, getattr(self, attr), lambda x: x > 0, "finite and > 0")
         _require("joint_damping", self.joint_damping, lambda x: x >= 0, "finite and >= 0")
+        for i, length in enumerate(self.section_lengths):
+            _require(f"section_lengths[{i}]", length,
+                     lambda x, i=i: x / self.segments_per_section[i] > self.spacer_length,
+                     "longer than its spacers")
 
     @property
-    def element_length(self):
-        """Length of one rod plus its spacer [m]."""
-        return self.rod_length + self.spacer_length
+    def num_sections(self):
+        return len(self.section_lengths)
+
+    def element_length(self, section):
+        """Length of one element (rod plus spacer) of ``section`` [m]."""
+        return self.section_lengths[section] / self.segments_per_section[section]
+
+    def rod_length(self, section):
+        """Backbone cylinder length of ``section`` [m]."""
+        return self.element_length(section) - self.spacer_length
 
 
 TENDRIL = TendrilParams()

@@ -35,10 +35,10 @@ def test_haptoct_encoder_resolution_is_39_9_um():
 
 
 def test_tendril_segments_reach_the_search_bends():
-    for section, n, bend in zip(TENDRIL.sections, TENDRIL.segments_per_section, (90, 180)):
+    for i, (n, bend) in enumerate(zip(TENDRIL.segments_per_section, (90, 180))):
         assert n * TENDRIL.joint_limit >= math.radians(bend) - 1e-9
-        assert section.length == pytest.approx(n * TENDRIL.element_length)
-        assert section.mass == pytest.approx(n * (TENDRIL.rod_mass + TENDRIL.spacer_mass))
+        assert n * TENDRIL.element_length(i) == pytest.approx(TENDRIL.section_lengths[i])
+        assert TENDRIL.rod_length(i) > 0
 
 
 def test_presets_are_frozen():
@@ -75,4 +75,8 @@ def test_device_params_validation():
     with pytest.raises(ValueError, match="num_sections"):
         HaptOctParams(num_sections=0)
     with pytest.raises(ValueError, match="segments_per_section"):
+        TendrilParams(segments_per_section=(5, 0))
+    with pytest.raises(ValueError, match="one entry per section"):
         TendrilParams(segments_per_section=(5,))
+    with pytest.raises(ValueError, match=r"section_lengths\[1\]"):
+        TendrilParams(section_lengths=(0.5, 0.02))

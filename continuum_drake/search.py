@@ -1,0 +1,422 @@
+"""Actor-critic search for a goal with the Tendril's tip camera (4.1).
+
+The MDP (4.1.1): states are discrete configurations, one value per degree of freedom (a
+section's bend angle, and in the spatial problem its bending plane); an action moves one DoF
+one step up (+1) or down (-1) or keeps it (0), so there are 3 x (number of DoF) actions.
+Transitions are deterministic. A step past a DoF's last value, into a forbidden (virtual
+obstacle) state, or through a physical obstacle is invalid: the robot stays and B = 1.
+
+Features (4.1.4) come from the rendered endoscope image of each configuration, computed once
+and cached: I_avg, the mean intensity, and S_obj, the goal's share of the image saturated at
+1/10 of the frame, both in [0, 1]; Phi(s, a) = [dI_avg, dS_obj, B] (eq. 4.8), the change of
+the features from s to the state the action reaches. The optional centring feature (the
+dissertation's proposal in 4.1.9 / 5.1.3: the goal's distance from the image centre) adds
+dC, with C = 1 - (distance of the goal centroid from the centre) / (half the image diagonal)
+when the goal is seen and 0 otherwise.
+
+Rewards (eq. 4.1): -100 for an invalid action, +5 when s' sees the goal and s does not, -5
+when s sees it and s' does not, -0.05 for any other move, 0 for staying.
+
+Policy (eq. 4.4, 4.9): pi(a | s) proportional to exp(Phi(s, a)^T theta) for moves and to
+S_obj(s) (times C(s) with the centring feature) for the stay actions, whose Phi is 0. Critic
+(eq. 4.6): Q_w(s, a) = Phi(s, a)^T w, learned by TD. Learner: Algorithm 2, run for many
+independent seeded runs at once (the runs are the leading array axis).
+"""
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from continuum_drake.params import TENDRIL
+
+GOAL_SIZE_SATURATION = 0.1
+"""S_obj saturates when the goal covers this share of the image (4.1.4)."""
+
+REWARD_INVALID, REWARD_SEE, REWARD_LEAVE, REWARD_MOVE, REWARD_STAY = -100.0, 5.0, -5.0, -0.05, 0.0
+"""Eq. 4.1 (staying, which the dissertation does not price, costs nothing)."""
+
+
+@dataclass(frozen=True)
+class Dof:
+    """One degree of freedom of the search: a section's ``bend`` angle or bending ``plane``.
+
+    ``values_deg`` are its discrete values [deg] in order; a ``periodic`` DoF wraps from its
+    last value to its first (a bending plane), a bounded one does not (a bend).
+    """
+
+    name: str
+    section: int
+    kind: str
+    values_deg: tuple
+    periodic: bool = False
+
+    def __post_init__(self):
+        if self.kind not in ("bend", "plane"):
+            raise ValueError(f"Dof.kind must be 'bend' or 'plane', got {self.kind!r}")
+        if len(self.values_deg) < 2 or not np.all(np.isfinite(self.values_deg)):
+            raise ValueError(f"Dof {self.name!r}: values_deg must hold at least 2 finite angles")
+
+
+def image_features(rgb, goal_min=30):
+    """(I_avg, S_obj, C) of an (H, W, 3) uint8 image.
+
+    Goal pixels are those whose red and green channels both exceed ``goal_min`` (the goal is
+    bright yellow-white; the Tendril's cyan spacers have no red, the obstacles little green).
+    """
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"rgb must be an (H, W, 3) image, got shape {rgb.shape}")
+    intensity = float(rgb.mean()) / 255.0
+    mask = (rgb[:, :, 0] > goal_min) & (rgb[:, :, 1] > goal_min)
+    share = float(mask.mean())
+    size = min(1.0, share / GOAL_SIZE_SATURATION)
+    if not mask.any():
+        return intensity, size, 0.0
+    h, w = mask.shape
+    rows, cols = np.nonzero(mask)
+    offset = np.hypot(rows.mean() - (h - 1) / 2, cols.mean() - (w - 1) / 2)
+    return intensity, size, float(1.0 - offset / np.hypot(h / 2, w / 2))
+
+
+class SearchProblem:
+    """The search MDP of 4.1 on the rendered Tendril scene.
+
+    Build with ``SearchProblem.planar()`` (15 states, 6 actions) or ``SearchProblem.spatial()``
+    (135 states, 12 actions), or from your own ``dofs``. ``obstacles`` are physical
+    (``tendril.Box``: rendered, and transitions whose swept configurations touch them are
+    invalid); ``forbidden_states`` are virtual obstacles (state indices the robot may not
+    enter). ``centre_feature`` adds the centring feature.
+    """
+
+    def __init__(self, dofs, goal, goal_radius=0.08, obstacles=(), forbidden_states=(), centre_feature=False,
+                 params=TENDRIL, camera=None, sweep_steps=6):
+        from continuum_drake.tendril import EndoscopeCamera, TendrilScene
+
+        self.dofs = tuple(dofs)
+        sections = {d.section for d in self.dofs}
+        if not sections <= set(range(params.num_sections)):
+            raise ValueError(f"dofs name sections {sorted(sections)}, the robot has {params.num_sections}")
+        self.params = params
+        self.centre_feature = bool(centre_feature)
+        self.scene = TendrilScene(params, goal=goal, goal_radius=goal_radius, obstacles=obstacles,
+                                  camera=camera or EndoscopeCamera())
+        self.states = list(itertools.product(*[range(len(d.values_deg)) for d in self.dofs]))
+        self._index = {s: i for i, s in enumerate(self.states)}
+        self.forbidden = frozenset(int(s) for s in forbidden_states)
+        if not self.forbidden <= set(range(self.num_states)):
+            raise ValueError(f"forbidden_states must be state indices in [0, {self.num_states})")
+        self.action_names = [f"{d.name} {step}" for d in self.dofs for step in ("+", "-", "stay")]
+        self.is_stay = np.array([name.endswith("stay") for name in self.action_names])
+
+        self.images = []
+        feats = []
+        for s in range(self.num_states):
+            rgb, _ = self.scene.render(self.joint_positions(s))
+            self.images.append(rgb)
+            feats.append(image_features(rgb))
+        self.state_features = np.array(feats)
+        """(num_states, 3): I_avg, S_obj, C of each state's image."""
+        blocked = {s for s in range(self.num_states) if self.scene.in_collision(self.joint_positions(s))}
+        self.blocked = frozenset(blocked) | self.forbidden
+        """States the robot may not occupy (forbidden, or touching an obstacle)."""
+
+        nxt = np.empty((self.num_states, self.num_actions), dtype=int)
+        valid = np.zeros((self.num_states, self.num_actions), dtype=bool)
+        for s in range(self.num_states):
+            for a in range(self.num_actions):
+                target = self._step(s, a)
+                ok = target is not None and target not in self.blocked
+                if ok and target != s and obstacles:
+                    ok = not self._sweep_collides(s, target, sweep_steps)
+                nxt[s, a], valid[s, a] = (target, True) if ok else (s, False)
+        self.next_state, self.valid = nxt, valid
+        self._build_tables()
+
+    # ----- construction helpers -------------------------------------------------------------
+    @classmethod
+    def planar(cls, goal=(-0.8, 0.0, 1.0), **kwargs):
+        """4.1.5: proximal bend in {-90, 0, 90} deg, distal in {-180, -90, 0, 90, 180} deg,
+        bending in the x-z plane; goal 0.8 m left of (-x) and 1 m above the base."""
+        dofs = (Dof("proximal", 0, "bend", (-90, 0, 90)), Dof("distal", 1, "bend", (-180, -90, 0, 90, 180)))
+        return cls(dofs, goal, **kwargs)
+
+    @classmethod
+    def spatial(cls, goal=(-1.0, 0.5, 1.25), goal_radius=0.15, **kwargs):
+        """4.1.6: the planar bends plus bending planes phi_prox, phi_dis in {0, 120, 240} deg
+        (periodic); goal at (-1, 0.5, 1.25) m. The goal is larger than the planar one (0.15 m
+        radius; it is 1.7 m from the base): at 0.08 m it covers under 1% of every image
+        that sees it and theta_2 stays within noise of 0 over 5 runs."""
+        dofs = (Dof("proximal", 0, "bend", (-90, 0, 90)), Dof("proximal plane", 0, "plane", (0, 120, 240), True),
+                Dof("distal", 1, "bend", (-180, -90, 0, 90, 180)), Dof("distal plane", 1, "plane", (0, 120, 240), True))
+        return cls(dofs, goal, goal_radius=goal_radius, **kwargs)
+
+    def _step(self, s, a):
+        dof, move = divmod(a, 3)
+        if move == 2:
+            return s
+        index = list(self.states[s])
+        n = len(self.dofs[dof].values_deg)
+        index[dof] += 1 if move == 0 else -1
+        if self.dofs[dof].periodic:
+            index[dof] %= n
+        elif not 0 <= index[dof] < n:
+            return None
+        return self._index[tuple(index)]
+
+    def _angles(self, s):
+        bends = np.zeros(self.params.num_sections)
+        phis = np.zeros(self.params.num_sections)
+        for dof, i in zip(self.dofs, self.states[s]):
+            (bends if dof.kind == "bend" else phis)[dof.section] = np.radians(dof.values_deg[i])
+        return bends, phis
+
+    def _sweep_collides(self, s, target, steps):
+        from continuum_drake.tendril import joint_positions
+
+        (b0, p0), (b1, p1) = self._angles(s), self._angles(target)
+        dp = (p1 - p0 + np.pi) % (2 * np.pi) - np.pi  # the short way round a periodic plane
+        for t in np.linspace(0.0, 1.0, steps + 1)[1:-1]:
+            if self.scene.in_collision(joint_positions(self.params, b0 + t * (b1 - b0), p0 + t * dp)):
+                return True
+        return False
+
+    def _build_tables(self):
+        used = [0, 1, 2] if self.centre_feature else [0, 1]
+        f = self.state_features[:, used]
+        phi = f[self.next_state] - f[:, None, :]
+        self.phi = np.concatenate([phi, (~self.valid)[..., None].astype(float)], axis=2)
+        """(num_states, num_actions, num_features): Phi(s, a) of eq. 4.8."""
+        sees = self.sees_goal_mask
+        s_next = self.next_state
+        reward = np.full(self.phi.shape[:2], REWARD_MOVE)
+        reward[sees[s_next] & ~sees[:, None]] = REWARD_SEE
+        reward[~sees[s_next] & sees[:, None]] = REWARD_LEAVE
+        reward[:, self.is_stay] = REWARD_STAY
+        reward[~self.valid] = REWARD_INVALID
+        self.reward = reward
+        """(num_states, num_actions): R_s^a of eq. 4.1."""
+        stay_weight = self.state_features[:, 1] * (self.state_features[:, 2] if self.centre_feature else 1.0)
+        log_weight = np.zeros(self.phi.shape[:2])
+        with np.errstate(divide="ignore"):
+            log_weight[:, self.is_stay] = np.log(stay_weight)[:, None]
+        self.log_weight = log_weight
+        """(num_states, num_actions): log of eq. 4.9's factor (S_obj on stays, 1 on moves)."""
+
+    # ----- the API other code calls ---------------------------------------------------------
+    @property
+    def num_states(self):
+        return len(self.states)
+
+    @property
+    def num_actions(self):
+        return 3 * len(self.dofs)
+
+    @property
+    def num_features(self):
+        return self.phi.shape[2]
+
+    @property
+    def feature_names(self):
+        return ["dI_avg", "dS_obj"] + (["dC"] if self.centre_feature else []) + ["B"]
+
+    @property
+    def sees_goal_mask(self):
+        return self.state_features[:, 1] > 0
+
+    def sees_goal(self, s):
+        return bool(self.sees_goal_mask[s])
+
+    def transition(self, s, a):
+        """(s_next, valid) for action a in state s; an invalid action stays."""
+        self._check(s, a)
+        return int(self.next_state[s, a]), bool(self.valid[s, a])
+
+    def features(self, s):
+        """(I_avg, S_obj) of state s's rendered image, in [0, 1]."""
+        self._check(s)
+        return float(self.state_features[s, 0]), float(self.state_features[s, 1])
+
+    def configuration(self, s):
+        """(bends, phis) of state s [deg] per section."""
+        bends, phis = self._angles(s)
+        return np.degrees(bends), np.degrees(phis)
+
+    def joint_positions(self, s):
+        from continuum_drake.tendril import joint_positions
+
+        return joint_positions(self.params, *self._angles(s))
+
+    def state_name(self, s):
+        return f"S{s + 1} (" + ", ".join(f"{d.name} {d.values_deg[i]:g}" for d, i in zip(self.dofs, self.states[s])) + ")"
+
+    def start_states(self):
+        """States a run may start from: all that are not blocked."""
+        return np.array([s for s in range(self.num_states) if s not in self.blocked])
+
+    def backbone(self, s):
+        """(num_joints + 1, 3) points [m]: each element's joint, then the camera, in the world."""
+        scene = self.scene
+        scene._set(self.joint_positions(s))
+        points = [scene.plant.EvalBodyPoseInWorld(scene._plant_context, scene.plant.GetBodyByName(f"element{k}"))
+                  .translation() for k in range(scene.num_joints)]
+        points.append(scene.tip_pose(self.joint_positions(s)).translation())
+        return np.array(points)
+
+    def _check(self, s, a=None):
+        if not (isinstance(s, (int, np.integer)) and 0 <= s < self.num_states):
+            raise ValueError(f"state s must be an index in [0, {self.num_states}), got {s!r}")
+        if a is not None and not (isinstance(a, (int, np.integer)) and 0 <= a < self.num_actions):
+            raise ValueError(f"action a must be an index in [0, {self.num_actions}), got {a!r}")
+
+
+# ----- learner -------------------------------------------------------------------------------
+def action_probabilities(problem, theta, states=None):
+    """pi(a | s) of eq. 4.4 / 4.9 for parameters theta (..., F): shape (..., S, A), or
+    (..., A) for given ``states`` broadcast against theta's leading axes."""
+    theta = np.asarray(theta, dtype=float)
+    if theta.shape[-1] != problem.num_features:
+        raise ValueError(f"theta must have {problem.num_features} entries ({problem.feature_names}), "
+                         f"got shape {theta.shape}")
+    if states is None:
+        logits = np.einsum("saf,...f->...sa", problem.phi, theta) + problem.log_weight
+    else:
+        logits = np.einsum("...af,...f->...a", problem.phi[states], theta) + problem.log_weight[states]
+    logits = logits - logits.max(axis=-1, keepdims=True)
+    p = np.exp(logits)
+    return p / p.sum(axis=-1, keepdims=True)
+
+
+def _sample(probabilities, uniforms):
+    """Inverse-CDF draw of one action per row of probabilities (R, A) with uniforms (R,)."""
+    cdf = np.cumsum(probabilities, axis=-1)
+    a = (uniforms[:, None] >= cdf[:, :-1] / cdf[:, -1:]).sum(axis=-1)
+    return a
+
+
+@dataclass
+class LearningRun:
+    """Result of ``actor_critic``: final theta and w (runs, F), theta after every step
+    (runs, iterations + 1, F) when recorded, and the visited states (runs, iterations + 1)."""
+
+    theta: np.ndarray
+    w: np.ndarray
+    theta_history: np.ndarray | None
+    states: np.ndarray
+
+
+def actor_critic(problem, starts, iterations, alpha, beta, gamma, rng, record=False):
+    """Algorithm 2 (QAC) for len(starts) independent runs at once.
+
+    Per step: r = R_s^a, s' = P(s, a), a' ~ pi_theta(s'), delta = r + gamma Q_w(s', a') - Q_w(s, a),
+    theta += alpha grad log pi_theta(s, a) Q_w(s, a) (eq. 4.5: Phi(s, a) - E_pi[Phi(s, .)]),
+    w += beta delta Phi(s, a). theta and w start at 0. ``rng`` (numpy Generator) draws every
+    run's actions: one uniform per run per step, iterations + 1 steps.
+    """
+    for name, value in (("alpha", alpha), ("beta", beta)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a learning rate > 0, got {value}")
+    if not 0 <= gamma <= 1:
+        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+    if int(iterations) != iterations or iterations < 1:
+        raise ValueError(f"iterations must be an integer >= 1, got {iterations}")
+    s = np.asarray(starts, dtype=int)
+    if s.ndim != 1 or np.any((s < 0) | (s >= problem.num_states)):
+        raise ValueError(f"starts must be state indices in [0, {problem.num_states})")
+    bad = [int(x) for x in s if x in problem.blocked]
+    if bad:
+        raise ValueError(f"starts include blocked states {bad}")
+    runs, F = s.size, problem.num_features
+    uniforms = rng.random((iterations + 1, runs))
+    theta, w = np.zeros((runs, F)), np.zeros((runs, F))
+    history = np.zeros((runs, iterations + 1, F)) if record else None
+    visited = np.empty((runs, iterations + 1), dtype=int)
+    visited[:, 0] = s
+    a = _sample(action_probabilities(problem, theta, s), uniforms[0])
+    for t in range(iterations):
+        r = problem.reward[s, a]
+        s_next = problem.next_state[s, a]
+        probs_next = action_probabilities(problem, theta, s_next)
+        a_next = _sample(probs_next, uniforms[t + 1])
+        phi = problem.phi[s, a]
+        q = np.einsum("rf,rf->r", phi, w)
+        delta = r + gamma * np.einsum("rf,rf->r", problem.phi[s_next, a_next], w) - q
+        probs = action_probabilities(problem, theta, s)
+        score = phi - np.einsum("ra,raf->rf", probs, problem.phi[s])
+        theta = theta + alpha * score * q[:, None]
+        w = w + beta * delta[:, None] * phi
+        s, a = s_next, a_next
+        visited[:, t + 1] = s
+        if record:
+            history[:, t + 1] = theta
+    return LearningRun(theta, w, history, visited)
+
+
+# ----- studies -------------------------------------------------------------------------------
+@dataclass
+class StudyResult:
+    """A study: the problem, every run's final theta (runs, F), the (S, A) action
+    probabilities averaged over the runs, and per-run theta histories when recorded."""
+
+    problem: SearchProblem
+    theta: np.ndarray
+    policy: np.ndarray
+    starts: np.ndarray
+    theta_history: np.ndarray | None = None
+    settings: dict = field(default_factory=dict)
+
+
+def _study(problem, starts, iterations, alpha, beta, gamma, seed, record):
+    run = actor_critic(problem, starts, iterations, alpha, beta, gamma, np.random.default_rng(seed), record)
+    policy = action_probabilities(problem, run.theta).mean(axis=0)
+    settings = dict(iterations=iterations, alpha=alpha, beta=beta, gamma=gamma, seed=seed)
+    return StudyResult(problem, run.theta, policy, np.asarray(starts), run.theta_history, settings)
+
+
+def planar_study(runs_per_state=10, iterations=1500, alpha=0.1, beta=0.3, gamma=0.95, seed=0, problem=None,
+                 record=False):
+    """4.1.5: ``runs_per_state`` runs from each start state of the planar problem."""
+    problem = SearchProblem.planar() if problem is None else problem
+    starts = np.repeat(problem.start_states(), runs_per_state)
+    return _study(problem, starts, iterations, alpha, beta, gamma, seed, record)
+
+
+def spatial_study(runs=5, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed=0, problem=None):
+    """4.1.6: ``runs`` runs from random start states of the spatial problem, theta recorded."""
+    problem = SearchProblem.spatial() if problem is None else problem
+    starts = np.random.default_rng([seed, 1]).choice(problem.start_states(), runs)
+    return _study(problem, starts, iterations, alpha, beta, gamma, seed, True)
+
+
+def learning_rate_study(problem, alphas=(0.001, 0.01, 0.1, 0.5, 1.0), betas=(0.002, 0.02, 0.2, 0.3, 0.6, 1.0),
+                        samples=10, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed=0):
+    """4.1.7: mean theta history (iterations + 1, F) over ``samples`` random-start runs for
+    each alpha (at ``beta``) and each beta (at ``alpha``). Returns {("alpha", value): mean,
+    ("beta", value): mean}."""
+    out = {}
+    for key, values in (("alpha", alphas), ("beta", betas)):
+        for i, value in enumerate(values):
+            a, b = (value, beta) if key == "alpha" else (alpha, value)
+            rng = np.random.default_rng([seed, i, key == "beta"])
+            starts = rng.choice(problem.start_states(), samples)
+            run = actor_critic(problem, starts, iterations, a, b, gamma, rng, record=True)
+            out[(key, value)] = run.theta_history.mean(axis=0)
+    return out
+
+
+def occupancy(problem, policy, steps=50, starts=None):
+    """Probability of being in each state after ``steps`` steps of the (S, A) policy, from a
+    uniform distribution over ``starts`` (default all start states)."""
+    starts = problem.start_states() if starts is None else np.asarray(starts)
+    P = np.zeros((problem.num_states, problem.num_states))
+    for a in range(problem.num_actions):
+        np.add.at(P, (np.arange(problem.num_states), problem.next_state[:, a]), policy[:, a])
+    p = np.zeros(problem.num_states)
+    p[starts] = 1.0 / len(starts)
+    for _ in range(steps):
+        p = p @ P
+    return p
+
+
+__all__ = ["Dof", "image_features", "SearchProblem", "action_probabilities", "actor_critic", "LearningRun",
+           "StudyResult", "planar_study", "spatial_study", "learning_rate_study", "occupancy"]
