@@ -151,6 +151,18 @@ class SearchProblem:
                 Dof("distal", 1, "bend", (-180, -90, 0, 90, 180)), Dof("distal plane", 1, "plane", (0, 120, 240), True))
         return cls(dofs, goal, goal_radius=goal_radius, **kwargs)
 
+    @classmethod
+    def planar_fine(cls, goal=(-0.8, 0.0, 1.0), **kwargs):
+        """Beyond 4.1.5: the planar problem on a finer grid (proximal {-90, -60, -30, 0} deg,
+        distal -180..180 deg in 30 deg steps, 52 states) where six states, several of them
+        neighbours, see the goal: the case for the centring feature."""
+        dofs = (Dof("proximal", 0, "bend", (-90, -60, -30, 0)), Dof("distal", 1, "bend", tuple(range(-180, 181, 30))))
+        return cls(dofs, goal, **kwargs)
+
+    def view_quality(self):
+        """(num_states,) S_obj * C: how well each state sees the goal (0 when it does not)."""
+        return self.state_features[:, 1] * self.state_features[:, 2]
+
     def _step(self, s, a):
         dof, move = divmod(a, 3)
         if move == 2:
@@ -192,11 +204,17 @@ class SearchProblem:
         reward = np.full(self.phi.shape[:2], REWARD_MOVE)
         reward[sees[s_next] & ~sees[:, None]] = REWARD_SEE
         reward[~sees[s_next] & sees[:, None]] = REWARD_LEAVE
+        stay_weight = self.view_quality() if self.centre_feature else self.state_features[:, 1]
+        if self.centre_feature:
+            # The related reward of 5.1.3: moving between two views of the goal pays for the
+            # change of view quality S_obj * C.
+            both = sees[s_next] & sees[:, None]
+            gain = REWARD_SEE * (stay_weight[s_next] - stay_weight[:, None])
+            reward[both] += gain[both]
         reward[:, self.is_stay] = REWARD_STAY
         reward[~self.valid] = REWARD_INVALID
         self.reward = reward
         """(num_states, num_actions): R_s^a of eq. 4.1."""
-        stay_weight = self.state_features[:, 1] * (self.state_features[:, 2] if self.centre_feature else 1.0)
         log_weight = np.zeros(self.phi.shape[:2])
         with np.errstate(divide="ignore"):
             log_weight[:, self.is_stay] = np.log(stay_weight)[:, None]

@@ -133,6 +133,21 @@ def tendril_sdf(params=TENDRIL, inertia="excerpt", name="tendril"):
     return "\n".join(parts)
 
 
+def parse_tendril(plant, params=TENDRIL, inertia="excerpt"):
+    """Add ``tendril_sdf(params, inertia)`` to an unfinalized plant and return its model instance.
+
+    Drake's SDFormat parser (1.51) drops the limits of universal joints, so they are set here
+    from ``params.joint_limit``; a discrete plant enforces them, a continuous one does not.
+    """
+    from pydrake.multibody.parsing import Parser
+
+    (model,) = Parser(plant).AddModelsFromString(tendril_sdf(params, inertia), "sdf")
+    limit = params.joint_limit
+    for k in range(sum(params.segments_per_section)):
+        plant.GetJointByName(f"uj{k}", model).set_position_limits([-limit] * 2, [limit] * 2)
+    return model
+
+
 def joint_positions(params, bends, phis=None):
     """Universal-joint angles [u_0, v_0, u_1, v_1, ...] [rad] of a configuration.
 
@@ -180,7 +195,6 @@ class TendrilScene:
             Sphere,
         )
         from pydrake.geometry import Box as DrakeBox
-        from pydrake.multibody.parsing import Parser
         from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
         from pydrake.systems.framework import DiagramBuilder
         from pydrake.systems.primitives import Adder
@@ -198,7 +212,7 @@ class TendrilScene:
 
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
-        (self._model,) = Parser(plant).AddModelsFromString(tendril_sdf(params, inertia), "sdf")
+        self._model = parse_tendril(plant, params, inertia)
         world = plant.world_body()
         plant.RegisterVisualGeometry(world, RigidTransform(goal), Sphere(goal_radius), "goal",
                                      np.array(GOAL_RGBA))
@@ -319,4 +333,4 @@ class TendrilScene:
         self.diagram.ForcedPublish(self.context)
 
 
-__all__ = ["Box", "EndoscopeCamera", "tendril_sdf", "joint_positions", "TendrilScene"]
+__all__ = ["Box", "EndoscopeCamera", "tendril_sdf", "parse_tendril", "joint_positions", "TendrilScene"]
