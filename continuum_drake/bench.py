@@ -268,8 +268,28 @@ def bench_kmf():
                    "(RgbdSensor + VTK, 320 x 240 at 10 Hz); target >= 5")]
 
 
+def bench_search():
+    """The whole planar study of 4.1.5 (building the problem with its 15 renders, then 150 runs
+    x 1500 iterations), against the same runs learned one at a time."""
+    from continuum_drake.search import SearchProblem, actor_critic, planar_study
+
+    start = time.perf_counter()
+    problem = SearchProblem.planar()
+    built = time.perf_counter()
+    planar_study(problem=problem)
+    done = time.perf_counter()
+    rng = np.random.default_rng(0)
+    one_at_a_time = time.perf_counter()
+    for s in problem.start_states():  # 15 of the 150 runs, one run per call
+        actor_critic(problem, [s], 1500, 0.1, 0.3, 0.95, rng)
+    sequential = (time.perf_counter() - one_at_a_time) * 10
+    return [result("search_planar_study_s", done - start, "s",
+                   f"ratio: the 150 runs learned one at a time (from 15) / all at once; rendering "
+                   f"{built - start:.2f} s; target <= 60", sequential / (done - built))]
+
+
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
-              bench_stability_map, bench_kmf]
+              bench_stability_map, bench_kmf, bench_search]
 
 
 def format_table(report):
