@@ -185,9 +185,58 @@ ax.plot(goals[:, 0], goals[:, 1], "k.", label="goals"); ax.invert_yaxis(); ax.se
 ]
 
 
+CH4_SEARCH = [
+    new_markdown_cell("""# Chapter 4.1: actor-critic search with the Tendril's endoscope camera
+
+The Tendril (universal-joint chain of 2.3.1) in a dark, empty world with one bright goal. Each
+discrete configuration is rendered once by an `RgbdSensor` on the tip; the features I_avg and
+S_obj of the image drive a softmax policy learned by Algorithm 2. Set `CD_NOTEBOOK_QUICK=1`
+for fewer runs (the tests do)."""),
+    new_code_cell("""import os
+import numpy as np
+import matplotlib.pyplot as plt
+from IPython.display import SVG, display
+from continuum_drake.search import SearchProblem, planar_study, spatial_study
+from continuum_drake.visualization import diagram_svg
+quick = os.environ.get("CD_NOTEBOOK_QUICK") == "1"
+problem = SearchProblem.planar()
+display(SVG(diagram_svg(problem.scene.diagram)))
+fig, axes = plt.subplots(3, 5, figsize=(12, 6))
+for s, ax in enumerate(axes.flat):
+    ax.imshow(problem.images[s]); ax.axis("off")
+    ax.set_title(f"S{s + 1}: S_obj {problem.features(s)[1]:.2f}", fontsize=8)"""),
+    new_markdown_cell("## The planar study (4.1.5): the averaged policy, in the form of Table 4.1"),
+    new_code_cell("""result = planar_study(runs_per_state=2 if quick else 10, problem=problem)
+print("actions:", problem.action_names)
+print("percent, one column per state S1..S15:")
+print(np.array2string(100 * result.policy.T, precision=1, suppress_small=True, max_line_width=200))
+print("theta mean (dI_avg, dS_obj, B):", result.theta.mean(axis=0).round(2))"""),
+    new_markdown_cell("## The spatial study (4.1.6): convergence of theta"),
+    new_code_cell("""spatial = spatial_study(iterations=500 if quick else 2000)
+h = spatial.theta_history
+fig, ax = plt.subplots(figsize=(6, 3.5))
+for f, name in enumerate(["dI_avg", "dS_obj", "B"]):
+    m, sd = h[:, :, f].mean(0), h[:, :, f].std(0)
+    ax.plot(m, label=name); ax.fill_between(np.arange(len(m)), m - sd, m + sd, alpha=0.25)
+ax.set_xlabel("iteration"); ax.legend()
+print("final theta:", spatial.theta.mean(axis=0).round(2))"""),
+    new_markdown_cell("## Live view: the learned policy's most likely path from S1"),
+    new_code_cell("""from pydrake.geometry import StartMeshcat
+from continuum_drake.tendril import TendrilScene
+meshcat = StartMeshcat()
+scene = TendrilScene(meshcat=meshcat)
+print("live view:", meshcat.web_url())
+s = 0
+for _ in range(6):
+    scene.publish(problem.joint_positions(s))
+    s = int(problem.next_state[s, np.argmax(result.policy[s])])
+print("ends in", problem.state_name(s))"""),
+]
+
+
 def main():
     for name, cells in {"ch2_teleoperation": CH2, "ch2_delay_stability": CH2_DELAY, "ch3_dynamics": CH3,
-                        "ch4_kmf": CH4_KMF}.items():
+                        "ch4_kmf": CH4_KMF, "ch4_search": CH4_SEARCH}.items():
         nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
                                                                 "language": "python"}})
         nbformat.write(nb, os.path.join(HERE, f"{name}.ipynb"))

@@ -25,6 +25,8 @@ def test_notebook_executes(path, monkeypatch):
         assert "obstacle_direction_error_deg" in outputs and "live view:" in outputs
     if "ch4_kmf" in path:
         assert "'goals_reached': 4" in outputs
+    if "ch4_search" in path:
+        assert "theta mean" in outputs and "live view:" in outputs
     if "ch2_delay_stability" in path:
         assert "largest C_e stable at 0.1 s one-way delay" in outputs and "sigma_linear" in outputs
 
