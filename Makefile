@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo kinematics-demo test bench graphviz clean
+.PHONY: demo kinematics-demo test bench reproduce report graphviz browser clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,17 @@ graphviz:
 	  fi; \
 	fi
 
+# The reproduction report is checked in headless Chromium (Debian package `chromium`).
+browser:
+	@if ! command -v chromium >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing Debian's chromium (for the report's headless check)"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	  else \
+	    echo "chromium is missing: run 'sudo apt-get install chromium' (the report's browser test is skipped until then)"; \
+	  fi; \
+	fi
+
 # The project's main job: bilateral teleoperation with the Houston-Clemson delay (2.4).
 demo: $(STAMP) graphviz
 	$(PY) diagrams/teleoperation.py unknown_obstacle --delay 0.1
@@ -29,11 +40,19 @@ demo: $(STAMP) graphviz
 kinematics-demo: $(STAMP) graphviz
 	$(PY) diagrams/kinematics_demo.py
 
-test: $(STAMP) graphviz
+test: $(STAMP) graphviz browser
 	$(PY) -m pytest -q
 
 bench: $(STAMP) graphviz
 	$(PY) -m continuum_drake.bench
+
+# Every diagrams/ script at full length (about 1.5 hours on 2 cores), then out/report/index.html.
+reproduce: $(STAMP) graphviz
+	$(PY) diagrams/reproduce.py
+
+# Only rebuild out/report/index.html from whatever out/ holds.
+report: $(STAMP)
+	$(PY) -m continuum_drake.report
 
 clean:
 	rm -rf out $(VENV)

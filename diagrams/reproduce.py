@@ -1,0 +1,83 @@
+"""Run every diagrams/ script at full length, then write out/report/index.html (``make reproduce``).
+
+Each run's output streams to the terminal prefixed with its name and is saved to
+out/report/logs/<name>.log; an overall line shows which run of how many is going and the time
+spent. A failed run is recorded and the others still run; the report then shows its claims as
+"not run", and the command exits non-zero.
+
+    python diagrams/reproduce.py [--out out] [--only search teleoperation ...]
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+RUNS = (  # (name, script, arguments); the output directory is appended per run
+    ("kinematics", "kinematics_demo.py", ["--out", "{out}"]),
+    ("pcc", "pcc_step_response.py", ["--out", "{out}/pcc"]),
+    ("estimator", "estimator_validation.py", ["--out", "{out}/estimator"]),
+    ("teleoperation", "teleoperation.py", ["all", "--out", "{out}/teleoperation"]),
+    ("teleoperation_delay", "teleoperation.py", ["unknown_obstacle", "--delay", "0.1", "--out", "{out}/teleoperation"]),
+    ("delay_stability", "delay_stability.py", ["--out", "{out}/delay_stability"]),
+    ("search", "search_study.py", ["--out", "{out}/search"]),
+    ("kmf", "kmf_tracking.py", ["--out", "{out}/kmf"]),
+)
+
+
+def run_one(name, script, arguments, out, logs):
+    command = [sys.executable, os.path.join(HERE, script)] + [a.format(out=out) for a in arguments]
+    os.makedirs(logs, exist_ok=True)
+    with open(os.path.join(logs, f"{name}.log"), "w") as log:
+        process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                   bufsize=1)
+        for line in process.stdout:
+            log.write(line)
+            log.flush()
+            print(f"  [{name}] {line.rstrip()}", flush=True)
+        return process.wait()
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="out")
+    parser.add_argument("--only", nargs="*", help=f"run names among {[r[0] for r in RUNS]}")
+    args = parser.parse_args(argv)
+    names = [r[0] for r in RUNS]
+    unknown = set(args.only or []) - set(names)
+    if unknown:
+        parser.error(f"--only: unknown run names {sorted(unknown)}; choose from {names}")
+    runs = [r for r in RUNS if not args.only or r[0] in args.only]
+    logs = os.path.join(args.out, "report", "logs")
+    start, failed = time.perf_counter(), []
+    for k, (name, script, arguments) in enumerate(runs):
+        elapsed = time.perf_counter() - start
+        print(f"=== [{k + 1}/{len(runs)}] {name}: {script} (overall {elapsed / 60:.1f} min so far)", flush=True)
+        t0 = time.perf_counter()
+        code = run_one(name, script, arguments, args.out, logs)
+        status = "ok" if code == 0 else f"FAILED (exit {code}, see {logs}/{name}.log)"
+        print(f"=== [{k + 1}/{len(runs)}] {name}: {status} in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
+        if code != 0:
+            failed.append(name)
+
+    from continuum_drake.report import build_report, evaluate
+
+    path = build_report(args.out)
+    rows = evaluate(args.out)
+    holds = sum(1 for _, text, h, _ in rows if h is True)
+    fails = sum(1 for _, text, h, _ in rows if h is False)
+    missing = sum(1 for _, text, _, _ in rows if text.startswith("not run"))
+    print(f"report: {path} ({holds} hold, {fails} do not, {missing} not run) after "
+          f"{(time.perf_counter() - start) / 60:.1f} min")
+    if failed:
+        print(f"failed runs: {failed}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
