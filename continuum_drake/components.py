@@ -1,0 +1,92 @@
+"""The table of components and their ports in the README, generated from the real diagrams.
+
+``component_table()`` builds the project's diagrams (teleoperation over the direct and the
+wave channel, KMF with the rendered camera, the estimator, the Tendril search scene), walks
+their leaf systems and lists each distinct component's input and output ports with sizes.
+``python -m continuum_drake.components`` prints it as Markdown; a test keeps the README's copy
+current.
+"""
+
+import numpy as np
+from pydrake.systems.framework import PortDataType
+
+
+def _ports(system, kind):
+    count = system.num_input_ports() if kind == "input" else system.num_output_ports()
+    get = system.get_input_port if kind == "input" else system.get_output_port
+    names = []
+    for i in range(count):
+        port = get(i)
+        size = f"[{port.size()}]" if port.get_data_type() == PortDataType.kVectorValued else " (abstract)"
+        names.append(f"`{port.get_name()}`{size}")
+    return ", ".join(names) or "-"
+
+
+def _leaves(diagram):
+    from pydrake.systems.framework import Diagram
+
+    for system in diagram.GetSystems():
+        if isinstance(system, Diagram):
+            yield from _leaves(system)
+        else:
+            yield system
+
+
+def _diagrams():
+    from continuum_drake.estimator import MinimumEnergyEstimator
+    from continuum_drake.kmf_experiments import build_kmf_diagram, line_path
+    from continuum_drake.params import OCTARM
+    from continuum_drake.pcc import PccModel
+    from continuum_drake.tendril import TendrilScene
+    from continuum_drake.teleop import build_teleoperation_diagram, experiment_config
+
+    yield "teleoperation", build_teleoperation_diagram(experiment_config("unknown_obstacle", 0.1), False)[0]
+    yield "teleoperation (wave)", build_teleoperation_diagram(
+        experiment_config("unknown_obstacle", 0.5, channel="wave"), False)[0]
+    yield "KMF", build_kmf_diagram("3dof", line_path()[:2])[0]
+    yield "estimator", MinimumEnergyEstimator(PccModel(OCTARM, 2))
+    yield "search", TendrilScene().diagram
+
+
+SKIPPED = ("VectorLogSink",)
+"""Drake's own helpers that every diagram has and that are not the project's components."""
+
+
+def component_table():
+    """([(component, module, used in, input ports, output ports)], one row per distinct project
+    class; and the names of the Drake systems the diagrams also use)."""
+    from pydrake.systems.framework import Diagram
+
+    rows, seen, drake_used = [], {}, set()
+    for label, diagram in _diagrams():
+        systems = _leaves(diagram) if isinstance(diagram, Diagram) else [diagram]
+        for system in systems:
+            cls = type(system)
+            name = cls.__name__.split("_[")[0].split("_𝓣")[0]
+            if name in SKIPPED or not cls.__module__.startswith("continuum_drake"):
+                drake_used.add(name)
+                continue
+            if name in seen:
+                if label not in rows[seen[name]][2]:
+                    rows[seen[name]][2].append(label)
+                continue
+            module = cls.__module__.replace("continuum_drake.", "")
+            seen[name] = len(rows)
+            rows.append([name, module, [label], _ports(system, "input"), _ports(system, "output")])
+    drake_used -= set(SKIPPED)
+    return [(n, m, ", ".join(u), i, o) for n, m, u, i, o in rows], sorted(drake_used)
+
+
+def markdown():
+    """The README's table (port sizes for the 3-section OctArm and the 2-section Tendril)."""
+    rows, drake_used = component_table()
+    lines = ["| component | module | used in | input ports [size] | output ports [size] |", "|---|---|---|---|---|"]
+    lines += [f"| `{n}` | {m} | {u} | {i} | {o} |" for n, m, u, i, o in rows]
+    lines.append("")
+    lines.append("Drake systems wired alongside them: " + ", ".join(f"`{n}`" for n in drake_used) + ".")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    np.set_printoptions(linewidth=200)
+    print(markdown(), end="")
