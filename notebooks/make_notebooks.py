@@ -141,8 +141,12 @@ monodromy (one 0.192 s hyperperiod). Set `CD_NOTEBOOK_QUICK=1` for coarse grids 
     new_code_cell("""import os
 import numpy as np
 import matplotlib.pyplot as plt
+from IPython.display import SVG, display
 from continuum_drake.analysis import analysis_config, critical_value, delay_stability_map, validate_point
+from continuum_drake.teleop import build_teleoperation_diagram
+from continuum_drake.visualization import diagram_svg
 quick = os.environ.get("CD_NOTEBOOK_QUICK") == "1"
+display(SVG(diagram_svg(build_teleoperation_diagram(analysis_config(0.1), with_loggers=False)[0])))
 gains = np.geomspace(100, 3000, 5 if quick else 10)
 delays = np.linspace(0.0, 0.3, 4 if quick else 10)
 rho, sigma = delay_stability_map(lambda d, g: analysis_config(d, C_e=g), delays, gains)
@@ -161,6 +165,15 @@ plt.figure(figsize=(6, 3))
 plt.semilogy(check["times"], check["deviation_nonlinear"], label="nonlinear diagram")
 plt.semilogy(check["times"], check["deviation_linear"], "--", label="linear model")
 plt.xlabel("time [s]"); plt.legend()"""),
+    new_markdown_cell("## Meshcat: the slave at the analysis' operating point (open the printed URL)"),
+    new_code_cell("""from pydrake.geometry import Meshcat
+from continuum_drake.pcc import PccModel
+from continuum_drake.params import OCTARM
+from continuum_drake.visualization import MeshcatSegmentDrawer
+meshcat = Meshcat()
+print("live view:", meshcat.web_url())
+slave = PccModel(OCTARM, 2, extensible=True)
+MeshcatSegmentDrawer(meshcat, slave).draw(slave.default_q())"""),
 ]
 
 CH4_KMF = [
@@ -172,8 +185,11 @@ primitives (eq. 4.12-4.17) to step towards each goal. Here: the 3 DoF mapping on
     new_code_cell("""import os
 import numpy as np
 import matplotlib.pyplot as plt
-from continuum_drake.kmf_experiments import line_path, run_kmf
+from IPython.display import SVG, display
+from continuum_drake.kmf_experiments import build_kmf_diagram, line_path, run_kmf
+from continuum_drake.visualization import diagram_svg
 goals = line_path()[:4] if os.environ.get("CD_NOTEBOOK_QUICK") == "1" else line_path()
+display(SVG(diagram_svg(build_kmf_diagram("3dof", goals)[0])))
 run = run_kmf("3dof", goals=goals, duration=300.0)
 print(run.summary)
 seen = np.all(np.isfinite(run.tip), axis=1)
@@ -182,6 +198,18 @@ ax.plot(run.tip[seen, 0], run.tip[seen, 1], lw=0.8, label="tip")
 for p in goals:
     ax.add_patch(plt.Circle((p[0], p[1]), 0.02, color="tab:green", alpha=0.2))
 ax.plot(goals[:, 0], goals[:, 1], "k.", label="goals"); ax.invert_yaxis(); ax.set_aspect("equal"); ax.legend()"""),
+    new_markdown_cell("## Meshcat: the OctArm and the goals (open the printed URL)"),
+    new_code_cell("""from pydrake.geometry import Meshcat, Sphere, Rgba
+from pydrake.math import RigidTransform
+from continuum_drake.perception import KMF_CAMERA
+from continuum_drake.visualization import MeshcatSegmentDrawer
+meshcat = Meshcat()
+print("live view:", meshcat.web_url())
+diagram, handles = build_kmf_diagram("3dof", goals)
+MeshcatSegmentDrawer(meshcat, handles["plant"].model).draw(handles["plant"].model.default_q())
+for k, goal in enumerate(goals):
+    meshcat.SetObject(f"goals/{k}", Sphere(0.02), Rgba(0.1, 0.8, 0.1, 0.4))
+    meshcat.SetTransform(f"goals/{k}", RigidTransform(KMF_CAMERA.multiply(goal)))"""),
 ]
 
 

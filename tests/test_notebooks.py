@@ -24,13 +24,20 @@ def test_notebook_executes(path, monkeypatch):
     if "ch2_teleoperation" in path:
         assert "obstacle_direction_error_deg" in outputs and "live view:" in outputs
     if "ch4_kmf" in path:
-        assert "'goals_reached': 4" in outputs
+        assert "'goals_reached': 4" in outputs and "live view:" in outputs
     if "ch4_search" in path:
         assert "theta mean" in outputs and "live view:" in outputs
     if "ch2_delay_stability" in path:
         assert "largest C_e stable at 0.1 s one-way delay" in outputs and "sigma_linear" in outputs
+        assert "live view:" in outputs
+    for cell in nb.cells:  # every chapter shows its block diagram
+        if cell.cell_type == "code" and "diagram_svg" in cell.source:
+            break
+    else:
+        raise AssertionError(f"{path} shows no block diagram")
 
 
 def test_chapter_notebooks_exist():
     names = {os.path.basename(p) for p in NOTEBOOKS}
-    assert {"ch2_teleoperation.ipynb", "ch2_delay_stability.ipynb", "ch3_dynamics.ipynb"} <= names
+    assert {"ch2_teleoperation.ipynb", "ch2_delay_stability.ipynb", "ch3_dynamics.ipynb", "ch4_kmf.ipynb",
+            "ch4_search.ipynb"} <= names
