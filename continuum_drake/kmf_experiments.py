@@ -20,7 +20,7 @@ from continuum_drake.kmf import IntegratorParams, KmfController, KmfParams, Prim
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.perception import KMF_CAMERA, IdealCamera, add_rendered_camera
-from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation
+from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation, muscle_to_generalized
 
 REGULATOR_TIME_CONSTANT = 0.1
 """First-order lag of the pressure regulators [s] (chosen)."""
@@ -33,15 +33,61 @@ def line_path():
     return np.column_stack([xs, np.full(xs.size, 0.95), np.full(xs.size, -0.85)])
 
 
-def lemniscate_path(a=0.15, centre_height=0.94, offset=0.05, points=19):
-    """A lemniscate of Bernoulli (half-width a [m]) of ``points`` goals (start = end, about
-    5 cm apart), centred at camera height ``centre_height`` [m], in a plane parallel to the
-    arm's local XZ plane and ``offset`` [m] from it (camera frame). The centre is chosen inside
-    the hanging arm's reach (the dissertation does not give the lemniscate's coordinates)."""
+def lemniscate_path(a=0.12, centre_height=0.92, offset=0.03, points=19):
+    """A lemniscate of Bernoulli (half-width a [m]) of ``points`` goals (start = end), centred
+    at camera height ``centre_height`` [m], in a plane parallel to the arm's local XZ plane and
+    ``offset`` [m] from it (camera frame). The dissertation gives neither its size nor its place.
+    Its "about 5 cm apart" would need a = 0.17 m; a lemniscate that wide leaves the workspace
+    that the 3, 4 and 6 DoF mappings share on this OctArm model (``static_reach_errors``: at
+    a = 0.15 m no height keeps every goal within 1.5 cm of a reachable equilibrium for all
+    three), so a = 0.12 m (goals 3.5 cm apart), where every goal is within 1.2 cm for each."""
     t = np.linspace(0.0, 2 * np.pi, points)
     x = a * np.cos(t) / (1 + np.sin(t) ** 2)
     y = a * np.sin(t) * np.cos(t) / (1 + np.sin(t) ** 2)
     return np.column_stack([x, centre_height + y, np.full(points, -0.85 + offset)])
+
+
+def static_reach_errors(mapping, goals, restarts=3, seed=0):
+    """Distance [m] from each goal of a path (camera frame) to the nearest static tip position
+    the mapping can hold: least squares over the mapping's pressure directions (about the rest
+    pressure, saturated and pair-limited like ``PrimitiveIntegrator``), each candidate solved
+    for the hanging arm's equilibrium E(q) + G(q) = tau(p). Goals are taken in order, each
+    started from the previous goal's solution (and from rest and ``restarts`` random points)."""
+    from scipy.optimize import least_squares, root
+
+    from continuum_drake.kinematics import block_tendon_jacobian
+
+    model = PccModel(OCTARM, 2, extensible=True, gravity=(0.0, 0.0, 9.81))
+    muscles, gap = MuscleParams(), IntegratorParams().max_pair_difference
+    A = muscle_to_generalized(model, muscles)
+    c = np.repeat([muscles.force_per_pressure(i) for i in range(len(OCTARM))], 3)
+    R = block_tendon_jacobian([s.d for s in OCTARM]) @ mapping_matrix(mapping, len(OCTARM))
+    scale = 1e5 / np.abs(R).max()
+    X_CB = KMF_CAMERA.inverse()
+    q_warm = [model.default_q()]
+
+    def tip(z):
+        p = np.clip(muscles.p_rest + R @ (scale * z), 0.0, muscles.p_max).reshape(-1, 3)
+        diff, mid = np.clip(p[:, 1] - p[:, 2], -gap, gap), (p[:, 1] + p[:, 2]) / 2
+        p[:, 1], p[:, 2] = mid + diff / 2, mid - diff / 2
+        tau = A @ (c * (p.ravel() - muscles.p_rest))
+        q_warm[0] = root(lambda q: model.static_residual(q, tau), q_warm[0], method="hybr").x
+        return X_CB.multiply(model.segment_transforms(q_warm[0])[-1][:3, 3])
+
+    rng = np.random.default_rng(seed)
+    z, errors = np.zeros(R.shape[1]), []
+    for goal in np.asarray(goals, dtype=float):
+        best = None
+        for z0 in [z, np.zeros_like(z)] + [rng.uniform(-0.5, 0.5, z.size) for _ in range(restarts)]:
+            q_warm[0] = model.default_q()
+            result = least_squares(lambda zz: tip(zz) - goal, z0, diff_step=1e-3, max_nfev=100)
+            if best is None or result.cost < best.cost:
+                best = result
+            if best.cost < 1e-8:
+                break
+        z = best.x
+        errors.append(float(np.linalg.norm(best.fun)))
+    return np.array(errors)
 
 
 def primitive_scale(mapping, sections=OCTARM):

@@ -59,7 +59,9 @@ def main(argv=None):
     parser.add_argument("--out", default=os.path.join("out", "kmf"))
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="one seed, 3 DoF line (first 5 goals) only")
-    parser.add_argument("--duration", type=float, default=600.0, help="simulated seconds per run at most")
+    parser.add_argument("--duration", type=float, default=600.0, help="simulated seconds per line run at most")
+    parser.add_argument("--lemniscate-duration", type=float, default=1200.0,
+                        help="simulated seconds per lemniscate run at most (19 goals; 6 DoF needs about 850 s)")
     args = parser.parse_args(argv)
     if args.seeds < 1:
         parser.error("--seeds must be >= 1")
@@ -78,7 +80,8 @@ def main(argv=None):
         for s, seed in enumerate(seeds):
             label = f"{mapping} {path}" + (" leak" if leak else "") + f" seed {seed}"
             print(f"[{c * len(seeds) + s + 1}/{total}] {label}", file=sys.stderr, flush=True)
-            run = run_kmf(mapping, paths[path], args.duration, KmfParams(seed=seed), leak)
+            duration = args.lemniscate_duration if path == "lemniscate" else args.duration
+            run = run_kmf(mapping, paths[path], duration, KmfParams(seed=seed), leak)
             rows.append({"mapping": mapping, "path": path, "leak_Pa": leak, "seed": seed, **run.summary})
             if seed == 0:
                 plot_run(run, os.path.join(args.out, f"{mapping}_{path}{'_leak' if leak else ''}.png"))
