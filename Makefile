@@ -11,27 +11,26 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[dev,rl]'
 	@touch $(STAMP)
 
-# pydot renders block diagrams with Graphviz's `dot` (Debian package `graphviz`).
-graphviz:
-	@if ! command -v dot >/dev/null 2>&1; then \
+# Install a Debian package when its program is missing and we are root; otherwise say how.
+# $(call debian_package,program,package,what it is for)
+define debian_package
+	@if ! command -v $(1) >/dev/null 2>&1; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	    echo "installing Debian's graphviz"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz >/dev/null; \
+	    echo "installing Debian's $(2) ($(3))"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(2) >/dev/null; \
 	  else \
-	    echo "Graphviz 'dot' is missing: run 'sudo apt-get install graphviz' (block-diagram SVGs are skipped until then)"; \
+	    echo "'$(1)' is missing: run 'sudo apt-get install $(2)' ($(3): skipped until then)"; \
 	  fi; \
 	fi
+endef
+
+# pydot renders block diagrams with Graphviz's `dot` (Debian package `graphviz`).
+graphviz:
+	$(call debian_package,dot,graphviz,block-diagram SVGs)
 
 # The reproduction report is checked in headless Chromium (Debian package `chromium`).
 browser:
-	@if ! command -v chromium >/dev/null 2>&1; then \
-	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	    echo "installing Debian's chromium (for the report's headless check)"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
-	  else \
-	    echo "chromium is missing: run 'sudo apt-get install chromium' (the report's browser test is skipped until then)"; \
-	  fi; \
-	fi
+	$(call debian_package,chromium,chromium,the report's headless-browser test)
 
 # The project's main job: bilateral teleoperation with the Houston-Clemson delay (2.4).
 demo: $(STAMP) graphviz
