@@ -132,3 +132,15 @@ def test_three_dof_kmf_reaches_the_first_goals_of_the_line():
     assert s["goals_reached"] == 3
     assert s["mean_error_at_goal_m"] < 0.02
     assert s["explorations"] >= 12 and s["memory"] > s["explorations"]
+
+
+def test_lemniscate_goals_are_statically_reachable():
+    from continuum_drake.kmf_experiments import lemniscate_path, static_reach_errors
+
+    goals = lemniscate_path()
+    spacing = np.linalg.norm(np.diff(goals, axis=0), axis=1)
+    assert np.allclose(goals[0], goals[-1]) and 0.025 < spacing.mean() < 0.045
+    for mapping, worst in (("3dof", 0.0125), ("6dof", 0.005)):
+        assert static_reach_errors(mapping, goals).max() < worst, mapping
+    # The wider lemniscate leaves the 3 DoF workspace at its upper lobes.
+    assert static_reach_errors("3dof", lemniscate_path(a=0.15, centre_height=0.94)).max() > 0.03
