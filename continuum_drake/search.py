@@ -61,14 +61,16 @@ class Dof:
 def image_features(rgb, goal_min=30):
     """(I_avg, S_obj, C) of an (H, W, 3) uint8 image.
 
-    Goal pixels are those whose red and green channels both exceed ``goal_min`` (the goal is
-    bright yellow-white; the Tendril's cyan spacers have no red, the obstacles little green).
+    Goal pixels are the goal's yellow-white: red above ``goal_min`` with green at least 0.75 of
+    red and blue below 0.85 of green, at any shading (the Tendril's cyan spacers have no red,
+    the brown obstacles half as much green as red, grey has blue equal to green).
     """
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"rgb must be an (H, W, 3) image, got shape {rgb.shape}")
     intensity = float(rgb.mean()) / 255.0
-    mask = (rgb[:, :, 0] > goal_min) & (rgb[:, :, 1] > goal_min)
+    r, g, b = (rgb[:, :, k].astype(float) for k in range(3))
+    mask = (r > goal_min) & (g >= 0.75 * r) & (b < 0.85 * g)
     share = float(mask.mean())
     size = min(1.0, share / GOAL_SIZE_SATURATION)
     if not mask.any():

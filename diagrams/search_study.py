@@ -68,7 +68,8 @@ def plot_policy(problem, policy, path, title):
         x0, y0 = 3.0 * c, -3.0 * r
         points = problem.backbone(s)
         scale = 1.6 / 1.25
-        face = "#fff3c0" if problem.sees_goal(s) else ("#dddddd" if s in problem.blocked else "white")
+        blocked = s in problem.blocked
+        face = "#dddddd" if blocked else ("#fff3c0" if problem.sees_goal(s) else "white")
         ax.add_patch(plt.Rectangle((x0 - 1.3, y0 - 1.1), 2.6, 2.4, facecolor=face, edgecolor="0.6", lw=0.8))
         ax.plot(x0 + scale * points[:, 0], y0 - 0.9 + scale * points[:, 2], color="k", lw=1.6)
         goal = problem.scene.goal
@@ -79,6 +80,8 @@ def plot_policy(problem, policy, path, title):
                                        scale * sx, scale * sz, color="saddlebrown"))
         ax.text(x0 - 1.2, y0 + 1.05, f"S{s + 1}" + (f"  S_obj {quality[s]:.2f}" if quality[s] > 0 else ""),
                 fontsize=7, va="top")
+        if blocked:  # the robot cannot be here: its policy row means nothing
+            continue
         stay = policy[s, problem.is_stay].sum()
         if stay > 0.005:
             ax.add_patch(plt.Circle((x0, y0), 1.05, fill=False, color=cmap(stay), lw=3))
@@ -101,7 +104,7 @@ def plot_policy(problem, policy, path, title):
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
     fig.colorbar(sm, ax=ax, shrink=0.6, label="probability (grey: < 0.5%)")
     names = [problem.dofs[i].name for i in bend_dofs]
-    ax.set_title(f"{title}\nrows: {names[0]} bend, columns: {names[1]} bend; yellow: sees the goal", fontsize=10)
+    ax.set_title(f"{title}\nrows: {names[0]} bend, columns: {names[1]} bend; yellow: sees the goal; grey: blocked", fontsize=10)
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)

@@ -175,6 +175,10 @@ def test_virtual_and_physical_obstacles_restrict_the_policy(planar):
     physical = SearchProblem.planar(obstacles=[slab])
     blocked = {s for s in range(15) if s in physical.blocked}
     assert blocked and all(physical.configuration(s)[0][0] == -90 for s in blocked)
+    seen_without = planar.state_features[:, 1]
+    free = physical.start_states()
+    assert np.all(physical.state_features[free, 1] <= seen_without[free] + 0.01)  # obstacles only hide the goal
+    assert physical.sees_goal(6)  # S7 still sees it
     s_straight = 7  # proximal 0, distal 0
     assert physical.transition(s_straight, 1) == (s_straight, False)
     policy = planar_study(problem=physical, runs_per_state=4).policy
