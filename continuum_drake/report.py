@@ -180,7 +180,12 @@ def _kmf(mapping, path, target=None, leak=False):
 def _stability(out):
     r = _json(out, "delay_stability/results.json")
     agree = all(v["stable_linear"] == v["stable_nonlinear"] for v in r["validation"])
-    return f"largest C_e stable at 0.1 s: {r['largest_stable_C_e_at_0.1s']:.0f} N/m; linear and nonlinear verdicts agree: {agree}", agree
+    text = f"largest C_e stable at 0.1 s: {r['largest_stable_C_e_at_0.1s']:.0f} N/m; linear and nonlinear verdicts agree: {agree}"
+    if r.get("max_length_at_that_C_e"):
+        m = r["max_length_at_that_C_e"]
+        text += (f"; experiment 1 at that gain: {min(m['with_13cm_limit']['final_distal_forces_N']):.1f} N with the "
+                 f"virtual limit, {max(m['slave_error_only']['final_distal_forces_N']):.2f} N from the slave error alone")
+    return text, agree
 
 
 def _wave(out):

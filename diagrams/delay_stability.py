@@ -75,6 +75,24 @@ def plot_map(x, y, rho, xlabel, ylabel, title, path, xlog=True):
     plt.close(fig)
 
 
+def max_length_forces(C_e, delay=0.1):
+    """Experiment 1 (2.2.9.1) with the slave in the loop at gain C_e and the given one-way delay:
+    the distal cables' force at the end [N], with the 13 cm virtual limit (as run in 2.2.9.1)
+    and without it (the slave-error force C_e e alone)."""
+    from dataclasses import replace
+
+    from continuum_drake.teleop import experiment_config, simulate_teleoperation
+
+    out = {}
+    base = experiment_config("max_length", delay, with_slave=True)
+    for label, l_max in (("with_13cm_limit", base.impedance.l_max), ("slave_error_only", (0.2, 0.2, 0.2))):
+        config = replace(base, impedance=replace(base.impedance, C_e=C_e, l_max=l_max))
+        summary = simulate_teleoperation(config).summary
+        out[label] = {"final_distal_forces_N": summary["final_distal_forces_N"],
+                      "max_cable_force_N": summary["max_cable_force_N"]}
+    return out
+
+
 def run_wave_cases(out):
     """Experiment 3 over the wave channel: stability, observed energy and the costs."""
     b = WaveParams().b
@@ -151,10 +169,12 @@ def main(argv=None):
     b_axial = DeviceDynamics().axial_damping / 3  # the device's axial damping shared by its 3 cables
     walls = {"local_2500Hz_N_per_m": 2 * b_axial * HAPTIC_RATE,
              "over_link_26Hz_N_per_m": 2 * b_axial * DEFAULT_LINK_RATE}
+    max_length = None if largest is None else max_length_forces(largest)
     results = {"delays_s": delays.tolist(), "C_e_N_per_m": gains.tolist(), "rho_delay_Ce": rho_delay.tolist(),
                "C_de_N_s_per_m": rates.tolist(), "rho_Ce_Cde": rho_rate.tolist(),
                "critical_delay_s": critical_delay, "largest_stable_C_e_at_0.1s": largest,
                "error_force_for_9mm_at_that_C_e_N": None if largest is None else largest * 0.009,
+               "max_length_at_that_C_e": max_length,
                "passive_wall_stiffness": walls}
     if not args.quick:
         print("[3/5] validation against the nonlinear diagram", file=sys.stderr)
@@ -184,6 +204,9 @@ def main(argv=None):
     results["wall_time_s"] = time.perf_counter() - start
     write_text_atomic(os.path.join(args.out, "results.json"), json.dumps(results, indent=2) + "\n")
     print(f"largest C_e stable at 0.1 s one-way delay: {largest:.0f} N/m" if largest else "no crossing found")
+    if max_length:
+        forces = {k: np.round(v["final_distal_forces_N"], 2).tolist() for k, v in max_length.items()}
+        print(f"experiment 1 with the slave at that C_e and 0.1 s: final distal cable forces {forces} N")
     for c in results.get("validation", []):
         print(f"  {c['label']:<17} sigma linear {c['sigma_linear']:+.3f} 1/s, nonlinear {c['envelope_rate_nonlinear']:+.3f} 1/s")
     for c in results.get("wave", []):

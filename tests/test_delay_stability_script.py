@@ -18,6 +18,9 @@ def test_quick_run(tmp_path):
     assert 300 < results["largest_stable_C_e_at_0.1s"] < 700
     rho = results["rho_delay_Ce"]
     assert len(rho) == 5 and len(rho[0]) == 5 and min(min(r) for r in rho) > 0
+    max_length = results["max_length_at_that_C_e"]
+    assert min(max_length["with_13cm_limit"]["final_distal_forces_N"]) > 3.0  # the local virtual limit
+    assert max(max_length["slave_error_only"]["final_distal_forces_N"]) < 0.5  # C_e e alone is small
     walls = results["passive_wall_stiffness"]
     assert walls["local_2500Hz_N_per_m"] / walls["over_link_26Hz_N_per_m"] > 90  # 2500 / 26
     assert "largest C_e stable at 0.1 s one-way delay" in result.stdout
