@@ -54,6 +54,26 @@ def plot_run(run, path):
     plt.close(fig)
 
 
+def summary_table(rows):
+    """Markdown table over seeds per case: goals reached, time after the first goal, explorations,
+    mean error at the goals (mean +- standard deviation over the seeds; times of completed runs)."""
+    lines = ["| case | seeds | goals reached | time after 1st goal [s] | explorations | error at goals [cm] |",
+             "|---|---|---|---|---|---|"]
+    cases = list(dict.fromkeys((r["mapping"], r["path"], float(r["leak_Pa"])) for r in rows))
+    for mapping, path, leak in cases:
+        sel = [r for r in rows if (r["mapping"], r["path"], float(r["leak_Pa"])) == (mapping, path, leak)]
+        times = [float(r["time_after_first_goal_s"]) for r in sel if r["time_after_first_goal_s"] not in (None, "", "None")]
+        errors = [100 * float(r["mean_error_at_goal_m"]) for r in sel if r["mean_error_at_goal_m"] not in (None, "", "None")]
+        reached = [int(r["goals_reached"]) for r in sel]
+        name = f"{mapping} {path}" + (f" leak {leak / 1e6:g} MPa" if leak else "")
+        time_text = f"{np.mean(times):.0f} +- {np.std(times):.0f} (max {max(times):.0f})" if times else "-"
+        error_text = f"{np.mean(errors):.2f} +- {np.std(errors):.2f}" if errors else "-"
+        explorations = [float(r["explorations"]) for r in sel]
+        lines.append(f"| {name} | {len(sel)} | {min(reached)}-{max(reached)} of {sel[0]['goals']} | {time_text} | "
+                     f"{np.mean(explorations):.0f} +- {np.std(explorations):.0f} | {error_text} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=os.path.join("out", "kmf"))
@@ -90,17 +110,10 @@ def main(argv=None):
     writer.writeheader()
     writer.writerows(rows)
     write_text_atomic(os.path.join(args.out, "results.csv"), buffer.getvalue())
-    print(f"{'case':<22} {'reached':>9} {'time after 1st [s]':>20} {'explorations':>13} {'error [cm]':>11}")
-    for mapping, path, leak in cases:
-        sel = [r for r in rows if r["mapping"] == mapping and r["path"] == path and r["leak_Pa"] == leak]
-        times = [r["time_after_first_goal_s"] for r in sel if r["time_after_first_goal_s"] is not None]
-        errors = [r["mean_error_at_goal_m"] for r in sel if r["mean_error_at_goal_m"] is not None]
-        name = f"{mapping} {path}" + (" leak" if leak else "")
-        reached = f"{np.mean([r['goals_reached'] for r in sel]):.1f}/{sel[0]['goals']}"
-        time_text = f"{np.mean(times):.0f} +- {np.std(times):.0f}" if times else "-"
-        err_text = f"{100 * np.mean(errors):.2f}" if errors else "-"
-        print(f"{name:<22} {reached:>9} {time_text:>20} {np.mean([r['explorations'] for r in sel]):13.1f} {err_text:>11}")
-    print(f"wrote {args.out}/results.csv and figures")
+    table = summary_table(rows)
+    write_text_atomic(os.path.join(args.out, "results.md"), table)
+    print(table, end="")
+    print(f"wrote {args.out}/results.csv, results.md and figures")
 
 
 if __name__ == "__main__":

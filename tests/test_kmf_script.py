@@ -16,3 +16,5 @@ def test_quick_run(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "results.csv")))
     assert len(rows) == 1 and rows[0]["goals_reached"] == "5"
     assert "3dof line" in result.stdout
+    table = (tmp_path / "results.md").read_text()
+    assert "| 3dof line | 1 | 5-5 of 5 |" in table
