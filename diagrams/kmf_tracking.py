@@ -47,8 +47,9 @@ def plot_run(run, path):
     axes[1].set_ylabel("tip (camera frame) [m]")
     axes[1].legend(fontsize=8)
     s = run.summary
+    after = "-" if s["time_after_first_goal_s"] is None else f"{s['time_after_first_goal_s']:.0f}"
     fig.suptitle(f"KMF {run.mapping}: {s['goals_reached']}/{s['goals']} goals, "
-                 f"{s['time_after_first_goal_s']} s after the first, {s['explorations']} explorations")
+                 f"{after} s after the first, {s['explorations']} explorations")
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=100)
     plt.close(fig)
