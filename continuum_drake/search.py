@@ -276,12 +276,7 @@ class SearchProblem:
 
     def backbone(self, s):
         """(num_joints + 1, 3) points [m]: each element's joint, then the camera, in the world."""
-        scene = self.scene
-        scene._set(self.joint_positions(s))
-        points = [scene.plant.EvalBodyPoseInWorld(scene._plant_context, scene.plant.GetBodyByName(f"element{k}"))
-                  .translation() for k in range(scene.num_joints)]
-        points.append(scene.tip_pose(self.joint_positions(s)).translation())
-        return np.array(points)
+        return self.scene.joint_origins(self.joint_positions(s))
 
     def _check(self, s, a=None):
         if not (isinstance(s, (int, np.integer)) and 0 <= s < self.num_states):

@@ -318,6 +318,13 @@ class TendrilScene:
         self._set(q)
         return self.plant.EvalBodyPoseInWorld(self._plant_context, self.tip_body) @ self.X_TC
 
+    def joint_origins(self, q):
+        """(num_joints + 1, 3): each element's joint, then the camera, in the world [m]."""
+        self._set(q)
+        points = [self.plant.EvalBodyPoseInWorld(self._plant_context, self.plant.GetBodyByName(f"element{k}"))
+                  .translation() for k in range(self.num_joints)]
+        return np.array(points + [self.tip_pose(q).translation()])
+
     def holding_torque(self, q):
         """Generalized force [N m] on ``tau`` that holds the springs at q without gravity (the
         tendons' job): tau = K q, in the plant's velocity order."""

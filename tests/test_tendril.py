@@ -73,6 +73,9 @@ def test_camera_sits_on_the_tip_and_looks_along_the_backbone(scene):
     x, z = e * np.sin(headings).sum(), e * np.cos(headings).sum()
     np.testing.assert_allclose(X.translation(), [x + 0.501, 0.0, z], atol=1e-12)
     np.testing.assert_allclose(X.rotation().col(2), [1, 0, 0], atol=1e-12)
+    points = scene.joint_origins(joint_positions(TENDRIL, np.radians([90, 0])))
+    assert points.shape == (16, 3) and np.allclose(points[0], 0) and np.allclose(points[-1], X.translation())
+    assert np.allclose(points[5], [x, 0.0, z], atol=1e-12)  # the distal section's first joint
 
 
 def test_springs_hold_a_configuration_only_with_its_holding_torque(scene):
