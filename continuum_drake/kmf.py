@@ -136,6 +136,17 @@ class IntegratorParams:
             raise ValueError("need p_min < p_start < p_max and max_pair_difference > 0")
 
 
+def saturate_pressures(p, params=IntegratorParams()):
+    """(3N,) pressures [Pa] limited to [p_min, p_max], then muscles 2 and 3 of each section kept
+    within ``max_pair_difference`` of each other about their mean (dynamic saturation, 4.3.1)."""
+    p = np.clip(p, params.p_min, params.p_max).reshape(-1, 3)
+    gap = params.max_pair_difference
+    mid = 0.5 * (p[:, 1] + p[:, 2])
+    diff = np.clip(p[:, 1] - p[:, 2], -gap, gap)
+    p[:, 1], p[:, 2] = mid + diff / 2, mid - diff / 2
+    return p.ravel()
+
+
 class PrimitiveIntegrator(LeafSystem):
     """Integrates the KMF primitive into the 3N muscle pressures (eq. 4.21-4.23).
 
@@ -173,12 +184,7 @@ class PrimitiveIntegrator(LeafSystem):
         if not math.isfinite(tau.sum()):
             raise ValueError("PrimitiveIntegrator input port 'primitive' is not finite")
         p = context.get_discrete_state(0).get_value() + self.dt * (self._rate_map @ tau)
-        p = np.clip(p, self.params.p_min, self.params.p_max).reshape(self.N, 3)
-        gap = self.params.max_pair_difference
-        mid = 0.5 * (p[:, 1] + p[:, 2])
-        diff = np.clip(p[:, 1] - p[:, 2], -gap, gap)
-        p[:, 1], p[:, 2] = mid + diff / 2, mid - diff / 2
-        discrete_state.get_mutable_vector(0).SetFromVector(p.ravel())
+        discrete_state.get_mutable_vector(0).SetFromVector(saturate_pressures(p, self.params))
 
 
 @dataclass(frozen=True)

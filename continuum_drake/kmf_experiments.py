@@ -16,11 +16,18 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import FirstOrderLowPassFilter, LogVectorOutput
 
-from continuum_drake.kmf import IntegratorParams, KmfController, KmfParams, PrimitiveIntegrator, mapping_matrix
+from continuum_drake.kmf import (
+    IntegratorParams,
+    KmfController,
+    KmfParams,
+    PrimitiveIntegrator,
+    mapping_matrix,
+    saturate_pressures,
+)
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.perception import KMF_CAMERA, IdealCamera, add_rendered_camera
-from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation, muscle_to_generalized
+from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation, muscle_actuation_map
 
 REGULATOR_TIME_CONSTANT = 0.1
 """First-order lag of the pressure regulators [s] (chosen)."""
@@ -58,19 +65,16 @@ def static_reach_errors(mapping, goals, restarts=3, seed=0):
     from continuum_drake.kinematics import block_tendon_jacobian
 
     model = PccModel(OCTARM, 2, extensible=True, gravity=(0.0, 0.0, 9.81))
-    muscles, gap = MuscleParams(), IntegratorParams().max_pair_difference
-    A = muscle_to_generalized(model, muscles)
-    c = np.repeat([muscles.force_per_pressure(i) for i in range(len(OCTARM))], 3)
+    muscles = MuscleParams()
+    D, y0 = muscle_actuation_map(model, muscles)
+    limits = IntegratorParams(p_max=muscles.p_max, p_start=muscles.p_rest)
     R = block_tendon_jacobian([s.d for s in OCTARM]) @ mapping_matrix(mapping, len(OCTARM))
     scale = 1e5 / np.abs(R).max()
     X_CB = KMF_CAMERA.inverse()
     q_warm = [model.default_q()]
 
     def tip(z):
-        p = np.clip(muscles.p_rest + R @ (scale * z), 0.0, muscles.p_max).reshape(-1, 3)
-        diff, mid = np.clip(p[:, 1] - p[:, 2], -gap, gap), (p[:, 1] + p[:, 2]) / 2
-        p[:, 1], p[:, 2] = mid + diff / 2, mid - diff / 2
-        tau = A @ (c * (p.ravel() - muscles.p_rest))
+        tau = D @ saturate_pressures(muscles.p_rest + R @ (scale * z), limits) + y0
         q_warm[0] = root(lambda q: model.static_residual(q, tau), q_warm[0], method="hybr").x
         return X_CB.multiply(model.segment_transforms(q_warm[0])[-1][:3, 3])
 

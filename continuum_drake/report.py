@@ -39,20 +39,20 @@ class Missing(Exception):
     """A result file a claim needs has not been written (its script has not run)."""
 
 
-def _json(out, path):
+def _read(out, path, parse):
     full = os.path.join(out, path)
     if not os.path.exists(full):
         raise Missing(path)
     with open(full) as f:
-        return json.load(f)
+        return parse(f)
+
+
+def _json(out, path):
+    return _read(out, path, json.load)
 
 
 def _csv(out, path):
-    full = os.path.join(out, path)
-    if not os.path.exists(full):
-        raise Missing(path)
-    with open(full) as f:
-        return list(csv.DictReader(f))
+    return _read(out, path, lambda f: list(csv.DictReader(f)))
 
 
 def _joints(out, slug):

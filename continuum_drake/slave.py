@@ -75,13 +75,19 @@ def muscle_to_generalized(model, muscles=MuscleParams()):
     return section_force_map(model) @ block_tendon_jacobian([sec.d for sec in model.sections]).T
 
 
-def make_muscle_actuation(model, muscles=MuscleParams()):
-    """Pressures (3N, Pa) -> generalized forces (nq) as a Drake AffineSystem (C++):
-    tau = A C (p - p_rest), C = diag(c_p). Put a ``make_pressure_saturation`` before it."""
+def muscle_actuation_map(model, muscles=MuscleParams()):
+    """(D, y0) with tau = D p + y0 = A C (p - p_rest) [N m or N] for pressures p (3N, Pa),
+    C = diag(c_p)."""
     A = muscle_to_generalized(model, muscles)
     c = np.repeat([muscles.force_per_pressure(i) for i in range(model.num_sections)], 3)
     D = A * c
-    y0 = -D @ np.full(3 * model.num_sections, muscles.p_rest)
+    return D, -D @ np.full(3 * model.num_sections, muscles.p_rest)
+
+
+def make_muscle_actuation(model, muscles=MuscleParams()):
+    """Pressures (3N, Pa) -> generalized forces (nq) as a Drake AffineSystem (C++):
+    tau = A C (p - p_rest), C = diag(c_p). Put a ``make_pressure_saturation`` before it."""
+    D, y0 = muscle_actuation_map(model, muscles)
     system = AffineSystem(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros(0),
                           np.zeros((model.nq, 0)), D, y0)
     system.set_name("muscle_actuation")

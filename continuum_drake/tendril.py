@@ -67,6 +67,12 @@ OBSTACLE_RGBA = (0.4, 0.2, 0.1, 1.0)
 """Colours: the excerpt's dark rods and cyan spacers, a bright goal, dull obstacles."""
 
 
+def _solid_cylinder(mass, radius, length):
+    """Central moments (ixx, iyy, izz) [kg m^2] of a solid cylinder along z."""
+    side = mass * (3 * radius**2 + length**2) / 12
+    return side, side, mass * radius**2 / 2
+
+
 def _element_inertia(params, section, inertia):
     """Rod + spacer spatial inertia about the element's base frame (joint) origin."""
     rod_length = params.rod_length(section)
@@ -74,10 +80,8 @@ def _element_inertia(params, section, inertia):
         rod = RotationalInertia(*params.rod_inertia)
         spacer = RotationalInertia(*params.spacer_inertia)
     elif inertia == "geometric":
-        r, h = params.rod_radius, rod_length
-        rod = RotationalInertia(*(params.rod_mass * np.array([(3 * r**2 + h**2) / 12] * 2 + [r**2 / 2])))
-        r, h = params.spacer_radius, params.spacer_length
-        spacer = RotationalInertia(*(params.spacer_mass * np.array([(3 * r**2 + h**2) / 12] * 2 + [r**2 / 2])))
+        rod = RotationalInertia(*_solid_cylinder(params.rod_mass, params.rod_radius, rod_length))
+        spacer = RotationalInertia(*_solid_cylinder(params.spacer_mass, params.spacer_radius, params.spacer_length))
     else:
         raise ValueError(f"inertia must be 'excerpt' or 'geometric', got {inertia!r}")
     total = SpatialInertia.MakeFromCentralInertia(params.rod_mass, [0, 0, rod_length / 2], rod)
