@@ -73,3 +73,43 @@ def as_array(values):
     if all(isinstance(x, (float, int, np.floating, np.integer)) for x in flat):
         return np.array(flat, dtype=float)
     return np.array(flat, dtype=object)
+
+
+SYSTEM_SCALARS = [float, AutoDiffXd]
+"""Scalar types of the teleoperation loop's systems (their value-dependent branches, stops
+and saturations, have no symbolic form): enough for ``Diagram.ToAutoDiffXd()``."""
+
+
+def values(x):
+    """Float array of the values of an array of float or AutoDiffXd scalars."""
+    x = np.asarray(x)
+    if x.dtype != object:
+        return x.astype(float)
+    return np.array([numeric_value(xi) for xi in x.ravel()], dtype=float).reshape(x.shape)
+
+
+def all_finite(x):
+    """True if every value of an array of float or AutoDiffXd scalars is finite."""
+    return bool(np.all(np.isfinite(values(x))))
+
+
+def differs(a, b):
+    """``(a != b).any()`` for arrays of float or AutoDiffXd. For AutoDiffXd, entries with equal
+    values but different derivatives differ too: at an exact equilibrium every value repeats,
+    while on the nearby trajectories the derivatives describe, the entries do change."""
+    a, b = np.asarray(a), np.asarray(b)
+    if a.dtype != object and b.dtype != object:
+        return bool((a != b).any())
+    for x, y in zip(a.ravel(), b.ravel()):
+        x, y = _as_autodiff(x), _as_autodiff(y)
+        if x.value() != y.value():
+            return True
+        dx, dy = x.derivatives(), y.derivatives()
+        n = max(dx.size, dy.size)
+        if not np.array_equal(np.pad(dx, (0, n - dx.size)), np.pad(dy, (0, n - dy.size))):
+            return True
+    return False
+
+
+def _as_autodiff(x):
+    return x if isinstance(x, AutoDiffXd) else AutoDiffXd(float(x))

@@ -271,6 +271,120 @@ def linearize_teleoperation(config, operating_point=None):
     return LinearTeleoperation(maps, n, period, h, blocks)
 
 
+SHARED_BLOCKS = ("dev_q", "dev_qd", "imp_F", "imp_last", "imp_rate", "ctrl", "plant")
+"""The state blocks of ``LinearTeleoperation`` that are also vector state of the diagram (the
+link buffers are the links' abstract queues there)."""
+SEEDED_BLOCKS = ("dev_q", "dev_qd", "imp_F", "ctrl", "plant")
+"""The blocks whose initial values ``diagram_jacobian`` differentiates by. Not the display's
+packet memory (last packet, rate estimate): the linear model is the loop's periodic steady
+state, in which a packet arrives every link period from the first tick on, while the diagram
+starts with empty links; the linear model's arrivals before the first real one overwrite that
+memory with the operating point's value. At zero deviation the two agree from the start."""
+
+
+def _layout(names, sizes):
+    starts = np.cumsum([0] + [sizes[name] for name in names])
+    return {name: slice(int(a), int(b)) for name, a, b in zip(names, starts[:-1], starts[1:])}
+
+
+def diagram_jacobian(config, ticks):
+    """The AutoDiffXd Jacobian of the whole teleoperation diagram's discrete updates over
+    ``ticks`` haptic periods, d x(ticks h) / d x(0), at ``linearize_teleoperation``'s
+    operating point.
+
+    The diagram of ``config`` (an ``analysis_config``; the encoder made exact, as the linear
+    model assumes) is converted with ``ToAutoDiffXd`` and run by ``Simulator_[AutoDiffXd]``
+    with all its multi-rate events, from the operating point with identity derivatives on the
+    ``SEEDED_BLOCKS`` states. The links start empty (zero deviation in flight) and the display
+    as if a packet had arrived one link period before the first (the linear model's steady
+    packet stream). Returns (J, rows, columns): J is d(SHARED_BLOCKS states) /
+    d(SEEDED_BLOCKS states); rows and columns map block names to slices of J.
+    """
+    from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+    from pydrake.systems.analysis import Simulator_
+
+    from continuum_drake.teleop import build_teleoperation_diagram, master_hold
+
+    if not (isinstance(ticks, int) and ticks >= 1):
+        raise ValueError(f"ticks must be a positive int, got {ticks!r}")
+    config = replace(config, quantize_encoder=False)
+    h = 1.0 / config.haptic_rate
+    link_period = 1.0 / config.slave_to_master.rate
+    first_packet = max(_ticks(config.slave_to_master.delay, h, "delay", allow_zero=True), 1) * h
+    if first_packet < link_period:
+        raise ValueError(f"diagram_jacobian needs a slave-to-master delay of at least one link period "
+                         f"({link_period} s), got {config.slave_to_master.delay} s")
+    diagram, handles = build_teleoperation_diagram(config, with_loggers=False)
+    device, controller, plant = handles["device"], handles["controller"], handles["plant"]
+    n9 = 3 * device.N
+    x_c0 = controller.CreateDefaultContext().get_discrete_state(0).CopyToVector()
+    x_c0[-1] = 1.0  # started
+    point = {"dev_q": master_hold(), "dev_qd": np.zeros(n9), "imp_F": np.full(n9, config.impedance.pretension),
+             "imp_last": np.zeros(n9), "imp_rate": np.zeros(n9), "ctrl": x_c0,
+             "plant": plant.CreateDefaultContext().get_discrete_state(0).CopyToVector()}
+    sizes = {name: point[name].size for name in SHARED_BLOCKS}
+    rows, columns = _layout(SHARED_BLOCKS, sizes), _layout(SEEDED_BLOCKS, sizes)
+    seeds = InitializeAutoDiff(np.concatenate([point[name] for name in SEEDED_BLOCKS])).ravel()
+    x = {name: seeds[columns[name]] for name in SEEDED_BLOCKS}
+    for name in ("imp_last", "imp_rate"):
+        x[name] = np.array([AutoDiffXd(v) for v in point[name]])
+
+    ad = diagram.ToAutoDiffXd()
+    context = ad.CreateDefaultContext()
+
+    def sub(name):
+        return ad.GetSubsystemByName(name).GetMyMutableContextFromRoot(context)
+
+    sub("haptoct_device").SetDiscreteState(0, x["dev_q"])
+    sub("haptoct_device").SetDiscreteState(1, x["dev_qd"])
+    sub("haptoct_device").SetDiscreteState(2, device._J_block @ x["dev_q"])
+    sub("impedance").SetDiscreteState(0, x["imp_F"])
+    sub("impedance").SetDiscreteState(1, np.concatenate([x["imp_last"], x["imp_rate"],
+                                                         [AutoDiffXd(first_packet - link_period)]]))
+    sub("slave_controller").SetDiscreteState(0, x["ctrl"])
+    sub("octarm").SetDiscreteState(0, x["plant"])
+    Simulator_[AutoDiffXd](ad, context).AdvanceTo(ticks * h)  # the events at ticks * h wait: ticks updates
+
+    def final(name, group=0):
+        return sub(name).get_discrete_state(group).CopyToVector()
+
+    memory = final("impedance", 1)
+    x_final = np.concatenate([final("haptoct_device", 0), final("haptoct_device", 1), final("impedance", 0),
+                              memory[:n9], memory[n9: 2 * n9], final("slave_controller"), final("octarm")])
+    J = ExtractGradient(x_final)
+    if J.shape[1] < seeds.size:  # no entry depends on the seeds (an empty gradient)
+        J = np.hstack([J, np.zeros((J.shape[0], seeds.size - J.shape[1]))])
+    return J, rows, columns
+
+
+def linear_jacobian(linear, ticks):
+    """The same Jacobian from the assembled linear model: the product of its first ``ticks``
+    per-tick maps, rows ``SHARED_BLOCKS``, columns ``SEEDED_BLOCKS``."""
+    X = np.eye(linear.size)
+    for k in range(ticks):
+        rows, matrix = linear.maps[k % linear.period]
+        X[rows] = matrix @ X
+
+    def index(names):
+        return np.concatenate([np.arange(linear.blocks[n].start, linear.blocks[n].stop) for n in names])
+
+    return X[np.ix_(index(SHARED_BLOCKS), index(SEEDED_BLOCKS))]
+
+
+def jacobian_mismatch(J_check, J_reference, rows, columns):
+    """{(row block, column block): ||J_check - J_reference|| / ||J_reference||}, Frobenius
+    norms per block pair so that each unit is compared with its own kind (where the reference
+    block is zero: the absolute norm of J_check's)."""
+    mismatch = {}
+    for r in rows:
+        for c in columns:
+            reference = J_reference[rows[r], columns[c]]
+            difference = np.linalg.norm(J_check[rows[r], columns[c]] - reference)
+            scale = np.linalg.norm(reference)
+            mismatch[(r, c)] = float(difference / scale) if scale > 0 else float(difference)
+    return mismatch
+
+
 def _ticks(duration, h, name, allow_zero=False):
     ticks = duration / h
     if abs(ticks - round(ticks)) > 1e-6 or (round(ticks) < 1 and not allow_zero):

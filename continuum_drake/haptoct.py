@@ -14,8 +14,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
+from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, differs, numeric_value, values
 from continuum_drake.kinematics import allen_from_tendons, block_tendon_jacobian, tendon_jacobian
 from continuum_drake.params import HAPTOCT, HaptOctParams
 
@@ -47,103 +49,124 @@ class DeviceDynamics:
             _positive(name, getattr(self, name))
 
 
-class HaptOctDevice(LeafSystem):
-    """The HaptOct's 3-section, 9-cable continuum interface.
+@TemplateSystem.define("HaptOctDevice_", T_list=SYSTEM_SCALARS)
+def HaptOctDevice_(T):
+    class Impl(LeafSystem_[T]):
+        """The HaptOct's 3-section, 9-cable continuum interface.
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: HaptOctDevice
-        input_ports:
-        - operator_force
-        - cable_forces
-        output_ports:
-        - cable_lengths
-        - configuration
-        - velocity
+            name: HaptOctDevice
+            input_ports:
+            - operator_force
+            - cable_forces
+            output_ports:
+            - cable_lengths
+            - configuration
+            - velocity
 
-    ``operator_force`` (3N): generalized force of the hand on (u, v, s) of each section
-    [N m, N m, N]; ``cable_forces`` (3N) cable tensions [N] (negative values are treated as
-    zero: cables only pull). ``cable_lengths`` (3N) [m] quantized to the encoder resolution
-    (39.9 um); ``configuration`` (3N) (u, v, s) per section; ``velocity`` (3N) their rates.
-    Mechanical stops keep s in [rest_length, max_length] and each section's bend below
-    max_bend. All outputs are discrete state (no feedthrough).
-    """
+        ``operator_force`` (3N): generalized force of the hand on (u, v, s) of each section
+        [N m, N m, N]; ``cable_forces`` (3N) cable tensions [N] (negative values are treated as
+        zero: cables only pull). ``cable_lengths`` (3N) [m] quantized to the encoder resolution
+        (39.9 um; ``quantize_encoder=False``: exact); ``configuration`` (3N) (u, v, s) per
+        section; ``velocity`` (3N) their rates. Mechanical stops keep s in [rest_length,
+        max_length] and each section's bend below max_bend. All outputs are discrete state (no
+        feedthrough). Scalar types float and AutoDiffXd (a quantized reading has zero
+        derivative).
+        """
 
-    def __init__(self, params=HAPTOCT, dynamics=DeviceDynamics(), rate=HAPTIC_RATE, initial=None):
-        super().__init__()
-        if not isinstance(params, HaptOctParams):
-            raise ValueError("params must be a HaptOctParams")
-        _positive("rate", rate)
-        self.params = params
-        self.dynamics = dynamics
-        self.h = h = 1.0 / rate
-        N = params.num_sections
-        self.N = N
-        self.J = tendon_jacobian(params.cable_offset)
-        self._J_block = block_tendon_jacobian([params.cable_offset] * N)  # lengths = J_block q
-        mass = np.tile([dynamics.bend_inertia, dynamics.bend_inertia, dynamics.axial_mass], N)
-        damping = np.tile([dynamics.bend_damping, dynamics.bend_damping, dynamics.axial_damping], N)
-        # Semi-implicit Euler: qd+ = (qd + h f / m) / (1 + h b / m), q+ = q + h qd+.
-        self._keep = 1.0 / (1.0 + h * damping / mass)
-        self._gain = (h / mass) * self._keep
-        q0 = np.tile([0.0, 0.0, params.rest_length], N) if initial is None else np.asarray(initial, dtype=float)
-        if q0.shape != (3 * N,):
-            raise ValueError(f"initial must have shape ({3 * N},)")
-        self._operator = self.DeclareVectorInputPort("operator_force", 3 * N)
-        self._cables = self.DeclareVectorInputPort("cable_forces", 3 * N)
-        groups = [self.DeclareDiscreteState(q0), self.DeclareDiscreteState(np.zeros(3 * N)),
-                  self.DeclareDiscreteState(self.quantize(self.cable_lengths(q0)))]
-        self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._update)
-        self.DeclareStateOutputPort("cable_lengths", groups[2])
-        self.DeclareStateOutputPort("configuration", groups[0])
-        self.DeclareStateOutputPort("velocity", groups[1])
+        def _construct(self, params=HAPTOCT, dynamics=DeviceDynamics(), rate=HAPTIC_RATE, initial=None,
+                       quantize_encoder=True, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(params, HaptOctParams):
+                raise ValueError("params must be a HaptOctParams")
+            _positive("rate", rate)
+            self.params = params
+            self.dynamics = dynamics
+            self.rate = rate
+            self.quantize_encoder = bool(quantize_encoder)
+            self.h = h = 1.0 / rate
+            N = params.num_sections
+            self.N = N
+            self.J = tendon_jacobian(params.cable_offset)
+            self._J_block = block_tendon_jacobian([params.cable_offset] * N)  # lengths = J_block q
+            mass = np.tile([dynamics.bend_inertia, dynamics.bend_inertia, dynamics.axial_mass], N)
+            damping = np.tile([dynamics.bend_damping, dynamics.bend_damping, dynamics.axial_damping], N)
+            # Semi-implicit Euler: qd+ = (qd + h f / m) / (1 + h b / m), q+ = q + h qd+.
+            self._keep = 1.0 / (1.0 + h * damping / mass)
+            self._gain = (h / mass) * self._keep
+            q0 = np.tile([0.0, 0.0, params.rest_length], N) if initial is None else np.asarray(initial, dtype=float)
+            if q0.shape != (3 * N,):
+                raise ValueError(f"initial must have shape ({3 * N},)")
+            self.initial = q0
+            self._operator = self.DeclareVectorInputPort("operator_force", 3 * N)
+            self._cables = self.DeclareVectorInputPort("cable_forces", 3 * N)
+            groups = [self.DeclareDiscreteState(BasicVector_[T](q0)),
+                      self.DeclareDiscreteState(BasicVector_[T](np.zeros(3 * N))),
+                      self.DeclareDiscreteState(BasicVector_[T](self.quantize(self.cable_lengths(q0))))]
+            self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._update)
+            self.DeclareStateOutputPort("cable_lengths", groups[2])
+            self.DeclareStateOutputPort("configuration", groups[0])
+            self.DeclareStateOutputPort("velocity", groups[1])
 
-    def set_configuration(self, context, q, qd=None):
-        """Put the device at configuration q (3N) with rates qd (default 0) in a context,
-        its encoder reading included."""
-        q = np.asarray(q, dtype=float)
-        if q.shape != (3 * self.N,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"q must be a finite vector of size {3 * self.N}")
-        context.SetDiscreteState(0, q)
-        context.SetDiscreteState(1, np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float))
-        context.SetDiscreteState(2, self.quantize(self.cable_lengths(q)))
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, other.dynamics, other.rate, other.initial, other.quantize_encoder,
+                            converter=converter)
 
-    def cable_lengths(self, q):
-        """Exact cable lengths (3N) [m] for configuration q (3N) by eq. 2.6-2.8."""
-        return self._J_block @ np.asarray(q, dtype=float)
+        def set_configuration(self, context, q, qd=None):
+            """Put the device at configuration q (3N) with rates qd (default 0) in a context,
+            its encoder reading included."""
+            q = np.asarray(q, dtype=float)
+            if q.shape != (3 * self.N,) or not np.all(np.isfinite(q)):
+                raise ValueError(f"q must be a finite vector of size {3 * self.N}")
+            context.SetDiscreteState(0, q)
+            context.SetDiscreteState(1, np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float))
+            context.SetDiscreteState(2, self.quantize(self.cable_lengths(q)))
 
-    def quantize(self, lengths):
-        """Encoder reading: lengths rounded to whole counts of the encoder resolution."""
-        res = self.params.encoder_resolution
-        return np.round(np.asarray(lengths) / res) * res
+        def cable_lengths(self, q):
+            """Exact cable lengths (3N) [m] for configuration q (3N) by eq. 2.6-2.8."""
+            return self._J_block @ np.asarray(q)
 
-    def _update(self, context, discrete_state):
-        q = context.get_discrete_state(0).get_value()
-        qd = context.get_discrete_state(1).get_value()
-        f_op = self._operator.Eval(context)
-        f_cable = np.maximum(self._cables.Eval(context), 0.0)
-        if not math.isfinite(f_op.sum() + f_cable.sum()):
-            name = "operator_force" if not math.isfinite(f_op.sum()) else "cable_forces"
-            raise ValueError(f"HaptOctDevice input port '{name}' is not finite")
-        qd_new = self._keep * qd + self._gain * (f_op - f_cable @ self._J_block)
-        q_new = q + self.h * qd_new
-        self._stops(q_new, qd_new)
-        discrete_state.get_mutable_vector(0).SetFromVector(q_new)
-        discrete_state.get_mutable_vector(1).SetFromVector(qd_new)
-        discrete_state.get_mutable_vector(2).SetFromVector(self.quantize(self._J_block @ q_new))
+        def quantize(self, lengths):
+            """Encoder reading: lengths rounded to whole counts of the encoder resolution
+            (unchanged with ``quantize_encoder=False``)."""
+            if not self.quantize_encoder:
+                return lengths
+            res = self.params.encoder_resolution
+            return np.round(values(lengths) / res) * res
 
-    def _stops(self, q, qd):
-        """Mechanical stops, in place: s in [rest_length, max_length], bend <= max_bend."""
-        p = self.params
-        for i in range(self.N):
-            s = q[3 * i + 2]
-            if s < p.rest_length or s > p.max_length:
-                q[3 * i + 2] = min(max(s, p.rest_length), p.max_length)
-                qd[3 * i + 2] = 0.0
-            theta = math.hypot(q[3 * i], q[3 * i + 1])
-            if theta > p.max_bend:
-                q[3 * i: 3 * i + 2] *= p.max_bend / theta
-                qd[3 * i: 3 * i + 2] = 0.0
+        def _update(self, context, discrete_state):
+            q = context.get_discrete_state(0).CopyToVector()
+            qd = context.get_discrete_state(1).CopyToVector()
+            f_op = self._operator.Eval(context)
+            f_cable = np.maximum(self._cables.Eval(context), 0.0)
+            for name, value in (("operator_force", f_op), ("cable_forces", f_cable)):
+                if not all_finite(value):
+                    raise ValueError(f"HaptOctDevice input port '{name}' is not finite")
+            qd_new = self._keep * qd + self._gain * (f_op - f_cable @ self._J_block)
+            q_new = q + self.h * qd_new
+            self._stops(q_new, qd_new)
+            discrete_state.get_mutable_vector(0).SetFromVector(q_new)
+            discrete_state.get_mutable_vector(1).SetFromVector(qd_new)
+            discrete_state.get_mutable_vector(2).SetFromVector(self.quantize(self._J_block @ q_new))
+
+        def _stops(self, q, qd):
+            """Mechanical stops, in place: s in [rest_length, max_length], bend <= max_bend."""
+            p = self.params
+            for i in range(self.N):
+                s = q[3 * i + 2]
+                if s < p.rest_length or s > p.max_length:
+                    q[3 * i + 2] = min(max(s, p.rest_length), p.max_length)
+                    qd[3 * i + 2] = 0.0
+                theta_squared = q[3 * i] ** 2 + q[3 * i + 1] ** 2
+                if theta_squared > p.max_bend ** 2:  # (the square root's derivative is singular at 0)
+                    q[3 * i: 3 * i + 2] *= p.max_bend / np.sqrt(theta_squared)
+                    qd[3 * i: 3 * i + 2] = 0.0
+
+    return Impl
+
+
+HaptOctDevice = HaptOctDevice_[None]
 
 
 @dataclass(frozen=True)
@@ -171,40 +194,52 @@ class OperatorParams:
             _positive(name, getattr(self, name), allow_zero=True)
 
 
-class Operator(LeafSystem):
-    """The operator's hand pulling the device towards an intended configuration trajectory.
+@TemplateSystem.define("Operator_", T_list=SYSTEM_SCALARS)
+def Operator_(T):
+    class Impl(LeafSystem_[T]):
+        """The operator's hand pulling the device towards an intended configuration trajectory.
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: Operator
-        input_ports:
-        - device_configuration
-        - device_velocity
-        output_ports:
-        - force
+            name: Operator
+            input_ports:
+            - device_configuration
+            - device_velocity
+            output_ports:
+            - force
 
-    ``intent(t)`` returns the intended (u, v, s) per section (3N) and its rate. ``force``
-    (3N) = K (q_intent - q) + B (qd_intent - qd) is what the hand applies to the device and,
-    reversed, what it feels (the interaction force; log this port).
-    """
+        ``intent(t)`` returns the intended (u, v, s) per section (3N) and its rate (called with
+        the float time, for every scalar type). ``force`` (3N) = K (q_intent - q) +
+        B (qd_intent - qd) is what the hand applies to the device and, reversed, what it feels
+        (the interaction force; log this port).
+        """
 
-    def __init__(self, intent, num_sections=3, params=OperatorParams()):
-        super().__init__()
-        if not callable(intent):
-            raise ValueError("intent must be a callable t -> (q_intent, qd_intent)")
-        self.intent = intent
-        self.params = params
-        n = 3 * num_sections
-        self.n = n
-        self._k = np.tile([params.bend_stiffness, params.bend_stiffness, params.axial_stiffness], num_sections)
-        self._b = np.tile([params.bend_damping, params.bend_damping, params.axial_damping], num_sections)
-        self._q = self.DeclareVectorInputPort("device_configuration", n)
-        self._qd = self.DeclareVectorInputPort("device_velocity", n)
-        self.DeclareVectorOutputPort("force", BasicVector(n), self._calc)
+        def _construct(self, intent, num_sections=3, params=OperatorParams(), converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not callable(intent):
+                raise ValueError("intent must be a callable t -> (q_intent, qd_intent)")
+            self.intent = intent
+            self.num_sections = num_sections
+            self.params = params
+            n = 3 * num_sections
+            self.n = n
+            self._k = np.tile([params.bend_stiffness, params.bend_stiffness, params.axial_stiffness], num_sections)
+            self._b = np.tile([params.bend_damping, params.bend_damping, params.axial_damping], num_sections)
+            self._q = self.DeclareVectorInputPort("device_configuration", n)
+            self._qd = self.DeclareVectorInputPort("device_velocity", n)
+            self.DeclareVectorOutputPort("force", n, self._calc)
 
-    def _calc(self, context, output):
-        q_d, qd_d = self.intent(context.get_time())
-        output.SetFromVector(self._k * (q_d - self._q.Eval(context)) + self._b * (qd_d - self._qd.Eval(context)))
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.intent, other.num_sections, other.params, converter=converter)
+
+        def _calc(self, context, output):
+            q_d, qd_d = self.intent(numeric_value(context.get_time()))
+            output.SetFromVector(self._k * (q_d - self._q.Eval(context)) + self._b * (qd_d - self._qd.Eval(context)))
+
+    return Impl
+
+
+Operator = Operator_[None]
 
 
 @dataclass(frozen=True)
@@ -276,92 +311,104 @@ class ImpedanceParams:
             raise ValueError("bounds must be Bound instances")
 
 
-class HaptOctImpedance(LeafSystem):
-    """The impedance display of 2.2.6-2.2.7 at the on-board rate.
+@TemplateSystem.define("HaptOctImpedance_", T_list=SYSTEM_SCALARS)
+def HaptOctImpedance_(T):
+    class Impl(LeafSystem_[T]):
+        """The impedance display of 2.2.6-2.2.7 at the on-board rate.
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: HaptOctImpedance
-        input_ports:
-        - cable_lengths
-        - slave_error
-        output_ports:
-        - cable_forces
+            name: HaptOctImpedance
+            input_ports:
+            - cable_lengths
+            - slave_error
+            output_ports:
+            - cable_forces
 
-    Every 1/rate s, per cable: F = C_e e + C_de de + C_max (l - l_max) H(l - l_max) + the
-    bound terms, limited to [0, force_limit] [N] (e first reduced by ``error_deadband``);
-    each force then moves towards that value by at most force_rate_limit / rate per update. ``slave_error`` (3N) [m] is the per-cable
-    error L(q_master) - L(q_slave) in master cable units, held between packets; ``de`` is
-    estimated per packet: when a new value arrives, the difference from the previous packet
-    over the time between their arrivals, held until the next one (a derivative of the held
-    signal would be zero between packets and impulsive at each). A bound on section i's u or
-    v with penetration p > 0 adds gain p max(0, dl_k/dp) / d on each cable k of that section:
-    the cables whose length grows with the penetration pull, in proportion, and none pushes.
-    """
+        Every 1/rate s, per cable: F = C_e e + C_de de + C_max (l - l_max) H(l - l_max) + the
+        bound terms, limited to [0, force_limit] [N] (e first reduced by ``error_deadband``);
+        each force then moves towards that value by at most force_rate_limit / rate per update.
+        ``slave_error`` (3N) [m] is the per-cable error L(q_master) - L(q_slave) in master cable
+        units, held between packets; ``de`` is estimated per packet: when a new value arrives,
+        the difference from the previous packet over the time between their arrivals, held
+        until the next one (a derivative of the held signal would be zero between packets and
+        impulsive at each). A bound on section i's u or v with penetration p > 0 adds
+        gain p max(0, dl_k/dp) / d on each cable k of that section: the cables whose length
+        grows with the penetration pull, in proportion, and none pushes.
+        """
 
-    def __init__(self, params=ImpedanceParams(), device=HAPTOCT, rate=HAPTIC_RATE):
-        super().__init__()
-        if not isinstance(params, ImpedanceParams):
-            raise ValueError("params must be an ImpedanceParams")
-        _positive("rate", rate)
-        N = device.num_sections
-        if len(params.l_max) != N:
-            raise ValueError(f"l_max needs one length per section ({N})")
-        for b in params.bounds:
-            if b.section >= N:
-                raise ValueError(f"bound section {b.section} out of range (device has {N} sections)")
-        self.params = params
-        self.device = device
-        self.N = N
-        self.d = device.cable_offset
-        self._l_max = np.repeat(params.l_max, 3)
-        J = tendon_jacobian(self.d)
-        self._config_of_lengths = np.linalg.inv(J)  # (u, v, s) = J^-1 l per section (Table 2.1)
-        self._bounds = [(b, 3 * b.section, 0 if b.axis == "u" else 1,
-                         np.maximum(J[:, 0 if b.axis == "u" else 1] * b.side / self.d, 0.0)) for b in params.bounds]
-        n = 3 * N
-        self.n = n
-        self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
-        self._error = self.DeclareVectorInputPort("slave_error", n)
-        forces = self.DeclareDiscreteState(np.zeros(n))
-        # Memory: [last packet value, de estimate, time of the last packet (-1: none yet)]
-        self.DeclareDiscreteState(np.concatenate([np.zeros(2 * n), [-1.0]]))
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
-        self.DeclareStateOutputPort("cable_forces", forces)
-        self._max_step = params.force_rate_limit / rate
+        def _construct(self, params=ImpedanceParams(), device=HAPTOCT, rate=HAPTIC_RATE, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(params, ImpedanceParams):
+                raise ValueError("params must be an ImpedanceParams")
+            _positive("rate", rate)
+            N = device.num_sections
+            if len(params.l_max) != N:
+                raise ValueError(f"l_max needs one length per section ({N})")
+            for b in params.bounds:
+                if b.section >= N:
+                    raise ValueError(f"bound section {b.section} out of range (device has {N} sections)")
+            self.params = params
+            self.device = device
+            self.rate = rate
+            self.N = N
+            self.d = device.cable_offset
+            self._l_max = np.repeat(params.l_max, 3)
+            J = tendon_jacobian(self.d)
+            self._config_of_lengths = np.linalg.inv(J)  # (u, v, s) = J^-1 l per section (Table 2.1)
+            self._bounds = [(b, 3 * b.section, 0 if b.axis == "u" else 1,
+                             np.maximum(J[:, 0 if b.axis == "u" else 1] * b.side / self.d, 0.0)) for b in params.bounds]
+            n = 3 * N
+            self.n = n
+            self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
+            self._error = self.DeclareVectorInputPort("slave_error", n)
+            forces = self.DeclareDiscreteState(BasicVector_[T](np.zeros(n)))
+            # Memory: [last packet value, de estimate, time of the last packet (-1: none yet)]
+            self.DeclareDiscreteState(BasicVector_[T](np.concatenate([np.zeros(2 * n), [-1.0]])))
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
+            self.DeclareStateOutputPort("cable_forces", forces)
+            self._max_step = params.force_rate_limit / rate
 
-    def forces(self, lengths, error, error_rate):
-        """Cable forces [N] (3N) for given lengths, error and error rate."""
-        p = self.params
-        over = lengths - self._l_max
-        if p.error_deadband > 0:
-            error = np.sign(error) * np.maximum(np.abs(error) - p.error_deadband, 0.0)
-        F = p.pretension + p.C_e * error + p.C_de * error_rate + p.C_max * np.maximum(over, 0.0)
-        for bound, k, axis, pulls in self._bounds:
-            value = self._config_of_lengths[axis] @ lengths[k: k + 3]
-            penetration = bound.side * (value - bound.limit)
-            if penetration > 0:
-                F[k: k + 3] += bound.gain * penetration * pulls
-        return np.clip(F, 0.0, p.force_limit)
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, other.device, other.rate, converter=converter)
 
-    def _update(self, context, discrete_state):
-        n = self.n
-        memory = context.get_discrete_state(1).get_value()
-        lengths = self._lengths.Eval(context)
-        error = self._error.Eval(context)
-        if not math.isfinite(error.sum() + lengths.sum()):
-            name = "slave_error" if not math.isfinite(error.sum()) else "cable_lengths"
-            raise ValueError(f"HaptOctImpedance input port '{name}' is not finite")
-        rate = memory[n: 2 * n]
-        if (error != memory[:n]).any():  # a new packet: estimate de over the inter-arrival time
-            t, t_last = context.get_time(), memory[2 * n]
-            if t_last >= 0:
-                rate = (error - memory[:n]) / max(t - t_last, 1e-9)
-            discrete_state.get_mutable_vector(1).SetFromVector(np.concatenate([error, rate, [t]]))
-        previous = context.get_discrete_state(0).get_value()
-        step = self._max_step
-        target = self.forces(lengths, error, rate)
-        discrete_state.get_mutable_vector(0).SetFromVector(previous + np.clip(target - previous, -step, step))
+        def forces(self, lengths, error, error_rate):
+            """Cable forces [N] (3N) for given lengths, error and error rate."""
+            p = self.params
+            over = lengths - self._l_max
+            if p.error_deadband > 0:
+                error = np.maximum(error - p.error_deadband, 0.0) + np.minimum(error + p.error_deadband, 0.0)
+            F = p.pretension + p.C_e * error + p.C_de * error_rate + p.C_max * np.maximum(over, 0.0)
+            for bound, k, axis, pulls in self._bounds:
+                value = self._config_of_lengths[axis] @ lengths[k: k + 3]
+                penetration = bound.side * (value - bound.limit)
+                if penetration > 0:
+                    F[k: k + 3] += bound.gain * penetration * pulls
+            return np.clip(F, 0.0, p.force_limit)
+
+        def _update(self, context, discrete_state):
+            n = self.n
+            memory = context.get_discrete_state(1).CopyToVector()
+            lengths = self._lengths.Eval(context)
+            error = self._error.Eval(context)
+            for name, value in (("slave_error", error), ("cable_lengths", lengths)):
+                if not all_finite(value):
+                    raise ValueError(f"HaptOctImpedance input port '{name}' is not finite")
+            rate = memory[n: 2 * n]
+            if differs(error, memory[:n]):  # a new packet: estimate de over the inter-arrival time
+                t, t_last = context.get_time(), memory[2 * n]
+                if t_last >= 0:
+                    rate = (error - memory[:n]) / max(t - t_last, 1e-9)
+                discrete_state.get_mutable_vector(1).SetFromVector(np.concatenate([error, rate, [t]]))
+            previous = context.get_discrete_state(0).CopyToVector()
+            step = self._max_step
+            target = self.forces(lengths, error, rate)
+            discrete_state.get_mutable_vector(0).SetFromVector(previous + np.clip(target - previous, -step, step))
+
+    return Impl
+
+
+HaptOctImpedance = HaptOctImpedance_[None]
 
 
 @dataclass(frozen=True)
@@ -396,37 +443,48 @@ def default_scaling(slave_sections, device=HAPTOCT, master_max=None):
     return KinematicScaling(device.rest_length, tuple(master_max), tuple((s.s_min, s.s_max) for s in slave_sections))
 
 
-class MasterKinematics(LeafSystem):
-    """Cable lengths -> the slave's commanded configuration (2.2.7).
+@TemplateSystem.define("MasterKinematics_", T_list=SYSTEM_SCALARS)
+def MasterKinematics_(T):
+    class Impl(LeafSystem_[T]):
+        """Cable lengths -> the slave's commanded configuration (2.2.7).
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: MasterKinematics
-        input_ports:
-        - cable_lengths
-        output_ports:
-        - command
+            name: MasterKinematics
+            input_ports:
+            - cable_lengths
+            output_ports:
+            - command
 
-    (u, v, s) per section by Table 2.1 (``allen_from_tendons``), then ``KinematicScaling``.
-    """
+        (u, v, s) per section by Table 2.1 (``allen_from_tendons``), then ``KinematicScaling``.
+        """
 
-    def __init__(self, scaling, device=HAPTOCT):
-        super().__init__()
-        self.device = device
-        self.G, self.g0 = scaling.matrices()
-        n = 3 * device.num_sections
-        if self.G.shape != (n, n):
-            raise ValueError("scaling must cover every device section")
-        self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
-        self.DeclareVectorOutputPort("command", BasicVector(n), self._calc)
+        def _construct(self, scaling, device=HAPTOCT, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.scaling = scaling
+            self.device = device
+            self.G, self.g0 = scaling.matrices()
+            n = 3 * device.num_sections
+            if self.G.shape != (n, n):
+                raise ValueError("scaling must cover every device section")
+            self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
+            self.DeclareVectorOutputPort("command", n, self._calc)
 
-    def master_configuration(self, lengths):
-        d = self.device.cable_offset
-        return np.concatenate([allen_from_tendons(lengths[3 * i: 3 * i + 3], d)
-                               for i in range(self.device.num_sections)])
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.scaling, other.device, converter=converter)
 
-    def _calc(self, context, output):
-        output.SetFromVector(self.G @ self.master_configuration(np.asarray(self._lengths.Eval(context))) + self.g0)
+        def master_configuration(self, lengths):
+            d = self.device.cable_offset
+            return np.concatenate([allen_from_tendons(lengths[3 * i: 3 * i + 3], d)
+                                   for i in range(self.device.num_sections)])
+
+        def _calc(self, context, output):
+            output.SetFromVector(self.G @ self.master_configuration(np.asarray(self._lengths.Eval(context))) + self.g0)
+
+    return Impl
+
+
+MasterKinematics = MasterKinematics_[None]
 
 
 def error_to_master_matrix(scaling, slave_sections, device=HAPTOCT):
@@ -442,6 +500,7 @@ def error_to_master_matrix(scaling, slave_sections, device=HAPTOCT):
     return E
 
 
-__all__ = ["HAPTIC_RATE", "DeviceDynamics", "HaptOctDevice", "OperatorParams", "Operator", "Bound",
-           "ImpedanceParams", "HaptOctImpedance", "KinematicScaling", "default_scaling", "MasterKinematics",
+__all__ = ["HAPTIC_RATE", "DeviceDynamics", "HaptOctDevice", "HaptOctDevice_", "OperatorParams", "Operator",
+           "Operator_", "Bound", "ImpedanceParams", "HaptOctImpedance", "HaptOctImpedance_", "KinematicScaling",
+           "default_scaling", "MasterKinematics", "MasterKinematics_",
            "error_to_master_matrix"]

@@ -10,7 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, numeric_value, values
 
 DEFAULT_LINK_RATE = 26.0
 """Packets per second of the HaptOct's serial link (2.2.5) [Hz]."""
@@ -59,84 +62,96 @@ class _LinkQueue:
     in_flight: list = field(default_factory=list)
 
 
-class NetworkLink(LeafSystem):
-    """Sampled one-way link with delay, jitter, loss and outages.
+@TemplateSystem.define("NetworkLink_", T_list=SYSTEM_SCALARS)
+def NetworkLink_(T):
+    class Impl(LeafSystem_[T]):
+        """Sampled one-way link with delay, jitter, loss and outages.
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: NetworkLink
-        input_ports:
-        - input
-        output_ports:
-        - output
-        - age
+            name: NetworkLink
+            input_ports:
+            - input
+            output_ports:
+            - output
+            - age
 
-    ``input`` (size) is sampled every 1/rate s (first sample at t = 0); sample k is sent at
-    t_k and delivered at t_k + delay + jitter_k unless lost. ``output`` holds the newest
-    delivered sample (a packet older than the one held is discarded on arrival); until the
-    first delivery it holds ``initial``. ``age`` [s] is t minus the send time of what is
-    held (t itself before the first delivery).
-    """
+        ``input`` (size) is sampled every 1/rate s (first sample at t = 0); sample k is sent at
+        t_k and delivered at t_k + delay + jitter_k unless lost. ``output`` holds the newest
+        delivered sample (a packet older than the one held is discarded on arrival); until the
+        first delivery it holds ``initial``. ``age`` [s] is t minus the send time of what is
+        held (t itself before the first delivery). The packets in flight are abstract state
+        (a list), which keeps the scalar type of their values (float or AutoDiffXd).
+        """
 
-    def __init__(self, size, params=LinkParams(), initial=None):
-        super().__init__()
-        if int(size) != size or size < 1:
-            raise ValueError(f"size must be a positive integer, got {size}")
-        if not isinstance(params, LinkParams):
-            raise ValueError("params must be a LinkParams")
-        self.size = int(size)
-        self.params = params
-        self.initial = np.zeros(self.size) if initial is None else np.asarray(initial, dtype=float)
-        if self.initial.shape != (self.size,) or not np.all(np.isfinite(self.initial)):
-            raise ValueError(f"initial must be a finite vector of size {size}")
-        self._input = self.DeclareVectorInputPort("input", self.size)
-        self._queue = self.DeclareAbstractState(
-            AbstractValue.Make(_LinkQueue(held=(-math.inf, -math.inf, self.initial))))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(params.period, 0.0, self._sample)
-        self.DeclareVectorOutputPort("output", BasicVector(self.size), self._calc_output,
-                                     prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
-        self.DeclareVectorOutputPort("age", BasicVector(1), self._calc_age,
-                                     prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+        def _construct(self, size, params=LinkParams(), initial=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if int(size) != size or size < 1:
+                raise ValueError(f"size must be a positive integer, got {size}")
+            if not isinstance(params, LinkParams):
+                raise ValueError("params must be a LinkParams")
+            self.size = int(size)
+            self.params = params
+            self.initial = np.zeros(self.size) if initial is None else np.asarray(initial, dtype=float)
+            if self.initial.shape != (self.size,) or not np.all(np.isfinite(self.initial)):
+                raise ValueError(f"initial must be a finite vector of size {size}")
+            self._input = self.DeclareVectorInputPort("input", self.size)
+            self._queue = self.DeclareAbstractState(
+                AbstractValue.Make(_LinkQueue(held=(-math.inf, -math.inf, self.initial))))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(params.period, 0.0, self._sample)
+            self.DeclareVectorOutputPort("output", self.size, self._calc_output,
+                                         prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+            self.DeclareVectorOutputPort("age", 1, self._calc_age,
+                                         prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
 
-    def packet_fate(self, index):
-        """(lost, jitter [s]) of packet ``index`` (deterministic in seed and index)."""
-        p = self.params
-        if p.jitter == 0 and p.loss == 0:
-            return False, 0.0
-        rng = np.random.default_rng([p.seed, index])
-        lost_draw, jitter_draw = rng.random(2)
-        return bool(lost_draw < p.loss), p.jitter * jitter_draw
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.size, other.params, other.initial, converter=converter)
 
-    def _newest(self, queue, t):
-        """The newest packet delivered by time t (held one if none newer has arrived)."""
-        held = queue.held
-        for packet in queue.in_flight:
-            if packet[0] <= t and packet[1] > held[1]:
-                held = packet
-        return held
+        def packet_fate(self, index):
+            """(lost, jitter [s]) of packet ``index`` (deterministic in seed and index)."""
+            p = self.params
+            if p.jitter == 0 and p.loss == 0:
+                return False, 0.0
+            rng = np.random.default_rng([p.seed, index])
+            lost_draw, jitter_draw = rng.random(2)
+            return bool(lost_draw < p.loss), p.jitter * jitter_draw
 
-    def _sample(self, context, state):
-        t = context.get_time()
-        queue = context.get_abstract_state(0).get_value()
-        held = self._newest(queue, t)
-        in_flight = [p for p in queue.in_flight if p[0] > t and p[1] > held[1]]
-        index = int(round(t * self.params.rate))
-        lost, jitter = self.packet_fate(index)
-        lost = lost or any(a <= t < b for a, b in self.params.outages)
-        if not lost:
-            value = np.array(self._input.Eval(context), dtype=float)
-            if not np.all(np.isfinite(value)):
-                raise ValueError(f"NetworkLink input port 'input' is not finite at t = {t}: {value}")
-            in_flight.append((t + self.params.delay + jitter, t, value))
-        state.get_mutable_abstract_state(0).set_value(_LinkQueue(held=held, in_flight=in_flight))
+        def _newest(self, queue, t):
+            """The newest packet delivered by time t (held one if none newer has arrived)."""
+            held = queue.held
+            for packet in queue.in_flight:
+                if packet[0] <= t and packet[1] > held[1]:
+                    held = packet
+            return held
 
-    def _calc_output(self, context, output):
-        output.SetFromVector(self._newest(context.get_abstract_state(0).get_value(), context.get_time())[2])
+        def _sample(self, context, state):
+            t = numeric_value(context.get_time())
+            queue = context.get_abstract_state(0).get_value()
+            held = self._newest(queue, t)
+            in_flight = [p for p in queue.in_flight if p[0] > t and p[1] > held[1]]
+            index = int(round(t * self.params.rate))
+            lost, jitter = self.packet_fate(index)
+            lost = lost or any(a <= t < b for a, b in self.params.outages)
+            if not lost:
+                value = np.array(self._input.Eval(context))
+                if not all_finite(value):
+                    raise ValueError(f"NetworkLink input port 'input' is not finite at t = {t}: {values(value)}")
+                in_flight.append((t + self.params.delay + jitter, t, value))
+            state.get_mutable_abstract_state(0).set_value(_LinkQueue(held=held, in_flight=in_flight))
 
-    def _calc_age(self, context, output):
-        t = context.get_time()
-        sent = self._newest(context.get_abstract_state(0).get_value(), t)[1]
-        output.SetFromVector([t if sent == -math.inf else t - sent])
+        def _calc_output(self, context, output):
+            output.SetFromVector(self._newest(context.get_abstract_state(0).get_value(),
+                                              numeric_value(context.get_time()))[2])
+
+        def _calc_age(self, context, output):
+            t = numeric_value(context.get_time())
+            sent = self._newest(context.get_abstract_state(0).get_value(), t)[1]
+            output.SetFromVector([t if sent == -math.inf else t - sent])
+
+    return Impl
+
+
+NetworkLink = NetworkLink_[None]
 
 
 @dataclass(frozen=True)

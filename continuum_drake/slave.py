@@ -14,9 +14,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, BasicVector_, LeafSystem, LeafSystem_
 from pydrake.systems.primitives import AffineSystem, Saturation
+from pydrake.systems.scalar_conversion import TemplateSystem
 
+from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.pcc import PccModel
 
@@ -129,107 +131,116 @@ class SlaveControllerParams:
                                  f"number, got {value!r}")
 
 
-class SlaveController(LeafSystem):
-    """Closed-loop control of the slave to the commanded configuration (2.2.8).
+@TemplateSystem.define("SlaveController_", T_list=SYSTEM_SCALARS)
+def SlaveController_(T):
+    class Impl(LeafSystem_[T]):
+        """Closed-loop control of the slave to the commanded configuration (2.2.8).
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: SlaveController
-        input_ports:
-        - command
-        - command_age
-        - muscle_lengths
-        output_ports:
-        - pressures
-        - error
-        - watchdog
+            name: SlaveController
+            input_ports:
+            - command
+            - command_age
+            - muscle_lengths
+            output_ports:
+            - pressures
+            - error
+            - watchdog
 
-    ``command`` (3N): (U, V, s) per section [rad, rad, m] in the slave's range;
-    ``command_age`` [s] from the link; ``muscle_lengths`` (3N) [m] measured locally (l_s of
-    Fig. 2.7), converted to the slave configuration by Table 2.1. Every 1/rate s the
-    controller computes per section tau = K (q_cmd - q_rest) + Kp (q_cmd - q_s) - Kd qd_s
-    (spring feedforward, PD; rates by filtered differences), muscle forces F = J(d)^-T tau and
-    pressures p = p_rest + F / c_p limited to [0, p_max]. Outputs (held between updates):
-    ``pressures`` (3N) [Pa]; ``error`` (3N) [m], the per-cable errors
-    L(q_cmd) - l_s by eq. 2.6-2.8 in the slave's muscle units; ``watchdog`` 1.0 while the
-    command is older than the timeout (the last fresh command is then held), else 0.0.
-    """
+        ``command`` (3N): (U, V, s) per section [rad, rad, m] in the slave's range;
+        ``command_age`` [s] from the link; ``muscle_lengths`` (3N) [m] measured locally (l_s of
+        Fig. 2.7), converted to the slave configuration by Table 2.1. Every 1/rate s the
+        controller computes per section tau = K (q_cmd - q_rest) + Kp (q_cmd - q_s) - Kd qd_s
+        (spring feedforward, PD; rates by filtered differences), muscle forces F = J(d)^-T tau and
+        pressures p = p_rest + F / c_p limited to [0, p_max]. Outputs (held between updates):
+        ``pressures`` (3N) [Pa]; ``error`` (3N) [m], the per-cable errors
+        L(q_cmd) - l_s by eq. 2.6-2.8 in the slave's muscle units; ``watchdog`` 1.0 while the
+        command is older than the timeout (the last fresh command is then held), else 0.0.
+        """
 
-    def __init__(self, model, muscles=MuscleParams(), params=SlaveControllerParams()):
-        super().__init__()
-        if not isinstance(model, PccModel) or not model.extensible:
-            raise ValueError("SlaveController needs an extensible PccModel")
-        self.model = model
-        self.muscles = muscles
-        self.params = params
-        N = model.num_sections
-        self.N = N
-        self._d = np.array([sec.d for sec in model.sections])
-        self._J_block = block_tendon_jacobian(self._d)
-        self._J_block_inv = np.linalg.inv(self._J_block)  # Table 2.1: (U, V, s) = J^-1 l
-        # pressures = p_rest + P_map tau (tau the (U, V, s) forces of every section)
-        self._pressure_map = np.linalg.inv(self._J_block.T) / np.repeat(
-            [muscles.force_per_pressure(i) for i in range(N)], 3)[:, None]
-        # Section stiffness for feedforward: n joints of k n / 2 in series, axial k_s.
-        self._k_section = np.array([[sec.k_u / 2.0, sec.k_v / 2.0, sec.k_s] for sec in model.sections])
-        self._rest = np.array([[0.0, 0.0, sec.length] for sec in model.sections])
-        self._limits = np.array([[sec.s_min, sec.s_max] for sec in model.sections])
-        gains = np.array([params.kp_bend, params.kp_bend, params.kp_axial])
-        self._kp = np.tile(gains, (N, 1))
-        self._kd = np.tile([params.kd_bend, params.kd_bend, params.kd_axial], (N, 1))
-        self._h = 1.0 / params.rate
-        self._alpha = self._h / (self._h + params.velocity_filter)
-        self._command = self.DeclareVectorInputPort("command", 3 * N)
-        self._age = self.DeclareVectorInputPort("command_age", 1)
-        self._lengths = self.DeclareVectorInputPort("muscle_lengths", 3 * N)
-        # Discrete state: [held command, last measured q, filtered rate, pressures, error, watchdog, started]
-        self._sizes = [3 * N, 3 * N, 3 * N, 3 * N, 3 * N, 1, 1]
-        self._offsets = np.cumsum([0] + self._sizes)
-        initial = np.concatenate([self._rest.ravel(), self._rest.ravel(), np.zeros(3 * N),
-                                  np.full(3 * N, muscles.p_rest), np.zeros(3 * N), [0.0], [0.0]])
-        self._state = self.DeclareDiscreteState(initial)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
-        for name, k in (("pressures", 3), ("error", 4), ("watchdog", 5)):
-            a, b = self._offsets[k], self._offsets[k + 1]
-            self.DeclareVectorOutputPort(
-                name, BasicVector(b - a),
-                lambda context, output, a=a, b=b: output.SetFromVector(
-                    context.get_discrete_state(0).get_value()[a:b]),
-                prerequisites_of_calc={self.xd_ticket()})
+        def _construct(self, model, muscles=MuscleParams(), params=SlaveControllerParams(), converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(model, PccModel) or not model.extensible:
+                raise ValueError("SlaveController needs an extensible PccModel")
+            self.model = model
+            self.muscles = muscles
+            self.params = params
+            N = model.num_sections
+            self.N = N
+            self._d = np.array([sec.d for sec in model.sections])
+            self._J_block = block_tendon_jacobian(self._d)
+            self._J_block_inv = np.linalg.inv(self._J_block)  # Table 2.1: (U, V, s) = J^-1 l
+            # pressures = p_rest + P_map tau (tau the (U, V, s) forces of every section)
+            self._pressure_map = np.linalg.inv(self._J_block.T) / np.repeat(
+                [muscles.force_per_pressure(i) for i in range(N)], 3)[:, None]
+            # Section stiffness for feedforward: n joints of k n / 2 in series, axial k_s.
+            self._k_section = np.array([[sec.k_u / 2.0, sec.k_v / 2.0, sec.k_s] for sec in model.sections])
+            self._rest = np.array([[0.0, 0.0, sec.length] for sec in model.sections])
+            self._limits = np.array([[sec.s_min, sec.s_max] for sec in model.sections])
+            gains = np.array([params.kp_bend, params.kp_bend, params.kp_axial])
+            self._kp = np.tile(gains, (N, 1))
+            self._kd = np.tile([params.kd_bend, params.kd_bend, params.kd_axial], (N, 1))
+            self._h = 1.0 / params.rate
+            self._alpha = self._h / (self._h + params.velocity_filter)
+            self._command = self.DeclareVectorInputPort("command", 3 * N)
+            self._age = self.DeclareVectorInputPort("command_age", 1)
+            self._lengths = self.DeclareVectorInputPort("muscle_lengths", 3 * N)
+            # Discrete state: [held command, last measured q, filtered rate, pressures, error, watchdog, started]
+            self._sizes = [3 * N, 3 * N, 3 * N, 3 * N, 3 * N, 1, 1]
+            self._offsets = np.cumsum([0] + self._sizes)
+            initial = np.concatenate([self._rest.ravel(), self._rest.ravel(), np.zeros(3 * N),
+                                      np.full(3 * N, muscles.p_rest), np.zeros(3 * N), [0.0], [0.0]])
+            self._state = self.DeclareDiscreteState(BasicVector_[T](initial))
+            self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
+            for name, k in (("pressures", 3), ("error", 4), ("watchdog", 5)):
+                a, b = self._offsets[k], self._offsets[k + 1]
+                self.DeclareVectorOutputPort(
+                    name, b - a,
+                    lambda context, output, a=a, b=b: output.SetFromVector(
+                        context.get_discrete_state(0).CopyToVector()[a:b]),
+                    prerequisites_of_calc={self.xd_ticket()})
 
-    def slave_configuration(self, muscle_lengths):
-        """(N, 3) slave (U, V, s) from muscle lengths by Table 2.1 (linear: J^-1 l)."""
-        return (self._J_block_inv @ np.asarray(muscle_lengths, dtype=float)).reshape(self.N, 3)
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.model, other.muscles, other.params, converter=converter)
 
-    def pressures_for(self, q_cmd, q_s, qd_s):
-        """Muscle pressures [Pa] (3N) from the control law, limited to [0, p_max]."""
-        tau = self._k_section * (q_cmd - self._rest) + self._kp * (q_cmd - q_s) - self._kd * qd_s
-        p = self.muscles.p_rest + self._pressure_map @ tau.ravel()
-        return np.clip(p, 0.0, self.muscles.p_max)
+        def slave_configuration(self, muscle_lengths):
+            """(N, 3) slave (U, V, s) from muscle lengths by Table 2.1 (linear: J^-1 l)."""
+            return (self._J_block_inv @ np.asarray(muscle_lengths)).reshape(self.N, 3)
 
-    def _update(self, context, discrete_state):
-        x = context.get_discrete_state(0).get_value()
-        o = self._offsets
-        held, last_q, rate = (x[o[k]: o[k + 1]].reshape(self.N, 3) for k in range(3))
-        started = x[o[6]] > 0
-        age = self._age.Eval(context)[0]
-        command = np.asarray(self._command.Eval(context), dtype=float)
-        lengths = np.asarray(self._lengths.Eval(context), dtype=float)
-        if not np.all(np.isfinite(command)):
-            raise ValueError(f"SlaveController input port 'command' is not finite: {command}")
-        if not np.all(np.isfinite(lengths)):
-            raise ValueError(f"SlaveController input port 'muscle_lengths' is not finite: {lengths}")
-        stale = age > self.params.watchdog_timeout
-        if not stale:
-            held = command.reshape(self.N, 3).copy()
-            held[:, 2] = np.clip(held[:, 2], self._limits[:, 0], self._limits[:, 1])
-        q_s = self.slave_configuration(lengths)
-        if started:
-            rate = (1 - self._alpha) * rate + self._alpha * (q_s - last_q) / self._h
-        pressures = self.pressures_for(held, q_s, rate)
-        error = self._J_block @ held.ravel() - lengths  # L(q_cmd) - l_s, eq. 2.6-2.8
-        discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([
-            held.ravel(), q_s.ravel(), rate.ravel(), pressures, error, [1.0 if stale else 0.0], [1.0]]))
+        def pressures_for(self, q_cmd, q_s, qd_s):
+            """Muscle pressures [Pa] (3N) from the control law, limited to [0, p_max]."""
+            tau = self._k_section * (q_cmd - self._rest) + self._kp * (q_cmd - q_s) - self._kd * qd_s
+            p = self.muscles.p_rest + self._pressure_map @ tau.ravel()
+            return np.clip(p, 0.0, self.muscles.p_max)
+
+        def _update(self, context, discrete_state):
+            x = context.get_discrete_state(0).CopyToVector()
+            o = self._offsets
+            held, last_q, rate = (x[o[k]: o[k + 1]].reshape(self.N, 3) for k in range(3))
+            started = x[o[6]] > 0
+            age = self._age.Eval(context)[0]
+            command = np.asarray(self._command.Eval(context))
+            lengths = np.asarray(self._lengths.Eval(context))
+            for name, value in (("command", command), ("muscle_lengths", lengths)):
+                if not all_finite(value):
+                    raise ValueError(f"SlaveController input port '{name}' is not finite: {values(value)}")
+            stale = age > self.params.watchdog_timeout
+            if not stale:
+                held = command.reshape(self.N, 3).copy()
+                held[:, 2] = np.clip(held[:, 2], self._limits[:, 0], self._limits[:, 1])
+            q_s = self.slave_configuration(lengths)
+            if started:
+                rate = (1 - self._alpha) * rate + self._alpha * (q_s - last_q) / self._h
+            pressures = self.pressures_for(held, q_s, rate)
+            error = self._J_block @ held.ravel() - lengths  # L(q_cmd) - l_s, eq. 2.6-2.8
+            discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([
+                held.ravel(), q_s.ravel(), rate.ravel(), pressures, error, [1.0 if stale else 0.0], [1.0]]))
+
+    return Impl
+
+
+SlaveController = SlaveController_[None]
 
 
 @dataclass(frozen=True)

@@ -156,6 +156,9 @@ class TeleopConfig:
     with_slave: bool = True
     """False for the purely virtual experiments (1, 2): the slave error is then zero."""
     haptic_rate: float = HAPTIC_RATE
+    quantize_encoder: bool = True
+    """False: the HaptOct reads exact cable lengths (the linear analysis neglects the encoder's
+    39.9 um quantization)."""
     slave_time_step: float = SLAVE_TIME_STEP
     """Update period of the discrete PccPlant slave [s]; 0 makes it continuous (then
     ``integrator`` at ``max_step`` integrates it)."""
@@ -237,7 +240,7 @@ def build_teleoperation_diagram(config, with_loggers=True):
     scaling = default_scaling(model.sections)
     h["device"] = device = builder.AddNamedSystem(
         "haptoct_device", HaptOctDevice(dynamics=config.device, rate=config.haptic_rate,
-                                        initial=config.intent(0.0)[0]))
+                                        initial=config.intent(0.0)[0], quantize_encoder=config.quantize_encoder))
     intent = config.intent
     if config.channel == "wave":
         # The hand also balances the wave scheme's constant cable pretension (3 cables each).

@@ -6,9 +6,14 @@ import numpy as np
 import pytest
 
 from continuum_drake.analysis import (
+    SEEDED_BLOCKS,
+    SHARED_BLOCKS,
     analysis_config,
     critical_value,
     delay_stability_map,
+    diagram_jacobian,
+    jacobian_mismatch,
+    linear_jacobian,
     linear_response,
     linearize_teleoperation,
     simulate_perturbation,
@@ -29,6 +34,33 @@ def test_linear_model_tracks_the_nonlinear_diagram_step_by_step():
     above = nonlinear > 2e-4  # above the encoder-quantisation floor
     assert above.sum() > 30
     np.testing.assert_allclose(nonlinear[above], predicted[above], rtol=0.05)
+
+
+def test_assembled_model_is_the_autodiff_jacobian_of_the_whole_diagram():
+    # 0.1 s each way, two hyperperiods (0.384 s): every packet path, the round trip and all
+    # four rates (2.5 kHz, 500 Hz, 250 Hz, 26 Hz) are inside the product.
+    config = analysis_config(0.1, C_e=467.0)
+    ticks = 960
+    J, rows, columns = diagram_jacobian(config, ticks)
+    assert list(rows) == list(SHARED_BLOCKS) and list(columns) == list(SEEDED_BLOCKS)
+    L = linear_jacobian(linearize_teleoperation(config), ticks)
+    assert J.shape == L.shape == (122, 104)
+    mismatch = jacobian_mismatch(J, L, rows, columns)
+    assert max(mismatch.values()) < 1e-6
+    # The loop is closed in the Jacobian: the slave reaches the master and back.
+    assert np.linalg.norm(J[rows["dev_q"], columns["plant"]]) > 1e-3
+    assert np.linalg.norm(J[rows["plant"], columns["dev_q"]]) > 1e-3
+    # The check can fail: the linear model of a link one period slower does not match.
+    slower = analysis_config(0.1 + 96 / 2500, C_e=467.0)
+    wrong = jacobian_mismatch(J, linear_jacobian(linearize_teleoperation(slower), ticks), rows, columns)
+    assert max(wrong.values()) > 0.1
+
+
+def test_diagram_jacobian_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="ticks"):
+        diagram_jacobian(analysis_config(0.1), 0)
+    with pytest.raises(ValueError, match="at least one link period"):
+        diagram_jacobian(analysis_config(0.02), 10)
 
 
 def test_monodromy_is_the_product_of_the_steps():
