@@ -97,47 +97,6 @@ def _linearize(system, context, input_port, output_port=OutputPortSelection.kNoO
                      output_port_index=output_port)
 
 
-def _difference_jacobian(f, x0, step=1e-6):
-    """Central-difference Jacobian of f at x0 (exact up to rounding for the piecewise-linear
-    Python systems, which are linear at an interior operating point)."""
-    x0 = np.asarray(x0, dtype=float)
-    columns = []
-    for i in range(x0.size):
-        dx = np.zeros_like(x0)
-        dx[i] = step
-        columns.append((np.asarray(f(x0 + dx)) - np.asarray(f(x0 - dx))) / (2 * step))
-    return np.array(columns).T
-
-
-def _discrete_update_jacobians(system, context, inputs):
-    """(A, {port: B}) of a LeafSystem's unique periodic discrete update (one state group)."""
-    x0 = context.get_discrete_state(0).CopyToVector()
-    values = {name: np.array(system.GetInputPort(name).Eval(context)) for name in inputs}
-
-    def update(x=None, **override):
-        c = context.Clone()
-        if x is not None:
-            c.SetDiscreteState(0, x)
-        for name, value in override.items():
-            system.GetInputPort(name).FixValue(c, value)
-        return system.EvalUniquePeriodicDiscreteUpdate(c).get_vector(0).CopyToVector()
-
-    A = _difference_jacobian(lambda x: update(x), x0)
-    B = {name: _difference_jacobian(lambda u, name=name: update(**{name: u}), values[name]) for name in inputs}
-    return A, B
-
-
-def _feedthrough_jacobian(system, context, input_port, output_port):
-    value = np.array(system.GetInputPort(input_port).Eval(context))
-
-    def output(u):
-        c = context.Clone()
-        system.GetInputPort(input_port).FixValue(c, u)
-        return system.GetOutputPort(output_port).Eval(c)
-
-    return _difference_jacobian(output, value)
-
-
 def linearize_teleoperation(config, operating_point=None):
     """The Fig. 2.7 loop of ``config`` (an ``analysis_config``) linearised at the operating
     point: ``operating_point`` may give the slave plant's state x_p (default: its rest state).
@@ -186,8 +145,9 @@ def linearize_teleoperation(config, operating_point=None):
     controller.GetInputPort("command").FixValue(cc, rest_command)
     controller.GetInputPort("command_age").FixValue(cc, [0.0])
     controller.GetInputPort("muscle_lengths").FixValue(cc, rest_lengths)
-    A_c, B_c = _discrete_update_jacobians(controller, cc, ["command", "muscle_lengths"])
-    B_cmd, B_len = B_c["command"], B_c["muscle_lengths"]
+    lc = _linearize(controller, cc, "command")
+    A_c, B_cmd = lc.A(), lc.B()
+    B_len = _linearize(controller, cc, "muscle_lengths").B()
     o = controller._offsets
     pressures_rows, error_rows = slice(o[3], o[4]), slice(o[4], o[5])
     operator = hd["operator"]
@@ -195,12 +155,13 @@ def linearize_teleoperation(config, operating_point=None):
     q_hold = config.intent(0.0)[0]
     operator.GetInputPort("device_configuration").FixValue(oc, q_hold)
     operator.GetInputPort("device_velocity").FixValue(oc, np.zeros(n9))
-    D_op_q = _feedthrough_jacobian(operator, oc, "device_configuration", "force")
-    D_op_qd = _feedthrough_jacobian(operator, oc, "device_velocity", "force")
+    force = operator.GetOutputPort("force").get_index()
+    D_op_q = _linearize(operator, oc, "device_configuration", force).D()
+    D_op_qd = _linearize(operator, oc, "device_velocity", force).D()
     master = hd["master_kinematics"]
     mkc = master.CreateDefaultContext()
     master.GetInputPort("cable_lengths").FixValue(mkc, device.cable_lengths(q_hold))
-    D_mk = _feedthrough_jacobian(master, mkc, "cable_lengths", "command") @ device._J_block  # from device q
+    D_mk = _linearize(master, mkc, "cable_lengths", master.GetOutputPort("command").get_index()).D() @ device._J_block
     E = diagram.GetSubsystemByName("error_to_master").D()
     T_p = np.hstack([model._tendon_map, np.zeros((n9, model.nq))])  # muscle lengths from x_p
 

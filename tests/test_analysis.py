@@ -46,7 +46,7 @@ def test_assembled_model_is_the_autodiff_jacobian_of_the_whole_diagram():
     L = linear_jacobian(linearize_teleoperation(config), ticks)
     assert J.shape == L.shape == (122, 104)
     mismatch = jacobian_mismatch(J, L, rows, columns)
-    assert max(mismatch.values()) < 1e-6
+    assert max(mismatch.values()) < 1e-10
     # The loop is closed in the Jacobian: the slave reaches the master and back.
     assert np.linalg.norm(J[rows["dev_q"], columns["plant"]]) > 1e-3
     assert np.linalg.norm(J[rows["plant"], columns["dev_q"]]) > 1e-3
