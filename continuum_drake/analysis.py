@@ -7,9 +7,8 @@ delivers after d = delay / h periods. Drake's ``Linearize`` takes one rate only,
 ``linearize_teleoperation`` assembles the loop itself as one linear system at the fastest
 rate, time-varying with the period of the slowest schedule (the hyperperiod, 480 h = 0.192 s):
 
-* Drake's ``Linearize`` of the slave plant (discrete ``PccPlant``) and the muscle map, and
-  difference Jacobians of the ``SlaveController`` update, the operator and the master
-  kinematics (Python systems without scalar conversion; linear at the operating point);
+* Drake's ``Linearize`` (AutoDiffXd) of the slave plant (discrete ``PccPlant``), the muscle
+  map, the ``SlaveController`` update, the operator and the master kinematics;
 * the HaptOct device's semi-implicit Euler step and the impedance display's error, packet
   rate and force laws, which are linear by construction (written from their coefficients);
 * each link as a shift register of the packets in flight, read at the tick each packet arrives.
@@ -20,6 +19,12 @@ linear law F = C_e e + C_de de, and small perturbations stay linear. Stability o
 system is the spectral radius of its monodromy matrix Phi (the product of one hyperperiod's
 per-tick maps): the loop's perturbations grow like exp(sigma t), sigma = ln rho(Phi) / T.
 All 9 cables and 3 sections are one coupled loop here.
+
+The assembly is checked against Drake itself: ``diagram_jacobian`` converts the whole
+teleoperation diagram (every block is scalar-convertible) with ``ToAutoDiffXd`` and runs it
+with all its multi-rate events under ``Simulator_[AutoDiffXd]``; the product of the assembled
+per-tick maps over the same ticks (``linear_jacobian``) equals that Jacobian to rounding
+(``jacobian_mismatch``; tests/test_analysis.py, ``diagrams/delay_stability.py``).
 """
 
 import math

@@ -180,12 +180,16 @@ def _kmf(mapping, path, target=None, leak=False):
 def _stability(out):
     r = _json(out, "delay_stability/results.json")
     agree = all(v["stable_linear"] == v["stable_nonlinear"] for v in r["validation"])
-    text = f"largest C_e stable at 0.1 s: {r['largest_stable_C_e_at_0.1s']:.0f} N/m; linear and nonlinear verdicts agree: {agree}"
+    if "autodiff_check" not in r:
+        raise Missing("autodiff_check in delay_stability/results.json")
+    exact = r["autodiff_check"]["max_relative_mismatch"]
+    text = (f"largest C_e stable at 0.1 s: {r['largest_stable_C_e_at_0.1s']:.0f} N/m; linear and nonlinear verdicts "
+            f"agree: {agree}; assembled model vs AutoDiffXd Jacobian of the whole diagram: {exact:.0e}")
     if r.get("max_length_at_that_C_e"):
         m = r["max_length_at_that_C_e"]
         text += (f"; experiment 1 at that gain: {min(m['with_13cm_limit']['final_distal_forces_N']):.1f} N with the "
                  f"virtual limit, {max(m['slave_error_only']['final_distal_forces_N']):.2f} N from the slave error alone")
-    return text, agree
+    return text, agree and exact < 1e-9
 
 
 def _wave(out):
@@ -232,8 +236,9 @@ CLAIMS = (
     Claim("Fig. 4.11", "KMF 4 DoF follows the line, comparable to 3 DoF.", ("kmf/4dof_line.png",), _kmf("4dof", "line")),
     Claim("Fig. 4.12", "KMF 4 DoF follows the lemniscate.", ("kmf/4dof_lemniscate.png",), _kmf("4dof", "lemniscate")),
     Claim("Fig. 4.13", "KMF 6 DoF completes the line, 4-5 times slower.", ("kmf/6dof_line.png",), _kmf("6dof", "line")),
-    Claim("Delay stability", "(Beyond) The direct scheme's stability over delay x C_e, checked against the nonlinear diagram.",
-          ("delay_stability/map_delay_Ce.png", "delay_stability/validation.png"), _stability, True),
+    Claim("Delay stability", "(Beyond) The direct scheme's stability over delay x C_e, checked against the nonlinear diagram and the AutoDiffXd Jacobian of the whole diagram.",
+          ("delay_stability/map_delay_Ce.png", "delay_stability/validation.png", "delay_stability/autodiff_check.png"),
+          _stability, True),
     Claim("Wave channel", "(Beyond) Wave variables with a passivity controller keep the loop stable at 0.1, 0.5, 2 s and with jitter.",
           ("delay_stability/wave_energy.png",), _wave, True),
     Claim("6 DoF lemniscate", "(Beyond) KMF 6 DoF completes the lemniscate, which the dissertation did not attempt.",

@@ -3,7 +3,8 @@
 Linearises the multi-rate loop of Fig. 2.7 (2.5 kHz haptic, 26 Hz link, 2 ms slave, 4 ms
 controller) about rest and maps its stability: spectral radius of the monodromy over
 one-way delay x C_e and C_e x C_de, the critical delay of each C_e, the largest C_e stable at
-0.1 s, and three points checked against the nonlinear diagram. Also the largest passive wall
+0.1 s, the assembled linear model checked against the AutoDiffXd Jacobian of the whole
+diagram, and three points checked against the nonlinear diagram. Also the largest passive wall
 stiffness rendered locally (2.5 kHz) and over the link (26 Hz) by Colgate and Schenkel's
 b > K T / 2 + B. Writes out/delay_stability/*.png and results.json.
 
@@ -23,9 +24,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from continuum_drake.analysis import (  # noqa: E402
+    SEEDED_BLOCKS,
+    SHARED_BLOCKS,
     analysis_config,
     critical_value,
     delay_stability_map,
+    diagram_jacobian,
+    jacobian_mismatch,
+    linear_jacobian,
+    linearize_teleoperation,
     validate_point,
 )
 from continuum_drake.haptoct import HAPTIC_RATE, DeviceDynamics  # noqa: E402
@@ -93,6 +100,33 @@ def max_length_forces(C_e, delay=0.1):
     return out
 
 
+def autodiff_check(out, delay=0.1, C_e=467.0, ticks=960):
+    """The assembled linear model against the AutoDiffXd Jacobian of the whole diagram over
+    ``ticks`` haptic periods (960: two hyperperiods, the 0.2 s round trip included); writes
+    autodiff_check.png (the mismatch of each block pair) and returns the numbers."""
+    config = analysis_config(delay, C_e=C_e)
+    started = time.perf_counter()
+    J, rows, columns = diagram_jacobian(config, ticks)
+    seconds = time.perf_counter() - started
+    mismatch = jacobian_mismatch(J, linear_jacobian(linearize_teleoperation(config), ticks), rows, columns)
+    worst = max(mismatch, key=mismatch.get)
+    grid = np.array([[mismatch[(r, c)] for c in SEEDED_BLOCKS] for r in SHARED_BLOCKS])
+    fig, ax = plt.subplots(figsize=(5.6, 4.2))
+    image = ax.imshow(np.log10(np.maximum(grid, 1e-17)), cmap="viridis", vmin=-17, vmax=-8)
+    ax.set_xticks(range(len(SEEDED_BLOCKS)), SEEDED_BLOCKS, rotation=30)
+    ax.set_yticks(range(len(SHARED_BLOCKS)), SHARED_BLOCKS)
+    ax.set_xlabel("initial state block")
+    ax.set_ylabel("state block after the ticks")
+    fig.colorbar(image, ax=ax, label="log10 relative mismatch")
+    ax.set_title(f"Assembled model vs AutoDiffXd of the whole diagram\n{ticks} ticks at {delay:g} s, C_e {C_e:g} N/m",
+                 fontsize=9)
+    fig.tight_layout()
+    save_figure_atomic(fig, os.path.join(out, "autodiff_check.png"), dpi=110)
+    plt.close(fig)
+    return {"one_way_delay_s": delay, "C_e": C_e, "ticks": ticks, "max_relative_mismatch": max(mismatch.values()),
+            "worst_block_pair": list(worst), "jacobian_shape": list(J.shape), "autodiff_seconds": seconds}
+
+
 def run_wave_cases(out):
     """Experiment 3 over the wave channel: stability, observed energy and the costs."""
     b = WaveParams().b
@@ -141,11 +175,11 @@ def main(argv=None):
     n = 5 if args.quick else 13
     delays = np.linspace(0.0, 0.3, n)
     gains = np.geomspace(100.0, 3000.0, n)
-    print("[1/5] delay x C_e map (C_de = 10 N s/m)", file=sys.stderr)
+    print("[1/6] delay x C_e map (C_de = 10 N s/m)", file=sys.stderr)
     rho_delay = run_map(delays, gains, lambda d, g: analysis_config(d, C_e=g), "delays")
     plot_map(gains, delays, rho_delay, "C_e [N/m]", "one-way delay [s]",
              "Direct force reflection, 2.5 kHz haptic / 26 Hz link", os.path.join(args.out, "map_delay_Ce.png"))
-    print("[2/5] C_e x C_de map at 0.1 s", file=sys.stderr)
+    print("[2/6] C_e x C_de map at 0.1 s", file=sys.stderr)
     rates = np.linspace(0.0, 40.0, n)
     rho_rate = run_map(rates, gains, lambda cde, g: analysis_config(0.1, C_e=g, C_de=cde), "C_de values")
     plot_map(gains, rates, rho_rate, "C_e [N/m]", "C_de [N s/m]", "At 0.1 s one-way delay",
@@ -176,8 +210,10 @@ def main(argv=None):
                "error_force_for_9mm_at_that_C_e_N": None if largest is None else largest * 0.009,
                "max_length_at_that_C_e": max_length,
                "passive_wall_stiffness": walls}
+    print("[3/6] linear model vs the AutoDiffXd Jacobian of the whole diagram", file=sys.stderr)
+    results["autodiff_check"] = autodiff_check(args.out)
     if not args.quick:
-        print("[3/5] validation against the nonlinear diagram", file=sys.stderr)
+        print("[4/6] validation against the nonlinear diagram", file=sys.stderr)
         fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
         checks = []
         for k, (label, delay, ce, amp, (t0, t1)) in enumerate(VALIDATION):
@@ -198,15 +234,18 @@ def main(argv=None):
         save_figure_atomic(fig, os.path.join(args.out, "validation.png"), dpi=110)
         plt.close(fig)
         results["validation"] = checks
-        print("[4/5] wave-variable channel with passivity control, experiment 3", file=sys.stderr)
+        print("[5/6] wave-variable channel with passivity control, experiment 3", file=sys.stderr)
         results["wave"] = run_wave_cases(args.out)
-    print("[5/5] writing results", file=sys.stderr)
+    print("[6/6] writing results", file=sys.stderr)
     results["wall_time_s"] = time.perf_counter() - start
     write_text_atomic(os.path.join(args.out, "results.json"), json.dumps(results, indent=2) + "\n")
     print(f"largest C_e stable at 0.1 s one-way delay: {largest:.0f} N/m" if largest else "no crossing found")
     if max_length:
         forces = {k: np.round(v["final_distal_forces_N"], 2).tolist() for k, v in max_length.items()}
         print(f"experiment 1 with the slave at that C_e and 0.1 s: final distal cable forces {forces} N")
+    check = results["autodiff_check"]
+    print(f"assembled linear model vs AutoDiffXd Jacobian of the whole diagram ({check['ticks']} ticks): "
+          f"largest relative mismatch {check['max_relative_mismatch']:.1e}")
     for c in results.get("validation", []):
         print(f"  {c['label']:<17} sigma linear {c['sigma_linear']:+.3f} 1/s, nonlinear {c['envelope_rate_nonlinear']:+.3f} 1/s")
     for c in results.get("wave", []):
