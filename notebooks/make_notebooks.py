@@ -165,6 +165,17 @@ plt.figure(figsize=(6, 3))
 plt.semilogy(check["times"], check["deviation_nonlinear"], label="nonlinear diagram")
 plt.semilogy(check["times"], check["deviation_linear"], "--", label="linear model")
 plt.xlabel("time [s]"); plt.legend()"""),
+    new_markdown_cell("""## The assembled model against the AutoDiffXd Jacobian of the whole diagram
+
+Every block of the loop is scalar-convertible, so the whole diagram converts with
+`ToAutoDiffXd` and runs, multi-rate events and all, under `Simulator_[AutoDiffXd]`. Its Jacobian
+over two hyperperiods (960 haptic ticks, the 0.2 s round trip included) against the product of
+the assembled per-tick maps, block pair by block pair:"""),
+    new_code_cell("""from continuum_drake.analysis import diagram_jacobian, jacobian_mismatch, linear_jacobian, linearize_teleoperation
+config = analysis_config(0.1, C_e=467.0)
+J, rows, columns = diagram_jacobian(config, 960)
+mismatch = jacobian_mismatch(J, linear_jacobian(linearize_teleoperation(config), 960), rows, columns)
+print("largest relative mismatch:", max(mismatch.values()), "at", max(mismatch, key=mismatch.get))"""),
     new_markdown_cell("## Meshcat: the slave at the analysis' operating point (open the printed URL)"),
     new_code_cell("""from pydrake.geometry import Meshcat
 from continuum_drake.pcc import PccModel

@@ -29,6 +29,7 @@ def test_notebook_executes(path, monkeypatch):
         assert "theta mean" in outputs and "live view:" in outputs
     if "ch2_delay_stability" in path:
         assert "largest C_e stable at 0.1 s one-way delay" in outputs and "sigma_linear" in outputs
+        assert "largest relative mismatch" in outputs
         assert "live view:" in outputs
     for cell in nb.cells:  # every chapter shows its block diagram
         if cell.cell_type == "code" and "diagram_svg" in cell.source:
