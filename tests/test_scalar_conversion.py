@@ -149,3 +149,14 @@ def test_network_link_delivers_the_derivatives_it_sampled():
     np.testing.assert_array_equal([v.value() for v in delivered], [1.0, 2.0, 3.0])
     np.testing.assert_array_equal(ExtractGradient(delivered), np.eye(3))
     assert link.GetOutputPort("age").Eval(context)[0].value() == pytest.approx(0.11)  # the packet sent at t = 0
+
+
+def test_differs_sees_values_and_derivatives():
+    from continuum_drake._scalar import differs
+
+    assert not differs(np.array([1.0, 2.0]), np.array([1.0, 2.0]))
+    assert differs(np.array([1.0, 2.0]), np.array([1.0, 2.5]))
+    seeded = InitializeAutoDiff(np.array([1.0, 2.0])).ravel()
+    plain = np.array([AutoDiffXd(1.0), AutoDiffXd(2.0)])
+    assert differs(seeded, plain) and differs(seeded, np.array([1.0, 2.0]))  # same values, new derivatives
+    assert not differs(seeded, seeded.copy()) and not differs(plain, np.array([1.0, 2.0]))
