@@ -112,6 +112,16 @@ def linearize_teleoperation(config, operating_point=None):
         raise ValueError("the linear analysis is of free motion: config.surface must be None")
     if config.impedance.error_deadband != 0:
         raise ValueError("the linear analysis needs impedance.error_deadband = 0")
+    if config.channel != "direct" or not config.with_slave:
+        raise ValueError("the linear analysis is of the direct channel with the slave: config.channel must be "
+                         "'direct' and config.with_slave True")
+    if not 0 < config.impedance.pretension < config.impedance.force_limit:
+        raise ValueError("the linear analysis needs every cable in tension: 0 < impedance.pretension < force_limit")
+    for name in ("master_to_slave", "slave_to_master"):
+        link = getattr(config, name)
+        if link.jitter or link.loss or link.outages:
+            raise ValueError(f"the linear analysis is of a constant delay: config.{name} must have no jitter, "
+                             "loss or outages")
     h = 1.0 / config.haptic_rate
     link_ticks = _ticks(1.0 / config.master_to_slave.rate, h, "link period")
     if _ticks(1.0 / config.slave_to_master.rate, h, "link period") != link_ticks:

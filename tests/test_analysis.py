@@ -98,6 +98,12 @@ def test_rejects_configurations_outside_the_linear_analysis():
         linearize_teleoperation(replace(config, surface=SurfaceParams()))
     with pytest.raises(ValueError, match="deadband"):
         linearize_teleoperation(replace(config, impedance=ImpedanceParams(error_deadband=1e-4)))
+    with pytest.raises(ValueError, match="constant delay: config.slave_to_master"):
+        linearize_teleoperation(replace(config, slave_to_master=LinkParams(rate=2500 / 96, delay=0.1, jitter=0.01)))
+    with pytest.raises(ValueError, match="direct channel"):
+        linearize_teleoperation(replace(config, channel="wave"))
+    with pytest.raises(ValueError, match="in tension"):
+        linearize_teleoperation(replace(config, impedance=replace(config.impedance, pretension=0.0)))
     with pytest.raises(ValueError, match="whole number of haptic periods"):
         linearize_teleoperation(replace(config, master_to_slave=LinkParams(rate=26.0, delay=0.1),
                                         slave_to_master=LinkParams(rate=26.0, delay=0.1)))
