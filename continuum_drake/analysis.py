@@ -76,12 +76,17 @@ class LinearTeleoperation:
     blocks: dict
     """name -> slice of the state vector."""
 
-    def monodromy(self):
-        """Phi = A_{T-1} ... A_0 over one hyperperiod."""
+    def transition(self, ticks):
+        """A_{ticks-1} ... A_0: the map from x_0 to x_ticks."""
         X = np.eye(self.size)
-        for rows, matrix in self.maps:
+        for k in range(ticks):
+            rows, matrix = self.maps[k % self.period]
             X[rows] = matrix @ X
         return X
+
+    def monodromy(self):
+        """Phi = A_{T-1} ... A_0 over one hyperperiod."""
+        return self.transition(self.period)
 
     def step(self, x, k):
         rows, matrix = self.maps[k % self.period]
@@ -183,13 +188,10 @@ def linearize_teleoperation(config, operating_point=None):
     # State layout.
     n_buf_m = (d_m2s + link_ticks - 1) // link_ticks + 2
     n_buf_s = (d_s2m + link_ticks - 1) // link_ticks + 2
-    sizes = [("dev_q", n9), ("dev_qd", n9), ("imp_F", n9), ("imp_last", n9), ("imp_rate", n9),
-             ("m2s", n_buf_m * n9), ("s2m", n_buf_s * n9), ("ctrl", A_c.shape[0]), ("plant", A_p.shape[0])]
-    blocks, start = {}, 0
-    for name, size in sizes:
-        blocks[name] = slice(start, start + size)
-        start += size
-    n = start
+    sizes = {"dev_q": n9, "dev_qd": n9, "imp_F": n9, "imp_last": n9, "imp_rate": n9,
+             "m2s": n_buf_m * n9, "s2m": n_buf_s * n9, "ctrl": A_c.shape[0], "plant": A_p.shape[0]}
+    blocks = _layout(sizes, sizes)
+    n = sum(sizes.values())
 
     def sel(name, index=None):
         """Selection matrix of a block (or of buffer entry ``index``)."""
@@ -259,6 +261,7 @@ memory with the operating point's value. At zero deviation the two agree from th
 
 
 def _layout(names, sizes):
+    """name -> slice of consecutive blocks of the given sizes, in the order of ``names``."""
     starts = np.cumsum([0] + [sizes[name] for name in names])
     return {name: slice(int(a), int(b)) for name, a, b in zip(names, starts[:-1], starts[1:])}
 
@@ -336,15 +339,10 @@ def diagram_jacobian(config, ticks):
 def linear_jacobian(linear, ticks):
     """The same Jacobian from the assembled linear model: the product of its first ``ticks``
     per-tick maps, rows ``SHARED_BLOCKS``, columns ``SEEDED_BLOCKS``."""
-    X = np.eye(linear.size)
-    for k in range(ticks):
-        rows, matrix = linear.maps[k % linear.period]
-        X[rows] = matrix @ X
-
     def index(names):
         return np.concatenate([np.arange(linear.blocks[n].start, linear.blocks[n].stop) for n in names])
 
-    return X[np.ix_(index(SHARED_BLOCKS), index(SEEDED_BLOCKS))]
+    return linear.transition(ticks)[np.ix_(index(SHARED_BLOCKS), index(SEEDED_BLOCKS))]
 
 
 def jacobian_mismatch(J_check, J_reference, rows, columns):
