@@ -90,7 +90,8 @@ def values(x):
 
 def all_finite(x):
     """True if every value of an array of float or AutoDiffXd scalars is finite."""
-    return bool(np.all(np.isfinite(values(x))))
+    x = np.asarray(x)
+    return bool(np.isfinite(x if x.dtype != object else values(x)).all())
 
 
 def differs(a, b):

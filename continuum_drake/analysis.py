@@ -107,6 +107,14 @@ def _linearize(system, context, input_port, output_port=OutputPortSelection.kNoO
                      output_port_index=output_port)
 
 
+def _controller_operating_state(controller):
+    """The slave controller's state at the operating point: its default (rest command and
+    measurement, rest pressures) with the 'started' flag set, so that rates are filtered."""
+    x = controller.CreateDefaultContext().get_discrete_state(0).CopyToVector()
+    x[-1] = 1.0
+    return x
+
+
 def linearize_teleoperation(config, operating_point=None):
     """The Fig. 2.7 loop of ``config`` (an ``analysis_config``) linearised at the operating
     point: ``operating_point`` may give the slave plant's state x_p (default: its rest state).
@@ -157,10 +165,7 @@ def linearize_teleoperation(config, operating_point=None):
     cc = controller.CreateDefaultContext()
     x_p0 = pc.get_discrete_state(0).CopyToVector()
     rest_lengths = model.tendon_lengths(x_p0[: model.nq])
-    started = np.zeros(cc.get_discrete_state(0).size())
-    started[-1] = 1.0
-    x_c0 = cc.get_discrete_state(0).CopyToVector() + started
-    cc.SetDiscreteState(0, x_c0)
+    cc.SetDiscreteState(0, _controller_operating_state(controller))
     rest_command = model.section_bends(x_p0[: model.nq]).ravel()
     controller.GetInputPort("command").FixValue(cc, rest_command)
     controller.GetInputPort("command_age").FixValue(cc, [0.0])
@@ -296,10 +301,8 @@ def diagram_jacobian(config, ticks):
     diagram, handles = build_teleoperation_diagram(config, with_loggers=False)
     device, controller, plant = handles["device"], handles["controller"], handles["plant"]
     n9 = 3 * device.N
-    x_c0 = controller.CreateDefaultContext().get_discrete_state(0).CopyToVector()
-    x_c0[-1] = 1.0  # started
     point = {"dev_q": master_hold(), "dev_qd": np.zeros(n9), "imp_F": np.full(n9, config.impedance.pretension),
-             "imp_last": np.zeros(n9), "imp_rate": np.zeros(n9), "ctrl": x_c0,
+             "imp_last": np.zeros(n9), "imp_rate": np.zeros(n9), "ctrl": _controller_operating_state(controller),
              "plant": plant.CreateDefaultContext().get_discrete_state(0).CopyToVector()}
     sizes = {name: point[name].size for name in SHARED_BLOCKS}
     rows, columns = _layout(SHARED_BLOCKS, sizes), _layout(SEEDED_BLOCKS, sizes)

@@ -39,7 +39,11 @@ def _fixed(system, context, inputs):
         system.GetInputPort(name).FixValue(context, value)
 
 
-def update_jacobians(system, state, inputs, time=0.0, step=1e-7):
+def central_difference(f, z0, step=1e-7):
+    return np.array([(f(z0 + step * e) - f(z0 - step * e)) / (2 * step) for e in np.eye(z0.size)]).T
+
+
+def update_jacobians(system, state, inputs, time=0.0):
     """(AutoDiffXd, central-difference) Jacobians of the system's unique periodic discrete
     update with respect to [all discrete state; inputs in order]."""
     sizes = [np.size(s) for s in state]
@@ -60,14 +64,11 @@ def update_jacobians(system, state, inputs, time=0.0, step=1e-7):
         update = sys.EvalUniquePeriodicDiscreteUpdate(context)
         return np.concatenate([update.get_vector(i).CopyToVector() for i in range(len(sizes))])
 
-    ad = system.ToAutoDiffXd()
-    J = ExtractGradient(evaluate(ad, InitializeAutoDiff(z0).ravel()))
-    columns = [(evaluate(system, z0 + step * e) - evaluate(system, z0 - step * e)) / (2 * step)
-               for e in np.eye(z0.size)]
-    return J, np.array(columns).T
+    J = ExtractGradient(evaluate(system.ToAutoDiffXd(), InitializeAutoDiff(z0).ravel()))
+    return J, central_difference(lambda z: evaluate(system, z), z0)
 
 
-def output_jacobians(system, port, inputs, step=1e-7):
+def output_jacobians(system, port, inputs):
     """(AutoDiffXd, central-difference) Jacobians of an output with respect to the inputs."""
     z0 = np.concatenate(list(inputs.values()))
     cuts = np.cumsum([np.size(v) for v in inputs.values()])[:-1]
@@ -78,9 +79,7 @@ def output_jacobians(system, port, inputs, step=1e-7):
         return np.array(sys.GetOutputPort(port).Eval(context))
 
     J = ExtractGradient(evaluate(system.ToAutoDiffXd(), InitializeAutoDiff(z0).ravel()))
-    columns = [(evaluate(system, z0 + step * e) - evaluate(system, z0 - step * e)) / (2 * step)
-               for e in np.eye(z0.size)]
-    return J, np.array(columns).T
+    return J, central_difference(lambda z: evaluate(system, z), z0)
 
 
 def test_device_update():
