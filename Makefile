@@ -39,8 +39,9 @@ demo: $(STAMP) graphviz
 kinematics-demo: $(STAMP) graphviz
 	$(PY) diagrams/kinematics_demo.py
 
+# Both tiers: the fast tests and the ones marked slow (scripts, notebooks, browser).
 test: $(STAMP) graphviz browser
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -m "slow or not slow"
 
 bench: $(STAMP) graphviz
 	$(PY) -m continuum_drake.bench

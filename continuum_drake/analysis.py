@@ -34,8 +34,11 @@ import numpy as np
 from pydrake.systems.framework import OutputPortSelection
 from pydrake.systems.primitives import Linearize
 
-from continuum_drake.haptoct import HAPTIC_RATE, ImpedanceParams
+from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.network import LinkParams
+from continuum_drake.params import HAPTIC_RATE
+from continuum_drake.slave import SlaveControllerParams
+from continuum_drake.teleop import HoldIntent, MakeTeleoperation, TeleopConfig, master_hold, slave_model
 
 LINK_TICKS = 96
 """Link period in haptic ticks (2500 / 96 = 26.04 Hz)."""
@@ -46,8 +49,6 @@ def analysis_config(one_way_delay=0.1, C_e=None, C_de=None, pretension=10.0, for
     """A teleoperation config at the linear operating point: the operator holds the master
     still (the intent offsets the pretension), no plane, no deadband, link at 2500/96 Hz and
     delays rounded to whole haptic ticks."""
-    from continuum_drake.teleop import experiment_config, master_hold
-
     impedance = ImpedanceParams(C_e=450.0 if C_e is None else C_e, C_de=10.0 if C_de is None else C_de,
                                 pretension=pretension, force_limit=force_limit, error_deadband=0.0,
                                 force_rate_limit=1e6)
@@ -55,13 +56,11 @@ def analysis_config(one_way_delay=0.1, C_e=None, C_de=None, pretension=10.0, for
     delay = round(one_way_delay / h) * h
     links = dict(master_to_slave=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=0),
                  slave_to_master=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=1))
-    config = experiment_config("unknown_obstacle", duration=duration, surface=None, impedance=impedance, **links)
-    hold = master_hold()
-    axial = config.operator.axial_stiffness
-    intent_q = hold.copy()
-    intent_q[2::3] += 3 * pretension / axial  # the hand balances the cables' pretension
-    zero = np.zeros_like(hold)
-    return replace(config, intent=lambda t: (intent_q, zero), **changes)
+    config = TeleopConfig(experiment="analysis", duration=duration, impedance=impedance,
+                          slave_controller=SlaveControllerParams(watchdog_timeout=delay + 0.5), **links)
+    intent_q = master_hold()
+    intent_q[2::3] += 3 * pretension / config.operator.axial_stiffness  # the hand balances the cables' pretension
+    return replace(config, intent=HoldIntent(intent_q.tolist()), **changes)
 
 
 @dataclass
@@ -119,8 +118,6 @@ def linearize_teleoperation(config, operating_point=None):
     """The Fig. 2.7 loop of ``config`` (an ``analysis_config``) linearised at the operating
     point: ``operating_point`` may give the slave plant's state x_p (default: its rest state).
     Returns a ``LinearTeleoperation``."""
-    from continuum_drake.teleop import build_teleoperation_diagram
-
     if config.surface is not None:
         raise ValueError("the linear analysis is of free motion: config.surface must be None")
     if config.impedance.error_deadband != 0:
@@ -145,9 +142,9 @@ def linearize_teleoperation(config, operating_point=None):
     controller_ticks = _ticks(1.0 / config.slave_controller.rate, h, "controller period")
     period = math.lcm(link_ticks, plant_ticks, controller_ticks)
 
-    diagram, hd = build_teleoperation_diagram(config, with_loggers=False)
-    model, device = hd["model"], hd["device"]
-    plant, controller = hd["plant"], hd["controller"]
+    diagram = MakeTeleoperation(config)
+    model, device = slave_model(config), diagram.GetSubsystemByName("haptoct_device")
+    plant, controller = diagram.GetSubsystemByName("octarm"), diagram.GetSubsystemByName("slave_controller")
     n9 = 3 * device.N
 
     # Drake linearisations of the subsystems, one at a time.
@@ -175,7 +172,7 @@ def linearize_teleoperation(config, operating_point=None):
     B_len = _linearize(controller, cc, "muscle_lengths").B()
     o = controller._offsets
     pressures_rows, error_rows = slice(o[3], o[4]), slice(o[4], o[5])
-    operator = hd["operator"]
+    operator = diagram.GetSubsystemByName("operator")
     oc = operator.CreateDefaultContext()
     q_hold = config.intent(0.0)[0]
     operator.GetInputPort("device_configuration").FixValue(oc, q_hold)
@@ -183,10 +180,10 @@ def linearize_teleoperation(config, operating_point=None):
     force = operator.GetOutputPort("force").get_index()
     D_op_q = _linearize(operator, oc, "device_configuration", force).D()
     D_op_qd = _linearize(operator, oc, "device_velocity", force).D()
-    master = hd["master_kinematics"]
+    master = diagram.GetSubsystemByName("master_kinematics")
     mkc = master.CreateDefaultContext()
     master.GetInputPort("cable_lengths").FixValue(mkc, device.cable_lengths(q_hold))
-    D_mk = _linearize(master, mkc, "cable_lengths", master.GetOutputPort("command").get_index()).D() @ device._J_block
+    D_mk = _linearize(master, mkc, "cable_lengths", master.GetOutputPort("command").get_index()).D() @ device.cable_jacobian
     E = diagram.GetSubsystemByName("error_to_master").D()
     T_p = np.hstack([model._tendon_map, np.zeros((n9, model.nq))])  # muscle lengths from x_p
 
@@ -208,7 +205,7 @@ def linearize_teleoperation(config, operating_point=None):
             S[:, b.start + index * n9: b.start + (index + 1) * n9] = np.eye(n9)
         return S
 
-    keep, gain, Jb = device._keep, device._gain, device._J_block
+    keep, gain, Jb = device._keep, device._gain, device.cable_jacobian
     p = config.impedance
     T_link = link_ticks * h
 
@@ -287,8 +284,6 @@ def diagram_jacobian(config, ticks):
     from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
     from pydrake.systems.analysis import Simulator_
 
-    from continuum_drake.teleop import build_teleoperation_diagram, master_hold
-
     if not (isinstance(ticks, int) and ticks >= 1):
         raise ValueError(f"ticks must be a positive int, got {ticks!r}")
     config = replace(config, quantize_encoder=False)
@@ -298,8 +293,9 @@ def diagram_jacobian(config, ticks):
     if first_packet < link_period:
         raise ValueError(f"diagram_jacobian needs a slave-to-master delay of at least one link period "
                          f"({link_period} s), got {config.slave_to_master.delay} s")
-    diagram, handles = build_teleoperation_diagram(config, with_loggers=False)
-    device, controller, plant = handles["device"], handles["controller"], handles["plant"]
+    diagram = MakeTeleoperation(config)
+    device, controller, plant = (diagram.GetSubsystemByName(name) for name in ("haptoct_device", "slave_controller",
+                                                                                "octarm"))
     n9 = 3 * device.N
     point = {"dev_q": master_hold(), "dev_qd": np.zeros(n9), "imp_F": np.full(n9, config.impedance.pretension),
              "imp_last": np.zeros(n9), "imp_rate": np.zeros(n9), "ctrl": _controller_operating_state(controller),
@@ -317,9 +313,7 @@ def diagram_jacobian(config, ticks):
     def sub(name):
         return ad.GetSubsystemByName(name).GetMyMutableContextFromRoot(context)
 
-    sub("haptoct_device").SetDiscreteState(0, x["dev_q"])
-    sub("haptoct_device").SetDiscreteState(1, x["dev_qd"])
-    sub("haptoct_device").SetDiscreteState(2, device._J_block @ x["dev_q"])
+    ad.GetSubsystemByName("haptoct_device").set_state(sub("haptoct_device"), x["dev_q"], x["dev_qd"])
     sub("impedance").SetDiscreteState(0, x["imp_F"])
     sub("impedance").SetDiscreteState(1, np.concatenate([x["imp_last"], x["imp_rate"],
                                                          [AutoDiffXd(first_packet - link_period)]]))
@@ -375,23 +369,25 @@ def simulate_perturbation(config, perturbation=None, duration=None):
     (default 0.01 rad on every u and v and 1 mm on every s).
     Returns (times [s], deviation [rad or m]: the largest |q_master - q_hold| at each sample)."""
     from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
 
-    from continuum_drake.teleop import build_teleoperation_diagram, master_hold
-
-    diagram, handles = build_teleoperation_diagram(config)
-    simulator = Simulator(diagram)
+    builder = DiagramBuilder()
+    loop = builder.AddNamedSystem("teleoperation", MakeTeleoperation(config))
+    logger = LogVectorOutput(loop.GetOutputPort("master_configuration"), builder, config.log_period)
+    simulator = Simulator(builder.Build())
     context = simulator.get_mutable_context()
-    device = handles["device"]
+    device = loop.GetSubsystemByName("haptoct_device")
     dc = device.GetMyMutableContextFromRoot(context)
     q_hold = master_hold()  # the equilibrium: the hand's offset balances the pretension
     if perturbation is None:
         perturbation = np.tile([0.01, 0.01, 0.001], 3)
     device.set_configuration(dc, q_hold + perturbation)
-    impedance = handles["impedance"]
+    impedance = loop.GetSubsystemByName("impedance")
     impedance.GetMyMutableContextFromRoot(context).SetDiscreteState(
         0, np.full(3 * device.N, config.impedance.pretension))  # start in tension, no jolt
     simulator.AdvanceTo(config.duration if duration is None else duration)
-    log = handles["log_master"].FindLog(context)
+    log = logger.FindLog(context)
     deviation = np.abs(log.data().T - q_hold).max(axis=1)
     return log.sample_times(), deviation
 

@@ -104,20 +104,21 @@ def bench_pcc():
     against an error-controlled reference (runge_kutta3, accuracy 1e-8) at every logged
     sample, and timed against the same experiment on make_multibody_diagram.
     """
-    from continuum_drake.params import OCTARM
-    from continuum_drake.pcc import PccModel
-    from continuum_drake.pcc_experiments import (
-        DEFAULT_INTEGRATOR,
+    from pydrake.systems.analysis import SimulatorConfig
+
+    from continuum_drake.experiments.pcc_steps import (
         TABLE_3_2,
         build_experiment_diagram,
         every_section_step,
         run_experiment,
         simulate,
     )
+    from continuum_drake.params import OCTARM
+    from continuum_drake.pcc import PccModel, default_simulator_config
 
     experiment = TABLE_3_2[3]
-    reference = {"scheme": "runge_kutta3", "accuracy": 1e-8, "max_step": 0.01}
-    _, t_ref, x_ref, _ = run_experiment(experiment, integrator=reference)
+    reference = SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.01)
+    _, t_ref, x_ref, _ = run_experiment(experiment, simulator_config=reference)
 
     def best_of(plant, repeats=3):
         best = None
@@ -132,7 +133,9 @@ def bench_pcc():
     if x_pcc.shape != x_ref.shape:
         raise RuntimeError("reference and benchmark runs logged different sample counts")
     error = np.abs(x_pcc[:, :8] - x_ref[:, :8]).max()
-    settings = ", ".join(f"{k}={v}" for k, v in DEFAULT_INTEGRATOR.items())
+    default = default_simulator_config()
+    settings = (f"{default.integration_scheme}, accuracy {default.accuracy:g}, "
+                f"max step {default.max_step_size:g} s")
 
     model3 = PccModel(OCTARM, 2, extensible=True)
     best3 = 0.0
@@ -213,7 +216,9 @@ def bench_teleoperation():
     """Experiment 3 ("unknown_obstacle") with 0.1 s one-way delay: 9-DoF extensible slave,
     2.5 kHz impedance loop, 26 Hz link. Also the discrete slave's accuracy: the same run with
     a continuous slave (runge_kutta3, 0.1 ms fixed steps) as reference, over the whole run."""
-    from continuum_drake.teleop import run_teleoperation
+    from pydrake.systems.analysis import SimulatorConfig
+
+    from continuum_drake.experiments.teleoperation import run_teleoperation
 
     best = None
     for _ in range(2):
@@ -221,7 +226,8 @@ def bench_teleoperation():
         if best is None or run.real_time_factor > best.real_time_factor:
             best = run
     reference = run_teleoperation("unknown_obstacle", one_way_delay=0.1, slave_time_step=0.0,
-                                  integrator="runge_kutta3", max_step=1e-4)
+                                  simulator_config=SimulatorConfig(integration_scheme="runge_kutta3",
+                                                                   max_step_size=1e-4, use_error_control=False))
     nq = best.model.nq
     error = np.abs(best.signals["slave_state"][:, :nq] - reference.signals["slave_state"][:, :nq]).max()
     return [
@@ -252,7 +258,7 @@ def bench_stability_map():
 def bench_kmf():
     """KmfMemory.predict with 10,000 primitives; the 3 DoF line's real-time factor."""
     from continuum_drake.kmf import KmfMemory
-    from continuum_drake.kmf_experiments import run_kmf
+    from continuum_drake.experiments.kmf_tracking import run_kmf
 
     rng = np.random.default_rng(0)
     memory = KmfMemory(3)
@@ -271,7 +277,8 @@ def bench_kmf():
 def bench_search():
     """The whole planar study of 4.1.5 (building the problem with its 15 renders, then 150 runs
     x 1500 iterations), against the same runs learned one at a time."""
-    from continuum_drake.search import SearchProblem, actor_critic, planar_study
+    from continuum_drake.experiments.search_studies import planar_study
+    from continuum_drake.search import SearchProblem, actor_critic
 
     start = time.perf_counter()
     problem = SearchProblem.planar()

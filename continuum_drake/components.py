@@ -34,16 +34,17 @@ def _leaves(diagram):
 
 def _diagrams():
     from continuum_drake.estimator import MinimumEnergyEstimator
-    from continuum_drake.kmf_experiments import build_kmf_diagram, line_path
+    from continuum_drake.experiments.kmf_tracking import line_path
+    from continuum_drake.experiments.teleoperation import experiment_config
+    from continuum_drake.kmf_loop import KmfConfig, MakeKmfDiagram
     from continuum_drake.params import OCTARM
     from continuum_drake.pcc import PccModel
+    from continuum_drake.teleop import MakeTeleoperation
     from continuum_drake.tendril import TendrilScene
-    from continuum_drake.teleop import build_teleoperation_diagram, experiment_config
 
-    yield "teleoperation", build_teleoperation_diagram(experiment_config("unknown_obstacle", 0.1), False)[0]
-    yield "teleoperation (wave)", build_teleoperation_diagram(
-        experiment_config("unknown_obstacle", 0.5, channel="wave"), False)[0]
-    yield "KMF", build_kmf_diagram("3dof", line_path()[:2])[0]
+    yield "teleoperation", MakeTeleoperation(experiment_config("unknown_obstacle", 0.1))
+    yield "teleoperation (wave)", MakeTeleoperation(experiment_config("unknown_obstacle", 0.5, channel="wave"))
+    yield "KMF", MakeKmfDiagram(KmfConfig(goals=line_path()[:2].tolist()))
     yield "estimator", MinimumEnergyEstimator(PccModel(OCTARM, 2))
     yield "search", TendrilScene().diagram
 

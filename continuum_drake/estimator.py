@@ -32,8 +32,11 @@ import math
 import numpy as np
 import scipy.linalg
 import scipy.optimize
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.scalar_conversion import TemplateSystem
 
+from continuum_drake._scalar import SYSTEM_SCALARS, values
 from continuum_drake.kinematics import allen_from_tendons
 from continuum_drake.pcc import PccModel
 
@@ -315,71 +318,92 @@ def estimate_curvature_distribution(model, section_bends, method="joint", warm_s
     return q
 
 
-class MinimumEnergyEstimator(LeafSystem):
-    """Section 3.3's estimator as a Drake system.
+@TemplateSystem.define("MinimumEnergyEstimator_", T_list=SYSTEM_SCALARS)
+def MinimumEnergyEstimator_(T):
+    class Impl(LeafSystem_[T]):
+        """Section 3.3's estimator as a Drake system.
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: MinimumEnergyEstimator
-        input_ports:
-        - section_bends (or tendon_lengths)
-        output_ports:
-        - q_estimate
-        - converged
+            name: MinimumEnergyEstimator
+            input_ports:
+            - section_bends (or tendon_lengths)
+            output_ports:
+            - q_estimate
+            - converged
 
-    Input ``section_bends`` (N x 2 flattened [rad], N x 3 with s [m] when extensible), or with
-    ``input="tendon_lengths"`` the 3N tendon lengths [m] converted per section by Table 2.1
-    (``allen_from_tendons`` with each section's d). Output ``q_estimate`` (nq) and
-    ``converged`` (1.0 when the last solve met the tolerance, else 0.0; unconverged solves
-    are also logged). Each solve warm-starts from the previous solution (kept in the system,
-    not in the context: it changes the iteration count, never the answer beyond tolerance).
-    Bad measurements raise ``EstimationError`` naming the section.
-    """
+        Input ``section_bends`` (N x 2 flattened [rad], N x 3 with s [m] when extensible), or
+        with ``input="tendon_lengths"`` the 3N tendon lengths [m] converted per section by
+        Table 2.1 (``allen_from_tendons`` with each section's d). Output ``q_estimate`` (nq) and
+        ``converged`` (1.0 when the solve met the tolerance, else 0.0; unconverged solves are
+        also logged). Bad measurements raise ``EstimationError`` naming the section.
 
-    def __init__(self, model, method="joint", input="section_bends", max_bend=DEFAULT_MAX_BEND):
-        super().__init__()
-        if input not in ("section_bends", "tendon_lengths"):
-            raise ValueError(f"input must be 'section_bends' or 'tendon_lengths', got {input!r}")
-        self.estimator = CurvatureEstimator(model, method, max_bend)
-        self.model = model
-        self.input_kind = input
-        width = 3 if model.extensible else 2
-        size = model.num_sections * (3 if input == "tendon_lengths" else width)
-        self._input = self.DeclareVectorInputPort(input, size)
-        self._last = None
-        self.DeclareVectorOutputPort("q_estimate", BasicVector(model.nq), self._calc_q)
-        self.DeclareVectorOutputPort("converged", BasicVector(1), self._calc_converged)
-        self._cache_key = None
-        self._cache = None
+        Both outputs read one solve, ``estimator.estimate(bends)``, held in the cache entry
+        ``solve_cache`` (a (q, info) pair) that depends on the input port only: it is solved
+        once per new measurement (a repeated one costs nothing) and the system has no state.
+        Every solve starts from constant curvature, so the output is a function of the input
+        alone. Warm-starting from the previous solution would change the estimate by < 1e-9
+        rad (the solver tolerance; 4e-10 rad measured) and save time only when consecutive
+        measurements are close (3 sections: 0.46 instead of 0.96 ms per solve on a slow sweep
+        sampled at 26 Hz; no gain on a 100 Hz transient), at the price of state.
 
-    def _bends(self, measurement):
-        if not np.all(np.isfinite(measurement)):
-            raise EstimationError(f"MinimumEnergyEstimator input port '{self.input_kind}' is not finite: "
-                                  f"{measurement}")
-        if self.input_kind == "section_bends":
-            return measurement
-        rows = []
-        for i, sec in enumerate(self.model.sections):
-            u, v, s = allen_from_tendons(measurement[3 * i: 3 * i + 3], sec.d)
-            rows.append([u, v, s] if self.model.extensible else [u, v])
-        return np.array(rows)
+        Scalar-templated (float, AutoDiffXd) so that a diagram holding it supports ``Clone()``
+        (Drake clones a double system through AutoDiffXd and back); it runs in float.
+        """
 
-    def _solve(self, context):
-        measurement = np.array(self._input.Eval(context), dtype=float)
-        key = measurement.tobytes()
-        if key != self._cache_key:
-            q, info = self.estimator.estimate(self._bends(measurement), warm_start=self._last)
+        def _construct(self, model, method="joint", input="section_bends", max_bend=DEFAULT_MAX_BEND,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if input not in ("section_bends", "tendon_lengths"):
+                raise ValueError(f"input must be 'section_bends' or 'tendon_lengths', got {input!r}")
+            self.estimator = CurvatureEstimator(model, method, max_bend)
+            self.model = model
+            self.input_kind = input
+            width = 3 if model.extensible else 2
+            size = model.num_sections * (3 if input == "tendon_lengths" else width)
+            self._input = self.DeclareVectorInputPort(input, size)
+            self.solve_cache = self.DeclareCacheEntry(
+                "minimum-energy solve (q, info)",
+                ValueProducer(allocate=AbstractValue.Make((model.default_q(), {"converged": False})).Clone,
+                              calc=self._calc_solve),
+                prerequisites_of_calc={self._input.ticket()})
+            solve_only = {self.solve_cache.ticket()}
+            self.DeclareVectorOutputPort("q_estimate", model.nq, self._calc_q, prerequisites_of_calc=solve_only)
+            self.DeclareVectorOutputPort("converged", 1, self._calc_converged, prerequisites_of_calc=solve_only)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.model, other.estimator.method, other.input_kind, other.estimator.max_bend,
+                            converter=converter)
+
+        def _bends(self, measurement):
+            if not np.all(np.isfinite(measurement)):
+                raise EstimationError(f"MinimumEnergyEstimator input port '{self.input_kind}' is not finite: "
+                                      f"{measurement}")
+            if self.input_kind == "section_bends":
+                return measurement
+            rows = []
+            for i, sec in enumerate(self.model.sections):
+                u, v, s = allen_from_tendons(measurement[3 * i: 3 * i + 3], sec.d)
+                rows.append([u, v, s] if self.model.extensible else [u, v])
+            return np.array(rows)
+
+        def _calc_solve(self, context, value):
+            q, info = self.estimator.estimate(self._bends(values(self._input.Eval(context))))
             if not info["converged"]:
                 _log.warning("MinimumEnergyEstimator: solve did not converge at t = %g: %s", context.get_time(), info)
-            self._last = q
-            self._cache_key, self._cache = key, (q, info)
-        return self._cache
+            value.set_value((q, info))
 
-    def _calc_q(self, context, output):
-        output.SetFromVector(self._solve(context)[0])
+        def _calc_q(self, context, output):
+            output.SetFromVector(self.solve_cache.Eval(context)[0])
 
-    def _calc_converged(self, context, output):
-        output.SetFromVector([1.0 if self._solve(context)[1]["converged"] else 0.0])
+        def _calc_converged(self, context, output):
+            output.SetFromVector([1.0 if self.solve_cache.Eval(context)[1]["converged"] else 0.0])
+
+    return Impl
+
+
+MinimumEnergyEstimator = MinimumEnergyEstimator_[None]
+"""``MinimumEnergyEstimator_[float]``: ``MinimumEnergyEstimator(model, method, input, max_bend)``."""
 
 
 def _angle_between(Ra, Rb):

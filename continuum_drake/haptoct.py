@@ -11,7 +11,8 @@ integrated there by semi-implicit Euler, which is unconditionally stable for the
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import List
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -19,10 +20,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, differs, numeric_value, values
 from continuum_drake.kinematics import allen_from_tendons, block_tendon_jacobian, tendon_jacobian
-from continuum_drake.params import HAPTOCT, HaptOctParams
-
-HAPTIC_RATE = 2500.0
-"""On-board refresh rate of the HaptOct's impedance loop (2.2.5) [Hz]."""
+from continuum_drake.params import HAPTIC_RATE, HAPTOCT, HaptOctParams
 
 
 def _positive(name, value, allow_zero=False):
@@ -31,7 +29,7 @@ def _positive(name, value, allow_zero=False):
         raise ValueError(f"{name} must be a finite {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
 
 
-@dataclass(frozen=True)
+@dataclass
 class DeviceDynamics:
     """Low inertia and friction-like damping of each HaptOct section (chosen values)."""
 
@@ -89,7 +87,8 @@ def HaptOctDevice_(T):
             N = params.num_sections
             self.N = N
             self.J = tendon_jacobian(params.cable_offset)
-            self._J_block = block_tendon_jacobian([params.cable_offset] * N)  # lengths = J_block q
+            self.cable_jacobian = block_tendon_jacobian([params.cable_offset] * N)
+            """(3N x 3N) cable lengths = cable_jacobian @ q (eq. 2.6-2.8 per section)."""
             mass = np.tile([dynamics.bend_inertia, dynamics.bend_inertia, dynamics.axial_mass], N)
             damping = np.tile([dynamics.bend_damping, dynamics.bend_damping, dynamics.axial_damping], N)
             # Semi-implicit Euler: qd+ = (qd + h f / m) / (1 + h b / m), q+ = q + h qd+.
@@ -101,13 +100,13 @@ def HaptOctDevice_(T):
             self.initial = q0
             self._operator = self.DeclareVectorInputPort("operator_force", 3 * N)
             self._cables = self.DeclareVectorInputPort("cable_forces", 3 * N)
-            groups = [self.DeclareDiscreteState(BasicVector_[T](q0)),
-                      self.DeclareDiscreteState(BasicVector_[T](np.zeros(3 * N))),
-                      self.DeclareDiscreteState(BasicVector_[T](self.quantize(self.cable_lengths(q0))))]
+            self.configuration_state = self.DeclareDiscreteState(BasicVector_[T](q0))
+            self.velocity_state = self.DeclareDiscreteState(BasicVector_[T](np.zeros(3 * N)))
+            self.encoder_state = self.DeclareDiscreteState(BasicVector_[T](self.quantize(self.cable_lengths(q0))))
             self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._update)
-            self.DeclareStateOutputPort("cable_lengths", groups[2])
-            self.DeclareStateOutputPort("configuration", groups[0])
-            self.DeclareStateOutputPort("velocity", groups[1])
+            self.DeclareStateOutputPort("cable_lengths", self.encoder_state)
+            self.DeclareStateOutputPort("configuration", self.configuration_state)
+            self.DeclareStateOutputPort("velocity", self.velocity_state)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, other.dynamics, other.rate, other.initial, other.quantize_encoder,
@@ -119,13 +118,18 @@ def HaptOctDevice_(T):
             q = np.asarray(q, dtype=float)
             if q.shape != (3 * self.N,) or not np.all(np.isfinite(q)):
                 raise ValueError(f"q must be a finite vector of size {3 * self.N}")
-            context.SetDiscreteState(0, q)
-            context.SetDiscreteState(1, np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float))
-            context.SetDiscreteState(2, self.quantize(self.cable_lengths(q)))
+            self.set_state(context, q, np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float))
+
+        def set_state(self, context, q, qd):
+            """Set configuration q and rates qd (3N each, of this system's scalar type, e.g.
+            AutoDiffXd) and the encoder reading they give, unchecked."""
+            context.SetDiscreteState(self.configuration_state, q)
+            context.SetDiscreteState(self.velocity_state, qd)
+            context.SetDiscreteState(self.encoder_state, self.quantize(self.cable_lengths(q)))
 
         def cable_lengths(self, q):
             """Exact cable lengths (3N) [m] for configuration q (3N) by eq. 2.6-2.8."""
-            return self._J_block @ np.asarray(q)
+            return self.cable_jacobian @ np.asarray(q)
 
         def quantize(self, lengths):
             """Encoder reading: lengths rounded to whole counts of the encoder resolution
@@ -136,19 +140,19 @@ def HaptOctDevice_(T):
             return np.round(values(lengths) / res) * res
 
         def _update(self, context, discrete_state):
-            q = context.get_discrete_state(0).CopyToVector()
-            qd = context.get_discrete_state(1).CopyToVector()
+            q = context.get_discrete_state(self.configuration_state).CopyToVector()
+            qd = context.get_discrete_state(self.velocity_state).CopyToVector()
             f_op = self._operator.Eval(context)
             f_cable = np.maximum(self._cables.Eval(context), 0.0)
             for name, value in (("operator_force", f_op), ("cable_forces", f_cable)):
                 if not all_finite(value):
                     raise ValueError(f"HaptOctDevice input port '{name}' is not finite")
-            qd_new = self._keep * qd + self._gain * (f_op - f_cable @ self._J_block)
+            qd_new = self._keep * qd + self._gain * (f_op - f_cable @ self.cable_jacobian)
             q_new = q + self.h * qd_new
             self._stops(q_new, qd_new)
-            discrete_state.get_mutable_vector(0).SetFromVector(q_new)
-            discrete_state.get_mutable_vector(1).SetFromVector(qd_new)
-            discrete_state.get_mutable_vector(2).SetFromVector(self.quantize(self._J_block @ q_new))
+            discrete_state.get_mutable_vector(self.configuration_state).SetFromVector(q_new)
+            discrete_state.get_mutable_vector(self.velocity_state).SetFromVector(qd_new)
+            discrete_state.get_mutable_vector(self.encoder_state).SetFromVector(self.quantize(self.cable_jacobian @ q_new))
 
         def _stops(self, q, qd):
             """Mechanical stops, in place: s in [rest_length, max_length], bend <= max_bend."""
@@ -169,7 +173,7 @@ def HaptOctDevice_(T):
 HaptOctDevice = HaptOctDevice_[None]
 
 
-@dataclass(frozen=True)
+@dataclass
 class OperatorParams:
     """A human hand as a spring-damper on each section's (u, v, s) (chosen values).
 
@@ -242,7 +246,7 @@ def Operator_(T):
 Operator = Operator_[None]
 
 
-@dataclass(frozen=True)
+@dataclass
 class Bound:
     """A virtual obstacle in configuration space (eq. 2.10 generalised).
 
@@ -251,8 +255,8 @@ class Bound:
     of penetration.
     """
 
-    section: int
-    axis: str
+    section: int = 2
+    axis: str = "u"
     limit: float = 0.0
     side: int = 1
     gain: float = 20.0
@@ -269,7 +273,7 @@ class Bound:
             raise ValueError(f"limit must be finite, got {self.limit}")
 
 
-@dataclass(frozen=True)
+@dataclass
 class ImpedanceParams:
     """Gains of the impedance display, eq. 2.4-2.5 and 2.10 (per cable)."""
 
@@ -288,7 +292,7 @@ class ImpedanceParams:
     slave's tracking noise is then not felt as an obstacle)."""
     C_max: float = 300.0
     """Force per unit over-extension beyond l_max [N/m]."""
-    l_max: tuple = (0.20, 0.20, 0.20)
+    l_max: List[float] = field(default_factory=lambda: [0.20, 0.20, 0.20])
     """Maximum cable length per section [m] (default: the device's 100% extension)."""
     force_limit: float = 8.0
     """Largest cable tension the motors produce [N]."""
@@ -297,7 +301,7 @@ class ImpedanceParams:
     force_limit: any 1 ms window holds at most three 2.5 kHz updates, so a force never
     changes by more than 10% of force_limit per ms), so that a packet arriving after an
     outage is not felt as a jolt."""
-    bounds: tuple = ()
+    bounds: List[Bound] = field(default_factory=list)
     """Virtual obstacles (``Bound``)."""
 
     def __post_init__(self):

@@ -9,15 +9,17 @@ displacements combine to the desired one (eq. 4.12-4.17). Erratum (docs/errata.m
 a plant that is locally affine in its primitives.
 """
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 from scipy.spatial import cKDTree
 
+from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.kinematics import block_tendon_jacobian
+from continuum_drake.params import P_MAX, P_REST
 
 
 class KmfMemory:
@@ -26,6 +28,12 @@ class KmfMemory:
     ``predict`` uses a KD-tree over the start positions (rebuilt lazily after additions), so a
     prediction stays fast as the memory grows. ``forget_mispredicting`` implements memory
     management (5.1.4): primitives whose neighbourhood keeps mispredicting lose weight.
+
+    The data are read-only arrays that are never changed in place: ``add`` and
+    ``forget_mispredicting`` bind new arrays, so ``copy()`` is a cheap snapshot (it shares the
+    arrays and the KD-tree) that later changes of either object do not reach. This is what
+    lets ``KmfController`` keep its memory in the Context at the cost of one O(size) append
+    per primitive instead of a deep copy of the whole memory at every update.
     """
 
     def __init__(self, num_primitives, weight_scale=0.02):
@@ -35,11 +43,40 @@ class KmfMemory:
             raise ValueError(f"weight_scale must be > 0 m, got {weight_scale}")
         self.n = int(num_primitives)
         self.weight_scale = float(weight_scale)
-        self._starts, self._primitives, self._displacements, self._trust = [], [], [], []
+        self._starts = _frozen(np.empty((0, 3)))
+        self._primitives = _frozen(np.empty((0, self.n)))
+        self._displacements = _frozen(np.empty((0, 3)))
+        self._trust = _frozen(np.empty(0))
         self._tree = None
 
     def __len__(self):
-        return len(self._starts)
+        return len(self._trust)
+
+    def copy(self):
+        """An independent snapshot sharing the (immutable) arrays: O(1)."""
+        other = object.__new__(KmfMemory)
+        other.__dict__.update(self.__dict__)
+        return other
+
+    @property
+    def starts(self):
+        """(size, 3) start positions [m] (read-only)."""
+        return self._starts
+
+    @property
+    def primitives(self):
+        """(size, n) primitives [Pa/s] (read-only)."""
+        return self._primitives
+
+    @property
+    def displacements(self):
+        """(size, 3) measured displacements [m] (read-only)."""
+        return self._displacements
+
+    @property
+    def trust(self):
+        """(size,) weights in (0, 1] lowered by ``forget_mispredicting`` (read-only)."""
+        return self._trust
 
     def add(self, start, primitive, displacement):
         start, primitive, displacement = (np.asarray(x, dtype=float) for x in (start, primitive, displacement))
@@ -47,17 +84,15 @@ class KmfMemory:
             raise ValueError(f"add needs start (3,), primitive ({self.n},), displacement (3,)")
         if not (np.all(np.isfinite(start)) and np.all(np.isfinite(primitive)) and np.all(np.isfinite(displacement))):
             raise ValueError("add: start, primitive and displacement must be finite")
-        self._starts.append(start)
-        self._primitives.append(primitive)
-        self._displacements.append(displacement)
-        self._trust.append(1.0)
+        self._starts = _frozen(np.vstack([self._starts, start]))
+        self._primitives = _frozen(np.vstack([self._primitives, primitive]))
+        self._displacements = _frozen(np.vstack([self._displacements, displacement]))
+        self._trust = _frozen(np.append(self._trust, 1.0))
         self._tree = None
 
     def _neighbours(self, position, k):
         if self._tree is None:
-            self._tree = cKDTree(np.array(self._starts))
-            self._P = np.array(self._primitives)
-            self._D = np.array(self._displacements)
+            self._tree = cKDTree(self._starts)
         k = min(int(k), len(self))
         distances, index = self._tree.query(position, k=k)
         return np.atleast_1d(distances), np.atleast_1d(index)
@@ -74,19 +109,25 @@ class KmfMemory:
         position = np.asarray(position, dtype=float)
         desired = np.asarray(desired_displacement, dtype=float)
         distances, index = self._neighbours(position, k)
-        trust = np.array(self._trust)[index]
+        trust = self._trust[index]
         w = trust * np.exp(-(distances / self.weight_scale) ** 2) + 1e-12
-        A2 = np.vstack([np.ones(len(index)), self._D[index].T]) * w
+        A2 = np.vstack([np.ones(len(index)), self._displacements[index].T]) * w
         b2 = np.concatenate([[1.0], desired])
         x, *_ = np.linalg.lstsq(A2, b2, rcond=None)
-        return (self._P[index].T * w) @ x
+        return (self._primitives[index].T * w) @ x
 
     def forget_mispredicting(self, position, k, factor=0.5):
-        """Halve (``factor``) the trust of the k primitives nearest ``position``."""
+        """Scale by ``factor`` (halve) the trust of the k primitives nearest ``position``."""
         if len(self):
             _, index = self._neighbours(position, k)
-            for i in index:
-                self._trust[i] *= factor
+            trust = self._trust.copy()
+            trust[index] *= factor  # the k nearest are distinct
+            self._trust = _frozen(trust)
+
+
+def _frozen(array):
+    array.setflags(write=False)
+    return array
 
 
 # ------------------------------------------------------------------ mappings (4.2.4)
@@ -118,15 +159,15 @@ def mapping_matrix(mapping, num_sections=3):
     raise ValueError(f"mapping must be one of {MAPPINGS}, got {mapping!r}")
 
 
-@dataclass(frozen=True)
+@dataclass
 class IntegratorParams:
     """Primitive integration into muscle pressures (eq. 4.21-4.23)."""
 
     p_min: float = 0.0
     """Lowest pressure [Pa]."""
-    p_max: float = 0.55e6
+    p_max: float = P_MAX
     """Highest pressure [Pa]."""
-    p_start: float = 0.275e6
+    p_start: float = P_REST
     """Initial pressure of every muscle [Pa] (mid range: the sections at mid length, 4.2.4.2)."""
     max_pair_difference: float = 0.3e6
     """Dynamic saturation (4.3.1): muscles 2 and 3 of a section differ by at most this [Pa]."""
@@ -147,47 +188,63 @@ def saturate_pressures(p, params=IntegratorParams()):
     return p.ravel()
 
 
-class PrimitiveIntegrator(LeafSystem):
-    """Integrates the KMF primitive into the 3N muscle pressures (eq. 4.21-4.23).
+@TemplateSystem.define("PrimitiveIntegrator_", T_list=SYSTEM_SCALARS)
+def PrimitiveIntegrator_(T):
+    class Impl(LeafSystem_[T]):
+        """Integrates the KMF primitive into the 3N muscle pressures (eq. 4.21-4.23).
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: PrimitiveIntegrator
-        input_ports:
-        - primitive
-        output_ports:
-        - pressures
+            name: PrimitiveIntegrator
+            input_ports:
+            - primitive
+            output_ports:
+            - pressures
 
-    ``primitive`` (n) is mapped to per-section (tau_u, tau_v, tau_s) by ``mapping_matrix``;
-    every 1/rate s each section's pressures grow by dt (tau_s - d tau_v, tau_s + d tau_v / 2 +
-    sqrt(3) d tau_u / 2, tau_s + d tau_v / 2 - sqrt(3) d tau_u / 2) [Pa/s] with d the section's
-    muscle radius, are limited to [p_min, p_max], and muscles 2 and 3 are kept within
-    ``max_pair_difference`` of each other (dynamic saturation, 4.3.1).
-    """
+        ``primitive`` (n) is mapped to per-section (tau_u, tau_v, tau_s) by ``mapping_matrix``;
+        every 1/rate s each section's pressures grow by dt (tau_s - d tau_v, tau_s + d tau_v / 2 +
+        sqrt(3) d tau_u / 2, tau_s + d tau_v / 2 - sqrt(3) d tau_u / 2) [Pa/s] with d the section's
+        muscle radius, are limited to [p_min, p_max], and muscles 2 and 3 are kept within
+        ``max_pair_difference`` of each other (dynamic saturation, 4.3.1). The pressures are the
+        system's one discrete-state group, ``pressures_state`` (its index).
 
-    def __init__(self, sections, mapping, params=IntegratorParams(), rate=100.0):
-        super().__init__()
-        self.M = mapping_matrix(mapping, len(sections))
-        self.params = params
-        self.dt = 1.0 / rate
-        N = len(sections)
-        self.N = N
-        # Eq. 4.21-4.23 is the tendon Jacobian applied to (tau_u, tau_v, tau_s).
-        self._rate_map = block_tendon_jacobian([sec.d for sec in sections]) @ self.M
-        self._primitive = self.DeclareVectorInputPort("primitive", self.M.shape[1])
-        pressures = self.DeclareDiscreteState(np.full(3 * N, params.p_start))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
-        self.DeclareStateOutputPort("pressures", pressures)
+        Scalar-templated (float, AutoDiffXd) so that a diagram holding it supports ``Clone()``
+        (Drake clones a double system through AutoDiffXd and back).
+        """
 
-    def _update(self, context, discrete_state):
-        tau = self._primitive.Eval(context)
-        if not math.isfinite(tau.sum()):
-            raise ValueError("PrimitiveIntegrator input port 'primitive' is not finite")
-        p = context.get_discrete_state(0).get_value() + self.dt * (self._rate_map @ tau)
-        discrete_state.get_mutable_vector(0).SetFromVector(saturate_pressures(p, self.params))
+        def _construct(self, sections, mapping, params=IntegratorParams(), rate=100.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.sections, self.mapping, self.rate = list(sections), mapping, float(rate)
+            self.M = mapping_matrix(mapping, len(sections))
+            self.params = params
+            self.dt = 1.0 / rate
+            N = len(sections)
+            self.N = N
+            # Eq. 4.21-4.23 is the tendon Jacobian applied to (tau_u, tau_v, tau_s).
+            self._rate_map = block_tendon_jacobian([sec.d for sec in sections]) @ self.M
+            self._primitive = self.DeclareVectorInputPort("primitive", self.M.shape[1])
+            self.pressures_state = self.DeclareDiscreteState(BasicVector_[T](np.full(3 * N, params.p_start)))
+            self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
+            self.DeclareStateOutputPort("pressures", self.pressures_state)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.sections, other.mapping, other.params, other.rate, converter=converter)
+
+        def _update(self, context, discrete_state):
+            tau = self._primitive.Eval(context)
+            if not all_finite(tau):
+                raise ValueError("PrimitiveIntegrator input port 'primitive' is not finite")
+            p = context.get_discrete_state(self.pressures_state).get_value() + self.dt * (self._rate_map @ tau)
+            discrete_state.get_mutable_vector(self.pressures_state).SetFromVector(saturate_pressures(p, self.params))
+
+    return Impl
 
 
-@dataclass(frozen=True)
+PrimitiveIntegrator = PrimitiveIntegrator_[None]
+"""``PrimitiveIntegrator_[float]``: ``PrimitiveIntegrator(sections, mapping, params, rate)``."""
+
+
+@dataclass
 class KmfParams:
     """KMF controller settings (4.2, 4.2.5)."""
 
@@ -214,93 +271,171 @@ class KmfParams:
     seed: int = 0
 
 
-class KmfController(LeafSystem):
-    """The KMF controller: every d_p seconds reads the tip and outputs the next primitive.
+@dataclass(frozen=True)
+class KmfState:
+    """Everything ``KmfController`` remembers: one abstract-state value of its Context.
 
-    .. pydrake_system::
-
-        name: KmfController
-        input_ports:
-        - tip_position
-        output_ports:
-        - primitive
-        - goal_index
-
-    ``tip_position`` (3) [m] in the camera frame (NaN or missing marks no measurement: the
-    controller then holds still). ``goals`` is the path (G, 3). The memory (``KmfMemory``) is
-    kept on the controller, outside Drake state, as the design asks for growing data.
-    ``primitive`` (n) [Pa/s]; ``goal_index`` the goal being approached (G when done).
+    Immutable: an update builds a new record (``dataclasses.replace``) that shares the
+    unchanged arrays, memory data and log entries with the previous one, so ``copy.deepcopy``,
+    which Drake applies whenever it copies abstract state (new contexts, ``Clone``, every
+    unrestricted update), returns the record itself: O(1) however large the memory grows.
+    Its arrays are read-only; do not modify ``memory`` or ``rng_state`` in place
+    (``KmfController.memory`` hands out a copy).
     """
 
-    def __init__(self, num_primitives, goals, params=KmfParams(), scale=None):
-        super().__init__()
-        self.params = params
-        # Per-component size of a primitive (bending components need 1/d more pressure rate
-        # than extension ones for a comparable motion, eq. 4.21-4.23).
-        self.scale = np.ones(int(num_primitives)) if scale is None else np.asarray(scale, dtype=float)
-        self.goals = np.asarray(goals, dtype=float)
-        if self.goals.ndim != 2 or self.goals.shape[1] != 3:
-            raise ValueError("goals must be a (G, 3) array [m]")
-        self.n = int(num_primitives)
-        self.memory = KmfMemory(self.n)
-        self.rng = np.random.default_rng(params.seed)
-        self.log = []  # (time, position, goal index, primitive, explored)
-        self.explorations = 0
-        self._tip = self.DeclareVectorInputPort("tip_position", 3)
-        self._state = self.DeclareAbstractState(AbstractValue.Make({
-            "primitive": np.zeros(self.n), "start": None, "predicted": None, "goal": 0,
-            "explore_left": params.explore_primitives, "pause_until": 0.0}))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(params.primitive_duration, 0.0, self._update)
-        self.DeclareVectorOutputPort("primitive", BasicVector(self.n), self._calc_primitive,
-                                     prerequisites_of_calc={self.all_state_ticket()})
-        self.DeclareVectorOutputPort("goal_index", BasicVector(1), self._calc_goal,
-                                     prerequisites_of_calc={self.all_state_ticket()})
+    primitive: np.ndarray
+    """Primitive being executed (n) [Pa/s]."""
+    start: np.ndarray | None
+    """Tip [m] where it started; None when it will not be recorded."""
+    predicted: np.ndarray | None
+    """Displacement [m] the memory predicted for it; None for an exploration."""
+    goal: int
+    """Index of the goal being approached (G when done)."""
+    explore_left: int
+    """Exploratory primitives still to execute."""
+    pause_until: float
+    """No new primitive before this time [s] (settling at a reached goal)."""
+    memory: KmfMemory
+    """Executed primitives."""
+    rng_state: dict
+    """``bit_generator.state`` of the numpy Generator that draws the exploratory primitives."""
+    explorations: int = 0
+    """Exploratory primitives executed so far."""
+    log: tuple = ()
+    """(time [s], tip [m], goal index, primitive [Pa/s], explored) per primitive started."""
 
-    def _calc_primitive(self, context, output):
-        output.SetFromVector(context.get_abstract_state(0).get_value()["primitive"])
+    def __deepcopy__(self, memo):
+        return self
 
-    def _calc_goal(self, context, output):
-        output.SetFromVector([context.get_abstract_state(0).get_value()["goal"]])
 
-    def _random_primitive(self):
-        return self.rng.uniform(-1.0, 1.0, self.n) * self.params.explore_magnitude * self.scale
+@TemplateSystem.define("KmfController_", T_list=SYSTEM_SCALARS)
+def KmfController_(T):
+    class Impl(LeafSystem_[T]):
+        """The KMF controller: every d_p seconds reads the tip and outputs the next primitive.
 
-    def _update(self, context, state):
-        p = self.params
-        t = context.get_time()
-        s = dict(context.get_abstract_state(0).get_value())
-        tip = np.array(self._tip.Eval(context), dtype=float)
-        seen = np.all(np.isfinite(tip))
-        # Record the primitive that just ended.
-        if s["start"] is not None and seen:
-            displacement = tip - s["start"]
-            self.memory.add(s["start"], s["primitive"], displacement)
-            if s["predicted"] is not None and np.linalg.norm(displacement - s["predicted"]) > p.mispredict_threshold:
-                self.memory.forget_mispredicting(s["start"], p.k)
-                s["explore_left"] += 1  # prediction failed here: explore locally again
-        s["start"], s["predicted"], s["primitive"] = None, None, np.zeros(self.n)
-        if not seen or s["goal"] >= len(self.goals) or t < s["pause_until"]:
-            state.get_mutable_abstract_state(0).set_value(s)
-            return
-        goal = self.goals[s["goal"]]
-        to_goal = goal - tip
-        distance = np.linalg.norm(to_goal)
-        if distance <= p.reach_radius and s["explore_left"] == 0:
-            s["goal"] += 1
-            s["pause_until"] = t + p.settle_time + p.next_goal_pause
-            state.get_mutable_abstract_state(0).set_value(s)
-            return
-        explored = s["explore_left"] > 0 or len(self.memory) < self.n + 1
-        if explored:
-            primitive = self._random_primitive()
-            s["explore_left"] = max(0, s["explore_left"] - 1)
-            self.explorations += 1
-            predicted = None
-        else:
-            desired = to_goal if distance <= p.step else to_goal * (p.step / distance)
-            primitive = self.memory.predict(tip, desired, p.k)
-            predicted = desired
-        primitive = np.clip(primitive, -p.max_primitive * self.scale, p.max_primitive * self.scale)
-        s["primitive"], s["start"], s["predicted"] = primitive, tip, predicted
-        self.log.append((t, tip.copy(), s["goal"], primitive.copy(), explored))
-        state.get_mutable_abstract_state(0).set_value(s)
+        .. pydrake_system::
+
+            name: KmfController
+            input_ports:
+            - tip_position
+            output_ports:
+            - primitive
+            - goal_index
+
+        ``tip_position`` (3) [m] in the camera frame (NaN or missing marks no measurement: the
+        controller then holds still). ``goals`` is the path (G, 3). ``primitive`` (n) [Pa/s];
+        ``goal_index`` the goal being approached (G when done).
+
+        All of the controller's state, including its memory, the state of the random
+        generator of the exploratory primitives (seeded by ``params.seed``) and its log, is one
+        abstract-state value of the Context (a ``KmfState``, group ``state_index``): two
+        simulators of one diagram, or of its ``Clone()``, run the same and do not interfere.
+        Read it with ``state``, ``memory``, ``explorations`` and ``log``, each given the
+        controller's own context (``controller.GetMyContextFromRoot(root_context)``).
+
+        Scalar-templated (float, AutoDiffXd) so that a diagram holding it supports ``Clone()``
+        (Drake clones a double system through AutoDiffXd and back); it runs in float.
+        """
+
+        def _construct(self, num_primitives, goals, params=KmfParams(), scale=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.params = params
+            # Per-component size of a primitive (bending components need 1/d more pressure rate
+            # than extension ones for a comparable motion, eq. 4.21-4.23).
+            self.scale = np.ones(int(num_primitives)) if scale is None else np.asarray(scale, dtype=float)
+            self.goals = np.asarray(goals, dtype=float)
+            if self.goals.ndim != 2 or self.goals.shape[1] != 3:
+                raise ValueError("goals must be a (G, 3) array [m]")
+            self.n = int(num_primitives)
+            self._tip = self.DeclareVectorInputPort("tip_position", 3)
+            self._rest = _frozen(np.zeros(self.n))
+            self.state_index = self.DeclareAbstractState(AbstractValue.Make(KmfState(
+                primitive=self._rest, start=None, predicted=None, goal=0,
+                explore_left=params.explore_primitives, pause_until=0.0, memory=KmfMemory(self.n),
+                rng_state=np.random.default_rng(params.seed).bit_generator.state)))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(params.primitive_duration, 0.0, self._update)
+            state_only = {self.abstract_state_ticket(self.state_index)}
+            self.DeclareVectorOutputPort("primitive", self.n, self._calc_primitive, prerequisites_of_calc=state_only)
+            self.DeclareVectorOutputPort("goal_index", 1, self._calc_goal, prerequisites_of_calc=state_only)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.n, other.goals, other.params, other.scale, converter=converter)
+
+        # ---------------------------------------------------------------- state accessors
+        def state(self, context):
+            """The ``KmfState`` in the controller's ``context`` (read-only)."""
+            return context.get_abstract_state(self.state_index).get_value()
+
+        def memory(self, context):
+            """A copy of the ``KmfMemory`` in the controller's ``context`` (cheap, O(1))."""
+            return self.state(context).memory.copy()
+
+        def explorations(self, context):
+            """Number of exploratory primitives executed in ``context``'s run."""
+            return self.state(context).explorations
+
+        def log(self, context):
+            """[(time [s], tip [m], goal index, primitive [Pa/s], explored)], one per primitive
+            started in ``context``'s run, oldest first."""
+            return list(self.state(context).log)
+
+        # ---------------------------------------------------------------- Drake callbacks
+        def _calc_primitive(self, context, output):
+            output.SetFromVector(self.state(context).primitive)
+
+        def _calc_goal(self, context, output):
+            output.SetFromVector([self.state(context).goal])
+
+        def _random_primitive(self, rng_state):
+            """(primitive, next rng_state): the next draw of the generator in ``rng_state``."""
+            rng = np.random.default_rng(0)  # any seed: the state is replaced next
+            rng.bit_generator.state = rng_state
+            primitive = rng.uniform(-1.0, 1.0, self.n) * self.params.explore_magnitude * self.scale
+            return primitive, rng.bit_generator.state
+
+        def _update(self, context, state):
+            p = self.params
+            t = context.get_time()
+            s = self.state(context)
+            tip = _frozen(values(self._tip.Eval(context)))
+            seen = bool(np.all(np.isfinite(tip)))
+            memory, explore_left = s.memory, s.explore_left
+            # Record the primitive that just ended.
+            if s.start is not None and seen:
+                displacement = tip - s.start
+                memory = memory.copy()
+                memory.add(s.start, s.primitive, displacement)
+                if s.predicted is not None and np.linalg.norm(displacement - s.predicted) > p.mispredict_threshold:
+                    memory.forget_mispredicting(s.start, p.k)
+                    explore_left += 1  # prediction failed here: explore locally again
+            s = replace(s, primitive=self._rest, start=None, predicted=None, memory=memory, explore_left=explore_left)
+            mutable = state.get_mutable_abstract_state(self.state_index)
+            if not seen or s.goal >= len(self.goals) or t < s.pause_until:
+                mutable.set_value(s)
+                return
+            to_goal = self.goals[s.goal] - tip
+            distance = np.linalg.norm(to_goal)
+            if distance <= p.reach_radius and s.explore_left == 0:
+                mutable.set_value(replace(s, goal=s.goal + 1, pause_until=t + p.settle_time + p.next_goal_pause))
+                return
+            explored = s.explore_left > 0 or len(memory) < self.n + 1
+            rng_state, explorations, predicted = s.rng_state, s.explorations, None
+            if explored:
+                primitive, rng_state = self._random_primitive(rng_state)
+                explore_left = max(0, s.explore_left - 1)
+                explorations += 1
+            else:
+                desired = to_goal if distance <= p.step else to_goal * (p.step / distance)
+                primitive = memory.predict(tip, desired, p.k)
+                predicted = _frozen(desired)
+            primitive = _frozen(np.clip(primitive, -p.max_primitive * self.scale, p.max_primitive * self.scale))
+            mutable.set_value(replace(
+                s, primitive=primitive, start=tip, predicted=predicted, explore_left=explore_left,
+                rng_state=rng_state, explorations=explorations,
+                log=s.log + ((t, tip, s.goal, primitive, explored),)))
+
+    return Impl
+
+
+KmfController = KmfController_[None]
+"""``KmfController_[float]``: ``KmfController(num_primitives, goals, params, scale)``."""

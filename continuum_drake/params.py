@@ -7,10 +7,23 @@ not give are chosen to be physically plausible and are marked "chosen".
 import math
 from dataclasses import dataclass
 
+from continuum_drake.validation import require as _require
 
-def _require(name, value, condition, accepted):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and condition(value)):
-        raise ValueError(f"{name} must be {accepted}, got {value!r}")
+HANGING = (0.0, 0.0, 9.81)
+"""Gravity of the dissertation's Ch. 3 and 4.2 experiments: the robot hangs along its base's +z
+[m/s^2] (a dropped mass falls along +z)."""
+
+NO_GRAVITY = (0.0, 0.0, 0.0)
+"""Gravity of the teleoperation slave, which lies on a frictionless table (2.2.9) [m/s^2]."""
+
+HAPTIC_RATE = 2500.0
+"""On-board refresh rate of the HaptOct's impedance loop (2.2.5) [Hz]."""
+
+P_MAX = 0.55e6
+"""Largest OctArm muscle pressure [Pa] (about 80 psi; chosen, plausible for the OctArm)."""
+
+P_REST = P_MAX / 2.0
+"""Pressure at which an OctArm muscle exerts no net force [Pa]: mid range (4.2.4.2)."""
 
 
 @dataclass(frozen=True)

@@ -4,8 +4,16 @@ For each dissertation figure and table, the project's figure, the dissertation's
 sentence, the project's measured number and whether the claim holds; then the results that go
 beyond the dissertation. Every number is read from a file a ``diagrams/`` script wrote under
 ``out/`` (``make reproduce`` runs them all at full length first); a result that has not been
-produced is shown as "not run", never guessed. Images are copied next to the page, so it opens
-from disk without a server.
+produced is shown as "not run", never guessed. The report builds from whatever ``out/`` holds: a
+missing file, or a file without the keys, rows or values a claim reads (a ``--quick`` run, an
+older script, a truncated file), makes that row "not run" ("not run (incomplete: ...)").
+
+Provenance: each row's files live in one ``out/`` subdirectory (its figures' directory:
+teleoperation/, pcc/, estimator/, delay_stability/, kmf/, search/), whose ``run.json``
+(written by ``continuum_drake.experiments.provenance``) says quick or full, date and commit; every row shows
+it. Only a full run gets a verdict: a quick run's row reads "quick run: no verdict", and a row whose
+subdirectory has no valid ``run.json`` reads "unknown provenance: no verdict", whatever its numbers
+say. Images are copied next to the page, so it opens from disk without a server.
 
     python -m continuum_drake.report [--out out]
 """
@@ -34,9 +42,20 @@ class Claim:
     measure: object
     beyond: bool = False
 
+    @property
+    def source(self):
+        """The out/ subdirectory holding the claim's files (its figures' directory), whose run.json
+        gives the row's provenance."""
+        return self.figures[0].split("/")[0]
+
 
 class Missing(Exception):
     """A result file a claim needs has not been written (its script has not run)."""
+
+
+# Reading a file that lacks what a measure needs (a --quick run, an older script, a truncated or
+# hand-edited file) raises one of these; the row is then "not run (incomplete: ...)", never a crash.
+INCOMPLETE = (KeyError, IndexError, ValueError, TypeError, AttributeError, ArithmeticError, csv.Error)
 
 
 def _read(out, path, parse):
@@ -180,8 +199,6 @@ def _kmf(mapping, path, target=None, leak=False):
 def _stability(out):
     r = _json(out, "delay_stability/results.json")
     agree = all(v["stable_linear"] == v["stable_nonlinear"] for v in r["validation"])
-    if "autodiff_check" not in r:
-        raise Missing("autodiff_check in delay_stability/results.json")
     exact = r["autodiff_check"]["max_relative_mismatch"]
     text = (f"largest C_e stable at 0.1 s: {r['largest_stable_C_e_at_0.1s']:.0f} N/m; linear and nonlinear verdicts "
             f"agree: {agree}; assembled model vs AutoDiffXd Jacobian of the whole diagram: {exact:.0e}")
@@ -250,17 +267,95 @@ CLAIMS = (
 )
 
 
+@dataclass(frozen=True)
+class Row:
+    """One evaluated claim. ``measured`` is the verdict the numbers give (True, False, None: see
+    figure); ``run`` the source's run.json record (None: unknown provenance), ``run_text`` its
+    description. Unpacks as ``(claim, text, holds, figures)``, holds being the verdict shown."""
+
+    claim: Claim
+    text: str
+    measured: object
+    figures: list
+    run: object
+    run_text: str
+
+    @property
+    def status(self):
+        """"not run", "unknown" (no valid run.json), "quick" or "full"."""
+        if self.text.startswith("not run"):
+            return "not run"
+        return "unknown" if self.run is None else "quick" if self.run["quick"] else "full"
+
+    @property
+    def holds(self):
+        """The verdict: ``measured`` for a full run, None (no verdict) otherwise."""
+        return self.measured if self.status == "full" else None
+
+    def __iter__(self):
+        return iter((self.claim, self.text, self.holds, self.figures))
+
+
+RUN_RECORD = "run.json"  # what continuum_drake.experiments.provenance.write_run_record writes
+
+
+def read_run_record(out_dir):
+    """The record in ``<out_dir>/run.json``, or None when it is missing, unreadable or has no boolean
+    ``quick`` (provenance unknown). Never raises."""
+    try:
+        with open(os.path.join(out_dir, RUN_RECORD)) as f:
+            record = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and isinstance(record.get("quick"), bool) else None
+
+
+def describe_run(out, source):
+    """(record or None, text): the provenance of ``<out>/<source>/`` as the report shows it."""
+    if not os.path.isdir(os.path.join(out, source)):
+        return None, "not run"
+    record = read_run_record(os.path.join(out, source))
+    if record is None:
+        present = os.path.exists(os.path.join(out, source, RUN_RECORD))
+        return None, f"provenance unknown ({RUN_RECORD} {'unreadable' if present else 'missing'})"
+    kind = "quick run" if record["quick"] else "full run"
+    return record, f"{kind}, {record.get('date', 'date unknown')}, commit {record.get('commit', 'unknown')}"
+
+
+def _incomplete(claim, e):
+    what = f"no {e.args[0]!r}" if isinstance(e, KeyError) and e.args else f"{type(e).__name__}: {e}"
+    return f"not run (incomplete: {what} in {claim.source}/)"
+
+
 def evaluate(out):
-    """[(claim, text, holds, figures present)] for every claim; text "not run: ..." when missing."""
-    rows = []
+    """[Row] for every claim; text "not run (...)" when a file is missing or lacks what it needs."""
+    runs, rows = {}, []
     for claim in CLAIMS:
         try:
             text, holds = claim.measure(out)
+            text, holds = str(text), None if holds is None else bool(holds)
         except Missing as e:
             text, holds = f"not run ({e.args[0]} missing)", None
-        figures = [f for f in claim.figures if os.path.exists(os.path.join(out, f))]
-        rows.append((claim, text, holds, figures))
+        except OSError as e:
+            text, holds = f"not run ({claim.source}/ unreadable: {e})", None
+        except INCOMPLETE as e:
+            text, holds = _incomplete(claim, e), None
+        if claim.source not in runs:
+            runs[claim.source] = describe_run(out, claim.source)
+        record, run_text = runs[claim.source]
+        figures = [f for f in claim.figures if os.path.isfile(os.path.join(out, f))]
+        rows.append(Row(claim, text, holds, figures, record, run_text))
     return rows
+
+
+VERDICTS = {"not run": ("not run", "na"), "quick": ("quick run: no verdict", "na"),
+            "unknown": ("unknown provenance: no verdict", "na")}
+FULL_VERDICTS = {True: ("holds", "ok"), False: ("does not hold", "no"), None: ("see figure", "na")}
+
+
+def verdict(row):
+    """(label, css class) of a row's verdict cell."""
+    return FULL_VERDICTS[row.holds] if row.status == "full" else VERDICTS[row.status]
 
 
 def build_report(out="out", report_dir=None):
@@ -269,24 +364,36 @@ def build_report(out="out", report_dir=None):
     images = os.path.join(report_dir, "img")
     os.makedirs(images, exist_ok=True)
     rows = evaluate(out)
-    verdict = {True: ("holds", "ok"), False: ("does not hold", "no"), None: ("see figure", "na")}
     body = []
     for title, beyond in (("The dissertation's figures and tables", False), ("Beyond the dissertation", True)):
-        body.append(f"<h2>{title}</h2><table><tr><th>ref</th><th>claim</th><th>measured</th><th>verdict</th><th>figure</th></tr>")
-        for claim, text, holds, figures in rows:
-            if claim.beyond != beyond:
+        body.append(f"<h2>{title}</h2><table><tr><th>ref</th><th>claim</th><th>measured</th><th>verdict</th>"
+                    f"<th>run</th><th>figure</th></tr>")
+        for row in rows:
+            if row.claim.beyond != beyond:
                 continue
             cells = []
-            for f in figures:
+            for f in row.figures:
                 name = f.replace("/", "__")
                 shutil.copyfile(os.path.join(out, f), os.path.join(images, name))
                 cells.append(f'<a href="img/{name}"><img src="img/{name}" alt="{html.escape(f)}"></a>')
-            label, css = verdict[holds] if not text.startswith("not run") else ("not run", "na")
-            body.append(f"<tr><td>{html.escape(claim.ref)}</td><td>{html.escape(claim.claim)}</td>"
-                        f"<td>{html.escape(text)}</td><td class=\"{css}\">{label}</td><td>{''.join(cells) or '-'}</td></tr>")
+            label, css = verdict(row)
+            body.append(f"<tr><td>{html.escape(row.claim.ref)}</td><td>{html.escape(row.claim.claim)}</td>"
+                        f"<td>{html.escape(row.text)}</td><td class=\"{css}\">{html.escape(label)}</td>"
+                        f"<td>{html.escape(row.run_text)}</td><td>{''.join(cells) or '-'}</td></tr>")
         body.append("</table>")
-    counts = [sum(1 for _, t, h, _ in rows if h is v and not t.startswith("not run")) for v in (True, False)]
-    missing = sum(1 for _, t, _, _ in rows if t.startswith("not run"))
+    sources = {}
+    for row in rows:
+        sources.setdefault(row.claim.source, row)
+    body.append("<h2>Runs</h2><table><tr><th>out/ subdirectory</th><th>run</th><th>arguments</th></tr>")
+    for source, row in sources.items():
+        argv = row.run.get("argv") if row.run is not None else None
+        argv = " ".join(map(str, argv)) if isinstance(argv, list) else ""
+        body.append(f"<tr><td>{html.escape(source)}/</td><td>{html.escape(row.run_text)}</td>"
+                    f"<td><code>{html.escape(argv) or '-'}</code></td></tr>")
+    body.append("</table>")
+    statuses = [row.status for row in rows]
+    counts = [sum(1 for row in rows if row.status == "full" and row.holds is v) for v in (True, False)]
+    unverified, missing = statuses.count("quick") + statuses.count("unknown"), statuses.count("not run")
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>continuum_drake reproduction report</title>
 <style>
@@ -297,8 +404,11 @@ img {{ max-width: 360px; display: block; margin-bottom: 4px; }}
 .ok {{ background: #d8f5d0; }} .no {{ background: #f8d4d0; }} .na {{ background: #eee; }}
 </style></head><body>
 <h1>continuum_drake: reproduction of Frazelle (2021)</h1>
-<p>{counts[0]} claims hold, {counts[1]} do not, {missing} not run. Every number is read from the files
-the <code>diagrams/</code> scripts write under <code>out/</code>; <code>make reproduce</code> runs them at full length.</p>
+<p>{counts[0]} claims hold, {counts[1]} do not, {unverified} have no verdict (quick run or unknown provenance),
+{missing} not run. Every number is read from the files the <code>diagrams/</code> scripts write under
+<code>out/</code>; <code>make reproduce</code> runs them at full length. Only a full run gets a verdict: a
+<code>--quick</code> run's numbers, or numbers without a <code>run.json</code> saying how they were made, are
+shown but never counted as holding.</p>
 {''.join(body)}
 <script>
 // For headless checks: record on the page how many images loaded.
@@ -320,8 +430,10 @@ def main(argv=None):
     parser.add_argument("--out", default="out")
     args = parser.parse_args(argv)
     path = build_report(args.out)
-    for claim, text, holds, _ in evaluate(args.out):
-        print(f"{claim.ref:<28} {('-' if holds is None else 'holds' if holds else 'NO'):<6} {text}")
+    short = {"not run": "-", "quick": "quick", "unknown": "?"}
+    for row in evaluate(args.out):
+        mark = short.get(row.status) or ("-" if row.holds is None else "holds" if row.holds else "NO")
+        print(f"{row.claim.ref:<28} {mark:<6} {row.text}")
     print(f"wrote {path}")
 
 

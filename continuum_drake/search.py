@@ -24,7 +24,7 @@ independent seeded runs at once (the runs are the leading array axis).
 """
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -367,58 +367,6 @@ def actor_critic(problem, starts, iterations, alpha, beta, gamma, rng, record=Fa
     return LearningRun(theta, w, history, visited)
 
 
-# ----- studies -------------------------------------------------------------------------------
-@dataclass
-class StudyResult:
-    """A study: the problem, every run's final theta (runs, F), the (S, A) action
-    probabilities averaged over the runs, and per-run theta histories when recorded."""
-
-    problem: SearchProblem
-    theta: np.ndarray
-    policy: np.ndarray
-    starts: np.ndarray
-    theta_history: np.ndarray | None = None
-    settings: dict = field(default_factory=dict)
-
-
-def _study(problem, starts, iterations, alpha, beta, gamma, seed, record):
-    run = actor_critic(problem, starts, iterations, alpha, beta, gamma, np.random.default_rng(seed), record)
-    policy = action_probabilities(problem, run.theta).mean(axis=0)
-    settings = dict(iterations=iterations, alpha=alpha, beta=beta, gamma=gamma, seed=seed)
-    return StudyResult(problem, run.theta, policy, np.asarray(starts), run.theta_history, settings)
-
-
-def planar_study(runs_per_state=10, iterations=1500, alpha=0.1, beta=0.3, gamma=0.95, seed=0, problem=None,
-                 record=False):
-    """4.1.5: ``runs_per_state`` runs from each start state of the planar problem."""
-    problem = SearchProblem.planar() if problem is None else problem
-    starts = np.repeat(problem.start_states(), runs_per_state)
-    return _study(problem, starts, iterations, alpha, beta, gamma, seed, record)
-
-
-def spatial_study(runs=5, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed=0, problem=None):
-    """4.1.6: ``runs`` runs from random start states of the spatial problem, theta recorded."""
-    problem = SearchProblem.spatial() if problem is None else problem
-    starts = np.random.default_rng([seed, 1]).choice(problem.start_states(), runs)
-    return _study(problem, starts, iterations, alpha, beta, gamma, seed, True)
-
-
-def learning_rate_study(problem, alphas=(0.001, 0.01, 0.1, 0.5, 1.0), betas=(0.002, 0.02, 0.2, 0.3, 0.6, 1.0),
-                        samples=10, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed=0):
-    """4.1.7: mean theta history (iterations + 1, F) over ``samples`` random-start runs for
-    each alpha (at ``beta``) and each beta (at ``alpha``). Returns {("alpha", value): mean,
-    ("beta", value): mean}."""
-    out = {}
-    for key, values in (("alpha", alphas), ("beta", betas)):
-        for i, value in enumerate(values):
-            a, b = (value, beta) if key == "alpha" else (alpha, value)
-            rng = np.random.default_rng([seed, i, key == "beta"])
-            starts = rng.choice(problem.start_states(), samples)
-            run = actor_critic(problem, starts, iterations, a, b, gamma, rng, record=True)
-            out[(key, value)] = run.theta_history.mean(axis=0)
-    return out
-
-
 def occupancy(problem, policy, steps=50, starts=None):
     """Probability of being in each state after ``steps`` steps of the (S, A) policy, from a
     uniform distribution over ``starts`` (default all start states)."""
@@ -433,5 +381,21 @@ def occupancy(problem, policy, steps=50, starts=None):
     return p
 
 
+_MOVED_TO_EXPERIMENTS = ("StudyResult", "planar_study", "spatial_study", "learning_rate_study")
+"""The dissertation's studies, now in ``continuum_drake.experiments.search_studies``."""
+
+
+def __getattr__(name):
+    # Deprecated aliases of the studies the README showed here; the library never imports them.
+    if name in _MOVED_TO_EXPERIMENTS:
+        import importlib
+        import warnings
+
+        warnings.warn(f"continuum_drake.search.{name} moved to continuum_drake.experiments.search_studies.{name}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module("continuum_drake.experiments.search_studies"), name)
+    raise AttributeError(f"module 'continuum_drake.search' has no attribute {name!r}")
+
+
 __all__ = ["Dof", "image_features", "SearchProblem", "action_probabilities", "actor_critic", "LearningRun",
-           "StudyResult", "planar_study", "spatial_study", "learning_rate_study", "occupancy"]
+           "occupancy"]

@@ -12,27 +12,26 @@ Jacobian d(l1, l2, l3)/d(U, V, s)); the PCC model applies the section torque on 
 
 import math
 from dataclasses import dataclass, field
+from typing import List
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, BasicVector_, LeafSystem, LeafSystem_
+from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.primitives import AffineSystem, Saturation
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.kinematics import block_tendon_jacobian
+from continuum_drake.params import P_MAX
 from continuum_drake.pcc import PccModel
 
-P_MAX = 0.55e6
-"""Largest muscle pressure [Pa] (about 80 psi; chosen, plausible for the OctArm)."""
 
-
-@dataclass(frozen=True)
+@dataclass
 class MuscleParams:
     """McKibben muscles of a multi-section arm."""
 
     p_max: float = P_MAX
     """Largest pressure [Pa]; pressures are limited to [0, p_max]."""
-    max_force: tuple = (60.0, 40.0, 25.0)
+    max_force: List[float] = field(default_factory=lambda: [60.0, 40.0, 25.0])
     """Force of one muscle at p_max (relative to p_rest) per section, base to tip [N]; chosen
     with ``OCTARM``'s axial stiffness so that all three muscles from 0 to p_max span the
     section's extension range: k_s (s_max - s_min) / 2 = 3 max_force."""
@@ -104,7 +103,7 @@ def make_pressure_saturation(model, muscles=MuscleParams()):
     return system
 
 
-@dataclass(frozen=True)
+@dataclass
 class SlaveControllerParams:
     """Gains of the slave's configuration controller in section coordinates (U, V, s)."""
 
@@ -243,19 +242,19 @@ def SlaveController_(T):
 SlaveController = SlaveController_[None]
 
 
-@dataclass(frozen=True)
+@dataclass
 class SurfaceParams:
     """A compliant, frictionless plane: contact force k * penetration + b * penetration rate."""
 
-    point: tuple = (0.0, 0.0, 0.0)
+    point: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     """A point on the plane [m] (base frame)."""
-    normal: tuple = (-1.0, 0.0, 0.0)
+    normal: List[float] = field(default_factory=lambda: [-1.0, 0.0, 0.0])
     """Unit normal pointing into the free side; the solid lies opposite it."""
     stiffness: float = 3000.0
     """Contact stiffness [N/m] per backbone point."""
     damping: float = 30.0
     """Contact damping [N s/m] per backbone point (only while penetrating, never pulling)."""
-    radius: tuple = field(default=())
+    radius: List[float] = field(default_factory=list)
     """Per backbone point, the backbone's radius [m] to add to the point's clearance; () = 0."""
 
     def __post_init__(self):
@@ -266,79 +265,90 @@ class SurfaceParams:
             raise ValueError("stiffness must be > 0 and damping >= 0")
 
 
-class PlanarSurface(LeafSystem):
-    """Compliant unilateral contact between a PCC robot's backbone points and a plane.
+@TemplateSystem.define("PlanarSurface_", T_list=SYSTEM_SCALARS)
+def PlanarSurface_(T):
+    class Impl(LeafSystem_[T]):
+        """Compliant unilateral contact between a PCC robot's backbone points and a plane.
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: PlanarSurface
-        input_ports:
-        - state
-        output_ports:
-        - generalized_force
-        - contact_force
+            name: PlanarSurface
+            input_ports:
+            - state
+            output_ports:
+            - generalized_force
+            - contact_force
 
-    ``state`` is the PccPlant's [q; qd]. Each segment tip (the backbone points after the
-    base) that penetrates the plane by delta > 0 is pushed out along the normal with
-    max(0, k delta + b delta_dot) [N]; ``generalized_force`` (nq) = sum J_k^T f_k, for the
-    plant's ``external_forces``; ``contact_force`` (1) the total normal force [N].
-    Kinematics from Drake's multibody algebra on an internal context.
-    """
+        ``state`` is the PccPlant's [q; qd]. Each segment tip (the backbone points after the
+        base) that penetrates the plane by delta > 0 is pushed out along the normal with
+        max(0, k delta + b delta_dot) [N]; ``generalized_force`` (nq) = sum J_k^T f_k, for the
+        plant's ``external_forces``; ``contact_force`` (1) the total normal force [N].
+        Kinematics from Drake's multibody algebra on an internal context.
+        """
 
-    def __init__(self, model, params=SurfaceParams()):
-        super().__init__()
-        from pydrake.multibody.tree import JacobianWrtVariable
+        def _construct(self, model, params=SurfaceParams(), converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._copy_arguments = dict(model=model, params=params)
+            from pydrake.multibody.tree import JacobianWrtVariable
 
-        from continuum_drake.multibody import internal_plant, multibody_projection
+            from continuum_drake.multibody import internal_plant, multibody_projection
 
-        self.model = model
-        self.params = params
-        self._plant = internal_plant(model)
-        self._context = self._plant.CreateDefaultContext()
-        self._P, self._p0 = multibody_projection(model)
-        self._frames = [self._plant.GetBodyByName(f"seg{j}").body_frame() for j in range(model.num_segments)]
-        self._tips = [np.array([[0.0], [0.0], [model.segment_rest_length[j]]]) for j in range(model.num_segments)]
-        self._normal = np.asarray(params.normal, dtype=float)
-        self._offset = float(self._normal @ np.asarray(params.point, dtype=float))
-        self._radius = np.zeros(model.num_segments) if not params.radius else np.asarray(params.radius, dtype=float)
-        if self._radius.shape != (model.num_segments,):
-            raise ValueError(f"radius needs one value per backbone point ({model.num_segments})")
-        self._wrt = JacobianWrtVariable.kV
-        nq = model.nq
-        self._P2 = np.block([[self._P, np.zeros_like(self._P)], [np.zeros_like(self._P), self._P]])
-        self._p02 = np.concatenate([self._p0, np.zeros_like(self._p0)])
-        self._zero = np.zeros(nq)
-        self._poses = self._plant.get_body_poses_output_port()
-        self._body_indices = [int(self._plant.GetBodyByName(f"seg{j}").index()) for j in range(model.num_segments)]
-        self._tip_length = model.segment_rest_length
-        self._state = self.DeclareVectorInputPort("state", 2 * nq)
-        self.DeclareVectorOutputPort("generalized_force", BasicVector(nq), self._calc_force)
-        self.DeclareVectorOutputPort("contact_force", BasicVector(1), self._calc_total)
+            self.model = model
+            self.params = params
+            self._plant = internal_plant(model)
+            self._context = self._plant.CreateDefaultContext()
+            self._P, self._p0 = multibody_projection(model)
+            self._frames = [self._plant.GetBodyByName(f"seg{j}").body_frame() for j in range(model.num_segments)]
+            self._tips = [np.array([[0.0], [0.0], [model.segment_rest_length[j]]]) for j in range(model.num_segments)]
+            self._normal = np.asarray(params.normal, dtype=float)
+            self._offset = float(self._normal @ np.asarray(params.point, dtype=float))
+            self._radius = np.zeros(model.num_segments) if not params.radius else np.asarray(params.radius, dtype=float)
+            if self._radius.shape != (model.num_segments,):
+                raise ValueError(f"radius needs one value per backbone point ({model.num_segments})")
+            self._wrt = JacobianWrtVariable.kV
+            nq = model.nq
+            self._P2 = np.block([[self._P, np.zeros_like(self._P)], [np.zeros_like(self._P), self._P]])
+            self._p02 = np.concatenate([self._p0, np.zeros_like(self._p0)])
+            self._zero = np.zeros(nq)
+            self._poses = self._plant.get_body_poses_output_port()
+            self._body_indices = [int(self._plant.GetBodyByName(f"seg{j}").index()) for j in range(model.num_segments)]
+            self._tip_length = model.segment_rest_length
+            self._state = self.DeclareVectorInputPort("state", 2 * nq)
+            self.DeclareVectorOutputPort("generalized_force", BasicVector_[T](nq), self._calc_force)
+            self.DeclareVectorOutputPort("contact_force", BasicVector_[T](1), self._calc_total)
 
-    def _contacts(self, context):
-        x = self._state.Eval(context)
-        plant, pc = self._plant, self._context
-        plant.SetPositionsAndVelocities(pc, self._P2 @ x + self._p02)
-        poses = self._poses.Eval(pc)
-        X = np.array([poses[i].GetAsMatrix34() for i in self._body_indices])  # (S, 3, 4)
-        tips = X[:, :, 3] + X[:, :, 2] * self._tip_length[:, None]
-        depths = self._offset + self._radius - tips @ self._normal
-        if depths.max() <= 0:
-            return self._zero, 0.0
-        tau = np.zeros(self.model.nq)
-        total = 0.0
-        world = plant.world_frame()
-        for k in np.flatnonzero(depths > 0):
-            J = plant.CalcJacobianTranslationalVelocity(pc, self._wrt, self._frames[k], self._tips[k], world,
-                                                        world) @ self._P
-            rate = -self._normal @ (J @ x[self.model.nq:])
-            force = max(0.0, self.params.stiffness * depths[k] + self.params.damping * rate)
-            tau += J.T @ (force * self._normal)
-            total += force
-        return tau, total
+        def _contacts(self, context):
+            x = self._state.Eval(context)
+            plant, pc = self._plant, self._context
+            plant.SetPositionsAndVelocities(pc, self._P2 @ x + self._p02)
+            poses = self._poses.Eval(pc)
+            X = np.array([poses[i].GetAsMatrix34() for i in self._body_indices])  # (S, 3, 4)
+            tips = X[:, :, 3] + X[:, :, 2] * self._tip_length[:, None]
+            depths = self._offset + self._radius - tips @ self._normal
+            if depths.max() <= 0:
+                return self._zero, 0.0
+            tau = np.zeros(self.model.nq)
+            total = 0.0
+            world = plant.world_frame()
+            for k in np.flatnonzero(depths > 0):
+                J = plant.CalcJacobianTranslationalVelocity(pc, self._wrt, self._frames[k], self._tips[k], world,
+                                                            world) @ self._P
+                rate = -self._normal @ (J @ x[self.model.nq:])
+                force = max(0.0, self.params.stiffness * depths[k] + self.params.damping * rate)
+                tau += J.T @ (force * self._normal)
+                total += force
+            return tau, total
 
-    def _calc_force(self, context, output):
-        output.SetFromVector(self._contacts(context)[0])
+        def _calc_force(self, context, output):
+            output.SetFromVector(self._contacts(context)[0])
 
-    def _calc_total(self, context, output):
-        output.SetFromVector([self._contacts(context)[1]])
+        def _calc_total(self, context, output):
+            output.SetFromVector([self._contacts(context)[1]])
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, **other._copy_arguments, converter=converter)
+
+    return Impl
+
+
+PlanarSurface = PlanarSurface_[None]

@@ -92,6 +92,22 @@ class MeshcatRobotDrawer:
             self.meshcat.SetTransform(f"{path}/{name}", RigidTransform(rpy, offset))
 
 
+def offline_meshcat():
+    """A ``pydrake.geometry.Meshcat`` for recording replays to save with ``save_static_html``,
+    without Drake's "listening at http://localhost:..." line (a URL that dies with the script)."""
+    import logging
+
+    from pydrake.geometry import Meshcat
+
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(max(logging.WARNING, level))
+    try:
+        return Meshcat()
+    finally:
+        logger.setLevel(level)
+
+
 def save_static_html(meshcat, path):
     """Write Meshcat's self-contained replay page (``meshcat.StaticHtml()``) atomically."""
     write_text_atomic(path, meshcat.StaticHtml())

@@ -1,81 +1,96 @@
 """Kinematics demo: the 3-section OctArm drawn in a few constant-curvature shapes.
 
-Writes out/kinematics_demo.png (matplotlib, one panel per shape) and
-out/kinematics_demo.html (a self-contained Meshcat replay stepping through the shapes).
+The shapes are ``continuum_drake.experiments.kinematics_shapes.KinematicsShapes`` (straight, C
+bend, S bend, spatial extended; ``--config`` may give others). Writes <out>/kinematics_demo.png
+(matplotlib, one panel per shape), <out>/kinematics_demo.html (a self-contained Meshcat replay
+stepping through the shapes, one per second) and <out>/run.json.
 
-    python diagrams/kinematics_demo.py [--out out]
+    python diagrams/kinematics_demo.py [--out out] [--config FILE.yaml] [--print-config] [--quick]
 """
 
 import argparse
 import os
+import sys
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
-from continuum_drake.kinematics import jones_to_allen, section_transforms, tendon_lengths  # noqa: E402
+from continuum_drake.experiments.kinematics_shapes import KinematicsShapes, allen_configurations  # noqa: E402
+from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.kinematics import section_transforms, tendon_lengths  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic  # noqa: E402
 from continuum_drake.params import OCTARM  # noqa: E402
 from continuum_drake.visualization import (  # noqa: E402
+    SECTION_COLORS,
     MeshcatRobotDrawer,
+    offline_meshcat,
     plot_robot_3d,
     save_static_html,
     set_axes_equal,
 )
 
 
-def demo_shapes():
-    """Named (N, 3) Allen configurations of the OctArm: straight, C, S and a spatial twist."""
-    s = [sec.length for sec in OCTARM]
-    return {
-        "straight": np.array([[0.0, 0.0, si] for si in s]),
-        "C bend": np.array([jones_to_allen(si, np.pi / 3 / si, 0.0) for si in s]),
-        "S bend": np.array([jones_to_allen(s[0], np.pi / 4 / s[0], 0.0),
-                            jones_to_allen(s[1], np.pi / 2 / s[1], np.pi),
-                            jones_to_allen(s[2], np.pi / 4 / s[2], 0.0)]),
-        "spatial, extended": np.array(
-            [jones_to_allen(sec.s_max, np.pi / 4 / sec.s_max, phi)
-             for sec, phi in zip(OCTARM, (0.0, 2 * np.pi / 3, 4 * np.pi / 3))]),
-    }
-
-
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="out", help="output directory")
-    args = parser.parse_args()
-
-    shapes = demo_shapes()
-    fig = plt.figure(figsize=(4 * len(shapes), 4.5))
+def plot_shapes(shapes, path):
+    fig = plt.figure(figsize=(4.3 * len(shapes), 4.6))
     all_points = []
     for k, (name, q) in enumerate(shapes.items()):
         ax = fig.add_subplot(1, len(shapes), k + 1, projection="3d")
         all_points.append(plot_robot_3d(ax, q))
         ax.set_title(name)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
     for ax in fig.axes:
         set_axes_equal(ax, np.vstack(all_points))
-    fig.tight_layout()
-    png = os.path.join(args.out, "kinematics_demo.png")
-    save_figure_atomic(fig, png, dpi=110)
+    names = ("proximal", "middle", "distal") if len(OCTARM) == 3 else [f"section {i + 1}" for i in range(len(OCTARM))]
+    handles = [Line2D([], [], color=SECTION_COLORS[i % len(SECTION_COLORS)], lw=3, label=f"{name} section")
+               for i, name in enumerate(names)]
+    handles.append(Line2D([], [], color="k", marker="o", ls="", ms=4, label="section tip"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
 
-    from pydrake.geometry import Meshcat
 
-    meshcat = Meshcat()
+def save_replay(shapes, path):
+    meshcat = offline_meshcat()
     drawer = MeshcatRobotDrawer(meshcat, [sec.radius for sec in OCTARM], frames=True)
     meshcat.StartRecording(set_visualizations_while_recording=False)
     for k, q in enumerate(shapes.values()):
         drawer.draw(q, time=1.0 * k)
     meshcat.StopRecording()
     meshcat.PublishRecording()
-    html = os.path.join(args.out, "kinematics_demo.html")
-    save_static_html(meshcat, html)
+    save_static_html(meshcat, path)
 
-    print(f"{'shape':<20} {'tip x':>8} {'tip y':>8} {'tip z':>8}   tendon lengths of the tip section [m]")
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_run_arguments(parser, "out")
+    args = parser.parse_args(argv)
+    try:
+        settings = settings_from(args, KinematicsShapes, KinematicsShapes.quick_study)
+    except ValueError as error:
+        parser.error(str(error))
+
+    shapes = allen_configurations(settings)
+    png = os.path.join(args.out, "kinematics_demo.png")
+    plot_shapes(shapes, png)
+    html = os.path.join(args.out, "kinematics_demo.html")
+    save_replay(shapes, html)
+    finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
+
+    width = max(20, max(len(name) for name in shapes) + 1)
+    print(f"{'shape':<{width}} {'tip x [m]':>9} {'tip y [m]':>9} {'tip z [m]':>9}   "
+          "tendon lengths of the tip section [m]")
     for name, q in shapes.items():
         tip = section_transforms(q)[-1][:3, 3]
+        tip = np.where(np.abs(tip) < 5e-5, 0.0, tip)  # no "-0.0000"
         lengths = tendon_lengths(*q[-1], OCTARM[-1].d)
-        print(f"{name:<20} {tip[0]:8.4f} {tip[1]:8.4f} {tip[2]:8.4f}   {np.round(lengths, 4)}")
+        print(f"{name:<{width}} {tip[0]:9.4f} {tip[1]:9.4f} {tip[2]:9.4f}   {np.round(lengths, 4)}")
     print(f"wrote {png}\nwrote {html}")
 
 

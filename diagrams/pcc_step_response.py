@@ -1,10 +1,13 @@
 """Table 3.2 experiments (Ch. 3.4) and the Fig. 3.15 damping rerun on the PCC model.
 
-For each experiment writes under out/pcc/: <slug>_joints.png (every joint angle over time,
-as Figs. 3.8-3.14), <slug>_backbone.png (3D backbone snapshots), <slug>.html (Meshcat
-replay) and <slug>_steady_state.csv; and prints a summary table.
+The runs are ``continuum_drake.experiments.pcc_steps.run_pcc_step_study`` (settings
+``PccStepStudy``). For each experiment writes under out/pcc/: <slug>_joints.png (every joint
+angle over time, as Figs. 3.8-3.14), <slug>_backbone.png (3D backbone snapshots), <slug>.html
+(Meshcat replay) and <slug>_steady_state.csv; also pcc_step_response.svg (the block diagram) and
+run.json; and prints a summary table.
 
-    python diagrams/pcc_step_response.py [--out out/pcc] [--duration 20] [--only exp1 exp4]
+    python diagrams/pcc_step_response.py [--out out/pcc] [--quick] [--config FILE.yaml] [--print-config]
+        [--duration 20] [--only exp1 exp4] [--no-html] [--svg PATH]
 """
 
 import argparse
@@ -19,28 +22,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
-from continuum_drake.pcc_experiments import (  # noqa: E402
-    DEFAULT_DURATION,
-    DEFAULT_INTEGRATOR,
-    FIG_3_15,
+from continuum_drake.config_io import save_config  # noqa: E402
+from continuum_drake.experiments.pcc_steps import (  # noqa: E402
     STEP_TIME,
-    TABLE_3_2,
-    experiment_torques,
-    run_experiment,
+    PccStepStudy,
+    joint_labels,
+    run_pcc_step_study,
+    study_diagram,
 )
-from continuum_drake.pcc_experiments import build_experiment_diagram, experiment_model  # noqa: E402
-from continuum_drake.visualization import SECTION_COLORS, record_pcc_replay, save_diagram_svg  # noqa: E402
+from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
+from continuum_drake.simulation import ProgressPrinter  # noqa: E402
+from continuum_drake.validation import validate_config  # noqa: E402
+from continuum_drake.visualization import SECTION_COLORS, offline_meshcat, record_pcc_replay  # noqa: E402
 
 SECTION_NAMES = ("proximal", "distal")
-
-
-def joint_labels(model):
-    labels = [None] * model.nq
-    for j in range(model.num_segments):
-        labels[model.u_index[j]] = f"u{j + 1}"
-        labels[model.v_index[j]] = f"v{j + 1}"
-    return labels
 
 
 def plot_joints(experiment, model, t, q, path):
@@ -51,10 +47,10 @@ def plot_joints(experiment, model, t, q, path):
         for j in range(i * n, (i + 1) * n):
             for index, style in ((model.u_index[j], "-"), (model.v_index[j], "--")):
                 ax.plot(t, q[:, index], style, label=labels[index])
-        ax.axvline(STEP_TIME, color="0.7", lw=0.8)
+        ax.axvline(STEP_TIME, color="0.7", lw=0.8, label=f"step ({STEP_TIME:g} s)")
         ax.set_title(f"{SECTION_NAMES[i]} section")
         ax.set_xlabel("time [s]")
-        ax.legend(ncol=2, fontsize=8)
+        ax.legend(ncol=2, fontsize=8, title="joint (-: u, --: v)", title_fontsize=8)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("joint angle [rad]")
     fig.suptitle(f"Experiment {experiment.number}: {experiment.name}"
@@ -84,70 +80,83 @@ def plot_backbone(experiment, model, t, q, path):
     ax.set_xlim(-half, half)
     ax.set_ylim(-half, half)
     ax.set_zlim(-1.8 * half, 0.2 * half)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, title="snapshot", title_fontsize=7)
     ax.set_title(f"Experiment {experiment.number}: hanging backbone")
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
 
 
-def steady_state_csv(model, experiment, t, q):
-    tau = experiment_torques(model, experiment).value(t[-1])
-    residual = model.static_residual(q[-1], tau)
+def steady_state_csv(run):
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(["joint", "q_final_rad", "tau_final_Nm", "static_residual_Nm"])
-    for label, qi, ti, ri in zip(joint_labels(model), q[-1], tau, residual):
+    for label, qi, ti, ri in zip(joint_labels(run.model), run.q[-1], run.tau_final, run.static_residual):
         writer.writerow([label, f"{qi:.9f}", f"{ti:.6f}", f"{ri:.3e}"])
-    return buffer.getvalue(), np.abs(residual).max()
+    return buffer.getvalue()
+
+
+def select_settings(parser, args):
+    """``settings_from`` with ``--only`` and ``--duration`` applied on top (and then printed by
+    ``--print-config``); a bad value is a parser error naming the field."""
+    print_config, args.print_config = args.print_config, False
+    try:
+        settings = settings_from(args, PccStepStudy, PccStepStudy.quick_study)
+        if args.only is not None:
+            settings.experiments = list(args.only)
+        if args.duration is not None:
+            settings.duration = args.duration
+        validate_config(settings)
+    except ValueError as error:
+        parser.error(str(error))
+    if print_config:
+        sys.stdout.write(save_config(settings))
+        raise SystemExit(0)
+    return settings
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=os.path.join("out", "pcc"))
-    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION, help="simulated seconds")
-    parser.add_argument("--only", nargs="*", help="experiment slugs, e.g. exp1 exp5_damped")
+    add_run_arguments(parser, os.path.join("out", "pcc"))
+    parser.add_argument("--duration", type=float, help="simulated seconds per experiment (overrides the settings)")
+    parser.add_argument("--only", nargs="+", metavar="SLUG",
+                        help="experiment slugs, e.g. exp1 exp5_damped (overrides the settings)")
     parser.add_argument("--no-html", action="store_true", help="skip the Meshcat replays")
-    parser.add_argument("--svg", default=os.path.join(os.path.dirname(os.path.abspath(__file__)),
-                                                      "pcc_step_response.svg"),
-                        help="where to write the block diagram ('' to skip)")
+    parser.add_argument("--svg", help="where to write the block diagram (default <out>/pcc_step_response.svg; "
+                                      "'' to skip)")
     args = parser.parse_args(argv)
-    if not args.duration > STEP_TIME:
-        parser.error(f"--duration must exceed the step time {STEP_TIME} s")
+    settings = select_settings(parser, args)
+    svg = os.path.join(args.out, "pcc_step_response.svg") if args.svg is None else args.svg
 
-    experiments = [e for e in TABLE_3_2 + (FIG_3_15,) if not args.only or e.slug in args.only]
-    if not experiments:
-        parser.error(f"--only matched no experiment; choose from {[e.slug for e in TABLE_3_2 + (FIG_3_15,)]}")
-    meshcat = None
-    if not args.no_html:
-        from pydrake.geometry import Meshcat
-
-        meshcat = Meshcat()
     os.makedirs(args.out, exist_ok=True)
-    if args.svg:
-        model = experiment_model(experiments[0])
-        diagram, _ = build_experiment_diagram(model, experiment_torques(model, experiments[0]))
-        save_diagram_svg(diagram, args.svg)
-    print(f"integrator: {DEFAULT_INTEGRATOR}", file=sys.stderr)
-    rows = []
-    for k, experiment in enumerate(experiments):
-        print(f"[{k + 1}/{len(experiments)}] {experiment.slug}: {experiment.name} ...", file=sys.stderr, flush=True)
-        model, t, x, stats = run_experiment(experiment, duration=args.duration)
-        q = x[:, : model.nq]
-        base = os.path.join(args.out, experiment.slug)
-        plot_joints(experiment, model, t, q, base + "_joints.png")
-        plot_backbone(experiment, model, t, q, base + "_backbone.png")
-        text, residual = steady_state_csv(model, experiment, t, q)
-        write_text_atomic(base + "_steady_state.csv", text)
+    if svg:
+        from continuum_drake.visualization import save_diagram_svg
+
+        try:
+            save_diagram_svg(study_diagram(settings), svg, max_depth=2)  # the torque source and plant inside
+        except RuntimeError as e:
+            print(f"block diagram skipped: {e}", file=sys.stderr)
+    config = settings.simulator
+    print(f"integrator: {config.integration_scheme}, accuracy {config.accuracy:g}, "
+          f"max step {config.max_step_size:g} s", file=sys.stderr)
+    runs = run_pcc_step_study(settings, progress=lambda m: print(m, file=sys.stderr, flush=True),
+                              simulation_progress=ProgressPrinter)
+    meshcat = None if args.no_html else offline_meshcat()
+    for run in runs:
+        base = os.path.join(args.out, run.experiment.slug)
+        plot_joints(run.experiment, run.model, run.times, run.q, base + "_joints.png")
+        plot_backbone(run.experiment, run.model, run.times, run.q, base + "_backbone.png")
+        write_text_atomic(base + "_steady_state.csv", steady_state_csv(run))
         if meshcat is not None:
-            record_pcc_replay(meshcat, model, t, q, base + ".html")
-        bends = model.section_bends(q[-1])
-        rows.append((experiment.slug, experiment.name, stats["real_time_factor"], residual, bends))
-    print(f"{'experiment':<12} {'name':<30} {'RTF':>6} {'|E+G-tau|':>10}  final section bends (u, v) [rad]")
-    for slug, name, rtf, residual, bends in rows:
-        bend_text = "  ".join(f"({u:+.3f}, {v:+.3f})" for u, v in bends)
-        print(f"{slug:<12} {name:<30} {rtf:6.1f} {residual:10.1e}  {bend_text}")
-    print(f"wrote {len(rows)} experiments under {args.out}")
+            record_pcc_replay(meshcat, run.model, run.times, run.q, base + ".html")
+    finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
+
+    print(f"{'experiment':<12} {'name':<30} {'RTF [x]':>8} {'|E+G-tau| [N m]':>16}  final section bends (u, v) [rad]")
+    for run in runs:
+        bend_text = "  ".join(f"({u:+.3f}, {v:+.3f})" for u, v in run.final_bends())
+        print(f"{run.experiment.slug:<12} {run.experiment.name:<30} {run.stats['real_time_factor']:8.1f} "
+              f"{run.max_residual:16.1e}  {bend_text}")
+    print(f"wrote {len(runs)} experiments under {args.out}" + ("" if not svg else f" (block diagram {svg})"))
 
 
 if __name__ == "__main__":

@@ -6,10 +6,13 @@ robot pictures, arrows shaded by probability), plus the 15 endoscope views. Spat
 (4.1.6: 135 states, 5 random starts, 2000 iterations, beta 0.2): theta convergence with a
 one-standard-deviation band (Fig. 4.4). Learning rates (4.1.7, Figs. 4.5, 4.6). Obstacles: a
 virtual one (a forbidden state) and a physical slab. Beyond the dissertation: the centring
-feature on a finer grid where several neighbouring states see the goal. Writes
-out/search/*.png, table_4_1.csv/.md, results.json, and diagrams/search_scene.svg.
+feature on a finer grid where several neighbouring states see the goal. The studies and their
+numbers are ``continuum_drake.experiments.search_studies.run_search_study`` (settings
+``SearchStudy``); this script plots and writes out/search/: *.png, table_4_1.csv/.md,
+results.json, search_scene.svg (the scene's block diagram), run.json, and with --meshcat
+search_states.html (a replay of the 15 planar states).
 
-    python diagrams/search_study.py [--quick] [--out out/search] [--meshcat]
+    python diagrams/search_study.py [--quick] [--config FILE.yaml] [--print-config] [--out out/search] [--meshcat]
 """
 
 import argparse
@@ -24,34 +27,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
-from continuum_drake.search import (  # noqa: E402
-    SearchProblem,
-    learning_rate_study,
-    occupancy,
-    planar_study,
-    spatial_study,
+from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.search_studies import (  # noqa: E402
+    THETA_NAMES,
+    SearchStudy,
+    run_search_study,
+    table_4_1,
 )
-from continuum_drake.tendril import Box  # noqa: E402
-
-HERE = os.path.dirname(os.path.abspath(__file__))
-SLAB = Box(size=(0.05, 0.4, 0.3), center=(-0.2, 0.0, 0.3))
-"""A physical obstacle just left of the straight proximal section."""
-THETA_NAMES = ("theta_1 (dI_avg)", "theta_2 (dS_obj)", "theta_3 (B)")
+from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 
 
-def progress(label):
-    print(f"  {label}", file=sys.stderr, flush=True)
-
-
-def table_4_1(problem, policy):
-    """Rows: actions; columns: states S1..S15; entries: percent (Table 4.1's form)."""
-    header = ["action"] + [f"S{s + 1}" for s in range(problem.num_states)]
-    rows = [[name] + [f"{100 * p:.1f}" for p in policy[:, a]] for a, name in enumerate(problem.action_names)]
-    csv = "\n".join(",".join(r) for r in [header] + rows) + "\n"
-    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    md += ["| " + " | ".join(r) + " |" for r in rows]
-    return csv, "\n".join(md) + "\n"
+def say(message):
+    print(f"  {message}", file=sys.stderr, flush=True)
 
 
 def plot_policy(problem, policy, path, title):
@@ -101,6 +88,17 @@ def plot_policy(problem, policy, path, title):
     ax.set_ylim(-3.0 * (rows - 1) - 1.4, 1.4)
     ax.set_aspect("equal")
     ax.axis("off")
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color="k", lw=1.6, label="robot (side view)"),
+               Line2D([], [], color="tab:blue", marker="o", ls="", ms=7, label="goal"),
+               Line2D([], [], color=cmap(0.8), marker="o", ls="", ms=11, mfc="none", mew=2.5,
+                      label="ring: probability of staying"),
+               Line2D([], [], color=cmap(0.8), marker=">", ls="-", lw=2, label="arrow: probability of moving there")]
+    if problem.scene.obstacles:
+        handles.append(Line2D([], [], color="saddlebrown", marker="s", ls="", ms=8, label="obstacle"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=len(handles), fontsize=8,
+              frameon=False)
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
     fig.colorbar(sm, ax=ax, shrink=0.6, label="probability (grey: < 0.5%)")
     names = [problem.dofs[i].name for i in bend_dofs]
@@ -135,17 +133,18 @@ def plot_convergence(history, path, title):
         ax.plot(t, mean, label=name)
         ax.fill_between(t, mean - std, mean + std, alpha=0.25)
     ax.set_xlabel("iteration")
-    ax.set_ylabel("theta")
+    ax.set_ylabel("policy weight theta [dimensionless]")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, title="mean +- 1 std", title_fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
 
 
-def plot_rates(means, key, path):
-    """Figs. 4.5 / 4.6: each theta's mean history for each learning-rate value."""
+def plot_rates(means, key, other, path):
+    """Figs. 4.5 / 4.6: each theta's mean history for each learning-rate value (``other``: the
+    fixed rate, e.g. "beta = 0.2")."""
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     values = [v for (k, v) in means if k == key]
     cmap = plt.get_cmap("plasma")
@@ -157,137 +156,100 @@ def plot_rates(means, key, path):
         ax.set_title(THETA_NAMES[f], fontsize=10)
         ax.set_xlabel("iteration")
         ax.grid(alpha=0.3)
+    axes[0].set_ylabel("mean theta [dimensionless]")
     axes[0].legend(fontsize=7)
-    other = "beta = 0.2" if key == "alpha" else "alpha = 0.1"
     fig.suptitle(f"Impact of {key} on convergence ({other}; mean of the samples)", fontsize=10)
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
 
 
-def plot_centring(problem, occupied, path):
-    fig, ax = plt.subplots(figsize=(7, 3.4))
+def plot_centring(problem, occupied, steps, path):
+    fig, ax = plt.subplots(figsize=(7, 3.6))
     seen = np.nonzero(problem.sees_goal_mask)[0]
     x = np.arange(len(seen))
     for k, (label, occ) in enumerate(occupied.items()):
         ax.bar(x + 0.4 * (k - 0.5), occ[seen], width=0.4, label=label)
     ax.set_xticks(x, [f"S{s + 1}\nV={problem.view_quality()[s]:.2f}" for s in seen], fontsize=8)
-    ax.set_ylabel("occupancy after 200 steps")
-    ax.set_title("Finer planar grid: where the learned policy settles (V = S_obj x centring)", fontsize=10)
+    ax.set_xlabel("goal-seeing state (V: view quality S_obj x centring)")
+    ax.set_ylabel(f"occupancy after {steps} steps\n[probability]")
+    ax.set_title("Finer planar grid: where the learned policy settles", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
 
 
-def into_goal_probability(problem, policy):
-    """For each non-seeing state next to a seeing one: probability of stepping into a seeing state."""
-    sees = problem.sees_goal_mask
-    out = {}
-    for s in problem.start_states():
-        into = [a for a in range(problem.num_actions)
-                if problem.valid[s, a] and not problem.is_stay[a] and sees[problem.next_state[s, a]]]
-        if not sees[s] and into:
-            out[f"S{s + 1}"] = float(policy[s, into].sum())
-    return out
+def save_states_replay(problem, path):
+    """A self-contained Meshcat page cycling through the planar states (one per second)."""
+    from continuum_drake.tendril import TendrilScene
+    from continuum_drake.visualization import offline_meshcat, save_static_html
+
+    meshcat = offline_meshcat()
+    scene = TendrilScene(meshcat=meshcat)
+    meshcat.StartRecording(frames_per_second=1.0, set_visualizations_while_recording=False)
+    for s in range(problem.num_states):
+        scene.context.SetTime(float(s))
+        scene.publish(problem.joint_positions(s))
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    save_static_html(meshcat, path)
+
+
+def rounded(mapping, digits=3):
+    return {k: round(v, digits) for k, v in mapping.items()}
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="short runs (for the tests)")
-    parser.add_argument("--out", default="out/search")
-    parser.add_argument("--meshcat", action="store_true", help="show the planar states in Meshcat")
+    add_run_arguments(parser, os.path.join("out", "search"))
+    parser.add_argument("--meshcat", action="store_true",
+                        help="also save a Meshcat replay of the planar states (search_states.html)")
     args = parser.parse_args(argv)
+    try:
+        settings = settings_from(args, SearchStudy, SearchStudy.quick_study)
+    except ValueError as error:
+        parser.error(str(error))
     out = args.out
     os.makedirs(out, exist_ok=True)
-    results = {}
-    total = time.perf_counter()
+    start = time.perf_counter()
 
-    progress("[1/6] planar study (Table 4.1, Fig. 4.2)")
-    t0 = time.perf_counter()
-    planar = SearchProblem.planar()
-    runs, iterations = (2, 1500) if args.quick else (10, 1500)
-    result = planar_study(runs_per_state=runs, iterations=iterations, problem=planar)
-    results["planar_study_wall_s"] = time.perf_counter() - t0
-    csv, md = table_4_1(planar, result.policy)
+    run = run_search_study(settings, progress=say)
+    results, planar, spatial = run.results, run.planar, run.spatial
+
+    say("figures, tables and block diagram")
+    csv, md = table_4_1(planar.problem, planar.policy)
     write_text_atomic(os.path.join(out, "table_4_1.csv"), csv)
     write_text_atomic(os.path.join(out, "table_4_1.md"), md)
-    plot_policy(planar, result.policy, os.path.join(out, "fig_4_2_planar_policy.png"),
-                f"Planar search policy ({len(result.starts)} runs x {iterations} iterations, averaged)")
-    plot_views(planar, os.path.join(out, "planar_views.png"))
-    sees = planar.sees_goal_mask
-    stay = result.policy[:, planar.is_stay].sum(axis=1)
-    results["planar"] = {
-        "goal_seeing_states": {f"S{s + 1}": planar.features(s)[1] for s in np.nonzero(sees)[0]},
-        "into_goal_probability": into_goal_probability(planar, result.policy),
-        "max_boundary_probability": float(result.policy[~planar.valid].max()),
-        "stay_probability": {f"S{s + 1}": float(stay[s]) for s in np.nonzero(sees)[0]},
-        "theta_mean": result.theta.mean(axis=0).tolist(),
-        "theta_std": result.theta.std(axis=0).tolist(),
-    }
-
-    progress("[2/6] spatial study (Fig. 4.4)")
-    spatial = SearchProblem.spatial()
-    sp = spatial_study(problem=spatial, iterations=500 if args.quick else 2000)
-    plot_convergence(sp.theta_history, os.path.join(out, "fig_4_4_spatial_theta.png"),
-                     f"Spatial search (135 states): theta over {len(sp.starts)} runs, mean +- 1 std")
-    results["spatial"] = {"goal_seeing_states": int(spatial.sees_goal_mask.sum()),
-                          "theta_mean": sp.theta.mean(axis=0).tolist(), "theta_std": sp.theta.std(axis=0).tolist()}
-
-    progress("[3/6] learning rates (Figs. 4.5, 4.6)")
-    means = learning_rate_study(spatial, samples=2 if args.quick else 10, iterations=300 if args.quick else 2000)
-    plot_rates(means, "alpha", os.path.join(out, "fig_4_5_alpha.png"))
-    plot_rates(means, "beta", os.path.join(out, "fig_4_6_beta.png"))
-    results["learning_rates_final_theta"] = {f"{k}={v:g}": m[-1].tolist() for (k, v), m in means.items()}
-
-    progress("[4/6] obstacles")
-    virtual = SearchProblem.planar(forbidden_states=[3])
-    physical = SearchProblem.planar(obstacles=[SLAB])
-    for name, problem in (("virtual_forbid_S4", virtual), ("physical_slab", physical)):
-        policy = planar_study(runs_per_state=runs, problem=problem).policy
+    plot_policy(planar.problem, planar.policy, os.path.join(out, "fig_4_2_planar_policy.png"),
+                f"Planar search policy ({len(planar.starts)} runs x {settings.planar_iterations} iterations, averaged)")
+    plot_views(planar.problem, os.path.join(out, "planar_views.png"))
+    plot_convergence(spatial.theta_history, os.path.join(out, "fig_4_4_spatial_theta.png"),
+                     f"Spatial search ({spatial.problem.num_states} states): theta over {len(spatial.starts)} runs")
+    plot_rates(run.rates, "alpha", f"beta = {settings.spatial_beta:g}", os.path.join(out, "fig_4_5_alpha.png"))
+    plot_rates(run.rates, "beta", f"alpha = {settings.spatial_alpha:g}", os.path.join(out, "fig_4_6_beta.png"))
+    for name, (problem, policy) in run.obstacles.items():
         plot_policy(problem, policy, os.path.join(out, f"policy_{name}.png"), f"Planar policy with obstacle: {name}")
-        reachable = problem.start_states()
-        results[name] = {"blocked_states": [f"S{s + 1}" for s in sorted(problem.blocked)],
-                         "max_invalid_probability": float(policy[reachable][~problem.valid[reachable]].max()),
-                         "into_goal_probability": into_goal_probability(problem, policy)}
-
-    progress("[5/6] beyond: the centring feature")
-    occupied = {}
-    for label, centre in (("S_obj only (4.1.4)", False), ("with centring feature and reward", True)):
-        problem = SearchProblem.planar_fine(centre_feature=centre)
-        policy = planar_study(runs_per_state=3 if args.quick else 10, problem=problem).policy
-        occupied[label] = occupancy(problem, policy, steps=200)
-    plot_centring(problem, occupied, os.path.join(out, "centring_occupancy.png"))
-    quality = problem.view_quality()
-    results["centring"] = {label: {"expected_view_quality": float(occ @ quality),
-                                   "occupancy_of_best_view": float(occ[np.argmax(quality)])}
-                           for label, occ in occupied.items()}
-    results["centring"]["best_view"] = problem.state_name(int(np.argmax(quality)))
-
-    progress("[6/6] block diagram and Meshcat")
+    plot_centring(run.centring_problem, run.occupancy, settings.centring_steps,
+                  os.path.join(out, "centring_occupancy.png"))
     try:
         from continuum_drake.visualization import save_diagram_svg
 
-        save_diagram_svg(planar.scene.diagram, os.path.join(HERE, "search_scene.svg"))
+        save_diagram_svg(planar.problem.scene.diagram, os.path.join(out, "search_scene.svg"))
     except RuntimeError as e:
         print(f"  block diagram skipped: {e}", file=sys.stderr)
+    replay = None
     if args.meshcat:
-        from pydrake.geometry import StartMeshcat
+        say("Meshcat replay of the planar states")
+        replay = os.path.join(out, "search_states.html")
+        save_states_replay(planar.problem, replay)
 
-        from continuum_drake.tendril import TendrilScene
-
-        meshcat = StartMeshcat()
-        scene = TendrilScene(meshcat=meshcat)
-        print(f"Meshcat: {meshcat.web_url()} (cycling through the 15 planar states)")
-        for s in range(planar.num_states):
-            scene.publish(planar.joint_positions(s))
-            time.sleep(1.0)
-
-    results["total_wall_s"] = time.perf_counter() - total
     write_text_atomic(os.path.join(out, "results.json"), json.dumps(results, indent=2))
+    finish_run(out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
     p = results["planar"]
-    print(f"planar: goal-seeing states {p['goal_seeing_states']}")
-    print(f"planar: probability into a goal-seeing state from its neighbours {p['into_goal_probability']}")
+    print("planar: goal-seeing states and their S_obj (goal size in the image, 0-1) "
+          f"{rounded(p['goal_seeing_states'])}")
+    print(f"planar: probability into a goal-seeing state from its neighbours {rounded(p['into_goal_probability'])}")
     print(f"planar: largest probability of a boundary-crossing action {p['max_boundary_probability']:.4f}")
     print(f"planar: theta mean {np.round(p['theta_mean'], 3).tolist()} (study {results['planar_study_wall_s']:.1f} s)")
     print(f"spatial: theta mean {np.round(results['spatial']['theta_mean'], 3).tolist()} "
@@ -296,7 +258,9 @@ def main(argv=None):
         if label != "best_view":
             print(f"centring: {label}: expected view quality {r['expected_view_quality']:.3f}, "
                   f"occupancy of the best view {r['occupancy_of_best_view']:.3f}")
-    print(f"wrote {out}/ in {results['total_wall_s']:.1f} s")
+    if replay is not None:
+        print(f"Meshcat replay of the planar states: {replay}")
+    print(f"wrote {out}/ in {time.perf_counter() - start:.1f} s")
 
 
 if __name__ == "__main__":

@@ -18,7 +18,12 @@ The two-section OctArm of Table 3.1 as a `PccPlant` (2 segments per section, 8 D
 This notebook checks the dissertation's two derivations against each other and against Drake,
 runs one Table 3.2 experiment, and linearises the plant.
 
-Set `CD_NOTEBOOK_DURATION` (seconds) for a shorter run; the tests do."""),
+Set `CD_NOTEBOOK_DURATION` (seconds) for a shorter run; the tests do: the step then comes at a
+quarter of the run instead of Table 3.2's 5 s, so a short run still shows the response.
+
+Open it with Jupyter from the project's environment: `pip install -e '.[dev]'` (or `make test`,
+which creates `.venv`), then `.venv/bin/jupyter lab notebooks/`. Meshcat cells print a URL that
+stays live while the kernel runs."""),
     new_code_cell("""import os
 import numpy as np
 import matplotlib.pyplot as plt
@@ -26,8 +31,8 @@ from IPython.display import SVG, display
 
 from continuum_drake.params import OCTARM_CH3
 from continuum_drake.pcc import PccModel, PccPlant
-from continuum_drake.pcc_experiments import (TABLE_3_2, build_experiment_diagram, experiment_model,
-                                             experiment_torques, simulate)
+from continuum_drake.experiments.pcc_steps import (STEP_TIME, TABLE_3_2, build_experiment_diagram,
+                                                   experiment_model, experiment_torques, simulate)
 from continuum_drake.visualization import diagram_svg, MeshcatSegmentDrawer
 
 DURATION = float(os.environ.get("CD_NOTEBOOK_DURATION", 20.0))
@@ -49,13 +54,15 @@ print("max |N + N^T| =", np.abs(N + N.T).max())"""),
     new_markdown_cell("## Experiment 4 of Table 3.2 as a Drake diagram"),
     new_code_cell("""experiment = TABLE_3_2[3]
 exp_model = experiment_model(experiment)
-diagram, logger = build_experiment_diagram(exp_model, experiment_torques(exp_model, experiment))
-display(SVG(diagram_svg(diagram)))
+step_time = min(STEP_TIME, DURATION / 4)
+diagram, logger = build_experiment_diagram(exp_model, experiment_torques(exp_model, experiment, step_time))
+display(SVG(diagram_svg(diagram.GetSubsystemByName("pcc_step_response"))))
 t, x, stats = simulate(diagram, logger, DURATION)
 print(f"{stats['real_time_factor']:.1f} x real time, {stats['steps']} steps")
 fig, ax = plt.subplots(figsize=(8, 3.5))
 for j in range(exp_model.num_segments):
     ax.plot(t, x[:, exp_model.v_index[j]], label=f"v{j + 1}")
+ax.axvline(step_time, color="k", ls=":", lw=0.8, label="step")
 ax.set_xlabel("time [s]"); ax.set_ylabel("joint angle [rad]"); ax.legend(); ax.grid(alpha=0.3)
 q_end = x[-1, :exp_model.nq]
 print("proximal bend", exp_model.section_bends(q_end)[0], "distal bend", exp_model.section_bends(q_end)[1])"""),
@@ -90,20 +97,24 @@ slave's per-cable errors come back and the 2.5 kHz impedance display turns them 
 forces. Here: experiment 3 of 2.2.9 (an unknown plane next to the slave), with the 0.1 s
 Houston-Clemson delay of 2.4.
 
-Set `CD_NOTEBOOK_DURATION` (seconds) for a shorter run; the tests do."""),
+Set `CD_NOTEBOOK_DURATION` (seconds) for a shorter run; the tests do.
+
+Open it with Jupyter from the project's environment: `pip install -e '.[dev]'` (or `make test`,
+which creates `.venv`), then `.venv/bin/jupyter lab notebooks/`. Meshcat cells print a URL that
+stays live while the kernel runs."""),
     new_code_cell("""import os
 import numpy as np
 import matplotlib.pyplot as plt
 from IPython.display import SVG, display
 
-from continuum_drake.teleop import (DISTAL, build_teleoperation_diagram, experiment_config,
-                                    simulate_teleoperation, bending_direction)
+from continuum_drake.experiments.teleoperation import DISTAL, bending_direction, experiment_config, run_config
+from continuum_drake.teleop import MakeTeleoperation
 from continuum_drake.visualization import diagram_svg
 
 duration = float(os.environ.get("CD_NOTEBOOK_DURATION", 35.0))
 config = experiment_config("unknown_obstacle", one_way_delay=0.1, duration=duration)
-display(SVG(diagram_svg(build_teleoperation_diagram(config, with_loggers=False)[0])))"""),
-    new_code_cell("""result = simulate_teleoperation(config)
+display(SVG(diagram_svg(MakeTeleoperation(config))))"""),
+    new_code_cell("""result = run_config(config)
 print(f"{config.duration:g} s simulated at {result.real_time_factor:.1f} x real time")
 for key, value in result.summary.items():
     print(f"  {key}: {value}")"""),
@@ -112,13 +123,15 @@ for key, value in result.summary.items():
 Fig. 2.11b found the raw forces hard to read. Plotted against the master's bending direction,
 they point at the obstacle (the plane blocks bending towards +x, phi = 0)."""),
     new_code_cell("""s = result.signals
-q = s["master"][:, 3 * DISTAL: 3 * DISTAL + 2]
-total = s["forces"].sum(axis=1)
+q = s["master_configuration"][:, 3 * DISTAL: 3 * DISTAL + 2]
+total = s["cable_forces"].sum(axis=1)
 fig = plt.figure(figsize=(10, 3.8))
 ax = fig.add_subplot(1, 2, 1)
 ax.plot(result.times, q[:, 0], label="u"); ax.plot(result.times, q[:, 1], label="v")
-ax.plot(result.times, total / max(total.max(), 1e-9) * 0.6, label="total force (scaled)", alpha=0.6)
-ax.set_xlabel("time [s]"); ax.legend(); ax.grid(alpha=0.3)
+ax.set_xlabel("time [s]"); ax.set_ylabel("master distal bend [rad]"); ax.legend(loc="upper left"); ax.grid(alpha=0.3)
+force_axis = ax.twinx()
+force_axis.fill_between(result.times, 0, total, color="tab:red", alpha=0.3)
+force_axis.set_ylabel("total cable force [N]", color="tab:red")
 polar = fig.add_subplot(1, 2, 2, projection="polar")
 moving = np.hypot(q[:, 0], q[:, 1]) > 0.1
 polar.scatter(bending_direction(q[moving, 0], q[moving, 1]), total[moving], s=3, c="tab:red")
@@ -137,16 +150,20 @@ CH2_DELAY = [
 The dissertation left the effect of delay open (2.4, 5.1.1). `continuum_drake.analysis`
 linearises the multi-rate loop of Fig. 2.7 (2.5 kHz haptic, 26 Hz link, 2 ms slave, 4 ms
 controller) as one periodic linear system and measures stability by the spectral radius of its
-monodromy (one 0.192 s hyperperiod). Set `CD_NOTEBOOK_QUICK=1` for coarse grids (the tests do)."""),
+monodromy (one 0.192 s hyperperiod). Set `CD_NOTEBOOK_QUICK=1` for coarse grids (the tests do).
+
+Open it with Jupyter from the project's environment: `pip install -e '.[dev]'` (or `make test`,
+which creates `.venv`), then `.venv/bin/jupyter lab notebooks/`. Meshcat cells print a URL that
+stays live while the kernel runs."""),
     new_code_cell("""import os
 import numpy as np
 import matplotlib.pyplot as plt
 from IPython.display import SVG, display
 from continuum_drake.analysis import analysis_config, critical_value, delay_stability_map, validate_point
-from continuum_drake.teleop import build_teleoperation_diagram
+from continuum_drake.teleop import MakeTeleoperation
 from continuum_drake.visualization import diagram_svg
 quick = os.environ.get("CD_NOTEBOOK_QUICK") == "1"
-display(SVG(diagram_svg(build_teleoperation_diagram(analysis_config(0.1), with_loggers=False)[0])))
+display(SVG(diagram_svg(MakeTeleoperation(analysis_config(0.1)))))
 gains = np.geomspace(100, 3000, 5 if quick else 10)
 delays = np.linspace(0.0, 0.3, 4 if quick else 10)
 rho, sigma = delay_stability_map(lambda d, g: analysis_config(d, C_e=g), delays, gains)
@@ -192,15 +209,20 @@ CH4_KMF = [
 
 KMF learns, primitive by primitive, how the tip moves, and combines the nearest remembered
 primitives (eq. 4.12-4.17) to step towards each goal. Here: the 3 DoF mapping on the line of
-4.2.5 (`CD_NOTEBOOK_QUICK=1`: its first 4 goals only)."""),
+4.2.5 (`CD_NOTEBOOK_QUICK=1`: its first 4 goals only).
+
+Open it with Jupyter from the project's environment: `pip install -e '.[dev]'` (or `make test`,
+which creates `.venv`), then `.venv/bin/jupyter lab notebooks/`. Meshcat cells print a URL that
+stays live while the kernel runs."""),
     new_code_cell("""import os
 import numpy as np
 import matplotlib.pyplot as plt
 from IPython.display import SVG, display
-from continuum_drake.kmf_experiments import build_kmf_diagram, line_path, run_kmf
+from continuum_drake.experiments.kmf_tracking import line_path, run_kmf
+from continuum_drake.kmf_loop import KmfConfig, MakeKmfDiagram
 from continuum_drake.visualization import diagram_svg
 goals = line_path()[:4] if os.environ.get("CD_NOTEBOOK_QUICK") == "1" else line_path()
-display(SVG(diagram_svg(build_kmf_diagram("3dof", goals)[0])))
+display(SVG(diagram_svg(MakeKmfDiagram(KmfConfig(goals=goals.tolist())))))
 run = run_kmf("3dof", goals=goals, duration=300.0)
 print(run.summary)
 seen = np.all(np.isfinite(run.tip), axis=1)
@@ -208,16 +230,17 @@ fig, ax = plt.subplots(figsize=(5, 4))
 ax.plot(run.tip[seen, 0], run.tip[seen, 1], lw=0.8, label="tip")
 for p in goals:
     ax.add_patch(plt.Circle((p[0], p[1]), 0.02, color="tab:green", alpha=0.2))
-ax.plot(goals[:, 0], goals[:, 1], "k.", label="goals"); ax.invert_yaxis(); ax.set_aspect("equal"); ax.legend()"""),
+ax.plot(goals[:, 0], goals[:, 1], "k.", label="goals"); ax.invert_yaxis(); ax.set_aspect("equal"); ax.legend()
+ax.set_xlabel("camera x [m]"); ax.set_ylabel("camera y [m]")"""),
     new_markdown_cell("## Meshcat: the OctArm and the goals (open the printed URL)"),
     new_code_cell("""from pydrake.geometry import Meshcat, Sphere, Rgba
 from pydrake.math import RigidTransform
+from continuum_drake.kmf_loop import kmf_model
 from continuum_drake.perception import KMF_CAMERA
 from continuum_drake.visualization import MeshcatSegmentDrawer
 meshcat = Meshcat()
 print("live view:", meshcat.web_url())
-diagram, handles = build_kmf_diagram("3dof", goals)
-MeshcatSegmentDrawer(meshcat, handles["plant"].model).draw(handles["plant"].model.default_q())
+MeshcatSegmentDrawer(meshcat, kmf_model()).draw(kmf_model().default_q())
 for k, goal in enumerate(goals):
     meshcat.SetObject(f"goals/{k}", Sphere(0.02), Rgba(0.1, 0.8, 0.1, 0.4))
     meshcat.SetTransform(f"goals/{k}", RigidTransform(KMF_CAMERA.multiply(goal)))"""),
@@ -230,12 +253,17 @@ CH4_SEARCH = [
 The Tendril (universal-joint chain of 2.3.1) in a dark, empty world with one bright goal. Each
 discrete configuration is rendered once by an `RgbdSensor` on the tip; the features I_avg and
 S_obj of the image drive a softmax policy learned by Algorithm 2. Set `CD_NOTEBOOK_QUICK=1`
-for fewer runs (the tests do)."""),
+for fewer runs (the tests do).
+
+Open it with Jupyter from the project's environment: `pip install -e '.[dev]'` (or `make test`,
+which creates `.venv`), then `.venv/bin/jupyter lab notebooks/`. Meshcat cells print a URL that
+stays live while the kernel runs."""),
     new_code_cell("""import os
 import numpy as np
 import matplotlib.pyplot as plt
 from IPython.display import SVG, display
-from continuum_drake.search import SearchProblem, planar_study, spatial_study
+from continuum_drake.experiments.search_studies import planar_study, spatial_study
+from continuum_drake.search import SearchProblem
 from continuum_drake.visualization import diagram_svg
 quick = os.environ.get("CD_NOTEBOOK_QUICK") == "1"
 problem = SearchProblem.planar()
@@ -257,7 +285,7 @@ fig, ax = plt.subplots(figsize=(6, 3.5))
 for f, name in enumerate(["dI_avg", "dS_obj", "B"]):
     m, sd = h[:, :, f].mean(0), h[:, :, f].std(0)
     ax.plot(m, label=name); ax.fill_between(np.arange(len(m)), m - sd, m + sd, alpha=0.25)
-ax.set_xlabel("iteration"); ax.legend()
+ax.set_xlabel("iteration"); ax.set_ylabel("theta [-]"); ax.legend()
 print("final theta:", spatial.theta.mean(axis=0).round(2))"""),
     new_markdown_cell("## Live view: the learned policy's most likely path from S1"),
     new_code_cell("""from pydrake.geometry import StartMeshcat

@@ -1,17 +1,18 @@
-"""diagrams/delay_stability.py --quick writes its maps and results."""
+"""diagrams/delay_stability.py --quick writes its maps, results and run.json."""
 
 import json
-import os
-import subprocess
-import sys
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+import pytest
+
+from scripts import load_script
+
+delay_stability = load_script("delay_stability")
 
 
-def test_quick_run(tmp_path):
-    result = subprocess.run([sys.executable, os.path.join(ROOT, "diagrams", "delay_stability.py"), "--quick",
-                             "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stderr
+@pytest.mark.slow
+def test_quick_run(tmp_path, capsys):
+    delay_stability.main(["--quick", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
     for name in ("map_delay_Ce.png", "map_Ce_Cde.png", "critical_delay.png", "autodiff_check.png"):
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
     results = json.loads((tmp_path / "results.json").read_text())
@@ -24,4 +25,19 @@ def test_quick_run(tmp_path):
     assert results["autodiff_check"]["max_relative_mismatch"] < 1e-10
     walls = results["passive_wall_stiffness"]
     assert walls["local_2500Hz_N_per_m"] / walls["over_link_26Hz_N_per_m"] > 90  # 2500 / 26
-    assert "largest C_e stable at 0.1 s one-way delay" in result.stdout
+    assert "largest C_e stable at 0.1 s one-way delay" in out
+    assert json.loads((tmp_path / "run.json").read_text())["quick"] is True
+
+
+def test_print_config_loads_back_and_bad_values_name_the_field(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        delay_stability.main(["--print-config"])
+    path = tmp_path / "study.yaml"
+    path.write_text(capsys.readouterr().out)
+    assert "!ValidationPoint" in path.read_text() or "validation:" in path.read_text()
+    with pytest.raises(SystemExit):
+        delay_stability.main(["--config", str(path), "--print-config"])
+    assert capsys.readouterr().out == path.read_text()
+    path.write_text("max_C_e: 50.0\n")
+    with pytest.raises(ValueError, match="max_C_e"):
+        delay_stability.main(["--config", str(path)])

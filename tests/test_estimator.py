@@ -15,7 +15,7 @@ from continuum_drake.estimator import (
 )
 from continuum_drake.params import OCTARM, OCTARM_CH3
 from continuum_drake.pcc import PccModel, PccPlant
-from continuum_drake.pcc_experiments import TABLE_3_2, run_experiment
+from continuum_drake.experiments.pcc_steps import TABLE_3_2, run_experiment
 
 HANGING = PccModel(OCTARM_CH3)
 BENDS = np.array([[0.3, -0.2], [0.5, 0.7]])

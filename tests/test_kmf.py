@@ -6,7 +6,8 @@ import pytest
 
 from continuum_drake.kinematics import tendon_jacobian
 from continuum_drake.kmf import IntegratorParams, KmfController, KmfMemory, PrimitiveIntegrator, mapping_matrix
-from continuum_drake.kmf_experiments import line_path, primitive_scale, run_kmf
+from continuum_drake.experiments.kmf_tracking import line_path, run_kmf
+from continuum_drake.kmf_loop import primitive_scale
 from continuum_drake.params import OCTARM
 from continuum_drake.perception import KMF_CAMERA, IdealCamera
 
@@ -95,7 +96,7 @@ def test_controller_holds_still_without_a_measurement():
 
     Simulator(controller, context).AdvanceTo(3.5)
     np.testing.assert_array_equal(controller.GetOutputPort("primitive").Eval(context), 0.0)
-    assert len(controller.memory) == 0 and state is not None
+    assert len(controller.memory(context)) == 0 and state is not None
 
 
 def test_rendered_camera_finds_the_marker_where_the_ideal_camera_says():
@@ -135,7 +136,7 @@ def test_three_dof_kmf_reaches_the_first_goals_of_the_line():
 
 
 def test_lemniscate_goals_are_statically_reachable():
-    from continuum_drake.kmf_experiments import lemniscate_path, static_reach_errors
+    from continuum_drake.experiments.kmf_tracking import lemniscate_path, static_reach_errors
 
     goals = lemniscate_path()
     spacing = np.linalg.norm(np.diff(goals, axis=0), axis=1)

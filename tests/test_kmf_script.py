@@ -1,20 +1,36 @@
-"""diagrams/kmf_tracking.py --quick writes its figure and CSV."""
+"""diagrams/kmf_tracking.py --quick writes its figure, CSV, table and run.json."""
 
 import csv
-import os
-import subprocess
-import sys
+import json
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+import pytest
+
+from scripts import load_script
+
+kmf_tracking = load_script("kmf_tracking")
 
 
-def test_quick_run(tmp_path):
-    result = subprocess.run([sys.executable, os.path.join(ROOT, "diagrams", "kmf_tracking.py"), "--quick",
-                             "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stderr
+@pytest.mark.slow
+def test_quick_run(tmp_path, capsys):
+    kmf_tracking.main(["--quick", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
     assert (tmp_path / "3dof_line.png").read_bytes()[:4] == b"\x89PNG"
     rows = list(csv.DictReader(open(tmp_path / "results.csv")))
     assert len(rows) == 1 and rows[0]["goals_reached"] == "5"
-    assert "3dof line" in result.stdout
+    assert "3dof line" in out
     table = (tmp_path / "results.md").read_text()
     assert "| 3dof line | 1 | 5-5 of 5 |" in table
+    assert json.loads((tmp_path / "run.json").read_text())["quick"] is True
+
+
+def test_print_config_loads_back_and_bad_values_name_the_field(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        kmf_tracking.main(["--quick", "--print-config"])
+    path = tmp_path / "study.yaml"
+    path.write_text(capsys.readouterr().out)
+    with pytest.raises(SystemExit):
+        kmf_tracking.main(["--config", str(path), "--print-config"])
+    assert capsys.readouterr().out == path.read_text()
+    path.write_text("seeds: 0\n")
+    with pytest.raises(ValueError, match="seeds"):
+        kmf_tracking.main(["--config", str(path)])

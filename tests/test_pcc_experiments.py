@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from continuum_drake.pcc_experiments import (
+from continuum_drake.experiments.pcc_steps import (
     FIG_3_15,
     STEP_TIME,
     TABLE_3_2,

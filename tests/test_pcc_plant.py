@@ -13,7 +13,7 @@ from pydrake.systems.framework import OutputPortSelection
 from continuum_drake.kinematics import tendon_lengths
 from continuum_drake.params import OCTARM, OCTARM_CH3
 from continuum_drake.pcc import PccModel, PccPlant, PccPlant_
-from continuum_drake.pcc_experiments import configure_integrator
+from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
 
 @pytest.fixture(scope="module")
@@ -151,7 +151,7 @@ def energy_trace(model, q0, duration, scheme, accuracy):
     logger = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.01)
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    configure_integrator(simulator, scheme, accuracy=accuracy, max_step=0.01)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme=scheme, accuracy=accuracy, max_step_size=0.01), simulator)
     context = simulator.get_mutable_context()
     pc = plant.GetMyMutableContextFromRoot(context)
     plant.set_configuration(pc, q0)

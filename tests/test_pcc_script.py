@@ -1,32 +1,63 @@
-"""diagrams/pcc_step_response.py writes its figures, replay, CSV and block diagram."""
+"""diagrams/pcc_step_response.py writes its figures, replay, CSV and block diagram; its settings
+(PccStepStudy) round-trip through --print-config / --config."""
 
 import csv
-import os
-import subprocess
-import sys
+import json
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+import pytest
+
+from continuum_drake.config_io import load_config, save_config
+from continuum_drake.experiments.pcc_steps import PccStepStudy
+from scripts import load_script
 
 
-def test_short_run_writes_every_artifact(tmp_path):
-    svg = tmp_path / "diagram.svg"
-    result = subprocess.run(
-        [sys.executable, os.path.join(ROOT, "diagrams", "pcc_step_response.py"), "--out", str(tmp_path),
-         "--only", "exp4", "--duration", "12", "--svg", str(svg)],
-        capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stderr
+@pytest.mark.slow
+def test_quick_run_writes_every_artifact(tmp_path, capsys):
+    out = tmp_path / "pcc"
+    load_script("pcc_step_response").main(["--quick", "--out", str(out)])
+    captured = capsys.readouterr()
     for suffix in ("_joints.png", "_backbone.png"):
-        assert (tmp_path / f"exp4{suffix}").read_bytes()[:4] == b"\x89PNG"
-    assert (tmp_path / "exp4.html").stat().st_size > 10000
-    rows = list(csv.DictReader(open(tmp_path / "exp4_steady_state.csv")))
+        assert (out / f"exp4{suffix}").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "exp4.html").stat().st_size > 10000
+    rows = list(csv.DictReader(open(out / "exp4_steady_state.csv")))
     assert [r["joint"] for r in rows] == ["u1", "v1", "u2", "v2", "u3", "v3", "u4", "v4"]
     assert max(abs(float(r["static_residual_Nm"])) for r in rows) < 1e-6
     assert float(rows[7]["tau_final_Nm"]) == 1.0
-    assert "<svg" in svg.read_text() and "plant" in svg.read_text()
-    assert "exp4" in result.stdout and "[1/1]" in result.stderr
+    svg = (out / "pcc_step_response.svg").read_text()
+    assert "<svg" in svg and "plant" in svg
+    assert "exp4" in captured.out and "[1/1]" in captured.err
+    record = json.loads((out / "run.json").read_text())
+    assert record["quick"] is True and record["config"] == save_config(PccStepStudy.quick_study())
 
 
-def test_bad_arguments_are_rejected(tmp_path):
-    result = subprocess.run([sys.executable, os.path.join(ROOT, "diagrams", "pcc_step_response.py"),
-                             "--out", str(tmp_path), "--only", "exp99"], capture_output=True, text=True)
-    assert result.returncode == 2 and "exp99" not in os.listdir(tmp_path) and "matched no experiment" in result.stderr
+def test_print_config_round_trips_and_bad_values_name_the_field(tmp_path, capsys):
+    main = load_script("pcc_step_response").main
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--print-config"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    assert "integration_scheme: radau3" in text
+    config = tmp_path / "pcc.yaml"
+    config.write_text(text)
+    loaded = load_config(PccStepStudy, filename=str(config))  # SimulatorConfig has no ==: compare the YAML
+    assert save_config(loaded) == save_config(PccStepStudy()) and loaded.simulator.max_step_size == 0.02
+    with pytest.raises(SystemExit):
+        main(["--config", str(config), "--print-config"])
+    assert capsys.readouterr().out == text
+    with pytest.raises(SystemExit):  # the overrides are part of the printed settings
+        main(["--config", str(config), "--only", "exp1", "exp5_damped", "--duration", "8", "--print-config"])
+    overridden = load_config(PccStepStudy, data=capsys.readouterr().out)
+    assert overridden.experiments == ["exp1", "exp5_damped"] and overridden.duration == 8.0
+
+    bad = tmp_path / "bad.yaml"
+    for yaml, field in (("duration: 4.0\n", "duration"), ("simulator: {integration_scheme: rk99}\n",
+                                                           "simulator.integration_scheme")):
+        bad.write_text(yaml)
+        with pytest.raises(SystemExit) as exit_info:
+            main(["--config", str(bad), "--out", str(tmp_path / "never")])
+        assert exit_info.value.code == 2 and field in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--out", str(tmp_path / "never"), "--only", "exp99"])
+    error = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "exp99" in error and "experiments" in error
+    assert not (tmp_path / "never").exists()

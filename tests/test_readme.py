@@ -4,9 +4,12 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+@pytest.mark.slow
 def test_swap_example_runs_and_both_plants_agree():
     readme = open(os.path.join(ROOT, "README.md")).read()
     block = readme.split("<!-- swap-example:begin -->\n```python\n")[1].split("```\n<!-- swap-example:end -->")[0]

@@ -10,11 +10,9 @@ from continuum_drake.search import (
     SearchProblem,
     action_probabilities,
     actor_critic,
-    learning_rate_study,
     occupancy,
-    planar_study,
-    spatial_study,
 )
+from continuum_drake.experiments.search_studies import learning_rate_study, planar_study, spatial_study
 from continuum_drake.tendril import Box
 
 

@@ -133,9 +133,9 @@ def test_closed_loop_tracks_a_constant_command(time_step):
     diagram = builder.Build()
     simulator = Simulator(diagram)
     if time_step == 0:
-        from continuum_drake.pcc_experiments import configure_integrator
+        from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
-        configure_integrator(simulator, "radau3", accuracy=1e-4, max_step=0.004)
+        ApplySimulatorConfig(SimulatorConfig(integration_scheme="radau3", accuracy=1e-4, max_step_size=0.004), simulator)
     simulator.AdvanceTo(4.0)
     bends = plant.GetOutputPort("section_bends").Eval(plant.GetMyContextFromRoot(simulator.get_context()))
     np.testing.assert_allclose(bends, command, atol=5e-3)  # spring feedforward + PD: small error

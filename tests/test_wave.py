@@ -63,15 +63,16 @@ def test_slave_end_is_stable_for_stiff_couplings():
         WaveParams(b=0.0)
 
 
+@pytest.mark.slow
 def test_wave_teleoperation_at_half_a_second_keeps_observed_energy_non_negative():
-    from continuum_drake.teleop import run_teleoperation
+    from continuum_drake.experiments.teleoperation import run_teleoperation
 
     result = run_teleoperation("unknown_obstacle", one_way_delay=0.5, duration=14.0, channel="wave")
     s = result.signals
     assert result.summary["finite"]
-    assert s["energy"].min() >= -1e-9
-    assert np.abs(s["slave"][:, 6:8]).max() < 1.0  # bounded: follows the +-0.6 rad sweep
-    assert np.abs(s["slave"][:, 6:8]).max() > 0.3  # ... and does follow it
+    assert s["observed_energy"].min() >= -1e-9
+    assert np.abs(s["slave_section_bends"][:, 6:8]).max() < 1.0  # bounded: follows the +-0.6 rad sweep
+    assert np.abs(s["slave_section_bends"][:, 6:8]).max() > 0.3  # ... and does follow it
 
 
 def test_passivity_observer_integrates_port_power():

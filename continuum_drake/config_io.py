@@ -1,0 +1,39 @@
+"""Configurations to and from YAML with Drake's ``pydrake.common.yaml`` (``yaml_load_typed``,
+``yaml_dump_typed``), validated after loading."""
+
+import re
+
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from continuum_drake.validation import validate_config
+
+
+def load_config(schema, filename=None, data=None):
+    """A ``schema`` dataclass (e.g. ``TeleopConfig``) from a YAML file or string: fields the
+    YAML omits keep their defaults; every nested field is validated (``ValueError`` naming it).
+    Union fields take a tag: ``intent: !SweepIntent {theta: 0.5}``."""
+    if (filename is None) == (data is None):
+        raise ValueError("give exactly one of filename and data")
+    try:
+        config = yaml_load_typed(schema=schema, filename=filename, data=data)
+    except (RuntimeError, TypeError, KeyError, ValueError) as error:
+        where = filename if filename is not None else "the YAML data"
+        text = open(filename).read() if filename is not None else data
+        raise ValueError(f"{where} is not a valid {schema.__name__}: {error}{_where(text, str(error))}") from error
+    return validate_config(config)
+
+
+def _where(text, message):
+    """" (line N: ...)" for the first YAML line holding the value a conversion error quotes."""
+    match = re.search(r"'([^']+)'\s*$", message)
+    if match is None:
+        return ""
+    for number, line in enumerate(text.splitlines(), start=1):
+        if re.search(r"[:\[{,\s]\s*" + re.escape(match.group(1)) + r"\s*[,}\]]?\s*$", line.split("#")[0]):
+            return f" (line {number}: {line.strip()})"
+    return ""
+
+
+def save_config(config):
+    """The YAML text of ``config`` (a dataclass), loadable by ``load_config``."""
+    return yaml_dump_typed(config)

@@ -1,0 +1,42 @@
+"""What every ``diagrams/`` script shares: ``--config FILE.yaml``, ``--print-config``, ``--quick``
+and ``--out`` (``add_run_arguments``), the settings they select (``settings_from``) and the
+results directory's provenance (``finish_run``: ``run.json``)."""
+
+import sys
+
+from continuum_drake.config_io import load_config, save_config
+from continuum_drake.experiments.provenance import write_run_record
+
+
+def add_run_arguments(parser, out_default):
+    """Add the common options to an ``argparse`` parser."""
+    parser.add_argument("--config", metavar="FILE.yaml",
+                        help="the run's settings from a YAML file (write one with --print-config)")
+    parser.add_argument("--print-config", action="store_true", help="print the settings as YAML and exit")
+    parser.add_argument("--quick", action="store_true",
+                        help="a short check run (marked quick: the report gives it no verdict)")
+    parser.add_argument("--out", default=out_default, help=f"results directory (default {out_default})")
+
+
+def settings_from(args, schema, quick=None):
+    """The settings ``args`` select: ``--config`` loaded into ``schema`` (validated), else
+    ``quick()`` with ``--quick``, else ``schema()``. With ``--print-config`` the YAML is printed
+    and the process exits (status 0), as ``argparse``'s ``--help`` does."""
+    if args.config:
+        settings = load_config(schema, filename=args.config)
+        if args.quick and hasattr(settings, "quick"):
+            settings.quick = True
+    elif args.quick and quick is not None:
+        settings = quick()
+    else:
+        settings = schema()
+    if args.print_config:
+        sys.stdout.write(save_config(settings))
+        raise SystemExit(0)
+    return settings
+
+
+def finish_run(out_dir, quick, argv, settings=None):
+    """Record the run's provenance in ``<out_dir>/run.json`` (quick or full, date, commit,
+    arguments and the settings as YAML text); returns its path."""
+    return write_run_record(out_dir, quick, argv, None if settings is None else save_config(settings))

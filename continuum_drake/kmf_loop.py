@@ -1,0 +1,156 @@
+"""The KMF loop on the pneumatic OctArm (4.2.5): ``KmfConfig`` and ``MakeKmfDiagram``.
+
+The plant is the extensible 3-section OctArm hanging (gravity along +z of its base), as a
+discrete ``PccPlant``; muscle pressures come from the ``PrimitiveIntegrator`` through pressure
+regulators (first-order lag) and the [0, p_max] limits; the tip is tracked by a rendered camera
+(``perception.add_rendered_camera``: RgbdSensor, RenderEngineVtk, a red marker on the tip found
+by hue filtering) or an ``IdealCamera``; the camera frame ``KMF_CAMERA`` puts the paths, given in
+the camera frame, into the arm's workspace.
+"""
+
+from dataclasses import dataclass, field
+from typing import List
+
+import numpy as np
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, ConstantVectorSource, FirstOrderLowPassFilter
+
+from continuum_drake.kmf import (
+    MAPPINGS,
+    IntegratorParams,
+    KmfController,
+    KmfParams,
+    PrimitiveIntegrator,
+    mapping_matrix,
+)
+from continuum_drake.params import HANGING, OCTARM
+from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.perception import KMF_CAMERA, IdealCamera, add_rendered_camera
+from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation
+from continuum_drake.validation import (
+    require_choice,
+    require_instance,
+    require_nonnegative,
+    require_positive,
+    require_vector,
+)
+
+REGULATOR_TIME_CONSTANT = 0.1
+"""First-order lag of the pressure regulators [s] (chosen)."""
+
+CAMERAS = ("rendered", "ideal")
+
+LEAKY_MUSCLE = 6
+"""The muscle ``KmfConfig.leak`` acts on: muscle 1 of the distal section (4.3.1)."""
+
+
+def kmf_model():
+    """The hanging, extensible 3-section OctArm with 2 segments per section."""
+    return PccModel(OCTARM, 2, extensible=True, gravity=HANGING)
+
+
+def primitive_scale(mapping, sections=OCTARM):
+    """Per-component primitive size: 1 for extension, 1/d (mean muscle radius) for bending."""
+    M = mapping_matrix(mapping, len(sections))
+    d = np.mean([s.d for s in sections])
+    kind = np.tile([1.0 / d, 1.0 / d, 1.0], len(sections))
+    return np.array([kind[np.flatnonzero(M[:, j])[0]] for j in range(M.shape[1])])
+
+
+@dataclass
+class KmfConfig:
+    """One KMF run: the mapping, the goals and the loop's parts."""
+
+    mapping: str = "3dof"
+    """One of ``kmf.MAPPINGS``."""
+    goals: List[List[float]] = field(default_factory=list)
+    """The path: goals (G x 3) [m] in the camera frame, in order."""
+    params: KmfParams = field(default_factory=KmfParams)
+    leak: float = 0.0
+    """Pressure lost by the distal section's muscle 1 [Pa] (4.3.1)."""
+    time_step: float = 0.002
+    """Update period of the discrete PccPlant [s]."""
+    camera: str = "rendered"
+    """"rendered" (RgbdSensor + RenderEngineVtk + marker tracking) or "ideal" (true tip)."""
+    camera_noise: float = 0.0
+    """Standard deviation of the measured tip position [m]."""
+    duration: float = 300.0
+    """Longest run [s]; a run ends earlier when every goal is reached."""
+    simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)
+    """Drake's integrator settings (the loop is discrete: they matter only for extensions)."""
+
+    def __post_init__(self):
+        require_choice("mapping", self.mapping, MAPPINGS)
+        goals = np.asarray(self.goals, dtype=float) if len(self.goals) else np.zeros((0, 3))
+        if goals.ndim != 2 or goals.shape[1] != 3 or not np.all(np.isfinite(goals)):
+            raise ValueError(f"goals must be a list of finite (x, y, z) points [m], got {self.goals!r}")
+        require_instance("params", self.params, KmfParams)
+        require_nonnegative("leak", self.leak)
+        require_positive("time_step", self.time_step)
+        require_choice("camera", self.camera, CAMERAS)
+        require_nonnegative("camera_noise", self.camera_noise)
+        require_positive("duration", self.duration)
+        require_instance("simulator_config", self.simulator_config, SimulatorConfig)
+        for goal in self.goals:
+            require_vector("goals[i]", goal, 3)
+
+
+def MakeKmfDiagram(config):
+    """The KMF loop of ``config`` as a Diagram named "kmf_loop". Subsystems "octarm",
+    "primitive_integrator", "regulators", "pressure_saturation", "muscles", "camera" (or the
+    rendered camera's parts), "kmf" (the ``KmfController``). Exported output ports:
+    ``tip_position`` (3, measured, camera frame [m]), ``goal_index`` (1), ``primitive`` (n
+    [Pa/s]), ``pressures`` (9, saturated [Pa]), ``state`` (the plant's [q, qd])."""
+    if not len(config.goals):
+        raise ValueError("KmfConfig.goals is empty: give the path to track")
+    model = kmf_model()
+    muscles = MuscleParams()
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.time_step))
+    integrator = builder.AddNamedSystem("primitive_integrator", PrimitiveIntegrator(
+        OCTARM, config.mapping, IntegratorParams(p_max=muscles.p_max, p_start=muscles.p_rest)))
+    regulators = builder.AddNamedSystem("regulators", FirstOrderLowPassFilter(REGULATOR_TIME_CONSTANT, 9))
+    saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, muscles))
+    actuation = builder.AddNamedSystem("muscles", make_muscle_actuation(model, muscles))
+    if config.camera == "ideal":
+        camera = builder.AddNamedSystem("camera", IdealCamera(KMF_CAMERA, noise=config.camera_noise,
+                                                              seed=config.params.seed))
+        builder.Connect(plant.GetOutputPort("tip_position"), camera.GetInputPort("tip_position"))
+    else:
+        camera = add_rendered_camera(builder, model, plant.GetOutputPort("state"), noise=config.camera_noise,
+                                     seed=config.params.seed)
+    controller = builder.AddNamedSystem("kmf", KmfController(
+        mapping_matrix(config.mapping).shape[1], np.asarray(config.goals, dtype=float), config.params,
+        scale=primitive_scale(config.mapping)))
+    builder.Connect(controller.GetOutputPort("primitive"), integrator.GetInputPort("primitive"))
+    builder.Connect(integrator.GetOutputPort("pressures"), regulators.get_input_port(0))
+    if config.leak:
+        loss = np.zeros(9)
+        loss[LEAKY_MUSCLE] = -config.leak
+        leak = builder.AddNamedSystem("leak", ConstantVectorSource(loss))
+        add = builder.AddNamedSystem("leaky_muscle", Adder(2, 9))
+        builder.Connect(regulators.get_output_port(0), add.get_input_port(0))
+        builder.Connect(leak.get_output_port(0), add.get_input_port(1))
+        builder.Connect(add.get_output_port(0), saturation.get_input_port(0))
+    else:
+        builder.Connect(regulators.get_output_port(0), saturation.get_input_port(0))
+    builder.Connect(saturation.get_output_port(0), actuation.get_input_port(0))
+    builder.Connect(actuation.get_output_port(0), plant.GetInputPort("tau"))
+    builder.Connect(camera.GetOutputPort("measured_position"), controller.GetInputPort("tip_position"))
+    builder.ExportOutput(camera.GetOutputPort("measured_position"), "tip_position")
+    builder.ExportOutput(controller.GetOutputPort("goal_index"), "goal_index")
+    builder.ExportOutput(controller.GetOutputPort("primitive"), "primitive")
+    builder.ExportOutput(saturation.get_output_port(0), "pressures")
+    builder.ExportOutput(plant.GetOutputPort("state"), "state")
+    diagram = builder.Build()
+    diagram.set_name("kmf_loop")
+    return diagram
+
+
+def set_regulators_at_rest(diagram, context):
+    """Start the pressure regulators of a ``MakeKmfDiagram`` (in ``diagram``'s ``context``) at
+    the muscles' rest pressure, as the integrator's initial output."""
+    regulators = diagram.GetSubsystemByName("regulators")
+    regulators.set_initial_output_value(regulators.GetMyMutableContextFromRoot(context),
+                                        np.full(9, MuscleParams().p_rest))

@@ -1,0 +1,245 @@
+"""``PccPlant``: the PCC robot of ``continuum_drake.pcc.model`` as a scalar-templated Drake system."""
+
+import math
+
+import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression
+from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from continuum_drake.linalg import solve_spd
+from continuum_drake.pcc.model import PccModel
+
+DYNAMICS = ("multibody", "newton_euler", "euler_lagrange")
+
+
+@TemplateSystem.define("PccPlant_")
+def PccPlant_(T):
+    class Impl(LeafSystem_[T]):
+        """The PCC robot as a continuous-time Drake system, state x = [q, qd].
+
+        .. pydrake_system::
+
+            name: PccPlant
+            input_ports:
+            - tau
+            - external_forces
+            output_ports:
+            - state
+            - q
+            - section_bends
+            - tendon_lengths
+            - backbone_points
+            - tip_position
+
+        Inputs: ``tau`` (nq) generalized forces, joint torques [N m] on u/v joints and axial
+        forces [N] on arc-length coordinates; ``external_forces`` (nq, same units) for
+        contact and disturbances, zero when unconnected. Outputs: ``state`` [q; qd];
+        ``q``; ``section_bends`` (N x 2, or N x 3 with s, flattened) the summed (u, v) of each
+        section's joints [rad] (and s [m]); ``tendon_lengths`` (3N) [m] by eq. 2.6-2.8;
+        ``backbone_points`` ((S+1) x 3 flattened, base then segment tips) [m];
+        ``tip_position`` (3) [m]. Outputs depend on the state only (no feedthrough).
+
+        ``dynamics`` selects how M qdd = tau - C qd - G - E - R is evaluated:
+        "multibody" (default, fastest): M, C qd and G from Drake's MultibodyPlant algebra on
+        an internal context of the same chain (``to_sdf``); "newton_euler": the
+        dissertation's Algorithm 1 for the bias terms; "euler_lagrange": eq. 3.26 with
+        Christoffel symbols. All agree to rounding (tests/test_pcc.py).
+
+        ``time_step`` (default 0: continuous) > 0 makes the plant a discrete system, like
+        MultibodyPlant's discrete mode, updated every time_step [s] by a semi-implicit Euler
+        step with the linear springs and dampers implicit:
+        (M + h D + h^2 K) qd+ = M qd + h (tau - C qd - G - K (q - q_rest)), q+ = q + h qd+.
+        It is stable for the stiff damping of light segments at millisecond steps, its
+        fixed points are exactly the static equilibria, and it lets a diagram with fast
+        periodic events (the 2.5 kHz haptic loop) run without restarting an integrator at
+        every event.
+        """
+
+        def _construct(self, model, dynamics="multibody", time_step=0.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(model, PccModel):
+                raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
+            if dynamics not in DYNAMICS:
+                raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
+            if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step >= 0):
+                raise ValueError(f"time_step must be >= 0 s (0: continuous), got {time_step!r}")
+            self.model = model
+            self.dynamics = dynamics
+            self.time_step = float(time_step)
+            nq = model.nq
+            # The model vector sets the default state: straight, at rest length.
+            x0 = np.concatenate([model.rest_q, np.zeros(nq)])
+            self._tau_port = self.DeclareVectorInputPort("tau", nq)
+            self._external_port = self.DeclareVectorInputPort("external_forces", nq)
+            if self.time_step > 0:
+                index = self.DeclareDiscreteState(BasicVector_[T](x0))
+                self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._discrete_update)
+                self.DeclareStateOutputPort("state", index)
+                state_only = {self.xd_ticket()}
+            else:
+                self.DeclareContinuousState(BasicVector_[T](x0), nq, nq, 0)
+                self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
+                state_only = {self.xc_ticket()}
+            N = model.num_sections
+            self.DeclareVectorOutputPort("q", nq, self._calc_q, prerequisites_of_calc=state_only)
+            width = 3 if model.extensible else 2
+            self.DeclareVectorOutputPort(
+                "section_bends", N * width,
+                lambda c, o: o.SetFromVector(model.section_bends(self._q(c)).reshape(-1)),
+                prerequisites_of_calc=state_only)
+            self.DeclareVectorOutputPort(
+                "tendon_lengths", 3 * N, lambda c, o: o.SetFromVector(model.tendon_lengths(self._q(c))),
+                prerequisites_of_calc=state_only)
+            self.DeclareVectorOutputPort(
+                "backbone_points", 3 * (model.num_segments + 1),
+                lambda c, o: o.SetFromVector(model.backbone_points(self._q(c)).reshape(-1)),
+                prerequisites_of_calc=state_only)
+            self.DeclareVectorOutputPort(
+                "tip_position", 3, lambda c, o: o.SetFromVector(model.tip_position(self._q(c))),
+                prerequisites_of_calc=state_only)
+            if dynamics == "multibody":
+                self._setup_multibody()
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.model, other.dynamics, other.time_step, converter=converter)
+
+        def _setup_multibody(self):
+            from continuum_drake.multibody import internal_plant, multibody_projection
+
+            plant = internal_plant(self.model)
+            if T == AutoDiffXd:
+                plant = plant.ToAutoDiffXd()
+            elif T == Expression:
+                plant = plant.ToSymbolic()
+            self._plant = plant
+            self._plant_context = plant.CreateDefaultContext()
+            P, p0 = multibody_projection(self.model)
+            zeros = np.zeros_like(P)
+            self._projection = None if not self.model.extensible else (
+                P, np.block([[P, zeros], [zeros, P]]), np.concatenate([p0, np.zeros_like(p0)]))
+            if self._projection is None:
+                # Same coordinates: let the plant's own forward dynamics (C++) do the solve.
+                self._applied = plant.get_applied_generalized_force_input_port().FixValue(
+                    self._plant_context, np.zeros(self.model.nq))
+            self._stiffness = self.model.stiffness
+            self._damping = self.model.damping
+            self._rest = self.model.rest_q
+            self._has_gravity = bool(np.any(self.model.gravity != 0))
+
+        # ---------------------------------------------------------------- helpers
+        def _x(self, context):
+            if self.time_step > 0:
+                return context.get_discrete_state(0).CopyToVector()
+            return context.get_continuous_state_vector().CopyToVector()
+
+        def _q(self, context):
+            return self._x(context)[: self.model.nq]
+
+        def _calc_q(self, context, output):
+            output.SetFromVector(self._q(context))
+
+        def _generalized_force(self, context):
+            tau = self._tau_port.Eval(context)
+            if self._external_port.HasValue(context):
+                tau = tau + self._external_port.Eval(context)
+            if T == float and not math.isfinite(tau.sum()):  # a NaN or inf anywhere
+                name = "tau" if not np.all(np.isfinite(self._tau_port.Eval(context))) else "external_forces"
+                raise ValueError(f"PccPlant input port '{name}' is not finite: {tau}")
+            return tau
+
+        def _multibody_accelerations(self, q, qd, tau, x=None):
+            plant, ctx = self._plant, self._plant_context
+            net = tau - self._stiffness * (q - self._rest) - self._damping * qd
+            if self._projection is None:
+                plant.SetPositionsAndVelocities(ctx, np.concatenate([q, qd]) if x is None else x)
+                self._applied.GetMutableData().get_mutable_value().SetFromVector(net)
+                return plant.EvalTimeDerivatives(ctx).CopyToVector()[self.model.nq:]
+            # Shared arc lengths: the full chain's M and bias projected onto q (q_full = P q + p0).
+            M, bias = self._mass_and_bias(q, qd, np.concatenate([q, qd]) if x is None else x)
+            rhs = net - bias
+            if T == float:
+                _, qdd, info = _dposv(M, rhs)
+                if info == 0:
+                    return qdd
+            return solve_spd(M, rhs)
+
+        def _mass_and_bias(self, q, qd, x):
+            """M(q) and C(q, qd) qd + G(q) (springs and dampers excluded)."""
+            if self.dynamics != "multibody":
+                M = self.model.mass_matrix(q)
+                if self.dynamics == "newton_euler":
+                    bias = (self.model.inverse_dynamics(q, qd, 0.0 * qd) - self.model.elastic_forces(q)
+                            - self.model.damping_forces(qd))
+                else:
+                    bias = self.model.coriolis_matrix(q, qd) @ qd + self.model.gravity_forces(q)
+                return M, bias
+            plant, ctx = self._plant, self._plant_context
+            if self._projection is None:
+                plant.SetPositionsAndVelocities(ctx, x)
+                M = plant.CalcMassMatrix(ctx)
+                bias = plant.CalcBiasTerm(ctx)
+                if self._has_gravity:
+                    bias = bias - plant.CalcGravityGeneralizedForces(ctx)
+                return M, bias
+            P, P2, p02 = self._projection
+            plant.SetPositionsAndVelocities(ctx, P2 @ x + p02)
+            bias = plant.CalcBiasTerm(ctx)
+            if self._has_gravity:
+                bias = bias - plant.CalcGravityGeneralizedForces(ctx)
+            return P.T @ plant.CalcMassMatrix(ctx) @ P, P.T @ bias
+
+        def _discrete_update(self, context, discrete_state):
+            x = context.get_discrete_state(0).CopyToVector()
+            nq = self.model.nq
+            q, qd = x[:nq], x[nq:]
+            h = self.time_step
+            tau = self._generalized_force(context)
+            M, bias = self._mass_and_bias(q, qd, x)
+            k, b = self.model.stiffness, self.model.damping
+            A = M + np.diag(h * b + h * h * k)
+            rhs = M @ qd + h * (tau - bias - k * (q - self.model.rest_q))
+            qd_new = None
+            if T == float:
+                _, qd_new, info = _dposv(A, rhs)
+                if info != 0:
+                    qd_new = None
+            if qd_new is None:
+                qd_new = solve_spd(A, rhs)
+            discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([q + h * qd_new, qd_new]))
+
+        def accelerations(self, q, qd, tau):
+            """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau."""
+            if self.dynamics == "multibody":
+                return self._multibody_accelerations(q, qd, tau)
+            return self.model.forward_dynamics(q, qd, tau, method=self.dynamics)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            if self.time_step > 0:
+                return  # discrete mode: no continuous state (other systems in a diagram may have some)
+            x = context.get_continuous_state_vector().CopyToVector()
+            nq = self.model.nq
+            q, qd = x[:nq], x[nq:]
+            tau = self._generalized_force(context)
+            if self.dynamics == "multibody":
+                qdd = self._multibody_accelerations(q, qd, tau, x)
+            else:
+                qdd = self.accelerations(q, qd, tau)
+            derivatives.get_mutable_vector().SetFromVector(np.concatenate([qd, qdd]))
+
+        def set_configuration(self, context, q, qd=None):
+            """Write q (and qd, default zero) into a context of this plant."""
+            q = self.model._check("q", np.asarray(q, dtype=float))
+            qd = np.zeros_like(q) if qd is None else self.model._check("qd", np.asarray(qd, dtype=float))
+            if self.time_step > 0:
+                context.SetDiscreteState(0, np.concatenate([q, qd]))
+            else:
+                context.SetContinuousState(np.concatenate([q, qd]))
+
+    return Impl
+
+
+PccPlant = PccPlant_[None]
+"""PccPlant(model, dynamics="multibody", time_step=0.0): see ``PccPlant_``."""

@@ -1,0 +1,77 @@
+"""One simulation loop for every diagram: ``run_diagram`` (Drake ``SimulatorConfig``, progress,
+early stop) and ``ProgressPrinter``."""
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+
+from continuum_drake.validation import require_positive
+
+
+@dataclass
+class RunStats:
+    """What ``run_diagram`` returns: the ``simulator`` (its context holds every log), the
+    simulated end time [s], the wall time [s] of ``AdvanceTo`` and whether ``stop`` ended it."""
+
+    simulator: Simulator
+    simulated: float
+    wall_time: float
+    stopped: bool
+
+    @property
+    def real_time_factor(self):
+        """Simulated seconds per wall-clock second."""
+        return self.simulated / self.wall_time if self.wall_time > 0 else math.inf
+
+
+class ProgressPrinter:
+    """``progress`` callback for ``run_diagram``: one updating line on stderr, at most twice a
+    wall-clock second, with the real-time factor; a newline when the run ends."""
+
+    def __init__(self, label, stream=None):
+        self.label, self.stream = label, sys.stderr if stream is None else stream
+        self._start = self._last = time.perf_counter()
+
+    def __call__(self, t, duration):
+        now = time.perf_counter()
+        done = t >= duration
+        if done or now - self._last >= 0.5:
+            self._last = now
+            rate = t / (now - self._start) if now > self._start else 0.0
+            print(f"\r  {self.label}: {t:6.1f} / {duration:.1f} s simulated ({rate:.1f} x real time)",
+                  end="\n" if done else "", file=self.stream, flush=True)
+
+
+def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, progress=None, interval=1.0,
+                stop=None, context=None):
+    """Simulate ``diagram`` from t = 0 to ``duration`` [s] with ``simulator_config`` (a Drake
+    ``SimulatorConfig``, default Drake's) applied by ``ApplySimulatorConfig``.
+
+    ``set_initial(diagram, context)`` edits the initial context before ``Initialize``;
+    ``progress(t, duration)`` is called every ``interval`` simulated seconds and at the end;
+    ``stop(simulator) -> bool`` is checked at the same times and ends the run early when True.
+    ``context``: simulate this context (default: a new one). Returns ``RunStats``.
+    """
+    require_positive("duration", duration)
+    require_positive("interval", interval)
+    simulator = Simulator(diagram) if context is None else Simulator(diagram, context)
+    ApplySimulatorConfig(SimulatorConfig() if simulator_config is None else simulator_config, simulator)
+    if set_initial is not None:
+        set_initial(diagram, simulator.get_mutable_context())
+    simulator.Initialize()
+    start = time.perf_counter()
+    t, stopped = simulator.get_context().get_time(), False
+    while t < duration:
+        t = min(duration, t + interval)
+        simulator.AdvanceTo(t)
+        if progress is not None:
+            progress(t, duration)
+        if stop is not None and stop(simulator):
+            stopped = t < duration
+            break
+    if stopped and progress is not None:
+        progress(duration, duration)
+    return RunStats(simulator, t, time.perf_counter() - start, stopped)

@@ -1,0 +1,58 @@
+"""Bilateral teleoperation of the OctArm by the HaptOct (Fig. 2.7).
+
+``MakeTeleoperation(config)`` builds the loop as a Diagram with exported ports, from
+``AddHaptOctMaster``, ``AddOctArmSlave`` and one ``Add...Channel`` (``builders``);
+``TeleopConfig`` and the operator intents are in ``config``; ``simulate_teleoperation`` runs a
+loop and logs every exported port (``simulate``). The experiments of 2.2.9 (``experiment_config``,
+``run_teleoperation``) live in ``continuum_drake.experiments.teleoperation``; their old names here
+still resolve, with a ``DeprecationWarning``.
+"""
+
+import importlib
+import warnings
+
+from continuum_drake.teleop.builders import (
+    CHANNEL_BUILDERS,
+    AddDirectChannel,
+    AddHaptOctMaster,
+    AddOctArmSlave,
+    AddWaveChannel,
+    DirectChannel,
+    HaptOctMaster,
+    MakeTeleoperation,
+    OctArmSlave,
+    WaveChannel,
+    rest_command,
+    slave_model,
+)
+from continuum_drake.teleop.config import (
+    CHANNELS,
+    LOG_PERIOD,
+    SLAVE_TIME_STEP,
+    ExtensionIntent,
+    HoldIntent,
+    SweepIntent,
+    TeleopConfig,
+    master_hold,
+)
+from continuum_drake.teleop.simulate import TeleopRun, build_teleoperation_diagram, simulate_teleoperation
+
+_MOVED_TO_EXPERIMENTS = ("EXPERIMENTS", "DISTAL", "SWEEP_PERIOD", "experiment_config", "run_teleoperation",
+                         "summarize", "bending_direction", "TeleopResult")
+"""Names that moved to ``continuum_drake.experiments.teleoperation`` (the experiments layer)."""
+
+
+def __getattr__(name):
+    # Deprecated aliases of the names the README showed here before the layers were split. The
+    # experiments layer is imported only when such a name is asked for, never by the library.
+    if name in _MOVED_TO_EXPERIMENTS:
+        warnings.warn(f"continuum_drake.teleop.{name} moved to continuum_drake.experiments.teleoperation.{name}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module("continuum_drake.experiments.teleoperation"), name)
+    raise AttributeError(f"module 'continuum_drake.teleop' has no attribute {name!r}")
+
+
+__all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "SLAVE_TIME_STEP", "AddDirectChannel", "AddHaptOctMaster",
+           "AddOctArmSlave", "AddWaveChannel", "DirectChannel", "ExtensionIntent", "HaptOctMaster", "HoldIntent",
+           "MakeTeleoperation", "OctArmSlave", "SweepIntent", "TeleopConfig", "TeleopRun", "WaveChannel",
+           "build_teleoperation_diagram", "master_hold", "rest_command", "simulate_teleoperation", "slave_model"]

@@ -1,0 +1,285 @@
+"""Builders of the Fig. 2.7 teleoperation loop, in the style of RussTedrake/manipulation's
+``MakeHardwareStation``: ``AddHaptOctMaster`` and ``AddOctArmSlave`` add one side each to a
+caller's ``DiagramBuilder``; ``AddDirectChannel`` or ``AddWaveChannel`` joins them;
+``MakeTeleoperation`` builds the whole loop as a ``Diagram`` with exported, named ports.
+
+Each ``Add...`` returns a frozen dataclass of handles whose field names equal the names of the
+systems it added (``master.impedance`` is the system named "impedance"). What a side leaves
+unconnected is what a channel connects:
+
+* master: ``impedance.slave_error`` (3N, master cable-length error [m]) and
+  ``haptoct_device.cable_forces`` (3N [N]: what the device displays);
+* slave: ``slave_controller.command`` (3N section coordinates), ``slave_controller.command_age``
+  (1, [s]) and the output ``slave_controller.error`` (3N slave tendon-length error [m]).
+
+The slave lies on a frictionless table that carries its weight (2.2.9), so it is simulated
+without gravity. It is a discrete ``PccPlant`` (``slave_time_step``, 2 ms: the 2.5 kHz haptic
+events would otherwise restart a continuous integrator every 0.4 ms); ``slave_time_step=0``
+makes it continuous, integrated as ``TeleopConfig.simulator_config`` says.
+"""
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Adder, AffineSystem, ConstantVectorSource, MatrixGain
+
+from continuum_drake.haptoct import (
+    HaptOctDevice,
+    HaptOctImpedance,
+    MasterKinematics,
+    Operator,
+    default_scaling,
+    error_to_master_matrix,
+)
+from continuum_drake.kinematics import block_tendon_jacobian, tendon_lengths
+from continuum_drake.network import NetworkLink, WaveVariableLink
+from continuum_drake.params import HAPTOCT, NO_GRAVITY, OCTARM
+from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.slave import PlanarSurface, SlaveController, make_muscle_actuation, make_pressure_saturation
+from continuum_drake.teleop.config import TeleopConfig
+from continuum_drake.validation import validate_config
+
+
+def slave_model(config):
+    """The slave's ``PccModel``: the extensible 3-section OctArm, gravity-free (on its table)."""
+    return PccModel(OCTARM, config.segments_per_section, extensible=True, gravity=NO_GRAVITY)
+
+
+def rest_command(model):
+    """Section coordinates (3N: U, V [rad], s [m]) of the slave straight at its rest lengths."""
+    return np.concatenate([[0.0, 0.0, s.length] for s in model.sections])
+
+
+@dataclass(frozen=True)
+class HaptOctMaster:
+    """Handles of ``AddHaptOctMaster``."""
+
+    haptoct_device: HaptOctDevice
+    operator: Operator
+    impedance: HaptOctImpedance
+    master_kinematics: MasterKinematics
+
+
+@dataclass(frozen=True)
+class OctArmSlave:
+    """Handles of ``AddOctArmSlave`` (``surface`` None without a plane)."""
+
+    model: PccModel
+    octarm: PccPlant
+    slave_controller: SlaveController
+    pressure_saturation: LeafSystem
+    muscles: LeafSystem
+    surface: Optional[PlanarSurface]
+
+
+@dataclass(frozen=True)
+class DirectChannel:
+    """Handles of ``AddDirectChannel``: position forward, error back (2.2.6)."""
+
+    link_master_to_slave: NetworkLink
+    link_slave_to_master: NetworkLink
+    error_to_master: MatrixGain
+
+
+@dataclass(frozen=True)
+class WaveChannel:
+    """Handles of ``AddWaveChannel``."""
+
+    wave_variable_link: LeafSystem
+    cable_velocity: MatrixGain
+    wave_command: AffineSystem
+    slave_position: AffineSystem
+    no_error: ConstantVectorSource
+    cable_force_sum: Adder
+
+
+def _intent(config):
+    if config.channel != "wave":
+        return config.intent
+    # The hand also balances the wave scheme's constant cable pretension (3 cables each).
+    offset = np.tile([0.0, 0.0, 3 * config.wave_pretension / config.operator.axial_stiffness], HAPTOCT.num_sections)
+
+    def intent(t, base=config.intent):
+        q, qd = base(t)
+        return q + offset, qd
+
+    return intent
+
+
+def AddHaptOctMaster(builder, config):
+    """Add the HaptOct side: the operator's hand, the device, the impedance display
+    (eq. 2.4-2.10) and the master kinematics scaled to the slave (2.2.7). Returns
+    ``HaptOctMaster``."""
+    model = slave_model(config)
+    device = builder.AddNamedSystem("haptoct_device", HaptOctDevice(
+        dynamics=config.device, rate=config.haptic_rate, initial=config.intent(0.0)[0],
+        quantize_encoder=config.quantize_encoder))
+    operator = builder.AddNamedSystem("operator", Operator(_intent(config), HAPTOCT.num_sections, config.operator))
+    impedance = builder.AddNamedSystem("impedance", HaptOctImpedance(config.impedance, rate=config.haptic_rate))
+    kinematics = builder.AddNamedSystem("master_kinematics", MasterKinematics(default_scaling(model.sections)))
+    builder.Connect(device.GetOutputPort("configuration"), operator.GetInputPort("device_configuration"))
+    builder.Connect(device.GetOutputPort("velocity"), operator.GetInputPort("device_velocity"))
+    builder.Connect(operator.GetOutputPort("force"), device.GetInputPort("operator_force"))
+    builder.Connect(device.GetOutputPort("cable_lengths"), impedance.GetInputPort("cable_lengths"))
+    builder.Connect(device.GetOutputPort("cable_lengths"), kinematics.GetInputPort("cable_lengths"))
+    return HaptOctMaster(device, operator, impedance, kinematics)
+
+
+def AddOctArmSlave(builder, config):
+    """Add the OctArm side: ``SlaveController`` -> pressure saturation -> McKibben muscles ->
+    ``PccPlant`` (and the ``PlanarSurface`` of ``config.surface``). Returns ``OctArmSlave``."""
+    model = slave_model(config)
+    plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.slave_time_step))
+    controller = builder.AddNamedSystem("slave_controller",
+                                        SlaveController(model, config.muscles, config.slave_controller))
+    saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, config.muscles))
+    muscles = builder.AddNamedSystem("muscles", make_muscle_actuation(model, config.muscles))
+    builder.Connect(plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
+    builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
+    builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
+    builder.Connect(muscles.get_output_port(0), plant.GetInputPort("tau"))
+    surface = None
+    if config.surface is not None:
+        surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
+        builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
+        builder.Connect(surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces"))
+    return OctArmSlave(model, plant, controller, saturation, muscles, surface)
+
+
+def AddDirectChannel(builder, master, slave, config):
+    """Join ``master`` and ``slave`` (None: a slave at rest, zero error) by two
+    ``NetworkLink``s: the master's command forward, the slave's error back, scaled to master
+    cable lengths (``error_to_master_matrix``); the device displays the impedance's forces.
+    Returns ``DirectChannel``."""
+    model = slave_model(config)
+    n = 3 * HAPTOCT.num_sections
+    forward = builder.AddNamedSystem("link_master_to_slave",
+                                     NetworkLink(n, config.master_to_slave, initial=rest_command(model)))
+    back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(n, config.slave_to_master))
+    to_master = builder.AddNamedSystem(
+        "error_to_master", MatrixGain(error_to_master_matrix(default_scaling(model.sections), model.sections)))
+    builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
+    builder.Connect(back.GetOutputPort("output"), to_master.get_input_port(0))
+    builder.Connect(to_master.get_output_port(0), master.impedance.GetInputPort("slave_error"))
+    builder.Connect(master.impedance.GetOutputPort("cable_forces"), master.haptoct_device.GetInputPort("cable_forces"))
+    if slave is not None:
+        builder.Connect(forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command"))
+        builder.Connect(forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age"))
+        builder.Connect(slave.slave_controller.GetOutputPort("error"), back.GetInputPort("input"))
+    else:
+        zero = builder.AddNamedSystem("no_slave", ConstantVectorSource(np.zeros(n)))
+        builder.Connect(zero.get_output_port(0), back.GetInputPort("input"))
+    return DirectChannel(forward, back, to_master)
+
+
+def _affine(matrix, offset):
+    """y = matrix u + offset as a stateless AffineSystem."""
+    rows, columns = matrix.shape
+    return AffineSystem(np.zeros((0, 0)), np.zeros((0, columns)), np.zeros(0), np.zeros((rows, 0)), matrix, offset)
+
+
+def AddWaveChannel(builder, master, slave, config):
+    """Join ``master`` and ``slave`` (None: a slave at rest) by a wave-variable channel per
+    cable (``network.WaveVariableLink``, ``config.wave``) over the two links. The slave follows
+    the wave command through the master kinematics' affine scaling; the device displays the
+    impedance's local terms (max length, bounds) plus the wave force. Returns ``WaveChannel``."""
+    model = slave_model(config)
+    device, n = master.haptoct_device, 3 * HAPTOCT.num_sections
+    J_m = device.cable_jacobian
+    wave = builder.AddNamedSystem("wave_variable_link", WaveVariableLink(
+        n, config.wave, config.master_to_slave, config.slave_to_master, device.cable_lengths(config.intent(0.0)[0]),
+        config.haptic_rate, config.wave_pretension, config.impedance.force_limit, config.impedance.C_e))
+    velocity = builder.AddNamedSystem("cable_velocity", MatrixGain(J_m))
+    builder.Connect(device.GetOutputPort("velocity"), velocity.get_input_port(0))
+    builder.Connect(velocity.get_output_port(0), wave.GetInputPort("master_velocity"))
+    builder.Connect(device.GetOutputPort("cable_lengths"), wave.GetInputPort("master_position"))
+    # Wave command (cable lengths in master units) -> slave section coordinates (Table 2.1 is linear).
+    G, g0 = default_scaling(model.sections).matrices()
+    command = builder.AddNamedSystem("wave_command", _affine(G @ np.linalg.inv(J_m), g0))
+    builder.Connect(wave.GetOutputPort("command"), command.get_input_port(0))
+    # The slave's cable lengths in master units: x_s = J_m G^-1 (J_s^-1 l_s - g0).
+    J_s = block_tendon_jacobian([sec.d for sec in model.sections])
+    back = J_m @ np.linalg.inv(G)
+    position = builder.AddNamedSystem("slave_position", _affine(back @ np.linalg.inv(J_s), -back @ g0))
+    builder.Connect(position.get_output_port(0), wave.GetInputPort("slave_position"))
+    no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
+    builder.Connect(no_error.get_output_port(0), master.impedance.GetInputPort("slave_error"))
+    total = builder.AddNamedSystem("cable_force_sum", Adder(2, n))
+    builder.Connect(master.impedance.GetOutputPort("cable_forces"), total.get_input_port(0))
+    builder.Connect(wave.GetOutputPort("master_force"), total.get_input_port(1))
+    builder.Connect(total.get_output_port(0), device.GetInputPort("cable_forces"))
+    if slave is not None:
+        builder.Connect(command.get_output_port(0), slave.slave_controller.GetInputPort("command"))
+        builder.Connect(wave.GetOutputPort("command_age"), slave.slave_controller.GetInputPort("command_age"))
+        builder.Connect(slave.octarm.GetOutputPort("tendon_lengths"), position.get_input_port(0))
+    else:
+        still = builder.AddNamedSystem("no_slave", ConstantVectorSource(
+            np.concatenate([tendon_lengths(0.0, 0.0, sec.length, sec.d) for sec in model.sections])))
+        builder.Connect(still.get_output_port(0), position.get_input_port(0))
+    return WaveChannel(wave, velocity, command, position, no_error, total)
+
+
+CHANNEL_BUILDERS = {"direct": AddDirectChannel, "wave": AddWaveChannel}
+"""``TeleopConfig.channel`` -> the ``Add...Channel`` function that builds it."""
+
+MASTER_PORTS = ("cable_forces", "master_configuration", "master_velocity", "master_cable_lengths", "hand_force",
+                "master_command", "felt_slave_error")
+"""Ports ``MakeTeleoperation`` always exports (see its docstring)."""
+
+SLAVE_PORTS = ("slave_command", "slave_state", "slave_section_bends", "slave_tendon_lengths", "pressures",
+               "watchdog")
+"""Ports ``MakeTeleoperation`` exports when ``config.with_slave``."""
+
+
+def MakeTeleoperation(config=None):
+    """The Fig. 2.7 loop of ``config`` (a ``TeleopConfig``, validated here) as a Diagram named
+    "teleoperation" with exported output ports:
+
+    * ``cable_forces`` (3N [N]): the tensions the device displays;
+    * ``master_configuration``, ``master_velocity`` (3N: u, v [rad], s [m] per section and
+      rates); ``master_cable_lengths`` (3N [m], the encoder reading);
+    * ``hand_force`` (3N [N m, N m, N]): the interaction force of the operator's hand;
+    * ``master_command`` (3N): the master's scaled command before the channel;
+    * ``felt_slave_error``: direct channel: the slave error in master cable lengths [m] the
+      impedance displays; wave channel: the wave force on the master [N];
+    * with the slave: ``slave_command`` (3N, what reaches the slave controller),
+      ``slave_state`` (the plant's [q, qd]), ``slave_section_bends`` (3N), ``slave_tendon_lengths``
+      (3N [m]), ``pressures`` (3N saturated muscle pressures [Pa]), ``watchdog`` (1);
+    * with a surface: ``contact_force`` (1 [N]); wave channel: ``observed_energy`` (1 [J]).
+
+    Add loggers, visualisers or other systems to it by adding the Diagram to your own builder.
+    """
+    config = validate_config(TeleopConfig() if config is None else config)
+    builder = DiagramBuilder()
+    master = AddHaptOctMaster(builder, config)
+    slave = AddOctArmSlave(builder, config) if config.with_slave else None
+    channel = CHANNEL_BUILDERS[config.channel](builder, master, slave, config)
+    device = master.haptoct_device
+    if config.channel == "direct":
+        builder.ExportOutput(master.impedance.GetOutputPort("cable_forces"), "cable_forces")
+        builder.ExportOutput(channel.error_to_master.get_output_port(0), "felt_slave_error")
+        slave_command = channel.link_master_to_slave.GetOutputPort("output")
+    else:
+        builder.ExportOutput(channel.cable_force_sum.get_output_port(0), "cable_forces")
+        builder.ExportOutput(channel.wave_variable_link.GetOutputPort("master_force"), "felt_slave_error")
+        builder.ExportOutput(channel.wave_variable_link.GetOutputPort("observed_energy"), "observed_energy")
+        slave_command = channel.wave_command.get_output_port(0)
+    builder.ExportOutput(device.GetOutputPort("configuration"), "master_configuration")
+    builder.ExportOutput(device.GetOutputPort("velocity"), "master_velocity")
+    builder.ExportOutput(device.GetOutputPort("cable_lengths"), "master_cable_lengths")
+    builder.ExportOutput(master.operator.GetOutputPort("force"), "hand_force")
+    builder.ExportOutput(master.master_kinematics.GetOutputPort("command"), "master_command")
+    if slave is not None:
+        builder.ExportOutput(slave_command, "slave_command")
+        builder.ExportOutput(slave.octarm.GetOutputPort("state"), "slave_state")
+        builder.ExportOutput(slave.octarm.GetOutputPort("section_bends"), "slave_section_bends")
+        builder.ExportOutput(slave.octarm.GetOutputPort("tendon_lengths"), "slave_tendon_lengths")
+        builder.ExportOutput(slave.pressure_saturation.get_output_port(0), "pressures")
+        builder.ExportOutput(slave.slave_controller.GetOutputPort("watchdog"), "watchdog")
+        if slave.surface is not None:
+            builder.ExportOutput(slave.surface.GetOutputPort("contact_force"), "contact_force")
+    diagram = builder.Build()
+    diagram.set_name("teleoperation")
+    return diagram

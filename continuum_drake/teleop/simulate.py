@@ -1,0 +1,84 @@
+"""Run a teleoperation loop and log every exported port: ``simulate_teleoperation``."""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from continuum_drake.pcc import PccModel
+from continuum_drake.simulation import run_diagram
+from continuum_drake.teleop.builders import MakeTeleoperation, slave_model
+from continuum_drake.teleop.config import TeleopConfig
+
+
+@dataclass
+class TeleopRun:
+    """A finished run: ``signals`` maps each exported port of ``MakeTeleoperation`` to its
+    samples (rows at ``times`` [s], every ``config.log_period``); ``summary`` is filled by the
+    experiment that ran it."""
+
+    config: TeleopConfig
+    times: np.ndarray
+    signals: dict
+    wall_time: float
+    model: PccModel
+    summary: dict = None
+
+    @property
+    def real_time_factor(self):
+        """Simulated seconds per wall-clock second."""
+        return self.config.duration / self.wall_time
+
+
+def simulate_teleoperation(config, progress=None, teleoperation=None):
+    """Simulate ``MakeTeleoperation(config)`` (or the given ``teleoperation`` Diagram built from
+    ``config``) for ``config.duration`` with ``config.simulator_config``; ``progress(t,
+    duration)`` every simulated second. Returns ``TeleopRun``."""
+    builder = DiagramBuilder()
+    loop = builder.AddNamedSystem("teleoperation", MakeTeleoperation(config) if teleoperation is None else teleoperation)
+    loggers = {}
+    for i in range(loop.num_output_ports()):
+        port = loop.get_output_port(i)
+        loggers[port.get_name()] = LogVectorOutput(port, builder, config.log_period)
+    diagram = builder.Build()
+    stats = run_diagram(diagram, config.duration, config.simulator_config, progress=progress)
+    context = stats.simulator.get_context()
+    signals, times = {}, None
+    for name, logger in loggers.items():
+        log = logger.FindLog(context)
+        times = log.sample_times() if times is None else times
+        signals[name] = log.data().T
+    return TeleopRun(config, times, signals, stats.wall_time, slave_model(config))
+
+
+_OLD_HANDLE_NAMES = {"device": "haptoct_device", "operator": "operator", "impedance": "impedance",
+                     "master_kinematics": "master_kinematics", "link_m2s": "link_master_to_slave",
+                     "link_s2m": "link_slave_to_master", "error_scaling": "error_to_master",
+                     "wave_link": "wave_variable_link", "controller": "slave_controller", "plant": "octarm",
+                     "surface": "surface"}
+
+
+def build_teleoperation_diagram(config, with_loggers=True):
+    """Deprecated: use ``MakeTeleoperation`` (and add your own loggers) or
+    ``simulate_teleoperation``. Returns (diagram, handles): ``MakeTeleoperation(config)``,
+    with ``with_loggers`` inside a Diagram that logs every exported port; handles maps the old
+    short names (device, impedance, controller, plant, ...) to subsystems, "model" to the
+    slave's model and "log_<port>" to the loggers."""
+    import warnings
+
+    warnings.warn("build_teleoperation_diagram is deprecated: use MakeTeleoperation or simulate_teleoperation",
+                  DeprecationWarning, stacklevel=2)
+    loop = MakeTeleoperation(config)
+    handles = {"model": slave_model(config)}
+    for old, name in _OLD_HANDLE_NAMES.items():
+        if loop.HasSubsystemNamed(name):
+            handles[old] = loop.GetSubsystemByName(name)
+    if not with_loggers:
+        return loop, handles
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("teleoperation", loop)
+    for i in range(loop.num_output_ports()):
+        port = loop.get_output_port(i)
+        handles["log_" + port.get_name()] = LogVectorOutput(port, builder, config.log_period)
+    return builder.Build(), handles
