@@ -109,8 +109,8 @@ def _linearize(system, context, input_port, output_port=OutputPortSelection.kNoO
 def _controller_operating_state(controller):
     """The slave controller's state at the operating point: its default (rest command and
     measurement, rest pressures) with the 'started' flag set, so that rates are filtered."""
-    x = controller.CreateDefaultContext().get_discrete_state(0).CopyToVector()
-    x[-1] = 1.0
+    x = controller.CreateDefaultContext().get_discrete_state(controller.controller_state).CopyToVector()
+    x[controller.state_layout()["started"]] = 1.0
     return x
 
 
@@ -160,9 +160,9 @@ def linearize_teleoperation(config, operating_point=None):
     muscles.get_input_port(0).FixValue(mc, np.full(n9, config.muscles.p_rest))
     D_m = Linearize(muscles, mc).D()
     cc = controller.CreateDefaultContext()
-    x_p0 = pc.get_discrete_state(0).CopyToVector()
+    x_p0 = pc.get_discrete_state(plant.x_state).CopyToVector()
     rest_lengths = model.tendon_lengths(x_p0[: model.nq])
-    cc.SetDiscreteState(0, _controller_operating_state(controller))
+    cc.SetDiscreteState(controller.controller_state, _controller_operating_state(controller))
     rest_command = model.section_bends(x_p0[: model.nq]).ravel()
     controller.GetInputPort("command").FixValue(cc, rest_command)
     controller.GetInputPort("command_age").FixValue(cc, [0.0])
@@ -170,8 +170,8 @@ def linearize_teleoperation(config, operating_point=None):
     lc = _linearize(controller, cc, "command")
     A_c, B_cmd = lc.A(), lc.B()
     B_len = _linearize(controller, cc, "muscle_lengths").B()
-    o = controller._offsets
-    pressures_rows, error_rows = slice(o[3], o[4]), slice(o[4], o[5])
+    layout = controller.state_layout()
+    pressures_rows, error_rows = layout["pressures"], layout["error"]
     operator = diagram.GetSubsystemByName("operator")
     oc = operator.CreateDefaultContext()
     q_hold = config.intent(0.0)[0]
@@ -185,6 +185,7 @@ def linearize_teleoperation(config, operating_point=None):
     master.GetInputPort("cable_lengths").FixValue(mkc, device.cable_lengths(q_hold))
     D_mk = _linearize(master, mkc, "cable_lengths", master.GetOutputPort("command").get_index()).D() @ device.cable_jacobian
     E = diagram.GetSubsystemByName("error_to_master").D()
+    # TODO(accessor): a public PccModel.tendon_map (d tendon_lengths / d q) instead of the private.
     T_p = np.hstack([model._tendon_map, np.zeros((n9, model.nq))])  # muscle lengths from x_p
 
     # State layout.
@@ -205,7 +206,7 @@ def linearize_teleoperation(config, operating_point=None):
             S[:, b.start + index * n9: b.start + (index + 1) * n9] = np.eye(n9)
         return S
 
-    keep, gain, Jb = device._keep, device._gain, device.cable_jacobian
+    (keep, gain), Jb = device.step_coefficients(), device.cable_jacobian
     p = config.impedance
     T_link = link_ticks * h
 
@@ -299,7 +300,7 @@ def diagram_jacobian(config, ticks):
     n9 = 3 * device.N
     point = {"dev_q": master_hold(), "dev_qd": np.zeros(n9), "imp_F": np.full(n9, config.impedance.pretension),
              "imp_last": np.zeros(n9), "imp_rate": np.zeros(n9), "ctrl": _controller_operating_state(controller),
-             "plant": plant.CreateDefaultContext().get_discrete_state(0).CopyToVector()}
+             "plant": plant.CreateDefaultContext().get_discrete_state(plant.x_state).CopyToVector()}
     sizes = {name: point[name].size for name in SHARED_BLOCKS}
     rows, columns = _layout(SHARED_BLOCKS, sizes), _layout(SEEDED_BLOCKS, sizes)
     seeds = InitializeAutoDiff(np.concatenate([point[name] for name in SEEDED_BLOCKS])).ravel()
@@ -309,24 +310,28 @@ def diagram_jacobian(config, ticks):
 
     ad = diagram.ToAutoDiffXd()
     context = ad.CreateDefaultContext()
+    ad_device, ad_impedance, ad_controller, ad_plant = (
+        ad.GetSubsystemByName(name) for name in ("haptoct_device", "impedance", "slave_controller", "octarm"))
 
-    def sub(name):
-        return ad.GetSubsystemByName(name).GetMyMutableContextFromRoot(context)
+    def sub(system):
+        return system.GetMyMutableContextFromRoot(context)
 
-    ad.GetSubsystemByName("haptoct_device").set_state(sub("haptoct_device"), x["dev_q"], x["dev_qd"])
-    sub("impedance").SetDiscreteState(0, x["imp_F"])
-    sub("impedance").SetDiscreteState(1, np.concatenate([x["imp_last"], x["imp_rate"],
-                                                         [AutoDiffXd(first_packet - link_period)]]))
-    sub("slave_controller").SetDiscreteState(0, x["ctrl"])
-    sub("octarm").SetDiscreteState(0, x["plant"])
+    ad_device.set_state(sub(ad_device), x["dev_q"], x["dev_qd"])
+    sub(ad_impedance).SetDiscreteState(ad_impedance.forces_state, x["imp_F"])
+    sub(ad_impedance).SetDiscreteState(ad_impedance.memory_state, np.concatenate(
+        [x["imp_last"], x["imp_rate"], [AutoDiffXd(first_packet - link_period)]]))
+    sub(ad_controller).SetDiscreteState(ad_controller.controller_state, x["ctrl"])
+    sub(ad_plant).SetDiscreteState(ad_plant.x_state, x["plant"])
     Simulator_[AutoDiffXd](ad, context).AdvanceTo(ticks * h)  # the events at ticks * h wait: ticks updates
 
-    def final(name, group=0):
-        return sub(name).get_discrete_state(group).CopyToVector()
+    def final(system, group):
+        return sub(system).get_discrete_state(group).CopyToVector()
 
-    memory = final("impedance", 1)
-    x_final = np.concatenate([final("haptoct_device", 0), final("haptoct_device", 1), final("impedance", 0),
-                              memory[:n9], memory[n9: 2 * n9], final("slave_controller"), final("octarm")])
+    memory = final(ad_impedance, ad_impedance.memory_state)
+    x_final = np.concatenate([final(ad_device, ad_device.configuration_state),
+                              final(ad_device, ad_device.velocity_state),
+                              final(ad_impedance, ad_impedance.forces_state), memory[:n9], memory[n9: 2 * n9],
+                              final(ad_controller, ad_controller.controller_state), final(ad_plant, ad_plant.x_state)])
     J = ExtractGradient(x_final)
     if J.shape[1] < seeds.size:  # no entry depends on the seeds (an empty gradient)
         J = np.hstack([J, np.zeros((J.shape[0], seeds.size - J.shape[1]))])
@@ -385,7 +390,7 @@ def simulate_perturbation(config, perturbation=None, duration=None):
     device.set_configuration(dc, q_hold + perturbation)
     impedance = loop.GetSubsystemByName("impedance")
     impedance.GetMyMutableContextFromRoot(context).SetDiscreteState(
-        0, np.full(3 * device.N, config.impedance.pretension))  # start in tension, no jolt
+        impedance.forces_state, np.full(3 * device.N, config.impedance.pretension))  # start in tension, no jolt
     simulator.AdvanceTo(config.duration if duration is None else duration)
     log = logger.FindLog(context)
     deviation = np.abs(log.data().T - q_hold).max(axis=1)

@@ -127,6 +127,13 @@ def HaptOctDevice_(T):
             context.SetDiscreteState(self.velocity_state, qd)
             context.SetDiscreteState(self.encoder_state, self.quantize(self.cable_lengths(q)))
 
+        def step_coefficients(self):
+            """(keep, gain), each (3N,): the per-coordinate coefficients of the semi-implicit
+            Euler step before the stops, qd+ = keep * qd + gain * (f_operator - J^T f_cables)
+            and q+ = q + h qd+ (J = ``cable_jacobian``); keep = 1 / (1 + h b / m), gain = h keep / m.
+            Copies: changing them does not change the device."""
+            return self._keep.copy(), self._gain.copy()
+
         def cable_lengths(self, q):
             """Exact cable lengths (3N) [m] for configuration q (3N) by eq. 2.6-2.8."""
             return self.cable_jacobian @ np.asarray(q)
@@ -366,11 +373,13 @@ def HaptOctImpedance_(T):
             self.n = n
             self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
             self._error = self.DeclareVectorInputPort("slave_error", n)
-            forces = self.DeclareDiscreteState(BasicVector_[T](np.zeros(n)))
-            # Memory: [last packet value, de estimate, time of the last packet (-1: none yet)]
-            self.DeclareDiscreteState(BasicVector_[T](np.concatenate([np.zeros(2 * n), [-1.0]])))
+            self.forces_state = self.DeclareDiscreteState(BasicVector_[T](np.zeros(n)))
+            """Discrete-state group of the cable forces [N] (3N), the ``cable_forces`` output."""
+            self.memory_state = self.DeclareDiscreteState(BasicVector_[T](np.concatenate([np.zeros(2 * n), [-1.0]])))
+            """Discrete-state group of the packet memory (6N + 1): [last packet value (3N), de
+            estimate (3N), time of the last packet (-1: none yet)]."""
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
-            self.DeclareStateOutputPort("cable_forces", forces)
+            self.DeclareStateOutputPort("cable_forces", self.forces_state)
             self._max_step = params.force_rate_limit / rate
 
         def _construct_copy(self, other, converter=None):
@@ -392,7 +401,7 @@ def HaptOctImpedance_(T):
 
         def _update(self, context, discrete_state):
             n = self.n
-            memory = context.get_discrete_state(1).CopyToVector()
+            memory = context.get_discrete_state(self.memory_state).CopyToVector()
             lengths = self._lengths.Eval(context)
             error = self._error.Eval(context)
             for name, value in (("slave_error", error), ("cable_lengths", lengths)):
@@ -403,11 +412,12 @@ def HaptOctImpedance_(T):
                 t, t_last = context.get_time(), memory[2 * n]
                 if t_last >= 0:
                     rate = (error - memory[:n]) / max(t - t_last, 1e-9)
-                discrete_state.get_mutable_vector(1).SetFromVector(np.concatenate([error, rate, [t]]))
-            previous = context.get_discrete_state(0).CopyToVector()
+                discrete_state.get_mutable_vector(self.memory_state).SetFromVector(np.concatenate([error, rate, [t]]))
+            previous = context.get_discrete_state(self.forces_state).CopyToVector()
             step = self._max_step
             target = self.forces(lengths, error, rate)
-            discrete_state.get_mutable_vector(0).SetFromVector(previous + np.clip(target - previous, -step, step))
+            discrete_state.get_mutable_vector(self.forces_state).SetFromVector(
+                previous + np.clip(target - previous, -step, step))
 
     return Impl
 

@@ -41,9 +41,10 @@ class IdealCamera(LeafSystem):
         self.X_CB = X_BC.inverse()
         self.noise, self.max_range, self.seed = float(noise), float(max_range), int(seed)
         self._tip = self.DeclareVectorInputPort("tip_position", 3)
-        measured = self.DeclareDiscreteState(np.full(3, np.nan))
+        self.measured_state = self.DeclareDiscreteState(np.full(3, np.nan))
+        """Discrete-state group: the last measured position [m] (``measured_position``)."""
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
-        self.DeclareStateOutputPort("measured_position", measured)
+        self.DeclareStateOutputPort("measured_position", self.measured_state)
 
     def measure(self, p_base, sample=0):
         p = self.X_CB.multiply(np.asarray(p_base, dtype=float))
@@ -55,7 +56,8 @@ class IdealCamera(LeafSystem):
 
     def _update(self, context, discrete_state):
         sample = int(round(context.get_time() * 1e3))
-        discrete_state.get_mutable_vector(0).SetFromVector(self.measure(self._tip.Eval(context), sample))
+        discrete_state.get_mutable_vector(self.measured_state).SetFromVector(
+            self.measure(self._tip.Eval(context), sample))
 
 
 # ---------------------------------------------------------------- rendered camera (4.2.5)
@@ -163,9 +165,10 @@ class MarkerTracker(LeafSystem):
         self.red_min, self.other_max, self.min_pixels = red_min, other_max, min_pixels
         self._color = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
         self._depth = self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
-        measured = self.DeclareDiscreteState(np.full(3, np.nan))
+        self.measured_state = self.DeclareDiscreteState(np.full(3, np.nan))
+        """Discrete-state group: the last measured position [m] (``measured_position``)."""
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
-        self.DeclareStateOutputPort("measured_position", measured)
+        self.DeclareStateOutputPort("measured_position", self.measured_state)
 
     def locate(self, rgba, depth, sample=0):
         """Marker position in C from an (H, W, 4) RGBA and an (H, W) depth image [m], or NaN."""
@@ -190,7 +193,7 @@ class MarkerTracker(LeafSystem):
         rgba = np.array(self._color.Eval(context).data, copy=False)
         depth = np.array(self._depth.Eval(context).data, copy=False)[:, :, 0]
         sample = int(round(context.get_time() * 1e3))
-        discrete_state.get_mutable_vector(0).SetFromVector(self.locate(rgba, depth, sample))
+        discrete_state.get_mutable_vector(self.measured_state).SetFromVector(self.locate(rgba, depth, sample))
 
 
 def add_rendered_camera(builder, model, plant_state_port, X_BS=None, width=320, height=240, fov_y=np.pi / 4,

@@ -190,18 +190,31 @@ def SlaveController_(T):
             self._offsets = np.cumsum([0] + self._sizes)
             initial = np.concatenate([self._rest.ravel(), self._rest.ravel(), np.zeros(3 * N),
                                       np.full(3 * N, muscles.p_rest), np.zeros(3 * N), [0.0], [0.0]])
-            self._state = self.DeclareDiscreteState(BasicVector_[T](initial))
+            self.controller_state = self.DeclareDiscreteState(BasicVector_[T](initial))
+            """The one discrete-state group, laid out as ``state_layout()`` gives."""
             self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
             for name, k in (("pressures", 3), ("error", 4), ("watchdog", 5)):
                 a, b = self._offsets[k], self._offsets[k + 1]
                 self.DeclareVectorOutputPort(
                     name, b - a,
                     lambda context, output, a=a, b=b: output.SetFromVector(
-                        context.get_discrete_state(0).CopyToVector()[a:b]),
+                        context.get_discrete_state(self.controller_state).CopyToVector()[a:b]),
                     prerequisites_of_calc={self.xd_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.model, other.muscles, other.params, converter=converter)
+
+        STATE_BLOCKS = ("command", "measured", "rate", "pressures", "error", "watchdog", "started")
+        """The blocks of ``controller_state``, in order: held command (3N), last measured (U, V, s)
+        (3N), filtered rate (3N), pressures (3N) [Pa], error (3N) [m], watchdog (1) (these three
+        are the ``pressures``, ``error`` and ``watchdog`` outputs) and the started flag (1: after
+        the first update)."""
+
+        def state_layout(self):
+            """{block name: slice of ``controller_state``} for the ``STATE_BLOCKS``; e.g.
+            ``state_layout()["error"]`` are the rows the ``error`` output reads."""
+            o = self._offsets
+            return {name: slice(int(o[k]), int(o[k + 1])) for k, name in enumerate(self.STATE_BLOCKS)}
 
         def slave_configuration(self, muscle_lengths):
             """(N, 3) slave (U, V, s) from muscle lengths by Table 2.1 (linear: J^-1 l)."""
@@ -214,7 +227,7 @@ def SlaveController_(T):
             return np.clip(p, 0.0, self.muscles.p_max)
 
         def _update(self, context, discrete_state):
-            x = context.get_discrete_state(0).CopyToVector()
+            x = context.get_discrete_state(self.controller_state).CopyToVector()
             o = self._offsets
             held, last_q, rate = (x[o[k]: o[k + 1]].reshape(self.N, 3) for k in range(3))
             started = x[o[6]] > 0
@@ -233,7 +246,7 @@ def SlaveController_(T):
                 rate = (1 - self._alpha) * rate + self._alpha * (q_s - last_q) / self._h
             pressures = self.pressures_for(held, q_s, rate)
             error = self._J_block @ held.ravel() - lengths  # L(q_cmd) - l_s, eq. 2.6-2.8
-            discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([
+            discrete_state.get_mutable_vector(self.controller_state).SetFromVector(np.concatenate([
                 held.ravel(), q_s.ravel(), rate.ravel(), pressures, error, [1.0 if stale else 0.0], [1.0]]))
 
     return Impl

@@ -113,11 +113,30 @@ def save_static_html(meshcat, path):
     write_text_atomic(path, meshcat.StaticHtml())
 
 
-def plot_robot_3d(ax, q, points_per_section=30, label=None, alpha=1.0):
-    """Draw the backbone of q ((N, 3) Allen parameters) on a matplotlib 3D axis.
+def plot_robot_3d(ax, q, points_per_section=30, label=None, alpha=1.0, model=None):
+    """Draw a robot's backbone on a matplotlib 3D axis; returns the drawn points (M, 3) [m].
 
-    Sections are coloured as in Meshcat; section tips are marked with dots.
+    Without ``model``, q is (N, 3) Allen parameters (u, v [rad], s [m]) per section, drawn as
+    constant-curvature arcs. With a ``PccModel``, q is that model's (or its ``PccPlant``'s)
+    coordinate vector (nq; the first nq entries of the plant's ``state`` work too), drawn as the
+    rigid-segment chain through the segment tips. Sections are coloured as in Meshcat; section
+    tips are marked with dots.
     """
+    if model is not None:
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 1 or q.size not in (model.nq, 2 * model.nq):
+            raise ValueError(f"q must be the model's {model.nq} coordinates (or its state), got shape {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ValueError("q must be finite")
+        points = model.backbone_points(q[: model.nq])
+        n = model.segments_per_section
+        for i in range(model.num_sections):
+            seg = points[i * n: (i + 1) * n + 1]
+            ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=SECTION_COLORS[i % len(SECTION_COLORS)],
+                    lw=3, alpha=alpha, label=label if i == 0 else None)
+        tips = points[n::n]
+        ax.scatter(tips[:, 0], tips[:, 1], tips[:, 2], color="k", s=8, alpha=alpha)
+        return points
     q = _check_q(q)
     points = robot_backbone_points(q, points_per_section)
     per = points_per_section - 1

@@ -39,6 +39,7 @@ from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noq
 from continuum_drake.report import read_run_record  # noqa: E402
 from continuum_drake.simulation import ProgressPrinter  # noqa: E402
 from continuum_drake.teleop import MakeTeleoperation, TeleopConfig  # noqa: E402
+from continuum_drake.visualization import offline_meshcat  # noqa: E402
 
 CABLE_COLORS = ("tab:blue", "tab:orange", "tab:green")
 SECTION_STYLES = (":", "--", "-")
@@ -165,22 +166,6 @@ def signals_csv(result):
     return buffer.getvalue()
 
 
-def new_meshcat():
-    """A Meshcat without its "listening at http://..." line: that page dies with the script,
-    so the script prints the saved replay's path instead."""
-    import logging
-
-    from pydrake.geometry import Meshcat
-
-    drake_log = logging.getLogger("drake")
-    previous = drake_log.level
-    drake_log.setLevel(logging.WARNING)
-    try:
-        return Meshcat()
-    finally:
-        drake_log.setLevel(previous)
-
-
 def write_replay(result, path, meshcat):
     from pydrake.geometry import Box, Rgba
     from pydrake.math import RigidTransform
@@ -295,7 +280,7 @@ def main(argv=None):
             parser.error("--print-config needs one experiment, not 'all'")
         sys.stdout.write(save_config(configs[0]))
         return None
-    meshcat = None if args.no_html else new_meshcat()
+    meshcat = None if args.no_html else offline_meshcat()
     svg = os.path.join(args.out, "teleoperation.svg") if args.svg is None else args.svg
     results = []
     for k, config in enumerate(configs):

@@ -12,3 +12,18 @@ def load_script(name):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def assert_report_builds(out_root, read=True):
+    """The reproduction report builds from ``out_root`` (whatever it holds) and gives no row a
+    verdict unless that row's results come from a full run; with ``read``, some row reads the
+    quick run's results."""
+    from continuum_drake.report import build_report, evaluate
+
+    rows = evaluate(str(out_root))
+    build_report(str(out_root))
+    assert (out_root / "report" / "index.html").exists()
+    assert not read or any(row.status == "quick" for row in rows)  # the quick run's rows are read ...
+    for row in rows:
+        assert row.status != "quick" or row.holds is None, (row.claim.ref, row.run_text)  # ... without a verdict
+    return rows

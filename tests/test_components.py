@@ -1,4 +1,4 @@
-"""The README's component table is the one the diagrams produce."""
+"""docs/components.md's component table is the one the diagrams produce."""
 
 import os
 
@@ -17,7 +17,7 @@ def test_every_project_component_is_listed_with_its_ports():
     assert "MultibodyPlant" in drake_used and "RgbdSensor" in drake_used
 
 
-def test_readme_table_is_current():
-    readme = open(os.path.join(ROOT, "README.md")).read()
+def test_docs_table_is_current():
+    readme = open(os.path.join(ROOT, "docs", "components.md")).read()
     block = readme.split("<!-- components:begin -->\n")[1].split("<!-- components:end -->")[0]
     assert block == markdown(), "regenerate with: python -m continuum_drake.components"

@@ -4,14 +4,16 @@ import json
 
 import pytest
 
-from scripts import load_script
+from scripts import assert_report_builds, load_script
 
 delay_stability = load_script("delay_stability")
 
 
 @pytest.mark.slow
 def test_quick_run(tmp_path, capsys):
+    root, tmp_path = tmp_path, tmp_path / "delay_stability"
     delay_stability.main(["--quick", "--out", str(tmp_path)])
+    assert_report_builds(root, read=False)  # its rows need the validation a quick run skips
     out = capsys.readouterr().out
     for name in ("map_delay_Ce.png", "map_Ce_Cde.png", "critical_delay.png", "autodiff_check.png"):
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"

@@ -8,13 +8,14 @@ import pytest
 
 from continuum_drake.config_io import load_config
 from continuum_drake.experiments.estimator_validation import EstimatorValidation
-from scripts import load_script
+from scripts import assert_report_builds, load_script
 
 
 @pytest.mark.slow
 def test_quick_validation_run(tmp_path, capsys):
     out = tmp_path / "estimator"
     load_script("estimator_validation").main(["--out", str(out), "--quick"])
+    assert_report_builds(tmp_path)
     captured = capsys.readouterr()
     rows = list(csv.DictReader(open(out / "errors.csv")))
     worst = {}

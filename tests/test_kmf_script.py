@@ -5,14 +5,16 @@ import json
 
 import pytest
 
-from scripts import load_script
+from scripts import assert_report_builds, load_script
 
 kmf_tracking = load_script("kmf_tracking")
 
 
 @pytest.mark.slow
 def test_quick_run(tmp_path, capsys):
+    root, tmp_path = tmp_path, tmp_path / "kmf"
     kmf_tracking.main(["--quick", "--out", str(tmp_path)])
+    assert_report_builds(root)
     out = capsys.readouterr().out
     assert (tmp_path / "3dof_line.png").read_bytes()[:4] == b"\x89PNG"
     rows = list(csv.DictReader(open(tmp_path / "results.csv")))

@@ -8,13 +8,14 @@ import pytest
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.experiments.pcc_steps import PccStepStudy
-from scripts import load_script
+from scripts import assert_report_builds, load_script
 
 
 @pytest.mark.slow
 def test_quick_run_writes_every_artifact(tmp_path, capsys):
     out = tmp_path / "pcc"
     load_script("pcc_step_response").main(["--quick", "--out", str(out)])
+    assert_report_builds(tmp_path)
     captured = capsys.readouterr()
     for suffix in ("_joints.png", "_backbone.png"):
         assert (out / f"exp4{suffix}").read_bytes()[:4] == b"\x89PNG"

@@ -7,13 +7,14 @@ import pytest
 
 from continuum_drake.config_io import load_config
 from continuum_drake.experiments.search_studies import SearchStudy
-from scripts import load_script
+from scripts import assert_report_builds, load_script
 
 
 @pytest.mark.slow
 def test_quick_run(tmp_path, capsys):
     out = tmp_path / "search"
     load_script("search_study").main(["--quick", "--out", str(out), "--meshcat"])
+    assert_report_builds(tmp_path)
     stdout = capsys.readouterr().out
     for name in ("fig_4_2_planar_policy.png", "fig_4_4_spatial_theta.png", "fig_4_5_alpha.png", "fig_4_6_beta.png",
                  "planar_views.png", "policy_physical_slab.png", "policy_virtual_forbid_S4.png",

@@ -6,14 +6,16 @@ import json
 import pytest
 import yaml
 
-from scripts import load_script
+from scripts import assert_report_builds, load_script
 
 teleoperation = load_script("teleoperation")
 
 
 @pytest.mark.slow
 def test_unknown_obstacle_short_run(tmp_path, capsys):
+    root, tmp_path = tmp_path, tmp_path / "teleoperation"
     teleoperation.main(["unknown_obstacle", "--delay", "0.1", "--duration", "12", "--out", str(tmp_path)])
+    assert_report_builds(root)
     out, err = capsys.readouterr()
     base = tmp_path / "unknown_obstacle_delay100ms"
     for suffix in ("_forces.png", "_polar.png"):

@@ -64,3 +64,19 @@ def test_kinematics_demo_writes_png_and_html(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert os.path.getsize(tmp_path / "kinematics_demo.html") > 10000
     assert "straight" in result.stdout and "0.5700" in result.stdout  # 3 x 0.19 m straight
+
+
+def test_plot_robot_3d_draws_a_plant_state_through_its_segment_tips():
+    from continuum_drake.params import OCTARM
+    from continuum_drake.pcc import PccModel
+
+    model = PccModel(OCTARM, 3, extensible=True)
+    rng = np.random.default_rng(2)
+    q = model.default_q() + np.where(np.isin(np.arange(model.nq), model.s_index), 0.0, rng.normal(0, 0.2, model.nq))
+    ax = plt.figure().add_subplot(projection="3d")
+    points = plot_robot_3d(ax, np.concatenate([q, np.zeros(model.nq)]), model=model)  # the plant's state
+    np.testing.assert_allclose(points[-1], model.tip_position(q), atol=1e-12)
+    assert len(ax.lines) == model.num_sections and points.shape == (model.num_segments + 1, 3)
+    with pytest.raises(ValueError, match="coordinates"):
+        plot_robot_3d(ax, q[:-1], model=model)
+    plt.close("all")

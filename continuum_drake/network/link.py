@@ -97,8 +97,9 @@ def NetworkLink_(T):
             if self.initial.shape != (self.size,) or not np.all(np.isfinite(self.initial)):
                 raise ValueError(f"initial must be a finite vector of size {size}")
             self._input = self.DeclareVectorInputPort("input", self.size)
-            self._queue = self.DeclareAbstractState(
+            self.queue_state = self.DeclareAbstractState(
                 AbstractValue.Make(_LinkQueue(held=(-math.inf, -math.inf, self.initial))))
+            """Abstract-state group: the packet held and the packets in flight."""
             self.DeclarePeriodicUnrestrictedUpdateEvent(params.period, 0.0, self._sample)
             self.DeclareVectorOutputPort("output", self.size, self._calc_output,
                                          prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
@@ -127,7 +128,7 @@ def NetworkLink_(T):
 
         def _sample(self, context, state):
             t = numeric_value(context.get_time())
-            queue = context.get_abstract_state(0).get_value()
+            queue = context.get_abstract_state(self.queue_state).get_value()
             held = self._newest(queue, t)
             in_flight = [p for p in queue.in_flight if p[0] > t and p[1] > held[1]]
             index = int(round(t * self.params.rate))
@@ -138,15 +139,15 @@ def NetworkLink_(T):
                 if not all_finite(value):
                     raise ValueError(f"NetworkLink input port 'input' is not finite at t = {t}: {values(value)}")
                 in_flight.append((t + self.params.delay + jitter, t, value))
-            state.get_mutable_abstract_state(0).set_value(_LinkQueue(held=held, in_flight=in_flight))
+            state.get_mutable_abstract_state(self.queue_state).set_value(_LinkQueue(held=held, in_flight=in_flight))
 
         def _calc_output(self, context, output):
-            output.SetFromVector(self._newest(context.get_abstract_state(0).get_value(),
+            output.SetFromVector(self._newest(context.get_abstract_state(self.queue_state).get_value(),
                                               numeric_value(context.get_time()))[2])
 
         def _calc_age(self, context, output):
             t = numeric_value(context.get_time())
-            sent = self._newest(context.get_abstract_state(0).get_value(), t)[1]
+            sent = self._newest(context.get_abstract_state(self.queue_state).get_value(), t)[1]
             output.SetFromVector([t if sent == -math.inf else t - sent])
 
     return Impl

@@ -35,11 +35,12 @@ class WaveParams:
                 raise ValueError(f"{name} must be {'> 0' if name == 'b' else '>= 0'}, got {value!r}")
 
 
-def _window_mean(context, integral_group, mark_group):
+def _window_mean(context, integral_state, mark_state):
     """Mean of a wave over the updates since the last link sample, from its running integral
-    (the group holds [integral of the wave, integrated time])."""
-    integral = context.get_discrete_state(integral_group).get_value()
-    mark = context.get_discrete_state(mark_group).get_value()
+    (the discrete-state group ``integral_state`` holds [integral of the wave, integrated time];
+    ``mark_state`` its value at the last link sample)."""
+    integral = context.get_discrete_state(integral_state).get_value()
+    mark = context.get_discrete_state(mark_state).get_value()
     n = integral.size - 1
     elapsed = integral[n] - mark[n]
     return (integral[:n] - mark[:n]) / elapsed if elapsed > 0 else np.zeros(n)
@@ -87,24 +88,32 @@ def WaveMaster_(T):
             self._xdot = self.DeclareVectorInputPort("master_velocity", n)
             self._x = self.DeclareVectorInputPort("master_position", n)
             self._v = self.DeclareVectorInputPort("wave_in", n)
-            forces = self.DeclareDiscreteState(np.full(n, self.pretension))
-            energy = self.DeclareDiscreteState(np.zeros(1))
-            self.DeclareDiscreteState(np.zeros(n + 1))  # 2: running integral of u, integrated time
-            self.DeclareDiscreteState(np.zeros(n + 1))  # 3: group 2 at the last link sample
-            self.DeclareDiscreteState(np.zeros(n))  # 4: mean u of the last completed link period
+            self.forces_state = self.DeclareDiscreteState(np.full(n, self.pretension))
+            """Discrete-state group: the cable forces pretension + F_applied [N] (``master_force``)."""
+            self.energy_state = self.DeclareDiscreteState(np.zeros(1))
+            """Discrete-state group: the observed energy E [J] (``observed_energy``)."""
+            self.integral_state = self.DeclareDiscreteState(np.zeros(n + 1))
+            """Discrete-state group: [running integral of u, integrated time]."""
+            self.mark_state = self.DeclareDiscreteState(np.zeros(n + 1))
+            """Discrete-state group: ``integral_state`` at the last link sample."""
+            self.mean_state = self.DeclareDiscreteState(np.zeros(n))
+            """Discrete-state group: mean u of the last completed link period (sent on ``wave_out``)."""
             self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / link_rate, 0.0, self._close_window)
             self.DeclareVectorOutputPort("wave_out", BasicVector_[T](2 * n), self._calc_wave,
                                          prerequisites_of_calc={self.xd_ticket(), self._x.ticket()})
-            self.DeclareStateOutputPort("master_force", forces)
-            self.DeclareStateOutputPort("observed_energy", energy)
+            self.DeclareStateOutputPort("master_force", self.forces_state)
+            self.DeclareStateOutputPort("observed_energy", self.energy_state)
 
         def _calc_wave(self, context, output):
-            output.SetFromVector(np.concatenate([context.get_discrete_state(4).get_value(), self._x.Eval(context)]))
+            output.SetFromVector(np.concatenate([context.get_discrete_state(self.mean_state).get_value(),
+                                                 self._x.Eval(context)]))
 
         def _close_window(self, context, discrete_state):
-            discrete_state.get_mutable_vector(4).SetFromVector(_window_mean(context, 2, 3))
-            discrete_state.get_mutable_vector(3).SetFromVector(context.get_discrete_state(2).get_value())
+            discrete_state.get_mutable_vector(self.mean_state).SetFromVector(
+                _window_mean(context, self.integral_state, self.mark_state))
+            discrete_state.get_mutable_vector(self.mark_state).SetFromVector(
+                context.get_discrete_state(self.integral_state).get_value())
 
         def _update(self, context, discrete_state):
             b = self.params.b
@@ -113,7 +122,7 @@ def WaveMaster_(T):
                 raise ValueError("WaveMaster input 'master_velocity' or 'wave_in' is not finite")
             F = b * xdot - math.sqrt(2 * b) * v
             applied = np.clip(self.pretension + F, 0.0, self.force_limit) - self.pretension
-            energy = context.get_discrete_state(1).get_value()[0] + self.dt * float(applied @ xdot)
+            energy = context.get_discrete_state(self.energy_state).get_value()[0] + self.dt * float(applied @ xdot)
             speed2 = float(xdot @ xdot)
             if self.params.passivity_control and energy < 0 and speed2 > 1e-12:
                 alpha = -energy / (self.dt * speed2)
@@ -121,10 +130,10 @@ def WaveMaster_(T):
                 energy += self.dt * float((damped - applied) @ xdot)
                 applied = damped
             u = math.sqrt(2 * b) * xdot - v
-            discrete_state.get_mutable_vector(0).SetFromVector(self.pretension + applied)
-            discrete_state.get_mutable_vector(1).SetFromVector([energy])
-            discrete_state.get_mutable_vector(2).SetFromVector(
-                context.get_discrete_state(2).get_value() + self.dt * np.append(u, 1.0))
+            discrete_state.get_mutable_vector(self.forces_state).SetFromVector(self.pretension + applied)
+            discrete_state.get_mutable_vector(self.energy_state).SetFromVector([energy])
+            discrete_state.get_mutable_vector(self.integral_state).SetFromVector(
+                context.get_discrete_state(self.integral_state).get_value() + self.dt * np.append(u, 1.0))
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)
@@ -170,18 +179,24 @@ def WaveSlave_(T):
             n = self.size
             self._u = self.DeclareVectorInputPort("wave_in", 2 * n)
             self._xs = self.DeclareVectorInputPort("slave_position", n)
-            command = self.DeclareDiscreteState(np.asarray(initial_command, dtype=float))
-            self.DeclareDiscreteState(np.zeros(n + 1))  # 1: running integral of v, integrated time
-            self.DeclareDiscreteState(np.zeros(n + 1))  # 2: group 1 at the last link sample
-            mean = self.DeclareDiscreteState(np.zeros(n))  # 3: mean v of the last completed period
+            self.command_state = self.DeclareDiscreteState(np.asarray(initial_command, dtype=float))
+            """Discrete-state group: the command x_d [m] (``command``)."""
+            self.integral_state = self.DeclareDiscreteState(np.zeros(n + 1))
+            """Discrete-state group: [running integral of v, integrated time]."""
+            self.mark_state = self.DeclareDiscreteState(np.zeros(n + 1))
+            """Discrete-state group: ``integral_state`` at the last link sample."""
+            self.mean_state = self.DeclareDiscreteState(np.zeros(n))
+            """Discrete-state group: mean v of the last completed link period (``wave_out``)."""
             self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / link_rate, 0.0, self._close_window)
-            self.DeclareStateOutputPort("wave_out", mean)
-            self.DeclareStateOutputPort("command", command)
+            self.DeclareStateOutputPort("wave_out", self.mean_state)
+            self.DeclareStateOutputPort("command", self.command_state)
 
         def _close_window(self, context, discrete_state):
-            discrete_state.get_mutable_vector(3).SetFromVector(_window_mean(context, 1, 2))
-            discrete_state.get_mutable_vector(2).SetFromVector(context.get_discrete_state(1).get_value())
+            discrete_state.get_mutable_vector(self.mean_state).SetFromVector(
+                _window_mean(context, self.integral_state, self.mark_state))
+            discrete_state.get_mutable_vector(self.mark_state).SetFromVector(
+                context.get_discrete_state(self.integral_state).get_value())
 
         def _update(self, context, discrete_state):
             b, C, dt = self.params.b, self.coupling, self.dt
@@ -189,12 +204,13 @@ def WaveSlave_(T):
             if not math.isfinite(packet.sum() + x_s.sum()):
                 raise ValueError("WaveSlave input 'wave_in' or 'slave_position' is not finite")
             u, x_master = packet[: self.size], packet[self.size:]
-            x_d = context.get_discrete_state(0).get_value()
+            x_d = context.get_discrete_state(self.command_state).get_value()
             drift = self.params.drift_gain * (x_master - x_d)
             x_new = (x_d + dt * ((math.sqrt(2 * b) * u + C * x_s) / b + drift)) / (1.0 + dt * C / b)
             v = u - math.sqrt(2.0 / b) * C * (x_new - x_s)
-            discrete_state.get_mutable_vector(0).SetFromVector(x_new)
-            discrete_state.get_mutable_vector(1).SetFromVector(context.get_discrete_state(1).get_value() + dt * np.append(v, 1.0))
+            discrete_state.get_mutable_vector(self.command_state).SetFromVector(x_new)
+            discrete_state.get_mutable_vector(self.integral_state).SetFromVector(
+                context.get_discrete_state(self.integral_state).get_value() + dt * np.append(v, 1.0))
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)
@@ -231,15 +247,17 @@ def PassivityObserver_(T):
             self.dt = 1.0 / rate
             self._force = self.DeclareVectorInputPort("force", size)
             self._velocity = self.DeclareVectorInputPort("velocity", size)
-            energy = self.DeclareDiscreteState(np.zeros(1))
+            self.energy_state = self.DeclareDiscreteState(np.zeros(1))
+            """Discrete-state group: the observed energy E [J] (``observed_energy``)."""
             self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
-            self.DeclareStateOutputPort("observed_energy", energy)
+            self.DeclareStateOutputPort("observed_energy", self.energy_state)
 
         def _update(self, context, discrete_state):
             power = float(self._force.Eval(context) @ self._velocity.Eval(context))
             if not math.isfinite(power):
                 raise ValueError("PassivityObserver inputs 'force' and 'velocity' must be finite")
-            discrete_state.get_mutable_vector(0).SetFromVector(context.get_discrete_state(0).get_value() + self.dt * power)
+            discrete_state.get_mutable_vector(self.energy_state).SetFromVector(
+                context.get_discrete_state(self.energy_state).get_value() + self.dt * power)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)

@@ -74,10 +74,13 @@ def PccPlant_(T):
             x0 = np.concatenate([model.rest_q, np.zeros(nq)])
             self._tau_port = self.DeclareVectorInputPort("tau", nq)
             self._external_port = self.DeclareVectorInputPort("external_forces", nq)
+            self.x_state = None
+            """Discrete mode (time_step > 0): the discrete-state group of the state [q; qd]
+            (2 nq); None in continuous mode (the state is then the continuous state)."""
             if self.time_step > 0:
-                index = self.DeclareDiscreteState(BasicVector_[T](x0))
+                self.x_state = self.DeclareDiscreteState(BasicVector_[T](x0))
                 self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._discrete_update)
-                self.DeclareStateOutputPort("state", index)
+                self.DeclareStateOutputPort("state", self.x_state)
                 state_only = {self.xd_ticket()}
             else:
                 self.DeclareContinuousState(BasicVector_[T](x0), nq, nq, 0)
@@ -132,7 +135,7 @@ def PccPlant_(T):
         # ---------------------------------------------------------------- helpers
         def _x(self, context):
             if self.time_step > 0:
-                return context.get_discrete_state(0).CopyToVector()
+                return context.get_discrete_state(self.x_state).CopyToVector()
             return context.get_continuous_state_vector().CopyToVector()
 
         def _q(self, context):
@@ -192,7 +195,7 @@ def PccPlant_(T):
             return P.T @ plant.CalcMassMatrix(ctx) @ P, P.T @ bias
 
         def _discrete_update(self, context, discrete_state):
-            x = context.get_discrete_state(0).CopyToVector()
+            x = context.get_discrete_state(self.x_state).CopyToVector()
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
             h = self.time_step
@@ -208,7 +211,7 @@ def PccPlant_(T):
                     qd_new = None
             if qd_new is None:
                 qd_new = solve_spd(A, rhs)
-            discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([q + h * qd_new, qd_new]))
+            discrete_state.get_mutable_vector(self.x_state).SetFromVector(np.concatenate([q + h * qd_new, qd_new]))
 
         def accelerations(self, q, qd, tau):
             """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau."""
@@ -234,7 +237,7 @@ def PccPlant_(T):
             q = self.model._check("q", np.asarray(q, dtype=float))
             qd = np.zeros_like(q) if qd is None else self.model._check("qd", np.asarray(qd, dtype=float))
             if self.time_step > 0:
-                context.SetDiscreteState(0, np.concatenate([q, qd]))
+                context.SetDiscreteState(self.x_state, np.concatenate([q, qd]))
             else:
                 context.SetContinuousState(np.concatenate([q, qd]))
 

@@ -35,7 +35,7 @@ from continuum_drake.teleop.config import (
     TeleopConfig,
     master_hold,
 )
-from continuum_drake.teleop.simulate import TeleopRun, build_teleoperation_diagram, simulate_teleoperation
+from continuum_drake.teleop.simulate import LOGGED_PORTS, TeleopRun, build_teleoperation_diagram, simulate_teleoperation
 
 _MOVED_TO_EXPERIMENTS = ("EXPERIMENTS", "DISTAL", "SWEEP_PERIOD", "experiment_config", "run_teleoperation",
                          "summarize", "bending_direction", "TeleopResult")
@@ -52,7 +52,7 @@ def __getattr__(name):
     raise AttributeError(f"module 'continuum_drake.teleop' has no attribute {name!r}")
 
 
-__all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "SLAVE_TIME_STEP", "AddDirectChannel", "AddHaptOctMaster",
+__all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "LOGGED_PORTS", "SLAVE_TIME_STEP", "AddDirectChannel", "AddHaptOctMaster",
            "AddOctArmSlave", "AddWaveChannel", "DirectChannel", "ExtensionIntent", "HaptOctMaster", "HoldIntent",
            "MakeTeleoperation", "OctArmSlave", "SweepIntent", "TeleopConfig", "TeleopRun", "WaveChannel",
            "build_teleoperation_diagram", "master_hold", "rest_command", "simulate_teleoperation", "slave_model"]

@@ -12,6 +12,13 @@ from continuum_drake.teleop.builders import MakeTeleoperation, slave_model
 from continuum_drake.teleop.config import TeleopConfig
 
 
+LOGGED_PORTS = ("cable_forces", "master_configuration", "master_cable_lengths", "hand_force", "felt_slave_error",
+                "slave_command", "slave_state", "slave_section_bends", "pressures", "watchdog", "contact_force",
+                "observed_energy")
+"""The exported ports ``simulate_teleoperation`` logs by default (those the diagram has). Each
+logged port is evaluated every ``log_period``; logging every port costs about 15% of the run."""
+
+
 @dataclass
 class TeleopRun:
     """A finished run: ``signals`` maps each exported port of ``MakeTeleoperation`` to its
@@ -31,16 +38,20 @@ class TeleopRun:
         return self.config.duration / self.wall_time
 
 
-def simulate_teleoperation(config, progress=None, teleoperation=None):
+def simulate_teleoperation(config, progress=None, teleoperation=None, ports=LOGGED_PORTS):
     """Simulate ``MakeTeleoperation(config)`` (or the given ``teleoperation`` Diagram built from
-    ``config``) for ``config.duration`` with ``config.simulator_config``; ``progress(t,
+    ``config``) for ``config.duration`` with ``config.simulator_config``, logging the exported
+    ``ports`` it has (None: every exported port) every ``config.log_period``; ``progress(t,
     duration)`` every simulated second. Returns ``TeleopRun``."""
     builder = DiagramBuilder()
     loop = builder.AddNamedSystem("teleoperation", MakeTeleoperation(config) if teleoperation is None else teleoperation)
-    loggers = {}
-    for i in range(loop.num_output_ports()):
-        port = loop.get_output_port(i)
-        loggers[port.get_name()] = LogVectorOutput(port, builder, config.log_period)
+    exported = [loop.get_output_port(i).get_name() for i in range(loop.num_output_ports())]
+    if ports is not None:
+        unknown = set(ports) - set(exported) - set(LOGGED_PORTS)
+        if unknown:
+            raise ValueError(f"ports {sorted(unknown)} are not exported by the teleoperation diagram ({exported})")
+    loggers = {name: LogVectorOutput(loop.GetOutputPort(name), builder, config.log_period)
+               for name in exported if ports is None or name in ports}
     diagram = builder.Build()
     stats = run_diagram(diagram, config.duration, config.simulator_config, progress=progress)
     context = stats.simulator.get_context()
