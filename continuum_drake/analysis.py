@@ -185,8 +185,7 @@ def linearize_teleoperation(config, operating_point=None):
     master.GetInputPort("cable_lengths").FixValue(mkc, device.cable_lengths(q_hold))
     D_mk = _linearize(master, mkc, "cable_lengths", master.GetOutputPort("command").get_index()).D() @ device.cable_jacobian
     E = diagram.GetSubsystemByName("error_to_master").D()
-    # TODO(accessor): a public PccModel.tendon_map (d tendon_lengths / d q) instead of the private.
-    T_p = np.hstack([model._tendon_map, np.zeros((n9, model.nq))])  # muscle lengths from x_p
+    T_p = np.hstack([model.tendon_map, np.zeros((n9, model.nq))])  # muscle lengths from x_p
 
     # State layout.
     n_buf_m = (d_m2s + link_ticks - 1) // link_ticks + 2

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from continuum_drake._deprecation import moved_names
 from continuum_drake.params import TENDRIL
 
 GOAL_SIZE_SATURATION = 0.1
@@ -385,16 +386,7 @@ _MOVED_TO_EXPERIMENTS = ("StudyResult", "planar_study", "spatial_study", "learni
 """The dissertation's studies, now in ``continuum_drake.experiments.search_studies``."""
 
 
-def __getattr__(name):
-    # Deprecated aliases of the studies the README showed here; the library never imports them.
-    if name in _MOVED_TO_EXPERIMENTS:
-        import importlib
-        import warnings
-
-        warnings.warn(f"continuum_drake.search.{name} moved to continuum_drake.experiments.search_studies.{name}",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(importlib.import_module("continuum_drake.experiments.search_studies"), name)
-    raise AttributeError(f"module 'continuum_drake.search' has no attribute {name!r}")
+__getattr__ = moved_names(__name__, _MOVED_TO_EXPERIMENTS, "continuum_drake.experiments.search_studies")
 
 
 __all__ = ["Dof", "image_features", "SearchProblem", "action_probabilities", "actor_critic", "LearningRun",

@@ -128,19 +128,11 @@ def plot_robot_3d(ax, q, points_per_section=30, label=None, alpha=1.0, model=Non
             raise ValueError(f"q must be the model's {model.nq} coordinates (or its state), got shape {q.shape}")
         if not np.all(np.isfinite(q)):
             raise ValueError("q must be finite")
-        points = model.backbone_points(q[: model.nq])
-        n = model.segments_per_section
-        for i in range(model.num_sections):
-            seg = points[i * n: (i + 1) * n + 1]
-            ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=SECTION_COLORS[i % len(SECTION_COLORS)],
-                    lw=3, alpha=alpha, label=label if i == 0 else None)
-        tips = points[n::n]
-        ax.scatter(tips[:, 0], tips[:, 1], tips[:, 2], color="k", s=8, alpha=alpha)
-        return points
-    q = _check_q(q)
-    points = robot_backbone_points(q, points_per_section)
-    per = points_per_section - 1
-    for i in range(q.shape[0]):
+        points, per, sections = model.backbone_points(q[: model.nq]), model.segments_per_section, model.num_sections
+    else:
+        q = _check_q(q)
+        points, per, sections = robot_backbone_points(q, points_per_section), points_per_section - 1, q.shape[0]
+    for i in range(sections):
         seg = points[i * per: (i + 1) * per + 1]
         ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=SECTION_COLORS[i % len(SECTION_COLORS)],
                 lw=3, alpha=alpha, label=label if i == 0 else None)

@@ -158,3 +158,23 @@ def test_a_second_simulator_and_a_clone_give_the_same_result(channel):
     np.testing.assert_array_equal(first, again)
     np.testing.assert_array_equal(first, cloned)
     assert np.abs(first).max() > 0.01  # the slave moved: the runs compare something
+
+
+def test_names_the_readme_showed_still_import_and_warn():
+    import importlib
+
+    from continuum_drake.experiments import kmf_tracking, pcc_steps, search_studies, teleoperation
+
+    for module, name, new in (("continuum_drake.teleop", "run_teleoperation", teleoperation),
+                              ("continuum_drake.teleop", "experiment_config", teleoperation),
+                              ("continuum_drake.search", "planar_study", search_studies)):
+        with pytest.warns(DeprecationWarning, match=name):
+            assert getattr(importlib.import_module(module), name) is getattr(new, name)
+    with pytest.raises(AttributeError, match="no_such_name"):
+        importlib.import_module("continuum_drake.teleop").no_such_name
+    for module, new, name in (("continuum_drake.pcc_experiments", pcc_steps, "TABLE_3_2"),
+                              ("continuum_drake.kmf_experiments", kmf_tracking, "lemniscate_path")):
+        with pytest.warns(DeprecationWarning):
+            importlib.reload(importlib.import_module(module)) if module in __import__("sys").modules else \
+                importlib.import_module(module)
+        assert getattr(importlib.import_module(module), name) is getattr(new, name)

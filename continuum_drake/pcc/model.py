@@ -255,6 +255,15 @@ class PccModel:
         q = self._check("q", q)
         return self._tendon_map @ q + self._tendon_offset
 
+    @property
+    def tendon_map(self):
+        """(3N, nq) d tendon_lengths / d q (a copy): tendon_lengths(q) = tendon_map @ q + offset."""
+        return self._tendon_map.copy()
+
+    def check_coordinates(self, name, x):
+        """x as an array of nq finite values; ``ValueError`` naming ``name`` otherwise."""
+        return self._check(name, x)
+
     # ------------------------------------------------------------------ Euler-Lagrange
     def mass_matrix(self, q):
         """M(q), eq. 3.10-3.13: sum_j J_j^T diag(m_j I3, I_j) J_j, projected by B."""

@@ -234,8 +234,8 @@ def PccPlant_(T):
 
         def set_configuration(self, context, q, qd=None):
             """Write q (and qd, default zero) into a context of this plant."""
-            q = self.model._check("q", np.asarray(q, dtype=float))
-            qd = np.zeros_like(q) if qd is None else self.model._check("qd", np.asarray(qd, dtype=float))
+            q = self.model.check_coordinates("q", np.asarray(q, dtype=float))
+            qd = np.zeros_like(q) if qd is None else self.model.check_coordinates("qd", np.asarray(qd, dtype=float))
             if self.time_step > 0:
                 context.SetDiscreteState(self.x_state, np.concatenate([q, qd]))
             else:

@@ -8,9 +8,7 @@ loop and logs every exported port (``simulate``). The experiments of 2.2.9 (``ex
 still resolve, with a ``DeprecationWarning``.
 """
 
-import importlib
-import warnings
-
+from continuum_drake._deprecation import moved_names
 from continuum_drake.teleop.builders import (
     CHANNEL_BUILDERS,
     AddDirectChannel,
@@ -42,14 +40,7 @@ _MOVED_TO_EXPERIMENTS = ("EXPERIMENTS", "DISTAL", "SWEEP_PERIOD", "experiment_co
 """Names that moved to ``continuum_drake.experiments.teleoperation`` (the experiments layer)."""
 
 
-def __getattr__(name):
-    # Deprecated aliases of the names the README showed here before the layers were split. The
-    # experiments layer is imported only when such a name is asked for, never by the library.
-    if name in _MOVED_TO_EXPERIMENTS:
-        warnings.warn(f"continuum_drake.teleop.{name} moved to continuum_drake.experiments.teleoperation.{name}",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(importlib.import_module("continuum_drake.experiments.teleoperation"), name)
-    raise AttributeError(f"module 'continuum_drake.teleop' has no attribute {name!r}")
+__getattr__ = moved_names(__name__, _MOVED_TO_EXPERIMENTS, "continuum_drake.experiments.teleoperation")
 
 
 __all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "LOGGED_PORTS", "SLAVE_TIME_STEP", "AddDirectChannel", "AddHaptOctMaster",
