@@ -4,6 +4,7 @@ ports, YAML configurations, and diagrams that run the same in a second Simulator
 import ast
 import dataclasses
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -174,7 +175,7 @@ def test_names_the_readme_showed_still_import_and_warn():
         importlib.import_module("continuum_drake.teleop").no_such_name
     for module, new, name in (("continuum_drake.pcc_experiments", pcc_steps, "TABLE_3_2"),
                               ("continuum_drake.kmf_experiments", kmf_tracking, "lemniscate_path")):
+        sys.modules.pop(module, None)
         with pytest.warns(DeprecationWarning):
-            importlib.reload(importlib.import_module(module)) if module in __import__("sys").modules else \
-                importlib.import_module(module)
-        assert getattr(importlib.import_module(module), name) is getattr(new, name)
+            shim = importlib.import_module(module)
+        assert getattr(shim, name) is getattr(new, name)
