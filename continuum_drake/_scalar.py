@@ -75,6 +75,9 @@ def as_array(values):
     return np.array(flat, dtype=object)
 
 
+SYMBOLIC_SCALARS = [float, AutoDiffXd, Expression]
+"""Scalar types of the loop's systems whose math has a symbolic form (``ToSymbolic()``)."""
+
 SYSTEM_SCALARS = [float, AutoDiffXd]
 """Scalar types of the teleoperation loop's systems (their value-dependent branches, stops
 and saturations, have no symbolic form): enough for ``Diagram.ToAutoDiffXd()``."""
@@ -89,9 +92,29 @@ def values(x):
 
 
 def all_finite(x):
-    """True if every value of an array of float or AutoDiffXd scalars is finite."""
+    """True if every value of an array of float, AutoDiffXd or Expression scalars is finite (a
+    non-constant Expression has no value to check and counts as finite)."""
     x = np.asarray(x)
-    return bool(np.isfinite(x if x.dtype != object else values(x)).all())
+    if x.dtype != object:
+        return bool(np.isfinite(x).all())
+    for xi in x.ravel():
+        value = numeric_value(xi)
+        if value is not None and not math.isfinite(value):
+            return False
+    return True
+
+
+def as_expression(x):
+    """x as a symbolic Expression (from a float, a Variable or an Expression)."""
+    return x if isinstance(x, Expression) else Expression(x)
+
+
+def floor_at(x, floor):
+    """Elementwise max(x, floor) for arrays of float, AutoDiffXd or Expression."""
+    x = np.asarray(x)
+    if x.dtype != object or not any(is_symbolic(xi) for xi in x.ravel()):
+        return np.maximum(x, floor)
+    return np.array([symbolic.max(as_expression(xi), floor) for xi in x.ravel()], dtype=object).reshape(x.shape)
 
 
 def differs(a, b):

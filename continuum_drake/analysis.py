@@ -39,6 +39,18 @@ from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE
 from continuum_drake.slave import SlaveControllerParams
 from continuum_drake.teleop import HoldIntent, MakeTeleoperation, TeleopConfig, master_hold, slave_model
+from continuum_drake.validation import (
+    require,
+    require_instance,
+    require_int,
+    require_nonnegative,
+    require_positive,
+    require_vector,
+)
+
+
+def _check_config(config):
+    require_instance("config", config, TeleopConfig)
 
 LINK_TICKS = 96
 """Link period in haptic ticks (2500 / 96 = 26.04 Hz)."""
@@ -49,6 +61,13 @@ def analysis_config(one_way_delay=0.1, C_e=None, C_de=None, pretension=10.0, for
     """A teleoperation config at the linear operating point: the operator holds the master
     still (the intent offsets the pretension), no plane, no deadband, link at 2500/96 Hz and
     delays rounded to whole haptic ticks."""
+    require_nonnegative("one_way_delay", one_way_delay)
+    for name, value in (("C_e", C_e), ("C_de", C_de)):
+        if value is not None:
+            require_nonnegative(name, value)
+    require_nonnegative("pretension", pretension)
+    require_positive("force_limit", force_limit)
+    require_positive("duration", duration)
     impedance = ImpedanceParams(C_e=450.0 if C_e is None else C_e, C_de=10.0 if C_de is None else C_de,
                                 pretension=pretension, force_limit=force_limit, error_deadband=0.0,
                                 force_rate_limit=1e6)
@@ -76,7 +95,8 @@ class LinearTeleoperation:
     """name -> slice of the state vector."""
 
     def transition(self, ticks):
-        """A_{ticks-1} ... A_0: the map from x_0 to x_ticks."""
+        """A_{ticks-1} ... A_0: the map from x_0 to x_ticks (``ticks`` an integer >= 0)."""
+        require_int("ticks", ticks, 0)
         X = np.eye(self.size)
         for k in range(ticks):
             rows, matrix = self.maps[k % self.period]
@@ -88,8 +108,15 @@ class LinearTeleoperation:
         return self.transition(self.period)
 
     def step(self, x, k):
+        """x_{k+1} from x_k (``x`` of ``size`` finite values, ``k`` an integer tick)."""
+        require_int("k", k)
+        try:
+            x = np.array(x, dtype=float)  # a copy
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError(f"x must be {self.size} finite numbers, got {x!r:.100}") from None
+        if x.shape != (self.size,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"x must be {self.size} finite numbers, got shape {x.shape}")
         rows, matrix = self.maps[k % self.period]
-        x = x.copy()
         x[rows] = matrix @ x
         return x
 
@@ -118,6 +145,9 @@ def linearize_teleoperation(config, operating_point=None):
     """The Fig. 2.7 loop of ``config`` (an ``analysis_config``) linearised at the operating
     point: ``operating_point`` may give the slave plant's state x_p (default: its rest state).
     Returns a ``LinearTeleoperation``."""
+    _check_config(config)
+    if operating_point is not None:
+        operating_point = require_vector("operating_point", operating_point)
     if config.surface is not None:
         raise ValueError("the linear analysis is of free motion: config.surface must be None")
     if config.impedance.error_deadband != 0:
@@ -284,8 +314,8 @@ def diagram_jacobian(config, ticks):
     from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
     from pydrake.systems.analysis import Simulator_
 
-    if not (isinstance(ticks, int) and ticks >= 1):
-        raise ValueError(f"ticks must be a positive int, got {ticks!r}")
+    require_int("ticks", ticks, 1)
+    _check_config(config)
     config = replace(config, quantize_encoder=False)
     h = 1.0 / config.haptic_rate
     link_period = 1.0 / config.slave_to_master.rate
@@ -340,6 +370,9 @@ def diagram_jacobian(config, ticks):
 def linear_jacobian(linear, ticks):
     """The same Jacobian from the assembled linear model: the product of its first ``ticks``
     per-tick maps, rows ``SHARED_BLOCKS``, columns ``SEEDED_BLOCKS``."""
+    require_instance("linear", linear, LinearTeleoperation)
+    require_int("ticks", ticks, 0)
+
     def index(names):
         return np.concatenate([np.arange(linear.blocks[n].start, linear.blocks[n].stop) for n in names])
 
@@ -372,6 +405,11 @@ def simulate_perturbation(config, perturbation=None, duration=None):
     configuration offset by ``perturbation`` (3N)
     (default 0.01 rad on every u and v and 1 mm on every s).
     Returns (times [s], deviation [rad or m]: the largest |q_master - q_hold| at each sample)."""
+    _check_config(config)
+    if perturbation is not None:
+        perturbation = require_vector("perturbation", perturbation, len(master_hold()))
+    if duration is not None:
+        require_positive("duration", duration)
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import LogVectorOutput
@@ -396,8 +434,23 @@ def simulate_perturbation(config, perturbation=None, duration=None):
     return log.sample_times(), deviation
 
 
+def _series(times, deviation):
+    """Validated (times, deviation): equal-length 1-D float arrays, finite, times increasing."""
+    times = require_vector("times", times, min_size=1)
+    deviation = require_vector("deviation", deviation, len(times))
+    if np.any(np.diff(times) <= 0):
+        raise ValueError("times must be strictly increasing")
+    return times, deviation
+
+
 def envelope(times, deviation, window=0.25):
-    """(centres, peaks): the largest |deviation| in consecutive windows [s]."""
+    """(centres, peaks): the largest |deviation| in consecutive windows [s] (``window`` > 0;
+    empty arrays when the series is shorter than half a window)."""
+    times, deviation = _series(times, deviation)
+    require_positive("window", window)
+    if (times[-1] - times[0]) / window > 1e7:
+        raise ValueError(f"window ({window} s) is too short for a series of {times[-1] - times[0]} s "
+                         "(more than 1e7 windows)")
     edges = np.arange(times[0], times[-1] - window / 2, window)
     centres = edges + window / 2
     peaks = np.array([deviation[(times >= a) & (times < a + window)].max() for a in edges])
@@ -407,6 +460,8 @@ def envelope(times, deviation, window=0.25):
 def measured_growth_rate(times, deviation, start, stop, window=0.25):
     """Growth rate [1/s] of the deviation's envelope: the slope of log(peak per window)
     against time over [start, stop] s."""
+    require("start", start)
+    require("stop", stop, lambda x: x > start, f"a finite number > start ({start})")
     centres, peaks = envelope(times, deviation, window)
     mask = (centres >= start) & (centres <= stop) & (peaks > 0)
     if mask.sum() < 3:
@@ -418,6 +473,11 @@ def measured_growth_rate(times, deviation, start, stop, window=0.25):
 def linear_response(linear, perturbation, duration, sample_period=0.01):
     """(times, deviation) of the linear model from a master perturbation (as
     ``simulate_perturbation`` reports the nonlinear one)."""
+    require_instance("linear", linear, LinearTeleoperation)
+    dev_q = linear.blocks["dev_q"]
+    perturbation = require_vector("perturbation", perturbation, dev_q.stop - dev_q.start)
+    require_positive("duration", duration)
+    require("sample_period", sample_period, lambda x: x >= linear.h, f"a finite number >= the tick h ({linear.h} s)")
     x = np.zeros(linear.size)
     x[linear.blocks["dev_q"]] = perturbation
     every = int(round(sample_period / linear.h))
@@ -434,6 +494,10 @@ def validate_point(config, perturbation, start, stop):
     """Linear prediction vs nonlinear simulation at one point: returns dict with sigma (from
     rho(Phi)), the envelope rates of the linear and the nonlinear responses over
     [start, stop] s, and the two stability verdicts."""
+    _check_config(config)
+    perturbation = require_vector("perturbation", perturbation, len(master_hold()))
+    require_nonnegative("start", start)
+    require("stop", stop, lambda x: x > start, f"a finite number > start ({start})")
     linear = linearize_teleoperation(config)
     sigma = linear.growth_rate()
     t_lin, d_lin = linear_response(linear, perturbation, stop + 0.25)
@@ -451,6 +515,11 @@ def delay_stability_map(config_for, one_way_delays, gains):
     ``lambda d, g: analysis_config(d, C_e=g)``). Returns (rho, sigma) arrays of shape
     (len(one_way_delays), len(gains)); sigma [1/s] the growth rates.
     """
+    if not callable(config_for):
+        raise ValueError(f"config_for must be a callable (delay, gain) -> TeleopConfig, got {config_for!r:.100}")
+    one_way_delays = require_vector("one_way_delays", one_way_delays, condition=lambda x: x >= 0,
+                                    accepted="finite delays >= 0 [s]", min_size=1)
+    gains = require_vector("gains", gains, accepted="finite numbers", min_size=1)
     rho = np.zeros((len(one_way_delays), len(gains)))
     sigma = np.zeros_like(rho)
     for i, delay in enumerate(one_way_delays):
@@ -463,10 +532,24 @@ def delay_stability_map(config_for, one_way_delays, gains):
 
 def critical_value(values, rho):
     """The first value along a 1-D sweep where rho crosses 1 (linear interpolation in log rho),
-    or None if the sweep never crosses."""
-    log_rho = np.log(np.asarray(rho))
+    or None if the sweep never crosses from below 1 to 1 or above.
+
+    ``values`` is a strictly monotonic (increasing or decreasing) sequence of at least 2 finite
+    numbers; ``rho`` the spectral radius at each (finite, >= 0), as many. "Crosses" means
+    rho[k - 1] < 1 <= rho[k]: the answer lies in [values[k - 1], values[k]] (values[k] when
+    rho[k - 1] = 0, the limit of the log interpolation). None therefore means either every rho
+    is < 1 (stable over the whole sweep) or rho >= 1 from the first value on (no stable start);
+    ``rho[0] < 1`` tells which. Anything else raises ``ValueError`` naming the argument.
+    """
+    values = require_vector("values", values, min_size=2)
+    rho = require_vector("rho", rho, len(values), lambda x: x >= 0, "finite spectral radii >= 0, one per value")
+    if not (np.all(values[1:] > values[:-1]) or np.all(values[1:] < values[:-1])):
+        raise ValueError(f"values must be strictly increasing or strictly decreasing, got {values}")
     for k in range(1, len(values)):
-        if log_rho[k - 1] < 0 <= log_rho[k]:
-            f = -log_rho[k - 1] / (log_rho[k] - log_rho[k - 1])
-            return float(values[k - 1] + f * (values[k] - values[k - 1]))
+        if rho[k - 1] < 1.0 <= rho[k]:
+            if rho[k - 1] == 0.0:
+                return float(values[k])
+            a, b = math.log(rho[k - 1]), math.log(rho[k])
+            f = -a / (b - a)  # in (0, 1]: a < 0 <= b
+            return float((1.0 - f) * values[k - 1] + f * values[k])  # no overflow for finite values
     return None

@@ -36,7 +36,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from continuum_drake._scalar import SYSTEM_SCALARS, values
+from continuum_drake._scalar import SYSTEM_SCALARS, numeric_value, values
 from continuum_drake.kinematics import allen_from_tendons
 from continuum_drake.pcc import PccModel
 
@@ -388,7 +388,11 @@ def MinimumEnergyEstimator_(T):
             return np.array(rows)
 
         def _calc_solve(self, context, value):
-            q, info = self.estimator.estimate(self._bends(values(self._input.Eval(context))))
+            try:
+                q, info = self.estimator.estimate(self._bends(values(self._input.Eval(context))))
+            except EstimationError as error:
+                raise EstimationError(f"MinimumEnergyEstimator '{self.get_name()}' input port '{self.input_kind}' "
+                                      f"at t = {numeric_value(context.get_time()):.6g} s: {error}") from error
             if not info["converged"]:
                 _log.warning("MinimumEnergyEstimator: solve did not converge at t = %g: %s", context.get_time(), info)
             value.set_value((q, info))

@@ -15,10 +15,23 @@ from dataclasses import dataclass, field
 from typing import List
 
 import numpy as np
+from pydrake import symbolic
+from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, differs, numeric_value, values
+from continuum_drake._scalar import (
+    SYMBOLIC_SCALARS,
+    SYSTEM_SCALARS,
+    all_finite,
+    as_expression,
+    differs,
+    floor_at,
+    numeric_value,
+    values,
+)
+from continuum_drake.errors import system_error
+from continuum_drake.validation import require_fields
 from continuum_drake.kinematics import allen_from_tendons, block_tendon_jacobian, tendon_jacobian
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, HaptOctParams
 
@@ -43,11 +56,12 @@ class DeviceDynamics:
     """Damping on extension rate [N s/m]."""
 
     def __post_init__(self):
+        require_fields(self)
         for name in ("bend_inertia", "axial_mass", "bend_damping", "axial_damping"):
             _positive(name, getattr(self, name))
 
 
-@TemplateSystem.define("HaptOctDevice_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("HaptOctDevice_", T_list=SYMBOLIC_SCALARS)
 def HaptOctDevice_(T):
     class Impl(LeafSystem_[T]):
         """The HaptOct's 3-section, 9-cable continuum interface.
@@ -83,6 +97,9 @@ def HaptOctDevice_(T):
             self.dynamics = dynamics
             self.rate = rate
             self.quantize_encoder = bool(quantize_encoder)
+            if T == Expression and self.quantize_encoder:
+                raise ValueError("HaptOctDevice: the quantized encoder has no symbolic form; build the device with "
+                                 "quantize_encoder=False to convert it with ToSymbolic()")
             self.h = h = 1.0 / rate
             N = params.num_sections
             self.N = N
@@ -150,11 +167,13 @@ def HaptOctDevice_(T):
             q = context.get_discrete_state(self.configuration_state).CopyToVector()
             qd = context.get_discrete_state(self.velocity_state).CopyToVector()
             f_op = self._operator.Eval(context)
-            f_cable = np.maximum(self._cables.Eval(context), 0.0)
-            for name, value in (("operator_force", f_op), ("cable_forces", f_cable)):
-                if not all_finite(value):
-                    raise ValueError(f"HaptOctDevice input port '{name}' is not finite")
-            qd_new = self._keep * qd + self._gain * (f_op - f_cable @ self.cable_jacobian)
+            f_cable = floor_at(self._cables.Eval(context), 0.0)
+            net = f_op - f_cable @ self.cable_jacobian
+            if not all_finite(net):  # one check at 2.5 kHz; name the culprit only when it fails
+                for name, value in (("operator_force", f_op), ("cable_forces", f_cable)):
+                    if not all_finite(value):
+                        raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
+            qd_new = self._keep * qd + self._gain * net
             q_new = q + self.h * qd_new
             self._stops(q_new, qd_new)
             discrete_state.get_mutable_vector(self.configuration_state).SetFromVector(q_new)
@@ -164,6 +183,8 @@ def HaptOctDevice_(T):
         def _stops(self, q, qd):
             """Mechanical stops, in place: s in [rest_length, max_length], bend <= max_bend."""
             p = self.params
+            if T == Expression:
+                return self._symbolic_stops(q, qd)
             for i in range(self.N):
                 s = q[3 * i + 2]
                 if s < p.rest_length or s > p.max_length:
@@ -173,6 +194,22 @@ def HaptOctDevice_(T):
                 if theta_squared > p.max_bend ** 2:  # (the square root's derivative is singular at 0)
                     q[3 * i: 3 * i + 2] *= p.max_bend / np.sqrt(theta_squared)
                     qd[3 * i: 3 * i + 2] = 0.0
+
+        def _symbolic_stops(self, q, qd):
+            """``_stops`` as symbolic if-then-else expressions."""
+            p = self.params
+            zero = Expression(0.0)
+            for i in range(self.N):
+                s = as_expression(q[3 * i + 2])
+                outside = symbolic.logical_or(s < p.rest_length, s > p.max_length)
+                q[3 * i + 2] = symbolic.min(symbolic.max(s, p.rest_length), p.max_length)
+                qd[3 * i + 2] = symbolic.if_then_else(outside, zero, as_expression(qd[3 * i + 2]))
+                theta_squared = as_expression(q[3 * i] ** 2 + q[3 * i + 1] ** 2)
+                beyond = theta_squared > p.max_bend ** 2
+                scale = symbolic.if_then_else(beyond, p.max_bend / symbolic.sqrt(theta_squared), Expression(1.0))
+                for k in (3 * i, 3 * i + 1):
+                    q[k] = q[k] * scale
+                    qd[k] = symbolic.if_then_else(beyond, zero, as_expression(qd[k]))
 
     return Impl
 
@@ -199,6 +236,7 @@ class OperatorParams:
     """[N s/m]"""
 
     def __post_init__(self):
+        require_fields(self)
         for name in ("bend_stiffness", "axial_stiffness"):
             _positive(name, getattr(self, name))
         for name in ("bend_damping", "axial_damping"):
@@ -245,7 +283,14 @@ def Operator_(T):
 
         def _calc(self, context, output):
             q_d, qd_d = self.intent(numeric_value(context.get_time()))
-            output.SetFromVector(self._k * (q_d - self._q.Eval(context)) + self._b * (qd_d - self._qd.Eval(context)))
+            q, qd = self._q.Eval(context), self._qd.Eval(context)
+            force = self._k * (q_d - q) + self._b * (qd_d - qd)
+            if not all_finite(force):  # one check at 2.5 kHz; name the culprit only when it fails
+                for name, value in (("device_configuration", q), ("device_velocity", qd)):
+                    if not all_finite(value):
+                        raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
+                raise system_error(self, "intent is not finite", context, str(values(q_d)))
+            output.SetFromVector(force)
 
     return Impl
 
@@ -269,6 +314,7 @@ class Bound:
     gain: float = 20.0
 
     def __post_init__(self):
+        require_fields(self)
         if self.axis not in ("u", "v"):
             raise ValueError(f"axis must be 'u' or 'v', got {self.axis!r}")
         if self.side not in (1, -1):
@@ -312,6 +358,7 @@ class ImpedanceParams:
     """Virtual obstacles (``Bound``)."""
 
     def __post_init__(self):
+        require_fields(self)
         for name in ("C_e", "C_de", "C_max", "error_deadband", "pretension"):
             _positive(name, getattr(self, name), allow_zero=True)
         _positive("force_limit", self.force_limit)
@@ -493,7 +540,16 @@ def MasterKinematics_(T):
                                    for i in range(self.device.num_sections)])
 
         def _calc(self, context, output):
-            output.SetFromVector(self.G @ self.master_configuration(np.asarray(self._lengths.Eval(context))) + self.g0)
+            lengths = np.asarray(self._lengths.Eval(context))
+            if not all_finite(lengths):
+                raise system_error(self, "input port 'cable_lengths' is not finite", context, str(values(lengths)))
+            try:
+                configuration = self.master_configuration(lengths)
+            except ValueError as error:  # lengths no constant-curvature section can have
+                raise system_error(self, "input port 'cable_lengths' is impossible", context, str(error)) from error
+            if not all_finite(configuration):
+                raise system_error(self, "input port 'cable_lengths' is impossible", context, str(values(lengths)))
+            output.SetFromVector(self.G @ configuration + self.g0)
 
     return Impl
 

@@ -20,6 +20,34 @@ from scipy.spatial import cKDTree
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import P_MAX, P_REST
+from continuum_drake.validation import (
+    require,
+    require_choice,
+    require_fields,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
+
+MAX_COORDINATE = 1e6
+"""Largest |entry| [m] of a position or displacement ``KmfMemory`` accepts (far beyond any
+workspace; it keeps every prediction finite)."""
+
+
+def _vector(name, value, size, limit=None):
+    """``value`` as a finite float vector of ``size`` entries (each within +-``limit``);
+    ``ValueError`` naming ``name`` otherwise."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be {size} finite numbers, got {value!r:.100}") from None
+    if array.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got shape {array.shape}")
+    if np.asarray(value).dtype.kind == "b" or not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be {size} finite numbers, got {array}")
+    if limit is not None and np.any(np.abs(array) > limit):
+        raise ValueError(f"{name} must have entries within +-{limit:g}, got {array}")
+    return array
 
 
 class KmfMemory:
@@ -34,13 +62,16 @@ class KmfMemory:
     arrays and the KD-tree) that later changes of either object do not reach. This is what
     lets ``KmfController`` keep its memory in the Context at the cost of one O(size) append
     per primitive instead of a deep copy of the whole memory at every update.
+
+    Arguments are validated (``ValueError`` naming the argument): ``num_primitives`` an integer
+    in [1, 10000], ``weight_scale`` [m] a finite number > 0; positions and displacements are
+    finite 3-vectors within +-``MAX_COORDINATE`` m, primitives finite n-vectors, ``k`` an
+    integer >= 1 (more than the memory holds uses all of it). A prediction is always finite.
     """
 
     def __init__(self, num_primitives, weight_scale=0.02):
-        if int(num_primitives) != num_primitives or num_primitives < 1:
-            raise ValueError(f"num_primitives must be a positive integer, got {num_primitives}")
-        if not weight_scale > 0:
-            raise ValueError(f"weight_scale must be > 0 m, got {weight_scale}")
+        require_int("num_primitives", num_primitives, 1, 10000)
+        require_positive("weight_scale [m]", weight_scale)
         self.n = int(num_primitives)
         self.weight_scale = float(weight_scale)
         self._starts = _frozen(np.empty((0, 3)))
@@ -79,11 +110,11 @@ class KmfMemory:
         return self._trust
 
     def add(self, start, primitive, displacement):
-        start, primitive, displacement = (np.asarray(x, dtype=float) for x in (start, primitive, displacement))
-        if start.shape != (3,) or displacement.shape != (3,) or primitive.shape != (self.n,):
-            raise ValueError(f"add needs start (3,), primitive ({self.n},), displacement (3,)")
-        if not (np.all(np.isfinite(start)) and np.all(np.isfinite(primitive)) and np.all(np.isfinite(displacement))):
-            raise ValueError("add: start, primitive and displacement must be finite")
+        """Remember that ``primitive`` (n) [Pa/s], started at ``start`` (3) [m], moved the tip by
+        ``displacement`` (3) [m]."""
+        start = _vector("add: start", start, 3, MAX_COORDINATE)
+        primitive = _vector("add: primitive", primitive, self.n)
+        displacement = _vector("add: displacement", displacement, 3, MAX_COORDINATE)
         self._starts = _frozen(np.vstack([self._starts, start]))
         self._primitives = _frozen(np.vstack([self._primitives, primitive]))
         self._displacements = _frozen(np.vstack([self._displacements, displacement]))
@@ -91,6 +122,7 @@ class KmfMemory:
         self._tree = None
 
     def _neighbours(self, position, k):
+        require_int("k", k, 1)
         if self._tree is None:
             self._tree = cKDTree(self._starts)
         k = min(int(k), len(self))
@@ -103,21 +135,31 @@ class KmfMemory:
         Weighted least squares over the k nearest primitives (eq. 4.12-4.17, first-row reading):
         minimise |x| subject to [1 ... 1; D] W x = [1; b_2] in the least-squares sense, with
         W = diag(w_i), w_i = trust_i exp(-(r_i / weight_scale)^2); the primitive is P W x.
+        ``position`` and ``desired_displacement`` are finite 3-vectors [m], ``k`` an integer >= 1.
         """
+        position = _vector("position", position, 3, MAX_COORDINATE)
+        desired = _vector("desired_displacement", desired_displacement, 3, MAX_COORDINATE)
+        require_int("k", k, 1)
         if len(self) == 0:
             raise ValueError("the memory is empty: explore first")
-        position = np.asarray(position, dtype=float)
-        desired = np.asarray(desired_displacement, dtype=float)
         distances, index = self._neighbours(position, k)
         trust = self._trust[index]
         w = trust * np.exp(-(distances / self.weight_scale) ** 2) + 1e-12
         A2 = np.vstack([np.ones(len(index)), self._displacements[index].T]) * w
         b2 = np.concatenate([[1.0], desired])
         x, *_ = np.linalg.lstsq(A2, b2, rcond=None)
-        return (self._primitives[index].T * w) @ x
+        primitive = (self._primitives[index].T * w) @ x
+        if not np.all(np.isfinite(primitive)):  # cannot happen for in-range data; never return NaN
+            raise ValueError(f"predict: no finite primitive moves the tip by desired_displacement={desired} "
+                             f"from position={position} with this memory")
+        return primitive
 
     def forget_mispredicting(self, position, k, factor=0.5):
-        """Scale by ``factor`` (halve) the trust of the k primitives nearest ``position``."""
+        """Scale by ``factor`` in (0, 1] (default: halve) the trust of the k primitives nearest
+        ``position``."""
+        position = _vector("position", position, 3, MAX_COORDINATE)
+        require_int("k", k, 1)
+        require("factor", factor, lambda x: 0 < x <= 1, "a finite number in (0, 1]")
         if len(self):
             _, index = self._neighbours(position, k)
             trust = self._trust.copy()
@@ -139,8 +181,12 @@ def mapping_matrix(mapping, num_sections=3):
 
     3dof: all sections the same (eq. 4.24); 4dof: base and middle joined, no extension
     (eq. 4.25); 6dof: every section, no extension (eq. 4.26); 9dof: every section's u, v, s.
+    ``num_sections`` is an integer in [1, 1000] (at least 2 for 4dof, which joins the sections
+    before the last).
     """
-    N = num_sections
+    require_choice("mapping", mapping, MAPPINGS)
+    require_int("num_sections", num_sections, 2 if mapping == "4dof" else 1, 1000)
+    N = int(num_sections)
     if mapping == "3dof":
         return np.tile(np.eye(3), (N, 1))
     if mapping == "4dof":
@@ -173,8 +219,11 @@ class IntegratorParams:
     """Dynamic saturation (4.3.1): muscles 2 and 3 of a section differ by at most this [Pa]."""
 
     def __post_init__(self):
-        if not (self.p_min < self.p_start < self.p_max and self.max_pair_difference > 0):
-            raise ValueError("need p_min < p_start < p_max and max_pair_difference > 0")
+        require_fields(self)
+        require_nonnegative("p_min", self.p_min)
+        require("p_start", self.p_start, lambda x: x > self.p_min, f"a finite number > p_min ({self.p_min}) [Pa]")
+        require("p_max", self.p_max, lambda x: x > self.p_start, f"a finite number > p_start ({self.p_start}) [Pa]")
+        require_positive("max_pair_difference", self.max_pair_difference)
 
 
 def saturate_pressures(p, params=IntegratorParams()):
@@ -214,6 +263,7 @@ def PrimitiveIntegrator_(T):
 
         def _construct(self, sections, mapping, params=IntegratorParams(), rate=100.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
+            require_positive("rate", rate)
             self.sections, self.mapping, self.rate = list(sections), mapping, float(rate)
             self.M = mapping_matrix(mapping, len(sections))
             self.params = params
@@ -234,7 +284,7 @@ def PrimitiveIntegrator_(T):
             tau = self._primitive.Eval(context)
             if not all_finite(tau):
                 raise ValueError("PrimitiveIntegrator input port 'primitive' is not finite")
-            p = context.get_discrete_state(self.pressures_state).get_value() + self.dt * (self._rate_map @ tau)
+            p = context.get_discrete_state(self.pressures_state).CopyToVector() + self.dt * (self._rate_map @ tau)
             discrete_state.get_mutable_vector(self.pressures_state).SetFromVector(saturate_pressures(p, self.params))
 
     return Impl
@@ -269,6 +319,18 @@ class KmfParams:
     next_goal_pause: float = 2.0
     """Pause before the next goal [s] (4.2.5)."""
     seed: int = 0
+    """Seed of the exploratory primitives' random generator, an integer >= 0."""
+
+    def __post_init__(self):
+        require_fields(self)
+        for name in ("primitive_duration", "step", "reach_radius", "explore_magnitude", "max_primitive",
+                     "mispredict_threshold"):
+            require_positive(name, getattr(self, name))
+        require_int("k", self.k, 1)
+        require_int("explore_primitives", self.explore_primitives, 0)
+        require_nonnegative("settle_time", self.settle_time)
+        require_nonnegative("next_goal_pause", self.next_goal_pause)
+        require_int("seed", self.seed, 0)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from continuum_drake.perception import KMF_CAMERA, IdealCamera, add_rendered_cam
 from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation
 from continuum_drake.validation import (
     require_choice,
+    require_fields,
     require_instance,
     require_nonnegative,
     require_positive,
@@ -81,19 +82,17 @@ class KmfConfig:
     """Drake's integrator settings (the loop is discrete: they matter only for extensions)."""
 
     def __post_init__(self):
+        require_fields(self)  # types: goals' entries numbers, params a KmfParams, ...
         require_choice("mapping", self.mapping, MAPPINGS)
-        goals = np.asarray(self.goals, dtype=float) if len(self.goals) else np.zeros((0, 3))
-        if goals.ndim != 2 or goals.shape[1] != 3 or not np.all(np.isfinite(goals)):
-            raise ValueError(f"goals must be a list of finite (x, y, z) points [m], got {self.goals!r}")
-        require_instance("params", self.params, KmfParams)
+        for i, goal in enumerate(self.goals):
+            require_vector(f"goals[{i}]", goal, 3, accepted="(x, y, z) finite numbers [m]")
         require_nonnegative("leak", self.leak)
         require_positive("time_step", self.time_step)
         require_choice("camera", self.camera, CAMERAS)
         require_nonnegative("camera_noise", self.camera_noise)
         require_positive("duration", self.duration)
+        require_instance("params", self.params, KmfParams)
         require_instance("simulator_config", self.simulator_config, SimulatorConfig)
-        for goal in self.goals:
-            require_vector("goals[i]", goal, 3)
 
 
 def MakeKmfDiagram(config):

@@ -16,7 +16,11 @@ plant's applied generalized force input.
 import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
+from continuum_drake.errors import system_error
 
 JOINT_LIMIT = np.pi
 """Universal-joint limit written into the SDF [rad] (continuous plants do not enforce it)."""
@@ -113,37 +117,50 @@ def _full_stiffness_damping(model):
     return np.array(k), np.array(extra_b), np.array(rest)
 
 
-class JointSprings(LeafSystem):
-    """The ``jointSpring2`` plugin (Fig. 2.13): torsional springs on every joint axis.
+@TemplateSystem.define("JointSprings_", T_list=SYSTEM_SCALARS)
+def JointSprings_(T):
+    class Impl(LeafSystem_[T]):
+        """The ``jointSpring2`` plugin (Fig. 2.13): torsional springs on every joint axis.
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: JointSprings
-        input_ports:
-        - state
-        output_ports:
-        - generalized_force
+            name: JointSprings
+            input_ports:
+            - state
+            output_ports:
+            - generalized_force
 
-    ``state`` is the MultibodyPlant's [q; v]; ``generalized_force`` = -K (q - q_rest) - D v
-    [N m or N], for the plant's applied generalized force input.
-    """
+        ``state`` is the MultibodyPlant's [q; v]; ``generalized_force`` = -K (q - q_rest) - D v
+        [N m or N], for the plant's applied generalized force input.
+        """
 
-    def __init__(self, stiffness, damping=None, rest=None):
-        super().__init__()
-        self.stiffness = np.asarray(stiffness, dtype=float)
-        n = self.stiffness.size
-        self.damping = np.zeros(n) if damping is None else np.asarray(damping, dtype=float)
-        self.rest = np.zeros(n) if rest is None else np.asarray(rest, dtype=float)
-        for name, x in (("stiffness", self.stiffness), ("damping", self.damping), ("rest", self.rest)):
-            if x.shape != (n,) or not np.all(np.isfinite(x)):
-                raise ValueError(f"{name} must be a finite vector of length {n}")
-        self.DeclareVectorInputPort("state", 2 * n)
-        self.DeclareVectorOutputPort("generalized_force", n, self._calc)
+        def _construct(self, stiffness, damping=None, rest=None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._copy_arguments = dict(stiffness=stiffness, damping=damping, rest=rest)
+            self.stiffness = np.asarray(stiffness, dtype=float)
+            n = self.stiffness.size
+            self.damping = np.zeros(n) if damping is None else np.asarray(damping, dtype=float)
+            self.rest = np.zeros(n) if rest is None else np.asarray(rest, dtype=float)
+            for name, x in (("stiffness", self.stiffness), ("damping", self.damping), ("rest", self.rest)):
+                if x.shape != (n,) or not np.all(np.isfinite(x)):
+                    raise ValueError(f"{name} must be a finite vector of length {n}")
+            self.DeclareVectorInputPort("state", 2 * n)
+            self.DeclareVectorOutputPort("generalized_force", n, self._calc)
 
-    def _calc(self, context, output):
-        x = self.get_input_port(0).Eval(context)
-        n = self.stiffness.size
-        output.SetFromVector(-self.stiffness * (x[:n] - self.rest) - self.damping * x[n:])
+        def _calc(self, context, output):
+            x = self.get_input_port(0).Eval(context)
+            if not all_finite(x):
+                raise system_error(self, "input port 'state' is not finite", context, str(values(x)))
+            n = self.stiffness.size
+            output.SetFromVector(-self.stiffness * (x[:n] - self.rest) - self.damping * x[n:])
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, **other._copy_arguments, converter=converter)
+
+    return Impl
+
+
+JointSprings = JointSprings_[None]
 
 
 def parse_plant(model, plant, joint_damping=True):

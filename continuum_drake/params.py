@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 
 from continuum_drake.validation import require as _require
+from continuum_drake.validation import require_fields, require_int, require_vector
 
 HANGING = (0.0, 0.0, 9.81)
 """Gravity of the dissertation's Ch. 3 and 4.2 experiments: the robot hangs along its base's +z
@@ -62,6 +63,7 @@ class SectionParams:
     """Human-readable label, e.g. "proximal"."""
 
     def __post_init__(self):
+        require_fields(self)
         positive = (lambda x: x > 0, "finite and > 0")
         nonnegative = (lambda x: x >= 0, "finite and >= 0")
         for attr, (cond, accepted) in {
@@ -153,12 +155,13 @@ class HaptOctParams:
     """Moving mass per section [kg]; chosen (a light spring-and-spacer section)."""
 
     def __post_init__(self):
-        _require("num_sections", self.num_sections, lambda x: int(x) == x and x >= 1, "an integer >= 1")
+        require_fields(self)
+        require_int("num_sections", self.num_sections, 1)
         _require("rest_length", self.rest_length, lambda x: x > 0, "finite and > 0")
         _require("max_extension", self.max_extension, lambda x: x >= 0, "finite and >= 0")
         _require("max_bend", self.max_bend, lambda x: 0 < x <= 2 * math.pi, "in (0, 2 pi]")
         _require("cable_offset", self.cable_offset, lambda x: x > 0, "finite and > 0")
-        _require("encoder_counts_per_turn", self.encoder_counts_per_turn, lambda x: x >= 1, ">= 1")
+        require_int("encoder_counts_per_turn", self.encoder_counts_per_turn, 1)
         _require("spool_diameter", self.spool_diameter, lambda x: x > 0, "finite and > 0")
         _require("section_mass", self.section_mass, lambda x: x > 0, "finite and > 0")
 
@@ -175,6 +178,10 @@ class HaptOctParams:
 
 HAPTOCT = HaptOctParams()
 """The HaptOct as built (2.2)."""
+
+
+MAX_TENDRIL_SEGMENTS = 1000
+"""Most universal joints per Tendril section ``TendrilParams`` accepts (a bound on model size)."""
 
 
 @dataclass(frozen=True)
@@ -220,14 +227,19 @@ class TendrilParams:
     plugin, Fig. 2.13; chosen)."""
 
     def __post_init__(self):
+        require_fields(self)
+        require_vector("section_lengths", self.section_lengths, condition=lambda x: x > 0,
+                       accepted="finite lengths > 0 [m]", min_size=1)
+        require_vector("joint_stiffness", self.joint_stiffness, condition=lambda x: x >= 0,
+                       accepted="finite stiffnesses >= 0 [N m/rad]", min_size=1)
+        for i, n in enumerate(self.segments_per_section):
+            require_int(f"segments_per_section[{i}]", n, 1, MAX_TENDRIL_SEGMENTS)
         sizes = {len(self.section_lengths), len(self.segments_per_section), len(self.joint_stiffness)}
         if len(sizes) != 1:
             raise ValueError("section_lengths, segments_per_section and joint_stiffness must have "
                              "one entry per section")
-        for n in self.segments_per_section:
-            _require("segments_per_section", n, lambda x: int(x) == x and x >= 1, "integers >= 1")
-        for k in self.joint_stiffness:
-            _require("joint_stiffness", k, lambda x: x >= 0, "finite and >= 0")
+        for attr in ("rod_inertia", "spacer_inertia"):
+            require_vector(attr, getattr(self, attr), 3, lambda x: x > 0, "3 finite numbers > 0 [kg m^2]")
         for attr in ("rod_radius", "rod_mass", "spacer_length", "spacer_radius", "spacer_mass",
                      "joint_limit"):
             _require(attr, getattr(self, attr), lambda x: x > 0, "finite and > 0")

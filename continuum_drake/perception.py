@@ -8,7 +8,10 @@ the hanging OctArm's workspace.
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from continuum_drake._scalar import SYSTEM_SCALARS, numeric_value, sqrt
 
 # Camera frame C in the arm's base frame B: base x = camera x, base y = camera z + 0.85 m,
 # base z (down, along the hanging arm) = 1.45 m - camera y. The 4.2.5 line
@@ -18,46 +21,60 @@ KMF_CAMERA = RigidTransform(RotationMatrix(np.array([[1.0, 0.0, 0.0], [0.0, 0.0,
 """X_BC: pose of the camera in the arm's base frame."""
 
 
-class IdealCamera(LeafSystem):
-    """Tip position in the camera frame, from the plant's ``tip_position`` (base frame).
+@TemplateSystem.define("IdealCamera_", T_list=SYSTEM_SCALARS)
+def IdealCamera_(T):
+    class Impl(LeafSystem_[T]):
+        """Tip position in the camera frame, from the plant's ``tip_position`` (base frame).
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: IdealCamera
-        input_ports:
-        - tip_position
-        output_ports:
-        - measured_position
+            name: IdealCamera
+            input_ports:
+            - tip_position
+            output_ports:
+            - measured_position
 
-    ``measured_position`` (3) [m] = X_CB p_tip (+ noise, standard deviation ``noise`` [m]),
-    or NaN when the tip is farther than ``max_range`` [m] from the camera (out of view).
-    Sampled every 1/rate s (seeded noise per sample).
-    """
+        ``measured_position`` (3) [m] = X_CB p_tip (+ noise, standard deviation ``noise`` [m]),
+        or NaN when the tip is farther than ``max_range`` [m] from the camera (out of view).
+        Sampled every 1/rate s (seeded noise per sample).
+        """
 
-    def __init__(self, X_BC=KMF_CAMERA, noise=0.0, max_range=5.0, rate=30.0, seed=0):
-        super().__init__()
-        if noise < 0 or max_range <= 0 or rate <= 0:
-            raise ValueError("need noise >= 0, max_range > 0 and rate > 0")
-        self.X_CB = X_BC.inverse()
-        self.noise, self.max_range, self.seed = float(noise), float(max_range), int(seed)
-        self._tip = self.DeclareVectorInputPort("tip_position", 3)
-        self.measured_state = self.DeclareDiscreteState(np.full(3, np.nan))
-        """Discrete-state group: the last measured position [m] (``measured_position``)."""
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
-        self.DeclareStateOutputPort("measured_position", self.measured_state)
+        def _construct(self, X_BC=KMF_CAMERA, noise=0.0, max_range=5.0, rate=30.0, seed=0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._copy_arguments = dict(X_BC=X_BC, noise=noise, max_range=max_range, rate=rate, seed=seed)
+            if noise < 0 or max_range <= 0 or rate <= 0:
+                raise ValueError("need noise >= 0, max_range > 0 and rate > 0")
+            self.X_CB = X_BC.inverse()
+            self._R_CB, self._p_CB = self.X_CB.rotation().matrix(), self.X_CB.translation()
+            self.noise, self.max_range, self.seed = float(noise), float(max_range), int(seed)
+            self._tip = self.DeclareVectorInputPort("tip_position", 3)
+            self.measured_state = self.DeclareDiscreteState(np.full(3, np.nan))
+            """Discrete-state group: the last measured position [m] (``measured_position``)."""
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
+            self.DeclareStateOutputPort("measured_position", self.measured_state)
 
-    def measure(self, p_base, sample=0):
-        p = self.X_CB.multiply(np.asarray(p_base, dtype=float))
-        if np.linalg.norm(p) > self.max_range:
-            return np.full(3, np.nan)
-        if self.noise > 0:
-            p = p + np.random.default_rng([self.seed, sample]).normal(0.0, self.noise, 3)
-        return p
+        def measure(self, p_base, sample=0):
+            """The camera-frame position [m] of a base-frame point (any scalar type), with noise;
+            NaN beyond ``max_range``."""
+            p = self._R_CB @ np.asarray(p_base) + self._p_CB
+            if sqrt(p @ p) > self.max_range:
+                return np.full(3, np.nan)
+            if self.noise > 0:
+                p = p + np.random.default_rng([self.seed, sample]).normal(0.0, self.noise, 3)
+            return p
 
-    def _update(self, context, discrete_state):
-        sample = int(round(context.get_time() * 1e3))
-        discrete_state.get_mutable_vector(self.measured_state).SetFromVector(
-            self.measure(self._tip.Eval(context), sample))
+        def _update(self, context, discrete_state):
+            sample = int(round(numeric_value(context.get_time()) * 1e3))
+            discrete_state.get_mutable_vector(self.measured_state).SetFromVector(
+                self.measure(self._tip.Eval(context), sample))
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, **other._copy_arguments, converter=converter)
+
+    return Impl
+
+
+IdealCamera = IdealCamera_[None]
 
 
 # ---------------------------------------------------------------- rendered camera (4.2.5)

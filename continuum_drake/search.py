@@ -29,7 +29,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from continuum_drake._deprecation import moved_names
-from continuum_drake.params import TENDRIL
+from continuum_drake.params import TENDRIL, TendrilParams
+from continuum_drake.validation import (
+    is_integer,
+    require,
+    require_bool,
+    require_fields,
+    require_instance,
+    require_int,
+    require_positive,
+    require_vector,
+)
+
+MAX_STATES = 10000
+"""Most states a ``SearchProblem`` may have (each is rendered once when it is built)."""
+
+MAX_STEPS = 1_000_000
+"""Most ``actor_critic`` iterations and ``occupancy`` steps (10 x this: iterations x runs)."""
 
 GOAL_SIZE_SATURATION = 0.1
 """S_obj saturates when the goal covers this share of the image (4.1.4)."""
@@ -53,10 +69,17 @@ class Dof:
     periodic: bool = False
 
     def __post_init__(self):
+        require_fields(self, skip=("values_deg",))
         if self.kind not in ("bend", "plane"):
             raise ValueError(f"Dof.kind must be 'bend' or 'plane', got {self.kind!r}")
-        if len(self.values_deg) < 2 or not np.all(np.isfinite(self.values_deg)):
-            raise ValueError(f"Dof {self.name!r}: values_deg must hold at least 2 finite angles")
+        require_int("Dof.section", self.section, 0)
+        try:
+            values = require_vector("values_deg", self.values_deg, min_size=2)
+        except ValueError:
+            raise ValueError(f"Dof {self.name!r}: values_deg must hold at least 2 finite angles [deg], "
+                             f"got {self.values_deg!r:.100}") from None
+        if len(set(values.tolist())) != len(values):
+            raise ValueError(f"Dof {self.name!r}: values_deg must be distinct, got {self.values_deg!r}")
 
 
 def image_features(rgb, goal_min=30):
@@ -65,10 +88,18 @@ def image_features(rgb, goal_min=30):
     Goal pixels are the goal's yellow-white: red above ``goal_min`` with green at least 0.75 of
     red and blue below 0.85 of green, at any shading (the Tendril's cyan spacers have no red,
     the brown obstacles half as much green as red, grey has blue equal to green).
+    ``rgb`` is a non-empty (H, W, 3) array of values in [0, 255] (uint8, or any real dtype);
+    ``goal_min`` a number in [0, 255]. The three features are in [0, 1].
     """
-    rgb = np.asarray(rgb)
-    if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise ValueError(f"rgb must be an (H, W, 3) image, got shape {rgb.shape}")
+    try:
+        rgb = np.asarray(rgb)
+    except ValueError:  # ragged nesting
+        raise ValueError(f"rgb must be an (H, W, 3) image, got {rgb!r:.100}") from None
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.size == 0:
+        raise ValueError(f"rgb must be a non-empty (H, W, 3) image, got shape {rgb.shape}")
+    if rgb.dtype.kind not in "uif" or not np.all(np.isfinite(rgb)) or rgb.min() < 0 or rgb.max() > 255:
+        raise ValueError(f"rgb must hold finite values in [0, 255], got dtype {rgb.dtype}")
+    require("goal_min", goal_min, lambda x: 0 <= x <= 255, "a finite number in [0, 255]")
     intensity = float(rgb.mean()) / 255.0
     r, g, b = (rgb[:, :, k].astype(float) for k in range(3))
     mask = (r > goal_min) & (g >= 0.75 * r) & (b < 0.85 * g)
@@ -94,12 +125,41 @@ class SearchProblem:
 
     def __init__(self, dofs, goal, goal_radius=0.08, obstacles=(), forbidden_states=(), centre_feature=False,
                  params=TENDRIL, camera=None, sweep_steps=6):
-        from continuum_drake.tendril import EndoscopeCamera, TendrilScene
+        from continuum_drake.tendril import Box, EndoscopeCamera, TendrilScene
 
+        # Every argument is checked before anything is rendered (ValueError naming it).
+        require_instance("params", params, TendrilParams)
+        if isinstance(dofs, (Dof, str, bytes, dict)) or not hasattr(dofs, "__iter__"):
+            raise ValueError(f"dofs must be a non-empty sequence of Dof, got {dofs!r:.100}")
         self.dofs = tuple(dofs)
+        if not self.dofs:
+            raise ValueError("dofs must be a non-empty sequence of Dof, got none")
+        for i, d in enumerate(self.dofs):
+            require_instance(f"dofs[{i}]", d, Dof)
+        if len({(d.section, d.kind) for d in self.dofs}) != len(self.dofs):
+            raise ValueError("dofs must name each (section, kind) at most once")
         sections = {d.section for d in self.dofs}
         if not sections <= set(range(params.num_sections)):
             raise ValueError(f"dofs name sections {sorted(sections)}, the robot has {params.num_sections}")
+        size = int(np.prod([float(len(d.values_deg)) for d in self.dofs]))
+        if size > MAX_STATES:
+            raise ValueError(f"dofs give {size} states, more than MAX_STATES = {MAX_STATES}")
+        require_vector("goal", goal, 3, accepted="(x, y, z) finite numbers [m]")
+        require_positive("goal_radius", goal_radius)
+        if isinstance(obstacles, (Box, str, bytes, dict)) or not hasattr(obstacles, "__iter__"):
+            raise ValueError(f"obstacles must be a sequence of tendril.Box, got {obstacles!r:.100}")
+        for i, box in enumerate(obstacles):
+            require_instance(f"obstacles[{i}]", box, Box)
+        if isinstance(forbidden_states, (str, bytes, dict)) or not hasattr(forbidden_states, "__iter__"):
+            raise ValueError(f"forbidden_states must be a sequence of state indices, got {forbidden_states!r:.100}")
+        forbidden_states = list(forbidden_states)
+        for i, state in enumerate(forbidden_states):
+            require_int(f"forbidden_states[{i}]", state, 0, size - 1)
+        require_bool("centre_feature", centre_feature)
+        if camera is not None:
+            require_instance("camera", camera, EndoscopeCamera)
+        require_int("sweep_steps", sweep_steps, 1, 1000)
+
         self.params = params
         self.centre_feature = bool(centre_feature)
         self.scene = TendrilScene(params, goal=goal, goal_radius=goal_radius, obstacles=obstacles,
@@ -107,8 +167,6 @@ class SearchProblem:
         self.states = list(itertools.product(*[range(len(d.values_deg)) for d in self.dofs]))
         self._index = {s: i for i, s in enumerate(self.states)}
         self.forbidden = frozenset(int(s) for s in forbidden_states)
-        if not self.forbidden <= set(range(self.num_states)):
-            raise ValueError(f"forbidden_states must be state indices in [0, {self.num_states})")
         self.action_names = [f"{d.name} {step}" for d in self.dofs for step in ("+", "-", "stay")]
         self.is_stay = np.array([name.endswith("stay") for name in self.action_names])
 
@@ -260,15 +318,18 @@ class SearchProblem:
 
     def configuration(self, s):
         """(bends, phis) of state s [deg] per section."""
+        self._check(s)
         bends, phis = self._angles(s)
         return np.degrees(bends), np.degrees(phis)
 
     def joint_positions(self, s):
         from continuum_drake.tendril import joint_positions
 
+        self._check(s)
         return joint_positions(self.params, *self._angles(s))
 
     def state_name(self, s):
+        self._check(s)
         return f"S{s + 1} (" + ", ".join(f"{d.name} {d.values_deg[i]:g}" for d, i in zip(self.dofs, self.states[s])) + ")"
 
     def start_states(self):
@@ -280,20 +341,50 @@ class SearchProblem:
         return self.scene.joint_origins(self.joint_positions(s))
 
     def _check(self, s, a=None):
-        if not (isinstance(s, (int, np.integer)) and 0 <= s < self.num_states):
+        if not (is_integer(s) and 0 <= s < self.num_states):
             raise ValueError(f"state s must be an index in [0, {self.num_states}), got {s!r}")
-        if a is not None and not (isinstance(a, (int, np.integer)) and 0 <= a < self.num_actions):
+        if a is not None and not (is_integer(a) and 0 <= a < self.num_actions):
             raise ValueError(f"action a must be an index in [0, {self.num_actions}), got {a!r}")
 
 
 # ----- learner -------------------------------------------------------------------------------
+def _check_states(problem, name, states, nonempty=True):
+    """``states`` as an int array of valid state indices (integers, not floats or bools)."""
+    try:
+        raw = np.asarray(states)
+    except ValueError:
+        raise ValueError(f"{name} must be state indices in [0, {problem.num_states})") from None
+    if raw.dtype.kind not in "iu" and not (raw.dtype == object and all(is_integer(x) for x in raw.ravel())):
+        if not (raw.size == 0 and raw.dtype.kind == "f"):
+            raise ValueError(f"{name} must be integer state indices in [0, {problem.num_states}), got "
+                             f"{raw!r:.100}")
+    s = raw.astype(int)
+    if (nonempty and s.size == 0) or np.any((s < 0) | (s >= problem.num_states)):
+        raise ValueError(f"{name} must be {'a non-empty set of ' if nonempty else ''}state indices in "
+                         f"[0, {problem.num_states})")
+    return s
+
+
 def action_probabilities(problem, theta, states=None):
     """pi(a | s) of eq. 4.4 / 4.9 for parameters theta (..., F): shape (..., S, A), or
-    (..., A) for given ``states`` broadcast against theta's leading axes."""
-    theta = np.asarray(theta, dtype=float)
-    if theta.shape[-1] != problem.num_features:
+    (..., A) for given ``states`` broadcast against theta's leading axes. ``theta`` is finite;
+    ``states`` integer state indices."""
+    require_instance("problem", problem, SearchProblem)
+    try:
+        theta = np.asarray(theta, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"theta must be finite numbers, got {theta!r:.100}") from None
+    if theta.ndim == 0 or theta.shape[-1] != problem.num_features:
         raise ValueError(f"theta must have {problem.num_features} entries ({problem.feature_names}), "
                          f"got shape {theta.shape}")
+    if not np.all(np.isfinite(theta)):
+        raise ValueError(f"theta must be finite, got {theta}")
+    if states is not None:
+        states = _check_states(problem, "states", states, nonempty=False)
+    return _probabilities(problem, theta, states)
+
+
+def _probabilities(problem, theta, states=None):
     if states is None:
         logits = np.einsum("saf,...f->...sa", problem.phi, theta) + problem.log_weight
     else:
@@ -327,18 +418,24 @@ def actor_critic(problem, starts, iterations, alpha, beta, gamma, rng, record=Fa
     Per step: r = R_s^a, s' = P(s, a), a' ~ pi_theta(s'), delta = r + gamma Q_w(s', a') - Q_w(s, a),
     theta += alpha grad log pi_theta(s, a) Q_w(s, a) (eq. 4.5: Phi(s, a) - E_pi[Phi(s, .)]),
     w += beta delta Phi(s, a). theta and w start at 0. ``rng`` (numpy Generator) draws every
-    run's actions: one uniform per run per step, iterations + 1 steps.
+    run's actions: one uniform per run per step, iterations + 1 steps. Arguments are validated
+    (``ValueError`` naming them): alpha, beta finite > 0, gamma in [0, 1], iterations an
+    integer in [1, ``MAX_STEPS``], starts a non-empty 1-D sequence of unblocked integer state
+    indices, rng a ``numpy.random.Generator``, record a bool.
     """
+    require_instance("problem", problem, SearchProblem)
     for name, value in (("alpha", alpha), ("beta", beta)):
-        if not (np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a learning rate > 0, got {value}")
-    if not 0 <= gamma <= 1:
-        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
-    if int(iterations) != iterations or iterations < 1:
-        raise ValueError(f"iterations must be an integer >= 1, got {iterations}")
-    s = np.asarray(starts, dtype=int)
-    if s.ndim != 1 or np.any((s < 0) | (s >= problem.num_states)):
-        raise ValueError(f"starts must be state indices in [0, {problem.num_states})")
+        require(name, value, lambda x: x > 0, "a learning rate: a finite number > 0")
+    require("gamma", gamma, lambda x: 0 <= x <= 1, "a discount factor in [0, 1]")
+    require_int("iterations", iterations, 1, MAX_STEPS)
+    require_instance("rng", rng, np.random.Generator)
+    require_bool("record", record)
+    s = _check_states(problem, "starts", starts)
+    if s.ndim != 1:
+        raise ValueError(f"starts must be a 1-D sequence of state indices, got shape {s.shape}")
+    if (iterations + 1) * s.size > MAX_STEPS * 10:
+        raise ValueError(f"iterations x runs (len(starts)) must be at most {MAX_STEPS * 10:g}, got "
+                         f"{iterations} x {s.size}")
     bad = [int(x) for x in s if x in problem.blocked]
     if bad:
         raise ValueError(f"starts include blocked states {bad}")
@@ -348,16 +445,16 @@ def actor_critic(problem, starts, iterations, alpha, beta, gamma, rng, record=Fa
     history = np.zeros((runs, iterations + 1, F)) if record else None
     visited = np.empty((runs, iterations + 1), dtype=int)
     visited[:, 0] = s
-    a = _sample(action_probabilities(problem, theta, s), uniforms[0])
+    a = _sample(_probabilities(problem, theta, s), uniforms[0])
     for t in range(iterations):
         r = problem.reward[s, a]
         s_next = problem.next_state[s, a]
-        probs_next = action_probabilities(problem, theta, s_next)
+        probs_next = _probabilities(problem, theta, s_next)
         a_next = _sample(probs_next, uniforms[t + 1])
         phi = problem.phi[s, a]
         q = np.einsum("rf,rf->r", phi, w)
         delta = r + gamma * np.einsum("rf,rf->r", problem.phi[s_next, a_next], w) - q
-        probs = action_probabilities(problem, theta, s)
+        probs = _probabilities(problem, theta, s)
         score = phi - np.einsum("ra,raf->rf", probs, problem.phi[s])
         theta = theta + alpha * score * q[:, None]
         w = w + beta * delta[:, None] * phi
@@ -370,8 +467,19 @@ def actor_critic(problem, starts, iterations, alpha, beta, gamma, rng, record=Fa
 
 def occupancy(problem, policy, steps=50, starts=None):
     """Probability of being in each state after ``steps`` steps of the (S, A) policy, from a
-    uniform distribution over ``starts`` (default all start states)."""
-    starts = problem.start_states() if starts is None else np.asarray(starts)
+    uniform distribution over ``starts`` (default all start states). ``policy`` holds finite
+    probabilities >= 0, ``steps`` is an integer in [0, ``MAX_STEPS``]."""
+    require_instance("problem", problem, SearchProblem)
+    try:
+        policy = np.asarray(policy, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"policy must be an (S, A) array of probabilities, got {policy!r:.100}") from None
+    if policy.shape != (problem.num_states, problem.num_actions) or not np.all(np.isfinite(policy)) or np.any(
+            policy < 0):
+        raise ValueError(f"policy must be a ({problem.num_states}, {problem.num_actions}) array of finite "
+                         f"probabilities >= 0, got shape {policy.shape}")
+    require_int("steps", steps, 0, MAX_STEPS)
+    starts = problem.start_states() if starts is None else _check_states(problem, "starts", starts).ravel()
     P = np.zeros((problem.num_states, problem.num_states))
     for a in range(problem.num_actions):
         np.add.at(P, (np.arange(problem.num_states), problem.next_state[:, a]), policy[:, a])

@@ -1,10 +1,17 @@
 """The 4.1 search problem as a ``gymnasium`` environment (the ``rl`` extra).
 
 ``TendrilSearchEnv`` steps the same deterministic MDP as ``search.SearchProblem`` (eq. 4.1
-rewards, invalid actions stay), so any standard RL library can be run on it. Observations are
-the camera features [I_avg, S_obj] (default), the state index, or the endoscope image, which
-is rendered by the problem's one ``TendrilScene`` diagram: resets only change the context.
-An episode never terminates on its own; it is truncated after ``max_steps``.
+rewards, invalid actions stay), so any standard RL library can be run on it; importing this
+module registers it as ``ENV_ID`` ("continuum_drake/TendrilSearch-v0") for ``gymnasium.make``.
+The default observation, "action_features", is what the actor-critic of eq. 4.4 / 4.9 sees: every
+action's Phi(s, a), the valid-action mask, the state's own features and a one-hot of the state.
+The older modes remain: the camera features [I_avg, S_obj] alone ("features": 12 of the 15
+planar states map to about (0, 0), so a learner cannot tell them apart), the state index or the
+endoscope image, rendered by the problem's one ``TendrilScene`` diagram (resets only change the
+context). An episode never terminates on its own; it is truncated after ``max_steps``.
+
+``linear_q_learning`` is a small learner of the project's own on the default observation, and
+``goal_reach_steps`` measures any policy: how many steps it needs to see the goal from each start.
 
 ``pydrake.gym.DrakeGymEnv`` is built for a simulator advanced by a fixed time step; here a
 transition is a jump between discrete configurations, so there is nothing to integrate.
@@ -16,40 +23,75 @@ from gymnasium import spaces
 
 from continuum_drake.search import SearchProblem
 
+ENV_ID = "continuum_drake/TendrilSearch-v0"
+"""The ``gymnasium.make`` id of ``TendrilSearchEnv`` (keyword arguments pass through)."""
+
+OBSERVATIONS = ("action_features", "features", "state", "image")
+
 
 class TendrilSearchEnv(gym.Env):
     """Gymnasium environment of the search MDP.
 
-    ``problem`` defaults to ``SearchProblem.planar()``. ``observation`` is "features"
-    (Box [0, 1]^2: I_avg, S_obj), "state" (Discrete(num_states)) or "image" (the (H, W, 3)
-    uint8 endoscope image, re-rendered through the scene's diagram). ``reset(options=
-    {"state": s})`` starts in state s; otherwise the start is drawn from the unblocked states.
-    ``info`` carries ``state``, ``valid`` and ``sees_goal``.
+    ``problem`` defaults to ``SearchProblem.planar()``. ``observation`` is one of
+
+    * "action_features" (default): a flat float32 Box, laid out in ``observation_blocks``
+      (name -> slice; A actions, F = ``problem.num_features``, S states; planar: 18 + 6 + 2 +
+      15 = 41 entries):
+
+      - "phi" [0, A F): Phi(s, a) of eq. 4.8 for a = 0..A-1, action-major (entry a F + f is
+        feature ``problem.feature_names[f]`` of action a): dI_avg, dS_obj (and dC) in [-1, 1],
+        changes of shares of full intensity / of the saturated goal size; B in {0, 1}, 1 when
+        the action is invalid (the robot stays, reward -100). Stays have Phi = 0.
+      - "valid" [A F, A F + A): 1 where the action is valid, else 0 (the same as 1 - B).
+      - "state_features": I_avg, S_obj (and C) of the current state in [0, 1] (eq. 4.9 weighs
+        the stay actions by S_obj; S_obj > 0 means the goal is seen).
+      - "state": the one-hot of the state index, S entries.
+    * "features": Box [0, 1]^2 (float64) of I_avg, S_obj of the current state;
+    * "state": Discrete(num_states);
+    * "image": the (H, W, 3) uint8 endoscope image, re-rendered through the scene's diagram.
+
+    ``reset(options={"state": s})`` starts in state s; otherwise the start is drawn from the
+    unblocked states with the env's seeded generator. ``info`` carries ``state``, ``valid`` and
+    ``sees_goal``.
     """
 
-    metadata = {"render_modes": ["rgb_array"]}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(self, problem=None, observation="features", max_steps=200, render_mode=None):
-        if observation not in ("features", "state", "image"):
-            raise ValueError(f"observation must be 'features', 'state' or 'image', got {observation!r}")
+    def __init__(self, problem=None, observation="action_features", max_steps=200, render_mode=None):
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         if int(max_steps) != max_steps or max_steps < 1:
             raise ValueError(f"max_steps must be an integer >= 1, got {max_steps}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.problem = SearchProblem.planar() if problem is None else problem
+        self.problem = p = SearchProblem.planar() if problem is None else problem
         self.observation, self.max_steps, self.render_mode = observation, int(max_steps), render_mode
-        self.action_space = spaces.Discrete(self.problem.num_actions)
-        if observation == "features":
+        self.action_space = spaces.Discrete(p.num_actions)
+        self.observation_blocks = {}
+        if observation == "action_features":
+            own = p.state_features[:, [0, 1, 2] if p.centre_feature else [0, 1]]
+            blocks = {"phi": (p.phi.reshape(p.num_states, -1), -1.0), "valid": (p.valid.astype(float), 0.0),
+                      "state_features": (own, 0.0), "state": (np.eye(p.num_states), 0.0)}
+            start = 0
+            for name, (table, _) in blocks.items():
+                self.observation_blocks[name] = slice(start, start + table.shape[1])
+                start += table.shape[1]
+            self._table = np.concatenate([t for t, _ in blocks.values()], axis=1).astype(np.float32)
+            low = np.concatenate([np.full(t.shape[1], lo) for t, lo in blocks.values()]).astype(np.float32)
+            self.observation_space = spaces.Box(low, np.ones_like(low), dtype=np.float32)
+        elif observation == "features":
             self.observation_space = spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float64)
         elif observation == "state":
-            self.observation_space = spaces.Discrete(self.problem.num_states)
+            self.observation_space = spaces.Discrete(p.num_states)
         else:
-            camera = self.problem.scene.camera
+            camera = p.scene.camera
             self.observation_space = spaces.Box(0, 255, shape=(camera.height, camera.width, 3), dtype=np.uint8)
         self._state, self._steps = None, 0
 
     def _observe(self):
         s = self._state
+        if self.observation == "action_features":
+            return self._table[s].copy()
         if self.observation == "features":
             return np.array(self.problem.features(s), dtype=np.float64)
         if self.observation == "state":
@@ -88,4 +130,72 @@ class TendrilSearchEnv(gym.Env):
         return None
 
 
-__all__ = ["TendrilSearchEnv"]
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="continuum_drake.search_env:TendrilSearchEnv")
+
+
+def goal_reach_steps(env, policy, steps=30, repeats=1):
+    """Steps ``policy`` (obs -> action) needs to reach a goal-seeing state from each start state
+    of ``env`` (a ``TendrilSearchEnv``, wrapped or not), ``repeats`` episodes per start: an
+    array (starts, repeats), 0 where the start sees the goal and inf where ``steps`` did not do."""
+    starts = env.unwrapped.problem.start_states()
+    out = np.full((len(starts), repeats), np.inf)
+    for i, s in enumerate(starts):
+        for k in range(repeats):
+            obs, info = env.reset(options={"state": int(s)})
+            for t in range(steps + 1):
+                if info["sees_goal"]:
+                    out[i, k] = t
+                    break
+                if t == steps:
+                    break
+                obs, _, terminated, truncated, info = env.step(policy(obs))
+                if (terminated or truncated) and not info["sees_goal"]:
+                    break
+    return out
+
+
+class LinearQPolicy:
+    """Greedy policy of ``linear_q_learning``: argmax over the valid actions of W @ obs."""
+
+    def __init__(self, weights, valid):
+        self.weights, self.valid = weights, valid
+
+    def q(self, obs):
+        q = self.weights @ np.asarray(obs, dtype=float)
+        return np.where(np.asarray(obs)[self.valid] > 0.5, q, -np.inf)
+
+    def __call__(self, obs):
+        return int(np.argmax(self.q(obs)))
+
+
+def linear_q_learning(env, episodes=400, steps=30, alpha=0.5, gamma=0.9, epsilon=0.3, seed=0):
+    """Q-learning with a linear Q(obs, a) = W[a] @ obs on the "action_features" observation.
+
+    ``episodes`` epsilon-greedy episodes of at most ``steps`` steps from the env's seeded random
+    starts; both the greedy and the exploring choice are among the actions the observation's
+    "valid" block allows, so the learner never pays -100. Each step is the normalised
+    semi-gradient step W[a] += alpha (r + gamma max_a' Q(obs', a') - Q(obs, a)) obs / |obs|^2.
+    Returns the greedy ``LinearQPolicy``; the same seed gives the same policy.
+    """
+    base = env.unwrapped
+    if getattr(base, "observation", None) != "action_features":
+        raise ValueError("linear_q_learning needs a TendrilSearchEnv with observation='action_features'")
+    policy = LinearQPolicy(np.zeros((env.action_space.n, env.observation_space.shape[0])),
+                           base.observation_blocks["valid"])
+    rng = np.random.default_rng(seed)
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed if episode == 0 else None)
+        for _ in range(steps):
+            o = obs.astype(float)
+            q = policy.q(o)
+            a = int(rng.choice(np.flatnonzero(np.isfinite(q)))) if rng.random() < epsilon else int(np.argmax(q))
+            obs, r, terminated, truncated, _ = env.step(a)
+            target = r if terminated else r + gamma * policy.q(obs).max()
+            policy.weights[a] += alpha * (target - q[a]) * o / (o @ o)
+            if terminated or truncated:
+                break
+    return policy
+
+
+__all__ = ["ENV_ID", "OBSERVATIONS", "TendrilSearchEnv", "goal_reach_steps", "LinearQPolicy", "linear_q_learning"]

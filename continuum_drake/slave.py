@@ -19,7 +19,9 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.primitives import AffineSystem, Saturation
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
+from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, numeric_value, values
+from continuum_drake.errors import system_error
+from continuum_drake.validation import require_fields
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import P_MAX
 from continuum_drake.pcc import PccModel
@@ -37,6 +39,7 @@ class MuscleParams:
     section's extension range: k_s (s_max - s_min) / 2 = 3 max_force."""
 
     def __post_init__(self):
+        require_fields(self)
         if not (math.isfinite(self.p_max) and self.p_max > 0):
             raise ValueError(f"p_max must be > 0 Pa, got {self.p_max}")
         if not all(math.isfinite(f) and f > 0 for f in self.max_force):
@@ -121,12 +124,20 @@ class SlaveControllerParams:
     """Time constant of the first-order filter on finite-difference rates [s]."""
     watchdog_timeout: float = 0.5
     """Command age beyond which the last good command is held and flagged [s]."""
+    reengage_rate: float = 2.0
+    """After the watchdog has tripped, the held bend command (U, V) moves towards the fresh
+    commands by at most this rate [rad/s] until it has caught up (faster than the operator's
+    sweeps, about 0.5 rad/s, so that it does catch up)."""
+    reengage_axial_rate: float = 0.1
+    """The same for the arc-length command s [m/s]."""
 
     def __post_init__(self):
-        for name in ("rate", "kp_bend", "kd_bend", "kp_axial", "kd_axial", "velocity_filter", "watchdog_timeout"):
+        require_fields(self)
+        positive = ("rate", "watchdog_timeout", "reengage_rate", "reengage_axial_rate")
+        for name in ("kp_bend", "kd_bend", "kp_axial", "kd_axial", "velocity_filter", *positive):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0) or (name in ("rate", "watchdog_timeout") and value <= 0):
-                raise ValueError(f"{name} must be a finite {'positive' if name in ('rate', 'watchdog_timeout') else 'non-negative'} "
+            if not (math.isfinite(value) and value >= 0) or (name in positive and value <= 0):
+                raise ValueError(f"{name} must be a finite {'positive' if name in positive else 'non-negative'} "
                                  f"number, got {value!r}")
 
 
@@ -155,7 +166,19 @@ def SlaveController_(T):
         pressures p = p_rest + F / c_p limited to [0, p_max]. Outputs (held between updates):
         ``pressures`` (3N) [Pa]; ``error`` (3N) [m], the per-cable errors
         L(q_cmd) - l_s by eq. 2.6-2.8 in the slave's muscle units; ``watchdog`` 1.0 while the
-        command is older than the timeout (the last fresh command is then held), else 0.0.
+        command is stale (the last good command is then held), else 0.0.
+
+        Fail-safe rules (unknown means stale): a command is fresh only if its age is finite and
+        in [0, watchdog_timeout] and every entry of the command is finite. A NaN, infinite or
+        negative age, an age beyond the timeout, or a non-finite command is stale: it is never
+        applied, the last good command is held and ``watchdog`` is 1.0. A bad packet never
+        raises mid-run (it is a fault of the link, which the loop must survive); non-finite
+        ``muscle_lengths`` still raise ValueError, since they are the slave's own measurement
+        and mean the simulation itself has failed. Re-engagement: after the watchdog has
+        tripped, the held command moves towards the fresh (clipped) command no faster than
+        reengage_rate (U, V) [rad/s] and reengage_axial_rate (s) [m/s] until it has caught up;
+        only then does it follow the commands directly again. Without a trip each fresh
+        command is applied at once (no ramp), as before.
         """
 
         def _construct(self, model, muscles=MuscleParams(), params=SlaveControllerParams(), converter=None):
@@ -181,15 +204,18 @@ def SlaveController_(T):
             self._kp = np.tile(gains, (N, 1))
             self._kd = np.tile([params.kd_bend, params.kd_bend, params.kd_axial], (N, 1))
             self._h = 1.0 / params.rate
+            self._reengage_step = np.tile(
+                [params.reengage_rate, params.reengage_rate, params.reengage_axial_rate], (N, 1)) * self._h
             self._alpha = self._h / (self._h + params.velocity_filter)
             self._command = self.DeclareVectorInputPort("command", 3 * N)
             self._age = self.DeclareVectorInputPort("command_age", 1)
             self._lengths = self.DeclareVectorInputPort("muscle_lengths", 3 * N)
-            # Discrete state: [held command, last measured q, filtered rate, pressures, error, watchdog, started]
-            self._sizes = [3 * N, 3 * N, 3 * N, 3 * N, 3 * N, 1, 1]
+            # Discrete state: [held command, last measured q, filtered rate, pressures, error, watchdog,
+            # re-engaging, started] (started stays the last entry)
+            self._sizes = [3 * N, 3 * N, 3 * N, 3 * N, 3 * N, 1, 1, 1]
             self._offsets = np.cumsum([0] + self._sizes)
             initial = np.concatenate([self._rest.ravel(), self._rest.ravel(), np.zeros(3 * N),
-                                      np.full(3 * N, muscles.p_rest), np.zeros(3 * N), [0.0], [0.0]])
+                                      np.full(3 * N, muscles.p_rest), np.zeros(3 * N), [0.0], [0.0], [0.0]])
             self.controller_state = self.DeclareDiscreteState(BasicVector_[T](initial))
             """The one discrete-state group, laid out as ``state_layout()`` gives."""
             self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
@@ -204,11 +230,12 @@ def SlaveController_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.model, other.muscles, other.params, converter=converter)
 
-        STATE_BLOCKS = ("command", "measured", "rate", "pressures", "error", "watchdog", "started")
+        STATE_BLOCKS = ("command", "measured", "rate", "pressures", "error", "watchdog", "reengaging", "started")
         """The blocks of ``controller_state``, in order: held command (3N), last measured (U, V, s)
         (3N), filtered rate (3N), pressures (3N) [Pa], error (3N) [m], watchdog (1) (these three
-        are the ``pressures``, ``error`` and ``watchdog`` outputs) and the started flag (1: after
-        the first update)."""
+        are the ``pressures``, ``error`` and ``watchdog`` outputs), the re-engaging flag (1: the
+        watchdog has tripped and the held command has not yet caught up with the fresh ones)
+        and the started flag (1: after the first update)."""
 
         def state_layout(self):
             """{block name: slice of ``controller_state``} for the ``STATE_BLOCKS``; e.g.
@@ -226,28 +253,52 @@ def SlaveController_(T):
             p = self.muscles.p_rest + self._pressure_map @ tau.ravel()
             return np.clip(p, 0.0, self.muscles.p_max)
 
+        def is_fresh(self, age, command):
+            """True if a ``command`` (3N) of this ``age`` [s] may be applied: the age is finite and
+            in [0, watchdog_timeout] and every entry of the command is finite (float or
+            AutoDiffXd values). Anything else, NaN included, is stale."""
+            a = numeric_value(age)
+            return (a is not None and math.isfinite(a) and 0.0 <= a <= self.params.watchdog_timeout
+                    and all_finite(command))
+
+        def reengage(self, held, target):
+            """(held command, still re-engaging) after one update of the bounded ramp from
+            ``held`` towards ``target`` ((N, 3) each): entries within one step (reengage rate /
+            rate) land on the target, the others move one step towards it."""
+            step = self._reengage_step
+            gap = values(target - held)
+            moved = np.where(gap > step, held + step, np.where(gap < -step, held - step, target))
+            return moved, bool((np.abs(gap) > step).any())
+
         def _update(self, context, discrete_state):
             x = context.get_discrete_state(self.controller_state).CopyToVector()
             o = self._offsets
             held, last_q, rate = (x[o[k]: o[k + 1]].reshape(self.N, 3) for k in range(3))
-            started = x[o[6]] > 0
+            reengaging = x[o[6]] > 0.5  # a 0/1 flag (robust to perturbed states, e.g. differencing)
+            started = x[o[7]] > 0
             age = self._age.Eval(context)[0]
             command = np.asarray(self._command.Eval(context))
             lengths = np.asarray(self._lengths.Eval(context))
-            for name, value in (("command", command), ("muscle_lengths", lengths)):
-                if not all_finite(value):
-                    raise ValueError(f"SlaveController input port '{name}' is not finite: {values(value)}")
-            stale = age > self.params.watchdog_timeout
-            if not stale:
-                held = command.reshape(self.N, 3).copy()
-                held[:, 2] = np.clip(held[:, 2], self._limits[:, 0], self._limits[:, 1])
+            if not all_finite(lengths):
+                raise ValueError(f"SlaveController input port 'muscle_lengths' is not finite: {values(lengths)}")
+            stale = not self.is_fresh(age, command)
+            if stale:
+                reengaging = True  # hold now; ramp towards the commands once they are fresh again
+            else:
+                target = command.reshape(self.N, 3).copy()
+                target[:, 2] = np.clip(target[:, 2], self._limits[:, 0], self._limits[:, 1])
+                if reengaging:
+                    held, reengaging = self.reengage(held, target)
+                else:
+                    held = target
             q_s = self.slave_configuration(lengths)
             if started:
                 rate = (1 - self._alpha) * rate + self._alpha * (q_s - last_q) / self._h
             pressures = self.pressures_for(held, q_s, rate)
             error = self._J_block @ held.ravel() - lengths  # L(q_cmd) - l_s, eq. 2.6-2.8
             discrete_state.get_mutable_vector(self.controller_state).SetFromVector(np.concatenate([
-                held.ravel(), q_s.ravel(), rate.ravel(), pressures, error, [1.0 if stale else 0.0], [1.0]]))
+                held.ravel(), q_s.ravel(), rate.ravel(), pressures, error, [1.0 if stale else 0.0],
+                [1.0 if reengaging else 0.0], [1.0]]))
 
     return Impl
 
@@ -271,6 +322,7 @@ class SurfaceParams:
     """Per backbone point, the backbone's radius [m] to add to the point's clearance; () = 0."""
 
     def __post_init__(self):
+        require_fields(self)
         n = np.asarray(self.normal, dtype=float)
         if n.shape != (3,) or not np.isclose(np.linalg.norm(n), 1.0):
             raise ValueError(f"normal must be a unit 3-vector, got {self.normal}")
@@ -296,7 +348,9 @@ def PlanarSurface_(T):
         base) that penetrates the plane by delta > 0 is pushed out along the normal with
         max(0, k delta + b delta_dot) [N]; ``generalized_force`` (nq) = sum J_k^T f_k, for the
         plant's ``external_forces``; ``contact_force`` (1) the total normal force [N].
-        Kinematics from Drake's multibody algebra on an internal context.
+        Kinematics from Drake's multibody algebra on an internal MultibodyPlant and context of
+        the system's scalar type (float or AutoDiffXd: ``ToAutoDiffXd`` carries derivatives
+        through the contact; which points touch is decided on the values).
         """
 
         def _construct(self, model, params=SurfaceParams(), converter=None):
@@ -308,11 +362,16 @@ def PlanarSurface_(T):
 
             self.model = model
             self.params = params
-            self._plant = internal_plant(model)
+            plant = internal_plant(model)
+            if T != float:
+                plant = plant.ToScalarType[T]()
+            self._plant = plant
             self._context = self._plant.CreateDefaultContext()
             self._P, self._p0 = multibody_projection(model)
             self._frames = [self._plant.GetBodyByName(f"seg{j}").body_frame() for j in range(model.num_segments)]
             self._tips = [np.array([[0.0], [0.0], [model.segment_rest_length[j]]]) for j in range(model.num_segments)]
+            if T != float:
+                self._tips = [np.array([[T(v)] for v in tip.ravel()], dtype=object) for tip in self._tips]
             self._normal = np.asarray(params.normal, dtype=float)
             self._offset = float(self._normal @ np.asarray(params.point, dtype=float))
             self._radius = np.zeros(model.num_segments) if not params.radius else np.asarray(params.radius, dtype=float)
@@ -322,7 +381,8 @@ def PlanarSurface_(T):
             nq = model.nq
             self._P2 = np.block([[self._P, np.zeros_like(self._P)], [np.zeros_like(self._P), self._P]])
             self._p02 = np.concatenate([self._p0, np.zeros_like(self._p0)])
-            self._zero = np.zeros(nq)
+            self._zero = np.array([T(0.0)] * nq, dtype=float if T == float else object)
+            self._zero_total = T(0.0)
             self._poses = self._plant.get_body_poses_output_port()
             self._body_indices = [int(self._plant.GetBodyByName(f"seg{j}").index()) for j in range(model.num_segments)]
             self._tip_length = model.segment_rest_length
@@ -332,24 +392,28 @@ def PlanarSurface_(T):
 
         def _contacts(self, context):
             x = self._state.Eval(context)
+            if not all_finite(x):
+                raise system_error(self, "input port 'state' is not finite", context, str(values(x)))
             plant, pc = self._plant, self._context
             plant.SetPositionsAndVelocities(pc, self._P2 @ x + self._p02)
             poses = self._poses.Eval(pc)
             X = np.array([poses[i].GetAsMatrix34() for i in self._body_indices])  # (S, 3, 4)
             tips = X[:, :, 3] + X[:, :, 2] * self._tip_length[:, None]
             depths = self._offset + self._radius - tips @ self._normal
-            if depths.max() <= 0:
-                return self._zero, 0.0
-            tau = np.zeros(self.model.nq)
-            total = 0.0
+            touching = values(depths) > 0  # decided on the values (AutoDiffXd: the active set)
+            if not touching.any():
+                return self._zero, self._zero_total
+            tau, total = self._zero, self._zero_total
             world = plant.world_frame()
-            for k in np.flatnonzero(depths > 0):
+            for k in np.flatnonzero(touching):
                 J = plant.CalcJacobianTranslationalVelocity(pc, self._wrt, self._frames[k], self._tips[k], world,
                                                             world) @ self._P
                 rate = -self._normal @ (J @ x[self.model.nq:])
-                force = max(0.0, self.params.stiffness * depths[k] + self.params.damping * rate)
-                tau += J.T @ (force * self._normal)
-                total += force
+                force = self.params.stiffness * depths[k] + self.params.damping * rate
+                if not numeric_value(force) > 0:  # max(0, force): a plane never pulls
+                    force = self._zero_total
+                tau = tau + J.T @ (force * self._normal)
+                total = total + force
             return tau, total
 
         def _calc_force(self, context, output):

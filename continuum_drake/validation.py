@@ -1,24 +1,79 @@
 """One validator for parameters and configurations: clear ``ValueError``s naming the field.
 
-Configuration dataclasses call ``require`` in ``__post_init__``; ``validate_config`` re-runs
-every nested ``__post_init__`` (bottom-up), which ``load_config`` needs because
+Error convention (the whole package): a rejected argument, field or input raises
+``ValueError`` -- for a wrong *type* too (a string, a bool, ``None`` or a list where a number is
+expected), not ``TypeError`` -- so one ``except ValueError`` catches every invalid input. The
+message starts with the argument's name and says what it accepts, e.g. ``rate must be a finite
+number > 0, got 'fast'``. (``SimulationError`` and the like are ``ValueError`` subclasses.)
+
+What counts as what:
+
+* a *number* is a real scalar that is not a bool: Python ``int``/``float``, numpy scalars
+  (``np.float32``, ``np.int64``, ...), ``fractions.Fraction``; it must be finite (not NaN, not
+  +-inf, and an int small enough for a float). Strings such as ``"1.5"`` are not numbers.
+* an *integer* is an ``int`` or numpy integer, not a bool and not a float (``2.5`` and ``2.0``
+  are rejected: counts and seeds are integers).
+* a *bool* is ``True``/``False`` (or ``np.bool_``): ``"no"``, ``0`` and ``1`` are not.
+* a *vector* is a list, tuple or 1-D array of numbers (not a string, dict or set).
+
+Configuration dataclasses call ``require_fields(self)`` (every field against its annotation:
+bool, int, float, str, a nested configuration class, Optional and List of those) and the
+range checks below in ``__post_init__``; ``validate_config`` re-runs every nested
+``__post_init__`` (bottom-up), which ``config_io.load_config`` needs because
 ``pydrake.common.yaml.yaml_load_typed`` assigns fields after construction.
 """
 
 import dataclasses
 import math
 import numbers
+import types
+import typing
+
+import numpy as np
+
+_REPR_LIMIT = 200
 
 
-def _is_number(value):
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+def _show(value):
+    """repr(value), shortened to a readable length."""
+    try:
+        text = repr(value)
+    except Exception:  # a broken __repr__ must not hide the real error
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= _REPR_LIMIT else text[: _REPR_LIMIT - 5] + " ...>"
+
+
+def is_real(value):
+    """True for a real scalar that is not a bool (Python or numpy number types)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def is_number(value):
+    """True for a finite real scalar that is not a bool (see the module docstring)."""
+    if not is_real(value):
+        return False
+    try:
+        return math.isfinite(value)
+    except (OverflowError, TypeError, ValueError):  # an int beyond float range
+        return False
+
+
+def is_integer(value):
+    """True for an int or numpy integer that is not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
 
 
 def require(name, value, condition=lambda x: True, accepted="a finite number"):
     """Raise ``ValueError`` naming ``name`` unless ``value`` is a finite real number for which
     ``condition(value)`` holds; ``accepted`` describes the accepted range in the message."""
-    if not (_is_number(value) and condition(value)):
-        raise ValueError(f"{name} must be {accepted}, got {value!r}")
+    ok = is_number(value)
+    if ok:
+        try:
+            ok = bool(condition(value))
+        except (TypeError, ValueError, ArithmeticError):
+            ok = False
+    if not ok:
+        raise ValueError(f"{name} must be {accepted}, got {_show(value)}")
 
 
 def require_positive(name, value):
@@ -31,36 +86,135 @@ def require_nonnegative(name, value):
     require(name, value, lambda x: x >= 0, "a finite number >= 0")
 
 
-def require_int(name, value, minimum=None):
-    """``value`` an integer (not a bool), at least ``minimum`` if given."""
-    if not (isinstance(value, numbers.Integral) and not isinstance(value, bool)) or (
-            minimum is not None and value < minimum):
+def require_int(name, value, minimum=None, maximum=None):
+    """``value`` an integer (int or numpy integer; not a bool, not a float), in
+    [``minimum``, ``maximum``] where given."""
+    if not is_integer(value) or (minimum is not None and value < minimum) or (
+            maximum is not None and value > maximum):
         bound = "" if minimum is None else f" >= {minimum}"
-        raise ValueError(f"{name} must be an integer{bound}, got {value!r}")
+        bound += "" if maximum is None else (" and" if bound else "") + f" <= {maximum}"
+        raise ValueError(f"{name} must be an integer{bound}, got {_show(value)}")
+
+
+def require_bool(name, value):
+    """``value`` True or False (``np.bool_`` too); not a string such as "no", not 0 or 1."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {_show(value)}")
+
+
+def require_str(name, value, nonempty=False):
+    """``value`` a string (non-empty if ``nonempty``)."""
+    if not isinstance(value, str) or (nonempty and not value):
+        raise ValueError(f"{name} must be a {'non-empty ' if nonempty else ''}string, got {_show(value)}")
 
 
 def require_choice(name, value, choices):
     """``value`` one of ``choices``."""
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
+    choices = tuple(choices)
+    try:
+        ok = any(value == c for c in choices if isinstance(value, (bool, np.bool_)) == isinstance(c, bool))
+    except (TypeError, ValueError):  # e.g. an array compared with a string
+        ok = False
+    if not ok:
+        raise ValueError(f"{name} must be one of {choices}, got {_show(value)}")
 
 
 def require_instance(name, value, cls):
     """``value`` an instance of ``cls`` (a nested configuration of the right type)."""
     if not isinstance(value, cls):
-        raise ValueError(f"{name} must be a {cls.__name__}, got {type(value).__name__}")
+        names = " or ".join(c.__name__ for c in cls) if isinstance(cls, tuple) else cls.__name__
+        raise ValueError(f"{name} must be a {names}, got {type(value).__name__} {_show(value)}")
 
 
-def require_vector(name, value, size=None, condition=lambda x: True, accepted="finite numbers"):
-    """``value`` a sequence of finite numbers (``size`` of them if given), each satisfying
-    ``condition``."""
+def _items(name, value, accepted):
+    """The entries of a list, tuple or 1-D array ``value``; ``ValueError`` otherwise."""
+    if isinstance(value, np.ndarray):
+        if value.ndim == 0:
+            raise ValueError(f"{name} must be a sequence of {accepted}, got a 0-d array {_show(value)}")
+        return list(value)  # a 2-D array is a sequence of rows
+    if isinstance(value, (str, bytes, dict, set, frozenset)) or not hasattr(value, "__iter__"):
+        raise ValueError(f"{name} must be a sequence of {accepted}, got {_show(value)}")
     try:
-        items = list(value)
+        return list(value)
     except TypeError:
-        raise ValueError(f"{name} must be a sequence of {accepted}, got {value!r}") from None
-    if (size is not None and len(items) != size) or not all(_is_number(x) and condition(x) for x in items):
+        raise ValueError(f"{name} must be a sequence of {accepted}, got {_show(value)}") from None
+
+
+def require_vector(name, value, size=None, condition=lambda x: True, accepted="finite numbers", min_size=0):
+    """``value`` a list, tuple or 1-D array of finite numbers (``size`` of them if given, at
+    least ``min_size``), each satisfying ``condition``. Returns the entries as a float array."""
+    items = _items(name, value, accepted)
+
+    def good(x):
+        if not is_number(x):
+            return False
+        try:
+            return bool(condition(x))
+        except (TypeError, ValueError, ArithmeticError):
+            return False
+
+    if (size is not None and len(items) != size) or len(items) < min_size or not all(good(x) for x in items):
         count = "" if size is None else f"{size} "
-        raise ValueError(f"{name} must be {count}{accepted}, got {value!r}")
+        least = f" (at least {min_size})" if min_size and size is None else ""
+        raise ValueError(f"{name} must be {count}{accepted}{least}, got {_show(value)}")
+    return np.array(items, dtype=float)
+
+
+# ------------------------------------------------------------------ annotated fields
+def _check_annotation(name, value, annotation):
+    """``value`` matches ``annotation`` (bool, int, float, str, a class, Optional/Union/List
+    of those); other annotations are not checked here."""
+    origin = typing.get_origin(annotation)
+    if annotation is bool:
+        require_bool(name, value)
+    elif annotation is int:
+        require_int(name, value)
+    elif annotation is float:
+        require(name, value)
+    elif annotation is str:
+        require_str(name, value)
+    elif origin in (typing.Union, types.UnionType):
+        members = typing.get_args(annotation)
+        errors = []
+        for member in members:
+            if member is type(None):
+                if value is None:
+                    return
+                continue
+            try:
+                _check_annotation(name, value, member)
+                return
+            except ValueError as error:
+                errors.append(error)
+        if value is None:
+            raise ValueError(f"{name} must not be None")
+        raise errors[0] if len(errors) == 1 else ValueError(
+            f"{name} must be one of {tuple(getattr(m, '__name__', str(m)) for m in members)}, got {_show(value)}")
+    elif origin in (list, tuple) or annotation in (list, tuple):
+        args = typing.get_args(annotation)
+        items = _items(name, value, "entries")
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(items) != len(args):
+                raise ValueError(f"{name} must have {len(args)} entries, got {_show(value)}")
+            for i, (item, arg) in enumerate(zip(items, args)):
+                _check_annotation(f"{name}[{i}]", item, arg)
+        elif args:
+            for i, item in enumerate(items):
+                _check_annotation(f"{name}[{i}]", item, args[0])
+    elif isinstance(annotation, type) and dataclasses.is_dataclass(annotation):
+        require_instance(name, value, annotation)
+    elif isinstance(annotation, type) and annotation.__module__.startswith("pydrake"):
+        require_instance(name, value, annotation)
+
+
+def require_fields(config, skip=()):
+    """Check every field of the dataclass instance ``config`` against its annotation: bools are
+    bools, ints integers, floats finite numbers, strs strings, nested configurations of their
+    class, ``Optional``/``List`` entries likewise (``ValueError`` naming the field). Fields in
+    ``skip`` are left to the caller."""
+    for f in dataclasses.fields(config):
+        if f.name not in skip and not isinstance(f.type, str):
+            _check_annotation(f.name, getattr(config, f.name), f.type)
 
 
 def validate_config(config):
@@ -69,8 +223,14 @@ def validate_config(config):
     if dataclasses.is_dataclass(config) and not isinstance(config, type):
         for f in dataclasses.fields(config):
             value = getattr(config, f.name)
-            for item in value if isinstance(value, (list, tuple)) else (value,):
-                validate_config(item)
+            items = list(enumerate(value)) if isinstance(value, (list, tuple)) else [(None, value)]
+            for index, item in items:
+                if dataclasses.is_dataclass(item) and not isinstance(item, type):
+                    try:
+                        validate_config(item)
+                    except ValueError as error:  # name the path: "params: seed must be ..."
+                        where = f.name if index is None else f"{f.name}[{index}]"
+                        raise ValueError(f"{where}: {error}") from error
         post_init = getattr(config, "__post_init__", None)
         if post_init is not None:
             post_init()

@@ -28,7 +28,7 @@ def test_readme_is_a_front_door():
     lines = open(os.path.join(ROOT, "README.md")).read().splitlines()
     assert len(lines) <= 160
     for page in ("architecture", "components", "teleoperation", "delay_stability", "pcc", "kmf", "search",
-                 "reproduction", "errata", "estimator"):
+                 "reproduction", "errata", "estimator", "failure_behaviour"):
         assert os.path.exists(os.path.join(ROOT, "docs", f"{page}.md")) and f"docs/{page}.md" in "\n".join(lines)
 
 

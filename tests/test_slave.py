@@ -139,3 +139,154 @@ def test_closed_loop_tracks_a_constant_command(time_step):
     simulator.AdvanceTo(4.0)
     bends = plant.GetOutputPort("section_bends").Eval(plant.GetMyContextFromRoot(simulator.get_context()))
     np.testing.assert_allclose(bends, command, atol=5e-3)  # spring feedforward + PD: small error
+
+
+def _scalar_controller(scalar, params=SlaveControllerParams()):
+    controller = SlaveController(MODEL, params=params)
+    return controller if scalar == "float" else controller.ToAutoDiffXd()
+
+
+def _fix(controller, context, command, age, lengths):
+    from pydrake.autodiffutils import AutoDiffXd
+
+    from continuum_drake.slave import SlaveController_
+
+    def typed(x):
+        x = np.asarray(x, dtype=float)
+        return np.array([AutoDiffXd(v) for v in x]) if isinstance(controller, SlaveController_[AutoDiffXd]) else x
+
+    controller.GetInputPort("command").FixValue(context, typed(command))
+    controller.GetInputPort("command_age").FixValue(context, typed([age]))
+    controller.GetInputPort("muscle_lengths").FixValue(context, typed(lengths))
+
+
+def _held(controller, context):
+    from continuum_drake._scalar import values
+
+    x = values(context.get_discrete_state(controller.controller_state).CopyToVector())
+    layout = controller.state_layout()
+    return x[layout["command"]], x[layout["watchdog"]][0], x[layout["reengaging"]][0]
+
+
+@pytest.mark.parametrize("scalar", ["float", "autodiff"])
+@pytest.mark.parametrize("age, bad_command", [(np.nan, False), (-0.01, False), (np.inf, False), (-np.inf, False),
+                                              (0.1, True)])
+def test_unknown_age_or_non_finite_command_is_stale(scalar, age, bad_command):
+    """Fail safe: a NaN, infinite or negative age, or a non-finite command, trips the watchdog
+    and the last good command is held; a bad packet never raises."""
+    rest = np.concatenate([tendon_lengths(0, 0, s.length, s.d) for s in OCTARM])
+    controller = _scalar_controller(scalar)
+    context = controller.CreateDefaultContext()
+    first = np.array([0.2, 0.0, 0.19] * 3)
+    _fix(controller, context, first, 0.1, rest)
+    update(controller, context)
+    held, watchdog, _ = _held(controller, context)
+    np.testing.assert_array_equal(held, first)
+    assert watchdog == 0.0
+    bad = np.array([-0.5, 0.0, 0.19] * 3)
+    if bad_command:
+        bad[4] = np.nan
+    _fix(controller, context, bad, age, rest)
+    update(controller, context)
+    held, watchdog, reengaging = _held(controller, context)
+    np.testing.assert_array_equal(held, first)
+    assert watchdog == 1.0 and reengaging == 1.0
+    pressures = np.asarray(controller.GetOutputPort("pressures").Eval(context))
+    from continuum_drake._scalar import all_finite
+
+    assert all_finite(pressures)
+    # The slave's own measurement is no packet: non-finite muscle lengths still raise.
+    _fix(controller, context, first, 0.1, np.where(np.arange(9) == 2, np.nan, rest))
+    with pytest.raises(ValueError, match="muscle_lengths"):
+        update(controller, context)
+
+
+def test_reengages_with_a_bounded_ramp_after_a_trip():
+    params = SlaveControllerParams(reengage_rate=1.0, reengage_axial_rate=0.05)
+    rest = np.concatenate([tendon_lengths(0, 0, s.length, s.d) for s in OCTARM])
+    controller = SlaveController(MODEL, params=params)
+    context = controller.CreateDefaultContext()
+    first = np.array([0.0, 0.0, 0.19] * 3)
+    _fix(controller, context, first, 0.0, rest)
+    update(controller, context)
+    _fix(controller, context, first, 0.7, rest)  # stale: trips
+    update(controller, context)
+    assert _held(controller, context)[1:] == (1.0, 1.0)
+    new = np.array([0.3, -0.2, 0.2, 0.0, 0.05, 0.19, -0.1, 0.0, 0.185])
+    _fix(controller, context, new, 0.1, rest)
+    step = np.tile([1.0, 1.0, 0.05], 3) / params.rate
+    held = first
+    updates = int(np.ceil((np.abs(new - first) / step).max() - 1e-9))
+    for k in range(updates):
+        update(controller, context)
+        moved, watchdog, reengaging = _held(controller, context)
+        assert watchdog == 0.0
+        np.testing.assert_allclose(moved, held + np.clip(new - held, -step, step), atol=1e-15)
+        assert reengaging == (1.0 if k < updates - 1 else 0.0)
+        held = moved
+    np.testing.assert_array_equal(held, new)
+    # Caught up: commands apply at once again, however far they jump.
+    jump = new + np.tile([0.2, 0.0, 0.0], 3)
+    _fix(controller, context, jump, 0.1, rest)
+    update(controller, context)
+    np.testing.assert_array_equal(_held(controller, context)[0], jump)
+    for name in ("reengage_rate", "reengage_axial_rate"):
+        for value in (0.0, -1.0, float("nan")):
+            with pytest.raises(ValueError, match=name):
+                SlaveControllerParams(**{name: value})
+
+
+def test_planar_surface_autodiff_matches_float():
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+    surface = PlanarSurface(MODEL, SurfaceParams(normal=(-1.0, 0.0, 0.0), stiffness=1000.0, damping=20.0))
+    ad = surface.ToAutoDiffXd()
+    q = MODEL.default_q()
+    q[MODEL.v_index[0]] = -0.05  # the base bends away from the plane: only distal points touch,
+    q[MODEL.v_index[4]] = 0.4  # ... well inside it (the force is smooth there)
+    x = np.concatenate([q, np.full(MODEL.nq, 0.01)])
+    context, ad_context = surface.CreateDefaultContext(), ad.CreateDefaultContext()
+    surface.GetInputPort("state").FixValue(context, x)
+    ad.GetInputPort("state").FixValue(ad_context, InitializeAutoDiff(x).ravel())
+    for port in ("generalized_force", "contact_force"):
+        value = surface.GetOutputPort(port).Eval(context)
+        ad_value = np.asarray(ad.GetOutputPort(port).Eval(ad_context))
+        np.testing.assert_allclose([v.value() for v in ad_value], value, rtol=1e-12, atol=1e-12)
+    total = ad.GetOutputPort("contact_force").Eval(ad_context)[0]
+    assert total.value() > 1.0
+    step, e = 1e-7, np.eye(x.size)
+    numeric = [(surface_total(surface, x + step * e[i]) - surface_total(surface, x - step * e[i])) / (2 * step)
+               for i in range(x.size)]
+    np.testing.assert_allclose(ExtractGradient(np.array([total]))[0], numeric, rtol=1e-5, atol=1e-4)
+
+
+def surface_total(surface, x):
+    context = surface.CreateDefaultContext()
+    surface.GetInputPort("state").FixValue(context, x)
+    return surface.GetOutputPort("contact_force").Eval(context)[0]
+
+
+def test_teleoperation_autodiff_contact_force_equals_float():
+    """``MakeTeleoperation(...).ToAutoDiffXd()`` simulates with the slave pressed into the plane."""
+    from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+    from pydrake.systems.analysis import Simulator_
+
+    from continuum_drake.experiments.teleoperation import experiment_config
+    from continuum_drake.teleop import MakeTeleoperation
+
+    diagram = MakeTeleoperation(experiment_config("unknown_obstacle", 0.1))
+    q = MODEL.default_q()
+    q[MODEL.v_index[4]] = 0.3
+    x = np.concatenate([q, np.zeros(MODEL.nq)])
+    forces = []
+    for system, scalar, x0 in ((diagram, float, x), (diagram.ToAutoDiffXd(), AutoDiffXd, InitializeAutoDiff(x).ravel())):
+        context = system.CreateDefaultContext()
+        plant = system.GetSubsystemByName("octarm")
+        plant.GetMyMutableContextFromRoot(context).SetDiscreteState(plant.x_state, x0)
+        Simulator_[scalar](system, context).AdvanceTo(0.006)
+        forces.append(system.GetOutputPort("contact_force").Eval(context)[0])
+    value, ad_value = forces
+    assert value > 1.0  # in contact
+    assert ad_value.value() == pytest.approx(value, rel=1e-12, abs=1e-12)
+    gradient = ExtractGradient(np.array([ad_value]))
+    assert np.all(np.isfinite(gradient)) and np.abs(gradient).max() > 0  # derivatives through the contact

@@ -31,7 +31,7 @@ from continuum_drake.experiments.teleoperation import (
 from continuum_drake.haptoct import DeviceDynamics
 from continuum_drake.network import DEFAULT_LINK_RATE, LinkParams, WaveParams
 from continuum_drake.params import HAPTIC_RATE
-from continuum_drake.validation import require, require_int, require_nonnegative, require_positive
+from continuum_drake.validation import require, require_fields, require_int, require_nonnegative, require_positive
 
 
 @dataclass
@@ -43,6 +43,7 @@ class WaveCase:
     jitter: float = 0.0
 
     def __post_init__(self):
+        require_fields(self)
         require_positive("delay", self.delay)
         require_nonnegative("jitter", self.jitter)
 
@@ -60,9 +61,11 @@ class ValidationPoint:
     stop: float = 3.0
 
     def __post_init__(self):
+        require_fields(self)
         require_nonnegative("delay", self.delay)
         require_positive("C_e", self.C_e)
         require_positive("amplitude", self.amplitude)
+        require_nonnegative("start", self.start)
         require("stop", self.stop, lambda x: x > self.start >= 0, f"> start ({self.start}) >= 0")
 
 
@@ -101,6 +104,7 @@ class DelayStabilityStudy:
     """A short check run: coarse grids, no validation and wave runs; no verdict in the report."""
 
     def __post_init__(self):
+        require_fields(self)
         require_int("grid_points", self.grid_points, 2)
         require_int("fine_points", self.fine_points, 2)
         require_int("autodiff_ticks", self.autodiff_ticks, 1)

@@ -27,6 +27,7 @@ from continuum_drake.experiments.pcc_steps import (
 )
 from continuum_drake.validation import (
     require,
+    require_fields,
     require_instance,
     require_int,
     require_positive,
@@ -52,6 +53,7 @@ class StaticCase:
     torques: List[float] = field(default_factory=lambda: [0.0] * JOINTS)
 
     def __post_init__(self):
+        require_fields(self)
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"case name must be a non-empty string, got {self.name!r}")
         require_vector(f"case {self.name!r} torques", self.torques, JOINTS)
@@ -102,7 +104,8 @@ class EstimatorValidation:
     """A short check run: results are marked quick and get no verdict in the report."""
 
     def __post_init__(self):
-        if not self.cases:
+        require_fields(self)
+        if len(self.cases) == 0:
             raise ValueError("cases must list at least one static case")
         for case in self.cases:
             require_instance("cases[...]", case, StaticCase)

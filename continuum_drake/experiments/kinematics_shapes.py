@@ -10,7 +10,7 @@ import numpy as np
 
 from continuum_drake.kinematics import jones_to_allen
 from continuum_drake.params import OCTARM
-from continuum_drake.validation import require, require_instance
+from continuum_drake.validation import require, require_fields, require_instance
 
 
 @dataclass
@@ -24,6 +24,7 @@ class SectionShape:
     extension: float = 0.0
 
     def __post_init__(self):
+        require_fields(self)
         require("bend_deg", self.bend_deg)
         require("plane_deg", self.plane_deg)
         require("extension", self.extension, lambda x: -1.0 <= x <= 1.0, "in [-1, 1]")
@@ -48,6 +49,7 @@ class NamedShape:
     sections: List[SectionShape] = field(default_factory=lambda: [SectionShape() for _ in OCTARM])
 
     def __post_init__(self):
+        require_fields(self)
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"shape name must be a non-empty string, got {self.name!r}")
         if len(self.sections) != len(OCTARM):
@@ -76,7 +78,8 @@ class KinematicsShapes:
     """Marks the run quick (the demo is short either way)."""
 
     def __post_init__(self):
-        if not self.shapes:
+        require_fields(self)
+        if len(self.shapes) == 0:
             raise ValueError("shapes must list at least one shape")
         for shape in self.shapes:
             require_instance("shapes[...]", shape, NamedShape)

@@ -16,7 +16,13 @@ from continuum_drake.params import OCTARM
 from continuum_drake.perception import KMF_CAMERA
 from continuum_drake.simulation import run_diagram
 from continuum_drake.slave import MuscleParams, muscle_actuation_map
-from continuum_drake.validation import require_choice, require_int, require_nonnegative, require_positive
+from continuum_drake.validation import (
+    require_choice,
+    require_fields,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
 
 PATHS = ("line", "lemniscate")
 
@@ -164,6 +170,7 @@ class KmfCase:
     leak: float = 0.0
 
     def __post_init__(self):
+        require_fields(self)
         require_choice("mapping", self.mapping, MAPPINGS)
         require_choice("path", self.path, PATHS)
         require_nonnegative("leak", self.leak)
@@ -194,6 +201,9 @@ class KmfStudy:
     """A short check run: results are marked quick and get no verdict in the report."""
 
     def __post_init__(self):
+        require_fields(self)
+        if len(self.cases) == 0:
+            raise ValueError("cases must list at least one KmfCase")
         require_int("seeds", self.seeds, 1)
         require_positive("line_duration", self.line_duration)
         require_positive("lemniscate_duration", self.lemniscate_duration)

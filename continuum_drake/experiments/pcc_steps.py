@@ -21,7 +21,14 @@ from continuum_drake.params import HANGING, OCTARM_CH3, SectionParams
 from continuum_drake.pcc import DYNAMICS, MakePccDiagram, PccModel, StepTorques, default_simulator_config
 from continuum_drake.pcc.diagram import PLANTS
 from continuum_drake.simulation import run_diagram
-from continuum_drake.validation import require, require_choice, require_int, require_positive, validate_config
+from continuum_drake.validation import (
+    require,
+    require_choice,
+    require_fields,
+    require_int,
+    require_positive,
+    validate_config,
+)
 
 STEP_TIME = 5.0
 """Time of the Heaviside step u_5(t) [s]."""
@@ -47,6 +54,9 @@ class Signal:
             return 0.0
         return self.gain + self.amplitude * math.sin(self.omega * t + self.phase)
 
+    def __post_init__(self):
+        require_fields(self)  # gain, amplitude, omega, phase: finite numbers
+
 
 @dataclass
 class Experiment:
@@ -62,6 +72,7 @@ class Experiment:
     """Multiplier on every section's damping (Fig. 3.15 reruns experiment 5 with more)."""
 
     def __post_init__(self):
+        require_fields(self)
         require_int("number", self.number, 1)
         require_positive("damping_scale", self.damping_scale)
 
@@ -222,7 +233,8 @@ class PccStepStudy:
     """A short check run: results are marked quick and get no verdict in the report."""
 
     def __post_init__(self):
-        if not self.experiments:
+        require_fields(self)
+        if len(self.experiments) == 0:
             raise ValueError(f"experiments must name at least one of {tuple(EXPERIMENTS)}")
         for slug in self.experiments:
             require_choice("experiments[...]", slug, tuple(EXPERIMENTS))

@@ -13,6 +13,7 @@ from continuum_drake.search import SearchProblem, action_probabilities, actor_cr
 from continuum_drake.tendril import Box
 from continuum_drake.validation import (
     require,
+    require_fields,
     require_instance,
     require_int,
     require_positive,
@@ -110,7 +111,7 @@ def into_goal_probability(problem, policy):
 
 
 def _positive_list(name, values):
-    if not values:
+    if len(values) == 0:
         raise ValueError(f"{name} must list at least one value")
     for i, value in enumerate(values):
         require_positive(f"{name}[{i}]", value)
@@ -124,6 +125,7 @@ class SlabSettings:
     center: List[float] = field(default_factory=lambda: list(SLAB.center))
 
     def __post_init__(self):
+        require_fields(self)
         require_vector("slab.size", self.size, 3, lambda x: x > 0, "3 finite numbers > 0")
         require_vector("slab.center", self.center, 3)
 
@@ -168,6 +170,7 @@ class SearchStudy:
     """A short check run: results are marked quick and get no verdict in the report."""
 
     def __post_init__(self):
+        require_fields(self)
         for name in ("planar_runs_per_state", "planar_iterations", "spatial_runs", "spatial_iterations",
                      "rate_samples", "rate_iterations", "obstacle_runs_per_state", "centring_runs_per_state",
                      "centring_steps"):

@@ -15,6 +15,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, numeric_value, values
+from continuum_drake.validation import require, require_fields, require_int, require_vector
 
 DEFAULT_LINK_RATE = 26.0
 """Packets per second of the HaptOct's serial link (2.2.5) [Hz]."""
@@ -33,22 +34,29 @@ class LinkParams:
     loss: float = 0.0
     """Probability that a packet is lost, in [0, 1)."""
     outages: List[List[float]] = field(default_factory=list)
-    """((start, end), ...) [s]: packets sent in these windows are lost."""
+    """((start, end), ...) [s]: packets sent in these windows are lost (finite, start < end)."""
     seed: int = 0
-    """Seed of the jitter and loss draws (a packet's draws depend only on seed and index)."""
+    """Seed of the jitter and loss draws, an integer >= 0 (a packet's draws depend only on seed
+    and index)."""
 
     def __post_init__(self):
+        # Numbers are Python or numpy reals (np.float32 too), never bools or strings.
         for name, value, ok, accepted in (
-            ("rate", self.rate, lambda x: x > 0, "> 0"),
-            ("delay", self.delay, lambda x: x >= 0, ">= 0"),
-            ("jitter", self.jitter, lambda x: x >= 0, ">= 0"),
-            ("loss", self.loss, lambda x: 0 <= x < 1, "in [0, 1)"),
+            ("rate", self.rate, lambda x: x > 0 and math.isfinite(1.0 / x), "a finite number > 0 [Hz]"),
+            ("delay", self.delay, lambda x: x >= 0, "a finite number >= 0 [s]"),
+            ("jitter", self.jitter, lambda x: x >= 0, "a finite number >= 0 [s]"),
+            ("loss", self.loss, lambda x: 0 <= x < 1, "a probability in [0, 1)"),
         ):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and ok(value)):
-                raise ValueError(f"{name} must be {accepted}, got {value!r}")
-        for window in self.outages:
-            if len(window) != 2 or not window[0] < window[1]:
-                raise ValueError(f"outages must be (start, end) pairs with start < end, got {window!r}")
+            require(name, value, ok, accepted)
+        require_int("seed", self.seed, 0)
+        require_fields(self, skip=("outages",))
+        if isinstance(self.outages, (str, bytes, dict)) or not hasattr(self.outages, "__iter__"):
+            raise ValueError(f"outages must be a list of (start, end) pairs [s], got {self.outages!r:.100}")
+        for i, window in enumerate(self.outages):
+            start, end = require_vector(f"outages[{i}]", window, 2, accepted="(start, end) finite times [s]")
+            if not start < end:
+                raise ValueError(f"outages must be (start, end) pairs with start < end, got outages[{i}] = "
+                                 f"{window!r}")
 
     @property
     def period(self):

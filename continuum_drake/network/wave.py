@@ -9,7 +9,9 @@ import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from continuum_drake._scalar import SYSTEM_SCALARS
+from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
+from continuum_drake.errors import system_error
+from continuum_drake.validation import require_fields
 from continuum_drake.params import HAPTIC_RATE
 from continuum_drake.network.link import DEFAULT_LINK_RATE, LinkParams, NetworkLink
 
@@ -29,6 +31,7 @@ class WaveParams:
     """Hannaford-Ryu time-domain passivity controller on the master port."""
 
     def __post_init__(self):
+        require_fields(self)
         for name in ("b", "drift_gain"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0) or (name == "b" and value == 0):
@@ -39,8 +42,8 @@ def _window_mean(context, integral_state, mark_state):
     """Mean of a wave over the updates since the last link sample, from its running integral
     (the discrete-state group ``integral_state`` holds [integral of the wave, integrated time];
     ``mark_state`` its value at the last link sample)."""
-    integral = context.get_discrete_state(integral_state).get_value()
-    mark = context.get_discrete_state(mark_state).get_value()
+    integral = context.get_discrete_state(integral_state).CopyToVector()
+    mark = context.get_discrete_state(mark_state).CopyToVector()
     n = integral.size - 1
     elapsed = integral[n] - mark[n]
     return (integral[:n] - mark[:n]) / elapsed if elapsed > 0 else np.zeros(n)
@@ -106,34 +109,37 @@ def WaveMaster_(T):
             self.DeclareStateOutputPort("observed_energy", self.energy_state)
 
         def _calc_wave(self, context, output):
-            output.SetFromVector(np.concatenate([context.get_discrete_state(self.mean_state).get_value(),
-                                                 self._x.Eval(context)]))
+            x = self._x.Eval(context)
+            if not all_finite(x):
+                raise system_error(self, "input port 'master_position' is not finite", context, str(values(x)))
+            output.SetFromVector(np.concatenate([context.get_discrete_state(self.mean_state).CopyToVector(), x]))
 
         def _close_window(self, context, discrete_state):
             discrete_state.get_mutable_vector(self.mean_state).SetFromVector(
                 _window_mean(context, self.integral_state, self.mark_state))
             discrete_state.get_mutable_vector(self.mark_state).SetFromVector(
-                context.get_discrete_state(self.integral_state).get_value())
+                context.get_discrete_state(self.integral_state).CopyToVector())
 
         def _update(self, context, discrete_state):
             b = self.params.b
             xdot, v = self._xdot.Eval(context), self._v.Eval(context)
-            if not math.isfinite(xdot.sum() + v.sum()):
-                raise ValueError("WaveMaster input 'master_velocity' or 'wave_in' is not finite")
+            for name, value in (("master_velocity", xdot), ("wave_in", v)):
+                if not all_finite(value):
+                    raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
             F = b * xdot - math.sqrt(2 * b) * v
             applied = np.clip(self.pretension + F, 0.0, self.force_limit) - self.pretension
-            energy = context.get_discrete_state(self.energy_state).get_value()[0] + self.dt * float(applied @ xdot)
-            speed2 = float(xdot @ xdot)
+            energy = context.get_discrete_state(self.energy_state).CopyToVector()[0] + self.dt * (applied @ xdot)
+            speed2 = xdot @ xdot
             if self.params.passivity_control and energy < 0 and speed2 > 1e-12:
                 alpha = -energy / (self.dt * speed2)
                 damped = np.clip(self.pretension + applied + alpha * xdot, 0.0, self.force_limit) - self.pretension
-                energy += self.dt * float((damped - applied) @ xdot)
+                energy = energy + self.dt * ((damped - applied) @ xdot)
                 applied = damped
             u = math.sqrt(2 * b) * xdot - v
             discrete_state.get_mutable_vector(self.forces_state).SetFromVector(self.pretension + applied)
             discrete_state.get_mutable_vector(self.energy_state).SetFromVector([energy])
             discrete_state.get_mutable_vector(self.integral_state).SetFromVector(
-                context.get_discrete_state(self.integral_state).get_value() + self.dt * np.append(u, 1.0))
+                context.get_discrete_state(self.integral_state).CopyToVector() + self.dt * np.append(u, 1.0))
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)
@@ -196,21 +202,22 @@ def WaveSlave_(T):
             discrete_state.get_mutable_vector(self.mean_state).SetFromVector(
                 _window_mean(context, self.integral_state, self.mark_state))
             discrete_state.get_mutable_vector(self.mark_state).SetFromVector(
-                context.get_discrete_state(self.integral_state).get_value())
+                context.get_discrete_state(self.integral_state).CopyToVector())
 
         def _update(self, context, discrete_state):
             b, C, dt = self.params.b, self.coupling, self.dt
             packet, x_s = self._u.Eval(context), self._xs.Eval(context)
-            if not math.isfinite(packet.sum() + x_s.sum()):
-                raise ValueError("WaveSlave input 'wave_in' or 'slave_position' is not finite")
+            for name, value in (("wave_in", packet), ("slave_position", x_s)):
+                if not all_finite(value):
+                    raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
             u, x_master = packet[: self.size], packet[self.size:]
-            x_d = context.get_discrete_state(self.command_state).get_value()
+            x_d = context.get_discrete_state(self.command_state).CopyToVector()
             drift = self.params.drift_gain * (x_master - x_d)
             x_new = (x_d + dt * ((math.sqrt(2 * b) * u + C * x_s) / b + drift)) / (1.0 + dt * C / b)
             v = u - math.sqrt(2.0 / b) * C * (x_new - x_s)
             discrete_state.get_mutable_vector(self.command_state).SetFromVector(x_new)
             discrete_state.get_mutable_vector(self.integral_state).SetFromVector(
-                context.get_discrete_state(self.integral_state).get_value() + dt * np.append(v, 1.0))
+                context.get_discrete_state(self.integral_state).CopyToVector() + dt * np.append(v, 1.0))
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)
@@ -253,11 +260,13 @@ def PassivityObserver_(T):
             self.DeclareStateOutputPort("observed_energy", self.energy_state)
 
         def _update(self, context, discrete_state):
-            power = float(self._force.Eval(context) @ self._velocity.Eval(context))
-            if not math.isfinite(power):
-                raise ValueError("PassivityObserver inputs 'force' and 'velocity' must be finite")
+            force, velocity = self._force.Eval(context), self._velocity.Eval(context)
+            for name, value in (("force", force), ("velocity", velocity)):
+                if not all_finite(value):
+                    raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
+            power = force @ velocity
             discrete_state.get_mutable_vector(self.energy_state).SetFromVector(
-                context.get_discrete_state(self.energy_state).get_value() + self.dt * power)
+                context.get_discrete_state(self.energy_state).CopyToVector() + self.dt * power)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)

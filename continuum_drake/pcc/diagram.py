@@ -10,8 +10,10 @@ checks it against runge_kutta3 at accuracy 1e-8 (``pcc_rtf_2section_max_error_ra
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
+from continuum_drake._scalar import SYSTEM_SCALARS
 from continuum_drake.pcc.plant import PccPlant
 from continuum_drake.validation import require, require_choice, require_vector
 
@@ -24,44 +26,55 @@ def default_simulator_config():
     return SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.02, use_error_control=True)
 
 
-class StepTorques(LeafSystem):
-    """Generalized forces that switch on at ``step_time``: gain + amplitude sin(omega t + phase),
-    per coordinate (the u_5(t) inputs of Table 3.2).
+@TemplateSystem.define("StepTorques_", T_list=SYSTEM_SCALARS)
+def StepTorques_(T):
+    class Impl(LeafSystem_[T]):
+        """Generalized forces that switch on at ``step_time``: gain + amplitude sin(omega t + phase),
+        per coordinate (the u_5(t) inputs of Table 3.2).
 
-    .. pydrake_system::
+        .. pydrake_system::
 
-        name: StepTorques
-        output_ports:
-        - tau
+            name: StepTorques
+            output_ports:
+            - tau
 
-    ``tau`` (nq) [N m on joints, N on arc lengths]; zero before ``step_time`` [s].
-    """
+        ``tau`` (nq) [N m on joints, N on arc lengths]; zero before ``step_time`` [s].
+        """
 
-    def __init__(self, gain, amplitude=None, omega=None, phase=None, step_time=5.0):
-        super().__init__()
-        gain = np.asarray(gain, dtype=float)
-        fill = lambda x: np.zeros_like(gain) if x is None else np.asarray(x, dtype=float)  # noqa: E731
-        amplitude, omega, phase = fill(amplitude), fill(omega), fill(phase)
-        for name, x in (("gain", gain), ("amplitude", amplitude), ("omega", omega), ("phase", phase)):
-            if gain.ndim != 1 or x.shape != gain.shape:
-                raise ValueError(f"{name} must be a vector of length {gain.size}")
-            require_vector(name, x)
-        require("step_time", step_time)
-        self._gain, self._amplitude, self._omega, self._phase = gain, amplitude, omega, phase
-        self.step_time = float(step_time)
-        self._sinusoidal = bool(np.any(amplitude))
-        self.DeclareVectorOutputPort("tau", BasicVector(gain.size), self._calc)
+        def _construct(self, gain, amplitude=None, omega=None, phase=None, step_time=5.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._copy_arguments = dict(gain=gain, amplitude=amplitude, omega=omega, phase=phase, step_time=step_time)
+            gain = np.asarray(gain, dtype=float)
+            fill = lambda x: np.zeros_like(gain) if x is None else np.asarray(x, dtype=float)  # noqa: E731
+            amplitude, omega, phase = fill(amplitude), fill(omega), fill(phase)
+            for name, x in (("gain", gain), ("amplitude", amplitude), ("omega", omega), ("phase", phase)):
+                if gain.ndim != 1 or x.shape != gain.shape:
+                    raise ValueError(f"{name} must be a vector of length {gain.size}")
+                require_vector(name, x)
+            require("step_time", step_time)
+            self._gain, self._amplitude, self._omega, self._phase = gain, amplitude, omega, phase
+            self.step_time = float(step_time)
+            self._sinusoidal = bool(np.any(amplitude))
+            self.DeclareVectorOutputPort("tau", BasicVector_[T](gain.size), self._calc)
 
-    def value(self, t):
-        """tau(t)."""
-        if t < self.step_time:
-            return np.zeros_like(self._gain)
-        if not self._sinusoidal:
-            return self._gain
-        return self._gain + self._amplitude * np.sin(self._omega * t + self._phase)
+        def value(self, t):
+            """tau(t)."""
+            if t < self.step_time:
+                return np.zeros_like(self._gain)
+            if not self._sinusoidal:
+                return self._gain
+            return self._gain + self._amplitude * np.sin(self._omega * t + self._phase)
 
-    def _calc(self, context, output):
-        output.SetFromVector(self.value(context.get_time()))
+        def _calc(self, context, output):
+            output.SetFromVector(self.value(context.get_time()))
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, **other._copy_arguments, converter=converter)
+
+    return Impl
+
+
+StepTorques = StepTorques_[None]
 
 
 def MakePccDiagram(model, torques, plant="pcc", dynamics="multibody"):

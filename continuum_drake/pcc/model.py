@@ -30,9 +30,21 @@ length l_j; q_full = B q + b0 maps the shared coordinates onto the full chain.
 """
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression, Variable
 
 from continuum_drake.linalg import cross, is_float_array, rot_x, rot_y, skew, solve_spd
 from continuum_drake.params import HANGING, SectionParams
+from continuum_drake.validation import is_number, require_bool, require_int, require_vector
+
+MAX_MAGNITUDE = 1e8
+"""Largest |entry| of a float coordinate, rate, acceleration or force vector the methods accept
+(rad, m, per second, N m or N): far beyond any physical state, and small enough that every
+result stays finite (the products of the dynamics would overflow for entries near 1e100)."""
+
+MAX_SEGMENTS = 1000
+"""Most rigid segments (sections x segments_per_section) a ``PccModel`` may have: its dense
+per-segment matrices grow with the square of the count."""
 
 _EX = np.array([1.0, 0.0, 0.0])
 _EY = np.array([0.0, 1.0, 0.0])
@@ -49,17 +61,25 @@ class PccModel:
         extensible: add one arc-length coordinate per section (needs s_min/s_max and
             k_s, b_s in every section's parameters).
         gravity: gravitational acceleration in the base frame [m/s^2]; default hanging.
+
+    Arguments are validated (``ValueError`` naming the argument): ``segments_per_section`` an
+    integer (not a float such as 2.5) with at most ``MAX_SEGMENTS`` segments in all,
+    ``extensible`` a bool (not a string such as "no"), ``gravity`` 3 finite numbers. The methods
+    take vectors of exactly ``nq`` finite real values (float, or AutoDiffXd / Expression object
+    arrays), float entries within +-``MAX_MAGNITUDE``; their results are then finite.
     """
 
     def __init__(self, sections, segments_per_section=2, extensible=False, gravity=HANGING):
+        if isinstance(sections, (SectionParams, str, bytes, dict)) or not hasattr(sections, "__iter__"):
+            raise ValueError(f"sections must be a non-empty sequence of SectionParams, got {sections!r:.100}")
         sections = tuple(sections)
         if not sections or not all(isinstance(s, SectionParams) for s in sections):
             raise ValueError("sections must be a non-empty sequence of SectionParams")
-        if int(segments_per_section) != segments_per_section or segments_per_section < 1:
-            raise ValueError(f"segments_per_section must be an integer >= 1, got {segments_per_section}")
-        gravity = np.asarray(gravity, dtype=float)
-        if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
-            raise ValueError(f"gravity must be a finite 3-vector [m/s^2], got {gravity}")
+        if len(sections) > MAX_SEGMENTS:
+            raise ValueError(f"sections must hold at most {MAX_SEGMENTS} sections, got {len(sections)}")
+        require_int("segments_per_section", segments_per_section, 1, max(1, MAX_SEGMENTS // len(sections)))
+        require_bool("extensible", extensible)
+        gravity = require_vector("gravity", gravity, 3, accepted="a finite 3-vector [m/s^2]")
         if extensible:
             for i, s in enumerate(sections):
                 if not s.extensible:
@@ -156,11 +176,29 @@ class PccModel:
         return self.rest_q.copy()
 
     def _check(self, name, x):
-        x = np.asarray(x)
+        try:
+            x = np.asarray(x)
+        except ValueError:  # ragged nesting
+            raise ValueError(f"{name} must have shape ({self.nq},), got {x!r:.100}") from None
         if x.shape != (self.nq,):
             raise ValueError(f"{name} must have shape ({self.nq},), got {x.shape}")
-        if is_float_array(x) and not np.all(np.isfinite(x)):
-            raise ValueError(f"{name} must be finite, got {x}")
+        if x.dtype == object:
+            numbers_only = True
+            for xi in x:
+                if isinstance(xi, (AutoDiffXd, Expression, Variable)):
+                    numbers_only = False
+                elif not is_number(xi):  # None, a string, a bool, NaN, an int beyond float range
+                    raise ValueError(f"{name} must hold finite real numbers (float, AutoDiffXd or Expression), "
+                                     f"got {x!r:.100}")
+            if numbers_only:
+                x = x.astype(float)
+        elif x.dtype.kind not in "iuf":
+            raise ValueError(f"{name} must hold real numbers, got dtype {x.dtype}: {x!r:.100}")
+        if is_float_array(x):
+            if not np.all(np.isfinite(x)):
+                raise ValueError(f"{name} must be finite, got {x}")
+            if np.any(np.abs(x) > MAX_MAGNITUDE):
+                raise ValueError(f"{name} must have entries within +-{MAX_MAGNITUDE:g}, got {x}")
         return x
 
     def full_coordinates(self, q):
@@ -435,7 +473,9 @@ class PccModel:
         "euler_lagrange": from ``coriolis_matrix``, ``gravity_forces``, ``elastic_forces``
         and ``damping_forces``. Both use ``mass_matrix``.
         """
-        tau = self._check("tau", tau)
+        if not isinstance(method, str) or method not in ("newton_euler", "euler_lagrange"):
+            raise ValueError(f"method must be 'newton_euler' or 'euler_lagrange', got {method!r:.100}")
+        q, qd, tau = self._check("q", q), self._check("qd", qd), self._check("tau", tau)
         if method == "newton_euler":
             bias = self.inverse_dynamics(q, qd, 0.0 * np.asarray(qd))
         elif method == "euler_lagrange":

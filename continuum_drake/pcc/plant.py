@@ -9,10 +9,19 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from continuum_drake._scalar import all_finite, values
+from continuum_drake.errors import system_error
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc.model import PccModel
 
 DYNAMICS = ("multibody", "newton_euler", "euler_lagrange")
+
+MAX_STEP_ROTATION = 0.05
+"""Largest joint rotation [rad] (or extension [m]) of one explicit-velocity step of the
+discrete plant; faster motion is split into substeps."""
+
+MAX_SUBSTEPS = 2000
+"""Most substeps of one discrete update; needing more means the motion has diverged."""
 
 
 @TemplateSystem.define("PccPlant_")
@@ -55,7 +64,14 @@ def PccPlant_(T):
         It is stable for the stiff damping of light segments at millisecond steps, its
         fixed points are exactly the static equilibria, and it lets a diagram with fast
         periodic events (the 2.5 kHz haptic loop) run without restarting an integrator at
-        every event.
+        every event. The velocity terms C qd are explicit, which is stable while each step
+        turns a joint by less than ``MAX_STEP_ROTATION``; faster motion (large inputs) is
+        split into as many substeps as that needs (``MAX_SUBSTEPS`` at most).
+
+        Failure behaviour: a non-finite input raises ``SimulationError`` (a ``ValueError``)
+        naming the port and the time, a non-finite state names the state; a step that would
+        need more than ``MAX_SUBSTEPS`` substeps raises ``SimulationError`` ("diverged"). No
+        input reaches Drake's internal assertions (which would end the process).
         """
 
         def _construct(self, model, dynamics="multibody", time_step=0.0, converter=None):
@@ -148,10 +164,15 @@ def PccPlant_(T):
             tau = self._tau_port.Eval(context)
             if self._external_port.HasValue(context):
                 tau = tau + self._external_port.Eval(context)
-            if T == float and not math.isfinite(tau.sum()):  # a NaN or inf anywhere
-                name = "tau" if not np.all(np.isfinite(self._tau_port.Eval(context))) else "external_forces"
-                raise ValueError(f"PccPlant input port '{name}' is not finite: {tau}")
+            if T != Expression and not all_finite(tau):  # a NaN or inf anywhere
+                name = "tau" if not all_finite(self._tau_port.Eval(context)) else "external_forces"
+                raise system_error(self, f"input port '{name}' is not finite", context, str(values(tau)))
             return tau
+
+        def _checked_state(self, context, x):
+            if T != Expression and not all_finite(x):
+                raise system_error(self, "state [q, qd] is not finite", context, str(values(x)))
+            return x
 
         def _multibody_accelerations(self, q, qd, tau, x=None):
             plant, ctx = self._plant, self._plant_context
@@ -195,11 +216,27 @@ def PccPlant_(T):
             return P.T @ plant.CalcMassMatrix(ctx) @ P, P.T @ bias
 
         def _discrete_update(self, context, discrete_state):
-            x = context.get_discrete_state(self.x_state).CopyToVector()
+            x = self._checked_state(context, context.get_discrete_state(self.x_state).CopyToVector())
+            tau = self._generalized_force(context)
+            nq, h, done, substeps = self.model.nq, self.time_step, 0.0, 0
+            if T == Expression:  # symbolic: one step (no speed to choose substeps from)
+                discrete_state.get_mutable_vector(self.x_state).SetFromVector(self._implicit_step(x, tau, h))
+                return
+            while h - done > 1e-12 * h:
+                speed = float(np.abs(x[nq:] if T == float else values(x[nq:])).max())
+                dt = min(h - done, MAX_STEP_ROTATION / speed) if speed > 0 else h - done
+                substeps += 1
+                if substeps > MAX_SUBSTEPS or not math.isfinite(speed):
+                    raise system_error(self, f"diverged (more than {MAX_SUBSTEPS} substeps of its "
+                                       f"{h:g} s step; joint speed {speed:.3g})", context)
+                x = self._implicit_step(x, tau, dt)
+                done += dt
+            discrete_state.get_mutable_vector(self.x_state).SetFromVector(x)
+
+        def _implicit_step(self, x, tau, h):
+            """One step of length h: (M + h D + h^2 K) qd+ = M qd + h (tau - C qd - G - K (q - q_rest))."""
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
-            h = self.time_step
-            tau = self._generalized_force(context)
             M, bias = self._mass_and_bias(q, qd, x)
             k, b = self.model.stiffness, self.model.damping
             A = M + np.diag(h * b + h * h * k)
@@ -211,7 +248,7 @@ def PccPlant_(T):
                     qd_new = None
             if qd_new is None:
                 qd_new = solve_spd(A, rhs)
-            discrete_state.get_mutable_vector(self.x_state).SetFromVector(np.concatenate([q + h * qd_new, qd_new]))
+            return np.concatenate([q + h * qd_new, qd_new])
 
         def accelerations(self, q, qd, tau):
             """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau."""
@@ -222,7 +259,7 @@ def PccPlant_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             if self.time_step > 0:
                 return  # discrete mode: no continuous state (other systems in a diagram may have some)
-            x = context.get_continuous_state_vector().CopyToVector()
+            x = self._checked_state(context, context.get_continuous_state_vector().CopyToVector())
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
             tau = self._generalized_force(context)

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from typing import List, Optional, Union
 
 import numpy as np
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from continuum_drake.haptoct import DeviceDynamics, ImpedanceParams, OperatorParams, default_scaling
 from continuum_drake.network import LinkParams, WaveParams
@@ -18,6 +18,7 @@ from continuum_drake.slave import MuscleParams, SlaveControllerParams, SurfacePa
 from continuum_drake.validation import (
     require,
     require_choice,
+    require_fields,
     require_instance,
     require_int,
     require_nonnegative,
@@ -86,6 +87,7 @@ class SweepIntent:
     hold: Optional[List[float]] = None
 
     def __post_init__(self):
+        require_fields(self)
         require_int("SweepIntent.section", self.section, 0)
         require("SweepIntent.theta", self.theta)
         require_positive("SweepIntent.period", self.period)
@@ -128,6 +130,7 @@ class ExtensionIntent:
     hold: Optional[List[float]] = None
 
     def __post_init__(self):
+        require_fields(self)
         require_int("ExtensionIntent.section", self.section, 0)
         require_positive("ExtensionIntent.target", self.target)
         require("ExtensionIntent.bend", self.bend)
@@ -208,6 +211,7 @@ class TeleopConfig:
     """Drake's integrator settings (applied with ``ApplySimulatorConfig``)."""
 
     def __post_init__(self):
+        require_fields(self, skip=('intent',))
         if not isinstance(self.experiment, str):
             raise ValueError(f"experiment must be a str label, got {self.experiment!r}")
         require_positive("duration", self.duration)
@@ -226,5 +230,7 @@ class TeleopConfig:
         require_positive("log_period", self.log_period)
         require_choice("channel", self.channel, CHANNELS)
         require_positive("wave_pretension", self.wave_pretension)
+        require_choice("simulator_config.integration_scheme", self.simulator_config.integration_scheme,
+                       GetIntegrationSchemes())
         if self.slave_time_step == 0:
             require_positive("simulator_config.max_step_size", self.simulator_config.max_step_size)

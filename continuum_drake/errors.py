@@ -1,0 +1,17 @@
+"""The project's run-time error: ``SimulationError`` (a ``ValueError``) names the system, the
+port or state, and the simulated time, so that a diverged or bad-input run ends with an exception
+a caller can catch, never with the ``SystemExit`` Drake's own assertions give."""
+
+
+class SimulationError(ValueError):
+    """A system met a non-finite input or state, or diverged, during a simulation."""
+
+
+def system_error(system, what, context, detail=""):
+    """A ``SimulationError``: "<Class> '<name>' <what> at t = <time> s[: detail]"."""
+    from continuum_drake._scalar import numeric_value
+
+    kind = type(system).__name__.split("_")[0]
+    time = numeric_value(context.get_time())
+    message = f"{kind} '{system.get_name()}' {what} at t = {time:.6g} s"
+    return SimulationError(message + (f": {detail}" if detail else ""))

@@ -1,0 +1,79 @@
+"""Learners reach a goal-seeing state on the default observation of ``TendrilSearchEnv``.
+
+The project's own linear Q-learner runs in every ``make test``; stable-baselines3's PPO runs when
+the ``train`` extra (torch, gigabytes) is installed. Both are compared with random actions (which
+see the goal from every planar start within 30 steps) and with staying (the starts that already
+see it): the issue's PPO on the old "features" observation only reached the latter.
+"""
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+from continuum_drake.search import SearchProblem  # noqa: E402
+from continuum_drake.search_env import ENV_ID, TendrilSearchEnv, goal_reach_steps, linear_q_learning  # noqa: E402
+
+STEPS = 30
+"""Steps a policy gets to see the goal from each start."""
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return SearchProblem.planar()
+
+
+def baselines(problem, seed=0, repeats=20):
+    """(random actions' share of starts x repeats that see the goal within STEPS, their mean
+    steps when they do, staying's share)."""
+    env = TendrilSearchEnv(problem)
+    env.action_space.seed(seed)
+    steps = goal_reach_steps(env, lambda obs: env.action_space.sample(), STEPS, repeats)
+    stay_rate = problem.sees_goal_mask[problem.start_states()].mean()
+    return np.isfinite(steps).mean(), steps[np.isfinite(steps)].mean(), stay_rate
+
+
+def check_greedy(problem, policy, name, env=None):
+    steps = goal_reach_steps(env or TendrilSearchEnv(problem), policy, STEPS)[:, 0]
+    rate, mean = np.isfinite(steps).mean(), steps[np.isfinite(steps)].mean()
+    random_rate, random_mean, stay_rate = baselines(problem)
+    message = (f"{name} (greedy) sees the goal from {rate:.0%} of {len(steps)} starts within {STEPS} steps "
+               f"({mean:.1f} steps on average); random actions {random_rate:.0%} ({random_mean:.1f} steps), "
+               f"staying {stay_rate:.0%}")
+    assert rate >= 0.8 and rate > stay_rate, message
+    return rate, mean, random_mean, message
+
+
+def test_project_linear_q_learner_reaches_the_goal_from_most_starts(problem):
+    env = TendrilSearchEnv(problem)
+    policy = linear_q_learning(env, seed=0)
+    rate, mean, random_mean, message = check_greedy(problem, policy, "linear Q-learning")
+    assert mean < random_mean, message  # it goes to the goal, not about at random
+    again = linear_q_learning(TendrilSearchEnv(problem), seed=0)
+    np.testing.assert_array_equal(again.weights, policy.weights)  # seeded: the same policy
+
+
+def test_linear_q_learner_needs_the_action_features_observation(problem):
+    with pytest.raises(ValueError, match="action_features"):
+        linear_q_learning(TendrilSearchEnv(problem, observation="features"))
+
+
+@pytest.mark.slow
+def test_stable_baselines3_ppo_reaches_the_goal(problem):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gymnasium.make(ENV_ID, problem=problem, max_steps=STEPS)
+    check_env(env.unwrapped)
+    # Short episodes restart from many states; gamma 0.9 (as the project's learner) makes a step
+    # towards the goal worth clearly more than staying far from it (0.25 rather than 0.05 with
+    # 0.99), and a little entropy keeps PPO exploring past the "stay" actions, which cost
+    # nothing while an exploring move costs 0.05 (or 100 when invalid).
+    model = sb3.PPO("MlpPolicy", env, n_steps=512, gamma=0.9, ent_coef=0.01, seed=0, device="cpu")
+    model.learn(total_timesteps=50_000)
+
+    def policy(obs):
+        action, _ = model.predict(obs, deterministic=True)
+        return int(action)
+
+    check_greedy(problem, policy, "stable-baselines3 PPO")
