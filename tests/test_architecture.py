@@ -179,3 +179,22 @@ def test_names_the_readme_showed_still_import_and_warn():
         with pytest.warns(DeprecationWarning):
             shim = importlib.import_module(module)
         assert getattr(shim, name) is getattr(new, name)
+
+
+def test_two_simulators_advanced_in_turns_do_not_interfere():
+    diagram = MakeTeleoperation(experiment_config("unknown_obstacle", 0.1, duration=3.0))
+    alone = run_for(diagram, diagram.CreateDefaultContext(), 2.5)
+    first, second = Simulator(diagram), Simulator(diagram)
+    for t in np.arange(0.25, 2.51, 0.25):  # the plant and the surface share nothing between contexts
+        first.AdvanceTo(t)
+        second.AdvanceTo(t)
+    for simulator in (first, second):
+        np.testing.assert_array_equal(diagram.GetOutputPort("slave_state").Eval(simulator.get_context()), alone)
+
+
+def test_a_continuous_slave_without_a_step_size_is_refused_not_hung():
+    from dataclasses import replace
+
+    config = experiment_config("unknown_obstacle", 0.1)
+    with pytest.raises(ValueError, match="max_step_size"):
+        replace(config, slave_time_step=0.0, simulator_config=type(config.simulator_config)(max_step_size=0.0))

@@ -21,6 +21,8 @@ def pcc_diagram(plant="pcc"):
 
 
 DIAGRAMS = {
+    "experiment 3, direct channel": (lambda: MakeTeleoperation(experiment_config("unknown_obstacle", 0.1)),
+                                     "slave_state", 0.05),
     "experiment 3, wave channel": (lambda: MakeTeleoperation(experiment_config("unknown_obstacle", 0.1, channel="wave")),
                                    "cable_forces", 0.05),
     "KMF, ideal camera": (lambda: MakeKmfDiagram(KmfConfig(goals=line_path()[:3].tolist(), camera="ideal")),

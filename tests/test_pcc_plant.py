@@ -171,3 +171,36 @@ def test_energy_is_conserved_without_damping_and_decays_with_it():
     damped = energy_trace(PccModel(OCTARM_CH3), q0, 1.0, "radau3", 1e-7)
     assert np.all(np.diff(damped) <= 1e-9)
     assert damped[-1] < damped[0] - 0.1 * abs(damped[0] - damped.min())
+
+
+@pytest.mark.parametrize("time_step", [0.002, 0.0])
+def test_largest_inputs_stay_finite_and_bad_ones_raise_a_simulation_error(time_step):
+    """The issue's example: 60 on every coordinate of the 3-section extensible OctArm made the 2 ms
+    discrete plant NaN within 20 ms and end the process; now it stays finite like the continuous
+    plant, and a NaN state or input raises SimulationError (a ValueError) with the time."""
+    from pydrake.autodiffutils import AutoDiffXd
+    from pydrake.systems.analysis import Simulator
+
+    from continuum_drake.errors import SimulationError
+    from continuum_drake.params import OCTARM
+
+    model3 = PccModel(OCTARM, 2, extensible=True)
+    plant = PccPlant(model3, time_step=time_step)
+    context = plant.CreateDefaultContext()
+    plant.GetInputPort("tau").FixValue(context, np.full(model3.nq, 60.0))
+    Simulator(plant, context).AdvanceTo(0.5)
+    x = plant.GetOutputPort("state").Eval(context)
+    assert np.all(np.isfinite(x))
+    context.SetTime(0.0)
+    plant.set_configuration(context, model3.rest_q)
+    plant.GetInputPort("tau").FixValue(context, np.full(model3.nq, np.nan))
+    with pytest.raises(SimulationError, match="'tau' is not finite at t = 0"):
+        Simulator(plant, context).AdvanceTo(0.01)
+    ad = plant.ToAutoDiffXd()  # the checks hold for every scalar type
+    ad_context = ad.CreateDefaultContext()
+    ad.GetInputPort("tau").FixValue(ad_context, [AutoDiffXd(np.nan)] * model3.nq)
+    with pytest.raises(SimulationError, match="'tau'"):
+        if time_step > 0:
+            ad.EvalUniquePeriodicDiscreteUpdate(ad_context)
+        else:
+            ad.EvalTimeDerivatives(ad_context)
