@@ -17,6 +17,7 @@ from continuum_drake.teleop import (
     AddDirectChannel,
     AddHaptOctMaster,
     AddOctArmSlave,
+    AddTeleoperation,
     AddWaveChannel,
     MakeTeleoperation,
     SweepIntent,
@@ -198,3 +199,13 @@ def test_a_continuous_slave_without_a_step_size_is_refused_not_hung():
     config = experiment_config("unknown_obstacle", 0.1)
     with pytest.raises(ValueError, match="max_step_size"):
         replace(config, slave_time_step=0.0, simulator_config=type(config.simulator_config)(max_step_size=0.0))
+
+
+def test_add_teleoperation_exports_what_make_teleoperation_exports():
+    from pydrake.systems.framework import DiagramBuilder
+
+    config = experiment_config("unknown_obstacle", 0.1, channel="wave")
+    loop = AddTeleoperation(DiagramBuilder(), config)
+    diagram = MakeTeleoperation(config)
+    assert sorted(loop.ports) == sorted(diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports()))
+    assert loop.master.impedance.get_name() == "impedance" and loop.slave.octarm.get_name() == "octarm"

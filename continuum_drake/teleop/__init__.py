@@ -14,11 +14,13 @@ from continuum_drake.teleop.builders import (
     AddDirectChannel,
     AddHaptOctMaster,
     AddOctArmSlave,
+    AddTeleoperation,
     AddWaveChannel,
     DirectChannel,
     HaptOctMaster,
     MakeTeleoperation,
     OctArmSlave,
+    Teleoperation,
     WaveChannel,
     rest_command,
     slave_model,
@@ -43,7 +45,8 @@ _MOVED_TO_EXPERIMENTS = ("EXPERIMENTS", "DISTAL", "SWEEP_PERIOD", "experiment_co
 __getattr__ = moved_names(__name__, _MOVED_TO_EXPERIMENTS, "continuum_drake.experiments.teleoperation")
 
 
-__all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "LOGGED_PORTS", "SLAVE_TIME_STEP", "AddDirectChannel", "AddHaptOctMaster",
-           "AddOctArmSlave", "AddWaveChannel", "DirectChannel", "ExtensionIntent", "HaptOctMaster", "HoldIntent",
-           "MakeTeleoperation", "OctArmSlave", "SweepIntent", "TeleopConfig", "TeleopRun", "WaveChannel",
-           "build_teleoperation_diagram", "master_hold", "rest_command", "simulate_teleoperation", "slave_model"]
+__all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "LOGGED_PORTS", "SLAVE_TIME_STEP", "AddDirectChannel",
+           "AddHaptOctMaster", "AddOctArmSlave", "AddTeleoperation", "AddWaveChannel", "DirectChannel",
+           "ExtensionIntent", "HaptOctMaster", "HoldIntent", "MakeTeleoperation", "OctArmSlave", "SweepIntent",
+           "Teleoperation", "TeleopConfig", "TeleopRun", "WaveChannel", "build_teleoperation_diagram", "master_hold",
+           "rest_command", "simulate_teleoperation", "slave_model"]

@@ -233,6 +233,55 @@ SLAVE_PORTS = ("slave_command", "slave_state", "slave_section_bends", "slave_ten
 """Ports ``MakeTeleoperation`` exports when ``config.with_slave``."""
 
 
+@dataclass(frozen=True)
+class Teleoperation:
+    """Handles of ``AddTeleoperation``: the two sides, the channel, and ``ports``, the named
+    output ports ``MakeTeleoperation`` exports (name -> OutputPort)."""
+
+    master: HaptOctMaster
+    slave: Optional[OctArmSlave]
+    channel: object
+    ports: dict
+
+
+def AddTeleoperation(builder, config):
+    """Add the whole Fig. 2.7 loop of ``config`` (validated here) to ``builder``: the master, the
+    slave (with ``config.with_slave``) and the channel of ``config.channel``. Returns
+    ``Teleoperation``; its ``ports`` are those ``MakeTeleoperation`` exports. Loggers added to
+    the same builder run faster than on a nested ``MakeTeleoperation`` Diagram (Drake dispatches
+    the 2.5 kHz events of a nested diagram at a cost of about 20% here)."""
+    config = validate_config(config)
+    master = AddHaptOctMaster(builder, config)
+    slave = AddOctArmSlave(builder, config) if config.with_slave else None
+    channel = CHANNEL_BUILDERS[config.channel](builder, master, slave, config)
+    device = master.haptoct_device
+    ports = {}
+    if config.channel == "direct":
+        ports["cable_forces"] = master.impedance.GetOutputPort("cable_forces")
+        ports["felt_slave_error"] = channel.error_to_master.get_output_port(0)
+        slave_command = channel.link_master_to_slave.GetOutputPort("output")
+    else:
+        ports["cable_forces"] = channel.cable_force_sum.get_output_port(0)
+        ports["felt_slave_error"] = channel.wave_variable_link.GetOutputPort("master_force")
+        ports["observed_energy"] = channel.wave_variable_link.GetOutputPort("observed_energy")
+        slave_command = channel.wave_command.get_output_port(0)
+    ports["master_configuration"] = device.GetOutputPort("configuration")
+    ports["master_velocity"] = device.GetOutputPort("velocity")
+    ports["master_cable_lengths"] = device.GetOutputPort("cable_lengths")
+    ports["hand_force"] = master.operator.GetOutputPort("force")
+    ports["master_command"] = master.master_kinematics.GetOutputPort("command")
+    if slave is not None:
+        ports["slave_command"] = slave_command
+        ports["slave_state"] = slave.octarm.GetOutputPort("state")
+        ports["slave_section_bends"] = slave.octarm.GetOutputPort("section_bends")
+        ports["slave_tendon_lengths"] = slave.octarm.GetOutputPort("tendon_lengths")
+        ports["pressures"] = slave.pressure_saturation.get_output_port(0)
+        ports["watchdog"] = slave.slave_controller.GetOutputPort("watchdog")
+        if slave.surface is not None:
+            ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
+    return Teleoperation(master, slave, channel, ports)
+
+
 def MakeTeleoperation(config=None):
     """The Fig. 2.7 loop of ``config`` (a ``TeleopConfig``, validated here) as a Diagram named
     "teleoperation" with exported output ports:
@@ -249,37 +298,13 @@ def MakeTeleoperation(config=None):
       (3N [m]), ``pressures`` (3N saturated muscle pressures [Pa]), ``watchdog`` (1);
     * with a surface: ``contact_force`` (1 [N]); wave channel: ``observed_energy`` (1 [J]).
 
-    Add loggers, visualisers or other systems to it by adding the Diagram to your own builder.
+    Add loggers, visualisers or other systems to it by adding the Diagram to your own builder
+    (or, for the fastest runs, call ``AddTeleoperation`` on your builder).
     """
-    config = validate_config(TeleopConfig() if config is None else config)
     builder = DiagramBuilder()
-    master = AddHaptOctMaster(builder, config)
-    slave = AddOctArmSlave(builder, config) if config.with_slave else None
-    channel = CHANNEL_BUILDERS[config.channel](builder, master, slave, config)
-    device = master.haptoct_device
-    if config.channel == "direct":
-        builder.ExportOutput(master.impedance.GetOutputPort("cable_forces"), "cable_forces")
-        builder.ExportOutput(channel.error_to_master.get_output_port(0), "felt_slave_error")
-        slave_command = channel.link_master_to_slave.GetOutputPort("output")
-    else:
-        builder.ExportOutput(channel.cable_force_sum.get_output_port(0), "cable_forces")
-        builder.ExportOutput(channel.wave_variable_link.GetOutputPort("master_force"), "felt_slave_error")
-        builder.ExportOutput(channel.wave_variable_link.GetOutputPort("observed_energy"), "observed_energy")
-        slave_command = channel.wave_command.get_output_port(0)
-    builder.ExportOutput(device.GetOutputPort("configuration"), "master_configuration")
-    builder.ExportOutput(device.GetOutputPort("velocity"), "master_velocity")
-    builder.ExportOutput(device.GetOutputPort("cable_lengths"), "master_cable_lengths")
-    builder.ExportOutput(master.operator.GetOutputPort("force"), "hand_force")
-    builder.ExportOutput(master.master_kinematics.GetOutputPort("command"), "master_command")
-    if slave is not None:
-        builder.ExportOutput(slave_command, "slave_command")
-        builder.ExportOutput(slave.octarm.GetOutputPort("state"), "slave_state")
-        builder.ExportOutput(slave.octarm.GetOutputPort("section_bends"), "slave_section_bends")
-        builder.ExportOutput(slave.octarm.GetOutputPort("tendon_lengths"), "slave_tendon_lengths")
-        builder.ExportOutput(slave.pressure_saturation.get_output_port(0), "pressures")
-        builder.ExportOutput(slave.slave_controller.GetOutputPort("watchdog"), "watchdog")
-        if slave.surface is not None:
-            builder.ExportOutput(slave.surface.GetOutputPort("contact_force"), "contact_force")
+    loop = AddTeleoperation(builder, TeleopConfig() if config is None else config)
+    for name, port in loop.ports.items():
+        builder.ExportOutput(port, name)
     diagram = builder.Build()
     diagram.set_name("teleoperation")
     return diagram

@@ -8,7 +8,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
-from continuum_drake.teleop.builders import MakeTeleoperation, slave_model
+from continuum_drake.teleop.builders import AddTeleoperation, MakeTeleoperation, slave_model
 from continuum_drake.teleop.config import TeleopConfig
 
 
@@ -39,19 +39,23 @@ class TeleopRun:
 
 
 def simulate_teleoperation(config, progress=None, teleoperation=None, ports=LOGGED_PORTS):
-    """Simulate ``MakeTeleoperation(config)`` (or the given ``teleoperation`` Diagram built from
-    ``config``) for ``config.duration`` with ``config.simulator_config``, logging the exported
-    ``ports`` it has (None: every exported port) every ``config.log_period``; ``progress(t,
-    duration)`` every simulated second. Returns ``TeleopRun``."""
+    """Simulate the loop of ``config`` (built with ``AddTeleoperation``, or the given
+    ``teleoperation`` Diagram made by ``MakeTeleoperation(config)``) for ``config.duration``
+    with ``config.simulator_config``, logging the ``ports`` it has (None: every exported port)
+    every ``config.log_period``; ``progress(t, duration)`` every simulated second. Returns
+    ``TeleopRun``."""
     builder = DiagramBuilder()
-    loop = builder.AddNamedSystem("teleoperation", MakeTeleoperation(config) if teleoperation is None else teleoperation)
-    exported = [loop.get_output_port(i).get_name() for i in range(loop.num_output_ports())]
+    if teleoperation is None:
+        available = AddTeleoperation(builder, config).ports
+    else:
+        loop = builder.AddNamedSystem("teleoperation", teleoperation)
+        available = {loop.get_output_port(i).get_name(): loop.get_output_port(i) for i in range(loop.num_output_ports())}
     if ports is not None:
-        unknown = set(ports) - set(exported) - set(LOGGED_PORTS)
+        unknown = set(ports) - set(available) - set(LOGGED_PORTS)
         if unknown:
-            raise ValueError(f"ports {sorted(unknown)} are not exported by the teleoperation diagram ({exported})")
-    loggers = {name: LogVectorOutput(loop.GetOutputPort(name), builder, config.log_period)
-               for name in exported if ports is None or name in ports}
+            raise ValueError(f"ports {sorted(unknown)} are not exported by the teleoperation diagram ({sorted(available)})")
+    loggers = {name: LogVectorOutput(port, builder, config.log_period)
+               for name, port in available.items() if ports is None or name in ports}
     diagram = builder.Build()
     stats = run_diagram(diagram, config.duration, config.simulator_config, progress=progress)
     context = stats.simulator.get_context()
