@@ -248,8 +248,8 @@ def AddTeleoperation(builder, config):
     """Add the whole Fig. 2.7 loop of ``config`` (validated here) to ``builder``: the master, the
     slave (with ``config.with_slave``) and the channel of ``config.channel``. Returns
     ``Teleoperation``; its ``ports`` are those ``MakeTeleoperation`` exports. Loggers added to
-    the same builder run faster than on a nested ``MakeTeleoperation`` Diagram (Drake dispatches
-    the 2.5 kHz events of a nested diagram at a cost of about 20% here)."""
+    the same builder run faster than on a nested ``MakeTeleoperation`` Diagram (Drake does extra
+    work to dispatch the 2.5 kHz events of a nested diagram)."""
     config = validate_config(config)
     master = AddHaptOctMaster(builder, config)
     slave = AddOctArmSlave(builder, config) if config.with_slave else None
