@@ -96,7 +96,7 @@ def all_finite(x):
     non-constant Expression has no value to check and counts as finite)."""
     x = np.asarray(x)
     if x.dtype != object:
-        return bool(np.isfinite(x).all())
+        return math.isfinite(x.sum()) or bool(np.isfinite(x).all())  # one reduction in the common case
     for xi in x.ravel():
         value = numeric_value(xi)
         if value is not None and not math.isfinite(value):

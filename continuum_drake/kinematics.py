@@ -50,6 +50,8 @@ _SERIES_THRESHOLD = 1e-2
 def _scalar(name, x):
     """``x`` as a scalar argument (float, int, numpy scalar or 0-d array, AutoDiffXd,
     Expression, Variable), finite; ``ValueError`` naming ``name`` otherwise."""
+    if type(x) is float and x - x == 0.0:  # the common case: a finite float
+        return x
     if isinstance(x, np.ndarray) and x.ndim == 0:
         x = x[()]
     if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Real, AutoDiffXd, Expression, Variable)):
@@ -64,15 +66,23 @@ def _scalar(name, x):
 
 
 def _positive(name, x):
+    if type(x) is float and x > 0.0 and x - x == 0.0:  # the common case: a finite positive float
+        return x
     x = _scalar(name, x)
     check_positive(name, x)
     return x
 
 
+def _overflows(t):
+    """True when the (float) value of t is not finite."""
+    value = t if type(t) is float else numeric_value(t)
+    return value is not None and not math.isfinite(value)
+
+
 def _finite_result(function, result, **arguments):
     """``result``, unless it is a float array with a non-finite entry (inputs so large that the
     arithmetic overflows): then ``ValueError`` naming the arguments."""
-    if result.dtype != object and not np.all(np.isfinite(result)):
+    if result.dtype != object and not math.isfinite(result.sum()) and not np.all(np.isfinite(result)):
         shown = ", ".join(f"{k}={v!r:.40}" for k, v in arguments.items())
         raise ValueError(f"{function}: {shown} are too large (the result overflows)")
     return result
@@ -109,7 +119,7 @@ def allen_transform(u, v, s):
     """
     u, v, s = _scalar("u", u), _scalar("v", v), _positive("s", s)
     t = u * u + v * v
-    if numeric_value(t) is not None and not math.isfinite(numeric_value(t)):
+    if _overflows(t):
         raise ValueError(f"allen_transform: u={u!r:.40}, v={v!r:.40} are too large (u^2 + v^2 overflows)")
     zeta = _zeta_of_t(t)
     gamma = _gamma_of_t(t)
@@ -138,7 +148,7 @@ def jones_transform(s, kappa, phi):
     """
     s, kappa, phi = _positive("s", s), _scalar("kappa", kappa), _scalar("phi", phi)
     t = (s * kappa) * (s * kappa)
-    if numeric_value(t) is not None and not math.isfinite(numeric_value(t)):
+    if _overflows(t):
         raise ValueError(f"jones_transform: s={s!r:.40}, kappa={kappa!r:.40} are too large (the bend overflows)")
     zeta = _zeta_of_t(t)
     gamma = _gamma_of_t(t)

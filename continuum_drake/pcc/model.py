@@ -176,6 +176,10 @@ class PccModel:
         return self.rest_q.copy()
 
     def _check(self, name, x):
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self.nq,):
+            peak = np.abs(x).max() if self.nq else 0.0
+            if peak <= MAX_MAGNITUDE:  # the common case, in one reduction (NaN compares False)
+                return x
         try:
             x = np.asarray(x)
         except ValueError:  # ragged nesting
