@@ -50,7 +50,9 @@ _SERIES_THRESHOLD = 1e-2
 def _scalar(name, x):
     """``x`` as a scalar argument (float, int, numpy scalar or 0-d array, AutoDiffXd,
     Expression, Variable), finite; ``ValueError`` naming ``name`` otherwise."""
-    if type(x) is float and x - x == 0.0:  # the common case: a finite float
+    if type(x) is float and x - x == 0.0:  # the common cases: a finite float or AutoDiffXd
+        return x
+    if type(x) is AutoDiffXd and math.isfinite(x.value()):
         return x
     if isinstance(x, np.ndarray) and x.ndim == 0:
         x = x[()]
@@ -67,6 +69,8 @@ def _scalar(name, x):
 
 def _positive(name, x):
     if type(x) is float and x > 0.0 and x - x == 0.0:  # the common case: a finite positive float
+        return x
+    if type(x) is AutoDiffXd and x.value() > 0.0 and math.isfinite(x.value()):
         return x
     x = _scalar(name, x)
     check_positive(name, x)

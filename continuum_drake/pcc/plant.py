@@ -160,19 +160,23 @@ def PccPlant_(T):
         def _calc_q(self, context, output):
             output.SetFromVector(self._q(context))
 
-        def _generalized_force(self, context):
+        def _inputs_and_state(self, context, x):
+            """(tau + external forces, x), checked: a non-finite entry raises ``SimulationError``
+            naming the port or the state (for floats one reduction in the common case)."""
             tau = self._tau_port.Eval(context)
             if self._external_port.HasValue(context):
                 tau = tau + self._external_port.Eval(context)
-            if T != Expression and not all_finite(tau):  # a NaN or inf anywhere
+            if T == float:
+                if math.isfinite(tau.sum() + x.sum()):
+                    return tau, x
+            elif T == Expression or (all_finite(tau) and all_finite(x)):
+                return tau, x
+            if not all_finite(x):
+                raise system_error(self, "state [q, qd] is not finite", context, str(values(x)))
+            if not all_finite(tau):
                 name = "tau" if not all_finite(self._tau_port.Eval(context)) else "external_forces"
                 raise system_error(self, f"input port '{name}' is not finite", context, str(values(tau)))
-            return tau
-
-        def _checked_state(self, context, x):
-            if T != Expression and not all_finite(x):
-                raise system_error(self, "state [q, qd] is not finite", context, str(values(x)))
-            return x
+            return tau, x  # finite entries whose sum overflows
 
         def _multibody_accelerations(self, q, qd, tau, x=None):
             plant, ctx = self._plant, self._plant_context
@@ -216,8 +220,7 @@ def PccPlant_(T):
             return P.T @ plant.CalcMassMatrix(ctx) @ P, P.T @ bias
 
         def _discrete_update(self, context, discrete_state):
-            x = self._checked_state(context, context.get_discrete_state(self.x_state).CopyToVector())
-            tau = self._generalized_force(context)
+            tau, x = self._inputs_and_state(context, context.get_discrete_state(self.x_state).CopyToVector())
             nq, h, done, substeps = self.model.nq, self.time_step, 0.0, 0
             if T == Expression:  # symbolic: one step (no speed to choose substeps from)
                 discrete_state.get_mutable_vector(self.x_state).SetFromVector(self._implicit_step(x, tau, h))
@@ -259,10 +262,9 @@ def PccPlant_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             if self.time_step > 0:
                 return  # discrete mode: no continuous state (other systems in a diagram may have some)
-            x = self._checked_state(context, context.get_continuous_state_vector().CopyToVector())
+            tau, x = self._inputs_and_state(context, context.get_continuous_state_vector().CopyToVector())
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
-            tau = self._generalized_force(context)
             if self.dynamics == "multibody":
                 qdd = self._multibody_accelerations(q, qd, tau, x)
             else:
