@@ -31,15 +31,9 @@ from continuum_drake._scalar import (
     values,
 )
 from continuum_drake.errors import system_error
-from continuum_drake.validation import require_fields
+from continuum_drake.validation import require_fields, require_nonnegative, require_positive
 from continuum_drake.kinematics import allen_from_tendons, block_tendon_jacobian, tendon_jacobian
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, HaptOctParams
-
-
-def _positive(name, value, allow_zero=False):
-    ok = isinstance(value, (int, float)) and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        raise ValueError(f"{name} must be a finite {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
 
 
 @dataclass
@@ -58,7 +52,7 @@ class DeviceDynamics:
     def __post_init__(self):
         require_fields(self)
         for name in ("bend_inertia", "axial_mass", "bend_damping", "axial_damping"):
-            _positive(name, getattr(self, name))
+            require_positive(name, getattr(self, name))
 
 
 @TemplateSystem.define("HaptOctDevice_", T_list=SYMBOLIC_SCALARS)
@@ -92,7 +86,7 @@ def HaptOctDevice_(T):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(params, HaptOctParams):
                 raise ValueError("params must be a HaptOctParams")
-            _positive("rate", rate)
+            require_positive("rate", rate)
             self.params = params
             self.dynamics = dynamics
             self.rate = rate
@@ -238,9 +232,9 @@ class OperatorParams:
     def __post_init__(self):
         require_fields(self)
         for name in ("bend_stiffness", "axial_stiffness"):
-            _positive(name, getattr(self, name))
+            require_positive(name, getattr(self, name))
         for name in ("bend_damping", "axial_damping"):
-            _positive(name, getattr(self, name), allow_zero=True)
+            require_nonnegative(name, getattr(self, name))
 
 
 @TemplateSystem.define("Operator_", T_list=SYSTEM_SCALARS)
@@ -321,7 +315,7 @@ class Bound:
             raise ValueError(f"side must be +1 or -1, got {self.side!r}")
         if not (isinstance(self.section, int) and self.section >= 0):
             raise ValueError(f"section must be a non-negative int, got {self.section!r}")
-        _positive("gain", self.gain)
+        require_positive("gain", self.gain)
         if not math.isfinite(self.limit):
             raise ValueError(f"limit must be finite, got {self.limit}")
 
@@ -360,9 +354,9 @@ class ImpedanceParams:
     def __post_init__(self):
         require_fields(self)
         for name in ("C_e", "C_de", "C_max", "error_deadband", "pretension"):
-            _positive(name, getattr(self, name), allow_zero=True)
-        _positive("force_limit", self.force_limit)
-        _positive("force_rate_limit", self.force_rate_limit)
+            require_nonnegative(name, getattr(self, name))
+        require_positive("force_limit", self.force_limit)
+        require_positive("force_rate_limit", self.force_rate_limit)
         if not all(isinstance(x, (int, float)) and x > 0 for x in self.l_max):
             raise ValueError(f"l_max must be positive lengths [m] per section, got {self.l_max}")
         if not all(isinstance(b, Bound) for b in self.bounds):
@@ -399,7 +393,7 @@ def HaptOctImpedance_(T):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(params, ImpedanceParams):
                 raise ValueError("params must be an ImpedanceParams")
-            _positive("rate", rate)
+            require_positive("rate", rate)
             N = device.num_sections
             if len(params.l_max) != N:
                 raise ValueError(f"l_max needs one length per section ({N})")
