@@ -32,6 +32,22 @@ def _leaves(diagram):
             yield system
 
 
+def _distributed(side, config):
+    """The master or slave program's diagram (on an in-memory LCM)."""
+    from pydrake.lcm import DrakeLcm
+    from pydrake.systems.framework import DiagramBuilder
+
+    from continuum_drake.distributed import AddMasterLcmChannel, AddSlaveLcmChannel
+    from continuum_drake.teleop import AddHaptOctMaster, AddOctArmSlave
+
+    builder, lcm = DiagramBuilder(), DrakeLcm("memq://")
+    if side == "master":
+        AddMasterLcmChannel(builder, AddHaptOctMaster(builder, config), lcm, config, session_id=1)
+    else:
+        AddSlaveLcmChannel(builder, AddOctArmSlave(builder, config), lcm, config, session_id=1)
+    return builder.Build()
+
+
 def _diagrams():
     from continuum_drake.estimator import MinimumEnergyEstimator
     from continuum_drake.experiments.kmf_tracking import line_path
@@ -44,6 +60,8 @@ def _diagrams():
 
     yield "teleoperation", MakeTeleoperation(experiment_config("unknown_obstacle", 0.1))
     yield "teleoperation (wave)", MakeTeleoperation(experiment_config("unknown_obstacle", 0.5, channel="wave"))
+    yield "master program", _distributed("master", experiment_config("unknown_obstacle", 0.1))
+    yield "slave program", _distributed("slave", experiment_config("unknown_obstacle", 0.1))
     yield "KMF", MakeKmfDiagram(KmfConfig(goals=line_path()[:2].tolist()))
     yield "estimator", MinimumEnergyEstimator(PccModel(OCTARM, 2))
     yield "search", TendrilScene().diagram

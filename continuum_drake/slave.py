@@ -12,7 +12,7 @@ Jacobian d(l1, l2, l3)/d(U, V, s)); the PCC model applies the section torque on 
 
 import math
 from dataclasses import dataclass, field
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -21,7 +21,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, numeric_value, values
 from continuum_drake.errors import system_error
-from continuum_drake.validation import require_fields
+from continuum_drake.validation import require_fields, require_nonnegative
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import P_MAX
 from continuum_drake.pcc import PccModel
@@ -130,9 +130,15 @@ class SlaveControllerParams:
     sweeps, about 0.5 rad/s, so that it does catch up)."""
     reengage_axial_rate: float = 0.1
     """The same for the arc-length command s [m/s]."""
+    rest_timeout: Optional[float] = None
+    """Stale for longer than this [s], the held command returns to rest (straight, rest
+    lengths) at the re-engagement rates; None: hold the last good command however long the
+    commands stay stale (the in-process experiments' behaviour)."""
 
     def __post_init__(self):
         require_fields(self)
+        if self.rest_timeout is not None:
+            require_nonnegative("rest_timeout", self.rest_timeout)
         positive = ("rate", "watchdog_timeout", "reengage_rate", "reengage_axial_rate")
         for name in ("kp_bend", "kd_bend", "kp_axial", "kd_axial", "velocity_filter", *positive):
             value = getattr(self, name)
@@ -157,6 +163,7 @@ def SlaveController_(T):
             - pressures
             - error
             - watchdog
+            - held_command
 
         ``command`` (3N): (U, V, s) per section [rad, rad, m] in the slave's range;
         ``command_age`` [s] from the link; ``muscle_lengths`` (3N) [m] measured locally (l_s of
@@ -166,7 +173,8 @@ def SlaveController_(T):
         pressures p = p_rest + F / c_p limited to [0, p_max]. Outputs (held between updates):
         ``pressures`` (3N) [Pa]; ``error`` (3N) [m], the per-cable errors
         L(q_cmd) - l_s by eq. 2.6-2.8 in the slave's muscle units; ``watchdog`` 1.0 while the
-        command is stale (the last good command is then held), else 0.0.
+        command is stale (the last good command is then held), else 0.0; ``held_command`` (3N)
+        the (U, V, s) command the controller applies.
 
         Fail-safe rules (unknown means stale): a command is fresh only if its age is finite and
         in [0, watchdog_timeout] and every entry of the command is finite. A NaN, infinite or
@@ -177,7 +185,8 @@ def SlaveController_(T):
         and mean the simulation itself has failed. Re-engagement: after the watchdog has
         tripped, the held command moves towards the fresh (clipped) command no faster than
         reengage_rate (U, V) [rad/s] and reengage_axial_rate (s) [m/s] until it has caught up;
-        only then does it follow the commands directly again. Without a trip each fresh
+        only then does it follow the commands directly again. With ``rest_timeout``, a command
+        stale for longer than that returns, at the same rates, to rest. Without a trip each fresh
         command is applied at once (no ramp), as before.
         """
 
@@ -211,15 +220,15 @@ def SlaveController_(T):
             self._age = self.DeclareVectorInputPort("command_age", 1)
             self._lengths = self.DeclareVectorInputPort("muscle_lengths", 3 * N)
             # Discrete state: [held command, last measured q, filtered rate, pressures, error, watchdog,
-            # re-engaging, started] (started stays the last entry)
-            self._sizes = [3 * N, 3 * N, 3 * N, 3 * N, 3 * N, 1, 1, 1]
+            # re-engaging, stale time, started] (started stays the last entry)
+            self._sizes = [3 * N, 3 * N, 3 * N, 3 * N, 3 * N, 1, 1, 1, 1]
             self._offsets = np.cumsum([0] + self._sizes)
             initial = np.concatenate([self._rest.ravel(), self._rest.ravel(), np.zeros(3 * N),
-                                      np.full(3 * N, muscles.p_rest), np.zeros(3 * N), [0.0], [0.0], [0.0]])
+                                      np.full(3 * N, muscles.p_rest), np.zeros(3 * N), [0.0], [0.0], [0.0], [0.0]])
             self.controller_state = self.DeclareDiscreteState(BasicVector_[T](initial))
             """The one discrete-state group, laid out as ``state_layout()`` gives."""
             self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
-            for name, k in (("pressures", 3), ("error", 4), ("watchdog", 5)):
+            for name, k in (("pressures", 3), ("error", 4), ("watchdog", 5), ("held_command", 0)):
                 a, b = self._offsets[k], self._offsets[k + 1]
                 self.DeclareVectorOutputPort(
                     name, b - a,
@@ -230,12 +239,14 @@ def SlaveController_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.model, other.muscles, other.params, converter=converter)
 
-        STATE_BLOCKS = ("command", "measured", "rate", "pressures", "error", "watchdog", "reengaging", "started")
-        """The blocks of ``controller_state``, in order: held command (3N), last measured (U, V, s)
-        (3N), filtered rate (3N), pressures (3N) [Pa], error (3N) [m], watchdog (1) (these three
-        are the ``pressures``, ``error`` and ``watchdog`` outputs), the re-engaging flag (1: the
-        watchdog has tripped and the held command has not yet caught up with the fresh ones)
-        and the started flag (1: after the first update)."""
+        STATE_BLOCKS = ("command", "measured", "rate", "pressures", "error", "watchdog", "reengaging", "stale_time",
+                        "started")
+        """The blocks of ``controller_state``, in order: held command (3N, the ``held_command``
+        output), last measured (U, V, s) (3N), filtered rate (3N), pressures (3N) [Pa], error (3N)
+        [m], watchdog (1) (these three are the ``pressures``, ``error`` and ``watchdog``
+        outputs), the re-engaging flag (1: the watchdog has tripped and the held command has not
+        yet caught up with the fresh ones), the time the command has been stale (1) [s] and the
+        started flag (1: after the first update)."""
 
         def state_layout(self):
             """{block name: slice of ``controller_state``} for the ``STATE_BLOCKS``; e.g.
@@ -275,7 +286,8 @@ def SlaveController_(T):
             o = self._offsets
             held, last_q, rate = (x[o[k]: o[k + 1]].reshape(self.N, 3) for k in range(3))
             reengaging = x[o[6]] > 0.5  # a 0/1 flag (robust to perturbed states, e.g. differencing)
-            started = x[o[7]] > 0
+            stale_time = x[o[7]]
+            started = x[o[8]] > 0
             age = self._age.Eval(context)[0]
             command = np.asarray(self._command.Eval(context))
             lengths = np.asarray(self._lengths.Eval(context))
@@ -284,7 +296,11 @@ def SlaveController_(T):
             stale = not self.is_fresh(age, command)
             if stale:
                 reengaging = True  # hold now; ramp towards the commands once they are fresh again
+                stale_time = stale_time + self._h
+                if self.params.rest_timeout is not None and numeric_value(stale_time) > self.params.rest_timeout:
+                    held = self.reengage(held, self._rest)[0]
             else:
+                stale_time = 0.0
                 target = command.reshape(self.N, 3).copy()
                 target[:, 2] = np.clip(target[:, 2], self._limits[:, 0], self._limits[:, 1])
                 if reengaging:
@@ -298,7 +314,7 @@ def SlaveController_(T):
             error = self._J_block @ held.ravel() - lengths  # L(q_cmd) - l_s, eq. 2.6-2.8
             discrete_state.get_mutable_vector(self.controller_state).SetFromVector(np.concatenate([
                 held.ravel(), q_s.ravel(), rate.ravel(), pressures, error, [1.0 if stale else 0.0],
-                [1.0 if reengaging else 0.0], [1.0]]))
+                [1.0 if reengaging else 0.0], [stale_time], [1.0]]))
 
     return Impl
 

@@ -44,7 +44,7 @@ def test_assembled_model_is_the_autodiff_jacobian_of_the_whole_diagram():
     J, rows, columns = diagram_jacobian(config, ticks)
     assert list(rows) == list(SHARED_BLOCKS) and list(columns) == list(SEEDED_BLOCKS)
     L = linear_jacobian(linearize_teleoperation(config), ticks)
-    assert J.shape == L.shape == (123, 105)  # the slave controller's state includes its re-engage flag
+    assert J.shape == L.shape == (124, 106)  # the slave controller's state includes its re-engage flag and stale time
     mismatch = jacobian_mismatch(J, L, rows, columns)
     assert max(mismatch.values()) < 1e-10
     # The loop is closed in the Jacobian: the slave reaches the master and back.

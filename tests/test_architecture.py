@@ -26,11 +26,11 @@ from continuum_drake.teleop import (
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGE = os.path.join(ROOT, "continuum_drake")
-TOOLING = {"bench.py", "report.py", "components.py"}
+TOOLING = {"bench.py", "report.py", "components.py", "cli.py"}
 DEPRECATED_ALIASES = {"pcc_experiments.py", "kmf_experiments.py", os.path.join("teleop", "__init__.py"), "search.py"}
 """Library modules that keep an old public name importable from where the README showed it,
 by forwarding to the experiments layer (with a DeprecationWarning)."""
-FORBIDDEN = ("continuum_drake.experiments", "diagrams", "continuum_drake.bench", "continuum_drake.report",
+FORBIDDEN = ("continuum_drake.experiments", "diagrams", "continuum_drake.bench", "continuum_drake.report", "continuum_drake.cli",
              "continuum_drake.components", "argparse")
 
 

@@ -63,6 +63,16 @@ class LinkParams:
         return 1.0 / self.rate
 
 
+def packet_fate(params, index):
+    """(lost, jitter [s]) of packet ``index`` (an integer >= 0) on a link of ``LinkParams``:
+    deterministic in ``params.seed`` and ``index``, so a run repeats and the distributed
+    programs emulate the same link as ``NetworkLink``."""
+    if params.jitter == 0 and params.loss == 0:
+        return False, 0.0
+    lost_draw, jitter_draw = np.random.default_rng([params.seed, index]).random(2)
+    return bool(lost_draw < params.loss), params.jitter * jitter_draw
+
+
 @dataclass
 class _LinkQueue:
     """Packets in flight: (delivery_time, send_time, value), plus the newest delivered one."""
@@ -118,13 +128,8 @@ def NetworkLink_(T):
             Impl._construct(self, other.size, other.params, other.initial, converter=converter)
 
         def packet_fate(self, index):
-            """(lost, jitter [s]) of packet ``index`` (deterministic in seed and index)."""
-            p = self.params
-            if p.jitter == 0 and p.loss == 0:
-                return False, 0.0
-            rng = np.random.default_rng([p.seed, index])
-            lost_draw, jitter_draw = rng.random(2)
-            return bool(lost_draw < p.loss), p.jitter * jitter_draw
+            """(lost, jitter [s]) of packet ``index`` (``packet_fate``)."""
+            return packet_fate(self.params, index)
 
         def _newest(self, queue, t):
             """The newest packet delivered by time t (held one if none newer has arrived)."""

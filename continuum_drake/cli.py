@@ -1,0 +1,120 @@
+"""``continuum-drake``: the project's command line (``pyproject.toml`` installs it).
+
+    continuum-drake slave  --experiment unknown_obstacle --delay 0.1 --summary slave.json
+    continuum-drake master --experiment unknown_obstacle --delay 0.1 --summary master.json
+
+``master`` runs the HaptOct side and ``slave`` the OctArm side of a teleoperation experiment as
+real-time programs over LCM (``continuum_drake.experiments.distributed``); start them in any
+order, in two terminals or on two machines. The shared key comes from ``CONTINUUM_DRAKE_KEY``,
+the file named by ``CONTINUUM_DRAKE_KEY_FILE`` or ``--key-file``, never from the command line.
+Exit status: 0 done, 2 bad arguments or settings, 3 no peer within ``--wait-timeout``.
+"""
+
+import argparse
+import io
+import json
+import os
+import sys
+from dataclasses import replace
+
+import numpy as np
+
+from continuum_drake.config_io import load_config, save_config
+from continuum_drake.distributed import KEY_FILE_VARIABLE, KEY_VARIABLE, load_key
+from continuum_drake.experiments.distributed import SIDES, DistributedConfig, PeerTimeout, run_side
+from continuum_drake.experiments.teleoperation import EXPERIMENTS
+from continuum_drake.outputs import write_text_atomic
+
+OPTIONS = {"lcm_url": str, "experiment": str, "delay": float, "jitter": float, "loss": float, "seed": int,
+           "duration": float, "session_id": int, "wait_timeout": float}
+"""DistributedConfig fields that have a command-line option (``--lcm-url`` for ``lcm_url``)."""
+
+
+def _parser():
+    parser = argparse.ArgumentParser(prog="continuum-drake", description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True, metavar="{master,slave}")
+    defaults = DistributedConfig()
+    for side in SIDES:
+        sub = commands.add_parser(side, help=f"run the {side} side of a distributed teleoperation experiment")
+        sub.add_argument("--experiment", choices=EXPERIMENTS, help=f"2.2.9's experiment (default {defaults.experiment})")
+        sub.add_argument("--delay", type=float, help=f"emulated one-way delay [s] (default {defaults.delay:g})")
+        sub.add_argument("--jitter", type=float, help="emulated extra delay per message, uniform in [0, J] [s]")
+        sub.add_argument("--loss", type=float, help="emulated message loss probability in [0, 1)")
+        sub.add_argument("--seed", type=int, help="seed of the emulated jitter and loss")
+        sub.add_argument("--duration", type=float, help="run length [s] (default: the experiment's)")
+        sub.add_argument("--lcm-url", help=f"LCM URL (default {defaults.lcm_url})")
+        sub.add_argument("--session", dest="session_id", type=int,
+                         help=f"session id shared by master and slave (default {defaults.session_id})")
+        sub.add_argument("--wait-timeout", type=float,
+                         help=f"how long to wait for the peer [s] (default {defaults.wait_timeout:g})")
+        sub.add_argument("--config", metavar="FILE.yaml", help="settings from a YAML file (options override it)")
+        sub.add_argument("--print-config", action="store_true", help="print the settings as YAML and exit")
+        sub.add_argument("--key-file", help=f"file holding the shared key (else ${KEY_FILE_VARIABLE} or ${KEY_VARIABLE})")
+        sub.add_argument("--summary", metavar="FILE.json", help="write the run's summary here (atomically)")
+        sub.add_argument("--log", metavar="FILE.npz", help="write the logged signals here (atomically)")
+    return parser
+
+
+def settings(args):
+    """The ``DistributedConfig`` of parsed ``args``: ``--config`` (or the defaults), then every
+    option given."""
+    config = load_config(DistributedConfig, filename=args.config) if args.config else DistributedConfig()
+    given = {name: getattr(args, name) for name in OPTIONS if getattr(args, name) is not None}
+    return replace(config, **given) if given else config
+
+
+def _write_npz_atomic(path, times, signals):
+    buffer = io.BytesIO()
+    np.savez(buffer, times=times, **signals)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "wb") as stream:
+        stream.write(buffer.getvalue())
+    os.replace(tmp, path)
+
+
+def main(argv=None):
+    """Run ``continuum-drake`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        config = settings(args)
+        key = load_key(args.key_file)
+    except ValueError as error:
+        print(f"continuum-drake {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    if args.print_config:
+        sys.stdout.write(save_config(config))
+        return 0
+    if key is None:
+        print(f"continuum-drake {args.command}: warning: no shared key (set {KEY_VARIABLE} or {KEY_FILE_VARIABLE}): "
+              "messages are not authenticated, and any program on this network can drive the slave",
+              file=sys.stderr)
+    for path in (args.summary, args.log):
+        if path is not None and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+            print(f"continuum-drake {args.command}: error: the directory of {path!r} does not exist", file=sys.stderr)
+            return 2
+    try:
+        summary, signals, times = run_side(args.command, config, key)
+    except PeerTimeout as error:
+        print(f"continuum-drake {args.command}: {error}", file=sys.stderr)
+        return 3
+    except ValueError as error:
+        print(f"continuum-drake {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    text = json.dumps(summary, indent=2, allow_nan=True)
+    if args.summary:
+        write_text_atomic(args.summary, text + "\n")
+    if args.log:
+        _write_npz_atomic(args.log, times, signals)
+    print(text)
+    return 0
+
+
+def main_exit():
+    """The console script's entry point: ``main()`` as the process's exit status."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    main_exit()
+

@@ -1,0 +1,103 @@
+"""Builders of the two programs of a distributed teleoperation: ``AddMasterLcmChannel`` joins a
+``HaptOctMaster`` to the network, ``AddSlaveLcmChannel`` an ``OctArmSlave``. Each side then
+has the ports ``AddDirectChannel`` would have connected, so the same ``AddHaptOctMaster`` and
+``AddOctArmSlave`` build either the in-process loop or the two programs.
+"""
+
+from dataclasses import dataclass
+
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
+
+from continuum_drake.distributed.protocol import COMMAND, FEEDBACK
+from continuum_drake.distributed.systems import FeedbackWatchdog, MessageEncoder, MessageReceiver
+from continuum_drake.haptoct import default_scaling, error_to_master_matrix
+from continuum_drake.teleop.builders import rest_command, slave_model
+
+DEFAULT_POLL_RATE = 1000.0
+"""Rate at which a receiver checks its inbox and delivers due messages [Hz]."""
+
+
+@dataclass(frozen=True)
+class MasterLcmChannel:
+    """Handles of ``AddMasterLcmChannel``."""
+
+    command_encoder: MessageEncoder
+    command_publisher: LcmPublisherSystem
+    feedback_receiver: MessageReceiver
+    error_to_master: MatrixGain
+    feedback_watchdog: FeedbackWatchdog
+    lcm_interface: LcmInterfaceSystem
+
+
+@dataclass(frozen=True)
+class SlaveLcmChannel:
+    """Handles of ``AddSlaveLcmChannel`` (``no_contact`` None when the slave has a surface)."""
+
+    command_receiver: MessageReceiver
+    feedback_encoder: MessageEncoder
+    feedback_publisher: LcmPublisherSystem
+    no_contact: object
+    lcm_interface: LcmInterfaceSystem
+
+
+def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feedback_timeout=None, fade_time=0.5,
+                        poll_rate=DEFAULT_POLL_RATE):
+    """Connect ``master`` (``AddHaptOctMaster``) to the network ``lcm`` (a ``DrakeLcm``): the
+    master's command is published on TELEOP_COMMAND every ``config.master_to_slave.period``;
+    TELEOP_FEEDBACK is received through the emulated ``config.slave_to_master`` link, its error
+    scaled to master cable lengths into the impedance display, whose forces the device shows
+    through a ``FeedbackWatchdog``: feedback older than ``feedback_timeout`` [s] (default the
+    slave's watchdog timeout) fades the forces to zero in ``fade_time`` [s], and fresh feedback
+    fades them back in as fast. Returns ``MasterLcmChannel``."""
+    model = slave_model(config)
+    timeout = config.slave_controller.watchdog_timeout if feedback_timeout is None else feedback_timeout
+    encoder = builder.AddNamedSystem("command_encoder", MessageEncoder(COMMAND, session_id, key))
+    publisher = builder.AddNamedSystem("command_publisher", LcmPublisherSystem.Make(
+        channel=COMMAND.channel, lcm_type=COMMAND.lcm_type, lcm=lcm, publish_period=config.master_to_slave.period))
+    receiver = builder.AddNamedSystem("feedback_receiver", MessageReceiver(
+        FEEDBACK, lcm, session_id, key, link=config.slave_to_master, poll_rate=poll_rate,
+        initial={"configuration": rest_command(model)}))
+    to_master = builder.AddNamedSystem(
+        "error_to_master", MatrixGain(error_to_master_matrix(default_scaling(model.sections), model.sections)))
+    watchdog = builder.AddNamedSystem("feedback_watchdog", FeedbackWatchdog(9, timeout, poll_rate, fade_time))
+    interface = builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
+    builder.Connect(master.master_kinematics.GetOutputPort("command"), encoder.GetInputPort("command"))
+    builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
+    builder.Connect(receiver.GetOutputPort("error"), to_master.get_input_port(0))
+    builder.Connect(to_master.get_output_port(0), master.impedance.GetInputPort("slave_error"))
+    builder.Connect(master.impedance.GetOutputPort("cable_forces"), watchdog.GetInputPort("cable_forces"))
+    builder.Connect(receiver.GetOutputPort("age"), watchdog.GetInputPort("feedback_age"))
+    builder.Connect(watchdog.GetOutputPort("cable_forces"), master.haptoct_device.GetInputPort("cable_forces"))
+    return MasterLcmChannel(encoder, publisher, receiver, to_master, watchdog, interface)
+
+
+def AddSlaveLcmChannel(builder, slave, lcm, config, session_id, key=None, poll_rate=DEFAULT_POLL_RATE):
+    """Connect ``slave`` (``AddOctArmSlave``) to the network ``lcm``: TELEOP_COMMAND is received
+    through the emulated ``config.master_to_slave`` link into the slave controller (command and
+    its age: the controller's watchdog holds, then rests, on stale commands); the controller's
+    error, the measured section coordinates, the contact force and the watchdog flag are
+    published on TELEOP_FEEDBACK every ``config.slave_to_master.period``. Returns
+    ``SlaveLcmChannel``."""
+    model = slave_model(config)
+    receiver = builder.AddNamedSystem("command_receiver", MessageReceiver(
+        COMMAND, lcm, session_id, key, link=config.master_to_slave, poll_rate=poll_rate,
+        initial={"command": rest_command(model)}))
+    encoder = builder.AddNamedSystem("feedback_encoder", MessageEncoder(FEEDBACK, session_id, key))
+    publisher = builder.AddNamedSystem("feedback_publisher", LcmPublisherSystem.Make(
+        channel=FEEDBACK.channel, lcm_type=FEEDBACK.lcm_type, lcm=lcm, publish_period=config.slave_to_master.period))
+    interface = builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
+    controller = slave.slave_controller
+    builder.Connect(receiver.GetOutputPort("command"), controller.GetInputPort("command"))
+    builder.Connect(receiver.GetOutputPort("age"), controller.GetInputPort("command_age"))
+    builder.Connect(controller.GetOutputPort("error"), encoder.GetInputPort("error"))
+    builder.Connect(slave.octarm.GetOutputPort("section_bends"), encoder.GetInputPort("configuration"))
+    builder.Connect(controller.GetOutputPort("watchdog"), encoder.GetInputPort("watchdog"))
+    no_contact = None
+    if slave.surface is not None:
+        builder.Connect(slave.surface.GetOutputPort("contact_force"), encoder.GetInputPort("contact_force"))
+    else:
+        no_contact = builder.AddNamedSystem("no_contact", ConstantVectorSource([0.0]))
+        builder.Connect(no_contact.get_output_port(0), encoder.GetInputPort("contact_force"))
+    builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
+    return SlaveLcmChannel(receiver, encoder, publisher, no_contact, interface)

@@ -1,0 +1,279 @@
+"""2.2.9's experiments as two real-time programs over LCM: ``run_master`` (the HaptOct, its
+scripted operator and the impedance display) and ``run_slave`` (the simulated OctArm, its
+controller and surface), joined by ``continuum_drake.distributed``. ``continuum-drake master``
+and ``continuum-drake slave`` call them (``continuum_drake.cli``).
+
+Each program builds its side with the in-process builders (``AddHaptOctMaster`` or
+``AddOctArmSlave``) and its LCM channel, waits for its peer (publishing its own initial message
+meanwhile, so the starting order does not matter), then runs paced to the wall clock and
+returns a summary: the in-process experiment's figures that its side can compute, and the
+real-time figures (tick lateness, messages, transport latency).
+"""
+
+import gc
+import math
+import sys
+import time
+from dataclasses import dataclass, replace
+from typing import Optional
+
+import numpy as np
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from continuum_drake.distributed import (
+    DEFAULT_LCM_URL,
+    DEFAULT_POLL_RATE,
+    AddMasterLcmChannel,
+    AddSlaveLcmChannel,
+    TickMonitor,
+)
+from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
+from continuum_drake.simulation import run_diagram
+from continuum_drake.teleop import AddHaptOctMaster, AddOctArmSlave, TeleopRun
+from continuum_drake.teleop.builders import rest_command, slave_model
+from continuum_drake.validation import (
+    require,
+    require_choice,
+    require_fields,
+    require_int,
+    require_nonnegative,
+    require_positive,
+    require_str,
+)
+
+SIDES = ("master", "slave")
+
+
+class PeerTimeout(TimeoutError):
+    """The other program did not answer within ``DistributedConfig.wait_timeout``."""
+
+
+@dataclass
+class DistributedConfig:
+    """One side's settings (both sides of a session should agree on everything but the side)."""
+
+    experiment: str = "unknown_obstacle"
+    """One of ``experiments.teleoperation.EXPERIMENTS``."""
+    delay: float = 0.1
+    """Emulated one-way delay [s], each way, on top of the real transport."""
+    jitter: float = 0.0
+    """Emulated extra delay per message, uniform in [0, jitter] [s]."""
+    loss: float = 0.0
+    """Emulated probability that a message is lost, in [0, 1)."""
+    seed: int = 0
+    """Seed of the emulated jitter and loss (master -> slave uses seed, the way back seed + 1)."""
+    duration: Optional[float] = None
+    """Run length [s] after the peer is found (None: the experiment's own)."""
+    lcm_url: str = DEFAULT_LCM_URL
+    """LCM URL (``udpm://group:port?ttl=0`` keeps messages on this machine)."""
+    session_id: int = 1
+    """Both programs of a session use the same id; messages of other sessions are rejected."""
+    wait_timeout: float = 30.0
+    """How long to wait for the peer before giving up [s]."""
+    rest_timeout: float = 2.0
+    """Slave: stale commands for longer than this [s] return the arm to rest."""
+    fade_time: float = 0.5
+    """Master: time for the displayed forces to fade out (or back in) without feedback [s]."""
+    poll_rate: float = DEFAULT_POLL_RATE
+    """Rate at which the receivers deliver messages [Hz]."""
+    late_threshold: float = 0.002
+    """A tick later than this [s] counts as late."""
+    log_period: float = 0.01
+    """Sampling period of the logged signals [s]."""
+
+    def __post_init__(self):
+        require_fields(self)
+        require_choice("experiment", self.experiment, EXPERIMENTS)
+        require_nonnegative("delay", self.delay)
+        require_nonnegative("jitter", self.jitter)
+        require("loss", self.loss, lambda x: 0 <= x < 1, "a probability in [0, 1)")
+        require_int("seed", self.seed, 0)
+        if self.duration is not None:
+            require_positive("duration", self.duration)
+        require_str("lcm_url", self.lcm_url, nonempty=True)
+        require_int("session_id", self.session_id, 0, 2**63 - 1)
+        for name in ("wait_timeout", "fade_time", "poll_rate", "late_threshold", "log_period"):
+            require_positive(name, getattr(self, name))
+        require_nonnegative("rest_timeout", self.rest_timeout)
+        if self.delay + self.jitter >= 4.0:
+            raise ValueError(f"delay + jitter must be below 4 s (messages older than 5 s are rejected), "
+                             f"got {self.delay + self.jitter}")
+
+    def teleop_config(self):
+        """The in-process experiment's ``TeleopConfig`` with this session's link and watchdogs."""
+        config = experiment_config(self.experiment, self.delay, self.duration, self.seed)
+        return replace(
+            config, with_slave=True,
+            master_to_slave=replace(config.master_to_slave, jitter=self.jitter, loss=self.loss),
+            slave_to_master=replace(config.slave_to_master, jitter=self.jitter, loss=self.loss),
+            slave_controller=replace(config.slave_controller, rest_timeout=self.rest_timeout,
+                                     watchdog_timeout=self.delay + self.jitter + 0.5))
+
+
+def _say(stream, text):
+    print(text, file=stream, flush=True)
+
+
+def wait_for_peer(side, lcm, receiver, hello, period, config, stream):
+    """Publish ``hello()`` (raw bytes) on ``lcm`` every ``period`` s until ``receiver`` has
+    accepted a message of the peer; returns the wait [s]. Raises ``PeerTimeout`` after
+    ``config.wait_timeout``."""
+    peer = "slave" if side == "master" else "master"
+    _say(stream, f"{side}: waiting for the {peer} on {config.lcm_url} (session {config.session_id}, "
+                 f"timeout {config.wait_timeout:g} s) ...")
+    start = time.monotonic()
+    next_hello = start
+    while True:
+        now = time.monotonic()
+        if now >= next_hello:
+            hello()
+            next_hello += period
+        lcm.HandleSubscriptions(max(1, int(1e3 * min(period, next_hello - time.monotonic()))))
+        if receiver.accept_pending():
+            waited = time.monotonic() - start
+            _say(stream, f"{side}: {peer} found after {waited:.1f} s; running")
+            return waited
+        if now - start > config.wait_timeout:
+            counts = receiver.counts
+            raise PeerTimeout(f"{side}: no {peer} answered on {config.lcm_url} within {config.wait_timeout:g} s "
+                              f"({counts.received} messages received, {counts.rejected_total} rejected: "
+                              f"{ {k: v for k, v in counts.rejected.items() if v} })")
+
+
+class _Progress:
+    """One line per simulated second on ``stream``: time and messages (cheap: it runs inside the
+    real-time loop)."""
+
+    def __init__(self, side, receiver, stream):
+        self.side, self.receiver, self.stream = side, receiver, stream
+
+    def __call__(self, t, duration):
+        c = self.receiver.counts
+        _say(self.stream, f"  {self.side}: {t:5.1f} / {duration:.1f} s  received {c.accepted} "
+                          f"(rejected {c.rejected_total}, lost {c.lost})")
+
+
+def _run(side, builder, receiver, encoder, lcm, rate, config, teleop, stream):
+    """Wait for the peer, then run the diagram paced to the wall clock; returns (context, wall
+    time, waited, realtime statistics, link statistics)."""
+    monitor = builder.AddNamedSystem("tick_monitor", TickMonitor(rate, config.late_threshold))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    encoder_context = encoder.GetMyContextFromRoot(context)
+
+    def hello():
+        lcm.Publish(channel=encoder.spec.channel, buffer=encoder.message(encoder_context).encode())
+
+    waited = wait_for_peer(side, lcm, receiver, hello, teleop.master_to_slave.period, config, stream)
+    gc.collect()
+    gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
+    stats = run_diagram(diagram, teleop.duration, SimulatorConfig(target_realtime_rate=1.0), context=context,
+                        progress=_Progress(side, receiver, stream))
+    gc.unfreeze()
+    realtime = monitor.statistics()
+    realtime["real_time_factor"] = stats.real_time_factor
+    links = receiver.statistics()
+    links["messages_sent"] = encoder.sent
+    return stats.simulator.get_context(), stats.wall_time, waited, realtime, links
+
+
+def _signals(loggers, context):
+    signals, times = {}, None
+    for name, logger in loggers.items():
+        log = logger.FindLog(context)
+        times = log.sample_times() if times is None else times
+        signals[name] = log.data().T
+    return times, signals
+
+
+def _round(summary):
+    return {k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in summary.items()}
+
+
+def run_master(config=None, key=None, stream=None):
+    """Run the master program of ``config`` (``DistributedConfig``) with the shared ``key``
+    (bytes or None); returns (summary dict, {signal: (T, n) array}, times [s])."""
+    config = DistributedConfig() if config is None else config
+    stream = sys.stderr if stream is None else stream
+    teleop = config.teleop_config()
+    lcm = DrakeLcm(config.lcm_url)
+    builder = DiagramBuilder()
+    master = AddHaptOctMaster(builder, teleop)
+    channel = AddMasterLcmChannel(builder, master, lcm, teleop, config.session_id, key, fade_time=config.fade_time,
+                                  poll_rate=config.poll_rate)
+    receiver = channel.feedback_receiver
+    ports = {"cable_forces": channel.feedback_watchdog.GetOutputPort("cable_forces"),
+             "impedance_forces": master.impedance.GetOutputPort("cable_forces"),
+             "master_configuration": master.haptoct_device.GetOutputPort("configuration"),
+             "master_cable_lengths": master.haptoct_device.GetOutputPort("cable_lengths"),
+             "hand_force": master.operator.GetOutputPort("force"),
+             "master_command": master.master_kinematics.GetOutputPort("command"),
+             "felt_slave_error": channel.error_to_master.get_output_port(0),
+             "contact_force": receiver.GetOutputPort("contact_force"),
+             "slave_configuration": receiver.GetOutputPort("configuration"),
+             "slave_watchdog": receiver.GetOutputPort("watchdog"),
+             "feedback_age": receiver.GetOutputPort("age"),
+             "feedback_watchdog": channel.feedback_watchdog.GetOutputPort("watchdog")}
+    loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()}
+    context, wall, waited, realtime, links = _run("master", builder, receiver, channel.command_encoder, lcm,
+                                                  teleop.haptic_rate, config, teleop, stream)
+    times, signals = _signals(loggers, context)
+    run = TeleopRun(teleop, times, signals, wall, slave_model(teleop))
+    summary = summarize(run)
+    stale = signals["feedback_watchdog"][:, 0] > 0.5
+    summary.update({"side": "master", "experiment": config.experiment, "one_way_delay_s": config.delay,
+                    "duration_s": teleop.duration, "waited_for_peer_s": waited,
+                    "feedback_stale_s": float(stale.sum() * config.log_period)})
+    summary.update(realtime)
+    summary.update(links)
+    return _round(summary), signals, times
+
+
+def run_slave(config=None, key=None, stream=None):
+    """Run the slave program of ``config`` (``DistributedConfig``) with the shared ``key``;
+    returns (summary dict, {signal: (T, n) array}, times [s])."""
+    config = DistributedConfig() if config is None else config
+    stream = sys.stderr if stream is None else stream
+    teleop = config.teleop_config()
+    lcm = DrakeLcm(config.lcm_url)
+    builder = DiagramBuilder()
+    slave = AddOctArmSlave(builder, teleop)
+    channel = AddSlaveLcmChannel(builder, slave, lcm, teleop, config.session_id, key, poll_rate=config.poll_rate)
+    receiver = channel.command_receiver
+    ports = {"slave_command": receiver.GetOutputPort("command"), "command_age": receiver.GetOutputPort("age"),
+             "held_command": slave.slave_controller.GetOutputPort("held_command"),
+             "watchdog": slave.slave_controller.GetOutputPort("watchdog"),
+             "slave_section_bends": slave.octarm.GetOutputPort("section_bends"),
+             "slave_state": slave.octarm.GetOutputPort("state"),
+             "pressures": slave.pressure_saturation.get_output_port(0)}
+    if slave.surface is not None:
+        ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
+    loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()}
+    context, wall, waited, realtime, links = _run("slave", builder, receiver, channel.feedback_encoder, lcm,
+                                                  teleop.slave_controller.rate, config, teleop, stream)
+    times, signals = _signals(loggers, context)
+    model = slave_model(teleop)
+    held = signals["held_command"].reshape(len(times), model.num_sections, 3)
+    rest = rest_command(model).reshape(model.num_sections, 3)
+    summary = {"side": "slave", "experiment": config.experiment, "one_way_delay_s": config.delay,
+               "duration_s": teleop.duration, "waited_for_peer_s": waited,
+               "finite": bool(all(np.all(np.isfinite(x)) for x in signals.values())),
+               "watchdog_s": float((signals["watchdog"][:, 0] > 0.5).sum() * config.log_period),
+               "final_distance_from_rest": float(np.abs(held[-1] - rest).max())}
+    if "contact_force" in signals:
+        contact = signals["contact_force"][:, 0]
+        summary["max_contact_force_N"] = float(contact.max())
+        summary["contact_time_fraction"] = float((contact > 0).mean())
+    summary.update(realtime)
+    summary.update(links)
+    return _round(summary), signals, times
+
+
+def run_side(side, config=None, key=None, stream=None):
+    """``run_master`` or ``run_slave`` by name (one of ``SIDES``)."""
+    require_choice("side", side, SIDES)
+    return (run_master if side == "master" else run_slave)(config, key, stream)
+

@@ -1,0 +1,271 @@
+"""The LCM protocol of the distributed programs: generated types current, every rejection rule,
+keys, the receiver's emulated link on a real (in-memory) LCM, the master's feedback watchdog, the
+slave's return to rest, and the command line's errors."""
+
+import filecmp
+import io
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from continuum_drake import cli
+from continuum_drake.distributed import (
+    COMMAND,
+    FEEDBACK,
+    FeedbackWatchdog,
+    MessageReceiver,
+    MessageVerifier,
+    load_key,
+    make_message,
+    wall_clock,
+)
+from continuum_drake.kinematics import tendon_lengths
+from continuum_drake.network import LinkParams
+from continuum_drake.params import NO_GRAVITY, OCTARM
+from continuum_drake.pcc import PccModel
+from continuum_drake.slave import SlaveController, SlaveControllerParams
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+LCMTYPES = os.path.join(ROOT, "continuum_drake", "distributed", "lcmtypes")
+KEY = b"a shared key of the test session"
+
+
+def test_generated_python_is_current(tmp_path):
+    lcm_gen = shutil.which("lcm-gen") or os.path.join(os.path.dirname(sys.executable), "lcm-gen")
+    assert os.path.exists(lcm_gen), "lcm-gen (the lcm package, in the dev extra) is missing"
+    sources = sorted(f for f in os.listdir(LCMTYPES) if f.endswith(".lcm"))
+    assert sources == ["teleop_command_t.lcm", "teleop_feedback_t.lcm"]
+    subprocess.run([lcm_gen, "-p", "--ppath", str(tmp_path), *[os.path.join(LCMTYPES, f) for f in sources]],
+                   check=True)
+    for name in ("__init__.py", "teleop_command_t.py", "teleop_feedback_t.py"):
+        assert filecmp.cmp(tmp_path / "lcmtypes" / name, os.path.join(LCMTYPES, name), shallow=False), \
+            f"{name} is stale: run lcm-gen -p --ppath .. *.lcm in {LCMTYPES}"
+
+
+def command(sequence, send_time=None, sender=7, session=3, key=KEY, values=None):
+    values = np.linspace(0.0, 0.8, 9) if values is None else values
+    return make_message(COMMAND, {"command": values}, session, sender, sequence,
+                        wall_clock() if send_time is None else send_time, key)
+
+
+def test_a_good_message_is_accepted_and_its_values_kept():
+    verifier = MessageVerifier(COMMAND, session_id=3, key=KEY)
+    raw = command(1).encode()
+    assert len(raw) == COMMAND.size
+    message = verifier.check(raw, wall_clock())
+    np.testing.assert_array_equal(COMMAND.values(message)["command"], np.linspace(0.0, 0.8, 9))
+    assert verifier.counts.accepted == 1 and verifier.counts.rejected_total == 0
+
+
+def test_every_rejection_rule():
+    now = wall_clock()
+    verifier = MessageVerifier(COMMAND, session_id=3, key=KEY, max_age=5.0, max_lead=0.5)
+    good = command(5, now).encode()
+    version = command(6, now)
+    version.protocol_version = 99
+    cases = {
+        "oversized": good + b"\0",
+        "truncated": good[:-1],
+        "malformed": b"\xff" * len(good),
+        "version": _resigned(version),
+        "session": command(6, now, session=4).encode(),
+        "mac": command(6, now, key=b"someone else's key, 32 bytes...").encode(),
+        "nonfinite": command(6, now, values=np.full(9, math.nan)).encode(),
+        "future": command(6, now + 2.0).encode(),
+        "stale": command(6, now - 6.0).encode(),
+    }
+    for reason, raw in cases.items():
+        assert verifier.check(raw, now) is None, reason
+        assert verifier.counts.rejected[reason] == 1, reason
+    unsigned = command(6, now, key=None).encode()
+    assert verifier.check(unsigned, now) is None and verifier.counts.rejected["mac"] == 2
+    assert verifier.check(good, now) is not None
+    assert verifier.check(good, now) is None and verifier.counts.rejected["replayed"] == 1
+    assert verifier.check(command(4, now).encode(), now) is None and verifier.counts.rejected["out_of_order"] == 1
+    assert verifier.check(command(9, now + 0.1).encode(), now) is not None
+    assert verifier.counts.lost == 3  # 6, 7 and 8 never came
+    # A restarted sender (new id, later send time) is accepted; an old sender's message is a replay.
+    assert verifier.check(command(1, now + 0.2, sender=8).encode(), now) is not None
+    assert verifier.check(command(10, now + 0.15, sender=7).encode(), now) is None
+    assert verifier.counts.rejected["replayed"] == 2
+    assert verifier.counts.senders == 2 and verifier.counts.accepted == 3
+
+
+def _resigned(message):
+    from continuum_drake.distributed.protocol import sign
+    return sign(message, KEY).encode()
+
+
+def test_without_a_key_anything_well_formed_of_the_session_is_accepted():
+    verifier = MessageVerifier(FEEDBACK, session_id=1, key=None)
+    now = wall_clock()
+    zeros = {"error": np.zeros(9), "configuration": np.zeros(9), "contact_force": [0.0], "watchdog": [0.0]}
+    assert verifier.check(make_message(FEEDBACK, zeros, 1, 2, 1, now, KEY).encode(), now) is not None
+    assert verifier.check(make_message(FEEDBACK, zeros, 1, 2, 2, now, None).encode(), now) is not None
+
+
+def test_keys_come_from_the_environment_or_a_file(tmp_path):
+    assert load_key(environ={}) is None
+    assert load_key(environ={"CONTINUUM_DRAKE_KEY": " 0123456789abcdef \n"}) == b"0123456789abcdef"
+    path = tmp_path / "key"
+    path.write_bytes(b"0123456789abcdefXYZ\n")
+    assert load_key(environ={"CONTINUUM_DRAKE_KEY_FILE": str(path), "CONTINUUM_DRAKE_KEY": "ignored-ignored-x"}) == \
+        b"0123456789abcdefXYZ"
+    assert load_key(str(path), environ={}) == b"0123456789abcdefXYZ"
+    with pytest.raises(ValueError, match="at least 16 bytes"):
+        load_key(environ={"CONTINUUM_DRAKE_KEY": "short"})
+    with pytest.raises(ValueError, match="cannot be read"):
+        load_key(str(tmp_path / "missing"), environ={})
+
+
+def _receiver_diagram(receiver):
+    builder = DiagramBuilder()
+    builder.AddSystem(receiver)
+    diagram = builder.Build()
+    return diagram, Simulator(diagram)
+
+
+def test_the_receiver_delivers_after_the_emulated_delay_and_drops_older_messages():
+    lcm = DrakeLcm("memq://")
+    receiver = MessageReceiver(COMMAND, lcm, session_id=3, key=KEY, link=LinkParams(delay=0.15),
+                               initial={"command": np.ones(9)})
+    diagram, simulator = _receiver_diagram(receiver)
+    simulator.set_target_realtime_rate(1.0)
+    simulator.Initialize()
+    context = receiver.GetMyContextFromRoot(simulator.get_context())
+    sent = wall_clock()
+    lcm.Publish(channel="TELEOP_COMMAND", buffer=command(1, sent).encode())
+    lcm.Publish(channel="TELEOP_COMMAND", buffer=b"garbage")
+    lcm.HandleSubscriptions(0)
+    simulator.AdvanceTo(simulator.get_context().get_time() + 0.05)
+    np.testing.assert_array_equal(receiver.GetOutputPort("command").Eval(context), np.ones(9))  # still in flight
+    while wall_clock() < sent + 0.2:
+        simulator.AdvanceTo(simulator.get_context().get_time() + 0.01)
+    np.testing.assert_array_equal(receiver.GetOutputPort("command").Eval(context), np.linspace(0.0, 0.8, 9))
+    age = receiver.GetOutputPort("age").Eval(context)[0]
+    assert 0.15 <= age < 0.4
+    stats = receiver.statistics()
+    assert stats["messages_accepted"] == 1 and stats["rejected_by_reason"]["truncated"] == 1
+    assert 0 <= stats["transport_latency_p50_ms"] < 100
+
+
+def test_the_emulated_loss_drops_the_same_messages_as_network_link():
+    from continuum_drake.network import packet_fate
+
+    link = LinkParams(loss=0.4, seed=5)
+    lcm = DrakeLcm("memq://")
+    receiver = MessageReceiver(COMMAND, lcm, session_id=3, key=KEY, link=link)
+    now = wall_clock()
+    for k in range(1, 41):
+        lcm.Publish(channel="TELEOP_COMMAND", buffer=command(k, now + 1e-4 * k).encode())
+    lcm.HandleSubscriptions(0)
+    assert receiver.accept_pending() == 40
+    assert receiver.emulated_losses == sum(packet_fate(link, k)[0] for k in range(1, 41)) > 5
+
+
+def test_the_feedback_watchdog_fades_forces_out_and_back_in():
+    builder = DiagramBuilder()
+    forces = builder.AddSystem(ConstantVectorSource(np.full(9, 2.0)))
+    age = builder.AddSystem(ConstantVectorSource([10.0]))
+    watchdog = builder.AddSystem(FeedbackWatchdog(9, timeout=0.5, rate=1000.0, fade_time=0.2))
+    builder.Connect(forces.get_output_port(0), watchdog.GetInputPort("cable_forces"))
+    builder.Connect(age.get_output_port(0), watchdog.GetInputPort("feedback_age"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    out = watchdog.GetOutputPort("cable_forces")
+    wc = watchdog.GetMyContextFromRoot(context)
+    simulator.AdvanceTo(0.1)
+    assert 0.9 < out.Eval(wc)[0] < 1.1 and watchdog.GetOutputPort("watchdog").Eval(wc)[0] == 1.0
+    simulator.AdvanceTo(0.25)
+    assert out.Eval(wc)[0] == 0.0
+    age.get_mutable_source_value(age.GetMyContextFromRoot(context)).set_value([0.1])
+    simulator.AdvanceTo(0.35)
+    assert 0.9 < out.Eval(wc)[0] < 1.1 and watchdog.GetOutputPort("watchdog").Eval(wc)[0] == 0.0
+    simulator.AdvanceTo(0.5)
+    assert out.Eval(wc)[0] == 2.0
+    age.get_mutable_source_value(age.GetMyContextFromRoot(context)).set_value([math.nan])
+    simulator.AdvanceTo(0.51)
+    assert watchdog.GetOutputPort("watchdog").Eval(wc)[0] == 1.0  # unknown age is stale
+
+
+def test_a_slave_without_commands_holds_then_returns_to_rest():
+    model = PccModel(OCTARM, 2, extensible=True, gravity=NO_GRAVITY)
+    params = SlaveControllerParams(watchdog_timeout=0.5, rest_timeout=1.0)
+    controller = SlaveController(model, params=params)
+    context = controller.CreateDefaultContext()
+    rest = np.concatenate([[0.0, 0.0, s.length] for s in model.sections])
+    bent = rest + np.tile([0.3, -0.2, 0.0], 3)
+    controller.GetInputPort("command").FixValue(context, bent)
+    age = controller.GetInputPort("command_age")
+    age.FixValue(context, [0.0])
+    controller.GetInputPort("muscle_lengths").FixValue(
+        context, np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections]))
+    simulator = Simulator(controller, context)
+    simulator.AdvanceTo(0.1)
+    held = controller.GetOutputPort("held_command")
+    np.testing.assert_allclose(held.Eval(context), bent)
+    start = held.Eval(context).copy()
+    age.FixValue(context, [5.0])  # stale from t = 0.1 s
+    simulator.AdvanceTo(1.05)
+    np.testing.assert_allclose(held.Eval(context), start)  # held for rest_timeout
+    simulator.AdvanceTo(1.2)
+    moved = np.abs(held.Eval(context) - start)[np.tile([True, True, False], 3)]
+    # At the re-engagement rate from 1.1 s (stale since 0.1 s, plus rest_timeout), within one update.
+    assert 0 < moved.max() <= params.reengage_rate * (1.2 - 1.1 + 1.0 / params.rate) + 1e-9
+    simulator.AdvanceTo(2.5)
+    np.testing.assert_allclose(held.Eval(context), rest, atol=1e-12)
+    assert controller.GetOutputPort("watchdog").Eval(context)[0] == 1.0
+
+
+def test_the_command_line_rejects_bad_settings_with_their_names(capsys, monkeypatch):
+    monkeypatch.delenv("CONTINUUM_DRAKE_KEY", raising=False)
+    monkeypatch.delenv("CONTINUUM_DRAKE_KEY_FILE", raising=False)
+    assert cli.main(["slave", "--delay", "-1"]) == 2
+    assert "delay must be" in capsys.readouterr().err
+    assert cli.main(["master", "--loss", "1.5"]) == 2
+    assert "loss must be" in capsys.readouterr().err
+    monkeypatch.setenv("CONTINUUM_DRAKE_KEY", "short")
+    assert cli.main(["master"]) == 2
+    assert "at least 16 bytes" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["master", "--experiment", "nope"])
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_print_config_round_trips_through_config(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("CONTINUUM_DRAKE_KEY", raising=False)
+    assert cli.main(["slave", "--delay", "0.25", "--session", "9", "--print-config"]) == 0
+    text = capsys.readouterr().out
+    assert "delay: 0.25" in text and "session_id: 9" in text
+    path = tmp_path / "session.yaml"
+    path.write_text(text)
+    args = cli._parser().parse_args(["master", "--config", str(path), "--duration", "3"])
+    config = cli.settings(args)
+    assert (config.delay, config.session_id, config.duration) == (0.25, 9, 3.0)
+
+
+def test_without_a_peer_the_program_says_so_and_exits_3(capsys, monkeypatch):
+    monkeypatch.delenv("CONTINUUM_DRAKE_KEY", raising=False)
+    port = 20000 + os.getpid() % 20000
+    status = cli.main(["master", "--lcm-url", f"udpm://239.255.76.67:{port}?ttl=0", "--wait-timeout", "0.5",
+                       "--session", str(os.getpid())])
+    err = capsys.readouterr().err
+    assert status == 3
+    assert "no shared key" in err and "waiting for the slave" in err and "no slave answered" in err
+
+
+def test_the_console_script_is_installed():
+    script = shutil.which("continuum-drake") or os.path.join(os.path.dirname(sys.executable), "continuum-drake")
+    result = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0 and "master" in result.stdout and "slave" in result.stdout
