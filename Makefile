@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo kinematics-demo test bench reproduce report graphviz browser clean
+.PHONY: demo demo-distributed kinematics-demo test bench reproduce report graphviz browser clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -35,6 +35,16 @@ browser:
 # The project's main job: bilateral teleoperation with the Houston-Clemson delay (2.4).
 demo: $(STAMP) graphviz
 	$(PY) diagrams/teleoperation.py unknown_obstacle --delay 0.1
+
+# The same experiment as two real-time programs over LCM (loopback, ttl=0): the slave in the
+# background, the master in the foreground; summaries in out/distributed/.
+demo-distributed: $(STAMP)
+	@mkdir -p out/distributed
+	@test -n "$$CONTINUUM_DRAKE_KEY$$CONTINUUM_DRAKE_KEY_FILE" || echo "(demo: a throwaway shared key; set CONTINUUM_DRAKE_KEY for your own)"
+	CONTINUUM_DRAKE_KEY=$${CONTINUUM_DRAKE_KEY:-demo-key-$$$$-$$(date +%s)} sh -c '\
+	  $(VENV)/bin/continuum-drake slave --delay 0.1 --summary out/distributed/slave.json > out/distributed/slave.out 2>&1 & \
+	  $(VENV)/bin/continuum-drake master --delay 0.1 --summary out/distributed/master.json > out/distributed/master.out; \
+	  status=$$?; wait; exit $$status'
 
 kinematics-demo: $(STAMP) graphviz
 	$(PY) diagrams/kinematics_demo.py

@@ -295,8 +295,67 @@ def bench_search():
                    f"{built - start:.2f} s; target <= 60", sequential / (done - built))]
 
 
+def _sleep_loop_late_fraction(duration, period=0.0004, late=0.002):
+    """Fraction of ticks more than ``late`` s late of a bare Python loop that sleeps to a
+    ``period`` schedule for ``duration`` s: what this machine allows any Python loop."""
+    n = int(duration / period)
+    lateness = np.zeros(n)
+    start = time.perf_counter()
+    for k in range(n):
+        target = start + k * period
+        remaining = target - time.perf_counter()
+        if remaining > 0:
+            time.sleep(remaining)
+        lateness[k] = time.perf_counter() - target
+    return float((lateness > late).mean())
+
+
+def bench_distributed(duration=60.0):
+    """Experiment 3 at 0.1 s emulated delay as two real-time processes over LCM on loopback
+    (``continuum-drake slave`` and ``master``, started as separate Python processes): the
+    master's 2.5 kHz tick lateness and the measured transport latency (both directions)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    baseline = _sleep_loop_late_fraction(20.0)
+    port = 24000 + os.getpid() % 10000
+    url = f"udpm://239.255.76.67:{port}?ttl=0"
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, CONTINUUM_DRAKE_KEY="the benchmark's shared key, 32 b")
+
+        def start(side, length):
+            return subprocess.Popen([sys.executable, "-m", "continuum_drake.cli", side, "--lcm-url", url,
+                                     "--session", str(os.getpid()), "--delay", "0.1", "--duration", str(length),
+                                     "--summary", os.path.join(tmp, f"{side}.json")], env=env,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+        slave, master = start("slave", duration + 1.0), start("master", duration)
+        try:
+            if master.wait(duration + 120) != 0 or slave.wait(60) != 0:
+                raise RuntimeError("a distributed benchmark process failed")
+        finally:
+            for process in (master, slave):
+                if process.poll() is None:
+                    process.kill()
+        m, s = (json.load(open(os.path.join(tmp, f"{side}.json"))) for side in ("master", "slave"))
+    transport = max(m["transport_latency_p99_ms"], s["transport_latency_p99_ms"])
+    return [
+        result("distributed_master_p99_lateness_ms", m["tick_lateness_p99_ms"], "ms",
+               f"master 2.5 kHz ticks over {duration:g} s of experiment 3, slave beside it; target <= 1"),
+        result("distributed_late_tick_fraction", m["late_tick_fraction"], "fraction",
+               f"master ticks more than 2 ms late ({m['late_ticks']} of {m['ticks']}); a bare Python loop "
+               f"sleeping to the same schedule alone: {baseline:.5f}; target <= 0.001"),
+        result("distributed_transport_latency_p99_ms", transport, "ms",
+               f"loopback, p99 of both directions (master {m['transport_latency_p99_ms']:.2f}, slave "
+               f"{s['transport_latency_p99_ms']:.2f}; includes up to 1 ms polling); target <= 2"),
+    ]
+
+
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
-              bench_stability_map, bench_kmf, bench_search]
+              bench_stability_map, bench_kmf, bench_search, bench_distributed]
 
 
 def format_table(report):
