@@ -43,7 +43,7 @@ demo-distributed: $(STAMP)
 	@test -n "$$CONTINUUM_DRAKE_KEY$$CONTINUUM_DRAKE_KEY_FILE" || echo "(demo: a throwaway shared key; set CONTINUUM_DRAKE_KEY for your own)"
 	CONTINUUM_DRAKE_KEY=$${CONTINUUM_DRAKE_KEY:-demo-key-$$$$-$$(date +%s)} sh -c '\
 	  $(VENV)/bin/continuum-drake slave --delay 0.1 --summary out/distributed/slave.json > out/distributed/slave.out 2>&1 & \
-	  $(VENV)/bin/continuum-drake master --delay 0.1 --summary out/distributed/master.json > out/distributed/master.out; \
+	  $(VENV)/bin/continuum-drake master --delay 0.1 --summary out/distributed/master.json; \
 	  status=$$?; wait; exit $$status'
 
 kinematics-demo: $(STAMP) graphviz

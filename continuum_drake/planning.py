@@ -1,0 +1,425 @@
+"""Collision-free motion planning for PCC robots (2.3.3, Fig. 2.14): OMPL's sampling-based
+planners on Drake's collision checking, and the executed motion.
+
+``CollisionScene`` holds the robot (``to_sdf``) and its obstacles in a ``RobotDiagram`` with a
+``SceneGraphCollisionChecker``; ``plan_path`` searches with OMPL (RRT, RRTConnect or RRT*, as
+MoveIt does) in joint space (the ``PccModel``'s q) or in section space (U, V and, when
+extensible, s per section: the constant-curvature constraint built in), shortcuts the path and
+returns it; ``time_parameterize`` turns waypoints into a ``PiecewisePolynomial`` that stops at
+each waypoint within velocity and acceleration limits (so it follows the checked straight edges
+exactly); ``execute_path`` plays it through a ``TrajectorySource`` into a computed-torque
+controller on ``PccPlant`` and checks the executed motion against the obstacles.
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import List
+
+import numpy as np
+from pydrake.geometry import Box, Cylinder, Sphere
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import CoulombFriction
+from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from continuum_drake.multibody import multibody_projection, to_sdf
+from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.simulation import run_diagram
+from continuum_drake.validation import (
+    require_choice,
+    require_fields,
+    require_instance,
+    require_int,
+    require_nonnegative,
+    require_positive,
+    require_vector,
+)
+
+PLANNERS = ("RRT", "RRTConnect", "RRTstar")
+"""OMPL planners ``PlannerConfig.planner`` selects (MoveIt's default is RRTConnect)."""
+
+SPACES = ("joint", "section")
+"""Planning spaces: the model's joint coordinates q, or (U, V[, s]) per section."""
+
+SHAPES = {"box": 3, "sphere": 1, "cylinder": 2}
+"""Obstacle shapes and the number of ``size`` entries each takes."""
+
+
+@dataclass
+class Obstacle:
+    """A fixed obstacle in the robot's base frame."""
+
+    shape: str = "box"
+    """"box" (size: x, y, z edge lengths), "sphere" (radius) or "cylinder" (radius, length; axis z)."""
+    size: List[float] = field(default_factory=lambda: [0.1, 0.1, 0.1])
+    """Dimensions [m], all > 0 (see ``shape``)."""
+    position: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Centre [m]."""
+
+    def __post_init__(self):
+        require_fields(self)
+        require_choice("shape", self.shape, tuple(SHAPES))
+        require_vector("size", self.size, SHAPES[self.shape], lambda x: x > 0, "dimensions > 0 [m]")
+        require_vector("position", self.position, 3)
+
+    def geometry(self):
+        """The Drake shape."""
+        if self.shape == "box":
+            return Box(*self.size)
+        if self.shape == "sphere":
+            return Sphere(self.size[0])
+        return Cylinder(*self.size)
+
+
+@dataclass
+class PlannerConfig:
+    """How ``plan_path`` searches."""
+
+    planner: str = "RRTConnect"
+    """One of ``PLANNERS``."""
+    space: str = "joint"
+    """One of ``SPACES``."""
+    time_limit: float = 5.0
+    """Longest search [s]."""
+    seed: int = 0
+    """Seed of OMPL's random numbers: the same seed, scene and query give the same path."""
+    max_joint_bend: float = 0.5
+    """Bound on every joint's u and v [rad] (section space: n times it per section)."""
+    edge_step: float = 0.02
+    """Largest step between the states checked along an edge [rad, or m for s]."""
+    shortcut_iterations: int = 100
+    """Random shortcut attempts on the found path (0: none)."""
+
+    def __post_init__(self):
+        require_fields(self)
+        require_choice("planner", self.planner, PLANNERS)
+        require_choice("space", self.space, SPACES)
+        require_positive("time_limit", self.time_limit)
+        require_int("seed", self.seed, 0, 2**31 - 1)
+        require_positive("max_joint_bend", self.max_joint_bend)
+        require_positive("edge_step", self.edge_step)
+        require_int("shortcut_iterations", self.shortcut_iterations, 0)
+
+
+class PlanningError(ValueError):
+    """No path: a start or goal in collision or out of bounds, or no solution in the time limit."""
+
+
+class CollisionScene:
+    """A ``PccModel`` and its ``obstacles`` in one ``RobotDiagram`` (Drake's planning world),
+    checked by a ``SceneGraphCollisionChecker``.
+
+    Collision geometry is the SDF's cylinders; neighbouring segments (which share a joint)
+    are not checked against each other, every other pair of segments is (self-collision), and
+    every segment against every obstacle, with ``padding`` [m] added to the robot-environment
+    distances. Configurations are the model's q (``PccModel`` coordinates).
+    """
+
+    def __init__(self, model, obstacles=(), padding=0.0, edge_step=0.02):
+        require_instance("model", model, PccModel)
+        obstacles = list(obstacles)
+        for i, obstacle in enumerate(obstacles):
+            require_instance(f"obstacles[{i}]", obstacle, Obstacle)
+        require_nonnegative("padding", padding)
+        require_positive("edge_step", edge_step)
+        self.model, self.obstacles, self.padding = model, obstacles, float(padding)
+        builder = RobotDiagramBuilder(time_step=0.0)
+        plant = builder.plant()
+        instance = Parser(plant).AddModelsFromString(to_sdf(model), "sdf")[0]
+        for i, obstacle in enumerate(obstacles):
+            pose = RigidTransform(np.asarray(obstacle.position, dtype=float))
+            plant.RegisterCollisionGeometry(plant.world_body(), pose, obstacle.geometry(), f"obstacle{i}",
+                                            CoulombFriction(1.0, 1.0))
+            plant.RegisterVisualGeometry(plant.world_body(), pose, obstacle.geometry(), f"obstacle{i}",
+                                         np.array([0.8, 0.3, 0.2, 0.6]))
+        plant.Finalize()
+        self.diagram = builder.Build()
+        self.checker = SceneGraphCollisionChecker(
+            model=self.diagram, robot_model_instances=[instance], edge_step_size=edge_step,
+            env_collision_padding=self.padding, self_collision_padding=0.0)
+        self.plant = self.checker.plant()
+        bodies = [self.plant.GetBodyByName(f"seg{j}", instance) for j in range(model.num_segments)]
+        for a, b in zip(bodies[:-1], bodies[1:]):
+            self.checker.SetCollisionFilteredBetween(a, b, True)
+        self._P, self._p0 = multibody_projection(model)
+        self.checks = 0
+        """Configurations checked so far."""
+
+    def plant_positions(self, q):
+        """The checker plant's positions of model coordinates ``q``."""
+        return self._P @ np.asarray(q, dtype=float) + self._p0
+
+    def is_free(self, q):
+        """True if configuration ``q`` (nq) touches neither an obstacle nor itself."""
+        self.checks += 1
+        return bool(self.checker.CheckConfigCollisionFree(self.plant_positions(q)))
+
+    def edge_is_free(self, q0, q1):
+        """True if the straight joint-space edge from ``q0`` to ``q1`` is free (checked every
+        ``edge_step``)."""
+        steps = max(1, int(math.ceil(np.abs(np.asarray(q1) - np.asarray(q0)).max() / self.checker.edge_step_size())))
+        return all(self.is_free(q0 + (q1 - q0) * k / steps) for k in range(steps + 1))
+
+    def clearance(self, q):
+        """Smallest distance [m] between the robot and an obstacle at ``q`` (negative:
+        penetration); +inf without obstacles."""
+        if not self.obstacles:
+            return math.inf
+        clearance = self.checker.CalcRobotClearance(self.plant_positions(q), influence_distance=10.0)
+        robot_environment = [d for d, kind in zip(clearance.distances(), clearance.collision_types())
+                             if int(kind) == 1]  # RobotCollisionType.kEnvironmentCollision
+        return float(min(robot_environment)) if robot_environment else math.inf
+
+
+def section_to_joint(model, coordinates):
+    """Model q (nq) of section coordinates (N x (2 or 3): U, V [rad][, s [m]]): every joint of
+    section i bends U_i / n, V_i / n (constant curvature)."""
+    width = 3 if model.extensible else 2
+    x = np.asarray(coordinates, dtype=float).reshape(model.num_sections, width)
+    q = np.zeros(model.nq)
+    n = model.segments_per_section
+    for j in range(model.num_segments):
+        i = model.segment_section[j]
+        q[model.u_index[j]], q[model.v_index[j]] = x[i, 0] / n, x[i, 1] / n
+    if model.extensible:
+        q[model.s_index] = x[:, 2]
+    return q
+
+
+def _bounds(model, config):
+    """(low, high) of the planning space."""
+    n = model.segments_per_section
+    if config.space == "joint":
+        low, high = np.full(model.nq, -config.max_joint_bend), np.full(model.nq, config.max_joint_bend)
+        if model.extensible:
+            low[model.s_index] = [s.s_min for s in model.sections]
+            high[model.s_index] = [s.s_max for s in model.sections]
+        return low, high
+    bend = n * config.max_joint_bend
+    rows = [[(-bend, bend), (-bend, bend)] + ([(s.s_min, s.s_max)] if model.extensible else []) for s in model.sections]
+    rows = np.array([r for section in rows for r in section])
+    return rows[:, 0], rows[:, 1]
+
+
+@dataclass
+class PlannedPath:
+    """What ``plan_path`` found: ``waypoints`` in the planning space (k x dim) and as model q
+    (``joint_waypoints``, k x nq), before shortcutting too (``raw_waypoints``); planning and
+    shortcut times [s]; joint-space length; collision checks used."""
+
+    planner: str
+    space: str
+    waypoints: np.ndarray
+    joint_waypoints: np.ndarray
+    raw_waypoints: np.ndarray
+    planning_time: float
+    shortcut_time: float
+    checks: int
+
+    @property
+    def length(self):
+        """Joint-space length of the path (sum of edge norms)."""
+        return float(np.linalg.norm(np.diff(self.joint_waypoints, axis=0), axis=1).sum())
+
+
+def _to_joint(model, space):
+    return (lambda x: np.asarray(x, dtype=float)) if space == "joint" else (lambda x: section_to_joint(model, x))
+
+
+def shortcut(waypoints, edge_is_free, iterations, rng):
+    """Random shortcutting: pick two points on the path, keep the straight edge between them
+    if ``edge_is_free`` (their own points): ``iterations`` attempts with numpy Generator ``rng``.
+    Returns the new waypoints (k' x dim)."""
+    path = [np.asarray(w, dtype=float) for w in waypoints]
+    for _ in range(iterations):
+        if len(path) < 3:
+            break
+        i, j = sorted(rng.choice(len(path), 2, replace=False))
+        if j - i < 2:
+            continue
+        if edge_is_free(path[i], path[j]):
+            path = path[: i + 1] + path[j:]
+    return np.array(path)
+
+
+def plan_path(scene, start, goal, config=None):
+    """A collision-free path from ``start`` to ``goal`` (points of ``config.space``: model q,
+    or section coordinates N x (2 or 3) flattened) in ``scene``. Raises ``PlanningError`` naming
+    the start or goal when it is in collision or out of bounds, or when the planner finds no
+    path in ``config.time_limit``. Returns ``PlannedPath``."""
+    from ompl import base as ob, geometric as og, util as ou
+
+    config = PlannerConfig() if config is None else config
+    require_instance("scene", scene, CollisionScene)
+    require_instance("config", config, PlannerConfig)
+    model = scene.model
+    low, high = _bounds(model, config)
+    dim = low.size
+    to_joint = _to_joint(model, config.space)
+    points = {}
+    for name, point in (("start", start), ("goal", goal)):
+        point = np.asarray(require_vector(name, point, dim), dtype=float)
+        if np.any(point < low - 1e-12) or np.any(point > high + 1e-12):
+            raise PlanningError(f"{name} is outside the planning bounds {low.round(3).tolist()} .. "
+                                f"{high.round(3).tolist()}: {point.round(4).tolist()}")
+        if not scene.is_free(to_joint(point)):
+            raise PlanningError(f"{name} is in collision: {point.round(4).tolist()}")
+        points[name] = point
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)  # OMPL warns that a reseed affects only new generators (ours are)
+    ou.RNG.setSeed(config.seed + 1)
+    ou.setLogLevel(ou.LogLevel.LOG_WARN)  # no per-query progress lines
+    try:
+        return _search(scene, points, low, high, to_joint, config, og, ob)
+    finally:
+        ou.setLogLevel(level)
+
+
+def _search(scene, points, low, high, to_joint, config, og, ob):
+    dim = low.size
+    checks_before = scene.checks
+    space = ob.RealVectorStateSpace(dim)
+    bounds = ob.RealVectorBounds(dim)
+    for k in range(dim):
+        bounds.setLow(k, float(low[k]))
+        bounds.setHigh(k, float(high[k]))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+    setup.setStateValidityChecker(lambda state: scene.is_free(to_joint([state[k] for k in range(dim)])))
+    information = setup.getSpaceInformation()
+    information.setStateValidityCheckingResolution(min(1.0, config.edge_step / space.getMaximumExtent()))
+    ompl_start, ompl_goal = space.allocState(), space.allocState()
+    for k in range(dim):
+        ompl_start[k], ompl_goal[k] = float(points["start"][k]), float(points["goal"][k])
+    setup.setStartAndGoalStates(ompl_start, ompl_goal)
+    planner = getattr(og, config.planner)(information)
+    setup.setPlanner(planner)
+    if config.planner == "RRTstar":  # stop at the first solution: repeatable, like RRT
+        objective = ob.PathLengthOptimizationObjective(information)
+        objective.setCostThreshold(ob.Cost(math.inf))
+        setup.setOptimizationObjective(objective)
+    began = time.perf_counter()
+    status = setup.solve(config.time_limit)
+    planning_time = time.perf_counter() - began
+    if not setup.haveExactSolutionPath():
+        raise PlanningError(f"{config.planner} found no path in {config.time_limit:g} s ({status})")
+    path = setup.getSolutionPath()
+    raw = np.array([[path.getState(i)[k] for k in range(dim)] for i in range(path.getStateCount())])
+    began = time.perf_counter()
+    waypoints = shortcut(raw, lambda a, b: scene.edge_is_free(to_joint(a), to_joint(b)), config.shortcut_iterations,
+                         np.random.default_rng(config.seed))
+    shortcut_time = time.perf_counter() - began
+    joint = np.array([to_joint(w) for w in waypoints])
+    return PlannedPath(config.planner, config.space, waypoints, joint, raw, planning_time, shortcut_time,
+                       scene.checks - checks_before)
+
+
+def time_parameterize(joint_waypoints, velocity_limit=0.5, acceleration_limit=1.0):
+    """A ``PiecewisePolynomial`` through ``joint_waypoints`` (k x nq) that rests at each one and
+    moves along the straight edges between them: per edge the cubic q0 + (q1 - q0)(3 tau^2 - 2
+    tau^3), its duration the shortest with every coordinate's speed <= ``velocity_limit`` [rad/s
+    or m/s] (peak 1.5 |dq| / T) and acceleration <= ``acceleration_limit`` (peak 6 |dq| / T^2)."""
+    require_positive("velocity_limit", velocity_limit)
+    require_positive("acceleration_limit", acceleration_limit)
+    q = np.asarray(joint_waypoints, dtype=float)
+    if q.ndim != 2 or len(q) < 2 or not np.all(np.isfinite(q)):
+        raise ValueError(f"joint_waypoints must be at least 2 finite rows, got shape {q.shape}")
+    times = [0.0]
+    for a, b in zip(q[:-1], q[1:]):
+        step = np.abs(b - a).max()
+        times.append(times[-1] + max(1.5 * step / velocity_limit, math.sqrt(6 * step / acceleration_limit), 1e-3))
+    return PiecewisePolynomial.CubicHermite(np.array(times), q.T, np.zeros_like(q.T))
+
+
+class ComputedTorqueController(LeafSystem):
+    """Tracks a joint trajectory on ``PccPlant``: every ``period`` s, tau = ID(q, qd, qdd_d +
+    kp (q_d - q) + kd (qd_d - qd)) with the model's Newton-Euler inverse dynamics (springs,
+    dampers and gravity included), held between updates.
+
+    .. pydrake_system::
+
+        name: ComputedTorqueController
+        input_ports:
+        - state
+        - desired
+        output_ports:
+        - tau
+
+    ``state`` (2 nq): the plant's [q, qd]; ``desired`` (3 nq): [q_d, qd_d, qdd_d] (a
+    ``TrajectorySource`` with two derivatives); ``tau`` (nq) generalized forces.
+    """
+
+    def __init__(self, model, period=0.002, kp=400.0, kd=40.0):
+        LeafSystem.__init__(self)
+        require_instance("model", model, PccModel)
+        require_positive("period", period)
+        require_positive("kp", kp)
+        require_positive("kd", kd)
+        self.model, self.kp, self.kd = model, float(kp), float(kd)
+        n = model.nq
+        self._state = self.DeclareVectorInputPort("state", 2 * n)
+        self._desired = self.DeclareVectorInputPort("desired", 3 * n)
+        self.tau_state = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareStateOutputPort("tau", self.tau_state)
+
+    def _update(self, context, discrete_state):
+        n = self.model.nq
+        x, d = self._state.Eval(context), self._desired.Eval(context)
+        q, qd = x[:n], x[n:]
+        qdd = d[2 * n:] + self.kp * (d[:n] - q) + self.kd * (d[n: 2 * n] - qd)
+        discrete_state.get_mutable_vector(self.tau_state).SetFromVector(self.model.inverse_dynamics(q, qd, qdd))
+
+
+@dataclass
+class Execution:
+    """An executed trajectory: ``times`` [s], ``q`` and ``q_desired`` (T x nq) sampled every
+    ``log_period``; the largest tracking error [rad or m], the smallest clearance to the
+    obstacles [m] and whether every sample was collision free."""
+
+    times: np.ndarray
+    q: np.ndarray
+    q_desired: np.ndarray
+    tracking_error: float
+    min_clearance: float
+    collision_free: bool
+
+
+def execute_path(scene, trajectory, settle=0.5, time_step=0.002, log_period=0.01):
+    """Play ``trajectory`` (model q over time) on a discrete ``PccPlant`` of ``scene.model``
+    through a ``TrajectorySource`` and ``ComputedTorqueController``, starting at rest at its
+    first point, for its duration plus ``settle`` [s]; check every logged sample against the
+    scene. Returns ``Execution``."""
+    require_instance("scene", scene, CollisionScene)
+    require_nonnegative("settle", settle)
+    model = scene.model
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("robot", PccPlant(model, time_step=time_step))
+    source = builder.AddNamedSystem("trajectory", TrajectorySource(trajectory, output_derivative_order=2,
+                                                                   zero_derivatives_beyond_limits=True))
+    controller = builder.AddNamedSystem("controller", ComputedTorqueController(model, period=time_step))
+    builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(source.get_output_port(), controller.GetInputPort("desired"))
+    builder.Connect(controller.GetOutputPort("tau"), plant.GetInputPort("tau"))
+    state_log = LogVectorOutput(plant.GetOutputPort("state"), builder, log_period)
+    desired_log = LogVectorOutput(source.get_output_port(), builder, log_period)
+    diagram = builder.Build()
+    q0 = trajectory.value(trajectory.start_time()).ravel()
+
+    def set_initial(diagram, context):
+        plant.set_configuration(plant.GetMyMutableContextFromRoot(context), q0)
+
+    duration = trajectory.end_time() - trajectory.start_time() + settle
+    stats = run_diagram(diagram, duration, set_initial=set_initial)
+    context = stats.simulator.get_context()
+    n = model.nq
+    q = state_log.FindLog(context).data().T[:, :n]
+    q_desired = desired_log.FindLog(context).data().T[:, :n]
+    clearance = min((scene.clearance(x) for x in q), default=math.inf)
+    free = all(scene.is_free(x) for x in q)
+    return Execution(state_log.FindLog(context).sample_times(), q, q_desired, float(np.abs(q - q_desired).max()),
+                     clearance, free)

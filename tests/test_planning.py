@@ -1,0 +1,140 @@
+"""Sampling-based planning with OMPL on Drake's collision checking, the time parameterisation and
+the executed motion on PccPlant."""
+
+import numpy as np
+import pytest
+
+from continuum_drake.params import OCTARM, OCTARM_CH3
+from continuum_drake.pcc import PccModel
+from continuum_drake.planning import (
+    PLANNERS,
+    CollisionScene,
+    Obstacle,
+    PlannerConfig,
+    PlanningError,
+    execute_path,
+    plan_path,
+    section_to_joint,
+    time_parameterize,
+)
+
+BALL = Obstacle("sphere", [0.06], [0.0, 0.0, 0.6])
+"""A ball over the straight OctArm's tip (0.57 m): bending from -x to +x must go around it."""
+
+
+@pytest.fixture(scope="module")
+def octarm():
+    return PccModel(OCTARM, 2, extensible=True)
+
+
+@pytest.fixture(scope="module")
+def scene(octarm):
+    return CollisionScene(octarm, [BALL])
+
+
+def bent(model, v_per_joint):
+    q = model.default_q().copy()
+    q[model.v_index] = v_per_joint
+    return q
+
+
+def test_collision_scene_sees_obstacles_and_self_collision(octarm, scene):
+    straight = octarm.default_q()
+    assert not scene.is_free(straight) and scene.clearance(straight) < 0  # the tip is in the ball
+    assert scene.is_free(bent(octarm, -0.25)) and scene.clearance(bent(octarm, -0.25)) > 0.05
+    # A wall whose face is 0.25 m from the straight backbone: clearance 0.25 m minus the radius.
+    wall = CollisionScene(octarm, [Obstacle("box", [0.1, 0.6, 1.2], [0.3, 0.0, 0.0])])
+    assert wall.clearance(straight) == pytest.approx(0.25 - octarm.segment_radius.max(), abs=1e-9)
+    assert not wall.is_free(bent(octarm, 0.15))
+    curled = octarm.default_q().copy()
+    curled[octarm.u_index] = 1.2  # 7 radians in all: the arm curls into itself
+    assert not CollisionScene(octarm).is_free(curled)
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_every_planner_finds_a_collision_free_path_around_the_bar(octarm, scene, planner):
+    start, goal = bent(octarm, -0.25), bent(octarm, 0.25)
+    assert scene.is_free(start) and scene.is_free(goal)
+    path = plan_path(scene, start, goal, PlannerConfig(planner=planner, seed=3, time_limit=10.0))
+    np.testing.assert_allclose(path.joint_waypoints[0], start)
+    np.testing.assert_allclose(path.joint_waypoints[-1], goal)
+    fine = CollisionScene(octarm, [BALL], edge_step=0.005)
+    for a, b in zip(path.joint_waypoints[:-1], path.joint_waypoints[1:]):
+        assert fine.edge_is_free(a, b)
+    assert len(path.waypoints) <= len(path.raw_waypoints) and path.checks > 0
+
+
+def test_a_seed_repeats_a_run_and_another_seed_does_not(octarm, scene):
+    start, goal = bent(octarm, -0.2), bent(octarm, 0.25)
+    config = PlannerConfig(planner="RRT", seed=5, shortcut_iterations=0)
+    first, again = plan_path(scene, start, goal, config), plan_path(scene, start, goal, config)
+    np.testing.assert_array_equal(first.raw_waypoints, again.raw_waypoints)
+    other = plan_path(scene, start, goal, PlannerConfig(planner="RRT", seed=6, shortcut_iterations=0))
+    assert other.raw_waypoints.shape != first.raw_waypoints.shape or \
+        not np.array_equal(other.raw_waypoints, first.raw_waypoints)
+
+
+def test_section_space_keeps_every_section_at_constant_curvature(octarm, scene):
+    lengths = [s.length for s in octarm.sections]
+    start = np.ravel([[0.0, -0.5, s] for s in lengths])
+    goal = np.ravel([[0.0, 0.5, s] for s in lengths])
+    path = plan_path(scene, start, goal, PlannerConfig(space="section", seed=2))
+    n = octarm.segments_per_section
+    for q in path.joint_waypoints:
+        for i in range(octarm.num_sections):
+            joints = range(i * n, (i + 1) * n)
+            assert np.ptp(q[octarm.u_index[list(joints)]]) == 0 and np.ptp(q[octarm.v_index[list(joints)]]) == 0
+    np.testing.assert_allclose(path.joint_waypoints[-1], section_to_joint(octarm, goal))
+
+
+def test_bad_queries_are_named(octarm, scene):
+    free = bent(octarm, -0.25)
+    with pytest.raises(PlanningError, match="start is in collision"):
+        plan_path(scene, octarm.default_q(), free)
+    with pytest.raises(PlanningError, match="goal is outside the planning bounds"):
+        plan_path(scene, free, bent(octarm, 0.9))
+    with pytest.raises(ValueError, match="goal"):
+        plan_path(scene, free, [0.0, 1.0])
+    with pytest.raises(ValueError, match="planner"):
+        PlannerConfig(planner="PRM")
+    with pytest.raises(ValueError, match="size"):
+        Obstacle("sphere", [0.1, 0.2])
+
+
+def test_an_unreachable_goal_fails_within_the_time_limit():
+    model = PccModel(OCTARM_CH3, 2)
+    cage = [Obstacle("box", [0.05, 1.0, 1.0], [x, 0.0, 0.0]) for x in (0.12, -0.12)] + \
+        [Obstacle("box", [1.0, 0.05, 1.0], [0.0, y, 0.0]) for y in (0.12, -0.12)]
+    scene = CollisionScene(model, cage)
+    start = model.default_q()
+    goal = start.copy()
+    goal[model.v_index] = 0.45  # the tip would leave the cage
+    if scene.is_free(goal):
+        pytest.skip("goal free")
+    with pytest.raises(PlanningError):
+        plan_path(scene, start, goal)
+
+
+def test_the_time_parameterisation_respects_its_limits_and_stops_at_waypoints():
+    waypoints = np.array([[0.0, 0.0], [0.4, -0.2], [0.4, 0.3]])
+    trajectory = time_parameterize(waypoints, velocity_limit=0.5, acceleration_limit=1.0)
+    t = np.linspace(trajectory.start_time(), trajectory.end_time(), 2001)
+    velocity = np.array([trajectory.EvalDerivative(ti, 1).ravel() for ti in t])
+    acceleration = np.array([trajectory.EvalDerivative(ti, 2).ravel() for ti in t])
+    assert np.abs(velocity).max() <= 0.5 + 1e-9 and np.abs(acceleration).max() <= 1.0 + 1e-9
+    assert np.abs(velocity).max() > 0.45 or np.abs(acceleration).max() > 0.95  # the limit binds
+    for k, time in enumerate(trajectory.get_segment_times()):
+        np.testing.assert_allclose(trajectory.value(time).ravel(), waypoints[k], atol=1e-12)
+    # Between waypoints the motion stays on the straight edge.
+    mid = trajectory.value(0.3 * trajectory.get_segment_times()[1]).ravel()
+    assert abs(mid[1] / mid[0] - (-0.5)) < 1e-9
+
+
+def test_the_executed_motion_follows_the_plan_without_contact(octarm, scene):
+    start, goal = bent(octarm, -0.2), bent(octarm, 0.2)
+    path = plan_path(scene, start, goal, PlannerConfig(seed=4))
+    trajectory = time_parameterize(path.joint_waypoints, velocity_limit=0.4, acceleration_limit=1.0)
+    run = execute_path(scene, trajectory)
+    assert run.collision_free and run.min_clearance > 0
+    assert run.tracking_error < 0.06
+    np.testing.assert_allclose(run.q[-1], goal, atol=0.01)
