@@ -194,6 +194,53 @@ def jones_to_allen(s, kappa, phi):
     return -theta * np.sin(phi), theta * np.cos(phi), s
 
 
+def _rpr_joint_positions(s, theta, t, phi):
+    """[phi, theta/2, chord, theta/2, -phi] with chord = s sin(theta/2) / (theta/2), t = theta^2."""
+    chord = s * _zeta_of_t(t / 4.0)  # 2 sin(theta / 2) / kappa, -> s as kappa -> 0
+    return np.array([phi, theta / 2.0, chord, theta / 2.0, -phi])
+
+
+def jones_joint_positions(s, kappa, phi):
+    """The 5 joint values of one section's Jones virtual chain (2.3.2): a URDF has no universal
+    joint, so a constant-curvature arc is drawn as revolute z, revolute y, prismatic z,
+    revolute y, revolute z.
+
+    Returns [phi, theta/2, chord, theta/2, -phi] ([rad, rad, m, rad, rad]), theta = s kappa
+    and chord = 2 sin(theta/2) / kappa (the straight distance base -> tip, = s in the limit
+    kappa -> 0, evaluated by a series there). Rz(phi) Ry(theta/2) Tz(chord) Ry(theta/2) Rz(-phi)
+    equals ``jones_transform(s, kappa, phi)`` (eq. 2.2 corrected). Scalar-generic.
+
+    Args:
+        s: arc length [m], > 0.
+        kappa: curvature [1/m] (negative bends towards phi + pi).
+        phi: bending direction from the base x axis [rad].
+    """
+    s, kappa, phi = _positive("s", s), _scalar("kappa", kappa), _scalar("phi", phi)
+    theta = s * kappa
+    t = theta * theta
+    if _overflows(t):
+        raise ValueError(f"jones_joint_positions: s={s!r:.40}, kappa={kappa!r:.40} are too large "
+                         "(the bend overflows)")
+    return _finite_result("jones_joint_positions", _rpr_joint_positions(s, theta, t, phi), s=s, kappa=kappa,
+                          phi=phi)
+
+
+def allen_to_jones_joint_positions(u, v, s):
+    """``jones_joint_positions`` of the section with Allen parameters (u, v, s) (Table 2.1), so
+    the Jones visual model and the Allen (physics) model share a state.
+
+    theta = sqrt(u^2 + v^2), phi = atan2(-u, v) (0 for a straight section, where any phi draws
+    the same arc). Returns [phi, theta/2, chord, theta/2, -phi] [rad, rad, m, rad, rad].
+    """
+    u, v, s = _scalar("u", u), _scalar("v", v), _positive("s", s)
+    t = u * u + v * v
+    if _overflows(t):
+        raise ValueError(f"allen_to_jones_joint_positions: u={u!r:.40}, v={v!r:.40} are too large "
+                         "(u^2 + v^2 overflows)")
+    return _finite_result("allen_to_jones_joint_positions",
+                          _rpr_joint_positions(s, sqrt(t), t, np.arctan2(-u, v)), u=u, v=v, s=s)
+
+
 def tendon_lengths(u, v, s, d):
     """Lengths [m] of tendons 1, 2, 3 at 0, 120, 240 degrees and radius d [m], eq. 2.6-2.8."""
     u, v, s, d = _scalar("u", u), _scalar("v", v), _positive("s", s), _positive("d", d)
@@ -388,6 +435,8 @@ __all__ = [
     "jones_transform",
     "allen_to_jones",
     "jones_to_allen",
+    "jones_joint_positions",
+    "allen_to_jones_joint_positions",
     "tendon_lengths",
     "tendon_jacobian",
     "block_tendon_jacobian",

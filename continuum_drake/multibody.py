@@ -1,4 +1,5 @@
-"""The PCC robot in Drake's multibody world: SDFormat model (2.3.1) and joint springs.
+"""The PCC robot in Drake's multibody world: SDFormat (2.3.1) and URDF models, joint springs,
+and the Jones visual model of 2.3.2.
 
 ``to_sdf(model)`` writes the chain in the style of the dissertation's Gazebo model: one
 universal joint per segment (axis 1 = x for u, axis 2 = y for v, with limits and damping),
@@ -11,7 +12,17 @@ Drake's parser ignores ``<spring_stiffness>`` on universal joints and takes one 
 value for both axes, so ``JointSprings`` (the ``jointSpring2`` plugin, Fig. 2.13) applies
 -K (q - q_rest) on every axis (and the damping difference when b_v != b_u) through the
 plant's applied generalized force input.
+
+``to_urdf(model)`` writes the same rigid-body system as URDF (no universal joints there: each
+becomes revolute ``u{j}`` about x, a massless link, revolute ``v{j}`` about y), with a ``tip``
+frame. ``to_jones_urdf(sections)`` writes the Jones visual model (2.3.2): per section the
+virtual chain Rz(phi) Ry(theta/2) Tz(chord) Ry(theta/2) Rz(-phi), whose joint values
+``kinematics.jones_joint_positions`` and ``kinematics.allen_to_jones_joint_positions`` give.
+docs/multibody_urdf.md has the joint mapping and how to view the models.
 """
+
+import math
+import re
 
 import numpy as np
 from pydrake.multibody.parsing import Parser
@@ -21,9 +32,27 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.errors import system_error
+from continuum_drake.kinematics import MAX_BEND
+from continuum_drake.params import SectionParams
+from continuum_drake.pcc.model import PccModel
+from continuum_drake.validation import is_number, require_bool, require_int
 
 JOINT_LIMIT = np.pi
 """Universal-joint limit written into the SDF [rad] (continuous plants do not enforce it)."""
+
+VELOCITY_LIMIT = 100.0
+"""Joint speed limit written into URDF files [rad/s or m/s], whose ``<limit>`` must carry one:
+chosen large, not a property of the robot (the SDF writes none; continuous plants do not enforce
+it)."""
+
+JONES_JOINTS = ("phi", "theta_base", "chord", "theta_tip", "minus_phi")
+"""The joints of one section's Jones virtual chain, base to tip (URDF name ``sec{i}_{joint}``):
+revolute z by phi, revolute y by theta/2, prismatic z by the chord, revolute y by theta/2,
+revolute z by -phi (``kinematics.jones_joint_positions``)."""
+
+JONES_DISK_THICKNESS = 0.1
+"""Thickness of the end disk drawn at every section end of the Jones model, as a fraction of
+the section radius (chosen; visual only)."""
 
 
 def _inertial(mass, ixx, iyy, izz, z):
@@ -219,5 +248,197 @@ def internal_plant(model):
     return parse_plant(model, MultibodyPlant(0.0), joint_damping=False)
 
 
-__all__ = ["to_sdf", "JointSprings", "make_multibody_plant", "make_multibody_diagram",
-           "multibody_projection", "internal_plant"]
+# ---------------------------------------------------------------------------- URDF
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*\Z")
+
+
+def _check_name(name, label="name"):
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise ValueError(f"{label} must be a non-empty string of letters, digits, '_', '.' or '-' (not starting "
+                         f"with a digit, '.' or '-'), got {name!r:.100}")
+    return name
+
+
+def _f(x):
+    return f"{x:.17g}"
+
+
+def _urdf_inertial(mass, inertia, z):
+    ixx, iyy, izz = inertia
+    return (f'<inertial><origin xyz="0 0 {_f(z)}" rpy="0 0 0"/><mass value="{_f(mass)}"/>'
+            f'<inertia ixx="{_f(ixx)}" iyy="{_f(iyy)}" izz="{_f(izz)}" ixy="0" ixz="0" iyz="0"/></inertial>')
+
+
+def _urdf_joint(name, kind, parent, child, z=0.0, axis=None, lower=0.0, upper=0.0, damping=None,
+                velocity_limit=VELOCITY_LIMIT):
+    text = (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="0 0 {_f(z)}" rpy="0 0 0"/>')
+    if axis is not None:
+        # Effort 0: no joint motor (tendons, muscles or JointSprings drive the model).
+        text += (f'<axis xyz="{axis}"/><limit lower="{_f(lower)}" upper="{_f(upper)}" effort="0" '
+                 f'velocity="{_f(velocity_limit)}"/>')
+    if damping is not None:
+        text += f'<dynamics damping="{_f(damping)}" friction="0"/>'
+    return text + "</joint>"
+
+
+def _urdf_cylinder(tag, length, radius, z, material=None):
+    shade = f'<material name="{material}"/>' if material else ""
+    return (f'<{tag}><origin xyz="0 0 {_f(z)}" rpy="0 0 0"/><geometry><cylinder radius="{_f(radius)}" '
+            f'length="{_f(length)}"/></geometry>{shade}</{tag}>')
+
+
+def _urdf_materials():
+    """The two section shades of ``to_sdf`` (alternating sections), as named URDF materials."""
+    return [f'<material name="section_{k}"><color rgba="{shade} {shade} 0.8 1"/></material>'
+            for k, shade in enumerate((0.25, 0.75))]
+
+
+def _check_velocity_limit(velocity_limit):
+    if not is_number(velocity_limit) or not velocity_limit > 0:
+        raise ValueError(f"velocity_limit must be a finite number > 0 [rad/s or m/s], got {velocity_limit!r:.100}")
+    return float(velocity_limit)
+
+
+def to_urdf(model, name="pcc_robot", joint_damping=True, velocity_limit=VELOCITY_LIMIT):
+    """URDF text of a ``PccModel``'s chain: the rigid-body system of ``to_sdf`` without
+    universal joints (URDF has none, 2.3.2).
+
+    Segment j's universal joint ``uv{j}`` becomes revolute ``u{j}`` (about x, child the massless
+    link ``cross{j}``) then revolute ``v{j}`` (about the new y), which is Drake's
+    UniversalJoint R = RotX(q0) RotY(q1). An extensible segment adds, as in the SDF, the
+    massless link ``ext{j}`` and prismatic ``s{j}`` along z, limits s_min/n - l0 .. s_max/n - l0
+    [m]. Joint order, limits (revolute +-``JOINT_LIMIT`` [rad]), damping (b_u n/2 on both
+    axes; ``JointSprings`` adds the rest, as for the SDF), links ``seg{j}`` (mass, eq. 3.9
+    inertia about the centre of mass l0/2 along z, visual and collision cylinders) equal the
+    SDF's, so ``multibody_projection(model)`` maps q onto the URDF plant's q too. The root link
+    ``world`` (Drake's world body) carries the base; the massless link ``tip``, fixed to the last
+    segment, has its frame at the backbone tip with z along the tangent (the end effector).
+    URDF holds no gravity: set the plant's to ``model.gravity`` (as ``parse_plant`` does).
+
+    Args:
+        model: a ``PccModel``.
+        name: the robot's name (letters, digits, '_', '.', '-').
+        joint_damping: False writes zero damping (for callers that apply it).
+        velocity_limit: the ``<limit velocity>`` URDF requires [rad/s or m/s], > 0.
+    Raises:
+        ValueError naming the argument.
+    """
+    if not isinstance(model, PccModel):
+        raise ValueError(f"model must be a PccModel, got {type(model).__name__} {model!r:.100}")
+    _check_name(name)
+    require_bool("joint_damping", joint_damping)
+    velocity_limit = _check_velocity_limit(velocity_limit)
+    n = model.segments_per_section
+    parts = [f'<?xml version="1.0"?>\n<robot name="{name}">', *_urdf_materials(), '<link name="world"/>']
+    parent, z = "world", 0.0  # z: the joint origin in the parent link's frame [m]
+    for j in range(model.num_segments):
+        sec = model.sections[model.segment_section[j]]
+        l0, r = model.segment_rest_length[j], model.segment_radius[j]
+        b_u = sec.b_u * n / 2.0 if joint_damping else 0.0
+        v_child = f"ext{j}" if model.extensible else f"seg{j}"
+        material = f"section_{model.segment_section[j] % 2}"
+        parts.append(f'<link name="cross{j}"/>')
+        if model.extensible:
+            parts.append(f'<link name="ext{j}"/>')
+        parts.append(f'<link name="seg{j}">' + _urdf_inertial(model.segment_mass[j], model.segment_inertia[j], l0 / 2)
+                     + _urdf_cylinder("visual", l0, r, l0 / 2, material)
+                     + _urdf_cylinder("collision", l0, r, l0 / 2) + "</link>")
+        parts.append(_urdf_joint(f"u{j}", "revolute", parent, f"cross{j}", z, "1 0 0", -JOINT_LIMIT, JOINT_LIMIT,
+                                 b_u, velocity_limit))
+        parts.append(_urdf_joint(f"v{j}", "revolute", f"cross{j}", v_child, 0.0, "0 1 0", -JOINT_LIMIT,
+                                 JOINT_LIMIT, b_u, velocity_limit))
+        if model.extensible:
+            parts.append(_urdf_joint(f"s{j}", "prismatic", f"ext{j}", f"seg{j}", 0.0, "0 0 1", sec.s_min / n - l0,
+                                     sec.s_max / n - l0, 0.0, velocity_limit))
+        parent, z = f"seg{j}", l0  # the next joint sits at this segment's tip
+    parts.append('<link name="tip"/>')
+    parts.append(_urdf_joint("tip_joint", "fixed", parent, "tip", z))
+    parts.append("</robot>\n")
+    return "\n".join(parts)
+
+
+def _jones_sections(sections):
+    if isinstance(sections, PccModel):
+        return sections.sections
+    if isinstance(sections, (SectionParams, str, bytes, dict)) or not hasattr(sections, "__iter__"):
+        raise ValueError(f"sections must be a PccModel or a non-empty sequence of SectionParams, got {sections!r:.100}")
+    sections = tuple(sections)
+    if not sections or not all(isinstance(s, SectionParams) for s in sections):
+        raise ValueError(f"sections must be a PccModel or a non-empty sequence of SectionParams, got {sections!r:.100}")
+    return sections
+
+
+def jones_joint_names(num_sections):
+    """The URDF joint names of ``to_jones_urdf`` in order: ``sec{i}_{joint}`` for every
+    section i (base to tip) and joint in ``JONES_JOINTS``; ``num_sections`` an integer >= 1."""
+    require_int("num_sections", num_sections, 1)
+    return [f"sec{i}_{joint}" for i in range(num_sections) for joint in JONES_JOINTS]
+
+
+def jones_section_urdf(section, index=0, parent="world", velocity_limit=VELOCITY_LIMIT):
+    """The URDF ``<link>`` and ``<joint>`` elements of one section's Jones virtual chain (2.3.2),
+    attached to the link ``parent``; its end link is ``sec{index}_end``.
+
+    Links ``sec{i}_bend_plane`` (x along the bending direction), ``sec{i}_chord_base`` (z along
+    the chord), ``sec{i}_chord_end``, ``sec{i}_end_plane`` and ``sec{i}_end`` (the section-end
+    frame of ``kinematics.allen_transform``: z along the backbone tangent) follow the joints of
+    ``JONES_JOINTS``. Limits: phi and -phi +-pi, theta/2 +-``MAX_BEND``/2 [rad], chord
+    0 .. s_max (``section.length`` when not extensible) [m]. The end link draws a disk of the
+    section radius; the chain is massless (a visual model).
+    """
+    if not isinstance(section, SectionParams):
+        raise ValueError(f"section must be a SectionParams, got {type(section).__name__} {section!r:.100}")
+    require_int("index", index, 0)
+    _check_name(parent, "parent")
+    velocity_limit = _check_velocity_limit(velocity_limit)
+    s_max = section.s_max if section.extensible else section.length
+    p = f"sec{index}_"
+    links = ["bend_plane", "chord_base", "chord_end", "end_plane", "end"]
+    axes = ["0 0 1", "0 1 0", "0 0 1", "0 1 0", "0 0 1"]
+    limits = [(-math.pi, math.pi), (-MAX_BEND / 2, MAX_BEND / 2), (0.0, s_max), (-MAX_BEND / 2, MAX_BEND / 2),
+              (-math.pi, math.pi)]
+    thickness = JONES_DISK_THICKNESS * section.radius
+    parts = []
+    for link, joint, axis, (lower, upper) in zip(links, JONES_JOINTS, axes, limits):
+        disk = (_urdf_cylinder("visual", thickness, section.radius, -thickness / 2, f"section_{index % 2}")
+                if link == "end" else "")
+        parts.append(f'<link name="{p}{link}">{disk}</link>')
+        kind = "prismatic" if joint == "chord" else "revolute"
+        parts.append(_urdf_joint(p + joint, kind, parent, p + link, 0.0, axis, lower, upper, None, velocity_limit))
+        parent = p + link
+    return "\n".join(parts)
+
+
+def to_jones_urdf(sections, name="jones_robot", velocity_limit=VELOCITY_LIMIT):
+    """URDF text of the Jones visual model (2.3.2) of a multi-section robot.
+
+    Each section is the virtual chain of ``jones_section_urdf`` on the previous section's end
+    (the first on the root link ``world``); the massless link ``tip`` is fixed at the last
+    section's end. Set the joints (``jones_joint_names``) from Jones (s, kappa, phi) with
+    ``kinematics.jones_joint_positions`` or from the Allen (u, v, s) of a physics model with
+    ``kinematics.allen_to_jones_joint_positions``, section by section.
+
+    Args:
+        sections: a ``PccModel`` or a non-empty sequence of ``SectionParams``, base to tip.
+        name: the robot's name (letters, digits, '_', '.', '-').
+        velocity_limit: the ``<limit velocity>`` URDF requires [rad/s or m/s], > 0.
+    """
+    sections = _jones_sections(sections)
+    _check_name(name)
+    velocity_limit = _check_velocity_limit(velocity_limit)
+    parts = [f'<?xml version="1.0"?>\n<robot name="{name}">', *_urdf_materials(), '<link name="world"/>']
+    parent = "world"
+    for i, section in enumerate(sections):
+        parts.append(jones_section_urdf(section, i, parent, velocity_limit))
+        parent = f"sec{i}_end"
+    parts.append('<link name="tip"/>')
+    parts.append(_urdf_joint("tip_joint", "fixed", parent, "tip"))
+    parts.append("</robot>\n")
+    return "\n".join(parts)
+
+
+__all__ = ["to_sdf", "to_urdf", "to_jones_urdf", "jones_section_urdf", "jones_joint_names", "JONES_JOINTS",
+           "VELOCITY_LIMIT", "JONES_DISK_THICKNESS",
+           "JointSprings", "make_multibody_plant", "make_multibody_diagram", "multibody_projection",
+           "internal_plant"]

@@ -190,8 +190,9 @@ def section_to_joint(model, coordinates):
     return q
 
 
-def _bounds(model, config):
-    """(low, high) of the planning space."""
+def planning_bounds(model, config):
+    """(low, high) of ``config.space`` for ``model``: +-``max_joint_bend`` per joint (n times it
+    per section in section space) and [s_min, s_max] per extensible section."""
     n = model.segments_per_section
     if config.space == "joint":
         low, high = np.full(model.nq, -config.max_joint_bend), np.full(model.nq, config.max_joint_bend)
@@ -257,7 +258,7 @@ def plan_path(scene, start, goal, config=None):
     require_instance("scene", scene, CollisionScene)
     require_instance("config", config, PlannerConfig)
     model = scene.model
-    low, high = _bounds(model, config)
+    low, high = planning_bounds(model, config)
     dim = low.size
     to_joint = _to_joint(model, config.space)
     points = {}

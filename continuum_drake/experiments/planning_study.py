@@ -1,0 +1,178 @@
+"""Fig. 2.14's situation and a planner comparison on the 3-section OctArm (2.3.3).
+
+``figure_case`` is two configurations of the arm with obstacles between them, planned and
+executed; ``run_planning_study`` plans ``PlanningStudy.pairs`` random collision-free start/goal
+pairs in the cluttered scene with every planner (the same pairs for each) and, optionally,
+executes each path on ``PccPlant``.
+"""
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import List
+
+import numpy as np
+
+from continuum_drake.params import OCTARM
+from continuum_drake.pcc import PccModel
+from continuum_drake.planning import (
+    PLANNERS,
+    CollisionScene,
+    Obstacle,
+    PlannerConfig,
+    PlanningError,
+    execute_path,
+    plan_path,
+    planning_bounds,
+    section_to_joint,
+    time_parameterize,
+)
+from continuum_drake.validation import require_choice, require_fields, require_int, require_positive
+
+
+def planning_model():
+    """The extensible 3-section OctArm, 2 segments per section, hanging (15 coordinates)."""
+    return PccModel(OCTARM, 2, extensible=True)
+
+
+def cluttered_scene():
+    """Seven obstacles in the arm's workspace (base frame, z along the straight arm): a ball
+    on the straight arm's axis, four balls around it and two posts."""
+    balls = [(0.07, (0.0, 0.0, 0.45)), (0.06, (0.25, 0.2, 0.3)), (0.06, (-0.25, -0.2, 0.3)),
+             (0.06, (0.2, -0.25, 0.4)), (0.06, (-0.2, 0.25, 0.4))]
+    posts = [(0.32, 0.0), (-0.32, 0.0)]
+    return [Obstacle("sphere", [r], list(p)) for r, p in balls] + \
+        [Obstacle("box", [0.05, 0.05, 0.4], [x, y, 0.2]) for x, y in posts]
+
+
+def figure_case(model):
+    """(obstacles, start, goal) of Fig. 2.14's situation in section coordinates: the arm bent
+    to one side (-x), then to the other (+x), with a ball on the straight arm's axis between
+    them (so the direct sweep through straight collides) and a post on one flank."""
+    lengths = [s.length for s in model.sections]
+    start = np.ravel([[0.0, -0.5, s] for s in lengths])
+    goal = np.ravel([[0.0, 0.5, s] for s in lengths])
+    obstacles = [Obstacle("sphere", [0.08], [0.0, 0.0, 0.45]), Obstacle("box", [0.05, 0.05, 0.6], [0.0, 0.2, 0.3])]
+    return obstacles, start, goal
+
+
+@dataclass
+class PlanningStudy:
+    """Settings of the planner comparison."""
+
+    pairs: int = 50
+    """Random start/goal pairs (the same for every planner)."""
+    planners: List[str] = field(default_factory=lambda: list(PLANNERS))
+    space: str = "joint"
+    """Planning space ("joint" or "section")."""
+    time_limit: float = 5.0
+    """Per query [s]."""
+    seed: int = 0
+    """Seed of the pairs and of the planners."""
+    execute: bool = True
+    """Play every path on ``PccPlant`` and check the executed motion."""
+    velocity_limit: float = 0.5
+    """Per coordinate [rad/s or m/s]."""
+    acceleration_limit: float = 1.0
+    """Per coordinate [rad/s^2 or m/s^2]."""
+    quick: bool = False
+    """A short check run (the report gives it no verdict)."""
+
+    def __post_init__(self):
+        require_fields(self)
+        require_int("pairs", self.pairs, 1)
+        for i, name in enumerate(self.planners):
+            require_choice(f"planners[{i}]", name, PLANNERS)
+        require_positive("time_limit", self.time_limit)
+        require_int("seed", self.seed, 0)
+        require_positive("velocity_limit", self.velocity_limit)
+        require_positive("acceleration_limit", self.acceleration_limit)
+
+    @classmethod
+    def quick_study(cls):
+        return cls(pairs=3, time_limit=2.0, quick=True)
+
+    def planner_config(self, planner, seed):
+        return PlannerConfig(planner=planner, space=self.space, time_limit=self.time_limit, seed=seed)
+
+
+def random_free_pairs(scene, config, count, rng, min_distance=0.5):
+    """``count`` (start, goal) pairs of ``config.space``, uniform in its bounds, both collision
+    free and at least ``min_distance`` apart (joint-space norm)."""
+    low, high = planning_bounds(scene.model, config)
+    to_joint = (lambda x: x) if config.space == "joint" else (lambda x: section_to_joint(scene.model, x))
+    pairs = []
+    while len(pairs) < count:
+        a, b = rng.uniform(low, high), rng.uniform(low, high)
+        if np.linalg.norm(to_joint(a) - to_joint(b)) >= min_distance and scene.is_free(to_joint(a)) \
+                and scene.is_free(to_joint(b)):
+            pairs.append((a, b))
+    return pairs
+
+
+def run_one(scene, start, goal, config, study):
+    """One row of the study: the planner's outcome and, with ``study.execute``, the execution's."""
+    row = {"planner": config.planner, "success": False, "planning_time_ms": math.nan, "path_length": math.nan,
+           "waypoints": 0, "tracking_error": math.nan, "clearance_m": math.nan, "executed_free": None}
+    try:
+        path = plan_path(scene, start, goal, config)
+    except PlanningError as error:
+        row["error"] = str(error)
+        return row
+    row.update(success=True, planning_time_ms=1e3 * path.planning_time, path_length=path.length,
+               waypoints=len(path.waypoints))
+    if study.execute:
+        run = execute_path(scene, time_parameterize(path.joint_waypoints, study.velocity_limit,
+                                                    study.acceleration_limit))
+        row.update(tracking_error=run.tracking_error, clearance_m=run.min_clearance, executed_free=run.collision_free)
+    return row
+
+
+def run_planning_study(study=None, progress=None):
+    """Plan (and execute) ``study.pairs`` random pairs with every planner in the cluttered
+    scene. Returns (rows, summary {planner: figures})."""
+    study = PlanningStudy() if study is None else study
+    model = planning_model()
+    scene = CollisionScene(model, cluttered_scene())
+    rng = np.random.default_rng(study.seed)
+    pairs = random_free_pairs(scene, study.planner_config(PLANNERS[0], 0), study.pairs, rng)
+    rows = []
+    for planner in study.planners:
+        for k, (start, goal) in enumerate(pairs):
+            row = run_one(scene, start, goal, study.planner_config(planner, study.seed + k), study)
+            row["pair"] = k
+            rows.append(row)
+            if progress is not None:
+                progress(f"{planner}: pair {k + 1}/{len(pairs)} {'ok' if row['success'] else 'failed'}")
+    return rows, summarize(rows, study.planners)
+
+
+def summarize(rows, planners):
+    """Per planner: success rate, median planning time [ms], median path length, worst executed
+    tracking error, smallest executed clearance [m], all executions collision free."""
+    summary = {}
+    for planner in planners:
+        mine = [r for r in rows if r["planner"] == planner]
+        done = [r for r in mine if r["success"]]
+        executed = [r for r in done if r["executed_free"] is not None]
+        summary[planner] = {
+            "success_rate": len(done) / len(mine) if mine else math.nan,
+            "median_planning_time_ms": float(np.median([r["planning_time_ms"] for r in done])) if done else math.nan,
+            "median_path_length": float(np.median([r["path_length"] for r in done])) if done else math.nan,
+            "max_tracking_error": max((r["tracking_error"] for r in executed), default=math.nan),
+            "min_clearance_m": min((r["clearance_m"] for r in executed), default=math.nan),
+            "executions_free": all(r["executed_free"] for r in executed) if executed else None,
+        }
+    return summary
+
+
+def plan_figure_case(study=None, planner="RRTConnect"):
+    """Fig. 2.14's case planned in section space and executed: (scene, path, trajectory,
+    execution)."""
+    study = PlanningStudy() if study is None else study
+    model = planning_model()
+    obstacles, start, goal = figure_case(model)
+    scene = CollisionScene(model, obstacles)
+    config = replace(study.planner_config(planner, study.seed), space="section")
+    path = plan_path(scene, start, goal, config)
+    trajectory = time_parameterize(path.joint_waypoints, study.velocity_limit, study.acceleration_limit)
+    return scene, path, trajectory, execute_path(scene, trajectory)
