@@ -295,6 +295,35 @@ def bench_search():
                    f"{built - start:.2f} s; target <= 60", sequential / (done - built))]
 
 
+def bench_planning(pairs=50):
+    """RRTConnect on the 3-section OctArm (15 coordinates) in the planning study's cluttered
+    scene over its 50 random start/goal pairs (joint space, no execution), and the collision
+    checker's rate on random configurations."""
+    from continuum_drake.experiments.planning_study import (
+        PlanningStudy,
+        cluttered_scene,
+        planning_model,
+        run_planning_study,
+    )
+    from continuum_drake.planning import CollisionScene, PlannerConfig, planning_bounds
+
+    _, summary = run_planning_study(PlanningStudy(pairs=pairs, planners=["RRTConnect"], execute=False))
+    scene = CollisionScene(planning_model(), cluttered_scene())
+    low, high = planning_bounds(scene.model, PlannerConfig())
+    configurations = np.random.default_rng(0).uniform(low, high, (2000, low.size))
+    start = time.perf_counter()
+    for q in configurations:
+        scene.is_free(q)
+    rate = len(configurations) / (time.perf_counter() - start)
+    s = summary["RRTConnect"]
+    return [
+        result("planning_rrtconnect_median_ms", s["median_planning_time_ms"], "ms",
+               f"{pairs} pairs, cluttered scene, joint space, success {100 * s['success_rate']:.0f}%; target <= 500"),
+        result("collision_checks_per_s", rate, "configurations/s",
+               "SceneGraphCollisionChecker through CollisionScene.is_free, 7 obstacles, 6 segments"),
+    ]
+
+
 def _sleep_loop_late_fraction(duration, period=0.0004, late=0.002):
     """Fraction of ticks more than ``late`` s late of a bare Python loop that sleeps to a
     ``period`` schedule for ``duration`` s: what this machine allows any Python loop."""
@@ -355,7 +384,7 @@ def bench_distributed(duration=60.0):
 
 
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
-              bench_stability_map, bench_kmf, bench_search, bench_distributed]
+              bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning]
 
 
 def format_table(report):

@@ -26,6 +26,7 @@ RUNS = (  # (name, script, arguments); the output directory is appended per run
     ("delay_stability", "delay_stability.py", ["--out", "{out}/delay_stability"]),
     ("search", "search_study.py", ["--out", "{out}/search"]),
     ("kmf", "kmf_tracking.py", ["--out", "{out}/kmf"]),
+    ("planning", "planning.py", ["--out", "{out}/planning"]),
 )
 
 

@@ -138,3 +138,17 @@ def test_the_executed_motion_follows_the_plan_without_contact(octarm, scene):
     assert run.collision_free and run.min_clearance > 0
     assert run.tracking_error < 0.06
     np.testing.assert_allclose(run.q[-1], goal, atol=0.01)
+
+
+@pytest.mark.slow
+def test_the_teleoperation_slave_follows_a_plan_around_its_plane_without_touching_it():
+    from continuum_drake.experiments.planning_study import slave_follows_plan
+
+    lengths = [s.length for s in OCTARM]
+    start = np.ravel([[-0.4, -0.3, s] for s in lengths])
+    goal = np.ravel([[0.4, -0.3, s] for s in lengths])
+    run = slave_follows_plan(start, goal)
+    assert len(run.path.waypoints) >= 3  # the ball on the direct path forced a detour
+    assert run.max_contact_force == 0.0  # the plane of experiment 3 was never touched
+    assert run.tracking_error < 0.15
+    np.testing.assert_allclose(run.measured[-1], goal, atol=0.02)

@@ -176,3 +176,79 @@ def plan_figure_case(study=None, planner="RRTConnect"):
     path = plan_path(scene, start, goal, config)
     trajectory = time_parameterize(path.joint_waypoints, study.velocity_limit, study.acceleration_limit)
     return scene, path, trajectory, execute_path(scene, trajectory)
+
+
+def surface_obstacle(surface, offset=0.0, extent=2.0):
+    """The solid behind a teleoperation ``SurfaceParams`` plane (normal along an axis) as a box
+    obstacle ``extent`` [m] on a side, its face ``offset`` [m] behind the plane (the plane's
+    contact acts on backbone points, the checker on the segments' cylinders: an offset of the
+    largest radius makes the two agree for the backbone)."""
+    normal = np.asarray(surface.normal, dtype=float)
+    axis = int(np.argmax(np.abs(normal)))
+    if not np.isclose(abs(normal[axis]), 1.0):
+        raise ValueError(f"surface.normal must lie along an axis, got {surface.normal}")
+    centre = np.asarray(surface.point, dtype=float) - normal * (offset + extent / 2)
+    return Obstacle("box", [extent] * 3, centre.tolist())
+
+
+@dataclass
+class SlaveFollowing:
+    """The teleoperation slave (experiment 3's OctArm against its plane) following a planned
+    path: ``path`` (section space), the section-coordinate ``trajectory`` commanded, and what
+    the slave did: ``times`` [s], commanded and measured section coordinates (T x 9), the largest
+    contact force on the plane [N] and the largest command-tracking error."""
+
+    path: object
+    trajectory: object
+    times: np.ndarray
+    commanded: np.ndarray
+    measured: np.ndarray
+    max_contact_force: float
+    tracking_error: float
+
+
+def slave_follows_plan(start, goal, ball_radius=0.05, velocity_limit=0.3, acceleration_limit=0.6, settle=2.0,
+                       seed=0):
+    """Plan, in section space, the experiment-3 slave's motion from ``start`` to ``goal``
+    (section coordinates, 9) around the solid behind its plane and a ball placed on the direct
+    path's midway tip; then command the time-parameterised path to ``AddOctArmSlave``'s
+    controller (the muscles and ``PccPlant`` of the teleoperation loop) through a
+    ``TrajectorySource`` and record the contact force. Returns ``SlaveFollowing``."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+
+    from continuum_drake.experiments.teleoperation import experiment_config
+    from continuum_drake.simulation import run_diagram
+    from continuum_drake.teleop import AddOctArmSlave
+    from continuum_drake.teleop.builders import slave_model
+
+    config = experiment_config("unknown_obstacle")
+    model = slave_model(config)
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    middle = model.tip_position(section_to_joint(model, (start + goal) / 2))
+    obstacles = [surface_obstacle(config.surface, offset=float(model.segment_radius.max())),
+                 Obstacle("sphere", [ball_radius], middle.tolist())]
+    scene = CollisionScene(model, obstacles)
+    path = plan_path(scene, start, goal, PlannerConfig(space="section", seed=seed, max_joint_bend=0.6))
+    trajectory = time_parameterize(path.waypoints, velocity_limit, acceleration_limit)
+    builder = DiagramBuilder()
+    slave = AddOctArmSlave(builder, config)
+    source = builder.AddNamedSystem("planned_commands", TrajectorySource(trajectory))
+    fresh = builder.AddNamedSystem("command_age", ConstantVectorSource([0.0]))
+    builder.Connect(source.get_output_port(), slave.slave_controller.GetInputPort("command"))
+    builder.Connect(fresh.get_output_port(0), slave.slave_controller.GetInputPort("command_age"))
+    logs = {name: LogVectorOutput(port, builder, 0.01) for name, port in (
+        ("commanded", source.get_output_port()), ("measured", slave.octarm.GetOutputPort("section_bends")),
+        ("contact", slave.surface.GetOutputPort("contact_force")))}
+    diagram = builder.Build()
+
+    def set_initial(diagram, context):
+        slave.octarm.set_configuration(slave.octarm.GetMyMutableContextFromRoot(context),
+                                       section_to_joint(model, start))
+
+    stats = run_diagram(diagram, trajectory.end_time() + settle, config.simulator_config, set_initial=set_initial)
+    context = stats.simulator.get_context()
+    data = {name: log.FindLog(context).data().T for name, log in logs.items()}
+    times = logs["commanded"].FindLog(context).sample_times()
+    return SlaveFollowing(path, trajectory, times, data["commanded"], data["measured"],
+                          float(data["contact"].max()), float(np.abs(data["commanded"] - data["measured"]).max()))
