@@ -105,31 +105,86 @@ class PlannerConfig:
         require_int("shortcut_iterations", self.shortcut_iterations, 0)
 
 
+@dataclass(frozen=True)
+class PlanningRobot:
+    """What planning needs of a robot: its SDF, the bodies of its segments base to tip, the map
+    q -> checker-plant positions (P q + p0), and per section the (u, v) coordinate indices of
+    its joints and the index and range of its arc length (extensible sections) or None.
+    ``PlanningRobot.of`` makes one of a ``PccModel`` or of the Tendril's ``TendrilParams``."""
+
+    name: str
+    sdf: str
+    bodies: tuple
+    P: np.ndarray
+    p0: np.ndarray
+    section_joints: tuple
+    arc_lengths: tuple
+
+    @property
+    def nq(self):
+        return self.P.shape[1]
+
+    @property
+    def num_sections(self):
+        return len(self.section_joints)
+
+    @staticmethod
+    def of(robot):
+        """The description of a ``PccModel`` (q: its coordinates) or of ``TendrilParams`` (q:
+        the Tendril's [u_0, v_0, u_1, ...] joint angles, as ``tendril.joint_positions``)."""
+        from continuum_drake.params import TendrilParams
+
+        if isinstance(robot, PlanningRobot):
+            return robot
+        if isinstance(robot, PccModel):
+            n = robot.segments_per_section
+            joints = tuple(tuple((int(robot.u_index[j]), int(robot.v_index[j])) for j in range(i * n, (i + 1) * n))
+                           for i in range(robot.num_sections))
+            arcs = tuple((int(robot.s_index[i]), s.s_min, s.s_max) if robot.extensible else None
+                         for i, s in enumerate(robot.sections))
+            P, p0 = multibody_projection(robot)
+            return PlanningRobot("pcc_robot", to_sdf(robot), tuple(f"seg{j}" for j in range(robot.num_segments)),
+                                 P, p0, joints, arcs)
+        if isinstance(robot, TendrilParams):
+            from continuum_drake.tendril import tendril_sdf
+
+            counts = robot.segments_per_section
+            starts = np.concatenate([[0], np.cumsum(counts)])
+            joints = tuple(tuple((2 * k, 2 * k + 1) for k in range(starts[i], starts[i + 1]))
+                           for i in range(len(counts)))
+            nq = 2 * int(starts[-1])
+            return PlanningRobot("tendril", tendril_sdf(robot), tuple(f"element{k}" for k in range(starts[-1])),
+                                 np.eye(nq), np.zeros(nq), joints, (None,) * len(counts))
+        raise ValueError(f"robot must be a PccModel or TendrilParams, got {type(robot).__name__}")
+
+
 class PlanningError(ValueError):
     """No path: a start or goal in collision or out of bounds, or no solution in the time limit."""
 
 
 class CollisionScene:
-    """A ``PccModel`` and its ``obstacles`` in one ``RobotDiagram`` (Drake's planning world),
-    checked by a ``SceneGraphCollisionChecker``.
+    """A robot (a ``PccModel``, or ``TendrilParams`` for the Tendril) and its ``obstacles`` in one
+    ``RobotDiagram`` (Drake's planning world), checked by a ``SceneGraphCollisionChecker``.
 
     Collision geometry is the SDF's cylinders; neighbouring segments (which share a joint)
     are not checked against each other, every other pair of segments is (self-collision), and
     every segment against every obstacle, with ``padding`` [m] added to the robot-environment
-    distances. Configurations are the model's q (``PccModel`` coordinates).
+    distances. Configurations are the robot's q (``PlanningRobot.of``). ``model`` is the
+    ``PccModel`` (None for the Tendril), ``robot`` the ``PlanningRobot``.
     """
 
     def __init__(self, model, obstacles=(), padding=0.0, edge_step=0.02):
-        require_instance("model", model, PccModel)
+        robot = PlanningRobot.of(model)
         obstacles = list(obstacles)
         for i, obstacle in enumerate(obstacles):
             require_instance(f"obstacles[{i}]", obstacle, Obstacle)
         require_nonnegative("padding", padding)
         require_positive("edge_step", edge_step)
-        self.model, self.obstacles, self.padding = model, obstacles, float(padding)
+        self.model = model if isinstance(model, PccModel) else None
+        self.robot, self.obstacles, self.padding = robot, obstacles, float(padding)
         builder = RobotDiagramBuilder(time_step=0.0)
         plant = builder.plant()
-        instance = Parser(plant).AddModelsFromString(to_sdf(model), "sdf")[0]
+        instance = Parser(plant).AddModelsFromString(robot.sdf, "sdf")[0]
         for i, obstacle in enumerate(obstacles):
             pose = RigidTransform(np.asarray(obstacle.position, dtype=float))
             plant.RegisterCollisionGeometry(plant.world_body(), pose, obstacle.geometry(), f"obstacle{i}",
@@ -142,10 +197,10 @@ class CollisionScene:
             model=self.diagram, robot_model_instances=[instance], edge_step_size=edge_step,
             env_collision_padding=self.padding, self_collision_padding=0.0)
         self.plant = self.checker.plant()
-        bodies = [self.plant.GetBodyByName(f"seg{j}", instance) for j in range(model.num_segments)]
+        bodies = [self.plant.GetBodyByName(name, instance) for name in robot.bodies]
         for a, b in zip(bodies[:-1], bodies[1:]):
             self.checker.SetCollisionFilteredBetween(a, b, True)
-        self._P, self._p0 = multibody_projection(model)
+        self._P, self._p0 = robot.P, robot.p0
         self.checks = 0
         """Configurations checked so far."""
 
@@ -175,34 +230,38 @@ class CollisionScene:
         return float(min(robot_environment)) if robot_environment else math.inf
 
 
-def section_to_joint(model, coordinates):
-    """Model q (nq) of section coordinates (N x (2 or 3): U, V [rad][, s [m]]): every joint of
-    section i bends U_i / n, V_i / n (constant curvature)."""
-    width = 3 if model.extensible else 2
-    x = np.asarray(coordinates, dtype=float).reshape(model.num_sections, width)
-    q = np.zeros(model.nq)
-    n = model.segments_per_section
-    for j in range(model.num_segments):
-        i = model.segment_section[j]
-        q[model.u_index[j]], q[model.v_index[j]] = x[i, 0] / n, x[i, 1] / n
-    if model.extensible:
-        q[model.s_index] = x[:, 2]
+def section_to_joint(robot, coordinates):
+    """Joint coordinates q (nq) of section coordinates (N x (2 or 3): U, V [rad][, s [m]]) of a
+    ``PccModel``, ``TendrilParams`` or ``PlanningRobot``: each of section i's n_i joints bends
+    U_i / n_i, V_i / n_i (constant curvature); s goes to the section's arc-length coordinate."""
+    robot = PlanningRobot.of(robot)
+    width = 3 if any(a is not None for a in robot.arc_lengths) else 2
+    x = np.asarray(coordinates, dtype=float).reshape(robot.num_sections, width)
+    q = np.zeros(robot.nq)
+    for i, joints in enumerate(robot.section_joints):
+        for u, v in joints:
+            q[u], q[v] = x[i, 0] / len(joints), x[i, 1] / len(joints)
+        if robot.arc_lengths[i] is not None:
+            q[robot.arc_lengths[i][0]] = x[i, 2]
     return q
 
 
-def planning_bounds(model, config):
-    """(low, high) of ``config.space`` for ``model``: +-``max_joint_bend`` per joint (n times it
-    per section in section space) and [s_min, s_max] per extensible section."""
-    n = model.segments_per_section
+def planning_bounds(robot, config):
+    """(low, high) of ``config.space`` for a ``PccModel``, ``TendrilParams`` or
+    ``PlanningRobot``: +-``max_joint_bend`` per joint (n_i times it per section in section
+    space) and [s_min, s_max] per extensible section."""
+    robot = PlanningRobot.of(robot)
+    bend = config.max_joint_bend
     if config.space == "joint":
-        low, high = np.full(model.nq, -config.max_joint_bend), np.full(model.nq, config.max_joint_bend)
-        if model.extensible:
-            low[model.s_index] = [s.s_min for s in model.sections]
-            high[model.s_index] = [s.s_max for s in model.sections]
+        low, high = np.full(robot.nq, -bend), np.full(robot.nq, bend)
+        for arc in robot.arc_lengths:
+            if arc is not None:
+                low[arc[0]], high[arc[0]] = arc[1], arc[2]
         return low, high
-    bend = n * config.max_joint_bend
-    rows = [[(-bend, bend), (-bend, bend)] + ([(s.s_min, s.s_max)] if model.extensible else []) for s in model.sections]
-    rows = np.array([r for section in rows for r in section])
+    rows = []
+    for joints, arc in zip(robot.section_joints, robot.arc_lengths):
+        rows += [(-len(joints) * bend, len(joints) * bend)] * 2 + ([(arc[1], arc[2])] if arc is not None else [])
+    rows = np.array(rows)
     return rows[:, 0], rows[:, 1]
 
 
@@ -227,8 +286,8 @@ class PlannedPath:
         return float(np.linalg.norm(np.diff(self.joint_waypoints, axis=0), axis=1).sum())
 
 
-def _to_joint(model, space):
-    return (lambda x: np.asarray(x, dtype=float)) if space == "joint" else (lambda x: section_to_joint(model, x))
+def _to_joint(robot, space):
+    return (lambda x: np.asarray(x, dtype=float)) if space == "joint" else (lambda x: section_to_joint(robot, x))
 
 
 def shortcut(waypoints, edge_is_free, iterations, rng):
@@ -257,10 +316,9 @@ def plan_path(scene, start, goal, config=None):
     config = PlannerConfig() if config is None else config
     require_instance("scene", scene, CollisionScene)
     require_instance("config", config, PlannerConfig)
-    model = scene.model
-    low, high = planning_bounds(model, config)
+    low, high = planning_bounds(scene.robot, config)
     dim = low.size
-    to_joint = _to_joint(model, config.space)
+    to_joint = _to_joint(scene.robot, config.space)
     points = {}
     for name, point in (("start", start), ("goal", goal)):
         point = np.asarray(require_vector(name, point, dim), dtype=float)
@@ -398,6 +456,8 @@ def execute_path(scene, trajectory, settle=0.5, time_step=0.002, log_period=0.01
     require_instance("scene", scene, CollisionScene)
     require_nonnegative("settle", settle)
     model = scene.model
+    if model is None:
+        raise ValueError("execute_path needs a scene of a PccModel (PccPlant executes it); the Tendril's is plan-only")
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("robot", PccPlant(model, time_step=time_step))
     source = builder.AddNamedSystem("trajectory", TrajectorySource(trajectory, output_derivative_order=2,

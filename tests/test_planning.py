@@ -152,3 +152,23 @@ def test_the_teleoperation_slave_follows_a_plan_around_its_plane_without_touchin
     assert run.max_contact_force == 0.0  # the plane of experiment 3 was never touched
     assert run.tracking_error < 0.15
     np.testing.assert_allclose(run.measured[-1], goal, atol=0.02)
+
+
+def test_the_tendril_plans_around_a_box_and_its_own_scene_agrees():
+    from continuum_drake.params import TENDRIL
+    from continuum_drake.tendril import Box, TendrilScene
+
+    size, centre = (0.2, 0.6, 0.1), (0.0, 0.0, 1.05)  # a slab over the straight Tendril's tip (1 m)
+    scene = CollisionScene(TENDRIL, [Obstacle("box", list(size), list(centre))])
+    independent = TendrilScene(obstacles=[Box(size, centre)])  # its own SceneGraph query
+    assert scene.robot.nq == 2 * sum(TENDRIL.segments_per_section) and scene.model is None
+    start, goal = np.array([0.0, -0.9, 0.0, -0.9]), np.array([0.0, 0.9, 0.0, 0.9])  # U, V per section
+    q_start, q_goal = section_to_joint(TENDRIL, start), section_to_joint(TENDRIL, goal)
+    assert not scene.edge_is_free(q_start, q_goal)  # straight through the slab
+    straight = np.zeros(scene.robot.nq)
+    assert not scene.is_free(straight) and independent.in_collision(straight)
+    path = plan_path(scene, start, goal, PlannerConfig(space="section", seed=1, max_joint_bend=TENDRIL.joint_limit))
+    for a, b in zip(path.joint_waypoints[:-1], path.joint_waypoints[1:]):
+        assert not any(independent.in_collision(q) for q in np.linspace(a, b, 40))
+    with pytest.raises(ValueError, match="PccModel"):
+        execute_path(scene, time_parameterize(path.joint_waypoints))
