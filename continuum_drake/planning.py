@@ -119,6 +119,11 @@ class PlanningRobot:
     p0: np.ndarray
     section_joints: tuple
     arc_lengths: tuple
+    universal_joints: tuple = ()
+    """Names of the SDF's universal joints in q order (2 coordinates each), when q maps onto the
+    plant by joint rather than by ``P``: ``CollisionScene`` then builds P from the plant."""
+    stiffness: tuple = ()
+    """Joint spring stiffness per q coordinate [N m/rad] (robots executed on a MultibodyPlant)."""
 
     @property
     def nq(self):
@@ -154,7 +159,9 @@ class PlanningRobot:
                            for i in range(len(counts)))
             nq = 2 * int(starts[-1])
             return PlanningRobot("tendril", tendril_sdf(robot), tuple(f"element{k}" for k in range(starts[-1])),
-                                 np.eye(nq), np.zeros(nq), joints, (None,) * len(counts))
+                                 np.eye(nq), np.zeros(nq), joints, (None,) * len(counts),
+                                 tuple(f"uj{k}" for k in range(starts[-1])),
+                                 tuple(float(k) for k, n in zip(robot.joint_stiffness, counts) for _ in range(2 * n)))
         raise ValueError(f"robot must be a PccModel or TendrilParams, got {type(robot).__name__}")
 
 
@@ -201,6 +208,11 @@ class CollisionScene:
         for a, b in zip(bodies[:-1], bodies[1:]):
             self.checker.SetCollisionFilteredBetween(a, b, True)
         self._P, self._p0 = robot.P, robot.p0
+        if robot.universal_joints:  # q -> plant positions by joint (the plant orders them itself)
+            self._P = np.zeros((self.plant.num_positions(), robot.nq))
+            for k, name in enumerate(robot.universal_joints):
+                start = self.plant.GetJointByName(name, instance).position_start()
+                self._P[start, 2 * k] = self._P[start + 1, 2 * k + 1] = 1.0
         self.checks = 0
         """Configurations checked so far."""
 
@@ -449,15 +461,17 @@ class Execution:
 
 
 def execute_path(scene, trajectory, settle=0.5, time_step=0.002, log_period=0.01):
-    """Play ``trajectory`` (model q over time) on a discrete ``PccPlant`` of ``scene.model``
-    through a ``TrajectorySource`` and ``ComputedTorqueController``, starting at rest at its
-    first point, for its duration plus ``settle`` [s]; check every logged sample against the
-    scene. Returns ``Execution``."""
+    """Play ``trajectory`` (q over time) on the scene's robot through a ``TrajectorySource``
+    and a computed-torque controller, starting at rest at its first point, for its duration
+    plus ``settle`` [s]; check every logged sample against the scene. A ``PccModel`` runs on a
+    discrete ``PccPlant`` (``time_step``) with ``ComputedTorqueController``; the Tendril on a
+    continuous ``MultibodyPlant`` of its SDF with joint springs, driven by Drake's
+    ``PidController`` and ``InverseDynamics`` plus spring feedforward. Returns ``Execution``."""
     require_instance("scene", scene, CollisionScene)
     require_nonnegative("settle", settle)
     model = scene.model
     if model is None:
-        raise ValueError("execute_path needs a scene of a PccModel (PccPlant executes it); the Tendril's is plan-only")
+        return _execute_on_multibody(scene, trajectory, settle, log_period)
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("robot", PccPlant(model, time_step=time_step))
     source = builder.AddNamedSystem("trajectory", TrajectorySource(trajectory, output_derivative_order=2,
@@ -479,6 +493,74 @@ def execute_path(scene, trajectory, settle=0.5, time_step=0.002, log_period=0.01
     context = stats.simulator.get_context()
     n = model.nq
     q = state_log.FindLog(context).data().T[:, :n]
+    q_desired = desired_log.FindLog(context).data().T[:, :n]
+    clearance = min((scene.clearance(x) for x in q), default=math.inf)
+    free = all(scene.is_free(x) for x in q)
+    return Execution(state_log.FindLog(context).sample_times(), q, q_desired, float(np.abs(q - q_desired).max()),
+                     clearance, free)
+
+
+def _execute_on_multibody(scene, trajectory, settle, log_period, kp=400.0, kd=40.0):
+    """``execute_path`` for robots without a ``PccModel`` (the Tendril): see there."""
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+    from pydrake.systems.controllers import InverseDynamics, PidController
+    from pydrake.systems.primitives import Adder, Gain, MatrixGain
+
+    from continuum_drake.multibody import JointSprings
+
+    robot = scene.robot
+    P = scene._P  # q -> plant positions (a permutation here)
+    stiffness_plant = P @ np.asarray(robot.stiffness, dtype=float)
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
+    Parser(plant).AddModelsFromString(robot.sdf, "sdf")
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    plant.Finalize()
+    control_plant = MultibodyPlant(0.0)
+    Parser(control_plant).AddModelsFromString(robot.sdf, "sdf")
+    control_plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    control_plant.Finalize()
+    n = robot.nq
+    # Applied force = springs + spring feedforward (cancelling them) + M(q) a + C(q, v), with the
+    # commanded acceleration a = qdd_d + kp (q_d - q) + kd (qd_d - qd) (Drake's PidController and
+    # InverseDynamics on a copy of the plant).
+    springs = builder.AddNamedSystem("joint_springs", JointSprings(stiffness_plant))
+    cancel = builder.AddNamedSystem("spring_feedforward", Gain(-1.0, n))
+    feedback = builder.AddNamedSystem("pd", PidController(np.full(n, kp), np.zeros(n), np.full(n, kd)))
+    commanded = builder.AddNamedSystem("commanded_acceleration", Adder(2, n))
+    dynamics = builder.AddNamedSystem("inverse_dynamics", InverseDynamics(control_plant))
+    total = builder.AddNamedSystem("applied", Adder(3, n))
+    states = builder.AddNamedSystem("trajectory", TrajectorySource(trajectory, output_derivative_order=1,
+                                                                   zero_derivatives_beyond_limits=True))
+    accelerations = builder.AddNamedSystem("accelerations", TrajectorySource(trajectory.derivative(2)))
+    to_plant = np.block([[P, np.zeros_like(P)], [np.zeros_like(P), P]])
+    desired = builder.AddNamedSystem("desired_state", MatrixGain(to_plant))
+    desired_acceleration = builder.AddNamedSystem("desired_acceleration", MatrixGain(P))
+    builder.Connect(plant.get_state_output_port(), springs.get_input_port(0))
+    builder.Connect(springs.get_output_port(0), cancel.get_input_port())
+    builder.Connect(states.get_output_port(), desired.get_input_port())
+    builder.Connect(plant.get_state_output_port(), feedback.get_input_port_estimated_state())
+    builder.Connect(desired.get_output_port(), feedback.get_input_port_desired_state())
+    builder.Connect(accelerations.get_output_port(), desired_acceleration.get_input_port())
+    builder.Connect(desired_acceleration.get_output_port(), commanded.get_input_port(0))
+    builder.Connect(feedback.get_output_port_control(), commanded.get_input_port(1))
+    builder.Connect(plant.get_state_output_port(), dynamics.get_input_port_estimated_state())
+    builder.Connect(commanded.get_output_port(), dynamics.get_input_port_desired_acceleration())
+    builder.Connect(springs.get_output_port(0), total.get_input_port(0))
+    builder.Connect(cancel.get_output_port(), total.get_input_port(1))
+    builder.Connect(dynamics.get_output_port_generalized_force(), total.get_input_port(2))
+    builder.Connect(total.get_output_port(), plant.get_applied_generalized_force_input_port())
+    state_log = LogVectorOutput(plant.get_state_output_port(), builder, log_period)
+    desired_log = LogVectorOutput(states.get_output_port(), builder, log_period)
+    diagram = builder.Build()
+    q0 = trajectory.value(trajectory.start_time()).ravel()
+
+    def set_initial(diagram, context):
+        plant.SetPositions(plant.GetMyMutableContextFromRoot(context), P @ q0)
+
+    stats = run_diagram(diagram, trajectory.end_time() - trajectory.start_time() + settle, set_initial=set_initial)
+    context = stats.simulator.get_context()
+    q = state_log.FindLog(context).data().T[:, : plant.num_positions()] @ P  # plant order -> q order
     q_desired = desired_log.FindLog(context).data().T[:, :n]
     clearance = min((scene.clearance(x) for x in q), default=math.inf)
     free = all(scene.is_free(x) for x in q)

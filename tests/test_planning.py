@@ -170,5 +170,20 @@ def test_the_tendril_plans_around_a_box_and_its_own_scene_agrees():
     path = plan_path(scene, start, goal, PlannerConfig(space="section", seed=1, max_joint_bend=TENDRIL.joint_limit))
     for a, b in zip(path.joint_waypoints[:-1], path.joint_waypoints[1:]):
         assert not any(independent.in_collision(q) for q in np.linspace(a, b, 40))
-    with pytest.raises(ValueError, match="PccModel"):
-        execute_path(scene, time_parameterize(path.joint_waypoints))
+    run = execute_path(scene, time_parameterize(path.joint_waypoints, velocity_limit=0.2, acceleration_limit=0.5))
+    assert run.collision_free and run.min_clearance > 0 and run.tracking_error < 0.01
+    np.testing.assert_allclose(run.q[-1], q_goal, atol=5e-3)
+
+
+def test_the_tendril_scene_and_the_planning_scene_agree_on_random_configurations():
+    from continuum_drake.params import TENDRIL
+    from continuum_drake.tendril import Box, TendrilScene
+
+    boxes = [((0.2, 0.6, 0.1), (0.0, 0.0, 1.05)), ((0.1, 2.0, 2.0), (0.3, 0.0, 1.0)), ((0.1, 0.1, 0.6), (-0.2, 0.1, 0.6))]
+    scene = CollisionScene(TENDRIL, [Obstacle("box", list(s), list(c)) for s, c in boxes])
+    independent = TendrilScene(obstacles=[Box(s, c) for s, c in boxes])
+    rng = np.random.default_rng(0)
+    configurations = rng.uniform(-TENDRIL.joint_limit, TENDRIL.joint_limit, (150, scene.robot.nq))
+    free = [scene.is_free(q) for q in configurations]
+    assert 30 < sum(free) < 120  # both outcomes are common
+    assert free == [not independent.in_collision(q) for q in configurations]
