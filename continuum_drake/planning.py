@@ -492,12 +492,15 @@ def execute_path(scene, trajectory, settle=0.5, time_step=0.002, log_period=0.01
     stats = run_diagram(diagram, duration, set_initial=set_initial)
     context = stats.simulator.get_context()
     n = model.nq
-    q = state_log.FindLog(context).data().T[:, :n]
-    q_desired = desired_log.FindLog(context).data().T[:, :n]
+    return _checked(scene, state_log.FindLog(context).sample_times(), state_log.FindLog(context).data().T[:, :n],
+                    desired_log.FindLog(context).data().T[:, :n])
+
+
+def _checked(scene, times, q, q_desired):
+    """``Execution`` of executed ``q`` and planned ``q_desired`` (T x nq), checked against ``scene``."""
     clearance = min((scene.clearance(x) for x in q), default=math.inf)
     free = all(scene.is_free(x) for x in q)
-    return Execution(state_log.FindLog(context).sample_times(), q, q_desired, float(np.abs(q - q_desired).max()),
-                     clearance, free)
+    return Execution(times, q, q_desired, float(np.abs(q - q_desired).max()), clearance, free)
 
 
 def _execute_on_multibody(scene, trajectory, settle, log_period, kp=400.0, kd=40.0):
@@ -561,8 +564,4 @@ def _execute_on_multibody(scene, trajectory, settle, log_period, kp=400.0, kd=40
     stats = run_diagram(diagram, trajectory.end_time() - trajectory.start_time() + settle, set_initial=set_initial)
     context = stats.simulator.get_context()
     q = state_log.FindLog(context).data().T[:, : plant.num_positions()] @ P  # plant order -> q order
-    q_desired = desired_log.FindLog(context).data().T[:, :n]
-    clearance = min((scene.clearance(x) for x in q), default=math.inf)
-    free = all(scene.is_free(x) for x in q)
-    return Execution(state_log.FindLog(context).sample_times(), q, q_desired, float(np.abs(q - q_desired).max()),
-                     clearance, free)
+    return _checked(scene, state_log.FindLog(context).sample_times(), q, desired_log.FindLog(context).data().T[:, :n])

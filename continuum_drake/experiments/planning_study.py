@@ -26,7 +26,7 @@ from continuum_drake.planning import (
     section_to_joint,
     time_parameterize,
 )
-from continuum_drake.validation import require_choice, require_fields, require_int, require_positive
+from continuum_drake.validation import require_choice, require_fields, require_int, require_nonnegative, require_positive
 
 
 def planning_model():
@@ -74,6 +74,9 @@ class PlanningStudy:
     """Per coordinate [rad/s or m/s]."""
     acceleration_limit: float = 1.0
     """Per coordinate [rad/s^2 or m/s^2]."""
+    padding: float = 0.01
+    """Margin [m] the planner keeps from the obstacles (for the execution's tracking error); the
+    executed motion is checked against the obstacles themselves."""
     quick: bool = False
     """A short check run (the report gives it no verdict)."""
 
@@ -86,6 +89,7 @@ class PlanningStudy:
         require_int("seed", self.seed, 0)
         require_positive("velocity_limit", self.velocity_limit)
         require_positive("acceleration_limit", self.acceleration_limit)
+        require_nonnegative("padding", self.padding)
 
     @classmethod
     def quick_study(cls):
@@ -109,8 +113,9 @@ def random_free_pairs(scene, config, count, rng, min_distance=0.5):
     return pairs
 
 
-def run_one(scene, start, goal, config, study):
-    """One row of the study: the planner's outcome and, with ``study.execute``, the execution's."""
+def run_one(scene, start, goal, config, study, executed_scene=None):
+    """One row of the study: the planner's outcome in ``scene`` and, with ``study.execute``, the
+    execution's, checked in ``executed_scene`` (default ``scene``)."""
     row = {"planner": config.planner, "success": False, "planning_time_ms": math.nan, "path_length": math.nan,
            "waypoints": 0, "tracking_error": math.nan, "clearance_m": math.nan, "executed_free": None}
     try:
@@ -121,8 +126,8 @@ def run_one(scene, start, goal, config, study):
     row.update(success=True, planning_time_ms=1e3 * path.planning_time, path_length=path.length,
                waypoints=len(path.waypoints))
     if study.execute:
-        run = execute_path(scene, time_parameterize(path.joint_waypoints, study.velocity_limit,
-                                                    study.acceleration_limit))
+        run = execute_path(scene if executed_scene is None else executed_scene,
+                           time_parameterize(path.joint_waypoints, study.velocity_limit, study.acceleration_limit))
         row.update(tracking_error=run.tracking_error, clearance_m=run.min_clearance, executed_free=run.collision_free)
     return row
 
@@ -132,13 +137,14 @@ def run_planning_study(study=None, progress=None):
     scene. Returns (rows, summary {planner: figures})."""
     study = PlanningStudy() if study is None else study
     model = planning_model()
-    scene = CollisionScene(model, cluttered_scene())
+    scene = CollisionScene(model, cluttered_scene(), padding=study.padding)
+    obstacles_only = CollisionScene(model, cluttered_scene())
     rng = np.random.default_rng(study.seed)
     pairs = random_free_pairs(scene, study.planner_config(PLANNERS[0], 0), study.pairs, rng)
     rows = []
     for planner in study.planners:
         for k, (start, goal) in enumerate(pairs):
-            row = run_one(scene, start, goal, study.planner_config(planner, study.seed + k), study)
+            row = run_one(scene, start, goal, study.planner_config(planner, study.seed + k), study, obstacles_only)
             row["pair"] = k
             rows.append(row)
             if progress is not None:
@@ -166,14 +172,14 @@ def summarize(rows, planners):
 
 
 def plan_figure_case(study=None, planner="RRTConnect"):
-    """Fig. 2.14's case planned in section space and executed: (scene, path, trajectory,
-    execution)."""
+    """Fig. 2.14's case planned in section space (``study.padding`` from the obstacles) and
+    executed: (scene, path, trajectory, execution)."""
     study = PlanningStudy() if study is None else study
     model = planning_model()
     obstacles, start, goal = figure_case(model)
     scene = CollisionScene(model, obstacles)
     config = replace(study.planner_config(planner, study.seed), space="section")
-    path = plan_path(scene, start, goal, config)
+    path = plan_path(CollisionScene(model, obstacles, padding=study.padding), start, goal, config)
     trajectory = time_parameterize(path.joint_waypoints, study.velocity_limit, study.acceleration_limit)
     return scene, path, trajectory, execute_path(scene, trajectory)
 
