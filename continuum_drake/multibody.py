@@ -201,8 +201,16 @@ def parse_plant(model, plant, joint_damping=True):
 
 
 def _add_plant_and_springs(model, builder, time_step):
-    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step)
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     parse_plant(model, plant)
+    # The PCC model has no self-contact. Drake filters contact between bodies joined by a joint,
+    # but in an extensible chain the massless ext{j} link separates seg{j-1} from seg{j}, whose
+    # cylinders then overlap at every bent joint: exclude contact within the robot.
+    geometries = GeometrySet([g for j in range(model.num_segments)
+                              for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(f"seg{j}"))])
+    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(geometries))
     k, extra_b, rest = _full_stiffness_damping(model)
     springs = builder.AddSystem(JointSprings(k, extra_b, rest))
     springs.set_name("joint_springs")
@@ -438,7 +446,53 @@ def to_jones_urdf(sections, name="jones_robot", velocity_limit=VELOCITY_LIMIT):
     return "\n".join(parts)
 
 
-__all__ = ["to_sdf", "to_urdf", "to_jones_urdf", "jones_section_urdf", "jones_joint_names", "JONES_JOINTS",
+def to_mjcf(model, name="pcc_robot", timestep=0.0005):
+    """MJCF (MuJoCo) text of the same rigid-body system as ``to_sdf(model)``.
+
+    Body ``seg{j}`` per segment, its frame at the segment's base; joints in that body, applied
+    in order: hinge ``u{j}`` about x, hinge ``v{j}`` about y (Drake's universal joint RotX RotY)
+    and, extensible, slide ``s{j}`` along z (the segment's extension l_j - l0_j, as the SDF's
+    prismatic joint). Joint springs and dampers are MuJoCo's joint ``stiffness`` (rest 0) and
+    ``damping``: k n/2 and b n/2 on u and v, n k_s and n b_s on each slide (what the SDF plant's
+    joint damping and ``JointSprings`` apply), no armature, no limits, explicit inertias equal to
+    the SDF's, gravity ``model.gravity``, contacts disabled, RK4 at ``timestep`` [s]. MuJoCo's
+    coordinates are the SDF plant's: ``multibody_projection`` maps the model's q onto them.
+    """
+    _check_name(name)
+    if not is_number(timestep) or not timestep > 0:
+        raise ValueError(f"timestep must be a finite number > 0 [s], got {timestep!r:.100}")
+    k, extra_b, _ = _full_stiffness_damping(model)
+    n = model.segments_per_section
+    per = 3 if model.extensible else 2
+    g = model.gravity
+    parts = [f'<mujoco model="{name}">', '<compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
+             f'<option gravity="{_f(g[0])} {_f(g[1])} {_f(g[2])}" integrator="RK4" timestep="{_f(timestep)}">'
+             '<flag contact="disable"/></option>', "<worldbody>"]
+    z_offset = 0.0
+    for j in range(model.num_segments):
+        sec = model.sections[model.segment_section[j]]
+        l0, r = model.segment_rest_length[j], model.segment_radius[j]
+        ixx, iyy, izz = model.segment_inertia[j]
+        c = j * per
+        sdf_damping = [sec.b_u * n / 2.0, sec.b_u * n / 2.0, 0.0]
+        joints = [("hinge", f"u{j}", "1 0 0"), ("hinge", f"v{j}", "0 1 0")] + \
+            ([("slide", f"s{j}", "0 0 1")] if model.extensible else [])
+        parts.append(f'<body name="seg{j}" pos="0 0 {_f(z_offset)}">')
+        for a, (kind, joint, axis) in enumerate(joints):
+            parts.append(f'<joint name="{joint}" type="{kind}" axis="{axis}" stiffness="{_f(k[c + a])}" '
+                         f'springref="0" damping="{_f(sdf_damping[a] + extra_b[c + a])}" armature="0"/>')
+        parts.append(f'<inertial pos="0 0 {_f(l0 / 2)}" mass="{_f(model.segment_mass[j])}" '
+                     f'diaginertia="{_f(ixx)} {_f(iyy)} {_f(izz)}"/>')
+        parts.append(f'<geom type="cylinder" fromto="0 0 0 0 0 {_f(l0)}" size="{_f(r)}" contype="0" '
+                     'conaffinity="0"/>')
+        z_offset = l0
+    parts.append('<site name="tip" pos="0 0 ' + _f(model.segment_rest_length[-1]) + '"/>')
+    parts.extend(["</body>"] * model.num_segments)
+    parts.extend(["</worldbody>", "</mujoco>", ""])
+    return "\n".join(parts)
+
+
+__all__ = ["to_sdf", "to_urdf", "to_mjcf", "to_jones_urdf", "jones_section_urdf", "jones_joint_names", "JONES_JOINTS",
            "VELOCITY_LIMIT", "JONES_DISK_THICKNESS",
            "JointSprings", "make_multibody_plant", "make_multibody_diagram", "multibody_projection",
            "internal_plant"]

@@ -1,0 +1,60 @@
+"""to_mjcf: MuJoCo (an engine nobody here wrote) computes the same accelerations as PccPlant for
+1-3 sections and 1-4 segments per section, and as the SDF's MultibodyPlant for extensible ones."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from continuum_drake.multibody import make_multibody_diagram, multibody_projection, to_mjcf
+from continuum_drake.params import OCTARM
+from continuum_drake.pcc import PccModel, PccPlant
+
+
+def mujoco_accelerations(model, q_mbp, v_mbp, tau_mbp):
+    m = mujoco.MjModel.from_xml_string(to_mjcf(model))
+    d = mujoco.MjData(m)
+    assert m.nq == m.nv == q_mbp.size and m.opt.timestep == 0.0005
+    d.qpos[:], d.qvel[:], d.qfrc_applied[:] = q_mbp, v_mbp, tau_mbp
+    mujoco.mj_forward(m, d)
+    return d.qacc.copy()
+
+
+@pytest.mark.parametrize("sections", [1, 2, 3])
+@pytest.mark.parametrize("segments", [1, 2, 3, 4])
+def test_mujoco_accelerations_equal_pcc_plant(sections, segments):
+    model = PccModel(OCTARM[:sections], segments)
+    plant = PccPlant(model)
+    context = plant.CreateDefaultContext()
+    plant.GetInputPort("external_forces").FixValue(context, np.zeros(model.nq))
+    rng = np.random.default_rng(10 * sections + segments)
+    for _ in range(3):
+        q, qd, tau = rng.uniform(-0.6, 0.6, model.nq), rng.normal(size=model.nq), rng.normal(size=model.nq)
+        plant.GetInputPort("tau").FixValue(context, tau)
+        context.SetContinuousState(np.concatenate([q, qd]))
+        qdd = plant.EvalTimeDerivatives(context).CopyToVector()[model.nq:]
+        np.testing.assert_allclose(mujoco_accelerations(model, q, qd, tau), qdd, rtol=0, atol=1e-10 * max(1, np.abs(qdd).max()))
+
+
+@pytest.mark.parametrize("segments", [1, 2])
+def test_extensible_mujoco_equals_the_sdf_multibody_plant(segments):
+    model = PccModel(OCTARM, segments, extensible=True)
+    diagram, plant = make_multibody_diagram(model)
+    context = diagram.CreateDefaultContext()
+    P, p0 = multibody_projection(model)
+    rng = np.random.default_rng(segments)
+    q = P @ (model.default_q() + rng.uniform(-0.3, 0.3, model.nq) * np.where(np.isin(np.arange(model.nq), model.s_index), 0.05, 1)) + p0
+    v = rng.normal(size=plant.num_velocities())
+    tau = rng.normal(size=plant.num_velocities())
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositionsAndVelocities(plant_context, np.concatenate([q, v]))
+    diagram.GetInputPort("tau").FixValue(context, tau)
+    vdot = diagram.EvalTimeDerivatives(context).CopyToVector()[plant.num_positions():]
+    np.testing.assert_allclose(mujoco_accelerations(model, q, v, tau), vdot, rtol=0, atol=1e-10 * max(1, np.abs(vdot).max()))
+
+
+def test_bad_arguments_are_named():
+    model = PccModel(OCTARM[:1], 1)
+    with pytest.raises(ValueError, match="timestep"):
+        to_mjcf(model, timestep=0)
+    with pytest.raises(ValueError, match="name"):
+        to_mjcf(model, name="two words")
