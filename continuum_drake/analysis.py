@@ -508,25 +508,49 @@ def validate_point(config, perturbation, start, stop):
             "times": t_nl, "deviation_nonlinear": d_nl, "deviation_linear": d_lin[: len(t_nl)]}
 
 
-def delay_stability_map(config_for, one_way_delays, gains):
+class SweepError(ValueError):
+    """Some points of a sweep failed: ``failures`` (``executors.CaseFailure``, each with its
+    case's parameters) and the partial ``results`` (NaN at the failed points)."""
+
+    def __init__(self, failures, results):
+        self.failures, self.results = failures, results
+        lines = "; ".join(f"{f.case[0]}: {f.error}" for f in failures[:5])
+        super().__init__(f"{len(failures)} sweep point(s) failed: {lines}")
+
+
+def stability_point(case):
+    """(rho, sigma) of one ``(label, TeleopConfig)`` case: the work of one ``delay_stability_map``
+    grid point (module level, so that worker processes can run it)."""
+    linear = linearize_teleoperation(case[1])
+    rho = linear.spectral_radius()
+    return rho, math.log(rho) / (linear.period * linear.h)
+
+
+def delay_stability_map(config_for, one_way_delays, gains, executor=None, progress=None):
     """Spectral radius rho(Phi) (per hyperperiod) over a grid.
 
     ``config_for(delay, gain)`` returns the analysis config of one grid point (for example
-    ``lambda d, g: analysis_config(d, C_e=g)``). Returns (rho, sigma) arrays of shape
-    (len(one_way_delays), len(gains)); sigma [1/s] the growth rates.
+    ``lambda d, g: analysis_config(d, C_e=g)``; it runs here, the linearisations on
+    ``executor``: an ``executors`` executor, default in-process; ``progress(done, total)`` as
+    points finish). Returns (rho, sigma) arrays of shape (len(one_way_delays), len(gains));
+    sigma [1/s] the growth rates. Failed points raise ``SweepError`` after every point has
+    run, with the failures' (delay, gain) and the other points' results.
     """
+    from continuum_drake.executors import CaseFailure, InProcessExecutor, failures
+
     if not callable(config_for):
         raise ValueError(f"config_for must be a callable (delay, gain) -> TeleopConfig, got {config_for!r:.100}")
     one_way_delays = require_vector("one_way_delays", one_way_delays, condition=lambda x: x >= 0,
                                     accepted="finite delays >= 0 [s]", min_size=1)
     gains = require_vector("gains", gains, accepted="finite numbers", min_size=1)
-    rho = np.zeros((len(one_way_delays), len(gains)))
-    sigma = np.zeros_like(rho)
-    for i, delay in enumerate(one_way_delays):
-        for j, gain in enumerate(gains):
-            linear = linearize_teleoperation(config_for(delay, gain))
-            rho[i, j] = linear.spectral_radius()
-            sigma[i, j] = math.log(rho[i, j]) / (linear.period * linear.h)
+    cases = [((float(d), float(g)), config_for(d, g)) for d in one_way_delays for g in gains]
+    executor = InProcessExecutor() if executor is None else executor
+    results = executor.map(stability_point, cases, progress)
+    shape = (len(one_way_delays), len(gains))
+    values = np.array([(math.nan, math.nan) if isinstance(r, CaseFailure) else r for r in results]).reshape(*shape, 2)
+    rho, sigma = values[..., 0], values[..., 1]
+    if failures(results):
+        raise SweepError(failures(results), (rho, sigma))
     return rho, sigma
 
 

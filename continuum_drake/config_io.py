@@ -43,3 +43,28 @@ def _where(text, message):
 def save_config(config):
     """The YAML text of ``config`` (a dataclass), loadable by ``load_config``."""
     return yaml_dump_typed(config)
+
+
+def _simulator_config(fields):
+    """A ``SimulatorConfig`` from its fields (the pickle reducer's constructor)."""
+    from pydrake.systems.analysis import SimulatorConfig
+
+    return SimulatorConfig(**fields)
+
+
+def _reduce_simulator_config(config):
+    names = ("integration_scheme", "max_step_size", "accuracy", "use_error_control", "start_time",
+             "target_realtime_rate", "publish_every_time_step")
+    return _simulator_config, ({name: getattr(config, name) for name in names},)
+
+
+def _register_pickling():
+    """Let configurations holding Drake's ``SimulatorConfig`` pickle (to worker processes)."""
+    import copyreg
+
+    from pydrake.systems.analysis import SimulatorConfig
+
+    copyreg.pickle(SimulatorConfig, _reduce_simulator_config)
+
+
+_register_pickling()

@@ -1,0 +1,140 @@
+"""One interface for running independent cases (sweep points, seeds, studies): in this process,
+on local worker processes, or on a Dask distributed cluster.
+
+``executor.map(function, cases, progress)`` returns one entry per case, in the cases' order:
+the function's result, or a ``CaseFailure`` holding the case, the error and its traceback (the
+other cases' results are kept). ``progress(done, total)`` is called as cases finish. Workers
+build their own diagrams (Drake diagrams do not pickle): ``function`` must be importable by
+name (a module-level function) and the cases picklable (the project's configurations are:
+``config_io`` registers a pickle reducer for Drake's ``SimulatorConfig``). Every case runs with
+one BLAS thread, so deterministic (seeded) functions give bit-identical results whatever the
+executor.
+"""
+
+import concurrent.futures
+import multiprocessing
+import traceback
+from dataclasses import dataclass
+
+from continuum_drake import config_io  # noqa: F401 (registers SimulatorConfig's pickle reducer)
+from continuum_drake.validation import require_int, require_str
+
+
+@dataclass
+class CaseFailure:
+    """A case whose function raised: its ``index`` among the cases, the ``case`` itself, the
+    ``error`` ("ValueError: ...") and the worker's ``traceback`` text."""
+
+    index: int
+    case: object
+    error: str
+    traceback: str
+
+
+def _run_case(function, case):
+    """(True, result) or (False, (error text, traceback text)); runs on the worker with one BLAS
+    thread (a multithreaded BLAS sums in an order that depends on its thread count, which would
+    make results differ in the last bits between executors)."""
+    from threadpoolctl import threadpool_limits
+
+    try:
+        with threadpool_limits(limits=1, user_api="blas"):
+            return True, function(case)
+    except Exception as error:  # reported with the case; the other cases go on
+        return False, (f"{type(error).__name__}: {error}", traceback.format_exc())
+
+
+def _collect(outcomes, cases):
+    return [value if ok else CaseFailure(i, cases[i], *value) for i, (ok, value) in enumerate(outcomes)]
+
+
+class InProcessExecutor:
+    """Runs the cases one after another in this process."""
+
+    name = "in-process"
+
+    def map(self, function, cases, progress=None):
+        cases = list(cases)
+        outcomes = []
+        for k, case in enumerate(cases):
+            outcomes.append(_run_case(function, case))
+            if progress is not None:
+                progress(k + 1, len(cases))
+        return _collect(outcomes, cases)
+
+
+class ProcessExecutor:
+    """Runs the cases on ``workers`` local processes (spawned: a clean interpreter each)."""
+
+    def __init__(self, workers=2):
+        require_int("workers", workers, 1)
+        self.workers = int(workers)
+        self.name = f"{self.workers} local processes"
+
+    def map(self, function, cases, progress=None):
+        cases = list(cases)
+        outcomes = [None] * len(cases)
+        context = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=context) as pool:
+            futures = {pool.submit(_run_case, function, case): i for i, case in enumerate(cases)}
+            for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+                try:
+                    outcomes[futures[future]] = future.result()
+                except Exception as error:  # the worker itself died or the case did not pickle
+                    outcomes[futures[future]] = (False, (f"{type(error).__name__}: {error}", ""))
+                if progress is not None:
+                    progress(done, len(cases))
+        return _collect(outcomes, cases)
+
+
+class DaskExecutor:
+    """Runs the cases on a Dask distributed cluster: ``address`` of its scheduler
+    ("tcp://host:8786"), or a ``client`` (``distributed.Client``) to use as it is."""
+
+    def __init__(self, address=None, client=None):
+        from distributed import Client
+
+        if (address is None) == (client is None):
+            raise ValueError("DaskExecutor needs exactly one of address (a scheduler address) and client")
+        if address is not None:
+            require_str("address", address, nonempty=True)
+        self.client = client if client is not None else Client(address)
+        self.name = f"Dask cluster at {self.client.scheduler.address}"
+
+    def map(self, function, cases, progress=None):
+        from distributed import as_completed
+
+        cases = list(cases)
+        futures = self.client.map(_run_case, [function] * len(cases), cases, pure=False)
+        index = {future.key: i for i, future in enumerate(futures)}
+        outcomes = [None] * len(cases)
+        for done, future in enumerate(as_completed(futures), 1):
+            try:
+                outcomes[index[future.key]] = future.result()
+            except Exception as error:  # a worker lost mid-case
+                outcomes[index[future.key]] = (False, (f"{type(error).__name__}: {error}", ""))
+            if progress is not None:
+                progress(done, len(cases))
+        return _collect(outcomes, cases)
+
+
+def make_executor(spec="in-process"):
+    """The executor a command line names: "in-process", "processes" or "processes:N" (N local
+    workers, default 2), or a Dask scheduler address ("tcp://host:8786")."""
+    require_str("executor", spec, nonempty=True)
+    if spec == "in-process":
+        return InProcessExecutor()
+    if spec == "processes" or spec.startswith("processes:"):
+        count = spec.partition(":")[2] or "2"
+        if not count.isdigit() or int(count) < 1:
+            raise ValueError(f"executor must be processes:N with N >= 1, got {spec!r}")
+        return ProcessExecutor(int(count))
+    if "://" in spec:
+        return DaskExecutor(address=spec)
+    raise ValueError(f"executor must be 'in-process', 'processes[:N]' or a Dask scheduler address "
+                     f"('tcp://host:8786'), got {spec!r}")
+
+
+def failures(results):
+    """The ``CaseFailure`` entries of ``map``'s results."""
+    return [r for r in results if isinstance(r, CaseFailure)]

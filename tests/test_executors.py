@@ -1,0 +1,90 @@
+"""One executor interface: in-process, local worker processes and a real Dask LocalCluster give
+the same delay-stability map, report progress, and keep the other cases when one fails."""
+
+import math
+
+import numpy as np
+import pytest
+
+from continuum_drake.analysis import SweepError, analysis_config, delay_stability_map
+from continuum_drake.executors import (
+    CaseFailure,
+    DaskExecutor,
+    InProcessExecutor,
+    ProcessExecutor,
+    failures,
+    make_executor,
+)
+
+DELAYS, GAINS = [0.0, 0.1], [300.0, 900.0]
+
+
+def config_for(delay, gain):
+    return analysis_config(delay, C_e=gain)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return delay_stability_map(config_for, DELAYS, GAINS)
+
+
+def test_a_failed_case_is_reported_with_its_case_and_the_others_kept():
+    results = InProcessExecutor().map(math.sqrt, [4.0, -1.0, 9.0])
+    assert results[0] == 2.0 and results[2] == 3.0
+    (failure,) = failures(results)
+    assert isinstance(failure, CaseFailure) and failure.index == 1 and failure.case == -1.0
+    assert "ValueError: math domain error" in failure.error and "Traceback" in failure.traceback
+
+
+def test_make_executor_names_what_it_accepts():
+    assert isinstance(make_executor("in-process"), InProcessExecutor)
+    assert make_executor("processes:3").workers == 3
+    with pytest.raises(ValueError, match="executor must be"):
+        make_executor("threads")
+    with pytest.raises(ValueError, match="processes:N"):
+        make_executor("processes:0")
+
+
+@pytest.mark.slow
+def test_local_processes_give_the_same_map_and_progress(reference):
+    seen = []
+    rho, sigma = delay_stability_map(config_for, DELAYS, GAINS, executor=ProcessExecutor(2),
+                                     progress=lambda done, total: seen.append((done, total)))
+    np.testing.assert_array_equal(rho, reference[0])
+    np.testing.assert_array_equal(sigma, reference[1])
+    assert seen == [(k, 4) for k in range(1, 5)]
+    results = ProcessExecutor(2).map(math.sqrt, [4.0, -1.0])
+    assert results[0] == 2.0 and isinstance(results[1], CaseFailure)
+
+
+@pytest.mark.slow
+def test_a_dask_local_cluster_gives_the_same_map(reference):
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        executor = DaskExecutor(client=client)
+        rho, sigma = delay_stability_map(config_for, DELAYS, GAINS, executor=executor)
+        np.testing.assert_array_equal(rho, reference[0])
+        np.testing.assert_array_equal(sigma, reference[1])
+        # A case that fails on a worker: the others' results come back with the error.
+        results = executor.map(math.sqrt, [4.0, -1.0, 9.0])
+        assert results[0] == 2.0 and results[2] == 3.0 and isinstance(results[1], CaseFailure)
+
+
+def test_failed_sweep_points_raise_with_the_partial_map(monkeypatch):
+    import continuum_drake.analysis as analysis
+
+    real = analysis.linearize_teleoperation
+
+    def linearize(config):
+        if config.impedance.C_e > 500:
+            raise ValueError("this point fails")
+        return real(config)
+
+    monkeypatch.setattr(analysis, "linearize_teleoperation", linearize)
+    with pytest.raises(SweepError) as info:
+        delay_stability_map(config_for, [0.0], GAINS)
+    rho, _ = info.value.results
+    assert np.isfinite(rho[0, 0]) and np.isnan(rho[0, 1])
+    assert info.value.failures[0].case[0] == (0.0, 900.0) and "this point fails" in str(info.value)
