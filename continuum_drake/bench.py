@@ -295,6 +295,35 @@ def bench_search():
                    f"{built - start:.2f} s; target <= 60", sequential / (done - built))]
 
 
+def bench_sweep_executors(points=16):
+    """A 16-point ``delay_stability_map`` (4 delays x 4 gains) on two local worker processes
+    against the same map in this process (bit-identical results checked)."""
+    from continuum_drake.analysis import analysis_config, delay_stability_map
+    from continuum_drake.executors import ProcessExecutor
+
+    def config_for(delay, gain):
+        return analysis_config(delay, C_e=gain)
+
+    side = int(round(points ** 0.5))
+    delays, gains = np.linspace(0.0, 0.15, side), np.geomspace(200.0, 900.0, side)
+    start = time.perf_counter()
+    serial = delay_stability_map(config_for, delays, gains)
+    serial_time = time.perf_counter() - start
+    with ProcessExecutor(2) as workers:
+        start = time.perf_counter()
+        delay_stability_map(config_for, delays[:1], gains[:2], executor=workers)  # start both workers
+        startup = time.perf_counter() - start
+        start = time.perf_counter()
+        parallel = delay_stability_map(config_for, delays, gains, executor=workers)
+        parallel_time = time.perf_counter() - start
+    if not np.array_equal(serial[0], parallel[0]):
+        raise RuntimeError("the two executors gave different maps")
+    return [result("sweep_speedup_2workers", serial_time / parallel_time, "ratio",
+                   f"{side * side}-point delay_stability_map, 2 local processes ({parallel_time:.1f} s, after "
+                   f"{startup:.1f} s of worker start-up) over in-process ({serial_time:.1f} s); target >= 1.7",
+                   serial_time / parallel_time)]
+
+
 def bench_planning(pairs=50):
     """RRTConnect on the 3-section OctArm (15 coordinates) in the planning study's cluttered
     scene over its 50 random start/goal pairs (joint space, no execution), and the collision
@@ -384,7 +413,7 @@ def bench_distributed(duration=60.0):
 
 
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
-              bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning]
+              bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning, bench_sweep_executors]
 
 
 def format_table(report):

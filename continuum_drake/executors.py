@@ -12,6 +12,7 @@ executor.
 """
 
 import concurrent.futures
+import concurrent.futures.process
 import multiprocessing
 import traceback
 from dataclasses import dataclass
@@ -53,6 +54,9 @@ class InProcessExecutor:
 
     name = "in-process"
 
+    def close(self):
+        """Nothing to stop (every executor has ``close``)."""
+
     def map(self, function, cases, progress=None):
         cases = list(cases)
         outcomes = []
@@ -64,26 +68,44 @@ class InProcessExecutor:
 
 
 class ProcessExecutor:
-    """Runs the cases on ``workers`` local processes (spawned: a clean interpreter each)."""
+    """Runs the cases on ``workers`` local processes (spawned: a clean interpreter each). The
+    workers start with the first ``map`` and stay for the next ones until ``close()`` (or the
+    end of a ``with`` block), so later maps do not pay their start-up (importing Drake)."""
 
     def __init__(self, workers=2):
         require_int("workers", workers, 1)
         self.workers = int(workers)
         self.name = f"{self.workers} local processes"
+        self._pool = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        """Stop the worker processes."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     def map(self, function, cases, progress=None):
         cases = list(cases)
         outcomes = [None] * len(cases)
-        context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=context) as pool:
-            futures = {pool.submit(_run_case, function, case): i for i, case in enumerate(cases)}
-            for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
-                try:
-                    outcomes[futures[future]] = future.result()
-                except Exception as error:  # the worker itself died or the case did not pickle
-                    outcomes[futures[future]] = (False, (f"{type(error).__name__}: {error}", ""))
-                if progress is not None:
-                    progress(done, len(cases))
+        if self._pool is None:
+            self._pool = concurrent.futures.ProcessPoolExecutor(self.workers,
+                                                                mp_context=multiprocessing.get_context("spawn"))
+        futures = {self._pool.submit(_run_case, function, case): i for i, case in enumerate(cases)}
+        for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+            try:
+                outcomes[futures[future]] = future.result()
+            except Exception as error:  # the worker itself died or the case did not pickle
+                outcomes[futures[future]] = (False, (f"{type(error).__name__}: {error}", ""))
+                if isinstance(error, concurrent.futures.process.BrokenProcessPool):
+                    self.close()
+            if progress is not None:
+                progress(done, len(cases))
         return _collect(outcomes, cases)
 
 
@@ -98,8 +120,14 @@ class DaskExecutor:
             raise ValueError("DaskExecutor needs exactly one of address (a scheduler address) and client")
         if address is not None:
             require_str("address", address, nonempty=True)
+        self._own_client = client is None
         self.client = client if client is not None else Client(address)
         self.name = f"Dask cluster at {self.client.scheduler.address}"
+
+    def close(self):
+        """Close the client this executor opened (one passed in stays open)."""
+        if self._own_client:
+            self.client.close()
 
     def map(self, function, cases, progress=None):
         from distributed import as_completed

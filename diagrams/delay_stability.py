@@ -9,6 +9,7 @@ stiffness rendered locally (2.5 kHz) and over the link (26 Hz) by Colgate and Sc
 b > K T / 2 + B. Writes out/delay_stability/*.png and results.json.
 
     python diagrams/delay_stability.py [--quick] [--config FILE.yaml] [--out out/delay_stability]
+        [--executor in-process | processes:N | tcp://scheduler:8786]
 """
 
 import argparse
@@ -23,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from continuum_drake.analysis import SEEDED_BLOCKS, SHARED_BLOCKS  # noqa: E402
+from continuum_drake.executors import make_executor  # noqa: E402
 from continuum_drake.experiments.delay_stability import DelayStabilityStudy, run_study  # noqa: E402
 from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
 from continuum_drake.network import WaveParams  # noqa: E402
@@ -111,11 +113,21 @@ def plot_wave_energy(cases, traces, path):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "delay_stability"))
+    parser.add_argument("--executor", default="in-process",
+                        help="where the map points run: in-process, processes[:N] (local workers) or a Dask "
+                             "scheduler address such as tcp://host:8786 (default in-process)")
     args = parser.parse_args(argv)
     study = settings_from(args, DelayStabilityStudy, DelayStabilityStudy.quick_study)
+    try:
+        executor = make_executor(args.executor)
+    except (ValueError, OSError) as error:
+        parser.error(f"--executor: {error}")
     print("delay-stability study (maps, largest stable gain, AutoDiffXd check"
           + (", validation, wave channel)" if study.validation or study.wave_cases else ")"), file=sys.stderr)
-    results, plots = run_study(study, stage_progress)
+    try:
+        results, plots = run_study(study, stage_progress, executor)
+    finally:
+        executor.close()
     out = args.out
     plot_map(plots["gains"], plots["delays"], plots["rho_delay"], "C_e [N/m]", "one-way delay [s]",
              "Direct force reflection, 2.5 kHz haptic / 26 Hz link", os.path.join(out, "map_delay_Ce.png"))

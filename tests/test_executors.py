@@ -48,12 +48,13 @@ def test_make_executor_names_what_it_accepts():
 @pytest.mark.slow
 def test_local_processes_give_the_same_map_and_progress(reference):
     seen = []
-    rho, sigma = delay_stability_map(config_for, DELAYS, GAINS, executor=ProcessExecutor(2),
-                                     progress=lambda done, total: seen.append((done, total)))
+    with ProcessExecutor(2) as workers:
+        rho, sigma = delay_stability_map(config_for, DELAYS, GAINS, executor=workers,
+                                         progress=lambda done, total: seen.append((done, total)))
+        results = workers.map(math.sqrt, [4.0, -1.0])  # the same workers, a second map
     np.testing.assert_array_equal(rho, reference[0])
     np.testing.assert_array_equal(sigma, reference[1])
     assert seen == [(k, 4) for k in range(1, 5)]
-    results = ProcessExecutor(2).map(math.sqrt, [4.0, -1.0])
     assert results[0] == 2.0 and isinstance(results[1], CaseFailure)
 
 
@@ -88,3 +89,11 @@ def test_failed_sweep_points_raise_with_the_partial_map(monkeypatch):
     rho, _ = info.value.results
     assert np.isfinite(rho[0, 0]) and np.isnan(rho[0, 1])
     assert info.value.failures[0].case[0] == (0.0, 900.0) and "this point fails" in str(info.value)
+
+
+def test_the_delay_stability_script_rejects_an_unknown_executor(tmp_path, capsys):
+    from scripts import load_script
+
+    with pytest.raises(SystemExit):
+        load_script("delay_stability").main(["--quick", "--executor", "threads", "--out", str(tmp_path)])
+    assert "--executor" in capsys.readouterr().err

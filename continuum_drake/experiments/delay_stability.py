@@ -127,14 +127,11 @@ class DelayStabilityStudy:
         return np.linspace(0.0, self.max_C_de, self.grid_points)
 
 
-def stability_map(rows, gains, config_for, progress=None):
-    """rho (len(rows), len(gains)) row by row, ``progress(done, total)`` after each row."""
-    rho = np.zeros((len(rows), len(gains)))
-    for i, row in enumerate(rows):
-        rho[i] = delay_stability_map(config_for, [row], gains)[0][0]
-        if progress is not None:
-            progress(i + 1, len(rows))
-    return rho
+def stability_map(rows, gains, config_for, progress=None, executor=None):
+    """rho (len(rows), len(gains)) of ``config_for(row, gain)``, the points run on
+    ``executor`` (``continuum_drake.executors``; default in-process), ``progress(done, total)``
+    as points finish."""
+    return delay_stability_map(config_for, rows, gains, executor=executor, progress=progress)[0]
 
 
 def passive_wall_stiffness():
@@ -221,18 +218,20 @@ def wave_channel_cases(cases, progress=None):
     return numbers, traces
 
 
-def run_study(study, progress=None):
-    """Every number of the study. ``progress(stage, done, total)``. Returns (results, plots):
-    results is JSON-able; plots holds the arrays and traces the figures need."""
+def run_study(study, progress=None, executor=None):
+    """Every number of the study, its stability maps on ``executor`` (default in-process).
+    ``progress(stage, done, total)``. Returns (results, plots): results is JSON-able; plots holds
+    the arrays and traces the figures need."""
     report = (lambda stage: (lambda done, total: progress(stage, done, total))) if progress else (lambda stage: None)
     start = time.perf_counter()
     delays, gains, rates = study.delays(), study.gains(), study.rates()
-    rho_delay = stability_map(delays, gains, lambda d, g: analysis_config(d, C_e=g), report("delay x C_e map"))
+    rho_delay = stability_map(delays, gains, lambda d, g: analysis_config(d, C_e=g), report("delay x C_e map"),
+                              executor)
     rho_rate = stability_map(rates, gains, lambda cde, g: analysis_config(0.1, C_e=g, C_de=cde),
-                             report("C_e x C_de map at 0.1 s"))
+                             report("C_e x C_de map at 0.1 s"), executor)
     critical_delay = [critical_value(delays, rho_delay[:, j]) for j in range(len(gains))]
     fine = study.gains(study.fine_points)
-    rho_fine = delay_stability_map(lambda d, g: analysis_config(d, C_e=g), [0.1], fine)[0][0]
+    rho_fine = delay_stability_map(lambda d, g: analysis_config(d, C_e=g), [0.1], fine, executor=executor)[0][0]
     largest = critical_value(fine, rho_fine)
     results = {"delays_s": delays.tolist(), "C_e_N_per_m": gains.tolist(), "rho_delay_Ce": rho_delay.tolist(),
                "C_de_N_s_per_m": rates.tolist(), "rho_Ce_Cde": rho_rate.tolist(),
