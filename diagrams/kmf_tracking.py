@@ -1,6 +1,7 @@
 """KMF tracking on the OctArm (4.2.5, Figs. 4.9-4.13): mappings x paths x seeds, leak fault.
 
-    python diagrams/kmf_tracking.py [--quick] [--config FILE.yaml] [--out out/kmf]
+    python diagrams/kmf_tracking.py [--quick] [--config FILE.yaml] [--out out/kmf] [--seeds N]
+        [--executor in-process | processes:N | tcp://scheduler:8786]
 
 Writes out/kmf/<mapping>_<path>.png (path with the 2 cm regions and the tip, tip over time),
 results.csv (goals reached, time after the first goal, explorations, error at the goals, per
@@ -20,10 +21,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from continuum_drake.experiments.kmf_tracking import KmfStudy, run_config, summary_table  # noqa: E402
+from continuum_drake.executors import make_executor  # noqa: E402
+from continuum_drake.experiments.kmf_tracking import KmfStudy, run_kmf_study, summary_table  # noqa: E402
 from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
-from continuum_drake.simulation import ProgressPrinter  # noqa: E402
 
 
 def plot_run(run, path):
@@ -58,21 +59,35 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "kmf"))
     parser.add_argument("--seeds", type=int, default=None, help="seeds per case (default: the study's, 5)")
+    parser.add_argument("--executor", default="in-process",
+                        help="where the runs go: in-process, processes[:N] (local workers) or a Dask scheduler "
+                             "address such as tcp://host:8786 (default in-process)")
     args = parser.parse_args(argv)
     study = settings_from(args, KmfStudy, KmfStudy.quick_study)
     if args.seeds is not None:
         if args.seeds < 1:
             parser.error("--seeds must be >= 1")
         study.seeds = args.seeds
-    runs = list(study.configs())
-    rows = []
-    for k, (case, seed, config) in enumerate(runs):
-        label = f"{case.label} seed {seed}"
-        print(f"[{k + 1}/{len(runs)}] {label}", file=sys.stderr, flush=True)
-        run = run_config(config, progress=ProgressPrinter(label))
-        rows.append({"mapping": case.mapping, "path": case.path, "leak_Pa": case.leak, "seed": seed, **run.summary})
-        if seed == 0:
-            plot_run(run, os.path.join(args.out, f"{case.mapping}_{case.path}{'_leak' if case.leak else ''}.png"))
+    try:
+        executor = make_executor(args.executor)
+    except (ValueError, OSError) as error:
+        parser.error(f"--executor: {error}")
+    total = len(list(study.configs()))
+    print(f"{total} KMF runs on {executor.name}", file=sys.stderr, flush=True)
+    try:
+        rows, runs, failed = run_kmf_study(study, executor, progress=lambda done, total: print(
+            f"  {done}/{total} runs finished", file=sys.stderr, flush=True))
+    finally:
+        executor.close()
+    for failure in failed:
+        case, seed, _ = failure.case
+        print(f"failed: {case.label} seed {seed}: {failure.error}", file=sys.stderr)
+    if not rows:
+        raise SystemExit("every KMF run failed")
+    os.makedirs(args.out, exist_ok=True)
+    for row, run in zip(rows, runs):
+        if row["seed"] == 0:
+            plot_run(run, os.path.join(args.out, f"{row['mapping']}_{row['path']}{'_leak' if row['leak_Pa'] else ''}.png"))
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
     writer.writeheader()

@@ -97,3 +97,19 @@ def test_the_delay_stability_script_rejects_an_unknown_executor(tmp_path, capsys
     with pytest.raises(SystemExit):
         load_script("delay_stability").main(["--quick", "--executor", "threads", "--out", str(tmp_path)])
     assert "--executor" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_kmf_seed_runs_are_identical_on_local_processes():
+    from dataclasses import replace
+
+    from continuum_drake.experiments.kmf_tracking import KmfStudy, run_kmf_study
+
+    study = replace(KmfStudy.quick_study(), goals_per_path=2, seeds=2)
+    serial_rows, _, serial_failed = run_kmf_study(study)
+    with ProcessExecutor(2) as workers:
+        rows, runs, failed = run_kmf_study(study, workers)
+    assert not serial_failed and not failed and len(rows) == len(runs) == 2
+    timing = {"real_time_factor"}
+    assert [{k: v for k, v in r.items() if k not in timing} for r in rows] == \
+        [{k: v for k, v in r.items() if k not in timing} for r in serial_rows]

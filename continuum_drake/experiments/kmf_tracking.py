@@ -249,3 +249,27 @@ def summary_table(rows):
 
 __all__ = ["PATHS", "LEAK", "line_path", "lemniscate_path", "path", "static_reach_errors", "KmfRun", "run_config",
            "run_kmf", "summarize_kmf", "KmfCase", "KmfStudy", "summary_table"]
+
+
+def run_study_case(item):
+    """One (case, seed, KmfConfig) of ``KmfStudy.configs()``: (row of the results table, the
+    ``KmfRun``), its progress on the running process's stderr. Module level, so that worker
+    processes can run it."""
+    from continuum_drake.simulation import ProgressPrinter
+
+    case, seed, config = item
+    run = run_config(config, progress=ProgressPrinter(f"{case.label} seed {seed}"))
+    return {"mapping": case.mapping, "path": case.path, "leak_Pa": case.leak, "seed": seed, **run.summary}, run
+
+
+def run_kmf_study(study, executor=None, progress=None):
+    """Every run of ``study`` on ``executor`` (``continuum_drake.executors``; default
+    in-process), ``progress(done, total)`` as runs finish. Returns (rows, runs, failures): the
+    table rows and ``KmfRun`` of the runs that finished, in the study's order, and the
+    ``CaseFailure`` of any that raised (each with its case and seed)."""
+    from continuum_drake.executors import CaseFailure, InProcessExecutor
+
+    items = list(study.configs())
+    results = (InProcessExecutor() if executor is None else executor).map(run_study_case, items, progress)
+    done = [r for r in results if not isinstance(r, CaseFailure)]
+    return [row for row, _ in done], [run for _, run in done], [r for r in results if isinstance(r, CaseFailure)]
