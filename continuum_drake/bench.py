@@ -408,7 +408,7 @@ def bench_distributed(duration=60.0):
                f"sleeping to the same schedule alone: {baseline:.5f}; target <= 0.001"),
         result("distributed_transport_latency_p99_ms", transport, "ms",
                f"loopback, p99 of both directions (master {m['transport_latency_p99_ms']:.2f}, slave "
-               f"{s['transport_latency_p99_ms']:.2f}; includes up to 1 ms polling); target <= 2"),
+               f"{s['transport_latency_p99_ms']:.2f}; includes up to one polling period); target <= 2"),
     ]
 
 

@@ -6,7 +6,7 @@ has the ports ``AddDirectChannel`` would have connected, so the same ``AddHaptOc
 
 from dataclasses import dataclass
 
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem
+from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from continuum_drake.distributed.protocol import COMMAND, FEEDBACK
@@ -27,7 +27,6 @@ class MasterLcmChannel:
     feedback_receiver: MessageReceiver
     error_to_master: MatrixGain
     feedback_watchdog: FeedbackWatchdog
-    lcm_interface: LcmInterfaceSystem
 
 
 @dataclass(frozen=True)
@@ -38,7 +37,6 @@ class SlaveLcmChannel:
     feedback_encoder: MessageEncoder
     feedback_publisher: LcmPublisherSystem
     no_contact: object
-    lcm_interface: LcmInterfaceSystem
 
 
 def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feedback_timeout=None, fade_time=0.5,
@@ -61,7 +59,6 @@ def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feed
     to_master = builder.AddNamedSystem(
         "error_to_master", MatrixGain(error_to_master_matrix(default_scaling(model.sections), model.sections)))
     watchdog = builder.AddNamedSystem("feedback_watchdog", FeedbackWatchdog(9, timeout, poll_rate, fade_time))
-    interface = builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
     builder.Connect(master.master_kinematics.GetOutputPort("command"), encoder.GetInputPort("command"))
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
     builder.Connect(receiver.GetOutputPort("error"), to_master.get_input_port(0))
@@ -69,7 +66,7 @@ def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feed
     builder.Connect(master.impedance.GetOutputPort("cable_forces"), watchdog.GetInputPort("cable_forces"))
     builder.Connect(receiver.GetOutputPort("age"), watchdog.GetInputPort("feedback_age"))
     builder.Connect(watchdog.GetOutputPort("cable_forces"), master.haptoct_device.GetInputPort("cable_forces"))
-    return MasterLcmChannel(encoder, publisher, receiver, to_master, watchdog, interface)
+    return MasterLcmChannel(encoder, publisher, receiver, to_master, watchdog)
 
 
 def AddSlaveLcmChannel(builder, slave, lcm, config, session_id, key=None, poll_rate=DEFAULT_POLL_RATE):
@@ -86,7 +83,6 @@ def AddSlaveLcmChannel(builder, slave, lcm, config, session_id, key=None, poll_r
     encoder = builder.AddNamedSystem("feedback_encoder", MessageEncoder(FEEDBACK, session_id, key))
     publisher = builder.AddNamedSystem("feedback_publisher", LcmPublisherSystem.Make(
         channel=FEEDBACK.channel, lcm_type=FEEDBACK.lcm_type, lcm=lcm, publish_period=config.slave_to_master.period))
-    interface = builder.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
     controller = slave.slave_controller
     builder.Connect(receiver.GetOutputPort("command"), controller.GetInputPort("command"))
     builder.Connect(receiver.GetOutputPort("age"), controller.GetInputPort("command_age"))
@@ -100,4 +96,4 @@ def AddSlaveLcmChannel(builder, slave, lcm, config, session_id, key=None, poll_r
         no_contact = builder.AddNamedSystem("no_contact", ConstantVectorSource([0.0]))
         builder.Connect(no_contact.get_output_port(0), encoder.GetInputPort("contact_force"))
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
-    return SlaveLcmChannel(receiver, encoder, publisher, no_contact, interface)
+    return SlaveLcmChannel(receiver, encoder, publisher, no_contact)

@@ -99,8 +99,10 @@ class MessageReceiver(LeafSystem):
     Subscribes to ``spec.channel`` on ``lcm`` (raw bytes: the checks of
     ``protocol.MessageVerifier`` run before anything is decoded into the diagram; Drake's
     ``LcmSubscriberSystem`` keeps only the newest decoded message, while the emulated link needs
-    every message with its send time). Subscriptions are handled wherever the program calls
-    ``lcm.HandleSubscriptions`` (an ``LcmInterfaceSystem`` in the diagram does it every step).
+    every message with its send time). The receiver handles ``lcm``'s subscriptions itself at each
+    update (Drake's ``LcmInterfaceSystem`` would poll at every simulator step, 2.5 kHz on the
+    master, which cost more than the master's own work here), so a program needs no other LCM
+    system; a message waits at most one update period in the socket.
 
     Every 1/``poll_rate`` s (discrete update): accepted messages enter the emulated link of
     ``link`` (``LinkParams``: delay, jitter, loss; the same per-packet draws as ``NetworkLink``,
@@ -158,15 +160,18 @@ class MessageReceiver(LeafSystem):
         """Accepted messages the emulated link dropped (``link.loss``)."""
         self.last_message = None
         """The newest accepted message (decoded), or None."""
+        self._lcm = lcm
         lcm.Subscribe(channel=spec.channel, handler=self._on_message)
 
     def _on_message(self, raw):
         self._inbox.append((wall_clock(), raw))
 
     def accept_pending(self):
-        """Check the messages received so far and pass the accepted ones to the emulated link;
-        returns how many were accepted. (The update does this; a program waiting for its peer
-        calls it directly.)"""
+        """Handle the LCM subscriptions, check the messages received so far and pass the
+        accepted ones to the emulated link; returns how many were accepted. (The update does
+        this; a program waiting for its peer calls it directly.)"""
+        while self._lcm.HandleSubscriptions(0) > 0:
+            pass
         inbox, self._inbox = self._inbox, []
         accepted = 0
         for received, raw in inbox:

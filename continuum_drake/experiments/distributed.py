@@ -25,7 +25,6 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.distributed import (
     DEFAULT_LCM_URL,
-    DEFAULT_POLL_RATE,
     AddMasterLcmChannel,
     AddSlaveLcmChannel,
     TickMonitor,
@@ -77,8 +76,11 @@ class DistributedConfig:
     """Slave: stale commands for longer than this [s] return the arm to rest."""
     fade_time: float = 0.5
     """Master: time for the displayed forces to fade out (or back in) without feedback [s]."""
-    poll_rate: float = DEFAULT_POLL_RATE
-    """Rate at which the receivers deliver messages [Hz]."""
+    master_poll_rate: float = 1250.0
+    """Rate at which the master's receiver handles and delivers messages [Hz] (every second
+    2.5 kHz tick: no extra simulator steps)."""
+    slave_poll_rate: float = 2000.0
+    """The same on the slave (four per 2 ms plant step)."""
     late_threshold: float = 0.002
     """A tick later than this [s] counts as late."""
     log_period: float = 0.01
@@ -95,7 +97,8 @@ class DistributedConfig:
             require_positive("duration", self.duration)
         require_str("lcm_url", self.lcm_url, nonempty=True)
         require_int("session_id", self.session_id, 0, 2**63 - 1)
-        for name in ("wait_timeout", "fade_time", "poll_rate", "late_threshold", "log_period"):
+        for name in ("wait_timeout", "fade_time", "master_poll_rate", "slave_poll_rate", "late_threshold",
+                     "log_period"):
             require_positive(name, getattr(self, name))
         require_nonnegative("rest_timeout", self.rest_timeout)
         if self.delay + self.jitter >= 4.0:
@@ -203,7 +206,7 @@ def run_master(config=None, key=None, stream=None):
     builder = DiagramBuilder()
     master = AddHaptOctMaster(builder, teleop)
     channel = AddMasterLcmChannel(builder, master, lcm, teleop, config.session_id, key, fade_time=config.fade_time,
-                                  poll_rate=config.poll_rate)
+                                  poll_rate=config.master_poll_rate)
     receiver = channel.feedback_receiver
     ports = {"cable_forces": channel.feedback_watchdog.GetOutputPort("cable_forces"),
              "impedance_forces": master.impedance.GetOutputPort("cable_forces"),
@@ -241,7 +244,8 @@ def run_slave(config=None, key=None, stream=None):
     lcm = DrakeLcm(config.lcm_url)
     builder = DiagramBuilder()
     slave = AddOctArmSlave(builder, teleop)
-    channel = AddSlaveLcmChannel(builder, slave, lcm, teleop, config.session_id, key, poll_rate=config.poll_rate)
+    channel = AddSlaveLcmChannel(builder, slave, lcm, teleop, config.session_id, key,
+                                 poll_rate=config.slave_poll_rate)
     receiver = channel.command_receiver
     ports = {"slave_command": receiver.GetOutputPort("command"), "command_age": receiver.GetOutputPort("age"),
              "held_command": slave.slave_controller.GetOutputPort("held_command"),
