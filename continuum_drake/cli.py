@@ -23,7 +23,7 @@ from continuum_drake.config_io import load_config, save_config
 from continuum_drake.distributed import KEY_FILE_VARIABLE, KEY_VARIABLE, load_key
 from continuum_drake.experiments.distributed import SIDES, DistributedConfig, PeerTimeout, run_side
 from continuum_drake.experiments.teleoperation import EXPERIMENTS
-from continuum_drake.outputs import write_text_atomic
+from continuum_drake.outputs import write_bytes_atomic, write_text_atomic
 
 OPTIONS = {"lcm_url": str, "experiment": str, "delay": float, "jitter": float, "loss": float, "seed": int,
            "duration": float, "session_id": int, "wait_timeout": float}
@@ -66,10 +66,7 @@ def settings(args):
 def _write_npz_atomic(path, times, signals):
     buffer = io.BytesIO()
     np.savez(buffer, times=times, **signals)
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "wb") as stream:
-        stream.write(buffer.getvalue())
-    os.replace(tmp, path)
+    write_bytes_atomic(path, buffer.getvalue())
 
 
 def main(argv=None):

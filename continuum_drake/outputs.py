@@ -6,12 +6,21 @@ import tempfile
 
 def write_text_atomic(path, text):
     """Write text to path via a temporary file and rename, so a crash leaves no partial file."""
+    _write_atomic(path, text, "w")
+
+
+def write_bytes_atomic(path, data):
+    """``write_text_atomic`` for bytes."""
+    _write_atomic(path, data, "wb")
+
+
+def _write_atomic(path, content, mode):
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp_", suffix=os.path.basename(path))
     try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
+        with os.fdopen(fd, mode) as f:
+            f.write(content)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
