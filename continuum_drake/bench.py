@@ -398,7 +398,12 @@ def bench_distributed(duration=60.0):
             for process in (master, slave):
                 if process.poll() is None:
                     process.kill()
-        m, s = (json.load(open(os.path.join(tmp, f"{side}.json"))) for side in ("master", "slave"))
+                    process.wait()
+        summaries = {}
+        for side in ("master", "slave"):
+            with open(os.path.join(tmp, f"{side}.json")) as stream:
+                summaries[side] = json.load(stream)
+        m, s = summaries["master"], summaries["slave"]
     transport = max(m["transport_latency_p99_ms"], s["transport_latency_p99_ms"])
     return [
         result("distributed_master_p99_lateness_ms", m["tick_lateness_p99_ms"], "ms",

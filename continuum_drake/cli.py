@@ -13,6 +13,7 @@ Exit status: 0 done, 2 bad arguments or settings, 3 no peer within ``--wait-time
 import argparse
 import io
 import json
+import math
 import os
 import sys
 from dataclasses import replace
@@ -69,6 +70,15 @@ def _write_npz_atomic(path, times, signals):
     write_bytes_atomic(path, buffer.getvalue())
 
 
+def _json_safe(value):
+    """``value`` with every non-finite float (a figure with no samples) as None (JSON null)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def main(argv=None):
     """Run ``continuum-drake`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     parser = _parser()
@@ -98,7 +108,7 @@ def main(argv=None):
     except ValueError as error:
         print(f"continuum-drake {args.command}: error: {error}", file=sys.stderr)
         return 2
-    text = json.dumps(summary, indent=2, allow_nan=True)
+    text = json.dumps(_json_safe(summary), indent=2, allow_nan=False)
     if args.summary:
         write_text_atomic(args.summary, text + "\n")
     if args.log:

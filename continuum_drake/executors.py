@@ -41,7 +41,9 @@ def _run_case(function, case):
     try:
         with threadpool_limits(limits=1, user_api="blas"):
             return True, function(case)
-    except Exception as error:  # reported with the case; the other cases go on
+    except KeyboardInterrupt:
+        raise
+    except BaseException as error:  # reported with the case (SystemExit too: Drake's assertions); the others go on
         return False, (f"{type(error).__name__}: {error}", traceback.format_exc())
 
 

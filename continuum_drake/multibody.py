@@ -458,6 +458,8 @@ def to_mjcf(model, name="pcc_robot", timestep=0.0005):
     the SDF's, gravity ``model.gravity``, contacts disabled, RK4 at ``timestep`` [s]. MuJoCo's
     coordinates are the SDF plant's: ``multibody_projection`` maps the model's q onto them.
     """
+    if not isinstance(model, PccModel):
+        raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
     _check_name(name)
     if not is_number(timestep) or not timestep > 0:
         raise ValueError(f"timestep must be a finite number > 0 [s], got {timestep!r:.100}")

@@ -524,10 +524,11 @@ def _execute_on_multibody(scene, trajectory, settle, log_period, kp=400.0, kd=40
     control_plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
     control_plant.Finalize()
     n = robot.nq
-    # Applied force = springs + spring feedforward (cancelling them) + M(q) a + C(q, v), with the
-    # commanded acceleration a = qdd_d + kp (q_d - q) + kd (qd_d - qd) (Drake's PidController and
-    # InverseDynamics on a copy of the plant).
+    # Applied force = the joint springs -K q + their feedforward K q_d (from the plan) + M(q) a +
+    # C(q, v), with the commanded acceleration a = qdd_d + kp (q_d - q) + kd (qd_d - qd) (Drake's
+    # PidController and InverseDynamics on a copy of the plant without springs).
     springs = builder.AddNamedSystem("joint_springs", JointSprings(stiffness_plant))
+    planned_springs = builder.AddNamedSystem("planned_springs", JointSprings(stiffness_plant))
     cancel = builder.AddNamedSystem("spring_feedforward", Gain(-1.0, n))
     feedback = builder.AddNamedSystem("pd", PidController(np.full(n, kp), np.zeros(n), np.full(n, kd)))
     commanded = builder.AddNamedSystem("commanded_acceleration", Adder(2, n))
@@ -540,8 +541,9 @@ def _execute_on_multibody(scene, trajectory, settle, log_period, kp=400.0, kd=40
     desired = builder.AddNamedSystem("desired_state", MatrixGain(to_plant))
     desired_acceleration = builder.AddNamedSystem("desired_acceleration", MatrixGain(P))
     builder.Connect(plant.get_state_output_port(), springs.get_input_port(0))
-    builder.Connect(springs.get_output_port(0), cancel.get_input_port())
     builder.Connect(states.get_output_port(), desired.get_input_port())
+    builder.Connect(desired.get_output_port(), planned_springs.get_input_port(0))
+    builder.Connect(planned_springs.get_output_port(0), cancel.get_input_port())
     builder.Connect(plant.get_state_output_port(), feedback.get_input_port_estimated_state())
     builder.Connect(desired.get_output_port(), feedback.get_input_port_desired_state())
     builder.Connect(accelerations.get_output_port(), desired_acceleration.get_input_port())

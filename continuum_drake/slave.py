@@ -130,6 +130,9 @@ class SlaveControllerParams:
     sweeps, about 0.5 rad/s, so that it does catch up)."""
     reengage_axial_rate: float = 0.1
     """The same for the arc-length command s [m/s]."""
+    max_bend: float = 2 * math.pi
+    """Largest section bend command |U|, |V| applied [rad]; larger commands are clipped to it
+    (as s is to [s_min, s_max]), so no finite command gives a non-finite pressure."""
     rest_timeout: Optional[float] = None
     """Stale for longer than this [s], the held command returns to rest (straight, rest
     lengths) at the re-engagement rates; None: hold the last good command however long the
@@ -139,7 +142,7 @@ class SlaveControllerParams:
         require_fields(self)
         if self.rest_timeout is not None:
             require_nonnegative("rest_timeout", self.rest_timeout)
-        positive = ("rate", "watchdog_timeout", "reengage_rate", "reengage_axial_rate")
+        positive = ("rate", "watchdog_timeout", "reengage_rate", "reengage_axial_rate", "max_bend")
         for name in ("kp_bend", "kd_bend", "kp_axial", "kd_axial", "velocity_filter", *positive):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0) or (name in positive and value <= 0):
@@ -302,6 +305,7 @@ def SlaveController_(T):
             else:
                 stale_time = 0.0
                 target = command.reshape(self.N, 3).copy()
+                target[:, :2] = np.clip(target[:, :2], -self.params.max_bend, self.params.max_bend)
                 target[:, 2] = np.clip(target[:, 2], self._limits[:, 0], self._limits[:, 1])
                 if reengaging:
                     held, reengaging = self.reengage(held, target)

@@ -98,6 +98,8 @@ def main(argv=None):
     finish_run(args.out, study.quick, argv if argv is not None else sys.argv[1:], study)
     print(table, end="")
     print(f"wrote {args.out}/results.csv, results.md, run.json and figures")
+    if failed:
+        raise SystemExit(f"{len(failed)} of {total} KMF runs failed (listed above); the tables hold the others")
 
 
 if __name__ == "__main__":

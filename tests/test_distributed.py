@@ -39,8 +39,8 @@ class Session:
         args = [sys.executable, "-m", "continuum_drake.cli", side, "--experiment", "unknown_obstacle",
                 "--delay", "0.1", "--duration", str(duration), "--lcm-url", self.url, "--session", str(self.session),
                 "--summary", str(self.tmp / f"{name}.json"), "--log", str(self.tmp / f"{name}.npz"), *extra]
-        process = subprocess.Popen(args, env=self.env, stdout=subprocess.DEVNULL,
-                                   stderr=open(self.tmp / f"{name}.err", "w"))
+        with open(self.tmp / f"{name}.err", "w") as err:
+            process = subprocess.Popen(args, env=self.env, stdout=subprocess.DEVNULL, stderr=err)
         self.processes.append(process)
         return process
 
@@ -100,7 +100,7 @@ def test_a_killed_slave_fades_the_master_out_and_a_new_one_is_taken_up(session):
     first.send_signal(signal.SIGKILL)
     first.wait()
     time.sleep(3.0)
-    second = session.start("slave", "slave_b", 60)
+    session.start("slave", "slave_b", 60)
     assert session.finish(master) == 0
     m = session.summary("master")
     assert m["peer_starts"] == 2 and m["feedback_stale_s"] > 1.0

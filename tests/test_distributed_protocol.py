@@ -3,13 +3,11 @@ keys, the receiver's emulated link on a real (in-memory) LCM, the master's feedb
 slave's return to rest, and the command line's errors."""
 
 import filecmp
-import io
 import math
 import os
 import shutil
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -94,11 +92,20 @@ def test_every_rejection_rule():
     assert verifier.check(command(4, now).encode(), now) is None and verifier.counts.rejected["out_of_order"] == 1
     assert verifier.check(command(9, now + 0.1).encode(), now) is not None
     assert verifier.counts.lost == 3  # 6, 7 and 8 never came
-    # A restarted sender (new id, later send time) is accepted; an old sender's message is a replay.
-    assert verifier.check(command(1, now + 0.2, sender=8).encode(), now) is not None
-    assert verifier.check(command(10, now + 0.15, sender=7).encode(), now) is None
+    # A second live sender is a conflict; once the first has been silent for takeover_after (1 s),
+    # a restarted sender (new id, later send time) is accepted, and the old sender is a replay.
+    assert verifier.check(command(1, now + 0.2, sender=8).encode(), now + 0.2) is None
+    assert verifier.counts.rejected["conflict"] == 1
+    assert verifier.check(command(2, now + 1.5, sender=8).encode(), now + 1.5) is not None
+    assert verifier.check(command(10, now + 1.4, sender=7).encode(), now + 1.5) is None
     assert verifier.counts.rejected["replayed"] == 2
     assert verifier.counts.senders == 2 and verifier.counts.accepted == 3
+    # Beyond a field's limit (a command of 10 rad) is out of range, however well signed.
+    assert verifier.check(command(3, now + 1.6, sender=8, values=np.full(9, 10.0)).encode(), now + 1.6) is None
+    assert verifier.counts.rejected["out_of_range"] == 1
+    # A receiver started later takes no replay of what was sent before it started.
+    late = MessageVerifier(COMMAND, session_id=3, key=KEY, now=now + 0.5)
+    assert late.check(command(5, now).encode(), now + 0.6) is None and late.counts.rejected["replayed"] == 1
 
 
 def _resigned(message):
@@ -269,3 +276,17 @@ def test_the_console_script_is_installed():
     script = shutil.which("continuum-drake") or os.path.join(os.path.dirname(sys.executable), "continuum-drake")
     result = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0 and "master" in result.stdout and "slave" in result.stdout
+
+
+def test_a_huge_finite_command_is_clipped_not_turned_into_nan():
+    model = PccModel(OCTARM, 2, extensible=True, gravity=NO_GRAVITY)
+    controller = SlaveController(model)
+    context = controller.CreateDefaultContext()
+    controller.GetInputPort("command").FixValue(context, np.tile([1e308, -1e308, 0.3], 3))
+    controller.GetInputPort("command_age").FixValue(context, [0.0])
+    controller.GetInputPort("muscle_lengths").FixValue(
+        context, np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections]))
+    Simulator(controller, context).AdvanceTo(0.02)
+    held = controller.GetOutputPort("held_command").Eval(context).reshape(3, 3)
+    np.testing.assert_allclose(np.abs(held[:, :2]), controller.params.max_bend)
+    assert np.all(np.isfinite(controller.GetOutputPort("pressures").Eval(context)))

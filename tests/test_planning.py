@@ -102,17 +102,18 @@ def test_bad_queries_are_named(octarm, scene):
 
 
 def test_an_unreachable_goal_fails_within_the_time_limit():
+    import time
+
     model = PccModel(OCTARM_CH3, 2)
-    cage = [Obstacle("box", [0.05, 1.0, 1.0], [x, 0.0, 0.0]) for x in (0.12, -0.12)] + \
-        [Obstacle("box", [1.0, 0.05, 1.0], [0.0, y, 0.0]) for y in (0.12, -0.12)]
-    scene = CollisionScene(model, cage)
-    start = model.default_q()
-    goal = start.copy()
-    goal[model.v_index] = 0.45  # the tip would leave the cage
-    if scene.is_free(goal):
-        pytest.skip("goal free")
-    with pytest.raises(PlanningError):
-        plan_path(scene, start, goal)
+    # A thin wall through the base's axis from 0.15 m up: bent to -x and to +x are both free,
+    # but no motion of the 0.38 m arm gets from one side to the other.
+    scene = CollisionScene(model, [Obstacle("box", [0.02, 2.0, 2.0], [0.0, 0.0, 1.15])])
+    start, goal = bent(model, -0.35), bent(model, 0.35)
+    assert scene.is_free(start) and scene.is_free(goal)
+    began = time.perf_counter()
+    with pytest.raises(PlanningError, match="found no path in 1 s"):
+        plan_path(scene, start, goal, PlannerConfig(time_limit=1.0, max_joint_bend=0.6))
+    assert time.perf_counter() - began < 5.0
 
 
 def test_the_time_parameterisation_respects_its_limits_and_stops_at_waypoints():

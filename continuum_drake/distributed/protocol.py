@@ -11,11 +11,13 @@ its ``mac`` zeroed.
 ``MessageVerifier.check`` accepts a message only if, in this order: its size is the type's
 (else "oversized"/"truncated"), it decodes ("malformed"), version and session match
 ("version"/"session"), the MAC verifies when a key is configured ("mac"), every value is
-finite ("nonfinite"), its send time is neither in the future beyond ``max_lead`` nor older than
-``max_age`` ("future"/"stale"), and it is newer than everything accepted before: a higher
-sequence number from the same sender ("replayed" for a repeat, "out_of_order" for an older
-one), or, from a new sender (the peer restarted), a later send time than the last accepted
-("replayed").
+finite ("nonfinite") and within its field's limit ("out_of_range"), its send time is neither in
+the future beyond ``max_lead`` nor older than ``max_age`` ("future"/"stale"), and it is newer
+than everything accepted before (and than the verifier itself: a restarted receiver takes no
+replay of older traffic): a higher sequence number from the same sender ("replayed" for a
+repeat, "out_of_order" for an older one), or, from a new sender (the peer restarted), a later
+send time than the last accepted ("replayed"), and only once the last sender has been silent
+for ``takeover_after`` ("conflict": two live senders never alternate).
 """
 
 import hashlib
@@ -42,8 +44,8 @@ KEY_FILE_VARIABLE = "CONTINUUM_DRAKE_KEY_FILE"
 
 MIN_KEY_BYTES = 16
 
-REJECTION_REASONS = ("oversized", "truncated", "malformed", "version", "session", "mac", "nonfinite", "future",
-                     "stale", "replayed", "out_of_order")
+REJECTION_REASONS = ("oversized", "truncated", "malformed", "version", "session", "mac", "nonfinite",
+                     "out_of_range", "future", "stale", "replayed", "out_of_order", "conflict")
 """Why ``MessageVerifier.check`` rejects a message (the keys of ``LinkCounts.rejected``)."""
 
 
@@ -55,6 +57,8 @@ class MessageSpec:
     lcm_type: type
     channel: str
     fields: tuple
+    limits: tuple
+    """Per field, the largest magnitude a value may have (a message beyond it is rejected)."""
 
     @property
     def size(self):
@@ -67,11 +71,13 @@ class MessageSpec:
         return {name: np.atleast_1d(np.asarray(getattr(message, name), dtype=float)) for name, _ in self.fields}
 
 
-COMMAND = MessageSpec(teleop_command_t, "TELEOP_COMMAND", (("command", 9),))
-"""Master -> slave: the slave section coordinates the master commands (3 sections x U, V, s)."""
+COMMAND = MessageSpec(teleop_command_t, "TELEOP_COMMAND", (("command", 9),), (2 * math.pi,))
+"""Master -> slave: the slave section coordinates the master commands (3 sections x U, V, s),
+each within +-2 pi (rad, or m for s)."""
 
 FEEDBACK = MessageSpec(teleop_feedback_t, "TELEOP_FEEDBACK",
-                       (("error", 9), ("configuration", 9), ("contact_force", 1), ("watchdog", 1)))
+                       (("error", 9), ("configuration", 9), ("contact_force", 1), ("watchdog", 1)),
+                       (1.0, 2 * math.pi, 1e4, 1.0))
 """Slave -> master: tendon-length errors [m], measured section coordinates, total contact force
 [N] and the slave's watchdog flag."""
 
@@ -127,9 +133,11 @@ def make_message(spec, values, session_id, sender_id, sequence, send_time, key):
 class LinkCounts:
     """What one receiver has seen: messages ``received`` (every datagram on its channel),
     ``accepted``, ``rejected`` ({reason: count}), ``lost`` (gaps in a sender's sequence numbers),
-    ``senders`` (distinct sender ids accepted: 1 + the peer's restarts)."""
+    ``senders`` (distinct sender ids accepted: 1 + the peer's restarts), ``flooded`` (datagrams
+    dropped unread because more arrived per update than a receiver handles)."""
 
     received: int = 0
+    flooded: int = 0
     accepted: int = 0
     rejected: dict = field(default_factory=lambda: dict.fromkeys(REJECTION_REASONS, 0))
     lost: int = 0
@@ -140,19 +148,33 @@ class LinkCounts:
         return sum(self.rejected.values())
 
 
+def check_key(key):
+    """``key`` itself if it is None or bytes of at least 16; else ValueError naming it."""
+    if key is not None and (not isinstance(key, bytes) or len(key) < MIN_KEY_BYTES):
+        raise ValueError(f"key must be None or bytes of at least {MIN_KEY_BYTES} (load_key), got {type(key).__name__}")
+    return key
+
+
 class MessageVerifier:
     """The receiving end's checks (module docstring) for one ``MessageSpec``, with the replay
     memory and the ``LinkCounts``. ``max_age`` [s]: oldest acceptable send time (the emulated
-    delay must be below it); ``max_lead`` [s]: how far the sender's clock may run ahead."""
+    delay must be below it); ``max_lead`` [s]: how far the sender's clock may run ahead;
+    ``takeover_after`` [s]: how long the current sender must have been silent before another is
+    accepted; ``now`` [s]: the wall time the verifier starts at (older messages are replays)."""
 
-    def __init__(self, spec, session_id, key=None, max_age=5.0, max_lead=0.5):
-        if not isinstance(spec, MessageSpec):
-            raise ValueError("spec must be a MessageSpec (COMMAND or FEEDBACK)")
-        self.spec, self.session_id, self.key = spec, int(session_id), key
-        self.max_age, self.max_lead = float(max_age), float(max_lead)
+    def __init__(self, spec, session_id, key=None, max_age=5.0, max_lead=0.5, takeover_after=1.0, now=-math.inf):
+        from continuum_drake.validation import require_instance, require_int, require_positive
+
+        require_instance("spec", spec, MessageSpec)
+        require_int("session_id", session_id, 0, 2**63 - 1)
+        for name, value in (("max_age", max_age), ("max_lead", max_lead), ("takeover_after", takeover_after)):
+            require_positive(name, value)
+        self.spec, self.session_id, self.key = spec, int(session_id), check_key(key)
+        self.max_age, self.max_lead, self.takeover_after = float(max_age), float(max_lead), float(takeover_after)
         self._size = spec.size
         self.counts = LinkCounts()
-        self._last_sender, self._last_sequence, self._last_send_time = None, 0, -math.inf
+        self._last_sender, self._last_sequence, self._last_send_time = None, 0, float(now)
+        self._last_received = -math.inf
 
     def _reject(self, reason):
         self.counts.rejected[reason] += 1
@@ -179,9 +201,11 @@ class MessageVerifier:
             if not hmac.compare_digest(received_mac, _mac(self.key, message)):
                 return self._reject("mac")
             message.mac = received_mac
-        if not math.isfinite(message.send_time) or not all(np.isfinite(v).all()
-                                                          for v in self.spec.values(message).values()):
+        values = self.spec.values(message)
+        if not math.isfinite(message.send_time) or not all(np.isfinite(v).all() for v in values.values()):
             return self._reject("nonfinite")
+        if any(np.abs(values[name]).max() > limit for (name, _), limit in zip(self.spec.fields, self.spec.limits)):
+            return self._reject("out_of_range")
         if message.send_time > now + self.max_lead:
             return self._reject("future")
         if message.send_time < now - self.max_age:
@@ -194,9 +218,11 @@ class MessageVerifier:
             self.counts.lost += message.sequence - self._last_sequence - 1
         elif message.send_time <= self._last_send_time:
             return self._reject("replayed")
+        elif now - self._last_received < self.takeover_after:
+            return self._reject("conflict")
         else:
             self.counts.senders += 1
         self._last_sender, self._last_sequence = message.sender_id, message.sequence
-        self._last_send_time = message.send_time
+        self._last_send_time, self._last_received = message.send_time, now
         self.counts.accepted += 1
         return message

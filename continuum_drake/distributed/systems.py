@@ -19,9 +19,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from continuum_drake._scalar import all_finite
-from continuum_drake.distributed.protocol import MessageSpec, MessageVerifier, make_message
+from continuum_drake.distributed.protocol import MessageSpec, MessageVerifier, check_key, make_message
 from continuum_drake.network import LinkParams, packet_fate
-from continuum_drake.validation import require_instance, require_int, require_nonnegative, require_positive
+from continuum_drake.validation import require_instance, require_int, require_positive
 
 
 def wall_clock():
@@ -62,7 +62,7 @@ class MessageEncoder(LeafSystem):
         LeafSystem.__init__(self)
         require_instance("spec", spec, MessageSpec)
         require_int("session_id", session_id)
-        self.spec, self.session_id, self.key = spec, int(session_id), key
+        self.spec, self.session_id, self.key = spec, int(session_id), check_key(key)
         self.sender_id = secrets.randbits(63)
         self.sent = 0
         """Messages built so far (= sequence number of the last one)."""
@@ -120,7 +120,8 @@ class MessageReceiver(LeafSystem):
         require_instance("link", link, LinkParams)
         require_positive("poll_rate", poll_rate)
         self.spec, self.link, self.poll_rate = spec, link, float(poll_rate)
-        self.verifier = MessageVerifier(spec, session_id, key, max_age=max(5.0, link.delay + link.jitter + 1.0))
+        self.verifier = MessageVerifier(spec, session_id, key, max_age=max(5.0, link.delay + link.jitter + 1.0),
+                                        now=wall_clock())
         self.counts = self.verifier.counts
         sizes = [size for _, size in spec.fields]
         self._offsets = np.cumsum([0] + sizes)
@@ -158,20 +159,27 @@ class MessageReceiver(LeafSystem):
         real network and this program's polling, before any emulated delay)."""
         self.emulated_losses = 0
         """Accepted messages the emulated link dropped (``link.loss``)."""
-        self.last_message = None
-        """The newest accepted message (decoded), or None."""
         self._lcm = lcm
         lcm.Subscribe(channel=spec.channel, handler=self._on_message)
 
+    MAX_PER_UPDATE = 64
+    """Datagrams a receiver handles per update at most (the rest of a flood is dropped unread
+    and counted in ``counts.flooded``, so that no sender can stall the real-time loop)."""
+
     def _on_message(self, raw):
+        if len(self._inbox) >= self.MAX_PER_UPDATE:
+            self.counts.received += 1
+            self.counts.flooded += 1
+            return
         self._inbox.append((wall_clock(), raw))
 
     def accept_pending(self):
         """Handle the LCM subscriptions, check the messages received so far and pass the
         accepted ones to the emulated link; returns how many were accepted. (The update does
         this; a program waiting for its peer calls it directly.)"""
-        while self._lcm.HandleSubscriptions(0) > 0:
-            pass
+        for _ in range(self.MAX_PER_UPDATE):
+            if self._lcm.HandleSubscriptions(0) == 0:
+                break
         inbox, self._inbox = self._inbox, []
         accepted = 0
         for received, raw in inbox:
@@ -179,7 +187,6 @@ class MessageReceiver(LeafSystem):
             if message is None:
                 continue
             accepted += 1
-            self.last_message = message
             self.latencies.append(received - message.send_time)
             lost, jitter = packet_fate(self.link, message.sequence)
             if lost:
@@ -209,13 +216,14 @@ class MessageReceiver(LeafSystem):
 
     def statistics(self):
         """{messages_received, messages_accepted, messages_rejected, rejected_by_reason,
-        messages_lost, messages_dropped_by_emulation, peer_starts, transport_latency_p50_ms,
+        messages_lost, messages_flooded, messages_dropped_by_emulation, peer_starts, transport_latency_p50_ms,
         transport_latency_p99_ms, transport_latency_max_ms} so far."""
         c = self.counts
         p50, p99, top = percentiles_ms(self.latencies, 50, 99, 100)
         return {"messages_received": c.received, "messages_accepted": c.accepted,
                 "messages_rejected": c.rejected_total, "rejected_by_reason": dict(c.rejected),
-                "messages_lost": c.lost, "messages_dropped_by_emulation": self.emulated_losses,
+                "messages_lost": c.lost, "messages_flooded": c.flooded,
+                "messages_dropped_by_emulation": self.emulated_losses,
                 "peer_starts": c.senders, "transport_latency_p50_ms": p50, "transport_latency_p99_ms": p99,
                 "transport_latency_max_ms": top}
 

@@ -12,6 +12,7 @@ real-time figures (tick lateness, messages, transport latency).
 
 import gc
 import math
+import re
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -96,6 +97,10 @@ class DistributedConfig:
         if self.duration is not None:
             require_positive("duration", self.duration)
         require_str("lcm_url", self.lcm_url, nonempty=True)
+        match = re.fullmatch(r"udpm://(\d{1,3}(?:\.\d{1,3}){3}):(\d+)(\?.*)?|memq://", self.lcm_url)
+        if match is None or (match.group(2) is not None and not 0 < int(match.group(2)) < 65536):
+            raise ValueError(f"lcm_url must be udpm://A.B.C.D:PORT[?ttl=N] (PORT in 1..65535) or memq://, "
+                             f"got {self.lcm_url!r}")
         require_int("session_id", self.session_id, 0, 2**63 - 1)
         for name in ("wait_timeout", "fade_time", "master_poll_rate", "slave_poll_rate", "late_threshold",
                      "log_period"):
@@ -173,9 +178,13 @@ def _run(side, builder, receiver, encoder, lcm, rate, config, teleop, stream):
     waited = wait_for_peer(side, lcm, receiver, hello, teleop.master_to_slave.period, config, stream)
     gc.collect()
     gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
-    stats = run_diagram(diagram, teleop.duration, SimulatorConfig(target_realtime_rate=1.0), context=context,
-                        progress=_Progress(side, receiver, stream))
-    gc.unfreeze()
+    try:
+        sim = teleop.simulator_config
+        paced = SimulatorConfig(integration_scheme=sim.integration_scheme, max_step_size=sim.max_step_size,
+                                accuracy=sim.accuracy, use_error_control=sim.use_error_control, target_realtime_rate=1.0)
+        stats = run_diagram(diagram, teleop.duration, paced, context=context, progress=_Progress(side, receiver, stream))
+    finally:
+        gc.unfreeze()
     realtime = monitor.statistics()
     realtime["real_time_factor"] = stats.real_time_factor
     links = receiver.statistics()

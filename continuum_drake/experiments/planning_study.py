@@ -99,18 +99,24 @@ class PlanningStudy:
         return PlannerConfig(planner=planner, space=self.space, time_limit=self.time_limit, seed=seed)
 
 
-def random_free_pairs(scene, config, count, rng, min_distance=0.5):
+def random_free_pairs(scene, config, count, rng, min_distance=0.5, max_draws=100000):
     """``count`` (start, goal) pairs of ``config.space``, uniform in its bounds, both collision
-    free and at least ``min_distance`` apart (joint-space norm)."""
+    free and at least ``min_distance`` apart (joint-space norm). ValueError after ``max_draws``
+    draws without enough (a scene or padding that leaves too little free space)."""
     low, high = planning_bounds(scene.model, config)
     to_joint = (lambda x: x) if config.space == "joint" else (lambda x: section_to_joint(scene.model, x))
     pairs = []
-    while len(pairs) < count:
+    for _ in range(max_draws):
+        if len(pairs) == count:
+            return pairs
         a, b = rng.uniform(low, high), rng.uniform(low, high)
         if np.linalg.norm(to_joint(a) - to_joint(b)) >= min_distance and scene.is_free(to_joint(a)) \
                 and scene.is_free(to_joint(b)):
             pairs.append((a, b))
-    return pairs
+    if len(pairs) == count:
+        return pairs
+    raise ValueError(f"only {len(pairs)} of {count} free start/goal pairs in {max_draws} draws: the obstacles (with "
+                     f"padding {scene.padding} m) leave too little free space")
 
 
 def run_one(scene, start, goal, config, study, executed_scene=None):
