@@ -295,6 +295,102 @@ def bench_search():
                    f"{built - start:.2f} s; target <= 60", sequential / (done - built))]
 
 
+def _mujoco_run(mj_model, tau, step_time, duration, log_times, h):
+    """Experiment 4 on MuJoCo (``to_mjcf``) with RK4 at step ``h``: (q at ``log_times``, wall s)."""
+    import mujoco
+
+    mj_model.opt.timestep = h
+    data = mujoco.MjData(mj_model)
+    samples, k = [], 0
+    start = time.perf_counter()
+    steps = int(round(duration / h))
+    for i in range(steps + 1):
+        t = i * h
+        while k < len(log_times) and log_times[k] <= t + 1e-12:
+            samples.append(data.qpos.copy())
+            k += 1
+        if i == steps:
+            break
+        data.qfrc_applied[:] = tau if t >= step_time - 1e-12 else 0.0
+        mujoco.mj_step(mj_model, data)
+    return np.array(samples), time.perf_counter() - start
+
+
+def bench_mujoco():
+    """``PccPlant`` against MuJoCo on the same robot (``multibody.to_mjcf``), same process:
+    one continuous-time derivative of experiment 4's 8-DoF plant against ``mj_forward``, and
+    experiment 4 with the plant's default integrator against MuJoCo's RK4 at the largest step
+    whose maximum error against a common fine reference is no larger than the plant's."""
+    import mujoco
+    from pydrake.systems.analysis import SimulatorConfig
+
+    from continuum_drake.experiments.pcc_steps import (
+        DEFAULT_DURATION,
+        STEP_TIME,
+        TABLE_3_2,
+        experiment_model,
+        run_experiment,
+    )
+    from continuum_drake.multibody import to_mjcf
+    from continuum_drake.pcc import PccPlant
+
+    experiment = TABLE_3_2[3]
+    model = experiment_model(experiment)
+    plant = PccPlant(model)
+    context = plant.CreateDefaultContext()
+    tau = np.zeros(model.nq)
+    tau[model.v_index] = 1.0  # experiment 4: 1 N m on every v joint of both sections
+    plant.GetInputPort("tau").FixValue(context, tau)
+    plant.GetInputPort("external_forces").FixValue(context, np.zeros(model.nq))
+    rng = np.random.default_rng(0)
+    states = [np.concatenate([rng.uniform(-0.5, 0.5, model.nq), rng.normal(size=model.nq)]) for _ in range(64)]
+    counter = iter(range(10**9))
+
+    def derivative():
+        context.SetContinuousState(states[next(counter) % len(states)])
+        plant.EvalTimeDerivatives(context)
+
+    mj_model = mujoco.MjModel.from_xml_string(to_mjcf(model))
+    mj_data = mujoco.MjData(mj_model)
+
+    def forward():
+        x = states[next(counter) % len(states)]
+        mj_data.qpos[:], mj_data.qvel[:], mj_data.qfrc_applied[:] = x[: model.nq], x[model.nq:], tau
+        mujoco.mj_forward(mj_model, mj_data)
+
+    pcc_us, mj_us = 1e6 * time_per_call(derivative), 1e6 * time_per_call(forward)
+
+    reference = SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.01)
+    _, t_ref, x_ref, _ = run_experiment(experiment, simulator_config=reference)
+    q_ref = x_ref[:, : model.nq]
+    best = None
+    for _ in range(3):
+        _, _, x, stats = run_experiment(experiment)
+        if best is None or stats["real_time_factor"] > best[1]["real_time_factor"]:
+            best = (x, stats)
+    pcc_error = np.abs(best[0][:, : model.nq] - q_ref).max()
+    pcc_rtf = best[1]["real_time_factor"]
+    matched = None
+    for h in (1e-3, 0.8e-3, 0.625e-3, 0.5e-3, 0.4e-3, 0.25e-3):
+        q, wall = _mujoco_run(mj_model, tau, STEP_TIME, DEFAULT_DURATION, t_ref, h)
+        error = np.abs(q - q_ref).max() if len(q) == len(q_ref) and np.all(np.isfinite(q)) else np.inf
+        if error <= pcc_error:
+            wall = min(wall, _mujoco_run(mj_model, tau, STEP_TIME, DEFAULT_DURATION, t_ref, h)[1])
+            matched = (h, error, DEFAULT_DURATION / wall)
+            break
+    results = [result("pcc_derivative_us", pcc_us, "us",
+                      f"PccPlant (multibody) EvalTimeDerivatives, 8 DoF; ratio over MuJoCo mj_forward "
+                      f"({mj_us:.1f} us); target <= 10", pcc_us / mj_us)]
+    if matched is not None:
+        h, error, mj_rtf = matched
+        results.append(result("pcc_rtf_vs_mujoco_matched", pcc_rtf / mj_rtf, "ratio",
+                              f"experiment 4: PccPlant radau3 ({pcc_rtf:.0f} x real time, error {pcc_error:.1e} rad) "
+                              f"over MuJoCo RK4 at {1e3 * h:g} ms, mj_step from Python ({mj_rtf:.0f} x, error {error:.1e} "
+                              "rad); target >= 1",
+                              pcc_rtf / mj_rtf))
+    return results
+
+
 def bench_sweep_executors(points=16):
     """A 16-point ``delay_stability_map`` (4 delays x 4 gains) on two local worker processes
     against the same map in this process (bit-identical results checked)."""
@@ -418,7 +514,7 @@ def bench_distributed(duration=60.0):
 
 
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
-              bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning, bench_sweep_executors]
+              bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning, bench_sweep_executors, bench_mujoco]
 
 
 def format_table(report):
