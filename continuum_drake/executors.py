@@ -12,7 +12,6 @@ executor.
 """
 
 import concurrent.futures
-import concurrent.futures.process
 import multiprocessing
 import traceback
 from dataclasses import dataclass
@@ -45,6 +44,20 @@ def _run_case(function, case):
         raise
     except BaseException as error:  # reported with the case (SystemExit too: Drake's assertions); the others go on
         return False, (f"{type(error).__name__}: {error}", traceback.format_exc())
+
+
+def _gather(completed, index_of, count, progress):
+    """The ``_run_case`` outcomes of ``count`` futures, in case order, as ``completed`` yields
+    them (``index_of(future)``: its case's index); ``progress(done, count)`` after each."""
+    outcomes = [None] * count
+    for done, future in enumerate(completed, 1):
+        try:
+            outcomes[index_of(future)] = future.result()
+        except Exception as error:  # the worker died or the case did not pickle
+            outcomes[index_of(future)] = (False, (f"{type(error).__name__}: {error}", ""))
+        if progress is not None:
+            progress(done, count)
+    return outcomes
 
 
 def _collect(outcomes, cases):
@@ -94,20 +107,13 @@ class ProcessExecutor:
 
     def map(self, function, cases, progress=None):
         cases = list(cases)
-        outcomes = [None] * len(cases)
         if self._pool is None:
             self._pool = concurrent.futures.ProcessPoolExecutor(self.workers,
                                                                 mp_context=multiprocessing.get_context("spawn"))
         futures = {self._pool.submit(_run_case, function, case): i for i, case in enumerate(cases)}
-        for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
-            try:
-                outcomes[futures[future]] = future.result()
-            except Exception as error:  # the worker itself died or the case did not pickle
-                outcomes[futures[future]] = (False, (f"{type(error).__name__}: {error}", ""))
-                if isinstance(error, concurrent.futures.process.BrokenProcessPool):
-                    self.close()
-            if progress is not None:
-                progress(done, len(cases))
+        outcomes = _gather(concurrent.futures.as_completed(futures), futures.__getitem__, len(cases), progress)
+        if any(not ok and value[0].startswith("BrokenProcessPool") for ok, value in outcomes):
+            self.close()  # a worker died: start new ones for the next map
         return _collect(outcomes, cases)
 
 
@@ -137,14 +143,7 @@ class DaskExecutor:
         cases = list(cases)
         futures = self.client.map(_run_case, [function] * len(cases), cases, pure=False)
         index = {future.key: i for i, future in enumerate(futures)}
-        outcomes = [None] * len(cases)
-        for done, future in enumerate(as_completed(futures), 1):
-            try:
-                outcomes[index[future.key]] = future.result()
-            except Exception as error:  # a worker lost mid-case
-                outcomes[index[future.key]] = (False, (f"{type(error).__name__}: {error}", ""))
-            if progress is not None:
-                progress(done, len(cases))
+        outcomes = _gather(as_completed(futures), lambda future: index[future.key], len(cases), progress)
         return _collect(outcomes, cases)
 
 

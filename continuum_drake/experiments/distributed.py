@@ -10,6 +10,7 @@ returns a summary: the in-process experiment's figures that its side can compute
 real-time figures (tick lateness, messages, transport latency).
 """
 
+import copy
 import gc
 import math
 import re
@@ -20,7 +21,6 @@ from typing import Optional
 
 import numpy as np
 from pydrake.lcm import DrakeLcm
-from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -164,9 +164,11 @@ class _Progress:
                           f"(rejected {c.rejected_total}, lost {c.lost})")
 
 
-def _run(side, builder, receiver, encoder, lcm, rate, config, teleop, stream):
-    """Wait for the peer, then run the diagram paced to the wall clock; returns (context, wall
-    time, waited, realtime statistics, link statistics)."""
+def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, stream):
+    """Log ``ports`` ({name: OutputPort}), wait for the peer, then run the diagram paced to the
+    wall clock; returns (times, {name: (T, n) samples}, wall time, waited, realtime statistics,
+    link statistics)."""
+    loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()}
     monitor = builder.AddNamedSystem("tick_monitor", TickMonitor(rate, config.late_threshold))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -179,9 +181,8 @@ def _run(side, builder, receiver, encoder, lcm, rate, config, teleop, stream):
     gc.collect()
     gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
     try:
-        sim = teleop.simulator_config
-        paced = SimulatorConfig(integration_scheme=sim.integration_scheme, max_step_size=sim.max_step_size,
-                                accuracy=sim.accuracy, use_error_control=sim.use_error_control, target_realtime_rate=1.0)
+        paced = copy.copy(teleop.simulator_config)
+        paced.target_realtime_rate = 1.0
         stats = run_diagram(diagram, teleop.duration, paced, context=context, progress=_Progress(side, receiver, stream))
     finally:
         gc.unfreeze()
@@ -189,7 +190,8 @@ def _run(side, builder, receiver, encoder, lcm, rate, config, teleop, stream):
     realtime["real_time_factor"] = stats.real_time_factor
     links = receiver.statistics()
     links["messages_sent"] = encoder.sent
-    return stats.simulator.get_context(), stats.wall_time, waited, realtime, links
+    times, signals = _signals(loggers, stats.simulator.get_context())
+    return times, signals, stats.wall_time, waited, realtime, links
 
 
 def _signals(loggers, context):
@@ -229,10 +231,8 @@ def run_master(config=None, key=None, stream=None):
              "slave_watchdog": receiver.GetOutputPort("watchdog"),
              "feedback_age": receiver.GetOutputPort("age"),
              "feedback_watchdog": channel.feedback_watchdog.GetOutputPort("watchdog")}
-    loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()}
-    context, wall, waited, realtime, links = _run("master", builder, receiver, channel.command_encoder, lcm,
-                                                  teleop.haptic_rate, config, teleop, stream)
-    times, signals = _signals(loggers, context)
+    times, signals, wall, waited, realtime, links = _run("master", builder, ports, receiver, channel.command_encoder,
+                                                         lcm, teleop.haptic_rate, config, teleop, stream)
     run = TeleopRun(teleop, times, signals, wall, slave_model(teleop))
     summary = summarize(run)
     stale = signals["feedback_watchdog"][:, 0] > 0.5
@@ -264,10 +264,8 @@ def run_slave(config=None, key=None, stream=None):
              "pressures": slave.pressure_saturation.get_output_port(0)}
     if slave.surface is not None:
         ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
-    loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()}
-    context, wall, waited, realtime, links = _run("slave", builder, receiver, channel.feedback_encoder, lcm,
-                                                  teleop.slave_controller.rate, config, teleop, stream)
-    times, signals = _signals(loggers, context)
+    times, signals, _, waited, realtime, links = _run("slave", builder, ports, receiver, channel.feedback_encoder, lcm,
+                                                      teleop.slave_controller.rate, config, teleop, stream)
     model = slave_model(teleop)
     held = signals["held_command"].reshape(len(times), model.num_sections, 3)
     rest = rest_command(model).reshape(model.num_sections, 3)
