@@ -128,22 +128,33 @@ class CurvatureEstimator:
 
     # ------------------------------------------------------------------ sequential
     def _setup_sequential(self):
-        """Per-section constants of eq. 3.57, precomputed so a solve is plain float math."""
+        """Per-section constants of eq. 3.57, precomputed so a solve is plain float math: the
+        joints' coordinates and stiffness, and the translations that place the masses between the
+        two joints and the joint between them (either joint placement)."""
+        from continuum_drake.pcc.model import _ROT_X, _SLIDE
+
         model = self.model
+        u_full = np.flatnonzero(model.full_kind == _ROT_X)
+        slide = model.full_kind == _SLIDE
         self._sections = []
-        for i, sec in enumerate(model.sections):
+        for i in range(model.num_sections):
             j1, j2 = 2 * i, 2 * i + 1
+            f1, f2 = u_full[j1], u_full[j2]
+            between = [b for b in range(model.num_bodies) if f1 < model.body_joint[b] < f2]
+            arms = [(model.body_mass[b], [f for f in range(f1, model.body_joint[b] + 1) if slide[f]],
+                     model.body_com_offset[b]) for b in between]
+            distal = float(model.body_mass[model.body_joint > f2].sum())
             self._sections.append((
                 model.u_index[j1], model.v_index[j1], model.u_index[j2], model.v_index[j2],
                 model.stiffness[model.u_index[j1]], model.stiffness[model.v_index[j1]],
-                model.segment_mass[j1], model.segment_mass[j2], model.segment_rest_length[j1],
-                sum(s.mass for s in model.sections[i + 1:]), sec.length))
+                arms, distal, [f for f in range(f1, f2) if slide[f]]))
 
     def _sequential(self, bends):
         model = self.model
         q = model.default_q()
         if model.extensible:
             q[model.s_index] = bends[:, 2]
+        full = model.B @ q + model.b0  # the translations (segment lengths, or half lengths)
         tol = self.tolerance
         # Gravity expressed in each section's base frame, from the measured proximal bends
         # (exact for planar robots: the tip rotation of a planar section is its total bend).
@@ -163,15 +174,17 @@ class CurvatureEstimator:
                               gz * c + cz * s_)
         iterations, worst, converged = 0, 0.0, True
         for i in reversed(range(model.num_sections)):  # distal to proximal, as in 3.3.1
-            iu1, iv1, iu2, iv2, k_u, k_v, m1, m2, l0, load, rest_length = self._sections[i]
+            iu1, iv1, iu2, iv2, k_u, k_v, arms, distal, to_joint = self._sections[i]
             U, V = float(bends[i, 0]), float(bends[i, 1])
             theta = math.hypot(U, V)
             if theta < 1e-15:
                 continue  # straight section: both joints zero
             gxb, gyb, gzb = g_in_base[i]
             g_d = (V * gxb - U * gyb) / theta  # along the bending direction (phi)
-            length = (float(bends[i, 2]) if model.extensible else rest_length) / 2.0
-            W = m1 * (length - l0 / 2.0) + (m2 + load) * length
+            # Moment arms about the first joint: the masses between the joints at their centres,
+            # everything beyond the second joint at that joint.
+            W = sum(m * (sum(full[f] for f in slides) - offset) for m, slides, offset in arms) \
+                + distal * sum(full[f] for f in to_joint)
             k = (k_u * U * U + k_v * V * V) / (theta * theta)  # stiffness in the bending plane
             if self.solver == "newton":
                 a, its, residual = _bracketed_newton(k, W, gzb, g_d, theta, tol)

@@ -67,83 +67,150 @@ def _axis(tag, xyz, damping, lower=-JOINT_LIMIT, upper=JOINT_LIMIT):
             f"</dynamics></{tag}>")
 
 
+def segment_end_offset(model):
+    """Distance [m] along z from link ``seg{j}``'s frame to segment j's end, per segment: l0 at
+    the base placement (the frame sits at the segment's base), l0/2 at the midpoint (at its joint)."""
+    scale = 1.0 if model.joint_placement == "base" else 0.5
+    return model.segment_rest_length * scale
+
+
+def chain_links(model, joint_damping=True):
+    """The multibody chain of a ``PccModel`` as plain data, base to tip, for the file writers.
+
+    One dict per link: ``name``; ``z``, its frame on the base's z axis in the straight rest
+    configuration [m]; ``joint``, the joint from the previous link (or ``world``) as (kind, name,
+    lower, upper, damping) with kind "universal" (about x then y), "prismatic" (along z, its
+    displacement the length minus the rest length) or "fixed"; ``inertial`` (mass [kg], principal
+    inertias [kg m^2], centre-of-mass z in the link frame [m]) or None for a massless link;
+    ``cylinder`` (length, centre z, radius [m], section) or None.
+
+    Base placement, per segment: ``seg{j}`` on universal ``uv{j}`` at the segment's base (and, when
+    extensible, the massless ``ext{j}`` then prismatic ``s{j}``). Midpoint: the half ``low{j}`` on
+    ``a{j}`` (fixed, or prismatic when extensible), then universal ``uv{j}`` at the midpoint, then
+    (``ext{j}``, ``s{j}``) the half ``seg{j}``, both half-cylinders as ``PccModel.body_*``.
+    """
+    links = []
+    n = model.segments_per_section
+    midpoint = model.joint_placement == "midpoint"
+    slides = 2 if midpoint else 1
+    z = 0.0
+    for j in range(model.num_segments):
+        i = model.segment_section[j]
+        sec = model.sections[i]
+        l0, r = model.segment_rest_length[j], model.segment_radius[j]
+        b_u = sec.b_u * n / 2.0 if joint_damping else 0.0
+        piece = l0 / slides
+        if model.extensible:
+            lower, upper = sec.s_min / (n * slides) - piece, sec.s_max / (n * slides) - piece
+        bodies = [b for b in range(model.num_bodies) if model.body_segment[b] == j]
+        if midpoint:
+            z_joint = z + piece
+            low = bodies[0]
+            links.append({"name": f"low{j}", "z": z_joint,
+                          "joint": ("prismatic", f"a{j}", lower, upper, 0.0) if model.extensible
+                          else ("fixed", f"a{j}", 0.0, 0.0, 0.0),
+                          "inertial": (model.body_mass[low], model.body_inertia[low], -piece / 2),
+                          "cylinder": (piece, -piece / 2, r, i)})
+            com, centre = piece / 2, piece / 2
+        else:
+            z_joint = z
+            com, centre = l0 / 2, l0 / 2
+        last = bodies[-1]
+        seg = {"name": f"seg{j}", "z": z_joint, "inertial": (model.body_mass[last], model.body_inertia[last], com),
+               "cylinder": (piece, centre, r, i)}
+        if model.extensible:
+            links.append({"name": f"ext{j}", "z": z_joint, "joint": ("universal", f"uv{j}", -JOINT_LIMIT, JOINT_LIMIT, b_u),
+                          "inertial": None, "cylinder": None})
+            seg["joint"] = ("prismatic", f"s{j}", lower, upper, 0.0)
+        else:
+            seg["joint"] = ("universal", f"uv{j}", -JOINT_LIMIT, JOINT_LIMIT, b_u)
+        links.append(seg)
+        z += l0
+    return links
+
+
+def _sdf_inertial(inertial):
+    if inertial is None:
+        return _inertial(0.0, 0.0, 0.0, 0.0, 0.0)
+    mass, (ixx, iyy, izz), z = inertial
+    return _inertial(mass, ixx, iyy, izz, z)
+
+
 def to_sdf(model, name="pcc_robot", joint_damping=True):
     """SDFormat 1.9 text of a ``PccModel``'s chain (fixed to the world at the base).
 
-    Link ``seg{j}``'s frame is at segment j's base in the straight rest configuration;
-    its centre of mass is l0/2 along z (eq. 3.9 inertia about it). With
-    ``joint_damping=False`` the joints carry no damping (for callers that apply it).
+    The links of ``chain_links``: at the base placement link ``seg{j}``'s frame is at segment
+    j's base in the straight rest configuration, its centre of mass l0/2 along z (eq. 3.9
+    inertia about it); at the midpoint the halves ``low{j}`` and ``seg{j}`` have their frames at
+    the joint. With ``joint_damping=False`` the joints carry no damping (for callers that
+    apply it).
     """
     parts = [f'<?xml version="1.0"?>\n<sdf version="1.9">\n<model name="{name}">']
-    z = 0.0
     parent = "world"
-    for j in range(model.num_segments):
-        sec = model.sections[model.segment_section[j]]
-        l0 = model.segment_rest_length[j]
-        r = model.segment_radius[j]
-        ixx, iyy, izz = model.segment_inertia[j]
-        n = model.segments_per_section
-        b_u = sec.b_u * n / 2.0 if joint_damping else 0.0
-        universal_child = f"ext{j}" if model.extensible else f"seg{j}"
-        if model.extensible:
-            parts.append(f'<link name="ext{j}"><pose>0 0 {z:.17g} 0 0 0</pose>'
-                         + _inertial(0.0, 0.0, 0.0, 0.0, 0.0) + "</link>")
-        geometry = f"<geometry><cylinder><length>{l0:.17g}</length><radius>{r:.17g}</radius></cylinder></geometry>"
-        shade = 0.25 + 0.5 * (model.segment_section[j] % 2)
-        parts.append(
-            f'<link name="seg{j}"><pose>0 0 {z:.17g} 0 0 0</pose>'
-            + _inertial(model.segment_mass[j], ixx, iyy, izz, l0 / 2.0)
-            + f'<visual name="visual"><pose>0 0 {l0 / 2:.17g} 0 0 0</pose>{geometry}'
-            f"<material><diffuse>{shade} {shade} 0.8 1</diffuse></material></visual>"
-            f'<collision name="collision"><pose>0 0 {l0 / 2:.17g} 0 0 0</pose>{geometry}</collision>'
-            "</link>")
-        # Damping: Drake uses one value for both universal axes; JointSprings adds b_v - b_u.
-        parts.append(
-            f'<joint name="uv{j}" type="universal"><parent>{parent}</parent><child>{universal_child}</child>'
-            + _axis("axis", "1 0 0", b_u) + _axis("axis2", "0 1 0", b_u) + "</joint>")
-        if model.extensible:
-            s_min, s_max = sec.s_min / n, sec.s_max / n
-            parts.append(
-                f'<joint name="s{j}" type="prismatic"><parent>ext{j}</parent><child>seg{j}</child>'
-                + _axis("axis", "0 0 1", 0.0, s_min - l0, s_max - l0) + "</joint>")
-        parent = f"seg{j}"
-        z += l0
+    for link in chain_links(model, joint_damping):
+        body = f'<link name="{link["name"]}"><pose>0 0 {link["z"]:.17g} 0 0 0</pose>' + _sdf_inertial(link["inertial"])
+        if link["cylinder"] is not None:
+            length, centre, r, section = link["cylinder"]
+            geometry = (f"<geometry><cylinder><length>{length:.17g}</length><radius>{r:.17g}</radius>"
+                        "</cylinder></geometry>")
+            shade = 0.25 + 0.5 * (section % 2)
+            body += (f'<visual name="visual"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}'
+                     f"<material><diffuse>{shade} {shade} 0.8 1</diffuse></material></visual>"
+                     f'<collision name="collision"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}</collision>')
+        parts.append(body + "</link>")
+        kind, joint, lower, upper, damping = link["joint"]
+        head = f'<joint name="{joint}" type="{kind}"><parent>{parent}</parent><child>{link["name"]}</child>'
+        if kind == "universal":
+            # Damping: Drake uses one value for both universal axes; JointSprings adds b_v - b_u.
+            head += _axis("axis", "1 0 0", damping, lower, upper) + _axis("axis2", "0 1 0", damping, lower, upper)
+        elif kind == "prismatic":
+            head += _axis("axis", "0 0 1", damping, lower, upper)
+        parts.append(head + "</joint>")
+        parent = link["name"]
     parts.append("</model>\n</sdf>\n")
     return "\n".join(parts)
+
+
+def _mbp_coordinates(model):
+    """Full-joint indices of the SDF plant's coordinates, in order (translations only when extensible)."""
+    from continuum_drake.pcc.model import _SLIDE
+
+    return [f for f, kind in enumerate(model.full_kind) if kind != _SLIDE or model.extensible]
 
 
 def multibody_projection(model):
     """(P, p0) with q_mbp = P q + p0 and qd_mbp = P qd for the plant parsed from ``to_sdf``.
 
-    Non-extensible: q_mbp = q. Extensible: per segment (u, v, l - l0), l = s / n.
+    Non-extensible: q_mbp = q. Extensible: per segment (u, v, l - l0) at the base placement,
+    (l/2 - l0/2, u, v, l/2 - l0/2) at the midpoint, l = s / n.
     """
     if not model.extensible:
         return np.eye(model.nq), np.zeros(model.nq)
-    rows = []
-    offsets = []
-    for j in range(model.num_segments):
-        rows.extend([model.B[3 * j], model.B[3 * j + 1], model.B[3 * j + 2]])
-        offsets.extend([0.0, 0.0, -model.segment_rest_length[j]])
-    return np.array(rows), np.array(offsets)
+    rows = _mbp_coordinates(model)
+    return model.B[rows].copy(), -model.full_rest_length[rows]
 
 
 def _full_stiffness_damping(model):
     """Per-MBP-coordinate stiffness, extra damping (beyond the SDF's) and rest positions."""
-    P, p0 = multibody_projection(model)
+    from continuum_drake.pcc.model import _ROT_X, _ROT_Y
+
     n = model.segments_per_section
-    k, extra_b, rest = [], [], []
-    for j in range(model.num_segments):
-        sec = model.sections[model.segment_section[j]]
-        k.extend([sec.k_u * n / 2.0, sec.k_v * n / 2.0])
-        extra_b.extend([0.0, (sec.b_v - sec.b_u) * n / 2.0])
-        rest.extend([0.0, 0.0])
-        if model.extensible:
-            # The section's axial spring k_s (s - L) acts on s = sum of segment lengths:
-            # n springs in series of n k_s each give k_s on the sum.
-            k.append(sec.k_s * n)
-            extra_b.append(sec.b_s * n)
-            rest.append(0.0)
-    return np.array(k), np.array(extra_b), np.array(rest)
+    translations = n * (2 if model.joint_placement == "midpoint" else 1)
+    k, extra_b = [], []
+    for f in _mbp_coordinates(model):
+        sec = model.sections[model.segment_section[f // (model.full_kind.size // model.num_segments)]]
+        if model.full_kind[f] == _ROT_X:
+            k.append(sec.k_u * n / 2.0)
+            extra_b.append(0.0)
+        elif model.full_kind[f] == _ROT_Y:
+            k.append(sec.k_v * n / 2.0)
+            extra_b.append((sec.b_v - sec.b_u) * n / 2.0)
+        else:
+            # The section's axial spring k_s (s - L) acts on s, the sum of its translations:
+            # m springs in series of m k_s each give k_s on the sum.
+            k.append(sec.k_s * translations)
+            extra_b.append(sec.b_s * translations)
+    return np.array(k), np.array(extra_b), np.zeros(len(k))
 
 
 @TemplateSystem.define("JointSprings_", T_list=SYSTEM_SCALARS)
@@ -208,8 +275,8 @@ def _add_plant_and_springs(model, builder, time_step):
     # The PCC model has no self-contact. Drake filters contact between bodies joined by a joint,
     # but in an extensible chain the massless ext{j} link separates seg{j-1} from seg{j}, whose
     # cylinders then overlap at every bent joint: exclude contact within the robot.
-    geometries = GeometrySet([g for j in range(model.num_segments)
-                              for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(f"seg{j}"))])
+    geometries = GeometrySet([g for link in chain_links(model) if link["cylinder"] is not None
+                              for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(link["name"]))])
     scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(geometries))
     k, extra_b, rest = _full_stiffness_damping(model)
     springs = builder.AddSystem(JointSprings(k, extra_b, rest))
@@ -337,31 +404,34 @@ def to_urdf(model, name="pcc_robot", joint_damping=True, velocity_limit=VELOCITY
     _check_name(name)
     require_bool("joint_damping", joint_damping)
     velocity_limit = _check_velocity_limit(velocity_limit)
-    n = model.segments_per_section
     parts = [f'<?xml version="1.0"?>\n<robot name="{name}">', *_urdf_materials(), '<link name="world"/>']
-    parent, z = "world", 0.0  # z: the joint origin in the parent link's frame [m]
-    for j in range(model.num_segments):
-        sec = model.sections[model.segment_section[j]]
-        l0, r = model.segment_rest_length[j], model.segment_radius[j]
-        b_u = sec.b_u * n / 2.0 if joint_damping else 0.0
-        v_child = f"ext{j}" if model.extensible else f"seg{j}"
-        material = f"section_{model.segment_section[j] % 2}"
-        parts.append(f'<link name="cross{j}"/>')
-        if model.extensible:
-            parts.append(f'<link name="ext{j}"/>')
-        parts.append(f'<link name="seg{j}">' + _urdf_inertial(model.segment_mass[j], model.segment_inertia[j], l0 / 2)
-                     + _urdf_cylinder("visual", l0, r, l0 / 2, material)
-                     + _urdf_cylinder("collision", l0, r, l0 / 2) + "</link>")
-        parts.append(_urdf_joint(f"u{j}", "revolute", parent, f"cross{j}", z, "1 0 0", -JOINT_LIMIT, JOINT_LIMIT,
-                                 b_u, velocity_limit))
-        parts.append(_urdf_joint(f"v{j}", "revolute", f"cross{j}", v_child, 0.0, "0 1 0", -JOINT_LIMIT,
-                                 JOINT_LIMIT, b_u, velocity_limit))
-        if model.extensible:
-            parts.append(_urdf_joint(f"s{j}", "prismatic", f"ext{j}", f"seg{j}", 0.0, "0 0 1", sec.s_min / n - l0,
-                                     sec.s_max / n - l0, 0.0, velocity_limit))
-        parent, z = f"seg{j}", l0  # the next joint sits at this segment's tip
+    parent, parent_z = "world", 0.0
+    for link in chain_links(model, joint_damping):
+        child, z = link["name"], link["z"] - parent_z  # the joint origin in the parent link's frame [m]
+        body = f'<link name="{child}">'
+        if link["inertial"] is not None:
+            mass, inertia, com = link["inertial"]
+            body += _urdf_inertial(mass, inertia, com)
+        if link["cylinder"] is not None:
+            length, centre, r, section = link["cylinder"]
+            body += (_urdf_cylinder("visual", length, r, centre, f"section_{section % 2}")
+                     + _urdf_cylinder("collision", length, r, centre))
+        kind, joint, lower, upper, damping = link["joint"]
+        if kind == "universal":
+            j = joint[2:]
+            parts.append(f'<link name="cross{j}"/>')
+            parts.append(_urdf_joint(f"u{j}", "revolute", parent, f"cross{j}", z, "1 0 0", lower, upper, damping,
+                                     velocity_limit))
+            parts.append(_urdf_joint(f"v{j}", "revolute", f"cross{j}", child, 0.0, "0 1 0", lower, upper, damping,
+                                     velocity_limit))
+        elif kind == "prismatic":
+            parts.append(_urdf_joint(joint, "prismatic", parent, child, z, "0 0 1", lower, upper, 0.0, velocity_limit))
+        else:
+            parts.append(_urdf_joint(joint, "fixed", parent, child, z))
+        parts.append(body + "</link>")
+        parent, parent_z = child, link["z"]
     parts.append('<link name="tip"/>')
-    parts.append(_urdf_joint("tip_joint", "fixed", parent, "tip", z))
+    parts.append(_urdf_joint("tip_joint", "fixed", parent, "tip", segment_end_offset(model)[-1]))
     parts.append("</robot>\n")
     return "\n".join(parts)
 
@@ -464,37 +534,39 @@ def to_mjcf(model, name="pcc_robot", timestep=0.0005):
     if not is_number(timestep) or not timestep > 0:
         raise ValueError(f"timestep must be a finite number > 0 [s], got {timestep!r:.100}")
     k, extra_b, _ = _full_stiffness_damping(model)
-    n = model.segments_per_section
-    per = 3 if model.extensible else 2
     g = model.gravity
     parts = [f'<mujoco model="{name}">', '<compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
              f'<option gravity="{_f(g[0])} {_f(g[1])} {_f(g[2])}" integrator="RK4" timestep="{_f(timestep)}">'
              '<flag contact="disable"/></option>', "<worldbody>"]
-    z_offset = 0.0
-    for j in range(model.num_segments):
-        sec = model.sections[model.segment_section[j]]
-        l0, r = model.segment_rest_length[j], model.segment_radius[j]
-        ixx, iyy, izz = model.segment_inertia[j]
-        c = j * per
-        sdf_damping = [sec.b_u * n / 2.0, sec.b_u * n / 2.0, 0.0]
-        joints = [("hinge", f"u{j}", "1 0 0"), ("hinge", f"v{j}", "0 1 0")] + \
-            ([("slide", f"s{j}", "0 0 1")] if model.extensible else [])
-        parts.append(f'<body name="seg{j}" pos="0 0 {_f(z_offset)}">')
-        for a, (kind, joint, axis) in enumerate(joints):
-            parts.append(f'<joint name="{joint}" type="{kind}" axis="{axis}" stiffness="{_f(k[c + a])}" '
-                         f'springref="0" damping="{_f(sdf_damping[a] + extra_b[c + a])}" armature="0"/>')
-        parts.append(f'<inertial pos="0 0 {_f(l0 / 2)}" mass="{_f(model.segment_mass[j])}" '
-                     f'diaginertia="{_f(ixx)} {_f(iyy)} {_f(izz)}"/>')
-        parts.append(f'<geom type="cylinder" fromto="0 0 0 0 0 {_f(l0)}" size="{_f(r)}" contype="0" '
-                     'conaffinity="0"/>')
-        z_offset = l0
-    parts.append('<site name="tip" pos="0 0 ' + _f(model.segment_rest_length[-1]) + '"/>')
-    parts.extend(["</body>"] * model.num_segments)
+    parent_z, coordinate, joints, depth = 0.0, 0, [], 0
+    for link in chain_links(model):
+        kind, joint, _, _, damping = link["joint"]
+        if kind == "universal":
+            j = joint[2:]
+            joints += [("hinge", f"u{j}", "1 0 0", damping), ("hinge", f"v{j}", "0 1 0", damping)]
+        elif kind == "prismatic":
+            joints.append(("slide", joint, "0 0 1", damping))
+        if link["inertial"] is None:
+            continue  # a massless link: its joints go into the next body (MuJoCo applies them in order)
+        parts.append(f'<body name="{link["name"]}" pos="0 0 {_f(link["z"] - parent_z)}">')
+        depth += 1
+        for kind, joint, axis, damping in joints:
+            parts.append(f'<joint name="{joint}" type="{kind}" axis="{axis}" stiffness="{_f(k[coordinate])}" '
+                         f'springref="0" damping="{_f(damping + extra_b[coordinate])}" armature="0"/>')
+            coordinate += 1
+        mass, (ixx, iyy, izz), com = link["inertial"]
+        parts.append(f'<inertial pos="0 0 {_f(com)}" mass="{_f(mass)}" diaginertia="{_f(ixx)} {_f(iyy)} {_f(izz)}"/>')
+        length, centre, r, _ = link["cylinder"]
+        parts.append(f'<geom type="cylinder" fromto="0 0 {_f(centre - length / 2)} 0 0 {_f(centre + length / 2)}" '
+                     f'size="{_f(r)}" contype="0" conaffinity="0"/>')
+        parent_z, joints = link["z"], []
+    parts.append(f'<site name="tip" pos="0 0 {_f(segment_end_offset(model)[-1])}"/>')
+    parts.extend(["</body>"] * depth)
     parts.extend(["</worldbody>", "</mujoco>", ""])
     return "\n".join(parts)
 
 
-__all__ = ["to_sdf", "to_urdf", "to_mjcf", "to_jones_urdf", "jones_section_urdf", "jones_joint_names", "JONES_JOINTS",
+__all__ = ["to_sdf", "chain_links", "segment_end_offset", "to_urdf", "to_mjcf", "to_jones_urdf", "jones_section_urdf", "jones_joint_names", "JONES_JOINTS",
            "VELOCITY_LIMIT", "JONES_DISK_THICKNESS",
            "JointSprings", "make_multibody_plant", "make_multibody_diagram", "multibody_projection",
            "internal_plant"]

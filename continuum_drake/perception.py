@@ -124,12 +124,12 @@ class PccGeometry(LeafSystem):
         self.model = model
         self.source_id = scene_graph.RegisterSource("pcc_robot")
         self._frames = []
-        for j in range(model.num_segments):
-            frame = scene_graph.RegisterFrame(self.source_id, GeometryFrame(f"segment{j}"))
-            length = model.segment_rest_length[j]
+        for b in range(model.num_bodies):  # the segments (two halves each at the midpoint placement)
+            frame = scene_graph.RegisterFrame(self.source_id, GeometryFrame(f"body{b}"))
+            length = model.body_length[b]
             geometry = scene_graph.RegisterGeometry(self.source_id, frame, GeometryInstance(
-                RigidTransform([0.0, 0.0, -length / 2]), Cylinder(model.segment_radius[j], length), f"segment{j}"))
-            self._assign(scene_graph, geometry, Rgba(0.35, 0.35, 0.4, 1.0), RenderLabel(10 + j), PerceptionProperties)
+                RigidTransform([0.0, 0.0, -length / 2]), Cylinder(model.body_radius[b], length), f"body{b}"))
+            self._assign(scene_graph, geometry, Rgba(0.35, 0.35, 0.4, 1.0), RenderLabel(10 + b), PerceptionProperties)
             self._frames.append(frame)
         marker = scene_graph.RegisterGeometry(self.source_id, self._frames[-1], GeometryInstance(
             RigidTransform(), Sphere(marker_radius), "marker"))  # centred on the tip
@@ -147,7 +147,7 @@ class PccGeometry(LeafSystem):
     def _calc(self, context, output):
         q = self._state.Eval(context)[: self.model.nq]
         poses = output.get_mutable_value()
-        for frame, H in zip(self._frames, self.model.segment_transforms(q)):
+        for frame, H in zip(self._frames, self.model.body_transforms(q)):
             poses.set_value(frame, RigidTransform(RotationMatrix(H[:3, :3]), H[:3, 3]))
 
 

@@ -378,7 +378,7 @@ def PlanarSurface_(T):
             self._copy_arguments = dict(model=model, params=params)
             from pydrake.multibody.tree import JacobianWrtVariable
 
-            from continuum_drake.multibody import internal_plant, multibody_projection
+            from continuum_drake.multibody import internal_plant, multibody_projection, segment_end_offset
 
             self.model = model
             self.params = params
@@ -389,7 +389,8 @@ def PlanarSurface_(T):
             self._context = self._plant.CreateDefaultContext()
             self._P, self._p0 = multibody_projection(model)
             self._frames = [self._plant.GetBodyByName(f"seg{j}").body_frame() for j in range(model.num_segments)]
-            self._tips = [np.array([[0.0], [0.0], [model.segment_rest_length[j]]]) for j in range(model.num_segments)]
+            self._tip_length = segment_end_offset(model)  # from body seg{j}'s frame to the segment's end
+            self._tips = [np.array([[0.0], [0.0], [length]]) for length in self._tip_length]
             if T != float:
                 self._tips = [np.array([[T(v)] for v in tip.ravel()], dtype=object) for tip in self._tips]
             self._normal = np.asarray(params.normal, dtype=float)
@@ -405,7 +406,6 @@ def PlanarSurface_(T):
             self._zero_total = T(0.0)
             self._poses = self._plant.get_body_poses_output_port()
             self._body_indices = [int(self._plant.GetBodyByName(f"seg{j}").index()) for j in range(model.num_segments)]
-            self._tip_length = model.segment_rest_length
             self._state = self.DeclareVectorInputPort("state", 2 * nq)
             self.DeclareVectorOutputPort("generalized_force", BasicVector_[T](nq), self._calc_force)
             self.DeclareVectorOutputPort("contact_force", BasicVector_[T](1), self._calc_total)

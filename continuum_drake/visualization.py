@@ -172,24 +172,24 @@ class MeshcatSegmentDrawer:
             # A hanging robot (gravity along its +z): show it hanging from a base above.
             height = sum(s.length for s in model.sections) * 1.1
             meshcat.SetTransform(prefix, RigidTransform(RollPitchYaw(np.pi, 0, 0), [0, 0, height]))
-        for j in range(model.num_segments):
-            color = SECTION_COLORS[model.segment_section[j] % len(SECTION_COLORS)]
-            meshcat.SetObject(f"{prefix}/seg{j}", Cylinder(model.segment_radius[j], model.segment_rest_length[j]),
+        for b in range(model.num_bodies):  # the segments (two halves each at the midpoint placement)
+            color = SECTION_COLORS[model.segment_section[model.body_segment[b]] % len(SECTION_COLORS)]
+            meshcat.SetObject(f"{prefix}/body{b}", Cylinder(model.body_radius[b], model.body_length[b]),
                               Rgba(*color, 1.0))
+        for j in range(model.num_segments):
             meshcat.SetObject(f"{prefix}/joint{j}", Sphere(0.8 * model.segment_radius[j]), Rgba(0.2, 0.2, 0.2, 1.0))
 
     def draw(self, q, time=None):
         from pydrake.math import RigidTransform, RotationMatrix
 
         kwargs = {} if time is None else {"time_in_recording": time}
-        chain = self.model.segment_transforms(np.asarray(q, dtype=float))
-        base = np.zeros(3)
-        for j, H in enumerate(chain):
-            R = RotationMatrix(H[:3, :3])
-            centre = H[:3, 3] - H[:3, 2] * (self.model.segment_rest_length[j] / 2.0)
-            self.meshcat.SetTransform(f"{self.prefix}/seg{j}", RigidTransform(R, centre), **kwargs)
-            self.meshcat.SetTransform(f"{self.prefix}/joint{j}", RigidTransform(base), **kwargs)
-            base = H[:3, 3]
+        q = np.asarray(q, dtype=float)
+        for b, H in enumerate(self.model.body_transforms(q)):
+            centre = H[:3, 3] - H[:3, 2] * (self.model.body_length[b] / 2.0)
+            self.meshcat.SetTransform(f"{self.prefix}/body{b}", RigidTransform(RotationMatrix(H[:3, :3]), centre),
+                                      **kwargs)
+        for j, position in enumerate(self.model.joint_positions(q)):
+            self.meshcat.SetTransform(f"{self.prefix}/joint{j}", RigidTransform(position), **kwargs)
 
 
 def record_pcc_replay(meshcat, model, times, qs, path, frame_period=0.05):

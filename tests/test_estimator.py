@@ -151,3 +151,20 @@ def test_estimator_in_a_diagram_and_warm_start():
     cold = estimator.estimator.estimate(HANGING.section_bends(q))[1]["iterations"]
     warm = estimator.estimator.estimate(HANGING.section_bends(q), warm_start=first)[1]["iterations"]
     assert warm < cold and warm == 0
+
+
+def test_sequential_split_at_the_midpoint_placement_matches_the_joint_estimate_and_brute_force():
+    """Planar bends: eq. 3.57's split is exact, for joints at the segments' midpoints too."""
+    model = PccModel(OCTARM_CH3, joint_placement="midpoint")
+    bends = np.array([[0.0, 0.5], [0.0, 0.9]])
+    sequential = estimate_curvature_distribution(model, bends, "sequential")
+    joint = estimate_curvature_distribution(model, bends, "joint")
+    assert np.abs(sequential - joint).max() < 1e-6
+    single = PccModel(OCTARM_CH3[1:], joint_placement="midpoint")
+    q = estimate_curvature_distribution(single, [[0.0, 1.1]], "sequential")
+
+    def energy(a):  # the model's own potential along the split (no estimator code)
+        return single.potential_energy(np.array([0.0, a, 0.0, 1.1 - a]))
+
+    best = scipy.optimize.minimize_scalar(energy, bounds=(-1, 2), method="bounded", options={"xatol": 1e-12})
+    assert q[1] == pytest.approx(best.x, abs=1e-7)

@@ -19,10 +19,11 @@ def mujoco_accelerations(model, q_mbp, v_mbp, tau_mbp):
     return d.qacc.copy()
 
 
+@pytest.mark.parametrize("placement", ["base", "midpoint"])
 @pytest.mark.parametrize("sections", [1, 2, 3])
 @pytest.mark.parametrize("segments", [1, 2, 3, 4])
-def test_mujoco_accelerations_equal_pcc_plant(sections, segments):
-    model = PccModel(OCTARM[:sections], segments)
+def test_mujoco_accelerations_equal_pcc_plant(sections, segments, placement):
+    model = PccModel(OCTARM[:sections], segments, joint_placement=placement)
     plant = PccPlant(model)
     context = plant.CreateDefaultContext()
     plant.GetInputPort("external_forces").FixValue(context, np.zeros(model.nq))
@@ -35,9 +36,10 @@ def test_mujoco_accelerations_equal_pcc_plant(sections, segments):
         np.testing.assert_allclose(mujoco_accelerations(model, q, qd, tau), qdd, rtol=0, atol=1e-10 * max(1, np.abs(qdd).max()))
 
 
+@pytest.mark.parametrize("placement", ["base", "midpoint"])
 @pytest.mark.parametrize("segments", [1, 2])
-def test_extensible_mujoco_equals_the_sdf_multibody_plant(segments):
-    model = PccModel(OCTARM, segments, extensible=True)
+def test_extensible_mujoco_equals_the_sdf_multibody_plant(segments, placement):
+    model = PccModel(OCTARM, segments, extensible=True, joint_placement=placement)
     diagram, plant = make_multibody_diagram(model)
     context = diagram.CreateDefaultContext()
     P, p0 = multibody_projection(model)

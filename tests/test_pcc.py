@@ -41,9 +41,9 @@ def diagram_accelerations(model, q, qd, tau):
     spring_force = springs.get_output_port(0).Eval(springs.GetMyContextFromRoot(context))
     M = P.T @ plant.CalcMassMatrix(pc) @ P
     rhs = P.T @ (plant.CalcGravityGeneralizedForces(pc) - plant.CalcBiasTerm(pc) + spring_force) + tau
-    # The SDF's joint damping acts on the full velocities (joints in order uv0, s0, uv1, ...).
-    damping = np.concatenate([plant.GetJointByName(f"{kind}{j}").default_damping_vector()
-                              for j in range(model.num_segments) for kind in ("uv", "s")])
+    # The SDF's joint damping acts on the full velocities, joint by joint in velocity order.
+    joints = sorted((plant.get_joint(i) for i in plant.GetJointIndices()), key=lambda joint: joint.velocity_start())
+    damping = np.concatenate([joint.default_damping_vector() for joint in joints if joint.num_velocities()])
     rhs = rhs - P.T @ (damping * (P @ qd))
     return np.linalg.solve(M, rhs)
 
@@ -62,19 +62,27 @@ def assert_plant_matches_multibody(model, seeds, scale):
             assert np.abs(qdd - reference).max() <= 1e-8 * np.abs(reference).max(), dynamics
 
 
+PLACEMENTS = ("base", "midpoint")
+
+
+@pytest.mark.parametrize("placement", PLACEMENTS)
 @pytest.mark.parametrize("sections", [OCTARM_CH3[:1], OCTARM_CH3, THREE_SECTIONS], ids=["1sec", "2sec", "3sec"])
 @pytest.mark.parametrize("segments", [1, 2, 4])
-def test_accelerations_match_multibody_plant(sections, segments):
-    assert_plant_matches_multibody(PccModel(sections, segments), seeds=3, scale=0.4)
+def test_accelerations_match_multibody_plant(sections, segments, placement):
+    assert_plant_matches_multibody(PccModel(sections, segments, joint_placement=placement), seeds=3, scale=0.4)
 
 
+@pytest.mark.parametrize("placement", PLACEMENTS)
 @pytest.mark.parametrize("segments", [1, 2, 4])
-def test_extensible_accelerations_match_projected_prismatic_chain(segments):
-    assert_plant_matches_multibody(PccModel(OCTARM, segments, extensible=True), seeds=2, scale=0.3)
+def test_extensible_accelerations_match_projected_prismatic_chain(segments, placement):
+    model = PccModel(OCTARM, segments, extensible=True, joint_placement=placement)
+    assert_plant_matches_multibody(model, seeds=2, scale=0.3)
 
 
-@pytest.mark.parametrize("model", [PccModel(OCTARM_CH3), PccModel(OCTARM_CH3, 3), PccModel(OCTARM, extensible=True)],
-                         ids=["2x2", "2x3", "3x2ext"])
+@pytest.mark.parametrize("model", [PccModel(OCTARM_CH3), PccModel(OCTARM_CH3, 3), PccModel(OCTARM, extensible=True),
+                                   PccModel(OCTARM_CH3, 3, joint_placement="midpoint"),
+                                   PccModel(OCTARM, extensible=True, joint_placement="midpoint")],
+                         ids=["2x2", "2x3", "3x2ext", "2x3mid", "3x2extmid"])
 def test_euler_lagrange_equals_newton_euler(model):
     for seed in range(5):
         q, qd, qdd = random_state(model, seed)
@@ -84,8 +92,9 @@ def test_euler_lagrange_equals_newton_euler(model):
         np.testing.assert_allclose(el, ne, atol=1e-12 * max(1.0, np.abs(ne).max()))
 
 
-def test_mass_matrix_matches_drake_and_is_spd():
-    model = PccModel(THREE_SECTIONS, 2)
+@pytest.mark.parametrize("placement", PLACEMENTS)
+def test_mass_matrix_matches_drake_and_is_spd(placement):
+    model = PccModel(THREE_SECTIONS, 2, joint_placement=placement)
     plant = internal_plant(model)
     context = plant.CreateDefaultContext()
     for seed in range(5):
@@ -98,8 +107,9 @@ def test_mass_matrix_matches_drake_and_is_spd():
         np.testing.assert_allclose(model.gravity_forces(q), -plant.CalcGravityGeneralizedForces(context), atol=1e-13)
 
 
-def test_analytic_mass_matrix_derivatives_match_autodiff():
-    model = PccModel(OCTARM, 2, extensible=True)
+@pytest.mark.parametrize("placement", PLACEMENTS)
+def test_analytic_mass_matrix_derivatives_match_autodiff(placement):
+    model = PccModel(OCTARM, 2, extensible=True, joint_placement=placement)
     q, _, _ = random_state(model, 7)
     M_ad = model.mass_matrix(InitializeAutoDiff(q).ravel())
     grad = np.array([[ExtractGradient(np.array([M_ad[i, j]]))[0] for j in range(model.nq)] for i in range(model.nq)])
@@ -108,7 +118,8 @@ def test_analytic_mass_matrix_derivatives_match_autodiff():
 
 
 def test_mdot_minus_2c_is_skew_symmetric():
-    for model in (PccModel(OCTARM_CH3), PccModel(OCTARM, extensible=True)):
+    for model in (PccModel(OCTARM_CH3), PccModel(OCTARM, extensible=True),
+                  PccModel(OCTARM, extensible=True, joint_placement="midpoint")):
         for seed in range(3):
             q, qd, _ = random_state(model, seed, scale=0.8)
             Mdot = np.tensordot(qd, model.mass_matrix_derivatives(q), axes=(0, 0))
@@ -141,9 +152,10 @@ def test_zero_gravity_straight_pose_is_equilibrium_and_hanging_bend_costs_energy
     assert upright.potential_energy(bent) - upright.elastic_forces(bent) @ bent / 2 < upright.potential_energy(q)
 
 
-def test_stiffness_scaling_keeps_section_stiffness():
+@pytest.mark.parametrize("placement", PLACEMENTS)
+def test_stiffness_scaling_keeps_section_stiffness(placement):
     for n in (1, 2, 4, 8):
-        model = PccModel(OCTARM_CH3, n, gravity=(0, 0, 0))
+        model = PccModel(OCTARM_CH3, n, gravity=(0, 0, 0), joint_placement=placement)
         # A pure moment tau on every joint (the same moment through each joint of a chain)
         # bends the section by tau / K_section with K_section = k / 2 of Table 3.1.
         tau = np.zeros(model.nq)

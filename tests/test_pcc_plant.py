@@ -16,9 +16,9 @@ from continuum_drake.pcc import PccModel, PccPlant, PccPlant_
 from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
 
-@pytest.fixture(scope="module")
-def model():
-    return PccModel(OCTARM_CH3)
+@pytest.fixture(scope="module", params=["base", "midpoint"])
+def model(request):
+    return PccModel(OCTARM_CH3, joint_placement=request.param)
 
 
 def fixed_context(plant, q, qd=None, tau=None):
@@ -44,7 +44,11 @@ def test_ports_and_outputs(model):
     assert points.shape == (5, 3)
     np.testing.assert_allclose(points[0], 0.0)
     np.testing.assert_allclose(points[-1], plant.GetOutputPort("tip_position").Eval(context))
-    np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=0), axis=1), 0.095)
+    chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    if model.joint_placement == "base":
+        np.testing.assert_allclose(chords, 0.095)  # straight segments
+    else:  # two halves bent at the joint: the chord is l0 cos(angle / 2)
+        assert np.all(chords < 0.095) and np.all(chords > 0.095 * np.cos(0.3))
     extensible = PccPlant(PccModel(OCTARM, extensible=True))
     assert extensible.GetOutputPort("section_bends").size() == 9
     assert extensible.num_continuous_states() == 2 * 15

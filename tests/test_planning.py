@@ -38,7 +38,10 @@ def bent(model, v_per_joint):
     return q
 
 
-def test_collision_scene_sees_obstacles_and_self_collision(octarm, scene):
+@pytest.mark.parametrize("placement", ["base", "midpoint"])
+def test_collision_scene_sees_obstacles_and_self_collision(placement):
+    octarm = PccModel(OCTARM, 2, extensible=True, joint_placement=placement)
+    scene = CollisionScene(octarm, [BALL])
     straight = octarm.default_q()
     assert not scene.is_free(straight) and scene.clearance(straight) < 0  # the tip is in the ball
     assert scene.is_free(bent(octarm, -0.25)) and scene.clearance(bent(octarm, -0.25)) > 0.05
@@ -49,6 +52,7 @@ def test_collision_scene_sees_obstacles_and_self_collision(octarm, scene):
     curled = octarm.default_q().copy()
     curled[octarm.u_index] = 1.2  # 7 radians in all: the arm curls into itself
     assert not CollisionScene(octarm).is_free(curled)
+    assert CollisionScene(octarm).is_free(bent(octarm, 0.5))  # neighbouring links never collide
 
 
 @pytest.mark.parametrize("planner", PLANNERS)

@@ -91,7 +91,9 @@ def test_watchdog_holds_the_last_fresh_command():
         SlaveController(PccModel(OCTARM[:1], 2))
 
 
-def test_surface_pushes_out_only_penetrating_points_and_does_virtual_work():
+@pytest.mark.parametrize("placement", ["base", "midpoint"])
+def test_surface_pushes_out_only_penetrating_points_and_does_virtual_work(placement):
+    MODEL = PccModel(OCTARM, 2, extensible=True, gravity=(0, 0, 0), joint_placement=placement)
     surface = PlanarSurface(MODEL, SurfaceParams(normal=(-1.0, 0.0, 0.0), stiffness=1000.0, damping=0.0))
     context = surface.CreateDefaultContext()
     q = MODEL.default_q()

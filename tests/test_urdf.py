@@ -14,6 +14,7 @@ from continuum_drake import kinematics
 from continuum_drake.kinematics import allen_to_jones_joint_positions, jones_joint_positions
 from continuum_drake.multibody import (
     JONES_JOINTS,
+    segment_end_offset,
     JOINT_LIMIT,
     jones_joint_names,
     jones_section_urdf,
@@ -36,8 +37,15 @@ CASES = [
     (OCTARM[:2], 3, True),
     (OCTARM, 4, True),
     (OCTARM, 1, False),
+    (OCTARM_CH3, 3, False, "midpoint"),
+    (OCTARM[:2], 2, True, "midpoint"),
 ]
-CASE_IDS = [f"{len(s)}sec-{n}seg-{'ext' if e else 'fixed'}" for s, n, e in CASES]
+CASE_IDS = [f"{len(c[0])}sec-{c[1]}seg-{'ext' if c[2] else 'fixed'}{'-mid' if len(c) > 3 else ''}" for c in CASES]
+
+
+def case_model(case):
+    sections, n, extensible, *placement = case
+    return PccModel(sections, n, extensible=extensible, joint_placement=(placement or ["base"])[0])
 
 
 def urdf_plant(text, gravity=None, time_step=0.0):
@@ -80,9 +88,10 @@ def set_yourdfpy(robot, names, positions):
 
 
 # ---------------------------------------------------------------------------- to_urdf
-@pytest.mark.parametrize("sections, n, extensible", CASES, ids=CASE_IDS)
-def test_urdf_loads_in_drake_and_yourdfpy_with_the_sdf_joints(sections, n, extensible, tmp_path):
-    model = PccModel(sections, n, extensible=extensible)
+@pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
+def test_urdf_loads_in_drake_and_yourdfpy_with_the_sdf_joints(case, tmp_path):
+    model = case_model(case)
+    extensible = model.extensible
     text = to_urdf(model)
     urdf, sdf = urdf_plant(text), parse_plant(model, MultibodyPlant(0.0))
     P, _ = multibody_projection(model)
@@ -102,21 +111,25 @@ def test_urdf_loads_in_drake_and_yourdfpy_with_the_sdf_joints(sections, n, exten
             np.testing.assert_allclose(s_urdf.position_lower_limits(), s_sdf.position_lower_limits(), rtol=1e-15)
             np.testing.assert_allclose(s_urdf.position_upper_limits(), s_sdf.position_upper_limits(), rtol=1e-15)
         body = urdf.GetBodyByName(f"seg{j}")
-        assert body.default_mass() == sdf.GetBodyByName(f"seg{j}").default_mass() == model.segment_mass[j]
+        mass = model.body_mass[model.body_segment == j][-1]  # the segment, or its half after the joint
+        assert body.default_mass() == sdf.GetBodyByName(f"seg{j}").default_mass() == mass
     assert urdf.GetBodyByName("tip").default_mass() == 0.0
     assert urdf.GetBodyByName("cross0").default_mass() == 0.0
-    assert urdf.GetJointByName("u0").parent_body().index() == urdf.world_body().index()
+    first = "low0" if model.joint_placement == "midpoint" else "world"  # the half below the first joint
+    assert urdf.GetJointByName("u0").parent_body().name() == first
     robot = load_yourdfpy(text, tmp_path)
     assert robot.validate() and robot.base_link == "world"
-    expected = [f"{axis}{j}" for j in range(model.num_segments) for axis in ("uvs" if extensible else "uv")]
+    axes = ("a" if extensible and model.joint_placement == "midpoint" else "") + ("uvs" if extensible else "uv")
+    expected = [f"{axis}{j}" for j in range(model.num_segments) for axis in axes]
     assert robot.actuated_joint_names == expected
 
 
-@pytest.mark.parametrize("sections, n, extensible", CASES, ids=CASE_IDS)
-def test_urdf_plant_has_the_sdf_plants_mass_matrix_and_dynamics(sections, n, extensible):
+@pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
+def test_urdf_plant_has_the_sdf_plants_mass_matrix_and_dynamics(case):
     """The same rigid-body system: equal M(q) and, with joint damping and gravity, equal
     accelerations (the massless links between joints do not upset Drake's forward dynamics)."""
-    model = PccModel(sections, n, extensible=extensible)
+    model = case_model(case)
+    sections, n = model.sections, model.segments_per_section
     urdf = urdf_plant(to_urdf(model), model.gravity)
     sdf = parse_plant(model, MultibodyPlant(0.0))
     P, p0 = multibody_projection(model)
@@ -134,9 +147,10 @@ def test_urdf_plant_has_the_sdf_plants_mass_matrix_and_dynamics(sections, n, ext
         np.testing.assert_allclose(results[0][1], results[1][1], rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("sections, n, extensible", CASES, ids=CASE_IDS)
-def test_tip_frame_in_drake_and_yourdfpy_is_the_pcc_models_tip(sections, n, extensible):
-    model = PccModel(sections, n, extensible=extensible)
+@pytest.mark.parametrize("case", CASES, ids=CASE_IDS)
+def test_tip_frame_in_drake_and_yourdfpy_is_the_pcc_models_tip(case):
+    model = case_model(case)
+    n = model.segments_per_section
     text = to_urdf(model)
     plant, robot = urdf_plant(text), load_yourdfpy(text)
     context = plant.CreateDefaultContext()
@@ -153,8 +167,11 @@ def test_tip_frame_in_drake_and_yourdfpy_is_the_pcc_models_tip(sections, n, exte
         np.testing.assert_allclose(drake_pose(plant, context, "tip"), expected, rtol=0, atol=TOLERANCE)
         set_yourdfpy(robot, names, q_mbp)
         np.testing.assert_allclose(robot.get_transform("tip", "world"), expected, rtol=0, atol=yourdfpy_tolerance)
-        for j, pose in enumerate(model.segment_transforms(q)[:-1]):  # every segment tip = next base
-            np.testing.assert_allclose(drake_pose(plant, context, f"cross{j + 1}")[:3, 3], pose[:3, 3], atol=TOLERANCE)
+        offsets = segment_end_offset(model)
+        for j, pose in enumerate(model.segment_transforms(q)):  # every segment's end frame
+            end = drake_pose(plant, context, f"seg{j}") @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, offsets[j]],
+                                                                    [0, 0, 0, 1]])
+            np.testing.assert_allclose(end, pose, rtol=0, atol=TOLERANCE)
 
 
 def test_urdf_geometry_registers_with_scene_graph():

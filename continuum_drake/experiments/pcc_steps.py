@@ -19,6 +19,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.params import HANGING, OCTARM_CH3, SectionParams
 from continuum_drake.pcc import DYNAMICS, MakePccDiagram, PccModel, StepTorques, default_simulator_config
+from continuum_drake.pcc.model import JOINT_PLACEMENTS
 from continuum_drake.pcc.diagram import PLANTS
 from continuum_drake.simulation import run_diagram
 from continuum_drake.validation import (
@@ -105,14 +106,17 @@ FIG_3_15 = replace(TABLE_3_2[4], damping_scale=FIG_3_15_DAMPING_SCALE)
 """Experiment 5 rerun with larger damping (Fig. 3.15)."""
 
 
-def experiment_model(experiment=None, segments_per_section=2, sections=OCTARM_CH3, gravity=HANGING):
-    """The hanging Table 3.1 model, with the experiment's damping scale applied."""
+def experiment_model(experiment=None, segments_per_section=2, sections=OCTARM_CH3, gravity=HANGING,
+                     joint_placement="base"):
+    """The hanging Table 3.1 model, with the experiment's damping scale applied (the
+    dissertation's joints at the segments' bases unless ``joint_placement="midpoint"``)."""
     scale = 1.0 if experiment is None else experiment.damping_scale
     if scale != 1.0:
         sections = tuple(replace(s, b_u=s.b_u * scale, b_v=s.b_v * scale) for s in sections)
     if not all(isinstance(s, SectionParams) for s in sections):
         raise ValueError("sections must be SectionParams")
-    return PccModel(sections, segments_per_section=segments_per_section, gravity=gravity)
+    return PccModel(sections, segments_per_section=segments_per_section, gravity=gravity,
+                    joint_placement=joint_placement)
 
 
 def experiment_torques(model, experiment, step_time=STEP_TIME):
@@ -181,9 +185,9 @@ def simulate(diagram, logger, duration=DEFAULT_DURATION, simulator_config=None, 
 
 
 def run_experiment(experiment, duration=DEFAULT_DURATION, segments_per_section=2, plant="pcc",
-                   dynamics="multibody", simulator_config=None, progress=None):
+                   dynamics="multibody", simulator_config=None, progress=None, joint_placement="base"):
     """Build and simulate one experiment; returns (model, times, states [q, qd], stats)."""
-    model = experiment_model(experiment, segments_per_section)
+    model = experiment_model(experiment, segments_per_section, joint_placement=joint_placement)
     diagram, logger = build_experiment_diagram(model, experiment_torques(model, experiment), plant, dynamics)
     times, states, stats = simulate(diagram, logger, duration, simulator_config, progress=progress)
     return model, times, states, stats
@@ -223,6 +227,8 @@ class PccStepStudy:
     duration: float = DEFAULT_DURATION
     """Simulated time of each experiment [s] (the step is at 5 s)."""
     segments_per_section: int = 2
+    joint_placement: str = "base"
+    """``PccModel``'s joint placement: "base" (the dissertation's) or "midpoint"."""
     plant: str = "pcc"
     """``pcc.MakePccDiagram``'s plant: "pcc" (PccPlant) or "multibody"."""
     dynamics: str = "multibody"
@@ -241,6 +247,7 @@ class PccStepStudy:
         require("duration", self.duration, lambda x: x > STEP_TIME,
                 f"a finite number > {STEP_TIME} (the step time) [s]")
         require_int("segments_per_section", self.segments_per_section, 1)
+        require_choice("joint_placement", self.joint_placement, JOINT_PLACEMENTS)
         require_choice("plant", self.plant, PLANTS)
         require_choice("dynamics", self.dynamics, DYNAMICS)
         validate_simulator_config("simulator", self.simulator)
@@ -258,7 +265,7 @@ class PccStepStudy:
 def study_diagram(settings, experiment=None):
     """The block diagram of one experiment of ``settings`` (default its first), for drawing."""
     experiment = settings.selected()[0] if experiment is None else experiment
-    model = experiment_model(experiment, settings.segments_per_section)
+    model = experiment_model(experiment, settings.segments_per_section, joint_placement=settings.joint_placement)
     diagram, _ = build_experiment_diagram(model, experiment_torques(model, experiment), settings.plant,
                                           settings.dynamics)
     return diagram
@@ -307,7 +314,7 @@ def run_pcc_step_study(settings=None, progress=None, simulation_progress=None):
         say(f"[{k + 1}/{len(experiments)}] {experiment.slug}: {experiment.name} ...")
         model, times, states, stats = run_experiment(
             experiment, settings.duration, settings.segments_per_section, settings.plant, settings.dynamics,
-            settings.simulator, progress=watch(experiment.slug))
+            settings.simulator, progress=watch(experiment.slug), joint_placement=settings.joint_placement)
         tau = experiment_torques(model, experiment).value(times[-1])
         residual = model.static_residual(states[-1, : model.nq], tau)
         runs.append(PccStepRun(experiment, model, times, states, stats, np.asarray(tau), np.asarray(residual)))

@@ -18,6 +18,17 @@ experiments hang the robot (eq. 3.51: potential energy grows with bending), whic
 ``gravity=(0, 0, 9.81)``, the default here; Algorithm 1's base acceleration is then
 -gravity.
 
+Joint placement. ``joint_placement="base"`` is the dissertation's chain above: each segment's
+(u, v) joint at the segment's base. It converges to a continuous rod only at first order in the
+segment count. ``"midpoint"`` puts the same joints at the segments' midpoints: segment j is a
+translation l_j/2, the (u, v) joint, a translation l_j/2, and its mass is two half-cylinders
+(m/2n, length l0/2 each), one on either side of the joint, each l0/4 behind the end of its
+translation (so an extensible section's halves ride with the joint and with the segment's end).
+The first half is fixed to the base (moved only by an extensible section's arc length) and the
+last ends at the tip: a second-order approximation of the rod (docs/rod_theory.md). The
+coordinates, the section bends (the summed joint angles) and the tip orientation mean the same
+for both placements.
+
 Stiffness and damping scaling. Table 3.1 gives per-joint values for the two-segment model.
 A section's n joints act in series, so for n segments each joint gets k n / 2 and b n / 2:
 the section keeps the stiffness (and damping) of Table 3.1's two-joint section.
@@ -26,7 +37,8 @@ the section keeps the stiffness (and damping) of Table 3.1's two-joint section.
 Coordinates. Non-extensible: q = [u_1, v_1, u_2, v_2, ...] (eq. 3.7), one (u, v) pair per
 segment, base to tip. Extensible: each section's joint angles are followed by its arc
 length s_i [m]. Internally every segment also has a "full" translation coordinate, its
-length l_j; q_full = B q + b0 maps the shared coordinates onto the full chain.
+length l_j (base placement; midpoint: two half lengths, before and after the joint);
+q_full = B q + b0 maps the shared coordinates onto the full chain.
 """
 
 import numpy as np
@@ -41,6 +53,12 @@ MAX_MAGNITUDE = 1e8
 """Largest |entry| of a float coordinate, rate, acceleration or force vector the methods accept
 (rad, m, per second, N m or N): far beyond any physical state, and small enough that every
 result stays finite (the products of the dynamics would overflow for entries near 1e100)."""
+
+JOINT_PLACEMENTS = ("base", "midpoint")
+"""Where each segment's (u, v) joint sits: at its base (the dissertation's chain, eq. 3.1-3.4)
+or at its midpoint (second order in the segment count)."""
+
+_ROT_X, _ROT_Y, _SLIDE = 0, 1, 2  # kinds of full joints: rotation about x, about y, translation along z
 
 MAX_SEGMENTS = 1000
 """Most rigid segments (sections x segments_per_section) a ``PccModel`` may have: its dense
@@ -61,6 +79,8 @@ class PccModel:
         extensible: add one arc-length coordinate per section (needs s_min/s_max and
             k_s, b_s in every section's parameters).
         gravity: gravitational acceleration in the base frame [m/s^2]; default hanging.
+        joint_placement: ``"base"`` (the dissertation's chain, default) or ``"midpoint"``
+            (joints at the segments' midpoints, second order; see the module docstring).
 
     Arguments are validated (``ValueError`` naming the argument): ``segments_per_section`` an
     integer (not a float such as 2.5) with at most ``MAX_SEGMENTS`` segments in all,
@@ -69,7 +89,7 @@ class PccModel:
     arrays), float entries within +-``MAX_MAGNITUDE``; their results are then finite.
     """
 
-    def __init__(self, sections, segments_per_section=2, extensible=False, gravity=HANGING):
+    def __init__(self, sections, segments_per_section=2, extensible=False, gravity=HANGING, joint_placement="base"):
         if isinstance(sections, (SectionParams, str, bytes, dict)) or not hasattr(sections, "__iter__"):
             raise ValueError(f"sections must be a non-empty sequence of SectionParams, got {sections!r:.100}")
         sections = tuple(sections)
@@ -80,6 +100,9 @@ class PccModel:
         require_int("segments_per_section", segments_per_section, 1, max(1, MAX_SEGMENTS // len(sections)))
         require_bool("extensible", extensible)
         gravity = require_vector("gravity", gravity, 3, accepted="a finite 3-vector [m/s^2]")
+        if not isinstance(joint_placement, str) or joint_placement not in JOINT_PLACEMENTS:
+            raise ValueError(f"joint_placement must be one of {JOINT_PLACEMENTS}, got {joint_placement!r:.100}")
+        self.joint_placement = joint_placement
         if extensible:
             for i, s in enumerate(sections):
                 if not s.extensible:
@@ -127,18 +150,56 @@ class PccModel:
         self.damping = damping
         self.rest_q = rest
 
-        # q_full = B q + b0; full coordinates are (u_j, v_j, l_j) per segment.
-        B = np.zeros((3 * S, self.nq))
-        b0 = np.zeros(3 * S)
+        # Full joints, base to tip: per segment (u, v, l) at the base, or (l/2, u, v, l/2) at the
+        # midpoint; q_full = B q + b0. Bodies ride on the frame after a full joint, their centre
+        # of mass ``body_com_offset`` behind its origin along its z axis.
+        midpoint = joint_placement == "midpoint"
+        kinds = [_SLIDE, _ROT_X, _ROT_Y, _SLIDE] if midpoint else [_ROT_X, _ROT_Y, _SLIDE]
+        per_segment = len(kinds)
+        F = per_segment * S
+        B = np.zeros((F, self.nq))
+        b0 = np.zeros(F)
+        full_rest = np.zeros(F)
+        body_joint, body_mass, body_offset, body_length, body_segment = [], [], [], [], []
+        self.segment_end_joint = np.zeros(S, dtype=int)
+        """Index of the full joint whose frame is each segment's end (eq. 3.4's tip frame)."""
         for j in range(S):
-            B[3 * j, self.u_index[j]] = 1.0
-            B[3 * j + 1, self.v_index[j]] = 1.0
-            if extensible:
-                B[3 * j + 2, self.s_index[self.segment_section[j]]] = 1.0 / n
-            else:
-                b0[3 * j + 2] = self.segment_rest_length[j]
+            first = per_segment * j
+            slides = [first, first + 3] if midpoint else [first + 2]
+            B[first + kinds.index(_ROT_X), self.u_index[j]] = 1.0
+            B[first + kinds.index(_ROT_Y), self.v_index[j]] = 1.0
+            for f in slides:
+                full_rest[f] = self.segment_rest_length[j] / len(slides)
+                if extensible:
+                    B[f, self.s_index[self.segment_section[j]]] = 1.0 / (n * len(slides))
+                else:
+                    b0[f] = full_rest[f]
+                body_joint.append(f)
+                body_mass.append(self.segment_mass[j] / len(slides))
+                body_length.append(full_rest[f])
+                body_offset.append(full_rest[f] / 2.0)
+                body_segment.append(j)
+            self.segment_end_joint[j] = first + per_segment - 1
         self.B = B
         self.b0 = b0
+        self.full_kind = np.array(kinds * S)
+        """Kind of every full joint: 0 rotation about x (u), 1 about y (v), 2 translation along z."""
+        self.full_rest_length = full_rest
+        """Rest value of every full translation [m] (l0, or l0/2 at the midpoint); 0 for rotations."""
+        self.body_joint = np.array(body_joint)
+        """Full joint after which each rigid body rides, base to tip (one per segment at the base,
+        two half-cylinders per segment at the midpoint)."""
+        self.body_mass = np.array(body_mass)
+        self.body_length = np.array(body_length)
+        """Rest length of each body's cylinder [m]; it ends at the frame it rides on."""
+        self.body_com_offset = np.array(body_offset)
+        self.body_segment = np.array(body_segment)
+        self.body_radius = self.segment_radius[self.body_segment]
+        m, r, h = self.body_mass, self.body_radius, self.body_length
+        transverse = m * (3 * r**2 + h**2) / 12.0
+        self.body_inertia = np.stack([transverse, transverse, m * r**2 / 2.0], axis=1)
+        """Principal inertias about each body's centre of mass [kg m^2] (eq. 3.9's cylinder)."""
+        self.num_bodies = len(body_joint)
         # section_bends and tendon_lengths are affine in q: rows = bend_map q + bend_offset.
         width = 3 if extensible else 2
         bend_map = np.zeros((N * width, self.nq))
@@ -163,12 +224,11 @@ class PccModel:
         self._tendon_map = tendon_map
         self._tendon_offset = tendon_offset
         self._active_full = np.flatnonzero(np.any(B != 0, axis=1))
-        # Joint-type masks over the full coordinates; body j is moved by full joints <= 3j+2.
-        f = np.arange(3 * S)
-        self._is_revolute = (f % 3 != 2).astype(float)
-        self._is_prismatic = (f % 3 == 2).astype(float)
-        self._full_segment = f // 3
-        self._moves_body = (f[None, :] <= 3 * np.arange(S)[:, None] + 2).astype(float)  # (S, 3S)
+        # Joint-type masks over the full coordinates; body b is moved by full joints <= body_joint[b].
+        f = np.arange(F)
+        self._is_revolute = (self.full_kind != _SLIDE).astype(float)
+        self._is_prismatic = (self.full_kind == _SLIDE).astype(float)
+        self._moves_body = (f[None, :] <= self.body_joint[:, None]).astype(float)  # (num_bodies, F)
 
     # ------------------------------------------------------------------ helpers
     def default_q(self):
@@ -211,71 +271,88 @@ class PccModel:
         return self.B @ q + self.b0
 
     def _chain(self, q):
-        """World (base-frame) kinematics of every segment.
+        """World (base-frame) kinematics of the full chain.
 
-        Returns dict with R (S, 3, 3) orientations, base (S, 3) joint origins, tip (S, 3),
-        com (S, 3), axes (3S, 3) of the full joints, origins (3S, 3).
+        Returns dict with R (F, 3, 3) and origin (F, 3): the frame after every full joint;
+        axes (F, 3) and origins (F, 3) of the full joints; com (num_bodies, 3).
         """
         qf = self.full_coordinates(q)
-        S = self.num_segments
         R = np.eye(3)
         o = np.zeros(3)
-        Rs, bases, tips, coms, axes = [], [], [], [], []
-        for j in range(S):
-            u, v, length = qf[3 * j], qf[3 * j + 1], qf[3 * j + 2]
-            e_u = R[:, 0]
-            Ru = R @ rot_x(u)
-            e_v = Ru[:, 1]
-            Rj = Ru @ rot_y(v)
-            e_s = Rj[:, 2]
-            tip = o + e_s * length
-            Rs.append(Rj)
-            bases.append(o)
-            tips.append(tip)
-            coms.append(tip - e_s * (self.segment_rest_length[j] / 2.0))
-            axes.extend([e_u, e_v, e_s])
-            R, o = Rj, tip
-        bases = np.array(bases)
+        Rs, frames, axes, origins = [], [], [], []
+        for f, kind in enumerate(self.full_kind):
+            origins.append(o)
+            if kind == _ROT_X:
+                axes.append(R[:, 0])
+                R = R @ rot_x(qf[f])
+            elif kind == _ROT_Y:
+                axes.append(R[:, 1])
+                R = R @ rot_y(qf[f])
+            else:
+                axes.append(R[:, 2])
+                o = o + R[:, 2] * qf[f]
+            Rs.append(R)
+            frames.append(o)
+        Rs, frames = np.array(Rs), np.array(frames)
+        bj = self.body_joint
         return {
-            "R": np.array(Rs),
-            "base": bases,
-            "tip": np.array(tips),
-            "com": np.array(coms),
+            "R": Rs,
+            "origin": frames,
+            "body_R": Rs[bj],
+            "com": frames[bj] - Rs[bj][:, :, 2] * self.body_com_offset[:, None],
             "axes": np.array(axes),
-            "origins": np.repeat(bases, 3, axis=0),
+            "origins": np.array(origins),
         }
 
-    def _body_jacobians(self, chain, j):
-        """Full-coordinate Jacobians (3S, 3) of body j's COM velocity and angular velocity."""
-        mask = self._moves_body[j]
+    def _body_jacobians(self, chain, b):
+        """Full-coordinate Jacobians (F, 3) of body b's COM velocity and angular velocity."""
+        mask = self._moves_body[b]
         rev = mask * self._is_revolute
         pri = mask * self._is_prismatic
         E, O = chain["axes"], chain["origins"]
-        Jv = rev[:, None] * cross(E, chain["com"][j] - O) + pri[:, None] * E
+        Jv = rev[:, None] * cross(E, chain["com"][b] - O) + pri[:, None] * E
         Jw = rev[:, None] * E
         return Jv, Jw
 
-    def _world_inertia(self, chain, j):
-        R = chain["R"][j]
-        return (R * self.segment_inertia[j]) @ R.T
+    def _world_inertia(self, chain, b):
+        R = chain["body_R"][b]
+        return (R * self.body_inertia[b]) @ R.T
 
     # ------------------------------------------------------------------ kinematics
+    @staticmethod
+    def _transforms(Rs, ps):
+        return [np.vstack([np.hstack([R, p.reshape(3, 1)]), np.array([[0.0, 0.0, 0.0, 1.0]])]) for R, p in zip(Rs, ps)]
+
     def segment_transforms(self, q):
-        """Base -> segment-tip 4x4 transforms, base to tip (eq. 3.4 composed)."""
+        """Base -> segment-tip 4x4 transforms, base to tip (eq. 3.4 composed): each segment's end
+        frame, z along the backbone there (at the midpoint placement, after the segment's joint)."""
         c = self._chain(q)
-        out = []
-        for R, p in zip(c["R"], c["tip"]):
-            out.append(np.vstack([np.hstack([R, p.reshape(3, 1)]), np.array([[0.0, 0.0, 0.0, 1.0]])]))
-        return out
+        e = self.segment_end_joint
+        return self._transforms(c["R"][e], c["origin"][e])
+
+    def body_transforms(self, q):
+        """Base -> body 4x4 transforms of every rigid body, base to tip: body b's cylinder of
+        length ``body_length[b]`` and radius ``body_radius[b]`` ends at its frame's origin and
+        lies along -z from there (``segment_transforms`` at the base placement; two half
+        segments per segment at the midpoint)."""
+        c = self._chain(q)
+        bj = self.body_joint
+        return self._transforms(c["R"][bj], c["origin"][bj])
 
     def backbone_points(self, q):
         """(S + 1, 3) base origin and segment tip positions [m], base to tip."""
         c = self._chain(q)
-        return np.vstack([np.zeros((1, 3)), c["tip"]])
+        return np.vstack([np.zeros((1, 3)), c["origin"][self.segment_end_joint]])
+
+    def joint_positions(self, q):
+        """(S, 3) positions of every segment's (u, v) joint [m], base to tip: the segment's base
+        at the base placement, its midpoint at the midpoint placement."""
+        c = self._chain(q)
+        return c["origins"][self.full_kind == _ROT_X]
 
     def tip_position(self, q):
         """Position of the last segment's tip [m]."""
-        return self._chain(q)["tip"][-1]
+        return self._chain(q)["origin"][-1]
 
     def section_bends(self, q):
         """Per section the summed (u, v) of its joints, and s when extensible: (N, 2) or (N, 3)."""
@@ -311,9 +388,9 @@ class PccModel:
         """M(q), eq. 3.10-3.13: sum_j J_j^T diag(m_j I3, I_j) J_j, projected by B."""
         c = self._chain(q)
         M = 0.0
-        for j in range(self.num_segments):
-            Jv, Jw = self._body_jacobians(c, j)
-            M = M + self.segment_mass[j] * (Jv @ Jv.T) + Jw @ self._world_inertia(c, j) @ Jw.T
+        for b in range(self.num_bodies):
+            Jv, Jw = self._body_jacobians(c, b)
+            M = M + self.body_mass[b] * (Jv @ Jv.T) + Jw @ self._world_inertia(c, b) @ Jw.T
         return self.B.T @ M @ self.B
 
     def mass_matrix_derivatives(self, q):
@@ -321,39 +398,39 @@ class PccModel:
         c = self._chain(q)
         E, O = c["axes"], c["origins"]
         nf = E.shape[0]
-        rev, pri, seg = self._is_revolute, self._is_prismatic, self._full_segment
+        rev, pri = self._is_revolute, self._is_prismatic
         f = np.arange(nf)
-        jac = [self._body_jacobians(c, j) for j in range(self.num_segments)]
-        inertia = [self._world_inertia(c, j) for j in range(self.num_segments)]
+        jac = [self._body_jacobians(c, b) for b in range(self.num_bodies)]
+        inertia = [self._world_inertia(c, b) for b in range(self.num_bodies)]
         dM_full = {}
         for g in self._active_full:
             e_g, o_g = E[g], O[g]
+            later = (f > g).astype(float)[:, None]
             # d(axis_f)/dq_g: joint g rotates every later axis (prismatic g rotates nothing).
-            dE = (rev[g] * (f > g))[:, None] * cross(e_g, E) if rev[g] else 0.0 * E
-            # d(origin_f)/dq_g: g moves the bases of later segments.
-            later = (seg > seg[g]).astype(float)[:, None]
+            dE = later * cross(e_g, E) if rev[g] else 0.0 * E
+            # d(origin_f)/dq_g: g moves (or turns about o_g) the origins of later joints.
             dO = later * (cross(e_g, O - o_g) if rev[g] else np.tile(e_g, (nf, 1)))
             total = 0.0
-            for j in range(self.num_segments):
-                mask = self._moves_body[j]
+            for b in range(self.num_bodies):
+                mask = self._moves_body[b]
                 if not mask[g]:
                     dc = 0.0 * e_g
-                    dI = 0.0 * inertia[j]
+                    dI = 0.0 * inertia[b]
                 elif rev[g]:
-                    dc = cross(e_g, c["com"][j] - o_g)
+                    dc = cross(e_g, c["com"][b] - o_g)
                     K = skew(e_g)
-                    dI = K @ inertia[j] - inertia[j] @ K
+                    dI = K @ inertia[b] - inertia[b] @ K
                 else:
                     dc = e_g
-                    dI = 0.0 * inertia[j]
+                    dI = 0.0 * inertia[b]
                 rmask = (mask * rev)[:, None]
                 pmask = (mask * pri)[:, None]
-                Jv, Jw = jac[j]
-                dJv = rmask * (cross(dE, c["com"][j] - O) + cross(E, dc - dO)) + pmask * dE
+                Jv, Jw = jac[b]
+                dJv = rmask * (cross(dE, c["com"][b] - O) + cross(E, dc - dO)) + pmask * dE
                 dJw = rmask * dE
-                m = self.segment_mass[j]
-                total = total + m * (dJv @ Jv.T + Jv @ dJv.T) + dJw @ inertia[j] @ Jw.T \
-                    + Jw @ dI @ Jw.T + Jw @ inertia[j] @ dJw.T
+                m = self.body_mass[b]
+                total = total + m * (dJv @ Jv.T + Jv @ dJv.T) + dJw @ inertia[b] @ Jw.T \
+                    + Jw @ dI @ Jw.T + Jw @ inertia[b] @ dJw.T
             dM_full[g] = total
         D = []
         for k in range(self.nq):
@@ -377,9 +454,9 @@ class PccModel:
         """G(q) = dP_g/dq, eq. 3.21 and 3.29 [N m or N]."""
         c = self._chain(q)
         G = 0.0
-        for j in range(self.num_segments):
-            Jv, _ = self._body_jacobians(c, j)
-            G = G - self.segment_mass[j] * (Jv @ self.gravity)
+        for b in range(self.num_bodies):
+            Jv, _ = self._body_jacobians(c, b)
+            G = G - self.body_mass[b] * (Jv @ self.gravity)
         return self.B.T @ G
 
     def elastic_forces(self, q):
@@ -401,7 +478,7 @@ class PccModel:
         """P_g + P_e, eq. 3.21-3.22 [J]; P_g = -sum m_j gravity . com_j (zero at the base)."""
         c = self._chain(q)
         q = np.asarray(q)
-        Pg = -sum(self.segment_mass[j] * (c["com"][j] @ self.gravity) for j in range(self.num_segments))
+        Pg = -sum(self.body_mass[b] * (c["com"][b] @ self.gravity) for b in range(self.num_bodies))
         dq = q - self.rest_q
         return Pg + 0.5 * dq @ (self.stiffness * dq)
 
@@ -420,53 +497,56 @@ class PccModel:
         qf = self.B @ q + self.b0
         qdf = self.B @ qd
         qddf = self.B @ qdd
-        S = self.num_segments
+        # Forward recursion over the full joints: angular velocity, angular and linear
+        # acceleration of every frame's origin, in that frame.
         w = np.zeros(3)
         dw = np.zeros(3)
         a = -self.gravity
-        links = []
-        for j in range(S):
-            u, v, length = qf[3 * j], qf[3 * j + 1], qf[3 * j + 2]
-            ud, vd, ld = qdf[3 * j], qdf[3 * j + 1], qdf[3 * j + 2]
-            udd, vdd, ldd = qddf[3 * j], qddf[3 * j + 1], qddf[3 * j + 2]
-            Ru, Rv = rot_x(u), rot_y(v)
-            # u joint (eq. 3.38-3.41, odd i): rotation about the parent's x axis.
-            w_u = Ru.T @ (w + _EX * ud)
-            dw_u = Ru.T @ (dw + _EX * udd + cross(w, _EX * ud))
-            a_u = Ru.T @ a
-            # v joint (even i): rotation about the u frame's y axis.
-            w_v = Rv.T @ (w_u + _EY * vd)
-            dw_v = Rv.T @ (dw_u + _EY * vdd + cross(w_u, _EY * vd))
-            a_v = Rv.T @ a_u
-            # Translation along z by the segment length (p* of eq. 3.40-3.41).
-            p = _EZ * length
-            a_b = a_v + cross(dw_v, p) + cross(w_v, cross(w_v, p)) + 2.0 * cross(w_v, _EZ * ld) + _EZ * ldd
-            # Centre of mass l0/2 behind the tip (s-hat of eq. 3.42-3.43).
-            r_c = -_EZ * (self.segment_rest_length[j] / 2.0)
-            a_c = a_b + cross(dw_v, r_c) + cross(w_v, cross(w_v, r_c))
-            inertia = self.segment_inertia[j]
-            F = self.segment_mass[j] * a_c  # eq. 3.44
-            N = inertia * dw_v + cross(w_v, inertia * w_v)  # eq. 3.45
-            links.append((Ru, Rv, p, r_c, F, N))
-            w, dw, a = w_v, dw_v, a_b
-        tau_full = [None] * (3 * S)
-        f_next = np.zeros(3)  # force/moment through the next segment's u joint, in its U frame
-        n_next = np.zeros(3)
-        Ru_next = np.eye(3)
-        for j in reversed(range(S)):
-            Ru, Rv, p, r_c, F, N = links[j]
-            # Body frame (segment tip), eq. 3.46-3.47: the next joint sits at this origin.
-            f_b = Ru_next @ f_next + F
-            n_b = Ru_next @ n_next + cross(r_c, F) + N
-            tau_full[3 * j + 2] = f_b[2]
-            # Across the translation to the v frame (origin at the segment base).
-            f_v = f_b
-            n_v = n_b + cross(p, f_b)
-            tau_full[3 * j + 1] = n_v[1]  # eq. 3.48, even i
-            f_next = Rv @ f_v
-            n_next = Rv @ n_v
-            tau_full[3 * j] = n_next[0]  # eq. 3.48, odd i
-            Ru_next = Ru
+        local = []  # (rotation or None, translation) of every full joint
+        wrench = [None] * len(self.full_kind)  # body force and moment about each frame's origin
+        bodies_at = {}
+        for b, f in enumerate(self.body_joint):
+            bodies_at.setdefault(f, []).append(b)
+        for f, kind in enumerate(self.full_kind):
+            x, xd, xdd = qf[f], qdf[f], qddf[f]
+            if kind == _SLIDE:
+                # Translation along z (p* of eq. 3.40-3.41).
+                p = _EZ * x
+                a = a + cross(dw, p) + cross(w, cross(w, p)) + 2.0 * cross(w, _EZ * xd) + _EZ * xdd
+                local.append((None, p))
+            else:
+                # u joint (eq. 3.38-3.41, odd i) about x, v joint (even i) about y.
+                axis, R = (_EX, rot_x(x)) if kind == _ROT_X else (_EY, rot_y(x))
+                dw = R.T @ (dw + axis * xdd + cross(w, axis * xd))
+                w = R.T @ (w + axis * xd)
+                a = R.T @ a
+                local.append((R, None))
+            force, moment = np.zeros(3), np.zeros(3)
+            for b in bodies_at.get(f, ()):
+                # Centre of mass behind the frame's origin (s-hat of eq. 3.42-3.43).
+                r_c = -_EZ * self.body_com_offset[b]
+                a_c = a + cross(dw, r_c) + cross(w, cross(w, r_c))
+                inertia = self.body_inertia[b]
+                F = self.body_mass[b] * a_c  # eq. 3.44
+                N = inertia * dw + cross(w, inertia * w)  # eq. 3.45
+                force = force + F
+                moment = moment + cross(r_c, F) + N
+            wrench[f] = (force, moment)
+        # Backward recursion (eq. 3.46-3.47): the wrench every joint transmits, about its frame's
+        # origin; the joint's generalized force is its component along the axis (eq. 3.48).
+        tau_full = [None] * len(self.full_kind)
+        f_next, n_next = np.zeros(3), np.zeros(3)
+        for f in reversed(range(len(self.full_kind))):
+            force, moment = wrench[f]
+            f_b = f_next + force
+            n_b = n_next + moment
+            R, p = local[f]
+            if R is None:
+                tau_full[f] = f_b[2]
+                f_next, n_next = f_b, n_b + cross(p, f_b)
+            else:
+                tau_full[f] = n_b[0] if self.full_kind[f] == _ROT_X else n_b[1]
+                f_next, n_next = R @ f_b, R @ n_b
         tau = self.B.T @ np.array(tau_full)
         return tau + self.elastic_forces(q) + self.damping_forces(qd)
 

@@ -44,7 +44,8 @@ from continuum_drake.validation import validate_config
 
 def slave_model(config):
     """The slave's ``PccModel``: the extensible 3-section OctArm, gravity-free (on its table)."""
-    return PccModel(OCTARM, config.segments_per_section, extensible=True, gravity=NO_GRAVITY)
+    return PccModel(OCTARM, config.segments_per_section, extensible=True, gravity=NO_GRAVITY,
+                    joint_placement=config.joint_placement)
 
 
 def rest_command(model):

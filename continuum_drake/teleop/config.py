@@ -14,6 +14,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from continuum_drake.haptoct import DeviceDynamics, ImpedanceParams, OperatorParams, default_scaling
 from continuum_drake.network import LinkParams, WaveParams
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, OCTARM
+from continuum_drake.pcc.model import JOINT_PLACEMENTS
 from continuum_drake.slave import MuscleParams, SlaveControllerParams, SurfaceParams
 from continuum_drake.validation import (
     require,
@@ -200,6 +201,8 @@ class TeleopConfig:
     """Update period of the discrete PccPlant slave [s]; 0 makes it continuous (then
     ``simulator_config`` integrates it)."""
     segments_per_section: int = 2
+    joint_placement: str = "base"
+    """The slave ``PccModel``'s joint placement: "base" (the dissertation's) or "midpoint"."""
     log_period: float = LOG_PERIOD
     """Sampling period of the signals the experiments log [s]."""
     channel: str = "direct"
@@ -227,6 +230,7 @@ class TeleopConfig:
         require_positive("haptic_rate", self.haptic_rate)
         require_nonnegative("slave_time_step", self.slave_time_step)
         require_int("segments_per_section", self.segments_per_section, 1)
+        require_choice("joint_placement", self.joint_placement, JOINT_PLACEMENTS)
         require_positive("log_period", self.log_period)
         require_choice("channel", self.channel, CHANNELS)
         require_positive("wave_pretension", self.wave_pretension)
