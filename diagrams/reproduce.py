@@ -27,6 +27,7 @@ RUNS = (  # (name, script, arguments); the output directory is appended per run
     ("search", "search_study.py", ["--out", "{out}/search"]),
     ("kmf", "kmf_tracking.py", ["--out", "{out}/kmf"]),
     ("planning", "planning.py", ["--out", "{out}/planning"]),
+    ("rod_theory", "rod_theory.py", ["--out", "{out}/rod_theory"]),
 )
 
 

@@ -120,8 +120,9 @@ class RodStudy:
     dynamic_segments: List[int] = field(default_factory=lambda: [4, 8, 16])
     """PCC segment counts of the PyElastica comparison (midpoint placement)."""
     pyelastica_elements: List[int] = field(default_factory=lambda: [20, 40, 80])
-    duration: float = 1.0
-    """Simulated time of the step-moment runs [s] (about 0.7 of the first period)."""
+    duration: float = 2.0
+    """Simulated time of the step-moment runs [s]: the moment acts for the first half (about 0.7
+    of the first period), then the rod vibrates freely."""
     end_moment: float = 1.0
     """Step end moment in units of EI / L (the static bend it gives, rad)."""
     quick: bool = False
@@ -142,7 +143,7 @@ class RodStudy:
 
     @classmethod
     def quick_study(cls):
-        return cls(segments=[2, 4, 8], dynamic_segments=[4, 8], pyelastica_elements=[20, 40], duration=0.3,
+        return cls(segments=[2, 4, 8], dynamic_segments=[4, 8], pyelastica_elements=[20, 40], duration=0.4,
                    quick=True)
 
 
@@ -188,14 +189,16 @@ def pcc_end_moment_error(rod, segments, moment, placement="midpoint"):
 
 
 # ----------------------------------------------------------------------------- dynamics
-def simulate_pcc_step(rod, segments, moment, duration, placement="midpoint", log_period=0.01):
+def simulate_pcc_step(rod, segments, moment, duration, placement="midpoint", log_period=0.01, release_time=None):
     """The PCC model of ``rod`` (no gravity, no damping) from rest, straight, under a step end
-    moment [N m] about y at t = 0 (the moment on every v joint). Integrated by Drake's RK3 at a
-    fixed step of 1 / omega_max (the model's highest bending frequency). Returns (times [s], tip
-    positions (T, 3) [m], wall time [s])."""
+    moment [N m] about y at t = 0 (the moment on every v joint), removed at ``release_time`` [s]
+    if given (free vibration after it). Integrated by Drake's RK3 at a fixed step of 1 / omega_max
+    (the model's highest bending frequency). Returns (times [s], tip positions (T, 3) [m], wall
+    time [s])."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
 
     from continuum_drake.pcc import PccPlant
 
@@ -204,7 +207,12 @@ def simulate_pcc_step(rod, segments, moment, duration, placement="midpoint", log
     plant = builder.AddSystem(PccPlant(model))
     tau = np.zeros(model.nq)
     tau[model.v_index] = moment
-    source = builder.AddSystem(ConstantVectorSource(tau))
+    if release_time is None:
+        source = builder.AddSystem(ConstantVectorSource(tau))
+    else:
+        end = max(duration, release_time) + 1.0
+        source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            [0.0, release_time, end], np.stack([tau, 0 * tau, 0 * tau], axis=1))))
     builder.Connect(source.get_output_port(), plant.GetInputPort("tau"))
     logger = LogVectorOutput(plant.GetOutputPort("tip_position"), builder, log_period)
     simulator = Simulator(builder.Build())
@@ -225,9 +233,11 @@ def pyelastica_time_step(rod, elements):
     return 0.5 * (rod.length / elements) / math.sqrt(rod.youngs_modulus / rod.density)
 
 
-def simulate_pyelastica_step(rod, elements, moment, duration, damping=0.0, log_period=0.01, moment_axis=(0, 1, 0)):
+def simulate_pyelastica_step(rod, elements, moment, duration, damping=0.0, log_period=0.01, moment_axis=(0, 1, 0),
+                             release_time=None):
     """PyElastica's Cosserat rod of ``rod`` (``elements`` elements, clamped at the origin along
-    +z) from rest under a step end moment [N m] about ``moment_axis`` (base frame) at t = 0, with
+    +z) from rest under a step end moment [N m] about ``moment_axis`` (base frame) at t = 0
+    (removed at ``release_time`` [s] if given), with
     PyElastica's ``AnalyticalLinearDamper`` at ``damping`` (0: none). PositionVerlet at the
     largest step at most ``pyelastica_time_step`` that divides ``log_period``. Returns (times [s], tip positions (T, 3) [m], wall time [s],
     directors (T, 3, 3, elements): each element's rotation, material to base frame)."""
@@ -236,12 +246,14 @@ def simulate_pyelastica_step(rod, elements, moment, duration, damping=0.0, log_p
     class EndMoment(ea.NoForces):
         """A moment on the last element, fixed in the base frame."""
 
-        def __init__(self, moment):
+        def __init__(self, moment, release):
             super().__init__()
             self.moment = np.asarray(moment, dtype=float)
+            self.release = math.inf if release is None else float(release)
 
         def apply_torques(self, system, time=0.0):
-            system.external_torques[:, -1] += system.director_collection[..., -1] @ self.moment
+            if time < self.release:
+                system.external_torques[:, -1] += system.director_collection[..., -1] @ self.moment
 
     class Simulation(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
         pass
@@ -255,7 +267,8 @@ def simulate_pyelastica_step(rod, elements, moment, duration, damping=0.0, log_p
     simulation.append(cosserat)
     simulation.constrain(cosserat).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
                                          constrained_director_idx=(0,))
-    simulation.add_forcing_to(cosserat).using(EndMoment, moment=moment * np.asarray(moment_axis, dtype=float))
+    simulation.add_forcing_to(cosserat).using(EndMoment, moment=moment * np.asarray(moment_axis, dtype=float),
+                                                  release=release_time)
     if damping > 0:
         simulation.dampen(cosserat).using(ea.AnalyticalLinearDamper, uniform_damping_constant=damping, time_step=dt)
     simulation.finalize()
