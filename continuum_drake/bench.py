@@ -449,6 +449,59 @@ def bench_planning(pairs=50):
     ]
 
 
+def bench_rod_theory(pyelastica_elements=40):
+    """The PCC chain against rod theory (``experiments.rod_validation``): the midpoint chain's tip
+    error against the exact elastica at 8 segments and its observed order between 8 and 16;
+    experiment 4 with midpoint joints against the same run with the dissertation's base joints;
+    and the PCC plant's real-time factor over PyElastica's on the soft rod's step end moment, at
+    matched static tip accuracy against the exact arc (the fewest midpoint segments whose error is
+    no larger than PyElastica's at ``pyelastica_elements`` elements, settled with its damper)."""
+    from continuum_drake.experiments.pcc_steps import TABLE_3_2, run_experiment
+    from continuum_drake.experiments.rod_validation import (
+        LOAD_CASES,
+        SLENDER_ROD,
+        SOFT_ROD,
+        cantilever_errors,
+        end_moment_tip,
+        observed_order,
+        pcc_end_moment_error,
+        simulate_pcc_step,
+        simulate_pyelastica_step,
+    )
+
+    errors, _ = cantilever_errors(SLENDER_ROD, LOAD_CASES[0], "midpoint", [8, 16])
+    order = observed_order([8, 16], errors)[0]
+
+    def best_rtf(placement, repeats=3):
+        return max(run_experiment(TABLE_3_2[3], joint_placement=placement)[3]["real_time_factor"]
+                   for _ in range(repeats))
+
+    base_rtf, midpoint_rtf = best_rtf("base"), best_rtf("midpoint")
+
+    rod, moment, duration = SOFT_ROD, SOFT_ROD.EI / SOFT_ROD.length, 2.0
+    _, settled, _, _ = simulate_pyelastica_step(rod, pyelastica_elements, moment, 4.0, damping=10.0)
+    pyelastica_error = float(np.linalg.norm(settled[-1] - end_moment_tip(rod, moment))) / rod.length
+    segments = next(n for n in range(1, 65) if pcc_end_moment_error(rod, n, moment) <= pyelastica_error)
+    pcc_wall = min(simulate_pcc_step(rod, segments, moment, duration)[2] for _ in range(3))
+    pyelastica_wall = min(simulate_pyelastica_step(rod, pyelastica_elements, moment, duration)[2] for _ in range(2))
+    pcc_rtf, pyelastica_rtf = duration / pcc_wall, duration / pyelastica_wall
+    return [
+        result("pcc_midpoint_tip_error_8seg", errors[0], "fraction of L",
+               "cantilever under its own weight (w L^3 / EI = 6), midpoint joints, 8 segments, against the exact "
+               "elastica; target <= 0.01"),
+        result("pcc_convergence_order", order, "order", "observed order of that error between 8 and 16 segments; "
+               "target >= 1.8"),
+        result("pcc_rtf_2section_midpoint", midpoint_rtf, "sim s / wall s",
+               f"experiment 4 with midpoint joints; ratio over the base joints' run ({base_rtf:.1f} x real time) "
+               "in the same process; target within 10%", midpoint_rtf / base_rtf),
+        result("pcc_vs_pyelastica_rtf", pcc_rtf / pyelastica_rtf, "ratio",
+               f"soft rod, undamped step end moment, 2 s: PccPlant midpoint {segments} segments, RK3 at 1/omega_max "
+               f"({pcc_rtf:.1f} x real time) over PyElastica {pyelastica_elements} elements, PositionVerlet "
+               f"({pyelastica_rtf:.2f} x); static tip error against the arc {pcc_end_moment_error(rod, segments, moment):.1e} "
+               f"and {pyelastica_error:.1e} of L", pcc_rtf / pyelastica_rtf),
+    ]
+
+
 def _sleep_loop_late_fraction(duration, period=0.0004, late=0.002):
     """Fraction of ticks more than ``late`` s late of a bare Python loop that sleeps to a
     ``period`` schedule for ``duration`` s: what this machine allows any Python loop."""
@@ -514,7 +567,8 @@ def bench_distributed(duration=60.0):
 
 
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
-              bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning, bench_sweep_executors, bench_mujoco]
+              bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning, bench_sweep_executors, bench_mujoco,
+              bench_rod_theory]
 
 
 def format_table(report):
