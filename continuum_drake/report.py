@@ -222,6 +222,16 @@ def _centring(out):
     return f"expected view quality where the policy settles: {plain:.3f} -> {centred:.3f}", centred > plain
 
 
+def _rod_theory(out):
+    statics = _json(out, "rod_theory/summary.json")["statics"]
+    worst_mid = min(min(v["midpoint"]["observed_order"]) for v in statics.values())
+    worst_base = max(max(abs(p - 1) for p in v["base"]["observed_order"][-2:]) for v in statics.values())
+    weight = statics["weight"]["midpoint"]
+    at8 = weight["tip_error_fraction_of_L"][weight["segments"].index(8)]
+    return (f"midpoint joints: order >= {worst_mid:.2f} over every load case, tip error {at8:.2%} of L at 8 "
+            f"segments; base joints within {worst_base:.2f} of order 1", worst_mid > 1.8 and at8 < 0.01 and worst_base < 0.15)
+
+
 CLAIMS = (
     Claim("Fig. 2.9", "Beyond the maximum length the HaptOct pulls every distal cable back with a force the operator feels (about 3 N and more).",
           ("teleoperation/max_length_forces.png",), _max_length),
@@ -262,6 +272,8 @@ CLAIMS = (
           ("kmf/6dof_lemniscate.png",), _kmf("6dof", "lemniscate"), True),
     Claim("Leak fault", "(Beyond) With distal muscle 1 leaking, KMF 3 DoF still completes the line.",
           ("kmf/3dof_line_leak.png",), _kmf("3dof", "line", leak=True), True),
+    Claim("Rod theory", "(Beyond) Joints at the segments' midpoints converge to the exact elastica at second order (8 segments within 1% of L); the dissertation's base joints at first order.",
+          ("rod_theory/statics.png", "rod_theory/dynamics.png"), _rod_theory, True),
     Claim("Centring feature", "(Beyond) The goal-centring feature moves the search policy to the best view.",
           ("search/centring_occupancy.png",), _centring, True),
 )

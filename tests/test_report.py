@@ -78,7 +78,8 @@ def _verdict_cell(page, ref):
 def test_claims_live_in_one_out_subdirectory_each():
     for claim in CLAIMS:
         assert {f.split("/")[0] for f in claim.figures} == {claim.source}
-    assert {c.source for c in CLAIMS} == {"teleoperation", "pcc", "estimator", "delay_stability", "kmf", "search"}
+    assert {c.source for c in CLAIMS} == {"teleoperation", "pcc", "estimator", "delay_stability", "kmf", "search",
+                                          "rod_theory"}
 
 
 def test_report_builds_from_an_empty_out_dir_with_every_row_not_run(tmp_path, capsys):
