@@ -99,12 +99,39 @@ def master_one_round_trip_earlier(result):
     return master_earlier(result, result.config.master_to_slave.delay + result.config.slave_to_master.delay)
 
 
+def felt_force_lag(result):
+    """How long after the slave's contact [s] its force is felt: a round trip after the command
+    that caused it, one way after the contact (direct and wave channels); the model-mediated
+    master renders the model of the contact where the master is now, a one-way delay before the
+    slave gets there (a negative lag)."""
+    one_way = result.config.slave_to_master.delay
+    return -result.config.master_to_slave.delay if result.config.channel == "model_mediated" else one_way
+
+
+def master_when_commanded(result):
+    """The master configuration that caused the force felt at each sample: one round trip earlier
+    (direct and wave channels), the present one (model-mediated: rendered locally)."""
+    if result.config.channel == "model_mediated":
+        return result.signals["master_configuration"]
+    return master_one_round_trip_earlier(result)
+
+
+def shifted(signal, samples):
+    """``signal`` (T, ...) delayed by ``samples`` (> 0: the value ``samples`` earlier; < 0: later),
+    padded with its first or last value."""
+    if samples == 0:
+        return signal
+    if samples > 0:
+        return np.concatenate([np.repeat(signal[:1], samples, axis=0), signal[: len(signal) - samples]])
+    return np.concatenate([signal[-samples:], np.repeat(signal[-1:], -samples, axis=0)])
+
+
 def inferred_obstacle_direction(result):
     """(u, v) unit vector: the force-weighted mean of the master's distal bending directions,
-    each force paired with the direction commanded one round trip earlier; None when no force
-    was felt while the section was bent."""
+    each force paired with the direction that caused it (``master_when_commanded``); None when
+    no force was felt while the section was bent."""
     forces = felt_forces(result)
-    q_then = master_one_round_trip_earlier(result)
+    q_then = master_when_commanded(result)
     u, v = q_then[:, 3 * DISTAL], q_then[:, 3 * DISTAL + 1]
     theta = np.hypot(u, v)
     weights = forces.sum(axis=1) * (theta > 0.1)  # every cable: the slave's whole body reports the contact
@@ -149,7 +176,9 @@ def summarize(result):
             summary["cable3_max_N"] = float(distal[:, 2].max())
         elif "contact_force" in s:
             magnitude = forces.sum(axis=1)
-            contact = s["contact_force"][:, 0] > 0
+            period = result.times[1] - result.times[0] if len(result.times) > 1 else 1.0
+            # The slave's contact that the felt force reports (``felt_force_lag``).
+            contact = shifted(s["contact_force"][:, 0], int(round(felt_force_lag(result) / period))) > 0
             impulse = magnitude.sum()
             summary["contact_force_fraction"] = float(magnitude[contact].sum() / impulse) if impulse > 0 else 0.0
             summary["max_contact_force_N"] = float(s["contact_force"].max())

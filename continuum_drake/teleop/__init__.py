@@ -13,12 +13,14 @@ from continuum_drake.teleop.builders import (
     CHANNEL_BUILDERS,
     AddDirectChannel,
     AddHaptOctMaster,
+    AddModelMediatedChannel,
     AddOctArmSlave,
     AddTeleoperation,
     AddWaveChannel,
     DirectChannel,
     HaptOctMaster,
     MakeTeleoperation,
+    ModelMediatedChannel,
     OctArmSlave,
     Teleoperation,
     WaveChannel,
@@ -46,7 +48,7 @@ __getattr__ = moved_names(__name__, _MOVED_TO_EXPERIMENTS, "continuum_drake.expe
 
 
 __all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "LOGGED_PORTS", "SLAVE_TIME_STEP", "AddDirectChannel",
-           "AddHaptOctMaster", "AddOctArmSlave", "AddTeleoperation", "AddWaveChannel", "DirectChannel",
+           "AddHaptOctMaster", "AddModelMediatedChannel", "ModelMediatedChannel", "AddOctArmSlave", "AddTeleoperation", "AddWaveChannel", "DirectChannel",
            "ExtensionIntent", "HaptOctMaster", "HoldIntent", "MakeTeleoperation", "OctArmSlave", "SweepIntent",
            "Teleoperation", "TeleopConfig", "TeleopRun", "WaveChannel", "build_teleoperation_diagram", "master_hold",
            "rest_command", "simulate_teleoperation", "slave_model"]

@@ -1,6 +1,7 @@
 """Builders of the Fig. 2.7 teleoperation loop, in the style of RussTedrake/manipulation's
 ``MakeHardwareStation``: ``AddHaptOctMaster`` and ``AddOctArmSlave`` add one side each to a
-caller's ``DiagramBuilder``; ``AddDirectChannel`` or ``AddWaveChannel`` joins them;
+caller's ``DiagramBuilder``; ``AddDirectChannel``, ``AddWaveChannel`` or
+``AddModelMediatedChannel`` joins them;
 ``MakeTeleoperation`` builds the whole loop as a ``Diagram`` with exported, named ports.
 
 Each ``Add...`` returns a frozen dataclass of handles whose field names equal the names of the
@@ -23,7 +24,7 @@ from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Adder, AffineSystem, ConstantVectorSource, MatrixGain
+from pydrake.systems.primitives import Adder, AffineSystem, ConstantVectorSource, Demultiplexer, MatrixGain, Multiplexer
 
 from continuum_drake.haptoct import (
     HaptOctDevice,
@@ -34,7 +35,8 @@ from continuum_drake.haptoct import (
     error_to_master_matrix,
 )
 from continuum_drake.kinematics import block_tendon_jacobian, tendon_lengths
-from continuum_drake.network import NetworkLink, WaveVariableLink
+from continuum_drake.network import EnvironmentEstimator, ModelRenderer, NetworkLink, WaveVariableLink
+from continuum_drake.network.model_mediated import MODEL_SIZE
 from continuum_drake.params import HAPTOCT, NO_GRAVITY, OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.slave import PlanarSurface, SlaveController, make_muscle_actuation, make_pressure_saturation
@@ -92,6 +94,21 @@ class WaveChannel:
     cable_velocity: MatrixGain
     wave_command: AffineSystem
     slave_position: AffineSystem
+    no_error: ConstantVectorSource
+    cable_force_sum: Adder
+
+
+@dataclass(frozen=True)
+class ModelMediatedChannel:
+    """Handles of ``AddModelMediatedChannel``."""
+
+    link_master_to_slave: NetworkLink
+    link_slave_to_master: NetworkLink
+    environment_estimator: EnvironmentEstimator
+    slave_bends: MatrixGain
+    model_message: Multiplexer
+    model_unpack: Demultiplexer
+    model_renderer: ModelRenderer
     no_error: ConstantVectorSource
     cable_force_sum: Adder
 
@@ -222,7 +239,62 @@ def AddWaveChannel(builder, master, slave, config):
     return WaveChannel(wave, velocity, command, position, no_error, total)
 
 
-CHANNEL_BUILDERS = {"direct": AddDirectChannel, "wave": AddWaveChannel}
+def AddModelMediatedChannel(builder, master, slave, config):
+    """Join ``master`` and ``slave`` (None: a slave at rest, no model) by model-mediated
+    teleoperation (``network.model_mediated``): the master's command forward over one
+    ``NetworkLink``; back over the other, the slave's ``EnvironmentEstimator`` model (from the
+    surface's generalized contact forces and the command the slave received) and its section's
+    reached bends; the master's ``ModelRenderer`` renders the model at the haptic rate, added to the
+    impedance's local terms (max length, bounds), and the slave error is not displayed. Returns
+    ``ModelMediatedChannel``."""
+    model = slave_model(config)
+    n = 3 * HAPTOCT.num_sections
+    estimator_params, renderer_params = config.environment_estimator, config.model_renderer
+    section = estimator_params.section
+    forward = builder.AddNamedSystem("link_master_to_slave",
+                                     NetworkLink(n, config.master_to_slave, initial=rest_command(model)))
+    back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(MODEL_SIZE + 2, config.slave_to_master))
+    estimator = builder.AddNamedSystem("environment_estimator", EnvironmentEstimator(model, estimator_params))
+    # The section's reached (U, V) from the slave's section bends (3N: U, V, s per section).
+    select = np.zeros((2, n))
+    select[0, 3 * section], select[1, 3 * section + 1] = 1.0, 1.0
+    error_bends = builder.AddNamedSystem("slave_bends", MatrixGain(select))
+    message = builder.AddNamedSystem("model_message", Multiplexer([MODEL_SIZE, 2]))
+    unpack = builder.AddNamedSystem("model_unpack", Demultiplexer([MODEL_SIZE, 2]))
+    renderer = builder.AddNamedSystem("model_renderer", ModelRenderer(renderer_params, rate=config.haptic_rate))
+    no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
+    total = builder.AddNamedSystem("cable_force_sum", Adder(2, n))
+    builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
+    builder.Connect(estimator.GetOutputPort("model"), message.get_input_port(0))
+    builder.Connect(error_bends.get_output_port(0), message.get_input_port(1))
+    builder.Connect(message.get_output_port(0), back.GetInputPort("input"))
+    builder.Connect(back.GetOutputPort("output"), unpack.get_input_port(0))
+    builder.Connect(unpack.get_output_port(0), renderer.GetInputPort("model"))
+    builder.Connect(unpack.get_output_port(1), renderer.GetInputPort("slave_bends"))
+    builder.Connect(master.haptoct_device.GetOutputPort("cable_lengths"), renderer.GetInputPort("cable_lengths"))
+    builder.Connect(no_error.get_output_port(0), master.impedance.GetInputPort("slave_error"))
+    builder.Connect(master.impedance.GetOutputPort("cable_forces"), total.get_input_port(0))
+    builder.Connect(renderer.GetOutputPort("cable_forces"), total.get_input_port(1))
+    builder.Connect(total.get_output_port(0), master.haptoct_device.GetInputPort("cable_forces"))
+    if slave is not None:
+        builder.Connect(forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command"))
+        builder.Connect(forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age"))
+        builder.Connect(forward.GetOutputPort("output"), estimator.GetInputPort("command"))
+        builder.Connect(slave.octarm.GetOutputPort("section_bends"), error_bends.get_input_port(0))
+        if slave.surface is not None:
+            builder.Connect(slave.surface.GetOutputPort("generalized_force"), estimator.GetInputPort("contact_forces"))
+        else:
+            free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
+            builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
+    else:
+        builder.Connect(forward.GetOutputPort("output"), estimator.GetInputPort("command"))
+        free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
+        builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
+        builder.Connect(forward.GetOutputPort("output"), error_bends.get_input_port(0))
+    return ModelMediatedChannel(forward, back, estimator, error_bends, message, unpack, renderer, no_error, total)
+
+
+CHANNEL_BUILDERS = {"direct": AddDirectChannel, "wave": AddWaveChannel, "model_mediated": AddModelMediatedChannel}
 """``TeleopConfig.channel`` -> the ``Add...Channel`` function that builds it."""
 
 MASTER_PORTS = ("cable_forces", "master_configuration", "master_velocity", "master_cable_lengths", "hand_force",
@@ -261,6 +333,12 @@ def AddTeleoperation(builder, config):
         ports["cable_forces"] = master.impedance.GetOutputPort("cable_forces")
         ports["felt_slave_error"] = channel.error_to_master.get_output_port(0)
         slave_command = channel.link_master_to_slave.GetOutputPort("output")
+    elif config.channel == "model_mediated":
+        ports["cable_forces"] = channel.cable_force_sum.get_output_port(0)
+        ports["felt_slave_error"] = channel.model_renderer.GetOutputPort("cable_forces")
+        ports["environment_model"] = channel.environment_estimator.GetOutputPort("model")
+        ports["rendered_model"] = channel.model_renderer.GetOutputPort("rendered_model")
+        slave_command = channel.link_master_to_slave.GetOutputPort("output")
     else:
         ports["cable_forces"] = channel.cable_force_sum.get_output_port(0)
         ports["felt_slave_error"] = channel.wave_variable_link.GetOutputPort("master_force")
@@ -297,7 +375,10 @@ def MakeTeleoperation(config=None):
     * with the slave: ``slave_command`` (3N, what reaches the slave controller),
       ``slave_state`` (the plant's [q, qd]), ``slave_section_bends`` (3N), ``slave_tendon_lengths``
       (3N [m]), ``pressures`` (3N saturated muscle pressures [Pa]), ``watchdog`` (1);
-    * with a surface: ``contact_force`` (1 [N]); wave channel: ``observed_energy`` (1 [J]).
+    * with a surface: ``contact_force`` (1 [N]); wave channel: ``observed_energy`` (1 [J]);
+      model-mediated channel: ``environment_model`` (the slave's estimate, ``MODEL_FIELDS``) and
+      ``rendered_model`` (the master's rendering: weight, normal, offset), and
+      ``felt_slave_error`` is the rendered cable forces [N].
 
     Add loggers, visualisers or other systems to it by adding the Diagram to your own builder
     (or, for the fastest runs, call ``AddTeleoperation`` on your builder).

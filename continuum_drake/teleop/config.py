@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from continuum_drake.haptoct import DeviceDynamics, ImpedanceParams, OperatorParams, default_scaling
-from continuum_drake.network import LinkParams, WaveParams
+from continuum_drake.network import EstimatorParams, LinkParams, RendererParams, WaveParams
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, OCTARM
 from continuum_drake.pcc.model import JOINT_PLACEMENTS
 from continuum_drake.slave import MuscleParams, SlaveControllerParams, SurfaceParams
@@ -27,9 +27,10 @@ from continuum_drake.validation import (
     require_vector,
 )
 
-CHANNELS = ("direct", "wave")
+CHANNELS = ("direct", "wave", "model_mediated")
 """The channels between master and slave: "direct" (position forward, error force back, 2.2.6)
-and "wave" (wave variables per cable with a passivity controller)."""
+"wave" (wave variables per cable with a passivity controller) and "model_mediated" (the slave
+sends a model of what it touches, the master renders it locally)."""
 
 SLAVE_TIME_STEP = 0.002
 """Default update period of the discrete slave plant [s] (5 haptic periods)."""
@@ -210,6 +211,10 @@ class TeleopConfig:
     wave: WaveParams = field(default_factory=WaveParams)
     wave_pretension: float = 3.0
     """Cable pretension of the wave scheme [N] (keeps its bilateral forces inside [0, limit])."""
+    environment_estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    """The slave's environment estimator (model-mediated channel)."""
+    model_renderer: RendererParams = field(default_factory=RendererParams)
+    """The master's model renderer (model-mediated channel)."""
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
     """Drake's integrator settings (applied with ``ApplySimulatorConfig``)."""
 
@@ -223,7 +228,8 @@ class TeleopConfig:
         for name, cls in (("impedance", ImpedanceParams), ("device", DeviceDynamics), ("operator", OperatorParams),
                           ("master_to_slave", LinkParams), ("slave_to_master", LinkParams),
                           ("slave_controller", SlaveControllerParams), ("muscles", MuscleParams),
-                          ("wave", WaveParams), ("simulator_config", SimulatorConfig)):
+                          ("wave", WaveParams), ("simulator_config", SimulatorConfig),
+                          ("environment_estimator", EstimatorParams), ("model_renderer", RendererParams)):
             require_instance(name, getattr(self, name), cls)
         if self.surface is not None:
             require_instance("surface", self.surface, SurfaceParams)

@@ -14,7 +14,7 @@ from continuum_drake.teleop.config import TeleopConfig
 
 LOGGED_PORTS = ("cable_forces", "master_configuration", "master_cable_lengths", "hand_force", "felt_slave_error",
                 "slave_command", "slave_state", "slave_section_bends", "pressures", "watchdog", "contact_force",
-                "observed_energy")
+                "observed_energy", "environment_model", "rendered_model", "master_velocity")
 """The exported ports ``simulate_teleoperation`` logs by default (those the diagram has). Each
 logged port is evaluated every ``log_period``; logging every port costs about 15% of the run."""
 
