@@ -21,7 +21,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, numeric_value, values
 from continuum_drake.errors import system_error
-from continuum_drake.validation import require_fields, require_nonnegative
+from continuum_drake.validation import require, require_fields, require_nonnegative
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import P_MAX
 from continuum_drake.pcc import PccModel
@@ -340,9 +340,18 @@ class SurfaceParams:
     """Contact damping [N s/m] per backbone point (only while penetrating, never pulling)."""
     radius: List[float] = field(default_factory=list)
     """Per backbone point, the backbone's radius [m] to add to the point's clearance; () = 0."""
+    since: Optional[float] = None
+    """The plane exists from this time on [s] (None: from the start)."""
+    until: Optional[float] = None
+    """The plane is gone from this time on [s] (None: never)."""
 
     def __post_init__(self):
-        require_fields(self)
+        require_fields(self, skip=("since", "until"))
+        for name in ("since", "until"):
+            if getattr(self, name) is not None:
+                require(name, getattr(self, name), accepted="a finite time [s] or None")
+        if self.since is not None and self.until is not None and not self.since < self.until:
+            raise ValueError(f"since must be before until, got since={self.since}, until={self.until}")
         n = np.asarray(self.normal, dtype=float)
         if n.shape != (3,) or not np.isclose(np.linalg.norm(n), 1.0):
             raise ValueError(f"normal must be a unit 3-vector, got {self.normal}")
@@ -367,7 +376,8 @@ def PlanarSurface_(T):
         ``state`` is the PccPlant's [q; qd]. Each segment tip (the backbone points after the
         base) that penetrates the plane by delta > 0 is pushed out along the normal with
         max(0, k delta + b delta_dot) [N]; ``generalized_force`` (nq) = sum J_k^T f_k, for the
-        plant's ``external_forces``; ``contact_force`` (1) the total normal force [N].
+        plant's ``external_forces``; ``contact_force`` (1) the total normal force [N]. Outside
+        [``since``, ``until``) the plane is absent (both zero).
         Kinematics from Drake's multibody algebra on an internal MultibodyPlant and context of
         the system's scalar type (float or AutoDiffXd: ``ToAutoDiffXd`` carries derivatives
         through the contact; which points touch is decided on the values).
@@ -414,6 +424,9 @@ def PlanarSurface_(T):
             x = self._state.Eval(context)
             if not all_finite(x):
                 raise system_error(self, "input port 'state' is not finite", context, str(values(x)))
+            t, since, until = numeric_value(context.get_time()), self.params.since, self.params.until
+            if (since is not None and t < since) or (until is not None and t >= until):
+                return self._zero, self._zero_total
             plant, pc = self._plant, self._context
             plant.SetPositionsAndVelocities(pc, self._P2 @ x + self._p02)
             poses = self._poses.Eval(pc)

@@ -67,14 +67,15 @@ class HaptOctMaster:
 
 @dataclass(frozen=True)
 class OctArmSlave:
-    """Handles of ``AddOctArmSlave`` (``surface`` None without a plane)."""
+    """Handles of ``AddOctArmSlave`` (``surface`` None without a plane; with ``extra_surfaces``,
+    the system "surfaces" that sums every plane's outputs)."""
 
     model: PccModel
     octarm: PccPlant
     slave_controller: SlaveController
     pressure_saturation: LeafSystem
     muscles: LeafSystem
-    surface: Optional[PlanarSurface]
+    surface: Optional[LeafSystem]
 
 
 @dataclass(frozen=True)
@@ -162,8 +163,37 @@ def AddOctArmSlave(builder, config):
     if config.surface is not None:
         surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
         builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
+        if config.extra_surfaces:
+            surface = _AddSurfaces(builder, model, plant, surface, config.extra_surfaces)
         builder.Connect(surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces"))
     return OctArmSlave(model, plant, controller, saturation, muscles, surface)
+
+
+class _SurfaceSum(LeafSystem):
+    """The sum of several ``PlanarSurface``s' outputs, with their port names."""
+
+    def __init__(self, nq, count):
+        super().__init__()
+        self._forces = [self.DeclareVectorInputPort(f"generalized_force_{k}", nq) for k in range(count)]
+        self._totals = [self.DeclareVectorInputPort(f"contact_force_{k}", 1) for k in range(count)]
+        self.DeclareVectorOutputPort("generalized_force", nq,
+                                     lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._forces)))
+        self.DeclareVectorOutputPort("contact_force", 1,
+                                     lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._totals)))
+
+
+def _AddSurfaces(builder, model, plant, first, extra):
+    """``first`` and a ``PlanarSurface`` per ``extra`` SurfaceParams, summed (system "surfaces")."""
+    planes = [first]
+    for k, params in enumerate(extra):
+        plane = builder.AddNamedSystem(f"surface_{k + 1}", PlanarSurface(model, params))
+        builder.Connect(plant.GetOutputPort("state"), plane.GetInputPort("state"))
+        planes.append(plane)
+    total = builder.AddNamedSystem("surfaces", _SurfaceSum(model.nq, len(planes)))
+    for k, plane in enumerate(planes):
+        builder.Connect(plane.GetOutputPort("generalized_force"), total.GetInputPort(f"generalized_force_{k}"))
+        builder.Connect(plane.GetOutputPort("contact_force"), total.GetInputPort(f"contact_force_{k}"))
+    return total
 
 
 def AddDirectChannel(builder, master, slave, config):

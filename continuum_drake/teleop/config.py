@@ -190,6 +190,9 @@ class TeleopConfig:
     slave_controller: SlaveControllerParams = field(default_factory=SlaveControllerParams)
     muscles: MuscleParams = field(default_factory=MuscleParams)
     surface: Optional[SurfaceParams] = None
+    extra_surfaces: List[SurfaceParams] = field(default_factory=list)
+    """More planes beside ``surface`` (e.g. one that appears during the run); their contact
+    forces add to its."""
     """The plane the slave lies against (experiment 3), or None."""
     with_slave: bool = True
     """False for the purely virtual experiments (1, 2): the slave error is then zero."""
@@ -233,6 +236,10 @@ class TeleopConfig:
             require_instance(name, getattr(self, name), cls)
         if self.surface is not None:
             require_instance("surface", self.surface, SurfaceParams)
+        for k, extra in enumerate(self.extra_surfaces):
+            require_instance(f"extra_surfaces[{k}]", extra, SurfaceParams)
+        if self.extra_surfaces and self.surface is None:
+            raise ValueError("extra_surfaces needs a surface")
         require_positive("haptic_rate", self.haptic_rate)
         require_nonnegative("slave_time_step", self.slave_time_step)
         require_int("segments_per_section", self.segments_per_section, 1)
