@@ -502,6 +502,29 @@ def bench_rod_theory(pyelastica_elements=40):
     ]
 
 
+def bench_model_mediated():
+    """Model-mediated teleoperation in experiment 3 at its full length (``experiments.channels``):
+    the obstacle direction error and the largest felt cable force during contact at 2 s one-way
+    delay, and the felt contact stiffness over the wave channel's at 0.5 s."""
+    from continuum_drake.experiments.channels import ChannelStudy, run_channel_case
+
+    study = ChannelStudy()
+    at_2s, run = run_channel_case(study, "model_mediated", 2.0, 0.0)
+    mmt, _ = run_channel_case(study, "model_mediated", 0.5, 0.0)
+    wave, _ = run_channel_case(study, "wave", 0.5, 0.0)
+    ratio = mmt["felt_contact_stiffness_N_per_m"] / wave["felt_contact_stiffness_N_per_m"]
+    return [
+        result("mmt_direction_error_deg_2s", at_2s["obstacle_direction_error_deg"], "deg",
+               f"experiment 3, {study.duration:g} s, model-mediated, 2 s one-way delay "
+               f"({run.real_time_factor:.1f} x real time); target <= 10"),
+        result("mmt_contact_force_N_2s", at_2s["felt_contact_force_N"], "N",
+               "largest felt cable force while the slave touches, same run; target >= 2"),
+        result("mmt_felt_stiffness_ratio", ratio, "ratio",
+               f"felt contact stiffness at 0.5 s: model-mediated {mmt['felt_contact_stiffness_N_per_m']:.3g} N/m over "
+               f"wave {wave['felt_contact_stiffness_N_per_m']:.3g} N/m; target >= 20", ratio),
+    ]
+
+
 def _sleep_loop_late_fraction(duration, period=0.0004, late=0.002):
     """Fraction of ticks more than ``late`` s late of a bare Python loop that sleeps to a
     ``period`` schedule for ``duration`` s: what this machine allows any Python loop."""
@@ -568,7 +591,7 @@ def bench_distributed(duration=60.0):
 
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
               bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning, bench_sweep_executors, bench_mujoco,
-              bench_rod_theory]
+              bench_rod_theory, bench_model_mediated]
 
 
 def format_table(report):

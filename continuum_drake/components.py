@@ -60,6 +60,8 @@ def _diagrams():
 
     yield "teleoperation", MakeTeleoperation(experiment_config("unknown_obstacle", 0.1))
     yield "teleoperation (wave)", MakeTeleoperation(experiment_config("unknown_obstacle", 0.5, channel="wave"))
+    yield "teleoperation (model-mediated)", MakeTeleoperation(
+        experiment_config("unknown_obstacle", 2.0, channel="model_mediated"))
     yield "master program", _distributed("master", experiment_config("unknown_obstacle", 0.1))
     yield "slave program", _distributed("slave", experiment_config("unknown_obstacle", 0.1))
     yield "KMF", MakeKmfDiagram(KmfConfig(goals=line_path()[:2].tolist()))

@@ -28,6 +28,7 @@ RUNS = (  # (name, script, arguments); the output directory is appended per run
     ("kmf", "kmf_tracking.py", ["--out", "{out}/kmf"]),
     ("planning", "planning.py", ["--out", "{out}/planning"]),
     ("rod_theory", "rod_theory.py", ["--out", "{out}/rod_theory"]),
+    ("channels", "channels.py", ["--out", "{out}/channels"]),
 )
 
 
