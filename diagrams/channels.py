@@ -5,8 +5,9 @@ second obstacle appearing.
 
 Writes under out/channels/: channels.csv and channels.md (every metric of ``METRICS`` per
 channel, delay and jitter), channels.png (the metrics against delay), failures.png (felt force,
-slave contact and the rendered model's weight over time around the change), summary.json and
-run.json; prints the table.
+slave contact and the rendered model's weight over time around the change), summary.json (with
+the nonlinear check of the model updates: stable or not over update gains, rates and delays)
+and run.json; prints the table.
 
     python diagrams/channels.py [--out out/channels] [--quick] [--config FILE.yaml] [--print-config]
 """
@@ -33,6 +34,7 @@ from continuum_drake.experiments.channels import (  # noqa: E402
     failure_config,
     felt_model_recovery,
     run_channel_case,
+    update_stability,
     wrong_feel_runs,
 )
 from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
@@ -143,7 +145,11 @@ def main(argv=None):
     save_figure_atomic(plot_metrics(rows, settings), os.path.join(args.out, "channels.png"), dpi=110)
     fig, failures = run_failures(settings, print)
     save_figure_atomic(fig, os.path.join(args.out, "failures.png"), dpi=110)
-    summary = {"quick": settings.quick, "cases": rows, "failures": failures}
+    stability = update_stability(settings, lambda done, total, row: print(
+        f"update stability [{done}/{total}] delay {row['delay_s']:g} s, gain {row['update_gain_rad_per_s']:g} rad/s, "
+        f"rate {row['update_rate_Hz']:g} Hz: stable {row['stable']}, chatter {row['chatter_N']:.3f} N, "
+        f"direction error {row['obstacle_direction_error_deg']:.1f} deg"))
+    summary = {"quick": settings.quick, "cases": rows, "failures": failures, "update_stability": stability}
     write_text_atomic(os.path.join(args.out, "summary.json"),
                       json.dumps(summary, indent=2, default=lambda x: None if isinstance(x, float) and math.isnan(x) else x))
     finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)

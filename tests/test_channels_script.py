@@ -27,6 +27,7 @@ def test_quick_channels_run(tmp_path, capsys):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["failures"]) == {"moving_obstacle", "second_obstacle"}
+    assert len(summary["update_stability"]) == 2 and all(r["stable"] for r in summary["update_stability"])
     record = json.loads((out / "run.json").read_text())
     assert record["quick"] is True
     assert load_config(ChannelStudy, data=record["config"]) == ChannelStudy.quick_study()

@@ -154,6 +154,12 @@ class ChannelStudy:
     """One-way delay of those runs [s]."""
     change_time: float = 14.0
     """When the obstacle moves or the second appears [s] (after the first model has formed)."""
+    update_gains: List[float] = field(default_factory=lambda: [0.1, 0.5, 5.0])
+    """Model-update gains of the stability check: ``RendererParams.offset_rate`` [rad/s]."""
+    update_rates: List[float] = field(default_factory=lambda: [5.0, 26.0, 100.0])
+    """Model-update rates of the stability check: the slave-to-master link's rate [Hz]."""
+    update_duration: float = 20.0
+    """Simulated time of each stability-check run [s]."""
     quick: bool = False
 
     def __post_init__(self):
@@ -169,12 +175,19 @@ class ChannelStudy:
         require_positive("log_period", self.log_period)
         require_positive("failure_duration", self.failure_duration)
         require_nonnegative("failure_delay", self.failure_delay)
+        for name in ("update_gains", "update_rates"):
+            if not getattr(self, name):
+                raise ValueError(f"{name} must hold at least one value")
+            for k, x in enumerate(getattr(self, name)):
+                require_positive(f"{name}[{k}]", x)
+        require_positive("update_duration", self.update_duration)
         require("change_time", self.change_time, lambda x: 0 < x < self.failure_duration,
                 f"a time in (0, failure_duration={self.failure_duration}) [s]")
 
     @classmethod
     def quick_study(cls):
-        return cls(delays=[0.5], jitter=0.0, duration=12.0, failure_duration=16.0, change_time=8.0, quick=True)
+        return cls(delays=[0.5], jitter=0.0, duration=12.0, failure_duration=16.0, change_time=8.0,
+                   update_gains=[0.5, 5.0], update_rates=[26.0], update_duration=8.0, quick=True)
 
     def cases(self):
         """(channel, delay, jitter) of every run, in order."""
@@ -196,6 +209,40 @@ def run_channel_case(study, channel, delay, jitter):
     """One case: (metrics, the run)."""
     result = run_config(case_config(study, channel, delay, jitter))
     return channel_metrics(result), result
+
+
+# ----------------------------------------------------------------------------- model-update stability
+def chatter(result):
+    """RMS change of the largest felt cable force between logged samples while the slave
+    touches [N]: a limit cycle of the model updates would show as a large value."""
+    forces = felt_forces(result).max(axis=1)
+    contact = contact_mask(result)
+    steps = np.diff(forces)[contact[1:] & contact[:-1]]
+    return float(np.sqrt(np.mean(steps**2))) if steps.size else 0.0
+
+
+def update_stability(study, progress=None):
+    """The nonlinear check of the model-update loop: experiment 3, model-mediated, for every
+    delay of ``study.delays``, model-update gain (``update_gains``) and rate (``update_rates``).
+    Returns rows of (delay [s], gain [rad/s], rate [Hz], stable, chatter [N], direction error
+    [deg])."""
+    rows = []
+    total = len(study.delays) * len(study.update_gains) * len(study.update_rates)
+    for delay in study.delays:
+        for gain in study.update_gains:
+            for rate in study.update_rates:
+                config = experiment_config("unknown_obstacle", delay, study.update_duration, study.seed,
+                                           channel="model_mediated", log_period=study.log_period)
+                config = replace(config, model_renderer=replace(config.model_renderer, offset_rate=gain),
+                                 slave_to_master=replace(config.slave_to_master, rate=rate))
+                result = run_config(config)
+                metrics = channel_metrics(result)
+                rows.append({"delay_s": delay, "update_gain_rad_per_s": gain, "update_rate_Hz": rate,
+                             "stable": metrics["stable"], "chatter_N": chatter(result),
+                             "obstacle_direction_error_deg": metrics["obstacle_direction_error_deg"]})
+                if progress is not None:
+                    progress(len(rows), total, rows[-1])
+    return rows
 
 
 # ----------------------------------------------------------------------------- failure modes
@@ -255,5 +302,5 @@ def felt_model_recovery(result, change_time, tolerance=0.5, min_run=0.25):
 
 
 __all__ = ["METRICS", "FAILURES", "ChannelStudy", "channel_metrics", "case_config",
-           "run_channel_case", "failure_config", "felt_model_recovery", "wrong_feel_runs", "felt_contact_stiffness",
+           "run_channel_case", "failure_config", "felt_model_recovery", "wrong_feel_runs", "update_stability", "chatter", "felt_contact_stiffness",
            "free_space_felt_inertia", "position_drift", "contact_mask"]
