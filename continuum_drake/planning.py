@@ -124,10 +124,6 @@ class PlanningRobot:
     plant by joint rather than by ``P``: ``CollisionScene`` then builds P from the plant."""
     stiffness: tuple = ()
     """Joint spring stiffness per q coordinate [N m/rad] (robots executed on a MultibodyPlant)."""
-    body_links: tuple = ()
-    """Per body, the rigid link it belongs to (how many joints lie between it and the base);
-    bodies on the same or on neighbouring links are not checked against each other. Empty:
-    every body is its own link, in order."""
 
     @property
     def nq(self):
@@ -152,12 +148,9 @@ class PlanningRobot:
             arcs = tuple((int(robot.s_index[i]), s.s_min, s.s_max) if robot.extensible else None
                          for i, s in enumerate(robot.sections))
             P, p0 = multibody_projection(robot)
+            # Bodies with geometry, base to tip: consecutive ones share a joint or are welded.
             links = [link for link in chain_links(robot) if link["cylinder"] is not None]
-            # The rigid link of each body: the number of universal joints before it.
-            universal = np.cumsum([link["joint"][0] == "universal" for link in chain_links(robot)])
-            rigid = {link["name"]: int(k) for link, k in zip(chain_links(robot), universal)}
-            return PlanningRobot("pcc_robot", to_sdf(robot), tuple(link["name"] for link in links), P, p0, joints, arcs,
-                                 body_links=tuple(rigid[link["name"]] for link in links))
+            return PlanningRobot("pcc_robot", to_sdf(robot), tuple(link["name"] for link in links), P, p0, joints, arcs)
         if isinstance(robot, TendrilParams):
             from continuum_drake.tendril import tendril_sdf
 
@@ -181,8 +174,9 @@ class CollisionScene:
     """A robot (a ``PccModel``, or ``TendrilParams`` for the Tendril) and its ``obstacles`` in one
     ``RobotDiagram`` (Drake's planning world), checked by a ``SceneGraphCollisionChecker``.
 
-    Collision geometry is the SDF's cylinders; bodies on neighbouring links (which share a
-    joint) are not checked against each other, every other pair is (self-collision), and
+    Collision geometry is the SDF's cylinders; consecutive bodies (which share a joint, or at
+    the midpoint placement a weld) are not checked against each other, every other pair is
+    (self-collision), and
     every segment against every obstacle, with ``padding`` [m] added to the robot-environment
     distances. Configurations are the robot's q (``PlanningRobot.of``). ``model`` is the
     ``PccModel`` (None for the Tendril), ``robot`` the ``PlanningRobot``.
@@ -213,11 +207,8 @@ class CollisionScene:
             env_collision_padding=self.padding, self_collision_padding=0.0)
         self.plant = self.checker.plant()
         bodies = [self.plant.GetBodyByName(name, instance) for name in robot.bodies]
-        links = robot.body_links or tuple(range(len(bodies)))
-        for i, a in enumerate(bodies):
-            for k in range(i + 1, len(bodies)):
-                if abs(links[k] - links[i]) <= 1:
-                    self.checker.SetCollisionFilteredBetween(a, bodies[k], True)
+        for a, b in zip(bodies[:-1], bodies[1:]):  # consecutive bodies share a joint (or a weld)
+            self.checker.SetCollisionFilteredBetween(a, b, True)
         self._P, self._p0 = robot.P, robot.p0
         if robot.universal_joints:  # q -> plant positions by joint (the plant orders them itself)
             self._P = np.zeros((self.plant.num_positions(), robot.nq))

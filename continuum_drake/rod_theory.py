@@ -23,7 +23,7 @@ import scipy.integrate
 import scipy.optimize
 
 from continuum_drake.params import SectionParams
-from continuum_drake.validation import require, require_vector
+from continuum_drake.validation import require, require_int, require_vector
 
 EULER_BERNOULLI_ROOTS = (1.8751040687119611, 4.6940911329741745, 7.8547574382376126)
 """beta_k L of a clamped-free Euler-Bernoulli beam's first three bending modes: the roots of
@@ -91,7 +91,7 @@ class ElasticaSolution:
         return self.r[-1]
 
     def position(self, s):
-        """Positions [m] at arc lengths ``s`` (interpolated on the solver's cubic)."""
+        """Positions [m] at arc lengths ``s`` (linear interpolation between the solver's nodes)."""
         return np.array([np.interp(s, self.s, self.r[:, k]) for k in range(3)]).T
 
 
@@ -110,6 +110,9 @@ def elastica_cantilever(EI, length, distributed=(0.0, 0.0, 0.0), tip_force=(0.0,
     length = _positive("length", length, "m")
     f = require_vector("distributed", distributed, 3, accepted="a finite 3-vector [N/m]")
     P = require_vector("tip_force", tip_force, 3, accepted="a finite 3-vector [N]")
+    require_int("steps", steps, 1)
+    require_int("nodes", nodes, 3)
+    require("tolerance", tolerance, lambda x: x > 0, "a finite number > 0")
     s = np.linspace(0.0, length, int(nodes))
     # The unloaded rod: straight along z.
     y = np.zeros((12, s.size))
@@ -145,6 +148,7 @@ def pcc_static_shape(model, tip_force=(0.0, 0.0, 0.0), steps=4, tolerance=1e-12)
     if model.extensible:
         raise ValueError("pcc_static_shape needs a non-extensible model (the rod is inextensible)")
     P = require_vector("tip_force", tip_force, 3, accepted="a finite 3-vector [N]")
+    require_int("steps", steps, 1)
     plant = internal_plant(model)
     context = plant.CreateDefaultContext()
     tip_frame = plant.GetBodyByName(f"seg{model.num_segments - 1}").body_frame()

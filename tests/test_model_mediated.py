@@ -98,14 +98,14 @@ def test_estimator_follows_an_obstacle_that_comes_nearer():
     assert model.Eval(context)[3] == pytest.approx(0.1, abs=0.02)
 
 
-def _renderer_context(renderer, V, model, slave=(0.0, 0.0)):
+def _renderer_context(renderer, V, model, slave_error=(0.0, 0.0)):
     context = renderer.CreateDefaultContext()
     renderer.GetInputPort("model").FixValue(context, model)
     q = np.tile([0.0, 0.0, HAPTOCT.rest_length], HAPTOCT.num_sections)
     q[7] = V
     J = tendon_jacobian(HAPTOCT.cable_offset)
     renderer.GetInputPort("cable_lengths").FixValue(context, np.concatenate([J @ q[3 * i: 3 * i + 3] for i in range(3)]))
-    renderer.GetInputPort("slave_bends").FixValue(context, np.asarray(slave, dtype=float))
+    renderer.GetInputPort("slave_error").FixValue(context, np.asarray(slave_error, dtype=float))
     return context
 
 
@@ -114,7 +114,7 @@ def test_renderer_is_a_passive_bound_that_fades_in_with_bounded_force_steps():
     renderer = ModelRenderer(params)
     model = np.array([1.0, 0.0, 1.0, 0.0, 5.0, 0.01, 0.5])  # wall at V = 0 (rendered at contact_depth)
     assert renderer.gain == pytest.approx(0.5 * passive_bound_gain())
-    inside = _renderer_context(renderer, params.contact_depth + 0.02, model, slave=(0.0, params.contact_depth + 0.02))
+    inside = _renderer_context(renderer, params.contact_depth + 0.02, model)
     forces = [renderer.GetOutputPort("cable_forces").Eval(inside).copy()]
     for _ in range(int(0.5 * HAPTIC_RATE)):
         step(renderer, inside)
@@ -129,7 +129,7 @@ def test_renderer_is_a_passive_bound_that_fades_in_with_bounded_force_steps():
     window_change = np.abs(forces[per_ms:] - forces[:-per_ms]).max()
     assert window_change <= params.force_step * params.force_limit + 1e-12
     assert renderer.GetOutputPort("rendered_model").Eval(inside)[0] == 1.0
-    outside = _renderer_context(renderer, params.contact_depth - 0.01, model, slave=(0.0, params.contact_depth - 0.01))
+    outside = _renderer_context(renderer, params.contact_depth - 0.01, model)
     for _ in range(int(0.5 * HAPTIC_RATE)):
         step(renderer, outside)
     np.testing.assert_allclose(renderer.GetOutputPort("cable_forces").Eval(outside), 0.0)
@@ -141,17 +141,18 @@ def test_renderer_is_a_passive_bound_that_fades_in_with_bounded_force_steps():
 
 
 def test_renderer_drift_correction_moves_the_wall_towards_a_blocked_slave():
+    # The slave reports its own command-minus-reached error: transport delay is not drift.
     params = RendererParams(passivity_fraction=0.01)  # a soft wall that holds the master unsaturated
     renderer = ModelRenderer(params)
     model = np.array([1.0, 0.0, 1.0, 0.2, 5.0, 0.01, 0.5])
     wall = 0.2 + params.contact_depth
-    context = _renderer_context(renderer, wall + 0.001, model, slave=(0.0, wall - 0.1))  # the slave stopped short
+    lag = 0.08  # the slave stopped 0.08 rad short of its command along the normal
+    context = _renderer_context(renderer, wall + 0.001, model, slave_error=(0.0, lag))
     for _ in range(int(1.0 * HAPTIC_RATE)):
         step(renderer, context)
     rendered = renderer.GetOutputPort("rendered_model").Eval(context)[3]
-    lag = (wall + 0.001) - (wall - 0.1)  # master minus slave along the normal
     assert rendered == pytest.approx(wall - min(params.drift_limit, lag - params.drift_tolerance), abs=1e-6)
-    consistent = _renderer_context(renderer, wall + 0.001, model, slave=(0.0, wall))
+    consistent = _renderer_context(renderer, wall + 0.001, model, slave_error=(0.0, 0.01))
     for _ in range(int(1.0 * HAPTIC_RATE)):
         step(renderer, consistent)
     assert renderer.GetOutputPort("rendered_model").Eval(consistent)[3] == pytest.approx(wall)
@@ -176,6 +177,13 @@ def test_bad_inputs_and_parameters_are_named():
                        (lambda: RendererParams(passivity_fraction=0), "passivity_fraction")):
         with pytest.raises(ValueError, match=name):
             call()
+
+
+def test_renderer_gain_follows_the_device_damping():
+    from continuum_drake.haptoct import DeviceDynamics
+
+    damped = DeviceDynamics(axial_damping=100.0)
+    assert ModelRenderer(dynamics=damped).gain == pytest.approx(2 * ModelRenderer().gain)
 
 
 def test_both_systems_convert_to_autodiff():

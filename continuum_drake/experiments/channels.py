@@ -57,27 +57,38 @@ def contact_mask(result):
 
 
 def felt_contact_stiffness(result):
-    """Felt stiffness [N/m of master cable]: the median, over samples where the slave touches
-    (``contact_mask``) and the summed felt force of the distal cables lies between 10% and 90%
-    of its largest (the unsaturated wall), of that force over the master's penetration: its
-    distal bend along the obstacle's normal (the configuration that caused the force) beyond
-    the felt boundary, the 5th percentile of that bend over every felt sample; the penetration
-    in rad is divided by the device's cable offset (cable length per radian of bend). NaN
-    without a sample that penetrates."""
+    """Felt stiffness [N/m of master cable]: for each felt contact (a run of samples in which the
+    summed felt force of the distal cables exceeds 10% of the run's largest, during which the
+    slave touches, ``contact_mask``), the median over its unsaturated samples (below 90% of the
+    largest force) of the force's rise since the contact began over the master's push into the
+    obstacle since then (its distal bend along the obstacle's normal, in the configuration that
+    caused the force; pushes of more than 1e-5 rad), divided by the device's cable offset (cable
+    length per radian of bend); the median over felt contacts. NaN without one."""
     forces = felt_forces(result)[:, 3 * DISTAL: 3 * DISTAL + 3].sum(axis=1)
     lag = 0 if result.config.channel == "model_mediated" else _samples(
         result, result.config.master_to_slave.delay + result.config.slave_to_master.delay)
     normal = true_obstacle_direction(result.config.experiment)
     depth = shifted(result.signals["master_configuration"][:, 3 * DISTAL: 3 * DISTAL + 2], lag) @ normal
     peak = forces.max()
-    felt = forces > 0.1 * peak
-    if peak <= 0 or not felt.any():
+    if peak <= 0:
         return math.nan
-    boundary = np.percentile(depth[felt], 5)
-    use = contact_mask(result) & felt & (forces < 0.9 * peak) & (depth > boundary + 1e-6)
-    if not use.any():
-        return math.nan
-    return float(np.median(forces[use] / ((depth[use] - boundary) * HAPTOCT.cable_offset)))
+    felt, contact = forces > 0.1 * peak, contact_mask(result)
+    stiffness, k = [], 0
+    while k < len(felt):
+        if not felt[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < len(felt) and felt[j + 1]:
+            j += 1
+        episode = np.arange(k, j + 1)
+        pushed = depth[episode] - depth[k]
+        use = (forces[episode] < 0.9 * peak) & (pushed > 1e-5)
+        if contact[episode].any() and use.any():
+            rise = forces[episode][use] - forces[k]
+            stiffness.append(float(np.median(rise / pushed[use])) / HAPTOCT.cable_offset)
+        k = j + 1
+    return float(np.median(stiffness)) if stiffness else math.nan
 
 
 def free_space_felt_inertia(result):
@@ -85,8 +96,6 @@ def free_space_felt_inertia(result):
     coefficient of the master's bending accelerations in the hand's bending moments (with the
     rates and a constant beside them), minus the device's own bend inertia, over samples where
     neither the slave touches nor its contact is felt."""
-    from continuum_drake.haptoct import DeviceDynamics
-
     s = result.signals
     period = result.times[1] - result.times[0]
     velocity = s["master_velocity"][:, 3 * DISTAL: 3 * DISTAL + 2]
@@ -99,7 +108,7 @@ def free_space_felt_inertia(result):
         return math.nan
     A = np.column_stack([acceleration[free].ravel(), velocity[free].ravel(), np.ones(2 * int(free.sum()))])
     coefficients = np.linalg.lstsq(A, moment[free].ravel(), rcond=None)[0]
-    return float(coefficients[0] - DeviceDynamics().bend_inertia)
+    return float(coefficients[0] - result.config.device.bend_inertia)
 
 
 def position_drift(result):

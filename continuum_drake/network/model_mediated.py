@@ -264,15 +264,15 @@ def ModelRenderer_(T):
             input_ports:
             - model
             - cable_lengths
-            - slave_bends
+            - slave_error
             output_ports:
             - cable_forces
             - rendered_model
 
         ``model`` (``MODEL_FIELDS``, held between packets) as sent by ``EnvironmentEstimator``;
-        ``cable_lengths`` (3N [m]) the device's; ``slave_bends`` (2) the slave section's reached
-        (U, V) [rad] as last reported; ``cable_forces`` (3N [N]) what to add to the device's
-        tensions. Every tick the rendered model moves towards the received one, its wall
+        ``cable_lengths`` (3N [m]) the device's; ``slave_error`` (2) the slave section's command
+        minus its reached (U, V) [rad], computed at the slave and as last reported; ``cable_forces``
+        (3N [N]) what to add to the device's tensions. Every tick the rendered model moves towards the received one, its wall
         ``contact_depth`` beyond the modelled boundary: its weight alpha in [0, 1] fades in or
         out over ``blend_time``, its normal and offset c move at ``offset_rate``; a penetration
         p = n . (u, v) - c > 0 of the master section pulls each
@@ -280,21 +280,24 @@ def ModelRenderer_(T):
         passive gain times ``passivity_fraction``, limited to [0, ``force_limit``], and no force
         changes by more than ``force_step`` force_limit in any 1 ms. Drift correction: while the
         wall holds the master (at it, forces below 90% of the limit: an operator who overpowers
-        the wall is not drift) and the slave reports itself short of the master by more than
+        the wall is not drift) and the slave reports itself short of its own command by more than
         ``drift_tolerance`` along n (something nearer than the model blocks it, so master and
-        slave drift apart), the rendered wall moves nearer by ``drift_gain`` times the excess, at
-        most ``drift_limit`` (never deeper: a receding obstacle is the estimator's to find). ``rendered_model`` (4): [alpha, n_u, n_v, c].
+        slave drift apart; the slave computes the error itself, so transport delay is not taken
+        for drift), the rendered wall moves nearer by ``drift_gain`` times the excess, at most
+        ``drift_limit`` (never deeper: a receding obstacle is the estimator's to find). The gain g
+        is ``passivity_fraction`` of ``passive_bound_gain(device, dynamics, rate)``. ``rendered_model`` (4): [alpha, n_u, n_v, c].
         """
 
-        def _construct(self, params=RendererParams(), device=HAPTOCT, rate=HAPTIC_RATE, gain=None, converter=None):
+        def _construct(self, params=RendererParams(), device=HAPTOCT, rate=HAPTIC_RATE, gain=None, dynamics=None,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(params, RendererParams):
                 raise ValueError("params must be a RendererParams")
             if params.section >= device.num_sections:
                 raise ValueError(f"section {params.section} out of range (the device has {device.num_sections})")
             require_positive("rate", rate)
-            self.params, self.device, self.rate = params, device, rate
-            self.gain = passive_bound_gain(device, rate=rate) * params.passivity_fraction if gain is None else gain
+            self.params, self.device, self.rate, self.dynamics = params, device, rate, dynamics
+            self.gain = passive_bound_gain(device, dynamics, rate) * params.passivity_fraction if gain is None else gain
             require_positive("gain", self.gain)
             self.d = device.cable_offset
             J = tendon_jacobian(self.d)
@@ -304,7 +307,7 @@ def ModelRenderer_(T):
             self._k = 3 * params.section
             self._model = self.DeclareVectorInputPort("model", MODEL_SIZE)
             self._lengths = self.DeclareVectorInputPort("cable_lengths", self.n)
-            self._slave = self.DeclareVectorInputPort("slave_bends", 2)
+            self._slave = self.DeclareVectorInputPort("slave_error", 2)
             self.forces_state = self.DeclareDiscreteState(BasicVector_[T](np.zeros(self.n)))
             """Discrete-state group of the rendered cable forces [N] (3N)."""
             self.rendered_state = self.DeclareDiscreteState(BasicVector_[T](np.array([0.0, 1.0, 0.0, 0.0])))
@@ -316,13 +319,13 @@ def ModelRenderer_(T):
             self._max_step = params.force_step * params.force_limit / max(1, math.ceil(1e-3 * rate - 1e-9))
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.device, other.rate, other.gain, converter=converter)
+            Impl._construct(self, other.params, other.device, other.rate, other.gain, other.dynamics, converter=converter)
 
         def _update(self, context, discrete_state):
             model = self._model.Eval(context)
             lengths = self._lengths.Eval(context)
             slave = self._slave.Eval(context)
-            for name, value in (("model", model), ("cable_lengths", lengths), ("slave_bends", slave)):
+            for name, value in (("model", model), ("cable_lengths", lengths), ("slave_error", slave)):
                 if not all_finite(value):
                     raise ValueError(f"ModelRenderer input port '{name}' is not finite at t = "
                                      f"{values(context.get_time())}")
@@ -334,9 +337,9 @@ def ModelRenderer_(T):
             if valid:
                 target_u, target_v = _unit(model[1], model[2])
                 target_c = model[3] + p.contact_depth
-                # Drift correction: the master holds at the wall while the slave is blocked short of it.
-                master_z, slave_z = target_u * x[0] + target_v * x[1], target_u * slave[0] + target_v * slave[1]
-                lag = master_z - slave_z
+                # Drift correction: the master holds at the wall while the slave is blocked short of its command.
+                master_z = target_u * x[0] + target_v * x[1]
+                lag = target_u * slave[0] + target_v * slave[1]
                 held = values(context.get_discrete_state(self.forces_state).CopyToVector()).max() < 0.9 * p.force_limit
                 if p.drift_gain > 0 and held and values(master_z - target_c) > -p.drift_tolerance \
                         and values(lag) > p.drift_tolerance:

@@ -23,9 +23,11 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 from pydrake.systems.primitives import Adder, AffineSystem, ConstantVectorSource, Demultiplexer, MatrixGain, Multiplexer
 
+from continuum_drake._scalar import SYSTEM_SCALARS
 from continuum_drake.haptoct import (
     HaptOctDevice,
     HaptOctImpedance,
@@ -106,7 +108,8 @@ class ModelMediatedChannel:
     link_master_to_slave: NetworkLink
     link_slave_to_master: NetworkLink
     environment_estimator: EnvironmentEstimator
-    slave_bends: MatrixGain
+    slave_error_inputs: Multiplexer
+    slave_error: MatrixGain
     model_message: Multiplexer
     model_unpack: Demultiplexer
     model_renderer: ModelRenderer
@@ -169,17 +172,29 @@ def AddOctArmSlave(builder, config):
     return OctArmSlave(model, plant, controller, saturation, muscles, surface)
 
 
-class _SurfaceSum(LeafSystem):
-    """The sum of several ``PlanarSurface``s' outputs, with their port names."""
+@TemplateSystem.define("SurfaceSum_", T_list=SYSTEM_SCALARS)
+def SurfaceSum_(T):
+    class Impl(LeafSystem_[T]):
+        """The sum of ``count`` ``PlanarSurface``s' outputs, under their port names
+        (``generalized_force`` (nq), ``contact_force`` (1))."""
 
-    def __init__(self, nq, count):
-        super().__init__()
-        self._forces = [self.DeclareVectorInputPort(f"generalized_force_{k}", nq) for k in range(count)]
-        self._totals = [self.DeclareVectorInputPort(f"contact_force_{k}", 1) for k in range(count)]
-        self.DeclareVectorOutputPort("generalized_force", nq,
-                                     lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._forces)))
-        self.DeclareVectorOutputPort("contact_force", 1,
-                                     lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._totals)))
+        def _construct(self, nq, count, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.nq, self.count = nq, count
+            self._forces = [self.DeclareVectorInputPort(f"generalized_force_{k}", nq) for k in range(count)]
+            self._totals = [self.DeclareVectorInputPort(f"contact_force_{k}", 1) for k in range(count)]
+            self.DeclareVectorOutputPort("generalized_force", nq,
+                                         lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._forces)))
+            self.DeclareVectorOutputPort("contact_force", 1,
+                                         lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._totals)))
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.nq, other.count, converter=converter)
+
+    return Impl
+
+
+SurfaceSum = SurfaceSum_[None]
 
 
 def _AddSurfaces(builder, model, plant, first, extra):
@@ -189,7 +204,7 @@ def _AddSurfaces(builder, model, plant, first, extra):
         plane = builder.AddNamedSystem(f"surface_{k + 1}", PlanarSurface(model, params))
         builder.Connect(plant.GetOutputPort("state"), plane.GetInputPort("state"))
         planes.append(plane)
-    total = builder.AddNamedSystem("surfaces", _SurfaceSum(model.nq, len(planes)))
+    total = builder.AddNamedSystem("surfaces", SurfaceSum(model.nq, len(planes)))
     for k, plane in enumerate(planes):
         builder.Connect(plane.GetOutputPort("generalized_force"), total.GetInputPort(f"generalized_force_{k}"))
         builder.Connect(plane.GetOutputPort("contact_force"), total.GetInputPort(f"contact_force_{k}"))
@@ -274,7 +289,7 @@ def AddModelMediatedChannel(builder, master, slave, config):
     teleoperation (``network.model_mediated``): the master's command forward over one
     ``NetworkLink``; back over the other, the slave's ``EnvironmentEstimator`` model (from the
     surface's generalized contact forces and the command the slave received) and its section's
-    reached bends; the master's ``ModelRenderer`` renders the model at the haptic rate, added to the
+    command minus reached bends; the master's ``ModelRenderer`` renders the model at the haptic rate, added to the
     impedance's local terms (max length, bounds), and the slave error is not displayed. Returns
     ``ModelMediatedChannel``."""
     model = slave_model(config)
@@ -285,13 +300,17 @@ def AddModelMediatedChannel(builder, master, slave, config):
                                      NetworkLink(n, config.master_to_slave, initial=rest_command(model)))
     back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(MODEL_SIZE + 2, config.slave_to_master))
     estimator = builder.AddNamedSystem("environment_estimator", EnvironmentEstimator(model, estimator_params))
-    # The section's reached (U, V) from the slave's section bends (3N: U, V, s per section).
-    select = np.zeros((2, n))
-    select[0, 3 * section], select[1, 3 * section + 1] = 1.0, 1.0
-    error_bends = builder.AddNamedSystem("slave_bends", MatrixGain(select))
+    # The section's command minus reached (U, V), from [command (3N), section bends (3N)].
+    difference = np.zeros((2, 2 * n))
+    difference[0, 3 * section], difference[1, 3 * section + 1] = 1.0, 1.0
+    difference[0, n + 3 * section], difference[1, n + 3 * section + 1] = -1.0, -1.0
+    error_inputs = builder.AddNamedSystem("slave_error_inputs", Multiplexer([n, n]))
+    error_bends = builder.AddNamedSystem("slave_error", MatrixGain(difference))
+    builder.Connect(error_inputs.get_output_port(0), error_bends.get_input_port(0))
     message = builder.AddNamedSystem("model_message", Multiplexer([MODEL_SIZE, 2]))
     unpack = builder.AddNamedSystem("model_unpack", Demultiplexer([MODEL_SIZE, 2]))
-    renderer = builder.AddNamedSystem("model_renderer", ModelRenderer(renderer_params, rate=config.haptic_rate))
+    renderer = builder.AddNamedSystem("model_renderer", ModelRenderer(renderer_params, rate=config.haptic_rate,
+                                                                      dynamics=config.device))
     no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
     total = builder.AddNamedSystem("cable_force_sum", Adder(2, n))
     builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
@@ -300,7 +319,7 @@ def AddModelMediatedChannel(builder, master, slave, config):
     builder.Connect(message.get_output_port(0), back.GetInputPort("input"))
     builder.Connect(back.GetOutputPort("output"), unpack.get_input_port(0))
     builder.Connect(unpack.get_output_port(0), renderer.GetInputPort("model"))
-    builder.Connect(unpack.get_output_port(1), renderer.GetInputPort("slave_bends"))
+    builder.Connect(unpack.get_output_port(1), renderer.GetInputPort("slave_error"))
     builder.Connect(master.haptoct_device.GetOutputPort("cable_lengths"), renderer.GetInputPort("cable_lengths"))
     builder.Connect(no_error.get_output_port(0), master.impedance.GetInputPort("slave_error"))
     builder.Connect(master.impedance.GetOutputPort("cable_forces"), total.get_input_port(0))
@@ -310,7 +329,8 @@ def AddModelMediatedChannel(builder, master, slave, config):
         builder.Connect(forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command"))
         builder.Connect(forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age"))
         builder.Connect(forward.GetOutputPort("output"), estimator.GetInputPort("command"))
-        builder.Connect(slave.octarm.GetOutputPort("section_bends"), error_bends.get_input_port(0))
+        builder.Connect(forward.GetOutputPort("output"), error_inputs.get_input_port(0))
+        builder.Connect(slave.octarm.GetOutputPort("section_bends"), error_inputs.get_input_port(1))
         if slave.surface is not None:
             builder.Connect(slave.surface.GetOutputPort("generalized_force"), estimator.GetInputPort("contact_forces"))
         else:
@@ -320,8 +340,10 @@ def AddModelMediatedChannel(builder, master, slave, config):
         builder.Connect(forward.GetOutputPort("output"), estimator.GetInputPort("command"))
         free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
         builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
-        builder.Connect(forward.GetOutputPort("output"), error_bends.get_input_port(0))
-    return ModelMediatedChannel(forward, back, estimator, error_bends, message, unpack, renderer, no_error, total)
+        builder.Connect(forward.GetOutputPort("output"), error_inputs.get_input_port(0))
+        builder.Connect(forward.GetOutputPort("output"), error_inputs.get_input_port(1))
+    return ModelMediatedChannel(forward, back, estimator, error_inputs, error_bends, message, unpack, renderer, no_error,
+                                total)
 
 
 CHANNEL_BUILDERS = {"direct": AddDirectChannel, "wave": AddWaveChannel, "model_mediated": AddModelMediatedChannel}

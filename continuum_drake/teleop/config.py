@@ -190,10 +190,10 @@ class TeleopConfig:
     slave_controller: SlaveControllerParams = field(default_factory=SlaveControllerParams)
     muscles: MuscleParams = field(default_factory=MuscleParams)
     surface: Optional[SurfaceParams] = None
+    """The plane the slave lies against (experiment 3), or None."""
     extra_surfaces: List[SurfaceParams] = field(default_factory=list)
     """More planes beside ``surface`` (e.g. one that appears during the run); their contact
     forces add to its."""
-    """The plane the slave lies against (experiment 3), or None."""
     with_slave: bool = True
     """False for the purely virtual experiments (1, 2): the slave error is then zero."""
     haptic_rate: float = HAPTIC_RATE
