@@ -52,7 +52,7 @@ from continuum_drake.experiments.search_studies import SearchStudy, SlabSettings
 from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.kmf import MAPPINGS, IntegratorParams, KmfMemory, KmfParams, mapping_matrix
 from continuum_drake.kmf_loop import KmfConfig
-from continuum_drake.network import LinkParams
+from continuum_drake.network import EstimatorParams, LinkParams, RendererParams
 from continuum_drake.params import OCTARM, OCTARM_CH3, HaptOctParams, SectionParams, TendrilParams
 from continuum_drake.pcc import PccModel
 from continuum_drake.search import Dof, SearchProblem, image_features
@@ -224,7 +224,8 @@ OWN_SETTINGS = [
 ]
 """Parameter and settings dataclasses of this package's library and experiments, with the
 arguments that make a valid one."""
-TELEOP_PARAMETERS = [(ImpedanceParams, {}), (SurfaceParams, {}), (SlaveControllerParams, {}), (TeleopConfig, {})]
+TELEOP_PARAMETERS = [(ImpedanceParams, {}), (SurfaceParams, {}), (SlaveControllerParams, {}), (TeleopConfig, {}),
+                     (EstimatorParams, {}), (RendererParams, {})]
 """The teleoperation loop's parameters (constructors only)."""
 
 

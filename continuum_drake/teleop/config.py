@@ -236,9 +236,11 @@ class TeleopConfig:
             require_instance(name, getattr(self, name), cls)
         if self.surface is not None:
             require_instance("surface", self.surface, SurfaceParams)
+        if not isinstance(self.extra_surfaces, (list, tuple)):
+            raise ValueError(f"extra_surfaces must be a list of SurfaceParams, got {self.extra_surfaces!r:.100}")
         for k, extra in enumerate(self.extra_surfaces):
             require_instance(f"extra_surfaces[{k}]", extra, SurfaceParams)
-        if self.extra_surfaces and self.surface is None:
+        if len(self.extra_surfaces) > 0 and self.surface is None:
             raise ValueError("extra_surfaces needs a surface")
         require_positive("haptic_rate", self.haptic_rate)
         require_nonnegative("slave_time_step", self.slave_time_step)
