@@ -50,6 +50,12 @@ CONTACT_FORCE = 0.1
 backbone grazes it at rest)."""
 
 
+def runs_of(mask):
+    """(first, last) sample indices of every run of True in the boolean array ``mask``."""
+    edges = np.diff(np.concatenate([[0], np.asarray(mask, dtype=int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
+
+
 def contact_mask(result):
     """Samples whose felt force answers a slave contact of more than ``CONTACT_FORCE`` (the
     contact shifted by ``felt_force_lag``)."""
@@ -73,21 +79,14 @@ def felt_contact_stiffness(result):
     if peak <= 0:
         return math.nan
     felt, contact = forces > 0.1 * peak, contact_mask(result)
-    stiffness, k = [], 0
-    while k < len(felt):
-        if not felt[k]:
-            k += 1
-            continue
-        j = k
-        while j + 1 < len(felt) and felt[j + 1]:
-            j += 1
+    stiffness = []
+    for k, j in runs_of(felt):
         episode = np.arange(k, j + 1)
         pushed = depth[episode] - depth[k]
         use = (forces[episode] < 0.9 * peak) & (pushed > 1e-5)
         if contact[episode].any() and use.any():
             rise = forces[episode][use] - forces[k]
             stiffness.append(float(np.median(rise / pushed[use])) / HAPTOCT.cable_offset)
-        k = j + 1
     return float(np.median(stiffness)) if stiffness else math.nan
 
 
@@ -195,8 +194,8 @@ class ChannelStudy:
 
     @classmethod
     def quick_study(cls):
-        return cls(delays=[0.5], jitter=0.0, duration=12.0, failure_duration=16.0, change_time=8.0,
-                   update_gains=[0.5, 5.0], update_rates=[26.0], update_duration=8.0, quick=True)
+        return cls(delays=[0.5], jitter=0.0, duration=10.0, failure_duration=12.0, change_time=7.0,
+                   update_gains=[0.5, 5.0], update_rates=[26.0], update_duration=6.0, quick=True)
 
     def cases(self):
         """(channel, delay, jitter) of every run, in order."""
@@ -285,18 +284,8 @@ def wrong_feel_runs(result, tolerance=0.5, min_run=0.25):
     contact = contact_mask(result)
     wrong = (forces > tolerance) != contact
     error = np.where(contact, np.maximum(0.0, tolerance - forces), forces)
-    runs, t, k = [], result.times, 0
-    while k < len(wrong):
-        if not wrong[k]:
-            k += 1
-            continue
-        j = k
-        while j + 1 < len(wrong) and wrong[j + 1]:
-            j += 1
-        if t[j] - t[k] >= min_run:
-            runs.append((float(t[k]), float(t[j]), float(error[k: j + 1].max())))
-        k = j + 1
-    return runs
+    t = result.times
+    return [(float(t[k]), float(t[j]), float(error[k: j + 1].max())) for k, j in runs_of(wrong) if t[j] - t[k] >= min_run]
 
 
 def felt_model_recovery(result, change_time, tolerance=0.5, min_run=0.25):
