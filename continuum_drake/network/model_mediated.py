@@ -331,6 +331,7 @@ def ModelRenderer_(T):
                                      f"{values(context.get_time())}")
             p, h = self.params, 1.0 / self.rate
             alpha, nu, nv, c = context.get_discrete_state(self.rendered_state).CopyToVector()
+            previous = context.get_discrete_state(self.forces_state).CopyToVector()
             k = self._k
             x = self._inverse @ lengths[k: k + 3]
             valid = values(model[0]) > 0.5
@@ -340,7 +341,7 @@ def ModelRenderer_(T):
                 # Drift correction: the master holds at the wall while the slave is blocked short of its command.
                 master_z = target_u * x[0] + target_v * x[1]
                 lag = target_u * slave[0] + target_v * slave[1]
-                held = values(context.get_discrete_state(self.forces_state).CopyToVector()).max() < 0.9 * p.force_limit
+                held = values(previous).max() < 0.9 * p.force_limit
                 if p.drift_gain > 0 and held and values(master_z - target_c) > -p.drift_tolerance \
                         and values(lag) > p.drift_tolerance:
                     target_c = target_c - min(p.drift_limit, p.drift_gain * values(lag - p.drift_tolerance))
@@ -362,7 +363,6 @@ def ModelRenderer_(T):
                 pulls = np.array([pk if values(pk) > 0 else 0.0 * pk for pk in pulls]) / self.d
                 target[k: k + 3] = np.array([min(values(f), p.force_limit) + 0.0 * f if values(f) > p.force_limit else f
                                              for f in alpha * self.gain * penetration * pulls])
-            previous = context.get_discrete_state(self.forces_state).CopyToVector()
             change = target - previous
             step = self._max_step
             change = np.array([ci if abs(values(ci)) <= step else (step if values(ci) > 0 else -step) + 0.0 * ci
