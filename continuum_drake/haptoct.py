@@ -440,25 +440,33 @@ def HaptOctImpedance_(T):
                     F[k: k + 3] += bound.gain * penetration * pulls
             return np.clip(F, 0.0, p.force_limit)
 
-        def _update(self, context, discrete_state):
+        def step(self, forces, memory, lengths, error, t):
+            """One update at time ``t`` [s]: (new forces (3N), new packet memory (6N + 1), or
+            None when no new packet arrived) from the present forces, packet memory, cable
+            lengths and slave error (what ``_update`` does; the HaptOct emulator's firmware runs it)."""
             n = self.n
+            rate, new_memory = memory[n: 2 * n], None
+            if differs(error, memory[:n]):  # a new packet: estimate de over the inter-arrival time
+                t_last = memory[2 * n]
+                if t_last >= 0:
+                    rate = (error - memory[:n]) / max(t - t_last, 1e-9)
+                new_memory = np.concatenate([error, rate, [t]])
+            step = self._max_step
+            target = self.forces(lengths, error, rate)
+            return forces + np.clip(target - forces, -step, step), new_memory
+
+        def _update(self, context, discrete_state):
             memory = context.get_discrete_state(self.memory_state).CopyToVector()
             lengths = self._lengths.Eval(context)
             error = self._error.Eval(context)
             for name, value in (("slave_error", error), ("cable_lengths", lengths)):
                 if not all_finite(value):
                     raise ValueError(f"HaptOctImpedance input port '{name}' is not finite")
-            rate = memory[n: 2 * n]
-            if differs(error, memory[:n]):  # a new packet: estimate de over the inter-arrival time
-                t, t_last = context.get_time(), memory[2 * n]
-                if t_last >= 0:
-                    rate = (error - memory[:n]) / max(t - t_last, 1e-9)
-                discrete_state.get_mutable_vector(self.memory_state).SetFromVector(np.concatenate([error, rate, [t]]))
             previous = context.get_discrete_state(self.forces_state).CopyToVector()
-            step = self._max_step
-            target = self.forces(lengths, error, rate)
-            discrete_state.get_mutable_vector(self.forces_state).SetFromVector(
-                previous + np.clip(target - previous, -step, step))
+            forces, new_memory = self.step(previous, memory, lengths, error, context.get_time())
+            if new_memory is not None:
+                discrete_state.get_mutable_vector(self.memory_state).SetFromVector(new_memory)
+            discrete_state.get_mutable_vector(self.forces_state).SetFromVector(forces)
 
     return Impl
 

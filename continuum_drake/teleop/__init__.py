@@ -12,8 +12,10 @@ from continuum_drake._deprecation import moved_names
 from continuum_drake.teleop.builders import (
     CHANNEL_BUILDERS,
     AddDirectChannel,
+    AddHaptOctDevice,
     AddHaptOctMaster,
     AddModelMediatedChannel,
+    AddOctArm,
     AddOctArmSlave,
     AddTeleoperation,
     AddWaveChannel,
@@ -48,7 +50,8 @@ __getattr__ = moved_names(__name__, _MOVED_TO_EXPERIMENTS, "continuum_drake.expe
 
 
 __all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "LOGGED_PORTS", "SLAVE_TIME_STEP", "AddDirectChannel",
-           "AddHaptOctMaster", "AddModelMediatedChannel", "ModelMediatedChannel", "AddOctArmSlave", "AddTeleoperation", "AddWaveChannel", "DirectChannel",
+           "AddHaptOctDevice", "AddHaptOctMaster", "AddModelMediatedChannel", "ModelMediatedChannel", "AddOctArm",
+           "AddOctArmSlave", "AddTeleoperation", "AddWaveChannel", "DirectChannel",
            "ExtensionIntent", "HaptOctMaster", "HoldIntent", "MakeTeleoperation", "OctArmSlave", "SweepIntent",
            "Teleoperation", "TeleopConfig", "TeleopRun", "WaveChannel", "build_teleoperation_diagram", "master_hold",
            "rest_command", "simulate_teleoperation", "slave_model"]

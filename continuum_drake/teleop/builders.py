@@ -59,25 +59,71 @@ def rest_command(model):
 
 @dataclass(frozen=True)
 class HaptOctMaster:
-    """Handles of ``AddHaptOctMaster``."""
+    """Handles of ``AddHaptOctMaster``. With a real device (``hardware.HaptOctSerial``),
+    ``haptoct_device`` is the driver, the impedance runs on the device and ``operator`` and
+    ``impedance`` are None."""
 
-    haptoct_device: HaptOctDevice
-    operator: Operator
-    impedance: HaptOctImpedance
+    haptoct_device: LeafSystem
+    operator: Optional[Operator]
+    impedance: Optional[HaptOctImpedance]
     master_kinematics: MasterKinematics
+
+    @property
+    def simulated(self):
+        return self.impedance is not None
+
+    def slave_error_input(self):
+        """The input port of the slave error the display renders (3N [m] of master cable length)."""
+        return (self.impedance if self.simulated else self.haptoct_device).GetInputPort("slave_error")
+
+    def display_forces(self, builder, extra=None):
+        """Connect what the device displays: the impedance's forces, plus the output port
+        ``extra`` (3N [N], None: nothing) summed by an ``Adder`` named "cable_force_sum"
+        (returned; None without ``extra``). On a real device the impedance runs on board and
+        ``extra`` (or zeros, "no_force_command") goes to its ``cable_forces`` input."""
+        device = self.haptoct_device
+        if not self.simulated:
+            if extra is None:
+                extra = builder.AddNamedSystem("no_force_command", ConstantVectorSource(
+                    np.zeros(device.GetInputPort("cable_forces").size()))).get_output_port(0)
+            builder.Connect(extra, device.GetInputPort("cable_forces"))
+            return None
+        if extra is None:
+            builder.Connect(self.impedance.GetOutputPort("cable_forces"), device.GetInputPort("cable_forces"))
+            return None
+        total = builder.AddNamedSystem("cable_force_sum", Adder(2, device.GetInputPort("cable_forces").size()))
+        builder.Connect(self.impedance.GetOutputPort("cable_forces"), total.get_input_port(0))
+        builder.Connect(extra, total.get_input_port(1))
+        builder.Connect(total.get_output_port(0), device.GetInputPort("cable_forces"))
+        return total
+
+    def displayed_forces(self, channel_sum=None):
+        """The output port of the cable tensions the device displays [N] (3N)."""
+        if not self.simulated:
+            return self.haptoct_device.GetOutputPort("displayed_forces")
+        if channel_sum is not None:
+            return channel_sum.get_output_port(0)
+        return self.impedance.GetOutputPort("cable_forces")
 
 
 @dataclass(frozen=True)
 class OctArmSlave:
     """Handles of ``AddOctArmSlave`` (``surface`` None without a plane; with ``extra_surfaces``,
-    the system "surfaces" that sums every plane's outputs)."""
+    the system "surfaces" that sums every plane's outputs). With real regulators
+    (``hardware.OctArmValves``) ``valves`` is the driver and ``octarm``, ``muscles`` and
+    ``surface`` are None: the arm and what it touches are real."""
 
     model: PccModel
-    octarm: PccPlant
+    octarm: Optional[PccPlant]
     slave_controller: SlaveController
     pressure_saturation: LeafSystem
-    muscles: LeafSystem
+    muscles: Optional[LeafSystem]
     surface: Optional[LeafSystem]
+    valves: Optional[LeafSystem] = None
+
+    def tendon_lengths(self):
+        """The output port of the measured muscle lengths [m] (3N)."""
+        return (self.octarm if self.valves is None else self.valves).GetOutputPort("tendon_lengths")
 
 
 @dataclass(frozen=True)
@@ -130,37 +176,46 @@ def _intent(config):
     return intent
 
 
-def AddHaptOctMaster(builder, config):
-    """Add the HaptOct side: the operator's hand, the device, the impedance display
-    (eq. 2.4-2.10) and the master kinematics scaled to the slave (2.2.7). Returns
-    ``HaptOctMaster``."""
-    model = slave_model(config)
+def AddHaptOctDevice(builder, config):
+    """Add the simulated HaptOct and the operator's hand holding it (``config.intent``),
+    connected to each other; returns (device, operator). The device's ``cable_forces`` input is
+    left open."""
     device = builder.AddNamedSystem("haptoct_device", HaptOctDevice(
         dynamics=config.device, rate=config.haptic_rate, initial=config.intent(0.0)[0],
         quantize_encoder=config.quantize_encoder))
     operator = builder.AddNamedSystem("operator", Operator(_intent(config), HAPTOCT.num_sections, config.operator))
-    impedance = builder.AddNamedSystem("impedance", HaptOctImpedance(config.impedance, rate=config.haptic_rate))
-    kinematics = builder.AddNamedSystem("master_kinematics", MasterKinematics(default_scaling(model.sections)))
     builder.Connect(device.GetOutputPort("configuration"), operator.GetInputPort("device_configuration"))
     builder.Connect(device.GetOutputPort("velocity"), operator.GetInputPort("device_velocity"))
     builder.Connect(operator.GetOutputPort("force"), device.GetInputPort("operator_force"))
+    return device, operator
+
+
+def AddHaptOctMaster(builder, config, device=None):
+    """Add the HaptOct side: the operator's hand, the device, the impedance display
+    (eq. 2.4-2.10) and the master kinematics scaled to the slave (2.2.7). With ``device``, a
+    real HaptOct's driver (``hardware.HaptOctSerial``, not yet added), the person, the device
+    and the impedance are real and only the driver and the kinematics are added. Returns
+    ``HaptOctMaster``."""
+    model = slave_model(config)
+    kinematics = builder.AddNamedSystem("master_kinematics", MasterKinematics(default_scaling(model.sections)))
+    if device is not None:
+        builder.AddNamedSystem("haptoct_device", device)
+        builder.Connect(device.GetOutputPort("cable_lengths"), kinematics.GetInputPort("cable_lengths"))
+        return HaptOctMaster(device, None, None, kinematics)
+    device, operator = AddHaptOctDevice(builder, config)
+    impedance = builder.AddNamedSystem("impedance", HaptOctImpedance(config.impedance, rate=config.haptic_rate))
     builder.Connect(device.GetOutputPort("cable_lengths"), impedance.GetInputPort("cable_lengths"))
     builder.Connect(device.GetOutputPort("cable_lengths"), kinematics.GetInputPort("cable_lengths"))
     return HaptOctMaster(device, operator, impedance, kinematics)
 
 
-def AddOctArmSlave(builder, config):
-    """Add the OctArm side: ``SlaveController`` -> pressure saturation -> McKibben muscles ->
-    ``PccPlant`` (and the ``PlanarSurface`` of ``config.surface``). Returns ``OctArmSlave``."""
+def AddOctArm(builder, config):
+    """Add the simulated OctArm: the ``PccPlant``, the McKibben muscles driving it (input:
+    pressures) and the ``PlanarSurface`` of ``config.surface`` (and ``extra_surfaces``).
+    Returns (model, plant, muscles, surface or None)."""
     model = slave_model(config)
     plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.slave_time_step))
-    controller = builder.AddNamedSystem("slave_controller",
-                                        SlaveController(model, config.muscles, config.slave_controller))
-    saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, config.muscles))
     muscles = builder.AddNamedSystem("muscles", make_muscle_actuation(model, config.muscles))
-    builder.Connect(plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
-    builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
-    builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
     builder.Connect(muscles.get_output_port(0), plant.GetInputPort("tau"))
     surface = None
     if config.surface is not None:
@@ -169,6 +224,27 @@ def AddOctArmSlave(builder, config):
         if config.extra_surfaces:
             surface = _AddSurfaces(builder, model, plant, surface, config.extra_surfaces)
         builder.Connect(surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces"))
+    return model, plant, muscles, surface
+
+
+def AddOctArmSlave(builder, config, valves=None):
+    """Add the OctArm side: ``SlaveController`` -> pressure saturation -> McKibben muscles ->
+    ``PccPlant`` (and the ``PlanarSurface`` of ``config.surface``). With ``valves``, a real
+    OctArm's regulator driver (``hardware.OctArmValves``, not yet added), the saturated
+    pressures go to it and the controller reads its muscle lengths. Returns ``OctArmSlave``."""
+    model = slave_model(config)
+    controller = builder.AddNamedSystem("slave_controller",
+                                        SlaveController(model, config.muscles, config.slave_controller))
+    saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, config.muscles))
+    builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
+    if valves is not None:
+        builder.AddNamedSystem("octarm_valves", valves)
+        builder.Connect(saturation.get_output_port(0), valves.GetInputPort("pressures"))
+        builder.Connect(valves.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
+        return OctArmSlave(model, None, controller, saturation, None, None, valves)
+    model, plant, muscles, surface = AddOctArm(builder, config)
+    builder.Connect(plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
+    builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
     return OctArmSlave(model, plant, controller, saturation, muscles, surface)
 
 
@@ -225,8 +301,8 @@ def AddDirectChannel(builder, master, slave, config):
         "error_to_master", MatrixGain(error_to_master_matrix(default_scaling(model.sections), model.sections)))
     builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
     builder.Connect(back.GetOutputPort("output"), to_master.get_input_port(0))
-    builder.Connect(to_master.get_output_port(0), master.impedance.GetInputPort("slave_error"))
-    builder.Connect(master.impedance.GetOutputPort("cable_forces"), master.haptoct_device.GetInputPort("cable_forces"))
+    builder.Connect(to_master.get_output_port(0), master.slave_error_input())
+    master.display_forces(builder)
     if slave is not None:
         builder.Connect(forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command"))
         builder.Connect(forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age"))
@@ -268,15 +344,12 @@ def AddWaveChannel(builder, master, slave, config):
     position = builder.AddNamedSystem("slave_position", _affine(back @ np.linalg.inv(J_s), -back @ g0))
     builder.Connect(position.get_output_port(0), wave.GetInputPort("slave_position"))
     no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
-    builder.Connect(no_error.get_output_port(0), master.impedance.GetInputPort("slave_error"))
-    total = builder.AddNamedSystem("cable_force_sum", Adder(2, n))
-    builder.Connect(master.impedance.GetOutputPort("cable_forces"), total.get_input_port(0))
-    builder.Connect(wave.GetOutputPort("master_force"), total.get_input_port(1))
-    builder.Connect(total.get_output_port(0), device.GetInputPort("cable_forces"))
+    builder.Connect(no_error.get_output_port(0), master.slave_error_input())
+    total = master.display_forces(builder, wave.GetOutputPort("master_force"))
     if slave is not None:
         builder.Connect(command.get_output_port(0), slave.slave_controller.GetInputPort("command"))
         builder.Connect(wave.GetOutputPort("command_age"), slave.slave_controller.GetInputPort("command_age"))
-        builder.Connect(slave.octarm.GetOutputPort("tendon_lengths"), position.get_input_port(0))
+        builder.Connect(slave.tendon_lengths(), position.get_input_port(0))
     else:
         still = builder.AddNamedSystem("no_slave", ConstantVectorSource(
             np.concatenate([tendon_lengths(0.0, 0.0, sec.length, sec.d) for sec in model.sections])))
@@ -292,6 +365,9 @@ def AddModelMediatedChannel(builder, master, slave, config):
     command minus reached bends; the master's ``ModelRenderer`` renders the model at the haptic rate, added to the
     impedance's local terms (max length, bounds), and the slave error is not displayed. Returns
     ``ModelMediatedChannel``."""
+    if slave is not None and slave.octarm is None:
+        raise ValueError("the model-mediated channel needs the slave's section bends and contact forces, which a real "
+                         "OctArm's regulators (OctArmValves) do not measure: use channel 'direct' or 'wave'")
     model = slave_model(config)
     n = 3 * HAPTOCT.num_sections
     estimator_params, renderer_params = config.environment_estimator, config.model_renderer
@@ -312,7 +388,6 @@ def AddModelMediatedChannel(builder, master, slave, config):
     renderer = builder.AddNamedSystem("model_renderer", ModelRenderer(renderer_params, rate=config.haptic_rate,
                                                                       dynamics=config.device))
     no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
-    total = builder.AddNamedSystem("cable_force_sum", Adder(2, n))
     builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
     builder.Connect(estimator.GetOutputPort("model"), message.get_input_port(0))
     builder.Connect(error_bends.get_output_port(0), message.get_input_port(1))
@@ -321,10 +396,8 @@ def AddModelMediatedChannel(builder, master, slave, config):
     builder.Connect(unpack.get_output_port(0), renderer.GetInputPort("model"))
     builder.Connect(unpack.get_output_port(1), renderer.GetInputPort("slave_error"))
     builder.Connect(master.haptoct_device.GetOutputPort("cable_lengths"), renderer.GetInputPort("cable_lengths"))
-    builder.Connect(no_error.get_output_port(0), master.impedance.GetInputPort("slave_error"))
-    builder.Connect(master.impedance.GetOutputPort("cable_forces"), total.get_input_port(0))
-    builder.Connect(renderer.GetOutputPort("cable_forces"), total.get_input_port(1))
-    builder.Connect(total.get_output_port(0), master.haptoct_device.GetInputPort("cable_forces"))
+    builder.Connect(no_error.get_output_port(0), master.slave_error_input())
+    total = master.display_forces(builder, renderer.GetOutputPort("cable_forces"))
     if slave is not None:
         builder.Connect(forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command"))
         builder.Connect(forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age"))
@@ -369,45 +442,56 @@ class Teleoperation:
     ports: dict
 
 
-def AddTeleoperation(builder, config):
+def AddTeleoperation(builder, config, master_device=None, slave_valves=None):
     """Add the whole Fig. 2.7 loop of ``config`` (validated here) to ``builder``: the master, the
     slave (with ``config.with_slave``) and the channel of ``config.channel``. Returns
     ``Teleoperation``; its ``ports`` are those ``MakeTeleoperation`` exports. Loggers added to
     the same builder run faster than on a nested ``MakeTeleoperation`` Diagram (Drake does extra
-    work to dispatch the 2.5 kHz events of a nested diagram)."""
+    work to dispatch the 2.5 kHz events of a nested diagram). ``master_device`` and
+    ``slave_valves`` (drivers of ``continuum_drake.hardware``) put real devices in the loop
+    (see ``AddHaptOctMaster``, ``AddOctArmSlave``); then the ports that only a simulation has
+    (``hand_force``, the slave's state and contact force) are not exported, and
+    ``master_link_status`` / ``slave_link_status`` are."""
     config = validate_config(config)
-    master = AddHaptOctMaster(builder, config)
-    slave = AddOctArmSlave(builder, config) if config.with_slave else None
+    master = AddHaptOctMaster(builder, config, master_device)
+    slave = AddOctArmSlave(builder, config, slave_valves) if config.with_slave else None
     channel = CHANNEL_BUILDERS[config.channel](builder, master, slave, config)
     device = master.haptoct_device
     ports = {}
     if config.channel == "direct":
-        ports["cable_forces"] = master.impedance.GetOutputPort("cable_forces")
+        ports["cable_forces"] = master.displayed_forces()
         ports["felt_slave_error"] = channel.error_to_master.get_output_port(0)
         slave_command = channel.link_master_to_slave.GetOutputPort("output")
     elif config.channel == "model_mediated":
-        ports["cable_forces"] = channel.cable_force_sum.get_output_port(0)
+        ports["cable_forces"] = master.displayed_forces(channel.cable_force_sum)
         ports["felt_slave_error"] = channel.model_renderer.GetOutputPort("cable_forces")
         ports["environment_model"] = channel.environment_estimator.GetOutputPort("model")
         ports["rendered_model"] = channel.model_renderer.GetOutputPort("rendered_model")
         slave_command = channel.link_master_to_slave.GetOutputPort("output")
     else:
-        ports["cable_forces"] = channel.cable_force_sum.get_output_port(0)
+        ports["cable_forces"] = master.displayed_forces(channel.cable_force_sum)
         ports["felt_slave_error"] = channel.wave_variable_link.GetOutputPort("master_force")
         ports["observed_energy"] = channel.wave_variable_link.GetOutputPort("observed_energy")
         slave_command = channel.wave_command.get_output_port(0)
     ports["master_configuration"] = device.GetOutputPort("configuration")
     ports["master_velocity"] = device.GetOutputPort("velocity")
     ports["master_cable_lengths"] = device.GetOutputPort("cable_lengths")
-    ports["hand_force"] = master.operator.GetOutputPort("force")
+    if master.operator is not None:
+        ports["hand_force"] = master.operator.GetOutputPort("force")
+    else:
+        ports["master_link_status"] = device.GetOutputPort("link_status")
     ports["master_command"] = master.master_kinematics.GetOutputPort("command")
     if slave is not None:
         ports["slave_command"] = slave_command
-        ports["slave_state"] = slave.octarm.GetOutputPort("state")
-        ports["slave_section_bends"] = slave.octarm.GetOutputPort("section_bends")
-        ports["slave_tendon_lengths"] = slave.octarm.GetOutputPort("tendon_lengths")
+        ports["slave_tendon_lengths"] = slave.tendon_lengths()
         ports["pressures"] = slave.pressure_saturation.get_output_port(0)
         ports["watchdog"] = slave.slave_controller.GetOutputPort("watchdog")
+        if slave.octarm is not None:
+            ports["slave_state"] = slave.octarm.GetOutputPort("state")
+            ports["slave_section_bends"] = slave.octarm.GetOutputPort("section_bends")
+        else:
+            ports["slave_link_status"] = slave.valves.GetOutputPort("link_status")
+            ports["measured_pressures"] = slave.valves.GetOutputPort("measured_pressures")
         if slave.surface is not None:
             ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
     return Teleoperation(master, slave, channel, ports)

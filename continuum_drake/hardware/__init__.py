@@ -1,0 +1,1 @@
+"""Real devices on serial lines, and emulators of them (``docs/haptoct_protocol.md``)."""

@@ -1,0 +1,212 @@
+"""The devices' firmware as LeafSystems, for the emulators: ``HaptOctFirmware`` (the Arduino
+Due's on-board impedance loop, 2.2.5) and ``OctArmRegulators`` (the pressure regulators behind
+their controller, 2.2.8). Each serves the wire protocol through a ``DeviceEndpoint`` and drives
+the simulated device it is wired to; the emulators (``hardware.emulators``) run them paced to
+the wall clock. The endpoint's port and counters live in the system, as in Drake's LCM systems.
+"""
+
+import math
+import time
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from continuum_drake.haptoct import Bound, HaptOctImpedance, ImpedanceParams
+from continuum_drake.hardware.protocol import (
+    FAULT_OVERRUN,
+    HAPTOCT_BOUNDS,
+    HAPTOCT_COMMAND,
+    HAPTOCT_STATUS,
+    OCTARM_SETPOINT,
+    OCTARM_STATUS,
+)
+from continuum_drake.kinematics import block_tendon_jacobian
+from continuum_drake.params import HAPTIC_RATE, HAPTOCT
+from continuum_drake.slave import MuscleParams
+from continuum_drake.validation import require_positive
+
+
+class _LoopClock:
+    """Wall-clock bookkeeping of a firmware loop: the loop rate over the last second and
+    whether an update came later than two periods after the previous one (an overrun)."""
+
+    def __init__(self, rate, clock):
+        self.rate, self.clock = rate, clock
+        self.measured = int(round(rate))
+        self._window_start, self._ticks, self._last = None, 0, None
+        self.overrun = False
+
+    def tick(self):
+        now = self.clock()
+        if self._window_start is None:
+            self._window_start = now
+        self._ticks += 1
+        if now - self._window_start >= 1.0:
+            self.measured = int(round(self._ticks / (now - self._window_start)))
+            self._window_start, self._ticks = now, 0
+        self.overrun = self._last is not None and now - self._last > 2.0 / self.rate
+        self._last = now
+        return now
+
+
+def impedance_from_frame(values, base):
+    """The ``ImpedanceParams`` of a HAPTOCT_BOUNDS frame's fields (``base`` for the rest), or
+    None when its values are invalid."""
+    try:
+        bounds = [Bound(int(values["bound_section"][k]), "u" if values["bound_axis"][k] == 0 else "v",
+                        float(values["bound_limit"][k]), int(values["bound_side"][k]), float(values["bound_gain"][k]))
+                  for k in range(values["count"])]
+        return ImpedanceParams(C_e=values["C_e"], C_de=values["C_de"], C_max=values["C_max"],
+                               force_limit=values["force_limit"], force_rate_limit=values["force_rate_limit"],
+                               l_max=[float(x) for x in values["l_max"]], bounds=bounds,
+                               error_deadband=0.0, pretension=0.0)
+    except (ValueError, IndexError):
+        return None
+
+
+class HaptOctFirmware(LeafSystem):
+    """The HaptOct's on-board loop at ``rate`` (2.5 kHz): every tick it handles the serial line
+    (``endpoint``), runs the impedance display (``HaptOctImpedance.step``, with the gains of the
+    last HAPTOCT_BOUNDS) on the last commanded slave error, adds the commanded extra forces and
+    drives the motors; it answers each request with a HAPTOCT_STATUS.
+
+    .. pydrake_system::
+
+        name: HaptOctFirmware
+        input_ports:
+        - cable_lengths
+        - configuration
+        output_ports:
+        - cable_forces
+
+    ``cable_lengths`` (3N) [m] from the encoders, ``configuration`` (3N) for the limit
+    switches; ``cable_forces`` (3N) [N] the motor tensions. While the endpoint is ``safe``
+    (disabled, watchdog, driver fault) the motors are off: zero force at once.
+    """
+
+    def __init__(self, endpoint, params=HAPTOCT, impedance=ImpedanceParams(), rate=HAPTIC_RATE, clock=time.monotonic):
+        LeafSystem.__init__(self)
+        require_positive("rate", rate)
+        self.endpoint, self.params, self.rate = endpoint, params, float(rate)
+        self.loop = _LoopClock(self.rate, clock)
+        self._set_impedance(impedance)
+        N = params.num_sections
+        self.n = n = 3 * N
+        self.home_lengths = block_tendon_jacobian([params.cable_offset] * N) @ np.tile([0.0, 0.0, params.rest_length], N)
+        self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
+        self._configuration = self.DeclareVectorInputPort("configuration", n)
+        self.forces_state = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
+        self.memory_state = self.DeclareDiscreteState(BasicVector(np.concatenate([np.zeros(2 * n), [-1.0]])))
+        self.command_state = self.DeclareDiscreteState(BasicVector(np.zeros(2 * n)))
+        self.DeclareStateOutputPort("cable_forces", self.forces_state)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
+
+    def _set_impedance(self, impedance):
+        self.impedance = impedance
+        self._display = HaptOctImpedance(impedance, self.params, self.rate)
+
+    def limit_bits(self, q):
+        """The limit-switch bits (``protocol.limit_names``) of configuration ``q`` (3N)."""
+        p, bits, eps = self.params, 0, 1e-9
+        for i in range(p.num_sections):
+            u, v, s = q[3 * i: 3 * i + 3]
+            bits |= (s <= p.rest_length + eps) << (3 * i)
+            bits |= (s >= p.max_length - eps) << (3 * i + 1)
+            bits |= (math.hypot(u, v) >= p.max_bend - eps) << (3 * i + 2)
+        return bits
+
+    def _update(self, context, discrete_state):
+        now = self.loop.tick()
+        endpoint, n = self.endpoint, self.n
+        command = context.get_discrete_state(self.command_state).CopyToVector()
+        bad = False
+        for message, values in endpoint.poll(now):
+            if message is HAPTOCT_COMMAND:
+                received = np.concatenate([values["slave_error"], values["cable_forces"]])
+                if np.all(np.isfinite(received)):
+                    command = received
+                    discrete_state.get_mutable_vector(self.command_state).SetFromVector(command)
+                else:
+                    bad = True
+            elif message is HAPTOCT_BOUNDS:
+                impedance = impedance_from_frame(values, self.impedance)
+                if impedance is None:
+                    bad = True
+                else:
+                    self._set_impedance(impedance)
+        endpoint.bad_command = bad  # reported in this poll's answer
+        lengths = self._lengths.Eval(context)
+        forces = context.get_discrete_state(self.forces_state).CopyToVector()
+        if endpoint.safe:
+            forces = np.zeros(n)
+        else:
+            memory = context.get_discrete_state(self.memory_state).CopyToVector()
+            forces, new_memory = self._display.step(forces, memory, lengths, command[:n], context.get_time())
+            if new_memory is not None:
+                discrete_state.get_mutable_vector(self.memory_state).SetFromVector(new_memory)
+            forces = np.clip(forces + np.maximum(command[n:], 0.0), 0.0, self.impedance.force_limit)
+        discrete_state.get_mutable_vector(self.forces_state).SetFromVector(forces)
+        counts = np.rint((lengths - self.home_lengths) / self.params.encoder_resolution).astype(int)
+        endpoint.answer(now, HAPTOCT_STATUS, extra_faults=FAULT_OVERRUN if self.loop.overrun else 0,
+                        device_time_us=int(1e6 * now) & 0xFFFFFFFF, counts=counts.tolist(),
+                        limits=self.limit_bits(self._configuration.Eval(context)), loop_rate_hz=self.loop.measured,
+                        forces=forces.tolist())
+
+
+class OctArmRegulators(LeafSystem):
+    """The OctArm's proportional pressure regulators behind their serial controller: each
+    muscle pressure follows its set point with a first-order lag of ``time_constant`` [s]
+    (chosen); the controller answers each request with an OCTARM_STATUS.
+
+    .. pydrake_system::
+
+        name: OctArmRegulators
+        input_ports:
+        - muscle_lengths
+        output_ports:
+        - pressures
+
+    ``muscle_lengths`` (3N) [m] the string encoders' reading (the plant's tendon lengths),
+    ``pressures`` (3N) [Pa] in the muscles. While the endpoint is ``safe`` the regulators hold
+    the pressures they have (the arm stays where it is). A set point that is not finite or
+    outside [0, p_max] is ignored and flagged BAD_COMMAND.
+    """
+
+    def __init__(self, endpoint, num_sections=3, muscles=MuscleParams(), time_constant=0.03, rate=500.0,
+                 clock=time.monotonic):
+        LeafSystem.__init__(self)
+        require_positive("rate", rate)
+        require_positive("time_constant", time_constant)
+        self.endpoint, self.muscles, self.rate = endpoint, muscles, float(rate)
+        self.loop = _LoopClock(self.rate, clock)
+        self._keep = math.exp(-1.0 / (self.rate * time_constant))
+        self.n = n = 3 * num_sections
+        self._lengths = self.DeclareVectorInputPort("muscle_lengths", n)
+        rest = np.full(n, muscles.p_rest)
+        self.pressures_state = self.DeclareDiscreteState(BasicVector(rest))
+        self.setpoint_state = self.DeclareDiscreteState(BasicVector(rest))
+        self.DeclareStateOutputPort("pressures", self.pressures_state)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
+
+    def _update(self, context, discrete_state):
+        now = self.loop.tick()
+        endpoint = self.endpoint
+        pressures = context.get_discrete_state(self.pressures_state).CopyToVector()
+        setpoint = context.get_discrete_state(self.setpoint_state).CopyToVector()
+        bad = False
+        for message, values in endpoint.poll(now):
+            if message is OCTARM_SETPOINT:
+                received = np.asarray(values["pressures"])
+                if np.all(np.isfinite(received)) and np.all((received >= 0) & (received <= self.muscles.p_max)):
+                    setpoint = received
+                else:
+                    bad = True
+        endpoint.bad_command = bad  # reported in this poll's answer
+        if endpoint.safe:
+            setpoint = pressures  # hold
+        pressures = setpoint + self._keep * (pressures - setpoint)
+        discrete_state.get_mutable_vector(self.setpoint_state).SetFromVector(setpoint)
+        discrete_state.get_mutable_vector(self.pressures_state).SetFromVector(pressures)
+        endpoint.answer(now, OCTARM_STATUS, extra_faults=FAULT_OVERRUN if self.loop.overrun else 0,
+                        device_time_us=int(1e6 * now) & 0xFFFFFFFF, pressures=pressures.tolist(),
+                        muscle_lengths=self._lengths.Eval(context).tolist())
