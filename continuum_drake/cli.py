@@ -2,12 +2,18 @@
 
     continuum-drake slave  --experiment unknown_obstacle --delay 0.1 --summary slave.json
     continuum-drake master --experiment unknown_obstacle --delay 0.1 --summary master.json
+    continuum-drake emulate haptoct            # prints the pty it serves, e.g. /dev/pts/3
+    continuum-drake emulate octarm
+    continuum-drake hardware --haptoct /dev/pts/3 --octarm /dev/pts/4 --duration 20
 
 ``master`` runs the HaptOct side and ``slave`` the OctArm side of a teleoperation experiment as
 real-time programs over LCM (``continuum_drake.experiments.distributed``); start them in any
 order, in two terminals or on two machines. The shared key comes from ``CONTINUUM_DRAKE_KEY``,
 the file named by ``CONTINUUM_DRAKE_KEY_FILE`` or ``--key-file``, never from the command line.
-Exit status: 0 done, 2 bad arguments or settings, 3 no peer within ``--wait-timeout``.
+``emulate`` serves an emulated device on a pseudo-terminal and ``hardware`` runs the PC between
+a HaptOct and an OctArm on serial lines (``continuum_drake.experiments.hardware``,
+``docs/haptoct_protocol.md``).
+Exit status: 0 done, 2 bad arguments or settings, 3 no peer (or device) within the wait timeout.
 """
 
 import argparse
@@ -23,6 +29,13 @@ import numpy as np
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.distributed import KEY_FILE_VARIABLE, KEY_VARIABLE, load_key
 from continuum_drake.experiments.distributed import SIDES, DistributedConfig, PeerTimeout, run_side
+from continuum_drake.experiments.hardware import (
+    DEVICES,
+    EmulatorConfig,
+    HardwareTeleopConfig,
+    run_emulator,
+    run_hardware_teleoperation,
+)
 from continuum_drake.experiments.teleoperation import EXPERIMENTS
 from continuum_drake.outputs import write_bytes_atomic, write_text_atomic
 
@@ -33,7 +46,7 @@ OPTIONS = {"lcm_url": str, "experiment": str, "delay": float, "jitter": float, "
 
 def _parser():
     parser = argparse.ArgumentParser(prog="continuum-drake", description=__doc__.split("\n\n")[0])
-    commands = parser.add_subparsers(dest="command", required=True, metavar="{master,slave}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="{master,slave,emulate,hardware}")
     defaults = DistributedConfig()
     for side in SIDES:
         sub = commands.add_parser(side, help=f"run the {side} side of a distributed teleoperation experiment")
@@ -53,6 +66,25 @@ def _parser():
         sub.add_argument("--key-file", help=f"file holding the shared key (else ${KEY_FILE_VARIABLE} or ${KEY_VARIABLE})")
         sub.add_argument("--summary", metavar="FILE.json", help="write the run's summary here (atomically)")
         sub.add_argument("--log", metavar="FILE.npz", help="write the logged signals here (atomically)")
+    emulate = commands.add_parser("emulate", help="serve an emulated device on a pseudo-terminal")
+    emulate.add_argument("device", choices=DEVICES)
+    emulate.add_argument("--experiment", choices=EXPERIMENTS, default="unknown_obstacle",
+                         help="the experiment whose operator (haptoct) or surface (octarm) it holds")
+    emulate.add_argument("--link", default="", help="keep a symlink here to the current pty (survives an unplug)")
+    emulate.add_argument("--duration", type=float, help="seconds to run once enabled (default: until stopped)")
+    emulate.add_argument("--faults", default="", help="faults to inject, e.g. 'unplug@2:0.5,garbage@3,corrupt@4:0.2'")
+    emulate.add_argument("--seed", type=int, default=0, help="seed of the injected faults")
+    emulate.add_argument("--wait-timeout", type=float, default=60.0, help="how long to wait for a PC [s]")
+    emulate.add_argument("--summary", metavar="FILE.json", help="write the run's summary here (atomically)")
+    hardware = commands.add_parser("hardware", help="teleoperate an OctArm with a HaptOct on serial lines")
+    hardware.add_argument("--haptoct", required=True, help="the HaptOct's serial device")
+    hardware.add_argument("--octarm", required=True, help="the OctArm regulators' serial device")
+    hardware.add_argument("--experiment", choices=EXPERIMENTS, default="unknown_obstacle")
+    hardware.add_argument("--delay", type=float, default=0.0, help="emulated one-way delay [s]")
+    hardware.add_argument("--duration", type=float, default=10.0, help="run length [s]")
+    hardware.add_argument("--wait-timeout", type=float, default=30.0, help="how long to wait for the devices [s]")
+    hardware.add_argument("--summary", metavar="FILE.json", help="write the run's summary here (atomically)")
+    hardware.add_argument("--log", metavar="FILE.npz", help="write the logged signals here (atomically)")
     return parser
 
 
@@ -79,10 +111,52 @@ def _json_safe(value):
     return value
 
 
+def _check_directories(command, *paths):
+    for path in paths:
+        if path is not None and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+            print(f"continuum-drake {command}: error: the directory of {path!r} does not exist", file=sys.stderr)
+            return False
+    return True
+
+
+def _finish(command, summary, summary_path):
+    text = json.dumps(_json_safe(summary), indent=2, allow_nan=False)
+    if summary_path:
+        write_text_atomic(summary_path, text + "\n")
+    print(text, file=sys.stderr if command == "emulate" else sys.stdout)
+    return 0
+
+
+def _device_command(args):
+    """``emulate`` and ``hardware``."""
+    if not _check_directories(args.command, args.summary, getattr(args, "log", None)):
+        return 2
+    try:
+        if args.command == "emulate":
+            config = EmulatorConfig(device=args.device, experiment=args.experiment, link=args.link,
+                                    duration=args.duration, faults=args.faults, seed=args.seed,
+                                    wait_timeout=args.wait_timeout)
+            return _finish("emulate", run_emulator(config), args.summary)
+        config = HardwareTeleopConfig(haptoct=args.haptoct, octarm=args.octarm, experiment=args.experiment,
+                                      delay=args.delay, duration=args.duration, wait_timeout=args.wait_timeout)
+        summary, signals, times = run_hardware_teleoperation(config)
+    except TimeoutError as error:
+        print(f"continuum-drake {args.command}: {error}", file=sys.stderr)
+        return 3
+    except ValueError as error:
+        print(f"continuum-drake {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    if args.log:
+        _write_npz_atomic(args.log, times, signals)
+    return _finish("hardware", summary, args.summary)
+
+
 def main(argv=None):
     """Run ``continuum-drake`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.command in ("emulate", "hardware"):
+        return _device_command(args)
     try:
         config = settings(args)
         key = load_key(args.key_file)
@@ -96,10 +170,8 @@ def main(argv=None):
         print(f"continuum-drake {args.command}: warning: no shared key (set {KEY_VARIABLE} or {KEY_FILE_VARIABLE}): "
               "messages are not authenticated, and any program on this network can drive the slave",
               file=sys.stderr)
-    for path in (args.summary, args.log):
-        if path is not None and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
-            print(f"continuum-drake {args.command}: error: the directory of {path!r} does not exist", file=sys.stderr)
-            return 2
+    if not _check_directories(args.command, args.summary, args.log):
+        return 2
     try:
         summary, signals, times = run_side(args.command, config, key)
     except PeerTimeout as error:

@@ -18,7 +18,12 @@ from continuum_drake.hardware.protocol import (
     DEVICE_INFO,
     DEVICE_KINDS,
     ENABLE,
+    FAULT_BAD_COMMAND,
     FAULT_DISABLED,
+    FAULT_DRIVER,
+    FAULT_OVERRUN,
+    FAULT_SENSOR,
+    FAULT_VERSION,
     FAULT_WATCHDOG,
     HEARTBEAT,
     HELLO,
@@ -33,6 +38,9 @@ LOG = logging.getLogger("continuum_drake.hardware")
 
 DEFAULT_BAUDRATE = 2_000_000
 """Baud rate the drivers ask for (the Arduino Due's native USB port ignores it; a pty too)."""
+
+SERIOUS_FAULTS = FAULT_DRIVER | FAULT_SENSOR | FAULT_VERSION | FAULT_BAD_COMMAND
+"""Device flags logged as errors and counted in ``LinkErrors.device_faults``."""
 
 SESSION_STATES = ("disconnected", "handshake", "ready", "incompatible")
 """``DeviceClient.state``: no port; port open, waiting for DEVICE_INFO; enabled and commanding;
@@ -132,7 +140,9 @@ class LinkErrors:
     disconnects: int = 0
     write_errors: int = 0
     device_faults: int = 0
-    """STATUS frames whose fault flags changed to include a fault beyond DISABLED/WATCHDOG."""
+    """Times the device's flags gained one of ``SERIOUS_FAULTS``."""
+    overruns: int = 0
+    """STATUS frames reporting that the on-board loop missed its period."""
 
     def as_list(self):
         return [getattr(self, f.name) for f in fields(self)]
@@ -288,13 +298,15 @@ class DeviceClient:
         if sent == sent:
             self.round_trip = now - sent
         faults = values["faults"]
-        serious = faults & ~(FAULT_DISABLED | FAULT_WATCHDOG)
-        if faults != self.faults:
+        if faults & FAULT_OVERRUN:
+            self.errors.overruns += 1
+        serious = faults & SERIOUS_FAULTS
+        if (faults ^ self.faults) & ~FAULT_OVERRUN:
             if serious & ~self.faults:
                 self.errors.device_faults += 1
             level = logging.ERROR if serious else logging.INFO
-            LOG.log(level, "%s: device flags %s", self.path, fault_names(faults) or ["none"])
-            self.faults = faults
+            LOG.log(level, "%s: device flags %s", self.path, fault_names(faults & ~FAULT_OVERRUN) or ["none"])
+        self.faults = faults
         if self.state == "ready" and faults & (FAULT_WATCHDOG | FAULT_DISABLED) and now >= self._next_enable:
             self._next_enable = now + self.retry_period
             self._send(ENABLE, now, enable=1, watchdog_ms=int(self.watchdog_ms))

@@ -134,11 +134,13 @@ class FaultSchedule:
     """Faults to inject, from a list of ``Fault`` or a string like
     ``"unplug@2:0.5,garbage@3:0.064,corrupt@4:0.3"`` (kind@start[:duration], seconds)."""
 
-    def __init__(self, faults=(), seed=0):
+    def __init__(self, faults=(), seed=0, origin=0.0):
         if isinstance(faults, str):
             faults = self.parse(faults)
         self.faults = tuple(faults)
         self.rng = random.Random(seed)
+        self.origin = origin
+        """Clock reading [s] the faults' times count from."""
         self._done = set()
 
     @staticmethod
@@ -153,11 +155,11 @@ class FaultSchedule:
         return faults
 
     def active(self, kind, now):
-        return any(f.kind == kind and f.active(now) for f in self.faults)
+        return any(f.kind == kind and f.active(now - self.origin) for f in self.faults)
 
     def starting(self, kind, now):
         """The faults of ``kind`` whose start has passed and that were not returned before."""
-        due = [f for f in self.faults if f.kind == kind and f.at <= now and f not in self._done]
+        due = [f for f in self.faults if f.kind == kind and f.at <= now - self.origin and f not in self._done]
         self._done.update(due)
         return due
 
@@ -185,7 +187,7 @@ class DeviceEndpoint:
 
     def __init__(self, port, device, loop_rate_hz, info=None, watchdog_ms=100, schedule=None):
         self.port, self.device, self.loop_rate_hz = port, device, int(loop_rate_hz)
-        self.info = dict(counts_per_turn=0, spool_diameter_um=0, **(info or {}))
+        self.info = {"counts_per_turn": 0, "spool_diameter_um": 0, **(info or {})}
         self.watchdog = watchdog_ms / 1e3
         self.schedule = FaultSchedule() if schedule is None else schedule
         self.decoder = FrameDecoder()

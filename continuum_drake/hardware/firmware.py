@@ -64,7 +64,26 @@ def impedance_from_frame(values, base):
         return None
 
 
-class HaptOctFirmware(LeafSystem):
+class _Firmware(LeafSystem):
+    """What both firmwares share: the endpoint, the loop clock, and serving the line before the
+    simulation starts."""
+
+    def serve_until_enabled(self, context, timeout, period=1e-3):
+        """Answer the PC (HELLO, ENABLE, requests) from ``context`` (this system's) without
+        advancing the simulation, until it enables the device; returns the wait [s]. Raises
+        TimeoutError after ``timeout`` [s]."""
+        start = self.loop.clock()
+        while not self.endpoint.enabled:
+            now = self.loop.clock()
+            if now - start > timeout:
+                raise TimeoutError(f"no PC enabled the device on {self.endpoint.port.path} within {timeout:g} s")
+            self.endpoint.poll(now)
+            self.endpoint.answer(now, self.status_message, **self.status(context, now))
+            time.sleep(period)
+        return self.loop.clock() - start
+
+
+class HaptOctFirmware(_Firmware):
     """The HaptOct's on-board loop at ``rate`` (2.5 kHz): every tick it handles the serial line
     (``endpoint``), runs the impedance display (``HaptOctImpedance.step``, with the gains of the
     last HAPTOCT_BOUNDS) on the last commanded slave error, adds the commanded extra forces and
@@ -146,14 +165,23 @@ class HaptOctFirmware(LeafSystem):
                 discrete_state.get_mutable_vector(self.memory_state).SetFromVector(new_memory)
             forces = np.clip(forces + np.maximum(command[n:], 0.0), 0.0, self.impedance.force_limit)
         discrete_state.get_mutable_vector(self.forces_state).SetFromVector(forces)
-        counts = np.rint((lengths - self.home_lengths) / self.params.encoder_resolution).astype(int)
         endpoint.answer(now, HAPTOCT_STATUS, extra_faults=FAULT_OVERRUN if self.loop.overrun else 0,
-                        device_time_us=int(1e6 * now) & 0xFFFFFFFF, counts=counts.tolist(),
-                        limits=self.limit_bits(self._configuration.Eval(context)), loop_rate_hz=self.loop.measured,
-                        forces=forces.tolist())
+                        **self.status(context, now, forces))
+
+    status_message = HAPTOCT_STATUS
+
+    def status(self, context, now, forces=None):
+        """The HAPTOCT_STATUS fields (but faults and echo_seq) of ``context`` at wall time ``now``."""
+        lengths = self._lengths.Eval(context)
+        if forces is None:
+            forces = context.get_discrete_state(self.forces_state).CopyToVector()
+        counts = np.rint((lengths - self.home_lengths) / self.params.encoder_resolution).astype(int)
+        return dict(device_time_us=int(1e6 * now) & 0xFFFFFFFF, counts=counts.tolist(),
+                    limits=self.limit_bits(self._configuration.Eval(context)), loop_rate_hz=self.loop.measured,
+                    forces=list(forces))
 
 
-class OctArmRegulators(LeafSystem):
+class OctArmRegulators(_Firmware):
     """The OctArm's proportional pressure regulators behind their serial controller: each
     muscle pressure follows its set point with a first-order lag of ``time_constant`` [s]
     (chosen); the controller answers each request with an OCTARM_STATUS.
@@ -208,5 +236,13 @@ class OctArmRegulators(LeafSystem):
         discrete_state.get_mutable_vector(self.setpoint_state).SetFromVector(setpoint)
         discrete_state.get_mutable_vector(self.pressures_state).SetFromVector(pressures)
         endpoint.answer(now, OCTARM_STATUS, extra_faults=FAULT_OVERRUN if self.loop.overrun else 0,
-                        device_time_us=int(1e6 * now) & 0xFFFFFFFF, pressures=pressures.tolist(),
-                        muscle_lengths=self._lengths.Eval(context).tolist())
+                        **self.status(context, now, pressures))
+
+    status_message = OCTARM_STATUS
+
+    def status(self, context, now, pressures=None):
+        """The OCTARM_STATUS fields (but faults and echo_seq) of ``context`` at wall time ``now``."""
+        if pressures is None:
+            pressures = context.get_discrete_state(self.pressures_state).CopyToVector()
+        return dict(device_time_us=int(1e6 * now) & 0xFFFFFFFF, pressures=list(pressures),
+                    muscle_lengths=list(self._lengths.Eval(context)))

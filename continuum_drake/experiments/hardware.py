@@ -1,0 +1,272 @@
+"""2.2.9's experiments with devices on serial lines: ``run_emulator`` serves an emulated HaptOct
+or OctArm on a pseudo-terminal (``continuum-drake emulate``), ``run_hardware_teleoperation``
+runs the PC between a HaptOct and an OctArm, real or emulated (``continuum-drake hardware``).
+Everything is paced to the wall clock.
+"""
+
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, replace
+from typing import Optional
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config
+from continuum_drake.hardware.drivers import LINK_STATUS_FIELDS, HaptOctSerial, OctArmValves, link_status_index
+from continuum_drake.hardware.emulators import AddHaptOctEmulator, AddOctArmEmulator
+from continuum_drake.hardware.endpoint import DeviceEndpoint, FaultSchedule, PtyPort
+from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fault_names
+from continuum_drake.kinematics import tendon_lengths
+from continuum_drake.teleop import AddTeleoperation
+from continuum_drake.teleop.builders import slave_model
+from continuum_drake.validation import require_choice, require_fields, require_int, require_nonnegative, require_positive
+
+DEVICES = ("haptoct", "octarm")
+
+
+def _say(stream, text):
+    print(text, file=stream, flush=True)
+
+
+@dataclass
+class EmulatorConfig:
+    """Settings of ``continuum-drake emulate``."""
+
+    device: str = "haptoct"
+    """``DEVICES``: which device to emulate."""
+    experiment: str = "unknown_obstacle"
+    """The 2.2.9 experiment whose operator (HaptOct) or surface (OctArm) the emulator holds."""
+    link: str = ""
+    """A symlink kept pointing at the current pty (it survives an unplug); "" for none."""
+    duration: Optional[float] = None
+    """Seconds to run after the PC enables the device (None: until SIGTERM / SIGINT)."""
+    faults: str = ""
+    """Faults to inject (``endpoint.FaultSchedule``), times from when the PC enabled the device."""
+    seed: int = 0
+    """Seed of the injected faults' random bytes."""
+    wait_timeout: float = 60.0
+    """How long to wait for a PC to enable the device [s]."""
+
+    def __post_init__(self):
+        require_fields(self)
+        require_choice("device", self.device, DEVICES)
+        require_choice("experiment", self.experiment, EXPERIMENTS)
+        if self.duration is not None:
+            require_positive("duration", self.duration)
+        FaultSchedule.parse(self.faults)
+        require_int("seed", self.seed, 0)
+        require_positive("wait_timeout", self.wait_timeout)
+
+
+class _Stop:
+    """Set by SIGTERM / SIGINT: the emulator finishes its step and unplugs."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = {}
+
+    def __enter__(self):
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.requested = True
+
+    def __exit__(self, *exc):
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def run_emulator(config=None, out=None, stream=None):
+    """Serve the emulated device of ``config`` (``EmulatorConfig``): print the device path on
+    the first line of ``out`` (stdout), wait for a PC to enable it, then run paced to the wall
+    clock until ``duration`` or a signal; returns a summary dict (progress on ``stream``)."""
+    config = EmulatorConfig() if config is None else config
+    out = sys.stdout if out is None else out
+    stream = sys.stderr if stream is None else stream
+    teleop = replace(experiment_config(config.experiment), with_slave=True)
+    port = PtyPort(config.link or None)
+    try:
+        print(port.path, file=out, flush=True)
+        kind = DEVICE_HAPTOCT if config.device == "haptoct" else DEVICE_OCTARM
+        builder = DiagramBuilder()
+        if config.device == "haptoct":
+            endpoint = DeviceEndpoint(port, kind, teleop.haptic_rate, info=dict(
+                counts_per_turn=2000, spool_diameter_um=25400))
+            emulator = AddHaptOctEmulator(builder, teleop, endpoint)
+            firmware = emulator.firmware
+            logged = {"cable_forces": firmware.GetOutputPort("cable_forces"),
+                      "configuration": emulator.haptoct_device.GetOutputPort("configuration")}
+        else:
+            endpoint = DeviceEndpoint(port, kind, 500)
+            emulator = AddOctArmEmulator(builder, teleop, endpoint)
+            firmware = emulator.regulators
+            logged = {"pressures": firmware.GetOutputPort("pressures"),
+                      "section_bends": emulator.octarm.GetOutputPort("section_bends")}
+            if emulator.surface is not None:
+                logged["contact_force"] = emulator.surface.GetOutputPort("contact_force")
+        loggers = {name: LogVectorOutput(port_, builder, 0.01) for name, port_ in logged.items()}
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        _say(stream, f"emulate {config.device}: serving {port.path} ({port.device}); waiting for a PC "
+                     f"(timeout {config.wait_timeout:g} s)")
+        waited = firmware.serve_until_enabled(firmware.GetMyContextFromRoot(context), config.wait_timeout)
+        _say(stream, f"emulate {config.device}: enabled after {waited:.1f} s; running")
+        start = firmware.loop.clock()
+        endpoint.schedule = FaultSchedule(config.faults, config.seed, origin=start)
+        simulator.set_target_realtime_rate(1.0)
+        simulator.Initialize()
+        with _Stop() as stop:
+            t, next_report = 0.0, 1.0
+            while not stop.requested and (config.duration is None or t < config.duration - 1e-9):
+                t = context.get_time() + 0.05
+                if config.duration is not None:
+                    t = min(t, config.duration)
+                simulator.AdvanceTo(t)
+                if t >= next_report:
+                    _say(stream, f"  {config.device}: {t:5.1f} s  received {endpoint.received}  "
+                                 f"flags {fault_names(endpoint.faults) or ['none']}")
+                    next_report += 1.0
+        wall = firmware.loop.clock() - start
+        summary = {"device": config.device, "path": port.path, "duration_s": context.get_time(),
+                   "real_time_factor": context.get_time() / wall if wall > 0 else math.nan,
+                   "waited_s": waited, "received": endpoint.received, "sent": endpoint.sent,
+                   "loop_rate_hz": firmware.loop.measured, "dropped_writes": port.dropped_writes}
+        for name, logger in loggers.items():
+            data = logger.FindLog(context).data()
+            if name == "contact_force":
+                summary["max_contact_force_N"] = float(data.max()) if data.size else 0.0
+                summary["contact_time_fraction"] = float((data > 0).mean()) if data.size else 0.0
+            if name == "cable_forces":
+                summary["max_cable_force_N"] = float(data.max()) if data.size else 0.0
+        return summary
+    finally:
+        port.close()
+
+
+@dataclass
+class HardwareTeleopConfig:
+    """Settings of ``continuum-drake hardware``: the PC between a HaptOct and an OctArm."""
+
+    haptoct: str = ""
+    """Serial device of the HaptOct (e.g. /dev/ttyACM0, or what ``emulate haptoct`` printed)."""
+    octarm: str = ""
+    """Serial device of the OctArm's regulators."""
+    experiment: str = "unknown_obstacle"
+    """The 2.2.9 experiment whose gains and link the loop uses."""
+    delay: float = 0.0
+    """Emulated one-way delay between the two sides [s] (``NetworkLink``)."""
+    duration: float = 10.0
+    """Run length [s] after both devices are ready."""
+    haptoct_rate: float = 500.0
+    """Request-reply rate with the HaptOct [Hz] (the dissertation's link reached 26 Hz)."""
+    octarm_rate: float = 250.0
+    """Request-reply rate with the regulators [Hz] (the slave controller's rate)."""
+    watchdog_ms: int = 100
+    """The devices' watchdog period [ms]."""
+    wait_timeout: float = 30.0
+    """How long to wait for both devices [s]."""
+    log_period: float = 0.01
+
+    def __post_init__(self):
+        require_fields(self)
+        require_choice("experiment", self.experiment, EXPERIMENTS)
+        if not self.haptoct or not self.octarm:
+            raise ValueError("haptoct and octarm must name serial devices (e.g. /dev/ttyACM0)")
+        require_nonnegative("delay", self.delay)
+        for name in ("duration", "haptoct_rate", "octarm_rate", "wait_timeout", "log_period"):
+            require_positive(name, getattr(self, name))
+        require_int("watchdog_ms", self.watchdog_ms, 10, 1000)
+
+
+def wait_for_devices(drivers, timeout, stream, period=0.002):
+    """Poll every driver's client until all are ready; returns the wait [s]. Raises TimeoutError
+    naming the devices that did not answer."""
+    start = time.monotonic()
+    _say(stream, "hardware: waiting for " + ", ".join(d.path for d in drivers) + f" (timeout {timeout:g} s)")
+    while True:
+        now = time.monotonic()
+        for driver in drivers:
+            driver.client.poll(now)
+            driver.client.heartbeat(now)
+        if all(d.client.ready for d in drivers):
+            waited = time.monotonic() - start
+            _say(stream, f"hardware: devices ready after {waited:.1f} s; running")
+            return waited
+        if now - start > timeout:
+            missing = [f"{d.path} ({d.client.state}: {d.client.connection.last_error or 'no answer'})"
+                       for d in drivers if not d.client.ready]
+            raise TimeoutError(f"hardware: no answer within {timeout:g} s from " + ", ".join(missing))
+        time.sleep(period)
+
+
+def _link_summary(prefix, status_log, client):
+    rt = status_log[:, link_status_index("round_trip")]
+    rt = rt[np.isfinite(rt)]
+    summary = {f"{prefix}_round_trip_ms_p50": float(1e3 * np.median(rt)) if rt.size else math.nan,
+               f"{prefix}_round_trip_ms_p99": float(1e3 * np.percentile(rt, 99)) if rt.size else math.nan,
+               f"{prefix}_ready_fraction": float((status_log[:, 0] == 2).mean())}
+    for name in LINK_STATUS_FIELDS[6:]:
+        summary[f"{prefix}_{name}"] = int(getattr(client.errors, name))
+    return summary
+
+
+def run_hardware_teleoperation(config, stream=None):
+    """The direct teleoperation loop of ``config`` (``HardwareTeleopConfig``) with a
+    ``HaptOctSerial`` master and an ``OctArmValves`` slave, paced to the wall clock; returns
+    (summary dict, {signal: (T, n)}, times)."""
+    stream = sys.stderr if stream is None else stream
+    teleop = experiment_config(config.experiment, config.delay, config.duration, with_slave=True, surface=None)
+    model = slave_model(teleop)
+    rest = np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections])
+    master = HaptOctSerial(config.haptoct, impedance=teleop.impedance, rate=config.haptoct_rate,
+                           watchdog_ms=config.watchdog_ms)
+    valves = OctArmValves(config.octarm, rest, teleop.muscles, rate=config.octarm_rate,
+                          watchdog_ms=config.watchdog_ms)
+    try:
+        builder = DiagramBuilder()
+        loop = AddTeleoperation(builder, teleop, master_device=master, slave_valves=valves)
+        loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in loop.ports.items()}
+        loggers["slave_error"] = LogVectorOutput(loop.slave.slave_controller.GetOutputPort("error"), builder,
+                                                 config.log_period)
+        diagram = builder.Build()
+        waited = wait_for_devices([master, valves], config.wait_timeout, stream)
+        simulator = Simulator(diagram)
+        simulator.set_target_realtime_rate(1.0)
+        context = simulator.get_mutable_context()
+        start = time.monotonic()
+        simulator.Initialize()
+        t = 0.0
+        while t < config.duration - 1e-9:
+            t = min(t + 1.0, config.duration)
+            simulator.AdvanceTo(t)
+            m, s = master.client, valves.client
+            _say(stream, f"  hardware: {t:5.1f} / {config.duration:g} s  haptoct {m.state} "
+                         f"(rt {1e3 * m.round_trip:.1f} ms)  octarm {s.state} (rt {1e3 * s.round_trip:.1f} ms)")
+        wall = time.monotonic() - start
+        signals, times = {}, None
+        for name, logger in loggers.items():
+            log = logger.FindLog(context)
+            times = log.sample_times() if times is None else times
+            signals[name] = log.data().T
+        forces = signals["cable_forces"]
+        error = signals["slave_error"]
+        summary = {"experiment": config.experiment, "duration_s": config.duration, "wall_time_s": wall,
+                   "real_time_factor": config.duration / wall, "waited_for_devices_s": waited,
+                   "max_displayed_force_N": float(forces.max()), "max_slave_error_m": float(np.abs(error).max()),
+                   "final_slave_error_m": float(np.abs(error[-1]).max()),
+                   "master_travel": float(np.ptp(signals["master_configuration"], axis=0).max()),
+                   "slave_travel_m": float(np.ptp(signals["slave_tendon_lengths"], axis=0).max())}
+        summary.update(_link_summary("haptoct", signals["master_link_status"], master.client))
+        summary.update(_link_summary("octarm", signals["slave_link_status"], valves.client))
+        return summary, signals, times
+    finally:
+        master.close()
+        valves.close()
