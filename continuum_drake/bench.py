@@ -589,9 +589,74 @@ def bench_distributed(duration=60.0):
     ]
 
 
+def serial_roundtrips(path, seconds):
+    """Request-reply cycles per second of a ``DeviceClient`` with the HaptOct at ``path`` over
+    ``seconds``: each HAPTOCT_COMMAND waits for the HAPTOCT_STATUS that echoes it."""
+    from continuum_drake.hardware.client import DeviceClient
+    from continuum_drake.hardware.protocol import HAPTOCT_COMMAND, HAPTOCT_STATUS
+
+    client = DeviceClient(path, "haptoct", HAPTOCT_STATUS, stall_timeout=1.0)
+    zeros = [0.0] * 9
+    deadline = time.monotonic() + 10.0
+    while not client.ready:
+        client.poll(time.monotonic())
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the emulated HaptOct at {path} did not answer")
+        time.sleep(0.001)
+    cycles, start = 0, time.monotonic()
+    while time.monotonic() - start < seconds:
+        client.command(HAPTOCT_COMMAND, time.monotonic(), slave_error=zeros, cable_forces=zeros)
+        sent = client._seq
+        while True:
+            statuses = client.poll(time.monotonic())
+            if any(st["echo_seq"] == sent for st in statuses) or not client.ready:
+                break
+        cycles += 1
+    elapsed = time.monotonic() - start
+    errors = client.errors
+    client.close()
+    return cycles / elapsed, errors
+
+
+def bench_serial(seconds=5.0):
+    """The HaptOct's serial protocol: request-reply cycles per second between the PC's client and
+    ``continuum-drake emulate haptoct`` (a separate process, its 2.5 kHz firmware loop paced to
+    the wall clock) over a pty with the protocol's real frame sizes; and the time to validate and
+    decode one HAPTOCT_STATUS frame."""
+    import subprocess
+
+    from continuum_drake.hardware.framing import FrameDecoder, encode_frame, frame_size
+    from continuum_drake.hardware.protocol import HAPTOCT_COMMAND, HAPTOCT_STATUS, decode
+
+    emulator = subprocess.Popen([sys.executable, "-m", "continuum_drake.cli", "emulate", "haptoct",
+                                 "--duration", str(seconds + 30)], stdout=subprocess.PIPE,
+                                stderr=subprocess.DEVNULL, text=True)
+    try:
+        path = emulator.stdout.readline().strip()
+        rate, errors = serial_roundtrips(path, seconds)
+    finally:
+        emulator.terminate()
+        emulator.wait(30)
+    payload = HAPTOCT_STATUS.pack(device_time_us=1, counts=list(range(9)), limits=0, loop_rate_hz=2500, faults=0,
+                                  echo_seq=7, forces=[0.5] * 9)
+    frame = encode_frame(HAPTOCT_STATUS.code, 42, payload)
+    decoder = FrameDecoder()
+    decode_s = time_per_call(lambda: decode(decoder.feed(frame)[0]))
+    bytes_s = time_per_call(lambda: bytes(frame))
+    return [
+        result("serial_roundtrip_hz", rate, "Hz", f"HaptOct request-reply cycles over a pty with the emulator "
+               f"({len(frame)}-byte STATUS, {frame_size(HAPTOCT_COMMAND.size)}-byte COMMAND frames; link errors "
+               f"{errors.bad_crc + errors.bad_length + errors.lost_frames + errors.stalls}); ratio over the "
+               f"dissertation's 26 Hz link; target >= 500", rate / 26.0),
+        result("serial_frame_decode_us", 1e6 * decode_s, "us",
+               f"validate (CRC-16) and decode one {len(frame)}-byte HAPTOCT_STATUS; ratio over copying the "
+               f"frame's bytes in the same process", decode_s / bytes_s),
+    ]
+
+
 BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
               bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning, bench_sweep_executors, bench_mujoco,
-              bench_rod_theory, bench_model_mediated]
+              bench_rod_theory, bench_model_mediated, bench_serial]
 
 
 def format_table(report):
