@@ -19,6 +19,7 @@ Exit status: 0 done, 2 bad arguments or settings, 3 no peer (or device) within t
 import argparse
 import io
 import json
+import logging
 import math
 import os
 import sys
@@ -129,6 +130,9 @@ def _finish(command, summary, summary_path):
 
 def _device_command(args):
     """``emulate`` and ``hardware``."""
+    if args.command == "hardware":  # every error of the serial links, as it happens
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s.%(msecs)03d %(name)s: %(message)s",
+                            datefmt="%H:%M:%S", stream=sys.stderr)
     if not _check_directories(args.command, args.summary, getattr(args, "log", None)):
         return 2
     try:

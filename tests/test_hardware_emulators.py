@@ -1,0 +1,97 @@
+"""End to end, in separate processes: ``continuum-drake emulate haptoct`` and ``emulate octarm``
+each serve a pty, and ``continuum-drake hardware`` teleoperates the emulated OctArm in
+experiment 3 with the emulated HaptOct through the real serial code; then the same with faults
+injected at the HaptOct's wire."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.slow
+
+CLI = [sys.executable, "-m", "continuum_drake.cli"]
+
+
+def start_emulator(device, tmp_path, *options):
+    process = subprocess.Popen(CLI + ["emulate", device, "--summary", str(tmp_path / f"{device}.json"), *options],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    path = process.stdout.readline().strip()
+    assert os.path.exists(path) and os.isatty(os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)), path
+    return process, path
+
+
+def run_loop(tmp_path, haptoct_options=(), duration=5.0):
+    haptoct, haptoct_path = start_emulator("haptoct", tmp_path, "--duration", str(duration + 3), *haptoct_options)
+    octarm, octarm_path = start_emulator("octarm", tmp_path, "--duration", str(duration + 3))
+    try:
+        pc = subprocess.run(CLI + ["hardware", "--haptoct", haptoct_path, "--octarm", octarm_path,
+                                   "--duration", str(duration), "--summary", str(tmp_path / "pc.json"),
+                                   "--log", str(tmp_path / "pc.npz")],
+                            capture_output=True, text=True, timeout=duration + 60)
+        for process in (haptoct, octarm):
+            process.wait(timeout=duration + 30)
+    finally:
+        for process in (haptoct, octarm):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    assert pc.returncode == 0, pc.stderr[-3000:]
+    assert haptoct.returncode == 0 and octarm.returncode == 0
+    summaries = {name: json.loads((tmp_path / f"{name}.json").read_text()) for name in ("pc", "haptoct", "octarm")}
+    return summaries, np.load(tmp_path / "pc.npz"), pc.stderr
+
+
+def test_experiment_3_through_two_emulated_devices_on_ptys(tmp_path):
+    summaries, log, _ = run_loop(tmp_path)
+    pc, haptoct, octarm = summaries["pc"], summaries["haptoct"], summaries["octarm"]
+    # The links carried every request: no error of any kind, a round trip of a few ms.
+    for device in ("haptoct", "octarm"):
+        assert pc[f"{device}_ready_fraction"] > 0.97
+        for name in ("bad_crc", "bad_length", "skipped_bytes", "lost_frames", "disconnects", "protocol_errors"):
+            assert pc[f"{device}_{name}"] == 0, name
+    assert pc["haptoct_round_trip_ms_p50"] < 10 and pc["octarm_round_trip_ms_p50"] < 20
+    # The operator's sweep moved the master, the slave followed, and it met the surface,
+    # which the operator felt through the device's on-board display.
+    assert pc["master_travel"] > 0.3 and pc["slave_travel_m"] > 0.005
+    assert octarm["max_contact_force_N"] > 0.1
+    assert pc["max_displayed_force_N"] > 1.0 and haptoct["max_cable_force_N"] > 1.0
+    assert 0.9 < pc["real_time_factor"] < 1.1 and haptoct["loop_rate_hz"] > 2000
+    error = log["slave_error"]
+    assert np.abs(error[len(error) // 2:]).max() < 0.05  # tendon-length error [m]
+
+
+def test_faults_at_the_haptoct_wire_are_reported_and_survived(tmp_path):
+    link = str(tmp_path / "haptoct")
+    faults = "unplug@1:0.4,garbage@2.5:0.2,corrupt@3:0.2,stall@3.5:0.2,driver@4:0.3"
+    summaries, log, stderr = run_loop(tmp_path, ("--link", link, "--faults", faults), duration=6.0)
+    pc = summaries["pc"]
+    assert pc["haptoct_disconnects"] >= 1 and pc["haptoct_stalls"] >= 1
+    assert pc["haptoct_skipped_bytes"] >= 200 and pc["haptoct_bad_crc"] >= 1
+    assert pc["haptoct_device_faults"] >= 1
+    assert 0.7 < pc["haptoct_ready_fraction"] < 0.97  # down while unplugged, back afterwards
+    status = log["master_link_status"]
+    assert status[-1, 0] == 2  # ready at the end
+    lines = stderr.splitlines()
+    assert any("lost" in line for line in lines), stderr[-3000:]
+    assert any("device flags" in line and "'driver'" in line for line in lines), stderr[-3000:]
+    # During the driver fault the device displays nothing.
+    times = log["times"]
+    forces = log["cable_forces"]
+    during = (times > 4.1) & (times < 4.25)
+    assert during.any() and np.abs(forces[during]).max() == 0.0
+
+
+def test_an_emulator_nobody_enables_times_out_with_status_3(tmp_path):
+    process, _ = start_emulator("octarm", tmp_path, "--wait-timeout", "0.5")
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 3 and "no PC enabled the device" in err
+
+
+def test_the_pc_program_names_a_missing_device(tmp_path):
+    result = subprocess.run(CLI + ["hardware", "--haptoct", str(tmp_path / "none"), "--octarm", str(tmp_path / "x"),
+                                   "--wait-timeout", "0.5"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 3 and str(tmp_path / "none") in result.stderr
