@@ -48,6 +48,39 @@ def _distributed(side, config):
     return builder.Build()
 
 
+def _hardware(side):
+    """The PC between two serial devices (``hardware``), or the two emulators (``emulators``)."""
+    from dataclasses import replace
+
+    from pydrake.geometry import Meshcat
+    from pydrake.systems.framework import DiagramBuilder
+
+    from continuum_drake.browser import MeshcatTeleopView
+    from continuum_drake.experiments.teleoperation import experiment_config
+    from continuum_drake.hardware.drivers import HaptOctSerial, OctArmValves
+    from continuum_drake.hardware.emulators import AddHaptOctEmulator, AddOctArmEmulator
+    from continuum_drake.hardware.endpoint import DeviceEndpoint, PtyPort
+    from continuum_drake.teleop import AddTeleoperation
+
+    config = replace(experiment_config("unknown_obstacle", 0.1), with_slave=True)
+    builder = DiagramBuilder()
+    if side == "pc":
+        loop = AddTeleoperation(builder, config, master_device=HaptOctSerial("/dev/null"),
+                                slave_valves=OctArmValves("/dev/null", np.full(9, 0.3)))
+        view = builder.AddSystem(MeshcatTeleopView(Meshcat()))
+        for name, port in (("master_configuration", "master_configuration"), ("slave_configuration", "master_command"),
+                           ("cable_forces", "cable_forces")):
+            builder.Connect(loop.ports[port], view.GetInputPort(name))
+        return builder.Build()
+    port = PtyPort()
+    try:
+        AddHaptOctEmulator(builder, config, DeviceEndpoint(port, 1, 2500))
+        AddOctArmEmulator(builder, config, DeviceEndpoint(port, 2, 500))
+        return builder.Build()
+    finally:
+        port.close()
+
+
 def _diagrams():
     from continuum_drake.estimator import MinimumEnergyEstimator
     from continuum_drake.experiments.kmf_tracking import line_path
@@ -64,6 +97,8 @@ def _diagrams():
         experiment_config("unknown_obstacle", 2.0, channel="model_mediated"))
     yield "master program", _distributed("master", experiment_config("unknown_obstacle", 0.1))
     yield "slave program", _distributed("slave", experiment_config("unknown_obstacle", 0.1))
+    yield "hardware PC", _hardware("pc")
+    yield "device emulators", _hardware("emulators")
     yield "KMF", MakeKmfDiagram(KmfConfig(goals=line_path()[:2].tolist()))
     yield "estimator", MinimumEnergyEstimator(PccModel(OCTARM, 2))
     yield "search", TendrilScene().diagram
