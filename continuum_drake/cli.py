@@ -29,7 +29,7 @@ import numpy as np
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.distributed import KEY_FILE_VARIABLE, KEY_VARIABLE, load_key
-from continuum_drake.experiments.distributed import SIDES, DistributedConfig, PeerTimeout, run_side
+from continuum_drake.experiments.distributed import OPERATORS, SIDES, DistributedConfig, PeerTimeout, run_side
 from continuum_drake.experiments.hardware import (
     DEVICES,
     EmulatorConfig,
@@ -41,7 +41,8 @@ from continuum_drake.experiments.teleoperation import EXPERIMENTS
 from continuum_drake.outputs import write_bytes_atomic, write_text_atomic
 
 OPTIONS = {"lcm_url": str, "experiment": str, "delay": float, "jitter": float, "loss": float, "seed": int,
-           "duration": float, "session_id": int, "wait_timeout": float}
+           "duration": float, "session_id": int, "wait_timeout": float, "operator": str, "meshcat_port": int,
+           "haptoct": str}
 """DistributedConfig fields that have a command-line option (``--lcm-url`` for ``lcm_url``)."""
 
 
@@ -62,6 +63,11 @@ def _parser():
                          help=f"session id shared by master and slave (default {defaults.session_id})")
         sub.add_argument("--wait-timeout", type=float,
                          help=f"how long to wait for the peer [s] (default {defaults.wait_timeout:g})")
+        if side == "master":
+            sub.add_argument("--operator", choices=OPERATORS,
+                             help="who holds the HaptOct: the experiment's script or a person at a browser (Meshcat)")
+            sub.add_argument("--meshcat-port", type=int, help="Meshcat's port for --operator browser (default 7000+)")
+            sub.add_argument("--haptoct", help="serial device of a real HaptOct (default: a simulated one)")
         sub.add_argument("--config", metavar="FILE.yaml", help="settings from a YAML file (options override it)")
         sub.add_argument("--print-config", action="store_true", help="print the settings as YAML and exit")
         sub.add_argument("--key-file", help=f"file holding the shared key (else ${KEY_FILE_VARIABLE} or ${KEY_VARIABLE})")
@@ -93,7 +99,7 @@ def settings(args):
     """The ``DistributedConfig`` of parsed ``args``: ``--config`` (or the defaults), then every
     option given."""
     config = load_config(DistributedConfig, filename=args.config) if args.config else DistributedConfig()
-    given = {name: getattr(args, name) for name in OPTIONS if getattr(args, name) is not None}
+    given = {name: getattr(args, name) for name in OPTIONS if getattr(args, name, None) is not None}
     return replace(config, **given) if given else config
 
 
@@ -178,7 +184,7 @@ def main(argv=None):
         return 2
     try:
         summary, signals, times = run_side(args.command, config, key)
-    except PeerTimeout as error:
+    except TimeoutError as error:  # PeerTimeout, or no HaptOct on --haptoct
         print(f"continuum-drake {args.command}: {error}", file=sys.stderr)
         return 3
     except ValueError as error:

@@ -75,6 +75,53 @@ def test_sliders_in_headless_chromium_move_the_master_and_the_slave_follows(tmp_
     assert changed > 5e-4, changed  # the page shows the motion (hundreds of pixels)
 
 
+def set_slider(page, name, value):
+    slider = page.locator(f"li.cr.number:has(span.property-name:text-is('{name}')) input")
+    slider.wait_for(state="attached", timeout=30000)
+    slider.evaluate(f"el => {{ el.value = '{value}'; el.dispatchEvent(new Event('change')); }}")
+
+
+def test_the_master_program_takes_the_browser_operator(tmp_path):
+    """``continuum-drake master --operator browser`` over LCM: the page's slider moves the slave."""
+    playwright = pytest.importorskip("playwright.sync_api")
+    import os
+
+    env = dict(os.environ, CONTINUUM_DRAKE_KEY="the shared key of the browser test", PYTHONUNBUFFERED="1")
+    url = f"udpm://239.255.76.67:{25000 + (os.getpid() * 13) % 20000}?ttl=0"
+    common = [sys.executable, "-m", "continuum_drake.cli"]
+    link = ["--lcm-url", url, "--session", str(os.getpid()), "--delay", "0.1"]
+    slave = subprocess.Popen(common + ["slave", *link, "--experiment", "max_length", "--duration", "13",
+                                       "--summary", str(tmp_path / "slave.json")],
+                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    master = subprocess.Popen(common + ["master", *link, "--experiment", "max_length", "--duration", "12",
+                                        "--operator", "browser", "--meshcat-port", str(free_port())],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        page_url = None
+        for line in master.stderr:
+            if "the operator's page is" in line:
+                page_url = line.split()[-1]
+            if "found after" in line:
+                break
+        assert page_url is not None
+        with playwright.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS)
+            page = browser.new_page()
+            page.goto(page_url)
+            set_slider(page, "master section 2 bend v [rad]", "0.5")
+            page.wait_for_timeout(500)
+            browser.close()
+        master.stderr.read()
+        assert master.wait(timeout=120) == 0 and slave.wait(timeout=60) == 0
+    finally:
+        for process in (master, slave):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    s = json.loads((tmp_path / "slave.json").read_text())
+    assert s["final_distance_from_rest"] > 0.2  # the slave holds the bend the person set
+
+
 def matplotlib_pixels(path):
     import matplotlib.image
 

@@ -95,3 +95,32 @@ def test_the_pc_program_names_a_missing_device(tmp_path):
     result = subprocess.run(CLI + ["hardware", "--haptoct", str(tmp_path / "none"), "--octarm", str(tmp_path / "x"),
                                    "--wait-timeout", "0.5"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 3 and str(tmp_path / "none") in result.stderr
+
+
+def lcm_url():
+    return f"udpm://239.255.76.67:{23000 + (os.getpid() * 11) % 20000}?ttl=0"
+
+
+def test_the_master_program_runs_an_emulated_haptoct_over_serial(tmp_path):
+    """``continuum-drake master --haptoct PTY``: the real serial code on the master's side of
+    the LCM session, the simulated OctArm on the other."""
+    haptoct, path = start_emulator("haptoct", tmp_path, "--duration", "20")
+    env = dict(os.environ, CONTINUUM_DRAKE_KEY="the shared key of the hardware tests")
+    common = ["--lcm-url", lcm_url(), "--session", str(os.getpid()), "--delay", "0.1"]
+    slave = subprocess.Popen(CLI + ["slave", *common, "--duration", "7", "--summary", str(tmp_path / "slave.json")],
+                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        master = subprocess.run(CLI + ["master", *common, "--haptoct", path, "--duration", "6",
+                                       "--summary", str(tmp_path / "master.json")],
+                                env=env, capture_output=True, text=True, timeout=120)
+        slave.wait(timeout=60)
+    finally:
+        for process in (slave, haptoct):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    assert master.returncode == 0, master.stderr[-3000:]
+    m = json.loads((tmp_path / "master.json").read_text())
+    s = json.loads((tmp_path / "slave.json").read_text())
+    assert m["max_cable_force_N"] > 1.0 and m["feedback_stale_s"] == 0.0  # the device displayed the contact
+    assert s["final_distance_from_rest"] > 0.1 and s["max_contact_force_N"] > 0.1  # the slave followed the sweep

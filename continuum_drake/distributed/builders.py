@@ -47,7 +47,9 @@ def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feed
     scaled to master cable lengths into the impedance display, whose forces the device shows
     through a ``FeedbackWatchdog``: feedback older than ``feedback_timeout`` [s] (default the
     slave's watchdog timeout) fades the forces to zero in ``fade_time`` [s], and fresh feedback
-    fades them back in as fast. Returns ``MasterLcmChannel``."""
+    fades them back in as fast. With a real HaptOct (``hardware.HaptOctSerial``), whose
+    impedance runs on board, the watchdog fades the slave error sent to it instead. Returns
+    ``MasterLcmChannel``."""
     model = slave_model(config)
     timeout = config.slave_controller.watchdog_timeout if feedback_timeout is None else feedback_timeout
     encoder = builder.AddNamedSystem("command_encoder", MessageEncoder(COMMAND, session_id, key))
@@ -62,10 +64,16 @@ def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feed
     builder.Connect(master.master_kinematics.GetOutputPort("command"), encoder.GetInputPort("command"))
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
     builder.Connect(receiver.GetOutputPort("error"), to_master.get_input_port(0))
-    builder.Connect(to_master.get_output_port(0), master.impedance.GetInputPort("slave_error"))
-    builder.Connect(master.impedance.GetOutputPort("cable_forces"), watchdog.GetInputPort("cable_forces"))
     builder.Connect(receiver.GetOutputPort("age"), watchdog.GetInputPort("feedback_age"))
-    builder.Connect(watchdog.GetOutputPort("cable_forces"), master.haptoct_device.GetInputPort("cable_forces"))
+    if master.simulated:
+        builder.Connect(to_master.get_output_port(0), master.impedance.GetInputPort("slave_error"))
+        builder.Connect(master.impedance.GetOutputPort("cable_forces"), watchdog.GetInputPort("cable_forces"))
+        builder.Connect(watchdog.GetOutputPort("cable_forces"), master.haptoct_device.GetInputPort("cable_forces"))
+    else:
+        # A real HaptOct renders the error on board: the watchdog fades the error it is sent.
+        builder.Connect(to_master.get_output_port(0), watchdog.GetInputPort("cable_forces"))
+        builder.Connect(watchdog.GetOutputPort("cable_forces"), master.slave_error_input())
+        master.display_forces(builder)
     return MasterLcmChannel(encoder, publisher, receiver, to_master, watchdog)
 
 

@@ -30,7 +30,11 @@ from continuum_drake.distributed import (
     AddSlaveLcmChannel,
     TickMonitor,
 )
+from continuum_drake.browser import SliderIntent
+from continuum_drake.experiments.browser_operator import AddBrowserView, start_meshcat
+from continuum_drake.experiments.hardware import wait_for_devices
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
+from continuum_drake.hardware.drivers import HaptOctSerial
 from continuum_drake.simulation import run_diagram
 from continuum_drake.teleop import AddHaptOctMaster, AddOctArmSlave, TeleopRun
 from continuum_drake.teleop.builders import rest_command, slave_model
@@ -45,6 +49,7 @@ from continuum_drake.validation import (
 )
 
 SIDES = ("master", "slave")
+OPERATORS = ("scripted", "browser")
 
 
 class PeerTimeout(TimeoutError):
@@ -86,6 +91,13 @@ class DistributedConfig:
     """A tick later than this [s] counts as late."""
     log_period: float = 0.01
     """Sampling period of the logged signals [s]."""
+    operator: str = "scripted"
+    """Master: who holds the HaptOct: the experiment's scripted ``Operator`` ("scripted") or a
+    person at a browser moving Meshcat sliders ("browser", ``browser.SliderIntent``)."""
+    meshcat_port: int = 0
+    """Master with the browser operator: Meshcat's port (0: the first free from 7000)."""
+    haptoct: str = ""
+    """Master: the serial device of a real HaptOct (``hardware.HaptOctSerial``; "": simulated)."""
 
     def __post_init__(self):
         require_fields(self)
@@ -106,6 +118,11 @@ class DistributedConfig:
                      "log_period"):
             require_positive(name, getattr(self, name))
         require_nonnegative("rest_timeout", self.rest_timeout)
+        require_choice("operator", self.operator, OPERATORS)
+        require_int("meshcat_port", self.meshcat_port, 0, 65535)
+        require_str("haptoct", self.haptoct)
+        if self.haptoct and self.operator == "browser":
+            raise ValueError("operator must be 'scripted' with a real HaptOct (haptoct set): the person holds the device")
         if self.delay + self.jitter >= 4.0:
             raise ValueError(f"delay + jitter must be below 4 s (messages older than 5 s are rejected), "
                              f"got {self.delay + self.jitter}")
@@ -214,16 +231,23 @@ def run_master(config=None, key=None, stream=None):
     stream = sys.stderr if stream is None else stream
     teleop = config.teleop_config()
     lcm = DrakeLcm(config.lcm_url)
+    meshcat = device = None
+    if config.operator == "browser":
+        meshcat = start_meshcat(config.meshcat_port or None)
+        teleop = replace(teleop, intent=SliderIntent(meshcat, initial=teleop.intent(0.0)[0]))
+    if config.haptoct:
+        device = HaptOctSerial(config.haptoct, impedance=teleop.impedance)
     builder = DiagramBuilder()
-    master = AddHaptOctMaster(builder, teleop)
+    master = AddHaptOctMaster(builder, teleop, device)
     channel = AddMasterLcmChannel(builder, master, lcm, teleop, config.session_id, key, fade_time=config.fade_time,
                                   poll_rate=config.master_poll_rate)
     receiver = channel.feedback_receiver
-    ports = {"cable_forces": channel.feedback_watchdog.GetOutputPort("cable_forces"),
-             "impedance_forces": master.impedance.GetOutputPort("cable_forces"),
+    displayed = (channel.feedback_watchdog.GetOutputPort("cable_forces") if master.simulated
+                 else master.displayed_forces())
+    ports = {"cable_forces": displayed,
+             "impedance_forces": master.displayed_forces(),
              "master_configuration": master.haptoct_device.GetOutputPort("configuration"),
              "master_cable_lengths": master.haptoct_device.GetOutputPort("cable_lengths"),
-             "hand_force": master.operator.GetOutputPort("force"),
              "master_command": master.master_kinematics.GetOutputPort("command"),
              "felt_slave_error": channel.error_to_master.get_output_port(0),
              "contact_force": receiver.GetOutputPort("contact_force"),
@@ -231,8 +255,23 @@ def run_master(config=None, key=None, stream=None):
              "slave_watchdog": receiver.GetOutputPort("watchdog"),
              "feedback_age": receiver.GetOutputPort("age"),
              "feedback_watchdog": channel.feedback_watchdog.GetOutputPort("watchdog")}
-    times, signals, wall, waited, realtime, links = _run("master", builder, ports, receiver, channel.command_encoder,
-                                                         lcm, teleop.haptic_rate, config, teleop, stream)
+    if master.operator is not None:
+        ports["hand_force"] = master.operator.GetOutputPort("force")
+    else:
+        ports["haptoct_link_status"] = device.GetOutputPort("link_status")
+    if meshcat is not None:
+        AddBrowserView(builder, meshcat, ports["master_configuration"], receiver.GetOutputPort("configuration"),
+                       displayed)
+        _say(stream, f"master: the operator's page is {meshcat.web_url()}")
+    try:
+        if device is not None:
+            wait_for_devices([device], config.wait_timeout, stream)
+        times, signals, wall, waited, realtime, links = _run("master", builder, ports, receiver,
+                                                             channel.command_encoder, lcm, teleop.haptic_rate, config,
+                                                             teleop, stream)
+    finally:
+        if device is not None:
+            device.close()
     run = TeleopRun(teleop, times, signals, wall, slave_model(teleop))
     summary = summarize(run)
     stale = signals["feedback_watchdog"][:, 0] > 0.5
