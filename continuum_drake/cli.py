@@ -29,7 +29,7 @@ import numpy as np
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.distributed import KEY_FILE_VARIABLE, KEY_VARIABLE, load_key
-from continuum_drake.experiments.distributed import OPERATORS, SIDES, DistributedConfig, PeerTimeout, run_side
+from continuum_drake.experiments.distributed import DISTRIBUTED_CHANNELS, OPERATORS, SIDES, DistributedConfig, PeerTimeout, run_side
 from continuum_drake.experiments.hardware import (
     DEVICES,
     EmulatorConfig,
@@ -41,7 +41,7 @@ from continuum_drake.experiments.teleoperation import EXPERIMENTS
 from continuum_drake.outputs import write_bytes_atomic, write_text_atomic
 
 OPTIONS = {"lcm_url": str, "experiment": str, "delay": float, "jitter": float, "loss": float, "seed": int,
-           "duration": float, "session_id": int, "wait_timeout": float, "operator": str, "meshcat_port": int,
+           "duration": float, "session_id": int, "wait_timeout": float, "channel": str, "operator": str, "meshcat_port": int,
            "haptoct": str}
 """DistributedConfig fields that have a command-line option (``--lcm-url`` for ``lcm_url``)."""
 
@@ -58,6 +58,8 @@ def _parser():
         sub.add_argument("--loss", type=float, help="emulated message loss probability in [0, 1)")
         sub.add_argument("--seed", type=int, help="seed of the emulated jitter and loss")
         sub.add_argument("--duration", type=float, help="run length [s] (default: the experiment's)")
+        sub.add_argument("--channel", choices=DISTRIBUTED_CHANNELS,
+                         help=f"teleoperation channel, the same on both sides (default {defaults.channel})")
         sub.add_argument("--lcm-url", help=f"LCM URL (default {defaults.lcm_url})")
         sub.add_argument("--session", dest="session_id", type=int,
                          help=f"session id shared by master and slave (default {defaults.session_id})")

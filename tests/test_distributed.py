@@ -152,7 +152,8 @@ def _inject(url, session_id, stop, captured):
         lcm.Subscribe(channel=spec.channel, handler=lambda raw, v=verifier, c=spec.channel: (
             captured.setdefault(c, []).append(raw) if v.check(raw, wall_clock()) is not None else None))
     foreign_key = b"not the shared key of this session"
-    feedback = {"error": np.full(9, 0.05), "configuration": np.zeros(9), "contact_force": [50.0], "watchdog": [0.0]}
+    feedback = {"error": np.full(9, 0.05), "configuration": np.zeros(9), "contact_force": [50.0], "watchdog": [0.0],
+                "model": np.zeros(9)}
     rng = np.random.default_rng(0)
     sequence = 10**9
     while not stop.is_set():
@@ -199,3 +200,26 @@ def test_garbage_and_foreign_messages_are_rejected_and_never_move_the_slave(sess
     held = session.log("slave")["held_command"].reshape(-1, 3, 3)
     assert np.abs(held[:, :2, :2]).max() < 0.05  # only the distal section moves (the operator's sweep)
     assert m["max_cable_force_N"] < 2.0  # the forged 50 N contact feedback was never displayed
+
+
+def test_model_mediated_across_two_processes_renders_the_slave_model(session):
+    """``--channel model_mediated``: the slave sends its environment model over LCM and the
+    master renders it locally, at 0.5 s one-way delay."""
+    master = session.start("master", "master", 20, "--channel", "model_mediated", "--delay", "0.5")
+    slave = session.start("slave", "slave", 21, "--channel", "model_mediated", "--delay", "0.5")
+    assert session.finish(master) == 0 and session.finish(slave) == 0
+    m = session.summary("master")
+    assert m["finite"] and m["messages_rejected"] == 0
+    assert m["max_cable_force_N"] > 1.0  # a wall felt as a wall, not 0.18 N spikes
+    # In process, the same 20 s give 2.4 degrees and 0.99 (14 s: 36 degrees, before the second sweep).
+    assert m["obstacle_direction_error_deg"] <= 10.0 and m["contact_force_fraction"] >= 0.7
+    log = session.log("master")
+    assert log["environment_model"][:, 0].max() == 1.0  # a valid model arrived ...
+    assert log["rendered_model"][:, 0].max() > 0.5  # ... and was rendered
+
+
+def test_the_wave_channel_is_not_offered_across_processes():
+    from continuum_drake.experiments.distributed import DistributedConfig
+
+    with pytest.raises(ValueError, match="channel must be one of"):
+        DistributedConfig(channel="wave")

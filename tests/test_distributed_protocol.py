@@ -116,7 +116,7 @@ def _resigned(message):
 def test_without_a_key_anything_well_formed_of_the_session_is_accepted():
     verifier = MessageVerifier(FEEDBACK, session_id=1, key=None)
     now = wall_clock()
-    zeros = {"error": np.zeros(9), "configuration": np.zeros(9), "contact_force": [0.0], "watchdog": [0.0]}
+    zeros = {"error": np.zeros(9), "configuration": np.zeros(9), "contact_force": [0.0], "watchdog": [0.0], "model": np.zeros(9)}
     assert verifier.check(make_message(FEEDBACK, zeros, 1, 2, 1, now, KEY).encode(), now) is not None
     assert verifier.check(make_message(FEEDBACK, zeros, 1, 2, 2, now, None).encode(), now) is not None
 

@@ -1,10 +1,15 @@
 """Builders of the two programs of a distributed teleoperation: ``AddMasterLcmChannel`` joins a
 ``HaptOctMaster`` to the network, ``AddSlaveLcmChannel`` an ``OctArmSlave``. Each side then
 has the ports ``AddDirectChannel`` would have connected, so the same ``AddHaptOctMaster`` and
-``AddOctArmSlave`` build either the in-process loop or the two programs.
+``AddOctArmSlave`` build either the in-process loop or the two programs. With
+``config.channel`` "model_mediated" the slave also runs the environment estimator and the
+master renders its model (``AddEnvironmentEstimation``, ``AddModelRendering``).
 """
 
 from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
 
 from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
@@ -12,7 +17,15 @@ from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 from continuum_drake.distributed.protocol import COMMAND, FEEDBACK
 from continuum_drake.distributed.systems import FeedbackWatchdog, MessageEncoder, MessageReceiver
 from continuum_drake.haptoct import default_scaling, error_to_master_matrix
-from continuum_drake.teleop.builders import rest_command, slave_model
+from continuum_drake.network.model_mediated import MODEL_SIZE
+from continuum_drake.teleop.builders import (
+    AddEnvironmentEstimation,
+    AddModelRendering,
+    EnvironmentEstimation,
+    ModelRendering,
+    rest_command,
+    slave_model,
+)
 
 DEFAULT_POLL_RATE = 1000.0
 """Rate at which a receiver checks its inbox and delivers due messages [Hz]."""
@@ -27,6 +40,8 @@ class MasterLcmChannel:
     feedback_receiver: MessageReceiver
     error_to_master: MatrixGain
     feedback_watchdog: FeedbackWatchdog
+    model_rendering: Optional[ModelRendering] = None
+    """The model renderer and its wiring (``config.channel`` "model_mediated")."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +52,9 @@ class SlaveLcmChannel:
     feedback_encoder: MessageEncoder
     feedback_publisher: LcmPublisherSystem
     no_contact: object
+    environment_estimation: Optional[EnvironmentEstimation] = None
+    """The environment estimator and its wiring (``config.channel`` "model_mediated"); without
+    it a "no_model" source sends zeros."""
 
 
 def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feedback_timeout=None, fade_time=0.5,
@@ -65,7 +83,14 @@ def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feed
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
     builder.Connect(receiver.GetOutputPort("error"), to_master.get_input_port(0))
     builder.Connect(receiver.GetOutputPort("age"), watchdog.GetInputPort("feedback_age"))
-    if master.simulated:
+    rendering = None
+    if config.channel == "model_mediated":
+        def faded(forces):
+            builder.Connect(forces, watchdog.GetInputPort("cable_forces"))
+            return watchdog.GetOutputPort("cable_forces")
+
+        rendering = AddModelRendering(builder, master, config, receiver.GetOutputPort("model"), through=faded)
+    elif master.simulated:
         builder.Connect(to_master.get_output_port(0), master.impedance.GetInputPort("slave_error"))
         builder.Connect(master.impedance.GetOutputPort("cable_forces"), watchdog.GetInputPort("cable_forces"))
         builder.Connect(watchdog.GetOutputPort("cable_forces"), master.haptoct_device.GetInputPort("cable_forces"))
@@ -74,7 +99,7 @@ def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feed
         builder.Connect(to_master.get_output_port(0), watchdog.GetInputPort("cable_forces"))
         builder.Connect(watchdog.GetOutputPort("cable_forces"), master.slave_error_input())
         master.display_forces(builder)
-    return MasterLcmChannel(encoder, publisher, receiver, to_master, watchdog)
+    return MasterLcmChannel(encoder, publisher, receiver, to_master, watchdog, rendering)
 
 
 def AddSlaveLcmChannel(builder, slave, lcm, config, session_id, key=None, poll_rate=DEFAULT_POLL_RATE):
@@ -103,5 +128,12 @@ def AddSlaveLcmChannel(builder, slave, lcm, config, session_id, key=None, poll_r
     else:
         no_contact = builder.AddNamedSystem("no_contact", ConstantVectorSource([0.0]))
         builder.Connect(no_contact.get_output_port(0), encoder.GetInputPort("contact_force"))
+    estimation = None
+    if config.channel == "model_mediated":
+        estimation = AddEnvironmentEstimation(builder, slave, config, receiver.GetOutputPort("command"))
+        builder.Connect(estimation.model_message.get_output_port(0), encoder.GetInputPort("model"))
+    else:
+        no_model = builder.AddNamedSystem("no_model", ConstantVectorSource(np.zeros(MODEL_SIZE + 2)))
+        builder.Connect(no_model.get_output_port(0), encoder.GetInputPort("model"))
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
-    return SlaveLcmChannel(receiver, encoder, publisher, no_contact)
+    return SlaveLcmChannel(receiver, encoder, publisher, no_contact, estimation)

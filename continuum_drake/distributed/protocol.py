@@ -30,8 +30,9 @@ import numpy as np
 
 from continuum_drake.distributed.lcmtypes import teleop_command_t, teleop_feedback_t
 
-PROTOCOL_VERSION = 1
-"""Version of the message layouts and rules above; a receiver rejects any other."""
+PROTOCOL_VERSION = 2
+"""Version of the message layouts and rules above; a receiver rejects any other (2: the feedback
+carries the model-mediated channel's ``model``)."""
 
 MAC_SIZE = 32
 """Bytes of the HMAC-SHA256 in every message."""
@@ -76,10 +77,12 @@ COMMAND = MessageSpec(teleop_command_t, "TELEOP_COMMAND", (("command", 9),), (2 
 each within +-2 pi (rad, or m for s)."""
 
 FEEDBACK = MessageSpec(teleop_feedback_t, "TELEOP_FEEDBACK",
-                       (("error", 9), ("configuration", 9), ("contact_force", 1), ("watchdog", 1)),
-                       (1.0, 2 * math.pi, 1e4, 1.0))
+                       (("error", 9), ("configuration", 9), ("contact_force", 1), ("watchdog", 1), ("model", 9)),
+                       (1.0, 2 * math.pi, 1e4, 1.0, 1e6))
 """Slave -> master: tendon-length errors [m], measured section coordinates, total contact force
-[N] and the slave's watchdog flag."""
+[N], the slave's watchdog flag, and the model-mediated channel's model and section error
+(``network.model_mediated.MODEL_FIELDS``, then command minus reached U, V [rad]; zeros on the
+direct channel), each entry within 1e6."""
 
 
 def load_key(key_file=None, environ=None):

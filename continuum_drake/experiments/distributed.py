@@ -50,6 +50,7 @@ from continuum_drake.validation import (
 
 SIDES = ("master", "slave")
 OPERATORS = ("scripted", "browser")
+DISTRIBUTED_CHANNELS = ("direct", "model_mediated")
 
 
 class PeerTimeout(TimeoutError):
@@ -91,6 +92,10 @@ class DistributedConfig:
     """A tick later than this [s] counts as late."""
     log_period: float = 0.01
     """Sampling period of the logged signals [s]."""
+    channel: str = "direct"
+    """``"direct"`` (position forward, error back, 2.2.6) or ``"model_mediated"`` (the slave
+    sends its environment model; the master renders it locally). The wave channel needs wave
+    variables both ways at the haptic rate and is in-process only."""
     operator: str = "scripted"
     """Master: who holds the HaptOct: the experiment's scripted ``Operator`` ("scripted") or a
     person at a browser moving Meshcat sliders ("browser", ``browser.SliderIntent``)."""
@@ -118,6 +123,7 @@ class DistributedConfig:
                      "log_period"):
             require_positive(name, getattr(self, name))
         require_nonnegative("rest_timeout", self.rest_timeout)
+        require_choice("channel", self.channel, DISTRIBUTED_CHANNELS)
         require_choice("operator", self.operator, OPERATORS)
         require_int("meshcat_port", self.meshcat_port, 0, 65535)
         require_str("haptoct", self.haptoct)
@@ -131,7 +137,7 @@ class DistributedConfig:
         """The in-process experiment's ``TeleopConfig`` with this session's link and watchdogs."""
         config = experiment_config(self.experiment, self.delay, self.duration, self.seed)
         return replace(
-            config, with_slave=True,
+            config, with_slave=True, channel=self.channel,
             master_to_slave=replace(config.master_to_slave, jitter=self.jitter, loss=self.loss),
             slave_to_master=replace(config.slave_to_master, jitter=self.jitter, loss=self.loss),
             slave_controller=replace(config.slave_controller, rest_timeout=self.rest_timeout,
@@ -242,8 +248,12 @@ def run_master(config=None, key=None, stream=None):
     channel = AddMasterLcmChannel(builder, master, lcm, teleop, config.session_id, key, fade_time=config.fade_time,
                                   poll_rate=config.master_poll_rate)
     receiver = channel.feedback_receiver
-    displayed = (channel.feedback_watchdog.GetOutputPort("cable_forces") if master.simulated
-                 else master.displayed_forces())
+    if channel.model_rendering is not None:
+        displayed = master.displayed_forces(channel.model_rendering.cable_force_sum)
+    elif master.simulated:
+        displayed = channel.feedback_watchdog.GetOutputPort("cable_forces")
+    else:
+        displayed = master.displayed_forces()
     ports = {"cable_forces": displayed,
              "impedance_forces": master.displayed_forces(),
              "master_configuration": master.haptoct_device.GetOutputPort("configuration"),
@@ -255,6 +265,9 @@ def run_master(config=None, key=None, stream=None):
              "slave_watchdog": receiver.GetOutputPort("watchdog"),
              "feedback_age": receiver.GetOutputPort("age"),
              "feedback_watchdog": channel.feedback_watchdog.GetOutputPort("watchdog")}
+    if channel.model_rendering is not None:
+        ports["rendered_model"] = channel.model_rendering.model_renderer.GetOutputPort("rendered_model")
+        ports["environment_model"] = receiver.GetOutputPort("model")
     if master.operator is not None:
         ports["hand_force"] = master.operator.GetOutputPort("force")
     else:

@@ -68,7 +68,30 @@ def impedance_frames(impedance):
         bound_gain=[b.gain for b in bounds] + [1.0] * pad))]
 
 
-class HaptOctSerial(LeafSystem):
+class _SerialDriver(LeafSystem):
+    """What both drivers share: a ``DeviceClient``, state groups that are also output ports,
+    and the periodic exchange with the device."""
+
+    def _declare_outputs(self, groups, rate):
+        """One discrete-state group and state output port per {name: initial value}; the
+        exchange (``_update``) every 1/rate s."""
+        self._groups = {}
+        for name, value in groups.items():
+            self._groups[name] = self.DeclareDiscreteState(BasicVector(value))
+            self.DeclareStateOutputPort(name, self._groups[name])
+        self._last_status_time = None
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
+
+    @property
+    def path(self):
+        return self.client.path
+
+    def close(self):
+        """Disable the device (HaptOct: motors off; OctArm: regulators hold) and close the port."""
+        self.client.close()
+
+
+class HaptOctSerial(_SerialDriver):
     """The HaptOct over serial USB: the device runs the impedance display on board at 2.5 kHz
     (2.2.5) and exchanges one request and one reply with the PC every 1/rate s.
 
@@ -127,22 +150,9 @@ class HaptOctSerial(LeafSystem):
         groups = {"cable_lengths": self.home_lengths, "configuration": rest, "velocity": np.zeros(n),
                   "displayed_forces": np.zeros(n), "limit_switches": np.zeros(n),
                   "link_status": np.zeros(len(LINK_STATUS_FIELDS))}
-        self._groups = {}
-        for name, value in groups.items():
-            self._groups[name] = self.DeclareDiscreteState(BasicVector(value))
-            self.DeclareStateOutputPort(name, self._groups[name])
         self._device_time = None
-        self._last_status_time = None
         self._loop_rate = 0.0
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
-
-    @property
-    def path(self):
-        return self.client.path
-
-    def close(self):
-        """Disable the device's motors and close the port."""
-        self.client.close()
+        self._declare_outputs(groups, self.rate)
 
     def _update(self, context, discrete_state):
         error = self._slave_error.Eval(context)
@@ -179,7 +189,7 @@ class HaptOctSerial(LeafSystem):
             _link_status(self.client, now, self._last_status_time, self._loop_rate))
 
 
-class OctArmValves(LeafSystem):
+class OctArmValves(_SerialDriver):
     """The OctArm's pressure regulators over serial: set points out, measured pressures and
     muscle lengths (the string encoders of 2.2.8) back, every 1/rate s.
 
@@ -213,21 +223,8 @@ class OctArmValves(LeafSystem):
         self.client = DeviceClient(path, "octarm", OCTARM_STATUS, watchdog_ms=watchdog_ms, stall_timeout=stall_timeout,
                                    baudrate=baudrate)
         self._pressures = self.DeclareVectorInputPort("pressures", n)
-        self._groups = {}
-        for name, value in {"tendon_lengths": rest, "measured_pressures": np.full(n, muscles.p_rest),
-                            "link_status": np.zeros(len(LINK_STATUS_FIELDS))}.items():
-            self._groups[name] = self.DeclareDiscreteState(BasicVector(value))
-            self.DeclareStateOutputPort(name, self._groups[name])
-        self._last_status_time = None
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
-
-    @property
-    def path(self):
-        return self.client.path
-
-    def close(self):
-        """Tell the regulators to hold (disable) and close the port."""
-        self.client.close()
+        self._declare_outputs({"tendon_lengths": rest, "measured_pressures": np.full(n, muscles.p_rest),
+                               "link_status": np.zeros(len(LINK_STATUS_FIELDS))}, self.rate)
 
     def _update(self, context, discrete_state):
         pressures = self._pressures.Eval(context)

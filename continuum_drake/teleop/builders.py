@@ -160,7 +160,7 @@ class ModelMediatedChannel:
     model_unpack: Demultiplexer
     model_renderer: ModelRenderer
     no_error: ConstantVectorSource
-    cable_force_sum: Adder
+    cable_force_sum: Optional[Adder]
 
 
 def _intent(config):
@@ -357,66 +357,107 @@ def AddWaveChannel(builder, master, slave, config):
     return WaveChannel(wave, velocity, command, position, no_error, total)
 
 
-def AddModelMediatedChannel(builder, master, slave, config):
-    """Join ``master`` and ``slave`` (None: a slave at rest, no model) by model-mediated
-    teleoperation (``network.model_mediated``): the master's command forward over one
-    ``NetworkLink``; back over the other, the slave's ``EnvironmentEstimator`` model (from the
-    surface's generalized contact forces and the command the slave received) and its section's
-    command minus reached bends; the master's ``ModelRenderer`` renders the model at the haptic rate, added to the
-    impedance's local terms (max length, bounds), and the slave error is not displayed. Returns
-    ``ModelMediatedChannel``."""
+@dataclass(frozen=True)
+class EnvironmentEstimation:
+    """Handles of ``AddEnvironmentEstimation``."""
+
+    environment_estimator: EnvironmentEstimator
+    slave_error_inputs: Multiplexer
+    slave_error: MatrixGain
+    model_message: Multiplexer
+
+
+def AddEnvironmentEstimation(builder, slave, config, command):
+    """The slave's half of model-mediated teleoperation: an ``EnvironmentEstimator`` fed by
+    ``command`` (the output port of the command the slave received, 3N) and the surface's
+    generalized contact forces, and the estimated section's command minus reached (U, V);
+    ``model_message`` outputs both as one vector (``MODEL_FIELDS`` then the 2 errors). With
+    ``slave`` None (a slave at rest) there is no contact and no error. Returns
+    ``EnvironmentEstimation``."""
     if slave is not None and slave.octarm is None:
         raise ValueError("the model-mediated channel needs the slave's section bends and contact forces, which a real "
                          "OctArm's regulators (OctArmValves) do not measure: use channel 'direct' or 'wave'")
     model = slave_model(config)
-    n = 3 * HAPTOCT.num_sections
-    estimator_params, renderer_params = config.environment_estimator, config.model_renderer
-    section = estimator_params.section
-    forward = builder.AddNamedSystem("link_master_to_slave",
-                                     NetworkLink(n, config.master_to_slave, initial=rest_command(model)))
-    back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(MODEL_SIZE + 2, config.slave_to_master))
-    estimator = builder.AddNamedSystem("environment_estimator", EnvironmentEstimator(model, estimator_params))
+    n = 3 * model.num_sections
+    section = config.environment_estimator.section
+    estimator = builder.AddNamedSystem("environment_estimator", EnvironmentEstimator(model, config.environment_estimator))
     # The section's command minus reached (U, V), from [command (3N), section bends (3N)].
     difference = np.zeros((2, 2 * n))
     difference[0, 3 * section], difference[1, 3 * section + 1] = 1.0, 1.0
     difference[0, n + 3 * section], difference[1, n + 3 * section + 1] = -1.0, -1.0
     error_inputs = builder.AddNamedSystem("slave_error_inputs", Multiplexer([n, n]))
     error_bends = builder.AddNamedSystem("slave_error", MatrixGain(difference))
-    builder.Connect(error_inputs.get_output_port(0), error_bends.get_input_port(0))
     message = builder.AddNamedSystem("model_message", Multiplexer([MODEL_SIZE, 2]))
-    unpack = builder.AddNamedSystem("model_unpack", Demultiplexer([MODEL_SIZE, 2]))
-    renderer = builder.AddNamedSystem("model_renderer", ModelRenderer(renderer_params, rate=config.haptic_rate,
-                                                                      dynamics=config.device))
-    no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
-    builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
+    builder.Connect(error_inputs.get_output_port(0), error_bends.get_input_port(0))
     builder.Connect(estimator.GetOutputPort("model"), message.get_input_port(0))
     builder.Connect(error_bends.get_output_port(0), message.get_input_port(1))
-    builder.Connect(message.get_output_port(0), back.GetInputPort("input"))
-    builder.Connect(back.GetOutputPort("output"), unpack.get_input_port(0))
+    builder.Connect(command, estimator.GetInputPort("command"))
+    builder.Connect(command, error_inputs.get_input_port(0))
+    if slave is not None:
+        builder.Connect(slave.octarm.GetOutputPort("section_bends"), error_inputs.get_input_port(1))
+    else:
+        builder.Connect(command, error_inputs.get_input_port(1))
+    if slave is not None and slave.surface is not None:
+        builder.Connect(slave.surface.GetOutputPort("generalized_force"), estimator.GetInputPort("contact_forces"))
+    else:
+        free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
+        builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
+    return EnvironmentEstimation(estimator, error_inputs, error_bends, message)
+
+
+@dataclass(frozen=True)
+class ModelRendering:
+    """Handles of ``AddModelRendering`` (``cable_force_sum`` None on a real HaptOct)."""
+
+    model_unpack: Demultiplexer
+    model_renderer: ModelRenderer
+    no_error: ConstantVectorSource
+    cable_force_sum: Optional[Adder]
+
+
+def AddModelRendering(builder, master, config, message, through=None):
+    """The master's half of model-mediated teleoperation: ``message`` (the output port of what
+    ``AddEnvironmentEstimation`` sent, received) unpacked into a ``ModelRenderer`` at the haptic
+    rate; its cable forces (passed through ``through(port) -> port`` if given, e.g. a feedback
+    watchdog) are displayed with the impedance's local terms (max length, bounds), and the
+    slave error is not displayed. Returns ``ModelRendering``."""
+    n = 3 * HAPTOCT.num_sections
+    unpack = builder.AddNamedSystem("model_unpack", Demultiplexer([MODEL_SIZE, 2]))
+    renderer = builder.AddNamedSystem("model_renderer", ModelRenderer(config.model_renderer, rate=config.haptic_rate,
+                                                                      dynamics=config.device))
+    no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
+    builder.Connect(message, unpack.get_input_port(0))
     builder.Connect(unpack.get_output_port(0), renderer.GetInputPort("model"))
     builder.Connect(unpack.get_output_port(1), renderer.GetInputPort("slave_error"))
     builder.Connect(master.haptoct_device.GetOutputPort("cable_lengths"), renderer.GetInputPort("cable_lengths"))
     builder.Connect(no_error.get_output_port(0), master.slave_error_input())
-    total = master.display_forces(builder, renderer.GetOutputPort("cable_forces"))
+    forces = renderer.GetOutputPort("cable_forces")
+    total = master.display_forces(builder, forces if through is None else through(forces))
+    return ModelRendering(unpack, renderer, no_error, total)
+
+
+def AddModelMediatedChannel(builder, master, slave, config):
+    """Join ``master`` and ``slave`` (None: a slave at rest, no model) by model-mediated
+    teleoperation (``network.model_mediated``): the master's command forward over one
+    ``NetworkLink``; back over the other, what ``AddEnvironmentEstimation`` computes on the
+    slave (the model, from the surface's generalized contact forces and the command the slave
+    received, and its section's command minus reached bends), rendered on the master by
+    ``AddModelRendering``. Returns ``ModelMediatedChannel``."""
+    model = slave_model(config)
+    n = 3 * HAPTOCT.num_sections
+    forward = builder.AddNamedSystem("link_master_to_slave",
+                                     NetworkLink(n, config.master_to_slave, initial=rest_command(model)))
+    back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(MODEL_SIZE + 2, config.slave_to_master))
+    builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
+    estimation = AddEnvironmentEstimation(builder, slave, config, forward.GetOutputPort("output"))
+    builder.Connect(estimation.model_message.get_output_port(0), back.GetInputPort("input"))
+    rendering = AddModelRendering(builder, master, config, back.GetOutputPort("output"))
     if slave is not None:
         builder.Connect(forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command"))
         builder.Connect(forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age"))
-        builder.Connect(forward.GetOutputPort("output"), estimator.GetInputPort("command"))
-        builder.Connect(forward.GetOutputPort("output"), error_inputs.get_input_port(0))
-        builder.Connect(slave.octarm.GetOutputPort("section_bends"), error_inputs.get_input_port(1))
-        if slave.surface is not None:
-            builder.Connect(slave.surface.GetOutputPort("generalized_force"), estimator.GetInputPort("contact_forces"))
-        else:
-            free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
-            builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
-    else:
-        builder.Connect(forward.GetOutputPort("output"), estimator.GetInputPort("command"))
-        free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
-        builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
-        builder.Connect(forward.GetOutputPort("output"), error_inputs.get_input_port(0))
-        builder.Connect(forward.GetOutputPort("output"), error_inputs.get_input_port(1))
-    return ModelMediatedChannel(forward, back, estimator, error_inputs, error_bends, message, unpack, renderer, no_error,
-                                total)
+    return ModelMediatedChannel(forward, back, estimation.environment_estimator, estimation.slave_error_inputs,
+                                estimation.slave_error, estimation.model_message, rendering.model_unpack,
+                                rendering.model_renderer, rendering.no_error, rendering.cable_force_sum)
 
 
 CHANNEL_BUILDERS = {"direct": AddDirectChannel, "wave": AddWaveChannel, "model_mediated": AddModelMediatedChannel}

@@ -10,11 +10,11 @@ import struct
 
 class teleop_feedback_t(object):
 
-    __slots__ = ["protocol_version", "session_id", "sender_id", "sequence", "send_time", "error", "configuration", "contact_force", "watchdog", "mac"]
+    __slots__ = ["protocol_version", "session_id", "sender_id", "sequence", "send_time", "error", "configuration", "contact_force", "watchdog", "model", "mac"]
 
-    __typenames__ = ["int16_t", "int64_t", "int64_t", "int64_t", "double", "double", "double", "double", "double", "byte"]
+    __typenames__ = ["int16_t", "int64_t", "int64_t", "int64_t", "double", "double", "double", "double", "double", "double", "byte"]
 
-    __dimensions__ = [None, None, None, None, None, [9], [9], None, None, [32]]
+    __dimensions__ = [None, None, None, None, None, [9], [9], None, None, [9], [32]]
 
     def __init__(self):
         self.protocol_version = 0
@@ -51,9 +51,16 @@ class teleop_feedback_t(object):
         LCM Type: double
         """
 
-        self.mac = b""
+        self.model = [ 0.0 for dim0 in range(9) ]
         """
         1 while the slave holds a stale command, else 0
+        LCM Type: double[9]
+        """
+
+        self.mac = b""
+        """
+        model-mediated channel: the environment model (MODEL_FIELDS) and the
+        estimated section's command minus reached (U, V) [rad]; zeros otherwise
         LCM Type: byte[32]
         """
 
@@ -69,6 +76,7 @@ class teleop_feedback_t(object):
         buf.write(struct.pack('>9d', *self.error[:9]))
         buf.write(struct.pack('>9d', *self.configuration[:9]))
         buf.write(struct.pack(">dd", self.contact_force, self.watchdog))
+        buf.write(struct.pack('>9d', *self.model[:9]))
         buf.write(bytearray(self.mac[:32]))
 
     @staticmethod
@@ -88,13 +96,14 @@ class teleop_feedback_t(object):
         self.error = struct.unpack('>9d', buf.read(72))
         self.configuration = struct.unpack('>9d', buf.read(72))
         self.contact_force, self.watchdog = struct.unpack(">dd", buf.read(16))
+        self.model = struct.unpack('>9d', buf.read(72))
         self.mac = buf.read(32)
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if teleop_feedback_t in parents: return 0
-        tmphash = (0x616a88ad1e8e95a1) & 0xffffffffffffffff
+        tmphash = (0x6c30ae48d6d1e483) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
