@@ -6,6 +6,13 @@ spent. A failed run is recorded and the others still run; the report then shows 
 "not run", and the command exits non-zero.
 
     python diagrams/reproduce.py [--out out] [--only search teleoperation ...]
+    python diagrams/reproduce.py --executor processes:2         # two scripts at a time
+    python diagrams/reproduce.py --executor tcp://host:8786     # on a Dask cluster (shared out/)
+
+With ``--executor`` (``continuum_drake.executors.make_executor``) the scripts run as cases on
+it, each writing its log file; a line reports each run as it finishes. On a Dask cluster the
+workers need this checkout and ``--out`` at the same paths (a shared file system).
+``--quick`` passes ``--quick`` to every script (a check run: the report gives no verdicts).
 """
 
 import argparse
@@ -45,18 +52,58 @@ def run_one(name, script, arguments, out, logs):
         return process.wait()
 
 
+def run_on_executor(runs, out, logs, spec, start):
+    """Run ``runs`` as cases of the executor ``spec``; returns the names of the failed runs."""
+    from continuum_drake.executors import CaseFailure, make_executor
+    from continuum_drake.experiments.scripting import run_script
+
+    cases = [{"name": name, "command": [sys.executable, os.path.join(HERE, script)] + [a.format(out=out)
+                                                                                      for a in arguments],
+              "cwd": ROOT, "log": os.path.abspath(os.path.join(logs, f"{name}.log"))}
+             for name, script, arguments in runs]
+    print(f"=== {len(cases)} runs on {spec}", flush=True)
+
+    def progress(done, total):
+        print(f"=== {done}/{total} runs finished ({(time.perf_counter() - start) / 60:.1f} min)", flush=True)
+
+    executor = make_executor(spec)
+    try:
+        results = executor.map(run_script, cases, progress=progress)
+    finally:
+        executor.close()
+    failed = []
+    for case, result in zip(cases, results):
+        if isinstance(result, CaseFailure):
+            print(f"=== {case['name']}: FAILED to run ({result.error})", flush=True)
+            failed.append(case["name"])
+        elif result["returncode"] != 0:
+            print(f"=== {case['name']}: FAILED (exit {result['returncode']}, see {result['log']})", flush=True)
+            failed.append(case["name"])
+        else:
+            print(f"=== {case['name']}: ok in {result['minutes']:.1f} min", flush=True)
+    return failed
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out")
     parser.add_argument("--only", nargs="*", help=f"run names among {[r[0] for r in RUNS]}")
+    parser.add_argument("--executor", default="in-process",
+                        help="in-process (default, output streamed), processes:N or a Dask scheduler address")
+    parser.add_argument("--quick", action="store_true", help="pass --quick to every script (no verdicts)")
     args = parser.parse_args(argv)
     names = [r[0] for r in RUNS]
     unknown = set(args.only or []) - set(names)
     if unknown:
         parser.error(f"--only: unknown run names {sorted(unknown)}; choose from {names}")
     runs = [r for r in RUNS if not args.only or r[0] in args.only]
+    if args.quick:
+        runs = [(name, script, arguments + ["--quick"]) for name, script, arguments in runs]
     logs = os.path.join(args.out, "report", "logs")
     start, failed = time.perf_counter(), []
+    if args.executor != "in-process":
+        failed = run_on_executor(runs, args.out, logs, args.executor, start)
+        runs = []
     for k, (name, script, arguments) in enumerate(runs):
         elapsed = time.perf_counter() - start
         print(f"=== [{k + 1}/{len(runs)}] {name}: {script} (overall {elapsed / 60:.1f} min so far)", flush=True)

@@ -1,8 +1,12 @@
 """What every ``diagrams/`` script shares: ``--config FILE.yaml``, ``--print-config``, ``--quick``
 and ``--out`` (``add_run_arguments``), the settings they select (``settings_from``) and the
-results directory's provenance (``finish_run``: ``run.json``)."""
+results directory's provenance (``finish_run``: ``run.json``); and ``run_script``, one script as a
+case of an executor (``diagrams/reproduce.py --executor``)."""
 
+import os
+import subprocess
 import sys
+import time
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.experiments.provenance import write_run_record
@@ -40,3 +44,16 @@ def finish_run(out_dir, quick, argv, settings=None):
     """Record the run's provenance in ``<out_dir>/run.json`` (quick or full, date, commit,
     arguments and the settings as YAML text); returns its path."""
     return write_run_record(out_dir, quick, argv, None if settings is None else save_config(settings))
+
+
+def run_script(case):
+    """Run one ``diagrams/`` script as a case of an executor (``make reproduce --executor``):
+    ``case`` is {"name", "command" (argument list), "cwd", "log" (path)}; its output goes to
+    the log file. Returns {"name", "returncode", "minutes", "log"}: a script that fails is a
+    result (its exit status), not an exception, so the other runs go on."""
+    os.makedirs(os.path.dirname(os.path.abspath(case["log"])), exist_ok=True)
+    start = time.perf_counter()
+    with open(case["log"], "w") as log:
+        code = subprocess.call(case["command"], cwd=case["cwd"], stdout=log, stderr=subprocess.STDOUT)
+    return {"name": case["name"], "returncode": code, "minutes": (time.perf_counter() - start) / 60,
+            "log": case["log"]}
