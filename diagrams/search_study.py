@@ -27,6 +27,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from continuum_drake.executors import make_executor  # noqa: E402
 from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
 from continuum_drake.experiments.search_studies import (  # noqa: E402
     THETA_NAMES,
@@ -205,16 +206,26 @@ def main(argv=None):
     add_run_arguments(parser, os.path.join("out", "search"))
     parser.add_argument("--meshcat", action="store_true",
                         help="also save a Meshcat replay of the planar states (search_states.html)")
+    parser.add_argument("--executor", default="in-process",
+                        help="where the study's 17 cases run: in-process, processes[:N] (local workers) or a Dask "
+                             "scheduler address such as tcp://host:8786 (default in-process)")
     args = parser.parse_args(argv)
     try:
         settings = settings_from(args, SearchStudy, SearchStudy.quick_study)
     except ValueError as error:
         parser.error(str(error))
+    try:
+        executor = make_executor(args.executor)
+    except (ValueError, OSError) as error:
+        parser.error(f"--executor: {error}")
     out = args.out
     os.makedirs(out, exist_ok=True)
     start = time.perf_counter()
 
-    run = run_search_study(settings, progress=say)
+    try:
+        run = run_search_study(settings, progress=say, executor=executor)
+    finally:
+        executor.close()
     results, planar, spatial = run.results, run.planar, run.spatial
 
     say("figures, tables and block diagram")

@@ -113,3 +113,29 @@ def test_kmf_seed_runs_are_identical_on_local_processes():
     timing = {"real_time_factor"}
     assert [{k: v for k, v in r.items() if k not in timing} for r in rows] == \
         [{k: v for k, v in r.items() if k not in timing} for r in serial_rows]
+
+
+@pytest.mark.slow
+def test_the_search_studies_are_identical_on_local_processes():
+    """The 17 cases of ``run_search_study`` (quick sizes) on two workers, each building its own
+    ``SearchProblem``: the same numbers as in process, bit for bit."""
+    import json
+    from dataclasses import replace
+
+    from continuum_drake.experiments.search_studies import SearchStudy, run_search_study, search_cases
+
+    study = replace(SearchStudy.quick_study(), planar_iterations=300, spatial_iterations=200, rate_iterations=100,
+                    centring_steps=50)
+    assert len(search_cases(study)) == 17
+    serial = run_search_study(study)
+    messages = []
+    with ProcessExecutor(2) as workers:
+        parallel = run_search_study(study, progress=messages.append, executor=workers)
+
+    def numbers(run):
+        return json.dumps({k: v for k, v in run.results.items() if "wall" not in k}, sort_keys=True)
+
+    assert numbers(parallel) == numbers(serial)
+    assert np.array_equal(parallel.spatial.theta_history, serial.spatial.theta_history)
+    assert all(np.array_equal(parallel.rates[k], serial.rates[k]) for k in serial.rates)
+    assert "[17/17] cases done" in messages

@@ -57,20 +57,24 @@ def spatial_study(runs=5, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed
     return _study(problem, starts, iterations, alpha, beta, gamma, seed, True)
 
 
+def learning_rate_run(problem, key, index, value, samples=10, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95,
+                      seed=0):
+    """One curve of 4.1.7: the mean theta history (iterations + 1, F) over ``samples``
+    random-start runs with ``key`` ("alpha" or "beta") set to ``value`` (the ``index``-th of its
+    list; it seeds the runs) and the other rate at ``beta`` or ``alpha``."""
+    a, b = (value, beta) if key == "alpha" else (alpha, value)
+    rng = np.random.default_rng([seed, index, key == "beta"])
+    starts = rng.choice(problem.start_states(), samples)
+    return actor_critic(problem, starts, iterations, a, b, gamma, rng, record=True).theta_history.mean(axis=0)
+
+
 def learning_rate_study(problem, alphas=(0.001, 0.01, 0.1, 0.5, 1.0), betas=(0.002, 0.02, 0.2, 0.3, 0.6, 1.0),
                         samples=10, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed=0):
     """4.1.7: mean theta history (iterations + 1, F) over ``samples`` random-start runs for
     each alpha (at ``beta``) and each beta (at ``alpha``). Returns {("alpha", value): mean,
     ("beta", value): mean}."""
-    out = {}
-    for key, values in (("alpha", alphas), ("beta", betas)):
-        for i, value in enumerate(values):
-            a, b = (value, beta) if key == "alpha" else (alpha, value)
-            rng = np.random.default_rng([seed, i, key == "beta"])
-            starts = rng.choice(problem.start_states(), samples)
-            run = actor_critic(problem, starts, iterations, a, b, gamma, rng, record=True)
-            out[(key, value)] = run.theta_history.mean(axis=0)
-    return out
+    return {(key, value): learning_rate_run(problem, key, i, value, samples, iterations, alpha, beta, gamma, seed)
+            for key, values in (("alpha", alphas), ("beta", betas)) for i, value in enumerate(values)}
 
 
 # ----- the whole study of diagrams/search_study.py ----------------------------------------------
@@ -215,21 +219,110 @@ class SearchStudyRun:
     """{label: (S,) occupancy after ``centring_steps``} for each of ``CENTRING_CASES``."""
 
 
-def run_search_study(settings=None, progress=None):
-    """Run every study of ``settings`` (a ``SearchStudy``, default the full run); ``progress(message)``
-    is told each stage. Returns ``SearchStudyRun``."""
+_PROBLEMS = {}
+"""The problems this process has built, by ``_problem_key`` (a ``SearchProblem`` holds Drake
+objects: it does not pickle, so each worker builds its own)."""
+
+
+def _problem_key(kind, settings, extra=None):
+    if kind == "virtual":
+        return ("virtual", settings.forbidden_state)
+    if kind == "slab":
+        return ("slab", tuple(settings.slab.size), tuple(settings.slab.center))
+    if kind == "fine":
+        return ("fine", bool(extra))
+    return (kind,)
+
+
+def _problem(key):
+    if key not in _PROBLEMS:
+        kind = key[0]
+        if kind == "planar":
+            problem = SearchProblem.planar()
+        elif kind == "spatial":
+            problem = SearchProblem.spatial()
+        elif kind == "virtual":
+            problem = SearchProblem.planar(forbidden_states=[key[1] - 1])
+        elif kind == "slab":
+            problem = SearchProblem.planar(obstacles=[Box(size=key[1], center=key[2])])
+        else:
+            problem = SearchProblem.planar_fine(centre_feature=key[1])
+        _PROBLEMS[key] = problem
+    return _PROBLEMS[key]
+
+
+def search_stage(case):
+    """One independent part of ``run_search_study``, run by an executor: ``case`` is (kind,
+    settings, detail) with kind "planar", "spatial", "rate" (detail (key, index, value)),
+    "obstacle" (detail "virtual" or "slab") or "centring" (detail: the centre feature, bool).
+    Builds its problem where it runs and returns arrays only."""
+    kind, s, detail = case
+    if kind == "planar":
+        problem = _problem(("planar",))
+        start = time.perf_counter()
+        run = planar_study(s.planar_runs_per_state, s.planar_iterations, s.planar_alpha, s.planar_beta, s.gamma,
+                           s.seed, problem)
+        return {"theta": run.theta, "policy": run.policy, "starts": run.starts, "wall_s": time.perf_counter() - start}
+    if kind == "spatial":
+        run = spatial_study(s.spatial_runs, s.spatial_iterations, s.spatial_alpha, s.spatial_beta, s.gamma, s.seed,
+                            _problem(("spatial",)))
+        return {"theta": run.theta, "policy": run.policy, "starts": run.starts, "theta_history": run.theta_history}
+    if kind == "rate":
+        key, index, value = detail
+        return learning_rate_run(_problem(("spatial",)), key, index, value, s.rate_samples, s.rate_iterations,
+                                 s.spatial_alpha, s.spatial_beta, s.gamma, s.seed)
+    if kind == "obstacle":
+        problem = _problem(_problem_key(detail, s))
+        return planar_study(s.obstacle_runs_per_state, s.planar_iterations, s.planar_alpha, s.planar_beta, s.gamma,
+                            s.seed, problem).policy
+    if kind == "centring":
+        problem = _problem(_problem_key("fine", s, detail))
+        policy = planar_study(s.centring_runs_per_state, s.planar_iterations, s.planar_alpha, s.planar_beta, s.gamma,
+                              s.seed, problem).policy
+        return occupancy(problem, policy, steps=s.centring_steps)
+    raise ValueError(f"search_stage: unknown kind {kind!r}")
+
+
+def search_cases(settings):
+    """The ``search_stage`` cases of ``settings``, in ``run_search_study``'s order."""
+    s = settings
+    rates = [("rate", s, (key, i, value)) for key, values in (("alpha", s.rate_alphas), ("beta", s.rate_betas))
+             for i, value in enumerate(values)]
+    return ([("planar", s, None), ("spatial", s, None)] + rates + [("obstacle", s, "virtual"), ("obstacle", s, "slab")]
+            + [("centring", s, centre) for _, centre in CENTRING_CASES])
+
+
+def run_search_study(settings=None, progress=None, executor=None):
+    """Run every study of ``settings`` (a ``SearchStudy``, default the full run) as
+    ``search_stage`` cases on ``executor`` (``continuum_drake.executors``; default in this
+    process, one after another); ``progress(message)`` is told as cases finish. Seeded results
+    are the same on every executor. Raises ``SweepError`` (with the finished results) if a case
+    fails. Returns ``SearchStudyRun``."""
+    from continuum_drake.analysis import SweepError
+    from continuum_drake.executors import InProcessExecutor, failures
+
     settings = SearchStudy() if settings is None else validate_config(settings)
     say = progress if progress is not None else (lambda message: None)
     s = settings
     total = time.perf_counter()
+    cases = search_cases(s)
+    names = [kind if detail is None else f"{kind} {detail[0]}={detail[2]:g}" if kind == "rate" else f"{kind} {detail}"
+             for kind, _, detail in cases]
+    say(f"{len(cases)} cases: planar (Table 4.1, Fig. 4.2), spatial (Fig. 4.4), learning rates (Figs. 4.5, 4.6), "
+        f"obstacles, centring")
+    executor = InProcessExecutor() if executor is None else executor
+    outcomes = executor.map(search_stage, cases, progress=lambda done, count: say(f"[{done}/{count}] cases done"))
+    failed = failures(outcomes)
+    if failed:
+        raise SweepError(failed, outcomes)
+    out = dict(zip(names, outcomes))
     results = {}
 
-    say("[1/5] planar study (Table 4.1, Fig. 4.2)")
-    t0 = time.perf_counter()
-    planar_problem = SearchProblem.planar()
-    planar = planar_study(s.planar_runs_per_state, s.planar_iterations, s.planar_alpha, s.planar_beta, s.gamma,
-                          s.seed, planar_problem)
-    results["planar_study_wall_s"] = time.perf_counter() - t0
+    planar_problem = _problem(("planar",))
+    planar = StudyResult(planar_problem, out["planar"]["theta"], out["planar"]["policy"], out["planar"]["starts"],
+                         settings=dict(iterations=s.planar_iterations, alpha=s.planar_alpha, beta=s.planar_beta,
+                                       gamma=s.gamma, seed=s.seed))
+    results["planar_study_wall_s"] = out["planar"]["wall_s"]
     sees = planar_problem.sees_goal_mask
     stay = planar.policy[:, planar_problem.is_stay].sum(axis=1)
     results["planar"] = {
@@ -241,40 +334,29 @@ def run_search_study(settings=None, progress=None):
         "theta_std": planar.theta.std(axis=0).tolist(),
     }
 
-    say("[2/5] spatial study (Fig. 4.4)")
-    spatial_problem = SearchProblem.spatial()
-    spatial = spatial_study(s.spatial_runs, s.spatial_iterations, s.spatial_alpha, s.spatial_beta, s.gamma, s.seed,
-                            spatial_problem)
+    spatial_problem = _problem(("spatial",))
+    sp = out["spatial"]
+    spatial = StudyResult(spatial_problem, sp["theta"], sp["policy"], sp["starts"], sp["theta_history"],
+                          dict(iterations=s.spatial_iterations, alpha=s.spatial_alpha, beta=s.spatial_beta,
+                               gamma=s.gamma, seed=s.seed))
     results["spatial"] = {"goal_seeing_states": int(spatial_problem.sees_goal_mask.sum()),
                           "theta_mean": spatial.theta.mean(axis=0).tolist(),
                           "theta_std": spatial.theta.std(axis=0).tolist()}
 
-    say("[3/5] learning rates (Figs. 4.5, 4.6)")
-    rates = learning_rate_study(spatial_problem, tuple(s.rate_alphas), tuple(s.rate_betas), s.rate_samples,
-                                s.rate_iterations, s.spatial_alpha, s.spatial_beta, s.gamma, s.seed)
+    rates = {(detail[0], detail[2]): out[name] for (kind, _, detail), name in zip(cases, names) if kind == "rate"}
     results["learning_rates_final_theta"] = {f"{k}={v:g}": m[-1].tolist() for (k, v), m in rates.items()}
 
-    say("[4/5] obstacles (virtual and physical)")
     obstacles = {}
-    cases = ((s.virtual_obstacle_name, dict(forbidden_states=[s.forbidden_state - 1])),
-             ("physical_slab", dict(obstacles=[s.slab.box()])))
-    for name, kwargs in cases:
-        problem = SearchProblem.planar(**kwargs)
-        policy = planar_study(s.obstacle_runs_per_state, s.planar_iterations, s.planar_alpha, s.planar_beta,
-                              s.gamma, s.seed, problem).policy
+    for detail, name in (("virtual", s.virtual_obstacle_name), ("slab", "physical_slab")):
+        problem, policy = _problem(_problem_key(detail, s)), out[f"obstacle {detail}"]
         obstacles[name] = (problem, policy)
         reachable = problem.start_states()
         results[name] = {"blocked_states": [f"S{i + 1}" for i in sorted(problem.blocked)],
                          "max_invalid_probability": float(policy[reachable][~problem.valid[reachable]].max()),
                          "into_goal_probability": into_goal_probability(problem, policy)}
 
-    say("[5/5] beyond: the centring feature")
-    occupied = {}
-    for label, centre in CENTRING_CASES:
-        problem = SearchProblem.planar_fine(centre_feature=centre)
-        policy = planar_study(s.centring_runs_per_state, s.planar_iterations, s.planar_alpha, s.planar_beta,
-                              s.gamma, s.seed, problem).policy
-        occupied[label] = occupancy(problem, policy, steps=s.centring_steps)
+    occupied = {label: out[f"centring {centre}"] for label, centre in CENTRING_CASES}
+    problem = _problem(_problem_key("fine", s, CENTRING_CASES[-1][1]))
     quality = problem.view_quality()
     results["centring"] = {label: {"expected_view_quality": float(occ @ quality),
                                    "occupancy_of_best_view": float(occ[np.argmax(quality)])}
@@ -284,6 +366,7 @@ def run_search_study(settings=None, progress=None):
     return SearchStudyRun(settings, results, planar, spatial, rates, obstacles, problem, occupied)
 
 
-__all__ = ["StudyResult", "planar_study", "spatial_study", "learning_rate_study", "SLAB", "THETA_NAMES",
+__all__ = ["StudyResult", "planar_study", "spatial_study", "learning_rate_run", "learning_rate_study", "search_stage",
+           "search_cases", "SLAB", "THETA_NAMES",
            "PLANAR_STATES", "CENTRING_CASES", "table_4_1", "into_goal_probability", "SlabSettings", "SearchStudy",
            "SearchStudyRun", "run_search_study"]
