@@ -208,3 +208,30 @@ def test_largest_inputs_stay_finite_and_bad_ones_raise_a_simulation_error(time_s
             ad.EvalUniquePeriodicDiscreteUpdate(ad_context)
         else:
             ad.EvalTimeDerivatives(ad_context)
+
+
+@pytest.mark.parametrize("segments, placement", [(2, "base"), (4, "midpoint")])
+def test_the_derivative_hot_path_equals_the_general_one(segments, placement):
+    """The float derivative's fast path (springs and dampers as one product, the internal plant's
+    derivatives taken whole) against the general path, at random states and inputs; and its
+    checks still name a non-finite port."""
+    from continuum_drake.params import OCTARM
+    from continuum_drake.pcc import PccModel, PccPlant
+
+    model = PccModel(OCTARM[:2], segments, joint_placement=placement)
+    plant = PccPlant(model)
+    assert plant._fast_derivatives
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, qd = rng.uniform(-0.4, 0.4, model.nq), rng.normal(size=model.nq)
+        tau, external = rng.normal(size=model.nq), rng.normal(size=model.nq)
+        plant.GetInputPort("tau").FixValue(context, tau)
+        plant.GetInputPort("external_forces").FixValue(context, external)
+        context.SetContinuousState(np.concatenate([q, qd]))
+        fast = plant.EvalTimeDerivatives(context).CopyToVector()
+        general = np.concatenate([qd, plant.accelerations(q, qd, tau + external)])
+        np.testing.assert_allclose(fast, general, rtol=1e-12, atol=1e-12 * np.abs(general).max())
+    plant.GetInputPort("external_forces").FixValue(context, np.full(model.nq, np.nan))
+    with pytest.raises(ValueError, match="external_forces"):
+        plant.EvalTimeDerivatives(context)

@@ -119,6 +119,7 @@ def PccPlant_(T):
             self.DeclareVectorOutputPort(
                 "tip_position", 3, lambda c, o: o.SetFromVector(model.tip_position(self._q(c))),
                 prerequisites_of_calc=state_only)
+            self._fast_derivatives = False
             if dynamics == "multibody":
                 self._setup_multibody()
 
@@ -147,6 +148,11 @@ def PccPlant_(T):
             self._damping = self.model.damping
             self._rest = self.model.rest_q
             self._has_gravity = bool(np.any(self.model.gravity != 0))
+            # The derivative's hot path (float, same coordinates): springs and dampers as one
+            # product, -[K D] x + K q_rest; the plant's derivatives are already [qd, qdd].
+            self._fast_derivatives = T == float and self._projection is None
+            self._elastic = np.hstack([np.diag(self._stiffness), np.diag(self._damping)])
+            self._spring_offset = self._stiffness * self._rest
 
         # ---------------------------------------------------------------- helpers
         def _x(self, context):
@@ -262,6 +268,18 @@ def PccPlant_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             if self.time_step > 0:
                 return  # discrete mode: no continuous state (other systems in a diagram may have some)
+            if self._fast_derivatives:
+                x = context.get_continuous_state_vector().CopyToVector()
+                tau = self._tau_port.Eval(context)
+                if self._external_port.HasValue(context):
+                    tau = tau + self._external_port.Eval(context)
+                if math.isfinite(tau.sum() + x.sum()):
+                    plant, ctx = self._plant, self._plant_context
+                    plant.SetPositionsAndVelocities(ctx, x)
+                    self._applied.GetMutableData().get_mutable_value().SetFromVector(
+                        tau + self._spring_offset - self._elastic @ x)
+                    derivatives.SetFromVector(plant.EvalTimeDerivatives(ctx).CopyToVector())
+                    return
             tau, x = self._inputs_and_state(context, context.get_continuous_state_vector().CopyToVector())
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
