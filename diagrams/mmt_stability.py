@@ -1,0 +1,82 @@
+"""Stability of model-mediated teleoperation at a contact (``continuum_drake.model_mediated_stability``):
+the largest drift-correction gain for which the loop is stable, against the model-update
+(link) rate, at 0.1, 0.5 and 2 s one-way delay, with the slave blocked (kappa = 1, the worst case;
+a slave that gives way by a fraction raises the bound by 1 / kappa).
+
+    python diagrams/mmt_stability.py [--out out/mmt_stability]
+
+Writes critical_drift_gain.png and summary.json (the gains, the closed form they approach at
+long delays, and the spectral radius at the default gain).
+"""
+
+import argparse
+import json
+import os
+from dataclasses import replace
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from continuum_drake.experiments.teleoperation import experiment_config  # noqa: E402
+from continuum_drake.kinematics import tendon_jacobian  # noqa: E402
+from continuum_drake.model_mediated_stability import critical_drift_gain, linearize_model_mediated  # noqa: E402
+from continuum_drake.network import LinkParams  # noqa: E402
+from continuum_drake.network.model_mediated import ModelRenderer  # noqa: E402
+from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
+from continuum_drake.params import HAPTIC_RATE, HAPTOCT  # noqa: E402
+
+DELAYS = (0.1, 0.5, 2.0)
+RATES = (HAPTIC_RATE / 192, HAPTIC_RATE / 96, HAPTIC_RATE / 48, HAPTIC_RATE / 24)
+"""Model-update rates [Hz]: whole haptic periods around the dissertation's 26 Hz."""
+
+
+def config(delay, rate):
+    h = 1.0 / HAPTIC_RATE
+    delay = round(delay / h) * h
+    base = experiment_config("unknown_obstacle", delay, channel="model_mediated")
+    return replace(base, master_to_slave=LinkParams(rate=rate, delay=delay, seed=0),
+                   slave_to_master=LinkParams(rate=rate, delay=delay, seed=1))
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=os.path.join("out", "mmt_stability"))
+    parser.add_argument("--quick", action="store_true", help="accepted for make reproduce; the full run takes seconds")
+    args = parser.parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    gains = {}
+    for delay in DELAYS:
+        gains[delay] = [critical_drift_gain(config(delay, rate), high=50.0) for rate in RATES]
+        print(f"delay {delay:g} s: critical drift gain " + ", ".join(f"{g:.3f} at {r:.1f} Hz"
+                                                                     for g, r in zip(gains[delay], RATES)), flush=True)
+    c = config(0.5, RATES[1])
+    renderer = ModelRenderer(c.model_renderer, rate=c.haptic_rate, dynamics=c.device)
+    J = tendon_jacobian(HAPTOCT.cable_offset)
+    k_wall = renderer.gain * np.sum(np.maximum(J[:, 1], 0.0) ** 2) / HAPTOCT.cable_offset
+    closed_form = (k_wall + c.operator.bend_stiffness) / k_wall
+    default = {f"{d:g}": linearize_model_mediated(config(d, RATES[1])).spectral_radius() for d in DELAYS}
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for delay in DELAYS:
+        ax.plot(RATES, gains[delay], "o-", label=f"{delay:g} s one-way delay")
+    ax.axhline(closed_form, color="k", ls=":", label=f"long-delay limit (k_wall + K_hand) / k_wall = {closed_form:.3f}")
+    ax.axhline(c.model_renderer.drift_gain, color="tab:red", ls="--", label="default drift_gain")
+    ax.set_xscale("log")
+    ax.set_xlabel("model-update (link) rate [Hz]")
+    ax.set_ylabel("largest stable drift gain [-]")
+    ax.set_title("Model-mediated loop at a contact (slave blocked, kappa = 1)")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    save_figure_atomic(fig, os.path.join(args.out, "critical_drift_gain.png"))
+    summary = {"rates_hz": list(RATES), "critical_drift_gain": {f"{d:g}": g for d, g in gains.items()},
+               "long_delay_limit": closed_form, "k_wall_N_m_per_rad": k_wall,
+               "hand_bend_stiffness_N_m_per_rad": c.operator.bend_stiffness,
+               "default_drift_gain": c.model_renderer.drift_gain, "spectral_radius_at_default_26Hz": default}
+    write_text_atomic(os.path.join(args.out, "summary.json"), json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+    main()
