@@ -96,7 +96,7 @@ class MeshcatTeleopView(LeafSystem):
         # behind is disconnected by the server.
         self._master = MeshcatRobotDrawer(meshcat, [0.008] * N, points_per_section=6, prefix="master")
         self._slave = MeshcatRobotDrawer(meshcat, [0.02] * len(slave), points_per_section=6, prefix="slave")
-        self._lengths = np.full(3 * N, np.nan)
+        self._lines = [None] * (3 * N)
         # Looking along +y: bends in v (towards +x) are seen side on.
         meshcat.SetCameraPose(np.array([-0.1, -1.4, 0.45]), np.array([-0.1, 0.0, 0.25]))
         meshcat.SetTransform("master", RigidTransform(np.asarray(master_offset, dtype=float)))
@@ -118,9 +118,9 @@ class MeshcatTeleopView(LeafSystem):
             for c in range(3):
                 k = 3 * i + c
                 angle = 2.0 * np.pi * c / 3.0
-                length = round(self.force_scale * forces[k], 4)  # redraw a bar only when it changes by 0.1 mm
                 start = p + R @ np.array([self.d * np.cos(angle), self.d * np.sin(angle), 0.0])
-                end = start - R[:, 2] * max(length, 1e-4)
-                if length != self._lengths[k]:
+                end = start - R[:, 2] * max(self.force_scale * forces[k], 1e-4)
+                line = np.round(np.concatenate([start, end]), 4)  # redraw only what moved by 0.1 mm
+                if not np.array_equal(line, self._lines[k]):
                     self.meshcat.SetLine(f"master/forces/cable{k}", np.column_stack([start, end]), 3.0, self._red)
-                    self._lengths[k] = length
+                    self._lines[k] = line

@@ -274,3 +274,86 @@ def test_drivers_reject_non_finite_inputs_naming_the_port(port):
         HaptOctSerial(port.path, impedance=ImpedanceParams(pretension=1.0))
     with pytest.raises(ValueError, match="rest_lengths"):
         OctArmValves(port.path, [0.1, 0.2])
+
+
+def test_a_commanded_extra_force_is_added_once_not_accumulated(port):
+    """The wave and model-mediated channels add forces to the on-board impedance: 2 N on one cable
+    with no slave error is displayed as 2 N."""
+    holder, clock = _shared_clock()
+    config = experiment_config("max_length", duration=1.0)
+    builder = DiagramBuilder()
+    endpoint = DeviceEndpoint(port, DEVICE_HAPTOCT, config.haptic_rate)
+    emulator = AddHaptOctEmulator(builder, config, endpoint)
+    emulator.firmware.loop.clock = clock
+    simulator = Simulator(builder.Build())
+    holder["context"] = context = simulator.get_mutable_context()
+    client = DeviceClient(port.path, "haptoct", HAPTOCT_STATUS)
+    extra = [0.0] * 9
+    extra[7] = 2.0
+    while context.get_time() < 0.5:
+        t = context.get_time()
+        client.poll(t)
+        client.command(HAPTOCT_COMMAND, t, slave_error=ZEROS, cable_forces=extra)
+        simulator.AdvanceTo(t + 0.002)
+    forces = emulator.firmware.GetOutputPort("cable_forces").Eval(emulator.firmware.GetMyContextFromRoot(context))
+    assert forces[7] == pytest.approx(2.0) and forces[6] == 0.0
+
+
+def test_the_impedance_sent_in_the_handshake_is_applied_before_the_run(port):
+    import threading
+
+    config = experiment_config("max_length", duration=1.0)
+    builder = DiagramBuilder()
+    endpoint = DeviceEndpoint(port, DEVICE_HAPTOCT, config.haptic_rate)
+    emulator = AddHaptOctEmulator(builder, config, endpoint)
+    context = builder.Build().CreateDefaultContext()
+    firmware = emulator.firmware
+    served = threading.Thread(target=firmware.serve_until_enabled,
+                              args=(firmware.GetMyContextFromRoot(context), 10.0))
+    served.start()
+    driver = HaptOctSerial(port.path, impedance=config.impedance)
+    deadline = time.monotonic() + 10.0
+    while not driver.client.ready and time.monotonic() < deadline:
+        driver.client.poll(time.monotonic())
+        time.sleep(0.002)
+    served.join(timeout=10.0)
+    assert driver.client.ready and not served.is_alive()
+    assert firmware.impedance.l_max == pytest.approx(config.impedance.l_max)  # experiment 1's 13 cm, not 20
+    assert firmware.impedance.C_max == config.impedance.C_max
+    driver.close()
+
+
+def test_a_device_that_stops_reading_never_blocks_the_pc(port):
+    from continuum_drake.hardware.client import SerialConnection
+
+    link = SerialConnection(port.path)
+    assert link.open_if_due(0.0)
+    frame = encode_frame(HAPTOCT_COMMAND.code, 1, HAPTOCT_COMMAND.pack(slave_error=ZEROS, cable_forces=ZEROS))
+    start = time.monotonic()
+    results = [link.write(frame) for _ in range(2000)]  # 158 kB into a pty nobody reads
+    assert time.monotonic() - start < 2.0
+    assert not all(results) and link.write_errors > 0 and link.connected
+    link.close()
+
+
+def test_a_stalled_device_serial_side_still_trips_its_watchdog(port):
+    endpoint = DeviceEndpoint(port, DEVICE_HAPTOCT, 2500, schedule=FaultSchedule("stall@0.1:0.3"))
+    client = DeviceClient(port.path, "haptoct", HAPTOCT_STATUS)
+    exchange(client, endpoint, 0.0, 0.3)
+    assert endpoint.tripped and endpoint.safe
+
+
+def test_a_status_with_non_finite_values_is_dropped_and_counted(port):
+    client = DeviceClient(port.path, "haptoct", HAPTOCT_STATUS)
+    client.poll(0.0)  # opens the port
+    bad = dict(STATUS, forces=[float("nan")] + ZEROS[1:], faults=0, echo_seq=0)
+    os.write(port.master, encode_frame(HAPTOCT_STATUS.code, 1, HAPTOCT_STATUS.pack(**bad)))
+    time.sleep(PTY_SETTLE)
+    assert client.poll(0.01) == [] and client.errors.protocol_errors == 1
+
+
+def test_driver_timing_settings_are_checked(port):
+    with pytest.raises(ValueError, match="watchdog_ms"):
+        HaptOctSerial(port.path, rate=10.0, watchdog_ms=100)
+    with pytest.raises(ValueError, match="stall_timeout"):
+        OctArmValves(port.path, np.full(9, 0.3), rate=50.0, watchdog_ms=200, stall_timeout=0.03)

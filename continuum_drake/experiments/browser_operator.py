@@ -45,7 +45,7 @@ def run_browser_teleoperation(experiment="unknown_obstacle", delay=0.1, duration
     and the run starts when a browser has opened it (TimeoutError after ``wait_timeout`` [s];
     0: start at once).
     Returns a summary: the final slider, master and slave configurations and the largest
-    displayed cable force."""
+    displayed cable force of the 0.5 s samples."""
     stream = sys.stderr if stream is None else stream
     meshcat = start_meshcat() if meshcat is None else meshcat
     base = experiment_config(experiment, delay, duration)

@@ -237,12 +237,12 @@ def run_hardware_teleoperation(config, stream=None):
         loggers["slave_error"] = LogVectorOutput(loop.slave.slave_controller.GetOutputPort("error"), builder,
                                                  config.log_period)
         diagram = builder.Build()
-        waited = wait_for_devices([master, valves], config.wait_timeout, stream)
         simulator = Simulator(diagram)
         simulator.set_target_realtime_rate(1.0)
         context = simulator.get_mutable_context()
+        waited = wait_for_devices([master, valves], config.wait_timeout, stream)
+        simulator.Initialize()  # the wall-clock pacing starts here, right after the devices answered
         start = time.monotonic()
-        simulator.Initialize()
         t = 0.0
         while t < config.duration - 1e-9:
             t = min(t + 1.0, config.duration)

@@ -8,6 +8,8 @@ in ``LinkErrors``, a line in the ``continuum_drake.hardware`` log and a state of
 """
 
 import logging
+import math
+import os
 import time
 from dataclasses import dataclass, field, fields
 
@@ -38,6 +40,9 @@ LOG = logging.getLogger("continuum_drake.hardware")
 
 DEFAULT_BAUDRATE = 2_000_000
 """Baud rate the drivers ask for (the Arduino Due's native USB port ignores it; a pty too)."""
+
+MAX_QUEUED = 1024
+"""Bytes the PC lets wait in its output buffer (about 13 commands) before it drops a frame."""
 
 SERIOUS_FAULTS = FAULT_DRIVER | FAULT_SENSOR | FAULT_VERSION | FAULT_BAD_COMMAND
 """Device flags logged as errors and counted in ``LinkErrors.device_faults``."""
@@ -75,7 +80,7 @@ class SerialConnection:
             return False
         self._next_try = now + self.retry_period
         try:
-            self.port = serial.Serial(self.path, self.baudrate, timeout=0, write_timeout=0)
+            self.port = serial.Serial(self.path, self.baudrate, timeout=0, write_timeout=0, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as error:
             self.last_error = str(error)
             return False
@@ -94,13 +99,18 @@ class SerialConnection:
             return b""
 
     def write(self, data):
-        """Send ``data`` without blocking; returns False (and counts a write error) when it
-        could not all be written."""
+        """Send ``data`` without blocking (one ``os.write``: pyserial's own write loops while a
+        device that does not read keeps the buffer full); returns False, and counts a write
+        error, when the output buffer already holds more than ``MAX_QUEUED`` bytes or not all
+        of ``data`` could be written (a partial frame is resynchronised by the device)."""
         if self.port is None:
             return False
         try:
-            written = self.port.write(data)
-        except serial.SerialTimeoutException:
+            if self.port.out_waiting > MAX_QUEUED:
+                written = 0
+            else:
+                written = os.write(self.port.fd, data)
+        except BlockingIOError:
             written = 0
         except (serial.SerialException, OSError) as error:
             self._lost(error)
@@ -188,6 +198,7 @@ class DeviceClient:
         self._device_seq = None
         self._next_hello = 0.0
         self._next_enable = 0.0
+        self._retry_incompatible = 0.0
 
     @property
     def ready(self):
@@ -222,6 +233,7 @@ class DeviceClient:
             self.decoder.reset()
             self._device_seq = None
             self.last_frame_time = now
+            self.stalled = False
             self._set_state("handshake", f"{self.path}: opened; waiting for the device")
             self._next_hello = now
         if self.state == "handshake" and now >= self._next_hello:
@@ -237,6 +249,10 @@ class DeviceClient:
             self._count_frame_errors(before)
             for frame in frames:
                 self._handle(frame, now, statuses)
+        if self.state == "incompatible" and now >= self._retry_incompatible:
+            link.close()  # perhaps another device is plugged in at this path next time
+            self._set_state("disconnected", f"{self.path}: closed the incompatible device; retrying")
+            return statuses
         if link.connected and self.state in ("handshake", "ready"):
             silent = now - self.last_frame_time > self.stall_timeout
             if silent and not self.stalled:
@@ -272,6 +288,12 @@ class DeviceClient:
         if message is DEVICE_INFO:
             self._on_info(values, now)
         elif message is self.status_message:
+            if not all(math.isfinite(x) for value in values.values()
+                       for x in (value if isinstance(value, tuple) else (value,))):
+                self.errors.protocol_errors += 1
+                LOG.warning("%s: %s with non-finite values dropped (protocol errors %d)", self.path, message.name,
+                            self.errors.protocol_errors)
+                return
             self._on_status(values, now)
             statuses.append(values)
         else:
@@ -281,6 +303,7 @@ class DeviceClient:
     def _on_info(self, values, now):
         kind = DEVICE_KINDS.get(values["device"], f"unknown device {values['device']}")
         if values["version"] != PROTOCOL_VERSION or kind != self.device:
+            self._retry_incompatible = now + 5 * self.retry_period
             self._set_state("incompatible", f"{self.path}: device is {kind} with protocol version "
                                             f"{values['version']}; expected {self.device}, version {PROTOCOL_VERSION}",
                             level=logging.ERROR)
@@ -309,6 +332,8 @@ class DeviceClient:
         self.faults = faults
         if self.state == "ready" and faults & (FAULT_WATCHDOG | FAULT_DISABLED) and now >= self._next_enable:
             self._next_enable = now + self.retry_period
+            for message, fields_ in self.configure():  # a device that reset has lost them
+                self._send(message, now, **fields_)
             self._send(ENABLE, now, enable=1, watchdog_ms=int(self.watchdog_ms))
 
     def _set_state(self, state, text, level=logging.INFO):

@@ -52,6 +52,19 @@ def _link_status(client, now, last_status_time, loop_rate):
                      client.round_trip, loop_rate] + e.as_list(), dtype=float)
 
 
+def _check_timing(rate, watchdog_ms, stall_timeout):
+    """The device's watchdog and the stall timeout must outlast two command periods."""
+    require_positive("rate", rate)
+    period_ms = 1e3 / rate
+    if not (isinstance(watchdog_ms, (int, np.integer)) and 10 <= watchdog_ms <= 1000 and watchdog_ms > 2 * period_ms):
+        raise ValueError(f"watchdog_ms must be an integer in [10, 1000] and above two command periods "
+                         f"({2 * period_ms:g} ms at {rate:g} Hz), got {watchdog_ms!r}")
+    require_positive("stall_timeout", stall_timeout)
+    if stall_timeout <= 2.0 / rate:
+        raise ValueError(f"stall_timeout must be above two command periods ({2e3 / rate:g} ms at {rate:g} Hz), "
+                         f"got {stall_timeout} s")
+
+
 def impedance_frames(impedance):
     """The HAPTOCT_BOUNDS frame fields of ``impedance`` (an ``ImpedanceParams``)."""
     if len(impedance.bounds) > MAX_BOUNDS:
@@ -114,7 +127,7 @@ class HaptOctSerial(_SerialDriver):
     added on board (the wave and model-mediated channels; zeros for the direct channel).
     ``cable_lengths`` (3N) [m] from the encoder counts (counted from the homed rest position),
     ``configuration`` (3N) (u, v, s per section, eq. 2.6-2.8 inverted), ``velocity`` (3N) from
-    successive readings over the device's clock, ``displayed_forces`` (3N) [N] the tensions the
+    successive readings over the device's clock (zero without a reading for ``stall_timeout``), ``displayed_forces`` (3N) [N] the tensions the
     motors display, ``limit_switches`` (3N) 0/1 per ``protocol.limit_names``, ``link_status``
     (``LINK_STATUS_FIELDS``). When the line is down every output holds its last value and
     ``link_status`` says why; the device's own watchdog turns the motors off.
@@ -132,8 +145,14 @@ class HaptOctSerial(_SerialDriver):
         require_positive("rate", rate)
         if impedance.pretension:
             raise ValueError("impedance.pretension must be 0 on the HaptOct (the firmware has no pretension)")
+        bad = [b.section for b in impedance.bounds if b.section >= params.num_sections]
+        if bad:
+            raise ValueError(f"impedance.bounds: sections {bad} out of range (the HaptOct has {params.num_sections})")
+        _check_timing(rate, watchdog_ms, stall_timeout)
         self.params, self.impedance, self.rate, self.clock = params, impedance, float(rate), clock
         frames = impedance_frames(impedance)
+        for message, fields_ in frames:
+            message.pack(**fields_)  # a value the wire cannot carry fails here, not in the handshake
         self.client = DeviceClient(path, "haptoct", HAPTOCT_STATUS, configure=lambda: frames, watchdog_ms=watchdog_ms,
                                    stall_timeout=stall_timeout, baudrate=baudrate)
         N = params.num_sections
@@ -181,6 +200,9 @@ class HaptOctSerial(_SerialDriver):
             discrete_state.get_mutable_vector(groups["displayed_forces"]).SetFromVector(np.asarray(status["forces"]))
             discrete_state.get_mutable_vector(groups["limit_switches"]).SetFromVector(
                 [(bits >> k) & 1 for k in range(self.n)])
+        elif self._last_status_time is None or now - self._last_status_time > self.client.stall_timeout:
+            # No fresh reading: the device's motion is unknown, not the last one measured.
+            discrete_state.get_mutable_vector(groups["velocity"]).SetFromVector(np.zeros(self.n))
         deadband = self.impedance.error_deadband
         if deadband > 0:
             error = np.maximum(error - deadband, 0.0) + np.minimum(error + deadband, 0.0)
@@ -218,7 +240,9 @@ class OctArmValves(_SerialDriver):
         rest = np.asarray(rest_lengths, dtype=float)
         if rest.ndim != 1 or rest.size % 3 or not all_finite(rest):
             raise ValueError(f"rest_lengths must be 3N finite muscle lengths [m], got shape {rest.shape}")
+        _check_timing(rate, watchdog_ms, stall_timeout)
         self.muscles, self.rate, self.clock = muscles, float(rate), clock
+        self._p_max = float(np.nextafter(np.float32(muscles.p_max), np.float32(0)))  # still <= p_max in float32
         self.n = n = rest.size
         self.client = DeviceClient(path, "octarm", OCTARM_STATUS, watchdog_ms=watchdog_ms, stall_timeout=stall_timeout,
                                    baudrate=baudrate)
@@ -239,7 +263,7 @@ class OctArmValves(_SerialDriver):
                 np.asarray(status["muscle_lengths"]))
             discrete_state.get_mutable_vector(self._groups["measured_pressures"]).SetFromVector(
                 np.asarray(status["pressures"]))
-        self.client.command(OCTARM_SETPOINT, now, pressures=np.clip(pressures, 0.0, self.muscles.p_max))
+        self.client.command(OCTARM_SETPOINT, now, pressures=np.clip(pressures, 0.0, self._p_max))
         discrete_state.get_mutable_vector(self._groups["link_status"]).SetFromVector(
             _link_status(self.client, now, self._last_status_time,
                          float(self.client.info["loop_rate_hz"]) if self.client.info else 0.0))

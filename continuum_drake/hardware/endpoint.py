@@ -88,11 +88,14 @@ class PtyPort:
             self.dropped_writes += 1
 
     def unplug(self):
-        """Close both sides: the driver's next read fails as for a USB device pulled out."""
+        """Close both sides: the driver's next read fails as for a USB device pulled out. The
+        link goes too (the freed pty name may soon serve another program)."""
         for fd in (self.master, self.slave):
             if fd is not None:
                 os.close(fd)
         self.master = self.slave = None
+        if self.link is not None and os.path.islink(self.link):
+            os.unlink(self.link)
 
     def replug(self):
         """A new pty (a new device name; ``link`` follows it)."""
@@ -101,13 +104,12 @@ class PtyPort:
 
     def close(self):
         self.unplug()
-        if self.link is not None and os.path.islink(self.link):
-            os.unlink(self.link)
 
 
 FAULT_KINDS = ("unplug", "stall", "garbage", "corrupt", "drop", "driver")
-"""What ``FaultSchedule`` can inject: unplug the pty for ``duration`` s; stall (neither read
-nor answer) for ``duration`` s; a burst of ``duration`` x 1000 random bytes (default 64); for
+"""What ``FaultSchedule`` can inject: unplug the pty for ``duration`` s; stall (the device's
+serial side neither reads nor answers, while its loop and watchdog run on) for ``duration`` s; a burst of ``duration`` x 1000 random bytes
+(``garbage@t`` alone: 500, ``garbage@t:0`` 64); for
 ``duration`` s flip one random byte of every outgoing frame (corrupt) or remove one (drop);
 report a motor-driver / regulator fault for ``duration`` s (outputs safe)."""
 
@@ -195,6 +197,7 @@ class DeviceEndpoint:
         self.tripped = False
         self.version_ok = True
         self.bad_command = False
+        self.bad_enable = False
         self.last_valid = None
         self.echo_seq = 0
         self.pending_answer = False
@@ -214,7 +217,7 @@ class DeviceEndpoint:
             flags |= FAULT_DRIVER
         if not self.version_ok:
             flags |= FAULT_VERSION
-        if self.bad_command:
+        if self.bad_command or self.bad_enable:
             flags |= FAULT_BAD_COMMAND
         return flags
 
@@ -239,9 +242,8 @@ class DeviceEndpoint:
         self._now = now
         self._inject(now)
         commands = []
-        if self.schedule.active("stall", now):
-            return commands
-        data = self.port.read()
+        stalled = self.schedule.active("stall", now)  # the device's serial side hangs; its loop runs on
+        data = b"" if stalled else self.port.read()
         if data:
             for frame in self.decoder.feed(data):
                 try:
@@ -259,8 +261,10 @@ class DeviceEndpoint:
                     self._send(DEVICE_INFO, now, version=PROTOCOL_VERSION, device=self.device, channels=9,
                                loop_rate_hz=self.loop_rate_hz, watchdog_ms=int(round(1e3 * self.watchdog)), **self.info)
                 elif message is ENABLE:
-                    if 10 <= values["watchdog_ms"] <= 1000:
-                        self.watchdog = values["watchdog_ms"] / 1e3
+                    if not 10 <= values["watchdog_ms"] <= 1000:
+                        self.bad_enable = True  # ignored: the device stays as it is
+                        continue
+                    self.watchdog = values["watchdog_ms"] / 1e3
                     self.enabled = bool(values["enable"]) and self.version_ok
                     if self.enabled:
                         self.tripped = False
@@ -282,3 +286,5 @@ class DeviceEndpoint:
         self._seq = (self._seq + 1) & 0xFFFF
         self.sent += 1
         self.port.write(self.schedule.mangle(encode_frame(message.code, self._seq, message.pack(**values)), now))
+        if message is not DEVICE_INFO:
+            self.bad_enable = False  # reported once

@@ -44,14 +44,23 @@ class _LoopClock:
         if now - self._window_start >= 1.0:
             self.measured = int(round(self._ticks / (now - self._window_start)))
             self._window_start, self._ticks = now, 0
-        self.overrun = self._last is not None and now - self._last > 2.0 / self.rate
+        if self._last is not None and now - self._last > 2.0 / self.rate:
+            self.overrun = True  # latched until an answer reports it (``take_overrun``)
         self._last = now
         return now
 
+    def take_overrun(self):
+        """Whether an update came late since the last call (then clears the flag)."""
+        overrun, self.overrun = self.overrun, False
+        return overrun
 
-def impedance_from_frame(values, base):
-    """The ``ImpedanceParams`` of a HAPTOCT_BOUNDS frame's fields (``base`` for the rest), or
-    None when its values are invalid."""
+
+def impedance_from_frame(values, num_sections=3):
+    """The ``ImpedanceParams`` of a HAPTOCT_BOUNDS frame's fields (no deadband or pretension:
+    the PC applies the deadband, the firmware has no pretension), or None when its values are
+    invalid (a bound on a section the device does not have included)."""
+    if any(values["bound_section"][k] >= num_sections for k in range(min(values["count"], 4))):
+        return None
     try:
         bounds = [Bound(int(values["bound_section"][k]), "u" if values["bound_axis"][k] == 0 else "v",
                         float(values["bound_limit"][k]), int(values["bound_side"][k]), float(values["bound_gain"][k]))
@@ -60,13 +69,18 @@ def impedance_from_frame(values, base):
                                force_limit=values["force_limit"], force_rate_limit=values["force_rate_limit"],
                                l_max=[float(x) for x in values["l_max"]], bounds=bounds,
                                error_deadband=0.0, pretension=0.0)
-    except (ValueError, IndexError):
+    except (ValueError, IndexError, TypeError):
         return None
 
 
 class _Firmware(LeafSystem):
     """What both firmwares share: the endpoint, the loop clock, and serving the line before the
     simulation starts."""
+
+    def apply_commands(self, commands, context, discrete_state=None):
+        """Take the (Message, fields) commands a poll returned (configuration, set points) into
+        this system; sets the endpoint's BAD_COMMAND flag for this poll's answer."""
+        raise NotImplementedError
 
     def serve_until_enabled(self, context, timeout, period=1e-3):
         """Answer the PC (HELLO, ENABLE, requests) from ``context`` (this system's) without
@@ -77,7 +91,7 @@ class _Firmware(LeafSystem):
             now = self.loop.clock()
             if now - start > timeout:
                 raise TimeoutError(f"no PC enabled the device on {self.endpoint.port.path} within {timeout:g} s")
-            self.endpoint.poll(now)
+            self.apply_commands(self.endpoint.poll(now), context)
             self.endpoint.answer(now, self.status_message, **self.status(context, now))
             time.sleep(period)
         return self.loop.clock() - start
@@ -115,6 +129,9 @@ class HaptOctFirmware(_Firmware):
         self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
         self._configuration = self.DeclareVectorInputPort("configuration", n)
         self.forces_state = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
+        """The motor tensions [N]: the impedance's plus the commanded extra, limited."""
+        self.impedance_state = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
+        """The on-board impedance's own (rate-limited) forces [N]."""
         self.memory_state = self.DeclareDiscreteState(BasicVector(np.concatenate([np.zeros(2 * n), [-1.0]])))
         self.command_state = self.DeclareDiscreteState(BasicVector(np.zeros(2 * n)))
         self.DeclareStateOutputPort("cable_forces", self.forces_state)
@@ -134,38 +151,48 @@ class HaptOctFirmware(_Firmware):
             bits |= (math.hypot(u, v) >= p.max_bend - eps) << (3 * i + 2)
         return bits
 
-    def _update(self, context, discrete_state):
-        now = self.loop.tick()
-        endpoint, n = self.endpoint, self.n
-        command = context.get_discrete_state(self.command_state).CopyToVector()
+    def apply_commands(self, commands, context, discrete_state=None):
         bad = False
-        for message, values in endpoint.poll(now):
+        for message, values in commands:
             if message is HAPTOCT_COMMAND:
                 received = np.concatenate([values["slave_error"], values["cable_forces"]])
                 if np.all(np.isfinite(received)):
-                    command = received
-                    discrete_state.get_mutable_vector(self.command_state).SetFromVector(command)
+                    if discrete_state is None:
+                        context.SetDiscreteState(self.command_state, received)
+                    else:
+                        discrete_state.get_mutable_vector(self.command_state).SetFromVector(received)
                 else:
                     bad = True
             elif message is HAPTOCT_BOUNDS:
-                impedance = impedance_from_frame(values, self.impedance)
+                impedance = impedance_from_frame(values, self.params.num_sections)
                 if impedance is None:
                     bad = True
                 else:
                     self._set_impedance(impedance)
-        endpoint.bad_command = bad  # reported in this poll's answer
+        self.endpoint.bad_command = bad  # reported in this poll's answer
+
+    def _update(self, context, discrete_state):
+        now = self.loop.tick()
+        endpoint, n = self.endpoint, self.n
+        was_safe = endpoint.safe
+        self.apply_commands(endpoint.poll(now), context, discrete_state)
+        command = discrete_state.get_vector(self.command_state).CopyToVector()
         lengths = self._lengths.Eval(context)
-        forces = context.get_discrete_state(self.forces_state).CopyToVector()
-        if endpoint.safe:
-            forces = np.zeros(n)
+        if endpoint.safe:  # motors off at once; a command from before a trip is not shown after it
+            forces = own = np.zeros(n)
+            if not was_safe:
+                command = np.zeros(2 * n)
+                discrete_state.get_mutable_vector(self.command_state).SetFromVector(command)
         else:
+            own = context.get_discrete_state(self.impedance_state).CopyToVector()
             memory = context.get_discrete_state(self.memory_state).CopyToVector()
-            forces, new_memory = self._display.step(forces, memory, lengths, command[:n], context.get_time())
+            own, new_memory = self._display.step(own, memory, lengths, command[:n], context.get_time())
             if new_memory is not None:
                 discrete_state.get_mutable_vector(self.memory_state).SetFromVector(new_memory)
-            forces = np.clip(forces + np.maximum(command[n:], 0.0), 0.0, self.impedance.force_limit)
+            forces = np.clip(own + command[n:], 0.0, self.impedance.force_limit)
+        discrete_state.get_mutable_vector(self.impedance_state).SetFromVector(own)
         discrete_state.get_mutable_vector(self.forces_state).SetFromVector(forces)
-        endpoint.answer(now, HAPTOCT_STATUS, extra_faults=FAULT_OVERRUN if self.loop.overrun else 0,
+        endpoint.answer(now, HAPTOCT_STATUS, extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
                         **self.status(context, now, forces))
 
     status_message = HAPTOCT_STATUS
@@ -208,6 +235,7 @@ class OctArmRegulators(_Firmware):
         self.endpoint, self.muscles, self.rate = endpoint, muscles, float(rate)
         self.loop = _LoopClock(self.rate, clock)
         self._keep = math.exp(-1.0 / (self.rate * time_constant))
+        self._p_max = float(np.float32(muscles.p_max)) * (1 + 1e-6)
         self.n = n = 3 * num_sections
         self._lengths = self.DeclareVectorInputPort("muscle_lengths", n)
         rest = np.full(n, muscles.p_rest)
@@ -216,26 +244,34 @@ class OctArmRegulators(_Firmware):
         self.DeclareStateOutputPort("pressures", self.pressures_state)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
 
+    def apply_commands(self, commands, context, discrete_state=None):
+        bad = False
+        for message, values in commands:
+            if message is OCTARM_SETPOINT:
+                received = np.asarray(values["pressures"])
+                # float32 on the wire: a set point at p_max may arrive a few ulps above it.
+                if np.all(np.isfinite(received)) and np.all((received >= 0) & (received <= self._p_max)):
+                    received = np.minimum(received, self.muscles.p_max)
+                    if discrete_state is None:
+                        context.SetDiscreteState(self.setpoint_state, received)
+                    else:
+                        discrete_state.get_mutable_vector(self.setpoint_state).SetFromVector(received)
+                else:
+                    bad = True
+        self.endpoint.bad_command = bad  # reported in this poll's answer
+
     def _update(self, context, discrete_state):
         now = self.loop.tick()
         endpoint = self.endpoint
         pressures = context.get_discrete_state(self.pressures_state).CopyToVector()
-        setpoint = context.get_discrete_state(self.setpoint_state).CopyToVector()
-        bad = False
-        for message, values in endpoint.poll(now):
-            if message is OCTARM_SETPOINT:
-                received = np.asarray(values["pressures"])
-                if np.all(np.isfinite(received)) and np.all((received >= 0) & (received <= self.muscles.p_max)):
-                    setpoint = received
-                else:
-                    bad = True
-        endpoint.bad_command = bad  # reported in this poll's answer
+        self.apply_commands(endpoint.poll(now), context, discrete_state)
+        setpoint = discrete_state.get_vector(self.setpoint_state).CopyToVector()
         if endpoint.safe:
             setpoint = pressures  # hold
         pressures = setpoint + self._keep * (pressures - setpoint)
         discrete_state.get_mutable_vector(self.setpoint_state).SetFromVector(setpoint)
         discrete_state.get_mutable_vector(self.pressures_state).SetFromVector(pressures)
-        endpoint.answer(now, OCTARM_STATUS, extra_faults=FAULT_OVERRUN if self.loop.overrun else 0,
+        endpoint.answer(now, OCTARM_STATUS, extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
                         **self.status(context, now, pressures))
 
     status_message = OCTARM_STATUS
