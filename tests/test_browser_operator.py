@@ -35,7 +35,7 @@ def image_spread(path):
 def test_sliders_in_headless_chromium_move_the_master_and_the_slave_follows(tmp_path):
     playwright = pytest.importorskip("playwright.sync_api")
     summary_path = tmp_path / "browser.json"
-    process = subprocess.Popen([sys.executable, "diagrams/browser_operator.py", "--duration", "10", "--delay", "0.1",
+    process = subprocess.Popen([sys.executable, "diagrams/browser_operator.py", "--duration", "16", "--delay", "0.1",
                                 "--meshcat-port", str(free_port()), "--summary", str(summary_path)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -53,8 +53,8 @@ def test_sliders_in_headless_chromium_move_the_master_and_the_slave_follows(tmp_
             # panel in headless Chromium's software GL dropped Meshcat's connection in our runs).
             slider.evaluate("el => { el.value = '0.5'; el.dispatchEvent(new Event('change')); }")
             page.wait_for_timeout(5000)
-            page.screenshot(path=str(tmp_path / "after.png"))
             connected = page.evaluate("getComputedStyle(document.getElementById('status-message')).display") == "none"
+            page.screenshot(path=str(tmp_path / "after.png"))
             browser.close()
         process.wait(timeout=120)
     finally:
