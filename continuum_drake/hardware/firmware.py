@@ -192,8 +192,9 @@ class HaptOctFirmware(_Firmware):
             forces = np.clip(own + command[n:], 0.0, self.impedance.force_limit)
         discrete_state.get_mutable_vector(self.impedance_state).SetFromVector(own)
         discrete_state.get_mutable_vector(self.forces_state).SetFromVector(forces)
-        endpoint.answer(now, HAPTOCT_STATUS, extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
-                        **self.status(context, now, forces))
+        if endpoint.pending_answer:  # a STATUS only for a poll that received a packet
+            endpoint.answer(now, HAPTOCT_STATUS, extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
+                            **self.status(context, now, forces))
 
     status_message = HAPTOCT_STATUS
 
@@ -271,8 +272,9 @@ class OctArmRegulators(_Firmware):
         pressures = setpoint + self._keep * (pressures - setpoint)
         discrete_state.get_mutable_vector(self.setpoint_state).SetFromVector(setpoint)
         discrete_state.get_mutable_vector(self.pressures_state).SetFromVector(pressures)
-        endpoint.answer(now, OCTARM_STATUS, extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
-                        **self.status(context, now, pressures))
+        if endpoint.pending_answer:
+            endpoint.answer(now, OCTARM_STATUS, extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
+                            **self.status(context, now, pressures))
 
     status_message = OCTARM_STATUS
 
