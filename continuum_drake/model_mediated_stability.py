@@ -164,3 +164,42 @@ def critical_drift_gain(config, point=ContactPoint(), low=0.0, high=20.0, tolera
         middle = 0.5 * (low + high)
         low, high = (middle, high) if stable(middle) else (low, middle)
     return low
+
+
+def slave_shortfall(config, command, normal=(0.0, 1.0), delta=0.01, settle=4.0):
+    """kappa of ``ContactPoint`` measured on the nonlinear slave of ``config`` (``AddOctArmSlave``
+    with its surface): the slave is commanded to ``command`` (3N section coordinates) and to
+    ``command`` + ``delta`` [rad] along ``normal`` in the model's section, each held for
+    ``settle`` [s]; kappa = 1 - (change of the reached bend along the normal) / delta."""
+    from dataclasses import replace
+
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from continuum_drake.teleop import AddOctArmSlave
+
+    require_positive("delta", delta)
+    require_positive("settle", settle)
+    config = replace(config, with_slave=True)
+    k = 3 * config.model_renderer.section
+    nu, nv = normal
+
+    def reached(target):
+        builder = DiagramBuilder()
+        slave = AddOctArmSlave(builder, config)
+        builder.Connect(builder.AddSystem(ConstantVectorSource(target)).get_output_port(0),
+                        slave.slave_controller.GetInputPort("command"))
+        builder.Connect(builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(0),
+                        slave.slave_controller.GetInputPort("command_age"))
+        simulator = Simulator(builder.Build())
+        simulator.AdvanceTo(settle)
+        bends = slave.octarm.GetOutputPort("section_bends").Eval(
+            slave.octarm.GetMyContextFromRoot(simulator.get_context()))
+        return nu * bends[k] + nv * bends[k + 1]
+
+    command = np.asarray(command, dtype=float)
+    moved = command.copy()
+    moved[k] += delta * nu
+    moved[k + 1] += delta * nv
+    return float(np.clip(1.0 - (reached(moved) - reached(command)) / delta, 0.0, 1.0))

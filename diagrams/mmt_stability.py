@@ -6,7 +6,9 @@ a slave that gives way by a fraction raises the bound by 1 / kappa).
     python diagrams/mmt_stability.py [--out out/mmt_stability]
 
 Writes critical_drift_gain.png and summary.json (the gains, the closed form they approach at
-long delays, and the spectral radius at the default gain).
+long delays, the spectral radius at the default gain) and the nonlinear check
+(``experiments.mmt_stability``): kappa measured on the slave of experiment 3, and the full loop
+at half and twice the critical gain at each delay. ``--quick`` checks 0.5 s only, over 12 s.
 """
 
 import argparse
@@ -20,6 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from continuum_drake.experiments.mmt_stability import check_around_critical, press_config, press_contact_point  # noqa: E402
 from continuum_drake.experiments.teleoperation import experiment_config  # noqa: E402
 from continuum_drake.kinematics import tendon_jacobian  # noqa: E402
 from continuum_drake.model_mediated_stability import critical_drift_gain, linearize_model_mediated  # noqa: E402
@@ -44,7 +47,7 @@ def config(delay, rate):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=os.path.join("out", "mmt_stability"))
-    parser.add_argument("--quick", action="store_true", help="accepted for make reproduce; the full run takes seconds")
+    parser.add_argument("--quick", action="store_true", help="the nonlinear check at 0.5 s only, 12 s long")
     args = parser.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     gains = {}
@@ -74,6 +77,15 @@ def main(argv=None):
                "long_delay_limit": closed_form, "k_wall_N_m_per_rad": k_wall,
                "hand_bend_stiffness_N_m_per_rad": c.operator.bend_stiffness,
                "default_drift_gain": c.model_renderer.drift_gain, "spectral_radius_at_default_26Hz": default}
+    point = press_contact_point(press_config(0.5))
+    print(f"kappa of experiment 3's press (measured on the slave): {point.kappa:.4f}", flush=True)
+    checks = {}
+    for delay in ((0.5,) if args.quick else DELAYS):
+        critical, rows = check_around_critical(delay, point, duration=12.0 if args.quick else 16.0)
+        checks[f"{delay:g}"] = {"critical_drift_gain": critical, "runs": rows}
+        print(f"nonlinear check at {delay:g} s: critical {critical:.2f}; " + "; ".join(
+            f"{r['factor']:g} x: {'settles' if r['settles'] else 'does not settle'}" for r in rows), flush=True)
+    summary["nonlinear_check"] = {"kappa": point.kappa, "quick": args.quick, "delays": checks}
     write_text_atomic(os.path.join(args.out, "summary.json"), json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
 

@@ -72,8 +72,8 @@ def test_the_stability_script_writes_its_figure_and_summary(tmp_path):
     import sys
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    result = subprocess.run([sys.executable, os.path.join(root, "diagrams", "mmt_stability.py"), "--out", str(tmp_path)],
-                            capture_output=True, text=True, timeout=300)
+    result = subprocess.run([sys.executable, os.path.join(root, "diagrams", "mmt_stability.py"), "--quick",
+                             "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert (tmp_path / "critical_drift_gain.png").stat().st_size > 10000
@@ -81,3 +81,9 @@ def test_the_stability_script_writes_its_figure_and_summary(tmp_path):
         assert min(summary["critical_drift_gain"][delay]) > summary["default_drift_gain"]
         assert summary["spectral_radius_at_default_26Hz"][delay] < 1.0
     assert summary["critical_drift_gain"]["2"][1] == pytest.approx(summary["long_delay_limit"], rel=0.01)
+    # The nonlinear check at 0.5 s: the slave gives way (kappa about 0.04, measured), and the full
+    # loop settles at half the critical gain and does not at twice it.
+    check = summary["nonlinear_check"]
+    assert 0.0 < check["kappa"] < 0.2
+    half, twice = check["delays"]["0.5"]["runs"]
+    assert half["settles"] and not twice["settles"]
