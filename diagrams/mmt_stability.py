@@ -8,7 +8,8 @@ a slave that gives way by a fraction raises the bound by 1 / kappa).
 Writes critical_drift_gain.png and summary.json (the gains, the closed form they approach at
 long delays, the spectral radius at the default gain) and the nonlinear check
 (``experiments.mmt_stability``): kappa measured on the slave of experiment 3, and the full loop
-at half and twice the critical gain at each delay. ``--quick`` checks 0.5 s only, over 12 s.
+at half and twice the critical gain at each delay. ``--quick``: the map at 26 Hz only, and the
+check at 0.5 s only, over 12 s.
 """
 
 import argparse
@@ -47,14 +48,15 @@ def config(delay, rate):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=os.path.join("out", "mmt_stability"))
-    parser.add_argument("--quick", action="store_true", help="the nonlinear check at 0.5 s only, 12 s long")
+    parser.add_argument("--quick", action="store_true", help="the map at 26 Hz only; the nonlinear check at 0.5 s, 12 s long")
     args = parser.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     gains = {}
+    rates = RATES[1:2] if args.quick else RATES
     for delay in DELAYS:
-        gains[delay] = [critical_drift_gain(config(delay, rate), high=50.0) for rate in RATES]
+        gains[delay] = [critical_drift_gain(config(delay, rate), high=50.0) for rate in rates]
         print(f"delay {delay:g} s: critical drift gain " + ", ".join(f"{g:.3f} at {r:.1f} Hz"
-                                                                     for g, r in zip(gains[delay], RATES)), flush=True)
+                                                                     for g, r in zip(gains[delay], rates)), flush=True)
     c = config(0.5, RATES[1])
     renderer = ModelRenderer(c.model_renderer, rate=c.haptic_rate, dynamics=c.device)
     J = tendon_jacobian(HAPTOCT.cable_offset)
@@ -63,7 +65,7 @@ def main(argv=None):
     default = {f"{d:g}": linearize_model_mediated(config(d, RATES[1])).spectral_radius() for d in DELAYS}
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for delay in DELAYS:
-        ax.plot(RATES, gains[delay], "o-", label=f"{delay:g} s one-way delay")
+        ax.plot(rates, gains[delay], "o-", label=f"{delay:g} s one-way delay")
     ax.axhline(closed_form, color="k", ls=":", label=f"long-delay limit (k_wall + K_hand) / k_wall = {closed_form:.3f}")
     ax.axhline(c.model_renderer.drift_gain, color="tab:red", ls="--", label="default drift_gain")
     ax.set_xscale("log")
@@ -73,7 +75,7 @@ def main(argv=None):
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
     save_figure_atomic(fig, os.path.join(args.out, "critical_drift_gain.png"))
-    summary = {"rates_hz": list(RATES), "critical_drift_gain": {f"{d:g}": g for d, g in gains.items()},
+    summary = {"rates_hz": list(rates), "critical_drift_gain": {f"{d:g}": g for d, g in gains.items()},
                "long_delay_limit": closed_form, "k_wall_N_m_per_rad": k_wall,
                "hand_bend_stiffness_N_m_per_rad": c.operator.bend_stiffness,
                "default_drift_gain": c.model_renderer.drift_gain, "spectral_radius_at_default_26Hz": default}

@@ -80,7 +80,7 @@ def test_the_stability_script_writes_its_figure_and_summary(tmp_path):
     for delay in ("0.1", "0.5", "2"):
         assert min(summary["critical_drift_gain"][delay]) > summary["default_drift_gain"]
         assert summary["spectral_radius_at_default_26Hz"][delay] < 1.0
-    assert summary["critical_drift_gain"]["2"][1] == pytest.approx(summary["long_delay_limit"], rel=0.01)
+    assert summary["critical_drift_gain"]["2"][0] == pytest.approx(summary["long_delay_limit"], rel=0.01)  # 26 Hz
     # The nonlinear check at 0.5 s: the slave gives way (kappa about 0.04, measured), and the full
     # loop settles at half the critical gain and does not at twice it.
     check = summary["nonlinear_check"]
