@@ -15,7 +15,6 @@ check at 0.5 s only, over 12 s.
 import argparse
 import json
 import os
-from dataclasses import replace
 
 import matplotlib
 
@@ -24,10 +23,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from continuum_drake.experiments.mmt_stability import check_around_critical, press_config, press_contact_point  # noqa: E402
-from continuum_drake.experiments.teleoperation import experiment_config  # noqa: E402
 from continuum_drake.kinematics import tendon_jacobian  # noqa: E402
 from continuum_drake.model_mediated_stability import critical_drift_gain, linearize_model_mediated  # noqa: E402
-from continuum_drake.network import LinkParams  # noqa: E402
 from continuum_drake.network.model_mediated import ModelRenderer  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT  # noqa: E402
@@ -38,11 +35,8 @@ RATES = (HAPTIC_RATE / 192, HAPTIC_RATE / 96, HAPTIC_RATE / 48, HAPTIC_RATE / 24
 
 
 def config(delay, rate):
-    h = 1.0 / HAPTIC_RATE
-    delay = round(delay / h) * h
-    base = experiment_config("unknown_obstacle", delay, channel="model_mediated")
-    return replace(base, master_to_slave=LinkParams(rate=rate, delay=delay, seed=0),
-                   slave_to_master=LinkParams(rate=rate, delay=delay, seed=1))
+    """Experiment 3's model-mediated loop with the renderer as shipped (the linear model's point)."""
+    return press_config(delay, rate=rate, lifted=False)
 
 
 def main(argv=None):

@@ -8,7 +8,7 @@ import math
 import signal
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Optional
 
 import numpy as np
@@ -17,7 +17,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config
-from continuum_drake.hardware.drivers import LINK_STATUS_FIELDS, HaptOctSerial, OctArmValves, link_status_index
+from continuum_drake.distributed.systems import percentiles_ms
+from continuum_drake.hardware.client import SESSION_STATES, LinkErrors
+from continuum_drake.hardware.drivers import HaptOctSerial, OctArmValves, link_status_index
 from continuum_drake.hardware.emulators import AddHaptOctEmulator, AddOctArmEmulator
 from continuum_drake.hardware.endpoint import DeviceEndpoint, FaultSchedule, PtyPort
 from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fault_names
@@ -209,12 +211,12 @@ def wait_for_devices(drivers, timeout, stream, period=0.002):
 
 def _link_summary(prefix, status_log, client):
     rt = status_log[:, link_status_index("round_trip")]
-    rt = rt[np.isfinite(rt)]
-    summary = {f"{prefix}_round_trip_ms_p50": float(1e3 * np.median(rt)) if rt.size else math.nan,
-               f"{prefix}_round_trip_ms_p99": float(1e3 * np.percentile(rt, 99)) if rt.size else math.nan,
-               f"{prefix}_ready_fraction": float((status_log[:, 0] == 2).mean())}
-    for name in LINK_STATUS_FIELDS[6:]:
-        summary[f"{prefix}_{name}"] = int(getattr(client.errors, name))
+    p50, p99 = percentiles_ms(rt[np.isfinite(rt)], 50, 99)
+    ready = status_log[:, link_status_index("state")] == SESSION_STATES.index("ready")
+    summary = {f"{prefix}_round_trip_ms_p50": p50, f"{prefix}_round_trip_ms_p99": p99,
+               f"{prefix}_ready_fraction": float(ready.mean())}
+    for name, count in zip((f.name for f in fields(LinkErrors)), client.errors.as_list()):
+        summary[f"{prefix}_{name}"] = int(count)
     return summary
 
 
