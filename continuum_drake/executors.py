@@ -35,10 +35,10 @@ def _run_case(function, case):
     """(True, result) or (False, (error text, traceback text)); runs on the worker with one BLAS
     thread (a multithreaded BLAS sums in an order that depends on its thread count, which would
     make results differ in the last bits between executors)."""
-    from threadpoolctl import threadpool_limits
+    from continuum_drake.simulation import one_blas_thread
 
     try:
-        with threadpool_limits(limits=1, user_api="blas"):
+        with one_blas_thread():
             return True, function(case)
     except KeyboardInterrupt:
         raise

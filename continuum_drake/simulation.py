@@ -1,6 +1,7 @@
 """One simulation loop for every diagram: ``run_diagram`` (Drake ``SimulatorConfig``, progress,
-early stop) and ``ProgressPrinter``."""
+early stop), ``ProgressPrinter`` and ``one_blas_thread``."""
 
+import contextlib
 import math
 import sys
 import time
@@ -9,6 +10,16 @@ from dataclasses import dataclass
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 
 from continuum_drake.validation import require_positive
+
+
+def one_blas_thread():
+    """A context manager: numpy's BLAS runs on one thread inside it. Real-time programs use it
+    (OpenBLAS's workers spin after each call and take the core a peer process paces on; see
+    docs/distributed.md), and so do executor workers (a BLAS sums in an order that depends on
+    its thread count)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 @dataclass
@@ -53,7 +64,8 @@ def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, p
     ``set_initial(diagram, context)`` edits the initial context before ``Initialize``;
     ``progress(t, duration)`` is called every ``interval`` simulated seconds and at the end;
     ``stop(simulator) -> bool`` is checked at the same times and ends the run early when True.
-    ``context``: simulate this context (default: a new one). Returns ``RunStats``.
+    ``context``: simulate this context (default: a new one). A run paced to the wall clock
+    (``target_realtime_rate`` > 0) runs with ``one_blas_thread``. Returns ``RunStats``.
     """
     require_positive("duration", duration)
     require_positive("interval", interval)
@@ -61,17 +73,18 @@ def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, p
     ApplySimulatorConfig(SimulatorConfig() if simulator_config is None else simulator_config, simulator)
     if set_initial is not None:
         set_initial(diagram, simulator.get_mutable_context())
-    simulator.Initialize()
-    start = time.perf_counter()
-    t, stopped = simulator.get_context().get_time(), False
-    while t < duration:
-        t = min(duration, t + interval)
-        simulator.AdvanceTo(t)
-        if progress is not None:
-            progress(t, duration)
-        if stop is not None and stop(simulator):
-            stopped = t < duration
-            break
+    with one_blas_thread() if simulator.get_target_realtime_rate() > 0 else contextlib.nullcontext():
+        simulator.Initialize()
+        start = time.perf_counter()
+        t, stopped = simulator.get_context().get_time(), False
+        while t < duration:
+            t = min(duration, t + interval)
+            simulator.AdvanceTo(t)
+            if progress is not None:
+                progress(t, duration)
+            if stop is not None and stop(simulator):
+                stopped = t < duration
+                break
     if stopped and progress is not None:
         progress(duration, duration)
     return RunStats(simulator, t, time.perf_counter() - start, stopped)

@@ -24,6 +24,7 @@ from continuum_drake.hardware.emulators import AddHaptOctEmulator, AddOctArmEmul
 from continuum_drake.hardware.endpoint import DeviceEndpoint, FaultSchedule, PtyPort
 from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fault_names
 from continuum_drake.kinematics import tendon_lengths
+from continuum_drake.simulation import one_blas_thread
 from continuum_drake.teleop import AddTeleoperation
 from continuum_drake.teleop.builders import slave_model
 from continuum_drake.validation import require_choice, require_fields, require_int, require_nonnegative, require_positive
@@ -124,8 +125,8 @@ def run_emulator(config=None, out=None, stream=None):
         start = firmware.loop.clock()
         endpoint.schedule = FaultSchedule(config.faults, config.seed, origin=start)
         simulator.set_target_realtime_rate(1.0)
-        simulator.Initialize()
-        with _Stop() as stop:
+        with _Stop() as stop, one_blas_thread():
+            simulator.Initialize()
             t, next_report = 0.0, 1.0
             while not stop.requested and (config.duration is None or t < config.duration - 1e-9):
                 t = context.get_time() + 0.05
@@ -243,15 +244,16 @@ def run_hardware_teleoperation(config, stream=None):
         simulator.set_target_realtime_rate(1.0)
         context = simulator.get_mutable_context()
         waited = wait_for_devices([master, valves], config.wait_timeout, stream)
-        simulator.Initialize()  # the wall-clock pacing starts here, right after the devices answered
-        start = time.monotonic()
-        t = 0.0
-        while t < config.duration - 1e-9:
-            t = min(t + 1.0, config.duration)
-            simulator.AdvanceTo(t)
-            m, s = master.client, valves.client
-            _say(stream, f"  hardware: {t:5.1f} / {config.duration:g} s  haptoct {m.state} "
-                         f"(rt {1e3 * m.round_trip:.1f} ms)  octarm {s.state} (rt {1e3 * s.round_trip:.1f} ms)")
+        with one_blas_thread():
+            simulator.Initialize()  # the wall-clock pacing starts here, right after the devices answered
+            start = time.monotonic()
+            t = 0.0
+            while t < config.duration - 1e-9:
+                t = min(t + 1.0, config.duration)
+                simulator.AdvanceTo(t)
+                m, s = master.client, valves.client
+                _say(stream, f"  hardware: {t:5.1f} / {config.duration:g} s  haptoct {m.state} "
+                             f"(rt {1e3 * m.round_trip:.1f} ms)  octarm {s.state} (rt {1e3 * s.round_trip:.1f} ms)")
         wall = time.monotonic() - start
         signals, times = {}, None
         for name, logger in loggers.items():
