@@ -8,16 +8,18 @@ loops remain:
   coefficients), the operator's hand (a spring and damper to the held intent) and the
   renderer's wall, F = g p pulls / d on the section's cables with p = n . (u, v) - c;
 * the slow one through both links: the master's bend along n goes to the slave with the
-  forward link (sampled every L ticks, delivered d ticks later); the slave reports its command
-  minus reached bend along n, kappa times what it was commanded (kappa = 1: blocked); that error
-  comes back over the other link, and the drift correction moves the wall,
-  c = c_model + depth - g_d (lag - tolerance).
+  forward link (sampled every L ticks, delivered d ticks later); the slave's reached bend r
+  along n follows (1 - kappa) times its command with the time constant tau (a first-order lag,
+  exact over each tick), and it reports its command minus r (at rest kappa times the command;
+  kappa = 1: blocked); that error comes back over the other link, and the drift correction
+  moves the wall, c = c_model + depth - g_d (lag - tolerance).
 
 The model itself is constant under small perturbations: its boundary comes from contact
 onsets and its stiffness only scales the display. Each link is a shift register of the packets
 in flight, as in ``analysis``. The state is [q (9), qd (9), F (3), c, forward packets,
-forward held, back packets, back held]; the per-tick maps repeat every L ticks, and the loop is
-stable when the spectral radius of their product is below 1.
+forward held, r, back packets, back held]; the per-tick maps repeat every L ticks, and the loop
+is stable when the spectral radius of their product is below 1. ``measure_contact_point`` takes
+kappa and tau from the nonlinear slave.
 """
 
 import math
@@ -41,13 +43,16 @@ class ContactPoint:
     normal: tuple = (0.0, 1.0)
     """The model's unit normal (n_u, n_v) in the section's bends (experiment 3: +v)."""
     kappa: float = 1.0
-    """The slave's command-minus-reached bend per unit of command along the normal (1: blocked)."""
+    """The slave's command-minus-reached bend per unit of command along the normal, at rest (1: blocked)."""
+    slave_time_constant: float = 0.0
+    """tau [s]: the slave's reached bend follows its command as a first-order lag (0: at once)."""
     engaged: bool = True
     """Whether the drift correction acts (the slave short of its command beyond the tolerance,
     the wall holding the master below 90% of the force limit)."""
 
     def __post_init__(self):
         require("kappa", self.kappa, lambda x: 0 <= x <= 1, "a fraction in [0, 1]")
+        require_nonnegative("slave_time_constant", self.slave_time_constant)
         if len(self.normal) != 2 or not math.isclose(math.hypot(*self.normal), 1.0, rel_tol=1e-9):
             raise ValueError(f"normal must be a unit 2-vector (n_u, n_v), got {self.normal}")
 
@@ -92,14 +97,22 @@ def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
 
     slot = d // L  # position of the arriving packet in its register (0: sent this tick)
     m = slot + 1
-    names = ["dev_q", "dev_qd", "ren_F", "ren_c", "fwd_packets", "fwd_held", "back_packets", "back_held"]
-    sizes = [n9, n9, 3, 1, m, 1, m, 1]
+    names = ["dev_q", "dev_qd", "ren_F", "ren_c", "fwd_packets", "fwd_held", "slave_r", "back_packets", "back_held"]
+    sizes = [n9, n9, 3, 1, m, 1, 1, m, 1]
     starts = np.cumsum([0] + sizes)
     blocks = {name: slice(int(a), int(b)) for name, a, b in zip(names, starts[:-1], starts[1:])}
     size = int(starts[-1])
     iq, iqd, iF, ic = blocks["dev_q"], blocks["dev_qd"], blocks["ren_F"], blocks["ren_c"].start
     fwd, fwd_held = blocks["fwd_packets"], blocks["fwd_held"].start
     bck, bck_held = blocks["back_packets"], blocks["back_held"].start
+    ir = blocks["slave_r"].start
+    tau = point.slave_time_constant
+    fade = math.exp(-h / tau) if tau > 0 else 0.0
+    # The slave over one tick: r+ = fade r + (1 - fade)(1 - kappa) command; it reports command - r+.
+    Ar = np.zeros(size)
+    Ar[ir], Ar[fwd_held] = fade, (1.0 - fade) * (1.0 - point.kappa)
+    report = -Ar
+    report[fwd_held] += 1.0
 
     # Device: qd+ = keep qd + gain (-K q - B qd - J^T F), q+ = q + h qd+.
     JT = device.cable_jacobian.T[:, cables]  # coordinates <- the section's cable forces
@@ -118,7 +131,7 @@ def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
     maps = []
     for k in range(L):
         A = np.zeros((size, size))
-        A[iq], A[iqd], A[iF], A[ic] = Aq, Aqd, AF, Ac
+        A[iq], A[iqd], A[iF], A[ic], A[ir] = Aq, Aqd, AF, Ac, Ar
         send, arrive = k % L == 0, (k - d) % L == 0
         for packets, held, signal in ((fwd, fwd_held, "master"), (bck, bck_held, "slave")):
             rows = np.arange(packets.start, packets.stop)
@@ -127,7 +140,7 @@ def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
                 if signal == "master":
                     A[rows[0], u_index], A[rows[0], v_index] = nu, nv
                 else:
-                    A[rows[0], fwd_held] = point.kappa
+                    A[rows[0]] = report
             else:
                 A[rows, rows] = 1.0
             if arrive:
@@ -166,40 +179,52 @@ def critical_drift_gain(config, point=ContactPoint(), low=0.0, high=20.0, tolera
     return low
 
 
-def slave_shortfall(config, command, normal=(0.0, 1.0), delta=0.01, settle=4.0):
-    """kappa of ``ContactPoint`` measured on the nonlinear slave of ``config`` (``AddOctArmSlave``
-    with its surface): the slave is commanded to ``command`` (3N section coordinates) and to
-    ``command`` + ``delta`` [rad] along ``normal`` in the model's section, each held for
-    ``settle`` [s]; kappa = 1 - (change of the reached bend along the normal) / delta."""
+def measure_contact_point(config, command, normal=(0.0, 1.0), delta=0.01, settle=4.0, log_period=0.002):
+    """The ``ContactPoint`` of the nonlinear slave of ``config`` (``AddOctArmSlave`` with its
+    surface) at ``command`` (3N section coordinates): the slave settles at ``command`` for
+    ``settle`` [s], then the command steps by ``delta`` [rad] along ``normal`` in the model's
+    section for another ``settle``. With dr(t) the reached bend's change along the normal:
+    kappa = 1 - dr(end) / delta, and tau = the integral of 1 - dr(t) / dr(end) over the step
+    (the mean response time: a first-order lag's time constant)."""
     from dataclasses import replace
 
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
+    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
     from continuum_drake.teleop import AddOctArmSlave
 
     require_positive("delta", delta)
     require_positive("settle", settle)
+    require_positive("log_period", log_period)
+    point = ContactPoint(normal=tuple(normal))  # validates the normal
     config = replace(config, with_slave=True)
     k = 3 * config.model_renderer.section
-    nu, nv = normal
-
-    def reached(target):
-        builder = DiagramBuilder()
-        slave = AddOctArmSlave(builder, config)
-        builder.Connect(builder.AddSystem(ConstantVectorSource(target)).get_output_port(0),
-                        slave.slave_controller.GetInputPort("command"))
-        builder.Connect(builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(0),
-                        slave.slave_controller.GetInputPort("command_age"))
-        simulator = Simulator(builder.Build())
-        simulator.AdvanceTo(settle)
-        bends = slave.octarm.GetOutputPort("section_bends").Eval(
-            slave.octarm.GetMyContextFromRoot(simulator.get_context()))
-        return nu * bends[k] + nv * bends[k + 1]
-
+    nu, nv = point.normal
     command = np.asarray(command, dtype=float)
+    builder = DiagramBuilder()
+    slave = AddOctArmSlave(builder, config)
+    source = builder.AddSystem(ConstantVectorSource(command))
+    builder.Connect(source.get_output_port(0), slave.slave_controller.GetInputPort("command"))
+    builder.Connect(builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(0),
+                    slave.slave_controller.GetInputPort("command_age"))
+    logger = LogVectorOutput(slave.octarm.GetOutputPort("section_bends"), builder, log_period)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(settle)
     moved = command.copy()
     moved[k] += delta * nu
     moved[k + 1] += delta * nv
-    return float(np.clip(1.0 - (reached(moved) - reached(command)) / delta, 0.0, 1.0))
+    source.get_mutable_source_value(source.GetMyMutableContextFromRoot(simulator.get_mutable_context())) \
+        .SetFromVector(moved)
+    simulator.AdvanceTo(2.0 * settle)
+    log = logger.FindLog(simulator.get_context())
+    times, bends = log.sample_times(), log.data()
+    along = nu * bends[k] + nv * bends[k + 1]
+    before = along[times <= settle][-1]
+    step = times >= settle
+    reached = along[step] - before
+    kappa = float(np.clip(1.0 - reached[-1] / delta, 0.0, 1.0))
+    tau = 0.0
+    if abs(reached[-1]) > 1e-3 * delta:
+        tau = float(max(0.0, np.trapezoid(1.0 - reached / reached[-1], times[step])))
+    return ContactPoint(normal=point.normal, kappa=kappa, slave_time_constant=tau)

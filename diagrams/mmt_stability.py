@@ -7,14 +7,16 @@ a slave that gives way by a fraction raises the bound by 1 / kappa).
 
 Writes critical_drift_gain.png and summary.json (the gains, the closed form they approach at
 long delays, the spectral radius at the default gain) and the nonlinear check
-(``experiments.mmt_stability``): kappa measured on the slave of experiment 3, and the full loop
-at half and twice the critical gain at each delay. ``--quick``: the map at 26 Hz only, and the
-check at 0.5 s only, over 12 s.
+(``experiments.mmt_stability``, nonlinear_check.png): a press of experiment 3 settled at each
+delay, the slave's kappa and tau measured there, and a small perturbation at half and twice the
+critical gain, its growth rate against the linear model's. ``--quick``: the map at 26 Hz only,
+and the check at 0.5 s only, 8 s long.
 """
 
 import argparse
 import json
 import os
+from dataclasses import replace
 
 import matplotlib
 
@@ -22,7 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from continuum_drake.experiments.mmt_stability import check_around_critical, press_config, press_contact_point  # noqa: E402
+from continuum_drake.experiments.mmt_stability import check_around_critical, press_config  # noqa: E402
 from continuum_drake.kinematics import tendon_jacobian  # noqa: E402
 from continuum_drake.model_mediated_stability import critical_drift_gain, linearize_model_mediated  # noqa: E402
 from continuum_drake.network.model_mediated import ModelRenderer  # noqa: E402
@@ -39,10 +41,35 @@ def config(delay, rate):
     return press_config(delay, rate=rate, lifted=False)
 
 
+def plot_nonlinear_check(traces, path):
+    """The master's deviation after the perturbation, nonlinear loop and linear model, per delay
+    (columns) and drift-gain factor (rows)."""
+    factors = [r["factor"] for r in next(iter(traces.values()))]
+    fig, axes = plt.subplots(len(factors), len(traces), figsize=(4.2 * len(traces), 3.0 * len(factors)),
+                             squeeze=False)
+    for j, (delay, rows) in enumerate(traces.items()):
+        for i, r in enumerate(rows):
+            ax = axes[i][j]
+            ax.semilogy(r["times"], np.maximum(r["deviation_nonlinear"], 1e-9), label="nonlinear loop")
+            ax.semilogy(r["times"], np.maximum(r["deviation_linear"], 1e-9), "--", label="linear model")
+            ax.axvspan(0.0, r["fit_stop_s"], color="0.92", label="fit window")
+            ax.set_title(f"{delay:g} s, {r['factor']:g} x critical (g_d {r['drift_gain']:.2f}):\n"
+                         f"sigma {r['sigma_linear']:+.2f}, measured {r['envelope_rate_nonlinear']:+.2f} 1/s", fontsize=9)
+            ax.set_xlabel("time after the perturbation [s]")
+            ax.set_ylim(1e-6, 1.0)
+            ax.grid(True, alpha=0.3)
+    for i in range(len(factors)):
+        axes[i][0].set_ylabel("largest master deviation [rad or m]")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    save_figure_atomic(fig, path)
+    plt.close(fig)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=os.path.join("out", "mmt_stability"))
-    parser.add_argument("--quick", action="store_true", help="the map at 26 Hz only; the nonlinear check at 0.5 s, 12 s long")
+    parser.add_argument("--quick", action="store_true", help="the map at 26 Hz only; the nonlinear check at 0.5 s, 8 s long")
     args = parser.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     gains = {}
@@ -73,15 +100,24 @@ def main(argv=None):
                "long_delay_limit": closed_form, "k_wall_N_m_per_rad": k_wall,
                "hand_bend_stiffness_N_m_per_rad": c.operator.bend_stiffness,
                "default_drift_gain": c.model_renderer.drift_gain, "spectral_radius_at_default_26Hz": default}
-    point = press_contact_point(press_config(0.5))
-    print(f"kappa of experiment 3's press (measured on the slave): {point.kappa:.4f}", flush=True)
-    checks = {}
+    checks, traces = {}, {}
     for delay in ((0.5,) if args.quick else DELAYS):
-        critical, rows = check_around_critical(delay, point, duration=12.0 if args.quick else 16.0)
-        checks[f"{delay:g}"] = {"critical_drift_gain": critical, "runs": rows}
-        print(f"nonlinear check at {delay:g} s: critical {critical:.2f}; " + "; ".join(
-            f"{r['factor']:g} x: {'settles' if r['settles'] else 'does not settle'}" for r in rows), flush=True)
-    summary["nonlinear_check"] = {"kappa": point.kappa, "quick": args.quick, "delays": checks}
+        press, rows = check_around_critical(delay, duration=8.0 if args.quick else None)
+        traces[delay] = rows
+        checks[f"{delay:g}"] = {
+            "kappa": press.point.kappa, "slave_time_constant_s": press.point.slave_time_constant,
+            "critical_drift_gain": press.critical, "settled_shortfall_rad": press.lag,
+            "critical_drift_gain_without_lag": critical_drift_gain(
+                press.config, replace(press.point, slave_time_constant=0.0), high=1000.0),
+            "runs": [{k: v for k, v in r.items() if k not in ("times", "deviation_nonlinear", "deviation_linear")}
+                     for r in rows]}
+        print(f"nonlinear check at {delay:g} s: kappa {press.point.kappa:.3f}, tau {press.point.slave_time_constant:.3f} s, "
+              f"critical {press.critical:.2f}; " + "; ".join(
+                  f"{r['factor']:g} x: sigma {r['sigma_linear']:+.3f}, measured {r['envelope_rate_nonlinear']:+.3f} 1/s"
+                  for r in rows), flush=True)
+    plot_nonlinear_check(traces, os.path.join(args.out, "nonlinear_check.png"))
+    agree = all(r["stable_linear"] == r["stable_nonlinear"] for c in checks.values() for r in c["runs"])
+    summary["nonlinear_check"] = {"quick": args.quick, "verdicts_agree": agree, "delays": checks}
     write_text_atomic(os.path.join(args.out, "summary.json"), json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
 

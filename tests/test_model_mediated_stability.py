@@ -49,6 +49,30 @@ def test_the_long_delay_critical_gain_is_the_closed_form(kappa):
     assert critical_drift_gain(c, ContactPoint(kappa=kappa)) == pytest.approx(closed_form, rel=0.01)
 
 
+def test_the_slave_reports_its_shortfall_through_a_first_order_lag():
+    # A unit command held at the slave: the report starts at 1 (nothing reached yet) and decays to
+    # kappa with the time constant tau, exactly over each tick.
+    kappa, tau = 0.25, 0.05
+    linear = linearize_model_mediated(config(0.1), ContactPoint(kappa=kappa, slave_time_constant=tau), drift_gain=0.0)
+    x = np.zeros(linear.size)
+    held, r = linear.blocks["fwd_held"].start, linear.blocks["slave_r"].start
+    x[held] = 1.0
+    d, L = int(round(0.1 / H)), linear.period
+    first = d % L + 1  # the tick after a packet arrived: held stays for L ticks
+    for k in range(first, first + L - 1):
+        x = linear.step(x, k)
+    expected = (1 - kappa) * (1 - np.exp(-(L - 1) * H / tau))
+    assert x[r] == pytest.approx(expected, rel=1e-9)
+    assert 1.0 - x[r] > kappa  # short of its command by more than at rest
+
+
+def test_a_slow_slave_lowers_the_critical_gain():
+    c = config(0.5)
+    quick, slow = (critical_drift_gain(c, ContactPoint(kappa=0.25, slave_time_constant=tau), high=100.0)
+                   for tau in (0.0, 0.05))
+    assert slow < 0.8 * quick
+
+
 def test_the_default_drift_gain_is_stable_at_every_delay():
     for delay in (0.1, 0.5, 2.0):
         assert linearize_model_mediated(config(delay)).spectral_radius() < 1.0
@@ -62,6 +86,8 @@ def test_bad_settings_are_named():
         ContactPoint(kappa=1.5)
     with pytest.raises(ValueError, match="normal"):
         ContactPoint(normal=(1.0, 1.0))
+    with pytest.raises(ValueError, match="slave_time_constant"):
+        ContactPoint(slave_time_constant=-0.1)
 
 
 @pytest.mark.slow
@@ -81,9 +107,14 @@ def test_the_stability_script_writes_its_figure_and_summary(tmp_path):
         assert min(summary["critical_drift_gain"][delay]) > summary["default_drift_gain"]
         assert summary["spectral_radius_at_default_26Hz"][delay] < 1.0
     assert summary["critical_drift_gain"]["2"][0] == pytest.approx(summary["long_delay_limit"], rel=0.01)  # 26 Hz
-    # The nonlinear check at 0.5 s: the slave gives way (kappa about 0.04, measured), and the full
-    # loop settles at half the critical gain and does not at twice it.
+    # The nonlinear check at 0.5 s: the slave gives way (kappa about 0.23, tau about 55 ms, both
+    # measured), and a small perturbation of the settled press decays at half the critical gain
+    # and grows at twice it, at rates near the linear model's.
     check = summary["nonlinear_check"]
-    assert 0.0 < check["kappa"] < 0.2
-    half, twice = check["delays"]["0.5"]["runs"]
-    assert half["settles"] and not twice["settles"]
+    assert (tmp_path / "nonlinear_check.png").stat().st_size > 10000
+    point = check["delays"]["0.5"]
+    assert 0.1 < point["kappa"] < 0.4 and 0.02 < point["slave_time_constant_s"] < 0.2
+    half, twice = point["runs"]
+    assert half["stable_linear"] and half["stable_nonlinear"] and half["envelope_rate_nonlinear"] < -0.3
+    assert not twice["stable_linear"] and not twice["stable_nonlinear"] and twice["envelope_rate_nonlinear"] > 0.2
+    assert check["verdicts_agree"]

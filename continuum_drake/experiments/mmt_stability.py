@@ -1,33 +1,61 @@
-"""The nonlinear check of ``continuum_drake.model_mediated_stability``: experiment 3's
-model-mediated loop with the operator pressing the distal section into the obstacle, at a drift
-gain below and above the linear model's critical one (with kappa measured on the nonlinear
-slave, ``slave_shortfall``).
+"""The nonlinear check of ``continuum_drake.model_mediated_stability``, as for the direct scheme
+(``analysis.validate_point``): small perturbations about a settled press, in experiment 3's
+model-mediated loop, at drift gains below and above the linear model's critical one.
 
-The check sees the loop the linear model describes, so the renderer's limits that model does not
-have are lifted here: no drift tolerance, a 100 rad/s offset rate, 20 N force limit and 1 rad drift limit.
+The operator presses the master's distal section into the obstacle (``press_config``). The check
+has three phases, each a run of the same loop, continued from the previous one's state:
+
+1. the press settles without drift correction (``settle_press``); the slave's contact point
+   (kappa and tau) is measured on the nonlinear slave at the command it then holds;
+2. the drift correction comes in at a quarter of the critical gain, its tolerance just below the
+   slave's shortfall, so it stays engaged, and the press settles again;
+3. per tested gain g (``perturbation_check``): the tolerance is set so that the correction is
+   unchanged at the switch (the operating point stays put), the master's distal bend is
+   perturbed by ``PERTURBATION``, and the deviation's envelope growth rate is compared with the
+   linear model's sigma.
+
+The check sees the loop the linear model describes, so the limits that model lacks are lifted:
+the encoder is not quantized, the offset moves at up to 100 rad/s, and the force (1000 N) and drift
+(1 rad) limits are never reached.
 """
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
 
+from continuum_drake.analysis import envelope, linear_response, measured_growth_rate
 from continuum_drake.experiments.teleoperation import DISTAL, experiment_config
-from continuum_drake.model_mediated_stability import ContactPoint, critical_drift_gain, slave_shortfall
+from continuum_drake.model_mediated_stability import (ContactPoint, critical_drift_gain, linearize_model_mediated,
+                                                      measure_contact_point)
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE
-from continuum_drake.teleop import SweepIntent, simulate_teleoperation
-from continuum_drake.teleop.builders import rest_command, slave_model
+from continuum_drake.teleop import MakeTeleoperation, SweepIntent
+from continuum_drake.teleop.config import TeleopConfig
+from continuum_drake.validation import require, require_instance, require_positive
 
 PRESS_BEND = 0.27
 """How far the operator bends the master's distal section towards +v, into the obstacle [rad]."""
 LINK_TICKS = 96
 """Model updates every 96 haptic ticks (26.04 Hz)."""
+PERTURBATION = 3e-4
+"""The master's distal v is displaced by this much [rad] when the tested gain comes in."""
+LINEAR_RANGE = 10.0
+"""The growth rate is fitted while the deviation's envelope stays within a factor of this of
+the perturbation (above it the loop leaves the linear range, below it nears the integrator's
+noise)."""
+SETTLING_GAIN = 0.25
+"""Phase 2's drift gain, as a fraction of the critical one."""
+ENGAGED_MARGIN = 0.03
+"""Phase 2's tolerance lies this far [rad] below the slave's settled shortfall."""
 
 
 def press_config(delay, drift_gain=None, duration=16.0, rate=HAPTIC_RATE / LINK_TICKS, lifted=True):
     """Experiment 3 over the model-mediated channel, the operator pressing the distal section
     ``PRESS_BEND`` towards the obstacle from 0.5 s; links at ``rate`` with ``delay`` rounded to
-    whole haptic periods; with ``lifted`` the renderer limits the linear model lacks are lifted."""
+    whole haptic periods; with ``lifted`` the limits the linear model lacks are lifted."""
     h = 1.0 / HAPTIC_RATE
     delay = round(delay / h) * h
     base = experiment_config("unknown_obstacle", delay, duration=duration, channel="model_mediated")
@@ -35,38 +63,136 @@ def press_config(delay, drift_gain=None, duration=16.0, rate=HAPTIC_RATE / LINK_
     if drift_gain is not None:
         renderer = replace(renderer, drift_gain=drift_gain)
     if lifted:
-        renderer = replace(renderer, drift_tolerance=0.0, offset_rate=100.0, force_limit=20.0, drift_limit=1.0)
+        renderer = replace(renderer, drift_tolerance=0.0, offset_rate=100.0, force_limit=1000.0, drift_limit=1.0)
+        base = replace(base, quantize_encoder=False)
     return replace(base, intent=SweepIntent(DISTAL, theta=PRESS_BEND, period=1e9, start=0.5, ramp=1.0),
                    model_renderer=renderer, master_to_slave=LinkParams(rate=rate, delay=delay, seed=0),
                    slave_to_master=LinkParams(rate=rate, delay=delay, seed=1))
 
 
-def press_contact_point(config):
-    """The ``ContactPoint`` of the press: normal +v, kappa measured on the slave around the
-    commanded bend (``slave_shortfall``)."""
-    command = rest_command(slave_model(config))
-    command[3 * DISTAL + 1] = PRESS_BEND - 0.01
-    return ContactPoint(normal=(0.0, 1.0), kappa=slave_shortfall(config, command))
+@dataclass
+class LoopRun:
+    """One phase: the loop (``MakeTeleoperation``), its context at the end, and the master
+    configuration (T, 3N) at ``times`` [s]."""
+
+    loop: object
+    context: object
+    times: np.ndarray
+    master: np.ndarray
+
+    def evaluate(self, system_name, port_name):
+        """The value of input or output port ``port_name`` of subsystem ``system_name`` at the end."""
+        system = self.loop.GetSubsystemByName(system_name)
+        context = self.loop.GetSubsystemContext(system, self.context)
+        port = system.GetInputPort(port_name) if system.HasInputPort(port_name) else system.GetOutputPort(port_name)
+        return np.array(port.Eval(context))
 
 
-def drift_check(config, window=4.0):
-    """Run ``config`` (``press_config``) in full; the rendered wall offset's peak-to-peak [rad]
-    in consecutive ``window`` s windows from 4 s, and whether it settles (the last window's below
-    5% of the first's)."""
-    run = simulate_teleoperation(config)
-    t, offset = run.times, run.signals["rendered_model"][:, 3]
-    starts = np.arange(4.0, config.duration - window + 1e-9, window)
-    spans = [float(np.ptp(offset[(t >= a) & (t < a + window)])) for a in starts]
-    return {"window_s": window, "offset_peak_to_peak_rad": spans,
-            "settles": bool(spans[-1] < 0.05 * spans[0])}
+def run_loop(config, duration, start=None, perturbation=None, log_period=0.01):
+    """Run ``MakeTeleoperation(config)`` for ``duration`` [s], from t = 0 or from the end of the
+    ``LoopRun`` ``start`` (same loop structure), with the master's configuration offset by
+    ``perturbation`` (3N) at the start. Returns a ``LoopRun``."""
+    require_instance("config", config, TeleopConfig)
+    require_positive("duration", duration)
+    builder = DiagramBuilder()
+    loop = builder.AddNamedSystem("teleoperation", MakeTeleoperation(config))
+    logger = LogVectorOutput(loop.GetOutputPort("master_configuration"), builder, log_period)
+    simulator = Simulator(builder.Build())
+    root = simulator.get_mutable_context()
+    context = loop.GetMyMutableContextFromRoot(root)
+    if start is not None:
+        root.SetTime(start.context.get_time())
+        context.SetStateAndParametersFrom(start.context)
+    if perturbation is not None:
+        device = loop.GetSubsystemByName("haptoct_device")
+        device_context = loop.GetMutableSubsystemContext(device, context)
+        device.set_configuration(device_context, device.GetOutputPort("configuration").Eval(device_context)
+                                 + np.asarray(perturbation, dtype=float))
+    simulator.Initialize()
+    simulator.AdvanceTo(root.get_time() + duration)
+    log = logger.FindLog(root)
+    return LoopRun(loop, context, log.sample_times(), log.data().T)
 
 
-def check_around_critical(delay, point, factors=(0.5, 2.0), duration=16.0):
-    """``drift_check`` at ``factors`` times the critical drift gain at ``delay`` (26 Hz updates);
-    returns (critical gain, [{factor, gain, settles, offset_peak_to_peak_rad}])."""
-    critical = critical_drift_gain(press_config(delay), point, high=500.0)
-    rows = []
-    for factor in factors:
-        result = drift_check(press_config(delay, factor * critical, duration))
-        rows.append({"factor": factor, "drift_gain": factor * critical, **result})
-    return critical, rows
+@dataclass
+class SettledPress:
+    """The end of phase 2 (``settle_press``): the ``run`` to continue from, its ``config``, the
+    measured ``point``, the ``critical`` drift gain, and the drift gain and tolerance [rad]
+    in force with the slave's shortfall ``lag`` [rad] along the normal."""
+
+    run: LoopRun
+    config: TeleopConfig
+    point: ContactPoint
+    critical: float
+    gain: float
+    tolerance: float
+    lag: float
+
+
+def _shortfall(run):
+    """The slave's shortfall along +v as the renderer last received it [rad]."""
+    return float(run.evaluate("model_renderer", "slave_error")[1])
+
+
+def settle_press(delay, settle=None):
+    """Phases 1 and 2 of the check at ``delay`` [s], ``settle`` [s] each (default: 8 s or four
+    round trips); returns ``SettledPress``."""
+    settle = max(8.0, 8.0 * delay) if settle is None else settle
+    require_positive("settle", settle)
+    config = press_config(delay, 0.0)
+    pressed = run_loop(config, settle)
+    command = pressed.evaluate("slave_controller", "command")
+    point = measure_contact_point(config, command, delta=0.005)
+    critical = critical_drift_gain(config, point, high=1000.0)
+    gain, tolerance = SETTLING_GAIN * critical, max(0.0, _shortfall(pressed) - ENGAGED_MARGIN)
+    config = replace(config, model_renderer=replace(config.model_renderer, drift_gain=gain, drift_tolerance=tolerance))
+    settled = run_loop(config, settle, start=pressed)
+    return SettledPress(settled, config, point, critical, gain, tolerance, _shortfall(settled))
+
+
+def perturbation_check(press, factor, duration=None, perturbation=PERTURBATION):
+    """Phase 3: from ``press`` (``SettledPress``), the drift gain ``factor`` times the critical
+    one, the master perturbed; the envelope (windows of one round trip, at least 1 s) growth
+    rates of the linear model and of the nonlinear loop over ``duration`` [s] (default: 16 s or
+    six round trips), each fitted up to the first window outside ``LINEAR_RANGE``.
+    Returns a dict (the keys of ``analysis.validate_point``, plus factor, drift_gain, window_s
+    and fit_stop_s)."""
+    require_instance("press", press, SettledPress)
+    require_positive("factor", factor)
+    require_positive("perturbation", perturbation)
+    window = max(1.0, 2.0 * press.config.master_to_slave.delay)
+    duration = max(16.0, 6.0 * window) if duration is None else duration
+    require("duration", duration, lambda x: x >= 3.0 * window, f"at least three windows ({3 * window:g} s)")
+    gain = factor * press.critical
+    # The same correction g (lag - tolerance) at the switch: the operating point stays put.
+    tolerance = press.lag - press.gain * (press.lag - press.tolerance) / gain
+    config = replace(press.config, model_renderer=replace(press.config.model_renderer, drift_gain=gain,
+                                                          drift_tolerance=max(0.0, tolerance)))
+    offset = np.zeros(press.run.master.shape[1])
+    offset[3 * DISTAL + 1] = perturbation
+    reference = press.run.master[-1]
+    run = run_loop(config, duration, start=press.run, perturbation=offset)
+    times = run.times - run.times[0]
+    deviation = np.abs(run.master - reference).max(axis=1)
+    linear = linearize_model_mediated(config, press.point, gain)
+    t_lin, d_lin = linear_response(linear, offset, duration)
+    sigma = linear.growth_rate()
+
+    def rate(t, d):  # fitted over the small deviations, at least three windows
+        centres, peaks = envelope(t, d, window)
+        past = np.flatnonzero((peaks > LINEAR_RANGE * perturbation) | (peaks < perturbation / LINEAR_RANGE))
+        stop = centres[max(2, past[0])] if past.size else centres[-1]
+        return measured_growth_rate(t, d, 0.0, stop, window), float(stop)
+
+    measured, stop = rate(times, deviation)
+    return {"factor": factor, "drift_gain": gain, "window_s": window, "fit_stop_s": stop, "sigma_linear": sigma,
+            "envelope_rate_linear": rate(t_lin, d_lin)[0],
+            "envelope_rate_nonlinear": measured, "stable_linear": sigma < 0, "stable_nonlinear": measured < 0,
+            "times": times, "deviation_nonlinear": deviation, "deviation_linear": d_lin[: len(times)]}
+
+
+def check_around_critical(delay, factors=(0.5, 2.0), duration=None, settle=None):
+    """``settle_press`` at ``delay`` and ``perturbation_check`` at each of ``factors``; returns
+    (``SettledPress``, [check dicts])."""
+    press = settle_press(delay, settle)
+    return press, [perturbation_check(press, factor, duration) for factor in factors]
