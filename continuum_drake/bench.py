@@ -150,7 +150,7 @@ def bench_pcc():
                f"make_multibody_diagram, same integrator ({mbp['real_time_factor']:.1f} x real time); target >= 0.5",
                pcc["real_time_factor"] / mbp["real_time_factor"]),
         result("pcc_rtf_3section_extensible", best3, "sim s / wall s",
-               "OCTARM preset, 2 segments/section, 1 N m v-step on every section + 2 N axial; target >= 10"),
+               "OCTARM preset, 2 segments/section, 1 N m v-step on every section + 2 N axial; target >= 50"),
     ]
 
 

@@ -7,7 +7,9 @@ import sys
 import time
 from dataclasses import dataclass
 
+import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import EventStatus
 
 from continuum_drake.validation import require_positive
 
@@ -31,6 +33,10 @@ class RunStats:
     simulated: float
     wall_time: float
     stopped: bool
+    dense_output: object = None
+    """With ``run_diagram(..., dense_output=True)``: the diagram's continuous state over the run
+    as a cubic Hermite spline through every integrator step's end state and derivative
+    (``scipy.interpolate.CubicHermiteSpline``; ``dense_output(times)`` is (len(times), n))."""
 
     @property
     def real_time_factor(self):
@@ -56,16 +62,43 @@ class ProgressPrinter:
                   end="\n" if done else "", file=self.stream, flush=True)
 
 
+class _StepRecorder:
+    """A Simulator monitor: the time, continuous state and its derivative after every step."""
+
+    def __init__(self, diagram):
+        self.diagram, self.times, self.states, self.derivatives = diagram, [], [], []
+
+    def __call__(self, context):
+        t = context.get_time()
+        if not self.times or t > self.times[-1]:
+            self.times.append(t)
+            self.states.append(context.get_continuous_state_vector().CopyToVector())
+            self.derivatives.append(self.diagram.EvalTimeDerivatives(context).CopyToVector())
+        return EventStatus.Succeeded()
+
+    def spline(self):
+        from scipy.interpolate import CubicHermiteSpline
+
+        if len(self.times) < 2:
+            raise ValueError("dense_output needs a run of at least one integrator step")
+        return CubicHermiteSpline(np.array(self.times), np.array(self.states), np.array(self.derivatives))
+
+
 def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, progress=None, interval=1.0,
-                stop=None, context=None):
+                stop=None, context=None, dense_output=False):
     """Simulate ``diagram`` from t = 0 to ``duration`` [s] with ``simulator_config`` (a Drake
     ``SimulatorConfig``, default Drake's) applied by ``ApplySimulatorConfig``.
 
     ``set_initial(diagram, context)`` edits the initial context before ``Initialize``;
     ``progress(t, duration)`` is called every ``interval`` simulated seconds and at the end;
     ``stop(simulator) -> bool`` is checked at the same times and ends the run early when True.
-    ``context``: simulate this context (default: a new one). A run paced to the wall clock
-    (``target_realtime_rate`` > 0) runs with ``one_blas_thread``. Returns ``RunStats``.
+    ``context``: simulate this context (default: a new one). ``dense_output``: record the
+    continuous state and its derivative at every step (a Simulator monitor) and interpolate
+    them (``RunStats.dense_output``): sampling that needs no periodic logger, whose publish
+    events would each end an integrator step. (Drake's own ``StartDenseIntegration`` can abort
+    the process in ``PiecewisePolynomial::ConcatenateInTime`` with radau3.) A run
+    paced to the wall clock (``target_realtime_rate`` > 0) runs with ``one_blas_thread``.
+    Returns ``RunStats``.
     """
     require_positive("duration", duration)
     require_positive("interval", interval)
@@ -74,6 +107,9 @@ def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, p
     if set_initial is not None:
         set_initial(diagram, simulator.get_mutable_context())
     with one_blas_thread() if simulator.get_target_realtime_rate() > 0 else contextlib.nullcontext():
+        steps = _StepRecorder(diagram) if dense_output else None
+        if steps is not None:
+            simulator.set_monitor(steps)
         simulator.Initialize()
         start = time.perf_counter()
         t, stopped = simulator.get_context().get_time(), False
@@ -85,6 +121,11 @@ def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, p
             if stop is not None and stop(simulator):
                 stopped = t < duration
                 break
+    wall = time.perf_counter() - start
+    dense = None
+    if steps is not None:
+        simulator.clear_monitor()
+        dense = steps.spline()
     if stopped and progress is not None:
         progress(duration, duration)
-    return RunStats(simulator, t, time.perf_counter() - start, stopped)
+    return RunStats(simulator, t, wall, stopped, dense)

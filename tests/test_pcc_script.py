@@ -41,7 +41,7 @@ def test_print_config_round_trips_and_bad_values_name_the_field(tmp_path, capsys
     config = tmp_path / "pcc.yaml"
     config.write_text(text)
     loaded = load_config(PccStepStudy, filename=str(config))  # SimulatorConfig has no ==: compare the YAML
-    assert save_config(loaded) == save_config(PccStepStudy()) and loaded.simulator.max_step_size == 0.02
+    assert save_config(loaded) == save_config(PccStepStudy()) and loaded.simulator.max_step_size == 0.05
     with pytest.raises(SystemExit):
         main(["--config", str(config), "--print-config"])
     assert capsys.readouterr().out == text

@@ -1,5 +1,6 @@
 """``continuum_drake.simulation``: ``run_diagram``'s paced runs use one BLAS thread."""
 
+import pytest
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from threadpoolctl import threadpool_info
@@ -35,3 +36,45 @@ def test_paced_runs_use_one_blas_thread_and_restore_the_count():
     assert set(run_probe(1.0)) == {1}
     assert set(run_probe(0.0)) == {before}
     assert blas_threads() == before
+
+
+def test_dense_output_follows_the_closed_form_without_forcing_steps():
+    # x'' + 2 zeta w x' + w^2 x = 0 from x = 1: the spline through the steps against the exact
+    # solution; a 10 ms periodic logger instead ends a step every 10 ms.
+    import numpy as np
+    from pydrake.systems.primitives import LinearSystem, LogVectorOutput
+
+    w, zeta = 2 * np.pi, 0.1
+    config = SimulatorConfig(integration_scheme="radau3", accuracy=1e-4, max_step_size=0.05)
+
+    def run(logged):
+        builder = DiagramBuilder()
+        oscillator = builder.AddSystem(LinearSystem(np.array([[0.0, 1.0], [-w * w, -2 * zeta * w]]),
+                                                    np.zeros((2, 0)), np.eye(2), np.zeros((2, 0))))
+        if logged:
+            LogVectorOutput(oscillator.get_output_port(), builder, 0.01)
+
+        def start(diagram, context):
+            oscillator.GetMyMutableContextFromRoot(context).SetContinuousState([1.0, 0.0])
+
+        return run_diagram(builder.Build(), 4.0, config, set_initial=start, dense_output=not logged)
+
+    dense, logged = run(False), run(True)
+    times = np.linspace(0.0, 4.0, 401)
+    wd = w * np.sqrt(1 - zeta ** 2)
+    exact = np.exp(-zeta * w * times) * (np.cos(wd * times) + zeta * w / wd * np.sin(wd * times))
+    assert dense.dense_output(times).shape == (401, 2) and logged.dense_output is None
+    assert np.abs(dense.dense_output(times)[:, 0] - exact).max() < 1e-3
+    steps = [r.simulator.get_integrator().get_num_steps_taken() for r in (dense, logged)]
+    assert steps[1] >= 400 and steps[0] < 0.8 * steps[1]
+
+
+def test_the_step_experiments_sample_the_dense_output_every_log_period():
+    import numpy as np
+
+    from continuum_drake.experiments.pcc_steps import LOG_PERIOD, TABLE_3_2, run_experiment
+
+    model, times, states, stats = run_experiment(TABLE_3_2[3], duration=2.0)
+    assert np.allclose(np.diff(times), LOG_PERIOD) and times[-1] == pytest.approx(2.0)
+    assert states.shape == (len(times), 2 * model.nq) and np.all(np.isfinite(states))
+    assert stats["steps"] < 0.5 * len(times)  # the samples do not end integrator steps

@@ -9,12 +9,13 @@ use ``pcc.default_simulator_config()`` unless told otherwise. ``PccStepStudy`` a
 """
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 from typing import List
 
 import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.params import HANGING, OCTARM_CH3, SectionParams
@@ -38,7 +39,7 @@ DEFAULT_DURATION = 20.0
 """Simulated time of each experiment [s] (15 s after the step: every mode settles)."""
 
 LOG_PERIOD = 0.01
-"""Sampling period of the logged state [s]."""
+"""Sampling period of the logged state [s] (sampled from the integrator's dense output)."""
 
 
 @dataclass
@@ -149,18 +150,21 @@ def every_section_step(model, bend_torque=1.0, axial_force=0.0):
 
 
 def build_experiment_diagram(model, torques, plant="pcc", dynamics="multibody"):
-    """``MakePccDiagram(model, torques, plant, dynamics)`` with its ``state`` logged every
-    LOG_PERIOD. Returns (diagram, logger)."""
+    """``MakePccDiagram(model, torques, plant, dynamics)`` and a logger of its ``state``. The
+    logger records only forced publishes, so it never ends an integrator step; ``simulate``
+    fills it every LOG_PERIOD from the run's dense output. Returns (diagram, logger)."""
     builder = DiagramBuilder()
     experiment = builder.AddNamedSystem("pcc_step_response", MakePccDiagram(model, torques, plant, dynamics))
-    logger = LogVectorOutput(experiment.GetOutputPort("state"), builder, LOG_PERIOD)
+    logger = LogVectorOutput(experiment.GetOutputPort("state"), builder, {TriggerType.kForced}, 0.0)
     return builder.Build(), logger
 
 
 def simulate(diagram, logger, duration=DEFAULT_DURATION, simulator_config=None, q0=None, progress=None):
     """Run a ``build_experiment_diagram`` from rest (or from joint angles q0) with
     ``simulator_config`` (default ``pcc.default_simulator_config()``); returns (times, states,
-    stats): stats has wall time, integrator counts and the real-time factor."""
+    stats): the state every LOG_PERIOD from the run's dense output (cubic Hermite between
+    steps, ``run_diagram``; also put into ``logger``'s log), and stats with the wall time, integrator
+    counts and the real-time factor, the sampling included."""
     require_positive("duration", duration)
     config = default_simulator_config() if simulator_config is None else simulator_config
     if not isinstance(config, SimulatorConfig):
@@ -175,13 +179,23 @@ def simulate(diagram, logger, duration=DEFAULT_DURATION, simulator_config=None, 
             plant_context.SetContinuousState(x)
 
     run = run_diagram(diagram, duration, config, set_initial=set_initial, progress=progress,
-                      interval=duration if progress is None else 1.0)
+                      interval=duration if progress is None else 1.0, dense_output=True)
     integrator = run.simulator.get_integrator()
-    log = logger.FindLog(run.simulator.get_context())
-    stats = {"wall_time": run.wall_time, "steps": integrator.get_num_steps_taken(),
+    start = time.perf_counter()
+    times = np.arange(0.0, duration + 0.5 * LOG_PERIOD, LOG_PERIOD)
+    times = times[times <= duration]
+    states = run.dense_output(times)
+    if states.shape[1] != logger.get_input_port().size():
+        raise ValueError(f"simulate needs a diagram whose continuous state is the logged state "
+                         f"({states.shape[1]} != {logger.get_input_port().size()})")
+    log = logger.FindMutableLog(run.simulator.get_mutable_context())
+    for t, x in zip(times, states):
+        log.AddData(t, x)
+    wall = run.wall_time + time.perf_counter() - start  # the sampling is part of the run's cost
+    stats = {"wall_time": wall, "steps": integrator.get_num_steps_taken(),
              "derivative_evaluations": integrator.get_num_derivative_evaluations(),
-             "real_time_factor": run.real_time_factor}
-    return log.sample_times(), log.data().T, stats
+             "real_time_factor": run.simulated / wall}
+    return times, states, stats
 
 
 def run_experiment(experiment, duration=DEFAULT_DURATION, segments_per_section=2, plant="pcc",

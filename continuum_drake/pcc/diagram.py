@@ -4,8 +4,11 @@ default integrator for the stiff plant (``default_simulator_config``).
 The plant is stiff (at the straight pose of Table 3.1's model the linearisation has eigenvalues
 down to about -3100 1/s from the heavy damping of the light segments, against slow modes near
 -6 +- 8j 1/s), so explicit Runge-Kutta methods are stability-limited to sub-millisecond steps.
-The default is Drake's L-stable, error-controlled ``radau3`` at accuracy 1e-3; ``make bench``
-checks it against runge_kutta3 at accuracy 1e-8 (``pcc_rtf_2section_max_error_rad``).
+The default is Drake's L-stable, error-controlled ``radau3`` at accuracy 3e-4 with steps of at
+most 50 ms; ``make bench`` checks it against runge_kutta3 at accuracy 1e-8
+(``pcc_rtf_2section_max_error_rad``). Sample a run from its dense output
+(``simulation.run_diagram(..., dense_output=True)``) rather than with a periodic logger, whose
+publish events would end a step every period.
 """
 
 import numpy as np
@@ -22,8 +25,8 @@ PLANTS = ("pcc", "multibody")
 
 
 def default_simulator_config():
-    """radau3, error-controlled at accuracy 1e-3, steps of at most 20 ms (see the module docstring)."""
-    return SimulatorConfig(integration_scheme="radau3", accuracy=1e-3, max_step_size=0.02, use_error_control=True)
+    """radau3, error-controlled at accuracy 3e-4, steps of at most 50 ms (see the module docstring)."""
+    return SimulatorConfig(integration_scheme="radau3", accuracy=3e-4, max_step_size=0.05, use_error_control=True)
 
 
 @TemplateSystem.define("StepTorques_", T_list=SYSTEM_SCALARS)
