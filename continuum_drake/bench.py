@@ -540,10 +540,40 @@ def _sleep_loop_late_fraction(duration, period=0.0004, late=0.002):
     return float((lateness > late).mean())
 
 
+def _paced_tick_cpu_us(paced, seconds=2.0, rate=2500.0):
+    """CPU time per tick [us] of a diagram whose one LeafSystem has a 2.5 kHz publish event
+    doing 60 small numpy products, run for ``seconds`` unpaced or paced by Drake's (sleeping)
+    ``Simulator.set_target_realtime_rate(1)``."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+    matrix = np.random.default_rng(0).random((8, 8)) / 8.0
+
+    class Work(LeafSystem):
+        def __init__(self):
+            LeafSystem.__init__(self)
+            self.DeclarePeriodicPublishEvent(1.0 / rate, 0.0, self._tick)
+
+        def _tick(self, context):
+            x = np.ones(8)
+            for _ in range(60):
+                x = matrix @ x
+
+    builder = DiagramBuilder()
+    builder.AddSystem(Work())
+    simulator = Simulator(builder.Build())
+    simulator.set_target_realtime_rate(1.0 if paced else 0.0)
+    simulator.Initialize()
+    start = time.process_time()
+    simulator.AdvanceTo(seconds)
+    return 1e6 * (time.process_time() - start) / (seconds * rate)
+
+
 def bench_distributed(duration=60.0):
     """Experiment 3 at 0.1 s emulated delay as two real-time processes over LCM on loopback
-    (``continuum-drake slave`` and ``master``, started as separate Python processes): the
-    master's 2.5 kHz tick lateness and the measured transport latency (both directions)."""
+    (``continuum-drake slave`` and ``master``, started as separate Python processes, each on its
+    own CPU, the master spinning): the master's 2.5 kHz tick lateness and the measured transport
+    latency (both directions)."""
     import json
     import os
     import subprocess
@@ -551,15 +581,19 @@ def bench_distributed(duration=60.0):
     import tempfile
 
     baseline = _sleep_loop_late_fraction(20.0)
+    unpaced, sleeping = _paced_tick_cpu_us(False), _paced_tick_cpu_us(True)
     port = 24000 + os.getpid() % 10000
     url = f"udpm://239.255.76.67:{port}?ttl=0"
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, CONTINUUM_DRAKE_KEY="the benchmark's shared key, 32 b")
 
-        def start(side, length):
+        cpus = sorted(os.sched_getaffinity(0))
+
+        def start(side, length):  # each on its own CPU where there are two
+            pin = ["--cpu", str(cpus[-1] if side == "master" else cpus[0])] if len(cpus) > 1 else []
             return subprocess.Popen([sys.executable, "-m", "continuum_drake.cli", side, "--lcm-url", url,
                                      "--session", str(os.getpid()), "--delay", "0.1", "--duration", str(length),
-                                     "--summary", os.path.join(tmp, f"{side}.json")], env=env,
+                                     "--summary", os.path.join(tmp, f"{side}.json")] + pin, env=env,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
         slave, master = start("slave", duration + 1.0), start("master", duration)
@@ -583,6 +617,9 @@ def bench_distributed(duration=60.0):
         result("distributed_late_tick_fraction", m["late_tick_fraction"], "fraction",
                f"master ticks more than 2 ms late ({m['late_ticks']} of {m['ticks']}); a bare Python loop "
                f"sleeping to the same schedule alone: {baseline:.5f}; target <= 0.001"),
+        result("sleep_pacing_tick_cpu_us", sleeping, "us",
+               f"CPU per 2.5 kHz tick of a small numpy tick paced by Drake's sleeping simulator; ratio over "
+               f"the same tick unpaced ({unpaced:.0f} us): why the master spins (SpinPacer)", sleeping / unpaced),
         result("distributed_transport_latency_p99_ms", transport, "ms",
                f"loopback, p99 of both directions (master {m['transport_latency_p99_ms']:.2f}, slave "
                f"{s['transport_latency_p99_ms']:.2f}; includes up to one polling period); target <= 2"),

@@ -29,7 +29,8 @@ import numpy as np
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.distributed import KEY_FILE_VARIABLE, KEY_VARIABLE, load_key
-from continuum_drake.experiments.distributed import DISTRIBUTED_CHANNELS, OPERATORS, SIDES, DistributedConfig, PeerTimeout, run_side
+from continuum_drake.experiments.distributed import (DISTRIBUTED_CHANNELS, OPERATORS, PACINGS, SIDES, DistributedConfig,
+                                                    run_side)
 from continuum_drake.experiments.hardware import (
     DEVICES,
     EmulatorConfig,
@@ -42,8 +43,9 @@ from continuum_drake.outputs import write_bytes_atomic, write_text_atomic
 
 OPTIONS = {"lcm_url": str, "experiment": str, "delay": float, "jitter": float, "loss": float, "seed": int,
            "duration": float, "session_id": int, "wait_timeout": float, "channel": str, "operator": str, "meshcat_port": int,
-           "haptoct": str}
-"""DistributedConfig fields that have a command-line option (``--lcm-url`` for ``lcm_url``)."""
+           "haptoct": str, "master_pacing": str, "cpu": int}
+"""DistributedConfig fields that have a command-line option (``--lcm-url`` for ``lcm_url``;
+``--pacing`` for ``master_pacing``)."""
 
 
 def _parser():
@@ -70,6 +72,10 @@ def _parser():
                              help="who holds the HaptOct: the experiment's script or a person at a browser (Meshcat)")
             sub.add_argument("--meshcat-port", type=int, help="Meshcat's port for --operator browser (default 7000+)")
             sub.add_argument("--haptoct", help="serial device of a real HaptOct (default: a simulated one)")
+            sub.add_argument("--pacing", dest="master_pacing", choices=PACINGS,
+                             help=f"how the 2.5 kHz loop keeps to the wall clock: spin (one core) or sleep "
+                                  f"(Drake's real-time rate) (default {defaults.master_pacing})")
+        sub.add_argument("--cpu", type=int, help="run on this CPU only (Linux; default: wherever the OS puts it)")
         sub.add_argument("--config", metavar="FILE.yaml", help="settings from a YAML file (options override it)")
         sub.add_argument("--print-config", action="store_true", help="print the settings as YAML and exit")
         sub.add_argument("--key-file", help=f"file holding the shared key (else ${KEY_FILE_VARIABLE} or ${KEY_VARIABLE})")

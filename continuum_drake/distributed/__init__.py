@@ -1,6 +1,6 @@
 """Teleoperation across a real network: the master and the slave as separate real-time programs
 over LCM (``pydrake.lcm.DrakeLcm``). ``protocol``: message layouts, authentication and checks;
-``systems``: the encoder, receiver and tick monitor; ``builders``: ``AddMasterLcmChannel`` and
+``systems``: the encoder, receiver, pacer and tick monitor; ``builders``: ``AddMasterLcmChannel`` and
 ``AddSlaveLcmChannel``. The programs themselves are ``continuum-drake master`` and ``continuum-drake
 slave`` (see ``docs/distributed.md``)."""
 
@@ -27,6 +27,7 @@ from continuum_drake.distributed.systems import (
     FeedbackWatchdog,
     MessageEncoder,
     MessageReceiver,
+    SpinPacer,
     TickMonitor,
     wall_clock,
 )

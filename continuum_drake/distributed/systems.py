@@ -1,8 +1,8 @@
 """The LeafSystems at a program's network boundary: ``MessageEncoder`` (vector inputs -> a signed
 LCM message for Drake's ``LcmPublisherSystem``), ``MessageReceiver`` (a raw ``DrakeLcm``
 subscription -> checked messages -> the emulated wide-area link -> held vector outputs) and
-``FeedbackWatchdog`` (the master's fail-safe) and ``TickMonitor`` (how late a real-time loop's
-ticks run).
+``FeedbackWatchdog`` (the master's fail-safe), ``SpinPacer`` (keeps a fast loop on the wall
+clock by spinning) and ``TickMonitor`` (how late a real-time loop's ticks run).
 
 These systems talk to the outside world: their socket inbox, the emulated link's packets in
 flight, the counters and the timing samples live in the system, as Drake's own LCM systems keep
@@ -277,6 +277,37 @@ class FeedbackWatchdog(LeafSystem):
         output.SetFromVector(context.get_discrete_state(self.watchdog_state).get_value()[0] * self._forces.Eval(context))
 
 
+class SpinPacer(LeafSystem):
+    """Paces an unpaced simulation (``target_realtime_rate`` 0) to the wall clock by spinning:
+    at each tick t_k = k / ``rate`` [Hz] (a periodic publish event) it busy-waits until the wall
+    clock reaches w_0 + t_k, w_0 the wall time of its first tick. A loop behind schedule runs
+    on at once. Drake's own pacing sleeps between ticks instead; at 2.5 kHz each wake-up costs
+    tens of microseconds and starts the tick with cold caches (docs/distributed.md). Add it
+    before a ``TickMonitor``: publish events run in the order systems were added. It costs one
+    core. No ports."""
+
+    def __init__(self, rate):
+        LeafSystem.__init__(self)
+        require_positive("rate", rate)
+        self.rate = float(rate)
+        self._origin = None
+        self.DeclarePeriodicPublishEvent(1.0 / self.rate, 0.0, self._tick)
+
+    @property
+    def origin(self):
+        """The wall time w_0 (``time.perf_counter`` [s]) that t = 0 stands for; None before the
+        first tick."""
+        return self._origin
+
+    def _tick(self, context):
+        t = context.get_time()
+        if self._origin is None:
+            self._origin = time.perf_counter() - t
+        deadline = self._origin + t
+        while time.perf_counter() < deadline:
+            pass
+
+
 class TickMonitor(LeafSystem):
     """Measures the lateness of a real-time loop at ``rate`` [Hz]. At each tick k (a periodic
     publish event at t_k = k / rate) it records the wall time w_k; a tick's lateness is
@@ -301,9 +332,14 @@ class TickMonitor(LeafSystem):
         self._count += 1
 
     @property
+    def offsets(self):
+        """w_k - t_k of every tick so far [s] (``time.perf_counter`` minus simulated time)."""
+        return self._offsets[: self._count]
+
+    @property
     def lateness(self):
         """Lateness of every tick so far [s]."""
-        offsets = self._offsets[: self._count]
+        offsets = self.offsets
         return offsets - offsets.min() if offsets.size else offsets
 
     def statistics(self):

@@ -13,6 +13,7 @@ real-time figures (tick lateness, messages, transport latency).
 import copy
 import gc
 import math
+import os
 import re
 import sys
 import time
@@ -28,6 +29,7 @@ from continuum_drake.distributed import (
     DEFAULT_LCM_URL,
     AddMasterLcmChannel,
     AddSlaveLcmChannel,
+    SpinPacer,
     TickMonitor,
 )
 from continuum_drake.browser import SliderIntent
@@ -35,7 +37,7 @@ from continuum_drake.experiments.browser_operator import AddBrowserView, start_m
 from continuum_drake.experiments.hardware import wait_for_devices
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
 from continuum_drake.hardware.drivers import HaptOctSerial
-from continuum_drake.simulation import run_diagram
+from continuum_drake.simulation import one_blas_thread, run_diagram
 from continuum_drake.teleop import AddHaptOctMaster, AddOctArmSlave, TeleopRun
 from continuum_drake.teleop.builders import rest_command, slave_model
 from continuum_drake.validation import (
@@ -51,6 +53,10 @@ from continuum_drake.validation import (
 SIDES = ("master", "slave")
 OPERATORS = ("scripted", "browser")
 DISTRIBUTED_CHANNELS = ("direct", "model_mediated")
+
+
+PACINGS = ("spin", "sleep")
+"""``DistributedConfig.master_pacing``'s choices."""
 
 
 class PeerTimeout(TimeoutError):
@@ -83,11 +89,18 @@ class DistributedConfig:
     """Slave: stale commands for longer than this [s] return the arm to rest."""
     fade_time: float = 0.5
     """Master: time for the displayed forces to fade out (or back in) without feedback [s]."""
-    master_poll_rate: float = 1250.0
-    """Rate at which the master's receiver handles and delivers messages [Hz] (every second
-    2.5 kHz tick: no extra simulator steps)."""
+    master_poll_rate: float = 2500.0
+    """Rate at which the master's receiver handles and delivers messages [Hz] (every 2.5 kHz
+    tick: no extra simulator steps)."""
     slave_poll_rate: float = 2000.0
     """The same on the slave (four per 2 ms plant step)."""
+    master_pacing: str = "spin"
+    """Master: how its 2.5 kHz loop keeps to the wall clock: "spin" (``SpinPacer``: busy-waits
+    for each tick, one core) or "sleep" (Drake's ``Simulator.set_target_realtime_rate(1)``,
+    which sleeps between ticks). The slave always sleeps."""
+    cpu: int = -1
+    """Run the program on this CPU only (Linux ``sched_setaffinity``; -1: wherever the OS puts
+    it). Master and slave on one machine: give each its own."""
     late_threshold: float = 0.002
     """A tick later than this [s] counts as late."""
     log_period: float = 0.01
@@ -124,6 +137,8 @@ class DistributedConfig:
             require_positive(name, getattr(self, name))
         require_nonnegative("rest_timeout", self.rest_timeout)
         require_choice("channel", self.channel, DISTRIBUTED_CHANNELS)
+        require_choice("master_pacing", self.master_pacing, PACINGS)
+        require_int("cpu", self.cpu, -1)
         require_choice("operator", self.operator, OPERATORS)
         require_int("meshcat_port", self.meshcat_port, 0, 65535)
         require_str("haptoct", self.haptoct)
@@ -192,6 +207,9 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     wall clock; returns (times, {name: (T, n) samples}, wall time, waited, realtime statistics,
     link statistics)."""
     loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()}
+    spin = side == "master" and config.master_pacing == "spin"
+    if spin:
+        builder.AddNamedSystem("spin_pacer", SpinPacer(rate))  # before the monitor: it times the paced tick
     monitor = builder.AddNamedSystem("tick_monitor", TickMonitor(rate, config.late_threshold))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -205,8 +223,10 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
     try:
         paced = copy.copy(teleop.simulator_config)
-        paced.target_realtime_rate = 1.0
-        stats = run_diagram(diagram, teleop.duration, paced, context=context, progress=_Progress(side, receiver, stream))
+        paced.target_realtime_rate = 0.0 if spin else 1.0
+        with one_blas_thread():
+            stats = run_diagram(diagram, teleop.duration, paced, context=context,
+                                progress=_Progress(side, receiver, stream))
     finally:
         gc.unfreeze()
     realtime = monitor.statistics()
@@ -335,8 +355,23 @@ def run_slave(config=None, key=None, stream=None):
     return _round(summary), signals, times
 
 
+def pin_to_cpu(cpu):
+    """Restrict this process to CPU ``cpu`` (one of those it may use); -1 leaves it alone."""
+    require_int("cpu", cpu, -1)
+    if cpu < 0:
+        return
+    if not hasattr(os, "sched_setaffinity"):
+        raise ValueError("cpu: pinning a program to a CPU needs Linux (os.sched_setaffinity)")
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu not in allowed:
+        raise ValueError(f"cpu must be one of the CPUs this process may use {allowed}, got {cpu}")
+    os.sched_setaffinity(0, {cpu})
+
+
 def run_side(side, config=None, key=None, stream=None):
-    """``run_master`` or ``run_slave`` by name (one of ``SIDES``)."""
+    """``run_master`` or ``run_slave`` by name (one of ``SIDES``), on ``config.cpu``."""
     require_choice("side", side, SIDES)
+    config = DistributedConfig() if config is None else config
+    pin_to_cpu(config.cpu)
     return (run_master if side == "master" else run_slave)(config, key, stream)
 
