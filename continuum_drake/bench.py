@@ -316,6 +316,45 @@ def _mujoco_run(mj_model, tau, step_time, duration, log_times, h):
     return np.array(samples), time.perf_counter() - start
 
 
+def _internal_plant_derivative_s(plant, states):
+    """Seconds per call of ``PccPlant``'s internal MultibodyPlant: set [q, v], evaluate the
+    time derivatives (C++ from Python; its applied forces as last set)."""
+    internal, context = plant._plant, plant._plant.CreateDefaultContext()
+    internal.get_applied_generalized_force_input_port().FixValue(context, np.zeros(internal.num_velocities()))
+    counter = iter(range(10**9))
+
+    def call():
+        internal.SetPositionsAndVelocities(context, states[next(counter) % len(states)])
+        internal.EvalTimeDerivatives(context)
+
+    return time_per_call(call)
+
+
+def _empty_python_derivative_s(size):
+    """Seconds per ``EvalTimeDerivatives`` of a Python LeafSystem with ``size`` continuous states
+    whose ``DoCalcTimeDerivatives`` does nothing (state set before each call)."""
+    from pydrake.systems.framework import LeafSystem
+
+    class Empty(LeafSystem):
+        def __init__(self):
+            LeafSystem.__init__(self)
+            self.DeclareContinuousState(size)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            pass
+
+    system = Empty()
+    context = system.CreateDefaultContext()
+    states = [np.full(size, float(k)) for k in range(64)]
+    counter = iter(range(10**9))
+
+    def call():
+        context.SetContinuousState(states[next(counter) % len(states)])
+        system.EvalTimeDerivatives(context)
+
+    return time_per_call(call)
+
+
 def bench_mujoco():
     """``PccPlant`` against MuJoCo on the same robot (``multibody.to_mjcf``), same process:
     one continuous-time derivative of experiment 4's 8-DoF plant against ``mj_forward``, and
@@ -359,6 +398,7 @@ def bench_mujoco():
         mujoco.mj_forward(mj_model, mj_data)
 
     pcc_us, mj_us = 1e6 * time_per_call(derivative), 1e6 * time_per_call(forward)
+    floor_us = 1e6 * (_internal_plant_derivative_s(plant, states) + _empty_python_derivative_s(2 * model.nq))
 
     reference = SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.01)
     _, t_ref, x_ref, _ = run_experiment(experiment, simulator_config=reference)
@@ -380,7 +420,11 @@ def bench_mujoco():
             break
     results = [result("pcc_derivative_us", pcc_us, "us",
                       f"PccPlant (multibody) EvalTimeDerivatives, 8 DoF; ratio over MuJoCo mj_forward "
-                      f"({mj_us:.1f} us); target <= 10", pcc_us / mj_us)]
+                      f"({mj_us:.1f} us); target <= 10", pcc_us / mj_us),
+               result("pcc_derivative_floor_us", floor_us, "us",
+                      "what any Python PccPlant over MultibodyPlant pays: the internal plant's own "
+                      "EvalTimeDerivatives with its state set, plus a Python LeafSystem whose derivative does "
+                      "nothing; ratio: PccPlant's derivative over it", pcc_us / floor_us)]
     if matched is not None:
         h, error, mj_rtf = matched
         results.append(result("pcc_rtf_vs_mujoco_matched", pcc_rtf / mj_rtf, "ratio",
