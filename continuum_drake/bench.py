@@ -143,7 +143,8 @@ def bench_pcc():
         diagram, logger = build_experiment_diagram(model3, every_section_step(model3, 1.0, 2.0))
         best3 = max(best3, simulate(diagram, logger, 20.0)[2]["real_time_factor"])
     return [
-        result("pcc_rtf_2section", pcc["real_time_factor"], "sim s / wall s", f"target >= 20; {settings}"),
+        result("pcc_rtf_2section", pcc["real_time_factor"], "sim s / wall s",
+               f"target >= 20; {settings}; {pcc['steps']} integrator steps over the 20 s"),
         result("pcc_rtf_2section_max_error_rad", error, "rad",
                "max |q - q_ref| over the trajectory; reference runge_kutta3 accuracy 1e-8"),
         result("pcc_rtf_2section_vs_multibody", pcc["real_time_factor"] / mbp["real_time_factor"], "ratio",

@@ -191,6 +191,7 @@ def measure_contact_point(config, command, normal=(0.0, 1.0), delta=0.01, settle
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+    from scipy.integrate import trapezoid
 
     from continuum_drake.teleop import AddOctArmSlave
 
@@ -226,5 +227,5 @@ def measure_contact_point(config, command, normal=(0.0, 1.0), delta=0.01, settle
     kappa = float(np.clip(1.0 - reached[-1] / delta, 0.0, 1.0))
     tau = 0.0
     if abs(reached[-1]) > 1e-3 * delta:
-        tau = float(max(0.0, np.trapezoid(1.0 - reached / reached[-1], times[step])))
+        tau = float(max(0.0, trapezoid(1.0 - reached / reached[-1], times[step])))
     return ContactPoint(normal=point.normal, kappa=kappa, slave_time_constant=tau)

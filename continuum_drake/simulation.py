@@ -92,7 +92,7 @@ def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, p
     ``set_initial(diagram, context)`` edits the initial context before ``Initialize``;
     ``progress(t, duration)`` is called every ``interval`` simulated seconds and at the end;
     ``stop(simulator) -> bool`` is checked at the same times and ends the run early when True.
-    ``context``: simulate this context (default: a new one). ``dense_output``: record the
+    ``context``: simulate this context from its time (default: a new one). ``dense_output``: record the
     continuous state and its derivative at every step (a Simulator monitor) and interpolate
     them (``RunStats.dense_output``): sampling that needs no periodic logger, whose publish
     events would each end an integrator step. (Drake's own ``StartDenseIntegration`` can abort
@@ -103,7 +103,9 @@ def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, p
     require_positive("duration", duration)
     require_positive("interval", interval)
     simulator = Simulator(diagram) if context is None else Simulator(diagram, context)
+    start_time = simulator.get_context().get_time()
     ApplySimulatorConfig(SimulatorConfig() if simulator_config is None else simulator_config, simulator)
+    simulator.get_mutable_context().SetTime(start_time)  # ApplySimulatorConfig sets the time to 0
     if set_initial is not None:
         set_initial(diagram, simulator.get_mutable_context())
     with one_blas_thread() if simulator.get_target_realtime_rate() > 0 else contextlib.nullcontext():

@@ -1,7 +1,8 @@
 """How the distributed programs keep to the wall clock: ``SpinPacer`` never lets a tick run
-early, ``pin_to_cpu`` restricts the process, and bad settings name the field."""
+early, ``pinned_to_cpu`` restricts every thread, and bad settings name the field."""
 
 import os
+import threading
 import time
 
 import numpy as np
@@ -10,7 +11,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from continuum_drake.distributed import SpinPacer, TickMonitor
-from continuum_drake.experiments.distributed import DistributedConfig, pin_to_cpu
+from continuum_drake.experiments.distributed import DistributedConfig, pinned_to_cpu
 
 
 def test_the_spin_pacer_holds_every_tick_to_the_wall_clock():
@@ -28,17 +29,31 @@ def test_the_spin_pacer_holds_every_tick_to_the_wall_clock():
         SpinPacer(0.0)
 
 
-def test_pinning_restricts_the_process_to_one_cpu():
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="CPU affinity is Linux's")
+def test_pinning_restricts_every_thread_and_restores_them():
     allowed = os.sched_getaffinity(0)
+    started, release = threading.Event(), threading.Event()
+
+    def worker():  # a thread that exists before the pinning, as BLAS and LCM threads do
+        started.set()
+        release.wait(10)
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    started.wait(10)
     try:
-        pin_to_cpu(min(allowed))
-        assert os.sched_getaffinity(0) == {min(allowed)}
-        pin_to_cpu(-1)  # leaves it alone
-        assert os.sched_getaffinity(0) == {min(allowed)}
+        with pinned_to_cpu(min(allowed)):
+            assert all(os.sched_getaffinity(tid) == {min(allowed)} for tid in map(int, os.listdir("/proc/self/task")))
+            assert os.sched_getaffinity(thread.native_id) == {min(allowed)}
+        assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(thread.native_id) == allowed
+        with pinned_to_cpu(-1):  # leaves them alone
+            assert os.sched_getaffinity(0) == allowed
     finally:
-        os.sched_setaffinity(0, allowed)
+        release.set()
+        thread.join()
     with pytest.raises(ValueError, match="cpu must be one of"):
-        pin_to_cpu(max(allowed) + 1000)
+        with pinned_to_cpu(max(allowed) + 1000):
+            pass
 
 
 def test_bad_pacing_settings_name_the_field():

@@ -61,9 +61,12 @@ def test_the_slave_reports_its_shortfall_through_a_first_order_lag():
     first = d % L + 1  # the tick after a packet arrived: held stays for L ticks
     for k in range(first, first + L - 1):
         x = linear.step(x, k)
-    expected = (1 - kappa) * (1 - np.exp(-(L - 1) * H / tau))
-    assert x[r] == pytest.approx(expected, rel=1e-9)
-    assert 1.0 - x[r] > kappa  # short of its command by more than at rest
+    fade = np.exp(-H / tau)
+    assert x[r] == pytest.approx((1 - kappa) * (1 - fade ** (L - 1)), rel=1e-9)
+    # The back link sent at tick L (inside the loop) what the slave reported then: command - r.
+    sent = linear.blocks["back_packets"].start
+    assert x[sent] == pytest.approx(1 - (1 - kappa) * (1 - fade ** (L - first + 1)), rel=1e-9)
+    assert x[sent] > kappa  # short of its command by more than at rest
 
 
 def test_a_slow_slave_lowers_the_critical_gain():
@@ -115,6 +118,7 @@ def test_the_stability_script_writes_its_figure_and_summary(tmp_path):
     point = check["delays"]["0.5"]
     assert 0.1 < point["kappa"] < 0.4 and 0.02 < point["slave_time_constant_s"] < 0.2
     half, twice = point["runs"]
+    assert max(half["max_cable_force_N"], twice["max_cable_force_N"]) < 100.0  # the lifted 1000 N limit is far
     assert half["stable_linear"] and half["stable_nonlinear"] and half["envelope_rate_nonlinear"] < -0.3
     assert not twice["stable_linear"] and not twice["stable_nonlinear"] and twice["envelope_rate_nonlinear"] > 0.2
     assert check["verdicts_agree"]

@@ -30,6 +30,8 @@ def run_probe(rate):
 
 def test_paced_runs_use_one_blas_thread_and_restore_the_count():
     before = blas_threads()
+    if before == 1:
+        pytest.skip("numpy's BLAS already runs one thread here (OPENBLAS_NUM_THREADS=1?)")
     with one_blas_thread():
         assert blas_threads() == 1
     assert blas_threads() == before
@@ -78,3 +80,19 @@ def test_the_step_experiments_sample_the_dense_output_every_log_period():
     assert np.allclose(np.diff(times), LOG_PERIOD) and times[-1] == pytest.approx(2.0)
     assert states.shape == (len(times), 2 * model.nq) and np.all(np.isfinite(states))
     assert stats["steps"] < 0.5 * len(times)  # the samples do not end integrator steps
+
+
+def test_a_given_context_runs_on_from_its_own_time():
+    # Drake's ApplySimulatorConfig sets the context's time to 0; run_diagram keeps it.
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
+    builder = DiagramBuilder()
+    integrator = builder.AddSystem(Integrator(1))
+    builder.Connect(builder.AddSystem(ConstantVectorSource([1.0])).get_output_port(), integrator.get_input_port())
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    context.SetTime(5.0)
+    context.SetContinuousState([3.0])
+    run = run_diagram(diagram, 5.5, SimulatorConfig(), context=context)
+    assert run.simulator.get_context().get_time() == pytest.approx(5.5)
+    assert run.simulator.get_context().get_continuous_state_vector().GetAtIndex(0) == pytest.approx(3.5)

@@ -10,6 +10,7 @@ returns a summary: the in-process experiment's figures that its side can compute
 real-time figures (tick lateness, messages, transport latency).
 """
 
+import contextlib
 import copy
 import gc
 import math
@@ -89,9 +90,9 @@ class DistributedConfig:
     """Slave: stale commands for longer than this [s] return the arm to rest."""
     fade_time: float = 0.5
     """Master: time for the displayed forces to fade out (or back in) without feedback [s]."""
-    master_poll_rate: float = 2500.0
-    """Rate at which the master's receiver handles and delivers messages [Hz] (every 2.5 kHz
-    tick: no extra simulator steps)."""
+    master_poll_rate: float = 1250.0
+    """Rate at which the master's receiver handles and delivers messages [Hz] (every second
+    2.5 kHz tick: no extra simulator steps)."""
     slave_poll_rate: float = 2000.0
     """The same on the slave (four per 2 ms plant step)."""
     master_pacing: str = "spin"
@@ -355,23 +356,41 @@ def run_slave(config=None, key=None, stream=None):
     return _round(summary), signals, times
 
 
-def pin_to_cpu(cpu):
-    """Restrict this process to CPU ``cpu`` (one of those it may use); -1 leaves it alone."""
+def _threads():
+    """The ids of this process's threads (Linux: /proc/self/task)."""
+    return [int(tid) for tid in os.listdir("/proc/self/task")]
+
+
+@contextlib.contextmanager
+def pinned_to_cpu(cpu):
+    """Inside it, every thread of this process (those there already: BLAS workers, LCM's)
+    runs on CPU ``cpu`` only (one of those the process may use); -1 leaves them alone. The
+    previous CPUs are restored after."""
     require_int("cpu", cpu, -1)
     if cpu < 0:
+        yield
         return
-    if not hasattr(os, "sched_setaffinity"):
+    if not hasattr(os, "sched_setaffinity") or not os.path.isdir("/proc/self/task"):
         raise ValueError("cpu: pinning a program to a CPU needs Linux (os.sched_setaffinity)")
-    allowed = sorted(os.sched_getaffinity(0))
+    allowed = os.sched_getaffinity(0)
     if cpu not in allowed:
-        raise ValueError(f"cpu must be one of the CPUs this process may use {allowed}, got {cpu}")
-    os.sched_setaffinity(0, {cpu})
+        raise ValueError(f"cpu must be one of the CPUs this process may use {sorted(allowed)}, got {cpu}")
+    for tid in _threads():
+        os.sched_setaffinity(tid, {cpu})
+    try:
+        yield
+    finally:
+        for tid in _threads():
+            try:
+                os.sched_setaffinity(tid, allowed)
+            except OSError:  # a thread that ended meanwhile
+                pass
 
 
 def run_side(side, config=None, key=None, stream=None):
     """``run_master`` or ``run_slave`` by name (one of ``SIDES``), on ``config.cpu``."""
     require_choice("side", side, SIDES)
     config = DistributedConfig() if config is None else config
-    pin_to_cpu(config.cpu)
-    return (run_master if side == "master" else run_slave)(config, key, stream)
+    with pinned_to_cpu(config.cpu):
+        return (run_master if side == "master" else run_slave)(config, key, stream)
 

@@ -12,17 +12,17 @@ has three phases, each a run of the same loop, continued from the previous one's
 3. per tested gain g (``perturbation_check``): the tolerance is set so that the correction is
    unchanged at the switch (the operating point stays put), the master's distal bend is
    perturbed by ``PERTURBATION``, and the deviation's envelope growth rate is compared with the
-   linear model's sigma.
+   linear model's sigma (the largest displayed force is reported: it stays far below the lifted
+   limit).
 
 The check sees the loop the linear model describes, so the limits that model lacks are lifted:
 the encoder is not quantized, the offset moves at up to 100 rad/s, and the force (1000 N) and drift
-(1 rad) limits are never reached.
+(1 rad) limits lie far above what the runs reach (``max_cable_force_N`` reports the force).
 """
 
 from dataclasses import dataclass, replace
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -32,6 +32,7 @@ from continuum_drake.model_mediated_stability import (ContactPoint, critical_dri
                                                       measure_contact_point)
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE
+from continuum_drake.simulation import run_diagram
 from continuum_drake.teleop import MakeTeleoperation, SweepIntent
 from continuum_drake.teleop.config import TeleopConfig
 from continuum_drake.validation import require, require_instance, require_positive
@@ -43,9 +44,10 @@ LINK_TICKS = 96
 PERTURBATION = 3e-4
 """The master's distal v is displaced by this much [rad] when the tested gain comes in."""
 LINEAR_RANGE = 10.0
-"""The growth rate is fitted while the deviation's envelope stays within a factor of this of
-the perturbation (above it the loop leaves the linear range, below it nears the integrator's
-noise)."""
+"""The growth rate is fitted while the deviation's envelope stays below this many perturbations
+(above, the loop leaves the linear range) and above ``NOISE_FLOOR`` perturbations."""
+NOISE_FLOOR = 0.01
+"""Below this many perturbations the envelope nears the integrator's noise."""
 SETTLING_GAIN = 0.25
 """Phase 2's drift gain, as a fraction of the critical one."""
 ENGAGED_MARGIN = 0.03
@@ -73,12 +75,15 @@ def press_config(delay, drift_gain=None, duration=16.0, rate=HAPTIC_RATE / LINK_
 @dataclass
 class LoopRun:
     """One phase: the loop (``MakeTeleoperation``), its context at the end, and the master
-    configuration (T, 3N) at ``times`` [s]."""
+    configuration (T, 3N) and displayed cable forces (T, 3N) [N] at ``times`` [s]; the
+    ``simulator`` owns the context."""
 
     loop: object
     context: object
     times: np.ndarray
     master: np.ndarray
+    cable_forces: np.ndarray
+    simulator: object
 
     def evaluate(self, system_name, port_name):
         """The value of input or output port ``port_name`` of subsystem ``system_name`` at the end."""
@@ -89,16 +94,17 @@ class LoopRun:
 
 
 def run_loop(config, duration, start=None, perturbation=None, log_period=0.01):
-    """Run ``MakeTeleoperation(config)`` for ``duration`` [s], from t = 0 or from the end of the
-    ``LoopRun`` ``start`` (same loop structure), with the master's configuration offset by
-    ``perturbation`` (3N) at the start. Returns a ``LoopRun``."""
+    """Run ``MakeTeleoperation(config)`` with ``config.simulator_config`` for ``duration`` [s],
+    from t = 0 or from the end of the ``LoopRun`` ``start`` (same loop structure), with the
+    master's configuration offset by ``perturbation`` (3N) at the start. Returns a ``LoopRun``."""
     require_instance("config", config, TeleopConfig)
     require_positive("duration", duration)
     builder = DiagramBuilder()
     loop = builder.AddNamedSystem("teleoperation", MakeTeleoperation(config))
-    logger = LogVectorOutput(loop.GetOutputPort("master_configuration"), builder, log_period)
-    simulator = Simulator(builder.Build())
-    root = simulator.get_mutable_context()
+    loggers = [LogVectorOutput(loop.GetOutputPort(name), builder, log_period)
+               for name in ("master_configuration", "cable_forces")]
+    diagram = builder.Build()
+    root = diagram.CreateDefaultContext()
     context = loop.GetMyMutableContextFromRoot(root)
     if start is not None:
         root.SetTime(start.context.get_time())
@@ -108,10 +114,12 @@ def run_loop(config, duration, start=None, perturbation=None, log_period=0.01):
         device_context = loop.GetMutableSubsystemContext(device, context)
         device.set_configuration(device_context, device.GetOutputPort("configuration").Eval(device_context)
                                  + np.asarray(perturbation, dtype=float))
-    simulator.Initialize()
-    simulator.AdvanceTo(root.get_time() + duration)
-    log = logger.FindLog(root)
-    return LoopRun(loop, context, log.sample_times(), log.data().T)
+    run = run_diagram(diagram, root.get_time() + duration, config.simulator_config, context=root,
+                      interval=duration)
+    end = run.simulator.get_context()
+    master, forces = (logger.FindLog(end) for logger in loggers)
+    return LoopRun(loop, loop.GetMyContextFromRoot(end), master.sample_times(), master.data().T, forces.data().T,
+                   run.simulator)
 
 
 @dataclass
@@ -152,22 +160,25 @@ def settle_press(delay, settle=None):
 
 def perturbation_check(press, factor, duration=None, perturbation=PERTURBATION):
     """Phase 3: from ``press`` (``SettledPress``), the drift gain ``factor`` times the critical
-    one, the master perturbed; the envelope (windows of one round trip, at least 1 s) growth
+    one, the master perturbed; the envelope (windows of one round trip, at least 0.25 s) growth
     rates of the linear model and of the nonlinear loop over ``duration`` [s] (default: 16 s or
-    six round trips), each fitted up to the first window outside ``LINEAR_RANGE``.
-    Returns a dict (the keys of ``analysis.validate_point``, plus factor, drift_gain, window_s
-    and fit_stop_s)."""
+    six round trips), each fitted up to the first window outside ``LINEAR_RANGE`` or ``NOISE_FLOOR``.
+    Returns a dict (the keys of ``analysis.validate_point``, plus factor, drift_gain, window_s,
+    fit_stop_s and max_cable_force_N, the largest displayed force)."""
     require_instance("press", press, SettledPress)
     require_positive("factor", factor)
     require_positive("perturbation", perturbation)
-    window = max(1.0, 2.0 * press.config.master_to_slave.delay)
+    window = max(0.25, 2.0 * press.config.master_to_slave.delay)
     duration = max(16.0, 6.0 * window) if duration is None else duration
     require("duration", duration, lambda x: x >= 3.0 * window, f"at least three windows ({3 * window:g} s)")
     gain = factor * press.critical
     # The same correction g (lag - tolerance) at the switch: the operating point stays put.
     tolerance = press.lag - press.gain * (press.lag - press.tolerance) / gain
+    if tolerance < 0:
+        raise ValueError(f"factor {factor} is too small: no tolerance keeps the settled correction "
+                         f"(it needs a drift gain of at least {press.gain * (press.lag - press.tolerance) / press.lag:.3g})")
     config = replace(press.config, model_renderer=replace(press.config.model_renderer, drift_gain=gain,
-                                                          drift_tolerance=max(0.0, tolerance)))
+                                                          drift_tolerance=tolerance))
     offset = np.zeros(press.run.master.shape[1])
     offset[3 * DISTAL + 1] = perturbation
     reference = press.run.master[-1]
@@ -178,14 +189,18 @@ def perturbation_check(press, factor, duration=None, perturbation=PERTURBATION):
     t_lin, d_lin = linear_response(linear, offset, duration)
     sigma = linear.growth_rate()
 
-    def rate(t, d):  # fitted over the small deviations, at least three windows
+    def rate(t, d):  # fitted over the windows before the first outside LINEAR_RANGE
         centres, peaks = envelope(t, d, window)
-        past = np.flatnonzero((peaks > LINEAR_RANGE * perturbation) | (peaks < perturbation / LINEAR_RANGE))
-        stop = centres[max(2, past[0])] if past.size else centres[-1]
+        outside = np.flatnonzero((peaks > LINEAR_RANGE * perturbation) | (peaks < NOISE_FLOOR * perturbation))
+        inside = outside[0] if outside.size else len(peaks)
+        if inside < 3:
+            raise ValueError(f"the deviation leaves the linear range within {inside} window(s) of {window:g} s")
+        stop = centres[inside - 1]
         return measured_growth_rate(t, d, 0.0, stop, window), float(stop)
 
     measured, stop = rate(times, deviation)
     return {"factor": factor, "drift_gain": gain, "window_s": window, "fit_stop_s": stop, "sigma_linear": sigma,
+            "max_cable_force_N": float(run.cable_forces.max()),
             "envelope_rate_linear": rate(t_lin, d_lin)[0],
             "envelope_rate_nonlinear": measured, "stable_linear": sigma < 0, "stable_nonlinear": measured < 0,
             "times": times, "deviation_nonlinear": deviation, "deviation_linear": d_lin[: len(times)]}

@@ -164,7 +164,8 @@ def simulate(diagram, logger, duration=DEFAULT_DURATION, simulator_config=None, 
     ``simulator_config`` (default ``pcc.default_simulator_config()``); returns (times, states,
     stats): the state every LOG_PERIOD from the run's dense output (cubic Hermite between
     steps, ``run_diagram``; also put into ``logger``'s log), and stats with the wall time, integrator
-    counts and the real-time factor, the sampling included."""
+    counts (the dense output's one derivative per step not among them) and the real-time factor,
+    the sampling included."""
     require_positive("duration", duration)
     config = default_simulator_config() if simulator_config is None else simulator_config
     if not isinstance(config, SimulatorConfig):
@@ -178,16 +179,15 @@ def simulate(diagram, logger, duration=DEFAULT_DURATION, simulator_config=None, 
             x[: len(q0)] = q0
             plant_context.SetContinuousState(x)
 
+    if diagram.num_continuous_states() != logger.get_input_port().size():
+        raise ValueError(f"simulate needs a diagram whose continuous state is the logged state "
+                         f"({diagram.num_continuous_states()} != {logger.get_input_port().size()})")
     run = run_diagram(diagram, duration, config, set_initial=set_initial, progress=progress,
                       interval=duration if progress is None else 1.0, dense_output=True)
     integrator = run.simulator.get_integrator()
     start = time.perf_counter()
-    times = np.arange(0.0, duration + 0.5 * LOG_PERIOD, LOG_PERIOD)
-    times = times[times <= duration]
-    states = run.dense_output(times)
-    if states.shape[1] != logger.get_input_port().size():
-        raise ValueError(f"simulate needs a diagram whose continuous state is the logged state "
-                         f"({states.shape[1]} != {logger.get_input_port().size()})")
+    times = LOG_PERIOD * np.arange(math.floor(duration / LOG_PERIOD + 1e-9) + 1)  # the end too, when on the grid
+    states = run.dense_output(np.minimum(times, run.simulated))
     log = logger.FindMutableLog(run.simulator.get_mutable_context())
     for t, x in zip(times, states):
         log.AddData(t, x)
