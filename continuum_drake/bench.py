@@ -636,6 +636,8 @@ def bench_distributed(duration=60.0):
 
         def start(side, length):  # each on its own CPU where there are two
             pin = ["--cpu", str(cpus[-1] if side == "master" else cpus[0])] if len(cpus) > 1 else []
+            if side == "master":
+                pin += ["--pacing", "spin"]
             return subprocess.Popen([sys.executable, "-m", "continuum_drake.cli", side, "--lcm-url", url,
                                      "--session", str(os.getpid()), "--delay", "0.1", "--duration", str(length),
                                      "--summary", os.path.join(tmp, f"{side}.json")] + pin, env=env,

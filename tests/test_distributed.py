@@ -75,7 +75,8 @@ def session(tmp_path):
 
 
 def test_experiment_3_across_two_processes_feels_the_obstacle(session):
-    master = session.start("master", "master", 20)  # the master first: the order does not matter
+    # The master first (the order does not matter), spinning to its ticks (--pacing spin).
+    master = session.start("master", "master", 20, "--pacing", "spin")
     time.sleep(1.0)
     slave = session.start("slave", "slave", 21)
     assert session.finish(master) == 0

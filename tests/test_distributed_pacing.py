@@ -61,4 +61,4 @@ def test_bad_pacing_settings_name_the_field():
         DistributedConfig(master_pacing="nap")
     with pytest.raises(ValueError, match="cpu"):
         DistributedConfig(cpu=-2)
-    assert DistributedConfig().master_pacing == "spin"
+    assert DistributedConfig().master_pacing == "sleep"  # Drake's pacing unless asked: spinning takes a core

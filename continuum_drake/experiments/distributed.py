@@ -95,10 +95,11 @@ class DistributedConfig:
     2.5 kHz tick: no extra simulator steps)."""
     slave_poll_rate: float = 2000.0
     """The same on the slave (four per 2 ms plant step)."""
-    master_pacing: str = "spin"
-    """Master: how its 2.5 kHz loop keeps to the wall clock: "spin" (``SpinPacer``: busy-waits
-    for each tick, one core) or "sleep" (Drake's ``Simulator.set_target_realtime_rate(1)``,
-    which sleeps between ticks). The slave always sleeps."""
+    master_pacing: str = "sleep"
+    """Master: how its 2.5 kHz loop keeps to the wall clock: "sleep" (Drake's
+    ``Simulator.set_target_realtime_rate(1)``, which sleeps between ticks) or "spin"
+    (``SpinPacer``: busy-waits for each tick; far less late, but it takes a core of its own, so
+    use it where the slave and everything else have another). The slave always sleeps."""
     cpu: int = -1
     """Run the program on this CPU only (Linux ``sched_setaffinity``; -1: wherever the OS puts
     it). Master and slave on one machine: give each its own."""
