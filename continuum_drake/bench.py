@@ -666,7 +666,7 @@ def bench_distributed(duration=60.0):
                f"sleeping to the same schedule alone: {baseline:.5f}; target <= 0.001"),
         result("sleep_pacing_tick_cpu_us", sleeping, "us",
                f"CPU per 2.5 kHz tick of a small numpy tick paced by Drake's sleeping simulator; ratio over "
-               f"the same tick unpaced ({unpaced:.0f} us): why the master spins (SpinPacer)", sleeping / unpaced),
+               f"the same tick unpaced ({unpaced:.0f} us): why the benchmark spins the master (--pacing spin)", sleeping / unpaced),
         result("distributed_transport_latency_p99_ms", transport, "ms",
                f"loopback, p99 of both directions (master {m['transport_latency_p99_ms']:.2f}, slave "
                f"{s['transport_latency_p99_ms']:.2f}; includes up to one polling period); target <= 2"),
