@@ -147,18 +147,25 @@ def _shared_clock():
     return holder, (lambda: holder["context"].get_time() if "context" in holder else 0.0)
 
 
+def _emulated_haptoct(port, duration, schedule=None):
+    """(builder, emulator, holder, config): experiment 1's emulated HaptOct on ``port``, its
+    firmware on the simulation's clock (set ``holder["context"]`` to the root context)."""
+    holder, clock = _shared_clock()
+    config = experiment_config("max_length", duration=duration)
+    builder = DiagramBuilder()
+    endpoint = DeviceEndpoint(port, DEVICE_HAPTOCT, config.haptic_rate, schedule=schedule)
+    emulator = AddHaptOctEmulator(builder, config, endpoint)
+    emulator.firmware.loop.clock = clock
+    return builder, emulator, holder, config
+
+
 def test_haptoct_serial_reads_the_emulated_device_and_its_firmware_renders_the_error(port):
     """One diagram: the emulated HaptOct (moved by experiment 1's operator) and, across the pty,
     the PC's driver sending a constant slave error on one cable."""
-    holder, clock = _shared_clock()
-    config = experiment_config("max_length", duration=2.0)
-    builder = DiagramBuilder()
-    endpoint = DeviceEndpoint(port, DEVICE_HAPTOCT, config.haptic_rate)
-    emulator = AddHaptOctEmulator(builder, config, endpoint)
-    emulator.firmware.loop.clock = clock
+    builder, emulator, holder, config = _emulated_haptoct(port, 2.0)
     impedance = ImpedanceParams(C_e=450.0, C_de=0.0)
     driver = builder.AddNamedSystem("haptoct_serial", HaptOctSerial(port.path, impedance=impedance, rate=500.0,
-                                                                     clock=clock))
+                                                                     clock=emulator.firmware.loop.clock))
     error = np.zeros(9)
     error[1] = 0.004
     builder.Connect(builder.AddSystem(ConstantVectorSource(error)).get_output_port(0),
@@ -185,12 +192,7 @@ def test_haptoct_serial_reads_the_emulated_device_and_its_firmware_renders_the_e
 
 
 def test_firmware_motors_go_off_on_watchdog_and_driver_faults(port):
-    holder, clock = _shared_clock()
-    config = experiment_config("max_length", duration=1.0)
-    builder = DiagramBuilder()
-    endpoint = DeviceEndpoint(port, DEVICE_HAPTOCT, config.haptic_rate, schedule=FaultSchedule("driver@0.5:0.1"))
-    emulator = AddHaptOctEmulator(builder, config, endpoint)
-    emulator.firmware.loop.clock = clock
+    builder, emulator, holder, config = _emulated_haptoct(port, 1.0, FaultSchedule("driver@0.5:0.1"))
     simulator = Simulator(builder.Build())
     holder["context"] = context = simulator.get_mutable_context()
     firmware_context = emulator.firmware.GetMyContextFromRoot(context)
@@ -210,7 +212,7 @@ def test_firmware_motors_go_off_on_watchdog_and_driver_faults(port):
     assert run(0.45) > 3.0
     assert run(0.55) == 0.0 and client.faults & FAULT_DRIVER and client.errors.device_faults == 1
     assert run(0.8) > 3.0  # the fault cleared: the display ramps back at its rate limit
-    assert run(1.0, talk=False) == 0.0 and endpoint.faults & FAULT_WATCHDOG
+    assert run(1.0, talk=False) == 0.0 and emulator.firmware.endpoint.faults & FAULT_WATCHDOG
 
 
 def test_octarm_valves_command_the_emulated_regulators_and_read_the_muscles(port):
@@ -279,12 +281,7 @@ def test_drivers_reject_non_finite_inputs_naming_the_port(port):
 def test_a_commanded_extra_force_is_added_once_not_accumulated(port):
     """The wave and model-mediated channels add forces to the on-board impedance: 2 N on one cable
     with no slave error is displayed as 2 N."""
-    holder, clock = _shared_clock()
-    config = experiment_config("max_length", duration=1.0)
-    builder = DiagramBuilder()
-    endpoint = DeviceEndpoint(port, DEVICE_HAPTOCT, config.haptic_rate)
-    emulator = AddHaptOctEmulator(builder, config, endpoint)
-    emulator.firmware.loop.clock = clock
+    builder, emulator, holder, config = _emulated_haptoct(port, 1.0)
     simulator = Simulator(builder.Build())
     holder["context"] = context = simulator.get_mutable_context()
     client = DeviceClient(port.path, "haptoct", HAPTOCT_STATUS)
