@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import sys
 import time
 
@@ -585,6 +586,18 @@ def _sleep_loop_late_fraction(duration, period=0.0004, late=0.002):
     return float((lateness > late).mean())
 
 
+def _steal_s():
+    """{cpu: seconds} the hypervisor has taken from each CPU of this machine so far (Linux
+    /proc/stat's steal column; {} elsewhere): time a virtual machine's program cannot run."""
+    try:
+        with open("/proc/stat") as stream:
+            lines = [line.split() for line in stream if re.match(r"cpu\d+ ", line)]
+    except OSError:
+        return {}
+    hz = os.sysconf("SC_CLK_TCK")
+    return {int(f[0][3:]): int(f[8]) / hz for f in lines if len(f) > 8}
+
+
 def _paced_tick_cpu_us(paced, seconds=2.0, rate=2500.0):
     """CPU time per tick [us] of a diagram whose one LeafSystem has a 2.5 kHz publish event
     doing 60 small numpy products, run for ``seconds`` unpaced or paced by Drake's (sleeping)
@@ -643,6 +656,7 @@ def bench_distributed(duration=60.0):
                                      "--summary", os.path.join(tmp, f"{side}.json")] + pin, env=env,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
+        steal_before = _steal_s()
         slave, master = start("slave", duration + 1.0), start("master", duration)
         try:
             if master.wait(duration + 120) != 0 or slave.wait(60) != 0:
@@ -652,6 +666,7 @@ def bench_distributed(duration=60.0):
                 if process.poll() is None:
                     process.kill()
                     process.wait()
+        steal = {cpu: 1e3 * (_steal_s()[cpu] - before) for cpu, before in steal_before.items()}
         summaries = {}
         for side in ("master", "slave"):
             with open(os.path.join(tmp, f"{side}.json")) as stream:
@@ -663,7 +678,9 @@ def bench_distributed(duration=60.0):
                f"master 2.5 kHz ticks over {duration:g} s of experiment 3, slave beside it; target <= 1"),
         result("distributed_late_tick_fraction", m["late_tick_fraction"], "fraction",
                f"master ticks more than 2 ms late ({m['late_ticks']} of {m['ticks']}); a bare Python loop "
-               f"sleeping to the same schedule alone: {baseline:.5f}; target <= 0.001"),
+               f"sleeping to the same schedule alone: {baseline:.5f}; the hypervisor took "
+               f"{', '.join(f'{ms:.0f} ms of CPU {cpu}' for cpu, ms in steal.items()) or 'n/a'} meanwhile; "
+               f"target <= 0.001"),
         result("sleep_pacing_tick_cpu_us", sleeping, "us",
                f"CPU per 2.5 kHz tick of a small numpy tick paced by Drake's sleeping simulator; ratio over "
                f"the same tick unpaced ({unpaced:.0f} us): why the benchmark spins the master (--pacing spin)", sleeping / unpaced),

@@ -1,5 +1,6 @@
 """How the distributed programs keep to the wall clock: ``SpinPacer`` never lets a tick run
-early, ``pinned_to_cpu`` restricts every thread, and bad settings name the field."""
+early, ``pinned_to_cpu`` restricts every thread (or, for a spinning loop, keeps the others off
+its CPU), and bad settings name the field."""
 
 import os
 import threading
@@ -54,6 +55,30 @@ def test_pinning_restricts_every_thread_and_restores_them():
     with pytest.raises(ValueError, match="cpu must be one of"):
         with pinned_to_cpu(max(allowed) + 1000):
             pass
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs Linux and two CPUs")
+def test_a_spinning_loop_keeps_its_cpu_to_itself():
+    allowed = os.sched_getaffinity(0)
+    cpu = max(allowed)
+    started, release = threading.Event(), threading.Event()
+
+    def worker():  # stands for LCM's receive thread, started with the program
+        started.set()
+        release.wait(10)
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    started.wait(10)
+    try:
+        with pinned_to_cpu(cpu, alone=True):
+            assert os.sched_getaffinity(0) == {cpu}
+            assert os.sched_getaffinity(thread.native_id) == allowed - {cpu}
+        assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(thread.native_id) == allowed
+    finally:
+        release.set()
+        thread.join()
 
 
 def test_bad_pacing_settings_name_the_field():

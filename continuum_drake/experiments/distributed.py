@@ -17,6 +17,7 @@ import math
 import os
 import re
 import sys
+import threading
 import time
 from dataclasses import dataclass, replace
 from typing import Optional
@@ -101,8 +102,10 @@ class DistributedConfig:
     (``SpinPacer``: busy-waits for each tick; far less late, but it takes a core of its own, so
     use it where the slave and everything else have another). The slave always sleeps."""
     cpu: int = -1
-    """Run the program on this CPU only (Linux ``sched_setaffinity``; -1: wherever the OS puts
-    it). Master and slave on one machine: give each its own."""
+    """Run the program's real-time loop on this CPU only (Linux ``sched_setaffinity``; -1:
+    wherever the OS puts it; ``pinned_to_cpu``). Master and slave on one machine: give each its
+    own. A spinning master keeps its CPU to itself: its other threads (LCM's receive thread) run
+    on the remaining CPUs."""
     late_threshold: float = 0.002
     """A tick later than this [s] counts as late."""
     log_period: float = 0.01
@@ -226,7 +229,9 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     try:
         paced = copy.copy(teleop.simulator_config)
         paced.target_realtime_rate = 0.0 if spin else 1.0
-        with one_blas_thread():
+        # A spinning loop has its CPU to itself: LCM's receive thread would wait there for the
+        # spinner's time slice, milliseconds (docs/distributed.md).
+        with pinned_to_cpu(config.cpu, alone=spin), one_blas_thread():
             stats = run_diagram(diagram, teleop.duration, paced, context=context,
                                 progress=_Progress(side, receiver, stream))
     finally:
@@ -363,10 +368,12 @@ def _threads():
 
 
 @contextlib.contextmanager
-def pinned_to_cpu(cpu):
-    """Inside it, every thread of this process (those there already: BLAS workers, LCM's)
-    runs on CPU ``cpu`` only (one of those the process may use); -1 leaves them alone. The
-    previous CPUs are restored after."""
+def pinned_to_cpu(cpu, alone=False):
+    """Inside it, the calling thread runs on CPU ``cpu`` only (one of those the process may
+    use; -1 leaves every thread alone), and so do the process's other threads (BLAS workers,
+    LCM's receive thread), unless ``alone``: then they run on the process's other CPUs (where
+    there are any), so that none waits for a loop that spins on ``cpu``. The previous CPUs are
+    restored after."""
     require_int("cpu", cpu, -1)
     if cpu < 0:
         yield
@@ -376,8 +383,10 @@ def pinned_to_cpu(cpu):
     allowed = os.sched_getaffinity(0)
     if cpu not in allowed:
         raise ValueError(f"cpu must be one of the CPUs this process may use {sorted(allowed)}, got {cpu}")
+    others = (allowed - {cpu} if alone else set()) or {cpu}
+    caller = threading.get_native_id()
     for tid in _threads():
-        os.sched_setaffinity(tid, {cpu})
+        os.sched_setaffinity(tid, {cpu} if tid == caller else others)
     try:
         yield
     finally:
@@ -389,9 +398,8 @@ def pinned_to_cpu(cpu):
 
 
 def run_side(side, config=None, key=None, stream=None):
-    """``run_master`` or ``run_slave`` by name (one of ``SIDES``), on ``config.cpu``."""
+    """``run_master`` or ``run_slave`` by name (one of ``SIDES``)."""
     require_choice("side", side, SIDES)
     config = DistributedConfig() if config is None else config
-    with pinned_to_cpu(config.cpu):
-        return (run_master if side == "master" else run_slave)(config, key, stream)
+    return (run_master if side == "master" else run_slave)(config, key, stream)
 
