@@ -1,5 +1,5 @@
 """How the distributed programs keep to the wall clock: ``SpinPacer`` never lets a tick run
-early, ``pinned_to_cpu`` restricts every thread (or, for a spinning loop, keeps the others off
+early, ``CpuPinning`` restricts every thread (and, for a spinning loop, keeps the others off
 its CPU), and bad settings name the field."""
 
 import os
@@ -12,7 +12,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from continuum_drake.distributed import SpinPacer, TickMonitor
-from continuum_drake.experiments.distributed import DistributedConfig, pinned_to_cpu
+from continuum_drake.experiments.distributed import DistributedConfig, CpuPinning
 
 
 def test_the_spin_pacer_holds_every_tick_to_the_wall_clock():
@@ -43,17 +43,17 @@ def test_pinning_restricts_every_thread_and_restores_them():
     thread.start()
     started.wait(10)
     try:
-        with pinned_to_cpu(min(allowed)):
+        with CpuPinning(min(allowed)):
             assert all(os.sched_getaffinity(tid) == {min(allowed)} for tid in map(int, os.listdir("/proc/self/task")))
             assert os.sched_getaffinity(thread.native_id) == {min(allowed)}
         assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(thread.native_id) == allowed
-        with pinned_to_cpu(-1):  # leaves them alone
+        with CpuPinning(-1):  # leaves them alone
             assert os.sched_getaffinity(0) == allowed
     finally:
         release.set()
         thread.join()
     with pytest.raises(ValueError, match="cpu must be one of"):
-        with pinned_to_cpu(max(allowed) + 1000):
+        with CpuPinning(max(allowed) + 1000):
             pass
 
 
@@ -72,7 +72,9 @@ def test_a_spinning_loop_keeps_its_cpu_to_itself():
     thread.start()
     started.wait(10)
     try:
-        with pinned_to_cpu(cpu, alone=True):
+        with CpuPinning(cpu) as pinning:
+            assert os.sched_getaffinity(thread.native_id) == {cpu}
+            pinning.keep_cpu_to_caller()  # what a spinning master does before its run
             assert os.sched_getaffinity(0) == {cpu}
             assert os.sched_getaffinity(thread.native_id) == allowed - {cpu}
         assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(thread.native_id) == allowed

@@ -10,7 +10,6 @@ returns a summary: the in-process experiment's figures that its side can compute
 real-time figures (tick lateness, messages, transport latency).
 """
 
-import contextlib
 import copy
 import gc
 import math
@@ -102,10 +101,10 @@ class DistributedConfig:
     (``SpinPacer``: busy-waits for each tick; far less late, but it takes a core of its own, so
     use it where the slave and everything else have another). The slave always sleeps."""
     cpu: int = -1
-    """Run the program's real-time loop on this CPU only (Linux ``sched_setaffinity``; -1:
-    wherever the OS puts it; ``pinned_to_cpu``). Master and slave on one machine: give each its
-    own. A spinning master keeps its CPU to itself: its other threads (LCM's receive thread) run
-    on the remaining CPUs."""
+    """Run the program on this CPU only (Linux ``sched_setaffinity``, ``CpuPinning``; -1:
+    wherever the OS puts it). Master and slave on one machine: give each its own. A spinning
+    master keeps its CPU to itself during the run: its other threads (LCM's receive thread)
+    move to the remaining CPUs."""
     late_threshold: float = 0.002
     """A tick later than this [s] counts as late."""
     log_period: float = 0.01
@@ -207,9 +206,10 @@ class _Progress:
                           f"(rejected {c.rejected_total}, lost {c.lost})")
 
 
-def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, stream):
+def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, stream, pinning):
     """Log ``ports`` ({name: OutputPort}), wait for the peer, then run the diagram paced to the
-    wall clock; returns (times, {name: (T, n) samples}, wall time, waited, realtime statistics,
+    wall clock (a spinning master keeps the CPU of ``pinning``, a ``CpuPinning`` or None, to
+    itself); returns (times, {name: (T, n) samples}, wall time, waited, realtime statistics,
     link statistics)."""
     loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()}
     spin = side == "master" and config.master_pacing == "spin"
@@ -229,9 +229,10 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     try:
         paced = copy.copy(teleop.simulator_config)
         paced.target_realtime_rate = 0.0 if spin else 1.0
-        # A spinning loop has its CPU to itself: LCM's receive thread would wait there for the
-        # spinner's time slice, milliseconds (docs/distributed.md).
-        with pinned_to_cpu(config.cpu, alone=spin), one_blas_thread():
+        if spin and pinning is not None:
+            # LCM's receive thread would wait for the spinner's time slice there: milliseconds
+            pinning.keep_cpu_to_caller()
+        with one_blas_thread():
             stats = run_diagram(diagram, teleop.duration, paced, context=context,
                                 progress=_Progress(side, receiver, stream))
     finally:
@@ -257,9 +258,10 @@ def _round(summary):
     return {k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in summary.items()}
 
 
-def run_master(config=None, key=None, stream=None):
+def run_master(config=None, key=None, stream=None, pinning=None):
     """Run the master program of ``config`` (``DistributedConfig``) with the shared ``key``
-    (bytes or None); returns (summary dict, {signal: (T, n) array}, times [s])."""
+    (bytes or None), inside ``pinning`` (the ``CpuPinning`` it runs in, or None); returns
+    (summary dict, {signal: (T, n) array}, times [s])."""
     config = DistributedConfig() if config is None else config
     stream = sys.stderr if stream is None else stream
     teleop = config.teleop_config()
@@ -308,7 +310,7 @@ def run_master(config=None, key=None, stream=None):
             wait_for_devices([device], config.wait_timeout, stream)
         times, signals, wall, waited, realtime, links = _run("master", builder, ports, receiver,
                                                              channel.command_encoder, lcm, teleop.haptic_rate, config,
-                                                             teleop, stream)
+                                                             teleop, stream, pinning)
     finally:
         if device is not None:
             device.close()
@@ -323,9 +325,9 @@ def run_master(config=None, key=None, stream=None):
     return _round(summary), signals, times
 
 
-def run_slave(config=None, key=None, stream=None):
-    """Run the slave program of ``config`` (``DistributedConfig``) with the shared ``key``;
-    returns (summary dict, {signal: (T, n) array}, times [s])."""
+def run_slave(config=None, key=None, stream=None, pinning=None):
+    """Run the slave program of ``config`` (``DistributedConfig``) with the shared ``key``,
+    inside ``pinning`` (or None); returns (summary dict, {signal: (T, n) array}, times [s])."""
     config = DistributedConfig() if config is None else config
     stream = sys.stderr if stream is None else stream
     teleop = config.teleop_config()
@@ -344,7 +346,7 @@ def run_slave(config=None, key=None, stream=None):
     if slave.surface is not None:
         ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
     times, signals, _, waited, realtime, links = _run("slave", builder, ports, receiver, channel.feedback_encoder, lcm,
-                                                      teleop.slave_controller.rate, config, teleop, stream)
+                                                      teleop.slave_controller.rate, config, teleop, stream, pinning)
     model = slave_model(teleop)
     held = signals["held_command"].reshape(len(times), model.num_sections, 3)
     rest = rest_command(model).reshape(model.num_sections, 3)
@@ -367,39 +369,53 @@ def _threads():
     return [int(tid) for tid in os.listdir("/proc/self/task")]
 
 
-@contextlib.contextmanager
-def pinned_to_cpu(cpu, alone=False):
-    """Inside it, the calling thread runs on CPU ``cpu`` only (one of those the process may
-    use; -1 leaves every thread alone), and so do the process's other threads (BLAS workers,
-    LCM's receive thread), unless ``alone``: then they run on the process's other CPUs (where
-    there are any), so that none waits for a loop that spins on ``cpu``. The previous CPUs are
-    restored after."""
-    require_int("cpu", cpu, -1)
-    if cpu < 0:
-        yield
-        return
-    if not hasattr(os, "sched_setaffinity") or not os.path.isdir("/proc/self/task"):
-        raise ValueError("cpu: pinning a program to a CPU needs Linux (os.sched_setaffinity)")
-    allowed = os.sched_getaffinity(0)
-    if cpu not in allowed:
-        raise ValueError(f"cpu must be one of the CPUs this process may use {sorted(allowed)}, got {cpu}")
-    others = (allowed - {cpu} if alone else set()) or {cpu}
-    caller = threading.get_native_id()
-    for tid in _threads():
-        os.sched_setaffinity(tid, {cpu} if tid == caller else others)
-    try:
-        yield
-    finally:
+class CpuPinning:
+    """Inside it (a context manager), every thread of this process runs on CPU ``cpu`` only
+    (one of those the process may use; -1 leaves every thread alone); the CPUs they had are
+    restored after. ``keep_cpu_to_caller()`` then moves every other thread (BLAS workers, LCM's
+    receive thread) to the process's other CPUs, so that none waits for a loop spinning on
+    ``cpu``. Linux only (``os.sched_setaffinity``)."""
+
+    def __init__(self, cpu):
+        require_int("cpu", cpu, -1)
+        self.cpu, self.allowed = cpu, None
+
+    def __enter__(self):
+        if self.cpu < 0:
+            return self
+        if not hasattr(os, "sched_setaffinity") or not os.path.isdir("/proc/self/task"):
+            raise ValueError("cpu: pinning a program to a CPU needs Linux (os.sched_setaffinity)")
+        allowed = os.sched_getaffinity(0)
+        if self.cpu not in allowed:
+            raise ValueError(f"cpu must be one of the CPUs this process may use {sorted(allowed)}, got {self.cpu}")
+        self.allowed = allowed
+        self._place({self.cpu}, {self.cpu})
+        return self
+
+    def keep_cpu_to_caller(self):
+        """Moves the process's other threads off ``cpu`` (where it has other CPUs)."""
+        if self.allowed is not None:
+            self._place({self.cpu}, (self.allowed - {self.cpu}) or {self.cpu})
+
+    def _place(self, mine, others):
+        caller = threading.get_native_id()
         for tid in _threads():
             try:
-                os.sched_setaffinity(tid, allowed)
+                os.sched_setaffinity(tid, mine if tid == caller else others)
             except OSError:  # a thread that ended meanwhile
                 pass
 
+    def __exit__(self, *exc):
+        if self.allowed is not None:
+            self._place(self.allowed, self.allowed)
+            self.allowed = None
+        return False
+
 
 def run_side(side, config=None, key=None, stream=None):
-    """``run_master`` or ``run_slave`` by name (one of ``SIDES``)."""
+    """``run_master`` or ``run_slave`` by name (one of ``SIDES``), all of it on ``config.cpu``."""
     require_choice("side", side, SIDES)
     config = DistributedConfig() if config is None else config
-    return (run_master if side == "master" else run_slave)(config, key, stream)
+    with CpuPinning(config.cpu) as pinning:
+        return (run_master if side == "master" else run_slave)(config, key, stream, pinning)
 
