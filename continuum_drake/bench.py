@@ -678,8 +678,9 @@ def bench_distributed(duration=60.0):
                f"master 2.5 kHz ticks over {duration:g} s of experiment 3, slave beside it; target <= 1"),
         result("distributed_late_tick_fraction", m["late_tick_fraction"], "fraction",
                f"master ticks more than 2 ms late ({m['late_ticks']} of {m['ticks']}); a bare Python loop "
-               f"sleeping to the same schedule alone: {baseline:.5f}; the hypervisor took "
-               f"{', '.join(f'{ms:.0f} ms of CPU {cpu}' for cpu, ms in steal.items()) or 'n/a'} meanwhile; "
+               f"sleeping to the same schedule alone: {baseline:.5f}; the spinning loop was paused "
+               f"{m['spin_pauses']} times for over 1 ms (longest {m['spin_pause_max_ms']:.1f} ms), the "
+               f"hypervisor reports {', '.join(f'{ms:.0f} ms stolen from CPU {cpu}' for cpu, ms in steal.items()) or 'n/a'}; "
                f"target <= 0.001"),
         result("sleep_pacing_tick_cpu_us", sleeping, "us",
                f"CPU per 2.5 kHz tick of a small numpy tick paced by Drake's sleeping simulator; ratio over "

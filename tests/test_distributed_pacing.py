@@ -1,8 +1,9 @@
 """How the distributed programs keep to the wall clock: ``SpinPacer`` never lets a tick run
-early, ``CpuPinning`` restricts every thread (and, for a spinning loop, keeps the others off
-its CPU), and bad settings name the field."""
+early and sees when its loop is paused, ``CpuPinning`` restricts every thread (and, for a
+spinning loop, keeps the others off its CPU), and bad settings name the field."""
 
 import os
+import signal
 import threading
 import time
 
@@ -28,6 +29,30 @@ def test_the_spin_pacer_holds_every_tick_to_the_wall_clock():
     assert 0.19 < elapsed < 5.0
     with pytest.raises(ValueError, match="rate"):
         SpinPacer(0.0)
+    with pytest.raises(ValueError, match="pause_threshold"):
+        SpinPacer(2500, pause_threshold=0.0)
+
+
+@pytest.mark.skipif(not hasattr(signal, "setitimer"), reason="needs POSIX interval timers")
+def test_the_spin_pacer_sees_when_its_loop_is_paused():
+    builder = DiagramBuilder()
+    pacer = builder.AddSystem(SpinPacer(2500))
+    simulator = Simulator(builder.Build())
+    # Every 50 ms the loop sleeps 30 ms in a signal handler: one that lands in the spin loop
+    # (most of the loop's time) is a pause.
+    previous = signal.signal(signal.SIGALRM, lambda *_: time.sleep(0.03))
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.05, 0.05)
+        simulator.AdvanceTo(0.5)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+    stats = pacer.statistics()
+    assert stats["spin_pauses"] >= 1
+    assert 29.0 < stats["spin_pause_max_ms"] < 200.0
+    assert stats["spin_paused_ms"] >= stats["spin_pause_max_ms"]
+    starts = pacer.pauses[:, 0] - pacer.origin
+    assert np.all((starts > 0.0) & (starts < 1.5))
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="CPU affinity is Linux's")

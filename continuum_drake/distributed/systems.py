@@ -284,13 +284,19 @@ class SpinPacer(LeafSystem):
     on at once. Drake's own pacing sleeps between ticks instead; at 2.5 kHz each wake-up costs
     tens of microseconds and starts the tick with cold caches (docs/distributed.md). Add it
     before a ``TickMonitor``: publish events run in the order systems were added. It costs one
-    core. No ports."""
+    core. No ports.
 
-    def __init__(self, rate):
+    While spinning it also sees when the CPU is taken from it: two clock reads in a row more
+    than ``pause_threshold`` [s] apart (the kernel ran something else, or the hypervisor took
+    the virtual CPU) are a pause (``pauses``, ``statistics``)."""
+
+    def __init__(self, rate, pause_threshold=0.001):
         LeafSystem.__init__(self)
         require_positive("rate", rate)
-        self.rate = float(rate)
+        require_positive("pause_threshold", pause_threshold)
+        self.rate, self.pause_threshold = float(rate), float(pause_threshold)
         self._origin = None
+        self._pauses = []
         self.DeclarePeriodicPublishEvent(1.0 / self.rate, 0.0, self._tick)
 
     @property
@@ -299,13 +305,27 @@ class SpinPacer(LeafSystem):
         first tick."""
         return self._origin
 
+    @property
+    def pauses(self):
+        """(n, 2): the start (``time.perf_counter``) and length [s] of every pause so far."""
+        return np.array(self._pauses, dtype=float).reshape(-1, 2)
+
+    def statistics(self):
+        """{spin_pauses, spin_paused_ms (their total), spin_pause_max_ms}."""
+        lengths = self.pauses[:, 1]
+        return {"spin_pauses": int(lengths.size), "spin_paused_ms": float(1e3 * lengths.sum()),
+                "spin_pause_max_ms": float(1e3 * lengths.max()) if lengths.size else 0.0}
+
     def _tick(self, context):
         t = context.get_time()
+        now = time.perf_counter()
         if self._origin is None:
-            self._origin = time.perf_counter() - t
+            self._origin = now - t
         deadline = self._origin + t
-        while time.perf_counter() < deadline:
-            pass
+        while now < deadline:
+            last, now = now, time.perf_counter()
+            if now - last > self.pause_threshold:
+                self._pauses.append((last, now - last))
 
 
 class TickMonitor(LeafSystem):

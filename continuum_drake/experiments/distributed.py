@@ -213,8 +213,8 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     link statistics)."""
     loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()}
     spin = side == "master" and config.master_pacing == "spin"
-    if spin:
-        builder.AddNamedSystem("spin_pacer", SpinPacer(rate))  # before the monitor: it times the paced tick
+    # The pacer before the monitor: the monitor times the paced tick.
+    pacer = builder.AddNamedSystem("spin_pacer", SpinPacer(rate)) if spin else None
     monitor = builder.AddNamedSystem("tick_monitor", TickMonitor(rate, config.late_threshold))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -238,6 +238,8 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     finally:
         gc.unfreeze()
     realtime = monitor.statistics()
+    if pacer is not None:
+        realtime.update(pacer.statistics())
     realtime["real_time_factor"] = stats.real_time_factor
     links = receiver.statistics()
     links["messages_sent"] = encoder.sent
