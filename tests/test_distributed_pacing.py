@@ -13,7 +13,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from continuum_drake.distributed import SpinPacer, TickMonitor
-from continuum_drake.experiments.distributed import DistributedConfig, CpuPinning
+from continuum_drake.experiments.distributed import CpuPinning, DistributedConfig
 
 
 def test_the_spin_pacer_holds_every_tick_to_the_wall_clock():

@@ -404,7 +404,7 @@ class CpuPinning:
         for tid in _threads():
             try:
                 os.sched_setaffinity(tid, mine if tid == caller else others)
-            except OSError:  # a thread that ended meanwhile
+            except ProcessLookupError:  # a thread that ended meanwhile
                 pass
 
     def __exit__(self, *exc):
