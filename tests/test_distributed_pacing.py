@@ -55,28 +55,32 @@ def test_the_spin_pacer_sees_when_its_loop_is_paused():
     assert np.all((starts > 0.0) & (starts < 1.5))
 
 
-@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="CPU affinity is Linux's")
-def test_pinning_restricts_every_thread_and_restores_them():
-    allowed = os.sched_getaffinity(0)
+@pytest.fixture
+def other_thread():
+    """A thread started before the pinning, as BLAS's and LCM's are."""
     started, release = threading.Event(), threading.Event()
 
-    def worker():  # a thread that exists before the pinning, as BLAS and LCM threads do
+    def worker():
         started.set()
         release.wait(10)
 
     thread = threading.Thread(target=worker)
     thread.start()
     started.wait(10)
-    try:
-        with CpuPinning(min(allowed)):
-            assert all(os.sched_getaffinity(tid) == {min(allowed)} for tid in map(int, os.listdir("/proc/self/task")))
-            assert os.sched_getaffinity(thread.native_id) == {min(allowed)}
-        assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(thread.native_id) == allowed
-        with CpuPinning(-1):  # leaves them alone
-            assert os.sched_getaffinity(0) == allowed
-    finally:
-        release.set()
-        thread.join()
+    yield thread
+    release.set()
+    thread.join()
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="CPU affinity is Linux's")
+def test_pinning_restricts_every_thread_and_restores_them(other_thread):
+    allowed = os.sched_getaffinity(0)
+    with CpuPinning(min(allowed)):
+        assert all(os.sched_getaffinity(tid) == {min(allowed)} for tid in map(int, os.listdir("/proc/self/task")))
+        assert os.sched_getaffinity(other_thread.native_id) == {min(allowed)}
+    assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(other_thread.native_id) == allowed
+    with CpuPinning(-1):  # leaves them alone
+        assert os.sched_getaffinity(0) == allowed
     with pytest.raises(ValueError, match="cpu must be one of"):
         with CpuPinning(max(allowed) + 1000):
             pass
@@ -84,28 +88,15 @@ def test_pinning_restricts_every_thread_and_restores_them():
 
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
                     reason="needs Linux and two CPUs")
-def test_a_spinning_loop_keeps_its_cpu_to_itself():
+def test_a_spinning_loop_keeps_its_cpu_to_itself(other_thread):
     allowed = os.sched_getaffinity(0)
     cpu = max(allowed)
-    started, release = threading.Event(), threading.Event()
-
-    def worker():  # stands for LCM's receive thread, started with the program
-        started.set()
-        release.wait(10)
-
-    thread = threading.Thread(target=worker)
-    thread.start()
-    started.wait(10)
-    try:
-        with CpuPinning(cpu) as pinning:
-            assert os.sched_getaffinity(thread.native_id) == {cpu}
-            pinning.keep_cpu_to_caller()  # what a spinning master does before its run
-            assert os.sched_getaffinity(0) == {cpu}
-            assert os.sched_getaffinity(thread.native_id) == allowed - {cpu}
-        assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(thread.native_id) == allowed
-    finally:
-        release.set()
-        thread.join()
+    with CpuPinning(cpu) as pinning:
+        assert os.sched_getaffinity(other_thread.native_id) == {cpu}
+        pinning.keep_cpu_to_caller()  # what a spinning master does before its run
+        assert os.sched_getaffinity(0) == {cpu}
+        assert os.sched_getaffinity(other_thread.native_id) == allowed - {cpu}
+    assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(other_thread.native_id) == allowed
 
 
 def test_bad_pacing_settings_name_the_field():
