@@ -12,6 +12,7 @@ Each benchmark is a function returning a list of result dicts; add new ones to B
 """
 
 import argparse
+import itertools
 import json
 import os
 import platform
@@ -323,10 +324,10 @@ def _internal_plant_derivative_s(plant, states):
     time derivatives (C++ from Python; its applied forces as last set)."""
     internal, context = plant._plant, plant._plant.CreateDefaultContext()
     internal.get_applied_generalized_force_input_port().FixValue(context, np.zeros(internal.num_velocities()))
-    counter = iter(range(10**9))
+    cycle = itertools.cycle(states)
 
     def call():
-        internal.SetPositionsAndVelocities(context, states[next(counter) % len(states)])
+        internal.SetPositionsAndVelocities(context, next(cycle))
         internal.EvalTimeDerivatives(context)
 
     return time_per_call(call)
@@ -347,11 +348,10 @@ def _empty_python_derivative_s(size):
 
     system = Empty()
     context = system.CreateDefaultContext()
-    states = [np.full(size, float(k)) for k in range(64)]
-    counter = iter(range(10**9))
+    cycle = itertools.cycle([np.full(size, float(k)) for k in range(64)])
 
     def call():
-        context.SetContinuousState(states[next(counter) % len(states)])
+        context.SetContinuousState(next(cycle))
         system.EvalTimeDerivatives(context)
 
     return time_per_call(call)
@@ -632,10 +632,7 @@ def bench_distributed(duration=60.0):
     (``continuum-drake slave`` and ``master``, started as separate Python processes, each on its
     own CPU, the master spinning): the master's 2.5 kHz tick lateness and the measured transport
     latency (both directions)."""
-    import json
-    import os
     import subprocess
-    import sys
     import tempfile
 
     baseline = _sleep_loop_late_fraction(20.0)
@@ -666,7 +663,8 @@ def bench_distributed(duration=60.0):
                 if process.poll() is None:
                     process.kill()
                     process.wait()
-        steal = {cpu: 1e3 * (_steal_s()[cpu] - before) for cpu, before in steal_before.items()}
+        steal_after = _steal_s()
+        steal = {cpu: 1e3 * (steal_after[cpu] - before) for cpu, before in steal_before.items()}
         summaries = {}
         for side in ("master", "slave"):
             with open(os.path.join(tmp, f"{side}.json")) as stream:
