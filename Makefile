@@ -54,7 +54,7 @@ test: $(STAMP) graphviz browser
 	$(PY) -m pytest -q -m "slow or not slow"
 
 bench: $(STAMP) graphviz
-	$(PY) -m continuum_drake.bench
+	$(PY) -m continuum_drake.tools.bench
 
 # Every diagrams/ script at full length (about 1.5 hours on 2 cores), then out/report/index.html.
 reproduce: $(STAMP) graphviz
@@ -62,7 +62,7 @@ reproduce: $(STAMP) graphviz
 
 # Only rebuild out/report/index.html from whatever out/ holds.
 report: $(STAMP)
-	$(PY) -m continuum_drake.report
+	$(PY) -m continuum_drake.tools.report
 
 clean:
 	rm -rf out $(VENV)

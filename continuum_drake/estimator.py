@@ -131,11 +131,11 @@ class CurvatureEstimator:
         """Per-section constants of eq. 3.57, precomputed so a solve is plain float math: the
         joints' coordinates and stiffness, and the translations that place the masses between the
         two joints and the joint between them (either joint placement)."""
-        from continuum_drake.pcc.model import _ROT_X, _SLIDE
+        from continuum_drake.pcc.model import ROT_X, SLIDE
 
         model = self.model
-        u_full = np.flatnonzero(model.full_kind == _ROT_X)
-        slide = model.full_kind == _SLIDE
+        u_full = np.flatnonzero(model.full_kind == ROT_X)
+        slide = model.full_kind == SLIDE
         self._sections = []
         for i in range(model.num_sections):
             j1, j2 = 2 * i, 2 * i + 1
@@ -199,7 +199,7 @@ class CurvatureEstimator:
 
     # ------------------------------------------------------------------ joint
     def _setup_joint(self):
-        from continuum_drake.multibody import internal_plant, multibody_projection
+        from continuum_drake.pcc.multibody_chain import internal_plant, multibody_projection
 
         model = self.model
         rows = []

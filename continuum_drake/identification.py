@@ -116,7 +116,7 @@ def identify_section_parameters(model, times, q, tau, fit_torque_scale=True, win
     rows = slice(edge, times.size - edge)
     q, qd, qdd, tau = q[rows], qd[rows], qdd[rows], tau[rows]
 
-    from continuum_drake.multibody import internal_plant, multibody_projection
+    from continuum_drake.pcc.multibody_chain import internal_plant, multibody_projection
     from pydrake.multibody.tree import MultibodyForces
 
     plant = internal_plant(model)

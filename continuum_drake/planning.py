@@ -26,7 +26,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from continuum_drake.multibody import chain_links, multibody_projection, to_sdf
+from continuum_drake.pcc.multibody_chain import chain_links, multibody_projection, to_sdf
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.simulation import run_diagram
 from continuum_drake.validation import (
@@ -511,7 +511,7 @@ def _execute_on_multibody(scene, trajectory, settle, log_period, kp=400.0, kd=40
     from pydrake.systems.controllers import InverseDynamics, PidController
     from pydrake.systems.primitives import Adder, Gain, MatrixGain
 
-    from continuum_drake.multibody import JointSprings
+    from continuum_drake.pcc.multibody_chain import JointSprings
 
     robot = scene.robot
     P = scene._P  # q -> plant positions (a permutation here)

@@ -142,7 +142,7 @@ def pcc_static_shape(model, tip_force=(0.0, 0.0, 0.0), steps=4, tolerance=1e-12)
     ``gravity`` field acting on its segment masses) and a ``tip_force`` [N] at the tip:
     K q + G(q) = J_tip(q)^T P, solved by Powell's hybrid method (``scipy.optimize.root``) with the
     load applied in ``steps`` increments. Returns q."""
-    from continuum_drake.multibody import internal_plant, segment_end_offset
+    from continuum_drake.pcc.multibody_chain import internal_plant, segment_end_offset
     from pydrake.multibody.tree import JacobianWrtVariable
 
     if model.extensible:

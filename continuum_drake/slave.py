@@ -388,7 +388,7 @@ def PlanarSurface_(T):
             self._copy_arguments = dict(model=model, params=params)
             from pydrake.multibody.tree import JacobianWrtVariable
 
-            from continuum_drake.multibody import internal_plant, multibody_projection, segment_end_offset
+            from continuum_drake.pcc.multibody_chain import internal_plant, multibody_projection, segment_end_offset
 
             self.model = model
             self.params = params

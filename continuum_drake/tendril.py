@@ -204,7 +204,7 @@ class TendrilScene:
         from pydrake.systems.primitives import Adder
         from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
-        from continuum_drake.multibody import JointSprings
+        from continuum_drake.pcc.multibody_chain import JointSprings
 
         goal = np.asarray(goal, dtype=float)
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):

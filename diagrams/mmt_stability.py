@@ -1,4 +1,4 @@
-"""Stability of model-mediated teleoperation at a contact (``continuum_drake.model_mediated_stability``):
+"""Stability of model-mediated teleoperation at a contact (``continuum_drake.analysis.model_mediated``):
 the largest drift-correction gain for which the loop is stable, against the model-update
 (link) rate, at 0.1, 0.5 and 2 s one-way delay, with the slave blocked (kappa = 1, the worst case;
 a slave that gives way by a fraction raises the bound by 1 / kappa).
@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 
 from continuum_drake.experiments.mmt_stability import check_around_critical, press_config  # noqa: E402
 from continuum_drake.kinematics import tendon_jacobian  # noqa: E402
-from continuum_drake.model_mediated_stability import critical_drift_gain, linearize_model_mediated  # noqa: E402
+from continuum_drake.analysis.model_mediated import critical_drift_gain, linearize_model_mediated  # noqa: E402
 from continuum_drake.network.model_mediated import ModelRenderer  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT  # noqa: E402

@@ -115,7 +115,7 @@ def main(argv=None):
         if code != 0:
             failed.append(name)
 
-    from continuum_drake.report import build_report, evaluate
+    from continuum_drake.tools.report import build_report, evaluate
 
     path = build_report(args.out)
     rows = evaluate(args.out)

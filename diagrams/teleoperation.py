@@ -36,7 +36,7 @@ from continuum_drake.experiments.teleoperation import (  # noqa: E402
     true_obstacle_direction,
 )
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
-from continuum_drake.report import read_run_record  # noqa: E402
+from continuum_drake.tools.report import read_run_record  # noqa: E402
 from continuum_drake.simulation import ProgressPrinter  # noqa: E402
 from continuum_drake.teleop import MakeTeleoperation, TeleopConfig  # noqa: E402
 from continuum_drake.visualization import offline_meshcat  # noqa: E402

@@ -219,7 +219,7 @@ import numpy as np
 import matplotlib.pyplot as plt
 from IPython.display import SVG, display
 from continuum_drake.experiments.kmf_tracking import line_path, run_kmf
-from continuum_drake.kmf_loop import KmfConfig, MakeKmfDiagram
+from continuum_drake.kmf.loop import KmfConfig, MakeKmfDiagram
 from continuum_drake.visualization import diagram_svg
 goals = line_path()[:4] if os.environ.get("CD_NOTEBOOK_QUICK") == "1" else line_path()
 display(SVG(diagram_svg(MakeKmfDiagram(KmfConfig(goals=goals.tolist())))))
@@ -235,7 +235,7 @@ ax.set_xlabel("camera x [m]"); ax.set_ylabel("camera y [m]")"""),
     new_markdown_cell("## Meshcat: the OctArm and the goals (open the printed URL)"),
     new_code_cell("""from pydrake.geometry import Meshcat, Sphere, Rgba
 from pydrake.math import RigidTransform
-from continuum_drake.kmf_loop import kmf_model
+from continuum_drake.kmf.loop import kmf_model
 from continuum_drake.perception import KMF_CAMERA
 from continuum_drake.visualization import MeshcatSegmentDrawer
 meshcat = Meshcat()

@@ -18,7 +18,7 @@ def assert_report_builds(out_root, read=True):
     """The reproduction report builds from ``out_root`` (whatever it holds) and gives no row a
     verdict unless that row's results come from a full run; with ``read``, some row reads the
     quick run's results."""
-    from continuum_drake.report import build_report, evaluate
+    from continuum_drake.tools.report import build_report, evaluate
 
     rows = evaluate(str(out_root))
     build_report(str(out_root))

@@ -4,7 +4,6 @@ ports, YAML configurations, and diagrams that run the same in a second Simulator
 import ast
 import dataclasses
 import os
-import sys
 
 import numpy as np
 import pytest
@@ -26,55 +25,98 @@ from continuum_drake.teleop import (
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGE = os.path.join(ROOT, "continuum_drake")
-TOOLING = {"bench.py", "report.py", "components.py", "cli.py"}
-DEPRECATED_ALIASES = {"pcc_experiments.py", "kmf_experiments.py", os.path.join("teleop", "__init__.py"), "search.py"}
-"""Library modules that keep an old public name importable from where the README showed it,
-by forwarding to the experiments layer (with a DeprecationWarning)."""
-FORBIDDEN = ("continuum_drake.experiments", "diagrams", "continuum_drake.bench", "continuum_drake.report", "continuum_drake.cli",
-             "continuum_drake.components", "argparse")
+LAYERS = {"library": 0, "experiments": 1, "tools": 2}
+"""The package's layers by folder: ``continuum_drake/experiments/`` and ``continuum_drake/tools/``
+(with ``diagrams/`` beside it); every other module is the library. A module imports only from
+its own layer or those below it."""
+FORBIDDEN_IN_LIBRARY = ("argparse",)
 
 
-def library_modules():
+def layer_of(module):
+    """The layer of a ``continuum_drake`` module name (dotted), or "tools" for ``diagrams``."""
+    parts = module.split(".")
+    if parts[0] == "diagrams":
+        return "tools"
+    return parts[1] if len(parts) > 1 and parts[1] in ("experiments", "tools") else "library"
+
+
+def package_modules():
+    """(dotted name, path) of every module of the package."""
     for directory, _, files in os.walk(PACKAGE):
-        relative = os.path.relpath(directory, PACKAGE)
-        if relative.split(os.sep)[0] in ("experiments", "__pycache__"):
+        if "__pycache__" in directory:
             continue
         for name in files:
-            path = os.path.normpath(os.path.join(relative, name))
-            if name.endswith(".py") and path not in TOOLING:
-                yield path
+            if name.endswith(".py"):
+                path = os.path.join(directory, name)
+                dotted = os.path.relpath(path, ROOT)[:-3].replace(os.sep, ".")
+                yield dotted.removesuffix(".__init__"), path
 
 
 def imported_names(source):
+    """Every module an import statement names, at module level and inside functions alike
+    (``from continuum_drake import x`` names ``continuum_drake.x``)."""
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
             yield from (alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module:
             yield node.module
+            if node.module == "continuum_drake":
+                yield from (f"continuum_drake.{alias.name}" for alias in node.names)
 
 
-def test_the_library_imports_no_experiments_scripts_or_tooling_and_parses_no_arguments():
+def test_no_module_imports_a_higher_layer_inside_functions_included():
     checked = 0
-    for path in library_modules():
-        source = open(os.path.join(PACKAGE, path)).read()
-        checked += 1
+    for module, path in package_modules():
+        source = open(path).read()
+        layer = LAYERS[layer_of(module)]
         for name in imported_names(source):
-            if path in DEPRECATED_ALIASES and name.startswith("continuum_drake.experiments"):
-                continue
-            assert not any(name == f or name.startswith(f + ".") for f in FORBIDDEN), f"{path} imports {name}"
-        if path not in DEPRECATED_ALIASES:
-            assert "continuum_drake.experiments" not in source, f"{path} names the experiments layer"
-        assert '"out"' not in source and "'out/" not in source and '"out/' not in source, f"{path} writes under out/"
-    assert checked > 20
+            if name.startswith(("continuum_drake.", "diagrams")):
+                assert LAYERS[layer_of(name)] <= layer, f"{module} imports {name}, of a higher layer"
+            if layer == 0:
+                assert name not in FORBIDDEN_IN_LIBRARY, f"{module} imports {name}"
+        if layer == 0:
+            assert '"out"' not in source and "'out/" not in source and '"out/' not in source, f"{module} writes under out/"
+        checked += 1
+    assert checked > 40
 
 
-def test_experiments_import_no_scripts_or_tooling():
-    for name in os.listdir(os.path.join(PACKAGE, "experiments")):
-        if name.endswith(".py"):
-            source = open(os.path.join(PACKAGE, "experiments", name)).read()
-            for imported in imported_names(source):
-                assert not imported.startswith(("diagrams", "continuum_drake.bench", "continuum_drake.report",
-                                                "continuum_drake.components")), f"experiments/{name}: {imported}"
+def test_the_rooms_of_the_package_import_each_other_without_a_cycle():
+    """The package's rooms (its subpackages and top-level modules) form an acyclic import graph,
+    counting imports inside functions: no room reaches back into one that imports it."""
+    import graphlib
+
+    def room(module):
+        return module.split(".")[1] if module.count(".") >= 1 else None
+
+    graph = {}
+    for module, path in package_modules():
+        source = room(module)
+        if source is None:
+            continue
+        graph.setdefault(source, set())
+        for name in imported_names(open(path).read()):
+            if name.startswith("continuum_drake.") and room(name) != source:
+                graph[source].add(room(name))
+    graphlib.TopologicalSorter(graph).prepare()  # raises CycleError naming the cycle
+    assert {"pcc", "multibody", "teleop", "kmf", "analysis", "search", "tools"} <= set(graph)
+
+
+def test_every_subpackage_exports_what_its_modules_define():
+    """``continuum_drake.<subpackage>.X`` works for the public systems and builders."""
+    import importlib
+
+    for subpackage, names in (("hardware", ["HaptOctSerial", "OctArmValves", "AddHaptOctEmulator"]),
+                              ("kmf", ["KmfController", "MakeKmfDiagram", "KmfConfig"]),
+                              ("analysis", ["delay_stability_map", "critical_drift_gain"]),
+                              ("search", ["SearchProblem", "actor_critic"]),
+                              ("pcc", ["PccPlant", "PccModel", "MakePccDiagram", "to_sdf", "JointSprings"]),
+                              ("network", ["NetworkLink", "WaveVariableLink", "EnvironmentEstimator"]),
+                              ("distributed", ["AddMasterLcmChannel", "AddSlaveLcmChannel"]),
+                              ("teleop", ["AddTeleoperation", "MakeTeleoperation", "TeleopConfig"])):
+        module = importlib.import_module(f"continuum_drake.{subpackage}")
+        for name in names:
+            assert hasattr(module, name), f"continuum_drake.{subpackage}.{name}"
+            assert name in module.__all__, f"continuum_drake.{subpackage}.__all__ lacks {name}"
 
 
 def check_handles(handles):
@@ -160,26 +202,6 @@ def test_a_second_simulator_and_a_clone_give_the_same_result(channel):
     np.testing.assert_array_equal(first, again)
     np.testing.assert_array_equal(first, cloned)
     assert np.abs(first).max() > 0.01  # the slave moved: the runs compare something
-
-
-def test_names_the_readme_showed_still_import_and_warn():
-    import importlib
-
-    from continuum_drake.experiments import kmf_tracking, pcc_steps, search_studies, teleoperation
-
-    for module, name, new in (("continuum_drake.teleop", "run_teleoperation", teleoperation),
-                              ("continuum_drake.teleop", "experiment_config", teleoperation),
-                              ("continuum_drake.search", "planar_study", search_studies)):
-        with pytest.warns(DeprecationWarning, match=name):
-            assert getattr(importlib.import_module(module), name) is getattr(new, name)
-    with pytest.raises(AttributeError, match="no_such_name"):
-        importlib.import_module("continuum_drake.teleop").no_such_name
-    for module, new, name in (("continuum_drake.pcc_experiments", pcc_steps, "TABLE_3_2"),
-                              ("continuum_drake.kmf_experiments", kmf_tracking, "lemniscate_path")):
-        sys.modules.pop(module, None)
-        with pytest.warns(DeprecationWarning):
-            shim = importlib.import_module(module)
-        assert getattr(shim, name) is getattr(new, name)
 
 
 def test_two_simulators_advanced_in_turns_do_not_interfere():

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from continuum_drake import bench
+from continuum_drake.tools import bench
 
 
 def test_result_rejects_non_finite_values():

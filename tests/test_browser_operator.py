@@ -88,7 +88,7 @@ def test_the_master_program_takes_the_browser_operator(tmp_path):
 
     env = dict(os.environ, CONTINUUM_DRAKE_KEY="the shared key of the browser test", PYTHONUNBUFFERED="1")
     url = f"udpm://239.255.76.67:{25000 + (os.getpid() * 13) % 20000}?ttl=0"
-    common = [sys.executable, "-m", "continuum_drake.cli"]
+    common = [sys.executable, "-m", "continuum_drake.tools.cli"]
     link = ["--lcm-url", url, "--session", str(os.getpid()), "--delay", "0.1"]
     slave = subprocess.Popen(common + ["slave", *link, "--experiment", "max_length", "--duration", "13",
                                        "--summary", str(tmp_path / "slave.json")],

@@ -2,7 +2,7 @@
 
 import os
 
-from continuum_drake.components import component_table, markdown
+from continuum_drake.tools.components import component_table, markdown
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -20,4 +20,4 @@ def test_every_project_component_is_listed_with_its_ports():
 def test_docs_table_is_current():
     readme = open(os.path.join(ROOT, "docs", "components.md")).read()
     block = readme.split("<!-- components:begin -->\n")[1].split("<!-- components:end -->")[0]
-    assert block == markdown(), "regenerate with: python -m continuum_drake.components"
+    assert block == markdown(), "regenerate with: python -m continuum_drake.tools.components"

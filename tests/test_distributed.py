@@ -36,7 +36,7 @@ class Session:
         self.processes = []
 
     def start(self, side, name, duration, *extra):
-        args = [sys.executable, "-m", "continuum_drake.cli", side, "--experiment", "unknown_obstacle",
+        args = [sys.executable, "-m", "continuum_drake.tools.cli", side, "--experiment", "unknown_obstacle",
                 "--delay", "0.1", "--duration", str(duration), "--lcm-url", self.url, "--session", str(self.session),
                 "--summary", str(self.tmp / f"{name}.json"), "--log", str(self.tmp / f"{name}.npz"), *extra]
         with open(self.tmp / f"{name}.err", "w") as err:

@@ -16,7 +16,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from continuum_drake import cli
+from continuum_drake.tools import cli
 from continuum_drake.distributed import (
     COMMAND,
     FEEDBACK,

@@ -51,7 +51,7 @@ from continuum_drake.experiments.pcc_steps import Experiment, PccStepStudy, Sign
 from continuum_drake.experiments.search_studies import SearchStudy, SlabSettings
 from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.kmf import MAPPINGS, IntegratorParams, KmfMemory, KmfParams, mapping_matrix
-from continuum_drake.kmf_loop import KmfConfig
+from continuum_drake.kmf.loop import KmfConfig
 from continuum_drake.network import EstimatorParams, LinkParams, RendererParams
 from continuum_drake.params import OCTARM, OCTARM_CH3, HaptOctParams, SectionParams, TendrilParams
 from continuum_drake.pcc import PccModel

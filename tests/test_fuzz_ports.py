@@ -10,7 +10,7 @@ from pydrake.systems.framework import Diagram, PortDataType
 from continuum_drake.experiments.kmf_tracking import line_path
 from continuum_drake.experiments.pcc_steps import TABLE_3_2, experiment_model, experiment_torques
 from continuum_drake.experiments.teleoperation import experiment_config
-from continuum_drake.kmf_loop import KmfConfig, MakeKmfDiagram
+from continuum_drake.kmf.loop import KmfConfig, MakeKmfDiagram
 from continuum_drake.estimator import MinimumEnergyEstimator
 from continuum_drake.pcc import MakePccDiagram
 from continuum_drake.teleop import MakeTeleoperation

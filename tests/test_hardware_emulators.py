@@ -13,7 +13,7 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
-CLI = [sys.executable, "-m", "continuum_drake.cli"]
+CLI = [sys.executable, "-m", "continuum_drake.tools.cli"]
 
 
 def start_emulator(device, tmp_path, *options):

@@ -7,7 +7,7 @@ import pytest
 from continuum_drake.kinematics import tendon_jacobian
 from continuum_drake.kmf import IntegratorParams, KmfController, KmfMemory, PrimitiveIntegrator, mapping_matrix
 from continuum_drake.experiments.kmf_tracking import line_path, run_kmf
-from continuum_drake.kmf_loop import primitive_scale
+from continuum_drake.kmf.loop import primitive_scale
 from continuum_drake.params import OCTARM
 from continuum_drake.perception import KMF_CAMERA, IdealCamera
 

@@ -5,7 +5,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from continuum_drake.multibody import make_multibody_diagram, multibody_projection, to_mjcf
+from continuum_drake.pcc.multibody_chain import make_multibody_diagram, multibody_projection
+from continuum_drake.multibody import to_mjcf
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 

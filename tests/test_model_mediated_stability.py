@@ -9,7 +9,7 @@ import pytest
 
 from continuum_drake.experiments.teleoperation import experiment_config
 from continuum_drake.kinematics import tendon_jacobian
-from continuum_drake.model_mediated_stability import ContactPoint, critical_drift_gain, linearize_model_mediated
+from continuum_drake.analysis.model_mediated import ContactPoint, critical_drift_gain, linearize_model_mediated
 from continuum_drake.network import LinkParams
 from continuum_drake.network.model_mediated import ModelRenderer
 from continuum_drake.params import HAPTOCT

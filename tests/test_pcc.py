@@ -4,13 +4,7 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
-from continuum_drake.multibody import (
-    JointSprings,
-    internal_plant,
-    make_multibody_diagram,
-    multibody_projection,
-    to_sdf,
-)
+from continuum_drake.pcc.multibody_chain import JointSprings, internal_plant, make_multibody_diagram, multibody_projection, to_sdf
 from continuum_drake.params import OCTARM, OCTARM_CH3
 from continuum_drake.pcc import PccModel, PccPlant
 

@@ -14,7 +14,7 @@ import pytest
 
 from continuum_drake.experiments import provenance
 from continuum_drake.experiments.provenance import run_record, write_run_record
-from continuum_drake.report import CLAIMS, build_report, evaluate, main, read_run_record
+from continuum_drake.tools.report import CLAIMS, build_report, evaluate, main, read_run_record
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -91,7 +91,7 @@ def test_report_builds_from_an_empty_out_dir_with_every_row_not_run(tmp_path, ca
     assert all(r.status == "not run" and r.holds is None and r.text.startswith("not run") and not r.figures for r in rows)
     assert "0 claims hold, 0 do not, 0 have no verdict" in page and f"{len(CLAIMS)} not run" in page
     assert "holds</td>" not in page
-    main(["--out", str(out)])  # python -m continuum_drake.report
+    main(["--out", str(out)])  # python -m continuum_drake.tools.report
     assert "wrote" in capsys.readouterr().out
 
 

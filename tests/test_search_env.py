@@ -10,7 +10,7 @@ gymnasium = pytest.importorskip("gymnasium")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from continuum_drake.search import SearchProblem  # noqa: E402
-from continuum_drake.search_env import ENV_ID, OBSERVATIONS, TendrilSearchEnv  # noqa: E402
+from continuum_drake.search.env import ENV_ID, OBSERVATIONS, TendrilSearchEnv  # noqa: E402
 
 
 @pytest.fixture(scope="module")

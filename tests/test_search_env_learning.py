@@ -12,7 +12,7 @@ import pytest
 gymnasium = pytest.importorskip("gymnasium")
 
 from continuum_drake.search import SearchProblem  # noqa: E402
-from continuum_drake.search_env import ENV_ID, TendrilSearchEnv, goal_reach_steps, linear_q_learning  # noqa: E402
+from continuum_drake.search.env import ENV_ID, TendrilSearchEnv, goal_reach_steps, linear_q_learning  # noqa: E402
 
 STEPS = 30
 """Steps a policy gets to see the goal from each start."""

@@ -12,18 +12,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from continuum_drake import kinematics
 from continuum_drake.kinematics import allen_to_jones_joint_positions, jones_joint_positions
-from continuum_drake.multibody import (
-    JONES_JOINTS,
-    segment_end_offset,
-    JOINT_LIMIT,
-    jones_joint_names,
-    jones_section_urdf,
-    multibody_projection,
-    parse_plant,
-    to_jones_urdf,
-    to_sdf,
-    to_urdf,
-)
+from continuum_drake.pcc.multibody_chain import segment_end_offset, JOINT_LIMIT, multibody_projection, parse_plant, to_sdf
+from continuum_drake.multibody import JONES_JOINTS, jones_joint_names, jones_section_urdf, to_jones_urdf, to_urdf
 from continuum_drake.params import OCTARM, OCTARM_CH3, SectionParams
 from continuum_drake.pcc.model import PccModel
 

@@ -1,7 +1,7 @@
 """2.2.9's experiments as two real-time programs over LCM: ``run_master`` (the HaptOct, its
 scripted operator and the impedance display) and ``run_slave`` (the simulated OctArm, its
 controller and surface), joined by ``continuum_drake.distributed``. ``continuum-drake master``
-and ``continuum-drake slave`` call them (``continuum_drake.cli``).
+and ``continuum-drake slave`` call them (``continuum_drake.tools.cli``).
 
 Each program builds its side with the in-process builders (``AddHaptOctMaster`` or
 ``AddOctArmSlave``) and its LCM channel, waits for its peer (publishing its own initial message

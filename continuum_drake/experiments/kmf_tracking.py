@@ -1,6 +1,6 @@
 """KMF tracking on the OctArm (4.2.5, Figs. 4.9-4.13): the paths, runs, the study over mappings x
 paths x seeds (and the leak fault of 4.3.1), and their metrics. The loop is
-``continuum_drake.kmf_loop.MakeKmfDiagram``."""
+``continuum_drake.kmf.loop.MakeKmfDiagram``."""
 
 from dataclasses import dataclass, field
 from typing import List
@@ -11,7 +11,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.kmf import MAPPINGS, IntegratorParams, KmfParams, mapping_matrix, saturate_pressures
-from continuum_drake.kmf_loop import KmfConfig, MakeKmfDiagram, kmf_model, set_regulators_at_rest
+from continuum_drake.kmf.loop import KmfConfig, MakeKmfDiagram, kmf_model, set_regulators_at_rest
 from continuum_drake.params import OCTARM
 from continuum_drake.perception import KMF_CAMERA
 from continuum_drake.simulation import run_diagram

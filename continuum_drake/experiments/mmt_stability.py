@@ -1,4 +1,4 @@
-"""The nonlinear check of ``continuum_drake.model_mediated_stability``, as for the direct scheme
+"""The nonlinear check of ``continuum_drake.analysis.model_mediated``, as for the direct scheme
 (``analysis.validate_point``): small perturbations about a settled press, in experiment 3's
 model-mediated loop, at drift gains below and above the linear model's critical one.
 
@@ -28,7 +28,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.analysis import envelope, linear_response, measured_growth_rate
 from continuum_drake.experiments.teleoperation import DISTAL, experiment_config
-from continuum_drake.model_mediated_stability import (ContactPoint, critical_drift_gain, linearize_model_mediated,
+from continuum_drake.analysis.model_mediated import (ContactPoint, critical_drift_gain, linearize_model_mediated,
                                                       measure_contact_point)
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE

@@ -2,7 +2,7 @@
 when it ran, from which commit and with which arguments.
 
 Each ``diagrams/`` script writes it next to its results (``write_run_record(args.out, args.quick,
-argv)``); ``continuum_drake.report`` reads it (``report.read_run_record``, so the library never
+argv)``); ``continuum_drake.tools.report`` reads it (``report.read_run_record``, so the library never
 imports this package) and gives no verdict on a quick run or on results without a valid ``run.json``.
 """
 

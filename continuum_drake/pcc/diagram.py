@@ -83,7 +83,7 @@ StepTorques = StepTorques_[None]
 def MakePccDiagram(model, torques, plant="pcc", dynamics="multibody"):
     """Diagram "pcc_step_response": ``torques`` (a system with one nq output, e.g.
     ``StepTorques``, named "input") -> the robot (named "plant": ``PccPlant(model, dynamics)``, or
-    with ``plant="multibody"`` ``multibody.make_multibody_diagram(model)``). Exported output
+    with ``plant="multibody"`` ``multibody_chain.make_multibody_diagram(model)``). Exported output
     ports: ``tau`` (nq) and ``state`` ([q, qd], 2 nq)."""
     require_choice("plant", plant, PLANTS)
     builder = DiagramBuilder()
@@ -91,7 +91,7 @@ def MakePccDiagram(model, torques, plant="pcc", dynamics="multibody"):
     if plant == "pcc":
         system = builder.AddNamedSystem("plant", PccPlant(model, dynamics))
     else:
-        from continuum_drake.multibody import make_multibody_diagram
+        from continuum_drake.pcc.multibody_chain import make_multibody_diagram
 
         system = builder.AddNamedSystem("plant", make_multibody_diagram(model)[0])
     builder.Connect(source.get_output_port(0), system.GetInputPort("tau"))

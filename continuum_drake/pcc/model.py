@@ -58,7 +58,8 @@ JOINT_PLACEMENTS = ("base", "midpoint")
 """Where each segment's (u, v) joint sits: at its base (the dissertation's chain, eq. 3.1-3.4)
 or at its midpoint (second order in the segment count)."""
 
-_ROT_X, _ROT_Y, _SLIDE = 0, 1, 2  # kinds of full joints: rotation about x, about y, translation along z
+ROT_X, ROT_Y, SLIDE = 0, 1, 2
+"""The kinds of full joint in ``PccModel.full_kind``: rotation about x, about y, translation along z."""
 
 MAX_SEGMENTS = 1000
 """Most rigid segments (sections x segments_per_section) a ``PccModel`` may have: its dense
@@ -154,7 +155,7 @@ class PccModel:
         # midpoint; q_full = B q + b0. Bodies ride on the frame after a full joint, their centre
         # of mass ``body_com_offset`` behind its origin along its z axis.
         midpoint = joint_placement == "midpoint"
-        kinds = [_SLIDE, _ROT_X, _ROT_Y, _SLIDE] if midpoint else [_ROT_X, _ROT_Y, _SLIDE]
+        kinds = [SLIDE, ROT_X, ROT_Y, SLIDE] if midpoint else [ROT_X, ROT_Y, SLIDE]
         per_segment = len(kinds)
         F = per_segment * S
         B = np.zeros((F, self.nq))
@@ -166,8 +167,8 @@ class PccModel:
         for j in range(S):
             first = per_segment * j
             slides = [first, first + 3] if midpoint else [first + 2]
-            B[first + kinds.index(_ROT_X), self.u_index[j]] = 1.0
-            B[first + kinds.index(_ROT_Y), self.v_index[j]] = 1.0
+            B[first + kinds.index(ROT_X), self.u_index[j]] = 1.0
+            B[first + kinds.index(ROT_Y), self.v_index[j]] = 1.0
             for f in slides:
                 full_rest[f] = self.segment_rest_length[j] / len(slides)
                 if extensible:
@@ -226,8 +227,8 @@ class PccModel:
         self._active_full = np.flatnonzero(np.any(B != 0, axis=1))
         # Joint-type masks over the full coordinates; body b is moved by full joints <= body_joint[b].
         f = np.arange(F)
-        self._is_revolute = (self.full_kind != _SLIDE).astype(float)
-        self._is_prismatic = (self.full_kind == _SLIDE).astype(float)
+        self._is_revolute = (self.full_kind != SLIDE).astype(float)
+        self._is_prismatic = (self.full_kind == SLIDE).astype(float)
         self._moves_body = (f[None, :] <= self.body_joint[:, None]).astype(float)  # (num_bodies, F)
 
     # ------------------------------------------------------------------ helpers
@@ -282,10 +283,10 @@ class PccModel:
         Rs, frames, axes, origins = [], [], [], []
         for f, kind in enumerate(self.full_kind):
             origins.append(o)
-            if kind == _ROT_X:
+            if kind == ROT_X:
                 axes.append(R[:, 0])
                 R = R @ rot_x(qf[f])
-            elif kind == _ROT_Y:
+            elif kind == ROT_Y:
                 axes.append(R[:, 1])
                 R = R @ rot_y(qf[f])
             else:
@@ -348,7 +349,7 @@ class PccModel:
         """(S, 3) positions of every segment's (u, v) joint [m], base to tip: the segment's base
         at the base placement, its midpoint at the midpoint placement."""
         c = self._chain(q)
-        return c["origins"][self.full_kind == _ROT_X]
+        return c["origins"][self.full_kind == ROT_X]
 
     def tip_position(self, q):
         """Position of the last segment's tip [m]."""
@@ -509,14 +510,14 @@ class PccModel:
             bodies_at.setdefault(f, []).append(b)
         for f, kind in enumerate(self.full_kind):
             x, xd, xdd = qf[f], qdf[f], qddf[f]
-            if kind == _SLIDE:
+            if kind == SLIDE:
                 # Translation along z (p* of eq. 3.40-3.41).
                 p = _EZ * x
                 a = a + cross(dw, p) + cross(w, cross(w, p)) + 2.0 * cross(w, _EZ * xd) + _EZ * xdd
                 local.append((None, p))
             else:
                 # u joint (eq. 3.38-3.41, odd i) about x, v joint (even i) about y.
-                axis, R = (_EX, rot_x(x)) if kind == _ROT_X else (_EY, rot_y(x))
+                axis, R = (_EX, rot_x(x)) if kind == ROT_X else (_EY, rot_y(x))
                 dw = R.T @ (dw + axis * xdd + cross(w, axis * xd))
                 w = R.T @ (w + axis * xd)
                 a = R.T @ a
@@ -545,7 +546,7 @@ class PccModel:
                 tau_full[f] = f_b[2]
                 f_next, n_next = f_b, n_b + cross(p, f_b)
             else:
-                tau_full[f] = n_b[0] if self.full_kind[f] == _ROT_X else n_b[1]
+                tau_full[f] = n_b[0] if self.full_kind[f] == ROT_X else n_b[1]
                 f_next, n_next = R @ f_b, R @ n_b
         tau = self.B.T @ np.array(tau_full)
         return tau + self.elastic_forces(q) + self.damping_forces(qd)

@@ -5,14 +5,16 @@ import math
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 from pydrake.autodiffutils import AutoDiffXd
+from pydrake.common.value import AbstractValue
 from pydrake.symbolic import Expression
-from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_
+from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import all_finite, values
 from continuum_drake.errors import system_error
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc.model import PccModel
+from continuum_drake.pcc.multibody_chain import internal_plant, multibody_projection
 
 DYNAMICS = ("multibody", "newton_euler", "euler_lagrange")
 
@@ -22,6 +24,24 @@ discrete plant; faster motion is split into substeps."""
 
 MAX_SUBSTEPS = 2000
 """Most substeps of one discrete update; needing more means the motion has diverged."""
+
+
+class _PlantScratch:
+    """Scratch space of the "multibody" dynamics: a context of the internal plant and, when the
+    coordinates are the plant's own, its fixed applied-force input. Kept in a cache entry of each
+    ``PccPlant`` context (as Drake's ``InverseDynamics`` keeps its plant context), so contexts
+    and clones share nothing; a copy is a fresh scratch (it holds no state)."""
+
+    def __init__(self, plant, fix_applied):
+        self.plant, self.fix_applied = plant, fix_applied
+        self.context = plant.CreateDefaultContext()
+        self.applied = None
+        if fix_applied:
+            self.applied = plant.get_applied_generalized_force_input_port().FixValue(
+                self.context, np.zeros(plant.num_velocities()))
+
+    def __deepcopy__(self, memo):
+        return _PlantScratch(self.plant, self.fix_applied)
 
 
 @TemplateSystem.define("PccPlant_")
@@ -127,23 +147,24 @@ def PccPlant_(T):
             Impl._construct(self, other.model, other.dynamics, other.time_step, converter=converter)
 
         def _setup_multibody(self):
-            from continuum_drake.multibody import internal_plant, multibody_projection
-
             plant = internal_plant(self.model)
             if T == AutoDiffXd:
                 plant = plant.ToAutoDiffXd()
             elif T == Expression:
                 plant = plant.ToSymbolic()
             self._plant = plant
-            self._plant_context = plant.CreateDefaultContext()
             P, p0 = multibody_projection(self.model)
             zeros = np.zeros_like(P)
             self._projection = None if not self.model.extensible else (
                 P, np.block([[P, zeros], [zeros, P]]), np.concatenate([p0, np.zeros_like(p0)]))
-            if self._projection is None:
-                # Same coordinates: let the plant's own forward dynamics (C++) do the solve.
-                self._applied = plant.get_applied_generalized_force_input_port().FixValue(
-                    self._plant_context, np.zeros(self.model.nq))
+            # Same coordinates: the plant's own forward dynamics (C++) does the solve, through
+            # the scratch context's fixed applied force.
+            fix_applied = self._projection is None
+            self._scratch_entry = self.DeclareCacheEntry(
+                "multibody_scratch",
+                ValueProducer(allocate=lambda: AbstractValue.Make(_PlantScratch(plant, fix_applied)),
+                              calc=lambda context, value: None),
+                prerequisites_of_calc={self.nothing_ticket()})
             self._stiffness = self.model.stiffness
             self._damping = self.model.damping
             self._rest = self.model.rest_q
@@ -155,6 +176,13 @@ def PccPlant_(T):
             self._spring_offset = self._stiffness * self._rest
 
         # ---------------------------------------------------------------- helpers
+        def _scratch(self, context):
+            """The internal plant's scratch (``_PlantScratch``) of ``context``, or a fresh one
+            without a context (a cache entry that no Eval ever computes stays writable)."""
+            if context is None:
+                return _PlantScratch(self._plant, self._projection is None)
+            return self._scratch_entry.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+
         def _x(self, context):
             if self.time_step > 0:
                 return context.get_discrete_state(self.x_state).CopyToVector()
@@ -184,15 +212,15 @@ def PccPlant_(T):
                 raise system_error(self, f"input port '{name}' is not finite", context, str(values(tau)))
             return tau, x  # finite entries whose sum overflows
 
-        def _multibody_accelerations(self, q, qd, tau, x=None):
-            plant, ctx = self._plant, self._plant_context
+        def _multibody_accelerations(self, scratch, q, qd, tau, x=None):
+            plant, ctx = self._plant, scratch.context
             net = tau - self._stiffness * (q - self._rest) - self._damping * qd
             if self._projection is None:
                 plant.SetPositionsAndVelocities(ctx, np.concatenate([q, qd]) if x is None else x)
-                self._applied.GetMutableData().get_mutable_value().SetFromVector(net)
+                scratch.applied.GetMutableData().get_mutable_value().SetFromVector(net)
                 return plant.EvalTimeDerivatives(ctx).CopyToVector()[self.model.nq:]
             # Shared arc lengths: the full chain's M and bias projected onto q (q_full = P q + p0).
-            M, bias = self._mass_and_bias(q, qd, np.concatenate([q, qd]) if x is None else x)
+            M, bias = self._mass_and_bias(scratch, q, qd, np.concatenate([q, qd]) if x is None else x)
             rhs = net - bias
             if T == float:
                 _, qdd, info = _dposv(M, rhs)
@@ -200,7 +228,7 @@ def PccPlant_(T):
                     return qdd
             return solve_spd(M, rhs)
 
-        def _mass_and_bias(self, q, qd, x):
+        def _mass_and_bias(self, scratch, q, qd, x):
             """M(q) and C(q, qd) qd + G(q) (springs and dampers excluded)."""
             if self.dynamics != "multibody":
                 M = self.model.mass_matrix(q)
@@ -210,7 +238,7 @@ def PccPlant_(T):
                 else:
                     bias = self.model.coriolis_matrix(q, qd) @ qd + self.model.gravity_forces(q)
                 return M, bias
-            plant, ctx = self._plant, self._plant_context
+            plant, ctx = self._plant, scratch.context
             if self._projection is None:
                 plant.SetPositionsAndVelocities(ctx, x)
                 M = plant.CalcMassMatrix(ctx)
@@ -228,8 +256,9 @@ def PccPlant_(T):
         def _discrete_update(self, context, discrete_state):
             tau, x = self._inputs_and_state(context, context.get_discrete_state(self.x_state).CopyToVector())
             nq, h, done, substeps = self.model.nq, self.time_step, 0.0, 0
+            scratch = self._scratch(context) if self.dynamics == "multibody" else None
             if T == Expression:  # symbolic: one step (no speed to choose substeps from)
-                discrete_state.get_mutable_vector(self.x_state).SetFromVector(self._implicit_step(x, tau, h))
+                discrete_state.get_mutable_vector(self.x_state).SetFromVector(self._implicit_step(scratch, x, tau, h))
                 return
             while h - done > 1e-12 * h:
                 speed = float(np.abs(x[nq:] if T == float else values(x[nq:])).max())
@@ -238,15 +267,15 @@ def PccPlant_(T):
                 if substeps > MAX_SUBSTEPS or not math.isfinite(speed):
                     raise system_error(self, f"diverged (more than {MAX_SUBSTEPS} substeps of its "
                                        f"{h:g} s step; joint speed {speed:.3g})", context)
-                x = self._implicit_step(x, tau, dt)
+                x = self._implicit_step(scratch, x, tau, dt)
                 done += dt
             discrete_state.get_mutable_vector(self.x_state).SetFromVector(x)
 
-        def _implicit_step(self, x, tau, h):
+        def _implicit_step(self, scratch, x, tau, h):
             """One step of length h: (M + h D + h^2 K) qd+ = M qd + h (tau - C qd - G - K (q - q_rest))."""
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
-            M, bias = self._mass_and_bias(q, qd, x)
+            M, bias = self._mass_and_bias(scratch, q, qd, x)
             k, b = self.model.stiffness, self.model.damping
             A = M + np.diag(h * b + h * h * k)
             rhs = M @ qd + h * (tau - bias - k * (q - self.model.rest_q))
@@ -259,10 +288,11 @@ def PccPlant_(T):
                 qd_new = solve_spd(A, rhs)
             return np.concatenate([q + h * qd_new, qd_new])
 
-        def accelerations(self, q, qd, tau):
-            """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau."""
+        def accelerations(self, q, qd, tau, context=None):
+            """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau (``context``, a
+            context of this plant, lends its scratch; without it a fresh one is made)."""
             if self.dynamics == "multibody":
-                return self._multibody_accelerations(q, qd, tau)
+                return self._multibody_accelerations(self._scratch(context), q, qd, tau)
             return self.model.forward_dynamics(q, qd, tau, method=self.dynamics)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
@@ -274,9 +304,10 @@ def PccPlant_(T):
                 if self._external_port.HasValue(context):
                     tau = tau + self._external_port.Eval(context)
                 if math.isfinite(tau.sum() + x.sum()):
-                    plant, ctx = self._plant, self._plant_context
+                    scratch = self._scratch_entry.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+                    plant, ctx = self._plant, scratch.context
                     plant.SetPositionsAndVelocities(ctx, x)
-                    self._applied.GetMutableData().get_mutable_value().SetFromVector(
+                    scratch.applied.GetMutableData().get_mutable_value().SetFromVector(
                         tau + self._spring_offset - self._elastic @ x)
                     derivatives.SetFromVector(plant.EvalTimeDerivatives(ctx).CopyToVector())
                     return
@@ -284,7 +315,7 @@ def PccPlant_(T):
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
             if self.dynamics == "multibody":
-                qdd = self._multibody_accelerations(q, qd, tau, x)
+                qdd = self._multibody_accelerations(self._scratch(context), q, qd, tau, x)
             else:
                 qdd = self.accelerations(q, qd, tau)
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qd, qdd]))

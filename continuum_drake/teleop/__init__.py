@@ -4,11 +4,9 @@
 ``AddHaptOctMaster``, ``AddOctArmSlave`` and one ``Add...Channel`` (``builders``);
 ``TeleopConfig`` and the operator intents are in ``config``; ``simulate_teleoperation`` runs a
 loop and logs every exported port (``simulate``). The experiments of 2.2.9 (``experiment_config``,
-``run_teleoperation``) live in ``continuum_drake.experiments.teleoperation``; their old names here
-still resolve, with a ``DeprecationWarning``.
+``run_teleoperation``) live in ``continuum_drake.experiments.teleoperation``.
 """
 
-from continuum_drake._deprecation import moved_names
 from continuum_drake.teleop.builders import (
     CHANNEL_BUILDERS,
     AddDirectChannel,
@@ -39,19 +37,12 @@ from continuum_drake.teleop.config import (
     TeleopConfig,
     master_hold,
 )
-from continuum_drake.teleop.simulate import LOGGED_PORTS, TeleopRun, build_teleoperation_diagram, simulate_teleoperation
-
-_MOVED_TO_EXPERIMENTS = ("EXPERIMENTS", "DISTAL", "SWEEP_PERIOD", "experiment_config", "run_teleoperation",
-                         "summarize", "bending_direction", "TeleopResult")
-"""Names that moved to ``continuum_drake.experiments.teleoperation`` (the experiments layer)."""
-
-
-__getattr__ = moved_names(__name__, _MOVED_TO_EXPERIMENTS, "continuum_drake.experiments.teleoperation")
+from continuum_drake.teleop.simulate import LOGGED_PORTS, TeleopRun, simulate_teleoperation
 
 
 __all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "LOGGED_PORTS", "SLAVE_TIME_STEP", "AddDirectChannel",
            "AddHaptOctDevice", "AddHaptOctMaster", "AddModelMediatedChannel", "ModelMediatedChannel", "AddOctArm",
            "AddOctArmSlave", "AddTeleoperation", "AddWaveChannel", "DirectChannel",
            "ExtensionIntent", "HaptOctMaster", "HoldIntent", "MakeTeleoperation", "OctArmSlave", "SweepIntent",
-           "Teleoperation", "TeleopConfig", "TeleopRun", "WaveChannel", "build_teleoperation_diagram", "master_hold",
+           "Teleoperation", "TeleopConfig", "TeleopRun", "WaveChannel", "master_hold",
            "rest_command", "simulate_teleoperation", "slave_model"]

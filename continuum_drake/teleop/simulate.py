@@ -66,34 +66,3 @@ def simulate_teleoperation(config, progress=None, teleoperation=None, ports=LOGG
         signals[name] = log.data().T
     return TeleopRun(config, times, signals, stats.wall_time, slave_model(config))
 
-
-_OLD_HANDLE_NAMES = {"device": "haptoct_device", "operator": "operator", "impedance": "impedance",
-                     "master_kinematics": "master_kinematics", "link_m2s": "link_master_to_slave",
-                     "link_s2m": "link_slave_to_master", "error_scaling": "error_to_master",
-                     "wave_link": "wave_variable_link", "controller": "slave_controller", "plant": "octarm",
-                     "surface": "surface"}
-
-
-def build_teleoperation_diagram(config, with_loggers=True):
-    """Deprecated: use ``MakeTeleoperation`` (and add your own loggers) or
-    ``simulate_teleoperation``. Returns (diagram, handles): ``MakeTeleoperation(config)``,
-    with ``with_loggers`` inside a Diagram that logs every exported port; handles maps the old
-    short names (device, impedance, controller, plant, ...) to subsystems, "model" to the
-    slave's model and "log_<port>" to the loggers."""
-    import warnings
-
-    warnings.warn("build_teleoperation_diagram is deprecated: use MakeTeleoperation or simulate_teleoperation",
-                  DeprecationWarning, stacklevel=2)
-    loop = MakeTeleoperation(config)
-    handles = {"model": slave_model(config)}
-    for old, name in _OLD_HANDLE_NAMES.items():
-        if loop.HasSubsystemNamed(name):
-            handles[old] = loop.GetSubsystemByName(name)
-    if not with_loggers:
-        return loop, handles
-    builder = DiagramBuilder()
-    builder.AddNamedSystem("teleoperation", loop)
-    for i in range(loop.num_output_ports()):
-        port = loop.get_output_port(i)
-        handles["log_" + port.get_name()] = LogVectorOutput(port, builder, config.log_period)
-    return builder.Build(), handles

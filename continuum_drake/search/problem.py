@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from continuum_drake._deprecation import moved_names
 from continuum_drake.params import TENDRIL, TendrilParams
 from continuum_drake.validation import (
     is_integer,
@@ -489,12 +488,6 @@ def occupancy(problem, policy, steps=50, starts=None):
         p = p @ P
     return p
 
-
-_MOVED_TO_EXPERIMENTS = ("StudyResult", "planar_study", "spatial_study", "learning_rate_study")
-"""The dissertation's studies, now in ``continuum_drake.experiments.search_studies``."""
-
-
-__getattr__ = moved_names(__name__, _MOVED_TO_EXPERIMENTS, "continuum_drake.experiments.search_studies")
 
 
 __all__ = ["Dof", "image_features", "SearchProblem", "action_probabilities", "actor_critic", "LearningRun",

@@ -16,7 +16,7 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, FirstOrderLowPassFilter
 
-from continuum_drake.kmf import (
+from continuum_drake.kmf.controller import (
     MAPPINGS,
     IntegratorParams,
     KmfController,

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from continuum_drake.analysis import LinearTeleoperation
+from continuum_drake.analysis.direct import LinearTeleoperation
 from continuum_drake.haptoct import HaptOctDevice
 from continuum_drake.kinematics import tendon_jacobian
 from continuum_drake.network.model_mediated import ModelRenderer

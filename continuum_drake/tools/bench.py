@@ -1,4 +1,4 @@
-"""The project's benchmarks: ``make bench`` (``python -m continuum_drake.bench``).
+"""The project's benchmarks: ``make bench`` (``python -m continuum_drake.tools.bench``).
 
 Writes ``out/bench.json``::
 
@@ -161,7 +161,7 @@ def bench_newton_euler():
     """PccModel.inverse_dynamics (Algorithm 1, Python) against MultibodyPlant.CalcInverseDynamics."""
     from pydrake.multibody.tree import MultibodyForces
 
-    from continuum_drake.multibody import internal_plant
+    from continuum_drake.pcc.multibody_chain import internal_plant
     from continuum_drake.params import OCTARM_CH3
     from continuum_drake.pcc import PccModel
 
@@ -648,7 +648,7 @@ def bench_distributed(duration=60.0):
             pin = ["--cpu", str(cpus[-1] if side == "master" else cpus[0])] if len(cpus) > 1 else []
             if side == "master":
                 pin += ["--pacing", "spin"]
-            return subprocess.Popen([sys.executable, "-m", "continuum_drake.cli", side, "--lcm-url", url,
+            return subprocess.Popen([sys.executable, "-m", "continuum_drake.tools.cli", side, "--lcm-url", url,
                                      "--session", str(os.getpid()), "--delay", "0.1", "--duration", str(length),
                                      "--summary", os.path.join(tmp, f"{side}.json")] + pin, env=env,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -728,7 +728,7 @@ def bench_serial(seconds=5.0):
     from continuum_drake.hardware.framing import FrameDecoder, encode_frame, frame_size
     from continuum_drake.hardware.protocol import HAPTOCT_COMMAND, HAPTOCT_STATUS, decode
 
-    emulator = subprocess.Popen([sys.executable, "-m", "continuum_drake.cli", "emulate", "haptoct",
+    emulator = subprocess.Popen([sys.executable, "-m", "continuum_drake.tools.cli", "emulate", "haptoct",
                                  "--duration", str(seconds + 30)], stdout=subprocess.PIPE,
                                 stderr=subprocess.DEVNULL, text=True)
     try:

@@ -15,7 +15,7 @@ it. Only a full run gets a verdict: a quick run's row reads "quick run: no verdi
 subdirectory has no valid ``run.json`` reads "unknown provenance: no verdict", whatever its numbers
 say. Images are copied next to the page, so it opens from disk without a server.
 
-    python -m continuum_drake.report [--out out]
+    python -m continuum_drake.tools.report [--out out]
 """
 
 import argparse

@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from continuum_drake.search import SearchProblem
+from continuum_drake.search.problem import SearchProblem
 
 ENV_ID = "continuum_drake/TendrilSearch-v0"
 """The ``gymnasium.make`` id of ``TendrilSearchEnv`` (keyword arguments pass through)."""
@@ -131,7 +131,7 @@ class TendrilSearchEnv(gym.Env):
 
 
 if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="continuum_drake.search_env:TendrilSearchEnv")
+    gym.register(id=ENV_ID, entry_point="continuum_drake.search.env:TendrilSearchEnv")
 
 
 def goal_reach_steps(env, policy, steps=30, repeats=1):

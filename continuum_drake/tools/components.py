@@ -3,7 +3,7 @@
 ``component_table()`` builds the project's diagrams (teleoperation over the direct and the
 wave channel, KMF with the rendered camera, the estimator, the Tendril search scene), walks
 their leaf systems and lists each distinct component's input and output ports with sizes.
-``python -m continuum_drake.components`` prints it as Markdown; a test keeps the README's copy
+``python -m continuum_drake.tools.components`` prints it as Markdown; a test keeps the README's copy
 current.
 """
 
@@ -85,7 +85,7 @@ def _diagrams():
     from continuum_drake.estimator import MinimumEnergyEstimator
     from continuum_drake.experiments.kmf_tracking import line_path
     from continuum_drake.experiments.teleoperation import experiment_config
-    from continuum_drake.kmf_loop import KmfConfig, MakeKmfDiagram
+    from continuum_drake.kmf.loop import KmfConfig, MakeKmfDiagram
     from continuum_drake.params import OCTARM
     from continuum_drake.pcc import PccModel
     from continuum_drake.teleop import MakeTeleoperation
