@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from continuum_drake.search import (
+from continuum_drake.search.problem import (
     REWARD_INVALID,
     REWARD_LEAVE,
     REWARD_SEE,
