@@ -13,12 +13,11 @@ and how to view the models.
 import math
 import re
 
-import numpy as np
 
 from continuum_drake.kinematics import MAX_BEND
 from continuum_drake.params import SectionParams
 from continuum_drake.pcc.model import PccModel
-from continuum_drake.pcc.multibody_chain import JOINT_LIMIT, chain_links, joint_spring_parameters, segment_end_offset
+from continuum_drake.pcc.multibody_chain import chain_links, joint_spring_parameters, segment_end_offset
 from continuum_drake.validation import is_number, require_bool, require_int
 
 VELOCITY_LIMIT = 100.0

@@ -21,7 +21,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, numeric_value, values
 from continuum_drake.errors import system_error
-from continuum_drake.validation import require, require_fields, require_nonnegative
+from continuum_drake.validation import require, require_fields, require_nonnegative, require_positive
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import P_MAX
 from continuum_drake.pcc import PccModel
@@ -122,8 +122,10 @@ class SlaveControllerParams:
     """Damping gain on arc-length rate [N s/m]."""
     velocity_filter: float = 0.02
     """Time constant of the first-order filter on finite-difference rates [s]."""
-    watchdog_timeout: float = 0.5
-    """Command age beyond which the last good command is held and flagged [s]."""
+    watchdog_margin: float = 0.5
+    """Allowance beyond the command link's delay and jitter [s]: a command older than delay +
+    jitter + margin (``LinkParams.watchdog_timeout``) is stale, and the last good one is held and
+    flagged. It must exceed the link's packet period (``TeleopConfig`` refuses it otherwise)."""
     reengage_rate: float = 2.0
     """After the watchdog has tripped, the held bend command (U, V) moves towards the fresh
     commands by at most this rate [rad/s] until it has caught up (faster than the operator's
@@ -142,7 +144,7 @@ class SlaveControllerParams:
         require_fields(self)
         if self.rest_timeout is not None:
             require_nonnegative("rest_timeout", self.rest_timeout)
-        positive = ("rate", "watchdog_timeout", "reengage_rate", "reengage_axial_rate", "max_bend")
+        positive = ("rate", "watchdog_margin", "reengage_rate", "reengage_axial_rate", "max_bend")
         for name in ("kp_bend", "kd_bend", "kp_axial", "kd_axial", "velocity_filter", *positive):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0) or (name in positive and value <= 0):
@@ -169,7 +171,7 @@ def SlaveController_(T):
             - held_command
 
         ``command`` (3N): (U, V, s) per section [rad, rad, m] in the slave's range;
-        ``command_age`` [s] from the link; ``muscle_lengths`` (3N) [m] measured locally (l_s of
+        ``command_age`` [s] from the link (stale beyond ``watchdog_timeout`` [s]); ``muscle_lengths`` (3N) [m] measured locally (l_s of
         Fig. 2.7), converted to the slave configuration by Table 2.1. Every 1/rate s the
         controller computes per section tau = K (q_cmd - q_rest) + Kp (q_cmd - q_s) - Kd qd_s
         (spring feedforward, PD; rates by filtered differences), muscle forces F = J(d)^-T tau and
@@ -193,13 +195,18 @@ def SlaveController_(T):
         command is applied at once (no ramp), as before.
         """
 
-        def _construct(self, model, muscles=MuscleParams(), params=SlaveControllerParams(), converter=None):
+        def _construct(self, model, muscles=MuscleParams(), params=SlaveControllerParams(), watchdog_timeout=None,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(model, PccModel) or not model.extensible:
                 raise ValueError("SlaveController needs an extensible PccModel")
             self.model = model
             self.muscles = muscles
             self.params = params
+            self.watchdog_timeout = params.watchdog_margin if watchdog_timeout is None else watchdog_timeout
+            """Command age [s] beyond which a command is stale (default ``params.watchdog_margin``,
+            a link without delay; ``TeleopConfig.slave_watchdog_timeout()`` in a loop)."""
+            require_positive("watchdog_timeout", self.watchdog_timeout)
             N = model.num_sections
             self.N = N
             self._d = np.array([sec.d for sec in model.sections])
@@ -240,7 +247,7 @@ def SlaveController_(T):
                     prerequisites_of_calc={self.xd_ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, other.muscles, other.params, converter=converter)
+            Impl._construct(self, other.model, other.muscles, other.params, other.watchdog_timeout, converter=converter)
 
         STATE_BLOCKS = ("command", "measured", "rate", "pressures", "error", "watchdog", "reengaging", "stale_time",
                         "started")
@@ -272,7 +279,7 @@ def SlaveController_(T):
             in [0, watchdog_timeout] and every entry of the command is finite (float or
             AutoDiffXd values). Anything else, NaN included, is stale."""
             a = numeric_value(age)
-            return (a is not None and math.isfinite(a) and 0.0 <= a <= self.params.watchdog_timeout
+            return (a is not None and math.isfinite(a) and 0.0 <= a <= self.watchdog_timeout
                     and all_finite(command))
 
         def reengage(self, held, target):

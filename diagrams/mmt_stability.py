@@ -79,7 +79,7 @@ def main(argv=None):
         print(f"delay {delay:g} s: critical drift gain " + ", ".join(f"{g:.3f} at {r:.1f} Hz"
                                                                      for g, r in zip(gains[delay], rates)), flush=True)
     c = config(0.5, RATES[1])
-    renderer = ModelRenderer(c.model_renderer, rate=c.haptic_rate, dynamics=c.device)
+    renderer = ModelRenderer(c.channel.model_renderer, rate=c.haptic_rate, dynamics=c.device)
     J = tendon_jacobian(HAPTOCT.cable_offset)
     k_wall = renderer.gain * np.sum(np.maximum(J[:, 1], 0.0) ** 2) / HAPTOCT.cable_offset
     closed_form = (k_wall + c.operator.bend_stiffness) / k_wall
@@ -88,7 +88,7 @@ def main(argv=None):
     for delay in DELAYS:
         ax.plot(rates, gains[delay], "o-", label=f"{delay:g} s one-way delay")
     ax.axhline(closed_form, color="k", ls=":", label=f"long-delay limit (k_wall + K_hand) / k_wall = {closed_form:.3f}")
-    ax.axhline(c.model_renderer.drift_gain, color="tab:red", ls="--", label="default drift_gain")
+    ax.axhline(c.channel.model_renderer.drift_gain, color="tab:red", ls="--", label="default drift_gain")
     ax.set_xscale("log")
     ax.set_xlabel("model-update (link) rate [Hz]")
     ax.set_ylabel("largest stable drift gain [-]")
@@ -99,7 +99,7 @@ def main(argv=None):
     summary = {"rates_hz": list(rates), "critical_drift_gain": {f"{d:g}": g for d, g in gains.items()},
                "long_delay_limit": closed_form, "k_wall_N_m_per_rad": k_wall,
                "hand_bend_stiffness_N_m_per_rad": c.operator.bend_stiffness,
-               "default_drift_gain": c.model_renderer.drift_gain, "spectral_radius_at_default_26Hz": default}
+               "default_drift_gain": c.channel.model_renderer.drift_gain, "spectral_radius_at_default_26Hz": default}
     checks, traces = {}, {}
     for delay in ((0.5,) if args.quick else DELAYS):
         press, rows = check_around_critical(delay, duration=8.0 if args.quick else None)

@@ -22,6 +22,7 @@ from continuum_drake.analysis import (
 from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.network import LinkParams
 from continuum_drake.slave import SurfaceParams
+from continuum_drake.teleop import WaveChannelConfig
 
 
 def test_linear_model_tracks_the_nonlinear_diagram_step_by_step():
@@ -101,7 +102,7 @@ def test_rejects_configurations_outside_the_linear_analysis():
     with pytest.raises(ValueError, match="constant delay: config.slave_to_master"):
         linearize_teleoperation(replace(config, slave_to_master=LinkParams(rate=2500 / 96, delay=0.1, jitter=0.01)))
     with pytest.raises(ValueError, match="direct channel"):
-        linearize_teleoperation(replace(config, channel="wave"))
+        linearize_teleoperation(replace(config, channel=WaveChannelConfig()))
     with pytest.raises(ValueError, match="in tension"):
         linearize_teleoperation(replace(config, impedance=replace(config.impedance, pretension=0.0)))
     with pytest.raises(ValueError, match="whole number of haptic periods"):

@@ -231,3 +231,83 @@ def test_add_teleoperation_exports_what_make_teleoperation_exports():
     diagram = MakeTeleoperation(config)
     assert sorted(loop.ports) == sorted(diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports()))
     assert loop.master.impedance.get_name() == "impedance" and loop.slave.octarm.get_name() == "octarm"
+
+
+def test_a_delay_set_in_yaml_reaches_the_slave_watchdog():
+    """The link owns the watchdog: delay + jitter + margin, read from the configuration file."""
+    config = load_config(TeleopConfig, data="master_to_slave: {delay: 1.0, jitter: 0.2}\n"
+                                             "slave_controller: {watchdog_margin: 0.3}\n")
+    assert config.slave_watchdog_timeout() == pytest.approx(1.5)
+    diagram = MakeTeleoperation(config)
+    controller = diagram.GetSubsystemByName("slave_controller")
+    assert controller.watchdog_timeout == pytest.approx(1.5)
+    # A command one second old (the delay) is fresh, not stale: the slave does not freeze.
+    context = controller.CreateDefaultContext()
+    assert controller.is_fresh(1.0, np.zeros(9)) and not controller.is_fresh(1.6, np.zeros(9))
+    # Over the delayed link the slave follows: the watchdog stays off once commands arrive.
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(3.0)
+    watchdog = diagram.GetOutputPort("watchdog").Eval(simulator.get_context())[0]
+    assert watchdog == 0.0 and context is not None
+
+
+def test_a_watchdog_margin_the_link_cannot_meet_is_refused_by_name():
+    with pytest.raises(ValueError, match="slave_controller.watchdog_margin .* packet period"):
+        load_config(TeleopConfig, data="master_to_slave: {rate: 5.0}\nslave_controller: {watchdog_margin: 0.1}\n")
+    with pytest.raises(ValueError, match="watchdog_margin"):
+        load_config(TeleopConfig, data="slave_controller: {watchdog_margin: 0.0}\n")
+
+
+@pytest.mark.parametrize("text, cls", [("channel: !WaveChannelConfig {pretension: 2.5}\n", "WaveChannelConfig"),
+                                       ("channel: !ModelMediatedChannelConfig {model_renderer: {drift_gain: 2.0}}\n",
+                                        "ModelMediatedChannelConfig"),
+                                       ("duration: 3.0\n", "DirectChannelConfig")])
+def test_channels_are_tagged_configurations_that_round_trip(text, cls):
+    config = load_config(TeleopConfig, data=text)
+    assert type(config.channel).__name__ == cls
+    saved = save_config(config)
+    assert save_config(load_config(TeleopConfig, data=saved)) == saved
+    diagram = MakeTeleoperation(config)  # the configuration builds its own channel
+    assert diagram.HasOutputPort("felt_slave_error")
+    assert diagram.HasOutputPort("observed_energy") == (cls == "WaveChannelConfig")
+    assert diagram.HasOutputPort("rendered_model") == (cls == "ModelMediatedChannelConfig")
+
+
+def test_no_builder_branches_on_the_channel_name():
+    """No module outside the channels compares ``channel`` with a channel's name."""
+    import re
+
+    pattern = re.compile(r"channel\s*(==|!=)\s*[\"'](direct|wave|model_mediated)[\"']|"
+                         r"[\"'](direct|wave|model_mediated)[\"']\s*(==|!=)\s*\w*channel")
+    for module, path in package_modules():
+        if ".teleop.channels" in module:
+            continue
+        assert not pattern.search(open(path).read()), f"{module} branches on a channel's name"
+
+
+def test_the_robot_is_chosen_by_the_configuration_and_its_model_built_once():
+    from continuum_drake.pcc import PccModel
+
+    config = load_config(TeleopConfig, data="robot: {segments_per_section: 3, joint_placement: midpoint}\n")
+    builds = []
+    original = PccModel.__init__
+
+    def counting(self, *args, **kwargs):
+        builds.append(1)
+        original(self, *args, **kwargs)
+
+    PccModel.__init__ = counting
+    try:
+        from pydrake.systems.framework import DiagramBuilder
+
+        loop = AddTeleoperation(DiagramBuilder(), config)
+    finally:
+        PccModel.__init__ = original
+    assert len(builds) == 1  # by the slave's builder, kept on its handle
+    model = loop.slave.model
+    assert model.segments_per_section == 3 and model.joint_placement == "midpoint"
+    assert loop.slave.octarm.model is model and loop.slave.slave_controller.model is model
+    with pytest.raises(ValueError, match="robot.num_sections must equal"):
+        load_config(TeleopConfig, data="robot: {num_sections: 2}\n")
+    with pytest.raises(ValueError, match="robot.preset"):
+        load_config(TeleopConfig, data="robot: {preset: snake}\n")

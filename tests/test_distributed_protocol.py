@@ -208,7 +208,7 @@ def test_the_feedback_watchdog_fades_forces_out_and_back_in():
 
 def test_a_slave_without_commands_holds_then_returns_to_rest():
     model = PccModel(OCTARM, 2, extensible=True, gravity=NO_GRAVITY)
-    params = SlaveControllerParams(watchdog_timeout=0.5, rest_timeout=1.0)
+    params = SlaveControllerParams(watchdog_margin=0.5, rest_timeout=1.0)
     controller = SlaveController(model, params=params)
     context = controller.CreateDefaultContext()
     rest = np.concatenate([[0.0, 0.0, s.length] for s in model.sections])

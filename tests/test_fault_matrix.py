@@ -202,13 +202,13 @@ def test_command_age_is_that_of_the_newest_packet_delivered(case, channel):
 @pytest.mark.parametrize("case, channel", CASE_PARAMS)
 def test_watchdog_holds_stale_commands_and_reengages_with_a_bounded_ramp(case, channel):
     r = run(case, channel)
-    u, controller, p = r.updates, r.controller, r.config.slave_controller
+    u, controller, timeout = r.updates, r.controller, r.config.slave_watchdog_timeout()
     # State after update j is row j + 1's; update j read row j's age and command.
     age, command = u["age"][:-1], u["command"][:-1]
     before, after = u["held"][:-1], u["held"][1:]
     watchdog, reengaging_before = u["watchdog"][1:], u["reengaging"][:-1]
-    expected_stale = ~((age >= 0) & (age <= p.watchdog_timeout))
-    edge = np.abs(age - p.watchdog_timeout) < EPS
+    expected_stale = ~((age >= 0) & (age <= timeout))
+    edge = np.abs(age - timeout) < EPS
     np.testing.assert_array_equal(watchdog[~edge], expected_stale[~edge].astype(float))
     stale = watchdog == 1.0
     np.testing.assert_array_equal(after[stale], before[stale])  # held, never applied
@@ -239,13 +239,13 @@ def during(times, signal, start, end):
 @pytest.mark.parametrize("case, channel", [c for c in CASE_PARAMS if c.values[0].master_to_slave.get("outages")])
 def test_watchdog_on_and_off_times_across_outages(case, channel):
     r = run(case, channel)
-    params, p = r.config.master_to_slave, r.config.slave_controller
+    params, p, timeout = r.config.master_to_slave, r.config.slave_controller, r.config.slave_watchdog_timeout()
     t, watchdog = r.times, r.signals["watchdog"][:, 0]
     h = 1.0 / p.rate + r.config.log_period  # a controller update, then the next log sample
     sends, arrive = packets(params, r.config.duration)
     ages, _ = expected_ages(params, r.config.duration, t)
     for a, b in params.outages:
-        if b - a <= p.watchdog_timeout + params.period:
+        if b - a <= timeout + params.period:
             continue
         # On from outage start + timeout + one link period (the last packet before it was
         # sent at most a link period before) until the first packet after it arrives.
@@ -253,9 +253,9 @@ def test_watchdog_on_and_off_times_across_outages(case, channel):
         assert back >= b + params.delay
         if not params.loss:  # it arrives by outage end + delay + a link period (+ jitter)
             assert back <= b + params.delay + params.period + params.jitter + EPS
-        assert np.all(during(t, watchdog, a + p.watchdog_timeout + params.period + h, back - EPS) == 1.0)
+        assert np.all(during(t, watchdog, a + timeout + params.period + h, back - EPS) == 1.0)
         # Off from then on, until the command next turns stale (loss), if it does.
-        stale_again = t[(t > back) & (ages > p.watchdog_timeout)]
+        stale_again = t[(t > back) & (ages > timeout)]
         end = min(b + 1.0, stale_again[0] - EPS if stale_again.size else np.inf)
         assert np.all(during(t, watchdog, back + h, end) == 0.0)
 

@@ -643,7 +643,7 @@ CHILD = textwrap.dedent('''
             lambda: KmfMemory(3).predict(np.zeros(3), np.full(3, np.nan)),
             lambda: load_config(TeleopConfig, data="master_to_slave: {rate: .nan}"),
             lambda: load_config(TeleopConfig, data="intent: !SweepIntent {period: 0}"),
-            lambda: load_config(TeleopConfig, data="segments_per_section: 1e400"),
+            lambda: load_config(TeleopConfig, data="robot: {segments_per_section: 1e400}"),
         ],
         "yaml": [
             lambda: load_config(TeleopConfig, data="duration: [\\n"),

@@ -33,7 +33,7 @@ from continuum_drake.hardware.protocol import (
 )
 from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.kinematics import tendon_lengths
-from continuum_drake.teleop.builders import slave_model
+from continuum_drake.teleop import slave_model
 
 ZEROS = [0.0] * 9
 PTY_SETTLE = 1e-4

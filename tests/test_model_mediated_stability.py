@@ -42,7 +42,7 @@ def test_a_master_motion_reaches_the_slave_after_the_delay():
 @pytest.mark.parametrize("kappa", [1.0, 0.5])
 def test_the_long_delay_critical_gain_is_the_closed_form(kappa):
     c = config(2.0)
-    renderer = ModelRenderer(c.model_renderer, rate=c.haptic_rate, dynamics=c.device)
+    renderer = ModelRenderer(c.channel.model_renderer, rate=c.haptic_rate, dynamics=c.device)
     J = tendon_jacobian(HAPTOCT.cable_offset)
     k_wall = renderer.gain * np.sum(np.maximum(J[:, 1], 0.0) ** 2) / HAPTOCT.cable_offset
     closed_form = (k_wall + c.operator.bend_stiffness) / (kappa * k_wall)

@@ -85,8 +85,10 @@ def test_watchdog_holds_the_last_fresh_command():
     assert controller.GetOutputPort("watchdog").Eval(context)[0] == 1.0
     held = context.get_discrete_state(0).get_value()[:9]
     np.testing.assert_allclose(held, first)
+    with pytest.raises(ValueError, match="watchdog_margin"):
+        SlaveControllerParams(watchdog_margin=0.0)
     with pytest.raises(ValueError, match="watchdog_timeout"):
-        SlaveControllerParams(watchdog_timeout=0.0)
+        SlaveController(MODEL, watchdog_timeout=-1.0)
     with pytest.raises(ValueError, match="extensible"):
         SlaveController(PccModel(OCTARM[:1], 2))
 

@@ -37,8 +37,7 @@ from pydrake.systems.primitives import Linearize
 from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE
-from continuum_drake.slave import SlaveControllerParams
-from continuum_drake.teleop import HoldIntent, MakeTeleoperation, TeleopConfig, master_hold, slave_model
+from continuum_drake.teleop import DirectChannelConfig, HoldIntent, MakeTeleoperation, TeleopConfig, master_hold
 from continuum_drake.validation import (
     require,
     require_instance,
@@ -75,8 +74,7 @@ def analysis_config(one_way_delay=0.1, C_e=None, C_de=None, pretension=10.0, for
     delay = round(one_way_delay / h) * h
     links = dict(master_to_slave=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=0),
                  slave_to_master=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=1))
-    config = TeleopConfig(experiment="analysis", duration=duration, impedance=impedance,
-                          slave_controller=SlaveControllerParams(watchdog_timeout=delay + 0.5), **links)
+    config = TeleopConfig(experiment="analysis", duration=duration, impedance=impedance, **links)
     intent_q = master_hold()
     intent_q[2::3] += 3 * pretension / config.operator.axial_stiffness  # the hand balances the cables' pretension
     return replace(config, intent=HoldIntent(intent_q.tolist()), **changes)
@@ -152,9 +150,9 @@ def linearize_teleoperation(config, operating_point=None):
         raise ValueError("the linear analysis is of free motion: config.surface must be None")
     if config.impedance.error_deadband != 0:
         raise ValueError("the linear analysis needs impedance.error_deadband = 0")
-    if config.channel != "direct" or not config.with_slave:
-        raise ValueError("the linear analysis is of the direct channel with the slave: config.channel must be "
-                         "'direct' and config.with_slave True")
+    if not isinstance(config.channel, DirectChannelConfig) or not config.with_slave:
+        raise ValueError("the linear analysis is of the direct channel with the slave: config.channel must be a "
+                         "DirectChannelConfig and config.with_slave True")
     if not 0 < config.impedance.pretension < config.impedance.force_limit:
         raise ValueError("the linear analysis needs every cable in tension: 0 < impedance.pretension < force_limit")
     for name in ("master_to_slave", "slave_to_master"):
@@ -173,8 +171,9 @@ def linearize_teleoperation(config, operating_point=None):
     period = math.lcm(link_ticks, plant_ticks, controller_ticks)
 
     diagram = MakeTeleoperation(config)
-    model, device = slave_model(config), diagram.GetSubsystemByName("haptoct_device")
+    device = diagram.GetSubsystemByName("haptoct_device")
     plant, controller = diagram.GetSubsystemByName("octarm"), diagram.GetSubsystemByName("slave_controller")
+    model = plant.model
     n9 = 3 * device.N
 
     # Drake linearisations of the subsystems, one at a time.

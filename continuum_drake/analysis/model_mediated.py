@@ -67,13 +67,13 @@ def _ticks(seconds, h, name):
 def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
     """The model-mediated loop of ``config`` (a ``TeleopConfig``; its links' delay and rate,
     both directions equal, whole haptic periods) at ``point`` as a ``LinearTeleoperation``
-    with period L = link period / h. ``drift_gain`` overrides ``config.model_renderer``'s."""
+    with period L = link period / h. ``drift_gain`` overrides ``config.channel.model_renderer``'s."""
     require_instance("config", config, TeleopConfig)
     require_instance("point", point, ContactPoint)
     forward, back = config.master_to_slave, config.slave_to_master
     if (forward.delay, forward.rate) != (back.delay, back.rate):
         raise ValueError("linearize_model_mediated needs the same delay and rate both ways")
-    g_d = config.model_renderer.drift_gain if drift_gain is None else drift_gain
+    g_d = config.channel.model_renderer.drift_gain if drift_gain is None else drift_gain
     require_nonnegative("drift_gain", g_d)
     h = 1.0 / config.haptic_rate
     L = _ticks(1.0 / forward.rate, h, "the link period")
@@ -86,8 +86,8 @@ def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
     K = np.tile([config.operator.bend_stiffness, config.operator.bend_stiffness, config.operator.axial_stiffness],
                 device.N)
     B = np.tile([config.operator.bend_damping, config.operator.bend_damping, config.operator.axial_damping], device.N)
-    renderer = ModelRenderer(config.model_renderer, rate=config.haptic_rate, dynamics=config.device)
-    section = config.model_renderer.section
+    renderer = ModelRenderer(config.channel.model_renderer, rate=config.haptic_rate, dynamics=config.device)
+    section = config.channel.model_renderer.section
     nu, nv = point.normal
     J = tendon_jacobian(HAPTOCT.cable_offset)
     pulls = np.maximum(J[:, 0] * nu + J[:, 1] * nv, 0.0) / HAPTOCT.cable_offset
@@ -200,7 +200,7 @@ def measure_contact_point(config, command, normal=(0.0, 1.0), delta=0.01, settle
     require_positive("log_period", log_period)
     point = ContactPoint(normal=tuple(normal))  # validates the normal
     config = replace(config, with_slave=True)
-    k = 3 * config.model_renderer.section
+    k = 3 * config.channel.model_renderer.section
     nu, nv = point.normal
     command = np.asarray(command, dtype=float)
     builder = DiagramBuilder()

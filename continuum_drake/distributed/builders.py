@@ -1,31 +1,27 @@
 """Builders of the two programs of a distributed teleoperation: ``AddMasterLcmChannel`` joins a
 ``HaptOctMaster`` to the network, ``AddSlaveLcmChannel`` an ``OctArmSlave``. Each side then
-has the ports ``AddDirectChannel`` would have connected, so the same ``AddHaptOctMaster`` and
-``AddOctArmSlave`` build either the in-process loop or the two programs. With
-``config.channel`` "model_mediated" the slave also runs the environment estimator and the
-master renders its model (``AddEnvironmentEstimation``, ``AddModelRendering``).
+has the ports a channel would have connected, so the same ``AddHaptOctMaster`` and
+``AddOctArmSlave`` build either the in-process loop or the two programs. The channel's own part
+of each program is built by ``config.channel`` (``add_master_half``, ``add_slave_half``): the
+model-mediated channel runs the environment estimator on the slave and renders its model on the
+master; the direct channel displays the slave's error.
 """
 
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-
+from pydrake.lcm import DrakeLcmInterface
+from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from continuum_drake.distributed.protocol import COMMAND, FEEDBACK
 from continuum_drake.distributed.systems import FeedbackWatchdog, MessageEncoder, MessageReceiver
-from continuum_drake.haptoct import default_scaling, error_to_master_matrix
 from continuum_drake.network.model_mediated import MODEL_SIZE
-from continuum_drake.teleop.builders import (
-    AddEnvironmentEstimation,
-    AddModelRendering,
-    EnvironmentEstimation,
-    ModelRendering,
-    rest_command,
-    slave_model,
-)
+from continuum_drake.teleop import EnvironmentEstimation, HaptOctMaster, ModelRendering, OctArmSlave, TeleopConfig
+from continuum_drake.teleop.channels.direct import error_to_master
+from continuum_drake.teleop.octarm_slave import rest_command
 
 DEFAULT_POLL_RATE = 1000.0
 """Rate at which a receiver checks its inbox and delivers due messages [Hz]."""
@@ -41,7 +37,8 @@ class MasterLcmChannel:
     error_to_master: MatrixGain
     feedback_watchdog: FeedbackWatchdog
     model_rendering: Optional[ModelRendering] = None
-    """The model renderer and its wiring (``config.channel`` "model_mediated")."""
+    """The model renderer and its wiring (what the model-mediated channel's ``add_master_half``
+    returns; None for the direct channel)."""
 
 
 @dataclass(frozen=True)
@@ -53,66 +50,59 @@ class SlaveLcmChannel:
     feedback_publisher: LcmPublisherSystem
     no_contact: object
     environment_estimation: Optional[EnvironmentEstimation] = None
-    """The environment estimator and its wiring (``config.channel`` "model_mediated"); without
-    it a "no_model" source sends zeros."""
+    """The environment estimator and its wiring (what the model-mediated channel's
+    ``add_slave_half`` returns); without it a "no_model" source sends zeros."""
 
 
-def AddMasterLcmChannel(builder, master, lcm, config, session_id, key=None, feedback_timeout=None, fade_time=0.5,
-                        poll_rate=DEFAULT_POLL_RATE):
+def AddMasterLcmChannel(builder: DiagramBuilder, master: HaptOctMaster, lcm: DrakeLcmInterface, config: TeleopConfig,
+                        session_id: int, key: Optional[bytes] = None, feedback_timeout: Optional[float] = None,
+                        fade_time: float = 0.5, poll_rate: float = DEFAULT_POLL_RATE) -> MasterLcmChannel:
     """Connect ``master`` (``AddHaptOctMaster``) to the network ``lcm`` (a ``DrakeLcm``): the
     master's command is published on TELEOP_COMMAND every ``config.master_to_slave.period``;
     TELEOP_FEEDBACK is received through the emulated ``config.slave_to_master`` link, its error
     scaled to master cable lengths into the impedance display, whose forces the device shows
-    through a ``FeedbackWatchdog``: feedback older than ``feedback_timeout`` [s] (default the
-    slave's watchdog timeout) fades the forces to zero in ``fade_time`` [s], and fresh feedback
+    through a ``FeedbackWatchdog``: feedback older than ``feedback_timeout`` [s] (default
+    ``config.slave_to_master.watchdog_timeout(config.slave_controller.watchdog_margin)``) fades the forces to zero in ``fade_time`` [s], and fresh feedback
     fades them back in as fast. With a real HaptOct (``hardware.HaptOctSerial``), whose
     impedance runs on board, the watchdog fades the slave error sent to it instead. Returns
     ``MasterLcmChannel``."""
-    model = slave_model(config)
-    timeout = config.slave_controller.watchdog_timeout if feedback_timeout is None else feedback_timeout
+    sections = config.robot.sections()
+    if feedback_timeout is None:
+        feedback_timeout = config.slave_to_master.watchdog_timeout(config.slave_controller.watchdog_margin)
     encoder = builder.AddNamedSystem("command_encoder", MessageEncoder(COMMAND, session_id, key))
     publisher = builder.AddNamedSystem("command_publisher", LcmPublisherSystem.Make(
         channel=COMMAND.channel, lcm_type=COMMAND.lcm_type, lcm=lcm, publish_period=config.master_to_slave.period))
     receiver = builder.AddNamedSystem("feedback_receiver", MessageReceiver(
         FEEDBACK, lcm, session_id, key, link=config.slave_to_master, poll_rate=poll_rate,
-        initial={"configuration": rest_command(model)}))
-    to_master = builder.AddNamedSystem(
-        "error_to_master", MatrixGain(error_to_master_matrix(default_scaling(model.sections), model.sections)))
-    watchdog = builder.AddNamedSystem("feedback_watchdog", FeedbackWatchdog(9, timeout, poll_rate, fade_time))
+        initial={"configuration": rest_command(sections)}))
+    to_master = builder.AddNamedSystem("error_to_master", MatrixGain(error_to_master(sections)))
+    watchdog = builder.AddNamedSystem("feedback_watchdog", FeedbackWatchdog(9, feedback_timeout, poll_rate, fade_time))
     builder.Connect(master.master_kinematics.GetOutputPort("command"), encoder.GetInputPort("command"))
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
     builder.Connect(receiver.GetOutputPort("error"), to_master.get_input_port(0))
     builder.Connect(receiver.GetOutputPort("age"), watchdog.GetInputPort("feedback_age"))
-    rendering = None
-    if config.channel == "model_mediated":
-        def faded(forces):
-            builder.Connect(forces, watchdog.GetInputPort("cable_forces"))
-            return watchdog.GetOutputPort("cable_forces")
 
-        rendering = AddModelRendering(builder, master, config, receiver.GetOutputPort("model"), through=faded)
-    elif master.simulated:
-        builder.Connect(to_master.get_output_port(0), master.impedance.GetInputPort("slave_error"))
-        builder.Connect(master.impedance.GetOutputPort("cable_forces"), watchdog.GetInputPort("cable_forces"))
-        builder.Connect(watchdog.GetOutputPort("cable_forces"), master.haptoct_device.GetInputPort("cable_forces"))
-    else:
-        # A real HaptOct renders the error on board: the watchdog fades the error it is sent.
-        builder.Connect(to_master.get_output_port(0), watchdog.GetInputPort("cable_forces"))
-        builder.Connect(watchdog.GetOutputPort("cable_forces"), master.slave_error_input())
-        master.display_forces(builder)
+    def faded(forces: OutputPort) -> OutputPort:
+        builder.Connect(forces, watchdog.GetInputPort("cable_forces"))
+        return watchdog.GetOutputPort("cable_forces")
+
+    rendering = config.channel.add_master_half(builder, master, config, to_master.get_output_port(0),
+                                               receiver.GetOutputPort("model"), faded)
     return MasterLcmChannel(encoder, publisher, receiver, to_master, watchdog, rendering)
 
 
-def AddSlaveLcmChannel(builder, slave, lcm, config, session_id, key=None, poll_rate=DEFAULT_POLL_RATE):
+def AddSlaveLcmChannel(builder: DiagramBuilder, slave: OctArmSlave, lcm: DrakeLcmInterface, config: TeleopConfig,
+                       session_id: int, key: Optional[bytes] = None,
+                       poll_rate: float = DEFAULT_POLL_RATE) -> SlaveLcmChannel:
     """Connect ``slave`` (``AddOctArmSlave``) to the network ``lcm``: TELEOP_COMMAND is received
     through the emulated ``config.master_to_slave`` link into the slave controller (command and
     its age: the controller's watchdog holds, then rests, on stale commands); the controller's
     error, the measured section coordinates, the contact force and the watchdog flag are
     published on TELEOP_FEEDBACK every ``config.slave_to_master.period``. Returns
     ``SlaveLcmChannel``."""
-    model = slave_model(config)
     receiver = builder.AddNamedSystem("command_receiver", MessageReceiver(
         COMMAND, lcm, session_id, key, link=config.master_to_slave, poll_rate=poll_rate,
-        initial={"command": rest_command(model)}))
+        initial={"command": rest_command(slave.model)}))
     encoder = builder.AddNamedSystem("feedback_encoder", MessageEncoder(FEEDBACK, session_id, key))
     publisher = builder.AddNamedSystem("feedback_publisher", LcmPublisherSystem.Make(
         channel=FEEDBACK.channel, lcm_type=FEEDBACK.lcm_type, lcm=lcm, publish_period=config.slave_to_master.period))
@@ -128,9 +118,8 @@ def AddSlaveLcmChannel(builder, slave, lcm, config, session_id, key=None, poll_r
     else:
         no_contact = builder.AddNamedSystem("no_contact", ConstantVectorSource([0.0]))
         builder.Connect(no_contact.get_output_port(0), encoder.GetInputPort("contact_force"))
-    estimation = None
-    if config.channel == "model_mediated":
-        estimation = AddEnvironmentEstimation(builder, slave, config, receiver.GetOutputPort("command"))
+    estimation = config.channel.add_slave_half(builder, slave, config, receiver.GetOutputPort("command"))
+    if estimation is not None:
         builder.Connect(estimation.model_message.get_output_port(0), encoder.GetInputPort("model"))
     else:
         no_model = builder.AddNamedSystem("no_model", ConstantVectorSource(np.zeros(MODEL_SIZE + 2)))

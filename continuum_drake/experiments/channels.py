@@ -20,12 +20,10 @@ from continuum_drake.experiments.teleoperation import (
     experiment_config,
     felt_force_lag,
     felt_forces,
-    master_when_commanded,
     run_config,
     shifted,
     true_obstacle_direction,
 )
-from continuum_drake.kinematics import tendon_jacobian
 from continuum_drake.params import HAPTOCT
 from continuum_drake.slave import SurfaceParams
 from continuum_drake.teleop import CHANNELS
@@ -71,7 +69,7 @@ def felt_contact_stiffness(result):
     caused the force; pushes of more than 1e-5 rad), divided by the device's cable offset (cable
     length per radian of bend); the median over felt contacts. NaN without one."""
     forces = felt_forces(result)[:, 3 * DISTAL: 3 * DISTAL + 3].sum(axis=1)
-    lag = 0 if result.config.channel == "model_mediated" else _samples(
+    lag = 0 if result.config.channel.renders_locally else _samples(
         result, result.config.master_to_slave.delay + result.config.slave_to_master.delay)
     normal = true_obstacle_direction(result.config.experiment)
     depth = shifted(result.signals["master_configuration"][:, 3 * DISTAL: 3 * DISTAL + 2], lag) @ normal
@@ -241,7 +239,9 @@ def update_stability(study, progress=None):
             for rate in study.update_rates:
                 config = experiment_config("unknown_obstacle", delay, study.update_duration, study.seed,
                                            channel="model_mediated", log_period=study.log_period)
-                config = replace(config, model_renderer=replace(config.model_renderer, offset_rate=gain),
+                channel = replace(config.channel, model_renderer=replace(config.channel.model_renderer,
+                                                                         offset_rate=gain))
+                config = replace(config, channel=channel,
                                  slave_to_master=replace(config.slave_to_master, rate=rate))
                 result = run_config(config)
                 metrics = channel_metrics(result)

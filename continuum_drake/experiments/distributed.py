@@ -39,8 +39,15 @@ from continuum_drake.experiments.hardware import wait_for_devices
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
 from continuum_drake.hardware.drivers import HaptOctSerial
 from continuum_drake.simulation import one_blas_thread, run_diagram
-from continuum_drake.teleop import AddHaptOctMaster, AddOctArmSlave, TeleopRun
-from continuum_drake.teleop.builders import rest_command, slave_model
+from continuum_drake.teleop import (
+    CHANNEL_CONFIGS,
+    AddHaptOctMaster,
+    AddOctArmSlave,
+    TeleopRun,
+    channel_config,
+    rest_command,
+    slave_model,
+)
 from continuum_drake.validation import (
     require,
     require_choice,
@@ -53,7 +60,7 @@ from continuum_drake.validation import (
 
 SIDES = ("master", "slave")
 OPERATORS = ("scripted", "browser")
-DISTRIBUTED_CHANNELS = ("direct", "model_mediated")
+DISTRIBUTED_CHANNELS = tuple(name for name, cls in CHANNEL_CONFIGS.items() if cls.runs_distributed)
 
 
 PACINGS = ("spin", "sleep")
@@ -110,9 +117,10 @@ class DistributedConfig:
     log_period: float = 0.01
     """Sampling period of the logged signals [s]."""
     channel: str = "direct"
-    """``"direct"`` (position forward, error back, 2.2.6) or ``"model_mediated"`` (the slave
-    sends its environment model; the master renders it locally). The wave channel needs wave
-    variables both ways at the haptic rate and is in-process only."""
+    """The name of a channel that runs across processes (``DISTRIBUTED_CHANNELS``): ``"direct"``
+    (position forward, error back, 2.2.6) or ``"model_mediated"`` (the slave sends its
+    environment model; the master renders it locally), with its default parameters. The wave
+    channel needs wave variables both ways at the haptic rate and is in-process only."""
     operator: str = "scripted"
     """Master: who holds the HaptOct: the experiment's scripted ``Operator`` ("scripted") or a
     person at a browser moving Meshcat sliders ("browser", ``browser.SliderIntent``)."""
@@ -156,11 +164,10 @@ class DistributedConfig:
         """The in-process experiment's ``TeleopConfig`` with this session's link and watchdogs."""
         config = experiment_config(self.experiment, self.delay, self.duration, self.seed)
         return replace(
-            config, with_slave=True, channel=self.channel,
+            config, with_slave=True, channel=channel_config(self.channel),
             master_to_slave=replace(config.master_to_slave, jitter=self.jitter, loss=self.loss),
             slave_to_master=replace(config.slave_to_master, jitter=self.jitter, loss=self.loss),
-            slave_controller=replace(config.slave_controller, rest_timeout=self.rest_timeout,
-                                     watchdog_timeout=self.delay + self.jitter + 0.5))
+            slave_controller=replace(config.slave_controller, rest_timeout=self.rest_timeout))
 
 
 def _say(stream, text):
@@ -349,7 +356,7 @@ def run_slave(config=None, key=None, stream=None, pinning=None):
         ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
     times, signals, _, waited, realtime, links = _run("slave", builder, ports, receiver, channel.feedback_encoder, lcm,
                                                       teleop.slave_controller.rate, config, teleop, stream, pinning)
-    model = slave_model(teleop)
+    model = slave.model
     held = signals["held_command"].reshape(len(times), model.num_sections, 3)
     rest = rest_command(model).reshape(model.num_sections, 3)
     summary = {"side": "slave", "experiment": config.experiment, "one_way_delay_s": config.delay,

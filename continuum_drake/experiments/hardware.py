@@ -26,7 +26,7 @@ from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fau
 from continuum_drake.kinematics import tendon_lengths
 from continuum_drake.simulation import one_blas_thread
 from continuum_drake.teleop import AddTeleoperation
-from continuum_drake.teleop.builders import slave_model
+from continuum_drake.teleop import slave_model
 from continuum_drake.validation import require_choice, require_fields, require_int, require_nonnegative, require_positive
 
 DEVICES = ("haptoct", "octarm")

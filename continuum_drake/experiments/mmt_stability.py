@@ -61,15 +61,21 @@ def press_config(delay, drift_gain=None, duration=16.0, rate=HAPTIC_RATE / LINK_
     h = 1.0 / HAPTIC_RATE
     delay = round(delay / h) * h
     base = experiment_config("unknown_obstacle", delay, duration=duration, channel="model_mediated")
-    renderer = base.model_renderer
+    renderer = base.channel.model_renderer
     if drift_gain is not None:
         renderer = replace(renderer, drift_gain=drift_gain)
     if lifted:
         renderer = replace(renderer, drift_tolerance=0.0, offset_rate=100.0, force_limit=1000.0, drift_limit=1.0)
         base = replace(base, quantize_encoder=False)
     return replace(base, intent=SweepIntent(DISTAL, theta=PRESS_BEND, period=1e9, start=0.5, ramp=1.0),
-                   model_renderer=renderer, master_to_slave=LinkParams(rate=rate, delay=delay, seed=0),
+                   channel=replace(base.channel, model_renderer=renderer), master_to_slave=LinkParams(rate=rate, delay=delay, seed=0),
                    slave_to_master=LinkParams(rate=rate, delay=delay, seed=1))
+
+
+def with_renderer(config, **changes):
+    """``config`` (model-mediated) with ``changes`` to its channel's ``model_renderer``."""
+    channel = config.channel
+    return replace(config, channel=replace(channel, model_renderer=replace(channel.model_renderer, **changes)))
 
 
 @dataclass
@@ -153,7 +159,7 @@ def settle_press(delay, settle=None):
     point = measure_contact_point(config, command, delta=0.005)
     critical = critical_drift_gain(config, point, high=1000.0)
     gain, tolerance = SETTLING_GAIN * critical, max(0.0, _shortfall(pressed) - ENGAGED_MARGIN)
-    config = replace(config, model_renderer=replace(config.model_renderer, drift_gain=gain, drift_tolerance=tolerance))
+    config = with_renderer(config, drift_gain=gain, drift_tolerance=tolerance)
     settled = run_loop(config, settle, start=pressed)
     return SettledPress(settled, config, point, critical, gain, tolerance, _shortfall(settled))
 
@@ -177,8 +183,7 @@ def perturbation_check(press, factor, duration=None, perturbation=PERTURBATION):
     if tolerance < 0:
         raise ValueError(f"factor {factor} is too small: no tolerance keeps the settled correction "
                          f"(it needs a drift gain of at least {press.gain * (press.lag - press.tolerance) / press.lag:.3g})")
-    config = replace(press.config, model_renderer=replace(press.config.model_renderer, drift_gain=gain,
-                                                          drift_tolerance=tolerance))
+    config = with_renderer(press.config, drift_gain=gain, drift_tolerance=tolerance)
     offset = np.zeros(press.run.master.shape[1])
     offset[3 * DISTAL + 1] = perturbation
     reference = press.run.master[-1]

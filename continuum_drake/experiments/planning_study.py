@@ -232,7 +232,7 @@ def slave_follows_plan(start, goal, ball_radius=0.05, velocity_limit=0.3, accele
     from continuum_drake.experiments.teleoperation import experiment_config
     from continuum_drake.simulation import run_diagram
     from continuum_drake.teleop import AddOctArmSlave
-    from continuum_drake.teleop.builders import slave_model
+    from continuum_drake.teleop import slave_model
 
     config = experiment_config("unknown_obstacle")
     model = slave_model(config)

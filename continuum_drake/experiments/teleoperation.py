@@ -6,8 +6,15 @@ import numpy as np
 
 from continuum_drake.haptoct import Bound, ImpedanceParams
 from continuum_drake.network import LinkParams
-from continuum_drake.slave import SlaveControllerParams, SurfaceParams
-from continuum_drake.teleop import ExtensionIntent, SweepIntent, TeleopConfig, TeleopRun, simulate_teleoperation
+from continuum_drake.slave import SurfaceParams
+from continuum_drake.teleop import (
+    ExtensionIntent,
+    SweepIntent,
+    TeleopConfig,
+    TeleopRun,
+    channel_config,
+    simulate_teleoperation,
+)
 from continuum_drake.validation import require_choice, require_int, require_nonnegative, require_positive
 
 EXPERIMENTS = ("max_length", "known_obstacle", "unknown_obstacle")
@@ -22,16 +29,18 @@ TeleopResult = TeleopRun
 
 def experiment_config(experiment, one_way_delay=0.0, duration=None, seed=0, **changes):
     """The ``TeleopConfig`` of one of 2.2.9's experiments (see ``EXPERIMENTS``) over links with
-    ``one_way_delay`` [s] each way; ``changes`` replace fields of the result."""
+    ``one_way_delay`` [s] each way (the slave's watchdog allows for it: ``TeleopConfig.
+    slave_watchdog_timeout``); ``changes`` replace fields of the result, ``channel`` given as a
+    channel configuration or the name of one (``teleop.CHANNELS``, its defaults)."""
     require_choice("experiment", experiment, EXPERIMENTS)
     require_nonnegative("one_way_delay", one_way_delay)
     require_int("seed", seed)
     if duration is not None:
         require_positive("duration", duration)
     links = dict(master_to_slave=LinkParams(delay=one_way_delay, seed=seed),
-                 slave_to_master=LinkParams(delay=one_way_delay, seed=seed + 1),
-                 # The watchdog allows for the nominal delay: it flags commands older than that.
-                 slave_controller=SlaveControllerParams(watchdog_timeout=one_way_delay + 0.5))
+                 slave_to_master=LinkParams(delay=one_way_delay, seed=seed + 1))
+    if "channel" in changes:
+        changes["channel"] = channel_config(changes["channel"])
     if experiment == "max_length":
         # 2.2.9.1: l_max = 13 cm on the distal cables; extend past it with a slight bend.
         config = TeleopConfig(
@@ -80,8 +89,9 @@ def true_obstacle_direction(experiment):
 def felt_forces(result):
     """The cable forces the operator feels [N] (T, 3N): the wave scheme's constant pretension removed."""
     forces = result.signals["cable_forces"]
-    if result.config.channel == "wave":
-        forces = np.maximum(forces - result.config.wave_pretension, 0.0)
+    offset = result.config.channel.felt_force_offset()
+    if offset != 0:
+        forces = np.maximum(forces - offset, 0.0)
     return forces
 
 
@@ -105,13 +115,13 @@ def felt_force_lag(result):
     master renders the model of the contact where the master is now, a one-way delay before the
     slave gets there (a negative lag)."""
     one_way = result.config.slave_to_master.delay
-    return -result.config.master_to_slave.delay if result.config.channel == "model_mediated" else one_way
+    return -result.config.master_to_slave.delay if result.config.channel.renders_locally else one_way
 
 
 def master_when_commanded(result):
     """The master configuration that caused the force felt at each sample: one round trip earlier
     (direct and wave channels), the present one (model-mediated: rendered locally)."""
-    if result.config.channel == "model_mediated":
+    if result.config.channel.renders_locally:
         return result.signals["master_configuration"]
     return master_one_round_trip_earlier(result)
 

@@ -59,8 +59,24 @@ class LinkParams:
                                  f"{window!r}")
 
     @property
-    def period(self):
+    def period(self) -> float:
+        """Time between packets [s]."""
         return 1.0 / self.rate
+
+    def watchdog_timeout(self, margin: float) -> float:
+        """The age [s] beyond which a packet of this link is stale for a receiver's watchdog: the
+        delay plus the jitter (the oldest a packet arrives) plus ``margin`` [s]."""
+        return self.delay + self.jitter + margin
+
+    def check_watchdog_margin(self, margin: float, owner: str) -> None:
+        """Refuse a watchdog ``margin`` [s] (the field ``{owner}.watchdog_margin``) that this link
+        cannot meet: between two packets a command ages by one period, so a margin of one period
+        or less would trip the watchdog between packets that arrive on time."""
+        require(f"{owner}.watchdog_margin", margin, lambda x: x > 0, "a finite number > 0 [s]")
+        if not margin > self.period:
+            raise ValueError(f"{owner}.watchdog_margin ({margin:g} s) must exceed the link's packet period "
+                             f"({self.period:g} s at rate {self.rate:g} Hz): the watchdog would trip between packets "
+                             "that arrive on time")
 
 
 def packet_fate(params, index):

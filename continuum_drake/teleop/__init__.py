@@ -1,34 +1,33 @@
 """Bilateral teleoperation of the OctArm by the HaptOct (Fig. 2.7).
 
-``MakeTeleoperation(config)`` builds the loop as a Diagram with exported ports, from
-``AddHaptOctMaster``, ``AddOctArmSlave`` and one ``Add...Channel`` (``builders``);
-``TeleopConfig`` and the operator intents are in ``config``; ``simulate_teleoperation`` runs a
-loop and logs every exported port (``simulate``). The experiments of 2.2.9 (``experiment_config``,
+``MakeTeleoperation(config)`` builds the loop as a Diagram with exported ports (``loop``), from
+``AddHaptOctMaster`` (``haptoct_master``), ``AddOctArmSlave`` (``octarm_slave``) and the channel
+``config.channel`` builds (``channels``: direct, wave, model-mediated); ``TeleopConfig`` and the
+operator intents are in ``config``; ``simulate_teleoperation`` runs a loop and logs every
+exported port (``simulate``). The experiments of 2.2.9 (``experiment_config``,
 ``run_teleoperation``) live in ``continuum_drake.experiments.teleoperation``.
 """
 
-from continuum_drake.teleop.builders import (
-    CHANNEL_BUILDERS,
+from continuum_drake.teleop.channels import (
+    CHANNEL_CONFIGS,
+    CHANNELS,
     AddDirectChannel,
-    AddHaptOctDevice,
-    AddHaptOctMaster,
+    AddEnvironmentEstimation,
     AddModelMediatedChannel,
-    AddOctArm,
-    AddOctArmSlave,
-    AddTeleoperation,
+    AddModelRendering,
     AddWaveChannel,
+    ChannelConfig,
     DirectChannel,
-    HaptOctMaster,
-    MakeTeleoperation,
+    DirectChannelConfig,
+    EnvironmentEstimation,
     ModelMediatedChannel,
-    OctArmSlave,
-    Teleoperation,
+    ModelMediatedChannelConfig,
+    ModelRendering,
     WaveChannel,
-    rest_command,
-    slave_model,
+    WaveChannelConfig,
+    channel_config,
 )
 from continuum_drake.teleop.config import (
-    CHANNELS,
     LOG_PERIOD,
     SLAVE_TIME_STEP,
     ExtensionIntent,
@@ -37,12 +36,16 @@ from continuum_drake.teleop.config import (
     TeleopConfig,
     master_hold,
 )
+from continuum_drake.teleop.haptoct_master import AddHaptOctDevice, AddHaptOctMaster, HaptOctMaster
+from continuum_drake.teleop.loop import MASTER_PORTS, SLAVE_PORTS, AddTeleoperation, MakeTeleoperation, Teleoperation
+from continuum_drake.teleop.octarm_slave import AddOctArm, AddOctArmSlave, OctArmSlave, rest_command, slave_model
 from continuum_drake.teleop.simulate import LOGGED_PORTS, TeleopRun, simulate_teleoperation
 
-
-__all__ = ["CHANNEL_BUILDERS", "CHANNELS", "LOG_PERIOD", "LOGGED_PORTS", "SLAVE_TIME_STEP", "AddDirectChannel",
-           "AddHaptOctDevice", "AddHaptOctMaster", "AddModelMediatedChannel", "ModelMediatedChannel", "AddOctArm",
-           "AddOctArmSlave", "AddTeleoperation", "AddWaveChannel", "DirectChannel",
-           "ExtensionIntent", "HaptOctMaster", "HoldIntent", "MakeTeleoperation", "OctArmSlave", "SweepIntent",
-           "Teleoperation", "TeleopConfig", "TeleopRun", "WaveChannel", "master_hold",
+__all__ = ["CHANNELS", "CHANNEL_CONFIGS", "LOG_PERIOD", "LOGGED_PORTS", "MASTER_PORTS", "SLAVE_PORTS",
+           "SLAVE_TIME_STEP", "AddDirectChannel", "AddEnvironmentEstimation", "AddHaptOctDevice", "AddHaptOctMaster",
+           "AddModelMediatedChannel", "AddModelRendering", "AddOctArm", "AddOctArmSlave", "AddTeleoperation",
+           "AddWaveChannel", "ChannelConfig", "DirectChannel", "DirectChannelConfig", "EnvironmentEstimation",
+           "ExtensionIntent", "HaptOctMaster", "HoldIntent", "MakeTeleoperation", "ModelMediatedChannel",
+           "ModelMediatedChannelConfig", "ModelRendering", "OctArmSlave", "SweepIntent", "Teleoperation",
+           "TeleopConfig", "TeleopRun", "WaveChannel", "WaveChannelConfig", "channel_config", "master_hold",
            "rest_command", "simulate_teleoperation", "slave_model"]

@@ -6,16 +6,17 @@ Every field is YAML-loadable with ``continuum_drake.config_io.load_config`` (Dra
 
 import math
 from dataclasses import dataclass, field
-from typing import List, Optional, Union
+from typing import List, Optional, Union, get_args
 
 import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from continuum_drake.haptoct import DeviceDynamics, ImpedanceParams, OperatorParams, default_scaling
-from continuum_drake.network import EstimatorParams, LinkParams, RendererParams, WaveParams
+from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, OCTARM
-from continuum_drake.pcc.model import JOINT_PLACEMENTS
+from continuum_drake.robot import RobotConfig
 from continuum_drake.slave import MuscleParams, SlaveControllerParams, SurfaceParams
+from continuum_drake.teleop.channels import ChannelConfig, DirectChannelConfig
 from continuum_drake.validation import (
     require,
     require_choice,
@@ -26,11 +27,6 @@ from continuum_drake.validation import (
     require_positive,
     require_vector,
 )
-
-CHANNELS = ("direct", "wave", "model_mediated")
-"""The channels between master and slave: "direct" (position forward, error force back, 2.2.6)
-"wave" (wave variables per cable with a passivity controller) and "model_mediated" (the slave
-sends a model of what it touches, the master renders it locally)."""
 
 SLAVE_TIME_STEP = 0.002
 """Default update period of the discrete slave plant [s] (5 haptic periods)."""
@@ -204,25 +200,19 @@ class TeleopConfig:
     slave_time_step: float = SLAVE_TIME_STEP
     """Update period of the discrete PccPlant slave [s]; 0 makes it continuous (then
     ``simulator_config`` integrates it)."""
-    segments_per_section: int = 2
-    joint_placement: str = "base"
-    """The slave ``PccModel``'s joint placement: "base" (the dissertation's) or "midpoint"."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    """The slave robot: its preset, sections, segments per section and joint placement (its
+    ``PccModel`` is built once, by ``AddOctArmSlave``)."""
     log_period: float = LOG_PERIOD
     """Sampling period of the signals the experiments log [s]."""
-    channel: str = "direct"
-    """One of ``CHANNELS``."""
-    wave: WaveParams = field(default_factory=WaveParams)
-    wave_pretension: float = 3.0
-    """Cable pretension of the wave scheme [N] (keeps its bilateral forces inside [0, limit])."""
-    environment_estimator: EstimatorParams = field(default_factory=EstimatorParams)
-    """The slave's environment estimator (model-mediated channel)."""
-    model_renderer: RendererParams = field(default_factory=RendererParams)
-    """The master's model renderer (model-mediated channel)."""
+    channel: ChannelConfig = field(default_factory=DirectChannelConfig)
+    """The channel between master and slave and its parameters (``teleop.channels``), tagged in
+    YAML: ``channel: !WaveChannelConfig {pretension: 3.0}``; the direct channel is the default."""
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
     """Drake's integrator settings (applied with ``ApplySimulatorConfig``)."""
 
     def __post_init__(self):
-        require_fields(self, skip=('intent',))
+        require_fields(self, skip=("intent", "channel"))
         if not isinstance(self.experiment, str):
             raise ValueError(f"experiment must be a str label, got {self.experiment!r}")
         require_positive("duration", self.duration)
@@ -231,8 +221,7 @@ class TeleopConfig:
         for name, cls in (("impedance", ImpedanceParams), ("device", DeviceDynamics), ("operator", OperatorParams),
                           ("master_to_slave", LinkParams), ("slave_to_master", LinkParams),
                           ("slave_controller", SlaveControllerParams), ("muscles", MuscleParams),
-                          ("wave", WaveParams), ("simulator_config", SimulatorConfig),
-                          ("environment_estimator", EstimatorParams), ("model_renderer", RendererParams)):
+                          ("simulator_config", SimulatorConfig), ("robot", RobotConfig)):
             require_instance(name, getattr(self, name), cls)
         if self.surface is not None:
             require_instance("surface", self.surface, SurfaceParams)
@@ -244,12 +233,20 @@ class TeleopConfig:
             raise ValueError("extra_surfaces needs a surface")
         require_positive("haptic_rate", self.haptic_rate)
         require_nonnegative("slave_time_step", self.slave_time_step)
-        require_int("segments_per_section", self.segments_per_section, 1)
-        require_choice("joint_placement", self.joint_placement, JOINT_PLACEMENTS)
+        if len(self.robot.sections()) != HAPTOCT.num_sections:
+            raise ValueError(f"robot.num_sections must equal the HaptOct's {HAPTOCT.num_sections} sections (the "
+                             f"master maps section to section), got {len(self.robot.sections())}")
         require_positive("log_period", self.log_period)
-        require_choice("channel", self.channel, CHANNELS)
-        require_positive("wave_pretension", self.wave_pretension)
+        if not isinstance(self.channel, get_args(ChannelConfig)):
+            raise ValueError(f"channel must be one of {', '.join(c.__name__ for c in get_args(ChannelConfig))}, "
+                             f"got {self.channel!r:.100}")
+        self.master_to_slave.check_watchdog_margin(self.slave_controller.watchdog_margin, "slave_controller")
         require_choice("simulator_config.integration_scheme", self.simulator_config.integration_scheme,
                        GetIntegrationSchemes())
         if self.slave_time_step == 0:
             require_positive("simulator_config.max_step_size", self.simulator_config.max_step_size)
+
+    def slave_watchdog_timeout(self) -> float:
+        """The command age [s] beyond which the slave holds its last good command: the
+        ``master_to_slave`` link's delay plus jitter plus ``slave_controller.watchdog_margin``."""
+        return self.master_to_slave.watchdog_timeout(self.slave_controller.watchdog_margin)

@@ -8,7 +8,8 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
-from continuum_drake.teleop.builders import AddTeleoperation, MakeTeleoperation, slave_model
+from continuum_drake.teleop.loop import AddTeleoperation
+from continuum_drake.teleop.octarm_slave import slave_model
 from continuum_drake.teleop.config import TeleopConfig
 
 
@@ -46,8 +47,12 @@ def simulate_teleoperation(config, progress=None, teleoperation=None, ports=LOGG
     ``TeleopRun``."""
     builder = DiagramBuilder()
     if teleoperation is None:
-        available = AddTeleoperation(builder, config).ports
+        handles = AddTeleoperation(builder, config)
+        available = handles.ports
+        model = handles.slave.model if handles.slave is not None else slave_model(config)
     else:
+        model = (teleoperation.GetSubsystemByName("octarm").model if teleoperation.HasSubsystemNamed("octarm")
+                 else slave_model(config))
         loop = builder.AddNamedSystem("teleoperation", teleoperation)
         available = {loop.get_output_port(i).get_name(): loop.get_output_port(i) for i in range(loop.num_output_ports())}
     if ports is not None:
@@ -64,5 +69,5 @@ def simulate_teleoperation(config, progress=None, teleoperation=None, ports=LOGG
         log = logger.FindLog(context)
         times = log.sample_times() if times is None else times
         signals[name] = log.data().T
-    return TeleopRun(config, times, signals, stats.wall_time, slave_model(config))
+    return TeleopRun(config, times, signals, stats.wall_time, model)
 

@@ -1,0 +1,207 @@
+"""Model-mediated teleoperation (``network.model_mediated``): the master's command forward over
+one ``NetworkLink``; back over the other, the slave's estimate of what it touches
+(``AddEnvironmentEstimation``), which the master renders locally (``AddModelRendering``)."""
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Callable, ClassVar, Optional
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, MatrixGain, Multiplexer
+
+from continuum_drake.network import EnvironmentEstimator, EstimatorParams, ModelRenderer, NetworkLink, RendererParams
+from continuum_drake.network.model_mediated import MODEL_SIZE
+from continuum_drake.params import HAPTOCT
+from continuum_drake.teleop.haptoct_master import HaptOctMaster
+from continuum_drake.teleop.octarm_slave import OctArmSlave, rest_command, slave_model
+from continuum_drake.validation import require_fields, require_instance
+
+if TYPE_CHECKING:
+    from continuum_drake.teleop.config import Intent, TeleopConfig
+
+
+@dataclass(frozen=True)
+class ModelMediatedChannel:
+    """Handles of ``AddModelMediatedChannel``."""
+
+    link_master_to_slave: NetworkLink
+    link_slave_to_master: NetworkLink
+    environment_estimator: EnvironmentEstimator
+    slave_error_inputs: Multiplexer
+    slave_error: MatrixGain
+    model_message: Multiplexer
+    model_unpack: Demultiplexer
+    model_renderer: ModelRenderer
+    no_error: ConstantVectorSource
+    cable_force_sum: Optional[Adder]
+    slave_command: OutputPort
+    """The command that reaches the slave controller (3N)."""
+    ports: dict[str, OutputPort]
+    """The channel's ports ``MakeTeleoperation`` exports: ``cable_forces`` (3N [N]),
+    ``felt_slave_error`` (the rendered cable forces [N]), ``environment_model`` (the slave's
+    estimate, ``MODEL_FIELDS``) and ``rendered_model`` (the master's rendering)."""
+
+
+@dataclass(frozen=True)
+class EnvironmentEstimation:
+    """Handles of ``AddEnvironmentEstimation``."""
+
+    environment_estimator: EnvironmentEstimator
+    slave_error_inputs: Multiplexer
+    slave_error: MatrixGain
+    model_message: Multiplexer
+
+
+def AddEnvironmentEstimation(builder: DiagramBuilder, slave: Optional[OctArmSlave], config: "TeleopConfig",
+                             command: OutputPort) -> EnvironmentEstimation:
+    """The slave's half of model-mediated teleoperation: an ``EnvironmentEstimator`` fed by
+    ``command`` (the output port of the command the slave received, 3N) and the surface's
+    generalized contact forces, and the estimated section's command minus reached (U, V);
+    ``model_message`` outputs both as one vector (``MODEL_FIELDS`` then the 2 errors). With
+    ``slave`` None (a slave at rest) there is no contact and no error. Returns
+    ``EnvironmentEstimation``."""
+    if slave is not None and slave.octarm is None:
+        raise ValueError("the model-mediated channel needs the slave's section bends and contact forces, which a real "
+                         "OctArm's regulators (OctArmValves) do not measure: use channel 'direct' or 'wave'")
+    model = slave_model(config) if slave is None else slave.model
+    params = config.channel.environment_estimator
+    n = 3 * model.num_sections
+    section = params.section
+    estimator = builder.AddNamedSystem("environment_estimator", EnvironmentEstimator(model, params))
+    # The section's command minus reached (U, V), from [command (3N), section bends (3N)].
+    difference = np.zeros((2, 2 * n))
+    difference[0, 3 * section], difference[1, 3 * section + 1] = 1.0, 1.0
+    difference[0, n + 3 * section], difference[1, n + 3 * section + 1] = -1.0, -1.0
+    error_inputs = builder.AddNamedSystem("slave_error_inputs", Multiplexer([n, n]))
+    error_bends = builder.AddNamedSystem("slave_error", MatrixGain(difference))
+    message = builder.AddNamedSystem("model_message", Multiplexer([MODEL_SIZE, 2]))
+    builder.Connect(error_inputs.get_output_port(0), error_bends.get_input_port(0))
+    builder.Connect(estimator.GetOutputPort("model"), message.get_input_port(0))
+    builder.Connect(error_bends.get_output_port(0), message.get_input_port(1))
+    builder.Connect(command, estimator.GetInputPort("command"))
+    builder.Connect(command, error_inputs.get_input_port(0))
+    if slave is not None:
+        builder.Connect(slave.octarm.GetOutputPort("section_bends"), error_inputs.get_input_port(1))
+    else:
+        builder.Connect(command, error_inputs.get_input_port(1))
+    if slave is not None and slave.surface is not None:
+        builder.Connect(slave.surface.GetOutputPort("generalized_force"), estimator.GetInputPort("contact_forces"))
+    else:
+        free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
+        builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
+    return EnvironmentEstimation(estimator, error_inputs, error_bends, message)
+
+
+@dataclass(frozen=True)
+class ModelRendering:
+    """Handles of ``AddModelRendering`` (``cable_force_sum`` None on a real HaptOct)."""
+
+    model_unpack: Demultiplexer
+    model_renderer: ModelRenderer
+    no_error: ConstantVectorSource
+    cable_force_sum: Optional[Adder]
+
+
+def AddModelRendering(builder: DiagramBuilder, master: HaptOctMaster, config: "TeleopConfig", message: OutputPort,
+                      through: Optional[Callable[[OutputPort], OutputPort]] = None) -> ModelRendering:
+    """The master's half of model-mediated teleoperation: ``message`` (the output port of what
+    ``AddEnvironmentEstimation`` sent, received) unpacked into a ``ModelRenderer`` at the haptic
+    rate; its cable forces (passed through ``through(port) -> port`` if given, e.g. a feedback
+    watchdog) are displayed with the impedance's local terms (max length, bounds), and the
+    slave error is not displayed. Returns ``ModelRendering``."""
+    n = 3 * HAPTOCT.num_sections
+    unpack = builder.AddNamedSystem("model_unpack", Demultiplexer([MODEL_SIZE, 2]))
+    renderer = builder.AddNamedSystem("model_renderer", ModelRenderer(
+        config.channel.model_renderer, rate=config.haptic_rate, dynamics=config.device))
+    no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
+    builder.Connect(message, unpack.get_input_port(0))
+    builder.Connect(unpack.get_output_port(0), renderer.GetInputPort("model"))
+    builder.Connect(unpack.get_output_port(1), renderer.GetInputPort("slave_error"))
+    builder.Connect(master.haptoct_device.GetOutputPort("cable_lengths"), renderer.GetInputPort("cable_lengths"))
+    builder.Connect(no_error.get_output_port(0), master.slave_error_input())
+    forces = renderer.GetOutputPort("cable_forces")
+    total = master.display_forces(builder, forces if through is None else through(forces))
+    return ModelRendering(unpack, renderer, no_error, total)
+
+
+def AddModelMediatedChannel(builder: DiagramBuilder, master: HaptOctMaster, slave: Optional[OctArmSlave],
+                            config: "TeleopConfig") -> ModelMediatedChannel:
+    """Join ``master`` and ``slave`` (None: a slave at rest, no model) by model-mediated
+    teleoperation (``network.model_mediated``): the master's command forward over one
+    ``NetworkLink``; back over the other, what ``AddEnvironmentEstimation`` computes on the
+    slave (the model, from the surface's generalized contact forces and the command the slave
+    received, and its section's command minus reached bends), rendered on the master by
+    ``AddModelRendering``. Returns ``ModelMediatedChannel``."""
+    sections = config.robot.sections() if slave is None else slave.model.sections
+    n = 3 * HAPTOCT.num_sections
+    forward = builder.AddNamedSystem("link_master_to_slave",
+                                     NetworkLink(n, config.master_to_slave, initial=rest_command(sections)))
+    back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(MODEL_SIZE + 2, config.slave_to_master))
+    builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
+    estimation = AddEnvironmentEstimation(builder, slave, config, forward.GetOutputPort("output"))
+    builder.Connect(estimation.model_message.get_output_port(0), back.GetInputPort("input"))
+    rendering = AddModelRendering(builder, master, config, back.GetOutputPort("output"))
+    if slave is not None:
+        builder.Connect(forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command"))
+        builder.Connect(forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age"))
+    renderer = rendering.model_renderer
+    ports = {"cable_forces": master.displayed_forces(rendering.cable_force_sum),
+             "felt_slave_error": renderer.GetOutputPort("cable_forces"),
+             "environment_model": estimation.environment_estimator.GetOutputPort("model"),
+             "rendered_model": renderer.GetOutputPort("rendered_model")}
+    return ModelMediatedChannel(forward, back, estimation.environment_estimator, estimation.slave_error_inputs,
+                                estimation.slave_error, estimation.model_message, rendering.model_unpack,
+                                renderer, rendering.no_error, rendering.cable_force_sum,
+                                forward.GetOutputPort("output"), ports)
+
+
+@dataclass
+class ModelMediatedChannelConfig:
+    """Model-mediated teleoperation: the slave sends a model of what it touches, the master
+    renders it locally (``docs/model_mediated.md``)."""
+
+    name: ClassVar[str] = "model_mediated"
+    renders_locally: ClassVar[bool] = True
+    """True: the master renders the model where the master is now (a one-way delay before the
+    slave gets there)."""
+    runs_distributed: ClassVar[bool] = True
+    """True: ``continuum_drake.distributed`` runs it across two processes."""
+    environment_estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    """The slave's environment estimator."""
+    model_renderer: RendererParams = field(default_factory=RendererParams)
+    """The master's model renderer."""
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        require_instance("channel.environment_estimator", self.environment_estimator, EstimatorParams)
+        require_instance("channel.model_renderer", self.model_renderer, RendererParams)
+
+    def felt_force_offset(self) -> float:
+        """The constant cable tension [N] the device displays beyond the felt force: none."""
+        return 0.0
+
+    def operator_intent(self, intent: "Intent", config: "TeleopConfig") -> "Intent":
+        """What the operator's hand does on this channel: ``intent`` unchanged."""
+        return intent
+
+    def add(self, builder: DiagramBuilder, master: HaptOctMaster, slave: Optional[OctArmSlave],
+            config: "TeleopConfig") -> ModelMediatedChannel:
+        """``AddModelMediatedChannel``."""
+        return AddModelMediatedChannel(builder, master, slave, config)
+
+    def add_slave_half(self, builder: DiagramBuilder, slave: OctArmSlave, config: "TeleopConfig",
+                       command: OutputPort) -> EnvironmentEstimation:
+        """The slave program's part: ``AddEnvironmentEstimation`` on the received ``command``;
+        its ``model_message`` is what the slave sends."""
+        return AddEnvironmentEstimation(builder, slave, config, command)
+
+    def add_master_half(self, builder: DiagramBuilder, master: HaptOctMaster, config: "TeleopConfig",
+                        error: OutputPort, model: OutputPort,
+                        fade: Callable[[OutputPort], OutputPort]) -> ModelRendering:
+        """The master program's part: the received ``model`` rendered (``AddModelRendering``),
+        its forces through ``fade`` (the feedback watchdog)."""
+        return AddModelRendering(builder, master, config, model, through=fade)
+
+
+__all__ = ["AddEnvironmentEstimation", "AddModelMediatedChannel", "AddModelRendering", "EnvironmentEstimation",
+           "ModelMediatedChannel", "ModelMediatedChannelConfig", "ModelRendering"]

@@ -1,0 +1,152 @@
+"""The OctArm side of the Fig. 2.7 loop: ``AddOctArm`` (the ``PccPlant``, its McKibben muscles
+and the planes it touches) and ``AddOctArmSlave`` (with the slave controller and the pressure
+saturation), returning ``OctArmSlave`` handles that carry the robot's one ``PccModel``.
+
+What the slave leaves unconnected is what a channel connects: ``slave_controller.command`` (3N
+section coordinates), ``slave_controller.command_age`` (1, [s]) and the output
+``slave_controller.error`` (3N slave tendon-length error [m]).
+
+The slave lies on a frictionless table that carries its weight (2.2.9), so it is simulated
+without gravity. It is a discrete ``PccPlant`` (``slave_time_step``, 2 ms: the 2.5 kHz haptic
+events would otherwise restart a continuous integrator every 0.4 ms); ``slave_time_step=0``
+makes it continuous, integrated as ``TeleopConfig.simulator_config`` says.
+"""
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Optional
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, LeafSystem_, OutputPort
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from continuum_drake._scalar import SYSTEM_SCALARS
+from continuum_drake.params import NO_GRAVITY, SectionParams
+from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.slave import (
+    PlanarSurface,
+    SlaveController,
+    SurfaceParams,
+    make_muscle_actuation,
+    make_pressure_saturation,
+)
+
+if TYPE_CHECKING:
+    from continuum_drake.teleop.config import TeleopConfig
+
+
+def slave_model(config: "TeleopConfig") -> PccModel:
+    """The slave's ``PccModel`` from ``config.robot``: extensible, gravity-free (on its table).
+    ``AddOctArmSlave`` builds it once and keeps it on its handle (``OctArmSlave.model``)."""
+    return config.robot.model(gravity=NO_GRAVITY, extensible=True)
+
+
+def rest_command(sections: "PccModel | tuple[SectionParams, ...]") -> np.ndarray:
+    """Section coordinates (3N: U, V [rad], s [m]) of the slave straight at its rest lengths
+    (``sections``: a ``PccModel`` or its sections)."""
+    sections = sections.sections if isinstance(sections, PccModel) else sections
+    return np.concatenate([[0.0, 0.0, s.length] for s in sections])
+
+
+@dataclass(frozen=True)
+class OctArmSlave:
+    """Handles of ``AddOctArmSlave`` (``surface`` None without a plane; with ``extra_surfaces``,
+    the system "surfaces" that sums every plane's outputs). With real regulators
+    (``hardware.OctArmValves``) ``valves`` is the driver and ``octarm``, ``muscles`` and
+    ``surface`` are None: the arm and what it touches are real."""
+
+    model: PccModel
+    octarm: Optional[PccPlant]
+    slave_controller: SlaveController
+    pressure_saturation: LeafSystem
+    muscles: Optional[LeafSystem]
+    surface: Optional[LeafSystem]
+    valves: Optional[LeafSystem] = None
+
+    def tendon_lengths(self) -> OutputPort:
+        """The output port of the measured muscle lengths [m] (3N)."""
+        return (self.octarm if self.valves is None else self.valves).GetOutputPort("tendon_lengths")
+
+
+def AddOctArm(builder: DiagramBuilder, config: "TeleopConfig",
+              model: Optional[PccModel] = None) -> tuple[PccModel, PccPlant, LeafSystem, Optional[LeafSystem]]:
+    """Add the simulated OctArm: the ``PccPlant`` of ``model`` (default ``slave_model(config)``),
+    the McKibben muscles driving it (input: pressures) and the ``PlanarSurface`` of
+    ``config.surface`` (and ``extra_surfaces``). Returns (model, plant, muscles, surface or None)."""
+    model = slave_model(config) if model is None else model
+    plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.slave_time_step))
+    muscles = builder.AddNamedSystem("muscles", make_muscle_actuation(model, config.muscles))
+    builder.Connect(muscles.get_output_port(0), plant.GetInputPort("tau"))
+    surface = None
+    if config.surface is not None:
+        surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
+        builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
+        if config.extra_surfaces:
+            surface = _AddSurfaces(builder, model, plant, surface, config.extra_surfaces)
+        builder.Connect(surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces"))
+    return model, plant, muscles, surface
+
+
+def AddOctArmSlave(builder: DiagramBuilder, config: "TeleopConfig",
+                   valves: Optional[LeafSystem] = None) -> OctArmSlave:
+    """Add the OctArm side: ``SlaveController`` -> pressure saturation -> McKibben muscles ->
+    ``PccPlant`` (and the ``PlanarSurface`` of ``config.surface``). With ``valves``, a real
+    OctArm's regulator driver (``hardware.OctArmValves``, not yet added), the saturated
+    pressures go to it and the controller reads its muscle lengths. Returns ``OctArmSlave``."""
+    model = slave_model(config)
+    controller = builder.AddNamedSystem("slave_controller", SlaveController(
+        model, config.muscles, config.slave_controller, config.slave_watchdog_timeout()))
+    saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, config.muscles))
+    builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
+    if valves is not None:
+        builder.AddNamedSystem("octarm_valves", valves)
+        builder.Connect(saturation.get_output_port(0), valves.GetInputPort("pressures"))
+        builder.Connect(valves.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
+        return OctArmSlave(model, None, controller, saturation, None, None, valves)
+    model, plant, muscles, surface = AddOctArm(builder, config, model)
+    builder.Connect(plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
+    builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
+    return OctArmSlave(model, plant, controller, saturation, muscles, surface)
+
+
+@TemplateSystem.define("SurfaceSum_", T_list=SYSTEM_SCALARS)
+def SurfaceSum_(T):
+    class Impl(LeafSystem_[T]):
+        """The sum of ``count`` ``PlanarSurface``s' outputs, under their port names
+        (``generalized_force`` (nq), ``contact_force`` (1))."""
+
+        def _construct(self, nq, count, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.nq, self.count = nq, count
+            self._forces = [self.DeclareVectorInputPort(f"generalized_force_{k}", nq) for k in range(count)]
+            self._totals = [self.DeclareVectorInputPort(f"contact_force_{k}", 1) for k in range(count)]
+            self.DeclareVectorOutputPort("generalized_force", nq,
+                                         lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._forces)))
+            self.DeclareVectorOutputPort("contact_force", 1,
+                                         lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._totals)))
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.nq, other.count, converter=converter)
+
+    return Impl
+
+
+SurfaceSum = SurfaceSum_[None]
+
+
+def _AddSurfaces(builder: DiagramBuilder, model: PccModel, plant: PccPlant, first: LeafSystem,
+                 extra: list[SurfaceParams]) -> LeafSystem:
+    """``first`` and a ``PlanarSurface`` per ``extra`` SurfaceParams, summed (system "surfaces")."""
+    planes = [first]
+    for k, params in enumerate(extra):
+        plane = builder.AddNamedSystem(f"surface_{k + 1}", PlanarSurface(model, params))
+        builder.Connect(plant.GetOutputPort("state"), plane.GetInputPort("state"))
+        planes.append(plane)
+    total = builder.AddNamedSystem("surfaces", SurfaceSum(model.nq, len(planes)))
+    for k, plane in enumerate(planes):
+        builder.Connect(plane.GetOutputPort("generalized_force"), total.GetInputPort(f"generalized_force_{k}"))
+        builder.Connect(plane.GetOutputPort("contact_force"), total.GetInputPort(f"contact_force_{k}"))
+    return total
+
+
+
+__all__ = ["AddOctArm", "AddOctArmSlave", "OctArmSlave", "SurfaceSum", "SurfaceSum_", "rest_command", "slave_model"]
