@@ -74,7 +74,7 @@ def test_a_dask_local_cluster_gives_the_same_map(reference):
 
 
 def test_failed_sweep_points_raise_with_the_partial_map(monkeypatch):
-    import continuum_drake.analysis as analysis
+    import continuum_drake.analysis.direct as analysis
 
     real = analysis.linearize_teleoperation
 

@@ -145,3 +145,17 @@ def test_lemniscate_goals_are_statically_reachable():
         assert static_reach_errors(mapping, goals).max() < worst, mapping
     # The wider lemniscate leaves the 3 DoF workspace at its upper lobes.
     assert static_reach_errors("3dof", lemniscate_path(a=0.15, centre_height=0.94)).max() > 0.03
+
+
+def test_kmf_drives_the_robot_its_configuration_chooses():
+    from continuum_drake.kmf import KmfConfig, MakeKmfDiagram
+    from continuum_drake.robot import RobotConfig
+
+    finer = MakeKmfDiagram(KmfConfig(goals=[[0.0, 0.0, 0.9]], camera="ideal", robot=RobotConfig(segments_per_section=3)))
+    model = finer.GetSubsystemByName("octarm").model
+    assert model.segments_per_section == 3 and model.num_sections == 3
+    two = MakeKmfDiagram(KmfConfig(mapping="6dof", goals=[[0.0, 0.0, 0.9]], camera="ideal",
+                                   robot=RobotConfig(num_sections=2)))
+    assert two.GetOutputPort("pressures").size() == 6 and two.GetOutputPort("primitive").size() == 4
+    with pytest.raises(ValueError, match="num_sections"):
+        KmfConfig(mapping="4dof", robot=RobotConfig(num_sections=1))

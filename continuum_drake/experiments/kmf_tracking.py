@@ -12,7 +12,6 @@ from pydrake.systems.primitives import LogVectorOutput
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.kmf import MAPPINGS, IntegratorParams, KmfParams, mapping_matrix, saturate_pressures
 from continuum_drake.kmf.loop import KmfConfig, MakeKmfDiagram, kmf_model, set_regulators_at_rest
-from continuum_drake.params import OCTARM
 from continuum_drake.perception import KMF_CAMERA
 from continuum_drake.simulation import run_diagram
 from continuum_drake.slave import MuscleParams, muscle_actuation_map
@@ -70,7 +69,7 @@ def static_reach_errors(mapping, goals, restarts=3, seed=0):
     muscles = MuscleParams()
     D, y0 = muscle_actuation_map(model, muscles)
     limits = IntegratorParams(p_max=muscles.p_max, p_start=muscles.p_rest)
-    R = block_tendon_jacobian([s.d for s in OCTARM]) @ mapping_matrix(mapping, len(OCTARM))
+    R = block_tendon_jacobian([s.d for s in model.sections]) @ mapping_matrix(mapping, model.num_sections)
     scale = 1e5 / np.abs(R).max()
     X_CB = KMF_CAMERA.inverse()
     q_warm = [model.default_q()]

@@ -9,11 +9,11 @@ the camera frame, into the arm's workspace.
 """
 
 from dataclasses import dataclass, field
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, FirstOrderLowPassFilter
 
 from continuum_drake.kmf.controller import (
@@ -26,6 +26,7 @@ from continuum_drake.kmf.controller import (
 )
 from continuum_drake.params import HANGING, OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.robot import RobotConfig
 from continuum_drake.perception import KMF_CAMERA, IdealCamera, add_rendered_camera
 from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation
 from continuum_drake.validation import (
@@ -42,16 +43,15 @@ REGULATOR_TIME_CONSTANT = 0.1
 
 CAMERAS = ("rendered", "ideal")
 
-LEAKY_MUSCLE = 6
-"""The muscle ``KmfConfig.leak`` acts on: muscle 1 of the distal section (4.3.1)."""
 
 
-def kmf_model():
-    """The hanging, extensible 3-section OctArm with 2 segments per section."""
-    return PccModel(OCTARM, 2, extensible=True, gravity=HANGING)
+def kmf_model(robot: Optional[RobotConfig] = None) -> PccModel:
+    """The hanging, extensible robot of ``robot`` (default ``RobotConfig()``: the 3-section
+    OctArm with 2 segments per section)."""
+    return (RobotConfig() if robot is None else robot).model(gravity=HANGING, extensible=True)
 
 
-def primitive_scale(mapping, sections=OCTARM):
+def primitive_scale(mapping: str, sections: tuple = OCTARM) -> np.ndarray:
     """Per-component primitive size: 1 for extension, 1/d (mean muscle radius) for bending."""
     M = mapping_matrix(mapping, len(sections))
     d = np.mean([s.d for s in sections])
@@ -78,6 +78,9 @@ class KmfConfig:
     """Standard deviation of the measured tip position [m]."""
     duration: float = 300.0
     """Longest run [s]; a run ends earlier when every goal is reached."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    """The robot KMF drives, hanging: its preset, sections (at least 2 for "4dof"), segments per
+    section and joint placement; ``MakeKmfDiagram`` builds its ``PccModel`` once."""
     simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)
     """Drake's integrator settings (the loop is discrete: they matter only for extensions)."""
 
@@ -93,23 +96,27 @@ class KmfConfig:
         require_positive("duration", self.duration)
         require_instance("params", self.params, KmfParams)
         require_instance("simulator_config", self.simulator_config, SimulatorConfig)
+        require_instance("robot", self.robot, RobotConfig)
+        mapping_matrix(self.mapping, len(self.robot.sections()))  # the mapping fits the robot's sections
 
 
-def MakeKmfDiagram(config):
+def MakeKmfDiagram(config: KmfConfig) -> Diagram:
     """The KMF loop of ``config`` as a Diagram named "kmf_loop". Subsystems "octarm",
     "primitive_integrator", "regulators", "pressure_saturation", "muscles", "camera" (or the
     rendered camera's parts), "kmf" (the ``KmfController``). Exported output ports:
     ``tip_position`` (3, measured, camera frame [m]), ``goal_index`` (1), ``primitive`` (n
-    [Pa/s]), ``pressures`` (9, saturated [Pa]), ``state`` (the plant's [q, qd])."""
+    [Pa/s]), ``pressures`` (3N, saturated [Pa]), ``state`` (the plant's [q, qd]). The robot's
+    model is ``config.robot``'s, built here once (``diagram.GetSubsystemByName("octarm").model``)."""
     if not len(config.goals):
         raise ValueError("KmfConfig.goals is empty: give the path to track")
-    model = kmf_model()
-    muscles = MuscleParams()
+    model = kmf_model(config.robot)
+    sections, muscles = model.sections, MuscleParams()
+    n = 3 * model.num_sections
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.time_step))
     integrator = builder.AddNamedSystem("primitive_integrator", PrimitiveIntegrator(
-        OCTARM, config.mapping, IntegratorParams(p_max=muscles.p_max, p_start=muscles.p_rest)))
-    regulators = builder.AddNamedSystem("regulators", FirstOrderLowPassFilter(REGULATOR_TIME_CONSTANT, 9))
+        sections, config.mapping, IntegratorParams(p_max=muscles.p_max, p_start=muscles.p_rest)))
+    regulators = builder.AddNamedSystem("regulators", FirstOrderLowPassFilter(REGULATOR_TIME_CONSTANT, n))
     saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, muscles))
     actuation = builder.AddNamedSystem("muscles", make_muscle_actuation(model, muscles))
     if config.camera == "ideal":
@@ -120,15 +127,15 @@ def MakeKmfDiagram(config):
         camera = add_rendered_camera(builder, model, plant.GetOutputPort("state"), noise=config.camera_noise,
                                      seed=config.params.seed)
     controller = builder.AddNamedSystem("kmf", KmfController(
-        mapping_matrix(config.mapping).shape[1], np.asarray(config.goals, dtype=float), config.params,
-        scale=primitive_scale(config.mapping)))
+        mapping_matrix(config.mapping, len(sections)).shape[1], np.asarray(config.goals, dtype=float), config.params,
+        scale=primitive_scale(config.mapping, sections)))
     builder.Connect(controller.GetOutputPort("primitive"), integrator.GetInputPort("primitive"))
     builder.Connect(integrator.GetOutputPort("pressures"), regulators.get_input_port(0))
     if config.leak:
-        loss = np.zeros(9)
-        loss[LEAKY_MUSCLE] = -config.leak
+        loss = np.zeros(n)
+        loss[n - 3] = -config.leak  # muscle 1 of the distal section (4.3.1)
         leak = builder.AddNamedSystem("leak", ConstantVectorSource(loss))
-        add = builder.AddNamedSystem("leaky_muscle", Adder(2, 9))
+        add = builder.AddNamedSystem("leaky_muscle", Adder(2, n))
         builder.Connect(regulators.get_output_port(0), add.get_input_port(0))
         builder.Connect(leak.get_output_port(0), add.get_input_port(1))
         builder.Connect(add.get_output_port(0), saturation.get_input_port(0))
@@ -147,9 +154,9 @@ def MakeKmfDiagram(config):
     return diagram
 
 
-def set_regulators_at_rest(diagram, context):
+def set_regulators_at_rest(diagram: Diagram, context: Context) -> None:
     """Start the pressure regulators of a ``MakeKmfDiagram`` (in ``diagram``'s ``context``) at
     the muscles' rest pressure, as the integrator's initial output."""
     regulators = diagram.GetSubsystemByName("regulators")
     regulators.set_initial_output_value(regulators.GetMyMutableContextFromRoot(context),
-                                        np.full(9, MuscleParams().p_rest))
+                                        np.full(regulators.get_input_port(0).size(), MuscleParams().p_rest))
