@@ -8,8 +8,8 @@ Expression, so that a symbolic result stays valid everywhere.
 import math
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd
 from pydrake import symbolic
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Variable, if_then_else
 
 
@@ -96,7 +96,9 @@ def all_finite(x):
     non-constant Expression has no value to check and counts as finite)."""
     x = np.asarray(x)
     if x.dtype != object:
-        return math.isfinite(x.sum()) or bool(np.isfinite(x).all())  # one reduction in the common case
+        return math.isfinite(x.sum()) or bool(
+            np.isfinite(x).all()
+        )  # one reduction in the common case
     for xi in x.ravel():
         value = numeric_value(xi)
         if value is not None and not math.isfinite(value):
@@ -114,7 +116,9 @@ def floor_at(x, floor):
     x = np.asarray(x)
     if x.dtype != object or not any(is_symbolic(xi) for xi in x.ravel()):
         return np.maximum(x, floor)
-    return np.array([symbolic.max(as_expression(xi), floor) for xi in x.ravel()], dtype=object).reshape(x.shape)
+    return np.array(
+        [symbolic.max(as_expression(xi), floor) for xi in x.ravel()], dtype=object
+    ).reshape(x.shape)
 
 
 def differs(a, b):

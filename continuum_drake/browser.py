@@ -8,7 +8,7 @@ browser_operator.py``) or in ``continuum-drake master --operator browser``; open
 """
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from continuum_drake.kinematics import section_transforms
@@ -42,7 +42,11 @@ class SliderIntent:
         for i in range(params.num_sections):
             for k, axis in enumerate(AXES):
                 name = slider_name(i, axis)
-                low, high = (params.rest_length, params.max_length) if axis == "s" else (-max_bend, max_bend)
+                low, high = (
+                    (params.rest_length, params.max_length)
+                    if axis == "s"
+                    else (-max_bend, max_bend)
+                )
                 meshcat.AddSlider(name, low, high, 0.001, float(np.clip(q0[3 * i + k], low, high)))
                 self.names.append(name)
         self._q = np.array([meshcat.GetSliderValue(name) for name in self.names])
@@ -83,8 +87,16 @@ class MeshcatTeleopView(LeafSystem):
     towards the base.
     """
 
-    def __init__(self, meshcat, rate=15.0, master_offset=(-0.45, 0.0, 0.0), slave_offset=(0.25, 0.0, 0.0),
-                 force_scale=0.01, master=HAPTOCT, slave=OCTARM):
+    def __init__(
+        self,
+        meshcat,
+        rate=15.0,
+        master_offset=(-0.45, 0.0, 0.0),
+        slave_offset=(0.25, 0.0, 0.0),
+        force_scale=0.01,
+        master=HAPTOCT,
+        slave=OCTARM,
+    ):
         LeafSystem.__init__(self)
         require_positive("rate", rate)
         from pydrake.geometry import Rgba
@@ -94,8 +106,12 @@ class MeshcatTeleopView(LeafSystem):
         self.N, self.d = N, master.cable_offset
         # Few balls per section: every pose is a websocket message, and a slow browser that falls
         # behind is disconnected by the server.
-        self._master = MeshcatRobotDrawer(meshcat, [0.008] * N, points_per_section=6, prefix="master")
-        self._slave = MeshcatRobotDrawer(meshcat, [0.02] * len(slave), points_per_section=6, prefix="slave")
+        self._master = MeshcatRobotDrawer(
+            meshcat, [0.008] * N, points_per_section=6, prefix="master"
+        )
+        self._slave = MeshcatRobotDrawer(
+            meshcat, [0.02] * len(slave), points_per_section=6, prefix="slave"
+        )
         self._lines = [None] * (3 * N)
         # Looking along +y: bends in v (towards +x) are seen side on.
         meshcat.SetCameraPose(np.array([-0.1, -1.4, 0.45]), np.array([-0.1, 0.0, 0.25]))
@@ -122,5 +138,7 @@ class MeshcatTeleopView(LeafSystem):
                 end = start - R[:, 2] * max(self.force_scale * forces[k], 1e-4)
                 line = np.round(np.concatenate([start, end]), 4)  # redraw only what moved by 0.1 mm
                 if not np.array_equal(line, self._lines[k]):
-                    self.meshcat.SetLine(f"master/forces/cable{k}", np.column_stack([start, end]), 3.0, self._red)
+                    self.meshcat.SetLine(
+                        f"master/forces/cable{k}", np.column_stack([start, end]), 3.0, self._red
+                    )
                     self._lines[k] = line

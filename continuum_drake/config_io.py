@@ -17,26 +17,40 @@ def load_config(schema, filename=None, data=None):
         raise ValueError("give exactly one of filename and data")
     try:
         config = yaml_load_typed(schema=schema, filename=filename, data=data)
-    except (RuntimeError, TypeError, KeyError, ValueError, AssertionError, AttributeError, OSError,
-            yaml.YAMLError) as error:
+    except (
+        RuntimeError,
+        TypeError,
+        KeyError,
+        ValueError,
+        AssertionError,
+        AttributeError,
+        OSError,
+        yaml.YAMLError,
+    ) as error:
         where = filename if filename is not None else "the YAML data"
         try:
             text = open(filename).read() if filename is not None else data
         except OSError:
             text = ""
-        raise ValueError(f"{where} is not a valid {schema.__name__}: {error}{_where(text, str(error))}") from error
+        raise ValueError(
+            f"{where} is not a valid {schema.__name__}: {error}{_where(text, str(error))}"
+        ) from error
     return validate_config(config)
 
 
 def _where(text, message):
-    """" (line N: ...)" for the first YAML line holding the value a conversion error quotes; when
+    """ " (line N: ...)" for the first YAML line holding the value a conversion error quotes; when
     no line does and the YAML is one line, that line."""
     match = re.search(r"'([^']*)'\s*$", message)
     if match is not None and match.group(1):
         for number, line in enumerate(text.splitlines(), start=1):
-            if re.search(r"[:\[{,\s]\s*" + re.escape(match.group(1)) + r"\s*[,}\]]?\s*$", line.split("#")[0]):
+            if re.search(
+                r"[:\[{,\s]\s*" + re.escape(match.group(1)) + r"\s*[,}\]]?\s*$", line.split("#")[0]
+            ):
                 return f" (line {number}: {line.strip()})"
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    lines = [
+        line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")
+    ]
     return f" (in: {lines[0].strip()})" if len(lines) == 1 else ""
 
 
@@ -53,8 +67,15 @@ def _simulator_config(fields):
 
 
 def _reduce_simulator_config(config):
-    names = ("integration_scheme", "max_step_size", "accuracy", "use_error_control", "start_time",
-             "target_realtime_rate", "publish_every_time_step")
+    names = (
+        "integration_scheme",
+        "max_step_size",
+        "accuracy",
+        "use_error_control",
+        "start_time",
+        "target_realtime_rate",
+        "publish_every_time_step",
+    )
     return _simulator_config, ({name: getattr(config, name) for name in names},)
 
 

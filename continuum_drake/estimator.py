@@ -58,14 +58,18 @@ class CurvatureEstimator:
     info["iterations"] and info["gradient_norm"] [N m].
     """
 
-    def __init__(self, model, method="joint", max_bend=DEFAULT_MAX_BEND, tolerance=1e-9, solver="newton"):
+    def __init__(
+        self, model, method="joint", max_bend=DEFAULT_MAX_BEND, tolerance=1e-9, solver="newton"
+    ):
         if not isinstance(model, PccModel):
             raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         if method == "sequential" and model.segments_per_section != 2:
-            raise ValueError("method='sequential' (one split per section) needs segments_per_section=2, "
-                             f"got {model.segments_per_section}")
+            raise ValueError(
+                "method='sequential' (one split per section) needs segments_per_section=2, "
+                f"got {model.segments_per_section}"
+            )
         if not (0 < max_bend <= 2 * math.pi):
             raise ValueError(f"max_bend must be in (0, 2 pi] rad, got {max_bend}")
         if not tolerance > 0:
@@ -91,20 +95,26 @@ class CurvatureEstimator:
         if bends.size == model.num_sections * self._width and bends.ndim == 1:
             bends = bends.reshape(model.num_sections, self._width)
         if bends.shape != (model.num_sections, self._width):
-            raise EstimationError(f"section_bends must have shape ({model.num_sections}, {self._width}), "
-                                  f"got {bends.shape}")
+            raise EstimationError(
+                f"section_bends must have shape ({model.num_sections}, {self._width}), "
+                f"got {bends.shape}"
+            )
         for i, row in enumerate(bends):
             if not np.all(np.isfinite(row)):
                 raise EstimationError(f"section {i}: measured bend is not finite: {row}")
             theta = math.hypot(row[0], row[1])
             if theta > self.max_bend:
-                raise EstimationError(f"section {i}: measured bend {theta:.4f} rad exceeds max_bend "
-                                      f"{self.max_bend:.4f} rad")
+                raise EstimationError(
+                    f"section {i}: measured bend {theta:.4f} rad exceeds max_bend "
+                    f"{self.max_bend:.4f} rad"
+                )
             if model.extensible:
                 sec = model.sections[i]
                 if not sec.s_min <= row[2] <= sec.s_max:
-                    raise EstimationError(f"section {i}: measured arc length {row[2]:.4f} m outside "
-                                          f"[{sec.s_min:.4f}, {sec.s_max:.4f}] m")
+                    raise EstimationError(
+                        f"section {i}: measured arc length {row[2]:.4f} m outside "
+                        f"[{sec.s_min:.4f}, {sec.s_max:.4f}] m"
+                    )
         return bends
 
     def constant_curvature(self, bends):
@@ -141,13 +151,28 @@ class CurvatureEstimator:
             j1, j2 = 2 * i, 2 * i + 1
             f1, f2 = u_full[j1], u_full[j2]
             between = [b for b in range(model.num_bodies) if f1 < model.body_joint[b] < f2]
-            arms = [(model.body_mass[b], [f for f in range(f1, model.body_joint[b] + 1) if slide[f]],
-                     model.body_com_offset[b]) for b in between]
+            arms = [
+                (
+                    model.body_mass[b],
+                    [f for f in range(f1, model.body_joint[b] + 1) if slide[f]],
+                    model.body_com_offset[b],
+                )
+                for b in between
+            ]
             distal = float(model.body_mass[model.body_joint > f2].sum())
-            self._sections.append((
-                model.u_index[j1], model.v_index[j1], model.u_index[j2], model.v_index[j2],
-                model.stiffness[model.u_index[j1]], model.stiffness[model.v_index[j1]],
-                arms, distal, [f for f in range(f1, f2) if slide[f]]))
+            self._sections.append(
+                (
+                    model.u_index[j1],
+                    model.v_index[j1],
+                    model.u_index[j2],
+                    model.v_index[j2],
+                    model.stiffness[model.u_index[j1]],
+                    model.stiffness[model.v_index[j1]],
+                    arms,
+                    distal,
+                    [f for f in range(f1, f2) if slide[f]],
+                )
+            )
 
     def _sequential(self, bends):
         model = self.model
@@ -170,8 +195,11 @@ class CurvatureEstimator:
                 c, s_ = math.cos(theta), -math.sin(theta)
                 dot = kx * gx + ky * gy
                 cx, cy, cz = ky * gz, -kx * gz, kx * gy - ky * gx  # k x g
-                gx, gy, gz = (gx * c + cx * s_ + kx * dot * (1 - c), gy * c + cy * s_ + ky * dot * (1 - c),
-                              gz * c + cz * s_)
+                gx, gy, gz = (
+                    gx * c + cx * s_ + kx * dot * (1 - c),
+                    gy * c + cy * s_ + ky * dot * (1 - c),
+                    gz * c + cz * s_,
+                )
         iterations, worst, converged = 0, 0.0, True
         for i in reversed(range(model.num_sections)):  # distal to proximal, as in 3.3.1
             iu1, iv1, iu2, iv2, k_u, k_v, arms, distal, to_joint = self._sections[i]
@@ -183,8 +211,9 @@ class CurvatureEstimator:
             g_d = (V * gxb - U * gyb) / theta  # along the bending direction (phi)
             # Moment arms about the first joint: the masses between the joints at their centres,
             # everything beyond the second joint at that joint.
-            W = sum(m * (sum(full[f] for f in slides) - offset) for m, slides, offset in arms) \
-                + distal * sum(full[f] for f in to_joint)
+            W = sum(
+                m * (sum(full[f] for f in slides) - offset) for m, slides, offset in arms
+            ) + distal * sum(full[f] for f in to_joint)
             k = (k_u * U * U + k_v * V * V) / (theta * theta)  # stiffness in the bending plane
             if self.solver == "newton":
                 a, its, residual = _bracketed_newton(k, W, gzb, g_d, theta, tol)
@@ -230,7 +259,11 @@ class CurvatureEstimator:
         Z = self._Z
         q_p = self.constant_curvature(bends)
         k, rest = model.stiffness, model.rest_q
-        z = np.zeros(Z.shape[1]) if warm_start is None else Z.T @ (np.asarray(warm_start, dtype=float) - q_p)
+        z = (
+            np.zeros(Z.shape[1])
+            if warm_start is None
+            else Z.T @ (np.asarray(warm_start, dtype=float) - q_p)
+        )
         KZ = Z.T @ (k[:, None] * Z)
 
         def energy(z):
@@ -243,7 +276,11 @@ class CurvatureEstimator:
             h = 1e-6
             H = np.empty_like(KZ)
             for c in range(Z.shape[1]):
-                H[:, c] = Z.T @ (self._gravity(q + h * Z[:, c])[1] - self._gravity(q - h * Z[:, c])[1]) / (2 * h)
+                H[:, c] = (
+                    Z.T
+                    @ (self._gravity(q + h * Z[:, c])[1] - self._gravity(q - h * Z[:, c])[1])
+                    / (2 * h)
+                )
             return KZ + 0.5 * (H + H.T)
 
         # Damped Newton with a backtracking line search on the energy; the Hessian (springs
@@ -252,7 +289,11 @@ class CurvatureEstimator:
         value, gradient, q = energy(z)
         for iteration in range(30):
             if np.abs(gradient).max() <= self.tolerance:
-                return q, {"converged": True, "iterations": iteration, "gradient_norm": float(np.abs(gradient).max())}
+                return q, {
+                    "converged": True,
+                    "iterations": iteration,
+                    "gradient_norm": float(np.abs(gradient).max()),
+                }
             try:
                 factor = scipy.linalg.cho_factor(hessian(q))
             except np.linalg.LinAlgError:
@@ -266,12 +307,21 @@ class CurvatureEstimator:
                 t *= 0.5
             z = z + t * step
             value, gradient, q = trial
-        result = scipy.optimize.minimize(lambda x: energy(x)[:2], z, jac=True, hess=lambda x: hessian(q_p + Z @ x),
-                                         method="trust-exact", options={"gtol": self.tolerance, "maxiter": 200})
+        result = scipy.optimize.minimize(
+            lambda x: energy(x)[:2],
+            z,
+            jac=True,
+            hess=lambda x: hessian(q_p + Z @ x),
+            method="trust-exact",
+            options={"gtol": self.tolerance, "maxiter": 200},
+        )
         q = q_p + Z @ result.x
         gradient_norm = float(np.abs(result.jac).max()) if result.jac.size else 0.0
-        return q, {"converged": gradient_norm <= self.tolerance, "iterations": 30 + int(result.nit),
-                   "gradient_norm": gradient_norm}
+        return q, {
+            "converged": gradient_norm <= self.tolerance,
+            "iterations": 30 + int(result.nit),
+            "gradient_norm": gradient_norm,
+        }
 
 
 def _bracketed_newton(k, W, g_z, g_d, theta, tolerance, max_iterations=60):
@@ -311,8 +361,12 @@ def _nelder_mead_split(k, W, g_z, g_d, theta, tolerance):
         a = x[0]
         return 0.5 * k * (a * a + (theta - a) ** 2) - W * (g_z * math.cos(a) + g_d * math.sin(a))
 
-    result = scipy.optimize.minimize(energy, [theta / 2], method="Nelder-Mead",
-                                     options={"xatol": tolerance / max(k, 1.0), "fatol": 1e-16, "maxiter": 2000})
+    result = scipy.optimize.minimize(
+        energy,
+        [theta / 2],
+        method="Nelder-Mead",
+        options={"xatol": tolerance / max(k, 1.0), "fatol": 1e-16, "maxiter": 2000},
+    )
     a = float(result.x[0])
     return a, int(result.nfev), k * (2 * a - theta) - W * (g_d * math.cos(a) - g_z * math.sin(a))
 
@@ -364,11 +418,19 @@ def MinimumEnergyEstimator_(T):
         (Drake clones a double system through AutoDiffXd and back); it runs in float.
         """
 
-        def _construct(self, model, method="joint", input="section_bends", max_bend=DEFAULT_MAX_BEND,
-                       converter=None):
+        def _construct(
+            self,
+            model,
+            method="joint",
+            input="section_bends",
+            max_bend=DEFAULT_MAX_BEND,
+            converter=None,
+        ):
             LeafSystem_[T].__init__(self, converter)
             if input not in ("section_bends", "tendon_lengths"):
-                raise ValueError(f"input must be 'section_bends' or 'tendon_lengths', got {input!r}")
+                raise ValueError(
+                    f"input must be 'section_bends' or 'tendon_lengths', got {input!r}"
+                )
             self.estimator = CurvatureEstimator(model, method, max_bend)
             self.model = model
             self.input_kind = input
@@ -377,26 +439,41 @@ def MinimumEnergyEstimator_(T):
             self._input = self.DeclareVectorInputPort(input, size)
             self.solve_cache = self.DeclareCacheEntry(
                 "minimum-energy solve (q, info)",
-                ValueProducer(allocate=AbstractValue.Make((model.default_q(), {"converged": False})).Clone,
-                              calc=self._calc_solve),
-                prerequisites_of_calc={self._input.ticket()})
+                ValueProducer(
+                    allocate=AbstractValue.Make((model.default_q(), {"converged": False})).Clone,
+                    calc=self._calc_solve,
+                ),
+                prerequisites_of_calc={self._input.ticket()},
+            )
             solve_only = {self.solve_cache.ticket()}
-            self.DeclareVectorOutputPort("q_estimate", model.nq, self._calc_q, prerequisites_of_calc=solve_only)
-            self.DeclareVectorOutputPort("converged", 1, self._calc_converged, prerequisites_of_calc=solve_only)
+            self.DeclareVectorOutputPort(
+                "q_estimate", model.nq, self._calc_q, prerequisites_of_calc=solve_only
+            )
+            self.DeclareVectorOutputPort(
+                "converged", 1, self._calc_converged, prerequisites_of_calc=solve_only
+            )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, other.estimator.method, other.input_kind, other.estimator.max_bend,
-                            converter=converter)
+            Impl._construct(
+                self,
+                other.model,
+                other.estimator.method,
+                other.input_kind,
+                other.estimator.max_bend,
+                converter=converter,
+            )
 
         def _bends(self, measurement):
             if not np.all(np.isfinite(measurement)):
-                raise EstimationError(f"MinimumEnergyEstimator input port '{self.input_kind}' is not finite: "
-                                      f"{measurement}")
+                raise EstimationError(
+                    f"MinimumEnergyEstimator input port '{self.input_kind}' is not finite: "
+                    f"{measurement}"
+                )
             if self.input_kind == "section_bends":
                 return measurement
             rows = []
             for i, sec in enumerate(self.model.sections):
-                u, v, s = allen_from_tendons(measurement[3 * i: 3 * i + 3], sec.d)
+                u, v, s = allen_from_tendons(measurement[3 * i : 3 * i + 3], sec.d)
                 rows.append([u, v, s] if self.model.extensible else [u, v])
             return np.array(rows)
 
@@ -404,10 +481,16 @@ def MinimumEnergyEstimator_(T):
             try:
                 q, info = self.estimator.estimate(self._bends(values(self._input.Eval(context))))
             except EstimationError as error:
-                raise EstimationError(f"MinimumEnergyEstimator '{self.get_name()}' input port '{self.input_kind}' "
-                                      f"at t = {numeric_value(context.get_time()):.6g} s: {error}") from error
+                raise EstimationError(
+                    f"MinimumEnergyEstimator '{self.get_name()}' input port '{self.input_kind}' "
+                    f"at t = {numeric_value(context.get_time()):.6g} s: {error}"
+                ) from error
             if not info["converged"]:
-                _log.warning("MinimumEnergyEstimator: solve did not converge at t = %g: %s", context.get_time(), info)
+                _log.warning(
+                    "MinimumEnergyEstimator: solve did not converge at t = %g: %s",
+                    context.get_time(),
+                    info,
+                )
             value.set_value((q, info))
 
         def _calc_q(self, context, output):

@@ -42,7 +42,9 @@ def _run_case(function, case):
             return True, function(case)
     except KeyboardInterrupt:
         raise
-    except BaseException as error:  # reported with the case (SystemExit too: Drake's assertions); the others go on
+    except (
+        BaseException
+    ) as error:  # reported with the case (SystemExit too: Drake's assertions); the others go on
         return False, (f"{type(error).__name__}: {error}", traceback.format_exc())
 
 
@@ -61,7 +63,9 @@ def _gather(completed, index_of, count, progress):
 
 
 def _collect(outcomes, cases):
-    return [value if ok else CaseFailure(i, cases[i], *value) for i, (ok, value) in enumerate(outcomes)]
+    return [
+        value if ok else CaseFailure(i, cases[i], *value) for i, (ok, value) in enumerate(outcomes)
+    ]
 
 
 class InProcessExecutor:
@@ -108,10 +112,13 @@ class ProcessExecutor:
     def map(self, function, cases, progress=None):
         cases = list(cases)
         if self._pool is None:
-            self._pool = concurrent.futures.ProcessPoolExecutor(self.workers,
-                                                                mp_context=multiprocessing.get_context("spawn"))
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                self.workers, mp_context=multiprocessing.get_context("spawn")
+            )
         futures = {self._pool.submit(_run_case, function, case): i for i, case in enumerate(cases)}
-        outcomes = _gather(concurrent.futures.as_completed(futures), futures.__getitem__, len(cases), progress)
+        outcomes = _gather(
+            concurrent.futures.as_completed(futures), futures.__getitem__, len(cases), progress
+        )
         if any(not ok and value[0].startswith("BrokenProcessPool") for ok, value in outcomes):
             self.close()  # a worker died: start new ones for the next map
         return _collect(outcomes, cases)
@@ -125,7 +132,9 @@ class DaskExecutor:
         from distributed import Client
 
         if (address is None) == (client is None):
-            raise ValueError("DaskExecutor needs exactly one of address (a scheduler address) and client")
+            raise ValueError(
+                "DaskExecutor needs exactly one of address (a scheduler address) and client"
+            )
         if address is not None:
             require_str("address", address, nonempty=True)
         self._own_client = client is None
@@ -143,7 +152,9 @@ class DaskExecutor:
         cases = list(cases)
         futures = self.client.map(_run_case, [function] * len(cases), cases, pure=False)
         index = {future.key: i for i, future in enumerate(futures)}
-        outcomes = _gather(as_completed(futures), lambda future: index[future.key], len(cases), progress)
+        outcomes = _gather(
+            as_completed(futures), lambda future: index[future.key], len(cases), progress
+        )
         return _collect(outcomes, cases)
 
 
@@ -160,8 +171,10 @@ def make_executor(spec="in-process"):
         return ProcessExecutor(int(count))
     if "://" in spec:
         return DaskExecutor(address=spec)
-    raise ValueError(f"executor must be 'in-process', 'processes[:N]' or a Dask scheduler address "
-                     f"('tcp://host:8786'), got {spec!r}")
+    raise ValueError(
+        f"executor must be 'in-process', 'processes[:N]' or a Dask scheduler address "
+        f"('tcp://host:8786'), got {spec!r}"
+    )
 
 
 def failures(results):

@@ -31,9 +31,9 @@ from continuum_drake._scalar import (
     values,
 )
 from continuum_drake.errors import system_error
-from continuum_drake.validation import require_fields, require_nonnegative, require_positive
 from continuum_drake.kinematics import allen_from_tendons, block_tendon_jacobian, tendon_jacobian
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, HaptOctParams
+from continuum_drake.validation import require_fields, require_nonnegative, require_positive
 
 
 @dataclass
@@ -81,8 +81,15 @@ def HaptOctDevice_(T):
         derivative).
         """
 
-        def _construct(self, params=HAPTOCT, dynamics=DeviceDynamics(), rate=HAPTIC_RATE, initial=None,
-                       quantize_encoder=True, converter=None):
+        def _construct(
+            self,
+            params=HAPTOCT,
+            dynamics=DeviceDynamics(),
+            rate=HAPTIC_RATE,
+            initial=None,
+            quantize_encoder=True,
+            converter=None,
+        ):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(params, HaptOctParams):
                 raise ValueError("params must be a HaptOctParams")
@@ -92,8 +99,10 @@ def HaptOctDevice_(T):
             self.rate = rate
             self.quantize_encoder = bool(quantize_encoder)
             if T == Expression and self.quantize_encoder:
-                raise ValueError("HaptOctDevice: the quantized encoder has no symbolic form; build the device with "
-                                 "quantize_encoder=False to convert it with ToSymbolic()")
+                raise ValueError(
+                    "HaptOctDevice: the quantized encoder has no symbolic form; build the device with "
+                    "quantize_encoder=False to convert it with ToSymbolic()"
+                )
             self.h = h = 1.0 / rate
             N = params.num_sections
             self.N = N
@@ -101,11 +110,17 @@ def HaptOctDevice_(T):
             self.cable_jacobian = block_tendon_jacobian([params.cable_offset] * N)
             """(3N x 3N) cable lengths = cable_jacobian @ q (eq. 2.6-2.8 per section)."""
             mass = np.tile([dynamics.bend_inertia, dynamics.bend_inertia, dynamics.axial_mass], N)
-            damping = np.tile([dynamics.bend_damping, dynamics.bend_damping, dynamics.axial_damping], N)
+            damping = np.tile(
+                [dynamics.bend_damping, dynamics.bend_damping, dynamics.axial_damping], N
+            )
             # Semi-implicit Euler: qd+ = (qd + h f / m) / (1 + h b / m), q+ = q + h qd+.
             self._keep = 1.0 / (1.0 + h * damping / mass)
             self._gain = (h / mass) * self._keep
-            q0 = np.tile([0.0, 0.0, params.rest_length], N) if initial is None else np.asarray(initial, dtype=float)
+            q0 = (
+                np.tile([0.0, 0.0, params.rest_length], N)
+                if initial is None
+                else np.asarray(initial, dtype=float)
+            )
             if q0.shape != (3 * N,):
                 raise ValueError(f"initial must have shape ({3 * N},)")
             self.initial = q0
@@ -113,15 +128,24 @@ def HaptOctDevice_(T):
             self._cables = self.DeclareVectorInputPort("cable_forces", 3 * N)
             self.configuration_state = self.DeclareDiscreteState(BasicVector_[T](q0))
             self.velocity_state = self.DeclareDiscreteState(BasicVector_[T](np.zeros(3 * N)))
-            self.encoder_state = self.DeclareDiscreteState(BasicVector_[T](self.quantize(self.cable_lengths(q0))))
+            self.encoder_state = self.DeclareDiscreteState(
+                BasicVector_[T](self.quantize(self.cable_lengths(q0)))
+            )
             self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._update)
             self.DeclareStateOutputPort("cable_lengths", self.encoder_state)
             self.DeclareStateOutputPort("configuration", self.configuration_state)
             self.DeclareStateOutputPort("velocity", self.velocity_state)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.dynamics, other.rate, other.initial, other.quantize_encoder,
-                            converter=converter)
+            Impl._construct(
+                self,
+                other.params,
+                other.dynamics,
+                other.rate,
+                other.initial,
+                other.quantize_encoder,
+                converter=converter,
+            )
 
         def set_configuration(self, context, q, qd=None):
             """Put the device at configuration q (3N) with rates qd (default 0) in a context,
@@ -129,7 +153,9 @@ def HaptOctDevice_(T):
             q = np.asarray(q, dtype=float)
             if q.shape != (3 * self.N,) or not np.all(np.isfinite(q)):
                 raise ValueError(f"q must be a finite vector of size {3 * self.N}")
-            self.set_state(context, q, np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float))
+            self.set_state(
+                context, q, np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float)
+            )
 
         def set_state(self, context, q, qd):
             """Set configuration q and rates qd (3N each, of this system's scalar type, e.g.
@@ -166,13 +192,17 @@ def HaptOctDevice_(T):
             if not all_finite(net):  # one check at 2.5 kHz; name the culprit only when it fails
                 for name, value in (("operator_force", f_op), ("cable_forces", f_cable)):
                     if not all_finite(value):
-                        raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
+                        raise system_error(
+                            self, f"input port '{name}' is not finite", context, str(values(value))
+                        )
             qd_new = self._keep * qd + self._gain * net
             q_new = q + self.h * qd_new
             self._stops(q_new, qd_new)
             discrete_state.get_mutable_vector(self.configuration_state).SetFromVector(q_new)
             discrete_state.get_mutable_vector(self.velocity_state).SetFromVector(qd_new)
-            discrete_state.get_mutable_vector(self.encoder_state).SetFromVector(self.quantize(self.cable_jacobian @ q_new))
+            discrete_state.get_mutable_vector(self.encoder_state).SetFromVector(
+                self.quantize(self.cable_jacobian @ q_new)
+            )
 
         def _stops(self, q, qd):
             """Mechanical stops, in place: s in [rest_length, max_length], bend <= max_bend."""
@@ -185,9 +215,9 @@ def HaptOctDevice_(T):
                     q[3 * i + 2] = min(max(s, p.rest_length), p.max_length)
                     qd[3 * i + 2] = 0.0
                 theta_squared = q[3 * i] ** 2 + q[3 * i + 1] ** 2
-                if theta_squared > p.max_bend ** 2:  # (the square root's derivative is singular at 0)
-                    q[3 * i: 3 * i + 2] *= p.max_bend / np.sqrt(theta_squared)
-                    qd[3 * i: 3 * i + 2] = 0.0
+                if theta_squared > p.max_bend**2:  # (the square root's derivative is singular at 0)
+                    q[3 * i : 3 * i + 2] *= p.max_bend / np.sqrt(theta_squared)
+                    qd[3 * i : 3 * i + 2] = 0.0
 
         def _symbolic_stops(self, q, qd):
             """``_stops`` as symbolic if-then-else expressions."""
@@ -199,8 +229,10 @@ def HaptOctDevice_(T):
                 q[3 * i + 2] = symbolic.min(symbolic.max(s, p.rest_length), p.max_length)
                 qd[3 * i + 2] = symbolic.if_then_else(outside, zero, as_expression(qd[3 * i + 2]))
                 theta_squared = as_expression(q[3 * i] ** 2 + q[3 * i + 1] ** 2)
-                beyond = theta_squared > p.max_bend ** 2
-                scale = symbolic.if_then_else(beyond, p.max_bend / symbolic.sqrt(theta_squared), Expression(1.0))
+                beyond = theta_squared > p.max_bend**2
+                scale = symbolic.if_then_else(
+                    beyond, p.max_bend / symbolic.sqrt(theta_squared), Expression(1.0)
+                )
                 for k in (3 * i, 3 * i + 1):
                     q[k] = q[k] * scale
                     qd[k] = symbolic.if_then_else(beyond, zero, as_expression(qd[k]))
@@ -266,14 +298,20 @@ def Operator_(T):
             self.params = params
             n = 3 * num_sections
             self.n = n
-            self._k = np.tile([params.bend_stiffness, params.bend_stiffness, params.axial_stiffness], num_sections)
-            self._b = np.tile([params.bend_damping, params.bend_damping, params.axial_damping], num_sections)
+            self._k = np.tile(
+                [params.bend_stiffness, params.bend_stiffness, params.axial_stiffness], num_sections
+            )
+            self._b = np.tile(
+                [params.bend_damping, params.bend_damping, params.axial_damping], num_sections
+            )
             self._q = self.DeclareVectorInputPort("device_configuration", n)
             self._qd = self.DeclareVectorInputPort("device_velocity", n)
             self.DeclareVectorOutputPort("force", n, self._calc)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.intent, other.num_sections, other.params, converter=converter)
+            Impl._construct(
+                self, other.intent, other.num_sections, other.params, converter=converter
+            )
 
         def _calc(self, context, output):
             q_d, qd_d = self.intent(numeric_value(context.get_time()))
@@ -282,7 +320,9 @@ def Operator_(T):
             if not all_finite(force):  # one check at 2.5 kHz; name the culprit only when it fails
                 for name, value in (("device_configuration", q), ("device_velocity", qd)):
                     if not all_finite(value):
-                        raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
+                        raise system_error(
+                            self, f"input port '{name}' is not finite", context, str(values(value))
+                        )
                 raise system_error(self, "intent is not finite", context, str(values(q_d)))
             output.SetFromVector(force)
 
@@ -389,7 +429,9 @@ def HaptOctImpedance_(T):
         grows with the penetration pull, in proportion, and none pushes.
         """
 
-        def _construct(self, params=ImpedanceParams(), device=HAPTOCT, rate=HAPTIC_RATE, converter=None):
+        def _construct(
+            self, params=ImpedanceParams(), device=HAPTOCT, rate=HAPTIC_RATE, converter=None
+        ):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(params, ImpedanceParams):
                 raise ValueError("params must be an ImpedanceParams")
@@ -399,7 +441,9 @@ def HaptOctImpedance_(T):
                 raise ValueError(f"l_max needs one length per section ({N})")
             for b in params.bounds:
                 if b.section >= N:
-                    raise ValueError(f"bound section {b.section} out of range (device has {N} sections)")
+                    raise ValueError(
+                        f"bound section {b.section} out of range (device has {N} sections)"
+                    )
             self.params = params
             self.device = device
             self.rate = rate
@@ -408,15 +452,24 @@ def HaptOctImpedance_(T):
             self._l_max = np.repeat(params.l_max, 3)
             J = tendon_jacobian(self.d)
             self._config_of_lengths = np.linalg.inv(J)  # (u, v, s) = J^-1 l per section (Table 2.1)
-            self._bounds = [(b, 3 * b.section, 0 if b.axis == "u" else 1,
-                             np.maximum(J[:, 0 if b.axis == "u" else 1] * b.side / self.d, 0.0)) for b in params.bounds]
+            self._bounds = [
+                (
+                    b,
+                    3 * b.section,
+                    0 if b.axis == "u" else 1,
+                    np.maximum(J[:, 0 if b.axis == "u" else 1] * b.side / self.d, 0.0),
+                )
+                for b in params.bounds
+            ]
             n = 3 * N
             self.n = n
             self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
             self._error = self.DeclareVectorInputPort("slave_error", n)
             self.forces_state = self.DeclareDiscreteState(BasicVector_[T](np.zeros(n)))
             """Discrete-state group of the cable forces [N] (3N), the ``cable_forces`` output."""
-            self.memory_state = self.DeclareDiscreteState(BasicVector_[T](np.concatenate([np.zeros(2 * n), [-1.0]])))
+            self.memory_state = self.DeclareDiscreteState(
+                BasicVector_[T](np.concatenate([np.zeros(2 * n), [-1.0]]))
+            )
             """Discrete-state group of the packet memory (6N + 1): [last packet value (3N), de
             estimate (3N), time of the last packet (-1: none yet)]."""
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
@@ -431,13 +484,15 @@ def HaptOctImpedance_(T):
             p = self.params
             over = lengths - self._l_max
             if p.error_deadband > 0:
-                error = np.maximum(error - p.error_deadband, 0.0) + np.minimum(error + p.error_deadband, 0.0)
+                error = np.maximum(error - p.error_deadband, 0.0) + np.minimum(
+                    error + p.error_deadband, 0.0
+                )
             F = p.pretension + p.C_e * error + p.C_de * error_rate + p.C_max * np.maximum(over, 0.0)
             for bound, k, axis, pulls in self._bounds:
-                value = self._config_of_lengths[axis] @ lengths[k: k + 3]
+                value = self._config_of_lengths[axis] @ lengths[k : k + 3]
                 penetration = bound.side * (value - bound.limit)
                 if penetration > 0:
-                    F[k: k + 3] += bound.gain * penetration * pulls
+                    F[k : k + 3] += bound.gain * penetration * pulls
             return np.clip(F, 0.0, p.force_limit)
 
         def step(self, forces, memory, lengths, error, t):
@@ -445,7 +500,7 @@ def HaptOctImpedance_(T):
             None when no new packet arrived) from the present forces, packet memory, cable
             lengths and slave error (what ``_update`` does; the HaptOct emulator's firmware runs it)."""
             n = self.n
-            rate, new_memory = memory[n: 2 * n], None
+            rate, new_memory = memory[n : 2 * n], None
             if differs(error, memory[:n]):  # a new packet: estimate de over the inter-arrival time
                 t_last = memory[2 * n]
                 if t_last >= 0:
@@ -503,7 +558,9 @@ def default_scaling(slave_sections, device=HAPTOCT, master_max=None):
     """Scaling with the master's extension range matched to the slave's (e.g. 30%: 13 cm)."""
     if master_max is None:
         master_max = tuple(device.rest_length * s.s_max / s.s_min for s in slave_sections)
-    return KinematicScaling(device.rest_length, tuple(master_max), tuple((s.s_min, s.s_max) for s in slave_sections))
+    return KinematicScaling(
+        device.rest_length, tuple(master_max), tuple((s.s_min, s.s_max) for s in slave_sections)
+    )
 
 
 @TemplateSystem.define("MasterKinematics_", T_list=SYSTEM_SCALARS)
@@ -538,19 +595,29 @@ def MasterKinematics_(T):
 
         def master_configuration(self, lengths):
             d = self.device.cable_offset
-            return np.concatenate([allen_from_tendons(lengths[3 * i: 3 * i + 3], d)
-                                   for i in range(self.device.num_sections)])
+            return np.concatenate(
+                [
+                    allen_from_tendons(lengths[3 * i : 3 * i + 3], d)
+                    for i in range(self.device.num_sections)
+                ]
+            )
 
         def _calc(self, context, output):
             lengths = np.asarray(self._lengths.Eval(context))
             if not all_finite(lengths):
-                raise system_error(self, "input port 'cable_lengths' is not finite", context, str(values(lengths)))
+                raise system_error(
+                    self, "input port 'cable_lengths' is not finite", context, str(values(lengths))
+                )
             try:
                 configuration = self.master_configuration(lengths)
             except ValueError as error:  # lengths no constant-curvature section can have
-                raise system_error(self, "input port 'cable_lengths' is impossible", context, str(error)) from error
+                raise system_error(
+                    self, "input port 'cable_lengths' is impossible", context, str(error)
+                ) from error
             if not all_finite(configuration):
-                raise system_error(self, "input port 'cable_lengths' is impossible", context, str(values(lengths)))
+                raise system_error(
+                    self, "input port 'cable_lengths' is impossible", context, str(values(lengths))
+                )
             output.SetFromVector(self.G @ configuration + self.g0)
 
     return Impl
@@ -568,11 +635,27 @@ def error_to_master_matrix(scaling, slave_sections, device=HAPTOCT):
     Jm = tendon_jacobian(device.cable_offset)
     for i, sec in enumerate(slave_sections):
         block = slice(3 * i, 3 * i + 3)
-        E[block, block] = Jm @ np.linalg.inv(G[block, block]) @ np.linalg.inv(tendon_jacobian(sec.d))
+        E[block, block] = (
+            Jm @ np.linalg.inv(G[block, block]) @ np.linalg.inv(tendon_jacobian(sec.d))
+        )
     return E
 
 
-__all__ = ["HAPTIC_RATE", "DeviceDynamics", "HaptOctDevice", "HaptOctDevice_", "OperatorParams", "Operator",
-           "Operator_", "Bound", "ImpedanceParams", "HaptOctImpedance", "HaptOctImpedance_", "KinematicScaling",
-           "default_scaling", "MasterKinematics", "MasterKinematics_",
-           "error_to_master_matrix"]
+__all__ = [
+    "HAPTIC_RATE",
+    "DeviceDynamics",
+    "HaptOctDevice",
+    "HaptOctDevice_",
+    "OperatorParams",
+    "Operator",
+    "Operator_",
+    "Bound",
+    "ImpedanceParams",
+    "HaptOctImpedance",
+    "HaptOctImpedance_",
+    "KinematicScaling",
+    "default_scaling",
+    "MasterKinematics",
+    "MasterKinematics_",
+    "error_to_master_matrix",
+]

@@ -37,7 +37,9 @@ class SectionFit:
 
     def interval(self, name):
         """(low, high) of the confidence interval of parameter ``name``."""
-        return self.values[name] - self.half_widths[name], self.values[name] + self.half_widths[name]
+        return self.values[name] - self.half_widths[name], self.values[name] + self.half_widths[
+            name
+        ]
 
 
 @dataclass(frozen=True)
@@ -69,8 +71,17 @@ def _derivatives(times, q, window, order):
     return smooth, qd, qdd
 
 
-def identify_section_parameters(model, times, q, tau, fit_torque_scale=True, window=31, order=4, confidence=0.95,
-                                parameters=None):
+def identify_section_parameters(
+    model,
+    times,
+    q,
+    tau,
+    fit_torque_scale=True,
+    window=31,
+    order=4,
+    confidence=0.95,
+    parameters=None,
+):
     """Fit every section's stiffness, damping (and torque scale) to a logged trajectory.
 
     Args:
@@ -94,8 +105,12 @@ def identify_section_parameters(model, times, q, tau, fit_torque_scale=True, win
     require_bool("fit_torque_scale", fit_torque_scale)
     if parameters is None:
         parameters = SECTION_PARAMETERS
-    if isinstance(parameters, str) or not all(isinstance(p, str) and p in SECTION_PARAMETERS for p in parameters):
-        raise ValueError(f"parameters must name some of {SECTION_PARAMETERS}, got {parameters!r:.100}")
+    if isinstance(parameters, str) or not all(
+        isinstance(p, str) and p in SECTION_PARAMETERS for p in parameters
+    ):
+        raise ValueError(
+            f"parameters must name some of {SECTION_PARAMETERS}, got {parameters!r:.100}"
+        )
     fitted = set(parameters)
     if not fit_torque_scale:
         fitted.discard("torque_scale")
@@ -103,21 +118,40 @@ def identify_section_parameters(model, times, q, tau, fit_torque_scale=True, win
     times = np.asarray(times, dtype=float)
     q = np.asarray(q, dtype=float)
     tau = np.asarray(tau, dtype=float)
-    if times.ndim != 1 or times.size < 3 or not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
-        raise ValueError("times must be a 1-D increasing array of at least 3 finite sample times [s]")
+    if (
+        times.ndim != 1
+        or times.size < 3
+        or not np.all(np.isfinite(times))
+        or np.any(np.diff(times) <= 0)
+    ):
+        raise ValueError(
+            "times must be a 1-D increasing array of at least 3 finite sample times [s]"
+        )
     for name, x in (("q", q), ("tau", tau)):
         if x.shape != (times.size, model.nq) or not np.all(np.isfinite(x)):
-            raise ValueError(f"{name} must be a finite array of shape ({times.size}, {model.nq}), got {x.shape}")
-    require("window", window, lambda x: x == int(x) and x >= 3 and x % 2 == 1 and x <= times.size,
-            f"an odd integer in 3..{times.size} (samples)")
-    require("order", order, lambda x: x == int(x) and 2 <= x < window, f"an integer in 2..{int(window) - 1}")
+            raise ValueError(
+                f"{name} must be a finite array of shape ({times.size}, {model.nq}), got {x.shape}"
+            )
+    require(
+        "window",
+        window,
+        lambda x: x == int(x) and x >= 3 and x % 2 == 1 and x <= times.size,
+        f"an odd integer in 3..{times.size} (samples)",
+    )
+    require(
+        "order",
+        order,
+        lambda x: x == int(x) and 2 <= x < window,
+        f"an integer in 2..{int(window) - 1}",
+    )
     q, qd, qdd = _derivatives(times, q, int(window), int(order))
     edge = int(window) // 2  # the filter's ends are extrapolated: leave them out
     rows = slice(edge, times.size - edge)
     q, qd, qdd, tau = q[rows], qd[rows], qdd[rows], tau[rows]
 
-    from continuum_drake.pcc.multibody_chain import internal_plant, multibody_projection
     from pydrake.multibody.tree import MultibodyForces
+
+    from continuum_drake.pcc.multibody_chain import internal_plant, multibody_projection
 
     plant = internal_plant(model)
     context = plant.CreateDefaultContext()
@@ -138,8 +172,12 @@ def identify_section_parameters(model, times, q, tau, fit_torque_scale=True, win
     for i, section in enumerate(model.sections):
         joints = range(i * n, (i + 1) * n)
         u, v = model.u_index[list(joints)], model.v_index[list(joints)]
-        terms = [("k_u", u, q - model.rest_q, n / 2.0), ("k_v", v, q - model.rest_q, n / 2.0),
-                 ("b_u", u, qd, n / 2.0), ("b_v", v, qd, n / 2.0)]  # each joint carries k n / 2 (b n / 2)
+        terms = [
+            ("k_u", u, q - model.rest_q, n / 2.0),
+            ("k_v", v, q - model.rest_q, n / 2.0),
+            ("b_u", u, qd, n / 2.0),
+            ("b_v", v, qd, n / 2.0),
+        ]  # each joint carries k n / 2 (b n / 2)
         if model.extensible:
             s = [model.s_index[i]]
             terms += [("k_s", s, q - model.rest_q, 1.0), ("b_s", s, qd, 1.0)]
@@ -167,8 +205,10 @@ def identify_section_parameters(model, times, q, tau, fit_torque_scale=True, win
         raise ValueError(f"the log does not excite {', '.join(missing)}")
     theta, _, rank, singular = np.linalg.lstsq(A / scale, y, rcond=None)
     if rank < A.shape[1] or singular[-1] < 1e-10 * singular[0]:
-        raise ValueError("the log does not excite every parameter independently (singular regression): "
-                         "use richer inputs (both bending directions, varied amplitudes)")
+        raise ValueError(
+            "the log does not excite every parameter independently (singular regression): "
+            "use richer inputs (both bending directions, varied amplitudes)"
+        )
     theta = theta / scale
     residual = y - A @ theta
     dof = max(1, y.size - theta.size)
@@ -183,7 +223,14 @@ def identify_section_parameters(model, times, q, tau, fit_torque_scale=True, win
                 values[name] = float(theta[k])
                 widths[name] = float(quantile * math.sqrt(covariance[k, k]))
         fits.append(SectionFit(values, widths, float(confidence)))
-    return IdentificationResult(tuple(fits), math.sqrt(float(residual @ residual) / y.size), int(q.shape[0]))
+    return IdentificationResult(
+        tuple(fits), math.sqrt(float(residual @ residual) / y.size), int(q.shape[0])
+    )
 
 
-__all__ = ["SECTION_PARAMETERS", "SectionFit", "IdentificationResult", "identify_section_parameters"]
+__all__ = [
+    "SECTION_PARAMETERS",
+    "SectionFit",
+    "IdentificationResult",
+    "identify_section_parameters",
+]

@@ -56,9 +56,13 @@ def _scalar(name, x):
         return x
     if isinstance(x, np.ndarray) and x.ndim == 0:
         x = x[()]
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Real, AutoDiffXd, Expression, Variable)):
-        raise ValueError(f"{name} must be a real scalar (float, AutoDiffXd or Expression), got "
-                         f"{type(x).__name__} {x!r:.100}")
+    if isinstance(x, (bool, np.bool_)) or not isinstance(
+        x, (numbers.Real, AutoDiffXd, Expression, Variable)
+    ):
+        raise ValueError(
+            f"{name} must be a real scalar (float, AutoDiffXd or Expression), got "
+            f"{type(x).__name__} {x!r:.100}"
+        )
     if isinstance(x, numbers.Real):
         if not is_number(x):  # NaN, inf, or an int beyond float range
             raise ValueError(f"{name} must be finite, got {x!r:.100}")
@@ -86,7 +90,11 @@ def _overflows(t):
 def _finite_result(function, result, **arguments):
     """``result``, unless it is a float array with a non-finite entry (inputs so large that the
     arithmetic overflows): then ``ValueError`` naming the arguments."""
-    if result.dtype != object and not math.isfinite(result.sum()) and not np.all(np.isfinite(result)):
+    if (
+        result.dtype != object
+        and not math.isfinite(result.sum())
+        and not np.all(np.isfinite(result))
+    ):
         shown = ", ".join(f"{k}={v!r:.40}" for k, v in arguments.items())
         raise ValueError(f"{function}: {shown} are too large (the result overflows)")
     return result
@@ -124,18 +132,26 @@ def allen_transform(u, v, s):
     u, v, s = _scalar("u", u), _scalar("v", v), _positive("s", s)
     t = u * u + v * v
     if _overflows(t):
-        raise ValueError(f"allen_transform: u={u!r:.40}, v={v!r:.40} are too large (u^2 + v^2 overflows)")
+        raise ValueError(
+            f"allen_transform: u={u!r:.40}, v={v!r:.40} are too large (u^2 + v^2 overflows)"
+        )
     zeta = _zeta_of_t(t)
     gamma = _gamma_of_t(t)
     cos_theta = 1.0 + gamma * t
-    return _finite_result("allen_transform", np.array(
-        [
-            [gamma * v * v + 1.0, -gamma * u * v, zeta * v, -gamma * s * v],
-            [-gamma * u * v, gamma * u * u + 1.0, -zeta * u, gamma * s * u],
-            [-zeta * v, zeta * u, cos_theta, zeta * s],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    ), u=u, v=v, s=s)
+    return _finite_result(
+        "allen_transform",
+        np.array(
+            [
+                [gamma * v * v + 1.0, -gamma * u * v, zeta * v, -gamma * s * v],
+                [-gamma * u * v, gamma * u * u + 1.0, -zeta * u, gamma * s * u],
+                [-zeta * v, zeta * u, cos_theta, zeta * s],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        ),
+        u=u,
+        v=v,
+        s=s,
+    )
 
 
 def jones_transform(s, kappa, phi):
@@ -153,7 +169,9 @@ def jones_transform(s, kappa, phi):
     s, kappa, phi = _positive("s", s), _scalar("kappa", kappa), _scalar("phi", phi)
     t = (s * kappa) * (s * kappa)
     if _overflows(t):
-        raise ValueError(f"jones_transform: s={s!r:.40}, kappa={kappa!r:.40} are too large (the bend overflows)")
+        raise ValueError(
+            f"jones_transform: s={s!r:.40}, kappa={kappa!r:.40} are too large (the bend overflows)"
+        )
     zeta = _zeta_of_t(t)
     gamma = _gamma_of_t(t)
     c_th = 1.0 + gamma * t  # cos(s kappa)
@@ -161,16 +179,30 @@ def jones_transform(s, kappa, phi):
     one_minus_c_over_kappa = -s * s * kappa * gamma  # (1 - cos(s kappa)) / kappa
     c_phi = np.cos(phi)
     s_phi = np.sin(phi)
-    return _finite_result("jones_transform", np.array(
-        [
-            [c_phi * c_phi * (c_th - 1.0) + 1.0, s_phi * c_phi * (c_th - 1.0), c_phi * s_th,
-             c_phi * one_minus_c_over_kappa],
-            [s_phi * c_phi * (c_th - 1.0), c_phi * c_phi * (1.0 - c_th) + c_th, s_phi * s_th,
-             s_phi * one_minus_c_over_kappa],
-            [-c_phi * s_th, -s_phi * s_th, c_th, s * zeta],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    ), s=s, kappa=kappa, phi=phi)
+    return _finite_result(
+        "jones_transform",
+        np.array(
+            [
+                [
+                    c_phi * c_phi * (c_th - 1.0) + 1.0,
+                    s_phi * c_phi * (c_th - 1.0),
+                    c_phi * s_th,
+                    c_phi * one_minus_c_over_kappa,
+                ],
+                [
+                    s_phi * c_phi * (c_th - 1.0),
+                    c_phi * c_phi * (1.0 - c_th) + c_th,
+                    s_phi * s_th,
+                    s_phi * one_minus_c_over_kappa,
+                ],
+                [-c_phi * s_th, -s_phi * s_th, c_th, s * zeta],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        ),
+        s=s,
+        kappa=kappa,
+        phi=phi,
+    )
 
 
 def allen_to_jones(u, v, s):
@@ -219,10 +251,13 @@ def jones_joint_positions(s, kappa, phi):
     theta = s * kappa
     t = theta * theta
     if _overflows(t):
-        raise ValueError(f"jones_joint_positions: s={s!r:.40}, kappa={kappa!r:.40} are too large "
-                         "(the bend overflows)")
-    return _finite_result("jones_joint_positions", _rpr_joint_positions(s, theta, t, phi), s=s, kappa=kappa,
-                          phi=phi)
+        raise ValueError(
+            f"jones_joint_positions: s={s!r:.40}, kappa={kappa!r:.40} are too large "
+            "(the bend overflows)"
+        )
+    return _finite_result(
+        "jones_joint_positions", _rpr_joint_positions(s, theta, t, phi), s=s, kappa=kappa, phi=phi
+    )
 
 
 def allen_to_jones_joint_positions(u, v, s):
@@ -235,23 +270,37 @@ def allen_to_jones_joint_positions(u, v, s):
     u, v, s = _scalar("u", u), _scalar("v", v), _positive("s", s)
     t = u * u + v * v
     if _overflows(t):
-        raise ValueError(f"allen_to_jones_joint_positions: u={u!r:.40}, v={v!r:.40} are too large "
-                         "(u^2 + v^2 overflows)")
-    return _finite_result("allen_to_jones_joint_positions",
-                          _rpr_joint_positions(s, sqrt(t), t, np.arctan2(-u, v)), u=u, v=v, s=s)
+        raise ValueError(
+            f"allen_to_jones_joint_positions: u={u!r:.40}, v={v!r:.40} are too large "
+            "(u^2 + v^2 overflows)"
+        )
+    return _finite_result(
+        "allen_to_jones_joint_positions",
+        _rpr_joint_positions(s, sqrt(t), t, np.arctan2(-u, v)),
+        u=u,
+        v=v,
+        s=s,
+    )
 
 
 def tendon_lengths(u, v, s, d):
     """Lengths [m] of tendons 1, 2, 3 at 0, 120, 240 degrees and radius d [m], eq. 2.6-2.8."""
     u, v, s, d = _scalar("u", u), _scalar("v", v), _positive("s", s), _positive("d", d)
     dv, du = d * v, (SQRT3 / 2.0) * (d * u)  # products first: no overflow of d alone
-    return _finite_result("tendon_lengths", np.array(
-        [
-            s - dv,
-            s + dv / 2.0 + du,
-            s + dv / 2.0 - du,
-        ]
-    ), u=u, v=v, s=s, d=d)
+    return _finite_result(
+        "tendon_lengths",
+        np.array(
+            [
+                s - dv,
+                s + dv / 2.0 + du,
+                s + dv / 2.0 - du,
+            ]
+        ),
+        u=u,
+        v=v,
+        s=s,
+        d=d,
+    )
 
 
 def tendon_jacobian(d):
@@ -271,19 +320,27 @@ def block_tendon_jacobian(offsets):
     the N sections' tendon lengths are this matrix times their stacked (u, v, s). ``offsets``
     is a non-empty list, tuple or 1-D array of numbers > 0."""
     try:
-        flat = isinstance(offsets, (str, bytes, dict, set)) or not hasattr(offsets, "__len__") or np.ndim(offsets) != 1
+        flat = (
+            isinstance(offsets, (str, bytes, dict, set))
+            or not hasattr(offsets, "__len__")
+            or np.ndim(offsets) != 1
+        )
     except ValueError:  # ragged nesting
         flat = True
     if flat:
-        raise ValueError(f"offsets must be a non-empty sequence of tendon radii d [m] > 0, got {offsets!r:.100}")
+        raise ValueError(
+            f"offsets must be a non-empty sequence of tendon radii d [m] > 0, got {offsets!r:.100}"
+        )
     offsets = list(offsets)
     if not offsets:
         raise ValueError("offsets must be a non-empty sequence of tendon radii d [m] > 0, got none")
     J = np.zeros((3 * len(offsets), 3 * len(offsets)))
     for i, d in enumerate(offsets):
         if isinstance(d, (AutoDiffXd, Expression, Variable)):
-            raise ValueError(f"offsets[{i}] must be a float tendon radius d [m] > 0, got {d!r:.100}")
-        J[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = tendon_jacobian(_positive(f"offsets[{i}]", d))
+            raise ValueError(
+                f"offsets[{i}] must be a float tendon radius d [m] > 0, got {d!r:.100}"
+            )
+        J[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = tendon_jacobian(_positive(f"offsets[{i}]", d))
     return J
 
 
@@ -297,7 +354,9 @@ def _check_tendons(l, d):
     if l.dtype.kind not in "iufO":
         raise ValueError(f"l must be 3 real tendon lengths [m], got {l!r:.100}")
     d = _positive("d", d)
-    return tuple(_scalar(f"l[{i}]", l[i]) for i in range(3)), d  # Python floats: overflow is inf, silently
+    return tuple(
+        _scalar(f"l[{i}]", l[i]) for i in range(3)
+    ), d  # Python floats: overflow is inf, silently
 
 
 def _check_bend(function, u, v, s, d, l):
@@ -308,9 +367,11 @@ def _check_bend(function, u, v, s, d, l):
     theta = math.hypot(*uv)  # on the values: no AutoDiffXd derivative of sqrt at 0, no overflow
     if not theta <= MAX_BEND:  # also NaN, inf (an overflow in u or v)
         shown = [round(numeric_value(x), 6) for x in l]
-        raise ValueError(f"l = {shown} [m] at radius d = {numeric_value(d):.6g} m (tendon lengths) belong to "
-                         f"no constant-curvature section ({function}): they ask for a bend theta = "
-                         f"{theta:.4g} rad > {MAX_BEND:.4g} rad (2 pi, a self-overlapping arc)")
+        raise ValueError(
+            f"l = {shown} [m] at radius d = {numeric_value(d):.6g} m (tendon lengths) belong to "
+            f"no constant-curvature section ({function}): they ask for a bend theta = "
+            f"{theta:.4g} rad > {MAX_BEND:.4g} rad (2 pi, a self-overlapping arc)"
+        )
 
 
 def allen_from_tendons(l, d):
@@ -351,7 +412,9 @@ def jones_from_tendons(l, d, n=None):
     (l1, l2, l3), d = _check_tendons(l, d)
     total = l1 + l2 + l3
     check_positive("l: the sum of the tendon lengths", total)
-    _check_bend("jones_from_tendons", (l2 - l3) / SQRT3 / d, (total / 3.0 - l1) / d, total / 3.0, d, l)
+    _check_bend(
+        "jones_from_tendons", (l2 - l3) / SQRT3 / d, (total / 3.0 - l1) / d, total / 3.0, d, l
+    )
     # Sum of squared pairwise differences / 2, written so that it is never negative.
     r2 = ((l1 - l2) ** 2 + (l2 - l3) ** 2 + (l1 - l3) ** 2) / 2.0
     r = sqrt(r2)
@@ -383,7 +446,9 @@ def _check_sections(q):
     try:
         q = np.asarray(q)
     except ValueError:  # ragged nesting
-        raise ValueError(f"q must be an (N, 3) array of (u, v, s) per section, got {q!r:.100}") from None
+        raise ValueError(
+            f"q must be an (N, 3) array of (u, v, s) per section, got {q!r:.100}"
+        ) from None
     if q.ndim != 2 or q.shape[1] != 3 or q.shape[0] < 1:
         raise ValueError(f"q must be an (N, 3) array of (u, v, s) per section, got shape {q.shape}")
     return q

@@ -25,7 +25,9 @@ def cross(a, b):
 
 def skew(a):
     """3x3 matrix [a]x with [a]x b = a x b."""
-    return np.array([[0.0 * a[0], -a[2], a[1]], [a[2], 0.0 * a[0], -a[0]], [-a[1], a[0], 0.0 * a[0]]])
+    return np.array(
+        [[0.0 * a[0], -a[2], a[1]], [a[2], 0.0 * a[0], -a[0]], [-a[1], a[0], 0.0 * a[0]]]
+    )
 
 
 def rot_x(angle):

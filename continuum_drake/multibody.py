@@ -13,11 +13,14 @@ and how to view the models.
 import math
 import re
 
-
 from continuum_drake.kinematics import MAX_BEND
 from continuum_drake.params import SectionParams
 from continuum_drake.pcc.model import PccModel
-from continuum_drake.pcc.multibody_chain import chain_links, joint_spring_parameters, segment_end_offset
+from continuum_drake.pcc.multibody_chain import (
+    chain_links,
+    joint_spring_parameters,
+    segment_end_offset,
+)
 from continuum_drake.validation import is_number, require_bool, require_int
 
 VELOCITY_LIMIT = 100.0
@@ -41,8 +44,10 @@ _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*\Z")
 
 def _check_name(name, label="name"):
     if not isinstance(name, str) or not _NAME.match(name):
-        raise ValueError(f"{label} must be a non-empty string of letters, digits, '_', '.' or '-' (not starting "
-                         f"with a digit, '.' or '-'), got {name!r:.100}")
+        raise ValueError(
+            f"{label} must be a non-empty string of letters, digits, '_', '.' or '-' (not starting "
+            f"with a digit, '.' or '-'), got {name!r:.100}"
+        )
     return name
 
 
@@ -52,18 +57,34 @@ def _f(x):
 
 def _urdf_inertial(mass, inertia, z):
     ixx, iyy, izz = inertia
-    return (f'<inertial><origin xyz="0 0 {_f(z)}" rpy="0 0 0"/><mass value="{_f(mass)}"/>'
-            f'<inertia ixx="{_f(ixx)}" iyy="{_f(iyy)}" izz="{_f(izz)}" ixy="0" ixz="0" iyz="0"/></inertial>')
+    return (
+        f'<inertial><origin xyz="0 0 {_f(z)}" rpy="0 0 0"/><mass value="{_f(mass)}"/>'
+        f'<inertia ixx="{_f(ixx)}" iyy="{_f(iyy)}" izz="{_f(izz)}" ixy="0" ixz="0" iyz="0"/></inertial>'
+    )
 
 
-def _urdf_joint(name, kind, parent, child, z=0.0, axis=None, lower=0.0, upper=0.0, damping=None,
-                velocity_limit=VELOCITY_LIMIT):
-    text = (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
-            f'<origin xyz="0 0 {_f(z)}" rpy="0 0 0"/>')
+def _urdf_joint(
+    name,
+    kind,
+    parent,
+    child,
+    z=0.0,
+    axis=None,
+    lower=0.0,
+    upper=0.0,
+    damping=None,
+    velocity_limit=VELOCITY_LIMIT,
+):
+    text = (
+        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+        f'<origin xyz="0 0 {_f(z)}" rpy="0 0 0"/>'
+    )
     if axis is not None:
         # Effort 0: no joint motor (tendons, muscles or JointSprings drive the model).
-        text += (f'<axis xyz="{axis}"/><limit lower="{_f(lower)}" upper="{_f(upper)}" effort="0" '
-                 f'velocity="{_f(velocity_limit)}"/>')
+        text += (
+            f'<axis xyz="{axis}"/><limit lower="{_f(lower)}" upper="{_f(upper)}" effort="0" '
+            f'velocity="{_f(velocity_limit)}"/>'
+        )
     if damping is not None:
         text += f'<dynamics damping="{_f(damping)}" friction="0"/>'
     return text + "</joint>"
@@ -71,19 +92,25 @@ def _urdf_joint(name, kind, parent, child, z=0.0, axis=None, lower=0.0, upper=0.
 
 def _urdf_cylinder(tag, length, radius, z, material=None):
     shade = f'<material name="{material}"/>' if material else ""
-    return (f'<{tag}><origin xyz="0 0 {_f(z)}" rpy="0 0 0"/><geometry><cylinder radius="{_f(radius)}" '
-            f'length="{_f(length)}"/></geometry>{shade}</{tag}>')
+    return (
+        f'<{tag}><origin xyz="0 0 {_f(z)}" rpy="0 0 0"/><geometry><cylinder radius="{_f(radius)}" '
+        f'length="{_f(length)}"/></geometry>{shade}</{tag}>'
+    )
 
 
 def _urdf_materials():
     """The two section shades of ``to_sdf`` (alternating sections), as named URDF materials."""
-    return [f'<material name="section_{k}"><color rgba="{shade} {shade} 0.8 1"/></material>'
-            for k, shade in enumerate((0.25, 0.75))]
+    return [
+        f'<material name="section_{k}"><color rgba="{shade} {shade} 0.8 1"/></material>'
+        for k, shade in enumerate((0.25, 0.75))
+    ]
 
 
 def _check_velocity_limit(velocity_limit):
     if not is_number(velocity_limit) or not velocity_limit > 0:
-        raise ValueError(f"velocity_limit must be a finite number > 0 [rad/s or m/s], got {velocity_limit!r:.100}")
+        raise ValueError(
+            f"velocity_limit must be a finite number > 0 [rad/s or m/s], got {velocity_limit!r:.100}"
+        )
     return float(velocity_limit)
 
 
@@ -116,28 +143,64 @@ def to_urdf(model, name="pcc_robot", joint_damping=True, velocity_limit=VELOCITY
     _check_name(name)
     require_bool("joint_damping", joint_damping)
     velocity_limit = _check_velocity_limit(velocity_limit)
-    parts = [f'<?xml version="1.0"?>\n<robot name="{name}">', *_urdf_materials(), '<link name="world"/>']
+    parts = [
+        f'<?xml version="1.0"?>\n<robot name="{name}">',
+        *_urdf_materials(),
+        '<link name="world"/>',
+    ]
     parent, parent_z = "world", 0.0
     for link in chain_links(model, joint_damping):
-        child, z = link["name"], link["z"] - parent_z  # the joint origin in the parent link's frame [m]
+        child, z = (
+            link["name"],
+            link["z"] - parent_z,
+        )  # the joint origin in the parent link's frame [m]
         body = f'<link name="{child}">'
         if link["inertial"] is not None:
             mass, inertia, com = link["inertial"]
             body += _urdf_inertial(mass, inertia, com)
         if link["cylinder"] is not None:
             length, centre, r, section = link["cylinder"]
-            body += (_urdf_cylinder("visual", length, r, centre, f"section_{section % 2}")
-                     + _urdf_cylinder("collision", length, r, centre))
+            body += _urdf_cylinder(
+                "visual", length, r, centre, f"section_{section % 2}"
+            ) + _urdf_cylinder("collision", length, r, centre)
         kind, joint, lower, upper, damping = link["joint"]
         if kind == "universal":
             j = joint[2:]
             parts.append(f'<link name="cross{j}"/>')
-            parts.append(_urdf_joint(f"u{j}", "revolute", parent, f"cross{j}", z, "1 0 0", lower, upper, damping,
-                                     velocity_limit))
-            parts.append(_urdf_joint(f"v{j}", "revolute", f"cross{j}", child, 0.0, "0 1 0", lower, upper, damping,
-                                     velocity_limit))
+            parts.append(
+                _urdf_joint(
+                    f"u{j}",
+                    "revolute",
+                    parent,
+                    f"cross{j}",
+                    z,
+                    "1 0 0",
+                    lower,
+                    upper,
+                    damping,
+                    velocity_limit,
+                )
+            )
+            parts.append(
+                _urdf_joint(
+                    f"v{j}",
+                    "revolute",
+                    f"cross{j}",
+                    child,
+                    0.0,
+                    "0 1 0",
+                    lower,
+                    upper,
+                    damping,
+                    velocity_limit,
+                )
+            )
         elif kind == "prismatic":
-            parts.append(_urdf_joint(joint, "prismatic", parent, child, z, "0 0 1", lower, upper, 0.0, velocity_limit))
+            parts.append(
+                _urdf_joint(
+                    joint, "prismatic", parent, child, z, "0 0 1", lower, upper, 0.0, velocity_limit
+                )
+            )
         else:
             parts.append(_urdf_joint(joint, "fixed", parent, child, z))
         parts.append(body + "</link>")
@@ -152,10 +215,14 @@ def _jones_sections(sections):
     if isinstance(sections, PccModel):
         return sections.sections
     if isinstance(sections, (SectionParams, str, bytes, dict)) or not hasattr(sections, "__iter__"):
-        raise ValueError(f"sections must be a PccModel or a non-empty sequence of SectionParams, got {sections!r:.100}")
+        raise ValueError(
+            f"sections must be a PccModel or a non-empty sequence of SectionParams, got {sections!r:.100}"
+        )
     sections = tuple(sections)
     if not sections or not all(isinstance(s, SectionParams) for s in sections):
-        raise ValueError(f"sections must be a PccModel or a non-empty sequence of SectionParams, got {sections!r:.100}")
+        raise ValueError(
+            f"sections must be a PccModel or a non-empty sequence of SectionParams, got {sections!r:.100}"
+        )
     return sections
 
 
@@ -178,7 +245,9 @@ def jones_section_urdf(section, index=0, parent="world", velocity_limit=VELOCITY
     section radius; the chain is massless (a visual model).
     """
     if not isinstance(section, SectionParams):
-        raise ValueError(f"section must be a SectionParams, got {type(section).__name__} {section!r:.100}")
+        raise ValueError(
+            f"section must be a SectionParams, got {type(section).__name__} {section!r:.100}"
+        )
     require_int("index", index, 0)
     _check_name(parent, "parent")
     velocity_limit = _check_velocity_limit(velocity_limit)
@@ -186,16 +255,30 @@ def jones_section_urdf(section, index=0, parent="world", velocity_limit=VELOCITY
     p = f"sec{index}_"
     links = ["bend_plane", "chord_base", "chord_end", "end_plane", "end"]
     axes = ["0 0 1", "0 1 0", "0 0 1", "0 1 0", "0 0 1"]
-    limits = [(-math.pi, math.pi), (-MAX_BEND / 2, MAX_BEND / 2), (0.0, s_max), (-MAX_BEND / 2, MAX_BEND / 2),
-              (-math.pi, math.pi)]
+    limits = [
+        (-math.pi, math.pi),
+        (-MAX_BEND / 2, MAX_BEND / 2),
+        (0.0, s_max),
+        (-MAX_BEND / 2, MAX_BEND / 2),
+        (-math.pi, math.pi),
+    ]
     thickness = JONES_DISK_THICKNESS * section.radius
     parts = []
     for link, joint, axis, (lower, upper) in zip(links, JONES_JOINTS, axes, limits):
-        disk = (_urdf_cylinder("visual", thickness, section.radius, -thickness / 2, f"section_{index % 2}")
-                if link == "end" else "")
+        disk = (
+            _urdf_cylinder(
+                "visual", thickness, section.radius, -thickness / 2, f"section_{index % 2}"
+            )
+            if link == "end"
+            else ""
+        )
         parts.append(f'<link name="{p}{link}">{disk}</link>')
         kind = "prismatic" if joint == "chord" else "revolute"
-        parts.append(_urdf_joint(p + joint, kind, parent, p + link, 0.0, axis, lower, upper, None, velocity_limit))
+        parts.append(
+            _urdf_joint(
+                p + joint, kind, parent, p + link, 0.0, axis, lower, upper, None, velocity_limit
+            )
+        )
         parent = p + link
     return "\n".join(parts)
 
@@ -217,7 +300,11 @@ def to_jones_urdf(sections, name="jones_robot", velocity_limit=VELOCITY_LIMIT):
     sections = _jones_sections(sections)
     _check_name(name)
     velocity_limit = _check_velocity_limit(velocity_limit)
-    parts = [f'<?xml version="1.0"?>\n<robot name="{name}">', *_urdf_materials(), '<link name="world"/>']
+    parts = [
+        f'<?xml version="1.0"?>\n<robot name="{name}">',
+        *_urdf_materials(),
+        '<link name="world"/>',
+    ]
     parent = "world"
     for i, section in enumerate(sections):
         parts.append(jones_section_urdf(section, i, parent, velocity_limit))
@@ -247,9 +334,13 @@ def to_mjcf(model, name="pcc_robot", timestep=0.0005):
         raise ValueError(f"timestep must be a finite number > 0 [s], got {timestep!r:.100}")
     k, extra_b, _ = joint_spring_parameters(model)
     g = model.gravity
-    parts = [f'<mujoco model="{name}">', '<compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
-             f'<option gravity="{_f(g[0])} {_f(g[1])} {_f(g[2])}" integrator="RK4" timestep="{_f(timestep)}">'
-             '<flag contact="disable"/></option>', "<worldbody>"]
+    parts = [
+        f'<mujoco model="{name}">',
+        '<compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
+        f'<option gravity="{_f(g[0])} {_f(g[1])} {_f(g[2])}" integrator="RK4" timestep="{_f(timestep)}">'
+        '<flag contact="disable"/></option>',
+        "<worldbody>",
+    ]
     parent_z, coordinate, joints, depth = 0.0, 0, [], 0
     for link in chain_links(model):
         kind, joint, _, _, damping = link["joint"]
@@ -263,14 +354,20 @@ def to_mjcf(model, name="pcc_robot", timestep=0.0005):
         parts.append(f'<body name="{link["name"]}" pos="0 0 {_f(link["z"] - parent_z)}">')
         depth += 1
         for kind, joint, axis, damping in joints:
-            parts.append(f'<joint name="{joint}" type="{kind}" axis="{axis}" stiffness="{_f(k[coordinate])}" '
-                         f'springref="0" damping="{_f(damping + extra_b[coordinate])}" armature="0"/>')
+            parts.append(
+                f'<joint name="{joint}" type="{kind}" axis="{axis}" stiffness="{_f(k[coordinate])}" '
+                f'springref="0" damping="{_f(damping + extra_b[coordinate])}" armature="0"/>'
+            )
             coordinate += 1
         mass, (ixx, iyy, izz), com = link["inertial"]
-        parts.append(f'<inertial pos="0 0 {_f(com)}" mass="{_f(mass)}" diaginertia="{_f(ixx)} {_f(iyy)} {_f(izz)}"/>')
+        parts.append(
+            f'<inertial pos="0 0 {_f(com)}" mass="{_f(mass)}" diaginertia="{_f(ixx)} {_f(iyy)} {_f(izz)}"/>'
+        )
         length, centre, r, _ = link["cylinder"]
-        parts.append(f'<geom type="cylinder" fromto="0 0 {_f(centre - length / 2)} 0 0 {_f(centre + length / 2)}" '
-                     f'size="{_f(r)}" contype="0" conaffinity="0"/>')
+        parts.append(
+            f'<geom type="cylinder" fromto="0 0 {_f(centre - length / 2)} 0 0 {_f(centre + length / 2)}" '
+            f'size="{_f(r)}" contype="0" conaffinity="0"/>'
+        )
         parent_z, joints = link["z"], []
     parts.append(f'<site name="tip" pos="0 0 {_f(segment_end_offset(model)[-1])}"/>')
     parts.extend(["</body>"] * depth)
@@ -278,4 +375,13 @@ def to_mjcf(model, name="pcc_robot", timestep=0.0005):
     return "\n".join(parts)
 
 
-__all__ = ["to_urdf", "to_mjcf", "to_jones_urdf", "jones_section_urdf", "jones_joint_names", "JONES_JOINTS", "JONES_DISK_THICKNESS", "VELOCITY_LIMIT"]
+__all__ = [
+    "to_urdf",
+    "to_mjcf",
+    "to_jones_urdf",
+    "jones_section_urdf",
+    "jones_joint_names",
+    "JONES_JOINTS",
+    "JONES_DISK_THICKNESS",
+    "VELOCITY_LIMIT",
+]

@@ -82,7 +82,9 @@ class SectionParams:
         if (self.s_min is None) != (self.s_max is None):
             raise ValueError("s_min and s_max must both be given (extensible) or both be None")
         if self.s_min is not None:
-            _require("s_min", self.s_min, lambda x: 0 < x <= self.length, f"in (0, length={self.length}]")
+            _require(
+                "s_min", self.s_min, lambda x: 0 < x <= self.length, f"in (0, length={self.length}]"
+            )
             _require("s_max", self.s_max, lambda x: x >= self.length, f">= length={self.length}")
 
     @property
@@ -94,10 +96,28 @@ class SectionParams:
 # Table 3.1: the OctArm's middle ("proximal") and tip ("distal") sections in Ch. 3.
 # d (muscle offset) is not given: chosen as 2/3 of the section radius.
 OCTARM_CH3 = (
-    SectionParams(mass=0.60, length=0.19, radius=0.045, k_u=2.4, k_v=2.4, b_u=0.6, b_v=0.6,
-                  d=0.030, name="proximal"),
-    SectionParams(mass=0.25, length=0.19, radius=0.03, k_u=1.13, k_v=1.13, b_u=0.15, b_v=0.15,
-                  d=0.020, name="distal"),
+    SectionParams(
+        mass=0.60,
+        length=0.19,
+        radius=0.045,
+        k_u=2.4,
+        k_v=2.4,
+        b_u=0.6,
+        b_v=0.6,
+        d=0.030,
+        name="proximal",
+    ),
+    SectionParams(
+        mass=0.25,
+        length=0.19,
+        radius=0.03,
+        k_u=1.13,
+        k_v=1.13,
+        b_u=0.15,
+        b_v=0.15,
+        d=0.020,
+        name="distal",
+    ),
 )
 """The two sections of Table 3.1, proximal then distal."""
 
@@ -110,9 +130,19 @@ def _extensible(section, name, k_s, b_s, extension=0.30):
     """
     s_min = section.length / (1.0 + extension / 2.0)
     return SectionParams(
-        mass=section.mass, length=section.length, radius=section.radius,
-        k_u=section.k_u, k_v=section.k_v, b_u=section.b_u, b_v=section.b_v, d=section.d,
-        s_min=s_min, s_max=s_min * (1.0 + extension), k_s=k_s, b_s=b_s, name=name,
+        mass=section.mass,
+        length=section.length,
+        radius=section.radius,
+        k_u=section.k_u,
+        k_v=section.k_v,
+        b_u=section.b_u,
+        b_v=section.b_v,
+        d=section.d,
+        s_min=s_min,
+        s_max=s_min * (1.0 + extension),
+        k_s=k_s,
+        b_s=b_s,
+        name=name,
     )
 
 
@@ -124,9 +154,13 @@ def _extensible(section, name, k_s, b_s, extension=0.30):
 # sections' weight then stretches the base section by about 2.5 mm.
 OCTARM = (
     _extensible(
-        SectionParams(mass=1.0, length=0.19, radius=0.055, k_u=4.0, k_v=4.0, b_u=1.0, b_v=1.0,
-                      d=0.037),
-        "base", k_s=7200.0, b_s=290.0),
+        SectionParams(
+            mass=1.0, length=0.19, radius=0.055, k_u=4.0, k_v=4.0, b_u=1.0, b_v=1.0, d=0.037
+        ),
+        "base",
+        k_s=7200.0,
+        b_s=290.0,
+    ),
     _extensible(OCTARM_CH3[0], "middle", k_s=4800.0, b_s=190.0),
     _extensible(OCTARM_CH3[1], "tip", k_s=3000.0, b_s=120.0),
 )
@@ -228,26 +262,53 @@ class TendrilParams:
 
     def __post_init__(self):
         require_fields(self)
-        require_vector("section_lengths", self.section_lengths, condition=lambda x: x > 0,
-                       accepted="finite lengths > 0 [m]", min_size=1)
-        require_vector("joint_stiffness", self.joint_stiffness, condition=lambda x: x >= 0,
-                       accepted="finite stiffnesses >= 0 [N m/rad]", min_size=1)
+        require_vector(
+            "section_lengths",
+            self.section_lengths,
+            condition=lambda x: x > 0,
+            accepted="finite lengths > 0 [m]",
+            min_size=1,
+        )
+        require_vector(
+            "joint_stiffness",
+            self.joint_stiffness,
+            condition=lambda x: x >= 0,
+            accepted="finite stiffnesses >= 0 [N m/rad]",
+            min_size=1,
+        )
         for i, n in enumerate(self.segments_per_section):
             require_int(f"segments_per_section[{i}]", n, 1, MAX_TENDRIL_SEGMENTS)
-        sizes = {len(self.section_lengths), len(self.segments_per_section), len(self.joint_stiffness)}
+        sizes = {
+            len(self.section_lengths),
+            len(self.segments_per_section),
+            len(self.joint_stiffness),
+        }
         if len(sizes) != 1:
-            raise ValueError("section_lengths, segments_per_section and joint_stiffness must have "
-                             "one entry per section")
+            raise ValueError(
+                "section_lengths, segments_per_section and joint_stiffness must have "
+                "one entry per section"
+            )
         for attr in ("rod_inertia", "spacer_inertia"):
-            require_vector(attr, getattr(self, attr), 3, lambda x: x > 0, "3 finite numbers > 0 [kg m^2]")
-        for attr in ("rod_radius", "rod_mass", "spacer_length", "spacer_radius", "spacer_mass",
-                     "joint_limit"):
+            require_vector(
+                attr, getattr(self, attr), 3, lambda x: x > 0, "3 finite numbers > 0 [kg m^2]"
+            )
+        for attr in (
+            "rod_radius",
+            "rod_mass",
+            "spacer_length",
+            "spacer_radius",
+            "spacer_mass",
+            "joint_limit",
+        ):
             _require(attr, getattr(self, attr), lambda x: x > 0, "finite and > 0")
         _require("joint_damping", self.joint_damping, lambda x: x >= 0, "finite and >= 0")
         for i, length in enumerate(self.section_lengths):
-            _require(f"section_lengths[{i}]", length,
-                     lambda x, i=i: x / self.segments_per_section[i] > self.spacer_length,
-                     "longer than its spacers")
+            _require(
+                f"section_lengths[{i}]",
+                length,
+                lambda x, i=i: x / self.segments_per_section[i] > self.spacer_length,
+                "longer than its spacers",
+            )
 
     @property
     def num_sections(self):

@@ -16,8 +16,10 @@ from continuum_drake._scalar import SYSTEM_SCALARS, numeric_value, sqrt
 # Camera frame C in the arm's base frame B: base x = camera x, base y = camera z + 0.85 m,
 # base z (down, along the hanging arm) = 1.45 m - camera y. The 4.2.5 line
 # (-0.2..0.2, 0.95, -0.85) then lies 0.50 m below the base, in the base x-z plane.
-KMF_CAMERA = RigidTransform(RotationMatrix(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])),
-                            [0.0, 0.85, 1.45])
+KMF_CAMERA = RigidTransform(
+    RotationMatrix(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])),
+    [0.0, 0.85, 1.45],
+)
 """X_BC: pose of the camera in the arm's base frame."""
 
 
@@ -39,9 +41,13 @@ def IdealCamera_(T):
         Sampled every 1/rate s (seeded noise per sample).
         """
 
-        def _construct(self, X_BC=KMF_CAMERA, noise=0.0, max_range=5.0, rate=30.0, seed=0, converter=None):
+        def _construct(
+            self, X_BC=KMF_CAMERA, noise=0.0, max_range=5.0, rate=30.0, seed=0, converter=None
+        ):
             LeafSystem_[T].__init__(self, converter)
-            self._copy_arguments = dict(X_BC=X_BC, noise=noise, max_range=max_range, rate=rate, seed=seed)
+            self._copy_arguments = dict(
+                X_BC=X_BC, noise=noise, max_range=max_range, rate=rate, seed=seed
+            )
             if noise < 0 or max_range <= 0 or rate <= 0:
                 raise ValueError("need noise >= 0, max_range > 0 and rate > 0")
             self.X_CB = X_BC.inverse()
@@ -66,7 +72,8 @@ def IdealCamera_(T):
         def _update(self, context, discrete_state):
             sample = int(round(numeric_value(context.get_time()) * 1e3))
             discrete_state.get_mutable_vector(self.measured_state).SetFromVector(
-                self.measure(self._tip.Eval(context), sample))
+                self.measure(self._tip.Eval(context), sample)
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)
@@ -124,19 +131,39 @@ class PccGeometry(LeafSystem):
         self.model = model
         self.source_id = scene_graph.RegisterSource("pcc_robot")
         self._frames = []
-        for b in range(model.num_bodies):  # the segments (two halves each at the midpoint placement)
+        for b in range(
+            model.num_bodies
+        ):  # the segments (two halves each at the midpoint placement)
             frame = scene_graph.RegisterFrame(self.source_id, GeometryFrame(f"body{b}"))
             length = model.body_length[b]
-            geometry = scene_graph.RegisterGeometry(self.source_id, frame, GeometryInstance(
-                RigidTransform([0.0, 0.0, -length / 2]), Cylinder(model.body_radius[b], length), f"body{b}"))
-            self._assign(scene_graph, geometry, Rgba(0.35, 0.35, 0.4, 1.0), RenderLabel(10 + b), PerceptionProperties)
+            geometry = scene_graph.RegisterGeometry(
+                self.source_id,
+                frame,
+                GeometryInstance(
+                    RigidTransform([0.0, 0.0, -length / 2]),
+                    Cylinder(model.body_radius[b], length),
+                    f"body{b}",
+                ),
+            )
+            self._assign(
+                scene_graph,
+                geometry,
+                Rgba(0.35, 0.35, 0.4, 1.0),
+                RenderLabel(10 + b),
+                PerceptionProperties,
+            )
             self._frames.append(frame)
-        marker = scene_graph.RegisterGeometry(self.source_id, self._frames[-1], GeometryInstance(
-            RigidTransform(), Sphere(marker_radius), "marker"))  # centred on the tip
+        marker = scene_graph.RegisterGeometry(
+            self.source_id,
+            self._frames[-1],
+            GeometryInstance(RigidTransform(), Sphere(marker_radius), "marker"),
+        )  # centred on the tip
         self._assign(scene_graph, marker, Rgba(*marker_rgba), RenderLabel(1), PerceptionProperties)
         self.marker_radius = marker_radius
         self._state = self.DeclareVectorInputPort("state", 2 * model.nq)
-        self.DeclareAbstractOutputPort("geometry_pose", lambda: AbstractValue.Make(FramePoseVector()), self._calc)
+        self.DeclareAbstractOutputPort(
+            "geometry_pose", lambda: AbstractValue.Make(FramePoseVector()), self._calc
+        )
 
     def _assign(self, scene_graph, geometry, rgba, label, properties_type):
         properties = properties_type()
@@ -171,8 +198,18 @@ class MarkerTracker(LeafSystem):
     every 1/rate s.
     """
 
-    def __init__(self, camera_info, X_CS, marker_radius=0.025, rate=30.0, noise=0.0, seed=0,
-                 red_min=150, other_max=90, min_pixels=5):
+    def __init__(
+        self,
+        camera_info,
+        X_CS,
+        marker_radius=0.025,
+        rate=30.0,
+        noise=0.0,
+        seed=0,
+        red_min=150,
+        other_max=90,
+        min_pixels=5,
+    ):
         from pydrake.common.value import AbstractValue
         from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
@@ -180,8 +217,12 @@ class MarkerTracker(LeafSystem):
         self.info, self.X_CS = camera_info, X_CS
         self.marker_radius, self.noise, self.seed = float(marker_radius), float(noise), int(seed)
         self.red_min, self.other_max, self.min_pixels = red_min, other_max, min_pixels
-        self._color = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
-        self._depth = self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
+        self._color = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U())
+        )
+        self._depth = self.DeclareAbstractInputPort(
+            "depth_image", AbstractValue.Make(ImageDepth32F())
+        )
         self.measured_state = self.DeclareDiscreteState(np.full(3, np.nan))
         """Discrete-state group: the last measured position [m] (``measured_position``)."""
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
@@ -189,7 +230,11 @@ class MarkerTracker(LeafSystem):
 
     def locate(self, rgba, depth, sample=0):
         """Marker position in C from an (H, W, 4) RGBA and an (H, W) depth image [m], or NaN."""
-        mask = (rgba[:, :, 0] > self.red_min) & (rgba[:, :, 1] < self.other_max) & (rgba[:, :, 2] < self.other_max)
+        mask = (
+            (rgba[:, :, 0] > self.red_min)
+            & (rgba[:, :, 1] < self.other_max)
+            & (rgba[:, :, 2] < self.other_max)
+        )
         rows, cols = np.nonzero(mask)
         if rows.size < self.min_pixels:
             return np.full(3, np.nan)
@@ -199,8 +244,13 @@ class MarkerTracker(LeafSystem):
             return np.full(3, np.nan)
         z = float(np.median(d)) + self.marker_radius
         info = self.info
-        p_S = np.array([(cols.mean() - info.center_x()) * z / info.focal_x(),
-                        (rows.mean() - info.center_y()) * z / info.focal_y(), z])
+        p_S = np.array(
+            [
+                (cols.mean() - info.center_x()) * z / info.focal_x(),
+                (rows.mean() - info.center_y()) * z / info.focal_y(),
+                z,
+            ]
+        )
         p_C = self.X_CS.multiply(p_S)
         if self.noise > 0:
             p_C = p_C + np.random.default_rng([self.seed, sample]).normal(0.0, self.noise, 3)
@@ -210,11 +260,23 @@ class MarkerTracker(LeafSystem):
         rgba = np.array(self._color.Eval(context).data, copy=False)
         depth = np.array(self._depth.Eval(context).data, copy=False)[:, :, 0]
         sample = int(round(context.get_time() * 1e3))
-        discrete_state.get_mutable_vector(self.measured_state).SetFromVector(self.locate(rgba, depth, sample))
+        discrete_state.get_mutable_vector(self.measured_state).SetFromVector(
+            self.locate(rgba, depth, sample)
+        )
 
 
-def add_rendered_camera(builder, model, plant_state_port, X_BS=None, width=320, height=240, fov_y=np.pi / 4,
-                        rate=10.0, noise=0.0, seed=0):
+def add_rendered_camera(
+    builder,
+    model,
+    plant_state_port,
+    X_BS=None,
+    width=320,
+    height=240,
+    fov_y=np.pi / 4,
+    rate=10.0,
+    noise=0.0,
+    seed=0,
+):
     """SceneGraph + RenderEngineVtk + PccGeometry + RgbdSensor + MarkerTracker in ``builder``.
 
     Frames are rendered at ``rate`` [Hz] (10 Hz by default: KMF reads the tip once per 1 s
@@ -238,14 +300,23 @@ def add_rendered_camera(builder, model, plant_state_port, X_BS=None, width=320, 
     scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
     geometry = builder.AddNamedSystem("arm_geometry", PccGeometry(model, scene_graph))
     builder.Connect(plant_state_port, geometry.GetInputPort("state"))
-    builder.Connect(geometry.GetOutputPort("geometry_pose"), scene_graph.get_source_pose_port(geometry.source_id))
+    builder.Connect(
+        geometry.GetOutputPort("geometry_pose"),
+        scene_graph.get_source_pose_port(geometry.source_id),
+    )
     info = CameraInfo(width, height, fov_y)
     core = RenderCameraCore("vtk", info, ClippingRange(0.05, 5.0), RigidTransform())
-    sensor = builder.AddNamedSystem("rgbd_sensor", RgbdSensor(
-        scene_graph.world_frame_id(), X_BS, DepthRenderCamera(core, DepthRange(0.06, 4.9))))
+    sensor = builder.AddNamedSystem(
+        "rgbd_sensor",
+        RgbdSensor(
+            scene_graph.world_frame_id(), X_BS, DepthRenderCamera(core, DepthRange(0.06, 4.9))
+        ),
+    )
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-    tracker = builder.AddNamedSystem("marker_tracker", MarkerTracker(
-        info, KMF_CAMERA.inverse() @ X_BS, geometry.marker_radius, rate, noise, seed))
+    tracker = builder.AddNamedSystem(
+        "marker_tracker",
+        MarkerTracker(info, KMF_CAMERA.inverse() @ X_BS, geometry.marker_radius, rate, noise, seed),
+    )
     builder.Connect(sensor.color_image_output_port(), tracker.GetInputPort("color_image"))
     builder.Connect(sensor.depth_image_32F_output_port(), tracker.GetInputPort("depth_image"))
     return tracker

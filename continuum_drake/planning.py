@@ -26,8 +26,8 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from continuum_drake.pcc.multibody_chain import chain_links, multibody_projection, to_sdf
 from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.pcc.multibody_chain import chain_links, multibody_projection, to_sdf
 from continuum_drake.simulation import run_diagram
 from continuum_drake.validation import (
     require_choice,
@@ -143,26 +143,52 @@ class PlanningRobot:
             return robot
         if isinstance(robot, PccModel):
             n = robot.segments_per_section
-            joints = tuple(tuple((int(robot.u_index[j]), int(robot.v_index[j])) for j in range(i * n, (i + 1) * n))
-                           for i in range(robot.num_sections))
-            arcs = tuple((int(robot.s_index[i]), s.s_min, s.s_max) if robot.extensible else None
-                         for i, s in enumerate(robot.sections))
+            joints = tuple(
+                tuple(
+                    (int(robot.u_index[j]), int(robot.v_index[j]))
+                    for j in range(i * n, (i + 1) * n)
+                )
+                for i in range(robot.num_sections)
+            )
+            arcs = tuple(
+                (int(robot.s_index[i]), s.s_min, s.s_max) if robot.extensible else None
+                for i, s in enumerate(robot.sections)
+            )
             P, p0 = multibody_projection(robot)
             # Bodies with geometry, base to tip: consecutive ones share a joint or are welded.
             links = [link for link in chain_links(robot) if link["cylinder"] is not None]
-            return PlanningRobot("pcc_robot", to_sdf(robot), tuple(link["name"] for link in links), P, p0, joints, arcs)
+            return PlanningRobot(
+                "pcc_robot",
+                to_sdf(robot),
+                tuple(link["name"] for link in links),
+                P,
+                p0,
+                joints,
+                arcs,
+            )
         if isinstance(robot, TendrilParams):
             from continuum_drake.tendril import tendril_sdf
 
             counts = robot.segments_per_section
             starts = np.concatenate([[0], np.cumsum(counts)])
-            joints = tuple(tuple((2 * k, 2 * k + 1) for k in range(starts[i], starts[i + 1]))
-                           for i in range(len(counts)))
+            joints = tuple(
+                tuple((2 * k, 2 * k + 1) for k in range(starts[i], starts[i + 1]))
+                for i in range(len(counts))
+            )
             nq = 2 * int(starts[-1])
-            return PlanningRobot("tendril", tendril_sdf(robot), tuple(f"element{k}" for k in range(starts[-1])),
-                                 np.eye(nq), np.zeros(nq), joints, (None,) * len(counts),
-                                 tuple(f"uj{k}" for k in range(starts[-1])),
-                                 tuple(float(k) for k, n in zip(robot.joint_stiffness, counts) for _ in range(2 * n)))
+            return PlanningRobot(
+                "tendril",
+                tendril_sdf(robot),
+                tuple(f"element{k}" for k in range(starts[-1])),
+                np.eye(nq),
+                np.zeros(nq),
+                joints,
+                (None,) * len(counts),
+                tuple(f"uj{k}" for k in range(starts[-1])),
+                tuple(
+                    float(k) for k, n in zip(robot.joint_stiffness, counts) for _ in range(2 * n)
+                ),
+            )
         raise ValueError(f"robot must be a PccModel or TendrilParams, got {type(robot).__name__}")
 
 
@@ -196,15 +222,29 @@ class CollisionScene:
         instance = Parser(plant).AddModelsFromString(robot.sdf, "sdf")[0]
         for i, obstacle in enumerate(obstacles):
             pose = RigidTransform(np.asarray(obstacle.position, dtype=float))
-            plant.RegisterCollisionGeometry(plant.world_body(), pose, obstacle.geometry(), f"obstacle{i}",
-                                            CoulombFriction(1.0, 1.0))
-            plant.RegisterVisualGeometry(plant.world_body(), pose, obstacle.geometry(), f"obstacle{i}",
-                                         np.array([0.8, 0.3, 0.2, 0.6]))
+            plant.RegisterCollisionGeometry(
+                plant.world_body(),
+                pose,
+                obstacle.geometry(),
+                f"obstacle{i}",
+                CoulombFriction(1.0, 1.0),
+            )
+            plant.RegisterVisualGeometry(
+                plant.world_body(),
+                pose,
+                obstacle.geometry(),
+                f"obstacle{i}",
+                np.array([0.8, 0.3, 0.2, 0.6]),
+            )
         plant.Finalize()
         self.diagram = builder.Build()
         self.checker = SceneGraphCollisionChecker(
-            model=self.diagram, robot_model_instances=[instance], edge_step_size=edge_step,
-            env_collision_padding=self.padding, self_collision_padding=0.0)
+            model=self.diagram,
+            robot_model_instances=[instance],
+            edge_step_size=edge_step,
+            env_collision_padding=self.padding,
+            self_collision_padding=0.0,
+        )
         self.plant = self.checker.plant()
         bodies = [self.plant.GetBodyByName(name, instance) for name in robot.bodies]
         for a, b in zip(bodies[:-1], bodies[1:]):  # consecutive bodies share a joint (or a weld)
@@ -230,7 +270,14 @@ class CollisionScene:
     def edge_is_free(self, q0, q1):
         """True if the straight joint-space edge from ``q0`` to ``q1`` is free (checked every
         ``edge_step``)."""
-        steps = max(1, int(math.ceil(np.abs(np.asarray(q1) - np.asarray(q0)).max() / self.checker.edge_step_size())))
+        steps = max(
+            1,
+            int(
+                math.ceil(
+                    np.abs(np.asarray(q1) - np.asarray(q0)).max() / self.checker.edge_step_size()
+                )
+            ),
+        )
         return all(self.is_free(q0 + (q1 - q0) * k / steps) for k in range(steps + 1))
 
     def clearance(self, q):
@@ -238,9 +285,14 @@ class CollisionScene:
         penetration); +inf without obstacles."""
         if not self.obstacles:
             return math.inf
-        clearance = self.checker.CalcRobotClearance(self.plant_positions(q), influence_distance=10.0)
-        robot_environment = [d for d, kind in zip(clearance.distances(), clearance.collision_types())
-                             if int(kind) == 1]  # RobotCollisionType.kEnvironmentCollision
+        clearance = self.checker.CalcRobotClearance(
+            self.plant_positions(q), influence_distance=10.0
+        )
+        robot_environment = [
+            d
+            for d, kind in zip(clearance.distances(), clearance.collision_types())
+            if int(kind) == 1
+        ]  # RobotCollisionType.kEnvironmentCollision
         return float(min(robot_environment)) if robot_environment else math.inf
 
 
@@ -274,7 +326,9 @@ def planning_bounds(robot, config):
         return low, high
     rows = []
     for joints, arc in zip(robot.section_joints, robot.arc_lengths):
-        rows += [(-len(joints) * bend, len(joints) * bend)] * 2 + ([(arc[1], arc[2])] if arc is not None else [])
+        rows += [(-len(joints) * bend, len(joints) * bend)] * 2 + (
+            [(arc[1], arc[2])] if arc is not None else []
+        )
     rows = np.array(rows)
     return rows[:, 0], rows[:, 1]
 
@@ -301,7 +355,11 @@ class PlannedPath:
 
 
 def _to_joint(robot, space):
-    return (lambda x: np.asarray(x, dtype=float)) if space == "joint" else (lambda x: section_to_joint(robot, x))
+    return (
+        (lambda x: np.asarray(x, dtype=float))
+        if space == "joint"
+        else (lambda x: section_to_joint(robot, x))
+    )
 
 
 def shortcut(waypoints, edge_is_free, iterations, rng):
@@ -325,7 +383,9 @@ def plan_path(scene, start, goal, config=None):
     or section coordinates N x (2 or 3) flattened) in ``scene``. Raises ``PlanningError`` naming
     the start or goal when it is in collision or out of bounds, or when the planner finds no
     path in ``config.time_limit``. Returns ``PlannedPath``."""
-    from ompl import base as ob, geometric as og, util as ou
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
 
     config = PlannerConfig() if config is None else config
     require_instance("scene", scene, CollisionScene)
@@ -337,13 +397,17 @@ def plan_path(scene, start, goal, config=None):
     for name, point in (("start", start), ("goal", goal)):
         point = np.asarray(require_vector(name, point, dim), dtype=float)
         if np.any(point < low - 1e-12) or np.any(point > high + 1e-12):
-            raise PlanningError(f"{name} is outside the planning bounds {low.round(3).tolist()} .. "
-                                f"{high.round(3).tolist()}: {point.round(4).tolist()}")
+            raise PlanningError(
+                f"{name} is outside the planning bounds {low.round(3).tolist()} .. "
+                f"{high.round(3).tolist()}: {point.round(4).tolist()}"
+            )
         if not scene.is_free(to_joint(point)):
             raise PlanningError(f"{name} is in collision: {point.round(4).tolist()}")
         points[name] = point
     level = ou.getLogLevel()
-    ou.setLogLevel(ou.LogLevel.LOG_NONE)  # OMPL warns that a reseed affects only new generators (ours are)
+    ou.setLogLevel(
+        ou.LogLevel.LOG_NONE
+    )  # OMPL warns that a reseed affects only new generators (ours are)
     ou.RNG.setSeed(config.seed + 1)
     ou.setLogLevel(ou.LogLevel.LOG_WARN)  # no per-query progress lines
     try:
@@ -362,9 +426,13 @@ def _search(scene, points, low, high, to_joint, config, og, ob):
         bounds.setHigh(k, float(high[k]))
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
-    setup.setStateValidityChecker(lambda state: scene.is_free(to_joint([state[k] for k in range(dim)])))
+    setup.setStateValidityChecker(
+        lambda state: scene.is_free(to_joint([state[k] for k in range(dim)]))
+    )
     information = setup.getSpaceInformation()
-    information.setStateValidityCheckingResolution(min(1.0, config.edge_step / space.getMaximumExtent()))
+    information.setStateValidityCheckingResolution(
+        min(1.0, config.edge_step / space.getMaximumExtent())
+    )
     ompl_start, ompl_goal = space.allocState(), space.allocState()
     for k in range(dim):
         ompl_start[k], ompl_goal[k] = float(points["start"][k]), float(points["goal"][k])
@@ -383,12 +451,24 @@ def _search(scene, points, low, high, to_joint, config, og, ob):
     path = setup.getSolutionPath()
     raw = np.array([[path.getState(i)[k] for k in range(dim)] for i in range(path.getStateCount())])
     began = time.perf_counter()
-    waypoints = shortcut(raw, lambda a, b: scene.edge_is_free(to_joint(a), to_joint(b)), config.shortcut_iterations,
-                         np.random.default_rng(config.seed))
+    waypoints = shortcut(
+        raw,
+        lambda a, b: scene.edge_is_free(to_joint(a), to_joint(b)),
+        config.shortcut_iterations,
+        np.random.default_rng(config.seed),
+    )
     shortcut_time = time.perf_counter() - began
     joint = np.array([to_joint(w) for w in waypoints])
-    return PlannedPath(config.planner, config.space, waypoints, joint, raw, planning_time, shortcut_time,
-                       scene.checks - checks_before)
+    return PlannedPath(
+        config.planner,
+        config.space,
+        waypoints,
+        joint,
+        raw,
+        planning_time,
+        shortcut_time,
+        scene.checks - checks_before,
+    )
 
 
 def time_parameterize(joint_waypoints, velocity_limit=0.5, acceleration_limit=1.0):
@@ -404,7 +484,10 @@ def time_parameterize(joint_waypoints, velocity_limit=0.5, acceleration_limit=1.
     times = [0.0]
     for a, b in zip(q[:-1], q[1:]):
         step = np.abs(b - a).max()
-        times.append(times[-1] + max(1.5 * step / velocity_limit, math.sqrt(6 * step / acceleration_limit), 1e-3))
+        times.append(
+            times[-1]
+            + max(1.5 * step / velocity_limit, math.sqrt(6 * step / acceleration_limit), 1e-3)
+        )
     return PiecewisePolynomial.CubicHermite(np.array(times), q.T, np.zeros_like(q.T))
 
 
@@ -444,8 +527,10 @@ class ComputedTorqueController(LeafSystem):
         n = self.model.nq
         x, d = self._state.Eval(context), self._desired.Eval(context)
         q, qd = x[:n], x[n:]
-        qdd = d[2 * n:] + self.kp * (d[:n] - q) + self.kd * (d[n: 2 * n] - qd)
-        discrete_state.get_mutable_vector(self.tau_state).SetFromVector(self.model.inverse_dynamics(q, qd, qdd))
+        qdd = d[2 * n :] + self.kp * (d[:n] - q) + self.kd * (d[n : 2 * n] - qd)
+        discrete_state.get_mutable_vector(self.tau_state).SetFromVector(
+            self.model.inverse_dynamics(q, qd, qdd)
+        )
 
 
 @dataclass
@@ -476,9 +561,15 @@ def execute_path(scene, trajectory, settle=0.5, time_step=0.002, log_period=0.01
         return _execute_on_multibody(scene, trajectory, settle, log_period)
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("robot", PccPlant(model, time_step=time_step))
-    source = builder.AddNamedSystem("trajectory", TrajectorySource(trajectory, output_derivative_order=2,
-                                                                   zero_derivatives_beyond_limits=True))
-    controller = builder.AddNamedSystem("controller", ComputedTorqueController(model, period=time_step))
+    source = builder.AddNamedSystem(
+        "trajectory",
+        TrajectorySource(
+            trajectory, output_derivative_order=2, zero_derivatives_beyond_limits=True
+        ),
+    )
+    controller = builder.AddNamedSystem(
+        "controller", ComputedTorqueController(model, period=time_step)
+    )
     builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
     builder.Connect(source.get_output_port(), controller.GetInputPort("desired"))
     builder.Connect(controller.GetOutputPort("tau"), plant.GetInputPort("tau"))
@@ -494,8 +585,12 @@ def execute_path(scene, trajectory, settle=0.5, time_step=0.002, log_period=0.01
     stats = run_diagram(diagram, duration, set_initial=set_initial)
     context = stats.simulator.get_context()
     n = model.nq
-    return _checked(scene, state_log.FindLog(context).sample_times(), state_log.FindLog(context).data().T[:, :n],
-                    desired_log.FindLog(context).data().T[:, :n])
+    return _checked(
+        scene,
+        state_log.FindLog(context).sample_times(),
+        state_log.FindLog(context).data().T[:, :n],
+        desired_log.FindLog(context).data().T[:, :n],
+    )
 
 
 def _checked(scene, times, q, q_desired):
@@ -532,13 +627,21 @@ def _execute_on_multibody(scene, trajectory, settle, log_period, kp=400.0, kd=40
     springs = builder.AddNamedSystem("joint_springs", JointSprings(stiffness_plant))
     planned_springs = builder.AddNamedSystem("planned_springs", JointSprings(stiffness_plant))
     cancel = builder.AddNamedSystem("spring_feedforward", Gain(-1.0, n))
-    feedback = builder.AddNamedSystem("pd", PidController(np.full(n, kp), np.zeros(n), np.full(n, kd)))
+    feedback = builder.AddNamedSystem(
+        "pd", PidController(np.full(n, kp), np.zeros(n), np.full(n, kd))
+    )
     commanded = builder.AddNamedSystem("commanded_acceleration", Adder(2, n))
     dynamics = builder.AddNamedSystem("inverse_dynamics", InverseDynamics(control_plant))
     total = builder.AddNamedSystem("applied", Adder(3, n))
-    states = builder.AddNamedSystem("trajectory", TrajectorySource(trajectory, output_derivative_order=1,
-                                                                   zero_derivatives_beyond_limits=True))
-    accelerations = builder.AddNamedSystem("accelerations", TrajectorySource(trajectory.derivative(2)))
+    states = builder.AddNamedSystem(
+        "trajectory",
+        TrajectorySource(
+            trajectory, output_derivative_order=1, zero_derivatives_beyond_limits=True
+        ),
+    )
+    accelerations = builder.AddNamedSystem(
+        "accelerations", TrajectorySource(trajectory.derivative(2))
+    )
     to_plant = np.block([[P, np.zeros_like(P)], [np.zeros_like(P), P]])
     desired = builder.AddNamedSystem("desired_state", MatrixGain(to_plant))
     desired_acceleration = builder.AddNamedSystem("desired_acceleration", MatrixGain(P))
@@ -565,7 +668,16 @@ def _execute_on_multibody(scene, trajectory, settle, log_period, kp=400.0, kd=40
     def set_initial(diagram, context):
         plant.SetPositions(plant.GetMyMutableContextFromRoot(context), P @ q0)
 
-    stats = run_diagram(diagram, trajectory.end_time() - trajectory.start_time() + settle, set_initial=set_initial)
+    stats = run_diagram(
+        diagram, trajectory.end_time() - trajectory.start_time() + settle, set_initial=set_initial
+    )
     context = stats.simulator.get_context()
-    q = state_log.FindLog(context).data().T[:, : plant.num_positions()] @ P  # plant order -> q order
-    return _checked(scene, state_log.FindLog(context).sample_times(), q, desired_log.FindLog(context).data().T[:, :n])
+    q = (
+        state_log.FindLog(context).data().T[:, : plant.num_positions()] @ P
+    )  # plant order -> q order
+    return _checked(
+        scene,
+        state_log.FindLog(context).sample_times(),
+        q,
+        desired_log.FindLog(context).data().T[:, :n],
+    )

@@ -36,8 +36,10 @@ class RobotConfig:
         if self.num_sections is not None:
             require_int("robot.num_sections", self.num_sections, 1)
             if self.num_sections > available:
-                raise ValueError(f"robot.num_sections must be at most {available} (the {self.preset!r} preset's "
-                                 f"sections), got {self.num_sections}")
+                raise ValueError(
+                    f"robot.num_sections must be at most {available} (the {self.preset!r} preset's "
+                    f"sections), got {self.num_sections}"
+                )
         require_int("robot.segments_per_section", self.segments_per_section, 1)
         require_choice("robot.joint_placement", self.joint_placement, JOINT_PLACEMENTS)
 
@@ -48,8 +50,13 @@ class RobotConfig:
 
     def model(self, gravity: np.ndarray | tuple, extensible: bool = True) -> PccModel:
         """The robot's ``PccModel`` under ``gravity`` [m/s^2] (3,), extensible or not."""
-        return PccModel(self.sections(), self.segments_per_section, extensible=extensible, gravity=gravity,
-                        joint_placement=self.joint_placement)
+        return PccModel(
+            self.sections(),
+            self.segments_per_section,
+            extensible=extensible,
+            gravity=gravity,
+            joint_placement=self.joint_placement,
+        )
 
 
 __all__ = ["ROBOT_PRESETS", "RobotConfig"]

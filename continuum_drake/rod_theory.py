@@ -58,8 +58,16 @@ def rod_section(length, radius, youngs_modulus, density, damping=0.0, tendon_off
     damping = float(damping)
     d = radius if tendon_offset is None else _positive("tendon_offset", tendon_offset, "m")
     k = bending_stiffness(E * math.pi * radius**4 / 4.0, length)
-    return SectionParams(mass=rho * math.pi * radius**2 * length, length=length, radius=radius, k_u=k, k_v=k,
-                         b_u=damping, b_v=damping, d=d)
+    return SectionParams(
+        mass=rho * math.pi * radius**2 * length,
+        length=length,
+        radius=radius,
+        k_u=k,
+        k_v=k,
+        b_u=damping,
+        b_v=damping,
+        d=d,
+    )
 
 
 def cantilever_frequencies(EI, mass_per_length, length, modes=3):
@@ -70,7 +78,9 @@ def cantilever_frequencies(EI, mass_per_length, length, modes=3):
     length = _positive("length", length, "m")
     if modes not in (1, 2, 3):
         raise ValueError(f"modes must be 1, 2 or 3, got {modes!r:.100}")
-    return np.array([x**2 * math.sqrt(EI / (mu * length**4)) for x in EULER_BERNOULLI_ROOTS[:modes]])
+    return np.array(
+        [x**2 * math.sqrt(EI / (mu * length**4)) for x in EULER_BERNOULLI_ROOTS[:modes]]
+    )
 
 
 @dataclass(frozen=True)
@@ -95,8 +105,15 @@ class ElasticaSolution:
         return np.array([np.interp(s, self.s, self.r[:, k]) for k in range(3)]).T
 
 
-def elastica_cantilever(EI, length, distributed=(0.0, 0.0, 0.0), tip_force=(0.0, 0.0, 0.0), steps=2,
-                        tolerance=1e-8, nodes=51):
+def elastica_cantilever(
+    EI,
+    length,
+    distributed=(0.0, 0.0, 0.0),
+    tip_force=(0.0, 0.0, 0.0),
+    steps=2,
+    tolerance=1e-8,
+    nodes=51,
+):
     """The exact elastica of a cantilever clamped at the origin along +z.
 
     Solves r' = t, t' = m x t / EI, n' = -f, m' = -t x n on 0 <= s <= L with r(0) = 0,
@@ -124,17 +141,27 @@ def elastica_cantilever(EI, length, distributed=(0.0, 0.0, 0.0), tip_force=(0.0,
 
         def rhs(_, y, fk=fk):
             t, n, m = y[3:6], y[6:9], y[9:12]
-            return np.vstack([t, np.cross(m, t, axis=0) / EI, -np.repeat(fk[:, None], y.shape[1], axis=1),
-                              -np.cross(t, n, axis=0)])
+            return np.vstack(
+                [
+                    t,
+                    np.cross(m, t, axis=0) / EI,
+                    -np.repeat(fk[:, None], y.shape[1], axis=1),
+                    -np.cross(t, n, axis=0),
+                ]
+            )
 
         def boundary(ya, yb, Pk=Pk):
             return np.concatenate([ya[0:3], ya[3:6] - [0.0, 0.0, 1.0], yb[6:9] - Pk, yb[9:12]])
 
         result = scipy.integrate.solve_bvp(rhs, boundary, s, y, tol=tolerance, max_nodes=100000)
         if not result.success:
-            raise ValueError(f"the elastica did not converge at load step {k}/{steps}: {result.message}")
+            raise ValueError(
+                f"the elastica did not converge at load step {k}/{steps}: {result.message}"
+            )
         s, y = result.x, result.y
-    return ElasticaSolution(s, y[0:3].T, y[3:6].T, y[6:9].T, y[9:12].T, float(np.max(result.rms_residuals)))
+    return ElasticaSolution(
+        s, y[0:3].T, y[3:6].T, y[6:9].T, y[9:12].T, float(np.max(result.rms_residuals))
+    )
 
 
 def pcc_static_shape(model, tip_force=(0.0, 0.0, 0.0), steps=4, tolerance=1e-12):
@@ -142,8 +169,9 @@ def pcc_static_shape(model, tip_force=(0.0, 0.0, 0.0), steps=4, tolerance=1e-12)
     ``gravity`` field acting on its segment masses) and a ``tip_force`` [N] at the tip:
     K q + G(q) = J_tip(q)^T P, solved by Powell's hybrid method (``scipy.optimize.root``) with the
     load applied in ``steps`` increments. Returns q."""
-    from continuum_drake.pcc.multibody_chain import internal_plant, segment_end_offset
     from pydrake.multibody.tree import JacobianWrtVariable
+
+    from continuum_drake.pcc.multibody_chain import internal_plant, segment_end_offset
 
     if model.extensible:
         raise ValueError("pcc_static_shape needs a non-extensible model (the rod is inextensible)")
@@ -158,20 +186,33 @@ def pcc_static_shape(model, tip_force=(0.0, 0.0, 0.0), steps=4, tolerance=1e-12)
     def residual(q, fraction):
         plant.SetPositions(context, q)
         plant.mutable_gravity_field().set_gravity_vector(gravity * fraction)
-        J = plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kQDot, tip_frame, tip_point,
-                                                    plant.world_frame(), plant.world_frame())
-        return model.stiffness * (q - model.rest_q) - plant.CalcGravityGeneralizedForces(context) - J.T @ (P * fraction)
+        J = plant.CalcJacobianTranslationalVelocity(
+            context,
+            JacobianWrtVariable.kQDot,
+            tip_frame,
+            tip_point,
+            plant.world_frame(),
+            plant.world_frame(),
+        )
+        return (
+            model.stiffness * (q - model.rest_q)
+            - plant.CalcGravityGeneralizedForces(context)
+            - J.T @ (P * fraction)
+        )
 
     q = model.default_q()
     scale = max(1.0, float(np.abs(model.stiffness).max()))
     for k in range(1, int(steps) + 1):
         solution = scipy.optimize.root(residual, q, args=(k / steps,), method="hybr", tol=tolerance)
-        if not np.all(np.isfinite(solution.x)) or np.abs(residual(solution.x, k / steps)).max() > 1e-8 * scale:
-            raise ValueError(f"no static equilibrium found at load step {k}/{steps}: {solution.message}")
+        if (
+            not np.all(np.isfinite(solution.x))
+            or np.abs(residual(solution.x, k / steps)).max() > 1e-8 * scale
+        ):
+            raise ValueError(
+                f"no static equilibrium found at load step {k}/{steps}: {solution.message}"
+            )
         q = solution.x
     return q
-
-
 
 
 def pcc_bending_frequencies(model, modes=3):
@@ -180,13 +221,25 @@ def pcc_bending_frequencies(model, modes=3):
     (bending in the x-z plane; the u joints give the same frequencies)."""
     import scipy.linalg
 
-    require("modes", modes, lambda x: x == int(x) and 1 <= x <= len(model.v_index),
-            f"an integer in 1..{len(model.v_index)}")
+    require(
+        "modes",
+        modes,
+        lambda x: x == int(x) and 1 <= x <= len(model.v_index),
+        f"an integer in 1..{len(model.v_index)}",
+    )
     v = model.v_index
     M = model.mass_matrix(model.default_q())[np.ix_(v, v)]
     K = np.diag(model.stiffness[v])
     return np.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True)[: int(modes)])
 
 
-__all__ = ["EULER_BERNOULLI_ROOTS", "ElasticaSolution", "bending_stiffness", "cantilever_frequencies",
-           "elastica_cantilever", "pcc_bending_frequencies", "pcc_static_shape", "rod_section"]
+__all__ = [
+    "EULER_BERNOULLI_ROOTS",
+    "ElasticaSolution",
+    "bending_stiffness",
+    "cantilever_frequencies",
+    "elastica_cantilever",
+    "pcc_bending_frequencies",
+    "pcc_static_shape",
+    "rod_section",
+]

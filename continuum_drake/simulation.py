@@ -58,8 +58,12 @@ class ProgressPrinter:
         if done or now - self._last >= 0.5:
             self._last = now
             rate = t / (now - self._start) if now > self._start else 0.0
-            print(f"\r  {self.label}: {t:6.1f} / {duration:.1f} s simulated ({rate:.1f} x real time)",
-                  end="\n" if done else "", file=self.stream, flush=True)
+            print(
+                f"\r  {self.label}: {t:6.1f} / {duration:.1f} s simulated ({rate:.1f} x real time)",
+                end="\n" if done else "",
+                file=self.stream,
+                flush=True,
+            )
 
 
 class _StepRecorder:
@@ -81,11 +85,23 @@ class _StepRecorder:
 
         if len(self.times) < 2:
             raise ValueError("dense_output needs a run of at least one integrator step")
-        return CubicHermiteSpline(np.array(self.times), np.array(self.states), np.array(self.derivatives))
+        return CubicHermiteSpline(
+            np.array(self.times), np.array(self.states), np.array(self.derivatives)
+        )
 
 
-def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, progress=None, interval=1.0,
-                stop=None, context=None, dense_output=False):
+def run_diagram(
+    diagram,
+    duration,
+    simulator_config=None,
+    *,
+    set_initial=None,
+    progress=None,
+    interval=1.0,
+    stop=None,
+    context=None,
+    dense_output=False,
+):
     """Simulate ``diagram`` from t = 0 to ``duration`` [s] with ``simulator_config`` (a Drake
     ``SimulatorConfig``, default Drake's) applied by ``ApplySimulatorConfig``.
 
@@ -104,11 +120,15 @@ def run_diagram(diagram, duration, simulator_config=None, *, set_initial=None, p
     require_positive("interval", interval)
     simulator = Simulator(diagram) if context is None else Simulator(diagram, context)
     start_time = simulator.get_context().get_time()
-    ApplySimulatorConfig(SimulatorConfig() if simulator_config is None else simulator_config, simulator)
+    ApplySimulatorConfig(
+        SimulatorConfig() if simulator_config is None else simulator_config, simulator
+    )
     simulator.get_mutable_context().SetTime(start_time)  # ApplySimulatorConfig sets the time to 0
     if set_initial is not None:
         set_initial(diagram, simulator.get_mutable_context())
-    with one_blas_thread() if simulator.get_target_realtime_rate() > 0 else contextlib.nullcontext():
+    with (
+        one_blas_thread() if simulator.get_target_realtime_rate() > 0 else contextlib.nullcontext()
+    ):
         steps = _StepRecorder(diagram) if dense_output else None
         if steps is not None:
             simulator.set_monitor(steps)

@@ -21,10 +21,15 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, numeric_value, values
 from continuum_drake.errors import system_error
-from continuum_drake.validation import require, require_fields, require_nonnegative, require_positive
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import P_MAX
 from continuum_drake.pcc import PccModel
+from continuum_drake.validation import (
+    require,
+    require_fields,
+    require_nonnegative,
+    require_positive,
+)
 
 
 @dataclass
@@ -92,8 +97,9 @@ def make_muscle_actuation(model, muscles=MuscleParams()):
     """Pressures (3N, Pa) -> generalized forces (nq) as a Drake AffineSystem (C++):
     tau = A C (p - p_rest), C = diag(c_p). Put a ``make_pressure_saturation`` before it."""
     D, y0 = muscle_actuation_map(model, muscles)
-    system = AffineSystem(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros(0),
-                          np.zeros((model.nq, 0)), D, y0)
+    system = AffineSystem(
+        np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros(0), np.zeros((model.nq, 0)), D, y0
+    )
     system.set_name("muscle_actuation")
     return system
 
@@ -148,8 +154,10 @@ class SlaveControllerParams:
         for name in ("kp_bend", "kd_bend", "kp_axial", "kd_axial", "velocity_filter", *positive):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0) or (name in positive and value <= 0):
-                raise ValueError(f"{name} must be a finite {'positive' if name in positive else 'non-negative'} "
-                                 f"number, got {value!r}")
+                raise ValueError(
+                    f"{name} must be a finite {'positive' if name in positive else 'non-negative'} "
+                    f"number, got {value!r}"
+                )
 
 
 @TemplateSystem.define("SlaveController_", T_list=SYSTEM_SCALARS)
@@ -195,15 +203,23 @@ def SlaveController_(T):
         command is applied at once (no ramp), as before.
         """
 
-        def _construct(self, model, muscles=MuscleParams(), params=SlaveControllerParams(), watchdog_timeout=None,
-                       converter=None):
+        def _construct(
+            self,
+            model,
+            muscles=MuscleParams(),
+            params=SlaveControllerParams(),
+            watchdog_timeout=None,
+            converter=None,
+        ):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(model, PccModel) or not model.extensible:
                 raise ValueError("SlaveController needs an extensible PccModel")
             self.model = model
             self.muscles = muscles
             self.params = params
-            self.watchdog_timeout = params.watchdog_margin if watchdog_timeout is None else watchdog_timeout
+            self.watchdog_timeout = (
+                params.watchdog_margin if watchdog_timeout is None else watchdog_timeout
+            )
             """Command age [s] beyond which a command is stale (default ``params.watchdog_margin``,
             a link without delay; ``TeleopConfig.slave_watchdog_timeout()`` in a loop)."""
             require_positive("watchdog_timeout", self.watchdog_timeout)
@@ -213,18 +229,26 @@ def SlaveController_(T):
             self._J_block = block_tendon_jacobian(self._d)
             self._J_block_inv = np.linalg.inv(self._J_block)  # Table 2.1: (U, V, s) = J^-1 l
             # pressures = p_rest + P_map tau (tau the (U, V, s) forces of every section)
-            self._pressure_map = np.linalg.inv(self._J_block.T) / np.repeat(
-                [muscles.force_per_pressure(i) for i in range(N)], 3)[:, None]
+            self._pressure_map = (
+                np.linalg.inv(self._J_block.T)
+                / np.repeat([muscles.force_per_pressure(i) for i in range(N)], 3)[:, None]
+            )
             # Section stiffness for feedforward: n joints of k n / 2 in series, axial k_s.
-            self._k_section = np.array([[sec.k_u / 2.0, sec.k_v / 2.0, sec.k_s] for sec in model.sections])
+            self._k_section = np.array(
+                [[sec.k_u / 2.0, sec.k_v / 2.0, sec.k_s] for sec in model.sections]
+            )
             self._rest = np.array([[0.0, 0.0, sec.length] for sec in model.sections])
             self._limits = np.array([[sec.s_min, sec.s_max] for sec in model.sections])
             gains = np.array([params.kp_bend, params.kp_bend, params.kp_axial])
             self._kp = np.tile(gains, (N, 1))
             self._kd = np.tile([params.kd_bend, params.kd_bend, params.kd_axial], (N, 1))
             self._h = 1.0 / params.rate
-            self._reengage_step = np.tile(
-                [params.reengage_rate, params.reengage_rate, params.reengage_axial_rate], (N, 1)) * self._h
+            self._reengage_step = (
+                np.tile(
+                    [params.reengage_rate, params.reengage_rate, params.reengage_axial_rate], (N, 1)
+                )
+                * self._h
+            )
             self._alpha = self._h / (self._h + params.velocity_filter)
             self._command = self.DeclareVectorInputPort("command", 3 * N)
             self._age = self.DeclareVectorInputPort("command_age", 1)
@@ -233,24 +257,54 @@ def SlaveController_(T):
             # re-engaging, stale time, started] (started stays the last entry)
             self._sizes = [3 * N, 3 * N, 3 * N, 3 * N, 3 * N, 1, 1, 1, 1]
             self._offsets = np.cumsum([0] + self._sizes)
-            initial = np.concatenate([self._rest.ravel(), self._rest.ravel(), np.zeros(3 * N),
-                                      np.full(3 * N, muscles.p_rest), np.zeros(3 * N), [0.0], [0.0], [0.0], [0.0]])
+            initial = np.concatenate(
+                [
+                    self._rest.ravel(),
+                    self._rest.ravel(),
+                    np.zeros(3 * N),
+                    np.full(3 * N, muscles.p_rest),
+                    np.zeros(3 * N),
+                    [0.0],
+                    [0.0],
+                    [0.0],
+                    [0.0],
+                ]
+            )
             self.controller_state = self.DeclareDiscreteState(BasicVector_[T](initial))
             """The one discrete-state group, laid out as ``state_layout()`` gives."""
             self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
             for name, k in (("pressures", 3), ("error", 4), ("watchdog", 5), ("held_command", 0)):
                 a, b = self._offsets[k], self._offsets[k + 1]
                 self.DeclareVectorOutputPort(
-                    name, b - a,
+                    name,
+                    b - a,
                     lambda context, output, a=a, b=b: output.SetFromVector(
-                        context.get_discrete_state(self.controller_state).CopyToVector()[a:b]),
-                    prerequisites_of_calc={self.xd_ticket()})
+                        context.get_discrete_state(self.controller_state).CopyToVector()[a:b]
+                    ),
+                    prerequisites_of_calc={self.xd_ticket()},
+                )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, other.muscles, other.params, other.watchdog_timeout, converter=converter)
+            Impl._construct(
+                self,
+                other.model,
+                other.muscles,
+                other.params,
+                other.watchdog_timeout,
+                converter=converter,
+            )
 
-        STATE_BLOCKS = ("command", "measured", "rate", "pressures", "error", "watchdog", "reengaging", "stale_time",
-                        "started")
+        STATE_BLOCKS = (
+            "command",
+            "measured",
+            "rate",
+            "pressures",
+            "error",
+            "watchdog",
+            "reengaging",
+            "stale_time",
+            "started",
+        )
         """The blocks of ``controller_state``, in order: held command (3N, the ``held_command``
         output), last measured (U, V, s) (3N), filtered rate (3N), pressures (3N) [Pa], error (3N)
         [m], watchdog (1) (these three are the ``pressures``, ``error`` and ``watchdog``
@@ -262,7 +316,9 @@ def SlaveController_(T):
             """{block name: slice of ``controller_state``} for the ``STATE_BLOCKS``; e.g.
             ``state_layout()["error"]`` are the rows the ``error`` output reads."""
             o = self._offsets
-            return {name: slice(int(o[k]), int(o[k + 1])) for k, name in enumerate(self.STATE_BLOCKS)}
+            return {
+                name: slice(int(o[k]), int(o[k + 1])) for k, name in enumerate(self.STATE_BLOCKS)
+            }
 
         def slave_configuration(self, muscle_lengths):
             """(N, 3) slave (U, V, s) from muscle lengths by Table 2.1 (linear: J^-1 l)."""
@@ -270,7 +326,9 @@ def SlaveController_(T):
 
         def pressures_for(self, q_cmd, q_s, qd_s):
             """Muscle pressures [Pa] (3N) from the control law, limited to [0, p_max]."""
-            tau = self._k_section * (q_cmd - self._rest) + self._kp * (q_cmd - q_s) - self._kd * qd_s
+            tau = (
+                self._k_section * (q_cmd - self._rest) + self._kp * (q_cmd - q_s) - self._kd * qd_s
+            )
             p = self.muscles.p_rest + self._pressure_map @ tau.ravel()
             return np.clip(p, 0.0, self.muscles.p_max)
 
@@ -279,8 +337,12 @@ def SlaveController_(T):
             in [0, watchdog_timeout] and every entry of the command is finite (float or
             AutoDiffXd values). Anything else, NaN included, is stale."""
             a = numeric_value(age)
-            return (a is not None and math.isfinite(a) and 0.0 <= a <= self.watchdog_timeout
-                    and all_finite(command))
+            return (
+                a is not None
+                and math.isfinite(a)
+                and 0.0 <= a <= self.watchdog_timeout
+                and all_finite(command)
+            )
 
         def reengage(self, held, target):
             """(held command, still re-engaging) after one update of the bounded ramp from
@@ -294,7 +356,7 @@ def SlaveController_(T):
         def _update(self, context, discrete_state):
             x = context.get_discrete_state(self.controller_state).CopyToVector()
             o = self._offsets
-            held, last_q, rate = (x[o[k]: o[k + 1]].reshape(self.N, 3) for k in range(3))
+            held, last_q, rate = (x[o[k] : o[k + 1]].reshape(self.N, 3) for k in range(3))
             reengaging = x[o[6]] > 0.5  # a 0/1 flag (robust to perturbed states, e.g. differencing)
             stale_time = x[o[7]]
             started = x[o[8]] > 0
@@ -302,12 +364,17 @@ def SlaveController_(T):
             command = np.asarray(self._command.Eval(context))
             lengths = np.asarray(self._lengths.Eval(context))
             if not all_finite(lengths):
-                raise ValueError(f"SlaveController input port 'muscle_lengths' is not finite: {values(lengths)}")
+                raise ValueError(
+                    f"SlaveController input port 'muscle_lengths' is not finite: {values(lengths)}"
+                )
             stale = not self.is_fresh(age, command)
             if stale:
                 reengaging = True  # hold now; ramp towards the commands once they are fresh again
                 stale_time = stale_time + self._h
-                if self.params.rest_timeout is not None and numeric_value(stale_time) > self.params.rest_timeout:
+                if (
+                    self.params.rest_timeout is not None
+                    and numeric_value(stale_time) > self.params.rest_timeout
+                ):
                     held = self.reengage(held, self._rest)[0]
             else:
                 stale_time = 0.0
@@ -323,9 +390,21 @@ def SlaveController_(T):
                 rate = (1 - self._alpha) * rate + self._alpha * (q_s - last_q) / self._h
             pressures = self.pressures_for(held, q_s, rate)
             error = self._J_block @ held.ravel() - lengths  # L(q_cmd) - l_s, eq. 2.6-2.8
-            discrete_state.get_mutable_vector(self.controller_state).SetFromVector(np.concatenate([
-                held.ravel(), q_s.ravel(), rate.ravel(), pressures, error, [1.0 if stale else 0.0],
-                [1.0 if reengaging else 0.0], [stale_time], [1.0]]))
+            discrete_state.get_mutable_vector(self.controller_state).SetFromVector(
+                np.concatenate(
+                    [
+                        held.ravel(),
+                        q_s.ravel(),
+                        rate.ravel(),
+                        pressures,
+                        error,
+                        [1.0 if stale else 0.0],
+                        [1.0 if reengaging else 0.0],
+                        [stale_time],
+                        [1.0],
+                    ]
+                )
+            )
 
     return Impl
 
@@ -358,7 +437,9 @@ class SurfaceParams:
             if getattr(self, name) is not None:
                 require(name, getattr(self, name), accepted="a finite time [s] or None")
         if self.since is not None and self.until is not None and not self.since < self.until:
-            raise ValueError(f"since must be before until, got since={self.since}, until={self.until}")
+            raise ValueError(
+                f"since must be before until, got since={self.since}, until={self.until}"
+            )
         n = np.asarray(self.normal, dtype=float)
         if n.shape != (3,) or not np.isclose(np.linalg.norm(n), 1.0):
             raise ValueError(f"normal must be a unit 3-vector, got {self.normal}")
@@ -395,7 +476,11 @@ def PlanarSurface_(T):
             self._copy_arguments = dict(model=model, params=params)
             from pydrake.multibody.tree import JacobianWrtVariable
 
-            from continuum_drake.pcc.multibody_chain import internal_plant, multibody_projection, segment_end_offset
+            from continuum_drake.pcc.multibody_chain import (
+                internal_plant,
+                multibody_projection,
+                segment_end_offset,
+            )
 
             self.model = model
             self.params = params
@@ -405,24 +490,40 @@ def PlanarSurface_(T):
             self._plant = plant
             self._context = self._plant.CreateDefaultContext()
             self._P, self._p0 = multibody_projection(model)
-            self._frames = [self._plant.GetBodyByName(f"seg{j}").body_frame() for j in range(model.num_segments)]
-            self._tip_length = segment_end_offset(model)  # from body seg{j}'s frame to the segment's end
+            self._frames = [
+                self._plant.GetBodyByName(f"seg{j}").body_frame() for j in range(model.num_segments)
+            ]
+            self._tip_length = segment_end_offset(
+                model
+            )  # from body seg{j}'s frame to the segment's end
             self._tips = [np.array([[0.0], [0.0], [length]]) for length in self._tip_length]
             if T != float:
-                self._tips = [np.array([[T(v)] for v in tip.ravel()], dtype=object) for tip in self._tips]
+                self._tips = [
+                    np.array([[T(v)] for v in tip.ravel()], dtype=object) for tip in self._tips
+                ]
             self._normal = np.asarray(params.normal, dtype=float)
             self._offset = float(self._normal @ np.asarray(params.point, dtype=float))
-            self._radius = np.zeros(model.num_segments) if not params.radius else np.asarray(params.radius, dtype=float)
+            self._radius = (
+                np.zeros(model.num_segments)
+                if not params.radius
+                else np.asarray(params.radius, dtype=float)
+            )
             if self._radius.shape != (model.num_segments,):
-                raise ValueError(f"radius needs one value per backbone point ({model.num_segments})")
+                raise ValueError(
+                    f"radius needs one value per backbone point ({model.num_segments})"
+                )
             self._wrt = JacobianWrtVariable.kV
             nq = model.nq
-            self._P2 = np.block([[self._P, np.zeros_like(self._P)], [np.zeros_like(self._P), self._P]])
+            self._P2 = np.block(
+                [[self._P, np.zeros_like(self._P)], [np.zeros_like(self._P), self._P]]
+            )
             self._p02 = np.concatenate([self._p0, np.zeros_like(self._p0)])
             self._zero = np.array([T(0.0)] * nq, dtype=float if T == float else object)
             self._zero_total = T(0.0)
             self._poses = self._plant.get_body_poses_output_port()
-            self._body_indices = [int(self._plant.GetBodyByName(f"seg{j}").index()) for j in range(model.num_segments)]
+            self._body_indices = [
+                int(self._plant.GetBodyByName(f"seg{j}").index()) for j in range(model.num_segments)
+            ]
             self._state = self.DeclareVectorInputPort("state", 2 * nq)
             self.DeclareVectorOutputPort("generalized_force", BasicVector_[T](nq), self._calc_force)
             self.DeclareVectorOutputPort("contact_force", BasicVector_[T](1), self._calc_total)
@@ -430,8 +531,14 @@ def PlanarSurface_(T):
         def _contacts(self, context):
             x = self._state.Eval(context)
             if not all_finite(x):
-                raise system_error(self, "input port 'state' is not finite", context, str(values(x)))
-            t, since, until = numeric_value(context.get_time()), self.params.since, self.params.until
+                raise system_error(
+                    self, "input port 'state' is not finite", context, str(values(x))
+                )
+            t, since, until = (
+                numeric_value(context.get_time()),
+                self.params.since,
+                self.params.until,
+            )
             if (since is not None and t < since) or (until is not None and t >= until):
                 return self._zero, self._zero_total
             plant, pc = self._plant, self._context
@@ -446,9 +553,13 @@ def PlanarSurface_(T):
             tau, total = self._zero, self._zero_total
             world = plant.world_frame()
             for k in np.flatnonzero(touching):
-                J = plant.CalcJacobianTranslationalVelocity(pc, self._wrt, self._frames[k], self._tips[k], world,
-                                                            world) @ self._P
-                rate = -self._normal @ (J @ x[self.model.nq:])
+                J = (
+                    plant.CalcJacobianTranslationalVelocity(
+                        pc, self._wrt, self._frames[k], self._tips[k], world, world
+                    )
+                    @ self._P
+                )
+                rate = -self._normal @ (J @ x[self.model.nq :])
                 force = self.params.stiffness * depths[k] + self.params.damping * rate
                 if not numeric_value(force) > 0:  # max(0, force): a plane never pulls
                     force = self._zero_total

@@ -35,7 +35,9 @@ class Box:
         for name in ("size", "center"):
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != (3,) or not np.all(np.isfinite(value)):
-                raise ValueError(f"Box.{name} must be 3 finite numbers, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"Box.{name} must be 3 finite numbers, got {getattr(self, name)!r}"
+                )
         if np.any(np.asarray(self.size, dtype=float) <= 0):
             raise ValueError(f"Box.size must be > 0, got {self.size!r}")
 
@@ -52,8 +54,10 @@ class EndoscopeCamera:
 
     def __post_init__(self):
         if not (int(self.width) == self.width >= 8 and int(self.height) == self.height >= 8):
-            raise ValueError(f"EndoscopeCamera width and height must be integers >= 8, got "
-                             f"{self.width} x {self.height}")
+            raise ValueError(
+                f"EndoscopeCamera width and height must be integers >= 8, got "
+                f"{self.width} x {self.height}"
+            )
         if not 0 < self.fov_y < np.pi:
             raise ValueError(f"EndoscopeCamera.fov_y must be in (0, pi) rad, got {self.fov_y}")
         if not 0 < self.near < self.far:
@@ -81,20 +85,25 @@ def _element_inertia(params, section, inertia):
         spacer = RotationalInertia(*params.spacer_inertia)
     elif inertia == "geometric":
         rod = RotationalInertia(*_solid_cylinder(params.rod_mass, params.rod_radius, rod_length))
-        spacer = RotationalInertia(*_solid_cylinder(params.spacer_mass, params.spacer_radius, params.spacer_length))
+        spacer = RotationalInertia(
+            *_solid_cylinder(params.spacer_mass, params.spacer_radius, params.spacer_length)
+        )
     else:
         raise ValueError(f"inertia must be 'excerpt' or 'geometric', got {inertia!r}")
     total = SpatialInertia.MakeFromCentralInertia(params.rod_mass, [0, 0, rod_length / 2], rod)
     total += SpatialInertia.MakeFromCentralInertia(
-        params.spacer_mass, [0, 0, rod_length + params.spacer_length / 2], spacer)
+        params.spacer_mass, [0, 0, rod_length + params.spacer_length / 2], spacer
+    )
     return total
 
 
 def _cylinder(name, length, radius, z, rgba):
     geometry = f"<geometry><cylinder><length>{length:.17g}</length><radius>{radius:.17g}</radius></cylinder></geometry>"
-    return (f'<visual name="{name}"><pose>0 0 {z:.17g} 0 0 0</pose>{geometry}<material><diffuse>'
-            f'{" ".join(map(str, rgba))}</diffuse></material></visual>'
-            f'<collision name="{name}"><pose>0 0 {z:.17g} 0 0 0</pose>{geometry}</collision>')
+    return (
+        f'<visual name="{name}"><pose>0 0 {z:.17g} 0 0 0</pose>{geometry}<material><diffuse>'
+        f"{' '.join(map(str, rgba))}</diffuse></material></visual>"
+        f'<collision name="{name}"><pose>0 0 {z:.17g} 0 0 0</pose>{geometry}</collision>'
+    )
 
 
 def tendril_sdf(params=TENDRIL, inertia="excerpt", name="tendril"):
@@ -114,24 +123,36 @@ def tendril_sdf(params=TENDRIL, inertia="excerpt", name="tendril"):
         I = M.Shift(c).CalcRotationalInertia()  # about the centre of mass
         moments = I.get_moments()
         products = I.get_products()
-        inertial = (f"<inertial><pose>{c[0]:.17g} {c[1]:.17g} {c[2]:.17g} 0 0 0</pose><mass>{m:.17g}</mass>"
-                    f"<inertia><ixx>{moments[0]:.17g}</ixx><iyy>{moments[1]:.17g}</iyy><izz>{moments[2]:.17g}</izz>"
-                    f"<ixy>{products[0]:.17g}</ixy><ixz>{products[1]:.17g}</ixz><iyz>{products[2]:.17g}</iyz>"
-                    "</inertia></inertial>")
+        inertial = (
+            f"<inertial><pose>{c[0]:.17g} {c[1]:.17g} {c[2]:.17g} 0 0 0</pose><mass>{m:.17g}</mass>"
+            f"<inertia><ixx>{moments[0]:.17g}</ixx><iyy>{moments[1]:.17g}</iyy><izz>{moments[2]:.17g}</izz>"
+            f"<ixy>{products[0]:.17g}</ixy><ixz>{products[1]:.17g}</ixz><iyz>{products[2]:.17g}</iyz>"
+            "</inertia></inertial>"
+        )
         for _ in range(n):
             link = f"element{k}"
             parts.append(
                 f'<link name="{link}"><pose>0 0 {z:.17g} 0 0 0</pose>{inertial}'
                 + _cylinder("rod", rod_length, params.rod_radius, rod_length / 2, ROD_RGBA)
-                + _cylinder("spacer", params.spacer_length, params.spacer_radius,
-                            rod_length + params.spacer_length / 2, SPACER_RGBA)
-                + "</link>")
+                + _cylinder(
+                    "spacer",
+                    params.spacer_length,
+                    params.spacer_radius,
+                    rod_length + params.spacer_length / 2,
+                    SPACER_RGBA,
+                )
+                + "</link>"
+            )
             axes = "".join(
                 f"<{tag}><xyz>{xyz}</xyz><limit><lower>{-limit:.17g}</lower><upper>{limit:.17g}</upper>"
                 f"<effort>0</effort></limit><dynamics><damping>{params.joint_damping:.17g}</damping>"
-                f"</dynamics></{tag}>" for tag, xyz in (("axis", "1 0 0"), ("axis2", "0 1 0")))
-            parts.append(f'<joint name="uj{k}" type="universal"><parent>{parent}</parent>'
-                         f"<child>{link}</child>{axes}</joint>")
+                f"</dynamics></{tag}>"
+                for tag, xyz in (("axis", "1 0 0"), ("axis2", "0 1 0"))
+            )
+            parts.append(
+                f'<joint name="uj{k}" type="universal"><parent>{parent}</parent>'
+                f"<child>{link}</child>{axes}</joint>"
+            )
             parent, z, k = link, z + params.element_length(section), k + 1
     parts.append("</model>\n</sdf>\n")
     return "\n".join(parts)
@@ -162,8 +183,10 @@ def joint_positions(params, bends, phis=None):
     bends = np.asarray(bends, dtype=float)
     phis = np.zeros_like(bends) if phis is None else np.asarray(phis, dtype=float)
     if bends.shape != (params.num_sections,) or phis.shape != bends.shape:
-        raise ValueError(f"bends and phis must each have {params.num_sections} entries (one per section), "
-                         f"got {bends.shape} and {phis.shape}")
+        raise ValueError(
+            f"bends and phis must each have {params.num_sections} entries (one per section), "
+            f"got {bends.shape} and {phis.shape}"
+        )
     q = []
     for theta, phi, n in zip(bends, phis, params.segments_per_section):
         q.extend([-theta / n * np.sin(phi), theta / n * np.cos(phi)] * n)
@@ -183,8 +206,19 @@ class TendrilScene:
     ``color_image``, ``label_image`` and ``state``.
     """
 
-    def __init__(self, params=TENDRIL, goal=(-0.8, 0.0, 1.0), goal_radius=0.08, obstacles=(),
-                 camera=EndoscopeCamera(), inertia="excerpt", time_step=0.0, gravity=False, meshcat=None):
+    def __init__(
+        self,
+        params=TENDRIL,
+        goal=(-0.8, 0.0, 1.0),
+        goal_radius=0.08,
+        obstacles=(),
+        camera=EndoscopeCamera(),
+        inertia="excerpt",
+        time_step=0.0,
+        gravity=False,
+        meshcat=None,
+    ):
+        from pydrake.geometry import Box as DrakeBox
         from pydrake.geometry import (
             ClippingRange,
             CollisionFilterDeclaration,
@@ -198,7 +232,6 @@ class TendrilScene:
             Role,
             Sphere,
         )
-        from pydrake.geometry import Box as DrakeBox
         from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
         from pydrake.systems.framework import DiagramBuilder
         from pydrake.systems.primitives import Adder
@@ -218,22 +251,32 @@ class TendrilScene:
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
         self._model = parse_tendril(plant, params, inertia)
         world = plant.world_body()
-        plant.RegisterVisualGeometry(world, RigidTransform(goal), Sphere(goal_radius), "goal",
-                                     np.array(GOAL_RGBA))
+        plant.RegisterVisualGeometry(
+            world, RigidTransform(goal), Sphere(goal_radius), "goal", np.array(GOAL_RGBA)
+        )
         for i, box in enumerate(self.obstacles):
             X = RigidTransform(np.asarray(box.center, dtype=float))
             shape = DrakeBox(*box.size)
             plant.RegisterVisualGeometry(world, X, shape, f"obstacle{i}", np.array(OBSTACLE_RGBA))
-            plant.RegisterCollisionGeometry(world, X, shape, f"obstacle{i}", CoulombFriction(0.5, 0.5))
+            plant.RegisterCollisionGeometry(
+                world, X, shape, f"obstacle{i}", CoulombFriction(0.5, 0.5)
+            )
         if not gravity:
             plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
         plant.Finalize()
         self.plant = plant
 
         # The springs see the plant's [q; v], ordered like joint_positions (uj0 u, uj0 v, ...).
-        self._order = np.array([plant.GetJointByName(f"uj{k}").position_start() + a
-                                for k in range(self.num_joints) for a in (0, 1)])
-        stiffness = np.concatenate([[k] * 2 * n for k, n in zip(params.joint_stiffness, params.segments_per_section)])
+        self._order = np.array(
+            [
+                plant.GetJointByName(f"uj{k}").position_start() + a
+                for k in range(self.num_joints)
+                for a in (0, 1)
+            ]
+        )
+        stiffness = np.concatenate(
+            [[k] * 2 * n for k, n in zip(params.joint_stiffness, params.segments_per_section)]
+        )
         k_plant = np.empty_like(stiffness)
         k_plant[self._order] = stiffness
         springs = builder.AddNamedSystem("joint_springs", JointSprings(k_plant))
@@ -250,18 +293,30 @@ class TendrilScene:
         for body_index in plant.GetBodyIndices(self._model):
             for g in plant.GetCollisionGeometriesForBody(plant.get_body(body_index)):
                 robot.Add(g)
-        scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(robot))
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeWithin(robot)
+        )
 
-        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams(default_clear_color=[0.0, 0.0, 0.0])))
+        scene_graph.AddRenderer(
+            "vtk", MakeRenderEngineVtk(RenderEngineVtkParams(default_clear_color=[0.0, 0.0, 0.0]))
+        )
         self.tip_body = plant.GetBodyByName(f"element{self.num_joints - 1}")
         tip_offset = params.element_length(params.num_sections - 1) + 1e-3
         self.X_TC = RigidTransform([0.0, 0.0, tip_offset])
         """Camera pose in the tip element's frame: 1 mm past the last spacer, z along the backbone."""
         info = CameraInfo(camera.width, camera.height, camera.fov_y)
-        core = RenderCameraCore("vtk", info, ClippingRange(camera.near, camera.far), RigidTransform())
-        sensor = builder.AddNamedSystem("endoscope", RgbdSensor(
-            plant.GetBodyFrameIdOrThrow(self.tip_body.index()), self.X_TC,
-            ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(camera.near + 1e-3, camera.far - 1e-3))))
+        core = RenderCameraCore(
+            "vtk", info, ClippingRange(camera.near, camera.far), RigidTransform()
+        )
+        sensor = builder.AddNamedSystem(
+            "endoscope",
+            RgbdSensor(
+                plant.GetBodyFrameIdOrThrow(self.tip_body.index()),
+                self.X_TC,
+                ColorRenderCamera(core, False),
+                DepthRenderCamera(core, DepthRange(camera.near + 1e-3, camera.far - 1e-3)),
+            ),
+        )
         builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
         builder.ExportOutput(sensor.color_image_output_port(), "color_image")
         builder.ExportOutput(sensor.label_image_output_port(), "label_image")
@@ -269,8 +324,9 @@ class TendrilScene:
         if meshcat is not None:
             from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
-            MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
-                                           MeshcatVisualizerParams(role=Role.kIllustration))
+            MeshcatVisualizer.AddToBuilder(
+                builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
+            )
         self.diagram = builder.Build()
         self.diagram.set_name("tendril_scene")
         self.context = self.diagram.CreateDefaultContext()
@@ -286,7 +342,9 @@ class TendrilScene:
     def _set(self, q):
         q = np.asarray(q, dtype=float)
         if q.shape != (2 * self.num_joints,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"q must be {2 * self.num_joints} finite joint angles [rad], got shape {q.shape}")
+            raise ValueError(
+                f"q must be {2 * self.num_joints} finite joint angles [rad], got shape {q.shape}"
+            )
         positions = np.empty_like(q)
         positions[self._order] = q
         self.plant.SetPositions(self._plant_context, positions)
@@ -314,7 +372,9 @@ class TendrilScene:
         if not self.obstacles:
             return False
         self._set(q)
-        query = self._scene_graph.get_query_output_port().Eval(self._scene_graph.GetMyContextFromRoot(self.context))
+        query = self._scene_graph.get_query_output_port().Eval(
+            self._scene_graph.GetMyContextFromRoot(self.context)
+        )
         return bool(query.HasCollisions())
 
     def tip_pose(self, q):
@@ -325,8 +385,12 @@ class TendrilScene:
     def joint_origins(self, q):
         """(num_joints + 1, 3): each element's joint, then the camera, in the world [m]."""
         self._set(q)
-        points = [self.plant.EvalBodyPoseInWorld(self._plant_context, self.plant.GetBodyByName(f"element{k}"))
-                  .translation() for k in range(self.num_joints)]
+        points = [
+            self.plant.EvalBodyPoseInWorld(
+                self._plant_context, self.plant.GetBodyByName(f"element{k}")
+            ).translation()
+            for k in range(self.num_joints)
+        ]
         return np.array(points + [self.tip_pose(q).translation()])
 
     def holding_torque(self, q):
@@ -344,4 +408,11 @@ class TendrilScene:
         self.diagram.ForcedPublish(self.context)
 
 
-__all__ = ["Box", "EndoscopeCamera", "tendril_sdf", "parse_tendril", "joint_positions", "TendrilScene"]
+__all__ = [
+    "Box",
+    "EndoscopeCamera",
+    "tendril_sdf",
+    "parse_tendril",
+    "joint_positions",
+    "TendrilScene",
+]

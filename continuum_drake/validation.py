@@ -89,8 +89,11 @@ def require_nonnegative(name, value):
 def require_int(name, value, minimum=None, maximum=None):
     """``value`` an integer (int or numpy integer; not a bool, not a float), in
     [``minimum``, ``maximum``] where given."""
-    if not is_integer(value) or (minimum is not None and value < minimum) or (
-            maximum is not None and value > maximum):
+    if (
+        not is_integer(value)
+        or (minimum is not None and value < minimum)
+        or (maximum is not None and value > maximum)
+    ):
         bound = "" if minimum is None else f" >= {minimum}"
         bound += "" if maximum is None else (" and" if bound else "") + f" <= {maximum}"
         raise ValueError(f"{name} must be an integer{bound}, got {_show(value)}")
@@ -105,14 +108,20 @@ def require_bool(name, value):
 def require_str(name, value, nonempty=False):
     """``value`` a string (non-empty if ``nonempty``)."""
     if not isinstance(value, str) or (nonempty and not value):
-        raise ValueError(f"{name} must be a {'non-empty ' if nonempty else ''}string, got {_show(value)}")
+        raise ValueError(
+            f"{name} must be a {'non-empty ' if nonempty else ''}string, got {_show(value)}"
+        )
 
 
 def require_choice(name, value, choices):
     """``value`` one of ``choices``."""
     choices = tuple(choices)
     try:
-        ok = any(value == c for c in choices if isinstance(value, (bool, np.bool_)) == isinstance(c, bool))
+        ok = any(
+            value == c
+            for c in choices
+            if isinstance(value, (bool, np.bool_)) == isinstance(c, bool)
+        )
     except (TypeError, ValueError):  # e.g. an array compared with a string
         ok = False
     if not ok:
@@ -130,7 +139,9 @@ def _items(name, value, accepted):
     """The entries of a list, tuple or 1-D array ``value``; ``ValueError`` otherwise."""
     if isinstance(value, np.ndarray):
         if value.ndim == 0:
-            raise ValueError(f"{name} must be a sequence of {accepted}, got a 0-d array {_show(value)}")
+            raise ValueError(
+                f"{name} must be a sequence of {accepted}, got a 0-d array {_show(value)}"
+            )
         return list(value)  # a 2-D array is a sequence of rows
     if isinstance(value, (str, bytes, dict, set, frozenset)) or not hasattr(value, "__iter__"):
         raise ValueError(f"{name} must be a sequence of {accepted}, got {_show(value)}")
@@ -140,7 +151,9 @@ def _items(name, value, accepted):
         raise ValueError(f"{name} must be a sequence of {accepted}, got {_show(value)}") from None
 
 
-def require_vector(name, value, size=None, condition=lambda x: True, accepted="finite numbers", min_size=0):
+def require_vector(
+    name, value, size=None, condition=lambda x: True, accepted="finite numbers", min_size=0
+):
     """``value`` a list, tuple or 1-D array of finite numbers (``size`` of them if given, at
     least ``min_size``), each satisfying ``condition``. Returns the entries as a float array."""
     items = _items(name, value, accepted)
@@ -153,7 +166,11 @@ def require_vector(name, value, size=None, condition=lambda x: True, accepted="f
         except (TypeError, ValueError, ArithmeticError):
             return False
 
-    if (size is not None and len(items) != size) or len(items) < min_size or not all(good(x) for x in items):
+    if (
+        (size is not None and len(items) != size)
+        or len(items) < min_size
+        or not all(good(x) for x in items)
+    ):
         count = "" if size is None else f"{size} "
         least = f" (at least {min_size})" if min_size and size is None else ""
         raise ValueError(f"{name} must be {count}{accepted}{least}, got {_show(value)}")
@@ -188,8 +205,13 @@ def _check_annotation(name, value, annotation):
                 errors.append(error)
         if value is None:
             raise ValueError(f"{name} must not be None")
-        raise errors[0] if len(errors) == 1 else ValueError(
-            f"{name} must be one of {tuple(getattr(m, '__name__', str(m)) for m in members)}, got {_show(value)}")
+        raise (
+            errors[0]
+            if len(errors) == 1
+            else ValueError(
+                f"{name} must be one of {tuple(getattr(m, '__name__', str(m)) for m in members)}, got {_show(value)}"
+            )
+        )
     elif origin in (list, tuple) or annotation in (list, tuple):
         args = typing.get_args(annotation)
         items = _items(name, value, "entries")

@@ -49,11 +49,14 @@ class MeshcatRobotDrawer:
             rgba = Rgba(*SECTION_COLORS[i % len(SECTION_COLORS)], 1.0)
             for j in range(self.points_per_section - 1):
                 meshcat.SetObject(f"{prefix}/section{i}/ball{j}", Sphere(r), rgba)
-            meshcat.SetObject(f"{prefix}/section{i}/tip_disk", Cylinder(1.3 * r, 0.004),
-                              Rgba(0.2, 0.2, 0.2, 1.0))
+            meshcat.SetObject(
+                f"{prefix}/section{i}/tip_disk", Cylinder(1.3 * r, 0.004), Rgba(0.2, 0.2, 0.2, 1.0)
+            )
             if frames:
                 self._add_triad(f"{prefix}/section{i}/tip_disk/triad", 4 * r)
-        meshcat.SetObject(f"{prefix}/base", Cylinder(1.5 * self.radii[0], 0.01), Rgba(0.3, 0.3, 0.3, 1.0))
+        meshcat.SetObject(
+            f"{prefix}/base", Cylinder(1.5 * self.radii[0], 0.01), Rgba(0.3, 0.3, 0.3, 1.0)
+        )
 
     def draw(self, q, time=None):
         """Place the robot at q, an (N, 3) array of (u, v, s) per section [rad, rad, m].
@@ -71,8 +74,11 @@ class MeshcatRobotDrawer:
         per = self.points_per_section - 1
         for i in range(q.shape[0]):
             for j in range(per):
-                self.meshcat.SetTransform(f"{self.prefix}/section{i}/ball{j}",
-                                          RigidTransform(points[1 + i * per + j]), **kwargs)
+                self.meshcat.SetTransform(
+                    f"{self.prefix}/section{i}/ball{j}",
+                    RigidTransform(points[1 + i * per + j]),
+                    **kwargs,
+                )
             pose = RigidTransform(RotationMatrix(tips[i][:3, :3]), tips[i][:3, 3])
             self.meshcat.SetTransform(f"{self.prefix}/section{i}/tip_disk", pose, **kwargs)
 
@@ -125,17 +131,34 @@ def plot_robot_3d(ax, q, points_per_section=30, label=None, alpha=1.0, model=Non
     if model is not None:
         q = np.asarray(q, dtype=float)
         if q.ndim != 1 or q.size not in (model.nq, 2 * model.nq):
-            raise ValueError(f"q must be the model's {model.nq} coordinates (or its state), got shape {q.shape}")
+            raise ValueError(
+                f"q must be the model's {model.nq} coordinates (or its state), got shape {q.shape}"
+            )
         if not np.all(np.isfinite(q)):
             raise ValueError("q must be finite")
-        points, per, sections = model.backbone_points(q[: model.nq]), model.segments_per_section, model.num_sections
+        points, per, sections = (
+            model.backbone_points(q[: model.nq]),
+            model.segments_per_section,
+            model.num_sections,
+        )
     else:
         q = _check_q(q)
-        points, per, sections = robot_backbone_points(q, points_per_section), points_per_section - 1, q.shape[0]
+        points, per, sections = (
+            robot_backbone_points(q, points_per_section),
+            points_per_section - 1,
+            q.shape[0],
+        )
     for i in range(sections):
-        seg = points[i * per: (i + 1) * per + 1]
-        ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=SECTION_COLORS[i % len(SECTION_COLORS)],
-                lw=3, alpha=alpha, label=label if i == 0 else None)
+        seg = points[i * per : (i + 1) * per + 1]
+        ax.plot(
+            seg[:, 0],
+            seg[:, 1],
+            seg[:, 2],
+            color=SECTION_COLORS[i % len(SECTION_COLORS)],
+            lw=3,
+            alpha=alpha,
+            label=label if i == 0 else None,
+        )
     tips = points[per::per]
     ax.scatter(tips[:, 0], tips[:, 1], tips[:, 2], color="k", s=8, alpha=alpha)
     return points
@@ -172,12 +195,23 @@ class MeshcatSegmentDrawer:
             # A hanging robot (gravity along its +z): show it hanging from a base above.
             height = sum(s.length for s in model.sections) * 1.1
             meshcat.SetTransform(prefix, RigidTransform(RollPitchYaw(np.pi, 0, 0), [0, 0, height]))
-        for b in range(model.num_bodies):  # the segments (two halves each at the midpoint placement)
-            color = SECTION_COLORS[model.segment_section[model.body_segment[b]] % len(SECTION_COLORS)]
-            meshcat.SetObject(f"{prefix}/body{b}", Cylinder(model.body_radius[b], model.body_length[b]),
-                              Rgba(*color, 1.0))
+        for b in range(
+            model.num_bodies
+        ):  # the segments (two halves each at the midpoint placement)
+            color = SECTION_COLORS[
+                model.segment_section[model.body_segment[b]] % len(SECTION_COLORS)
+            ]
+            meshcat.SetObject(
+                f"{prefix}/body{b}",
+                Cylinder(model.body_radius[b], model.body_length[b]),
+                Rgba(*color, 1.0),
+            )
         for j in range(model.num_segments):
-            meshcat.SetObject(f"{prefix}/joint{j}", Sphere(0.8 * model.segment_radius[j]), Rgba(0.2, 0.2, 0.2, 1.0))
+            meshcat.SetObject(
+                f"{prefix}/joint{j}",
+                Sphere(0.8 * model.segment_radius[j]),
+                Rgba(0.2, 0.2, 0.2, 1.0),
+            )
 
     def draw(self, q, time=None):
         from pydrake.math import RigidTransform, RotationMatrix
@@ -186,8 +220,11 @@ class MeshcatSegmentDrawer:
         q = np.asarray(q, dtype=float)
         for b, H in enumerate(self.model.body_transforms(q)):
             centre = H[:3, 3] - H[:3, 2] * (self.model.body_length[b] / 2.0)
-            self.meshcat.SetTransform(f"{self.prefix}/body{b}", RigidTransform(RotationMatrix(H[:3, :3]), centre),
-                                      **kwargs)
+            self.meshcat.SetTransform(
+                f"{self.prefix}/body{b}",
+                RigidTransform(RotationMatrix(H[:3, :3]), centre),
+                **kwargs,
+            )
         for j, position in enumerate(self.model.joint_positions(q)):
             self.meshcat.SetTransform(f"{self.prefix}/joint{j}", RigidTransform(position), **kwargs)
 
@@ -195,7 +232,9 @@ class MeshcatSegmentDrawer:
 def record_pcc_replay(meshcat, model, times, qs, path, frame_period=0.05):
     """Write a self-contained Meshcat replay of a PCC trajectory (q rows at times) to path."""
     drawer = MeshcatSegmentDrawer(meshcat, model)
-    meshcat.StartRecording(frames_per_second=1.0 / frame_period, set_visualizations_while_recording=False)
+    meshcat.StartRecording(
+        frames_per_second=1.0 / frame_period, set_visualizations_while_recording=False
+    )
     next_time = -np.inf
     for t, q in zip(times, qs):
         if t >= next_time:
@@ -218,7 +257,9 @@ def diagram_svg(diagram, max_depth=1):
     import pydot
 
     if shutil.which("dot") is None:
-        raise RuntimeError("Graphviz 'dot' is not installed: run 'apt-get install graphviz' (or 'make test' as root)")
+        raise RuntimeError(
+            "Graphviz 'dot' is not installed: run 'apt-get install graphviz' (or 'make test' as root)"
+        )
     (graph,) = pydot.graph_from_dot_data(diagram.GetGraphvizString(max_depth=max_depth))
     return graph.create_svg().decode()
 

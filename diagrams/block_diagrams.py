@@ -26,9 +26,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 def committed_diagrams():
     """{file name in diagrams/: the Diagram it draws}."""
     model = experiment_model(TABLE_3_2[3])
-    return {"teleoperation.svg": MakeTeleoperation(experiment_config("unknown_obstacle", 0.1)),
-            "pcc_step_response.svg": MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3])),
-            "search_scene.svg": TendrilScene().diagram}
+    return {
+        "teleoperation.svg": MakeTeleoperation(experiment_config("unknown_obstacle", 0.1)),
+        "pcc_step_response.svg": MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3])),
+        "search_scene.svg": TendrilScene().diagram,
+    }
 
 
 def missing_labels(diagram, svg_text):
@@ -36,8 +38,9 @@ def missing_labels(diagram, svg_text):
     systems = [system.get_name() for system in diagram.GetSystems()]
     ports = [diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())]
     ports += [diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())]
-    return ([name for name in systems if f"name={name}<" not in svg_text]
-            + [name for name in ports if f">{name}<" not in svg_text])
+    return [name for name in systems if f"name={name}<" not in svg_text] + [
+        name for name in ports if f">{name}<" not in svg_text
+    ]
 
 
 def main(argv=None):
@@ -55,7 +58,10 @@ def main(argv=None):
             save_diagram_svg(diagram, path)
             print(f"wrote {path}")
     if stale:
-        print(f"out of date: {', '.join(stale)} (run python diagrams/block_diagrams.py)", file=sys.stderr)
+        print(
+            f"out of date: {', '.join(stale)} (run python diagrams/block_diagrams.py)",
+            file=sys.stderr,
+        )
         raise SystemExit(1)
 
 

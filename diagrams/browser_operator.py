@@ -23,12 +23,24 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--experiment", choices=EXPERIMENTS, default="unknown_obstacle")
     parser.add_argument("--delay", type=float, default=0.1, help="one-way delay [s]")
-    parser.add_argument("--duration", type=float, default=120.0,
-                        help="run length [s] from when a browser opens the page")
-    parser.add_argument("--wait-timeout", type=float, default=300.0,
-                        help="how long to wait for a browser [s] (0: start at once)")
-    parser.add_argument("--meshcat-port", type=int, help="Meshcat's port (default: the first free from 7000)")
-    parser.add_argument("--summary", metavar="FILE.json", help="write the final state here (atomically)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=120.0,
+        help="run length [s] from when a browser opens the page",
+    )
+    parser.add_argument(
+        "--wait-timeout",
+        type=float,
+        default=300.0,
+        help="how long to wait for a browser [s] (0: start at once)",
+    )
+    parser.add_argument(
+        "--meshcat-port", type=int, help="Meshcat's port (default: the first free from 7000)"
+    )
+    parser.add_argument(
+        "--summary", metavar="FILE.json", help="write the final state here (atomically)"
+    )
     args = parser.parse_args(argv)
     if args.duration <= 0 or args.delay < 0:
         parser.error("--duration must be > 0 and --delay >= 0")
@@ -36,8 +48,14 @@ def main(argv=None):
         parser.error(f"the directory of {args.summary!r} does not exist")
     meshcat = start_meshcat(args.meshcat_port)
     try:
-        summary = run_browser_teleoperation(args.experiment, args.delay, args.duration, meshcat,
-                                            ready=lambda url: print(url, flush=True), wait_timeout=args.wait_timeout)
+        summary = run_browser_teleoperation(
+            args.experiment,
+            args.delay,
+            args.duration,
+            meshcat,
+            ready=lambda url: print(url, flush=True),
+            wait_timeout=args.wait_timeout,
+        )
     except TimeoutError as error:
         print(f"browser_operator: {error}", file=sys.stderr)
         sys.exit(3)

@@ -42,19 +42,25 @@ from continuum_drake.experiments.teleoperation import felt_forces, run_config  #
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 from continuum_drake.validation import validate_config  # noqa: E402
 
-LABELS = {"felt_contact_force_N": "felt force at contact [N per cable]",
-          "felt_contact_stiffness_N_per_m": "felt contact stiffness [N/m]",
-          "free_space_felt_inertia_kg_m2": "extra free-space inertia [kg m^2]",
-          "position_drift_rad": "master-slave drift, RMS [rad]",
-          "obstacle_direction_error_deg": "obstacle direction error [deg]",
-          "contact_force_fraction": "force delivered during contact"}
+LABELS = {
+    "felt_contact_force_N": "felt force at contact [N per cable]",
+    "felt_contact_stiffness_N_per_m": "felt contact stiffness [N/m]",
+    "free_space_felt_inertia_kg_m2": "extra free-space inertia [kg m^2]",
+    "position_drift_rad": "master-slave drift, RMS [rad]",
+    "obstacle_direction_error_deg": "obstacle direction error [deg]",
+    "contact_force_fraction": "force delivered during contact",
+}
 COLORS = {"direct": "tab:blue", "wave": "tab:orange", "model_mediated": "tab:green"}
 
 
 def _format(value):
     if isinstance(value, bool):
         return "yes" if value else "NO"
-    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.3g}"
+    return (
+        "n/a"
+        if value is None or (isinstance(value, float) and math.isnan(value))
+        else f"{value:.3g}"
+    )
 
 
 def run_cases(settings, say):
@@ -63,8 +69,10 @@ def run_cases(settings, say):
     for k, (channel, delay, jitter) in enumerate(cases):
         metrics, _ = run_channel_case(settings, channel, delay, jitter)
         rows.append({"channel": channel, "delay_s": delay, "jitter_s": jitter, **metrics})
-        say(f"[{k + 1}/{len(cases)}] {channel:15s} delay {delay:g} s jitter {jitter:g} s: "
-            + ", ".join(f"{m} {_format(metrics[m])}" for m in METRICS))
+        say(
+            f"[{k + 1}/{len(cases)}] {channel:15s} delay {delay:g} s jitter {jitter:g} s: "
+            + ", ".join(f"{m} {_format(metrics[m])}" for m in METRICS)
+        )
     return rows
 
 
@@ -78,8 +86,14 @@ def plot_metrics(rows, settings):
                     continue
                 values = [r[metric] if r[metric] == r[metric] else np.nan for r in selected]
                 label = f"{channel}" + (f", {1e3 * jitter:g} ms jitter" if jitter else "")
-                ax.plot([r["delay_s"] for r in selected], values, style, color=COLORS[channel], label=label,
-                        alpha=1.0 if jitter == 0 else 0.6)
+                ax.plot(
+                    [r["delay_s"] for r in selected],
+                    values,
+                    style,
+                    color=COLORS[channel],
+                    label=label,
+                    alpha=1.0 if jitter == 0 else 0.6,
+                )
         ax.set_xscale("log")
         if metric == "felt_contact_stiffness_N_per_m":
             ax.set_yscale("symlog", linthresh=10)
@@ -87,7 +101,9 @@ def plot_metrics(rows, settings):
         ax.set_title(LABELS[metric], fontsize=9)
         ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle("Experiment 3 (unknown plane) over a delayed link: direct, wave and model-mediated channels")
+    fig.suptitle(
+        "Experiment 3 (unknown plane) over a delayed link: direct, wave and model-mediated channels"
+    )
     fig.tight_layout()
     return fig
 
@@ -100,20 +116,41 @@ def run_failures(settings, say):
         change = settings.change_time
         recovery, error = felt_model_recovery(result, change)
         runs = [r for r in wrong_feel_runs(result) if r[0] >= change]
-        results[failure] = {"recovery_s": recovery, "transient_force_error_N": error, "wrong_runs_after_change": runs,
-                            "obstacle_direction_error_deg": result.summary.get("obstacle_direction_error_deg")}
-        say(f"{failure}: felt model right again {recovery:.2f} s after the change, transient force error "
-            f"{error:.2f} N per cable")
+        results[failure] = {
+            "recovery_s": recovery,
+            "transient_force_error_N": error,
+            "wrong_runs_after_change": runs,
+            "obstacle_direction_error_deg": result.summary.get("obstacle_direction_error_deg"),
+        }
+        say(
+            f"{failure}: felt model right again {recovery:.2f} s after the change, transient force error "
+            f"{error:.2f} N per cable"
+        )
         t = result.times
-        ax.plot(t, felt_forces(result).max(axis=1), color="tab:green", label="largest felt cable force [N]")
-        ax.fill_between(t, 0, 8 * contact_mask(result), color="0.85", label="slave touches (paired in time)")
-        ax.plot(t, 8 * result.signals["rendered_model"][:, 0], ":", color="k", label="rendered model weight (x 8)")
+        ax.plot(
+            t,
+            felt_forces(result).max(axis=1),
+            color="tab:green",
+            label="largest felt cable force [N]",
+        )
+        ax.fill_between(
+            t, 0, 8 * contact_mask(result), color="0.85", label="slave touches (paired in time)"
+        )
+        ax.plot(
+            t,
+            8 * result.signals["rendered_model"][:, 0],
+            ":",
+            color="k",
+            label="rendered model weight (x 8)",
+        )
         for start, end, _ in runs:
             ax.axvspan(start, end, color="tab:red", alpha=0.2)
         ax.axvline(change, color="tab:red", lw=1)
-        ax.set_title(f"{failure.replace('_', ' ')} at {change:g} s ({settings.failure_delay:g} s delay): "
-                     f"right again after {recovery:.1f} s, transient error {error:.1f} N (red: felt wrongly)",
-                     fontsize=9)
+        ax.set_title(
+            f"{failure.replace('_', ' ')} at {change:g} s ({settings.failure_delay:g} s delay): "
+            f"right again after {recovery:.1f} s, transient error {error:.1f} N (red: felt wrongly)",
+            fontsize=9,
+        )
         ax.set_ylabel("N")
         ax.legend(fontsize=7, loc="upper left")
         ax.grid(alpha=0.3)
@@ -139,19 +176,39 @@ def main(argv=None):
     writer.writerows(rows)
     write_text_atomic(os.path.join(args.out, "channels.csv"), text.getvalue())
     table = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    table += ["| " + " | ".join(_format(r[c]) if c not in ("channel",) else r[c] for c in columns) + " |" for r in rows]
+    table += [
+        "| " + " | ".join(_format(r[c]) if c not in ("channel",) else r[c] for c in columns) + " |"
+        for r in rows
+    ]
     write_text_atomic(os.path.join(args.out, "channels.md"), "\n".join(table) + "\n")
     print("\n".join(table))
-    save_figure_atomic(plot_metrics(rows, settings), os.path.join(args.out, "channels.png"), dpi=110)
+    save_figure_atomic(
+        plot_metrics(rows, settings), os.path.join(args.out, "channels.png"), dpi=110
+    )
     fig, failures = run_failures(settings, print)
     save_figure_atomic(fig, os.path.join(args.out, "failures.png"), dpi=110)
-    stability = update_stability(settings, lambda done, total, row: print(
-        f"update stability [{done}/{total}] delay {row['delay_s']:g} s, gain {row['update_gain_rad_per_s']:g} rad/s, "
-        f"rate {row['update_rate_Hz']:g} Hz: stable {row['stable']}, chatter {row['chatter_N']:.3f} N, "
-        f"direction error {row['obstacle_direction_error_deg']:.1f} deg"))
-    summary = {"quick": settings.quick, "cases": rows, "failures": failures, "update_stability": stability}
-    write_text_atomic(os.path.join(args.out, "summary.json"),
-                      json.dumps(summary, indent=2, default=lambda x: None if isinstance(x, float) and math.isnan(x) else x))
+    stability = update_stability(
+        settings,
+        lambda done, total, row: print(
+            f"update stability [{done}/{total}] delay {row['delay_s']:g} s, gain {row['update_gain_rad_per_s']:g} rad/s, "
+            f"rate {row['update_rate_Hz']:g} Hz: stable {row['stable']}, chatter {row['chatter_N']:.3f} N, "
+            f"direction error {row['obstacle_direction_error_deg']:.1f} deg"
+        ),
+    )
+    summary = {
+        "quick": settings.quick,
+        "cases": rows,
+        "failures": failures,
+        "update_stability": stability,
+    }
+    write_text_atomic(
+        os.path.join(args.out, "summary.json"),
+        json.dumps(
+            summary,
+            indent=2,
+            default=lambda x: None if isinstance(x, float) and math.isnan(x) else x,
+        ),
+    )
     finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
     plt.close("all")
     return summary

@@ -33,7 +33,12 @@ from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noq
 
 def stage_progress(stage, done, total):
     """One line per stage on stderr, updated in place."""
-    print(f"\r  {stage}: {done}/{total}", end="\n" if done >= total else "", file=sys.stderr, flush=True)
+    print(
+        f"\r  {stage}: {done}/{total}",
+        end="\n" if done >= total else "",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def plot_map(x, y, rho, xlabel, ylabel, title, path, xlog=True):
@@ -58,7 +63,10 @@ def plot_critical_delay(gains, critical_delay, path):
     ax.set_xscale("log")
     ax.set_xlabel("C_e [N/m]")
     ax.set_ylabel("critical one-way delay [s]")
-    ax.set_title("Smallest unstable delay per gain (none plotted: stable over the whole delay range)", fontsize=10)
+    ax.set_title(
+        "Smallest unstable delay per gain (none plotted: stable over the whole delay range)",
+        fontsize=10,
+    )
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
@@ -73,8 +81,11 @@ def plot_mismatch(grid, check, path):
     ax.set_xlabel("initial state block")
     ax.set_ylabel("state block after the ticks")
     fig.colorbar(image, ax=ax, label="log10 relative mismatch [-]")
-    ax.set_title(f"Assembled model vs AutoDiffXd of the whole diagram\n{check['ticks']} ticks at "
-                 f"{check['one_way_delay_s']:g} s, C_e {check['C_e']:g} N/m", fontsize=9)
+    ax.set_title(
+        f"Assembled model vs AutoDiffXd of the whole diagram\n{check['ticks']} ticks at "
+        f"{check['one_way_delay_s']:g} s, C_e {check['C_e']:g} N/m",
+        fontsize=9,
+    )
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
@@ -86,8 +97,11 @@ def plot_validation(checks, traces, path):
         ax.semilogy(t, nonlinear, label="nonlinear diagram")
         ax.semilogy(t, linear, "--", label="linear model")
         ax.axvspan(*c["window_s"], color="0.9", label="fit window")
-        ax.set_title(f"{c['label']}: C_e {c['C_e']:g} N/m, sigma {c['sigma_linear']:+.2f} vs "
-                     f"{c['envelope_rate_nonlinear']:+.2f} 1/s", fontsize=9)
+        ax.set_title(
+            f"{c['label']}: C_e {c['C_e']:g} N/m, sigma {c['sigma_linear']:+.2f} vs "
+            f"{c['envelope_rate_nonlinear']:+.2f} 1/s",
+            fontsize=9,
+        )
         ax.set_xlabel("time [s]")
     axes[0][0].set_ylabel("largest master deviation [rad or m]")
     axes[0][0].legend(fontsize=8)
@@ -102,7 +116,9 @@ def plot_wave_energy(cases, traces, path):
         ax.plot(t, energy, label=case["label"])
     ax.set_xlabel("time [s]")
     ax.set_ylabel("observed energy E [J]")
-    ax.set_title(f"Wave channel (b = {WaveParams().b:g} N s/m per cable) with passivity control", fontsize=10)
+    ax.set_title(
+        f"Wave channel (b = {WaveParams().b:g} N s/m per cable) with passivity control", fontsize=10
+    )
     ax.legend(fontsize=8, title="one-way delay")
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -113,51 +129,94 @@ def plot_wave_energy(cases, traces, path):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "delay_stability"))
-    parser.add_argument("--executor", default="in-process",
-                        help="where the map points run: in-process, processes[:N] (local workers) or a Dask "
-                             "scheduler address such as tcp://host:8786 (default in-process)")
+    parser.add_argument(
+        "--executor",
+        default="in-process",
+        help="where the map points run: in-process, processes[:N] (local workers) or a Dask "
+        "scheduler address such as tcp://host:8786 (default in-process)",
+    )
     args = parser.parse_args(argv)
     study = settings_from(args, DelayStabilityStudy, DelayStabilityStudy.quick_study)
     try:
         executor = make_executor(args.executor)
     except (ValueError, OSError) as error:
         parser.error(f"--executor: {error}")
-    print("delay-stability study (maps, largest stable gain, AutoDiffXd check"
-          + (", validation, wave channel)" if study.validation or study.wave_cases else ")"), file=sys.stderr)
+    print(
+        "delay-stability study (maps, largest stable gain, AutoDiffXd check"
+        + (", validation, wave channel)" if study.validation or study.wave_cases else ")"),
+        file=sys.stderr,
+    )
     try:
         results, plots = run_study(study, stage_progress, executor)
     finally:
         executor.close()
     out = args.out
-    plot_map(plots["gains"], plots["delays"], plots["rho_delay"], "C_e [N/m]", "one-way delay [s]",
-             "Direct force reflection, 2.5 kHz haptic / 26 Hz link", os.path.join(out, "map_delay_Ce.png"))
-    plot_map(plots["gains"], plots["rates"], plots["rho_rate"], "C_e [N/m]", "C_de [N s/m]", "At 0.1 s one-way delay",
-             os.path.join(out, "map_Ce_Cde.png"))
-    plot_critical_delay(plots["gains"], plots["critical_delay"], os.path.join(out, "critical_delay.png"))
-    plot_mismatch(plots["mismatch"], results["autodiff_check"], os.path.join(out, "autodiff_check.png"))
+    plot_map(
+        plots["gains"],
+        plots["delays"],
+        plots["rho_delay"],
+        "C_e [N/m]",
+        "one-way delay [s]",
+        "Direct force reflection, 2.5 kHz haptic / 26 Hz link",
+        os.path.join(out, "map_delay_Ce.png"),
+    )
+    plot_map(
+        plots["gains"],
+        plots["rates"],
+        plots["rho_rate"],
+        "C_e [N/m]",
+        "C_de [N s/m]",
+        "At 0.1 s one-way delay",
+        os.path.join(out, "map_Ce_Cde.png"),
+    )
+    plot_critical_delay(
+        plots["gains"], plots["critical_delay"], os.path.join(out, "critical_delay.png")
+    )
+    plot_mismatch(
+        plots["mismatch"], results["autodiff_check"], os.path.join(out, "autodiff_check.png")
+    )
     if "validation" in plots:
-        plot_validation(results["validation"], plots["validation"], os.path.join(out, "validation.png"))
+        plot_validation(
+            results["validation"], plots["validation"], os.path.join(out, "validation.png")
+        )
     if "wave" in plots:
         plot_wave_energy(results["wave"], plots["wave"], os.path.join(out, "wave_energy.png"))
     write_text_atomic(os.path.join(out, "results.json"), json.dumps(results, indent=2) + "\n")
     finish_run(out, study.quick, argv if argv is not None else sys.argv[1:], study)
     largest = results["largest_stable_C_e_at_0.1s"]
-    print(f"largest C_e stable at 0.1 s one-way delay: {largest:.0f} N/m" if largest else "no crossing found")
+    print(
+        f"largest C_e stable at 0.1 s one-way delay: {largest:.0f} N/m"
+        if largest
+        else "no crossing found"
+    )
     if results["max_length_at_that_C_e"]:
-        forces = {k: np.round(v["final_distal_forces_N"], 2).tolist() for k, v in results["max_length_at_that_C_e"].items()}
-        print(f"experiment 1 with the slave at that C_e and 0.1 s: final distal cable forces {forces} N")
+        forces = {
+            k: np.round(v["final_distal_forces_N"], 2).tolist()
+            for k, v in results["max_length_at_that_C_e"].items()
+        }
+        print(
+            f"experiment 1 with the slave at that C_e and 0.1 s: final distal cable forces {forces} N"
+        )
     check = results["autodiff_check"]
-    print(f"assembled linear model vs AutoDiffXd Jacobian of the whole diagram ({check['ticks']} ticks): "
-          f"largest relative mismatch {check['max_relative_mismatch']:.1e}")
+    print(
+        f"assembled linear model vs AutoDiffXd Jacobian of the whole diagram ({check['ticks']} ticks): "
+        f"largest relative mismatch {check['max_relative_mismatch']:.1e}"
+    )
     for c in results.get("validation", []):
-        print(f"  {c['label']:<17} sigma linear {c['sigma_linear']:+.3f} 1/s, nonlinear {c['envelope_rate_nonlinear']:+.3f} 1/s")
+        print(
+            f"  {c['label']:<17} sigma linear {c['sigma_linear']:+.3f} 1/s, nonlinear {c['envelope_rate_nonlinear']:+.3f} 1/s"
+        )
     for c in results.get("wave", []):
-        print(f"  wave {c['label']:<22} stable {c['stable']}, min energy {c['min_observed_energy_J']:.2e} J, "
-              f"felt mass {c['felt_mass_kg']:.0f} kg, contact stiffness {c['felt_stiffness_N_per_m']:.0f} N/m, "
-              f"drift {c['position_drift_rad']:.3f} rad, obstacle direction error {c['obstacle_direction_error_deg']:.1f} deg")
+        print(
+            f"  wave {c['label']:<22} stable {c['stable']}, min energy {c['min_observed_energy_J']:.2e} J, "
+            f"felt mass {c['felt_mass_kg']:.0f} kg, contact stiffness {c['felt_stiffness_N_per_m']:.0f} N/m, "
+            f"drift {c['position_drift_rad']:.3f} rad, obstacle direction error {c['obstacle_direction_error_deg']:.1f} deg"
+        )
     walls = results["passive_wall_stiffness"]
-    print(f"passive wall stiffness: {walls['local_2500Hz_N_per_m']:.0f} N/m locally, "
-          f"{walls['over_link_26Hz_N_per_m']:.0f} N/m over the link")
+    print(
+        f"passive wall stiffness: {walls['local_2500Hz_N_per_m']:.0f} N/m locally, "
+        f"{walls['over_link_26Hz_N_per_m']:.0f} N/m over the link"
+    )
     print(f"wrote {out}/ in {results['wall_time_s']:.0f} s")
 
 

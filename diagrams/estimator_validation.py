@@ -48,7 +48,12 @@ def plot_errors(run, path):
     width = 0.38
     for m_index, method in enumerate(METHODS):
         worst = [run.worst_error(name, method) for name in names]
-        ax.bar(np.arange(len(names)) + (m_index - 0.5) * width, np.maximum(worst, 1e-16), width, label=method)
+        ax.bar(
+            np.arange(len(names)) + (m_index - 0.5) * width,
+            np.maximum(worst, 1e-16),
+            width,
+            label=method,
+        )
     ax.set_yscale("log")
     ax.set_xticks(np.arange(len(names)))
     ax.set_xticklabels(names, rotation=30, ha="right", fontsize=8)
@@ -86,15 +91,20 @@ def main(argv=None):
     except ValueError as error:
         parser.error(str(error))
 
-    run = run_estimator_validation(settings, progress=lambda m: print(m, file=sys.stderr, flush=True),
-                                   simulation_progress=ProgressPrinter)
+    run = run_estimator_validation(
+        settings,
+        progress=lambda m: print(m, file=sys.stderr, flush=True),
+        simulation_progress=ProgressPrinter,
+    )
     os.makedirs(args.out, exist_ok=True)
     write_text_atomic(os.path.join(args.out, "errors.csv"), errors_csv(run.rows))
     plot_errors(run, os.path.join(args.out, "errors.png"))
     plot_dynamic(run, os.path.join(args.out, "dynamic.png"))
     finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
 
-    print(f"{'category':<24} {'case':<32} {'method':<11} {'worst error [rad]':>17} {'estimate [us]':>13}")
+    print(
+        f"{'category':<24} {'case':<32} {'method':<11} {'worst error [rad]':>17} {'estimate [us]':>13}"
+    )
     for category, name, method, worst, micros in run.summary():
         micros_text = "-" if name == DYNAMIC_CASE else f"{micros:.0f}"
         print(f"{category:<24} {name:<32} {method:<11} {worst:17.2e} {micros_text:>13}")

@@ -46,9 +46,15 @@ def plot_shapes(shapes, path):
         ax.set_zlabel("z [m]")
     for ax in fig.axes:
         set_axes_equal(ax, np.vstack(all_points))
-    names = ("proximal", "middle", "distal") if len(OCTARM) == 3 else [f"section {i + 1}" for i in range(len(OCTARM))]
-    handles = [Line2D([], [], color=SECTION_COLORS[i % len(SECTION_COLORS)], lw=3, label=f"{name} section")
-               for i, name in enumerate(names)]
+    names = (
+        ("proximal", "middle", "distal")
+        if len(OCTARM) == 3
+        else [f"section {i + 1}" for i in range(len(OCTARM))]
+    )
+    handles = [
+        Line2D([], [], color=SECTION_COLORS[i % len(SECTION_COLORS)], lw=3, label=f"{name} section")
+        for i, name in enumerate(names)
+    ]
     handles.append(Line2D([], [], color="k", marker="o", ls="", ms=4, label="section tip"))
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
@@ -84,8 +90,10 @@ def main(argv=None):
     finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
 
     width = max(20, max(len(name) for name in shapes) + 1)
-    print(f"{'shape':<{width}} {'tip x [m]':>9} {'tip y [m]':>9} {'tip z [m]':>9}   "
-          "tendon lengths of the tip section [m]")
+    print(
+        f"{'shape':<{width}} {'tip x [m]':>9} {'tip y [m]':>9} {'tip z [m]':>9}   "
+        "tendon lengths of the tip section [m]"
+    )
     for name, q in shapes.items():
         tip = section_transforms(q)[-1][:3, 3]
         tip = np.where(np.abs(tip) < 5e-5, 0.0, tip)  # no "-0.0000"

@@ -42,14 +42,18 @@ def plot_run(run, path):
     axes[0].legend(fontsize=8)
     for k, name in enumerate("xyz"):
         axes[1].plot(run.times, run.tip[:, k], label=name)
-    axes[1].step(run.times, run.goal_index / len(g) * 0.2 - 0.9, label="goal index (scaled)", color="0.5")
+    axes[1].step(
+        run.times, run.goal_index / len(g) * 0.2 - 0.9, label="goal index (scaled)", color="0.5"
+    )
     axes[1].set_xlabel("time [s]")
     axes[1].set_ylabel("tip (camera frame) [m]")
     axes[1].legend(fontsize=8)
     s = run.summary
     after = "-" if s["time_after_first_goal_s"] is None else f"{s['time_after_first_goal_s']:.0f}"
-    fig.suptitle(f"KMF {run.mapping}: {s['goals_reached']}/{s['goals']} goals, "
-                 f"{after} s after the first, {s['explorations']} explorations")
+    fig.suptitle(
+        f"KMF {run.mapping}: {s['goals_reached']}/{s['goals']} goals, "
+        f"{after} s after the first, {s['explorations']} explorations"
+    )
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=100)
     plt.close(fig)
@@ -58,10 +62,15 @@ def plot_run(run, path):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "kmf"))
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per case (default: the study's, 5)")
-    parser.add_argument("--executor", default="in-process",
-                        help="where the runs go: in-process, processes[:N] (local workers) or a Dask scheduler "
-                             "address such as tcp://host:8786 (default in-process)")
+    parser.add_argument(
+        "--seeds", type=int, default=None, help="seeds per case (default: the study's, 5)"
+    )
+    parser.add_argument(
+        "--executor",
+        default="in-process",
+        help="where the runs go: in-process, processes[:N] (local workers) or a Dask scheduler "
+        "address such as tcp://host:8786 (default in-process)",
+    )
     args = parser.parse_args(argv)
     study = settings_from(args, KmfStudy, KmfStudy.quick_study)
     if args.seeds is not None:
@@ -75,8 +84,13 @@ def main(argv=None):
     total = len(list(study.configs()))
     print(f"{total} KMF runs on {executor.name}", file=sys.stderr, flush=True)
     try:
-        rows, runs, failed = run_kmf_study(study, executor, progress=lambda done, total: print(
-            f"  {done}/{total} runs finished", file=sys.stderr, flush=True))
+        rows, runs, failed = run_kmf_study(
+            study,
+            executor,
+            progress=lambda done, total: print(
+                f"  {done}/{total} runs finished", file=sys.stderr, flush=True
+            ),
+        )
     finally:
         executor.close()
     for failure in failed:
@@ -87,7 +101,13 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     for row, run in zip(rows, runs):
         if row["seed"] == 0:
-            plot_run(run, os.path.join(args.out, f"{row['mapping']}_{row['path']}{'_leak' if row['leak_Pa'] else ''}.png"))
+            plot_run(
+                run,
+                os.path.join(
+                    args.out,
+                    f"{row['mapping']}_{row['path']}{'_leak' if row['leak_Pa'] else ''}.png",
+                ),
+            )
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
     writer.writeheader()
@@ -99,7 +119,9 @@ def main(argv=None):
     print(table, end="")
     print(f"wrote {args.out}/results.csv, results.md, run.json and figures")
     if failed:
-        raise SystemExit(f"{len(failed)} of {total} KMF runs failed (listed above); the tables hold the others")
+        raise SystemExit(
+            f"{len(failed)} of {total} KMF runs failed (listed above); the tables hold the others"
+        )
 
 
 if __name__ == "__main__":

@@ -53,8 +53,10 @@ def plot_joints(experiment, model, t, q, path):
         ax.legend(ncol=2, fontsize=8, title="joint (-: u, --: v)", title_fontsize=8)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("joint angle [rad]")
-    fig.suptitle(f"Experiment {experiment.number}: {experiment.name}"
-                 + (f" (damping x{experiment.damping_scale:g})" if experiment.damping_scale != 1 else ""))
+    fig.suptitle(
+        f"Experiment {experiment.number}: {experiment.name}"
+        + (f" (damping x{experiment.damping_scale:g})" if experiment.damping_scale != 1 else "")
+    )
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
@@ -70,9 +72,17 @@ def plot_backbone(experiment, model, t, q, path):
         alpha = 0.3 + 0.7 * k / (len(snapshots) - 1)
         n = model.segments_per_section
         for i in range(model.num_sections):
-            seg = points[i * n: (i + 1) * n + 1]
-            ax.plot(seg[:, 0], seg[:, 1], -seg[:, 2], "o-", color=SECTION_COLORS[i], alpha=alpha, ms=3,
-                    label=f"t = {ts:.1f} s" if i == 0 else None)
+            seg = points[i * n : (i + 1) * n + 1]
+            ax.plot(
+                seg[:, 0],
+                seg[:, 1],
+                -seg[:, 2],
+                "o-",
+                color=SECTION_COLORS[i],
+                alpha=alpha,
+                ms=3,
+                label=f"t = {ts:.1f} s" if i == 0 else None,
+            )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("-z (up) [m]")
@@ -91,7 +101,9 @@ def steady_state_csv(run):
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(["joint", "q_final_rad", "tau_final_Nm", "static_residual_Nm"])
-    for label, qi, ti, ri in zip(joint_labels(run.model), run.q[-1], run.tau_final, run.static_residual):
+    for label, qi, ti, ri in zip(
+        joint_labels(run.model), run.q[-1], run.tau_final, run.static_residual
+    ):
         writer.writerow([label, f"{qi:.9f}", f"{ti:.6f}", f"{ri:.3e}"])
     return buffer.getvalue()
 
@@ -118,12 +130,20 @@ def select_settings(parser, args):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "pcc"))
-    parser.add_argument("--duration", type=float, help="simulated seconds per experiment (overrides the settings)")
-    parser.add_argument("--only", nargs="+", metavar="SLUG",
-                        help="experiment slugs, e.g. exp1 exp5_damped (overrides the settings)")
+    parser.add_argument(
+        "--duration", type=float, help="simulated seconds per experiment (overrides the settings)"
+    )
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        metavar="SLUG",
+        help="experiment slugs, e.g. exp1 exp5_damped (overrides the settings)",
+    )
     parser.add_argument("--no-html", action="store_true", help="skip the Meshcat replays")
-    parser.add_argument("--svg", help="where to write the block diagram (default <out>/pcc_step_response.svg; "
-                                      "'' to skip)")
+    parser.add_argument(
+        "--svg",
+        help="where to write the block diagram (default <out>/pcc_step_response.svg; '' to skip)",
+    )
     args = parser.parse_args(argv)
     settings = select_settings(parser, args)
     svg = os.path.join(args.out, "pcc_step_response.svg") if args.svg is None else args.svg
@@ -133,14 +153,22 @@ def main(argv=None):
         from continuum_drake.visualization import save_diagram_svg
 
         try:
-            save_diagram_svg(study_diagram(settings), svg, max_depth=2)  # the torque source and plant inside
+            save_diagram_svg(
+                study_diagram(settings), svg, max_depth=2
+            )  # the torque source and plant inside
         except RuntimeError as e:
             print(f"block diagram skipped: {e}", file=sys.stderr)
     config = settings.simulator
-    print(f"integrator: {config.integration_scheme}, accuracy {config.accuracy:g}, "
-          f"max step {config.max_step_size:g} s", file=sys.stderr)
-    runs = run_pcc_step_study(settings, progress=lambda m: print(m, file=sys.stderr, flush=True),
-                              simulation_progress=ProgressPrinter)
+    print(
+        f"integrator: {config.integration_scheme}, accuracy {config.accuracy:g}, "
+        f"max step {config.max_step_size:g} s",
+        file=sys.stderr,
+    )
+    runs = run_pcc_step_study(
+        settings,
+        progress=lambda m: print(m, file=sys.stderr, flush=True),
+        simulation_progress=ProgressPrinter,
+    )
     meshcat = None if args.no_html else offline_meshcat()
     for run in runs:
         base = os.path.join(args.out, run.experiment.slug)
@@ -151,12 +179,19 @@ def main(argv=None):
             record_pcc_replay(meshcat, run.model, run.times, run.q, base + ".html")
     finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
 
-    print(f"{'experiment':<12} {'name':<30} {'RTF [x]':>8} {'|E+G-tau| [N m]':>16}  final section bends (u, v) [rad]")
+    print(
+        f"{'experiment':<12} {'name':<30} {'RTF [x]':>8} {'|E+G-tau| [N m]':>16}  final section bends (u, v) [rad]"
+    )
     for run in runs:
         bend_text = "  ".join(f"({u:+.3f}, {v:+.3f})" for u, v in run.final_bends())
-        print(f"{run.experiment.slug:<12} {run.experiment.name:<30} {run.stats['real_time_factor']:8.1f} "
-              f"{run.max_residual:16.1e}  {bend_text}")
-    print(f"wrote {len(runs)} experiments under {args.out}" + ("" if not svg else f" (block diagram {svg})"))
+        print(
+            f"{run.experiment.slug:<12} {run.experiment.name:<30} {run.stats['real_time_factor']:8.1f} "
+            f"{run.max_residual:16.1e}  {bend_text}"
+        )
+    print(
+        f"wrote {len(runs)} experiments under {args.out}"
+        + ("" if not svg else f" (block diagram {svg})")
+    )
 
 
 if __name__ == "__main__":

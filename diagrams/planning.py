@@ -23,13 +23,31 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from continuum_drake.experiments.planning_study import PlanningStudy, plan_figure_case, run_planning_study  # noqa: E402
+from continuum_drake.experiments.planning_study import (  # noqa: E402
+    PlanningStudy,
+    plan_figure_case,
+    run_planning_study,
+)
 from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
-from continuum_drake.visualization import offline_meshcat, plot_robot_3d, record_pcc_replay, set_axes_equal  # noqa: E402
+from continuum_drake.visualization import (  # noqa: E402
+    offline_meshcat,
+    plot_robot_3d,
+    record_pcc_replay,
+    set_axes_equal,
+)
 
-COLUMNS = ("planner", "pair", "success", "planning_time_ms", "path_length", "waypoints", "tracking_error",
-           "clearance_m", "executed_free")
+COLUMNS = (
+    "planner",
+    "pair",
+    "success",
+    "planning_time_ms",
+    "path_length",
+    "waypoints",
+    "tracking_error",
+    "clearance_m",
+    "executed_free",
+)
 
 
 def draw_obstacle(ax, obstacle, color="tab:red"):
@@ -38,10 +56,23 @@ def draw_obstacle(ax, obstacle, color="tab:red"):
     if obstacle.shape == "sphere":
         u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(0, np.pi, 12))
         r = obstacle.size[0]
-        ax.plot_surface(c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v), c[2] + r * np.cos(v),
-                        color=color, alpha=0.35, linewidth=0)
+        ax.plot_surface(
+            c[0] + r * np.cos(u) * np.sin(v),
+            c[1] + r * np.sin(u) * np.sin(v),
+            c[2] + r * np.cos(v),
+            color=color,
+            alpha=0.35,
+            linewidth=0,
+        )
         return
-    half = np.asarray(obstacle.size if obstacle.shape == "box" else [obstacle.size[0]] * 2 + [obstacle.size[1]]) / 2
+    half = (
+        np.asarray(
+            obstacle.size
+            if obstacle.shape == "box"
+            else [obstacle.size[0]] * 2 + [obstacle.size[1]]
+        )
+        / 2
+    )
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half + c
     for a in range(8):
         for b in range(a + 1, 8):
@@ -59,23 +90,36 @@ def plot_figure_case(scene, path, trajectory, run, filename):
     points = []
     for k, index in enumerate(samples):
         label = "start" if k == 0 else ("goal" if k == len(samples) - 1 else None)
-        points.append(plot_robot_3d(ax, run.q[index], model=model, alpha=0.25 + 0.75 * (k in (0, len(samples) - 1)),
-                                    label=label))
+        points.append(
+            plot_robot_3d(
+                ax,
+                run.q[index],
+                model=model,
+                alpha=0.25 + 0.75 * (k in (0, len(samples) - 1)),
+                label=label,
+            )
+        )
     tips = np.array([model.tip_position(q) for q in run.q])
     ax.plot(tips[:, 0], tips[:, 1], tips[:, 2], "k--", lw=1, label="executed tip path")
     set_axes_equal(ax, np.vstack(points + [tips]))
-    ax.set_title(f"{path.planner} in section space: {len(path.waypoints)} waypoints after shortcutting")
+    ax.set_title(
+        f"{path.planner} in section space: {len(path.waypoints)} waypoints after shortcutting"
+    )
     ax.legend(loc="upper left", fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2)
     bends = np.array([model.section_bends(q) for q in run.q])
     desired = np.array([model.section_bends(q) for q in run.q_desired])
     for i in range(model.num_sections):
         for axis, style in ((0, "-"), (1, "--")):
-            line, = ax2.plot(run.times, bends[:, i, axis], style, label=f"section {i + 1} {'UV'[axis]} executed")
+            (line,) = ax2.plot(
+                run.times, bends[:, i, axis], style, label=f"section {i + 1} {'UV'[axis]} executed"
+            )
             ax2.plot(run.times, desired[:, i, axis], ":", color=line.get_color(), lw=1)
     ax2.set_xlabel("time [s]")
     ax2.set_ylabel("section bend [rad] (dotted: planned)")
-    ax2.set_title(f"tracking error <= {run.tracking_error:.3f}, clearance >= {1e3 * run.min_clearance:.1f} mm")
+    ax2.set_title(
+        f"tracking error <= {run.tracking_error:.3f}, clearance >= {1e3 * run.min_clearance:.1f} mm"
+    )
     ax2.legend(fontsize=7, ncol=2)
     ax2.grid(alpha=0.3)
     fig.tight_layout()
@@ -91,14 +135,19 @@ def write_replay(scene, run, filename):
         from pydrake.math import RigidTransform
 
         meshcat.SetObject(f"pcc/obstacle{i}", obstacle.geometry(), Rgba(0.8, 0.3, 0.2, 0.6))
-        meshcat.SetTransform(f"pcc/obstacle{i}", RigidTransform(np.asarray(obstacle.position, dtype=float)))
+        meshcat.SetTransform(
+            f"pcc/obstacle{i}", RigidTransform(np.asarray(obstacle.position, dtype=float))
+        )
     record_pcc_replay(meshcat, scene.model, run.times, run.q, filename)
 
 
 def plot_planners(summary, rows, filename):
     planners = list(summary)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    times = [[r["planning_time_ms"] for r in rows if r["planner"] == p and r["success"]] for p in planners]
+    times = [
+        [r["planning_time_ms"] for r in rows if r["planner"] == p and r["success"]]
+        for p in planners
+    ]
     axes[0].boxplot([t if t else [math.nan] for t in times], showfliers=True)
     axes[0].set_xticks(range(1, len(planners) + 1))
     axes[0].set_xticklabels(planners)
@@ -138,19 +187,27 @@ def main(argv=None):
     scene, path, trajectory, run = plan_figure_case(study)
     plot_figure_case(scene, path, trajectory, run, os.path.join(args.out, "figure.png"))
     write_replay(scene, run, os.path.join(args.out, "replay.html"))
-    rows, summary = run_planning_study(study, progress=lambda line: print(f"  {line}", file=sys.stderr, flush=True))
+    rows, summary = run_planning_study(
+        study, progress=lambda line: print(f"  {line}", file=sys.stderr, flush=True)
+    )
     write_text_atomic(os.path.join(args.out, "planners.csv"), rows_csv(rows))
     plot_planners(summary, rows, os.path.join(args.out, "planners.png"))
     finish_run(args.out, study.quick, argv if argv is not None else sys.argv[1:], study)
-    print(f"Fig. 2.14 case: {path.planner} {1e3 * path.planning_time:.1f} ms, {len(path.waypoints)} waypoints, "
-          f"executed in {trajectory.end_time():.2f} s, tracking error {run.tracking_error:.3f}, "
-          f"clearance {1e3 * run.min_clearance:.1f} mm, collision free: {run.collision_free}")
-    print(f"{'planner':<11} {'success':>8} {'median time [ms]':>17} {'median length':>14} {'max tracking':>13} "
-          f"{'min clearance [mm]':>19} {'executed free':>14}")
+    print(
+        f"Fig. 2.14 case: {path.planner} {1e3 * path.planning_time:.1f} ms, {len(path.waypoints)} waypoints, "
+        f"executed in {trajectory.end_time():.2f} s, tracking error {run.tracking_error:.3f}, "
+        f"clearance {1e3 * run.min_clearance:.1f} mm, collision free: {run.collision_free}"
+    )
+    print(
+        f"{'planner':<11} {'success':>8} {'median time [ms]':>17} {'median length':>14} {'max tracking':>13} "
+        f"{'min clearance [mm]':>19} {'executed free':>14}"
+    )
     for planner, s in summary.items():
-        print(f"{planner:<11} {100 * s['success_rate']:7.0f}% {s['median_planning_time_ms']:17.1f} "
-              f"{s['median_path_length']:14.2f} {s['max_tracking_error']:13.3f} {1e3 * s['min_clearance_m']:19.1f} "
-              f"{str(s['executions_free']):>14}")
+        print(
+            f"{planner:<11} {100 * s['success_rate']:7.0f}% {s['median_planning_time_ms']:17.1f} "
+            f"{s['median_path_length']:14.2f} {s['max_tracking_error']:13.3f} {1e3 * s['min_clearance_m']:19.1f} "
+            f"{str(s['executions_free']):>14}"
+        )
     print(f"wrote {args.out}/figure.png, replay.html, planners.csv, planners.png")
 
 

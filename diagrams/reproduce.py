@@ -29,7 +29,11 @@ RUNS = (  # (name, script, arguments); the output directory is appended per run
     ("pcc", "pcc_step_response.py", ["--out", "{out}/pcc"]),
     ("estimator", "estimator_validation.py", ["--out", "{out}/estimator"]),
     ("teleoperation", "teleoperation.py", ["all", "--out", "{out}/teleoperation"]),
-    ("teleoperation_delay", "teleoperation.py", ["unknown_obstacle", "--delay", "0.1", "--out", "{out}/teleoperation"]),
+    (
+        "teleoperation_delay",
+        "teleoperation.py",
+        ["unknown_obstacle", "--delay", "0.1", "--out", "{out}/teleoperation"],
+    ),
     ("delay_stability", "delay_stability.py", ["--out", "{out}/delay_stability"]),
     ("search", "search_study.py", ["--out", "{out}/search"]),
     ("kmf", "kmf_tracking.py", ["--out", "{out}/kmf"]),
@@ -44,8 +48,14 @@ def run_one(name, script, arguments, out, logs):
     command = [sys.executable, os.path.join(HERE, script)] + [a.format(out=out) for a in arguments]
     os.makedirs(logs, exist_ok=True)
     with open(os.path.join(logs, f"{name}.log"), "w") as log:
-        process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                   bufsize=1)
+        process = subprocess.Popen(
+            command,
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+        )
         for line in process.stdout:
             log.write(line)
             log.flush()
@@ -58,14 +68,23 @@ def run_on_executor(runs, out, logs, spec, start):
     from continuum_drake.executors import CaseFailure, make_executor
     from continuum_drake.experiments.scripting import run_script
 
-    cases = [{"name": name, "command": [sys.executable, os.path.join(HERE, script)] + [a.format(out=out)
-                                                                                      for a in arguments],
-              "cwd": ROOT, "log": os.path.abspath(os.path.join(logs, f"{name}.log"))}
-             for name, script, arguments in runs]
+    cases = [
+        {
+            "name": name,
+            "command": [sys.executable, os.path.join(HERE, script)]
+            + [a.format(out=out) for a in arguments],
+            "cwd": ROOT,
+            "log": os.path.abspath(os.path.join(logs, f"{name}.log")),
+        }
+        for name, script, arguments in runs
+    ]
     print(f"=== {len(cases)} runs on {spec}", flush=True)
 
     def progress(done, total):
-        print(f"=== {done}/{total} runs finished ({(time.perf_counter() - start) / 60:.1f} min)", flush=True)
+        print(
+            f"=== {done}/{total} runs finished ({(time.perf_counter() - start) / 60:.1f} min)",
+            flush=True,
+        )
 
     executor = make_executor(spec)
     try:
@@ -78,7 +97,10 @@ def run_on_executor(runs, out, logs, spec, start):
             print(f"=== {case['name']}: FAILED to run ({result.error})", flush=True)
             failed.append(case["name"])
         elif result["returncode"] != 0:
-            print(f"=== {case['name']}: FAILED (exit {result['returncode']}, see {result['log']})", flush=True)
+            print(
+                f"=== {case['name']}: FAILED (exit {result['returncode']}, see {result['log']})",
+                flush=True,
+            )
             failed.append(case["name"])
         else:
             print(f"=== {case['name']}: ok in {result['minutes']:.1f} min", flush=True)
@@ -89,9 +111,14 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out")
     parser.add_argument("--only", nargs="*", help=f"run names among {[r[0] for r in RUNS]}")
-    parser.add_argument("--executor", default="in-process",
-                        help="in-process (default, output streamed), processes:N or a Dask scheduler address")
-    parser.add_argument("--quick", action="store_true", help="pass --quick to every script (no verdicts)")
+    parser.add_argument(
+        "--executor",
+        default="in-process",
+        help="in-process (default, output streamed), processes:N or a Dask scheduler address",
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="pass --quick to every script (no verdicts)"
+    )
     args = parser.parse_args(argv)
     names = [r[0] for r in RUNS]
     unknown = set(args.only or []) - set(names)
@@ -107,11 +134,17 @@ def main(argv=None):
         runs = []
     for k, (name, script, arguments) in enumerate(runs):
         elapsed = time.perf_counter() - start
-        print(f"=== [{k + 1}/{len(runs)}] {name}: {script} (overall {elapsed / 60:.1f} min so far)", flush=True)
+        print(
+            f"=== [{k + 1}/{len(runs)}] {name}: {script} (overall {elapsed / 60:.1f} min so far)",
+            flush=True,
+        )
         t0 = time.perf_counter()
         code = run_one(name, script, arguments, args.out, logs)
         status = "ok" if code == 0 else f"FAILED (exit {code}, see {logs}/{name}.log)"
-        print(f"=== [{k + 1}/{len(runs)}] {name}: {status} in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
+        print(
+            f"=== [{k + 1}/{len(runs)}] {name}: {status} in {(time.perf_counter() - t0) / 60:.1f} min",
+            flush=True,
+        )
         if code != 0:
             failed.append(name)
 
@@ -122,8 +155,10 @@ def main(argv=None):
     holds = sum(1 for _, text, h, _ in rows if h is True)
     fails = sum(1 for _, text, h, _ in rows if h is False)
     missing = sum(1 for _, text, _, _ in rows if text.startswith("not run"))
-    print(f"report: {path} ({holds} hold, {fails} do not, {missing} not run) after "
-          f"{(time.perf_counter() - start) / 60:.1f} min")
+    print(
+        f"report: {path} ({holds} hold, {fails} do not, {missing} not run) after "
+        f"{(time.perf_counter() - start) / 60:.1f} min"
+    )
     if failed:
         print(f"failed runs: {failed}", file=sys.stderr)
         return 1

@@ -59,18 +59,28 @@ def run_statics(settings, say):
         for placement in settings.placements:
             errors, tip = cantilever_errors(SLENDER_ROD, case, placement, settings.segments)
             orders = observed_order(n, errors) if len(n) > 1 else np.array([])
-            results[case.name][placement] = {"segments": n.tolist(), "tip_error_fraction_of_L": errors.tolist(),
-                                             "observed_order": orders.tolist(), "elastica_tip_m": tip.tolist()}
+            results[case.name][placement] = {
+                "segments": n.tolist(),
+                "tip_error_fraction_of_L": errors.tolist(),
+                "observed_order": orders.tolist(),
+                "elastica_tip_m": tip.tolist(),
+            }
             ax.loglog(n, errors, label=f"{placement} joints", **STYLE[placement])
-            say(f"statics {case.name:26s} {placement:8s} " + "  ".join(f"{x:.2e}" for x in errors)
-                + "  order " + " ".join(f"{p:.2f}" for p in orders))
-        slope_guides(ax, n, max(r["tip_error_fraction_of_L"][0] for r in results[case.name].values()))
+            say(
+                f"statics {case.name:26s} {placement:8s} "
+                + "  ".join(f"{x:.2e}" for x in errors)
+                + "  order "
+                + " ".join(f"{p:.2f}" for p in orders)
+            )
+        slope_guides(
+            ax, n, max(r["tip_error_fraction_of_L"][0] for r in results[case.name].values())
+        )
         ax.set_title(case.name.replace("_", " "), fontsize=9)
         ax.set_xlabel("segments per section")
         ax.grid(alpha=0.3, which="both")
     axes[0].set_ylabel("tip error against the elastica [fraction of L]")
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"Cantilever statics, rod of w L^3 / EI = 6 (exact elastica by solve_bvp)")
+    fig.suptitle("Cantilever statics, rod of w L^3 / EI = 6 (exact elastica by solve_bvp)")
     return fig, results
 
 
@@ -78,7 +88,9 @@ def plot_shapes(settings):
     case = LOAD_CASES[0]
     gravity, distributed, tip = load_vectors(SLENDER_ROD, case)
     elastica = elastica_cantilever(SLENDER_ROD.EI, SLENDER_ROD.length, distributed, tip)
-    fig, axes = plt.subplots(1, len(settings.placements), figsize=(5 * len(settings.placements), 4.6), sharey=True)
+    fig, axes = plt.subplots(
+        1, len(settings.placements), figsize=(5 * len(settings.placements), 4.6), sharey=True
+    )
     axes = np.atleast_1d(axes)
     for ax, placement in zip(axes, settings.placements):
         ax.plot(elastica.r[:, 0], elastica.r[:, 2], "k-", lw=2.5, label="exact elastica")
@@ -118,8 +130,16 @@ def run_frequencies(settings, say):
         results[placement] = {"segments": n.tolist(), "relative_error": errors.tolist()}
         for mode, ax in enumerate(axes):
             valid = ~np.isnan(errors[:, mode])
-            ax.loglog(n[valid], np.abs(errors[valid, mode]), label=f"{placement} joints", **STYLE[placement])
-            say(f"frequency mode {mode + 1} {placement:8s} " + "  ".join(f"{x:+.2e}" for x in errors[:, mode]))
+            ax.loglog(
+                n[valid],
+                np.abs(errors[valid, mode]),
+                label=f"{placement} joints",
+                **STYLE[placement],
+            )
+            say(
+                f"frequency mode {mode + 1} {placement:8s} "
+                + "  ".join(f"{x:+.2e}" for x in errors[:, mode])
+            )
     for mode, ax in enumerate(axes):
         ax.set_title(f"bending mode {mode + 1}")
         ax.set_xlabel("segments per section")
@@ -136,15 +156,19 @@ def run_dynamics(settings, say):
     release = settings.duration / 2
     runs = []
     for n in settings.dynamic_segments:
-        t, tip, wall = simulate_pcc_step(rod, n, moment, settings.duration, "midpoint", release_time=release)
+        t, tip, wall = simulate_pcc_step(
+            rod, n, moment, settings.duration, "midpoint", release_time=release
+        )
         runs.append((f"PCC midpoint, {n} segments", t, tip, wall, "-"))
-    t, tip, wall = simulate_pcc_step(rod, max(settings.dynamic_segments), moment, settings.duration, "base",
-                                     release_time=release)
+    t, tip, wall = simulate_pcc_step(
+        rod, max(settings.dynamic_segments), moment, settings.duration, "base", release_time=release
+    )
     runs.append((f"PCC base, {max(settings.dynamic_segments)} segments", t, tip, wall, ":"))
     logs = {}
     for elements in settings.pyelastica_elements:
-        t, tip, wall, directors = simulate_pyelastica_step(rod, elements, moment, settings.duration,
-                                                           log_period=0.01, release_time=release)
+        t, tip, wall, directors = simulate_pyelastica_step(
+            rod, elements, moment, settings.duration, log_period=0.01, release_time=release
+        )
         runs.append((f"PyElastica, {elements} elements", t, tip, wall, "--"))
         logs[elements] = directors
     reference = runs[len(settings.dynamic_segments) - 1]  # the finest midpoint chain
@@ -153,20 +177,32 @@ def run_dynamics(settings, say):
     for label, t, tip, wall, style in runs:
         k = min(len(t), len(reference[1]))
         difference = float(np.abs(tip[:k] - reference[2][:k]).max() / rod.length)
-        results.append({"run": label, "wall_s": wall, "realtime_factor": settings.duration / wall,
-                        "max_tip_difference_to_finest_pcc_fraction_of_L": difference})
-        say(f"dynamics {label:32s} {settings.duration / wall:8.1f}x real time, max tip difference to "
-            f"{reference[0]}: {difference:.4f} L")
+        results.append(
+            {
+                "run": label,
+                "wall_s": wall,
+                "realtime_factor": settings.duration / wall,
+                "max_tip_difference_to_finest_pcc_fraction_of_L": difference,
+            }
+        )
+        say(
+            f"dynamics {label:32s} {settings.duration / wall:8.1f}x real time, max tip difference to "
+            f"{reference[0]}: {difference:.4f} L"
+        )
         axes[0].plot(t, tip[:, 0], style, label=label)
         axes[1].plot(t, tip[:, 2], style, label=label)
     for ax, name in zip(axes, ("x", "z")):
         ax.axvline(release, color="0.6", lw=0.8)
         ax.set_ylabel(f"tip {name} [m]")
         ax.grid(alpha=0.3)
-    axes[0].annotate("moment released: free vibration", (release, axes[0].get_ylim()[1]), fontsize=8, va="top")
+    axes[0].annotate(
+        "moment released: free vibration", (release, axes[0].get_ylim()[1]), fontsize=8, va="top"
+    )
     axes[1].set_xlabel("time [s]")
     axes[0].legend(fontsize=7, ncol=2)
-    fig.suptitle(f"Step end moment {settings.end_moment:g} EI/L on the soft rod (undamped), then release")
+    fig.suptitle(
+        f"Step end moment {settings.end_moment:g} EI/L on the soft rod (undamped), then release"
+    )
     return fig, results, logs, moment
 
 
@@ -182,14 +218,24 @@ def run_fit(settings, logs, moment, say):
         q = rod_to_pcc_coordinates(model, logs[elements])
         tau = np.zeros_like(q)
         tau[np.ix_(times < settings.duration / 2, model.v_index)] = moment
-        fit = identify_section_parameters(model, times, q, tau, fit_torque_scale=False, window=7,
-                                          parameters=("k_v", "b_v")).sections[0]
-        fits.append({"segments": n, "k_v": fit.values["k_v"], "k_v_half_width": fit.half_widths["k_v"],
-                     "b_v": fit.values["b_v"], "b_v_half_width": fit.half_widths["b_v"],
-                     "k_v_over_2EI_per_L": fit.values["k_v"] / stiffness})
-        say(f"fit to PyElastica ({elements} elements), {n} segments: k_v = {fit.values['k_v']:.4g} "
+        fit = identify_section_parameters(
+            model, times, q, tau, fit_torque_scale=False, window=7, parameters=("k_v", "b_v")
+        ).sections[0]
+        fits.append(
+            {
+                "segments": n,
+                "k_v": fit.values["k_v"],
+                "k_v_half_width": fit.half_widths["k_v"],
+                "b_v": fit.values["b_v"],
+                "b_v_half_width": fit.half_widths["b_v"],
+                "k_v_over_2EI_per_L": fit.values["k_v"] / stiffness,
+            }
+        )
+        say(
+            f"fit to PyElastica ({elements} elements), {n} segments: k_v = {fit.values['k_v']:.4g} "
             f"+- {fit.half_widths['k_v']:.2g} N m/rad ({fit.values['k_v'] / stiffness:.3f} x 2EI/L), "
-            f"b_v = {fit.values['b_v']:.3g} +- {fit.half_widths['b_v']:.2g}")
+            f"b_v = {fit.values['b_v']:.3g} +- {fit.half_widths['b_v']:.2g}"
+        )
     return fits
 
 
@@ -211,9 +257,14 @@ def main(argv=None):
     fig, dynamics, logs, moment = run_dynamics(settings, say)
     save_figure_atomic(fig, os.path.join(args.out, "dynamics.png"), dpi=120)
     fits = run_fit(settings, logs, moment, say)
-    summary = {"quick": settings.quick, "statics": statics, "frequencies": frequencies, "dynamics": dynamics,
-               "fit_to_pyelastica": fits,
-               "rods": {"slender": SLENDER_ROD.__dict__, "soft": SOFT_ROD.__dict__}}
+    summary = {
+        "quick": settings.quick,
+        "statics": statics,
+        "frequencies": frequencies,
+        "dynamics": dynamics,
+        "fit_to_pyelastica": fits,
+        "rods": {"slender": SLENDER_ROD.__dict__, "soft": SOFT_ROD.__dict__},
+    }
     write_text_atomic(os.path.join(args.out, "summary.json"), json.dumps(summary, indent=2))
     finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
     plt.close("all")

@@ -49,7 +49,8 @@ def plot_policy(problem, policy, path, title):
     rows, cols = (len(problem.dofs[i].values_deg) for i in bend_dofs)
     fig, ax = plt.subplots(figsize=(2.2 * cols, 2.2 * rows))
     cmap = matplotlib.colors.LinearSegmentedColormap.from_list(
-        "likelihood", plt.get_cmap("Reds")(np.linspace(0.25, 1.0, 64)))
+        "likelihood", plt.get_cmap("Reds")(np.linspace(0.25, 1.0, 64))
+    )
     quality = problem.state_features[:, 1]
     for s in range(problem.num_states):
         r, c = problem.states[s]
@@ -58,16 +59,31 @@ def plot_policy(problem, policy, path, title):
         scale = 1.6 / 1.25
         blocked = s in problem.blocked
         face = "#dddddd" if blocked else ("#fff3c0" if problem.sees_goal(s) else "white")
-        ax.add_patch(plt.Rectangle((x0 - 1.3, y0 - 1.1), 2.6, 2.4, facecolor=face, edgecolor="0.6", lw=0.8))
+        ax.add_patch(
+            plt.Rectangle((x0 - 1.3, y0 - 1.1), 2.6, 2.4, facecolor=face, edgecolor="0.6", lw=0.8)
+        )
         ax.plot(x0 + scale * points[:, 0], y0 - 0.9 + scale * points[:, 2], color="k", lw=1.6)
         goal = problem.scene.goal
-        ax.add_patch(plt.Circle((x0 + scale * goal[0], y0 - 0.9 + scale * goal[2]), 0.1, color="tab:blue"))
+        ax.add_patch(
+            plt.Circle((x0 + scale * goal[0], y0 - 0.9 + scale * goal[2]), 0.1, color="tab:blue")
+        )
         for box in problem.scene.obstacles:
             (bx, _, bz), (sx, _, sz) = box.center, box.size
-            ax.add_patch(plt.Rectangle((x0 + scale * (bx - sx / 2), y0 - 0.9 + scale * (bz - sz / 2)),
-                                       scale * sx, scale * sz, color="saddlebrown"))
-        ax.text(x0 - 1.2, y0 + 1.05, f"S{s + 1}" + (f"  S_obj {quality[s]:.2f}" if quality[s] > 0 else ""),
-                fontsize=7, va="top")
+            ax.add_patch(
+                plt.Rectangle(
+                    (x0 + scale * (bx - sx / 2), y0 - 0.9 + scale * (bz - sz / 2)),
+                    scale * sx,
+                    scale * sz,
+                    color="saddlebrown",
+                )
+            )
+        ax.text(
+            x0 - 1.2,
+            y0 + 1.05,
+            f"S{s + 1}" + (f"  S_obj {quality[s]:.2f}" if quality[s] > 0 else ""),
+            fontsize=7,
+            va="top",
+        )
         if blocked:  # the robot cannot be here: its policy row means nothing
             continue
         stay = policy[s, problem.is_stay].sum()
@@ -82,28 +98,61 @@ def plot_policy(problem, policy, path, title):
             p = policy[s, a]
             color = cmap(p) if p >= 0.005 else "0.8"
             offset = np.array([-dy, dx]) / np.hypot(dx, dy) * 0.18  # two-way arrows side by side
-            ax.annotate("", xy=(x0 + 0.55 * dx + offset[0], y0 + 0.55 * dy + offset[1]),
-                        xytext=(x0 + 0.38 * dx + offset[0], y0 + 0.38 * dy + offset[1]),
-                        arrowprops=dict(arrowstyle="-|>", color=color, lw=2.0))
+            ax.annotate(
+                "",
+                xy=(x0 + 0.55 * dx + offset[0], y0 + 0.55 * dy + offset[1]),
+                xytext=(x0 + 0.38 * dx + offset[0], y0 + 0.38 * dy + offset[1]),
+                arrowprops=dict(arrowstyle="-|>", color=color, lw=2.0),
+            )
     ax.set_xlim(-1.6, 3.0 * (cols - 1) + 1.6)
     ax.set_ylim(-3.0 * (rows - 1) - 1.4, 1.4)
     ax.set_aspect("equal")
     ax.axis("off")
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color="k", lw=1.6, label="robot (side view)"),
-               Line2D([], [], color="tab:blue", marker="o", ls="", ms=7, label="goal"),
-               Line2D([], [], color=cmap(0.8), marker="o", ls="", ms=11, mfc="none", mew=2.5,
-                      label="ring: probability of staying"),
-               Line2D([], [], color=cmap(0.8), marker=">", ls="-", lw=2, label="arrow: probability of moving there")]
+    handles = [
+        Line2D([], [], color="k", lw=1.6, label="robot (side view)"),
+        Line2D([], [], color="tab:blue", marker="o", ls="", ms=7, label="goal"),
+        Line2D(
+            [],
+            [],
+            color=cmap(0.8),
+            marker="o",
+            ls="",
+            ms=11,
+            mfc="none",
+            mew=2.5,
+            label="ring: probability of staying",
+        ),
+        Line2D(
+            [],
+            [],
+            color=cmap(0.8),
+            marker=">",
+            ls="-",
+            lw=2,
+            label="arrow: probability of moving there",
+        ),
+    ]
     if problem.scene.obstacles:
-        handles.append(Line2D([], [], color="saddlebrown", marker="s", ls="", ms=8, label="obstacle"))
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=len(handles), fontsize=8,
-              frameon=False)
+        handles.append(
+            Line2D([], [], color="saddlebrown", marker="s", ls="", ms=8, label="obstacle")
+        )
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        ncol=len(handles),
+        fontsize=8,
+        frameon=False,
+    )
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
     fig.colorbar(sm, ax=ax, shrink=0.6, label="probability (grey: < 0.5%)")
     names = [problem.dofs[i].name for i in bend_dofs]
-    ax.set_title(f"{title}\nrows: {names[0]} bend, columns: {names[1]} bend; yellow: sees the goal; grey: blocked", fontsize=10)
+    ax.set_title(
+        f"{title}\nrows: {names[0]} bend, columns: {names[1]} bend; yellow: sees the goal; grey: blocked",
+        fontsize=10,
+    )
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
@@ -112,7 +161,9 @@ def plot_policy(problem, policy, path, title):
 def plot_views(problem, path):
     n = problem.num_states
     cols = 5
-    fig, axes = plt.subplots(int(np.ceil(n / cols)), cols, figsize=(2.4 * cols, 2.0 * np.ceil(n / cols)))
+    fig, axes = plt.subplots(
+        int(np.ceil(n / cols)), cols, figsize=(2.4 * cols, 2.0 * np.ceil(n / cols))
+    )
     for s, ax in enumerate(axes.flat):
         ax.axis("off")
         if s < n:
@@ -152,7 +203,11 @@ def plot_rates(means, key, other, path):
     for i, value in enumerate(values):
         history = means[(key, value)]
         for f, ax in enumerate(axes):
-            ax.plot(history[:, f], color=cmap(i / max(1, len(values) - 1) * 0.9), label=f"{key} = {value:g}")
+            ax.plot(
+                history[:, f],
+                color=cmap(i / max(1, len(values) - 1) * 0.9),
+                label=f"{key} = {value:g}",
+            )
     for f, ax in enumerate(axes):
         ax.set_title(THETA_NAMES[f], fontsize=10)
         ax.set_xlabel("iteration")
@@ -204,11 +259,17 @@ def rounded(mapping, digits=3):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "search"))
-    parser.add_argument("--meshcat", action="store_true",
-                        help="also save a Meshcat replay of the planar states (search_states.html)")
-    parser.add_argument("--executor", default="in-process",
-                        help="where the study's 17 cases run: in-process, processes[:N] (local workers) or a Dask "
-                             "scheduler address such as tcp://host:8786 (default in-process)")
+    parser.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="also save a Meshcat replay of the planar states (search_states.html)",
+    )
+    parser.add_argument(
+        "--executor",
+        default="in-process",
+        help="where the study's 17 cases run: in-process, processes[:N] (local workers) or a Dask "
+        "scheduler address such as tcp://host:8786 (default in-process)",
+    )
     args = parser.parse_args(argv)
     try:
         settings = settings_from(args, SearchStudy, SearchStudy.quick_study)
@@ -232,17 +293,43 @@ def main(argv=None):
     csv, md = table_4_1(planar.problem, planar.policy)
     write_text_atomic(os.path.join(out, "table_4_1.csv"), csv)
     write_text_atomic(os.path.join(out, "table_4_1.md"), md)
-    plot_policy(planar.problem, planar.policy, os.path.join(out, "fig_4_2_planar_policy.png"),
-                f"Planar search policy ({len(planar.starts)} runs x {settings.planar_iterations} iterations, averaged)")
+    plot_policy(
+        planar.problem,
+        planar.policy,
+        os.path.join(out, "fig_4_2_planar_policy.png"),
+        f"Planar search policy ({len(planar.starts)} runs x {settings.planar_iterations} iterations, averaged)",
+    )
     plot_views(planar.problem, os.path.join(out, "planar_views.png"))
-    plot_convergence(spatial.theta_history, os.path.join(out, "fig_4_4_spatial_theta.png"),
-                     f"Spatial search ({spatial.problem.num_states} states): theta over {len(spatial.starts)} runs")
-    plot_rates(run.rates, "alpha", f"beta = {settings.spatial_beta:g}", os.path.join(out, "fig_4_5_alpha.png"))
-    plot_rates(run.rates, "beta", f"alpha = {settings.spatial_alpha:g}", os.path.join(out, "fig_4_6_beta.png"))
+    plot_convergence(
+        spatial.theta_history,
+        os.path.join(out, "fig_4_4_spatial_theta.png"),
+        f"Spatial search ({spatial.problem.num_states} states): theta over {len(spatial.starts)} runs",
+    )
+    plot_rates(
+        run.rates,
+        "alpha",
+        f"beta = {settings.spatial_beta:g}",
+        os.path.join(out, "fig_4_5_alpha.png"),
+    )
+    plot_rates(
+        run.rates,
+        "beta",
+        f"alpha = {settings.spatial_alpha:g}",
+        os.path.join(out, "fig_4_6_beta.png"),
+    )
     for name, (problem, policy) in run.obstacles.items():
-        plot_policy(problem, policy, os.path.join(out, f"policy_{name}.png"), f"Planar policy with obstacle: {name}")
-    plot_centring(run.centring_problem, run.occupancy, settings.centring_steps,
-                  os.path.join(out, "centring_occupancy.png"))
+        plot_policy(
+            problem,
+            policy,
+            os.path.join(out, f"policy_{name}.png"),
+            f"Planar policy with obstacle: {name}",
+        )
+    plot_centring(
+        run.centring_problem,
+        run.occupancy,
+        settings.centring_steps,
+        os.path.join(out, "centring_occupancy.png"),
+    )
     try:
         from continuum_drake.visualization import save_diagram_svg
 
@@ -258,17 +345,29 @@ def main(argv=None):
     write_text_atomic(os.path.join(out, "results.json"), json.dumps(results, indent=2))
     finish_run(out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
     p = results["planar"]
-    print("planar: goal-seeing states and their S_obj (goal size in the image, 0-1) "
-          f"{rounded(p['goal_seeing_states'])}")
-    print(f"planar: probability into a goal-seeing state from its neighbours {rounded(p['into_goal_probability'])}")
-    print(f"planar: largest probability of a boundary-crossing action {p['max_boundary_probability']:.4f}")
-    print(f"planar: theta mean {np.round(p['theta_mean'], 3).tolist()} (study {results['planar_study_wall_s']:.1f} s)")
-    print(f"spatial: theta mean {np.round(results['spatial']['theta_mean'], 3).tolist()} "
-          f"+- {np.round(results['spatial']['theta_std'], 3).tolist()}")
+    print(
+        "planar: goal-seeing states and their S_obj (goal size in the image, 0-1) "
+        f"{rounded(p['goal_seeing_states'])}"
+    )
+    print(
+        f"planar: probability into a goal-seeing state from its neighbours {rounded(p['into_goal_probability'])}"
+    )
+    print(
+        f"planar: largest probability of a boundary-crossing action {p['max_boundary_probability']:.4f}"
+    )
+    print(
+        f"planar: theta mean {np.round(p['theta_mean'], 3).tolist()} (study {results['planar_study_wall_s']:.1f} s)"
+    )
+    print(
+        f"spatial: theta mean {np.round(results['spatial']['theta_mean'], 3).tolist()} "
+        f"+- {np.round(results['spatial']['theta_std'], 3).tolist()}"
+    )
     for label, r in results["centring"].items():
         if label != "best_view":
-            print(f"centring: {label}: expected view quality {r['expected_view_quality']:.3f}, "
-                  f"occupancy of the best view {r['occupancy_of_best_view']:.3f}")
+            print(
+                f"centring: {label}: expected view quality {r['expected_view_quality']:.3f}, "
+                f"occupancy of the best view {r['occupancy_of_best_view']:.3f}"
+            )
     if replay is not None:
         print(f"Meshcat replay of the planar states: {replay}")
     print(f"wrote {out}/ in {time.perf_counter() - start:.1f} s")

@@ -36,9 +36,9 @@ from continuum_drake.experiments.teleoperation import (  # noqa: E402
     true_obstacle_direction,
 )
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
-from continuum_drake.tools.report import read_run_record  # noqa: E402
 from continuum_drake.simulation import ProgressPrinter  # noqa: E402
 from continuum_drake.teleop import MakeTeleoperation, TeleopConfig  # noqa: E402
+from continuum_drake.tools.report import read_run_record  # noqa: E402
 from continuum_drake.visualization import offline_meshcat  # noqa: E402
 
 CABLE_COLORS = ("tab:blue", "tab:orange", "tab:green")
@@ -50,8 +50,8 @@ QUICK_DURATION = 6.0
 def plot_max_length(result, path):
     t, s = result.times, result.signals
     l_max = result.config.impedance.l_max[DISTAL]
-    lengths = s["master_cable_lengths"][:, 3 * DISTAL: 3 * DISTAL + 3]
-    forces = s["cable_forces"][:, 3 * DISTAL: 3 * DISTAL + 3]
+    lengths = s["master_cable_lengths"][:, 3 * DISTAL : 3 * DISTAL + 3]
+    forces = s["cable_forces"][:, 3 * DISTAL : 3 * DISTAL + 3]
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     first = t[np.argmax(lengths.max(axis=1) > l_max)] if np.any(lengths > l_max) else None
     for k in range(3):
@@ -75,7 +75,7 @@ def plot_max_length(result, path):
 
 def plot_obstacle(result, path):
     t, s = result.times, result.signals
-    q = s["master_configuration"][:, 3 * DISTAL: 3 * DISTAL + 2]
+    q = s["master_configuration"][:, 3 * DISTAL : 3 * DISTAL + 2]
     forces = s["cable_forces"]
     unknown = result.config.experiment == "unknown_obstacle"
     fig, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True)
@@ -85,10 +85,18 @@ def plot_obstacle(result, path):
     sections = range(3) if unknown else (DISTAL,)
     for section in sections:
         for cable in range(3):
-            axes[1].plot(t, forces[:, 3 * section + cable], color=CABLE_COLORS[cable], ls=SECTION_STYLES[section],
-                         lw=1.2 if section == DISTAL else 0.8, label=f"section {section + 1}, cable {cable + 1}")
+            axes[1].plot(
+                t,
+                forces[:, 3 * section + cable],
+                color=CABLE_COLORS[cable],
+                ls=SECTION_STYLES[section],
+                lw=1.2 if section == DISTAL else 0.8,
+                label=f"section {section + 1}, cable {cable + 1}",
+            )
     axes[1].set_ylabel("cable force [N]")
-    axes[1].legend(fontsize=7, ncol=3, title="colour: cable; line: section (solid = distal)", title_fontsize=7)
+    axes[1].legend(
+        fontsize=7, ncol=3, title="colour: cable; line: section (solid = distal)", title_fontsize=7
+    )
     # Combined plot (Fig. 2.11c): motion with the total force on its own axis.
     total = forces.sum(axis=1)
     axes[2].plot(t, q[:, 0], label="u")
@@ -101,16 +109,26 @@ def plot_obstacle(result, path):
     if unknown and "contact_force" in s:
         contact = s["contact_force"][:, 0] > 0
         bound = np.abs(q).max()
-        axes[2].fill_between(t, -bound, -0.9 * bound, where=contact, color="k", alpha=0.5,
-                             label="slave touches the plane")
+        axes[2].fill_between(
+            t,
+            -bound,
+            -0.9 * bound,
+            where=contact,
+            color="k",
+            alpha=0.5,
+            label="slave touches the plane",
+        )
     axes[2].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     handles = axes[2].get_legend_handles_labels()[0] + force_axis.get_legend_handles_labels()[0]
     axes[2].legend(handles=handles, fontsize=8, ncol=2, loc="upper right")
-    title = ("Experiment 3 (Fig. 2.11): unknown obstacle through the slave" if unknown
-             else "Experiment 2 (Fig. 2.10): known obstacle, u > 0 forbidden")
+    title = (
+        "Experiment 3 (Fig. 2.11): unknown obstacle through the slave"
+        if unknown
+        else "Experiment 2 (Fig. 2.10): known obstacle, u > 0 forbidden"
+    )
     axes[0].set_title(title)
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
@@ -120,7 +138,7 @@ def plot_obstacle(result, path):
 def plot_polar(result, path):
     """The readable version: total force against the master's bending direction."""
     s = result.signals
-    q = s["master_configuration"][:, 3 * DISTAL: 3 * DISTAL + 2]
+    q = s["master_configuration"][:, 3 * DISTAL : 3 * DISTAL + 2]
     total = s["cable_forces"].sum(axis=1)
     moving = np.hypot(q[:, 0], q[:, 1]) > 0.1
     phi = bending_direction(q[:, 0], q[:, 1])
@@ -129,8 +147,10 @@ def plot_polar(result, path):
     points = ax.scatter(phi[moving], total[moving], s=3, c=total[moving], cmap="Reds")
     reach = max(total.max(), 1e-3) * 1.05
     if "obstacle_direction_error_deg" in result.summary:
-        for (u, v), style, label in ((true_obstacle_direction(result.config.experiment), "k--", "true obstacle normal"),
-                                     (inferred_obstacle_direction(result), "b-", "inferred from the felt force")):
+        for (u, v), style, label in (
+            (true_obstacle_direction(result.config.experiment), "k--", "true obstacle normal"),
+            (inferred_obstacle_direction(result), "b-", "inferred from the felt force"),
+        ):
             direction = bending_direction(u, v)
             ax.plot([direction, direction], [0, reach], style, lw=1.2, label=label)
         ax.legend(loc="lower left", fontsize=8, bbox_to_anchor=(-0.1, -0.15))
@@ -170,13 +190,21 @@ def write_replay(result, path, meshcat):
     from pydrake.geometry import Box, Rgba
     from pydrake.math import RigidTransform
 
-    from continuum_drake.visualization import MeshcatRobotDrawer, MeshcatSegmentDrawer, save_static_html
+    from continuum_drake.visualization import (
+        MeshcatRobotDrawer,
+        MeshcatSegmentDrawer,
+        save_static_html,
+    )
 
     meshcat.Delete()
     meshcat.DeleteRecording()
     master = MeshcatRobotDrawer(meshcat, [0.012] * 3, prefix="master")
     meshcat.SetTransform("master", RigidTransform([0.0, -0.35, 0.0]))
-    slave = MeshcatSegmentDrawer(meshcat, result.model, prefix="slave") if "slave_state" in result.signals else None
+    slave = (
+        MeshcatSegmentDrawer(meshcat, result.model, prefix="slave")
+        if "slave_state" in result.signals
+        else None
+    )
     if result.config.surface is not None:
         meshcat.SetObject("plane", Box(0.002, 0.5, 0.8), Rgba(0.5, 0.5, 0.9, 0.4))
         meshcat.SetTransform("plane", RigidTransform([0.001, 0.0, 0.4]))
@@ -231,7 +259,10 @@ def format_value(value):
 def is_quick(config, quick):
     """A run is a check run (no verdict in the report) with --quick, or when it is shorter than
     its experiment."""
-    return quick or (config.experiment in EXPERIMENTS and config.duration < experiment_config(config.experiment).duration)
+    return quick or (
+        config.experiment in EXPERIMENTS
+        and config.duration < experiment_config(config.experiment).duration
+    )
 
 
 def record_runs(out, configs, quick, argv):
@@ -242,7 +273,11 @@ def record_runs(out, configs, quick, argv):
     if previous is not None and isinstance(previous.get("config"), dict):
         runs = {k: v for k, v in previous["config"].items() if isinstance(v, dict) and "quick" in v}
     for config in configs:
-        runs[tag(config)] = {"quick": is_quick(config, quick), "argv": argv, "config": save_config(config)}
+        runs[tag(config)] = {
+            "quick": is_quick(config, quick),
+            "argv": argv,
+            "config": save_config(config),
+        }
     write_run_record(out, any(r["quick"] for r in runs.values()), argv, runs)
 
 
@@ -261,14 +296,28 @@ def configs_from(args, parser):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("experiment", nargs="?", choices=EXPERIMENTS + ("all",))
-    parser.add_argument("--delay", type=float, default=0.0, help="one-way delay [s] (0.1: Houston-Clemson)")
-    parser.add_argument("--duration", type=float, default=None, help="simulated seconds (default per experiment)")
-    parser.add_argument("--config", metavar="FILE.yaml", help="one run's TeleopConfig (write one with --print-config)")
-    parser.add_argument("--print-config", action="store_true", help="print the run's TeleopConfig as YAML and exit")
-    parser.add_argument("--quick", action="store_true", help=f"{QUICK_DURATION:g} s runs (marked quick)")
+    parser.add_argument(
+        "--delay", type=float, default=0.0, help="one-way delay [s] (0.1: Houston-Clemson)"
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, help="simulated seconds (default per experiment)"
+    )
+    parser.add_argument(
+        "--config",
+        metavar="FILE.yaml",
+        help="one run's TeleopConfig (write one with --print-config)",
+    )
+    parser.add_argument(
+        "--print-config", action="store_true", help="print the run's TeleopConfig as YAML and exit"
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help=f"{QUICK_DURATION:g} s runs (marked quick)"
+    )
     parser.add_argument("--out", default=os.path.join("out", "teleoperation"))
     parser.add_argument("--no-html", action="store_true", help="skip the Meshcat replay")
-    parser.add_argument("--svg", default=None, help="block diagram path (default OUT/teleoperation.svg; '' to skip)")
+    parser.add_argument(
+        "--svg", default=None, help="block diagram path (default OUT/teleoperation.svg; '' to skip)"
+    )
     args = parser.parse_args(argv)
     if args.delay < 0:
         parser.error("--delay must be >= 0")
@@ -284,19 +333,31 @@ def main(argv=None):
     svg = os.path.join(args.out, "teleoperation.svg") if args.svg is None else args.svg
     results = []
     for k, config in enumerate(configs):
-        print(f"[{k + 1}/{len(configs)}] {config.experiment} (one-way delay {config.master_to_slave.delay:g} s, "
-              f"{config.duration:g} s simulated)", file=sys.stderr, flush=True)
-        result = run(config, args.out, meshcat, svg if config.experiment == "unknown_obstacle" or len(configs) == 1
-                     else "")
+        print(
+            f"[{k + 1}/{len(configs)}] {config.experiment} (one-way delay {config.master_to_slave.delay:g} s, "
+            f"{config.duration:g} s simulated)",
+            file=sys.stderr,
+            flush=True,
+        )
+        result = run(
+            config,
+            args.out,
+            meshcat,
+            svg if config.experiment == "unknown_obstacle" or len(configs) == 1 else "",
+        )
         results.append(result)
-        print(f"{tag(config)}: {config.duration:g} s simulated in {result.wall_time:.1f} s "
-              f"({result.real_time_factor:.2f} x real time)")
+        print(
+            f"{tag(config)}: {config.duration:g} s simulated in {result.wall_time:.1f} s "
+            f"({result.real_time_factor:.2f} x real time)"
+        )
         for key, value in result.summary.items():
             print(f"  {key}: {format_value(value)}")
         if meshcat is not None:
             print(f"  replay: {os.path.join(args.out, tag(config) + '.html')} (open in a browser)")
     record_runs(args.out, configs, args.quick, argv if argv is not None else sys.argv[1:])
-    print(f"wrote figures, CSV, summaries{', replays' if meshcat else ''} and run.json under {args.out}")
+    print(
+        f"wrote figures, CSV, summaries{', replays' if meshcat else ''} and run.json under {args.out}"
+    )
     return results
 
 

@@ -1,6 +1,6 @@
 """Writes the chapter notebooks from the cell sources below (run after editing them).
 
-    python notebooks/make_notebooks.py
+python notebooks/make_notebooks.py
 """
 
 import os
@@ -193,7 +193,9 @@ config = analysis_config(0.1, C_e=467.0)
 J, rows, columns = diagram_jacobian(config, 960)
 mismatch = jacobian_mismatch(J, linear_jacobian(linearize_teleoperation(config), 960), rows, columns)
 print("largest relative mismatch:", max(mismatch.values()), "at", max(mismatch, key=mismatch.get))"""),
-    new_markdown_cell("## Meshcat: the slave at the analysis' operating point (open the printed URL)"),
+    new_markdown_cell(
+        "## Meshcat: the slave at the analysis' operating point (open the printed URL)"
+    ),
     new_code_cell("""from pydrake.geometry import Meshcat
 from continuum_drake.pcc import PccModel
 from continuum_drake.params import OCTARM
@@ -302,10 +304,19 @@ print("ends in", problem.state_name(s))"""),
 
 
 def main():
-    for name, cells in {"ch2_teleoperation": CH2, "ch2_delay_stability": CH2_DELAY, "ch3_dynamics": CH3,
-                        "ch4_kmf": CH4_KMF, "ch4_search": CH4_SEARCH}.items():
-        nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
-                                                                "language": "python"}})
+    for name, cells in {
+        "ch2_teleoperation": CH2,
+        "ch2_delay_stability": CH2_DELAY,
+        "ch3_dynamics": CH3,
+        "ch4_kmf": CH4_KMF,
+        "ch4_search": CH4_SEARCH,
+    }.items():
+        nb = new_notebook(
+            cells=cells,
+            metadata={
+                "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}
+            },
+        )
         nbformat.write(nb, os.path.join(HERE, f"{name}.ipynb"))
         print(f"wrote notebooks/{name}.ipynb")
 

@@ -8,7 +8,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def load_script(name):
     """The module of ``diagrams/<name>.py``."""
-    spec = importlib.util.spec_from_file_location(f"diagrams_{name}", os.path.join(ROOT, "diagrams", f"{name}.py"))
+    spec = importlib.util.spec_from_file_location(
+        f"diagrams_{name}", os.path.join(ROOT, "diagrams", f"{name}.py")
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -23,7 +25,12 @@ def assert_report_builds(out_root, read=True):
     rows = evaluate(str(out_root))
     build_report(str(out_root))
     assert (out_root / "report" / "index.html").exists()
-    assert not read or any(row.status == "quick" for row in rows)  # the quick run's rows are read ...
+    assert not read or any(
+        row.status == "quick" for row in rows
+    )  # the quick run's rows are read ...
     for row in rows:
-        assert row.status != "quick" or row.holds is None, (row.claim.ref, row.run_text)  # ... without a verdict
+        assert row.status != "quick" or row.holds is None, (
+            row.claim.ref,
+            row.run_text,
+        )  # ... without a verdict
     return rows

@@ -45,7 +45,9 @@ def test_assembled_model_is_the_autodiff_jacobian_of_the_whole_diagram():
     J, rows, columns = diagram_jacobian(config, ticks)
     assert list(rows) == list(SHARED_BLOCKS) and list(columns) == list(SEEDED_BLOCKS)
     L = linear_jacobian(linearize_teleoperation(config), ticks)
-    assert J.shape == L.shape == (124, 106)  # the slave controller's state includes its re-engage flag and stale time
+    assert (
+        J.shape == L.shape == (124, 106)
+    )  # the slave controller's state includes its re-engage flag and stale time
     mismatch = jacobian_mismatch(J, L, rows, columns)
     assert max(mismatch.values()) < 1e-10
     # The loop is closed in the Jacobian: the slave reaches the master and back.
@@ -53,7 +55,9 @@ def test_assembled_model_is_the_autodiff_jacobian_of_the_whole_diagram():
     assert np.linalg.norm(J[rows["plant"], columns["dev_q"]]) > 1e-3
     # The check can fail: the linear model of a link one period slower does not match.
     slower = analysis_config(0.1 + 96 / 2500, C_e=467.0)
-    wrong = jacobian_mismatch(J, linear_jacobian(linearize_teleoperation(slower), ticks), rows, columns)
+    wrong = jacobian_mismatch(
+        J, linear_jacobian(linearize_teleoperation(slower), ticks), rows, columns
+    )
     assert max(wrong.values()) > 0.1
 
 
@@ -73,7 +77,9 @@ def test_monodromy_is_the_product_of_the_steps():
     np.testing.assert_allclose(linear.monodromy() @ x, y, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("C_e, amplitude, window", [(300.0, 0.02, (1.0, 3.0)), (800.0, 0.0005, (0.5, 2.5))])
+@pytest.mark.parametrize(
+    "C_e, amplitude, window", [(300.0, 0.02, (1.0, 3.0)), (800.0, 0.0005, (0.5, 2.5))]
+)
 def test_growth_rate_and_verdict_agree_with_simulation(C_e, amplitude, window):
     config = analysis_config(0.1, C_e=C_e, duration=window[1] + 0.5)
     result = validate_point(config, np.tile([amplitude, amplitude, amplitude / 10], 3), *window)
@@ -100,11 +106,20 @@ def test_rejects_configurations_outside_the_linear_analysis():
     with pytest.raises(ValueError, match="deadband"):
         linearize_teleoperation(replace(config, impedance=ImpedanceParams(error_deadband=1e-4)))
     with pytest.raises(ValueError, match="constant delay: config.slave_to_master"):
-        linearize_teleoperation(replace(config, slave_to_master=LinkParams(rate=2500 / 96, delay=0.1, jitter=0.01)))
+        linearize_teleoperation(
+            replace(config, slave_to_master=LinkParams(rate=2500 / 96, delay=0.1, jitter=0.01))
+        )
     with pytest.raises(ValueError, match="direct channel"):
         linearize_teleoperation(replace(config, channel=WaveChannelConfig()))
     with pytest.raises(ValueError, match="in tension"):
-        linearize_teleoperation(replace(config, impedance=replace(config.impedance, pretension=0.0)))
+        linearize_teleoperation(
+            replace(config, impedance=replace(config.impedance, pretension=0.0))
+        )
     with pytest.raises(ValueError, match="whole number of haptic periods"):
-        linearize_teleoperation(replace(config, master_to_slave=LinkParams(rate=26.0, delay=0.1),
-                                        slave_to_master=LinkParams(rate=26.0, delay=0.1)))
+        linearize_teleoperation(
+            replace(
+                config,
+                master_to_slave=LinkParams(rate=26.0, delay=0.1),
+                slave_to_master=LinkParams(rate=26.0, delay=0.1),
+            )
+        )

@@ -71,11 +71,15 @@ def test_no_module_imports_a_higher_layer_inside_functions_included():
         layer = LAYERS[layer_of(module)]
         for name in imported_names(source):
             if name.startswith(("continuum_drake.", "diagrams")):
-                assert LAYERS[layer_of(name)] <= layer, f"{module} imports {name}, of a higher layer"
+                assert LAYERS[layer_of(name)] <= layer, (
+                    f"{module} imports {name}, of a higher layer"
+                )
             if layer == 0:
                 assert name not in FORBIDDEN_IN_LIBRARY, f"{module} imports {name}"
         if layer == 0:
-            assert '"out"' not in source and "'out/" not in source and '"out/' not in source, f"{module} writes under out/"
+            assert '"out"' not in source and "'out/" not in source and '"out/' not in source, (
+                f"{module} writes under out/"
+            )
         checked += 1
     assert checked > 40
 
@@ -105,14 +109,16 @@ def test_every_subpackage_exports_what_its_modules_define():
     """``continuum_drake.<subpackage>.X`` works for the public systems and builders."""
     import importlib
 
-    for subpackage, names in (("hardware", ["HaptOctSerial", "OctArmValves", "AddHaptOctEmulator"]),
-                              ("kmf", ["KmfController", "MakeKmfDiagram", "KmfConfig"]),
-                              ("analysis", ["delay_stability_map", "critical_drift_gain"]),
-                              ("search", ["SearchProblem", "actor_critic"]),
-                              ("pcc", ["PccPlant", "PccModel", "MakePccDiagram", "to_sdf", "JointSprings"]),
-                              ("network", ["NetworkLink", "WaveVariableLink", "EnvironmentEstimator"]),
-                              ("distributed", ["AddMasterLcmChannel", "AddSlaveLcmChannel"]),
-                              ("teleop", ["AddTeleoperation", "MakeTeleoperation", "TeleopConfig"])):
+    for subpackage, names in (
+        ("hardware", ["HaptOctSerial", "OctArmValves", "AddHaptOctEmulator"]),
+        ("kmf", ["KmfController", "MakeKmfDiagram", "KmfConfig"]),
+        ("analysis", ["delay_stability_map", "critical_drift_gain"]),
+        ("search", ["SearchProblem", "actor_critic"]),
+        ("pcc", ["PccPlant", "PccModel", "MakePccDiagram", "to_sdf", "JointSprings"]),
+        ("network", ["NetworkLink", "WaveVariableLink", "EnvironmentEstimator"]),
+        ("distributed", ["AddMasterLcmChannel", "AddSlaveLcmChannel"]),
+        ("teleop", ["AddTeleoperation", "MakeTeleoperation", "TeleopConfig"]),
+    ):
         module = importlib.import_module(f"continuum_drake.{subpackage}")
         for name in names:
             assert hasattr(module, name), f"continuum_drake.{subpackage}.{name}"
@@ -137,7 +143,9 @@ def test_builders_return_handles_named_like_their_systems(channel):
     config = experiment_config("unknown_obstacle", 0.1, channel=channel)
     builder = DiagramBuilder()
     master, slave = AddHaptOctMaster(builder, config), AddOctArmSlave(builder, config)
-    channel_handles = (AddDirectChannel if channel == "direct" else AddWaveChannel)(builder, master, slave, config)
+    channel_handles = (AddDirectChannel if channel == "direct" else AddWaveChannel)(
+        builder, master, slave, config
+    )
     for handles in (master, slave, channel_handles):
         check_handles(handles)
         with pytest.raises(dataclasses.FrozenInstanceError):
@@ -149,10 +157,20 @@ def test_builders_return_handles_named_like_their_systems(channel):
 def test_make_teleoperation_exports_named_ports(channel):
     diagram = MakeTeleoperation(experiment_config("unknown_obstacle", 0.1, channel=channel))
     names = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
-    assert {"cable_forces", "master_configuration", "slave_state", "contact_force", "hand_force", "pressures"} <= names
+    assert {
+        "cable_forces",
+        "master_configuration",
+        "slave_state",
+        "contact_force",
+        "hand_force",
+        "pressures",
+    } <= names
     assert ("observed_energy" in names) == (channel == "wave")
     assert diagram.get_name() == "teleoperation" and diagram.num_input_ports() == 0
-    assert diagram.GetOutputPort("slave_state").size() == 2 * diagram.GetSubsystemByName("octarm").model.nq
+    assert (
+        diagram.GetOutputPort("slave_state").size()
+        == 2 * diagram.GetSubsystemByName("octarm").model.nq
+    )
 
 
 def test_make_teleoperation_without_slave_has_no_slave_ports():
@@ -162,7 +180,9 @@ def test_make_teleoperation_without_slave_has_no_slave_ports():
 
 @pytest.mark.parametrize("experiment", ["max_length", "known_obstacle", "unknown_obstacle"])
 def test_teleop_config_round_trips_through_yaml(experiment):
-    config = experiment_config(experiment, 0.1, channel="wave" if experiment == "unknown_obstacle" else "direct")
+    config = experiment_config(
+        experiment, 0.1, channel="wave" if experiment == "unknown_obstacle" else "direct"
+    )
     text = save_config(config)
     loaded = load_config(TeleopConfig, data=text)
     assert save_config(loaded) == text
@@ -172,9 +192,13 @@ def test_teleop_config_round_trips_through_yaml(experiment):
 
 
 def test_yaml_overrides_keep_defaults_and_bad_values_name_the_field():
-    config = load_config(TeleopConfig, data="duration: 3.0\nintent: !SweepIntent {theta: 0.4}\n"
-                                             "impedance: {C_e: 300.0}\n")
-    assert config.duration == 3.0 and config.impedance.C_e == 300.0 and config.impedance.C_de == 10.0
+    config = load_config(
+        TeleopConfig,
+        data="duration: 3.0\nintent: !SweepIntent {theta: 0.4}\nimpedance: {C_e: 300.0}\n",
+    )
+    assert (
+        config.duration == 3.0 and config.impedance.C_e == 300.0 and config.impedance.C_de == 10.0
+    )
     assert isinstance(config.intent, SweepIntent) and config.intent.theta == 0.4
     with pytest.raises(ValueError, match="C_e"):
         load_config(TeleopConfig, data="impedance: {C_e: -1.0}\n")
@@ -194,7 +218,9 @@ def run_for(diagram, context, seconds):
 
 @pytest.mark.parametrize("channel", ["direct", "wave"])
 def test_a_second_simulator_and_a_clone_give_the_same_result(channel):
-    diagram = MakeTeleoperation(experiment_config("unknown_obstacle", 0.1, duration=3.0, channel=channel))
+    diagram = MakeTeleoperation(
+        experiment_config("unknown_obstacle", 0.1, duration=3.0, channel=channel)
+    )
     first = run_for(diagram, diagram.CreateDefaultContext(), 2.5)
     again = run_for(diagram, diagram.CreateDefaultContext(), 2.5)
     clone = diagram.Clone()
@@ -208,11 +234,15 @@ def test_two_simulators_advanced_in_turns_do_not_interfere():
     diagram = MakeTeleoperation(experiment_config("unknown_obstacle", 0.1, duration=3.0))
     alone = run_for(diagram, diagram.CreateDefaultContext(), 2.5)
     first, second = Simulator(diagram), Simulator(diagram)
-    for t in np.arange(0.25, 2.51, 0.25):  # the plant and the surface share nothing between contexts
+    for t in np.arange(
+        0.25, 2.51, 0.25
+    ):  # the plant and the surface share nothing between contexts
         first.AdvanceTo(t)
         second.AdvanceTo(t)
     for simulator in (first, second):
-        np.testing.assert_array_equal(diagram.GetOutputPort("slave_state").Eval(simulator.get_context()), alone)
+        np.testing.assert_array_equal(
+            diagram.GetOutputPort("slave_state").Eval(simulator.get_context()), alone
+        )
 
 
 def test_a_continuous_slave_without_a_step_size_is_refused_not_hung():
@@ -220,7 +250,11 @@ def test_a_continuous_slave_without_a_step_size_is_refused_not_hung():
 
     config = experiment_config("unknown_obstacle", 0.1)
     with pytest.raises(ValueError, match="max_step_size"):
-        replace(config, slave_time_step=0.0, simulator_config=type(config.simulator_config)(max_step_size=0.0))
+        replace(
+            config,
+            slave_time_step=0.0,
+            simulator_config=type(config.simulator_config)(max_step_size=0.0),
+        )
 
 
 def test_add_teleoperation_exports_what_make_teleoperation_exports():
@@ -229,14 +263,21 @@ def test_add_teleoperation_exports_what_make_teleoperation_exports():
     config = experiment_config("unknown_obstacle", 0.1, channel="wave")
     loop = AddTeleoperation(DiagramBuilder(), config)
     diagram = MakeTeleoperation(config)
-    assert sorted(loop.ports) == sorted(diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports()))
-    assert loop.master.impedance.get_name() == "impedance" and loop.slave.octarm.get_name() == "octarm"
+    assert sorted(loop.ports) == sorted(
+        diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())
+    )
+    assert (
+        loop.master.impedance.get_name() == "impedance" and loop.slave.octarm.get_name() == "octarm"
+    )
 
 
 def test_a_delay_set_in_yaml_reaches_the_slave_watchdog():
     """The link owns the watchdog: delay + jitter + margin, read from the configuration file."""
-    config = load_config(TeleopConfig, data="master_to_slave: {delay: 1.0, jitter: 0.2}\n"
-                                             "slave_controller: {watchdog_margin: 0.3}\n")
+    config = load_config(
+        TeleopConfig,
+        data="master_to_slave: {delay: 1.0, jitter: 0.2}\n"
+        "slave_controller: {watchdog_margin: 0.3}\n",
+    )
     assert config.slave_watchdog_timeout() == pytest.approx(1.5)
     diagram = MakeTeleoperation(config)
     controller = diagram.GetSubsystemByName("slave_controller")
@@ -253,15 +294,25 @@ def test_a_delay_set_in_yaml_reaches_the_slave_watchdog():
 
 def test_a_watchdog_margin_the_link_cannot_meet_is_refused_by_name():
     with pytest.raises(ValueError, match="slave_controller.watchdog_margin .* packet period"):
-        load_config(TeleopConfig, data="master_to_slave: {rate: 5.0}\nslave_controller: {watchdog_margin: 0.1}\n")
+        load_config(
+            TeleopConfig,
+            data="master_to_slave: {rate: 5.0}\nslave_controller: {watchdog_margin: 0.1}\n",
+        )
     with pytest.raises(ValueError, match="watchdog_margin"):
         load_config(TeleopConfig, data="slave_controller: {watchdog_margin: 0.0}\n")
 
 
-@pytest.mark.parametrize("text, cls", [("channel: !WaveChannelConfig {pretension: 2.5}\n", "WaveChannelConfig"),
-                                       ("channel: !ModelMediatedChannelConfig {model_renderer: {drift_gain: 2.0}}\n",
-                                        "ModelMediatedChannelConfig"),
-                                       ("duration: 3.0\n", "DirectChannelConfig")])
+@pytest.mark.parametrize(
+    "text, cls",
+    [
+        ("channel: !WaveChannelConfig {pretension: 2.5}\n", "WaveChannelConfig"),
+        (
+            "channel: !ModelMediatedChannelConfig {model_renderer: {drift_gain: 2.0}}\n",
+            "ModelMediatedChannelConfig",
+        ),
+        ("duration: 3.0\n", "DirectChannelConfig"),
+    ],
+)
 def test_channels_are_tagged_configurations_that_round_trip(text, cls):
     config = load_config(TeleopConfig, data=text)
     assert type(config.channel).__name__ == cls
@@ -277,8 +328,10 @@ def test_no_builder_branches_on_the_channel_name():
     """No module outside the channels compares ``channel`` with a channel's name."""
     import re
 
-    pattern = re.compile(r"channel\s*(==|!=)\s*[\"'](direct|wave|model_mediated)[\"']|"
-                         r"[\"'](direct|wave|model_mediated)[\"']\s*(==|!=)\s*\w*channel")
+    pattern = re.compile(
+        r"channel\s*(==|!=)\s*[\"'](direct|wave|model_mediated)[\"']|"
+        r"[\"'](direct|wave|model_mediated)[\"']\s*(==|!=)\s*\w*channel"
+    )
     for module, path in package_modules():
         if ".teleop.channels" in module:
             continue
@@ -288,7 +341,9 @@ def test_no_builder_branches_on_the_channel_name():
 def test_the_robot_is_chosen_by_the_configuration_and_its_model_built_once():
     from continuum_drake.pcc import PccModel
 
-    config = load_config(TeleopConfig, data="robot: {segments_per_section: 3, joint_placement: midpoint}\n")
+    config = load_config(
+        TeleopConfig, data="robot: {segments_per_section: 3, joint_placement: midpoint}\n"
+    )
     builds = []
     original = PccModel.__init__
 

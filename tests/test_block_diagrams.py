@@ -4,7 +4,6 @@
 import os
 
 import pytest
-
 from scripts import ROOT, load_script
 
 block_diagrams = load_script("block_diagrams")
@@ -15,7 +14,9 @@ def test_committed_block_diagram_is_current(name):
     diagram = block_diagrams.committed_diagrams()[name]
     text = open(os.path.join(ROOT, "diagrams", name)).read()
     assert text.startswith("<?xml") and "<svg" in text
-    assert block_diagrams.missing_labels(diagram, text) == [], "run: python diagrams/block_diagrams.py"
+    assert block_diagrams.missing_labels(diagram, text) == [], (
+        "run: python diagrams/block_diagrams.py"
+    )
 
 
 def test_a_stale_diagram_is_detected():

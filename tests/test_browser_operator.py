@@ -6,17 +6,27 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 
-pytestmark = [pytest.mark.slow,
-              pytest.mark.skipif(shutil.which("chromium") is None,
-                                 reason="Debian's chromium is not installed (make test installs it as root)")]
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        shutil.which("chromium") is None,
+        reason="Debian's chromium is not installed (make test installs it as root)",
+    ),
+]
 
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run", "--disable-quic"]
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
 
 
 def free_port():
@@ -29,23 +39,43 @@ def image_spread(path):
     import matplotlib.image
 
     pixels = matplotlib.image.imread(path)[..., :3]
-    return float(pixels.std()), len(np.unique((pixels * 255).astype(np.uint8).reshape(-1, 3), axis=0))
+    return float(pixels.std()), len(
+        np.unique((pixels * 255).astype(np.uint8).reshape(-1, 3), axis=0)
+    )
 
 
 def test_sliders_in_headless_chromium_move_the_master_and_the_slave_follows(tmp_path):
     playwright = pytest.importorskip("playwright.sync_api")
     summary_path = tmp_path / "browser.json"
-    process = subprocess.Popen([sys.executable, "diagrams/browser_operator.py", "--duration", "16", "--delay", "0.1",
-                                "--meshcat-port", str(free_port()), "--summary", str(summary_path)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "diagrams/browser_operator.py",
+            "--duration",
+            "16",
+            "--delay",
+            "0.1",
+            "--meshcat-port",
+            str(free_port()),
+            "--summary",
+            str(summary_path),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         url = process.stdout.readline().strip()
         assert url.startswith("http://localhost:"), process.stderr.read()
         with playwright.sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS)
+            browser = pw.chromium.launch(
+                executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS
+            )
             page = browser.new_page(viewport={"width": 900, "height": 600})
             page.goto(url)
-            slider = page.locator("li.cr.number:has(span.property-name:text-is('master section 2 bend v [rad]')) input")
+            slider = page.locator(
+                "li.cr.number:has(span.property-name:text-is('master section 2 bend v [rad]')) input"
+            )
             slider.wait_for(state="attached", timeout=30000)
             page.wait_for_timeout(1500)
             page.screenshot(path=str(tmp_path / "before.png"))
@@ -53,7 +83,10 @@ def test_sliders_in_headless_chromium_move_the_master_and_the_slave_follows(tmp_
             # panel in headless Chromium's software GL dropped Meshcat's connection in our runs).
             slider.evaluate("el => { el.value = '0.5'; el.dispatchEvent(new Event('change')); }")
             page.wait_for_timeout(5000)
-            connected = page.evaluate("getComputedStyle(document.getElementById('status-message')).display") == "none"
+            connected = (
+                page.evaluate("getComputedStyle(document.getElementById('status-message')).display")
+                == "none"
+            )
             page.screenshot(path=str(tmp_path / "after.png"))
             browser.close()
         process.wait(timeout=120)
@@ -65,7 +98,9 @@ def test_sliders_in_headless_chromium_move_the_master_and_the_slave_follows(tmp_
     summary = json.loads(summary_path.read_text())
     assert summary["sliders"][7] == pytest.approx(0.5)
     assert summary["master_configuration"][7] > 0.4  # the hand took the device there
-    assert summary["slave_section_bends"][7] > 0.2  # and the slave followed (V of its distal section)
+    assert (
+        summary["slave_section_bends"][7] > 0.2
+    )  # and the slave followed (V of its distal section)
     for name in ("before.png", "after.png"):
         spread, colours = image_spread(tmp_path / name)
         assert spread > 0.02 and colours > 50, name  # not blank
@@ -86,16 +121,47 @@ def test_the_master_program_takes_the_browser_operator(tmp_path):
     playwright = pytest.importorskip("playwright.sync_api")
     import os
 
-    env = dict(os.environ, CONTINUUM_DRAKE_KEY="the shared key of the browser test", PYTHONUNBUFFERED="1")
+    env = dict(
+        os.environ, CONTINUUM_DRAKE_KEY="the shared key of the browser test", PYTHONUNBUFFERED="1"
+    )
     url = f"udpm://239.255.76.67:{25000 + (os.getpid() * 13) % 20000}?ttl=0"
     common = [sys.executable, "-m", "continuum_drake.tools.cli"]
     link = ["--lcm-url", url, "--session", str(os.getpid()), "--delay", "0.1"]
-    slave = subprocess.Popen(common + ["slave", *link, "--experiment", "max_length", "--duration", "13",
-                                       "--summary", str(tmp_path / "slave.json")],
-                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    master = subprocess.Popen(common + ["master", *link, "--experiment", "max_length", "--duration", "12",
-                                        "--operator", "browser", "--meshcat-port", str(free_port())],
-                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    slave = subprocess.Popen(
+        common
+        + [
+            "slave",
+            *link,
+            "--experiment",
+            "max_length",
+            "--duration",
+            "13",
+            "--summary",
+            str(tmp_path / "slave.json"),
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    master = subprocess.Popen(
+        common
+        + [
+            "master",
+            *link,
+            "--experiment",
+            "max_length",
+            "--duration",
+            "12",
+            "--operator",
+            "browser",
+            "--meshcat-port",
+            str(free_port()),
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         page_url = None
         for line in master.stderr:
@@ -105,7 +171,9 @@ def test_the_master_program_takes_the_browser_operator(tmp_path):
                 break
         assert page_url is not None
         with playwright.sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS)
+            browser = pw.chromium.launch(
+                executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS
+            )
             page = browser.new_page()
             page.goto(page_url)
             set_slider(page, "master section 2 bend v [rad]", "0.5")

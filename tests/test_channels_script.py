@@ -4,10 +4,10 @@ import csv
 import json
 
 import pytest
+from scripts import load_script
 
 from continuum_drake.config_io import load_config
 from continuum_drake.experiments.channels import METRICS, ChannelStudy
-from scripts import load_script
 
 
 @pytest.mark.slow
@@ -20,14 +20,19 @@ def test_quick_channels_run(tmp_path, capsys):
     assert set(rows) == {"direct", "wave", "model_mediated"} and set(METRICS) <= set(rows["direct"])
     assert all(r["stable"] == "True" for r in rows.values())
     # Rendered locally, the model-mediated wall is felt far harder and stiffer than the others.
-    assert float(rows["model_mediated"]["felt_contact_force_N"]) > 10 * float(rows["direct"]["felt_contact_force_N"])
+    assert float(rows["model_mediated"]["felt_contact_force_N"]) > 10 * float(
+        rows["direct"]["felt_contact_force_N"]
+    )
     assert float(rows["model_mediated"]["felt_contact_stiffness_N_per_m"]) > 20 * float(
-        rows["wave"]["felt_contact_stiffness_N_per_m"])
+        rows["wave"]["felt_contact_stiffness_N_per_m"]
+    )
     for name in ("channels.png", "failures.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["failures"]) == {"moving_obstacle", "second_obstacle"}
-    assert len(summary["update_stability"]) == 2 and all(r["stable"] for r in summary["update_stability"])
+    assert len(summary["update_stability"]) == 2 and all(
+        r["stable"] for r in summary["update_stability"]
+    )
     record = json.loads((out / "run.json").read_text())
     assert record["quick"] is True
     assert load_config(ChannelStudy, data=record["config"]) == ChannelStudy.quick_study()

@@ -10,8 +10,19 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def test_every_project_component_is_listed_with_its_ports():
     rows, drake_used = component_table()
     names = {row[0] for row in rows}
-    assert {"PccPlant", "HaptOctImpedance", "NetworkLink", "SlaveController", "KmfController", "WaveMaster",
-            "MinimumEnergyEstimator", "JointSprings", "MarkerTracker", "EnvironmentEstimator", "ModelRenderer"} <= names
+    assert {
+        "PccPlant",
+        "HaptOctImpedance",
+        "NetworkLink",
+        "SlaveController",
+        "KmfController",
+        "WaveMaster",
+        "MinimumEnergyEstimator",
+        "JointSprings",
+        "MarkerTracker",
+        "EnvironmentEstimator",
+        "ModelRenderer",
+    } <= names
     plant = next(row for row in rows if row[0] == "PccPlant")
     assert "`tau`[15]" in plant[3] and "`state`[30]" in plant[4]
     assert "MultibodyPlant" in drake_used and "RgbdSensor" in drake_used

@@ -31,8 +31,14 @@ explored and predicted, towards the second."""
 def _affine(D, y0):
     """y = D u + y0 as Drake's (C++, clonable) AffineSystem without state."""
     D = np.asarray(D, dtype=float)
-    return AffineSystem(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros(0), np.zeros((D.shape[0], 0)),
-                        D, np.asarray(y0, dtype=float))
+    return AffineSystem(
+        np.zeros((0, 0)),
+        np.zeros((0, D.shape[1])),
+        np.zeros(0),
+        np.zeros((D.shape[0], 0)),
+        D,
+        np.asarray(y0, dtype=float),
+    )
 
 
 def _muscle_actuation(model):
@@ -59,10 +65,19 @@ def kmf_diagram():
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=0.002))
     camera = builder.AddNamedSystem("camera", _affine(X_CB.rotation().matrix(), X_CB.translation()))
-    controller = builder.AddNamedSystem("kmf", KmfController(3, goals, KmfParams(explore_primitives=0, seed=3),
-                                                             scale=np.array([1 / 0.02, 1 / 0.02, 1.0])))
-    integrator = builder.AddNamedSystem("integrator", PrimitiveIntegrator(
-        OCTARM, "3dof", IntegratorParams(p_max=P_MAX, p_start=P_REST)))
+    controller = builder.AddNamedSystem(
+        "kmf",
+        KmfController(
+            3,
+            goals,
+            KmfParams(explore_primitives=0, seed=3),
+            scale=np.array([1 / 0.02, 1 / 0.02, 1.0]),
+        ),
+    )
+    integrator = builder.AddNamedSystem(
+        "integrator",
+        PrimitiveIntegrator(OCTARM, "3dof", IntegratorParams(p_max=P_MAX, p_start=P_REST)),
+    )
     muscles = builder.AddNamedSystem("muscles", _muscle_actuation(model))
     builder.Connect(plant.GetOutputPort("tip_position"), camera.get_input_port())
     builder.Connect(camera.get_output_port(), controller.GetInputPort("tip_position"))
@@ -82,12 +97,16 @@ def kmf_snapshot(diagram, context):
         "goal_index": kmf.GetOutputPort("goal_index").Eval(kc)[0],
         "primitive": kmf.GetOutputPort("primitive").Eval(kc).copy(),
         "memory_size": len(memory),
-        "memory": np.hstack([memory.starts, memory.primitives, memory.displacements, memory.trust[:, None]]),
+        "memory": np.hstack(
+            [memory.starts, memory.primitives, memory.displacements, memory.trust[:, None]]
+        ),
         "explorations": kmf.explorations(kc),
         "explored": [entry[4] for entry in kmf.log(kc)],
         "log_primitives": np.array([entry[3] for entry in kmf.log(kc)]),
         "rng_state": kmf.state(kc).rng_state,
-        "plant_state": plant.GetOutputPort("state").Eval(plant.GetMyContextFromRoot(context)).copy(),
+        "plant_state": plant.GetOutputPort("state")
+        .Eval(plant.GetMyContextFromRoot(context))
+        .copy(),
     }
 
 
@@ -185,7 +204,11 @@ def estimator_diagram():
 def estimator_snapshot(diagram, context):
     log = diagram.GetSubsystemByName("estimate_log").FindLog(context)
     converged = diagram.GetSubsystemByName("converged_log").FindLog(context)
-    return {"times": log.sample_times().copy(), "q": log.data().copy(), "converged": converged.data().copy()}
+    return {
+        "times": log.sample_times().copy(),
+        "q": log.data().copy(),
+        "converged": converged.data().copy(),
+    }
 
 
 @pytest.fixture(scope="module")
@@ -200,8 +223,10 @@ def test_estimator_output_is_the_cold_solve_of_the_measurement(estimator):
     system, plant = diagram.GetSubsystemByName("estimator"), diagram.GetSubsystemByName("plant")
     context = run(diagram, 0.5).get_context()
     bends = plant.GetOutputPort("section_bends").Eval(plant.GetMyContextFromRoot(context))
-    np.testing.assert_array_equal(system.GetOutputPort("q_estimate").Eval(system.GetMyContextFromRoot(context)),
-                                  system.estimator.estimate(bends)[0])
+    np.testing.assert_array_equal(
+        system.GetOutputPort("q_estimate").Eval(system.GetMyContextFromRoot(context)),
+        system.estimator.estimate(bends)[0],
+    )
 
 
 def test_estimator_second_simulator_and_clone_repeat_the_first(estimator):
@@ -226,7 +251,9 @@ def test_estimator_outputs_share_one_solve_per_measurement():
     system = MinimumEnergyEstimator(model, "joint")
     calls = []
     solve = system.estimator.estimate
-    system.estimator.estimate = lambda bends, warm_start=None: calls.append(1) or solve(bends, warm_start)
+    system.estimator.estimate = lambda bends, warm_start=None: (
+        calls.append(1) or solve(bends, warm_start)
+    )
     context = system.CreateDefaultContext()
     port = system.GetInputPort("section_bends")
     port.FixValue(context, [0.3, -0.2, 0.5, 0.7])
@@ -236,7 +263,9 @@ def test_estimator_outputs_share_one_solve_per_measurement():
     assert len(calls) == 1
     port.FixValue(context, [0.3, -0.2, 0.5, 0.6])
     assert system.GetOutputPort("converged").Eval(context)[0] == 1.0
-    assert len(calls) == 2 and not np.array_equal(system.GetOutputPort("q_estimate").Eval(context), q)
+    assert len(calls) == 2 and not np.array_equal(
+        system.GetOutputPort("q_estimate").Eval(context), q
+    )
     other = system.CreateDefaultContext()  # a second context solves for itself
     system.GetInputPort("section_bends").FixValue(other, [0.3, -0.2, 0.5, 0.7])
     np.testing.assert_array_equal(system.GetOutputPort("q_estimate").Eval(other), q)

@@ -3,7 +3,6 @@
 import json
 
 import pytest
-
 from scripts import assert_report_builds, load_script
 
 delay_stability = load_script("delay_stability")
@@ -22,8 +21,12 @@ def test_quick_run(tmp_path, capsys):
     rho = results["rho_delay_Ce"]
     assert len(rho) == 5 and len(rho[0]) == 5 and min(min(r) for r in rho) > 0
     max_length = results["max_length_at_that_C_e"]
-    assert min(max_length["with_13cm_limit"]["final_distal_forces_N"]) > 3.0  # the local virtual limit
-    assert max(max_length["slave_error_only"]["final_distal_forces_N"]) < 0.5  # C_e e alone is small
+    assert (
+        min(max_length["with_13cm_limit"]["final_distal_forces_N"]) > 3.0
+    )  # the local virtual limit
+    assert (
+        max(max_length["slave_error_only"]["final_distal_forces_N"]) < 0.5
+    )  # C_e e alone is small
     assert results["autodiff_check"]["max_relative_mismatch"] < 1e-10
     walls = results["passive_wall_stiffness"]
     assert walls["local_2500Hz_N_per_m"] / walls["over_link_26Hz_N_per_m"] > 90  # 2500 / 26

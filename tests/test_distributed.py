@@ -36,9 +36,27 @@ class Session:
         self.processes = []
 
     def start(self, side, name, duration, *extra):
-        args = [sys.executable, "-m", "continuum_drake.tools.cli", side, "--experiment", "unknown_obstacle",
-                "--delay", "0.1", "--duration", str(duration), "--lcm-url", self.url, "--session", str(self.session),
-                "--summary", str(self.tmp / f"{name}.json"), "--log", str(self.tmp / f"{name}.npz"), *extra]
+        args = [
+            sys.executable,
+            "-m",
+            "continuum_drake.tools.cli",
+            side,
+            "--experiment",
+            "unknown_obstacle",
+            "--delay",
+            "0.1",
+            "--duration",
+            str(duration),
+            "--lcm-url",
+            self.url,
+            "--session",
+            str(self.session),
+            "--summary",
+            str(self.tmp / f"{name}.json"),
+            "--log",
+            str(self.tmp / f"{name}.npz"),
+            *extra,
+        ]
         with open(self.tmp / f"{name}.err", "w") as err:
             process = subprocess.Popen(args, env=self.env, stdout=subprocess.DEVNULL, stderr=err)
         self.processes.append(process)
@@ -90,7 +108,12 @@ def test_experiment_3_across_two_processes_feels_the_obstacle(session):
     assert m["messages_accepted"] > 400 and s["messages_accepted"] > 400  # 26 Hz for 20 s
     assert m["peer_starts"] == 1 and s["peer_starts"] == 1
     assert m["ticks"] >= 20 * 2500 and m["real_time_factor"] == pytest.approx(1.0, abs=0.05)
-    for key in ("tick_lateness_p50_ms", "tick_lateness_p99_ms", "transport_latency_p50_ms", "transport_latency_p99_ms"):
+    for key in (
+        "tick_lateness_p50_ms",
+        "tick_lateness_p99_ms",
+        "transport_latency_p50_ms",
+        "transport_latency_p99_ms",
+    ):
         assert 0.0 <= m[key] < 1000.0 and 0.0 <= s[key] < 1000.0
 
 
@@ -108,12 +131,14 @@ def test_a_killed_slave_fades_the_master_out_and_a_new_one_is_taken_up(session):
     log = session.log("master")
     t, forces, stale = log["times"], log["cable_forces"], log["feedback_watchdog"][:, 0] > 0.5
     # Stale for longer than the fade (0.5 s): nothing is displayed.
-    faded = np.array([stale[max(0, k - 60): k + 1].all() for k in range(len(t))])
+    faded = np.array([stale[max(0, k - 60) : k + 1].all() for k in range(len(t))])
     assert faded.any() and np.abs(forces[faded]).max() == 0.0
     # The forces came back after the new slave answered, no faster than the fade-in allows.
     last_stale = t[stale].max()
     assert forces[t > last_stale + 1.0].max() > 0.01
-    assert (forces <= log["impedance_forces"] + 1e-12).all()  # the watchdog only ever takes force away
+    assert (
+        forces <= log["impedance_forces"] + 1e-12
+    ).all()  # the watchdog only ever takes force away
 
 
 def test_a_killed_master_leaves_the_slave_at_rest_until_a_new_master_comes(session):
@@ -134,12 +159,16 @@ def test_a_killed_master_leaves_the_slave_at_rest_until_a_new_master_comes(sessi
     tripped = t[watchdog & (t > 3.0)]
     assert tripped.size
     trip = tripped.min()
-    during = (t > trip + 2.0 + 0.6 + 0.2) & watchdog  # held 2 s (rest_timeout), then at most 0.6 rad at 2 rad/s
+    during = (
+        t > trip + 2.0 + 0.6 + 0.2
+    ) & watchdog  # held 2 s (rest_timeout), then at most 0.6 rad at 2 rad/s
     assert during.any()
     np.testing.assert_allclose(held[during], np.broadcast_to(rest, held[during].shape), atol=1e-9)
     bends = held.reshape(len(t), 3, 3)[:, :, :2]
     ramp = (t > trip) & (t < trip + 3.5)
-    assert np.abs(np.diff(bends[ramp], axis=0)).max() <= 2.0 * 0.01 + 2.0 / 250 + 1e-9  # re-engagement rate
+    assert (
+        np.abs(np.diff(bends[ramp], axis=0)).max() <= 2.0 * 0.01 + 2.0 / 250 + 1e-9
+    )  # re-engagement rate
     # The new master's commands are followed again: the watchdog clears.
     assert not watchdog[-50:].any()
 
@@ -150,11 +179,22 @@ def _inject(url, session_id, stop, captured):
     lcm = DrakeLcm(url)
     for spec in (COMMAND, FEEDBACK):  # keep the real programs' messages (they verify), not our own
         verifier = MessageVerifier(spec, session_id, KEY.encode())
-        lcm.Subscribe(channel=spec.channel, handler=lambda raw, v=verifier, c=spec.channel: (
-            captured.setdefault(c, []).append(raw) if v.check(raw, wall_clock()) is not None else None))
+        lcm.Subscribe(
+            channel=spec.channel,
+            handler=lambda raw, v=verifier, c=spec.channel: (
+                captured.setdefault(c, []).append(raw)
+                if v.check(raw, wall_clock()) is not None
+                else None
+            ),
+        )
     foreign_key = b"not the shared key of this session"
-    feedback = {"error": np.full(9, 0.05), "configuration": np.zeros(9), "contact_force": [50.0], "watchdog": [0.0],
-                "model": np.zeros(9)}
+    feedback = {
+        "error": np.full(9, 0.05),
+        "configuration": np.zeros(9),
+        "contact_force": [50.0],
+        "watchdog": [0.0],
+        "model": np.zeros(9),
+    }
     rng = np.random.default_rng(0)
     sequence = 10**9
     while not stop.is_set():
@@ -163,9 +203,15 @@ def _inject(url, session_id, stop, captured):
         for spec, values in ((COMMAND, bad_command), (FEEDBACK, feedback)):
             good_size = spec.size
             for raw in (
-                make_message(spec, values, session_id, 42, sequence, now, foreign_key).encode(),  # foreign key
-                make_message(spec, values, session_id, 42, sequence, now, None).encode(),  # unsigned
-                make_message(spec, values, session_id + 1, 42, sequence, now, KEY.encode()).encode(),  # session
+                make_message(
+                    spec, values, session_id, 42, sequence, now, foreign_key
+                ).encode(),  # foreign key
+                make_message(
+                    spec, values, session_id, 42, sequence, now, None
+                ).encode(),  # unsigned
+                make_message(
+                    spec, values, session_id + 1, 42, sequence, now, KEY.encode()
+                ).encode(),  # session
                 rng.bytes(good_size),  # garbage of the right size
                 rng.bytes(int(rng.integers(1, good_size))),  # truncated
                 rng.bytes(good_size + 100),  # oversized
@@ -182,7 +228,9 @@ def test_garbage_and_foreign_messages_are_rejected_and_never_move_the_slave(sess
     slave = session.start("slave", "slave", 21)
     master = session.start("master", "master", 20)
     stop, captured = threading.Event(), {}
-    injector = threading.Thread(target=_inject, args=(session.url, session.session, stop, captured), daemon=True)
+    injector = threading.Thread(
+        target=_inject, args=(session.url, session.session, stop, captured), daemon=True
+    )
     injector.start()
     try:
         assert session.finish(master) == 0
@@ -199,7 +247,9 @@ def test_garbage_and_foreign_messages_are_rejected_and_never_move_the_slave(sess
         assert summary["peer_starts"] == 1  # no foreign sender was ever accepted
     assert m["obstacle_direction_error_deg"] <= 15.0 and m["contact_force_fraction"] >= 0.7
     held = session.log("slave")["held_command"].reshape(-1, 3, 3)
-    assert np.abs(held[:, :2, :2]).max() < 0.05  # only the distal section moves (the operator's sweep)
+    assert (
+        np.abs(held[:, :2, :2]).max() < 0.05
+    )  # only the distal section moves (the operator's sweep)
     assert m["max_cable_force_N"] < 2.0  # the forged 50 N contact feedback was never displayed
 
 

@@ -76,9 +76,15 @@ def other_thread():
 def test_pinning_restricts_every_thread_and_restores_them(other_thread):
     allowed = os.sched_getaffinity(0)
     with CpuPinning(min(allowed)):
-        assert all(os.sched_getaffinity(tid) == {min(allowed)} for tid in map(int, os.listdir("/proc/self/task")))
+        assert all(
+            os.sched_getaffinity(tid) == {min(allowed)}
+            for tid in map(int, os.listdir("/proc/self/task"))
+        )
         assert os.sched_getaffinity(other_thread.native_id) == {min(allowed)}
-    assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(other_thread.native_id) == allowed
+    assert (
+        os.sched_getaffinity(0) == allowed
+        and os.sched_getaffinity(other_thread.native_id) == allowed
+    )
     with CpuPinning(-1):  # leaves them alone
         assert os.sched_getaffinity(0) == allowed
     with pytest.raises(ValueError, match="cpu must be one of"):
@@ -86,8 +92,10 @@ def test_pinning_restricts_every_thread_and_restores_them(other_thread):
             pass
 
 
-@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
-                    reason="needs Linux and two CPUs")
+@pytest.mark.skipif(
+    not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs Linux and two CPUs",
+)
 def test_a_spinning_loop_keeps_its_cpu_to_itself(other_thread):
     allowed = os.sched_getaffinity(0)
     cpu = max(allowed)
@@ -96,7 +104,10 @@ def test_a_spinning_loop_keeps_its_cpu_to_itself(other_thread):
         pinning.keep_cpu_to_caller()  # what a spinning master does before its run
         assert os.sched_getaffinity(0) == {cpu}
         assert os.sched_getaffinity(other_thread.native_id) == allowed - {cpu}
-    assert os.sched_getaffinity(0) == allowed and os.sched_getaffinity(other_thread.native_id) == allowed
+    assert (
+        os.sched_getaffinity(0) == allowed
+        and os.sched_getaffinity(other_thread.native_id) == allowed
+    )
 
 
 def test_bad_pacing_settings_name_the_field():
@@ -104,4 +115,6 @@ def test_bad_pacing_settings_name_the_field():
         DistributedConfig(master_pacing="nap")
     with pytest.raises(ValueError, match="cpu"):
         DistributedConfig(cpu=-2)
-    assert DistributedConfig().master_pacing == "sleep"  # Drake's pacing unless asked: spinning takes a core
+    assert (
+        DistributedConfig().master_pacing == "sleep"
+    )  # Drake's pacing unless asked: spinning takes a core

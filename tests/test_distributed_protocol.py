@@ -16,7 +16,6 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from continuum_drake.tools import cli
 from continuum_drake.distributed import (
     COMMAND,
     FEEDBACK,
@@ -32,6 +31,7 @@ from continuum_drake.network import LinkParams
 from continuum_drake.params import NO_GRAVITY, OCTARM
 from continuum_drake.pcc import PccModel
 from continuum_drake.slave import SlaveController, SlaveControllerParams
+from continuum_drake.tools import cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LCMTYPES = os.path.join(ROOT, "continuum_drake", "distributed", "lcmtypes")
@@ -43,17 +43,27 @@ def test_generated_python_is_current(tmp_path):
     assert os.path.exists(lcm_gen), "lcm-gen (the lcm package, in the dev extra) is missing"
     sources = sorted(f for f in os.listdir(LCMTYPES) if f.endswith(".lcm"))
     assert sources == ["teleop_command_t.lcm", "teleop_feedback_t.lcm"]
-    subprocess.run([lcm_gen, "-p", "--ppath", str(tmp_path), *[os.path.join(LCMTYPES, f) for f in sources]],
-                   check=True)
+    subprocess.run(
+        [lcm_gen, "-p", "--ppath", str(tmp_path), *[os.path.join(LCMTYPES, f) for f in sources]],
+        check=True,
+    )
     for name in ("__init__.py", "teleop_command_t.py", "teleop_feedback_t.py"):
-        assert filecmp.cmp(tmp_path / "lcmtypes" / name, os.path.join(LCMTYPES, name), shallow=False), \
-            f"{name} is stale: run lcm-gen -p --ppath .. *.lcm in {LCMTYPES}"
+        assert filecmp.cmp(
+            tmp_path / "lcmtypes" / name, os.path.join(LCMTYPES, name), shallow=False
+        ), f"{name} is stale: run lcm-gen -p --ppath .. *.lcm in {LCMTYPES}"
 
 
 def command(sequence, send_time=None, sender=7, session=3, key=KEY, values=None):
     values = np.linspace(0.0, 0.8, 9) if values is None else values
-    return make_message(COMMAND, {"command": values}, session, sender, sequence,
-                        wall_clock() if send_time is None else send_time, key)
+    return make_message(
+        COMMAND,
+        {"command": values},
+        session,
+        sender,
+        sequence,
+        wall_clock() if send_time is None else send_time,
+        key,
+    )
 
 
 def test_a_good_message_is_accepted_and_its_values_kept():
@@ -89,7 +99,10 @@ def test_every_rejection_rule():
     assert verifier.check(unsigned, now) is None and verifier.counts.rejected["mac"] == 2
     assert verifier.check(good, now) is not None
     assert verifier.check(good, now) is None and verifier.counts.rejected["replayed"] == 1
-    assert verifier.check(command(4, now).encode(), now) is None and verifier.counts.rejected["out_of_order"] == 1
+    assert (
+        verifier.check(command(4, now).encode(), now) is None
+        and verifier.counts.rejected["out_of_order"] == 1
+    )
     assert verifier.check(command(9, now + 0.1).encode(), now) is not None
     assert verifier.counts.lost == 3  # 6, 7 and 8 never came
     # A second live sender is a conflict; once the first has been silent for takeover_after (1 s),
@@ -101,24 +114,41 @@ def test_every_rejection_rule():
     assert verifier.counts.rejected["replayed"] == 2
     assert verifier.counts.senders == 2 and verifier.counts.accepted == 3
     # Beyond a field's limit (a command of 10 rad) is out of range, however well signed.
-    assert verifier.check(command(3, now + 1.6, sender=8, values=np.full(9, 10.0)).encode(), now + 1.6) is None
+    assert (
+        verifier.check(command(3, now + 1.6, sender=8, values=np.full(9, 10.0)).encode(), now + 1.6)
+        is None
+    )
     assert verifier.counts.rejected["out_of_range"] == 1
     # A receiver started later takes no replay of what was sent before it started.
     late = MessageVerifier(COMMAND, session_id=3, key=KEY, now=now + 0.5)
-    assert late.check(command(5, now).encode(), now + 0.6) is None and late.counts.rejected["replayed"] == 1
+    assert (
+        late.check(command(5, now).encode(), now + 0.6) is None
+        and late.counts.rejected["replayed"] == 1
+    )
 
 
 def _resigned(message):
     from continuum_drake.distributed.protocol import sign
+
     return sign(message, KEY).encode()
 
 
 def test_without_a_key_anything_well_formed_of_the_session_is_accepted():
     verifier = MessageVerifier(FEEDBACK, session_id=1, key=None)
     now = wall_clock()
-    zeros = {"error": np.zeros(9), "configuration": np.zeros(9), "contact_force": [0.0], "watchdog": [0.0], "model": np.zeros(9)}
-    assert verifier.check(make_message(FEEDBACK, zeros, 1, 2, 1, now, KEY).encode(), now) is not None
-    assert verifier.check(make_message(FEEDBACK, zeros, 1, 2, 2, now, None).encode(), now) is not None
+    zeros = {
+        "error": np.zeros(9),
+        "configuration": np.zeros(9),
+        "contact_force": [0.0],
+        "watchdog": [0.0],
+        "model": np.zeros(9),
+    }
+    assert (
+        verifier.check(make_message(FEEDBACK, zeros, 1, 2, 1, now, KEY).encode(), now) is not None
+    )
+    assert (
+        verifier.check(make_message(FEEDBACK, zeros, 1, 2, 2, now, None).encode(), now) is not None
+    )
 
 
 def test_keys_come_from_the_environment_or_a_file(tmp_path):
@@ -126,8 +156,15 @@ def test_keys_come_from_the_environment_or_a_file(tmp_path):
     assert load_key(environ={"CONTINUUM_DRAKE_KEY": " 0123456789abcdef \n"}) == b"0123456789abcdef"
     path = tmp_path / "key"
     path.write_bytes(b"0123456789abcdefXYZ\n")
-    assert load_key(environ={"CONTINUUM_DRAKE_KEY_FILE": str(path), "CONTINUUM_DRAKE_KEY": "ignored-ignored-x"}) == \
-        b"0123456789abcdefXYZ"
+    assert (
+        load_key(
+            environ={
+                "CONTINUUM_DRAKE_KEY_FILE": str(path),
+                "CONTINUUM_DRAKE_KEY": "ignored-ignored-x",
+            }
+        )
+        == b"0123456789abcdefXYZ"
+    )
     assert load_key(str(path), environ={}) == b"0123456789abcdefXYZ"
     with pytest.raises(ValueError, match="at least 16 bytes"):
         load_key(environ={"CONTINUUM_DRAKE_KEY": "short"})
@@ -144,8 +181,14 @@ def _receiver_diagram(receiver):
 
 def test_the_receiver_delivers_after_the_emulated_delay_and_drops_older_messages():
     lcm = DrakeLcm("memq://")
-    receiver = MessageReceiver(COMMAND, lcm, session_id=3, key=KEY, link=LinkParams(delay=0.15),
-                               initial={"command": np.ones(9)})
+    receiver = MessageReceiver(
+        COMMAND,
+        lcm,
+        session_id=3,
+        key=KEY,
+        link=LinkParams(delay=0.15),
+        initial={"command": np.ones(9)},
+    )
     diagram, simulator = _receiver_diagram(receiver)
     simulator.set_target_realtime_rate(1.0)
     simulator.Initialize()
@@ -155,10 +198,14 @@ def test_the_receiver_delivers_after_the_emulated_delay_and_drops_older_messages
     lcm.Publish(channel="TELEOP_COMMAND", buffer=b"garbage")
     lcm.HandleSubscriptions(0)
     simulator.AdvanceTo(simulator.get_context().get_time() + 0.05)
-    np.testing.assert_array_equal(receiver.GetOutputPort("command").Eval(context), np.ones(9))  # still in flight
+    np.testing.assert_array_equal(
+        receiver.GetOutputPort("command").Eval(context), np.ones(9)
+    )  # still in flight
     while wall_clock() < sent + 0.2:
         simulator.AdvanceTo(simulator.get_context().get_time() + 0.01)
-    np.testing.assert_array_equal(receiver.GetOutputPort("command").Eval(context), np.linspace(0.0, 0.8, 9))
+    np.testing.assert_array_equal(
+        receiver.GetOutputPort("command").Eval(context), np.linspace(0.0, 0.8, 9)
+    )
     age = receiver.GetOutputPort("age").Eval(context)[0]
     assert 0.15 <= age < 0.4
     stats = receiver.statistics()
@@ -217,7 +264,8 @@ def test_a_slave_without_commands_holds_then_returns_to_rest():
     age = controller.GetInputPort("command_age")
     age.FixValue(context, [0.0])
     controller.GetInputPort("muscle_lengths").FixValue(
-        context, np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections]))
+        context, np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections])
+    )
     simulator = Simulator(controller, context)
     simulator.AdvanceTo(0.1)
     held = controller.GetOutputPort("held_command")
@@ -265,15 +313,26 @@ def test_print_config_round_trips_through_config(tmp_path, capsys, monkeypatch):
 def test_without_a_peer_the_program_says_so_and_exits_3(capsys, monkeypatch):
     monkeypatch.delenv("CONTINUUM_DRAKE_KEY", raising=False)
     port = 20000 + os.getpid() % 20000
-    status = cli.main(["master", "--lcm-url", f"udpm://239.255.76.67:{port}?ttl=0", "--wait-timeout", "0.5",
-                       "--session", str(os.getpid())])
+    status = cli.main(
+        [
+            "master",
+            "--lcm-url",
+            f"udpm://239.255.76.67:{port}?ttl=0",
+            "--wait-timeout",
+            "0.5",
+            "--session",
+            str(os.getpid()),
+        ]
+    )
     err = capsys.readouterr().err
     assert status == 3
     assert "no shared key" in err and "waiting for the slave" in err and "no slave answered" in err
 
 
 def test_the_console_script_is_installed():
-    script = shutil.which("continuum-drake") or os.path.join(os.path.dirname(sys.executable), "continuum-drake")
+    script = shutil.which("continuum-drake") or os.path.join(
+        os.path.dirname(sys.executable), "continuum-drake"
+    )
     result = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0 and "master" in result.stdout and "slave" in result.stdout
 
@@ -285,7 +344,8 @@ def test_a_huge_finite_command_is_clipped_not_turned_into_nan():
     controller.GetInputPort("command").FixValue(context, np.tile([1e308, -1e308, 0.3], 3))
     controller.GetInputPort("command_age").FixValue(context, [0.0])
     controller.GetInputPort("muscle_lengths").FixValue(
-        context, np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections]))
+        context, np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections])
+    )
     Simulator(controller, context).AdvanceTo(0.02)
     held = controller.GetOutputPort("held_command").Eval(context).reshape(3, 3)
     np.testing.assert_allclose(np.abs(held[:, :2]), controller.params.max_bend)

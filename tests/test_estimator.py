@@ -13,9 +13,9 @@ from continuum_drake.estimator import (
     MinimumEnergyEstimator,
     estimate_curvature_distribution,
 )
+from continuum_drake.experiments.pcc_steps import TABLE_3_2, run_experiment
 from continuum_drake.params import OCTARM, OCTARM_CH3
 from continuum_drake.pcc import PccModel, PccPlant
-from continuum_drake.experiments.pcc_steps import TABLE_3_2, run_experiment
 
 HANGING = PccModel(OCTARM_CH3)
 BENDS = np.array([[0.3, -0.2], [0.5, 0.7]])
@@ -43,7 +43,7 @@ def test_zero_gravity_gives_exactly_constant_curvature(method):
         qe = estimate_curvature_distribution(ext, bends, method)
         np.testing.assert_allclose(ext.section_bends(qe), bends, atol=1e-14)
         for i in range(3):
-            us = qe[ext.u_index[3 * i: 3 * i + 3]]
+            us = qe[ext.u_index[3 * i : 3 * i + 3]]
             np.testing.assert_allclose(us, us[0], atol=1e-14)
 
 
@@ -79,7 +79,9 @@ def test_sequential_split_matches_brute_force_of_its_own_energy():
         c2 = L * math.cos(a) + 0.5 * L * math.cos(theta)
         return 0.5 * k * (a**2 + (theta - a) ** 2) - m * g * (c1 + c2)
 
-    best = scipy.optimize.minimize_scalar(energy, bounds=(-1, 2), method="bounded", options={"xatol": 1e-12})
+    best = scipy.optimize.minimize_scalar(
+        energy, bounds=(-1, 2), method="bounded", options={"xatol": 1e-12}
+    )
     assert q[1] == pytest.approx(best.x, abs=1e-7)
     assert q[3] == pytest.approx(theta - best.x, abs=1e-7)
     assert q[1] < q[3]  # the proximal joint carries more weight, bends less
@@ -92,8 +94,14 @@ def test_joint_matches_constrained_brute_force_on_the_model_potential():
     q = estimate_curvature_distribution(model, bends, "joint")
     cons = {"type": "eq", "fun": lambda x: (model.section_bends(x) - bends).ravel()}
     x0 = CurvatureEstimator(model, "joint").constant_curvature(bends)
-    best = scipy.optimize.minimize(model.potential_energy, x0, jac=lambda x: model.gravity_forces(x) + model.elastic_forces(x),
-                                   constraints=[cons], method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
+    best = scipy.optimize.minimize(
+        model.potential_energy,
+        x0,
+        jac=lambda x: model.gravity_forces(x) + model.elastic_forces(x),
+        constraints=[cons],
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
     assert best.success
     assert np.abs(q - best.x).max() < 1e-5
     assert model.potential_energy(q) <= model.potential_energy(best.x) + 1e-10
@@ -166,5 +174,7 @@ def test_sequential_split_at_the_midpoint_placement_matches_the_joint_estimate_a
     def energy(a):  # the model's own potential along the split (no estimator code)
         return single.potential_energy(np.array([0.0, a, 0.0, 1.1 - a]))
 
-    best = scipy.optimize.minimize_scalar(energy, bounds=(-1, 2), method="bounded", options={"xatol": 1e-12})
+    best = scipy.optimize.minimize_scalar(
+        energy, bounds=(-1, 2), method="bounded", options={"xatol": 1e-12}
+    )
     assert q[1] == pytest.approx(best.x, abs=1e-7)

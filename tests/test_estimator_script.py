@@ -5,10 +5,10 @@ import csv
 import json
 
 import pytest
+from scripts import assert_report_builds, load_script
 
 from continuum_drake.config_io import load_config
 from continuum_drake.experiments.estimator_validation import EstimatorValidation
-from scripts import assert_report_builds, load_script
 
 
 @pytest.mark.slow
@@ -32,7 +32,9 @@ def test_quick_validation_run(tmp_path, capsys):
     assert "[4/4] dynamic" in captured.err and "worst error [rad]" in captured.out
     record = json.loads((out / "run.json").read_text())
     assert record["quick"] is True
-    assert load_config(EstimatorValidation, data=record["config"]) == EstimatorValidation.quick_study()
+    assert (
+        load_config(EstimatorValidation, data=record["config"]) == EstimatorValidation.quick_study()
+    )
 
 
 def test_print_config_round_trips_and_bad_values_name_the_field(tmp_path, capsys):

@@ -49,8 +49,13 @@ def test_make_executor_names_what_it_accepts():
 def test_local_processes_give_the_same_map_and_progress(reference):
     seen = []
     with ProcessExecutor(2) as workers:
-        rho, sigma = delay_stability_map(config_for, DELAYS, GAINS, executor=workers,
-                                         progress=lambda done, total: seen.append((done, total)))
+        rho, sigma = delay_stability_map(
+            config_for,
+            DELAYS,
+            GAINS,
+            executor=workers,
+            progress=lambda done, total: seen.append((done, total)),
+        )
         results = workers.map(math.sqrt, [4.0, -1.0])  # the same workers, a second map
     np.testing.assert_array_equal(rho, reference[0])
     np.testing.assert_array_equal(sigma, reference[1])
@@ -62,8 +67,12 @@ def test_local_processes_give_the_same_map_and_progress(reference):
 def test_a_dask_local_cluster_gives_the_same_map(reference):
     from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         executor = DaskExecutor(client=client)
         rho, sigma = delay_stability_map(config_for, DELAYS, GAINS, executor=executor)
         np.testing.assert_array_equal(rho, reference[0])
@@ -95,7 +104,9 @@ def test_the_delay_stability_script_rejects_an_unknown_executor(tmp_path, capsys
     from scripts import load_script
 
     with pytest.raises(SystemExit):
-        load_script("delay_stability").main(["--quick", "--executor", "threads", "--out", str(tmp_path)])
+        load_script("delay_stability").main(
+            ["--quick", "--executor", "threads", "--out", str(tmp_path)]
+        )
     assert "--executor" in capsys.readouterr().err
 
 
@@ -111,8 +122,9 @@ def test_kmf_seed_runs_are_identical_on_local_processes():
         rows, runs, failed = run_kmf_study(study, workers)
     assert not serial_failed and not failed and len(rows) == len(runs) == 2
     timing = {"real_time_factor"}
-    assert [{k: v for k, v in r.items() if k not in timing} for r in rows] == \
-        [{k: v for k, v in r.items() if k not in timing} for r in serial_rows]
+    assert [{k: v for k, v in r.items() if k not in timing} for r in rows] == [
+        {k: v for k, v in r.items() if k not in timing} for r in serial_rows
+    ]
 
 
 @pytest.mark.slow
@@ -122,10 +134,19 @@ def test_the_search_studies_are_identical_on_local_processes():
     import json
     from dataclasses import replace
 
-    from continuum_drake.experiments.search_studies import SearchStudy, run_search_study, search_cases
+    from continuum_drake.experiments.search_studies import (
+        SearchStudy,
+        run_search_study,
+        search_cases,
+    )
 
-    study = replace(SearchStudy.quick_study(), planar_iterations=300, spatial_iterations=200, rate_iterations=100,
-                    centring_steps=50)
+    study = replace(
+        SearchStudy.quick_study(),
+        planar_iterations=300,
+        spatial_iterations=200,
+        rate_iterations=100,
+        centring_steps=50,
+    )
     assert len(search_cases(study)) == 17
     serial = run_search_study(study)
     messages = []

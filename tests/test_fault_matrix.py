@@ -52,8 +52,12 @@ CASES = [
     Case("loss_95", 6.0, dict(loss=0.95, seed=3), dict(loss=0.95, seed=4), track=False),
     Case("jitter_200ms", 6.0, dict(jitter=0.2, seed=5), dict(jitter=0.2, seed=6)),
     Case("outage_5s", 11.0, dict(outages=((2.51, 7.51),)), dict(outages=((3.01, 8.01),))),
-    Case("combined", 10.0, dict(loss=0.3, jitter=0.1, outages=((2.51, 4.01), (5.51, 6.01)), seed=7),
-         dict(loss=0.3, jitter=0.1, outages=((4.51, 6.51),), seed=8)),
+    Case(
+        "combined",
+        10.0,
+        dict(loss=0.3, jitter=0.1, outages=((2.51, 4.01), (5.51, 6.01)), seed=7),
+        dict(loss=0.3, jitter=0.1, outages=((4.51, 6.51),), seed=8),
+    ),
 ]
 QUICK = {"outage_1s"}
 """Cases short enough for the fast tier; the others are ``slow``."""
@@ -61,9 +65,13 @@ QUICK = {"outage_1s"}
 
 def fault_config(case, channel):
     return experiment_config(
-        "unknown_obstacle", DELAY, duration=case.duration, channel=channel,
+        "unknown_obstacle",
+        DELAY,
+        duration=case.duration,
+        channel=channel,
         master_to_slave=LinkParams(delay=DELAY, **case.master_to_slave),
-        slave_to_master=LinkParams(delay=DELAY, **{"seed": 1, **case.slave_to_master}))
+        slave_to_master=LinkParams(delay=DELAY, **{"seed": 1, **case.slave_to_master}),
+    )
 
 
 @dataclass
@@ -84,8 +92,11 @@ def simulate(config):
     loop = MakeTeleoperation(config)
     builder = DiagramBuilder()
     builder.AddNamedSystem("teleoperation", loop)
-    loggers = {name: LogVectorOutput(loop.GetOutputPort(name), builder, config.log_period)
-               for name in LOGGED_PORTS if loop.HasOutputPort(name)}
+    loggers = {
+        name: LogVectorOutput(loop.GetOutputPort(name), builder, config.log_period)
+        for name in LOGGED_PORTS
+        if loop.HasOutputPort(name)
+    }
     force_logger = LogVectorOutput(loop.GetOutputPort("cable_forces"), builder, 0.001)
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -102,9 +113,17 @@ def simulate(config):
         if abs(t * rate - j) < 1e-6 and (not rows or j > rows[-1][0]):
             context = controller.GetMyContextFromRoot(root_context)
             x = context.get_discrete_state(controller.controller_state).CopyToVector()
-            rows.append((j, t, controller.GetInputPort("command_age").Eval(context)[0],
-                         np.array(controller.GetInputPort("command").Eval(context)), x[layout["command"]],
-                         x[layout["watchdog"]][0], x[layout["reengaging"]][0]))
+            rows.append(
+                (
+                    j,
+                    t,
+                    controller.GetInputPort("command_age").Eval(context)[0],
+                    np.array(controller.GetInputPort("command").Eval(context)),
+                    x[layout["command"]],
+                    x[layout["watchdog"]][0],
+                    x[layout["reengaging"]][0],
+                )
+            )
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
@@ -117,10 +136,14 @@ def simulate(config):
         times = log.sample_times() if times is None else times
         signals[name] = log.data().T
     force_log = force_logger.FindLog(context)
-    updates = {key: np.array([row[k] for row in rows])
-               for k, key in enumerate(("j", "t", "age", "command", "held", "watchdog", "reengaging"))}
+    updates = {
+        key: np.array([row[k] for row in rows])
+        for k, key in enumerate(("j", "t", "age", "command", "held", "watchdog", "reengaging"))
+    }
     assert np.all(np.diff(updates["j"]) == 1)  # every controller update seen
-    return FaultRun(config, times, signals, force_log.sample_times(), force_log.data().T, updates, controller)
+    return FaultRun(
+        config, times, signals, force_log.sample_times(), force_log.data().T, updates, controller
+    )
 
 
 RUNS = {}
@@ -140,8 +163,12 @@ def packets(params, duration):
     link = NetworkLink(1, params)
     send = np.arange(int(duration * params.rate) + 1) / params.rate
     fates = [link.packet_fate(k) for k in range(send.size)]
-    kept = np.array([not lost and not any(a <= s < b for a, b in params.outages)
-                     for s, (lost, _) in zip(send, fates)])
+    kept = np.array(
+        [
+            not lost and not any(a <= s < b for a, b in params.outages)
+            for s, (lost, _) in zip(send, fates)
+        ]
+    )
     arrive = send + params.delay + np.array([jitter for _, jitter in fates])
     return send[kept], arrive[kept]
 
@@ -162,9 +189,16 @@ def reconnections(params):
     return [b for _, b in params.outages]
 
 
-CASE_PARAMS = [pytest.param(case, channel, id=f"{case.name}-{channel}",
-                            marks=() if case.name in QUICK else pytest.mark.slow)
-               for case in CASES for channel in ("direct", "wave")]
+CASE_PARAMS = [
+    pytest.param(
+        case,
+        channel,
+        id=f"{case.name}-{channel}",
+        marks=() if case.name in QUICK else pytest.mark.slow,
+    )
+    for case in CASES
+    for channel in ("direct", "wave")
+]
 
 
 @pytest.mark.parametrize("case, channel", CASE_PARAMS)
@@ -194,15 +228,20 @@ def test_command_age_is_that_of_the_newest_packet_delivered(case, channel):
         later_first = np.minimum.accumulate(arrive[::-1])[::-1]  # earliest arrival from packet k on
         overtaken = arrive[:-1] > later_first[1:]
         assert overtaken.sum() > 5  # ... and the age check above shows they were never applied
-    if channel == "direct":  # after the first delivery, the command changes only when a newer packet arrives
-        changed = np.any(np.diff(u["command"], axis=0) != 0, axis=1) & (u["t"][:-1] >= packets(params, 1.0)[1].min())
+    if (
+        channel == "direct"
+    ):  # after the first delivery, the command changes only when a newer packet arrives
+        changed = np.any(np.diff(u["command"], axis=0) != 0, axis=1) & (
+            u["t"][:-1] >= packets(params, 1.0)[1].min()
+        )
         assert changed.any() and np.all(np.diff(sent)[changed] > 0)
 
 
 @pytest.mark.parametrize("case, channel", CASE_PARAMS)
 def test_watchdog_holds_stale_commands_and_reengages_with_a_bounded_ramp(case, channel):
     r = run(case, channel)
-    u, controller, timeout = r.updates, r.controller, r.config.slave_watchdog_timeout()
+    u, controller, p = r.updates, r.controller, r.config.slave_controller
+    timeout = r.config.slave_watchdog_timeout()
     # State after update j is row j + 1's; update j read row j's age and command.
     age, command = u["age"][:-1], u["command"][:-1]
     before, after = u["held"][:-1], u["held"][1:]
@@ -226,7 +265,9 @@ def test_watchdog_holds_stale_commands_and_reengages_with_a_bounded_ramp(case, c
     # The ramp ends: the last trip's re-engagement catches up with the commands.
     if case.track and stale.any():
         last_fresh = np.flatnonzero(stale)[-1] + 1
-        caught_up = np.flatnonzero((u["reengaging"][1:] == 0) & (np.arange(stale.size) >= last_fresh))
+        caught_up = np.flatnonzero(
+            (u["reengaging"][1:] == 0) & (np.arange(stale.size) >= last_fresh)
+        )
         assert caught_up.size and u["t"][caught_up[0]] - u["t"][last_fresh] < CATCH_UP
 
 
@@ -236,10 +277,16 @@ def during(times, signal, start, end):
     return signal[window]
 
 
-@pytest.mark.parametrize("case, channel", [c for c in CASE_PARAMS if c.values[0].master_to_slave.get("outages")])
+@pytest.mark.parametrize(
+    "case, channel", [c for c in CASE_PARAMS if c.values[0].master_to_slave.get("outages")]
+)
 def test_watchdog_on_and_off_times_across_outages(case, channel):
     r = run(case, channel)
-    params, p, timeout = r.config.master_to_slave, r.config.slave_controller, r.config.slave_watchdog_timeout()
+    params, p, timeout = (
+        r.config.master_to_slave,
+        r.config.slave_controller,
+        r.config.slave_watchdog_timeout(),
+    )
     t, watchdog = r.times, r.signals["watchdog"][:, 0]
     h = 1.0 / p.rate + r.config.log_period  # a controller update, then the next log sample
     sends, arrive = packets(params, r.config.duration)
@@ -249,7 +296,9 @@ def test_watchdog_on_and_off_times_across_outages(case, channel):
             continue
         # On from outage start + timeout + one link period (the last packet before it was
         # sent at most a link period before) until the first packet after it arrives.
-        back = arrive[sends >= b].min()  # the first packet after it arrives (jitter: maybe not the first sent)
+        back = arrive[
+            sends >= b
+        ].min()  # the first packet after it arrives (jitter: maybe not the first sent)
         assert back >= b + params.delay
         if not params.loss:  # it arrives by outage end + delay + a link period (+ jitter)
             assert back <= b + params.delay + params.period + params.jitter + EPS

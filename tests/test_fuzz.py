@@ -43,7 +43,11 @@ from pydrake.systems.analysis import SimulatorConfig
 from continuum_drake import kinematics
 from continuum_drake.analysis import critical_value
 from continuum_drake.config_io import load_config, save_config
-from continuum_drake.experiments.delay_stability import DelayStabilityStudy, ValidationPoint, WaveCase
+from continuum_drake.experiments.delay_stability import (
+    DelayStabilityStudy,
+    ValidationPoint,
+    WaveCase,
+)
 from continuum_drake.experiments.estimator_validation import EstimatorValidation, StaticCase
 from continuum_drake.experiments.kinematics_shapes import KinematicsShapes, NamedShape, SectionShape
 from continuum_drake.experiments.kmf_tracking import KmfCase, KmfStudy
@@ -60,9 +64,17 @@ from continuum_drake.slave import SlaveControllerParams, SurfaceParams
 from continuum_drake.teleop import TeleopConfig
 from continuum_drake.validation import is_integer, is_number, validate_config
 
-FUZZ = settings(max_examples=200, deadline=timedelta(seconds=5), derandomize=True, database=None,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
-                                       HealthCheck.data_too_large])
+FUZZ = settings(
+    max_examples=200,
+    deadline=timedelta(seconds=5),
+    derandomize=True,
+    database=None,
+    suppress_health_check=[
+        HealthCheck.too_slow,
+        HealthCheck.filter_too_much,
+        HealthCheck.data_too_large,
+    ],
+)
 """Bounded, reproducible runs (derandomized; no example database written)."""
 FEW = settings(FUZZ, max_examples=60)
 
@@ -98,7 +110,9 @@ class Rejected:
 
 
 def names_one_of(message, names):
-    return any(re.search(rf"(?<![A-Za-z0-9_]){re.escape(n)}(?![A-Za-z0-9_])", message) for n in names)
+    return any(
+        re.search(rf"(?<![A-Za-z0-9_]){re.escape(n)}(?![A-Za-z0-9_])", message) for n in names
+    )
 
 
 def outcome(call, *names):
@@ -167,7 +181,9 @@ def _well_typed(name, value, annotation):
             elif isinstance(item, numbers.Number):
                 assert is_number(item), f"{name}[{i}] = {item!r} is not a finite number"
     elif dataclasses.is_dataclass(annotation):
-        assert isinstance(value, annotation), f"{name} is a {type(value).__name__}, not a {annotation.__name__}"
+        assert isinstance(value, annotation), (
+            f"{name} is a {type(value).__name__}, not a {annotation.__name__}"
+        )
         well_formed(value)
 
 
@@ -175,13 +191,35 @@ def _well_typed(name, value, annotation):
 NAN, INF = float("nan"), float("inf")
 finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 positive = st.floats(1e-3, 1e3)
-numpy_scalars = st.one_of(st.floats(-1e3, 1e3, width=32).map(np.float32), st.integers(-1000, 1000).map(np.int64))
+numpy_scalars = st.one_of(
+    st.floats(-1e3, 1e3, width=32).map(np.float32), st.integers(-1000, 1000).map(np.int64)
+)
 nonfinite = st.sampled_from([NAN, INF, -INF, np.float32("nan"), np.float64("-inf")])
 huge = st.sampled_from([1e300, -1e300, 1.7976931348623157e308, 10**400, -(10**400), 2**63])
-wrong_type = st.sampled_from(["1.0", "no", "", None, True, False, np.bool_(True), [], [1.0], {}, (), 1j,
-                              np.zeros((2, 2)), np.array(1.5), b"1", object()])
-bad_scalar = st.one_of(nonfinite, huge, wrong_type, st.just(0.0), st.just(-1), st.floats(-1e6, -1e-9))
-any_scalar = st.one_of(finite, positive, numpy_scalars, st.integers(-10**6, 10**6), bad_scalar)
+wrong_type = st.sampled_from(
+    [
+        "1.0",
+        "no",
+        "",
+        None,
+        True,
+        False,
+        np.bool_(True),
+        [],
+        [1.0],
+        {},
+        (),
+        1j,
+        np.zeros((2, 2)),
+        np.array(1.5),
+        b"1",
+        object(),
+    ]
+)
+bad_scalar = st.one_of(
+    nonfinite, huge, wrong_type, st.just(0.0), st.just(-1), st.floats(-1e6, -1e-9)
+)
+any_scalar = st.one_of(finite, positive, numpy_scalars, st.integers(-(10**6), 10**6), bad_scalar)
 """Good and bad scalars mixed: the properties hold for both."""
 
 
@@ -200,32 +238,63 @@ def vectors(size, elements=finite):
         good.map(list),
         st.tuples(good, st.integers(0, 100), st.one_of(nonfinite, huge, wrong_type)).map(spoil),
         st.lists(elements, max_size=2 * size + 1).filter(lambda v: len(v) != size).map(np.array),
-        st.just(np.zeros((size, 1))), st.just(np.zeros((1, size))), st.just(np.array([])),
+        st.just(np.zeros((size, 1))),
+        st.just(np.zeros((1, size))),
+        st.just(np.array([])),
         st.lists(st.text(max_size=2), min_size=size, max_size=size),
         st.just(np.full(size, True)),
         wrong_type,
     )
 
 
-anything = st.one_of(any_scalar, st.text(max_size=8), st.lists(any_scalar, max_size=4),
-                     st.lists(st.lists(any_scalar, max_size=3), max_size=3), vectors(3),
-                     st.sampled_from([KmfParams(), SimulatorConfig(), LinkParams(), {"rate": 1.0}, [[]]]))
+anything = st.one_of(
+    any_scalar,
+    st.text(max_size=8),
+    st.lists(any_scalar, max_size=4),
+    st.lists(st.lists(any_scalar, max_size=3), max_size=3),
+    vectors(3),
+    st.sampled_from([KmfParams(), SimulatorConfig(), LinkParams(), {"rate": 1.0}, [[]]]),
+)
 """Any value for any field."""
 
 
 # ---------------------------------------------------------------------------- configurations
 GOOD_SECTION = dict(mass=0.6, length=0.2, radius=0.045, k_u=2.4, k_v=2.4, b_u=0.6, b_v=0.6, d=0.03)
 OWN_SETTINGS = [
-    (SectionParams, GOOD_SECTION), (HaptOctParams, {}), (TendrilParams, {}), (LinkParams, {}), (KmfParams, {}),
-    (IntegratorParams, {}), (KmfConfig, {}), (WaveCase, {}), (ValidationPoint, {}), (DelayStabilityStudy, {}),
-    (StaticCase, {}), (EstimatorValidation, {}), (SectionShape, {}), (NamedShape, {}), (KinematicsShapes, {}),
-    (KmfCase, {}), (KmfStudy, {}), (Signal, {}), (Experiment, {}), (PccStepStudy, {}), (SlabSettings, {}),
-    (SearchStudy, {}), (Dof, dict(name="bend", section=0, kind="bend", values_deg=(-90, 0, 90))),
+    (SectionParams, GOOD_SECTION),
+    (HaptOctParams, {}),
+    (TendrilParams, {}),
+    (LinkParams, {}),
+    (KmfParams, {}),
+    (IntegratorParams, {}),
+    (KmfConfig, {}),
+    (WaveCase, {}),
+    (ValidationPoint, {}),
+    (DelayStabilityStudy, {}),
+    (StaticCase, {}),
+    (EstimatorValidation, {}),
+    (SectionShape, {}),
+    (NamedShape, {}),
+    (KinematicsShapes, {}),
+    (KmfCase, {}),
+    (KmfStudy, {}),
+    (Signal, {}),
+    (Experiment, {}),
+    (PccStepStudy, {}),
+    (SlabSettings, {}),
+    (SearchStudy, {}),
+    (Dof, dict(name="bend", section=0, kind="bend", values_deg=(-90, 0, 90))),
 ]
 """Parameter and settings dataclasses of this package's library and experiments, with the
 arguments that make a valid one."""
-TELEOP_PARAMETERS = [(ImpedanceParams, {}), (SurfaceParams, {}), (SlaveControllerParams, {}), (TeleopConfig, {}),
-                     (EstimatorParams, {}), (RendererParams, {})]
+TELEOP_PARAMETERS = [
+    (ImpedanceParams, {}),
+    (SurfaceParams, {}),
+    (SlaveControllerParams, {}),
+    (TeleopConfig, {}),
+    (EstimatorParams, {}),
+    (RendererParams, {}),
+]
 """The teleoperation loop's parameters (constructors only)."""
 
 
@@ -250,8 +319,32 @@ def test_every_field_of_every_configuration_is_validated(cls, base):
     check()
 
 
-CORPUS = [NAN, INF, -INF, -1.0, 0.0, 1e300, 10**400, np.float32(2.0), np.int64(2), np.float32("nan"), "1.0", "no",
-          "", None, True, False, [], [1.0], [NAN, 0.0, 0.0], [[]], {}, np.zeros((2, 2)), np.array([]), KmfParams()]
+CORPUS = [
+    NAN,
+    INF,
+    -INF,
+    -1.0,
+    0.0,
+    1e300,
+    10**400,
+    np.float32(2.0),
+    np.int64(2),
+    np.float32("nan"),
+    "1.0",
+    "no",
+    "",
+    None,
+    True,
+    False,
+    [],
+    [1.0],
+    [NAN, 0.0, 0.0],
+    [[]],
+    {},
+    np.zeros((2, 2)),
+    np.array([]),
+    KmfParams(),
+]
 """A fixed set of awkward values, tried on every field (deterministic, unlike the examples above)."""
 
 
@@ -266,8 +359,10 @@ def corpus_problems(cls, base):
                 with time_limit():
                     check_field(cls, base, name, value)
             except (AssertionError, pytest.fail.Exception, Exception) as error:
-                problems.append(f"{cls.__name__}({name}={value!r:.40}): {type(error).__name__}: "
-                                f"{str(error).splitlines()[0][:160]}")
+                problems.append(
+                    f"{cls.__name__}({name}={value!r:.40}): {type(error).__name__}: "
+                    f"{str(error).splitlines()[0][:160]}"
+                )
     return problems
 
 
@@ -280,17 +375,39 @@ ELSEWHERE = "validation of a module this suite does not own; see the failing (fi
 TELEOP_XFAIL = {}
 
 
-@pytest.mark.parametrize("cls, base", [
-    pytest.param(cls, base, id=cls.__name__, marks=pytest.mark.xfail(
-        strict=True, reason=f"{ELSEWHERE}: {TELEOP_XFAIL[cls.__name__]}")) if cls.__name__ in TELEOP_XFAIL
-    else pytest.param(cls, base, id=cls.__name__) for cls, base in TELEOP_PARAMETERS])
+@pytest.mark.parametrize(
+    "cls, base",
+    [
+        pytest.param(
+            cls,
+            base,
+            id=cls.__name__,
+            marks=pytest.mark.xfail(
+                strict=True, reason=f"{ELSEWHERE}: {TELEOP_XFAIL[cls.__name__]}"
+            ),
+        )
+        if cls.__name__ in TELEOP_XFAIL
+        else pytest.param(cls, base, id=cls.__name__)
+        for cls, base in TELEOP_PARAMETERS
+    ],
+)
 def test_teleoperation_parameters_reject_the_corpus_by_name(cls, base):
     assert corpus_problems(cls, base) == []
 
 
-@pytest.mark.parametrize("value, accepted", [
-    (np.float32(26.0), True), (np.int64(26), True), (np.float64(0.5), True),
-    ("26", False), (True, False), (None, False), (np.float32("nan"), False), (10**400, False)])
+@pytest.mark.parametrize(
+    "value, accepted",
+    [
+        (np.float32(26.0), True),
+        (np.int64(26), True),
+        (np.float64(0.5), True),
+        ("26", False),
+        (True, False),
+        (None, False),
+        (np.float32("nan"), False),
+        (10**400, False),
+    ],
+)
 def test_numpy_scalars_are_numbers_and_strings_and_bools_are_not(value, accepted):
     result = outcome(lambda: LinkParams(rate=value), "rate")
     assert isinstance(result, Rejected) != accepted
@@ -303,11 +420,47 @@ def test_numpy_scalars_are_numbers_and_strings_and_bools_are_not(value, accepted
 
 
 # YAML: Drake's yaml_load_typed assigns the fields after construction; load_config validates.
-YAML_VALUES = ["nan", ".nan", ".inf", "-.inf", "1e400", "-1", "0", "0.0", "2.5", "no", "yes", "true", "'3'",
-               "abc", "[]", "{}", "~", "[1, 2]", "[.nan, 0, 0]", "[[0, 1], [2, .inf]]", "1e-320",
-               "99999999999999999999999", "{rate: .nan}", "{seed: -1}", "!SweepIntent {theta: .nan}", "''"]
-YAML_SCHEMAS = [LinkParams, KmfParams, IntegratorParams, KmfConfig, DelayStabilityStudy, EstimatorValidation,
-                KinematicsShapes, KmfStudy, PccStepStudy, SearchStudy, TeleopConfig]
+YAML_VALUES = [
+    "nan",
+    ".nan",
+    ".inf",
+    "-.inf",
+    "1e400",
+    "-1",
+    "0",
+    "0.0",
+    "2.5",
+    "no",
+    "yes",
+    "true",
+    "'3'",
+    "abc",
+    "[]",
+    "{}",
+    "~",
+    "[1, 2]",
+    "[.nan, 0, 0]",
+    "[[0, 1], [2, .inf]]",
+    "1e-320",
+    "99999999999999999999999",
+    "{rate: .nan}",
+    "{seed: -1}",
+    "!SweepIntent {theta: .nan}",
+    "''",
+]
+YAML_SCHEMAS = [
+    LinkParams,
+    KmfParams,
+    IntegratorParams,
+    KmfConfig,
+    DelayStabilityStudy,
+    EstimatorValidation,
+    KinematicsShapes,
+    KmfStudy,
+    PccStepStudy,
+    SearchStudy,
+    TeleopConfig,
+]
 
 
 def yaml_problems(schema, scalar_fields):
@@ -323,11 +476,15 @@ def yaml_problems(schema, scalar_fields):
             if scalar_fields and text == "''":
                 continue  # see test_load_config_names_the_field_of_an_empty_string
             try:
-                result = outcome(lambda: load_config(schema, data=f"{f.name}: {text}\n"), f.name, *fields)
+                result = outcome(
+                    lambda: load_config(schema, data=f"{f.name}: {text}\n"), f.name, *fields
+                )
                 if not isinstance(result, Rejected):
                     well_formed(result)
             except (AssertionError, pytest.fail.Exception, Exception) as error:
-                problems.append(f"{f.name}: {text} -> {type(error).__name__}: {str(error).splitlines()[0][:160]}")
+                problems.append(
+                    f"{f.name}: {text} -> {type(error).__name__}: {str(error).splitlines()[0][:160]}"
+                )
     return problems
 
 
@@ -338,13 +495,18 @@ def test_load_config_of_fuzzed_yaml_scalars_names_the_field_or_gives_a_valid_con
     assert yaml_problems(schema, scalar_fields=True) == []
 
 
-CONFIG_IO = ("config_io.load_config (Drake's yaml_load_typed): a scalar where a nested configuration or a "
-             "list belongs raises AssertionError, or a ValueError that names no field ('float' object is not "
-             "iterable)")
+CONFIG_IO = (
+    "config_io.load_config (Drake's yaml_load_typed): a scalar where a nested configuration or a "
+    "list belongs raises AssertionError, or a ValueError that names no field ('float' object is not "
+    "iterable)"
+)
 
 
-@pytest.mark.parametrize("schema", [s for s in YAML_SCHEMAS if s not in (IntegratorParams, KmfParams)],
-                         ids=[s.__name__ for s in YAML_SCHEMAS if s not in (IntegratorParams, KmfParams)])
+@pytest.mark.parametrize(
+    "schema",
+    [s for s in YAML_SCHEMAS if s not in (IntegratorParams, KmfParams)],
+    ids=[s.__name__ for s in YAML_SCHEMAS if s not in (IntegratorParams, KmfParams)],
+)
 def test_load_config_of_mistyped_nested_yaml_names_the_field(schema):
     assert yaml_problems(schema, scalar_fields=False) == []
 
@@ -356,11 +518,23 @@ def test_load_config_names_the_field_of_an_empty_string():
 # ---------------------------------------------------------------------------- PccModel
 MODELS = [PccModel(OCTARM_CH3, 2), PccModel(OCTARM[:2], 2, extensible=True)]
 COORDINATE_METHODS = {
-    "full_coordinates": ("q",), "segment_transforms": ("q",), "backbone_points": ("q",), "tip_position": ("q",),
-    "section_bends": ("q",), "section_arc_lengths": ("q",), "tendon_lengths": ("q",), "mass_matrix": ("q",),
-    "mass_matrix_derivatives": ("q",), "gravity_forces": ("q",), "elastic_forces": ("q",),
-    "potential_energy": ("q",), "damping_forces": ("qd",), "coriolis_matrix": ("q", "qd"),
-    "kinetic_energy": ("q", "qd"), "inverse_dynamics": ("q", "qd", "qdd"), "forward_dynamics": ("q", "qd", "tau"),
+    "full_coordinates": ("q",),
+    "segment_transforms": ("q",),
+    "backbone_points": ("q",),
+    "tip_position": ("q",),
+    "section_bends": ("q",),
+    "section_arc_lengths": ("q",),
+    "tendon_lengths": ("q",),
+    "mass_matrix": ("q",),
+    "mass_matrix_derivatives": ("q",),
+    "gravity_forces": ("q",),
+    "elastic_forces": ("q",),
+    "potential_energy": ("q",),
+    "damping_forces": ("qd",),
+    "coriolis_matrix": ("q", "qd"),
+    "kinetic_energy": ("q", "qd"),
+    "inverse_dynamics": ("q", "qd", "qdd"),
+    "forward_dynamics": ("q", "qd", "tau"),
     "static_residual": ("q", "tau"),
 }
 physical = st.one_of(st.floats(-3.0, 3.0), st.sampled_from([0.0, 1e6, -1e6]))
@@ -370,7 +544,10 @@ physical = st.one_of(st.floats(-3.0, 3.0), st.sampled_from([0.0, 1e6, -1e6]))
 @given(st.sampled_from(MODELS), st.sampled_from(sorted(COORDINATE_METHODS)), st.data())
 @FUZZ
 def test_pcc_model_methods_name_bad_coordinates_or_return_finite_values(model, method, data):
-    arguments = {name: data.draw(vectors(model.nq, physical), label=name) for name in COORDINATE_METHODS[method]}
+    arguments = {
+        name: data.draw(vectors(model.nq, physical), label=name)
+        for name in COORDINATE_METHODS[method]
+    }
     result = outcome(lambda: getattr(model, method)(*arguments.values()), *arguments)
     if not isinstance(result, Rejected) and method == "mass_matrix":
         assert np.all(np.linalg.eigvalsh(result) > 0)  # symmetric positive definite
@@ -384,15 +561,39 @@ def test_forward_dynamics_method_is_one_of_two(method):
     outcome(lambda: model.forward_dynamics(q, q, q, method=method), "method")
 
 
-@given(st.one_of(st.just(OCTARM_CH3), st.just(OCTARM), st.just(()), st.just([OCTARM[0], "section"]),
-                 st.just(OCTARM[0]), st.just("sections"), st.just(None), st.just(5)),
-       st.one_of(st.integers(-2, 6), st.just(2.5), st.just(2.0), st.just(10**9), st.just(np.int64(3)), wrong_type),
-       st.one_of(st.booleans(), st.just(np.bool_(False)), st.sampled_from(["no", "yes", 1, 0, None, "False"])),
-       st.one_of(st.just((0.0, 0.0, 9.81)), vectors(3)))
+@given(
+    st.one_of(
+        st.just(OCTARM_CH3),
+        st.just(OCTARM),
+        st.just(()),
+        st.just([OCTARM[0], "section"]),
+        st.just(OCTARM[0]),
+        st.just("sections"),
+        st.just(None),
+        st.just(5),
+    ),
+    st.one_of(
+        st.integers(-2, 6),
+        st.just(2.5),
+        st.just(2.0),
+        st.just(10**9),
+        st.just(np.int64(3)),
+        wrong_type,
+    ),
+    st.one_of(
+        st.booleans(), st.just(np.bool_(False)), st.sampled_from(["no", "yes", 1, 0, None, "False"])
+    ),
+    st.one_of(st.just((0.0, 0.0, 9.81)), vectors(3)),
+)
 @FUZZ
 def test_pcc_model_constructor_validates_every_argument(sections, segments, extensible, gravity):
-    result = outcome(lambda: PccModel(sections, segments, extensible, gravity),
-                     "sections", "segments_per_section", "extensible", "gravity")
+    result = outcome(
+        lambda: PccModel(sections, segments, extensible, gravity),
+        "sections",
+        "segments_per_section",
+        "extensible",
+        "gravity",
+    )
     if not isinstance(result, Rejected):
         n = int(segments)
         assert isinstance(extensible, (bool, np.bool_)) and is_integer(segments)
@@ -401,10 +602,12 @@ def test_pcc_model_constructor_validates_every_argument(sections, segments, exte
 
 
 def test_pcc_model_rejects_the_issue_cases():
-    for kwargs, name in [({"segments_per_section": 2.5}, "segments_per_section"),
-                         ({"segments_per_section": True}, "segments_per_section"),
-                         ({"extensible": "no"}, "extensible"),
-                         ({"gravity": ["a", 0, 0]}, "gravity")]:
+    for kwargs, name in [
+        ({"segments_per_section": 2.5}, "segments_per_section"),
+        ({"segments_per_section": True}, "segments_per_section"),
+        ({"extensible": "no"}, "extensible"),
+        ({"gravity": ["a", 0, 0]}, "gravity"),
+    ]:
         assert isinstance(outcome(lambda: PccModel(OCTARM, **kwargs), name), Rejected)
     model = MODELS[0]
     for q in ([], np.zeros((model.nq, 1)), ["x"] * model.nq, [None] * model.nq):
@@ -413,12 +616,21 @@ def test_pcc_model_rejects_the_issue_cases():
 
 # ---------------------------------------------------------------------------- kinematics
 SCALAR_FUNCTIONS = {
-    "allen_transform": ("u", "v", "s"), "jones_transform": ("s", "kappa", "phi"),
-    "allen_to_jones": ("u", "v", "s"), "jones_to_allen": ("s", "kappa", "phi"),
-    "tendon_lengths": ("u", "v", "s", "d"), "tendon_jacobian": ("d",),
+    "allen_transform": ("u", "v", "s"),
+    "jones_transform": ("s", "kappa", "phi"),
+    "allen_to_jones": ("u", "v", "s"),
+    "jones_to_allen": ("s", "kappa", "phi"),
+    "tendon_lengths": ("u", "v", "s", "d"),
+    "tendon_jacobian": ("d",),
 }
-scalar_argument = st.one_of(finite, positive, numpy_scalars, st.floats(1e-3, 1.0), bad_scalar,
-                            st.sampled_from([1e200, -1e200, 1e-300]))
+scalar_argument = st.one_of(
+    finite,
+    positive,
+    numpy_scalars,
+    st.floats(1e-3, 1.0),
+    bad_scalar,
+    st.sampled_from([1e200, -1e200, 1e-300]),
+)
 
 
 @given(st.sampled_from(sorted(SCALAR_FUNCTIONS)), st.data())
@@ -429,11 +641,16 @@ def test_kinematics_functions_name_bad_arguments_or_return_finite_values(functio
     outcome(lambda: getattr(kinematics, function)(*args), *names)
 
 
-tendon = st.one_of(st.floats(0.05, 0.5), st.floats(-1.0, 2.0), st.sampled_from([0.0, 1e300, -1e300]))
+tendon = st.one_of(
+    st.floats(0.05, 0.5), st.floats(-1.0, 2.0), st.sampled_from([0.0, 1e300, -1e300])
+)
 
 
-@given(vectors(3, tendon), st.one_of(st.floats(1e-3, 0.1), bad_scalar),
-       st.one_of(st.none(), st.integers(-1, 50), st.just(2.5), st.just(10**12), st.just("3")))
+@given(
+    vectors(3, tendon),
+    st.one_of(st.floats(1e-3, 0.1), bad_scalar),
+    st.one_of(st.none(), st.integers(-1, 50), st.just(2.5), st.just(10**12), st.just("3")),
+)
 @FUZZ
 def test_inverse_kinematics_names_impossible_tendon_lengths(l, d, n):
     """Tendon lengths no section has (one far longer than the others asks for a bend beyond 2 pi)
@@ -443,8 +660,12 @@ def test_inverse_kinematics_names_impossible_tendon_lengths(l, d, n):
         u, v, s = result
         assert math.hypot(u, v) <= kinematics.MAX_BEND and s > 0
         if d <= 1e3:  # (for d near 1e308, u and v are subnormal: exact only to their precision)
-            np.testing.assert_allclose(kinematics.tendon_lengths(u, v, s, d), np.asarray(l, dtype=float),
-                                       rtol=1e-9, atol=1e-9 * max(1.0, float(np.max(np.abs(np.asarray(l, float))))))
+            np.testing.assert_allclose(
+                kinematics.tendon_lengths(u, v, s, d),
+                np.asarray(l, dtype=float),
+                rtol=1e-9,
+                atol=1e-9 * max(1.0, float(np.max(np.abs(np.asarray(l, float))))),
+            )
     result = outcome(lambda: kinematics.jones_from_tendons(l, d, n), "l", "d", "n")
     if not isinstance(result, Rejected):
         s, kappa, _ = result
@@ -458,13 +679,26 @@ def test_inverse_kinematics_of_impossible_lengths_is_an_error_not_a_huge_angle()
     np.testing.assert_allclose([u, v, s], [0.3, -0.2, 0.15], atol=1e-12)
 
 
-@given(st.one_of(vectors(3), st.lists(vectors(3), max_size=3), st.just(np.zeros((0, 3))),
-                 st.lists(st.lists(st.floats(0.05, 0.3), min_size=3, max_size=3), min_size=1, max_size=3)),
-       st.one_of(st.integers(-1, 30), st.just(2.5), st.just(10**9), wrong_type))
+@given(
+    st.one_of(
+        vectors(3),
+        st.lists(vectors(3), max_size=3),
+        st.just(np.zeros((0, 3))),
+        st.lists(st.lists(st.floats(0.05, 0.3), min_size=3, max_size=3), min_size=1, max_size=3),
+    ),
+    st.one_of(st.integers(-1, 30), st.just(2.5), st.just(10**9), wrong_type),
+)
 @FUZZ
 def test_chains_and_backbones_validate_their_arguments(q, points):
     outcome(lambda: kinematics.section_transforms(q), "q", "u", "v", "s")
-    outcome(lambda: kinematics.robot_backbone_points(q, points), "q", "u", "v", "s", "points_per_section")
+    outcome(
+        lambda: kinematics.robot_backbone_points(q, points),
+        "q",
+        "u",
+        "v",
+        "s",
+        "points_per_section",
+    )
     outcome(lambda: kinematics.backbone_points(0.3, 0.1, 0.2, points), "n")
     outcome(lambda: kinematics.block_tendon_jacobian(q), "offsets")
 
@@ -480,40 +714,62 @@ def filled_memory(n, rng, size=20):
 
 MEMORY = filled_memory(3, np.random.default_rng(0))
 vector3 = vectors(3, st.one_of(st.floats(-0.1, 0.1), st.sampled_from([0.0, 1e6, -1e6, 1e7])))
-count = st.one_of(st.integers(-3, 40), st.just(2.5), st.just(np.int64(5)), st.just(10**12), wrong_type)
+count = st.one_of(
+    st.integers(-3, 40), st.just(2.5), st.just(np.int64(5)), st.just(10**12), wrong_type
+)
 
 
 @given(vector3, vector3, count)
 @FUZZ
 def test_kmf_memory_predictions_are_finite_or_name_the_argument(position, desired, k):
-    result = outcome(lambda: MEMORY.predict(position, desired, k), "position", "desired_displacement", "k")
+    result = outcome(
+        lambda: MEMORY.predict(position, desired, k), "position", "desired_displacement", "k"
+    )
     if not isinstance(result, Rejected):
         assert result.shape == (3,)
 
 
-@given(st.one_of(count, st.just(3)), st.one_of(positive, bad_scalar), vector3, vectors(3), vector3,
-       st.one_of(st.floats(0.01, 1.0), bad_scalar, st.just(2.0)))
+@given(
+    st.one_of(count, st.just(3)),
+    st.one_of(positive, bad_scalar),
+    vector3,
+    vectors(3),
+    vector3,
+    st.one_of(st.floats(0.01, 1.0), bad_scalar, st.just(2.0)),
+)
 @FUZZ
-def test_kmf_memory_construction_and_updates_are_validated(n, weight_scale, start, primitive, displacement, factor):
+def test_kmf_memory_construction_and_updates_are_validated(
+    n, weight_scale, start, primitive, displacement, factor
+):
     memory = outcome(lambda: KmfMemory(n, weight_scale), "num_primitives", "weight_scale")
     if isinstance(memory, Rejected):
         return
     assert len(memory) == 0
-    added = outcome(lambda: memory.add(start, primitive, displacement), "start", "primitive", "displacement")
+    added = outcome(
+        lambda: memory.add(start, primitive, displacement), "start", "primitive", "displacement"
+    )
     assert len(memory) == (0 if isinstance(added, Rejected) else 1)
     outcome(lambda: memory.forget_mispredicting(start, 2, factor), "position", "factor")
     assert np.all((memory.trust > 0) & (memory.trust <= 1))
 
 
 def test_kmf_memory_issue_cases():
-    assert isinstance(outcome(lambda: MEMORY.predict(np.zeros(3), [np.nan, 0, 0]), "desired_displacement"), Rejected)
+    assert isinstance(
+        outcome(lambda: MEMORY.predict(np.zeros(3), [np.nan, 0, 0]), "desired_displacement"),
+        Rejected,
+    )
     for k in (0, -1, 2.5):
-        assert isinstance(outcome(lambda: MEMORY.predict(np.zeros(3), np.zeros(3), k), "k"), Rejected)
+        assert isinstance(
+            outcome(lambda: MEMORY.predict(np.zeros(3), np.zeros(3), k), "k"), Rejected
+        )
     assert isinstance(outcome(lambda: KmfMemory(0), "num_primitives"), Rejected)
     assert isinstance(outcome(lambda: KmfMemory(True), "num_primitives"), Rejected)
 
 
-@given(st.one_of(st.sampled_from(MAPPINGS), anything), st.one_of(st.integers(-2, 12), wrong_type, st.just(2.5)))
+@given(
+    st.one_of(st.sampled_from(MAPPINGS), anything),
+    st.one_of(st.integers(-2, 12), wrong_type, st.just(2.5)),
+)
 @FUZZ
 def test_mapping_matrix_is_a_selection_or_names_the_argument(mapping, num_sections):
     M = outcome(lambda: mapping_matrix(mapping, num_sections), "mapping", "num_sections")
@@ -523,12 +779,20 @@ def test_mapping_matrix_is_a_selection_or_names_the_argument(mapping, num_sectio
 
 
 # ---------------------------------------------------------------------------- analysis
-radius = st.one_of(st.floats(0.0, 3.0), st.sampled_from([1.0, 0.0, 1e300]), nonfinite, st.just(-0.5))
+radius = st.one_of(
+    st.floats(0.0, 3.0), st.sampled_from([1.0, 0.0, 1e300]), nonfinite, st.just(-0.5)
+)
 
 
-@given(st.one_of(st.lists(st.floats(-1e3, 1e3), max_size=8), st.lists(any_scalar, max_size=5), wrong_type,
-                 st.just(np.linspace(0, 1, 6))),
-       st.one_of(st.lists(radius, max_size=8), wrong_type, st.just(np.geomspace(0.5, 2, 6))))
+@given(
+    st.one_of(
+        st.lists(st.floats(-1e3, 1e3), max_size=8),
+        st.lists(any_scalar, max_size=5),
+        wrong_type,
+        st.just(np.linspace(0, 1, 6)),
+    ),
+    st.one_of(st.lists(radius, max_size=8), wrong_type, st.just(np.geomspace(0.5, 2, 6))),
+)
 @FUZZ
 def test_critical_value_is_none_a_value_in_the_sweep_or_names_the_argument(values, rho):
     result = outcome(lambda: critical_value(values, rho), "values", "rho")
@@ -542,10 +806,19 @@ def test_critical_value_is_none_a_value_in_the_sweep_or_names_the_argument(value
 
 
 def test_critical_value_degenerate_inputs_are_errors_and_no_crossing_is_none():
-    for values, rho, name in [([], [], "values"), ([1.0], [0.5], "values"), ([1, 2], [0.5], "rho"),
-                              ([1, 2, 3], [0.5, np.nan, 2.0], "rho"), ([1, 2, 3], [0.5, -1, 2.0], "rho"),
-                              ([1, np.nan, 3], [0.5, 0.9, 2.0], "values"), ([1, 3, 2], [0.5, 0.9, 2.0], "values")]:
-        assert isinstance(outcome(lambda: critical_value(values, rho), name), Rejected), (values, rho)
+    for values, rho, name in [
+        ([], [], "values"),
+        ([1.0], [0.5], "values"),
+        ([1, 2], [0.5], "rho"),
+        ([1, 2, 3], [0.5, np.nan, 2.0], "rho"),
+        ([1, 2, 3], [0.5, -1, 2.0], "rho"),
+        ([1, np.nan, 3], [0.5, 0.9, 2.0], "values"),
+        ([1, 3, 2], [0.5, 0.9, 2.0], "values"),
+    ]:
+        assert isinstance(outcome(lambda: critical_value(values, rho), name), Rejected), (
+            values,
+            rho,
+        )
     assert critical_value([1, 2, 3], [0.5, 0.6, 0.7]) is None
     assert critical_value([1, 2, 3], [1.5, 1.6, 1.7]) is None
     assert critical_value([1, 2, 3], [0.0, 0.5, 2.0]) == pytest.approx(2.5)
@@ -555,11 +828,35 @@ def test_critical_value_degenerate_inputs_are_errors_and_no_crossing_is_none():
 # ---------------------------------------------------------------------------- search
 DOF = Dof("bend", 0, "bend", (-90, 0, 90))
 BAD_SEARCH_ARGUMENTS = {
-    "dofs": st.sampled_from([[], "dofs", [1], [DOF, DOF], [Dof("x", 5, "bend", (0, 1))], None, DOF,
-                             [Dof("a", 0, "bend", tuple(range(200))), Dof("b", 1, "bend", tuple(range(200)))]]),
-    "goal": st.sampled_from([[NAN, 0, 0], [0, 0], "abc", None, [0, 0, INF], np.zeros((3, 1)), [True, 0, 0],
-                             ["0", 0, 0], 1.0, []]),
-    "goal_radius": st.one_of(nonfinite, wrong_type, st.sampled_from([0.0, -1, -1e300, 10**400]), st.floats(-1e6, -1e-9)),
+    "dofs": st.sampled_from(
+        [
+            [],
+            "dofs",
+            [1],
+            [DOF, DOF],
+            [Dof("x", 5, "bend", (0, 1))],
+            None,
+            DOF,
+            [Dof("a", 0, "bend", tuple(range(200))), Dof("b", 1, "bend", tuple(range(200)))],
+        ]
+    ),
+    "goal": st.sampled_from(
+        [
+            [NAN, 0, 0],
+            [0, 0],
+            "abc",
+            None,
+            [0, 0, INF],
+            np.zeros((3, 1)),
+            [True, 0, 0],
+            ["0", 0, 0],
+            1.0,
+            [],
+        ]
+    ),
+    "goal_radius": st.one_of(
+        nonfinite, wrong_type, st.sampled_from([0.0, -1, -1e300, 10**400]), st.floats(-1e6, -1e-9)
+    ),
     "obstacles": st.sampled_from([[1], "box", [None], 5]),
     "forbidden_states": st.sampled_from([[2.5], [True], [-1], [10**6], "1", [None], 3]),
     "centre_feature": st.sampled_from(["no", "yes", 1, 0, None, 2.5]),
@@ -580,14 +877,23 @@ def test_search_problem_rejects_each_bad_argument_before_rendering(name, data):
     assert isinstance(result, Rejected)
 
 
-@given(st.one_of(
-    st.tuples(st.integers(0, 6), st.integers(0, 6), st.integers(1, 4)).map(lambda s: np.zeros(s, dtype=np.uint8)),
-    st.tuples(st.integers(1, 5), st.integers(1, 5)).map(lambda s: np.random.default_rng(s[0]).integers(
-        0, 256, (*s, 3), dtype=np.uint8)),
-    st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=3, max_size=3).map(
-        lambda c: np.array([[c, c]])),
-    wrong_type, st.just(np.full((2, 2, 3), "a")), st.just(np.full((2, 2, 3), 300))),
-    st.one_of(st.integers(0, 255), bad_scalar))
+@given(
+    st.one_of(
+        st.tuples(st.integers(0, 6), st.integers(0, 6), st.integers(1, 4)).map(
+            lambda s: np.zeros(s, dtype=np.uint8)
+        ),
+        st.tuples(st.integers(1, 5), st.integers(1, 5)).map(
+            lambda s: np.random.default_rng(s[0]).integers(0, 256, (*s, 3), dtype=np.uint8)
+        ),
+        st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=3, max_size=3).map(
+            lambda c: np.array([[c, c]])
+        ),
+        wrong_type,
+        st.just(np.full((2, 2, 3), "a")),
+        st.just(np.full((2, 2, 3), 300)),
+    ),
+    st.one_of(st.integers(0, 255), bad_scalar),
+)
 @FUZZ
 def test_image_features_are_in_the_unit_interval_or_name_the_argument(rgb, goal_min):
     result = outcome(lambda: image_features(rgb, goal_min), "rgb", "goal_min")
@@ -602,18 +908,28 @@ def test_search_learner_arguments_are_validated():
     rng = np.random.default_rng(0)
 
     @FEW
-    @given(vectors(problem.num_features), st.one_of(vectors(2), st.none()), any_scalar, any_scalar, count)
+    @given(
+        vectors(problem.num_features),
+        st.one_of(vectors(2), st.none()),
+        any_scalar,
+        any_scalar,
+        count,
+    )
     def check(theta, states, alpha, gamma, iterations):
         outcome(lambda: action_probabilities(problem, theta, states), "theta", "states")
-        outcome(lambda: actor_critic(problem, [0, 1], iterations, alpha, 0.3, gamma, rng), "alpha", "gamma",
-                "iterations")
+        outcome(
+            lambda: actor_critic(problem, [0, 1], iterations, alpha, 0.3, gamma, rng),
+            "alpha",
+            "gamma",
+            "iterations",
+        )
         outcome(lambda: occupancy(problem, np.full((15, 6), 1 / 6), steps=iterations), "steps")
 
     check()
 
 
 # ---------------------------------------------------------------------------- a child process
-CHILD = textwrap.dedent('''
+CHILD = textwrap.dedent("""
     import sys
     import numpy as np
     from pydrake.autodiffutils import AutoDiffXd
@@ -663,13 +979,22 @@ CHILD = textwrap.dedent('''
             failures += 1
     print("failures:", failures)
     raise SystemExit(3 if failures else 0)
-''')
+""")
 
 
 def run_child(group):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                                                       os.environ.get("PYTHONPATH", "")]))
-    child = subprocess.run([sys.executable, "-c", CHILD, group], capture_output=True, text=True, timeout=120, env=env)
+    env = dict(
+        os.environ,
+        PYTHONPATH=os.pathsep.join(
+            [
+                os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                os.environ.get("PYTHONPATH", ""),
+            ]
+        ),
+    )
+    child = subprocess.run(
+        [sys.executable, "-c", CHILD, group], capture_output=True, text=True, timeout=120, env=env
+    )
     assert child.returncode == 0, (child.returncode, child.stdout, child.stderr[-2000:])
     return child.stdout
 

@@ -7,11 +7,11 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, PortDataType
 
+from continuum_drake.estimator import MinimumEnergyEstimator
 from continuum_drake.experiments.kmf_tracking import line_path
 from continuum_drake.experiments.pcc_steps import TABLE_3_2, experiment_model, experiment_torques
 from continuum_drake.experiments.teleoperation import experiment_config
 from continuum_drake.kmf.loop import KmfConfig, MakeKmfDiagram
-from continuum_drake.estimator import MinimumEnergyEstimator
 from continuum_drake.pcc import MakePccDiagram
 from continuum_drake.teleop import MakeTeleoperation
 
@@ -26,11 +26,13 @@ def leaves(diagram):
 
 def project_systems():
     model = experiment_model(TABLE_3_2[3])
-    diagrams = [MakeTeleoperation(experiment_config("unknown_obstacle", 0.1)),
-                MakeTeleoperation(experiment_config("unknown_obstacle", 0.1, channel="wave")),
-                MakeKmfDiagram(KmfConfig(goals=line_path()[:3].tolist(), camera="ideal")),
-                MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3])),
-                MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3]), plant="multibody")]
+    diagrams = [
+        MakeTeleoperation(experiment_config("unknown_obstacle", 0.1)),
+        MakeTeleoperation(experiment_config("unknown_obstacle", 0.1, channel="wave")),
+        MakeKmfDiagram(KmfConfig(goals=line_path()[:3].tolist(), camera="ideal")),
+        MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3])),
+        MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3]), plant="multibody"),
+    ]
     seen = {}
     for diagram in diagrams:
         for system in leaves(diagram):
@@ -45,8 +47,11 @@ BAD = {"nan": np.nan, "inf": np.inf, "-inf": -np.inf, "huge": 1e300, "negative":
 
 
 def vector_inputs(system):
-    return [system.get_input_port(i) for i in range(system.num_input_ports())
-            if system.get_input_port(i).get_data_type() == PortDataType.kVectorValued]
+    return [
+        system.get_input_port(i)
+        for i in range(system.num_input_ports())
+        if system.get_input_port(i).get_data_type() == PortDataType.kVectorValued
+    ]
 
 
 def nominal_value(system, port):
@@ -87,8 +92,12 @@ def run(system, bad_port, value):
     return outputs
 
 
-CASES = [(name, port.get_name(), bad) for name, system in SYSTEMS.items() for port in vector_inputs(system)
-         for bad in BAD]
+CASES = [
+    (name, port.get_name(), bad)
+    for name, system in SYSTEMS.items()
+    for port in vector_inputs(system)
+    for bad in BAD
+]
 
 
 @pytest.mark.parametrize("name,port,bad", CASES, ids=[f"{n}.{p}={b}" for n, p, b in CASES])
@@ -104,11 +113,30 @@ def test_bad_input_gives_a_named_error_or_finite_outputs(name, port, bad):
         return
     for output in outputs:
         # NaN is documented only where a system reports "no measurement" (the cameras' out-of-view).
-        assert np.all(np.isfinite(output)) or name.startswith(("IdealCamera", "MarkerTracker")), (name, port, bad)
+        assert np.all(np.isfinite(output)) or name.startswith(("IdealCamera", "MarkerTracker")), (
+            name,
+            port,
+            bad,
+        )
 
 
 def test_every_project_system_of_the_loop_diagrams_is_fuzzed():
     names = {n.split("_")[0] for n in SYSTEMS}
-    assert {"HaptOctDevice", "Operator", "HaptOctImpedance", "MasterKinematics", "NetworkLink", "SlaveController",
-            "PccPlant", "PlanarSurface", "WaveMaster", "WaveSlave", "KmfController", "PrimitiveIntegrator",
-            "IdealCamera", "StepTorques", "JointSprings", "MinimumEnergyEstimator"} <= names
+    assert {
+        "HaptOctDevice",
+        "Operator",
+        "HaptOctImpedance",
+        "MasterKinematics",
+        "NetworkLink",
+        "SlaveController",
+        "PccPlant",
+        "PlanarSurface",
+        "WaveMaster",
+        "WaveSlave",
+        "KmfController",
+        "PrimitiveIntegrator",
+        "IdealCamera",
+        "StepTorques",
+        "JointSprings",
+        "MinimumEnergyEstimator",
+    } <= names

@@ -34,7 +34,7 @@ def test_device_lengths_are_quantized_encoder_counts():
     lengths = device.GetOutputPort("cable_lengths").Eval(context)
     counts = lengths / HAPTOCT.encoder_resolution
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
-    exact = np.concatenate([tendon_lengths(*q0[3 * i: 3 * i + 3], D) for i in range(3)])
+    exact = np.concatenate([tendon_lengths(*q0[3 * i : 3 * i + 3], D) for i in range(3)])
     assert np.abs(lengths - exact).max() <= HAPTOCT.encoder_resolution / 2 + 1e-12
 
 
@@ -74,7 +74,9 @@ def test_device_stops_and_damping():
     free.GetInputPort("operator_force").FixValue(c, np.tile([0.03, 0.0, 0.0], 3))
     free.GetInputPort("cable_forces").FixValue(c, np.zeros(9))
     step(free, c, 100)
-    assert free.GetOutputPort("velocity").Eval(c)[0] == pytest.approx(0.03 / DeviceDynamics().bend_damping, rel=1e-3)
+    assert free.GetOutputPort("velocity").Eval(c)[0] == pytest.approx(
+        0.03 / DeviceDynamics().bend_damping, rel=1e-3
+    )
 
 
 def test_operator_is_a_spring_damper_to_the_intent():
@@ -103,18 +105,24 @@ def settled_forces(impedance, context):
 
 
 def test_impedance_error_and_max_length_terms():
-    params = ImpedanceParams(C_e=1000.0, C_de=0.0, C_max=400.0, l_max=(0.2, 0.2, 0.13), force_limit=8.0)
+    params = ImpedanceParams(
+        C_e=1000.0, C_de=0.0, C_max=400.0, l_max=(0.2, 0.2, 0.13), force_limit=8.0
+    )
     lengths = np.array([0.1] * 6 + [0.135, 0.131, 0.125])
     error = np.array([0.001, -0.002, 0.0, 0, 0, 0, 0, 0, 0.02])
     F = settled_forces(*impedance_context(params, lengths, error))
-    expected = np.array([1.0, 0.0, 0.0, 0, 0, 0, 400 * 0.005, 400 * 0.001, 8.0])  # last: 20 N clipped
+    expected = np.array(
+        [1.0, 0.0, 0.0, 0, 0, 0, 400 * 0.005, 400 * 0.001, 8.0]
+    )  # last: 20 N clipped
     np.testing.assert_allclose(F, expected, atol=1e-12)
 
 
 def test_impedance_bound_pulls_only_cables_that_lengthen():
     params = ImpedanceParams(C_e=0.0, C_de=0.0, bounds=(Bound(2, "u", 0.0, +1, gain=20.0),))
     for u, expect_force in ((0.3, True), (-0.3, False)):
-        lengths = np.concatenate([tendon_lengths(0, 0, 0.115, D)] * 2 + [tendon_lengths(u, 0.1, 0.115, D)])
+        lengths = np.concatenate(
+            [tendon_lengths(0, 0, 0.115, D)] * 2 + [tendon_lengths(u, 0.1, 0.115, D)]
+        )
         F = settled_forces(*impedance_context(params, lengths, np.zeros(9)))
         assert F[6] == 0.0 and F[8] == 0.0  # cable 1 independent of u; cable 3 would have to push
         if expect_force:
@@ -125,7 +133,9 @@ def test_impedance_bound_pulls_only_cables_that_lengthen():
 
 
 def test_error_rate_is_estimated_per_packet_and_slew_is_limited():
-    params = ImpedanceParams(C_e=0.0, C_de=10.0, force_limit=8.0, force_rate_limit=800.0)  # 0.32 N/update
+    params = ImpedanceParams(
+        C_e=0.0, C_de=10.0, force_limit=8.0, force_rate_limit=800.0
+    )  # 0.32 N/update
     impedance, context = impedance_context(params, np.full(9, 0.115), np.zeros(9))
     step(impedance, context, 1)
     impedance.GetInputPort("slave_error").FixValue(context, np.full(9, 0.001))
@@ -135,9 +145,13 @@ def test_error_rate_is_estimated_per_packet_and_slew_is_limited():
     context.SetTime(0.05)
     impedance.GetInputPort("slave_error").FixValue(context, np.full(9, 0.003))
     step(impedance, context, 1)  # de = 0.002 / 0.05 = 0.04 m/s -> 0.4 N, reached within one update
-    np.testing.assert_allclose(impedance.GetOutputPort("cable_forces").Eval(context), 0.32, atol=1e-12)  # slew 0.32 N
+    np.testing.assert_allclose(
+        impedance.GetOutputPort("cable_forces").Eval(context), 0.32, atol=1e-12
+    )  # slew 0.32 N
     step(impedance, context, 1)
-    np.testing.assert_allclose(impedance.GetOutputPort("cable_forces").Eval(context), 0.4, atol=1e-12)
+    np.testing.assert_allclose(
+        impedance.GetOutputPort("cable_forces").Eval(context), 0.4, atol=1e-12
+    )
 
 
 def test_master_kinematics_and_error_scaling():
@@ -145,35 +159,42 @@ def test_master_kinematics_and_error_scaling():
     master = MasterKinematics(scaling)
     context = master.CreateDefaultContext()
     q_master = np.array([0.2, -0.1, 0.115, 0.0, 0.3, 0.10, -0.4, 0.0, 0.13])
-    lengths = np.concatenate([tendon_lengths(*q_master[3 * i: 3 * i + 3], D) for i in range(3)])
+    lengths = np.concatenate([tendon_lengths(*q_master[3 * i : 3 * i + 3], D) for i in range(3)])
     master.GetInputPort("cable_lengths").FixValue(context, lengths)
     command = master.GetOutputPort("command").Eval(context)
-    np.testing.assert_allclose(command[[0, 1, 3, 4, 6, 7]], q_master[[0, 1, 3, 4, 6, 7]], atol=1e-12)
+    np.testing.assert_allclose(
+        command[[0, 1, 3, 4, 6, 7]], q_master[[0, 1, 3, 4, 6, 7]], atol=1e-12
+    )
     np.testing.assert_allclose(command[2], OCTARM[0].length, rtol=1e-9)  # mid-range <-> 11.5 cm
     np.testing.assert_allclose(command[5], OCTARM[1].s_min, rtol=1e-9)
     np.testing.assert_allclose(command[8], OCTARM[2].s_max, rtol=1e-9)  # 13 cm <-> +30%
     # A slave configuration error maps to the master error of the same configuration error.
     E = error_to_master_matrix(scaling, OCTARM)
     dq_slave = np.array([0.01, -0.02, 0.003] * 3)
-    e_slave = np.concatenate([tendon_jacobian(s.d) @ dq_slave[3 * i: 3 * i + 3] for i, s in enumerate(OCTARM)])
+    e_slave = np.concatenate(
+        [tendon_jacobian(s.d) @ dq_slave[3 * i : 3 * i + 3] for i, s in enumerate(OCTARM)]
+    )
     G, _ = scaling.matrices()
     dq_master = np.linalg.solve(G, dq_slave)
-    e_master = np.concatenate([tendon_jacobian(D) @ dq_master[3 * i: 3 * i + 3] for i in range(3)])
+    e_master = np.concatenate([tendon_jacobian(D) @ dq_master[3 * i : 3 * i + 3] for i in range(3)])
     np.testing.assert_allclose(E @ e_slave, e_master, atol=1e-15)
 
 
-@pytest.mark.parametrize("make, name", [
-    (lambda: ImpedanceParams(force_limit=0.0), "force_limit"),
-    (lambda: ImpedanceParams(C_e=-1.0), "C_e"),
-    (lambda: ImpedanceParams(l_max=(0.1, -0.2, 0.1)), "l_max"),
-    (lambda: Bound(0, "w"), "axis"),
-    (lambda: Bound(0, "u", side=2), "side"),
-    (lambda: HaptOctImpedance(ImpedanceParams(bounds=(Bound(5, "u"),))), "bound section"),
-    (lambda: DeviceDynamics(axial_mass=0.0), "axial_mass"),
-    (lambda: OperatorParams(bend_stiffness=-3.0), "bend_stiffness"),
-    (lambda: HaptOctDevice(rate=0.0), "rate"),
-    (lambda: Operator("not callable"), "intent"),
-])
+@pytest.mark.parametrize(
+    "make, name",
+    [
+        (lambda: ImpedanceParams(force_limit=0.0), "force_limit"),
+        (lambda: ImpedanceParams(C_e=-1.0), "C_e"),
+        (lambda: ImpedanceParams(l_max=(0.1, -0.2, 0.1)), "l_max"),
+        (lambda: Bound(0, "w"), "axis"),
+        (lambda: Bound(0, "u", side=2), "side"),
+        (lambda: HaptOctImpedance(ImpedanceParams(bounds=(Bound(5, "u"),))), "bound section"),
+        (lambda: DeviceDynamics(axial_mass=0.0), "axial_mass"),
+        (lambda: OperatorParams(bend_stiffness=-3.0), "bend_stiffness"),
+        (lambda: HaptOctDevice(rate=0.0), "rate"),
+        (lambda: Operator("not callable"), "intent"),
+    ],
+)
 def test_bad_parameters_raise_naming_them(make, name):
     with pytest.raises(ValueError, match=name):
         make()

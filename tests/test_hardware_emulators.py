@@ -17,21 +17,44 @@ CLI = [sys.executable, "-m", "continuum_drake.tools.cli"]
 
 
 def start_emulator(device, tmp_path, *options):
-    process = subprocess.Popen(CLI + ["emulate", device, "--summary", str(tmp_path / f"{device}.json"), *options],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        CLI + ["emulate", device, "--summary", str(tmp_path / f"{device}.json"), *options],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     path = process.stdout.readline().strip()
-    assert os.path.exists(path) and os.isatty(os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)), path
+    assert os.path.exists(path) and os.isatty(
+        os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    ), path
     return process, path
 
 
 def run_loop(tmp_path, haptoct_options=(), duration=5.0):
-    haptoct, haptoct_path = start_emulator("haptoct", tmp_path, "--duration", str(duration + 3), *haptoct_options)
+    haptoct, haptoct_path = start_emulator(
+        "haptoct", tmp_path, "--duration", str(duration + 3), *haptoct_options
+    )
     octarm, octarm_path = start_emulator("octarm", tmp_path, "--duration", str(duration + 3))
     try:
-        pc = subprocess.run(CLI + ["hardware", "--haptoct", haptoct_path, "--octarm", octarm_path,
-                                   "--duration", str(duration), "--summary", str(tmp_path / "pc.json"),
-                                   "--log", str(tmp_path / "pc.npz")],
-                            capture_output=True, text=True, timeout=duration + 60)
+        pc = subprocess.run(
+            CLI
+            + [
+                "hardware",
+                "--haptoct",
+                haptoct_path,
+                "--octarm",
+                octarm_path,
+                "--duration",
+                str(duration),
+                "--summary",
+                str(tmp_path / "pc.json"),
+                "--log",
+                str(tmp_path / "pc.npz"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=duration + 60,
+        )
         for process in (haptoct, octarm):
             process.wait(timeout=duration + 30)
     finally:
@@ -41,7 +64,10 @@ def run_loop(tmp_path, haptoct_options=(), duration=5.0):
                 process.wait()
     assert pc.returncode == 0, pc.stderr[-3000:]
     assert haptoct.returncode == 0 and octarm.returncode == 0
-    summaries = {name: json.loads((tmp_path / f"{name}.json").read_text()) for name in ("pc", "haptoct", "octarm")}
+    summaries = {
+        name: json.loads((tmp_path / f"{name}.json").read_text())
+        for name in ("pc", "haptoct", "octarm")
+    }
     return summaries, np.load(tmp_path / "pc.npz"), pc.stderr
 
 
@@ -51,7 +77,14 @@ def test_experiment_3_through_two_emulated_devices_on_ptys(tmp_path):
     # The links carried every request: no error of any kind, a round trip of a few ms.
     for device in ("haptoct", "octarm"):
         assert pc[f"{device}_ready_fraction"] > 0.97
-        for name in ("bad_crc", "bad_length", "skipped_bytes", "lost_frames", "disconnects", "protocol_errors"):
+        for name in (
+            "bad_crc",
+            "bad_length",
+            "skipped_bytes",
+            "lost_frames",
+            "disconnects",
+            "protocol_errors",
+        ):
             assert pc[f"{device}_{name}"] == 0, name
     assert pc["haptoct_round_trip_ms_p50"] < 10 and pc["octarm_round_trip_ms_p50"] < 20
     # The operator's sweep moved the master, the slave followed, and it met the surface,
@@ -61,7 +94,7 @@ def test_experiment_3_through_two_emulated_devices_on_ptys(tmp_path):
     assert pc["max_displayed_force_N"] > 1.0 and haptoct["max_cable_force_N"] > 1.0
     assert 0.9 < pc["real_time_factor"] < 1.1 and haptoct["loop_rate_hz"] > 2000
     error = log["slave_error"]
-    assert np.abs(error[len(error) // 2:]).max() < 0.05  # tendon-length error [m]
+    assert np.abs(error[len(error) // 2 :]).max() < 0.05  # tendon-length error [m]
 
 
 def test_faults_at_the_haptoct_wire_are_reported_and_survived(tmp_path):
@@ -92,8 +125,21 @@ def test_an_emulator_nobody_enables_times_out_with_status_3(tmp_path):
 
 
 def test_the_pc_program_names_a_missing_device(tmp_path):
-    result = subprocess.run(CLI + ["hardware", "--haptoct", str(tmp_path / "none"), "--octarm", str(tmp_path / "x"),
-                                   "--wait-timeout", "0.5"], capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        CLI
+        + [
+            "hardware",
+            "--haptoct",
+            str(tmp_path / "none"),
+            "--octarm",
+            str(tmp_path / "x"),
+            "--wait-timeout",
+            "0.5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 3 and str(tmp_path / "none") in result.stderr
 
 
@@ -107,12 +153,30 @@ def test_the_master_program_runs_an_emulated_haptoct_over_serial(tmp_path):
     haptoct, path = start_emulator("haptoct", tmp_path, "--duration", "20")
     env = dict(os.environ, CONTINUUM_DRAKE_KEY="the shared key of the hardware tests")
     common = ["--lcm-url", lcm_url(), "--session", str(os.getpid()), "--delay", "0.1"]
-    slave = subprocess.Popen(CLI + ["slave", *common, "--duration", "7", "--summary", str(tmp_path / "slave.json")],
-                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    slave = subprocess.Popen(
+        CLI + ["slave", *common, "--duration", "7", "--summary", str(tmp_path / "slave.json")],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
-        master = subprocess.run(CLI + ["master", *common, "--haptoct", path, "--duration", "6",
-                                       "--summary", str(tmp_path / "master.json")],
-                                env=env, capture_output=True, text=True, timeout=120)
+        master = subprocess.run(
+            CLI
+            + [
+                "master",
+                *common,
+                "--haptoct",
+                path,
+                "--duration",
+                "6",
+                "--summary",
+                str(tmp_path / "master.json"),
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         slave.wait(timeout=60)
     finally:
         for process in (slave, haptoct):
@@ -122,5 +186,9 @@ def test_the_master_program_runs_an_emulated_haptoct_over_serial(tmp_path):
     assert master.returncode == 0, master.stderr[-3000:]
     m = json.loads((tmp_path / "master.json").read_text())
     s = json.loads((tmp_path / "slave.json").read_text())
-    assert m["max_cable_force_N"] > 1.0 and m["feedback_stale_s"] == 0.0  # the device displayed the contact
-    assert s["final_distance_from_rest"] > 0.1 and s["max_contact_force_N"] > 0.1  # the slave followed the sweep
+    assert (
+        m["max_cable_force_N"] > 1.0 and m["feedback_stale_s"] == 0.0
+    )  # the device displayed the contact
+    assert (
+        s["final_distance_from_rest"] > 0.1 and s["max_contact_force_N"] > 0.1
+    )  # the slave followed the sweep

@@ -13,6 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from continuum_drake.experiments.teleoperation import experiment_config
+from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.hardware.client import DeviceClient
 from continuum_drake.hardware.drivers import HaptOctSerial, OctArmValves, link_status_index
 from continuum_drake.hardware.emulators import AddHaptOctEmulator, AddOctArmEmulator
@@ -26,12 +27,11 @@ from continuum_drake.hardware.protocol import (
     FAULT_WATCHDOG,
     HAPTOCT_COMMAND,
     HAPTOCT_STATUS,
+    HELLO,
     OCTARM_SETPOINT,
     OCTARM_STATUS,
     PROTOCOL_VERSION,
-    HELLO,
 )
-from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.kinematics import tendon_lengths
 from continuum_drake.teleop import slave_model
 
@@ -92,8 +92,14 @@ def test_a_device_of_another_protocol_version_stays_disabled(port):
         os.close(fd)
 
 
-@pytest.mark.parametrize("fault, counter", [("garbage@0.1:0.3", "skipped_bytes"), ("corrupt@0.1:0.05", "bad_crc"),
-                                            ("drop@0.1:0.05", "bad_crc")])
+@pytest.mark.parametrize(
+    "fault, counter",
+    [
+        ("garbage@0.1:0.3", "skipped_bytes"),
+        ("corrupt@0.1:0.05", "bad_crc"),
+        ("drop@0.1:0.05", "bad_crc"),
+    ],
+)
 def test_bad_bytes_are_counted_and_logged_and_the_link_resynchronises(port, fault, counter, caplog):
     endpoint = DeviceEndpoint(port, DEVICE_HAPTOCT, 2500, schedule=FaultSchedule(fault, seed=2))
     client = DeviceClient(port.path, "haptoct", HAPTOCT_STATUS)
@@ -139,7 +145,9 @@ def test_the_device_watchdog_trips_without_packets_and_the_pc_re_arms_it(port):
     assert not endpoint.enabled and endpoint.faults & FAULT_WATCHDOG and endpoint.safe
     statuses = exchange(client, endpoint, 0.2, 0.5)
     assert any(s["faults"] & FAULT_WATCHDOG for s in statuses[:3])  # reported ...
-    assert endpoint.enabled and not statuses[-1]["faults"] & FAULT_WATCHDOG  # ... and re-armed by the PC
+    assert (
+        endpoint.enabled and not statuses[-1]["faults"] & FAULT_WATCHDOG
+    )  # ... and re-armed by the PC
 
 
 def _shared_clock():
@@ -164,14 +172,22 @@ def test_haptoct_serial_reads_the_emulated_device_and_its_firmware_renders_the_e
     the PC's driver sending a constant slave error on one cable."""
     builder, emulator, holder, config = _emulated_haptoct(port, 2.0)
     impedance = ImpedanceParams(C_e=450.0, C_de=0.0)
-    driver = builder.AddNamedSystem("haptoct_serial", HaptOctSerial(port.path, impedance=impedance, rate=500.0,
-                                                                     clock=emulator.firmware.loop.clock))
+    driver = builder.AddNamedSystem(
+        "haptoct_serial",
+        HaptOctSerial(
+            port.path, impedance=impedance, rate=500.0, clock=emulator.firmware.loop.clock
+        ),
+    )
     error = np.zeros(9)
     error[1] = 0.004
-    builder.Connect(builder.AddSystem(ConstantVectorSource(error)).get_output_port(0),
-                    driver.GetInputPort("slave_error"))
-    builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(9))).get_output_port(0),
-                    driver.GetInputPort("cable_forces"))
+    builder.Connect(
+        builder.AddSystem(ConstantVectorSource(error)).get_output_port(0),
+        driver.GetInputPort("slave_error"),
+    )
+    builder.Connect(
+        builder.AddSystem(ConstantVectorSource(np.zeros(9))).get_output_port(0),
+        driver.GetInputPort("cable_forces"),
+    )
     simulator = Simulator(builder.Build())
     holder["context"] = context = simulator.get_mutable_context()
     simulator.AdvanceTo(2.0)
@@ -192,7 +208,9 @@ def test_haptoct_serial_reads_the_emulated_device_and_its_firmware_renders_the_e
 
 
 def test_firmware_motors_go_off_on_watchdog_and_driver_faults(port):
-    builder, emulator, holder, config = _emulated_haptoct(port, 1.0, FaultSchedule("driver@0.5:0.1"))
+    builder, emulator, holder, config = _emulated_haptoct(
+        port, 1.0, FaultSchedule("driver@0.5:0.1")
+    )
     simulator = Simulator(builder.Build())
     holder["context"] = context = simulator.get_mutable_context()
     firmware_context = emulator.firmware.GetMyContextFromRoot(context)
@@ -224,11 +242,15 @@ def test_octarm_valves_command_the_emulated_regulators_and_read_the_muscles(port
     emulator = AddOctArmEmulator(builder, config, endpoint, time_constant=0.03)
     emulator.regulators.loop.clock = clock
     rest = np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections])
-    valves = builder.AddNamedSystem("valves", OctArmValves(port.path, rest, config.muscles, clock=clock))
+    valves = builder.AddNamedSystem(
+        "valves", OctArmValves(port.path, rest, config.muscles, clock=clock)
+    )
     setpoint = np.full(9, config.muscles.p_rest)
     setpoint[6] = config.muscles.p_rest * 1.5  # one distal muscle: the section bends
-    builder.Connect(builder.AddSystem(ConstantVectorSource(setpoint)).get_output_port(0),
-                    valves.GetInputPort("pressures"))
+    builder.Connect(
+        builder.AddSystem(ConstantVectorSource(setpoint)).get_output_port(0),
+        valves.GetInputPort("pressures"),
+    )
     simulator = Simulator(builder.Build())
     holder["context"] = context = simulator.get_mutable_context()
     simulator.AdvanceTo(1.0)
@@ -236,7 +258,9 @@ def test_octarm_valves_command_the_emulated_regulators_and_read_the_muscles(port
     measured = valves.GetOutputPort("measured_pressures").Eval(valves_context)
     assert measured == pytest.approx(setpoint, rel=1e-4)
     lengths = valves.GetOutputPort("tendon_lengths").Eval(valves_context)
-    true_lengths = emulator.octarm.GetOutputPort("tendon_lengths").Eval(emulator.octarm.GetMyContextFromRoot(context))
+    true_lengths = emulator.octarm.GetOutputPort("tendon_lengths").Eval(
+        emulator.octarm.GetMyContextFromRoot(context)
+    )
     assert np.abs(lengths - true_lengths).max() < 1e-3 and np.abs(lengths - rest).max() > 1e-3
     valves.close()
 
@@ -260,8 +284,13 @@ def test_out_of_range_set_points_are_ignored_and_flagged(port):
         simulator.AdvanceTo(t + 0.002)
     assert any(s["faults"] & FAULT_BAD_COMMAND for s in seen)
     assert not seen[-1]["faults"] & FAULT_BAD_COMMAND
-    assert np.all(np.isfinite(emulator.regulators.GetOutputPort("pressures").Eval(
-        emulator.regulators.GetMyContextFromRoot(context))))
+    assert np.all(
+        np.isfinite(
+            emulator.regulators.GetOutputPort("pressures").Eval(
+                emulator.regulators.GetMyContextFromRoot(context)
+            )
+        )
+    )
 
 
 def test_drivers_reject_non_finite_inputs_naming_the_port(port):
@@ -292,7 +321,9 @@ def test_a_commanded_extra_force_is_added_once_not_accumulated(port):
         client.poll(t)
         client.command(HAPTOCT_COMMAND, t, slave_error=ZEROS, cable_forces=extra)
         simulator.AdvanceTo(t + 0.002)
-    forces = emulator.firmware.GetOutputPort("cable_forces").Eval(emulator.firmware.GetMyContextFromRoot(context))
+    forces = emulator.firmware.GetOutputPort("cable_forces").Eval(
+        emulator.firmware.GetMyContextFromRoot(context)
+    )
     assert forces[7] == pytest.approx(2.0) and forces[6] == 0.0
 
 
@@ -305,8 +336,9 @@ def test_the_impedance_sent_in_the_handshake_is_applied_before_the_run(port):
     emulator = AddHaptOctEmulator(builder, config, endpoint)
     context = builder.Build().CreateDefaultContext()
     firmware = emulator.firmware
-    served = threading.Thread(target=firmware.serve_until_enabled,
-                              args=(firmware.GetMyContextFromRoot(context), 10.0))
+    served = threading.Thread(
+        target=firmware.serve_until_enabled, args=(firmware.GetMyContextFromRoot(context), 10.0)
+    )
     served.start()
     driver = HaptOctSerial(port.path, impedance=config.impedance)
     deadline = time.monotonic() + 10.0
@@ -315,7 +347,9 @@ def test_the_impedance_sent_in_the_handshake_is_applied_before_the_run(port):
         time.sleep(0.002)
     served.join(timeout=10.0)
     assert driver.client.ready and not served.is_alive()
-    assert firmware.impedance.l_max == pytest.approx(config.impedance.l_max)  # experiment 1's 13 cm, not 20
+    assert firmware.impedance.l_max == pytest.approx(
+        config.impedance.l_max
+    )  # experiment 1's 13 cm, not 20
     assert firmware.impedance.C_max == config.impedance.C_max
     driver.close()
 
@@ -325,7 +359,9 @@ def test_a_device_that_stops_reading_never_blocks_the_pc(port):
 
     link = SerialConnection(port.path)
     assert link.open_if_due(0.0)
-    frame = encode_frame(HAPTOCT_COMMAND.code, 1, HAPTOCT_COMMAND.pack(slave_error=ZEROS, cable_forces=ZEROS))
+    frame = encode_frame(
+        HAPTOCT_COMMAND.code, 1, HAPTOCT_COMMAND.pack(slave_error=ZEROS, cable_forces=ZEROS)
+    )
     start = time.monotonic()
     results = [link.write(frame) for _ in range(2000)]  # 158 kB into a pty nobody reads
     assert time.monotonic() - start < 2.0

@@ -55,7 +55,7 @@ def random_fields(message, rng):
             draw = lambda: rng.randrange(-128, 128)  # noqa: E731
         else:
             bits = {"B": 8, "H": 16, "I": 32, "i": 31}[code]
-            draw = lambda bits=bits: rng.randrange(2 ** bits)  # noqa: E731
+            draw = lambda bits=bits: rng.randrange(2**bits)  # noqa: E731
         values[name] = draw() if count == 1 else tuple(draw() for _ in range(count))
     return values
 
@@ -73,8 +73,15 @@ def test_every_message_survives_a_frame_round_trip(message):
 
 
 def status_frame(seq):
-    payload = HAPTOCT_STATUS.pack(device_time_us=seq, counts=[seq] * 9, limits=0, loop_rate_hz=2500, faults=0,
-                                  echo_seq=seq, forces=[0.0] * 9)
+    payload = HAPTOCT_STATUS.pack(
+        device_time_us=seq,
+        counts=[seq] * 9,
+        limits=0,
+        loop_rate_hz=2500,
+        faults=0,
+        echo_seq=seq,
+        forces=[0.0] * 9,
+    )
     return encode_frame(HAPTOCT_STATUS.code, seq, payload)
 
 
@@ -107,7 +114,7 @@ def test_a_corrupted_byte_costs_only_its_frame(position):
 @pytest.mark.parametrize("position", [0, 1, 3, 45, 90])
 def test_a_dropped_byte_costs_at_most_its_frame(position):
     frames = [status_frame(k) for k in range(4)]
-    frames[1] = frames[1][:position] + frames[1][position + 1:]
+    frames[1] = frames[1][:position] + frames[1][position + 1 :]
     seqs = [f.seq for f in FrameDecoder().feed(b"".join(frames))]
     assert seqs[0] == 0 and seqs[-2:] == [2, 3] and 1 not in seqs
 
@@ -129,7 +136,7 @@ def test_random_corruption_never_raises_and_every_accepted_frame_is_a_sent_one()
     k = 0
     while k < len(wire):
         step = rng.randrange(1, 64)
-        received += decoder.feed(bytes(wire[k: k + step]))
+        received += decoder.feed(bytes(wire[k : k + step]))
         k += step
     assert 100 < len(received) < 200
     assert all(encode_frame(f.kind, f.seq, f.payload) == sent[f.seq] for f in received)

@@ -142,7 +142,10 @@ def test_autodiff_at_straight_configuration_matches_finite_differences(function)
     for k in range(3):
         dx = np.zeros(3)
         dx[k] = h
-        fd = (allen_transform(*(np.array([0, 0, s]) + dx)) - allen_transform(*(np.array([0, 0, s]) - dx))) / (2 * h)
+        fd = (
+            allen_transform(*(np.array([0, 0, s]) + dx))
+            - allen_transform(*(np.array([0, 0, s]) - dx))
+        ) / (2 * h)
         np.testing.assert_allclose(J[:, k].reshape(3, 4), fd[:3, :], atol=1e-8)
     # Closed form: d p / d v = (s/2, 0, 0), d p / d u = (0, -s/2, 0) at the straight pose.
     dp = np.array([ExtractGradient(np.array([H[i, 3]])).ravel() for i in range(3)])
@@ -155,8 +158,9 @@ def test_jones_autodiff_at_zero_curvature():
     H = jones_transform(*x)
     dp_dkappa = np.array([ExtractGradient(np.array([H[i, 3]]))[0, 1] for i in range(3)])
     # x = cos(phi)(1 - cos(s k))/k -> cos(phi) s^2 / 2 per unit kappa at k = 0.
-    np.testing.assert_allclose(dp_dkappa, [math.cos(0.7) * s**2 / 2, math.sin(0.7) * s**2 / 2, 0.0],
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        dp_dkappa, [math.cos(0.7) * s**2 / 2, math.sin(0.7) * s**2 / 2, 0.0], atol=1e-15
+    )
 
 
 def test_series_branch_is_continuous_with_closed_form():
@@ -171,7 +175,9 @@ def test_symbolic_transform_evaluates_like_float():
     H = allen_transform(Expression(u), Expression(v), 0.2)
     for point in [(0.0, 0.0), (0.03, -0.04), (0.8, 1.1)]:
         env = {u: point[0], v: point[1]}
-        value = np.array([[h.Evaluate(env) if isinstance(h, Expression) else h for h in row] for row in H])
+        value = np.array(
+            [[h.Evaluate(env) if isinstance(h, Expression) else h for h in row] for row in H]
+        )
         np.testing.assert_allclose(value, allen_transform(*point, 0.2), atol=1e-14)
 
 
@@ -192,7 +198,9 @@ def test_section_transforms_compose():
     T = section_transforms(q)
     assert len(T) == 3
     np.testing.assert_allclose(T[0], allen_transform(*q[0]))
-    np.testing.assert_allclose(T[2], allen_transform(*q[0]) @ allen_transform(*q[1]) @ allen_transform(*q[2]))
+    np.testing.assert_allclose(
+        T[2], allen_transform(*q[0]) @ allen_transform(*q[1]) @ allen_transform(*q[2])
+    )
     pts = robot_backbone_points(q, 10)
     assert pts.shape == (28, 3)
     np.testing.assert_allclose(pts[-1], T[2][:3, 3], atol=1e-14)

@@ -5,10 +5,10 @@ import json
 
 import numpy as np
 import pytest
+from scripts import load_script
 
 from continuum_drake.config_io import load_config
 from continuum_drake.experiments.kinematics_shapes import KinematicsShapes, allen_configurations
-from scripts import load_script
 
 
 def test_default_shapes_are_the_demo_shapes():
@@ -29,7 +29,9 @@ def test_print_config_round_trips_and_a_configured_shape_is_drawn(tmp_path, caps
     config.write_text(text)
     assert load_config(KinematicsShapes, filename=str(config)) == KinematicsShapes()
 
-    config.write_text("shapes:\n- name: hook\n  sections:\n  - {}\n  - {}\n  - {bend_deg: 90, extension: -1}\n")
+    config.write_text(
+        "shapes:\n- name: hook\n  sections:\n  - {}\n  - {}\n  - {bend_deg: 90, extension: -1}\n"
+    )
     main(["--config", str(config), "--quick", "--out", str(tmp_path)])
     assert "hook" in capsys.readouterr().out
     assert (tmp_path / "kinematics_demo.png").read_bytes()[:4] == b"\x89PNG"

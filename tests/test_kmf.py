@@ -1,12 +1,17 @@
 """KMF (Ch. 4.2): memory prediction, primitive integration, mappings, camera, a short run."""
 
-
 import numpy as np
 import pytest
 
-from continuum_drake.kinematics import tendon_jacobian
-from continuum_drake.kmf import IntegratorParams, KmfController, KmfMemory, PrimitiveIntegrator, mapping_matrix
 from continuum_drake.experiments.kmf_tracking import line_path, run_kmf
+from continuum_drake.kinematics import tendon_jacobian
+from continuum_drake.kmf import (
+    IntegratorParams,
+    KmfController,
+    KmfMemory,
+    PrimitiveIntegrator,
+    mapping_matrix,
+)
 from continuum_drake.kmf.loop import primitive_scale
 from continuum_drake.params import OCTARM
 from continuum_drake.perception import KMF_CAMERA, IdealCamera
@@ -70,7 +75,9 @@ def test_primitive_integrator_follows_eq_4_21_to_4_23():
     integrator.GetInputPort("primitive").FixValue(context, [1e5, 0.0, 0.0])  # tau_u
     p2 = integrator_step(integrator, context, 1)
     for i, sec in enumerate(OCTARM):
-        np.testing.assert_allclose(p2[i] - p[i], 0.01 * tendon_jacobian(sec.d)[:, 0] * 1e5, atol=1e-6)
+        np.testing.assert_allclose(
+            p2[i] - p[i], 0.01 * tendon_jacobian(sec.d)[:, 0] * 1e5, atol=1e-6
+        )
     p3 = integrator_step(integrator, context, 200)
     assert np.all(np.abs(p3[:, 1] - p3[:, 2]) <= 0.05e6 + 1e-6)  # dynamic saturation
     assert p3.max() <= params.p_max and p3.min() >= params.p_min
@@ -151,11 +158,21 @@ def test_kmf_drives_the_robot_its_configuration_chooses():
     from continuum_drake.kmf import KmfConfig, MakeKmfDiagram
     from continuum_drake.robot import RobotConfig
 
-    finer = MakeKmfDiagram(KmfConfig(goals=[[0.0, 0.0, 0.9]], camera="ideal", robot=RobotConfig(segments_per_section=3)))
+    finer = MakeKmfDiagram(
+        KmfConfig(
+            goals=[[0.0, 0.0, 0.9]], camera="ideal", robot=RobotConfig(segments_per_section=3)
+        )
+    )
     model = finer.GetSubsystemByName("octarm").model
     assert model.segments_per_section == 3 and model.num_sections == 3
-    two = MakeKmfDiagram(KmfConfig(mapping="6dof", goals=[[0.0, 0.0, 0.9]], camera="ideal",
-                                   robot=RobotConfig(num_sections=2)))
+    two = MakeKmfDiagram(
+        KmfConfig(
+            mapping="6dof",
+            goals=[[0.0, 0.0, 0.9]],
+            camera="ideal",
+            robot=RobotConfig(num_sections=2),
+        )
+    )
     assert two.GetOutputPort("pressures").size() == 6 and two.GetOutputPort("primitive").size() == 4
     with pytest.raises(ValueError, match="num_sections"):
         KmfConfig(mapping="4dof", robot=RobotConfig(num_sections=1))

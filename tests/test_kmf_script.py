@@ -4,7 +4,6 @@ import csv
 import json
 
 import pytest
-
 from scripts import assert_report_builds, load_script
 
 kmf_tracking = load_script("kmf_tracking")

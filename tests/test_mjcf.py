@@ -5,10 +5,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from continuum_drake.pcc.multibody_chain import make_multibody_diagram, multibody_projection
 from continuum_drake.multibody import to_mjcf
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.pcc.multibody_chain import make_multibody_diagram, multibody_projection
 
 
 def mujoco_accelerations(model, q_mbp, v_mbp, tau_mbp):
@@ -30,11 +30,20 @@ def test_mujoco_accelerations_equal_pcc_plant(sections, segments, placement):
     plant.GetInputPort("external_forces").FixValue(context, np.zeros(model.nq))
     rng = np.random.default_rng(10 * sections + segments)
     for _ in range(3):
-        q, qd, tau = rng.uniform(-0.6, 0.6, model.nq), rng.normal(size=model.nq), rng.normal(size=model.nq)
+        q, qd, tau = (
+            rng.uniform(-0.6, 0.6, model.nq),
+            rng.normal(size=model.nq),
+            rng.normal(size=model.nq),
+        )
         plant.GetInputPort("tau").FixValue(context, tau)
         context.SetContinuousState(np.concatenate([q, qd]))
-        qdd = plant.EvalTimeDerivatives(context).CopyToVector()[model.nq:]
-        np.testing.assert_allclose(mujoco_accelerations(model, q, qd, tau), qdd, rtol=0, atol=1e-10 * max(1, np.abs(qdd).max()))
+        qdd = plant.EvalTimeDerivatives(context).CopyToVector()[model.nq :]
+        np.testing.assert_allclose(
+            mujoco_accelerations(model, q, qd, tau),
+            qdd,
+            rtol=0,
+            atol=1e-10 * max(1, np.abs(qdd).max()),
+        )
 
 
 @pytest.mark.parametrize("placement", ["base", "midpoint"])
@@ -45,14 +54,27 @@ def test_extensible_mujoco_equals_the_sdf_multibody_plant(segments, placement):
     context = diagram.CreateDefaultContext()
     P, p0 = multibody_projection(model)
     rng = np.random.default_rng(segments)
-    q = P @ (model.default_q() + rng.uniform(-0.3, 0.3, model.nq) * np.where(np.isin(np.arange(model.nq), model.s_index), 0.05, 1)) + p0
+    q = (
+        P
+        @ (
+            model.default_q()
+            + rng.uniform(-0.3, 0.3, model.nq)
+            * np.where(np.isin(np.arange(model.nq), model.s_index), 0.05, 1)
+        )
+        + p0
+    )
     v = rng.normal(size=plant.num_velocities())
     tau = rng.normal(size=plant.num_velocities())
     plant_context = plant.GetMyMutableContextFromRoot(context)
     plant.SetPositionsAndVelocities(plant_context, np.concatenate([q, v]))
     diagram.GetInputPort("tau").FixValue(context, tau)
-    vdot = diagram.EvalTimeDerivatives(context).CopyToVector()[plant.num_positions():]
-    np.testing.assert_allclose(mujoco_accelerations(model, q, v, tau), vdot, rtol=0, atol=1e-10 * max(1, np.abs(vdot).max()))
+    vdot = diagram.EvalTimeDerivatives(context).CopyToVector()[plant.num_positions() :]
+    np.testing.assert_allclose(
+        mujoco_accelerations(model, q, v, tau),
+        vdot,
+        rtol=0,
+        atol=1e-10 * max(1, np.abs(vdot).max()),
+    )
 
 
 def test_bad_arguments_are_named():

@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 
 from continuum_drake.kinematics import tendon_jacobian
-from continuum_drake.network import EnvironmentEstimator, EstimatorParams, ModelRenderer, RendererParams
+from continuum_drake.network import (
+    EnvironmentEstimator,
+    EstimatorParams,
+    ModelRenderer,
+    RendererParams,
+)
 from continuum_drake.network.model_mediated import MODEL_FIELDS, passive_bound_gain
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, OCTARM
 from continuum_drake.pcc import PccModel
@@ -21,7 +26,9 @@ def step(system, context):
     """Advance a system with one periodic discrete update to its next tick."""
     values = system.EvalUniquePeriodicDiscreteUpdate(context)
     context.SetDiscreteState(values)
-    context.SetTime(context.get_time() + system.GetUniquePeriodicDiscreteUpdateAttribute().period_sec())
+    context.SetTime(
+        context.get_time() + system.GetUniquePeriodicDiscreteUpdateAttribute().period_sec()
+    )
 
 
 def wall_forces(U, V, normal, offset, stiffness, noise=0.0, rng=None):
@@ -54,13 +61,18 @@ def test_estimator_finds_the_wall_its_stiffness_and_forgets_it_when_it_goes():
         depth = 0.2 * math.sin(2 * math.pi * k / 250) + 0.05
         U, V = normal * depth
         estimator.GetInputPort("command").FixValue(context, command(U, V))
-        estimator.GetInputPort("contact_forces").FixValue(context, wall_forces(U, V, normal, offset, stiffness, 0.005, rng))
+        estimator.GetInputPort("contact_forces").FixValue(
+            context, wall_forces(U, V, normal, offset, stiffness, 0.005, rng)
+        )
         step(estimator, context)
     m = dict(zip(MODEL_FIELDS, model.Eval(context)))
     assert m["valid"] == 1
     assert np.degrees(np.arccos(np.clip([m["normal_u"], m["normal_v"]] @ normal, -1, 1))) < 3
     assert m["offset"] == pytest.approx(offset, abs=0.01) and m["offset_sigma"] < 0.02
-    assert m["stiffness"] == pytest.approx(stiffness, rel=0.2) and m["stiffness_sigma"] < m["stiffness"]
+    assert (
+        m["stiffness"] == pytest.approx(stiffness, rel=0.2)
+        and m["stiffness_sigma"] < m["stiffness"]
+    )
     # The wall is gone: commanded well beyond it with no force, the model lapses after stale_time.
     U, V = normal * 0.3
     estimator.GetInputPort("command").FixValue(context, command(U, V))
@@ -80,7 +92,9 @@ def test_estimator_follows_an_obstacle_that_comes_nearer():
     def sweep(path, offset):
         for V in path:
             estimator.GetInputPort("command").FixValue(context, command(0.0, V))
-            estimator.GetInputPort("contact_forces").FixValue(context, wall_forces(0.0, V, normal, offset, 5.0))
+            estimator.GetInputPort("contact_forces").FixValue(
+                context, wall_forces(0.0, V, normal, offset, 5.0)
+            )
             step(estimator, context)
 
     approach = np.concatenate([np.linspace(-0.1, 0.3, 60), np.linspace(0.3, -0.1, 60)])
@@ -104,7 +118,9 @@ def _renderer_context(renderer, V, model, slave_error=(0.0, 0.0)):
     q = np.tile([0.0, 0.0, HAPTOCT.rest_length], HAPTOCT.num_sections)
     q[7] = V
     J = tendon_jacobian(HAPTOCT.cable_offset)
-    renderer.GetInputPort("cable_lengths").FixValue(context, np.concatenate([J @ q[3 * i: 3 * i + 3] for i in range(3)]))
+    renderer.GetInputPort("cable_lengths").FixValue(
+        context, np.concatenate([J @ q[3 * i : 3 * i + 3] for i in range(3)])
+    )
     renderer.GetInputPort("slave_error").FixValue(context, np.asarray(slave_error, dtype=float))
     return context
 
@@ -112,7 +128,9 @@ def _renderer_context(renderer, V, model, slave_error=(0.0, 0.0)):
 def test_renderer_is_a_passive_bound_that_fades_in_with_bounded_force_steps():
     params = RendererParams()
     renderer = ModelRenderer(params)
-    model = np.array([1.0, 0.0, 1.0, 0.0, 5.0, 0.01, 0.5])  # wall at V = 0 (rendered at contact_depth)
+    model = np.array(
+        [1.0, 0.0, 1.0, 0.0, 5.0, 0.01, 0.5]
+    )  # wall at V = 0 (rendered at contact_depth)
     assert renderer.gain == pytest.approx(0.5 * passive_bound_gain())
     inside = _renderer_context(renderer, params.contact_depth + 0.02, model)
     forces = [renderer.GetOutputPort("cable_forces").Eval(inside).copy()]
@@ -122,8 +140,12 @@ def test_renderer_is_a_passive_bound_that_fades_in_with_bounded_force_steps():
     forces = np.array(forces)
     distal = forces[-1, 6:9]
     J = tendon_jacobian(HAPTOCT.cable_offset)
-    assert np.all(distal[J[:, 1] > 0] > 1.0) and np.all(distal[J[:, 1] <= 0] == 0)  # the lengthening cables pull
-    law = np.minimum(params.force_limit, renderer.gain * 0.02 * np.maximum(J[:, 1], 0) / HAPTOCT.cable_offset)
+    assert np.all(distal[J[:, 1] > 0] > 1.0) and np.all(
+        distal[J[:, 1] <= 0] == 0
+    )  # the lengthening cables pull
+    law = np.minimum(
+        params.force_limit, renderer.gain * 0.02 * np.maximum(J[:, 1], 0) / HAPTOCT.cable_offset
+    )
     np.testing.assert_allclose(distal, law, rtol=1e-9)  # experiment 2's bound law, 0.02 rad in
     per_ms = int(math.ceil(1e-3 * HAPTIC_RATE))
     window_change = np.abs(forces[per_ms:] - forces[:-per_ms]).max()
@@ -142,7 +164,9 @@ def test_renderer_is_a_passive_bound_that_fades_in_with_bounded_force_steps():
 
 def test_renderer_drift_correction_moves_the_wall_towards_a_blocked_slave():
     # The slave reports its own command-minus-reached error: transport delay is not drift.
-    params = RendererParams(passivity_fraction=0.01)  # a soft wall that holds the master unsaturated
+    params = RendererParams(
+        passivity_fraction=0.01
+    )  # a soft wall that holds the master unsaturated
     renderer = ModelRenderer(params)
     model = np.array([1.0, 0.0, 1.0, 0.2, 5.0, 0.01, 0.5])
     wall = 0.2 + params.contact_depth
@@ -151,7 +175,9 @@ def test_renderer_drift_correction_moves_the_wall_towards_a_blocked_slave():
     for _ in range(int(1.0 * HAPTIC_RATE)):
         step(renderer, context)
     rendered = renderer.GetOutputPort("rendered_model").Eval(context)[3]
-    assert rendered == pytest.approx(wall - min(params.drift_limit, lag - params.drift_tolerance), abs=1e-6)
+    assert rendered == pytest.approx(
+        wall - min(params.drift_limit, lag - params.drift_tolerance), abs=1e-6
+    )
     consistent = _renderer_context(renderer, wall + 0.001, model, slave_error=(0.0, 0.01))
     for _ in range(int(1.0 * HAPTIC_RATE)):
         step(renderer, consistent)
@@ -170,11 +196,13 @@ def test_bad_inputs_and_parameters_are_named():
     estimator.GetInputPort("contact_forces").FixValue(econtext, np.full(MODEL.nq, np.inf))
     with pytest.raises(ValueError, match="contact_forces"):
         step(estimator, econtext)
-    for call, name in ((lambda: EstimatorParams(forgetting=0), "forgetting"),
-                       (lambda: EstimatorParams(section=-1), "section"),
-                       (lambda: EnvironmentEstimator(MODEL, EstimatorParams(section=3)), "section"),
-                       (lambda: RendererParams(force_step=2), "force_step"),
-                       (lambda: RendererParams(passivity_fraction=0), "passivity_fraction")):
+    for call, name in (
+        (lambda: EstimatorParams(forgetting=0), "forgetting"),
+        (lambda: EstimatorParams(section=-1), "section"),
+        (lambda: EnvironmentEstimator(MODEL, EstimatorParams(section=3)), "section"),
+        (lambda: RendererParams(force_step=2), "force_step"),
+        (lambda: RendererParams(passivity_fraction=0), "passivity_fraction"),
+    ):
         with pytest.raises(ValueError, match=name):
             call()
 
@@ -197,12 +225,17 @@ def test_model_mediated_experiment_3_over_a_2_s_link_feels_the_wall_where_it_is(
     from continuum_drake.experiments.channels import channel_metrics
     from continuum_drake.experiments.teleoperation import experiment_config, run_config
 
-    result = run_config(experiment_config("unknown_obstacle", 2.0, duration=20.0, channel="model_mediated",
-                                          log_period=0.002))
+    result = run_config(
+        experiment_config(
+            "unknown_obstacle", 2.0, duration=20.0, channel="model_mediated", log_period=0.002
+        )
+    )
     metrics = channel_metrics(result)
     assert metrics["obstacle_direction_error_deg"] <= 10
     assert metrics["felt_contact_force_N"] >= 2
     assert metrics["contact_force_fraction"] >= 0.7 and metrics["stable"]
     assert metrics["felt_contact_stiffness_N_per_m"] > 1000
     model = result.signals["environment_model"]
-    assert model[:, 0].max() == 1 and abs(model[-1, 3]) < 0.15  # the plane through the straight backbone
+    assert (
+        model[:, 0].max() == 1 and abs(model[-1, 3]) < 0.15
+    )  # the plane through the straight backbone

@@ -43,9 +43,19 @@ def test_loss_is_seeded_and_at_the_requested_rate():
     lost = np.mean([f[0] for f in fates])
     assert 0.17 < lost < 0.23
     jitters = np.array([f[1] for f in fates])
-    assert jitters.min() >= 0 and jitters.max() <= 0.03 and jitters.mean() == pytest.approx(0.015, abs=0.002)
-    assert fates == [NetworkLink(1, LinkParams(loss=0.2, jitter=0.03, seed=7)).packet_fate(k) for k in range(2000)]
-    assert fates != [NetworkLink(1, LinkParams(loss=0.2, jitter=0.03, seed=8)).packet_fate(k) for k in range(2000)]
+    assert (
+        jitters.min() >= 0
+        and jitters.max() <= 0.03
+        and jitters.mean() == pytest.approx(0.015, abs=0.002)
+    )
+    assert fates == [
+        NetworkLink(1, LinkParams(loss=0.2, jitter=0.03, seed=7)).packet_fate(k)
+        for k in range(2000)
+    ]
+    assert fates != [
+        NetworkLink(1, LinkParams(loss=0.2, jitter=0.03, seed=8)).packet_fate(k)
+        for k in range(2000)
+    ]
 
 
 def test_jitter_never_delivers_an_older_sample_after_a_newer_one():
@@ -63,9 +73,16 @@ def test_outage_holds_the_last_sample_and_age_grows():
     assert sent[t > 1.6].min() >= 1.5 - 1e-9
 
 
-@pytest.mark.parametrize("change, name", [({"rate": 0.0}, "rate"), ({"delay": -0.1}, "delay"),
-                                          ({"loss": 1.0}, "loss"), ({"jitter": float("nan")}, "jitter"),
-                                          ({"outages": ((1.0, 0.5),)}, "outages")])
+@pytest.mark.parametrize(
+    "change, name",
+    [
+        ({"rate": 0.0}, "rate"),
+        ({"delay": -0.1}, "delay"),
+        ({"loss": 1.0}, "loss"),
+        ({"jitter": float("nan")}, "jitter"),
+        ({"outages": ((1.0, 0.5),)}, "outages"),
+    ],
+)
 def test_bad_parameters(change, name):
     with pytest.raises(ValueError, match=name):
         LinkParams(**change)

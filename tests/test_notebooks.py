@@ -17,8 +17,12 @@ def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("CD_NOTEBOOK_DURATION", "8")
     monkeypatch.setenv("CD_NOTEBOOK_QUICK", "1")
     nb = nbformat.read(path, as_version=4)
-    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": ROOT}}).execute()
-    outputs = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": ROOT}}
+    ).execute()
+    outputs = "".join(
+        o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+    )
     assert "Traceback" not in outputs
     if "ch3_dynamics" in path:
         assert "max |tau_EL - tau_NE|" in outputs and "live view:" in outputs
@@ -41,5 +45,10 @@ def test_notebook_executes(path, monkeypatch):
 
 def test_chapter_notebooks_exist():
     names = {os.path.basename(p) for p in NOTEBOOKS}
-    assert {"ch2_teleoperation.ipynb", "ch2_delay_stability.ipynb", "ch3_dynamics.ipynb", "ch4_kmf.ipynb",
-            "ch4_search.ipynb"} <= names
+    assert {
+        "ch2_teleoperation.ipynb",
+        "ch2_delay_stability.ipynb",
+        "ch3_dynamics.ipynb",
+        "ch4_kmf.ipynb",
+        "ch4_search.ipynb",
+    } <= names

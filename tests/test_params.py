@@ -5,7 +5,15 @@ import math
 
 import pytest
 
-from continuum_drake.params import HAPTOCT, OCTARM, OCTARM_CH3, TENDRIL, HaptOctParams, SectionParams, TendrilParams
+from continuum_drake.params import (
+    HAPTOCT,
+    OCTARM,
+    OCTARM_CH3,
+    TENDRIL,
+    HaptOctParams,
+    SectionParams,
+    TendrilParams,
+)
 
 
 def test_table_3_1_values():

@@ -4,9 +4,15 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
-from continuum_drake.pcc.multibody_chain import JointSprings, internal_plant, make_multibody_diagram, multibody_projection, to_sdf
 from continuum_drake.params import OCTARM, OCTARM_CH3
 from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.pcc.multibody_chain import (
+    JointSprings,
+    internal_plant,
+    make_multibody_diagram,
+    multibody_projection,
+    to_sdf,
+)
 
 THREE_SECTIONS = (OCTARM_CH3[0], OCTARM_CH3[0], OCTARM_CH3[1])
 
@@ -15,7 +21,9 @@ def random_state(model, seed, scale=0.4):
     rng = np.random.default_rng(seed)
     q = model.default_q() + scale * rng.standard_normal(model.nq)
     if model.extensible:
-        q[model.s_index] = model.rest_q[model.s_index] * (1 + 0.1 * rng.uniform(-1, 1, model.num_sections))
+        q[model.s_index] = model.rest_q[model.s_index] * (
+            1 + 0.1 * rng.uniform(-1, 1, model.num_sections)
+        )
     return q, rng.standard_normal(model.nq), rng.standard_normal(model.nq)
 
 
@@ -24,20 +32,29 @@ def diagram_accelerations(model, q, qd, tau):
     diagram, plant = make_multibody_diagram(model)
     context = diagram.CreateDefaultContext()
     P, p0 = multibody_projection(model)
-    plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(context), np.concatenate([P @ q + p0, P @ qd]))
+    plant.SetPositionsAndVelocities(
+        plant.GetMyMutableContextFromRoot(context), np.concatenate([P @ q + p0, P @ qd])
+    )
     if not model.extensible:
         diagram.GetInputPort("tau").FixValue(context, tau)
-        return diagram.EvalTimeDerivatives(context).CopyToVector()[model.nq:]
+        return diagram.EvalTimeDerivatives(context).CopyToVector()[model.nq :]
     # Shared arc length: project the full chain onto q_full = B q (constant B).
     diagram.GetInputPort("tau").FixValue(context, np.zeros(plant.num_velocities()))
     pc = plant.GetMyContextFromRoot(context)
     springs = diagram.GetSubsystemByName("joint_springs")
     spring_force = springs.get_output_port(0).Eval(springs.GetMyContextFromRoot(context))
     M = P.T @ plant.CalcMassMatrix(pc) @ P
-    rhs = P.T @ (plant.CalcGravityGeneralizedForces(pc) - plant.CalcBiasTerm(pc) + spring_force) + tau
+    rhs = (
+        P.T @ (plant.CalcGravityGeneralizedForces(pc) - plant.CalcBiasTerm(pc) + spring_force) + tau
+    )
     # The SDF's joint damping acts on the full velocities, joint by joint in velocity order.
-    joints = sorted((plant.get_joint(i) for i in plant.GetJointIndices()), key=lambda joint: joint.velocity_start())
-    damping = np.concatenate([joint.default_damping_vector() for joint in joints if joint.num_velocities()])
+    joints = sorted(
+        (plant.get_joint(i) for i in plant.GetJointIndices()),
+        key=lambda joint: joint.velocity_start(),
+    )
+    damping = np.concatenate(
+        [joint.default_damping_vector() for joint in joints if joint.num_velocities()]
+    )
     rhs = rhs - P.T @ (damping * (P @ qd))
     return np.linalg.solve(M, rhs)
 
@@ -52,7 +69,7 @@ def assert_plant_matches_multibody(model, seeds, scale):
             context = plant.CreateDefaultContext()
             plant.set_configuration(context, q, qd)
             plant.GetInputPort("tau").FixValue(context, tau)
-            qdd = plant.EvalTimeDerivatives(context).CopyToVector()[model.nq:]
+            qdd = plant.EvalTimeDerivatives(context).CopyToVector()[model.nq :]
             assert np.abs(qdd - reference).max() <= 1e-8 * np.abs(reference).max(), dynamics
 
 
@@ -60,10 +77,14 @@ PLACEMENTS = ("base", "midpoint")
 
 
 @pytest.mark.parametrize("placement", PLACEMENTS)
-@pytest.mark.parametrize("sections", [OCTARM_CH3[:1], OCTARM_CH3, THREE_SECTIONS], ids=["1sec", "2sec", "3sec"])
+@pytest.mark.parametrize(
+    "sections", [OCTARM_CH3[:1], OCTARM_CH3, THREE_SECTIONS], ids=["1sec", "2sec", "3sec"]
+)
 @pytest.mark.parametrize("segments", [1, 2, 4])
 def test_accelerations_match_multibody_plant(sections, segments, placement):
-    assert_plant_matches_multibody(PccModel(sections, segments, joint_placement=placement), seeds=3, scale=0.4)
+    assert_plant_matches_multibody(
+        PccModel(sections, segments, joint_placement=placement), seeds=3, scale=0.4
+    )
 
 
 @pytest.mark.parametrize("placement", PLACEMENTS)
@@ -73,15 +94,27 @@ def test_extensible_accelerations_match_projected_prismatic_chain(segments, plac
     assert_plant_matches_multibody(model, seeds=2, scale=0.3)
 
 
-@pytest.mark.parametrize("model", [PccModel(OCTARM_CH3), PccModel(OCTARM_CH3, 3), PccModel(OCTARM, extensible=True),
-                                   PccModel(OCTARM_CH3, 3, joint_placement="midpoint"),
-                                   PccModel(OCTARM, extensible=True, joint_placement="midpoint")],
-                         ids=["2x2", "2x3", "3x2ext", "2x3mid", "3x2extmid"])
+@pytest.mark.parametrize(
+    "model",
+    [
+        PccModel(OCTARM_CH3),
+        PccModel(OCTARM_CH3, 3),
+        PccModel(OCTARM, extensible=True),
+        PccModel(OCTARM_CH3, 3, joint_placement="midpoint"),
+        PccModel(OCTARM, extensible=True, joint_placement="midpoint"),
+    ],
+    ids=["2x2", "2x3", "3x2ext", "2x3mid", "3x2extmid"],
+)
 def test_euler_lagrange_equals_newton_euler(model):
     for seed in range(5):
         q, qd, qdd = random_state(model, seed)
-        el = (model.mass_matrix(q) @ qdd + model.coriolis_matrix(q, qd) @ qd + model.gravity_forces(q)
-              + model.elastic_forces(q) + model.damping_forces(qd))
+        el = (
+            model.mass_matrix(q) @ qdd
+            + model.coriolis_matrix(q, qd) @ qd
+            + model.gravity_forces(q)
+            + model.elastic_forces(q)
+            + model.damping_forces(qd)
+        )
         ne = model.inverse_dynamics(q, qd, qdd)
         np.testing.assert_allclose(el, ne, atol=1e-12 * max(1.0, np.abs(ne).max()))
 
@@ -98,7 +131,9 @@ def test_mass_matrix_matches_drake_and_is_spd(placement):
         np.testing.assert_allclose(M, plant.CalcMassMatrix(context), atol=1e-14)
         np.testing.assert_allclose(M, M.T, atol=1e-16)
         assert np.linalg.eigvalsh(M).min() > 0
-        np.testing.assert_allclose(model.gravity_forces(q), -plant.CalcGravityGeneralizedForces(context), atol=1e-13)
+        np.testing.assert_allclose(
+            model.gravity_forces(q), -plant.CalcGravityGeneralizedForces(context), atol=1e-13
+        )
 
 
 @pytest.mark.parametrize("placement", PLACEMENTS)
@@ -106,14 +141,22 @@ def test_analytic_mass_matrix_derivatives_match_autodiff(placement):
     model = PccModel(OCTARM, 2, extensible=True, joint_placement=placement)
     q, _, _ = random_state(model, 7)
     M_ad = model.mass_matrix(InitializeAutoDiff(q).ravel())
-    grad = np.array([[ExtractGradient(np.array([M_ad[i, j]]))[0] for j in range(model.nq)] for i in range(model.nq)])
+    grad = np.array(
+        [
+            [ExtractGradient(np.array([M_ad[i, j]]))[0] for j in range(model.nq)]
+            for i in range(model.nq)
+        ]
+    )
     D = model.mass_matrix_derivatives(q)
     np.testing.assert_allclose(D, np.moveaxis(grad, 2, 0), atol=1e-13)
 
 
 def test_mdot_minus_2c_is_skew_symmetric():
-    for model in (PccModel(OCTARM_CH3), PccModel(OCTARM, extensible=True),
-                  PccModel(OCTARM, extensible=True, joint_placement="midpoint")):
+    for model in (
+        PccModel(OCTARM_CH3),
+        PccModel(OCTARM, extensible=True),
+        PccModel(OCTARM, extensible=True, joint_placement="midpoint"),
+    ):
         for seed in range(3):
             q, qd, _ = random_state(model, seed, scale=0.8)
             Mdot = np.tensordot(qd, model.mass_matrix_derivatives(q), axes=(0, 0))
@@ -126,9 +169,14 @@ def test_autodiff_scalars_flow_through_the_model():
     q, qd, tau = random_state(model, 3)
     x = InitializeAutoDiff(np.concatenate([q, qd])).ravel()
     qdd = model.forward_dynamics(x[:8], x[8:], tau)
-    np.testing.assert_allclose(ExtractValue(qdd).ravel(), model.forward_dynamics(q, qd, tau), atol=1e-12)
+    np.testing.assert_allclose(
+        ExtractValue(qdd).ravel(), model.forward_dynamics(q, qd, tau), atol=1e-12
+    )
     h = 1e-6
-    fd = (model.forward_dynamics(q + h * np.eye(8)[2], qd, tau) - model.forward_dynamics(q - h * np.eye(8)[2], qd, tau)) / (2 * h)
+    fd = (
+        model.forward_dynamics(q + h * np.eye(8)[2], qd, tau)
+        - model.forward_dynamics(q - h * np.eye(8)[2], qd, tau)
+    ) / (2 * h)
     np.testing.assert_allclose(ExtractGradient(qdd)[:, 2], fd, rtol=1e-6)
     C = model.coriolis_matrix(x[:8], x[8:])
     np.testing.assert_allclose(ExtractValue(C), model.coriolis_matrix(q, qd), atol=1e-14)
@@ -143,7 +191,9 @@ def test_zero_gravity_straight_pose_is_equilibrium_and_hanging_bend_costs_energy
     # Hanging (eq. 3.51): bending raises the centre of mass, potential energy grows.
     assert hanging.potential_energy(bent) > hanging.potential_energy(q)
     upright = PccModel(OCTARM_CH3, gravity=(0, 0, -9.81))
-    assert upright.potential_energy(bent) - upright.elastic_forces(bent) @ bent / 2 < upright.potential_energy(q)
+    assert upright.potential_energy(bent) - upright.elastic_forces(
+        bent
+    ) @ bent / 2 < upright.potential_energy(q)
 
 
 @pytest.mark.parametrize("placement", PLACEMENTS)

@@ -33,7 +33,9 @@ def test_inputs_follow_table_3_2():
     np.testing.assert_allclose(tau.value(5.0), [-2, 0, -2, 0, 1, 0, 1, 0])
     dynamic = experiment_torques(model, TABLE_3_2[6])
     t = 6.1
-    np.testing.assert_allclose(dynamic.value(t), [2 * math.sin(2 * t), 2 * math.cos(2 * t)] * 2 + [0, 1, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(
+        dynamic.value(t), [2 * math.sin(2 * t), 2 * math.cos(2 * t)] * 2 + [0, 1, 0, 1], atol=1e-12
+    )
     with pytest.raises(ValueError, match="two-section"):
         experiment_torques(experiment_model(sections=experiment_model().sections[:1]), TABLE_3_2[0])
     with pytest.raises(ValueError, match="amplitude"):
@@ -100,7 +102,12 @@ def test_experiment_7_proximal_tip_traces_a_closed_loop(runs):
     one = tl >= tl[-1] - period
     loop = tips[one]
     # Closed: one period later the tip is back where it was (to 1 mm).
-    back = np.array([model.segment_transforms(q[np.argmin(np.abs(t - (ti - period)))])[1][:3, 3] for ti in tl[one]])
+    back = np.array(
+        [
+            model.segment_transforms(q[np.argmin(np.abs(t - (ti - period)))])[1][:3, 3]
+            for ti in tl[one]
+        ]
+    )
     assert np.abs(loop - back).max() < 1e-3
     # A loop, not a line: the x-y projection encloses area (shoelace formula).
     x, y = loop[:, 0], loop[:, 1]

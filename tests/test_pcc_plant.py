@@ -4,16 +4,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.controllers import PidController
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, OutputPortSelection
 from pydrake.systems.primitives import Linearize, LogVectorOutput
-from pydrake.systems.framework import OutputPortSelection
 
 from continuum_drake.kinematics import tendon_lengths
 from continuum_drake.params import OCTARM, OCTARM_CH3
 from continuum_drake.pcc import PccModel, PccPlant, PccPlant_
-from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
 
 @pytest.fixture(scope="module", params=["base", "midpoint"])
@@ -31,7 +29,14 @@ def fixed_context(plant, q, qd=None, tau=None):
 def test_ports_and_outputs(model):
     plant = PccPlant(model)
     names = [plant.get_output_port(i).get_name() for i in range(plant.num_output_ports())]
-    assert names == ["state", "q", "section_bends", "tendon_lengths", "backbone_points", "tip_position"]
+    assert names == [
+        "state",
+        "q",
+        "section_bends",
+        "tendon_lengths",
+        "backbone_points",
+        "tip_position",
+    ]
     assert [plant.get_input_port(i).get_name() for i in range(2)] == ["tau", "external_forces"]
     q = np.array([0.1, 0.2, 0.3, -0.1, 0.05, 0.0, -0.2, 0.4])
     context = fixed_context(plant, q)
@@ -76,8 +81,11 @@ def test_external_forces_add_to_tau(model):
     c1 = fixed_context(plant, q, tau=np.full(8, 0.5))
     c2 = fixed_context(plant, q, tau=np.full(8, 0.2))
     plant.GetInputPort("external_forces").FixValue(c2, np.full(8, 0.3))
-    np.testing.assert_allclose(plant.EvalTimeDerivatives(c1).CopyToVector(), plant.EvalTimeDerivatives(c2).CopyToVector(),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        plant.EvalTimeDerivatives(c1).CopyToVector(),
+        plant.EvalTimeDerivatives(c2).CopyToVector(),
+        atol=1e-12,
+    )
 
 
 def test_non_finite_input_raises_with_port_name(model):
@@ -112,7 +120,9 @@ def test_scalar_conversion(model, dynamics):
     ad.GetInputPort("tau").FixValue(context, np.zeros(8))
     from pydrake.autodiffutils import ExtractValue
 
-    np.testing.assert_allclose(ExtractValue(ad.EvalTimeDerivatives(context).CopyToVector()).ravel(), expected, atol=1e-10)
+    np.testing.assert_allclose(
+        ExtractValue(ad.EvalTimeDerivatives(context).CopyToVector()).ravel(), expected, atol=1e-10
+    )
     symbolic = plant.ToSymbolic()
     assert symbolic.num_continuous_states() == 16
 
@@ -135,15 +145,25 @@ def test_symbolic_plant_evaluates_like_float(model, dynamics):
 def test_linearize_at_equilibrium_matches_finite_differences(model):
     plant = PccPlant(model)
     context = fixed_context(plant, np.zeros(8))
-    linear = Linearize(plant, context, input_port_index=plant.GetInputPort("tau").get_index(),
-                       output_port_index=OutputPortSelection.kNoOutput)
+    linear = Linearize(
+        plant,
+        context,
+        input_port_index=plant.GetInputPort("tau").get_index(),
+        output_port_index=OutputPortSelection.kNoOutput,
+    )
     A, B = linear.A(), linear.B()
     h = 1e-6
     for k in (0, 5, 9, 14):
         dx = np.zeros(16)
         dx[k] = h
-        c_plus, c_minus = fixed_context(plant, dx[:8], dx[8:]), fixed_context(plant, -dx[:8], -dx[8:])
-        fd = (plant.EvalTimeDerivatives(c_plus).CopyToVector() - plant.EvalTimeDerivatives(c_minus).CopyToVector()) / (2 * h)
+        c_plus, c_minus = (
+            fixed_context(plant, dx[:8], dx[8:]),
+            fixed_context(plant, -dx[:8], -dx[8:]),
+        )
+        fd = (
+            plant.EvalTimeDerivatives(c_plus).CopyToVector()
+            - plant.EvalTimeDerivatives(c_minus).CopyToVector()
+        ) / (2 * h)
         np.testing.assert_allclose(A[:, k], fd, atol=1e-4, rtol=1e-6)
     np.testing.assert_allclose(B[8:], np.linalg.inv(model.mass_matrix(np.zeros(8))), rtol=1e-10)
     assert np.linalg.eigvals(A).real.max() < 0  # hanging straight pose is stable
@@ -155,15 +175,22 @@ def energy_trace(model, q0, duration, scheme, accuracy):
     logger = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.01)
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme=scheme, accuracy=accuracy, max_step_size=0.01), simulator)
+    ApplySimulatorConfig(
+        SimulatorConfig(integration_scheme=scheme, accuracy=accuracy, max_step_size=0.01), simulator
+    )
     context = simulator.get_mutable_context()
     pc = plant.GetMyMutableContextFromRoot(context)
     plant.set_configuration(pc, q0)
     plant.GetInputPort("tau").FixValue(pc, np.zeros(model.nq))
     simulator.AdvanceTo(duration)
     x = logger.FindLog(context).data().T
-    return np.array([model.kinetic_energy(xi[:model.nq], xi[model.nq:]) + model.potential_energy(xi[:model.nq])
-                     for xi in x])
+    return np.array(
+        [
+            model.kinetic_energy(xi[: model.nq], xi[model.nq :])
+            + model.potential_energy(xi[: model.nq])
+            for xi in x
+        ]
+    )
 
 
 def test_energy_is_conserved_without_damping_and_decays_with_it():

@@ -5,10 +5,10 @@ import csv
 import json
 
 import pytest
+from scripts import assert_report_builds, load_script
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.experiments.pcc_steps import PccStepStudy
-from scripts import assert_report_builds, load_script
 
 
 @pytest.mark.slow
@@ -40,19 +40,37 @@ def test_print_config_round_trips_and_bad_values_name_the_field(tmp_path, capsys
     assert "integration_scheme: radau3" in text
     config = tmp_path / "pcc.yaml"
     config.write_text(text)
-    loaded = load_config(PccStepStudy, filename=str(config))  # SimulatorConfig has no ==: compare the YAML
-    assert save_config(loaded) == save_config(PccStepStudy()) and loaded.simulator.max_step_size == 0.05
+    loaded = load_config(
+        PccStepStudy, filename=str(config)
+    )  # SimulatorConfig has no ==: compare the YAML
+    assert (
+        save_config(loaded) == save_config(PccStepStudy())
+        and loaded.simulator.max_step_size == 0.05
+    )
     with pytest.raises(SystemExit):
         main(["--config", str(config), "--print-config"])
     assert capsys.readouterr().out == text
     with pytest.raises(SystemExit):  # the overrides are part of the printed settings
-        main(["--config", str(config), "--only", "exp1", "exp5_damped", "--duration", "8", "--print-config"])
+        main(
+            [
+                "--config",
+                str(config),
+                "--only",
+                "exp1",
+                "exp5_damped",
+                "--duration",
+                "8",
+                "--print-config",
+            ]
+        )
     overridden = load_config(PccStepStudy, data=capsys.readouterr().out)
     assert overridden.experiments == ["exp1", "exp5_damped"] and overridden.duration == 8.0
 
     bad = tmp_path / "bad.yaml"
-    for yaml, field in (("duration: 4.0\n", "duration"), ("simulator: {integration_scheme: rk99}\n",
-                                                           "simulator.integration_scheme")):
+    for yaml, field in (
+        ("duration: 4.0\n", "duration"),
+        ("simulator: {integration_scheme: rk99}\n", "simulator.integration_scheme"),
+    ):
         bad.write_text(yaml)
         with pytest.raises(SystemExit) as exit_info:
             main(["--config", str(bad), "--out", str(tmp_path / "never")])

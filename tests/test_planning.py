@@ -73,9 +73,12 @@ def test_a_seed_repeats_a_run_and_another_seed_does_not(octarm, scene):
     config = PlannerConfig(planner="RRT", seed=5, shortcut_iterations=0)
     first, again = plan_path(scene, start, goal, config), plan_path(scene, start, goal, config)
     np.testing.assert_array_equal(first.raw_waypoints, again.raw_waypoints)
-    other = plan_path(scene, start, goal, PlannerConfig(planner="RRT", seed=6, shortcut_iterations=0))
-    assert other.raw_waypoints.shape != first.raw_waypoints.shape or \
-        not np.array_equal(other.raw_waypoints, first.raw_waypoints)
+    other = plan_path(
+        scene, start, goal, PlannerConfig(planner="RRT", seed=6, shortcut_iterations=0)
+    )
+    assert other.raw_waypoints.shape != first.raw_waypoints.shape or not np.array_equal(
+        other.raw_waypoints, first.raw_waypoints
+    )
 
 
 def test_section_space_keeps_every_section_at_constant_curvature(octarm, scene):
@@ -87,7 +90,10 @@ def test_section_space_keeps_every_section_at_constant_curvature(octarm, scene):
     for q in path.joint_waypoints:
         for i in range(octarm.num_sections):
             joints = range(i * n, (i + 1) * n)
-            assert np.ptp(q[octarm.u_index[list(joints)]]) == 0 and np.ptp(q[octarm.v_index[list(joints)]]) == 0
+            assert (
+                np.ptp(q[octarm.u_index[list(joints)]]) == 0
+                and np.ptp(q[octarm.v_index[list(joints)]]) == 0
+            )
     np.testing.assert_allclose(path.joint_waypoints[-1], section_to_joint(octarm, goal))
 
 
@@ -167,15 +173,25 @@ def test_the_tendril_plans_around_a_box_and_its_own_scene_agrees():
     scene = CollisionScene(TENDRIL, [Obstacle("box", list(size), list(centre))])
     independent = TendrilScene(obstacles=[Box(size, centre)])  # its own SceneGraph query
     assert scene.robot.nq == 2 * sum(TENDRIL.segments_per_section) and scene.model is None
-    start, goal = np.array([0.0, -0.9, 0.0, -0.9]), np.array([0.0, 0.9, 0.0, 0.9])  # U, V per section
+    start, goal = (
+        np.array([0.0, -0.9, 0.0, -0.9]),
+        np.array([0.0, 0.9, 0.0, 0.9]),
+    )  # U, V per section
     q_start, q_goal = section_to_joint(TENDRIL, start), section_to_joint(TENDRIL, goal)
     assert not scene.edge_is_free(q_start, q_goal)  # straight through the slab
     straight = np.zeros(scene.robot.nq)
     assert not scene.is_free(straight) and independent.in_collision(straight)
-    path = plan_path(scene, start, goal, PlannerConfig(space="section", seed=1, max_joint_bend=TENDRIL.joint_limit))
+    path = plan_path(
+        scene,
+        start,
+        goal,
+        PlannerConfig(space="section", seed=1, max_joint_bend=TENDRIL.joint_limit),
+    )
     for a, b in zip(path.joint_waypoints[:-1], path.joint_waypoints[1:]):
         assert not any(independent.in_collision(q) for q in np.linspace(a, b, 40))
-    run = execute_path(scene, time_parameterize(path.joint_waypoints, velocity_limit=0.2, acceleration_limit=0.5))
+    run = execute_path(
+        scene, time_parameterize(path.joint_waypoints, velocity_limit=0.2, acceleration_limit=0.5)
+    )
     assert run.collision_free and run.min_clearance > 0 and run.tracking_error < 0.01
     np.testing.assert_allclose(run.q[-1], q_goal, atol=5e-3)
 
@@ -184,7 +200,11 @@ def test_the_tendril_scene_and_the_planning_scene_agree_on_random_configurations
     from continuum_drake.params import TENDRIL
     from continuum_drake.tendril import Box, TendrilScene
 
-    boxes = [((0.2, 0.6, 0.1), (0.0, 0.0, 1.05)), ((0.1, 2.0, 2.0), (0.3, 0.0, 1.0)), ((0.1, 0.1, 0.6), (-0.2, 0.1, 0.6))]
+    boxes = [
+        ((0.2, 0.6, 0.1), (0.0, 0.0, 1.05)),
+        ((0.1, 2.0, 2.0), (0.3, 0.0, 1.0)),
+        ((0.1, 0.1, 0.6), (-0.2, 0.1, 0.6)),
+    ]
     scene = CollisionScene(TENDRIL, [Obstacle("box", list(s), list(c)) for s, c in boxes])
     independent = TendrilScene(obstacles=[Box(s, c) for s, c in boxes])
     rng = np.random.default_rng(0)

@@ -4,10 +4,10 @@ import csv
 import json
 
 import pytest
+from scripts import assert_report_builds, load_script
 
 from continuum_drake.config_io import load_config
 from continuum_drake.experiments.planning_study import PlanningStudy
-from scripts import assert_report_builds, load_script
 
 
 @pytest.mark.slow

@@ -14,12 +14,28 @@ RUNS = ["kinematics", "pcc"]
 
 
 def reproduce(out, *options):
-    return subprocess.run([sys.executable, os.path.join(ROOT, "diagrams", "reproduce.py"), "--only", *RUNS, "--quick",
-                           "--out", str(out), *options], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    return subprocess.run(
+        [
+            sys.executable,
+            os.path.join(ROOT, "diagrams", "reproduce.py"),
+            "--only",
+            *RUNS,
+            "--quick",
+            "--out",
+            str(out),
+            *options,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
 
 
 def files(root):
-    return sorted(os.path.relpath(os.path.join(d, f), root) for d, _, names in os.walk(root) for f in names)
+    return sorted(
+        os.path.relpath(os.path.join(d, f), root) for d, _, names in os.walk(root) for f in names
+    )
 
 
 def test_reproduce_on_two_worker_processes_matches_in_process(tmp_path):

@@ -45,10 +45,13 @@ def test_bending_stiffness_and_a_rod_section_from_material_data():
         q = np.zeros(model.nq)
         q[model.v_index] = 0.01 / model.stiffness[model.v_index]
         assert model.section_bends(q)[0, 1] == pytest.approx(0.01 * 1.0 / EI)
-    for call, name in ((lambda: bending_stiffness(-1, 1), "EI"), (lambda: bending_stiffness(1, 0), "length"),
-                       (lambda: rod_section(1, 0.01, float("nan"), 1000), "youngs_modulus"),
-                       (lambda: rod_section(1, 0.01, 1e6, 1000, damping=-1), "damping"),
-                       (lambda: cantilever_frequencies(1, 1, 1, modes=4), "modes")):
+    for call, name in (
+        (lambda: bending_stiffness(-1, 1), "EI"),
+        (lambda: bending_stiffness(1, 0), "length"),
+        (lambda: rod_section(1, 0.01, float("nan"), 1000), "youngs_modulus"),
+        (lambda: rod_section(1, 0.01, 1e6, 1000, damping=-1), "damping"),
+        (lambda: cantilever_frequencies(1, 1, 1, modes=4), "modes"),
+    ):
         with pytest.raises(ValueError, match=name):
             call()
 
@@ -65,7 +68,9 @@ def test_the_elastica_meets_small_deflection_beam_theory_and_rotates_with_its_lo
     np.testing.assert_allclose(np.linalg.norm(large.t, axis=1), 1.0, atol=1e-6)  # unit tangents
     c, s = math.cos(0.7), math.sin(0.7)
     turned = elastica_cantilever(EI, L, distributed=(6 * EI / L**3 * c, 6 * EI / L**3 * s, 0))
-    np.testing.assert_allclose(turned.tip, [large.tip[0] * c, large.tip[0] * s, large.tip[2]], atol=1e-8)
+    np.testing.assert_allclose(
+        turned.tip, [large.tip[0] * c, large.tip[0] * s, large.tip[2]], atol=1e-8
+    )
     assert large.tip[0] == pytest.approx(0.5539, abs=1e-3)  # the large deflection of w L^3 / EI = 6
 
 
@@ -87,7 +92,9 @@ def test_bending_frequencies_converge_to_euler_bernoulli():
     assert np.abs(midpoint[1]).max() < 0.006  # 16 segments: three modes within 0.6%
     for mode in range(3):
         assert np.all(observed_order(segments, np.abs(midpoint[:, mode])) > 1.8)
-        assert np.all(np.abs(observed_order(segments, np.abs(base[:, mode])) - 1.0) < 0.3)  # pre-asymptotic for mode 3
+        assert np.all(
+            np.abs(observed_order(segments, np.abs(base[:, mode])) - 1.0) < 0.3
+        )  # pre-asymptotic for mode 3
 
 
 def test_end_moment_shape_is_the_arc_to_second_order():
@@ -132,29 +139,49 @@ def _synthetic_log(model, duration=4.0, period=1e-3, seed=0):
     adder = builder.AddSystem(Adder(3, model.nq))
     scale = np.where(np.isin(np.arange(model.nq), model.s_index), 20.0, 1.0)  # axial forces [N]
     for k in range(3):
-        sine = builder.AddSystem(Sine(rng.uniform(0.2, 1.0, model.nq) * scale,
-                                      2 * np.pi * rng.uniform(0.2, 3.0, model.nq), rng.uniform(0, 6.3, model.nq)))
+        sine = builder.AddSystem(
+            Sine(
+                rng.uniform(0.2, 1.0, model.nq) * scale,
+                2 * np.pi * rng.uniform(0.2, 3.0, model.nq),
+                rng.uniform(0, 6.3, model.nq),
+            )
+        )
         builder.Connect(sine.get_output_port(0), adder.get_input_port(k))
     builder.Connect(adder.get_output_port(), plant.GetInputPort("tau"))
     q_log = LogVectorOutput(plant.GetOutputPort("q"), builder, period)
     tau_log = LogVectorOutput(adder.get_output_port(), builder, period)
     simulator = Simulator(builder.Build())
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme="radau3", accuracy=1e-4, max_step_size=1e-2), simulator)
+    ApplySimulatorConfig(
+        SimulatorConfig(integration_scheme="radau3", accuracy=1e-4, max_step_size=1e-2), simulator
+    )
     simulator.AdvanceTo(duration)
     context = simulator.get_context()
-    return q_log.FindLog(context).sample_times(), q_log.FindLog(context).data().T, tau_log.FindLog(context).data().T
+    return (
+        q_log.FindLog(context).sample_times(),
+        q_log.FindLog(context).data().T,
+        tau_log.FindLog(context).data().T,
+    )
 
 
 def _truth(section, scale):
-    return dict(k_u=section.k_u, k_v=section.k_v, b_u=section.b_u, b_v=section.b_v, k_s=section.k_s,
-                b_s=section.b_s, torque_scale=scale)
+    return dict(
+        k_u=section.k_u,
+        k_v=section.k_v,
+        b_u=section.b_u,
+        b_v=section.b_v,
+        k_s=section.k_s,
+        b_s=section.b_s,
+        torque_scale=scale,
+    )
 
 
 def test_identification_recovers_known_parameters_from_a_noisy_log():
     model = PccModel(OCTARM_CH3)  # the hanging two-section model of Table 3.1
     times, q, tau = _synthetic_log(model)
     noisy = q + np.random.default_rng(1).normal(0.0, 1e-4, q.shape)  # 0.1 mrad of sensor noise
-    result = identify_section_parameters(model, times, noisy, tau / 1.1, window=101)  # a torque scale of 1.1
+    result = identify_section_parameters(
+        model, times, noisy, tau / 1.1, window=101
+    )  # a torque scale of 1.1
     for section, fit in zip(model.sections, result.sections):
         truth = _truth(section, 1.1)
         for name, value in fit.values.items():
@@ -196,8 +223,11 @@ def test_the_rigid_link_model_fitted_to_a_pyelastica_log_has_the_rods_stiffness(
     q = rod_to_pcc_coordinates(model, directors)
     tau = np.zeros_like(q)
     tau[:, model.v_index] = moment  # an end moment loads every joint alike
-    fit = identify_section_parameters(model, times, q, tau, fit_torque_scale=False, window=15,
-                                      parameters=("k_v", "b_v")).sections[0]
-    assert fit.values["k_v"] == pytest.approx(bending_stiffness(SOFT_ROD.EI, SOFT_ROD.length), rel=0.05)
+    fit = identify_section_parameters(
+        model, times, q, tau, fit_torque_scale=False, window=15, parameters=("k_v", "b_v")
+    ).sections[0]
+    assert fit.values["k_v"] == pytest.approx(
+        bending_stiffness(SOFT_ROD.EI, SOFT_ROD.length), rel=0.05
+    )
     low, high = fit.interval("b_v")
     assert low < 0 < high  # PyElastica's rod here is undamped

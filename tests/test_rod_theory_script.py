@@ -3,10 +3,10 @@
 import json
 
 import pytest
+from scripts import load_script
 
 from continuum_drake.config_io import load_config
 from continuum_drake.experiments.rod_validation import RodStudy
-from scripts import load_script
 
 
 @pytest.mark.slow
@@ -21,7 +21,10 @@ def test_quick_rod_theory_run(tmp_path, capsys):
     midpoint = summary["statics"]["weight"]["midpoint"]
     assert midpoint["segments"] == [2, 4, 8] and min(midpoint["observed_order"]) > 1.8
     assert max(summary["statics"]["weight"]["base"]["observed_order"]) < 1.2
-    assert {run["run"] for run in summary["dynamics"]} >= {"PyElastica, 20 elements", "PCC midpoint, 8 segments"}
+    assert {run["run"] for run in summary["dynamics"]} >= {
+        "PyElastica, 20 elements",
+        "PCC midpoint, 8 segments",
+    }
     fit = summary["fit_to_pyelastica"][-1]
     assert abs(fit["k_v_over_2EI_per_L"] - 1) < 0.1
     record = json.loads((out / "run.json").read_text())

@@ -24,13 +24,16 @@ RNG = np.random.default_rng(3)
 
 
 def _groups(context):
-    return [context.get_discrete_state(i).CopyToVector() for i in range(context.num_discrete_state_groups())]
+    return [
+        context.get_discrete_state(i).CopyToVector()
+        for i in range(context.num_discrete_state_groups())
+    ]
 
 
 def _set_groups(context, x, sizes):
     start = 0
     for i, size in enumerate(sizes):
-        context.SetDiscreteState(i, x[start: start + size])
+        context.SetDiscreteState(i, x[start : start + size])
         start += size
 
 
@@ -51,7 +54,7 @@ def update_jacobians(system, state, inputs, time=0.0):
     input_sizes = [np.size(v) for v in inputs.values()]
 
     def split(z):
-        x, rest = z[: sum(sizes)], z[sum(sizes):]
+        x, rest = z[: sum(sizes)], z[sum(sizes) :]
         values = np.split(rest, np.cumsum(input_sizes)[:-1])
         return x, dict(zip(inputs, values))
 
@@ -86,7 +89,10 @@ def test_device_update():
     device = HaptOctDevice(quantize_encoder=False)
     q = np.array([0.1, -0.2, 0.12, 0.0, 0.05, 0.11, 0.3, 0.05, 0.15])
     state = [q, RNG.standard_normal(9) * 0.01, device.cable_lengths(q)]
-    inputs = {"operator_force": RNG.standard_normal(9) * 0.1, "cable_forces": np.abs(RNG.standard_normal(9)) + 0.5}
+    inputs = {
+        "operator_force": RNG.standard_normal(9) * 0.1,
+        "cable_forces": np.abs(RNG.standard_normal(9)) + 0.5,
+    }
     J, reference = update_jacobians(device, state, inputs)
     np.testing.assert_allclose(J, reference, atol=1e-6 * np.abs(reference).max())
     # With the encoder on, the reading is piecewise constant: zero derivative.
@@ -95,17 +101,29 @@ def test_device_update():
 
 
 def test_impedance_update_with_deadband_bound_and_max_length():
-    params = ImpedanceParams(C_e=450.0, C_de=10.0, pretension=2.0, error_deadband=3e-4, force_limit=20.0,
-                             force_rate_limit=1e6, l_max=(0.2, 0.2, 0.13), C_max=400.0,
-                             bounds=(Bound(2, "u", 0.0, +1, gain=20.0),))
+    params = ImpedanceParams(
+        C_e=450.0,
+        C_de=10.0,
+        pretension=2.0,
+        error_deadband=3e-4,
+        force_limit=20.0,
+        force_rate_limit=1e6,
+        l_max=(0.2, 0.2, 0.13),
+        C_max=400.0,
+        bounds=(Bound(2, "u", 0.0, +1, gain=20.0),),
+    )
     impedance = HaptOctImpedance(params)
     device = HaptOctDevice()
     lengths = device.cable_lengths(np.array([0.0, 0.0, 0.12, 0.0, 0.0, 0.12, 0.2, 0.05, 0.135]))
     last = RNG.standard_normal(9) * 1e-3
     memory = np.concatenate([last, RNG.standard_normal(9) * 1e-2, [0.01]])
     error = last + 2e-3  # a new packet, outside the deadband
-    J, reference = update_jacobians(impedance, [np.full(9, 3.0), memory],
-                                    {"cable_lengths": lengths, "slave_error": error}, time=0.05)
+    J, reference = update_jacobians(
+        impedance,
+        [np.full(9, 3.0), memory],
+        {"cable_lengths": lengths, "slave_error": error},
+        time=0.05,
+    )
     np.testing.assert_allclose(J, reference, atol=1e-6 * np.abs(reference).max())
     assert np.abs(J[:9, -18:-9]).max() > 0  # the bound's and the max length's terms are active
 
@@ -117,19 +135,25 @@ def test_controller_update():
     x[-1] = 1.0  # started
     lengths = model.tendon_lengths(model.rest_q) + RNG.standard_normal(9) * 1e-4
     command = np.array([0.05, -0.02, 0.11, 0.0, 0.03, 0.12, -0.04, 0.0, 0.115])
-    J, reference = update_jacobians(controller, [x],
-                                    {"command": command, "command_age": [0.01], "muscle_lengths": lengths})
+    J, reference = update_jacobians(
+        controller, [x], {"command": command, "command_age": [0.01], "muscle_lengths": lengths}
+    )
     scale = np.abs(reference).max(axis=1, keepdims=True) + 1e-12  # rows in Pa and in m
     np.testing.assert_allclose(J / scale, reference / scale, atol=1e-6)
 
 
 def test_operator_and_master_kinematics_outputs():
     operator = Operator(lambda t: (np.full(9, 0.1), np.zeros(9)))
-    J, reference = output_jacobians(operator, "force", {"device_configuration": RNG.standard_normal(9),
-                                                        "device_velocity": RNG.standard_normal(9)})
+    J, reference = output_jacobians(
+        operator,
+        "force",
+        {"device_configuration": RNG.standard_normal(9), "device_velocity": RNG.standard_normal(9)},
+    )
     np.testing.assert_allclose(J, reference, atol=1e-7)
     master = MasterKinematics(default_scaling(OCTARM))
-    lengths = HaptOctDevice().cable_lengths(np.array([0.1, -0.2, 0.12, 0.0, 0.05, 0.11, 0.3, 0.05, 0.15]))
+    lengths = HaptOctDevice().cable_lengths(
+        np.array([0.1, -0.2, 0.12, 0.0, 0.05, 0.11, 0.3, 0.05, 0.15])
+    )
     J, reference = output_jacobians(master, "command", {"cable_lengths": lengths})
     np.testing.assert_allclose(J, reference, rtol=1e-6, atol=1e-8)
 
@@ -142,12 +166,16 @@ def test_network_link_delivers_the_derivatives_it_sampled():
     simulator = Simulator_[AutoDiffXd](link, context)
     simulator.AdvanceTo(0.05)
     held = np.array(link.GetOutputPort("output").Eval(context))
-    assert ExtractGradient(held).size == 0 or np.all(ExtractGradient(held) == 0)  # nothing delivered yet
+    assert ExtractGradient(held).size == 0 or np.all(
+        ExtractGradient(held) == 0
+    )  # nothing delivered yet
     simulator.AdvanceTo(0.11)
     delivered = np.array(link.GetOutputPort("output").Eval(context))
     np.testing.assert_array_equal([v.value() for v in delivered], [1.0, 2.0, 3.0])
     np.testing.assert_array_equal(ExtractGradient(delivered), np.eye(3))
-    assert link.GetOutputPort("age").Eval(context)[0].value() == pytest.approx(0.11)  # the packet sent at t = 0
+    assert link.GetOutputPort("age").Eval(context)[0].value() == pytest.approx(
+        0.11
+    )  # the packet sent at t = 0
 
 
 def test_differs_sees_values_and_derivatives():
@@ -157,5 +185,7 @@ def test_differs_sees_values_and_derivatives():
     assert differs(np.array([1.0, 2.0]), np.array([1.0, 2.5]))
     seeded = InitializeAutoDiff(np.array([1.0, 2.0])).ravel()
     plain = np.array([AutoDiffXd(1.0), AutoDiffXd(2.0)])
-    assert differs(seeded, plain) and differs(seeded, np.array([1.0, 2.0]))  # same values, new derivatives
+    assert differs(seeded, plain) and differs(
+        seeded, np.array([1.0, 2.0])
+    )  # same values, new derivatives
     assert not differs(seeded, seeded.copy()) and not differs(plain, np.array([1.0, 2.0]))

@@ -3,6 +3,11 @@
 import numpy as np
 import pytest
 
+from continuum_drake.experiments.search_studies import (
+    learning_rate_study,
+    planar_study,
+    spatial_study,
+)
 from continuum_drake.search.problem import (
     REWARD_INVALID,
     REWARD_LEAVE,
@@ -12,7 +17,6 @@ from continuum_drake.search.problem import (
     actor_critic,
     occupancy,
 )
-from continuum_drake.experiments.search_studies import learning_rate_study, planar_study, spatial_study
 from continuum_drake.tendril import Box
 
 
@@ -34,7 +38,14 @@ def planar_result(planar):
 def test_problem_sizes_and_action_names(planar, spatial):
     assert (planar.num_states, planar.num_actions) == (15, 6)
     assert (spatial.num_states, spatial.num_actions) == (135, 12)
-    assert planar.action_names == ["proximal +", "proximal -", "proximal stay", "distal +", "distal -", "distal stay"]
+    assert planar.action_names == [
+        "proximal +",
+        "proximal -",
+        "proximal stay",
+        "distal +",
+        "distal -",
+        "distal stay",
+    ]
     assert len(spatial.action_names) == 12
 
 
@@ -48,7 +59,9 @@ def test_transitions_are_deterministic_one_dof_steps_and_limits_are_invalid(plan
     for s in range(planar.num_states):
         for a in range(planar.num_actions):
             s_next, valid = planar.transition(s, a)
-            changed = np.count_nonzero(np.array(planar.states[s]) != np.array(planar.states[s_next]))
+            changed = np.count_nonzero(
+                np.array(planar.states[s]) != np.array(planar.states[s_next])
+            )
             assert changed == (1 if valid and not planar.is_stay[a] else 0)
     with pytest.raises(ValueError, match="action a"):
         planar.transition(0, 6)
@@ -142,7 +155,11 @@ def test_planar_study_reproduces_the_findings_of_table_4_1(planar, planar_result
     np.testing.assert_allclose(policy.sum(axis=1), 1.0)
     sees = planar.sees_goal_mask
     for s in range(15):
-        into_goal = [a for a in range(6) if planar.valid[s, a] and not planar.is_stay[a] and sees[planar.next_state[s, a]]]
+        into_goal = [
+            a
+            for a in range(6)
+            if planar.valid[s, a] and not planar.is_stay[a] and sees[planar.next_state[s, a]]
+        ]
         if not sees[s] and into_goal:
             assert policy[s, into_goal].sum() > 0.75, planar.state_name(s)
     assert policy[~planar.valid].max() < 0.005  # actions across a boundary
@@ -175,7 +192,9 @@ def test_virtual_and_physical_obstacles_restrict_the_policy(planar):
     assert blocked and all(physical.configuration(s)[0][0] == -90 for s in blocked)
     seen_without = planar.state_features[:, 1]
     free = physical.start_states()
-    assert np.all(physical.state_features[free, 1] <= seen_without[free] + 0.01)  # obstacles only hide the goal
+    assert np.all(
+        physical.state_features[free, 1] <= seen_without[free] + 0.01
+    )  # obstacles only hide the goal
     assert physical.sees_goal(6)  # S7 still sees it
     s_straight = 7  # proximal 0, distal 0
     assert physical.transition(s_straight, 1) == (s_straight, False)

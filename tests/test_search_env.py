@@ -19,7 +19,11 @@ def problem():
 
 
 def test_env_passes_gymnasium_checks_in_every_observation_mode(problem):
-    assert OBSERVATIONS[0] == "action_features" and set(OBSERVATIONS) >= {"features", "state", "image"}
+    assert OBSERVATIONS[0] == "action_features" and set(OBSERVATIONS) >= {
+        "features",
+        "state",
+        "image",
+    }
     for observation in OBSERVATIONS:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -89,11 +93,17 @@ def test_gymnasium_make_builds_the_registered_env(problem):
     assert ENV_ID in gymnasium.registry
     env = gymnasium.make(ENV_ID, problem=problem, max_steps=7)
     base = env.unwrapped
-    assert isinstance(base, TendrilSearchEnv) and base.problem is problem and base.observation == "action_features"
+    assert (
+        isinstance(base, TendrilSearchEnv)
+        and base.problem is problem
+        and base.observation == "action_features"
+    )
     assert env.metadata["render_fps"] > 0 and env.metadata["render_modes"] == ["rgb_array"]
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
-    state_env = gymnasium.make(ENV_ID, problem=problem, observation="state", render_mode="rgb_array")
+    state_env = gymnasium.make(
+        ENV_ID, problem=problem, observation="state", render_mode="rgb_array"
+    )
     state_env.reset(options={"state": 3})
     np.testing.assert_array_equal(state_env.render(), problem.images[3])
 

@@ -37,9 +37,11 @@ def check_greedy(problem, policy, name, env=None):
     steps = goal_reach_steps(env or TendrilSearchEnv(problem), policy, STEPS)[:, 0]
     rate, mean = np.isfinite(steps).mean(), steps[np.isfinite(steps)].mean()
     random_rate, random_mean, stay_rate = baselines(problem)
-    message = (f"{name} (greedy) sees the goal from {rate:.0%} of {len(steps)} starts within {STEPS} steps "
-               f"({mean:.1f} steps on average); random actions {random_rate:.0%} ({random_mean:.1f} steps), "
-               f"staying {stay_rate:.0%}")
+    message = (
+        f"{name} (greedy) sees the goal from {rate:.0%} of {len(steps)} starts within {STEPS} steps "
+        f"({mean:.1f} steps on average); random actions {random_rate:.0%} ({random_mean:.1f} steps), "
+        f"staying {stay_rate:.0%}"
+    )
     assert rate >= 0.8 and rate > stay_rate, message
     return rate, mean, random_mean, message
 

@@ -4,10 +4,10 @@
 import json
 
 import pytest
+from scripts import assert_report_builds, load_script
 
 from continuum_drake.config_io import load_config
 from continuum_drake.experiments.search_studies import SearchStudy
-from scripts import assert_report_builds, load_script
 
 
 @pytest.mark.slow
@@ -16,9 +16,16 @@ def test_quick_run(tmp_path, capsys):
     load_script("search_study").main(["--quick", "--out", str(out), "--meshcat"])
     assert_report_builds(tmp_path)
     stdout = capsys.readouterr().out
-    for name in ("fig_4_2_planar_policy.png", "fig_4_4_spatial_theta.png", "fig_4_5_alpha.png", "fig_4_6_beta.png",
-                 "planar_views.png", "policy_physical_slab.png", "policy_virtual_forbid_S4.png",
-                 "centring_occupancy.png"):
+    for name in (
+        "fig_4_2_planar_policy.png",
+        "fig_4_4_spatial_theta.png",
+        "fig_4_5_alpha.png",
+        "fig_4_6_beta.png",
+        "planar_views.png",
+        "policy_physical_slab.png",
+        "policy_virtual_forbid_S4.png",
+        "centring_occupancy.png",
+    ):
         assert (out / name).read_bytes()[:4] == b"\x89PNG", name
     table = (out / "table_4_1.csv").read_text().splitlines()
     assert len(table) == 7 and table[0].split(",")[1:] == [f"S{s}" for s in range(1, 16)]
@@ -32,7 +39,10 @@ def test_quick_run(tmp_path, capsys):
     assert "<svg" in (out / "search_scene.svg").read_text()
     assert (out / "search_states.html").stat().st_size > 10000
     record = json.loads((out / "run.json").read_text())
-    assert record["quick"] is True and load_config(SearchStudy, data=record["config"]) == SearchStudy.quick_study()
+    assert (
+        record["quick"] is True
+        and load_config(SearchStudy, data=record["config"]) == SearchStudy.quick_study()
+    )
 
 
 def test_print_config_round_trips_and_bad_values_name_the_field(tmp_path, capsys):

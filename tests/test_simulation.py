@@ -18,7 +18,9 @@ class BlasThreadProbe(LeafSystem):
     def __init__(self):
         LeafSystem.__init__(self)
         self.seen = []
-        self.DeclarePeriodicPublishEvent(0.01, 0.0, lambda context: self.seen.append(blas_threads()))
+        self.DeclarePeriodicPublishEvent(
+            0.01, 0.0, lambda context: self.seen.append(blas_threads())
+        )
 
 
 def run_probe(rate):
@@ -51,8 +53,14 @@ def test_dense_output_follows_the_closed_form_without_forcing_steps():
 
     def run(logged):
         builder = DiagramBuilder()
-        oscillator = builder.AddSystem(LinearSystem(np.array([[0.0, 1.0], [-w * w, -2 * zeta * w]]),
-                                                    np.zeros((2, 0)), np.eye(2), np.zeros((2, 0))))
+        oscillator = builder.AddSystem(
+            LinearSystem(
+                np.array([[0.0, 1.0], [-w * w, -2 * zeta * w]]),
+                np.zeros((2, 0)),
+                np.eye(2),
+                np.zeros((2, 0)),
+            )
+        )
         if logged:
             LogVectorOutput(oscillator.get_output_port(), builder, 0.01)
 
@@ -63,7 +71,7 @@ def test_dense_output_follows_the_closed_form_without_forcing_steps():
 
     dense, logged = run(False), run(True)
     times = np.linspace(0.0, 4.0, 401)
-    wd = w * np.sqrt(1 - zeta ** 2)
+    wd = w * np.sqrt(1 - zeta**2)
     exact = np.exp(-zeta * w * times) * (np.cos(wd * times) + zeta * w / wd * np.sin(wd * times))
     assert dense.dense_output(times).shape == (401, 2) and logged.dense_output is None
     assert np.abs(dense.dense_output(times)[:, 0] - exact).max() < 1e-3
@@ -88,11 +96,16 @@ def test_a_given_context_runs_on_from_its_own_time():
 
     builder = DiagramBuilder()
     integrator = builder.AddSystem(Integrator(1))
-    builder.Connect(builder.AddSystem(ConstantVectorSource([1.0])).get_output_port(), integrator.get_input_port())
+    builder.Connect(
+        builder.AddSystem(ConstantVectorSource([1.0])).get_output_port(),
+        integrator.get_input_port(),
+    )
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     context.SetTime(5.0)
     context.SetContinuousState([3.0])
     run = run_diagram(diagram, 5.5, SimulatorConfig(), context=context)
     assert run.simulator.get_context().get_time() == pytest.approx(5.5)
-    assert run.simulator.get_context().get_continuous_state_vector().GetAtIndex(0) == pytest.approx(3.5)
+    assert run.simulator.get_context().get_continuous_state_vector().GetAtIndex(0) == pytest.approx(
+        3.5
+    )

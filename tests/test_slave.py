@@ -66,8 +66,15 @@ def test_controller_error_and_pressures():
     rest = np.concatenate([tendon_lengths(0, 0, s.length, s.d) for s in OCTARM])
     controller, context = controller_context(command, rest)
     update(controller, context)
-    expected = np.concatenate([tendon_lengths(*command[3 * i: 3 * i + 3], s.d) for i, s in enumerate(OCTARM)]) - rest
-    np.testing.assert_allclose(controller.GetOutputPort("error").Eval(context), expected, atol=1e-15)
+    expected = (
+        np.concatenate(
+            [tendon_lengths(*command[3 * i : 3 * i + 3], s.d) for i, s in enumerate(OCTARM)]
+        )
+        - rest
+    )
+    np.testing.assert_allclose(
+        controller.GetOutputPort("error").Eval(context), expected, atol=1e-15
+    )
     p = controller.GetOutputPort("pressures").Eval(context)
     assert p.min() >= 0 and p.max() <= MUSCLES.p_max
     np.testing.assert_allclose(p[3:6], MUSCLES.p_rest, atol=1e-6)  # middle: at rest, no command
@@ -96,7 +103,9 @@ def test_watchdog_holds_the_last_fresh_command():
 @pytest.mark.parametrize("placement", ["base", "midpoint"])
 def test_surface_pushes_out_only_penetrating_points_and_does_virtual_work(placement):
     MODEL = PccModel(OCTARM, 2, extensible=True, gravity=(0, 0, 0), joint_placement=placement)
-    surface = PlanarSurface(MODEL, SurfaceParams(normal=(-1.0, 0.0, 0.0), stiffness=1000.0, damping=0.0))
+    surface = PlanarSurface(
+        MODEL, SurfaceParams(normal=(-1.0, 0.0, 0.0), stiffness=1000.0, damping=0.0)
+    )
     context = surface.CreateDefaultContext()
     q = MODEL.default_q()
     q[MODEL.v_index[4]] = 0.3  # distal bends towards +x: into the solid
@@ -104,7 +113,9 @@ def test_surface_pushes_out_only_penetrating_points_and_does_virtual_work(placem
     tau = surface.GetOutputPort("generalized_force").Eval(context)
     tips = MODEL.backbone_points(q)[1:]
     depth = np.maximum(tips[:, 0], 0.0)
-    assert surface.GetOutputPort("contact_force").Eval(context)[0] == pytest.approx(1000.0 * depth.sum(), rel=1e-9)
+    assert surface.GetOutputPort("contact_force").Eval(context)[0] == pytest.approx(
+        1000.0 * depth.sum(), rel=1e-9
+    )
     # Virtual work: tau . dq equals the sum of contact force . displacement of the points.
     dq = np.random.default_rng(0).standard_normal(MODEL.nq) * 1e-7
     moved = MODEL.backbone_points(q + dq)[1:]
@@ -130,7 +141,9 @@ def test_closed_loop_tracks_a_constant_command(time_step):
     age = builder.AddSystem(ConstantVectorSource([0.0]))
     builder.Connect(source.get_output_port(0), controller.GetInputPort("command"))
     builder.Connect(age.get_output_port(0), controller.GetInputPort("command_age"))
-    builder.Connect(plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
+    builder.Connect(
+        plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths")
+    )
     builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
     builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
     builder.Connect(muscles.get_output_port(0), plant.GetInputPort("tau"))
@@ -139,9 +152,14 @@ def test_closed_loop_tracks_a_constant_command(time_step):
     if time_step == 0:
         from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
-        ApplySimulatorConfig(SimulatorConfig(integration_scheme="radau3", accuracy=1e-4, max_step_size=0.004), simulator)
+        ApplySimulatorConfig(
+            SimulatorConfig(integration_scheme="radau3", accuracy=1e-4, max_step_size=0.004),
+            simulator,
+        )
     simulator.AdvanceTo(4.0)
-    bends = plant.GetOutputPort("section_bends").Eval(plant.GetMyContextFromRoot(simulator.get_context()))
+    bends = plant.GetOutputPort("section_bends").Eval(
+        plant.GetMyContextFromRoot(simulator.get_context())
+    )
     np.testing.assert_allclose(bends, command, atol=5e-3)  # spring feedforward + PD: small error
 
 
@@ -157,7 +175,11 @@ def _fix(controller, context, command, age, lengths):
 
     def typed(x):
         x = np.asarray(x, dtype=float)
-        return np.array([AutoDiffXd(v) for v in x]) if isinstance(controller, SlaveController_[AutoDiffXd]) else x
+        return (
+            np.array([AutoDiffXd(v) for v in x])
+            if isinstance(controller, SlaveController_[AutoDiffXd])
+            else x
+        )
 
     controller.GetInputPort("command").FixValue(context, typed(command))
     controller.GetInputPort("command_age").FixValue(context, typed([age]))
@@ -173,8 +195,10 @@ def _held(controller, context):
 
 
 @pytest.mark.parametrize("scalar", ["float", "autodiff"])
-@pytest.mark.parametrize("age, bad_command", [(np.nan, False), (-0.01, False), (np.inf, False), (-np.inf, False),
-                                              (0.1, True)])
+@pytest.mark.parametrize(
+    "age, bad_command",
+    [(np.nan, False), (-0.01, False), (np.inf, False), (-np.inf, False), (0.1, True)],
+)
 def test_unknown_age_or_non_finite_command_is_stale(scalar, age, bad_command):
     """Fail safe: a NaN, infinite or negative age, or a non-finite command, trips the watchdog
     and the last good command is held; a bad packet never raises."""
@@ -243,7 +267,9 @@ def test_reengages_with_a_bounded_ramp_after_a_trip():
 def test_planar_surface_autodiff_matches_float():
     from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-    surface = PlanarSurface(MODEL, SurfaceParams(normal=(-1.0, 0.0, 0.0), stiffness=1000.0, damping=20.0))
+    surface = PlanarSurface(
+        MODEL, SurfaceParams(normal=(-1.0, 0.0, 0.0), stiffness=1000.0, damping=20.0)
+    )
     ad = surface.ToAutoDiffXd()
     q = MODEL.default_q()
     q[MODEL.v_index[0]] = -0.05  # the base bends away from the plane: only distal points touch,
@@ -259,8 +285,11 @@ def test_planar_surface_autodiff_matches_float():
     total = ad.GetOutputPort("contact_force").Eval(ad_context)[0]
     assert total.value() > 1.0
     step, e = 1e-7, np.eye(x.size)
-    numeric = [(surface_total(surface, x + step * e[i]) - surface_total(surface, x - step * e[i])) / (2 * step)
-               for i in range(x.size)]
+    numeric = [
+        (surface_total(surface, x + step * e[i]) - surface_total(surface, x - step * e[i]))
+        / (2 * step)
+        for i in range(x.size)
+    ]
     np.testing.assert_allclose(ExtractGradient(np.array([total]))[0], numeric, rtol=1e-5, atol=1e-4)
 
 
@@ -283,7 +312,10 @@ def test_teleoperation_autodiff_contact_force_equals_float():
     q[MODEL.v_index[4]] = 0.3
     x = np.concatenate([q, np.zeros(MODEL.nq)])
     forces = []
-    for system, scalar, x0 in ((diagram, float, x), (diagram.ToAutoDiffXd(), AutoDiffXd, InitializeAutoDiff(x).ravel())):
+    for system, scalar, x0 in (
+        (diagram, float, x),
+        (diagram.ToAutoDiffXd(), AutoDiffXd, InitializeAutoDiff(x).ravel()),
+    ):
         context = system.CreateDefaultContext()
         plant = system.GetSubsystemByName("octarm")
         plant.GetMyMutableContextFromRoot(context).SetDiscreteState(plant.x_state, x0)
@@ -293,4 +325,6 @@ def test_teleoperation_autodiff_contact_force_equals_float():
     assert value > 1.0  # in contact
     assert ad_value.value() == pytest.approx(value, rel=1e-12, abs=1e-12)
     gradient = ExtractGradient(np.array([ad_value]))
-    assert np.all(np.isfinite(gradient)) and np.abs(gradient).max() > 0  # derivatives through the contact
+    assert (
+        np.all(np.isfinite(gradient)) and np.abs(gradient).max() > 0
+    )  # derivatives through the contact

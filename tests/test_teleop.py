@@ -12,9 +12,20 @@ from continuum_drake.teleop import MakeTeleoperation, TeleopConfig, simulate_tel
 def test_diagram_has_the_blocks_of_fig_2_7():
     diagram = MakeTeleoperation(experiment_config("unknown_obstacle"))
     names = {s.get_name() for s in diagram.GetSystems()}
-    for name in ("operator", "haptoct_device", "impedance", "master_kinematics", "link_master_to_slave",
-                 "link_slave_to_master", "error_to_master", "slave_controller", "pressure_saturation", "muscles",
-                 "octarm", "surface"):
+    for name in (
+        "operator",
+        "haptoct_device",
+        "impedance",
+        "master_kinematics",
+        "link_master_to_slave",
+        "link_slave_to_master",
+        "error_to_master",
+        "slave_controller",
+        "pressure_saturation",
+        "muscles",
+        "octarm",
+        "surface",
+    ):
         assert name in names
     assert diagram.num_continuous_states() == 0  # discrete slave: no integrator restarts at 2.5 kHz
     assert "graph" in diagram.GetGraphvizString()
@@ -27,8 +38,8 @@ def test_max_length_forces_exceed_3n_in_proportion_to_overextension():
     assert s["max_overextension_m"] > 0.0075
     assert min(s["final_distal_forces_N"]) > 3.0
     np.testing.assert_allclose(s["force_per_overextension_N_per_m"], 400.0, rtol=0.02)
-    lengths = result.signals["master_cable_lengths"][-1, 3 * DISTAL: 3 * DISTAL + 3]
-    forces = result.signals["cable_forces"][-1, 3 * DISTAL: 3 * DISTAL + 3]
+    lengths = result.signals["master_cable_lengths"][-1, 3 * DISTAL : 3 * DISTAL + 3]
+    forces = result.signals["cable_forces"][-1, 3 * DISTAL : 3 * DISTAL + 3]
     np.testing.assert_allclose(forces, 400.0 * (lengths - 0.13), atol=1e-9)  # each cable its own
 
 
@@ -51,16 +62,22 @@ def test_unknown_obstacle_is_felt_in_the_right_direction(delay):
     assert s["obstacle_direction_error_deg"] <= 15.0
     assert s["contact_force_fraction"] >= 0.7
     assert s["max_contact_force_N"] > 1.0
-    assert 0.0 <= s["min_cable_force_N"] and s["max_cable_force_N"] <= result.config.impedance.force_limit
+    assert (
+        0.0 <= s["min_cable_force_N"]
+        and s["max_cable_force_N"] <= result.config.impedance.force_limit
+    )
 
 
 @pytest.mark.slow
 def test_faults_loss_jitter_and_outages():
     outage_m2s, outage_s2m = (4.0, 5.0), (6.0, 7.0)
     config = experiment_config(
-        "unknown_obstacle", duration=9.0, log_period=0.001,
+        "unknown_obstacle",
+        duration=9.0,
+        log_period=0.001,
         master_to_slave=LinkParams(loss=0.2, jitter=0.03, outages=(outage_m2s,), seed=11),
-        slave_to_master=LinkParams(loss=0.2, jitter=0.03, outages=(outage_s2m,), seed=12))
+        slave_to_master=LinkParams(loss=0.2, jitter=0.03, outages=(outage_s2m,), seed=12),
+    )
     result = simulate_teleoperation(config)
     s, t = result.signals, result.times
     assert all(np.all(np.isfinite(x)) for x in s.values())

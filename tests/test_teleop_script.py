@@ -5,7 +5,6 @@ import json
 
 import pytest
 import yaml
-
 from scripts import assert_report_builds, load_script
 
 teleoperation = load_script("teleoperation")
@@ -14,7 +13,9 @@ teleoperation = load_script("teleoperation")
 @pytest.mark.slow
 def test_unknown_obstacle_short_run(tmp_path, capsys):
     root, tmp_path = tmp_path, tmp_path / "teleoperation"
-    teleoperation.main(["unknown_obstacle", "--delay", "0.1", "--duration", "12", "--out", str(tmp_path)])
+    teleoperation.main(
+        ["unknown_obstacle", "--delay", "0.1", "--duration", "12", "--out", str(tmp_path)]
+    )
     assert_report_builds(root)
     out, err = capsys.readouterr()
     base = tmp_path / "unknown_obstacle_delay100ms"
@@ -28,13 +29,19 @@ def test_unknown_obstacle_short_run(tmp_path, capsys):
     text = (tmp_path / "teleoperation.svg").read_text()
     assert "<svg" in text and "impedance" in text and "link_master_to_slave" in text
     assert "obstacle_direction_error_deg" in out and "12.0 / 12.0 s simulated" in err
-    assert "http://" not in out + err and f"replay: {base}.html" in out  # the saved page, not a dead URL
-    assert "e-" not in out.split("obstacle_direction_error_deg:")[1].splitlines()[0]  # rounded for reading
+    assert (
+        "http://" not in out + err and f"replay: {base}.html" in out
+    )  # the saved page, not a dead URL
+    assert (
+        "e-" not in out.split("obstacle_direction_error_deg:")[1].splitlines()[0]
+    )  # rounded for reading
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["quick"] is True  # shorter than the experiment: a check run, no verdict
     assert run["config"]["unknown_obstacle_delay100ms"]["quick"] is True
     teleoperation.main(["max_length", "--out", str(tmp_path), "--no-html", "--svg", ""])
-    run = json.loads((tmp_path / "run.json").read_text())  # both runs of the directory, each with its flag
+    run = json.loads(
+        (tmp_path / "run.json").read_text()
+    )  # both runs of the directory, each with its flag
     assert run["config"]["max_length"]["quick"] is False and run["quick"] is True
 
 
@@ -45,8 +52,12 @@ def test_a_run_repeats_from_its_printed_config(tmp_path, capsys):
     assert yaml.safe_load(text.replace("!SweepIntent", ""))["duration"] == 3.0
     path = tmp_path / "run.yaml"
     path.write_text(text)
-    first = teleoperation.main(["--config", str(path), "--out", str(tmp_path / "a"), "--no-html", "--svg", ""])
-    second = teleoperation.main(["--config", str(path), "--out", str(tmp_path / "b"), "--no-html", "--svg", ""])
+    first = teleoperation.main(
+        ["--config", str(path), "--out", str(tmp_path / "a"), "--no-html", "--svg", ""]
+    )
+    second = teleoperation.main(
+        ["--config", str(path), "--out", str(tmp_path / "b"), "--no-html", "--svg", ""]
+    )
     assert first[0].summary["max_cable_force_N"] == second[0].summary["max_cable_force_N"] > 0
     assert (tmp_path / "a" / "known_obstacle_summary.json").exists()
 

@@ -7,7 +7,14 @@ from pydrake.multibody.tree import UniversalJoint
 
 from continuum_drake.params import TENDRIL, TendrilParams
 from continuum_drake.search import image_features
-from continuum_drake.tendril import Box, EndoscopeCamera, TendrilScene, joint_positions, parse_tendril, tendril_sdf
+from continuum_drake.tendril import (
+    Box,
+    EndoscopeCamera,
+    TendrilScene,
+    joint_positions,
+    parse_tendril,
+    tendril_sdf,
+)
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +49,9 @@ def test_excerpt_and_geometric_inertias_differ_as_documented():
     shift = TENDRIL.rod_mass * (rod / 2) ** 2 + TENDRIL.spacer_mass * (rod + spacer / 2) ** 2
     excerpt = _plant("excerpt").GetBodyByName("element0").default_rotational_inertia().get_moments()
     np.testing.assert_allclose(excerpt, [3.6e-4 + 7e-4 + shift] * 2 + [1.9e-5 + 1.3e-3], rtol=1e-12)
-    geometric = _plant("geometric").GetBodyByName("element0").default_rotational_inertia().get_moments()
+    geometric = (
+        _plant("geometric").GetBodyByName("element0").default_rotational_inertia().get_moments()
+    )
     solid_rod = TENDRIL.rod_mass * (3 * TENDRIL.rod_radius**2 + rod**2) / 12
     solid_spacer = TENDRIL.spacer_mass * (3 * TENDRIL.spacer_radius**2 + spacer**2) / 12
     assert geometric[0] == pytest.approx(solid_rod + solid_spacer + shift, rel=1e-12)
@@ -74,7 +83,11 @@ def test_camera_sits_on_the_tip_and_looks_along_the_backbone(scene):
     np.testing.assert_allclose(X.translation(), [x + 0.501, 0.0, z], atol=1e-12)
     np.testing.assert_allclose(X.rotation().col(2), [1, 0, 0], atol=1e-12)
     points = scene.joint_origins(joint_positions(TENDRIL, np.radians([90, 0])))
-    assert points.shape == (16, 3) and np.allclose(points[0], 0) and np.allclose(points[-1], X.translation())
+    assert (
+        points.shape == (16, 3)
+        and np.allclose(points[0], 0)
+        and np.allclose(points[-1], X.translation())
+    )
     assert np.allclose(points[5], [x, 0.0, z], atol=1e-12)  # the distal section's first joint
 
 
@@ -87,7 +100,7 @@ def test_springs_hold_a_configuration_only_with_its_holding_torque(scene):
     xdot = scene.diagram.EvalTimeDerivatives(context).CopyToVector()
     np.testing.assert_allclose(xdot, 0.0, atol=1e-9)
     tau.FixValue(context, np.zeros(2 * scene.num_joints))
-    vdot = scene.diagram.EvalTimeDerivatives(context).CopyToVector()[2 * scene.num_joints:]
+    vdot = scene.diagram.EvalTimeDerivatives(context).CopyToVector()[2 * scene.num_joints :]
     positions = scene.plant.GetPositions(scene.plant.GetMyContextFromRoot(context))
     assert vdot @ positions < 0  # the springs pull back towards straight
 

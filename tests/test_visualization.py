@@ -26,7 +26,9 @@ def meshcat():
 
 
 def test_meshcat_drawer_places_section_tips(meshcat, tmp_path):
-    drawer = MeshcatRobotDrawer(meshcat, [0.04, 0.03, 0.02], points_per_section=6, prefix="t1", frames=True)
+    drawer = MeshcatRobotDrawer(
+        meshcat, [0.04, 0.03, 0.02], points_per_section=6, prefix="t1", frames=True
+    )
     drawer.draw(Q)
     for i in range(3):
         assert meshcat.HasPath(f"t1/section{i}/ball4")
@@ -57,8 +59,17 @@ def test_plot_robot_3d_ends_at_tip():
 
 
 def test_kinematics_demo_writes_png_and_html(tmp_path):
-    result = subprocess.run([sys.executable, os.path.join(ROOT, "diagrams", "kinematics_demo.py"),
-                             "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(ROOT, "diagrams", "kinematics_demo.py"),
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     png = tmp_path / "kinematics_demo.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -72,9 +83,13 @@ def test_plot_robot_3d_draws_a_plant_state_through_its_segment_tips():
 
     model = PccModel(OCTARM, 3, extensible=True)
     rng = np.random.default_rng(2)
-    q = model.default_q() + np.where(np.isin(np.arange(model.nq), model.s_index), 0.0, rng.normal(0, 0.2, model.nq))
+    q = model.default_q() + np.where(
+        np.isin(np.arange(model.nq), model.s_index), 0.0, rng.normal(0, 0.2, model.nq)
+    )
     ax = plt.figure().add_subplot(projection="3d")
-    points = plot_robot_3d(ax, np.concatenate([q, np.zeros(model.nq)]), model=model)  # the plant's state
+    points = plot_robot_3d(
+        ax, np.concatenate([q, np.zeros(model.nq)]), model=model
+    )  # the plant's state
     np.testing.assert_allclose(points[-1], model.tip_position(q), atol=1e-12)
     assert len(ax.lines) == model.num_sections and points.shape == (model.num_segments + 1, 3)
     with pytest.raises(ValueError, match="coordinates"):

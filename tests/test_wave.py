@@ -40,8 +40,9 @@ def test_wave_transform_power_identity():
 @pytest.mark.parametrize("control", [False, True])
 def test_passivity_controller_keeps_observed_energy_non_negative(control):
     # A returning wave that makes the channel push energy into the operator.
-    master, context = master_context(WaveParams(b=40.0, passivity_control=control), np.array([0.02, 0.0]),
-                                     np.array([0.2, 0.0]))
+    master, context = master_context(
+        WaveParams(b=40.0, passivity_control=control), np.array([0.02, 0.0]), np.array([0.2, 0.0])
+    )
     energies = []
     for _ in range(40):
         update(master, context, 5)
@@ -53,7 +54,9 @@ def test_passivity_controller_keeps_observed_energy_non_negative(control):
 
 
 def test_slave_end_is_stable_for_stiff_couplings():
-    slave = WaveSlave(1, [0.1], WaveParams(b=1.0, drift_gain=0.0), rate=2500.0, coupling=1e5)  # C dt / b = 40
+    slave = WaveSlave(
+        1, [0.1], WaveParams(b=1.0, drift_gain=0.0), rate=2500.0, coupling=1e5
+    )  # C dt / b = 40
     context = slave.CreateDefaultContext()
     slave.GetInputPort("wave_in").FixValue(context, [0.0, 0.1])
     slave.GetInputPort("slave_position").FixValue(context, [0.12])
@@ -71,7 +74,9 @@ def test_wave_teleoperation_at_half_a_second_keeps_observed_energy_non_negative(
     s = result.signals
     assert result.summary["finite"]
     assert s["observed_energy"].min() >= -1e-9
-    assert np.abs(s["slave_section_bends"][:, 6:8]).max() < 1.0  # bounded: follows the +-0.6 rad sweep
+    assert (
+        np.abs(s["slave_section_bends"][:, 6:8]).max() < 1.0
+    )  # bounded: follows the +-0.6 rad sweep
     assert np.abs(s["slave_section_bends"][:, 6:8]).max() > 0.3  # ... and does follow it
 
 
@@ -89,7 +94,9 @@ def test_passivity_observer_integrates_port_power():
 def test_wave_variable_link_is_one_diagram_with_named_ports():
     from continuum_drake.network import LinkParams, WaveVariableLink
 
-    link = WaveVariableLink(9, master_to_slave=LinkParams(delay=0.5), initial_master_position=np.full(9, 0.115))
+    link = WaveVariableLink(
+        9, master_to_slave=LinkParams(delay=0.5), initial_master_position=np.full(9, 0.115)
+    )
     inputs = {link.get_input_port(i).get_name() for i in range(link.num_input_ports())}
     outputs = {link.get_output_port(i).get_name() for i in range(link.num_output_ports())}
     assert inputs == {"master_velocity", "master_position", "slave_position"}

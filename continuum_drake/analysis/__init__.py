@@ -30,8 +30,27 @@ from continuum_drake.analysis.model_mediated import (
     measure_contact_point,
 )
 
-__all__ = ["SEEDED_BLOCKS", "SHARED_BLOCKS", "ContactPoint", "LinearTeleoperation", "SweepError", "analysis_config",
-           "critical_drift_gain", "critical_value", "delay_stability_map", "diagram_jacobian", "drift_stability_map",
-           "envelope", "jacobian_mismatch", "linear_jacobian", "linear_response", "linearize_model_mediated",
-           "linearize_teleoperation", "measure_contact_point", "measured_growth_rate", "simulate_perturbation",
-           "stability_point", "validate_point"]
+__all__ = [
+    "SEEDED_BLOCKS",
+    "SHARED_BLOCKS",
+    "ContactPoint",
+    "LinearTeleoperation",
+    "SweepError",
+    "analysis_config",
+    "critical_drift_gain",
+    "critical_value",
+    "delay_stability_map",
+    "diagram_jacobian",
+    "drift_stability_map",
+    "envelope",
+    "jacobian_mismatch",
+    "linear_jacobian",
+    "linear_response",
+    "linearize_model_mediated",
+    "linearize_teleoperation",
+    "measure_contact_point",
+    "measured_growth_rate",
+    "simulate_perturbation",
+    "stability_point",
+    "validate_point",
+]

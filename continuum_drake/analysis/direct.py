@@ -37,7 +37,13 @@ from pydrake.systems.primitives import Linearize
 from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE
-from continuum_drake.teleop import DirectChannelConfig, HoldIntent, MakeTeleoperation, TeleopConfig, master_hold
+from continuum_drake.teleop import (
+    DirectChannelConfig,
+    HoldIntent,
+    MakeTeleoperation,
+    TeleopConfig,
+    master_hold,
+)
 from continuum_drake.validation import (
     require,
     require_instance,
@@ -51,12 +57,20 @@ from continuum_drake.validation import (
 def _check_config(config):
     require_instance("config", config, TeleopConfig)
 
+
 LINK_TICKS = 96
 """Link period in haptic ticks (2500 / 96 = 26.04 Hz)."""
 
 
-def analysis_config(one_way_delay=0.1, C_e=None, C_de=None, pretension=10.0, force_limit=20.0, duration=4.0,
-                    **changes):
+def analysis_config(
+    one_way_delay=0.1,
+    C_e=None,
+    C_de=None,
+    pretension=10.0,
+    force_limit=20.0,
+    duration=4.0,
+    **changes,
+):
     """A teleoperation config at the linear operating point: the operator holds the master
     still (the intent offsets the pretension), no plane, no deadband, link at 2500/96 Hz and
     delays rounded to whole haptic ticks."""
@@ -67,16 +81,25 @@ def analysis_config(one_way_delay=0.1, C_e=None, C_de=None, pretension=10.0, for
     require_nonnegative("pretension", pretension)
     require_positive("force_limit", force_limit)
     require_positive("duration", duration)
-    impedance = ImpedanceParams(C_e=450.0 if C_e is None else C_e, C_de=10.0 if C_de is None else C_de,
-                                pretension=pretension, force_limit=force_limit, error_deadband=0.0,
-                                force_rate_limit=1e6)
+    impedance = ImpedanceParams(
+        C_e=450.0 if C_e is None else C_e,
+        C_de=10.0 if C_de is None else C_de,
+        pretension=pretension,
+        force_limit=force_limit,
+        error_deadband=0.0,
+        force_rate_limit=1e6,
+    )
     h = 1.0 / HAPTIC_RATE
     delay = round(one_way_delay / h) * h
-    links = dict(master_to_slave=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=0),
-                 slave_to_master=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=1))
+    links = dict(
+        master_to_slave=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=0),
+        slave_to_master=LinkParams(rate=HAPTIC_RATE / LINK_TICKS, delay=delay, seed=1),
+    )
     config = TeleopConfig(experiment="analysis", duration=duration, impedance=impedance, **links)
     intent_q = master_hold()
-    intent_q[2::3] += 3 * pretension / config.operator.axial_stiffness  # the hand balances the cables' pretension
+    intent_q[2::3] += (
+        3 * pretension / config.operator.axial_stiffness
+    )  # the hand balances the cables' pretension
     return replace(config, intent=HoldIntent(intent_q.tolist()), **changes)
 
 
@@ -127,14 +150,22 @@ class LinearTeleoperation:
 
 
 def _linearize(system, context, input_port, output_port=OutputPortSelection.kNoOutput):
-    return Linearize(system, context, input_port_index=system.GetInputPort(input_port).get_index(),
-                     output_port_index=output_port)
+    return Linearize(
+        system,
+        context,
+        input_port_index=system.GetInputPort(input_port).get_index(),
+        output_port_index=output_port,
+    )
 
 
 def _controller_operating_state(controller):
     """The slave controller's state at the operating point: its default (rest command and
     measurement, rest pressures) with the 'started' flag set, so that rates are filtered."""
-    x = controller.CreateDefaultContext().get_discrete_state(controller.controller_state).CopyToVector()
+    x = (
+        controller.CreateDefaultContext()
+        .get_discrete_state(controller.controller_state)
+        .CopyToVector()
+    )
     x[controller.state_layout()["started"]] = 1.0
     return x
 
@@ -151,15 +182,21 @@ def linearize_teleoperation(config, operating_point=None):
     if config.impedance.error_deadband != 0:
         raise ValueError("the linear analysis needs impedance.error_deadband = 0")
     if not isinstance(config.channel, DirectChannelConfig) or not config.with_slave:
-        raise ValueError("the linear analysis is of the direct channel with the slave: config.channel must be a "
-                         "DirectChannelConfig and config.with_slave True")
+        raise ValueError(
+            "the linear analysis is of the direct channel with the slave: config.channel must be a "
+            "DirectChannelConfig and config.with_slave True"
+        )
     if not 0 < config.impedance.pretension < config.impedance.force_limit:
-        raise ValueError("the linear analysis needs every cable in tension: 0 < impedance.pretension < force_limit")
+        raise ValueError(
+            "the linear analysis needs every cable in tension: 0 < impedance.pretension < force_limit"
+        )
     for name in ("master_to_slave", "slave_to_master"):
         link = getattr(config, name)
         if link.jitter or link.loss or link.outages:
-            raise ValueError(f"the linear analysis is of a constant delay: config.{name} must have no jitter, "
-                             "loss or outages")
+            raise ValueError(
+                f"the linear analysis is of a constant delay: config.{name} must have no jitter, "
+                "loss or outages"
+            )
     h = 1.0 / config.haptic_rate
     link_ticks = _ticks(1.0 / config.master_to_slave.rate, h, "link period")
     if _ticks(1.0 / config.slave_to_master.rate, h, "link period") != link_ticks:
@@ -172,14 +209,17 @@ def linearize_teleoperation(config, operating_point=None):
 
     diagram = MakeTeleoperation(config)
     device = diagram.GetSubsystemByName("haptoct_device")
-    plant, controller = diagram.GetSubsystemByName("octarm"), diagram.GetSubsystemByName("slave_controller")
+    plant, controller = (
+        diagram.GetSubsystemByName("octarm"),
+        diagram.GetSubsystemByName("slave_controller"),
+    )
     model = plant.model
     n9 = 3 * device.N
 
     # Drake linearisations of the subsystems, one at a time.
     pc = plant.CreateDefaultContext()
     if operating_point is not None:
-        plant.set_configuration(pc, operating_point[: model.nq], operating_point[model.nq:])
+        plant.set_configuration(pc, operating_point[: model.nq], operating_point[model.nq :])
     plant.GetInputPort("tau").FixValue(pc, np.zeros(model.nq))
     plant.GetInputPort("external_forces").FixValue(pc, np.zeros(model.nq))
     lp = _linearize(plant, pc, "tau")
@@ -212,15 +252,27 @@ def linearize_teleoperation(config, operating_point=None):
     master = diagram.GetSubsystemByName("master_kinematics")
     mkc = master.CreateDefaultContext()
     master.GetInputPort("cable_lengths").FixValue(mkc, device.cable_lengths(q_hold))
-    D_mk = _linearize(master, mkc, "cable_lengths", master.GetOutputPort("command").get_index()).D() @ device.cable_jacobian
+    D_mk = (
+        _linearize(master, mkc, "cable_lengths", master.GetOutputPort("command").get_index()).D()
+        @ device.cable_jacobian
+    )
     E = diagram.GetSubsystemByName("error_to_master").D()
     T_p = np.hstack([model.tendon_map, np.zeros((n9, model.nq))])  # muscle lengths from x_p
 
     # State layout.
     n_buf_m = (d_m2s + link_ticks - 1) // link_ticks + 2
     n_buf_s = (d_s2m + link_ticks - 1) // link_ticks + 2
-    sizes = {"dev_q": n9, "dev_qd": n9, "imp_F": n9, "imp_last": n9, "imp_rate": n9,
-             "m2s": n_buf_m * n9, "s2m": n_buf_s * n9, "ctrl": A_c.shape[0], "plant": A_p.shape[0]}
+    sizes = {
+        "dev_q": n9,
+        "dev_qd": n9,
+        "imp_F": n9,
+        "imp_last": n9,
+        "imp_rate": n9,
+        "m2s": n_buf_m * n9,
+        "s2m": n_buf_s * n9,
+        "ctrl": A_c.shape[0],
+        "plant": A_p.shape[0],
+    }
     blocks = _layout(sizes, sizes)
     n = sum(sizes.values())
 
@@ -231,7 +283,7 @@ def linearize_teleoperation(config, operating_point=None):
         if index is None:
             S[:, b] = np.eye(b.stop - b.start)
         else:
-            S[:, b.start + index * n9: b.start + (index + 1) * n9] = np.eye(n9)
+            S[:, b.start + index * n9 : b.start + (index + 1) * n9] = np.eye(n9)
         return S
 
     (keep, gain), Jb = device.step_coefficients(), device.cable_jacobian
@@ -263,8 +315,10 @@ def linearize_teleoperation(config, operating_point=None):
         rows_matrix += [p.C_e * e + p.C_de * rate, last, rate]
         rows += [blocks["imp_F"], blocks["imp_last"], blocks["imp_rate"]]
         if k % link_ticks == 0:  # both links sample; shift registers advance
-            for name, source, count in (("m2s", D_mk @ sel("dev_q"), n_buf_m),
-                                        ("s2m", sel("ctrl")[error_rows], n_buf_s)):
+            for name, source, count in (
+                ("m2s", D_mk @ sel("dev_q"), n_buf_m),
+                ("s2m", sel("ctrl")[error_rows], n_buf_s),
+            ):
                 entries = [source] + [sel(name, j) for j in range(count - 1)]
                 rows_matrix.append(np.vstack(entries))
                 rows.append(blocks[name])
@@ -320,15 +374,25 @@ def diagram_jacobian(config, ticks):
     link_period = 1.0 / config.slave_to_master.rate
     first_packet = max(_ticks(config.slave_to_master.delay, h, "delay", allow_zero=True), 1) * h
     if first_packet < link_period:
-        raise ValueError(f"diagram_jacobian needs a slave-to-master delay of at least one link period "
-                         f"({link_period} s), got {config.slave_to_master.delay} s")
+        raise ValueError(
+            f"diagram_jacobian needs a slave-to-master delay of at least one link period "
+            f"({link_period} s), got {config.slave_to_master.delay} s"
+        )
     diagram = MakeTeleoperation(config)
-    device, controller, plant = (diagram.GetSubsystemByName(name) for name in ("haptoct_device", "slave_controller",
-                                                                                "octarm"))
+    device, controller, plant = (
+        diagram.GetSubsystemByName(name)
+        for name in ("haptoct_device", "slave_controller", "octarm")
+    )
     n9 = 3 * device.N
-    point = {"dev_q": master_hold(), "dev_qd": np.zeros(n9), "imp_F": np.full(n9, config.impedance.pretension),
-             "imp_last": np.zeros(n9), "imp_rate": np.zeros(n9), "ctrl": _controller_operating_state(controller),
-             "plant": plant.CreateDefaultContext().get_discrete_state(plant.x_state).CopyToVector()}
+    point = {
+        "dev_q": master_hold(),
+        "dev_qd": np.zeros(n9),
+        "imp_F": np.full(n9, config.impedance.pretension),
+        "imp_last": np.zeros(n9),
+        "imp_rate": np.zeros(n9),
+        "ctrl": _controller_operating_state(controller),
+        "plant": plant.CreateDefaultContext().get_discrete_state(plant.x_state).CopyToVector(),
+    }
     sizes = {name: point[name].size for name in SHARED_BLOCKS}
     rows, columns = _layout(SHARED_BLOCKS, sizes), _layout(SEEDED_BLOCKS, sizes)
     seeds = InitializeAutoDiff(np.concatenate([point[name] for name in SEEDED_BLOCKS])).ravel()
@@ -339,27 +403,40 @@ def diagram_jacobian(config, ticks):
     ad = diagram.ToAutoDiffXd()
     context = ad.CreateDefaultContext()
     ad_device, ad_impedance, ad_controller, ad_plant = (
-        ad.GetSubsystemByName(name) for name in ("haptoct_device", "impedance", "slave_controller", "octarm"))
+        ad.GetSubsystemByName(name)
+        for name in ("haptoct_device", "impedance", "slave_controller", "octarm")
+    )
 
     def sub(system):
         return system.GetMyMutableContextFromRoot(context)
 
     ad_device.set_state(sub(ad_device), x["dev_q"], x["dev_qd"])
     sub(ad_impedance).SetDiscreteState(ad_impedance.forces_state, x["imp_F"])
-    sub(ad_impedance).SetDiscreteState(ad_impedance.memory_state, np.concatenate(
-        [x["imp_last"], x["imp_rate"], [AutoDiffXd(first_packet - link_period)]]))
+    sub(ad_impedance).SetDiscreteState(
+        ad_impedance.memory_state,
+        np.concatenate([x["imp_last"], x["imp_rate"], [AutoDiffXd(first_packet - link_period)]]),
+    )
     sub(ad_controller).SetDiscreteState(ad_controller.controller_state, x["ctrl"])
     sub(ad_plant).SetDiscreteState(ad_plant.x_state, x["plant"])
-    Simulator_[AutoDiffXd](ad, context).AdvanceTo(ticks * h)  # the events at ticks * h wait: ticks updates
+    Simulator_[AutoDiffXd](ad, context).AdvanceTo(
+        ticks * h
+    )  # the events at ticks * h wait: ticks updates
 
     def final(system, group):
         return sub(system).get_discrete_state(group).CopyToVector()
 
     memory = final(ad_impedance, ad_impedance.memory_state)
-    x_final = np.concatenate([final(ad_device, ad_device.configuration_state),
-                              final(ad_device, ad_device.velocity_state),
-                              final(ad_impedance, ad_impedance.forces_state), memory[:n9], memory[n9: 2 * n9],
-                              final(ad_controller, ad_controller.controller_state), final(ad_plant, ad_plant.x_state)])
+    x_final = np.concatenate(
+        [
+            final(ad_device, ad_device.configuration_state),
+            final(ad_device, ad_device.velocity_state),
+            final(ad_impedance, ad_impedance.forces_state),
+            memory[:n9],
+            memory[n9 : 2 * n9],
+            final(ad_controller, ad_controller.controller_state),
+            final(ad_plant, ad_plant.x_state),
+        ]
+    )
     J = ExtractGradient(x_final)
     if J.shape[1] < seeds.size:  # no entry depends on the seeds (an empty gradient)
         J = np.hstack([J, np.zeros((J.shape[0], seeds.size - J.shape[1]))])
@@ -373,7 +450,9 @@ def linear_jacobian(linear, ticks):
     require_int("ticks", ticks, 0)
 
     def index(names):
-        return np.concatenate([np.arange(linear.blocks[n].start, linear.blocks[n].stop) for n in names])
+        return np.concatenate(
+            [np.arange(linear.blocks[n].start, linear.blocks[n].stop) for n in names]
+        )
 
     return linear.transition(ticks)[np.ix_(index(SHARED_BLOCKS), index(SEEDED_BLOCKS))]
 
@@ -426,7 +505,8 @@ def simulate_perturbation(config, perturbation=None, duration=None):
     device.set_configuration(dc, q_hold + perturbation)
     impedance = loop.GetSubsystemByName("impedance")
     impedance.GetMyMutableContextFromRoot(context).SetDiscreteState(
-        impedance.forces_state, np.full(3 * device.N, config.impedance.pretension))  # start in tension, no jolt
+        impedance.forces_state, np.full(3 * device.N, config.impedance.pretension)
+    )  # start in tension, no jolt
     simulator.AdvanceTo(config.duration if duration is None else duration)
     log = logger.FindLog(context)
     deviation = np.abs(log.data().T - q_hold).max(axis=1)
@@ -448,8 +528,10 @@ def envelope(times, deviation, window=0.25):
     times, deviation = _series(times, deviation)
     require_positive("window", window)
     if (times[-1] - times[0]) / window > 1e7:
-        raise ValueError(f"window ({window} s) is too short for a series of {times[-1] - times[0]} s "
-                         "(more than 1e7 windows)")
+        raise ValueError(
+            f"window ({window} s) is too short for a series of {times[-1] - times[0]} s "
+            "(more than 1e7 windows)"
+        )
     edges = np.arange(times[0], times[-1] - window / 2, window)
     centres = edges + window / 2
     peaks = np.array([deviation[(times >= a) & (times < a + window)].max() for a in edges])
@@ -476,7 +558,12 @@ def linear_response(linear, perturbation, duration, sample_period=0.01):
     dev_q = linear.blocks["dev_q"]
     perturbation = require_vector("perturbation", perturbation, dev_q.stop - dev_q.start)
     require_positive("duration", duration)
-    require("sample_period", sample_period, lambda x: x >= linear.h, f"a finite number >= the tick h ({linear.h} s)")
+    require(
+        "sample_period",
+        sample_period,
+        lambda x: x >= linear.h,
+        f"a finite number >= the tick h ({linear.h} s)",
+    )
     x = np.zeros(linear.size)
     x[linear.blocks["dev_q"]] = perturbation
     every = int(round(sample_period / linear.h))
@@ -502,9 +589,16 @@ def validate_point(config, perturbation, start, stop):
     t_lin, d_lin = linear_response(linear, perturbation, stop + 0.25)
     t_nl, d_nl = simulate_perturbation(config, perturbation, stop + 0.25)
     measured = measured_growth_rate(t_nl, d_nl, start, stop)
-    return {"sigma_linear": sigma, "envelope_rate_linear": measured_growth_rate(t_lin, d_lin, start, stop),
-            "envelope_rate_nonlinear": measured, "stable_linear": sigma < 0, "stable_nonlinear": measured < 0,
-            "times": t_nl, "deviation_nonlinear": d_nl, "deviation_linear": d_lin[: len(t_nl)]}
+    return {
+        "sigma_linear": sigma,
+        "envelope_rate_linear": measured_growth_rate(t_lin, d_lin, start, stop),
+        "envelope_rate_nonlinear": measured,
+        "stable_linear": sigma < 0,
+        "stable_nonlinear": measured < 0,
+        "times": t_nl,
+        "deviation_nonlinear": d_nl,
+        "deviation_linear": d_lin[: len(t_nl)],
+    }
 
 
 class SweepError(ValueError):
@@ -538,15 +632,24 @@ def delay_stability_map(config_for, one_way_delays, gains, executor=None, progre
     from continuum_drake.executors import CaseFailure, InProcessExecutor, failures
 
     if not callable(config_for):
-        raise ValueError(f"config_for must be a callable (delay, gain) -> TeleopConfig, got {config_for!r:.100}")
-    one_way_delays = require_vector("one_way_delays", one_way_delays, condition=lambda x: x >= 0,
-                                    accepted="finite delays >= 0 [s]", min_size=1)
+        raise ValueError(
+            f"config_for must be a callable (delay, gain) -> TeleopConfig, got {config_for!r:.100}"
+        )
+    one_way_delays = require_vector(
+        "one_way_delays",
+        one_way_delays,
+        condition=lambda x: x >= 0,
+        accepted="finite delays >= 0 [s]",
+        min_size=1,
+    )
     gains = require_vector("gains", gains, accepted="finite numbers", min_size=1)
     cases = [((float(d), float(g)), config_for(d, g)) for d in one_way_delays for g in gains]
     executor = InProcessExecutor() if executor is None else executor
     results = executor.map(stability_point, cases, progress)
     shape = (len(one_way_delays), len(gains))
-    values = np.array([(math.nan, math.nan) if isinstance(r, CaseFailure) else r for r in results]).reshape(*shape, 2)
+    values = np.array(
+        [(math.nan, math.nan) if isinstance(r, CaseFailure) else r for r in results]
+    ).reshape(*shape, 2)
     rho, sigma = values[..., 0], values[..., 1]
     if failures(results):
         raise SweepError(failures(results), (rho, sigma))
@@ -565,7 +668,9 @@ def critical_value(values, rho):
     ``rho[0] < 1`` tells which. Anything else raises ``ValueError`` naming the argument.
     """
     values = require_vector("values", values, min_size=2)
-    rho = require_vector("rho", rho, len(values), lambda x: x >= 0, "finite spectral radii >= 0, one per value")
+    rho = require_vector(
+        "rho", rho, len(values), lambda x: x >= 0, "finite spectral radii >= 0, one per value"
+    )
     if not (np.all(values[1:] > values[:-1]) or np.all(values[1:] < values[:-1])):
         raise ValueError(f"values must be strictly increasing or strictly decreasing, got {values}")
     for k in range(1, len(values)):

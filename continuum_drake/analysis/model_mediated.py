@@ -33,7 +33,12 @@ from continuum_drake.kinematics import tendon_jacobian
 from continuum_drake.network.model_mediated import ModelRenderer
 from continuum_drake.params import HAPTOCT
 from continuum_drake.teleop import TeleopConfig
-from continuum_drake.validation import require, require_instance, require_nonnegative, require_positive
+from continuum_drake.validation import (
+    require,
+    require_instance,
+    require_nonnegative,
+    require_positive,
+)
 
 
 @dataclass(frozen=True)
@@ -83,10 +88,21 @@ def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
     device = HaptOctDevice(dynamics=config.device, rate=config.haptic_rate, quantize_encoder=False)
     keep, gain = device.step_coefficients()
     n9 = 3 * device.N
-    K = np.tile([config.operator.bend_stiffness, config.operator.bend_stiffness, config.operator.axial_stiffness],
-                device.N)
-    B = np.tile([config.operator.bend_damping, config.operator.bend_damping, config.operator.axial_damping], device.N)
-    renderer = ModelRenderer(config.channel.model_renderer, rate=config.haptic_rate, dynamics=config.device)
+    K = np.tile(
+        [
+            config.operator.bend_stiffness,
+            config.operator.bend_stiffness,
+            config.operator.axial_stiffness,
+        ],
+        device.N,
+    )
+    B = np.tile(
+        [config.operator.bend_damping, config.operator.bend_damping, config.operator.axial_damping],
+        device.N,
+    )
+    renderer = ModelRenderer(
+        config.channel.model_renderer, rate=config.haptic_rate, dynamics=config.device
+    )
     section = config.channel.model_renderer.section
     nu, nv = point.normal
     J = tendon_jacobian(HAPTOCT.cable_offset)
@@ -97,7 +113,17 @@ def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
 
     slot = d // L  # position of the arriving packet in its register (0: sent this tick)
     m = slot + 1
-    names = ["dev_q", "dev_qd", "ren_F", "ren_c", "fwd_packets", "fwd_held", "slave_r", "back_packets", "back_held"]
+    names = [
+        "dev_q",
+        "dev_qd",
+        "ren_F",
+        "ren_c",
+        "fwd_packets",
+        "fwd_held",
+        "slave_r",
+        "back_packets",
+        "back_held",
+    ]
     sizes = [n9, n9, 3, 1, m, 1, 1, m, 1]
     starts = np.cumsum([0] + sizes)
     blocks = {name: slice(int(a), int(b)) for name, a, b in zip(names, starts[:-1], starts[1:])}
@@ -166,6 +192,7 @@ def drift_stability_map(config_for, delays, rates, gains, point=ContactPoint()):
 def critical_drift_gain(config, point=ContactPoint(), low=0.0, high=20.0, tolerance=1e-3):
     """The largest drift gain with spectral radius below 1 (bisection in [low, high]); ``high``
     when the loop is stable there too, NaN when it is unstable at ``low``."""
+
     def stable(gain):
         return linearize_model_mediated(config, point, gain).spectral_radius() < 1.0
 
@@ -179,7 +206,9 @@ def critical_drift_gain(config, point=ContactPoint(), low=0.0, high=20.0, tolera
     return low
 
 
-def measure_contact_point(config, command, normal=(0.0, 1.0), delta=0.01, settle=4.0, log_period=0.002):
+def measure_contact_point(
+    config, command, normal=(0.0, 1.0), delta=0.01, settle=4.0, log_period=0.002
+):
     """The ``ContactPoint`` of the nonlinear slave of ``config`` (``AddOctArmSlave`` with its
     surface) at ``command`` (3N section coordinates): the slave settles at ``command`` for
     ``settle`` [s], then the command steps by ``delta`` [rad] along ``normal`` in the model's
@@ -207,16 +236,19 @@ def measure_contact_point(config, command, normal=(0.0, 1.0), delta=0.01, settle
     slave = AddOctArmSlave(builder, config)
     source = builder.AddSystem(ConstantVectorSource(command))
     builder.Connect(source.get_output_port(0), slave.slave_controller.GetInputPort("command"))
-    builder.Connect(builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(0),
-                    slave.slave_controller.GetInputPort("command_age"))
+    builder.Connect(
+        builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(0),
+        slave.slave_controller.GetInputPort("command_age"),
+    )
     logger = LogVectorOutput(slave.octarm.GetOutputPort("section_bends"), builder, log_period)
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(settle)
     moved = command.copy()
     moved[k] += delta * nu
     moved[k + 1] += delta * nv
-    source.get_mutable_source_value(source.GetMyMutableContextFromRoot(simulator.get_mutable_context())) \
-        .SetFromVector(moved)
+    source.get_mutable_source_value(
+        source.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    ).SetFromVector(moved)
     simulator.AdvanceTo(2.0 * settle)
     log = logger.FindLog(simulator.get_context())
     times, bends = log.sample_times(), log.data()

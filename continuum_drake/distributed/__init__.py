@@ -35,7 +35,27 @@ from continuum_drake.distributed.systems import (
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 """LCM's default multicast group and port, with ttl=0: messages never leave this machine."""
 
-__all__ = ["COMMAND", "DEFAULT_LCM_URL", "DEFAULT_POLL_RATE", "FEEDBACK", "KEY_FILE_VARIABLE", "KEY_VARIABLE",
-           "PROTOCOL_VERSION", "REJECTION_REASONS", "AddMasterLcmChannel", "AddSlaveLcmChannel", "FeedbackWatchdog",
-           "MasterLcmChannel", "MessageEncoder", "MessageReceiver", "MessageSpec", "MessageVerifier", "SlaveLcmChannel",
-           "SpinPacer", "TickMonitor", "load_key", "make_message", "wall_clock"]
+__all__ = [
+    "COMMAND",
+    "DEFAULT_LCM_URL",
+    "DEFAULT_POLL_RATE",
+    "FEEDBACK",
+    "KEY_FILE_VARIABLE",
+    "KEY_VARIABLE",
+    "PROTOCOL_VERSION",
+    "REJECTION_REASONS",
+    "AddMasterLcmChannel",
+    "AddSlaveLcmChannel",
+    "FeedbackWatchdog",
+    "MasterLcmChannel",
+    "MessageEncoder",
+    "MessageReceiver",
+    "MessageSpec",
+    "MessageVerifier",
+    "SlaveLcmChannel",
+    "SpinPacer",
+    "TickMonitor",
+    "load_key",
+    "make_message",
+    "wall_clock",
+]

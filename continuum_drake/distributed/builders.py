@@ -19,7 +19,13 @@ from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 from continuum_drake.distributed.protocol import COMMAND, FEEDBACK
 from continuum_drake.distributed.systems import FeedbackWatchdog, MessageEncoder, MessageReceiver
 from continuum_drake.network.model_mediated import MODEL_SIZE
-from continuum_drake.teleop import EnvironmentEstimation, HaptOctMaster, ModelRendering, OctArmSlave, TeleopConfig
+from continuum_drake.teleop import (
+    EnvironmentEstimation,
+    HaptOctMaster,
+    ModelRendering,
+    OctArmSlave,
+    TeleopConfig,
+)
 from continuum_drake.teleop.channels.direct import error_to_master
 from continuum_drake.teleop.octarm_slave import rest_command
 
@@ -54,9 +60,17 @@ class SlaveLcmChannel:
     ``add_slave_half`` returns); without it a "no_model" source sends zeros."""
 
 
-def AddMasterLcmChannel(builder: DiagramBuilder, master: HaptOctMaster, lcm: DrakeLcmInterface, config: TeleopConfig,
-                        session_id: int, key: Optional[bytes] = None, feedback_timeout: Optional[float] = None,
-                        fade_time: float = 0.5, poll_rate: float = DEFAULT_POLL_RATE) -> MasterLcmChannel:
+def AddMasterLcmChannel(
+    builder: DiagramBuilder,
+    master: HaptOctMaster,
+    lcm: DrakeLcmInterface,
+    config: TeleopConfig,
+    session_id: int,
+    key: Optional[bytes] = None,
+    feedback_timeout: Optional[float] = None,
+    fade_time: float = 0.5,
+    poll_rate: float = DEFAULT_POLL_RATE,
+) -> MasterLcmChannel:
     """Connect ``master`` (``AddHaptOctMaster``) to the network ``lcm`` (a ``DrakeLcm``): the
     master's command is published on TELEOP_COMMAND every ``config.master_to_slave.period``;
     TELEOP_FEEDBACK is received through the emulated ``config.slave_to_master`` link, its error
@@ -68,16 +82,38 @@ def AddMasterLcmChannel(builder: DiagramBuilder, master: HaptOctMaster, lcm: Dra
     ``MasterLcmChannel``."""
     sections = config.robot.sections()
     if feedback_timeout is None:
-        feedback_timeout = config.slave_to_master.watchdog_timeout(config.slave_controller.watchdog_margin)
+        feedback_timeout = config.slave_to_master.watchdog_timeout(
+            config.slave_controller.watchdog_margin
+        )
     encoder = builder.AddNamedSystem("command_encoder", MessageEncoder(COMMAND, session_id, key))
-    publisher = builder.AddNamedSystem("command_publisher", LcmPublisherSystem.Make(
-        channel=COMMAND.channel, lcm_type=COMMAND.lcm_type, lcm=lcm, publish_period=config.master_to_slave.period))
-    receiver = builder.AddNamedSystem("feedback_receiver", MessageReceiver(
-        FEEDBACK, lcm, session_id, key, link=config.slave_to_master, poll_rate=poll_rate,
-        initial={"configuration": rest_command(sections)}))
+    publisher = builder.AddNamedSystem(
+        "command_publisher",
+        LcmPublisherSystem.Make(
+            channel=COMMAND.channel,
+            lcm_type=COMMAND.lcm_type,
+            lcm=lcm,
+            publish_period=config.master_to_slave.period,
+        ),
+    )
+    receiver = builder.AddNamedSystem(
+        "feedback_receiver",
+        MessageReceiver(
+            FEEDBACK,
+            lcm,
+            session_id,
+            key,
+            link=config.slave_to_master,
+            poll_rate=poll_rate,
+            initial={"configuration": rest_command(sections)},
+        ),
+    )
     to_master = builder.AddNamedSystem("error_to_master", MatrixGain(error_to_master(sections)))
-    watchdog = builder.AddNamedSystem("feedback_watchdog", FeedbackWatchdog(9, feedback_timeout, poll_rate, fade_time))
-    builder.Connect(master.master_kinematics.GetOutputPort("command"), encoder.GetInputPort("command"))
+    watchdog = builder.AddNamedSystem(
+        "feedback_watchdog", FeedbackWatchdog(9, feedback_timeout, poll_rate, fade_time)
+    )
+    builder.Connect(
+        master.master_kinematics.GetOutputPort("command"), encoder.GetInputPort("command")
+    )
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
     builder.Connect(receiver.GetOutputPort("error"), to_master.get_input_port(0))
     builder.Connect(receiver.GetOutputPort("age"), watchdog.GetInputPort("feedback_age"))
@@ -86,43 +122,79 @@ def AddMasterLcmChannel(builder: DiagramBuilder, master: HaptOctMaster, lcm: Dra
         builder.Connect(forces, watchdog.GetInputPort("cable_forces"))
         return watchdog.GetOutputPort("cable_forces")
 
-    rendering = config.channel.add_master_half(builder, master, config, to_master.get_output_port(0),
-                                               receiver.GetOutputPort("model"), faded)
+    rendering = config.channel.add_master_half(
+        builder,
+        master,
+        config,
+        to_master.get_output_port(0),
+        receiver.GetOutputPort("model"),
+        faded,
+    )
     return MasterLcmChannel(encoder, publisher, receiver, to_master, watchdog, rendering)
 
 
-def AddSlaveLcmChannel(builder: DiagramBuilder, slave: OctArmSlave, lcm: DrakeLcmInterface, config: TeleopConfig,
-                       session_id: int, key: Optional[bytes] = None,
-                       poll_rate: float = DEFAULT_POLL_RATE) -> SlaveLcmChannel:
+def AddSlaveLcmChannel(
+    builder: DiagramBuilder,
+    slave: OctArmSlave,
+    lcm: DrakeLcmInterface,
+    config: TeleopConfig,
+    session_id: int,
+    key: Optional[bytes] = None,
+    poll_rate: float = DEFAULT_POLL_RATE,
+) -> SlaveLcmChannel:
     """Connect ``slave`` (``AddOctArmSlave``) to the network ``lcm``: TELEOP_COMMAND is received
     through the emulated ``config.master_to_slave`` link into the slave controller (command and
     its age: the controller's watchdog holds, then rests, on stale commands); the controller's
     error, the measured section coordinates, the contact force and the watchdog flag are
     published on TELEOP_FEEDBACK every ``config.slave_to_master.period``. Returns
     ``SlaveLcmChannel``."""
-    receiver = builder.AddNamedSystem("command_receiver", MessageReceiver(
-        COMMAND, lcm, session_id, key, link=config.master_to_slave, poll_rate=poll_rate,
-        initial={"command": rest_command(slave.model)}))
+    receiver = builder.AddNamedSystem(
+        "command_receiver",
+        MessageReceiver(
+            COMMAND,
+            lcm,
+            session_id,
+            key,
+            link=config.master_to_slave,
+            poll_rate=poll_rate,
+            initial={"command": rest_command(slave.model)},
+        ),
+    )
     encoder = builder.AddNamedSystem("feedback_encoder", MessageEncoder(FEEDBACK, session_id, key))
-    publisher = builder.AddNamedSystem("feedback_publisher", LcmPublisherSystem.Make(
-        channel=FEEDBACK.channel, lcm_type=FEEDBACK.lcm_type, lcm=lcm, publish_period=config.slave_to_master.period))
+    publisher = builder.AddNamedSystem(
+        "feedback_publisher",
+        LcmPublisherSystem.Make(
+            channel=FEEDBACK.channel,
+            lcm_type=FEEDBACK.lcm_type,
+            lcm=lcm,
+            publish_period=config.slave_to_master.period,
+        ),
+    )
     controller = slave.slave_controller
     builder.Connect(receiver.GetOutputPort("command"), controller.GetInputPort("command"))
     builder.Connect(receiver.GetOutputPort("age"), controller.GetInputPort("command_age"))
     builder.Connect(controller.GetOutputPort("error"), encoder.GetInputPort("error"))
-    builder.Connect(slave.octarm.GetOutputPort("section_bends"), encoder.GetInputPort("configuration"))
+    builder.Connect(
+        slave.octarm.GetOutputPort("section_bends"), encoder.GetInputPort("configuration")
+    )
     builder.Connect(controller.GetOutputPort("watchdog"), encoder.GetInputPort("watchdog"))
     no_contact = None
     if slave.surface is not None:
-        builder.Connect(slave.surface.GetOutputPort("contact_force"), encoder.GetInputPort("contact_force"))
+        builder.Connect(
+            slave.surface.GetOutputPort("contact_force"), encoder.GetInputPort("contact_force")
+        )
     else:
         no_contact = builder.AddNamedSystem("no_contact", ConstantVectorSource([0.0]))
         builder.Connect(no_contact.get_output_port(0), encoder.GetInputPort("contact_force"))
-    estimation = config.channel.add_slave_half(builder, slave, config, receiver.GetOutputPort("command"))
+    estimation = config.channel.add_slave_half(
+        builder, slave, config, receiver.GetOutputPort("command")
+    )
     if estimation is not None:
         builder.Connect(estimation.model_message.get_output_port(0), encoder.GetInputPort("model"))
     else:
-        no_model = builder.AddNamedSystem("no_model", ConstantVectorSource(np.zeros(MODEL_SIZE + 2)))
+        no_model = builder.AddNamedSystem(
+            "no_model", ConstantVectorSource(np.zeros(MODEL_SIZE + 2))
+        )
         builder.Connect(no_model.get_output_port(0), encoder.GetInputPort("model"))
     builder.Connect(encoder.GetOutputPort("message"), publisher.get_input_port())
     return SlaveLcmChannel(receiver, encoder, publisher, no_contact, estimation)

@@ -45,8 +45,21 @@ KEY_FILE_VARIABLE = "CONTINUUM_DRAKE_KEY_FILE"
 
 MIN_KEY_BYTES = 16
 
-REJECTION_REASONS = ("oversized", "truncated", "malformed", "version", "session", "mac", "nonfinite",
-                     "out_of_range", "future", "stale", "replayed", "out_of_order", "conflict")
+REJECTION_REASONS = (
+    "oversized",
+    "truncated",
+    "malformed",
+    "version",
+    "session",
+    "mac",
+    "nonfinite",
+    "out_of_range",
+    "future",
+    "stale",
+    "replayed",
+    "out_of_order",
+    "conflict",
+)
 """Why ``MessageVerifier.check`` rejects a message (the keys of ``LinkCounts.rejected``)."""
 
 
@@ -69,16 +82,22 @@ class MessageSpec:
 
     def values(self, message):
         """{field: float array} of ``message``."""
-        return {name: np.atleast_1d(np.asarray(getattr(message, name), dtype=float)) for name, _ in self.fields}
+        return {
+            name: np.atleast_1d(np.asarray(getattr(message, name), dtype=float))
+            for name, _ in self.fields
+        }
 
 
 COMMAND = MessageSpec(teleop_command_t, "TELEOP_COMMAND", (("command", 9),), (2 * math.pi,))
 """Master -> slave: the slave section coordinates the master commands (3 sections x U, V, s),
 each within +-2 pi (rad, or m for s)."""
 
-FEEDBACK = MessageSpec(teleop_feedback_t, "TELEOP_FEEDBACK",
-                       (("error", 9), ("configuration", 9), ("contact_force", 1), ("watchdog", 1), ("model", 9)),
-                       (1.0, 2 * math.pi, 1e4, 1.0, 1e6))
+FEEDBACK = MessageSpec(
+    teleop_feedback_t,
+    "TELEOP_FEEDBACK",
+    (("error", 9), ("configuration", 9), ("contact_force", 1), ("watchdog", 1), ("model", 9)),
+    (1.0, 2 * math.pi, 1e4, 1.0, 1e6),
+)
 """Slave -> master: tendon-length errors [m], measured section coordinates, total contact force
 [N], the slave's watchdog flag, and the model-mediated channel's model and section error
 (``network.model_mediated.MODEL_FIELDS``, then command minus reached U, V [rad]; zeros on the
@@ -103,7 +122,9 @@ def load_key(key_file=None, environ=None):
     else:
         return None
     if len(key) < MIN_KEY_BYTES:
-        raise ValueError(f"the shared key from {source} must be at least {MIN_KEY_BYTES} bytes, got {len(key)}")
+        raise ValueError(
+            f"the shared key from {source} must be at least {MIN_KEY_BYTES} bytes, got {len(key)}"
+        )
     return key
 
 
@@ -122,12 +143,18 @@ def make_message(spec, values, session_id, sender_id, sequence, send_time, key):
     """A signed ``spec.lcm_type`` message carrying ``values`` ({field: array})."""
     message = spec.lcm_type()
     message.protocol_version = PROTOCOL_VERSION
-    message.session_id, message.sender_id, message.sequence = int(session_id), int(sender_id), int(sequence)
+    message.session_id, message.sender_id, message.sequence = (
+        int(session_id),
+        int(sender_id),
+        int(sequence),
+    )
     message.send_time = float(send_time)
     for name, size in spec.fields:
         value = np.asarray(values[name], dtype=float).ravel()
         if value.size != size:
-            raise ValueError(f"field {name!r} of {spec.channel} needs {size} values, got {value.size}")
+            raise ValueError(
+                f"field {name!r} of {spec.channel} needs {size} values, got {value.size}"
+            )
         setattr(message, name, float(value[0]) if size == 1 else [float(x) for x in value])
     return sign(message, key)
 
@@ -154,7 +181,9 @@ class LinkCounts:
 def check_key(key):
     """``key`` itself if it is None or bytes of at least 16; else ValueError naming it."""
     if key is not None and (not isinstance(key, bytes) or len(key) < MIN_KEY_BYTES):
-        raise ValueError(f"key must be None or bytes of at least {MIN_KEY_BYTES} (load_key), got {type(key).__name__}")
+        raise ValueError(
+            f"key must be None or bytes of at least {MIN_KEY_BYTES} (load_key), got {type(key).__name__}"
+        )
     return key
 
 
@@ -165,15 +194,32 @@ class MessageVerifier:
     ``takeover_after`` [s]: how long the current sender must have been silent before another is
     accepted; ``now`` [s]: the wall time the verifier starts at (older messages are replays)."""
 
-    def __init__(self, spec, session_id, key=None, max_age=5.0, max_lead=0.5, takeover_after=1.0, now=-math.inf):
+    def __init__(
+        self,
+        spec,
+        session_id,
+        key=None,
+        max_age=5.0,
+        max_lead=0.5,
+        takeover_after=1.0,
+        now=-math.inf,
+    ):
         from continuum_drake.validation import require_instance, require_int, require_positive
 
         require_instance("spec", spec, MessageSpec)
         require_int("session_id", session_id, 0, 2**63 - 1)
-        for name, value in (("max_age", max_age), ("max_lead", max_lead), ("takeover_after", takeover_after)):
+        for name, value in (
+            ("max_age", max_age),
+            ("max_lead", max_lead),
+            ("takeover_after", takeover_after),
+        ):
             require_positive(name, value)
         self.spec, self.session_id, self.key = spec, int(session_id), check_key(key)
-        self.max_age, self.max_lead, self.takeover_after = float(max_age), float(max_lead), float(takeover_after)
+        self.max_age, self.max_lead, self.takeover_after = (
+            float(max_age),
+            float(max_lead),
+            float(takeover_after),
+        )
         self._size = spec.size
         self.counts = LinkCounts()
         self._last_sender, self._last_sequence, self._last_send_time = None, 0, float(now)
@@ -205,9 +251,14 @@ class MessageVerifier:
                 return self._reject("mac")
             message.mac = received_mac
         values = self.spec.values(message)
-        if not math.isfinite(message.send_time) or not all(np.isfinite(v).all() for v in values.values()):
+        if not math.isfinite(message.send_time) or not all(
+            np.isfinite(v).all() for v in values.values()
+        ):
             return self._reject("nonfinite")
-        if any(np.abs(values[name]).max() > limit for (name, _), limit in zip(self.spec.fields, self.spec.limits)):
+        if any(
+            np.abs(values[name]).max() > limit
+            for (name, _), limit in zip(self.spec.fields, self.spec.limits)
+        ):
             return self._reject("out_of_range")
         if message.send_time > now + self.max_lead:
             return self._reject("future")

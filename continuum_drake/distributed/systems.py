@@ -19,7 +19,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from continuum_drake._scalar import all_finite
-from continuum_drake.distributed.protocol import MessageSpec, MessageVerifier, check_key, make_message
+from continuum_drake.distributed.protocol import (
+    MessageSpec,
+    MessageVerifier,
+    check_key,
+    make_message,
+)
 from continuum_drake.network import LinkParams, packet_fate
 from continuum_drake.validation import require_instance, require_int, require_positive
 
@@ -66,8 +71,12 @@ class MessageEncoder(LeafSystem):
         self.sender_id = secrets.randbits(63)
         self.sent = 0
         """Messages built so far (= sequence number of the last one)."""
-        self._inputs = [(name, self.DeclareVectorInputPort(name, size)) for name, size in spec.fields]
-        self.DeclareAbstractOutputPort("message", lambda: AbstractValue.Make(spec.lcm_type()), self._calc)
+        self._inputs = [
+            (name, self.DeclareVectorInputPort(name, size)) for name, size in spec.fields
+        ]
+        self.DeclareAbstractOutputPort(
+            "message", lambda: AbstractValue.Make(spec.lcm_type()), self._calc
+        )
 
     def message(self, context):
         """A new message from the inputs in ``context`` (this system's), with the next sequence
@@ -80,7 +89,9 @@ class MessageEncoder(LeafSystem):
                 raise ValueError(f"MessageEncoder input port '{name}' is not finite: {value}")
             values[name] = value
         self.sent += 1
-        return make_message(self.spec, values, self.session_id, self.sender_id, self.sent, wall_clock(), self.key)
+        return make_message(
+            self.spec, values, self.session_id, self.sender_id, self.sent, wall_clock(), self.key
+        )
 
     def _calc(self, context, output):
         output.set_value(self.message(context))
@@ -120,8 +131,13 @@ class MessageReceiver(LeafSystem):
         require_instance("link", link, LinkParams)
         require_positive("poll_rate", poll_rate)
         self.spec, self.link, self.poll_rate = spec, link, float(poll_rate)
-        self.verifier = MessageVerifier(spec, session_id, key, max_age=max(5.0, link.delay + link.jitter + 1.0),
-                                        now=wall_clock())
+        self.verifier = MessageVerifier(
+            spec,
+            session_id,
+            key,
+            max_age=max(5.0, link.delay + link.jitter + 1.0),
+            now=wall_clock(),
+        )
         self.counts = self.verifier.counts
         sizes = [size for _, size in spec.fields]
         self._offsets = np.cumsum([0] + sizes)
@@ -142,14 +158,27 @@ class MessageReceiver(LeafSystem):
 
         self._initial = vector(initial, "initial")
         # Discrete state: [held fields (n), held send time, age]
-        self.receiver_state = self.DeclareDiscreteState(BasicVector(np.concatenate([self._initial, [-math.inf, 0.0]])))
+        self.receiver_state = self.DeclareDiscreteState(
+            BasicVector(np.concatenate([self._initial, [-math.inf, 0.0]]))
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.poll_rate, 0.0, self._update)
         for (name, size), a, b in zip(spec.fields, self._offsets[:-1], self._offsets[1:]):
-            self.DeclareVectorOutputPort(name, size, lambda context, output, a=a, b=b: output.SetFromVector(
-                context.get_discrete_state(self.receiver_state).get_value()[a:b]), prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort("age", 1, lambda context, output: output.SetFromVector(
-            context.get_discrete_state(self.receiver_state).get_value()[n + 1: n + 2]),
-            prerequisites_of_calc={self.xd_ticket()})
+            self.DeclareVectorOutputPort(
+                name,
+                size,
+                lambda context, output, a=a, b=b: output.SetFromVector(
+                    context.get_discrete_state(self.receiver_state).get_value()[a:b]
+                ),
+                prerequisites_of_calc={self.xd_ticket()},
+            )
+        self.DeclareVectorOutputPort(
+            "age",
+            1,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self.receiver_state).get_value()[n + 1 : n + 2]
+            ),
+            prerequisites_of_calc={self.xd_ticket()},
+        )
         self._n = n
         self._inbox = []
         self._in_flight = []  # (due wall time, send time, values)
@@ -193,8 +222,13 @@ class MessageReceiver(LeafSystem):
                 self.emulated_losses += 1
                 continue
             values = self.spec.values(message)
-            self._in_flight.append((message.send_time + self.link.delay + jitter, message.send_time,
-                                    np.concatenate([values[name] for name, _ in self.spec.fields])))
+            self._in_flight.append(
+                (
+                    message.send_time + self.link.delay + jitter,
+                    message.send_time,
+                    np.concatenate([values[name] for name, _ in self.spec.fields]),
+                )
+            )
         return accepted
 
     def _update(self, context, discrete_state):
@@ -212,7 +246,9 @@ class MessageReceiver(LeafSystem):
                 held, sent = newest[2], newest[1]
             self._in_flight = [p for p in self._in_flight if p[0] > now and p[1] > sent]
         age = now - (self._started if sent == -math.inf else sent)
-        discrete_state.get_mutable_vector(self.receiver_state).SetFromVector(np.concatenate([held, [sent, age]]))
+        discrete_state.get_mutable_vector(self.receiver_state).SetFromVector(
+            np.concatenate([held, [sent, age]])
+        )
 
     def statistics(self):
         """{messages_received, messages_accepted, messages_rejected, rejected_by_reason,
@@ -220,12 +256,19 @@ class MessageReceiver(LeafSystem):
         transport_latency_p99_ms, transport_latency_max_ms} so far."""
         c = self.counts
         p50, p99, top = percentiles_ms(self.latencies, 50, 99, 100)
-        return {"messages_received": c.received, "messages_accepted": c.accepted,
-                "messages_rejected": c.rejected_total, "rejected_by_reason": dict(c.rejected),
-                "messages_lost": c.lost, "messages_flooded": c.flooded,
-                "messages_dropped_by_emulation": self.emulated_losses,
-                "peer_starts": c.senders, "transport_latency_p50_ms": p50, "transport_latency_p99_ms": p99,
-                "transport_latency_max_ms": top}
+        return {
+            "messages_received": c.received,
+            "messages_accepted": c.accepted,
+            "messages_rejected": c.rejected_total,
+            "rejected_by_reason": dict(c.rejected),
+            "messages_lost": c.lost,
+            "messages_flooded": c.flooded,
+            "messages_dropped_by_emulation": self.emulated_losses,
+            "peer_starts": c.senders,
+            "transport_latency_p50_ms": p50,
+            "transport_latency_p99_ms": p99,
+            "transport_latency_max_ms": top,
+        }
 
 
 class FeedbackWatchdog(LeafSystem):
@@ -263,18 +306,29 @@ class FeedbackWatchdog(LeafSystem):
         """Discrete state: [gain, stale flag]; starts at full gain (the peer was found before the run)."""
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
         self.DeclareVectorOutputPort("cable_forces", size, self._calc_forces)
-        self.DeclareVectorOutputPort("watchdog", 1, lambda context, output: output.SetFromVector(
-            context.get_discrete_state(self.watchdog_state).get_value()[1:]), prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "watchdog",
+            1,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self.watchdog_state).get_value()[1:]
+            ),
+            prerequisites_of_calc={self.xd_ticket()},
+        )
 
     def _update(self, context, discrete_state):
         age = self._age.Eval(context)[0]
         stale = not (math.isfinite(age) and age <= self.timeout)
         gain = context.get_discrete_state(self.watchdog_state).get_value()[0]
         gain = max(gain - self._step, 0.0) if stale else min(gain + self._step, 1.0)
-        discrete_state.get_mutable_vector(self.watchdog_state).SetFromVector([gain, 1.0 if stale else 0.0])
+        discrete_state.get_mutable_vector(self.watchdog_state).SetFromVector(
+            [gain, 1.0 if stale else 0.0]
+        )
 
     def _calc_forces(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self.watchdog_state).get_value()[0] * self._forces.Eval(context))
+        output.SetFromVector(
+            context.get_discrete_state(self.watchdog_state).get_value()[0]
+            * self._forces.Eval(context)
+        )
 
 
 class SpinPacer(LeafSystem):
@@ -313,8 +367,11 @@ class SpinPacer(LeafSystem):
     def statistics(self):
         """{spin_pauses, spin_paused_ms (their total), spin_pause_max_ms}."""
         lengths = self.pauses[:, 1]
-        return {"spin_pauses": int(lengths.size), "spin_paused_ms": float(1e3 * lengths.sum()),
-                "spin_pause_max_ms": float(1e3 * lengths.max()) if lengths.size else 0.0}
+        return {
+            "spin_pauses": int(lengths.size),
+            "spin_paused_ms": float(1e3 * lengths.sum()),
+            "spin_pause_max_ms": float(1e3 * lengths.max()) if lengths.size else 0.0,
+        }
 
     def _tick(self, context):
         t = context.get_time()
@@ -367,6 +424,11 @@ class TickMonitor(LeafSystem):
         lateness = self.lateness
         late = int((lateness > self.late_threshold).sum())
         p50, p99, top = percentiles_ms(lateness, 50, 99, 100)
-        return {"ticks": int(self._count), "late_ticks": late,
-                "late_tick_fraction": late / self._count if self._count else math.nan,
-                "tick_lateness_p50_ms": p50, "tick_lateness_p99_ms": p99, "tick_lateness_max_ms": top}
+        return {
+            "ticks": int(self._count),
+            "late_ticks": late,
+            "late_tick_fraction": late / self._count if self._count else math.nan,
+            "tick_lateness_p50_ms": p50,
+            "tick_lateness_p99_ms": p99,
+            "tick_lateness_max_ms": top,
+        }

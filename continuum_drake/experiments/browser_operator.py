@@ -24,7 +24,9 @@ def start_meshcat(port=None):
     return Meshcat(params)
 
 
-def AddBrowserView(builder, meshcat, master_configuration, slave_configuration, cable_forces, rate=15.0):
+def AddBrowserView(
+    builder, meshcat, master_configuration, slave_configuration, cable_forces, rate=15.0
+):
     """Add a ``MeshcatTeleopView`` named "browser_view" fed by the three output ports."""
     view = builder.AddNamedSystem("browser_view", MeshcatTeleopView(meshcat, rate=rate))
     builder.Connect(master_configuration, view.GetInputPort("master_configuration"))
@@ -37,8 +39,15 @@ def _value(port, root_context):
     return np.asarray(port.Eval(port.get_system().GetMyContextFromRoot(root_context)))
 
 
-def run_browser_teleoperation(experiment="unknown_obstacle", delay=0.1, duration=60.0, meshcat=None, ready=None,
-                              wait_timeout=300.0, stream=None):
+def run_browser_teleoperation(
+    experiment="unknown_obstacle",
+    delay=0.1,
+    duration=60.0,
+    meshcat=None,
+    ready=None,
+    wait_timeout=300.0,
+    stream=None,
+):
     """Run ``experiment`` for ``duration`` [s] of wall-clock time with the operator's hand on
     Meshcat sliders (``meshcat``: a ``pydrake.geometry.Meshcat``, default a new one), the
     in-process loop and the live view; ``ready(url)`` is called once the page can be opened,
@@ -54,8 +63,13 @@ def run_browser_teleoperation(experiment="unknown_obstacle", delay=0.1, duration
     builder = DiagramBuilder()
     loop = AddTeleoperation(builder, config)
     ports = loop.ports
-    AddBrowserView(builder, meshcat, ports["master_configuration"], ports["slave_section_bends"],
-                   ports["cable_forces"])
+    AddBrowserView(
+        builder,
+        meshcat,
+        ports["master_configuration"],
+        ports["slave_section_bends"],
+        ports["cable_forces"],
+    )
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.set_target_realtime_rate(1.0)
@@ -63,11 +77,17 @@ def run_browser_teleoperation(experiment="unknown_obstacle", delay=0.1, duration
     if ready is not None:
         ready(meshcat.web_url())
     if wait_timeout:
-        print(f"browser operator: open {meshcat.web_url()} (waiting up to {wait_timeout:g} s)", file=stream, flush=True)
+        print(
+            f"browser operator: open {meshcat.web_url()} (waiting up to {wait_timeout:g} s)",
+            file=stream,
+            flush=True,
+        )
         deadline = time.monotonic() + wait_timeout
         while meshcat.GetNumActiveConnections() == 0:
             if time.monotonic() > deadline:
-                raise TimeoutError(f"no browser opened {meshcat.web_url()} within {wait_timeout:g} s")
+                raise TimeoutError(
+                    f"no browser opened {meshcat.web_url()} within {wait_timeout:g} s"
+                )
             time.sleep(0.05)
     simulator.Initialize()  # after the wait: the wall-clock pacing starts here
     largest, t = 0.0, 0.0
@@ -78,9 +98,13 @@ def run_browser_teleoperation(experiment="unknown_obstacle", delay=0.1, duration
         largest = max(largest, float(np.max(_value(ports["cable_forces"], context))))
         if abs(t - round(t)) < 1e-9:
             print(f"  browser operator: {t:5.1f} / {duration:g} s", file=stream, flush=True)
-    return {"experiment": experiment, "one_way_delay_s": delay, "duration_s": duration,
-            "real_time_factor": duration / (time.monotonic() - start),
-            "sliders": intent.values().tolist(),
-            "master_configuration": _value(ports["master_configuration"], context).tolist(),
-            "slave_section_bends": _value(ports["slave_section_bends"], context).tolist(),
-            "max_cable_force_N": largest}
+    return {
+        "experiment": experiment,
+        "one_way_delay_s": delay,
+        "duration_s": duration,
+        "real_time_factor": duration / (time.monotonic() - start),
+        "sliders": intent.values().tolist(),
+        "master_configuration": _value(ports["master_configuration"], context).tolist(),
+        "slave_section_bends": _value(ports["slave_section_bends"], context).tolist(),
+        "max_cable_force_N": largest,
+    }

@@ -27,10 +27,22 @@ from continuum_drake.experiments.teleoperation import (
 from continuum_drake.params import HAPTOCT
 from continuum_drake.slave import SurfaceParams
 from continuum_drake.teleop import CHANNELS
-from continuum_drake.validation import require, require_fields, require_nonnegative, require_positive
+from continuum_drake.validation import (
+    require,
+    require_fields,
+    require_nonnegative,
+    require_positive,
+)
 
-METRICS = ("felt_contact_force_N", "felt_contact_stiffness_N_per_m", "free_space_felt_inertia_kg_m2",
-           "position_drift_rad", "obstacle_direction_error_deg", "contact_force_fraction", "stable")
+METRICS = (
+    "felt_contact_force_N",
+    "felt_contact_stiffness_N_per_m",
+    "free_space_felt_inertia_kg_m2",
+    "position_drift_rad",
+    "obstacle_direction_error_deg",
+    "contact_force_fraction",
+    "stable",
+)
 """The comparison's columns: the largest felt cable force while the slave touches [N per
 cable]; the felt contact stiffness [N/m of master cable]; the extra inertia felt in free space
 about the distal section's bending axes [kg m^2]; the RMS distal bend mismatch between the slave
@@ -57,7 +69,10 @@ def runs_of(mask):
 def contact_mask(result):
     """Samples whose felt force answers a slave contact of more than ``CONTACT_FORCE`` (the
     contact shifted by ``felt_force_lag``)."""
-    return shifted(result.signals["contact_force"][:, 0], _samples(result, felt_force_lag(result))) > CONTACT_FORCE
+    return (
+        shifted(result.signals["contact_force"][:, 0], _samples(result, felt_force_lag(result)))
+        > CONTACT_FORCE
+    )
 
 
 def felt_contact_stiffness(result):
@@ -68,11 +83,19 @@ def felt_contact_stiffness(result):
     obstacle since then (its distal bend along the obstacle's normal, in the configuration that
     caused the force; pushes of more than 1e-5 rad), divided by the device's cable offset (cable
     length per radian of bend); the median over felt contacts. NaN without one."""
-    forces = felt_forces(result)[:, 3 * DISTAL: 3 * DISTAL + 3].sum(axis=1)
-    lag = 0 if result.config.channel.renders_locally else _samples(
-        result, result.config.master_to_slave.delay + result.config.slave_to_master.delay)
+    forces = felt_forces(result)[:, 3 * DISTAL : 3 * DISTAL + 3].sum(axis=1)
+    lag = (
+        0
+        if result.config.channel.renders_locally
+        else _samples(
+            result, result.config.master_to_slave.delay + result.config.slave_to_master.delay
+        )
+    )
     normal = true_obstacle_direction(result.config.experiment)
-    depth = shifted(result.signals["master_configuration"][:, 3 * DISTAL: 3 * DISTAL + 2], lag) @ normal
+    depth = (
+        shifted(result.signals["master_configuration"][:, 3 * DISTAL : 3 * DISTAL + 2], lag)
+        @ normal
+    )
     peak = forces.max()
     if peak <= 0:
         return math.nan
@@ -95,15 +118,17 @@ def free_space_felt_inertia(result):
     neither the slave touches nor its contact is felt."""
     s = result.signals
     period = result.times[1] - result.times[0]
-    velocity = s["master_velocity"][:, 3 * DISTAL: 3 * DISTAL + 2]
+    velocity = s["master_velocity"][:, 3 * DISTAL : 3 * DISTAL + 2]
     acceleration = np.gradient(velocity, period, axis=0)
-    moment = s["hand_force"][:, 3 * DISTAL: 3 * DISTAL + 2]
+    moment = s["hand_force"][:, 3 * DISTAL : 3 * DISTAL + 2]
     intent = result.config.intent
     started = result.times > getattr(intent, "start", 0.0) + getattr(intent, "ramp", 0.0)
     free = ~contact_mask(result) & ~(s["contact_force"][:, 0] > CONTACT_FORCE) & started
     if free.sum() < 10:
         return math.nan
-    A = np.column_stack([acceleration[free].ravel(), velocity[free].ravel(), np.ones(2 * int(free.sum()))])
+    A = np.column_stack(
+        [acceleration[free].ravel(), velocity[free].ravel(), np.ones(2 * int(free.sum()))]
+    )
     coefficients = np.linalg.lstsq(A, moment[free].ravel(), rcond=None)[0]
     return float(coefficients[0] - result.config.device.bend_inertia)
 
@@ -113,9 +138,12 @@ def position_drift(result):
     command it was sent (the master's, a one-way delay earlier)."""
     s = result.signals
     lag = _samples(result, result.config.master_to_slave.delay)
-    commanded = shifted(s["master_command"][:, 3 * DISTAL: 3 * DISTAL + 2], lag) if "master_command" in s else \
-        shifted(s["master_configuration"][:, 3 * DISTAL: 3 * DISTAL + 2], lag)
-    reached = s["slave_section_bends"][:, 3 * DISTAL: 3 * DISTAL + 2]
+    commanded = (
+        shifted(s["master_command"][:, 3 * DISTAL : 3 * DISTAL + 2], lag)
+        if "master_command" in s
+        else shifted(s["master_configuration"][:, 3 * DISTAL : 3 * DISTAL + 2], lag)
+    )
+    reached = s["slave_section_bends"][:, 3 * DISTAL : 3 * DISTAL + 2]
     free = s["contact_force"][:, 0] <= CONTACT_FORCE
     mismatch = np.linalg.norm(reached - commanded, axis=1)[free]
     return float(np.sqrt(np.mean(mismatch**2))) if mismatch.size else math.nan
@@ -187,13 +215,26 @@ class ChannelStudy:
             for k, x in enumerate(getattr(self, name)):
                 require_positive(f"{name}[{k}]", x)
         require_positive("update_duration", self.update_duration)
-        require("change_time", self.change_time, lambda x: 0 < x < self.failure_duration,
-                f"a time in (0, failure_duration={self.failure_duration}) [s]")
+        require(
+            "change_time",
+            self.change_time,
+            lambda x: 0 < x < self.failure_duration,
+            f"a time in (0, failure_duration={self.failure_duration}) [s]",
+        )
 
     @classmethod
     def quick_study(cls):
-        return cls(delays=[0.5], jitter=0.0, duration=10.0, failure_duration=12.0, change_time=7.0,
-                   update_gains=[0.5, 5.0], update_rates=[26.0], update_duration=6.0, quick=True)
+        return cls(
+            delays=[0.5],
+            jitter=0.0,
+            duration=10.0,
+            failure_duration=12.0,
+            change_time=7.0,
+            update_gains=[0.5, 5.0],
+            update_rates=[26.0],
+            update_duration=6.0,
+            quick=True,
+        )
 
     def cases(self):
         """(channel, delay, jitter) of every run, in order."""
@@ -203,11 +244,20 @@ class ChannelStudy:
 
 def case_config(study, channel, delay, jitter):
     """Experiment 3's ``TeleopConfig`` for one case of ``study``."""
-    config = experiment_config("unknown_obstacle", delay, study.duration, study.seed, channel=channel,
-                               log_period=study.log_period)
+    config = experiment_config(
+        "unknown_obstacle",
+        delay,
+        study.duration,
+        study.seed,
+        channel=channel,
+        log_period=study.log_period,
+    )
     if jitter > 0:
-        config = replace(config, master_to_slave=replace(config.master_to_slave, jitter=jitter),
-                         slave_to_master=replace(config.slave_to_master, jitter=jitter))
+        config = replace(
+            config,
+            master_to_slave=replace(config.master_to_slave, jitter=jitter),
+            slave_to_master=replace(config.slave_to_master, jitter=jitter),
+        )
     return config
 
 
@@ -237,17 +287,35 @@ def update_stability(study, progress=None):
     for delay in study.delays:
         for gain in study.update_gains:
             for rate in study.update_rates:
-                config = experiment_config("unknown_obstacle", delay, study.update_duration, study.seed,
-                                           channel="model_mediated", log_period=study.log_period)
-                channel = replace(config.channel, model_renderer=replace(config.channel.model_renderer,
-                                                                         offset_rate=gain))
-                config = replace(config, channel=channel,
-                                 slave_to_master=replace(config.slave_to_master, rate=rate))
+                config = experiment_config(
+                    "unknown_obstacle",
+                    delay,
+                    study.update_duration,
+                    study.seed,
+                    channel="model_mediated",
+                    log_period=study.log_period,
+                )
+                channel = replace(
+                    config.channel,
+                    model_renderer=replace(config.channel.model_renderer, offset_rate=gain),
+                )
+                config = replace(
+                    config,
+                    channel=channel,
+                    slave_to_master=replace(config.slave_to_master, rate=rate),
+                )
                 result = run_config(config)
                 metrics = channel_metrics(result)
-                rows.append({"delay_s": delay, "update_gain_rad_per_s": gain, "update_rate_Hz": rate,
-                             "stable": metrics["stable"], "chatter_N": chatter(result),
-                             "obstacle_direction_error_deg": metrics["obstacle_direction_error_deg"]})
+                rows.append(
+                    {
+                        "delay_s": delay,
+                        "update_gain_rad_per_s": gain,
+                        "update_rate_Hz": rate,
+                        "stable": metrics["stable"],
+                        "chatter_N": chatter(result),
+                        "obstacle_direction_error_deg": metrics["obstacle_direction_error_deg"],
+                    }
+                )
                 if progress is not None:
                     progress(len(rows), total, rows[-1])
     return rows
@@ -262,14 +330,20 @@ then."""
 
 def failure_config(study, failure, channel="model_mediated"):
     """Experiment 3 with the obstacle moving away, or a second one appearing, at ``study.change_time``."""
-    base = experiment_config("unknown_obstacle", study.failure_delay, study.failure_duration, study.seed,
-                             channel=channel)
+    base = experiment_config(
+        "unknown_obstacle", study.failure_delay, study.failure_duration, study.seed, channel=channel
+    )
     if failure == "moving_obstacle":
         change = study.change_time
-        surfaces = [replace(base.surface, until=change),
-                    SurfaceParams(point=[0.05, 0.0, 0.0], normal=[-1.0, 0.0, 0.0], since=change)]
+        surfaces = [
+            replace(base.surface, until=change),
+            SurfaceParams(point=[0.05, 0.0, 0.0], normal=[-1.0, 0.0, 0.0], since=change),
+        ]
     elif failure == "second_obstacle":
-        surfaces = [base.surface, SurfaceParams(point=[0.0, 0.0, 0.0], normal=[0.0, 1.0, 0.0], since=study.change_time)]
+        surfaces = [
+            base.surface,
+            SurfaceParams(point=[0.0, 0.0, 0.0], normal=[0.0, 1.0, 0.0], since=study.change_time),
+        ]
     else:
         raise ValueError(f"failure must be one of {FAILURES}, got {failure!r:.100}")
     return replace(base, surface=surfaces[0], extra_surfaces=surfaces[1:])
@@ -285,7 +359,11 @@ def wrong_feel_runs(result, tolerance=0.5, min_run=0.25):
     wrong = (forces > tolerance) != contact
     error = np.where(contact, np.maximum(0.0, tolerance - forces), forces)
     t = result.times
-    return [(float(t[k]), float(t[j]), float(error[k: j + 1].max())) for k, j in runs_of(wrong) if t[j] - t[k] >= min_run]
+    return [
+        (float(t[k]), float(t[j]), float(error[k : j + 1].max()))
+        for k, j in runs_of(wrong)
+        if t[j] - t[k] >= min_run
+    ]
 
 
 def felt_model_recovery(result, change_time, tolerance=0.5, min_run=0.25):
@@ -293,12 +371,30 @@ def felt_model_recovery(result, change_time, tolerance=0.5, min_run=0.25):
     ``wrong_feel_runs`` run that starts within one sweep period (``SWEEP_PERIOD``: every
     direction visited once) after the change, 0 without one; the largest force error in those
     runs [N per cable])."""
-    runs = [r for r in wrong_feel_runs(result, tolerance, min_run) if change_time <= r[0] < change_time + SWEEP_PERIOD]
+    runs = [
+        r
+        for r in wrong_feel_runs(result, tolerance, min_run)
+        if change_time <= r[0] < change_time + SWEEP_PERIOD
+    ]
     if not runs:
         return 0.0, 0.0
     return runs[-1][1] - change_time, max(r[2] for r in runs)
 
 
-__all__ = ["METRICS", "FAILURES", "ChannelStudy", "channel_metrics", "case_config",
-           "run_channel_case", "failure_config", "felt_model_recovery", "wrong_feel_runs", "update_stability", "chatter", "felt_contact_stiffness",
-           "free_space_felt_inertia", "position_drift", "contact_mask"]
+__all__ = [
+    "METRICS",
+    "FAILURES",
+    "ChannelStudy",
+    "channel_metrics",
+    "case_config",
+    "run_channel_case",
+    "failure_config",
+    "felt_model_recovery",
+    "wrong_feel_runs",
+    "update_stability",
+    "chatter",
+    "felt_contact_stiffness",
+    "free_space_felt_inertia",
+    "position_drift",
+    "contact_mask",
+]

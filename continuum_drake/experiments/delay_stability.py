@@ -31,7 +31,13 @@ from continuum_drake.experiments.teleoperation import (
 from continuum_drake.haptoct import DeviceDynamics
 from continuum_drake.network import DEFAULT_LINK_RATE, LinkParams, WaveParams
 from continuum_drake.params import HAPTIC_RATE
-from continuum_drake.validation import require, require_fields, require_int, require_nonnegative, require_positive
+from continuum_drake.validation import (
+    require,
+    require_fields,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
 
 
 @dataclass
@@ -70,14 +76,20 @@ class ValidationPoint:
 
 
 def _wave_cases():
-    return [WaveCase("0.1 s", 0.1), WaveCase("0.5 s", 0.5), WaveCase("2 s", 2.0),
-            WaveCase("0.5 s + 50 ms jitter", 0.5, 0.05)]
+    return [
+        WaveCase("0.1 s", 0.1),
+        WaveCase("0.5 s", 0.5),
+        WaveCase("2 s", 2.0),
+        WaveCase("0.5 s + 50 ms jitter", 0.5, 0.05),
+    ]
 
 
 def _validation_points():
-    return [ValidationPoint("clearly stable", 0.1, 300.0, 0.02, 1.0, 3.0),
-            ValidationPoint("near critical", 0.1, 470.0, 0.01, 1.0, 5.0),
-            ValidationPoint("clearly unstable", 0.1, 800.0, 0.0005, 0.5, 2.5)]
+    return [
+        ValidationPoint("clearly stable", 0.1, 300.0, 0.02, 1.0, 3.0),
+        ValidationPoint("near critical", 0.1, 470.0, 0.01, 1.0, 5.0),
+        ValidationPoint("clearly unstable", 0.1, 800.0, 0.0005, 0.5, 2.5),
+    ]
 
 
 @dataclass
@@ -121,7 +133,9 @@ class DelayStabilityStudy:
         return np.linspace(0.0, self.max_delay, self.grid_points)
 
     def gains(self, points=None):
-        return np.geomspace(self.min_C_e, self.max_C_e, self.grid_points if points is None else points)
+        return np.geomspace(
+            self.min_C_e, self.max_C_e, self.grid_points if points is None else points
+        )
 
     def rates(self):
         return np.linspace(0.0, self.max_C_de, self.grid_points)
@@ -139,7 +153,10 @@ def passive_wall_stiffness():
     link (Colgate and Schenkel: passive iff b > K T / 2 + B, so K_max = 2 (b - B) / T, B = 0;
     b the device's axial damping shared by a section's 3 cables)."""
     b_axial = DeviceDynamics().axial_damping / 3
-    return {"local_2500Hz_N_per_m": 2 * b_axial * HAPTIC_RATE, "over_link_26Hz_N_per_m": 2 * b_axial * DEFAULT_LINK_RATE}
+    return {
+        "local_2500Hz_N_per_m": 2 * b_axial * HAPTIC_RATE,
+        "over_link_26Hz_N_per_m": 2 * b_axial * DEFAULT_LINK_RATE,
+    }
 
 
 def max_length_forces(C_e, delay=0.1):
@@ -148,10 +165,17 @@ def max_length_forces(C_e, delay=0.1):
     and without it (the slave-error force C_e e alone)."""
     out = {}
     base = experiment_config("max_length", delay, with_slave=True)
-    for label, l_max in (("with_13cm_limit", base.impedance.l_max), ("slave_error_only", [0.2, 0.2, 0.2])):
-        summary = run_config(replace(base, impedance=replace(base.impedance, C_e=C_e, l_max=list(l_max)))).summary
-        out[label] = {"final_distal_forces_N": summary["final_distal_forces_N"],
-                      "max_cable_force_N": summary["max_cable_force_N"]}
+    for label, l_max in (
+        ("with_13cm_limit", base.impedance.l_max),
+        ("slave_error_only", [0.2, 0.2, 0.2]),
+    ):
+        summary = run_config(
+            replace(base, impedance=replace(base.impedance, C_e=C_e, l_max=list(l_max)))
+        ).summary
+        out[label] = {
+            "final_distal_forces_N": summary["final_distal_forces_N"],
+            "max_cable_force_N": summary["max_cable_force_N"],
+        }
     return out
 
 
@@ -163,11 +187,23 @@ def autodiff_check(delay=0.1, C_e=467.0, ticks=960):
     started = time.perf_counter()
     J, rows, columns = diagram_jacobian(config, ticks)
     seconds = time.perf_counter() - started
-    mismatch = jacobian_mismatch(J, linear_jacobian(linearize_teleoperation(config), ticks), rows, columns)
+    mismatch = jacobian_mismatch(
+        J, linear_jacobian(linearize_teleoperation(config), ticks), rows, columns
+    )
     worst = max(mismatch, key=mismatch.get)
     grid = np.array([[mismatch[(r, c)] for c in SEEDED_BLOCKS] for r in SHARED_BLOCKS])
-    return ({"one_way_delay_s": delay, "C_e": C_e, "ticks": ticks, "max_relative_mismatch": max(mismatch.values()),
-             "worst_block_pair": list(worst), "jacobian_shape": list(J.shape), "autodiff_seconds": seconds}, grid)
+    return (
+        {
+            "one_way_delay_s": delay,
+            "C_e": C_e,
+            "ticks": ticks,
+            "max_relative_mismatch": max(mismatch.values()),
+            "worst_block_pair": list(worst),
+            "jacobian_shape": list(J.shape),
+            "autodiff_seconds": seconds,
+        },
+        grid,
+    )
 
 
 def validation_checks(points, progress=None):
@@ -175,11 +211,25 @@ def validation_checks(points, progress=None):
     per point (times, nonlinear deviation, linear deviation) for plotting."""
     checks, traces = [], []
     for k, p in enumerate(points):
-        r = validate_point(analysis_config(p.delay, C_e=p.C_e, duration=p.stop + 0.5),
-                           np.tile([p.amplitude, p.amplitude, p.amplitude / 10], 3), p.start, p.stop)
-        checks.append({"label": p.label, "delay_s": p.delay, "C_e": p.C_e, "window_s": [p.start, p.stop],
-                       **{key: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v)) for key, v in r.items()
-                          if not isinstance(v, np.ndarray)}})
+        r = validate_point(
+            analysis_config(p.delay, C_e=p.C_e, duration=p.stop + 0.5),
+            np.tile([p.amplitude, p.amplitude, p.amplitude / 10], 3),
+            p.start,
+            p.stop,
+        )
+        checks.append(
+            {
+                "label": p.label,
+                "delay_s": p.delay,
+                "C_e": p.C_e,
+                "window_s": [p.start, p.stop],
+                **{
+                    key: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v))
+                    for key, v in r.items()
+                    if not isinstance(v, np.ndarray)
+                },
+            }
+        )
         traces.append((r["times"], r["deviation_nonlinear"], r["deviation_linear"]))
         if progress is not None:
             progress(k + 1, len(points))
@@ -194,24 +244,42 @@ def wave_channel_cases(cases, progress=None):
     numbers, traces = [], []
     for k, case in enumerate(cases):
         result = run_teleoperation(
-            "unknown_obstacle", one_way_delay=case.delay, channel="wave",
+            "unknown_obstacle",
+            one_way_delay=case.delay,
+            channel="wave",
             master_to_slave=LinkParams(delay=case.delay, jitter=case.jitter, seed=0),
-            slave_to_master=LinkParams(delay=case.delay, jitter=case.jitter, seed=1))
+            slave_to_master=LinkParams(delay=case.delay, jitter=case.jitter, seed=1),
+        )
         s, t = result.signals, result.times
-        master_then = master_earlier(result, case.delay)  # what the slave is commanded to follow now
+        master_then = master_earlier(
+            result, case.delay
+        )  # what the slave is commanded to follow now
         late = t > t[-1] - 8.0
-        drift = np.abs(s["slave_command"][late, 3 * DISTAL: 3 * DISTAL + 2]
-                       - master_then[late, 3 * DISTAL: 3 * DISTAL + 2]).mean()
-        bend = np.abs(s["slave_section_bends"][:, 3 * DISTAL: 3 * DISTAL + 2]).max()
-        numbers.append({"label": case.label, "delay_s": case.delay, "jitter_s": case.jitter,
-                        "stable": bool(result.summary["finite"] and bend < 1.0),
-                        "max_slave_bend_rad": float(bend),
-                        "min_observed_energy_J": float(s["observed_energy"].min()),
-                        "felt_mass_kg": b * case.delay, "felt_stiffness_N_per_m": b / case.delay,
-                        "position_drift_rad": float(drift),
-                        "obstacle_direction_error_deg": result.summary.get("obstacle_direction_error_deg", float("nan")),
-                        "contact_force_fraction": result.summary.get("contact_force_fraction", float("nan")),
-                        "real_time_factor": result.real_time_factor})
+        drift = np.abs(
+            s["slave_command"][late, 3 * DISTAL : 3 * DISTAL + 2]
+            - master_then[late, 3 * DISTAL : 3 * DISTAL + 2]
+        ).mean()
+        bend = np.abs(s["slave_section_bends"][:, 3 * DISTAL : 3 * DISTAL + 2]).max()
+        numbers.append(
+            {
+                "label": case.label,
+                "delay_s": case.delay,
+                "jitter_s": case.jitter,
+                "stable": bool(result.summary["finite"] and bend < 1.0),
+                "max_slave_bend_rad": float(bend),
+                "min_observed_energy_J": float(s["observed_energy"].min()),
+                "felt_mass_kg": b * case.delay,
+                "felt_stiffness_N_per_m": b / case.delay,
+                "position_drift_rad": float(drift),
+                "obstacle_direction_error_deg": result.summary.get(
+                    "obstacle_direction_error_deg", float("nan")
+                ),
+                "contact_force_fraction": result.summary.get(
+                    "contact_force_fraction", float("nan")
+                ),
+                "real_time_factor": result.real_time_factor,
+            }
+        )
         traces.append((t, s["observed_energy"][:, 0]))
         if progress is not None:
             progress(k + 1, len(cases))
@@ -222,29 +290,60 @@ def run_study(study, progress=None, executor=None):
     """Every number of the study, its stability maps on ``executor`` (default in-process).
     ``progress(stage, done, total)``. Returns (results, plots): results is JSON-able; plots holds
     the arrays and traces the figures need."""
-    report = (lambda stage: (lambda done, total: progress(stage, done, total))) if progress else (lambda stage: None)
+    report = (
+        (lambda stage: lambda done, total: progress(stage, done, total))
+        if progress
+        else (lambda stage: None)
+    )
     start = time.perf_counter()
     delays, gains, rates = study.delays(), study.gains(), study.rates()
-    rho_delay = stability_map(delays, gains, lambda d, g: analysis_config(d, C_e=g), report("delay x C_e map"),
-                              executor)
-    rho_rate = stability_map(rates, gains, lambda cde, g: analysis_config(0.1, C_e=g, C_de=cde),
-                             report("C_e x C_de map at 0.1 s"), executor)
+    rho_delay = stability_map(
+        delays, gains, lambda d, g: analysis_config(d, C_e=g), report("delay x C_e map"), executor
+    )
+    rho_rate = stability_map(
+        rates,
+        gains,
+        lambda cde, g: analysis_config(0.1, C_e=g, C_de=cde),
+        report("C_e x C_de map at 0.1 s"),
+        executor,
+    )
     critical_delay = [critical_value(delays, rho_delay[:, j]) for j in range(len(gains))]
     fine = study.gains(study.fine_points)
-    rho_fine = delay_stability_map(lambda d, g: analysis_config(d, C_e=g), [0.1], fine, executor=executor)[0][0]
+    rho_fine = delay_stability_map(
+        lambda d, g: analysis_config(d, C_e=g), [0.1], fine, executor=executor
+    )[0][0]
     largest = critical_value(fine, rho_fine)
-    results = {"delays_s": delays.tolist(), "C_e_N_per_m": gains.tolist(), "rho_delay_Ce": rho_delay.tolist(),
-               "C_de_N_s_per_m": rates.tolist(), "rho_Ce_Cde": rho_rate.tolist(),
-               "critical_delay_s": critical_delay, "largest_stable_C_e_at_0.1s": largest,
-               "error_force_for_9mm_at_that_C_e_N": None if largest is None else largest * 0.009,
-               "max_length_at_that_C_e": None if largest is None else max_length_forces(largest),
-               "passive_wall_stiffness": passive_wall_stiffness()}
-    results["autodiff_check"], mismatch = autodiff_check(0.1, study.autodiff_C_e, study.autodiff_ticks)
-    plots = {"delays": delays, "gains": gains, "rates": rates, "rho_delay": rho_delay, "rho_rate": rho_rate,
-             "critical_delay": critical_delay, "mismatch": mismatch}
+    results = {
+        "delays_s": delays.tolist(),
+        "C_e_N_per_m": gains.tolist(),
+        "rho_delay_Ce": rho_delay.tolist(),
+        "C_de_N_s_per_m": rates.tolist(),
+        "rho_Ce_Cde": rho_rate.tolist(),
+        "critical_delay_s": critical_delay,
+        "largest_stable_C_e_at_0.1s": largest,
+        "error_force_for_9mm_at_that_C_e_N": None if largest is None else largest * 0.009,
+        "max_length_at_that_C_e": None if largest is None else max_length_forces(largest),
+        "passive_wall_stiffness": passive_wall_stiffness(),
+    }
+    results["autodiff_check"], mismatch = autodiff_check(
+        0.1, study.autodiff_C_e, study.autodiff_ticks
+    )
+    plots = {
+        "delays": delays,
+        "gains": gains,
+        "rates": rates,
+        "rho_delay": rho_delay,
+        "rho_rate": rho_rate,
+        "critical_delay": critical_delay,
+        "mismatch": mismatch,
+    }
     if study.validation:
-        results["validation"], plots["validation"] = validation_checks(study.validation, report("validation"))
+        results["validation"], plots["validation"] = validation_checks(
+            study.validation, report("validation")
+        )
     if study.wave_cases:
-        results["wave"], plots["wave"] = wave_channel_cases(study.wave_cases, report("wave channel"))
+        results["wave"], plots["wave"] = wave_channel_cases(
+            study.wave_cases, report("wave channel")
+        )
     results["wall_time_s"] = time.perf_counter() - start
     return results, plots

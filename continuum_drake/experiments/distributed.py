@@ -26,6 +26,7 @@ from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from continuum_drake.browser import SliderIntent
 from continuum_drake.distributed import (
     DEFAULT_LCM_URL,
     AddMasterLcmChannel,
@@ -33,7 +34,6 @@ from continuum_drake.distributed import (
     SpinPacer,
     TickMonitor,
 )
-from continuum_drake.browser import SliderIntent
 from continuum_drake.experiments.browser_operator import AddBrowserView, start_meshcat
 from continuum_drake.experiments.hardware import wait_for_devices
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
@@ -141,11 +141,19 @@ class DistributedConfig:
         require_str("lcm_url", self.lcm_url, nonempty=True)
         match = re.fullmatch(r"udpm://(\d{1,3}(?:\.\d{1,3}){3}):(\d+)(\?.*)?|memq://", self.lcm_url)
         if match is None or (match.group(2) is not None and not 0 < int(match.group(2)) < 65536):
-            raise ValueError(f"lcm_url must be udpm://A.B.C.D:PORT[?ttl=N] (PORT in 1..65535) or memq://, "
-                             f"got {self.lcm_url!r}")
+            raise ValueError(
+                f"lcm_url must be udpm://A.B.C.D:PORT[?ttl=N] (PORT in 1..65535) or memq://, "
+                f"got {self.lcm_url!r}"
+            )
         require_int("session_id", self.session_id, 0, 2**63 - 1)
-        for name in ("wait_timeout", "fade_time", "master_poll_rate", "slave_poll_rate", "late_threshold",
-                     "log_period"):
+        for name in (
+            "wait_timeout",
+            "fade_time",
+            "master_poll_rate",
+            "slave_poll_rate",
+            "late_threshold",
+            "log_period",
+        ):
             require_positive(name, getattr(self, name))
         require_nonnegative("rest_timeout", self.rest_timeout)
         require_choice("channel", self.channel, DISTRIBUTED_CHANNELS)
@@ -155,19 +163,26 @@ class DistributedConfig:
         require_int("meshcat_port", self.meshcat_port, 0, 65535)
         require_str("haptoct", self.haptoct)
         if self.haptoct and self.operator == "browser":
-            raise ValueError("operator must be 'scripted' with a real HaptOct (haptoct set): the person holds the device")
+            raise ValueError(
+                "operator must be 'scripted' with a real HaptOct (haptoct set): the person holds the device"
+            )
         if self.delay + self.jitter >= 4.0:
-            raise ValueError(f"delay + jitter must be below 4 s (messages older than 5 s are rejected), "
-                             f"got {self.delay + self.jitter}")
+            raise ValueError(
+                f"delay + jitter must be below 4 s (messages older than 5 s are rejected), "
+                f"got {self.delay + self.jitter}"
+            )
 
     def teleop_config(self):
         """The in-process experiment's ``TeleopConfig`` with this session's link and watchdogs."""
         config = experiment_config(self.experiment, self.delay, self.duration, self.seed)
         return replace(
-            config, with_slave=True, channel=channel_config(self.channel),
+            config,
+            with_slave=True,
+            channel=channel_config(self.channel),
             master_to_slave=replace(config.master_to_slave, jitter=self.jitter, loss=self.loss),
             slave_to_master=replace(config.slave_to_master, jitter=self.jitter, loss=self.loss),
-            slave_controller=replace(config.slave_controller, rest_timeout=self.rest_timeout))
+            slave_controller=replace(config.slave_controller, rest_timeout=self.rest_timeout),
+        )
 
 
 def _say(stream, text):
@@ -179,8 +194,11 @@ def wait_for_peer(side, lcm, receiver, hello, period, config, stream):
     accepted a message of the peer; returns the wait [s]. Raises ``PeerTimeout`` after
     ``config.wait_timeout``."""
     peer = "slave" if side == "master" else "master"
-    _say(stream, f"{side}: waiting for the {peer} on {config.lcm_url} (session {config.session_id}, "
-                 f"timeout {config.wait_timeout:g} s) ...")
+    _say(
+        stream,
+        f"{side}: waiting for the {peer} on {config.lcm_url} (session {config.session_id}, "
+        f"timeout {config.wait_timeout:g} s) ...",
+    )
     start = time.monotonic()
     next_hello = start
     while True:
@@ -195,9 +213,11 @@ def wait_for_peer(side, lcm, receiver, hello, period, config, stream):
             return waited
         if now - start > config.wait_timeout:
             counts = receiver.counts
-            raise PeerTimeout(f"{side}: no {peer} answered on {config.lcm_url} within {config.wait_timeout:g} s "
-                              f"({counts.received} messages received, {counts.rejected_total} rejected: "
-                              f"{ {k: v for k, v in counts.rejected.items() if v} })")
+            raise PeerTimeout(
+                f"{side}: no {peer} answered on {config.lcm_url} within {config.wait_timeout:g} s "
+                f"({counts.received} messages received, {counts.rejected_total} rejected: "
+                f"{ {k: v for k, v in counts.rejected.items() if v} })"
+            )
 
 
 class _Progress:
@@ -209,8 +229,11 @@ class _Progress:
 
     def __call__(self, t, duration):
         c = self.receiver.counts
-        _say(self.stream, f"  {self.side}: {t:5.1f} / {duration:.1f} s  received {c.accepted} "
-                          f"(rejected {c.rejected_total}, lost {c.lost})")
+        _say(
+            self.stream,
+            f"  {self.side}: {t:5.1f} / {duration:.1f} s  received {c.accepted} "
+            f"(rejected {c.rejected_total}, lost {c.lost})",
+        )
 
 
 def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, stream, pinning):
@@ -218,7 +241,9 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     wall clock (a spinning master keeps the CPU of ``pinning``, a ``CpuPinning`` or None, to
     itself); returns (times, {name: (T, n) samples}, wall time, waited, realtime statistics,
     link statistics)."""
-    loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()}
+    loggers = {
+        name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()
+    }
     spin = side == "master" and config.master_pacing == "spin"
     # The pacer before the monitor: the monitor times the paced tick.
     pacer = builder.AddNamedSystem("spin_pacer", SpinPacer(rate)) if spin else None
@@ -230,7 +255,9 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     def hello():
         lcm.Publish(channel=encoder.spec.channel, buffer=encoder.message(encoder_context).encode())
 
-    waited = wait_for_peer(side, lcm, receiver, hello, teleop.master_to_slave.period, config, stream)
+    waited = wait_for_peer(
+        side, lcm, receiver, hello, teleop.master_to_slave.period, config, stream
+    )
     gc.collect()
     gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
     try:
@@ -240,8 +267,13 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
             # LCM's receive thread would wait for the spinner's time slice there: milliseconds
             pinning.keep_cpu_to_caller()
         with one_blas_thread():
-            stats = run_diagram(diagram, teleop.duration, paced, context=context,
-                                progress=_Progress(side, receiver, stream))
+            stats = run_diagram(
+                diagram,
+                teleop.duration,
+                paced,
+                context=context,
+                progress=_Progress(side, receiver, stream),
+            )
     finally:
         gc.unfreeze()
     realtime = monitor.statistics()
@@ -264,7 +296,10 @@ def _signals(loggers, context):
 
 
 def _round(summary):
-    return {k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in summary.items()}
+    return {
+        k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v)
+        for k, v in summary.items()
+    }
 
 
 def run_master(config=None, key=None, stream=None, pinning=None):
@@ -283,8 +318,16 @@ def run_master(config=None, key=None, stream=None, pinning=None):
         device = HaptOctSerial(config.haptoct, impedance=teleop.impedance)
     builder = DiagramBuilder()
     master = AddHaptOctMaster(builder, teleop, device)
-    channel = AddMasterLcmChannel(builder, master, lcm, teleop, config.session_id, key, fade_time=config.fade_time,
-                                  poll_rate=config.master_poll_rate)
+    channel = AddMasterLcmChannel(
+        builder,
+        master,
+        lcm,
+        teleop,
+        config.session_id,
+        key,
+        fade_time=config.fade_time,
+        poll_rate=config.master_poll_rate,
+    )
     receiver = channel.feedback_receiver
     if channel.model_rendering is not None:
         displayed = master.displayed_forces(channel.model_rendering.cable_force_sum)
@@ -292,43 +335,69 @@ def run_master(config=None, key=None, stream=None, pinning=None):
         displayed = channel.feedback_watchdog.GetOutputPort("cable_forces")
     else:
         displayed = master.displayed_forces()
-    ports = {"cable_forces": displayed,
-             "impedance_forces": master.displayed_forces(),
-             "master_configuration": master.haptoct_device.GetOutputPort("configuration"),
-             "master_cable_lengths": master.haptoct_device.GetOutputPort("cable_lengths"),
-             "master_command": master.master_kinematics.GetOutputPort("command"),
-             "felt_slave_error": channel.error_to_master.get_output_port(0),
-             "contact_force": receiver.GetOutputPort("contact_force"),
-             "slave_configuration": receiver.GetOutputPort("configuration"),
-             "slave_watchdog": receiver.GetOutputPort("watchdog"),
-             "feedback_age": receiver.GetOutputPort("age"),
-             "feedback_watchdog": channel.feedback_watchdog.GetOutputPort("watchdog")}
+    ports = {
+        "cable_forces": displayed,
+        "impedance_forces": master.displayed_forces(),
+        "master_configuration": master.haptoct_device.GetOutputPort("configuration"),
+        "master_cable_lengths": master.haptoct_device.GetOutputPort("cable_lengths"),
+        "master_command": master.master_kinematics.GetOutputPort("command"),
+        "felt_slave_error": channel.error_to_master.get_output_port(0),
+        "contact_force": receiver.GetOutputPort("contact_force"),
+        "slave_configuration": receiver.GetOutputPort("configuration"),
+        "slave_watchdog": receiver.GetOutputPort("watchdog"),
+        "feedback_age": receiver.GetOutputPort("age"),
+        "feedback_watchdog": channel.feedback_watchdog.GetOutputPort("watchdog"),
+    }
     if channel.model_rendering is not None:
-        ports["rendered_model"] = channel.model_rendering.model_renderer.GetOutputPort("rendered_model")
+        ports["rendered_model"] = channel.model_rendering.model_renderer.GetOutputPort(
+            "rendered_model"
+        )
         ports["environment_model"] = receiver.GetOutputPort("model")
     if master.operator is not None:
         ports["hand_force"] = master.operator.GetOutputPort("force")
     else:
         ports["haptoct_link_status"] = device.GetOutputPort("link_status")
     if meshcat is not None:
-        AddBrowserView(builder, meshcat, ports["master_configuration"], receiver.GetOutputPort("configuration"),
-                       displayed)
+        AddBrowserView(
+            builder,
+            meshcat,
+            ports["master_configuration"],
+            receiver.GetOutputPort("configuration"),
+            displayed,
+        )
         _say(stream, f"master: the operator's page is {meshcat.web_url()}")
     try:
         if device is not None:
             wait_for_devices([device], config.wait_timeout, stream)
-        times, signals, wall, waited, realtime, links = _run("master", builder, ports, receiver,
-                                                             channel.command_encoder, lcm, teleop.haptic_rate, config,
-                                                             teleop, stream, pinning)
+        times, signals, wall, waited, realtime, links = _run(
+            "master",
+            builder,
+            ports,
+            receiver,
+            channel.command_encoder,
+            lcm,
+            teleop.haptic_rate,
+            config,
+            teleop,
+            stream,
+            pinning,
+        )
     finally:
         if device is not None:
             device.close()
     run = TeleopRun(teleop, times, signals, wall, slave_model(teleop))
     summary = summarize(run)
     stale = signals["feedback_watchdog"][:, 0] > 0.5
-    summary.update({"side": "master", "experiment": config.experiment, "one_way_delay_s": config.delay,
-                    "duration_s": teleop.duration, "waited_for_peer_s": waited,
-                    "feedback_stale_s": float(stale.sum() * config.log_period)})
+    summary.update(
+        {
+            "side": "master",
+            "experiment": config.experiment,
+            "one_way_delay_s": config.delay,
+            "duration_s": teleop.duration,
+            "waited_for_peer_s": waited,
+            "feedback_stale_s": float(stale.sum() * config.log_period),
+        }
+    )
     summary.update(realtime)
     summary.update(links)
     return _round(summary), signals, times
@@ -343,27 +412,47 @@ def run_slave(config=None, key=None, stream=None, pinning=None):
     lcm = DrakeLcm(config.lcm_url)
     builder = DiagramBuilder()
     slave = AddOctArmSlave(builder, teleop)
-    channel = AddSlaveLcmChannel(builder, slave, lcm, teleop, config.session_id, key,
-                                 poll_rate=config.slave_poll_rate)
+    channel = AddSlaveLcmChannel(
+        builder, slave, lcm, teleop, config.session_id, key, poll_rate=config.slave_poll_rate
+    )
     receiver = channel.command_receiver
-    ports = {"slave_command": receiver.GetOutputPort("command"), "command_age": receiver.GetOutputPort("age"),
-             "held_command": slave.slave_controller.GetOutputPort("held_command"),
-             "watchdog": slave.slave_controller.GetOutputPort("watchdog"),
-             "slave_section_bends": slave.octarm.GetOutputPort("section_bends"),
-             "slave_state": slave.octarm.GetOutputPort("state"),
-             "pressures": slave.pressure_saturation.get_output_port(0)}
+    ports = {
+        "slave_command": receiver.GetOutputPort("command"),
+        "command_age": receiver.GetOutputPort("age"),
+        "held_command": slave.slave_controller.GetOutputPort("held_command"),
+        "watchdog": slave.slave_controller.GetOutputPort("watchdog"),
+        "slave_section_bends": slave.octarm.GetOutputPort("section_bends"),
+        "slave_state": slave.octarm.GetOutputPort("state"),
+        "pressures": slave.pressure_saturation.get_output_port(0),
+    }
     if slave.surface is not None:
         ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
-    times, signals, _, waited, realtime, links = _run("slave", builder, ports, receiver, channel.feedback_encoder, lcm,
-                                                      teleop.slave_controller.rate, config, teleop, stream, pinning)
+    times, signals, _, waited, realtime, links = _run(
+        "slave",
+        builder,
+        ports,
+        receiver,
+        channel.feedback_encoder,
+        lcm,
+        teleop.slave_controller.rate,
+        config,
+        teleop,
+        stream,
+        pinning,
+    )
     model = slave.model
     held = signals["held_command"].reshape(len(times), model.num_sections, 3)
     rest = rest_command(model).reshape(model.num_sections, 3)
-    summary = {"side": "slave", "experiment": config.experiment, "one_way_delay_s": config.delay,
-               "duration_s": teleop.duration, "waited_for_peer_s": waited,
-               "finite": bool(all(np.all(np.isfinite(x)) for x in signals.values())),
-               "watchdog_s": float((signals["watchdog"][:, 0] > 0.5).sum() * config.log_period),
-               "final_distance_from_rest": float(np.abs(held[-1] - rest).max())}
+    summary = {
+        "side": "slave",
+        "experiment": config.experiment,
+        "one_way_delay_s": config.delay,
+        "duration_s": teleop.duration,
+        "waited_for_peer_s": waited,
+        "finite": bool(all(np.all(np.isfinite(x)) for x in signals.values())),
+        "watchdog_s": float((signals["watchdog"][:, 0] > 0.5).sum() * config.log_period),
+        "final_distance_from_rest": float(np.abs(held[-1] - rest).max()),
+    }
     if "contact_force" in signals:
         contact = signals["contact_force"][:, 0]
         summary["max_contact_force_N"] = float(contact.max())
@@ -396,7 +485,9 @@ class CpuPinning:
             raise ValueError("cpu: pinning a program to a CPU needs Linux (os.sched_setaffinity)")
         allowed = os.sched_getaffinity(0)
         if self.cpu not in allowed:
-            raise ValueError(f"cpu must be one of the CPUs this process may use {sorted(allowed)}, got {self.cpu}")
+            raise ValueError(
+                f"cpu must be one of the CPUs this process may use {sorted(allowed)}, got {self.cpu}"
+            )
         self.allowed = allowed
         self._place({self.cpu}, {self.cpu})
         return self
@@ -427,4 +518,3 @@ def run_side(side, config=None, key=None, stream=None):
     config = DistributedConfig() if config is None else config
     with CpuPinning(config.cpu) as pinning:
         return (run_master if side == "master" else run_slave)(config, key, stream, pinning)
-

@@ -113,8 +113,12 @@ class EstimatorValidation:
         if len(set(names)) != len(names):
             raise ValueError(f"case names must be unique, got {names}")
         require_positive("settle", self.settle)
-        require("dynamic_duration", self.dynamic_duration, lambda x: x > STEP_TIME,
-                f"a finite number > {STEP_TIME} (the step time) [s]")
+        require(
+            "dynamic_duration",
+            self.dynamic_duration,
+            lambda x: x > STEP_TIME,
+            f"a finite number > {STEP_TIME} (the step time) [s]",
+        )
         require_positive("dynamic_sample_period", self.dynamic_sample_period)
         require_int("timing_repeats", self.timing_repeats, 1)
 
@@ -131,7 +135,9 @@ def equilibrium(model, tau, settle=15.0, progress=None):
     q = x[-1, : model.nq]
     residual = np.abs(model.static_residual(q, tau)).max()
     if residual > EQUILIBRIUM_TOLERANCE:
-        raise RuntimeError(f"not at equilibrium {settle} s after the step (residual {residual:.2e} N m)")
+        raise RuntimeError(
+            f"not at equilibrium {settle} s after the step (residual {residual:.2e} N m)"
+        )
     return q
 
 
@@ -161,8 +167,11 @@ class EstimatorValidationRun:
 
     def worst_error(self, case, method):
         """The worst mid/tip orientation error [rad] of a case (or ``DYNAMIC_CASE``) and method."""
-        return max(max(r["mid_error_rad"], r["tip_error_rad"]) for r in self.rows
-                   if r["case"] == case and r["method"] == method)
+        return max(
+            max(r["mid_error_rad"], r["tip_error_rad"])
+            for r in self.rows
+            if r["case"] == case and r["method"] == method
+        )
 
     def summary(self):
         """[(category, case, method, worst error [rad], mean estimate time [us])] for every row group."""
@@ -170,7 +179,15 @@ class EstimatorValidationRun:
         for name in self.static_case_names + [DYNAMIC_CASE]:
             for method in METHODS:
                 first = next(r for r in self.rows if r["case"] == name and r["method"] == method)
-                out.append((first["category"], name, method, self.worst_error(name, method), first["estimate_us"]))
+                out.append(
+                    (
+                        first["category"],
+                        name,
+                        method,
+                        self.worst_error(name, method),
+                        first["estimate_us"],
+                    )
+                )
         return out
 
 
@@ -194,14 +211,24 @@ def run_estimator_validation(settings=None, progress=None, simulation_progress=N
             q, info, seconds = time_estimate(estimator, bends, settings.timing_repeats)
             errors = orientation_errors(model, q, q_true)
             for i in range(model.num_sections):
-                rows.append({"case": case.name, "category": case.category, "method": method, "section": i,
-                             "mid_error_rad": float(errors[i, 0]), "tip_error_rad": float(errors[i, 1]),
-                             "joint_error_rad": float(np.abs(q - q_true).max()), "estimate_us": 1e6 * seconds,
-                             "converged": info["converged"]})
+                rows.append(
+                    {
+                        "case": case.name,
+                        "category": case.category,
+                        "method": method,
+                        "section": i,
+                        "mid_error_rad": float(errors[i, 0]),
+                        "tip_error_rad": float(errors[i, 1]),
+                        "joint_error_rad": float(np.abs(q - q_true).max()),
+                        "estimate_us": 1e6 * seconds,
+                        "converged": info["converged"],
+                    }
+                )
 
     say(f"[{total}/{total}] dynamic: experiment 7 ...")
-    model7, t, x, _ = run_experiment(TABLE_3_2[6], duration=settings.dynamic_duration,
-                                     progress=watch("experiment 7"))
+    model7, t, x, _ = run_experiment(
+        TABLE_3_2[6], duration=settings.dynamic_duration, progress=watch("experiment 7")
+    )
     every = max(1, int(round(settings.dynamic_sample_period / (t[1] - t[0]))))
     t, x = t[::every], x[::every]
     dynamic = {m: [] for m in METHODS}
@@ -215,11 +242,32 @@ def run_estimator_validation(settings=None, progress=None, simulation_progress=N
     dynamic = {m: np.array(errors) for m, errors in dynamic.items()}
     for method in METHODS:
         worst = float(dynamic[method].max())
-        rows.append({"case": DYNAMIC_CASE, "category": "dynamic", "method": method,
-                     "section": "all", "mid_error_rad": worst, "tip_error_rad": worst,
-                     "joint_error_rad": math.nan, "estimate_us": math.nan, "converged": True})
+        rows.append(
+            {
+                "case": DYNAMIC_CASE,
+                "category": "dynamic",
+                "method": method,
+                "section": "all",
+                "mid_error_rad": worst,
+                "tip_error_rad": worst,
+                "joint_error_rad": math.nan,
+                "estimate_us": math.nan,
+                "converged": True,
+            }
+        )
     return EstimatorValidationRun(settings, rows, t, dynamic)
 
 
-__all__ = ["JOINTS", "EQUILIBRIUM_TOLERANCE", "DYNAMIC_CASE", "StaticCase", "default_cases", "quick_cases",
-           "EstimatorValidation", "equilibrium", "time_estimate", "EstimatorValidationRun", "run_estimator_validation"]
+__all__ = [
+    "JOINTS",
+    "EQUILIBRIUM_TOLERANCE",
+    "DYNAMIC_CASE",
+    "StaticCase",
+    "default_cases",
+    "quick_cases",
+    "EstimatorValidation",
+    "equilibrium",
+    "time_estimate",
+    "EstimatorValidationRun",
+    "run_estimator_validation",
+]

@@ -16,8 +16,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config
 from continuum_drake.distributed.systems import percentiles_ms
+from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config
 from continuum_drake.hardware.client import SESSION_STATES, LinkErrors
 from continuum_drake.hardware.drivers import HaptOctSerial, OctArmValves, link_status_index
 from continuum_drake.hardware.emulators import AddHaptOctEmulator, AddOctArmEmulator
@@ -25,9 +25,14 @@ from continuum_drake.hardware.endpoint import DeviceEndpoint, FaultSchedule, Pty
 from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fault_names
 from continuum_drake.kinematics import tendon_lengths
 from continuum_drake.simulation import one_blas_thread
-from continuum_drake.teleop import AddTeleoperation
-from continuum_drake.teleop import slave_model
-from continuum_drake.validation import require_choice, require_fields, require_int, require_nonnegative, require_positive
+from continuum_drake.teleop import AddTeleoperation, slave_model
+from continuum_drake.validation import (
+    require_choice,
+    require_fields,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
 
 DEVICES = ("haptoct", "octarm")
 
@@ -100,27 +105,40 @@ def run_emulator(config=None, out=None, stream=None):
         kind = DEVICE_HAPTOCT if config.device == "haptoct" else DEVICE_OCTARM
         builder = DiagramBuilder()
         if config.device == "haptoct":
-            endpoint = DeviceEndpoint(port, kind, teleop.haptic_rate, info=dict(
-                counts_per_turn=2000, spool_diameter_um=25400))
+            endpoint = DeviceEndpoint(
+                port,
+                kind,
+                teleop.haptic_rate,
+                info=dict(counts_per_turn=2000, spool_diameter_um=25400),
+            )
             emulator = AddHaptOctEmulator(builder, teleop, endpoint)
             firmware = emulator.firmware
-            logged = {"cable_forces": firmware.GetOutputPort("cable_forces"),
-                      "configuration": emulator.haptoct_device.GetOutputPort("configuration")}
+            logged = {
+                "cable_forces": firmware.GetOutputPort("cable_forces"),
+                "configuration": emulator.haptoct_device.GetOutputPort("configuration"),
+            }
         else:
             endpoint = DeviceEndpoint(port, kind, 500)
             emulator = AddOctArmEmulator(builder, teleop, endpoint)
             firmware = emulator.regulators
-            logged = {"pressures": firmware.GetOutputPort("pressures"),
-                      "section_bends": emulator.octarm.GetOutputPort("section_bends")}
+            logged = {
+                "pressures": firmware.GetOutputPort("pressures"),
+                "section_bends": emulator.octarm.GetOutputPort("section_bends"),
+            }
             if emulator.surface is not None:
                 logged["contact_force"] = emulator.surface.GetOutputPort("contact_force")
         loggers = {name: LogVectorOutput(port_, builder, 0.01) for name, port_ in logged.items()}
         diagram = builder.Build()
         simulator = Simulator(diagram)
         context = simulator.get_mutable_context()
-        _say(stream, f"emulate {config.device}: serving {port.path} ({port.device}); waiting for a PC "
-                     f"(timeout {config.wait_timeout:g} s)")
-        waited = firmware.serve_until_enabled(firmware.GetMyContextFromRoot(context), config.wait_timeout)
+        _say(
+            stream,
+            f"emulate {config.device}: serving {port.path} ({port.device}); waiting for a PC "
+            f"(timeout {config.wait_timeout:g} s)",
+        )
+        waited = firmware.serve_until_enabled(
+            firmware.GetMyContextFromRoot(context), config.wait_timeout
+        )
         _say(stream, f"emulate {config.device}: enabled after {waited:.1f} s; running")
         start = firmware.loop.clock()
         endpoint.schedule = FaultSchedule(config.faults, config.seed, origin=start)
@@ -134,14 +152,24 @@ def run_emulator(config=None, out=None, stream=None):
                     t = min(t, config.duration)
                 simulator.AdvanceTo(t)
                 if t >= next_report:
-                    _say(stream, f"  {config.device}: {t:5.1f} s  received {endpoint.received}  "
-                                 f"flags {fault_names(endpoint.faults) or ['none']}")
+                    _say(
+                        stream,
+                        f"  {config.device}: {t:5.1f} s  received {endpoint.received}  "
+                        f"flags {fault_names(endpoint.faults) or ['none']}",
+                    )
                     next_report += 1.0
         wall = firmware.loop.clock() - start
-        summary = {"device": config.device, "path": port.path, "duration_s": context.get_time(),
-                   "real_time_factor": context.get_time() / wall if wall > 0 else math.nan,
-                   "waited_s": waited, "received": endpoint.received, "sent": endpoint.sent,
-                   "loop_rate_hz": firmware.loop.measured, "dropped_writes": port.dropped_writes}
+        summary = {
+            "device": config.device,
+            "path": port.path,
+            "duration_s": context.get_time(),
+            "real_time_factor": context.get_time() / wall if wall > 0 else math.nan,
+            "waited_s": waited,
+            "received": endpoint.received,
+            "sent": endpoint.sent,
+            "loop_rate_hz": firmware.loop.measured,
+            "dropped_writes": port.dropped_writes,
+        }
         for name, logger in loggers.items():
             data = logger.FindLog(context).data()
             if name == "contact_force":
@@ -193,7 +221,10 @@ def wait_for_devices(drivers, timeout, stream, period=0.002):
     """Poll every driver's client until all are ready; returns the wait [s]. Raises TimeoutError
     naming the devices that did not answer."""
     start = time.monotonic()
-    _say(stream, "hardware: waiting for " + ", ".join(d.path for d in drivers) + f" (timeout {timeout:g} s)")
+    _say(
+        stream,
+        "hardware: waiting for " + ", ".join(d.path for d in drivers) + f" (timeout {timeout:g} s)",
+    )
     while True:
         now = time.monotonic()
         for driver in drivers:
@@ -204,9 +235,14 @@ def wait_for_devices(drivers, timeout, stream, period=0.002):
             _say(stream, f"hardware: devices ready after {waited:.1f} s; running")
             return waited
         if now - start > timeout:
-            missing = [f"{d.path} ({d.client.state}: {d.client.connection.last_error or 'no answer'})"
-                       for d in drivers if not d.client.ready]
-            raise TimeoutError(f"hardware: no answer within {timeout:g} s from " + ", ".join(missing))
+            missing = [
+                f"{d.path} ({d.client.state}: {d.client.connection.last_error or 'no answer'})"
+                for d in drivers
+                if not d.client.ready
+            ]
+            raise TimeoutError(
+                f"hardware: no answer within {timeout:g} s from " + ", ".join(missing)
+            )
         time.sleep(period)
 
 
@@ -214,8 +250,11 @@ def _link_summary(prefix, status_log, client):
     rt = status_log[:, link_status_index("round_trip")]
     p50, p99 = percentiles_ms(rt[np.isfinite(rt)], 50, 99)
     ready = status_log[:, link_status_index("state")] == SESSION_STATES.index("ready")
-    summary = {f"{prefix}_round_trip_ms_p50": p50, f"{prefix}_round_trip_ms_p99": p99,
-               f"{prefix}_ready_fraction": float(ready.mean())}
+    summary = {
+        f"{prefix}_round_trip_ms_p50": p50,
+        f"{prefix}_round_trip_ms_p99": p99,
+        f"{prefix}_ready_fraction": float(ready.mean()),
+    }
     for name, count in zip((f.name for f in fields(LinkErrors)), client.errors.as_list()):
         summary[f"{prefix}_{name}"] = int(count)
     return summary
@@ -226,19 +265,30 @@ def run_hardware_teleoperation(config, stream=None):
     ``HaptOctSerial`` master and an ``OctArmValves`` slave, paced to the wall clock; returns
     (summary dict, {signal: (T, n)}, times)."""
     stream = sys.stderr if stream is None else stream
-    teleop = experiment_config(config.experiment, config.delay, config.duration, with_slave=True, surface=None)
+    teleop = experiment_config(
+        config.experiment, config.delay, config.duration, with_slave=True, surface=None
+    )
     model = slave_model(teleop)
     rest = np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections])
-    master = HaptOctSerial(config.haptoct, impedance=teleop.impedance, rate=config.haptoct_rate,
-                           watchdog_ms=config.watchdog_ms)
-    valves = OctArmValves(config.octarm, rest, teleop.muscles, rate=config.octarm_rate,
-                          watchdog_ms=config.watchdog_ms)
+    master = HaptOctSerial(
+        config.haptoct,
+        impedance=teleop.impedance,
+        rate=config.haptoct_rate,
+        watchdog_ms=config.watchdog_ms,
+    )
+    valves = OctArmValves(
+        config.octarm, rest, teleop.muscles, rate=config.octarm_rate, watchdog_ms=config.watchdog_ms
+    )
     try:
         builder = DiagramBuilder()
         loop = AddTeleoperation(builder, teleop, master_device=master, slave_valves=valves)
-        loggers = {name: LogVectorOutput(port, builder, config.log_period) for name, port in loop.ports.items()}
-        loggers["slave_error"] = LogVectorOutput(loop.slave.slave_controller.GetOutputPort("error"), builder,
-                                                 config.log_period)
+        loggers = {
+            name: LogVectorOutput(port, builder, config.log_period)
+            for name, port in loop.ports.items()
+        }
+        loggers["slave_error"] = LogVectorOutput(
+            loop.slave.slave_controller.GetOutputPort("error"), builder, config.log_period
+        )
         diagram = builder.Build()
         simulator = Simulator(diagram)
         simulator.set_target_realtime_rate(1.0)
@@ -252,8 +302,11 @@ def run_hardware_teleoperation(config, stream=None):
                 t = min(t + 1.0, config.duration)
                 simulator.AdvanceTo(t)
                 m, s = master.client, valves.client
-                _say(stream, f"  hardware: {t:5.1f} / {config.duration:g} s  haptoct {m.state} "
-                             f"(rt {1e3 * m.round_trip:.1f} ms)  octarm {s.state} (rt {1e3 * s.round_trip:.1f} ms)")
+                _say(
+                    stream,
+                    f"  hardware: {t:5.1f} / {config.duration:g} s  haptoct {m.state} "
+                    f"(rt {1e3 * m.round_trip:.1f} ms)  octarm {s.state} (rt {1e3 * s.round_trip:.1f} ms)",
+                )
         wall = time.monotonic() - start
         signals, times = {}, None
         for name, logger in loggers.items():
@@ -262,12 +315,18 @@ def run_hardware_teleoperation(config, stream=None):
             signals[name] = log.data().T
         forces = signals["cable_forces"]
         error = signals["slave_error"]
-        summary = {"experiment": config.experiment, "duration_s": config.duration, "wall_time_s": wall,
-                   "real_time_factor": config.duration / wall, "waited_for_devices_s": waited,
-                   "max_displayed_force_N": float(forces.max()), "max_slave_error_m": float(np.abs(error).max()),
-                   "final_slave_error_m": float(np.abs(error[-1]).max()),
-                   "master_travel": float(np.ptp(signals["master_configuration"], axis=0).max()),
-                   "slave_travel_m": float(np.ptp(signals["slave_tendon_lengths"], axis=0).max())}
+        summary = {
+            "experiment": config.experiment,
+            "duration_s": config.duration,
+            "wall_time_s": wall,
+            "real_time_factor": config.duration / wall,
+            "waited_for_devices_s": waited,
+            "max_displayed_force_N": float(forces.max()),
+            "max_slave_error_m": float(np.abs(error).max()),
+            "final_slave_error_m": float(np.abs(error[-1]).max()),
+            "master_travel": float(np.ptp(signals["master_configuration"], axis=0).max()),
+            "slave_travel_m": float(np.ptp(signals["slave_tendon_lengths"], axis=0).max()),
+        }
         summary.update(_link_summary("haptoct", signals["master_link_status"], master.client))
         summary.update(_link_summary("octarm", signals["slave_link_status"], valves.client))
         return summary, signals, times

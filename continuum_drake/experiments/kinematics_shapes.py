@@ -33,7 +33,9 @@ class SectionShape:
         """(u, v, s) of this shape on ``section`` (a ``params.SectionParams``)."""
         s = section.length
         if self.extension and section.s_max is None:
-            raise ValueError(f"extension must be 0 on a fixed-length section, got {self.extension!r}")
+            raise ValueError(
+                f"extension must be 0 on a fixed-length section, got {self.extension!r}"
+            )
         if self.extension > 0:
             s = section.length + self.extension * (section.s_max - section.length)
         elif self.extension < 0:
@@ -53,8 +55,10 @@ class NamedShape:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"shape name must be a non-empty string, got {self.name!r}")
         if len(self.sections) != len(OCTARM):
-            raise ValueError(f"shape {self.name!r}: sections must list {len(OCTARM)} sections (the OctArm's), "
-                             f"got {len(self.sections)}")
+            raise ValueError(
+                f"shape {self.name!r}: sections must list {len(OCTARM)} sections (the OctArm's), "
+                f"got {len(self.sections)}"
+            )
         for section in self.sections:
             require_instance(f"shape {self.name!r} sections[...]", section, SectionShape)
 
@@ -65,7 +69,9 @@ def default_shapes():
         NamedShape("straight"),
         NamedShape("C bend", [SectionShape(60.0) for _ in OCTARM]),
         NamedShape("S bend", [SectionShape(45.0), SectionShape(90.0, 180.0), SectionShape(45.0)]),
-        NamedShape("spatial, extended", [SectionShape(45.0, plane, 1.0) for plane in (0.0, 120.0, 240.0)]),
+        NamedShape(
+            "spatial, extended", [SectionShape(45.0, plane, 1.0) for plane in (0.0, 120.0, 240.0)]
+        ),
     ]
 
 
@@ -96,8 +102,16 @@ def allen_configurations(settings=None):
     """{name: (N, 3) Allen configurations (u, v, s) of the OctArm's sections} of ``settings``
     (a ``KinematicsShapes``, default the four demo shapes)."""
     settings = KinematicsShapes() if settings is None else settings
-    return {shape.name: np.array([part.allen(section) for part, section in zip(shape.sections, OCTARM)])
-            for shape in settings.shapes}
+    return {
+        shape.name: np.array([part.allen(section) for part, section in zip(shape.sections, OCTARM)])
+        for shape in settings.shapes
+    }
 
 
-__all__ = ["SectionShape", "NamedShape", "default_shapes", "KinematicsShapes", "allen_configurations"]
+__all__ = [
+    "SectionShape",
+    "NamedShape",
+    "default_shapes",
+    "KinematicsShapes",
+    "allen_configurations",
+]

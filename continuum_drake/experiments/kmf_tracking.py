@@ -10,7 +10,13 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.kinematics import block_tendon_jacobian
-from continuum_drake.kmf import MAPPINGS, IntegratorParams, KmfParams, mapping_matrix, saturate_pressures
+from continuum_drake.kmf import (
+    MAPPINGS,
+    IntegratorParams,
+    KmfParams,
+    mapping_matrix,
+    saturate_pressures,
+)
 from continuum_drake.kmf.loop import KmfConfig, MakeKmfDiagram, kmf_model, set_regulators_at_rest
 from continuum_drake.perception import KMF_CAMERA
 from continuum_drake.simulation import run_diagram
@@ -69,7 +75,9 @@ def static_reach_errors(mapping, goals, restarts=3, seed=0):
     muscles = MuscleParams()
     D, y0 = muscle_actuation_map(model, muscles)
     limits = IntegratorParams(p_max=muscles.p_max, p_start=muscles.p_rest)
-    R = block_tendon_jacobian([s.d for s in model.sections]) @ mapping_matrix(mapping, model.num_sections)
+    R = block_tendon_jacobian([s.d for s in model.sections]) @ mapping_matrix(
+        mapping, model.num_sections
+    )
     scale = 1e5 / np.abs(R).max()
     X_CB = KMF_CAMERA.inverse()
     q_warm = [model.default_q()]
@@ -123,24 +131,51 @@ def run_config(config, progress=None):
         context = controller.GetMyContextFromRoot(simulator.get_context())
         return controller.GetOutputPort("goal_index").Eval(context)[0] >= len(goals)
 
-    run = run_diagram(diagram, config.duration, config.simulator_config,
-                      set_initial=lambda root, context: set_regulators_at_rest(loop, context),
-                      progress=progress, interval=5.0, stop=done)
+    run = run_diagram(
+        diagram,
+        config.duration,
+        config.simulator_config,
+        set_initial=lambda root, context: set_regulators_at_rest(loop, context),
+        progress=progress,
+        interval=5.0,
+        stop=done,
+    )
     context = run.simulator.get_context()
     tip, goal = tip_log.FindLog(context), goal_log.FindLog(context)
     controller_context = controller.GetMyContextFromRoot(context)
-    result = KmfRun(config.mapping, goals, tip.sample_times(), tip.data().T, goal.data()[0],
-                    controller.explorations(controller_context), len(controller.memory(controller_context)))
+    result = KmfRun(
+        config.mapping,
+        goals,
+        tip.sample_times(),
+        tip.data().T,
+        goal.data()[0],
+        controller.explorations(controller_context),
+        len(controller.memory(controller_context)),
+    )
     result.summary = summarize_kmf(result, run.simulated, run.wall_time)
     return result
 
 
-def run_kmf(mapping="3dof", goals=None, duration=300.0, params=None, leak=0.0, camera="rendered", progress=None):
+def run_kmf(
+    mapping="3dof",
+    goals=None,
+    duration=300.0,
+    params=None,
+    leak=0.0,
+    camera="rendered",
+    progress=None,
+):
     """Run KMF on ``goals`` (default ``line_path()``) until every goal is reached or ``duration``
     [s]; returns a ``KmfRun``."""
     goals = line_path() if goals is None else np.asarray(goals, dtype=float)
-    config = KmfConfig(mapping=mapping, goals=goals.tolist(), params=KmfParams() if params is None else params,
-                       leak=leak, camera=camera, duration=duration)
+    config = KmfConfig(
+        mapping=mapping,
+        goals=goals.tolist(),
+        params=KmfParams() if params is None else params,
+        leak=leak,
+        camera=camera,
+        duration=duration,
+    )
     return run_config(config, progress)
 
 
@@ -148,16 +183,25 @@ def summarize_kmf(run, simulated, wall):
     """Goals reached, time after the first goal, explorations, error at each goal."""
     reached = int(run.goal_index.max()) if len(run.goal_index) else 0
     first = run.times[np.argmax(run.goal_index >= 1)] if np.any(run.goal_index >= 1) else None
-    done = run.times[np.argmax(run.goal_index >= len(run.goals))] if reached >= len(run.goals) else None
+    done = (
+        run.times[np.argmax(run.goal_index >= len(run.goals))]
+        if reached >= len(run.goals)
+        else None
+    )
     errors = []
     for g in range(reached):
         k = np.argmax(run.goal_index >= g + 1)
         errors.append(float(np.linalg.norm(run.tip[max(k - 1, 0)] - run.goals[g])))
-    return {"goals": len(run.goals), "goals_reached": reached,
-            "time_after_first_goal_s": None if (first is None or done is None) else float(done - first),
-            "explorations": run.explorations, "memory": run.memory_size,
-            "mean_error_at_goal_m": float(np.mean(errors)) if errors else None,
-            "simulated_s": float(simulated), "real_time_factor": float(simulated / wall) if wall > 0 else None}
+    return {
+        "goals": len(run.goals),
+        "goals_reached": reached,
+        "time_after_first_goal_s": None if (first is None or done is None) else float(done - first),
+        "explorations": run.explorations,
+        "memory": run.memory_size,
+        "mean_error_at_goal_m": float(np.mean(errors)) if errors else None,
+        "simulated_s": float(simulated),
+        "real_time_factor": float(simulated / wall) if wall > 0 else None,
+    }
 
 
 @dataclass
@@ -176,11 +220,15 @@ class KmfCase:
 
     @property
     def label(self):
-        return f"{self.mapping} {self.path}" + (f" leak {self.leak / 1e6:g} MPa" if self.leak else "")
+        return f"{self.mapping} {self.path}" + (
+            f" leak {self.leak / 1e6:g} MPa" if self.leak else ""
+        )
 
 
 def _default_cases():
-    return [KmfCase(m, p) for m in ("3dof", "4dof", "6dof") for p in PATHS] + [KmfCase("3dof", "line", LEAK)]
+    return [KmfCase(m, p) for m in ("3dof", "4dof", "6dof") for p in PATHS] + [
+        KmfCase("3dof", "line", LEAK)
+    ]
 
 
 @dataclass
@@ -222,32 +270,73 @@ class KmfStudy:
                 goals = goals[: self.goals_per_path]
             duration = self.lemniscate_duration if case.path == "lemniscate" else self.line_duration
             for seed in range(self.seeds):
-                yield case, seed, KmfConfig(mapping=case.mapping, goals=goals.tolist(), params=KmfParams(seed=seed),
-                                            leak=case.leak, camera=self.camera, duration=duration)
+                yield (
+                    case,
+                    seed,
+                    KmfConfig(
+                        mapping=case.mapping,
+                        goals=goals.tolist(),
+                        params=KmfParams(seed=seed),
+                        leak=case.leak,
+                        camera=self.camera,
+                        duration=duration,
+                    ),
+                )
 
 
 def summary_table(rows):
     """Markdown table over seeds per case: goals reached, time after the first goal, explorations,
     mean error at the goals (mean +- standard deviation over the seeds; times of completed runs)."""
-    lines = ["| case | seeds | goals reached | time after 1st goal [s] | explorations | error at goals [cm] |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| case | seeds | goals reached | time after 1st goal [s] | explorations | error at goals [cm] |",
+        "|---|---|---|---|---|---|",
+    ]
     cases = list(dict.fromkeys((r["mapping"], r["path"], float(r["leak_Pa"])) for r in rows))
     for mapping, path_name, leak in cases:
-        sel = [r for r in rows if (r["mapping"], r["path"], float(r["leak_Pa"])) == (mapping, path_name, leak)]
-        times = [float(r["time_after_first_goal_s"]) for r in sel if r["time_after_first_goal_s"] not in (None, "", "None")]
-        errors = [100 * float(r["mean_error_at_goal_m"]) for r in sel if r["mean_error_at_goal_m"] not in (None, "", "None")]
+        sel = [
+            r
+            for r in rows
+            if (r["mapping"], r["path"], float(r["leak_Pa"])) == (mapping, path_name, leak)
+        ]
+        times = [
+            float(r["time_after_first_goal_s"])
+            for r in sel
+            if r["time_after_first_goal_s"] not in (None, "", "None")
+        ]
+        errors = [
+            100 * float(r["mean_error_at_goal_m"])
+            for r in sel
+            if r["mean_error_at_goal_m"] not in (None, "", "None")
+        ]
         reached = [int(r["goals_reached"]) for r in sel]
         name = KmfCase(mapping, path_name, leak).label
-        time_text = f"{np.mean(times):.0f} +- {np.std(times):.0f} (max {max(times):.0f})" if times else "-"
+        time_text = (
+            f"{np.mean(times):.0f} +- {np.std(times):.0f} (max {max(times):.0f})" if times else "-"
+        )
         error_text = f"{np.mean(errors):.2f} +- {np.std(errors):.2f}" if errors else "-"
         explorations = [float(r["explorations"]) for r in sel]
-        lines.append(f"| {name} | {len(sel)} | {min(reached)}-{max(reached)} of {sel[0]['goals']} | {time_text} | "
-                     f"{np.mean(explorations):.0f} +- {np.std(explorations):.0f} | {error_text} |")
+        lines.append(
+            f"| {name} | {len(sel)} | {min(reached)}-{max(reached)} of {sel[0]['goals']} | {time_text} | "
+            f"{np.mean(explorations):.0f} +- {np.std(explorations):.0f} | {error_text} |"
+        )
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["PATHS", "LEAK", "line_path", "lemniscate_path", "path", "static_reach_errors", "KmfRun", "run_config",
-           "run_kmf", "summarize_kmf", "KmfCase", "KmfStudy", "summary_table"]
+__all__ = [
+    "PATHS",
+    "LEAK",
+    "line_path",
+    "lemniscate_path",
+    "path",
+    "static_reach_errors",
+    "KmfRun",
+    "run_config",
+    "run_kmf",
+    "summarize_kmf",
+    "KmfCase",
+    "KmfStudy",
+    "summary_table",
+]
 
 
 def run_study_case(item):
@@ -258,7 +347,13 @@ def run_study_case(item):
 
     case, seed, config = item
     run = run_config(config, progress=ProgressPrinter(f"{case.label} seed {seed}"))
-    return {"mapping": case.mapping, "path": case.path, "leak_Pa": case.leak, "seed": seed, **run.summary}, run
+    return {
+        "mapping": case.mapping,
+        "path": case.path,
+        "leak_Pa": case.leak,
+        "seed": seed,
+        **run.summary,
+    }, run
 
 
 def run_kmf_study(study, executor=None, progress=None):
@@ -269,6 +364,12 @@ def run_kmf_study(study, executor=None, progress=None):
     from continuum_drake.executors import CaseFailure, InProcessExecutor
 
     items = list(study.configs())
-    results = (InProcessExecutor() if executor is None else executor).map(run_study_case, items, progress)
+    results = (InProcessExecutor() if executor is None else executor).map(
+        run_study_case, items, progress
+    )
     done = [r for r in results if not isinstance(r, CaseFailure)]
-    return [row for row, _ in done], [run for _, run in done], [r for r in results if isinstance(r, CaseFailure)]
+    return (
+        [row for row, _ in done],
+        [run for _, run in done],
+        [r for r in results if isinstance(r, CaseFailure)],
+    )

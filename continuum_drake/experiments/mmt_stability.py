@@ -27,9 +27,13 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.analysis import envelope, linear_response, measured_growth_rate
+from continuum_drake.analysis.model_mediated import (
+    ContactPoint,
+    critical_drift_gain,
+    linearize_model_mediated,
+    measure_contact_point,
+)
 from continuum_drake.experiments.teleoperation import DISTAL, experiment_config
-from continuum_drake.analysis.model_mediated import (ContactPoint, critical_drift_gain, linearize_model_mediated,
-                                                      measure_contact_point)
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE
 from continuum_drake.simulation import run_diagram
@@ -65,17 +69,25 @@ def press_config(delay, drift_gain=None, duration=16.0, rate=HAPTIC_RATE / LINK_
     if drift_gain is not None:
         renderer = replace(renderer, drift_gain=drift_gain)
     if lifted:
-        renderer = replace(renderer, drift_tolerance=0.0, offset_rate=100.0, force_limit=1000.0, drift_limit=1.0)
+        renderer = replace(
+            renderer, drift_tolerance=0.0, offset_rate=100.0, force_limit=1000.0, drift_limit=1.0
+        )
         base = replace(base, quantize_encoder=False)
-    return replace(base, intent=SweepIntent(DISTAL, theta=PRESS_BEND, period=1e9, start=0.5, ramp=1.0),
-                   channel=replace(base.channel, model_renderer=renderer), master_to_slave=LinkParams(rate=rate, delay=delay, seed=0),
-                   slave_to_master=LinkParams(rate=rate, delay=delay, seed=1))
+    return replace(
+        base,
+        intent=SweepIntent(DISTAL, theta=PRESS_BEND, period=1e9, start=0.5, ramp=1.0),
+        channel=replace(base.channel, model_renderer=renderer),
+        master_to_slave=LinkParams(rate=rate, delay=delay, seed=0),
+        slave_to_master=LinkParams(rate=rate, delay=delay, seed=1),
+    )
 
 
 def with_renderer(config, **changes):
     """``config`` (model-mediated) with ``changes`` to its channel's ``model_renderer``."""
     channel = config.channel
-    return replace(config, channel=replace(channel, model_renderer=replace(channel.model_renderer, **changes)))
+    return replace(
+        config, channel=replace(channel, model_renderer=replace(channel.model_renderer, **changes))
+    )
 
 
 @dataclass
@@ -95,7 +107,11 @@ class LoopRun:
         """The value of input or output port ``port_name`` of subsystem ``system_name`` at the end."""
         system = self.loop.GetSubsystemByName(system_name)
         context = self.loop.GetSubsystemContext(system, self.context)
-        port = system.GetInputPort(port_name) if system.HasInputPort(port_name) else system.GetOutputPort(port_name)
+        port = (
+            system.GetInputPort(port_name)
+            if system.HasInputPort(port_name)
+            else system.GetOutputPort(port_name)
+        )
         return np.array(port.Eval(context))
 
 
@@ -107,8 +123,10 @@ def run_loop(config, duration, start=None, perturbation=None, log_period=0.01):
     require_positive("duration", duration)
     builder = DiagramBuilder()
     loop = builder.AddNamedSystem("teleoperation", MakeTeleoperation(config))
-    loggers = [LogVectorOutput(loop.GetOutputPort(name), builder, log_period)
-               for name in ("master_configuration", "cable_forces")]
+    loggers = [
+        LogVectorOutput(loop.GetOutputPort(name), builder, log_period)
+        for name in ("master_configuration", "cable_forces")
+    ]
     diagram = builder.Build()
     root = diagram.CreateDefaultContext()
     context = loop.GetMyMutableContextFromRoot(root)
@@ -118,14 +136,28 @@ def run_loop(config, duration, start=None, perturbation=None, log_period=0.01):
     if perturbation is not None:
         device = loop.GetSubsystemByName("haptoct_device")
         device_context = loop.GetMutableSubsystemContext(device, context)
-        device.set_configuration(device_context, device.GetOutputPort("configuration").Eval(device_context)
-                                 + np.asarray(perturbation, dtype=float))
-    run = run_diagram(diagram, root.get_time() + duration, config.simulator_config, context=root,
-                      interval=duration)
+        device.set_configuration(
+            device_context,
+            device.GetOutputPort("configuration").Eval(device_context)
+            + np.asarray(perturbation, dtype=float),
+        )
+    run = run_diagram(
+        diagram,
+        root.get_time() + duration,
+        config.simulator_config,
+        context=root,
+        interval=duration,
+    )
     end = run.simulator.get_context()
     master, forces = (logger.FindLog(end) for logger in loggers)
-    return LoopRun(loop, loop.GetMyContextFromRoot(end), master.sample_times(), master.data().T, forces.data().T,
-                   run.simulator)
+    return LoopRun(
+        loop,
+        loop.GetMyContextFromRoot(end),
+        master.sample_times(),
+        master.data().T,
+        forces.data().T,
+        run.simulator,
+    )
 
 
 @dataclass
@@ -176,13 +208,20 @@ def perturbation_check(press, factor, duration=None, perturbation=PERTURBATION):
     require_positive("perturbation", perturbation)
     window = max(0.25, 2.0 * press.config.master_to_slave.delay)
     duration = max(16.0, 6.0 * window) if duration is None else duration
-    require("duration", duration, lambda x: x >= 3.0 * window, f"at least three windows ({3 * window:g} s)")
+    require(
+        "duration",
+        duration,
+        lambda x: x >= 3.0 * window,
+        f"at least three windows ({3 * window:g} s)",
+    )
     gain = factor * press.critical
     # The same correction g (lag - tolerance) at the switch: the operating point stays put.
     tolerance = press.lag - press.gain * (press.lag - press.tolerance) / gain
     if tolerance < 0:
-        raise ValueError(f"factor {factor} is too small: no tolerance keeps the settled correction "
-                         f"(it needs a drift gain of at least {press.gain * (press.lag - press.tolerance) / press.lag:.3g})")
+        raise ValueError(
+            f"factor {factor} is too small: no tolerance keeps the settled correction "
+            f"(it needs a drift gain of at least {press.gain * (press.lag - press.tolerance) / press.lag:.3g})"
+        )
     config = with_renderer(press.config, drift_gain=gain, drift_tolerance=tolerance)
     offset = np.zeros(press.run.master.shape[1])
     offset[3 * DISTAL + 1] = perturbation
@@ -196,19 +235,33 @@ def perturbation_check(press, factor, duration=None, perturbation=PERTURBATION):
 
     def rate(t, d):  # fitted over the windows before the first outside LINEAR_RANGE
         centres, peaks = envelope(t, d, window)
-        outside = np.flatnonzero((peaks > LINEAR_RANGE * perturbation) | (peaks < NOISE_FLOOR * perturbation))
+        outside = np.flatnonzero(
+            (peaks > LINEAR_RANGE * perturbation) | (peaks < NOISE_FLOOR * perturbation)
+        )
         inside = outside[0] if outside.size else len(peaks)
         if inside < 3:
-            raise ValueError(f"the deviation leaves the linear range within {inside} window(s) of {window:g} s")
+            raise ValueError(
+                f"the deviation leaves the linear range within {inside} window(s) of {window:g} s"
+            )
         stop = centres[inside - 1]
         return measured_growth_rate(t, d, 0.0, stop, window), float(stop)
 
     measured, stop = rate(times, deviation)
-    return {"factor": factor, "drift_gain": gain, "window_s": window, "fit_stop_s": stop, "sigma_linear": sigma,
-            "max_cable_force_N": float(run.cable_forces.max()),
-            "envelope_rate_linear": rate(t_lin, d_lin)[0],
-            "envelope_rate_nonlinear": measured, "stable_linear": sigma < 0, "stable_nonlinear": measured < 0,
-            "times": times, "deviation_nonlinear": deviation, "deviation_linear": d_lin[: len(times)]}
+    return {
+        "factor": factor,
+        "drift_gain": gain,
+        "window_s": window,
+        "fit_stop_s": stop,
+        "sigma_linear": sigma,
+        "max_cable_force_N": float(run.cable_forces.max()),
+        "envelope_rate_linear": rate(t_lin, d_lin)[0],
+        "envelope_rate_nonlinear": measured,
+        "stable_linear": sigma < 0,
+        "stable_nonlinear": measured < 0,
+        "times": times,
+        "deviation_nonlinear": deviation,
+        "deviation_linear": d_lin[: len(times)],
+    }
 
 
 def check_around_critical(delay, factors=(0.5, 2.0), duration=None, settle=None):

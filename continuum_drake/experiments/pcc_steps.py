@@ -19,9 +19,15 @@ from pydrake.systems.framework import DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.params import HANGING, OCTARM_CH3, SectionParams
-from continuum_drake.pcc import DYNAMICS, MakePccDiagram, PccModel, StepTorques, default_simulator_config
-from continuum_drake.pcc.model import JOINT_PLACEMENTS
+from continuum_drake.pcc import (
+    DYNAMICS,
+    MakePccDiagram,
+    PccModel,
+    StepTorques,
+    default_simulator_config,
+)
 from continuum_drake.pcc.diagram import PLANTS
+from continuum_drake.pcc.model import JOINT_PLACEMENTS
 from continuum_drake.simulation import run_diagram
 from continuum_drake.validation import (
     require,
@@ -93,10 +99,13 @@ TABLE_3_2 = (
     # Table 3.2 and the text put experiment 5's inputs on the u joints (its title says v).
     Experiment(5, "S-bend (opposing axes)", tau_um=Signal(gain=-2.0), tau_ut=ONE),
     Experiment(6, "Orthogonal bending planes", tau_vm=ONE, tau_ut=ONE),
-    Experiment(7, "Dynamic two-section motion",
-               tau_um=Signal(amplitude=2.0, omega=2.0),
-               tau_vm=Signal(amplitude=2.0, omega=2.0, phase=math.pi / 2),
-               tau_vt=ONE),
+    Experiment(
+        7,
+        "Dynamic two-section motion",
+        tau_um=Signal(amplitude=2.0, omega=2.0),
+        tau_vm=Signal(amplitude=2.0, omega=2.0, phase=math.pi / 2),
+        tau_vt=ONE,
+    ),
 )
 """The seven experiments of Table 3.2."""
 
@@ -107,8 +116,13 @@ FIG_3_15 = replace(TABLE_3_2[4], damping_scale=FIG_3_15_DAMPING_SCALE)
 """Experiment 5 rerun with larger damping (Fig. 3.15)."""
 
 
-def experiment_model(experiment=None, segments_per_section=2, sections=OCTARM_CH3, gravity=HANGING,
-                     joint_placement="base"):
+def experiment_model(
+    experiment=None,
+    segments_per_section=2,
+    sections=OCTARM_CH3,
+    gravity=HANGING,
+    joint_placement="base",
+):
     """The hanging Table 3.1 model, with the experiment's damping scale applied (the
     dissertation's joints at the segments' bases unless ``joint_placement="midpoint"``)."""
     scale = 1.0 if experiment is None else experiment.damping_scale
@@ -116,8 +130,12 @@ def experiment_model(experiment=None, segments_per_section=2, sections=OCTARM_CH
         sections = tuple(replace(s, b_u=s.b_u * scale, b_v=s.b_v * scale) for s in sections)
     if not all(isinstance(s, SectionParams) for s in sections):
         raise ValueError("sections must be SectionParams")
-    return PccModel(sections, segments_per_section=segments_per_section, gravity=gravity,
-                    joint_placement=joint_placement)
+    return PccModel(
+        sections,
+        segments_per_section=segments_per_section,
+        gravity=gravity,
+        joint_placement=joint_placement,
+    )
 
 
 def experiment_torques(model, experiment, step_time=STEP_TIME):
@@ -130,11 +148,14 @@ def experiment_torques(model, experiment, step_time=STEP_TIME):
         raise ValueError("Table 3.2 experiments need a two-section, non-extensible PccModel")
     arrays = [np.zeros(model.nq) for _ in range(4)]
     n = model.segments_per_section
-    for section, (su, sv) in enumerate(((experiment.tau_um, experiment.tau_vm),
-                                        (experiment.tau_ut, experiment.tau_vt))):
+    for section, (su, sv) in enumerate(
+        ((experiment.tau_um, experiment.tau_vm), (experiment.tau_ut, experiment.tau_vt))
+    ):
         for j in range(section * n, (section + 1) * n):
             for index, signal in ((model.u_index[j], su), (model.v_index[j], sv)):
-                for array, value in zip(arrays, (signal.gain, signal.amplitude, signal.omega, signal.phase)):
+                for array, value in zip(
+                    arrays, (signal.gain, signal.amplitude, signal.omega, signal.phase)
+                ):
                     array[index] = value
     return StepTorques(*arrays, step_time=step_time)
 
@@ -154,12 +175,16 @@ def build_experiment_diagram(model, torques, plant="pcc", dynamics="multibody"):
     logger records only forced publishes, so it never ends an integrator step; ``simulate``
     fills it every LOG_PERIOD from the run's dense output. Returns (diagram, logger)."""
     builder = DiagramBuilder()
-    experiment = builder.AddNamedSystem("pcc_step_response", MakePccDiagram(model, torques, plant, dynamics))
+    experiment = builder.AddNamedSystem(
+        "pcc_step_response", MakePccDiagram(model, torques, plant, dynamics)
+    )
     logger = LogVectorOutput(experiment.GetOutputPort("state"), builder, {TriggerType.kForced}, 0.0)
     return builder.Build(), logger
 
 
-def simulate(diagram, logger, duration=DEFAULT_DURATION, simulator_config=None, q0=None, progress=None):
+def simulate(
+    diagram, logger, duration=DEFAULT_DURATION, simulator_config=None, q0=None, progress=None
+):
     """Run a ``build_experiment_diagram`` from rest (or from joint angles q0) with
     ``simulator_config`` (default ``pcc.default_simulator_config()``); returns (times, states,
     stats): the state every LOG_PERIOD from the run's dense output (cubic Hermite between
@@ -180,29 +205,53 @@ def simulate(diagram, logger, duration=DEFAULT_DURATION, simulator_config=None, 
             plant_context.SetContinuousState(x)
 
     if diagram.num_continuous_states() != logger.get_input_port().size():
-        raise ValueError(f"simulate needs a diagram whose continuous state is the logged state "
-                         f"({diagram.num_continuous_states()} != {logger.get_input_port().size()})")
-    run = run_diagram(diagram, duration, config, set_initial=set_initial, progress=progress,
-                      interval=duration if progress is None else 1.0, dense_output=True)
+        raise ValueError(
+            f"simulate needs a diagram whose continuous state is the logged state "
+            f"({diagram.num_continuous_states()} != {logger.get_input_port().size()})"
+        )
+    run = run_diagram(
+        diagram,
+        duration,
+        config,
+        set_initial=set_initial,
+        progress=progress,
+        interval=duration if progress is None else 1.0,
+        dense_output=True,
+    )
     integrator = run.simulator.get_integrator()
     start = time.perf_counter()
-    times = LOG_PERIOD * np.arange(math.floor(duration / LOG_PERIOD + 1e-9) + 1)  # the end too, when on the grid
+    times = LOG_PERIOD * np.arange(
+        math.floor(duration / LOG_PERIOD + 1e-9) + 1
+    )  # the end too, when on the grid
     states = run.dense_output(np.minimum(times, run.simulated))
     log = logger.FindMutableLog(run.simulator.get_mutable_context())
     for t, x in zip(times, states):
         log.AddData(t, x)
     wall = run.wall_time + time.perf_counter() - start  # the sampling is part of the run's cost
-    stats = {"wall_time": wall, "steps": integrator.get_num_steps_taken(),
-             "derivative_evaluations": integrator.get_num_derivative_evaluations(),
-             "real_time_factor": run.simulated / wall}
+    stats = {
+        "wall_time": wall,
+        "steps": integrator.get_num_steps_taken(),
+        "derivative_evaluations": integrator.get_num_derivative_evaluations(),
+        "real_time_factor": run.simulated / wall,
+    }
     return times, states, stats
 
 
-def run_experiment(experiment, duration=DEFAULT_DURATION, segments_per_section=2, plant="pcc",
-                   dynamics="multibody", simulator_config=None, progress=None, joint_placement="base"):
+def run_experiment(
+    experiment,
+    duration=DEFAULT_DURATION,
+    segments_per_section=2,
+    plant="pcc",
+    dynamics="multibody",
+    simulator_config=None,
+    progress=None,
+    joint_placement="base",
+):
     """Build and simulate one experiment; returns (model, times, states [q, qd], stats)."""
     model = experiment_model(experiment, segments_per_section, joint_placement=joint_placement)
-    diagram, logger = build_experiment_diagram(model, experiment_torques(model, experiment), plant, dynamics)
+    diagram, logger = build_experiment_diagram(
+        model, experiment_torques(model, experiment), plant, dynamics
+    )
     times, states, stats = simulate(diagram, logger, duration, simulator_config, progress=progress)
     return model, times, states, stats
 
@@ -229,7 +278,12 @@ def validate_simulator_config(name, config):
     require_choice(f"{name}.integration_scheme", config.integration_scheme, GetIntegrationSchemes())
     require_positive(f"{name}.max_step_size", config.max_step_size)
     require_positive(f"{name}.accuracy", config.accuracy)
-    require(f"{name}.start_time", config.start_time, lambda x: x == 0.0, "0 (runs start at rest at t = 0)")
+    require(
+        f"{name}.start_time",
+        config.start_time,
+        lambda x: x == 0.0,
+        "0 (runs start at rest at t = 0)",
+    )
 
 
 @dataclass
@@ -258,8 +312,12 @@ class PccStepStudy:
             raise ValueError(f"experiments must name at least one of {tuple(EXPERIMENTS)}")
         for slug in self.experiments:
             require_choice("experiments[...]", slug, tuple(EXPERIMENTS))
-        require("duration", self.duration, lambda x: x > STEP_TIME,
-                f"a finite number > {STEP_TIME} (the step time) [s]")
+        require(
+            "duration",
+            self.duration,
+            lambda x: x > STEP_TIME,
+            f"a finite number > {STEP_TIME} (the step time) [s]",
+        )
         require_int("segments_per_section", self.segments_per_section, 1)
         require_choice("joint_placement", self.joint_placement, JOINT_PLACEMENTS)
         require_choice("plant", self.plant, PLANTS)
@@ -279,9 +337,12 @@ class PccStepStudy:
 def study_diagram(settings, experiment=None):
     """The block diagram of one experiment of ``settings`` (default its first), for drawing."""
     experiment = settings.selected()[0] if experiment is None else experiment
-    model = experiment_model(experiment, settings.segments_per_section, joint_placement=settings.joint_placement)
-    diagram, _ = build_experiment_diagram(model, experiment_torques(model, experiment), settings.plant,
-                                          settings.dynamics)
+    model = experiment_model(
+        experiment, settings.segments_per_section, joint_placement=settings.joint_placement
+    )
+    diagram, _ = build_experiment_diagram(
+        model, experiment_torques(model, experiment), settings.plant, settings.dynamics
+    )
     return diagram
 
 
@@ -327,16 +388,47 @@ def run_pcc_step_study(settings=None, progress=None, simulation_progress=None):
     for k, experiment in enumerate(experiments):
         say(f"[{k + 1}/{len(experiments)}] {experiment.slug}: {experiment.name} ...")
         model, times, states, stats = run_experiment(
-            experiment, settings.duration, settings.segments_per_section, settings.plant, settings.dynamics,
-            settings.simulator, progress=watch(experiment.slug), joint_placement=settings.joint_placement)
+            experiment,
+            settings.duration,
+            settings.segments_per_section,
+            settings.plant,
+            settings.dynamics,
+            settings.simulator,
+            progress=watch(experiment.slug),
+            joint_placement=settings.joint_placement,
+        )
         tau = experiment_torques(model, experiment).value(times[-1])
         residual = model.static_residual(states[-1, : model.nq], tau)
-        runs.append(PccStepRun(experiment, model, times, states, stats, np.asarray(tau), np.asarray(residual)))
+        runs.append(
+            PccStepRun(
+                experiment, model, times, states, stats, np.asarray(tau), np.asarray(residual)
+            )
+        )
     return runs
 
 
-__all__ = ["STEP_TIME", "DEFAULT_DURATION", "LOG_PERIOD", "Signal", "Experiment", "ONE", "TABLE_3_2",
-           "FIG_3_15_DAMPING_SCALE", "FIG_3_15", "StepTorques", "experiment_model", "experiment_torques",
-           "every_section_step", "build_experiment_diagram", "simulate", "run_experiment", "EXPERIMENTS",
-           "joint_labels", "validate_simulator_config", "PccStepStudy", "study_diagram", "PccStepRun",
-           "run_pcc_step_study"]
+__all__ = [
+    "STEP_TIME",
+    "DEFAULT_DURATION",
+    "LOG_PERIOD",
+    "Signal",
+    "Experiment",
+    "ONE",
+    "TABLE_3_2",
+    "FIG_3_15_DAMPING_SCALE",
+    "FIG_3_15",
+    "StepTorques",
+    "experiment_model",
+    "experiment_torques",
+    "every_section_step",
+    "build_experiment_diagram",
+    "simulate",
+    "run_experiment",
+    "EXPERIMENTS",
+    "joint_labels",
+    "validate_simulator_config",
+    "PccStepStudy",
+    "study_diagram",
+    "PccStepRun",
+    "run_pcc_step_study",
+]

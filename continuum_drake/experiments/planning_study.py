@@ -26,7 +26,13 @@ from continuum_drake.planning import (
     section_to_joint,
     time_parameterize,
 )
-from continuum_drake.validation import require_choice, require_fields, require_int, require_nonnegative, require_positive
+from continuum_drake.validation import (
+    require_choice,
+    require_fields,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
 
 
 def planning_model():
@@ -37,11 +43,17 @@ def planning_model():
 def cluttered_scene():
     """Seven obstacles in the arm's workspace (base frame, z along the straight arm): a ball
     on the straight arm's axis, four balls around it and two posts."""
-    balls = [(0.07, (0.0, 0.0, 0.45)), (0.06, (0.25, 0.2, 0.3)), (0.06, (-0.25, -0.2, 0.3)),
-             (0.06, (0.2, -0.25, 0.4)), (0.06, (-0.2, 0.25, 0.4))]
+    balls = [
+        (0.07, (0.0, 0.0, 0.45)),
+        (0.06, (0.25, 0.2, 0.3)),
+        (0.06, (-0.25, -0.2, 0.3)),
+        (0.06, (0.2, -0.25, 0.4)),
+        (0.06, (-0.2, 0.25, 0.4)),
+    ]
     posts = [(0.32, 0.0), (-0.32, 0.0)]
-    return [Obstacle("sphere", [r], list(p)) for r, p in balls] + \
-        [Obstacle("box", [0.05, 0.05, 0.4], [x, y, 0.2]) for x, y in posts]
+    return [Obstacle("sphere", [r], list(p)) for r, p in balls] + [
+        Obstacle("box", [0.05, 0.05, 0.4], [x, y, 0.2]) for x, y in posts
+    ]
 
 
 def figure_case(model):
@@ -51,7 +63,10 @@ def figure_case(model):
     lengths = [s.length for s in model.sections]
     start = np.ravel([[0.0, -0.5, s] for s in lengths])
     goal = np.ravel([[0.0, 0.5, s] for s in lengths])
-    obstacles = [Obstacle("sphere", [0.08], [0.0, 0.0, 0.45]), Obstacle("box", [0.05, 0.05, 0.6], [0.0, 0.2, 0.3])]
+    obstacles = [
+        Obstacle("sphere", [0.08], [0.0, 0.0, 0.45]),
+        Obstacle("box", [0.05, 0.05, 0.6], [0.0, 0.2, 0.3]),
+    ]
     return obstacles, start, goal
 
 
@@ -96,7 +111,9 @@ class PlanningStudy:
         return cls(pairs=3, time_limit=2.0, quick=True)
 
     def planner_config(self, planner, seed):
-        return PlannerConfig(planner=planner, space=self.space, time_limit=self.time_limit, seed=seed)
+        return PlannerConfig(
+            planner=planner, space=self.space, time_limit=self.time_limit, seed=seed
+        )
 
 
 def random_free_pairs(scene, config, count, rng, min_distance=0.5, max_draws=100000):
@@ -104,37 +121,62 @@ def random_free_pairs(scene, config, count, rng, min_distance=0.5, max_draws=100
     free and at least ``min_distance`` apart (joint-space norm). ValueError after ``max_draws``
     draws without enough (a scene or padding that leaves too little free space)."""
     low, high = planning_bounds(scene.model, config)
-    to_joint = (lambda x: x) if config.space == "joint" else (lambda x: section_to_joint(scene.model, x))
+    to_joint = (
+        (lambda x: x) if config.space == "joint" else (lambda x: section_to_joint(scene.model, x))
+    )
     pairs = []
     for _ in range(max_draws):
         if len(pairs) == count:
             return pairs
         a, b = rng.uniform(low, high), rng.uniform(low, high)
-        if np.linalg.norm(to_joint(a) - to_joint(b)) >= min_distance and scene.is_free(to_joint(a)) \
-                and scene.is_free(to_joint(b)):
+        if (
+            np.linalg.norm(to_joint(a) - to_joint(b)) >= min_distance
+            and scene.is_free(to_joint(a))
+            and scene.is_free(to_joint(b))
+        ):
             pairs.append((a, b))
     if len(pairs) == count:
         return pairs
-    raise ValueError(f"only {len(pairs)} of {count} free start/goal pairs in {max_draws} draws: the obstacles (with "
-                     f"padding {scene.padding} m) leave too little free space")
+    raise ValueError(
+        f"only {len(pairs)} of {count} free start/goal pairs in {max_draws} draws: the obstacles (with "
+        f"padding {scene.padding} m) leave too little free space"
+    )
 
 
 def run_one(scene, start, goal, config, study, executed_scene=None):
     """One row of the study: the planner's outcome in ``scene`` and, with ``study.execute``, the
     execution's, checked in ``executed_scene`` (default ``scene``)."""
-    row = {"planner": config.planner, "success": False, "planning_time_ms": math.nan, "path_length": math.nan,
-           "waypoints": 0, "tracking_error": math.nan, "clearance_m": math.nan, "executed_free": None}
+    row = {
+        "planner": config.planner,
+        "success": False,
+        "planning_time_ms": math.nan,
+        "path_length": math.nan,
+        "waypoints": 0,
+        "tracking_error": math.nan,
+        "clearance_m": math.nan,
+        "executed_free": None,
+    }
     try:
         path = plan_path(scene, start, goal, config)
     except PlanningError as error:
         row["error"] = str(error)
         return row
-    row.update(success=True, planning_time_ms=1e3 * path.planning_time, path_length=path.length,
-               waypoints=len(path.waypoints))
+    row.update(
+        success=True,
+        planning_time_ms=1e3 * path.planning_time,
+        path_length=path.length,
+        waypoints=len(path.waypoints),
+    )
     if study.execute:
-        run = execute_path(scene if executed_scene is None else executed_scene,
-                           time_parameterize(path.joint_waypoints, study.velocity_limit, study.acceleration_limit))
-        row.update(tracking_error=run.tracking_error, clearance_m=run.min_clearance, executed_free=run.collision_free)
+        run = execute_path(
+            scene if executed_scene is None else executed_scene,
+            time_parameterize(path.joint_waypoints, study.velocity_limit, study.acceleration_limit),
+        )
+        row.update(
+            tracking_error=run.tracking_error,
+            clearance_m=run.min_clearance,
+            executed_free=run.collision_free,
+        )
     return row
 
 
@@ -150,11 +192,20 @@ def run_planning_study(study=None, progress=None):
     rows = []
     for planner in study.planners:
         for k, (start, goal) in enumerate(pairs):
-            row = run_one(scene, start, goal, study.planner_config(planner, study.seed + k), study, obstacles_only)
+            row = run_one(
+                scene,
+                start,
+                goal,
+                study.planner_config(planner, study.seed + k),
+                study,
+                obstacles_only,
+            )
             row["pair"] = k
             rows.append(row)
             if progress is not None:
-                progress(f"{planner}: pair {k + 1}/{len(pairs)} {'ok' if row['success'] else 'failed'}")
+                progress(
+                    f"{planner}: pair {k + 1}/{len(pairs)} {'ok' if row['success'] else 'failed'}"
+                )
     return rows, summarize(rows, study.planners)
 
 
@@ -168,8 +219,12 @@ def summarize(rows, planners):
         executed = [r for r in done if r["executed_free"] is not None]
         summary[planner] = {
             "success_rate": len(done) / len(mine) if mine else math.nan,
-            "median_planning_time_ms": float(np.median([r["planning_time_ms"] for r in done])) if done else math.nan,
-            "median_path_length": float(np.median([r["path_length"] for r in done])) if done else math.nan,
+            "median_planning_time_ms": float(np.median([r["planning_time_ms"] for r in done]))
+            if done
+            else math.nan,
+            "median_path_length": float(np.median([r["path_length"] for r in done]))
+            if done
+            else math.nan,
             "max_tracking_error": max((r["tracking_error"] for r in executed), default=math.nan),
             "min_clearance_m": min((r["clearance_m"] for r in executed), default=math.nan),
             "executions_free": all(r["executed_free"] for r in executed) if executed else None,
@@ -186,7 +241,9 @@ def plan_figure_case(study=None, planner="RRTConnect"):
     scene = CollisionScene(model, obstacles)
     config = replace(study.planner_config(planner, study.seed), space="section")
     path = plan_path(CollisionScene(model, obstacles, padding=study.padding), start, goal, config)
-    trajectory = time_parameterize(path.joint_waypoints, study.velocity_limit, study.acceleration_limit)
+    trajectory = time_parameterize(
+        path.joint_waypoints, study.velocity_limit, study.acceleration_limit
+    )
     return scene, path, trajectory, execute_path(scene, trajectory)
 
 
@@ -219,8 +276,9 @@ class SlaveFollowing:
     tracking_error: float
 
 
-def slave_follows_plan(start, goal, ball_radius=0.05, velocity_limit=0.3, acceleration_limit=0.6, settle=2.0,
-                       seed=0):
+def slave_follows_plan(
+    start, goal, ball_radius=0.05, velocity_limit=0.3, acceleration_limit=0.6, settle=2.0, seed=0
+):
     """Plan, in section space, the experiment-3 slave's motion from ``start`` to ``goal``
     (section coordinates, 9) around the solid behind its plane and a ball placed on the direct
     path's midway tip; then command the time-parameterised path to ``AddOctArmSlave``'s
@@ -231,17 +289,20 @@ def slave_follows_plan(start, goal, ball_radius=0.05, velocity_limit=0.3, accele
 
     from continuum_drake.experiments.teleoperation import experiment_config
     from continuum_drake.simulation import run_diagram
-    from continuum_drake.teleop import AddOctArmSlave
-    from continuum_drake.teleop import slave_model
+    from continuum_drake.teleop import AddOctArmSlave, slave_model
 
     config = experiment_config("unknown_obstacle")
     model = slave_model(config)
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
     middle = model.tip_position(section_to_joint(model, (start + goal) / 2))
-    obstacles = [surface_obstacle(config.surface, offset=float(model.segment_radius.max())),
-                 Obstacle("sphere", [ball_radius], middle.tolist())]
+    obstacles = [
+        surface_obstacle(config.surface, offset=float(model.segment_radius.max())),
+        Obstacle("sphere", [ball_radius], middle.tolist()),
+    ]
     scene = CollisionScene(model, obstacles)
-    path = plan_path(scene, start, goal, PlannerConfig(space="section", seed=seed, max_joint_bend=0.6))
+    path = plan_path(
+        scene, start, goal, PlannerConfig(space="section", seed=seed, max_joint_bend=0.6)
+    )
     trajectory = time_parameterize(path.waypoints, velocity_limit, acceleration_limit)
     builder = DiagramBuilder()
     slave = AddOctArmSlave(builder, config)
@@ -249,18 +310,33 @@ def slave_follows_plan(start, goal, ball_radius=0.05, velocity_limit=0.3, accele
     fresh = builder.AddNamedSystem("command_age", ConstantVectorSource([0.0]))
     builder.Connect(source.get_output_port(), slave.slave_controller.GetInputPort("command"))
     builder.Connect(fresh.get_output_port(0), slave.slave_controller.GetInputPort("command_age"))
-    logs = {name: LogVectorOutput(port, builder, 0.01) for name, port in (
-        ("commanded", source.get_output_port()), ("measured", slave.octarm.GetOutputPort("section_bends")),
-        ("contact", slave.surface.GetOutputPort("contact_force")))}
+    logs = {
+        name: LogVectorOutput(port, builder, 0.01)
+        for name, port in (
+            ("commanded", source.get_output_port()),
+            ("measured", slave.octarm.GetOutputPort("section_bends")),
+            ("contact", slave.surface.GetOutputPort("contact_force")),
+        )
+    }
     diagram = builder.Build()
 
     def set_initial(diagram, context):
-        slave.octarm.set_configuration(slave.octarm.GetMyMutableContextFromRoot(context),
-                                       section_to_joint(model, start))
+        slave.octarm.set_configuration(
+            slave.octarm.GetMyMutableContextFromRoot(context), section_to_joint(model, start)
+        )
 
-    stats = run_diagram(diagram, trajectory.end_time() + settle, config.simulator_config, set_initial=set_initial)
+    stats = run_diagram(
+        diagram, trajectory.end_time() + settle, config.simulator_config, set_initial=set_initial
+    )
     context = stats.simulator.get_context()
     data = {name: log.FindLog(context).data().T for name, log in logs.items()}
     times = logs["commanded"].FindLog(context).sample_times()
-    return SlaveFollowing(path, trajectory, times, data["commanded"], data["measured"],
-                          float(data["contact"].max()), float(np.abs(data["commanded"] - data["measured"]).max()))
+    return SlaveFollowing(
+        path,
+        trajectory,
+        times,
+        data["commanded"],
+        data["measured"],
+        float(data["contact"].max()),
+        float(np.abs(data["commanded"] - data["measured"]).max()),
+    )

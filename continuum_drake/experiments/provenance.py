@@ -20,9 +20,19 @@ RUN_RECORD = "run.json"
 def _git(*args):
     """stdout of ``git <args>`` in this file's repository, or None when git or the repository fails."""
     try:
-        result = subprocess.run(["git", *args], cwd=os.path.dirname(os.path.abspath(__file__)), check=False,
-                                capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.SubprocessError, ValueError):  # no git, no directory, timeout: "unknown"
+        result = subprocess.run(
+            ["git", *args],
+            cwd=os.path.dirname(os.path.abspath(__file__)),
+            check=False,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except (
+        OSError,
+        subprocess.SubprocessError,
+        ValueError,
+    ):  # no git, no directory, timeout: "unknown"
         return None
     return result.stdout if result.returncode == 0 else None
 
@@ -43,11 +53,13 @@ def run_record(quick, argv=None, config=None):
     """The provenance dict: ``quick`` (bool), ``date`` (UTC, ISO 8601 to the second), ``commit``,
     ``argv`` (the script's arguments; ``sys.argv[1:]`` when None, as argparse reads them) and
     ``config`` (any JSON-able object, or None)."""
-    return {"quick": bool(quick),
-            "date": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "commit": commit(),
-            "argv": [str(a) for a in (sys.argv[1:] if argv is None else argv)],
-            "config": config}
+    return {
+        "quick": bool(quick),
+        "date": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "commit": commit(),
+        "argv": [str(a) for a in (sys.argv[1:] if argv is None else argv)],
+        "config": config,
+    }
 
 
 def write_run_record(out_dir, quick, argv=None, config=None):
@@ -55,4 +67,3 @@ def write_run_record(out_dir, quick, argv=None, config=None):
     path = os.path.join(out_dir, RUN_RECORD)
     write_text_atomic(path, json.dumps(run_record(quick, argv, config), indent=2) + "\n")
     return path
-

@@ -10,7 +10,7 @@ and measured numbers: docs/rod_theory.md.
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import List
 
 import numpy as np
@@ -89,7 +89,9 @@ class LoadCase:
 LOAD_CASES = (
     LoadCase("weight", gravity=(GRAVITY, 0.0, 0.0)),
     LoadCase("tip_force", tip_force=(3.0, 0.0, 0.0)),
-    LoadCase("weight_out_of_plane", gravity=(GRAVITY * math.cos(0.5), GRAVITY * math.sin(0.5), 0.0)),
+    LoadCase(
+        "weight_out_of_plane", gravity=(GRAVITY * math.cos(0.5), GRAVITY * math.sin(0.5), 0.0)
+    ),
     LoadCase("weight_and_tip_force_3d", gravity=(GRAVITY, 0.0, 0.0), tip_force=(0.0, 2.0, -0.5)),
 )
 """The rod under its own weight across its axis (w L^3 / EI = 6 for ``SLENDER_ROD``), a tip force
@@ -100,7 +102,11 @@ with a tip force out of its plane (a non-planar elastica)."""
 def load_vectors(rod, case):
     """(gravity [m/s^2], distributed force [N/m], tip force [N]) of ``case`` on ``rod``."""
     gravity = np.asarray(case.gravity, dtype=float)
-    return gravity, rod.mass_per_length * gravity, np.asarray(case.tip_force, dtype=float) * rod.EI / rod.length**2
+    return (
+        gravity,
+        rod.mass_per_length * gravity,
+        np.asarray(case.tip_force, dtype=float) * rod.EI / rod.length**2,
+    )
 
 
 def observed_order(segments, errors):
@@ -137,14 +143,26 @@ class RodStudy:
                 require_int(f"{name}[{k}]", n, 1 if name != "pyelastica_elements" else 4)
         for k, placement in enumerate(self.placements):
             if placement not in JOINT_PLACEMENTS:
-                raise ValueError(f"placements[{k}] must be one of {JOINT_PLACEMENTS}, got {placement!r:.100}")
+                raise ValueError(
+                    f"placements[{k}] must be one of {JOINT_PLACEMENTS}, got {placement!r:.100}"
+                )
         require_positive("duration", self.duration)
-        require("end_moment", self.end_moment, lambda x: 0 < abs(x) <= 3, "a number in (0, 3] (units of EI / L)")
+        require(
+            "end_moment",
+            self.end_moment,
+            lambda x: 0 < abs(x) <= 3,
+            "a number in (0, 3] (units of EI / L)",
+        )
 
     @classmethod
     def quick_study(cls):
-        return cls(segments=[2, 4, 8], dynamic_segments=[4, 8], pyelastica_elements=[20, 40], duration=0.4,
-                   quick=True)
+        return cls(
+            segments=[2, 4, 8],
+            dynamic_segments=[4, 8],
+            pyelastica_elements=[20, 40],
+            duration=0.4,
+            quick=True,
+        )
 
 
 # ----------------------------------------------------------------------------- statics
@@ -169,7 +187,9 @@ def frequency_errors(rod, placement, segments, modes=3):
     out = np.full((len(segments), modes), np.nan)
     for k, n in enumerate(segments):
         available = min(modes, n)
-        out[k, :available] = pcc_bending_frequencies(rod.model(n, placement), available) / reference[:available] - 1
+        out[k, :available] = (
+            pcc_bending_frequencies(rod.model(n, placement), available) / reference[:available] - 1
+        )
     return out
 
 
@@ -189,7 +209,9 @@ def pcc_end_moment_error(rod, segments, moment, placement="midpoint"):
 
 
 # ----------------------------------------------------------------------------- dynamics
-def simulate_pcc_step(rod, segments, moment, duration, placement="midpoint", log_period=0.01, release_time=None):
+def simulate_pcc_step(
+    rod, segments, moment, duration, placement="midpoint", log_period=0.01, release_time=None
+):
     """The PCC model of ``rod`` (no gravity, no damping) from rest, straight, under a step end
     moment [N m] about y at t = 0 (the moment on every v joint), removed at ``release_time`` [s]
     if given (free vibration after it). Integrated by Drake's RK3 at a fixed step of 1 / omega_max
@@ -211,14 +233,23 @@ def simulate_pcc_step(rod, segments, moment, duration, placement="midpoint", log
         source = builder.AddSystem(ConstantVectorSource(tau))
     else:
         end = max(duration, release_time) + 1.0
-        source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
-            [0.0, release_time, end], np.stack([tau, 0 * tau, 0 * tau], axis=1))))
+        source = builder.AddSystem(
+            TrajectorySource(
+                PiecewisePolynomial.ZeroOrderHold(
+                    [0.0, release_time, end], np.stack([tau, 0 * tau, 0 * tau], axis=1)
+                )
+            )
+        )
     builder.Connect(source.get_output_port(), plant.GetInputPort("tau"))
     logger = LogVectorOutput(plant.GetOutputPort("tip_position"), builder, log_period)
     simulator = Simulator(builder.Build())
     step = 1.0 / pcc_bending_frequencies(model, len(model.v_index)).max()
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", use_error_control=False,
-                                         max_step_size=float(step)), simulator)
+    ApplySimulatorConfig(
+        SimulatorConfig(
+            integration_scheme="runge_kutta3", use_error_control=False, max_step_size=float(step)
+        ),
+        simulator,
+    )
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
@@ -233,8 +264,16 @@ def pyelastica_time_step(rod, elements):
     return 0.5 * (rod.length / elements) / math.sqrt(rod.youngs_modulus / rod.density)
 
 
-def simulate_pyelastica_step(rod, elements, moment, duration, damping=0.0, log_period=0.01, moment_axis=(0, 1, 0),
-                             release_time=None):
+def simulate_pyelastica_step(
+    rod,
+    elements,
+    moment,
+    duration,
+    damping=0.0,
+    log_period=0.01,
+    moment_axis=(0, 1, 0),
+    release_time=None,
+):
     """PyElastica's Cosserat rod of ``rod`` (``elements`` elements, clamped at the origin along
     +z) from rest under a step end moment [N m] about ``moment_axis`` (base frame) at t = 0
     (removed at ``release_time`` [s] if given), with
@@ -262,15 +301,27 @@ def simulate_pyelastica_step(rod, elements, moment, duration, damping=0.0, log_p
     dt = log_period / every  # at most pyelastica_time_step, and logging on the log_period grid
     simulation = Simulation()
     cosserat = ea.CosseratRod.straight_rod(
-        int(elements), np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), rod.length, rod.radius,
-        rod.density, youngs_modulus=rod.youngs_modulus, shear_modulus=rod.youngs_modulus / 3.0)
+        int(elements),
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        rod.length,
+        rod.radius,
+        rod.density,
+        youngs_modulus=rod.youngs_modulus,
+        shear_modulus=rod.youngs_modulus / 3.0,
+    )
     simulation.append(cosserat)
-    simulation.constrain(cosserat).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                                         constrained_director_idx=(0,))
-    simulation.add_forcing_to(cosserat).using(EndMoment, moment=moment * np.asarray(moment_axis, dtype=float),
-                                                  release=release_time)
+    simulation.constrain(cosserat).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+    simulation.add_forcing_to(cosserat).using(
+        EndMoment, moment=moment * np.asarray(moment_axis, dtype=float), release=release_time
+    )
     if damping > 0:
-        simulation.dampen(cosserat).using(ea.AnalyticalLinearDamper, uniform_damping_constant=damping, time_step=dt)
+        simulation.dampen(cosserat).using(
+            ea.AnalyticalLinearDamper, uniform_damping_constant=damping, time_step=dt
+        )
     simulation.finalize()
     stepper = ea.PositionVerlet()
     steps = every * int(math.ceil(duration / (dt * every) - 1e-9))  # logged every ``every`` steps
@@ -299,7 +350,9 @@ def rod_to_pcc_coordinates(model, directors):
     from scipy.spatial.transform import Rotation, Slerp
 
     if model.joint_placement != "midpoint" or model.num_sections != 1 or model.extensible:
-        raise ValueError("rod_to_pcc_coordinates needs a one-section, non-extensible midpoint model")
+        raise ValueError(
+            "rod_to_pcc_coordinates needs a one-section, non-extensible midpoint model"
+        )
     elements = directors.shape[-1]
     n = model.segments_per_section
     if elements % n:
@@ -312,7 +365,9 @@ def rod_to_pcc_coordinates(model, directors):
         for j in range(1, n):
             ends.append(Slerp([0.0, 1.0], rotations[[j * per - 1, j * per]])([0.5])[0])
         last = rotations[elements - 1]
-        ends.append(last * Rotation.from_rotvec(0.5 * (rotations[elements - 2].inv() * last).as_rotvec()))
+        ends.append(
+            last * Rotation.from_rotvec(0.5 * (rotations[elements - 2].inv() * last).as_rotvec())
+        )
         for j in range(n):
             R = (ends[j].inv() * ends[j + 1]).as_matrix()
             out[k, model.v_index[j]] = math.asin(max(-1.0, min(1.0, R[0, 2])))
@@ -320,7 +375,22 @@ def rod_to_pcc_coordinates(model, directors):
     return out
 
 
-__all__ = ["Rod", "SLENDER_ROD", "SOFT_ROD", "LoadCase", "LOAD_CASES", "RodStudy", "bending_stiffness",
-           "cantilever_errors", "frequency_errors", "end_moment_tip", "pcc_end_moment_error", "observed_order",
-           "simulate_pcc_step", "simulate_pyelastica_step", "pyelastica_time_step", "rod_to_pcc_coordinates",
-           "load_vectors"]
+__all__ = [
+    "Rod",
+    "SLENDER_ROD",
+    "SOFT_ROD",
+    "LoadCase",
+    "LOAD_CASES",
+    "RodStudy",
+    "bending_stiffness",
+    "cantilever_errors",
+    "frequency_errors",
+    "end_moment_tip",
+    "pcc_end_moment_error",
+    "observed_order",
+    "simulate_pcc_step",
+    "simulate_pyelastica_step",
+    "pyelastica_time_step",
+    "rod_to_pcc_coordinates",
+    "load_vectors",
+]

@@ -14,12 +14,22 @@ from continuum_drake.experiments.provenance import write_run_record
 
 def add_run_arguments(parser, out_default):
     """Add the common options to an ``argparse`` parser."""
-    parser.add_argument("--config", metavar="FILE.yaml",
-                        help="the run's settings from a YAML file (write one with --print-config)")
-    parser.add_argument("--print-config", action="store_true", help="print the settings as YAML and exit")
-    parser.add_argument("--quick", action="store_true",
-                        help="a short check run (marked quick: the report gives it no verdict)")
-    parser.add_argument("--out", default=out_default, help=f"results directory (default {out_default})")
+    parser.add_argument(
+        "--config",
+        metavar="FILE.yaml",
+        help="the run's settings from a YAML file (write one with --print-config)",
+    )
+    parser.add_argument(
+        "--print-config", action="store_true", help="print the settings as YAML and exit"
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="a short check run (marked quick: the report gives it no verdict)",
+    )
+    parser.add_argument(
+        "--out", default=out_default, help=f"results directory (default {out_default})"
+    )
 
 
 def settings_from(args, schema, quick=None):
@@ -43,7 +53,9 @@ def settings_from(args, schema, quick=None):
 def finish_run(out_dir, quick, argv, settings=None):
     """Record the run's provenance in ``<out_dir>/run.json`` (quick or full, date, commit,
     arguments and the settings as YAML text); returns its path."""
-    return write_run_record(out_dir, quick, argv, None if settings is None else save_config(settings))
+    return write_run_record(
+        out_dir, quick, argv, None if settings is None else save_config(settings)
+    )
 
 
 def run_script(case):
@@ -54,6 +66,12 @@ def run_script(case):
     os.makedirs(os.path.dirname(os.path.abspath(case["log"])), exist_ok=True)
     start = time.perf_counter()
     with open(case["log"], "w") as log:
-        code = subprocess.call(case["command"], cwd=case["cwd"], stdout=log, stderr=subprocess.STDOUT)
-    return {"name": case["name"], "returncode": code, "minutes": (time.perf_counter() - start) / 60,
-            "log": case["log"]}
+        code = subprocess.call(
+            case["command"], cwd=case["cwd"], stdout=log, stderr=subprocess.STDOUT
+        )
+    return {
+        "name": case["name"],
+        "returncode": code,
+        "minutes": (time.perf_counter() - start) / 60,
+        "log": case["log"],
+    }

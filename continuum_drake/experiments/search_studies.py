@@ -36,14 +36,24 @@ class StudyResult:
 
 
 def _study(problem, starts, iterations, alpha, beta, gamma, seed, record):
-    run = actor_critic(problem, starts, iterations, alpha, beta, gamma, np.random.default_rng(seed), record)
+    run = actor_critic(
+        problem, starts, iterations, alpha, beta, gamma, np.random.default_rng(seed), record
+    )
     policy = action_probabilities(problem, run.theta).mean(axis=0)
     settings = dict(iterations=iterations, alpha=alpha, beta=beta, gamma=gamma, seed=seed)
     return StudyResult(problem, run.theta, policy, np.asarray(starts), run.theta_history, settings)
 
 
-def planar_study(runs_per_state=10, iterations=1500, alpha=0.1, beta=0.3, gamma=0.95, seed=0, problem=None,
-                 record=False):
+def planar_study(
+    runs_per_state=10,
+    iterations=1500,
+    alpha=0.1,
+    beta=0.3,
+    gamma=0.95,
+    seed=0,
+    problem=None,
+    record=False,
+):
     """4.1.5: ``runs_per_state`` runs from each start state of the planar problem."""
     problem = SearchProblem.planar() if problem is None else problem
     starts = np.repeat(problem.start_states(), runs_per_state)
@@ -57,24 +67,41 @@ def spatial_study(runs=5, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed
     return _study(problem, starts, iterations, alpha, beta, gamma, seed, True)
 
 
-def learning_rate_run(problem, key, index, value, samples=10, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95,
-                      seed=0):
+def learning_rate_run(
+    problem, key, index, value, samples=10, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed=0
+):
     """One curve of 4.1.7: the mean theta history (iterations + 1, F) over ``samples``
     random-start runs with ``key`` ("alpha" or "beta") set to ``value`` (the ``index``-th of its
     list; it seeds the runs) and the other rate at ``beta`` or ``alpha``."""
     a, b = (value, beta) if key == "alpha" else (alpha, value)
     rng = np.random.default_rng([seed, index, key == "beta"])
     starts = rng.choice(problem.start_states(), samples)
-    return actor_critic(problem, starts, iterations, a, b, gamma, rng, record=True).theta_history.mean(axis=0)
+    return actor_critic(
+        problem, starts, iterations, a, b, gamma, rng, record=True
+    ).theta_history.mean(axis=0)
 
 
-def learning_rate_study(problem, alphas=(0.001, 0.01, 0.1, 0.5, 1.0), betas=(0.002, 0.02, 0.2, 0.3, 0.6, 1.0),
-                        samples=10, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed=0):
+def learning_rate_study(
+    problem,
+    alphas=(0.001, 0.01, 0.1, 0.5, 1.0),
+    betas=(0.002, 0.02, 0.2, 0.3, 0.6, 1.0),
+    samples=10,
+    iterations=2000,
+    alpha=0.1,
+    beta=0.2,
+    gamma=0.95,
+    seed=0,
+):
     """4.1.7: mean theta history (iterations + 1, F) over ``samples`` random-start runs for
     each alpha (at ``beta``) and each beta (at ``alpha``). Returns {("alpha", value): mean,
     ("beta", value): mean}."""
-    return {(key, value): learning_rate_run(problem, key, i, value, samples, iterations, alpha, beta, gamma, seed)
-            for key, values in (("alpha", alphas), ("beta", betas)) for i, value in enumerate(values)}
+    return {
+        (key, value): learning_rate_run(
+            problem, key, i, value, samples, iterations, alpha, beta, gamma, seed
+        )
+        for key, values in (("alpha", alphas), ("beta", betas))
+        for i, value in enumerate(values)
+    }
 
 
 # ----- the whole study of diagrams/search_study.py ----------------------------------------------
@@ -95,7 +122,10 @@ CENTRING_CASES = (("S_obj only (4.1.4)", False), ("with centring feature and rew
 def table_4_1(problem, policy):
     """Table 4.1's form: rows actions, columns states S1..S15, entries percent. Returns (csv, markdown)."""
     header = ["action"] + [f"S{s + 1}" for s in range(problem.num_states)]
-    rows = [[name] + [f"{100 * p:.1f}" for p in policy[:, a]] for a, name in enumerate(problem.action_names)]
+    rows = [
+        [name] + [f"{100 * p:.1f}" for p in policy[:, a]]
+        for a, name in enumerate(problem.action_names)
+    ]
     csv = "\n".join(",".join(r) for r in [header] + rows) + "\n"
     md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(r) + " |" for r in rows]
@@ -107,8 +137,11 @@ def into_goal_probability(problem, policy):
     sees = problem.sees_goal_mask
     out = {}
     for s in problem.start_states():
-        into = [a for a in range(problem.num_actions)
-                if problem.valid[s, a] and not problem.is_stay[a] and sees[problem.next_state[s, a]]]
+        into = [
+            a
+            for a in range(problem.num_actions)
+            if problem.valid[s, a] and not problem.is_stay[a] and sees[problem.next_state[s, a]]
+        ]
         if not sees[s] and into:
             out[f"S{s + 1}"] = float(policy[s, into].sum())
     return out
@@ -175,9 +208,17 @@ class SearchStudy:
 
     def __post_init__(self):
         require_fields(self)
-        for name in ("planar_runs_per_state", "planar_iterations", "spatial_runs", "spatial_iterations",
-                     "rate_samples", "rate_iterations", "obstacle_runs_per_state", "centring_runs_per_state",
-                     "centring_steps"):
+        for name in (
+            "planar_runs_per_state",
+            "planar_iterations",
+            "spatial_runs",
+            "spatial_iterations",
+            "rate_samples",
+            "rate_iterations",
+            "obstacle_runs_per_state",
+            "centring_runs_per_state",
+            "centring_steps",
+        ):
             require_int(name, getattr(self, name), 1)
         for name in ("planar_alpha", "planar_beta", "spatial_alpha", "spatial_beta"):
             require_positive(name, getattr(self, name))
@@ -186,15 +227,24 @@ class SearchStudy:
         _positive_list("rate_betas", self.rate_betas)
         require_int("forbidden_state", self.forbidden_state, 1)
         if self.forbidden_state > PLANAR_STATES:
-            raise ValueError(f"forbidden_state must be a planar state 1-{PLANAR_STATES}, got {self.forbidden_state}")
+            raise ValueError(
+                f"forbidden_state must be a planar state 1-{PLANAR_STATES}, got {self.forbidden_state}"
+            )
         require_instance("slab", self.slab, SlabSettings)
         require_int("seed", self.seed, 0)
 
     @classmethod
     def quick_study(cls):
         """The ``--quick`` sizes: 2 runs per planar state, shorter spatial and learning-rate runs."""
-        return cls(planar_runs_per_state=2, spatial_iterations=500, rate_samples=2, rate_iterations=300,
-                   obstacle_runs_per_state=2, centring_runs_per_state=3, quick=True)
+        return cls(
+            planar_runs_per_state=2,
+            spatial_iterations=500,
+            rate_samples=2,
+            rate_iterations=300,
+            obstacle_runs_per_state=2,
+            centring_runs_per_state=3,
+            quick=True,
+        )
 
     @property
     def virtual_obstacle_name(self):
@@ -260,25 +310,73 @@ def search_stage(case):
     if kind == "planar":
         problem = _problem(("planar",))
         start = time.perf_counter()
-        run = planar_study(s.planar_runs_per_state, s.planar_iterations, s.planar_alpha, s.planar_beta, s.gamma,
-                           s.seed, problem)
-        return {"theta": run.theta, "policy": run.policy, "starts": run.starts, "wall_s": time.perf_counter() - start}
+        run = planar_study(
+            s.planar_runs_per_state,
+            s.planar_iterations,
+            s.planar_alpha,
+            s.planar_beta,
+            s.gamma,
+            s.seed,
+            problem,
+        )
+        return {
+            "theta": run.theta,
+            "policy": run.policy,
+            "starts": run.starts,
+            "wall_s": time.perf_counter() - start,
+        }
     if kind == "spatial":
-        run = spatial_study(s.spatial_runs, s.spatial_iterations, s.spatial_alpha, s.spatial_beta, s.gamma, s.seed,
-                            _problem(("spatial",)))
-        return {"theta": run.theta, "policy": run.policy, "starts": run.starts, "theta_history": run.theta_history}
+        run = spatial_study(
+            s.spatial_runs,
+            s.spatial_iterations,
+            s.spatial_alpha,
+            s.spatial_beta,
+            s.gamma,
+            s.seed,
+            _problem(("spatial",)),
+        )
+        return {
+            "theta": run.theta,
+            "policy": run.policy,
+            "starts": run.starts,
+            "theta_history": run.theta_history,
+        }
     if kind == "rate":
         key, index, value = detail
-        return learning_rate_run(_problem(("spatial",)), key, index, value, s.rate_samples, s.rate_iterations,
-                                 s.spatial_alpha, s.spatial_beta, s.gamma, s.seed)
+        return learning_rate_run(
+            _problem(("spatial",)),
+            key,
+            index,
+            value,
+            s.rate_samples,
+            s.rate_iterations,
+            s.spatial_alpha,
+            s.spatial_beta,
+            s.gamma,
+            s.seed,
+        )
     if kind == "obstacle":
         problem = _problem(_problem_key(detail, s))
-        return planar_study(s.obstacle_runs_per_state, s.planar_iterations, s.planar_alpha, s.planar_beta, s.gamma,
-                            s.seed, problem).policy
+        return planar_study(
+            s.obstacle_runs_per_state,
+            s.planar_iterations,
+            s.planar_alpha,
+            s.planar_beta,
+            s.gamma,
+            s.seed,
+            problem,
+        ).policy
     if kind == "centring":
         problem = _problem(_problem_key("fine", s, detail))
-        policy = planar_study(s.centring_runs_per_state, s.planar_iterations, s.planar_alpha, s.planar_beta, s.gamma,
-                              s.seed, problem).policy
+        policy = planar_study(
+            s.centring_runs_per_state,
+            s.planar_iterations,
+            s.planar_alpha,
+            s.planar_beta,
+            s.gamma,
+            s.seed,
+            problem,
+        ).policy
         return occupancy(problem, policy, steps=s.centring_steps)
     raise ValueError(f"search_stage: unknown kind {kind!r}")
 
@@ -286,10 +384,17 @@ def search_stage(case):
 def search_cases(settings):
     """The ``search_stage`` cases of ``settings``, in ``run_search_study``'s order."""
     s = settings
-    rates = [("rate", s, (key, i, value)) for key, values in (("alpha", s.rate_alphas), ("beta", s.rate_betas))
-             for i, value in enumerate(values)]
-    return ([("planar", s, None), ("spatial", s, None)] + rates + [("obstacle", s, "virtual"), ("obstacle", s, "slab")]
-            + [("centring", s, centre) for _, centre in CENTRING_CASES])
+    rates = [
+        ("rate", s, (key, i, value))
+        for key, values in (("alpha", s.rate_alphas), ("beta", s.rate_betas))
+        for i, value in enumerate(values)
+    ]
+    return (
+        [("planar", s, None), ("spatial", s, None)]
+        + rates
+        + [("obstacle", s, "virtual"), ("obstacle", s, "slab")]
+        + [("centring", s, centre) for _, centre in CENTRING_CASES]
+    )
 
 
 def run_search_study(settings=None, progress=None, executor=None):
@@ -306,12 +411,22 @@ def run_search_study(settings=None, progress=None, executor=None):
     s = settings
     total = time.perf_counter()
     cases = search_cases(s)
-    names = [kind if detail is None else f"{kind} {detail[0]}={detail[2]:g}" if kind == "rate" else f"{kind} {detail}"
-             for kind, _, detail in cases]
-    say(f"{len(cases)} cases: planar (Table 4.1, Fig. 4.2), spatial (Fig. 4.4), learning rates (Figs. 4.5, 4.6), "
-        f"obstacles, centring")
+    names = [
+        kind
+        if detail is None
+        else f"{kind} {detail[0]}={detail[2]:g}"
+        if kind == "rate"
+        else f"{kind} {detail}"
+        for kind, _, detail in cases
+    ]
+    say(
+        f"{len(cases)} cases: planar (Table 4.1, Fig. 4.2), spatial (Fig. 4.4), learning rates (Figs. 4.5, 4.6), "
+        f"obstacles, centring"
+    )
     executor = InProcessExecutor() if executor is None else executor
-    outcomes = executor.map(search_stage, cases, progress=lambda done, count: say(f"[{done}/{count}] cases done"))
+    outcomes = executor.map(
+        search_stage, cases, progress=lambda done, count: say(f"[{done}/{count}] cases done")
+    )
     failed = failures(outcomes)
     if failed:
         raise SweepError(failed, outcomes)
@@ -319,14 +434,26 @@ def run_search_study(settings=None, progress=None, executor=None):
     results = {}
 
     planar_problem = _problem(("planar",))
-    planar = StudyResult(planar_problem, out["planar"]["theta"], out["planar"]["policy"], out["planar"]["starts"],
-                         settings=dict(iterations=s.planar_iterations, alpha=s.planar_alpha, beta=s.planar_beta,
-                                       gamma=s.gamma, seed=s.seed))
+    planar = StudyResult(
+        planar_problem,
+        out["planar"]["theta"],
+        out["planar"]["policy"],
+        out["planar"]["starts"],
+        settings=dict(
+            iterations=s.planar_iterations,
+            alpha=s.planar_alpha,
+            beta=s.planar_beta,
+            gamma=s.gamma,
+            seed=s.seed,
+        ),
+    )
     results["planar_study_wall_s"] = out["planar"]["wall_s"]
     sees = planar_problem.sees_goal_mask
     stay = planar.policy[:, planar_problem.is_stay].sum(axis=1)
     results["planar"] = {
-        "goal_seeing_states": {f"S{i + 1}": planar_problem.features(i)[1] for i in np.nonzero(sees)[0]},
+        "goal_seeing_states": {
+            f"S{i + 1}": planar_problem.features(i)[1] for i in np.nonzero(sees)[0]
+        },
         "into_goal_probability": into_goal_probability(planar_problem, planar.policy),
         "max_boundary_probability": float(planar.policy[~planar_problem.valid].max()),
         "stay_probability": {f"S{i + 1}": float(stay[i]) for i in np.nonzero(sees)[0]},
@@ -336,37 +463,77 @@ def run_search_study(settings=None, progress=None, executor=None):
 
     spatial_problem = _problem(("spatial",))
     sp = out["spatial"]
-    spatial = StudyResult(spatial_problem, sp["theta"], sp["policy"], sp["starts"], sp["theta_history"],
-                          dict(iterations=s.spatial_iterations, alpha=s.spatial_alpha, beta=s.spatial_beta,
-                               gamma=s.gamma, seed=s.seed))
-    results["spatial"] = {"goal_seeing_states": int(spatial_problem.sees_goal_mask.sum()),
-                          "theta_mean": spatial.theta.mean(axis=0).tolist(),
-                          "theta_std": spatial.theta.std(axis=0).tolist()}
+    spatial = StudyResult(
+        spatial_problem,
+        sp["theta"],
+        sp["policy"],
+        sp["starts"],
+        sp["theta_history"],
+        dict(
+            iterations=s.spatial_iterations,
+            alpha=s.spatial_alpha,
+            beta=s.spatial_beta,
+            gamma=s.gamma,
+            seed=s.seed,
+        ),
+    )
+    results["spatial"] = {
+        "goal_seeing_states": int(spatial_problem.sees_goal_mask.sum()),
+        "theta_mean": spatial.theta.mean(axis=0).tolist(),
+        "theta_std": spatial.theta.std(axis=0).tolist(),
+    }
 
-    rates = {(detail[0], detail[2]): out[name] for (kind, _, detail), name in zip(cases, names) if kind == "rate"}
-    results["learning_rates_final_theta"] = {f"{k}={v:g}": m[-1].tolist() for (k, v), m in rates.items()}
+    rates = {
+        (detail[0], detail[2]): out[name]
+        for (kind, _, detail), name in zip(cases, names)
+        if kind == "rate"
+    }
+    results["learning_rates_final_theta"] = {
+        f"{k}={v:g}": m[-1].tolist() for (k, v), m in rates.items()
+    }
 
     obstacles = {}
     for detail, name in (("virtual", s.virtual_obstacle_name), ("slab", "physical_slab")):
         problem, policy = _problem(_problem_key(detail, s)), out[f"obstacle {detail}"]
         obstacles[name] = (problem, policy)
         reachable = problem.start_states()
-        results[name] = {"blocked_states": [f"S{i + 1}" for i in sorted(problem.blocked)],
-                         "max_invalid_probability": float(policy[reachable][~problem.valid[reachable]].max()),
-                         "into_goal_probability": into_goal_probability(problem, policy)}
+        results[name] = {
+            "blocked_states": [f"S{i + 1}" for i in sorted(problem.blocked)],
+            "max_invalid_probability": float(policy[reachable][~problem.valid[reachable]].max()),
+            "into_goal_probability": into_goal_probability(problem, policy),
+        }
 
     occupied = {label: out[f"centring {centre}"] for label, centre in CENTRING_CASES}
     problem = _problem(_problem_key("fine", s, CENTRING_CASES[-1][1]))
     quality = problem.view_quality()
-    results["centring"] = {label: {"expected_view_quality": float(occ @ quality),
-                                   "occupancy_of_best_view": float(occ[np.argmax(quality)])}
-                           for label, occ in occupied.items()}
+    results["centring"] = {
+        label: {
+            "expected_view_quality": float(occ @ quality),
+            "occupancy_of_best_view": float(occ[np.argmax(quality)]),
+        }
+        for label, occ in occupied.items()
+    }
     results["centring"]["best_view"] = problem.state_name(int(np.argmax(quality)))
     results["total_wall_s"] = time.perf_counter() - total
     return SearchStudyRun(settings, results, planar, spatial, rates, obstacles, problem, occupied)
 
 
-__all__ = ["StudyResult", "planar_study", "spatial_study", "learning_rate_run", "learning_rate_study", "search_stage",
-           "search_cases", "SLAB", "THETA_NAMES",
-           "PLANAR_STATES", "CENTRING_CASES", "table_4_1", "into_goal_probability", "SlabSettings", "SearchStudy",
-           "SearchStudyRun", "run_search_study"]
+__all__ = [
+    "StudyResult",
+    "planar_study",
+    "spatial_study",
+    "learning_rate_run",
+    "learning_rate_study",
+    "search_stage",
+    "search_cases",
+    "SLAB",
+    "THETA_NAMES",
+    "PLANAR_STATES",
+    "CENTRING_CASES",
+    "table_4_1",
+    "into_goal_probability",
+    "SlabSettings",
+    "SearchStudy",
+    "SearchStudyRun",
+    "run_search_study",
+]

@@ -80,7 +80,9 @@ class SerialConnection:
             return False
         self._next_try = now + self.retry_period
         try:
-            self.port = serial.Serial(self.path, self.baudrate, timeout=0, write_timeout=0, exclusive=True)
+            self.port = serial.Serial(
+                self.path, self.baudrate, timeout=0, write_timeout=0, exclusive=True
+            )
         except (serial.SerialException, OSError, ValueError) as error:
             self.last_error = str(error)
             return False
@@ -189,7 +191,12 @@ class DeviceClient:
 
     def __post_init__(self):
         require_choice("device", self.device, tuple(DEVICE_KINDS.values()))
-        require("watchdog_ms", self.watchdog_ms, lambda x: int(x) == x and 10 <= x <= 1000, "an integer in [10, 1000]")
+        require(
+            "watchdog_ms",
+            self.watchdog_ms,
+            lambda x: int(x) == x and 10 <= x <= 1000,
+            "an integer in [10, 1000]",
+        )
         require_positive("stall_timeout", self.stall_timeout)
         self.connection = SerialConnection(self.path, self.baudrate, self.retry_period)
         self.decoder = FrameDecoder()
@@ -244,38 +251,66 @@ class DeviceClient:
             return self.poll(now)
         statuses = []
         if data:
-            before = (self.decoder.errors.skipped_bytes, self.decoder.errors.bad_crc, self.decoder.errors.bad_length)
+            before = (
+                self.decoder.errors.skipped_bytes,
+                self.decoder.errors.bad_crc,
+                self.decoder.errors.bad_length,
+            )
             frames = self.decoder.feed(data)
             self._count_frame_errors(before)
             for frame in frames:
                 self._handle(frame, now, statuses)
         if self.state == "incompatible" and now >= self._retry_incompatible:
             link.close()  # perhaps another device is plugged in at this path next time
-            self._set_state("disconnected", f"{self.path}: closed the incompatible device; retrying")
+            self._set_state(
+                "disconnected", f"{self.path}: closed the incompatible device; retrying"
+            )
             return statuses
         if link.connected and self.state in ("handshake", "ready"):
             silent = now - self.last_frame_time > self.stall_timeout
             if silent and not self.stalled:
                 self.stalled = True
                 self.errors.stalls += 1
-                LOG.warning("%s: device silent for more than %.0f ms (stall %d)", self.path,
-                            1e3 * self.stall_timeout, self.errors.stalls)
+                LOG.warning(
+                    "%s: device silent for more than %.0f ms (stall %d)",
+                    self.path,
+                    1e3 * self.stall_timeout,
+                    self.errors.stalls,
+                )
         return statuses
 
     def _count_frame_errors(self, before):
         e = self.decoder.errors
-        skipped, crc, length = e.skipped_bytes - before[0], e.bad_crc - before[1], e.bad_length - before[2]
+        skipped, crc, length = (
+            e.skipped_bytes - before[0],
+            e.bad_crc - before[1],
+            e.bad_length - before[2],
+        )
         if skipped or crc or length:
-            self.errors.skipped_bytes, self.errors.bad_crc, self.errors.bad_length = e.skipped_bytes, e.bad_crc, e.bad_length
-            LOG.warning("%s: %d bytes skipped, %d bad CRC, %d bad length (totals %d, %d, %d)", self.path, skipped, crc,
-                        length, e.skipped_bytes, e.bad_crc, e.bad_length)
+            self.errors.skipped_bytes, self.errors.bad_crc, self.errors.bad_length = (
+                e.skipped_bytes,
+                e.bad_crc,
+                e.bad_length,
+            )
+            LOG.warning(
+                "%s: %d bytes skipped, %d bad CRC, %d bad length (totals %d, %d, %d)",
+                self.path,
+                skipped,
+                crc,
+                length,
+                e.skipped_bytes,
+                e.bad_crc,
+                e.bad_length,
+            )
 
     def _handle(self, frame, now, statuses):
         try:
             message, values = decode(frame)
         except ProtocolError as error:
             self.errors.protocol_errors += 1
-            LOG.warning("%s: %s (protocol errors %d)", self.path, error, self.errors.protocol_errors)
+            LOG.warning(
+                "%s: %s (protocol errors %d)", self.path, error, self.errors.protocol_errors
+            )
             return
         gap = sequence_gap(self._device_seq, frame.seq)
         if gap and gap < 0x8000:
@@ -288,11 +323,18 @@ class DeviceClient:
         if message is DEVICE_INFO:
             self._on_info(values, now)
         elif message is self.status_message:
-            if not all(math.isfinite(x) for value in values.values()
-                       for x in (value if isinstance(value, tuple) else (value,))):
+            if not all(
+                math.isfinite(x)
+                for value in values.values()
+                for x in (value if isinstance(value, tuple) else (value,))
+            ):
                 self.errors.protocol_errors += 1
-                LOG.warning("%s: %s with non-finite values dropped (protocol errors %d)", self.path, message.name,
-                            self.errors.protocol_errors)
+                LOG.warning(
+                    "%s: %s with non-finite values dropped (protocol errors %d)",
+                    self.path,
+                    message.name,
+                    self.errors.protocol_errors,
+                )
                 return
             self._on_status(values, now)
             statuses.append(values)
@@ -304,17 +346,23 @@ class DeviceClient:
         kind = DEVICE_KINDS.get(values["device"], f"unknown device {values['device']}")
         if values["version"] != PROTOCOL_VERSION or kind != self.device:
             self._retry_incompatible = now + 5 * self.retry_period
-            self._set_state("incompatible", f"{self.path}: device is {kind} with protocol version "
-                                            f"{values['version']}; expected {self.device}, version {PROTOCOL_VERSION}",
-                            level=logging.ERROR)
+            self._set_state(
+                "incompatible",
+                f"{self.path}: device is {kind} with protocol version "
+                f"{values['version']}; expected {self.device}, version {PROTOCOL_VERSION}",
+                level=logging.ERROR,
+            )
             return
         self.info = values
         for message, fields_ in self.configure():
             self._send(message, now, **fields_)
         self._send(ENABLE, now, enable=1, watchdog_ms=int(self.watchdog_ms))
         self._next_enable = now + self.retry_period
-        self._set_state("ready", f"{self.path}: {kind} ready (loop {values['loop_rate_hz']} Hz, "
-                                 f"watchdog {self.watchdog_ms} ms)")
+        self._set_state(
+            "ready",
+            f"{self.path}: {kind} ready (loop {values['loop_rate_hz']} Hz, "
+            f"watchdog {self.watchdog_ms} ms)",
+        )
 
     def _on_status(self, values, now):
         sent = self._sent_at[values["echo_seq"]]
@@ -328,9 +376,18 @@ class DeviceClient:
             if serious & ~self.faults:
                 self.errors.device_faults += 1
             level = logging.ERROR if serious else logging.INFO
-            LOG.log(level, "%s: device flags %s", self.path, fault_names(faults & ~FAULT_OVERRUN) or ["none"])
+            LOG.log(
+                level,
+                "%s: device flags %s",
+                self.path,
+                fault_names(faults & ~FAULT_OVERRUN) or ["none"],
+            )
         self.faults = faults
-        if self.state == "ready" and faults & (FAULT_WATCHDOG | FAULT_DISABLED) and now >= self._next_enable:
+        if (
+            self.state == "ready"
+            and faults & (FAULT_WATCHDOG | FAULT_DISABLED)
+            and now >= self._next_enable
+        ):
             self._next_enable = now + self.retry_period
             for message, fields_ in self.configure():  # a device that reset has lost them
                 self._send(message, now, **fields_)

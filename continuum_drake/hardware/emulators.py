@@ -10,8 +10,8 @@ from typing import Optional
 
 from pydrake.systems.framework import LeafSystem
 
-from continuum_drake.hardware.firmware import HaptOctFirmware, OctArmRegulators
 from continuum_drake.haptoct import HaptOctDevice, ImpedanceParams, Operator
+from continuum_drake.hardware.firmware import HaptOctFirmware, OctArmRegulators
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.teleop import AddHaptOctDevice, AddOctArm
 
@@ -41,8 +41,9 @@ def AddHaptOctEmulator(builder, config, endpoint):
     haptic rate) and its firmware serving ``endpoint``; the on-board impedance starts with
     ``ImpedanceParams()`` until the PC sends its gains. Returns ``HaptOctEmulator``."""
     device, operator = AddHaptOctDevice(builder, config)
-    firmware = builder.AddNamedSystem("firmware", HaptOctFirmware(endpoint, impedance=ImpedanceParams(),
-                                                                  rate=config.haptic_rate))
+    firmware = builder.AddNamedSystem(
+        "firmware", HaptOctFirmware(endpoint, impedance=ImpedanceParams(), rate=config.haptic_rate)
+    )
     builder.Connect(device.GetOutputPort("cable_lengths"), firmware.GetInputPort("cable_lengths"))
     builder.Connect(device.GetOutputPort("configuration"), firmware.GetInputPort("configuration"))
     builder.Connect(firmware.GetOutputPort("cable_forces"), device.GetInputPort("cable_forces"))
@@ -54,8 +55,14 @@ def AddOctArmEmulator(builder, config, endpoint, time_constant=0.03, rate=500.0)
     regulators (lag ``time_constant`` [s], loop ``rate`` [Hz]) serving ``endpoint``. Returns
     ``OctArmEmulator``."""
     model, plant, muscles, surface = AddOctArm(builder, config)
-    regulators = builder.AddNamedSystem("regulators", OctArmRegulators(
-        endpoint, model.num_sections, config.muscles, time_constant=time_constant, rate=rate))
-    builder.Connect(plant.GetOutputPort("tendon_lengths"), regulators.GetInputPort("muscle_lengths"))
+    regulators = builder.AddNamedSystem(
+        "regulators",
+        OctArmRegulators(
+            endpoint, model.num_sections, config.muscles, time_constant=time_constant, rate=rate
+        ),
+    )
+    builder.Connect(
+        plant.GetOutputPort("tendon_lengths"), regulators.GetInputPort("muscle_lengths")
+    )
     builder.Connect(regulators.GetOutputPort("pressures"), muscles.get_input_port(0))
     return OctArmEmulator(model, plant, muscles, surface, regulators)

@@ -151,9 +151,15 @@ class FaultSchedule:
         for item in filter(None, (x.strip() for x in text.split(","))):
             match = re.fullmatch(r"([a-z]+)@([0-9.]+)(?::([0-9.]+))?", item)
             if match is None:
-                raise ValueError(f"faults: {item!r} is not kind@start[:duration] (kinds {', '.join(FAULT_KINDS)})")
+                raise ValueError(
+                    f"faults: {item!r} is not kind@start[:duration] (kinds {', '.join(FAULT_KINDS)})"
+                )
             kind, at, duration = match.groups()
-            faults.append(Fault(kind, float(at)) if duration is None else Fault(kind, float(at), float(duration)))
+            faults.append(
+                Fault(kind, float(at))
+                if duration is None
+                else Fault(kind, float(at), float(duration))
+            )
         return faults
 
     def active(self, kind, now):
@@ -161,7 +167,11 @@ class FaultSchedule:
 
     def starting(self, kind, now):
         """The faults of ``kind`` whose start has passed and that were not returned before."""
-        due = [f for f in self.faults if f.kind == kind and f.at <= now - self.origin and f not in self._done]
+        due = [
+            f
+            for f in self.faults
+            if f.kind == kind and f.at <= now - self.origin and f not in self._done
+        ]
         self._done.update(due)
         return due
 
@@ -169,10 +179,10 @@ class FaultSchedule:
         """``frame`` as the wire delivers it now (corrupt / drop faults)."""
         if self.active("corrupt", now):
             k = self.rng.randrange(len(frame))
-            frame = frame[:k] + bytes([frame[k] ^ (1 << self.rng.randrange(8))]) + frame[k + 1:]
+            frame = frame[:k] + bytes([frame[k] ^ (1 << self.rng.randrange(8))]) + frame[k + 1 :]
         if self.active("drop", now):
             k = self.rng.randrange(len(frame))
-            frame = frame[:k] + frame[k + 1:]
+            frame = frame[:k] + frame[k + 1 :]
         return frame
 
 
@@ -242,7 +252,9 @@ class DeviceEndpoint:
         self._now = now
         self._inject(now)
         commands = []
-        stalled = self.schedule.active("stall", now)  # the device's serial side hangs; its loop runs on
+        stalled = self.schedule.active(
+            "stall", now
+        )  # the device's serial side hangs; its loop runs on
         data = b"" if stalled else self.port.read()
         if data:
             for frame in self.decoder.feed(data):
@@ -258,8 +270,16 @@ class DeviceEndpoint:
                     self.version_ok = values["version"] == PROTOCOL_VERSION
                     if not self.version_ok:
                         self.enabled = False
-                    self._send(DEVICE_INFO, now, version=PROTOCOL_VERSION, device=self.device, channels=9,
-                               loop_rate_hz=self.loop_rate_hz, watchdog_ms=int(round(1e3 * self.watchdog)), **self.info)
+                    self._send(
+                        DEVICE_INFO,
+                        now,
+                        version=PROTOCOL_VERSION,
+                        device=self.device,
+                        channels=9,
+                        loop_rate_hz=self.loop_rate_hz,
+                        watchdog_ms=int(round(1e3 * self.watchdog)),
+                        **self.info,
+                    )
                 elif message is ENABLE:
                     if not 10 <= values["watchdog_ms"] <= 1000:
                         self.bad_enable = True  # ignored: the device stays as it is
@@ -280,11 +300,15 @@ class DeviceEndpoint:
         if not self.pending_answer or self.schedule.active("stall", now):
             return
         self.pending_answer = False
-        self._send(status_message, now, echo_seq=self.echo_seq, faults=self.faults | extra_faults, **values)
+        self._send(
+            status_message, now, echo_seq=self.echo_seq, faults=self.faults | extra_faults, **values
+        )
 
     def _send(self, message, now, **values):
         self._seq = (self._seq + 1) & 0xFFFF
         self.sent += 1
-        self.port.write(self.schedule.mangle(encode_frame(message.code, self._seq, message.pack(**values)), now))
+        self.port.write(
+            self.schedule.mangle(encode_frame(message.code, self._seq, message.pack(**values)), now)
+        )
         if message is not DEVICE_INFO:
             self.bad_enable = False  # reported once

@@ -62,13 +62,27 @@ def impedance_from_frame(values, num_sections=3):
     if any(values["bound_section"][k] >= num_sections for k in range(min(values["count"], 4))):
         return None
     try:
-        bounds = [Bound(int(values["bound_section"][k]), "u" if values["bound_axis"][k] == 0 else "v",
-                        float(values["bound_limit"][k]), int(values["bound_side"][k]), float(values["bound_gain"][k]))
-                  for k in range(values["count"])]
-        return ImpedanceParams(C_e=values["C_e"], C_de=values["C_de"], C_max=values["C_max"],
-                               force_limit=values["force_limit"], force_rate_limit=values["force_rate_limit"],
-                               l_max=[float(x) for x in values["l_max"]], bounds=bounds,
-                               error_deadband=0.0, pretension=0.0)
+        bounds = [
+            Bound(
+                int(values["bound_section"][k]),
+                "u" if values["bound_axis"][k] == 0 else "v",
+                float(values["bound_limit"][k]),
+                int(values["bound_side"][k]),
+                float(values["bound_gain"][k]),
+            )
+            for k in range(values["count"])
+        ]
+        return ImpedanceParams(
+            C_e=values["C_e"],
+            C_de=values["C_de"],
+            C_max=values["C_max"],
+            force_limit=values["force_limit"],
+            force_rate_limit=values["force_rate_limit"],
+            l_max=[float(x) for x in values["l_max"]],
+            bounds=bounds,
+            error_deadband=0.0,
+            pretension=0.0,
+        )
     except (ValueError, IndexError, TypeError):
         return None
 
@@ -90,7 +104,9 @@ class _Firmware(LeafSystem):
         while not self.endpoint.enabled:
             now = self.loop.clock()
             if now - start > timeout:
-                raise TimeoutError(f"no PC enabled the device on {self.endpoint.port.path} within {timeout:g} s")
+                raise TimeoutError(
+                    f"no PC enabled the device on {self.endpoint.port.path} within {timeout:g} s"
+                )
             self.apply_commands(self.endpoint.poll(now), context)
             self.endpoint.answer(now, self.status_message, **self.status(context, now))
             time.sleep(period)
@@ -117,7 +133,14 @@ class HaptOctFirmware(_Firmware):
     (disabled, watchdog, driver fault) the motors are off: zero force at once.
     """
 
-    def __init__(self, endpoint, params=HAPTOCT, impedance=ImpedanceParams(), rate=HAPTIC_RATE, clock=time.monotonic):
+    def __init__(
+        self,
+        endpoint,
+        params=HAPTOCT,
+        impedance=ImpedanceParams(),
+        rate=HAPTIC_RATE,
+        clock=time.monotonic,
+    ):
         LeafSystem.__init__(self)
         require_positive("rate", rate)
         self.endpoint, self.params, self.rate = endpoint, params, float(rate)
@@ -125,14 +148,18 @@ class HaptOctFirmware(_Firmware):
         self._set_impedance(impedance)
         N = params.num_sections
         self.n = n = 3 * N
-        self.home_lengths = block_tendon_jacobian([params.cable_offset] * N) @ np.tile([0.0, 0.0, params.rest_length], N)
+        self.home_lengths = block_tendon_jacobian([params.cable_offset] * N) @ np.tile(
+            [0.0, 0.0, params.rest_length], N
+        )
         self._lengths = self.DeclareVectorInputPort("cable_lengths", n)
         self._configuration = self.DeclareVectorInputPort("configuration", n)
         self.forces_state = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
         """The motor tensions [N]: the impedance's plus the commanded extra, limited."""
         self.impedance_state = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
         """The on-board impedance's own (rate-limited) forces [N]."""
-        self.memory_state = self.DeclareDiscreteState(BasicVector(np.concatenate([np.zeros(2 * n), [-1.0]])))
+        self.memory_state = self.DeclareDiscreteState(
+            BasicVector(np.concatenate([np.zeros(2 * n), [-1.0]]))
+        )
         self.command_state = self.DeclareDiscreteState(BasicVector(np.zeros(2 * n)))
         self.DeclareStateOutputPort("cable_forces", self.forces_state)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
@@ -145,7 +172,7 @@ class HaptOctFirmware(_Firmware):
         """The limit-switch bits (``protocol.limit_names``) of configuration ``q`` (3N)."""
         p, bits, eps = self.params, 0, 1e-9
         for i in range(p.num_sections):
-            u, v, s = q[3 * i: 3 * i + 3]
+            u, v, s = q[3 * i : 3 * i + 3]
             bits |= (s <= p.rest_length + eps) << (3 * i)
             bits |= (s >= p.max_length - eps) << (3 * i + 1)
             bits |= (math.hypot(u, v) >= p.max_bend - eps) << (3 * i + 2)
@@ -160,7 +187,9 @@ class HaptOctFirmware(_Firmware):
                     if discrete_state is None:
                         context.SetDiscreteState(self.command_state, received)
                     else:
-                        discrete_state.get_mutable_vector(self.command_state).SetFromVector(received)
+                        discrete_state.get_mutable_vector(self.command_state).SetFromVector(
+                            received
+                        )
                 else:
                     bad = True
             elif message is HAPTOCT_BOUNDS:
@@ -186,15 +215,21 @@ class HaptOctFirmware(_Firmware):
         else:
             own = context.get_discrete_state(self.impedance_state).CopyToVector()
             memory = context.get_discrete_state(self.memory_state).CopyToVector()
-            own, new_memory = self._display.step(own, memory, lengths, command[:n], context.get_time())
+            own, new_memory = self._display.step(
+                own, memory, lengths, command[:n], context.get_time()
+            )
             if new_memory is not None:
                 discrete_state.get_mutable_vector(self.memory_state).SetFromVector(new_memory)
             forces = np.clip(own + command[n:], 0.0, self.impedance.force_limit)
         discrete_state.get_mutable_vector(self.impedance_state).SetFromVector(own)
         discrete_state.get_mutable_vector(self.forces_state).SetFromVector(forces)
         if endpoint.pending_answer:  # a STATUS only for a poll that received a packet
-            endpoint.answer(now, HAPTOCT_STATUS, extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
-                            **self.status(context, now, forces))
+            endpoint.answer(
+                now,
+                HAPTOCT_STATUS,
+                extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
+                **self.status(context, now, forces),
+            )
 
     status_message = HAPTOCT_STATUS
 
@@ -204,9 +239,13 @@ class HaptOctFirmware(_Firmware):
         if forces is None:
             forces = context.get_discrete_state(self.forces_state).CopyToVector()
         counts = np.rint((lengths - self.home_lengths) / self.params.encoder_resolution).astype(int)
-        return dict(device_time_us=int(1e6 * now) & 0xFFFFFFFF, counts=counts.tolist(),
-                    limits=self.limit_bits(self._configuration.Eval(context)), loop_rate_hz=self.loop.measured,
-                    forces=list(forces))
+        return dict(
+            device_time_us=int(1e6 * now) & 0xFFFFFFFF,
+            counts=counts.tolist(),
+            limits=self.limit_bits(self._configuration.Eval(context)),
+            loop_rate_hz=self.loop.measured,
+            forces=list(forces),
+        )
 
 
 class OctArmRegulators(_Firmware):
@@ -228,8 +267,15 @@ class OctArmRegulators(_Firmware):
     outside [0, p_max] is ignored and flagged BAD_COMMAND.
     """
 
-    def __init__(self, endpoint, num_sections=3, muscles=MuscleParams(), time_constant=0.03, rate=500.0,
-                 clock=time.monotonic):
+    def __init__(
+        self,
+        endpoint,
+        num_sections=3,
+        muscles=MuscleParams(),
+        time_constant=0.03,
+        rate=500.0,
+        clock=time.monotonic,
+    ):
         LeafSystem.__init__(self)
         require_positive("rate", rate)
         require_positive("time_constant", time_constant)
@@ -251,12 +297,16 @@ class OctArmRegulators(_Firmware):
             if message is OCTARM_SETPOINT:
                 received = np.asarray(values["pressures"])
                 # float32 on the wire: a set point at p_max may arrive a few ulps above it.
-                if np.all(np.isfinite(received)) and np.all((received >= 0) & (received <= self._p_max)):
+                if np.all(np.isfinite(received)) and np.all(
+                    (received >= 0) & (received <= self._p_max)
+                ):
                     received = np.minimum(received, self.muscles.p_max)
                     if discrete_state is None:
                         context.SetDiscreteState(self.setpoint_state, received)
                     else:
-                        discrete_state.get_mutable_vector(self.setpoint_state).SetFromVector(received)
+                        discrete_state.get_mutable_vector(self.setpoint_state).SetFromVector(
+                            received
+                        )
                 else:
                     bad = True
         self.endpoint.bad_command = bad  # reported in this poll's answer
@@ -273,8 +323,12 @@ class OctArmRegulators(_Firmware):
         discrete_state.get_mutable_vector(self.setpoint_state).SetFromVector(setpoint)
         discrete_state.get_mutable_vector(self.pressures_state).SetFromVector(pressures)
         if endpoint.pending_answer:
-            endpoint.answer(now, OCTARM_STATUS, extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
-                            **self.status(context, now, pressures))
+            endpoint.answer(
+                now,
+                OCTARM_STATUS,
+                extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
+                **self.status(context, now, pressures),
+            )
 
     status_message = OCTARM_STATUS
 
@@ -282,5 +336,8 @@ class OctArmRegulators(_Firmware):
         """The OCTARM_STATUS fields (but faults and echo_seq) of ``context`` at wall time ``now``."""
         if pressures is None:
             pressures = context.get_discrete_state(self.pressures_state).CopyToVector()
-        return dict(device_time_us=int(1e6 * now) & 0xFFFFFFFF, pressures=list(pressures),
-                    muscle_lengths=list(self._lengths.Eval(context)))
+        return dict(
+            device_time_us=int(1e6 * now) & 0xFFFFFFFF,
+            pressures=list(pressures),
+            muscle_lengths=list(self._lengths.Eval(context)),
+        )

@@ -112,8 +112,10 @@ class FrameDecoder:
                 errors.skipped_bytes += 1
                 del buffer[:1]
                 continue
-            frames.append(Frame(buffer[2], buffer[3] | (buffer[4] << 8), bytes(buffer[HEADER_SIZE:end])))
-            del buffer[:end + CRC_SIZE]
+            frames.append(
+                Frame(buffer[2], buffer[3] | (buffer[4] << 8), bytes(buffer[HEADER_SIZE:end]))
+            )
+            del buffer[: end + CRC_SIZE]
         return frames
 
     def reset(self):

@@ -38,9 +38,15 @@ FAULT_VERSION = 0x0020
 FAULT_BAD_COMMAND = 0x0040
 """A command with non-finite or out-of-range values was ignored."""
 
-FAULT_NAMES = {FAULT_WATCHDOG: "watchdog", FAULT_DISABLED: "disabled", FAULT_DRIVER: "driver",
-               FAULT_SENSOR: "sensor", FAULT_OVERRUN: "overrun", FAULT_VERSION: "version",
-               FAULT_BAD_COMMAND: "bad_command"}
+FAULT_NAMES = {
+    FAULT_WATCHDOG: "watchdog",
+    FAULT_DISABLED: "disabled",
+    FAULT_DRIVER: "driver",
+    FAULT_SENSOR: "sensor",
+    FAULT_OVERRUN: "overrun",
+    FAULT_VERSION: "version",
+    FAULT_BAD_COMMAND: "bad_command",
+}
 SAFE_STATE_FAULTS = FAULT_WATCHDOG | FAULT_DISABLED | FAULT_DRIVER | FAULT_VERSION
 """Flags under which the device's outputs are in their safe state (HaptOct: zero motor force;
 OctArm: pressures held)."""
@@ -61,7 +67,9 @@ class Message:
     fields: tuple
 
     def __post_init__(self):
-        layout = "<" + "".join(f"{count}{code}" if count > 1 else code for _, code, count in self.fields)
+        layout = "<" + "".join(
+            f"{count}{code}" if count > 1 else code for _, code, count in self.fields
+        )
         object.__setattr__(self, "_struct", struct.Struct(layout))
 
     @property
@@ -76,7 +84,9 @@ class Message:
             value = values[name]
             if count > 1:
                 if len(value) != count:
-                    raise ValueError(f"{self.name} field '{name}' needs {count} values, got {len(value)}")
+                    raise ValueError(
+                        f"{self.name} field '{name}' needs {count} values, got {len(value)}"
+                    )
                 flat.extend(value)
             else:
                 flat.append(value)
@@ -87,16 +97,26 @@ class Message:
         flat = self._struct.unpack(payload)
         values, k = {}, 0
         for name, _, count in self.fields:
-            values[name] = flat[k] if count == 1 else flat[k: k + count]
+            values[name] = flat[k] if count == 1 else flat[k : k + count]
             k += count
         return values
 
 
 HELLO = Message(0x01, "HELLO", (("version", "B", 1),))
 """PC -> device: the PC's protocol version; the device answers with ``DEVICE_INFO``."""
-DEVICE_INFO = Message(0x02, "DEVICE_INFO", (
-    ("version", "B", 1), ("device", "B", 1), ("channels", "B", 1), ("loop_rate_hz", "H", 1),
-    ("counts_per_turn", "H", 1), ("spool_diameter_um", "I", 1), ("watchdog_ms", "H", 1)))
+DEVICE_INFO = Message(
+    0x02,
+    "DEVICE_INFO",
+    (
+        ("version", "B", 1),
+        ("device", "B", 1),
+        ("channels", "B", 1),
+        ("loop_rate_hz", "H", 1),
+        ("counts_per_turn", "H", 1),
+        ("spool_diameter_um", "I", 1),
+        ("watchdog_ms", "H", 1),
+    ),
+)
 """Device -> PC: what the device is (``DEVICE_KINDS``), its loop rate [Hz], the encoder
 geometry (HaptOct; zeros on the OctArm) and its watchdog period [ms]."""
 HEARTBEAT = Message(0x03, "HEARTBEAT", ())
@@ -104,35 +124,81 @@ HEARTBEAT = Message(0x03, "HEARTBEAT", ())
 ENABLE = Message(0x04, "ENABLE", (("enable", "B", 1), ("watchdog_ms", "H", 1)))
 """PC -> device: enable (1) or disable (0) the outputs, and the watchdog period [ms] (10-1000)."""
 
-HAPTOCT_STATUS = Message(0x10, "HAPTOCT_STATUS", (
-    ("device_time_us", "I", 1), ("counts", "i", CHANNELS), ("limits", "H", 1), ("loop_rate_hz", "H", 1),
-    ("faults", "H", 1), ("echo_seq", "H", 1), ("forces", "f", CHANNELS)))
+HAPTOCT_STATUS = Message(
+    0x10,
+    "HAPTOCT_STATUS",
+    (
+        ("device_time_us", "I", 1),
+        ("counts", "i", CHANNELS),
+        ("limits", "H", 1),
+        ("loop_rate_hz", "H", 1),
+        ("faults", "H", 1),
+        ("echo_seq", "H", 1),
+        ("forces", "f", CHANNELS),
+    ),
+)
 """HaptOct -> PC, in answer to every valid packet: the device clock [us, wraps], encoder counts
 from the homed rest position, limit-switch bits (``limit_names``), the on-board loop rate
 measured over the last second [Hz], fault flags, the SEQ of the packet answered, and the cable
 tensions the motors display [N]."""
-HAPTOCT_COMMAND = Message(0x20, "HAPTOCT_COMMAND", (("slave_error", "f", CHANNELS), ("cable_forces", "f", CHANNELS)))
+HAPTOCT_COMMAND = Message(
+    0x20, "HAPTOCT_COMMAND", (("slave_error", "f", CHANNELS), ("cable_forces", "f", CHANNELS))
+)
 """PC -> HaptOct: the slave error per cable [m of master cable length] for the on-board
 impedance (eq. 2.4-2.5) and extra cable forces [N] added to it (wave and model-mediated
 channels; zeros for the direct channel)."""
 MAX_BOUNDS = 4
-HAPTOCT_BOUNDS = Message(0x21, "HAPTOCT_BOUNDS", (
-    ("C_e", "f", 1), ("C_de", "f", 1), ("C_max", "f", 1), ("force_limit", "f", 1), ("force_rate_limit", "f", 1),
-    ("l_max", "f", 3), ("count", "B", 1), ("bound_section", "B", MAX_BOUNDS), ("bound_axis", "B", MAX_BOUNDS),
-    ("bound_side", "b", MAX_BOUNDS), ("bound_limit", "f", MAX_BOUNDS), ("bound_gain", "f", MAX_BOUNDS)))
+HAPTOCT_BOUNDS = Message(
+    0x21,
+    "HAPTOCT_BOUNDS",
+    (
+        ("C_e", "f", 1),
+        ("C_de", "f", 1),
+        ("C_max", "f", 1),
+        ("force_limit", "f", 1),
+        ("force_rate_limit", "f", 1),
+        ("l_max", "f", 3),
+        ("count", "B", 1),
+        ("bound_section", "B", MAX_BOUNDS),
+        ("bound_axis", "B", MAX_BOUNDS),
+        ("bound_side", "b", MAX_BOUNDS),
+        ("bound_limit", "f", MAX_BOUNDS),
+        ("bound_gain", "f", MAX_BOUNDS),
+    ),
+)
 """PC -> HaptOct: the on-board impedance's gains (``ImpedanceParams``) and up to ``MAX_BOUNDS``
 virtual bounds (section, axis 0 = u / 1 = v, side +-1, limit [rad], gain [N/rad])."""
 
-OCTARM_STATUS = Message(0x30, "OCTARM_STATUS", (
-    ("device_time_us", "I", 1), ("pressures", "f", CHANNELS), ("muscle_lengths", "f", CHANNELS),
-    ("faults", "H", 1), ("echo_seq", "H", 1)))
+OCTARM_STATUS = Message(
+    0x30,
+    "OCTARM_STATUS",
+    (
+        ("device_time_us", "I", 1),
+        ("pressures", "f", CHANNELS),
+        ("muscle_lengths", "f", CHANNELS),
+        ("faults", "H", 1),
+        ("echo_seq", "H", 1),
+    ),
+)
 """OctArm regulators -> PC, in answer to every valid packet: device clock [us], measured muscle
 pressures [Pa], muscle lengths from the string encoders [m], fault flags, SEQ answered."""
 OCTARM_SETPOINT = Message(0x40, "OCTARM_SETPOINT", (("pressures", "f", CHANNELS),))
 """PC -> OctArm regulators: pressure set points [Pa] (0 to the regulators' maximum)."""
 
-MESSAGES = {m.code: m for m in (HELLO, DEVICE_INFO, HEARTBEAT, ENABLE, HAPTOCT_STATUS, HAPTOCT_COMMAND,
-                                HAPTOCT_BOUNDS, OCTARM_STATUS, OCTARM_SETPOINT)}
+MESSAGES = {
+    m.code: m
+    for m in (
+        HELLO,
+        DEVICE_INFO,
+        HEARTBEAT,
+        ENABLE,
+        HAPTOCT_STATUS,
+        HAPTOCT_COMMAND,
+        HAPTOCT_BOUNDS,
+        OCTARM_STATUS,
+        OCTARM_SETPOINT,
+    )
+}
 
 
 class ProtocolError(ValueError):
@@ -145,11 +211,17 @@ def decode(frame):
     if message is None:
         raise ProtocolError(f"unknown message type 0x{frame.kind:02x}")
     if len(frame.payload) != message.size:
-        raise ProtocolError(f"{message.name} payload of {len(frame.payload)} bytes, expected {message.size}")
+        raise ProtocolError(
+            f"{message.name} payload of {len(frame.payload)} bytes, expected {message.size}"
+        )
     return message, message.unpack(frame.payload)
 
 
 def limit_names(num_sections=3):
     """Names of the HaptOct's limit-switch bits: bit 3i section i at its rest length, 3i + 1 at
     its maximum length, 3i + 2 at its bend stop."""
-    return [f"section{i}_{stop}" for i in range(num_sections) for stop in ("rest", "max_length", "max_bend")]
+    return [
+        f"section{i}_{stop}"
+        for i in range(num_sections)
+        for stop in ("rest", "max_length", "max_bend")
+    ]

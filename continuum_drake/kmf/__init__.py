@@ -25,7 +25,23 @@ from continuum_drake.kmf.loop import (
     set_regulators_at_rest,
 )
 
-__all__ = ["CAMERAS", "MAPPINGS", "REGULATOR_TIME_CONSTANT", "IntegratorParams", "KmfConfig", "KmfController",
-           "KmfController_", "KmfMemory", "KmfParams", "KmfState", "MakeKmfDiagram", "PrimitiveIntegrator",
-           "PrimitiveIntegrator_", "kmf_model", "mapping_matrix", "primitive_scale", "saturate_pressures",
-           "set_regulators_at_rest"]
+__all__ = [
+    "CAMERAS",
+    "MAPPINGS",
+    "REGULATOR_TIME_CONSTANT",
+    "IntegratorParams",
+    "KmfConfig",
+    "KmfController",
+    "KmfController_",
+    "KmfMemory",
+    "KmfParams",
+    "KmfState",
+    "MakeKmfDiagram",
+    "PrimitiveIntegrator",
+    "PrimitiveIntegrator_",
+    "kmf_model",
+    "mapping_matrix",
+    "primitive_scale",
+    "saturate_pressures",
+    "set_regulators_at_rest",
+]

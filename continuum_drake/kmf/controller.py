@@ -144,14 +144,16 @@ class KmfMemory:
             raise ValueError("the memory is empty: explore first")
         distances, index = self._neighbours(position, k)
         trust = self._trust[index]
-        w = trust * np.exp(-(distances / self.weight_scale) ** 2) + 1e-12
+        w = trust * np.exp(-((distances / self.weight_scale) ** 2)) + 1e-12
         A2 = np.vstack([np.ones(len(index)), self._displacements[index].T]) * w
         b2 = np.concatenate([[1.0], desired])
         x, *_ = np.linalg.lstsq(A2, b2, rcond=None)
         primitive = (self._primitives[index].T * w) @ x
         if not np.all(np.isfinite(primitive)):  # cannot happen for in-range data; never return NaN
-            raise ValueError(f"predict: no finite primitive moves the tip by desired_displacement={desired} "
-                             f"from position={position} with this memory")
+            raise ValueError(
+                f"predict: no finite primitive moves the tip by desired_displacement={desired} "
+                f"from position={position} with this memory"
+            )
         return primitive
 
     def forget_mispredicting(self, position, k, factor=0.5):
@@ -221,8 +223,18 @@ class IntegratorParams:
     def __post_init__(self):
         require_fields(self)
         require_nonnegative("p_min", self.p_min)
-        require("p_start", self.p_start, lambda x: x > self.p_min, f"a finite number > p_min ({self.p_min}) [Pa]")
-        require("p_max", self.p_max, lambda x: x > self.p_start, f"a finite number > p_start ({self.p_start}) [Pa]")
+        require(
+            "p_start",
+            self.p_start,
+            lambda x: x > self.p_min,
+            f"a finite number > p_min ({self.p_min}) [Pa]",
+        )
+        require(
+            "p_max",
+            self.p_max,
+            lambda x: x > self.p_start,
+            f"a finite number > p_start ({self.p_start}) [Pa]",
+        )
         require_positive("max_pair_difference", self.max_pair_difference)
 
 
@@ -261,7 +273,9 @@ def PrimitiveIntegrator_(T):
         (Drake clones a double system through AutoDiffXd and back).
         """
 
-        def _construct(self, sections, mapping, params=IntegratorParams(), rate=100.0, converter=None):
+        def _construct(
+            self, sections, mapping, params=IntegratorParams(), rate=100.0, converter=None
+        ):
             LeafSystem_[T].__init__(self, converter)
             require_positive("rate", rate)
             self.sections, self.mapping, self.rate = list(sections), mapping, float(rate)
@@ -273,19 +287,27 @@ def PrimitiveIntegrator_(T):
             # Eq. 4.21-4.23 is the tendon Jacobian applied to (tau_u, tau_v, tau_s).
             self._rate_map = block_tendon_jacobian([sec.d for sec in sections]) @ self.M
             self._primitive = self.DeclareVectorInputPort("primitive", self.M.shape[1])
-            self.pressures_state = self.DeclareDiscreteState(BasicVector_[T](np.full(3 * N, params.p_start)))
+            self.pressures_state = self.DeclareDiscreteState(
+                BasicVector_[T](np.full(3 * N, params.p_start))
+            )
             self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
             self.DeclareStateOutputPort("pressures", self.pressures_state)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.sections, other.mapping, other.params, other.rate, converter=converter)
+            Impl._construct(
+                self, other.sections, other.mapping, other.params, other.rate, converter=converter
+            )
 
         def _update(self, context, discrete_state):
             tau = self._primitive.Eval(context)
             if not all_finite(tau):
                 raise ValueError("PrimitiveIntegrator input port 'primitive' is not finite")
-            p = context.get_discrete_state(self.pressures_state).CopyToVector() + self.dt * (self._rate_map @ tau)
-            discrete_state.get_mutable_vector(self.pressures_state).SetFromVector(saturate_pressures(p, self.params))
+            p = context.get_discrete_state(self.pressures_state).CopyToVector() + self.dt * (
+                self._rate_map @ tau
+            )
+            discrete_state.get_mutable_vector(self.pressures_state).SetFromVector(
+                saturate_pressures(p, self.params)
+            )
 
     return Impl
 
@@ -323,8 +345,14 @@ class KmfParams:
 
     def __post_init__(self):
         require_fields(self)
-        for name in ("primitive_duration", "step", "reach_radius", "explore_magnitude", "max_primitive",
-                     "mispredict_threshold"):
+        for name in (
+            "primitive_duration",
+            "step",
+            "reach_radius",
+            "explore_magnitude",
+            "max_primitive",
+            "mispredict_threshold",
+        ):
             require_positive(name, getattr(self, name))
         require_int("k", self.k, 1)
         require_int("explore_primitives", self.explore_primitives, 0)
@@ -404,24 +432,44 @@ def KmfController_(T):
             self.params = params
             # Per-component size of a primitive (bending components need 1/d more pressure rate
             # than extension ones for a comparable motion, eq. 4.21-4.23).
-            self.scale = np.ones(int(num_primitives)) if scale is None else np.asarray(scale, dtype=float)
+            self.scale = (
+                np.ones(int(num_primitives)) if scale is None else np.asarray(scale, dtype=float)
+            )
             self.goals = np.asarray(goals, dtype=float)
             if self.goals.ndim != 2 or self.goals.shape[1] != 3:
                 raise ValueError("goals must be a (G, 3) array [m]")
             self.n = int(num_primitives)
             self._tip = self.DeclareVectorInputPort("tip_position", 3)
             self._rest = _frozen(np.zeros(self.n))
-            self.state_index = self.DeclareAbstractState(AbstractValue.Make(KmfState(
-                primitive=self._rest, start=None, predicted=None, goal=0,
-                explore_left=params.explore_primitives, pause_until=0.0, memory=KmfMemory(self.n),
-                rng_state=np.random.default_rng(params.seed).bit_generator.state)))
-            self.DeclarePeriodicUnrestrictedUpdateEvent(params.primitive_duration, 0.0, self._update)
+            self.state_index = self.DeclareAbstractState(
+                AbstractValue.Make(
+                    KmfState(
+                        primitive=self._rest,
+                        start=None,
+                        predicted=None,
+                        goal=0,
+                        explore_left=params.explore_primitives,
+                        pause_until=0.0,
+                        memory=KmfMemory(self.n),
+                        rng_state=np.random.default_rng(params.seed).bit_generator.state,
+                    )
+                )
+            )
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                params.primitive_duration, 0.0, self._update
+            )
             state_only = {self.abstract_state_ticket(self.state_index)}
-            self.DeclareVectorOutputPort("primitive", self.n, self._calc_primitive, prerequisites_of_calc=state_only)
-            self.DeclareVectorOutputPort("goal_index", 1, self._calc_goal, prerequisites_of_calc=state_only)
+            self.DeclareVectorOutputPort(
+                "primitive", self.n, self._calc_primitive, prerequisites_of_calc=state_only
+            )
+            self.DeclareVectorOutputPort(
+                "goal_index", 1, self._calc_goal, prerequisites_of_calc=state_only
+            )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.n, other.goals, other.params, other.scale, converter=converter)
+            Impl._construct(
+                self, other.n, other.goals, other.params, other.scale, converter=converter
+            )
 
         # ---------------------------------------------------------------- state accessors
         def state(self, context):
@@ -467,10 +515,20 @@ def KmfController_(T):
                 displacement = tip - s.start
                 memory = memory.copy()
                 memory.add(s.start, s.primitive, displacement)
-                if s.predicted is not None and np.linalg.norm(displacement - s.predicted) > p.mispredict_threshold:
+                if (
+                    s.predicted is not None
+                    and np.linalg.norm(displacement - s.predicted) > p.mispredict_threshold
+                ):
                     memory.forget_mispredicting(s.start, p.k)
                     explore_left += 1  # prediction failed here: explore locally again
-            s = replace(s, primitive=self._rest, start=None, predicted=None, memory=memory, explore_left=explore_left)
+            s = replace(
+                s,
+                primitive=self._rest,
+                start=None,
+                predicted=None,
+                memory=memory,
+                explore_left=explore_left,
+            )
             mutable = state.get_mutable_abstract_state(self.state_index)
             if not seen or s.goal >= len(self.goals) or t < s.pause_until:
                 mutable.set_value(s)
@@ -478,7 +536,9 @@ def KmfController_(T):
             to_goal = self.goals[s.goal] - tip
             distance = np.linalg.norm(to_goal)
             if distance <= p.reach_radius and s.explore_left == 0:
-                mutable.set_value(replace(s, goal=s.goal + 1, pause_until=t + p.settle_time + p.next_goal_pause))
+                mutable.set_value(
+                    replace(s, goal=s.goal + 1, pause_until=t + p.settle_time + p.next_goal_pause)
+                )
                 return
             explored = s.explore_left > 0 or len(memory) < self.n + 1
             rng_state, explorations, predicted = s.rng_state, s.explorations, None
@@ -490,11 +550,21 @@ def KmfController_(T):
                 desired = to_goal if distance <= p.step else to_goal * (p.step / distance)
                 primitive = memory.predict(tip, desired, p.k)
                 predicted = _frozen(desired)
-            primitive = _frozen(np.clip(primitive, -p.max_primitive * self.scale, p.max_primitive * self.scale))
-            mutable.set_value(replace(
-                s, primitive=primitive, start=tip, predicted=predicted, explore_left=explore_left,
-                rng_state=rng_state, explorations=explorations,
-                log=s.log + ((t, tip, s.goal, primitive, explored),)))
+            primitive = _frozen(
+                np.clip(primitive, -p.max_primitive * self.scale, p.max_primitive * self.scale)
+            )
+            mutable.set_value(
+                replace(
+                    s,
+                    primitive=primitive,
+                    start=tip,
+                    predicted=predicted,
+                    explore_left=explore_left,
+                    rng_state=rng_state,
+                    explorations=explorations,
+                    log=s.log + ((t, tip, s.goal, primitive, explored),),
+                )
+            )
 
     return Impl
 

@@ -26,8 +26,8 @@ from continuum_drake.kmf.controller import (
 )
 from continuum_drake.params import HANGING, OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
-from continuum_drake.robot import RobotConfig
 from continuum_drake.perception import KMF_CAMERA, IdealCamera, add_rendered_camera
+from continuum_drake.robot import RobotConfig
 from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation
 from continuum_drake.validation import (
     require_choice,
@@ -42,7 +42,6 @@ REGULATOR_TIME_CONSTANT = 0.1
 """First-order lag of the pressure regulators [s] (chosen)."""
 
 CAMERAS = ("rendered", "ideal")
-
 
 
 def kmf_model(robot: Optional[RobotConfig] = None) -> PccModel:
@@ -97,7 +96,9 @@ class KmfConfig:
         require_instance("params", self.params, KmfParams)
         require_instance("simulator_config", self.simulator_config, SimulatorConfig)
         require_instance("robot", self.robot, RobotConfig)
-        mapping_matrix(self.mapping, len(self.robot.sections()))  # the mapping fits the robot's sections
+        mapping_matrix(
+            self.mapping, len(self.robot.sections())
+        )  # the mapping fits the robot's sections
 
 
 def MakeKmfDiagram(config: KmfConfig) -> Diagram:
@@ -114,21 +115,41 @@ def MakeKmfDiagram(config: KmfConfig) -> Diagram:
     n = 3 * model.num_sections
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.time_step))
-    integrator = builder.AddNamedSystem("primitive_integrator", PrimitiveIntegrator(
-        sections, config.mapping, IntegratorParams(p_max=muscles.p_max, p_start=muscles.p_rest)))
-    regulators = builder.AddNamedSystem("regulators", FirstOrderLowPassFilter(REGULATOR_TIME_CONSTANT, n))
-    saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, muscles))
+    integrator = builder.AddNamedSystem(
+        "primitive_integrator",
+        PrimitiveIntegrator(
+            sections, config.mapping, IntegratorParams(p_max=muscles.p_max, p_start=muscles.p_rest)
+        ),
+    )
+    regulators = builder.AddNamedSystem(
+        "regulators", FirstOrderLowPassFilter(REGULATOR_TIME_CONSTANT, n)
+    )
+    saturation = builder.AddNamedSystem(
+        "pressure_saturation", make_pressure_saturation(model, muscles)
+    )
     actuation = builder.AddNamedSystem("muscles", make_muscle_actuation(model, muscles))
     if config.camera == "ideal":
-        camera = builder.AddNamedSystem("camera", IdealCamera(KMF_CAMERA, noise=config.camera_noise,
-                                                              seed=config.params.seed))
+        camera = builder.AddNamedSystem(
+            "camera", IdealCamera(KMF_CAMERA, noise=config.camera_noise, seed=config.params.seed)
+        )
         builder.Connect(plant.GetOutputPort("tip_position"), camera.GetInputPort("tip_position"))
     else:
-        camera = add_rendered_camera(builder, model, plant.GetOutputPort("state"), noise=config.camera_noise,
-                                     seed=config.params.seed)
-    controller = builder.AddNamedSystem("kmf", KmfController(
-        mapping_matrix(config.mapping, len(sections)).shape[1], np.asarray(config.goals, dtype=float), config.params,
-        scale=primitive_scale(config.mapping, sections)))
+        camera = add_rendered_camera(
+            builder,
+            model,
+            plant.GetOutputPort("state"),
+            noise=config.camera_noise,
+            seed=config.params.seed,
+        )
+    controller = builder.AddNamedSystem(
+        "kmf",
+        KmfController(
+            mapping_matrix(config.mapping, len(sections)).shape[1],
+            np.asarray(config.goals, dtype=float),
+            config.params,
+            scale=primitive_scale(config.mapping, sections),
+        ),
+    )
     builder.Connect(controller.GetOutputPort("primitive"), integrator.GetInputPort("primitive"))
     builder.Connect(integrator.GetOutputPort("pressures"), regulators.get_input_port(0))
     if config.leak:
@@ -143,7 +164,9 @@ def MakeKmfDiagram(config: KmfConfig) -> Diagram:
         builder.Connect(regulators.get_output_port(0), saturation.get_input_port(0))
     builder.Connect(saturation.get_output_port(0), actuation.get_input_port(0))
     builder.Connect(actuation.get_output_port(0), plant.GetInputPort("tau"))
-    builder.Connect(camera.GetOutputPort("measured_position"), controller.GetInputPort("tip_position"))
+    builder.Connect(
+        camera.GetOutputPort("measured_position"), controller.GetInputPort("tip_position")
+    )
     builder.ExportOutput(camera.GetOutputPort("measured_position"), "tip_position")
     builder.ExportOutput(controller.GetOutputPort("goal_index"), "goal_index")
     builder.ExportOutput(controller.GetOutputPort("primitive"), "primitive")
@@ -158,5 +181,7 @@ def set_regulators_at_rest(diagram: Diagram, context: Context) -> None:
     """Start the pressure regulators of a ``MakeKmfDiagram`` (in ``diagram``'s ``context``) at
     the muscles' rest pressure, as the integrator's initial output."""
     regulators = diagram.GetSubsystemByName("regulators")
-    regulators.set_initial_output_value(regulators.GetMyMutableContextFromRoot(context),
-                                        np.full(regulators.get_input_port(0).size(), MuscleParams().p_rest))
+    regulators.set_initial_output_value(
+        regulators.GetMyMutableContextFromRoot(context),
+        np.full(regulators.get_input_port(0).size(), MuscleParams().p_rest),
+    )

@@ -42,7 +42,12 @@ class LinkParams:
     def __post_init__(self):
         # Numbers are Python or numpy reals (np.float32 too), never bools or strings.
         for name, value, ok, accepted in (
-            ("rate", self.rate, lambda x: x > 0 and math.isfinite(1.0 / x), "a finite number > 0 [Hz]"),
+            (
+                "rate",
+                self.rate,
+                lambda x: x > 0 and math.isfinite(1.0 / x),
+                "a finite number > 0 [Hz]",
+            ),
             ("delay", self.delay, lambda x: x >= 0, "a finite number >= 0 [s]"),
             ("jitter", self.jitter, lambda x: x >= 0, "a finite number >= 0 [s]"),
             ("loss", self.loss, lambda x: 0 <= x < 1, "a probability in [0, 1)"),
@@ -51,12 +56,18 @@ class LinkParams:
         require_int("seed", self.seed, 0)
         require_fields(self, skip=("outages",))
         if isinstance(self.outages, (str, bytes, dict)) or not hasattr(self.outages, "__iter__"):
-            raise ValueError(f"outages must be a list of (start, end) pairs [s], got {self.outages!r:.100}")
+            raise ValueError(
+                f"outages must be a list of (start, end) pairs [s], got {self.outages!r:.100}"
+            )
         for i, window in enumerate(self.outages):
-            start, end = require_vector(f"outages[{i}]", window, 2, accepted="(start, end) finite times [s]")
+            start, end = require_vector(
+                f"outages[{i}]", window, 2, accepted="(start, end) finite times [s]"
+            )
             if not start < end:
-                raise ValueError(f"outages must be (start, end) pairs with start < end, got outages[{i}] = "
-                                 f"{window!r}")
+                raise ValueError(
+                    f"outages must be (start, end) pairs with start < end, got outages[{i}] = "
+                    f"{window!r}"
+                )
 
     @property
     def period(self) -> float:
@@ -74,9 +85,11 @@ class LinkParams:
         or less would trip the watchdog between packets that arrive on time."""
         require(f"{owner}.watchdog_margin", margin, lambda x: x > 0, "a finite number > 0 [s]")
         if not margin > self.period:
-            raise ValueError(f"{owner}.watchdog_margin ({margin:g} s) must exceed the link's packet period "
-                             f"({self.period:g} s at rate {self.rate:g} Hz): the watchdog would trip between packets "
-                             "that arrive on time")
+            raise ValueError(
+                f"{owner}.watchdog_margin ({margin:g} s) must exceed the link's packet period "
+                f"({self.period:g} s at rate {self.rate:g} Hz): the watchdog would trip between packets "
+                "that arrive on time"
+            )
 
 
 def packet_fate(params, index):
@@ -127,18 +140,29 @@ def NetworkLink_(T):
                 raise ValueError("params must be a LinkParams")
             self.size = int(size)
             self.params = params
-            self.initial = np.zeros(self.size) if initial is None else np.asarray(initial, dtype=float)
+            self.initial = (
+                np.zeros(self.size) if initial is None else np.asarray(initial, dtype=float)
+            )
             if self.initial.shape != (self.size,) or not np.all(np.isfinite(self.initial)):
                 raise ValueError(f"initial must be a finite vector of size {size}")
             self._input = self.DeclareVectorInputPort("input", self.size)
             self.queue_state = self.DeclareAbstractState(
-                AbstractValue.Make(_LinkQueue(held=(-math.inf, -math.inf, self.initial))))
+                AbstractValue.Make(_LinkQueue(held=(-math.inf, -math.inf, self.initial)))
+            )
             """Abstract-state group: the packet held and the packets in flight."""
             self.DeclarePeriodicUnrestrictedUpdateEvent(params.period, 0.0, self._sample)
-            self.DeclareVectorOutputPort("output", self.size, self._calc_output,
-                                         prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
-            self.DeclareVectorOutputPort("age", 1, self._calc_age,
-                                         prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+            self.DeclareVectorOutputPort(
+                "output",
+                self.size,
+                self._calc_output,
+                prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()},
+            )
+            self.DeclareVectorOutputPort(
+                "age",
+                1,
+                self._calc_age,
+                prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()},
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.size, other.params, other.initial, converter=converter)
@@ -166,13 +190,21 @@ def NetworkLink_(T):
             if not lost:
                 value = np.array(self._input.Eval(context))
                 if not all_finite(value):
-                    raise ValueError(f"NetworkLink input port 'input' is not finite at t = {t}: {values(value)}")
+                    raise ValueError(
+                        f"NetworkLink input port 'input' is not finite at t = {t}: {values(value)}"
+                    )
                 in_flight.append((t + self.params.delay + jitter, t, value))
-            state.get_mutable_abstract_state(self.queue_state).set_value(_LinkQueue(held=held, in_flight=in_flight))
+            state.get_mutable_abstract_state(self.queue_state).set_value(
+                _LinkQueue(held=held, in_flight=in_flight)
+            )
 
         def _calc_output(self, context, output):
-            output.SetFromVector(self._newest(context.get_abstract_state(self.queue_state).get_value(),
-                                              numeric_value(context.get_time()))[2])
+            output.SetFromVector(
+                self._newest(
+                    context.get_abstract_state(self.queue_state).get_value(),
+                    numeric_value(context.get_time()),
+                )[2]
+            )
 
         def _calc_age(self, context, output):
             t = numeric_value(context.get_time())

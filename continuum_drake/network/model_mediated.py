@@ -21,9 +21,23 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, sqrt, values
 from continuum_drake.kinematics import tendon_jacobian
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT
-from continuum_drake.validation import require, require_fields, require_int, require_nonnegative, require_positive
+from continuum_drake.validation import (
+    require,
+    require_fields,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
 
-MODEL_FIELDS = ("valid", "normal_u", "normal_v", "offset", "stiffness", "offset_sigma", "stiffness_sigma")
+MODEL_FIELDS = (
+    "valid",
+    "normal_u",
+    "normal_v",
+    "offset",
+    "stiffness",
+    "offset_sigma",
+    "stiffness_sigma",
+)
 """The environment model as a vector: ``valid`` (1: a model, 0: no contact model), the unit
 normal (U, V), the offset c [rad], the stiffness K [N m/rad] and the standard deviations of c and
 K."""
@@ -64,7 +78,12 @@ class EstimatorParams:
         require_positive("period", self.period)
         require_positive("force_threshold", self.force_threshold)
         require("forgetting", self.forgetting, lambda x: 0 < x <= 1, "a number in (0, 1]")
-        require("episode_forgetting", self.episode_forgetting, lambda x: 0 <= x < 1, "a number in [0, 1)")
+        require(
+            "episode_forgetting",
+            self.episode_forgetting,
+            lambda x: 0 <= x < 1,
+            "a number in [0, 1)",
+        )
         require_int("min_samples", self.min_samples, 1)
         require_positive("onset_sigma_floor", self.onset_sigma_floor)
         require_positive("stale_time", self.stale_time)
@@ -104,7 +123,12 @@ class RendererParams:
     def __post_init__(self):
         require_fields(self)
         require_int("section", self.section, 0)
-        require("passivity_fraction", self.passivity_fraction, lambda x: 0 < x <= 1, "a number in (0, 1]")
+        require(
+            "passivity_fraction",
+            self.passivity_fraction,
+            lambda x: 0 < x <= 1,
+            "a number in (0, 1]",
+        )
         for name in ("blend_time", "offset_rate", "force_limit"):
             require_positive(name, getattr(self, name))
         require("force_step", self.force_step, lambda x: 0 < x <= 1, "a fraction in (0, 1]")
@@ -175,7 +199,9 @@ def EnvironmentEstimator_(T):
             if not isinstance(params, EstimatorParams):
                 raise ValueError("params must be an EstimatorParams")
             if params.section >= model.num_sections:
-                raise ValueError(f"section {params.section} out of range (the model has {model.num_sections})")
+                raise ValueError(
+                    f"section {params.section} out of range (the model has {model.num_sections})"
+                )
             self.model, self.params = model, params
             n = model.segments_per_section
             joints = list(range(params.section * n, (params.section + 1) * n))
@@ -183,15 +209,28 @@ def EnvironmentEstimator_(T):
             self._k = 3 * params.section
             self._command = self.DeclareVectorInputPort("command", 3 * model.num_sections)
             self._forces = self.DeclareVectorInputPort("contact_forces", model.nq)
-            self.fit_state = self.DeclareDiscreteState(BasicVector_[T](np.zeros(len(self.FIT_FIELDS))))
+            self.fit_state = self.DeclareDiscreteState(
+                BasicVector_[T](np.zeros(len(self.FIT_FIELDS)))
+            )
             """Discrete-state group of the fit (``FIT_FIELDS``)."""
             self.model_state = self.DeclareDiscreteState(BasicVector_[T](np.zeros(MODEL_SIZE)))
             """Discrete-state group of the ``model`` output (``MODEL_FIELDS``)."""
             self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
             self.DeclareStateOutputPort("model", self.model_state)
 
-        FIT_FIELDS = ("normal_sum_u", "normal_sum_v", "onset_weight", "onset_mean", "onset_square", "slope_num",
-                      "slope_den", "residual_square", "samples", "in_contact", "stale_since")
+        FIT_FIELDS = (
+            "normal_sum_u",
+            "normal_sum_v",
+            "onset_weight",
+            "onset_mean",
+            "onset_square",
+            "slope_num",
+            "slope_den",
+            "residual_square",
+            "samples",
+            "in_contact",
+            "stale_since",
+        )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.model, other.params, converter=converter)
@@ -201,12 +240,15 @@ def EnvironmentEstimator_(T):
             tau = self._forces.Eval(context)
             for name, value in (("command", command), ("contact_forces", tau)):
                 if not all_finite(value):
-                    raise ValueError(f"EnvironmentEstimator input port '{name}' is not finite at t = "
-                                     f"{values(context.get_time())}")
+                    raise ValueError(
+                        f"EnvironmentEstimator input port '{name}' is not finite at t = "
+                        f"{values(context.get_time())}"
+                    )
             U, V = command[self._k], command[self._k + 1]
             fu, fv = sum(tau[self._u]) / len(self._u), sum(tau[self._v]) / len(self._v)
-            su, sv, w, mean, square, num, den, res2, samples, in_contact, stale = \
+            su, sv, w, mean, square, num, den, res2, samples, in_contact, stale = (
                 context.get_discrete_state(self.fit_state).CopyToVector()
+            )
             m = context.get_discrete_state(self.model_state).CopyToVector()
             p, t = self.params, context.get_time()
             magnitude = sqrt(fu * fu + fv * fv)
@@ -219,17 +261,24 @@ def EnvironmentEstimator_(T):
                     keep = p.episode_forgetting if values(w) > 0 else 0.0
                     w, mean, square = keep * w + 1.0, keep * w * mean + z, keep * w * square + z * z
                     mean, square = mean / w, square / w
-                elif values(z) < values(mean):  # pushed nearer during contact: the obstacle came closer
+                elif values(z) < values(
+                    mean
+                ):  # pushed nearer during contact: the obstacle came closer
                     mean, square = z, square - values(mean) ** 2 + z * z
                 depth = z - mean
                 if values(depth) > 0:
                     num, den = lam * num + magnitude * depth, lam * den + depth * depth
                 K = num / den if values(den) > 1e-12 else 0.0 * num
-                res2 = lam * res2 + (1 - lam) * (magnitude - K * (depth if values(depth) > 0 else 0.0)) ** 2
+                res2 = (
+                    lam * res2
+                    + (1 - lam) * (magnitude - K * (depth if values(depth) > 0 else 0.0)) ** 2
+                )
                 samples, in_contact, stale = samples + 1, 1.0 + 0.0 * samples, -1.0 + 0.0 * stale
                 if values(samples) >= p.min_samples and values(K) > 0:
                     spread = square - mean * mean
-                    sigma_c = sqrt((spread if values(spread) > 0 else 0.0 * spread) + p.onset_sigma_floor ** 2)
+                    sigma_c = sqrt(
+                        (spread if values(spread) > 0 else 0.0 * spread) + p.onset_sigma_floor**2
+                    )
                     sigma_K = sqrt(res2 / den)
                     m = np.array([1.0 + 0.0 * K, nu, nv, mean, K, sigma_c, sigma_K])
             else:
@@ -241,10 +290,13 @@ def EnvironmentEstimator_(T):
                     elif values(stale) < 0:
                         stale = t + 0.0 * stale
                     elif values(t - stale) >= p.stale_time:  # the obstacle has gone: start again
-                        su, sv, w, mean, square, num, den, res2, samples, stale = (0.0 * su,) * 9 + (-1.0 + 0.0 * stale,)
+                        su, sv, w, mean, square, num, den, res2, samples, stale = (
+                            0.0 * su,
+                        ) * 9 + (-1.0 + 0.0 * stale,)
                         m = np.concatenate([[0.0 * m[0]], m[1:]])
             discrete_state.get_mutable_vector(self.fit_state).SetFromVector(
-                np.array([su, sv, w, mean, square, num, den, res2, samples, in_contact, stale]))
+                np.array([su, sv, w, mean, square, num, den, res2, samples, in_contact, stale])
+            )
             discrete_state.get_mutable_vector(self.model_state).SetFromVector(m)
 
     return Impl
@@ -288,16 +340,29 @@ def ModelRenderer_(T):
         is ``passivity_fraction`` of ``passive_bound_gain(device, dynamics, rate)``. ``rendered_model`` (4): [alpha, n_u, n_v, c].
         """
 
-        def _construct(self, params=RendererParams(), device=HAPTOCT, rate=HAPTIC_RATE, gain=None, dynamics=None,
-                       converter=None):
+        def _construct(
+            self,
+            params=RendererParams(),
+            device=HAPTOCT,
+            rate=HAPTIC_RATE,
+            gain=None,
+            dynamics=None,
+            converter=None,
+        ):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(params, RendererParams):
                 raise ValueError("params must be a RendererParams")
             if params.section >= device.num_sections:
-                raise ValueError(f"section {params.section} out of range (the device has {device.num_sections})")
+                raise ValueError(
+                    f"section {params.section} out of range (the device has {device.num_sections})"
+                )
             require_positive("rate", rate)
             self.params, self.device, self.rate, self.dynamics = params, device, rate, dynamics
-            self.gain = passive_bound_gain(device, dynamics, rate) * params.passivity_fraction if gain is None else gain
+            self.gain = (
+                passive_bound_gain(device, dynamics, rate) * params.passivity_fraction
+                if gain is None
+                else gain
+            )
             require_positive("gain", self.gain)
             self.d = device.cable_offset
             J = tendon_jacobian(self.d)
@@ -310,30 +375,48 @@ def ModelRenderer_(T):
             self._slave = self.DeclareVectorInputPort("slave_error", 2)
             self.forces_state = self.DeclareDiscreteState(BasicVector_[T](np.zeros(self.n)))
             """Discrete-state group of the rendered cable forces [N] (3N)."""
-            self.rendered_state = self.DeclareDiscreteState(BasicVector_[T](np.array([0.0, 1.0, 0.0, 0.0])))
+            self.rendered_state = self.DeclareDiscreteState(
+                BasicVector_[T](np.array([0.0, 1.0, 0.0, 0.0]))
+            )
             """Discrete-state group of the rendered model: [alpha, n_u, n_v, c]."""
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
             self.DeclareStateOutputPort("cable_forces", self.forces_state)
             self.DeclareStateOutputPort("rendered_model", self.rendered_state)
             # Any 1 ms window holds at most ceil(1 ms * rate) updates.
-            self._max_step = params.force_step * params.force_limit / max(1, math.ceil(1e-3 * rate - 1e-9))
+            self._max_step = (
+                params.force_step * params.force_limit / max(1, math.ceil(1e-3 * rate - 1e-9))
+            )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.device, other.rate, other.gain, other.dynamics, converter=converter)
+            Impl._construct(
+                self,
+                other.params,
+                other.device,
+                other.rate,
+                other.gain,
+                other.dynamics,
+                converter=converter,
+            )
 
         def _update(self, context, discrete_state):
             model = self._model.Eval(context)
             lengths = self._lengths.Eval(context)
             slave = self._slave.Eval(context)
-            for name, value in (("model", model), ("cable_lengths", lengths), ("slave_error", slave)):
+            for name, value in (
+                ("model", model),
+                ("cable_lengths", lengths),
+                ("slave_error", slave),
+            ):
                 if not all_finite(value):
-                    raise ValueError(f"ModelRenderer input port '{name}' is not finite at t = "
-                                     f"{values(context.get_time())}")
+                    raise ValueError(
+                        f"ModelRenderer input port '{name}' is not finite at t = "
+                        f"{values(context.get_time())}"
+                    )
             p, h = self.params, 1.0 / self.rate
             alpha, nu, nv, c = context.get_discrete_state(self.rendered_state).CopyToVector()
             previous = context.get_discrete_state(self.forces_state).CopyToVector()
             k = self._k
-            x = self._inverse @ lengths[k: k + 3]
+            x = self._inverse @ lengths[k : k + 3]
             valid = values(model[0]) > 0.5
             if valid:
                 target_u, target_v = _unit(model[1], model[2])
@@ -342,9 +425,15 @@ def ModelRenderer_(T):
                 master_z = target_u * x[0] + target_v * x[1]
                 lag = target_u * slave[0] + target_v * slave[1]
                 held = values(previous).max() < 0.9 * p.force_limit
-                if p.drift_gain > 0 and held and values(master_z - target_c) > -p.drift_tolerance \
-                        and values(lag) > p.drift_tolerance:
-                    target_c = target_c - min(p.drift_limit, p.drift_gain * values(lag - p.drift_tolerance))
+                if (
+                    p.drift_gain > 0
+                    and held
+                    and values(master_z - target_c) > -p.drift_tolerance
+                    and values(lag) > p.drift_tolerance
+                ):
+                    target_c = target_c - min(
+                        p.drift_limit, p.drift_gain * values(lag - p.drift_tolerance)
+                    )
                 if values(alpha) <= 0:  # a first model: take its geometry at once, then fade in
                     nu, nv, c = target_u, target_v, target_c
                 step = p.offset_rate * h
@@ -361,14 +450,26 @@ def ModelRenderer_(T):
             if values(penetration) > 0 and values(alpha) > 0:
                 pulls = self._J[:, 0] * nu + self._J[:, 1] * nv
                 pulls = np.array([pk if values(pk) > 0 else 0.0 * pk for pk in pulls]) / self.d
-                target[k: k + 3] = np.array([min(values(f), p.force_limit) + 0.0 * f if values(f) > p.force_limit else f
-                                             for f in alpha * self.gain * penetration * pulls])
+                target[k : k + 3] = np.array(
+                    [
+                        min(values(f), p.force_limit) + 0.0 * f if values(f) > p.force_limit else f
+                        for f in alpha * self.gain * penetration * pulls
+                    ]
+                )
             change = target - previous
             step = self._max_step
-            change = np.array([ci if abs(values(ci)) <= step else (step if values(ci) > 0 else -step) + 0.0 * ci
-                               for ci in change])
+            change = np.array(
+                [
+                    ci
+                    if abs(values(ci)) <= step
+                    else (step if values(ci) > 0 else -step) + 0.0 * ci
+                    for ci in change
+                ]
+            )
             discrete_state.get_mutable_vector(self.forces_state).SetFromVector(previous + change)
-            discrete_state.get_mutable_vector(self.rendered_state).SetFromVector(np.array([alpha, nu, nv, c]))
+            discrete_state.get_mutable_vector(self.rendered_state).SetFromVector(
+                np.array([alpha, nu, nv, c])
+            )
 
     return Impl
 
@@ -376,5 +477,14 @@ def ModelRenderer_(T):
 ModelRenderer = ModelRenderer_[None]
 
 
-__all__ = ["MODEL_FIELDS", "MODEL_SIZE", "EstimatorParams", "RendererParams", "passive_bound_gain",
-           "EnvironmentEstimator", "EnvironmentEstimator_", "ModelRenderer", "ModelRenderer_"]
+__all__ = [
+    "MODEL_FIELDS",
+    "MODEL_SIZE",
+    "EstimatorParams",
+    "RendererParams",
+    "passive_bound_gain",
+    "EnvironmentEstimator",
+    "EnvironmentEstimator_",
+    "ModelRenderer",
+    "ModelRenderer_",
+]

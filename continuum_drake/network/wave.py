@@ -11,9 +11,9 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.errors import system_error
-from continuum_drake.validation import require_fields
-from continuum_drake.params import HAPTIC_RATE
 from continuum_drake.network.link import DEFAULT_LINK_RATE, LinkParams, NetworkLink
+from continuum_drake.params import HAPTIC_RATE
+from continuum_drake.validation import require_fields
 
 
 @dataclass
@@ -34,8 +34,12 @@ class WaveParams:
         require_fields(self)
         for name in ("b", "drift_gain"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0) or (name == "b" and value == 0):
-                raise ValueError(f"{name} must be {'> 0' if name == 'b' else '>= 0'}, got {value!r}")
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0) or (
+                name == "b" and value == 0
+            ):
+                raise ValueError(
+                    f"{name} must be {'> 0' if name == 'b' else '>= 0'}, got {value!r}"
+                )
 
 
 def _window_mean(context, integral_state, mark_state):
@@ -78,10 +82,25 @@ def WaveMaster_(T):
         jitter and loss. ``master_force`` is pretension + F_applied [N], ``observed_energy`` E [J].
         """
 
-        def _construct(self, size, params=WaveParams(), rate=HAPTIC_RATE, pretension=3.0, force_limit=8.0,
-                     link_rate=DEFAULT_LINK_RATE, converter=None):
+        def _construct(
+            self,
+            size,
+            params=WaveParams(),
+            rate=HAPTIC_RATE,
+            pretension=3.0,
+            force_limit=8.0,
+            link_rate=DEFAULT_LINK_RATE,
+            converter=None,
+        ):
             LeafSystem_[T].__init__(self, converter)
-            self._copy_arguments = dict(size=size, params=params, rate=rate, pretension=pretension, force_limit=force_limit, link_rate=link_rate)
+            self._copy_arguments = dict(
+                size=size,
+                params=params,
+                rate=rate,
+                pretension=pretension,
+                force_limit=force_limit,
+                link_rate=link_rate,
+            )
             self.size, self.params = int(size), params
             self.dt = 1.0 / rate
             self.pretension, self.force_limit = float(pretension), float(force_limit)
@@ -103,43 +122,64 @@ def WaveMaster_(T):
             """Discrete-state group: mean u of the last completed link period (sent on ``wave_out``)."""
             self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / link_rate, 0.0, self._close_window)
-            self.DeclareVectorOutputPort("wave_out", BasicVector_[T](2 * n), self._calc_wave,
-                                         prerequisites_of_calc={self.xd_ticket(), self._x.ticket()})
+            self.DeclareVectorOutputPort(
+                "wave_out",
+                BasicVector_[T](2 * n),
+                self._calc_wave,
+                prerequisites_of_calc={self.xd_ticket(), self._x.ticket()},
+            )
             self.DeclareStateOutputPort("master_force", self.forces_state)
             self.DeclareStateOutputPort("observed_energy", self.energy_state)
 
         def _calc_wave(self, context, output):
             x = self._x.Eval(context)
             if not all_finite(x):
-                raise system_error(self, "input port 'master_position' is not finite", context, str(values(x)))
-            output.SetFromVector(np.concatenate([context.get_discrete_state(self.mean_state).CopyToVector(), x]))
+                raise system_error(
+                    self, "input port 'master_position' is not finite", context, str(values(x))
+                )
+            output.SetFromVector(
+                np.concatenate([context.get_discrete_state(self.mean_state).CopyToVector(), x])
+            )
 
         def _close_window(self, context, discrete_state):
             discrete_state.get_mutable_vector(self.mean_state).SetFromVector(
-                _window_mean(context, self.integral_state, self.mark_state))
+                _window_mean(context, self.integral_state, self.mark_state)
+            )
             discrete_state.get_mutable_vector(self.mark_state).SetFromVector(
-                context.get_discrete_state(self.integral_state).CopyToVector())
+                context.get_discrete_state(self.integral_state).CopyToVector()
+            )
 
         def _update(self, context, discrete_state):
             b = self.params.b
             xdot, v = self._xdot.Eval(context), self._v.Eval(context)
             for name, value in (("master_velocity", xdot), ("wave_in", v)):
                 if not all_finite(value):
-                    raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
+                    raise system_error(
+                        self, f"input port '{name}' is not finite", context, str(values(value))
+                    )
             F = b * xdot - math.sqrt(2 * b) * v
             applied = np.clip(self.pretension + F, 0.0, self.force_limit) - self.pretension
-            energy = context.get_discrete_state(self.energy_state).CopyToVector()[0] + self.dt * (applied @ xdot)
+            energy = context.get_discrete_state(self.energy_state).CopyToVector()[0] + self.dt * (
+                applied @ xdot
+            )
             speed2 = xdot @ xdot
             if self.params.passivity_control and energy < 0 and speed2 > 1e-12:
                 alpha = -energy / (self.dt * speed2)
-                damped = np.clip(self.pretension + applied + alpha * xdot, 0.0, self.force_limit) - self.pretension
+                damped = (
+                    np.clip(self.pretension + applied + alpha * xdot, 0.0, self.force_limit)
+                    - self.pretension
+                )
                 energy = energy + self.dt * ((damped - applied) @ xdot)
                 applied = damped
             u = math.sqrt(2 * b) * xdot - v
-            discrete_state.get_mutable_vector(self.forces_state).SetFromVector(self.pretension + applied)
+            discrete_state.get_mutable_vector(self.forces_state).SetFromVector(
+                self.pretension + applied
+            )
             discrete_state.get_mutable_vector(self.energy_state).SetFromVector([energy])
             discrete_state.get_mutable_vector(self.integral_state).SetFromVector(
-                context.get_discrete_state(self.integral_state).CopyToVector() + self.dt * np.append(u, 1.0))
+                context.get_discrete_state(self.integral_state).CopyToVector()
+                + self.dt * np.append(u, 1.0)
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)
@@ -173,10 +213,25 @@ def WaveSlave_(T):
         sent as its mean over each link period (``wave_out``); ``command`` x_d [m].
         """
 
-        def _construct(self, size, initial_command, params=WaveParams(), rate=HAPTIC_RATE, coupling=450.0,
-                     link_rate=DEFAULT_LINK_RATE, converter=None):
+        def _construct(
+            self,
+            size,
+            initial_command,
+            params=WaveParams(),
+            rate=HAPTIC_RATE,
+            coupling=450.0,
+            link_rate=DEFAULT_LINK_RATE,
+            converter=None,
+        ):
             LeafSystem_[T].__init__(self, converter)
-            self._copy_arguments = dict(size=size, initial_command=initial_command, params=params, rate=rate, coupling=coupling, link_rate=link_rate)
+            self._copy_arguments = dict(
+                size=size,
+                initial_command=initial_command,
+                params=params,
+                rate=rate,
+                coupling=coupling,
+                link_rate=link_rate,
+            )
             self.size, self.params = int(size), params
             self.dt = 1.0 / rate
             if not coupling > 0:
@@ -200,24 +255,30 @@ def WaveSlave_(T):
 
         def _close_window(self, context, discrete_state):
             discrete_state.get_mutable_vector(self.mean_state).SetFromVector(
-                _window_mean(context, self.integral_state, self.mark_state))
+                _window_mean(context, self.integral_state, self.mark_state)
+            )
             discrete_state.get_mutable_vector(self.mark_state).SetFromVector(
-                context.get_discrete_state(self.integral_state).CopyToVector())
+                context.get_discrete_state(self.integral_state).CopyToVector()
+            )
 
         def _update(self, context, discrete_state):
             b, C, dt = self.params.b, self.coupling, self.dt
             packet, x_s = self._u.Eval(context), self._xs.Eval(context)
             for name, value in (("wave_in", packet), ("slave_position", x_s)):
                 if not all_finite(value):
-                    raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
-            u, x_master = packet[: self.size], packet[self.size:]
+                    raise system_error(
+                        self, f"input port '{name}' is not finite", context, str(values(value))
+                    )
+            u, x_master = packet[: self.size], packet[self.size :]
             x_d = context.get_discrete_state(self.command_state).CopyToVector()
             drift = self.params.drift_gain * (x_master - x_d)
             x_new = (x_d + dt * ((math.sqrt(2 * b) * u + C * x_s) / b + drift)) / (1.0 + dt * C / b)
             v = u - math.sqrt(2.0 / b) * C * (x_new - x_s)
             discrete_state.get_mutable_vector(self.command_state).SetFromVector(x_new)
             discrete_state.get_mutable_vector(self.integral_state).SetFromVector(
-                context.get_discrete_state(self.integral_state).CopyToVector() + dt * np.append(v, 1.0))
+                context.get_discrete_state(self.integral_state).CopyToVector()
+                + dt * np.append(v, 1.0)
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)
@@ -263,10 +324,13 @@ def PassivityObserver_(T):
             force, velocity = self._force.Eval(context), self._velocity.Eval(context)
             for name, value in (("force", force), ("velocity", velocity)):
                 if not all_finite(value):
-                    raise system_error(self, f"input port '{name}' is not finite", context, str(values(value)))
+                    raise system_error(
+                        self, f"input port '{name}' is not finite", context, str(values(value))
+                    )
             power = force @ velocity
             discrete_state.get_mutable_vector(self.energy_state).SetFromVector(
-                context.get_discrete_state(self.energy_state).CopyToVector() + self.dt * power)
+                context.get_discrete_state(self.energy_state).CopyToVector() + self.dt * power
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, **other._copy_arguments, converter=converter)
@@ -277,9 +341,17 @@ def PassivityObserver_(T):
 PassivityObserver = PassivityObserver_[None]
 
 
-def WaveVariableLink(size, params=WaveParams(), master_to_slave=LinkParams(), slave_to_master=LinkParams(seed=1),
-                     initial_master_position=None, haptic_rate=HAPTIC_RATE, pretension=3.0, force_limit=8.0,
-                     coupling=450.0):
+def WaveVariableLink(
+    size,
+    params=WaveParams(),
+    master_to_slave=LinkParams(),
+    slave_to_master=LinkParams(seed=1),
+    initial_master_position=None,
+    haptic_rate=HAPTIC_RATE,
+    pretension=3.0,
+    force_limit=8.0,
+    coupling=450.0,
+):
     """The wave-variable channel as one Diagram: WaveMaster -> NetworkLink -> WaveSlave ->
     NetworkLink -> WaveMaster (Niemeyer and Slotine; Anderson and Spong's scattering).
 
@@ -290,15 +362,27 @@ def WaveVariableLink(size, params=WaveParams(), master_to_slave=LinkParams(), sl
     """
     from pydrake.systems.framework import DiagramBuilder
 
-    x0 = np.zeros(size) if initial_master_position is None else np.asarray(initial_master_position, dtype=float)
+    x0 = (
+        np.zeros(size)
+        if initial_master_position is None
+        else np.asarray(initial_master_position, dtype=float)
+    )
     builder = DiagramBuilder()
-    master = builder.AddNamedSystem("wave_master", WaveMaster(size, params, haptic_rate, pretension, force_limit,
-                                                             link_rate=master_to_slave.rate))
-    forward = builder.AddNamedSystem("link_master_to_slave", NetworkLink(2 * size, master_to_slave,
-                                                                         initial=np.concatenate([np.zeros(size), x0])))
+    master = builder.AddNamedSystem(
+        "wave_master",
+        WaveMaster(
+            size, params, haptic_rate, pretension, force_limit, link_rate=master_to_slave.rate
+        ),
+    )
+    forward = builder.AddNamedSystem(
+        "link_master_to_slave",
+        NetworkLink(2 * size, master_to_slave, initial=np.concatenate([np.zeros(size), x0])),
+    )
     back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(size, slave_to_master))
-    slave = builder.AddNamedSystem("wave_slave", WaveSlave(size, x0, params, haptic_rate, coupling,
-                                                           link_rate=slave_to_master.rate))
+    slave = builder.AddNamedSystem(
+        "wave_slave",
+        WaveSlave(size, x0, params, haptic_rate, coupling, link_rate=slave_to_master.rate),
+    )
     builder.Connect(master.GetOutputPort("wave_out"), forward.GetInputPort("input"))
     builder.Connect(forward.GetOutputPort("output"), slave.GetInputPort("wave_in"))
     builder.Connect(slave.GetOutputPort("wave_out"), back.GetInputPort("input"))

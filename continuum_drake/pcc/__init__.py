@@ -18,6 +18,22 @@ from continuum_drake.pcc.multibody_chain import (
 )
 from continuum_drake.pcc.plant import DYNAMICS, PccPlant, PccPlant_
 
-__all__ = ["HANGING", "DYNAMICS", "JOINT_PLACEMENTS", "JointSprings", "JointSprings_", "MakePccDiagram", "PccModel",
-           "PccPlant", "PccPlant_", "StepTorques", "chain_links", "default_simulator_config", "internal_plant",
-           "make_multibody_diagram", "make_multibody_plant", "multibody_projection", "to_sdf"]
+__all__ = [
+    "HANGING",
+    "DYNAMICS",
+    "JOINT_PLACEMENTS",
+    "JointSprings",
+    "JointSprings_",
+    "MakePccDiagram",
+    "PccModel",
+    "PccPlant",
+    "PccPlant_",
+    "StepTorques",
+    "chain_links",
+    "default_simulator_config",
+    "internal_plant",
+    "make_multibody_diagram",
+    "make_multibody_plant",
+    "multibody_projection",
+    "to_sdf",
+]

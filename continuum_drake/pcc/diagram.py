@@ -26,7 +26,9 @@ PLANTS = ("pcc", "multibody")
 
 def default_simulator_config():
     """radau3, error-controlled at accuracy 3e-4, steps of at most 50 ms (see the module docstring)."""
-    return SimulatorConfig(integration_scheme="radau3", accuracy=3e-4, max_step_size=0.05, use_error_control=True)
+    return SimulatorConfig(
+        integration_scheme="radau3", accuracy=3e-4, max_step_size=0.05, use_error_control=True
+    )
 
 
 @TemplateSystem.define("StepTorques_", T_list=SYSTEM_SCALARS)
@@ -44,13 +46,22 @@ def StepTorques_(T):
         ``tau`` (nq) [N m on joints, N on arc lengths]; zero before ``step_time`` [s].
         """
 
-        def _construct(self, gain, amplitude=None, omega=None, phase=None, step_time=5.0, converter=None):
+        def _construct(
+            self, gain, amplitude=None, omega=None, phase=None, step_time=5.0, converter=None
+        ):
             LeafSystem_[T].__init__(self, converter)
-            self._copy_arguments = dict(gain=gain, amplitude=amplitude, omega=omega, phase=phase, step_time=step_time)
+            self._copy_arguments = dict(
+                gain=gain, amplitude=amplitude, omega=omega, phase=phase, step_time=step_time
+            )
             gain = np.asarray(gain, dtype=float)
             fill = lambda x: np.zeros_like(gain) if x is None else np.asarray(x, dtype=float)  # noqa: E731
             amplitude, omega, phase = fill(amplitude), fill(omega), fill(phase)
-            for name, x in (("gain", gain), ("amplitude", amplitude), ("omega", omega), ("phase", phase)):
+            for name, x in (
+                ("gain", gain),
+                ("amplitude", amplitude),
+                ("omega", omega),
+                ("phase", phase),
+            ):
                 if gain.ndim != 1 or x.shape != gain.shape:
                     raise ValueError(f"{name} must be a vector of length {gain.size}")
                 require_vector(name, x)

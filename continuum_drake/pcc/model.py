@@ -90,19 +90,36 @@ class PccModel:
     arrays), float entries within +-``MAX_MAGNITUDE``; their results are then finite.
     """
 
-    def __init__(self, sections, segments_per_section=2, extensible=False, gravity=HANGING, joint_placement="base"):
-        if isinstance(sections, (SectionParams, str, bytes, dict)) or not hasattr(sections, "__iter__"):
-            raise ValueError(f"sections must be a non-empty sequence of SectionParams, got {sections!r:.100}")
+    def __init__(
+        self,
+        sections,
+        segments_per_section=2,
+        extensible=False,
+        gravity=HANGING,
+        joint_placement="base",
+    ):
+        if isinstance(sections, (SectionParams, str, bytes, dict)) or not hasattr(
+            sections, "__iter__"
+        ):
+            raise ValueError(
+                f"sections must be a non-empty sequence of SectionParams, got {sections!r:.100}"
+            )
         sections = tuple(sections)
         if not sections or not all(isinstance(s, SectionParams) for s in sections):
             raise ValueError("sections must be a non-empty sequence of SectionParams")
         if len(sections) > MAX_SEGMENTS:
-            raise ValueError(f"sections must hold at most {MAX_SEGMENTS} sections, got {len(sections)}")
-        require_int("segments_per_section", segments_per_section, 1, max(1, MAX_SEGMENTS // len(sections)))
+            raise ValueError(
+                f"sections must hold at most {MAX_SEGMENTS} sections, got {len(sections)}"
+            )
+        require_int(
+            "segments_per_section", segments_per_section, 1, max(1, MAX_SEGMENTS // len(sections))
+        )
         require_bool("extensible", extensible)
         gravity = require_vector("gravity", gravity, 3, accepted="a finite 3-vector [m/s^2]")
         if not isinstance(joint_placement, str) or joint_placement not in JOINT_PLACEMENTS:
-            raise ValueError(f"joint_placement must be one of {JOINT_PLACEMENTS}, got {joint_placement!r:.100}")
+            raise ValueError(
+                f"joint_placement must be one of {JOINT_PLACEMENTS}, got {joint_placement!r:.100}"
+            )
         self.joint_placement = joint_placement
         if extensible:
             for i, s in enumerate(sections):
@@ -140,7 +157,10 @@ class PccModel:
                 j = i * n + k
                 self.u_index[j] = start + 2 * k
                 self.v_index[j] = start + 2 * k + 1
-                stiffness[[start + 2 * k, start + 2 * k + 1]] = [sec.k_u * n / 2.0, sec.k_v * n / 2.0]
+                stiffness[[start + 2 * k, start + 2 * k + 1]] = [
+                    sec.k_u * n / 2.0,
+                    sec.k_v * n / 2.0,
+                ]
                 damping[[start + 2 * k, start + 2 * k + 1]] = [sec.b_u * n / 2.0, sec.b_v * n / 2.0]
             if extensible:
                 self.s_index[i] = start + 2 * n
@@ -217,9 +237,9 @@ class PccModel:
             rows = slice(3 * i, 3 * i + 3)
             if extensible:
                 bend_map[i * width + 2, self.s_index[i]] = 1.0
-                tendon_map[rows] = J @ bend_map[i * width: i * width + 3]
+                tendon_map[rows] = J @ bend_map[i * width : i * width + 3]
             else:
-                tendon_map[rows] = J[:, :2] @ bend_map[i * width: i * width + 2]
+                tendon_map[rows] = J[:, :2] @ bend_map[i * width : i * width + 2]
                 tendon_offset[rows] = J[:, 2] * sec.length
         self._bend_map = bend_map
         self._tendon_map = tendon_map
@@ -253,8 +273,10 @@ class PccModel:
                 if isinstance(xi, (AutoDiffXd, Expression, Variable)):
                     numbers_only = False
                 elif not is_number(xi):  # None, a string, a bool, NaN, an int beyond float range
-                    raise ValueError(f"{name} must hold finite real numbers (float, AutoDiffXd or Expression), "
-                                     f"got {x!r:.100}")
+                    raise ValueError(
+                        f"{name} must hold finite real numbers (float, AutoDiffXd or Expression), "
+                        f"got {x!r:.100}"
+                    )
             if numbers_only:
                 x = x.astype(float)
         elif x.dtype.kind not in "iuf":
@@ -322,7 +344,10 @@ class PccModel:
     # ------------------------------------------------------------------ kinematics
     @staticmethod
     def _transforms(Rs, ps):
-        return [np.vstack([np.hstack([R, p.reshape(3, 1)]), np.array([[0.0, 0.0, 0.0, 1.0]])]) for R, p in zip(Rs, ps)]
+        return [
+            np.vstack([np.hstack([R, p.reshape(3, 1)]), np.array([[0.0, 0.0, 0.0, 1.0]])])
+            for R, p in zip(Rs, ps)
+        ]
 
     def segment_transforms(self, q):
         """Base -> segment-tip 4x4 transforms, base to tip (eq. 3.4 composed): each segment's end
@@ -430,8 +455,13 @@ class PccModel:
                 dJv = rmask * (cross(dE, c["com"][b] - O) + cross(E, dc - dO)) + pmask * dE
                 dJw = rmask * dE
                 m = self.body_mass[b]
-                total = total + m * (dJv @ Jv.T + Jv @ dJv.T) + dJw @ inertia[b] @ Jw.T \
-                    + Jw @ dI @ Jw.T + Jw @ inertia[b] @ dJw.T
+                total = (
+                    total
+                    + m * (dJv @ Jv.T + Jv @ dJv.T)
+                    + dJw @ inertia[b] @ Jw.T
+                    + Jw @ dI @ Jw.T
+                    + Jw @ inertia[b] @ dJw.T
+                )
             dM_full[g] = total
         D = []
         for k in range(self.nq):
@@ -559,13 +589,19 @@ class PccModel:
         and ``damping_forces``. Both use ``mass_matrix``.
         """
         if not isinstance(method, str) or method not in ("newton_euler", "euler_lagrange"):
-            raise ValueError(f"method must be 'newton_euler' or 'euler_lagrange', got {method!r:.100}")
+            raise ValueError(
+                f"method must be 'newton_euler' or 'euler_lagrange', got {method!r:.100}"
+            )
         q, qd, tau = self._check("q", q), self._check("qd", qd), self._check("tau", tau)
         if method == "newton_euler":
             bias = self.inverse_dynamics(q, qd, 0.0 * np.asarray(qd))
         elif method == "euler_lagrange":
-            bias = (self.coriolis_matrix(q, qd) @ qd + self.gravity_forces(q)
-                    + self.elastic_forces(q) + self.damping_forces(qd))
+            bias = (
+                self.coriolis_matrix(q, qd) @ qd
+                + self.gravity_forces(q)
+                + self.elastic_forces(q)
+                + self.damping_forces(qd)
+            )
         else:
             raise ValueError(f"method must be 'newton_euler' or 'euler_lagrange', got {method!r}")
         return solve_spd(self.mass_matrix(q), tau - bias)

@@ -30,19 +30,20 @@ JOINT_LIMIT = np.pi
 """Universal-joint limit written into the SDF [rad] (continuous plants do not enforce it)."""
 
 
-
-
-
 def _inertial(mass, ixx, iyy, izz, z):
-    return (f"<inertial><pose>0 0 {z:.17g} 0 0 0</pose><mass>{mass:.17g}</mass><inertia>"
-            f"<ixx>{ixx:.17g}</ixx><iyy>{iyy:.17g}</iyy><izz>{izz:.17g}</izz>"
-            "<ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial>")
+    return (
+        f"<inertial><pose>0 0 {z:.17g} 0 0 0</pose><mass>{mass:.17g}</mass><inertia>"
+        f"<ixx>{ixx:.17g}</ixx><iyy>{iyy:.17g}</iyy><izz>{izz:.17g}</izz>"
+        "<ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial>"
+    )
 
 
 def _axis(tag, xyz, damping, lower=-JOINT_LIMIT, upper=JOINT_LIMIT):
-    return (f"<{tag}><xyz>{xyz}</xyz><limit><lower>{lower:.17g}</lower><upper>{upper:.17g}</upper>"
-            f"<effort>0</effort></limit><dynamics><damping>{damping:.17g}</damping>"
-            f"</dynamics></{tag}>")
+    return (
+        f"<{tag}><xyz>{xyz}</xyz><limit><lower>{lower:.17g}</lower><upper>{upper:.17g}</upper>"
+        f"<effort>0</effort></limit><dynamics><damping>{damping:.17g}</damping>"
+        f"</dynamics></{tag}>"
+    )
 
 
 def segment_end_offset(model):
@@ -84,21 +85,38 @@ def chain_links(model, joint_damping=True):
         if midpoint:
             z_joint = z + piece
             low = bodies[0]
-            links.append({"name": f"low{j}", "z": z_joint,
-                          "joint": ("prismatic", f"a{j}", lower, upper, 0.0) if model.extensible
-                          else ("fixed", f"a{j}", 0.0, 0.0, 0.0),
-                          "inertial": (model.body_mass[low], model.body_inertia[low], -piece / 2),
-                          "cylinder": (piece, -piece / 2, r, i)})
+            links.append(
+                {
+                    "name": f"low{j}",
+                    "z": z_joint,
+                    "joint": ("prismatic", f"a{j}", lower, upper, 0.0)
+                    if model.extensible
+                    else ("fixed", f"a{j}", 0.0, 0.0, 0.0),
+                    "inertial": (model.body_mass[low], model.body_inertia[low], -piece / 2),
+                    "cylinder": (piece, -piece / 2, r, i),
+                }
+            )
             com, centre = piece / 2, piece / 2
         else:
             z_joint = z
             com, centre = l0 / 2, l0 / 2
         last = bodies[-1]
-        seg = {"name": f"seg{j}", "z": z_joint, "inertial": (model.body_mass[last], model.body_inertia[last], com),
-               "cylinder": (piece, centre, r, i)}
+        seg = {
+            "name": f"seg{j}",
+            "z": z_joint,
+            "inertial": (model.body_mass[last], model.body_inertia[last], com),
+            "cylinder": (piece, centre, r, i),
+        }
         if model.extensible:
-            links.append({"name": f"ext{j}", "z": z_joint, "joint": ("universal", f"uv{j}", -JOINT_LIMIT, JOINT_LIMIT, b_u),
-                          "inertial": None, "cylinder": None})
+            links.append(
+                {
+                    "name": f"ext{j}",
+                    "z": z_joint,
+                    "joint": ("universal", f"uv{j}", -JOINT_LIMIT, JOINT_LIMIT, b_u),
+                    "inertial": None,
+                    "cylinder": None,
+                }
+            )
             seg["joint"] = ("prismatic", f"s{j}", lower, upper, 0.0)
         else:
             seg["joint"] = ("universal", f"uv{j}", -JOINT_LIMIT, JOINT_LIMIT, b_u)
@@ -126,21 +144,30 @@ def to_sdf(model, name="pcc_robot", joint_damping=True):
     parts = [f'<?xml version="1.0"?>\n<sdf version="1.9">\n<model name="{name}">']
     parent = "world"
     for link in chain_links(model, joint_damping):
-        body = f'<link name="{link["name"]}"><pose>0 0 {link["z"]:.17g} 0 0 0</pose>' + sdf_inertial(link["inertial"])
+        body = (
+            f'<link name="{link["name"]}"><pose>0 0 {link["z"]:.17g} 0 0 0</pose>'
+            + sdf_inertial(link["inertial"])
+        )
         if link["cylinder"] is not None:
             length, centre, r, section = link["cylinder"]
-            geometry = (f"<geometry><cylinder><length>{length:.17g}</length><radius>{r:.17g}</radius>"
-                        "</cylinder></geometry>")
+            geometry = (
+                f"<geometry><cylinder><length>{length:.17g}</length><radius>{r:.17g}</radius>"
+                "</cylinder></geometry>"
+            )
             shade = 0.25 + 0.5 * (section % 2)
-            body += (f'<visual name="visual"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}'
-                     f"<material><diffuse>{shade} {shade} 0.8 1</diffuse></material></visual>"
-                     f'<collision name="collision"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}</collision>')
+            body += (
+                f'<visual name="visual"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}'
+                f"<material><diffuse>{shade} {shade} 0.8 1</diffuse></material></visual>"
+                f'<collision name="collision"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}</collision>'
+            )
         parts.append(body + "</link>")
         kind, joint, lower, upper, damping = link["joint"]
         head = f'<joint name="{joint}" type="{kind}"><parent>{parent}</parent><child>{link["name"]}</child>'
         if kind == "universal":
             # Damping: Drake uses one value for both universal axes; JointSprings adds b_v - b_u.
-            head += _axis("axis", "1 0 0", damping, lower, upper) + _axis("axis2", "0 1 0", damping, lower, upper)
+            head += _axis("axis", "1 0 0", damping, lower, upper) + _axis(
+                "axis2", "0 1 0", damping, lower, upper
+            )
         elif kind == "prismatic":
             head += _axis("axis", "0 0 1", damping, lower, upper)
         parts.append(head + "</joint>")
@@ -172,7 +199,9 @@ def joint_spring_parameters(model):
     translations = n * (2 if model.joint_placement == "midpoint" else 1)
     k, extra_b = [], []
     for f in multibody_coordinates(model):
-        sec = model.sections[model.segment_section[f // (model.full_kind.size // model.num_segments)]]
+        sec = model.sections[
+            model.segment_section[f // (model.full_kind.size // model.num_segments)]
+        ]
         if model.full_kind[f] == ROT_X:
             k.append(sec.k_u * n / 2.0)
             extra_b.append(0.0)
@@ -211,7 +240,11 @@ def JointSprings_(T):
             n = self.stiffness.size
             self.damping = np.zeros(n) if damping is None else np.asarray(damping, dtype=float)
             self.rest = np.zeros(n) if rest is None else np.asarray(rest, dtype=float)
-            for name, x in (("stiffness", self.stiffness), ("damping", self.damping), ("rest", self.rest)):
+            for name, x in (
+                ("stiffness", self.stiffness),
+                ("damping", self.damping),
+                ("rest", self.rest),
+            ):
                 if x.shape != (n,) or not np.all(np.isfinite(x)):
                     raise ValueError(f"{name} must be a finite vector of length {n}")
             self.DeclareVectorInputPort("state", 2 * n)
@@ -220,7 +253,9 @@ def JointSprings_(T):
         def _calc(self, context, output):
             x = self.get_input_port(0).Eval(context)
             if not all_finite(x):
-                raise system_error(self, "input port 'state' is not finite", context, str(values(x)))
+                raise system_error(
+                    self, "input port 'state' is not finite", context, str(values(x))
+                )
             n = self.stiffness.size
             output.SetFromVector(-self.stiffness * (x[:n] - self.rest) - self.damping * x[n:])
 
@@ -249,9 +284,17 @@ def add_plant_and_springs(model, builder, time_step):
     # The PCC model has no self-contact. Drake filters contact between bodies joined by a joint,
     # but in an extensible chain the massless ext{j} link separates seg{j-1} from seg{j}, whose
     # cylinders then overlap at every bent joint: exclude contact within the robot.
-    geometries = GeometrySet([g for link in chain_links(model) if link["cylinder"] is not None
-                              for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(link["name"]))])
-    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(geometries))
+    geometries = GeometrySet(
+        [
+            g
+            for link in chain_links(model)
+            if link["cylinder"] is not None
+            for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(link["name"]))
+        ]
+    )
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeWithin(geometries)
+    )
     k, extra_b, rest = joint_spring_parameters(model)
     springs = builder.AddSystem(JointSprings(k, extra_b, rest))
     springs.set_name("joint_springs")
@@ -267,8 +310,10 @@ def make_multibody_plant(model, builder, time_step=0.0):
     ``make_multibody_diagram``.
     """
     plant, _ = add_plant_and_springs(model, builder, time_step)
-    builder.Connect(builder.GetSubsystemByName("joint_springs").get_output_port(0),
-                    plant.get_applied_generalized_force_input_port())
+    builder.Connect(
+        builder.GetSubsystemByName("joint_springs").get_output_port(0),
+        plant.get_applied_generalized_force_input_port(),
+    )
     return plant
 
 
@@ -297,6 +342,20 @@ def internal_plant(model):
     return parse_plant(model, MultibodyPlant(0.0), joint_damping=False)
 
 
-__all__ = ["JOINT_LIMIT", "JointSprings", "JointSprings_", "add_plant_and_springs", "chain_links", "internal_plant",
-           "joint_spring_parameters", "make_multibody_diagram", "make_multibody_plant", "multibody_coordinates",
-           "multibody_projection", "parse_plant", "sdf_inertial", "segment_end_offset", "to_sdf"]
+__all__ = [
+    "JOINT_LIMIT",
+    "JointSprings",
+    "JointSprings_",
+    "add_plant_and_springs",
+    "chain_links",
+    "internal_plant",
+    "joint_spring_parameters",
+    "make_multibody_diagram",
+    "make_multibody_plant",
+    "multibody_coordinates",
+    "multibody_projection",
+    "parse_plant",
+    "sdf_inertial",
+    "segment_end_offset",
+    "to_sdf",
+]

@@ -3,12 +3,12 @@
 import math
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _dposv
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
+from scipy.linalg.lapack import dposv as _dposv
 
 from continuum_drake._scalar import all_finite, values
 from continuum_drake.errors import system_error
@@ -38,7 +38,8 @@ class _PlantScratch:
         self.applied = None
         if fix_applied:
             self.applied = plant.get_applied_generalized_force_input_port().FixValue(
-                self.context, np.zeros(plant.num_velocities()))
+                self.context, np.zeros(plant.num_velocities())
+            )
 
     def __deepcopy__(self, memo):
         return _PlantScratch(self.plant, self.fix_applied)
@@ -100,7 +101,9 @@ def PccPlant_(T):
                 raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
             if dynamics not in DYNAMICS:
                 raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
-            if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step >= 0):
+            if not (
+                isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step >= 0
+            ):
                 raise ValueError(f"time_step must be >= 0 s (0: continuous), got {time_step!r}")
             self.model = model
             self.dynamics = dynamics
@@ -126,19 +129,29 @@ def PccPlant_(T):
             self.DeclareVectorOutputPort("q", nq, self._calc_q, prerequisites_of_calc=state_only)
             width = 3 if model.extensible else 2
             self.DeclareVectorOutputPort(
-                "section_bends", N * width,
+                "section_bends",
+                N * width,
                 lambda c, o: o.SetFromVector(model.section_bends(self._q(c)).reshape(-1)),
-                prerequisites_of_calc=state_only)
+                prerequisites_of_calc=state_only,
+            )
             self.DeclareVectorOutputPort(
-                "tendon_lengths", 3 * N, lambda c, o: o.SetFromVector(model.tendon_lengths(self._q(c))),
-                prerequisites_of_calc=state_only)
+                "tendon_lengths",
+                3 * N,
+                lambda c, o: o.SetFromVector(model.tendon_lengths(self._q(c))),
+                prerequisites_of_calc=state_only,
+            )
             self.DeclareVectorOutputPort(
-                "backbone_points", 3 * (model.num_segments + 1),
+                "backbone_points",
+                3 * (model.num_segments + 1),
                 lambda c, o: o.SetFromVector(model.backbone_points(self._q(c)).reshape(-1)),
-                prerequisites_of_calc=state_only)
+                prerequisites_of_calc=state_only,
+            )
             self.DeclareVectorOutputPort(
-                "tip_position", 3, lambda c, o: o.SetFromVector(model.tip_position(self._q(c))),
-                prerequisites_of_calc=state_only)
+                "tip_position",
+                3,
+                lambda c, o: o.SetFromVector(model.tip_position(self._q(c))),
+                prerequisites_of_calc=state_only,
+            )
             self._fast_derivatives = False
             if dynamics == "multibody":
                 self._setup_multibody()
@@ -155,16 +168,26 @@ def PccPlant_(T):
             self._plant = plant
             P, p0 = multibody_projection(self.model)
             zeros = np.zeros_like(P)
-            self._projection = None if not self.model.extensible else (
-                P, np.block([[P, zeros], [zeros, P]]), np.concatenate([p0, np.zeros_like(p0)]))
+            self._projection = (
+                None
+                if not self.model.extensible
+                else (
+                    P,
+                    np.block([[P, zeros], [zeros, P]]),
+                    np.concatenate([p0, np.zeros_like(p0)]),
+                )
+            )
             # Same coordinates: the plant's own forward dynamics (C++) does the solve, through
             # the scratch context's fixed applied force.
             fix_applied = self._projection is None
             self._scratch_entry = self.DeclareCacheEntry(
                 "multibody_scratch",
-                ValueProducer(allocate=lambda: AbstractValue.Make(_PlantScratch(plant, fix_applied)),
-                              calc=lambda context, value: None),
-                prerequisites_of_calc={self.nothing_ticket()})
+                ValueProducer(
+                    allocate=lambda: AbstractValue.Make(_PlantScratch(plant, fix_applied)),
+                    calc=lambda context, value: None,
+                ),
+                prerequisites_of_calc={self.nothing_ticket()},
+            )
             self._stiffness = self.model.stiffness
             self._damping = self.model.damping
             self._rest = self.model.rest_q
@@ -181,7 +204,9 @@ def PccPlant_(T):
             without a context (a cache entry that no Eval ever computes stays writable)."""
             if context is None:
                 return _PlantScratch(self._plant, self._projection is None)
-            return self._scratch_entry.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+            return self._scratch_entry.get_mutable_cache_entry_value(
+                context
+            ).GetMutableValueOrThrow()
 
         def _x(self, context):
             if self.time_step > 0:
@@ -209,7 +234,9 @@ def PccPlant_(T):
                 raise system_error(self, "state [q, qd] is not finite", context, str(values(x)))
             if not all_finite(tau):
                 name = "tau" if not all_finite(self._tau_port.Eval(context)) else "external_forces"
-                raise system_error(self, f"input port '{name}' is not finite", context, str(values(tau)))
+                raise system_error(
+                    self, f"input port '{name}' is not finite", context, str(values(tau))
+                )
             return tau, x  # finite entries whose sum overflows
 
         def _multibody_accelerations(self, scratch, q, qd, tau, x=None):
@@ -218,9 +245,11 @@ def PccPlant_(T):
             if self._projection is None:
                 plant.SetPositionsAndVelocities(ctx, np.concatenate([q, qd]) if x is None else x)
                 scratch.applied.GetMutableData().get_mutable_value().SetFromVector(net)
-                return plant.EvalTimeDerivatives(ctx).CopyToVector()[self.model.nq:]
+                return plant.EvalTimeDerivatives(ctx).CopyToVector()[self.model.nq :]
             # Shared arc lengths: the full chain's M and bias projected onto q (q_full = P q + p0).
-            M, bias = self._mass_and_bias(scratch, q, qd, np.concatenate([q, qd]) if x is None else x)
+            M, bias = self._mass_and_bias(
+                scratch, q, qd, np.concatenate([q, qd]) if x is None else x
+            )
             rhs = net - bias
             if T == float:
                 _, qdd, info = _dposv(M, rhs)
@@ -233,8 +262,11 @@ def PccPlant_(T):
             if self.dynamics != "multibody":
                 M = self.model.mass_matrix(q)
                 if self.dynamics == "newton_euler":
-                    bias = (self.model.inverse_dynamics(q, qd, 0.0 * qd) - self.model.elastic_forces(q)
-                            - self.model.damping_forces(qd))
+                    bias = (
+                        self.model.inverse_dynamics(q, qd, 0.0 * qd)
+                        - self.model.elastic_forces(q)
+                        - self.model.damping_forces(qd)
+                    )
                 else:
                     bias = self.model.coriolis_matrix(q, qd) @ qd + self.model.gravity_forces(q)
                 return M, bias
@@ -254,19 +286,27 @@ def PccPlant_(T):
             return P.T @ plant.CalcMassMatrix(ctx) @ P, P.T @ bias
 
         def _discrete_update(self, context, discrete_state):
-            tau, x = self._inputs_and_state(context, context.get_discrete_state(self.x_state).CopyToVector())
+            tau, x = self._inputs_and_state(
+                context, context.get_discrete_state(self.x_state).CopyToVector()
+            )
             nq, h, done, substeps = self.model.nq, self.time_step, 0.0, 0
             scratch = self._scratch(context) if self.dynamics == "multibody" else None
             if T == Expression:  # symbolic: one step (no speed to choose substeps from)
-                discrete_state.get_mutable_vector(self.x_state).SetFromVector(self._implicit_step(scratch, x, tau, h))
+                discrete_state.get_mutable_vector(self.x_state).SetFromVector(
+                    self._implicit_step(scratch, x, tau, h)
+                )
                 return
             while h - done > 1e-12 * h:
                 speed = float(np.abs(x[nq:] if T == float else values(x[nq:])).max())
                 dt = min(h - done, MAX_STEP_ROTATION / speed) if speed > 0 else h - done
                 substeps += 1
                 if substeps > MAX_SUBSTEPS or not math.isfinite(speed):
-                    raise system_error(self, f"diverged (more than {MAX_SUBSTEPS} substeps of its "
-                                       f"{h:g} s step; joint speed {speed:.3g})", context)
+                    raise system_error(
+                        self,
+                        f"diverged (more than {MAX_SUBSTEPS} substeps of its "
+                        f"{h:g} s step; joint speed {speed:.3g})",
+                        context,
+                    )
                 x = self._implicit_step(scratch, x, tau, dt)
                 done += dt
             discrete_state.get_mutable_vector(self.x_state).SetFromVector(x)
@@ -304,14 +344,19 @@ def PccPlant_(T):
                 if self._external_port.HasValue(context):
                     tau = tau + self._external_port.Eval(context)
                 if math.isfinite(tau.sum() + x.sum()):
-                    scratch = self._scratch_entry.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+                    scratch = self._scratch_entry.get_mutable_cache_entry_value(
+                        context
+                    ).GetMutableValueOrThrow()
                     plant, ctx = self._plant, scratch.context
                     plant.SetPositionsAndVelocities(ctx, x)
                     scratch.applied.GetMutableData().get_mutable_value().SetFromVector(
-                        tau + self._spring_offset - self._elastic @ x)
+                        tau + self._spring_offset - self._elastic @ x
+                    )
                     derivatives.SetFromVector(plant.EvalTimeDerivatives(ctx).CopyToVector())
                     return
-            tau, x = self._inputs_and_state(context, context.get_continuous_state_vector().CopyToVector())
+            tau, x = self._inputs_and_state(
+                context, context.get_continuous_state_vector().CopyToVector()
+            )
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
             if self.dynamics == "multibody":
@@ -323,7 +368,11 @@ def PccPlant_(T):
         def set_configuration(self, context, q, qd=None):
             """Write q (and qd, default zero) into a context of this plant."""
             q = self.model.check_coordinates("q", np.asarray(q, dtype=float))
-            qd = np.zeros_like(q) if qd is None else self.model.check_coordinates("qd", np.asarray(qd, dtype=float))
+            qd = (
+                np.zeros_like(q)
+                if qd is None
+                else self.model.check_coordinates("qd", np.asarray(qd, dtype=float))
+            )
             if self.time_step > 0:
                 context.SetDiscreteState(self.x_state, np.concatenate([q, qd]))
             else:

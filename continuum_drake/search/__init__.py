@@ -12,5 +12,12 @@ from continuum_drake.search.problem import (
     occupancy,
 )
 
-__all__ = ["Dof", "LearningRun", "SearchProblem", "action_probabilities", "actor_critic", "image_features",
-           "occupancy"]
+__all__ = [
+    "Dof",
+    "LearningRun",
+    "SearchProblem",
+    "action_probabilities",
+    "actor_critic",
+    "image_features",
+    "occupancy",
+]

@@ -57,7 +57,9 @@ class TendrilSearchEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(self, problem=None, observation="action_features", max_steps=200, render_mode=None):
+    def __init__(
+        self, problem=None, observation="action_features", max_steps=200, render_mode=None
+    ):
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         if int(max_steps) != max_steps or max_steps < 1:
@@ -65,19 +67,29 @@ class TendrilSearchEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.problem = p = SearchProblem.planar() if problem is None else problem
-        self.observation, self.max_steps, self.render_mode = observation, int(max_steps), render_mode
+        self.observation, self.max_steps, self.render_mode = (
+            observation,
+            int(max_steps),
+            render_mode,
+        )
         self.action_space = spaces.Discrete(p.num_actions)
         self.observation_blocks = {}
         if observation == "action_features":
             own = p.state_features[:, [0, 1, 2] if p.centre_feature else [0, 1]]
-            blocks = {"phi": (p.phi.reshape(p.num_states, -1), -1.0), "valid": (p.valid.astype(float), 0.0),
-                      "state_features": (own, 0.0), "state": (np.eye(p.num_states), 0.0)}
+            blocks = {
+                "phi": (p.phi.reshape(p.num_states, -1), -1.0),
+                "valid": (p.valid.astype(float), 0.0),
+                "state_features": (own, 0.0),
+                "state": (np.eye(p.num_states), 0.0),
+            }
             start = 0
             for name, (table, _) in blocks.items():
                 self.observation_blocks[name] = slice(start, start + table.shape[1])
                 start += table.shape[1]
             self._table = np.concatenate([t for t, _ in blocks.values()], axis=1).astype(np.float32)
-            low = np.concatenate([np.full(t.shape[1], lo) for t, lo in blocks.values()]).astype(np.float32)
+            low = np.concatenate([np.full(t.shape[1], lo) for t, lo in blocks.values()]).astype(
+                np.float32
+            )
             self.observation_space = spaces.Box(low, np.ones_like(low), dtype=np.float32)
         elif observation == "features":
             self.observation_space = spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float64)
@@ -85,7 +97,9 @@ class TendrilSearchEnv(gym.Env):
             self.observation_space = spaces.Discrete(p.num_states)
         else:
             camera = p.scene.camera
-            self.observation_space = spaces.Box(0, 255, shape=(camera.height, camera.width, 3), dtype=np.uint8)
+            self.observation_space = spaces.Box(
+                0, 255, shape=(camera.height, camera.width, 3), dtype=np.uint8
+            )
         self._state, self._steps = None, 0
 
     def _observe(self):
@@ -99,7 +113,11 @@ class TendrilSearchEnv(gym.Env):
         return self.problem.scene.render(self.problem.joint_positions(s))[0]
 
     def _info(self, valid=True):
-        return {"state": int(self._state), "valid": bool(valid), "sees_goal": self.problem.sees_goal(self._state)}
+        return {
+            "state": int(self._state),
+            "valid": bool(valid),
+            "sees_goal": self.problem.sees_goal(self._state),
+        }
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -107,7 +125,9 @@ class TendrilSearchEnv(gym.Env):
         if options and "state" in options:
             s = int(options["state"])
             if s not in set(starts.tolist()):
-                raise ValueError(f"options['state'] must be an unblocked state index, got {options['state']!r}")
+                raise ValueError(
+                    f"options['state'] must be an unblocked state index, got {options['state']!r}"
+                )
         else:
             s = int(self.np_random.choice(starts))
         self._state, self._steps = s, 0
@@ -180,16 +200,24 @@ def linear_q_learning(env, episodes=400, steps=30, alpha=0.5, gamma=0.9, epsilon
     """
     base = env.unwrapped
     if getattr(base, "observation", None) != "action_features":
-        raise ValueError("linear_q_learning needs a TendrilSearchEnv with observation='action_features'")
-    policy = LinearQPolicy(np.zeros((env.action_space.n, env.observation_space.shape[0])),
-                           base.observation_blocks["valid"])
+        raise ValueError(
+            "linear_q_learning needs a TendrilSearchEnv with observation='action_features'"
+        )
+    policy = LinearQPolicy(
+        np.zeros((env.action_space.n, env.observation_space.shape[0])),
+        base.observation_blocks["valid"],
+    )
     rng = np.random.default_rng(seed)
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed if episode == 0 else None)
         for _ in range(steps):
             o = obs.astype(float)
             q = policy.q(o)
-            a = int(rng.choice(np.flatnonzero(np.isfinite(q)))) if rng.random() < epsilon else int(np.argmax(q))
+            a = (
+                int(rng.choice(np.flatnonzero(np.isfinite(q))))
+                if rng.random() < epsilon
+                else int(np.argmax(q))
+            )
             obs, r, terminated, truncated, _ = env.step(a)
             target = r if terminated else r + gamma * policy.q(obs).max()
             policy.weights[a] += alpha * (target - q[a]) * o / (o @ o)
@@ -198,4 +226,11 @@ def linear_q_learning(env, episodes=400, steps=30, alpha=0.5, gamma=0.9, epsilon
     return policy
 
 
-__all__ = ["ENV_ID", "OBSERVATIONS", "TendrilSearchEnv", "goal_reach_steps", "LinearQPolicy", "linear_q_learning"]
+__all__ = [
+    "ENV_ID",
+    "OBSERVATIONS",
+    "TendrilSearchEnv",
+    "goal_reach_steps",
+    "LinearQPolicy",
+    "linear_q_learning",
+]

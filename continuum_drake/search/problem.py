@@ -75,10 +75,14 @@ class Dof:
         try:
             values = require_vector("values_deg", self.values_deg, min_size=2)
         except ValueError:
-            raise ValueError(f"Dof {self.name!r}: values_deg must hold at least 2 finite angles [deg], "
-                             f"got {self.values_deg!r:.100}") from None
+            raise ValueError(
+                f"Dof {self.name!r}: values_deg must hold at least 2 finite angles [deg], "
+                f"got {self.values_deg!r:.100}"
+            ) from None
         if len(set(values.tolist())) != len(values):
-            raise ValueError(f"Dof {self.name!r}: values_deg must be distinct, got {self.values_deg!r}")
+            raise ValueError(
+                f"Dof {self.name!r}: values_deg must be distinct, got {self.values_deg!r}"
+            )
 
 
 def image_features(rgb, goal_min=30):
@@ -96,7 +100,12 @@ def image_features(rgb, goal_min=30):
         raise ValueError(f"rgb must be an (H, W, 3) image, got {rgb!r:.100}") from None
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.size == 0:
         raise ValueError(f"rgb must be a non-empty (H, W, 3) image, got shape {rgb.shape}")
-    if rgb.dtype.kind not in "uif" or not np.all(np.isfinite(rgb)) or rgb.min() < 0 or rgb.max() > 255:
+    if (
+        rgb.dtype.kind not in "uif"
+        or not np.all(np.isfinite(rgb))
+        or rgb.min() < 0
+        or rgb.max() > 255
+    ):
         raise ValueError(f"rgb must hold finite values in [0, 255], got dtype {rgb.dtype}")
     require("goal_min", goal_min, lambda x: 0 <= x <= 255, "a finite number in [0, 255]")
     intensity = float(rgb.mean()) / 255.0
@@ -122,8 +131,18 @@ class SearchProblem:
     enter). ``centre_feature`` adds the centring feature.
     """
 
-    def __init__(self, dofs, goal, goal_radius=0.08, obstacles=(), forbidden_states=(), centre_feature=False,
-                 params=TENDRIL, camera=None, sweep_steps=6):
+    def __init__(
+        self,
+        dofs,
+        goal,
+        goal_radius=0.08,
+        obstacles=(),
+        forbidden_states=(),
+        centre_feature=False,
+        params=TENDRIL,
+        camera=None,
+        sweep_steps=6,
+    ):
         from continuum_drake.tendril import Box, EndoscopeCamera, TendrilScene
 
         # Every argument is checked before anything is rendered (ValueError naming it).
@@ -139,7 +158,9 @@ class SearchProblem:
             raise ValueError("dofs must name each (section, kind) at most once")
         sections = {d.section for d in self.dofs}
         if not sections <= set(range(params.num_sections)):
-            raise ValueError(f"dofs name sections {sorted(sections)}, the robot has {params.num_sections}")
+            raise ValueError(
+                f"dofs name sections {sorted(sections)}, the robot has {params.num_sections}"
+            )
         size = int(np.prod([float(len(d.values_deg)) for d in self.dofs]))
         if size > MAX_STATES:
             raise ValueError(f"dofs give {size} states, more than MAX_STATES = {MAX_STATES}")
@@ -149,8 +170,12 @@ class SearchProblem:
             raise ValueError(f"obstacles must be a sequence of tendril.Box, got {obstacles!r:.100}")
         for i, box in enumerate(obstacles):
             require_instance(f"obstacles[{i}]", box, Box)
-        if isinstance(forbidden_states, (str, bytes, dict)) or not hasattr(forbidden_states, "__iter__"):
-            raise ValueError(f"forbidden_states must be a sequence of state indices, got {forbidden_states!r:.100}")
+        if isinstance(forbidden_states, (str, bytes, dict)) or not hasattr(
+            forbidden_states, "__iter__"
+        ):
+            raise ValueError(
+                f"forbidden_states must be a sequence of state indices, got {forbidden_states!r:.100}"
+            )
         forbidden_states = list(forbidden_states)
         for i, state in enumerate(forbidden_states):
             require_int(f"forbidden_states[{i}]", state, 0, size - 1)
@@ -161,8 +186,13 @@ class SearchProblem:
 
         self.params = params
         self.centre_feature = bool(centre_feature)
-        self.scene = TendrilScene(params, goal=goal, goal_radius=goal_radius, obstacles=obstacles,
-                                  camera=camera or EndoscopeCamera())
+        self.scene = TendrilScene(
+            params,
+            goal=goal,
+            goal_radius=goal_radius,
+            obstacles=obstacles,
+            camera=camera or EndoscopeCamera(),
+        )
         self.states = list(itertools.product(*[range(len(d.values_deg)) for d in self.dofs]))
         self._index = {s: i for i, s in enumerate(self.states)}
         self.forbidden = frozenset(int(s) for s in forbidden_states)
@@ -177,7 +207,9 @@ class SearchProblem:
             feats.append(image_features(rgb))
         self.state_features = np.array(feats)
         """(num_states, 3): I_avg, S_obj, C of each state's image."""
-        blocked = {s for s in range(self.num_states) if self.scene.in_collision(self.joint_positions(s))}
+        blocked = {
+            s for s in range(self.num_states) if self.scene.in_collision(self.joint_positions(s))
+        }
         self.blocked = frozenset(blocked) | self.forbidden
         """States the robot may not occupy (forbidden, or touching an obstacle)."""
 
@@ -198,7 +230,10 @@ class SearchProblem:
     def planar(cls, goal=(-0.8, 0.0, 1.0), **kwargs):
         """4.1.5: proximal bend in {-90, 0, 90} deg, distal in {-180, -90, 0, 90, 180} deg,
         bending in the x-z plane; goal 0.8 m left of (-x) and 1 m above the base."""
-        dofs = (Dof("proximal", 0, "bend", (-90, 0, 90)), Dof("distal", 1, "bend", (-180, -90, 0, 90, 180)))
+        dofs = (
+            Dof("proximal", 0, "bend", (-90, 0, 90)),
+            Dof("distal", 1, "bend", (-180, -90, 0, 90, 180)),
+        )
         return cls(dofs, goal, **kwargs)
 
     @classmethod
@@ -207,8 +242,12 @@ class SearchProblem:
         (periodic); goal at (-1, 0.5, 1.25) m. The goal is larger than the planar one (0.15 m
         radius; it is 1.7 m from the base): at 0.08 m it covers under 1% of every image
         that sees it and theta_2 stays within noise of 0 over 5 runs."""
-        dofs = (Dof("proximal", 0, "bend", (-90, 0, 90)), Dof("proximal plane", 0, "plane", (0, 120, 240), True),
-                Dof("distal", 1, "bend", (-180, -90, 0, 90, 180)), Dof("distal plane", 1, "plane", (0, 120, 240), True))
+        dofs = (
+            Dof("proximal", 0, "bend", (-90, 0, 90)),
+            Dof("proximal plane", 0, "plane", (0, 120, 240), True),
+            Dof("distal", 1, "bend", (-180, -90, 0, 90, 180)),
+            Dof("distal plane", 1, "plane", (0, 120, 240), True),
+        )
         return cls(dofs, goal, goal_radius=goal_radius, **kwargs)
 
     @classmethod
@@ -216,7 +255,10 @@ class SearchProblem:
         """Beyond 4.1.5: the planar problem on a finer grid (proximal {-90, -60, -30, 0} deg,
         distal -180..180 deg in 30 deg steps, 52 states) where six states, several of them
         neighbours, see the goal: the case for the centring feature."""
-        dofs = (Dof("proximal", 0, "bend", (-90, -60, -30, 0)), Dof("distal", 1, "bend", tuple(range(-180, 181, 30))))
+        dofs = (
+            Dof("proximal", 0, "bend", (-90, -60, -30, 0)),
+            Dof("distal", 1, "bend", tuple(range(-180, 181, 30))),
+        )
         return cls(dofs, goal, **kwargs)
 
     def view_quality(self):
@@ -249,7 +291,9 @@ class SearchProblem:
         (b0, p0), (b1, p1) = self._angles(s), self._angles(target)
         dp = (p1 - p0 + np.pi) % (2 * np.pi) - np.pi  # the short way round a periodic plane
         for t in np.linspace(0.0, 1.0, steps + 1)[1:-1]:
-            if self.scene.in_collision(joint_positions(self.params, b0 + t * (b1 - b0), p0 + t * dp)):
+            if self.scene.in_collision(
+                joint_positions(self.params, b0 + t * (b1 - b0), p0 + t * dp)
+            ):
                 return True
         return False
 
@@ -329,7 +373,11 @@ class SearchProblem:
 
     def state_name(self, s):
         self._check(s)
-        return f"S{s + 1} (" + ", ".join(f"{d.name} {d.values_deg[i]:g}" for d, i in zip(self.dofs, self.states[s])) + ")"
+        return (
+            f"S{s + 1} ("
+            + ", ".join(f"{d.name} {d.values_deg[i]:g}" for d, i in zip(self.dofs, self.states[s]))
+            + ")"
+        )
 
     def start_states(self):
         """States a run may start from: all that are not blocked."""
@@ -353,14 +401,20 @@ def _check_states(problem, name, states, nonempty=True):
         raw = np.asarray(states)
     except ValueError:
         raise ValueError(f"{name} must be state indices in [0, {problem.num_states})") from None
-    if raw.dtype.kind not in "iu" and not (raw.dtype == object and all(is_integer(x) for x in raw.ravel())):
+    if raw.dtype.kind not in "iu" and not (
+        raw.dtype == object and all(is_integer(x) for x in raw.ravel())
+    ):
         if not (raw.size == 0 and raw.dtype.kind == "f"):
-            raise ValueError(f"{name} must be integer state indices in [0, {problem.num_states}), got "
-                             f"{raw!r:.100}")
+            raise ValueError(
+                f"{name} must be integer state indices in [0, {problem.num_states}), got "
+                f"{raw!r:.100}"
+            )
     s = raw.astype(int)
     if (nonempty and s.size == 0) or np.any((s < 0) | (s >= problem.num_states)):
-        raise ValueError(f"{name} must be {'a non-empty set of ' if nonempty else ''}state indices in "
-                         f"[0, {problem.num_states})")
+        raise ValueError(
+            f"{name} must be {'a non-empty set of ' if nonempty else ''}state indices in "
+            f"[0, {problem.num_states})"
+        )
     return s
 
 
@@ -374,8 +428,10 @@ def action_probabilities(problem, theta, states=None):
     except (TypeError, ValueError, OverflowError):
         raise ValueError(f"theta must be finite numbers, got {theta!r:.100}") from None
     if theta.ndim == 0 or theta.shape[-1] != problem.num_features:
-        raise ValueError(f"theta must have {problem.num_features} entries ({problem.feature_names}), "
-                         f"got shape {theta.shape}")
+        raise ValueError(
+            f"theta must have {problem.num_features} entries ({problem.feature_names}), "
+            f"got shape {theta.shape}"
+        )
     if not np.all(np.isfinite(theta)):
         raise ValueError(f"theta must be finite, got {theta}")
     if states is not None:
@@ -387,7 +443,9 @@ def _probabilities(problem, theta, states=None):
     if states is None:
         logits = np.einsum("saf,...f->...sa", problem.phi, theta) + problem.log_weight
     else:
-        logits = np.einsum("...af,...f->...a", problem.phi[states], theta) + problem.log_weight[states]
+        logits = (
+            np.einsum("...af,...f->...a", problem.phi[states], theta) + problem.log_weight[states]
+        )
     logits = logits - logits.max(axis=-1, keepdims=True)
     p = np.exp(logits)
     return p / p.sum(axis=-1, keepdims=True)
@@ -433,8 +491,10 @@ def actor_critic(problem, starts, iterations, alpha, beta, gamma, rng, record=Fa
     if s.ndim != 1:
         raise ValueError(f"starts must be a 1-D sequence of state indices, got shape {s.shape}")
     if (iterations + 1) * s.size > MAX_STEPS * 10:
-        raise ValueError(f"iterations x runs (len(starts)) must be at most {MAX_STEPS * 10:g}, got "
-                         f"{iterations} x {s.size}")
+        raise ValueError(
+            f"iterations x runs (len(starts)) must be at most {MAX_STEPS * 10:g}, got "
+            f"{iterations} x {s.size}"
+        )
     bad = [int(x) for x in s if x in problem.blocked]
     if bad:
         raise ValueError(f"starts include blocked states {bad}")
@@ -472,13 +532,24 @@ def occupancy(problem, policy, steps=50, starts=None):
     try:
         policy = np.asarray(policy, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"policy must be an (S, A) array of probabilities, got {policy!r:.100}") from None
-    if policy.shape != (problem.num_states, problem.num_actions) or not np.all(np.isfinite(policy)) or np.any(
-            policy < 0):
-        raise ValueError(f"policy must be a ({problem.num_states}, {problem.num_actions}) array of finite "
-                         f"probabilities >= 0, got shape {policy.shape}")
+        raise ValueError(
+            f"policy must be an (S, A) array of probabilities, got {policy!r:.100}"
+        ) from None
+    if (
+        policy.shape != (problem.num_states, problem.num_actions)
+        or not np.all(np.isfinite(policy))
+        or np.any(policy < 0)
+    ):
+        raise ValueError(
+            f"policy must be a ({problem.num_states}, {problem.num_actions}) array of finite "
+            f"probabilities >= 0, got shape {policy.shape}"
+        )
     require_int("steps", steps, 0, MAX_STEPS)
-    starts = problem.start_states() if starts is None else _check_states(problem, "starts", starts).ravel()
+    starts = (
+        problem.start_states()
+        if starts is None
+        else _check_states(problem, "starts", starts).ravel()
+    )
     P = np.zeros((problem.num_states, problem.num_states))
     for a in range(problem.num_actions):
         np.add.at(P, (np.arange(problem.num_states), problem.next_state[:, a]), policy[:, a])
@@ -489,6 +560,12 @@ def occupancy(problem, policy, steps=50, starts=None):
     return p
 
 
-
-__all__ = ["Dof", "image_features", "SearchProblem", "action_probabilities", "actor_critic", "LearningRun",
-           "occupancy"]
+__all__ = [
+    "Dof",
+    "image_features",
+    "SearchProblem",
+    "action_probabilities",
+    "actor_critic",
+    "LearningRun",
+    "occupancy",
+]

@@ -37,15 +37,61 @@ from continuum_drake.teleop.config import (
     master_hold,
 )
 from continuum_drake.teleop.haptoct_master import AddHaptOctDevice, AddHaptOctMaster, HaptOctMaster
-from continuum_drake.teleop.loop import MASTER_PORTS, SLAVE_PORTS, AddTeleoperation, MakeTeleoperation, Teleoperation
-from continuum_drake.teleop.octarm_slave import AddOctArm, AddOctArmSlave, OctArmSlave, rest_command, slave_model
+from continuum_drake.teleop.loop import (
+    MASTER_PORTS,
+    SLAVE_PORTS,
+    AddTeleoperation,
+    MakeTeleoperation,
+    Teleoperation,
+)
+from continuum_drake.teleop.octarm_slave import (
+    AddOctArm,
+    AddOctArmSlave,
+    OctArmSlave,
+    rest_command,
+    slave_model,
+)
 from continuum_drake.teleop.simulate import LOGGED_PORTS, TeleopRun, simulate_teleoperation
 
-__all__ = ["CHANNELS", "CHANNEL_CONFIGS", "LOG_PERIOD", "LOGGED_PORTS", "MASTER_PORTS", "SLAVE_PORTS",
-           "SLAVE_TIME_STEP", "AddDirectChannel", "AddEnvironmentEstimation", "AddHaptOctDevice", "AddHaptOctMaster",
-           "AddModelMediatedChannel", "AddModelRendering", "AddOctArm", "AddOctArmSlave", "AddTeleoperation",
-           "AddWaveChannel", "ChannelConfig", "DirectChannel", "DirectChannelConfig", "EnvironmentEstimation",
-           "ExtensionIntent", "HaptOctMaster", "HoldIntent", "MakeTeleoperation", "ModelMediatedChannel",
-           "ModelMediatedChannelConfig", "ModelRendering", "OctArmSlave", "SweepIntent", "Teleoperation",
-           "TeleopConfig", "TeleopRun", "WaveChannel", "WaveChannelConfig", "channel_config", "master_hold",
-           "rest_command", "simulate_teleoperation", "slave_model"]
+__all__ = [
+    "CHANNELS",
+    "CHANNEL_CONFIGS",
+    "LOG_PERIOD",
+    "LOGGED_PORTS",
+    "MASTER_PORTS",
+    "SLAVE_PORTS",
+    "SLAVE_TIME_STEP",
+    "AddDirectChannel",
+    "AddEnvironmentEstimation",
+    "AddHaptOctDevice",
+    "AddHaptOctMaster",
+    "AddModelMediatedChannel",
+    "AddModelRendering",
+    "AddOctArm",
+    "AddOctArmSlave",
+    "AddTeleoperation",
+    "AddWaveChannel",
+    "ChannelConfig",
+    "DirectChannel",
+    "DirectChannelConfig",
+    "EnvironmentEstimation",
+    "ExtensionIntent",
+    "HaptOctMaster",
+    "HoldIntent",
+    "MakeTeleoperation",
+    "ModelMediatedChannel",
+    "ModelMediatedChannelConfig",
+    "ModelRendering",
+    "OctArmSlave",
+    "SweepIntent",
+    "Teleoperation",
+    "TeleopConfig",
+    "TeleopRun",
+    "WaveChannel",
+    "WaveChannelConfig",
+    "channel_config",
+    "master_hold",
+    "rest_command",
+    "simulate_teleoperation",
+    "slave_model",
+]

@@ -93,7 +93,9 @@ class SweepIntent:
         require_positive("SweepIntent.ramp", self.ramp)
         self._rest = _hold(self.hold, "SweepIntent")
         if 3 * self.section + 2 >= self._rest.size:
-            raise ValueError(f"SweepIntent.section must be < {self._rest.size // 3}, got {self.section}")
+            raise ValueError(
+                f"SweepIntent.section must be < {self._rest.size // 3}, got {self.section}"
+            )
         self._zero = np.zeros_like(self._rest)
 
     def __call__(self, t):
@@ -136,7 +138,9 @@ class ExtensionIntent:
         require_positive("ExtensionIntent.duration", self.duration)
         self._rest = _hold(self.hold, "ExtensionIntent")
         if 3 * self.section + 2 >= self._rest.size:
-            raise ValueError(f"ExtensionIntent.section must be < {self._rest.size // 3}, got {self.section}")
+            raise ValueError(
+                f"ExtensionIntent.section must be < {self._rest.size // 3}, got {self.section}"
+            )
         self._zero = np.zeros_like(self._rest)
 
     def __call__(self, t):
@@ -164,8 +168,11 @@ t -> (q_intent, qd_intent) works."""
 def default_simulator_config():
     """Fixed-step semi-explicit Euler at the haptic period: used only when the slave is
     continuous (``slave_time_step = 0``); the default loop is all discrete."""
-    return SimulatorConfig(integration_scheme="semi_explicit_euler", max_step_size=1.0 / HAPTIC_RATE,
-                           use_error_control=False)
+    return SimulatorConfig(
+        integration_scheme="semi_explicit_euler",
+        max_step_size=1.0 / HAPTIC_RATE,
+        use_error_control=False,
+    )
 
 
 @dataclass
@@ -218,15 +225,24 @@ class TeleopConfig:
         require_positive("duration", self.duration)
         if not callable(self.intent):
             raise ValueError("intent must be a callable t -> (q, qd) (e.g. a SweepIntent)")
-        for name, cls in (("impedance", ImpedanceParams), ("device", DeviceDynamics), ("operator", OperatorParams),
-                          ("master_to_slave", LinkParams), ("slave_to_master", LinkParams),
-                          ("slave_controller", SlaveControllerParams), ("muscles", MuscleParams),
-                          ("simulator_config", SimulatorConfig), ("robot", RobotConfig)):
+        for name, cls in (
+            ("impedance", ImpedanceParams),
+            ("device", DeviceDynamics),
+            ("operator", OperatorParams),
+            ("master_to_slave", LinkParams),
+            ("slave_to_master", LinkParams),
+            ("slave_controller", SlaveControllerParams),
+            ("muscles", MuscleParams),
+            ("simulator_config", SimulatorConfig),
+            ("robot", RobotConfig),
+        ):
             require_instance(name, getattr(self, name), cls)
         if self.surface is not None:
             require_instance("surface", self.surface, SurfaceParams)
         if not isinstance(self.extra_surfaces, (list, tuple)):
-            raise ValueError(f"extra_surfaces must be a list of SurfaceParams, got {self.extra_surfaces!r:.100}")
+            raise ValueError(
+                f"extra_surfaces must be a list of SurfaceParams, got {self.extra_surfaces!r:.100}"
+            )
         for k, extra in enumerate(self.extra_surfaces):
             require_instance(f"extra_surfaces[{k}]", extra, SurfaceParams)
         if len(self.extra_surfaces) > 0 and self.surface is None:
@@ -234,15 +250,24 @@ class TeleopConfig:
         require_positive("haptic_rate", self.haptic_rate)
         require_nonnegative("slave_time_step", self.slave_time_step)
         if len(self.robot.sections()) != HAPTOCT.num_sections:
-            raise ValueError(f"robot.num_sections must equal the HaptOct's {HAPTOCT.num_sections} sections (the "
-                             f"master maps section to section), got {len(self.robot.sections())}")
+            raise ValueError(
+                f"robot.num_sections must equal the HaptOct's {HAPTOCT.num_sections} sections (the "
+                f"master maps section to section), got {len(self.robot.sections())}"
+            )
         require_positive("log_period", self.log_period)
         if not isinstance(self.channel, get_args(ChannelConfig)):
-            raise ValueError(f"channel must be one of {', '.join(c.__name__ for c in get_args(ChannelConfig))}, "
-                             f"got {self.channel!r:.100}")
-        self.master_to_slave.check_watchdog_margin(self.slave_controller.watchdog_margin, "slave_controller")
-        require_choice("simulator_config.integration_scheme", self.simulator_config.integration_scheme,
-                       GetIntegrationSchemes())
+            raise ValueError(
+                f"channel must be one of {', '.join(c.__name__ for c in get_args(ChannelConfig))}, "
+                f"got {self.channel!r:.100}"
+            )
+        self.master_to_slave.check_watchdog_margin(
+            self.slave_controller.watchdog_margin, "slave_controller"
+        )
+        require_choice(
+            "simulator_config.integration_scheme",
+            self.simulator_config.integration_scheme,
+            GetIntegrationSchemes(),
+        )
         if self.slave_time_step == 0:
             require_positive("simulator_config.max_step_size", self.simulator_config.max_step_size)
 

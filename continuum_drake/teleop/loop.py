@@ -18,12 +18,25 @@ from continuum_drake.teleop.haptoct_master import AddHaptOctMaster, HaptOctMaste
 from continuum_drake.teleop.octarm_slave import AddOctArmSlave, OctArmSlave
 from continuum_drake.validation import validate_config
 
-MASTER_PORTS = ("cable_forces", "master_configuration", "master_velocity", "master_cable_lengths", "hand_force",
-                "master_command", "felt_slave_error")
+MASTER_PORTS = (
+    "cable_forces",
+    "master_configuration",
+    "master_velocity",
+    "master_cable_lengths",
+    "hand_force",
+    "master_command",
+    "felt_slave_error",
+)
 """Ports ``MakeTeleoperation`` always exports (see its docstring)."""
 
-SLAVE_PORTS = ("slave_command", "slave_state", "slave_section_bends", "slave_tendon_lengths", "pressures",
-               "watchdog")
+SLAVE_PORTS = (
+    "slave_command",
+    "slave_state",
+    "slave_section_bends",
+    "slave_tendon_lengths",
+    "pressures",
+    "watchdog",
+)
 """Ports ``MakeTeleoperation`` exports when ``config.with_slave``."""
 
 
@@ -38,8 +51,12 @@ class Teleoperation:
     ports: dict[str, OutputPort]
 
 
-def AddTeleoperation(builder: DiagramBuilder, config: TeleopConfig, master_device: Optional[LeafSystem] = None,
-                     slave_valves: Optional[LeafSystem] = None) -> Teleoperation:
+def AddTeleoperation(
+    builder: DiagramBuilder,
+    config: TeleopConfig,
+    master_device: Optional[LeafSystem] = None,
+    slave_valves: Optional[LeafSystem] = None,
+) -> Teleoperation:
     """Add the whole Fig. 2.7 loop of ``config`` (validated here) to ``builder``: the master, the
     slave (with ``config.with_slave``) and the channel ``config.channel`` builds. Returns
     ``Teleoperation``; its ``ports`` are those ``MakeTeleoperation`` exports. Loggers added to

@@ -67,8 +67,9 @@ class OctArmSlave:
         return (self.octarm if self.valves is None else self.valves).GetOutputPort("tendon_lengths")
 
 
-def AddOctArm(builder: DiagramBuilder, config: "TeleopConfig",
-              model: Optional[PccModel] = None) -> tuple[PccModel, PccPlant, LeafSystem, Optional[LeafSystem]]:
+def AddOctArm(
+    builder: DiagramBuilder, config: "TeleopConfig", model: Optional[PccModel] = None
+) -> tuple[PccModel, PccPlant, LeafSystem, Optional[LeafSystem]]:
     """Add the simulated OctArm: the ``PccPlant`` of ``model`` (default ``slave_model(config)``),
     the McKibben muscles driving it (input: pressures) and the ``PlanarSurface`` of
     ``config.surface`` (and ``extra_surfaces``). Returns (model, plant, muscles, surface or None)."""
@@ -82,28 +83,41 @@ def AddOctArm(builder: DiagramBuilder, config: "TeleopConfig",
         builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
         if config.extra_surfaces:
             surface = _AddSurfaces(builder, model, plant, surface, config.extra_surfaces)
-        builder.Connect(surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces"))
+        builder.Connect(
+            surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces")
+        )
     return model, plant, muscles, surface
 
 
-def AddOctArmSlave(builder: DiagramBuilder, config: "TeleopConfig",
-                   valves: Optional[LeafSystem] = None) -> OctArmSlave:
+def AddOctArmSlave(
+    builder: DiagramBuilder, config: "TeleopConfig", valves: Optional[LeafSystem] = None
+) -> OctArmSlave:
     """Add the OctArm side: ``SlaveController`` -> pressure saturation -> McKibben muscles ->
     ``PccPlant`` (and the ``PlanarSurface`` of ``config.surface``). With ``valves``, a real
     OctArm's regulator driver (``hardware.OctArmValves``, not yet added), the saturated
     pressures go to it and the controller reads its muscle lengths. Returns ``OctArmSlave``."""
     model = slave_model(config)
-    controller = builder.AddNamedSystem("slave_controller", SlaveController(
-        model, config.muscles, config.slave_controller, config.slave_watchdog_timeout()))
-    saturation = builder.AddNamedSystem("pressure_saturation", make_pressure_saturation(model, config.muscles))
+    controller = builder.AddNamedSystem(
+        "slave_controller",
+        SlaveController(
+            model, config.muscles, config.slave_controller, config.slave_watchdog_timeout()
+        ),
+    )
+    saturation = builder.AddNamedSystem(
+        "pressure_saturation", make_pressure_saturation(model, config.muscles)
+    )
     builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
     if valves is not None:
         builder.AddNamedSystem("octarm_valves", valves)
         builder.Connect(saturation.get_output_port(0), valves.GetInputPort("pressures"))
-        builder.Connect(valves.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
+        builder.Connect(
+            valves.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths")
+        )
         return OctArmSlave(model, None, controller, saturation, None, None, valves)
     model, plant, muscles, surface = AddOctArm(builder, config, model)
-    builder.Connect(plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths"))
+    builder.Connect(
+        plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths")
+    )
     builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
     return OctArmSlave(model, plant, controller, saturation, muscles, surface)
 
@@ -117,12 +131,22 @@ def SurfaceSum_(T):
         def _construct(self, nq, count, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.nq, self.count = nq, count
-            self._forces = [self.DeclareVectorInputPort(f"generalized_force_{k}", nq) for k in range(count)]
-            self._totals = [self.DeclareVectorInputPort(f"contact_force_{k}", 1) for k in range(count)]
-            self.DeclareVectorOutputPort("generalized_force", nq,
-                                         lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._forces)))
-            self.DeclareVectorOutputPort("contact_force", 1,
-                                         lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._totals)))
+            self._forces = [
+                self.DeclareVectorInputPort(f"generalized_force_{k}", nq) for k in range(count)
+            ]
+            self._totals = [
+                self.DeclareVectorInputPort(f"contact_force_{k}", 1) for k in range(count)
+            ]
+            self.DeclareVectorOutputPort(
+                "generalized_force",
+                nq,
+                lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._forces)),
+            )
+            self.DeclareVectorOutputPort(
+                "contact_force",
+                1,
+                lambda c, o: o.SetFromVector(sum(p.Eval(c) for p in self._totals)),
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.nq, other.count, converter=converter)
@@ -133,8 +157,13 @@ def SurfaceSum_(T):
 SurfaceSum = SurfaceSum_[None]
 
 
-def _AddSurfaces(builder: DiagramBuilder, model: PccModel, plant: PccPlant, first: LeafSystem,
-                 extra: list[SurfaceParams]) -> LeafSystem:
+def _AddSurfaces(
+    builder: DiagramBuilder,
+    model: PccModel,
+    plant: PccPlant,
+    first: LeafSystem,
+    extra: list[SurfaceParams],
+) -> LeafSystem:
     """``first`` and a ``PlanarSurface`` per ``extra`` SurfaceParams, summed (system "surfaces")."""
     planes = [first]
     for k, params in enumerate(extra):
@@ -143,10 +172,21 @@ def _AddSurfaces(builder: DiagramBuilder, model: PccModel, plant: PccPlant, firs
         planes.append(plane)
     total = builder.AddNamedSystem("surfaces", SurfaceSum(model.nq, len(planes)))
     for k, plane in enumerate(planes):
-        builder.Connect(plane.GetOutputPort("generalized_force"), total.GetInputPort(f"generalized_force_{k}"))
-        builder.Connect(plane.GetOutputPort("contact_force"), total.GetInputPort(f"contact_force_{k}"))
+        builder.Connect(
+            plane.GetOutputPort("generalized_force"), total.GetInputPort(f"generalized_force_{k}")
+        )
+        builder.Connect(
+            plane.GetOutputPort("contact_force"), total.GetInputPort(f"contact_force_{k}")
+        )
     return total
 
 
-
-__all__ = ["AddOctArm", "AddOctArmSlave", "OctArmSlave", "SurfaceSum", "SurfaceSum_", "rest_command", "slave_model"]
+__all__ = [
+    "AddOctArm",
+    "AddOctArmSlave",
+    "OctArmSlave",
+    "SurfaceSum",
+    "SurfaceSum_",
+    "rest_command",
+    "slave_model",
+]

@@ -8,14 +8,27 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
+from continuum_drake.teleop.config import TeleopConfig
 from continuum_drake.teleop.loop import AddTeleoperation
 from continuum_drake.teleop.octarm_slave import slave_model
-from continuum_drake.teleop.config import TeleopConfig
 
-
-LOGGED_PORTS = ("cable_forces", "master_configuration", "master_cable_lengths", "hand_force", "felt_slave_error",
-                "slave_command", "slave_state", "slave_section_bends", "pressures", "watchdog", "contact_force",
-                "observed_energy", "environment_model", "rendered_model", "master_velocity")
+LOGGED_PORTS = (
+    "cable_forces",
+    "master_configuration",
+    "master_cable_lengths",
+    "hand_force",
+    "felt_slave_error",
+    "slave_command",
+    "slave_state",
+    "slave_section_bends",
+    "pressures",
+    "watchdog",
+    "contact_force",
+    "observed_energy",
+    "environment_model",
+    "rendered_model",
+    "master_velocity",
+)
 """The exported ports ``simulate_teleoperation`` logs by default (those the diagram has). Each
 logged port is evaluated every ``log_period``; logging every port costs about 15% of the run."""
 
@@ -51,16 +64,27 @@ def simulate_teleoperation(config, progress=None, teleoperation=None, ports=LOGG
         available = handles.ports
         model = handles.slave.model if handles.slave is not None else slave_model(config)
     else:
-        model = (teleoperation.GetSubsystemByName("octarm").model if teleoperation.HasSubsystemNamed("octarm")
-                 else slave_model(config))
+        model = (
+            teleoperation.GetSubsystemByName("octarm").model
+            if teleoperation.HasSubsystemNamed("octarm")
+            else slave_model(config)
+        )
         loop = builder.AddNamedSystem("teleoperation", teleoperation)
-        available = {loop.get_output_port(i).get_name(): loop.get_output_port(i) for i in range(loop.num_output_ports())}
+        available = {
+            loop.get_output_port(i).get_name(): loop.get_output_port(i)
+            for i in range(loop.num_output_ports())
+        }
     if ports is not None:
         unknown = set(ports) - set(available) - set(LOGGED_PORTS)
         if unknown:
-            raise ValueError(f"ports {sorted(unknown)} are not exported by the teleoperation diagram ({sorted(available)})")
-    loggers = {name: LogVectorOutput(port, builder, config.log_period)
-               for name, port in available.items() if ports is None or name in ports}
+            raise ValueError(
+                f"ports {sorted(unknown)} are not exported by the teleoperation diagram ({sorted(available)})"
+            )
+    loggers = {
+        name: LogVectorOutput(port, builder, config.log_period)
+        for name, port in available.items()
+        if ports is None or name in ports
+    }
     diagram = builder.Build()
     stats = run_diagram(diagram, config.duration, config.simulator_config, progress=progress)
     context = stats.simulator.get_context()
@@ -70,4 +94,3 @@ def simulate_teleoperation(config, progress=None, teleoperation=None, ports=LOGG
         times = log.sample_times() if times is None else times
         signals[name] = log.data().T
     return TeleopRun(config, times, signals, stats.wall_time, model)
-

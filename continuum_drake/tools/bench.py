@@ -81,8 +81,13 @@ def bench_kinematics():
     u, v, s = 0.3, -0.5, 0.19
     theta = np.hypot(u, v)
     axis = np.array([u, v, 0.0]) / theta
-    position = np.array([-(np.cos(theta) - 1) / theta**2 * s * v, (np.cos(theta) - 1) / theta**2 * s * u,
-                         np.sin(theta) / theta * s])
+    position = np.array(
+        [
+            -(np.cos(theta) - 1) / theta**2 * s * v,
+            (np.cos(theta) - 1) / theta**2 * s * u,
+            np.sin(theta) / theta * s,
+        ]
+    )
 
     def drake_reference():
         return RigidTransform(RotationMatrix(AngleAxis(theta, axis)), position).GetAsMatrix4()
@@ -93,9 +98,20 @@ def bench_kinematics():
     x = InitializeAutoDiff(np.array([u, v, s])).ravel()
     t_ad = time_per_call(lambda: allen_transform(*x))
     return [
-        result("allen_transform_us", 1e6 * t_float, "us/call",
-               "Drake RigidTransform(RotationMatrix(AngleAxis)) from Python", t_float / t_drake),
-        result("allen_transform_autodiff_us", 1e6 * t_ad, "us/call", "allen_transform (float)", t_ad / t_float),
+        result(
+            "allen_transform_us",
+            1e6 * t_float,
+            "us/call",
+            "Drake RigidTransform(RotationMatrix(AngleAxis)) from Python",
+            t_float / t_drake,
+        ),
+        result(
+            "allen_transform_autodiff_us",
+            1e6 * t_ad,
+            "us/call",
+            "allen_transform (float)",
+            t_ad / t_float,
+        ),
     ]
 
 
@@ -119,7 +135,9 @@ def bench_pcc():
     from continuum_drake.pcc import PccModel, default_simulator_config
 
     experiment = TABLE_3_2[3]
-    reference = SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.01)
+    reference = SimulatorConfig(
+        integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.01
+    )
     _, t_ref, x_ref, _ = run_experiment(experiment, simulator_config=reference)
 
     def best_of(plant, repeats=3):
@@ -136,8 +154,10 @@ def bench_pcc():
         raise RuntimeError("reference and benchmark runs logged different sample counts")
     error = np.abs(x_pcc[:, :8] - x_ref[:, :8]).max()
     default = default_simulator_config()
-    settings = (f"{default.integration_scheme}, accuracy {default.accuracy:g}, "
-                f"max step {default.max_step_size:g} s")
+    settings = (
+        f"{default.integration_scheme}, accuracy {default.accuracy:g}, "
+        f"max step {default.max_step_size:g} s"
+    )
 
     model3 = PccModel(OCTARM, 2, extensible=True)
     best3 = 0.0
@@ -145,15 +165,31 @@ def bench_pcc():
         diagram, logger = build_experiment_diagram(model3, every_section_step(model3, 1.0, 2.0))
         best3 = max(best3, simulate(diagram, logger, 20.0)[2]["real_time_factor"])
     return [
-        result("pcc_rtf_2section", pcc["real_time_factor"], "sim s / wall s",
-               f"target >= 20; {settings}; {pcc['steps']} integrator steps over the 20 s"),
-        result("pcc_rtf_2section_max_error_rad", error, "rad",
-               "max |q - q_ref| over the trajectory; reference runge_kutta3 accuracy 1e-8"),
-        result("pcc_rtf_2section_vs_multibody", pcc["real_time_factor"] / mbp["real_time_factor"], "ratio",
-               f"make_multibody_diagram, same integrator ({mbp['real_time_factor']:.1f} x real time); target >= 0.5",
-               pcc["real_time_factor"] / mbp["real_time_factor"]),
-        result("pcc_rtf_3section_extensible", best3, "sim s / wall s",
-               "OCTARM preset, 2 segments/section, 1 N m v-step on every section + 2 N axial; target >= 50"),
+        result(
+            "pcc_rtf_2section",
+            pcc["real_time_factor"],
+            "sim s / wall s",
+            f"target >= 20; {settings}; {pcc['steps']} integrator steps over the 20 s",
+        ),
+        result(
+            "pcc_rtf_2section_max_error_rad",
+            error,
+            "rad",
+            "max |q - q_ref| over the trajectory; reference runge_kutta3 accuracy 1e-8",
+        ),
+        result(
+            "pcc_rtf_2section_vs_multibody",
+            pcc["real_time_factor"] / mbp["real_time_factor"],
+            "ratio",
+            f"make_multibody_diagram, same integrator ({mbp['real_time_factor']:.1f} x real time); target >= 0.5",
+            pcc["real_time_factor"] / mbp["real_time_factor"],
+        ),
+        result(
+            "pcc_rtf_3section_extensible",
+            best3,
+            "sim s / wall s",
+            "OCTARM preset, 2 segments/section, 1 N m v-step on every section + 2 N axial; target >= 50",
+        ),
     ]
 
 
@@ -161,9 +197,9 @@ def bench_newton_euler():
     """PccModel.inverse_dynamics (Algorithm 1, Python) against MultibodyPlant.CalcInverseDynamics."""
     from pydrake.multibody.tree import MultibodyForces
 
-    from continuum_drake.pcc.multibody_chain import internal_plant
     from continuum_drake.params import OCTARM_CH3
     from continuum_drake.pcc import PccModel
+    from continuum_drake.pcc.multibody_chain import internal_plant
 
     model = PccModel(OCTARM_CH3)
     rng = np.random.default_rng(0)
@@ -178,8 +214,15 @@ def bench_newton_euler():
     np.testing.assert_allclose(tau_ne, tau_drake, atol=1e-12)
     t_ne = time_per_call(lambda: model.inverse_dynamics(q, qd, qdd))
     t_drake = time_per_call(lambda: plant.CalcInverseDynamics(context, qdd, forces))
-    return [result("newton_euler_inverse_dynamics_us", 1e6 * t_ne, "us/call",
-                   "MultibodyPlant.CalcInverseDynamics (C++, from Python), 8 DoF", t_ne / t_drake)]
+    return [
+        result(
+            "newton_euler_inverse_dynamics_us",
+            1e6 * t_ne,
+            "us/call",
+            "MultibodyPlant.CalcInverseDynamics (C++, from Python), 8 DoF",
+            t_ne / t_drake,
+        )
+    ]
 
 
 def bench_estimator():
@@ -206,12 +249,32 @@ def bench_estimator():
     t_joint = time_per_call(lambda: joint.estimate(bends3))
     t_warm = time_per_call(lambda: joint.estimate(bends3, warm_start=q3))
     return [
-        result("estimator_sequential_us", 1e6 * t_ours, "us/estimate", "2 sections, spatial bends, tolerance 1e-9 N m"),
-        result("estimator_speedup_vs_nelder_mead", t_ref / t_ours, "ratio",
-               f"scipy Nelder-Mead on eq. 3.57 per section ({1e6 * t_ref:.0f} us), splits agree to "
-               f"{agreement:.0e} rad; target >= 20", t_ref / t_ours),
-        result("estimator_joint_us", 1e6 * t_joint, "us/estimate", "3 sections, cold start; target <= 2000"),
-        result("estimator_joint_warm_us", 1e6 * t_warm, "us/estimate", "3 sections, warm-started at the answer"),
+        result(
+            "estimator_sequential_us",
+            1e6 * t_ours,
+            "us/estimate",
+            "2 sections, spatial bends, tolerance 1e-9 N m",
+        ),
+        result(
+            "estimator_speedup_vs_nelder_mead",
+            t_ref / t_ours,
+            "ratio",
+            f"scipy Nelder-Mead on eq. 3.57 per section ({1e6 * t_ref:.0f} us), splits agree to "
+            f"{agreement:.0e} rad; target >= 20",
+            t_ref / t_ours,
+        ),
+        result(
+            "estimator_joint_us",
+            1e6 * t_joint,
+            "us/estimate",
+            "3 sections, cold start; target <= 2000",
+        ),
+        result(
+            "estimator_joint_warm_us",
+            1e6 * t_warm,
+            "us/estimate",
+            "3 sections, warm-started at the answer",
+        ),
     ]
 
 
@@ -228,20 +291,43 @@ def bench_teleoperation():
         run = run_teleoperation("unknown_obstacle", one_way_delay=0.1)
         if best is None or run.real_time_factor > best.real_time_factor:
             best = run
-    reference = run_teleoperation("unknown_obstacle", one_way_delay=0.1, slave_time_step=0.0,
-                                  simulator_config=SimulatorConfig(integration_scheme="runge_kutta3",
-                                                                   max_step_size=1e-4, use_error_control=False))
+    reference = run_teleoperation(
+        "unknown_obstacle",
+        one_way_delay=0.1,
+        slave_time_step=0.0,
+        simulator_config=SimulatorConfig(
+            integration_scheme="runge_kutta3", max_step_size=1e-4, use_error_control=False
+        ),
+    )
     nq = best.model.nq
-    error = np.abs(best.signals["slave_state"][:, :nq] - reference.signals["slave_state"][:, :nq]).max()
+    error = np.abs(
+        best.signals["slave_state"][:, :nq] - reference.signals["slave_state"][:, :nq]
+    ).max()
     return [
-        result("teleop_rtf", best.real_time_factor, "sim s / wall s",
-                     f"unknown_obstacle, 0.1 s delay, {best.config.duration:g} s; target >= 2"),
-        result("teleop_slave_max_error_rad", error, "rad / m",
-                     "discrete slave (2 ms) vs continuous runge_kutta3 at 0.1 ms, max over the run"),
-        result("teleop_obstacle_direction_error_deg", best.summary["obstacle_direction_error_deg"], "deg",
-                     "target <= 15"),
-        result("teleop_contact_force_fraction", best.summary["contact_force_fraction"], "fraction",
-                     "target >= 0.7"),
+        result(
+            "teleop_rtf",
+            best.real_time_factor,
+            "sim s / wall s",
+            f"unknown_obstacle, 0.1 s delay, {best.config.duration:g} s; target >= 2",
+        ),
+        result(
+            "teleop_slave_max_error_rad",
+            error,
+            "rad / m",
+            "discrete slave (2 ms) vs continuous runge_kutta3 at 0.1 ms, max over the run",
+        ),
+        result(
+            "teleop_obstacle_direction_error_deg",
+            best.summary["obstacle_direction_error_deg"],
+            "deg",
+            "target <= 15",
+        ),
+        result(
+            "teleop_contact_force_fraction",
+            best.summary["contact_force_fraction"],
+            "fraction",
+            "target >= 0.7",
+        ),
     ]
 
 
@@ -254,14 +340,20 @@ def bench_stability_map():
     start = time.perf_counter()
     delay_stability_map(lambda d, g: analysis_config(d, C_e=g), delays, gains)
     elapsed = time.perf_counter() - start
-    return [result("stability_map_points_per_s", len(delays) * len(gains) / elapsed, "points/s",
-                   "3 x 3 grid, 0-0.2 s one-way delay, 158-230 states, 480-tick hyperperiod")]
+    return [
+        result(
+            "stability_map_points_per_s",
+            len(delays) * len(gains) / elapsed,
+            "points/s",
+            "3 x 3 grid, 0-0.2 s one-way delay, 158-230 states, 480-tick hyperperiod",
+        )
+    ]
 
 
 def bench_kmf():
     """KmfMemory.predict with 10,000 primitives; the 3 DoF line's real-time factor."""
-    from continuum_drake.kmf import KmfMemory
     from continuum_drake.experiments.kmf_tracking import run_kmf
+    from continuum_drake.kmf import KmfMemory
 
     rng = np.random.default_rng(0)
     memory = KmfMemory(3)
@@ -271,10 +363,21 @@ def bench_kmf():
     memory.predict(position, desired)  # builds the KD-tree once
     t_predict = time_per_call(lambda: memory.predict(position, desired, 12))
     run = run_kmf("3dof")
-    return [result("kmf_predict_ms_10k", 1e3 * t_predict, "ms/predict", "k = 12 nearest of 10,000; target <= 1"),
-            result("kmf_rtf", run.summary["real_time_factor"], "sim s / wall s",
-                   f"3 DoF line ({run.summary['goals_reached']}/17 goals) with the rendered camera "
-                   "(RgbdSensor + VTK, 320 x 240 at 10 Hz); target >= 5")]
+    return [
+        result(
+            "kmf_predict_ms_10k",
+            1e3 * t_predict,
+            "ms/predict",
+            "k = 12 nearest of 10,000; target <= 1",
+        ),
+        result(
+            "kmf_rtf",
+            run.summary["real_time_factor"],
+            "sim s / wall s",
+            f"3 DoF line ({run.summary['goals_reached']}/17 goals) with the rendered camera "
+            "(RgbdSensor + VTK, 320 x 240 at 10 Hz); target >= 5",
+        ),
+    ]
 
 
 def bench_search():
@@ -293,9 +396,16 @@ def bench_search():
     for s in problem.start_states():  # 15 of the 150 runs, one run per call
         actor_critic(problem, [s], 1500, 0.1, 0.3, 0.95, rng)
     sequential = (time.perf_counter() - one_at_a_time) * 10
-    return [result("search_planar_study_s", done - start, "s",
-                   f"ratio: the 150 runs learned one at a time (from 15) / all at once; rendering "
-                   f"{built - start:.2f} s; target <= 60", sequential / (done - built))]
+    return [
+        result(
+            "search_planar_study_s",
+            done - start,
+            "s",
+            f"ratio: the 150 runs learned one at a time (from 15) / all at once; rendering "
+            f"{built - start:.2f} s; target <= 60",
+            sequential / (done - built),
+        )
+    ]
 
 
 def _mujoco_run(mj_model, tau, step_time, duration, log_times, h):
@@ -323,7 +433,9 @@ def _internal_plant_derivative_s(plant, states):
     """Seconds per call of ``PccPlant``'s internal MultibodyPlant: set [q, v], evaluate the
     time derivatives (C++ from Python; its applied forces as last set)."""
     internal, context = plant._plant, plant._plant.CreateDefaultContext()
-    internal.get_applied_generalized_force_input_port().FixValue(context, np.zeros(internal.num_velocities()))
+    internal.get_applied_generalized_force_input_port().FixValue(
+        context, np.zeros(internal.num_velocities())
+    )
     cycle = itertools.cycle(states)
 
     def call():
@@ -384,7 +496,10 @@ def bench_mujoco():
     plant.GetInputPort("tau").FixValue(context, tau)
     plant.GetInputPort("external_forces").FixValue(context, np.zeros(model.nq))
     rng = np.random.default_rng(0)
-    states = [np.concatenate([rng.uniform(-0.5, 0.5, model.nq), rng.normal(size=model.nq)]) for _ in range(64)]
+    states = [
+        np.concatenate([rng.uniform(-0.5, 0.5, model.nq), rng.normal(size=model.nq)])
+        for _ in range(64)
+    ]
     counter = iter(range(10**9))
 
     def derivative():
@@ -396,13 +511,21 @@ def bench_mujoco():
 
     def forward():
         x = states[next(counter) % len(states)]
-        mj_data.qpos[:], mj_data.qvel[:], mj_data.qfrc_applied[:] = x[: model.nq], x[model.nq:], tau
+        mj_data.qpos[:], mj_data.qvel[:], mj_data.qfrc_applied[:] = (
+            x[: model.nq],
+            x[model.nq :],
+            tau,
+        )
         mujoco.mj_forward(mj_model, mj_data)
 
     pcc_us, mj_us = 1e6 * time_per_call(derivative), 1e6 * time_per_call(forward)
-    floor_us = 1e6 * (_internal_plant_derivative_s(plant, states) + _empty_python_derivative_s(2 * model.nq))
+    floor_us = 1e6 * (
+        _internal_plant_derivative_s(plant, states) + _empty_python_derivative_s(2 * model.nq)
+    )
 
-    reference = SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.01)
+    reference = SimulatorConfig(
+        integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.01
+    )
     _, t_ref, x_ref, _ = run_experiment(experiment, simulator_config=reference)
     q_ref = x_ref[:, : model.nq]
     best = None
@@ -415,25 +538,45 @@ def bench_mujoco():
     matched = None
     for h in (1e-3, 0.8e-3, 0.625e-3, 0.5e-3, 0.4e-3, 0.25e-3):
         q, wall = _mujoco_run(mj_model, tau, STEP_TIME, DEFAULT_DURATION, t_ref, h)
-        error = np.abs(q - q_ref).max() if len(q) == len(q_ref) and np.all(np.isfinite(q)) else np.inf
+        error = (
+            np.abs(q - q_ref).max() if len(q) == len(q_ref) and np.all(np.isfinite(q)) else np.inf
+        )
         if error <= pcc_error:
             wall = min(wall, _mujoco_run(mj_model, tau, STEP_TIME, DEFAULT_DURATION, t_ref, h)[1])
             matched = (h, error, DEFAULT_DURATION / wall)
             break
-    results = [result("pcc_derivative_us", pcc_us, "us",
-                      f"PccPlant (multibody) EvalTimeDerivatives, 8 DoF; ratio over MuJoCo mj_forward "
-                      f"({mj_us:.1f} us); target <= 10", pcc_us / mj_us),
-               result("pcc_derivative_floor_us", floor_us, "us",
-                      "what any Python PccPlant over MultibodyPlant pays: the internal plant's own "
-                      "EvalTimeDerivatives with its state set, plus a Python LeafSystem whose derivative does "
-                      "nothing; ratio: PccPlant's derivative over it", pcc_us / floor_us)]
+    results = [
+        result(
+            "pcc_derivative_us",
+            pcc_us,
+            "us",
+            f"PccPlant (multibody) EvalTimeDerivatives, 8 DoF; ratio over MuJoCo mj_forward "
+            f"({mj_us:.1f} us); target <= 10",
+            pcc_us / mj_us,
+        ),
+        result(
+            "pcc_derivative_floor_us",
+            floor_us,
+            "us",
+            "what any Python PccPlant over MultibodyPlant pays: the internal plant's own "
+            "EvalTimeDerivatives with its state set, plus a Python LeafSystem whose derivative does "
+            "nothing; ratio: PccPlant's derivative over it",
+            pcc_us / floor_us,
+        ),
+    ]
     if matched is not None:
         h, error, mj_rtf = matched
-        results.append(result("pcc_rtf_vs_mujoco_matched", pcc_rtf / mj_rtf, "ratio",
-                              f"experiment 4: PccPlant radau3 ({pcc_rtf:.0f} x real time, error {pcc_error:.1e} rad) "
-                              f"over MuJoCo RK4 at {1e3 * h:g} ms, mj_step from Python ({mj_rtf:.0f} x, error {error:.1e} "
-                              "rad); target >= 1",
-                              pcc_rtf / mj_rtf))
+        results.append(
+            result(
+                "pcc_rtf_vs_mujoco_matched",
+                pcc_rtf / mj_rtf,
+                "ratio",
+                f"experiment 4: PccPlant radau3 ({pcc_rtf:.0f} x real time, error {pcc_error:.1e} rad) "
+                f"over MuJoCo RK4 at {1e3 * h:g} ms, mj_step from Python ({mj_rtf:.0f} x, error {error:.1e} "
+                "rad); target >= 1",
+                pcc_rtf / mj_rtf,
+            )
+        )
     return results
 
 
@@ -446,24 +589,32 @@ def bench_sweep_executors(points=16):
     def config_for(delay, gain):
         return analysis_config(delay, C_e=gain)
 
-    side = int(round(points ** 0.5))
+    side = int(round(points**0.5))
     delays, gains = np.linspace(0.0, 0.15, side), np.geomspace(200.0, 900.0, side)
     start = time.perf_counter()
     serial = delay_stability_map(config_for, delays, gains)
     serial_time = time.perf_counter() - start
     with ProcessExecutor(2) as workers:
         start = time.perf_counter()
-        delay_stability_map(config_for, delays[:1], gains[:2], executor=workers)  # start both workers
+        delay_stability_map(
+            config_for, delays[:1], gains[:2], executor=workers
+        )  # start both workers
         startup = time.perf_counter() - start
         start = time.perf_counter()
         parallel = delay_stability_map(config_for, delays, gains, executor=workers)
         parallel_time = time.perf_counter() - start
     if not np.array_equal(serial[0], parallel[0]):
         raise RuntimeError("the two executors gave different maps")
-    return [result("sweep_speedup_2workers", serial_time / parallel_time, "ratio",
-                   f"{side * side}-point delay_stability_map, 2 local processes ({parallel_time:.1f} s, after "
-                   f"{startup:.1f} s of worker start-up) over in-process ({serial_time:.1f} s); target >= 1.7",
-                   serial_time / parallel_time)]
+    return [
+        result(
+            "sweep_speedup_2workers",
+            serial_time / parallel_time,
+            "ratio",
+            f"{side * side}-point delay_stability_map, 2 local processes ({parallel_time:.1f} s, after "
+            f"{startup:.1f} s of worker start-up) over in-process ({serial_time:.1f} s); target >= 1.7",
+            serial_time / parallel_time,
+        )
+    ]
 
 
 def bench_planning(pairs=50):
@@ -478,7 +629,9 @@ def bench_planning(pairs=50):
     )
     from continuum_drake.planning import CollisionScene, PlannerConfig, planning_bounds
 
-    _, summary = run_planning_study(PlanningStudy(pairs=pairs, planners=["RRTConnect"], execute=False))
+    _, summary = run_planning_study(
+        PlanningStudy(pairs=pairs, planners=["RRTConnect"], execute=False)
+    )
     scene = CollisionScene(planning_model(), cluttered_scene())
     low, high = planning_bounds(scene.model, PlannerConfig())
     configurations = np.random.default_rng(0).uniform(low, high, (2000, low.size))
@@ -488,10 +641,18 @@ def bench_planning(pairs=50):
     rate = len(configurations) / (time.perf_counter() - start)
     s = summary["RRTConnect"]
     return [
-        result("planning_rrtconnect_median_ms", s["median_planning_time_ms"], "ms",
-               f"{pairs} pairs, cluttered scene, joint space, success {100 * s['success_rate']:.0f}%; target <= 500"),
-        result("collision_checks_per_s", rate, "configurations/s",
-               "SceneGraphCollisionChecker through CollisionScene.is_free, 7 obstacles, 6 segments"),
+        result(
+            "planning_rrtconnect_median_ms",
+            s["median_planning_time_ms"],
+            "ms",
+            f"{pairs} pairs, cluttered scene, joint space, success {100 * s['success_rate']:.0f}%; target <= 500",
+        ),
+        result(
+            "collision_checks_per_s",
+            rate,
+            "configurations/s",
+            "SceneGraphCollisionChecker through CollisionScene.is_free, 7 obstacles, 6 segments",
+        ),
     ]
 
 
@@ -519,32 +680,56 @@ def bench_rod_theory(pyelastica_elements=40):
     order = observed_order([8, 16], errors)[0]
 
     def best_rtf(placement, repeats=3):
-        return max(run_experiment(TABLE_3_2[3], joint_placement=placement)[3]["real_time_factor"]
-                   for _ in range(repeats))
+        return max(
+            run_experiment(TABLE_3_2[3], joint_placement=placement)[3]["real_time_factor"]
+            for _ in range(repeats)
+        )
 
     base_rtf, midpoint_rtf = best_rtf("base"), best_rtf("midpoint")
 
     rod, moment, duration = SOFT_ROD, SOFT_ROD.EI / SOFT_ROD.length, 2.0
     _, settled, _, _ = simulate_pyelastica_step(rod, pyelastica_elements, moment, 4.0, damping=10.0)
     pyelastica_error = float(np.linalg.norm(settled[-1] - end_moment_tip(rod, moment))) / rod.length
-    segments = next(n for n in range(1, 65) if pcc_end_moment_error(rod, n, moment) <= pyelastica_error)
+    segments = next(
+        n for n in range(1, 65) if pcc_end_moment_error(rod, n, moment) <= pyelastica_error
+    )
     pcc_wall = min(simulate_pcc_step(rod, segments, moment, duration)[2] for _ in range(3))
-    pyelastica_wall = min(simulate_pyelastica_step(rod, pyelastica_elements, moment, duration)[2] for _ in range(2))
+    pyelastica_wall = min(
+        simulate_pyelastica_step(rod, pyelastica_elements, moment, duration)[2] for _ in range(2)
+    )
     pcc_rtf, pyelastica_rtf = duration / pcc_wall, duration / pyelastica_wall
     return [
-        result("pcc_midpoint_tip_error_8seg", errors[0], "fraction of L",
-               "cantilever under its own weight (w L^3 / EI = 6), midpoint joints, 8 segments, against the exact "
-               "elastica; target <= 0.01"),
-        result("pcc_convergence_order", order, "order", "observed order of that error between 8 and 16 segments; "
-               "target >= 1.8"),
-        result("pcc_rtf_2section_midpoint", midpoint_rtf, "sim s / wall s",
-               f"experiment 4 with midpoint joints; ratio over the base joints' run ({base_rtf:.1f} x real time) "
-               "in the same process; target within 10%", midpoint_rtf / base_rtf),
-        result("pcc_vs_pyelastica_rtf", pcc_rtf / pyelastica_rtf, "ratio",
-               f"soft rod, undamped step end moment, 2 s: PccPlant midpoint {segments} segments, RK3 at 1/omega_max "
-               f"({pcc_rtf:.1f} x real time) over PyElastica {pyelastica_elements} elements, PositionVerlet "
-               f"({pyelastica_rtf:.2f} x); static tip error against the arc {pcc_end_moment_error(rod, segments, moment):.1e} "
-               f"and {pyelastica_error:.1e} of L", pcc_rtf / pyelastica_rtf),
+        result(
+            "pcc_midpoint_tip_error_8seg",
+            errors[0],
+            "fraction of L",
+            "cantilever under its own weight (w L^3 / EI = 6), midpoint joints, 8 segments, against the exact "
+            "elastica; target <= 0.01",
+        ),
+        result(
+            "pcc_convergence_order",
+            order,
+            "order",
+            "observed order of that error between 8 and 16 segments; target >= 1.8",
+        ),
+        result(
+            "pcc_rtf_2section_midpoint",
+            midpoint_rtf,
+            "sim s / wall s",
+            f"experiment 4 with midpoint joints; ratio over the base joints' run ({base_rtf:.1f} x real time) "
+            "in the same process; target within 10%",
+            midpoint_rtf / base_rtf,
+        ),
+        result(
+            "pcc_vs_pyelastica_rtf",
+            pcc_rtf / pyelastica_rtf,
+            "ratio",
+            f"soft rod, undamped step end moment, 2 s: PccPlant midpoint {segments} segments, RK3 at 1/omega_max "
+            f"({pcc_rtf:.1f} x real time) over PyElastica {pyelastica_elements} elements, PositionVerlet "
+            f"({pyelastica_rtf:.2f} x); static tip error against the arc {pcc_end_moment_error(rod, segments, moment):.1e} "
+            f"and {pyelastica_error:.1e} of L",
+            pcc_rtf / pyelastica_rtf,
+        ),
     ]
 
 
@@ -560,14 +745,27 @@ def bench_model_mediated():
     wave, _ = run_channel_case(study, "wave", 0.5, 0.0)
     ratio = mmt["felt_contact_stiffness_N_per_m"] / wave["felt_contact_stiffness_N_per_m"]
     return [
-        result("mmt_direction_error_deg_2s", at_2s["obstacle_direction_error_deg"], "deg",
-               f"experiment 3, {study.duration:g} s, model-mediated, 2 s one-way delay "
-               f"({run.real_time_factor:.1f} x real time); target <= 10"),
-        result("mmt_contact_force_N_2s", at_2s["felt_contact_force_N"], "N",
-               "largest felt cable force while the slave touches, same run; target >= 2"),
-        result("mmt_felt_stiffness_ratio", ratio, "ratio",
-               f"felt contact stiffness at 0.5 s: model-mediated {mmt['felt_contact_stiffness_N_per_m']:.3g} N/m over "
-               f"wave {wave['felt_contact_stiffness_N_per_m']:.3g} N/m; target >= 20", ratio),
+        result(
+            "mmt_direction_error_deg_2s",
+            at_2s["obstacle_direction_error_deg"],
+            "deg",
+            f"experiment 3, {study.duration:g} s, model-mediated, 2 s one-way delay "
+            f"({run.real_time_factor:.1f} x real time); target <= 10",
+        ),
+        result(
+            "mmt_contact_force_N_2s",
+            at_2s["felt_contact_force_N"],
+            "N",
+            "largest felt cable force while the slave touches, same run; target >= 2",
+        ),
+        result(
+            "mmt_felt_stiffness_ratio",
+            ratio,
+            "ratio",
+            f"felt contact stiffness at 0.5 s: model-mediated {mmt['felt_contact_stiffness_N_per_m']:.3g} N/m over "
+            f"wave {wave['felt_contact_stiffness_N_per_m']:.3g} N/m; target >= 20",
+            ratio,
+        ),
     ]
 
 
@@ -648,10 +846,28 @@ def bench_distributed(duration=60.0):
             pin = ["--cpu", str(cpus[-1] if side == "master" else cpus[0])] if len(cpus) > 1 else []
             if side == "master":
                 pin += ["--pacing", "spin"]
-            return subprocess.Popen([sys.executable, "-m", "continuum_drake.tools.cli", side, "--lcm-url", url,
-                                     "--session", str(os.getpid()), "--delay", "0.1", "--duration", str(length),
-                                     "--summary", os.path.join(tmp, f"{side}.json")] + pin, env=env,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            return subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "continuum_drake.tools.cli",
+                    side,
+                    "--lcm-url",
+                    url,
+                    "--session",
+                    str(os.getpid()),
+                    "--delay",
+                    "0.1",
+                    "--duration",
+                    str(length),
+                    "--summary",
+                    os.path.join(tmp, f"{side}.json"),
+                ]
+                + pin,
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
 
         steal_before = _steal_s()
         slave, master = start("slave", duration + 1.0), start("master", duration)
@@ -672,20 +888,37 @@ def bench_distributed(duration=60.0):
         m, s = summaries["master"], summaries["slave"]
     transport = max(m["transport_latency_p99_ms"], s["transport_latency_p99_ms"])
     return [
-        result("distributed_master_p99_lateness_ms", m["tick_lateness_p99_ms"], "ms",
-               f"master 2.5 kHz ticks over {duration:g} s of experiment 3, slave beside it; target <= 1"),
-        result("distributed_late_tick_fraction", m["late_tick_fraction"], "fraction",
-               f"master ticks more than 2 ms late ({m['late_ticks']} of {m['ticks']}); a bare Python loop "
-               f"sleeping to the same schedule alone: {baseline:.5f}; the spinning loop was paused "
-               f"{m['spin_pauses']} times for over 1 ms (longest {m['spin_pause_max_ms']:.1f} ms), the "
-               f"hypervisor reports {', '.join(f'{ms:.0f} ms stolen from CPU {cpu}' for cpu, ms in steal.items()) or 'n/a'}; "
-               f"target <= 0.001"),
-        result("sleep_pacing_tick_cpu_us", sleeping, "us",
-               f"CPU per 2.5 kHz tick of a small numpy tick paced by Drake's sleeping simulator; ratio over "
-               f"the same tick unpaced ({unpaced:.0f} us): why the benchmark spins the master (--pacing spin)", sleeping / unpaced),
-        result("distributed_transport_latency_p99_ms", transport, "ms",
-               f"loopback, p99 of both directions (master {m['transport_latency_p99_ms']:.2f}, slave "
-               f"{s['transport_latency_p99_ms']:.2f}; includes up to one polling period); target <= 2"),
+        result(
+            "distributed_master_p99_lateness_ms",
+            m["tick_lateness_p99_ms"],
+            "ms",
+            f"master 2.5 kHz ticks over {duration:g} s of experiment 3, slave beside it; target <= 1",
+        ),
+        result(
+            "distributed_late_tick_fraction",
+            m["late_tick_fraction"],
+            "fraction",
+            f"master ticks more than 2 ms late ({m['late_ticks']} of {m['ticks']}); a bare Python loop "
+            f"sleeping to the same schedule alone: {baseline:.5f}; the spinning loop was paused "
+            f"{m['spin_pauses']} times for over 1 ms (longest {m['spin_pause_max_ms']:.1f} ms), the "
+            f"hypervisor reports {', '.join(f'{ms:.0f} ms stolen from CPU {cpu}' for cpu, ms in steal.items()) or 'n/a'}; "
+            f"target <= 0.001",
+        ),
+        result(
+            "sleep_pacing_tick_cpu_us",
+            sleeping,
+            "us",
+            f"CPU per 2.5 kHz tick of a small numpy tick paced by Drake's sleeping simulator; ratio over "
+            f"the same tick unpaced ({unpaced:.0f} us): why the benchmark spins the master (--pacing spin)",
+            sleeping / unpaced,
+        ),
+        result(
+            "distributed_transport_latency_p99_ms",
+            transport,
+            "ms",
+            f"loopback, p99 of both directions (master {m['transport_latency_p99_ms']:.2f}, slave "
+            f"{s['transport_latency_p99_ms']:.2f}; includes up to one polling period); target <= 2",
+        ),
     ]
 
 
@@ -728,43 +961,90 @@ def bench_serial(seconds=5.0):
     from continuum_drake.hardware.framing import FrameDecoder, encode_frame, frame_size
     from continuum_drake.hardware.protocol import HAPTOCT_COMMAND, HAPTOCT_STATUS, decode
 
-    emulator = subprocess.Popen([sys.executable, "-m", "continuum_drake.tools.cli", "emulate", "haptoct",
-                                 "--duration", str(seconds + 30)], stdout=subprocess.PIPE,
-                                stderr=subprocess.DEVNULL, text=True)
+    emulator = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "continuum_drake.tools.cli",
+            "emulate",
+            "haptoct",
+            "--duration",
+            str(seconds + 30),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         path = emulator.stdout.readline().strip()
         rate, errors = serial_roundtrips(path, seconds)
     finally:
         emulator.terminate()
         emulator.wait(30)
-    payload = HAPTOCT_STATUS.pack(device_time_us=1, counts=list(range(9)), limits=0, loop_rate_hz=2500, faults=0,
-                                  echo_seq=7, forces=[0.5] * 9)
+    payload = HAPTOCT_STATUS.pack(
+        device_time_us=1,
+        counts=list(range(9)),
+        limits=0,
+        loop_rate_hz=2500,
+        faults=0,
+        echo_seq=7,
+        forces=[0.5] * 9,
+    )
     frame = encode_frame(HAPTOCT_STATUS.code, 42, payload)
     decoder = FrameDecoder()
     decode_s = time_per_call(lambda: decode(decoder.feed(frame)[0]))
     bytes_s = time_per_call(lambda: bytes(frame))
     return [
-        result("serial_roundtrip_hz", rate, "Hz", f"HaptOct request-reply cycles over a pty with the emulator "
-               f"({len(frame)}-byte STATUS, {frame_size(HAPTOCT_COMMAND.size)}-byte COMMAND frames; link errors "
-               f"{errors.bad_crc + errors.bad_length + errors.lost_frames + errors.stalls}); ratio over the "
-               f"dissertation's 26 Hz link; target >= 500", rate / 26.0),
-        result("serial_frame_decode_us", 1e6 * decode_s, "us",
-               f"validate (CRC-16) and decode one {len(frame)}-byte HAPTOCT_STATUS; ratio over copying the "
-               f"frame's bytes in the same process", decode_s / bytes_s),
+        result(
+            "serial_roundtrip_hz",
+            rate,
+            "Hz",
+            f"HaptOct request-reply cycles over a pty with the emulator "
+            f"({len(frame)}-byte STATUS, {frame_size(HAPTOCT_COMMAND.size)}-byte COMMAND frames; link errors "
+            f"{errors.bad_crc + errors.bad_length + errors.lost_frames + errors.stalls}); ratio over the "
+            f"dissertation's 26 Hz link; target >= 500",
+            rate / 26.0,
+        ),
+        result(
+            "serial_frame_decode_us",
+            1e6 * decode_s,
+            "us",
+            f"validate (CRC-16) and decode one {len(frame)}-byte HAPTOCT_STATUS; ratio over copying the "
+            f"frame's bytes in the same process",
+            decode_s / bytes_s,
+        ),
     ]
 
 
-BENCHMARKS = [bench_kinematics, bench_pcc, bench_newton_euler, bench_estimator, bench_teleoperation,
-              bench_stability_map, bench_kmf, bench_search, bench_distributed, bench_planning, bench_sweep_executors, bench_mujoco,
-              bench_rod_theory, bench_model_mediated, bench_serial]
+BENCHMARKS = [
+    bench_kinematics,
+    bench_pcc,
+    bench_newton_euler,
+    bench_estimator,
+    bench_teleoperation,
+    bench_stability_map,
+    bench_kmf,
+    bench_search,
+    bench_distributed,
+    bench_planning,
+    bench_sweep_executors,
+    bench_mujoco,
+    bench_rod_theory,
+    bench_model_mediated,
+    bench_serial,
+]
 
 
 def format_table(report):
-    lines = [f"machine: {report['machine']}",
-             f"{'name':<36} {'value':>12} {'unit':<12} {'ratio':>9}  reference"]
+    lines = [
+        f"machine: {report['machine']}",
+        f"{'name':<36} {'value':>12} {'unit':<12} {'ratio':>9}  reference",
+    ]
     for r in report["results"]:
         ratio = "" if r["ratio"] is None else f"{r['ratio']:9.3g}"
-        lines.append(f"{r['name']:<36} {r['value']:12.4g} {r['unit']:<12} {ratio:>9}  {r['reference'] or ''}")
+        lines.append(
+            f"{r['name']:<36} {r['value']:12.4g} {r['unit']:<12} {ratio:>9}  {r['reference'] or ''}"
+        )
     return "\n".join(lines)
 
 

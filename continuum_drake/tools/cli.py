@@ -29,8 +29,14 @@ import numpy as np
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.distributed import KEY_FILE_VARIABLE, KEY_VARIABLE, load_key
-from continuum_drake.experiments.distributed import (DISTRIBUTED_CHANNELS, OPERATORS, PACINGS, SIDES, DistributedConfig,
-                                                    run_side)
+from continuum_drake.experiments.distributed import (
+    DISTRIBUTED_CHANNELS,
+    OPERATORS,
+    PACINGS,
+    SIDES,
+    DistributedConfig,
+    run_side,
+)
 from continuum_drake.experiments.hardware import (
     DEVICES,
     EmulatorConfig,
@@ -41,72 +47,160 @@ from continuum_drake.experiments.hardware import (
 from continuum_drake.experiments.teleoperation import EXPERIMENTS
 from continuum_drake.outputs import write_bytes_atomic, write_text_atomic
 
-OPTIONS = {"lcm_url": str, "experiment": str, "delay": float, "jitter": float, "loss": float, "seed": int,
-           "duration": float, "session_id": int, "wait_timeout": float, "channel": str, "operator": str, "meshcat_port": int,
-           "haptoct": str, "master_pacing": str, "cpu": int}
+OPTIONS = {
+    "lcm_url": str,
+    "experiment": str,
+    "delay": float,
+    "jitter": float,
+    "loss": float,
+    "seed": int,
+    "duration": float,
+    "session_id": int,
+    "wait_timeout": float,
+    "channel": str,
+    "operator": str,
+    "meshcat_port": int,
+    "haptoct": str,
+    "master_pacing": str,
+    "cpu": int,
+}
 """DistributedConfig fields that have a command-line option (``--lcm-url`` for ``lcm_url``;
 ``--pacing`` for ``master_pacing``)."""
 
 
 def _parser():
     parser = argparse.ArgumentParser(prog="continuum-drake", description=__doc__.split("\n\n")[0])
-    commands = parser.add_subparsers(dest="command", required=True, metavar="{master,slave,emulate,hardware}")
+    commands = parser.add_subparsers(
+        dest="command", required=True, metavar="{master,slave,emulate,hardware}"
+    )
     defaults = DistributedConfig()
     for side in SIDES:
-        sub = commands.add_parser(side, help=f"run the {side} side of a distributed teleoperation experiment")
-        sub.add_argument("--experiment", choices=EXPERIMENTS, help=f"2.2.9's experiment (default {defaults.experiment})")
-        sub.add_argument("--delay", type=float, help=f"emulated one-way delay [s] (default {defaults.delay:g})")
-        sub.add_argument("--jitter", type=float, help="emulated extra delay per message, uniform in [0, J] [s]")
+        sub = commands.add_parser(
+            side, help=f"run the {side} side of a distributed teleoperation experiment"
+        )
+        sub.add_argument(
+            "--experiment",
+            choices=EXPERIMENTS,
+            help=f"2.2.9's experiment (default {defaults.experiment})",
+        )
+        sub.add_argument(
+            "--delay", type=float, help=f"emulated one-way delay [s] (default {defaults.delay:g})"
+        )
+        sub.add_argument(
+            "--jitter", type=float, help="emulated extra delay per message, uniform in [0, J] [s]"
+        )
         sub.add_argument("--loss", type=float, help="emulated message loss probability in [0, 1)")
         sub.add_argument("--seed", type=int, help="seed of the emulated jitter and loss")
-        sub.add_argument("--duration", type=float, help="run length [s] (default: the experiment's)")
-        sub.add_argument("--channel", choices=DISTRIBUTED_CHANNELS,
-                         help=f"teleoperation channel, the same on both sides (default {defaults.channel})")
+        sub.add_argument(
+            "--duration", type=float, help="run length [s] (default: the experiment's)"
+        )
+        sub.add_argument(
+            "--channel",
+            choices=DISTRIBUTED_CHANNELS,
+            help=f"teleoperation channel, the same on both sides (default {defaults.channel})",
+        )
         sub.add_argument("--lcm-url", help=f"LCM URL (default {defaults.lcm_url})")
-        sub.add_argument("--session", dest="session_id", type=int,
-                         help=f"session id shared by master and slave (default {defaults.session_id})")
-        sub.add_argument("--wait-timeout", type=float,
-                         help=f"how long to wait for the peer [s] (default {defaults.wait_timeout:g})")
+        sub.add_argument(
+            "--session",
+            dest="session_id",
+            type=int,
+            help=f"session id shared by master and slave (default {defaults.session_id})",
+        )
+        sub.add_argument(
+            "--wait-timeout",
+            type=float,
+            help=f"how long to wait for the peer [s] (default {defaults.wait_timeout:g})",
+        )
         if side == "master":
-            sub.add_argument("--operator", choices=OPERATORS,
-                             help="who holds the HaptOct: the experiment's script or a person at a browser (Meshcat)")
-            sub.add_argument("--meshcat-port", type=int, help="Meshcat's port for --operator browser (default 7000+)")
-            sub.add_argument("--haptoct", help="serial device of a real HaptOct (default: a simulated one)")
-            sub.add_argument("--pacing", dest="master_pacing", choices=PACINGS,
-                             help=f"how the 2.5 kHz loop keeps to the wall clock: spin (one core) or sleep "
-                                  f"(Drake's real-time rate) (default {defaults.master_pacing})")
-        sub.add_argument("--cpu", type=int, help="run on this CPU only (Linux; default: wherever the OS puts it)")
-        sub.add_argument("--config", metavar="FILE.yaml", help="settings from a YAML file (options override it)")
-        sub.add_argument("--print-config", action="store_true", help="print the settings as YAML and exit")
-        sub.add_argument("--key-file", help=f"file holding the shared key (else ${KEY_FILE_VARIABLE} or ${KEY_VARIABLE})")
-        sub.add_argument("--summary", metavar="FILE.json", help="write the run's summary here (atomically)")
-        sub.add_argument("--log", metavar="FILE.npz", help="write the logged signals here (atomically)")
+            sub.add_argument(
+                "--operator",
+                choices=OPERATORS,
+                help="who holds the HaptOct: the experiment's script or a person at a browser (Meshcat)",
+            )
+            sub.add_argument(
+                "--meshcat-port",
+                type=int,
+                help="Meshcat's port for --operator browser (default 7000+)",
+            )
+            sub.add_argument(
+                "--haptoct", help="serial device of a real HaptOct (default: a simulated one)"
+            )
+            sub.add_argument(
+                "--pacing",
+                dest="master_pacing",
+                choices=PACINGS,
+                help=f"how the 2.5 kHz loop keeps to the wall clock: spin (one core) or sleep "
+                f"(Drake's real-time rate) (default {defaults.master_pacing})",
+            )
+        sub.add_argument(
+            "--cpu", type=int, help="run on this CPU only (Linux; default: wherever the OS puts it)"
+        )
+        sub.add_argument(
+            "--config", metavar="FILE.yaml", help="settings from a YAML file (options override it)"
+        )
+        sub.add_argument(
+            "--print-config", action="store_true", help="print the settings as YAML and exit"
+        )
+        sub.add_argument(
+            "--key-file",
+            help=f"file holding the shared key (else ${KEY_FILE_VARIABLE} or ${KEY_VARIABLE})",
+        )
+        sub.add_argument(
+            "--summary", metavar="FILE.json", help="write the run's summary here (atomically)"
+        )
+        sub.add_argument(
+            "--log", metavar="FILE.npz", help="write the logged signals here (atomically)"
+        )
     emulate = commands.add_parser("emulate", help="serve an emulated device on a pseudo-terminal")
     emulate.add_argument("device", choices=DEVICES)
-    emulate.add_argument("--experiment", choices=EXPERIMENTS, default="unknown_obstacle",
-                         help="the experiment whose operator (haptoct) or surface (octarm) it holds")
-    emulate.add_argument("--link", default="", help="keep a symlink here to the current pty (survives an unplug)")
-    emulate.add_argument("--duration", type=float, help="seconds to run once enabled (default: until stopped)")
-    emulate.add_argument("--faults", default="", help="faults to inject, e.g. 'unplug@2:0.5,garbage@3,corrupt@4:0.2'")
+    emulate.add_argument(
+        "--experiment",
+        choices=EXPERIMENTS,
+        default="unknown_obstacle",
+        help="the experiment whose operator (haptoct) or surface (octarm) it holds",
+    )
+    emulate.add_argument(
+        "--link", default="", help="keep a symlink here to the current pty (survives an unplug)"
+    )
+    emulate.add_argument(
+        "--duration", type=float, help="seconds to run once enabled (default: until stopped)"
+    )
+    emulate.add_argument(
+        "--faults", default="", help="faults to inject, e.g. 'unplug@2:0.5,garbage@3,corrupt@4:0.2'"
+    )
     emulate.add_argument("--seed", type=int, default=0, help="seed of the injected faults")
-    emulate.add_argument("--wait-timeout", type=float, default=60.0, help="how long to wait for a PC [s]")
-    emulate.add_argument("--summary", metavar="FILE.json", help="write the run's summary here (atomically)")
-    hardware = commands.add_parser("hardware", help="teleoperate an OctArm with a HaptOct on serial lines")
+    emulate.add_argument(
+        "--wait-timeout", type=float, default=60.0, help="how long to wait for a PC [s]"
+    )
+    emulate.add_argument(
+        "--summary", metavar="FILE.json", help="write the run's summary here (atomically)"
+    )
+    hardware = commands.add_parser(
+        "hardware", help="teleoperate an OctArm with a HaptOct on serial lines"
+    )
     hardware.add_argument("--haptoct", required=True, help="the HaptOct's serial device")
     hardware.add_argument("--octarm", required=True, help="the OctArm regulators' serial device")
     hardware.add_argument("--experiment", choices=EXPERIMENTS, default="unknown_obstacle")
     hardware.add_argument("--delay", type=float, default=0.0, help="emulated one-way delay [s]")
     hardware.add_argument("--duration", type=float, default=10.0, help="run length [s]")
-    hardware.add_argument("--wait-timeout", type=float, default=30.0, help="how long to wait for the devices [s]")
-    hardware.add_argument("--summary", metavar="FILE.json", help="write the run's summary here (atomically)")
-    hardware.add_argument("--log", metavar="FILE.npz", help="write the logged signals here (atomically)")
+    hardware.add_argument(
+        "--wait-timeout", type=float, default=30.0, help="how long to wait for the devices [s]"
+    )
+    hardware.add_argument(
+        "--summary", metavar="FILE.json", help="write the run's summary here (atomically)"
+    )
+    hardware.add_argument(
+        "--log", metavar="FILE.npz", help="write the logged signals here (atomically)"
+    )
     return parser
 
 
 def settings(args):
     """The ``DistributedConfig`` of parsed ``args``: ``--config`` (or the defaults), then every
     option given."""
-    config = load_config(DistributedConfig, filename=args.config) if args.config else DistributedConfig()
+    config = (
+        load_config(DistributedConfig, filename=args.config) if args.config else DistributedConfig()
+    )
     given = {name: getattr(args, name) for name in OPTIONS if getattr(args, name, None) is not None}
     return replace(config, **given) if given else config
 
@@ -129,7 +223,10 @@ def _json_safe(value):
 def _check_directories(command, *paths):
     for path in paths:
         if path is not None and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
-            print(f"continuum-drake {command}: error: the directory of {path!r} does not exist", file=sys.stderr)
+            print(
+                f"continuum-drake {command}: error: the directory of {path!r} does not exist",
+                file=sys.stderr,
+            )
             return False
     return True
 
@@ -145,18 +242,34 @@ def _finish(command, summary, summary_path):
 def _device_command(args):
     """``emulate`` and ``hardware``."""
     if args.command == "hardware":  # every error of the serial links, as it happens
-        logging.basicConfig(level=logging.INFO, format="%(asctime)s.%(msecs)03d %(name)s: %(message)s",
-                            datefmt="%H:%M:%S", stream=sys.stderr)
+        logging.basicConfig(
+            level=logging.INFO,
+            format="%(asctime)s.%(msecs)03d %(name)s: %(message)s",
+            datefmt="%H:%M:%S",
+            stream=sys.stderr,
+        )
     if not _check_directories(args.command, args.summary, getattr(args, "log", None)):
         return 2
     try:
         if args.command == "emulate":
-            config = EmulatorConfig(device=args.device, experiment=args.experiment, link=args.link,
-                                    duration=args.duration, faults=args.faults, seed=args.seed,
-                                    wait_timeout=args.wait_timeout)
+            config = EmulatorConfig(
+                device=args.device,
+                experiment=args.experiment,
+                link=args.link,
+                duration=args.duration,
+                faults=args.faults,
+                seed=args.seed,
+                wait_timeout=args.wait_timeout,
+            )
             return _finish("emulate", run_emulator(config), args.summary)
-        config = HardwareTeleopConfig(haptoct=args.haptoct, octarm=args.octarm, experiment=args.experiment,
-                                      delay=args.delay, duration=args.duration, wait_timeout=args.wait_timeout)
+        config = HardwareTeleopConfig(
+            haptoct=args.haptoct,
+            octarm=args.octarm,
+            experiment=args.experiment,
+            delay=args.delay,
+            duration=args.duration,
+            wait_timeout=args.wait_timeout,
+        )
         summary, signals, times = run_hardware_teleoperation(config)
     except TimeoutError as error:
         print(f"continuum-drake {args.command}: {error}", file=sys.stderr)
@@ -185,9 +298,11 @@ def main(argv=None):
         sys.stdout.write(save_config(config))
         return 0
     if key is None:
-        print(f"continuum-drake {args.command}: warning: no shared key (set {KEY_VARIABLE} or {KEY_FILE_VARIABLE}): "
-              "messages are not authenticated, and any program on this network can drive the slave",
-              file=sys.stderr)
+        print(
+            f"continuum-drake {args.command}: warning: no shared key (set {KEY_VARIABLE} or {KEY_FILE_VARIABLE}): "
+            "messages are not authenticated, and any program on this network can drive the slave",
+            file=sys.stderr,
+        )
     if not _check_directories(args.command, args.summary, args.log):
         return 2
     try:
@@ -214,4 +329,3 @@ def main_exit():
 
 if __name__ == "__main__":
     main_exit()
-

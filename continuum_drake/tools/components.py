@@ -17,7 +17,11 @@ def _ports(system, kind):
     names = []
     for i in range(count):
         port = get(i)
-        size = f"[{port.size()}]" if port.get_data_type() == PortDataType.kVectorValued else " (abstract)"
+        size = (
+            f"[{port.size()}]"
+            if port.get_data_type() == PortDataType.kVectorValued
+            else " (abstract)"
+        )
         names.append(f"`{port.get_name()}`{size}")
     return ", ".join(names) or "-"
 
@@ -65,11 +69,18 @@ def _hardware(side):
     config = replace(experiment_config("unknown_obstacle", 0.1), with_slave=True)
     builder = DiagramBuilder()
     if side == "pc":
-        loop = AddTeleoperation(builder, config, master_device=HaptOctSerial("/dev/null"),
-                                slave_valves=OctArmValves("/dev/null", np.full(9, 0.3)))
+        loop = AddTeleoperation(
+            builder,
+            config,
+            master_device=HaptOctSerial("/dev/null"),
+            slave_valves=OctArmValves("/dev/null", np.full(9, 0.3)),
+        )
         view = builder.AddSystem(MeshcatTeleopView(Meshcat()))
-        for name, port in (("master_configuration", "master_configuration"), ("slave_configuration", "master_command"),
-                           ("cable_forces", "cable_forces")):
+        for name, port in (
+            ("master_configuration", "master_configuration"),
+            ("slave_configuration", "master_command"),
+            ("cable_forces", "cable_forces"),
+        ):
             builder.Connect(loop.ports[port], view.GetInputPort(name))
         return builder.Build()
     port = PtyPort()
@@ -92,9 +103,14 @@ def _diagrams():
     from continuum_drake.tendril import TendrilScene
 
     yield "teleoperation", MakeTeleoperation(experiment_config("unknown_obstacle", 0.1))
-    yield "teleoperation (wave)", MakeTeleoperation(experiment_config("unknown_obstacle", 0.5, channel="wave"))
-    yield "teleoperation (model-mediated)", MakeTeleoperation(
-        experiment_config("unknown_obstacle", 2.0, channel="model_mediated"))
+    yield (
+        "teleoperation (wave)",
+        MakeTeleoperation(experiment_config("unknown_obstacle", 0.5, channel="wave")),
+    )
+    yield (
+        "teleoperation (model-mediated)",
+        MakeTeleoperation(experiment_config("unknown_obstacle", 2.0, channel="model_mediated")),
+    )
     yield "master program", _distributed("master", experiment_config("unknown_obstacle", 0.1))
     yield "slave program", _distributed("slave", experiment_config("unknown_obstacle", 0.1))
     yield "hardware PC", _hardware("pc")
@@ -136,10 +152,15 @@ def component_table():
 def markdown():
     """The README's table (port sizes for the 3-section OctArm and the 2-section Tendril)."""
     rows, drake_used = component_table()
-    lines = ["| component | module | used in | input ports [size] | output ports [size] |", "|---|---|---|---|---|"]
+    lines = [
+        "| component | module | used in | input ports [size] | output ports [size] |",
+        "|---|---|---|---|---|",
+    ]
     lines += [f"| `{n}` | {m} | {u} | {i} | {o} |" for n, m, u, i, o in rows]
     lines.append("")
-    lines.append("Drake systems wired alongside them: " + ", ".join(f"`{n}`" for n in drake_used) + ".")
+    lines.append(
+        "Drake systems wired alongside them: " + ", ".join(f"`{n}`" for n in drake_used) + "."
+    )
     return "\n".join(lines) + "\n"
 
 

@@ -55,7 +55,15 @@ class Missing(Exception):
 
 # Reading a file that lacks what a measure needs (a --quick run, an older script, a truncated or
 # hand-edited file) raises one of these; the row is then "not run (incomplete: ...)", never a crash.
-INCOMPLETE = (KeyError, IndexError, ValueError, TypeError, AttributeError, ArithmeticError, csv.Error)
+INCOMPLETE = (
+    KeyError,
+    IndexError,
+    ValueError,
+    TypeError,
+    AttributeError,
+    ArithmeticError,
+    csv.Error,
+)
 
 
 def _read(out, path, parse):
@@ -75,45 +83,67 @@ def _csv(out, path):
 
 
 def _joints(out, slug):
-    return {row["joint"]: float(row["q_final_rad"]) for row in _csv(out, f"pcc/{slug}_steady_state.csv")}
+    return {
+        row["joint"]: float(row["q_final_rad"]) for row in _csv(out, f"pcc/{slug}_steady_state.csv")
+    }
 
 
 # ----- measures ----------------------------------------------------------------------------
 def _max_length(out):
     s = _json(out, "teleoperation/max_length_summary.json")
     f = min(s["final_distal_forces_N"])
-    return f"smallest distal cable force beyond l_max: {s['min_force_when_5mm_beyond_N']:.2f} N; at the end {f:.2f} N", f > 3.0
+    return (
+        f"smallest distal cable force beyond l_max: {s['min_force_when_5mm_beyond_N']:.2f} N; at the end {f:.2f} N",
+        f > 3.0,
+    )
 
 
 def _known_obstacle(out):
     s = _json(out, "teleoperation/known_obstacle_summary.json")
-    holds = s["force_while_u_nonpositive_N"] < 0.1 and s["cable1_max_N"] < 0.1 and s["cable3_max_N"] < 0.1
-    return (f"force while u <= 0: {s['force_while_u_nonpositive_N']:.3f} N; cables 1, 3 at most "
-            f"{s['cable1_max_N']:.3f}, {s['cable3_max_N']:.3f} N"), holds
+    holds = (
+        s["force_while_u_nonpositive_N"] < 0.1
+        and s["cable1_max_N"] < 0.1
+        and s["cable3_max_N"] < 0.1
+    )
+    return (
+        f"force while u <= 0: {s['force_while_u_nonpositive_N']:.3f} N; cables 1, 3 at most "
+        f"{s['cable1_max_N']:.3f}, {s['cable3_max_N']:.3f} N"
+    ), holds
 
 
 def _unknown_obstacle(out):
     s = _json(out, "teleoperation/unknown_obstacle_delay100ms_summary.json")
     e = s["obstacle_direction_error_deg"]
-    return f"obstacle direction error {e:.1f} deg at 0.1 s one-way delay; contact force fraction {s['contact_force_fraction']:.2f}", e < 15
+    return (
+        f"obstacle direction error {e:.1f} deg at 0.1 s one-way delay; contact force fraction {s['contact_force_fraction']:.2f}",
+        e < 15,
+    )
 
 
 def _estimator(out):
-    rows = [r for r in _csv(out, "estimator/errors.csv") if r["method"] == "joint" and r["category"] != "dynamic"]
+    rows = [
+        r
+        for r in _csv(out, "estimator/errors.csv")
+        if r["method"] == "joint" and r["category"] != "dynamic"
+    ]
     error = lambda r: max(float(r["mid_error_rad"]), float(r["tip_error_rad"]))  # noqa: E731
     # The estimator assumes the minimum-energy (equal torque per section) distribution; S shapes
     # inside a section come from unequal torques and are not observable from the section bends.
     s_shape = [r for r in rows if "S" in r["case"] or r["category"] == "under-actuated S"]
     uniform = [r for r in rows if r not in s_shape]
     worst, unobservable = max(map(error, uniform)), max(map(error, s_shape))
-    return (f"joint method, largest mid/tip orientation error: {worst:.1e} rad over {len(uniform) // 2} "
-            f"equal-torque cases; {unobservable:.2f} rad for in-section S shapes (unobservable)"), worst < 1e-6
+    return (
+        f"joint method, largest mid/tip orientation error: {worst:.1e} rad over {len(uniform) // 2} "
+        f"equal-torque cases; {unobservable:.2f} rad for in-section S shapes (unobservable)"
+    ), worst < 1e-6
 
 
 def _exp1(out):
     q = _joints(out, "exp1")
-    return f"distal u sum {q['u3'] + q['u4']:.2f} rad, proximal u sum {q['u1'] + q['u2']:.3f} rad (reactionary)", \
-        q["u1"] + q["u2"] < 0 < q["u3"] + q["u4"]
+    return (
+        f"distal u sum {q['u3'] + q['u4']:.2f} rad, proximal u sum {q['u1'] + q['u2']:.3f} rad (reactionary)",
+        q["u1"] + q["u2"] < 0 < q["u3"] + q["u4"],
+    )
 
 
 def _exp2_3(out):
@@ -136,8 +166,9 @@ def _exp5(out):
 
 def _exp6(out):
     q = _joints(out, "exp6")
-    return f"proximal v {q['v1'] + q['v2']:.2f} rad, distal u {q['u3'] + q['u4']:.2f} rad", \
-        q["v1"] + q["v2"] > 0 and q["u3"] + q["u4"] > 0
+    return f"proximal v {q['v1'] + q['v2']:.2f} rad, distal u {q['u3'] + q['u4']:.2f} rad", q[
+        "v1"
+    ] + q["v2"] > 0 and q["u3"] + q["u4"] > 0
 
 
 def _exp7(out):
@@ -148,7 +179,10 @@ def _exp7(out):
 def _fig_3_15(out):
     a, b = _joints(out, "exp5"), _joints(out, "exp5_damped")
     d = max(abs(a[k] - b[k]) for k in a)
-    return f"same equilibrium within {d:.1e} rad with 3x damping; less oscillation (see figure)", d < 1e-5
+    return (
+        f"same equilibrium within {d:.1e} rad with 3x damping; less oscillation (see figure)",
+        d < 1e-5,
+    )
 
 
 def _table_4_1(out):
@@ -157,14 +191,18 @@ def _table_4_1(out):
     best = max(r["stay_probability"], key=r["stay_probability"].get)
     size = max(r["goal_seeing_states"], key=r["goal_seeing_states"].get)
     holds = into > 0.75 and r["max_boundary_probability"] < 0.005 and best == size
-    return (f"into a goal view from its neighbours >= {into:.3f}; boundary actions <= {r['max_boundary_probability']:.4f}; "
-            f"most staying in {best} (best view {size})"), holds
+    return (
+        f"into a goal view from its neighbours >= {into:.3f}; boundary actions <= {r['max_boundary_probability']:.4f}; "
+        f"most staying in {best} (best view {size})"
+    ), holds
 
 
 def _fig_4_4(out):
     r = _json(out, "search/results.json")["spatial"]
     t = r["theta_mean"]
-    return f"theta = ({t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f}) for (dI, dS, B)", t[2] < 0 and t[1] > t[0] > 0
+    return f"theta = ({t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f}) for (dI, dS, B)", t[2] < 0 and t[1] > t[
+        0
+    ] > 0
 
 
 def _rates(key):
@@ -175,17 +213,25 @@ def _rates(key):
         magnitudes = [abs(values[k][2]) for k in ordered]
         text = ", ".join(f"{k}: theta_3 {values[k][2]:.1f}" for k in ordered)
         return text, bool(magnitudes[-1] > magnitudes[0]) if key == "alpha" else None
+
     return measure
 
 
 def _kmf(mapping, path, target=None, leak=False):
     def measure(out):
-        rows = [r for r in _csv(out, "kmf/results.csv") if r["mapping"] == mapping and r["path"] == path
-                and (float(r["leak_Pa"]) > 0) == leak]
+        rows = [
+            r
+            for r in _csv(out, "kmf/results.csv")
+            if r["mapping"] == mapping and r["path"] == path and (float(r["leak_Pa"]) > 0) == leak
+        ]
         if not rows:
             raise Missing(f"kmf/results.csv: {mapping} {path}")
         reached = [int(r["goals_reached"]) for r in rows]
-        times = [float(r["time_after_first_goal_s"]) for r in rows if r["time_after_first_goal_s"] not in ("", "None")]
+        times = [
+            float(r["time_after_first_goal_s"])
+            for r in rows
+            if r["time_after_first_goal_s"] not in ("", "None")
+        ]
         goals = int(rows[0]["goals"])
         complete = all(n == goals for n in reached)
         text = f"{np.mean(reached):.1f}/{goals} goals over {len(rows)} seeds"
@@ -193,6 +239,7 @@ def _kmf(mapping, path, target=None, leak=False):
             text += f", {np.mean(times):.0f} +- {np.std(times):.0f} s after the first goal"
         holds = complete and (target is None or (times and np.mean(times) < target))
         return text, bool(holds)
+
     return measure
 
 
@@ -200,82 +247,220 @@ def _stability(out):
     r = _json(out, "delay_stability/results.json")
     agree = all(v["stable_linear"] == v["stable_nonlinear"] for v in r["validation"])
     exact = r["autodiff_check"]["max_relative_mismatch"]
-    text = (f"largest C_e stable at 0.1 s: {r['largest_stable_C_e_at_0.1s']:.0f} N/m; linear and nonlinear verdicts "
-            f"agree: {agree}; assembled model vs AutoDiffXd Jacobian of the whole diagram: {exact:.0e}")
+    text = (
+        f"largest C_e stable at 0.1 s: {r['largest_stable_C_e_at_0.1s']:.0f} N/m; linear and nonlinear verdicts "
+        f"agree: {agree}; assembled model vs AutoDiffXd Jacobian of the whole diagram: {exact:.0e}"
+    )
     if r.get("max_length_at_that_C_e"):
         m = r["max_length_at_that_C_e"]
-        text += (f"; experiment 1 at that gain: {min(m['with_13cm_limit']['final_distal_forces_N']):.1f} N with the "
-                 f"virtual limit, {max(m['slave_error_only']['final_distal_forces_N']):.2f} N from the slave error alone")
+        text += (
+            f"; experiment 1 at that gain: {min(m['with_13cm_limit']['final_distal_forces_N']):.1f} N with the "
+            f"virtual limit, {max(m['slave_error_only']['final_distal_forces_N']):.2f} N from the slave error alone"
+        )
     return text, agree and exact < 1e-9
 
 
 def _wave(out):
     r = _json(out, "delay_stability/results.json")["wave"]
-    text = "; ".join(f"{w['label']}: stable {w['stable']}, min energy {w['min_observed_energy_J']:.1e} J, "
-                     f"direction error {w['obstacle_direction_error_deg']:.1f} deg" for w in r)
+    text = "; ".join(
+        f"{w['label']}: stable {w['stable']}, min energy {w['min_observed_energy_J']:.1e} J, "
+        f"direction error {w['obstacle_direction_error_deg']:.1f} deg"
+        for w in r
+    )
     return text, all(w["stable"] and w["min_observed_energy_J"] > -1e-6 for w in r)
 
 
 def _centring(out):
     r = _json(out, "search/results.json")["centring"]
     plain, centred = (v["expected_view_quality"] for k, v in r.items() if k != "best_view")
-    return f"expected view quality where the policy settles: {plain:.3f} -> {centred:.3f}", centred > plain
+    return (
+        f"expected view quality where the policy settles: {plain:.3f} -> {centred:.3f}",
+        centred > plain,
+    )
 
 
 def _rod_theory(out):
     statics = _json(out, "rod_theory/summary.json")["statics"]
     worst_mid = min(min(v["midpoint"]["observed_order"]) for v in statics.values())
-    worst_base = max(max(abs(p - 1) for p in v["base"]["observed_order"][-2:]) for v in statics.values())
+    worst_base = max(
+        max(abs(p - 1) for p in v["base"]["observed_order"][-2:]) for v in statics.values()
+    )
     weight = statics["weight"]["midpoint"]
     at8 = weight["tip_error_fraction_of_L"][weight["segments"].index(8)]
-    return (f"midpoint joints: order >= {worst_mid:.2f} over every load case, tip error {at8:.2%} of L at 8 "
-            f"segments; base joints within {worst_base:.2f} of order 1", worst_mid > 1.8 and at8 < 0.01 and worst_base < 0.15)
+    return (
+        f"midpoint joints: order >= {worst_mid:.2f} over every load case, tip error {at8:.2%} of L at 8 "
+        f"segments; base joints within {worst_base:.2f} of order 1",
+        worst_mid > 1.8 and at8 < 0.01 and worst_base < 0.15,
+    )
 
 
 CLAIMS = (
-    Claim("Fig. 2.9", "Beyond the maximum length the HaptOct pulls every distal cable back with a force the operator feels (about 3 N and more).",
-          ("teleoperation/max_length_forces.png",), _max_length),
-    Claim("Fig. 2.10", "A virtual wall at u = 0 is felt only when bending into it, and only on the cable that opposes it.",
-          ("teleoperation/known_obstacle_forces.png",), _known_obstacle),
-    Claim("Fig. 2.11", "The operator feels an unknown obstacle in the slave's workspace and can tell its direction, with the Houston-Clemson delay.",
-          ("teleoperation/unknown_obstacle_delay100ms_forces.png", "teleoperation/unknown_obstacle_delay100ms_polar.png"), _unknown_obstacle),
-    Claim("Figs. 3.6-3.7", "The minimum-energy estimator recovers the curvature distribution of each section from its bend.",
-          ("estimator/errors.png", "estimator/dynamic.png"), _estimator),
-    Claim("Fig. 3.8 / Table 3.2 exp. 1", "A step on the distal u joints bends the distal section and the proximal section reacts the other way.",
-          ("pcc/exp1_joints.png",), _exp1),
-    Claim("Figs. 3.9-3.10 / exp. 2-3", "Proximal u and v actuation give the same response about their own axes.",
-          ("pcc/exp2_joints.png", "pcc/exp3_joints.png"), _exp2_3),
-    Claim("Fig. 3.11 / exp. 4", "With the same torque on both sections the proximal section bends less: it carries the distal mass.",
-          ("pcc/exp4_joints.png", "pcc/exp4_backbone.png"), _exp4),
-    Claim("Fig. 3.12 / exp. 5", "Opposing torques give an S shape.", ("pcc/exp5_joints.png",), _exp5),
-    Claim("Fig. 3.13 / exp. 6", "Orthogonal bending planes give a spatial shape.", ("pcc/exp6_backbone.png",), _exp6),
-    Claim("Fig. 3.14 / exp. 7", "Sinusoidal proximal torques move the proximal tip on a circle.", ("pcc/exp7_backbone.png",), _exp7),
-    Claim("Fig. 3.15", "More damping removes the oscillation of experiment 5.", ("pcc/exp5_damped_joints.png",), _fig_3_15),
-    Claim("Table 4.1 / Fig. 4.2", "The averaged planar policy steps into a goal view from its neighbours (> 75%), never crosses a boundary, and stays most where the goal is seen best.",
-          ("search/fig_4_2_planar_policy.png", "search/planar_views.png"), _table_4_1),
-    Claim("Fig. 4.4", "Spatial search: theta_B strongly negative, theta_S above theta_I, both positive.",
-          ("search/fig_4_4_spatial_theta.png",), _fig_4_4),
-    Claim("Fig. 4.5", "Larger alpha converges faster (with some instability at alpha = 1).", ("search/fig_4_5_alpha.png",), _rates("alpha")),
-    Claim("Fig. 4.6", "beta mostly affects theta_3: larger beta converges faster, less smoothly.", ("search/fig_4_6_beta.png",), _rates("beta")),
-    Claim("Fig. 4.9", "KMF 3 DoF completes the 17-goal line within 2 cm in under 180 s after the first goal.",
-          ("kmf/3dof_line.png",), _kmf("3dof", "line", 180.0)),
-    Claim("Fig. 4.10", "KMF 3 DoF follows the lemniscate.", ("kmf/3dof_lemniscate.png",), _kmf("3dof", "lemniscate")),
-    Claim("Fig. 4.11", "KMF 4 DoF follows the line, comparable to 3 DoF.", ("kmf/4dof_line.png",), _kmf("4dof", "line")),
-    Claim("Fig. 4.12", "KMF 4 DoF follows the lemniscate.", ("kmf/4dof_lemniscate.png",), _kmf("4dof", "lemniscate")),
-    Claim("Fig. 4.13", "KMF 6 DoF completes the line, 4-5 times slower.", ("kmf/6dof_line.png",), _kmf("6dof", "line")),
-    Claim("Delay stability", "(Beyond) The direct scheme's stability over delay x C_e, checked against the nonlinear diagram and the AutoDiffXd Jacobian of the whole diagram.",
-          ("delay_stability/map_delay_Ce.png", "delay_stability/validation.png", "delay_stability/autodiff_check.png"),
-          _stability, True),
-    Claim("Wave channel", "(Beyond) Wave variables with a passivity controller keep the loop stable at 0.1, 0.5, 2 s and with jitter.",
-          ("delay_stability/wave_energy.png",), _wave, True),
-    Claim("6 DoF lemniscate", "(Beyond) KMF 6 DoF completes the lemniscate, which the dissertation did not attempt.",
-          ("kmf/6dof_lemniscate.png",), _kmf("6dof", "lemniscate"), True),
-    Claim("Leak fault", "(Beyond) With distal muscle 1 leaking, KMF 3 DoF still completes the line.",
-          ("kmf/3dof_line_leak.png",), _kmf("3dof", "line", leak=True), True),
-    Claim("Rod theory", "(Beyond) Joints at the segments' midpoints converge to the exact elastica at second order (8 segments within 1% of L); the dissertation's base joints at first order.",
-          ("rod_theory/statics.png", "rod_theory/dynamics.png"), _rod_theory, True),
-    Claim("Centring feature", "(Beyond) The goal-centring feature moves the search policy to the best view.",
-          ("search/centring_occupancy.png",), _centring, True),
+    Claim(
+        "Fig. 2.9",
+        "Beyond the maximum length the HaptOct pulls every distal cable back with a force the operator feels (about 3 N and more).",
+        ("teleoperation/max_length_forces.png",),
+        _max_length,
+    ),
+    Claim(
+        "Fig. 2.10",
+        "A virtual wall at u = 0 is felt only when bending into it, and only on the cable that opposes it.",
+        ("teleoperation/known_obstacle_forces.png",),
+        _known_obstacle,
+    ),
+    Claim(
+        "Fig. 2.11",
+        "The operator feels an unknown obstacle in the slave's workspace and can tell its direction, with the Houston-Clemson delay.",
+        (
+            "teleoperation/unknown_obstacle_delay100ms_forces.png",
+            "teleoperation/unknown_obstacle_delay100ms_polar.png",
+        ),
+        _unknown_obstacle,
+    ),
+    Claim(
+        "Figs. 3.6-3.7",
+        "The minimum-energy estimator recovers the curvature distribution of each section from its bend.",
+        ("estimator/errors.png", "estimator/dynamic.png"),
+        _estimator,
+    ),
+    Claim(
+        "Fig. 3.8 / Table 3.2 exp. 1",
+        "A step on the distal u joints bends the distal section and the proximal section reacts the other way.",
+        ("pcc/exp1_joints.png",),
+        _exp1,
+    ),
+    Claim(
+        "Figs. 3.9-3.10 / exp. 2-3",
+        "Proximal u and v actuation give the same response about their own axes.",
+        ("pcc/exp2_joints.png", "pcc/exp3_joints.png"),
+        _exp2_3,
+    ),
+    Claim(
+        "Fig. 3.11 / exp. 4",
+        "With the same torque on both sections the proximal section bends less: it carries the distal mass.",
+        ("pcc/exp4_joints.png", "pcc/exp4_backbone.png"),
+        _exp4,
+    ),
+    Claim(
+        "Fig. 3.12 / exp. 5", "Opposing torques give an S shape.", ("pcc/exp5_joints.png",), _exp5
+    ),
+    Claim(
+        "Fig. 3.13 / exp. 6",
+        "Orthogonal bending planes give a spatial shape.",
+        ("pcc/exp6_backbone.png",),
+        _exp6,
+    ),
+    Claim(
+        "Fig. 3.14 / exp. 7",
+        "Sinusoidal proximal torques move the proximal tip on a circle.",
+        ("pcc/exp7_backbone.png",),
+        _exp7,
+    ),
+    Claim(
+        "Fig. 3.15",
+        "More damping removes the oscillation of experiment 5.",
+        ("pcc/exp5_damped_joints.png",),
+        _fig_3_15,
+    ),
+    Claim(
+        "Table 4.1 / Fig. 4.2",
+        "The averaged planar policy steps into a goal view from its neighbours (> 75%), never crosses a boundary, and stays most where the goal is seen best.",
+        ("search/fig_4_2_planar_policy.png", "search/planar_views.png"),
+        _table_4_1,
+    ),
+    Claim(
+        "Fig. 4.4",
+        "Spatial search: theta_B strongly negative, theta_S above theta_I, both positive.",
+        ("search/fig_4_4_spatial_theta.png",),
+        _fig_4_4,
+    ),
+    Claim(
+        "Fig. 4.5",
+        "Larger alpha converges faster (with some instability at alpha = 1).",
+        ("search/fig_4_5_alpha.png",),
+        _rates("alpha"),
+    ),
+    Claim(
+        "Fig. 4.6",
+        "beta mostly affects theta_3: larger beta converges faster, less smoothly.",
+        ("search/fig_4_6_beta.png",),
+        _rates("beta"),
+    ),
+    Claim(
+        "Fig. 4.9",
+        "KMF 3 DoF completes the 17-goal line within 2 cm in under 180 s after the first goal.",
+        ("kmf/3dof_line.png",),
+        _kmf("3dof", "line", 180.0),
+    ),
+    Claim(
+        "Fig. 4.10",
+        "KMF 3 DoF follows the lemniscate.",
+        ("kmf/3dof_lemniscate.png",),
+        _kmf("3dof", "lemniscate"),
+    ),
+    Claim(
+        "Fig. 4.11",
+        "KMF 4 DoF follows the line, comparable to 3 DoF.",
+        ("kmf/4dof_line.png",),
+        _kmf("4dof", "line"),
+    ),
+    Claim(
+        "Fig. 4.12",
+        "KMF 4 DoF follows the lemniscate.",
+        ("kmf/4dof_lemniscate.png",),
+        _kmf("4dof", "lemniscate"),
+    ),
+    Claim(
+        "Fig. 4.13",
+        "KMF 6 DoF completes the line, 4-5 times slower.",
+        ("kmf/6dof_line.png",),
+        _kmf("6dof", "line"),
+    ),
+    Claim(
+        "Delay stability",
+        "(Beyond) The direct scheme's stability over delay x C_e, checked against the nonlinear diagram and the AutoDiffXd Jacobian of the whole diagram.",
+        (
+            "delay_stability/map_delay_Ce.png",
+            "delay_stability/validation.png",
+            "delay_stability/autodiff_check.png",
+        ),
+        _stability,
+        True,
+    ),
+    Claim(
+        "Wave channel",
+        "(Beyond) Wave variables with a passivity controller keep the loop stable at 0.1, 0.5, 2 s and with jitter.",
+        ("delay_stability/wave_energy.png",),
+        _wave,
+        True,
+    ),
+    Claim(
+        "6 DoF lemniscate",
+        "(Beyond) KMF 6 DoF completes the lemniscate, which the dissertation did not attempt.",
+        ("kmf/6dof_lemniscate.png",),
+        _kmf("6dof", "lemniscate"),
+        True,
+    ),
+    Claim(
+        "Leak fault",
+        "(Beyond) With distal muscle 1 leaking, KMF 3 DoF still completes the line.",
+        ("kmf/3dof_line_leak.png",),
+        _kmf("3dof", "line", leak=True),
+        True,
+    ),
+    Claim(
+        "Rod theory",
+        "(Beyond) Joints at the segments' midpoints converge to the exact elastica at second order (8 segments within 1% of L); the dissertation's base joints at first order.",
+        ("rod_theory/statics.png", "rod_theory/dynamics.png"),
+        _rod_theory,
+        True,
+    ),
+    Claim(
+        "Centring feature",
+        "(Beyond) The goal-centring feature moves the search policy to the best view.",
+        ("search/centring_occupancy.png",),
+        _centring,
+        True,
+    ),
 )
 
 
@@ -294,7 +479,7 @@ class Row:
 
     @property
     def status(self):
-        """"not run", "unknown" (no valid run.json), "quick" or "full"."""
+        """ "not run", "unknown" (no valid run.json), "quick" or "full"."""
         if self.text.startswith("not run"):
             return "not run"
         return "unknown" if self.run is None else "quick" if self.run["quick"] else "full"
@@ -331,7 +516,10 @@ def describe_run(out, source):
         present = os.path.exists(os.path.join(out, source, RUN_RECORD))
         return None, f"provenance unknown ({RUN_RECORD} {'unreadable' if present else 'missing'})"
     kind = "quick run" if record["quick"] else "full run"
-    return record, f"{kind}, {record.get('date', 'date unknown')}, commit {record.get('commit', 'unknown')}"
+    return (
+        record,
+        f"{kind}, {record.get('date', 'date unknown')}, commit {record.get('commit', 'unknown')}",
+    )
 
 
 def _incomplete(claim, e):
@@ -360,8 +548,11 @@ def evaluate(out):
     return rows
 
 
-VERDICTS = {"not run": ("not run", "na"), "quick": ("quick run: no verdict", "na"),
-            "unknown": ("unknown provenance: no verdict", "na")}
+VERDICTS = {
+    "not run": ("not run", "na"),
+    "quick": ("quick run: no verdict", "na"),
+    "unknown": ("unknown provenance: no verdict", "na"),
+}
 FULL_VERDICTS = {True: ("holds", "ok"), False: ("does not hold", "no"), None: ("see figure", "na")}
 
 
@@ -377,9 +568,14 @@ def build_report(out="out", report_dir=None):
     os.makedirs(images, exist_ok=True)
     rows = evaluate(out)
     body = []
-    for title, beyond in (("The dissertation's figures and tables", False), ("Beyond the dissertation", True)):
-        body.append(f"<h2>{title}</h2><table><tr><th>ref</th><th>claim</th><th>measured</th><th>verdict</th>"
-                    f"<th>run</th><th>figure</th></tr>")
+    for title, beyond in (
+        ("The dissertation's figures and tables", False),
+        ("Beyond the dissertation", True),
+    ):
+        body.append(
+            f"<h2>{title}</h2><table><tr><th>ref</th><th>claim</th><th>measured</th><th>verdict</th>"
+            f"<th>run</th><th>figure</th></tr>"
+        )
         for row in rows:
             if row.claim.beyond != beyond:
                 continue
@@ -387,25 +583,38 @@ def build_report(out="out", report_dir=None):
             for f in row.figures:
                 name = f.replace("/", "__")
                 shutil.copyfile(os.path.join(out, f), os.path.join(images, name))
-                cells.append(f'<a href="img/{name}"><img src="img/{name}" alt="{html.escape(f)}"></a>')
+                cells.append(
+                    f'<a href="img/{name}"><img src="img/{name}" alt="{html.escape(f)}"></a>'
+                )
             label, css = verdict(row)
-            body.append(f"<tr><td>{html.escape(row.claim.ref)}</td><td>{html.escape(row.claim.claim)}</td>"
-                        f"<td>{html.escape(row.text)}</td><td class=\"{css}\">{html.escape(label)}</td>"
-                        f"<td>{html.escape(row.run_text)}</td><td>{''.join(cells) or '-'}</td></tr>")
+            body.append(
+                f"<tr><td>{html.escape(row.claim.ref)}</td><td>{html.escape(row.claim.claim)}</td>"
+                f'<td>{html.escape(row.text)}</td><td class="{css}">{html.escape(label)}</td>'
+                f"<td>{html.escape(row.run_text)}</td><td>{''.join(cells) or '-'}</td></tr>"
+            )
         body.append("</table>")
     sources = {}
     for row in rows:
         sources.setdefault(row.claim.source, row)
-    body.append("<h2>Runs</h2><table><tr><th>out/ subdirectory</th><th>run</th><th>arguments</th></tr>")
+    body.append(
+        "<h2>Runs</h2><table><tr><th>out/ subdirectory</th><th>run</th><th>arguments</th></tr>"
+    )
     for source, row in sources.items():
         argv = row.run.get("argv") if row.run is not None else None
         argv = " ".join(map(str, argv)) if isinstance(argv, list) else ""
-        body.append(f"<tr><td>{html.escape(source)}/</td><td>{html.escape(row.run_text)}</td>"
-                    f"<td><code>{html.escape(argv) or '-'}</code></td></tr>")
+        body.append(
+            f"<tr><td>{html.escape(source)}/</td><td>{html.escape(row.run_text)}</td>"
+            f"<td><code>{html.escape(argv) or '-'}</code></td></tr>"
+        )
     body.append("</table>")
     statuses = [row.status for row in rows]
-    counts = [sum(1 for row in rows if row.status == "full" and row.holds is v) for v in (True, False)]
-    unverified, missing = statuses.count("quick") + statuses.count("unknown"), statuses.count("not run")
+    counts = [
+        sum(1 for row in rows if row.status == "full" and row.holds is v) for v in (True, False)
+    ]
+    unverified, missing = (
+        statuses.count("quick") + statuses.count("unknown"),
+        statuses.count("not run"),
+    )
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>continuum_drake reproduction report</title>
 <style>
@@ -421,7 +630,7 @@ img {{ max-width: 360px; display: block; margin-bottom: 4px; }}
 <code>out/</code>; <code>make reproduce</code> runs them at full length. Only a full run gets a verdict: a
 <code>--quick</code> run's numbers, or numbers without a <code>run.json</code> saying how they were made, are
 shown but never counted as holding.</p>
-{''.join(body)}
+{"".join(body)}
 <script>
 // For headless checks: record on the page how many images loaded.
 window.addEventListener("load", () => {{
@@ -438,13 +647,17 @@ window.addEventListener("load", () => {{
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description="Write out/report/index.html from the scripts' results.")
+    parser = argparse.ArgumentParser(
+        description="Write out/report/index.html from the scripts' results."
+    )
     parser.add_argument("--out", default="out")
     args = parser.parse_args(argv)
     path = build_report(args.out)
     short = {"not run": "-", "quick": "quick", "unknown": "?"}
     for row in evaluate(args.out):
-        mark = short.get(row.status) or ("-" if row.holds is None else "holds" if row.holds else "NO")
+        mark = short.get(row.status) or (
+            "-" if row.holds is None else "holds" if row.holds else "NO"
+        )
         print(f"{row.claim.ref:<28} {mark:<6} {row.text}")
     print(f"wrote {path}")
 

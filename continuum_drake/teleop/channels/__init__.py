@@ -8,7 +8,11 @@ branches on the channel. A new channel is a new module here, named in ``ChannelC
 
 from typing import Union, get_args
 
-from continuum_drake.teleop.channels.direct import AddDirectChannel, DirectChannel, DirectChannelConfig
+from continuum_drake.teleop.channels.direct import (
+    AddDirectChannel,
+    DirectChannel,
+    DirectChannelConfig,
+)
 from continuum_drake.teleop.channels.model_mediated import (
     AddEnvironmentEstimation,
     AddModelMediatedChannel,
@@ -36,12 +40,29 @@ def channel_config(channel: "str | ChannelConfig") -> ChannelConfig:
     if isinstance(channel, get_args(ChannelConfig)):
         return channel
     if not isinstance(channel, str) or channel not in CHANNEL_CONFIGS:
-        raise ValueError(f"channel must be one of {CHANNELS} or a channel configuration "
-                         f"({', '.join(cls.__name__ for cls in get_args(ChannelConfig))}), got {channel!r:.100}")
+        raise ValueError(
+            f"channel must be one of {CHANNELS} or a channel configuration "
+            f"({', '.join(cls.__name__ for cls in get_args(ChannelConfig))}), got {channel!r:.100}"
+        )
     return CHANNEL_CONFIGS[channel]()
 
 
-__all__ = ["CHANNELS", "CHANNEL_CONFIGS", "AddDirectChannel", "AddEnvironmentEstimation", "AddModelMediatedChannel",
-           "AddModelRendering", "AddWaveChannel", "ChannelConfig", "DirectChannel", "DirectChannelConfig",
-           "EnvironmentEstimation", "ModelMediatedChannel", "ModelMediatedChannelConfig", "ModelRendering",
-           "WaveChannel", "WaveChannelConfig", "channel_config"]
+__all__ = [
+    "CHANNELS",
+    "CHANNEL_CONFIGS",
+    "AddDirectChannel",
+    "AddEnvironmentEstimation",
+    "AddModelMediatedChannel",
+    "AddModelRendering",
+    "AddWaveChannel",
+    "ChannelConfig",
+    "DirectChannel",
+    "DirectChannelConfig",
+    "EnvironmentEstimation",
+    "ModelMediatedChannel",
+    "ModelMediatedChannelConfig",
+    "ModelRendering",
+    "WaveChannel",
+    "WaveChannelConfig",
+    "channel_config",
+]

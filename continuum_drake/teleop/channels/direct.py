@@ -33,30 +33,45 @@ class DirectChannel:
     the impedance displays)."""
 
 
-def AddDirectChannel(builder: DiagramBuilder, master: HaptOctMaster, slave: Optional[OctArmSlave],
-                     config: "TeleopConfig") -> DirectChannel:
+def AddDirectChannel(
+    builder: DiagramBuilder,
+    master: HaptOctMaster,
+    slave: Optional[OctArmSlave],
+    config: "TeleopConfig",
+) -> DirectChannel:
     """Join ``master`` and ``slave`` (None: a slave at rest, zero error) by two
     ``NetworkLink``s: the master's command forward, the slave's error back, scaled to master
     cable lengths (``error_to_master_matrix``); the device displays the impedance's forces.
     Returns ``DirectChannel``."""
     sections = config.robot.sections() if slave is None else slave.model.sections
     n = 3 * HAPTOCT.num_sections
-    forward = builder.AddNamedSystem("link_master_to_slave",
-                                     NetworkLink(n, config.master_to_slave, initial=rest_command(sections)))
+    forward = builder.AddNamedSystem(
+        "link_master_to_slave",
+        NetworkLink(n, config.master_to_slave, initial=rest_command(sections)),
+    )
     back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(n, config.slave_to_master))
     to_master = builder.AddNamedSystem("error_to_master", MatrixGain(error_to_master(sections)))
-    builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
+    builder.Connect(
+        master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input")
+    )
     builder.Connect(back.GetOutputPort("output"), to_master.get_input_port(0))
     builder.Connect(to_master.get_output_port(0), master.slave_error_input())
     master.display_forces(builder)
     if slave is not None:
-        builder.Connect(forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command"))
-        builder.Connect(forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age"))
+        builder.Connect(
+            forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command")
+        )
+        builder.Connect(
+            forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age")
+        )
         builder.Connect(slave.slave_controller.GetOutputPort("error"), back.GetInputPort("input"))
     else:
         zero = builder.AddNamedSystem("no_slave", ConstantVectorSource(np.zeros(n)))
         builder.Connect(zero.get_output_port(0), back.GetInputPort("input"))
-    ports = {"cable_forces": master.displayed_forces(), "felt_slave_error": to_master.get_output_port(0)}
+    ports = {
+        "cable_forces": master.displayed_forces(),
+        "felt_slave_error": to_master.get_output_port(0),
+    }
     return DirectChannel(forward, back, to_master, forward.GetOutputPort("output"), ports)
 
 
@@ -84,26 +99,44 @@ class DirectChannelConfig:
         """What the operator's hand does on this channel: ``intent`` unchanged."""
         return intent
 
-    def add(self, builder: DiagramBuilder, master: HaptOctMaster, slave: Optional[OctArmSlave],
-            config: "TeleopConfig") -> DirectChannel:
+    def add(
+        self,
+        builder: DiagramBuilder,
+        master: HaptOctMaster,
+        slave: Optional[OctArmSlave],
+        config: "TeleopConfig",
+    ) -> DirectChannel:
         """``AddDirectChannel``."""
         return AddDirectChannel(builder, master, slave, config)
 
-    def add_slave_half(self, builder: DiagramBuilder, slave: OctArmSlave, config: "TeleopConfig",
-                       command: OutputPort) -> None:
+    def add_slave_half(
+        self,
+        builder: DiagramBuilder,
+        slave: OctArmSlave,
+        config: "TeleopConfig",
+        command: OutputPort,
+    ) -> None:
         """The slave program's part beyond the controller's error: nothing (no model is sent)."""
         return None
 
-    def add_master_half(self, builder: DiagramBuilder, master: HaptOctMaster, config: "TeleopConfig",
-                        error: OutputPort, model: OutputPort,
-                        fade: Callable[[OutputPort], OutputPort]) -> None:
+    def add_master_half(
+        self,
+        builder: DiagramBuilder,
+        master: HaptOctMaster,
+        config: "TeleopConfig",
+        error: OutputPort,
+        model: OutputPort,
+        fade: Callable[[OutputPort], OutputPort],
+    ) -> None:
         """The master program's part: the received ``error`` (in master cable lengths) into the
         impedance, whose forces the device shows through ``fade`` (the feedback watchdog). A real
         HaptOct renders the error on board: ``fade`` then fades the error it is sent."""
         if master.simulated:
             builder.Connect(error, master.impedance.GetInputPort("slave_error"))
-            builder.Connect(fade(master.impedance.GetOutputPort("cable_forces")),
-                            master.haptoct_device.GetInputPort("cable_forces"))
+            builder.Connect(
+                fade(master.impedance.GetOutputPort("cable_forces")),
+                master.haptoct_device.GetInputPort("cable_forces"),
+            )
         else:
             builder.Connect(fade(error), master.slave_error_input())
             master.display_forces(builder)

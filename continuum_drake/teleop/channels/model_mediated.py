@@ -7,9 +7,21 @@ from typing import TYPE_CHECKING, Callable, ClassVar, Optional
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, MatrixGain, Multiplexer
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Demultiplexer,
+    MatrixGain,
+    Multiplexer,
+)
 
-from continuum_drake.network import EnvironmentEstimator, EstimatorParams, ModelRenderer, NetworkLink, RendererParams
+from continuum_drake.network import (
+    EnvironmentEstimator,
+    EstimatorParams,
+    ModelRenderer,
+    NetworkLink,
+    RendererParams,
+)
 from continuum_drake.network.model_mediated import MODEL_SIZE
 from continuum_drake.params import HAPTOCT
 from continuum_drake.teleop.haptoct_master import HaptOctMaster
@@ -52,8 +64,12 @@ class EnvironmentEstimation:
     model_message: Multiplexer
 
 
-def AddEnvironmentEstimation(builder: DiagramBuilder, slave: Optional[OctArmSlave], config: "TeleopConfig",
-                             command: OutputPort) -> EnvironmentEstimation:
+def AddEnvironmentEstimation(
+    builder: DiagramBuilder,
+    slave: Optional[OctArmSlave],
+    config: "TeleopConfig",
+    command: OutputPort,
+) -> EnvironmentEstimation:
     """The slave's half of model-mediated teleoperation: an ``EnvironmentEstimator`` fed by
     ``command`` (the output port of the command the slave received, 3N) and the surface's
     generalized contact forces, and the estimated section's command minus reached (U, V);
@@ -61,8 +77,10 @@ def AddEnvironmentEstimation(builder: DiagramBuilder, slave: Optional[OctArmSlav
     ``slave`` None (a slave at rest) there is no contact and no error. Returns
     ``EnvironmentEstimation``."""
     if slave is not None and slave.octarm is None:
-        raise ValueError("the model-mediated channel needs the slave's section bends and contact forces, which a real "
-                         "OctArm's regulators (OctArmValves) do not measure: use channel 'direct' or 'wave'")
+        raise ValueError(
+            "the model-mediated channel needs the slave's section bends and contact forces, which a real "
+            "OctArm's regulators (OctArmValves) do not measure: use channel 'direct' or 'wave'"
+        )
     model = slave_model(config) if slave is None else slave.model
     params = config.channel.environment_estimator
     n = 3 * model.num_sections
@@ -85,7 +103,10 @@ def AddEnvironmentEstimation(builder: DiagramBuilder, slave: Optional[OctArmSlav
     else:
         builder.Connect(command, error_inputs.get_input_port(1))
     if slave is not None and slave.surface is not None:
-        builder.Connect(slave.surface.GetOutputPort("generalized_force"), estimator.GetInputPort("contact_forces"))
+        builder.Connect(
+            slave.surface.GetOutputPort("generalized_force"),
+            estimator.GetInputPort("contact_forces"),
+        )
     else:
         free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
         builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
@@ -102,8 +123,13 @@ class ModelRendering:
     cable_force_sum: Optional[Adder]
 
 
-def AddModelRendering(builder: DiagramBuilder, master: HaptOctMaster, config: "TeleopConfig", message: OutputPort,
-                      through: Optional[Callable[[OutputPort], OutputPort]] = None) -> ModelRendering:
+def AddModelRendering(
+    builder: DiagramBuilder,
+    master: HaptOctMaster,
+    config: "TeleopConfig",
+    message: OutputPort,
+    through: Optional[Callable[[OutputPort], OutputPort]] = None,
+) -> ModelRendering:
     """The master's half of model-mediated teleoperation: ``message`` (the output port of what
     ``AddEnvironmentEstimation`` sent, received) unpacked into a ``ModelRenderer`` at the haptic
     rate; its cable forces (passed through ``through(port) -> port`` if given, e.g. a feedback
@@ -111,21 +137,31 @@ def AddModelRendering(builder: DiagramBuilder, master: HaptOctMaster, config: "T
     slave error is not displayed. Returns ``ModelRendering``."""
     n = 3 * HAPTOCT.num_sections
     unpack = builder.AddNamedSystem("model_unpack", Demultiplexer([MODEL_SIZE, 2]))
-    renderer = builder.AddNamedSystem("model_renderer", ModelRenderer(
-        config.channel.model_renderer, rate=config.haptic_rate, dynamics=config.device))
+    renderer = builder.AddNamedSystem(
+        "model_renderer",
+        ModelRenderer(
+            config.channel.model_renderer, rate=config.haptic_rate, dynamics=config.device
+        ),
+    )
     no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
     builder.Connect(message, unpack.get_input_port(0))
     builder.Connect(unpack.get_output_port(0), renderer.GetInputPort("model"))
     builder.Connect(unpack.get_output_port(1), renderer.GetInputPort("slave_error"))
-    builder.Connect(master.haptoct_device.GetOutputPort("cable_lengths"), renderer.GetInputPort("cable_lengths"))
+    builder.Connect(
+        master.haptoct_device.GetOutputPort("cable_lengths"), renderer.GetInputPort("cable_lengths")
+    )
     builder.Connect(no_error.get_output_port(0), master.slave_error_input())
     forces = renderer.GetOutputPort("cable_forces")
     total = master.display_forces(builder, forces if through is None else through(forces))
     return ModelRendering(unpack, renderer, no_error, total)
 
 
-def AddModelMediatedChannel(builder: DiagramBuilder, master: HaptOctMaster, slave: Optional[OctArmSlave],
-                            config: "TeleopConfig") -> ModelMediatedChannel:
+def AddModelMediatedChannel(
+    builder: DiagramBuilder,
+    master: HaptOctMaster,
+    slave: Optional[OctArmSlave],
+    config: "TeleopConfig",
+) -> ModelMediatedChannel:
     """Join ``master`` and ``slave`` (None: a slave at rest, no model) by model-mediated
     teleoperation (``network.model_mediated``): the master's command forward over one
     ``NetworkLink``; back over the other, what ``AddEnvironmentEstimation`` computes on the
@@ -134,25 +170,47 @@ def AddModelMediatedChannel(builder: DiagramBuilder, master: HaptOctMaster, slav
     ``AddModelRendering``. Returns ``ModelMediatedChannel``."""
     sections = config.robot.sections() if slave is None else slave.model.sections
     n = 3 * HAPTOCT.num_sections
-    forward = builder.AddNamedSystem("link_master_to_slave",
-                                     NetworkLink(n, config.master_to_slave, initial=rest_command(sections)))
-    back = builder.AddNamedSystem("link_slave_to_master", NetworkLink(MODEL_SIZE + 2, config.slave_to_master))
-    builder.Connect(master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input"))
+    forward = builder.AddNamedSystem(
+        "link_master_to_slave",
+        NetworkLink(n, config.master_to_slave, initial=rest_command(sections)),
+    )
+    back = builder.AddNamedSystem(
+        "link_slave_to_master", NetworkLink(MODEL_SIZE + 2, config.slave_to_master)
+    )
+    builder.Connect(
+        master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input")
+    )
     estimation = AddEnvironmentEstimation(builder, slave, config, forward.GetOutputPort("output"))
     builder.Connect(estimation.model_message.get_output_port(0), back.GetInputPort("input"))
     rendering = AddModelRendering(builder, master, config, back.GetOutputPort("output"))
     if slave is not None:
-        builder.Connect(forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command"))
-        builder.Connect(forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age"))
+        builder.Connect(
+            forward.GetOutputPort("output"), slave.slave_controller.GetInputPort("command")
+        )
+        builder.Connect(
+            forward.GetOutputPort("age"), slave.slave_controller.GetInputPort("command_age")
+        )
     renderer = rendering.model_renderer
-    ports = {"cable_forces": master.displayed_forces(rendering.cable_force_sum),
-             "felt_slave_error": renderer.GetOutputPort("cable_forces"),
-             "environment_model": estimation.environment_estimator.GetOutputPort("model"),
-             "rendered_model": renderer.GetOutputPort("rendered_model")}
-    return ModelMediatedChannel(forward, back, estimation.environment_estimator, estimation.slave_error_inputs,
-                                estimation.slave_error, estimation.model_message, rendering.model_unpack,
-                                renderer, rendering.no_error, rendering.cable_force_sum,
-                                forward.GetOutputPort("output"), ports)
+    ports = {
+        "cable_forces": master.displayed_forces(rendering.cable_force_sum),
+        "felt_slave_error": renderer.GetOutputPort("cable_forces"),
+        "environment_model": estimation.environment_estimator.GetOutputPort("model"),
+        "rendered_model": renderer.GetOutputPort("rendered_model"),
+    }
+    return ModelMediatedChannel(
+        forward,
+        back,
+        estimation.environment_estimator,
+        estimation.slave_error_inputs,
+        estimation.slave_error,
+        estimation.model_message,
+        rendering.model_unpack,
+        renderer,
+        rendering.no_error,
+        rendering.cable_force_sum,
+        forward.GetOutputPort("output"),
+        ports,
+    )
 
 
 @dataclass
@@ -173,7 +231,9 @@ class ModelMediatedChannelConfig:
 
     def __post_init__(self) -> None:
         require_fields(self)
-        require_instance("channel.environment_estimator", self.environment_estimator, EstimatorParams)
+        require_instance(
+            "channel.environment_estimator", self.environment_estimator, EstimatorParams
+        )
         require_instance("channel.model_renderer", self.model_renderer, RendererParams)
 
     def felt_force_offset(self) -> float:
@@ -184,24 +244,47 @@ class ModelMediatedChannelConfig:
         """What the operator's hand does on this channel: ``intent`` unchanged."""
         return intent
 
-    def add(self, builder: DiagramBuilder, master: HaptOctMaster, slave: Optional[OctArmSlave],
-            config: "TeleopConfig") -> ModelMediatedChannel:
+    def add(
+        self,
+        builder: DiagramBuilder,
+        master: HaptOctMaster,
+        slave: Optional[OctArmSlave],
+        config: "TeleopConfig",
+    ) -> ModelMediatedChannel:
         """``AddModelMediatedChannel``."""
         return AddModelMediatedChannel(builder, master, slave, config)
 
-    def add_slave_half(self, builder: DiagramBuilder, slave: OctArmSlave, config: "TeleopConfig",
-                       command: OutputPort) -> EnvironmentEstimation:
+    def add_slave_half(
+        self,
+        builder: DiagramBuilder,
+        slave: OctArmSlave,
+        config: "TeleopConfig",
+        command: OutputPort,
+    ) -> EnvironmentEstimation:
         """The slave program's part: ``AddEnvironmentEstimation`` on the received ``command``;
         its ``model_message`` is what the slave sends."""
         return AddEnvironmentEstimation(builder, slave, config, command)
 
-    def add_master_half(self, builder: DiagramBuilder, master: HaptOctMaster, config: "TeleopConfig",
-                        error: OutputPort, model: OutputPort,
-                        fade: Callable[[OutputPort], OutputPort]) -> ModelRendering:
+    def add_master_half(
+        self,
+        builder: DiagramBuilder,
+        master: HaptOctMaster,
+        config: "TeleopConfig",
+        error: OutputPort,
+        model: OutputPort,
+        fade: Callable[[OutputPort], OutputPort],
+    ) -> ModelRendering:
         """The master program's part: the received ``model`` rendered (``AddModelRendering``),
         its forces through ``fade`` (the feedback watchdog)."""
         return AddModelRendering(builder, master, config, model, through=fade)
 
 
-__all__ = ["AddEnvironmentEstimation", "AddModelMediatedChannel", "AddModelRendering", "EnvironmentEstimation",
-           "ModelMediatedChannel", "ModelMediatedChannelConfig", "ModelRendering"]
+__all__ = [
+    "AddEnvironmentEstimation",
+    "AddModelMediatedChannel",
+    "AddModelRendering",
+    "EnvironmentEstimation",
+    "ModelMediatedChannel",
+    "ModelMediatedChannelConfig",
+    "ModelRendering",
+]

@@ -40,11 +40,17 @@ class WaveChannel:
 def _affine(matrix: np.ndarray, offset: np.ndarray) -> AffineSystem:
     """y = matrix u + offset as a stateless AffineSystem."""
     rows, columns = matrix.shape
-    return AffineSystem(np.zeros((0, 0)), np.zeros((0, columns)), np.zeros(0), np.zeros((rows, 0)), matrix, offset)
+    return AffineSystem(
+        np.zeros((0, 0)), np.zeros((0, columns)), np.zeros(0), np.zeros((rows, 0)), matrix, offset
+    )
 
 
-def AddWaveChannel(builder: DiagramBuilder, master: HaptOctMaster, slave: Optional[OctArmSlave],
-                   config: "TeleopConfig") -> WaveChannel:
+def AddWaveChannel(
+    builder: DiagramBuilder,
+    master: HaptOctMaster,
+    slave: Optional[OctArmSlave],
+    config: "TeleopConfig",
+) -> WaveChannel:
     """Join ``master`` and ``slave`` (None: a slave at rest) by a wave-variable channel per
     cable (``network.WaveVariableLink``, ``config.channel.wave``) over the two links. The slave
     follows the wave command through the master kinematics' affine scaling; the device displays
@@ -53,9 +59,20 @@ def AddWaveChannel(builder: DiagramBuilder, master: HaptOctMaster, slave: Option
     sections = config.robot.sections() if slave is None else slave.model.sections
     device, n = master.haptoct_device, 3 * HAPTOCT.num_sections
     J_m = device.cable_jacobian
-    wave = builder.AddNamedSystem("wave_variable_link", WaveVariableLink(
-        n, channel.wave, config.master_to_slave, config.slave_to_master, device.cable_lengths(config.intent(0.0)[0]),
-        config.haptic_rate, channel.pretension, config.impedance.force_limit, config.impedance.C_e))
+    wave = builder.AddNamedSystem(
+        "wave_variable_link",
+        WaveVariableLink(
+            n,
+            channel.wave,
+            config.master_to_slave,
+            config.slave_to_master,
+            device.cable_lengths(config.intent(0.0)[0]),
+            config.haptic_rate,
+            channel.pretension,
+            config.impedance.force_limit,
+            config.impedance.C_e,
+        ),
+    )
     velocity = builder.AddNamedSystem("cable_velocity", MatrixGain(J_m))
     builder.Connect(device.GetOutputPort("velocity"), velocity.get_input_port(0))
     builder.Connect(velocity.get_output_port(0), wave.GetInputPort("master_velocity"))
@@ -67,23 +84,35 @@ def AddWaveChannel(builder: DiagramBuilder, master: HaptOctMaster, slave: Option
     # The slave's cable lengths in master units: x_s = J_m G^-1 (J_s^-1 l_s - g0).
     J_s = block_tendon_jacobian([sec.d for sec in sections])
     back = J_m @ np.linalg.inv(G)
-    position = builder.AddNamedSystem("slave_position", _affine(back @ np.linalg.inv(J_s), -back @ g0))
+    position = builder.AddNamedSystem(
+        "slave_position", _affine(back @ np.linalg.inv(J_s), -back @ g0)
+    )
     builder.Connect(position.get_output_port(0), wave.GetInputPort("slave_position"))
     no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
     builder.Connect(no_error.get_output_port(0), master.slave_error_input())
     total = master.display_forces(builder, wave.GetOutputPort("master_force"))
     if slave is not None:
         builder.Connect(command.get_output_port(0), slave.slave_controller.GetInputPort("command"))
-        builder.Connect(wave.GetOutputPort("command_age"), slave.slave_controller.GetInputPort("command_age"))
+        builder.Connect(
+            wave.GetOutputPort("command_age"), slave.slave_controller.GetInputPort("command_age")
+        )
         builder.Connect(slave.tendon_lengths(), position.get_input_port(0))
     else:
-        still = builder.AddNamedSystem("no_slave", ConstantVectorSource(
-            np.concatenate([tendon_lengths(0.0, 0.0, sec.length, sec.d) for sec in sections])))
+        still = builder.AddNamedSystem(
+            "no_slave",
+            ConstantVectorSource(
+                np.concatenate([tendon_lengths(0.0, 0.0, sec.length, sec.d) for sec in sections])
+            ),
+        )
         builder.Connect(still.get_output_port(0), position.get_input_port(0))
-    ports = {"cable_forces": master.displayed_forces(total),
-             "felt_slave_error": wave.GetOutputPort("master_force"),
-             "observed_energy": wave.GetOutputPort("observed_energy")}
-    return WaveChannel(wave, velocity, command, position, no_error, total, command.get_output_port(0), ports)
+    ports = {
+        "cable_forces": master.displayed_forces(total),
+        "felt_slave_error": wave.GetOutputPort("master_force"),
+        "observed_energy": wave.GetOutputPort("observed_energy"),
+    }
+    return WaveChannel(
+        wave, velocity, command, position, no_error, total, command.get_output_port(0), ports
+    )
 
 
 @dataclass
@@ -112,7 +141,9 @@ class WaveChannelConfig:
     def operator_intent(self, intent: "Intent", config: "TeleopConfig") -> "Intent":
         """What the operator's hand does on this channel: ``intent``, also balancing the constant
         cable pretension (3 cables per section) with the hand's axial stiffness."""
-        offset = np.tile([0.0, 0.0, 3 * self.pretension / config.operator.axial_stiffness], HAPTOCT.num_sections)
+        offset = np.tile(
+            [0.0, 0.0, 3 * self.pretension / config.operator.axial_stiffness], HAPTOCT.num_sections
+        )
 
         def pretensioned(t: float, base: "Intent" = intent) -> tuple[np.ndarray, np.ndarray]:
             q, qd = base(t)
@@ -120,24 +151,43 @@ class WaveChannelConfig:
 
         return pretensioned
 
-    def add(self, builder: DiagramBuilder, master: HaptOctMaster, slave: Optional[OctArmSlave],
-            config: "TeleopConfig") -> WaveChannel:
+    def add(
+        self,
+        builder: DiagramBuilder,
+        master: HaptOctMaster,
+        slave: Optional[OctArmSlave],
+        config: "TeleopConfig",
+    ) -> WaveChannel:
         """``AddWaveChannel``."""
         return AddWaveChannel(builder, master, slave, config)
 
-    def add_slave_half(self, builder: DiagramBuilder, slave: OctArmSlave, config: "TeleopConfig",
-                       command: OutputPort) -> None:
+    def add_slave_half(
+        self,
+        builder: DiagramBuilder,
+        slave: OctArmSlave,
+        config: "TeleopConfig",
+        command: OutputPort,
+    ) -> None:
         """Refused: see ``runs_distributed``."""
         raise ValueError(NOT_DISTRIBUTED)
 
-    def add_master_half(self, builder: DiagramBuilder, master: HaptOctMaster, config: "TeleopConfig",
-                        error: OutputPort, model: OutputPort, fade: Callable[[OutputPort], OutputPort]) -> None:
+    def add_master_half(
+        self,
+        builder: DiagramBuilder,
+        master: HaptOctMaster,
+        config: "TeleopConfig",
+        error: OutputPort,
+        model: OutputPort,
+        fade: Callable[[OutputPort], OutputPort],
+    ) -> None:
         """Refused: see ``runs_distributed``."""
         raise ValueError(NOT_DISTRIBUTED)
 
 
-NOT_DISTRIBUTED = ("channel: the wave channel runs in one process only (its wave links are simulated); use "
-                   "DirectChannelConfig or ModelMediatedChannelConfig across processes")
+NOT_DISTRIBUTED = (
+    "channel: the wave channel runs in one process only (its wave links are simulated); use "
+    "DirectChannelConfig or ModelMediatedChannelConfig across processes"
+)
 
 
 __all__ = ["AddWaveChannel", "WaveChannel", "WaveChannelConfig"]
