@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo demo-distributed kinematics-demo test bench reproduce report graphviz browser clean
+.PHONY: demo demo-distributed kinematics-demo test lint bench reproduce report graphviz browser clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -52,6 +52,12 @@ kinematics-demo: $(STAMP) graphviz
 # Both tiers: the fast tests and the ones marked slow (scripts, notebooks, browser).
 test: $(STAMP) graphviz browser
 	$(PY) -m pytest -q -m "slow or not slow"
+
+# ruff: lint (pycodestyle, pyflakes, import order; 100-character lines) and format, as configured
+# in pyproject.toml. CI runs it before the tests.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 bench: $(STAMP) graphviz
 	$(PY) -m continuum_drake.tools.bench

@@ -6,19 +6,29 @@ Expression, so that a symbolic result stays valid everywhere.
 """
 
 import math
+from typing import Callable, Iterable, Optional, Sequence, Union
 
 import numpy as np
 from pydrake import symbolic
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Variable, if_then_else
 
+Scalar = Union[float, AutoDiffXd, Expression]
+"""A scalar of the scalar-generic code: float, AutoDiffXd or symbolic Expression."""
 
-def is_symbolic(x):
+ScalarVector = Union[np.ndarray, Sequence[Scalar]]
+"""A 1-D array (float or object dtype) or a sequence of ``Scalar``."""
+
+ScalarArrayLike = Union[np.ndarray, Sequence[Scalar], Scalar]
+"""An array (float or object dtype), a sequence or a single one of ``Scalar``."""
+
+
+def is_symbolic(x: object) -> bool:
     """True if ``x`` is a pydrake symbolic Expression or Variable."""
     return isinstance(x, (Expression, Variable))
 
 
-def numeric_value(x):
+def numeric_value(x: Union[Scalar, Variable]) -> Optional[float]:
     """The float value of a scalar, or None for a non-constant Expression."""
     if isinstance(x, AutoDiffXd):
         return x.value()
@@ -30,7 +40,12 @@ def numeric_value(x):
     return float(x)
 
 
-def select_below(t, threshold, below, above):
+def select_below(
+    t: Union[Scalar, Variable],
+    threshold: float,
+    below: Callable[[Scalar], Scalar],
+    above: Callable[[Scalar], Scalar],
+) -> Scalar:
     """``below(t)`` where t < threshold, else ``above(t)``; symbolic-safe.
 
     ``below`` and ``above`` are callables so that only the needed branch is evaluated
@@ -43,14 +58,14 @@ def select_below(t, threshold, below, above):
     return below(t) if value < threshold else above(t)
 
 
-def sqrt(x):
+def sqrt(x: Scalar) -> Scalar:
     """Square root for float, AutoDiffXd and Expression (numpy warns on Expression)."""
     if is_symbolic(x):
         return symbolic.sqrt(x)
     return np.sqrt(x)
 
 
-def check_finite(name, *values):
+def check_finite(name: str, *values: ScalarArrayLike) -> None:
     """Raise ValueError naming ``name`` if any numeric value is NaN or infinite."""
     for x in values:
         for xi in np.ravel(np.asarray(x, dtype=object)):
@@ -59,7 +74,7 @@ def check_finite(name, *values):
                 raise ValueError(f"{name} must be finite, got {value}")
 
 
-def check_positive(name, x):
+def check_positive(name: str, x: Scalar) -> None:
     """Raise ValueError naming ``name`` unless x is finite and > 0 (symbolic passes)."""
     check_finite(name, x)
     value = numeric_value(x)
@@ -67,7 +82,7 @@ def check_positive(name, x):
         raise ValueError(f"{name} must be > 0, got {value}")
 
 
-def as_array(values):
+def as_array(values: Iterable[Scalar]) -> np.ndarray:
     """np.array of scalars: float dtype when all are floats, object dtype otherwise."""
     flat = list(values)
     if all(isinstance(x, (float, int, np.floating, np.integer)) for x in flat):
@@ -83,7 +98,7 @@ SYSTEM_SCALARS = [float, AutoDiffXd]
 and saturations, have no symbolic form): enough for ``Diagram.ToAutoDiffXd()``."""
 
 
-def values(x):
+def values(x: ScalarArrayLike) -> np.ndarray:
     """Float array of the values of an array of float or AutoDiffXd scalars."""
     x = np.asarray(x)
     if x.dtype != object:
@@ -91,7 +106,7 @@ def values(x):
     return np.array([numeric_value(xi) for xi in x.ravel()], dtype=float).reshape(x.shape)
 
 
-def all_finite(x):
+def all_finite(x: ScalarArrayLike) -> bool:
     """True if every value of an array of float, AutoDiffXd or Expression scalars is finite (a
     non-constant Expression has no value to check and counts as finite)."""
     x = np.asarray(x)
@@ -106,12 +121,12 @@ def all_finite(x):
     return True
 
 
-def as_expression(x):
+def as_expression(x: Union[float, Variable, Expression]) -> Expression:
     """x as a symbolic Expression (from a float, a Variable or an Expression)."""
     return x if isinstance(x, Expression) else Expression(x)
 
 
-def floor_at(x, floor):
+def floor_at(x: ScalarArrayLike, floor: float) -> np.ndarray:
     """Elementwise max(x, floor) for arrays of float, AutoDiffXd or Expression."""
     x = np.asarray(x)
     if x.dtype != object or not any(is_symbolic(xi) for xi in x.ravel()):
@@ -121,7 +136,7 @@ def floor_at(x, floor):
     ).reshape(x.shape)
 
 
-def differs(a, b):
+def differs(a: ScalarArrayLike, b: ScalarArrayLike) -> bool:
     """``(a != b).any()`` for arrays of float or AutoDiffXd. For AutoDiffXd, entries with equal
     values but different derivatives differ too: at an exact equilibrium every value repeats,
     while on the nearby trajectories the derivatives describe, the entries do change."""

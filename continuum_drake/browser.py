@@ -20,8 +20,9 @@ from continuum_drake.visualization import MeshcatRobotDrawer
 AXES = ("u", "v", "s")
 
 
-def slider_name(section, axis):
-    """The Meshcat slider of ``axis`` ("u", "v": bend [rad]; "s": length [m]) of master ``section``."""
+def slider_name(section: int, axis: str) -> str:
+    """The Meshcat slider of ``axis`` ("u", "v": bend [rad]; "s": length [m]) of master
+    ``section``."""
     unit = "m" if axis == "s" else "rad"
     what = "length" if axis == "s" else f"bend {axis}"
     return f"master section {section} {what} [{unit}]"
@@ -53,17 +54,17 @@ class SliderIntent:
         self._zero = np.zeros_like(self._q)
         self._read_at = -np.inf
 
-    def __call__(self, t):
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         if not t - self._read_at < self.refresh:
             self._q = np.array([self.meshcat.GetSliderValue(name) for name in self.names])
             self._read_at = t
         return self._q, self._zero
 
-    def values(self):
+    def values(self) -> np.ndarray:
         """The sliders' present values (3N)."""
         return np.array([self.meshcat.GetSliderValue(name) for name in self.names])
 
-    def remove(self):
+    def remove(self) -> None:
         """Delete the sliders from the page."""
         for name in self.names:
             self.meshcat.DeleteSlider(name)

@@ -2,14 +2,19 @@
 ``yaml_dump_typed``), validated after loading."""
 
 import re
+from typing import Optional, TypeVar
 
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from continuum_drake.validation import validate_config
 
+_Config = TypeVar("_Config")
 
-def load_config(schema, filename=None, data=None):
+
+def load_config(
+    schema: type[_Config], filename: Optional[str] = None, data: Optional[str] = None
+) -> _Config:
     """A ``schema`` dataclass (e.g. ``TeleopConfig``) from a YAML file or string: fields the
     YAML omits keep their defaults; every nested field is validated (``ValueError`` naming it).
     Union fields take a tag: ``intent: !SweepIntent {theta: 0.5}``."""
@@ -54,7 +59,7 @@ def _where(text, message):
     return f" (in: {lines[0].strip()})" if len(lines) == 1 else ""
 
 
-def save_config(config):
+def save_config(config: object) -> str:
     """The YAML text of ``config`` (a dataclass), loadable by ``load_config``."""
     return yaml_dump_typed(config)
 

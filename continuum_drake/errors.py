@@ -2,13 +2,21 @@
 port or state, and the simulated time, so that a diverged or bad-input run ends with an exception
 a caller can catch, never with the ``SystemExit`` Drake's own assertions give."""
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pydrake.systems.framework import ContextBase, SystemBase
+
 
 class SimulationError(ValueError):
     """A system met a non-finite input or state, or diverged, during a simulation."""
 
 
-def system_error(system, what, context, detail=""):
-    """A ``SimulationError``: "<Class> '<name>' <what> at t = <time> s[: detail]"."""
+def system_error(
+    system: "SystemBase", what: str, context: "ContextBase", detail: str = ""
+) -> SimulationError:
+    """A ``SimulationError``: "<Class> '<name>' <what> at t = <time> s[: detail]" (``system`` and
+    ``context`` of any scalar type)."""
     from continuum_drake._scalar import numeric_value
 
     kind = type(system).__name__.split("_")[0]

@@ -28,10 +28,12 @@ recovers it to solver tolerance, and so does "sequential" for planar configurati
 
 import logging
 import math
+from typing import Any, Optional
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from numpy.typing import ArrayLike
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -88,8 +90,9 @@ class CurvatureEstimator:
             self._setup_sequential()
 
     # ------------------------------------------------------------------ input checks
-    def check_bends(self, section_bends):
-        """(N, 2) or (N, 3) array of measured (U, V[, s]); raises EstimationError naming the section."""
+    def check_bends(self, section_bends: ArrayLike) -> np.ndarray:
+        """(N, 2) or (N, 3) array of measured (U, V[, s]); raises EstimationError naming the
+        section."""
         model = self.model
         bends = np.asarray(section_bends, dtype=float)
         if bends.size == model.num_sections * self._width and bends.ndim == 1:
@@ -117,7 +120,7 @@ class CurvatureEstimator:
                     )
         return bends
 
-    def constant_curvature(self, bends):
+    def constant_curvature(self, bends: np.ndarray) -> np.ndarray:
         """q with each section's bend split equally over its segments (the seed)."""
         model = self.model
         q = model.default_q()
@@ -130,7 +133,10 @@ class CurvatureEstimator:
             q[model.s_index] = bends[:, 2]
         return q
 
-    def estimate(self, section_bends, warm_start=None):
+    def estimate(
+        self, section_bends: ArrayLike, warm_start: Optional[ArrayLike] = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """(q, info) for the measured (N, 2) or (N, 3) ``section_bends`` (see the class)."""
         bends = self.check_bends(section_bends)
         if self.method == "sequential":
             return self._sequential(bends)
@@ -371,7 +377,12 @@ def _nelder_mead_split(k, W, g_z, g_d, theta, tolerance):
     return a, int(result.nfev), k * (2 * a - theta) - W * (g_d * math.cos(a) - g_z * math.sin(a))
 
 
-def estimate_curvature_distribution(model, section_bends, method="joint", warm_start=None):
+def estimate_curvature_distribution(
+    model: PccModel,
+    section_bends: ArrayLike,
+    method: str = "joint",
+    warm_start: Optional[ArrayLike] = None,
+) -> np.ndarray:
     """Joint angles q (``PccModel`` layout) of least potential energy with the measured bends.
 
     ``section_bends``: (N, 2) measured total (U_i, V_i) per section [rad] (the sum of its
@@ -386,7 +397,7 @@ def estimate_curvature_distribution(model, section_bends, method="joint", warm_s
 
 
 @TemplateSystem.define("MinimumEnergyEstimator_", T_list=SYSTEM_SCALARS)
-def MinimumEnergyEstimator_(T):
+def MinimumEnergyEstimator_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Section 3.3's estimator as a Drake system.
 
@@ -503,7 +514,8 @@ def MinimumEnergyEstimator_(T):
 
 
 MinimumEnergyEstimator = MinimumEnergyEstimator_[None]
-"""``MinimumEnergyEstimator_[float]``: ``MinimumEnergyEstimator(model, method, input, max_bend)``."""
+"""``MinimumEnergyEstimator_[float]``: ``MinimumEnergyEstimator(model, method, input,
+max_bend)``."""
 
 
 def _angle_between(Ra, Rb):
@@ -512,7 +524,7 @@ def _angle_between(Ra, Rb):
     return 2.0 * math.asin(min(1.0, np.linalg.norm(Ra - Rb) / (2.0 * math.sqrt(2.0))))
 
 
-def orientation_errors(model, q_estimate, q_true):
+def orientation_errors(model: PccModel, q_estimate: ArrayLike, q_true: ArrayLike) -> np.ndarray:
     """(N, 2) angles [rad] between estimated and true mid-point and tip orientations of each
     section, relative to that section's base: what three IMUs per section (base, mid-point,
     tip) measure in 3.3.2."""

@@ -15,9 +15,15 @@ import concurrent.futures
 import multiprocessing
 import traceback
 from dataclasses import dataclass
+from typing import Callable, Iterable, Optional, TypeVar, Union
 
 from continuum_drake import config_io  # noqa: F401 (registers SimulatorConfig's pickle reducer)
 from continuum_drake.validation import require_int, require_str
+
+_Case = TypeVar("_Case")
+_Result = TypeVar("_Result")
+Progress = Callable[[int, int], None]
+"""``progress(done, total)``: called as cases finish."""
 
 
 @dataclass
@@ -73,10 +79,16 @@ class InProcessExecutor:
 
     name = "in-process"
 
-    def close(self):
+    def close(self) -> None:
         """Nothing to stop (every executor has ``close``)."""
 
-    def map(self, function, cases, progress=None):
+    def map(
+        self,
+        function: Callable[[_Case], _Result],
+        cases: Iterable[_Case],
+        progress: Optional[Progress] = None,
+    ) -> list[Union[_Result, CaseFailure]]:
+        """``function(case)`` of each case, in order, or its ``CaseFailure``."""
         cases = list(cases)
         outcomes = []
         for k, case in enumerate(cases):
@@ -103,13 +115,19 @@ class ProcessExecutor:
     def __exit__(self, *exc):
         self.close()
 
-    def close(self):
+    def close(self) -> None:
         """Stop the worker processes."""
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
 
-    def map(self, function, cases, progress=None):
+    def map(
+        self,
+        function: Callable[[_Case], _Result],
+        cases: Iterable[_Case],
+        progress: Optional[Progress] = None,
+    ) -> list[Union[_Result, CaseFailure]]:
+        """``function(case)`` of each case, in order, or its ``CaseFailure``."""
         cases = list(cases)
         if self._pool is None:
             self._pool = concurrent.futures.ProcessPoolExecutor(
@@ -141,12 +159,18 @@ class DaskExecutor:
         self.client = client if client is not None else Client(address)
         self.name = f"Dask cluster at {self.client.scheduler.address}"
 
-    def close(self):
+    def close(self) -> None:
         """Close the client this executor opened (one passed in stays open)."""
         if self._own_client:
             self.client.close()
 
-    def map(self, function, cases, progress=None):
+    def map(
+        self,
+        function: Callable[[_Case], _Result],
+        cases: Iterable[_Case],
+        progress: Optional[Progress] = None,
+    ) -> list[Union[_Result, CaseFailure]]:
+        """``function(case)`` of each case, in order, or its ``CaseFailure``."""
         from distributed import as_completed
 
         cases = list(cases)
@@ -158,7 +182,11 @@ class DaskExecutor:
         return _collect(outcomes, cases)
 
 
-def make_executor(spec="in-process"):
+Executor = Union[InProcessExecutor, ProcessExecutor, DaskExecutor]
+"""Any of the executors (each has ``name``, ``map`` and ``close``)."""
+
+
+def make_executor(spec: str = "in-process") -> Executor:
     """The executor a command line names: "in-process", "processes" or "processes:N" (N local
     workers, default 2), or a Dask scheduler address ("tcp://host:8786")."""
     require_str("executor", spec, nonempty=True)
@@ -177,6 +205,6 @@ def make_executor(spec="in-process"):
     )
 
 
-def failures(results):
+def failures(results: Iterable[object]) -> list[CaseFailure]:
     """The ``CaseFailure`` entries of ``map``'s results."""
     return [r for r in results if isinstance(r, CaseFailure)]

@@ -12,12 +12,12 @@ integrated there by semi-implicit Euler, which is unconditionally stable for the
 
 import math
 from dataclasses import dataclass, field
-from typing import List
+from typing import List, Optional, Sequence
 
 import numpy as np
 from pydrake import symbolic
 from pydrake.symbolic import Expression
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.framework import BasicVector_, Context, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import (
@@ -32,7 +32,7 @@ from continuum_drake._scalar import (
 )
 from continuum_drake.errors import system_error
 from continuum_drake.kinematics import allen_from_tendons, block_tendon_jacobian, tendon_jacobian
-from continuum_drake.params import HAPTIC_RATE, HAPTOCT, HaptOctParams
+from continuum_drake.params import HAPTIC_RATE, HAPTOCT, HaptOctParams, SectionParams
 from continuum_drake.validation import require_fields, require_nonnegative, require_positive
 
 
@@ -56,7 +56,7 @@ class DeviceDynamics:
 
 
 @TemplateSystem.define("HaptOctDevice_", T_list=SYMBOLIC_SCALARS)
-def HaptOctDevice_(T):
+def HaptOctDevice_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The HaptOct's 3-section, 9-cable continuum interface.
 
@@ -100,8 +100,8 @@ def HaptOctDevice_(T):
             self.quantize_encoder = bool(quantize_encoder)
             if T == Expression and self.quantize_encoder:
                 raise ValueError(
-                    "HaptOctDevice: the quantized encoder has no symbolic form; build the device with "
-                    "quantize_encoder=False to convert it with ToSymbolic()"
+                    "HaptOctDevice: the quantized encoder has no symbolic form; build the device "
+                    "with quantize_encoder=False to convert it with ToSymbolic()"
                 )
             self.h = h = 1.0 / rate
             N = params.num_sections
@@ -147,7 +147,9 @@ def HaptOctDevice_(T):
                 converter=converter,
             )
 
-        def set_configuration(self, context, q, qd=None):
+        def set_configuration(
+            self, context: Context, q: Sequence[float], qd: Optional[Sequence[float]] = None
+        ) -> None:
             """Put the device at configuration q (3N) with rates qd (default 0) in a context,
             its encoder reading included."""
             q = np.asarray(q, dtype=float)
@@ -157,25 +159,25 @@ def HaptOctDevice_(T):
                 context, q, np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float)
             )
 
-        def set_state(self, context, q, qd):
+        def set_state(self, context: Context, q: np.ndarray, qd: np.ndarray) -> None:
             """Set configuration q and rates qd (3N each, of this system's scalar type, e.g.
             AutoDiffXd) and the encoder reading they give, unchecked."""
             context.SetDiscreteState(self.configuration_state, q)
             context.SetDiscreteState(self.velocity_state, qd)
             context.SetDiscreteState(self.encoder_state, self.quantize(self.cable_lengths(q)))
 
-        def step_coefficients(self):
+        def step_coefficients(self) -> tuple[np.ndarray, np.ndarray]:
             """(keep, gain), each (3N,): the per-coordinate coefficients of the semi-implicit
             Euler step before the stops, qd+ = keep * qd + gain * (f_operator - J^T f_cables)
-            and q+ = q + h qd+ (J = ``cable_jacobian``); keep = 1 / (1 + h b / m), gain = h keep / m.
-            Copies: changing them does not change the device."""
+            and q+ = q + h qd+ (J = ``cable_jacobian``); keep = 1 / (1 + h b / m),
+            gain = h keep / m. Copies: changing them does not change the device."""
             return self._keep.copy(), self._gain.copy()
 
-        def cable_lengths(self, q):
+        def cable_lengths(self, q: np.ndarray) -> np.ndarray:
             """Exact cable lengths (3N) [m] for configuration q (3N) by eq. 2.6-2.8."""
             return self.cable_jacobian @ np.asarray(q)
 
-        def quantize(self, lengths):
+        def quantize(self, lengths: np.ndarray) -> np.ndarray:
             """Encoder reading: lengths rounded to whole counts of the encoder resolution
             (unchanged with ``quantize_encoder=False``)."""
             if not self.quantize_encoder:
@@ -270,7 +272,7 @@ class OperatorParams:
 
 
 @TemplateSystem.define("Operator_", T_list=SYSTEM_SCALARS)
-def Operator_(T):
+def Operator_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The operator's hand pulling the device towards an intended configuration trajectory.
 
@@ -404,7 +406,7 @@ class ImpedanceParams:
 
 
 @TemplateSystem.define("HaptOctImpedance_", T_list=SYSTEM_SCALARS)
-def HaptOctImpedance_(T):
+def HaptOctImpedance_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The impedance display of 2.2.6-2.2.7 at the on-board rate.
 
@@ -479,7 +481,9 @@ def HaptOctImpedance_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, other.device, other.rate, converter=converter)
 
-        def forces(self, lengths, error, error_rate):
+        def forces(
+            self, lengths: np.ndarray, error: np.ndarray, error_rate: np.ndarray
+        ) -> np.ndarray:
             """Cable forces [N] (3N) for given lengths, error and error rate."""
             p = self.params
             over = lengths - self._l_max
@@ -495,10 +499,18 @@ def HaptOctImpedance_(T):
                     F[k : k + 3] += bound.gain * penetration * pulls
             return np.clip(F, 0.0, p.force_limit)
 
-        def step(self, forces, memory, lengths, error, t):
+        def step(
+            self,
+            forces: np.ndarray,
+            memory: np.ndarray,
+            lengths: np.ndarray,
+            error: np.ndarray,
+            t: float,
+        ) -> tuple[np.ndarray, Optional[np.ndarray]]:
             """One update at time ``t`` [s]: (new forces (3N), new packet memory (6N + 1), or
             None when no new packet arrived) from the present forces, packet memory, cable
-            lengths and slave error (what ``_update`` does; the HaptOct emulator's firmware runs it)."""
+            lengths and slave error (what ``_update`` does; the HaptOct emulator's firmware runs
+            it)."""
             n = self.n
             rate, new_memory = memory[n : 2 * n], None
             if differs(error, memory[:n]):  # a new packet: estimate de over the inter-arrival time
@@ -541,7 +553,7 @@ class KinematicScaling:
     master_max: tuple
     slave_range: tuple
 
-    def matrices(self):
+    def matrices(self) -> tuple[np.ndarray, np.ndarray]:
         """(G, g0): slave q = G master q + g0 (3N), G block diagonal."""
         N = len(self.slave_range)
         G = np.zeros((3 * N, 3 * N))
@@ -554,7 +566,11 @@ class KinematicScaling:
         return G, g0
 
 
-def default_scaling(slave_sections, device=HAPTOCT, master_max=None):
+def default_scaling(
+    slave_sections: Sequence[SectionParams],
+    device: HaptOctParams = HAPTOCT,
+    master_max: Optional[Sequence[float]] = None,
+) -> KinematicScaling:
     """Scaling with the master's extension range matched to the slave's (e.g. 30%: 13 cm)."""
     if master_max is None:
         master_max = tuple(device.rest_length * s.s_max / s.s_min for s in slave_sections)
@@ -564,7 +580,7 @@ def default_scaling(slave_sections, device=HAPTOCT, master_max=None):
 
 
 @TemplateSystem.define("MasterKinematics_", T_list=SYSTEM_SCALARS)
-def MasterKinematics_(T):
+def MasterKinematics_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Cable lengths -> the slave's commanded configuration (2.2.7).
 
@@ -593,7 +609,8 @@ def MasterKinematics_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.scaling, other.device, converter=converter)
 
-        def master_configuration(self, lengths):
+        def master_configuration(self, lengths: np.ndarray) -> np.ndarray:
+            """The master's (u, v, s) per section (3N) of cable lengths (3N) [m] (Table 2.1)."""
             d = self.device.cable_offset
             return np.concatenate(
                 [
@@ -626,7 +643,11 @@ def MasterKinematics_(T):
 MasterKinematics = MasterKinematics_[None]
 
 
-def error_to_master_matrix(scaling, slave_sections, device=HAPTOCT):
+def error_to_master_matrix(
+    scaling: KinematicScaling,
+    slave_sections: Sequence[SectionParams],
+    device: HaptOctParams = HAPTOCT,
+) -> np.ndarray:
     """(3N, 3N) E with e_master = E e_slave: slave per-cable errors (slave muscle units, eq.
     2.6-2.8 with the slave's d) -> the same configuration error in master cable units."""
     G, _ = scaling.matrices()

@@ -12,18 +12,22 @@ is the same fit done by regression.
 
 import math
 from dataclasses import dataclass
+from typing import Optional, Sequence
 
 import numpy as np
 import scipy.signal
 import scipy.stats
+from numpy.typing import ArrayLike
 
+from continuum_drake.params import SectionParams
 from continuum_drake.pcc.model import PccModel
 from continuum_drake.validation import require, require_bool
 
 SECTION_PARAMETERS = ("k_u", "k_v", "b_u", "b_v", "k_s", "b_s", "torque_scale")
 """The fitted parameters of one section, in ``SectionFit`` order: ``SectionParams``' k_u, k_v
 [N m/rad], b_u, b_v [N m s/rad] (per joint of the two-segment model, Table 3.1), k_s [N/m], b_s
-[N s/m] (extensible sections) and the torque scale c (logged tau times c is the torque that acted)."""
+[N s/m] (extensible sections) and the torque scale c (logged tau times c is the torque that
+acted)."""
 
 
 @dataclass(frozen=True)
@@ -35,7 +39,7 @@ class SectionFit:
     half_widths: dict
     confidence: float
 
-    def interval(self, name):
+    def interval(self, name: str) -> tuple[float, float]:
         """(low, high) of the confidence interval of parameter ``name``."""
         return self.values[name] - self.half_widths[name], self.values[name] + self.half_widths[
             name
@@ -50,7 +54,7 @@ class IdentificationResult:
     rms_residual: float
     samples: int
 
-    def section_params(self, model):
+    def section_params(self, model: PccModel) -> tuple[SectionParams, ...]:
         """The model's ``SectionParams`` with the fitted stiffness and damping (not the scale)."""
         from dataclasses import replace
 
@@ -72,16 +76,16 @@ def _derivatives(times, q, window, order):
 
 
 def identify_section_parameters(
-    model,
-    times,
-    q,
-    tau,
-    fit_torque_scale=True,
-    window=31,
-    order=4,
-    confidence=0.95,
-    parameters=None,
-):
+    model: PccModel,
+    times: ArrayLike,
+    q: ArrayLike,
+    tau: ArrayLike,
+    fit_torque_scale: bool = True,
+    window: int = 31,
+    order: int = 4,
+    confidence: float = 0.95,
+    parameters: Optional[Sequence[str]] = None,
+) -> IdentificationResult:
     """Fit every section's stiffness, damping (and torque scale) to a logged trajectory.
 
     Args:

@@ -25,12 +25,21 @@ their AutoDiffXd derivatives there are finite and correct.
 
 import math
 import numbers
+from typing import Optional, Sequence, Union
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Variable
 
-from continuum_drake._scalar import check_finite, check_positive, numeric_value, select_below, sqrt
+from continuum_drake._scalar import (
+    Scalar,
+    ScalarVector,
+    check_finite,
+    check_positive,
+    numeric_value,
+    select_below,
+    sqrt,
+)
 from continuum_drake.validation import is_number, require_int
 
 MAX_BEND = 2.0 * math.pi
@@ -45,6 +54,9 @@ SQRT3 = math.sqrt(3.0)
 
 # Below t = theta^2 = 1e-2 the series to theta^8 is exact to ~1e-18.
 _SERIES_THRESHOLD = 1e-2
+
+SectionCoordinates = Union[np.ndarray, Sequence[Sequence[Scalar]]]
+"""(N, 3) Allen (u, v, s) per section, base to tip: an array or nested sequences."""
 
 
 def _scalar(name, x):
@@ -120,7 +132,7 @@ def _gamma_of_t(t):
     )
 
 
-def allen_transform(u, v, s):
+def allen_transform(u: Scalar, v: Scalar, s: Scalar) -> np.ndarray:
     """Homogeneous transform base -> tip of one section in the Allen model, eq. 2.3.
 
     Args:
@@ -154,7 +166,7 @@ def allen_transform(u, v, s):
     )
 
 
-def jones_transform(s, kappa, phi):
+def jones_transform(s: Scalar, kappa: Scalar, phi: Scalar) -> np.ndarray:
     """Homogeneous transform base -> tip of one section in the Jones model, eq. 2.2.
 
     The dissertation prints the rotation block of eq. 2.2 transposed (its end-frame z axis
@@ -205,7 +217,7 @@ def jones_transform(s, kappa, phi):
     )
 
 
-def allen_to_jones(u, v, s):
+def allen_to_jones(u: Scalar, v: Scalar, s: Scalar) -> tuple[Scalar, Scalar, Scalar]:
     """Allen (u, v, s) -> Jones (s, kappa, phi), Table 2.1.
 
     theta = sqrt(u^2 + v^2), kappa = theta / s [1/m], phi = atan2(-u, v) [rad] in (-pi, pi].
@@ -218,7 +230,7 @@ def allen_to_jones(u, v, s):
     return s, kappa, np.arctan2(-u, v)
 
 
-def jones_to_allen(s, kappa, phi):
+def jones_to_allen(s: Scalar, kappa: Scalar, phi: Scalar) -> tuple[Scalar, Scalar, Scalar]:
     """Jones (s, kappa, phi) -> Allen (u, v, s), Table 2.1: [u, v] = theta [-sin phi, cos phi]."""
     s, kappa, phi = _positive("s", s), _scalar("kappa", kappa), _scalar("phi", phi)
     theta = s * kappa
@@ -232,7 +244,7 @@ def _rpr_joint_positions(s, theta, t, phi):
     return np.array([phi, theta / 2.0, chord, theta / 2.0, -phi])
 
 
-def jones_joint_positions(s, kappa, phi):
+def jones_joint_positions(s: Scalar, kappa: Scalar, phi: Scalar) -> np.ndarray:
     """The 5 joint values of one section's Jones virtual chain (2.3.2): a URDF has no universal
     joint, so a constant-curvature arc is drawn as revolute z, revolute y, prismatic z,
     revolute y, revolute z.
@@ -260,7 +272,7 @@ def jones_joint_positions(s, kappa, phi):
     )
 
 
-def allen_to_jones_joint_positions(u, v, s):
+def allen_to_jones_joint_positions(u: Scalar, v: Scalar, s: Scalar) -> np.ndarray:
     """``jones_joint_positions`` of the section with Allen parameters (u, v, s) (Table 2.1), so
     the Jones visual model and the Allen (physics) model share a state.
 
@@ -283,7 +295,7 @@ def allen_to_jones_joint_positions(u, v, s):
     )
 
 
-def tendon_lengths(u, v, s, d):
+def tendon_lengths(u: Scalar, v: Scalar, s: Scalar, d: Scalar) -> np.ndarray:
     """Lengths [m] of tendons 1, 2, 3 at 0, 120, 240 degrees and radius d [m], eq. 2.6-2.8."""
     u, v, s, d = _scalar("u", u), _scalar("v", v), _positive("s", s), _positive("d", d)
     dv, du = d * v, (SQRT3 / 2.0) * (d * u)  # products first: no overflow of d alone
@@ -303,7 +315,7 @@ def tendon_lengths(u, v, s, d):
     )
 
 
-def tendon_jacobian(d):
+def tendon_jacobian(d: Scalar) -> np.ndarray:
     """3x3 Jacobian d(l1, l2, l3)/d(u, v, s) of eq. 2.6-2.8 [m/rad, m/rad, 1]."""
     d = _positive("d", d)
     return np.array(
@@ -315,7 +327,7 @@ def tendon_jacobian(d):
     )
 
 
-def block_tendon_jacobian(offsets):
+def block_tendon_jacobian(offsets: Sequence[float]) -> np.ndarray:
     """Block-diagonal (3N, 3N) tendon Jacobian of N sections with tendon radii ``offsets`` [m]:
     the N sections' tendon lengths are this matrix times their stacked (u, v, s). ``offsets``
     is a non-empty list, tuple or 1-D array of numbers > 0."""
@@ -374,7 +386,7 @@ def _check_bend(function, u, v, s, d, l):
         )
 
 
-def allen_from_tendons(l, d):
+def allen_from_tendons(l: ScalarVector, d: Scalar) -> tuple[Scalar, Scalar, Scalar]:
     """Allen (u, v, s) from three tendon lengths l [m] at radius d [m], Table 2.1 (2.1.1-2.1.3).
 
     The exact inverse of ``tendon_lengths`` on the configurations a section can take: s > 0
@@ -390,7 +402,9 @@ def allen_from_tendons(l, d):
     return u, v, s
 
 
-def jones_from_tendons(l, d, n=None):
+def jones_from_tendons(
+    l: ScalarVector, d: Scalar, n: Optional[int] = None
+) -> tuple[Scalar, Scalar, Scalar]:
     """Jones (s, kappa, phi) from tendon lengths, Table 2.1's left column.
 
     Table 2.1 follows Jones's convention, tendon 1 on the base *Y* axis (tendons 2, 3 at
@@ -428,7 +442,7 @@ def jones_from_tendons(l, d, n=None):
     return s, kappa, phi
 
 
-def backbone_points(u, v, s, n):
+def backbone_points(u: Scalar, v: Scalar, s: Scalar, n: int) -> np.ndarray:
     """(n, 3) points [m] along the constant-curvature arc, base (row 0) to tip (row n-1).
 
     A sub-arc of fraction f of the section has Allen parameters (f u, f v, f s); n is an integer
@@ -454,7 +468,7 @@ def _check_sections(q):
     return q
 
 
-def section_transforms(q):
+def section_transforms(q: SectionCoordinates) -> list[np.ndarray]:
     """Base -> section-tip transforms of a multi-section robot.
 
     Args:
@@ -476,7 +490,7 @@ def section_transforms(q):
     return transforms
 
 
-def robot_backbone_points(q, points_per_section=20):
+def robot_backbone_points(q: SectionCoordinates, points_per_section: int = 20) -> np.ndarray:
     """(N * (points_per_section - 1) + 1, 3) backbone points [m] of a multi-section robot;
     ``points_per_section`` an integer in [2, ``MAX_POINTS``]."""
     require_int("points_per_section", points_per_section, 2, MAX_POINTS)

@@ -2,14 +2,15 @@
 
 import numpy as np
 
-from continuum_drake._scalar import sqrt
+from continuum_drake._scalar import Scalar, ScalarArrayLike, sqrt
 
 
-def is_float_array(a):
+def is_float_array(a: ScalarArrayLike) -> bool:
+    """True unless ``a`` is (or converts to) an object array (AutoDiffXd, Expression)."""
     return np.asarray(a).dtype != object
 
 
-def cross(a, b):
+def cross(a: ScalarArrayLike, b: ScalarArrayLike) -> np.ndarray:
     """Cross product of 3-vectors (or stacks [..., 3]) that also works on object arrays."""
     a = np.asarray(a)
     b = np.asarray(b)
@@ -23,26 +24,26 @@ def cross(a, b):
     )
 
 
-def skew(a):
+def skew(a: ScalarArrayLike) -> np.ndarray:
     """3x3 matrix [a]x with [a]x b = a x b."""
     return np.array(
         [[0.0 * a[0], -a[2], a[1]], [a[2], 0.0 * a[0], -a[0]], [-a[1], a[0], 0.0 * a[0]]]
     )
 
 
-def rot_x(angle):
+def rot_x(angle: Scalar) -> np.ndarray:
     """Rotation matrix about x by angle [rad] (eq. 3.1)."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[1.0 + 0.0 * c, 0.0 * c, 0.0 * c], [0.0 * c, c, -s], [0.0 * c, s, c]])
 
 
-def rot_y(angle):
+def rot_y(angle: Scalar) -> np.ndarray:
     """Rotation matrix about y by angle [rad] (eq. 3.2)."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, 0.0 * c, s], [0.0 * c, 1.0 + 0.0 * c, 0.0 * c], [-s, 0.0 * c, c]])
 
 
-def solve_spd(A, b):
+def solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Solve A x = b for symmetric positive definite A.
 
     numpy's LAPACK solve for float arrays; an unpivoted Cholesky (safe for SPD matrices)

@@ -12,6 +12,7 @@ and how to view the models.
 
 import math
 import re
+from typing import Sequence, Union
 
 from continuum_drake.kinematics import MAX_BEND
 from continuum_drake.params import SectionParams
@@ -59,7 +60,8 @@ def _urdf_inertial(mass, inertia, z):
     ixx, iyy, izz = inertia
     return (
         f'<inertial><origin xyz="0 0 {_f(z)}" rpy="0 0 0"/><mass value="{_f(mass)}"/>'
-        f'<inertia ixx="{_f(ixx)}" iyy="{_f(iyy)}" izz="{_f(izz)}" ixy="0" ixz="0" iyz="0"/></inertial>'
+        f'<inertia ixx="{_f(ixx)}" iyy="{_f(iyy)}" izz="{_f(izz)}" ixy="0" ixz="0" iyz="0"/>'
+        "</inertial>"
     )
 
 
@@ -109,12 +111,18 @@ def _urdf_materials():
 def _check_velocity_limit(velocity_limit):
     if not is_number(velocity_limit) or not velocity_limit > 0:
         raise ValueError(
-            f"velocity_limit must be a finite number > 0 [rad/s or m/s], got {velocity_limit!r:.100}"
+            "velocity_limit must be a finite number > 0 [rad/s or m/s], "
+            f"got {velocity_limit!r:.100}"
         )
     return float(velocity_limit)
 
 
-def to_urdf(model, name="pcc_robot", joint_damping=True, velocity_limit=VELOCITY_LIMIT):
+def to_urdf(
+    model: PccModel,
+    name: str = "pcc_robot",
+    joint_damping: bool = True,
+    velocity_limit: float = VELOCITY_LIMIT,
+) -> str:
     """URDF text of a ``PccModel``'s chain: the rigid-body system of ``to_sdf`` without
     universal joints (URDF has none, 2.3.2).
 
@@ -216,24 +224,31 @@ def _jones_sections(sections):
         return sections.sections
     if isinstance(sections, (SectionParams, str, bytes, dict)) or not hasattr(sections, "__iter__"):
         raise ValueError(
-            f"sections must be a PccModel or a non-empty sequence of SectionParams, got {sections!r:.100}"
+            "sections must be a PccModel or a non-empty sequence of SectionParams, "
+            f"got {sections!r:.100}"
         )
     sections = tuple(sections)
     if not sections or not all(isinstance(s, SectionParams) for s in sections):
         raise ValueError(
-            f"sections must be a PccModel or a non-empty sequence of SectionParams, got {sections!r:.100}"
+            "sections must be a PccModel or a non-empty sequence of SectionParams, "
+            f"got {sections!r:.100}"
         )
     return sections
 
 
-def jones_joint_names(num_sections):
+def jones_joint_names(num_sections: int) -> list[str]:
     """The URDF joint names of ``to_jones_urdf`` in order: ``sec{i}_{joint}`` for every
     section i (base to tip) and joint in ``JONES_JOINTS``; ``num_sections`` an integer >= 1."""
     require_int("num_sections", num_sections, 1)
     return [f"sec{i}_{joint}" for i in range(num_sections) for joint in JONES_JOINTS]
 
 
-def jones_section_urdf(section, index=0, parent="world", velocity_limit=VELOCITY_LIMIT):
+def jones_section_urdf(
+    section: SectionParams,
+    index: int = 0,
+    parent: str = "world",
+    velocity_limit: float = VELOCITY_LIMIT,
+) -> str:
     """The URDF ``<link>`` and ``<joint>`` elements of one section's Jones virtual chain (2.3.2),
     attached to the link ``parent``; its end link is ``sec{index}_end``.
 
@@ -283,7 +298,11 @@ def jones_section_urdf(section, index=0, parent="world", velocity_limit=VELOCITY
     return "\n".join(parts)
 
 
-def to_jones_urdf(sections, name="jones_robot", velocity_limit=VELOCITY_LIMIT):
+def to_jones_urdf(
+    sections: Union[PccModel, Sequence[SectionParams]],
+    name: str = "jones_robot",
+    velocity_limit: float = VELOCITY_LIMIT,
+) -> str:
     """URDF text of the Jones visual model (2.3.2) of a multi-section robot.
 
     Each section is the virtual chain of ``jones_section_urdf`` on the previous section's end
@@ -315,7 +334,7 @@ def to_jones_urdf(sections, name="jones_robot", velocity_limit=VELOCITY_LIMIT):
     return "\n".join(parts)
 
 
-def to_mjcf(model, name="pcc_robot", timestep=0.0005):
+def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: float = 0.0005) -> str:
     """MJCF (MuJoCo) text of the same rigid-body system as ``to_sdf(model)``.
 
     Body ``seg{j}`` per segment, its frame at the segment's base; joints in that body, applied
@@ -337,7 +356,8 @@ def to_mjcf(model, name="pcc_robot", timestep=0.0005):
     parts = [
         f'<mujoco model="{name}">',
         '<compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
-        f'<option gravity="{_f(g[0])} {_f(g[1])} {_f(g[2])}" integrator="RK4" timestep="{_f(timestep)}">'
+        f'<option gravity="{_f(g[0])} {_f(g[1])} {_f(g[2])}" integrator="RK4" '
+        f'timestep="{_f(timestep)}">'
         '<flag contact="disable"/></option>',
         "<worldbody>",
     ]
@@ -350,22 +370,26 @@ def to_mjcf(model, name="pcc_robot", timestep=0.0005):
         elif kind == "prismatic":
             joints.append(("slide", joint, "0 0 1", damping))
         if link["inertial"] is None:
-            continue  # a massless link: its joints go into the next body (MuJoCo applies them in order)
+            # A massless link: its joints go into the next body (MuJoCo applies them in order).
+            continue
         parts.append(f'<body name="{link["name"]}" pos="0 0 {_f(link["z"] - parent_z)}">')
         depth += 1
         for kind, joint, axis, damping in joints:
             parts.append(
-                f'<joint name="{joint}" type="{kind}" axis="{axis}" stiffness="{_f(k[coordinate])}" '
+                f'<joint name="{joint}" type="{kind}" axis="{axis}" '
+                f'stiffness="{_f(k[coordinate])}" '
                 f'springref="0" damping="{_f(damping + extra_b[coordinate])}" armature="0"/>'
             )
             coordinate += 1
         mass, (ixx, iyy, izz), com = link["inertial"]
         parts.append(
-            f'<inertial pos="0 0 {_f(com)}" mass="{_f(mass)}" diaginertia="{_f(ixx)} {_f(iyy)} {_f(izz)}"/>'
+            f'<inertial pos="0 0 {_f(com)}" mass="{_f(mass)}" '
+            f'diaginertia="{_f(ixx)} {_f(iyy)} {_f(izz)}"/>'
         )
         length, centre, r, _ = link["cylinder"]
         parts.append(
-            f'<geom type="cylinder" fromto="0 0 {_f(centre - length / 2)} 0 0 {_f(centre + length / 2)}" '
+            f'<geom type="cylinder" fromto="0 0 {_f(centre - length / 2)} '
+            f'0 0 {_f(centre + length / 2)}" '
             f'size="{_f(r)}" contype="0" conaffinity="0"/>'
         )
         parent_z, joints = link["z"], []

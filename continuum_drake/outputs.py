@@ -2,14 +2,21 @@
 
 import os
 import tempfile
+from typing import TYPE_CHECKING, Any, Union
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+PathLike = Union[str, os.PathLike]
+"""A file path: a string or a path object."""
 
 
-def write_text_atomic(path, text):
+def write_text_atomic(path: PathLike, text: str) -> None:
     """Write text to path via a temporary file and rename, so a crash leaves no partial file."""
     _write_atomic(path, text, "w")
 
 
-def write_bytes_atomic(path, data):
+def write_bytes_atomic(path: PathLike, data: bytes) -> None:
     """``write_text_atomic`` for bytes."""
     _write_atomic(path, data, "wb")
 
@@ -29,7 +36,7 @@ def _write_atomic(path, content, mode):
         raise
 
 
-def save_figure_atomic(fig, path, **kwargs):
+def save_figure_atomic(fig: "Figure", path: PathLike, **kwargs: Any) -> None:
     """fig.savefig to path through a temporary file in the same directory."""
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)

@@ -88,7 +88,7 @@ class SectionParams:
             _require("s_max", self.s_max, lambda x: x >= self.length, f">= length={self.length}")
 
     @property
-    def extensible(self):
+    def extensible(self) -> bool:
         """True when the section has an extension range."""
         return self.s_min is not None
 
@@ -200,12 +200,12 @@ class HaptOctParams:
         _require("section_mass", self.section_mass, lambda x: x > 0, "finite and > 0")
 
     @property
-    def encoder_resolution(self):
+    def encoder_resolution(self) -> float:
         """Cable length per encoder count [m]: pi * spool_diameter / counts (39.9 um)."""
         return math.pi * self.spool_diameter / self.encoder_counts_per_turn
 
     @property
-    def max_length(self):
+    def max_length(self) -> float:
         """Longest section length [m]: rest_length * (1 + max_extension)."""
         return self.rest_length * (1.0 + self.max_extension)
 
@@ -311,14 +311,15 @@ class TendrilParams:
             )
 
     @property
-    def num_sections(self):
+    def num_sections(self) -> int:
+        """Number of sections (entries of ``section_lengths``)."""
         return len(self.section_lengths)
 
-    def element_length(self, section):
+    def element_length(self, section: int) -> float:
         """Length of one element (rod plus spacer) of ``section`` [m]."""
         return self.section_lengths[section] / self.segments_per_section[section]
 
-    def rod_length(self, section):
+    def rod_length(self, section: int) -> float:
         """Backbone cylinder length of ``section`` [m]."""
         return self.element_length(section) - self.spacer_length
 

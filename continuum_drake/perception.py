@@ -6,12 +6,17 @@ experiments is ``KMF_CAMERA``: it puts the dissertation's paths (given in the Ki
 the hanging OctArm's workspace.
 """
 
+from typing import TYPE_CHECKING, Optional, Sequence
+
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem, LeafSystem_
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, LeafSystem_, OutputPort
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from continuum_drake._scalar import SYSTEM_SCALARS, numeric_value, sqrt
+from continuum_drake._scalar import SYSTEM_SCALARS, ScalarVector, numeric_value, sqrt
+
+if TYPE_CHECKING:
+    from continuum_drake.pcc.model import PccModel
 
 # Camera frame C in the arm's base frame B: base x = camera x, base y = camera z + 0.85 m,
 # base z (down, along the hanging arm) = 1.45 m - camera y. The 4.2.5 line
@@ -24,7 +29,7 @@ KMF_CAMERA = RigidTransform(
 
 
 @TemplateSystem.define("IdealCamera_", T_list=SYSTEM_SCALARS)
-def IdealCamera_(T):
+def IdealCamera_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Tip position in the camera frame, from the plant's ``tip_position`` (base frame).
 
@@ -59,7 +64,7 @@ def IdealCamera_(T):
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
             self.DeclareStateOutputPort("measured_position", self.measured_state)
 
-        def measure(self, p_base, sample=0):
+        def measure(self, p_base: ScalarVector, sample: int = 0) -> np.ndarray:
             """The camera-frame position [m] of a base-frame point (any scalar type), with noise;
             NaN beyond ``max_range``."""
             p = self._R_CB @ np.asarray(p_base) + self._p_CB
@@ -85,7 +90,9 @@ IdealCamera = IdealCamera_[None]
 
 
 # ---------------------------------------------------------------- rendered camera (4.2.5)
-def kmf_sensor_pose(X_BC=KMF_CAMERA, target_C=(0.0, 0.93, -0.85)):
+def kmf_sensor_pose(
+    X_BC: RigidTransform = KMF_CAMERA, target_C: Sequence[float] = (0.0, 0.93, -0.85)
+) -> RigidTransform:
     """X_BS of a Drake camera body S (z forward, x right, y down in the image) at the origin of
     the KMF camera frame C, looking at ``target_C`` (the middle of the 4.2.5 paths)."""
     target = np.asarray(target_C, dtype=float)
@@ -228,7 +235,7 @@ class MarkerTracker(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
         self.DeclareStateOutputPort("measured_position", self.measured_state)
 
-    def locate(self, rgba, depth, sample=0):
+    def locate(self, rgba: np.ndarray, depth: np.ndarray, sample: int = 0) -> np.ndarray:
         """Marker position in C from an (H, W, 4) RGBA and an (H, W) depth image [m], or NaN."""
         mask = (
             (rgba[:, :, 0] > self.red_min)
@@ -266,17 +273,17 @@ class MarkerTracker(LeafSystem):
 
 
 def add_rendered_camera(
-    builder,
-    model,
-    plant_state_port,
-    X_BS=None,
-    width=320,
-    height=240,
-    fov_y=np.pi / 4,
-    rate=10.0,
-    noise=0.0,
-    seed=0,
-):
+    builder: DiagramBuilder,
+    model: "PccModel",
+    plant_state_port: OutputPort,
+    X_BS: Optional[RigidTransform] = None,
+    width: int = 320,
+    height: int = 240,
+    fov_y: float = np.pi / 4,
+    rate: float = 10.0,
+    noise: float = 0.0,
+    seed: int = 0,
+) -> MarkerTracker:
     """SceneGraph + RenderEngineVtk + PccGeometry + RgbdSensor + MarkerTracker in ``builder``.
 
     Frames are rendered at ``rate`` [Hz] (10 Hz by default: KMF reads the tip once per 1 s

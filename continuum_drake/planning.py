@@ -14,17 +14,17 @@ controller on ``PccPlant`` and checks the executed motion against the obstacles.
 import math
 import time
 from dataclasses import dataclass, field
-from typing import List
+from typing import TYPE_CHECKING, Callable, List, Optional, Sequence, Union
 
 import numpy as np
-from pydrake.geometry import Box, Cylinder, Sphere
+from pydrake.geometry import Box, Cylinder, Shape, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.pcc.multibody_chain import chain_links, multibody_projection, to_sdf
@@ -38,6 +38,9 @@ from continuum_drake.validation import (
     require_positive,
     require_vector,
 )
+
+if TYPE_CHECKING:
+    from continuum_drake.params import TendrilParams
 
 PLANNERS = ("RRT", "RRTConnect", "RRTstar")
 """OMPL planners ``PlannerConfig.planner`` selects (MoveIt's default is RRTConnect)."""
@@ -54,7 +57,8 @@ class Obstacle:
     """A fixed obstacle in the robot's base frame."""
 
     shape: str = "box"
-    """"box" (size: x, y, z edge lengths), "sphere" (radius) or "cylinder" (radius, length; axis z)."""
+    """"box" (size: x, y, z edge lengths), "sphere" (radius) or "cylinder" (radius, length;
+    axis z)."""
     size: List[float] = field(default_factory=lambda: [0.1, 0.1, 0.1])
     """Dimensions [m], all > 0 (see ``shape``)."""
     position: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -66,7 +70,7 @@ class Obstacle:
         require_vector("size", self.size, SHAPES[self.shape], lambda x: x > 0, "dimensions > 0 [m]")
         require_vector("position", self.position, 3)
 
-    def geometry(self):
+    def geometry(self) -> Shape:
         """The Drake shape."""
         if self.shape == "box":
             return Box(*self.size)
@@ -126,15 +130,17 @@ class PlanningRobot:
     """Joint spring stiffness per q coordinate [N m/rad] (robots executed on a MultibodyPlant)."""
 
     @property
-    def nq(self):
+    def nq(self) -> int:
+        """Number of model coordinates q."""
         return self.P.shape[1]
 
     @property
-    def num_sections(self):
+    def num_sections(self) -> int:
+        """Number of sections."""
         return len(self.section_joints)
 
     @staticmethod
-    def of(robot):
+    def of(robot: Union[PccModel, "TendrilParams", "PlanningRobot"]) -> "PlanningRobot":
         """The description of a ``PccModel`` (q: its coordinates) or of ``TendrilParams`` (q:
         the Tendril's [u_0, v_0, u_1, ...] joint angles, as ``tendril.joint_positions``)."""
         from continuum_drake.params import TendrilParams
@@ -258,16 +264,16 @@ class CollisionScene:
         self.checks = 0
         """Configurations checked so far."""
 
-    def plant_positions(self, q):
+    def plant_positions(self, q: Sequence[float]) -> np.ndarray:
         """The checker plant's positions of model coordinates ``q``."""
         return self._P @ np.asarray(q, dtype=float) + self._p0
 
-    def is_free(self, q):
+    def is_free(self, q: Sequence[float]) -> bool:
         """True if configuration ``q`` (nq) touches neither an obstacle nor itself."""
         self.checks += 1
         return bool(self.checker.CheckConfigCollisionFree(self.plant_positions(q)))
 
-    def edge_is_free(self, q0, q1):
+    def edge_is_free(self, q0: np.ndarray, q1: np.ndarray) -> bool:
         """True if the straight joint-space edge from ``q0`` to ``q1`` is free (checked every
         ``edge_step``)."""
         steps = max(
@@ -280,7 +286,7 @@ class CollisionScene:
         )
         return all(self.is_free(q0 + (q1 - q0) * k / steps) for k in range(steps + 1))
 
-    def clearance(self, q):
+    def clearance(self, q: Sequence[float]) -> float:
         """Smallest distance [m] between the robot and an obstacle at ``q`` (negative:
         penetration); +inf without obstacles."""
         if not self.obstacles:
@@ -296,7 +302,9 @@ class CollisionScene:
         return float(min(robot_environment)) if robot_environment else math.inf
 
 
-def section_to_joint(robot, coordinates):
+def section_to_joint(
+    robot: Union[PccModel, "TendrilParams", PlanningRobot], coordinates: np.ndarray
+) -> np.ndarray:
     """Joint coordinates q (nq) of section coordinates (N x (2 or 3): U, V [rad][, s [m]]) of a
     ``PccModel``, ``TendrilParams`` or ``PlanningRobot``: each of section i's n_i joints bends
     U_i / n_i, V_i / n_i (constant curvature); s goes to the section's arc-length coordinate."""
@@ -312,7 +320,9 @@ def section_to_joint(robot, coordinates):
     return q
 
 
-def planning_bounds(robot, config):
+def planning_bounds(
+    robot: Union[PccModel, "TendrilParams", PlanningRobot], config: PlannerConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) of ``config.space`` for a ``PccModel``, ``TendrilParams`` or
     ``PlanningRobot``: +-``max_joint_bend`` per joint (n_i times it per section in section
     space) and [s_min, s_max] per extensible section."""
@@ -349,7 +359,7 @@ class PlannedPath:
     checks: int
 
     @property
-    def length(self):
+    def length(self) -> float:
         """Joint-space length of the path (sum of edge norms)."""
         return float(np.linalg.norm(np.diff(self.joint_waypoints, axis=0), axis=1).sum())
 
@@ -362,7 +372,12 @@ def _to_joint(robot, space):
     )
 
 
-def shortcut(waypoints, edge_is_free, iterations, rng):
+def shortcut(
+    waypoints: np.ndarray,
+    edge_is_free: Callable[[np.ndarray, np.ndarray], bool],
+    iterations: int,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Random shortcutting: pick two points on the path, keep the straight edge between them
     if ``edge_is_free`` (their own points): ``iterations`` attempts with numpy Generator ``rng``.
     Returns the new waypoints (k' x dim)."""
@@ -378,7 +393,12 @@ def shortcut(waypoints, edge_is_free, iterations, rng):
     return np.array(path)
 
 
-def plan_path(scene, start, goal, config=None):
+def plan_path(
+    scene: CollisionScene,
+    start: Sequence[float],
+    goal: Sequence[float],
+    config: Optional[PlannerConfig] = None,
+) -> PlannedPath:
     """A collision-free path from ``start`` to ``goal`` (points of ``config.space``: model q,
     or section coordinates N x (2 or 3) flattened) in ``scene``. Raises ``PlanningError`` naming
     the start or goal when it is in collision or out of bounds, or when the planner finds no
@@ -471,7 +491,9 @@ def _search(scene, points, low, high, to_joint, config, og, ob):
     )
 
 
-def time_parameterize(joint_waypoints, velocity_limit=0.5, acceleration_limit=1.0):
+def time_parameterize(
+    joint_waypoints: np.ndarray, velocity_limit: float = 0.5, acceleration_limit: float = 1.0
+) -> PiecewisePolynomial:
     """A ``PiecewisePolynomial`` through ``joint_waypoints`` (k x nq) that rests at each one and
     moves along the straight edges between them: per edge the cubic q0 + (q1 - q0)(3 tau^2 - 2
     tau^3), its duration the shortest with every coordinate's speed <= ``velocity_limit`` [rad/s
@@ -547,7 +569,13 @@ class Execution:
     collision_free: bool
 
 
-def execute_path(scene, trajectory, settle=0.5, time_step=0.002, log_period=0.01):
+def execute_path(
+    scene: CollisionScene,
+    trajectory: Trajectory,
+    settle: float = 0.5,
+    time_step: float = 0.002,
+    log_period: float = 0.01,
+) -> Execution:
     """Play ``trajectory`` (q over time) on the scene's robot through a ``TrajectorySource``
     and a computed-torque controller, starting at rest at its first point, for its duration
     plus ``settle`` [s]; check every logged sample against the scene. A ``PccModel`` runs on a
@@ -594,7 +622,8 @@ def execute_path(scene, trajectory, settle=0.5, time_step=0.002, log_period=0.01
 
 
 def _checked(scene, times, q, q_desired):
-    """``Execution`` of executed ``q`` and planned ``q_desired`` (T x nq), checked against ``scene``."""
+    """``Execution`` of executed ``q`` and planned ``q_desired`` (T x nq), checked against
+    ``scene``."""
     clearance = min((scene.clearance(x) for x in q), default=math.inf)
     free = all(scene.is_free(x) for x in q)
     return Execution(times, q, q_desired, float(np.abs(q - q_desired).max()), clearance, free)

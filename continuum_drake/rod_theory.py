@@ -17,6 +17,7 @@ joints needs EI n / L = (k n / 2) with k = 2 EI / L, whatever n. ``rod_section``
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Optional, Sequence, Union
 
 import numpy as np
 import scipy.integrate
@@ -24,6 +25,9 @@ import scipy.optimize
 
 from continuum_drake.params import SectionParams
 from continuum_drake.validation import require, require_int, require_vector
+
+if TYPE_CHECKING:
+    from continuum_drake.pcc.model import PccModel
 
 EULER_BERNOULLI_ROOTS = (1.8751040687119611, 4.6940911329741745, 7.8547574382376126)
 """beta_k L of a clamped-free Euler-Bernoulli beam's first three bending modes: the roots of
@@ -35,14 +39,21 @@ def _positive(name, value, unit):
     return float(value)
 
 
-def bending_stiffness(EI, length):
+def bending_stiffness(EI: float, length: float) -> float:
     """``SectionParams.k_u`` / ``k_v`` [N m/rad] of a section of ``length`` [m] that bends like a
     rod of bending stiffness ``EI`` [N m^2]: 2 EI / L (the model gives each of its n joints
     k n / 2 = EI / l0)."""
     return 2.0 * _positive("EI", EI, "N m^2") / _positive("length", length, "m")
 
 
-def rod_section(length, radius, youngs_modulus, density, damping=0.0, tendon_offset=None):
+def rod_section(
+    length: float,
+    radius: float,
+    youngs_modulus: float,
+    density: float,
+    damping: float = 0.0,
+    tendon_offset: Optional[float] = None,
+) -> SectionParams:
     """``SectionParams`` of a solid circular rod: mass rho pi r^2 L [kg], bending stiffness
     ``bending_stiffness(E pi r^4 / 4, L)`` about both axes, joint damping ``damping`` [N m s/rad]
     (per joint of the two-segment model, as Table 3.1's b), tendons at ``tendon_offset`` [m]
@@ -70,7 +81,9 @@ def rod_section(length, radius, youngs_modulus, density, damping=0.0, tendon_off
     )
 
 
-def cantilever_frequencies(EI, mass_per_length, length, modes=3):
+def cantilever_frequencies(
+    EI: float, mass_per_length: float, length: float, modes: int = 3
+) -> np.ndarray:
     """The first ``modes`` (<= 3) bending frequencies [rad/s] of a clamped-free Euler-Bernoulli
     beam: (beta_k L)^2 sqrt(EI / (mu L^4))."""
     EI = _positive("EI", EI, "N m^2")
@@ -87,7 +100,8 @@ def cantilever_frequencies(EI, mass_per_length, length, modes=3):
 class ElasticaSolution:
     """The rod's equilibrium at ``s`` (arc length, m): positions ``r`` (N, 3) [m], unit tangents
     ``t``, internal force ``n`` [N] and moment ``m`` [N m] (what the part beyond s exerts on the
-    part before it); ``tip`` = r at s = L. ``max_residual``: solve_bvp's largest relative residual."""
+    part before it); ``tip`` = r at s = L. ``max_residual``: solve_bvp's largest relative
+    residual."""
 
     s: np.ndarray
     r: np.ndarray
@@ -97,23 +111,24 @@ class ElasticaSolution:
     max_residual: float
 
     @property
-    def tip(self):
+    def tip(self) -> np.ndarray:
+        """The tip position r(L) [m] (3,)."""
         return self.r[-1]
 
-    def position(self, s):
+    def position(self, s: Union[float, np.ndarray, Sequence[float]]) -> np.ndarray:
         """Positions [m] at arc lengths ``s`` (linear interpolation between the solver's nodes)."""
         return np.array([np.interp(s, self.s, self.r[:, k]) for k in range(3)]).T
 
 
 def elastica_cantilever(
-    EI,
-    length,
-    distributed=(0.0, 0.0, 0.0),
-    tip_force=(0.0, 0.0, 0.0),
-    steps=2,
-    tolerance=1e-8,
-    nodes=51,
-):
+    EI: float,
+    length: float,
+    distributed: Sequence[float] = (0.0, 0.0, 0.0),
+    tip_force: Sequence[float] = (0.0, 0.0, 0.0),
+    steps: int = 2,
+    tolerance: float = 1e-8,
+    nodes: int = 51,
+) -> ElasticaSolution:
     """The exact elastica of a cantilever clamped at the origin along +z.
 
     Solves r' = t, t' = m x t / EI, n' = -f, m' = -t x n on 0 <= s <= L with r(0) = 0,
@@ -164,7 +179,12 @@ def elastica_cantilever(
     )
 
 
-def pcc_static_shape(model, tip_force=(0.0, 0.0, 0.0), steps=4, tolerance=1e-12):
+def pcc_static_shape(
+    model: "PccModel",
+    tip_force: Sequence[float] = (0.0, 0.0, 0.0),
+    steps: int = 4,
+    tolerance: float = 1e-12,
+) -> np.ndarray:
     """The static equilibrium q of a non-extensible ``PccModel`` under its gravity (the model's
     ``gravity`` field acting on its segment masses) and a ``tip_force`` [N] at the tip:
     K q + G(q) = J_tip(q)^T P, solved by Powell's hybrid method (``scipy.optimize.root``) with the
@@ -215,7 +235,7 @@ def pcc_static_shape(model, tip_force=(0.0, 0.0, 0.0), steps=4, tolerance=1e-12)
     return q
 
 
-def pcc_bending_frequencies(model, modes=3):
+def pcc_bending_frequencies(model: "PccModel", modes: int = 3) -> np.ndarray:
     """The first ``modes`` bending frequencies [rad/s] of a ``PccModel`` about its straight rest
     configuration, without gravity: the generalized eigenvalues of (K, M) over the v joints
     (bending in the x-z plane; the u joints give the same frequencies)."""

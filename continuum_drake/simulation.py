@@ -6,15 +6,16 @@ import math
 import sys
 import time
 from dataclasses import dataclass
+from typing import Callable, Optional
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import EventStatus
+from pydrake.systems.framework import Context, EventStatus, System
 
 from continuum_drake.validation import require_positive
 
 
-def one_blas_thread():
+def one_blas_thread() -> contextlib.AbstractContextManager:
     """A context manager: numpy's BLAS runs on one thread inside it. Real-time programs use it
     (OpenBLAS's workers spin after each call and take the core a peer process paces on; see
     docs/distributed.md), and so do executor workers (a BLAS sums in an order that depends on
@@ -39,7 +40,7 @@ class RunStats:
     (``scipy.interpolate.CubicHermiteSpline``; ``dense_output(times)`` is (len(times), n))."""
 
     @property
-    def real_time_factor(self):
+    def real_time_factor(self) -> float:
         """Simulated seconds per wall-clock second."""
         return self.simulated / self.wall_time if self.wall_time > 0 else math.inf
 
@@ -91,29 +92,29 @@ class _StepRecorder:
 
 
 def run_diagram(
-    diagram,
-    duration,
-    simulator_config=None,
+    diagram: System,
+    duration: float,
+    simulator_config: Optional[SimulatorConfig] = None,
     *,
-    set_initial=None,
-    progress=None,
-    interval=1.0,
-    stop=None,
-    context=None,
-    dense_output=False,
-):
+    set_initial: Optional[Callable[[System, Context], None]] = None,
+    progress: Optional[Callable[[float, float], None]] = None,
+    interval: float = 1.0,
+    stop: Optional[Callable[[Simulator], bool]] = None,
+    context: Optional[Context] = None,
+    dense_output: bool = False,
+) -> RunStats:
     """Simulate ``diagram`` from t = 0 to ``duration`` [s] with ``simulator_config`` (a Drake
     ``SimulatorConfig``, default Drake's) applied by ``ApplySimulatorConfig``.
 
     ``set_initial(diagram, context)`` edits the initial context before ``Initialize``;
     ``progress(t, duration)`` is called every ``interval`` simulated seconds and at the end;
     ``stop(simulator) -> bool`` is checked at the same times and ends the run early when True.
-    ``context``: simulate this context from its time (default: a new one). ``dense_output``: record the
-    continuous state and its derivative at every step (a Simulator monitor) and interpolate
-    them (``RunStats.dense_output``): sampling that needs no periodic logger, whose publish
-    events would each end an integrator step. (Drake's own ``StartDenseIntegration`` can abort
-    the process in ``PiecewisePolynomial::ConcatenateInTime`` with radau3.) A run
-    paced to the wall clock (``target_realtime_rate`` > 0) runs with ``one_blas_thread``.
+    ``context``: simulate this context from its time (default: a new one). ``dense_output``:
+    record the continuous state and its derivative at every step (a Simulator monitor) and
+    interpolate them (``RunStats.dense_output``): sampling that needs no periodic logger, whose
+    publish events would each end an integrator step. (Drake's own ``StartDenseIntegration`` can
+    abort the process in ``PiecewisePolynomial::ConcatenateInTime`` with radau3.) A run paced to
+    the wall clock (``target_realtime_rate`` > 0) runs with ``one_blas_thread``.
     Returns ``RunStats``.
     """
     require_positive("duration", duration)

@@ -51,16 +51,16 @@ class MuscleParams:
             raise ValueError(f"max_force must be positive forces [N], got {self.max_force}")
 
     @property
-    def p_rest(self):
+    def p_rest(self) -> float:
         """Pressure at which a muscle exerts no net force [Pa]: p_max / 2."""
         return self.p_max / 2.0
 
-    def force_per_pressure(self, section):
+    def force_per_pressure(self, section: int) -> float:
         """c_p [N/Pa] of a section's muscles: max_force / (p_max - p_rest)."""
         return self.max_force[section] / (self.p_max - self.p_rest)
 
 
-def section_force_map(model):
+def section_force_map(model: PccModel) -> np.ndarray:
     """(nq, 3N) matrix S with tau = S [tau_U, tau_V, tau_s] per section.
 
     Each section's (U, V) torque goes on every u (v) joint of the section, its axial force on
@@ -77,14 +77,16 @@ def section_force_map(model):
     return S
 
 
-def muscle_to_generalized(model, muscles=MuscleParams()):
+def muscle_to_generalized(model: PccModel, muscles: MuscleParams = MuscleParams()) -> np.ndarray:
     """(nq, 3N) matrix A with tau = A F, F the 3N muscle forces [N] (J(d)^T per section)."""
     if len(muscles.max_force) < model.num_sections:
         raise ValueError(f"muscles.max_force needs {model.num_sections} entries")
     return section_force_map(model) @ block_tendon_jacobian([sec.d for sec in model.sections]).T
 
 
-def muscle_actuation_map(model, muscles=MuscleParams()):
+def muscle_actuation_map(
+    model: PccModel, muscles: MuscleParams = MuscleParams()
+) -> tuple[np.ndarray, np.ndarray]:
     """(D, y0) with tau = D p + y0 = A C (p - p_rest) [N m or N] for pressures p (3N, Pa),
     C = diag(c_p)."""
     A = muscle_to_generalized(model, muscles)
@@ -93,7 +95,7 @@ def muscle_actuation_map(model, muscles=MuscleParams()):
     return D, -D @ np.full(3 * model.num_sections, muscles.p_rest)
 
 
-def make_muscle_actuation(model, muscles=MuscleParams()):
+def make_muscle_actuation(model: PccModel, muscles: MuscleParams = MuscleParams()) -> AffineSystem:
     """Pressures (3N, Pa) -> generalized forces (nq) as a Drake AffineSystem (C++):
     tau = A C (p - p_rest), C = diag(c_p). Put a ``make_pressure_saturation`` before it."""
     D, y0 = muscle_actuation_map(model, muscles)
@@ -104,7 +106,7 @@ def make_muscle_actuation(model, muscles=MuscleParams()):
     return system
 
 
-def make_pressure_saturation(model, muscles=MuscleParams()):
+def make_pressure_saturation(model: PccModel, muscles: MuscleParams = MuscleParams()) -> Saturation:
     """Limits every muscle pressure to [0, p_max] (Drake Saturation)."""
     n = 3 * model.num_sections
     system = Saturation(np.zeros(n), np.full(n, muscles.p_max))
@@ -161,7 +163,7 @@ class SlaveControllerParams:
 
 
 @TemplateSystem.define("SlaveController_", T_list=SYSTEM_SCALARS)
-def SlaveController_(T):
+def SlaveController_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Closed-loop control of the slave to the commanded configuration (2.2.8).
 
@@ -179,15 +181,15 @@ def SlaveController_(T):
             - held_command
 
         ``command`` (3N): (U, V, s) per section [rad, rad, m] in the slave's range;
-        ``command_age`` [s] from the link (stale beyond ``watchdog_timeout`` [s]); ``muscle_lengths`` (3N) [m] measured locally (l_s of
-        Fig. 2.7), converted to the slave configuration by Table 2.1. Every 1/rate s the
-        controller computes per section tau = K (q_cmd - q_rest) + Kp (q_cmd - q_s) - Kd qd_s
-        (spring feedforward, PD; rates by filtered differences), muscle forces F = J(d)^-T tau and
-        pressures p = p_rest + F / c_p limited to [0, p_max]. Outputs (held between updates):
-        ``pressures`` (3N) [Pa]; ``error`` (3N) [m], the per-cable errors
-        L(q_cmd) - l_s by eq. 2.6-2.8 in the slave's muscle units; ``watchdog`` 1.0 while the
-        command is stale (the last good command is then held), else 0.0; ``held_command`` (3N)
-        the (U, V, s) command the controller applies.
+        ``command_age`` [s] from the link (stale beyond ``watchdog_timeout`` [s]);
+        ``muscle_lengths`` (3N) [m] measured locally (l_s of Fig. 2.7), converted to the slave
+        configuration by Table 2.1. Every 1/rate s the controller computes per section
+        tau = K (q_cmd - q_rest) + Kp (q_cmd - q_s) - Kd qd_s (spring feedforward, PD; rates by
+        filtered differences), muscle forces F = J(d)^-T tau and pressures p = p_rest + F / c_p
+        limited to [0, p_max]. Outputs (held between updates): ``pressures`` (3N) [Pa]; ``error``
+        (3N) [m], the per-cable errors L(q_cmd) - l_s by eq. 2.6-2.8 in the slave's muscle units;
+        ``watchdog`` 1.0 while the command is stale (the last good command is then held), else
+        0.0; ``held_command`` (3N) the (U, V, s) command the controller applies.
 
         Fail-safe rules (unknown means stale): a command is fresh only if its age is finite and
         in [0, watchdog_timeout] and every entry of the command is finite. A NaN, infinite or
@@ -253,8 +255,8 @@ def SlaveController_(T):
             self._command = self.DeclareVectorInputPort("command", 3 * N)
             self._age = self.DeclareVectorInputPort("command_age", 1)
             self._lengths = self.DeclareVectorInputPort("muscle_lengths", 3 * N)
-            # Discrete state: [held command, last measured q, filtered rate, pressures, error, watchdog,
-            # re-engaging, stale time, started] (started stays the last entry)
+            # Discrete state: [held command, last measured q, filtered rate, pressures, error,
+            # watchdog, re-engaging, stale time, started] (started stays the last entry)
             self._sizes = [3 * N, 3 * N, 3 * N, 3 * N, 3 * N, 1, 1, 1, 1]
             self._offsets = np.cumsum([0] + self._sizes)
             initial = np.concatenate(
@@ -312,7 +314,7 @@ def SlaveController_(T):
         yet caught up with the fresh ones), the time the command has been stale (1) [s] and the
         started flag (1: after the first update)."""
 
-        def state_layout(self):
+        def state_layout(self) -> dict[str, slice]:
             """{block name: slice of ``controller_state``} for the ``STATE_BLOCKS``; e.g.
             ``state_layout()["error"]`` are the rows the ``error`` output reads."""
             o = self._offsets
@@ -320,11 +322,11 @@ def SlaveController_(T):
                 name: slice(int(o[k]), int(o[k + 1])) for k, name in enumerate(self.STATE_BLOCKS)
             }
 
-        def slave_configuration(self, muscle_lengths):
+        def slave_configuration(self, muscle_lengths: np.ndarray) -> np.ndarray:
             """(N, 3) slave (U, V, s) from muscle lengths by Table 2.1 (linear: J^-1 l)."""
             return (self._J_block_inv @ np.asarray(muscle_lengths)).reshape(self.N, 3)
 
-        def pressures_for(self, q_cmd, q_s, qd_s):
+        def pressures_for(self, q_cmd: np.ndarray, q_s: np.ndarray, qd_s: np.ndarray) -> np.ndarray:
             """Muscle pressures [Pa] (3N) from the control law, limited to [0, p_max]."""
             tau = (
                 self._k_section * (q_cmd - self._rest) + self._kp * (q_cmd - q_s) - self._kd * qd_s
@@ -332,7 +334,7 @@ def SlaveController_(T):
             p = self.muscles.p_rest + self._pressure_map @ tau.ravel()
             return np.clip(p, 0.0, self.muscles.p_max)
 
-        def is_fresh(self, age, command):
+        def is_fresh(self, age: float, command: np.ndarray) -> bool:
             """True if a ``command`` (3N) of this ``age`` [s] may be applied: the age is finite and
             in [0, watchdog_timeout] and every entry of the command is finite (float or
             AutoDiffXd values). Anything else, NaN included, is stale."""
@@ -344,7 +346,7 @@ def SlaveController_(T):
                 and all_finite(command)
             )
 
-        def reengage(self, held, target):
+        def reengage(self, held: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, bool]:
             """(held command, still re-engaging) after one update of the bounded ramp from
             ``held`` towards ``target`` ((N, 3) each): entries within one step (reengage rate /
             rate) land on the target, the others move one step towards it."""
@@ -448,7 +450,7 @@ class SurfaceParams:
 
 
 @TemplateSystem.define("PlanarSurface_", T_list=SYSTEM_SCALARS)
-def PlanarSurface_(T):
+def PlanarSurface_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Compliant unilateral contact between a PCC robot's backbone points and a plane.
 

@@ -16,12 +16,15 @@ v = (theta_i / n_i) cos(phi_i). Positive bends in the plane phi = 0 turn the tip
 """
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import RotationalInertia, SpatialInertia
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex, RotationalInertia, SpatialInertia
 
-from continuum_drake.params import TENDRIL
+from continuum_drake.params import TENDRIL, TendrilParams
 
 
 @dataclass(frozen=True)
@@ -98,7 +101,10 @@ def _element_inertia(params, section, inertia):
 
 
 def _cylinder(name, length, radius, z, rgba):
-    geometry = f"<geometry><cylinder><length>{length:.17g}</length><radius>{radius:.17g}</radius></cylinder></geometry>"
+    geometry = (
+        f"<geometry><cylinder><length>{length:.17g}</length><radius>{radius:.17g}</radius>"
+        "</cylinder></geometry>"
+    )
     return (
         f'<visual name="{name}"><pose>0 0 {z:.17g} 0 0 0</pose>{geometry}<material><diffuse>'
         f"{' '.join(map(str, rgba))}</diffuse></material></visual>"
@@ -106,7 +112,9 @@ def _cylinder(name, length, radius, z, rgba):
     )
 
 
-def tendril_sdf(params=TENDRIL, inertia="excerpt", name="tendril"):
+def tendril_sdf(
+    params: TendrilParams = TENDRIL, inertia: str = "excerpt", name: str = "tendril"
+) -> str:
     """SDFormat 1.9 text of the Tendril pointing up (+z) from the world origin.
 
     Link ``element{k}`` (k = 0 at the base) has its frame at its universal joint ``uj{k}``;
@@ -158,7 +166,9 @@ def tendril_sdf(params=TENDRIL, inertia="excerpt", name="tendril"):
     return "\n".join(parts)
 
 
-def parse_tendril(plant, params=TENDRIL, inertia="excerpt"):
+def parse_tendril(
+    plant: MultibodyPlant, params: TendrilParams = TENDRIL, inertia: str = "excerpt"
+) -> ModelInstanceIndex:
     """Add ``tendril_sdf(params, inertia)`` to an unfinalized plant and return its model instance.
 
     Drake's SDFormat parser (1.51) drops the limits of universal joints, so they are set here
@@ -173,7 +183,9 @@ def parse_tendril(plant, params=TENDRIL, inertia="excerpt"):
     return model
 
 
-def joint_positions(params, bends, phis=None):
+def joint_positions(
+    params: TendrilParams, bends: ArrayLike, phis: Optional[ArrayLike] = None
+) -> np.ndarray:
     """Universal-joint angles [u_0, v_0, u_1, v_1, ...] [rad] of a configuration.
 
     ``bends`` holds each section's bend angle theta_i [rad], ``phis`` its bending plane
@@ -303,7 +315,8 @@ class TendrilScene:
         self.tip_body = plant.GetBodyByName(f"element{self.num_joints - 1}")
         tip_offset = params.element_length(params.num_sections - 1) + 1e-3
         self.X_TC = RigidTransform([0.0, 0.0, tip_offset])
-        """Camera pose in the tip element's frame: 1 mm past the last spacer, z along the backbone."""
+        """Camera pose in the tip element's frame: 1 mm past the last spacer, z along the
+        backbone."""
         info = CameraInfo(camera.width, camera.height, camera.fov_y)
         core = RenderCameraCore(
             "vtk", info, ClippingRange(camera.near, camera.far), RigidTransform()
@@ -336,7 +349,8 @@ class TendrilScene:
         self.diagram.GetInputPort("tau").FixValue(self.context, np.zeros(plant.num_velocities()))
 
     @property
-    def num_joints(self):
+    def num_joints(self) -> int:
+        """Universal joints of the whole chain (elements)."""
         return int(sum(self.params.segments_per_section))
 
     def _set(self, q):
@@ -350,14 +364,15 @@ class TendrilScene:
         self.plant.SetPositions(self._plant_context, positions)
         self.plant.SetVelocities(self._plant_context, np.zeros_like(q))
 
-    def render(self, q):
-        """(H, W, 3) uint8 colour image and (H, W) int label image from the tip at joint angles q."""
+    def render(self, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W, 3) uint8 colour image and (H, W) int label image from the tip at joint angles
+        q."""
         self._set(q)
         color = self.diagram.GetOutputPort("color_image").Eval(self.context)
         label = self.diagram.GetOutputPort("label_image").Eval(self.context)
         return np.array(color.data[:, :, :3], copy=True), np.array(label.data[:, :, 0], copy=True)
 
-    def goal_label(self):
+    def goal_label(self) -> int:
         """The render label of the goal sphere (for checking image segmentation)."""
         from pydrake.geometry import Role
 
@@ -367,7 +382,7 @@ class TendrilScene:
                 return int(inspector.GetPerceptionProperties(g).GetProperty("label", "id"))
         raise RuntimeError("the scene has no goal geometry")
 
-    def in_collision(self, q):
+    def in_collision(self, q: ArrayLike) -> bool:
         """True when any part of the robot at joint angles q touches an obstacle."""
         if not self.obstacles:
             return False
@@ -377,12 +392,12 @@ class TendrilScene:
         )
         return bool(query.HasCollisions())
 
-    def tip_pose(self, q):
+    def tip_pose(self, q: ArrayLike) -> RigidTransform:
         """X_WC: the camera's pose in the world at joint angles q."""
         self._set(q)
         return self.plant.EvalBodyPoseInWorld(self._plant_context, self.tip_body) @ self.X_TC
 
-    def joint_origins(self, q):
+    def joint_origins(self, q: ArrayLike) -> np.ndarray:
         """(num_joints + 1, 3): each element's joint, then the camera, in the world [m]."""
         self._set(q)
         points = [
@@ -393,14 +408,14 @@ class TendrilScene:
         ]
         return np.array(points + [self.tip_pose(q).translation()])
 
-    def holding_torque(self, q):
+    def holding_torque(self, q: ArrayLike) -> np.ndarray:
         """Generalized force [N m] on ``tau`` that holds the springs at q without gravity (the
         tendons' job): tau = K q, in the plant's velocity order."""
         tau = np.empty(2 * self.num_joints)
         tau[self._order] = self.stiffness * np.asarray(q, dtype=float)
         return tau
 
-    def publish(self, q):
+    def publish(self, q: ArrayLike) -> None:
         """Draw joint angles q in Meshcat (needs ``meshcat`` at construction)."""
         if self.meshcat is None:
             raise RuntimeError("TendrilScene was built without meshcat")

@@ -28,8 +28,11 @@ import math
 import numbers
 import types
 import typing
+from typing import Callable, Collection, Iterable, Optional, TypeVar, Union
 
 import numpy as np
+
+_Config = TypeVar("_Config")
 
 _REPR_LIMIT = 200
 
@@ -43,12 +46,12 @@ def _show(value):
     return text if len(text) <= _REPR_LIMIT else text[: _REPR_LIMIT - 5] + " ...>"
 
 
-def is_real(value):
+def is_real(value: object) -> bool:
     """True for a real scalar that is not a bool (Python or numpy number types)."""
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
-def is_number(value):
+def is_number(value: object) -> bool:
     """True for a finite real scalar that is not a bool (see the module docstring)."""
     if not is_real(value):
         return False
@@ -58,12 +61,17 @@ def is_number(value):
         return False
 
 
-def is_integer(value):
+def is_integer(value: object) -> bool:
     """True for an int or numpy integer that is not a bool."""
     return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
 
 
-def require(name, value, condition=lambda x: True, accepted="a finite number"):
+def require(
+    name: str,
+    value: object,
+    condition: Callable[[float], bool] = lambda x: True,
+    accepted: str = "a finite number",
+) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is a finite real number for which
     ``condition(value)`` holds; ``accepted`` describes the accepted range in the message."""
     ok = is_number(value)
@@ -76,17 +84,19 @@ def require(name, value, condition=lambda x: True, accepted="a finite number"):
         raise ValueError(f"{name} must be {accepted}, got {_show(value)}")
 
 
-def require_positive(name, value):
+def require_positive(name: str, value: object) -> None:
     """``value`` finite and > 0."""
     require(name, value, lambda x: x > 0, "a finite number > 0")
 
 
-def require_nonnegative(name, value):
+def require_nonnegative(name: str, value: object) -> None:
     """``value`` finite and >= 0."""
     require(name, value, lambda x: x >= 0, "a finite number >= 0")
 
 
-def require_int(name, value, minimum=None, maximum=None):
+def require_int(
+    name: str, value: object, minimum: Optional[int] = None, maximum: Optional[int] = None
+) -> None:
     """``value`` an integer (int or numpy integer; not a bool, not a float), in
     [``minimum``, ``maximum``] where given."""
     if (
@@ -99,13 +109,13 @@ def require_int(name, value, minimum=None, maximum=None):
         raise ValueError(f"{name} must be an integer{bound}, got {_show(value)}")
 
 
-def require_bool(name, value):
+def require_bool(name: str, value: object) -> None:
     """``value`` True or False (``np.bool_`` too); not a string such as "no", not 0 or 1."""
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be True or False, got {_show(value)}")
 
 
-def require_str(name, value, nonempty=False):
+def require_str(name: str, value: object, nonempty: bool = False) -> None:
     """``value`` a string (non-empty if ``nonempty``)."""
     if not isinstance(value, str) or (nonempty and not value):
         raise ValueError(
@@ -113,7 +123,7 @@ def require_str(name, value, nonempty=False):
         )
 
 
-def require_choice(name, value, choices):
+def require_choice(name: str, value: object, choices: Iterable[object]) -> None:
     """``value`` one of ``choices``."""
     choices = tuple(choices)
     try:
@@ -128,7 +138,7 @@ def require_choice(name, value, choices):
         raise ValueError(f"{name} must be one of {choices}, got {_show(value)}")
 
 
-def require_instance(name, value, cls):
+def require_instance(name: str, value: object, cls: Union[type, tuple[type, ...]]) -> None:
     """``value`` an instance of ``cls`` (a nested configuration of the right type)."""
     if not isinstance(value, cls):
         names = " or ".join(c.__name__ for c in cls) if isinstance(cls, tuple) else cls.__name__
@@ -152,8 +162,13 @@ def _items(name, value, accepted):
 
 
 def require_vector(
-    name, value, size=None, condition=lambda x: True, accepted="finite numbers", min_size=0
-):
+    name: str,
+    value: object,
+    size: Optional[int] = None,
+    condition: Callable[[float], bool] = lambda x: True,
+    accepted: str = "finite numbers",
+    min_size: int = 0,
+) -> np.ndarray:
     """``value`` a list, tuple or 1-D array of finite numbers (``size`` of them if given, at
     least ``min_size``), each satisfying ``condition``. Returns the entries as a float array."""
     items = _items(name, value, accepted)
@@ -209,7 +224,8 @@ def _check_annotation(name, value, annotation):
             errors[0]
             if len(errors) == 1
             else ValueError(
-                f"{name} must be one of {tuple(getattr(m, '__name__', str(m)) for m in members)}, got {_show(value)}"
+                f"{name} must be one of "
+                f"{tuple(getattr(m, '__name__', str(m)) for m in members)}, got {_show(value)}"
             )
         )
     elif origin in (list, tuple) or annotation in (list, tuple):
@@ -229,7 +245,7 @@ def _check_annotation(name, value, annotation):
         require_instance(name, value, annotation)
 
 
-def require_fields(config, skip=()):
+def require_fields(config: object, skip: Collection[str] = ()) -> None:
     """Check every field of the dataclass instance ``config`` against its annotation: bools are
     bools, ints integers, floats finite numbers, strs strings, nested configurations of their
     class, ``Optional``/``List`` entries likewise (``ValueError`` naming the field). Fields in
@@ -239,7 +255,7 @@ def require_fields(config, skip=()):
             _check_annotation(f.name, getattr(config, f.name), f.type)
 
 
-def validate_config(config):
+def validate_config(config: _Config) -> _Config:
     """Re-run ``__post_init__`` of ``config`` and of every dataclass nested in it (lists
     included), innermost first; returns ``config``."""
     if dataclasses.is_dataclass(config) and not isinstance(config, type):

@@ -2,10 +2,20 @@
 self-contained HTML replays, and matplotlib figures.
 """
 
+from typing import TYPE_CHECKING, Iterable, Optional
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from continuum_drake.kinematics import robot_backbone_points, section_transforms
-from continuum_drake.outputs import write_text_atomic
+from continuum_drake.outputs import PathLike, write_text_atomic
+
+if TYPE_CHECKING:
+    from mpl_toolkits.mplot3d import Axes3D
+    from pydrake.geometry import Meshcat
+    from pydrake.systems.framework import Diagram
+
+    from continuum_drake.pcc.model import PccModel
 
 SECTION_COLORS = [
     (0.85, 0.33, 0.10),
@@ -58,7 +68,7 @@ class MeshcatRobotDrawer:
             f"{prefix}/base", Cylinder(1.5 * self.radii[0], 0.01), Rgba(0.3, 0.3, 0.3, 1.0)
         )
 
-    def draw(self, q, time=None):
+    def draw(self, q: ArrayLike, time: Optional[float] = None) -> None:
         """Place the robot at q, an (N, 3) array of (u, v, s) per section [rad, rad, m].
 
         With ``time`` given, the poses are written into the Meshcat recording at that time.
@@ -98,7 +108,7 @@ class MeshcatRobotDrawer:
             self.meshcat.SetTransform(f"{path}/{name}", RigidTransform(rpy, offset))
 
 
-def offline_meshcat():
+def offline_meshcat() -> "Meshcat":
     """A ``pydrake.geometry.Meshcat`` for recording replays to save with ``save_static_html``,
     without Drake's "listening at http://localhost:..." line (a URL that dies with the script)."""
     import logging
@@ -114,12 +124,19 @@ def offline_meshcat():
         logger.setLevel(level)
 
 
-def save_static_html(meshcat, path):
+def save_static_html(meshcat: "Meshcat", path: PathLike) -> None:
     """Write Meshcat's self-contained replay page (``meshcat.StaticHtml()``) atomically."""
     write_text_atomic(path, meshcat.StaticHtml())
 
 
-def plot_robot_3d(ax, q, points_per_section=30, label=None, alpha=1.0, model=None):
+def plot_robot_3d(
+    ax: "Axes3D",
+    q: ArrayLike,
+    points_per_section: int = 30,
+    label: Optional[str] = None,
+    alpha: float = 1.0,
+    model: Optional["PccModel"] = None,
+) -> np.ndarray:
     """Draw a robot's backbone on a matplotlib 3D axis; returns the drawn points (M, 3) [m].
 
     Without ``model``, q is (N, 3) Allen parameters (u, v [rad], s [m]) per section, drawn as
@@ -164,7 +181,7 @@ def plot_robot_3d(ax, q, points_per_section=30, label=None, alpha=1.0, model=Non
     return points
 
 
-def set_axes_equal(ax, points):
+def set_axes_equal(ax: "Axes3D", points: ArrayLike) -> None:
     """Equal scaling on a 3D axis around the given (M, 3) points."""
     points = np.asarray(points)
     centre = 0.5 * (points.max(axis=0) + points.min(axis=0))
@@ -213,7 +230,9 @@ class MeshcatSegmentDrawer:
                 Rgba(0.2, 0.2, 0.2, 1.0),
             )
 
-    def draw(self, q, time=None):
+    def draw(self, q: ArrayLike, time: Optional[float] = None) -> None:
+        """Place the segments at the model's coordinates q (nq) [rad, m]; with ``time`` [s],
+        in the Meshcat recording at that time."""
         from pydrake.math import RigidTransform, RotationMatrix
 
         kwargs = {} if time is None else {"time_in_recording": time}
@@ -229,7 +248,14 @@ class MeshcatSegmentDrawer:
             self.meshcat.SetTransform(f"{self.prefix}/joint{j}", RigidTransform(position), **kwargs)
 
 
-def record_pcc_replay(meshcat, model, times, qs, path, frame_period=0.05):
+def record_pcc_replay(
+    meshcat: "Meshcat",
+    model: "PccModel",
+    times: Iterable[float],
+    qs: Iterable[ArrayLike],
+    path: PathLike,
+    frame_period: float = 0.05,
+) -> None:
     """Write a self-contained Meshcat replay of a PCC trajectory (q rows at times) to path."""
     drawer = MeshcatSegmentDrawer(meshcat, model)
     meshcat.StartRecording(
@@ -247,7 +273,7 @@ def record_pcc_replay(meshcat, model, times, qs, path, frame_period=0.05):
     meshcat.DeleteRecording()
 
 
-def diagram_svg(diagram, max_depth=1):
+def diagram_svg(diagram: "Diagram", max_depth: int = 1) -> str:
     """SVG text of a Drake Diagram's block diagram (Graphviz via pydot).
 
     Raises RuntimeError naming the fix when Graphviz's ``dot`` is not installed.
@@ -258,12 +284,13 @@ def diagram_svg(diagram, max_depth=1):
 
     if shutil.which("dot") is None:
         raise RuntimeError(
-            "Graphviz 'dot' is not installed: run 'apt-get install graphviz' (or 'make test' as root)"
+            "Graphviz 'dot' is not installed: run 'apt-get install graphviz' "
+            "(or 'make test' as root)"
         )
     (graph,) = pydot.graph_from_dot_data(diagram.GetGraphvizString(max_depth=max_depth))
     return graph.create_svg().decode()
 
 
-def save_diagram_svg(diagram, path, max_depth=1):
+def save_diagram_svg(diagram: "Diagram", path: PathLike, max_depth: int = 1) -> None:
     """Write ``diagram_svg(diagram)`` to path atomically."""
     write_text_atomic(path, diagram_svg(diagram, max_depth))

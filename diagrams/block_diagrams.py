@@ -4,7 +4,7 @@
 
 teleoperation.svg (``MakeTeleoperation`` of experiment 3 at 0.1 s), pcc_step_response.svg
 (``MakePccDiagram`` of Table 3.2's experiment 4) and search_scene.svg (the Tendril scene). The
-scripts write their own copies under out/; tests/test_block_diagrams.py checks that these
+scripts write their own copies under out/; tests/diagrams/test_block_diagrams.py checks that these
 committed copies show every system and exported port of today's diagrams. ``--check`` writes
 nothing and exits 1 when a committed copy is out of date.
 """

@@ -3,10 +3,11 @@ sliders under "Open Controls"; master (left) and slave (right) are drawn live, t
 forces as red bars on the master.
 
     python diagrams/browser_operator.py                      # experiment 3, 0.1 s delay, 120 s
-    python diagrams/browser_operator.py --duration 600 --meshcat-port 7001 --summary out/browser.json
+    python diagrams/browser_operator.py --duration 600 --meshcat-port 7001 \\
+        --summary out/browser.json
 
-Prints the page's address on its first line and starts when a browser opens it. The distributed master takes the same operator:
-``continuum-drake master --operator browser``.
+Prints the page's address on its first line and starts when a browser opens it. The distributed
+master takes the same operator: ``continuum-drake master --operator browser``.
 """
 
 import argparse

@@ -123,8 +123,8 @@ def run_failures(settings, say):
             "obstacle_direction_error_deg": result.summary.get("obstacle_direction_error_deg"),
         }
         say(
-            f"{failure}: felt model right again {recovery:.2f} s after the change, transient force error "
-            f"{error:.2f} N per cable"
+            f"{failure}: felt model right again {recovery:.2f} s after the change, transient force "
+            f"error {error:.2f} N per cable"
         )
         t = result.times
         ax.plot(
@@ -148,7 +148,8 @@ def run_failures(settings, say):
         ax.axvline(change, color="tab:red", lw=1)
         ax.set_title(
             f"{failure.replace('_', ' ')} at {change:g} s ({settings.failure_delay:g} s delay): "
-            f"right again after {recovery:.1f} s, transient error {error:.1f} N (red: felt wrongly)",
+            f"right again after {recovery:.1f} s, transient error {error:.1f} N "
+            "(red: felt wrongly)",
             fontsize=9,
         )
         ax.set_ylabel("N")
@@ -190,9 +191,10 @@ def main(argv=None):
     stability = update_stability(
         settings,
         lambda done, total, row: print(
-            f"update stability [{done}/{total}] delay {row['delay_s']:g} s, gain {row['update_gain_rad_per_s']:g} rad/s, "
-            f"rate {row['update_rate_Hz']:g} Hz: stable {row['stable']}, chatter {row['chatter_N']:.3f} N, "
-            f"direction error {row['obstacle_direction_error_deg']:.1f} deg"
+            f"update stability [{done}/{total}] delay {row['delay_s']:g} s, gain "
+            f"{row['update_gain_rad_per_s']:g} rad/s, rate {row['update_rate_Hz']:g} Hz: stable "
+            f"{row['stable']}, chatter {row['chatter_N']:.3f} N, direction error "
+            f"{row['obstacle_direction_error_deg']:.1f} deg"
         ),
     )
     summary = {

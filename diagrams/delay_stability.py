@@ -195,22 +195,25 @@ def main(argv=None):
             for k, v in results["max_length_at_that_C_e"].items()
         }
         print(
-            f"experiment 1 with the slave at that C_e and 0.1 s: final distal cable forces {forces} N"
+            "experiment 1 with the slave at that C_e and 0.1 s: final distal cable "
+            f"forces {forces} N"
         )
     check = results["autodiff_check"]
     print(
-        f"assembled linear model vs AutoDiffXd Jacobian of the whole diagram ({check['ticks']} ticks): "
-        f"largest relative mismatch {check['max_relative_mismatch']:.1e}"
+        f"assembled linear model vs AutoDiffXd Jacobian of the whole diagram ({check['ticks']} "
+        f"ticks): largest relative mismatch {check['max_relative_mismatch']:.1e}"
     )
     for c in results.get("validation", []):
         print(
-            f"  {c['label']:<17} sigma linear {c['sigma_linear']:+.3f} 1/s, nonlinear {c['envelope_rate_nonlinear']:+.3f} 1/s"
+            f"  {c['label']:<17} sigma linear {c['sigma_linear']:+.3f} 1/s, nonlinear "
+            f"{c['envelope_rate_nonlinear']:+.3f} 1/s"
         )
     for c in results.get("wave", []):
         print(
-            f"  wave {c['label']:<22} stable {c['stable']}, min energy {c['min_observed_energy_J']:.2e} J, "
-            f"felt mass {c['felt_mass_kg']:.0f} kg, contact stiffness {c['felt_stiffness_N_per_m']:.0f} N/m, "
-            f"drift {c['position_drift_rad']:.3f} rad, obstacle direction error {c['obstacle_direction_error_deg']:.1f} deg"
+            f"  wave {c['label']:<22} stable {c['stable']}, min energy "
+            f"{c['min_observed_energy_J']:.2e} J, felt mass {c['felt_mass_kg']:.0f} kg, contact "
+            f"stiffness {c['felt_stiffness_N_per_m']:.0f} N/m, drift {c['position_drift_rad']:.3f} "
+            f"rad, obstacle direction error {c['obstacle_direction_error_deg']:.1f} deg"
         )
     walls = results["passive_wall_stiffness"]
     print(

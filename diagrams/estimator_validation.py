@@ -6,7 +6,8 @@ during motion (``continuum_drake.experiments.estimator_validation``, settings
 ``EstimatorValidation``). Writes under out/estimator/: errors.csv, errors.png, dynamic.png,
 run.json, and prints a summary.
 
-    python diagrams/estimator_validation.py [--out out/estimator] [--quick] [--config FILE.yaml] [--print-config]
+    python diagrams/estimator_validation.py [--out out/estimator] [--quick] [--config FILE.yaml]
+        [--print-config]
 """
 
 import argparse
@@ -103,7 +104,8 @@ def main(argv=None):
     finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
 
     print(
-        f"{'category':<24} {'case':<32} {'method':<11} {'worst error [rad]':>17} {'estimate [us]':>13}"
+        f"{'category':<24} {'case':<32} {'method':<11} {'worst error [rad]':>17} "
+        f"{'estimate [us]':>13}"
     )
     for category, name, method, worst, micros in run.summary():
         micros_text = "-" if name == DYNAMIC_CASE else f"{micros:.0f}"

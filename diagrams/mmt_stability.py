@@ -11,7 +11,7 @@ long delays, the spectral radius at the default gain) and the nonlinear check
 delay, the slave's kappa and tau measured there, and a small perturbation at half and twice the
 critical gain, its growth rate against the linear model's. ``--quick``: the map at 26 Hz only,
 and the check at 0.5 s only, 8 s long.
-"""
+"""  # noqa: E501 (its first line is the --help description)
 
 import argparse
 import json
@@ -37,7 +37,8 @@ RATES = (HAPTIC_RATE / 192, HAPTIC_RATE / 96, HAPTIC_RATE / 48, HAPTIC_RATE / 24
 
 
 def config(delay, rate):
-    """Experiment 3's model-mediated loop with the renderer as shipped (the linear model's point)."""
+    """Experiment 3's model-mediated loop with the renderer as shipped (the linear model's
+    point)."""
     return press_config(delay, rate=rate, lifted=False)
 
 
@@ -151,10 +152,11 @@ def main(argv=None):
             ],
         }
         print(
-            f"nonlinear check at {delay:g} s: kappa {press.point.kappa:.3f}, tau {press.point.slave_time_constant:.3f} s, "
-            f"critical {press.critical:.2f}; "
+            f"nonlinear check at {delay:g} s: kappa {press.point.kappa:.3f}, tau "
+            f"{press.point.slave_time_constant:.3f} s, critical {press.critical:.2f}; "
             + "; ".join(
-                f"{r['factor']:g} x: sigma {r['sigma_linear']:+.3f}, measured {r['envelope_rate_nonlinear']:+.3f} 1/s"
+                f"{r['factor']:g} x: sigma {r['sigma_linear']:+.3f}, measured "
+                f"{r['envelope_rate_nonlinear']:+.3f} 1/s"
                 for r in rows
             ),
             flush=True,

@@ -6,8 +6,8 @@ angle over time, as Figs. 3.8-3.14), <slug>_backbone.png (3D backbone snapshots)
 (Meshcat replay) and <slug>_steady_state.csv; also pcc_step_response.svg (the block diagram) and
 run.json; and prints a summary table.
 
-    python diagrams/pcc_step_response.py [--out out/pcc] [--quick] [--config FILE.yaml] [--print-config]
-        [--duration 20] [--only exp1 exp4] [--no-html] [--svg PATH]
+    python diagrams/pcc_step_response.py [--out out/pcc] [--quick] [--config FILE.yaml]
+        [--print-config] [--duration 20] [--only exp1 exp4] [--no-html] [--svg PATH]
 """
 
 import argparse
@@ -180,13 +180,14 @@ def main(argv=None):
     finish_run(args.out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
 
     print(
-        f"{'experiment':<12} {'name':<30} {'RTF [x]':>8} {'|E+G-tau| [N m]':>16}  final section bends (u, v) [rad]"
+        f"{'experiment':<12} {'name':<30} {'RTF [x]':>8} {'|E+G-tau| [N m]':>16}  "
+        "final section bends (u, v) [rad]"
     )
     for run in runs:
         bend_text = "  ".join(f"({u:+.3f}, {v:+.3f})" for u, v in run.final_bends())
         print(
-            f"{run.experiment.slug:<12} {run.experiment.name:<30} {run.stats['real_time_factor']:8.1f} "
-            f"{run.max_residual:16.1e}  {bend_text}"
+            f"{run.experiment.slug:<12} {run.experiment.name:<30} "
+            f"{run.stats['real_time_factor']:8.1f} {run.max_residual:16.1e}  {bend_text}"
         )
     print(
         f"wrote {len(runs)} experiments under {args.out}"

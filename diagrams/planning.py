@@ -194,19 +194,20 @@ def main(argv=None):
     plot_planners(summary, rows, os.path.join(args.out, "planners.png"))
     finish_run(args.out, study.quick, argv if argv is not None else sys.argv[1:], study)
     print(
-        f"Fig. 2.14 case: {path.planner} {1e3 * path.planning_time:.1f} ms, {len(path.waypoints)} waypoints, "
-        f"executed in {trajectory.end_time():.2f} s, tracking error {run.tracking_error:.3f}, "
-        f"clearance {1e3 * run.min_clearance:.1f} mm, collision free: {run.collision_free}"
+        f"Fig. 2.14 case: {path.planner} {1e3 * path.planning_time:.1f} ms, {len(path.waypoints)} "
+        f"waypoints, executed in {trajectory.end_time():.2f} s, tracking error "
+        f"{run.tracking_error:.3f}, clearance {1e3 * run.min_clearance:.1f} mm, collision free: "
+        f"{run.collision_free}"
     )
     print(
-        f"{'planner':<11} {'success':>8} {'median time [ms]':>17} {'median length':>14} {'max tracking':>13} "
-        f"{'min clearance [mm]':>19} {'executed free':>14}"
+        f"{'planner':<11} {'success':>8} {'median time [ms]':>17} {'median length':>14} "
+        f"{'max tracking':>13} {'min clearance [mm]':>19} {'executed free':>14}"
     )
     for planner, s in summary.items():
         print(
             f"{planner:<11} {100 * s['success_rate']:7.0f}% {s['median_planning_time_ms']:17.1f} "
-            f"{s['median_path_length']:14.2f} {s['max_tracking_error']:13.3f} {1e3 * s['min_clearance_m']:19.1f} "
-            f"{str(s['executions_free']):>14}"
+            f"{s['median_path_length']:14.2f} {s['max_tracking_error']:13.3f} "
+            f"{1e3 * s['min_clearance_m']:19.1f} {str(s['executions_free']):>14}"
         )
     print(f"wrote {args.out}/figure.png, replay.html, planners.csv, planners.png")
 

@@ -142,7 +142,8 @@ def main(argv=None):
         code = run_one(name, script, arguments, args.out, logs)
         status = "ok" if code == 0 else f"FAILED (exit {code}, see {logs}/{name}.log)"
         print(
-            f"=== [{k + 1}/{len(runs)}] {name}: {status} in {(time.perf_counter() - t0) / 60:.1f} min",
+            f"=== [{k + 1}/{len(runs)}] {name}: {status} in "
+            f"{(time.perf_counter() - t0) / 60:.1f} min",
             flush=True,
         )
         if code != 0:

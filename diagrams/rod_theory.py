@@ -8,7 +8,8 @@ tip in time under a step end moment and in free vibration after its release, PCC
 PyElastica), summary.json (errors, observed orders, wall times, the stiffness fitted to the
 PyElastica log) and run.json; prints the tables.
 
-    python diagrams/rod_theory.py [--out out/rod_theory] [--quick] [--config FILE.yaml] [--print-config]
+    python diagrams/rod_theory.py [--out out/rod_theory] [--quick] [--config FILE.yaml]
+        [--print-config]
 """
 
 import argparse
@@ -186,8 +187,8 @@ def run_dynamics(settings, say):
             }
         )
         say(
-            f"dynamics {label:32s} {settings.duration / wall:8.1f}x real time, max tip difference to "
-            f"{reference[0]}: {difference:.4f} L"
+            f"dynamics {label:32s} {settings.duration / wall:8.1f}x real time, max tip difference "
+            f"to {reference[0]}: {difference:.4f} L"
         )
         axes[0].plot(t, tip[:, 0], style, label=label)
         axes[1].plot(t, tip[:, 2], style, label=label)
@@ -233,8 +234,8 @@ def run_fit(settings, logs, moment, say):
         )
         say(
             f"fit to PyElastica ({elements} elements), {n} segments: k_v = {fit.values['k_v']:.4g} "
-            f"+- {fit.half_widths['k_v']:.2g} N m/rad ({fit.values['k_v'] / stiffness:.3f} x 2EI/L), "
-            f"b_v = {fit.values['b_v']:.3g} +- {fit.half_widths['b_v']:.2g}"
+            f"+- {fit.half_widths['k_v']:.2g} N m/rad ({fit.values['k_v'] / stiffness:.3f} x "
+            f"2EI/L), b_v = {fit.values['b_v']:.3g} +- {fit.half_widths['b_v']:.2g}"
         )
     return fits
 

@@ -12,7 +12,8 @@ numbers are ``continuum_drake.experiments.search_studies.run_search_study`` (set
 results.json, search_scene.svg (the scene's block diagram), run.json, and with --meshcat
 search_states.html (a replay of the 15 planar states).
 
-    python diagrams/search_study.py [--quick] [--config FILE.yaml] [--print-config] [--out out/search] [--meshcat]
+    python diagrams/search_study.py [--quick] [--config FILE.yaml] [--print-config]
+        [--out out/search] [--meshcat]
 """
 
 import argparse
@@ -150,7 +151,8 @@ def plot_policy(problem, policy, path, title):
     fig.colorbar(sm, ax=ax, shrink=0.6, label="probability (grey: < 0.5%)")
     names = [problem.dofs[i].name for i in bend_dofs]
     ax.set_title(
-        f"{title}\nrows: {names[0]} bend, columns: {names[1]} bend; yellow: sees the goal; grey: blocked",
+        f"{title}\nrows: {names[0]} bend, columns: {names[1]} bend; yellow: sees the goal; "
+        "grey: blocked",
         fontsize=10,
     )
     fig.tight_layout()
@@ -297,13 +299,15 @@ def main(argv=None):
         planar.problem,
         planar.policy,
         os.path.join(out, "fig_4_2_planar_policy.png"),
-        f"Planar search policy ({len(planar.starts)} runs x {settings.planar_iterations} iterations, averaged)",
+        f"Planar search policy ({len(planar.starts)} runs x {settings.planar_iterations} "
+        "iterations, averaged)",
     )
     plot_views(planar.problem, os.path.join(out, "planar_views.png"))
     plot_convergence(
         spatial.theta_history,
         os.path.join(out, "fig_4_4_spatial_theta.png"),
-        f"Spatial search ({spatial.problem.num_states} states): theta over {len(spatial.starts)} runs",
+        f"Spatial search ({spatial.problem.num_states} states): theta over "
+        f"{len(spatial.starts)} runs",
     )
     plot_rates(
         run.rates,
@@ -350,13 +354,16 @@ def main(argv=None):
         f"{rounded(p['goal_seeing_states'])}"
     )
     print(
-        f"planar: probability into a goal-seeing state from its neighbours {rounded(p['into_goal_probability'])}"
+        "planar: probability into a goal-seeing state from its neighbours "
+        f"{rounded(p['into_goal_probability'])}"
     )
     print(
-        f"planar: largest probability of a boundary-crossing action {p['max_boundary_probability']:.4f}"
+        "planar: largest probability of a boundary-crossing action "
+        f"{p['max_boundary_probability']:.4f}"
     )
     print(
-        f"planar: theta mean {np.round(p['theta_mean'], 3).tolist()} (study {results['planar_study_wall_s']:.1f} s)"
+        f"planar: theta mean {np.round(p['theta_mean'], 3).tolist()} (study "
+        f"{results['planar_study_wall_s']:.1f} s)"
     )
     print(
         f"spatial: theta mean {np.round(results['spatial']['theta_mean'], 3).tolist()} "

@@ -228,7 +228,8 @@ def tag(config):
 
 
 def run(config, out, meshcat, svg):
-    """Run one config, write its figures, CSV, summary (and replay, block diagram); returns the result."""
+    """Run one config, write its figures, CSV, summary (and replay, block diagram); returns the
+    result."""
     if svg:
         from continuum_drake.visualization import save_diagram_svg
 
@@ -334,8 +335,8 @@ def main(argv=None):
     results = []
     for k, config in enumerate(configs):
         print(
-            f"[{k + 1}/{len(configs)}] {config.experiment} (one-way delay {config.master_to_slave.delay:g} s, "
-            f"{config.duration:g} s simulated)",
+            f"[{k + 1}/{len(configs)}] {config.experiment} (one-way delay "
+            f"{config.master_to_slave.delay:g} s, {config.duration:g} s simulated)",
             file=sys.stderr,
             flush=True,
         )
@@ -356,7 +357,8 @@ def main(argv=None):
             print(f"  replay: {os.path.join(args.out, tag(config) + '.html')} (open in a browser)")
     record_runs(args.out, configs, args.quick, argv if argv is not None else sys.argv[1:])
     print(
-        f"wrote figures, CSV, summaries{', replays' if meshcat else ''} and run.json under {args.out}"
+        f"wrote figures, CSV, summaries{', replays' if meshcat else ''} and run.json "
+        f"under {args.out}"
     )
     return results
 

@@ -41,13 +41,15 @@ print(f"nq = {model.nq}, per-joint stiffness = {model.stiffness}")"""),
     new_markdown_cell("""## Euler-Lagrange (eq. 3.26) and Newton-Euler (Algorithm 1) agree
 
 At a random state, M qdd + C qd + G + E + R from the closed form equals the recursive
-Newton-Euler torque; M is symmetric positive definite and dM/dt - 2C is skew-symmetric (eq. 3.20)."""),
+Newton-Euler torque; M is symmetric positive definite and dM/dt - 2C is skew-symmetric
+(eq. 3.20)."""),
     new_code_cell("""rng = np.random.default_rng(0)
 q, qd, qdd = (rng.standard_normal(model.nq) * 0.5 for _ in range(3))
 tau_el = (model.mass_matrix(q) @ qdd + model.coriolis_matrix(q, qd) @ qd + model.gravity_forces(q)
           + model.elastic_forces(q) + model.damping_forces(qd))
 tau_ne = model.inverse_dynamics(q, qd, qdd)
-N = np.tensordot(qd, model.mass_matrix_derivatives(q), axes=(0, 0)) - 2 * model.coriolis_matrix(q, qd)
+N = (np.tensordot(qd, model.mass_matrix_derivatives(q), axes=(0, 0))
+     - 2 * model.coriolis_matrix(q, qd))
 print("max |tau_EL - tau_NE| =", np.abs(tau_el - tau_ne).max())
 print("min eig M =", np.linalg.eigvalsh(model.mass_matrix(q)).min())
 print("max |N + N^T| =", np.abs(N + N.T).max())"""),
@@ -55,7 +57,8 @@ print("max |N + N^T| =", np.abs(N + N.T).max())"""),
     new_code_cell("""experiment = TABLE_3_2[3]
 exp_model = experiment_model(experiment)
 step_time = min(STEP_TIME, DURATION / 4)
-diagram, logger = build_experiment_diagram(exp_model, experiment_torques(exp_model, experiment, step_time))
+diagram, logger = build_experiment_diagram(exp_model,
+                                           experiment_torques(exp_model, experiment, step_time))
 display(SVG(diagram_svg(diagram.GetSubsystemByName("pcc_step_response"))))
 t, x, stats = simulate(diagram, logger, DURATION)
 print(f"{stats['real_time_factor']:.1f} x real time, {stats['steps']} steps")
@@ -65,7 +68,8 @@ for j in range(exp_model.num_segments):
 ax.axvline(step_time, color="k", ls=":", lw=0.8, label="step")
 ax.set_xlabel("time [s]"); ax.set_ylabel("joint angle [rad]"); ax.legend(); ax.grid(alpha=0.3)
 q_end = x[-1, :exp_model.nq]
-print("proximal bend", exp_model.section_bends(q_end)[0], "distal bend", exp_model.section_bends(q_end)[1])"""),
+print("proximal bend", exp_model.section_bends(q_end)[0],
+      "distal bend", exp_model.section_bends(q_end)[1])"""),
     new_markdown_cell("""## Linearisation at the hanging equilibrium
 
 Drake's `Linearize` works on the plant alone (it converts it to AutoDiffXd). The heavy
@@ -107,7 +111,8 @@ import numpy as np
 import matplotlib.pyplot as plt
 from IPython.display import SVG, display
 
-from continuum_drake.experiments.teleoperation import DISTAL, bending_direction, experiment_config, run_config
+from continuum_drake.experiments.teleoperation import (DISTAL, bending_direction,
+                                                       experiment_config, run_config)
 from continuum_drake.teleop import MakeTeleoperation
 from continuum_drake.visualization import diagram_svg
 
@@ -128,7 +133,8 @@ total = s["cable_forces"].sum(axis=1)
 fig = plt.figure(figsize=(10, 3.8))
 ax = fig.add_subplot(1, 2, 1)
 ax.plot(result.times, q[:, 0], label="u"); ax.plot(result.times, q[:, 1], label="v")
-ax.set_xlabel("time [s]"); ax.set_ylabel("master distal bend [rad]"); ax.legend(loc="upper left"); ax.grid(alpha=0.3)
+ax.set_xlabel("time [s]"); ax.set_ylabel("master distal bend [rad]")
+ax.legend(loc="upper left"); ax.grid(alpha=0.3)
 force_axis = ax.twinx()
 force_axis.fill_between(result.times, 0, total, color="tab:red", alpha=0.3)
 force_axis.set_ylabel("total cable force [N]", color="tab:red")
@@ -159,7 +165,8 @@ stays live while the kernel runs."""),
 import numpy as np
 import matplotlib.pyplot as plt
 from IPython.display import SVG, display
-from continuum_drake.analysis import analysis_config, critical_value, delay_stability_map, validate_point
+from continuum_drake.analysis import (analysis_config, critical_value, delay_stability_map,
+                                      validate_point)
 from continuum_drake.teleop import MakeTeleoperation
 from continuum_drake.visualization import diagram_svg
 quick = os.environ.get("CD_NOTEBOOK_QUICK") == "1"
@@ -176,7 +183,8 @@ fine = np.geomspace(100, 3000, 15 if quick else 40)
 rho_fine = delay_stability_map(lambda d, g: analysis_config(d, C_e=g), [0.1], fine)[0][0]
 print("largest C_e stable at 0.1 s one-way delay:", critical_value(fine, rho_fine), "N/m")"""),
     new_markdown_cell("## The linear prediction against the nonlinear diagram"),
-    new_code_cell("""check = validate_point(analysis_config(0.1, C_e=300.0, duration=3.5), np.tile([0.02, 0.02, 0.002], 3), 1.0, 3.0)
+    new_code_cell("""check = validate_point(analysis_config(0.1, C_e=300.0, duration=3.5),
+                       np.tile([0.02, 0.02, 0.002], 3), 1.0, 3.0)
 print({k: v for k, v in check.items() if not isinstance(v, np.ndarray)})
 plt.figure(figsize=(6, 3))
 plt.semilogy(check["times"], check["deviation_nonlinear"], label="nonlinear diagram")
@@ -188,11 +196,14 @@ Every block of the loop is scalar-convertible, so the whole diagram converts wit
 `ToAutoDiffXd` and runs, multi-rate events and all, under `Simulator_[AutoDiffXd]`. Its Jacobian
 over two hyperperiods (960 haptic ticks, the 0.2 s round trip included) against the product of
 the assembled per-tick maps, block pair by block pair:"""),
-    new_code_cell("""from continuum_drake.analysis import diagram_jacobian, jacobian_mismatch, linear_jacobian, linearize_teleoperation
+    new_code_cell("""from continuum_drake.analysis import (diagram_jacobian, jacobian_mismatch,
+                                      linear_jacobian, linearize_teleoperation)
 config = analysis_config(0.1, C_e=467.0)
 J, rows, columns = diagram_jacobian(config, 960)
-mismatch = jacobian_mismatch(J, linear_jacobian(linearize_teleoperation(config), 960), rows, columns)
-print("largest relative mismatch:", max(mismatch.values()), "at", max(mismatch, key=mismatch.get))"""),
+mismatch = jacobian_mismatch(J, linear_jacobian(linearize_teleoperation(config), 960),
+                             rows, columns)
+print("largest relative mismatch:", max(mismatch.values()),
+      "at", max(mismatch, key=mismatch.get))"""),
     new_markdown_cell(
         "## Meshcat: the slave at the analysis' operating point (open the printed URL)"
     ),
@@ -232,7 +243,8 @@ fig, ax = plt.subplots(figsize=(5, 4))
 ax.plot(run.tip[seen, 0], run.tip[seen, 1], lw=0.8, label="tip")
 for p in goals:
     ax.add_patch(plt.Circle((p[0], p[1]), 0.02, color="tab:green", alpha=0.2))
-ax.plot(goals[:, 0], goals[:, 1], "k.", label="goals"); ax.invert_yaxis(); ax.set_aspect("equal"); ax.legend()
+ax.plot(goals[:, 0], goals[:, 1], "k.", label="goals")
+ax.invert_yaxis(); ax.set_aspect("equal"); ax.legend()
 ax.set_xlabel("camera x [m]"); ax.set_ylabel("camera y [m]")"""),
     new_markdown_cell("## Meshcat: the OctArm and the goals (open the printed URL)"),
     new_code_cell("""from pydrake.geometry import Meshcat, Sphere, Rgba

@@ -345,7 +345,8 @@ CORPUS = [
     np.array([]),
     KmfParams(),
 ]
-"""A fixed set of awkward values, tried on every field (deterministic, unlike the examples above)."""
+"""A fixed set of awkward values, tried on every field (deterministic, unlike the examples
+above)."""
 
 
 def corpus_problems(cls, base):
@@ -483,7 +484,8 @@ def yaml_problems(schema, scalar_fields):
                     well_formed(result)
             except (AssertionError, pytest.fail.Exception, Exception) as error:
                 problems.append(
-                    f"{f.name}: {text} -> {type(error).__name__}: {str(error).splitlines()[0][:160]}"
+                    f"{f.name}: {text} -> {type(error).__name__}: "
+                    f"{str(error).splitlines()[0][:160]}"
                 )
     return problems
 
@@ -496,9 +498,9 @@ def test_load_config_of_fuzzed_yaml_scalars_names_the_field_or_gives_a_valid_con
 
 
 CONFIG_IO = (
-    "config_io.load_config (Drake's yaml_load_typed): a scalar where a nested configuration or a "
-    "list belongs raises AssertionError, or a ValueError that names no field ('float' object is not "
-    "iterable)"
+    "config_io.load_config (Drake's yaml_load_typed): a scalar where a nested configuration or "
+    "a list belongs raises AssertionError, or a ValueError that names no field ('float' object "
+    "is not iterable)"
 )
 
 
@@ -952,8 +954,12 @@ CHILD = textwrap.dedent("""
             lambda: StepTorques([np.nan] * 8),
             lambda: PccPlant(PccModel(OCTARM_CH3), time_step=-1.0),
             lambda: PccPlant(PccModel(OCTARM_CH3, extensible="no")),
-            lambda: run_diagram(MakePccDiagram(PccModel(OCTARM_CH3), StepTorques(np.full(8, 1e300), step_time=0.0)),
-                                0.5),
+            lambda: run_diagram(
+                MakePccDiagram(
+                    PccModel(OCTARM_CH3), StepTorques(np.full(8, 1e300), step_time=0.0)
+                ),
+                0.5,
+            ),
             lambda: allen_transform(AutoDiffXd(np.nan), 0.0, 0.1),
             lambda: allen_from_tendons([AutoDiffXd(0.1), AutoDiffXd(0.2), AutoDiffXd(0.3)], 0.01),
             lambda: KmfMemory(3).predict(np.zeros(3), np.full(3, np.nan)),
@@ -975,7 +981,8 @@ CHILD = textwrap.dedent("""
         except ValueError:
             pass
         except BaseException as error:  # SystemExit included
-            print(f"call {i}: {type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}")
+            first = str(error).splitlines()[0] if str(error) else ""
+            print(f"call {i}: {type(error).__name__}: {first}")
             failures += 1
     print("failures:", failures)
     raise SystemExit(3 if failures else 0)

@@ -39,7 +39,8 @@ def test_bending_stiffness_and_a_rod_section_from_material_data():
     assert section.k_u == section.k_v == pytest.approx(2 * EI)
     assert section.mass == pytest.approx(1000.0 * math.pi * 1e-4)
     assert section.b_u == section.b_v == 0.1 and section.d == 0.01
-    # The section bends like the rod whatever the segment count: an end moment M turns it by M L / EI.
+    # The section bends like the rod whatever the segment count: an end moment M turns it by
+    # M L / EI.
     for n in (1, 2, 5):
         model = PccModel([section], n, gravity=(0, 0, 0))
         q = np.zeros(model.nq)

@@ -24,11 +24,12 @@ The assembly is checked against Drake itself: ``diagram_jacobian`` converts the 
 teleoperation diagram (every block is scalar-convertible) with ``ToAutoDiffXd`` and runs it
 with all its multi-rate events under ``Simulator_[AutoDiffXd]``; the product of the assembled
 per-tick maps over the same ticks (``linear_jacobian``) equals that Jacobian to rounding
-(``jacobian_mismatch``; tests/test_analysis.py, ``diagrams/delay_stability.py``).
+(``jacobian_mismatch``; tests/analysis/test_analysis.py, ``diagrams/delay_stability.py``).
 """
 
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence, Union
 
 import numpy as np
 from pydrake.systems.framework import OutputPortSelection
@@ -53,6 +54,9 @@ from continuum_drake.validation import (
     require_vector,
 )
 
+if TYPE_CHECKING:
+    from continuum_drake.executors import DaskExecutor, InProcessExecutor, ProcessExecutor
+
 
 def _check_config(config):
     require_instance("config", config, TeleopConfig)
@@ -63,14 +67,14 @@ LINK_TICKS = 96
 
 
 def analysis_config(
-    one_way_delay=0.1,
-    C_e=None,
-    C_de=None,
-    pretension=10.0,
-    force_limit=20.0,
-    duration=4.0,
-    **changes,
-):
+    one_way_delay: float = 0.1,
+    C_e: Optional[float] = None,
+    C_de: Optional[float] = None,
+    pretension: float = 10.0,
+    force_limit: float = 20.0,
+    duration: float = 4.0,
+    **changes: Any,
+) -> TeleopConfig:
     """A teleoperation config at the linear operating point: the operator holds the master
     still (the intent offsets the pretension), no plane, no deadband, link at 2500/96 Hz and
     delays rounded to whole haptic ticks."""
@@ -115,7 +119,7 @@ class LinearTeleoperation:
     blocks: dict
     """name -> slice of the state vector."""
 
-    def transition(self, ticks):
+    def transition(self, ticks: int) -> np.ndarray:
         """A_{ticks-1} ... A_0: the map from x_0 to x_ticks (``ticks`` an integer >= 0)."""
         require_int("ticks", ticks, 0)
         X = np.eye(self.size)
@@ -124,11 +128,11 @@ class LinearTeleoperation:
             X[rows] = matrix @ X
         return X
 
-    def monodromy(self):
+    def monodromy(self) -> np.ndarray:
         """Phi = A_{T-1} ... A_0 over one hyperperiod."""
         return self.transition(self.period)
 
-    def step(self, x, k):
+    def step(self, x: Sequence[float], k: int) -> np.ndarray:
         """x_{k+1} from x_k (``x`` of ``size`` finite values, ``k`` an integer tick)."""
         require_int("k", k)
         try:
@@ -141,10 +145,11 @@ class LinearTeleoperation:
         x[rows] = matrix @ x
         return x
 
-    def spectral_radius(self):
+    def spectral_radius(self) -> float:
+        """rho(Phi): the largest eigenvalue magnitude of the monodromy matrix."""
         return float(np.abs(np.linalg.eigvals(self.monodromy())).max())
 
-    def growth_rate(self):
+    def growth_rate(self) -> float:
         """sigma [1/s]: perturbations grow (or decay, < 0) like exp(sigma t)."""
         return math.log(self.spectral_radius()) / (self.period * self.h)
 
@@ -170,7 +175,9 @@ def _controller_operating_state(controller):
     return x
 
 
-def linearize_teleoperation(config, operating_point=None):
+def linearize_teleoperation(
+    config: TeleopConfig, operating_point: Optional[Sequence[float]] = None
+) -> LinearTeleoperation:
     """The Fig. 2.7 loop of ``config`` (an ``analysis_config``) linearised at the operating
     point: ``operating_point`` may give the slave plant's state x_p (default: its rest state).
     Returns a ``LinearTeleoperation``."""
@@ -188,7 +195,8 @@ def linearize_teleoperation(config, operating_point=None):
         )
     if not 0 < config.impedance.pretension < config.impedance.force_limit:
         raise ValueError(
-            "the linear analysis needs every cable in tension: 0 < impedance.pretension < force_limit"
+            "the linear analysis needs every cable in tension: "
+            "0 < impedance.pretension < force_limit"
         )
     for name in ("master_to_slave", "slave_to_master"):
         link = getattr(config, name)
@@ -351,7 +359,9 @@ def _layout(names, sizes):
     return {name: slice(int(a), int(b)) for name, a, b in zip(names, starts[:-1], starts[1:])}
 
 
-def diagram_jacobian(config, ticks):
+def diagram_jacobian(
+    config: TeleopConfig, ticks: int
+) -> tuple[np.ndarray, dict[str, slice], dict[str, slice]]:
     """The AutoDiffXd Jacobian of the whole teleoperation diagram's discrete updates over
     ``ticks`` haptic periods, d x(ticks h) / d x(0), at ``linearize_teleoperation``'s
     operating point.
@@ -443,7 +453,7 @@ def diagram_jacobian(config, ticks):
     return J, rows, columns
 
 
-def linear_jacobian(linear, ticks):
+def linear_jacobian(linear: LinearTeleoperation, ticks: int) -> np.ndarray:
     """The same Jacobian from the assembled linear model: the product of its first ``ticks``
     per-tick maps, rows ``SHARED_BLOCKS``, columns ``SEEDED_BLOCKS``."""
     require_instance("linear", linear, LinearTeleoperation)
@@ -457,7 +467,12 @@ def linear_jacobian(linear, ticks):
     return linear.transition(ticks)[np.ix_(index(SHARED_BLOCKS), index(SEEDED_BLOCKS))]
 
 
-def jacobian_mismatch(J_check, J_reference, rows, columns):
+def jacobian_mismatch(
+    J_check: np.ndarray,
+    J_reference: np.ndarray,
+    rows: dict[str, slice],
+    columns: dict[str, slice],
+) -> dict[tuple[str, str], float]:
     """{(row block, column block): ||J_check - J_reference|| / ||J_reference||}, Frobenius
     norms per block pair so that each unit is compared with its own kind (where the reference
     block is zero: the absolute norm of J_check's)."""
@@ -478,7 +493,11 @@ def _ticks(duration, h, name, allow_zero=False):
     return int(round(ticks))
 
 
-def simulate_perturbation(config, perturbation=None, duration=None):
+def simulate_perturbation(
+    config: TeleopConfig,
+    perturbation: Optional[Sequence[float]] = None,
+    duration: Optional[float] = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Run the nonlinear diagram of ``config`` from the operating point with the master's
     configuration offset by ``perturbation`` (3N)
     (default 0.01 rad on every u and v and 1 mm on every s).
@@ -522,7 +541,9 @@ def _series(times, deviation):
     return times, deviation
 
 
-def envelope(times, deviation, window=0.25):
+def envelope(
+    times: Sequence[float], deviation: Sequence[float], window: float = 0.25
+) -> tuple[np.ndarray, np.ndarray]:
     """(centres, peaks): the largest |deviation| in consecutive windows [s] (``window`` > 0;
     empty arrays when the series is shorter than half a window)."""
     times, deviation = _series(times, deviation)
@@ -538,7 +559,13 @@ def envelope(times, deviation, window=0.25):
     return centres, peaks
 
 
-def measured_growth_rate(times, deviation, start, stop, window=0.25):
+def measured_growth_rate(
+    times: Sequence[float],
+    deviation: Sequence[float],
+    start: float,
+    stop: float,
+    window: float = 0.25,
+) -> float:
     """Growth rate [1/s] of the deviation's envelope: the slope of log(peak per window)
     against time over [start, stop] s."""
     require("start", start)
@@ -551,7 +578,12 @@ def measured_growth_rate(times, deviation, start, stop, window=0.25):
     return float(slope)
 
 
-def linear_response(linear, perturbation, duration, sample_period=0.01):
+def linear_response(
+    linear: LinearTeleoperation,
+    perturbation: Sequence[float],
+    duration: float,
+    sample_period: float = 0.01,
+) -> tuple[np.ndarray, np.ndarray]:
     """(times, deviation) of the linear model from a master perturbation (as
     ``simulate_perturbation`` reports the nonlinear one)."""
     require_instance("linear", linear, LinearTeleoperation)
@@ -576,7 +608,9 @@ def linear_response(linear, perturbation, duration, sample_period=0.01):
     return np.array(times), np.array(deviation)
 
 
-def validate_point(config, perturbation, start, stop):
+def validate_point(
+    config: TeleopConfig, perturbation: Sequence[float], start: float, stop: float
+) -> dict[str, Any]:
     """Linear prediction vs nonlinear simulation at one point: returns dict with sigma (from
     rho(Phi)), the envelope rates of the linear and the nonlinear responses over
     [start, stop] s, and the two stability verdicts."""
@@ -611,7 +645,7 @@ class SweepError(ValueError):
         super().__init__(f"{len(failures)} sweep point(s) failed: {lines}")
 
 
-def stability_point(case):
+def stability_point(case: tuple[Any, TeleopConfig]) -> tuple[float, float]:
     """(rho, sigma) of one ``(label, TeleopConfig)`` case: the work of one ``delay_stability_map``
     grid point (module level, so that worker processes can run it)."""
     linear = linearize_teleoperation(case[1])
@@ -619,7 +653,13 @@ def stability_point(case):
     return rho, math.log(rho) / (linear.period * linear.h)
 
 
-def delay_stability_map(config_for, one_way_delays, gains, executor=None, progress=None):
+def delay_stability_map(
+    config_for: Callable[[float, float], TeleopConfig],
+    one_way_delays: Sequence[float],
+    gains: Sequence[float],
+    executor: Optional[Union["InProcessExecutor", "ProcessExecutor", "DaskExecutor"]] = None,
+    progress: Optional[Callable[[int, int], Any]] = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Spectral radius rho(Phi) (per hyperperiod) over a grid.
 
     ``config_for(delay, gain)`` returns the analysis config of one grid point (for example
@@ -656,7 +696,7 @@ def delay_stability_map(config_for, one_way_delays, gains, executor=None, progre
     return rho, sigma
 
 
-def critical_value(values, rho):
+def critical_value(values: Sequence[float], rho: Sequence[float]) -> Optional[float]:
     """The first value along a 1-D sweep where rho crosses 1 (linear interpolation in log rho),
     or None if the sweep never crosses from below 1 to 1 or above.
 

@@ -24,6 +24,7 @@ kappa and tau from the nonlinear slave.
 
 import math
 from dataclasses import dataclass
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -48,7 +49,8 @@ class ContactPoint:
     normal: tuple = (0.0, 1.0)
     """The model's unit normal (n_u, n_v) in the section's bends (experiment 3: +v)."""
     kappa: float = 1.0
-    """The slave's command-minus-reached bend per unit of command along the normal, at rest (1: blocked)."""
+    """The slave's command-minus-reached bend per unit of command along the normal, at rest
+    (1: blocked)."""
     slave_time_constant: float = 0.0
     """tau [s]: the slave's reached bend follows its command as a first-order lag (0: at once)."""
     engaged: bool = True
@@ -69,10 +71,13 @@ def _ticks(seconds, h, name):
     return int(round(ticks))
 
 
-def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
+def linearize_model_mediated(
+    config: TeleopConfig, point: ContactPoint = ContactPoint(), drift_gain: Optional[float] = None
+) -> LinearTeleoperation:
     """The model-mediated loop of ``config`` (a ``TeleopConfig``; its links' delay and rate,
     both directions equal, whole haptic periods) at ``point`` as a ``LinearTeleoperation``
-    with period L = link period / h. ``drift_gain`` overrides ``config.channel.model_renderer``'s."""
+    with period L = link period / h. ``drift_gain`` overrides
+    ``config.channel.model_renderer``'s."""
     require_instance("config", config, TeleopConfig)
     require_instance("point", point, ContactPoint)
     forward, back = config.master_to_slave, config.slave_to_master
@@ -134,7 +139,8 @@ def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
     ir = blocks["slave_r"].start
     tau = point.slave_time_constant
     fade = math.exp(-h / tau) if tau > 0 else 0.0
-    # The slave over one tick: r+ = fade r + (1 - fade)(1 - kappa) command; it reports command - r+.
+    # The slave over one tick: r+ = fade r + (1 - fade)(1 - kappa) command; it reports
+    # command - r+.
     Ar = np.zeros(size)
     Ar[ir], Ar[fwd_held] = fade, (1.0 - fade) * (1.0 - point.kappa)
     report = -Ar
@@ -177,7 +183,13 @@ def linearize_model_mediated(config, point=ContactPoint(), drift_gain=None):
     return LinearTeleoperation(maps, size, L, h, blocks)
 
 
-def drift_stability_map(config_for, delays, rates, gains, point=ContactPoint()):
+def drift_stability_map(
+    config_for: Callable[[float, float], TeleopConfig],
+    delays: Sequence[float],
+    rates: Sequence[float],
+    gains: Sequence[float],
+    point: ContactPoint = ContactPoint(),
+) -> np.ndarray:
     """Spectral radius (delays x rates x gains) of ``linearize_model_mediated`` with
     ``config_for(delay, rate)`` (a ``TeleopConfig``) and each drift gain."""
     rho = np.zeros((len(delays), len(rates), len(gains)))
@@ -189,7 +201,13 @@ def drift_stability_map(config_for, delays, rates, gains, point=ContactPoint()):
     return rho
 
 
-def critical_drift_gain(config, point=ContactPoint(), low=0.0, high=20.0, tolerance=1e-3):
+def critical_drift_gain(
+    config: TeleopConfig,
+    point: ContactPoint = ContactPoint(),
+    low: float = 0.0,
+    high: float = 20.0,
+    tolerance: float = 1e-3,
+) -> float:
     """The largest drift gain with spectral radius below 1 (bisection in [low, high]); ``high``
     when the loop is stable there too, NaN when it is unstable at ``low``."""
 
@@ -207,8 +225,13 @@ def critical_drift_gain(config, point=ContactPoint(), low=0.0, high=20.0, tolera
 
 
 def measure_contact_point(
-    config, command, normal=(0.0, 1.0), delta=0.01, settle=4.0, log_period=0.002
-):
+    config: TeleopConfig,
+    command: Sequence[float],
+    normal: Sequence[float] = (0.0, 1.0),
+    delta: float = 0.01,
+    settle: float = 4.0,
+    log_period: float = 0.002,
+) -> ContactPoint:
     """The ``ContactPoint`` of the nonlinear slave of ``config`` (``AddOctArmSlave`` with its
     surface) at ``command`` (3N section coordinates): the slave settles at ``command`` for
     ``settle`` [s], then the command steps by ``delta`` [rad] along ``normal`` in the model's

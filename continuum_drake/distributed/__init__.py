@@ -1,8 +1,8 @@
-"""Teleoperation across a real network: the master and the slave as separate real-time programs
-over LCM (``pydrake.lcm.DrakeLcm``). ``protocol``: message layouts, authentication and checks;
-``systems``: the encoder, receiver, pacer and tick monitor; ``builders``: ``AddMasterLcmChannel`` and
-``AddSlaveLcmChannel``. The programs themselves are ``continuum-drake master`` and ``continuum-drake
-slave`` (see ``docs/distributed.md``)."""
+"""Teleoperation across a real network: the master and the slave as separate real-time programs over
+LCM (``pydrake.lcm.DrakeLcm``). ``protocol``: message layouts, authentication and checks;
+``systems``: the encoder, receiver, pacer and tick monitor; ``builders``: ``AddMasterLcmChannel``
+and ``AddSlaveLcmChannel``. The programs themselves are ``continuum-drake master`` and
+``continuum-drake slave`` (see ``docs/distributed.md``)."""
 
 from continuum_drake.distributed.builders import (
     DEFAULT_POLL_RATE,

@@ -74,12 +74,12 @@ def AddMasterLcmChannel(
     """Connect ``master`` (``AddHaptOctMaster``) to the network ``lcm`` (a ``DrakeLcm``): the
     master's command is published on TELEOP_COMMAND every ``config.master_to_slave.period``;
     TELEOP_FEEDBACK is received through the emulated ``config.slave_to_master`` link, its error
-    scaled to master cable lengths into the impedance display, whose forces the device shows
-    through a ``FeedbackWatchdog``: feedback older than ``feedback_timeout`` [s] (default
-    ``config.slave_to_master.watchdog_timeout(config.slave_controller.watchdog_margin)``) fades the forces to zero in ``fade_time`` [s], and fresh feedback
-    fades them back in as fast. With a real HaptOct (``hardware.HaptOctSerial``), whose
-    impedance runs on board, the watchdog fades the slave error sent to it instead. Returns
-    ``MasterLcmChannel``."""
+    scaled to master cable lengths into the impedance display, whose forces the device shows through
+    a ``FeedbackWatchdog``: feedback older than ``feedback_timeout`` [s] (default
+    ``config.slave_to_master.watchdog_timeout(config.slave_controller.watchdog_margin)``) fades the
+    forces to zero in ``fade_time`` [s], and fresh feedback fades them back in as fast. With a real
+    HaptOct (``hardware.HaptOctSerial``), whose impedance runs on board, the watchdog fades the
+    slave error sent to it instead. Returns ``MasterLcmChannel``."""
     sections = config.robot.sections()
     if feedback_timeout is None:
         feedback_timeout = config.slave_to_master.watchdog_timeout(

@@ -25,6 +25,7 @@ import hmac
 import math
 import os
 from dataclasses import dataclass, field
+from typing import Mapping, Optional, Union
 
 import numpy as np
 
@@ -75,12 +76,12 @@ class MessageSpec:
     """Per field, the largest magnitude a value may have (a message beyond it is rejected)."""
 
     @property
-    def size(self):
+    def size(self) -> int:
         """Bytes of an encoded message (the types have fixed-size arrays only)."""
         zeros = {name: np.zeros(size) for name, size in self.fields}
         return len(make_message(self, zeros, 0, 0, 0, 0.0, None).encode())
 
-    def values(self, message):
+    def values(self, message: Union[teleop_command_t, teleop_feedback_t]) -> dict[str, np.ndarray]:
         """{field: float array} of ``message``."""
         return {
             name: np.atleast_1d(np.asarray(getattr(message, name), dtype=float))
@@ -104,7 +105,10 @@ FEEDBACK = MessageSpec(
 direct channel), each entry within 1e6."""
 
 
-def load_key(key_file=None, environ=None):
+def load_key(
+    key_file: Optional[Union[str, os.PathLike]] = None,
+    environ: Optional[Mapping[str, str]] = None,
+) -> Optional[bytes]:
     """The shared key (bytes) from ``key_file`` (a path), else the file named by
     ``CONTINUUM_DRAKE_KEY_FILE``, else ``CONTINUUM_DRAKE_KEY``; None when none is set. Leading
     and trailing whitespace is stripped; a key shorter than 16 bytes raises ValueError naming
@@ -133,13 +137,23 @@ def _mac(key, message):
     return hmac.new(key, message.encode(), hashlib.sha256).digest()
 
 
-def sign(message, key):
+def sign(
+    message: Union[teleop_command_t, teleop_feedback_t], key: Optional[bytes]
+) -> Union[teleop_command_t, teleop_feedback_t]:
     """Set ``message.mac`` (zeros without a key); returns ``message``."""
     message.mac = bytes(MAC_SIZE) if key is None else _mac(key, message)
     return message
 
 
-def make_message(spec, values, session_id, sender_id, sequence, send_time, key):
+def make_message(
+    spec: MessageSpec,
+    values: Mapping[str, np.ndarray],
+    session_id: int,
+    sender_id: int,
+    sequence: int,
+    send_time: float,
+    key: Optional[bytes],
+) -> Union[teleop_command_t, teleop_feedback_t]:
     """A signed ``spec.lcm_type`` message carrying ``values`` ({field: array})."""
     message = spec.lcm_type()
     message.protocol_version = PROTOCOL_VERSION
@@ -174,15 +188,17 @@ class LinkCounts:
     senders: int = 0
 
     @property
-    def rejected_total(self):
+    def rejected_total(self) -> int:
+        """Messages rejected for any reason."""
         return sum(self.rejected.values())
 
 
-def check_key(key):
+def check_key(key: Optional[bytes]) -> Optional[bytes]:
     """``key`` itself if it is None or bytes of at least 16; else ValueError naming it."""
     if key is not None and (not isinstance(key, bytes) or len(key) < MIN_KEY_BYTES):
         raise ValueError(
-            f"key must be None or bytes of at least {MIN_KEY_BYTES} (load_key), got {type(key).__name__}"
+            f"key must be None or bytes of at least {MIN_KEY_BYTES} (load_key), got "
+            f"{type(key).__name__}"
         )
     return key
 
@@ -229,7 +245,7 @@ class MessageVerifier:
         self.counts.rejected[reason] += 1
         return None
 
-    def check(self, raw, now):
+    def check(self, raw: bytes, now: float) -> Optional[Union[teleop_command_t, teleop_feedback_t]]:
         """The decoded message if ``raw`` (bytes received at wall time ``now`` [s]) passes
         every check, else None (the reason counted)."""
         self.counts.received += 1

@@ -13,12 +13,14 @@ is discrete state in the Context. One such system serves one simulation at a tim
 import math
 import secrets
 import time
+from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from continuum_drake._scalar import all_finite
+from continuum_drake.distributed.lcmtypes import teleop_command_t, teleop_feedback_t
 from continuum_drake.distributed.protocol import (
     MessageSpec,
     MessageVerifier,
@@ -29,14 +31,14 @@ from continuum_drake.network import LinkParams, packet_fate
 from continuum_drake.validation import require_instance, require_int, require_positive
 
 
-def wall_clock():
+def wall_clock() -> float:
     """The clock of send times and delays: seconds since the Unix epoch (``time.time``). The
     two programs must share it: on one machine they do; across machines, synchronise the clocks
     (PTP or NTP) to well below the delays studied."""
     return time.time()
 
 
-def percentiles_ms(samples, *quantiles):
+def percentiles_ms(samples: Sequence[float], *quantiles: float) -> list[float]:
     """The ``quantiles`` (in [0, 100]) of ``samples`` [s] in ms (NaN for no samples)."""
     samples = np.asarray(samples, dtype=float)
     if samples.size == 0:
@@ -78,7 +80,7 @@ class MessageEncoder(LeafSystem):
             "message", lambda: AbstractValue.Make(spec.lcm_type()), self._calc
         )
 
-    def message(self, context):
+    def message(self, context: Context) -> Union[teleop_command_t, teleop_feedback_t]:
         """A new message from the inputs in ``context`` (this system's), with the next sequence
         number and the send time now (what ``message`` outputs; a program waiting for its peer
         publishes these itself)."""
@@ -121,7 +123,8 @@ class MessageReceiver(LeafSystem):
     wall clock; the newest due message is held (an older one arriving later is dropped). Outputs
     (held between updates): each field of the held message (``initial`` before the first), and
     ``age`` [s], wall-clock now minus the held message's send time (time since the receiver's
-    first update before the first message). ``link.outages`` are not emulated here (stop a program instead).
+    first update before the first message). ``link.outages`` are not emulated here (stop a
+    program instead).
     """
 
     def __init__(self, spec, lcm, session_id, key=None, link=None, poll_rate=1000.0, initial=None):
@@ -202,7 +205,7 @@ class MessageReceiver(LeafSystem):
             return
         self._inbox.append((wall_clock(), raw))
 
-    def accept_pending(self):
+    def accept_pending(self) -> int:
         """Handle the LCM subscriptions, check the messages received so far and pass the
         accepted ones to the emulated link; returns how many were accepted. (The update does
         this; a program waiting for its peer calls it directly.)"""
@@ -250,10 +253,10 @@ class MessageReceiver(LeafSystem):
             np.concatenate([held, [sent, age]])
         )
 
-    def statistics(self):
+    def statistics(self) -> dict[str, Any]:
         """{messages_received, messages_accepted, messages_rejected, rejected_by_reason,
-        messages_lost, messages_flooded, messages_dropped_by_emulation, peer_starts, transport_latency_p50_ms,
-        transport_latency_p99_ms, transport_latency_max_ms} so far."""
+        messages_lost, messages_flooded, messages_dropped_by_emulation, peer_starts,
+        transport_latency_p50_ms, transport_latency_p99_ms, transport_latency_max_ms} so far."""
         c = self.counts
         p50, p99, top = percentiles_ms(self.latencies, 50, 99, 100)
         return {
@@ -303,7 +306,8 @@ class FeedbackWatchdog(LeafSystem):
         self._forces = self.DeclareVectorInputPort("cable_forces", size)
         self._age = self.DeclareVectorInputPort("feedback_age", 1)
         self.watchdog_state = self.DeclareDiscreteState(BasicVector([1.0, 0.0]))
-        """Discrete state: [gain, stale flag]; starts at full gain (the peer was found before the run)."""
+        """Discrete state: [gain, stale flag]; starts at full gain (the peer was found before the
+        run)."""
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
         self.DeclareVectorOutputPort("cable_forces", size, self._calc_forces)
         self.DeclareVectorOutputPort(
@@ -354,17 +358,17 @@ class SpinPacer(LeafSystem):
         self.DeclarePeriodicPublishEvent(1.0 / self.rate, 0.0, self._tick)
 
     @property
-    def origin(self):
+    def origin(self) -> Optional[float]:
         """The wall time w_0 (``time.perf_counter`` [s]) that t = 0 stands for; None before the
         first tick."""
         return self._origin
 
     @property
-    def pauses(self):
+    def pauses(self) -> np.ndarray:
         """(n, 2): the start (``time.perf_counter``) and length [s] of every pause so far."""
         return np.array(self._pauses, dtype=float).reshape(-1, 2)
 
-    def statistics(self):
+    def statistics(self) -> dict[str, float]:
         """{spin_pauses, spin_paused_ms (their total), spin_pause_max_ms}."""
         lengths = self.pauses[:, 1]
         return {
@@ -409,17 +413,17 @@ class TickMonitor(LeafSystem):
         self._count += 1
 
     @property
-    def offsets(self):
+    def offsets(self) -> np.ndarray:
         """w_k - t_k of every tick so far [s] (``time.perf_counter`` minus simulated time)."""
         return self._offsets[: self._count]
 
     @property
-    def lateness(self):
+    def lateness(self) -> np.ndarray:
         """Lateness of every tick so far [s]."""
         offsets = self.offsets
         return offsets - offsets.min() if offsets.size else offsets
 
-    def statistics(self):
+    def statistics(self) -> dict[str, float]:
         """{ticks, late_ticks, late_tick_fraction, tick_lateness_p50_ms, _p99_ms, _max_ms}."""
         lateness = self.lateness
         late = int((lateness > self.late_threshold).sum())

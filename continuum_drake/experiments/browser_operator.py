@@ -5,18 +5,19 @@ live (``browser.MeshcatTeleopView``), paced to the wall clock."""
 import sys
 import time
 from dataclasses import replace
+from typing import Any, Callable, Optional, TextIO
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from continuum_drake.browser import MeshcatTeleopView, SliderIntent
 from continuum_drake.experiments.teleoperation import experiment_config
 from continuum_drake.teleop import AddTeleoperation
 
 
-def start_meshcat(port=None):
+def start_meshcat(port: Optional[int] = None) -> Meshcat:
     """A Meshcat server on ``port`` (None: Drake's first free port from 7000)."""
     params = MeshcatParams()
     if port is not None:
@@ -25,8 +26,13 @@ def start_meshcat(port=None):
 
 
 def AddBrowserView(
-    builder, meshcat, master_configuration, slave_configuration, cable_forces, rate=15.0
-):
+    builder: DiagramBuilder,
+    meshcat: Meshcat,
+    master_configuration: OutputPort,
+    slave_configuration: OutputPort,
+    cable_forces: OutputPort,
+    rate: float = 15.0,
+) -> MeshcatTeleopView:
     """Add a ``MeshcatTeleopView`` named "browser_view" fed by the three output ports."""
     view = builder.AddNamedSystem("browser_view", MeshcatTeleopView(meshcat, rate=rate))
     builder.Connect(master_configuration, view.GetInputPort("master_configuration"))
@@ -40,14 +46,14 @@ def _value(port, root_context):
 
 
 def run_browser_teleoperation(
-    experiment="unknown_obstacle",
-    delay=0.1,
-    duration=60.0,
-    meshcat=None,
-    ready=None,
-    wait_timeout=300.0,
-    stream=None,
-):
+    experiment: str = "unknown_obstacle",
+    delay: float = 0.1,
+    duration: float = 60.0,
+    meshcat: Optional[Meshcat] = None,
+    ready: Optional[Callable[[str], Any]] = None,
+    wait_timeout: float = 300.0,
+    stream: Optional[TextIO] = None,
+) -> dict[str, Any]:
     """Run ``experiment`` for ``duration`` [s] of wall-clock time with the operator's hand on
     Meshcat sliders (``meshcat``: a ``pydrake.geometry.Meshcat``, default a new one), the
     in-process loop and the live view; ``ready(url)`` is called once the page can be opened,

@@ -10,7 +10,7 @@ before the slave gets there (``teleoperation.felt_force_lag``).
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import List
+from typing import Any, Callable, List, Optional
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from continuum_drake.experiments.teleoperation import (
 )
 from continuum_drake.params import HAPTOCT
 from continuum_drake.slave import SurfaceParams
-from continuum_drake.teleop import CHANNELS
+from continuum_drake.teleop import CHANNELS, TeleopConfig, TeleopRun
 from continuum_drake.validation import (
     require,
     require_fields,
@@ -60,13 +60,13 @@ CONTACT_FORCE = 0.1
 backbone grazes it at rest)."""
 
 
-def runs_of(mask):
+def runs_of(mask: np.ndarray) -> list[tuple[int, int]]:
     """(first, last) sample indices of every run of True in the boolean array ``mask``."""
     edges = np.diff(np.concatenate([[0], np.asarray(mask, dtype=int), [0]]))
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
 
 
-def contact_mask(result):
+def contact_mask(result: TeleopRun) -> np.ndarray:
     """Samples whose felt force answers a slave contact of more than ``CONTACT_FORCE`` (the
     contact shifted by ``felt_force_lag``)."""
     return (
@@ -75,7 +75,7 @@ def contact_mask(result):
     )
 
 
-def felt_contact_stiffness(result):
+def felt_contact_stiffness(result: TeleopRun) -> float:
     """Felt stiffness [N/m of master cable]: for each felt contact (a run of samples in which the
     summed felt force of the distal cables exceeds 10% of the run's largest, during which the
     slave touches, ``contact_mask``), the median over its unsaturated samples (below 90% of the
@@ -111,7 +111,7 @@ def felt_contact_stiffness(result):
     return float(np.median(stiffness)) if stiffness else math.nan
 
 
-def free_space_felt_inertia(result):
+def free_space_felt_inertia(result: TeleopRun) -> float:
     """Extra inertia felt about the distal bending axes in free space [kg m^2]: the least-squares
     coefficient of the master's bending accelerations in the hand's bending moments (with the
     rates and a constant beside them), minus the device's own bend inertia, over samples where
@@ -133,7 +133,7 @@ def free_space_felt_inertia(result):
     return float(coefficients[0] - result.config.device.bend_inertia)
 
 
-def position_drift(result):
+def position_drift(result: TeleopRun) -> float:
     """RMS over free-space samples of the distal (U, V) mismatch [rad] between the slave and the
     command it was sent (the master's, a one-way delay earlier)."""
     s = result.signals
@@ -149,7 +149,7 @@ def position_drift(result):
     return float(np.sqrt(np.mean(mismatch**2))) if mismatch.size else math.nan
 
 
-def channel_metrics(result):
+def channel_metrics(result: TeleopRun) -> dict[str, float | bool]:
     """``METRICS`` of one experiment-3 run."""
     summary = result.summary
     forces = felt_forces(result)
@@ -223,7 +223,7 @@ class ChannelStudy:
         )
 
     @classmethod
-    def quick_study(cls):
+    def quick_study(cls) -> "ChannelStudy":
         return cls(
             delays=[0.5],
             jitter=0.0,
@@ -236,13 +236,13 @@ class ChannelStudy:
             quick=True,
         )
 
-    def cases(self):
+    def cases(self) -> list[tuple[str, float, float]]:
         """(channel, delay, jitter) of every run, in order."""
         jitters = [0.0] + ([self.jitter] if self.jitter > 0 else [])
         return [(c, d, j) for d in self.delays for j in jitters for c in self.channels]
 
 
-def case_config(study, channel, delay, jitter):
+def case_config(study: ChannelStudy, channel: str, delay: float, jitter: float) -> TeleopConfig:
     """Experiment 3's ``TeleopConfig`` for one case of ``study``."""
     config = experiment_config(
         "unknown_obstacle",
@@ -261,14 +261,16 @@ def case_config(study, channel, delay, jitter):
     return config
 
 
-def run_channel_case(study, channel, delay, jitter):
+def run_channel_case(
+    study: ChannelStudy, channel: str, delay: float, jitter: float
+) -> tuple[dict[str, float | bool], TeleopRun]:
     """One case: (metrics, the run)."""
     result = run_config(case_config(study, channel, delay, jitter))
     return channel_metrics(result), result
 
 
-# ----------------------------------------------------------------------------- model-update stability
-def chatter(result):
+# --------------------------------------------------------------------------- model-update stability
+def chatter(result: TeleopRun) -> float:
     """RMS change of the largest felt cable force between logged samples while the slave
     touches [N]: a limit cycle of the model updates would show as a large value."""
     forces = felt_forces(result).max(axis=1)
@@ -277,7 +279,9 @@ def chatter(result):
     return float(np.sqrt(np.mean(steps**2))) if steps.size else 0.0
 
 
-def update_stability(study, progress=None):
+def update_stability(
+    study: ChannelStudy, progress: Optional[Callable[[int, int, dict[str, Any]], Any]] = None
+) -> list[dict[str, Any]]:
     """The nonlinear check of the model-update loop: experiment 3, model-mediated, for every
     delay of ``study.delays``, model-update gain (``update_gains``) and rate (``update_rates``).
     Returns rows of (delay [s], gain [rad/s], rate [Hz], stable, chatter [N], direction error
@@ -328,8 +332,11 @@ FAILURES = ("moving_obstacle", "second_obstacle")
 then."""
 
 
-def failure_config(study, failure, channel="model_mediated"):
-    """Experiment 3 with the obstacle moving away, or a second one appearing, at ``study.change_time``."""
+def failure_config(
+    study: ChannelStudy, failure: str, channel: str = "model_mediated"
+) -> TeleopConfig:
+    """Experiment 3 with the obstacle moving away, or a second one appearing, at
+    ``study.change_time``."""
     base = experiment_config(
         "unknown_obstacle", study.failure_delay, study.failure_duration, study.seed, channel=channel
     )
@@ -349,7 +356,9 @@ def failure_config(study, failure, channel="model_mediated"):
     return replace(base, surface=surfaces[0], extra_surfaces=surfaces[1:])
 
 
-def wrong_feel_runs(result, tolerance=0.5, min_run=0.25):
+def wrong_feel_runs(
+    result: TeleopRun, tolerance: float = 0.5, min_run: float = 0.25
+) -> list[tuple[float, float, float]]:
     """[(start, end, largest force error [N])]: the runs of at least ``min_run`` [s] in which
     the operator feels a wall the slave does not touch (a phantom: more than ``tolerance`` N on
     a cable without slave contact) or does not feel one it touches (the error then ``tolerance``
@@ -366,7 +375,9 @@ def wrong_feel_runs(result, tolerance=0.5, min_run=0.25):
     ]
 
 
-def felt_model_recovery(result, change_time, tolerance=0.5, min_run=0.25):
+def felt_model_recovery(
+    result: TeleopRun, change_time: float, tolerance: float = 0.5, min_run: float = 0.25
+) -> tuple[float, float]:
     """After ``change_time`` [s]: (seconds until the felt model is right again: the end of the last
     ``wrong_feel_runs`` run that starts within one sweep period (``SWEEP_PERIOD``: every
     direction visited once) after the change, 0 without one; the largest force error in those

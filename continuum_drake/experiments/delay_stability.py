@@ -5,7 +5,7 @@ computes every number of ``diagrams/delay_stability.py``'s results.json."""
 
 import time
 from dataclasses import dataclass, field, replace
-from typing import List
+from typing import TYPE_CHECKING, Any, Callable, List, Optional, Sequence, Union
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from continuum_drake.experiments.teleoperation import (
 from continuum_drake.haptoct import DeviceDynamics
 from continuum_drake.network import DEFAULT_LINK_RATE, LinkParams, WaveParams
 from continuum_drake.params import HAPTIC_RATE
+from continuum_drake.teleop import TeleopConfig
 from continuum_drake.validation import (
     require,
     require_fields,
@@ -38,6 +39,9 @@ from continuum_drake.validation import (
     require_nonnegative,
     require_positive,
 )
+
+if TYPE_CHECKING:
+    from continuum_drake.executors import DaskExecutor, InProcessExecutor, ProcessExecutor
 
 
 @dataclass
@@ -125,30 +129,36 @@ class DelayStabilityStudy:
         require("max_C_e", self.max_C_e, lambda x: x > self.min_C_e, f"> min_C_e ({self.min_C_e})")
 
     @classmethod
-    def quick_study(cls):
+    def quick_study(cls) -> "DelayStabilityStudy":
         """Coarse grids, no validation and wave runs."""
         return cls(grid_points=5, fine_points=25, validation=[], wave_cases=[], quick=True)
 
-    def delays(self):
+    def delays(self) -> np.ndarray:
         return np.linspace(0.0, self.max_delay, self.grid_points)
 
-    def gains(self, points=None):
+    def gains(self, points: Optional[int] = None) -> np.ndarray:
         return np.geomspace(
             self.min_C_e, self.max_C_e, self.grid_points if points is None else points
         )
 
-    def rates(self):
+    def rates(self) -> np.ndarray:
         return np.linspace(0.0, self.max_C_de, self.grid_points)
 
 
-def stability_map(rows, gains, config_for, progress=None, executor=None):
+def stability_map(
+    rows: Sequence[float],
+    gains: Sequence[float],
+    config_for: Callable[[float, float], TeleopConfig],
+    progress: Optional[Callable[[int, int], Any]] = None,
+    executor: Optional[Union["InProcessExecutor", "ProcessExecutor", "DaskExecutor"]] = None,
+) -> np.ndarray:
     """rho (len(rows), len(gains)) of ``config_for(row, gain)``, the points run on
     ``executor`` (``continuum_drake.executors``; default in-process), ``progress(done, total)``
     as points finish."""
     return delay_stability_map(config_for, rows, gains, executor=executor, progress=progress)[0]
 
 
-def passive_wall_stiffness():
+def passive_wall_stiffness() -> dict[str, float]:
     """Largest passive wall stiffness per cable [N/m] rendered at the haptic rate and over the
     link (Colgate and Schenkel: passive iff b > K T / 2 + B, so K_max = 2 (b - B) / T, B = 0;
     b the device's axial damping shared by a section's 3 cables)."""
@@ -159,7 +169,7 @@ def passive_wall_stiffness():
     }
 
 
-def max_length_forces(C_e, delay=0.1):
+def max_length_forces(C_e: float, delay: float = 0.1) -> dict[str, dict[str, Any]]:
     """Experiment 1 (2.2.9.1) with the slave in the loop at gain C_e and the given one-way delay:
     the distal cables' force at the end [N], with the 13 cm virtual limit (as run in 2.2.9.1)
     and without it (the slave-error force C_e e alone)."""
@@ -179,7 +189,9 @@ def max_length_forces(C_e, delay=0.1):
     return out
 
 
-def autodiff_check(delay=0.1, C_e=467.0, ticks=960):
+def autodiff_check(
+    delay: float = 0.1, C_e: float = 467.0, ticks: int = 960
+) -> tuple[dict[str, Any], np.ndarray]:
     """The assembled linear model against the AutoDiffXd Jacobian of the whole diagram over
     ``ticks`` haptic periods. Returns (numbers, grid): grid[r][c] the relative mismatch of
     state block ``SHARED_BLOCKS[r]`` after the ticks with respect to ``SEEDED_BLOCKS[c]``."""
@@ -206,7 +218,9 @@ def autodiff_check(delay=0.1, C_e=467.0, ticks=960):
     )
 
 
-def validation_checks(points, progress=None):
+def validation_checks(
+    points: Sequence[ValidationPoint], progress: Optional[Callable[[int, int], Any]] = None
+) -> tuple[list[dict[str, Any]], list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
     """``validate_point`` at each ``ValidationPoint``. Returns (checks, traces): the numbers, and
     per point (times, nonlinear deviation, linear deviation) for plotting."""
     checks, traces = [], []
@@ -236,7 +250,9 @@ def validation_checks(points, progress=None):
     return checks, traces
 
 
-def wave_channel_cases(cases, progress=None):
+def wave_channel_cases(
+    cases: Sequence[WaveCase], progress: Optional[Callable[[int, int], Any]] = None
+) -> tuple[list[dict[str, Any]], list[tuple[np.ndarray, np.ndarray]]]:
     """Experiment 3 over the wave channel per ``WaveCase``: stability, observed energy and the
     costs (felt mass b T, felt stiffness b / T, position drift). Returns (numbers, traces):
     traces per case (times [s], observed energy [J])."""
@@ -286,7 +302,11 @@ def wave_channel_cases(cases, progress=None):
     return numbers, traces
 
 
-def run_study(study, progress=None, executor=None):
+def run_study(
+    study: DelayStabilityStudy,
+    progress: Optional[Callable[[str, int, int], Any]] = None,
+    executor: Optional[Union["InProcessExecutor", "ProcessExecutor", "DaskExecutor"]] = None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """Every number of the study, its stability maps on ``executor`` (default in-process).
     ``progress(stage, done, total)``. Returns (results, plots): results is JSON-able; plots holds
     the arrays and traces the figures need."""

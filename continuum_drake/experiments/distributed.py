@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, replace
-from typing import Optional
+from typing import Any, Callable, Optional, TextIO
 
 import numpy as np
 from pydrake.lcm import DrakeLcm
@@ -31,6 +31,7 @@ from continuum_drake.distributed import (
     DEFAULT_LCM_URL,
     AddMasterLcmChannel,
     AddSlaveLcmChannel,
+    MessageReceiver,
     SpinPacer,
     TickMonitor,
 )
@@ -43,6 +44,7 @@ from continuum_drake.teleop import (
     CHANNEL_CONFIGS,
     AddHaptOctMaster,
     AddOctArmSlave,
+    TeleopConfig,
     TeleopRun,
     channel_config,
     rest_command,
@@ -164,7 +166,8 @@ class DistributedConfig:
         require_str("haptoct", self.haptoct)
         if self.haptoct and self.operator == "browser":
             raise ValueError(
-                "operator must be 'scripted' with a real HaptOct (haptoct set): the person holds the device"
+                "operator must be 'scripted' with a real HaptOct (haptoct set): "
+                "the person holds the device"
             )
         if self.delay + self.jitter >= 4.0:
             raise ValueError(
@@ -172,7 +175,7 @@ class DistributedConfig:
                 f"got {self.delay + self.jitter}"
             )
 
-    def teleop_config(self):
+    def teleop_config(self) -> TeleopConfig:
         """The in-process experiment's ``TeleopConfig`` with this session's link and watchdogs."""
         config = experiment_config(self.experiment, self.delay, self.duration, self.seed)
         return replace(
@@ -189,7 +192,15 @@ def _say(stream, text):
     print(text, file=stream, flush=True)
 
 
-def wait_for_peer(side, lcm, receiver, hello, period, config, stream):
+def wait_for_peer(
+    side: str,
+    lcm: DrakeLcm,
+    receiver: MessageReceiver,
+    hello: Callable[[], Any],
+    period: float,
+    config: DistributedConfig,
+    stream: TextIO,
+) -> float:
     """Publish ``hello()`` (raw bytes) on ``lcm`` every ``period`` s until ``receiver`` has
     accepted a message of the peer; returns the wait [s]. Raises ``PeerTimeout`` after
     ``config.wait_timeout``."""
@@ -302,7 +313,12 @@ def _round(summary):
     }
 
 
-def run_master(config=None, key=None, stream=None, pinning=None):
+def run_master(
+    config: Optional[DistributedConfig] = None,
+    key: Optional[bytes] = None,
+    stream: Optional[TextIO] = None,
+    pinning: Optional["CpuPinning"] = None,
+) -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray]:
     """Run the master program of ``config`` (``DistributedConfig``) with the shared ``key``
     (bytes or None), inside ``pinning`` (the ``CpuPinning`` it runs in, or None); returns
     (summary dict, {signal: (T, n) array}, times [s])."""
@@ -403,7 +419,12 @@ def run_master(config=None, key=None, stream=None, pinning=None):
     return _round(summary), signals, times
 
 
-def run_slave(config=None, key=None, stream=None, pinning=None):
+def run_slave(
+    config: Optional[DistributedConfig] = None,
+    key: Optional[bytes] = None,
+    stream: Optional[TextIO] = None,
+    pinning: Optional["CpuPinning"] = None,
+) -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray]:
     """Run the slave program of ``config`` (``DistributedConfig``) with the shared ``key``,
     inside ``pinning`` (or None); returns (summary dict, {signal: (T, n) array}, times [s])."""
     config = DistributedConfig() if config is None else config
@@ -474,7 +495,7 @@ class CpuPinning:
     receive thread) to the process's other CPUs, so that none waits for a loop spinning on
     ``cpu``. Linux only (``os.sched_setaffinity``)."""
 
-    def __init__(self, cpu):
+    def __init__(self, cpu: int):
         require_int("cpu", cpu, -1)
         self.cpu, self.allowed = cpu, None
 
@@ -486,13 +507,14 @@ class CpuPinning:
         allowed = os.sched_getaffinity(0)
         if self.cpu not in allowed:
             raise ValueError(
-                f"cpu must be one of the CPUs this process may use {sorted(allowed)}, got {self.cpu}"
+                f"cpu must be one of the CPUs this process may use {sorted(allowed)}, "
+                f"got {self.cpu}"
             )
         self.allowed = allowed
         self._place({self.cpu}, {self.cpu})
         return self
 
-    def keep_cpu_to_caller(self):
+    def keep_cpu_to_caller(self) -> None:
         """Moves the process's other threads off ``cpu`` (where it has other CPUs)."""
         if self.allowed is not None:
             self._place({self.cpu}, (self.allowed - {self.cpu}) or {self.cpu})
@@ -512,7 +534,12 @@ class CpuPinning:
         return False
 
 
-def run_side(side, config=None, key=None, stream=None):
+def run_side(
+    side: str,
+    config: Optional[DistributedConfig] = None,
+    key: Optional[bytes] = None,
+    stream: Optional[TextIO] = None,
+) -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray]:
     """``run_master`` or ``run_slave`` by name (one of ``SIDES``), all of it on ``config.cpu``."""
     require_choice("side", side, SIDES)
     config = DistributedConfig() if config is None else config

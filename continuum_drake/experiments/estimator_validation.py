@@ -11,9 +11,10 @@ settings, ``run_estimator_validation`` runs them.
 import math
 import time
 from dataclasses import dataclass, field
-from typing import List
+from typing import Any, Callable, List, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from continuum_drake.estimator import METHODS, CurvatureEstimator, orientation_errors
 from continuum_drake.experiments.pcc_steps import (
@@ -25,6 +26,7 @@ from continuum_drake.experiments.pcc_steps import (
     run_experiment,
     simulate,
 )
+from continuum_drake.pcc import PccModel
 from continuum_drake.validation import (
     require,
     require_fields,
@@ -63,8 +65,9 @@ def _cases(*rows):
     return [StaticCase(category, name, [float(t) for t in tau]) for category, name, tau in rows]
 
 
-def default_cases():
-    """Equal torques (planar: the estimator's assumption), under-actuated S shapes, spatial bends."""
+def default_cases() -> list[StaticCase]:
+    """Equal torques (planar: the estimator's assumption), under-actuated S shapes, spatial
+    bends."""
     return _cases(
         ("equal torque (planar)", "proximal v 1", [0, 1, 0, 1, 0, 0, 0, 0]),
         ("equal torque (planar)", "distal u 1", [0, 0, 0, 0, 1, 0, 1, 0]),
@@ -81,7 +84,7 @@ def default_cases():
     )
 
 
-def quick_cases():
+def quick_cases() -> list[StaticCase]:
     """One case of each category."""
     cases = default_cases()
     return [cases[2], cases[5], cases[9]]
@@ -123,13 +126,19 @@ class EstimatorValidation:
         require_int("timing_repeats", self.timing_repeats, 1)
 
     @classmethod
-    def quick_study(cls):
+    def quick_study(cls) -> "EstimatorValidation":
         """Three static cases (one per category) and a 9 s experiment 7."""
         return cls(cases=quick_cases(), dynamic_duration=9.0, quick=True)
 
 
-def equilibrium(model, tau, settle=15.0, progress=None):
-    """Static equilibrium of the plant under tau [N m], stepped on at STEP_TIME and held for settle [s]."""
+def equilibrium(
+    model: PccModel,
+    tau: ArrayLike,
+    settle: float = 15.0,
+    progress: Optional[Callable[[float, float], Any]] = None,
+) -> np.ndarray:
+    """Static equilibrium of the plant under tau [N m], stepped on at STEP_TIME and held for
+    settle [s]."""
     diagram, logger = build_experiment_diagram(model, StepTorques(np.asarray(tau, dtype=float)))
     _, x, _ = simulate(diagram, logger, STEP_TIME + settle, progress=progress)
     q = x[-1, : model.nq]
@@ -141,7 +150,9 @@ def equilibrium(model, tau, settle=15.0, progress=None):
     return q
 
 
-def time_estimate(estimator, bends, repeats=20):
+def time_estimate(
+    estimator: CurvatureEstimator, bends: np.ndarray, repeats: int = 20
+) -> tuple[np.ndarray, dict[str, Any], float]:
     """(q, info, mean seconds per estimate) over ``repeats`` estimates (after one warm-up)."""
     estimator.estimate(bends)
     start = time.perf_counter()
@@ -162,10 +173,10 @@ class EstimatorValidationRun:
     dynamic: dict
 
     @property
-    def static_case_names(self):
+    def static_case_names(self) -> list[str]:
         return [case.name for case in self.settings.cases]
 
-    def worst_error(self, case, method):
+    def worst_error(self, case: str, method: str) -> float:
         """The worst mid/tip orientation error [rad] of a case (or ``DYNAMIC_CASE``) and method."""
         return max(
             max(r["mid_error_rad"], r["tip_error_rad"])
@@ -173,8 +184,9 @@ class EstimatorValidationRun:
             if r["case"] == case and r["method"] == method
         )
 
-    def summary(self):
-        """[(category, case, method, worst error [rad], mean estimate time [us])] for every row group."""
+    def summary(self) -> list[tuple[str, str, str, float, float]]:
+        """[(category, case, method, worst error [rad], mean estimate time [us])] for every row
+        group."""
         out = []
         for name in self.static_case_names + [DYNAMIC_CASE]:
             for method in METHODS:
@@ -191,7 +203,11 @@ class EstimatorValidationRun:
         return out
 
 
-def run_estimator_validation(settings=None, progress=None, simulation_progress=None):
+def run_estimator_validation(
+    settings: Optional[EstimatorValidation] = None,
+    progress: Optional[Callable[[str], Any]] = None,
+    simulation_progress: Optional[Callable[[str], Optional[Callable[[float, float], Any]]]] = None,
+) -> EstimatorValidationRun:
     """Run ``settings`` (an ``EstimatorValidation``, default the full run). ``progress(message)`` is
     told each case ("[k/n] category: name ..."); ``simulation_progress(label)`` (e.g.
     ``simulation.ProgressPrinter``) gives each simulation's ``progress(t, duration)`` callback.

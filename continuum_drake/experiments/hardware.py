@@ -9,7 +9,7 @@ import signal
 import sys
 import time
 from dataclasses import dataclass, fields, replace
-from typing import Optional
+from typing import Any, Optional, Sequence, TextIO
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -91,7 +91,11 @@ class _Stop:
             signal.signal(sig, handler)
 
 
-def run_emulator(config=None, out=None, stream=None):
+def run_emulator(
+    config: Optional[EmulatorConfig] = None,
+    out: Optional[TextIO] = None,
+    stream: Optional[TextIO] = None,
+) -> dict[str, Any]:
     """Serve the emulated device of ``config`` (``EmulatorConfig``): print the device path on
     the first line of ``out`` (stdout), wait for a PC to enable it, then run paced to the wall
     clock until ``duration`` or a signal; returns a summary dict (progress on ``stream``)."""
@@ -217,7 +221,12 @@ class HardwareTeleopConfig:
         require_int("watchdog_ms", self.watchdog_ms, 10, 1000)
 
 
-def wait_for_devices(drivers, timeout, stream, period=0.002):
+def wait_for_devices(
+    drivers: Sequence[HaptOctSerial | OctArmValves],
+    timeout: float,
+    stream: TextIO,
+    period: float = 0.002,
+) -> float:
     """Poll every driver's client until all are ready; returns the wait [s]. Raises TimeoutError
     naming the devices that did not answer."""
     start = time.monotonic()
@@ -260,7 +269,9 @@ def _link_summary(prefix, status_log, client):
     return summary
 
 
-def run_hardware_teleoperation(config, stream=None):
+def run_hardware_teleoperation(
+    config: HardwareTeleopConfig, stream: Optional[TextIO] = None
+) -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray]:
     """The direct teleoperation loop of ``config`` (``HardwareTeleopConfig``) with a
     ``HaptOctSerial`` master and an ``OctArmValves`` slave, paced to the wall clock; returns
     (summary dict, {signal: (T, n)}, times)."""
@@ -295,7 +306,8 @@ def run_hardware_teleoperation(config, stream=None):
         context = simulator.get_mutable_context()
         waited = wait_for_devices([master, valves], config.wait_timeout, stream)
         with one_blas_thread():
-            simulator.Initialize()  # the wall-clock pacing starts here, right after the devices answered
+            # The wall-clock pacing starts here, right after the devices answered.
+            simulator.Initialize()
             start = time.monotonic()
             t = 0.0
             while t < config.duration - 1e-9:
@@ -305,7 +317,8 @@ def run_hardware_teleoperation(config, stream=None):
                 _say(
                     stream,
                     f"  hardware: {t:5.1f} / {config.duration:g} s  haptoct {m.state} "
-                    f"(rt {1e3 * m.round_trip:.1f} ms)  octarm {s.state} (rt {1e3 * s.round_trip:.1f} ms)",
+                    f"(rt {1e3 * m.round_trip:.1f} ms)  octarm {s.state} "
+                    f"(rt {1e3 * s.round_trip:.1f} ms)",
                 )
         wall = time.monotonic() - start
         signals, times = {}, None

@@ -4,20 +4,20 @@ and extension (``KinematicsShapes``, ``allen_configurations``)."""
 
 import math
 from dataclasses import dataclass, field
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 
 from continuum_drake.kinematics import jones_to_allen
-from continuum_drake.params import OCTARM
+from continuum_drake.params import OCTARM, SectionParams
 from continuum_drake.validation import require, require_fields, require_instance
 
 
 @dataclass
 class SectionShape:
-    """One section: total bend angle theta = s kappa ``bend_deg`` [deg] in the plane at ``plane_deg``
-    [deg] (phi of Table 2.1), and ``extension`` in [-1, 1]: -1 shortest (s_min), 0 rest length,
-    1 longest (s_max)."""
+    """One section: total bend angle theta = s kappa ``bend_deg`` [deg] in the plane at
+    ``plane_deg`` [deg] (phi of Table 2.1), and ``extension`` in [-1, 1]: -1 shortest (s_min),
+    0 rest length, 1 longest (s_max)."""
 
     bend_deg: float = 0.0
     plane_deg: float = 0.0
@@ -29,7 +29,7 @@ class SectionShape:
         require("plane_deg", self.plane_deg)
         require("extension", self.extension, lambda x: -1.0 <= x <= 1.0, "in [-1, 1]")
 
-    def allen(self, section):
+    def allen(self, section: SectionParams) -> tuple[float, float, float]:
         """(u, v, s) of this shape on ``section`` (a ``params.SectionParams``)."""
         s = section.length
         if self.extension and section.s_max is None:
@@ -63,7 +63,7 @@ class NamedShape:
             require_instance(f"shape {self.name!r} sections[...]", section, SectionShape)
 
 
-def default_shapes():
+def default_shapes() -> list[NamedShape]:
     """Straight, a C bend (60 deg per section), an S bend and a spatial twist at full extension."""
     return [
         NamedShape("straight"),
@@ -94,11 +94,11 @@ class KinematicsShapes:
             raise ValueError(f"shape names must be unique, got {names}")
 
     @classmethod
-    def quick_study(cls):
+    def quick_study(cls) -> "KinematicsShapes":
         return cls(quick=True)
 
 
-def allen_configurations(settings=None):
+def allen_configurations(settings: Optional[KinematicsShapes] = None) -> dict[str, np.ndarray]:
     """{name: (N, 3) Allen configurations (u, v, s) of the OctArm's sections} of ``settings``
     (a ``KinematicsShapes``, default the four demo shapes)."""
     settings = KinematicsShapes() if settings is None else settings

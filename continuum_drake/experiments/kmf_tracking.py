@@ -3,9 +3,10 @@ paths x seeds (and the leak fault of 4.3.1), and their metrics. The loop is
 ``continuum_drake.kmf.loop.MakeKmfDiagram``."""
 
 from dataclasses import dataclass, field
-from typing import List
+from typing import TYPE_CHECKING, Any, Callable, Iterator, List, Optional, Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -29,6 +30,14 @@ from continuum_drake.validation import (
     require_positive,
 )
 
+if TYPE_CHECKING:
+    from continuum_drake.executors import (
+        CaseFailure,
+        DaskExecutor,
+        InProcessExecutor,
+        ProcessExecutor,
+    )
+
 PATHS = ("line", "lemniscate")
 
 LEAK = 1.0e5
@@ -38,14 +47,16 @@ LOG_PERIOD = 0.1
 """Sampling period of the logged tip and goal index [s]."""
 
 
-def line_path():
+def line_path() -> np.ndarray:
     """The 4.2.5 line: 9 points from x = 0.2 to -0.2 m and back (17 goals), camera frame [m]."""
     xs = np.linspace(0.2, -0.2, 9)
     xs = np.concatenate([xs, xs[-2::-1]])
     return np.column_stack([xs, np.full(xs.size, 0.95), np.full(xs.size, -0.85)])
 
 
-def lemniscate_path(a=0.12, centre_height=0.92, offset=0.03, points=19):
+def lemniscate_path(
+    a: float = 0.12, centre_height: float = 0.92, offset: float = 0.03, points: int = 19
+) -> np.ndarray:
     """A lemniscate of Bernoulli (half-width a [m]) of ``points`` goals (start = end), centred
     at camera height ``centre_height`` [m], in a plane parallel to the arm's local XZ plane and
     ``offset`` [m] from it (camera frame). The dissertation gives neither its size nor its place;
@@ -57,13 +68,15 @@ def lemniscate_path(a=0.12, centre_height=0.92, offset=0.03, points=19):
     return np.column_stack([x, centre_height + y, np.full(points, -0.85 + offset)])
 
 
-def path(name):
+def path(name: str) -> np.ndarray:
     """The goals (G x 3) of one of ``PATHS``."""
     require_choice("path", name, PATHS)
     return line_path() if name == "line" else lemniscate_path()
 
 
-def static_reach_errors(mapping, goals, restarts=3, seed=0):
+def static_reach_errors(
+    mapping: str, goals: ArrayLike, restarts: int = 3, seed: int = 0
+) -> np.ndarray:
     """Distance [m] from each goal of a path (camera frame) to the nearest static tip position
     the mapping can hold: least squares over the mapping's pressure directions (about the rest
     pressure, saturated and pair-limited like ``PrimitiveIntegrator``), each candidate solved
@@ -117,8 +130,11 @@ class KmfRun:
     summary: dict = field(default_factory=dict)
 
 
-def run_config(config, progress=None):
-    """Run a ``KmfConfig`` until every goal is reached or ``config.duration`` [s]; returns ``KmfRun``."""
+def run_config(
+    config: KmfConfig, progress: Optional[Callable[[float, float], Any]] = None
+) -> KmfRun:
+    """Run a ``KmfConfig`` until every goal is reached or ``config.duration`` [s]; returns
+    ``KmfRun``."""
     builder = DiagramBuilder()
     loop = builder.AddNamedSystem("kmf_loop", MakeKmfDiagram(config))
     tip_log = LogVectorOutput(loop.GetOutputPort("tip_position"), builder, LOG_PERIOD)
@@ -157,14 +173,14 @@ def run_config(config, progress=None):
 
 
 def run_kmf(
-    mapping="3dof",
-    goals=None,
-    duration=300.0,
-    params=None,
-    leak=0.0,
-    camera="rendered",
-    progress=None,
-):
+    mapping: str = "3dof",
+    goals: Optional[ArrayLike] = None,
+    duration: float = 300.0,
+    params: Optional[KmfParams] = None,
+    leak: float = 0.0,
+    camera: str = "rendered",
+    progress: Optional[Callable[[float, float], Any]] = None,
+) -> KmfRun:
     """Run KMF on ``goals`` (default ``line_path()``) until every goal is reached or ``duration``
     [s]; returns a ``KmfRun``."""
     goals = line_path() if goals is None else np.asarray(goals, dtype=float)
@@ -179,7 +195,7 @@ def run_kmf(
     return run_config(config, progress)
 
 
-def summarize_kmf(run, simulated, wall):
+def summarize_kmf(run: KmfRun, simulated: float, wall: float) -> dict[str, Any]:
     """Goals reached, time after the first goal, explorations, error at each goal."""
     reached = int(run.goal_index.max()) if len(run.goal_index) else 0
     first = run.times[np.argmax(run.goal_index >= 1)] if np.any(run.goal_index >= 1) else None
@@ -219,7 +235,7 @@ class KmfCase:
         require_nonnegative("leak", self.leak)
 
     @property
-    def label(self):
+    def label(self) -> str:
         return f"{self.mapping} {self.path}" + (
             f" leak {self.leak / 1e6:g} MPa" if self.leak else ""
         )
@@ -258,11 +274,11 @@ class KmfStudy:
         require_choice("camera", self.camera, ("rendered", "ideal"))
 
     @classmethod
-    def quick_study(cls):
+    def quick_study(cls) -> "KmfStudy":
         """One seed of the 3 DoF line's first 5 goals."""
         return cls(cases=[KmfCase()], seeds=1, goals_per_path=5, quick=True)
 
-    def configs(self):
+    def configs(self) -> Iterator[tuple[KmfCase, int, KmfConfig]]:
         """(case, seed, KmfConfig) for every run, in order."""
         for case in self.cases:
             goals = path(case.path)
@@ -284,11 +300,12 @@ class KmfStudy:
                 )
 
 
-def summary_table(rows):
+def summary_table(rows: Sequence[dict[str, Any]]) -> str:
     """Markdown table over seeds per case: goals reached, time after the first goal, explorations,
     mean error at the goals (mean +- standard deviation over the seeds; times of completed runs)."""
     lines = [
-        "| case | seeds | goals reached | time after 1st goal [s] | explorations | error at goals [cm] |",
+        "| case | seeds | goals reached | time after 1st goal [s] | explorations "
+        "| error at goals [cm] |",
         "|---|---|---|---|---|---|",
     ]
     cases = list(dict.fromkeys((r["mapping"], r["path"], float(r["leak_Pa"])) for r in rows))
@@ -316,7 +333,8 @@ def summary_table(rows):
         error_text = f"{np.mean(errors):.2f} +- {np.std(errors):.2f}" if errors else "-"
         explorations = [float(r["explorations"]) for r in sel]
         lines.append(
-            f"| {name} | {len(sel)} | {min(reached)}-{max(reached)} of {sel[0]['goals']} | {time_text} | "
+            f"| {name} | {len(sel)} | {min(reached)}-{max(reached)} of {sel[0]['goals']} "
+            f"| {time_text} | "
             f"{np.mean(explorations):.0f} +- {np.std(explorations):.0f} | {error_text} |"
         )
     return "\n".join(lines) + "\n"
@@ -339,7 +357,7 @@ __all__ = [
 ]
 
 
-def run_study_case(item):
+def run_study_case(item: tuple[KmfCase, int, KmfConfig]) -> tuple[dict[str, Any], KmfRun]:
     """One (case, seed, KmfConfig) of ``KmfStudy.configs()``: (row of the results table, the
     ``KmfRun``), its progress on the running process's stderr. Module level, so that worker
     processes can run it."""
@@ -356,7 +374,11 @@ def run_study_case(item):
     }, run
 
 
-def run_kmf_study(study, executor=None, progress=None):
+def run_kmf_study(
+    study: KmfStudy,
+    executor: Optional[Union["InProcessExecutor", "ProcessExecutor", "DaskExecutor"]] = None,
+    progress: Optional[Callable[[int, int], Any]] = None,
+) -> tuple[list[dict[str, Any]], list[KmfRun], list["CaseFailure"]]:
     """Every run of ``study`` on ``executor`` (``continuum_drake.executors``; default
     in-process), ``progress(done, total)`` as runs finish. Returns (rows, runs, failures): the
     table rows and ``KmfRun`` of the runs that finished, in the study's order, and the

@@ -21,8 +21,10 @@ the encoder is not quantized, the offset moves at up to 100 rad/s, and the force
 """
 
 from dataclasses import dataclass, replace
+from typing import Any, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -58,7 +60,13 @@ ENGAGED_MARGIN = 0.03
 """Phase 2's tolerance lies this far [rad] below the slave's settled shortfall."""
 
 
-def press_config(delay, drift_gain=None, duration=16.0, rate=HAPTIC_RATE / LINK_TICKS, lifted=True):
+def press_config(
+    delay: float,
+    drift_gain: Optional[float] = None,
+    duration: float = 16.0,
+    rate: float = HAPTIC_RATE / LINK_TICKS,
+    lifted: bool = True,
+) -> TeleopConfig:
     """Experiment 3 over the model-mediated channel, the operator pressing the distal section
     ``PRESS_BEND`` towards the obstacle from 0.5 s; links at ``rate`` with ``delay`` rounded to
     whole haptic periods; with ``lifted`` the limits the linear model lacks are lifted."""
@@ -82,7 +90,7 @@ def press_config(delay, drift_gain=None, duration=16.0, rate=HAPTIC_RATE / LINK_
     )
 
 
-def with_renderer(config, **changes):
+def with_renderer(config: TeleopConfig, **changes: Any) -> TeleopConfig:
     """``config`` (model-mediated) with ``changes`` to its channel's ``model_renderer``."""
     channel = config.channel
     return replace(
@@ -103,8 +111,9 @@ class LoopRun:
     cable_forces: np.ndarray
     simulator: object
 
-    def evaluate(self, system_name, port_name):
-        """The value of input or output port ``port_name`` of subsystem ``system_name`` at the end."""
+    def evaluate(self, system_name: str, port_name: str) -> np.ndarray:
+        """The value of input or output port ``port_name`` of subsystem ``system_name`` at the
+        end."""
         system = self.loop.GetSubsystemByName(system_name)
         context = self.loop.GetSubsystemContext(system, self.context)
         port = (
@@ -115,7 +124,13 @@ class LoopRun:
         return np.array(port.Eval(context))
 
 
-def run_loop(config, duration, start=None, perturbation=None, log_period=0.01):
+def run_loop(
+    config: TeleopConfig,
+    duration: float,
+    start: Optional[LoopRun] = None,
+    perturbation: Optional[ArrayLike] = None,
+    log_period: float = 0.01,
+) -> LoopRun:
     """Run ``MakeTeleoperation(config)`` with ``config.simulator_config`` for ``duration`` [s],
     from t = 0 or from the end of the ``LoopRun`` ``start`` (same loop structure), with the
     master's configuration offset by ``perturbation`` (3N) at the start. Returns a ``LoopRun``."""
@@ -180,7 +195,7 @@ def _shortfall(run):
     return float(run.evaluate("model_renderer", "slave_error")[1])
 
 
-def settle_press(delay, settle=None):
+def settle_press(delay: float, settle: Optional[float] = None) -> SettledPress:
     """Phases 1 and 2 of the check at ``delay`` [s], ``settle`` [s] each (default: 8 s or four
     round trips); returns ``SettledPress``."""
     settle = max(8.0, 8.0 * delay) if settle is None else settle
@@ -196,13 +211,18 @@ def settle_press(delay, settle=None):
     return SettledPress(settled, config, point, critical, gain, tolerance, _shortfall(settled))
 
 
-def perturbation_check(press, factor, duration=None, perturbation=PERTURBATION):
+def perturbation_check(
+    press: SettledPress,
+    factor: float,
+    duration: Optional[float] = None,
+    perturbation: float = PERTURBATION,
+) -> dict[str, Any]:
     """Phase 3: from ``press`` (``SettledPress``), the drift gain ``factor`` times the critical
     one, the master perturbed; the envelope (windows of one round trip, at least 0.25 s) growth
     rates of the linear model and of the nonlinear loop over ``duration`` [s] (default: 16 s or
-    six round trips), each fitted up to the first window outside ``LINEAR_RANGE`` or ``NOISE_FLOOR``.
-    Returns a dict (the keys of ``analysis.validate_point``, plus factor, drift_gain, window_s,
-    fit_stop_s and max_cable_force_N, the largest displayed force)."""
+    six round trips), each fitted up to the first window outside ``LINEAR_RANGE`` or
+    ``NOISE_FLOOR``. Returns a dict (the keys of ``analysis.validate_point``, plus factor,
+    drift_gain, window_s, fit_stop_s and max_cable_force_N, the largest displayed force)."""
     require_instance("press", press, SettledPress)
     require_positive("factor", factor)
     require_positive("perturbation", perturbation)
@@ -220,7 +240,8 @@ def perturbation_check(press, factor, duration=None, perturbation=PERTURBATION):
     if tolerance < 0:
         raise ValueError(
             f"factor {factor} is too small: no tolerance keeps the settled correction "
-            f"(it needs a drift gain of at least {press.gain * (press.lag - press.tolerance) / press.lag:.3g})"
+            f"(it needs a drift gain of at least "
+            f"{press.gain * (press.lag - press.tolerance) / press.lag:.3g})"
         )
     config = with_renderer(press.config, drift_gain=gain, drift_tolerance=tolerance)
     offset = np.zeros(press.run.master.shape[1])
@@ -264,7 +285,12 @@ def perturbation_check(press, factor, duration=None, perturbation=PERTURBATION):
     }
 
 
-def check_around_critical(delay, factors=(0.5, 2.0), duration=None, settle=None):
+def check_around_critical(
+    delay: float,
+    factors: Sequence[float] = (0.5, 2.0),
+    duration: Optional[float] = None,
+    settle: Optional[float] = None,
+) -> tuple[SettledPress, list[dict[str, Any]]]:
     """``settle_press`` at ``delay`` and ``perturbation_check`` at each of ``factors``; returns
     (``SettledPress``, [check dicts])."""
     press = settle_press(delay, settle)

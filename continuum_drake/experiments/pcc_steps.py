@@ -11,12 +11,13 @@ use ``pcc.default_simulator_config()`` unless told otherwise. ``PccStepStudy`` a
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import List
+from typing import Any, Callable, List, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder, TriggerType
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.framework import Diagram, DiagramBuilder, System, TriggerType
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from continuum_drake.params import HANGING, OCTARM_CH3, SectionParams
 from continuum_drake.pcc import (
@@ -85,7 +86,7 @@ class Experiment:
         require_positive("damping_scale", self.damping_scale)
 
     @property
-    def slug(self):
+    def slug(self) -> str:
         return f"exp{self.number}" + ("_damped" if self.damping_scale != 1.0 else "")
 
 
@@ -117,12 +118,12 @@ FIG_3_15 = replace(TABLE_3_2[4], damping_scale=FIG_3_15_DAMPING_SCALE)
 
 
 def experiment_model(
-    experiment=None,
-    segments_per_section=2,
-    sections=OCTARM_CH3,
-    gravity=HANGING,
-    joint_placement="base",
-):
+    experiment: Optional[Experiment] = None,
+    segments_per_section: int = 2,
+    sections: Sequence[SectionParams] = OCTARM_CH3,
+    gravity: ArrayLike = HANGING,
+    joint_placement: str = "base",
+) -> PccModel:
     """The hanging Table 3.1 model, with the experiment's damping scale applied (the
     dissertation's joints at the segments' bases unless ``joint_placement="midpoint"``)."""
     scale = 1.0 if experiment is None else experiment.damping_scale
@@ -138,7 +139,9 @@ def experiment_model(
     )
 
 
-def experiment_torques(model, experiment, step_time=STEP_TIME):
+def experiment_torques(
+    model: PccModel, experiment: Experiment, step_time: float = STEP_TIME
+) -> StepTorques:
     """StepTorques for a Table 3.2 experiment on a two-section, non-extensible model.
 
     The experiment's four signals go on every u and v joint of the proximal (section 0)
@@ -160,7 +163,9 @@ def experiment_torques(model, experiment, step_time=STEP_TIME):
     return StepTorques(*arrays, step_time=step_time)
 
 
-def every_section_step(model, bend_torque=1.0, axial_force=0.0):
+def every_section_step(
+    model: PccModel, bend_torque: float = 1.0, axial_force: float = 0.0
+) -> StepTorques:
     """StepTorques with a step of ``bend_torque`` [N m] on every v joint of every section
     (and ``axial_force`` [N] on every arc length when extensible)."""
     gain = np.zeros(model.nq)
@@ -170,7 +175,9 @@ def every_section_step(model, bend_torque=1.0, axial_force=0.0):
     return StepTorques(gain, step_time=STEP_TIME)
 
 
-def build_experiment_diagram(model, torques, plant="pcc", dynamics="multibody"):
+def build_experiment_diagram(
+    model: PccModel, torques: System, plant: str = "pcc", dynamics: str = "multibody"
+) -> tuple[Diagram, VectorLogSink]:
     """``MakePccDiagram(model, torques, plant, dynamics)`` and a logger of its ``state``. The
     logger records only forced publishes, so it never ends an integrator step; ``simulate``
     fills it every LOG_PERIOD from the run's dense output. Returns (diagram, logger)."""
@@ -183,14 +190,19 @@ def build_experiment_diagram(model, torques, plant="pcc", dynamics="multibody"):
 
 
 def simulate(
-    diagram, logger, duration=DEFAULT_DURATION, simulator_config=None, q0=None, progress=None
-):
+    diagram: Diagram,
+    logger: VectorLogSink,
+    duration: float = DEFAULT_DURATION,
+    simulator_config: Optional[SimulatorConfig] = None,
+    q0: Optional[ArrayLike] = None,
+    progress: Optional[Callable[[float, float], Any]] = None,
+) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """Run a ``build_experiment_diagram`` from rest (or from joint angles q0) with
     ``simulator_config`` (default ``pcc.default_simulator_config()``); returns (times, states,
     stats): the state every LOG_PERIOD from the run's dense output (cubic Hermite between
-    steps, ``run_diagram``; also put into ``logger``'s log), and stats with the wall time, integrator
-    counts (the dense output's one derivative per step not among them) and the real-time factor,
-    the sampling included."""
+    steps, ``run_diagram``; also put into ``logger``'s log), and stats with the wall time,
+    integrator counts (the dense output's one derivative per step not among them) and the
+    real-time factor, the sampling included."""
     require_positive("duration", duration)
     config = default_simulator_config() if simulator_config is None else simulator_config
     if not isinstance(config, SimulatorConfig):
@@ -238,15 +250,15 @@ def simulate(
 
 
 def run_experiment(
-    experiment,
-    duration=DEFAULT_DURATION,
-    segments_per_section=2,
-    plant="pcc",
-    dynamics="multibody",
-    simulator_config=None,
-    progress=None,
-    joint_placement="base",
-):
+    experiment: Experiment,
+    duration: float = DEFAULT_DURATION,
+    segments_per_section: int = 2,
+    plant: str = "pcc",
+    dynamics: str = "multibody",
+    simulator_config: Optional[SimulatorConfig] = None,
+    progress: Optional[Callable[[float, float], Any]] = None,
+    joint_placement: str = "base",
+) -> tuple[PccModel, np.ndarray, np.ndarray, dict[str, float]]:
     """Build and simulate one experiment; returns (model, times, states [q, qd], stats)."""
     model = experiment_model(experiment, segments_per_section, joint_placement=joint_placement)
     diagram, logger = build_experiment_diagram(
@@ -262,7 +274,7 @@ EXPERIMENTS = {e.slug: e for e in TABLE_3_2 + (FIG_3_15,)}
 """Table 3.2's experiments and Fig. 3.15's rerun by slug: exp1 ... exp7, exp5_damped."""
 
 
-def joint_labels(model):
+def joint_labels(model: PccModel) -> list[str]:
     """Joint names in q order: u1, v1, u2, v2, ... (segments counted from the base)."""
     labels = [None] * model.nq
     for j in range(model.num_segments):
@@ -271,7 +283,7 @@ def joint_labels(model):
     return labels
 
 
-def validate_simulator_config(name, config):
+def validate_simulator_config(name: str, config: object) -> None:
     """``ValueError`` naming ``name``'s field unless ``config`` is a usable ``SimulatorConfig``."""
     if not isinstance(config, SimulatorConfig):
         raise ValueError(f"{name} must be a SimulatorConfig, got {type(config).__name__}")
@@ -288,7 +300,8 @@ def validate_simulator_config(name, config):
 
 @dataclass
 class PccStepStudy:
-    """The runs of ``diagrams/pcc_step_response.py`` (defaults: every experiment at full length)."""
+    """The runs of ``diagrams/pcc_step_response.py`` (defaults: every experiment at full
+    length)."""
 
     experiments: List[str] = field(default_factory=lambda: list(EXPERIMENTS))
     """Slugs of ``EXPERIMENTS`` to run, in order."""
@@ -325,16 +338,16 @@ class PccStepStudy:
         validate_simulator_config("simulator", self.simulator)
 
     @classmethod
-    def quick_study(cls):
+    def quick_study(cls) -> "PccStepStudy":
         """Experiment 4 for 12 s (7 s after the step)."""
         return cls(experiments=["exp4"], duration=12.0, quick=True)
 
-    def selected(self):
+    def selected(self) -> list[Experiment]:
         """The ``Experiment``s to run, in order."""
         return [EXPERIMENTS[slug] for slug in self.experiments]
 
 
-def study_diagram(settings, experiment=None):
+def study_diagram(settings: PccStepStudy, experiment: Optional[Experiment] = None) -> Diagram:
     """The block diagram of one experiment of ``settings`` (default its first), for drawing."""
     experiment = settings.selected()[0] if experiment is None else experiment
     model = experiment_model(
@@ -349,8 +362,8 @@ def study_diagram(settings, experiment=None):
 @dataclass
 class PccStepRun:
     """One finished experiment: logged ``times`` [s] and ``states`` [q, qd], the run's ``stats``,
-    and the final static check: torques ``tau_final`` [N m] and ``static_residual`` E + G - tau [N m]
-    at the last state."""
+    and the final static check: torques ``tau_final`` [N m] and ``static_residual`` E + G - tau
+    [N m] at the last state."""
 
     experiment: Experiment
     model: PccModel
@@ -361,25 +374,29 @@ class PccStepRun:
     static_residual: np.ndarray
 
     @property
-    def q(self):
+    def q(self) -> np.ndarray:
         """Joint angles [rad] over time (samples, nq)."""
         return self.states[:, : self.model.nq]
 
     @property
-    def max_residual(self):
+    def max_residual(self) -> float:
         """Largest |E + G - tau| [N m] at the last state (about 0 when the arm has settled)."""
         return float(np.abs(self.static_residual).max())
 
-    def final_bends(self):
+    def final_bends(self) -> np.ndarray:
         """Each section's (u, v) bend [rad] at the last state."""
         return self.model.section_bends(self.q[-1])
 
 
-def run_pcc_step_study(settings=None, progress=None, simulation_progress=None):
+def run_pcc_step_study(
+    settings: Optional[PccStepStudy] = None,
+    progress: Optional[Callable[[str], Any]] = None,
+    simulation_progress: Optional[Callable[[str], Optional[Callable[[float, float], Any]]]] = None,
+) -> list[PccStepRun]:
     """Run ``settings`` (a ``PccStepStudy``, default every experiment at full length).
-    ``progress(message)`` is told each experiment ("[k/n] exp4: ..."); ``simulation_progress(label)``
-    (e.g. ``simulation.ProgressPrinter``) gives each simulation's ``progress(t, duration)``
-    callback. Returns a list of ``PccStepRun``."""
+    ``progress(message)`` is told each experiment ("[k/n] exp4: ...");
+    ``simulation_progress(label)`` (e.g. ``simulation.ProgressPrinter``) gives each simulation's
+    ``progress(t, duration)`` callback. Returns a list of ``PccStepRun``."""
     settings = PccStepStudy() if settings is None else validate_config(settings)
     say = progress if progress is not None else (lambda message: None)
     watch = simulation_progress if simulation_progress is not None else (lambda label: None)

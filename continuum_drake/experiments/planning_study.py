@@ -8,16 +8,20 @@ executes each path on ``PccPlant``.
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import List
+from typing import TYPE_CHECKING, Any, Callable, List, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
+from pydrake.trajectories import PiecewisePolynomial
 
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel
 from continuum_drake.planning import (
     PLANNERS,
     CollisionScene,
+    Execution,
     Obstacle,
+    PlannedPath,
     PlannerConfig,
     PlanningError,
     execute_path,
@@ -34,13 +38,16 @@ from continuum_drake.validation import (
     require_positive,
 )
 
+if TYPE_CHECKING:
+    from continuum_drake.slave import SurfaceParams
 
-def planning_model():
+
+def planning_model() -> PccModel:
     """The extensible 3-section OctArm, 2 segments per section, hanging (15 coordinates)."""
     return PccModel(OCTARM, 2, extensible=True)
 
 
-def cluttered_scene():
+def cluttered_scene() -> list[Obstacle]:
     """Seven obstacles in the arm's workspace (base frame, z along the straight arm): a ball
     on the straight arm's axis, four balls around it and two posts."""
     balls = [
@@ -56,7 +63,7 @@ def cluttered_scene():
     ]
 
 
-def figure_case(model):
+def figure_case(model: PccModel) -> tuple[list[Obstacle], np.ndarray, np.ndarray]:
     """(obstacles, start, goal) of Fig. 2.14's situation in section coordinates: the arm bent
     to one side (-x), then to the other (+x), with a ball on the straight arm's axis between
     them (so the direct sweep through straight collides) and a post on one flank."""
@@ -107,16 +114,23 @@ class PlanningStudy:
         require_nonnegative("padding", self.padding)
 
     @classmethod
-    def quick_study(cls):
+    def quick_study(cls) -> "PlanningStudy":
         return cls(pairs=3, time_limit=2.0, quick=True)
 
-    def planner_config(self, planner, seed):
+    def planner_config(self, planner: str, seed: int) -> PlannerConfig:
         return PlannerConfig(
             planner=planner, space=self.space, time_limit=self.time_limit, seed=seed
         )
 
 
-def random_free_pairs(scene, config, count, rng, min_distance=0.5, max_draws=100000):
+def random_free_pairs(
+    scene: CollisionScene,
+    config: PlannerConfig,
+    count: int,
+    rng: np.random.Generator,
+    min_distance: float = 0.5,
+    max_draws: int = 100000,
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """``count`` (start, goal) pairs of ``config.space``, uniform in its bounds, both collision
     free and at least ``min_distance`` apart (joint-space norm). ValueError after ``max_draws``
     draws without enough (a scene or padding that leaves too little free space)."""
@@ -138,12 +152,19 @@ def random_free_pairs(scene, config, count, rng, min_distance=0.5, max_draws=100
     if len(pairs) == count:
         return pairs
     raise ValueError(
-        f"only {len(pairs)} of {count} free start/goal pairs in {max_draws} draws: the obstacles (with "
-        f"padding {scene.padding} m) leave too little free space"
+        f"only {len(pairs)} of {count} free start/goal pairs in {max_draws} draws: "
+        f"the obstacles (with padding {scene.padding} m) leave too little free space"
     )
 
 
-def run_one(scene, start, goal, config, study, executed_scene=None):
+def run_one(
+    scene: CollisionScene,
+    start: np.ndarray,
+    goal: np.ndarray,
+    config: PlannerConfig,
+    study: PlanningStudy,
+    executed_scene: Optional[CollisionScene] = None,
+) -> dict[str, Any]:
     """One row of the study: the planner's outcome in ``scene`` and, with ``study.execute``, the
     execution's, checked in ``executed_scene`` (default ``scene``)."""
     row = {
@@ -180,7 +201,9 @@ def run_one(scene, start, goal, config, study, executed_scene=None):
     return row
 
 
-def run_planning_study(study=None, progress=None):
+def run_planning_study(
+    study: Optional[PlanningStudy] = None, progress: Optional[Callable[[str], Any]] = None
+) -> tuple[list[dict[str, Any]], dict[str, dict[str, Any]]]:
     """Plan (and execute) ``study.pairs`` random pairs with every planner in the cluttered
     scene. Returns (rows, summary {planner: figures})."""
     study = PlanningStudy() if study is None else study
@@ -209,7 +232,7 @@ def run_planning_study(study=None, progress=None):
     return rows, summarize(rows, study.planners)
 
 
-def summarize(rows, planners):
+def summarize(rows: Sequence[dict[str, Any]], planners: Sequence[str]) -> dict[str, dict[str, Any]]:
     """Per planner: success rate, median planning time [ms], median path length, worst executed
     tracking error, smallest executed clearance [m], all executions collision free."""
     summary = {}
@@ -232,7 +255,9 @@ def summarize(rows, planners):
     return summary
 
 
-def plan_figure_case(study=None, planner="RRTConnect"):
+def plan_figure_case(
+    study: Optional[PlanningStudy] = None, planner: str = "RRTConnect"
+) -> tuple[CollisionScene, PlannedPath, PiecewisePolynomial, Execution]:
     """Fig. 2.14's case planned in section space (``study.padding`` from the obstacles) and
     executed: (scene, path, trajectory, execution)."""
     study = PlanningStudy() if study is None else study
@@ -247,7 +272,9 @@ def plan_figure_case(study=None, planner="RRTConnect"):
     return scene, path, trajectory, execute_path(scene, trajectory)
 
 
-def surface_obstacle(surface, offset=0.0, extent=2.0):
+def surface_obstacle(
+    surface: "SurfaceParams", offset: float = 0.0, extent: float = 2.0
+) -> Obstacle:
     """The solid behind a teleoperation ``SurfaceParams`` plane (normal along an axis) as a box
     obstacle ``extent`` [m] on a side, its face ``offset`` [m] behind the plane (the plane's
     contact acts on backbone points, the checker on the segments' cylinders: an offset of the
@@ -277,8 +304,14 @@ class SlaveFollowing:
 
 
 def slave_follows_plan(
-    start, goal, ball_radius=0.05, velocity_limit=0.3, acceleration_limit=0.6, settle=2.0, seed=0
-):
+    start: ArrayLike,
+    goal: ArrayLike,
+    ball_radius: float = 0.05,
+    velocity_limit: float = 0.3,
+    acceleration_limit: float = 0.6,
+    settle: float = 2.0,
+    seed: int = 0,
+) -> SlaveFollowing:
     """Plan, in section space, the experiment-3 slave's motion from ``start`` to ``goal``
     (section coordinates, 9) around the solid behind its plane and a ball placed on the direct
     path's midway tip; then command the time-parameterised path to ``AddOctArmSlave``'s

@@ -2,8 +2,9 @@
 when it ran, from which commit and with which arguments.
 
 Each ``diagrams/`` script writes it next to its results (``write_run_record(args.out, args.quick,
-argv)``); ``continuum_drake.tools.report`` reads it (``report.read_run_record``, so the library never
-imports this package) and gives no verdict on a quick run or on results without a valid ``run.json``.
+argv)``); ``continuum_drake.tools.report`` reads it (``report.read_run_record``, so the library
+never imports this package) and gives no verdict on a quick run or on results without a valid
+``run.json``.
 """
 
 import json
@@ -11,6 +12,7 @@ import os
 import subprocess
 import sys
 from datetime import UTC, datetime
+from typing import Any, Optional, Sequence
 
 from continuum_drake.outputs import write_text_atomic
 
@@ -18,7 +20,8 @@ RUN_RECORD = "run.json"
 
 
 def _git(*args):
-    """stdout of ``git <args>`` in this file's repository, or None when git or the repository fails."""
+    """stdout of ``git <args>`` in this file's repository, or None when git or the repository
+    fails."""
     try:
         result = subprocess.run(
             ["git", *args],
@@ -37,9 +40,9 @@ def _git(*args):
     return result.stdout if result.returncode == 0 else None
 
 
-def commit():
-    """``git rev-parse --short HEAD`` of this file's repository, "-dirty" appended when tracked files
-    have changes; "unknown" when git or the repository is unavailable. Never raises."""
+def commit() -> str:
+    """``git rev-parse --short HEAD`` of this file's repository, "-dirty" appended when tracked
+    files have changes; "unknown" when git or the repository is unavailable. Never raises."""
     head = _git("rev-parse", "--short", "HEAD")
     if not head or not head.strip():
         return "unknown"
@@ -49,7 +52,9 @@ def commit():
     return head.strip() + ("-dirty" if status.strip() else "")
 
 
-def run_record(quick, argv=None, config=None):
+def run_record(
+    quick: bool, argv: Optional[Sequence[str]] = None, config: Any = None
+) -> dict[str, Any]:
     """The provenance dict: ``quick`` (bool), ``date`` (UTC, ISO 8601 to the second), ``commit``,
     ``argv`` (the script's arguments; ``sys.argv[1:]`` when None, as argparse reads them) and
     ``config`` (any JSON-able object, or None)."""
@@ -62,8 +67,11 @@ def run_record(quick, argv=None, config=None):
     }
 
 
-def write_run_record(out_dir, quick, argv=None, config=None):
-    """Write ``run_record(quick, argv, config)`` to ``<out_dir>/run.json`` atomically; return its path."""
+def write_run_record(
+    out_dir: str, quick: bool, argv: Optional[Sequence[str]] = None, config: Any = None
+) -> str:
+    """Write ``run_record(quick, argv, config)`` to ``<out_dir>/run.json`` atomically; return its
+    path."""
     path = os.path.join(out_dir, RUN_RECORD)
     write_text_atomic(path, json.dumps(run_record(quick, argv, config), indent=2) + "\n")
     return path

@@ -11,10 +11,12 @@ and measured numbers: docs/rod_theory.md.
 import math
 import time
 from dataclasses import dataclass, field
-from typing import List
+from typing import List, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from continuum_drake.params import SectionParams
 from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.model import JOINT_PLACEMENTS
 from continuum_drake.rod_theory import (
@@ -44,20 +46,22 @@ class Rod:
             require_positive(name, getattr(self, name))
 
     @property
-    def EI(self):
+    def EI(self) -> float:
         """Bending stiffness [N m^2]."""
         return self.youngs_modulus * math.pi * self.radius**4 / 4.0
 
     @property
-    def mass_per_length(self):
+    def mass_per_length(self) -> float:
         """[kg/m]"""
         return self.density * math.pi * self.radius**2
 
-    def section(self, damping=0.0):
+    def section(self, damping: float = 0.0) -> SectionParams:
         """The rod as one ``SectionParams`` (``rod_theory.rod_section``)."""
         return rod_section(self.length, self.radius, self.youngs_modulus, self.density, damping)
 
-    def model(self, segments, placement="base", gravity=(0.0, 0.0, 0.0)):
+    def model(
+        self, segments: int, placement: str = "base", gravity: ArrayLike = (0.0, 0.0, 0.0)
+    ) -> PccModel:
         """The rod as a one-section ``PccModel``."""
         return PccModel([self.section()], segments, gravity=gravity, joint_placement=placement)
 
@@ -99,7 +103,7 @@ of 3 EI / L^2 across it, the weight in a plane 0.5 rad from the joints' x-z plan
 with a tip force out of its plane (a non-planar elastica)."""
 
 
-def load_vectors(rod, case):
+def load_vectors(rod: Rod, case: LoadCase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(gravity [m/s^2], distributed force [N/m], tip force [N]) of ``case`` on ``rod``."""
     gravity = np.asarray(case.gravity, dtype=float)
     return (
@@ -109,7 +113,7 @@ def load_vectors(rod, case):
     )
 
 
-def observed_order(segments, errors):
+def observed_order(segments: Sequence[int], errors: ArrayLike) -> np.ndarray:
     """log2 of successive error ratios per doubling of the segment count (the order p of an
     error C / n^p)."""
     segments, errors = np.asarray(segments, dtype=float), np.asarray(errors, dtype=float)
@@ -155,7 +159,7 @@ class RodStudy:
         )
 
     @classmethod
-    def quick_study(cls):
+    def quick_study(cls) -> "RodStudy":
         return cls(
             segments=[2, 4, 8],
             dynamic_segments=[4, 8],
@@ -166,7 +170,9 @@ class RodStudy:
 
 
 # ----------------------------------------------------------------------------- statics
-def cantilever_errors(rod, case, placement, segments):
+def cantilever_errors(
+    rod: Rod, case: LoadCase, placement: str, segments: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray]:
     """Tip error |r_pcc - r_elastica| / L of the PCC model's static shape under ``case`` for each
     count of ``segments``; returns (errors, elastica tip [m])."""
     gravity, distributed, tip = load_vectors(rod, case)
@@ -179,7 +185,9 @@ def cantilever_errors(rod, case, placement, segments):
     return np.array(errors), elastica.tip
 
 
-def frequency_errors(rod, placement, segments, modes=3):
+def frequency_errors(
+    rod: Rod, placement: str, segments: Sequence[int], modes: int = 3
+) -> np.ndarray:
     """(n_counts, modes) relative errors of the PCC model's first bending frequencies against
     Euler-Bernoulli's (``cantilever_frequencies``); segment counts below ``modes`` give NaN for
     the modes they lack."""
@@ -193,15 +201,18 @@ def frequency_errors(rod, placement, segments, modes=3):
     return out
 
 
-def end_moment_tip(rod, moment):
+def end_moment_tip(rod: Rod, moment: float) -> np.ndarray:
     """The exact tip position [m] of a rod bent by an end moment [N m] about the base's y axis: a
     circular arc of curvature M / EI."""
     theta = moment * rod.length / rod.EI
     return np.array([(1 - math.cos(theta)) / theta, 0.0, math.sin(theta) / theta]) * rod.length
 
 
-def pcc_end_moment_error(rod, segments, moment, placement="midpoint"):
-    """Static tip error / L of the PCC model under an end moment (each joint turns M / (k n / 2))."""
+def pcc_end_moment_error(
+    rod: Rod, segments: int, moment: float, placement: str = "midpoint"
+) -> float:
+    """Static tip error / L of the PCC model under an end moment (each joint turns
+    M / (k n / 2))."""
     model = rod.model(segments, placement)
     q = model.default_q()
     q[model.v_index] = moment / model.stiffness[model.v_index]
@@ -210,8 +221,14 @@ def pcc_end_moment_error(rod, segments, moment, placement="midpoint"):
 
 # ----------------------------------------------------------------------------- dynamics
 def simulate_pcc_step(
-    rod, segments, moment, duration, placement="midpoint", log_period=0.01, release_time=None
-):
+    rod: Rod,
+    segments: int,
+    moment: float,
+    duration: float,
+    placement: str = "midpoint",
+    log_period: float = 0.01,
+    release_time: Optional[float] = None,
+) -> tuple[np.ndarray, np.ndarray, float]:
     """The PCC model of ``rod`` (no gravity, no damping) from rest, straight, under a step end
     moment [N m] about y at t = 0 (the moment on every v joint), removed at ``release_time`` [s]
     if given (free vibration after it). Integrated by Drake's RK3 at a fixed step of 1 / omega_max
@@ -258,27 +275,27 @@ def simulate_pcc_step(
     return log.sample_times(), log.data().T, wall
 
 
-def pyelastica_time_step(rod, elements):
+def pyelastica_time_step(rod: Rod, elements: int) -> float:
     """PyElastica's step for ``rod`` at ``elements`` [s]: half the time an axial wave takes to
     cross one element (PositionVerlet is stable below about that crossing time)."""
     return 0.5 * (rod.length / elements) / math.sqrt(rod.youngs_modulus / rod.density)
 
 
 def simulate_pyelastica_step(
-    rod,
-    elements,
-    moment,
-    duration,
-    damping=0.0,
-    log_period=0.01,
-    moment_axis=(0, 1, 0),
-    release_time=None,
-):
+    rod: Rod,
+    elements: int,
+    moment: float,
+    duration: float,
+    damping: float = 0.0,
+    log_period: float = 0.01,
+    moment_axis: Sequence[float] = (0, 1, 0),
+    release_time: Optional[float] = None,
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
     """PyElastica's Cosserat rod of ``rod`` (``elements`` elements, clamped at the origin along
     +z) from rest under a step end moment [N m] about ``moment_axis`` (base frame) at t = 0
-    (removed at ``release_time`` [s] if given), with
-    PyElastica's ``AnalyticalLinearDamper`` at ``damping`` (0: none). PositionVerlet at the
-    largest step at most ``pyelastica_time_step`` that divides ``log_period``. Returns (times [s], tip positions (T, 3) [m], wall time [s],
+    (removed at ``release_time`` [s] if given), with PyElastica's ``AnalyticalLinearDamper`` at
+    ``damping`` (0: none). PositionVerlet at the largest step at most ``pyelastica_time_step``
+    that divides ``log_period``. Returns (times [s], tip positions (T, 3) [m], wall time [s],
     directors (T, 3, 3, elements): each element's rotation, material to base frame)."""
     import elastica as ea
 
@@ -341,7 +358,7 @@ def simulate_pyelastica_step(
     return np.array(times), np.array(tips), wall, np.array(directors)
 
 
-def rod_to_pcc_coordinates(model, directors):
+def rod_to_pcc_coordinates(model: PccModel, directors: np.ndarray) -> np.ndarray:
     """The midpoint-placement ``model``'s q (T, nq) that matches a rod's shape: joint j turns by
     the rod's rotation from s = j L / n to (j + 1) L / n (segment j's ends), decomposed as
     RotX(u) RotY(v). ``directors`` (T, 3, 3, elements) are the rod's element rotations (material

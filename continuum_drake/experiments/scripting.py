@@ -3,16 +3,20 @@ and ``--out`` (``add_run_arguments``), the settings they select (``settings_from
 results directory's provenance (``finish_run``: ``run.json``); and ``run_script``, one script as a
 case of an executor (``diagrams/reproduce.py --executor``)."""
 
+import argparse
 import os
 import subprocess
 import sys
 import time
+from typing import Any, Callable, Optional, Sequence, TypeVar
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.experiments.provenance import write_run_record
 
+_Settings = TypeVar("_Settings")
 
-def add_run_arguments(parser, out_default):
+
+def add_run_arguments(parser: argparse.ArgumentParser, out_default: str) -> None:
     """Add the common options to an ``argparse`` parser."""
     parser.add_argument(
         "--config",
@@ -32,7 +36,11 @@ def add_run_arguments(parser, out_default):
     )
 
 
-def settings_from(args, schema, quick=None):
+def settings_from(
+    args: argparse.Namespace,
+    schema: type[_Settings],
+    quick: Optional[Callable[[], _Settings]] = None,
+) -> _Settings:
     """The settings ``args`` select: ``--config`` loaded into ``schema`` (validated), else
     ``quick()`` with ``--quick``, else ``schema()``. With ``--print-config`` the YAML is printed
     and the process exits (status 0), as ``argparse``'s ``--help`` does."""
@@ -50,7 +58,9 @@ def settings_from(args, schema, quick=None):
     return settings
 
 
-def finish_run(out_dir, quick, argv, settings=None):
+def finish_run(
+    out_dir: str, quick: bool, argv: Optional[Sequence[str]], settings: Optional[object] = None
+) -> str:
     """Record the run's provenance in ``<out_dir>/run.json`` (quick or full, date, commit,
     arguments and the settings as YAML text); returns its path."""
     return write_run_record(
@@ -58,7 +68,7 @@ def finish_run(out_dir, quick, argv, settings=None):
     )
 
 
-def run_script(case):
+def run_script(case: dict[str, Any]) -> dict[str, Any]:
     """Run one ``diagrams/`` script as a case of an executor (``make reproduce --executor``):
     ``case`` is {"name", "command" (argument list), "cwd", "log" (path)}; its output goes to
     the log file. Returns {"name", "returncode", "minutes", "log"}: a script that fails is a

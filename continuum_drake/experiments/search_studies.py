@@ -5,7 +5,7 @@ rates (Figs. 4.5, 4.6); and the whole study of ``diagrams/search_study.py`` (``S
 
 import time
 from dataclasses import dataclass, field
-from typing import List
+from typing import TYPE_CHECKING, Any, Callable, List, Optional, Sequence, Union
 
 import numpy as np
 
@@ -20,6 +20,9 @@ from continuum_drake.validation import (
     require_vector,
     validate_config,
 )
+
+if TYPE_CHECKING:
+    from continuum_drake.executors import DaskExecutor, InProcessExecutor, ProcessExecutor
 
 
 @dataclass
@@ -45,22 +48,30 @@ def _study(problem, starts, iterations, alpha, beta, gamma, seed, record):
 
 
 def planar_study(
-    runs_per_state=10,
-    iterations=1500,
-    alpha=0.1,
-    beta=0.3,
-    gamma=0.95,
-    seed=0,
-    problem=None,
-    record=False,
-):
+    runs_per_state: int = 10,
+    iterations: int = 1500,
+    alpha: float = 0.1,
+    beta: float = 0.3,
+    gamma: float = 0.95,
+    seed: int = 0,
+    problem: Optional[SearchProblem] = None,
+    record: bool = False,
+) -> StudyResult:
     """4.1.5: ``runs_per_state`` runs from each start state of the planar problem."""
     problem = SearchProblem.planar() if problem is None else problem
     starts = np.repeat(problem.start_states(), runs_per_state)
     return _study(problem, starts, iterations, alpha, beta, gamma, seed, record)
 
 
-def spatial_study(runs=5, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed=0, problem=None):
+def spatial_study(
+    runs: int = 5,
+    iterations: int = 2000,
+    alpha: float = 0.1,
+    beta: float = 0.2,
+    gamma: float = 0.95,
+    seed: int = 0,
+    problem: Optional[SearchProblem] = None,
+) -> StudyResult:
     """4.1.6: ``runs`` runs from random start states of the spatial problem, theta recorded."""
     problem = SearchProblem.spatial() if problem is None else problem
     starts = np.random.default_rng([seed, 1]).choice(problem.start_states(), runs)
@@ -68,8 +79,17 @@ def spatial_study(runs=5, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed
 
 
 def learning_rate_run(
-    problem, key, index, value, samples=10, iterations=2000, alpha=0.1, beta=0.2, gamma=0.95, seed=0
-):
+    problem: SearchProblem,
+    key: str,
+    index: int,
+    value: float,
+    samples: int = 10,
+    iterations: int = 2000,
+    alpha: float = 0.1,
+    beta: float = 0.2,
+    gamma: float = 0.95,
+    seed: int = 0,
+) -> np.ndarray:
     """One curve of 4.1.7: the mean theta history (iterations + 1, F) over ``samples``
     random-start runs with ``key`` ("alpha" or "beta") set to ``value`` (the ``index``-th of its
     list; it seeds the runs) and the other rate at ``beta`` or ``alpha``."""
@@ -82,16 +102,16 @@ def learning_rate_run(
 
 
 def learning_rate_study(
-    problem,
-    alphas=(0.001, 0.01, 0.1, 0.5, 1.0),
-    betas=(0.002, 0.02, 0.2, 0.3, 0.6, 1.0),
-    samples=10,
-    iterations=2000,
-    alpha=0.1,
-    beta=0.2,
-    gamma=0.95,
-    seed=0,
-):
+    problem: SearchProblem,
+    alphas: Sequence[float] = (0.001, 0.01, 0.1, 0.5, 1.0),
+    betas: Sequence[float] = (0.002, 0.02, 0.2, 0.3, 0.6, 1.0),
+    samples: int = 10,
+    iterations: int = 2000,
+    alpha: float = 0.1,
+    beta: float = 0.2,
+    gamma: float = 0.95,
+    seed: int = 0,
+) -> dict[tuple[str, float], np.ndarray]:
     """4.1.7: mean theta history (iterations + 1, F) over ``samples`` random-start runs for
     each alpha (at ``beta``) and each beta (at ``alpha``). Returns {("alpha", value): mean,
     ("beta", value): mean}."""
@@ -119,8 +139,9 @@ CENTRING_CASES = (("S_obj only (4.1.4)", False), ("with centring feature and rew
 """(label, centre_feature) of the centring comparison on ``SearchProblem.planar_fine``."""
 
 
-def table_4_1(problem, policy):
-    """Table 4.1's form: rows actions, columns states S1..S15, entries percent. Returns (csv, markdown)."""
+def table_4_1(problem: SearchProblem, policy: np.ndarray) -> tuple[str, str]:
+    """Table 4.1's form: rows actions, columns states S1..S15, entries percent. Returns (csv,
+    markdown)."""
     header = ["action"] + [f"S{s + 1}" for s in range(problem.num_states)]
     rows = [
         [name] + [f"{100 * p:.1f}" for p in policy[:, a]]
@@ -132,8 +153,9 @@ def table_4_1(problem, policy):
     return csv, "\n".join(md) + "\n"
 
 
-def into_goal_probability(problem, policy):
-    """For each non-seeing start state next to a seeing one: the probability of stepping into a seeing state."""
+def into_goal_probability(problem: SearchProblem, policy: np.ndarray) -> dict[str, float]:
+    """For each non-seeing start state next to a seeing one: the probability of stepping into a
+    seeing state."""
     sees = problem.sees_goal_mask
     out = {}
     for s in problem.start_states():
@@ -156,7 +178,8 @@ def _positive_list(name, values):
 
 @dataclass
 class SlabSettings:
-    """The physical obstacle (a ``tendril.Box``): full side lengths ``size`` and centre ``center`` [m]."""
+    """The physical obstacle (a ``tendril.Box``): full side lengths ``size`` and centre
+    ``center`` [m]."""
 
     size: List[float] = field(default_factory=lambda: list(SLAB.size))
     center: List[float] = field(default_factory=lambda: list(SLAB.center))
@@ -166,7 +189,7 @@ class SlabSettings:
         require_vector("slab.size", self.size, 3, lambda x: x > 0, "3 finite numbers > 0")
         require_vector("slab.center", self.center, 3)
 
-    def box(self):
+    def box(self) -> Box:
         return Box(size=tuple(self.size), center=tuple(self.center))
 
 
@@ -228,14 +251,16 @@ class SearchStudy:
         require_int("forbidden_state", self.forbidden_state, 1)
         if self.forbidden_state > PLANAR_STATES:
             raise ValueError(
-                f"forbidden_state must be a planar state 1-{PLANAR_STATES}, got {self.forbidden_state}"
+                f"forbidden_state must be a planar state 1-{PLANAR_STATES}, "
+                f"got {self.forbidden_state}"
             )
         require_instance("slab", self.slab, SlabSettings)
         require_int("seed", self.seed, 0)
 
     @classmethod
-    def quick_study(cls):
-        """The ``--quick`` sizes: 2 runs per planar state, shorter spatial and learning-rate runs."""
+    def quick_study(cls) -> "SearchStudy":
+        """The ``--quick`` sizes: 2 runs per planar state, shorter spatial and learning-rate
+        runs."""
         return cls(
             planar_runs_per_state=2,
             spatial_iterations=500,
@@ -247,14 +272,15 @@ class SearchStudy:
         )
 
     @property
-    def virtual_obstacle_name(self):
+    def virtual_obstacle_name(self) -> str:
         """The virtual obstacle case's name in results.json and the figure names."""
         return f"virtual_forbid_S{self.forbidden_state}"
 
 
 @dataclass
 class SearchStudyRun:
-    """What ``run_search_study`` returns: ``results`` (results.json's dict) and what the figures need."""
+    """What ``run_search_study`` returns: ``results`` (results.json's dict) and what the figures
+    need."""
 
     settings: SearchStudy
     results: dict
@@ -301,7 +327,7 @@ def _problem(key):
     return _PROBLEMS[key]
 
 
-def search_stage(case):
+def search_stage(case: tuple[str, SearchStudy, Any]) -> dict[str, Any] | np.ndarray:
     """One independent part of ``run_search_study``, run by an executor: ``case`` is (kind,
     settings, detail) with kind "planar", "spatial", "rate" (detail (key, index, value)),
     "obstacle" (detail "virtual" or "slab") or "centring" (detail: the centre feature, bool).
@@ -381,7 +407,7 @@ def search_stage(case):
     raise ValueError(f"search_stage: unknown kind {kind!r}")
 
 
-def search_cases(settings):
+def search_cases(settings: SearchStudy) -> list[tuple[str, SearchStudy, Any]]:
     """The ``search_stage`` cases of ``settings``, in ``run_search_study``'s order."""
     s = settings
     rates = [
@@ -397,7 +423,11 @@ def search_cases(settings):
     )
 
 
-def run_search_study(settings=None, progress=None, executor=None):
+def run_search_study(
+    settings: Optional[SearchStudy] = None,
+    progress: Optional[Callable[[str], Any]] = None,
+    executor: Optional[Union["InProcessExecutor", "ProcessExecutor", "DaskExecutor"]] = None,
+) -> SearchStudyRun:
     """Run every study of ``settings`` (a ``SearchStudy``, default the full run) as
     ``search_stage`` cases on ``executor`` (``continuum_drake.executors``; default in this
     process, one after another); ``progress(message)`` is told as cases finish. Seeded results
@@ -420,7 +450,8 @@ def run_search_study(settings=None, progress=None, executor=None):
         for kind, _, detail in cases
     ]
     say(
-        f"{len(cases)} cases: planar (Table 4.1, Fig. 4.2), spatial (Fig. 4.4), learning rates (Figs. 4.5, 4.6), "
+        f"{len(cases)} cases: planar (Table 4.1, Fig. 4.2), spatial (Fig. 4.4), "
+        f"learning rates (Figs. 4.5, 4.6), "
         f"obstacles, centring"
     )
     executor = InProcessExecutor() if executor is None else executor

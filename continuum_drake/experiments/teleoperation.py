@@ -1,6 +1,7 @@
 """Experiments 1-3 of 2.2.9 on the Fig. 2.7 loop (``continuum_drake.teleop``) and their metrics."""
 
 from dataclasses import replace
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -32,7 +33,13 @@ TeleopResult = TeleopRun
 """A finished experiment run (``TeleopRun`` with ``summary`` filled)."""
 
 
-def experiment_config(experiment, one_way_delay=0.0, duration=None, seed=0, **changes):
+def experiment_config(
+    experiment: str,
+    one_way_delay: float = 0.0,
+    duration: Optional[float] = None,
+    seed: int = 0,
+    **changes: Any,
+) -> TeleopConfig:
     """The ``TeleopConfig`` of one of 2.2.9's experiments (see ``EXPERIMENTS``) over links with
     ``one_way_delay`` [s] each way (the slave's watchdog allows for it: ``TeleopConfig.
     slave_watchdog_timeout``); ``changes`` replace fields of the result, ``channel`` given as a
@@ -82,7 +89,9 @@ def experiment_config(experiment, one_way_delay=0.0, duration=None, seed=0, **ch
     return replace(config, **changes) if changes else config
 
 
-def run_config(config, progress=None):
+def run_config(
+    config: TeleopConfig, progress: Optional[Callable[[float, float], Any]] = None
+) -> TeleopRun:
     """Simulate a ``TeleopConfig`` and fill its ``summary``; returns ``TeleopResult``."""
     result = simulate_teleoperation(config, progress=progress)
     result.summary = summarize(result)
@@ -90,26 +99,32 @@ def run_config(config, progress=None):
 
 
 def run_teleoperation(
-    experiment, one_way_delay=0.0, duration=None, seed=0, progress=None, **changes
-):
+    experiment: str,
+    one_way_delay: float = 0.0,
+    duration: Optional[float] = None,
+    seed: int = 0,
+    progress: Optional[Callable[[float, float], Any]] = None,
+    **changes: Any,
+) -> TeleopRun:
     """Run one of ``EXPERIMENTS``; returns a ``TeleopResult`` with ``summary``."""
     return run_config(
         experiment_config(experiment, one_way_delay, duration, seed, **changes), progress
     )
 
 
-def bending_direction(u, v):
+def bending_direction(u: float | np.ndarray, v: float | np.ndarray) -> float | np.ndarray:
     """Allen bending direction phi = atan2(-u, v) [rad] (Table 2.1)."""
     return np.arctan2(-u, v)
 
 
-def true_obstacle_direction(experiment):
+def true_obstacle_direction(experiment: str) -> np.ndarray:
     """(u, v) unit direction of the obstacle's normal in the master's distal bending plane."""
     return np.array([1.0, 0.0]) if experiment == "known_obstacle" else np.array([0.0, 1.0])
 
 
-def felt_forces(result):
-    """The cable forces the operator feels [N] (T, 3N): the wave scheme's constant pretension removed."""
+def felt_forces(result: TeleopRun) -> np.ndarray:
+    """The cable forces the operator feels [N] (T, 3N): the wave scheme's constant pretension
+    removed."""
     forces = result.signals["cable_forces"]
     offset = result.config.channel.felt_force_offset()
     if offset != 0:
@@ -117,7 +132,7 @@ def felt_forces(result):
     return forces
 
 
-def master_earlier(result, seconds):
+def master_earlier(result: TeleopRun, seconds: float) -> np.ndarray:
     """The master configuration (T, 3N) ``seconds`` before each sample (the first sample
     repeated before the run started)."""
     q_m = result.signals["master_configuration"]
@@ -125,7 +140,7 @@ def master_earlier(result, seconds):
     return np.vstack([np.repeat(q_m[:1], lag, axis=0), q_m[: len(q_m) - lag]]) if lag else q_m
 
 
-def master_one_round_trip_earlier(result):
+def master_one_round_trip_earlier(result: TeleopRun) -> np.ndarray:
     """The master configuration one round trip before each sample: the force felt now answers
     the command sent then."""
     return master_earlier(
@@ -133,7 +148,7 @@ def master_one_round_trip_earlier(result):
     )
 
 
-def felt_force_lag(result):
+def felt_force_lag(result: TeleopRun) -> float:
     """How long after the slave's contact [s] its force is felt: a round trip after the command
     that caused it, one way after the contact (direct and wave channels); the model-mediated
     master renders the model of the contact where the master is now, a one-way delay before the
@@ -144,7 +159,7 @@ def felt_force_lag(result):
     )
 
 
-def master_when_commanded(result):
+def master_when_commanded(result: TeleopRun) -> np.ndarray:
     """The master configuration that caused the force felt at each sample: one round trip earlier
     (direct and wave channels), the present one (model-mediated: rendered locally)."""
     if result.config.channel.renders_locally:
@@ -152,7 +167,7 @@ def master_when_commanded(result):
     return master_one_round_trip_earlier(result)
 
 
-def shifted(signal, samples):
+def shifted(signal: np.ndarray, samples: int) -> np.ndarray:
     """``signal`` (T, ...) delayed by ``samples`` (> 0: the value ``samples`` earlier; < 0: later),
     padded with its first or last value."""
     if samples == 0:
@@ -164,7 +179,7 @@ def shifted(signal, samples):
     return np.concatenate([signal[-samples:], np.repeat(signal[-1:], -samples, axis=0)])
 
 
-def inferred_obstacle_direction(result):
+def inferred_obstacle_direction(result: TeleopRun) -> Optional[np.ndarray]:
     """(u, v) unit vector: the force-weighted mean of the master's distal bending directions,
     each force paired with the direction that caused it (``master_when_commanded``); None when
     no force was felt while the section was bent."""
@@ -182,7 +197,7 @@ def inferred_obstacle_direction(result):
     return inferred / np.linalg.norm(inferred)
 
 
-def summarize(result):
+def summarize(result: TeleopRun) -> dict[str, Any]:
     """Summary figures of a run (rounded for reading; see ``diagrams/teleoperation.py``)."""
     s = result.signals
     forces = felt_forces(result)

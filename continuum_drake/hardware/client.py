@@ -12,6 +12,7 @@ import math
 import os
 import time
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import serial
 
@@ -30,6 +31,7 @@ from continuum_drake.hardware.protocol import (
     HEARTBEAT,
     HELLO,
     PROTOCOL_VERSION,
+    Message,
     ProtocolError,
     decode,
     fault_names,
@@ -70,10 +72,11 @@ class SerialConnection:
         self.last_error = ""
 
     @property
-    def connected(self):
+    def connected(self) -> bool:
+        """Whether the port is open."""
         return self.port is not None
 
-    def open_if_due(self, now):
+    def open_if_due(self, now: float) -> bool:
         """Open the port if closed and ``retry_period`` has passed since the last try; returns
         True when it has just been opened."""
         if self.port is not None or now < self._next_try:
@@ -89,7 +92,7 @@ class SerialConnection:
         self.connects += 1
         return True
 
-    def read(self):
+    def read(self) -> bytes:
         """The bytes waiting (b"" when none or closed)."""
         if self.port is None:
             return b""
@@ -100,7 +103,7 @@ class SerialConnection:
             self._lost(error)
             return b""
 
-    def write(self, data):
+    def write(self, data: bytes) -> bool:
         """Send ``data`` without blocking (one ``os.write``: pyserial's own write loops while a
         device that does not read keeps the buffer full); returns False, and counts a write
         error, when the output buffer already holds more than ``MAX_QUEUED`` bytes or not all
@@ -127,7 +130,8 @@ class SerialConnection:
         self.close()
         self.disconnects += 1
 
-    def close(self):
+    def close(self) -> None:
+        """Close the port (if open)."""
         if self.port is not None:
             try:
                 self.port.close()
@@ -156,7 +160,8 @@ class LinkErrors:
     overruns: int = 0
     """STATUS frames reporting that the on-board loop missed its period."""
 
-    def as_list(self):
+    def as_list(self) -> list[int]:
+        """The counts in field order."""
         return [getattr(self, f.name) for f in fields(self)]
 
 
@@ -208,7 +213,8 @@ class DeviceClient:
         self._retry_incompatible = 0.0
 
     @property
-    def ready(self):
+    def ready(self) -> bool:
+        """Whether the session is ``ready`` (enabled and commanding)."""
         return self.state == "ready"
 
     def _send(self, message, now, **values):
@@ -219,15 +225,15 @@ class DeviceClient:
             return False
         return True
 
-    def command(self, message, now, **values):
+    def command(self, message: Message, now: float, **values: Any) -> bool:
         """Send ``message`` with ``values`` if the session is ready; returns whether it was sent."""
         return self.ready and self._send(message, now, **values)
 
-    def heartbeat(self, now):
+    def heartbeat(self, now: float) -> bool:
         """Feed the device's watchdog without commanding anything."""
         return self.ready and self._send(HEARTBEAT, now)
 
-    def poll(self, now):
+    def poll(self, now: float) -> list[dict[str, Any]]:
         """Handle everything the device sent since the last call; returns the list of its STATUS
         field dicts, oldest first."""
         link = self.connection
@@ -397,7 +403,7 @@ class DeviceClient:
         self.state = state
         LOG.log(level, text)
 
-    def close(self):
+    def close(self) -> None:
         """Disable the device (best effort) and close the port."""
         if self.ready:
             self._send(ENABLE, time.monotonic(), enable=0, watchdog_ms=int(self.watchdog_ms))

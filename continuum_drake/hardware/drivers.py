@@ -11,6 +11,7 @@ what the rest of the diagram reads is discrete state in the Context, updated eve
 import math
 import time
 from dataclasses import fields
+from typing import Any
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -30,6 +31,7 @@ from continuum_drake.hardware.protocol import (
     MAX_BOUNDS,
     OCTARM_SETPOINT,
     OCTARM_STATUS,
+    Message,
 )
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import HAPTOCT, HaptOctParams
@@ -50,7 +52,7 @@ the last request-reply round trip [s], the device's loop rate [Hz], then the cou
 ``client.LinkErrors``."""
 
 
-def link_status_index(name):
+def link_status_index(name: str) -> int:
     """Position of ``name`` in ``LINK_STATUS_FIELDS``."""
     return LINK_STATUS_FIELDS.index(name)
 
@@ -94,11 +96,12 @@ def _check_timing(rate, watchdog_ms, stall_timeout):
         )
 
 
-def impedance_frames(impedance):
+def impedance_frames(impedance: ImpedanceParams) -> list[tuple[Message, dict[str, Any]]]:
     """The HAPTOCT_BOUNDS frame fields of ``impedance`` (an ``ImpedanceParams``)."""
     if len(impedance.bounds) > MAX_BOUNDS:
         raise ValueError(
-            f"impedance.bounds: the device takes at most {MAX_BOUNDS} bounds, got {len(impedance.bounds)}"
+            f"impedance.bounds: the device takes at most {MAX_BOUNDS} bounds, got "
+            f"{len(impedance.bounds)}"
         )
     pad = MAX_BOUNDS - len(impedance.bounds)
     bounds = impedance.bounds
@@ -165,14 +168,14 @@ class HaptOctSerial(_SerialDriver):
         - link_status
 
     ``slave_error`` (3N) [m of master cable length] goes to the on-board impedance (what
-    ``HaptOctImpedance.slave_error`` takes in the simulation); ``cable_forces`` (3N) [N] are
-    added on board (the wave and model-mediated channels; zeros for the direct channel).
-    ``cable_lengths`` (3N) [m] from the encoder counts (counted from the homed rest position),
-    ``configuration`` (3N) (u, v, s per section, eq. 2.6-2.8 inverted), ``velocity`` (3N) from
-    successive readings over the device's clock (zero without a reading for ``stall_timeout``), ``displayed_forces`` (3N) [N] the tensions the
-    motors display, ``limit_switches`` (3N) 0/1 per ``protocol.limit_names``, ``link_status``
-    (``LINK_STATUS_FIELDS``). When the line is down every output holds its last value and
-    ``link_status`` says why; the device's own watchdog turns the motors off.
+    ``HaptOctImpedance.slave_error`` takes in the simulation); ``cable_forces`` (3N) [N] are added
+    on board (the wave and model-mediated channels; zeros for the direct channel). ``cable_lengths``
+    (3N) [m] from the encoder counts (counted from the homed rest position), ``configuration`` (3N)
+    (u, v, s per section, eq. 2.6-2.8 inverted), ``velocity`` (3N) from successive readings over the
+    device's clock (zero without a reading for ``stall_timeout``), ``displayed_forces`` (3N) [N] the
+    tensions the motors display, ``limit_switches`` (3N) 0/1 per ``protocol.limit_names``,
+    ``link_status`` (``LINK_STATUS_FIELDS``). When the line is down every output holds its last
+    value and ``link_status`` says why; the device's own watchdog turns the motors off.
 
     On connection the driver sends ``impedance`` (gains, force limit and up to 4 bounds) to the
     device. ``impedance.error_deadband`` is applied here, before sending; its ``pretension``
@@ -201,7 +204,8 @@ class HaptOctSerial(_SerialDriver):
         bad = [b.section for b in impedance.bounds if b.section >= params.num_sections]
         if bad:
             raise ValueError(
-                f"impedance.bounds: sections {bad} out of range (the HaptOct has {params.num_sections})"
+                f"impedance.bounds: sections {bad} out of range (the HaptOct has "
+                f"{params.num_sections})"
             )
         _check_timing(rate, watchdog_ms, stall_timeout)
         self.params, self.impedance, self.rate, self.clock = params, impedance, float(rate), clock

@@ -8,12 +8,13 @@ themselves (``continuum-drake emulate``).
 from dataclasses import dataclass
 from typing import Optional
 
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from continuum_drake.haptoct import HaptOctDevice, ImpedanceParams, Operator
+from continuum_drake.hardware.endpoint import DeviceEndpoint
 from continuum_drake.hardware.firmware import HaptOctFirmware, OctArmRegulators
 from continuum_drake.pcc import PccModel, PccPlant
-from continuum_drake.teleop import AddHaptOctDevice, AddOctArm
+from continuum_drake.teleop import AddHaptOctDevice, AddOctArm, TeleopConfig
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,9 @@ class OctArmEmulator:
     regulators: OctArmRegulators
 
 
-def AddHaptOctEmulator(builder, config, endpoint):
+def AddHaptOctEmulator(
+    builder: DiagramBuilder, config: TeleopConfig, endpoint: DeviceEndpoint
+) -> HaptOctEmulator:
     """Add the HaptOct of ``config`` (a ``TeleopConfig``: device dynamics, operator, intent,
     haptic rate) and its firmware serving ``endpoint``; the on-board impedance starts with
     ``ImpedanceParams()`` until the PC sends its gains. Returns ``HaptOctEmulator``."""
@@ -50,7 +53,13 @@ def AddHaptOctEmulator(builder, config, endpoint):
     return HaptOctEmulator(device, operator, firmware)
 
 
-def AddOctArmEmulator(builder, config, endpoint, time_constant=0.03, rate=500.0):
+def AddOctArmEmulator(
+    builder: DiagramBuilder,
+    config: TeleopConfig,
+    endpoint: DeviceEndpoint,
+    time_constant: float = 0.03,
+    rate: float = 500.0,
+) -> OctArmEmulator:
     """Add the OctArm of ``config`` (plant, muscles, surface: ``AddOctArm``) and its pressure
     regulators (lag ``time_constant`` [s], loop ``rate`` [Hz]) serving ``endpoint``. Returns
     ``OctArmEmulator``."""

@@ -10,6 +10,7 @@ import random
 import re
 import tty
 from dataclasses import dataclass
+from typing import Any
 
 from continuum_drake.hardware.framing import FrameDecoder, encode_frame
 from continuum_drake.hardware.protocol import (
@@ -24,6 +25,7 @@ from continuum_drake.hardware.protocol import (
     HELLO,
     PROTOCOL_VERSION,
     SAFE_STATE_FAULTS,
+    Message,
     ProtocolError,
     decode,
 )
@@ -54,15 +56,16 @@ class PtyPort:
             os.replace(temporary, self.link)
 
     @property
-    def path(self):
+    def path(self) -> str:
         """What a driver opens: ``link`` if given, else the pty's device name."""
         return self.link or self.device
 
     @property
-    def plugged(self):
+    def plugged(self) -> bool:
+        """Whether the pty is open (not unplugged)."""
         return self.master is not None
 
-    def read(self):
+    def read(self) -> bytes:
         """Bytes the driver sent (b"" when none or unplugged)."""
         if self.master is None:
             return b""
@@ -75,7 +78,7 @@ class PtyPort:
                 return b""
             raise
 
-    def write(self, data):
+    def write(self, data: bytes) -> None:
         """Send ``data`` to the driver; when its buffer is full (a driver that does not read) the
         rest is dropped and counted."""
         if self.master is None or not data:
@@ -87,7 +90,7 @@ class PtyPort:
         if written < len(data):
             self.dropped_writes += 1
 
-    def unplug(self):
+    def unplug(self) -> None:
         """Close both sides: the driver's next read fails as for a USB device pulled out. The
         link goes too (the freed pty name may soon serve another program)."""
         for fd in (self.master, self.slave):
@@ -97,21 +100,22 @@ class PtyPort:
         if self.link is not None and os.path.islink(self.link):
             os.unlink(self.link)
 
-    def replug(self):
+    def replug(self) -> None:
         """A new pty (a new device name; ``link`` follows it)."""
         if self.master is None:
             self._open()
 
-    def close(self):
+    def close(self) -> None:
+        """Close the pty for good (as ``unplug``)."""
         self.unplug()
 
 
 FAULT_KINDS = ("unplug", "stall", "garbage", "corrupt", "drop", "driver")
-"""What ``FaultSchedule`` can inject: unplug the pty for ``duration`` s; stall (the device's
-serial side neither reads nor answers, while its loop and watchdog run on) for ``duration`` s; a burst of ``duration`` x 1000 random bytes
-(``garbage@t`` alone: 500, ``garbage@t:0`` 64); for
-``duration`` s flip one random byte of every outgoing frame (corrupt) or remove one (drop);
-report a motor-driver / regulator fault for ``duration`` s (outputs safe)."""
+"""What ``FaultSchedule`` can inject: unplug the pty for ``duration`` s; stall (the device's serial
+side neither reads nor answers, while its loop and watchdog run on) for ``duration`` s; a burst of
+``duration`` x 1000 random bytes (``garbage@t`` alone: 500, ``garbage@t:0`` 64); for ``duration`` s
+flip one random byte of every outgoing frame (corrupt) or remove one (drop); report a motor-driver /
+regulator fault for ``duration`` s (outputs safe)."""
 
 
 @dataclass(frozen=True)
@@ -128,7 +132,8 @@ class Fault:
         require_nonnegative("at", self.at)
         require_nonnegative("duration", self.duration)
 
-    def active(self, now):
+    def active(self, now: float) -> bool:
+        """Whether the fault is on at ``now`` [s] after the start."""
         return self.at <= now < self.at + self.duration
 
 
@@ -146,13 +151,15 @@ class FaultSchedule:
         self._done = set()
 
     @staticmethod
-    def parse(text):
+    def parse(text: str) -> list[Fault]:
+        """The ``Fault``s of a string like ``"unplug@2:0.5,garbage@3"``."""
         faults = []
         for item in filter(None, (x.strip() for x in text.split(","))):
             match = re.fullmatch(r"([a-z]+)@([0-9.]+)(?::([0-9.]+))?", item)
             if match is None:
                 raise ValueError(
-                    f"faults: {item!r} is not kind@start[:duration] (kinds {', '.join(FAULT_KINDS)})"
+                    f"faults: {item!r} is not kind@start[:duration] "
+                    f"(kinds {', '.join(FAULT_KINDS)})"
                 )
             kind, at, duration = match.groups()
             faults.append(
@@ -162,10 +169,11 @@ class FaultSchedule:
             )
         return faults
 
-    def active(self, kind, now):
+    def active(self, kind: str, now: float) -> bool:
+        """Whether a fault of ``kind`` is on at clock reading ``now`` [s]."""
         return any(f.kind == kind and f.active(now - self.origin) for f in self.faults)
 
-    def starting(self, kind, now):
+    def starting(self, kind: str, now: float) -> list[Fault]:
         """The faults of ``kind`` whose start has passed and that were not returned before."""
         due = [
             f
@@ -175,7 +183,7 @@ class FaultSchedule:
         self._done.update(due)
         return due
 
-    def mangle(self, frame, now):
+    def mangle(self, frame: bytes, now: float) -> bytes:
         """``frame`` as the wire delivers it now (corrupt / drop faults)."""
         if self.active("corrupt", now):
             k = self.rng.randrange(len(frame))
@@ -217,7 +225,8 @@ class DeviceEndpoint:
         self._now = None
 
     @property
-    def faults(self):
+    def faults(self) -> int:
+        """The fault flags the next STATUS carries."""
         flags = 0
         if not self.enabled:
             flags |= FAULT_DISABLED
@@ -232,7 +241,7 @@ class DeviceEndpoint:
         return flags
 
     @property
-    def safe(self):
+    def safe(self) -> bool:
         """True when the outputs must be safe (disabled, watchdog, driver fault, wrong version)."""
         return bool(self.faults & SAFE_STATE_FAULTS)
 
@@ -246,7 +255,7 @@ class DeviceEndpoint:
             count = max(1, int(round(1000 * fault.duration))) if fault.duration else 64
             self.port.write(bytes(self.schedule.rng.randrange(256) for _ in range(count)))
 
-    def poll(self, now):
+    def poll(self, now: float) -> list[tuple[Message, dict[str, Any]]]:
         """Handle the packets received; returns the commands other than HELLO, ENABLE and
         HEARTBEAT, in order."""
         self._now = now
@@ -294,7 +303,9 @@ class DeviceEndpoint:
             self.enabled, self.tripped = False, True
         return commands
 
-    def answer(self, now, status_message, extra_faults=0, **values):
+    def answer(
+        self, now: float, status_message: Message, extra_faults: int = 0, **values: Any
+    ) -> None:
         """Send the STATUS of this poll (its fault flags: ``faults`` | ``extra_faults``) if a
         packet arrived since the last answer."""
         if not self.pending_answer or self.schedule.active("stall", now):

@@ -7,9 +7,10 @@ the wall clock. The endpoint's port and counters live in the system, as in Drake
 
 import math
 import time
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from continuum_drake.haptoct import Bound, HaptOctImpedance, ImpedanceParams
 from continuum_drake.hardware.protocol import (
@@ -19,6 +20,7 @@ from continuum_drake.hardware.protocol import (
     HAPTOCT_STATUS,
     OCTARM_SETPOINT,
     OCTARM_STATUS,
+    Message,
 )
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT
@@ -55,7 +57,9 @@ class _LoopClock:
         return overrun
 
 
-def impedance_from_frame(values, num_sections=3):
+def impedance_from_frame(
+    values: Mapping[str, Any], num_sections: int = 3
+) -> Optional[ImpedanceParams]:
     """The ``ImpedanceParams`` of a HAPTOCT_BOUNDS frame's fields (no deadband or pretension:
     the PC applies the deadband, the firmware has no pretension), or None when its values are
     invalid (a bound on a section the device does not have included)."""
@@ -91,12 +95,17 @@ class _Firmware(LeafSystem):
     """What both firmwares share: the endpoint, the loop clock, and serving the line before the
     simulation starts."""
 
-    def apply_commands(self, commands, context, discrete_state=None):
+    def apply_commands(
+        self,
+        commands: Sequence[tuple[Message, dict[str, Any]]],
+        context: Context,
+        discrete_state: Optional[DiscreteValues] = None,
+    ) -> None:
         """Take the (Message, fields) commands a poll returned (configuration, set points) into
         this system; sets the endpoint's BAD_COMMAND flag for this poll's answer."""
         raise NotImplementedError
 
-    def serve_until_enabled(self, context, timeout, period=1e-3):
+    def serve_until_enabled(self, context: Context, timeout: float, period: float = 1e-3) -> float:
         """Answer the PC (HELLO, ENABLE, requests) from ``context`` (this system's) without
         advancing the simulation, until it enables the device; returns the wait [s]. Raises
         TimeoutError after ``timeout`` [s]."""
@@ -168,7 +177,7 @@ class HaptOctFirmware(_Firmware):
         self.impedance = impedance
         self._display = HaptOctImpedance(impedance, self.params, self.rate)
 
-    def limit_bits(self, q):
+    def limit_bits(self, q: Sequence[float]) -> int:
         """The limit-switch bits (``protocol.limit_names``) of configuration ``q`` (3N)."""
         p, bits, eps = self.params, 0, 1e-9
         for i in range(p.num_sections):
@@ -178,7 +187,15 @@ class HaptOctFirmware(_Firmware):
             bits |= (math.hypot(u, v) >= p.max_bend - eps) << (3 * i + 2)
         return bits
 
-    def apply_commands(self, commands, context, discrete_state=None):
+    def apply_commands(
+        self,
+        commands: Sequence[tuple[Message, dict[str, Any]]],
+        context: Context,
+        discrete_state: Optional[DiscreteValues] = None,
+    ) -> None:
+        """Apply the commands of an endpoint poll: HAPTOCT_COMMAND to the command state (of
+        ``discrete_state``, or of ``context`` when None), HAPTOCT_BOUNDS to the impedance;
+        ``endpoint.bad_command`` says whether one was invalid (reported in this poll's answer)."""
         bad = False
         for message, values in commands:
             if message is HAPTOCT_COMMAND:
@@ -233,8 +250,11 @@ class HaptOctFirmware(_Firmware):
 
     status_message = HAPTOCT_STATUS
 
-    def status(self, context, now, forces=None):
-        """The HAPTOCT_STATUS fields (but faults and echo_seq) of ``context`` at wall time ``now``."""
+    def status(
+        self, context: Context, now: float, forces: Optional[np.ndarray] = None
+    ) -> dict[str, Any]:
+        """The HAPTOCT_STATUS fields (but faults and echo_seq) of ``context`` at wall time
+        ``now`` [s]."""
         lengths = self._lengths.Eval(context)
         if forces is None:
             forces = context.get_discrete_state(self.forces_state).CopyToVector()
@@ -291,7 +311,15 @@ class OctArmRegulators(_Firmware):
         self.DeclareStateOutputPort("pressures", self.pressures_state)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
 
-    def apply_commands(self, commands, context, discrete_state=None):
+    def apply_commands(
+        self,
+        commands: Sequence[tuple[Message, dict[str, Any]]],
+        context: Context,
+        discrete_state: Optional[DiscreteValues] = None,
+    ) -> None:
+        """Apply the OCTARM_SETPOINT commands of an endpoint poll to the set-point state (of
+        ``discrete_state``, or of ``context`` when None); ``endpoint.bad_command`` says whether
+        one was invalid (reported in this poll's answer)."""
         bad = False
         for message, values in commands:
             if message is OCTARM_SETPOINT:
@@ -332,8 +360,11 @@ class OctArmRegulators(_Firmware):
 
     status_message = OCTARM_STATUS
 
-    def status(self, context, now, pressures=None):
-        """The OCTARM_STATUS fields (but faults and echo_seq) of ``context`` at wall time ``now``."""
+    def status(
+        self, context: Context, now: float, pressures: Optional[np.ndarray] = None
+    ) -> dict[str, Any]:
+        """The OCTARM_STATUS fields (but faults and echo_seq) of ``context`` at wall time
+        ``now`` [s]."""
         if pressures is None:
             pressures = context.get_discrete_state(self.pressures_state).CopyToVector()
         return dict(

@@ -11,6 +11,7 @@ byte costs at most the frame it falls in.
 import binascii
 import struct
 from dataclasses import dataclass, field
+from typing import Optional
 
 START = 0xA5
 """First byte of every frame."""
@@ -27,12 +28,12 @@ _HEADER = struct.Struct("<BBBH")
 _CRC = struct.Struct("<H")
 
 
-def crc16(data):
+def crc16(data: bytes) -> int:
     """CRC-16/CCITT-FALSE of ``data`` (bytes): polynomial 0x1021, initial value 0xFFFF."""
     return binascii.crc_hqx(data, 0xFFFF)
 
 
-def encode_frame(kind, seq, payload=b""):
+def encode_frame(kind: int, seq: int, payload: bytes = b"") -> bytes:
     """The frame (bytes) of message type ``kind`` (0-255), sequence number ``seq`` (taken mod
     2^16) and ``payload`` (at most ``MAX_PAYLOAD`` bytes)."""
     if not 0 <= kind <= 255:
@@ -43,7 +44,7 @@ def encode_frame(kind, seq, payload=b""):
     return bytes([START]) + body + _CRC.pack(crc16(body))
 
 
-def frame_size(payload_size):
+def frame_size(payload_size: int) -> int:
     """Bytes on the wire of a frame with ``payload_size`` payload bytes."""
     return HEADER_SIZE + payload_size + CRC_SIZE
 
@@ -69,7 +70,7 @@ class FrameErrors:
     """Headers whose LENGTH exceeds ``MAX_PAYLOAD``."""
 
     @property
-    def total(self):
+    def total(self) -> int:
         """Frames lost to errors (``bad_crc`` + ``bad_length``)."""
         return self.bad_crc + self.bad_length
 
@@ -81,7 +82,7 @@ class FrameDecoder:
     errors: FrameErrors = field(default_factory=FrameErrors)
     _buffer: bytearray = field(default_factory=bytearray, repr=False)
 
-    def feed(self, data):
+    def feed(self, data: bytes) -> list[Frame]:
         """Append ``data`` (bytes) and return the list of frames completed by it, in order."""
         buffer = self._buffer
         buffer += data
@@ -118,12 +119,12 @@ class FrameDecoder:
             del buffer[: end + CRC_SIZE]
         return frames
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget any partial frame (after a reconnection); the error counts stay."""
         self._buffer.clear()
 
 
-def sequence_gap(previous, seq):
+def sequence_gap(previous: Optional[int], seq: int) -> int:
     """Frames missing between sequence numbers ``previous`` and ``seq`` (mod 2^16; 0 when
     ``seq`` follows ``previous``; None for no previous frame)."""
     if previous is None:

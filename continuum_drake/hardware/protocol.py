@@ -10,6 +10,9 @@ convert between payload bytes and a dict of named fields (tuples for the 9-value
 
 import struct
 from dataclasses import dataclass
+from typing import Any, Sequence, Union
+
+from continuum_drake.hardware.framing import Frame
 
 PROTOCOL_VERSION = 1
 """Version of every layout below; a device answers HELLO of another version with the
@@ -52,7 +55,7 @@ SAFE_STATE_FAULTS = FAULT_WATCHDOG | FAULT_DISABLED | FAULT_DRIVER | FAULT_VERSI
 OctArm: pressures held)."""
 
 
-def fault_names(flags):
+def fault_names(flags: int) -> list[str]:
     """The names of the set bits of ``flags`` (a STATUS's ``faults``), in bit order."""
     return [name for bit, name in FAULT_NAMES.items() if flags & bit]
 
@@ -73,11 +76,11 @@ class Message:
         object.__setattr__(self, "_struct", struct.Struct(layout))
 
     @property
-    def size(self):
+    def size(self) -> int:
         """Payload bytes."""
         return self._struct.size
 
-    def pack(self, **values):
+    def pack(self, **values: Union[int, float, Sequence[float]]) -> bytes:
         """Payload bytes of ``values`` (every field by name; 9-value fields as sequences)."""
         flat = []
         for name, _, count in self.fields:
@@ -92,7 +95,7 @@ class Message:
                 flat.append(value)
         return self._struct.pack(*flat)
 
-    def unpack(self, payload):
+    def unpack(self, payload: bytes) -> dict[str, Any]:
         """The dict of fields of ``payload`` (bytes of exactly ``size``)."""
         flat = self._struct.unpack(payload)
         values, k = {}, 0
@@ -205,7 +208,7 @@ class ProtocolError(ValueError):
     """A valid frame whose type is unknown or whose payload has the wrong size."""
 
 
-def decode(frame):
+def decode(frame: Frame) -> tuple[Message, dict[str, Any]]:
     """(``Message``, fields dict) of a valid ``framing.Frame``; raises ``ProtocolError``."""
     message = MESSAGES.get(frame.kind)
     if message is None:
@@ -217,7 +220,7 @@ def decode(frame):
     return message, message.unpack(frame.payload)
 
 
-def limit_names(num_sections=3):
+def limit_names(num_sections: int = 3) -> list[str]:
     """Names of the HaptOct's limit-switch bits: bit 3i section i at its rest length, 3i + 1 at
     its maximum length, 3i + 2 at its bend stop."""
     return [

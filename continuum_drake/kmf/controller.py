@@ -10,10 +10,11 @@ a plant that is locally affine in its primitives.
 """
 
 from dataclasses import dataclass, replace
+from typing import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.framework import BasicVector_, Context, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 from scipy.spatial import cKDTree
 
@@ -83,33 +84,35 @@ class KmfMemory:
     def __len__(self):
         return len(self._trust)
 
-    def copy(self):
+    def copy(self) -> "KmfMemory":
         """An independent snapshot sharing the (immutable) arrays: O(1)."""
         other = object.__new__(KmfMemory)
         other.__dict__.update(self.__dict__)
         return other
 
     @property
-    def starts(self):
+    def starts(self) -> np.ndarray:
         """(size, 3) start positions [m] (read-only)."""
         return self._starts
 
     @property
-    def primitives(self):
+    def primitives(self) -> np.ndarray:
         """(size, n) primitives [Pa/s] (read-only)."""
         return self._primitives
 
     @property
-    def displacements(self):
+    def displacements(self) -> np.ndarray:
         """(size, 3) measured displacements [m] (read-only)."""
         return self._displacements
 
     @property
-    def trust(self):
+    def trust(self) -> np.ndarray:
         """(size,) weights in (0, 1] lowered by ``forget_mispredicting`` (read-only)."""
         return self._trust
 
-    def add(self, start, primitive, displacement):
+    def add(
+        self, start: Sequence[float], primitive: Sequence[float], displacement: Sequence[float]
+    ) -> None:
         """Remember that ``primitive`` (n) [Pa/s], started at ``start`` (3) [m], moved the tip by
         ``displacement`` (3) [m]."""
         start = _vector("add: start", start, 3, MAX_COORDINATE)
@@ -129,7 +132,9 @@ class KmfMemory:
         distances, index = self._tree.query(position, k=k)
         return np.atleast_1d(distances), np.atleast_1d(index)
 
-    def predict(self, position, desired_displacement, k=10):
+    def predict(
+        self, position: Sequence[float], desired_displacement: Sequence[float], k: int = 10
+    ) -> np.ndarray:
         """Primitive expected to move the tip from ``position`` by ``desired_displacement``.
 
         Weighted least squares over the k nearest primitives (eq. 4.12-4.17, first-row reading):
@@ -156,7 +161,7 @@ class KmfMemory:
             )
         return primitive
 
-    def forget_mispredicting(self, position, k, factor=0.5):
+    def forget_mispredicting(self, position: Sequence[float], k: int, factor: float = 0.5) -> None:
         """Scale by ``factor`` in (0, 1] (default: halve) the trust of the k primitives nearest
         ``position``."""
         position = _vector("position", position, 3, MAX_COORDINATE)
@@ -178,7 +183,7 @@ def _frozen(array):
 MAPPINGS = ("3dof", "4dof", "6dof", "9dof")
 
 
-def mapping_matrix(mapping, num_sections=3):
+def mapping_matrix(mapping: str, num_sections: int = 3) -> np.ndarray:
     """(3N, n) matrix from the KMF primitive to per-section (tau_u, tau_v, tau_s).
 
     3dof: all sections the same (eq. 4.24); 4dof: base and middle joined, no extension
@@ -238,7 +243,7 @@ class IntegratorParams:
         require_positive("max_pair_difference", self.max_pair_difference)
 
 
-def saturate_pressures(p, params=IntegratorParams()):
+def saturate_pressures(p: np.ndarray, params: IntegratorParams = IntegratorParams()) -> np.ndarray:
     """(3N,) pressures [Pa] limited to [p_min, p_max], then muscles 2 and 3 of each section kept
     within ``max_pair_difference`` of each other about their mean (dynamic saturation, 4.3.1)."""
     p = np.clip(p, params.p_min, params.p_max).reshape(-1, 3)
@@ -250,7 +255,7 @@ def saturate_pressures(p, params=IntegratorParams()):
 
 
 @TemplateSystem.define("PrimitiveIntegrator_", T_list=SYSTEM_SCALARS)
-def PrimitiveIntegrator_(T):
+def PrimitiveIntegrator_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Integrates the KMF primitive into the 3N muscle pressures (eq. 4.21-4.23).
 
@@ -399,7 +404,7 @@ class KmfState:
 
 
 @TemplateSystem.define("KmfController_", T_list=SYSTEM_SCALARS)
-def KmfController_(T):
+def KmfController_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The KMF controller: every d_p seconds reads the tip and outputs the next primitive.
 
@@ -472,19 +477,19 @@ def KmfController_(T):
             )
 
         # ---------------------------------------------------------------- state accessors
-        def state(self, context):
+        def state(self, context: Context) -> KmfState:
             """The ``KmfState`` in the controller's ``context`` (read-only)."""
             return context.get_abstract_state(self.state_index).get_value()
 
-        def memory(self, context):
+        def memory(self, context: Context) -> KmfMemory:
             """A copy of the ``KmfMemory`` in the controller's ``context`` (cheap, O(1))."""
             return self.state(context).memory.copy()
 
-        def explorations(self, context):
+        def explorations(self, context: Context) -> int:
             """Number of exploratory primitives executed in ``context``'s run."""
             return self.state(context).explorations
 
-        def log(self, context):
+        def log(self, context: Context) -> list[tuple[float, np.ndarray, int, np.ndarray, bool]]:
             """[(time [s], tip [m], goal index, primitive [Pa/s], explored)], one per primitive
             started in ``context``'s run, oldest first."""
             return list(self.state(context).log)

@@ -107,7 +107,8 @@ def MakeKmfDiagram(config: KmfConfig) -> Diagram:
     rendered camera's parts), "kmf" (the ``KmfController``). Exported output ports:
     ``tip_position`` (3, measured, camera frame [m]), ``goal_index`` (1), ``primitive`` (n
     [Pa/s]), ``pressures`` (3N, saturated [Pa]), ``state`` (the plant's [q, qd]). The robot's
-    model is ``config.robot``'s, built here once (``diagram.GetSubsystemByName("octarm").model``)."""
+    model is ``config.robot``'s, built here once
+    (``diagram.GetSubsystemByName("octarm").model``)."""
     if not len(config.goals):
         raise ValueError("KmfConfig.goals is empty: give the path to track")
     model = kmf_model(config.robot)

@@ -87,12 +87,12 @@ class LinkParams:
         if not margin > self.period:
             raise ValueError(
                 f"{owner}.watchdog_margin ({margin:g} s) must exceed the link's packet period "
-                f"({self.period:g} s at rate {self.rate:g} Hz): the watchdog would trip between packets "
-                "that arrive on time"
+                f"({self.period:g} s at rate {self.rate:g} Hz): the watchdog would trip between "
+                "packets that arrive on time"
             )
 
 
-def packet_fate(params, index):
+def packet_fate(params: LinkParams, index: int) -> tuple[bool, float]:
     """(lost, jitter [s]) of packet ``index`` (an integer >= 0) on a link of ``LinkParams``:
     deterministic in ``params.seed`` and ``index``, so a run repeats and the distributed
     programs emulate the same link as ``NetworkLink``."""
@@ -111,7 +111,7 @@ class _LinkQueue:
 
 
 @TemplateSystem.define("NetworkLink_", T_list=SYSTEM_SCALARS)
-def NetworkLink_(T):
+def NetworkLink_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Sampled one-way link with delay, jitter, loss and outages.
 
@@ -167,7 +167,7 @@ def NetworkLink_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.size, other.params, other.initial, converter=converter)
 
-        def packet_fate(self, index):
+        def packet_fate(self, index: int) -> tuple[bool, float]:
             """(lost, jitter [s]) of packet ``index`` (``packet_fate``)."""
             return packet_fate(self.params, index)
 

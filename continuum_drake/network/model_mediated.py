@@ -13,6 +13,7 @@ vector ``MODEL_FIELDS``.
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -20,7 +21,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, sqrt, values
 from continuum_drake.kinematics import tendon_jacobian
-from continuum_drake.params import HAPTIC_RATE, HAPTOCT
+from continuum_drake.params import HAPTIC_RATE, HAPTOCT, HaptOctParams
 from continuum_drake.validation import (
     require,
     require_fields,
@@ -28,6 +29,9 @@ from continuum_drake.validation import (
     require_nonnegative,
     require_positive,
 )
+
+if TYPE_CHECKING:
+    from continuum_drake.haptoct import DeviceDynamics
 
 MODEL_FIELDS = (
     "valid",
@@ -138,7 +142,11 @@ class RendererParams:
         require_nonnegative("drift_limit", self.drift_limit)
 
 
-def passive_bound_gain(device=HAPTOCT, dynamics=None, rate=HAPTIC_RATE):
+def passive_bound_gain(
+    device: HaptOctParams = HAPTOCT,
+    dynamics: Optional["DeviceDynamics"] = None,
+    rate: float = HAPTIC_RATE,
+) -> float:
     """Largest passive bound gain [N/rad] at the haptic rate: a bound of gain g pulls each cable
     with g / d per metre of its extra length (d the cable offset), and a cable wall is passive
     below 2 b / T (b: a third of the device's axial damping)."""
@@ -154,7 +162,7 @@ def _unit(u, v):
 
 
 @TemplateSystem.define("EnvironmentEstimator_", T_list=SYSTEM_SCALARS)
-def EnvironmentEstimator_(T):
+def EnvironmentEstimator_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The slave's estimate of the environment it touches, as a half-plane in one section's
         bending coordinates.
@@ -306,7 +314,7 @@ EnvironmentEstimator = EnvironmentEstimator_[None]
 
 
 @TemplateSystem.define("ModelRenderer_", T_list=SYSTEM_SCALARS)
-def ModelRenderer_(T):
+def ModelRenderer_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The master's local rendering of a received environment model, at the haptic rate.
 
@@ -324,20 +332,21 @@ def ModelRenderer_(T):
         ``model`` (``MODEL_FIELDS``, held between packets) as sent by ``EnvironmentEstimator``;
         ``cable_lengths`` (3N [m]) the device's; ``slave_error`` (2) the slave section's command
         minus its reached (U, V) [rad], computed at the slave and as last reported; ``cable_forces``
-        (3N [N]) what to add to the device's tensions. Every tick the rendered model moves towards the received one, its wall
-        ``contact_depth`` beyond the modelled boundary: its weight alpha in [0, 1] fades in or
-        out over ``blend_time``, its normal and offset c move at ``offset_rate``; a penetration
-        p = n . (u, v) - c > 0 of the master section pulls each
-        of its cables with alpha g p max(0, dl_k/dp) / d (the bound law of experiment 2), g the
-        passive gain times ``passivity_fraction``, limited to [0, ``force_limit``], and no force
-        changes by more than ``force_step`` force_limit in any 1 ms. Drift correction: while the
-        wall holds the master (at it, forces below 90% of the limit: an operator who overpowers
-        the wall is not drift) and the slave reports itself short of its own command by more than
-        ``drift_tolerance`` along n (something nearer than the model blocks it, so master and
-        slave drift apart; the slave computes the error itself, so transport delay is not taken
-        for drift), the rendered wall moves nearer by ``drift_gain`` times the excess, at most
+        (3N [N]) what to add to the device's tensions. Every tick the rendered model moves towards
+        the received one, its wall ``contact_depth`` beyond the modelled boundary: its weight alpha
+        in [0, 1] fades in or out over ``blend_time``, its normal and offset c move at
+        ``offset_rate``; a penetration p = n . (u, v) - c > 0 of the master section pulls each of
+        its cables with alpha g p max(0, dl_k/dp) / d (the bound law of experiment 2), g the passive
+        gain times ``passivity_fraction``, limited to [0, ``force_limit``], and no force changes by
+        more than ``force_step`` force_limit in any 1 ms. Drift correction: while the wall holds the
+        master (at it, forces below 90% of the limit: an operator who overpowers the wall is not
+        drift) and the slave reports itself short of its own command by more than
+        ``drift_tolerance`` along n (something nearer than the model blocks it, so master and slave
+        drift apart; the slave computes the error itself, so transport delay is not taken for
+        drift), the rendered wall moves nearer by ``drift_gain`` times the excess, at most
         ``drift_limit`` (never deeper: a receding obstacle is the estimator's to find). The gain g
-        is ``passivity_fraction`` of ``passive_bound_gain(device, dynamics, rate)``. ``rendered_model`` (4): [alpha, n_u, n_v, c].
+        is ``passivity_fraction`` of ``passive_bound_gain(device, dynamics, rate)``.
+        ``rendered_model`` (4): [alpha, n_u, n_v, c].
         """
 
         def _construct(
@@ -421,7 +430,8 @@ def ModelRenderer_(T):
             if valid:
                 target_u, target_v = _unit(model[1], model[2])
                 target_c = model[3] + p.contact_depth
-                # Drift correction: the master holds at the wall while the slave is blocked short of its command.
+                # Drift correction: the master holds at the wall while the slave is blocked short
+                # of its command.
                 master_z = target_u * x[0] + target_v * x[1]
                 lag = target_u * slave[0] + target_v * slave[1]
                 held = values(previous).max() < 0.9 * p.force_limit

@@ -4,9 +4,10 @@ by two ``NetworkLink``s)."""
 
 import math
 from dataclasses import dataclass
+from typing import Optional, Sequence
 
 import numpy as np
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.framework import BasicVector_, Diagram, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
@@ -54,7 +55,7 @@ def _window_mean(context, integral_state, mark_state):
 
 
 @TemplateSystem.define("WaveMaster_", T_list=SYSTEM_SCALARS)
-def WaveMaster_(T):
+def WaveMaster_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Master end of a wave channel with a passivity observer and controller.
 
@@ -111,7 +112,8 @@ def WaveMaster_(T):
             self._x = self.DeclareVectorInputPort("master_position", n)
             self._v = self.DeclareVectorInputPort("wave_in", n)
             self.forces_state = self.DeclareDiscreteState(np.full(n, self.pretension))
-            """Discrete-state group: the cable forces pretension + F_applied [N] (``master_force``)."""
+            """Discrete-state group: the cable forces pretension + F_applied [N]
+            (``master_force``)."""
             self.energy_state = self.DeclareDiscreteState(np.zeros(1))
             """Discrete-state group: the observed energy E [J] (``observed_energy``)."""
             self.integral_state = self.DeclareDiscreteState(np.zeros(n + 1))
@@ -119,7 +121,8 @@ def WaveMaster_(T):
             self.mark_state = self.DeclareDiscreteState(np.zeros(n + 1))
             """Discrete-state group: ``integral_state`` at the last link sample."""
             self.mean_state = self.DeclareDiscreteState(np.zeros(n))
-            """Discrete-state group: mean u of the last completed link period (sent on ``wave_out``)."""
+            """Discrete-state group: mean u of the last completed link period (sent on
+            ``wave_out``)."""
             self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / link_rate, 0.0, self._close_window)
             self.DeclareVectorOutputPort(
@@ -191,7 +194,7 @@ WaveMaster = WaveMaster_[None]
 
 
 @TemplateSystem.define("WaveSlave_", T_list=SYSTEM_SCALARS)
-def WaveSlave_(T):
+def WaveSlave_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Slave end of a wave channel: wave in, position command out, matched coupling.
 
@@ -290,7 +293,7 @@ WaveSlave = WaveSlave_[None]
 
 
 @TemplateSystem.define("PassivityObserver_", T_list=SYSTEM_SCALARS)
-def PassivityObserver_(T):
+def PassivityObserver_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Time-domain passivity observer of a one-port (Hannaford and Ryu 2002).
 
@@ -342,16 +345,16 @@ PassivityObserver = PassivityObserver_[None]
 
 
 def WaveVariableLink(
-    size,
-    params=WaveParams(),
-    master_to_slave=LinkParams(),
-    slave_to_master=LinkParams(seed=1),
-    initial_master_position=None,
-    haptic_rate=HAPTIC_RATE,
-    pretension=3.0,
-    force_limit=8.0,
-    coupling=450.0,
-):
+    size: int,
+    params: WaveParams = WaveParams(),
+    master_to_slave: LinkParams = LinkParams(),
+    slave_to_master: LinkParams = LinkParams(seed=1),
+    initial_master_position: Optional[Sequence[float]] = None,
+    haptic_rate: float = HAPTIC_RATE,
+    pretension: float = 3.0,
+    force_limit: float = 8.0,
+    coupling: float = 450.0,
+) -> Diagram:
     """The wave-variable channel as one Diagram: WaveMaster -> NetworkLink -> WaveSlave ->
     NetworkLink -> WaveMaster (Niemeyer and Slotine; Anderson and Spong's scattering).
 

@@ -13,10 +13,11 @@ publish events would end a step every period.
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
-from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
+from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_, System
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from continuum_drake._scalar import SYSTEM_SCALARS
+from continuum_drake._scalar import SYSTEM_SCALARS, Scalar
+from continuum_drake.pcc.model import PccModel
 from continuum_drake.pcc.plant import PccPlant
 from continuum_drake.validation import require, require_choice, require_vector
 
@@ -24,18 +25,19 @@ PLANTS = ("pcc", "multibody")
 """``MakePccDiagram``'s plants: ``PccPlant`` or Drake's MultibodyPlant of the same robot."""
 
 
-def default_simulator_config():
-    """radau3, error-controlled at accuracy 3e-4, steps of at most 50 ms (see the module docstring)."""
+def default_simulator_config() -> SimulatorConfig:
+    """radau3, error-controlled at accuracy 3e-4, steps of at most 50 ms (see the module
+    docstring)."""
     return SimulatorConfig(
         integration_scheme="radau3", accuracy=3e-4, max_step_size=0.05, use_error_control=True
     )
 
 
 @TemplateSystem.define("StepTorques_", T_list=SYSTEM_SCALARS)
-def StepTorques_(T):
+def StepTorques_(T: type) -> type:
     class Impl(LeafSystem_[T]):
-        """Generalized forces that switch on at ``step_time``: gain + amplitude sin(omega t + phase),
-        per coordinate (the u_5(t) inputs of Table 3.2).
+        """Generalized forces that switch on at ``step_time``: gain + amplitude sin(omega t
+        + phase), per coordinate (the u_5(t) inputs of Table 3.2).
 
         .. pydrake_system::
 
@@ -71,8 +73,8 @@ def StepTorques_(T):
             self._sinusoidal = bool(np.any(amplitude))
             self.DeclareVectorOutputPort("tau", BasicVector_[T](gain.size), self._calc)
 
-        def value(self, t):
-            """tau(t)."""
+        def value(self, t: Scalar) -> np.ndarray:
+            """tau(t) (t [s])."""
             if t < self.step_time:
                 return np.zeros_like(self._gain)
             if not self._sinusoidal:
@@ -91,7 +93,9 @@ def StepTorques_(T):
 StepTorques = StepTorques_[None]
 
 
-def MakePccDiagram(model, torques, plant="pcc", dynamics="multibody"):
+def MakePccDiagram(
+    model: PccModel, torques: System, plant: str = "pcc", dynamics: str = "multibody"
+) -> Diagram:
     """Diagram "pcc_step_response": ``torques`` (a system with one nq output, e.g.
     ``StepTorques``, named "input") -> the robot (named "plant": ``PccPlant(model, dynamics)``, or
     with ``plant="multibody"`` ``multibody_chain.make_multibody_diagram(model)``). Exported output

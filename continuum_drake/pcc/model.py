@@ -45,6 +45,7 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Variable
 
+from continuum_drake._scalar import Scalar, ScalarVector
 from continuum_drake.linalg import cross, is_float_array, rot_x, rot_y, skew, solve_spd
 from continuum_drake.params import HANGING, SectionParams
 from continuum_drake.validation import is_number, require_bool, require_int, require_vector
@@ -59,7 +60,8 @@ JOINT_PLACEMENTS = ("base", "midpoint")
 or at its midpoint (second order in the segment count)."""
 
 ROT_X, ROT_Y, SLIDE = 0, 1, 2
-"""The kinds of full joint in ``PccModel.full_kind``: rotation about x, about y, translation along z."""
+"""The kinds of full joint in ``PccModel.full_kind``: rotation about x, about y, translation along
+z."""
 
 MAX_SEGMENTS = 1000
 """Most rigid segments (sections x segments_per_section) a ``PccModel`` may have: its dense
@@ -204,9 +206,11 @@ class PccModel:
         self.B = B
         self.b0 = b0
         self.full_kind = np.array(kinds * S)
-        """Kind of every full joint: 0 rotation about x (u), 1 about y (v), 2 translation along z."""
+        """Kind of every full joint: 0 rotation about x (u), 1 about y (v), 2 translation along
+        z."""
         self.full_rest_length = full_rest
-        """Rest value of every full translation [m] (l0, or l0/2 at the midpoint); 0 for rotations."""
+        """Rest value of every full translation [m] (l0, or l0/2 at the midpoint); 0 for
+        rotations."""
         self.body_joint = np.array(body_joint)
         """Full joint after which each rigid body rides, base to tip (one per segment at the base,
         two half-cylinders per segment at the midpoint)."""
@@ -245,14 +249,15 @@ class PccModel:
         self._tendon_map = tendon_map
         self._tendon_offset = tendon_offset
         self._active_full = np.flatnonzero(np.any(B != 0, axis=1))
-        # Joint-type masks over the full coordinates; body b is moved by full joints <= body_joint[b].
+        # Joint-type masks over the full coordinates; body b is moved by full joints
+        # <= body_joint[b].
         f = np.arange(F)
         self._is_revolute = (self.full_kind != SLIDE).astype(float)
         self._is_prismatic = (self.full_kind == SLIDE).astype(float)
         self._moves_body = (f[None, :] <= self.body_joint[:, None]).astype(float)  # (num_bodies, F)
 
     # ------------------------------------------------------------------ helpers
-    def default_q(self):
+    def default_q(self) -> np.ndarray:
         """Straight configuration (extensible sections at their rest length)."""
         return self.rest_q.copy()
 
@@ -288,7 +293,7 @@ class PccModel:
                 raise ValueError(f"{name} must have entries within +-{MAX_MAGNITUDE:g}, got {x}")
         return x
 
-    def full_coordinates(self, q):
+    def full_coordinates(self, q: ScalarVector) -> np.ndarray:
         """q_full = B q + b0: (u_j, v_j, l_j) for every segment."""
         q = self._check("q", q)
         return self.B @ q + self.b0
@@ -349,14 +354,14 @@ class PccModel:
             for R, p in zip(Rs, ps)
         ]
 
-    def segment_transforms(self, q):
+    def segment_transforms(self, q: ScalarVector) -> list[np.ndarray]:
         """Base -> segment-tip 4x4 transforms, base to tip (eq. 3.4 composed): each segment's end
         frame, z along the backbone there (at the midpoint placement, after the segment's joint)."""
         c = self._chain(q)
         e = self.segment_end_joint
         return self._transforms(c["R"][e], c["origin"][e])
 
-    def body_transforms(self, q):
+    def body_transforms(self, q: ScalarVector) -> list[np.ndarray]:
         """Base -> body 4x4 transforms of every rigid body, base to tip: body b's cylinder of
         length ``body_length[b]`` and radius ``body_radius[b]`` ends at its frame's origin and
         lies along -z from there (``segment_transforms`` at the base placement; two half
@@ -365,34 +370,34 @@ class PccModel:
         bj = self.body_joint
         return self._transforms(c["R"][bj], c["origin"][bj])
 
-    def backbone_points(self, q):
+    def backbone_points(self, q: ScalarVector) -> np.ndarray:
         """(S + 1, 3) base origin and segment tip positions [m], base to tip."""
         c = self._chain(q)
         return np.vstack([np.zeros((1, 3)), c["origin"][self.segment_end_joint]])
 
-    def joint_positions(self, q):
+    def joint_positions(self, q: ScalarVector) -> np.ndarray:
         """(S, 3) positions of every segment's (u, v) joint [m], base to tip: the segment's base
         at the base placement, its midpoint at the midpoint placement."""
         c = self._chain(q)
         return c["origins"][self.full_kind == ROT_X]
 
-    def tip_position(self, q):
+    def tip_position(self, q: ScalarVector) -> np.ndarray:
         """Position of the last segment's tip [m]."""
         return self._chain(q)["origin"][-1]
 
-    def section_bends(self, q):
+    def section_bends(self, q: ScalarVector) -> np.ndarray:
         """Per section the summed (u, v) of its joints, and s when extensible: (N, 2) or (N, 3)."""
         q = self._check("q", q)
         return (self._bend_map @ q).reshape(self.num_sections, -1)
 
-    def section_arc_lengths(self, q):
+    def section_arc_lengths(self, q: ScalarVector) -> np.ndarray:
         """Arc length of every section [m]: s_i when extensible, else its fixed length."""
         if self.extensible:
             q = self._check("q", q)
             return np.array([q[k] for k in self.s_index])
         return np.array([sec.length for sec in self.sections])
 
-    def tendon_lengths(self, q):
+    def tendon_lengths(self, q: ScalarVector) -> np.ndarray:
         """(3N,) tendon (muscle) lengths [m], 3 per section from eq. 2.6-2.8 with the section's d.
 
         Uses each section's summed (u, v) and its arc length (affine in q).
@@ -401,16 +406,16 @@ class PccModel:
         return self._tendon_map @ q + self._tendon_offset
 
     @property
-    def tendon_map(self):
+    def tendon_map(self) -> np.ndarray:
         """(3N, nq) d tendon_lengths / d q (a copy): tendon_lengths(q) = tendon_map @ q + offset."""
         return self._tendon_map.copy()
 
-    def check_coordinates(self, name, x):
+    def check_coordinates(self, name: str, x: ScalarVector) -> np.ndarray:
         """x as an array of nq finite values; ``ValueError`` naming ``name`` otherwise."""
         return self._check(name, x)
 
     # ------------------------------------------------------------------ Euler-Lagrange
-    def mass_matrix(self, q):
+    def mass_matrix(self, q: ScalarVector) -> np.ndarray:
         """M(q), eq. 3.10-3.13: sum_j J_j^T diag(m_j I3, I_j) J_j, projected by B."""
         c = self._chain(q)
         M = 0.0
@@ -419,7 +424,7 @@ class PccModel:
             M = M + self.body_mass[b] * (Jv @ Jv.T) + Jw @ self._world_inertia(c, b) @ Jw.T
         return self.B.T @ M @ self.B
 
-    def mass_matrix_derivatives(self, q):
+    def mass_matrix_derivatives(self, q: ScalarVector) -> np.ndarray:
         """dM/dq as an (nq, nq, nq) array D with D[k] = dM/dq_k (analytic)."""
         c = self._chain(q)
         E, O = c["axes"], c["origins"]
@@ -472,7 +477,7 @@ class PccModel:
             D.append(acc)
         return np.array(D)
 
-    def coriolis_matrix(self, q, qd):
+    def coriolis_matrix(self, q: ScalarVector, qd: ScalarVector) -> np.ndarray:
         """C(q, qd) by Christoffel symbols, eq. 3.18-3.19 (dM/dt - 2C is skew, eq. 3.20)."""
         qd = self._check("qd", qd)
         D = self.mass_matrix_derivatives(q)  # D[i, k, j] = d m_kj / d q_i
@@ -481,7 +486,7 @@ class PccModel:
         term3 = np.tensordot(D, qd, axes=(1, 0))  # sum_i dm_ij/dq_k qd_i -> [k, j]
         return 0.5 * (term1 + term2 - term3)
 
-    def gravity_forces(self, q):
+    def gravity_forces(self, q: ScalarVector) -> np.ndarray:
         """G(q) = dP_g/dq, eq. 3.21 and 3.29 [N m or N]."""
         c = self._chain(q)
         G = 0.0
@@ -490,22 +495,22 @@ class PccModel:
             G = G - self.body_mass[b] * (Jv @ self.gravity)
         return self.B.T @ G
 
-    def elastic_forces(self, q):
+    def elastic_forces(self, q: ScalarVector) -> np.ndarray:
         """E(q) = K (q - q_rest), eq. 3.22 and 3.30 (axial springs about each rest length)."""
         q = self._check("q", q)
         return self.stiffness * (q - self.rest_q)
 
-    def damping_forces(self, qd):
+    def damping_forces(self, qd: ScalarVector) -> np.ndarray:
         """R(qd) = D qd, eq. 3.23 and 3.31 (Rayleigh dissipation)."""
         qd = self._check("qd", qd)
         return self.damping * qd
 
-    def kinetic_energy(self, q, qd):
+    def kinetic_energy(self, q: ScalarVector, qd: ScalarVector) -> Scalar:
         """K = qd^T M(q) qd / 2, eq. 3.10 [J]."""
         qd = self._check("qd", qd)
         return 0.5 * qd @ self.mass_matrix(q) @ qd
 
-    def potential_energy(self, q):
+    def potential_energy(self, q: ScalarVector) -> Scalar:
         """P_g + P_e, eq. 3.21-3.22 [J]; P_g = -sum m_j gravity . com_j (zero at the base)."""
         c = self._chain(q)
         q = np.asarray(q)
@@ -514,7 +519,7 @@ class PccModel:
         return Pg + 0.5 * dq @ (self.stiffness * dq)
 
     # ------------------------------------------------------------------ Newton-Euler
-    def inverse_dynamics(self, q, qd, qdd):
+    def inverse_dynamics(self, q: ScalarVector, qd: ScalarVector, qdd: ScalarVector) -> np.ndarray:
         """tau = M qdd + C qd + G + E + R by the recursive Newton-Euler Algorithm 1.
 
         Forward recursion (eq. 3.38-3.45) in each link's own frame with base acceleration
@@ -581,7 +586,9 @@ class PccModel:
         tau = self.B.T @ np.array(tau_full)
         return tau + self.elastic_forces(q) + self.damping_forces(qd)
 
-    def forward_dynamics(self, q, qd, tau, method="newton_euler"):
+    def forward_dynamics(
+        self, q: ScalarVector, qd: ScalarVector, tau: ScalarVector, method: str = "newton_euler"
+    ) -> np.ndarray:
         """qdd from M qdd + C qd + G + E + R = tau.
 
         method "newton_euler": bias terms from ``inverse_dynamics(q, qd, 0)``;
@@ -606,6 +613,6 @@ class PccModel:
             raise ValueError(f"method must be 'newton_euler' or 'euler_lagrange', got {method!r}")
         return solve_spd(self.mass_matrix(q), tau - bias)
 
-    def static_residual(self, q, tau):
+    def static_residual(self, q: ScalarVector, tau: ScalarVector) -> np.ndarray:
         """E(q) + G(q) - tau: zero at a static equilibrium under constant tau."""
         return self.elastic_forces(q) + self.gravity_forces(q) - self._check("tau", tau)

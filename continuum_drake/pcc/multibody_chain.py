@@ -16,15 +16,17 @@ plant's applied generalized force input. ``PccPlant``'s "multibody" dynamics use
 ``continuum_drake.multibody`` (URDF, MJCF, Jones) use ``chain_links``.
 """
 
+from typing import Any, Optional, Sequence
+
 import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.errors import system_error
-from continuum_drake.pcc.model import ROT_X, ROT_Y, SLIDE
+from continuum_drake.pcc.model import ROT_X, ROT_Y, SLIDE, PccModel
 
 JOINT_LIMIT = np.pi
 """Universal-joint limit written into the SDF [rad] (continuous plants do not enforce it)."""
@@ -46,14 +48,15 @@ def _axis(tag, xyz, damping, lower=-JOINT_LIMIT, upper=JOINT_LIMIT):
     )
 
 
-def segment_end_offset(model):
+def segment_end_offset(model: PccModel) -> np.ndarray:
     """Distance [m] along z from link ``seg{j}``'s frame to segment j's end, per segment: l0 at
-    the base placement (the frame sits at the segment's base), l0/2 at the midpoint (at its joint)."""
+    the base placement (the frame sits at the segment's base), l0/2 at the midpoint (at its
+    joint)."""
     scale = 1.0 if model.joint_placement == "base" else 0.5
     return model.segment_rest_length * scale
 
 
-def chain_links(model, joint_damping=True):
+def chain_links(model: PccModel, joint_damping: bool = True) -> list[dict[str, Any]]:
     """The multibody chain of a ``PccModel`` as plain data, base to tip, for the file writers.
 
     One dict per link: ``name``; ``z``, its frame on the base's z axis in the straight rest
@@ -125,14 +128,16 @@ def chain_links(model, joint_damping=True):
     return links
 
 
-def sdf_inertial(inertial):
+def sdf_inertial(inertial: Optional[tuple[float, Sequence[float], float]]) -> str:
+    """The SDF ``<inertial>`` of a ``chain_links`` entry's ``inertial`` (mass [kg], principal
+    inertias [kg m^2], centre-of-mass z [m]); a massless one for None."""
     if inertial is None:
         return _inertial(0.0, 0.0, 0.0, 0.0, 0.0)
     mass, (ixx, iyy, izz), z = inertial
     return _inertial(mass, ixx, iyy, izz, z)
 
 
-def to_sdf(model, name="pcc_robot", joint_damping=True):
+def to_sdf(model: PccModel, name: str = "pcc_robot", joint_damping: bool = True) -> str:
     """SDFormat 1.9 text of a ``PccModel``'s chain (fixed to the world at the base).
 
     The links of ``chain_links``: at the base placement link ``seg{j}``'s frame is at segment
@@ -158,11 +163,15 @@ def to_sdf(model, name="pcc_robot", joint_damping=True):
             body += (
                 f'<visual name="visual"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}'
                 f"<material><diffuse>{shade} {shade} 0.8 1</diffuse></material></visual>"
-                f'<collision name="collision"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}</collision>'
+                f'<collision name="collision"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}'
+                "</collision>"
             )
         parts.append(body + "</link>")
         kind, joint, lower, upper, damping = link["joint"]
-        head = f'<joint name="{joint}" type="{kind}"><parent>{parent}</parent><child>{link["name"]}</child>'
+        head = (
+            f'<joint name="{joint}" type="{kind}"><parent>{parent}</parent>'
+            f"<child>{link['name']}</child>"
+        )
         if kind == "universal":
             # Damping: Drake uses one value for both universal axes; JointSprings adds b_v - b_u.
             head += _axis("axis", "1 0 0", damping, lower, upper) + _axis(
@@ -176,12 +185,13 @@ def to_sdf(model, name="pcc_robot", joint_damping=True):
     return "\n".join(parts)
 
 
-def multibody_coordinates(model):
-    """Full-joint indices of the SDF plant's coordinates, in order (translations only when extensible)."""
+def multibody_coordinates(model: PccModel) -> list[int]:
+    """Full-joint indices of the SDF plant's coordinates, in order (translations only when
+    extensible)."""
     return [f for f, kind in enumerate(model.full_kind) if kind != SLIDE or model.extensible]
 
 
-def multibody_projection(model):
+def multibody_projection(model: PccModel) -> tuple[np.ndarray, np.ndarray]:
     """(P, p0) with q_mbp = P q + p0 and qd_mbp = P qd for the plant parsed from ``to_sdf``.
 
     Non-extensible: q_mbp = q. Extensible: per segment (u, v, l - l0) at the base placement,
@@ -193,7 +203,7 @@ def multibody_projection(model):
     return model.B[rows].copy(), -model.full_rest_length[rows]
 
 
-def joint_spring_parameters(model):
+def joint_spring_parameters(model: PccModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-MBP-coordinate stiffness, extra damping (beyond the SDF's) and rest positions."""
     n = model.segments_per_section
     translations = n * (2 if model.joint_placement == "midpoint" else 1)
@@ -217,7 +227,7 @@ def joint_spring_parameters(model):
 
 
 @TemplateSystem.define("JointSprings_", T_list=SYSTEM_SCALARS)
-def JointSprings_(T):
+def JointSprings_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The ``jointSpring2`` plugin (Fig. 2.13): torsional springs on every joint axis.
 
@@ -268,7 +278,9 @@ def JointSprings_(T):
 JointSprings = JointSprings_[None]
 
 
-def parse_plant(model, plant, joint_damping=True):
+def parse_plant(
+    model: PccModel, plant: MultibodyPlant, joint_damping: bool = True
+) -> MultibodyPlant:
     """Parse ``to_sdf(model)`` into an unfinalized plant, set gravity, and finalize it."""
     Parser(plant).AddModelsFromString(to_sdf(model, joint_damping=joint_damping), "sdf")
     plant.mutable_gravity_field().set_gravity_vector(model.gravity)
@@ -276,7 +288,11 @@ def parse_plant(model, plant, joint_damping=True):
     return plant
 
 
-def add_plant_and_springs(model, builder, time_step):
+def add_plant_and_springs(
+    model: PccModel, builder: DiagramBuilder, time_step: float
+) -> tuple[MultibodyPlant, JointSprings]:
+    """Add the robot's plant (with SceneGraph, no self-contact) and its ``JointSprings``
+    ("joint_springs", fed the plant's state; its output left unconnected). Returns both."""
     from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
@@ -302,7 +318,9 @@ def add_plant_and_springs(model, builder, time_step):
     return plant, springs
 
 
-def make_multibody_plant(model, builder, time_step=0.0):
+def make_multibody_plant(
+    model: PccModel, builder: DiagramBuilder, time_step: float = 0.0
+) -> MultibodyPlant:
     """Add the robot as a MultibodyPlant (with SceneGraph), gravity and JointSprings.
 
     The springs (system "joint_springs") drive the plant's applied generalized force
@@ -317,13 +335,14 @@ def make_multibody_plant(model, builder, time_step=0.0):
     return plant
 
 
-def make_multibody_diagram(model, time_step=0.0):
+def make_multibody_diagram(
+    model: PccModel, time_step: float = 0.0
+) -> tuple[Diagram, MultibodyPlant]:
     """A Diagram of the robot in MultibodyPlant with springs and an exported ``tau`` input.
 
     ``tau`` (size plant.num_velocities()) is added to the springs' force and applied as
     generalized force. Returns (diagram, plant).
     """
-    from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import Adder
 
     builder = DiagramBuilder()
@@ -336,7 +355,7 @@ def make_multibody_diagram(model, time_step=0.0):
     return builder.Build(), plant
 
 
-def internal_plant(model):
+def internal_plant(model: PccModel) -> MultibodyPlant:
     """A finalized MultibodyPlant<double> of the model without SceneGraph or joint damping,
     for algebra (the caller applies springs and dampers)."""
     return parse_plant(model, MultibodyPlant(0.0), joint_damping=False)

@@ -1,16 +1,25 @@
-"""``PccPlant``: the PCC robot of ``continuum_drake.pcc.model`` as a scalar-templated Drake system."""
+"""``PccPlant``: the PCC robot of ``continuum_drake.pcc.model`` as a scalar-templated Drake
+system."""
 
 import math
+from typing import Optional, Sequence, Union
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.symbolic import Expression
-from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_, ValueProducer
+from pydrake.systems.framework import (
+    BasicVector_,
+    Context_,
+    ContinuousState_,
+    ContinuousStateIndex,
+    LeafSystem_,
+    ValueProducer,
+)
 from pydrake.systems.scalar_conversion import TemplateSystem
 from scipy.linalg.lapack import dposv as _dposv
 
-from continuum_drake._scalar import all_finite, values
+from continuum_drake._scalar import ScalarVector, all_finite, values
 from continuum_drake.errors import system_error
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc.model import PccModel
@@ -46,7 +55,7 @@ class _PlantScratch:
 
 
 @TemplateSystem.define("PccPlant_")
-def PccPlant_(T):
+def PccPlant_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The PCC robot as a continuous-time Drake system, state x = [q, qd].
 
@@ -76,7 +85,7 @@ def PccPlant_(T):
         "multibody" (default, fastest): M, C qd and G from Drake's MultibodyPlant algebra on
         an internal context of the same chain (``to_sdf``); "newton_euler": the
         dissertation's Algorithm 1 for the bias terms; "euler_lagrange": eq. 3.26 with
-        Christoffel symbols. All agree to rounding (tests/test_pcc.py).
+        Christoffel symbols. All agree to rounding (tests/pcc/test_pcc.py).
 
         ``time_step`` (default 0: continuous) > 0 makes the plant a discrete system, like
         MultibodyPlant's discrete mode, updated every time_step [s] by a semi-implicit Euler
@@ -312,7 +321,8 @@ def PccPlant_(T):
             discrete_state.get_mutable_vector(self.x_state).SetFromVector(x)
 
         def _implicit_step(self, scratch, x, tau, h):
-            """One step of length h: (M + h D + h^2 K) qd+ = M qd + h (tau - C qd - G - K (q - q_rest))."""
+            """One step of length h: (M + h D + h^2 K) qd+ = M qd + h (tau - C qd - G
+            - K (q - q_rest))."""
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
             M, bias = self._mass_and_bias(scratch, q, qd, x)
@@ -328,16 +338,26 @@ def PccPlant_(T):
                 qd_new = solve_spd(A, rhs)
             return np.concatenate([q + h * qd_new, qd_new])
 
-        def accelerations(self, q, qd, tau, context=None):
+        def accelerations(
+            self,
+            q: ScalarVector,
+            qd: ScalarVector,
+            tau: ScalarVector,
+            context: Optional[Context_[T]] = None,
+        ) -> np.ndarray:
             """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau (``context``, a
             context of this plant, lends its scratch; without it a fresh one is made)."""
             if self.dynamics == "multibody":
                 return self._multibody_accelerations(self._scratch(context), q, qd, tau)
             return self.model.forward_dynamics(q, qd, tau, method=self.dynamics)
 
-        def DoCalcTimeDerivatives(self, context, derivatives):
+        def DoCalcTimeDerivatives(
+            self, context: Context_[T], derivatives: ContinuousState_[T]
+        ) -> None:
+            """[qd; qdd] of the continuous mode (nothing in discrete mode)."""
             if self.time_step > 0:
-                return  # discrete mode: no continuous state (other systems in a diagram may have some)
+                # Discrete mode: no continuous state (other systems in a diagram may have some).
+                return
             if self._fast_derivatives:
                 x = context.get_continuous_state_vector().CopyToVector()
                 tau = self._tau_port.Eval(context)
@@ -365,7 +385,12 @@ def PccPlant_(T):
                 qdd = self.accelerations(q, qd, tau)
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qd, qdd]))
 
-        def set_configuration(self, context, q, qd=None):
+        def set_configuration(
+            self,
+            context: Context_[T],
+            q: Union[np.ndarray, Sequence[float]],
+            qd: Optional[Union[np.ndarray, Sequence[float]]] = None,
+        ) -> None:
             """Write q (and qd, default zero) into a context of this plant."""
             q = self.model.check_coordinates("q", np.asarray(q, dtype=float))
             qd = (

@@ -17,6 +17,8 @@ context). An episode never terminates on its own; it is truncated after ``max_st
 transition is a jump between discrete configurations, so there is nothing to integrate.
 """
 
+from typing import Any, Callable, Optional, Union
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
@@ -119,7 +121,9 @@ class TendrilSearchEnv(gym.Env):
             "sees_goal": self.problem.sees_goal(self._state),
         }
 
-    def reset(self, *, seed=None, options=None):
+    def reset(
+        self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None
+    ) -> tuple[Union[np.ndarray, int], dict[str, Any]]:
         super().reset(seed=seed)
         starts = self.problem.start_states()
         if options and "state" in options:
@@ -133,7 +137,7 @@ class TendrilSearchEnv(gym.Env):
         self._state, self._steps = s, 0
         return self._observe(), self._info()
 
-    def step(self, action):
+    def step(self, action: int) -> tuple[Union[np.ndarray, int], float, bool, bool, dict[str, Any]]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         if not self.action_space.contains(action):
@@ -144,7 +148,7 @@ class TendrilSearchEnv(gym.Env):
         self._steps += 1
         return self._observe(), reward, False, self._steps >= self.max_steps, self._info(valid)
 
-    def render(self):
+    def render(self) -> Optional[np.ndarray]:
         if self.render_mode == "rgb_array" and self._state is not None:
             return self.problem.scene.render(self.problem.joint_positions(self._state))[0]
         return None
@@ -154,7 +158,12 @@ if ENV_ID not in gym.registry:
     gym.register(id=ENV_ID, entry_point="continuum_drake.search.env:TendrilSearchEnv")
 
 
-def goal_reach_steps(env, policy, steps=30, repeats=1):
+def goal_reach_steps(
+    env: gym.Env,
+    policy: Callable[[Any], int],
+    steps: int = 30,
+    repeats: int = 1,
+) -> np.ndarray:
     """Steps ``policy`` (obs -> action) needs to reach a goal-seeing state from each start state
     of ``env`` (a ``TendrilSearchEnv``, wrapped or not), ``repeats`` episodes per start: an
     array (starts, repeats), 0 where the start sees the goal and inf where ``steps`` did not do."""
@@ -181,15 +190,23 @@ class LinearQPolicy:
     def __init__(self, weights, valid):
         self.weights, self.valid = weights, valid
 
-    def q(self, obs):
+    def q(self, obs: np.ndarray) -> np.ndarray:
         q = self.weights @ np.asarray(obs, dtype=float)
         return np.where(np.asarray(obs)[self.valid] > 0.5, q, -np.inf)
 
-    def __call__(self, obs):
+    def __call__(self, obs: np.ndarray) -> int:
         return int(np.argmax(self.q(obs)))
 
 
-def linear_q_learning(env, episodes=400, steps=30, alpha=0.5, gamma=0.9, epsilon=0.3, seed=0):
+def linear_q_learning(
+    env: gym.Env,
+    episodes: int = 400,
+    steps: int = 30,
+    alpha: float = 0.5,
+    gamma: float = 0.9,
+    epsilon: float = 0.3,
+    seed: Optional[int] = 0,
+) -> LinearQPolicy:
     """Q-learning with a linear Q(obs, a) = W[a] @ obs on the "action_features" observation.
 
     ``episodes`` epsilon-greedy episodes of at most ``steps`` steps from the env's seeded random

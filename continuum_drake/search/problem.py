@@ -25,6 +25,7 @@ independent seeded runs at once (the runs are the leading array axis).
 
 import itertools
 from dataclasses import dataclass
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -85,7 +86,7 @@ class Dof:
             )
 
 
-def image_features(rgb, goal_min=30):
+def image_features(rgb: np.ndarray, goal_min: float = 30) -> tuple[float, float, float]:
     """(I_avg, S_obj, C) of an (H, W, 3) uint8 image.
 
     Goal pixels are the goal's yellow-white: red above ``goal_min`` with green at least 0.75 of
@@ -174,7 +175,8 @@ class SearchProblem:
             forbidden_states, "__iter__"
         ):
             raise ValueError(
-                f"forbidden_states must be a sequence of state indices, got {forbidden_states!r:.100}"
+                "forbidden_states must be a sequence of state indices, got "
+                f"{forbidden_states!r:.100}"
             )
         forbidden_states = list(forbidden_states)
         for i, state in enumerate(forbidden_states):
@@ -227,7 +229,7 @@ class SearchProblem:
 
     # ----- construction helpers -------------------------------------------------------------
     @classmethod
-    def planar(cls, goal=(-0.8, 0.0, 1.0), **kwargs):
+    def planar(cls, goal: Sequence[float] = (-0.8, 0.0, 1.0), **kwargs: Any) -> "SearchProblem":
         """4.1.5: proximal bend in {-90, 0, 90} deg, distal in {-180, -90, 0, 90, 180} deg,
         bending in the x-z plane; goal 0.8 m left of (-x) and 1 m above the base."""
         dofs = (
@@ -237,7 +239,9 @@ class SearchProblem:
         return cls(dofs, goal, **kwargs)
 
     @classmethod
-    def spatial(cls, goal=(-1.0, 0.5, 1.25), goal_radius=0.15, **kwargs):
+    def spatial(
+        cls, goal: Sequence[float] = (-1.0, 0.5, 1.25), goal_radius: float = 0.15, **kwargs: Any
+    ) -> "SearchProblem":
         """4.1.6: the planar bends plus bending planes phi_prox, phi_dis in {0, 120, 240} deg
         (periodic); goal at (-1, 0.5, 1.25) m. The goal is larger than the planar one (0.15 m
         radius; it is 1.7 m from the base): at 0.08 m it covers under 1% of every image
@@ -251,7 +255,9 @@ class SearchProblem:
         return cls(dofs, goal, goal_radius=goal_radius, **kwargs)
 
     @classmethod
-    def planar_fine(cls, goal=(-0.8, 0.0, 1.0), **kwargs):
+    def planar_fine(
+        cls, goal: Sequence[float] = (-0.8, 0.0, 1.0), **kwargs: Any
+    ) -> "SearchProblem":
         """Beyond 4.1.5: the planar problem on a finer grid (proximal {-90, -60, -30, 0} deg,
         distal -180..180 deg in 30 deg steps, 52 states) where six states, several of them
         neighbours, see the goal: the case for the centring feature."""
@@ -261,7 +267,7 @@ class SearchProblem:
         )
         return cls(dofs, goal, **kwargs)
 
-    def view_quality(self):
+    def view_quality(self) -> np.ndarray:
         """(num_states,) S_obj * C: how well each state sees the goal (0 when it does not)."""
         return self.state_features[:, 1] * self.state_features[:, 2]
 
@@ -327,51 +333,51 @@ class SearchProblem:
 
     # ----- the API other code calls ---------------------------------------------------------
     @property
-    def num_states(self):
+    def num_states(self) -> int:
         return len(self.states)
 
     @property
-    def num_actions(self):
+    def num_actions(self) -> int:
         return 3 * len(self.dofs)
 
     @property
-    def num_features(self):
+    def num_features(self) -> int:
         return self.phi.shape[2]
 
     @property
-    def feature_names(self):
+    def feature_names(self) -> list[str]:
         return ["dI_avg", "dS_obj"] + (["dC"] if self.centre_feature else []) + ["B"]
 
     @property
-    def sees_goal_mask(self):
+    def sees_goal_mask(self) -> np.ndarray:
         return self.state_features[:, 1] > 0
 
-    def sees_goal(self, s):
+    def sees_goal(self, s: int) -> bool:
         return bool(self.sees_goal_mask[s])
 
-    def transition(self, s, a):
+    def transition(self, s: int, a: int) -> tuple[int, bool]:
         """(s_next, valid) for action a in state s; an invalid action stays."""
         self._check(s, a)
         return int(self.next_state[s, a]), bool(self.valid[s, a])
 
-    def features(self, s):
+    def features(self, s: int) -> tuple[float, float]:
         """(I_avg, S_obj) of state s's rendered image, in [0, 1]."""
         self._check(s)
         return float(self.state_features[s, 0]), float(self.state_features[s, 1])
 
-    def configuration(self, s):
+    def configuration(self, s: int) -> tuple[np.ndarray, np.ndarray]:
         """(bends, phis) of state s [deg] per section."""
         self._check(s)
         bends, phis = self._angles(s)
         return np.degrees(bends), np.degrees(phis)
 
-    def joint_positions(self, s):
+    def joint_positions(self, s: int) -> np.ndarray:
         from continuum_drake.tendril import joint_positions
 
         self._check(s)
         return joint_positions(self.params, *self._angles(s))
 
-    def state_name(self, s):
+    def state_name(self, s: int) -> str:
         self._check(s)
         return (
             f"S{s + 1} ("
@@ -379,11 +385,11 @@ class SearchProblem:
             + ")"
         )
 
-    def start_states(self):
+    def start_states(self) -> np.ndarray:
         """States a run may start from: all that are not blocked."""
         return np.array([s for s in range(self.num_states) if s not in self.blocked])
 
-    def backbone(self, s):
+    def backbone(self, s: int) -> np.ndarray:
         """(num_joints + 1, 3) points [m]: each element's joint, then the camera, in the world."""
         return self.scene.joint_origins(self.joint_positions(s))
 
@@ -418,7 +424,9 @@ def _check_states(problem, name, states, nonempty=True):
     return s
 
 
-def action_probabilities(problem, theta, states=None):
+def action_probabilities(
+    problem: SearchProblem, theta: np.ndarray, states: Optional[Sequence[int]] = None
+) -> np.ndarray:
     """pi(a | s) of eq. 4.4 / 4.9 for parameters theta (..., F): shape (..., S, A), or
     (..., A) for given ``states`` broadcast against theta's leading axes. ``theta`` is finite;
     ``states`` integer state indices."""
@@ -469,10 +477,20 @@ class LearningRun:
     states: np.ndarray
 
 
-def actor_critic(problem, starts, iterations, alpha, beta, gamma, rng, record=False):
+def actor_critic(
+    problem: SearchProblem,
+    starts: Sequence[int],
+    iterations: int,
+    alpha: float,
+    beta: float,
+    gamma: float,
+    rng: np.random.Generator,
+    record: bool = False,
+) -> LearningRun:
     """Algorithm 2 (QAC) for len(starts) independent runs at once.
 
-    Per step: r = R_s^a, s' = P(s, a), a' ~ pi_theta(s'), delta = r + gamma Q_w(s', a') - Q_w(s, a),
+    Per step: r = R_s^a, s' = P(s, a), a' ~ pi_theta(s'),
+    delta = r + gamma Q_w(s', a') - Q_w(s, a),
     theta += alpha grad log pi_theta(s, a) Q_w(s, a) (eq. 4.5: Phi(s, a) - E_pi[Phi(s, .)]),
     w += beta delta Phi(s, a). theta and w start at 0. ``rng`` (numpy Generator) draws every
     run's actions: one uniform per run per step, iterations + 1 steps. Arguments are validated
@@ -524,7 +542,12 @@ def actor_critic(problem, starts, iterations, alpha, beta, gamma, rng, record=Fa
     return LearningRun(theta, w, history, visited)
 
 
-def occupancy(problem, policy, steps=50, starts=None):
+def occupancy(
+    problem: SearchProblem,
+    policy: np.ndarray,
+    steps: int = 50,
+    starts: Optional[Sequence[int]] = None,
+) -> np.ndarray:
     """Probability of being in each state after ``steps`` steps of the (S, A) policy, from a
     uniform distribution over ``starts`` (default all start states). ``policy`` holds finite
     probabilities >= 0, ``steps`` is an integer in [0, ``MAX_STEPS``]."""

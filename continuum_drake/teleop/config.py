@@ -35,7 +35,7 @@ LOG_PERIOD = 0.01
 """Default sampling period of logged signals [s]."""
 
 
-def master_hold():
+def master_hold() -> np.ndarray:
     """Master configuration (3N: u, v [rad], s [m] per section) that commands the slave's rest
     configuration: straight, each section at the length the scaling maps onto the slave
     section's spring rest length."""
@@ -165,7 +165,7 @@ Intent = Union[HoldIntent, SweepIntent, ExtensionIntent]
 t -> (q_intent, qd_intent) works."""
 
 
-def default_simulator_config():
+def default_simulator_config() -> SimulatorConfig:
     """Fixed-step semi-explicit Euler at the haptic period: used only when the slave is
     continuous (``slave_time_step = 0``); the default loop is all discrete."""
     return SimulatorConfig(

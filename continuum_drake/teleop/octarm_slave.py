@@ -72,7 +72,8 @@ def AddOctArm(
 ) -> tuple[PccModel, PccPlant, LeafSystem, Optional[LeafSystem]]:
     """Add the simulated OctArm: the ``PccPlant`` of ``model`` (default ``slave_model(config)``),
     the McKibben muscles driving it (input: pressures) and the ``PlanarSurface`` of
-    ``config.surface`` (and ``extra_surfaces``). Returns (model, plant, muscles, surface or None)."""
+    ``config.surface`` (and ``extra_surfaces``). Returns (model, plant, muscles, surface or
+    None)."""
     model = slave_model(config) if model is None else model
     plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.slave_time_step))
     muscles = builder.AddNamedSystem("muscles", make_muscle_actuation(model, config.muscles))
@@ -123,7 +124,7 @@ def AddOctArmSlave(
 
 
 @TemplateSystem.define("SurfaceSum_", T_list=SYSTEM_SCALARS)
-def SurfaceSum_(T):
+def SurfaceSum_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The sum of ``count`` ``PlanarSurface``s' outputs, under their port names
         (``generalized_force`` (nq), ``contact_force`` (1))."""

@@ -1,9 +1,10 @@
 """Run a teleoperation loop and log every exported port: ``simulate_teleoperation``."""
 
 from dataclasses import dataclass
+from typing import Callable, Optional, Sequence
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.pcc import PccModel
@@ -47,12 +48,17 @@ class TeleopRun:
     summary: dict = None
 
     @property
-    def real_time_factor(self):
+    def real_time_factor(self) -> float:
         """Simulated seconds per wall-clock second."""
         return self.config.duration / self.wall_time
 
 
-def simulate_teleoperation(config, progress=None, teleoperation=None, ports=LOGGED_PORTS):
+def simulate_teleoperation(
+    config: TeleopConfig,
+    progress: Optional[Callable[[float, float], None]] = None,
+    teleoperation: Optional[Diagram] = None,
+    ports: Optional[Sequence[str]] = LOGGED_PORTS,
+) -> TeleopRun:
     """Simulate the loop of ``config`` (built with ``AddTeleoperation``, or the given
     ``teleoperation`` Diagram made by ``MakeTeleoperation(config)``) for ``config.duration``
     with ``config.simulator_config``, logging the ``ports`` it has (None: every exported port)
@@ -78,7 +84,8 @@ def simulate_teleoperation(config, progress=None, teleoperation=None, ports=LOGG
         unknown = set(ports) - set(available) - set(LOGGED_PORTS)
         if unknown:
             raise ValueError(
-                f"ports {sorted(unknown)} are not exported by the teleoperation diagram ({sorted(available)})"
+                f"ports {sorted(unknown)} are not exported by the teleoperation diagram "
+                f"({sorted(available)})"
             )
     loggers = {
         name: LogVectorOutput(port, builder, config.log_period)

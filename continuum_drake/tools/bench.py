@@ -19,11 +19,15 @@ import platform
 import re
 import sys
 import time
+from typing import TYPE_CHECKING, Any, Callable, Optional
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from continuum_drake.hardware.client import LinkErrors
 
-def machine_description():
+
+def machine_description() -> str:
     """CPU model and core count, e.g. "AMD EPYC, 2 cores"."""
     model = platform.processor() or platform.machine()
     try:
@@ -37,7 +41,13 @@ def machine_description():
     return f"{model}, {os.cpu_count()} cores"
 
 
-def result(name, value, unit, reference=None, ratio=None):
+def result(
+    name: str,
+    value: float,
+    unit: str,
+    reference: Optional[str] = None,
+    ratio: Optional[float] = None,
+) -> dict[str, Any]:
     """One benchmark entry; value and ratio must be finite numbers."""
     value = float(value)
     if not np.isfinite(value):
@@ -49,7 +59,7 @@ def result(name, value, unit, reference=None, ratio=None):
     return {"name": name, "value": value, "unit": unit, "reference": reference, "ratio": ratio}
 
 
-def time_per_call(function, min_time=0.2, repeats=5):
+def time_per_call(function: Callable[[], Any], min_time: float = 0.2, repeats: int = 5) -> float:
     """Best-of-``repeats`` seconds per call of ``function()``, each repeat >= min_time [s]."""
     function()
     calls = 1
@@ -70,7 +80,7 @@ def time_per_call(function, min_time=0.2, repeats=5):
     return best
 
 
-def bench_kinematics():
+def bench_kinematics() -> list[dict[str, Any]]:
     """allen_transform per call, float and AutoDiffXd, against Drake's own rotation algebra."""
     from pydrake.autodiffutils import InitializeAutoDiff
     from pydrake.common.eigen_geometry import AngleAxis
@@ -115,7 +125,7 @@ def bench_kinematics():
     ]
 
 
-def bench_pcc():
+def bench_pcc() -> list[dict[str, Any]]:
     """Experiment 4 (2 sections x 2 segments, 8 DoF) and the 3-section extensible OctArm.
 
     Real-time factors with the experiments' default integrator; the 2-section run is checked
@@ -181,20 +191,23 @@ def bench_pcc():
             "pcc_rtf_2section_vs_multibody",
             pcc["real_time_factor"] / mbp["real_time_factor"],
             "ratio",
-            f"make_multibody_diagram, same integrator ({mbp['real_time_factor']:.1f} x real time); target >= 0.5",
+            "make_multibody_diagram, same integrator "
+            f"({mbp['real_time_factor']:.1f} x real time); target >= 0.5",
             pcc["real_time_factor"] / mbp["real_time_factor"],
         ),
         result(
             "pcc_rtf_3section_extensible",
             best3,
             "sim s / wall s",
-            "OCTARM preset, 2 segments/section, 1 N m v-step on every section + 2 N axial; target >= 50",
+            "OCTARM preset, 2 segments/section, 1 N m v-step on every section + 2 N axial; "
+            "target >= 50",
         ),
     ]
 
 
-def bench_newton_euler():
-    """PccModel.inverse_dynamics (Algorithm 1, Python) against MultibodyPlant.CalcInverseDynamics."""
+def bench_newton_euler() -> list[dict[str, Any]]:
+    """PccModel.inverse_dynamics (Algorithm 1, Python) against
+    MultibodyPlant.CalcInverseDynamics."""
     from pydrake.multibody.tree import MultibodyForces
 
     from continuum_drake.params import OCTARM_CH3
@@ -225,7 +238,7 @@ def bench_newton_euler():
     ]
 
 
-def bench_estimator():
+def bench_estimator() -> list[dict[str, Any]]:
     """Minimum-energy estimator (Ch. 3.3): sequential (2 sections) and joint (3 sections)."""
     from continuum_drake.estimator import CurvatureEstimator
     from continuum_drake.params import OCTARM_CH3
@@ -278,7 +291,7 @@ def bench_estimator():
     ]
 
 
-def bench_teleoperation():
+def bench_teleoperation() -> list[dict[str, Any]]:
     """Experiment 3 ("unknown_obstacle") with 0.1 s one-way delay: 9-DoF extensible slave,
     2.5 kHz impedance loop, 26 Hz link. Also the discrete slave's accuracy: the same run with
     a continuous slave (runge_kutta3, 0.1 ms fixed steps) as reference, over the whole run."""
@@ -331,7 +344,7 @@ def bench_teleoperation():
     ]
 
 
-def bench_stability_map():
+def bench_stability_map() -> list[dict[str, Any]]:
     """delay_stability_map grid points per second (linearise the 3-section loop + eigenvalues of
     its 480-tick monodromy), on a 3 x 3 grid of one-way delay x C_e."""
     from continuum_drake.analysis import analysis_config, delay_stability_map
@@ -350,7 +363,7 @@ def bench_stability_map():
     ]
 
 
-def bench_kmf():
+def bench_kmf() -> list[dict[str, Any]]:
     """KmfMemory.predict with 10,000 primitives; the 3 DoF line's real-time factor."""
     from continuum_drake.experiments.kmf_tracking import run_kmf
     from continuum_drake.kmf import KmfMemory
@@ -380,7 +393,7 @@ def bench_kmf():
     ]
 
 
-def bench_search():
+def bench_search() -> list[dict[str, Any]]:
     """The whole planar study of 4.1.5 (building the problem with its 15 renders, then 150 runs
     x 1500 iterations), against the same runs learned one at a time."""
     from continuum_drake.experiments.search_studies import planar_study
@@ -469,7 +482,7 @@ def _empty_python_derivative_s(size):
     return time_per_call(call)
 
 
-def bench_mujoco():
+def bench_mujoco() -> list[dict[str, Any]]:
     """``PccPlant`` against MuJoCo on the same robot (``multibody.to_mjcf``), same process:
     one continuous-time derivative of experiment 4's 8-DoF plant against ``mj_forward``, and
     experiment 4 with the plant's default integrator against MuJoCo's RK4 at the largest step
@@ -559,8 +572,8 @@ def bench_mujoco():
             floor_us,
             "us",
             "what any Python PccPlant over MultibodyPlant pays: the internal plant's own "
-            "EvalTimeDerivatives with its state set, plus a Python LeafSystem whose derivative does "
-            "nothing; ratio: PccPlant's derivative over it",
+            "EvalTimeDerivatives with its state set, plus a Python LeafSystem whose derivative "
+            "does nothing; ratio: PccPlant's derivative over it",
             pcc_us / floor_us,
         ),
     ]
@@ -571,16 +584,16 @@ def bench_mujoco():
                 "pcc_rtf_vs_mujoco_matched",
                 pcc_rtf / mj_rtf,
                 "ratio",
-                f"experiment 4: PccPlant radau3 ({pcc_rtf:.0f} x real time, error {pcc_error:.1e} rad) "
-                f"over MuJoCo RK4 at {1e3 * h:g} ms, mj_step from Python ({mj_rtf:.0f} x, error {error:.1e} "
-                "rad); target >= 1",
+                f"experiment 4: PccPlant radau3 ({pcc_rtf:.0f} x real time, error {pcc_error:.1e} "
+                f"rad) over MuJoCo RK4 at {1e3 * h:g} ms, mj_step from Python ({mj_rtf:.0f} x, "
+                f"error {error:.1e} rad); target >= 1",
                 pcc_rtf / mj_rtf,
             )
         )
     return results
 
 
-def bench_sweep_executors(points=16):
+def bench_sweep_executors(points: int = 16) -> list[dict[str, Any]]:
     """A 16-point ``delay_stability_map`` (4 delays x 4 gains) on two local worker processes
     against the same map in this process (bit-identical results checked)."""
     from continuum_drake.analysis import analysis_config, delay_stability_map
@@ -610,14 +623,15 @@ def bench_sweep_executors(points=16):
             "sweep_speedup_2workers",
             serial_time / parallel_time,
             "ratio",
-            f"{side * side}-point delay_stability_map, 2 local processes ({parallel_time:.1f} s, after "
-            f"{startup:.1f} s of worker start-up) over in-process ({serial_time:.1f} s); target >= 1.7",
+            f"{side * side}-point delay_stability_map, 2 local processes ({parallel_time:.1f} s, "
+            f"after {startup:.1f} s of worker start-up) over in-process "
+            f"({serial_time:.1f} s); target >= 1.7",
             serial_time / parallel_time,
         )
     ]
 
 
-def bench_planning(pairs=50):
+def bench_planning(pairs: int = 50) -> list[dict[str, Any]]:
     """RRTConnect on the 3-section OctArm (15 coordinates) in the planning study's cluttered
     scene over its 50 random start/goal pairs (joint space, no execution), and the collision
     checker's rate on random configurations."""
@@ -645,7 +659,8 @@ def bench_planning(pairs=50):
             "planning_rrtconnect_median_ms",
             s["median_planning_time_ms"],
             "ms",
-            f"{pairs} pairs, cluttered scene, joint space, success {100 * s['success_rate']:.0f}%; target <= 500",
+            f"{pairs} pairs, cluttered scene, joint space, success "
+            f"{100 * s['success_rate']:.0f}%; target <= 500",
         ),
         result(
             "collision_checks_per_s",
@@ -656,7 +671,7 @@ def bench_planning(pairs=50):
     ]
 
 
-def bench_rod_theory(pyelastica_elements=40):
+def bench_rod_theory(pyelastica_elements: int = 40) -> list[dict[str, Any]]:
     """The PCC chain against rod theory (``experiments.rod_validation``): the midpoint chain's tip
     error against the exact elastica at 8 segments and its observed order between 8 and 16;
     experiment 4 with midpoint joints against the same run with the dissertation's base joints;
@@ -703,8 +718,8 @@ def bench_rod_theory(pyelastica_elements=40):
             "pcc_midpoint_tip_error_8seg",
             errors[0],
             "fraction of L",
-            "cantilever under its own weight (w L^3 / EI = 6), midpoint joints, 8 segments, against the exact "
-            "elastica; target <= 0.01",
+            "cantilever under its own weight (w L^3 / EI = 6), midpoint joints, 8 segments, "
+            "against the exact elastica; target <= 0.01",
         ),
         result(
             "pcc_convergence_order",
@@ -716,24 +731,24 @@ def bench_rod_theory(pyelastica_elements=40):
             "pcc_rtf_2section_midpoint",
             midpoint_rtf,
             "sim s / wall s",
-            f"experiment 4 with midpoint joints; ratio over the base joints' run ({base_rtf:.1f} x real time) "
-            "in the same process; target within 10%",
+            f"experiment 4 with midpoint joints; ratio over the base joints' run ({base_rtf:.1f} x "
+            "real time) in the same process; target within 10%",
             midpoint_rtf / base_rtf,
         ),
         result(
             "pcc_vs_pyelastica_rtf",
             pcc_rtf / pyelastica_rtf,
             "ratio",
-            f"soft rod, undamped step end moment, 2 s: PccPlant midpoint {segments} segments, RK3 at 1/omega_max "
-            f"({pcc_rtf:.1f} x real time) over PyElastica {pyelastica_elements} elements, PositionVerlet "
-            f"({pyelastica_rtf:.2f} x); static tip error against the arc {pcc_end_moment_error(rod, segments, moment):.1e} "
-            f"and {pyelastica_error:.1e} of L",
+            f"soft rod, undamped step end moment, 2 s: PccPlant midpoint {segments} segments, RK3 "
+            f"at 1/omega_max ({pcc_rtf:.1f} x real time) over PyElastica {pyelastica_elements} "
+            f"elements, PositionVerlet ({pyelastica_rtf:.2f} x); static tip error against the arc "
+            f"{pcc_end_moment_error(rod, segments, moment):.1e} and {pyelastica_error:.1e} of L",
             pcc_rtf / pyelastica_rtf,
         ),
     ]
 
 
-def bench_model_mediated():
+def bench_model_mediated() -> list[dict[str, Any]]:
     """Model-mediated teleoperation in experiment 3 at its full length (``experiments.channels``):
     the obstacle direction error and the largest felt cable force during contact at 2 s one-way
     delay, and the felt contact stiffness over the wave channel's at 0.5 s."""
@@ -762,8 +777,9 @@ def bench_model_mediated():
             "mmt_felt_stiffness_ratio",
             ratio,
             "ratio",
-            f"felt contact stiffness at 0.5 s: model-mediated {mmt['felt_contact_stiffness_N_per_m']:.3g} N/m over "
-            f"wave {wave['felt_contact_stiffness_N_per_m']:.3g} N/m; target >= 20",
+            "felt contact stiffness at 0.5 s: model-mediated "
+            f"{mmt['felt_contact_stiffness_N_per_m']:.3g} N/m over wave "
+            f"{wave['felt_contact_stiffness_N_per_m']:.3g} N/m; target >= 20",
             ratio,
         ),
     ]
@@ -825,7 +841,7 @@ def _paced_tick_cpu_us(paced, seconds=2.0, rate=2500.0):
     return 1e6 * (time.process_time() - start) / (seconds * rate)
 
 
-def bench_distributed(duration=60.0):
+def bench_distributed(duration: float = 60.0) -> list[dict[str, Any]]:
     """Experiment 3 at 0.1 s emulated delay as two real-time processes over LCM on loopback
     (``continuum-drake slave`` and ``master``, started as separate Python processes, each on its
     own CPU, the master spinning): the master's 2.5 kHz tick lateness and the measured transport
@@ -887,29 +903,31 @@ def bench_distributed(duration=60.0):
                 summaries[side] = json.load(stream)
         m, s = summaries["master"], summaries["slave"]
     transport = max(m["transport_latency_p99_ms"], s["transport_latency_p99_ms"])
+    stolen = ", ".join(f"{ms:.0f} ms stolen from CPU {cpu}" for cpu, ms in steal.items()) or "n/a"
     return [
         result(
             "distributed_master_p99_lateness_ms",
             m["tick_lateness_p99_ms"],
             "ms",
-            f"master 2.5 kHz ticks over {duration:g} s of experiment 3, slave beside it; target <= 1",
+            f"master 2.5 kHz ticks over {duration:g} s of experiment 3, slave beside it; "
+            "target <= 1",
         ),
         result(
             "distributed_late_tick_fraction",
             m["late_tick_fraction"],
             "fraction",
-            f"master ticks more than 2 ms late ({m['late_ticks']} of {m['ticks']}); a bare Python loop "
-            f"sleeping to the same schedule alone: {baseline:.5f}; the spinning loop was paused "
-            f"{m['spin_pauses']} times for over 1 ms (longest {m['spin_pause_max_ms']:.1f} ms), the "
-            f"hypervisor reports {', '.join(f'{ms:.0f} ms stolen from CPU {cpu}' for cpu, ms in steal.items()) or 'n/a'}; "
-            f"target <= 0.001",
+            f"master ticks more than 2 ms late ({m['late_ticks']} of {m['ticks']}); a bare Python "
+            f"loop sleeping to the same schedule alone: {baseline:.5f}; the spinning loop was "
+            f"paused {m['spin_pauses']} times for over 1 ms (longest {m['spin_pause_max_ms']:.1f} "
+            f"ms), the hypervisor reports {stolen}; target <= 0.001",
         ),
         result(
             "sleep_pacing_tick_cpu_us",
             sleeping,
             "us",
-            f"CPU per 2.5 kHz tick of a small numpy tick paced by Drake's sleeping simulator; ratio over "
-            f"the same tick unpaced ({unpaced:.0f} us): why the benchmark spins the master (--pacing spin)",
+            "CPU per 2.5 kHz tick of a small numpy tick paced by Drake's sleeping simulator; ratio "
+            f"over the same tick unpaced ({unpaced:.0f} us): why the benchmark spins the master "
+            "(--pacing spin)",
             sleeping / unpaced,
         ),
         result(
@@ -922,7 +940,7 @@ def bench_distributed(duration=60.0):
     ]
 
 
-def serial_roundtrips(path, seconds):
+def serial_roundtrips(path: str, seconds: float) -> tuple[float, "LinkErrors"]:
     """Request-reply cycles per second of a ``DeviceClient`` with the HaptOct at ``path`` over
     ``seconds``: each HAPTOCT_COMMAND waits for the HAPTOCT_STATUS that echoes it."""
     from continuum_drake.hardware.client import DeviceClient
@@ -951,7 +969,7 @@ def serial_roundtrips(path, seconds):
     return cycles / elapsed, errors
 
 
-def bench_serial(seconds=5.0):
+def bench_serial(seconds: float = 5.0) -> list[dict[str, Any]]:
     """The HaptOct's serial protocol: request-reply cycles per second between the PC's client and
     ``continuum-drake emulate haptoct`` (a separate process, its 2.5 kHz firmware loop paced to
     the wall clock) over a pty with the protocol's real frame sizes; and the time to validate and
@@ -999,18 +1017,18 @@ def bench_serial(seconds=5.0):
             "serial_roundtrip_hz",
             rate,
             "Hz",
-            f"HaptOct request-reply cycles over a pty with the emulator "
-            f"({len(frame)}-byte STATUS, {frame_size(HAPTOCT_COMMAND.size)}-byte COMMAND frames; link errors "
-            f"{errors.bad_crc + errors.bad_length + errors.lost_frames + errors.stalls}); ratio over the "
-            f"dissertation's 26 Hz link; target >= 500",
+            f"HaptOct request-reply cycles over a pty with the emulator ({len(frame)}-byte STATUS, "
+            f"{frame_size(HAPTOCT_COMMAND.size)}-byte COMMAND frames; link errors "
+            f"{errors.bad_crc + errors.bad_length + errors.lost_frames + errors.stalls}); ratio "
+            "over the dissertation's 26 Hz link; target >= 500",
             rate / 26.0,
         ),
         result(
             "serial_frame_decode_us",
             1e6 * decode_s,
             "us",
-            f"validate (CRC-16) and decode one {len(frame)}-byte HAPTOCT_STATUS; ratio over copying the "
-            f"frame's bytes in the same process",
+            f"validate (CRC-16) and decode one {len(frame)}-byte HAPTOCT_STATUS; ratio over "
+            "copying the frame's bytes in the same process",
             decode_s / bytes_s,
         ),
     ]
@@ -1035,7 +1053,7 @@ BENCHMARKS = [
 ]
 
 
-def format_table(report):
+def format_table(report: dict[str, Any]) -> str:
     lines = [
         f"machine: {report['machine']}",
         f"{'name':<36} {'value':>12} {'unit':<12} {'ratio':>9}  reference",
@@ -1048,7 +1066,7 @@ def format_table(report):
     return "\n".join(lines)
 
 
-def main(argv=None):
+def main(argv: Optional[list[str]] = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description="Run the continuum_drake benchmarks.")
     parser.add_argument("--out", default=os.path.join("out", "bench.json"))
     parser.add_argument("--only", nargs="*", help="names of benchmark functions to run")

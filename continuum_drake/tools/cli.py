@@ -24,6 +24,7 @@ import math
 import os
 import sys
 from dataclasses import replace
+from typing import NoReturn, Optional
 
 import numpy as np
 
@@ -115,7 +116,8 @@ def _parser():
             sub.add_argument(
                 "--operator",
                 choices=OPERATORS,
-                help="who holds the HaptOct: the experiment's script or a person at a browser (Meshcat)",
+                help="who holds the HaptOct: the experiment's script or a person at a "
+                "browser (Meshcat)",
             )
             sub.add_argument(
                 "--meshcat-port",
@@ -195,7 +197,7 @@ def _parser():
     return parser
 
 
-def settings(args):
+def settings(args: argparse.Namespace) -> DistributedConfig:
     """The ``DistributedConfig`` of parsed ``args``: ``--config`` (or the defaults), then every
     option given."""
     config = (
@@ -282,8 +284,9 @@ def _device_command(args):
     return _finish("hardware", summary, args.summary)
 
 
-def main(argv=None):
-    """Run ``continuum-drake`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+def main(argv: Optional[list[str]] = None) -> int:
+    """Run ``continuum-drake`` with ``argv`` (default ``sys.argv[1:]``); returns the exit
+    status."""
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command in ("emulate", "hardware"):
@@ -299,8 +302,9 @@ def main(argv=None):
         return 0
     if key is None:
         print(
-            f"continuum-drake {args.command}: warning: no shared key (set {KEY_VARIABLE} or {KEY_FILE_VARIABLE}): "
-            "messages are not authenticated, and any program on this network can drive the slave",
+            f"continuum-drake {args.command}: warning: no shared key (set {KEY_VARIABLE} or "
+            f"{KEY_FILE_VARIABLE}): messages are not authenticated, and any program on this "
+            "network can drive the slave",
             file=sys.stderr,
         )
     if not _check_directories(args.command, args.summary, args.log):
@@ -322,7 +326,7 @@ def main(argv=None):
     return 0
 
 
-def main_exit():
+def main_exit() -> NoReturn:
     """The console script's entry point: ``main()`` as the process's exit status."""
     sys.exit(main())
 

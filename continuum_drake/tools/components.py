@@ -124,7 +124,7 @@ SKIPPED = ("VectorLogSink",)
 """Drake's own helpers that every diagram has and that are not the project's components."""
 
 
-def component_table():
+def component_table() -> tuple[list[tuple[str, str, str, str, str]], list[str]]:
     """([(component, module, used in, input ports, output ports)], one row per distinct project
     class; and the names of the Drake systems the diagrams also use)."""
     from pydrake.systems.framework import Diagram
@@ -149,7 +149,7 @@ def component_table():
     return [(n, m, ", ".join(u), i, o) for n, m, u, i, o in rows], sorted(drake_used)
 
 
-def markdown():
+def markdown() -> str:
     """The README's table (port sizes for the 3-section OctArm and the 2-section Tendril)."""
     rows, drake_used = component_table()
     lines = [

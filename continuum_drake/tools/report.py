@@ -10,10 +10,11 @@ older script, a truncated file), makes that row "not run" ("not run (incomplete:
 
 Provenance: each row's files live in one ``out/`` subdirectory (its figures' directory:
 teleoperation/, pcc/, estimator/, delay_stability/, kmf/, search/), whose ``run.json``
-(written by ``continuum_drake.experiments.provenance``) says quick or full, date and commit; every row shows
-it. Only a full run gets a verdict: a quick run's row reads "quick run: no verdict", and a row whose
-subdirectory has no valid ``run.json`` reads "unknown provenance: no verdict", whatever its numbers
-say. Images are copied next to the page, so it opens from disk without a server.
+(written by ``continuum_drake.experiments.provenance``) says quick or full, date and commit;
+every row shows it. Only a full run gets a verdict: a quick run's row reads "quick run: no
+verdict", and a row whose subdirectory has no valid ``run.json`` reads "unknown provenance: no
+verdict", whatever its numbers say. Images are copied next to the page, so it opens from disk
+without a server.
 
     python -m continuum_drake.tools.report [--out out]
 """
@@ -25,6 +26,7 @@ import json
 import os
 import shutil
 from dataclasses import dataclass
+from typing import Any, Optional
 
 import numpy as np
 
@@ -34,7 +36,8 @@ from continuum_drake.outputs import write_text_atomic
 @dataclass(frozen=True)
 class Claim:
     """One row: ``ref`` (e.g. "Fig. 2.9"), the dissertation's ``claim``, the project's
-    ``figures`` (paths under out/), and ``measure(out) -> (text, holds)`` (holds None: no verdict)."""
+    ``figures`` (paths under out/), and ``measure(out) -> (text, holds)`` (holds None: no
+    verdict)."""
 
     ref: str
     claim: str
@@ -43,7 +46,7 @@ class Claim:
     beyond: bool = False
 
     @property
-    def source(self):
+    def source(self) -> str:
         """The out/ subdirectory holding the claim's files (its figures' directory), whose run.json
         gives the row's provenance."""
         return self.figures[0].split("/")[0]
@@ -93,7 +96,8 @@ def _max_length(out):
     s = _json(out, "teleoperation/max_length_summary.json")
     f = min(s["final_distal_forces_N"])
     return (
-        f"smallest distal cable force beyond l_max: {s['min_force_when_5mm_beyond_N']:.2f} N; at the end {f:.2f} N",
+        f"smallest distal cable force beyond l_max: {s['min_force_when_5mm_beyond_N']:.2f} N; at "
+        f"the end {f:.2f} N",
         f > 3.0,
     )
 
@@ -115,7 +119,8 @@ def _unknown_obstacle(out):
     s = _json(out, "teleoperation/unknown_obstacle_delay100ms_summary.json")
     e = s["obstacle_direction_error_deg"]
     return (
-        f"obstacle direction error {e:.1f} deg at 0.1 s one-way delay; contact force fraction {s['contact_force_fraction']:.2f}",
+        f"obstacle direction error {e:.1f} deg at 0.1 s one-way delay; contact force fraction "
+        f"{s['contact_force_fraction']:.2f}",
         e < 15,
     )
 
@@ -133,15 +138,17 @@ def _estimator(out):
     uniform = [r for r in rows if r not in s_shape]
     worst, unobservable = max(map(error, uniform)), max(map(error, s_shape))
     return (
-        f"joint method, largest mid/tip orientation error: {worst:.1e} rad over {len(uniform) // 2} "
-        f"equal-torque cases; {unobservable:.2f} rad for in-section S shapes (unobservable)"
+        f"joint method, largest mid/tip orientation error: {worst:.1e} rad over "
+        f"{len(uniform) // 2} equal-torque cases; {unobservable:.2f} rad for in-section S "
+        "shapes (unobservable)"
     ), worst < 1e-6
 
 
 def _exp1(out):
     q = _joints(out, "exp1")
     return (
-        f"distal u sum {q['u3'] + q['u4']:.2f} rad, proximal u sum {q['u1'] + q['u2']:.3f} rad (reactionary)",
+        f"distal u sum {q['u3'] + q['u4']:.2f} rad, proximal u sum {q['u1'] + q['u2']:.3f} "
+        "rad (reactionary)",
         q["u1"] + q["u2"] < 0 < q["u3"] + q["u4"],
     )
 
@@ -173,7 +180,7 @@ def _exp6(out):
 
 def _exp7(out):
     _joints(out, "exp7")
-    return "proximal tip traces a closed loop (tests/test_pcc_experiments.py)", None
+    return "proximal tip traces a closed loop (tests/experiments/test_pcc_experiments.py)", None
 
 
 def _fig_3_15(out):
@@ -192,8 +199,8 @@ def _table_4_1(out):
     size = max(r["goal_seeing_states"], key=r["goal_seeing_states"].get)
     holds = into > 0.75 and r["max_boundary_probability"] < 0.005 and best == size
     return (
-        f"into a goal view from its neighbours >= {into:.3f}; boundary actions <= {r['max_boundary_probability']:.4f}; "
-        f"most staying in {best} (best view {size})"
+        f"into a goal view from its neighbours >= {into:.3f}; boundary actions <= "
+        f"{r['max_boundary_probability']:.4f}; most staying in {best} (best view {size})"
     ), holds
 
 
@@ -248,14 +255,17 @@ def _stability(out):
     agree = all(v["stable_linear"] == v["stable_nonlinear"] for v in r["validation"])
     exact = r["autodiff_check"]["max_relative_mismatch"]
     text = (
-        f"largest C_e stable at 0.1 s: {r['largest_stable_C_e_at_0.1s']:.0f} N/m; linear and nonlinear verdicts "
-        f"agree: {agree}; assembled model vs AutoDiffXd Jacobian of the whole diagram: {exact:.0e}"
+        f"largest C_e stable at 0.1 s: {r['largest_stable_C_e_at_0.1s']:.0f} N/m; linear and "
+        f"nonlinear verdicts agree: {agree}; assembled model vs AutoDiffXd Jacobian of the whole "
+        f"diagram: {exact:.0e}"
     )
     if r.get("max_length_at_that_C_e"):
         m = r["max_length_at_that_C_e"]
         text += (
-            f"; experiment 1 at that gain: {min(m['with_13cm_limit']['final_distal_forces_N']):.1f} N with the "
-            f"virtual limit, {max(m['slave_error_only']['final_distal_forces_N']):.2f} N from the slave error alone"
+            "; experiment 1 at that gain: "
+            f"{min(m['with_13cm_limit']['final_distal_forces_N']):.1f} N with the virtual limit, "
+            f"{max(m['slave_error_only']['final_distal_forces_N']):.2f} N from the slave "
+            "error alone"
         )
     return text, agree and exact < 1e-9
 
@@ -288,8 +298,8 @@ def _rod_theory(out):
     weight = statics["weight"]["midpoint"]
     at8 = weight["tip_error_fraction_of_L"][weight["segments"].index(8)]
     return (
-        f"midpoint joints: order >= {worst_mid:.2f} over every load case, tip error {at8:.2%} of L at 8 "
-        f"segments; base joints within {worst_base:.2f} of order 1",
+        f"midpoint joints: order >= {worst_mid:.2f} over every load case, tip error {at8:.2%} of L "
+        f"at 8 segments; base joints within {worst_base:.2f} of order 1",
         worst_mid > 1.8 and at8 < 0.01 and worst_base < 0.15,
     )
 
@@ -297,19 +307,22 @@ def _rod_theory(out):
 CLAIMS = (
     Claim(
         "Fig. 2.9",
-        "Beyond the maximum length the HaptOct pulls every distal cable back with a force the operator feels (about 3 N and more).",
+        "Beyond the maximum length the HaptOct pulls every distal cable back with a force the "
+        "operator feels (about 3 N and more).",
         ("teleoperation/max_length_forces.png",),
         _max_length,
     ),
     Claim(
         "Fig. 2.10",
-        "A virtual wall at u = 0 is felt only when bending into it, and only on the cable that opposes it.",
+        "A virtual wall at u = 0 is felt only when bending into it, and only on the cable "
+        "that opposes it.",
         ("teleoperation/known_obstacle_forces.png",),
         _known_obstacle,
     ),
     Claim(
         "Fig. 2.11",
-        "The operator feels an unknown obstacle in the slave's workspace and can tell its direction, with the Houston-Clemson delay.",
+        "The operator feels an unknown obstacle in the slave's workspace and can tell its "
+        "direction, with the Houston-Clemson delay.",
         (
             "teleoperation/unknown_obstacle_delay100ms_forces.png",
             "teleoperation/unknown_obstacle_delay100ms_polar.png",
@@ -318,13 +331,15 @@ CLAIMS = (
     ),
     Claim(
         "Figs. 3.6-3.7",
-        "The minimum-energy estimator recovers the curvature distribution of each section from its bend.",
+        "The minimum-energy estimator recovers the curvature distribution of each section from "
+        "its bend.",
         ("estimator/errors.png", "estimator/dynamic.png"),
         _estimator,
     ),
     Claim(
         "Fig. 3.8 / Table 3.2 exp. 1",
-        "A step on the distal u joints bends the distal section and the proximal section reacts the other way.",
+        "A step on the distal u joints bends the distal section and the proximal section "
+        "reacts the other way.",
         ("pcc/exp1_joints.png",),
         _exp1,
     ),
@@ -336,7 +351,8 @@ CLAIMS = (
     ),
     Claim(
         "Fig. 3.11 / exp. 4",
-        "With the same torque on both sections the proximal section bends less: it carries the distal mass.",
+        "With the same torque on both sections the proximal section bends less: it carries "
+        "the distal mass.",
         ("pcc/exp4_joints.png", "pcc/exp4_backbone.png"),
         _exp4,
     ),
@@ -363,7 +379,8 @@ CLAIMS = (
     ),
     Claim(
         "Table 4.1 / Fig. 4.2",
-        "The averaged planar policy steps into a goal view from its neighbours (> 75%), never crosses a boundary, and stays most where the goal is seen best.",
+        "The averaged planar policy steps into a goal view from its neighbours (> 75%), never "
+        "crosses a boundary, and stays most where the goal is seen best.",
         ("search/fig_4_2_planar_policy.png", "search/planar_views.png"),
         _table_4_1,
     ),
@@ -417,7 +434,8 @@ CLAIMS = (
     ),
     Claim(
         "Delay stability",
-        "(Beyond) The direct scheme's stability over delay x C_e, checked against the nonlinear diagram and the AutoDiffXd Jacobian of the whole diagram.",
+        "(Beyond) The direct scheme's stability over delay x C_e, checked against the nonlinear "
+        "diagram and the AutoDiffXd Jacobian of the whole diagram.",
         (
             "delay_stability/map_delay_Ce.png",
             "delay_stability/validation.png",
@@ -428,7 +446,8 @@ CLAIMS = (
     ),
     Claim(
         "Wave channel",
-        "(Beyond) Wave variables with a passivity controller keep the loop stable at 0.1, 0.5, 2 s and with jitter.",
+        "(Beyond) Wave variables with a passivity controller keep the loop stable at 0.1, 0.5, 2 s "
+        "and with jitter.",
         ("delay_stability/wave_energy.png",),
         _wave,
         True,
@@ -449,7 +468,8 @@ CLAIMS = (
     ),
     Claim(
         "Rod theory",
-        "(Beyond) Joints at the segments' midpoints converge to the exact elastica at second order (8 segments within 1% of L); the dissertation's base joints at first order.",
+        "(Beyond) Joints at the segments' midpoints converge to the exact elastica at second order "
+        "(8 segments within 1% of L); the dissertation's base joints at first order.",
         ("rod_theory/statics.png", "rod_theory/dynamics.png"),
         _rod_theory,
         True,
@@ -478,14 +498,14 @@ class Row:
     run_text: str
 
     @property
-    def status(self):
+    def status(self) -> str:
         """ "not run", "unknown" (no valid run.json), "quick" or "full"."""
         if self.text.startswith("not run"):
             return "not run"
         return "unknown" if self.run is None else "quick" if self.run["quick"] else "full"
 
     @property
-    def holds(self):
+    def holds(self) -> Optional[bool]:
         """The verdict: ``measured`` for a full run, None (no verdict) otherwise."""
         return self.measured if self.status == "full" else None
 
@@ -496,9 +516,9 @@ class Row:
 RUN_RECORD = "run.json"  # what continuum_drake.experiments.provenance.write_run_record writes
 
 
-def read_run_record(out_dir):
-    """The record in ``<out_dir>/run.json``, or None when it is missing, unreadable or has no boolean
-    ``quick`` (provenance unknown). Never raises."""
+def read_run_record(out_dir: str) -> Optional[dict[str, Any]]:
+    """The record in ``<out_dir>/run.json``, or None when it is missing, unreadable or has no
+    boolean ``quick`` (provenance unknown). Never raises."""
     try:
         with open(os.path.join(out_dir, RUN_RECORD)) as f:
             record = json.load(f)
@@ -507,7 +527,7 @@ def read_run_record(out_dir):
     return record if isinstance(record, dict) and isinstance(record.get("quick"), bool) else None
 
 
-def describe_run(out, source):
+def describe_run(out: str, source: str) -> tuple[Optional[dict[str, Any]], str]:
     """(record or None, text): the provenance of ``<out>/<source>/`` as the report shows it."""
     if not os.path.isdir(os.path.join(out, source)):
         return None, "not run"
@@ -527,7 +547,7 @@ def _incomplete(claim, e):
     return f"not run (incomplete: {what} in {claim.source}/)"
 
 
-def evaluate(out):
+def evaluate(out: str) -> list[Row]:
     """[Row] for every claim; text "not run (...)" when a file is missing or lacks what it needs."""
     runs, rows = {}, []
     for claim in CLAIMS:
@@ -556,12 +576,12 @@ VERDICTS = {
 FULL_VERDICTS = {True: ("holds", "ok"), False: ("does not hold", "no"), None: ("see figure", "na")}
 
 
-def verdict(row):
+def verdict(row: Row) -> tuple[str, str]:
     """(label, css class) of a row's verdict cell."""
     return FULL_VERDICTS[row.holds] if row.status == "full" else VERDICTS[row.status]
 
 
-def build_report(out="out", report_dir=None):
+def build_report(out: str = "out", report_dir: Optional[str] = None) -> str:
     """Write ``<out>/report/index.html`` with its images; return the page's path."""
     report_dir = os.path.join(out, "report") if report_dir is None else report_dir
     images = os.path.join(report_dir, "img")
@@ -640,13 +660,13 @@ window.addEventListener("load", () => {{
 }});
 </script>
 </body></html>
-"""
+"""  # noqa: E501 (the page's paragraph lines)
     path = os.path.join(report_dir, "index.html")
     write_text_atomic(path, page)
     return path
 
 
-def main(argv=None):
+def main(argv: Optional[list[str]] = None) -> None:
     parser = argparse.ArgumentParser(
         description="Write out/report/index.html from the scripts' results."
     )

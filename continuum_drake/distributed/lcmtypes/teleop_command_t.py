@@ -6,7 +6,7 @@ DO NOT MODIFY BY HAND!!!!
 """
 Master -> slave on channel TELEOP_COMMAND (continuum_drake.distributed.protocol).
 Regenerate the Python beside this file with `lcm-gen -p --ppath .. *.lcm` (run from here);
-tests/test_distributed_protocol.py checks that the committed Python is current.
+tests/distributed/test_distributed_protocol.py checks that the committed Python is current.
 """
 
 from io import BytesIO

@@ -76,7 +76,8 @@ def AddDirectChannel(
 
 
 def error_to_master(sections: tuple) -> np.ndarray:
-    """The matrix (3N x 3N) from the slave's tendon-length errors [m] to master cable lengths [m]."""
+    """The matrix (3N x 3N) from the slave's tendon-length errors [m] to master cable lengths
+    [m]."""
     return error_to_master_matrix(default_scaling(sections), sections)
 
 

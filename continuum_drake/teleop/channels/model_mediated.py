@@ -78,8 +78,9 @@ def AddEnvironmentEstimation(
     ``EnvironmentEstimation``."""
     if slave is not None and slave.octarm is None:
         raise ValueError(
-            "the model-mediated channel needs the slave's section bends and contact forces, which a real "
-            "OctArm's regulators (OctArmValves) do not measure: use channel 'direct' or 'wave'"
+            "the model-mediated channel needs the slave's section bends and contact forces, "
+            "which a real OctArm's regulators (OctArmValves) do not measure: use channel "
+            "'direct' or 'wave'"
         )
     model = slave_model(config) if slave is None else slave.model
     params = config.channel.environment_estimator

@@ -54,7 +54,8 @@ def AddWaveChannel(
     """Join ``master`` and ``slave`` (None: a slave at rest) by a wave-variable channel per
     cable (``network.WaveVariableLink``, ``config.channel.wave``) over the two links. The slave
     follows the wave command through the master kinematics' affine scaling; the device displays
-    the impedance's local terms (max length, bounds) plus the wave force. Returns ``WaveChannel``."""
+    the impedance's local terms (max length, bounds) plus the wave force. Returns
+    ``WaveChannel``."""
     channel = config.channel
     sections = config.robot.sections() if slave is None else slave.model.sections
     device, n = master.haptoct_device, 3 * HAPTOCT.num_sections
@@ -77,7 +78,8 @@ def AddWaveChannel(
     builder.Connect(device.GetOutputPort("velocity"), velocity.get_input_port(0))
     builder.Connect(velocity.get_output_port(0), wave.GetInputPort("master_velocity"))
     builder.Connect(device.GetOutputPort("cable_lengths"), wave.GetInputPort("master_position"))
-    # Wave command (cable lengths in master units) -> slave section coordinates (Table 2.1 is linear).
+    # Wave command (cable lengths in master units) -> slave section coordinates (Table 2.1 is
+    # linear).
     G, g0 = default_scaling(sections).matrices()
     command = builder.AddNamedSystem("wave_command", _affine(G @ np.linalg.inv(J_m), g0))
     builder.Connect(wave.GetOutputPort("command"), command.get_input_port(0))
@@ -135,7 +137,8 @@ class WaveChannelConfig:
         require_positive("channel.pretension", self.pretension)
 
     def felt_force_offset(self) -> float:
-        """The constant cable tension [N] the device displays beyond the felt force: the pretension."""
+        """The constant cable tension [N] the device displays beyond the felt force: the
+        pretension."""
         return self.pretension
 
     def operator_intent(self, intent: "Intent", config: "TeleopConfig") -> "Intent":

@@ -33,7 +33,7 @@ from continuum_drake.pcc import PccModel
 from continuum_drake.slave import SlaveController, SlaveControllerParams
 from continuum_drake.tools import cli
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 LCMTYPES = os.path.join(ROOT, "continuum_drake", "distributed", "lcmtypes")
 KEY = b"a shared key of the test session"
 
@@ -276,7 +276,8 @@ def test_a_slave_without_commands_holds_then_returns_to_rest():
     np.testing.assert_allclose(held.Eval(context), start)  # held for rest_timeout
     simulator.AdvanceTo(1.2)
     moved = np.abs(held.Eval(context) - start)[np.tile([True, True, False], 3)]
-    # At the re-engagement rate from 1.1 s (stale since 0.1 s, plus rest_timeout), within one update.
+    # At the re-engagement rate from 1.1 s (stale since 0.1 s, plus rest_timeout), within one
+    # update.
     assert 0 < moved.max() <= params.reengage_rate * (1.2 - 1.1 + 1.0 / params.rate) + 1e-9
     simulator.AdvanceTo(2.5)
     np.testing.assert_allclose(held.Eval(context), rest, atol=1e-12)

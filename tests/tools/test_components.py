@@ -4,7 +4,7 @@ import os
 
 from continuum_drake.tools.components import component_table, markdown
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def test_every_project_component_is_listed_with_its_ports():

@@ -74,7 +74,8 @@ def test_sliders_in_headless_chromium_move_the_master_and_the_slave_follows(tmp_
             page = browser.new_page(viewport={"width": 900, "height": 600})
             page.goto(url)
             slider = page.locator(
-                "li.cr.number:has(span.property-name:text-is('master section 2 bend v [rad]')) input"
+                "li.cr.number:has(span.property-name:text-is('master section 2 bend v [rad]'))"
+                " input"
             )
             slider.wait_for(state="attached", timeout=30000)
             page.wait_for_timeout(1500)

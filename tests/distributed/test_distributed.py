@@ -262,7 +262,8 @@ def test_model_mediated_across_two_processes_renders_the_slave_model(session):
     m = session.summary("master")
     assert m["finite"] and m["messages_rejected"] == 0
     assert m["max_cable_force_N"] > 1.0  # a wall felt as a wall, not 0.18 N spikes
-    # In process, the same 20 s give 2.4 degrees and 0.99 (14 s: 36 degrees, before the second sweep).
+    # In process, the same 20 s give 2.4 degrees and 0.99 (14 s: 36 degrees, before the second
+    # sweep).
     assert m["obstacle_direction_error_deg"] <= 10.0 and m["contact_force_fraction"] >= 0.7
     log = session.log("master")
     assert log["environment_model"][:, 0].max() == 1.0  # a valid model arrived ...

@@ -16,7 +16,7 @@ from continuum_drake.experiments import provenance
 from continuum_drake.experiments.provenance import run_record, write_run_record
 from continuum_drake.tools.report import CLAIMS, build_report, evaluate, main, read_run_record
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,8 @@ def _passing_teleoperation(out):
 
 def _verdict_cell(page, ref):
     return re.search(
-        rf"<td>{re.escape(ref)}</td><td>.*?</td><td>.*?</td><td class=\"(\w+)\">(.*?)</td><td>(.*?)</td>",
+        rf"<td>{re.escape(ref)}</td><td>.*?</td><td>.*?</td>"
+        r"<td class=\"(\w+)\">(.*?)</td><td>(.*?)</td>",
         page,
     ).groups()
 

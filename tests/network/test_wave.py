@@ -18,7 +18,8 @@ def master_context(params, xdot, v):
 
 
 def update(system, context, n=1):
-    """n haptic periods of the system (its haptic and link-window events) from the context's time."""
+    """n haptic periods of the system (its haptic and link-window events) from the context's
+    time."""
     from pydrake.systems.analysis import Simulator
 
     simulator = Simulator(system, context)

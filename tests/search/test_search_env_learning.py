@@ -38,8 +38,9 @@ def check_greedy(problem, policy, name, env=None):
     rate, mean = np.isfinite(steps).mean(), steps[np.isfinite(steps)].mean()
     random_rate, random_mean, stay_rate = baselines(problem)
     message = (
-        f"{name} (greedy) sees the goal from {rate:.0%} of {len(steps)} starts within {STEPS} steps "
-        f"({mean:.1f} steps on average); random actions {random_rate:.0%} ({random_mean:.1f} steps), "
+        f"{name} (greedy) sees the goal from {rate:.0%} of {len(steps)} starts within {STEPS} "
+        f"steps ({mean:.1f} steps on average); random actions {random_rate:.0%} "
+        f"({random_mean:.1f} steps), "
         f"staying {stay_rate:.0%}"
     )
     assert rate >= 0.8 and rate > stay_rate, message

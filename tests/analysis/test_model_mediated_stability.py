@@ -118,7 +118,7 @@ def test_the_stability_script_writes_its_figure_and_summary(tmp_path):
     import subprocess
     import sys
 
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     result = subprocess.run(
         [
             sys.executable,
