@@ -6,7 +6,8 @@ Expression, so that a symbolic result stays valid everywhere.
 """
 
 import math
-from typing import Callable, Iterable, Optional, Sequence, Union
+from collections.abc import Callable, Iterable, Sequence
+from typing import Optional, Union
 
 import numpy as np
 from pydrake import symbolic

@@ -14,8 +14,9 @@ executor.
 import concurrent.futures
 import multiprocessing
 import traceback
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Callable, Iterable, Optional, TypeVar, Union
+from typing import Optional, TypeVar, Union
 
 from continuum_drake import config_io  # noqa: F401 (registers SimulatorConfig's pickle reducer)
 from continuum_drake.validation import require_int, require_str

@@ -11,8 +11,9 @@ integrated there by semi-implicit Euler, which is unconditionally stable for the
 """
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence
+from typing import Optional
 
 import numpy as np
 from pydrake import symbolic
@@ -381,7 +382,7 @@ class ImpedanceParams:
     slave's tracking noise is then not felt as an obstacle)."""
     C_max: float = 300.0
     """Force per unit over-extension beyond l_max [N/m]."""
-    l_max: List[float] = field(default_factory=lambda: [0.20, 0.20, 0.20])
+    l_max: list[float] = field(default_factory=lambda: [0.20, 0.20, 0.20])
     """Maximum cable length per section [m] (default: the device's 100% extension)."""
     force_limit: float = 8.0
     """Largest cable tension the motors produce [N]."""
@@ -390,7 +391,7 @@ class ImpedanceParams:
     force_limit: any 1 ms window holds at most three 2.5 kHz updates, so a force never
     changes by more than 10% of force_limit per ms), so that a packet arriving after an
     outage is not felt as a jolt."""
-    bounds: List[Bound] = field(default_factory=list)
+    bounds: list[Bound] = field(default_factory=list)
     """Virtual obstacles (``Bound``)."""
 
     def __post_init__(self):

@@ -11,8 +11,9 @@ is the same fit done by regression.
 """
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 import scipy.signal

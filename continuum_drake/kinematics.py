@@ -25,7 +25,8 @@ their AutoDiffXd derivatives there are finite and correct.
 
 import math
 import numbers
-from typing import Optional, Sequence, Union
+from collections.abc import Sequence
+from typing import Optional, Union
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd

@@ -12,7 +12,8 @@ and how to view the models.
 
 import math
 import re
-from typing import Sequence, Union
+from collections.abc import Sequence
+from typing import Union
 
 from continuum_drake.kinematics import MAX_BEND
 from continuum_drake.params import SectionParams

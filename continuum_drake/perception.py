@@ -6,7 +6,8 @@ experiments is ``KMF_CAMERA``: it puts the dissertation's paths (given in the Ki
 the hanging OctArm's workspace.
 """
 
-from typing import TYPE_CHECKING, Optional, Sequence
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix

@@ -13,8 +13,9 @@ controller on ``PccPlant`` and checks the executed motion against the obstacles.
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, List, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Optional, Union
 
 import numpy as np
 from pydrake.geometry import Box, Cylinder, Shape, Sphere
@@ -59,9 +60,9 @@ class Obstacle:
     shape: str = "box"
     """"box" (size: x, y, z edge lengths), "sphere" (radius) or "cylinder" (radius, length;
     axis z)."""
-    size: List[float] = field(default_factory=lambda: [0.1, 0.1, 0.1])
+    size: list[float] = field(default_factory=lambda: [0.1, 0.1, 0.1])
     """Dimensions [m], all > 0 (see ``shape``)."""
-    position: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    position: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     """Centre [m]."""
 
     def __post_init__(self):

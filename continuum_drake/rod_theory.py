@@ -16,8 +16,9 @@ joints needs EI n / L = (k n / 2) with k = 2 EI / L, whatever n. ``rod_section``
 """
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Optional, Union
 
 import numpy as np
 import scipy.integrate

@@ -12,7 +12,7 @@ Jacobian d(l1, l2, l3)/d(U, V, s)); the PCC model applies the section torque on 
 
 import math
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -38,7 +38,7 @@ class MuscleParams:
 
     p_max: float = P_MAX
     """Largest pressure [Pa]; pressures are limited to [0, p_max]."""
-    max_force: List[float] = field(default_factory=lambda: [60.0, 40.0, 25.0])
+    max_force: list[float] = field(default_factory=lambda: [60.0, 40.0, 25.0])
     """Force of one muscle at p_max (relative to p_rest) per section, base to tip [N]; chosen
     with ``OCTARM``'s axial stiffness so that all three muscles from 0 to p_max span the
     section's extension range: k_s (s_max - s_min) / 2 = 3 max_force."""
@@ -418,15 +418,15 @@ SlaveController = SlaveController_[None]
 class SurfaceParams:
     """A compliant, frictionless plane: contact force k * penetration + b * penetration rate."""
 
-    point: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    point: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     """A point on the plane [m] (base frame)."""
-    normal: List[float] = field(default_factory=lambda: [-1.0, 0.0, 0.0])
+    normal: list[float] = field(default_factory=lambda: [-1.0, 0.0, 0.0])
     """Unit normal pointing into the free side; the solid lies opposite it."""
     stiffness: float = 3000.0
     """Contact stiffness [N/m] per backbone point."""
     damping: float = 30.0
     """Contact damping [N s/m] per backbone point (only while penetrating, never pulling)."""
-    radius: List[float] = field(default_factory=list)
+    radius: list[float] = field(default_factory=list)
     """Per backbone point, the backbone's radius [m] to add to the point's clearance; () = 0."""
     since: Optional[float] = None
     """The plane exists from this time on [s] (None: from the start)."""

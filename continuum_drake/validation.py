@@ -28,7 +28,8 @@ import math
 import numbers
 import types
 import typing
-from typing import Callable, Collection, Iterable, Optional, TypeVar, Union
+from collections.abc import Callable, Collection, Iterable
+from typing import Optional, TypeVar, Union
 
 import numpy as np
 

@@ -28,8 +28,9 @@ per-tick maps over the same ticks (``linear_jacobian``) equals that Jacobian to 
 """
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Optional, Union
 
 import numpy as np
 from pydrake.systems.framework import OutputPortSelection

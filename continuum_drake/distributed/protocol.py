@@ -24,8 +24,9 @@ import hashlib
 import hmac
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping, Optional, Union
+from typing import Optional, Union
 
 import numpy as np
 

@@ -13,7 +13,8 @@ is discrete state in the Context. One such system serves one simulation at a tim
 import math
 import secrets
 import time
-from typing import Any, Optional, Sequence, Union
+from collections.abc import Sequence
+from typing import Any, Optional, Union
 
 import numpy as np
 from pydrake.common.value import AbstractValue

@@ -4,8 +4,9 @@ live (``browser.MeshcatTeleopView``), paced to the wall clock."""
 
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Any, Callable, Optional, TextIO
+from typing import Any, Optional, TextIO
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams

@@ -9,8 +9,9 @@ before the slave gets there (``teleoperation.felt_force_lag``).
 """
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, List, Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -171,8 +172,8 @@ def channel_metrics(result: TeleopRun) -> dict[str, float | bool]:
 class ChannelStudy:
     """The runs of ``diagrams/channels.py`` (defaults: the full study)."""
 
-    channels: List[str] = field(default_factory=lambda: list(CHANNELS))
-    delays: List[float] = field(default_factory=lambda: [0.1, 0.5, 2.0])
+    channels: list[str] = field(default_factory=lambda: list(CHANNELS))
+    delays: list[float] = field(default_factory=lambda: [0.1, 0.5, 2.0])
     """One-way delays [s]."""
     jitter: float = 0.05
     """Each delay is also run with this much jitter on both links [s] (0: no second row)."""
@@ -188,9 +189,9 @@ class ChannelStudy:
     """One-way delay of those runs [s]."""
     change_time: float = 14.0
     """When the obstacle moves or the second appears [s] (after the first model has formed)."""
-    update_gains: List[float] = field(default_factory=lambda: [0.1, 0.5, 5.0])
+    update_gains: list[float] = field(default_factory=lambda: [0.1, 0.5, 5.0])
     """Model-update gains of the stability check: ``RendererParams.offset_rate`` [rad/s]."""
-    update_rates: List[float] = field(default_factory=lambda: [5.0, 26.0, 100.0])
+    update_rates: list[float] = field(default_factory=lambda: [5.0, 26.0, 100.0])
     """Model-update rates of the stability check: the slave-to-master link's rate [Hz]."""
     update_duration: float = 20.0
     """Simulated time of each stability-check run [s]."""

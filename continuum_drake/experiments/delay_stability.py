@@ -4,8 +4,9 @@ on ``continuum_drake.analysis``. ``DelayStabilityStudy`` holds the study's sizes
 computes every number of ``diagrams/delay_stability.py``'s results.json."""
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Callable, List, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Optional, Union
 
 import numpy as np
 
@@ -114,8 +115,8 @@ class DelayStabilityStudy:
     autodiff_C_e: float = 467.0
     autodiff_ticks: int = 960
     """The AutoDiffXd check: gain [N/m] and haptic ticks (960: two hyperperiods)."""
-    validation: List[ValidationPoint] = field(default_factory=_validation_points)
-    wave_cases: List[WaveCase] = field(default_factory=_wave_cases)
+    validation: list[ValidationPoint] = field(default_factory=_validation_points)
+    wave_cases: list[WaveCase] = field(default_factory=_wave_cases)
     quick: bool = False
     """A short check run: coarse grids, no validation and wave runs; no verdict in the report."""
 

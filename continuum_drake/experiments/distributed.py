@@ -18,8 +18,9 @@ import re
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Optional, TextIO
+from typing import Any, Optional, TextIO
 
 import numpy as np
 from pydrake.lcm import DrakeLcm

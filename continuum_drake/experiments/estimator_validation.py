@@ -10,8 +10,9 @@ settings, ``run_estimator_validation`` runs them.
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, List, Optional
+from typing import Any, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -52,7 +53,7 @@ class StaticCase:
 
     category: str = "equal torque (planar)"
     name: str = "no torque"
-    torques: List[float] = field(default_factory=lambda: [0.0] * JOINTS)
+    torques: list[float] = field(default_factory=lambda: [0.0] * JOINTS)
 
     def __post_init__(self):
         require_fields(self)
@@ -94,7 +95,7 @@ def quick_cases() -> list[StaticCase]:
 class EstimatorValidation:
     """The validation of ``diagrams/estimator_validation.py`` (defaults: the full run)."""
 
-    cases: List[StaticCase] = field(default_factory=default_cases)
+    cases: list[StaticCase] = field(default_factory=default_cases)
     settle: float = 15.0
     """Simulated time [s] after the torque step (at 5 s) before a static case is read."""
     dynamic_duration: float = 20.0

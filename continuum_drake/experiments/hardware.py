@@ -8,8 +8,9 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
-from typing import Any, Optional, Sequence, TextIO
+from typing import Any, Optional, TextIO
 
 import numpy as np
 from pydrake.systems.analysis import Simulator

@@ -4,7 +4,7 @@ and extension (``KinematicsShapes``, ``allen_configurations``)."""
 
 import math
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import Optional
 
 import numpy as np
 
@@ -48,7 +48,7 @@ class NamedShape:
     """A drawn shape: its ``name`` and one ``SectionShape`` per OctArm section, base first."""
 
     name: str = "straight"
-    sections: List[SectionShape] = field(default_factory=lambda: [SectionShape() for _ in OCTARM])
+    sections: list[SectionShape] = field(default_factory=lambda: [SectionShape() for _ in OCTARM])
 
     def __post_init__(self):
         require_fields(self)
@@ -79,7 +79,7 @@ def default_shapes() -> list[NamedShape]:
 class KinematicsShapes:
     """The settings of ``diagrams/kinematics_demo.py``: the shapes to draw, in order."""
 
-    shapes: List[NamedShape] = field(default_factory=default_shapes)
+    shapes: list[NamedShape] = field(default_factory=default_shapes)
     quick: bool = False
     """Marks the run quick (the demo is short either way)."""
 

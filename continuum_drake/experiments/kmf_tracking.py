@@ -2,8 +2,9 @@
 paths x seeds (and the leak fault of 4.3.1), and their metrics. The loop is
 ``continuum_drake.kmf.loop.MakeKmfDiagram``."""
 
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Iterator, List, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Optional, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -251,7 +252,7 @@ def _default_cases():
 class KmfStudy:
     """The study of ``diagrams/kmf_tracking.py``: every case over ``seeds`` seeds."""
 
-    cases: List[KmfCase] = field(default_factory=_default_cases)
+    cases: list[KmfCase] = field(default_factory=_default_cases)
     seeds: int = 5
     line_duration: float = 600.0
     """Longest line run [s]."""

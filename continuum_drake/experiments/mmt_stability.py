@@ -20,8 +20,9 @@ the encoder is not quantized, the offset moves at up to 100 rad/s, and the force
 (1 rad) limits lie far above what the runs reach (``max_cable_force_N`` reports the force).
 """
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Optional, Sequence
+from typing import Any, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike

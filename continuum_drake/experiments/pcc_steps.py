@@ -10,8 +10,9 @@ use ``pcc.default_simulator_config()`` unless told otherwise. ``PccStepStudy`` a
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, List, Optional, Sequence
+from typing import Any, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -303,7 +304,7 @@ class PccStepStudy:
     """The runs of ``diagrams/pcc_step_response.py`` (defaults: every experiment at full
     length)."""
 
-    experiments: List[str] = field(default_factory=lambda: list(EXPERIMENTS))
+    experiments: list[str] = field(default_factory=lambda: list(EXPERIMENTS))
     """Slugs of ``EXPERIMENTS`` to run, in order."""
     duration: float = DEFAULT_DURATION
     """Simulated time of each experiment [s] (the step is at 5 s)."""

@@ -7,8 +7,9 @@ executes each path on ``PccPlant``.
 """
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Callable, List, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -83,7 +84,7 @@ class PlanningStudy:
 
     pairs: int = 50
     """Random start/goal pairs (the same for every planner)."""
-    planners: List[str] = field(default_factory=lambda: list(PLANNERS))
+    planners: list[str] = field(default_factory=lambda: list(PLANNERS))
     space: str = "joint"
     """Planning space ("joint" or "section")."""
     time_limit: float = 5.0

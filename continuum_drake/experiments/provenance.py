@@ -11,8 +11,9 @@ import json
 import os
 import subprocess
 import sys
+from collections.abc import Sequence
 from datetime import UTC, datetime
-from typing import Any, Optional, Sequence
+from typing import Any, Optional
 
 from continuum_drake.outputs import write_text_atomic
 

@@ -10,8 +10,9 @@ and measured numbers: docs/rod_theory.md.
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence
+from typing import Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -124,12 +125,12 @@ def observed_order(segments: Sequence[int], errors: ArrayLike) -> np.ndarray:
 class RodStudy:
     """The runs of ``diagrams/rod_theory.py`` (defaults: the full study)."""
 
-    segments: List[int] = field(default_factory=lambda: [2, 4, 8, 16, 32])
+    segments: list[int] = field(default_factory=lambda: [2, 4, 8, 16, 32])
     """Segment counts of the convergence studies (doubling)."""
-    placements: List[str] = field(default_factory=lambda: list(JOINT_PLACEMENTS))
-    dynamic_segments: List[int] = field(default_factory=lambda: [4, 8, 16])
+    placements: list[str] = field(default_factory=lambda: list(JOINT_PLACEMENTS))
+    dynamic_segments: list[int] = field(default_factory=lambda: [4, 8, 16])
     """PCC segment counts of the PyElastica comparison (midpoint placement)."""
-    pyelastica_elements: List[int] = field(default_factory=lambda: [20, 40, 80])
+    pyelastica_elements: list[int] = field(default_factory=lambda: [20, 40, 80])
     duration: float = 2.0
     """Simulated time of the step-moment runs [s]: the moment acts for the first half (about 0.7
     of the first period), then the rod vibrates freely."""

@@ -8,7 +8,8 @@ import os
 import subprocess
 import sys
 import time
-from typing import Any, Callable, Optional, Sequence, TypeVar
+from collections.abc import Callable, Sequence
+from typing import Any, Optional, TypeVar
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.experiments.provenance import write_run_record

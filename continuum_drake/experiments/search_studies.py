@@ -4,8 +4,9 @@ rates (Figs. 4.5, 4.6); and the whole study of ``diagrams/search_study.py`` (``S
 ``run_search_study``): those three, a virtual and a physical obstacle, and the centring feature."""
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, List, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Optional, Union
 
 import numpy as np
 
@@ -181,8 +182,8 @@ class SlabSettings:
     """The physical obstacle (a ``tendril.Box``): full side lengths ``size`` and centre
     ``center`` [m]."""
 
-    size: List[float] = field(default_factory=lambda: list(SLAB.size))
-    center: List[float] = field(default_factory=lambda: list(SLAB.center))
+    size: list[float] = field(default_factory=lambda: list(SLAB.size))
+    center: list[float] = field(default_factory=lambda: list(SLAB.center))
 
     def __post_init__(self):
         require_fields(self)
@@ -210,9 +211,9 @@ class SearchStudy:
     spatial_beta: float = 0.2
     """Also the learning-rate study's beta while alpha varies."""
     gamma: float = 0.95
-    rate_alphas: List[float] = field(default_factory=lambda: [0.001, 0.01, 0.1, 0.5, 1.0])
+    rate_alphas: list[float] = field(default_factory=lambda: [0.001, 0.01, 0.1, 0.5, 1.0])
     """4.1.7 (Fig. 4.5): the alphas compared."""
-    rate_betas: List[float] = field(default_factory=lambda: [0.002, 0.02, 0.2, 0.3, 0.6, 1.0])
+    rate_betas: list[float] = field(default_factory=lambda: [0.002, 0.02, 0.2, 0.3, 0.6, 1.0])
     """4.1.7 (Fig. 4.6): the betas compared."""
     rate_samples: int = 10
     rate_iterations: int = 2000

@@ -1,7 +1,8 @@
 """Experiments 1-3 of 2.2.9 on the Fig. 2.7 loop (``continuum_drake.teleop``) and their metrics."""
 
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 import numpy as np
 

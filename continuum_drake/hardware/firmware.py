@@ -7,7 +7,8 @@ the wall clock. The endpoint's port and counters live in the system, as in Drake
 
 import math
 import time
-from typing import Any, Mapping, Optional, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any, Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem

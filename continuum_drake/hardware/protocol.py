@@ -9,8 +9,9 @@ convert between payload bytes and a dict of named fields (tuples for the 9-value
 """
 
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence, Union
+from typing import Any, Union
 
 from continuum_drake.hardware.framing import Frame
 

@@ -9,8 +9,8 @@ displacements combine to the desired one (eq. 4.12-4.17). Erratum (docs/errata.m
 a plant that is locally affine in its primitives.
 """
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue

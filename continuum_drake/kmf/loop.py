@@ -9,7 +9,7 @@ the camera frame, into the arm's workspace.
 """
 
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
@@ -64,7 +64,7 @@ class KmfConfig:
 
     mapping: str = "3dof"
     """One of ``kmf.MAPPINGS``."""
-    goals: List[List[float]] = field(default_factory=list)
+    goals: list[list[float]] = field(default_factory=list)
     """The path: goals (G x 3) [m] in the camera frame, in order."""
     params: KmfParams = field(default_factory=KmfParams)
     leak: float = 0.0

@@ -7,7 +7,6 @@ outages; the receiver holds the newest sample delivered so far and reports its a
 
 import math
 from dataclasses import dataclass, field
-from typing import List
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -33,7 +32,7 @@ class LinkParams:
     """Extra delay per packet, uniform in [0, jitter] [s], >= 0."""
     loss: float = 0.0
     """Probability that a packet is lost, in [0, 1)."""
-    outages: List[List[float]] = field(default_factory=list)
+    outages: list[list[float]] = field(default_factory=list)
     """((start, end), ...) [s]: packets sent in these windows are lost (finite, start < end)."""
     seed: int = 0
     """Seed of the jitter and loss draws, an integer >= 0 (a packet's draws depend only on seed

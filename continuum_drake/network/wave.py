@@ -3,8 +3,9 @@ observer and controller: ``WaveMaster``, ``WaveSlave`` and ``WaveVariableLink`` 
 by two ``NetworkLink``s)."""
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, Diagram, LeafSystem_

@@ -16,7 +16,8 @@ plant's applied generalized force input. ``PccPlant``'s "multibody" dynamics use
 ``continuum_drake.multibody`` (URDF, MJCF, Jones) use ``chain_links``.
 """
 
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any, Optional
 
 import numpy as np
 from pydrake.multibody.parsing import Parser

@@ -2,7 +2,8 @@
 system."""
 
 import math
-from typing import Optional, Sequence, Union
+from collections.abc import Sequence
+from typing import Optional, Union
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd

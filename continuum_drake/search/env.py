@@ -17,7 +17,8 @@ context). An episode never terminates on its own; it is truncated after ``max_st
 transition is a jump between discrete configurations, so there is nothing to integrate.
 """
 
-from typing import Any, Callable, Optional, Union
+from collections.abc import Callable
+from typing import Any, Optional, Union
 
 import gymnasium as gym
 import numpy as np

@@ -24,8 +24,9 @@ independent seeded runs at once (the runs are the leading array axis).
 """
 
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence
+from typing import Any, Optional
 
 import numpy as np
 

@@ -6,7 +6,7 @@ Every field is YAML-loadable with ``continuum_drake.config_io.load_config`` (Dra
 
 import math
 from dataclasses import dataclass, field
-from typing import List, Optional, Union, get_args
+from typing import Optional, Union, get_args
 
 import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
@@ -55,7 +55,7 @@ def _hold(configuration, name):
 class HoldIntent:
     """The operator holds the master at ``configuration`` (3N; default ``master_hold()``)."""
 
-    configuration: Optional[List[float]] = None
+    configuration: Optional[list[float]] = None
 
     def __post_init__(self):
         self._q = _hold(self.configuration, "HoldIntent")
@@ -82,7 +82,7 @@ class SweepIntent:
     start: float = 2.0
     ramp: float = 1.0
     alternate: bool = False
-    hold: Optional[List[float]] = None
+    hold: Optional[list[float]] = None
 
     def __post_init__(self):
         require_fields(self)
@@ -127,7 +127,7 @@ class ExtensionIntent:
     bend: float = 0.06
     start: float = 1.0
     duration: float = 6.0
-    hold: Optional[List[float]] = None
+    hold: Optional[list[float]] = None
 
     def __post_init__(self):
         require_fields(self)
@@ -194,7 +194,7 @@ class TeleopConfig:
     muscles: MuscleParams = field(default_factory=MuscleParams)
     surface: Optional[SurfaceParams] = None
     """The plane the slave lies against (experiment 3), or None."""
-    extra_surfaces: List[SurfaceParams] = field(default_factory=list)
+    extra_surfaces: list[SurfaceParams] = field(default_factory=list)
     """More planes beside ``surface`` (e.g. one that appears during the run); their contact
     forces add to its."""
     with_slave: bool = True

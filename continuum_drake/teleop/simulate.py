@@ -1,7 +1,8 @@
 """Run a teleoperation loop and log every exported port: ``simulate_teleoperation``."""
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Optional, Sequence
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder

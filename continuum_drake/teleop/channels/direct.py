@@ -1,8 +1,9 @@
 """The direct channel (2.2.6): the master's command forward over one ``NetworkLink``, the slave's
 error back over the other, scaled to master cable lengths for the impedance display."""
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, ClassVar, Optional
+from typing import TYPE_CHECKING, ClassVar, Optional
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, OutputPort

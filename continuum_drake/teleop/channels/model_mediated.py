@@ -2,8 +2,9 @@
 one ``NetworkLink``; back over the other, the slave's estimate of what it touches
 (``AddEnvironmentEstimation``), which the master renders locally (``AddModelRendering``)."""
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, ClassVar, Optional
+from typing import TYPE_CHECKING, ClassVar, Optional
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, OutputPort

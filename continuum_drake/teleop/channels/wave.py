@@ -1,8 +1,9 @@
 """The wave-variable channel: a wave link per cable (``network.WaveVariableLink``) with a
 passivity controller, over the two links; the slave follows the wave command."""
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, ClassVar, Optional
+from typing import TYPE_CHECKING, ClassVar, Optional
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
