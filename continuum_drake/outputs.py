@@ -40,7 +40,16 @@ def save_figure_atomic(fig: "Figure", path: PathLike, **kwargs: Any) -> None:
     """fig.savefig to path through a temporary file in the same directory."""
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
-    root, ext = os.path.splitext(path)
-    tmp = f"{root}.tmp{ext}"
-    fig.savefig(tmp, **kwargs)
-    os.replace(tmp, path)
+    _, ext = os.path.splitext(path)
+    # A unique temporary name with the file's extension (savefig picks the format from it),
+    # removed if saving fails: a failed figure leaves nothing behind.
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp_", suffix=ext)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, **kwargs)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise

@@ -3,7 +3,7 @@ the largest drift-correction gain for which the loop is stable, against the mode
 (link) rate, at 0.1, 0.5 and 2 s one-way delay, with the slave blocked (kappa = 1, the worst case;
 a slave that gives way by a fraction raises the bound by 1 / kappa).
 
-    python diagrams/mmt_stability.py [--out out/mmt_stability]
+    python diagrams/mmt_stability.py [--out out/mmt_stability] [--quick] [--config FILE.yaml]
 
 Writes critical_drift_gain.png and summary.json (the gains, the closed form they approach at
 long delays, the spectral radius at the default gain) and the nonlinear check
@@ -25,15 +25,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from continuum_drake.analysis.model_mediated import critical_drift_gain, linearize_model_mediated  # noqa: E402
-from continuum_drake.experiments.mmt_stability import check_around_critical, press_config  # noqa: E402
+from continuum_drake.experiments.mmt_stability import (  # noqa: E402
+    MmtStabilityStudy,
+    check_around_critical,
+    press_config,
+)
+from continuum_drake.experiments.scripting import (  # noqa: E402
+    add_run_arguments,
+    finish_run,
+    settings_from,
+)
 from continuum_drake.kinematics import tendon_jacobian  # noqa: E402
 from continuum_drake.network.model_mediated import ModelRenderer  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT  # noqa: E402
-
-DELAYS = (0.1, 0.5, 2.0)
-RATES = (HAPTIC_RATE / 192, HAPTIC_RATE / 96, HAPTIC_RATE / 48, HAPTIC_RATE / 24)
-"""Model-update rates [Hz]: whole haptic periods around the dissertation's 26 Hz."""
 
 
 def config(delay, rate):
@@ -77,33 +82,31 @@ def plot_nonlinear_check(traces, path):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=os.path.join("out", "mmt_stability"))
-    parser.add_argument(
-        "--quick",
-        action="store_true",
-        help="the map at 26 Hz only; the nonlinear check at 0.5 s, 8 s long",
-    )
+    add_run_arguments(parser, os.path.join("out", "mmt_stability"))
     args = parser.parse_args(argv)
+    study = settings_from(args, MmtStabilityStudy, MmtStabilityStudy.quick_study)
     os.makedirs(args.out, exist_ok=True)
     gains = {}
-    rates = RATES[1:2] if args.quick else RATES
-    for delay in DELAYS:
+    rates = study.rates
+    reference_rate = min(rates, key=lambda r: abs(r - HAPTIC_RATE / 96))  # nearest 26 Hz
+    for delay in study.delays:
         gains[delay] = [critical_drift_gain(config(delay, rate), high=50.0) for rate in rates]
         print(
             f"delay {delay:g} s: critical drift gain "
             + ", ".join(f"{g:.3f} at {r:.1f} Hz" for g, r in zip(gains[delay], rates)),
             flush=True,
         )
-    c = config(0.5, RATES[1])
+    c = config(0.5, reference_rate)
     renderer = ModelRenderer(c.channel.model_renderer, rate=c.haptic_rate, dynamics=c.device)
     J = tendon_jacobian(HAPTOCT.cable_offset)
     k_wall = renderer.gain * np.sum(np.maximum(J[:, 1], 0.0) ** 2) / HAPTOCT.cable_offset
     closed_form = (k_wall + c.operator.bend_stiffness) / k_wall
     default = {
-        f"{d:g}": linearize_model_mediated(config(d, RATES[1])).spectral_radius() for d in DELAYS
+        f"{d:g}": linearize_model_mediated(config(d, reference_rate)).spectral_radius()
+        for d in study.delays
     }
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for delay in DELAYS:
+    for delay in study.delays:
         ax.plot(rates, gains[delay], "o-", label=f"{delay:g} s one-way delay")
     ax.axhline(
         closed_form,
@@ -131,8 +134,8 @@ def main(argv=None):
         "spectral_radius_at_default_26Hz": default,
     }
     checks, traces = {}, {}
-    for delay in (0.5,) if args.quick else DELAYS:
-        press, rows = check_around_critical(delay, duration=8.0 if args.quick else None)
+    for delay in study.check_delays:
+        press, rows = check_around_critical(delay, duration=study.check_duration)
         traces[delay] = rows
         checks[f"{delay:g}"] = {
             "kappa": press.point.kappa,
@@ -165,8 +168,9 @@ def main(argv=None):
     agree = all(
         r["stable_linear"] == r["stable_nonlinear"] for c in checks.values() for r in c["runs"]
     )
-    summary["nonlinear_check"] = {"quick": args.quick, "verdicts_agree": agree, "delays": checks}
+    summary["nonlinear_check"] = {"quick": study.quick, "verdicts_agree": agree, "delays": checks}
     write_text_atomic(os.path.join(args.out, "summary.json"), json.dumps(summary, indent=2) + "\n")
+    finish_run(args.out, study.quick, argv, study)
     print(json.dumps(summary, indent=2))
 
 

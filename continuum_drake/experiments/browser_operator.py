@@ -5,7 +5,7 @@ live (``browser.MeshcatTeleopView``), paced to the wall clock."""
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any, Optional, TextIO
 
 import numpy as np
@@ -14,8 +14,39 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from continuum_drake.browser import MeshcatTeleopView, SliderIntent
-from continuum_drake.experiments.teleoperation import experiment_config
+from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config
 from continuum_drake.teleop import AddTeleoperation
+from continuum_drake.validation import (
+    require_choice,
+    require_fields,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
+
+
+@dataclass
+class BrowserOperatorConfig:
+    """The settings of ``diagrams/browser_operator.py``."""
+
+    experiment: str = "unknown_obstacle"
+    """One of 2.2.9's experiments (``EXPERIMENTS``)."""
+    delay: float = 0.1
+    """One-way delay of both links [s]."""
+    duration: float = 120.0
+    """Run length [s] from when a browser opens the page."""
+    wait_timeout: float = 300.0
+    """How long to wait for a browser [s] (0: start at once)."""
+    meshcat_port: int = 0
+    """Meshcat's port (0: the first free from 7000)."""
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        require_choice("experiment", self.experiment, EXPERIMENTS)
+        require_nonnegative("delay", self.delay)
+        require_positive("duration", self.duration)
+        require_nonnegative("wait_timeout", self.wait_timeout)
+        require_int("meshcat_port", self.meshcat_port, 0, 65535)
 
 
 def start_meshcat(port: Optional[int] = None) -> Meshcat:

@@ -21,7 +21,7 @@ the encoder is not quantized, the offset moves at up to 100 rad/s, and the force
 """
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Optional
 
 import numpy as np
@@ -42,7 +42,44 @@ from continuum_drake.params import HAPTIC_RATE
 from continuum_drake.simulation import run_diagram
 from continuum_drake.teleop import MakeTeleoperation, SweepIntent
 from continuum_drake.teleop.config import TeleopConfig
-from continuum_drake.validation import require, require_instance, require_positive
+from continuum_drake.validation import require, require_fields, require_instance, require_positive
+
+
+@dataclass
+class MmtStabilityStudy:
+    """The runs of ``diagrams/mmt_stability.py`` (defaults: the full study)."""
+
+    delays: list[float] = field(default_factory=lambda: [0.1, 0.5, 2.0])
+    """One-way delays [s] of the map and of the nonlinear check."""
+    rates: list[float] = field(default_factory=lambda: [HAPTIC_RATE / t for t in (192, 96, 48, 24)])
+    """Model-update (link) rates [Hz]: whole haptic periods around the dissertation's 26 Hz."""
+    check_delays: list[float] = field(default_factory=lambda: [0.1, 0.5, 2.0])
+    """Delays [s] of the nonlinear check (each a settled press and two perturbations)."""
+    check_duration: Optional[float] = None
+    """Length of each perturbation run [s] (None: 16 s or six round trips)."""
+    quick: bool = False
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        for name in ("delays", "rates", "check_delays"):
+            values = getattr(self, name)
+            if not values:
+                raise ValueError(f"{name} must hold at least one value")
+            for k, value in enumerate(values):
+                require(
+                    f"{name}[{k}]",
+                    value,
+                    lambda x: x > 0 if name == "rates" else x >= 0,
+                    "a finite number > 0 [Hz]" if name == "rates" else "a finite number >= 0 [s]",
+                )
+        if self.check_duration is not None:
+            require_positive("check_duration", self.check_duration)
+
+    @classmethod
+    def quick_study(cls) -> "MmtStabilityStudy":
+        """The map at 26 Hz only; the nonlinear check at 0.5 s, 8 s long."""
+        return cls(rates=[HAPTIC_RATE / 96], check_delays=[0.5], check_duration=8.0, quick=True)
+
 
 PRESS_BEND = 0.27
 """How far the operator bends the master's distal section towards +v, into the obstacle [rad]."""
