@@ -24,6 +24,7 @@ from continuum_drake.errors import system_error
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import P_MAX
 from continuum_drake.pcc import PccModel
+from continuum_drake.pcc.multibody_chain import plant_scratch
 from continuum_drake.validation import (
     require,
     require_fields,
@@ -479,6 +480,7 @@ def PlanarSurface_(T: type) -> type:
             from pydrake.multibody.tree import JacobianWrtVariable
 
             from continuum_drake.pcc.multibody_chain import (
+                DeclarePlantScratch,
                 internal_plant,
                 multibody_projection,
                 segment_end_offset,
@@ -490,7 +492,8 @@ def PlanarSurface_(T: type) -> type:
             if T != float:
                 plant = plant.ToScalarType[T]()
             self._plant = plant
-            self._context = self._plant.CreateDefaultContext()
+            # The plant's context for the contact kinematics: one per context of this system.
+            self._scratch_entry = DeclarePlantScratch(self, plant)
             self._P, self._p0 = multibody_projection(model)
             self._frames = [
                 self._plant.GetBodyByName(f"seg{j}").body_frame() for j in range(model.num_segments)
@@ -543,7 +546,7 @@ def PlanarSurface_(T: type) -> type:
             )
             if (since is not None and t < since) or (until is not None and t >= until):
                 return self._zero, self._zero_total
-            plant, pc = self._plant, self._context
+            plant, pc = self._plant, plant_scratch(self._scratch_entry, context).context
             plant.SetPositionsAndVelocities(pc, self._P2 @ x + self._p02)
             poses = self._poses.Eval(pc)
             X = np.array([poses[i].GetAsMatrix34() for i in self._body_indices])  # (S, 3, 4)

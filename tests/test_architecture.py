@@ -421,3 +421,41 @@ def test_public_functions_and_methods_carry_type_hints():
             if unannotated:
                 missing.append(f"{module}.{name}: {unannotated}")
     assert not missing, "\n".join(missing[:40]) + f"\n({len(missing)} in all)"
+
+
+def test_the_wave_channel_refuses_to_run_across_processes_by_name():
+    from pydrake.lcm import DrakeLcm
+    from pydrake.systems.framework import DiagramBuilder
+
+    from continuum_drake.distributed import AddMasterLcmChannel, AddSlaveLcmChannel
+
+    config = experiment_config("unknown_obstacle", 0.1, channel="wave")
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    with pytest.raises(ValueError, match="wave channel runs in one process"):
+        AddMasterLcmChannel(builder, AddHaptOctMaster(builder, config), lcm, config, 1)
+    builder = DiagramBuilder()
+    with pytest.raises(ValueError, match="wave channel runs in one process"):
+        AddSlaveLcmChannel(builder, AddOctArmSlave(builder, config), lcm, config, 1)
+
+
+def test_the_master_programs_feedback_watchdog_follows_its_link():
+    from dataclasses import replace
+
+    from pydrake.lcm import DrakeLcm
+    from pydrake.systems.framework import DiagramBuilder
+
+    from continuum_drake.distributed import AddMasterLcmChannel
+    from continuum_drake.network import LinkParams
+
+    config = experiment_config("unknown_obstacle", 0.1)
+    config = replace(config, slave_to_master=LinkParams(delay=0.7, jitter=0.1, seed=1))
+    builder = DiagramBuilder()
+    channel = AddMasterLcmChannel(
+        builder, AddHaptOctMaster(builder, config), DrakeLcm("memq://"), config, 1
+    )
+    assert channel.feedback_watchdog.timeout == pytest.approx(0.7 + 0.1 + 0.5)
+    with pytest.raises(ValueError, match="slave_controller.watchdog_margin"):
+        replace(
+            config, slave_to_master=LinkParams(rate=1.0)
+        )  # a margin of 0.5 s < 1 s between packets

@@ -34,7 +34,7 @@ from continuum_drake.haptoct import HaptOctDevice
 from continuum_drake.kinematics import tendon_jacobian
 from continuum_drake.network.model_mediated import ModelRenderer
 from continuum_drake.params import HAPTOCT
-from continuum_drake.teleop import TeleopConfig
+from continuum_drake.teleop import ModelMediatedChannelConfig, TeleopConfig
 from continuum_drake.validation import (
     require,
     require_instance,
@@ -80,6 +80,7 @@ def linearize_model_mediated(
     with period L = link period / h. ``drift_gain`` overrides
     ``config.channel.model_renderer``'s."""
     require_instance("config", config, TeleopConfig)
+    require_instance("config.channel", config.channel, ModelMediatedChannelConfig)
     require_instance("point", point, ContactPoint)
     forward, back = config.master_to_slave, config.slave_to_master
     if (forward.delay, forward.rate) != (back.delay, back.rate):
@@ -240,6 +241,8 @@ def measure_contact_point(
     kappa = 1 - dr(end) / delta, and tau = the integral of 1 - dr(t) / dr(end) over the step
     (the mean response time: a first-order lag's time constant)."""
     from dataclasses import replace
+
+    require_instance("config.channel", config.channel, ModelMediatedChannelConfig)
 
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder

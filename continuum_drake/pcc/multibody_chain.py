@@ -20,9 +20,17 @@ from collections.abc import Sequence
 from typing import Any, Optional
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem_
+from pydrake.systems.framework import (
+    CacheEntry,
+    Context,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem_,
+    ValueProducer,
+)
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
@@ -362,8 +370,53 @@ def internal_plant(model: PccModel) -> MultibodyPlant:
     return parse_plant(model, MultibodyPlant(0.0), joint_damping=False)
 
 
+class PlantScratch:
+    """Scratch space of a system that evaluates a ``MultibodyPlant`` inside its own
+    calculations: a context of ``plant`` and, with ``fix_applied``, its applied generalized
+    force input fixed (``applied``). ``DeclarePlantScratch`` keeps one in a cache entry of each
+    context of the system, as Drake's ``InverseDynamics`` keeps its plant context, so contexts
+    and their clones share nothing. A copy is a fresh scratch (it holds no state). The entry is
+    never computed, so it stays writable; a context whose cache is frozen (``FreezeCache``)
+    cannot lend it."""
+
+    def __init__(self, plant: MultibodyPlant, fix_applied: bool = False) -> None:
+        self.plant, self.fix_applied = plant, fix_applied
+        self.context = plant.CreateDefaultContext()
+        self.applied = None
+        if fix_applied:
+            self.applied = plant.get_applied_generalized_force_input_port().FixValue(
+                self.context, np.zeros(plant.num_velocities())
+            )
+
+    def __deepcopy__(self, memo: dict) -> "PlantScratch":
+        return PlantScratch(self.plant, self.fix_applied)
+
+
+def DeclarePlantScratch(
+    system: LeafSystem_, plant: MultibodyPlant, fix_applied: bool = False
+) -> CacheEntry:
+    """Declare on ``system`` the cache entry "multibody_scratch" holding a ``PlantScratch`` of
+    ``plant`` per context; read it with ``plant_scratch``."""
+    return system.DeclareCacheEntry(
+        "multibody_scratch",
+        ValueProducer(
+            allocate=lambda: AbstractValue.Make(PlantScratch(plant, fix_applied)),
+            calc=lambda context, value: None,
+        ),
+        prerequisites_of_calc={system.nothing_ticket()},
+    )
+
+
+def plant_scratch(entry: CacheEntry, context: Context) -> PlantScratch:
+    """The ``PlantScratch`` of ``context`` kept in ``entry`` (``DeclarePlantScratch``)."""
+    return entry.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+
+
 __all__ = [
     "JOINT_LIMIT",
+    "DeclarePlantScratch",
+    "PlantScratch",
+    "plant_scratch",
     "JointSprings",
     "JointSprings_",
     "add_plant_and_springs",

@@ -7,7 +7,6 @@ from typing import Optional, Union
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.common.value import AbstractValue
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import (
     BasicVector_,
@@ -15,7 +14,6 @@ from pydrake.systems.framework import (
     ContinuousState_,
     ContinuousStateIndex,
     LeafSystem_,
-    ValueProducer,
 )
 from pydrake.systems.scalar_conversion import TemplateSystem
 from scipy.linalg.lapack import dposv as _dposv
@@ -24,7 +22,13 @@ from continuum_drake._scalar import ScalarVector, all_finite, values
 from continuum_drake.errors import system_error
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc.model import PccModel
-from continuum_drake.pcc.multibody_chain import internal_plant, multibody_projection
+from continuum_drake.pcc.multibody_chain import (
+    DeclarePlantScratch,
+    PlantScratch,
+    internal_plant,
+    multibody_projection,
+    plant_scratch,
+)
 
 DYNAMICS = ("multibody", "newton_euler", "euler_lagrange")
 
@@ -34,25 +38,6 @@ discrete plant; faster motion is split into substeps."""
 
 MAX_SUBSTEPS = 2000
 """Most substeps of one discrete update; needing more means the motion has diverged."""
-
-
-class _PlantScratch:
-    """Scratch space of the "multibody" dynamics: a context of the internal plant and, when the
-    coordinates are the plant's own, its fixed applied-force input. Kept in a cache entry of each
-    ``PccPlant`` context (as Drake's ``InverseDynamics`` keeps its plant context), so contexts
-    and clones share nothing; a copy is a fresh scratch (it holds no state)."""
-
-    def __init__(self, plant, fix_applied):
-        self.plant, self.fix_applied = plant, fix_applied
-        self.context = plant.CreateDefaultContext()
-        self.applied = None
-        if fix_applied:
-            self.applied = plant.get_applied_generalized_force_input_port().FixValue(
-                self.context, np.zeros(plant.num_velocities())
-            )
-
-    def __deepcopy__(self, memo):
-        return _PlantScratch(self.plant, self.fix_applied)
 
 
 @TemplateSystem.define("PccPlant_")
@@ -189,14 +174,8 @@ def PccPlant_(T: type) -> type:
             )
             # Same coordinates: the plant's own forward dynamics (C++) does the solve, through
             # the scratch context's fixed applied force.
-            fix_applied = self._projection is None
-            self._scratch_entry = self.DeclareCacheEntry(
-                "multibody_scratch",
-                ValueProducer(
-                    allocate=lambda: AbstractValue.Make(_PlantScratch(plant, fix_applied)),
-                    calc=lambda context, value: None,
-                ),
-                prerequisites_of_calc={self.nothing_ticket()},
+            self._scratch_entry = DeclarePlantScratch(
+                self, plant, fix_applied=self._projection is None
             )
             self._stiffness = self.model.stiffness
             self._damping = self.model.damping
@@ -210,13 +189,11 @@ def PccPlant_(T: type) -> type:
 
         # ---------------------------------------------------------------- helpers
         def _scratch(self, context):
-            """The internal plant's scratch (``_PlantScratch``) of ``context``, or a fresh one
-            without a context (a cache entry that no Eval ever computes stays writable)."""
+            """The internal plant's ``PlantScratch`` of ``context``, or a fresh one without a
+            context."""
             if context is None:
-                return _PlantScratch(self._plant, self._projection is None)
-            return self._scratch_entry.get_mutable_cache_entry_value(
-                context
-            ).GetMutableValueOrThrow()
+                return PlantScratch(self._plant, self._projection is None)
+            return plant_scratch(self._scratch_entry, context)
 
         def _x(self, context):
             if self.time_step > 0:
@@ -365,9 +342,7 @@ def PccPlant_(T: type) -> type:
                 if self._external_port.HasValue(context):
                     tau = tau + self._external_port.Eval(context)
                 if math.isfinite(tau.sum() + x.sum()):
-                    scratch = self._scratch_entry.get_mutable_cache_entry_value(
-                        context
-                    ).GetMutableValueOrThrow()
+                    scratch = plant_scratch(self._scratch_entry, context)
                     plant, ctx = self._plant, scratch.context
                     plant.SetPositionsAndVelocities(ctx, x)
                     scratch.applied.GetMutableData().get_mutable_value().SetFromVector(

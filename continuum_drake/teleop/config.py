@@ -260,9 +260,10 @@ class TeleopConfig:
                 f"channel must be one of {', '.join(c.__name__ for c in get_args(ChannelConfig))}, "
                 f"got {self.channel!r:.100}"
             )
-        self.master_to_slave.check_watchdog_margin(
-            self.slave_controller.watchdog_margin, "slave_controller"
-        )
+        # The slave's watchdog reads the command link, the master program's feedback watchdog
+        # the feedback link: the margin must suit both.
+        for link in (self.master_to_slave, self.slave_to_master):
+            link.check_watchdog_margin(self.slave_controller.watchdog_margin, "slave_controller")
         require_choice(
             "simulator_config.integration_scheme",
             self.simulator_config.integration_scheme,

@@ -262,3 +262,37 @@ def test_the_derivative_hot_path_equals_the_general_one(segments, placement):
     plant.GetInputPort("external_forces").FixValue(context, np.full(model.nq, np.nan))
     with pytest.raises(ValueError, match="external_forces"):
         plant.EvalTimeDerivatives(context)
+
+
+def test_the_multibody_scratch_lives_in_each_context_and_its_clones():
+    """PccPlant keeps the internal plant's context in a cache entry: a context, its Clone() and
+    a second context give the same derivatives in any order, and accelerations() agrees with a
+    context lent or without one."""
+    model = PccModel(OCTARM, 2, extensible=False)
+    plant = PccPlant(model)
+    rng = np.random.default_rng(3)
+    contexts = []
+    for _ in range(2):
+        context = plant.CreateDefaultContext()
+        plant.get_input_port(0).FixValue(context, rng.normal(0.0, 0.2, model.nq))
+        plant.get_input_port(1).FixValue(context, np.zeros(model.nq))
+        plant.set_configuration(
+            context, rng.normal(0.0, 0.3, model.nq), rng.normal(0.0, 0.3, model.nq)
+        )
+        contexts.append(context)
+    alone = [plant.EvalTimeDerivatives(c).CopyToVector() for c in contexts]
+    clone = contexts[0].Clone()
+    interleaved = [
+        plant.EvalTimeDerivatives(c).CopyToVector() for c in (contexts[1], clone, contexts[0])
+    ]
+    np.testing.assert_array_equal(interleaved[0], alone[1])
+    np.testing.assert_array_equal(interleaved[1], alone[0])
+    np.testing.assert_array_equal(interleaved[2], alone[0])
+    q, qd = rng.normal(0.0, 0.3, model.nq), rng.normal(0.0, 0.3, model.nq)
+    tau = rng.normal(0.0, 0.2, model.nq)
+    np.testing.assert_allclose(
+        plant.accelerations(q, qd, tau, contexts[0]),
+        plant.accelerations(q, qd, tau),
+        rtol=0,
+        atol=1e-12,
+    )
