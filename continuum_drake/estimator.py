@@ -140,6 +140,8 @@ class CurvatureEstimator:
         bends = self.check_bends(section_bends)
         if self.method == "sequential":
             return self._sequential(bends)
+        if warm_start is not None:
+            warm_start = self.model.check_coordinates("warm_start", warm_start)
         return self._joint(bends, warm_start)
 
     # ------------------------------------------------------------------ sequential
@@ -255,6 +257,8 @@ class CurvatureEstimator:
 
     def _gravity(self, q):
         """(P_g, G) from Drake's multibody algebra: potential [J] and dP_g/dq [N m or N]."""
+        if not np.all(np.isfinite(q)):  # Drake's SetPositions would abort the process
+            raise EstimationError(f"the solver reached non-finite coordinates: {q}")
         self._plant.SetPositions(self._context, self._P @ q + self._p0)
         potential = self._plant.CalcPotentialEnergy(self._context)
         G = -self._P.T @ self._plant.CalcGravityGeneralizedForces(self._context)

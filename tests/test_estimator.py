@@ -178,3 +178,28 @@ def test_sequential_split_at_the_midpoint_placement_matches_the_joint_estimate_a
         energy, bounds=(-1, 2), method="bounded", options={"xatol": 1e-12}
     )
     assert q[1] == pytest.approx(best.x, abs=1e-7)
+
+
+def test_a_bad_warm_start_is_refused_by_name_not_a_process_abort():
+    """Drake's SetPositions aborts the process on non-finite positions: the estimator checks its
+    warm start first (run in a child process, so an abort would show as its exit code)."""
+    import subprocess
+    import sys
+
+    script = """
+import numpy as np
+from continuum_drake.estimator import CurvatureEstimator
+from continuum_drake.params import OCTARM_CH3
+from continuum_drake.pcc import PccModel
+estimator = CurvatureEstimator(PccModel(OCTARM_CH3))
+for warm in (np.full(8, np.nan), np.full(8, np.inf), [0.0] * 3):
+    try:
+        estimator.estimate([0.1, 0.2, 0.1, 0.0], warm_start=warm)
+    except ValueError as error:
+        print("refused:", error)
+"""
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr[-1000:]
+    assert result.stdout.count("refused: warm_start") == 3
