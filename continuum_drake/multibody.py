@@ -11,7 +11,6 @@ and how to view the models.
 """
 
 import math
-import re
 from collections.abc import Sequence
 from typing import Union
 
@@ -23,7 +22,7 @@ from continuum_drake.pcc.multibody_chain import (
     joint_spring_parameters,
     segment_end_offset,
 )
-from continuum_drake.validation import is_number, require_bool, require_int
+from continuum_drake.validation import is_number, require_bool, require_int, require_xml_name
 
 VELOCITY_LIMIT = 100.0
 """Joint speed limit written into URDF files [rad/s or m/s], whose ``<limit>`` must carry one:
@@ -41,16 +40,6 @@ the section radius (chosen; visual only)."""
 
 
 # ---------------------------------------------------------------------------- URDF
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*\Z")
-
-
-def _check_name(name, label="name"):
-    if not isinstance(name, str) or not _NAME.match(name):
-        raise ValueError(
-            f"{label} must be a non-empty string of letters, digits, '_', '.' or '-' (not starting "
-            f"with a digit, '.' or '-'), got {name!r:.100}"
-        )
-    return name
 
 
 def _f(x):
@@ -149,7 +138,7 @@ def to_urdf(
     """
     if not isinstance(model, PccModel):
         raise ValueError(f"model must be a PccModel, got {type(model).__name__} {model!r:.100}")
-    _check_name(name)
+    require_xml_name("name", name)
     require_bool("joint_damping", joint_damping)
     velocity_limit = _check_velocity_limit(velocity_limit)
     parts = [
@@ -265,7 +254,7 @@ def jones_section_urdf(
             f"section must be a SectionParams, got {type(section).__name__} {section!r:.100}"
         )
     require_int("index", index, 0)
-    _check_name(parent, "parent")
+    require_xml_name("parent", parent)
     velocity_limit = _check_velocity_limit(velocity_limit)
     s_max = section.s_max if section.extensible else section.length
     p = f"sec{index}_"
@@ -318,7 +307,7 @@ def to_jones_urdf(
         velocity_limit: the ``<limit velocity>`` URDF requires [rad/s or m/s], > 0.
     """
     sections = _jones_sections(sections)
-    _check_name(name)
+    require_xml_name("name", name)
     velocity_limit = _check_velocity_limit(velocity_limit)
     parts = [
         f'<?xml version="1.0"?>\n<robot name="{name}">',
@@ -349,7 +338,7 @@ def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: float = 0.0005) 
     """
     if not isinstance(model, PccModel):
         raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
-    _check_name(name)
+    require_xml_name("name", name)
     if not is_number(timestep) or not timestep > 0:
         raise ValueError(f"timestep must be a finite number > 0 [s], got {timestep!r:.100}")
     k, extra_b, _ = joint_spring_parameters(model)

@@ -25,6 +25,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, RotationalInertia, SpatialInertia
 
 from continuum_drake.params import TENDRIL, TendrilParams
+from continuum_drake.validation import require_xml_name
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,7 @@ def tendril_sdf(
     its rod spans z in [0, rod_length], its spacer the next ``spacer_length``. ``inertia`` is
     "excerpt" (the SDF excerpt's values, as Gazebo ran it) or "geometric" (solid cylinders).
     """
+    require_xml_name("name", name)
     parts = [f'<?xml version="1.0"?>\n<sdf version="1.9">\n<model name="{name}">']
     parent, z, k = "world", 0.0, 0
     limit = params.joint_limit

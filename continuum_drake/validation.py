@@ -26,6 +26,7 @@ range checks below in ``__post_init__``; ``validate_config`` re-runs every neste
 import dataclasses
 import math
 import numbers
+import re
 import types
 import typing
 from collections.abc import Callable, Collection, Iterable
@@ -244,6 +245,21 @@ def _check_annotation(name, value, annotation):
         require_instance(name, value, annotation)
     elif isinstance(annotation, type) and annotation.__module__.startswith("pydrake"):
         require_instance(name, value, annotation)
+
+
+_XML_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*\Z")
+
+
+def require_xml_name(name: str, value: object) -> str:
+    """``value`` if it is a name every exporter can write into an XML attribute unescaped and
+    every reader accepts (letters, digits, '_', '.', '-', not starting with a digit, '.' or
+    '-'); ``ValueError`` naming ``name`` otherwise."""
+    if not isinstance(value, str) or not _XML_NAME.match(value):
+        raise ValueError(
+            f"{name} must be a non-empty string of letters, digits, '_', '.' or '-' (not starting "
+            f"with a digit, '.' or '-'), got {value!r:.100}"
+        )
+    return value
 
 
 def require_fields(config: object, skip: Collection[str] = ()) -> None:

@@ -1016,3 +1016,25 @@ def test_nasty_inputs_do_not_kill_a_child_process():
 
 def test_unparsable_yaml_is_a_value_error():
     run_child("yaml")
+
+
+HOSTILE_NAMES = ['a" onload="x', "<robot>", "a&b", "", "1abc", "a b", "\u00e9", "x'y", None, 3]
+
+
+@pytest.mark.parametrize("name", HOSTILE_NAMES)
+def test_every_exporter_refuses_a_name_xml_cannot_carry(name):
+    """Names reach XML attributes in every exporter: each refuses what it cannot write."""
+    from continuum_drake.multibody import to_jones_urdf, to_mjcf, to_urdf
+    from continuum_drake.pcc import to_sdf
+    from continuum_drake.tendril import tendril_sdf
+
+    model = PccModel(OCTARM_CH3)
+    for export in (
+        lambda: to_sdf(model, name=name),
+        lambda: to_urdf(model, name=name),
+        lambda: to_mjcf(model, name=name),
+        lambda: to_jones_urdf(OCTARM_CH3, name=name),
+        lambda: tendril_sdf(name=name),
+    ):
+        with pytest.raises(ValueError, match="name must be a non-empty string"):
+            export()

@@ -36,6 +36,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.errors import system_error
 from continuum_drake.pcc.model import ROT_X, ROT_Y, SLIDE, PccModel
+from continuum_drake.validation import require_xml_name
 
 JOINT_LIMIT = np.pi
 """Universal-joint limit written into the SDF [rad] (continuous plants do not enforce it)."""
@@ -155,6 +156,7 @@ def to_sdf(model: PccModel, name: str = "pcc_robot", joint_damping: bool = True)
     the joint. With ``joint_damping=False`` the joints carry no damping (for callers that
     apply it).
     """
+    require_xml_name("name", name)
     parts = [f'<?xml version="1.0"?>\n<sdf version="1.9">\n<model name="{name}">']
     parent = "world"
     for link in chain_links(model, joint_damping):
