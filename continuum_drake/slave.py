@@ -141,6 +141,13 @@ class SlaveControllerParams:
     sweeps, about 0.5 rad/s, so that it does catch up)."""
     reengage_axial_rate: float = 0.1
     """The same for the arc-length command s [m/s]."""
+    max_bend_rate: float = 10.0
+    """Slew limit, always on: the applied bend command (U, V) follows fresh commands no faster
+    than this [rad/s], so no single command steps the arm (a 6.2 rad jump takes 0.62 s). Above
+    what the operator's motions need (about 0.5 rad/s; a 26 Hz packet then moves the command by
+    0.02 rad, within one 250 Hz update's 0.04 rad)."""
+    max_axial_rate: float = 0.5
+    """The same for the arc-length command s [m/s]."""
     max_bend: float = 2 * math.pi
     """Largest section bend command |U|, |V| applied [rad]; larger commands are clipped to it
     (as s is to [s_min, s_max]), so no finite command gives a non-finite pressure."""
@@ -153,7 +160,15 @@ class SlaveControllerParams:
         require_fields(self)
         if self.rest_timeout is not None:
             require_nonnegative("rest_timeout", self.rest_timeout)
-        positive = ("rate", "watchdog_margin", "reengage_rate", "reengage_axial_rate", "max_bend")
+        positive = (
+            "rate",
+            "watchdog_margin",
+            "max_bend_rate",
+            "max_axial_rate",
+            "reengage_rate",
+            "reengage_axial_rate",
+            "max_bend",
+        )
         for name in ("kp_bend", "kd_bend", "kp_axial", "kd_axial", "velocity_filter", *positive):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0) or (name in positive and value <= 0):
@@ -203,7 +218,8 @@ def SlaveController_(T: type) -> type:
         reengage_rate (U, V) [rad/s] and reengage_axial_rate (s) [m/s] until it has caught up;
         only then does it follow the commands directly again. With ``rest_timeout``, a command
         stale for longer than that returns, at the same rates, to rest. Without a trip each fresh
-        command is applied at once (no ramp), as before.
+        command is applied at once, up to the slew limit (``max_bend_rate``, ``max_axial_rate``),
+        which always holds.
         """
 
         def _construct(
@@ -252,6 +268,11 @@ def SlaveController_(T: type) -> type:
                 )
                 * self._h
             )
+            self._slew_step = (
+                np.tile([params.max_bend_rate, params.max_bend_rate, params.max_axial_rate], (N, 1))
+                * self._h
+            )
+            self._reengage_step = np.minimum(self._reengage_step, self._slew_step)
             self._alpha = self._h / (self._h + params.velocity_filter)
             self._command = self.DeclareVectorInputPort("command", 3 * N)
             self._age = self.DeclareVectorInputPort("command_age", 1)
@@ -347,6 +368,14 @@ def SlaveController_(T: type) -> type:
                 and all_finite(command)
             )
 
+        def slew(self, held: np.ndarray, target: np.ndarray) -> np.ndarray:
+            """The held command after one update towards ``target`` ((N, 3) each) under the slew
+            limit (``max_bend_rate``, ``max_axial_rate``): entries within one step land on the
+            target, the others move one step towards it."""
+            step = self._slew_step
+            gap = values(target - held)
+            return np.where(gap > step, held + step, np.where(gap < -step, held - step, target))
+
         def reengage(self, held: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, bool]:
             """(held command, still re-engaging) after one update of the bounded ramp from
             ``held`` towards ``target`` ((N, 3) each): entries within one step (reengage rate /
@@ -387,7 +416,7 @@ def SlaveController_(T: type) -> type:
                 if reengaging:
                     held, reengaging = self.reengage(held, target)
                 else:
-                    held = target
+                    held = self.slew(held, target)
             q_s = self.slave_configuration(lengths)
             if started:
                 rate = (1 - self._alpha) * rate + self._alpha * (q_s - last_q) / self._h

@@ -48,8 +48,13 @@ def test_muscle_forces_map_through_the_tendon_jacobian_transpose():
     assert out.min() == 0.0 and out.max() == MUSCLES.p_max
 
 
+NO_SLEW = {"max_bend_rate": 1e9, "max_axial_rate": 1e9}
+"""The slew limit lifted, for the tests of the control law, the watchdog and the re-engagement
+ramp (``test_a_valid_command_cannot_step_the_arm_the_slew_limit_always_holds`` tests it)."""
+
+
 def controller_context(command, lengths, age=0.0):
-    controller = SlaveController(MODEL)
+    controller = SlaveController(MODEL, params=SlaveControllerParams(**NO_SLEW))
     context = controller.CreateDefaultContext()
     controller.GetInputPort("command").FixValue(context, command)
     controller.GetInputPort("command_age").FixValue(context, [age])
@@ -163,7 +168,7 @@ def test_closed_loop_tracks_a_constant_command(time_step):
     np.testing.assert_allclose(bends, command, atol=5e-3)  # spring feedforward + PD: small error
 
 
-def _scalar_controller(scalar, params=SlaveControllerParams()):
+def _scalar_controller(scalar, params=SlaveControllerParams(**NO_SLEW)):
     controller = SlaveController(MODEL, params=params)
     return controller if scalar == "float" else controller.ToAutoDiffXd()
 
@@ -230,7 +235,7 @@ def test_unknown_age_or_non_finite_command_is_stale(scalar, age, bad_command):
 
 
 def test_reengages_with_a_bounded_ramp_after_a_trip():
-    params = SlaveControllerParams(reengage_rate=1.0, reengage_axial_rate=0.05)
+    params = SlaveControllerParams(reengage_rate=1.0, reengage_axial_rate=0.05, **NO_SLEW)
     rest = np.concatenate([tendon_lengths(0, 0, s.length, s.d) for s in OCTARM])
     controller = SlaveController(MODEL, params=params)
     context = controller.CreateDefaultContext()
@@ -328,3 +333,28 @@ def test_teleoperation_autodiff_contact_force_equals_float():
     assert (
         np.all(np.isfinite(gradient)) and np.abs(gradient).max() > 0
     )  # derivatives through the contact
+
+
+def test_a_valid_command_cannot_step_the_arm_the_slew_limit_always_holds():
+    """A fresh, valid command 6.2 rad away is followed at max_bend_rate, not in one update."""
+    params = SlaveControllerParams()
+    controller = SlaveController(MODEL, params=params)
+    context = controller.CreateDefaultContext()
+    rest = np.concatenate([[0.0, 0.0, s.length] for s in MODEL.sections])
+    controller.GetInputPort("muscle_lengths").FixValue(context, controller._J_block @ rest)
+    controller.GetInputPort("command_age").FixValue(context, [0.0])
+    jump = rest.copy()
+    jump[6] = 6.2  # the distal section's U, within max_bend
+    controller.GetInputPort("command").FixValue(context, jump)
+    held = controller.GetOutputPort("held_command")
+    for k in range(1, 11):
+        update(controller, context)
+        assert held.Eval(context)[6] == pytest.approx(k * params.max_bend_rate / params.rate)
+    assert controller.GetOutputPort("watchdog").Eval(context)[0] == 0.0
+    small = rest.copy()
+    small[6] = held.Eval(context)[6] + 0.01  # within one update's step: applied at once
+    controller.GetInputPort("command").FixValue(context, small)
+    update(controller, context)
+    assert held.Eval(context)[6] == pytest.approx(small[6])
+    with pytest.raises(ValueError, match="max_bend_rate"):
+        SlaveControllerParams(max_bend_rate=0.0)
