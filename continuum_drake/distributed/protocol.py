@@ -177,7 +177,9 @@ def make_message(
 @dataclass
 class LinkCounts:
     """What one receiver has seen: messages ``received`` (every datagram on its channel),
-    ``accepted``, ``rejected`` ({reason: count}), ``lost`` (gaps in a sender's sequence numbers),
+    ``accepted``, ``rejected`` ({reason: count}), ``lost`` (gaps in an accepted sender's sequence
+    numbers between accepted messages: not the authenticated messages that arrived and were
+    rejected, and no more than the packets its send times leave room for),
     ``senders`` (distinct sender ids accepted: 1 + the peer's restarts), ``flooded`` (datagrams
     dropped unread because more arrived per update than a receiver handles)."""
 
@@ -220,6 +222,7 @@ class MessageVerifier:
         max_lead=0.5,
         takeover_after=1.0,
         now=-math.inf,
+        rate=None,
     ):
         from continuum_drake.validation import require_instance, require_int, require_positive
 
@@ -231,6 +234,12 @@ class MessageVerifier:
             ("takeover_after", takeover_after),
         ):
             require_positive(name, value)
+        if rate is not None:
+            require_positive("rate", rate)
+        self.rate = None if rate is None else float(rate)
+        """The sender's packet rate [Hz], if known: a sequence gap counts as lost packets only as
+        far as the send times leave room for them (one jump cannot inflate ``lost``)."""
+        self._rejected_sequences = set()  # the current sender's authenticated, rejected messages
         self.spec, self.session_id, self.key = spec, int(session_id), check_key(key)
         self.max_age, self.max_lead, self.takeover_after = (
             float(max_age),
@@ -242,9 +251,27 @@ class MessageVerifier:
         self._last_sender, self._last_sequence, self._last_send_time = None, 0, float(now)
         self._last_received = -math.inf
 
-    def _reject(self, reason):
+    def _reject(self, reason, message=None):
         self.counts.rejected[reason] += 1
+        if (
+            message is not None
+            and message.sender_id == self._last_sender
+            and message.sequence > self._last_sequence
+            and len(self._rejected_sequences) < 4096
+        ):
+            self._rejected_sequences.add(message.sequence)  # it came: not lost
         return None
+
+    def _lost_before(self, message):
+        """Packets of the current sender lost between the last accepted message and ``message``."""
+        gap = message.sequence - self._last_sequence - 1
+        came = {s for s in self._rejected_sequences if s < message.sequence}
+        self._rejected_sequences -= came
+        gap -= len(came)
+        if self.rate is not None:
+            elapsed = message.send_time - self._last_send_time
+            gap = min(gap, max(0, round(elapsed * self.rate) - 1))
+        return max(0, gap)
 
     def check(self, raw: bytes, now: float) -> Optional[Union[teleop_command_t, teleop_feedback_t]]:
         """The decoded message if ``raw`` (bytes received at wall time ``now`` [s]) passes
@@ -268,31 +295,33 @@ class MessageVerifier:
                 return self._reject("mac")
             message.mac = received_mac
         values = self.spec.values(message)
+        authenticated = message if self.key is not None else None
         if not math.isfinite(message.send_time) or not all(
             np.isfinite(v).all() for v in values.values()
         ):
-            return self._reject("nonfinite")
+            return self._reject("nonfinite", authenticated)
         if any(
             np.abs(values[name]).max() > limit
             for (name, _), limit in zip(self.spec.fields, self.spec.limits)
         ):
-            return self._reject("out_of_range")
+            return self._reject("out_of_range", authenticated)
         if message.send_time > now + self.max_lead:
-            return self._reject("future")
+            return self._reject("future", authenticated)
         if message.send_time < now - self.max_age:
-            return self._reject("stale")
+            return self._reject("stale", authenticated)
         if message.sender_id == self._last_sender:
             if message.sequence == self._last_sequence:
                 return self._reject("replayed")
             if message.sequence < self._last_sequence:
                 return self._reject("out_of_order")
-            self.counts.lost += message.sequence - self._last_sequence - 1
+            self.counts.lost += self._lost_before(message)
         elif message.send_time <= self._last_send_time:
             return self._reject("replayed")
         elif now - self._last_received < self.takeover_after:
             return self._reject("conflict")
         else:
             self.counts.senders += 1
+            self._rejected_sequences = set()
         self._last_sender, self._last_sequence = message.sender_id, message.sequence
         self._last_send_time, self._last_received = message.send_time, now
         self.counts.accepted += 1

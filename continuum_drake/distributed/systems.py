@@ -141,6 +141,7 @@ class MessageReceiver(LeafSystem):
             key,
             max_age=max(5.0, link.delay + link.jitter + 1.0),
             now=wall_clock(),
+            rate=link.rate,
         )
         self.counts = self.verifier.counts
         sizes = [size for _, size in spec.fields]

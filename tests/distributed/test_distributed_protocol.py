@@ -104,7 +104,7 @@ def test_every_rejection_rule():
         and verifier.counts.rejected["out_of_order"] == 1
     )
     assert verifier.check(command(9, now + 0.1).encode(), now) is not None
-    assert verifier.counts.lost == 3  # 6, 7 and 8 never came
+    assert verifier.counts.lost == 3  # 6, 7 and 8 never came (6 came before the sender was known)
     # A second live sender is a conflict; once the first has been silent for takeover_after (1 s),
     # a restarted sender (new id, later send time) is accepted, and the old sender is a replay.
     assert verifier.check(command(1, now + 0.2, sender=8).encode(), now + 0.2) is None
@@ -347,7 +347,23 @@ def test_a_huge_finite_command_is_clipped_not_turned_into_nan():
     controller.GetInputPort("muscle_lengths").FixValue(
         context, np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections])
     )
-    Simulator(controller, context).AdvanceTo(0.02)
+    Simulator(controller, context).AdvanceTo(0.7)  # 2 pi at the slew limit (10 rad/s) takes 0.63 s
     held = controller.GetOutputPort("held_command").Eval(context).reshape(3, 3)
     np.testing.assert_allclose(np.abs(held[:, :2]), controller.params.max_bend)
     assert np.all(np.isfinite(controller.GetOutputPort("pressures").Eval(context)))
+
+
+def test_lost_counts_only_gaps_between_accepted_messages_and_no_jump_inflates_it():
+    """A rejected message that came is not lost, and one sequence jump counts no more lost
+    packets than the send times leave room for (at the link's rate)."""
+    now = wall_clock()
+    verifier = MessageVerifier(COMMAND, 3, KEY, now=now - 1.0, rate=26.0)
+    assert verifier.check(command(1, now).encode(), now) is not None
+    assert verifier.check(command(2, now + 1 / 26, values=np.full(9, 1e9)).encode(), now) is None
+    assert verifier.counts.rejected["out_of_range"] == 1
+    assert verifier.check(command(3, now + 2 / 26).encode(), now) is not None
+    assert verifier.counts.lost == 0  # 2 came, and was rejected
+    assert verifier.check(command(5, now + 4 / 26).encode(), now) is not None
+    assert verifier.counts.lost == 1  # 4 never came
+    assert verifier.check(command(10**9, now + 5 / 26).encode(), now) is not None
+    assert verifier.counts.lost == 1  # a jump one period later: no room for a lost packet
