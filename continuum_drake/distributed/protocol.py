@@ -24,6 +24,7 @@ import hashlib
 import hmac
 import math
 import os
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Optional, Union
@@ -113,15 +114,25 @@ def load_key(
     """The shared key (bytes) from ``key_file`` (a path), else the file named by
     ``CONTINUUM_DRAKE_KEY_FILE``, else ``CONTINUUM_DRAKE_KEY``; None when none is set. Leading
     and trailing whitespace is stripped; a key shorter than 16 bytes raises ValueError naming
-    where it came from. Keys never come from the command line (it is visible to every user)."""
+    where it came from. A key file that other users can read (group or world permission bits)
+    is used with a ``UserWarning`` naming it (``chmod 600``). Keys never come from the command
+    line (it is visible to every user)."""
     environ = os.environ if environ is None else environ
     path = key_file if key_file is not None else environ.get(KEY_FILE_VARIABLE)
     if path is not None:
         try:
             with open(path, "rb") as stream:
                 key, source = stream.read().strip(), f"key file {path!r}"
+                mode = os.fstat(stream.fileno()).st_mode
         except OSError as error:
             raise ValueError(f"key file {path!r} cannot be read: {error.strerror}") from error
+        if mode & 0o077:
+            warnings.warn(
+                f"key file {path!r} can be read by other users (mode {mode & 0o777:o}): anyone "
+                f"who reads it can command the robot; run 'chmod 600 {path}'",
+                UserWarning,
+                stacklevel=2,
+            )
     elif environ.get(KEY_VARIABLE) is not None:
         key, source = environ[KEY_VARIABLE].strip().encode(), KEY_VARIABLE
     else:

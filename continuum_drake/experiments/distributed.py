@@ -71,7 +71,15 @@ PACINGS = ("spin", "sleep")
 
 
 class PeerTimeout(TimeoutError):
-    """The other program did not answer within ``DistributedConfig.wait_timeout``."""
+    """The other program did not answer within ``DistributedConfig.wait_timeout``: ``waited``
+    [s] and the receiver's ``statistics`` (what did arrive) say what happened."""
+
+    def __init__(
+        self, message: str, waited: float = 0.0, statistics: Optional[dict] = None
+    ) -> None:
+        super().__init__(message)
+        self.waited = float(waited)
+        self.statistics = {} if statistics is None else dict(statistics)
 
 
 @dataclass
@@ -228,7 +236,9 @@ def wait_for_peer(
             raise PeerTimeout(
                 f"{side}: no {peer} answered on {config.lcm_url} within {config.wait_timeout:g} s "
                 f"({counts.received} messages received, {counts.rejected_total} rejected: "
-                f"{ {k: v for k, v in counts.rejected.items() if v} })"
+                f"{ {k: v for k, v in counts.rejected.items() if v} })",
+                waited=now - start,
+                statistics=receiver.statistics(),
             )
 
 

@@ -23,6 +23,7 @@ import logging
 import math
 import os
 import sys
+import warnings
 from dataclasses import replace
 from typing import NoReturn, Optional
 
@@ -241,6 +242,21 @@ def _finish(command, summary, summary_path):
     return 0
 
 
+def _write_no_peer_summary(side, error, summary_path):
+    """Exit 3 (no peer, no device) still leaves a summary: what was waited for and received."""
+    summary = {
+        "side": side,
+        "outcome": "no_peer",
+        "error": str(error),
+        "waited_for_peer_s": getattr(error, "waited", None),
+        **getattr(error, "statistics", {}),
+    }
+    text = json.dumps(_json_safe(summary), indent=2, allow_nan=False)
+    if summary_path:
+        write_text_atomic(summary_path, text + "\n")
+    print(text)
+
+
 def _device_command(args):
     """``emulate`` and ``hardware``."""
     if args.command == "hardware":  # every error of the serial links, as it happens
@@ -275,6 +291,7 @@ def _device_command(args):
         summary, signals, times = run_hardware_teleoperation(config)
     except TimeoutError as error:
         print(f"continuum-drake {args.command}: {error}", file=sys.stderr)
+        _write_no_peer_summary(args.command, error, args.summary)
         return 3
     except ValueError as error:
         print(f"continuum-drake {args.command}: error: {error}", file=sys.stderr)
@@ -293,7 +310,11 @@ def main(argv: Optional[list[str]] = None) -> int:
         return _device_command(args)
     try:
         config = settings(args)
-        key = load_key(args.key_file)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
+            key = load_key(args.key_file)
+        for warning in caught:
+            print(f"continuum-drake {args.command}: warning: {warning.message}", file=sys.stderr)
     except ValueError as error:
         print(f"continuum-drake {args.command}: error: {error}", file=sys.stderr)
         return 2
@@ -313,6 +334,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         summary, signals, times = run_side(args.command, config, key)
     except TimeoutError as error:  # PeerTimeout, or no HaptOct on --haptoct
         print(f"continuum-drake {args.command}: {error}", file=sys.stderr)
+        _write_no_peer_summary(args.command, error, args.summary)
         return 3
     except ValueError as error:
         print(f"continuum-drake {args.command}: error: {error}", file=sys.stderr)

@@ -3,6 +3,7 @@ keys, the receiver's emulated link on a real (in-memory) LCM, the master's feedb
 slave's return to rest, and the command line's errors."""
 
 import filecmp
+import json
 import math
 import os
 import shutil
@@ -156,6 +157,7 @@ def test_keys_come_from_the_environment_or_a_file(tmp_path):
     assert load_key(environ={"CONTINUUM_DRAKE_KEY": " 0123456789abcdef \n"}) == b"0123456789abcdef"
     path = tmp_path / "key"
     path.write_bytes(b"0123456789abcdefXYZ\n")
+    path.chmod(0o600)  # (a key file others can read warns)
     assert (
         load_key(
             environ={
@@ -367,3 +369,44 @@ def test_lost_counts_only_gaps_between_accepted_messages_and_no_jump_inflates_it
     assert verifier.counts.lost == 1  # 4 never came
     assert verifier.check(command(10**9, now + 5 / 26).encode(), now) is not None
     assert verifier.counts.lost == 1  # a jump one period later: no room for a lost packet
+
+
+def test_a_key_file_other_users_can_read_is_used_with_a_warning(tmp_path):
+    path = tmp_path / "key"
+    path.write_bytes(KEY)
+    path.chmod(0o644)
+    with pytest.warns(UserWarning, match="can be read by other users.*chmod 600"):
+        assert load_key(str(path), environ={}) == KEY
+    path.chmod(0o600)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_key(str(path), environ={}) == KEY
+
+
+def test_no_peer_exits_3_and_still_writes_a_summary(tmp_path, capsys, monkeypatch):
+    from continuum_drake.tools import cli
+
+    monkeypatch.setenv("CONTINUUM_DRAKE_KEY", KEY.decode())
+    monkeypatch.delenv("CONTINUUM_DRAKE_KEY_FILE", raising=False)
+    port = 41000 + os.getpid() % 20000
+    summary = tmp_path / "slave.json"
+    status = cli.main(
+        [
+            "slave",
+            "--lcm-url",
+            f"udpm://239.255.76.67:{port}?ttl=0",
+            "--wait-timeout",
+            "0.5",
+            "--session",
+            "12",
+            "--summary",
+            str(summary),
+        ]
+    )
+    assert status == 3
+    written = json.loads(summary.read_text())
+    assert written["outcome"] == "no_peer" and written["side"] == "slave"
+    assert written["waited_for_peer_s"] >= 0.5 and written["messages_accepted"] == 0
+    assert "no master answered" in capsys.readouterr().err
