@@ -42,6 +42,18 @@ the section radius (chosen; visual only)."""
 # ---------------------------------------------------------------------------- URDF
 
 
+MUJOCO_URDF_COMPILER = (
+    '<mujoco><compiler boundmass="1e-9" boundinertia="1e-12" discardvisual="false" '
+    'fusestatic="false"/></mujoco>'
+)
+"""The element ``to_urdf`` writes for MuJoCo's URDF loader, which refuses moving massless links
+(the ``cross{j}`` and ``ext{j}`` between two joints): MuJoCo bounds their mass and inertia below
+by 1e-9 kg and 1e-12 kg m^2 (nine orders of magnitude under the segments'), keeps the visuals and
+does not fuse the fixed links (the ``tip`` frame stays a body). The PCC model has no self-contact:
+in MuJoCo disable contact (``mjDSBL_CONTACT``) or exclude the segments' pairs, as ``to_mjcf``
+and Drake's plant do, or the overlapping cylinders of bent neighbours push apart."""
+
+
 def _f(x):
     return f"{x:.17g}"
 
@@ -126,7 +138,9 @@ def to_urdf(
     SDF's, so ``multibody_projection(model)`` maps q onto the URDF plant's q too. The root link
     ``world`` (Drake's world body) carries the base; the massless link ``tip``, fixed to the last
     segment, has its frame at the backbone tip with z along the tangent (the end effector).
-    URDF holds no gravity: set the plant's to ``model.gravity`` (as ``parse_plant`` does).
+    URDF holds no gravity: set the plant's to ``model.gravity`` (as ``parse_plant`` does). The
+    ``<mujoco>`` element (``MUJOCO_URDF_COMPILER``, which Drake and other URDF readers ignore)
+    lets MuJoCo's URDF loader take the massless links.
 
     Args:
         model: a ``PccModel``.
@@ -143,6 +157,7 @@ def to_urdf(
     velocity_limit = _check_velocity_limit(velocity_limit)
     parts = [
         f'<?xml version="1.0"?>\n<robot name="{name}">',
+        MUJOCO_URDF_COMPILER,
         *_urdf_materials(),
         '<link name="world"/>',
     ]
@@ -390,6 +405,7 @@ def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: float = 0.0005) 
 
 
 __all__ = [
+    "MUJOCO_URDF_COMPILER",
     "to_urdf",
     "to_mjcf",
     "to_jones_urdf",

@@ -447,3 +447,41 @@ def test_jones_joint_positions_are_scalar_generic_and_smooth_at_the_straight_sec
     chord = jones_joint_positions(s, kappa, 0.3)[2]
     for value in (0.0, 1e-3, 4.0):
         assert abs(chord.Evaluate({kappa: value}) - jones_joint_positions(s, value, 0.3)[2]) < 1e-15
+
+
+@pytest.mark.parametrize(
+    "extensible, placement",
+    [(False, "base"), (True, "base"), (False, "midpoint"), (True, "midpoint")],
+)
+def test_mujoco_loads_the_urdf_and_its_dynamics_are_the_mjcf_models(extensible, placement):
+    """MuJoCo's URDF loader takes to_urdf's model (its massless links bounded to 1e-9 kg), and
+    its joint accelerations equal those of to_mjcf's model (tested against Drake in
+    tests/test_mjcf.py) with the springs and dampers the URDF lacks switched off."""
+    mujoco = pytest.importorskip("mujoco")
+    from continuum_drake.multibody import to_mjcf
+    from continuum_drake.params import OCTARM, OCTARM_CH3
+
+    sections = OCTARM if extensible else OCTARM_CH3
+    model = PccModel(sections, 2, extensible=extensible, joint_placement=placement)
+    urdf = mujoco.MjModel.from_xml_string(to_urdf(model, joint_damping=False))
+    mjcf = mujoco.MjModel.from_xml_string(to_mjcf(model))
+    mjcf.jnt_stiffness[:] = 0.0
+    mjcf.dof_damping[:] = 0.0
+    urdf.opt.gravity[:] = mjcf.opt.gravity  # URDF holds no gravity: the model's, as MJCF writes it
+    # The PCC model has no self-contact (Drake's plant filters it; MJCF disables contact): the
+    # overlapping cylinders of neighbouring segments would push apart in MuJoCo.
+    urdf.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    assert urdf.nq == mjcf.nq == urdf.nv
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        q, qd = rng.uniform(-0.3, 0.3, urdf.nq), rng.uniform(-0.5, 0.5, urdf.nv)
+        accelerations = []
+        for mj in (urdf, mjcf):
+            data = mujoco.MjData(mj)
+            data.qpos[:], data.qvel[:] = (
+                q * (mj.jnt_type != 2) * 1.0 + q * 0.01 * (mj.jnt_type == 2),
+                qd,
+            )
+            mujoco.mj_forward(mj, data)
+            accelerations.append(data.qacc.copy())
+        np.testing.assert_allclose(accelerations[0], accelerations[1], rtol=1e-6, atol=1e-6)
