@@ -12,17 +12,27 @@ and how to view the models.
 
 import math
 from collections.abc import Sequence
-from typing import Union
+from typing import Optional, Union
+
+import numpy as np
 
 from continuum_drake.kinematics import MAX_BEND
 from continuum_drake.params import SectionParams
 from continuum_drake.pcc.model import PccModel
 from continuum_drake.pcc.multibody_chain import (
     chain_links,
+    internal_plant,
     joint_spring_parameters,
+    multibody_projection,
     segment_end_offset,
 )
-from continuum_drake.validation import is_number, require_bool, require_int, require_xml_name
+from continuum_drake.validation import (
+    is_number,
+    require_bool,
+    require_int,
+    require_positive,
+    require_xml_name,
+)
 
 VELOCITY_LIMIT = 100.0
 """Joint speed limit written into URDF files [rad/s or m/s], whose ``<limit>`` must carry one:
@@ -339,34 +349,11 @@ def to_jones_urdf(
     return "\n".join(parts)
 
 
-def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: float = 0.0005) -> str:
-    """MJCF (MuJoCo) text of the same rigid-body system as ``to_sdf(model)``.
-
-    Body ``seg{j}`` per segment, its frame at the segment's base; joints in that body, applied
-    in order: hinge ``u{j}`` about x, hinge ``v{j}`` about y (Drake's universal joint RotX RotY)
-    and, extensible, slide ``s{j}`` along z (the segment's extension l_j - l0_j, as the SDF's
-    prismatic joint). Joint springs and dampers are MuJoCo's joint ``stiffness`` (rest 0) and
-    ``damping``: k n/2 and b n/2 on u and v, n k_s and n b_s on each slide (what the SDF plant's
-    joint damping and ``JointSprings`` apply), no armature, no limits, explicit inertias equal to
-    the SDF's, gravity ``model.gravity``, contacts disabled, RK4 at ``timestep`` [s]. MuJoCo's
-    coordinates are the SDF plant's: ``multibody_projection`` maps the model's q onto them.
-    """
-    if not isinstance(model, PccModel):
-        raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
-    require_xml_name("name", name)
-    if not is_number(timestep) or not timestep > 0:
-        raise ValueError(f"timestep must be a finite number > 0 [s], got {timestep!r:.100}")
+def _mjcf_bodies(model):
+    """The MJCF bodies of ``model``: (link, joints) per massive link of ``chain_links``, each
+    joint (kind, name, axis, stiffness, damping) in coordinate order (the SDF plant's)."""
     k, extra_b, _ = joint_spring_parameters(model)
-    g = model.gravity
-    parts = [
-        f'<mujoco model="{name}">',
-        '<compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
-        f'<option gravity="{_f(g[0])} {_f(g[1])} {_f(g[2])}" integrator="RK4" '
-        f'timestep="{_f(timestep)}">'
-        '<flag contact="disable"/></option>',
-        "<worldbody>",
-    ]
-    parent_z, coordinate, joints, depth = 0.0, 0, [], 0
+    bodies, joints, coordinate = [], [], 0
     for link in chain_links(model):
         kind, joint, _, _, damping = link["joint"]
         if kind == "universal":
@@ -377,15 +364,90 @@ def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: float = 0.0005) 
         if link["inertial"] is None:
             # A massless link: its joints go into the next body (MuJoCo applies them in order).
             continue
+        placed = []
+        for kind, joint, axis, damping in joints:
+            placed.append((kind, joint, axis, k[coordinate], damping + extra_b[coordinate]))
+            coordinate += 1
+        bodies.append((link, placed))
+        joints = []
+    return bodies
+
+
+RK4_STABILITY_RADIUS = 2.6
+"""|h lambda| below which RK4 is stable in every direction of the left half plane (its region
+reaches 2.79 on the negative real axis and 2.83 on the imaginary one)."""
+
+
+def stable_timestep(model: PccModel, cap: float = 0.0005, safety: float = 1.25) -> float:
+    """The RK4 step [s] ``to_mjcf`` writes by default: ``cap`` (0.5 ms), or less where the
+    model's fastest mode needs it, RK4_STABILITY_RADIUS / (``safety`` |lambda_max|), lambda the
+    eigenvalues of the model linearised at rest (mass matrix, joint springs and dampers and the
+    gravity's stiffness, in the MJCF's coordinates). Finer chains have faster modes: the
+    dissertation's 0.5 ms diverges from 3 segments per section."""
+    require_positive("cap", cap)
+    require_positive("safety", safety)
+    plant = internal_plant(model)
+    context = plant.CreateDefaultContext()
+    P, p0 = multibody_projection(model)
+    rest = P @ model.rest_q + p0
+    plant.SetPositions(context, rest)
+    M = plant.CalcMassMatrix(context)
+    joints = [joint for _, placed in _mjcf_bodies(model) for joint in placed]
+    K = np.diag([joint[3] for joint in joints])
+    D = np.diag([joint[4] for joint in joints])
+    n, h = rest.size, 1e-6
+    for i in range(n):  # gravity's stiffness: -dG/dq by central differences
+        for sign in (1.0, -1.0):
+            q = rest.copy()
+            q[i] += sign * h
+            plant.SetPositions(context, q)
+            K[:, i] -= sign * plant.CalcGravityGeneralizedForces(context) / (2 * h)
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ D]])
+    fastest = float(np.abs(np.linalg.eigvals(A)).max())
+    return min(float(cap), RK4_STABILITY_RADIUS / (safety * fastest)) if fastest > 0 else float(cap)
+
+
+def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: Optional[float] = None) -> str:
+    """MJCF (MuJoCo) text of the same rigid-body system as ``to_sdf(model)``.
+
+    Body ``seg{j}`` per segment, its frame at the segment's base; joints in that body, applied
+    in order: hinge ``u{j}`` about x, hinge ``v{j}`` about y (Drake's universal joint RotX RotY)
+    and, extensible, slide ``s{j}`` along z (the segment's extension l_j - l0_j, as the SDF's
+    prismatic joint). Joint springs and dampers are MuJoCo's joint ``stiffness`` (rest 0) and
+    ``damping``: k n/2 and b n/2 on u and v, n k_s and n b_s on each slide (what the SDF plant's
+    joint damping and ``JointSprings`` apply), no armature, no limits, explicit inertias equal to
+    the SDF's, gravity ``model.gravity``, contacts disabled, RK4 at ``timestep`` [s] (default
+    ``stable_timestep(model)``: 0.5 ms, or less for a model whose fastest mode needs it, so that
+    every model runs as written). MuJoCo's coordinates are the SDF plant's:
+    ``multibody_projection`` maps the model's q onto them.
+    """
+    if not isinstance(model, PccModel):
+        raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
+    require_xml_name("name", name)
+    if timestep is None:
+        timestep = stable_timestep(model)
+    if not is_number(timestep) or not timestep > 0:
+        raise ValueError(f"timestep must be a finite number > 0 [s], got {timestep!r:.100}")
+    g = model.gravity
+    parts = [
+        f'<mujoco model="{name}">',
+        '<compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
+        f'<option gravity="{_f(g[0])} {_f(g[1])} {_f(g[2])}" integrator="RK4" '
+        f'timestep="{_f(timestep)}">'
+        '<flag contact="disable"/></option>',
+        "<worldbody>",
+    ]
+    parent_z, depth = 0.0, 0
+    for link, placed in _mjcf_bodies(model):
         parts.append(f'<body name="{link["name"]}" pos="0 0 {_f(link["z"] - parent_z)}">')
         depth += 1
-        for kind, joint, axis, damping in joints:
+        for kind, joint, axis, stiffness, damping in placed:
             parts.append(
                 f'<joint name="{joint}" type="{kind}" axis="{axis}" '
-                f'stiffness="{_f(k[coordinate])}" '
-                f'springref="0" damping="{_f(damping + extra_b[coordinate])}" armature="0"/>'
+                f'stiffness="{_f(stiffness)}" '
+                f'springref="0" damping="{_f(damping)}" armature="0"/>'
             )
-            coordinate += 1
         mass, (ixx, iyy, izz), com = link["inertial"]
         parts.append(
             f'<inertial pos="0 0 {_f(com)}" mass="{_f(mass)}" '
@@ -397,7 +459,7 @@ def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: float = 0.0005) 
             f'0 0 {_f(centre + length / 2)}" '
             f'size="{_f(r)}" contype="0" conaffinity="0"/>'
         )
-        parent_z, joints = link["z"], []
+        parent_z = link["z"]
     parts.append(f'<site name="tip" pos="0 0 {_f(segment_end_offset(model)[-1])}"/>')
     parts.extend(["</body>"] * depth)
     parts.extend(["</worldbody>", "</mujoco>", ""])
@@ -408,6 +470,8 @@ __all__ = [
     "MUJOCO_URDF_COMPILER",
     "to_urdf",
     "to_mjcf",
+    "stable_timestep",
+    "RK4_STABILITY_RADIUS",
     "to_jones_urdf",
     "jones_section_urdf",
     "jones_joint_names",

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from continuum_drake.multibody import to_mjcf
-from continuum_drake.params import OCTARM
+from continuum_drake.params import OCTARM, OCTARM_CH3
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.pcc.multibody_chain import make_multibody_diagram, multibody_projection
 
@@ -14,7 +14,7 @@ from continuum_drake.pcc.multibody_chain import make_multibody_diagram, multibod
 def mujoco_accelerations(model, q_mbp, v_mbp, tau_mbp):
     m = mujoco.MjModel.from_xml_string(to_mjcf(model))
     d = mujoco.MjData(m)
-    assert m.nq == m.nv == q_mbp.size and m.opt.timestep == 0.0005
+    assert m.nq == m.nv == q_mbp.size and 0 < m.opt.timestep <= 0.0005
     d.qpos[:], d.qvel[:], d.qfrc_applied[:] = q_mbp, v_mbp, tau_mbp
     mujoco.mj_forward(m, d)
     return d.qacc.copy()
@@ -83,3 +83,36 @@ def test_bad_arguments_are_named():
         to_mjcf(model, timestep=0)
     with pytest.raises(ValueError, match="name"):
         to_mjcf(model, name="two words")
+
+
+def _runs_stably(mj_model, seconds=0.5):
+    """True if MuJoCo integrates ``seconds`` from a bent start without an instability warning
+    (MuJoCo resets a diverged state and warns: the warning counts)."""
+    data = mujoco.MjData(mj_model)
+    data.qpos[:] = np.where(mj_model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE, 0.3, 0.0)
+    for _ in range(int(round(seconds / mj_model.opt.timestep))):
+        mujoco.mj_step(mj_model, data)
+    bad = (
+        mujoco.mjtWarning.mjWARN_BADQACC,
+        mujoco.mjtWarning.mjWARN_BADQVEL,
+        mujoco.mjtWarning.mjWARN_BADQPOS,
+    )
+    return all(data.warning[w].number == 0 for w in bad) and np.all(np.isfinite(data.qpos))
+
+
+@pytest.mark.parametrize("segments", [2, 3, 4])
+@pytest.mark.parametrize("placement", ["base", "midpoint"])
+@pytest.mark.parametrize("extensible", [False, True])
+def test_every_model_runs_stably_at_the_default_step(segments, placement, extensible):
+    """The default step (``stable_timestep``) keeps RK4 stable for every chain to_mjcf writes;
+    the dissertation's fixed 0.5 ms diverges from 3 segments per section."""
+    from continuum_drake.multibody import stable_timestep
+
+    sections = OCTARM if extensible else OCTARM_CH3
+    model = PccModel(sections, segments, extensible=extensible, joint_placement=placement)
+    written = mujoco.MjModel.from_xml_string(to_mjcf(model))
+    assert written.opt.timestep == pytest.approx(stable_timestep(model))
+    assert written.opt.timestep <= 0.0005
+    assert _runs_stably(written)
+    if segments >= 3:
+        assert not _runs_stably(mujoco.MjModel.from_xml_string(to_mjcf(model, timestep=0.0005)))
