@@ -4,11 +4,13 @@ runs the PC between a HaptOct and an OctArm, real or emulated (``continuum-drake
 Everything is paced to the wall clock.
 """
 
+import contextlib
 import math
 import signal
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any, Optional, TextIO
 
@@ -92,6 +94,25 @@ class _Stop:
             signal.signal(sig, handler)
 
 
+@contextlib.contextmanager
+def _terminate_as_exit() -> Iterator[None]:
+    """SIGTERM ends the program as SystemExit (status 143) rather than at once, so that
+    ``finally`` blocks run (the emulator then removes its link); restored afterwards. Only
+    the main thread can install a handler: elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminate(signum, frame):
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run_emulator(
     config: Optional[EmulatorConfig] = None,
     out: Optional[TextIO] = None,
@@ -104,87 +125,94 @@ def run_emulator(
     out = sys.stdout if out is None else out
     stream = sys.stderr if stream is None else stream
     teleop = replace(experiment_config(config.experiment), with_slave=True)
-    port = PtyPort(config.link or None)
-    try:
-        print(port.path, file=out, flush=True)
-        kind = DEVICE_HAPTOCT if config.device == "haptoct" else DEVICE_OCTARM
-        builder = DiagramBuilder()
-        if config.device == "haptoct":
-            endpoint = DeviceEndpoint(
-                port,
-                kind,
-                teleop.haptic_rate,
-                info=dict(counts_per_turn=2000, spool_diameter_um=25400),
+    with _terminate_as_exit():  # SIGTERM too removes the link
+        port = PtyPort(config.link or None)
+        try:
+            print(port.path, file=out, flush=True)
+            kind = DEVICE_HAPTOCT if config.device == "haptoct" else DEVICE_OCTARM
+            builder = DiagramBuilder()
+            if config.device == "haptoct":
+                endpoint = DeviceEndpoint(
+                    port,
+                    kind,
+                    teleop.haptic_rate,
+                    info=dict(counts_per_turn=2000, spool_diameter_um=25400),
+                )
+                emulator = AddHaptOctEmulator(builder, teleop, endpoint)
+                firmware = emulator.firmware
+                logged = {
+                    "cable_forces": firmware.GetOutputPort("cable_forces"),
+                    "configuration": emulator.haptoct_device.GetOutputPort("configuration"),
+                }
+            else:
+                endpoint = DeviceEndpoint(port, kind, 500)
+                emulator = AddOctArmEmulator(builder, teleop, endpoint)
+                firmware = emulator.regulators
+                logged = {
+                    "pressures": firmware.GetOutputPort("pressures"),
+                    "section_bends": emulator.octarm.GetOutputPort("section_bends"),
+                }
+                if emulator.surface is not None:
+                    logged["contact_force"] = emulator.surface.GetOutputPort("contact_force")
+            loggers = {
+                name: LogVectorOutput(port_, builder, 0.01) for name, port_ in logged.items()
+            }
+            diagram = builder.Build()
+            simulator = Simulator(diagram)
+            context = simulator.get_mutable_context()
+            _say(
+                stream,
+                f"emulate {config.device}: serving {port.path} ({port.device}); waiting for a PC "
+                f"(timeout {config.wait_timeout:g} s)",
             )
-            emulator = AddHaptOctEmulator(builder, teleop, endpoint)
-            firmware = emulator.firmware
-            logged = {
-                "cable_forces": firmware.GetOutputPort("cable_forces"),
-                "configuration": emulator.haptoct_device.GetOutputPort("configuration"),
+            waited = firmware.serve_until_enabled(
+                firmware.GetMyContextFromRoot(context), config.wait_timeout
+            )
+            _say(stream, f"emulate {config.device}: enabled after {waited:.1f} s; running")
+            start = firmware.loop.clock()
+            endpoint.schedule = FaultSchedule(config.faults, config.seed, origin=start)
+            simulator.set_target_realtime_rate(1.0)
+            with _Stop() as stop, one_blas_thread():
+                simulator.Initialize()
+                t, next_report = 0.0, 1.0
+                while not stop.requested and (
+                    config.duration is None or t < config.duration - 1e-9
+                ):
+                    t = context.get_time() + 0.05
+                    if config.duration is not None:
+                        t = min(t, config.duration)
+                    simulator.AdvanceTo(t)
+                    if t >= next_report:
+                        _say(
+                            stream,
+                            f"  {config.device}: {t:5.1f} s  received {endpoint.received}  "
+                            f"flags {fault_names(endpoint.faults) or ['none']}",
+                        )
+                        next_report += 1.0
+            wall = firmware.loop.clock() - start
+            summary = {
+                "device": config.device,
+                "path": port.path,
+                "duration_s": context.get_time(),
+                "real_time_factor": context.get_time() / wall if wall > 0 else math.nan,
+                "waited_s": waited,
+                "received": endpoint.received,
+                "sent": endpoint.sent,
+                "loop_rate_hz": firmware.loop.measured,
+                "dropped_writes": port.dropped_writes,
             }
-        else:
-            endpoint = DeviceEndpoint(port, kind, 500)
-            emulator = AddOctArmEmulator(builder, teleop, endpoint)
-            firmware = emulator.regulators
-            logged = {
-                "pressures": firmware.GetOutputPort("pressures"),
-                "section_bends": emulator.octarm.GetOutputPort("section_bends"),
-            }
-            if emulator.surface is not None:
-                logged["contact_force"] = emulator.surface.GetOutputPort("contact_force")
-        loggers = {name: LogVectorOutput(port_, builder, 0.01) for name, port_ in logged.items()}
-        diagram = builder.Build()
-        simulator = Simulator(diagram)
-        context = simulator.get_mutable_context()
-        _say(
-            stream,
-            f"emulate {config.device}: serving {port.path} ({port.device}); waiting for a PC "
-            f"(timeout {config.wait_timeout:g} s)",
-        )
-        waited = firmware.serve_until_enabled(
-            firmware.GetMyContextFromRoot(context), config.wait_timeout
-        )
-        _say(stream, f"emulate {config.device}: enabled after {waited:.1f} s; running")
-        start = firmware.loop.clock()
-        endpoint.schedule = FaultSchedule(config.faults, config.seed, origin=start)
-        simulator.set_target_realtime_rate(1.0)
-        with _Stop() as stop, one_blas_thread():
-            simulator.Initialize()
-            t, next_report = 0.0, 1.0
-            while not stop.requested and (config.duration is None or t < config.duration - 1e-9):
-                t = context.get_time() + 0.05
-                if config.duration is not None:
-                    t = min(t, config.duration)
-                simulator.AdvanceTo(t)
-                if t >= next_report:
-                    _say(
-                        stream,
-                        f"  {config.device}: {t:5.1f} s  received {endpoint.received}  "
-                        f"flags {fault_names(endpoint.faults) or ['none']}",
+            for name, logger in loggers.items():
+                data = logger.FindLog(context).data()
+                if name == "contact_force":
+                    summary["max_contact_force_N"] = float(data.max()) if data.size else 0.0
+                    summary["contact_time_fraction"] = (
+                        float((data > 0).mean()) if data.size else 0.0
                     )
-                    next_report += 1.0
-        wall = firmware.loop.clock() - start
-        summary = {
-            "device": config.device,
-            "path": port.path,
-            "duration_s": context.get_time(),
-            "real_time_factor": context.get_time() / wall if wall > 0 else math.nan,
-            "waited_s": waited,
-            "received": endpoint.received,
-            "sent": endpoint.sent,
-            "loop_rate_hz": firmware.loop.measured,
-            "dropped_writes": port.dropped_writes,
-        }
-        for name, logger in loggers.items():
-            data = logger.FindLog(context).data()
-            if name == "contact_force":
-                summary["max_contact_force_N"] = float(data.max()) if data.size else 0.0
-                summary["contact_time_fraction"] = float((data > 0).mean()) if data.size else 0.0
-            if name == "cable_forces":
-                summary["max_cable_force_N"] = float(data.max()) if data.size else 0.0
-        return summary
-    finally:
-        port.close()
+                if name == "cable_forces":
+                    summary["max_cable_force_N"] = float(data.max()) if data.size else 0.0
+            return summary
+        finally:
+            port.close()
 
 
 @dataclass

@@ -8,9 +8,10 @@ import errno
 import os
 import random
 import re
+import stat
 import tty
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Optional
 
 from continuum_drake.hardware.framing import FrameDecoder, encode_frame
 from continuum_drake.hardware.protocol import (
@@ -35,13 +36,41 @@ from continuum_drake.validation import require_choice, require_nonnegative
 class PtyPort:
     """A pseudo-terminal pair (``os.openpty``) in raw mode: the driver opens ``path`` (the
     slave side, or ``link``, a symlink to it kept current across replugs); the device reads and
-    writes the master side without blocking."""
+    writes the master side without blocking.
 
-    def __init__(self, link=None):
+    ``link`` is a path the port creates and owns: it must not exist (a file, a folder or another
+    program's link is never replaced, and a stale link of an earlier run must be removed by
+    hand) and its folder must; ``ValueError`` naming ``link`` otherwise. The port only ever
+    removes or replaces the symlink it made itself (checked by its inode), through a temporary
+    name of its own."""
+
+    def __init__(self, link: Optional[str] = None) -> None:
+        if link is not None:
+            if not isinstance(link, str) or not link:
+                raise ValueError(f"link must be a path (a non-empty string), got {link!r:.100}")
+            folder = os.path.dirname(os.path.abspath(link))
+            if not os.path.isdir(folder):
+                raise ValueError(f"link {link!r}: its folder {folder!r} does not exist")
+            if os.path.lexists(link):
+                raise ValueError(
+                    f"link {link!r} exists already: the emulator never replaces a path it did not "
+                    "create (remove it, or choose another)"
+                )
         self.link = link
+        self._owned = None  # (st_dev, st_ino) of the symlink this port made
         self.master = self.slave = None
         self.dropped_writes = 0
         self._open()
+
+    def _owns_link(self) -> bool:
+        """True if ``link`` is still the symlink this port made."""
+        if self.link is None or self._owned is None:
+            return False
+        try:
+            status = os.lstat(self.link)
+        except OSError:
+            return False
+        return stat.S_ISLNK(status.st_mode) and (status.st_dev, status.st_ino) == self._owned
 
     def _open(self):
         self.master, self.slave = os.openpty()
@@ -49,11 +78,21 @@ class PtyPort:
         os.set_blocking(self.master, False)
         self.device = os.ttyname(self.slave)
         if self.link is not None:
-            temporary = f"{self.link}.new"
-            if os.path.lexists(temporary):
-                os.unlink(temporary)
-            os.symlink(self.device, temporary)
+            if os.path.lexists(self.link) and not self._owns_link():
+                raise ValueError(f"link {self.link!r} was replaced by someone else: not touched")
+            folder, name = os.path.split(os.path.abspath(self.link))
+            for attempt in range(100):  # a temporary name of our own, never one that exists
+                temporary = os.path.join(folder, f".{name}.{os.getpid()}.{attempt}.tmp")
+                try:
+                    os.symlink(self.device, temporary)
+                    break
+                except FileExistsError:
+                    continue
+            else:
+                raise ValueError(f"link {self.link!r}: no free temporary name in {folder!r}")
             os.replace(temporary, self.link)
+            status = os.lstat(self.link)
+            self._owned = (status.st_dev, status.st_ino)
 
     @property
     def path(self) -> str:
@@ -97,8 +136,9 @@ class PtyPort:
             if fd is not None:
                 os.close(fd)
         self.master = self.slave = None
-        if self.link is not None and os.path.islink(self.link):
+        if self._owns_link():
             os.unlink(self.link)
+        self._owned = None
 
     def replug(self) -> None:
         """A new pty (a new device name; ``link`` follows it)."""

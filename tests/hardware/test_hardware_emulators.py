@@ -192,3 +192,52 @@ def test_the_master_program_runs_an_emulated_haptoct_over_serial(tmp_path):
     assert (
         s["final_distance_from_rest"] > 0.1 and s["max_contact_force_N"] > 0.1
     )  # the slave followed the sweep
+
+
+def test_the_link_never_touches_a_path_the_emulator_did_not_create(tmp_path):
+    from continuum_drake.hardware import PtyPort
+
+    existing = tmp_path / "device"
+    existing.write_text("a user's file")
+    (tmp_path / "device.new").write_text("another file")
+    with pytest.raises(ValueError, match="exists already"):
+        PtyPort(str(existing))
+    assert existing.read_text() == "a user's file" and (tmp_path / "device.new").exists()
+    with pytest.raises(ValueError, match="folder .* does not exist"):
+        PtyPort(str(tmp_path / "missing" / "device"))
+    link = tmp_path / "ours"
+    port = PtyPort(str(link))
+    assert os.path.islink(link) and os.readlink(link) == port.device
+    port.unplug()
+    assert not os.path.lexists(link)
+    port.replug()
+    assert os.readlink(link) == port.device
+    os.unlink(link)
+    link.write_text("replaced by someone else")
+    port.close()  # not ours any more: left alone
+    assert link.read_text() == "replaced by someone else"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["device", "device.new", "ours"]
+
+
+def test_sigterm_while_waiting_removes_the_link(tmp_path):
+    import signal
+    import time
+
+    link = tmp_path / "haptoct"
+    process, path = start_emulator("haptoct", tmp_path, "--link", str(link), "--wait-timeout", "30")
+    assert path == str(link) and os.path.islink(link)
+    time.sleep(0.5)
+    process.send_signal(signal.SIGTERM)
+    process.communicate(timeout=30)
+    assert process.returncode == 128 + signal.SIGTERM
+    assert not os.path.lexists(link)
+
+
+def test_a_link_into_a_missing_folder_is_an_error_naming_it(tmp_path):
+    result = subprocess.run(
+        CLI + ["emulate", "octarm", "--link", str(tmp_path / "no" / "such" / "link")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2 and "link" in result.stderr and "Traceback" not in result.stderr
