@@ -13,7 +13,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import Context, EventStatus, System
 
-from continuum_drake.validation import require_positive
+from continuum_drake.validation import require, require_choice, require_positive
 
 
 def one_blas_thread() -> contextlib.AbstractContextManager:
@@ -92,6 +92,53 @@ class _StepRecorder:
         )
 
 
+MAX_STEPS = 10**9
+"""Most integrator steps (``duration / max_step_size``) or progress calls (``duration /
+interval``) a run may need; more would run for days: refused, naming the setting."""
+
+MIN_ACCURACY = 1e-12
+"""Tightest ``SimulatorConfig.accuracy`` accepted (tighter ones shrink the steps to rounding)."""
+
+MIN_REALTIME_RATE = 1e-3
+"""Slowest ``target_realtime_rate`` accepted besides 0 (no pacing): a thousandth of real time."""
+
+
+def check_simulator_config(
+    config: SimulatorConfig, duration: float, name: str = "simulator_config"
+) -> SimulatorConfig:
+    """``config`` if a run of ``duration`` [s] with it ends in bounded time; ``ValueError``
+    naming the field otherwise: a known integration scheme, finite positive steps and accuracy
+    (at least ``MIN_ACCURACY``), at most ``MAX_STEPS`` steps, a real-time rate of 0 or at least
+    ``MIN_REALTIME_RATE``."""
+    from pydrake.systems.analysis import GetIntegrationSchemes
+
+    if not isinstance(config, SimulatorConfig):
+        raise ValueError(f"{name} must be a SimulatorConfig, got {type(config).__name__}")
+    require_choice(f"{name}.integration_scheme", config.integration_scheme, GetIntegrationSchemes())
+    require_positive(f"{name}.max_step_size", config.max_step_size)
+    require(
+        f"{name}.max_step_size",
+        config.max_step_size,
+        lambda h: duration / h <= MAX_STEPS,
+        f"at least duration / {MAX_STEPS:.0e} = {duration / MAX_STEPS:.3g} s "
+        f"for a {duration:g} s run",
+    )
+    require(
+        f"{name}.accuracy",
+        config.accuracy,
+        lambda a: a >= MIN_ACCURACY,
+        f"a finite number >= {MIN_ACCURACY:g}",
+    )
+    require(
+        f"{name}.target_realtime_rate",
+        config.target_realtime_rate,
+        lambda r: r == 0 or r >= MIN_REALTIME_RATE,
+        f"0 (no pacing) or a finite number >= {MIN_REALTIME_RATE:g}",
+    )
+    require(f"{name}.start_time", config.start_time, lambda t: True, "a finite number [s]")
+    return config
+
+
 def run_diagram(
     diagram: System,
     duration: float,
@@ -120,6 +167,14 @@ def run_diagram(
     """
     require_positive("duration", duration)
     require_positive("interval", interval)
+    require(
+        "interval",
+        interval,
+        lambda i: duration / i <= MAX_STEPS,
+        f"at least duration / {MAX_STEPS:.0e}",
+    )
+    if simulator_config is not None:
+        check_simulator_config(simulator_config, duration)
     simulator = Simulator(diagram) if context is None else Simulator(diagram, context)
     start_time = simulator.get_context().get_time()
     ApplySimulatorConfig(

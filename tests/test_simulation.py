@@ -109,3 +109,34 @@ def test_a_given_context_runs_on_from_its_own_time():
     assert run.simulator.get_context().get_continuous_state_vector().GetAtIndex(0) == pytest.approx(
         3.5
     )
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("max_step_size", 1e-300),
+        ("max_step_size", 0.0),
+        ("accuracy", 1e-300),
+        ("target_realtime_rate", 1e-300),
+        ("target_realtime_rate", float("inf")),
+        ("integration_scheme", "leapfrog"),
+    ],
+)
+def test_tiny_or_huge_settings_are_refused_by_name_not_run_for_ever(field, value):
+    """Finite but absurd settings (a 1e-300 s step, a 1e-300 real-time rate) would hang a run:
+    refused before it starts, naming the field."""
+    from pydrake.systems.analysis import SimulatorConfig
+
+    from continuum_drake.params import OCTARM_CH3
+    from continuum_drake.pcc import MakePccDiagram, PccModel, StepTorques
+    from continuum_drake.simulation import run_diagram
+
+    model = PccModel(OCTARM_CH3)
+    config = SimulatorConfig()
+    setattr(config, field, value)
+    with pytest.raises(ValueError, match=f"simulator_config.{field}"):
+        run_diagram(
+            MakePccDiagram(model, StepTorques([0.0] * model.nq, step_time=0.0)), 1.0, config
+        )
+    with pytest.raises(ValueError, match="interval"):
+        run_diagram(MakePccDiagram(model, StepTorques([0.0] * model.nq)), 1.0, interval=1e-300)

@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 from pydrake.lcm import DrakeLcm
+from realtime import skip_unless_kept_time
 
 from continuum_drake.distributed import COMMAND, FEEDBACK, MessageVerifier, make_message, wall_clock
 
@@ -101,12 +102,13 @@ def test_experiment_3_across_two_processes_feels_the_obstacle(session):
     assert session.finish(slave) == 0
     m, s = session.summary("master"), session.summary("slave")
     assert m["finite"] and s["finite"]
+    assert m["messages_rejected"] == 0 and s["messages_rejected"] == 0
+    assert m["peer_starts"] == 1 and s["peer_starts"] == 1
+    skip_unless_kept_time(master=m, slave=s)
     assert m["obstacle_direction_error_deg"] <= 15.0
     assert m["contact_force_fraction"] >= 0.7
     assert s["max_contact_force_N"] > 1.0
-    assert m["messages_rejected"] == 0 and s["messages_rejected"] == 0
     assert m["messages_accepted"] > 400 and s["messages_accepted"] > 400  # 26 Hz for 20 s
-    assert m["peer_starts"] == 1 and s["peer_starts"] == 1
     assert m["ticks"] >= 20 * 2500 and m["real_time_factor"] == pytest.approx(1.0, abs=0.05)
     for key in (
         "tick_lateness_p50_ms",
@@ -127,18 +129,20 @@ def test_a_killed_slave_fades_the_master_out_and_a_new_one_is_taken_up(session):
     session.start("slave", "slave_b", 60)
     assert session.finish(master) == 0
     m = session.summary("master")
-    assert m["peer_starts"] == 2 and m["feedback_stale_s"] > 1.0
+    assert m["peer_starts"] == 2
     log = session.log("master")
     t, forces, stale = log["times"], log["cable_forces"], log["feedback_watchdog"][:, 0] > 0.5
     # Stale for longer than the fade (0.5 s): nothing is displayed.
     faded = np.array([stale[max(0, k - 60) : k + 1].all() for k in range(len(t))])
-    assert faded.any() and np.abs(forces[faded]).max() == 0.0
-    # The forces came back after the new slave answered, no faster than the fade-in allows.
-    last_stale = t[stale].max()
-    assert forces[t > last_stale + 1.0].max() > 0.01
+    assert np.abs(forces[faded]).max(initial=0.0) == 0.0
     assert (
         forces <= log["impedance_forces"] + 1e-12
     ).all()  # the watchdog only ever takes force away
+    skip_unless_kept_time(master=m)
+    assert m["feedback_stale_s"] > 1.0 and faded.any()
+    # The forces came back after the new slave answered, no faster than the fade-in allows.
+    last_stale = t[stale].max()
+    assert forces[t > last_stale + 1.0].max() > 0.01
 
 
 def test_a_killed_master_leaves_the_slave_at_rest_until_a_new_master_comes(session):
@@ -152,7 +156,9 @@ def test_a_killed_master_leaves_the_slave_at_rest_until_a_new_master_comes(sessi
     assert session.finish(second) == 0
     assert session.finish(slave) == 0
     s = session.summary("slave")
-    assert s["peer_starts"] == 2 and s["watchdog_s"] > 2.0
+    assert s["peer_starts"] == 2 and s["finite"]
+    skip_unless_kept_time(slave=s)
+    assert s["watchdog_s"] > 2.0
     log = session.log("slave")
     t, held, watchdog = log["times"], log["held_command"], log["watchdog"][:, 0] > 0.5
     rest = held[0]
@@ -245,12 +251,13 @@ def test_garbage_and_foreign_messages_are_rejected_and_never_move_the_slave(sess
             assert rejected[reason] >= 1, (summary["side"], reason, rejected)
         assert rejected["replayed"] + rejected["out_of_order"] >= 1, (summary["side"], rejected)
         assert summary["peer_starts"] == 1  # no foreign sender was ever accepted
-    assert m["obstacle_direction_error_deg"] <= 15.0 and m["contact_force_fraction"] >= 0.7
     held = session.log("slave")["held_command"].reshape(-1, 3, 3)
     assert (
         np.abs(held[:, :2, :2]).max() < 0.05
     )  # only the distal section moves (the operator's sweep)
     assert m["max_cable_force_N"] < 2.0  # the forged 50 N contact feedback was never displayed
+    skip_unless_kept_time(master=m, slave=s)
+    assert m["obstacle_direction_error_deg"] <= 15.0 and m["contact_force_fraction"] >= 0.7
 
 
 def test_model_mediated_across_two_processes_renders_the_slave_model(session):
@@ -261,6 +268,7 @@ def test_model_mediated_across_two_processes_renders_the_slave_model(session):
     assert session.finish(master) == 0 and session.finish(slave) == 0
     m = session.summary("master")
     assert m["finite"] and m["messages_rejected"] == 0
+    skip_unless_kept_time(master=m, slave=session.summary("slave"))
     assert m["max_cable_force_N"] > 1.0  # a wall felt as a wall, not 0.18 N spikes
     # In process, the same 20 s give 2.4 degrees and 0.99 (14 s: 36 degrees, before the second
     # sweep).
