@@ -34,7 +34,13 @@ from continuum_drake._scalar import (
 from continuum_drake.errors import system_error
 from continuum_drake.kinematics import allen_from_tendons, block_tendon_jacobian, tendon_jacobian
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, HaptOctParams, SectionParams
-from continuum_drake.validation import require_fields, require_nonnegative, require_positive
+from continuum_drake.validation import (
+    require,
+    require_fields,
+    require_int,
+    require_nonnegative,
+    require_positive,
+)
 
 
 @dataclass
@@ -356,8 +362,7 @@ class Bound:
             raise ValueError(f"axis must be 'u' or 'v', got {self.axis!r}")
         if self.side not in (1, -1):
             raise ValueError(f"side must be +1 or -1, got {self.side!r}")
-        if not (isinstance(self.section, int) and self.section >= 0):
-            raise ValueError(f"section must be a non-negative int, got {self.section!r}")
+        require_int("section", self.section, 0)
         require_positive("gain", self.gain)
         if not math.isfinite(self.limit):
             raise ValueError(f"limit must be finite, got {self.limit}")
@@ -400,8 +405,8 @@ class ImpedanceParams:
             require_nonnegative(name, getattr(self, name))
         require_positive("force_limit", self.force_limit)
         require_positive("force_rate_limit", self.force_rate_limit)
-        if not all(isinstance(x, (int, float)) and x > 0 for x in self.l_max):
-            raise ValueError(f"l_max must be positive lengths [m] per section, got {self.l_max}")
+        for k, length in enumerate(self.l_max):
+            require(f"l_max[{k}]", length, lambda x: x > 0, "a positive length [m]")
         if not all(isinstance(b, Bound) for b in self.bounds):
             raise ValueError("bounds must be Bound instances")
 

@@ -1038,3 +1038,30 @@ def test_every_exporter_refuses_a_name_xml_cannot_carry(name):
     ):
         with pytest.raises(ValueError, match="name must be a non-empty string"):
             export()
+
+
+def test_booleans_are_no_numbers_and_numpy_scalars_are():
+    """The wrong type is refused by name (a bool is no number, a string no count) and numpy
+    scalars work wherever Python numbers do."""
+    from continuum_drake.haptoct import Bound, ImpedanceParams
+    from continuum_drake.network import WaveParams
+    from continuum_drake.pcc import PccPlant
+    from continuum_drake.robot import RobotConfig
+
+    model = PccModel(OCTARM_CH3)
+    for call, name in (
+        (lambda: PccPlant(model, time_step=True), "time_step"),
+        (lambda: WaveParams(b=True), "b"),
+        (lambda: Bound(section=True), "section"),
+        (lambda: ImpedanceParams(l_max=[0.2, True, 0.1]), "l_max"),
+        (lambda: RobotConfig(segments_per_section=True), "segments_per_section"),
+        (lambda: RobotConfig(joint_placement=3), "joint_placement"),
+        (lambda: LinkParams(rate=True), "rate"),
+    ):
+        with pytest.raises(ValueError, match=name):
+            call()
+    PccPlant(model, time_step=np.float32(0.002))
+    WaveParams(b=np.float32(20.0), drift_gain=np.float64(0.5))
+    Bound(section=np.int64(1))
+    RobotConfig(segments_per_section=np.int64(3))
+    LinkParams(rate=np.float32(26.0), seed=np.int64(3))

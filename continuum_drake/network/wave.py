@@ -15,7 +15,7 @@ from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.errors import system_error
 from continuum_drake.network.link import DEFAULT_LINK_RATE, LinkParams, NetworkLink
 from continuum_drake.params import HAPTIC_RATE
-from continuum_drake.validation import require_fields
+from continuum_drake.validation import require_fields, require_nonnegative, require_positive
 
 
 @dataclass
@@ -34,14 +34,8 @@ class WaveParams:
 
     def __post_init__(self):
         require_fields(self)
-        for name in ("b", "drift_gain"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0) or (
-                name == "b" and value == 0
-            ):
-                raise ValueError(
-                    f"{name} must be {'> 0' if name == 'b' else '>= 0'}, got {value!r}"
-                )
+        require_positive("b", self.b)
+        require_nonnegative("drift_gain", self.drift_gain)
 
 
 def _window_mean(context, integral_state, mark_state):

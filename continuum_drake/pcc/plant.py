@@ -29,6 +29,7 @@ from continuum_drake.pcc.multibody_chain import (
     multibody_projection,
     plant_scratch,
 )
+from continuum_drake.validation import require
 
 DYNAMICS = ("multibody", "newton_euler", "euler_lagrange")
 
@@ -96,10 +97,10 @@ def PccPlant_(T: type) -> type:
                 raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
             if dynamics not in DYNAMICS:
                 raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
-            if not (
-                isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step >= 0
-            ):
-                raise ValueError(f"time_step must be >= 0 s (0: continuous), got {time_step!r}")
+            # A real number (numpy scalars too), never a bool or a string.
+            require(
+                "time_step", time_step, lambda h: h >= 0, "a finite number >= 0 [s] (0: continuous)"
+            )
             self.model = model
             self.dynamics = dynamics
             self.time_step = float(time_step)
