@@ -191,8 +191,8 @@ class LinkCounts:
     ``accepted``, ``rejected`` ({reason: count}), ``lost`` (gaps in an accepted sender's sequence
     numbers between accepted messages: not the authenticated messages that arrived and were
     rejected, and no more than the packets its send times leave room for),
-    ``senders`` (distinct sender ids accepted: 1 + the peer's restarts), ``flooded`` (datagrams
-    dropped unread because more arrived per update than a receiver handles)."""
+    ``senders`` (distinct sender ids accepted: 1 + the peer's restarts), ``flooded`` (updates
+    that left datagrams waiting for the next: more arrived than one update handles)."""
 
     received: int = 0
     flooded: int = 0

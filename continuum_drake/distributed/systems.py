@@ -193,27 +193,51 @@ class MessageReceiver(LeafSystem):
         real network and this program's polling, before any emulated delay)."""
         self.emulated_losses = 0
         """Accepted messages the emulated link dropped (``link.loss``)."""
-        self._lcm = lcm
-        lcm.Subscribe(channel=spec.channel, handler=self._on_message)
+        url = lcm.get_lcm_url() if hasattr(lcm, "get_lcm_url") else ""
+        if url.startswith("udpm://"):
+            # Drake's DrakeLcm keeps one waiting datagram per subscription between
+            # HandleSubscriptions calls (4 of 5 commands sent back to back were lost). The lcm
+            # package's own instance on the same group, with a deep subscription queue, keeps
+            # every datagram its receive thread has read until this receiver handles it.
+            import lcm as lcm_package
 
-    MAX_PER_UPDATE = 64
-    """Datagrams a receiver handles per update at most (the rest of a flood is dropped unread
-    and counted in ``counts.flooded``, so that no sender can stall the real-time loop)."""
+            self._socket = lcm_package.LCM(url)
+            subscription = self._socket.subscribe(
+                spec.channel, lambda _, raw: self._on_message(raw)
+            )
+            subscription.set_queue_capacity(self.QUEUE_CAPACITY)
+            self._lcm = None
+        else:  # memq:// (in one process): Drake's instance delivers every message
+            self._socket = None
+            self._lcm = lcm
+            lcm.Subscribe(channel=spec.channel, handler=self._on_message)
+
+    MAX_PER_UPDATE = 256
+    """Datagrams a receiver handles per update at most, so that no sender can stall the
+    real-time loop: the rest wait in the queue for the next update (at the master's 1 kHz poll,
+    256 000 a second)."""
+
+    QUEUE_CAPACITY = 8192
+    """Datagrams the queue holds before the lcm package sheds the newest: several seconds of a
+    flood at the rates the receiver handles."""
 
     def _on_message(self, raw):
-        if len(self._inbox) >= self.MAX_PER_UPDATE:
-            self.counts.received += 1
-            self.counts.flooded += 1
-            return
         self._inbox.append((wall_clock(), raw))
+
+    def _handle_one(self) -> int:
+        if self._socket is not None:
+            return self._socket.handle_timeout(0)
+        return self._lcm.HandleSubscriptions(0)
 
     def accept_pending(self) -> int:
         """Handle the LCM subscriptions, check the messages received so far and pass the
         accepted ones to the emulated link; returns how many were accepted. (The update does
         this; a program waiting for its peer calls it directly.)"""
         for _ in range(self.MAX_PER_UPDATE):
-            if self._lcm.HandleSubscriptions(0) == 0:
+            if self._handle_one() == 0:
                 break
+        else:
+            self.counts.flooded += 1  # more are waiting: the next update takes them
         inbox, self._inbox = self._inbox, []
         accepted = 0
         for received, raw in inbox:

@@ -410,3 +410,63 @@ def test_no_peer_exits_3_and_still_writes_a_summary(tmp_path, capsys, monkeypatc
     assert written["outcome"] == "no_peer" and written["side"] == "slave"
     assert written["waited_for_peer_s"] >= 0.5 and written["messages_accepted"] == 0
     assert "no master answered" in capsys.readouterr().err
+
+
+def _udp_url():
+    return f"udpm://239.255.76.67:{43000 + (os.getpid() * 11) % 20000}?ttl=0"
+
+
+def test_no_command_sent_back_to_back_is_lost():
+    """Drake's DrakeLcm kept one waiting datagram: 4 of 5 commands sent back to back were lost.
+    The receiver's own queue keeps them all."""
+    url = _udp_url()
+    receiver = MessageReceiver(COMMAND, DrakeLcm(url), session_id=3, key=KEY)
+    sender = DrakeLcm(url)
+    now = wall_clock()
+    for k in range(1, 6):
+        sender.Publish(channel="TELEOP_COMMAND", buffer=command(k, now + 1e-4 * k).encode())
+    import time
+
+    time.sleep(0.1)
+    assert receiver.accept_pending() == 5
+    assert receiver.counts.lost == 0 and receiver.counts.rejected_total == 0
+
+
+def test_a_flood_of_foreign_messages_costs_no_legitimate_command():
+    """About 9000 wrong-key messages a second for 2 s beside 26 Hz commands: every command is
+    accepted, the flood rejected and counted."""
+    import threading
+    import time
+
+    url = _udp_url()
+    receiver = MessageReceiver(COMMAND, DrakeLcm(url), session_id=3, key=KEY)
+    stop = threading.Event()
+    forged = command(1, key=b"an attacker's key, 32 bytes long").encode()
+
+    def flood():
+        attacker = DrakeLcm(url)
+        while not stop.is_set():
+            for _ in range(90):
+                attacker.Publish(channel="TELEOP_COMMAND", buffer=forged)
+            time.sleep(0.01)
+
+    flooder = threading.Thread(target=flood, daemon=True)
+    flooder.start()
+    sender, sent, accepted = DrakeLcm(url), 0, 0
+    start = time.monotonic()
+    next_send = start
+    try:
+        while time.monotonic() - start < 2.0:
+            if time.monotonic() >= next_send:
+                sent += 1
+                sender.Publish(channel="TELEOP_COMMAND", buffer=command(sent).encode())
+                next_send += 1 / 26
+            accepted += receiver.accept_pending()
+            time.sleep(0.001)
+    finally:
+        stop.set()
+        flooder.join(5)
+    time.sleep(0.05)
+    accepted += receiver.accept_pending()
+    assert sent >= 50 and accepted == sent and receiver.counts.lost == 0
+    assert receiver.counts.rejected["mac"] > 5000
