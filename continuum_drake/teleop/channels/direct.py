@@ -12,11 +12,12 @@ from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 from continuum_drake.haptoct import default_scaling, error_to_master_matrix
 from continuum_drake.network import NetworkLink
 from continuum_drake.params import HAPTOCT
+from continuum_drake.teleop.channels.base import ChannelConfigBase
 from continuum_drake.teleop.haptoct_master import HaptOctMaster
 from continuum_drake.teleop.octarm_slave import OctArmSlave, rest_command
 
 if TYPE_CHECKING:
-    from continuum_drake.teleop.config import Intent, TeleopConfig
+    from continuum_drake.teleop.config import TeleopConfig
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,7 @@ def error_to_master(sections: tuple) -> np.ndarray:
 
 
 @dataclass
-class DirectChannelConfig:
+class DirectChannelConfig(ChannelConfigBase):
     """The direct channel (2.2.6): position forward, error force back. It has no parameters of
     its own: its links are ``TeleopConfig.master_to_slave`` and ``slave_to_master``."""
 
@@ -92,14 +93,6 @@ class DirectChannelConfig:
     """False: the master feels the slave's error a round trip after the command that caused it."""
     runs_distributed: ClassVar[bool] = True
     """True: ``continuum_drake.distributed`` runs it across two processes."""
-
-    def felt_force_offset(self) -> float:
-        """The constant cable tension [N] the device displays beyond the felt force: none."""
-        return 0.0
-
-    def operator_intent(self, intent: "Intent", config: "TeleopConfig") -> "Intent":
-        """What the operator's hand does on this channel: ``intent`` unchanged."""
-        return intent
 
     def add(
         self,

@@ -25,12 +25,13 @@ from continuum_drake.network import (
 )
 from continuum_drake.network.model_mediated import MODEL_SIZE
 from continuum_drake.params import HAPTOCT
+from continuum_drake.teleop.channels.base import ChannelConfigBase
 from continuum_drake.teleop.haptoct_master import HaptOctMaster
 from continuum_drake.teleop.octarm_slave import OctArmSlave, rest_command, slave_model
 from continuum_drake.validation import require_fields, require_instance
 
 if TYPE_CHECKING:
-    from continuum_drake.teleop.config import Intent, TeleopConfig
+    from continuum_drake.teleop.config import TeleopConfig
 
 
 @dataclass(frozen=True)
@@ -216,7 +217,7 @@ def AddModelMediatedChannel(
 
 
 @dataclass
-class ModelMediatedChannelConfig:
+class ModelMediatedChannelConfig(ChannelConfigBase):
     """Model-mediated teleoperation: the slave sends a model of what it touches, the master
     renders it locally (``docs/model_mediated.md``)."""
 
@@ -237,14 +238,6 @@ class ModelMediatedChannelConfig:
             "channel.environment_estimator", self.environment_estimator, EstimatorParams
         )
         require_instance("channel.model_renderer", self.model_renderer, RendererParams)
-
-    def felt_force_offset(self) -> float:
-        """The constant cable tension [N] the device displays beyond the felt force: none."""
-        return 0.0
-
-    def operator_intent(self, intent: "Intent", config: "TeleopConfig") -> "Intent":
-        """What the operator's hand does on this channel: ``intent`` unchanged."""
-        return intent
 
     def add(
         self,

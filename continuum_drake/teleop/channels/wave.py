@@ -13,6 +13,7 @@ from continuum_drake.haptoct import default_scaling
 from continuum_drake.kinematics import block_tendon_jacobian, tendon_lengths
 from continuum_drake.network import WaveParams, WaveVariableLink
 from continuum_drake.params import HAPTOCT
+from continuum_drake.teleop.channels.base import ChannelConfigBase
 from continuum_drake.teleop.haptoct_master import HaptOctMaster
 from continuum_drake.teleop.octarm_slave import OctArmSlave
 from continuum_drake.validation import require_fields, require_instance, require_positive
@@ -119,7 +120,7 @@ def AddWaveChannel(
 
 
 @dataclass
-class WaveChannelConfig:
+class WaveChannelConfig(ChannelConfigBase):
     """The wave-variable channel: wave variables per cable with a passivity controller."""
 
     name: ClassVar[str] = "wave"
