@@ -88,7 +88,10 @@ def test_experiment_3_through_two_emulated_devices_on_ptys(tmp_path):
         ):
             assert pc[f"{device}_{name}"] == 0, name
     assert np.all(np.isfinite(log["slave_error"]))
-    skip_unless_kept_time(pc=pc, haptoct=haptoct, octarm=octarm)
+    # (the regulators' loop runs at 500 Hz, the HaptOct's at 2.5 kHz: only the latter's rate counts)
+    skip_unless_kept_time(
+        pc=pc, haptoct=haptoct, octarm={"real_time_factor": octarm["real_time_factor"]}
+    )
     assert pc["haptoct_round_trip_ms_p50"] < 10 and pc["octarm_round_trip_ms_p50"] < 20
     # The operator's sweep moved the master, the slave followed, and it met the surface,
     # which the operator felt through the device's on-board display.
