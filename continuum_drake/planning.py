@@ -31,6 +31,7 @@ from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.pcc.multibody_chain import chain_links, multibody_projection, to_sdf
 from continuum_drake.simulation import run_diagram
 from continuum_drake.validation import (
+    require,
     require_choice,
     require_fields,
     require_instance,
@@ -89,25 +90,28 @@ class PlannerConfig:
     space: str = "joint"
     """One of ``SPACES``."""
     time_limit: float = 5.0
-    """Longest search [s]."""
+    """Longest search [s], at most an hour."""
     seed: int = 0
     """Seed of OMPL's random numbers: the same seed, scene and query give the same path."""
     max_joint_bend: float = 0.5
     """Bound on every joint's u and v [rad] (section space: n times it per section)."""
     edge_step: float = 0.02
-    """Largest step between the states checked along an edge [rad, or m for s]."""
+    """Largest step between the states checked along an edge [rad, or m for s], in [1e-5, 1]
+    (a smaller one would check an edge's states for ever)."""
     shortcut_iterations: int = 100
-    """Random shortcut attempts on the found path (0: none)."""
+    """Random shortcut attempts on the found path (0: none; at most a million)."""
 
     def __post_init__(self):
         require_fields(self)
         require_choice("planner", self.planner, PLANNERS)
         require_choice("space", self.space, SPACES)
-        require_positive("time_limit", self.time_limit)
+        require("time_limit", self.time_limit, lambda t: 0 < t <= 3600.0, "in (0, 3600] [s]")
         require_int("seed", self.seed, 0, 2**31 - 1)
-        require_positive("max_joint_bend", self.max_joint_bend)
-        require_positive("edge_step", self.edge_step)
-        require_int("shortcut_iterations", self.shortcut_iterations, 0)
+        require(
+            "max_joint_bend", self.max_joint_bend, lambda b: 0 < b <= math.pi, "in (0, pi] [rad]"
+        )
+        require("edge_step", self.edge_step, lambda h: 1e-5 <= h <= 1.0, "in [1e-5, 1] [rad or m]")
+        require_int("shortcut_iterations", self.shortcut_iterations, 0, 10**6)
 
 
 @dataclass(frozen=True)
@@ -499,8 +503,12 @@ def time_parameterize(
     moves along the straight edges between them: per edge the cubic q0 + (q1 - q0)(3 tau^2 - 2
     tau^3), its duration the shortest with every coordinate's speed <= ``velocity_limit`` [rad/s
     or m/s] (peak 1.5 |dq| / T) and acceleration <= ``acceleration_limit`` (peak 6 |dq| / T^2)."""
-    require_positive("velocity_limit", velocity_limit)
-    require_positive("acceleration_limit", acceleration_limit)
+    for name, limit in (
+        ("velocity_limit", velocity_limit),
+        ("acceleration_limit", acceleration_limit),
+    ):
+        # A limit so small that the trajectory would last longer than a day is refused.
+        require(name, limit, lambda x: 1e-4 <= x <= 1e6, "in [1e-4, 1e6] [rad/s or m/s, per s]")
     q = np.asarray(joint_waypoints, dtype=float)
     if q.ndim != 2 or len(q) < 2 or not np.all(np.isfinite(q)):
         raise ValueError(f"joint_waypoints must be at least 2 finite rows, got shape {q.shape}")

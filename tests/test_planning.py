@@ -212,3 +212,29 @@ def test_the_tendril_scene_and_the_planning_scene_agree_on_random_configurations
     free = [scene.is_free(q) for q in configurations]
     assert 30 < sum(free) < 120  # both outcomes are common
     assert free == [not independent.in_collision(q) for q in configurations]
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("edge_step", 1e-300),
+        ("edge_step", 1e300),
+        ("time_limit", 1e300),
+        ("shortcut_iterations", 10**12),
+        ("max_joint_bend", 1e300),
+    ],
+)
+def test_tiny_or_huge_planner_settings_are_refused_by_name(field, value):
+    """A 1e-300 edge step would check an edge's states for ever; such settings are refused."""
+    with pytest.raises(ValueError, match=field):
+        PlannerConfig(**{field: value})
+
+
+def test_a_trajectory_that_would_last_for_ever_is_refused():
+    from continuum_drake.planning import time_parameterize
+
+    waypoints = np.array([[0.0, 0.0], [0.1, 0.2]])
+    for name in ("velocity_limit", "acceleration_limit"):
+        with pytest.raises(ValueError, match=name):
+            time_parameterize(waypoints, **{name: 1e-300})
+    assert time_parameterize(waypoints).end_time() < 10.0
