@@ -51,7 +51,7 @@ kinematics-demo: $(STAMP) graphviz
 
 # Both tiers: the fast tests and the ones marked slow (scripts, notebooks, browser).
 test: $(STAMP) graphviz browser
-	$(PY) -m pytest -q -m "slow or not slow"
+	$(PY) -m pytest -q -m "slow or not slow" --durations=25
 
 # ruff: lint (pycodestyle, pyflakes, import order; 100-character lines) and format, as configured
 # in pyproject.toml. CI runs it before the tests.

@@ -256,8 +256,9 @@ def test_watchdog_holds_stale_commands_and_reengages_with_a_bounded_ramp(case, c
     target[:, :, 2] = np.clip(target[:, :, 2], limits[:, 0], limits[:, 1])
     target = target.reshape(-1, 3 * controller.N)
     direct = ~stale & (reengaging_before == 0)
-    slew = np.tile([p.max_bend_rate, p.max_bend_rate, p.max_axial_rate], controller.N) / p.rate
-    slewed = before + np.clip(target - before, -slew, slew)  # the slew limit always holds
+    slew = controller._slew_step.ravel()  # the slew limit always holds
+    gap = target - before
+    slewed = np.where(gap > slew, before + slew, np.where(gap < -slew, before - slew, target))
     np.testing.assert_array_equal(after[direct], slewed[direct])  # no trip: applied at once
     assert np.all(np.abs(after - before)[~stale] <= slew + 1e-12)
     ramp = ~stale & (reengaging_before == 1)

@@ -134,7 +134,8 @@ def test_controller_update():
     x = controller.CreateDefaultContext().get_discrete_state(0).CopyToVector()
     x[-1] = 1.0  # started
     lengths = model.tendon_lengths(model.rest_q) + RNG.standard_normal(9) * 1e-4
-    command = np.array([0.05, -0.02, 0.11, 0.0, 0.03, 0.12, -0.04, 0.0, 0.115])
+    # (bends within one update's slew step, 0.04 rad, or well beyond it: no entry on its edge)
+    command = np.array([0.05, -0.02, 0.11, 0.0, 0.03, 0.12, -0.035, 0.0, 0.115])
     J, reference = update_jacobians(
         controller, [x], {"command": command, "command_age": [0.01], "muscle_lengths": lengths}
     )
