@@ -368,22 +368,24 @@ def SlaveController_(T: type) -> type:
                 and all_finite(command)
             )
 
+        @staticmethod
+        def _step_towards(held, target, step):
+            """``held`` moved one ``step`` towards ``target`` ((N, 3) each; entries within a step
+            land on the target), and the gap before the move (decided on the values)."""
+            gap = values(target - held)
+            moved = np.where(gap > step, held + step, np.where(gap < -step, held - step, target))
+            return moved, gap
+
         def slew(self, held: np.ndarray, target: np.ndarray) -> np.ndarray:
             """The held command after one update towards ``target`` ((N, 3) each) under the slew
-            limit (``max_bend_rate``, ``max_axial_rate``): entries within one step land on the
-            target, the others move one step towards it."""
-            step = self._slew_step
-            gap = values(target - held)
-            return np.where(gap > step, held + step, np.where(gap < -step, held - step, target))
+            limit (``max_bend_rate``, ``max_axial_rate``)."""
+            return self._step_towards(held, target, self._slew_step)[0]
 
         def reengage(self, held: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, bool]:
             """(held command, still re-engaging) after one update of the bounded ramp from
-            ``held`` towards ``target`` ((N, 3) each): entries within one step (reengage rate /
-            rate) land on the target, the others move one step towards it."""
-            step = self._reengage_step
-            gap = values(target - held)
-            moved = np.where(gap > step, held + step, np.where(gap < -step, held - step, target))
-            return moved, bool((np.abs(gap) > step).any())
+            ``held`` towards ``target`` ((N, 3) each; reengage rate / rate per update)."""
+            moved, gap = self._step_towards(held, target, self._reengage_step)
+            return moved, bool((np.abs(gap) > self._reengage_step).any())
 
         def _update(self, context, discrete_state):
             x = context.get_discrete_state(self.controller_state).CopyToVector()
