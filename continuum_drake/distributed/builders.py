@@ -7,6 +7,7 @@ model-mediated channel runs the environment estimator on the slave and renders i
 master; the direct channel displays the slave's error.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Optional
 
@@ -17,7 +18,12 @@ from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from continuum_drake.distributed.protocol import COMMAND, FEEDBACK
-from continuum_drake.distributed.systems import FeedbackWatchdog, MessageEncoder, MessageReceiver
+from continuum_drake.distributed.systems import (
+    FeedbackWatchdog,
+    MessageEncoder,
+    MessageReceiver,
+    wall_clock,
+)
 from continuum_drake.network.model_mediated import MODEL_SIZE
 from continuum_drake.teleop import (
     EnvironmentEstimation,
@@ -31,6 +37,16 @@ from continuum_drake.teleop.octarm_slave import rest_command
 
 DEFAULT_POLL_RATE = 1000.0
 """Rate at which a receiver checks its inbox and delivers due messages [Hz]."""
+
+LEAD_BEYOND_MARGIN = 0.5
+"""How far beyond the watchdog's margin a peer's clock may lead before its messages are rejected
+as "future" [s]: a skew just beyond the margin is still measured, and refused by name
+(``experiments.distributed.ClockSkew``)."""
+
+
+def max_clock_lead(config: TeleopConfig) -> float:
+    """The receivers' ``max_lead`` [s]: the watchdog's margin plus ``LEAD_BEYOND_MARGIN``."""
+    return config.slave_controller.watchdog_margin + LEAD_BEYOND_MARGIN
 
 
 @dataclass(frozen=True)
@@ -70,6 +86,7 @@ def AddMasterLcmChannel(
     feedback_timeout: Optional[float] = None,
     fade_time: float = 0.5,
     poll_rate: float = DEFAULT_POLL_RATE,
+    clock: Callable[[], float] = wall_clock,
 ) -> MasterLcmChannel:
     """Connect ``master`` (``AddHaptOctMaster``) to the network ``lcm`` (a ``DrakeLcm``): the
     master's command is published on TELEOP_COMMAND every ``config.master_to_slave.period``;
@@ -79,13 +96,13 @@ def AddMasterLcmChannel(
     ``config.slave_to_master.watchdog_timeout(config.slave_controller.watchdog_margin)``) fades the
     forces to zero in ``fade_time`` [s], and fresh feedback fades them back in as fast. With a real
     HaptOct (``hardware.HaptOctSerial``), whose impedance runs on board, the watchdog fades the
-    slave error sent to it instead. Returns ``MasterLcmChannel``."""
+    slave error sent to it instead. Send and receive times are on ``clock``; each command echoes
+    the newest accepted feedback (the clock offset's round trips). Returns ``MasterLcmChannel``."""
     sections = config.robot.sections()
     if feedback_timeout is None:
         feedback_timeout = config.slave_to_master.watchdog_timeout(
             config.slave_controller.watchdog_margin
         )
-    encoder = builder.AddNamedSystem("command_encoder", MessageEncoder(COMMAND, session_id, key))
     publisher = builder.AddNamedSystem(
         "command_publisher",
         LcmPublisherSystem.Make(
@@ -105,7 +122,12 @@ def AddMasterLcmChannel(
             link=config.slave_to_master,
             poll_rate=poll_rate,
             initial={"configuration": rest_command(sections)},
+            max_lead=max_clock_lead(config),
+            clock=clock,
         ),
+    )
+    encoder = builder.AddNamedSystem(
+        "command_encoder", MessageEncoder(COMMAND, session_id, key, clock, receiver)
     )
     to_master = builder.AddNamedSystem("error_to_master", MatrixGain(error_to_master(sections)))
     watchdog = builder.AddNamedSystem(
@@ -141,13 +163,14 @@ def AddSlaveLcmChannel(
     session_id: int,
     key: Optional[bytes] = None,
     poll_rate: float = DEFAULT_POLL_RATE,
+    clock: Callable[[], float] = wall_clock,
 ) -> SlaveLcmChannel:
     """Connect ``slave`` (``AddOctArmSlave``) to the network ``lcm``: TELEOP_COMMAND is received
     through the emulated ``config.master_to_slave`` link into the slave controller (command and
     its age: the controller's watchdog holds, then rests, on stale commands); the controller's
     error, the measured section coordinates, the contact force and the watchdog flag are
-    published on TELEOP_FEEDBACK every ``config.slave_to_master.period``. Returns
-    ``SlaveLcmChannel``."""
+    published on TELEOP_FEEDBACK every ``config.slave_to_master.period``, each echoing the newest
+    accepted command; times are on ``clock``. Returns ``SlaveLcmChannel``."""
     receiver = builder.AddNamedSystem(
         "command_receiver",
         MessageReceiver(
@@ -158,9 +181,13 @@ def AddSlaveLcmChannel(
             link=config.master_to_slave,
             poll_rate=poll_rate,
             initial={"command": rest_command(slave.model)},
+            max_lead=max_clock_lead(config),
+            clock=clock,
         ),
     )
-    encoder = builder.AddNamedSystem("feedback_encoder", MessageEncoder(FEEDBACK, session_id, key))
+    encoder = builder.AddNamedSystem(
+        "feedback_encoder", MessageEncoder(FEEDBACK, session_id, key, clock, receiver)
+    )
     publisher = builder.AddNamedSystem(
         "feedback_publisher",
         LcmPublisherSystem.Make(

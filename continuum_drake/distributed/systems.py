@@ -13,7 +13,7 @@ is discrete state in the Context. One such system serves one simulation at a tim
 import math
 import secrets
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Optional, Union
 
 import numpy as np
@@ -23,6 +23,7 @@ from pydrake.systems.framework import BasicVector, Context, LeafSystem
 from continuum_drake._scalar import all_finite
 from continuum_drake.distributed.lcmtypes import teleop_command_t, teleop_feedback_t
 from continuum_drake.distributed.protocol import (
+    ClockOffsetEstimator,
     MessageSpec,
     MessageVerifier,
     check_key,
@@ -37,6 +38,16 @@ def wall_clock() -> float:
     two programs must share it: on one machine they do; across machines, synchronise the clocks
     (PTP or NTP) to well below the delays studied."""
     return time.time()
+
+
+def offset_clock(offset: float) -> Callable[[], float]:
+    """``wall_clock`` plus ``offset`` [s]: the clock of a machine whose clock is off by that
+    much (the emulated skew of ``DistributedConfig.clock_offset``; ``wall_clock`` itself for
+    0)."""
+    offset = float(offset)
+    if offset == 0.0:
+        return wall_clock
+    return lambda: time.time() + offset
 
 
 def percentiles_ms(samples: Sequence[float], *quantiles: float) -> list[float]:
@@ -61,16 +72,23 @@ class MessageEncoder(LeafSystem):
     ``message`` (abstract, ``spec.lcm_type``) carries the inputs, the protocol version,
     ``session_id``, this program's ``sender_id`` (random 63-bit, drawn at construction), the
     next sequence number (each evaluation takes one: connect ``message`` to one
-    ``LcmPublisherSystem`` only), the wall-clock send time and the MAC with ``key`` (None: zeros,
-    unauthenticated). A non-finite input raises ValueError naming the port (the program's own
-    signals: the simulation has failed).
+    ``LcmPublisherSystem`` only), the send time on ``clock`` (a function returning seconds;
+    ``wall_clock``), the echo of the newest message ``receiver`` (this program's
+    ``MessageReceiver`` of the peer's messages; None: no echo) accepted, for the peer's clock
+    offset estimate, and the MAC with ``key`` (None: zeros, unauthenticated). A non-finite input
+    raises ValueError naming the port (the program's own signals: the simulation has failed).
     """
 
-    def __init__(self, spec, session_id, key=None):
+    def __init__(self, spec, session_id, key=None, clock=wall_clock, receiver=None):
         LeafSystem.__init__(self)
         require_instance("spec", spec, MessageSpec)
         require_int("session_id", session_id)
+        if not callable(clock):
+            raise ValueError(f"clock must be a function returning seconds, got {clock!r}")
+        if receiver is not None:
+            require_instance("receiver", receiver, MessageReceiver)
         self.spec, self.session_id, self.key = spec, int(session_id), check_key(key)
+        self.clock, self.receiver = clock, receiver
         self.sender_id = secrets.randbits(63)
         self.sent = 0
         """Messages built so far (= sequence number of the last one)."""
@@ -92,8 +110,16 @@ class MessageEncoder(LeafSystem):
                 raise ValueError(f"MessageEncoder input port '{name}' is not finite: {value}")
             values[name] = value
         self.sent += 1
+        echo = (0.0, 0.0) if self.receiver is None else self.receiver.echo
         return make_message(
-            self.spec, values, self.session_id, self.sender_id, self.sent, wall_clock(), self.key
+            self.spec,
+            values,
+            self.session_id,
+            self.sender_id,
+            self.sent,
+            self.clock(),
+            self.key,
+            echo,
         )
 
     def _calc(self, context, output):
@@ -125,24 +151,49 @@ class MessageReceiver(LeafSystem):
     (held between updates): each field of the held message (``initial`` before the first), and
     ``age`` [s], wall-clock now minus the held message's send time (time since the receiver's
     first update before the first message). ``link.outages`` are not emulated here (stop a
-    program instead).
+    program instead). Times are on ``clock`` (``wall_clock``); a message whose send time leads
+    it by more than ``max_lead`` [s] is rejected ("future").
+
+    Every accepted message that echoes one of this program's (``MessageEncoder`` with this
+    receiver) is a round trip of ``clock_offset`` (``ClockOffsetEstimator``: the peer's clock
+    minus this one), so that a skew between the machines, which adds to the emulated delay one
+    way and takes from it the other, is measured (``statistics``).
     """
 
-    def __init__(self, spec, lcm, session_id, key=None, link=None, poll_rate=1000.0, initial=None):
+    def __init__(
+        self,
+        spec,
+        lcm,
+        session_id,
+        key=None,
+        link=None,
+        poll_rate=1000.0,
+        initial=None,
+        max_lead=0.5,
+        clock=wall_clock,
+    ):
         LeafSystem.__init__(self)
         require_instance("spec", spec, MessageSpec)
         link = LinkParams() if link is None else link
         require_instance("link", link, LinkParams)
         require_positive("poll_rate", poll_rate)
-        self.spec, self.link, self.poll_rate = spec, link, float(poll_rate)
+        if not callable(clock):
+            raise ValueError(f"clock must be a function returning seconds, got {clock!r}")
+        self.spec, self.link, self.poll_rate, self.clock = spec, link, float(poll_rate), clock
         self.verifier = MessageVerifier(
             spec,
             session_id,
             key,
             max_age=max(5.0, link.delay + link.jitter + 1.0),
-            now=wall_clock(),
+            max_lead=max_lead,
+            now=clock(),
             rate=link.rate,
         )
+        self.clock_offset = ClockOffsetEstimator()
+        """The peer's clock minus this program's, from the echoes of the accepted messages."""
+        self.echo = (0.0, 0.0)
+        """(send time, receive time) [s] of the newest accepted message: what this program's
+        messages echo."""
         self.counts = self.verifier.counts
         sizes = [size for _, size in spec.fields]
         self._offsets = np.cumsum([0] + sizes)
@@ -222,12 +273,22 @@ class MessageReceiver(LeafSystem):
     flood at the rates the receiver handles."""
 
     def _on_message(self, raw):
-        self._inbox.append((wall_clock(), raw))
+        self._inbox.append((self.clock(), raw))
 
     def _handle_one(self) -> int:
         if self._socket is not None:
             return self._socket.handle_timeout(0)
         return self._lcm.HandleSubscriptions(0)
+
+    def wait_for_datagram(self, timeout: float) -> None:
+        """Block until a datagram arrives on the channel (it is stamped with its arrival and
+        waits for ``accept_pending``) or ``timeout`` [s] has passed. A program waiting for its
+        peer sleeps here."""
+        milliseconds = max(0, int(1e3 * timeout))
+        if self._socket is not None:
+            self._socket.handle_timeout(milliseconds)
+        else:
+            self._lcm.HandleSubscriptions(milliseconds)
 
     def accept_pending(self) -> int:
         """Handle the LCM subscriptions, check the messages received so far and pass the
@@ -246,6 +307,11 @@ class MessageReceiver(LeafSystem):
                 continue
             accepted += 1
             self.latencies.append(received - message.send_time)
+            self.clock_offset.add(
+                message.echo_send_time, message.echo_receive_time, message.send_time, received
+            )
+            if message.send_time > self.echo[0]:
+                self.echo = (message.send_time, received)
             lost, jitter = packet_fate(self.link, message.sequence)
             if lost:
                 self.emulated_losses += 1
@@ -261,7 +327,7 @@ class MessageReceiver(LeafSystem):
         return accepted
 
     def _update(self, context, discrete_state):
-        now = wall_clock()
+        now = self.clock()
         if self._started is None:
             self._started = now
         self.accept_pending()
@@ -282,7 +348,9 @@ class MessageReceiver(LeafSystem):
     def statistics(self) -> dict[str, Any]:
         """{messages_received, messages_accepted, messages_rejected, rejected_by_reason,
         messages_lost, messages_flooded, messages_dropped_by_emulation, peer_starts,
-        transport_latency_p50_ms, transport_latency_p99_ms, transport_latency_max_ms} so far."""
+        transport_latency_p50_ms, transport_latency_p99_ms, transport_latency_max_ms,
+        clock_offset_ms (the peer's clock minus this one), clock_offset_bound_ms (its +- bound),
+        clock_offset_samples} so far (transport latencies include the clock offset)."""
         c = self.counts
         p50, p99, top = percentiles_ms(self.latencies, 50, 99, 100)
         return {
@@ -297,6 +365,9 @@ class MessageReceiver(LeafSystem):
             "transport_latency_p50_ms": p50,
             "transport_latency_p99_ms": p99,
             "transport_latency_max_ms": top,
+            "clock_offset_ms": 1e3 * self.clock_offset.offset,
+            "clock_offset_bound_ms": 1e3 * self.clock_offset.bound,
+            "clock_offset_samples": self.clock_offset.samples,
         }
 
 

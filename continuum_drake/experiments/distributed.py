@@ -36,6 +36,7 @@ from continuum_drake.distributed import (
     SpinPacer,
     TickMonitor,
 )
+from continuum_drake.distributed.systems import offset_clock
 from continuum_drake.experiments.browser_operator import AddBrowserView, start_meshcat
 from continuum_drake.experiments.hardware import wait_for_devices
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
@@ -68,6 +69,26 @@ DISTRIBUTED_CHANNELS = tuple(name for name, cls in CHANNEL_CONFIGS.items() if cl
 
 PACINGS = ("spin", "sleep")
 """``DistributedConfig.master_pacing``'s choices."""
+
+
+ROUND_TRIPS_BEFORE_RUN = 4
+"""Round trips (``ClockOffsetEstimator`` samples) a program measures, after finding its peer,
+before it checks the clock offset and runs."""
+
+
+class ClockSkew(RuntimeError):
+    """The two machines' clocks differ by more than the watchdog's margin, or may do so: the
+    measured ``offset`` [s] (the peer's clock minus this one) plus its ``bound`` [s] exceeds
+    ``margin`` [s] (``slave_controller.watchdog_margin``). The emulated delay is kept on the
+    sender's clock, so such a skew would add to it or take from it beyond what the watchdogs
+    allow. ``statistics``: the receiver's."""
+
+    def __init__(
+        self, message: str, offset: float, bound: float, margin: float, statistics: dict
+    ) -> None:
+        super().__init__(message)
+        self.offset, self.bound, self.margin = float(offset), float(bound), float(margin)
+        self.statistics = dict(statistics)
 
 
 class PeerTimeout(TimeoutError):
@@ -139,6 +160,10 @@ class DistributedConfig:
     """Master with the browser operator: Meshcat's port (0: the first free from 7000)."""
     haptoct: str = ""
     """Master: the serial device of a real HaptOct (``hardware.HaptOctSerial``; "": simulated)."""
+    clock_offset: float = 0.0
+    """Emulated error of this program's wall clock [s], added to every time it sends and
+    receives: two programs on one machine then behave as two machines whose clocks differ (to
+    try the skew check). 0 on real machines."""
 
     def __post_init__(self):
         require_fields(self)
@@ -173,6 +198,7 @@ class DistributedConfig:
         require_choice("operator", self.operator, OPERATORS)
         require_int("meshcat_port", self.meshcat_port, 0, 65535)
         require_str("haptoct", self.haptoct)
+        require("clock_offset", self.clock_offset, lambda x: abs(x) <= 3600.0, "within 1 hour")
         if self.haptoct and self.operator == "browser":
             raise ValueError(
                 "operator must be 'scripted' with a real HaptOct (haptoct set): "
@@ -203,16 +229,17 @@ def _say(stream, text):
 
 def wait_for_peer(
     side: str,
-    lcm: DrakeLcm,
     receiver: MessageReceiver,
     hello: Callable[[], Any],
     period: float,
     config: DistributedConfig,
+    margin: float,
     stream: TextIO,
 ) -> float:
-    """Publish ``hello()`` (raw bytes) on ``lcm`` every ``period`` s until ``receiver`` has
-    accepted a message of the peer; returns the wait [s]. Raises ``PeerTimeout`` after
-    ``config.wait_timeout``."""
+    """Publish ``hello()`` every ``period`` s until ``receiver`` has accepted a message of the
+    peer and measured ``ROUND_TRIPS_BEFORE_RUN`` round trips of the clock offset; returns the
+    wait [s]. Raises ``PeerTimeout`` when that takes longer than ``config.wait_timeout``, and
+    ``ClockSkew`` when the measured offset plus its bound exceeds ``margin`` [s]."""
     peer = "slave" if side == "master" else "master"
     _say(
         stream,
@@ -220,26 +247,58 @@ def wait_for_peer(
         f"timeout {config.wait_timeout:g} s) ...",
     )
     start = time.monotonic()
-    next_hello = start
+    next_hello, found = start, False
+    estimate = receiver.clock_offset
     while True:
         now = time.monotonic()
         if now >= next_hello:
             hello()
             next_hello += period
-        lcm.HandleSubscriptions(max(1, int(1e3 * min(period, next_hello - time.monotonic()))))
-        if receiver.accept_pending():
+        receiver.wait_for_datagram(min(period, next_hello - time.monotonic()))
+        if receiver.accept_pending() and not found:
+            found = True
+            _say(stream, f"{side}: {peer} found after {time.monotonic() - start:.1f} s")
+        if found and estimate.samples >= ROUND_TRIPS_BEFORE_RUN:
             waited = time.monotonic() - start
-            _say(stream, f"{side}: {peer} found after {waited:.1f} s; running")
+            check_clock_offset(side, receiver, margin, stream)
+            _say(stream, f"{side}: running")
             return waited
         if now - start > config.wait_timeout:
             counts = receiver.counts
+            why = (
+                f"the {peer} answers but echoes none of this program's messages: it rejects "
+                "them (its summary says why)"
+                if found
+                else f"no {peer} answered"
+            )
             raise PeerTimeout(
-                f"{side}: no {peer} answered on {config.lcm_url} within {config.wait_timeout:g} s "
+                f"{side}: {why} on {config.lcm_url} within {config.wait_timeout:g} s "
                 f"({counts.received} messages received, {counts.rejected_total} rejected: "
                 f"{ {k: v for k, v in counts.rejected.items() if v} })",
                 waited=now - start,
                 statistics=receiver.statistics(),
             )
+
+
+def check_clock_offset(side: str, receiver: MessageReceiver, margin: float, stream: TextIO) -> None:
+    """Say the clock offset ``receiver`` measured; raise ``ClockSkew`` when it may exceed
+    ``margin`` [s] (offset plus its bound: the check fails safe)."""
+    offset, bound = receiver.clock_offset.offset, receiver.clock_offset.bound
+    _say(
+        stream,
+        f"{side}: the peer's clock minus this one: {1e3 * offset:+.1f} ms "
+        f"(+- {1e3 * bound:.1f} ms, {receiver.clock_offset.samples} round trips)",
+    )
+    if not abs(offset) + bound <= margin:
+        raise ClockSkew(
+            f"{side}: the peer's clock differs from this one by {1e3 * offset:+.1f} ms (+- "
+            f"{1e3 * bound:.1f} ms), more than the watchdog's margin of {1e3 * margin:.0f} ms "
+            "(slave_controller.watchdog_margin): synchronise the clocks (PTP or NTP)",
+            offset,
+            bound,
+            margin,
+            receiver.statistics(),
+        )
 
 
 class _Progress:
@@ -277,8 +336,9 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     def hello():
         lcm.Publish(channel=encoder.spec.channel, buffer=encoder.message(encoder_context).encode())
 
+    margin = teleop.slave_controller.watchdog_margin
     waited = wait_for_peer(
-        side, lcm, receiver, hello, teleop.master_to_slave.period, config, stream
+        side, receiver, hello, teleop.master_to_slave.period, config, margin, stream
     )
     gc.collect()
     gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
@@ -304,6 +364,8 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     realtime["real_time_factor"] = stats.real_time_factor
     links = receiver.statistics()
     links["messages_sent"] = encoder.sent
+    offset = abs(receiver.clock_offset.offset) + receiver.clock_offset.bound
+    links["clock_offset_within_margin"] = bool(offset <= margin)
     times, signals = _signals(loggers, stats.simulator.get_context())
     return times, signals, stats.wall_time, waited, realtime, links
 
@@ -354,6 +416,7 @@ def run_master(
         key,
         fade_time=config.fade_time,
         poll_rate=config.master_poll_rate,
+        clock=offset_clock(config.clock_offset),
     )
     receiver = channel.feedback_receiver
     if channel.model_rendering is not None:
@@ -445,7 +508,14 @@ def run_slave(
     builder = DiagramBuilder()
     slave = AddOctArmSlave(builder, teleop)
     channel = AddSlaveLcmChannel(
-        builder, slave, lcm, teleop, config.session_id, key, poll_rate=config.slave_poll_rate
+        builder,
+        slave,
+        lcm,
+        teleop,
+        config.session_id,
+        key,
+        poll_rate=config.slave_poll_rate,
+        clock=offset_clock(config.clock_offset),
     )
     receiver = channel.command_receiver
     ports = {

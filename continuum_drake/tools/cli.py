@@ -13,7 +13,8 @@ the file named by ``CONTINUUM_DRAKE_KEY_FILE`` or ``--key-file``, never from the
 ``emulate`` serves an emulated device on a pseudo-terminal and ``hardware`` runs the PC between
 a HaptOct and an OctArm on serial lines (``continuum_drake.experiments.hardware``,
 ``docs/haptoct_protocol.md``).
-Exit status: 0 done, 2 bad arguments or settings, 3 no peer (or device) within the wait timeout.
+Exit status: 0 done, 2 bad arguments or settings, 3 no peer (or device) within the wait timeout,
+4 the two machines' clocks differ by more than the watchdog's margin.
 """
 
 import argparse
@@ -36,6 +37,7 @@ from continuum_drake.experiments.distributed import (
     OPERATORS,
     PACINGS,
     SIDES,
+    ClockSkew,
     DistributedConfig,
     run_side,
 )
@@ -65,6 +67,7 @@ OPTIONS = {
     "haptoct": str,
     "master_pacing": str,
     "cpu": int,
+    "clock_offset": float,
 }
 """DistributedConfig fields that have a command-line option (``--lcm-url`` for ``lcm_url``;
 ``--pacing`` for ``master_pacing``)."""
@@ -137,6 +140,11 @@ def _parser():
             )
         sub.add_argument(
             "--cpu", type=int, help="run on this CPU only (Linux; default: wherever the OS puts it)"
+        )
+        sub.add_argument(
+            "--clock-offset",
+            type=float,
+            help="emulate a clock this far off [s] (tries the skew check on one machine)",
         )
         sub.add_argument(
             "--config", metavar="FILE.yaml", help="settings from a YAML file (options override it)"
@@ -242,11 +250,12 @@ def _finish(command, summary, summary_path):
     return 0
 
 
-def _write_no_peer_summary(side, error, summary_path):
-    """Exit 3 (no peer, no device) still leaves a summary: what was waited for and received."""
+def _write_no_peer_summary(side, error, summary_path, outcome="no_peer"):
+    """Exit 3 (no peer, no device) and exit 4 (clock skew) still leave a summary: what was
+    waited for and received, and the measured clock offset."""
     summary = {
         "side": side,
-        "outcome": "no_peer",
+        "outcome": outcome,
         "error": str(error),
         "waited_for_peer_s": getattr(error, "waited", None),
         **getattr(error, "statistics", {}),
@@ -336,6 +345,10 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f"continuum-drake {args.command}: {error}", file=sys.stderr)
         _write_no_peer_summary(args.command, error, args.summary)
         return 3
+    except ClockSkew as error:
+        print(f"continuum-drake {args.command}: {error}", file=sys.stderr)
+        _write_no_peer_summary(args.command, error, args.summary, outcome="clock_skew")
+        return 4
     except ValueError as error:
         print(f"continuum-drake {args.command}: error: {error}", file=sys.stderr)
         return 2

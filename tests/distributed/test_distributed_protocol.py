@@ -470,3 +470,84 @@ def test_a_flood_of_foreign_messages_costs_no_legitimate_command():
     accepted += receiver.accept_pending()
     assert sent >= 50 and accepted == sent and receiver.counts.lost == 0
     assert receiver.counts.rejected["mac"] > 5000
+
+
+def test_the_clock_offset_is_within_half_the_round_trip_and_the_least_round_trip_wins():
+    """Two clocks theta apart, random one-way delays and peer hold times: every sample's offset
+    is within half its round trip of theta (NTP's bound), and the estimate is the sample of
+    least round trip among the window (brute force over the same samples)."""
+    from continuum_drake.distributed import ClockOffsetEstimator
+
+    rng = np.random.default_rng(3)
+    theta, window = 0.37, 16
+    estimator = ClockOffsetEstimator(window)
+    samples = []
+    for k in range(50):
+        t1 = 1.7e9 + k
+        d1, d2, hold = rng.exponential(0.02, 3)
+        t2 = t1 + d1 + theta
+        t3 = t2 + hold
+        t4 = t3 - theta + d2
+        estimator.add(t1, t2, t3, t4)
+        samples.append((d1 + d2, theta + 0.5 * (d1 - d2)))
+        round_trip, offset = min(samples[-window:])
+        assert estimator.offset == pytest.approx(offset, abs=1e-6)
+        assert estimator.bound == pytest.approx(0.5 * round_trip, abs=1e-6)
+        assert abs(estimator.offset - theta) <= estimator.bound + 1e-6
+    assert estimator.samples == 50
+    # No echo yet (zeros), and an echo of no message of ours (negative round trip): ignored.
+    estimator.add(0.0, 0.0, 1.7e9, 1.7e9)
+    estimator.add(1.7e9 + 10, 1.7e9 + 5, 1.7e9 + 6, 1.7e9 + 9)
+    assert estimator.samples == 50
+    assert math.isnan(ClockOffsetEstimator().offset)
+
+
+def test_receivers_echo_each_other_and_measure_an_emulated_clock_skew():
+    """Two receivers and encoders on one in-memory LCM, the 'slave' clock 0.25 s ahead: each side
+    measures the other's offset (+0.25 s and -0.25 s) within its bound."""
+    from continuum_drake.distributed import MessageEncoder
+    from continuum_drake.distributed.systems import offset_clock
+
+    lcm = DrakeLcm("memq://")
+    slave_clock = offset_clock(0.25)
+    sides = {
+        "master": (COMMAND, FEEDBACK, wall_clock, {"command": np.zeros(9)}),
+        "slave": (
+            FEEDBACK,
+            COMMAND,
+            slave_clock,
+            {
+                "error": np.zeros(9),
+                "configuration": np.zeros(9),
+                "contact_force": [0.0],
+                "watchdog": [0.0],
+                "model": np.zeros(9),
+            },
+        ),
+    }
+    programs = {}
+    for side, (sends, receives, clock, inputs) in sides.items():
+        receiver = MessageReceiver(receives, lcm, session_id=3, key=KEY, max_lead=1.0, clock=clock)
+        encoder = MessageEncoder(sends, 3, KEY, clock, receiver)
+        context = encoder.CreateDefaultContext()
+        for name, value in inputs.items():
+            encoder.GetInputPort(name).FixValue(context, value)
+        programs[side] = (receiver, encoder, context)
+    import time
+
+    time.sleep(0.3)  # the slave's verifier takes nothing sent before it started, on its clock
+    for _ in range(6):
+        for receiver, encoder, context in programs.values():
+            lcm.Publish(channel=encoder.spec.channel, buffer=encoder.message(context).encode())
+            lcm.HandleSubscriptions(0)
+        for receiver, _, _ in programs.values():
+            receiver.accept_pending()
+    master, slave = programs["master"][0], programs["slave"][0]
+    assert master.counts.rejected_total == 0 and slave.counts.rejected_total == 0
+    assert master.clock_offset.samples >= 4 and slave.clock_offset.samples >= 4
+    assert master.clock_offset.offset == pytest.approx(0.25, abs=master.clock_offset.bound + 1e-3)
+    assert slave.clock_offset.offset == pytest.approx(-0.25, abs=slave.clock_offset.bound + 1e-3)
+    assert master.clock_offset.bound < 0.01
+    stats = master.statistics()
+    assert stats["clock_offset_ms"] == pytest.approx(250, abs=10)
+    assert stats["clock_offset_samples"] == master.clock_offset.samples

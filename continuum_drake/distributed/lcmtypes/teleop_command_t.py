@@ -14,11 +14,11 @@ import struct
 
 class teleop_command_t(object):
 
-    __slots__ = ["protocol_version", "session_id", "sender_id", "sequence", "send_time", "command", "mac"]
+    __slots__ = ["protocol_version", "session_id", "sender_id", "sequence", "send_time", "echo_send_time", "echo_receive_time", "command", "mac"]
 
-    __typenames__ = ["int16_t", "int64_t", "int64_t", "int64_t", "double", "double", "byte"]
+    __typenames__ = ["int16_t", "int64_t", "int64_t", "int64_t", "double", "double", "double", "double", "byte"]
 
-    __dimensions__ = [None, None, None, None, None, [9], [32]]
+    __dimensions__ = [None, None, None, None, None, None, None, [9], [32]]
 
     def __init__(self):
         self.protocol_version = 0
@@ -47,9 +47,22 @@ class teleop_command_t(object):
         LCM Type: double
         """
 
-        self.command = [ 0.0 for dim0 in range(9) ]
+        self.echo_send_time = 0.0
         """
         sender's wall clock at publication [s since the Unix epoch]
+        LCM Type: double
+        """
+
+        self.echo_receive_time = 0.0
+        """
+        send time of the newest message accepted from the peer [s, the
+        peer's clock]; 0 before the first (for the clock offset estimate)
+        LCM Type: double
+        """
+
+        self.command = [ 0.0 for dim0 in range(9) ]
+        """
+        when this sender received that message [s, its own clock]; 0 before any
         LCM Type: double[9]
         """
 
@@ -67,7 +80,7 @@ class teleop_command_t(object):
         return buf.getvalue()
 
     def _encode_one(self, buf):
-        buf.write(struct.pack(">hqqqd", self.protocol_version, self.session_id, self.sender_id, self.sequence, self.send_time))
+        buf.write(struct.pack(">hqqqddd", self.protocol_version, self.session_id, self.sender_id, self.sequence, self.send_time, self.echo_send_time, self.echo_receive_time))
         buf.write(struct.pack('>9d', *self.command[:9]))
         buf.write(bytearray(self.mac[:32]))
 
@@ -84,7 +97,7 @@ class teleop_command_t(object):
     @staticmethod
     def _decode_one(buf):
         self = teleop_command_t()
-        self.protocol_version, self.session_id, self.sender_id, self.sequence, self.send_time = struct.unpack(">hqqqd", buf.read(34))
+        self.protocol_version, self.session_id, self.sender_id, self.sequence, self.send_time, self.echo_send_time, self.echo_receive_time = struct.unpack(">hqqqddd", buf.read(50))
         self.command = struct.unpack('>9d', buf.read(72))
         self.mac = buf.read(32)
         return self
@@ -92,7 +105,7 @@ class teleop_command_t(object):
     @staticmethod
     def _get_hash_recursive(parents):
         if teleop_command_t in parents: return 0
-        tmphash = (0x6298d07c8c5a063b) & 0xffffffffffffffff
+        tmphash = (0x3c96f5777f898744) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

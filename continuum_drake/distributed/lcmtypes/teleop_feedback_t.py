@@ -10,11 +10,11 @@ import struct
 
 class teleop_feedback_t(object):
 
-    __slots__ = ["protocol_version", "session_id", "sender_id", "sequence", "send_time", "error", "configuration", "contact_force", "watchdog", "model", "mac"]
+    __slots__ = ["protocol_version", "session_id", "sender_id", "sequence", "send_time", "echo_send_time", "echo_receive_time", "error", "configuration", "contact_force", "watchdog", "model", "mac"]
 
-    __typenames__ = ["int16_t", "int64_t", "int64_t", "int64_t", "double", "double", "double", "double", "double", "double", "byte"]
+    __typenames__ = ["int16_t", "int64_t", "int64_t", "int64_t", "double", "double", "double", "double", "double", "double", "double", "double", "byte"]
 
-    __dimensions__ = [None, None, None, None, None, [9], [9], None, None, [9], [32]]
+    __dimensions__ = [None, None, None, None, None, None, None, [9], [9], None, None, [9], [32]]
 
     def __init__(self):
         self.protocol_version = 0
@@ -27,9 +27,22 @@ class teleop_feedback_t(object):
         """ LCM Type: int64_t """
         self.send_time = 0.0
         """ LCM Type: double """
-        self.error = [ 0.0 for dim0 in range(9) ]
+        self.echo_send_time = 0.0
         """
         [s since the Unix epoch]
+        LCM Type: double
+        """
+
+        self.echo_receive_time = 0.0
+        """
+        send time of the newest message accepted from the peer [s, the
+        peer's clock]; 0 before the first (for the clock offset estimate)
+        LCM Type: double
+        """
+
+        self.error = [ 0.0 for dim0 in range(9) ]
+        """
+        when this sender received that message [s, its own clock]; 0 before any
         LCM Type: double[9]
         """
 
@@ -72,7 +85,7 @@ class teleop_feedback_t(object):
         return buf.getvalue()
 
     def _encode_one(self, buf):
-        buf.write(struct.pack(">hqqqd", self.protocol_version, self.session_id, self.sender_id, self.sequence, self.send_time))
+        buf.write(struct.pack(">hqqqddd", self.protocol_version, self.session_id, self.sender_id, self.sequence, self.send_time, self.echo_send_time, self.echo_receive_time))
         buf.write(struct.pack('>9d', *self.error[:9]))
         buf.write(struct.pack('>9d', *self.configuration[:9]))
         buf.write(struct.pack(">dd", self.contact_force, self.watchdog))
@@ -92,7 +105,7 @@ class teleop_feedback_t(object):
     @staticmethod
     def _decode_one(buf):
         self = teleop_feedback_t()
-        self.protocol_version, self.session_id, self.sender_id, self.sequence, self.send_time = struct.unpack(">hqqqd", buf.read(34))
+        self.protocol_version, self.session_id, self.sender_id, self.sequence, self.send_time, self.echo_send_time, self.echo_receive_time = struct.unpack(">hqqqddd", buf.read(50))
         self.error = struct.unpack('>9d', buf.read(72))
         self.configuration = struct.unpack('>9d', buf.read(72))
         self.contact_force, self.watchdog = struct.unpack(">dd", buf.read(16))
@@ -103,7 +116,7 @@ class teleop_feedback_t(object):
     @staticmethod
     def _get_hash_recursive(parents):
         if teleop_feedback_t in parents: return 0
-        tmphash = (0x6c30ae48d6d1e483) & 0xffffffffffffffff
+        tmphash = (0x53759cbc1d037895) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None
