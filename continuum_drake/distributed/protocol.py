@@ -26,6 +26,7 @@ import hashlib
 import hmac
 import math
 import os
+import struct
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -50,6 +51,9 @@ KEY_FILE_VARIABLE = "CONTINUUM_DRAKE_KEY_FILE"
 """Environment variable naming a file that holds the shared key."""
 
 MIN_KEY_BYTES = 16
+
+_HEADER = struct.Struct(">hqq")
+"""protocol_version, session_id, sender_id: the first fields after LCM's 8-byte fingerprint."""
 
 REJECTION_REASONS = (
     "oversized",
@@ -199,7 +203,8 @@ class LinkCounts:
     numbers between accepted messages: not the authenticated messages that arrived and were
     rejected, and no more than the packets its send times leave room for),
     ``senders`` (distinct sender ids accepted: 1 + the peer's restarts), ``flooded`` (updates
-    that left datagrams waiting for the next: more arrived than one update handles)."""
+    that left datagrams waiting for the next: more arrived than one update handles). A
+    receiver's inbox counts what it sheds itself (``DatagramInbox``)."""
 
     received: int = 0
     flooded: int = 0
@@ -265,6 +270,7 @@ class MessageVerifier:
             float(takeover_after),
         )
         self._size = spec.size
+        self._fingerprint = spec.lcm_type._get_packed_fingerprint()
         self.counts = LinkCounts()
         self._last_sender, self._last_sequence, self._last_send_time = None, 0, float(now)
         self._last_received = -math.inf
@@ -290,6 +296,23 @@ class MessageVerifier:
             elapsed = message.send_time - self._last_send_time
             gap = min(gap, max(0, round(elapsed * self.rate) - 1))
         return max(0, gap)
+
+    def from_peer(self, raw: bytes) -> bool:
+        """Whether ``raw`` can be the peer's: the right size and LCM fingerprint, of this version
+        and session, and authenticated with the key (without a key: from the current sender, or
+        from anyone before the first). Cheap (read in place, no decoding: a few microseconds)
+        and changes nothing: ``check`` decides; a receiver's inbox uses it to shed foreign
+        datagrams before the peer's."""
+        if len(raw) != self._size or raw[:8] != self._fingerprint:
+            return False
+        version, session, sender = _HEADER.unpack_from(raw, 8)
+        if version != PROTOCOL_VERSION or session != self.session_id:
+            return False
+        if self.key is None:
+            return self._last_sender is None or sender == self._last_sender
+        unsigned = bytes(raw[:-MAC_SIZE]) + bytes(MAC_SIZE)  # mac is the last field
+        digest = hmac.new(self.key, unsigned, hashlib.sha256).digest()
+        return hmac.compare_digest(digest, bytes(raw[-MAC_SIZE:]))
 
     def check(self, raw: bytes, now: float) -> Optional[Union[teleop_command_t, teleop_feedback_t]]:
         """The decoded message if ``raw`` (bytes received at wall time ``now`` [s]) passes

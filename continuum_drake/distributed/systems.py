@@ -21,6 +21,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from continuum_drake._scalar import all_finite
+from continuum_drake.distributed.inbox import ChannelReader, DatagramInbox
 from continuum_drake.distributed.lcmtypes import teleop_command_t, teleop_feedback_t
 from continuum_drake.distributed.protocol import (
     ClockOffsetEstimator,
@@ -139,10 +140,13 @@ class MessageReceiver(LeafSystem):
     Subscribes to ``spec.channel`` on ``lcm`` (raw bytes: the checks of
     ``protocol.MessageVerifier`` run before anything is decoded into the diagram; Drake's
     ``LcmSubscriberSystem`` keeps only the newest decoded message, while the emulated link needs
-    every message with its send time). The receiver handles ``lcm``'s subscriptions itself at each
-    update (Drake's ``LcmInterfaceSystem`` would poll at every simulator step, 2.5 kHz on the
-    master, which cost more than the master's own work here), so a program needs no other LCM
-    system; a message waits at most one update period in the socket.
+    every message with its send time). On a udpm ``lcm`` a thread of its own reads the channel
+    (``inbox.ChannelReader``) into its ``DatagramInbox``, stamping each datagram's arrival and
+    keeping the peer's apart from the rest; on memq the receiver handles ``lcm``'s
+    subscriptions at each update. Either way a program needs no other LCM system (Drake's
+    ``LcmInterfaceSystem`` would poll at every simulator step, 2.5 kHz on the master, which
+    cost more than the master's own work here), and a message waits at most one update period
+    in the inbox.
 
     Every 1/``poll_rate`` s (discrete update): accepted messages enter the emulated link of
     ``link`` (``LinkParams``: delay, jitter, loss; the same per-packet draws as ``NetworkLink``,
@@ -236,7 +240,6 @@ class MessageReceiver(LeafSystem):
             prerequisites_of_calc={self.xd_ticket()},
         )
         self._n = n
-        self._inbox = []
         self._in_flight = []  # (due wall time, send time, values)
         self._started = None
         self.latencies = []
@@ -244,64 +247,47 @@ class MessageReceiver(LeafSystem):
         real network and this program's polling, before any emulated delay)."""
         self.emulated_losses = 0
         """Accepted messages the emulated link dropped (``link.loss``)."""
+        self.inbox = DatagramInbox(self.verifier.from_peer, clock)
+        """Where received datagrams wait, the peer's apart from the rest."""
         url = lcm.get_lcm_url() if hasattr(lcm, "get_lcm_url") else ""
         if url.startswith("udpm://"):
-            # Drake's DrakeLcm keeps one waiting datagram per subscription between
-            # HandleSubscriptions calls (4 of 5 commands sent back to back were lost). The lcm
-            # package's own instance on the same group, with a deep subscription queue, keeps
-            # every datagram its receive thread has read until this receiver handles it.
-            import lcm as lcm_package
-
-            self._socket = lcm_package.LCM(url)
-            subscription = self._socket.subscribe(
-                spec.channel, lambda _, raw: self._on_message(raw)
-            )
-            subscription.set_queue_capacity(self.QUEUE_CAPACITY)
-            self._lcm = None
-        else:  # memq:// (in one process): Drake's instance delivers every message
-            self._socket = None
-            self._lcm = lcm
-            lcm.Subscribe(channel=spec.channel, handler=self._on_message)
+            self._reader, self._lcm = ChannelReader(url, spec.channel, self.inbox, self), None
+        else:  # memq:// (in one process): Drake's instance delivers every message when handled
+            self._reader, self._lcm = None, lcm
+            lcm.Subscribe(channel=spec.channel, handler=self.inbox.put)
 
     MAX_PER_UPDATE = 256
-    """Datagrams a receiver handles per update at most, so that no sender can stall the
-    real-time loop: the rest wait in the queue for the next update (at the master's 1 kHz poll,
-    256 000 a second)."""
+    """Datagrams a receiver checks per update at most, the peer's first, so that no sender can
+    stall the real-time loop: the rest wait in the inbox for the next update (at the master's
+    1.25 kHz poll, 320 000 a second)."""
 
-    QUEUE_CAPACITY = 8192
-    """Datagrams the queue holds before the lcm package sheds the newest: several seconds of a
-    flood at the rates the receiver handles."""
-
-    def _on_message(self, raw):
-        self._inbox.append((self.clock(), raw))
-
-    def _handle_one(self) -> int:
-        if self._socket is not None:
-            return self._socket.handle_timeout(0)
-        return self._lcm.HandleSubscriptions(0)
+    def close(self) -> None:
+        """Stop reading the network (the receive thread of a udpm channel; it also stops once
+        this receiver is gone)."""
+        if self._reader is not None:
+            self._reader.close()
 
     def wait_for_datagram(self, timeout: float) -> None:
-        """Block until a datagram arrives on the channel (it is stamped with its arrival and
-        waits for ``accept_pending``) or ``timeout`` [s] has passed. A program waiting for its
-        peer sleeps here."""
-        milliseconds = max(0, int(1e3 * timeout))
-        if self._socket is not None:
-            self._socket.handle_timeout(milliseconds)
+        """Block until a datagram has arrived on the channel (stamped with its arrival, it waits
+        for ``accept_pending``) or ``timeout`` [s] has passed. A program waiting for its peer
+        sleeps here."""
+        if self._lcm is not None:
+            self._lcm.HandleSubscriptions(max(0, int(1e3 * timeout)))
         else:
-            self._lcm.HandleSubscriptions(milliseconds)
+            self.inbox.wait(timeout)
 
     def accept_pending(self) -> int:
-        """Handle the LCM subscriptions, check the messages received so far and pass the
-        accepted ones to the emulated link; returns how many were accepted. (The update does
-        this; a program waiting for its peer calls it directly.)"""
-        for _ in range(self.MAX_PER_UPDATE):
-            if self._handle_one() == 0:
-                break
-        else:
+        """Check the datagrams received so far (at most ``MAX_PER_UPDATE``, the peer's first)
+        and pass the accepted messages to the emulated link; returns how many were accepted.
+        (The update does this; a program waiting for its peer calls it directly.)"""
+        if self._lcm is not None:
+            while self._lcm.HandleSubscriptions(0) and self.inbox.waiting < self.MAX_PER_UPDATE:
+                pass
+        taken = self.inbox.take(self.MAX_PER_UPDATE)
+        if self.inbox.waiting:
             self.counts.flooded += 1  # more are waiting: the next update takes them
-        inbox, self._inbox = self._inbox, []
         accepted = 0
-        for received, raw in inbox:
+        for received, raw in taken:
             message = self.verifier.check(raw, received)
             if message is None:
                 continue
@@ -347,8 +333,9 @@ class MessageReceiver(LeafSystem):
 
     def statistics(self) -> dict[str, Any]:
         """{messages_received, messages_accepted, messages_rejected, rejected_by_reason,
-        messages_lost, messages_flooded, messages_dropped_by_emulation, peer_starts,
-        transport_latency_p50_ms, transport_latency_p99_ms, transport_latency_max_ms,
+        messages_lost, messages_flooded, messages_shed_foreign, messages_shed_peer (datagrams
+        the inbox shed), messages_dropped_by_emulation, peer_starts, transport_latency_p50_ms,
+        transport_latency_p99_ms, transport_latency_max_ms,
         clock_offset_ms (the peer's clock minus this one), clock_offset_bound_ms (its +- bound),
         clock_offset_samples} so far (transport latencies include the clock offset)."""
         c = self.counts
@@ -360,6 +347,8 @@ class MessageReceiver(LeafSystem):
             "rejected_by_reason": dict(c.rejected),
             "messages_lost": c.lost,
             "messages_flooded": c.flooded,
+            "messages_shed_foreign": self.inbox.shed_foreign,
+            "messages_shed_peer": self.inbox.shed_peer,
             "messages_dropped_by_emulation": self.emulated_losses,
             "peer_starts": c.senders,
             "transport_latency_p50_ms": p50,

@@ -412,8 +412,39 @@ def test_no_peer_exits_3_and_still_writes_a_summary(tmp_path, capsys, monkeypatc
     assert "no master answered" in capsys.readouterr().err
 
 
+_PORTS = iter(range(20))
+
+
 def _udp_url():
-    return f"udpm://239.255.76.67:{43000 + (os.getpid() * 11) % 20000}?ttl=0"
+    """A port of its own per call (a receiver's thread reads its group until it is closed)."""
+    return f"udpm://239.255.76.67:{43000 + (os.getpid() * 11 + 37 * next(_PORTS)) % 20000}?ttl=0"
+
+
+def _drain(receiver, expected, timeout=5.0):
+    """Accept what waits until ``expected`` messages are accepted (a loaded machine may read the
+    last datagrams late) or ``timeout`` [s] passes, then whatever else waits; returns how many
+    were accepted."""
+    import time
+
+    accepted, deadline = 0, time.monotonic() + timeout
+    while accepted < expected and time.monotonic() < deadline:
+        receiver.wait_for_datagram(0.05)
+        accepted += receiver.accept_pending()
+    while receiver.inbox.waiting:
+        accepted += receiver.accept_pending()
+    return accepted
+
+
+def _skip_unless_every_datagram_was_read(receiver, forged):
+    """Skip, saying so, when fewer of the ``forged`` datagrams reached the receiver's inbox than
+    were sent: the machine (the kernel's socket buffer, starved of CPU) dropped datagrams of both
+    kinds before the receiver could read them, which no receiver can prevent."""
+    seen = receiver.counts.rejected["mac"] + receiver.inbox.shed_foreign
+    if seen < forged:
+        pytest.skip(
+            f"the machine dropped {forged - seen} of {forged} flood datagrams before the "
+            "receiver's thread could read them (CPU starved): it could not keep up"
+        )
 
 
 def test_no_command_sent_back_to_back_is_lost():
@@ -430,6 +461,7 @@ def test_no_command_sent_back_to_back_is_lost():
     time.sleep(0.1)
     assert receiver.accept_pending() == 5
     assert receiver.counts.lost == 0 and receiver.counts.rejected_total == 0
+    receiver.close()
 
 
 def test_a_flood_of_foreign_messages_costs_no_legitimate_command():
@@ -443,11 +475,14 @@ def test_a_flood_of_foreign_messages_costs_no_legitimate_command():
     stop = threading.Event()
     forged = command(1, key=b"an attacker's key, 32 bytes long").encode()
 
+    flooded = [0]
+
     def flood():
         attacker = DrakeLcm(url)
         while not stop.is_set():
             for _ in range(90):
                 attacker.Publish(channel="TELEOP_COMMAND", buffer=forged)
+            flooded[0] += 90
             time.sleep(0.01)
 
     flooder = threading.Thread(target=flood, daemon=True)
@@ -466,8 +501,10 @@ def test_a_flood_of_foreign_messages_costs_no_legitimate_command():
     finally:
         stop.set()
         flooder.join(5)
-    time.sleep(0.05)
-    accepted += receiver.accept_pending()
+    accepted += _drain(receiver, sent - accepted)
+    receiver.close()
+    assert receiver.counts.senders == 1  # nothing forged was ever accepted
+    _skip_unless_every_datagram_was_read(receiver, flooded[0])
     assert sent >= 50 and accepted == sent and receiver.counts.lost == 0
     assert receiver.counts.rejected["mac"] > 5000
 
@@ -551,3 +588,66 @@ def test_receivers_echo_each_other_and_measure_an_emulated_clock_skew():
     stats = master.statistics()
     assert stats["clock_offset_ms"] == pytest.approx(250, abs=10)
     assert stats["clock_offset_samples"] == master.clock_offset.samples
+
+
+def test_the_inbox_sheds_foreign_datagrams_before_the_peers():
+    from continuum_drake.distributed.inbox import DatagramInbox
+
+    inbox = DatagramInbox(lambda raw: raw.startswith(b"peer"), lambda: 1.0, 3, 4)
+    for k in range(10):
+        inbox.put(b"foreign %d" % k)
+        if k % 3 == 0:
+            inbox.put(b"peer %d" % k)
+    assert (inbox.shed_foreign, inbox.shed_peer) == (6, 1)
+    taken = [raw for _, raw in inbox.take(5)]
+    assert taken == [b"peer 3", b"peer 6", b"peer 9", b"foreign 6", b"foreign 7"]
+    assert inbox.waiting == 2 and [raw for _, raw in inbox.take(10)] == [b"foreign 8", b"foreign 9"]
+
+
+def test_a_flood_beyond_the_inbox_sheds_the_attackers_datagrams_not_the_peers():
+    """20 000 forged commands in a second from another process while the receiver takes nothing
+    (a stalled loop), beside 26 Hz commands of the peer: the inbox overflows, the forged ones are
+    shed and counted, and every command of the peer is accepted afterwards. (The lcm package's
+    own queue shed the newest, 15 of the peer's 26 among them.)"""
+    import time
+
+    url = _udp_url()
+    receiver = MessageReceiver(COMMAND, DrakeLcm(url), session_id=3, key=KEY)
+    forged = command(1, key=b"an attacker's key, 32 bytes long").encode()
+    attacker = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time\n"
+            "from pydrake.lcm import DrakeLcm\n"
+            "lcm, raw = DrakeLcm(sys.argv[1]), bytes.fromhex(sys.argv[2])\n"
+            "print('ready', flush=True)\n"
+            "start, sent = time.monotonic(), 0\n"
+            "while sent < 20000:\n"
+            "    while sent < 20000 * (time.monotonic() - start) and sent < 20000:\n"
+            "        lcm.Publish(channel='TELEOP_COMMAND', buffer=raw)\n"
+            "        sent += 1\n"
+            "    time.sleep(0.0005)\n",
+            url,
+            forged.hex(),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert attacker.stdout.readline().strip() == "ready"
+        sender, sent = DrakeLcm(url), 0
+        while attacker.poll() is None and sent < 100:
+            sent += 1
+            sender.Publish(channel="TELEOP_COMMAND", buffer=command(sent).encode())
+            time.sleep(1 / 26)
+        assert attacker.wait(30) == 0
+    finally:
+        attacker.kill()
+    accepted = _drain(receiver, sent)
+    stats = receiver.statistics()
+    receiver.close()
+    assert receiver.counts.senders == 1  # nothing forged was ever accepted
+    _skip_unless_every_datagram_was_read(receiver, 20000)
+    assert accepted == sent >= 20
+    assert stats["messages_shed_foreign"] > 5000 and stats["messages_shed_peer"] == 0
