@@ -25,7 +25,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, RotationalInertia, SpatialInertia
 
 from continuum_drake.params import TENDRIL, TendrilParams
-from continuum_drake.validation import require_xml_name
+from continuum_drake.validation import require_bool, require_xml_name
 
 
 @dataclass(frozen=True)
@@ -214,10 +214,11 @@ class TendrilScene:
     straight backbone along +z), ``goal_radius`` its radius [m]. ``obstacles`` is a sequence
     of ``Box``. ``time_step`` > 0 makes the plant discrete (joint limits enforced); gravity is
     off by default (the Tendril is a space robot, 4.3.3). With ``meshcat`` the scene is also
-    drawn there (``publish``).
+    drawn there (``publish``). ``render`` False builds it without the renderer and the camera
+    (kinematics and collisions only; no OpenGL context is ever made).
 
-    The diagram exports ``tau`` (generalized force added to the springs' [N m]),
-    ``color_image``, ``label_image`` and ``state``.
+    The diagram exports ``tau`` (generalized force added to the springs' [N m]), ``state``
+    and, when it renders, ``color_image`` and ``label_image``.
     """
 
     def __init__(
@@ -231,6 +232,7 @@ class TendrilScene:
         time_step=0.0,
         gravity=False,
         meshcat=None,
+        render=True,
     ):
         from pydrake.geometry import Box as DrakeBox
         from pydrake.geometry import (
@@ -311,30 +313,35 @@ class TendrilScene:
             CollisionFilterDeclaration().ExcludeWithin(robot)
         )
 
-        scene_graph.AddRenderer(
-            "vtk", MakeRenderEngineVtk(RenderEngineVtkParams(default_clear_color=[0.0, 0.0, 0.0]))
-        )
+        require_bool("render", render)
+        self.renders = bool(render)
+        """Whether the scene has its renderer and camera (``render``)."""
         self.tip_body = plant.GetBodyByName(f"element{self.num_joints - 1}")
         tip_offset = params.element_length(params.num_sections - 1) + 1e-3
         self.X_TC = RigidTransform([0.0, 0.0, tip_offset])
         """Camera pose in the tip element's frame: 1 mm past the last spacer, z along the
         backbone."""
-        info = CameraInfo(camera.width, camera.height, camera.fov_y)
-        core = RenderCameraCore(
-            "vtk", info, ClippingRange(camera.near, camera.far), RigidTransform()
-        )
-        sensor = builder.AddNamedSystem(
-            "endoscope",
-            RgbdSensor(
-                plant.GetBodyFrameIdOrThrow(self.tip_body.index()),
-                self.X_TC,
-                ColorRenderCamera(core, False),
-                DepthRenderCamera(core, DepthRange(camera.near + 1e-3, camera.far - 1e-3)),
-            ),
-        )
-        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-        builder.ExportOutput(sensor.color_image_output_port(), "color_image")
-        builder.ExportOutput(sensor.label_image_output_port(), "label_image")
+        if self.renders:
+            scene_graph.AddRenderer(
+                "vtk",
+                MakeRenderEngineVtk(RenderEngineVtkParams(default_clear_color=[0.0, 0.0, 0.0])),
+            )
+            info = CameraInfo(camera.width, camera.height, camera.fov_y)
+            core = RenderCameraCore(
+                "vtk", info, ClippingRange(camera.near, camera.far), RigidTransform()
+            )
+            sensor = builder.AddNamedSystem(
+                "endoscope",
+                RgbdSensor(
+                    plant.GetBodyFrameIdOrThrow(self.tip_body.index()),
+                    self.X_TC,
+                    ColorRenderCamera(core, False),
+                    DepthRenderCamera(core, DepthRange(camera.near + 1e-3, camera.far - 1e-3)),
+                ),
+            )
+            builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+            builder.ExportOutput(sensor.color_image_output_port(), "color_image")
+            builder.ExportOutput(sensor.label_image_output_port(), "label_image")
         self.meshcat = meshcat
         if meshcat is not None:
             from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
@@ -368,7 +375,9 @@ class TendrilScene:
 
     def render(self, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(H, W, 3) uint8 colour image and (H, W) int label image from the tip at joint angles
-        q."""
+        q (RuntimeError for a scene built with ``render`` False)."""
+        if not self.renders:
+            raise RuntimeError("TendrilScene was built with render=False: it has no camera")
         self._set(q)
         color = self.diagram.GetOutputPort("color_image").Eval(self.context)
         label = self.diagram.GetOutputPort("label_image").Eval(self.context)

@@ -113,7 +113,7 @@ class TendrilSearchEnv(gym.Env):
             return np.array(self.problem.features(s), dtype=np.float64)
         if self.observation == "state":
             return int(s)
-        return self.problem.scene.render(self.problem.joint_positions(s))[0]
+        return self.problem.images[s].copy()
 
     def _info(self, valid=True):
         return {
@@ -151,7 +151,7 @@ class TendrilSearchEnv(gym.Env):
 
     def render(self) -> Optional[np.ndarray]:
         if self.render_mode == "rgb_array" and self._state is not None:
-            return self.problem.scene.render(self.problem.joint_positions(self._state))[0]
+            return self.problem.images[self._state].copy()
         return None
 
 

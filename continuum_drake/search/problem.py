@@ -130,7 +130,9 @@ class SearchProblem:
     (135 states, 12 actions), or from your own ``dofs``. ``obstacles`` are physical
     (``tendril.Box``: rendered, and transitions whose swept configurations touch them are
     invalid); ``forbidden_states`` are virtual obstacles (state indices the robot may not
-    enter). ``centre_feature`` adds the centring feature.
+    enter). ``centre_feature`` adds the centring feature. ``render_in``: where each state's
+    image is rendered, once (``search.views.RENDER_PLACES``; "auto" uses a worker process where
+    torch's ``triton`` is installed, whose LLVM crashes beside Mesa's).
     """
 
     def __init__(
@@ -144,7 +146,9 @@ class SearchProblem:
         params=TENDRIL,
         camera=None,
         sweep_steps=6,
+        render_in="auto",
     ):
+        from continuum_drake.search.views import render_in_worker, render_place
         from continuum_drake.tendril import Box, EndoscopeCamera, TendrilScene
 
         # Every argument is checked before anything is rendered (ValueError naming it).
@@ -186,29 +190,32 @@ class SearchProblem:
         if camera is not None:
             require_instance("camera", camera, EndoscopeCamera)
         require_int("sweep_steps", sweep_steps, 1, 1000)
+        place = render_place(render_in)
 
         self.params = params
         self.centre_feature = bool(centre_feature)
-        self.scene = TendrilScene(
-            params,
-            goal=goal,
-            goal_radius=goal_radius,
-            obstacles=obstacles,
-            camera=camera or EndoscopeCamera(),
-        )
+        scene_args = {
+            "params": params,
+            "goal": tuple(float(x) for x in goal),
+            "goal_radius": float(goal_radius),
+            "obstacles": tuple(obstacles),
+            "camera": camera or EndoscopeCamera(),
+        }
+        self.scene = TendrilScene(**scene_args, render=place == "here")
+        """The scene: kinematics and collisions, and the camera when it renders here."""
         self.states = list(itertools.product(*[range(len(d.values_deg)) for d in self.dofs]))
         self._index = {s: i for i, s in enumerate(self.states)}
         self.forbidden = frozenset(int(s) for s in forbidden_states)
         self.action_names = [f"{d.name} {step}" for d in self.dofs for step in ("+", "-", "stay")]
         self.is_stay = np.array([name.endswith("stay") for name in self.action_names])
 
-        self.images = []
-        feats = []
-        for s in range(self.num_states):
-            rgb, _ = self.scene.render(self.joint_positions(s))
-            self.images.append(rgb)
-            feats.append(image_features(rgb))
-        self.state_features = np.array(feats)
+        qs = [self.joint_positions(s) for s in range(self.num_states)]
+        if place == "here":
+            self.images = [self.scene.render(q)[0] for q in qs]
+        else:
+            self.images = render_in_worker(scene_args, qs)
+        """Each state's (H, W, 3) uint8 endoscope image."""
+        self.state_features = np.array([image_features(rgb) for rgb in self.images])
         """(num_states, 3): I_avg, S_obj, C of each state's image."""
         blocked = {
             s for s in range(self.num_states) if self.scene.in_collision(self.joint_positions(s))

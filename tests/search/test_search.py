@@ -222,3 +222,20 @@ def test_learning_rate_study_shapes(spatial):
     out = learning_rate_study(spatial, alphas=(0.01, 0.1), betas=(0.2,), samples=2, iterations=50)
     assert set(out) == {("alpha", 0.01), ("alpha", 0.1), ("beta", 0.2)}
     assert out[("alpha", 0.1)].shape == (51, 3)
+
+
+def test_images_rendered_in_a_worker_process_equal_those_rendered_here():
+    """``render_in="process"`` (the default where torch's triton is installed: Mesa's EGL and
+    triton's LLVM crash in one process) renders in a worker and never makes an OpenGL context
+    here; the images and so the whole problem are the same."""
+    here = SearchProblem.planar(render_in="here")
+    worker = SearchProblem.planar(render_in="process")
+    assert not worker.scene.renders and here.scene.renders
+    for a, b in zip(here.images, worker.images):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(here.state_features, worker.state_features)
+    np.testing.assert_array_equal(here.next_state, worker.next_state)
+    with pytest.raises(RuntimeError, match="render=False"):
+        worker.scene.render(worker.joint_positions(0))
+    with pytest.raises(ValueError, match="render_in"):
+        SearchProblem.planar(render_in="gpu")

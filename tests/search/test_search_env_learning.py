@@ -80,3 +80,32 @@ def test_stable_baselines3_ppo_reaches_the_goal(problem):
         return int(action)
 
     check_greedy(problem, policy, "stable-baselines3 PPO")
+
+
+def test_ppo_beside_the_rendered_problem_does_not_crash_where_triton_is_installed():
+    """With torch's triton installed, a problem built the documented way and PPO in the same
+    process used to die with a segmentation fault (Mesa's EGL loads the system's LLVM, triton its
+    own). The problem now renders in a worker there; a short PPO run in a fresh process (so a
+    crash fails this test rather than ending the session) exits cleanly. (On this project's
+    headless machine the same script with ``render_in="here"`` still dies with SIGSEGV.)"""
+    import subprocess
+    import sys
+
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("triton")
+    script = (
+        "import sys\n"
+        "from continuum_drake.search import SearchProblem\n"
+        "from continuum_drake.search.env import TendrilSearchEnv\n"
+        "problem = SearchProblem.planar(render_in=sys.argv[1])\n"
+        "import stable_baselines3 as sb3\n"
+        "env = TendrilSearchEnv(problem)\n"
+        "model = sb3.PPO('MlpPolicy', env, n_steps=64, seed=0, device='cpu')\n"
+        "model.learn(total_timesteps=128)\n"
+        "print('renders here:', problem.scene.renders)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script, "auto"], capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "renders here: False" in done.stdout
