@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 
 from continuum_drake.params import SectionParams
 from continuum_drake.pcc.model import PccModel
-from continuum_drake.validation import require, require_bool
+from continuum_drake.validation import require, require_between, require_bool
 
 SECTION_PARAMETERS = ("k_u", "k_v", "b_u", "b_v", "k_s", "b_s", "torque_scale")
 """The fitted parameters of one section, in ``SectionFit`` order: ``SectionParams``' k_u, k_v
@@ -64,6 +64,19 @@ class IdentificationResult:
             changes = {k: v for k, v in fit.values.items() if k != "torque_scale"}
             out.append(replace(section, **changes))
         return tuple(out)
+
+
+MAX_SAMPLES = 10_000_000
+"""Most samples a log may have."""
+
+SAMPLE_INTERVAL = (1e-6, 1e3)
+"""Range of a log's sample interval [s]: beyond it the derivatives overflow or vanish."""
+
+MAX_COORDINATE = 1e3
+"""Largest |q| entry of a log [rad, m] (a PCC section bends a few radians)."""
+
+MAX_FORCE = 1e9
+"""Largest |tau| entry of a log [N m, N]."""
 
 
 def _derivatives(times, q, window, order):
@@ -132,10 +145,17 @@ def identify_section_parameters(
         raise ValueError(
             "times must be a 1-D increasing array of at least 3 finite sample times [s]"
         )
-    for name, x in (("q", q), ("tau", tau)):
+    if times.size > MAX_SAMPLES:
+        raise ValueError(f"times must have at most {MAX_SAMPLES} samples, got {times.size}")
+    require_between("times' sample interval", float(np.mean(np.diff(times))), *SAMPLE_INTERVAL, "s")
+    for name, x, limit in (("q", q, MAX_COORDINATE), ("tau", tau, MAX_FORCE)):
         if x.shape != (times.size, model.nq) or not np.all(np.isfinite(x)):
             raise ValueError(
                 f"{name} must be a finite array of shape ({times.size}, {model.nq}), got {x.shape}"
+            )
+        if np.abs(x).max() > limit:
+            raise ValueError(
+                f"{name} must have entries of magnitude at most {limit:g}, got {np.abs(x).max():g}"
             )
     require(
         "window",
@@ -215,6 +235,8 @@ def identify_section_parameters(
             "use richer inputs (both bending directions, varied amplitudes)"
         )
     theta = theta / scale
+    if not np.all(np.isfinite(theta)):
+        raise ValueError("the regression gave non-finite parameters: check q, tau and times")
     residual = y - A @ theta
     dof = max(1, y.size - theta.size)
     sigma2 = float(residual @ residual) / dof

@@ -25,7 +25,7 @@ import scipy.integrate
 import scipy.optimize
 
 from continuum_drake.params import SectionParams
-from continuum_drake.validation import require, require_int, require_vector
+from continuum_drake.validation import require, require_between, require_int, require_vector
 
 if TYPE_CHECKING:
     from continuum_drake.pcc.model import PccModel
@@ -35,9 +35,32 @@ EULER_BERNOULLI_ROOTS = (1.8751040687119611, 4.6940911329741745, 7.8547574382376
 1 + cos(x) cosh(x) = 0."""
 
 
+MAGNITUDE = (1e-12, 1e13)
+"""Range of every positive physical argument here (lengths, radii, moduli, densities, EI, mass
+per length, in SI units): beyond it the closed forms overflow or divide by zero."""
+
+MAX_LOAD = 1e9
+"""Largest tip force [N] or distributed force [N/m] component accepted."""
+
+MAX_STEPS = 10_000
+"""Most load increments (``steps``) a solve takes."""
+
+MAX_NODES = 100_000
+"""Most mesh nodes of the elastica (solve_bvp's own limit)."""
+
+
 def _positive(name, value, unit):
-    require(name, value, lambda x: x > 0, f"a finite number > 0 [{unit}]")
-    return float(value)
+    return require_between(name, value, *MAGNITUDE, unit)
+
+
+def _load(name, value, unit):
+    vector = require_vector(name, value, 3, accepted=f"a finite 3-vector [{unit}]")
+    if np.abs(vector).max() > MAX_LOAD:
+        raise ValueError(
+            f"{name} must have components of magnitude at most {MAX_LOAD:g} [{unit}], got "
+            f"{vector.tolist()}"
+        )
+    return vector
 
 
 def bending_stiffness(EI: float, length: float) -> float:
@@ -66,8 +89,7 @@ def rod_section(
     radius = _positive("radius", radius, "m")
     E = _positive("youngs_modulus", youngs_modulus, "Pa")
     rho = _positive("density", density, "kg/m^3")
-    require("damping", damping, lambda x: x >= 0, "a finite number >= 0 [N m s/rad]")
-    damping = float(damping)
+    damping = require_between("damping", damping, 0.0, MAGNITUDE[1], "N m s/rad")
     d = radius if tendon_offset is None else _positive("tendon_offset", tendon_offset, "m")
     k = bending_stiffness(E * math.pi * radius**4 / 4.0, length)
     return SectionParams(
@@ -141,11 +163,11 @@ def elastica_cantilever(
     """
     EI = _positive("EI", EI, "N m^2")
     length = _positive("length", length, "m")
-    f = require_vector("distributed", distributed, 3, accepted="a finite 3-vector [N/m]")
-    P = require_vector("tip_force", tip_force, 3, accepted="a finite 3-vector [N]")
-    require_int("steps", steps, 1)
-    require_int("nodes", nodes, 3)
-    require("tolerance", tolerance, lambda x: x > 0, "a finite number > 0")
+    f = _load("distributed", distributed, "N/m")
+    P = _load("tip_force", tip_force, "N")
+    require_int("steps", steps, 1, MAX_STEPS)
+    require_int("nodes", nodes, 3, MAX_NODES)
+    require_between("tolerance", tolerance, 1e-15, 1.0)
     s = np.linspace(0.0, length, int(nodes))
     # The unloaded rod: straight along z.
     y = np.zeros((12, s.size))
@@ -169,7 +191,7 @@ def elastica_cantilever(
         def boundary(ya, yb, Pk=Pk):
             return np.concatenate([ya[0:3], ya[3:6] - [0.0, 0.0, 1.0], yb[6:9] - Pk, yb[9:12]])
 
-        result = scipy.integrate.solve_bvp(rhs, boundary, s, y, tol=tolerance, max_nodes=100000)
+        result = scipy.integrate.solve_bvp(rhs, boundary, s, y, tol=tolerance, max_nodes=MAX_NODES)
         if not result.success:
             raise ValueError(
                 f"the elastica did not converge at load step {k}/{steps}: {result.message}"
@@ -196,8 +218,9 @@ def pcc_static_shape(
 
     if model.extensible:
         raise ValueError("pcc_static_shape needs a non-extensible model (the rod is inextensible)")
-    P = require_vector("tip_force", tip_force, 3, accepted="a finite 3-vector [N]")
-    require_int("steps", steps, 1)
+    P = _load("tip_force", tip_force, "N")
+    require_int("steps", steps, 1, MAX_STEPS)
+    require_between("tolerance", tolerance, 1e-15, 1.0)
     plant = internal_plant(model)
     context = plant.CreateDefaultContext()
     tip_frame = plant.GetBodyByName(f"seg{model.num_segments - 1}").body_frame()

@@ -96,6 +96,15 @@ def require_nonnegative(name: str, value: object) -> None:
     require(name, value, lambda x: x >= 0, "a finite number >= 0")
 
 
+def require_between(name: str, value: object, low: float, high: float, unit: str = "") -> float:
+    """``value`` a finite number in [``low``, ``high``] (``unit`` names its unit in the
+    message); returns it as a float. For magnitudes whose tiny or huge but finite values would
+    overflow, divide by zero or run for ever downstream."""
+    accepted = f"a number in [{low:g}, {high:g}]" + (f" [{unit}]" if unit else "")
+    require(name, value, lambda x: low <= x <= high, accepted)
+    return float(value)
+
+
 def require_int(
     name: str, value: object, minimum: Optional[int] = None, maximum: Optional[int] = None
 ) -> None:

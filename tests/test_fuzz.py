@@ -1065,3 +1065,127 @@ def test_booleans_are_no_numbers_and_numpy_scalars_are():
     Bound(section=np.int64(1))
     RobotConfig(segments_per_section=np.int64(3))
     LinkParams(rate=np.float32(26.0), seed=np.int64(3))
+
+
+def _log(scale_t=0.01, scale_q=0.01, scale_tau=1.0):
+    model = PccModel(OCTARM_CH3)
+    q = np.random.default_rng(0).normal(size=(60, model.nq)) * scale_q
+    return model, np.arange(60) * scale_t, q, q * scale_tau
+
+
+def _tendril_env(**kwargs):
+    from continuum_drake.search.env import TendrilSearchEnv
+
+    return TendrilSearchEnv(SearchProblem.planar(), **kwargs)
+
+
+def _rod(name):
+    from continuum_drake import rod_theory
+
+    return getattr(rod_theory, name)
+
+
+TINY, HUGE = 1e-300, 1e300
+EXTREME_CASES = {
+    # identification
+    "log interval tiny": (lambda: identify(*_log(scale_t=TINY)), "times"),
+    "log interval huge": (lambda: identify(*_log(scale_t=HUGE)), "times"),
+    "log q huge": (lambda: identify(*_log(scale_q=HUGE)), "q"),
+    "log tau huge": (lambda: identify(*_log(scale_tau=HUGE)), "tau"),
+    # rod theory
+    "rod radius huge": (lambda: _rod("rod_section")(1.0, HUGE, 1e9, 1000.0), "radius"),
+    "rod radius tiny": (lambda: _rod("rod_section")(1.0, TINY, 1e9, 1000.0), "radius"),
+    "beam length huge": (lambda: _rod("cantilever_frequencies")(1.0, 1.0, HUGE), "length"),
+    "beam length tiny": (lambda: _rod("cantilever_frequencies")(1.0, 1.0, TINY), "length"),
+    "beam EI tiny": (lambda: _rod("cantilever_frequencies")(TINY, 1.0, 1.0), "EI"),
+    "stiffness of EI huge": (lambda: _rod("bending_stiffness")(HUGE, 1.0), "EI"),
+    "elastica steps": (lambda: _rod("elastica_cantilever")(1.0, 1.0, steps=10**9), "steps"),
+    "elastica nodes": (lambda: _rod("elastica_cantilever")(1.0, 1.0, nodes=10**9), "nodes"),
+    "elastica tolerance": (
+        lambda: _rod("elastica_cantilever")(1.0, 1.0, tolerance=TINY),
+        "tolerance",
+    ),
+    "elastica force huge": (
+        lambda: _rod("elastica_cantilever")(1.0, 1.0, tip_force=(HUGE, 0, 0)),
+        "tip_force",
+    ),
+    "pcc statics steps": (
+        lambda: _rod("pcc_static_shape")(PccModel(OCTARM_CH3), steps=10**9),
+        "steps",
+    ),
+    "pcc statics force huge": (
+        lambda: _rod("pcc_static_shape")(PccModel(OCTARM_CH3), tip_force=(HUGE, 0, 0)),
+        "tip_force",
+    ),
+    # the gym environment and its learner
+    "env max_steps huge": (lambda: _tendril_env(max_steps=HUGE), "max_steps"),
+    "env max_steps bool": (lambda: _tendril_env(max_steps=True), "max_steps"),
+    "learner alpha huge": (lambda: _learn(alpha=HUGE), "alpha"),
+    "learner gamma huge": (lambda: _learn(gamma=HUGE), "gamma"),
+    "learner episodes huge": (lambda: _learn(episodes=10**12), "episodes"),
+    "learner steps huge": (lambda: _learn(steps=10**12), "steps"),
+    "evaluation repeats huge": (lambda: _reach(repeats=10**12), "repeats"),
+    # simulation and planning (tests/test_simulation.py and tests/test_planning.py go further)
+    "simulator step tiny": (lambda: _simulate(max_step_size=TINY), "max_step_size"),
+    "simulator rate tiny": (lambda: _simulate(target_realtime_rate=TINY), "target_realtime_rate"),
+    "planner edge step tiny": (lambda: _planner(edge_step=TINY), "edge_step"),
+    "planner time limit huge": (lambda: _planner(time_limit=HUGE), "time_limit"),
+}
+
+
+def identify(model, times, q, tau):
+    from continuum_drake.identification import identify_section_parameters
+
+    result = identify_section_parameters(model, times, q, tau)
+    return [list(fit.values.values()) for fit in result.sections]
+
+
+def _learn(**kwargs):
+    from continuum_drake.search.env import linear_q_learning
+
+    return linear_q_learning(_tendril_env(), **{"episodes": 2, **kwargs}).weights
+
+
+def _reach(**kwargs):
+    from continuum_drake.search.env import goal_reach_steps
+
+    steps = goal_reach_steps(_tendril_env(), lambda obs: 0, **kwargs)
+    return steps[np.isfinite(steps)]
+
+
+def _simulate(**fields):
+    from continuum_drake.simulation import check_simulator_config
+
+    check_simulator_config(SimulatorConfig(**fields), 1.0)
+    return 0.0
+
+
+def _planner(**fields):
+    from continuum_drake.planning import PlannerConfig
+
+    PlannerConfig(**fields)
+    return 0.0
+
+
+@pytest.mark.parametrize("case", sorted(EXTREME_CASES))
+def test_tiny_and_huge_finite_values_are_refused_by_name(case):
+    """The fuzz set's tiny-or-huge class in identification, rod theory, the gym environment,
+    simulation and planning: each ends in a ValueError naming the argument, within the time
+    limit, never a hang, an overflow, a division by zero or a Drake error."""
+    pytest.importorskip("gymnasium")
+    call, name = EXTREME_CASES[case]
+    assert isinstance(outcome(call, name), Rejected)
+
+
+def test_a_result_file_nested_too_deep_is_incomplete_in_the_report(tmp_path):
+    """A hand-made or hostile result file nested beyond json's recursion limit makes its row
+    "not run (incomplete ...)", as any unreadable file does, not a RecursionError."""
+    from continuum_drake.tools.report import evaluate
+
+    (tmp_path / "teleoperation").mkdir()
+    (tmp_path / "teleoperation" / "max_length_summary.json").write_text(
+        "[" * 200_000 + "]" * 200_000
+    )
+    with time_limit():
+        rows = evaluate(str(tmp_path))
+    assert rows[0].text.startswith("not run (incomplete: RecursionError")

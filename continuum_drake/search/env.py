@@ -25,6 +25,13 @@ import numpy as np
 from gymnasium import spaces
 
 from continuum_drake.search.problem import SearchProblem
+from continuum_drake.validation import require, require_between, require_int
+
+MAX_STEPS = 1_000_000
+"""Most steps an episode may last (``max_steps``, ``steps``)."""
+
+MAX_EPISODES = 10_000_000
+"""Most episodes (or repeats per start) a learner or an evaluation runs."""
 
 ENV_ID = "continuum_drake/TendrilSearch-v0"
 """The ``gymnasium.make`` id of ``TendrilSearchEnv`` (keyword arguments pass through)."""
@@ -65,8 +72,7 @@ class TendrilSearchEnv(gym.Env):
     ):
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
-        if int(max_steps) != max_steps or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps}")
+        require_int("max_steps", max_steps, 1, MAX_STEPS)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.problem = p = SearchProblem.planar() if problem is None else problem
@@ -167,7 +173,10 @@ def goal_reach_steps(
 ) -> np.ndarray:
     """Steps ``policy`` (obs -> action) needs to reach a goal-seeing state from each start state
     of ``env`` (a ``TendrilSearchEnv``, wrapped or not), ``repeats`` episodes per start: an
-    array (starts, repeats), 0 where the start sees the goal and inf where ``steps`` did not do."""
+    array (starts, repeats), 0 where the start sees the goal and inf where ``steps`` did not do.
+    ``steps`` is at most ``MAX_STEPS``; ``repeats`` at most 100 000."""
+    require_int("steps", steps, 1, MAX_STEPS)
+    require_int("repeats", repeats, 1, 100_000)
     starts = env.unwrapped.problem.start_states()
     out = np.full((len(starts), repeats), np.inf)
     for i, s in enumerate(starts):
@@ -214,8 +223,17 @@ def linear_q_learning(
     starts; both the greedy and the exploring choice are among the actions the observation's
     "valid" block allows, so the learner never pays -100. Each step is the normalised
     semi-gradient step W[a] += alpha (r + gamma max_a' Q(obs', a') - Q(obs, a)) obs / |obs|^2.
-    Returns the greedy ``LinearQPolicy``; the same seed gives the same policy.
+    Returns the greedy ``LinearQPolicy``; the same seed gives the same policy. ``episodes`` is
+    at most ``MAX_EPISODES``, ``steps`` at most ``MAX_STEPS``; ``alpha`` in (0, 1], ``gamma`` in
+    [0, 1) and ``epsilon`` in [0, 1] (ValueError naming the argument).
     """
+    require_int("episodes", episodes, 1, MAX_EPISODES)
+    require_int("steps", steps, 1, MAX_STEPS)
+    require_between("alpha", alpha, 1e-9, 1.0)
+    require("gamma", gamma, lambda x: 0 <= x < 1, "a number in [0, 1)")
+    require_between("epsilon", epsilon, 0.0, 1.0)
+    if seed is not None:
+        require_int("seed", seed, 0)
     base = env.unwrapped
     if getattr(base, "observation", None) != "action_features":
         raise ValueError(

@@ -65,6 +65,7 @@ INCOMPLETE = (
     TypeError,
     AttributeError,
     ArithmeticError,
+    RecursionError,  # a file nested too deep for json (hand-made or hostile)
     csv.Error,
 )
 
