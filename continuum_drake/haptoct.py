@@ -40,6 +40,7 @@ from continuum_drake.validation import (
     require_int,
     require_nonnegative,
     require_positive,
+    require_rate,
 )
 
 
@@ -404,7 +405,7 @@ class ImpedanceParams:
         for name in ("C_e", "C_de", "C_max", "error_deadband", "pretension"):
             require_nonnegative(name, getattr(self, name))
         require_positive("force_limit", self.force_limit)
-        require_positive("force_rate_limit", self.force_rate_limit)
+        require_rate("force_rate_limit", self.force_rate_limit)
         for k, length in enumerate(self.l_max):
             require(f"l_max[{k}]", length, lambda x: x > 0, "a positive length [m]")
         if not all(isinstance(b, Bound) for b in self.bounds):

@@ -7,8 +7,14 @@ not give are chosen to be physically plausible and are marked "chosen".
 import math
 from dataclasses import dataclass
 
+from continuum_drake.validation import (
+    LENGTH_RANGE,
+    require_between,
+    require_fields,
+    require_int,
+    require_vector,
+)
 from continuum_drake.validation import require as _require
-from continuum_drake.validation import require_fields, require_int, require_vector
 
 HANGING = (0.0, 0.0, 9.81)
 """Gravity of the dissertation's Ch. 3 and 4.2 experiments: the robot hangs along its base's +z
@@ -69,7 +75,7 @@ class SectionParams:
         for attr, (cond, accepted) in {
             "mass": positive,
             "length": positive,
-            "radius": positive,
+            "radius": (lambda x: LENGTH_RANGE[0] <= x <= LENGTH_RANGE[1], "in [1e-06, 1000] m"),
             "d": positive,
             "k_u": nonnegative,
             "k_v": nonnegative,
@@ -292,15 +298,10 @@ class TendrilParams:
             require_vector(
                 attr, getattr(self, attr), 3, lambda x: x > 0, "3 finite numbers > 0 [kg m^2]"
             )
-        for attr in (
-            "rod_radius",
-            "rod_mass",
-            "spacer_length",
-            "spacer_radius",
-            "spacer_mass",
-            "joint_limit",
-        ):
+        for attr in ("rod_mass", "spacer_length", "spacer_mass", "joint_limit"):
             _require(attr, getattr(self, attr), lambda x: x > 0, "finite and > 0")
+        for attr in ("rod_radius", "spacer_radius"):
+            require_between(attr, getattr(self, attr), *LENGTH_RANGE, "m")
         _require("joint_damping", self.joint_damping, lambda x: x >= 0, "finite and >= 0")
         for i, length in enumerate(self.section_lengths):
             _require(

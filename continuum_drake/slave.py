@@ -30,6 +30,8 @@ from continuum_drake.validation import (
     require_fields,
     require_nonnegative,
     require_positive,
+    require_rate,
+    require_time,
 )
 
 
@@ -176,6 +178,12 @@ class SlaveControllerParams:
                     f"{name} must be a finite {'positive' if name in positive else 'non-negative'} "
                     f"number, got {value!r}"
                 )
+        for name in ("rate", "max_bend_rate", "max_axial_rate", "reengage_rate"):
+            require_rate(name, getattr(self, name))
+        require_rate("reengage_axial_rate", self.reengage_axial_rate)
+        require_time("watchdog_margin", self.watchdog_margin)
+        if self.rest_timeout is not None:
+            require_time("rest_timeout", self.rest_timeout, zero=True)
 
 
 @TemplateSystem.define("SlaveController_", T_list=SYSTEM_SCALARS)

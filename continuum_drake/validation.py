@@ -105,6 +105,32 @@ def require_between(name: str, value: object, low: float, high: float, unit: str
     return float(value)
 
 
+TIME_RANGE = (1e-6, 1e7)
+"""Every period, time step, interval, timeout and duration [s]: from a microsecond to about four
+months. Beyond it a run hangs (10^300 steps), overflows or divides by zero."""
+
+RATE_RANGE = (1e-6, 1e7)
+"""Every loop, packet and polling rate [Hz], and every rate of change (rad/s, m/s, N/s, 1/s)."""
+
+LENGTH_RANGE = (1e-6, 1e3)
+"""Every radius and size of a robot's part [m]: from a micrometre to a kilometre."""
+
+
+def require_time(name: str, value: object, zero: bool = False) -> float:
+    """``value`` a time [s] in ``TIME_RANGE`` (or exactly 0 when ``zero``); returns it as a
+    float."""
+    if zero and is_number(value) and value == 0:
+        return 0.0
+    accepted = f"a time in [{TIME_RANGE[0]:g}, {TIME_RANGE[1]:g}] s" + (" or 0" if zero else "")
+    require(name, value, lambda x: TIME_RANGE[0] <= x <= TIME_RANGE[1], accepted)
+    return float(value)
+
+
+def require_rate(name: str, value: object) -> float:
+    """``value`` a rate in ``RATE_RANGE`` (Hz, or units per second); returns it as a float."""
+    return require_between(name, value, *RATE_RANGE, "per s")
+
+
 def require_int(
     name: str, value: object, minimum: Optional[int] = None, maximum: Optional[int] = None
 ) -> None:

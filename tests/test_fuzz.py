@@ -325,6 +325,7 @@ CORPUS = [
     -INF,
     -1.0,
     0.0,
+    1e-300,
     1e300,
     10**400,
     np.float32(2.0),
@@ -413,7 +414,7 @@ def test_numpy_scalars_are_numbers_and_strings_and_bools_are_not(value, accepted
     result = outcome(lambda: LinkParams(rate=value), "rate")
     assert isinstance(result, Rejected) != accepted
     if not accepted:
-        assert "finite number > 0" in result.message  # the accepted range, not a misleading type
+        assert "a rate in [1e-06, 1e+07] Hz" in result.message  # the range, not a misleading type
     seeds = outcome(lambda: KmfParams(seed=np.int64(3)), "seed")
     assert seeds.seed == 3
     for bad in (2.5, 3.0, "3", True, -1):
@@ -1189,3 +1190,27 @@ def test_a_result_file_nested_too_deep_is_incomplete_in_the_report(tmp_path):
     with time_limit():
         rows = evaluate(str(tmp_path))
     assert rows[0].text.startswith("not run (incomplete: RecursionError")
+
+
+TIME_OR_RATE = re.compile(r"period|rate|step|interval|duration|timeout|_time$|^time|radius")
+"""Field names of the quantities whose tiny or huge values hang a run or overflow: periods,
+rates, step sizes, intervals, durations, timeouts, time constants and radii."""
+
+
+def _time_and_rate_fields():
+    from continuum_drake.experiments.distributed import DistributedConfig
+
+    for cls, base in [*OWN_SETTINGS, *TELEOP_PARAMETERS, (DistributedConfig, {})]:
+        example = cls(**base)
+        for f in dataclasses.fields(cls):
+            value = getattr(example, f.name)
+            if TIME_OR_RATE.search(f.name) and isinstance(value, float):
+                yield pytest.param(cls, base, f.name, id=f"{cls.__name__}.{f.name}")
+
+
+@pytest.mark.parametrize("cls, base, name", list(_time_and_rate_fields()))
+def test_every_period_rate_step_and_radius_refuses_tiny_and_huge_values_by_name(cls, base, name):
+    """``validation.TIME_RANGE``, ``RATE_RANGE`` and ``LENGTH_RANGE`` (or a tighter range) at the
+    field itself: 1e-300 and 1e300 are refused, naming it, before any run can hang on them."""
+    for value in (1e-300, 1e300):
+        assert isinstance(outcome(lambda: cls(**{**base, name: value}), name), Rejected), value

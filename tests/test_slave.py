@@ -48,7 +48,7 @@ def test_muscle_forces_map_through_the_tendon_jacobian_transpose():
     assert out.min() == 0.0 and out.max() == MUSCLES.p_max
 
 
-NO_SLEW = {"max_bend_rate": 1e9, "max_axial_rate": 1e9}
+NO_SLEW = {"max_bend_rate": 1e7, "max_axial_rate": 1e7}  # validation.RATE_RANGE's top
 """The slew limit lifted, for the tests of the control law, the watchdog and the re-engagement
 ramp (``test_a_valid_command_cannot_step_the_arm_the_slew_limit_always_holds`` tests it)."""
 

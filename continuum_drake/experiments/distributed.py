@@ -58,8 +58,9 @@ from continuum_drake.validation import (
     require_fields,
     require_int,
     require_nonnegative,
-    require_positive,
+    require_rate,
     require_str,
+    require_time,
 )
 
 SIDES = ("master", "slave")
@@ -173,7 +174,7 @@ class DistributedConfig:
         require("loss", self.loss, lambda x: 0 <= x < 1, "a probability in [0, 1)")
         require_int("seed", self.seed, 0)
         if self.duration is not None:
-            require_positive("duration", self.duration)
+            require_time("duration", self.duration)
         require_str("lcm_url", self.lcm_url, nonempty=True)
         match = re.fullmatch(r"udpm://(\d{1,3}(?:\.\d{1,3}){3}):(\d+)(\?.*)?|memq://", self.lcm_url)
         if match is None or (match.group(2) is not None and not 0 < int(match.group(2)) < 65536):
@@ -182,16 +183,11 @@ class DistributedConfig:
                 f"got {self.lcm_url!r}"
             )
         require_int("session_id", self.session_id, 0, 2**63 - 1)
-        for name in (
-            "wait_timeout",
-            "fade_time",
-            "master_poll_rate",
-            "slave_poll_rate",
-            "late_threshold",
-            "log_period",
-        ):
-            require_positive(name, getattr(self, name))
-        require_nonnegative("rest_timeout", self.rest_timeout)
+        for name in ("wait_timeout", "fade_time", "late_threshold", "log_period"):
+            require_time(name, getattr(self, name))
+        for name in ("master_poll_rate", "slave_poll_rate"):
+            require_rate(name, getattr(self, name))
+        require_time("rest_timeout", self.rest_timeout, zero=True)
         require_choice("channel", self.channel, DISTRIBUTED_CHANNELS)
         require_choice("master_pacing", self.master_pacing, PACINGS)
         require_int("cpu", self.cpu, -1)

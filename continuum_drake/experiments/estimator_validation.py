@@ -29,11 +29,13 @@ from continuum_drake.experiments.pcc_steps import (
 )
 from continuum_drake.pcc import PccModel
 from continuum_drake.validation import (
+    TIME_RANGE,
     require,
     require_fields,
     require_instance,
     require_int,
     require_positive,
+    require_time,
     require_vector,
     validate_config,
 )
@@ -120,10 +122,10 @@ class EstimatorValidation:
         require(
             "dynamic_duration",
             self.dynamic_duration,
-            lambda x: x > STEP_TIME,
-            f"a finite number > {STEP_TIME} (the step time) [s]",
+            lambda x: STEP_TIME < x <= TIME_RANGE[1],
+            f"a time in ({STEP_TIME}, {TIME_RANGE[1]:g}] s (after the step time)",
         )
-        require_positive("dynamic_sample_period", self.dynamic_sample_period)
+        require_time("dynamic_sample_period", self.dynamic_sample_period)
         require_int("timing_repeats", self.timing_repeats, 1)
 
     @classmethod

@@ -35,6 +35,8 @@ from continuum_drake.validation import (
     require_int,
     require_nonnegative,
     require_positive,
+    require_rate,
+    require_time,
 )
 
 DEVICES = ("haptoct", "octarm")
@@ -245,8 +247,10 @@ class HardwareTeleopConfig:
         if not self.haptoct or not self.octarm:
             raise ValueError("haptoct and octarm must name serial devices (e.g. /dev/ttyACM0)")
         require_nonnegative("delay", self.delay)
-        for name in ("duration", "haptoct_rate", "octarm_rate", "wait_timeout", "log_period"):
-            require_positive(name, getattr(self, name))
+        for name in ("duration", "wait_timeout", "log_period"):
+            require_time(name, getattr(self, name))
+        for name in ("haptoct_rate", "octarm_rate"):
+            require_rate(name, getattr(self, name))
         require_int("watchdog_ms", self.watchdog_ms, 10, 1000)
 
 

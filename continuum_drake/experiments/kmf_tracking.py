@@ -28,7 +28,7 @@ from continuum_drake.validation import (
     require_fields,
     require_int,
     require_nonnegative,
-    require_positive,
+    require_time,
 )
 
 if TYPE_CHECKING:
@@ -269,8 +269,8 @@ class KmfStudy:
         if len(self.cases) == 0:
             raise ValueError("cases must list at least one KmfCase")
         require_int("seeds", self.seeds, 1)
-        require_positive("line_duration", self.line_duration)
-        require_positive("lemniscate_duration", self.lemniscate_duration)
+        require_time("line_duration", self.line_duration)
+        require_time("lemniscate_duration", self.lemniscate_duration)
         require_int("goals_per_path", self.goals_per_path, 0)
         require_choice("camera", self.camera, ("rendered", "ideal"))
 

@@ -32,7 +32,9 @@ from continuum_drake.pcc.diagram import PLANTS
 from continuum_drake.pcc.model import JOINT_PLACEMENTS
 from continuum_drake.simulation import run_diagram
 from continuum_drake.validation import (
+    TIME_RANGE,
     require,
+    require_between,
     require_choice,
     require_fields,
     require_int,
@@ -84,7 +86,7 @@ class Experiment:
     def __post_init__(self):
         require_fields(self)
         require_int("number", self.number, 1)
-        require_positive("damping_scale", self.damping_scale)
+        require_between("damping_scale", self.damping_scale, 1e-6, 1e6)
 
     @property
     def slug(self) -> str:
@@ -329,8 +331,8 @@ class PccStepStudy:
         require(
             "duration",
             self.duration,
-            lambda x: x > STEP_TIME,
-            f"a finite number > {STEP_TIME} (the step time) [s]",
+            lambda x: STEP_TIME < x <= TIME_RANGE[1],
+            f"a time in ({STEP_TIME}, {TIME_RANGE[1]:g}] s (after the step time)",
         )
         require_int("segments_per_section", self.segments_per_section, 1)
         require_choice("joint_placement", self.joint_placement, JOINT_PLACEMENTS)

@@ -22,12 +22,15 @@ from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.params import P_MAX, P_REST
 from continuum_drake.validation import (
+    LENGTH_RANGE,
     require,
+    require_between,
     require_choice,
     require_fields,
     require_int,
     require_nonnegative,
     require_positive,
+    require_time,
 )
 
 MAX_COORDINATE = 1e6
@@ -350,19 +353,15 @@ class KmfParams:
 
     def __post_init__(self):
         require_fields(self)
-        for name in (
-            "primitive_duration",
-            "step",
-            "reach_radius",
-            "explore_magnitude",
-            "max_primitive",
-            "mispredict_threshold",
-        ):
+        for name in ("explore_magnitude", "max_primitive", "mispredict_threshold"):
             require_positive(name, getattr(self, name))
+        require_time("primitive_duration", self.primitive_duration)
+        require_between("step", self.step, *LENGTH_RANGE, "m")
+        require_between("reach_radius", self.reach_radius, *LENGTH_RANGE, "m")
         require_int("k", self.k, 1)
         require_int("explore_primitives", self.explore_primitives, 0)
-        require_nonnegative("settle_time", self.settle_time)
-        require_nonnegative("next_goal_pause", self.next_goal_pause)
+        require_time("settle_time", self.settle_time, zero=True)
+        require_time("next_goal_pause", self.next_goal_pause, zero=True)
         require_int("seed", self.seed, 0)
 
 

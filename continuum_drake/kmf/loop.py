@@ -34,7 +34,7 @@ from continuum_drake.validation import (
     require_fields,
     require_instance,
     require_nonnegative,
-    require_positive,
+    require_time,
     require_vector,
 )
 
@@ -89,10 +89,10 @@ class KmfConfig:
         for i, goal in enumerate(self.goals):
             require_vector(f"goals[{i}]", goal, 3, accepted="(x, y, z) finite numbers [m]")
         require_nonnegative("leak", self.leak)
-        require_positive("time_step", self.time_step)
+        require_time("time_step", self.time_step)
         require_choice("camera", self.camera, CAMERAS)
         require_nonnegative("camera_noise", self.camera_noise)
-        require_positive("duration", self.duration)
+        require_time("duration", self.duration)
         require_instance("params", self.params, KmfParams)
         require_instance("simulator_config", self.simulator_config, SimulatorConfig)
         require_instance("robot", self.robot, RobotConfig)

@@ -14,7 +14,13 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, numeric_value, values
-from continuum_drake.validation import require, require_fields, require_int, require_vector
+from continuum_drake.validation import (
+    RATE_RANGE,
+    require,
+    require_fields,
+    require_int,
+    require_vector,
+)
 
 DEFAULT_LINK_RATE = 26.0
 """Packets per second of the HaptOct's serial link (2.2.5) [Hz]."""
@@ -44,8 +50,8 @@ class LinkParams:
             (
                 "rate",
                 self.rate,
-                lambda x: x > 0 and math.isfinite(1.0 / x),
-                "a finite number > 0 [Hz]",
+                lambda x: RATE_RANGE[0] <= x <= RATE_RANGE[1],
+                f"a rate in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}] Hz",
             ),
             ("delay", self.delay, lambda x: x >= 0, "a finite number >= 0 [s]"),
             ("jitter", self.jitter, lambda x: x >= 0, "a finite number >= 0 [s]"),

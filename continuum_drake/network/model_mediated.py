@@ -28,6 +28,8 @@ from continuum_drake.validation import (
     require_int,
     require_nonnegative,
     require_positive,
+    require_rate,
+    require_time,
 )
 
 if TYPE_CHECKING:
@@ -79,7 +81,7 @@ class EstimatorParams:
     def __post_init__(self):
         require_fields(self)
         require_int("section", self.section, 0)
-        require_positive("period", self.period)
+        require_time("period", self.period)
         require_positive("force_threshold", self.force_threshold)
         require("forgetting", self.forgetting, lambda x: 0 < x <= 1, "a number in (0, 1]")
         require(
@@ -90,7 +92,7 @@ class EstimatorParams:
         )
         require_int("min_samples", self.min_samples, 1)
         require_positive("onset_sigma_floor", self.onset_sigma_floor)
-        require_positive("stale_time", self.stale_time)
+        require_time("stale_time", self.stale_time)
         require_nonnegative("stale_margin", self.stale_margin)
 
 
@@ -133,9 +135,10 @@ class RendererParams:
             lambda x: 0 < x <= 1,
             "a number in (0, 1]",
         )
-        for name in ("blend_time", "offset_rate", "force_limit"):
-            require_positive(name, getattr(self, name))
-        require("force_step", self.force_step, lambda x: 0 < x <= 1, "a fraction in (0, 1]")
+        require_time("blend_time", self.blend_time)
+        require_rate("offset_rate", self.offset_rate)
+        require_positive("force_limit", self.force_limit)
+        require("force_step", self.force_step, lambda x: 1e-6 <= x <= 1, "a fraction in [1e-6, 1]")
         require_nonnegative("contact_depth", self.contact_depth)
         require_nonnegative("drift_tolerance", self.drift_tolerance)
         require_nonnegative("drift_gain", self.drift_gain)

@@ -25,6 +25,8 @@ from continuum_drake.validation import (
     require_int,
     require_nonnegative,
     require_positive,
+    require_rate,
+    require_time,
     require_vector,
 )
 
@@ -222,7 +224,7 @@ class TeleopConfig:
         require_fields(self, skip=("intent", "channel"))
         if not isinstance(self.experiment, str):
             raise ValueError(f"experiment must be a str label, got {self.experiment!r}")
-        require_positive("duration", self.duration)
+        require_time("duration", self.duration)
         if not callable(self.intent):
             raise ValueError("intent must be a callable t -> (q, qd) (e.g. a SweepIntent)")
         for name, cls in (
@@ -247,14 +249,14 @@ class TeleopConfig:
             require_instance(f"extra_surfaces[{k}]", extra, SurfaceParams)
         if len(self.extra_surfaces) > 0 and self.surface is None:
             raise ValueError("extra_surfaces needs a surface")
-        require_positive("haptic_rate", self.haptic_rate)
-        require_nonnegative("slave_time_step", self.slave_time_step)
+        require_rate("haptic_rate", self.haptic_rate)
+        require_time("slave_time_step", self.slave_time_step, zero=True)
         if len(self.robot.sections()) != HAPTOCT.num_sections:
             raise ValueError(
                 f"robot.num_sections must equal the HaptOct's {HAPTOCT.num_sections} sections (the "
                 f"master maps section to section), got {len(self.robot.sections())}"
             )
-        require_positive("log_period", self.log_period)
+        require_time("log_period", self.log_period)
         if not isinstance(self.channel, get_args(ChannelConfig)):
             raise ValueError(
                 f"channel must be one of {', '.join(c.__name__ for c in get_args(ChannelConfig))}, "
