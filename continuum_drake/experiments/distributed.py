@@ -77,6 +77,11 @@ ROUND_TRIPS_BEFORE_RUN = 4
 before it checks the clock offset and runs."""
 
 
+REFUSAL_LINGER = 1.0
+"""How long a program that refuses the clock offset keeps answering its peer before it exits [s]
+(so that the peer can measure it and refuse too)."""
+
+
 class ClockSkew(RuntimeError):
     """The two machines' clocks differ by more than the watchdog's margin, or may do so: the
     measured ``offset`` [s] (the peer's clock minus this one) plus its ``bound`` [s] exceeds
@@ -256,7 +261,17 @@ def wait_for_peer(
             _say(stream, f"{side}: {peer} found after {time.monotonic() - start:.1f} s")
         if found and estimate.samples >= ROUND_TRIPS_BEFORE_RUN:
             waited = time.monotonic() - start
-            check_clock_offset(side, receiver, margin, stream)
+            try:
+                check_clock_offset(side, receiver, margin, stream)
+            except ClockSkew:
+                # Answer a little longer, so that the peer measures its round trips too and
+                # refuses by name rather than waiting for a peer that has gone.
+                linger_end = time.monotonic() + REFUSAL_LINGER
+                while time.monotonic() < linger_end:
+                    hello()
+                    receiver.wait_for_datagram(period)
+                    receiver.accept_pending()
+                raise
             _say(stream, f"{side}: running")
             return waited
         if now - start > config.wait_timeout:

@@ -287,9 +287,8 @@ def test_the_wave_channel_is_not_offered_across_processes():
 
 def test_a_clock_skew_is_measured_and_one_beyond_the_watchdog_margin_refused(session):
     """The slave's clock emulated 0.2 s ahead: both programs run and report the offset from their
-    round trips. 0.8 s ahead, beyond the 0.5 s margin: neither runs. The first to measure it
-    refuses (exit 4, with a summary); its peer then refuses too or, if the first left before it
-    had its own round trips, ends without a peer (exit 3)."""
+    round trips. 0.8 s ahead, beyond the 0.5 s margin: both refuse (exit 4, with a summary);
+    the first to measure it answers a second longer, so that the other measures it too."""
     slave = session.start("slave", "near_slave", 2, "--clock-offset", "0.2")
     master = session.start("master", "near_master", 2)
     assert session.finish(master) == 0 and session.finish(slave) == 0
@@ -299,14 +298,12 @@ def test_a_clock_skew_is_measured_and_one_beyond_the_watchdog_margin_refused(ses
     assert m["clock_offset_samples"] > 20 and m["clock_offset_within_margin"]
     assert m["messages_rejected"] == 0 and m["finite"] and s["finite"]
 
-    wait = ("--wait-timeout", "8")
+    wait = ("--wait-timeout", "60")  # both refuse long before: the wait never runs out
     slave = session.start("slave", "far_slave", 2, "--clock-offset", "0.8", *wait)
     master = session.start("master", "far_master", 2, *wait)
-    statuses = {"far_master": session.finish(master), "far_slave": session.finish(slave)}
-    assert 4 in statuses.values() and set(statuses.values()) <= {3, 4}, statuses
+    assert session.finish(master) == 4 and session.finish(slave) == 4
     for name, sign in (("far_master", 1), ("far_slave", -1)):
         summary = session.summary(name)
-        assert summary["outcome"] == ("clock_skew" if statuses[name] == 4 else "no_peer")
-        if statuses[name] == 4:
-            assert summary["clock_offset_ms"] == pytest.approx(sign * 800.0, abs=20.0)
-            assert "watchdog's margin" in (session.tmp / f"{name}.err").read_text()
+        assert summary["outcome"] == "clock_skew"
+        assert summary["clock_offset_ms"] == pytest.approx(sign * 800.0, abs=20.0)
+        assert "watchdog's margin" in (session.tmp / f"{name}.err").read_text()
