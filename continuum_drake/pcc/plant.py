@@ -59,6 +59,7 @@ def PccPlant_(T: type) -> type:
             - tendon_lengths
             - backbone_points
             - tip_position
+            - generalized_acceleration
 
         Inputs: ``tau`` (nq) generalized forces, joint torques [N m] on u/v joints and axial
         forces [N] on arc-length coordinates; ``external_forces`` (nq, same units) for
@@ -66,7 +67,9 @@ def PccPlant_(T: type) -> type:
         ``q``; ``section_bends`` (N x 2, or N x 3 with s, flattened) the summed (u, v) of each
         section's joints [rad] (and s [m]); ``tendon_lengths`` (3N) [m] by eq. 2.6-2.8;
         ``backbone_points`` ((S+1) x 3 flattened, base then segment tips) [m];
-        ``tip_position`` (3) [m]. Outputs depend on the state only (no feedthrough).
+        ``tip_position`` (3) [m]; ``generalized_acceleration`` (nq) qdd of the continuous
+        dynamics at the state and inputs [rad/s^2, m/s^2] (what IMUs feel: ``sensing.ImuArray``).
+        Outputs but the last depend on the state only (no feedthrough).
 
         ``dynamics`` selects how M qdd = tau - C qd - G - E - R is evaluated:
         "multibody" (default, fastest): M, C qd and G from Drake's MultibodyPlant algebra on
@@ -148,6 +151,16 @@ def PccPlant_(T: type) -> type:
                 lambda c, o: o.SetFromVector(model.tip_position(self._q(c))),
                 prerequisites_of_calc=state_only,
             )
+            self.DeclareVectorOutputPort(
+                "generalized_acceleration",
+                nq,
+                self._calc_generalized_acceleration,
+                prerequisites_of_calc=state_only
+                | {
+                    self.input_port_ticket(self._tau_port.get_index()),
+                    self.input_port_ticket(self._external_port.get_index()),
+                },
+            )
             self._fast_derivatives = False
             if dynamics == "multibody":
                 self._setup_multibody()
@@ -206,6 +219,11 @@ def PccPlant_(T: type) -> type:
 
         def _calc_q(self, context, output):
             output.SetFromVector(self._q(context))
+
+        def _calc_generalized_acceleration(self, context, output):
+            tau, x = self._inputs_and_state(context, self._x(context))
+            nq = self.model.nq
+            output.SetFromVector(self.accelerations(x[:nq], x[nq:], tau, context))
 
         def _inputs_and_state(self, context, x):
             """(tau + external forces, x), checked: a non-finite entry raises ``SimulationError``

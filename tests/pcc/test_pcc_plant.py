@@ -36,6 +36,7 @@ def test_ports_and_outputs(model):
         "tendon_lengths",
         "backbone_points",
         "tip_position",
+        "generalized_acceleration",
     ]
     assert [plant.get_input_port(i).get_name() for i in range(2)] == ["tau", "external_forces"]
     q = np.array([0.1, 0.2, 0.3, -0.1, 0.05, 0.0, -0.2, 0.4])
@@ -60,10 +61,13 @@ def test_ports_and_outputs(model):
 
 
 def test_outputs_have_no_direct_feedthrough_and_a_feedback_loop_builds(model):
+    """Every output but ``generalized_acceleration`` (qdd, what IMUs feel) depends on the state
+    only, so a controller closes the loop on them."""
     plant = PccPlant(model)
+    acceleration = plant.GetOutputPort("generalized_acceleration").get_index()
     for i in range(plant.num_input_ports()):
         for j in range(plant.num_output_ports()):
-            assert not plant.HasDirectFeedthrough(i, j)
+            assert plant.HasDirectFeedthrough(i, j) == (j == acceleration)
     builder = DiagramBuilder()
     plant = builder.AddSystem(PccPlant(model))
     pid = builder.AddSystem(PidController(kp=np.full(8, 5.0), ki=np.zeros(8), kd=np.full(8, 0.5)))

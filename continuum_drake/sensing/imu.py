@@ -1,0 +1,212 @@
+"""Where a PCC robot's IMUs sit and what they read: ``imu_placements`` (3.3.2: the midpoint and
+the end of every section), ``SensorKinematics`` (the readings of those placements and of the
+tip marker, and their Jacobians, through Drake's MultibodyPlant algebra on the model's chain)
+and ``ImuArray`` (the ideal gyroscope and accelerometer signals as a ``LeafSystem``)."""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from continuum_drake.pcc import PccModel
+from continuum_drake.pcc.multibody_chain import (
+    DeclarePlantScratch,
+    PlantScratch,
+    internal_plant,
+    multibody_projection,
+    plant_scratch,
+)
+from continuum_drake.validation import require_instance
+
+
+@dataclass(frozen=True)
+class ImuPlacement:
+    """An IMU on segment ``segment`` of section ``section`` at ``point`` [m] in the segment's
+    link frame (``seg{segment}`` of ``to_sdf``), its axes the link's."""
+
+    name: str
+    section: int
+    segment: int
+    point: tuple
+
+
+def imu_placements(model: PccModel) -> list[ImuPlacement]:
+    """The IMUs of 3.3.2 on ``model``: at each section's midpoint and end, in arc length (the
+    base IMU of a section is the previous section's end, or the fixed base). A midpoint inside a
+    segment (an odd number of segments) sits at that segment's middle."""
+    require_instance("model", model, PccModel)
+    n = model.segments_per_section
+    base_frame = model.joint_placement == "base"
+    placements = []
+    for i in range(model.num_sections):
+        for where, fraction_of_section in (("mid", 0.5), ("end", 1.0)):
+            position = fraction_of_section * n  # in segments from the section's base
+            j = min(n - 1, int(np.ceil(position - 1e-9)) - 1)
+            fraction = position - j  # along segment j, in (0, 1]
+            j += i * n
+            l0 = model.segment_rest_length[j]
+            z = l0 * (fraction if base_frame else fraction - 0.5)
+            placements.append(ImuPlacement(f"s{i}_{where}", i, j, (0.0, 0.0, float(z))))
+    return placements
+
+
+class SensorKinematics:
+    """The ideal readings of ``placements`` on ``model`` (default ``imu_placements``) and of
+    the tip marker (``tip``: the end of the last segment [m] in the base frame): each
+    gyroscope the angular velocity of its segment in the segment's frame [rad/s], each
+    accelerometer the specific force R_WB^T (a_WP - g) at its point [m/s^2], through a
+    MultibodyPlant of the model's chain (``internal_plant``; coordinates mapped by
+    ``multibody_projection``). ``scratch`` (a ``PlantScratch`` of ``plant``) lends a context."""
+
+    def __init__(self, model: PccModel, placements=None) -> None:
+        self.model = model
+        self.placements = imu_placements(model) if placements is None else list(placements)
+        self.plant = internal_plant(model)
+        self.P, self.p0 = multibody_projection(model)
+        self.bodies = [self.plant.GetBodyByName(f"seg{p.segment}") for p in self.placements]
+        self.points = [np.array(p.point, dtype=float) for p in self.placements]
+        self.count = len(self.placements)
+        from continuum_drake.pcc.multibody_chain import segment_end_offset
+
+        self.tip_body = self.plant.GetBodyByName(f"seg{model.num_segments - 1}")
+        self.tip_point = np.array([0.0, 0.0, segment_end_offset(model)[-1]])
+
+    def scratch(self) -> PlantScratch:
+        """A fresh scratch context of the plant."""
+        return PlantScratch(self.plant)
+
+    def _set(self, scratch, q, qd):
+        self.plant.SetPositionsAndVelocities(
+            scratch.context, np.concatenate([self.P @ q + self.p0, self.P @ qd])
+        )
+
+    def rotations(self, scratch: PlantScratch, q: np.ndarray) -> list[np.ndarray]:
+        """R_WB (3x3) of each IMU's segment at q."""
+        self._set(scratch, q, np.zeros_like(q))
+        return [
+            self.plant.EvalBodyPoseInWorld(scratch.context, b).rotation().matrix()
+            for b in self.bodies
+        ]
+
+    def gyros(self, scratch: PlantScratch, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """(3 count,) angular velocities [rad/s], each in its segment's frame."""
+        self._set(scratch, q, qd)
+        out = []
+        for body in self.bodies:
+            R = self.plant.EvalBodyPoseInWorld(scratch.context, body).rotation().matrix()
+            w = self.plant.EvalBodySpatialVelocityInWorld(scratch.context, body).rotational()
+            out.append(R.T @ w)
+        return np.concatenate(out)
+
+    def gyro_jacobian(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
+        """(3 count, nq) d gyros / d qd at q (the gyros are linear in qd)."""
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        self._set(scratch, q, np.zeros_like(q))
+        rows = []
+        world = self.plant.world_frame()
+        for body in self.bodies:
+            R = self.plant.EvalBodyPoseInWorld(scratch.context, body).rotation().matrix()
+            J = self.plant.CalcJacobianAngularVelocity(
+                scratch.context, JacobianWrtVariable.kV, body.body_frame(), world, world
+            )
+            rows.append(R.T @ J @ self.P)
+        return np.vstack(rows)
+
+    def point_jacobian(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
+        """(3 count, nq): d a_P / d qdd of each IMU point, in its segment's frame (R_WB^T J_P):
+        how the accelerometers read the generalized acceleration."""
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        self._set(scratch, q, np.zeros_like(q))
+        ctx, world, rows = scratch.context, self.plant.world_frame(), []
+        for body, point in zip(self.bodies, self.points):
+            R = self.plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
+            J = self.plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, body.body_frame(), point, world, world
+            )
+            rows.append(R.T @ J @ self.P)
+        return np.vstack(rows)
+
+    def specific_forces(
+        self, scratch: PlantScratch, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+    ) -> np.ndarray:
+        """(3 count,) specific forces [m/s^2], each in its segment's frame."""
+        self._set(scratch, q, qd)
+        ctx = scratch.context
+        accelerations = self.plant.CalcSpatialAccelerationsFromVdot(ctx, self.P @ qdd)
+        out = []
+        for body, point in zip(self.bodies, self.points):
+            X = self.plant.EvalBodyPoseInWorld(ctx, body)
+            R = X.rotation().matrix()
+            w = self.plant.EvalBodySpatialVelocityInWorld(ctx, body).rotational()
+            a = accelerations[int(body.index())].Shift(R @ point, w).translational()
+            out.append(R.T @ (a - self.model.gravity))
+        return np.concatenate(out)
+
+    def tip(self, scratch: PlantScratch, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(tip position [m] (3,), its Jacobian d tip / d q (3, nq))."""
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        self._set(scratch, q, np.zeros_like(q))
+        ctx, world = scratch.context, self.plant.world_frame()
+        X = self.plant.EvalBodyPoseInWorld(ctx, self.tip_body)
+        J = self.plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kQDot, self.tip_body.body_frame(), self.tip_point, world, world
+        )
+        return X @ self.tip_point, J @ self.P
+
+    def static_specific_forces(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
+        """(3 count,) what the accelerometers read at rest at q: -R_WB^T g."""
+        return np.concatenate([-R.T @ self.model.gravity for R in self.rotations(scratch, q)])
+
+
+class ImuArray(LeafSystem):
+    """The ideal signals of the IMUs of ``imu_placements(model)``.
+
+    .. pydrake_system::
+
+        name: ImuArray
+        input_ports:
+        - state
+        - generalized_acceleration
+        output_ports:
+        - angular_velocity
+        - specific_force
+
+    Inputs: the plant's ``state`` [q; qd] and ``generalized_acceleration`` qdd (the plant's port
+    of that name). Outputs (3 per IMU, in its segment's frame): ``angular_velocity`` [rad/s]
+    (depends on the state only) and ``specific_force`` [m/s^2] (a - g at the IMU's point).
+    Feed them to ``SampledSensor``s for rate, latency, noise and quantisation.
+    """
+
+    def __init__(self, model: PccModel) -> None:
+        LeafSystem.__init__(self)
+        require_instance("model", model, PccModel)
+        self.kinematics = kin = SensorKinematics(model)
+        nq = model.nq
+        self._state = self.DeclareVectorInputPort("state", 2 * nq)
+        self._qdd = self.DeclareVectorInputPort("generalized_acceleration", nq)
+        self._scratch = DeclarePlantScratch(self, kin.plant)
+        self.DeclareVectorOutputPort(
+            "angular_velocity",
+            3 * kin.count,
+            lambda c, o: o.SetFromVector(
+                kin.gyros(plant_scratch(self._scratch, c), *np.split(self._state.Eval(c), 2))
+            ),
+            prerequisites_of_calc={self._state.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "specific_force",
+            3 * kin.count,
+            lambda c, o: o.SetFromVector(
+                kin.specific_forces(
+                    plant_scratch(self._scratch, c),
+                    *np.split(self._state.Eval(c), 2),
+                    self._qdd.Eval(c),
+                )
+            ),
+        )
+
+
+__all__ = ["ImuArray", "SensorKinematics", "ImuPlacement", "imu_placements"]

@@ -1,0 +1,219 @@
+"""The sensor models, the dynamic state estimator and the contact observer of
+``continuum_drake.sensing``, each against an independent reference: the configured statistics,
+second differences of the chain's positions, the simulated plant's true state, and a known
+applied external force."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
+
+from continuum_drake.params import OCTARM
+from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.sensing import (
+    AddSensors,
+    AddStateEstimator,
+    KalmanConfig,
+    MomentumObserver,
+    SampledSensor,
+    SensorConfig,
+    SensorKinematics,
+    SensorSuiteConfig,
+    imu_placements,
+)
+
+MODEL = PccModel(OCTARM)
+
+
+def _run_sensor(config, value, duration, seed=0, stream=0):
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource(value))
+    sensor = builder.AddSystem(SampledSensor(len(value), config, seed, stream))
+    builder.Connect(source.get_output_port(0), sensor.GetInputPort("ideal"))
+    log = LogVectorOutput(sensor.GetOutputPort("measurement"), builder, 1.0 / config.rate)
+    count = LogVectorOutput(sensor.GetOutputPort("sequence"), builder, 1.0 / config.rate)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(duration)
+    context = simulator.get_context()
+    return log.FindLog(context).data().T, count.FindLog(context).data().T[:, 0]
+
+
+def test_a_sampled_sensor_has_its_latency_bias_noise_and_quantisation():
+    value = np.array([0.3, -1.2, 2.0])
+    config = SensorConfig(
+        enabled=True, rate=100.0, latency=0.025, noise=0.01, bias=0.05, quantization=0.001
+    )
+    readings, sequence = _run_sensor(config, value, 20.0)
+    assert config.latency_samples == 3
+    # Logged at t = k / rate, before that update: k readings taken, k - 3 delivered.
+    np.testing.assert_array_equal(sequence[:7], [0, 0, 0, 0, 1, 2, 3])
+    np.testing.assert_array_equal(readings[:4], 0.0)  # nothing delivered yet
+    delivered = readings[4:]
+    np.testing.assert_allclose(delivered / 0.001, np.round(delivered / 0.001), atol=1e-6)
+    assert delivered.mean(axis=0) == pytest.approx(value + 0.05, abs=0.002)
+    assert delivered.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
+    again, _ = _run_sensor(config, value, 20.0)
+    np.testing.assert_array_equal(again, readings)  # seeded: the same noise
+    other, _ = _run_sensor(config, value, 20.0, stream=1)
+    assert np.abs(other - readings).max() > 0.005  # another stream, other noise
+
+
+def test_sensor_settings_are_checked_by_name():
+    for field, value in (("rate", 0.0), ("latency", -1.0), ("noise", -0.1), ("bias", np.nan)):
+        with pytest.raises(ValueError, match=field):
+            SensorConfig(**{field: value})
+    with pytest.raises(ValueError, match="latency"):
+        SensorConfig(rate=1000.0, latency=2.0)
+
+
+@pytest.mark.parametrize("segments, placement", [(2, "base"), (3, "base"), (2, "midpoint")])
+def test_imus_sit_at_each_sections_midpoint_and_end(segments, placement):
+    model = PccModel(OCTARM, segments, joint_placement=placement)
+    kin = SensorKinematics(model)
+    scratch = kin.scratch()
+    q = model.rest_q  # straight: positions along the backbone's z
+    kin._set(scratch, q, np.zeros_like(q))
+    z = [
+        (kin.plant.EvalBodyPoseInWorld(scratch.context, b) @ p)[2]
+        for b, p in zip(kin.bodies, kin.points)
+    ]
+    ends = np.cumsum([s.length for s in OCTARM])
+    starts = ends - [s.length for s in OCTARM]
+    expected = np.ravel([[a + (b - a) / 2, b] for a, b in zip(starts, ends)])
+    np.testing.assert_allclose(z, expected, atol=1e-12)
+    assert [p.name for p in imu_placements(model)][:2] == ["s0_mid", "s0_end"]
+
+
+def test_imu_readings_equal_second_differences_of_their_points():
+    """Gyros against the rotation's difference, accelerometers against a second difference of
+    the IMU points along q(t) = q + qd t + qdd t^2 / 2 (Drake's algebra against plain
+    geometry)."""
+    kin = SensorKinematics(MODEL)
+    scratch = kin.scratch()
+    rng = np.random.default_rng(4)
+    q, qd, qdd = rng.normal(0, 0.3, MODEL.nq), rng.normal(0, 0.5, MODEL.nq), rng.normal(size=12)
+    h = 1e-5
+
+    def points(x):
+        kin._set(scratch, x, np.zeros_like(x))
+        return [
+            kin.plant.EvalBodyPoseInWorld(scratch.context, b) @ p
+            for b, p in zip(kin.bodies, kin.points)
+        ]
+
+    forward, here, back = (
+        points(q + qd * h + qdd * h * h / 2),
+        points(q),
+        points(q - qd * h + qdd * h * h / 2),
+    )
+    rotations = kin.rotations(scratch, q)
+    expected = np.concatenate(
+        [
+            R.T @ ((f - 2 * c + b) / h**2 - MODEL.gravity)
+            for R, f, c, b in zip(rotations, forward, here, back)
+        ]
+    )
+    np.testing.assert_allclose(kin.specific_forces(scratch, q, qd, qdd), expected, atol=1e-4)
+    after = kin.rotations(scratch, q + qd * h)
+    before = kin.rotations(scratch, q - qd * h)
+    gyros = []
+    for R, Ra, Rb in zip(rotations, after, before):
+        W = R.T @ (Ra - Rb) / (2 * h)  # [w]x in the body frame
+        gyros.append([W[2, 1], W[0, 2], W[1, 0]])
+    np.testing.assert_allclose(kin.gyros(scratch, q, qd), np.ravel(gyros), atol=1e-6)
+    np.testing.assert_allclose(
+        kin.gyro_jacobian(scratch, q) @ qd, kin.gyros(scratch, q, qd), atol=1e-12
+    )
+
+
+def test_the_plants_generalized_acceleration_is_the_models_forward_dynamics():
+    plant = PccPlant(MODEL)
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(2)
+    q, qd, tau = rng.normal(0, 0.3, 12), rng.normal(0, 0.5, 12), rng.normal(size=12)
+    context.SetContinuousState(np.concatenate([q, qd]))
+    plant.GetInputPort("tau").FixValue(context, tau)
+    np.testing.assert_allclose(
+        plant.GetOutputPort("generalized_acceleration").Eval(context),
+        MODEL.forward_dynamics(q, qd, tau),
+        rtol=1e-9,
+        atol=1e-9,
+    )
+
+
+def _tracking_run(estimator_model, duration=3.0, sensors=None):
+    """The OctArm (3 sections x 2 segments) under sinusoidal joint torques, its default sensor
+    suite (encoders, gyros, accelerometers), and the filter built from ``estimator_model``;
+    returns (estimated q, true q) at the filter's log times."""
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", PccPlant(MODEL, time_step=0.002))
+    amplitude = np.tile([3.0, 0.0], MODEL.nq // 2) * np.linspace(1, 0.3, MODEL.nq)
+    torque = builder.AddSystem(Sine(amplitude, np.full(MODEL.nq, 2.0), np.zeros(MODEL.nq)))
+    builder.Connect(torque.get_output_port(0), plant.GetInputPort("tau"))
+    suite = SensorSuiteConfig() if sensors is None else sensors
+    suite = replace(suite, pressures=replace(suite.pressures, enabled=False))
+    sensors = AddSensors(builder, plant, suite)
+    estimator = AddStateEstimator(builder, estimator_model, sensors, torque.get_output_port(0))
+    truth = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.002)
+    estimate = LogVectorOutput(estimator.GetOutputPort("state"), builder, 0.02)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(duration)
+    context = simulator.get_context()
+    # A log at t sees the states before the updates at t: the filter's estimate for
+    # t - 0.004 s (made at its update then) and the plant's state at t. Compare each estimate
+    # with the plant's state of its own time, logged one filter period earlier.
+    E = estimate.FindLog(context).data().T[1:, : MODEL.nq]
+    T = truth.FindLog(context).data().T[8::10, : MODEL.nq][: len(E)]
+    return E, T
+
+
+def test_the_kalman_filter_tracks_the_moving_arm_with_its_model_and_with_a_wrong_one():
+    estimate, truth = _tracking_run(MODEL)
+    assert np.sqrt((truth**2).mean()) > 0.3  # it moves: 0.35 rad RMS
+    error = np.sqrt(((estimate - truth)[25:] ** 2).mean())
+    assert error < 2e-3, error  # 0.7 mrad measured
+    wrong = PccModel(
+        [replace(s, k_u=1.2 * s.k_u, k_v=1.2 * s.k_v, mass=0.8 * s.mass) for s in OCTARM]
+    )
+    estimate, truth = _tracking_run(wrong)
+    error = np.sqrt(((estimate - truth)[25:] ** 2).mean())
+    assert np.all(np.isfinite(estimate)) and error < 0.05, error  # 28 mrad measured
+
+
+def test_the_kalman_filter_needs_a_channel_and_names_its_settings():
+    off = SensorSuiteConfig(
+        **{name: SensorConfig(enabled=False) for name in SensorSuiteConfig.CHANNELS}
+    )
+    from continuum_drake.sensing import PccKalmanFilter
+
+    with pytest.raises(ValueError, match="sensors must enable"):
+        PccKalmanFilter(MODEL, off)
+    with pytest.raises(ValueError, match="process_noise"):
+        KalmanConfig(process_noise=0.0)
+
+
+def test_the_momentum_observer_recovers_a_known_external_force():
+    """A constant external generalized force on two distal joints while the arm swings: the
+    observer, on the plant's state and its torques, finds it within 5% after 1 s (20 time
+    constants) and sees nothing on the other joints."""
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", PccPlant(MODEL, time_step=0.002))
+    torque = builder.AddSystem(
+        Sine(np.tile([3.0, 1.0], MODEL.nq // 2), np.full(MODEL.nq, 2.0), np.zeros(MODEL.nq))
+    )
+    builder.Connect(torque.get_output_port(0), plant.GetInputPort("tau"))
+    external = np.zeros(MODEL.nq)
+    external[8], external[11] = 0.8, -0.5
+    source = builder.AddSystem(ConstantVectorSource(external))
+    builder.Connect(source.get_output_port(0), plant.GetInputPort("external_forces"))
+    observer = builder.AddSystem(MomentumObserver(MODEL))
+    builder.Connect(plant.GetOutputPort("state"), observer.GetInputPort("state"))
+    builder.Connect(torque.get_output_port(0), observer.GetInputPort("tau"))
+    log = LogVectorOutput(observer.GetOutputPort("external_force"), builder, 0.01)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(2.0)
+    found = log.FindLog(simulator.get_context()).data().T[100:]
+    assert np.abs(found - external).max() < 0.05 * 0.8
