@@ -3,8 +3,6 @@
 second differences of the chain's positions, the simulated plant's true state, and a known
 applied external force."""
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -14,8 +12,6 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Si
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.sensing import (
-    AddSensors,
-    AddStateEstimator,
     KalmanConfig,
     MomentumObserver,
     SampledSensor,
@@ -144,43 +140,22 @@ def test_the_plants_generalized_acceleration_is_the_models_forward_dynamics():
     )
 
 
-def _tracking_run(estimator_model, duration=3.0, sensors=None):
-    """The OctArm (3 sections x 2 segments) under sinusoidal joint torques, its default sensor
-    suite (encoders, gyros, accelerometers), and the filter built from ``estimator_model``;
-    returns (estimated q, true q) at the filter's log times."""
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("plant", PccPlant(MODEL, time_step=0.002))
-    amplitude = np.tile([3.0, 0.0], MODEL.nq // 2) * np.linspace(1, 0.3, MODEL.nq)
-    torque = builder.AddSystem(Sine(amplitude, np.full(MODEL.nq, 2.0), np.zeros(MODEL.nq)))
-    builder.Connect(torque.get_output_port(0), plant.GetInputPort("tau"))
-    suite = SensorSuiteConfig() if sensors is None else sensors
-    suite = replace(suite, pressures=replace(suite.pressures, enabled=False))
-    sensors = AddSensors(builder, plant, suite)
-    estimator = AddStateEstimator(builder, estimator_model, sensors, torque.get_output_port(0))
-    truth = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.002)
-    estimate = LogVectorOutput(estimator.GetOutputPort("state"), builder, 0.02)
-    simulator = Simulator(builder.Build())
-    simulator.AdvanceTo(duration)
-    context = simulator.get_context()
-    # A log at t sees the states before the updates at t: the filter's estimate for
-    # t - 0.004 s (made at its update then) and the plant's state at t. Compare each estimate
-    # with the plant's state of its own time, logged one filter period earlier.
-    E = estimate.FindLog(context).data().T[1:, : MODEL.nq]
-    T = truth.FindLog(context).data().T[8::10, : MODEL.nq][: len(E)]
-    return E, T
-
-
 def test_the_kalman_filter_tracks_the_moving_arm_with_its_model_and_with_a_wrong_one():
-    estimate, truth = _tracking_run(MODEL)
-    assert np.sqrt((truth**2).mean()) > 0.3  # it moves: 0.35 rad RMS
-    error = np.sqrt(((estimate - truth)[25:] ** 2).mean())
-    assert error < 2e-3, error  # 0.7 mrad measured
-    wrong = PccModel(
-        [replace(s, k_u=1.2 * s.k_u, k_v=1.2 * s.k_v, mass=0.8 * s.mass) for s in OCTARM]
+    """The OctArm swinging by 0.36 rad RMS (``experiments.estimation_tracking``), estimated with
+    the plant's model and with stiffness +20 % and mass -20 %, against the plant's true state."""
+    from continuum_drake.experiments.estimation_tracking import (
+        EstimationStudy,
+        summarize_run,
+        tracking_run,
     )
-    estimate, truth = _tracking_run(wrong)
-    error = np.sqrt(((estimate - truth)[25:] ** 2).mean())
-    assert np.all(np.isfinite(estimate)) and error < 0.05, error  # 28 mrad measured
+
+    study = EstimationStudy(duration=3.0)
+    right = summarize_run(tracking_run(study, MODEL))
+    assert right["rms_q_rad"] > 0.3
+    assert right["rms_q_error_rad"] < 2e-3, right  # 0.7 mrad measured
+    assert max(right["normalised_q_error"]) < 3.0, right  # the covariance is about right
+    wrong = summarize_run(tracking_run(study, study.perturbed_model()))
+    assert wrong["rms_q_error_rad"] < 0.05, wrong  # 28 mrad measured: it stays on the arm
 
 
 def test_the_kalman_filter_needs_a_channel_and_names_its_settings():
