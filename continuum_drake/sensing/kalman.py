@@ -138,6 +138,7 @@ class PccKalmanFilter(LeafSystem):
         self.filter_state = self.DeclareDiscreteState(BasicVector(x0))
         self._scratch = DeclarePlantScratch(self, kin.plant)
         self.DeclarePeriodicDiscreteUpdateEvent(self.h, 0.0, self._update)
+        self.DeclareForcedDiscreteUpdateEvent(self._update)  # one update on demand
         n = self.n
         self.DeclareVectorOutputPort(
             "state", n, lambda c, o: o.SetFromVector(self._x(c)[:n]), {self.xd_ticket()}
@@ -180,25 +181,30 @@ class PccKalmanFilter(LeafSystem):
         bias = P.T @ plant.CalcBiasTerm(ctx) - gravity
         return M, bias, gravity
 
-    def _gravity_stiffness(self, scratch, q):
-        """-d tau_g / d q by central differences (nq pairs of gravity evaluations)."""
+    def gravity_stiffness(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
+        """-d tau_g / d q (nq x nq) by forward differences (nq + 1 gravity evaluations)."""
         kin, plant, ctx = self.kinematics, self.kinematics.plant, scratch.context
-        nq, step = self.nq, 1e-6
+        nq, step = self.nq, 1e-7
+        kin._set(scratch, q, np.zeros(nq))
+        base = kin.P.T @ plant.CalcGravityGeneralizedForces(ctx)
         columns = []
         for i in range(nq):
-            g = []
-            for sign in (1.0, -1.0):
-                dq = np.zeros(nq)
-                dq[i] = sign * step
-                kin._set(scratch, q + dq, np.zeros(nq))
-                g.append(kin.P.T @ plant.CalcGravityGeneralizedForces(ctx))
-            columns.append(-(g[0] - g[1]) / (2 * step))
+            dq = np.zeros(nq)
+            dq[i] = step
+            kin._set(scratch, q + dq, np.zeros(nq))
+            columns.append(-(kin.P.T @ plant.CalcGravityGeneralizedForces(ctx) - base) / step)
         return np.array(columns).T
 
     def predict(
-        self, scratch: PlantScratch, x: np.ndarray, P: np.ndarray, tau: np.ndarray
+        self,
+        scratch: PlantScratch,
+        x: np.ndarray,
+        P: np.ndarray,
+        tau: np.ndarray,
+        gravity_stiffness: Optional[np.ndarray] = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(x-, P-) one step ahead under ``tau``."""
+        """(x-, P-) one step ahead under ``tau`` (``gravity_stiffness``: -d tau_g / d q near x,
+        computed when not given)."""
         nq, h, model = self.nq, self.h, self.model
         q, qd = x[:nq], x[nq:]
         M, bias, _ = self._mass_bias_gravity(scratch, q, qd)
@@ -208,8 +214,9 @@ class PccKalmanFilter(LeafSystem):
             factor, M @ qd + h * (tau - bias - model.stiffness * (q - model.rest_q))
         )
         x_next = np.concatenate([q + h * qd_next, qd_next])
-        stiffness = self._K + self._gravity_stiffness(scratch, q)
-        dqd_dq = -h * scipy.linalg.cho_solve(factor, stiffness)
+        if gravity_stiffness is None:
+            gravity_stiffness = self.gravity_stiffness(scratch, q)
+        dqd_dq = -h * scipy.linalg.cho_solve(factor, self._K + gravity_stiffness)
         dqd_dqd = scipy.linalg.cho_solve(factor, M)
         F = np.block([[np.eye(nq) + h * dqd_dq, h * dqd_dqd], [dqd_dq, dqd_dqd]])
         return x_next, F @ P @ F.T + self._Q
@@ -236,19 +243,15 @@ class PccKalmanFilter(LeafSystem):
         if channel == "accelerometers":
             qdd, dqdd_dq, dqdd_dqd = acceleration
             reading = kin.specific_forces(scratch, q, qd, qdd)
-            step, columns = 1e-6, []
-            for i in range(nq):
-                dq = np.zeros(nq)
-                dq[i] = step
-                columns.append(
-                    (
-                        kin.static_specific_forces(scratch, q + dq)
-                        - kin.static_specific_forces(scratch, q - dq)
-                    )
-                    / (2 * step)
-                )
+            # Gravity's part f = -R^T g turns with the segment: df/dq = [f]x J_B (J_B: the
+            # gyros' Jacobian, the body-frame angular velocity per qd).
+            J_B = kin.gyro_jacobian(scratch, q)
+            f = kin.static_specific_forces(scratch, q).reshape(-1, 3)
+            H_static = np.vstack(
+                [_cross_matrix(fk) @ J_B[3 * k : 3 * k + 3] for k, fk in enumerate(f)]
+            )
             J = kin.point_jacobian(scratch, q)  # the dynamic part, through the model's qdd
-            return reading, np.hstack([np.array(columns).T + J @ dqdd_dq, J @ dqdd_dqd])
+            return reading, np.hstack([H_static + J @ dqdd_dq, J @ dqdd_dqd])
         tip, J = kin.tip(scratch, q)
         return tip, np.hstack([J, zeros(J.shape)])
 
@@ -271,7 +274,11 @@ class PccKalmanFilter(LeafSystem):
         return x, 0.5 * (P + P.T)
 
     def acceleration(
-        self, scratch: PlantScratch, x: np.ndarray, tau: np.ndarray
+        self,
+        scratch: PlantScratch,
+        x: np.ndarray,
+        tau: np.ndarray,
+        gravity_stiffness: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(qdd, d qdd / d q, d qdd / d qd) of the model at ``x`` under ``tau`` (Coriolis
         derivatives neglected, as in ``predict``): what the accelerometers' reading assumes."""
@@ -280,7 +287,7 @@ class PccKalmanFilter(LeafSystem):
         M, bias, _ = self._mass_bias_gravity(scratch, q, qd)
         factor = scipy.linalg.cho_factor(M)
         net = tau - bias - model.stiffness * (q - model.rest_q) - model.damping * qd
-        stiffness = self._K + self._gravity_stiffness(scratch, q)
+        stiffness = self._K + gravity_stiffness
         return (
             scipy.linalg.cho_solve(factor, net),
             -scipy.linalg.cho_solve(factor, stiffness),
@@ -296,6 +303,8 @@ class PccKalmanFilter(LeafSystem):
         x, P = s[:n], s[n : n + n * n].reshape(n, n)
         tau, last = s[n + n * n : n + n * n + nq], s[n + n * n + nq :].copy()
         scratch = plant_scratch(self._scratch, context)
+        # Gravity's stiffness changes slowly: one evaluation serves the update.
+        gravity_stiffness = self.gravity_stiffness(scratch, x[:nq])
         qdd = None
         for k, channel in enumerate(self.channels):
             port, sequence_port, variance = self._inputs[channel]
@@ -306,16 +315,21 @@ class PccKalmanFilter(LeafSystem):
             if not np.all(np.isfinite(z)):
                 continue  # a lost reading (a marker out of view): predict only
             if channel == "accelerometers":
-                qdd = self.acceleration(scratch, x, tau)
+                qdd = self.acceleration(scratch, x, tau, gravity_stiffness)
             predicted, H = self.measure(scratch, channel, x, qdd)
             x, P = self.fuse(x, P, z, predicted, H, variance)
             last[k] = sequence
-        x, P = self.predict(scratch, x, P, tau)
+        x, P = self.predict(scratch, x, P, tau, gravity_stiffness)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
             raise RuntimeError(f"PccKalmanFilter diverged at t = {context.get_time():.4f} s")
         discrete_state.get_mutable_vector(self.filter_state).SetFromVector(
             np.concatenate([x, P.ravel(), self._tau.Eval(context), last])
         )
+
+
+def _cross_matrix(v: np.ndarray) -> np.ndarray:
+    """[v]x: [v]x w = v x w."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def normalised_error_squared(state: np.ndarray, truth: np.ndarray, covariance: np.ndarray) -> float:

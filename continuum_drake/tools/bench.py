@@ -292,6 +292,58 @@ def bench_estimator() -> list[dict[str, Any]]:
     ]
 
 
+def bench_dynamic_estimator() -> list[dict[str, Any]]:
+    """One update of the dynamic state estimator (``sensing.PccKalmanFilter``: predict, then
+    fuse encoders, gyros and accelerometers) on the OctArm, 3 sections x 2 segments, beside the
+    minimum-energy estimator of 3.3 on the same model and bends."""
+    from continuum_drake.estimator import CurvatureEstimator
+    from continuum_drake.params import OCTARM
+    from continuum_drake.pcc import PccModel
+    from continuum_drake.sensing import PccKalmanFilter, SensorKinematics, SensorSuiteConfig
+
+    model = PccModel(OCTARM)
+    suite = SensorSuiteConfig()
+    kalman = PccKalmanFilter(model, suite)
+    context = kalman.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    q, qd = rng.normal(0, 0.2, model.nq), rng.normal(0, 0.3, model.nq)
+    kin = SensorKinematics(model)
+    scratch = kin.scratch()
+    readings = {
+        "encoders": model.tendon_lengths(q),
+        "gyros": kin.gyros(scratch, q, qd),
+        "accelerometers": kin.static_specific_forces(scratch, q),
+    }
+    kalman.GetInputPort("tau").FixValue(context, np.zeros(model.nq))
+    for channel in kalman.channels:
+        kalman.GetInputPort(channel).FixValue(context, readings[channel])
+        kalman.GetInputPort(f"{channel}_sequence").FixValue(context, [1.0])  # new: fused
+    updated = kalman.AllocateDiscreteVariables()
+    t_update = time_per_call(lambda: kalman.CalcForcedDiscreteVariableUpdate(context, updated))
+    static = CurvatureEstimator(model, "joint")
+    bends = model.section_bends(q)
+    t_static = time_per_call(lambda: static.estimate(bends))
+    period_us = 1e6 / 250.0
+    return [
+        result(
+            "dynamic_estimator_update_us",
+            1e6 * t_update,
+            "us/update",
+            f"3 sections x 2 segments, encoders + gyros + accelerometers; the 250 Hz controller's "
+            f"period is {period_us:.0f} us; target <= 1000",
+            1e6 * t_update / period_us,
+        ),
+        result(
+            "dynamic_estimator_vs_static_estimate",
+            t_update / t_static,
+            "ratio",
+            f"one filter update over one minimum-energy estimate (joint, cold start, "
+            f"{1e6 * t_static:.0f} us) on the same model",
+            t_update / t_static,
+        ),
+    ]
+
+
 def bench_teleoperation() -> list[dict[str, Any]]:
     """Experiment 3 ("unknown_obstacle") with 0.1 s one-way delay: 9-DoF extensible slave,
     2.5 kHz impedance loop, 26 Hz link. Also the discrete slave's accuracy: the same run with
@@ -1040,6 +1092,7 @@ BENCHMARKS = [
     bench_pcc,
     bench_newton_euler,
     bench_estimator,
+    bench_dynamic_estimator,
     bench_teleoperation,
     bench_stability_map,
     bench_kmf,

@@ -3,6 +3,8 @@
 second differences of the chain's positions, the simulated plant's true state, and a known
 applied external force."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -192,3 +194,33 @@ def test_the_momentum_observer_recovers_a_known_external_force():
     simulator.AdvanceTo(2.0)
     found = log.FindLog(simulator.get_context()).data().T[100:]
     assert np.abs(found - external).max() < 0.05 * 0.8
+
+
+def test_the_filters_measurement_jacobians_equal_finite_differences():
+    """Each channel's Jacobian against central differences of its own reading function: the
+    encoders and the marker in q, the gyros in qd, the accelerometers in q and qd, through
+    gravity and the model's acceleration. The filter neglects the terms that vanish with qd and
+    qdd (Coriolis, and the Jacobians' and M's own change times qdd), so the arm is held still
+    by its torques here."""
+    from continuum_drake.sensing import PccKalmanFilter
+
+    suite = replace(SensorSuiteConfig(), marker=SensorConfig(enabled=True))
+    kalman = PccKalmanFilter(MODEL, suite)
+    scratch = kalman.kinematics.scratch()
+    rng = np.random.default_rng(7)
+    q = rng.normal(0, 0.3, MODEL.nq)
+    tau = MODEL.elastic_forces(q) + MODEL.gravity_forces(q)  # holds q: qdd = 0
+    x = np.concatenate([q, np.zeros(MODEL.nq)])
+
+    def reading(channel, x):
+        G = kalman.gravity_stiffness(scratch, x[: MODEL.nq])
+        return kalman.measure(scratch, channel, x, kalman.acceleration(scratch, x, tau, G))
+
+    for channel in ("encoders", "gyros", "accelerometers", "marker"):
+        _, H = reading(channel, x)
+        step, columns = 1e-6, []
+        for i in range(x.size):
+            dx = np.zeros(x.size)
+            dx[i] = step
+            columns.append((reading(channel, x + dx)[0] - reading(channel, x - dx)[0]) / (2 * step))
+        np.testing.assert_allclose(H, np.array(columns).T, atol=2e-3 * max(1.0, np.abs(H).max()))
