@@ -209,15 +209,13 @@ class PccKalmanFilter(LeafSystem):
         q, qd = x[:nq], x[nq:]
         M, bias, _ = self._mass_bias_gravity(scratch, q, qd)
         A = M + h * self._D + h * h * self._K
-        factor = scipy.linalg.cho_factor(A)
-        qd_next = scipy.linalg.cho_solve(
-            factor, M @ qd + h * (tau - bias - model.stiffness * (q - model.rest_q))
-        )
+        factor = _factor(A)
+        qd_next = _solve(factor, M @ qd + h * (tau - bias - model.stiffness * (q - model.rest_q)))
         x_next = np.concatenate([q + h * qd_next, qd_next])
         if gravity_stiffness is None:
             gravity_stiffness = self.gravity_stiffness(scratch, q)
-        dqd_dq = -h * scipy.linalg.cho_solve(factor, self._K + gravity_stiffness)
-        dqd_dqd = scipy.linalg.cho_solve(factor, M)
+        dqd_dq = -h * _solve(factor, self._K + gravity_stiffness)
+        dqd_dqd = _solve(factor, M)
         F = np.block([[np.eye(nq) + h * dqd_dq, h * dqd_dqd], [dqd_dq, dqd_dqd]])
         return x_next, F @ P @ F.T + self._Q
 
@@ -267,7 +265,7 @@ class PccKalmanFilter(LeafSystem):
         """(x, P) after fusing reading z (Joseph form)."""
         R = np.eye(len(z)) * variance
         S = H @ P @ H.T + R
-        gain = scipy.linalg.cho_solve(scipy.linalg.cho_factor(S), H @ P).T
+        gain = _solve(_factor(S), H @ P).T
         x = x + gain @ (z - predicted)
         I_KH = np.eye(len(x)) - gain @ H
         P = I_KH @ P @ I_KH.T + gain @ R @ gain.T
@@ -285,13 +283,13 @@ class PccKalmanFilter(LeafSystem):
         nq, model = self.nq, self.model
         q, qd = x[:nq], x[nq:]
         M, bias, _ = self._mass_bias_gravity(scratch, q, qd)
-        factor = scipy.linalg.cho_factor(M)
+        factor = _factor(M)
         net = tau - bias - model.stiffness * (q - model.rest_q) - model.damping * qd
         stiffness = self._K + gravity_stiffness
         return (
-            scipy.linalg.cho_solve(factor, net),
-            -scipy.linalg.cho_solve(factor, stiffness),
-            -scipy.linalg.cho_solve(factor, self._D),
+            _solve(factor, net),
+            -_solve(factor, stiffness),
+            -_solve(factor, self._D),
         )
 
     def _update(self, context, discrete_state):
@@ -327,6 +325,16 @@ class PccKalmanFilter(LeafSystem):
         )
 
 
+def _factor(A: np.ndarray) -> tuple:
+    """Cholesky factor of the SPD matrix A (entries checked finite by the caller's result)."""
+    return scipy.linalg.cho_factor(A, check_finite=False)
+
+
+def _solve(factor: tuple, b: np.ndarray) -> np.ndarray:
+    """A^-1 b from ``_factor(A)``."""
+    return scipy.linalg.cho_solve(factor, b, check_finite=False)
+
+
 def _cross_matrix(v: np.ndarray) -> np.ndarray:
     """[v]x: [v]x w = v x w."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
@@ -338,7 +346,7 @@ def normalised_error_squared(state: np.ndarray, truth: np.ndarray, covariance: n
     e = np.asarray(state, dtype=float) - np.asarray(truth, dtype=float)
     n = e.size
     P = np.asarray(covariance, dtype=float).reshape(n, n)
-    return float(e @ scipy.linalg.cho_solve(scipy.linalg.cho_factor(P), e))
+    return float(e @ _solve(_factor(P), e))
 
 
 __all__ = [
