@@ -103,10 +103,14 @@ def _runs_stably(mj_model, seconds=0.5):
 @pytest.mark.parametrize("segments", [2, 3, 4])
 @pytest.mark.parametrize("placement", ["base", "midpoint"])
 @pytest.mark.parametrize("extensible", [False, True])
-def test_every_model_runs_stably_at_the_default_step(segments, placement, extensible):
+def test_every_model_runs_stably_at_the_default_step(
+    segments, placement, extensible, tmp_path, monkeypatch
+):
     """The default step (``stable_timestep``) keeps RK4 stable for every chain to_mjcf writes;
     the dissertation's fixed 0.5 ms diverges from 3 segments per section."""
     from continuum_drake.multibody import stable_timestep
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT here
 
     sections = OCTARM if extensible else OCTARM_CH3
     model = PccModel(sections, segments, extensible=extensible, joint_placement=placement)
