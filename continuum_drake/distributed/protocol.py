@@ -52,8 +52,9 @@ KEY_FILE_VARIABLE = "CONTINUUM_DRAKE_KEY_FILE"
 
 MIN_KEY_BYTES = 16
 
-_HEADER = struct.Struct(">hqq")
-"""protocol_version, session_id, sender_id: the first fields after LCM's 8-byte fingerprint."""
+_HEADER = struct.Struct(">hqqq")
+"""protocol_version, session_id, sender_id, sequence: the first fields after LCM's 8-byte
+fingerprint."""
 
 REJECTION_REASONS = (
     "oversized",
@@ -299,15 +300,18 @@ class MessageVerifier:
 
     def from_peer(self, raw: bytes) -> bool:
         """Whether ``raw`` can be the peer's: the right size and LCM fingerprint, of this version
-        and session, and authenticated with the key (without a key: from the current sender, or
-        from anyone before the first). Cheap (read in place, no decoding: a few microseconds)
+        and session, no repeat of an accepted sequence number of the current sender, and
+        authenticated with the key (without a key: from the current sender, or from anyone
+        before the first). Cheap (read in place, no decoding: a few microseconds)
         and changes nothing: ``check`` decides; a receiver's inbox uses it to shed foreign
         datagrams before the peer's."""
         if len(raw) != self._size or raw[:8] != self._fingerprint:
             return False
-        version, session, sender = _HEADER.unpack_from(raw, 8)
+        version, session, sender, sequence = _HEADER.unpack_from(raw, 8)
         if version != PROTOCOL_VERSION or session != self.session_id:
             return False
+        if sender == self._last_sender and sequence <= self._last_sequence:
+            return False  # a replay (anyone on the group can repeat a real datagram)
         if self.key is None:
             return self._last_sender is None or sender == self._last_sender
         unsigned = bytes(raw[:-MAC_SIZE]) + bytes(MAC_SIZE)  # mac is the last field

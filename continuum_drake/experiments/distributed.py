@@ -82,12 +82,20 @@ REFUSAL_LINGER = 1.0
 (so that the peer can measure it and refuse too)."""
 
 
+def clock_offset_limit(config: TeleopConfig) -> float:
+    """The largest clock offset [s] a session accepts: the watchdog's margin less the longer
+    packet period of the two links. Every age a watchdog reads is off by the offset, and the
+    margin must keep more than a period (``LinkParams.check_watchdog_margin``)."""
+    periods = max(config.master_to_slave.period, config.slave_to_master.period)
+    return config.slave_controller.watchdog_margin - periods
+
+
 class ClockSkew(RuntimeError):
-    """The two machines' clocks differ by more than the watchdog's margin, or may do so: the
+    """The two machines' clocks differ by more than the session allows, or may do so: the
     measured ``offset`` [s] (the peer's clock minus this one) plus its ``bound`` [s] exceeds
-    ``margin`` [s] (``slave_controller.watchdog_margin``). The emulated delay is kept on the
-    sender's clock, so such a skew would add to it or take from it beyond what the watchdogs
-    allow. ``statistics``: the receiver's."""
+    ``margin`` [s] (``clock_offset_limit``: the watchdog's margin less a packet period). The
+    emulated delay is kept on the sender's clock, so such a skew would add to it or take from it
+    beyond what the watchdogs allow. ``statistics``: the receiver's."""
 
     def __init__(
         self, message: str, offset: float, bound: float, margin: float, statistics: dict
@@ -282,6 +290,11 @@ def wait_for_peer(
                 if found
                 else f"no {peer} answered"
             )
+            if counts.rejected["future"] or counts.rejected["stale"]:
+                why += (
+                    f" (messages were rejected for their send times: the {peer}'s clock may "
+                    "differ from this one by more than a second)"
+                )
             raise PeerTimeout(
                 f"{side}: {why} on {config.lcm_url} within {config.wait_timeout:g} s "
                 f"({counts.received} messages received, {counts.rejected_total} rejected: "
@@ -303,8 +316,9 @@ def check_clock_offset(side: str, receiver: MessageReceiver, margin: float, stre
     if not abs(offset) + bound <= margin:
         raise ClockSkew(
             f"{side}: the peer's clock differs from this one by {1e3 * offset:+.1f} ms (+- "
-            f"{1e3 * bound:.1f} ms), more than the watchdog's margin of {1e3 * margin:.0f} ms "
-            "(slave_controller.watchdog_margin): synchronise the clocks (PTP or NTP)",
+            f"{1e3 * bound:.1f} ms), more than the watchdog's margin allows ({1e3 * margin:.0f} "
+            "ms: slave_controller.watchdog_margin less a packet period): synchronise the clocks "
+            "(PTP or NTP)",
             offset,
             bound,
             margin,
@@ -347,10 +361,14 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     def hello():
         lcm.Publish(channel=encoder.spec.channel, buffer=encoder.message(encoder_context).encode())
 
-    margin = teleop.slave_controller.watchdog_margin
-    waited = wait_for_peer(
-        side, receiver, hello, teleop.master_to_slave.period, config, margin, stream
-    )
+    margin = clock_offset_limit(teleop)
+    try:
+        waited = wait_for_peer(
+            side, receiver, hello, teleop.master_to_slave.period, config, margin, stream
+        )
+    except (PeerTimeout, ClockSkew):
+        receiver.close()
+        raise
     gc.collect()
     gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
     try:
@@ -369,6 +387,7 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
             )
     finally:
         gc.unfreeze()
+        receiver.close()
     realtime = monitor.statistics()
     if pacer is not None:
         realtime.update(pacer.statistics())

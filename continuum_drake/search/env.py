@@ -25,7 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from continuum_drake.search.problem import SearchProblem
-from continuum_drake.validation import require, require_between, require_int
+from continuum_drake.validation import require_between, require_int
 
 MAX_STEPS = 1_000_000
 """Most steps an episode may last (``max_steps``, ``steps``)."""
@@ -225,12 +225,13 @@ def linear_q_learning(
     semi-gradient step W[a] += alpha (r + gamma max_a' Q(obs', a') - Q(obs, a)) obs / |obs|^2.
     Returns the greedy ``LinearQPolicy``; the same seed gives the same policy. ``episodes`` is
     at most ``MAX_EPISODES``, ``steps`` at most ``MAX_STEPS``; ``alpha`` in (0, 1], ``gamma`` in
-    [0, 1) and ``epsilon`` in [0, 1] (ValueError naming the argument).
+    [0, 1] (episodes end within ``steps``) and ``epsilon`` in [0, 1] (ValueError naming the
+    argument).
     """
     require_int("episodes", episodes, 1, MAX_EPISODES)
     require_int("steps", steps, 1, MAX_STEPS)
     require_between("alpha", alpha, 1e-9, 1.0)
-    require("gamma", gamma, lambda x: 0 <= x < 1, "a number in [0, 1)")
+    require_between("gamma", gamma, 0.0, 1.0)
     require_between("epsilon", epsilon, 0.0, 1.0)
     if seed is not None:
         require_int("seed", seed, 0)

@@ -4,12 +4,11 @@ process (``render_place``, ``render_in_worker``).
 Rendering makes an OpenGL context. On a headless Linux machine that is Mesa's EGL, which loads
 the system's LLVM; torch's ``triton`` brings an LLVM of its own, and the two in one process
 crash it (a segmentation fault in the first PPO update). So where ``triton`` is installed the
-images are rendered by a worker (``python -m continuum_drake.search.views``) that builds the same
+images are rendered by a worker process (``_WORKER``) that builds the same
 scene, and the caller's process never makes a context, whatever it imports and in which order.
 """
 
 import importlib.util
-import os
 import pickle
 import subprocess
 import sys
@@ -43,7 +42,7 @@ def render_in_worker(scene_args: dict, qs: Sequence[np.ndarray]) -> list[np.ndar
     qs = np.asarray(qs, dtype=float)
     try:
         done = subprocess.run(
-            [sys.executable, "-m", "continuum_drake.search.views"],
+            [sys.executable, "-c", _WORKER],
             input=pickle.dumps((scene_args, qs)),
             capture_output=True,
             timeout=WORKER_TIMEOUT,
@@ -58,21 +57,29 @@ def render_in_worker(scene_args: dict, qs: Sequence[np.ndarray]) -> list[np.ndar
             f"the rendering worker failed (exit {done.returncode}): "
             f"{done.stderr.decode(errors='replace')[-2000:]}"
         )
-    return list(pickle.loads(done.stdout))
+    try:
+        return list(pickle.loads(done.stdout))
+    except Exception as error:  # a worker whose output is not the images
+        raise RuntimeError(f"the rendering worker's output is unreadable: {error}") from error
 
 
-def _worker() -> None:
+_WORKER = (
+    "import os, sys\n"
+    "output = os.fdopen(os.dup(1), 'wb')\n"
+    "os.dup2(2, 1)  # from here on, whatever a library prints goes to standard error\n"
+    "from continuum_drake.search.views import _worker\n"
+    "_worker(output)\n"
+)
+"""The worker process's program: standard output is kept for the images before anything is
+imported."""
+
+
+def _worker(output) -> None:
     """The worker's side: (scene arguments, qs) pickled on standard input, the images pickled
-    on standard output (everything else the libraries print goes to standard error)."""
+    on ``output`` (the original standard output)."""
     from continuum_drake.tendril import TendrilScene
 
-    output = os.fdopen(os.dup(1), "wb")
-    os.dup2(2, 1)
     scene_args, qs = pickle.load(sys.stdin.buffer)
     scene = TendrilScene(**scene_args)
     output.write(pickle.dumps([scene.render(q)[0] for q in qs]))
     output.flush()
-
-
-if __name__ == "__main__":
-    _worker()

@@ -30,6 +30,11 @@ class ContactObserverConfig:
         require_fields(self)
         require_rate("gain", self.gain)
         require_rate("rate", self.rate)
+        if not self.gain <= self.rate:
+            raise ValueError(
+                f"gain ({self.gain:g} /s) must be at most rate ({self.rate:g} Hz): the observer's "
+                "discrete update is stable only for gain / rate < 2"
+            )
 
 
 class MomentumObserver(LeafSystem):

@@ -69,10 +69,12 @@ class PccKalmanFilter(LeafSystem):
         - covariance
         - q_std
 
-    Every 1/``config.rate`` s it fuses the readings taken at its previous update (the sensors
-    sample then, and their readings arrive one period later) into its prediction for that
-    time, then predicts to now with the model's semi-implicit step (the plant's discrete step:
-    (M + h D + h^2 K) qd+ = M qd + h (tau - C qd - G - K (q - q_rest)), q+ = q + h qd+) under
+    Every 1/``config.rate`` s it fuses the readings taken at its previous update (sensors at the
+    filter's rate sample then, and their readings arrive one period later; a slower or delayed
+    channel, such as the marker, is fused as if it had been taken then too) into its prediction
+    for that time, then predicts to now with the model's semi-implicit step (the plant's
+    discrete step: (M + h D + h^2 K) qd+ = M qd + h (tau - C qd - G - K (q - q_rest)),
+    q+ = q + h qd+) under
     the ``tau`` input of that update (the actuators' generalized force [N m, N], from the
     measured pressures), its Jacobian with M, D, K and the gravity stiffness (Coriolis
     derivatives neglected), and P+ = F P F^T + Q (white acceleration noise).

@@ -651,3 +651,16 @@ def test_a_flood_beyond_the_inbox_sheds_the_attackers_datagrams_not_the_peers():
     _skip_unless_every_datagram_was_read(receiver, 20000)
     assert accepted == sent >= 20
     assert stats["messages_shed_foreign"] > 5000 and stats["messages_shed_peer"] == 0
+
+
+def test_a_replay_of_the_peers_own_datagram_queues_as_foreign():
+    """Anyone on the group can repeat a real datagram: it verifies, but a repeat of an accepted
+    sequence number of the current sender goes to the foreign queue, where a flood of them
+    cannot push the peer's new messages out."""
+    verifier = MessageVerifier(COMMAND, 3, KEY)
+    now = wall_clock()
+    raws = [command(k, now + 1e-4 * k).encode() for k in range(1, 5)]
+    for raw in raws[:3]:
+        assert verifier.check(raw, now + 0.01) is not None
+    assert [verifier.from_peer(raw) for raw in raws] == [False, False, False, True]
+    assert not verifier.from_peer(command(9, key=b"an attacker's key, 32 bytes long").encode())

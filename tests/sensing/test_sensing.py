@@ -224,3 +224,10 @@ def test_the_filters_measurement_jacobians_equal_finite_differences():
             dx[i] = step
             columns.append((reading(channel, x + dx)[0] - reading(channel, x - dx)[0]) / (2 * step))
         np.testing.assert_allclose(H, np.array(columns).T, atol=2e-3 * max(1.0, np.abs(H).max()))
+
+
+def test_the_observer_gain_must_be_one_its_update_can_follow():
+    from continuum_drake.sensing import ContactObserverConfig
+
+    with pytest.raises(ValueError, match="gain"):
+        ContactObserverConfig(gain=1000.0, rate=250.0)
