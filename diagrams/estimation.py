@@ -3,11 +3,11 @@
 The settings are ``continuum_drake.experiments.estimation_tracking.EstimationStudy``: the
 OctArm swinging under sinusoidal torques, its encoders, gyroscopes and accelerometers, and the
 extended Kalman filter once with the plant's model and once with stiffness +20 % and mass
--20 %. Writes <out>/estimation/summary.json (RMS errors, NEES, normalised errors),
-<out>/estimation/tracking.png (a distal joint, true and estimated, and the errors of q) and
-<out>/estimation/run.json.
+-20 %. Writes <out>/summary.json (RMS errors, NEES, normalised errors), <out>/tracking.png (a
+distal joint, true and estimated, and the errors of q) and <out>/run.json.
 
-    python diagrams/estimation.py [--out out] [--config FILE.yaml] [--print-config] [--quick]
+    python diagrams/estimation.py [--out out/estimation] [--config FILE.yaml] [--print-config]
+                                  [--quick]
 """
 
 import argparse
@@ -50,13 +50,13 @@ def plot_tracking(runs, path, joint=8):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_run_arguments(parser, "out")
+    add_run_arguments(parser, os.path.join("out", "estimation"))
     args = parser.parse_args(argv)
     try:
         settings = settings_from(args, EstimationStudy, EstimationStudy.quick_study)
     except ValueError as error:
         parser.error(str(error))
-    out = os.path.join(args.out, "estimation")
+    out = args.out
     os.makedirs(out, exist_ok=True)
     print(f"estimation: two {settings.duration:g} s runs ...", flush=True)
     summary, runs = run_study(settings)

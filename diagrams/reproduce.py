@@ -41,6 +41,7 @@ RUNS = (  # (name, script, arguments); the output directory is appended per run
     ("rod_theory", "rod_theory.py", ["--out", "{out}/rod_theory"]),
     ("channels", "channels.py", ["--out", "{out}/channels"]),
     ("mmt_stability", "mmt_stability.py", ["--out", "{out}/mmt_stability"]),
+    ("estimation", "estimation.py", ["--out", "{out}/estimation"]),
 )
 
 

@@ -19,8 +19,8 @@ def test_quick_run_writes_summary_and_figure(tmp_path, capsys):
     config = tmp_path / "study.yaml"
     config.write_text(capsys.readouterr().out)
     assert load_config(EstimationStudy, filename=str(config)) == EstimationStudy()
-    main(["--quick", "--out", str(tmp_path)])
     out = tmp_path / "estimation"
+    main(["--quick", "--out", str(out)])
     summary = json.loads((out / "summary.json").read_text())
     assert (out / "tracking.png").stat().st_size > 10_000
     assert json.loads((out / "run.json").read_text())["quick"] is True
