@@ -68,7 +68,9 @@ def main(argv=None):
         print(
             f"{LABELS[name]:<28} RMS q error {1e3 * s['rms_q_error_rad']:7.2f} mrad "
             f"(motion {s['rms_q_rad']:.2f} rad RMS), mean NEES {s['mean_nees']:.3g} "
-            f"({s['nees_dof']} dof)"
+            f"({s['nees_dof']} dof, {100 * s['nees_within_95']:.0f} % within the 95 % bounds); "
+            f"static estimator {1e3 * s['static_rms_q_error_rad']:.2f} mrad "
+            f"({s['static_over_dynamic']:.2f} x)"
         )
     print(f"wrote {png}")
 

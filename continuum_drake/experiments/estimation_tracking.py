@@ -115,32 +115,59 @@ def tracking_run(study: EstimationStudy, estimator_model: PccModel) -> dict[str,
     }
 
 
+def static_estimates(run: dict[str, np.ndarray], model: PccModel) -> np.ndarray:
+    """(T, nq): the minimum-energy estimator of 3.3 (``CurvatureEstimator``, "joint", warm
+    started at its previous answer) with ``model`` at each time of ``run``, given the true
+    section bends (noise-free: its best case)."""
+    from continuum_drake.estimator import CurvatureEstimator
+
+    estimator = CurvatureEstimator(model, "joint")
+    nq, q, out = model.nq, None, []
+    for state in run["truth"]:
+        q = estimator.estimate(model.section_bends(state[:nq]), warm_start=q)[0]
+        out.append(q)
+    return np.array(out)
+
+
 def summarize_run(run: dict[str, np.ndarray], settle: float = 0.5) -> dict[str, Any]:
     """{rms_q_error_rad, rms_q_rad (the motion), max_q_error_rad, mean_nees, nees_dof,
-    normalised_q_error (per coordinate: RMS error over the filter's standard deviation)} after
-    ``settle`` [s]."""
+    nees_within_95 (the share of times whose NEES lies inside the two-sided 95 % chi-square
+    interval), normalised_q_error (per coordinate: RMS error over the filter's standard
+    deviation), and with ``run["static"]`` static_rms_q_error_rad and static_over_dynamic (the
+    static estimator's RMS error over the filter's)} after ``settle`` [s]."""
+    import scipy.stats
+
     keep = run["times"] >= settle
     T, E, P = run["truth"][keep], run["estimate"][keep], run["covariance"][keep]
     nq = T.shape[1] // 2
     error = E[:, :nq] - T[:, :nq]
     std = np.sqrt(np.array([np.diag(p)[:nq] for p in P]))
-    nees = [normalised_error_squared(e, t, p) for e, t, p in zip(E, T, P)]
-    return {
+    nees = np.array([normalised_error_squared(e, t, p) for e, t, p in zip(E, T, P)])
+    low, high = scipy.stats.chi2.ppf([0.025, 0.975], 2 * nq)
+    summary = {
         "rms_q_error_rad": float(np.sqrt((error**2).mean())),
         "max_q_error_rad": float(np.abs(error).max()),
         "rms_q_rad": float(np.sqrt((T[:, :nq] ** 2).mean())),
         "mean_nees": float(np.mean(nees)),
         "nees_dof": 2 * nq,
+        "nees_within_95": float(((nees >= low) & (nees <= high)).mean()),
         "normalised_q_error": np.sqrt(((error / std) ** 2).mean(axis=0)).round(2).tolist(),
     }
+    if "static" in run:
+        static = np.sqrt(((run["static"][keep] - T[:, :nq]) ** 2).mean())
+        summary["static_rms_q_error_rad"] = float(static)
+        summary["static_over_dynamic"] = float(static / summary["rms_q_error_rad"])
+    return summary
 
 
 def run_study(study: EstimationStudy) -> tuple[dict[str, Any], dict[str, dict]]:
-    """(summary {"plant_model": ..., "perturbed_model": ...} of ``summarize_run``, the runs)."""
-    runs = {
-        "plant_model": tracking_run(study, PccModel(OCTARM)),
-        "perturbed_model": tracking_run(study, study.perturbed_model()),
-    }
+    """(summary {"plant_model": ..., "perturbed_model": ...} of ``summarize_run``, the runs),
+    each run also estimated by the static estimator with the same model."""
+    models = {"plant_model": PccModel(OCTARM), "perturbed_model": study.perturbed_model()}
+    runs = {}
+    for name, model in models.items():
+        runs[name] = tracking_run(study, model)
+        runs[name]["static"] = static_estimates(runs[name], model)
     return {name: summarize_run(run) for name, run in runs.items()}, runs
 
 

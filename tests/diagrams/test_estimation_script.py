@@ -27,3 +27,6 @@ def test_quick_run_writes_summary_and_figure(tmp_path, capsys):
     right, wrong = summary["plant_model"], summary["perturbed_model"]
     assert right["rms_q_error_rad"] < 3e-3 < wrong["rms_q_error_rad"] < 0.05
     assert len(right["normalised_q_error"]) == 12
+    assert 0.0 <= right["nees_within_95"] <= 1.0
+    # During motion the static estimator of 3.3 is far off; the filter is not.
+    assert right["static_over_dynamic"] > 3 and wrong["static_rms_q_error_rad"] > 0
