@@ -409,6 +409,25 @@ def DeclarePlantScratch(
     )
 
 
+def projected_dynamics(
+    plant: MultibodyPlant,
+    context: Context,
+    P: np.ndarray,
+    p0: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M(q), C(q, qd) qd, tau_g(q)) of a ``PccModel`` at (q, qd) [q layout], from ``plant``
+    (``internal_plant``) with ``context`` (a ``PlantScratch``'s) and ``multibody_projection``'s
+    (P, p0): Drake's mass matrix, bias term and gravity generalized forces projected onto q."""
+    plant.SetPositionsAndVelocities(context, np.concatenate([P @ q + p0, P @ qd]))
+    return (
+        P.T @ plant.CalcMassMatrix(context) @ P,
+        P.T @ plant.CalcBiasTerm(context),
+        P.T @ plant.CalcGravityGeneralizedForces(context),
+    )
+
+
 def plant_scratch(entry: CacheEntry, context: Context) -> PlantScratch:
     """The ``PlantScratch`` of ``context`` kept in ``entry`` (``DeclarePlantScratch``)."""
     return entry.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
@@ -419,6 +438,7 @@ __all__ = [
     "DeclarePlantScratch",
     "PlantScratch",
     "plant_scratch",
+    "projected_dynamics",
     "JointSprings",
     "JointSprings_",
     "add_plant_and_springs",

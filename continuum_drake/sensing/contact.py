@@ -14,6 +14,7 @@ from continuum_drake.pcc.multibody_chain import (
     internal_plant,
     multibody_projection,
     plant_scratch,
+    projected_dynamics,
 )
 from continuum_drake.validation import require_fields, require_instance, require_rate
 
@@ -90,11 +91,10 @@ class MomentumObserver(LeafSystem):
         self, scratch: PlantScratch, q: np.ndarray, qd: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """(p = M qd, tau + C^T qd - G - K (q - q_rest) - D qd minus tau) at (q, qd)."""
-        plant, ctx, P, model = self.plant, scratch.context, self.P, self.model
-        plant.SetPositionsAndVelocities(ctx, np.concatenate([P @ q + self.p0, P @ qd]))
-        M = P.T @ plant.CalcMassMatrix(ctx) @ P
-        coriolis = P.T @ plant.CalcBiasTerm(ctx)  # C qd
-        gravity = P.T @ plant.CalcGravityGeneralizedForces(ctx)  # -G
+        model = self.model
+        M, coriolis, gravity = projected_dynamics(  # C qd, and -G
+            self.plant, scratch.context, self.P, self.p0, q, qd
+        )
         step = 1e-6
         M_dot = (self._mass(scratch, q + step * qd) - self._mass(scratch, q - step * qd)) / (
             2 * step

@@ -10,7 +10,12 @@ import scipy.linalg
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from continuum_drake.pcc import PccModel
-from continuum_drake.pcc.multibody_chain import DeclarePlantScratch, PlantScratch, plant_scratch
+from continuum_drake.pcc.multibody_chain import (
+    DeclarePlantScratch,
+    PlantScratch,
+    plant_scratch,
+    projected_dynamics,
+)
 from continuum_drake.sensing.config import SensorConfig, SensorSuiteConfig
 from continuum_drake.sensing.imu import SensorKinematics
 from continuum_drake.validation import (
@@ -173,15 +178,11 @@ class PccKalmanFilter(LeafSystem):
         return context.get_discrete_state(self.filter_state).get_value()
 
     # ---------------------------------------------------------------- the model's step
-    def _mass_bias_gravity(self, scratch, q, qd):
-        """M(q), C qd - tau_g, and tau_g(q) (projected onto q)."""
-        kin, plant, ctx = self.kinematics, self.kinematics.plant, scratch.context
-        kin._set(scratch, q, qd)
-        P = kin.P
-        M = P.T @ plant.CalcMassMatrix(ctx) @ P
-        gravity = P.T @ plant.CalcGravityGeneralizedForces(ctx)
-        bias = P.T @ plant.CalcBiasTerm(ctx) - gravity
-        return M, bias, gravity
+    def _mass_and_bias(self, scratch, q, qd):
+        """M(q) and C qd - tau_g (projected onto q)."""
+        kin = self.kinematics
+        M, coriolis, gravity = projected_dynamics(kin.plant, scratch.context, kin.P, kin.p0, q, qd)
+        return M, coriolis - gravity
 
     def gravity_stiffness(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
         """-d tau_g / d q (nq x nq) by forward differences (nq + 1 gravity evaluations)."""
@@ -209,7 +210,7 @@ class PccKalmanFilter(LeafSystem):
         computed when not given)."""
         nq, h, model = self.nq, self.h, self.model
         q, qd = x[:nq], x[nq:]
-        M, bias, _ = self._mass_bias_gravity(scratch, q, qd)
+        M, bias = self._mass_and_bias(scratch, q, qd)
         A = M + h * self._D + h * h * self._K
         factor = _factor(A)
         qd_next = _solve(factor, M @ qd + h * (tau - bias - model.stiffness * (q - model.rest_q)))
@@ -284,7 +285,7 @@ class PccKalmanFilter(LeafSystem):
         derivatives neglected, as in ``predict``): what the accelerometers' reading assumes."""
         nq, model = self.nq, self.model
         q, qd = x[:nq], x[nq:]
-        M, bias, _ = self._mass_bias_gravity(scratch, q, qd)
+        M, bias = self._mass_and_bias(scratch, q, qd)
         factor = _factor(M)
         net = tau - bias - model.stiffness * (q - model.rest_q) - model.damping * qd
         stiffness = self._K + gravity_stiffness
