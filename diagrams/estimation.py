@@ -1,10 +1,12 @@
-"""The dynamic state estimator on a moving OctArm (docs/estimation.md).
+"""The dynamic state estimator on the moving OctArm of Table 3.2 (docs/estimation.md).
 
 The settings are ``continuum_drake.experiments.estimation_tracking.EstimationStudy``: the
-OctArm swinging under sinusoidal torques, its encoders, gyroscopes and accelerometers, and the
-extended Kalman filter once with the plant's model and once with stiffness +20 % and mass
--20 %. Writes <out>/summary.json (RMS errors, NEES, normalised errors), <out>/tracking.png (a
-distal joint, true and estimated, and the errors of q) and <out>/run.json.
+experiments of Table 3.2 on the hanging two-section OctArm, its noisy encoders, gyroscopes and
+accelerometers, and both the extended Kalman filter and the static estimator of 3.3, each with
+the plant's model and with stiffness and mass off by +-20 %. Writes <out>/summary.json (RMS
+errors, NEES, normalised errors), <out>/tracking.png (experiment 7's distal joint, true and
+estimated, and the errors over time), <out>/errors.png (static over dynamic, every experiment)
+and <out>/run.json.
 
     python diagrams/estimation.py [--out out/estimation] [--config FILE.yaml] [--print-config]
                                   [--quick]
@@ -25,24 +27,66 @@ from continuum_drake.experiments.estimation_tracking import EstimationStudy, run
 from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 
-LABELS = {"plant_model": "the plant's model", "perturbed_model": "stiffness +20 %, mass -20 %"}
+LABELS = {
+    "plant_model": "the plant's model",
+    "stiffer_lighter": "stiffness +20 %, mass -20 %",
+    "softer_heavier": "stiffness -20 %, mass +20 %",
+}
 
 
-def plot_tracking(runs, path, joint=8):
+def plot_tracking(runs, path, joint=6):
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     first = next(iter(runs.values()))
     top.plot(first["times"], first["truth"][:, joint], "k", lw=2, label="true (simulated plant)")
     for name, run in runs.items():
-        top.plot(run["times"], run["estimate"][:, joint], "--", label=f"estimated, {LABELS[name]}")
+        (line,) = top.plot(
+            run["times"], run["estimate"][:, joint], "--", label=f"filter, {LABELS[name]}"
+        )
+        top.plot(
+            run["times"],
+            run["static"][:, joint],
+            ":",
+            color=line.get_color(),
+            label=f"static estimator of 3.3, {LABELS[name]}",
+        )
         nq = run["truth"].shape[1] // 2
         error = np.sqrt(((run["estimate"][:, :nq] - run["truth"][:, :nq]) ** 2).mean(axis=1))
         bottom.semilogy(run["times"], np.maximum(error, 1e-6), label=LABELS[name])
     top.set_ylabel(f"q[{joint}] (distal section, u) [rad]")
-    top.legend(fontsize=8)
-    bottom.set_ylabel("RMS error of q over the joints [rad]")
+    top.legend(fontsize=7)
+    bottom.set_ylabel("filter's RMS error of q [rad]")
     bottom.set_xlabel("time [s]")
     bottom.legend(fontsize=8)
-    fig.suptitle("Extended Kalman filter of the OctArm's state (encoders, gyros, accelerometers)")
+    fig.suptitle("Experiment 7 of Table 3.2: the extended Kalman filter and the static estimator")
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+
+
+def plot_errors(summary, path):
+    experiments = list(summary)
+    names = list(next(iter(summary.values())))
+    fig, ax = plt.subplots(figsize=(8, 4))
+    width = 0.8 / (2 * len(names))
+    x = np.arange(len(experiments))
+    for k, name in enumerate(names):
+        for j, (key, kind) in enumerate(
+            (("rms_orientation_error_rad", "filter"), ("static_rms_orientation_error_rad", "static"))
+        ):
+            values = [1e3 * summary[e][name][key] for e in experiments]
+            ax.bar(
+                x + (2 * k + j - len(names) + 0.5) * width,
+                values,
+                width,
+                label=f"{kind}, {LABELS[name]}",
+                hatch="//" if kind == "static" else None,
+            )
+    ax.set_xticks(x, experiments)
+    ax.set_yscale("log")
+    ax.set_ylabel("RMS orientation error [mrad]")
+    ax.set_xlabel("Table 3.2 experiment")
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title("Section midpoint and tip orientations: filter against the static estimator")
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
@@ -58,21 +102,22 @@ def main(argv=None):
         parser.error(str(error))
     out = args.out
     os.makedirs(out, exist_ok=True)
-    print(f"estimation: two {settings.duration:g} s runs ...", flush=True)
-    summary, runs = run_study(settings)
+    summary, runs = run_study(settings, progress=lambda text: print(text, flush=True))
     write_text_atomic(os.path.join(out, "summary.json"), json.dumps(summary, indent=2) + "\n")
-    png = os.path.join(out, "tracking.png")
-    plot_tracking(runs, png)
+    tracking, errors = os.path.join(out, "tracking.png"), os.path.join(out, "errors.png")
+    plot_tracking(runs[f"exp{settings.experiments[-1]}"], tracking)
+    plot_errors(summary, errors)
     finish_run(out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
-    for name, s in summary.items():
-        print(
-            f"{LABELS[name]:<28} RMS q error {1e3 * s['rms_q_error_rad']:7.2f} mrad "
-            f"(motion {s['rms_q_rad']:.2f} rad RMS), mean NEES {s['mean_nees']:.3g} "
-            f"({s['nees_dof']} dof, {100 * s['nees_within_95']:.0f} % within the 95 % bounds); "
-            f"static estimator {1e3 * s['static_rms_q_error_rad']:.2f} mrad "
-            f"({s['static_over_dynamic']:.2f} x)"
-        )
-    print(f"wrote {png}")
+    for experiment, by_model in summary.items():
+        for name, s in by_model.items():
+            print(
+                f"{experiment} {LABELS[name]:<28} orientation error: filter "
+                f"{1e3 * s['rms_orientation_error_rad']:6.2f} mrad, static "
+                f"{1e3 * s['static_rms_orientation_error_rad']:6.2f} mrad "
+                f"({s['static_over_dynamic']:.2f} x); NEES {s['mean_nees']:.3g} "
+                f"({s['nees_dof']} dof, {100 * s['nees_within_95']:.0f} % within 95 %)"
+            )
+    print(f"wrote {tracking} and {errors}")
 
 
 if __name__ == "__main__":

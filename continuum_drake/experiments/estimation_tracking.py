@@ -1,6 +1,7 @@
-"""The dynamic state estimator on a moving OctArm (docs/estimation.md): ``EstimationStudy``
-(settings, YAML) and ``tracking_run`` / ``run_study`` (the filter against the simulated plant's
-true state, with the plant's model and with a perturbed one)."""
+"""The dynamic state estimator on the moving OctArm of Table 3.2 (docs/estimation.md):
+``EstimationStudy`` (settings, YAML) and ``tracking_run`` / ``run_study`` (the filter and the
+static estimator of 3.3 against the simulated plant's true state, with the plant's model and
+with models whose stiffness and mass are off by +-20 %)."""
 
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -8,9 +9,11 @@ from typing import Any
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Sine
+from pydrake.systems.primitives import LogVectorOutput
 
-from continuum_drake.params import OCTARM
+from continuum_drake.estimator import orientation_errors
+from continuum_drake.experiments.pcc_steps import TABLE_3_2, experiment_model, experiment_torques
+from continuum_drake.kinematics import allen_from_tendons
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.sensing import (
     AddSensors,
@@ -19,7 +22,13 @@ from continuum_drake.sensing import (
     SensorSuiteConfig,
     normalised_error_squared,
 )
-from continuum_drake.validation import require, require_bool, require_fields, require_time
+from continuum_drake.validation import (
+    require,
+    require_bool,
+    require_fields,
+    require_int,
+    require_time,
+)
 
 
 def _no_pressures() -> SensorSuiteConfig:
@@ -27,17 +36,23 @@ def _no_pressures() -> SensorSuiteConfig:
     return replace(suite, pressures=replace(suite.pressures, enabled=False))
 
 
+MODELS = ("plant_model", "stiffer_lighter", "softer_heavier")
+"""The estimators' models: the plant's, stiffness x (1 + p) and mass x (1 - p), and the
+reverse (p: ``EstimationStudy.perturbation``)."""
+
+
 @dataclass
 class EstimationStudy:
-    """The OctArm (3 sections x 2 segments) swinging under sinusoidal joint torques on its u
-    joints (``torque_amplitude`` [N m] at the base, falling linearly to 0.3 of it at the tip,
-    at ``torque_frequency`` [rad/s]) for ``duration`` [s], sensed by ``sensors`` and estimated
-    by a ``PccKalmanFilter`` with ``kalman``: once with the plant's model and once with its
-    stiffness raised and its masses lowered by ``perturbation`` (a fraction)."""
+    """The experiments ``experiments`` of Table 3.2 (numbers 1-7) on the hanging two-section
+    OctArm of Table 3.1, their step at ``step_time`` [s], each run ``duration`` [s] after it,
+    sensed by ``sensors`` (noisy: their defaults) and estimated by a ``PccKalmanFilter`` with
+    ``kalman`` and by the static estimator of 3.3 (on the section bends of the noisy muscle
+    lengths), each with the estimator models of ``MODELS``. The filter's ``tau`` is the
+    experiment's torque (no pressures: the joints are driven directly)."""
 
-    duration: float = 6.0
-    torque_amplitude: float = 3.0
-    torque_frequency: float = 2.0
+    experiments: list[int] = field(default_factory=lambda: [1, 2, 3, 4, 5, 6, 7])
+    duration: float = 4.0
+    step_time: float = 0.2
     perturbation: float = 0.2
     sensors: SensorSuiteConfig = field(default_factory=_no_pressures)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
@@ -45,26 +60,39 @@ class EstimationStudy:
 
     def __post_init__(self):
         require_fields(self)
+        if not isinstance(self.experiments, (list, tuple)) or not self.experiments:
+            raise ValueError(f"experiments must be a list of Table 3.2 numbers, got {self.experiments!r}")
+        for number in self.experiments:
+            require_int("experiments", number, 1, 7)
         require_time("duration", self.duration)
-        require("torque_amplitude", self.torque_amplitude, lambda x: 0 <= x <= 1e3, "in [0, 1e3]")
-        require("torque_frequency", self.torque_frequency, lambda x: 0 < x <= 1e3, "in (0, 1e3]")
+        require_time("step_time", self.step_time, zero=True)
         require("perturbation", self.perturbation, lambda x: 0 <= x < 1, "a fraction in [0, 1)")
         require_bool("quick", self.quick)
 
     @classmethod
     def quick_study(cls) -> "EstimationStudy":
-        """A 1.5 s check run."""
-        return cls(duration=1.5, quick=True)
+        """Experiment 7 for 1.5 s: a check run."""
+        return cls(experiments=[7], duration=1.5, quick=True)
 
-    def perturbed_model(self) -> PccModel:
-        """The estimator's wrong model: stiffness x (1 + p), mass x (1 - p)."""
-        p = self.perturbation
-        return PccModel(
-            [
-                replace(s, k_u=s.k_u * (1 + p), k_v=s.k_v * (1 + p), mass=s.mass * (1 - p))
-                for s in OCTARM
-            ]
-        )
+    def models(self) -> dict[str, PccModel]:
+        """{name in ``MODELS``: the estimators' model}."""
+        p, plant = self.perturbation, experiment_model()
+
+        def scaled(stiffness, mass):
+            return PccModel(
+                [
+                    replace(s, k_u=s.k_u * stiffness, k_v=s.k_v * stiffness, mass=s.mass * mass)
+                    for s in plant.sections
+                ],
+                plant.segments_per_section,
+                gravity=plant.gravity,
+            )
+
+        return {
+            "plant_model": plant,
+            "stiffer_lighter": scaled(1 + p, 1 - p),
+            "softer_heavier": scaled(1 - p, 1 + p),
+        }
 
 
 LOG_PERIOD = 0.02
@@ -74,17 +102,17 @@ PLANT_STEP = 0.002
 """The plant's discrete step [s]."""
 
 
-def tracking_run(study: EstimationStudy, estimator_model: PccModel) -> dict[str, np.ndarray]:
-    """One run: {"times" [s], "truth" and "estimate" ((T, 2 nq) [q; qd]), "covariance"
-    ((T, 2nq, 2nq))}, each estimate paired with the plant's state of its own time."""
-    model = PccModel(OCTARM)
+def tracking_run(
+    study: EstimationStudy, number: int, estimator_model: PccModel
+) -> dict[str, np.ndarray]:
+    """One run of experiment ``number``: {"times" [s], "truth" and "estimate" ((T, 2 nq)
+    [q; qd]), "covariance" ((T, 2nq, 2nq)), "encoders" ((T, 3 N) the measured muscle lengths
+    [m])}, each paired with the plant's state of its own time."""
+    model = experiment_model()
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", PccPlant(model, time_step=PLANT_STEP))
-    amplitude = np.tile([study.torque_amplitude, 0.0], model.nq // 2) * np.linspace(
-        1, 0.3, model.nq
-    )
     torque = builder.AddNamedSystem(
-        "torque", Sine(amplitude, np.full(model.nq, study.torque_frequency), np.zeros(model.nq))
+        "torque", experiment_torques(model, TABLE_3_2[number - 1], study.step_time)
     )
     builder.Connect(torque.get_output_port(0), plant.GetInputPort("tau"))
     sensors = AddSensors(builder, plant, study.sensors)
@@ -92,49 +120,70 @@ def tracking_run(study: EstimationStudy, estimator_model: PccModel) -> dict[str,
         builder, estimator_model, sensors, torque.get_output_port(0), study.kalman
     )
     truth = LogVectorOutput(plant.GetOutputPort("state"), builder, PLANT_STEP)
-    estimate = LogVectorOutput(estimator.GetOutputPort("state"), builder, LOG_PERIOD)
-    covariance = LogVectorOutput(estimator.GetOutputPort("covariance"), builder, LOG_PERIOD)
+    logs = {
+        "estimate": LogVectorOutput(estimator.GetOutputPort("state"), builder, LOG_PERIOD),
+        "covariance": LogVectorOutput(estimator.GetOutputPort("covariance"), builder, LOG_PERIOD),
+        "encoders": LogVectorOutput(sensors.measurement("encoders"), builder, LOG_PERIOD),
+    }
     simulator = Simulator(builder.Build())
-    simulator.AdvanceTo(study.duration)
+    simulator.AdvanceTo(study.step_time + study.duration)
     context = simulator.get_context()
     # A log at t sees the states before the updates at t: the filter's estimate for t - 1 /
-    # rate (made at its update then) and the plant's state at t. Pair each estimate with the
-    # plant's state of its own time.
+    # rate (made at its update then), the reading taken then, and the plant's state at t. Pair
+    # each with the plant's state of its own time.
     lag = int(round(1.0 / (study.kalman.rate * PLANT_STEP)))
     stride = int(round(LOG_PERIOD / PLANT_STEP))
-    E = estimate.FindLog(context).data().T[1:]
-    P = covariance.FindLog(context).data().T[1:]
-    T = truth.FindLog(context).data().T[stride - lag :: stride][: len(E)]
+    data = {name: log.FindLog(context).data().T[1:] for name, log in logs.items()}
+    T = truth.FindLog(context).data().T[stride - lag :: stride][: len(data["estimate"])]
     n = 2 * model.nq
-    times = estimate.FindLog(context).sample_times()[1 : len(T) + 1] - 1.0 / study.kalman.rate
-    return {
-        "times": times,
-        "truth": T,
-        "estimate": E[: len(T)],
-        "covariance": P[: len(T)].reshape(-1, n, n),
-    }
+    times = logs["estimate"].FindLog(context).sample_times()[1 : len(T) + 1]
+    run = {name: values[: len(T)] for name, values in data.items()}
+    run["covariance"] = run["covariance"].reshape(-1, n, n)
+    run.update(times=times - 1.0 / study.kalman.rate, truth=T)
+    return run
+
+
+def measured_bends(model: PccModel, muscle_lengths: np.ndarray) -> np.ndarray:
+    """(N, 2) section bends (u, v) [rad] of measured muscle lengths [m] (Table 2.1)."""
+    return np.array(
+        [
+            allen_from_tendons(muscle_lengths[3 * i : 3 * i + 3], s.d)[:2]
+            for i, s in enumerate(model.sections)
+        ]
+    )
 
 
 def static_estimates(run: dict[str, np.ndarray], model: PccModel) -> np.ndarray:
     """(T, nq): the minimum-energy estimator of 3.3 (``CurvatureEstimator``, "joint", warm
-    started at its previous answer) with ``model`` at each time of ``run``, given the true
-    section bends (noise-free: its best case)."""
+    started at its previous answer) with ``model`` at each time of ``run``, from the section
+    bends of its measured muscle lengths."""
     from continuum_drake.estimator import CurvatureEstimator
 
     estimator = CurvatureEstimator(model, "joint")
-    nq, q, out = model.nq, None, []
-    for state in run["truth"]:
-        q = estimator.estimate(model.section_bends(state[:nq]), warm_start=q)[0]
+    q, out = None, []
+    for lengths in run["encoders"]:
+        q = estimator.estimate(measured_bends(model, lengths), warm_start=q)[0]
         out.append(q)
     return np.array(out)
 
 
-def summarize_run(run: dict[str, np.ndarray], settle: float = 0.5) -> dict[str, Any]:
-    """{rms_q_error_rad, rms_q_rad (the motion), max_q_error_rad, mean_nees, nees_dof,
-    nees_within_95 (the share of times whose NEES lies inside the two-sided 95 % chi-square
-    interval), normalised_q_error (per coordinate: RMS error over the filter's standard
-    deviation), and with ``run["static"]`` static_rms_q_error_rad and static_over_dynamic (the
-    static estimator's RMS error over the filter's)} after ``settle`` [s]."""
+def rms_orientation_error(model: PccModel, estimates: np.ndarray, truth: np.ndarray) -> float:
+    """RMS over times and IMU places of ``orientation_errors`` [rad]: each section's midpoint
+    and tip orientation relative to its base, what 3.3.2's IMUs compare."""
+    nq = model.nq
+    errors = [orientation_errors(model, e[:nq], t[:nq]) for e, t in zip(estimates, truth)]
+    return float(np.sqrt(np.mean(np.square(errors))))
+
+
+def summarize_run(
+    run: dict[str, np.ndarray], model: PccModel, settle: float = 0.5
+) -> dict[str, Any]:
+    """{rms_q_error_rad, rms_q_rad (the motion), max_q_error_rad, rms_orientation_error_rad,
+    mean_nees, nees_dof, nees_within_95 (the share of times whose NEES lies inside the two-sided
+    95 % chi-square interval), normalised_q_error (per coordinate: RMS error over the filter's
+    standard deviation), and with ``run["static"]`` static_rms_orientation_error_rad and
+    static_over_dynamic (the static estimator's RMS orientation error over the filter's)} after
+    ``settle`` [s]."""
     import scipy.stats
 
     keep = run["times"] >= settle
@@ -148,27 +197,46 @@ def summarize_run(run: dict[str, np.ndarray], settle: float = 0.5) -> dict[str, 
         "rms_q_error_rad": float(np.sqrt((error**2).mean())),
         "max_q_error_rad": float(np.abs(error).max()),
         "rms_q_rad": float(np.sqrt((T[:, :nq] ** 2).mean())),
+        "rms_orientation_error_rad": rms_orientation_error(model, E, T),
         "mean_nees": float(np.mean(nees)),
         "nees_dof": 2 * nq,
         "nees_within_95": float(((nees >= low) & (nees <= high)).mean()),
         "normalised_q_error": np.sqrt(((error / std) ** 2).mean(axis=0)).round(2).tolist(),
     }
     if "static" in run:
-        static = np.sqrt(((run["static"][keep] - T[:, :nq]) ** 2).mean())
-        summary["static_rms_q_error_rad"] = float(static)
-        summary["static_over_dynamic"] = float(static / summary["rms_q_error_rad"])
+        static = rms_orientation_error(model, run["static"][keep], T)
+        summary["static_rms_orientation_error_rad"] = static
+        summary["static_over_dynamic"] = static / summary["rms_orientation_error_rad"]
     return summary
 
 
-def run_study(study: EstimationStudy) -> tuple[dict[str, Any], dict[str, dict]]:
-    """(summary {"plant_model": ..., "perturbed_model": ...} of ``summarize_run``, the runs),
-    each run also estimated by the static estimator with the same model."""
-    models = {"plant_model": PccModel(OCTARM), "perturbed_model": study.perturbed_model()}
-    runs = {}
-    for name, model in models.items():
-        runs[name] = tracking_run(study, model)
-        runs[name]["static"] = static_estimates(runs[name], model)
-    return {name: summarize_run(run) for name, run in runs.items()}, runs
+def run_study(
+    study: EstimationStudy, progress=print
+) -> tuple[dict[str, dict[str, Any]], dict[str, dict]]:
+    """(summary {"exp<k>": {model name: ``summarize_run``}}, the runs by the same keys), each
+    run also estimated by the static estimator with the same model."""
+    summary, runs = {}, {}
+    models = study.models()
+    for number in study.experiments:
+        slug = f"exp{number}"
+        summary[slug], runs[slug] = {}, {}
+        for name, model in models.items():
+            if progress:
+                progress(f"estimation: experiment {number}, {name} ...")
+            run = tracking_run(study, number, model)
+            run["static"] = static_estimates(run, model)
+            runs[slug][name] = run
+            summary[slug][name] = summarize_run(run, models["plant_model"])
+    return summary, runs
 
 
-__all__ = ["EstimationStudy", "run_study", "summarize_run", "tracking_run"]
+__all__ = [
+    "MODELS",
+    "EstimationStudy",
+    "measured_bends",
+    "rms_orientation_error",
+    "run_study",
+    "static_estimates",
+    "summarize_run",
+    "tracking_run",
+]

@@ -50,6 +50,22 @@ def imu_placements(model: PccModel) -> list[ImuPlacement]:
     return placements
 
 
+@dataclass
+class ChainJacobians:
+    """The linear parts of the readings at one q (``SensorKinematics.jacobians``): ``gyro``
+    (3 count, nq) d gyros / d qd, ``point`` (3 count, nq) d a_P / d qdd in the segments' frames,
+    ``static_specific_forces`` (3 count,) -R_WB^T g and ``velocity_specific_forces`` R_WB^T
+    a_bias (the points' acceleration at qdd = 0) [m/s^2], ``tip`` (3,) [m] and ``tip_jacobian``
+    (3, nq): the accelerometers read static + velocity + point @ qdd."""
+
+    gyro: np.ndarray
+    point: np.ndarray
+    static_specific_forces: np.ndarray
+    velocity_specific_forces: np.ndarray
+    tip: np.ndarray
+    tip_jacobian: np.ndarray
+
+
 class SensorKinematics:
     """The ideal readings of ``placements`` on ``model`` (default ``imu_placements``) and of
     the tip marker (``tip``: the end of the last segment [m] in the base frame): each
@@ -156,6 +172,41 @@ class SensorKinematics:
         )
         return X @ self.tip_point, J @ self.P
 
+    def jacobians(self, scratch: PlantScratch, q: np.ndarray, qd: np.ndarray) -> "ChainJacobians":
+        """The readings' linear parts at (q, qd), from one setting of the plant:
+        ``ChainJacobians``."""
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        self._set(scratch, q, qd)
+        plant, ctx, world = self.plant, scratch.context, self.plant.world_frame()
+        kv = JacobianWrtVariable.kV
+        rotations, spatial, bias = [], [], []
+        for body, p in zip(self.bodies, self.points):
+            R = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
+            rotations.append(R)
+            frame = body.body_frame()
+            J = plant.CalcJacobianSpatialVelocity(ctx, kv, frame, p, world, world)
+            spatial.append(R.T @ J.reshape(2, 3, -1))  # angular rows, then the point's
+            a = plant.CalcBiasTranslationalAcceleration(ctx, kv, frame, p, world, world)
+            bias.append(R.T @ a[:, 0])
+        spatial = np.array(spatial)
+        gyro, point = spatial[:, 0].reshape(3 * self.count, -1), spatial[:, 1].reshape(
+            3 * self.count, -1
+        )
+        X = plant.EvalBodyPoseInWorld(ctx, self.tip_body)
+        J_tip = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kQDot, self.tip_body.body_frame(), self.tip_point, world, world
+        )
+        g = self.model.gravity
+        return ChainJacobians(
+            gyro=gyro @ self.P,
+            point=point @ self.P,
+            static_specific_forces=np.concatenate([-R.T @ g for R in rotations]),
+            velocity_specific_forces=np.concatenate(bias),
+            tip=X @ self.tip_point,
+            tip_jacobian=J_tip @ self.P,
+        )
+
     def static_specific_forces(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
         """(3 count,) what the accelerometers read at rest at q: -R_WB^T g."""
         return np.concatenate([-R.T @ self.model.gravity for R in self.rotations(scratch, q)])
@@ -209,4 +260,4 @@ class ImuArray(LeafSystem):
         )
 
 
-__all__ = ["ImuArray", "SensorKinematics", "ImuPlacement", "imu_placements"]
+__all__ = ["ChainJacobians", "ImuArray", "SensorKinematics", "ImuPlacement", "imu_placements"]

@@ -6,7 +6,6 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-import scipy.linalg
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from continuum_drake.pcc import PccModel
@@ -17,10 +16,11 @@ from continuum_drake.pcc.multibody_chain import (
     projected_dynamics,
 )
 from continuum_drake.sensing.config import SensorConfig, SensorSuiteConfig
-from continuum_drake.sensing.imu import SensorKinematics
+from continuum_drake.sensing.imu import ChainJacobians, SensorKinematics
 from continuum_drake.validation import (
     require_fields,
     require_instance,
+    require_int,
     require_positive,
     require_rate,
 )
@@ -33,23 +33,38 @@ MEASUREMENTS = ("encoders", "gyros", "accelerometers", "marker")
 class KalmanConfig:
     """The filter's own settings: ``rate`` [Hz] of its predict-and-update, the white
     acceleration noise ``process_noise`` [rad/s^2 or m/s^2 per coordinate] that stands for
-    everything the model does not know (wrong parameters, contact), and the initial standard
-    deviations of q [rad, m] and qd [rad/s, m/s] about the straight rest state."""
+    what the model's step leaves out, the random walk ``force_walk`` [N m/s^0.5 or N/s^0.5 per
+    coordinate] of the external generalized force the filter estimates with the state (contact,
+    and a wrong model's error), and the initial standard deviations of q [rad, m], qd [rad/s,
+    m/s] and that force [N m, N] about the straight rest state with no force."""
 
     rate: float = 250.0
     process_noise: float = 100.0
     initial_q_std: float = 0.05
     initial_qd_std: float = 0.1
-    acceleration_std: float = 1.0
+    acceleration_std: float = 0.1
     """What the accelerometers' model leaves out [m/s^2]: the filter reads them as gravity's
     direction plus the model's acceleration, whose error (and whose derivatives in q and qd,
     not linearised) this standard deviation adds to their noise."""
+    force_walk: float = 0.3
+    initial_force_std: float = 0.3
+    gravity_stiffness_updates: int = 5
+    """Updates between evaluations of gravity's stiffness -d tau_g / d q (nq + 1 gravity
+    evaluations; it enters the linearisation only, and changes slowly)."""
 
     def __post_init__(self):
         require_fields(self)
         require_rate("rate", self.rate)
-        for name in ("process_noise", "initial_q_std", "initial_qd_std", "acceleration_std"):
+        for name in (
+            "process_noise",
+            "initial_q_std",
+            "initial_qd_std",
+            "acceleration_std",
+            "force_walk",
+            "initial_force_std",
+        ):
             require_positive(name, getattr(self, name))
+        require_int("gravity_stiffness_updates", self.gravity_stiffness_updates, 1, 10**6)
 
 
 def measurement_variance(config: SensorConfig) -> float:
@@ -58,9 +73,30 @@ def measurement_variance(config: SensorConfig) -> float:
     return max(config.noise**2 + config.quantization**2 / 12.0, 1e-12)
 
 
+@dataclass
+class Linearisation:
+    """The model about one estimate x = [q; qd; f] under ``tau``: the mass matrix ``M``, the
+    accelerations ``qdd`` and their derivatives in q, qd and f (Coriolis derivatives
+    neglected), ``gravity_stiffness`` (-d tau_g / d q) and the sensors' ``jacobians``."""
+
+    x: np.ndarray
+    M: np.ndarray
+    qdd: np.ndarray
+    dqdd_dq: np.ndarray
+    dqdd_dqd: np.ndarray
+    dqdd_df: np.ndarray
+    gravity_stiffness: np.ndarray
+    jacobians: ChainJacobians
+    net_force: np.ndarray
+    """tau + f - C qd + tau_g - K (q - q_rest) - D qd at x [N m, N]."""
+    step_inverse: np.ndarray
+    """(M + h D + h^2 K)^-1: the semi-implicit step's matrix."""
+
+
 class PccKalmanFilter(LeafSystem):
-    """Extended Kalman filter of x = [q; qd] of ``model`` (``PccModel``; its parameters may
-    differ from the plant's: ``KalmanConfig.process_noise`` covers the difference).
+    """Extended Kalman filter of x = [q; qd; f] of ``model`` (``PccModel``; its parameters may
+    differ from the plant's): the state and the external generalized force f [N m, N] that acts
+    on it (contact, or what a wrong model misses), a random walk of ``config.force_walk``.
 
     .. pydrake_system::
 
@@ -73,25 +109,27 @@ class PccKalmanFilter(LeafSystem):
         - state
         - covariance
         - q_std
+        - external_force
+        - external_force_std
 
     Every 1/``config.rate`` s it fuses the readings taken at its previous update (sensors at the
     filter's rate sample then, and their readings arrive one period later; a slower or delayed
     channel, such as the marker, is fused as if it had been taken then too) into its prediction
     for that time, then predicts to now with the model's semi-implicit step (the plant's
-    discrete step: (M + h D + h^2 K) qd+ = M qd + h (tau - C qd - G - K (q - q_rest)),
-    q+ = q + h qd+) under
-    the ``tau`` input of that update (the actuators' generalized force [N m, N], from the
-    measured pressures), its Jacobian with M, D, K and the gravity stiffness (Coriolis
-    derivatives neglected), and P+ = F P F^T + Q (white acceleration noise).
+    discrete step: (M + h D + h^2 K) qd+ = M qd + h (tau + f - C qd - G - K (q - q_rest)),
+    q+ = q + h qd+) under the ``tau`` input of that update (the actuators' generalized force
+    [N m, N], from the measured pressures), its Jacobian with M, D, K and the gravity
+    stiffness, and P+ = F P F^T + Q (white acceleration noise ``process_noise``).
 
-    Fused are the enabled channels of ``sensors`` (``SensorSuiteConfig``; ``MEASUREMENTS``)
-    whose ``<channel>_sequence`` input has advanced since the last fusion (Joseph form):
+    Fused, in one update, are the enabled channels of ``sensors`` (``SensorSuiteConfig``;
+    ``MEASUREMENTS``) whose ``<channel>_sequence`` input has advanced since the last fusion:
     ``encoders`` muscle lengths [m] (linear in q), ``gyros`` [rad/s] (linear in qd),
     ``accelerometers`` [m/s^2] (the specific force at the model's acceleration, linearised
     through gravity and the model's qdd) and ``marker`` (tip position [m]). Measurement
     variances come from the channels' noise and quantisation. Outputs: ``state`` [q; qd],
-    ``covariance`` (2nq x 2nq, row-major) and ``q_std`` (nq): the standard deviations of q.
-    State [x, P, tau, last sequences] lives in the Context.
+    ``covariance`` (2nq x 2nq, row-major, of [q; qd]), ``q_std`` (nq), ``external_force`` f
+    (nq) and ``external_force_std`` (nq). State [x, P, tau, last sequences, gravity's stiffness]
+    lives in the Context.
     """
 
     def __init__(
@@ -111,7 +149,7 @@ class PccKalmanFilter(LeafSystem):
             raise ValueError(f"sensors must enable at least one of {MEASUREMENTS}")
         self.kinematics = kin = SensorKinematics(model)
         nq = model.nq
-        self.nq, self.n, self.h = nq, 2 * nq, 1.0 / config.rate
+        self.nq, self.n, self.h = nq, 3 * nq, 1.0 / config.rate
         sizes = {
             "encoders": 3 * model.num_sections,
             "gyros": 3 * kin.count,
@@ -134,127 +172,178 @@ class PccKalmanFilter(LeafSystem):
             if initial_q is None
             else model.check_coordinates("initial_q", initial_q)
         )
-        P0 = np.diag(
-            np.concatenate(
-                [np.full(nq, config.initial_q_std**2), np.full(nq, config.initial_qd_std**2)]
-            )
+        std = np.concatenate(
+            [
+                np.full(nq, config.initial_q_std),
+                np.full(nq, config.initial_qd_std),
+                np.full(nq, config.initial_force_std),
+            ]
         )
-        k = len(self.channels)
-        # [x (2 nq), P (2 nq x 2 nq), tau of the last update (nq), last fused sequences (k)]
-        x0 = np.concatenate([q0, np.zeros(nq), P0.ravel(), np.zeros(nq), np.zeros(k)])
+        n, k = self.n, len(self.channels)
+        # [x (3 nq), P (3 nq x 3 nq), tau of the last update (nq), last fused sequences (k),
+        #  gravity's stiffness (nq x nq) and the updates since it was evaluated (1)]
+        self._layout = np.cumsum([0, n, n * n, nq, k, nq * nq, 1])
+        x0 = np.concatenate(
+            [
+                q0,
+                np.zeros(2 * nq),
+                np.diag(std**2).ravel(),
+                np.zeros(nq + k + nq * nq),
+                [config.gravity_stiffness_updates],  # due at the first update
+            ]
+        )
         self.filter_state = self.DeclareDiscreteState(BasicVector(x0))
         self._scratch = DeclarePlantScratch(self, kin.plant)
         self.DeclarePeriodicDiscreteUpdateEvent(self.h, 0.0, self._update)
         self.DeclareForcedDiscreteUpdateEvent(self._update)  # one update on demand
-        n = self.n
+        m = 2 * nq
         self.DeclareVectorOutputPort(
-            "state", n, lambda c, o: o.SetFromVector(self._x(c)[:n]), {self.xd_ticket()}
+            "state", m, lambda c, o: o.SetFromVector(self._x(c)[:m]), {self.xd_ticket()}
         )
         self.DeclareVectorOutputPort(
             "covariance",
-            n * n,
-            lambda c, o: o.SetFromVector(self._x(c)[n : n + n * n]),
+            m * m,
+            lambda c, o: o.SetFromVector(self._covariance(c)[:m, :m].ravel()),
             {self.xd_ticket()},
         )
         self.DeclareVectorOutputPort(
             "q_std",
             nq,
-            lambda c, o: o.SetFromVector(
-                np.sqrt(np.diag(self._x(c)[n : n + n * n].reshape(n, n))[:nq])
-            ),
+            lambda c, o: o.SetFromVector(np.sqrt(np.diag(self._covariance(c))[:nq])),
             {self.xd_ticket()},
         )
-        a = config.process_noise**2
-        h = self.h
+        self.DeclareVectorOutputPort(
+            "external_force",
+            nq,
+            lambda c, o: o.SetFromVector(self._x(c)[m:n]),
+            {self.xd_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "external_force_std",
+            nq,
+            lambda c, o: o.SetFromVector(np.sqrt(np.diag(self._covariance(c))[m:])),
+            {self.xd_ticket()},
+        )
+        a, h, I = config.process_noise**2, self.h, np.eye(nq)
+        Z = np.zeros((nq, nq))
         self._Q = np.block(
             [
-                [np.eye(nq) * a * h**4 / 4, np.eye(nq) * a * h**3 / 2],
-                [np.eye(nq) * a * h**3 / 2, np.eye(nq) * a * h**2],
+                [I * a * h**4 / 4, I * a * h**3 / 2, Z],
+                [I * a * h**3 / 2, I * a * h**2, Z],
+                [Z, Z, I * config.force_walk**2 * h],
             ]
         )
         self._K, self._D = np.diag(model.stiffness), np.diag(model.damping)
+        self._tendon_map = model.tendon_map
 
     def _x(self, context):
         return context.get_discrete_state(self.filter_state).get_value()
 
-    # ---------------------------------------------------------------- the model's step
-    def _mass_and_bias(self, scratch, q, qd):
-        """M(q) and C qd - tau_g (projected onto q)."""
-        kin = self.kinematics
-        M, coriolis, gravity = projected_dynamics(kin.plant, scratch.context, kin.P, kin.p0, q, qd)
-        return M, coriolis - gravity
+    def _covariance(self, context):
+        n = self.n
+        return self._x(context)[n : n + n * n].reshape(n, n)
 
+    # ---------------------------------------------------------------- the model
     def gravity_stiffness(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
         """-d tau_g / d q (nq x nq) by forward differences (nq + 1 gravity evaluations)."""
         kin, plant, ctx = self.kinematics, self.kinematics.plant, scratch.context
         nq, step = self.nq, 1e-7
-        kin._set(scratch, q, np.zeros(nq))
+        positions = kin.P @ q + kin.p0
+        plant.SetPositions(ctx, positions)
         base = kin.P.T @ plant.CalcGravityGeneralizedForces(ctx)
-        columns = []
+        columns = np.empty((nq, nq))
         for i in range(nq):
-            dq = np.zeros(nq)
-            dq[i] = step
-            kin._set(scratch, q + dq, np.zeros(nq))
-            columns.append(-(kin.P.T @ plant.CalcGravityGeneralizedForces(ctx) - base) / step)
-        return np.array(columns).T
+            plant.SetPositions(ctx, positions + step * kin.P[:, i])
+            columns[:, i] = -(kin.P.T @ plant.CalcGravityGeneralizedForces(ctx) - base) / step
+        return columns
 
-    def predict(
+    def _net_force(self, q, qd, f, tau, bias):
+        model = self.model
+        return tau + f - bias - model.stiffness * (q - model.rest_q) - model.damping * qd
+
+    def linearise(
         self,
         scratch: PlantScratch,
         x: np.ndarray,
-        P: np.ndarray,
         tau: np.ndarray,
         gravity_stiffness: Optional[np.ndarray] = None,
+    ) -> Linearisation:
+        """The model and the sensors' Jacobians about ``x`` = [q; qd; f] under ``tau``
+        (``gravity_stiffness``: -d tau_g / d q near x, computed when not given)."""
+        nq, kin, h = self.nq, self.kinematics, self.h
+        q, qd, f = x[:nq], x[nq : 2 * nq], x[2 * nq :]
+        M, coriolis, gravity = projected_dynamics(kin.plant, scratch.context, kin.P, kin.p0, q, qd)
+        Minv = np.linalg.inv(M)
+        G = self.gravity_stiffness(scratch, q) if gravity_stiffness is None else gravity_stiffness
+        net = self._net_force(q, qd, f, tau, coriolis - gravity)
+        return Linearisation(
+            x=x,
+            M=M,
+            qdd=Minv @ net,
+            dqdd_dq=-Minv @ (self._K + G),
+            dqdd_dqd=-Minv @ self._D,
+            dqdd_df=Minv,
+            gravity_stiffness=G,
+            jacobians=kin.jacobians(scratch, q, qd),
+            net_force=net,
+            step_inverse=np.linalg.inv(M + h * self._D + h * h * self._K),
+        )
+
+    def predict(
+        self, x: np.ndarray, P: np.ndarray, lin: Linearisation
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(x-, P-) one step ahead under ``tau`` (``gravity_stiffness``: -d tau_g / d q near x,
-        computed when not given)."""
-        nq, h, model = self.nq, self.h, self.model
-        q, qd = x[:nq], x[nq:]
-        M, bias = self._mass_and_bias(scratch, q, qd)
-        A = M + h * self._D + h * h * self._K
-        factor = _factor(A)
-        qd_next = _solve(factor, M @ qd + h * (tau - bias - model.stiffness * (q - model.rest_q)))
-        x_next = np.concatenate([q + h * qd_next, qd_next])
-        if gravity_stiffness is None:
-            gravity_stiffness = self.gravity_stiffness(scratch, q)
-        dqd_dq = -h * _solve(factor, self._K + gravity_stiffness)
-        dqd_dqd = _solve(factor, M)
-        F = np.block([[np.eye(nq) + h * dqd_dq, h * dqd_dqd], [dqd_dq, dqd_dqd]])
+        """(x-, P-) one step ahead of ``x`` (the estimate ``lin`` was made about, or one
+        near it: the forces are corrected to first order, Coriolis' change neglected)."""
+        nq, h = self.nq, self.h
+        q, qd, f = x[:nq], x[nq : 2 * nq], x[2 * nq :]
+        dx = x - lin.x
+        stiffness = self._K + lin.gravity_stiffness
+        # (M + h D + h^2 K) qd+ = M qd + h (net force without damping at qd)
+        net = lin.net_force + self._D @ lin.x[nq : 2 * nq] - stiffness @ dx[:nq] + dx[2 * nq :]
+        Ainv = lin.step_inverse
+        qd_next = Ainv @ (lin.M @ qd + h * net)
+        x_next = np.concatenate([q + h * qd_next, qd_next, f])
+        dqd_dq = -h * Ainv @ stiffness
+        dqd_dqd = Ainv @ lin.M
+        dqd_df = h * Ainv
+        F = np.eye(self.n)
+        F[:nq, :nq] += h * dqd_dq
+        F[:nq, nq : 2 * nq] = h * dqd_dqd
+        F[:nq, 2 * nq :] = h * dqd_df
+        F[nq : 2 * nq, :nq] = dqd_dq
+        F[nq : 2 * nq, nq : 2 * nq] = dqd_dqd
+        F[nq : 2 * nq, 2 * nq :] = dqd_df
         return x_next, F @ P @ F.T + self._Q
 
     # ---------------------------------------------------------------- measurements
     def measure(
-        self,
-        scratch: PlantScratch,
-        channel: str,
-        x: np.ndarray,
-        acceleration: Optional[tuple] = None,
+        self, scratch: PlantScratch, channel: str, lin: Linearisation
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(predicted reading, its Jacobian d reading / d x) of ``channel`` at ``x``;
-        ``acceleration`` (``acceleration()``'s) for the accelerometers."""
-        nq, kin, model = self.nq, self.kinematics, self.model
-        q, qd = x[:nq], x[nq:]
+        """(predicted reading, its Jacobian d reading / d x) of ``channel`` about ``lin``."""
+        nq, jac = self.nq, lin.jacobians
+        x = lin.x
+        q, qd = x[:nq], x[nq : 2 * nq]
         zeros = np.zeros
         if channel == "encoders":
-            T = model.tendon_map
-            return model.tendon_lengths(q), np.hstack([T, zeros(T.shape)])
+            T = self._tendon_map
+            return self.model.tendon_lengths(q), np.hstack([T, zeros(T.shape), zeros(T.shape)])
         if channel == "gyros":
-            J = kin.gyro_jacobian(scratch, q)
-            return J @ qd, np.hstack([zeros(J.shape), J])
+            J = jac.gyro
+            return J @ qd, np.hstack([zeros(J.shape), J, zeros(J.shape)])
         if channel == "accelerometers":
-            qdd, dqdd_dq, dqdd_dqd = acceleration
-            reading = kin.specific_forces(scratch, q, qd, qdd)
+            reading = jac.static_specific_forces + jac.velocity_specific_forces + jac.point @ lin.qdd
             # Gravity's part f = -R^T g turns with the segment: df/dq = [f]x J_B (J_B: the
             # gyros' Jacobian, the body-frame angular velocity per qd).
-            J_B = kin.gyro_jacobian(scratch, q)
-            f = kin.static_specific_forces(scratch, q).reshape(-1, 3)
-            H_static = np.vstack(
-                [_cross_matrix(fk) @ J_B[3 * k : 3 * k + 3] for k, fk in enumerate(f)]
+            # [f]x J_B, column by column: f x J_B[:, i] = -J_B[:, i] x f
+            static = jac.static_specific_forces.reshape(-1, 1, 3)
+            J_B = jac.gyro.reshape(-1, 3, nq).transpose(0, 2, 1)  # (count, nq, 3)
+            H_static = -np.cross(J_B, static).transpose(0, 2, 1).reshape(-1, nq)
+            J = jac.point  # the dynamic part, through the model's qdd
+            return reading, np.hstack(
+                [H_static + J @ lin.dqdd_dq, J @ lin.dqdd_dqd, J @ lin.dqdd_df]
             )
-            J = kin.point_jacobian(scratch, q)  # the dynamic part, through the model's qdd
-            return reading, np.hstack([H_static + J @ dqdd_dq, J @ dqdd_dqd])
-        tip, J = kin.tip(scratch, q)
-        return tip, np.hstack([J, zeros(J.shape)])
+        J = jac.tip_jacobian
+        return jac.tip, np.hstack([J, zeros(J.shape), zeros(J.shape)])
 
     @staticmethod
     def fuse(
@@ -263,50 +352,33 @@ class PccKalmanFilter(LeafSystem):
         z: np.ndarray,
         predicted: np.ndarray,
         H: np.ndarray,
-        variance: float,
+        variances: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(x, P) after fusing reading z (Joseph form)."""
-        R = np.eye(len(z)) * variance
-        S = H @ P @ H.T + R
-        gain = _solve(_factor(S), H @ P).T
+        """(x, P) after fusing readings z with independent errors of ``variances`` (Joseph
+        form)."""
+        PHt = P @ H.T
+        S = H @ PHt
+        S[np.diag_indices_from(S)] += variances
+        gain = np.linalg.solve(S, PHt.T).T
         x = x + gain @ (z - predicted)
         I_KH = np.eye(len(x)) - gain @ H
-        P = I_KH @ P @ I_KH.T + gain @ R @ gain.T
+        P = I_KH @ P @ I_KH.T + (gain * variances) @ gain.T
         return x, 0.5 * (P + P.T)
-
-    def acceleration(
-        self,
-        scratch: PlantScratch,
-        x: np.ndarray,
-        tau: np.ndarray,
-        gravity_stiffness: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(qdd, d qdd / d q, d qdd / d qd) of the model at ``x`` under ``tau`` (Coriolis
-        derivatives neglected, as in ``predict``): what the accelerometers' reading assumes."""
-        nq, model = self.nq, self.model
-        q, qd = x[:nq], x[nq:]
-        M, bias = self._mass_and_bias(scratch, q, qd)
-        factor = _factor(M)
-        net = tau - bias - model.stiffness * (q - model.rest_q) - model.damping * qd
-        stiffness = self._K + gravity_stiffness
-        return (
-            _solve(factor, net),
-            -_solve(factor, stiffness),
-            -_solve(factor, self._D),
-        )
 
     def _update(self, context, discrete_state):
         # The stored estimate is the prediction for the previous update's time, when the
         # readings now at the inputs were taken and the stored tau acted: fuse them there, then
         # predict to now under that tau (the plant's own step holds its input likewise).
         n, nq = self.n, self.nq
-        s = self._x(context)
-        x, P = s[:n], s[n : n + n * n].reshape(n, n)
-        tau, last = s[n + n * n : n + n * n + nq], s[n + n * n + nq :].copy()
+        x, P, tau, last, G, age = np.split(self._x(context), self._layout[1:-1])
+        P, last, age = P.reshape(n, n), last.copy(), age[0]
         scratch = plant_scratch(self._scratch, context)
-        # Gravity's stiffness changes slowly: one evaluation serves the update.
-        gravity_stiffness = self.gravity_stiffness(scratch, x[:nq])
-        qdd = None
+        if age >= self.config.gravity_stiffness_updates:
+            G, age = self.gravity_stiffness(scratch, x[:nq]), 0.0
+        else:
+            G = G.reshape(nq, nq)
+        lin = self.linearise(scratch, x, tau, G)
+        readings, predictions, rows, variances = [], [], [], []
         for k, channel in enumerate(self.channels):
             port, sequence_port, variance = self._inputs[channel]
             sequence = sequence_port.Eval(context)[0]
@@ -315,32 +387,27 @@ class PccKalmanFilter(LeafSystem):
             z = port.Eval(context)
             if not np.all(np.isfinite(z)):
                 continue  # a lost reading (a marker out of view): predict only
-            if channel == "accelerometers":
-                qdd = self.acceleration(scratch, x, tau, gravity_stiffness)
-            predicted, H = self.measure(scratch, channel, x, qdd)
-            x, P = self.fuse(x, P, z, predicted, H, variance)
+            predicted, H = self.measure(scratch, channel, lin)
+            readings.append(z)
+            predictions.append(predicted)
+            rows.append(H)
+            variances.append(np.full(len(z), variance))
             last[k] = sequence
-        x, P = self.predict(scratch, x, P, tau, gravity_stiffness)
+        if readings:
+            x, P = self.fuse(
+                x,
+                P,
+                np.concatenate(readings),
+                np.concatenate(predictions),
+                np.vstack(rows),
+                np.concatenate(variances),
+            )
+        x, P = self.predict(x, P, lin)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
             raise RuntimeError(f"PccKalmanFilter diverged at t = {context.get_time():.4f} s")
         discrete_state.get_mutable_vector(self.filter_state).SetFromVector(
-            np.concatenate([x, P.ravel(), self._tau.Eval(context), last])
+            np.concatenate([x, P.ravel(), self._tau.Eval(context), last, G.ravel(), [age + 1]])
         )
-
-
-def _factor(A: np.ndarray) -> tuple:
-    """Cholesky factor of the SPD matrix A (entries checked finite by the caller's result)."""
-    return scipy.linalg.cho_factor(A, check_finite=False)
-
-
-def _solve(factor: tuple, b: np.ndarray) -> np.ndarray:
-    """A^-1 b from ``_factor(A)``."""
-    return scipy.linalg.cho_solve(factor, b, check_finite=False)
-
-
-def _cross_matrix(v: np.ndarray) -> np.ndarray:
-    """[v]x: [v]x w = v x w."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def normalised_error_squared(state: np.ndarray, truth: np.ndarray, covariance: np.ndarray) -> float:
@@ -349,12 +416,13 @@ def normalised_error_squared(state: np.ndarray, truth: np.ndarray, covariance: n
     e = np.asarray(state, dtype=float) - np.asarray(truth, dtype=float)
     n = e.size
     P = np.asarray(covariance, dtype=float).reshape(n, n)
-    return float(e @ _solve(_factor(P), e))
+    return float(e @ np.linalg.solve(P, e))
 
 
 __all__ = [
     "MEASUREMENTS",
     "KalmanConfig",
+    "Linearisation",
     "PccKalmanFilter",
     "measurement_variance",
     "normalised_error_squared",

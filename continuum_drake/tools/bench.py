@@ -324,7 +324,25 @@ def bench_dynamic_estimator() -> list[dict[str, Any]]:
     bends = model.section_bends(q)
     t_static = time_per_call(lambda: static.estimate(bends))
     period_us = 1e6 / 250.0
+    from continuum_drake.experiments.estimation_tracking import EstimationStudy, run_study
+
+    study = EstimationStudy(experiments=[7])
+    runs = run_study(study, progress=None)[0]["exp7"]
+    wrong = {name: s for name, s in runs.items() if name != "plant_model"}
+    worst = min(wrong, key=lambda name: wrong[name]["static_over_dynamic"])
+    ratio = wrong[worst]["static_over_dynamic"]
     return [
+        result(
+            "dynamic_estimator_rms_ratio",
+            ratio,
+            "ratio",
+            f"experiment 7 ({study.duration:g} s after the step), noisy sensors, the worse of "
+            f"stiffness and mass +-20 % ({worst}): static estimator "
+            f"{1e3 * wrong[worst]['static_rms_orientation_error_rad']:.1f} mrad RMS orientation "
+            f"error over the filter's {1e3 * wrong[worst]['rms_orientation_error_rad']:.1f}; "
+            f"target >= 3",
+            ratio,
+        ),
         result(
             "dynamic_estimator_update_us",
             1e6 * t_update,

@@ -21,12 +21,14 @@ def test_quick_run_writes_summary_and_figure(tmp_path, capsys):
     assert load_config(EstimationStudy, filename=str(config)) == EstimationStudy()
     out = tmp_path / "estimation"
     main(["--quick", "--out", str(out)])
-    summary = json.loads((out / "summary.json").read_text())
-    assert (out / "tracking.png").stat().st_size > 10_000
+    summary = json.loads((out / "summary.json").read_text())["exp7"]
+    for figure in ("tracking.png", "errors.png"):
+        assert (out / figure).stat().st_size > 10_000
     assert json.loads((out / "run.json").read_text())["quick"] is True
-    right, wrong = summary["plant_model"], summary["perturbed_model"]
-    assert right["rms_q_error_rad"] < 3e-3 < wrong["rms_q_error_rad"] < 0.05
-    assert len(right["normalised_q_error"]) == 12
+    assert set(summary) == {"plant_model", "stiffer_lighter", "softer_heavier"}
+    right = summary["plant_model"]
+    assert right["rms_orientation_error_rad"] < 1e-2
+    assert len(right["normalised_q_error"]) == 8
     assert 0.0 <= right["nees_within_95"] <= 1.0
     # During motion the static estimator of 3.3 is far off; the filter is not.
-    assert right["static_over_dynamic"] > 3 and wrong["static_rms_q_error_rad"] > 0
+    assert all(s["static_over_dynamic"] > 2 for s in summary.values())

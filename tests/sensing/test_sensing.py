@@ -142,22 +142,22 @@ def test_the_plants_generalized_acceleration_is_the_models_forward_dynamics():
     )
 
 
-def test_the_kalman_filter_tracks_the_moving_arm_with_its_model_and_with_a_wrong_one():
-    """The OctArm swinging by 0.36 rad RMS (``experiments.estimation_tracking``), estimated with
-    the plant's model and with stiffness +20 % and mass -20 %, against the plant's true state."""
-    from continuum_drake.experiments.estimation_tracking import (
-        EstimationStudy,
-        summarize_run,
-        tracking_run,
-    )
+def test_the_kalman_filter_tracks_experiment_7_with_its_model_and_with_wrong_ones():
+    """Experiment 7 of Table 3.2 (q moving by 0.5 rad RMS), estimated from noisy sensors with
+    the plant's model and with stiffness and mass off by +-20 %, against the plant's true state
+    and against the static estimator of 3.3 with the same model on the same encoders."""
+    from continuum_drake.experiments.estimation_tracking import EstimationStudy, run_study
 
-    study = EstimationStudy(duration=3.0)
-    right = summarize_run(tracking_run(study, MODEL))
+    summary, _ = run_study(EstimationStudy(experiments=[7], duration=2.0), progress=None)
+    runs = summary["exp7"]
+    right = runs["plant_model"]
     assert right["rms_q_rad"] > 0.3
-    assert right["rms_q_error_rad"] < 2e-3, right  # 0.7 mrad measured
+    assert right["rms_orientation_error_rad"] < 8e-3, right  # 4.3 mrad measured (quick run)
     assert max(right["normalised_q_error"]) < 3.0, right  # the covariance is about right
-    wrong = summarize_run(tracking_run(study, study.perturbed_model()))
-    assert wrong["rms_q_error_rad"] < 0.05, wrong  # 28 mrad measured: it stays on the arm
+    for name in ("stiffer_lighter", "softer_heavier"):
+        wrong = runs[name]
+        assert wrong["rms_orientation_error_rad"] < 1e-2, (name, wrong)  # 4.9, 5.2 mrad
+        assert wrong["static_over_dynamic"] > 2.0, (name, wrong)  # 3.3, 6.4 measured
 
 
 def test_the_kalman_filter_needs_a_channel_and_names_its_settings():
@@ -210,12 +210,25 @@ def test_the_filters_measurement_jacobians_equal_finite_differences():
     rng = np.random.default_rng(7)
     q = rng.normal(0, 0.3, MODEL.nq)
     tau = MODEL.elastic_forces(q) + MODEL.gravity_forces(q)  # holds q: qdd = 0
-    x = np.concatenate([q, np.zeros(MODEL.nq)])
+    x = np.concatenate([q, np.zeros(2 * MODEL.nq)])  # [q; qd; f]
 
     def reading(channel, x):
-        G = kalman.gravity_stiffness(scratch, x[: MODEL.nq])
-        return kalman.measure(scratch, channel, x, kalman.acceleration(scratch, x, tau, G))
+        return kalman.measure(scratch, channel, kalman.linearise(scratch, x, tau))
 
+    # The filter predicts the readings its own way (Jacobians and bias accelerations); the
+    # sensor models compute them from the chain's accelerations: the two agree while moving.
+    moving = np.concatenate([q, rng.normal(0, 0.5, MODEL.nq), rng.normal(0, 0.5, MODEL.nq)])
+    lin = kalman.linearise(scratch, moving, tau)
+    kin = kalman.kinematics
+    q_m, qd_m = moving[: MODEL.nq], moving[MODEL.nq : 2 * MODEL.nq]
+    np.testing.assert_allclose(
+        kalman.measure(scratch, "accelerometers", lin)[0],
+        kin.specific_forces(scratch, q_m, qd_m, lin.qdd),
+        atol=1e-9,
+    )
+    np.testing.assert_allclose(
+        kalman.measure(scratch, "gyros", lin)[0], kin.gyros(scratch, q_m, qd_m), atol=1e-12
+    )
     for channel in ("encoders", "gyros", "accelerometers", "marker"):
         _, H = reading(channel, x)
         step, columns = 1e-6, []
