@@ -70,9 +70,11 @@ def plot_errors(summary, path):
     width = 0.8 / (2 * len(names))
     x = np.arange(len(experiments))
     for k, name in enumerate(names):
-        for j, (key, kind) in enumerate(
-            (("rms_orientation_error_rad", "filter"), ("static_rms_orientation_error_rad", "static"))
-        ):
+        pairs = (
+            ("rms_orientation_error_rad", "filter"),
+            ("static_rms_orientation_error_rad", "static"),
+        )
+        for j, (key, kind) in enumerate(pairs):
             values = [1e3 * summary[e][name][key] for e in experiments]
             ax.bar(
                 x + (2 * k + j - len(names) + 0.5) * width,

@@ -61,7 +61,9 @@ class EstimationStudy:
     def __post_init__(self):
         require_fields(self)
         if not isinstance(self.experiments, (list, tuple)) or not self.experiments:
-            raise ValueError(f"experiments must be a list of Table 3.2 numbers, got {self.experiments!r}")
+            raise ValueError(
+                f"experiments must be a list of Table 3.2 numbers, got {self.experiments!r}"
+            )
         for number in self.experiments:
             require_int("experiments", number, 1, 7)
         require_time("duration", self.duration)

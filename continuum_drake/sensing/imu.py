@@ -190,8 +190,9 @@ class SensorKinematics:
             a = plant.CalcBiasTranslationalAcceleration(ctx, kv, frame, p, world, world)
             bias.append(R.T @ a[:, 0])
         spatial = np.array(spatial)
-        gyro, point = spatial[:, 0].reshape(3 * self.count, -1), spatial[:, 1].reshape(
-            3 * self.count, -1
+        gyro, point = (
+            spatial[:, 0].reshape(3 * self.count, -1),
+            spatial[:, 1].reshape(3 * self.count, -1),
         )
         X = plant.EvalBodyPoseInWorld(ctx, self.tip_body)
         J_tip = plant.CalcJacobianTranslationalVelocity(

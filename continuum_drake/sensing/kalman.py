@@ -331,7 +331,9 @@ class PccKalmanFilter(LeafSystem):
             J = jac.gyro
             return J @ qd, np.hstack([zeros(J.shape), J, zeros(J.shape)])
         if channel == "accelerometers":
-            reading = jac.static_specific_forces + jac.velocity_specific_forces + jac.point @ lin.qdd
+            reading = (
+                jac.static_specific_forces + jac.velocity_specific_forces + jac.point @ lin.qdd
+            )
             # Gravity's part f = -R^T g turns with the segment: df/dq = [f]x J_B (J_B: the
             # gyros' Jacobian, the body-frame angular velocity per qd).
             # [f]x J_B, column by column: f x J_B[:, i] = -J_B[:, i] x f
