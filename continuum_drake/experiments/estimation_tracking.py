@@ -130,18 +130,16 @@ def tracking_run(
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(study.step_time + study.duration)
     context = simulator.get_context()
-    # A log at t sees the states before the updates at t: the filter's estimate for t - 1 /
-    # rate (made at its update then), the reading taken then, and the plant's state at t. Pair
-    # each with the plant's state of its own time.
-    lag = int(round(1.0 / (study.kalman.rate * PLANT_STEP)))
+    # A log at t sees the states before the updates at t: the plant's state at t, the readings
+    # taken at t and the filter's estimate fused from them.
     stride = int(round(LOG_PERIOD / PLANT_STEP))
     data = {name: log.FindLog(context).data().T[1:] for name, log in logs.items()}
-    T = truth.FindLog(context).data().T[stride - lag :: stride][: len(data["estimate"])]
+    T = truth.FindLog(context).data().T[stride::stride][: len(data["estimate"])]
     n = 2 * model.nq
     times = logs["estimate"].FindLog(context).sample_times()[1 : len(T) + 1]
     run = {name: values[: len(T)] for name, values in data.items()}
     run["covariance"] = run["covariance"].reshape(-1, n, n)
-    run.update(times=times - 1.0 / study.kalman.rate, truth=T)
+    run.update(times=times, truth=T)
     return run
 
 

@@ -15,14 +15,26 @@ from continuum_drake.sensing.kalman import (
     normalised_error_squared,
 )
 from continuum_drake.sensing.sampled import SampledSensor
-from continuum_drake.sensing.suite import AddSensors, AddStateEstimator, Sensors
+from continuum_drake.sensing.suite import (
+    SENSING,
+    AddEstimatedSensing,
+    AddSensors,
+    AddStateEstimator,
+    EstimatedSensing,
+    EstimationConfig,
+    Sensors,
+)
 
 __all__ = [
     "MAX_LATENCY_SAMPLES",
     "MEASUREMENTS",
+    "SENSING",
+    "AddEstimatedSensing",
     "AddSensors",
     "AddStateEstimator",
     "ContactObserverConfig",
+    "EstimatedSensing",
+    "EstimationConfig",
     "ImuArray",
     "ImuPlacement",
     "KalmanConfig",

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.multibody_chain import (
@@ -80,6 +81,7 @@ class Linearisation:
     neglected), ``gravity_stiffness`` (-d tau_g / d q) and the sensors' ``jacobians``."""
 
     x: np.ndarray
+    tau: np.ndarray
     M: np.ndarray
     qdd: np.ndarray
     dqdd_dq: np.ndarray
@@ -111,15 +113,19 @@ class PccKalmanFilter(LeafSystem):
         - q_std
         - external_force
         - external_force_std
+        - tendon_lengths
+        - section_bends
 
-    Every 1/``config.rate`` s it fuses the readings taken at its previous update (sensors at the
-    filter's rate sample then, and their readings arrive one period later; a slower or delayed
-    channel, such as the marker, is fused as if it had been taken then too) into its prediction
-    for that time, then predicts to now with the model's semi-implicit step (the plant's
-    discrete step: (M + h D + h^2 K) qd+ = M qd + h (tau + f - C qd - G - K (q - q_rest)),
-    q+ = q + h qd+) under the ``tau`` input of that update (the actuators' generalized force
-    [N m, N], from the measured pressures), its Jacobian with M, D, K and the gravity
-    stiffness, and P+ = F P F^T + Q (white acceleration noise ``process_noise``).
+    Its outputs are the posterior at the context's time: the stored prior fused with the
+    readings at its inputs that are new since the last fusion (the outputs are direct
+    feedthrough of the sensor inputs, so that a controller ticking with the sensors reads the
+    estimate of that tick's readings, as an embedded estimator and controller do). Every
+    1/``config.rate`` s the update stores that posterior predicted one step ahead with the
+    model's semi-implicit step (the plant's discrete step: (M + h D + h^2 K) qd+ = M qd + h (tau
+    + f - C qd - G - K (q - q_rest)), q+ = q + h qd+) under the ``tau`` input (the actuators'
+    generalized force [N m, N], from the measured pressures), its Jacobian with M, D, K and the
+    gravity stiffness, and P+ = F P F^T + Q (white acceleration noise ``process_noise``). A
+    slower or delayed channel, such as the marker, is fused as if taken at its delivery.
 
     Fused, in one update, are the enabled channels of ``sensors`` (``SensorSuiteConfig``;
     ``MEASUREMENTS``) whose ``<channel>_sequence`` input has advanced since the last fusion:
@@ -128,8 +134,9 @@ class PccKalmanFilter(LeafSystem):
     through gravity and the model's qdd) and ``marker`` (tip position [m]). Measurement
     variances come from the channels' noise and quantisation. Outputs: ``state`` [q; qd],
     ``covariance`` (2nq x 2nq, row-major, of [q; qd]), ``q_std`` (nq), ``external_force`` f
-    (nq) and ``external_force_std`` (nq). State [x, P, tau, last sequences, gravity's stiffness]
-    lives in the Context.
+    (nq), ``external_force_std`` (nq), and the muscle lengths [m] and section bends of the
+    estimate (``tendon_lengths``, ``section_bends``: the plant's ports of those names). State [prior x, P, last fused sequences, gravity's stiffness]
+    lives in the Context; the posterior is a cache entry of it and the inputs.
     """
 
     def __init__(
@@ -141,6 +148,7 @@ class PccKalmanFilter(LeafSystem):
     ) -> None:
         LeafSystem.__init__(self)
         require_instance("model", model, PccModel)
+        self._tendon_map = model.tendon_map
         require_instance("sensors", sensors, SensorSuiteConfig)
         require_instance("config", config, KalmanConfig)
         self.model, self.sensors, self.config = model, sensors, config
@@ -180,49 +188,71 @@ class PccKalmanFilter(LeafSystem):
             ]
         )
         n, k = self.n, len(self.channels)
-        # [x (3 nq), P (3 nq x 3 nq), tau of the last update (nq), last fused sequences (k),
-        #  gravity's stiffness (nq x nq) and the updates since it was evaluated (1)]
-        self._layout = np.cumsum([0, n, n * n, nq, k, nq * nq, 1])
+        # [prior x (3 nq), P (3 nq x 3 nq), last fused sequences (k), gravity's stiffness
+        #  (nq x nq) and the updates since it was evaluated (1)]
+        self._layout = np.cumsum([0, n, n * n, k, nq * nq, 1])
         x0 = np.concatenate(
             [
                 q0,
                 np.zeros(2 * nq),
                 np.diag(std**2).ravel(),
-                np.zeros(nq + k + nq * nq),
+                np.zeros(k + nq * nq),
                 [config.gravity_stiffness_updates],  # due at the first update
             ]
         )
         self.filter_state = self.DeclareDiscreteState(BasicVector(x0))
         self._scratch = DeclarePlantScratch(self, kin.plant)
+        self._posterior = self.DeclareCacheEntry(
+            "posterior",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(Posterior(x0[:n], np.diag(std**2), None)),
+                calc=self._calc_posterior,
+            ),
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()},
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(self.h, 0.0, self._update)
         self.DeclareForcedDiscreteUpdateEvent(self._update)  # one update on demand
+        ticket = {self._posterior.ticket()}
         m = 2 * nq
         self.DeclareVectorOutputPort(
-            "state", m, lambda c, o: o.SetFromVector(self._x(c)[:m]), {self.xd_ticket()}
+            "state", m, lambda c, o: o.SetFromVector(self._x(c)[:m]), ticket
         )
         self.DeclareVectorOutputPort(
             "covariance",
             m * m,
             lambda c, o: o.SetFromVector(self._covariance(c)[:m, :m].ravel()),
-            {self.xd_ticket()},
+            ticket,
         )
         self.DeclareVectorOutputPort(
             "q_std",
             nq,
             lambda c, o: o.SetFromVector(np.sqrt(np.diag(self._covariance(c))[:nq])),
-            {self.xd_ticket()},
+            ticket,
         )
         self.DeclareVectorOutputPort(
             "external_force",
             nq,
             lambda c, o: o.SetFromVector(self._x(c)[m:n]),
-            {self.xd_ticket()},
+            ticket,
         )
         self.DeclareVectorOutputPort(
             "external_force_std",
             nq,
             lambda c, o: o.SetFromVector(np.sqrt(np.diag(self._covariance(c))[m:])),
-            {self.xd_ticket()},
+            ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "tendon_lengths",
+            3 * model.num_sections,
+            lambda c, o: o.SetFromVector(model.tendon_lengths(self._x(c)[:nq])),
+            ticket,
+        )
+        bends = model.section_bends(model.rest_q).size
+        self.DeclareVectorOutputPort(
+            "section_bends",
+            bends,
+            lambda c, o: o.SetFromVector(model.section_bends(self._x(c)[:nq]).ravel()),
+            ticket,
         )
         a, h, I = config.process_noise**2, self.h, np.eye(nq)
         Z = np.zeros((nq, nq))
@@ -234,14 +264,17 @@ class PccKalmanFilter(LeafSystem):
             ]
         )
         self._K, self._D = np.diag(model.stiffness), np.diag(model.damping)
-        self._tendon_map = model.tendon_map
+
+    def posterior(self, context: Context) -> "Posterior":
+        """The estimate at the context's time (``Posterior``: x = [q; qd; f], P, and the
+        linearisation it was fused about)."""
+        return self._posterior.Eval(context)
 
     def _x(self, context):
-        return context.get_discrete_state(self.filter_state).get_value()
+        return self.posterior(context).x
 
     def _covariance(self, context):
-        n = self.n
-        return self._x(context)[n : n + n * n].reshape(n, n)
+        return self.posterior(context).P
 
     # ---------------------------------------------------------------- the model
     def gravity_stiffness(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
@@ -278,6 +311,7 @@ class PccKalmanFilter(LeafSystem):
         net = self._net_force(q, qd, f, tau, coriolis - gravity)
         return Linearisation(
             x=x,
+            tau=tau,
             M=M,
             qdd=Minv @ net,
             dqdd_dq=-Minv @ (self._K + G),
@@ -290,16 +324,23 @@ class PccKalmanFilter(LeafSystem):
         )
 
     def predict(
-        self, x: np.ndarray, P: np.ndarray, lin: Linearisation
+        self,
+        x: np.ndarray,
+        P: np.ndarray,
+        lin: Linearisation,
+        tau: Optional[np.ndarray] = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(x-, P-) one step ahead of ``x`` (the estimate ``lin`` was made about, or one
-        near it: the forces are corrected to first order, Coriolis' change neglected)."""
+        near it: the forces are corrected to first order, Coriolis' change neglected) under
+        ``tau`` (default ``lin.tau``)."""
         nq, h = self.nq, self.h
         q, qd, f = x[:nq], x[nq : 2 * nq], x[2 * nq :]
         dx = x - lin.x
         stiffness = self._K + lin.gravity_stiffness
         # (M + h D + h^2 K) qd+ = M qd + h (net force without damping at qd)
         net = lin.net_force + self._D @ lin.x[nq : 2 * nq] - stiffness @ dx[:nq] + dx[2 * nq :]
+        if tau is not None:
+            net = net + tau - lin.tau
         Ainv = lin.step_inverse
         qd_next = Ainv @ (lin.M @ qd + h * net)
         x_next = np.concatenate([q + h * qd_next, qd_next, f])
@@ -367,19 +408,17 @@ class PccKalmanFilter(LeafSystem):
         P = I_KH @ P @ I_KH.T + (gain * variances) @ gain.T
         return x, 0.5 * (P + P.T)
 
-    def _update(self, context, discrete_state):
-        # The stored estimate is the prediction for the previous update's time, when the
-        # readings now at the inputs were taken and the stored tau acted: fuse them there, then
-        # predict to now under that tau (the plant's own step holds its input likewise).
+    def _calc_posterior(self, context, value):
         n, nq = self.n, self.nq
-        x, P, tau, last, G, age = np.split(self._x(context), self._layout[1:-1])
-        P, last, age = P.reshape(n, n), last.copy(), age[0]
+        stored = context.get_discrete_state(self.filter_state).get_value()
+        x, P, last, G, age = np.split(stored, self._layout[1:-1])
+        P, last = P.reshape(n, n), last.copy()
         scratch = plant_scratch(self._scratch, context)
-        if age >= self.config.gravity_stiffness_updates:
-            G, age = self.gravity_stiffness(scratch, x[:nq]), 0.0
+        if age[0] >= self.config.gravity_stiffness_updates:
+            G = self.gravity_stiffness(scratch, x[:nq])
         else:
             G = G.reshape(nq, nq)
-        lin = self.linearise(scratch, x, tau, G)
+        lin = self.linearise(scratch, x, self._tau.Eval(context), G)
         readings, predictions, rows, variances = [], [], [], []
         for k, channel in enumerate(self.channels):
             port, sequence_port, variance = self._inputs[channel]
@@ -404,12 +443,34 @@ class PccKalmanFilter(LeafSystem):
                 np.vstack(rows),
                 np.concatenate(variances),
             )
-        x, P = self.predict(x, P, lin)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
             raise RuntimeError(f"PccKalmanFilter diverged at t = {context.get_time():.4f} s")
+        value.set_value(Posterior(x, P, lin, last))
+
+    def _update(self, context, discrete_state):
+        # The posterior now, predicted to the next update under the tau at the input now.
+        posterior = self.posterior(context)
+        lin = posterior.linearisation
+        x, P = self.predict(posterior.x, posterior.P, lin)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
+            raise RuntimeError(f"PccKalmanFilter diverged at t = {context.get_time():.4f} s")
+        stored = context.get_discrete_state(self.filter_state).get_value()
+        age = stored[-1]
+        age = 1.0 if age >= self.config.gravity_stiffness_updates else age + 1.0
         discrete_state.get_mutable_vector(self.filter_state).SetFromVector(
-            np.concatenate([x, P.ravel(), self._tau.Eval(context), last, G.ravel(), [age + 1]])
+            np.concatenate([x, P.ravel(), posterior.last, lin.gravity_stiffness.ravel(), [age]])
         )
+
+
+@dataclass
+class Posterior:
+    """``PccKalmanFilter``'s estimate at one time: ``x`` = [q; qd; f], its covariance ``P``,
+    the ``linearisation`` it was fused about and the ``last`` fused sequence numbers."""
+
+    x: np.ndarray
+    P: np.ndarray
+    linearisation: Optional[Linearisation]
+    last: Optional[np.ndarray] = None
 
 
 def normalised_error_squared(state: np.ndarray, truth: np.ndarray, covariance: np.ndarray) -> float:
@@ -426,6 +487,7 @@ __all__ = [
     "KalmanConfig",
     "Linearisation",
     "PccKalmanFilter",
+    "Posterior",
     "measurement_variance",
     "normalised_error_squared",
 ]

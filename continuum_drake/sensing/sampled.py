@@ -24,10 +24,13 @@ class SampledSensor(LeafSystem):
     ``config.bias``, plus Gaussian noise of standard deviation ``config.noise`` drawn from the
     stream (``seed``, ``stream``, sample index) (the same run gives the same noise, whatever
     else runs), rounded to multiples of ``config.quantization``. The reading is delivered
-    ``config.latency_samples`` samples later. ``measurement`` holds the newest delivered
-    reading (``initial``, zeros by default, before the first), and
-    ``sequence`` counts the readings delivered so far (an estimator fuses a reading once, when
-    it changes). All of it is discrete state in the Context."""
+    ``config.latency_samples`` samples later; with no latency, at once: a discrete update at a
+    sample time reads the reading taken then (``measurement`` is direct feedthrough of
+    ``ideal`` at sample times), as a controller that samples and then computes in one tick
+    does. ``measurement`` holds the newest delivered reading (``initial``, zeros by default,
+    before the first), and ``sequence`` counts the readings delivered so far (an estimator
+    fuses a reading once, when it changes). The readings in flight are discrete state in the
+    Context."""
 
     def __init__(
         self, size: int, config: SensorConfig, seed: int = 0, stream: int = 0, initial=None
@@ -39,31 +42,40 @@ class SampledSensor(LeafSystem):
         require_int("stream", stream, 0)
         self.size, self.config, self.seed, self.stream = int(size), config, int(seed), int(stream)
         self.latency = config.latency_samples
+        self.period = 1.0 / config.rate
         initial = np.zeros(size) if initial is None else np.asarray(initial, dtype=float)
         if initial.shape != (size,) or not np.all(np.isfinite(initial)):
             raise ValueError(f"initial must be {size} finite numbers, got {initial!r:.100}")
         self._ideal = self.DeclareVectorInputPort("ideal", size)
-        # [delivered (size), readings taken, in flight (latency x size), oldest first]
-        x0 = np.concatenate([initial, [0.0], np.tile(initial, self.latency)])
+        # [readings taken, the newest latency + 1 readings (initial before any), oldest first]
+        x0 = np.concatenate([[0.0], np.tile(initial, self.latency + 1)])
         self.sensor_state = self.DeclareDiscreteState(BasicVector(x0))
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate, 0.0, self._sample)
-        self.DeclareVectorOutputPort(
-            "measurement",
-            size,
-            lambda c, o: o.SetFromVector(
-                c.get_discrete_state(self.sensor_state).get_value()[:size]
-            ),
-            prerequisites_of_calc={self.xd_ticket()},
-        )
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+        self.DeclareVectorOutputPort("measurement", size, self._measurement)
         self.DeclareVectorOutputPort(
             "sequence",
             1,
-            lambda c, o: o.SetFromVector([max(0.0, self._taken(c) - self.latency)]),
-            prerequisites_of_calc={self.xd_ticket()},
+            lambda c, o: o.SetFromVector([max(0.0, self._taken(c) + self._due(c) - self.latency)]),
+            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
         )
 
     def _taken(self, context) -> float:
-        return float(context.get_discrete_state(self.sensor_state).get_value()[self.size])
+        return float(context.get_discrete_state(self.sensor_state).get_value()[0])
+
+    def _due(self, context) -> int:
+        """1 when a sample is due at the context's time and not yet taken (a discrete update at
+        a sample time sees this), else 0."""
+        return int(context.get_time() >= self._taken(context) * self.period - 1e-9)
+
+    def _measurement(self, context, output):
+        x = context.get_discrete_state(self.sensor_state).get_value()
+        n, queue = self.size, x[1:]
+        if not self._due(context):
+            output.SetFromVector(queue[:n])  # delivered at the last sample time
+        elif self.latency == 0:
+            output.SetFromVector(self.reading(self._ideal.Eval(context), int(x[0])))
+        else:
+            output.SetFromVector(queue[n : 2 * n])  # delivered now, taken latency samples ago
 
     def reading(self, ideal: np.ndarray, index: int) -> np.ndarray:
         """The reading sample ``index`` makes of ``ideal``: bias, noise, quantisation."""
@@ -78,16 +90,11 @@ class SampledSensor(LeafSystem):
 
     def _sample(self, context, discrete_state):
         x = context.get_discrete_state(self.sensor_state).get_value()
-        n, taken = self.size, int(x[self.size])
+        taken = int(x[0])
         reading = self.reading(self._ideal.Eval(context), taken)
-        if self.latency == 0:
-            delivered, flight = reading, x[n + 1 :]
-        else:
-            queue = np.concatenate([x[n + 1 :], reading])
-            delivered = queue[:n] if taken >= self.latency else x[:n]
-            flight = queue[n:]
+        queue = np.concatenate([x[1 + self.size :], reading])
         discrete_state.get_mutable_vector(self.sensor_state).SetFromVector(
-            np.concatenate([delivered, [taken + 1.0], flight])
+            np.concatenate([[taken + 1.0], queue])
         )
 
 

@@ -1,17 +1,25 @@
 """``AddSensors``: a PCC plant's sensor suite (``SensorSuiteConfig``) as ``SampledSensor``s on
-the plant's signals, and ``AddStateEstimator``: the ``PccKalmanFilter`` that reads them."""
+the plant's signals; ``AddStateEstimator``: the ``PccKalmanFilter`` that reads them; and
+``AddEstimatedSensing``: both, with the contact estimator, as a closed loop reads them
+(``EstimationConfig``; the loops' ``sensing`` choice, ``SENSING``)."""
 
 from dataclasses import dataclass, field
 from typing import Optional
 
-from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
 
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.sensing.config import SensorSuiteConfig
+from continuum_drake.sensing.contact import ContactObserverConfig, MomentumObserver
 from continuum_drake.sensing.imu import ImuArray
 from continuum_drake.sensing.kalman import KalmanConfig, PccKalmanFilter
 from continuum_drake.sensing.sampled import SampledSensor
-from continuum_drake.validation import require_instance
+from continuum_drake.validation import require_fields, require_instance
+
+SENSING = ("ground_truth", "estimated")
+"""What a closed loop reads: ``ground_truth`` (the simulated plant's own signals: its muscle
+lengths, bends and contact forces) or ``estimated`` (``AddEstimatedSensing``: sensors, the
+state estimator and the contact estimator)."""
 
 
 @dataclass
@@ -113,4 +121,84 @@ def AddStateEstimator(
     return estimator
 
 
-__all__ = ["AddSensors", "AddStateEstimator", "Sensors"]
+@dataclass
+class EstimationConfig:
+    """What ``sensing: estimated`` runs: the ``sensors`` (default: encoders, pressures, gyros
+    and accelerometers with their noise), the ``state_estimator`` and the
+    ``contact_estimator``."""
+
+    sensors: SensorSuiteConfig = field(default_factory=SensorSuiteConfig)
+    state_estimator: KalmanConfig = field(default_factory=KalmanConfig)
+    contact_estimator: ContactObserverConfig = field(default_factory=ContactObserverConfig)
+
+    def __post_init__(self):
+        require_fields(self)
+        require_instance("sensors", self.sensors, SensorSuiteConfig)
+        require_instance("state_estimator", self.state_estimator, KalmanConfig)
+        require_instance("contact_estimator", self.contact_estimator, ContactObserverConfig)
+        if not self.sensors.pressures.enabled:
+            raise ValueError(
+                "sensors.pressures must be enabled: the estimators take the actuators' force "
+                "from the measured pressures"
+            )
+
+
+@dataclass(frozen=True)
+class EstimatedSensing:
+    """Handles of ``AddEstimatedSensing``; ``ports`` name what a loop reads instead of the
+    plant's ground truth: ``tendon_lengths`` (3N [m]), ``section_bends``, ``state``
+    ([q; qd]), ``contact_forces`` (nq, the contact estimator's generalized force) and
+    ``actuator_forces`` (nq, from the measured pressures)."""
+
+    sensors: Sensors
+    actuation: LeafSystem
+    state_estimator: PccKalmanFilter
+    contact_estimator: MomentumObserver
+    ports: dict
+
+
+def AddEstimatedSensing(
+    builder: DiagramBuilder,
+    plant: PccPlant,
+    model: PccModel,
+    config: EstimationConfig,
+    pressures: OutputPort,
+    actuation: LeafSystem,
+    prefix: str = "",
+) -> EstimatedSensing:
+    """Sense ``plant`` as the hardware does (``config.sensors``, the pressures channel on the
+    regulators' ``pressures``), map the measured pressures to generalized forces through
+    ``actuation`` (a system from pressures to tau; added here, e.g.
+    ``slave.make_muscle_actuation``), and estimate the state (``PccKalmanFilter`` of ``model``,
+    the estimator's) and the contact force (``MomentumObserver`` on the estimate) from them.
+    Returns ``EstimatedSensing``."""
+    require_instance("config", config, EstimationConfig)
+    sensors = AddSensors(builder, plant, config.sensors, pressures, prefix)
+    builder.AddNamedSystem(f"{prefix}measured_actuation", actuation)
+    builder.Connect(sensors.measurement("pressures"), actuation.get_input_port(0))
+    tau = actuation.get_output_port(0)
+    estimator = AddStateEstimator(
+        builder, model, sensors, tau, config.state_estimator, f"{prefix}state_estimator"
+    )
+    observer = builder.AddNamedSystem(
+        f"{prefix}contact_estimator", MomentumObserver(model, config.contact_estimator)
+    )
+    builder.Connect(estimator.GetOutputPort("state"), observer.GetInputPort("state"))
+    builder.Connect(tau, observer.GetInputPort("tau"))
+    ports = {
+        name: estimator.GetOutputPort(name) for name in ("tendon_lengths", "section_bends", "state")
+    }
+    ports["contact_forces"] = observer.GetOutputPort("external_force")
+    ports["actuator_forces"] = tau
+    return EstimatedSensing(sensors, actuation, estimator, observer, ports)
+
+
+__all__ = [
+    "SENSING",
+    "AddEstimatedSensing",
+    "AddSensors",
+    "AddStateEstimator",
+    "EstimatedSensing",
+    "EstimationConfig",
+    "Sensors",
+]

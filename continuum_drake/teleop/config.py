@@ -15,6 +15,7 @@ from continuum_drake.haptoct import DeviceDynamics, ImpedanceParams, OperatorPar
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, OCTARM
 from continuum_drake.robot import RobotConfig
+from continuum_drake.sensing import SENSING, EstimationConfig
 from continuum_drake.slave import MuscleParams, SlaveControllerParams, SurfaceParams
 from continuum_drake.teleop.channels import ChannelConfig, DirectChannelConfig
 from continuum_drake.validation import (
@@ -219,6 +220,12 @@ class TeleopConfig:
     YAML: ``channel: !WaveChannelConfig {pretension: 3.0}``; the direct channel is the default."""
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
     """Drake's integrator settings (applied with ``ApplySimulatorConfig``)."""
+    sensing: str = "ground_truth"
+    """What the slave's loops read (``sensing.SENSING``): ``ground_truth`` (the plant's muscle
+    lengths, bends and contact forces) or ``estimated`` (its sensors, the state estimator and
+    the contact estimator of ``estimation``; no loop then reads a simulated contact force)."""
+    estimation: EstimationConfig = field(default_factory=EstimationConfig)
+    """The sensors and estimators ``sensing: estimated`` runs."""
 
     def __post_init__(self):
         require_fields(self, skip=("intent", "channel"))
@@ -237,6 +244,7 @@ class TeleopConfig:
             ("muscles", MuscleParams),
             ("simulator_config", SimulatorConfig),
             ("robot", RobotConfig),
+            ("estimation", EstimationConfig),
         ):
             require_instance(name, getattr(self, name), cls)
         if self.surface is not None:
@@ -249,6 +257,7 @@ class TeleopConfig:
             require_instance(f"extra_surfaces[{k}]", extra, SurfaceParams)
         if len(self.extra_surfaces) > 0 and self.surface is None:
             raise ValueError("extra_surfaces needs a surface")
+        require_choice("sensing", self.sensing, SENSING)
         require_rate("haptic_rate", self.haptic_rate)
         require_time("slave_time_step", self.slave_time_step, zero=True)
         if len(self.robot.sections()) != HAPTOCT.num_sections:

@@ -93,6 +93,10 @@ def AddTeleoperation(
             ports["measured_pressures"] = slave.valves.GetOutputPort("measured_pressures")
         if slave.surface is not None:
             ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
+            ports["slave_contact_forces"] = slave.surface.GetOutputPort("generalized_force")
+        if slave.sensing is not None:
+            ports["estimated_state"] = slave.sensing.ports["state"]
+            ports["estimated_contact_forces"] = slave.sensing.ports["contact_forces"]
     return Teleoperation(master, slave, channel, ports)
 
 
@@ -110,7 +114,10 @@ def MakeTeleoperation(config: Optional[TeleopConfig] = None) -> Diagram:
     * with the slave: ``slave_command`` (3N, what reaches the slave controller),
       ``slave_state`` (the plant's [q, qd]), ``slave_section_bends`` (3N), ``slave_tendon_lengths``
       (3N [m]), ``pressures`` (3N saturated muscle pressures [Pa]), ``watchdog`` (1);
-    * with a surface: ``contact_force`` (1 [N]); wave channel: ``observed_energy`` (1 [J]);
+    * with a surface: ``contact_force`` (1 [N]) and ``slave_contact_forces`` (nq, its
+      generalized force: ground truth, for comparison); with ``sensing: estimated``:
+      ``estimated_state`` ([q, qd]) and ``estimated_contact_forces`` (nq); wave channel:
+      ``observed_energy`` (1 [J]);
       model-mediated channel: ``environment_model`` (the slave's estimate, ``MODEL_FIELDS``) and
       ``rendered_model`` (the master's rendering: weight, normal, offset), and
       ``felt_slave_error`` is the rendered cable forces [N].

@@ -22,6 +22,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from continuum_drake._scalar import SYSTEM_SCALARS
 from continuum_drake.params import NO_GRAVITY, SectionParams
 from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.sensing import AddEstimatedSensing, EstimatedSensing
 from continuum_drake.slave import (
     PlanarSurface,
     SlaveController,
@@ -61,10 +62,37 @@ class OctArmSlave:
     muscles: Optional[LeafSystem]
     surface: Optional[LeafSystem]
     valves: Optional[LeafSystem] = None
+    sensing: Optional[EstimatedSensing] = None
+    """The sensors and estimators the loops read with ``sensing: estimated`` (else None)."""
 
     def tendon_lengths(self) -> OutputPort:
-        """The output port of the measured muscle lengths [m] (3N)."""
+        """The output port of the muscle lengths [m] (3N) the encoders would read, exactly."""
         return (self.octarm if self.valves is None else self.valves).GetOutputPort("tendon_lengths")
+
+    def section_bends(self) -> OutputPort:
+        """The section bends (3N: U, V [rad], s [m]) the loops read: the estimator's with
+        ``sensing: estimated``, else the plant's (ValueError on a real OctArm without)."""
+        if self.sensing is not None:
+            return self.sensing.ports["section_bends"]
+        if self.octarm is None:
+            raise ValueError(
+                "a real OctArm's regulators (OctArmValves) do not measure section bends: "
+                "use sensing: estimated"
+            )
+        return self.octarm.GetOutputPort("section_bends")
+
+    def contact_forces(self) -> Optional[OutputPort]:
+        """The generalized contact force (nq) the loops read: the contact estimator's with
+        ``sensing: estimated``; else the simulated surfaces' (None without a surface;
+        ValueError on a real OctArm)."""
+        if self.sensing is not None:
+            return self.sensing.ports["contact_forces"]
+        if self.octarm is None:
+            raise ValueError(
+                "a real OctArm's regulators (OctArmValves) do not measure contact forces: "
+                "use sensing: estimated"
+            )
+        return None if self.surface is None else self.surface.GetOutputPort("generalized_force")
 
 
 def AddOctArm(
@@ -96,7 +124,9 @@ def AddOctArmSlave(
     """Add the OctArm side: ``SlaveController`` -> pressure saturation -> McKibben muscles ->
     ``PccPlant`` (and the ``PlanarSurface`` of ``config.surface``). With ``valves``, a real
     OctArm's regulator driver (``hardware.OctArmValves``, not yet added), the saturated
-    pressures go to it and the controller reads its muscle lengths. Returns ``OctArmSlave``."""
+    pressures go to it and the controller reads its muscle lengths. With ``config.sensing``
+    "estimated" the simulated arm is sensed (``sensing.AddEstimatedSensing``) and the controller
+    reads the state estimator's muscle lengths. Returns ``OctArmSlave``."""
     model = slave_model(config)
     controller = builder.AddNamedSystem(
         "slave_controller",
@@ -116,11 +146,22 @@ def AddOctArmSlave(
         )
         return OctArmSlave(model, None, controller, saturation, None, None, valves)
     model, plant, muscles, surface = AddOctArm(builder, config, model)
-    builder.Connect(
-        plant.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths")
-    )
     builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
-    return OctArmSlave(model, plant, controller, saturation, muscles, surface)
+    sensing = None
+    if config.sensing == "estimated":
+        sensing = AddEstimatedSensing(
+            builder,
+            plant,
+            model,
+            config.estimation,
+            saturation.get_output_port(0),
+            make_muscle_actuation(model, config.muscles),
+        )
+        lengths = sensing.ports["tendon_lengths"]
+    else:
+        lengths = plant.GetOutputPort("tendon_lengths")
+    builder.Connect(lengths, controller.GetInputPort("muscle_lengths"))
+    return OctArmSlave(model, plant, controller, saturation, muscles, surface, sensing=sensing)
 
 
 @TemplateSystem.define("SurfaceSum_", T_list=SYSTEM_SCALARS)

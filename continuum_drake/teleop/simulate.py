@@ -30,6 +30,9 @@ LOGGED_PORTS = (
     "environment_model",
     "rendered_model",
     "master_velocity",
+    "slave_contact_forces",
+    "estimated_state",
+    "estimated_contact_forces",
 )
 """The exported ports ``simulate_teleoperation`` logs by default (those the diagram has). Each
 logged port is evaluated every ``log_period``; logging every port costs about 15% of the run."""

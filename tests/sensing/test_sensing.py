@@ -46,10 +46,10 @@ def test_a_sampled_sensor_has_its_latency_bias_noise_and_quantisation():
     )
     readings, sequence = _run_sensor(config, value, 20.0)
     assert config.latency_samples == 3
-    # Logged at t = k / rate, before that update: k readings taken, k - 3 delivered.
-    np.testing.assert_array_equal(sequence[:7], [0, 0, 0, 0, 1, 2, 3])
-    np.testing.assert_array_equal(readings[:4], 0.0)  # nothing delivered yet
-    delivered = readings[4:]
+    # Logged at t = k / rate, before that update: the reading taken at t_(k-3) is delivered.
+    np.testing.assert_array_equal(sequence[:7], [0, 0, 0, 1, 2, 3, 4])
+    np.testing.assert_array_equal(readings[:3], 0.0)  # nothing delivered yet
+    delivered = readings[3:]
     np.testing.assert_allclose(delivered / 0.001, np.round(delivered / 0.001), atol=1e-6)
     assert delivered.mean(axis=0) == pytest.approx(value + 0.05, abs=0.002)
     assert delivered.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
@@ -57,6 +57,25 @@ def test_a_sampled_sensor_has_its_latency_bias_noise_and_quantisation():
     np.testing.assert_array_equal(again, readings)  # seeded: the same noise
     other, _ = _run_sensor(config, value, 20.0, stream=1)
     assert np.abs(other - readings).max() > 0.005  # another stream, other noise
+
+
+def test_a_sensor_without_latency_is_read_at_its_own_sample_time():
+    """Latency 0: a reading taken at a sample time is what an update at that time reads (the
+    tick samples, then computes), and it is held until the next sample."""
+    builder = DiagramBuilder()
+    ideal = builder.AddSystem(Sine([1.0], [1.0], [0.0]))
+    sensor = builder.AddSystem(SampledSensor(1, SensorConfig(enabled=True, rate=100.0)))
+    builder.Connect(ideal.get_output_port(0), sensor.GetInputPort("ideal"))
+    on_ticks = LogVectorOutput(sensor.GetOutputPort("measurement"), builder, 0.01)
+    between = LogVectorOutput(sensor.GetOutputPort("measurement"), builder, 0.015)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(1.0)
+    context = simulator.get_context()
+    log = on_ticks.FindLog(context)
+    np.testing.assert_allclose(log.data()[0], np.sin(log.sample_times()), atol=1e-12)
+    log = between.FindLog(context)
+    held = np.floor(log.sample_times() / 0.01 + 1e-9) * 0.01
+    np.testing.assert_allclose(log.data()[0], np.sin(held), atol=1e-12)
 
 
 def test_sensor_settings_are_checked_by_name():

@@ -73,16 +73,17 @@ def AddEnvironmentEstimation(
     command: OutputPort,
 ) -> EnvironmentEstimation:
     """The slave's half of model-mediated teleoperation: an ``EnvironmentEstimator`` fed by
-    ``command`` (the output port of the command the slave received, 3N) and the surface's
-    generalized contact forces, and the estimated section's command minus reached (U, V);
+    ``command`` (the output port of the command the slave received, 3N) and the slave's
+    generalized contact forces (``OctArmSlave.contact_forces``: the surface's, or the contact
+    estimator's with ``sensing: estimated``), and the section's command minus reached (U, V);
     ``model_message`` outputs both as one vector (``MODEL_FIELDS`` then the 2 errors). With
     ``slave`` None (a slave at rest) there is no contact and no error. Returns
     ``EnvironmentEstimation``."""
-    if slave is not None and slave.octarm is None:
+    if slave is not None and slave.octarm is None and slave.sensing is None:
         raise ValueError(
             "the model-mediated channel needs the slave's section bends and contact forces, "
-            "which a real OctArm's regulators (OctArmValves) do not measure: use channel "
-            "'direct' or 'wave'"
+            "which a real OctArm's regulators (OctArmValves) do not measure: use sensing: "
+            "estimated, or channel 'direct' or 'wave'"
         )
     model = slave_model(config) if slave is None else slave.model
     params = config.channel.environment_estimator
@@ -102,14 +103,12 @@ def AddEnvironmentEstimation(
     builder.Connect(command, estimator.GetInputPort("command"))
     builder.Connect(command, error_inputs.get_input_port(0))
     if slave is not None:
-        builder.Connect(slave.octarm.GetOutputPort("section_bends"), error_inputs.get_input_port(1))
+        builder.Connect(slave.section_bends(), error_inputs.get_input_port(1))
     else:
         builder.Connect(command, error_inputs.get_input_port(1))
-    if slave is not None and slave.surface is not None:
-        builder.Connect(
-            slave.surface.GetOutputPort("generalized_force"),
-            estimator.GetInputPort("contact_forces"),
-        )
+    contact = None if slave is None else slave.contact_forces()
+    if contact is not None:
+        builder.Connect(contact, estimator.GetInputPort("contact_forces"))
     else:
         free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
         builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
