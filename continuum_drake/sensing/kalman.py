@@ -135,8 +135,9 @@ class PccKalmanFilter(LeafSystem):
     variances come from the channels' noise and quantisation. Outputs: ``state`` [q; qd],
     ``covariance`` (2nq x 2nq, row-major, of [q; qd]), ``q_std`` (nq), ``external_force`` f
     (nq), ``external_force_std`` (nq), and the muscle lengths [m] and section bends of the
-    estimate (``tendon_lengths``, ``section_bends``: the plant's ports of those names). State [prior x, P, last fused sequences, gravity's stiffness]
-    lives in the Context; the posterior is a cache entry of it and the inputs.
+    estimate (``tendon_lengths``, ``section_bends``: the plant's ports of those names). State
+    [prior x, P, last fused sequences, gravity's stiffness] lives in the Context; the
+    posterior is a cache entry of it and the inputs.
     """
 
     def __init__(
