@@ -129,6 +129,8 @@ class KmfRun:
     explorations: int
     memory_size: int
     summary: dict = field(default_factory=dict)
+    true_tip: Optional[np.ndarray] = None
+    """The plant's tip (camera frame [m]) at ``times``; ``tip`` is what KMF read."""
 
 
 def run_config(
@@ -139,6 +141,7 @@ def run_config(
     builder = DiagramBuilder()
     loop = builder.AddNamedSystem("kmf_loop", MakeKmfDiagram(config))
     tip_log = LogVectorOutput(loop.GetOutputPort("tip_position"), builder, LOG_PERIOD)
+    true_log = LogVectorOutput(loop.GetOutputPort("true_tip_position"), builder, LOG_PERIOD)
     goal_log = LogVectorOutput(loop.GetOutputPort("goal_index"), builder, LOG_PERIOD)
     diagram = builder.Build()
     goals = np.asarray(config.goals, dtype=float)
@@ -168,6 +171,7 @@ def run_config(
         goal.data()[0],
         controller.explorations(controller_context),
         len(controller.memory(controller_context)),
+        true_tip=true_log.FindLog(context).data().T,
     )
     result.summary = summarize_kmf(result, run.simulated, run.wall_time)
     return result
@@ -197,7 +201,8 @@ def run_kmf(
 
 
 def summarize_kmf(run: KmfRun, simulated: float, wall: float) -> dict[str, Any]:
-    """Goals reached, time after the first goal, explorations, error at each goal."""
+    """Goals reached, time after the first goal, explorations, error at each goal (of the tip
+    KMF read, and of the plant's), and the RMS error of KMF's tip reading [m]."""
     reached = int(run.goal_index.max()) if len(run.goal_index) else 0
     first = run.times[np.argmax(run.goal_index >= 1)] if np.any(run.goal_index >= 1) else None
     done = (
@@ -205,10 +210,21 @@ def summarize_kmf(run: KmfRun, simulated: float, wall: float) -> dict[str, Any]:
         if reached >= len(run.goals)
         else None
     )
-    errors = []
+    errors, true_errors = [], []
     for g in range(reached):
-        k = np.argmax(run.goal_index >= g + 1)
-        errors.append(float(np.linalg.norm(run.tip[max(k - 1, 0)] - run.goals[g])))
+        k = max(int(np.argmax(run.goal_index >= g + 1)) - 1, 0)
+        errors.append(float(np.linalg.norm(run.tip[k] - run.goals[g])))
+        if run.true_tip is not None:
+            true_errors.append(float(np.linalg.norm(run.true_tip[k] - run.goals[g])))
+    extra = {}
+    if run.true_tip is not None:
+        seen = np.all(np.isfinite(run.tip), axis=1)
+        extra["true_mean_error_at_goal_m"] = float(np.mean(true_errors)) if true_errors else None
+        extra["rms_tip_reading_error_m"] = (
+            float(np.sqrt(np.mean(np.sum((run.tip[seen] - run.true_tip[seen]) ** 2, axis=1))))
+            if seen.any()
+            else None
+        )
     return {
         "goals": len(run.goals),
         "goals_reached": reached,
@@ -218,6 +234,7 @@ def summarize_kmf(run: KmfRun, simulated: float, wall: float) -> dict[str, Any]:
         "mean_error_at_goal_m": float(np.mean(errors)) if errors else None,
         "simulated_s": float(simulated),
         "real_time_factor": float(simulated / wall) if wall > 0 else None,
+        **extra,
     }
 
 

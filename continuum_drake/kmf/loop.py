@@ -14,7 +14,12 @@ from typing import Optional
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, FirstOrderLowPassFilter
+from pydrake.systems.primitives import (
+    Adder,
+    AffineSystem,
+    ConstantVectorSource,
+    FirstOrderLowPassFilter,
+)
 
 from continuum_drake.kmf.controller import (
     MAPPINGS,
@@ -28,6 +33,7 @@ from continuum_drake.params import HANGING, OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.perception import KMF_CAMERA, IdealCamera, add_rendered_camera
 from continuum_drake.robot import RobotConfig
+from continuum_drake.sensing import SENSING, AddEstimatedSensing, EstimationConfig
 from continuum_drake.slave import MuscleParams, make_muscle_actuation, make_pressure_saturation
 from continuum_drake.validation import (
     require_choice,
@@ -82,6 +88,12 @@ class KmfConfig:
     section and joint placement; ``MakeKmfDiagram`` builds its ``PccModel`` once."""
     simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)
     """Drake's integrator settings (the loop is discrete: they matter only for extensions)."""
+    sensing: str = "ground_truth"
+    """What KMF reads as the tip (``sensing.SENSING``): ``ground_truth`` the ``camera``'s
+    measurement, ``estimated`` the state estimator's tip (from the encoders, pressures and IMUs
+    of ``estimation``; no camera is simulated)."""
+    estimation: EstimationConfig = field(default_factory=EstimationConfig)
+    """The sensors and estimators ``sensing: estimated`` runs."""
 
     def __post_init__(self):
         require_fields(self)  # types: goals' entries numbers, params a KmfParams, ...
@@ -96,6 +108,8 @@ class KmfConfig:
         require_instance("params", self.params, KmfParams)
         require_instance("simulator_config", self.simulator_config, SimulatorConfig)
         require_instance("robot", self.robot, RobotConfig)
+        require_choice("sensing", self.sensing, SENSING)
+        require_instance("estimation", self.estimation, EstimationConfig)
         mapping_matrix(
             self.mapping, len(self.robot.sections())
         )  # the mapping fits the robot's sections
@@ -105,8 +119,11 @@ def MakeKmfDiagram(config: KmfConfig) -> Diagram:
     """The KMF loop of ``config`` as a Diagram named "kmf_loop". Subsystems "octarm",
     "primitive_integrator", "regulators", "pressure_saturation", "muscles", "camera" (or the
     rendered camera's parts), "kmf" (the ``KmfController``). Exported output ports:
-    ``tip_position`` (3, measured, camera frame [m]), ``goal_index`` (1), ``primitive`` (n
-    [Pa/s]), ``pressures`` (3N, saturated [Pa]), ``state`` (the plant's [q, qd]). The robot's
+    ``tip_position`` (3, what KMF reads: the camera's measurement, or with ``sensing:
+    estimated`` the state estimator's tip; camera frame [m]), ``true_tip_position`` (3, the
+    plant's, camera frame [m]), ``goal_index`` (1), ``primitive`` (n [Pa/s]), ``pressures`` (3N,
+    saturated [Pa]), ``state`` (the plant's [q, qd]) and with ``sensing: estimated``
+    ``estimated_state``. The robot's
     model is ``config.robot``'s, built here once
     (``diagram.GetSubsystemByName("octarm").model``)."""
     if not len(config.goals):
@@ -129,11 +146,29 @@ def MakeKmfDiagram(config: KmfConfig) -> Diagram:
         "pressure_saturation", make_pressure_saturation(model, muscles)
     )
     actuation = builder.AddNamedSystem("muscles", make_muscle_actuation(model, muscles))
-    if config.camera == "ideal":
+    camera_frame = _camera_frame(builder, "true_tip_in_camera")
+    builder.Connect(plant.GetOutputPort("tip_position"), camera_frame.get_input_port(0))
+    if config.sensing == "estimated":
+        sensing = AddEstimatedSensing(
+            builder,
+            plant,
+            model,
+            config.estimation,
+            saturation.get_output_port(0),
+            make_muscle_actuation(model, muscles),
+        )
+        estimated_tip = _camera_frame(builder, "estimated_tip_in_camera")
+        builder.Connect(
+            sensing.state_estimator.GetOutputPort("tip_position"), estimated_tip.get_input_port(0)
+        )
+        measured = estimated_tip.get_output_port(0)
+        builder.ExportOutput(sensing.ports["state"], "estimated_state")
+    elif config.camera == "ideal":
         camera = builder.AddNamedSystem(
             "camera", IdealCamera(KMF_CAMERA, noise=config.camera_noise, seed=config.params.seed)
         )
         builder.Connect(plant.GetOutputPort("tip_position"), camera.GetInputPort("tip_position"))
+        measured = camera.GetOutputPort("measured_position")
     else:
         camera = add_rendered_camera(
             builder,
@@ -142,6 +177,7 @@ def MakeKmfDiagram(config: KmfConfig) -> Diagram:
             noise=config.camera_noise,
             seed=config.params.seed,
         )
+        measured = camera.GetOutputPort("measured_position")
     controller = builder.AddNamedSystem(
         "kmf",
         KmfController(
@@ -165,10 +201,9 @@ def MakeKmfDiagram(config: KmfConfig) -> Diagram:
         builder.Connect(regulators.get_output_port(0), saturation.get_input_port(0))
     builder.Connect(saturation.get_output_port(0), actuation.get_input_port(0))
     builder.Connect(actuation.get_output_port(0), plant.GetInputPort("tau"))
-    builder.Connect(
-        camera.GetOutputPort("measured_position"), controller.GetInputPort("tip_position")
-    )
-    builder.ExportOutput(camera.GetOutputPort("measured_position"), "tip_position")
+    builder.Connect(measured, controller.GetInputPort("tip_position"))
+    builder.ExportOutput(measured, "tip_position")
+    builder.ExportOutput(camera_frame.get_output_port(0), "true_tip_position")
     builder.ExportOutput(controller.GetOutputPort("goal_index"), "goal_index")
     builder.ExportOutput(controller.GetOutputPort("primitive"), "primitive")
     builder.ExportOutput(saturation.get_output_port(0), "pressures")
@@ -176,6 +211,17 @@ def MakeKmfDiagram(config: KmfConfig) -> Diagram:
     diagram = builder.Build()
     diagram.set_name("kmf_loop")
     return diagram
+
+
+def _camera_frame(builder: DiagramBuilder, name: str) -> AffineSystem:
+    """An ``AffineSystem`` (Drake's, no state) from a base-frame point to ``KMF_CAMERA``'s
+    frame [m]: p_C = R_CB p_B + p_CB."""
+    X_CB = KMF_CAMERA.inverse()
+    R, p = X_CB.rotation().matrix(), X_CB.translation()
+    empty = np.zeros((0, 0))
+    return builder.AddNamedSystem(
+        name, AffineSystem(empty, np.zeros((0, 3)), np.zeros(0), np.zeros((3, 0)), R, p)
+    )
 
 
 def set_regulators_at_rest(diagram: Diagram, context: Context) -> None:

@@ -40,7 +40,7 @@ class KalmanConfig:
     m/s] and that force [N m, N] about the straight rest state with no force."""
 
     rate: float = 250.0
-    process_noise: float = 100.0
+    process_noise: float = 30.0
     initial_q_std: float = 0.05
     initial_qd_std: float = 0.1
     acceleration_std: float = 0.1
@@ -115,6 +115,7 @@ class PccKalmanFilter(LeafSystem):
         - external_force_std
         - tendon_lengths
         - section_bends
+        - tip_position
 
     Its outputs are the posterior at the context's time: the stored prior fused with the
     readings at its inputs that are new since the last fusion (the outputs are direct
@@ -135,7 +136,8 @@ class PccKalmanFilter(LeafSystem):
     variances come from the channels' noise and quantisation. Outputs: ``state`` [q; qd],
     ``covariance`` (2nq x 2nq, row-major, of [q; qd]), ``q_std`` (nq), ``external_force`` f
     (nq), ``external_force_std`` (nq), and the muscle lengths [m] and section bends of the
-    estimate (``tendon_lengths``, ``section_bends``: the plant's ports of those names). State
+    estimate, and its tip [m] (``tendon_lengths``, ``section_bends``, ``tip_position``: the
+    plant's ports of those names). State
     [prior x, P, last fused sequences, gravity's stiffness] lives in the Context; the
     posterior is a cache entry of it and the inputs.
     """
@@ -248,6 +250,12 @@ class PccKalmanFilter(LeafSystem):
             lambda c, o: o.SetFromVector(model.tendon_lengths(self._x(c)[:nq])),
             ticket,
         )
+        self.DeclareVectorOutputPort(
+            "tip_position",
+            3,
+            lambda c, o: o.SetFromVector(model.tip_position(self._x(c)[:nq])),
+            ticket,
+        )
         bends = model.section_bends(model.rest_q).size
         self.DeclareVectorOutputPort(
             "section_bends",
@@ -257,9 +265,12 @@ class PccKalmanFilter(LeafSystem):
         )
         a, h, I = config.process_noise**2, self.h, np.eye(nq)
         Z = np.zeros((nq, nq))
+        # Continuous white acceleration of spectral density a h over the step (Bar-Shalom's
+        # CWNA): unlike piecewise-constant acceleration (h^4 / 4), the position noise is not
+        # all implied by the velocity's, which the gyros measure.
         self._Q = np.block(
             [
-                [I * a * h**4 / 4, I * a * h**3 / 2, Z],
+                [I * a * h**4 / 3, I * a * h**3 / 2, Z],
                 [I * a * h**3 / 2, I * a * h**2, Z],
                 [Z, Z, I * config.force_walk**2 * h],
             ]
