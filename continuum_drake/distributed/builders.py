@@ -24,6 +24,7 @@ from continuum_drake.distributed.systems import (
     MessageReceiver,
     wall_clock,
 )
+from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.network.model_mediated import MODEL_SIZE
 from continuum_drake.teleop import (
     EnvironmentEstimation,
@@ -155,6 +156,17 @@ def AddMasterLcmChannel(
     return MasterLcmChannel(encoder, publisher, receiver, to_master, watchdog, rendering)
 
 
+def _slave_configuration(builder: DiagramBuilder, slave: OctArmSlave) -> OutputPort:
+    """The section configuration (U, V, s per section) the slave reports: the simulated arm's,
+    the state estimator's, or a real arm's from its muscle lengths (Table 2.1: J^-1 l)."""
+    if slave.octarm is not None or slave.sensing is not None:
+        return slave.section_bends()
+    J = block_tendon_jacobian([section.d for section in slave.model.sections])
+    mapping = builder.AddNamedSystem("measured_configuration", MatrixGain(np.linalg.inv(J)))
+    builder.Connect(slave.tendon_lengths(), mapping.get_input_port(0))
+    return mapping.get_output_port(0)
+
+
 def AddSlaveLcmChannel(
     builder: DiagramBuilder,
     slave: OctArmSlave,
@@ -201,9 +213,7 @@ def AddSlaveLcmChannel(
     builder.Connect(receiver.GetOutputPort("command"), controller.GetInputPort("command"))
     builder.Connect(receiver.GetOutputPort("age"), controller.GetInputPort("command_age"))
     builder.Connect(controller.GetOutputPort("error"), encoder.GetInputPort("error"))
-    builder.Connect(
-        slave.octarm.GetOutputPort("section_bends"), encoder.GetInputPort("configuration")
-    )
+    builder.Connect(_slave_configuration(builder, slave), encoder.GetInputPort("configuration"))
     builder.Connect(controller.GetOutputPort("watchdog"), encoder.GetInputPort("watchdog"))
     no_contact = None
     if slave.surface is not None:

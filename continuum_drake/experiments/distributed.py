@@ -40,7 +40,9 @@ from continuum_drake.distributed.systems import offset_clock
 from continuum_drake.experiments.browser_operator import AddBrowserView, start_meshcat
 from continuum_drake.experiments.hardware import wait_for_devices
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
-from continuum_drake.hardware.drivers import HaptOctSerial
+from continuum_drake.hardware.drivers import HaptOctSerial, OctArmValves
+from continuum_drake.kinematics import tendon_lengths
+from continuum_drake.sensing import SENSING
 from continuum_drake.simulation import one_blas_thread, run_diagram
 from continuum_drake.teleop import (
     CHANNEL_CONFIGS,
@@ -174,6 +176,12 @@ class DistributedConfig:
     """Master with the browser operator: Meshcat's port (0: the first free from 7000)."""
     haptoct: str = ""
     """Master: the serial device of a real HaptOct (``hardware.HaptOctSerial``; "": simulated)."""
+    octarm: str = ""
+    """Slave: the serial device of a real OctArm's regulators (``hardware.OctArmValves``; "":
+    simulated)."""
+    sensing: str = "ground_truth"
+    """Slave: what its loops read (``sensing.SENSING``); "estimated" runs the state and contact
+    estimators (on a real OctArm: on its encoders, pressures and IMUs)."""
     clock_offset: float = 0.0
     """Emulated error of this program's wall clock [s], added to every time it sends and
     receives: two programs on one machine then behave as two machines whose clocks differ (to
@@ -207,6 +215,8 @@ class DistributedConfig:
         require_choice("operator", self.operator, OPERATORS)
         require_int("meshcat_port", self.meshcat_port, 0, 65535)
         require_str("haptoct", self.haptoct)
+        require_str("octarm", self.octarm)
+        require_choice("sensing", self.sensing, SENSING)
         require("clock_offset", self.clock_offset, lambda x: abs(x) <= 3600.0, "within 1 hour")
         if self.haptoct and self.operator == "browser":
             raise ValueError(
@@ -229,6 +239,8 @@ class DistributedConfig:
             master_to_slave=replace(config.master_to_slave, jitter=self.jitter, loss=self.loss),
             slave_to_master=replace(config.slave_to_master, jitter=self.jitter, loss=self.loss),
             slave_controller=replace(config.slave_controller, rest_timeout=self.rest_timeout),
+            sensing=self.sensing,
+            surface=None if self.octarm else config.surface,
         )
 
 
@@ -536,7 +548,12 @@ def run_slave(
     teleop = config.teleop_config()
     lcm = DrakeLcm(config.lcm_url)
     builder = DiagramBuilder()
-    slave = AddOctArmSlave(builder, teleop)
+    valves = None
+    if config.octarm:
+        model = slave_model(teleop)
+        rest = np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections])
+        valves = OctArmValves(config.octarm, rest, teleop.muscles)
+    slave = AddOctArmSlave(builder, teleop, valves)
     channel = AddSlaveLcmChannel(
         builder,
         slave,
@@ -553,25 +570,41 @@ def run_slave(
         "command_age": receiver.GetOutputPort("age"),
         "held_command": slave.slave_controller.GetOutputPort("held_command"),
         "watchdog": slave.slave_controller.GetOutputPort("watchdog"),
-        "slave_section_bends": slave.octarm.GetOutputPort("section_bends"),
-        "slave_state": slave.octarm.GetOutputPort("state"),
+        "slave_tendon_lengths": slave.tendon_lengths(),
         "pressures": slave.pressure_saturation.get_output_port(0),
     }
+    if slave.octarm is not None:
+        ports["slave_section_bends"] = slave.octarm.GetOutputPort("section_bends")
+        ports["slave_state"] = slave.octarm.GetOutputPort("state")
+    else:
+        ports["octarm_link_status"] = valves.GetOutputPort("link_status")
+        ports["imu_sequence"] = valves.GetOutputPort("imu_sequence")
+    if slave.sensing is not None:
+        ports["estimated_state"] = slave.sensing.ports["state"]
+        ports["estimated_contact_forces"] = slave.sensing.ports["contact_forces"]
+    if channel.estimation is not None:
+        ports["environment_model"] = channel.estimation.environment_estimator.GetOutputPort("model")
     if slave.surface is not None:
         ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
-    times, signals, _, waited, realtime, links = _run(
-        "slave",
-        builder,
-        ports,
-        receiver,
-        channel.feedback_encoder,
-        lcm,
-        teleop.slave_controller.rate,
-        config,
-        teleop,
-        stream,
-        pinning,
-    )
+    try:
+        if valves is not None:
+            wait_for_devices([valves], config.wait_timeout, stream)
+        times, signals, _, waited, realtime, links = _run(
+            "slave",
+            builder,
+            ports,
+            receiver,
+            channel.feedback_encoder,
+            lcm,
+            teleop.slave_controller.rate,
+            config,
+            teleop,
+            stream,
+            pinning,
+        )
+    finally:
+        if valves is not None:
+            valves.close()
     model = slave.model
     held = signals["held_command"].reshape(len(times), model.num_sections, 3)
     rest = rest_command(model).reshape(model.num_sections, 3)
@@ -589,6 +622,18 @@ def run_slave(
         contact = signals["contact_force"][:, 0]
         summary["max_contact_force_N"] = float(contact.max())
         summary["contact_time_fraction"] = float((contact > 0).mean())
+    if "imu_sequence" in signals:
+        summary["imu_readings"] = int(signals["imu_sequence"][-1, 0])
+    if "estimated_contact_forces" in signals:
+        summary["max_estimated_contact_moment"] = float(
+            np.abs(signals["estimated_contact_forces"]).max()
+        )
+    if "environment_model" in signals:
+        summary["environment_model_valid_fraction"] = float(
+            (signals["environment_model"][:, 0] > 0.5).mean()
+        )
+    summary["sensing"] = config.sensing
+    summary["octarm"] = config.octarm or "simulated"
     summary.update(realtime)
     summary.update(links)
     return _round(summary), signals, times

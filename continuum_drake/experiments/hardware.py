@@ -27,8 +27,9 @@ from continuum_drake.hardware.emulators import AddHaptOctEmulator, AddOctArmEmul
 from continuum_drake.hardware.endpoint import DeviceEndpoint, FaultSchedule, PtyPort
 from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fault_names
 from continuum_drake.kinematics import tendon_lengths
+from continuum_drake.sensing import SENSING
 from continuum_drake.simulation import one_blas_thread
-from continuum_drake.teleop import AddTeleoperation, slave_model
+from continuum_drake.teleop import CHANNELS, AddTeleoperation, slave_model
 from continuum_drake.validation import (
     require_choice,
     require_fields,
@@ -240,10 +241,17 @@ class HardwareTeleopConfig:
     wait_timeout: float = 30.0
     """How long to wait for both devices [s]."""
     log_period: float = 0.01
+    channel: str = "direct"
+    """The channel between the two sides (``teleop.CHANNELS``)."""
+    sensing: str = "ground_truth"
+    """``sensing.SENSING``: "estimated" runs the state and contact estimators on the OctArm's
+    encoders, pressures and IMUs (protocol version 2); the model-mediated channel needs it."""
 
     def __post_init__(self):
         require_fields(self)
         require_choice("experiment", self.experiment, EXPERIMENTS)
+        require_choice("channel", self.channel, CHANNELS)
+        require_choice("sensing", self.sensing, SENSING)
         if not self.haptoct or not self.octarm:
             raise ValueError("haptoct and octarm must name serial devices (e.g. /dev/ttyACM0)")
         require_nonnegative("delay", self.delay)
@@ -305,12 +313,18 @@ def _link_summary(prefix, status_log, client):
 def run_hardware_teleoperation(
     config: HardwareTeleopConfig, stream: Optional[TextIO] = None
 ) -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray]:
-    """The direct teleoperation loop of ``config`` (``HardwareTeleopConfig``) with a
-    ``HaptOctSerial`` master and an ``OctArmValves`` slave, paced to the wall clock; returns
-    (summary dict, {signal: (T, n)}, times)."""
+    """The teleoperation loop of ``config`` (``HardwareTeleopConfig``: its channel and sensing)
+    with a ``HaptOctSerial`` master and an ``OctArmValves`` slave, paced to the wall clock;
+    returns (summary dict, {signal: (T, n)}, times)."""
     stream = sys.stderr if stream is None else stream
     teleop = experiment_config(
-        config.experiment, config.delay, config.duration, with_slave=True, surface=None
+        config.experiment,
+        config.delay,
+        config.duration,
+        with_slave=True,
+        surface=None,
+        channel=config.channel,
+        sensing=config.sensing,
     )
     model = slave_model(teleop)
     rest = np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections])
@@ -332,6 +346,9 @@ def run_hardware_teleoperation(
         }
         loggers["slave_error"] = LogVectorOutput(
             loop.slave.slave_controller.GetOutputPort("error"), builder, config.log_period
+        )
+        loggers["imu_sequence"] = LogVectorOutput(
+            valves.GetOutputPort("imu_sequence"), builder, config.log_period
         )
         diagram = builder.Build()
         simulator = Simulator(diagram)
@@ -372,7 +389,19 @@ def run_hardware_teleoperation(
             "final_slave_error_m": float(np.abs(error[-1]).max()),
             "master_travel": float(np.ptp(signals["master_configuration"], axis=0).max()),
             "slave_travel_m": float(np.ptp(signals["slave_tendon_lengths"], axis=0).max()),
+            "channel": config.channel,
+            "sensing": config.sensing,
         }
+        if "imu_sequence" in signals:
+            summary["imu_readings"] = int(signals["imu_sequence"][-1, 0])
+        if "estimated_contact_forces" in signals:
+            summary["max_estimated_contact_moment"] = float(
+                np.abs(signals["estimated_contact_forces"]).max()
+            )
+        if "environment_model" in signals:
+            summary["environment_model_valid_fraction"] = float(
+                (signals["environment_model"][:, 0] > 0.5).mean()
+            )
         summary.update(_link_summary("haptoct", signals["master_link_status"], master.client))
         summary.update(_link_summary("octarm", signals["slave_link_status"], valves.client))
         return summary, signals, times

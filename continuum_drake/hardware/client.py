@@ -182,6 +182,9 @@ class DeviceClient:
     device: str
     status_message: object
     configure: object = lambda: []
+    reports: tuple = ()
+    """Other device -> PC messages to take (e.g. ``OCTARM_IMU``): the newest fields of each
+    are in ``latest_reports`` by name, and ``report_counts`` counts them."""
     watchdog_ms: int = 100
     stall_timeout: float = 0.05
     retry_period: float = 0.2
@@ -193,6 +196,8 @@ class DeviceClient:
     last_frame_time: float = field(default=-float("inf"), init=False)
     faults: int = field(default=0, init=False)
     stalled: bool = field(default=False, init=False)
+    latest_reports: dict = field(default_factory=dict, init=False)
+    report_counts: dict = field(default_factory=dict, init=False)
 
     def __post_init__(self):
         require_choice("device", self.device, tuple(DEVICE_KINDS.values()))
@@ -344,6 +349,17 @@ class DeviceClient:
                 return
             self._on_status(values, now)
             statuses.append(values)
+        elif message in self.reports:
+            if not all(
+                math.isfinite(x)
+                for value in values.values()
+                for x in (value if isinstance(value, tuple) else (value,))
+            ):
+                self.errors.protocol_errors += 1
+                LOG.warning("%s: %s with non-finite values dropped", self.path, message.name)
+                return
+            self.latest_reports[message.name] = values
+            self.report_counts[message.name] = self.report_counts.get(message.name, 0) + 1
         else:
             self.errors.protocol_errors += 1
             LOG.warning("%s: unexpected %s from the device", self.path, message.name)

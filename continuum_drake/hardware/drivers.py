@@ -28,7 +28,9 @@ from continuum_drake.hardware.protocol import (
     HAPTOCT_BOUNDS,
     HAPTOCT_COMMAND,
     HAPTOCT_STATUS,
+    IMUS,
     MAX_BOUNDS,
+    OCTARM_IMU,
     OCTARM_SETPOINT,
     OCTARM_STATUS,
     Message,
@@ -307,11 +309,18 @@ class OctArmValves(_SerialDriver):
         output_ports:
         - tendon_lengths
         - measured_pressures
+        - angular_velocity
+        - specific_force
+        - status_sequence
+        - imu_sequence
         - link_status
 
     ``pressures`` (3N) [Pa] the set points (what the simulated muscles take; values outside
     [0, ``muscles.p_max``] are clipped); ``tendon_lengths`` (3N) [m] the muscle lengths (the
-    port ``PccPlant`` gives the slave controller), ``measured_pressures`` (3N) [Pa],
+    port ``PccPlant`` gives the slave controller), ``measured_pressures`` (3N) [Pa], the IMUs'
+    ``angular_velocity`` [rad/s] and ``specific_force`` [m/s^2] (3 x ``IMUS``, from
+    OCTARM_IMU), the counts of STATUS and OCTARM_IMU received (``status_sequence``,
+    ``imu_sequence``: what a state estimator's ``<channel>_sequence`` inputs take), and
     ``link_status`` (``LINK_STATUS_FIELDS``). When the line is down the outputs hold and the
     regulators' own watchdog holds their pressures. Non-finite inputs raise ValueError.
     """
@@ -345,15 +354,21 @@ class OctArmValves(_SerialDriver):
             path,
             "octarm",
             OCTARM_STATUS,
+            reports=(OCTARM_IMU,),
             watchdog_ms=watchdog_ms,
             stall_timeout=stall_timeout,
             baudrate=baudrate,
         )
         self._pressures = self.DeclareVectorInputPort("pressures", n)
+        self._statuses = 0
         self._declare_outputs(
             {
                 "tendon_lengths": rest,
                 "measured_pressures": np.full(n, muscles.p_rest),
+                "angular_velocity": np.zeros(3 * IMUS),
+                "specific_force": np.zeros(3 * IMUS),
+                "status_sequence": np.zeros(1),
+                "imu_sequence": np.zeros(1),
                 "link_status": np.zeros(len(LINK_STATUS_FIELDS)),
             },
             self.rate,
@@ -374,6 +389,18 @@ class OctArmValves(_SerialDriver):
             discrete_state.get_mutable_vector(self._groups["measured_pressures"]).SetFromVector(
                 np.asarray(status["pressures"])
             )
+            self._statuses += len(statuses)
+        imu = self.client.latest_reports.get(OCTARM_IMU.name)
+        if imu is not None:
+            for name in ("angular_velocity", "specific_force"):
+                discrete_state.get_mutable_vector(self._groups[name]).SetFromVector(
+                    np.asarray(imu[name])
+                )
+        for name, count in (
+            ("status_sequence", self._statuses),
+            ("imu_sequence", self.client.report_counts.get(OCTARM_IMU.name, 0)),
+        ):
+            discrete_state.get_mutable_vector(self._groups[name]).SetFromVector([float(count)])
         self.client.command(OCTARM_SETPOINT, now, pressures=np.clip(pressures, 0.0, self._p_max))
         discrete_state.get_mutable_vector(self._groups["link_status"]).SetFromVector(
             _link_status(

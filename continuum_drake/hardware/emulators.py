@@ -5,7 +5,7 @@ the line). Paced to the wall clock behind a ``PtyPort`` they are, to a driver, t
 themselves (``continuum-drake emulate``).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional
 
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
@@ -14,6 +14,7 @@ from continuum_drake.haptoct import HaptOctDevice, ImpedanceParams, Operator
 from continuum_drake.hardware.endpoint import DeviceEndpoint
 from continuum_drake.hardware.firmware import HaptOctFirmware, OctArmRegulators
 from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.sensing import AddSensors, Sensors
 from continuum_drake.teleop import AddHaptOctDevice, AddOctArm, TeleopConfig
 
 
@@ -35,6 +36,7 @@ class OctArmEmulator:
     muscles: LeafSystem
     surface: Optional[LeafSystem]
     regulators: OctArmRegulators
+    sensors: Sensors
 
 
 def AddHaptOctEmulator(
@@ -61,8 +63,10 @@ def AddOctArmEmulator(
     rate: float = 500.0,
 ) -> OctArmEmulator:
     """Add the OctArm of ``config`` (plant, muscles, surface: ``AddOctArm``) and its pressure
-    regulators (lag ``time_constant`` [s], loop ``rate`` [Hz]) serving ``endpoint``. Returns
-    ``OctArmEmulator``."""
+    regulators (lag ``time_constant`` [s], loop ``rate`` [Hz]) serving ``endpoint``: the string
+    encoders' muscle lengths, and the IMUs' readings (protocol version 2), through the sensor
+    models of ``config.estimation.sensors`` (its noise; encoders, gyros and accelerometers
+    always on; the regulators report their own pressures). Returns ``OctArmEmulator``."""
     model, plant, muscles, surface = AddOctArm(builder, config)
     regulators = builder.AddNamedSystem(
         "regulators",
@@ -70,8 +74,21 @@ def AddOctArmEmulator(
             endpoint, model.num_sections, config.muscles, time_constant=time_constant, rate=rate
         ),
     )
-    builder.Connect(
-        plant.GetOutputPort("tendon_lengths"), regulators.GetInputPort("muscle_lengths")
+    suite = config.estimation.sensors
+    suite = replace(
+        suite,
+        encoders=replace(suite.encoders, enabled=True),
+        gyros=replace(suite.gyros, enabled=True),
+        accelerometers=replace(suite.accelerometers, enabled=True),
+        pressures=replace(suite.pressures, enabled=False),
+        marker=replace(suite.marker, enabled=False),
     )
+    sensors = AddSensors(builder, plant, suite)
+    for channel, port in (
+        ("encoders", "muscle_lengths"),
+        ("gyros", "angular_velocity"),
+        ("accelerometers", "specific_force"),
+    ):
+        builder.Connect(sensors.measurement(channel), regulators.GetInputPort(port))
     builder.Connect(regulators.GetOutputPort("pressures"), muscles.get_input_port(0))
-    return OctArmEmulator(model, plant, muscles, surface, regulators)
+    return OctArmEmulator(model, plant, muscles, surface, regulators, sensors)

@@ -355,6 +355,12 @@ class DeviceEndpoint:
             status_message, now, echo_seq=self.echo_seq, faults=self.faults | extra_faults, **values
         )
 
+    def report(self, now: float, message: Message, **values: Any) -> None:
+        """Send one more device -> PC frame of this poll (after ``answer``: e.g. OCTARM_IMU),
+        unless the line is stalled by an injected fault."""
+        if not self.schedule.active("stall", now):
+            self._send(message, now, **values)
+
     def _send(self, message, now, **values):
         self._seq = (self._seq + 1) & 0xFFFF
         self.sent += 1

@@ -19,6 +19,8 @@ from continuum_drake.hardware.protocol import (
     HAPTOCT_BOUNDS,
     HAPTOCT_COMMAND,
     HAPTOCT_STATUS,
+    IMUS,
+    OCTARM_IMU,
     OCTARM_SETPOINT,
     OCTARM_STATUS,
     Message,
@@ -279,12 +281,17 @@ class OctArmRegulators(_Firmware):
         name: OctArmRegulators
         input_ports:
         - muscle_lengths
+        - angular_velocity (optional)
+        - specific_force (optional)
         output_ports:
         - pressures
 
     ``muscle_lengths`` (3N) [m] the string encoders' reading (the plant's tendon lengths),
-    ``pressures`` (3N) [Pa] in the muscles. While the endpoint is ``safe`` the regulators hold
-    the pressures they have (the arm stays where it is). A set point that is not finite or
+    ``pressures`` (3N) [Pa] in the muscles. With the IMUs' readings connected
+    (``angular_velocity`` [rad/s] and ``specific_force`` [m/s^2], 3 x ``IMUS`` each, as
+    ``sensing.ImuArray`` gives them) every STATUS is followed by an OCTARM_IMU. While the
+    endpoint is ``safe`` the regulators hold the pressures they have (the arm stays where it
+    is). A set point that is not finite or
     outside [0, p_max] is ignored and flagged BAD_COMMAND.
     """
 
@@ -306,6 +313,8 @@ class OctArmRegulators(_Firmware):
         self._p_max = float(np.float32(muscles.p_max)) * (1 + 1e-6)
         self.n = n = 3 * num_sections
         self._lengths = self.DeclareVectorInputPort("muscle_lengths", n)
+        self._gyros = self.DeclareVectorInputPort("angular_velocity", 3 * IMUS)
+        self._accelerometers = self.DeclareVectorInputPort("specific_force", 3 * IMUS)
         rest = np.full(n, muscles.p_rest)
         self.pressures_state = self.DeclareDiscreteState(BasicVector(rest))
         self.setpoint_state = self.DeclareDiscreteState(BasicVector(rest))
@@ -358,6 +367,14 @@ class OctArmRegulators(_Firmware):
                 extra_faults=FAULT_OVERRUN if self.loop.take_overrun() else 0,
                 **self.status(context, now, pressures),
             )
+            if self._gyros.HasValue(context) and self._accelerometers.HasValue(context):
+                endpoint.report(
+                    now,
+                    OCTARM_IMU,
+                    device_time_us=int(1e6 * now) & 0xFFFFFFFF,
+                    angular_velocity=list(self._gyros.Eval(context)),
+                    specific_force=list(self._accelerometers.Eval(context)),
+                )
 
     status_message = OCTARM_STATUS
 

@@ -15,12 +15,15 @@ from typing import Any, Union
 
 from continuum_drake.hardware.framing import Frame
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 """Version of every layout below; a device answers HELLO of another version with the
-VERSION_MISMATCH fault and stays disabled."""
+VERSION_MISMATCH fault and stays disabled. Version 2 added OCTARM_IMU."""
 
 CHANNELS = 9
 """Encoders (HaptOct: 3 cables x 3 sections) or regulators (OctArm: 3 muscle groups x 3)."""
+
+IMUS = 6
+"""The OctArm's IMUs (3.3.2): one at the midpoint and one at the end of each of 3 sections."""
 
 DEVICE_HAPTOCT = 1
 DEVICE_OCTARM = 2
@@ -186,6 +189,18 @@ OCTARM_STATUS = Message(
 )
 """OctArm regulators -> PC, in answer to every valid packet: device clock [us], measured muscle
 pressures [Pa], muscle lengths from the string encoders [m], fault flags, SEQ answered."""
+OCTARM_IMU = Message(
+    0x31,
+    "OCTARM_IMU",
+    (
+        ("device_time_us", "I", 1),
+        ("angular_velocity", "f", 3 * IMUS),
+        ("specific_force", "f", 3 * IMUS),
+    ),
+)
+"""OctArm -> PC (version 2), after each OCTARM_STATUS: the device clock [us] and the IMUs'
+readings, each in its segment's frame (``sensing.imu_placements`` order): gyroscopes [rad/s]
+and accelerometers (specific force) [m/s^2]."""
 OCTARM_SETPOINT = Message(0x40, "OCTARM_SETPOINT", (("pressures", "f", CHANNELS),))
 """PC -> OctArm regulators: pressure set points [Pa] (0 to the regulators' maximum)."""
 
@@ -200,6 +215,7 @@ MESSAGES = {
         HAPTOCT_COMMAND,
         HAPTOCT_BOUNDS,
         OCTARM_STATUS,
+        OCTARM_IMU,
         OCTARM_SETPOINT,
     )
 }

@@ -62,6 +62,9 @@ class EstimatorParams:
     force_threshold: float = 0.02
     """Smallest contact moment [N m] (per joint, averaged over the section's joints) taken as
     contact; smaller ones are measurement noise or free motion."""
+    estimated_force_threshold: float = 0.1
+    """``force_threshold`` when the contact forces are a contact estimator's (``sensing:
+    estimated``), above its readings in free motion [N m]."""
     forgetting: float = 0.995
     """Per-update forgetting factor of the normal and stiffness fits, in (0, 1] (0.995 at
     250 Hz: they follow an environment that changes over about 0.8 s)."""
@@ -83,6 +86,7 @@ class EstimatorParams:
         require_int("section", self.section, 0)
         require_time("period", self.period)
         require_positive("force_threshold", self.force_threshold)
+        require_positive("estimated_force_threshold", self.estimated_force_threshold)
         require("forgetting", self.forgetting, lambda x: 0 < x <= 1, "a number in (0, 1]")
         require(
             "episode_forgetting",

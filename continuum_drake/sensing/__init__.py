@@ -18,6 +18,7 @@ from continuum_drake.sensing.sampled import SampledSensor
 from continuum_drake.sensing.suite import (
     SENSING,
     AddEstimatedSensing,
+    AddEstimators,
     AddSensors,
     AddStateEstimator,
     EstimatedSensing,
@@ -30,6 +31,7 @@ __all__ = [
     "MEASUREMENTS",
     "SENSING",
     "AddEstimatedSensing",
+    "AddEstimators",
     "AddSensors",
     "AddStateEstimator",
     "ContactObserverConfig",

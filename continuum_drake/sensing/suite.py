@@ -25,17 +25,21 @@ state estimator and the contact estimator)."""
 @dataclass
 class Sensors:
     """Handles of ``AddSensors``: ``channels`` {name: SampledSensor} of the enabled channels,
-    and the ``ImuArray`` (None without gyros or accelerometers)."""
+    and the ``ImuArray`` (None without gyros or accelerometers); or a real device's readings
+    (``ports`` only)."""
 
     config: SensorSuiteConfig
     channels: dict = field(default_factory=dict)
     imus: Optional[ImuArray] = None
+    ports: dict = field(default_factory=dict)
+    """{channel: (measurement port, sequence port)}: the ``SampledSensor``s' (filled by
+    ``AddSensors``), or a real device's (``hardware.OctArmValves``)."""
 
     def measurement(self, name: str) -> OutputPort:
         """The ``measurement`` port of channel ``name`` (ValueError naming it when it is off)."""
-        if name not in self.channels:
-            raise ValueError(f"sensor channel {name!r} is not enabled ({sorted(self.channels)})")
-        return self.channels[name].GetOutputPort("measurement")
+        if name not in self.ports:
+            raise ValueError(f"sensor channel {name!r} is not enabled ({sorted(self.ports)})")
+        return self.ports[name][0]
 
 
 def AddSensors(
@@ -85,6 +89,10 @@ def AddSensors(
         )
         builder.Connect(source, sensor.GetInputPort("ideal"))
         sensors.channels[name] = sensor
+        sensors.ports[name] = (
+            sensor.GetOutputPort("measurement"),
+            sensor.GetOutputPort("sequence"),
+        )
     return sensors
 
 
@@ -113,11 +121,11 @@ def AddStateEstimator(
     estimator = builder.AddNamedSystem(name, PccKalmanFilter(model, sensors.config, config))
     builder.Connect(tau, estimator.GetInputPort("tau"))
     for channel in estimator.channels:
-        sensor = sensors.channels[channel]
-        builder.Connect(sensor.GetOutputPort("measurement"), estimator.GetInputPort(channel))
-        builder.Connect(
-            sensor.GetOutputPort("sequence"), estimator.GetInputPort(f"{channel}_sequence")
-        )
+        if channel not in sensors.ports:
+            raise ValueError(f"sensors have no {channel!r} readings ({sorted(sensors.ports)})")
+        measurement, sequence = sensors.ports[channel]
+        builder.Connect(measurement, estimator.GetInputPort(channel))
+        builder.Connect(sequence, estimator.GetInputPort(f"{channel}_sequence"))
     return estimator
 
 
@@ -174,6 +182,20 @@ def AddEstimatedSensing(
     Returns ``EstimatedSensing``."""
     require_instance("config", config, EstimationConfig)
     sensors = AddSensors(builder, plant, config.sensors, pressures, prefix)
+    return AddEstimators(builder, model, config, sensors, actuation, prefix)
+
+
+def AddEstimators(
+    builder: DiagramBuilder,
+    model: PccModel,
+    config: EstimationConfig,
+    sensors: Sensors,
+    actuation: LeafSystem,
+    prefix: str = "",
+) -> EstimatedSensing:
+    """The estimators of ``AddEstimatedSensing`` on readings already in the diagram:
+    ``sensors`` (``Sensors``; its ``pressures`` channel through ``actuation`` gives the
+    actuators' force), e.g. a real OctArm's (``hardware.OctArmValves``)."""
     builder.AddNamedSystem(f"{prefix}measured_actuation", actuation)
     builder.Connect(sensors.measurement("pressures"), actuation.get_input_port(0))
     tau = actuation.get_output_port(0)
@@ -196,6 +218,7 @@ def AddEstimatedSensing(
 __all__ = [
     "SENSING",
     "AddEstimatedSensing",
+    "AddEstimators",
     "AddSensors",
     "AddStateEstimator",
     "EstimatedSensing",

@@ -22,7 +22,13 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from continuum_drake._scalar import SYSTEM_SCALARS
 from continuum_drake.params import NO_GRAVITY, SectionParams
 from continuum_drake.pcc import PccModel, PccPlant
-from continuum_drake.sensing import AddEstimatedSensing, EstimatedSensing
+from continuum_drake.sensing import (
+    AddEstimatedSensing,
+    AddEstimators,
+    EstimatedSensing,
+    Sensors,
+    SensorSuiteConfig,
+)
 from continuum_drake.slave import (
     PlanarSurface,
     SlaveController,
@@ -118,6 +124,26 @@ def AddOctArm(
     return model, plant, muscles, surface
 
 
+def valve_readings(valves: LeafSystem, suite: SensorSuiteConfig) -> Sensors:
+    """A real OctArm's readings (``hardware.OctArmValves``: its encoders, pressure sensors and
+    IMUs) as ``sensing.Sensors`` for the estimators, ``suite`` saying how noisy they are (the
+    marker is no part of the OctArm: ValueError when it is on)."""
+    if suite.marker.enabled:
+        raise ValueError(
+            "estimation.sensors.marker: a real OctArm's regulators serve no tip marker; turn it off"
+        )
+    status, imu = valves.GetOutputPort("status_sequence"), valves.GetOutputPort("imu_sequence")
+    return Sensors(
+        suite,
+        ports={
+            "encoders": (valves.GetOutputPort("tendon_lengths"), status),
+            "pressures": (valves.GetOutputPort("measured_pressures"), status),
+            "gyros": (valves.GetOutputPort("angular_velocity"), imu),
+            "accelerometers": (valves.GetOutputPort("specific_force"), imu),
+        },
+    )
+
+
 def AddOctArmSlave(
     builder: DiagramBuilder, config: "TeleopConfig", valves: Optional[LeafSystem] = None
 ) -> OctArmSlave:
@@ -125,8 +151,9 @@ def AddOctArmSlave(
     ``PccPlant`` (and the ``PlanarSurface`` of ``config.surface``). With ``valves``, a real
     OctArm's regulator driver (``hardware.OctArmValves``, not yet added), the saturated
     pressures go to it and the controller reads its muscle lengths. With ``config.sensing``
-    "estimated" the simulated arm is sensed (``sensing.AddEstimatedSensing``) and the controller
-    reads the state estimator's muscle lengths. Returns ``OctArmSlave``."""
+    "estimated" the arm is sensed (the simulated one by ``sensing.AddEstimatedSensing``, a real
+    one's readings by ``valve_readings``), the estimators run on those readings and the
+    controller reads the state estimator's muscle lengths. Returns ``OctArmSlave``."""
     model = slave_model(config)
     controller = builder.AddNamedSystem(
         "slave_controller",
@@ -141,10 +168,18 @@ def AddOctArmSlave(
     if valves is not None:
         builder.AddNamedSystem("octarm_valves", valves)
         builder.Connect(saturation.get_output_port(0), valves.GetInputPort("pressures"))
-        builder.Connect(
-            valves.GetOutputPort("tendon_lengths"), controller.GetInputPort("muscle_lengths")
-        )
-        return OctArmSlave(model, None, controller, saturation, None, None, valves)
+        sensing, lengths = None, valves.GetOutputPort("tendon_lengths")
+        if config.sensing == "estimated":
+            sensing = AddEstimators(
+                builder,
+                model,
+                config.estimation,
+                valve_readings(valves, config.estimation.sensors),
+                make_muscle_actuation(model, config.muscles),
+            )
+            lengths = sensing.ports["tendon_lengths"]
+        builder.Connect(lengths, controller.GetInputPort("muscle_lengths"))
+        return OctArmSlave(model, None, controller, saturation, None, None, valves, sensing=sensing)
     model, plant, muscles, surface = AddOctArm(builder, config, model)
     builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
     sensing = None
@@ -231,4 +266,5 @@ __all__ = [
     "SurfaceSum_",
     "rest_command",
     "slave_model",
+    "valve_readings",
 ]

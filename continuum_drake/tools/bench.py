@@ -856,6 +856,45 @@ def bench_model_mediated() -> list[dict[str, Any]]:
     ]
 
 
+def bench_estimated_teleoperation() -> list[dict[str, Any]]:
+    """Experiment 3 with ``sensing: estimated`` (``experiments.estimated_teleoperation``): the
+    contact estimator's error over the true contact moment (direct channel, 0.1 s), and
+    model-mediated teleoperation at 2 s one-way delay from the estimated contact, beside the
+    same run on ground truth."""
+    from continuum_drake.experiments.estimated_teleoperation import EstimatedTeleopStudy, run_study
+
+    study = EstimatedTeleopStudy()
+    rows = {(r["channel"], r["sensing"]): r for r in run_study(study)[0]}
+    direct = rows[("direct", "estimated")]
+    mmt, truth = rows[("model_mediated", "estimated")], rows[("model_mediated", "ground_truth")]
+    return [
+        result(
+            "contact_estimate_error",
+            direct["contact_estimate_error"],
+            "fraction of peak",
+            f"experiment 3, {study.duration:g} s, direct channel at 0.1 s: RMS error of the "
+            "distal contact moment (momentum observer on the state estimate, from pressures, "
+            "encoders and IMUs) during contact over the true moment's peak; target <= 0.15",
+        ),
+        result(
+            "mmt_estimated_direction_error_deg_2s",
+            mmt["obstacle_direction_error_deg"],
+            "deg",
+            f"experiment 3, model-mediated, 2 s one-way delay, sensing: estimated "
+            f"({mmt['real_time_factor']:.2f} x real time); felt cable force in contact "
+            f"{mmt['felt_contact_force_N']:.2f} N (target >= 2); ground truth "
+            f"{truth['obstacle_direction_error_deg']:.2f} deg, {truth['felt_contact_force_N']:.2f}"
+            " N; target <= 15",
+        ),
+        result(
+            "mmt_estimated_felt_force_N_2s",
+            mmt["felt_contact_force_N"],
+            "N",
+            "largest felt cable force while the slave touches, same run; target >= 2",
+        ),
+    ]
+
+
 def _sleep_loop_late_fraction(duration, period=0.0004, late=0.002):
     """Fraction of ticks more than ``late`` s late of a bare Python loop that sleeps to a
     ``period`` schedule for ``duration`` s: what this machine allows any Python loop."""
@@ -1121,6 +1160,7 @@ BENCHMARKS = [
     bench_mujoco,
     bench_rod_theory,
     bench_model_mediated,
+    bench_estimated_teleoperation,
     bench_serial,
 ]
 

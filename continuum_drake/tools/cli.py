@@ -50,6 +50,8 @@ from continuum_drake.experiments.hardware import (
 )
 from continuum_drake.experiments.teleoperation import EXPERIMENTS
 from continuum_drake.outputs import write_bytes_atomic, write_text_atomic
+from continuum_drake.sensing import SENSING
+from continuum_drake.teleop import CHANNELS
 
 OPTIONS = {
     "lcm_url": str,
@@ -65,6 +67,8 @@ OPTIONS = {
     "operator": str,
     "meshcat_port": int,
     "haptoct": str,
+    "octarm": str,
+    "sensing": str,
     "master_pacing": str,
     "cpu": int,
     "clock_offset": float,
@@ -138,6 +142,17 @@ def _parser():
                 help=f"how the 2.5 kHz loop keeps to the wall clock: spin (one core) or sleep "
                 f"(Drake's real-time rate) (default {defaults.master_pacing})",
             )
+        if side == "slave":
+            sub.add_argument(
+                "--octarm",
+                help="serial device of a real OctArm's regulators (default: a simulated arm)",
+            )
+            sub.add_argument(
+                "--sensing",
+                choices=SENSING,
+                help="estimated: the slave's loops read its state and contact estimators "
+                "(default ground_truth)",
+            )
         sub.add_argument(
             "--cpu", type=int, help="run on this CPU only (Linux; default: wherever the OS puts it)"
         )
@@ -196,6 +211,13 @@ def _parser():
     hardware.add_argument("--duration", type=float, default=10.0, help="run length [s]")
     hardware.add_argument(
         "--wait-timeout", type=float, default=30.0, help="how long to wait for the devices [s]"
+    )
+    hardware.add_argument("--channel", choices=CHANNELS, default="direct")
+    hardware.add_argument(
+        "--sensing",
+        choices=SENSING,
+        default="ground_truth",
+        help="estimated: the estimators on the OctArm's encoders, pressures and IMUs",
     )
     hardware.add_argument(
         "--summary", metavar="FILE.json", help="write the run's summary here (atomically)"
@@ -296,6 +318,8 @@ def _device_command(args):
             delay=args.delay,
             duration=args.duration,
             wait_timeout=args.wait_timeout,
+            channel=args.channel,
+            sensing=args.sensing,
         )
         summary, signals, times = run_hardware_teleoperation(config)
     except TimeoutError as error:

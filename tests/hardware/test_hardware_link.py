@@ -262,6 +262,16 @@ def test_octarm_valves_command_the_emulated_regulators_and_read_the_muscles(port
         emulator.octarm.GetMyContextFromRoot(context)
     )
     assert np.abs(lengths - true_lengths).max() < 1e-3 and np.abs(lengths - rest).max() > 1e-3
+    # Protocol version 2: every STATUS is followed by the IMUs' readings (OCTARM_IMU), which
+    # the driver outputs with their count.
+    assert valves.GetOutputPort("imu_sequence").Eval(valves_context)[0] > 200
+    assert valves.GetOutputPort("status_sequence").Eval(valves_context)[0] > 200
+    for port_name, sensor in (("angular_velocity", "gyros"), ("specific_force", "accelerometers")):
+        served = emulator.sensors.measurement(sensor).Eval(
+            emulator.sensors.channels[sensor].GetMyContextFromRoot(context)
+        )
+        read = valves.GetOutputPort(port_name).Eval(valves_context)
+        assert read.shape == (18,) and np.abs(read - served).max() < 0.2, port_name
     valves.close()
 
 

@@ -3,7 +3,7 @@ one ``NetworkLink``; back over the other, the slave's estimate of what it touche
 (``AddEnvironmentEstimation``), which the master renders locally (``AddModelRendering``)."""
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, ClassVar, Optional
 
 import numpy as np
@@ -87,6 +87,8 @@ def AddEnvironmentEstimation(
         )
     model = slave_model(config) if slave is None else slave.model
     params = config.channel.environment_estimator
+    if slave is not None and slave.sensing is not None:
+        params = replace(params, force_threshold=params.estimated_force_threshold)
     n = 3 * model.num_sections
     section = params.section
     estimator = builder.AddNamedSystem("environment_estimator", EnvironmentEstimator(model, params))
