@@ -582,8 +582,9 @@ def run_slave(
     if slave.sensing is not None:
         ports["estimated_state"] = slave.sensing.ports["state"]
         ports["estimated_contact_forces"] = slave.sensing.ports["contact_forces"]
-    if channel.estimation is not None:
-        ports["environment_model"] = channel.estimation.environment_estimator.GetOutputPort("model")
+    if channel.environment_estimation is not None:
+        estimator = channel.environment_estimation.environment_estimator
+        ports["environment_model"] = estimator.GetOutputPort("model")
     if slave.surface is not None:
         ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
     try:

@@ -31,7 +31,7 @@ def start_emulator(device, tmp_path, *options):
     return process, path
 
 
-def run_loop(tmp_path, haptoct_options=(), duration=5.0):
+def run_loop(tmp_path, haptoct_options=(), duration=5.0, pc_options=()):
     haptoct, haptoct_path = start_emulator(
         "haptoct", tmp_path, "--duration", str(duration + 3), *haptoct_options
     )
@@ -51,6 +51,7 @@ def run_loop(tmp_path, haptoct_options=(), duration=5.0):
                 str(tmp_path / "pc.json"),
                 "--log",
                 str(tmp_path / "pc.npz"),
+                *pc_options,
             ],
             capture_output=True,
             text=True,
@@ -100,6 +101,24 @@ def test_experiment_3_through_two_emulated_devices_on_ptys(tmp_path):
     assert pc["max_displayed_force_N"] > 1.0 and haptoct["max_cable_force_N"] > 1.0
     error = log["slave_error"]
     assert np.abs(error[len(error) // 2 :]).max() < 0.05  # tendon-length error [m]
+
+
+def test_model_mediated_teleoperation_runs_on_a_real_octarms_sensors(tmp_path):
+    """``hardware --channel model_mediated --sensing estimated``: the PC estimates the arm's
+    state and contact from the regulators' STATUS and OCTARM_IMU frames alone (the emulated
+    arm's encoders, pressures and IMUs), and the master renders the environment model."""
+    options = ("--channel", "model_mediated", "--sensing", "estimated")
+    summaries, log, _ = run_loop(tmp_path, duration=8.0, pc_options=options)
+    pc, octarm = summaries["pc"], summaries["octarm"]
+    assert pc["channel"] == "model_mediated" and pc["sensing"] == "estimated"
+    assert pc["octarm_protocol_errors"] == 0 and pc["imu_readings"] > 1000
+    assert np.all(np.isfinite(log["estimated_state"])) and np.all(np.isfinite(log["slave_error"]))
+    # The emulated arm met its surface; the contact estimator saw it, and the master felt the
+    # model built from it (also when the PC falls behind the wall clock, as on 2 busy cores).
+    assert octarm["max_contact_force_N"] > 0.1
+    assert pc["max_estimated_contact_moment"] > 0.1
+    assert pc["environment_model_valid_fraction"] > 0.05 and pc["max_displayed_force_N"] > 0.5
+    skip_unless_kept_time(pc=pc, octarm={"real_time_factor": octarm["real_time_factor"]})
 
 
 def test_faults_at_the_haptoct_wire_are_reported_and_survived(tmp_path):
@@ -248,3 +267,49 @@ def test_a_link_into_a_missing_folder_is_an_error_naming_it(tmp_path):
         timeout=60,
     )
     assert result.returncode == 2 and "link" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_the_slave_program_runs_model_mediation_on_an_emulated_octarm_over_serial(tmp_path):
+    """``continuum-drake slave --octarm PTY --sensing estimated``: model-mediated teleoperation
+    across two processes over LCM, the slave program estimating a real OctArm's state and
+    contact from its serial readings (the emulated arm, a third process), the master rendering
+    the model it sends."""
+    octarm, path = start_emulator("octarm", tmp_path, "--duration", "20")
+    env = dict(os.environ, CONTINUUM_DRAKE_KEY="the shared key of the hardware tests")
+    common = ["--lcm-url", lcm_url(), "--session", str(os.getpid()), "--delay", "0.5"]
+    common += ["--channel", "model_mediated"]
+    slave = subprocess.Popen(
+        CLI
+        + ["slave", *common, "--octarm", path, "--sensing", "estimated", "--duration", "9"]
+        + ["--summary", str(tmp_path / "slave.json")],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        master = subprocess.run(
+            CLI
+            + ["master", *common, "--duration", "8", "--summary", str(tmp_path / "master.json")],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        _, slave_err = slave.communicate(timeout=60)
+    finally:
+        for process in (slave, octarm):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    assert master.returncode == 0, master.stderr[-3000:]
+    assert slave.returncode == 0, slave_err[-3000:]
+    m = json.loads((tmp_path / "master.json").read_text())
+    s = json.loads((tmp_path / "slave.json").read_text())
+    assert m["finite"] and s["finite"] and m["messages_rejected"] == 0
+    assert s["octarm"] == path and s["sensing"] == "estimated" and s["imu_readings"] > 1000
+    # These hold even when the programs fall behind the wall clock (on 2 busy cores they do).
+    assert s["final_distance_from_rest"] > 0.1  # the arm followed the sweep
+    assert s["max_estimated_contact_moment"] > 0.1  # and its contact was estimated
+    assert s["environment_model_valid_fraction"] > 0.05 and m["max_cable_force_N"] > 0.5
+    skip_unless_kept_time(master=m, slave=s)
