@@ -42,6 +42,11 @@ RUNS = (  # (name, script, arguments); the output directory is appended per run
     ("channels", "channels.py", ["--out", "{out}/channels"]),
     ("mmt_stability", "mmt_stability.py", ["--out", "{out}/mmt_stability"]),
     ("estimation", "estimation.py", ["--out", "{out}/estimation"]),
+    (
+        "estimated_teleoperation",
+        "estimated_teleoperation.py",
+        ["--out", "{out}/estimated_teleoperation"],
+    ),
 )
 
 

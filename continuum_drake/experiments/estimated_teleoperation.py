@@ -62,8 +62,8 @@ class EstimatedTeleopStudy:
 
     @classmethod
     def quick_study(cls) -> "EstimatedTeleopStudy":
-        """The direct channel at 0.1 s for 12 s (one sweep into the obstacle)."""
-        return cls(channels=["direct"], delays=[0.1], duration=12.0, quick=True)
+        """The direct channel at 0.1 s for 6 s (the first push into the obstacle)."""
+        return cls(channels=["direct"], delays=[0.1], duration=6.0, quick=True)
 
 
 def case_config(
