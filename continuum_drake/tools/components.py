@@ -111,6 +111,14 @@ def _diagrams():
         "teleoperation (model-mediated)",
         MakeTeleoperation(experiment_config("unknown_obstacle", 2.0, channel="model_mediated")),
     )
+    yield (
+        "teleoperation (estimated sensing)",
+        MakeTeleoperation(
+            experiment_config(
+                "unknown_obstacle", 2.0, channel="model_mediated", sensing="estimated"
+            )
+        ),
+    )
     yield "master program", _distributed("master", experiment_config("unknown_obstacle", 0.1))
     yield "slave program", _distributed("slave", experiment_config("unknown_obstacle", 0.1))
     yield "hardware PC", _hardware("pc")
