@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import sys
+from typing import Optional
 
 import matplotlib
 
@@ -38,7 +39,7 @@ COLUMNS = (
 )
 
 
-def plot_comparison(rows, path):
+def plot_comparison(rows: list, path: str) -> None:
     cases = sorted({(r["channel"], r["delay_s"]) for r in rows}, key=lambda c: c[1])
     fig, axes = plt.subplots(1, len(COLUMNS), figsize=(11, 3.6))
     width = 0.38
@@ -70,7 +71,7 @@ def plot_comparison(rows, path):
     plt.close(fig)
 
 
-def plot_contact_estimate(run, path):
+def plot_contact_estimate(run, path: str) -> None:
     s = run.signals
     true = section_moment(run.model, s["slave_contact_forces"])
     estimated = section_moment(run.model, s["estimated_contact_forces"])
@@ -90,7 +91,7 @@ def plot_contact_estimate(run, path):
     plt.close(fig)
 
 
-def main(argv=None):
+def main(argv: Optional[list] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "estimated_teleoperation"))
     args = parser.parse_args(argv)
@@ -101,7 +102,12 @@ def main(argv=None):
     out = args.out
     os.makedirs(out, exist_ok=True)
     rows, runs = run_study(settings, progress=lambda text: print(text, flush=True))
-    write_text_atomic(os.path.join(out, "summary.json"), json.dumps(rows, indent=2) + "\n")
+    rows_json = [
+        {k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()} for r in rows
+    ]  # NaN (no estimate on ground truth) as null
+    write_text_atomic(
+        os.path.join(out, "summary.json"), json.dumps(rows_json, indent=2, allow_nan=False) + "\n"
+    )
     comparison = os.path.join(out, "comparison.png")
     plot_comparison(rows, comparison)
     estimated = [run for (c, d, sensing), run in runs.items() if sensing == "estimated"]

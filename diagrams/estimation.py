@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import sys
+from typing import Optional
 
 import matplotlib
 
@@ -34,7 +35,7 @@ LABELS = {
 }
 
 
-def plot_tracking(runs, path, joint=6):
+def plot_tracking(runs: dict, path: str, joint: int = 6) -> None:
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     first = next(iter(runs.values()))
     top.plot(first["times"], first["truth"][:, joint], "k", lw=2, label="true (simulated plant)")
@@ -63,7 +64,7 @@ def plot_tracking(runs, path, joint=6):
     plt.close(fig)
 
 
-def plot_errors(summary, path):
+def plot_errors(summary: dict, path: str) -> None:
     experiments = list(summary)
     names = list(next(iter(summary.values())))
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -94,7 +95,7 @@ def plot_errors(summary, path):
     plt.close(fig)
 
 
-def main(argv=None):
+def main(argv: Optional[list] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "estimation"))
     args = parser.parse_args(argv)

@@ -61,6 +61,11 @@ if TYPE_CHECKING:
 
 def _check_config(config):
     require_instance("config", config, TeleopConfig)
+    if config.sensing != "ground_truth":
+        raise ValueError(
+            f"sensing must be 'ground_truth' for the linear analysis (the estimators are "
+            f"float-only systems), got {config.sensing!r}"
+        )
 
 
 LINK_TICKS = 96

@@ -217,6 +217,12 @@ class DistributedConfig:
         require_str("haptoct", self.haptoct)
         require_str("octarm", self.octarm)
         require_choice("sensing", self.sensing, SENSING)
+        if self.octarm and channel_config(self.channel).renders_locally:
+            if self.sensing != "estimated":
+                raise ValueError(
+                    f"sensing must be 'estimated' with a real OctArm (octarm set) and channel "
+                    f"{self.channel!r}: its regulators measure no section bends or contact forces"
+                )
         require("clock_offset", self.clock_offset, lambda x: abs(x) <= 3600.0, "within 1 hour")
         if self.haptoct and self.operator == "browser":
             raise ValueError(

@@ -3,8 +3,9 @@
 static estimator of 3.3 against the simulated plant's true state, with the plant's model and
 with models whose stiffness and mass are off by +-20 %)."""
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Optional
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -211,7 +212,7 @@ def summarize_run(
 
 
 def run_study(
-    study: EstimationStudy, progress=print
+    study: EstimationStudy, progress: Optional[Callable[[str], Any]] = print
 ) -> tuple[dict[str, dict[str, Any]], dict[str, dict]]:
     """(summary {"exp<k>": {model name: ``summarize_run``}}, the runs by the same keys), each
     run also estimated by the static estimator with the same model."""

@@ -29,7 +29,7 @@ from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fau
 from continuum_drake.kinematics import tendon_lengths
 from continuum_drake.sensing import SENSING
 from continuum_drake.simulation import one_blas_thread
-from continuum_drake.teleop import CHANNELS, AddTeleoperation, slave_model
+from continuum_drake.teleop import CHANNELS, AddTeleoperation, channel_config, slave_model
 from continuum_drake.validation import (
     require_choice,
     require_fields,
@@ -252,6 +252,12 @@ class HardwareTeleopConfig:
         require_choice("experiment", self.experiment, EXPERIMENTS)
         require_choice("channel", self.channel, CHANNELS)
         require_choice("sensing", self.sensing, SENSING)
+        if channel_config(self.channel).renders_locally and self.sensing != "estimated":
+            raise ValueError(
+                f"sensing must be 'estimated' with channel {self.channel!r}: its environment "
+                "estimator needs section bends and contact forces, which a real OctArm's "
+                "regulators do not measure"
+            )
         if not self.haptoct or not self.octarm:
             raise ValueError("haptoct and octarm must name serial devices (e.g. /dev/ttyACM0)")
         require_nonnegative("delay", self.delay)

@@ -165,6 +165,15 @@ class LinkErrors:
         return [getattr(self, f.name) for f in fields(self)]
 
 
+def _all_finite(values: dict) -> bool:
+    """Whether every number of a decoded message's fields is finite."""
+    return all(
+        math.isfinite(x)
+        for value in values.values()
+        for x in (value if isinstance(value, tuple) else (value,))
+    )
+
+
 @dataclass
 class DeviceClient:
     """The protocol session with one device of kind ``device`` ("haptoct" or "octarm") at
@@ -334,11 +343,7 @@ class DeviceClient:
         if message is DEVICE_INFO:
             self._on_info(values, now)
         elif message is self.status_message:
-            if not all(
-                math.isfinite(x)
-                for value in values.values()
-                for x in (value if isinstance(value, tuple) else (value,))
-            ):
+            if not _all_finite(values):
                 self.errors.protocol_errors += 1
                 LOG.warning(
                     "%s: %s with non-finite values dropped (protocol errors %d)",
@@ -350,11 +355,7 @@ class DeviceClient:
             self._on_status(values, now)
             statuses.append(values)
         elif message in self.reports:
-            if not all(
-                math.isfinite(x)
-                for value in values.values()
-                for x in (value if isinstance(value, tuple) else (value,))
-            ):
+            if not _all_finite(values):
                 self.errors.protocol_errors += 1
                 LOG.warning("%s: %s with non-finite values dropped", self.path, message.name)
                 return

@@ -360,7 +360,6 @@ class OctArmValves(_SerialDriver):
             baudrate=baudrate,
         )
         self._pressures = self.DeclareVectorInputPort("pressures", n)
-        self._statuses = 0
         self._declare_outputs(
             {
                 "tendon_lengths": rest,
@@ -389,15 +388,15 @@ class OctArmValves(_SerialDriver):
             discrete_state.get_mutable_vector(self._groups["measured_pressures"]).SetFromVector(
                 np.asarray(status["pressures"])
             )
-            self._statuses += len(statuses)
         imu = self.client.latest_reports.get(OCTARM_IMU.name)
         if imu is not None:
             for name in ("angular_velocity", "specific_force"):
                 discrete_state.get_mutable_vector(self._groups[name]).SetFromVector(
                     np.asarray(imu[name])
                 )
+        received = context.get_discrete_state(self._groups["status_sequence"]).get_value()[0]
         for name, count in (
-            ("status_sequence", self._statuses),
+            ("status_sequence", received + len(statuses)),
             ("imu_sequence", self.client.report_counts.get(OCTARM_IMU.name, 0)),
         ):
             discrete_state.get_mutable_vector(self._groups[name]).SetFromVector([float(count)])

@@ -91,7 +91,7 @@ class KmfConfig:
     sensing: str = "ground_truth"
     """What KMF reads as the tip (``sensing.SENSING``): ``ground_truth`` the ``camera``'s
     measurement, ``estimated`` the state estimator's tip (from the encoders, pressures and IMUs
-    of ``estimation``; no camera is simulated)."""
+    of ``estimation``; no camera is simulated, and ``camera``, ``camera_noise`` are unused)."""
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
     """The sensors and estimators ``sensing: estimated`` runs."""
 
@@ -118,7 +118,8 @@ class KmfConfig:
 def MakeKmfDiagram(config: KmfConfig) -> Diagram:
     """The KMF loop of ``config`` as a Diagram named "kmf_loop". Subsystems "octarm",
     "primitive_integrator", "regulators", "pressure_saturation", "muscles", "camera" (or the
-    rendered camera's parts), "kmf" (the ``KmfController``). Exported output ports:
+    rendered camera's parts; with ``sensing: estimated`` the sensors and estimators of
+    ``sensing.AddEstimatedSensing`` instead), "kmf" (the ``KmfController``). Exported output ports:
     ``tip_position`` (3, what KMF reads: the camera's measurement, or with ``sensing:
     estimated`` the state estimator's tip; camera frame [m]), ``true_tip_position`` (3, the
     plant's, camera frame [m]), ``goal_index`` (1), ``primitive`` (n [Pa/s]), ``pressures`` (3N,

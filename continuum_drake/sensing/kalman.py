@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
+from continuum_drake.errors import system_error
 from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.multibody_chain import (
     DeclarePlantScratch,
@@ -41,6 +42,8 @@ class KalmanConfig:
 
     rate: float = 250.0
     process_noise: float = 30.0
+    """The acceleration's standard deviation over one update [rad/s^2, m/s^2] (its spectral
+    density is process_noise^2 / rate)."""
     initial_q_std: float = 0.05
     initial_qd_std: float = 0.1
     acceleration_std: float = 0.1
@@ -146,10 +149,11 @@ class PccKalmanFilter(LeafSystem):
         self,
         model: PccModel,
         sensors: SensorSuiteConfig,
-        config: KalmanConfig = KalmanConfig(),
+        config: Optional[KalmanConfig] = None,
         initial_q: Optional[np.ndarray] = None,
     ) -> None:
         LeafSystem.__init__(self)
+        config = KalmanConfig() if config is None else config
         require_instance("model", model, PccModel)
         self._tendon_map = model.tendon_map
         require_instance("sensors", sensors, SensorSuiteConfig)
@@ -158,6 +162,12 @@ class PccKalmanFilter(LeafSystem):
         self.channels = tuple(c for c in MEASUREMENTS if getattr(sensors, c).enabled)
         if not self.channels:
             raise ValueError(f"sensors must enable at least one of {MEASUREMENTS}")
+        for channel in self.channels:
+            if getattr(sensors, channel).rate > config.rate * (1 + 1e-9):
+                raise ValueError(
+                    f"sensors.{channel}.rate ({getattr(sensors, channel).rate:g} Hz) must be at "
+                    f"most the filter's rate ({config.rate:g} Hz): it fuses one reading per update"
+                )
         self.kinematics = kin = SensorKinematics(model)
         nq = model.nq
         self.nq, self.n, self.h = nq, 3 * nq, 1.0 / config.rate
@@ -336,23 +346,17 @@ class PccKalmanFilter(LeafSystem):
         )
 
     def predict(
-        self,
-        x: np.ndarray,
-        P: np.ndarray,
-        lin: Linearisation,
-        tau: Optional[np.ndarray] = None,
+        self, x: np.ndarray, P: np.ndarray, lin: Linearisation
     ) -> tuple[np.ndarray, np.ndarray]:
         """(x-, P-) one step ahead of ``x`` (the estimate ``lin`` was made about, or one
         near it: the forces are corrected to first order, Coriolis' change neglected) under
-        ``tau`` (default ``lin.tau``)."""
+        ``lin.tau``."""
         nq, h = self.nq, self.h
         q, qd, f = x[:nq], x[nq : 2 * nq], x[2 * nq :]
         dx = x - lin.x
         stiffness = self._K + lin.gravity_stiffness
         # (M + h D + h^2 K) qd+ = M qd + h (net force without damping at qd)
         net = lin.net_force + self._D @ lin.x[nq : 2 * nq] - stiffness @ dx[:nq] + dx[2 * nq :]
-        if tau is not None:
-            net = net + tau - lin.tau
         Ainv = lin.step_inverse
         qd_next = Ainv @ (lin.M @ qd + h * net)
         x_next = np.concatenate([q + h * qd_next, qd_next, f])
@@ -369,9 +373,7 @@ class PccKalmanFilter(LeafSystem):
         return x_next, F @ P @ F.T + self._Q
 
     # ---------------------------------------------------------------- measurements
-    def measure(
-        self, scratch: PlantScratch, channel: str, lin: Linearisation
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def measure(self, channel: str, lin: Linearisation) -> tuple[np.ndarray, np.ndarray]:
         """(predicted reading, its Jacobian d reading / d x) of ``channel`` about ``lin``."""
         nq, jac = self.nq, lin.jacobians
         x = lin.x
@@ -430,7 +432,10 @@ class PccKalmanFilter(LeafSystem):
             G = self.gravity_stiffness(scratch, x[:nq])
         else:
             G = G.reshape(nq, nq)
-        lin = self.linearise(scratch, x, self._tau.Eval(context), G)
+        tau = self._tau.Eval(context)
+        if not np.all(np.isfinite(tau)):
+            raise system_error(self, "input port 'tau' is not finite", context)
+        lin = self.linearise(scratch, x, tau, G)
         readings, predictions, rows, variances = [], [], [], []
         for k, channel in enumerate(self.channels):
             port, sequence_port, variance = self._inputs[channel]
@@ -440,7 +445,7 @@ class PccKalmanFilter(LeafSystem):
             z = port.Eval(context)
             if not np.all(np.isfinite(z)):
                 continue  # a lost reading (a marker out of view): predict only
-            predicted, H = self.measure(scratch, channel, lin)
+            predicted, H = self.measure(channel, lin)
             readings.append(z)
             predictions.append(predicted)
             rows.append(H)
@@ -456,7 +461,7 @@ class PccKalmanFilter(LeafSystem):
                 np.concatenate(variances),
             )
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
-            raise RuntimeError(f"PccKalmanFilter diverged at t = {context.get_time():.4f} s")
+            raise system_error(self, "diverged", context)
         value.set_value(Posterior(x, P, lin, last))
 
     def _update(self, context, discrete_state):
@@ -465,7 +470,7 @@ class PccKalmanFilter(LeafSystem):
         lin = posterior.linearisation
         x, P = self.predict(posterior.x, posterior.P, lin)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
-            raise RuntimeError(f"PccKalmanFilter diverged at t = {context.get_time():.4f} s")
+            raise system_error(self, "diverged", context)
         stored = context.get_discrete_state(self.filter_state).get_value()
         age = stored[-1]
         age = 1.0 if age >= self.config.gravity_stiffness_updates else age + 1.0

@@ -1,6 +1,8 @@
 """``SampledSensor``: what a real sensor makes of an ideal signal (sampling, latency, bias,
 noise, quantisation)."""
 
+from typing import Optional
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -30,10 +32,15 @@ class SampledSensor(LeafSystem):
     does. ``measurement`` holds the newest delivered reading (``initial``, zeros by default,
     before the first), and ``sequence`` counts the readings delivered so far (an estimator
     fuses a reading once, when it changes). The readings in flight are discrete state in the
-    Context."""
+    Context; a run starts at t = 0 (sample k is due at k / rate)."""
 
     def __init__(
-        self, size: int, config: SensorConfig, seed: int = 0, stream: int = 0, initial=None
+        self,
+        size: int,
+        config: SensorConfig,
+        seed: int = 0,
+        stream: int = 0,
+        initial: Optional[np.ndarray] = None,
     ) -> None:
         LeafSystem.__init__(self)
         require_int("size", size, 1)

@@ -112,7 +112,7 @@ def AddStateEstimator(
     model: PccModel,
     sensors: Sensors,
     tau: OutputPort,
-    config: KalmanConfig = KalmanConfig(),
+    config: Optional[KalmanConfig] = None,
     name: str = "state_estimator",
 ) -> PccKalmanFilter:
     """Add a ``PccKalmanFilter`` of ``model`` (the estimator's model: it may differ from the

@@ -319,7 +319,18 @@ def bench_dynamic_estimator() -> list[dict[str, Any]]:
         kalman.GetInputPort(channel).FixValue(context, readings[channel])
         kalman.GetInputPort(f"{channel}_sequence").FixValue(context, [1.0])  # new: fused
     updated = kalman.AllocateDiscreteVariables()
-    t_update = time_per_call(lambda: kalman.CalcForcedDiscreteVariableUpdate(context, updated))
+    sequence = [1.0]
+
+    def update():
+        # New readings every call (the posterior, a cache entry, is computed afresh) and the
+        # update kept, as in a run (gravity's stiffness is refreshed every fifth).
+        sequence[0] += 1.0
+        for channel in kalman.channels:
+            kalman.GetInputPort(f"{channel}_sequence").FixValue(context, sequence)
+        kalman.CalcForcedDiscreteVariableUpdate(context, updated)
+        context.get_mutable_discrete_state().SetFrom(updated)
+
+    t_update = time_per_call(update)
     static = CurvatureEstimator(model, "joint")
     bends = model.section_bends(q)
     t_static = time_per_call(lambda: static.estimate(bends))
@@ -347,8 +358,8 @@ def bench_dynamic_estimator() -> list[dict[str, Any]]:
             "dynamic_estimator_update_us",
             1e6 * t_update,
             "us/update",
-            f"3 sections x 2 segments, encoders + gyros + accelerometers; the 250 Hz controller's "
-            f"period is {period_us:.0f} us; target <= 1000",
+            f"3 sections x 2 segments, encoders + gyros + accelerometers, the mean of successive "
+            f"updates; the 250 Hz controller's period is {period_us:.0f} us; target <= 1000",
             1e6 * t_update / period_us,
         ),
         result(

@@ -232,7 +232,7 @@ def test_the_filters_measurement_jacobians_equal_finite_differences():
     x = np.concatenate([q, np.zeros(2 * MODEL.nq)])  # [q; qd; f]
 
     def reading(channel, x):
-        return kalman.measure(scratch, channel, kalman.linearise(scratch, x, tau))
+        return kalman.measure(channel, kalman.linearise(scratch, x, tau))
 
     # The filter predicts the readings its own way (Jacobians and bias accelerations); the
     # sensor models compute them from the chain's accelerations: the two agree while moving.
@@ -241,12 +241,12 @@ def test_the_filters_measurement_jacobians_equal_finite_differences():
     kin = kalman.kinematics
     q_m, qd_m = moving[: MODEL.nq], moving[MODEL.nq : 2 * MODEL.nq]
     np.testing.assert_allclose(
-        kalman.measure(scratch, "accelerometers", lin)[0],
+        kalman.measure("accelerometers", lin)[0],
         kin.specific_forces(scratch, q_m, qd_m, lin.qdd),
         atol=1e-9,
     )
     np.testing.assert_allclose(
-        kalman.measure(scratch, "gyros", lin)[0], kin.gyros(scratch, q_m, qd_m), atol=1e-12
+        kalman.measure("gyros", lin)[0], kin.gyros(scratch, q_m, qd_m), atol=1e-12
     )
     for channel in ("encoders", "gyros", "accelerometers", "marker"):
         _, H = reading(channel, x)

@@ -78,3 +78,27 @@ def test_kmf_with_estimated_sensing_reads_the_estimators_tip_and_simulates_no_ca
     assert diagram.HasOutputPort("estimated_state") and diagram.HasOutputPort("true_tip_position")
     kmf = diagram.GetSubsystemByName("kmf")
     assert _feeds(diagram, kmf, "tip_position") == ("estimated_tip_in_camera", "y0")
+
+
+def test_configurations_refuse_what_the_sensing_cannot_serve_by_name():
+    from continuum_drake.analysis.direct import linearize_teleoperation
+    from continuum_drake.experiments.distributed import DistributedConfig
+    from continuum_drake.experiments.hardware import HardwareTeleopConfig
+    from continuum_drake.params import OCTARM
+    from continuum_drake.pcc import PccModel
+    from continuum_drake.sensing import PccKalmanFilter
+
+    with pytest.raises(ValueError, match="sensing must be 'estimated'"):
+        HardwareTeleopConfig(haptoct="/dev/a", octarm="/dev/b", channel="model_mediated")
+    with pytest.raises(ValueError, match="sensing must be 'estimated'"):
+        DistributedConfig(octarm="/dev/b", channel="model_mediated")
+    HardwareTeleopConfig(
+        haptoct="/dev/a", octarm="/dev/b", channel="model_mediated", sensing="estimated"
+    )
+    with pytest.raises(ValueError, match="sensing must be 'ground_truth'"):
+        linearize_teleoperation(
+            replace(experiment_config("unknown_obstacle", 0.1), sensing="estimated")
+        )
+    suite = SensorSuiteConfig()
+    with pytest.raises(ValueError, match="sensors.gyros.rate"):
+        PccKalmanFilter(PccModel(OCTARM), replace(suite, gyros=replace(suite.gyros, rate=500.0)))
