@@ -38,7 +38,7 @@ from continuum_drake.distributed import (
 )
 from continuum_drake.distributed.systems import offset_clock
 from continuum_drake.experiments.browser_operator import AddBrowserView, start_meshcat
-from continuum_drake.experiments.hardware import wait_for_devices
+from continuum_drake.experiments.hardware import sensing_summary, wait_for_devices
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
 from continuum_drake.hardware.drivers import HaptOctSerial, OctArmValves
 from continuum_drake.kinematics import tendon_lengths
@@ -629,16 +629,7 @@ def run_slave(
         contact = signals["contact_force"][:, 0]
         summary["max_contact_force_N"] = float(contact.max())
         summary["contact_time_fraction"] = float((contact > 0).mean())
-    if "imu_sequence" in signals:
-        summary["imu_readings"] = int(signals["imu_sequence"][-1, 0])
-    if "estimated_contact_forces" in signals:
-        summary["max_estimated_contact_moment"] = float(
-            np.abs(signals["estimated_contact_forces"]).max()
-        )
-    if "environment_model" in signals:
-        summary["environment_model_valid_fraction"] = float(
-            (signals["environment_model"][:, 0] > 0.5).mean()
-        )
+    summary.update(sensing_summary(signals))
     summary["sensing"] = config.sensing
     summary["octarm"] = config.octarm or "simulated"
     summary.update(realtime)

@@ -302,6 +302,24 @@ def wait_for_devices(
         time.sleep(period)
 
 
+def sensing_summary(signals: dict[str, np.ndarray]) -> dict[str, Any]:
+    """What a run on a real (or emulated) OctArm's readings reports of them, from the logged
+    signals it has: the IMU readings received, the largest estimated contact moment [N m] and
+    the share of time the environment model was valid."""
+    summary = {}
+    if "imu_sequence" in signals:
+        summary["imu_readings"] = int(signals["imu_sequence"][-1, 0])
+    if "estimated_contact_forces" in signals:
+        summary["max_estimated_contact_moment"] = float(
+            np.abs(signals["estimated_contact_forces"]).max()
+        )
+    if "environment_model" in signals:
+        summary["environment_model_valid_fraction"] = float(
+            (signals["environment_model"][:, 0] > 0.5).mean()
+        )
+    return summary
+
+
 def _link_summary(prefix, status_log, client):
     rt = status_log[:, link_status_index("round_trip")]
     p50, p99 = percentiles_ms(rt[np.isfinite(rt)], 50, 99)
@@ -398,16 +416,7 @@ def run_hardware_teleoperation(
             "channel": config.channel,
             "sensing": config.sensing,
         }
-        if "imu_sequence" in signals:
-            summary["imu_readings"] = int(signals["imu_sequence"][-1, 0])
-        if "estimated_contact_forces" in signals:
-            summary["max_estimated_contact_moment"] = float(
-                np.abs(signals["estimated_contact_forces"]).max()
-            )
-        if "environment_model" in signals:
-            summary["environment_model_valid_fraction"] = float(
-                (signals["environment_model"][:, 0] > 0.5).mean()
-            )
+        summary.update(sensing_summary(signals))
         summary.update(_link_summary("haptoct", signals["master_link_status"], master.client))
         summary.update(_link_summary("octarm", signals["slave_link_status"], valves.client))
         return summary, signals, times

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from continuum_drake.errors import system_error
 from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.multibody_chain import (
     DeclarePlantScratch,
@@ -120,7 +121,7 @@ class MomentumObserver(LeafSystem):
             integral = integral + self.h * (self._tau.Eval(context) + drift + r)
             r = self.config.gain * (p - p_start - integral)
         if not np.all(np.isfinite(r)):
-            raise RuntimeError(f"MomentumObserver diverged at t = {context.get_time():.4f} s")
+            raise system_error(self, "diverged", context)
         discrete_state.get_mutable_vector(self.observer_state).SetFromVector(
             np.concatenate([integral, r, p_start, [1.0]])
         )
