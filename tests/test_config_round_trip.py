@@ -106,6 +106,8 @@ def values_of(annotation, default, depth=0):
 def mutated(base, depth=0):
     """Instances of ``type(base)`` with up to three fields drawn anew (invalid draws rejected)."""
     fields = [f for f in dataclasses.fields(base) if f.init]
+    if not fields:  # e.g. DirectChannelConfig: nothing to draw
+        return st.just(base)
     hints = typing.get_type_hints(type(base))
 
     @st.composite

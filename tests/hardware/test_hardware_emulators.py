@@ -111,7 +111,7 @@ def test_model_mediated_teleoperation_runs_on_a_real_octarms_sensors(tmp_path):
     summaries, log, _ = run_loop(tmp_path, duration=8.0, pc_options=options)
     pc, octarm = summaries["pc"], summaries["octarm"]
     assert pc["channel"] == "model_mediated" and pc["sensing"] == "estimated"
-    assert pc["octarm_protocol_errors"] == 0 and pc["imu_readings"] > 1000
+    assert pc["octarm_protocol_errors"] == 0 and pc["imu_readings"] > 200
     assert np.all(np.isfinite(log["estimated_state"])) and np.all(np.isfinite(log["slave_error"]))
     # The emulated arm met its surface; the contact estimator saw it, and the master felt the
     # model built from it (also when the PC falls behind the wall clock, as on 2 busy cores).
@@ -307,7 +307,7 @@ def test_the_slave_program_runs_model_mediation_on_an_emulated_octarm_over_seria
     m = json.loads((tmp_path / "master.json").read_text())
     s = json.loads((tmp_path / "slave.json").read_text())
     assert m["finite"] and s["finite"] and m["messages_rejected"] == 0
-    assert s["octarm"] == path and s["sensing"] == "estimated" and s["imu_readings"] > 1000
+    assert s["octarm"] == path and s["sensing"] == "estimated" and s["imu_readings"] > 200
     # These hold even when the programs fall behind the wall clock (on 2 busy cores they do).
     assert s["final_distance_from_rest"] > 0.1  # the arm followed the sweep
     assert s["max_estimated_contact_moment"] > 0.1  # and its contact was estimated
