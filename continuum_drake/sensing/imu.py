@@ -68,7 +68,7 @@ class ChainJacobians:
 
 class SensorKinematics:
     """The ideal readings of ``placements`` on ``model`` (default ``imu_placements``) and of
-    the tip marker (``tip``: the end of the last segment [m] in the base frame): each
+    the tip marker (``jacobians().tip``: the end of the last segment [m], base frame): each
     gyroscope the angular velocity of its segment in the segment's frame [rad/s], each
     accelerometer the specific force R_WB^T (a_WP - g) at its point [m/s^2], through a
     MultibodyPlant of the model's chain (``internal_plant``; coordinates mapped by
@@ -114,36 +114,6 @@ class SensorKinematics:
             out.append(R.T @ w)
         return np.concatenate(out)
 
-    def gyro_jacobian(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
-        """(3 count, nq) d gyros / d qd at q (the gyros are linear in qd)."""
-        from pydrake.multibody.tree import JacobianWrtVariable
-
-        self._set(scratch, q, np.zeros_like(q))
-        rows = []
-        world = self.plant.world_frame()
-        for body in self.bodies:
-            R = self.plant.EvalBodyPoseInWorld(scratch.context, body).rotation().matrix()
-            J = self.plant.CalcJacobianAngularVelocity(
-                scratch.context, JacobianWrtVariable.kV, body.body_frame(), world, world
-            )
-            rows.append(R.T @ J @ self.P)
-        return np.vstack(rows)
-
-    def point_jacobian(self, scratch: PlantScratch, q: np.ndarray) -> np.ndarray:
-        """(3 count, nq): d a_P / d qdd of each IMU point, in its segment's frame (R_WB^T J_P):
-        how the accelerometers read the generalized acceleration."""
-        from pydrake.multibody.tree import JacobianWrtVariable
-
-        self._set(scratch, q, np.zeros_like(q))
-        ctx, world, rows = scratch.context, self.plant.world_frame(), []
-        for body, point in zip(self.bodies, self.points):
-            R = self.plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
-            J = self.plant.CalcJacobianTranslationalVelocity(
-                ctx, JacobianWrtVariable.kV, body.body_frame(), point, world, world
-            )
-            rows.append(R.T @ J @ self.P)
-        return np.vstack(rows)
-
     def specific_forces(
         self, scratch: PlantScratch, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
     ) -> np.ndarray:
@@ -159,18 +129,6 @@ class SensorKinematics:
             a = accelerations[int(body.index())].Shift(R @ point, w).translational()
             out.append(R.T @ (a - self.model.gravity))
         return np.concatenate(out)
-
-    def tip(self, scratch: PlantScratch, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(tip position [m] (3,), its Jacobian d tip / d q (3, nq))."""
-        from pydrake.multibody.tree import JacobianWrtVariable
-
-        self._set(scratch, q, np.zeros_like(q))
-        ctx, world = scratch.context, self.plant.world_frame()
-        X = self.plant.EvalBodyPoseInWorld(ctx, self.tip_body)
-        J = self.plant.CalcJacobianTranslationalVelocity(
-            ctx, JacobianWrtVariable.kQDot, self.tip_body.body_frame(), self.tip_point, world, world
-        )
-        return X @ self.tip_point, J @ self.P
 
     def jacobians(self, scratch: PlantScratch, q: np.ndarray, qd: np.ndarray) -> "ChainJacobians":
         """The readings' linear parts at (q, qd), from one setting of the plant:

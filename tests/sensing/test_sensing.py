@@ -142,7 +142,7 @@ def test_imu_readings_equal_second_differences_of_their_points():
         gyros.append([W[2, 1], W[0, 2], W[1, 0]])
     np.testing.assert_allclose(kin.gyros(scratch, q, qd), np.ravel(gyros), atol=1e-6)
     np.testing.assert_allclose(
-        kin.gyro_jacobian(scratch, q) @ qd, kin.gyros(scratch, q, qd), atol=1e-12
+        kin.jacobians(scratch, q, qd).gyro @ qd, kin.gyros(scratch, q, qd), atol=1e-12
     )
 
 
