@@ -391,8 +391,13 @@ def test_a_status_with_non_finite_values_is_dropped_and_counted(port):
     client.poll(0.0)  # opens the port
     bad = dict(STATUS, forces=[float("nan")] + ZEROS[1:], faults=0, echo_seq=0)
     os.write(port.master, encode_frame(HAPTOCT_STATUS.code, 1, HAPTOCT_STATUS.pack(**bad)))
-    time.sleep(PTY_SETTLE)
-    assert client.poll(0.01) == [] and client.errors.protocol_errors == 1
+    statuses = []
+    for _ in range(1000):  # a loaded machine's pty may take a while to hand the bytes over
+        time.sleep(PTY_SETTLE)
+        statuses += client.poll(0.01)
+        if client.errors.protocol_errors:
+            break
+    assert statuses == [] and client.errors.protocol_errors == 1
 
 
 def test_driver_timing_settings_are_checked(port):
