@@ -6,6 +6,8 @@ and ``ImuArray`` (the ideal gyroscope and accelerometer signals as a ``LeafSyste
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
 from continuum_drake.pcc import PccModel
@@ -66,6 +68,22 @@ class ChainJacobians:
     tip_jacobian: np.ndarray
 
 
+def joint_mask(plant: MultibodyPlant, bodies: list) -> np.ndarray:
+    """(len(bodies), nv) of 0 and 1: 1 where velocity j of ``plant`` moves body k (Drake's
+    ``GetBodiesKinematicallyAffectedBy``)."""
+    mask = np.zeros((len(bodies), plant.num_velocities()))
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_velocities() == 0:
+            continue
+        moved = set(plant.GetBodiesKinematicallyAffectedBy([index]))
+        columns = slice(joint.velocity_start(), joint.velocity_start() + joint.num_velocities())
+        for k, body in enumerate(bodies):
+            if body.index() in moved:
+                mask[k, columns] = 1.0
+    return mask
+
+
 class SensorKinematics:
     """The ideal readings of ``placements`` on ``model`` (default ``imu_placements``) and of
     the tip marker (``jacobians().tip``: the end of the last segment [m], base frame): each
@@ -86,6 +104,9 @@ class SensorKinematics:
 
         self.tip_body = self.plant.GetBodyByName(f"seg{model.num_segments - 1}")
         self.tip_point = np.array([0.0, 0.0, segment_end_offset(model)[-1]])
+        self.joint_mask = joint_mask(self.plant, self.bodies)
+        """(count, nv): 1 where a velocity of the plant moves the IMU's segment."""
+        self._points = np.array(self.points).reshape(-1, 3)
 
     def scratch(self) -> PlantScratch:
         """A fresh scratch context of the plant."""
@@ -132,37 +153,41 @@ class SensorKinematics:
 
     def jacobians(self, scratch: PlantScratch, q: np.ndarray, qd: np.ndarray) -> "ChainJacobians":
         """The readings' linear parts at (q, qd), from one setting of the plant:
-        ``ChainJacobians``."""
-        from pydrake.multibody.tree import JacobianWrtVariable
-
+        ``ChainJacobians``. On a chain a point of segment k moves with the joints up to k as
+        the same point fixed to the last segment would, so one Jacobian of all the points in
+        the last segment's frame, each masked to its segment's joints (``joint_mask``), gives
+        them all."""
         self._set(scratch, q, qd)
         plant, ctx, world = self.plant, scratch.context, self.plant.world_frame()
         kv = JacobianWrtVariable.kV
-        rotations, spatial, bias = [], [], []
-        for body, p in zip(self.bodies, self.points):
-            R = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
-            rotations.append(R)
-            frame = body.body_frame()
-            J = plant.CalcJacobianSpatialVelocity(ctx, kv, frame, p, world, world)
-            spatial.append(R.T @ J.reshape(2, 3, -1))  # angular rows, then the point's
-            a = plant.CalcBiasTranslationalAcceleration(ctx, kv, frame, p, world, world)
-            bias.append(R.T @ a[:, 0])
-        spatial = np.array(spatial)
-        gyro, point = (
-            spatial[:, 0].reshape(3 * self.count, -1),
-            spatial[:, 1].reshape(3 * self.count, -1),
+        poses = np.array([plant.EvalBodyPoseInWorld(ctx, b).GetAsMatrix34() for b in self.bodies])
+        R, Rt = poses[:, :, :3], poses[:, :, :3].transpose(0, 2, 1)  # (count, 3, 3)
+        points_W = (R @ self._points[:, :, None])[:, :, 0] + poses[:, :, 3]
+        tip = plant.EvalBodyPoseInWorld(ctx, self.tip_body).GetAsMatrix34()
+        tip_frame = self.tip_body.body_frame()
+        points_T = tip[:, :3].T @ (points_W - tip[:, 3]).T  # (3, count) in the tip's frame
+        mask = self.joint_mask[:, None, :]
+        J_points = plant.CalcJacobianTranslationalVelocity(
+            ctx, kv, tip_frame, points_T, world, world
+        ).reshape(self.count, 3, -1)
+        J_angular = plant.CalcJacobianAngularVelocity(ctx, kv, tip_frame, world, world)
+        bias = np.array(
+            [
+                plant.CalcBiasTranslationalAcceleration(ctx, kv, b.body_frame(), p, world, world)[
+                    :, 0
+                ]
+                for b, p in zip(self.bodies, self.points)
+            ]
         )
-        X = plant.EvalBodyPoseInWorld(ctx, self.tip_body)
         J_tip = plant.CalcJacobianTranslationalVelocity(
-            ctx, JacobianWrtVariable.kQDot, self.tip_body.body_frame(), self.tip_point, world, world
+            ctx, JacobianWrtVariable.kQDot, tip_frame, self.tip_point, world, world
         )
-        g = self.model.gravity
         return ChainJacobians(
-            gyro=gyro @ self.P,
-            point=point @ self.P,
-            static_specific_forces=np.concatenate([-R.T @ g for R in rotations]),
-            velocity_specific_forces=np.concatenate(bias),
-            tip=X @ self.tip_point,
+            gyro=(Rt @ (J_angular * mask)).reshape(3 * self.count, -1) @ self.P,
+            point=(Rt @ (J_points * mask)).reshape(3 * self.count, -1) @ self.P,
+            static_specific_forces=(Rt @ -self.model.gravity).ravel(),
+            velocity_specific_forces=(Rt @ bias[:, :, None]).ravel(),
+            tip=tip[:, :3] @ self.tip_point + tip[:, 3],
             tip_jacobian=J_tip @ self.P,
         )
 

@@ -2,6 +2,7 @@
 sensors, through the PCC model (the dynamic estimation that 3.5 and 5.1.3 ask for;
 docs/estimation.md)."""
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -71,6 +72,19 @@ class KalmanConfig:
         require_int("gravity_stiffness_updates", self.gravity_stiffness_updates, 1, 10**6)
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (3) with broadcasting: numpy's cross without its overhead."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def finite(array: np.ndarray) -> bool:
+    """Whether every entry of ``array`` is finite (one sum: a NaN or an infinity makes it
+    non-finite)."""
+    return math.isfinite(array.sum())
+
+
 def measurement_variance(config: SensorConfig) -> float:
     """What a reading's error variance is taken to be: noise^2 + quantization^2 / 12 (never
     below 1e-12)."""
@@ -79,17 +93,18 @@ def measurement_variance(config: SensorConfig) -> float:
 
 @dataclass
 class Linearisation:
-    """The model about one estimate x = [q; qd; f] under ``tau``: the mass matrix ``M``, the
-    accelerations ``qdd`` and their derivatives in q, qd and f (Coriolis derivatives
-    neglected), ``gravity_stiffness`` (-d tau_g / d q) and the sensors' ``jacobians``."""
+    """The model about one estimate x = [q; qd; f] under ``tau``: the mass matrix ``M`` and
+    its inverse, the accelerations ``qdd`` (their derivatives follow from M^-1; Coriolis
+    derivatives neglected), ``gravity_stiffness`` (-d tau_g / d q) and the sensors'
+    ``jacobians``."""
 
     x: np.ndarray
     tau: np.ndarray
     M: np.ndarray
     qdd: np.ndarray
-    dqdd_dq: np.ndarray
-    dqdd_dqd: np.ndarray
-    dqdd_df: np.ndarray
+    mass_inverse: np.ndarray
+    """M^-1: the accelerations' derivatives are -M^-1 (K + gravity_stiffness) in q, -M^-1 D
+    in qd and M^-1 in f."""
     gravity_stiffness: np.ndarray
     jacobians: ChainJacobians
     net_force: np.ndarray
@@ -186,7 +201,7 @@ class PccKalmanFilter(LeafSystem):
             self._inputs[channel] = (
                 self.DeclareVectorInputPort(channel, sizes[channel]),
                 self.DeclareVectorInputPort(f"{channel}_sequence", 1),
-                variance,
+                np.full(sizes[channel], variance),
             )
         q0 = (
             model.rest_q.copy()
@@ -286,6 +301,9 @@ class PccKalmanFilter(LeafSystem):
             ]
         )
         self._K, self._D = np.diag(model.stiffness), np.diag(model.damping)
+        T = self._tendon_map
+        self._encoders_jacobian = np.hstack([T, np.zeros((T.shape[0], 2 * nq))])
+        self._encoders_jacobian.flags.writeable = False
 
     def posterior(self, context: Context) -> "Posterior":
         """The estimate at the context's time (``Posterior``: x = [q; qd; f], P, and the
@@ -328,7 +346,8 @@ class PccKalmanFilter(LeafSystem):
         nq, kin, h = self.nq, self.kinematics, self.h
         q, qd, f = x[:nq], x[nq : 2 * nq], x[2 * nq :]
         M, coriolis, gravity = projected_dynamics(kin.plant, scratch.context, kin.P, kin.p0, q, qd)
-        Minv = np.linalg.inv(M)
+        # Both inverses from one LAPACK call: M^-1 and the semi-implicit step's matrix's.
+        Minv, step_inverse = np.linalg.inv(np.stack([M, M + h * self._D + h * h * self._K]))
         G = self.gravity_stiffness(scratch, q) if gravity_stiffness is None else gravity_stiffness
         net = self._net_force(q, qd, f, tau, coriolis - gravity)
         return Linearisation(
@@ -336,13 +355,11 @@ class PccKalmanFilter(LeafSystem):
             tau=tau,
             M=M,
             qdd=Minv @ net,
-            dqdd_dq=-Minv @ (self._K + G),
-            dqdd_dqd=-Minv @ self._D,
-            dqdd_df=Minv,
+            mass_inverse=Minv,
             gravity_stiffness=G,
             jacobians=kin.jacobians(scratch, q, qd),
             net_force=net,
-            step_inverse=np.linalg.inv(M + h * self._D + h * h * self._K),
+            step_inverse=step_inverse,
         )
 
     def predict(
@@ -375,32 +392,31 @@ class PccKalmanFilter(LeafSystem):
     # ---------------------------------------------------------------- measurements
     def measure(self, channel: str, lin: Linearisation) -> tuple[np.ndarray, np.ndarray]:
         """(predicted reading, its Jacobian d reading / d x) of ``channel`` about ``lin``."""
-        nq, jac = self.nq, lin.jacobians
-        x = lin.x
+        nq, jac, x = self.nq, lin.jacobians, lin.x
         q, qd = x[:nq], x[nq : 2 * nq]
-        zeros = np.zeros
         if channel == "encoders":
-            T = self._tendon_map
-            return self.model.tendon_lengths(q), np.hstack([T, zeros(T.shape), zeros(T.shape)])
+            return self.model.tendon_lengths(q), self._encoders_jacobian
+        H = np.zeros((3 * (1 if channel == "marker" else self.kinematics.count), self.n))
         if channel == "gyros":
-            J = jac.gyro
-            return J @ qd, np.hstack([zeros(J.shape), J, zeros(J.shape)])
+            H[:, nq : 2 * nq] = jac.gyro
+            return jac.gyro @ qd, H
         if channel == "accelerometers":
-            reading = (
-                jac.static_specific_forces + jac.velocity_specific_forces + jac.point @ lin.qdd
-            )
+            J = jac.point  # the dynamic part, through the model's qdd
+            reading = jac.static_specific_forces + jac.velocity_specific_forces + J @ lin.qdd
             # Gravity's part f = -R^T g turns with the segment: df/dq = [f]x J_B (J_B: the
             # gyros' Jacobian, the body-frame angular velocity per qd).
             # [f]x J_B, column by column: f x J_B[:, i] = -J_B[:, i] x f
             static = jac.static_specific_forces.reshape(-1, 1, 3)
             J_B = jac.gyro.reshape(-1, 3, nq).transpose(0, 2, 1)  # (count, nq, 3)
-            H_static = -np.cross(J_B, static).transpose(0, 2, 1).reshape(-1, nq)
-            J = jac.point  # the dynamic part, through the model's qdd
-            return reading, np.hstack(
-                [H_static + J @ lin.dqdd_dq, J @ lin.dqdd_dqd, J @ lin.dqdd_df]
-            )
-        J = jac.tip_jacobian
-        return jac.tip, np.hstack([J, zeros(J.shape), zeros(J.shape)])
+            JM = J @ lin.mass_inverse  # d reading / d f
+            H[:, :nq] = -JM @ (self._K + lin.gravity_stiffness) - cross(J_B, static).transpose(
+                0, 2, 1
+            ).reshape(-1, nq)
+            H[:, nq : 2 * nq] = -JM * self.model.damping
+            H[:, 2 * nq :] = JM
+            return reading, H
+        H[:, :nq] = jac.tip_jacobian
+        return jac.tip, H
 
     @staticmethod
     def fuse(
@@ -415,25 +431,32 @@ class PccKalmanFilter(LeafSystem):
         form)."""
         PHt = P @ H.T
         S = H @ PHt
-        S[np.diag_indices_from(S)] += variances
+        S.flat[:: len(S) + 1] += variances
         gain = np.linalg.solve(S, PHt.T).T
         x = x + gain @ (z - predicted)
-        I_KH = np.eye(len(x)) - gain @ H
+        I_KH = -gain @ H
+        I_KH.flat[:: len(x) + 1] += 1.0
         P = I_KH @ P @ I_KH.T + (gain * variances) @ gain.T
         return x, 0.5 * (P + P.T)
 
     def _calc_posterior(self, context, value):
         n, nq = self.n, self.nq
         stored = context.get_discrete_state(self.filter_state).get_value()
-        x, P, last, G, age = np.split(stored, self._layout[1:-1])
-        P, last = P.reshape(n, n), last.copy()
+        a, b, c, d = self._layout[1:-1]
+        x, P, last, G, age = (
+            stored[:a],
+            stored[a:b].reshape(n, n),
+            stored[b:c].copy(),
+            stored[c:d],
+            stored[d:],
+        )
         scratch = plant_scratch(self._scratch, context)
         if age[0] >= self.config.gravity_stiffness_updates:
             G = self.gravity_stiffness(scratch, x[:nq])
         else:
             G = G.reshape(nq, nq)
         tau = self._tau.Eval(context)
-        if not np.all(np.isfinite(tau)):
+        if not finite(tau):
             raise system_error(self, "input port 'tau' is not finite", context)
         lin = self.linearise(scratch, x, tau, G)
         readings, predictions, rows, variances = [], [], [], []
@@ -443,24 +466,27 @@ class PccKalmanFilter(LeafSystem):
             if sequence <= last[k]:
                 continue
             z = port.Eval(context)
-            if not np.all(np.isfinite(z)):
+            if not finite(z):
                 continue  # a lost reading (a marker out of view): predict only
             predicted, H = self.measure(channel, lin)
             readings.append(z)
             predictions.append(predicted)
             rows.append(H)
-            variances.append(np.full(len(z), variance))
+            variances.append(variance)
             last[k] = sequence
         if readings:
-            x, P = self.fuse(
-                x,
-                P,
-                np.concatenate(readings),
-                np.concatenate(predictions),
-                np.vstack(rows),
-                np.concatenate(variances),
-            )
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
+            try:
+                x, P = self.fuse(
+                    x,
+                    P,
+                    np.concatenate(readings),
+                    np.concatenate(predictions),
+                    np.vstack(rows),
+                    np.concatenate(variances),
+                )
+            except np.linalg.LinAlgError as error:
+                raise system_error(self, f"diverged ({error})", context) from None
+        if not (finite(x) and finite(P)):
             raise system_error(self, "diverged", context)
         value.set_value(Posterior(x, P, lin, last))
 
@@ -469,7 +495,7 @@ class PccKalmanFilter(LeafSystem):
         posterior = self.posterior(context)
         lin = posterior.linearisation
         x, P = self.predict(posterior.x, posterior.P, lin)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
+        if not (finite(x) and finite(P)):
             raise system_error(self, "diverged", context)
         stored = context.get_discrete_state(self.filter_state).get_value()
         age = stored[-1]

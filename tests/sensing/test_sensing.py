@@ -146,6 +146,39 @@ def test_imu_readings_equal_second_differences_of_their_points():
     )
 
 
+@pytest.mark.parametrize(
+    "model",
+    [
+        PccModel(OCTARM, 3),
+        PccModel(OCTARM, 2, joint_placement="midpoint"),
+        PccModel(OCTARM, 2, extensible=True),
+    ],
+    ids=["3_segments", "midpoint", "extensible"],
+)
+def test_the_chain_jacobians_agree_with_each_bodys_own_readings(model):
+    """``jacobians`` reads every point through the last segment's Jacobian, masked to each
+    segment's joints; the sensor models read each body's own velocity and acceleration."""
+    kin = SensorKinematics(model)
+    scratch = kin.scratch()
+    rng = np.random.default_rng(3)
+    q = model.rest_q + rng.normal(0, 0.2, model.nq)
+    qd, qdd = rng.normal(0, 0.5, model.nq), rng.normal(0, 0.5, model.nq)
+    jac = kin.jacobians(scratch, q, qd)
+    np.testing.assert_allclose(jac.gyro @ qd, kin.gyros(scratch, q, qd), atol=1e-12)
+    np.testing.assert_allclose(
+        jac.static_specific_forces + jac.velocity_specific_forces + jac.point @ qdd,
+        kin.specific_forces(scratch, q, qd, qdd),
+        atol=1e-10,
+    )
+    np.testing.assert_allclose(jac.tip, model.tip_position(q), atol=1e-12)
+    step = 1e-6
+    columns = [
+        (model.tip_position(q + step * e) - model.tip_position(q - step * e)) / (2 * step)
+        for e in np.eye(model.nq)
+    ]
+    np.testing.assert_allclose(jac.tip_jacobian, np.array(columns).T, atol=1e-7)
+
+
 def test_the_plants_generalized_acceleration_is_the_models_forward_dynamics():
     plant = PccPlant(MODEL)
     context = plant.CreateDefaultContext()
