@@ -5,8 +5,9 @@ experiments of Table 3.2 on the hanging two-section OctArm, its noisy encoders, 
 accelerometers, and both the extended Kalman filter and the static estimator of 3.3, each with
 the plant's model and with stiffness and mass off by +-20 %. Writes <out>/summary.json (RMS
 errors, NEES, normalised errors), <out>/tracking.png (experiment 7's distal joint, true and
-estimated, and the errors over time), <out>/errors.png (static over dynamic, every experiment)
-and <out>/run.json.
+estimated, and the errors over time), <out>/errors.png (static over dynamic, every experiment),
+<out>/smoother.png (the filter against the batch smoother over the same log, experiment 7) and
+<out>/run.json.
 
     python diagrams/estimation.py [--out out/estimation] [--config FILE.yaml] [--print-config]
                                   [--quick]
@@ -64,6 +65,31 @@ def plot_tracking(runs: dict, path: str, joint: int = 6) -> None:
     plt.close(fig)
 
 
+def plot_smoother(runs: dict, path: str, joint: int = 6) -> None:
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    right = runs["plant_model"]
+    times, N = right["smoother_times"], len(right["smoother_times"])
+    truth = right["filter_truth"][:N]
+    top.plot(times, truth[:, joint], "k", lw=2, label="true (simulated plant)")
+    top.plot(times, right["filter_x"][:N, joint], "--", label="filter")
+    top.plot(times, right["smoother_x"][:, joint], ":", lw=2, label="batch smoother")
+    top.set_ylabel(f"q[{joint}] (distal section, u) [rad]")
+    top.legend(fontsize=8)
+    nq = truth.shape[1] // 2
+    for name, run in runs.items():
+        truth = run["filter_truth"][:N, :nq]
+        for key, style, kind in (("filter_x", "--", "filter"), ("smoother_x", "-", "smoother")):
+            error = np.sqrt(((run[key][:N, :nq] - truth) ** 2).mean(axis=1))
+            bottom.semilogy(times, np.maximum(error, 1e-6), style, label=f"{kind}, {LABELS[name]}")
+    bottom.set_ylabel("RMS error of q [rad]")
+    bottom.set_xlabel("time [s]")
+    bottom.legend(fontsize=7, ncol=2)
+    fig.suptitle("Experiment 7: the filter against the batch smoother over the same log")
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=110)
+    plt.close(fig)
+
+
 def plot_errors(summary: dict, path: str) -> None:
     experiments = list(summary)
     names = list(next(iter(summary.values())))
@@ -110,6 +136,9 @@ def main(argv: Optional[list] = None) -> None:
     tracking, errors = os.path.join(out, "tracking.png"), os.path.join(out, "errors.png")
     plot_tracking(runs[f"exp{settings.experiments[-1]}"], tracking)
     plot_errors(summary, errors)
+    smoothed = [n for n in settings.experiments if n in settings.smoother_experiments]
+    if smoothed:
+        plot_smoother(runs[f"exp{smoothed[-1]}"], os.path.join(out, "smoother.png"))
     finish_run(out, settings.quick, argv if argv is not None else sys.argv[1:], settings)
     for experiment, by_model in summary.items():
         for name, s in by_model.items():
@@ -120,6 +149,14 @@ def main(argv: Optional[list] = None) -> None:
                 f"({s['static_over_dynamic']:.2f} x); NEES {s['mean_nees']:.3g} "
                 f"({s['nees_dof']} dof, {100 * s['nees_within_95']:.0f} % within 95 %)"
             )
+            if "smoother" in s:
+                m = s["smoother"]
+                print(
+                    f"     batch smoother over {m['duration_s']:g} s: "
+                    f"{1e3 * m['smoother_rms_orientation_error_rad']:.2f} mrad, the filter "
+                    f"{1e3 * m['filter_rms_orientation_error_rad']:.2f} mrad there "
+                    f"({m['filter_over_smoother']:.2f} x)"
+                )
     print(f"wrote {tracking} and {errors}")
 
 

@@ -20,7 +20,10 @@ from continuum_drake.sensing import (
     AddSensors,
     AddStateEstimator,
     KalmanConfig,
+    PccKalmanFilter,
+    SensorLog,
     SensorSuiteConfig,
+    batch_smooth,
     normalised_error_squared,
 )
 from continuum_drake.validation import (
@@ -49,7 +52,9 @@ class EstimationStudy:
     sensed by ``sensors`` (noisy: their defaults) and estimated by a ``PccKalmanFilter`` with
     ``kalman`` and by the static estimator of 3.3 (on the section bends of the noisy muscle
     lengths), each with the estimator models of ``MODELS``. The filter's ``tau`` is the
-    experiment's torque (no pressures: the joints are driven directly)."""
+    experiment's torque (no pressures: the joints are driven directly). The runs of
+    ``smoother_experiments`` are also estimated by ``batch_smooth`` over their first
+    ``smoother_duration`` [s] (None: all of it), the accuracy reference."""
 
     experiments: list[int] = field(default_factory=lambda: [1, 2, 3, 4, 5, 6, 7])
     duration: float = 4.0
@@ -57,6 +62,8 @@ class EstimationStudy:
     perturbation: float = 0.2
     sensors: SensorSuiteConfig = field(default_factory=_no_pressures)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    smoother_experiments: list[int] = field(default_factory=lambda: [7])
+    smoother_duration: Optional[float] = None
     quick: bool = False
 
     def __post_init__(self):
@@ -67,6 +74,15 @@ class EstimationStudy:
             )
         for number in self.experiments:
             require_int("experiments", number, 1, 7)
+        if not isinstance(self.smoother_experiments, (list, tuple)):
+            raise ValueError(
+                f"smoother_experiments must be a list of Table 3.2 numbers, got "
+                f"{self.smoother_experiments!r}"
+            )
+        for number in self.smoother_experiments:
+            require_int("smoother_experiments", number, 1, 7)
+        if self.smoother_duration is not None:
+            require_time("smoother_duration", self.smoother_duration)
         require_time("duration", self.duration)
         require_time("step_time", self.step_time, zero=True)
         require("perturbation", self.perturbation, lambda x: 0 <= x < 1, "a fraction in [0, 1)")
@@ -74,8 +90,8 @@ class EstimationStudy:
 
     @classmethod
     def quick_study(cls) -> "EstimationStudy":
-        """Experiment 7 for 1.5 s: a check run."""
-        return cls(experiments=[7], duration=1.5, quick=True)
+        """Experiment 7 for 1.5 s, smoothed over its first 0.8 s: a check run."""
+        return cls(experiments=[7], duration=1.5, smoother_duration=0.8, quick=True)
 
     def models(self) -> dict[str, PccModel]:
         """{name in ``MODELS``: the estimators' model}."""
@@ -106,11 +122,14 @@ PLANT_STEP = 0.002
 
 
 def tracking_run(
-    study: EstimationStudy, number: int, estimator_model: PccModel
+    study: EstimationStudy, number: int, estimator_model: PccModel, sensor_log: bool = False
 ) -> dict[str, np.ndarray]:
     """One run of experiment ``number``: {"times" [s], "truth" and "estimate" ((T, 2 nq)
     [q; qd]), "covariance" ((T, 2nq, 2nq)), "encoders" ((T, 3 N) the measured muscle lengths
-    [m])}, each paired with the plant's state of its own time."""
+    [m])}, each paired with the plant's state of its own time. With ``sensor_log`` also
+    "sensor_log" (``SensorLog``: tau and the readings new at every filter update),
+    "filter_x" ((N, 3 nq) the filter's [q; qd; f] at those updates) and "filter_truth"
+    ((N, 2 nq) the plant's state then)."""
     model = experiment_model()
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", PccPlant(model, time_step=PLANT_STEP))
@@ -128,6 +147,17 @@ def tracking_run(
         "covariance": LogVectorOutput(estimator.GetOutputPort("covariance"), builder, LOG_PERIOD),
         "encoders": LogVectorOutput(sensors.measurement("encoders"), builder, LOG_PERIOD),
     }
+    h = 1.0 / study.kalman.rate
+    if sensor_log:
+        fine = {
+            "tau": LogVectorOutput(torque.get_output_port(0), builder, h),
+            "state": LogVectorOutput(estimator.GetOutputPort("state"), builder, h),
+            "force": LogVectorOutput(estimator.GetOutputPort("external_force"), builder, h),
+        }
+        for channel in estimator.channels:
+            measurement, sequence = sensors.ports[channel]
+            fine[channel] = LogVectorOutput(measurement, builder, h)
+            fine[f"{channel}_sequence"] = LogVectorOutput(sequence, builder, h)
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(study.step_time + study.duration)
     context = simulator.get_context()
@@ -141,7 +171,30 @@ def tracking_run(
     run = {name: values[: len(T)] for name, values in data.items()}
     run["covariance"] = run["covariance"].reshape(-1, n, n)
     run.update(times=times, truth=T)
+    if sensor_log:
+        run.update(_sensor_log(fine, context, estimator.channels, truth, h))
     return run
+
+
+def _sensor_log(fine, context, channels, truth, h) -> dict[str, Any]:
+    """The filter-rate logs of ``tracking_run`` as a ``SensorLog`` and its companions."""
+    data = {name: log.FindLog(context).data().T for name, log in fine.items()}
+    times = fine["tau"].FindLog(context).sample_times()
+    truth_log = truth.FindLog(context)
+    stride = int(round(h / PLANT_STEP))
+    N = min(len(times), len(truth_log.sample_times()[::stride]))
+    readings = {}
+    for channel in channels:
+        values = data[channel][:N].copy()
+        sequence = data[f"{channel}_sequence"][:N, 0]
+        fresh = np.diff(sequence, prepend=0.0) > 0
+        values[~fresh] = np.nan
+        readings[channel] = values
+    return {
+        "sensor_log": SensorLog(times[:N], data["tau"][:N], readings),
+        "filter_x": np.hstack([data["state"][:N], data["force"][:N]]),
+        "filter_truth": truth_log.data().T[::stride][:N],
+    }
 
 
 def measured_bends(model: PccModel, muscle_lengths: np.ndarray) -> np.ndarray:
@@ -211,6 +264,51 @@ def summarize_run(
     return summary
 
 
+def smooth_run(
+    study: EstimationStudy, run: dict[str, Any], model: PccModel, settle: float = 0.5
+) -> dict[str, Any]:
+    """``batch_smooth`` over the first ``study.smoother_duration`` of a ``tracking_run`` with
+    ``sensor_log``, from the filter's trajectory, with the filter's ``model``; stores
+    run["smoother_x"] and run["smoother_times"] and returns {filter_ and
+    smoother_rms_orientation_error_rad, filter_ and smoother_rms_q_error_rad,
+    filter_over_smoother, cost, initial_cost, residuals, unknowns, exact_steps} after
+    ``settle`` [s], both on the filter's updates."""
+    log = run["sensor_log"]
+    N = len(log.times)
+    if study.smoother_duration is not None:
+        N = min(N, int(round(study.smoother_duration * study.kalman.rate)) + 1)
+    window = SensorLog(log.times[:N], log.tau[:N], {c: v[:N] for c, v in log.readings.items()})
+    kalman = PccKalmanFilter(model, study.sensors, study.kalman)
+    result = batch_smooth(kalman, window, initial_guess=run["filter_x"][:N])
+    run["smoother_x"], run["smoother_times"] = result.x, window.times
+    plant = experiment_model()
+    nq = plant.nq
+    keep = window.times >= settle
+    if not keep.any():
+        raise ValueError(f"smoother_duration must reach past the settling time {settle:g} s")
+    truth = run["filter_truth"][:N][keep]
+    filtered, smoothed = run["filter_x"][:N][keep], result.x[keep]
+    errors = {
+        name: rms_orientation_error(plant, x, truth)
+        for name, x in (("filter", filtered), ("smoother", smoothed))
+    }
+    return {
+        "filter_rms_orientation_error_rad": errors["filter"],
+        "smoother_rms_orientation_error_rad": errors["smoother"],
+        "filter_over_smoother": errors["filter"] / errors["smoother"],
+        "filter_rms_q_error_rad": float(np.sqrt(np.mean((filtered[:, :nq] - truth[:, :nq]) ** 2))),
+        "smoother_rms_q_error_rad": float(
+            np.sqrt(np.mean((smoothed[:, :nq] - truth[:, :nq]) ** 2))
+        ),
+        "cost": result.cost,
+        "initial_cost": result.initial_cost,
+        "residuals": result.residuals,
+        "unknowns": int(result.x.size),
+        "exact_steps": result.exact_steps,
+        "duration_s": float(window.times[-1] - window.times[0]),
+    }
+
+
 def run_study(
     study: EstimationStudy, progress: Optional[Callable[[str], Any]] = print
 ) -> tuple[dict[str, dict[str, Any]], dict[str, dict]]:
@@ -224,10 +322,15 @@ def run_study(
         for name, model in models.items():
             if progress:
                 progress(f"estimation: experiment {number}, {name} ...")
-            run = tracking_run(study, number, model)
+            smoothed = number in study.smoother_experiments
+            run = tracking_run(study, number, model, sensor_log=smoothed)
             run["static"] = static_estimates(run, model)
             runs[slug][name] = run
             summary[slug][name] = summarize_run(run, models["plant_model"])
+            if smoothed:
+                if progress:
+                    progress(f"estimation: experiment {number}, {name}: batch smoother ...")
+                summary[slug][name]["smoother"] = smooth_run(study, run, model)
     return summary, runs
 
 
@@ -237,6 +340,7 @@ __all__ = [
     "measured_bends",
     "rms_orientation_error",
     "run_study",
+    "smooth_run",
     "static_estimates",
     "summarize_run",
     "tracking_run",

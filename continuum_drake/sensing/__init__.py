@@ -1,7 +1,8 @@
 """Sensing a PCC robot as the hardware does (3.3.2, 3.5, 5.1.3): sensor models
 (``SampledSensor`` on ideal signals, ``ImuArray``), their configuration (``SensorConfig``,
 ``SensorSuiteConfig``), ``AddSensors``, the dynamic state estimator ``PccKalmanFilter``
-(``AddStateEstimator``) and the contact estimator ``MomentumObserver``. See
+(``AddStateEstimator``), its reference ``batch_smooth`` and the contact estimator
+``MomentumObserver``. See
 ``docs/estimation.md``."""
 
 from continuum_drake.sensing.config import MAX_LATENCY_SAMPLES, SensorConfig, SensorSuiteConfig
@@ -15,6 +16,7 @@ from continuum_drake.sensing.kalman import (
     normalised_error_squared,
 )
 from continuum_drake.sensing.sampled import SampledSensor
+from continuum_drake.sensing.smoother import SensorLog, SmootherResult, batch_smooth
 from continuum_drake.sensing.suite import (
     SENSING,
     AddEstimatedSensing,
@@ -45,8 +47,11 @@ __all__ = [
     "SampledSensor",
     "SensorConfig",
     "SensorKinematics",
+    "SensorLog",
     "SensorSuiteConfig",
     "Sensors",
+    "SmootherResult",
+    "batch_smooth",
     "imu_placements",
     "measurement_variance",
     "normalised_error_squared",

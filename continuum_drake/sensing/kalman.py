@@ -310,6 +310,19 @@ class PccKalmanFilter(LeafSystem):
         linearisation it was fused about)."""
         return self._posterior.Eval(context)
 
+    def prior(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """The stored prior (x = [q; qd; f], P) of ``context``: before any reading, the
+        initial estimate."""
+        stored = context.get_discrete_state(self.filter_state).get_value()
+        a, b = self._layout[1:3]
+        return stored[:a].copy(), stored[a:b].reshape(self.n, self.n).copy()
+
+    def measurement_variances(self, channel: str) -> np.ndarray:
+        """The variance the filter takes each entry of ``channel``'s readings to have."""
+        if channel not in self._inputs:
+            raise ValueError(f"channel must be one of {self.channels}, got {channel!r}")
+        return self._inputs[channel][2].copy()
+
     def _x(self, context):
         return self.posterior(context).x
 
@@ -362,12 +375,10 @@ class PccKalmanFilter(LeafSystem):
             step_inverse=step_inverse,
         )
 
-    def predict(
-        self, x: np.ndarray, P: np.ndarray, lin: Linearisation
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(x-, P-) one step ahead of ``x`` (the estimate ``lin`` was made about, or one
-        near it: the forces are corrected to first order, Coriolis' change neglected) under
-        ``lin.tau``."""
+    def transition(self, x: np.ndarray, lin: Linearisation) -> tuple[np.ndarray, np.ndarray]:
+        """(x+, F): the model's semi-implicit step from ``x`` (the estimate ``lin`` was made
+        about, or one near it: the forces are corrected to first order, Coriolis' change
+        neglected) under ``lin.tau``, and its Jacobian F = d x+ / d x."""
         nq, h = self.nq, self.h
         q, qd, f = x[:nq], x[nq : 2 * nq], x[2 * nq :]
         dx = x - lin.x
@@ -387,6 +398,19 @@ class PccKalmanFilter(LeafSystem):
         F[nq : 2 * nq, :nq] = dqd_dq
         F[nq : 2 * nq, nq : 2 * nq] = dqd_dqd
         F[nq : 2 * nq, 2 * nq :] = dqd_df
+        return x_next, F
+
+    @property
+    def process_noise_covariance(self) -> np.ndarray:
+        """Q (3 nq x 3 nq): the covariance one step adds (white acceleration, and the force's
+        random walk)."""
+        return self._Q.copy()
+
+    def predict(
+        self, x: np.ndarray, P: np.ndarray, lin: Linearisation
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(x-, P-) one step ahead of ``x`` (``transition``): P- = F P F^T + Q."""
+        x_next, F = self.transition(x, lin)
         return x_next, F @ P @ F.T + self._Q
 
     # ---------------------------------------------------------------- measurements

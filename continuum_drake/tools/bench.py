@@ -337,7 +337,7 @@ def bench_dynamic_estimator() -> list[dict[str, Any]]:
     period_us = 1e6 / 250.0
     from continuum_drake.experiments.estimation_tracking import EstimationStudy, run_study
 
-    study = EstimationStudy(experiments=[7])
+    study = EstimationStudy(experiments=[7], smoother_experiments=[])
     runs = run_study(study, progress=None)[0]["exp7"]
     wrong = {name: s for name, s in runs.items() if name != "plant_model"}
     worst = min(wrong, key=lambda name: wrong[name]["static_over_dynamic"])

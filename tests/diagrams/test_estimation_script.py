@@ -22,7 +22,7 @@ def test_quick_run_writes_summary_and_figure(tmp_path, capsys):
     out = tmp_path / "estimation"
     main(["--quick", "--out", str(out)])
     summary = json.loads((out / "summary.json").read_text())["exp7"]
-    for figure in ("tracking.png", "errors.png"):
+    for figure in ("tracking.png", "errors.png", "smoother.png"):
         assert (out / figure).stat().st_size > 10_000
     assert json.loads((out / "run.json").read_text())["quick"] is True
     assert set(summary) == {"plant_model", "stiffer_lighter", "softer_heavier"}
@@ -32,3 +32,5 @@ def test_quick_run_writes_summary_and_figure(tmp_path, capsys):
     assert 0.0 <= right["nees_within_95"] <= 1.0
     # During motion the static estimator of 3.3 is far off; the filter is not.
     assert all(s["static_over_dynamic"] > 2 for s in summary.values())
+    # The batch smoother reads the same log, past and future: more accurate than the filter.
+    assert all(s["smoother"]["filter_over_smoother"] > 2 for s in summary.values())

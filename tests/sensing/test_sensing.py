@@ -200,7 +200,8 @@ def test_the_kalman_filter_tracks_experiment_7_with_its_model_and_with_wrong_one
     and against the static estimator of 3.3 with the same model on the same encoders."""
     from continuum_drake.experiments.estimation_tracking import EstimationStudy, run_study
 
-    summary, _ = run_study(EstimationStudy(experiments=[7], duration=2.0), progress=None)
+    study = EstimationStudy(experiments=[7], duration=2.0, smoother_experiments=[])
+    summary, _ = run_study(study, progress=None)
     runs = summary["exp7"]
     right = runs["plant_model"]
     assert right["rms_q_rad"] > 0.3
