@@ -71,16 +71,22 @@ def plot_smoother(runs: dict, path: str, joint: int = 6) -> None:
     times, N = right["smoother_times"], len(right["smoother_times"])
     truth = right["filter_truth"][:N]
     top.plot(times, truth[:, joint], "k", lw=2, label="true (simulated plant)")
-    top.plot(times, right["filter_x"][:N, joint], "--", label="filter")
-    top.plot(times, right["smoother_x"][:, joint], ":", lw=2, label="batch smoother")
+    top.plot(times, right["filter_x"][:N, joint], "--", color="C0", label="filter")
+    top.plot(times, right["smoother_x"][:, joint], ":", lw=2, color="C3", label="batch smoother")
     top.set_ylabel(f"q[{joint}] (distal section, u) [rad]")
-    top.legend(fontsize=8)
+    top.legend(fontsize=8, title="the plant's model", title_fontsize=8)
     nq = truth.shape[1] // 2
-    for name, run in runs.items():
+    for (name, run), color in zip(runs.items(), ("C0", "C1", "C2")):
         truth = run["filter_truth"][:N, :nq]
         for key, style, kind in (("filter_x", "--", "filter"), ("smoother_x", "-", "smoother")):
             error = np.sqrt(((run[key][:N, :nq] - truth) ** 2).mean(axis=1))
-            bottom.semilogy(times, np.maximum(error, 1e-6), style, label=f"{kind}, {LABELS[name]}")
+            bottom.semilogy(
+                times,
+                np.maximum(error, 1e-6),
+                style,
+                color=color,
+                label=f"{kind}, {LABELS[name]}",
+            )
     bottom.set_ylabel("RMS error of q [rad]")
     bottom.set_xlabel("time [s]")
     bottom.legend(fontsize=7, ncol=2)

@@ -151,7 +151,9 @@ class SensorKinematics:
             out.append(R.T @ (a - self.model.gravity))
         return np.concatenate(out)
 
-    def jacobians(self, scratch: PlantScratch, q: np.ndarray, qd: np.ndarray) -> "ChainJacobians":
+    def jacobians(
+        self, scratch: PlantScratch, q: np.ndarray, qd: np.ndarray, state_set: bool = False
+    ) -> "ChainJacobians":
         """The readings' linear parts at (q, qd), from one setting of the plant:
         ``ChainJacobians``. On a chain a point of segment k moves with the joints up to k as
         the same point fixed to the last segment would, so one Jacobian of all the points in

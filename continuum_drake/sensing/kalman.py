@@ -359,6 +359,7 @@ class PccKalmanFilter(LeafSystem):
         nq, kin, h = self.nq, self.kinematics, self.h
         q, qd, f = x[:nq], x[nq : 2 * nq], x[2 * nq :]
         M, coriolis, gravity = projected_dynamics(kin.plant, scratch.context, kin.P, kin.p0, q, qd)
+        jacobians = kin.jacobians(scratch, q, qd, state_set=True)  # before G moves the plant
         # Both inverses from one LAPACK call: M^-1 and the semi-implicit step's matrix's.
         Minv, step_inverse = np.linalg.inv(np.stack([M, M + h * self._D + h * h * self._K]))
         G = self.gravity_stiffness(scratch, q) if gravity_stiffness is None else gravity_stiffness
@@ -370,7 +371,7 @@ class PccKalmanFilter(LeafSystem):
             qdd=Minv @ net,
             mass_inverse=Minv,
             gravity_stiffness=G,
-            jacobians=kin.jacobians(scratch, q, qd),
+            jacobians=jacobians,
             net_force=net,
             step_inverse=step_inverse,
         )

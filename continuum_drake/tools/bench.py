@@ -330,10 +330,13 @@ def bench_dynamic_estimator() -> list[dict[str, Any]]:
         kalman.CalcForcedDiscreteVariableUpdate(context, updated)
         context.get_mutable_discrete_state().SetFrom(updated)
 
-    t_update = time_per_call(update)
     static = CurvatureEstimator(model, "joint")
     bends = model.section_bends(q)
-    t_static = time_per_call(lambda: static.estimate(bends))
+    # Interleaved, best of three each: this shared VM's speed changes within seconds.
+    t_update, t_static = np.inf, np.inf
+    for _ in range(3):
+        t_update = min(t_update, time_per_call(update))
+        t_static = min(t_static, time_per_call(lambda: static.estimate(bends)))
     period_us = 1e6 / 250.0
     from continuum_drake.experiments.estimation_tracking import EstimationStudy, run_study
 
