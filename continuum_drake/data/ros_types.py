@@ -7,6 +7,8 @@ from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
+from pydrake.math import RigidTransform
+from rosbags.typesys.store import Typestore
 
 NAMED_VECTOR = "continuum_drake_msgs/msg/NamedVector"
 """The project's own signals: a stamped vector whose entries carry names and units."""
@@ -30,7 +32,7 @@ TYPES = (JOINT_STATE, WRENCH_STAMPED, TF_MESSAGE, STRING, NAMED_VECTOR)
 
 
 @lru_cache(maxsize=1)
-def typestore():
+def typestore() -> Typestore:
     """rosbags' type store of ROS 2 Humble with ``continuum_drake_msgs`` registered."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -100,7 +102,7 @@ def wrench_stamped(
     }
 
 
-def transform_stamped(nanoseconds: int, parent: str, child: str, X) -> dict:
+def transform_stamped(nanoseconds: int, parent: str, child: str, X: RigidTransform) -> dict:
     """geometry_msgs/TransformStamped of the Drake ``RigidTransform`` ``X`` (child in parent)."""
     p = X.translation()
     q = X.rotation().ToQuaternion()

@@ -1,0 +1,279 @@
+"""``BagRecorder``: a ``LeafSystem`` that writes its inputs to a rosbag2 recording at a fixed
+rate (docs/data.md). ``BagConfig`` is the logging block of a configuration; the ``Signal``
+factories say how a port becomes a ROS 2 message: ``robot_joint_state`` and ``robot_tf`` (a
+``PccModel``'s URDF joints, so RViz or Foxglove draw the robot of ``/robot_description``),
+``cable_joint_state``, ``contact_wrench``, ``section_wrenches`` and ``named_signal``."""
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Optional
+
+from pydrake.systems.framework import Context, EventStatus, LeafSystem
+
+from continuum_drake.data import ros_types
+from continuum_drake.data.rosbag import RosbagWriter, Topic
+from continuum_drake.pcc import PccModel
+from continuum_drake.validation import (
+    require_choice,
+    require_fields,
+    require_instance,
+    require_positive,
+    require_rate,
+)
+
+STAMP_ORIGINS = ("wall_clock", "zero")
+"""Where a recording's stamps start: the wall clock when the recorder is built (ROS tools show
+dates), or the epoch (stamps are simulated time)."""
+
+
+@dataclass
+class BagConfig:
+    """The logging block of a configuration: record a rosbag2 folder ``directory`` (new or
+    empty) at ``rate`` [Hz], in MCAP files of ``split_duration`` [s] of simulated time, stamped
+    from ``stamp_origin`` (``STAMP_ORIGINS``) plus simulated time."""
+
+    directory: str = "rosbag2"
+    rate: float = 100.0
+    split_duration: float = 1.0
+    stamp_origin: str = "wall_clock"
+
+    def __post_init__(self):
+        require_fields(self)
+        require_instance("directory", self.directory, str)
+        if not self.directory:
+            raise ValueError("directory must name the bag's folder")
+        require_rate("rate", self.rate)
+        require_positive("split_duration", self.split_duration)
+        require_choice("stamp_origin", self.stamp_origin, STAMP_ORIGINS)
+
+
+@dataclass
+class Signal:
+    """One recorded topic: ``topic`` (``Topic``), the sizes of the input ports it reads
+    (``sizes``, named ``ports``) and ``message(values, stamp_ns)``: the ROS message dictionary
+    of their values at one publish."""
+
+    topic: Topic
+    ports: Sequence[str]
+    sizes: Sequence[int]
+    message: Callable[[list, int], dict]
+
+
+def _urdf_plant(model: PccModel):
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from continuum_drake.multibody import to_urdf
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(to_urdf(model), "urdf")
+    plant.Finalize()
+    return plant
+
+
+def urdf_joint_names(model: PccModel) -> list[str]:
+    """The names of ``to_urdf(model)``'s moving joints in the order of its plant's positions
+    (q_mbp = P q + p0, ``multibody_projection``)."""
+    plant = _urdf_plant(model)
+    names = [""] * plant.num_positions()
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        for k in range(joint.num_positions()):
+            names[joint.position_start() + k] = joint.name()
+    return names
+
+
+def robot_joint_state(topic: str, model: PccModel, port: str = "state") -> Signal:
+    """sensor_msgs/JointState of ``model``'s URDF joints from its state [q; qd] (input
+    ``port``): position [rad, m] and velocity [rad/s, m/s]."""
+    from continuum_drake.pcc.multibody_chain import multibody_projection
+
+    names, (P, p0), nq = urdf_joint_names(model), multibody_projection(model), model.nq
+
+    def message(values, stamp_ns):
+        q, qd = values[0][:nq], values[0][nq:]
+        return ros_types.joint_state(stamp_ns, names, P @ q + p0, P @ qd)
+
+    return Signal(Topic(topic, ros_types.JOINT_STATE), [port], [2 * nq], message)
+
+
+def robot_tf(model: PccModel, port: str = "state", prefix: str = "") -> Signal:
+    """tf2_msgs/TFMessage on /tf: every joint of ``to_urdf(model)`` (parent link to child link,
+    the moving ones at the state [q; qd] of input ``port``), and the frames ``section<i>`` at
+    each section's end (children of its last segment's link). Frame names get ``prefix``."""
+    from pydrake.math import RigidTransform
+
+    from continuum_drake.pcc.multibody_chain import multibody_projection, segment_end_offset
+
+    plant = _urdf_plant(model)
+    context = plant.CreateDefaultContext()
+    P, p0 = multibody_projection(model)
+    nq = model.nq
+    joints = [plant.get_joint(i) for i in plant.GetJointIndices()]
+    ends = segment_end_offset(model)
+    n = model.segments_per_section
+    sections = [
+        (f"seg{(i + 1) * n - 1}", f"section{i}", RigidTransform([0.0, 0.0, ends[(i + 1) * n - 1]]))
+        for i in range(model.num_sections)
+    ]
+
+    def name(body):
+        return prefix + body.name()
+
+    def message(values, stamp_ns):
+        plant.SetPositions(context, P @ values[0][:nq] + p0)
+        transforms = [
+            ros_types.transform_stamped(
+                stamp_ns,
+                name(joint.parent_body()),
+                name(joint.child_body()),
+                plant.CalcRelativeTransform(
+                    context, joint.parent_body().body_frame(), joint.child_body().body_frame()
+                ),
+            )
+            for joint in joints
+        ]
+        transforms += [
+            ros_types.transform_stamped(stamp_ns, prefix + parent, prefix + child, X)
+            for parent, child, X in sections
+        ]
+        return ros_types.tf_message(transforms)
+
+    return Signal(Topic("/tf", ros_types.TF_MESSAGE), [port], [2 * nq], message)
+
+
+def cable_joint_state(
+    topic: str, names: Sequence[str], lengths: str, tensions: Optional[str] = None
+) -> Signal:
+    """sensor_msgs/JointState of cables: position the lengths [m] (input ``lengths``), effort
+    the tensions [N] (input ``tensions``, when given)."""
+    names = list(names)
+    ports = [lengths] + ([tensions] if tensions else [])
+
+    def message(values, stamp_ns):
+        effort = values[1] if len(values) > 1 else ()
+        return ros_types.joint_state(stamp_ns, names, values[0], (), effort)
+
+    return Signal(Topic(topic, ros_types.JOINT_STATE), ports, [len(names)] * len(ports), message)
+
+
+def contact_wrench(topic: str, frame_id: str, port: str = "contact_force") -> Signal:
+    """geometry_msgs/WrenchStamped of a surface's normal contact force [N] (input ``port``,
+    one entry): force along z of ``frame_id`` (the surface's frame, z its normal)."""
+
+    def message(values, stamp_ns):
+        return ros_types.wrench_stamped(stamp_ns, frame_id, [0.0, 0.0, values[0][0]], [0.0] * 3)
+
+    return Signal(Topic(topic, ros_types.WRENCH_STAMPED), [port], [1], message)
+
+
+def section_wrenches(topic: str, sections: int, port: str, frame_prefix: str) -> list[Signal]:
+    """One geometry_msgs/WrenchStamped per section ``i`` on ``<topic>/section<i>`` from a
+    generalized force in section coordinates (input ``port``, 3 per section: the moments
+    about u and v [N m] as torque x, y, the axial force [N] as force z) in frame
+    ``<frame_prefix><i>``."""
+
+    def make(i):
+        def message(values, stamp_ns):
+            u, v, s = values[0][3 * i : 3 * i + 3]
+            return ros_types.wrench_stamped(stamp_ns, f"{frame_prefix}{i}", [0, 0, s], [u, v, 0])
+
+        return Signal(
+            Topic(f"{topic}/section{i}", ros_types.WRENCH_STAMPED), [port], [3 * sections], message
+        )
+
+    return [make(i) for i in range(sections)]
+
+
+def named_signal(topic: str, port: str, names: Sequence[str], units: Sequence[str]) -> Signal:
+    """continuum_drake_msgs/NamedVector of input ``port`` (one entry per name)."""
+    names, units = list(names), list(units)
+
+    def message(values, stamp_ns):
+        return ros_types.named_vector(stamp_ns, names, units, values[0])
+
+    return Signal(Topic(topic, ros_types.NAMED_VECTOR), [port], [len(names)], message)
+
+
+class BagRecorder(LeafSystem):
+    """Writes ``signals`` (``Signal``s) to a rosbag2 folder every 1/``config.rate`` s, starting
+    at t = 0, with ``robot_description`` (URDF text, optional) once on the latched topic
+    /robot_description, stamped t = 0, when it is built.
+
+    .. pydrake_system::
+
+        name: BagRecorder
+        input_ports:
+        - <one per distinct Signal port name>
+
+    Each message's stamp and log time are the origin (``config.stamp_origin``) plus the
+    simulated time. The bag is written as the run goes (``RosbagWriter``: finished files every
+    ``config.split_duration`` s); ``close()`` finishes it, as the functions that run a recorded
+    diagram do in a ``finally`` (an exception or Ctrl-C then leaves a complete bag)."""
+
+    def __init__(
+        self,
+        config: BagConfig,
+        signals: Sequence[Signal],
+        robot_description: Optional[str] = None,
+        custom_data: Optional[dict] = None,
+    ) -> None:
+        LeafSystem.__init__(self)
+        require_instance("config", config, BagConfig)
+        if not signals:
+            raise ValueError("signals must name at least one Signal")
+        self.config, self.signals = config, list(signals)
+        sizes = {}
+        for signal in self.signals:
+            for port, size in zip(signal.ports, signal.sizes):
+                if sizes.setdefault(port, size) != size:
+                    raise ValueError(
+                        f"input port {port!r} is read with sizes {sizes[port]} and {size}"
+                    )
+        self._inputs = {
+            name: self.DeclareVectorInputPort(name, size) for name, size in sizes.items()
+        }
+        topics = [s.topic for s in self.signals]
+        self.robot_description = robot_description
+        if robot_description is not None:
+            topics.append(Topic("/robot_description", ros_types.STRING, latched=True))
+        self.origin_ns = time.time_ns() if config.stamp_origin == "wall_clock" else 0
+        data = {"simulation_time_origin_ns": str(self.origin_ns), "writer": "continuum_drake"}
+        data.update(custom_data or {})
+        self.writer = RosbagWriter(config.directory, topics, config.split_duration, data)
+        if robot_description is not None:  # once, at t = 0
+            message = ros_types.string_message(robot_description)
+            self.writer.write("/robot_description", message, self.origin_ns)
+        self.DeclarePeriodicPublishEvent(1.0 / config.rate, 0.0, self._publish)
+
+    def _publish(self, context: Context) -> EventStatus:
+        stamp_ns = self.origin_ns + int(round(context.get_time() * 1e9))
+        values = {name: port.Eval(context) for name, port in self._inputs.items()}
+        for signal in self.signals:
+            message = signal.message([values[p] for p in signal.ports], stamp_ns)
+            self.writer.write(signal.topic.name, message, stamp_ns)
+        return EventStatus.Succeeded()
+
+    def input_names(self) -> list[str]:
+        """The names of the input ports, one per distinct port the signals read."""
+        return list(self._inputs)
+
+    def close(self) -> None:
+        """Finish the bag (idempotent)."""
+        self.writer.close()
+
+
+__all__ = [
+    "STAMP_ORIGINS",
+    "BagConfig",
+    "BagRecorder",
+    "Signal",
+    "cable_joint_state",
+    "contact_wrench",
+    "named_signal",
+    "robot_joint_state",
+    "robot_tf",
+    "section_wrenches",
+    "urdf_joint_names",
+]
