@@ -9,7 +9,8 @@ Writes under out/teleoperation/: <experiment>[_delay<ms>]_*.png, a CSV of the lo
 a summary JSON, a Meshcat replay (master left, slave right; open the .html file), the block
 diagram teleoperation.svg and run.json (provenance and the configuration of every run); prints
 the summary. ``--config`` takes a ``TeleopConfig`` YAML file (what ``--print-config`` writes).
-``--bag DIR`` records each run as a rosbag2 folder (MCAP; docs/data.md).
+``--bag DIR`` records each run as a rosbag2 folder (MCAP); ``--foxglove PORT`` serves the same
+topics live to Foxglove (docs/data.md).
 """
 
 import argparse
@@ -27,7 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from continuum_drake.config_io import load_config, save_config  # noqa: E402
-from continuum_drake.data.recorder import BagConfig  # noqa: E402
+from continuum_drake.data.recorder import RecordingConfig  # noqa: E402
 from continuum_drake.experiments.provenance import write_run_record  # noqa: E402
 from continuum_drake.experiments.teleoperation import (  # noqa: E402
     DISTAL,
@@ -325,6 +326,12 @@ def main(argv=None):
         help="record a rosbag2 folder (MCAP) of the run, DIR/<run> with 'all' (docs/data.md)",
     )
     parser.add_argument(
+        "--foxglove",
+        metavar="PORT",
+        type=int,
+        help="serve the recorded topics live to Foxglove (ws://127.0.0.1:PORT; docs/data.md)",
+    )
+    parser.add_argument(
         "--svg", default=None, help="block diagram path (default OUT/teleoperation.svg; '' to skip)"
     )
     args = parser.parse_args(argv)
@@ -333,16 +340,17 @@ def main(argv=None):
     if args.duration is not None and args.duration <= 0:
         parser.error("--duration must be > 0")
     configs = configs_from(args, parser)
-    if args.bag:
-        configs = [
-            replace(
-                c,
-                recording=BagConfig(
-                    args.bag if len(configs) == 1 else os.path.join(args.bag, tag(c))
-                ),
-            )
-            for c in configs
-        ]
+    if args.bag or args.foxglove is not None:
+        if args.foxglove is not None and len(configs) > 1:
+            parser.error("--foxglove serves one run, not 'all'")
+
+        def recording(c):
+            directory = None
+            if args.bag:
+                directory = args.bag if len(configs) == 1 else os.path.join(args.bag, tag(c))
+            return RecordingConfig(directory, args.foxglove)
+
+        configs = [replace(c, recording=recording(c)) for c in configs]
     if args.print_config:
         if len(configs) != 1:
             parser.error("--print-config needs one experiment, not 'all'")

@@ -1,5 +1,6 @@
-"""``BagRecorder``: a ``LeafSystem`` that writes its inputs to a rosbag2 recording at a fixed
-rate (docs/data.md). ``BagConfig`` is the logging block of a configuration; the ``Signal``
+"""``RosRecorder``: a ``LeafSystem`` that writes its inputs as ROS 2 messages at a fixed rate to
+a rosbag2 recording and/or a live Foxglove view (docs/data.md). ``RecordingConfig`` is the
+logging block of a configuration; the ``Signal``
 factories say how a port becomes a ROS 2 message: ``robot_joint_state`` and ``robot_tf`` (a
 ``PccModel``'s URDF joints, so RViz or Foxglove draw the robot of ``/robot_description``),
 ``cable_joint_state``, ``contact_wrench``, ``section_wrenches`` and ``named_signal``."""
@@ -18,6 +19,7 @@ from continuum_drake.validation import (
     require_choice,
     require_fields,
     require_instance,
+    require_int,
     require_positive,
     require_rate,
 )
@@ -28,21 +30,31 @@ dates), or the epoch (stamps are simulated time)."""
 
 
 @dataclass
-class BagConfig:
+class RecordingConfig:
     """The logging block of a configuration: record a rosbag2 folder ``directory`` (new or
-    empty) at ``rate`` [Hz], in MCAP files of ``split_duration`` [s] of simulated time, stamped
-    from ``stamp_origin`` (``STAMP_ORIGINS``) plus simulated time."""
+    empty; None: no file) and/or serve the same topics live to Foxglove on
+    ``foxglove_host``:``foxglove_port`` (None: no server; 0: a free port), at ``rate`` [Hz], in
+    MCAP files of ``split_duration`` [s] of simulated time, stamped from ``stamp_origin``
+    (``STAMP_ORIGINS``) plus simulated time."""
 
-    directory: str = "rosbag2"
+    directory: Optional[str] = "rosbag2"
+    foxglove_port: Optional[int] = None
+    foxglove_host: str = "127.0.0.1"
     rate: float = 100.0
     split_duration: float = 1.0
     stamp_origin: str = "wall_clock"
 
     def __post_init__(self):
         require_fields(self)
-        require_instance("directory", self.directory, str)
-        if not self.directory:
-            raise ValueError("directory must name the bag's folder")
+        if self.directory is not None:
+            require_instance("directory", self.directory, str)
+            if not self.directory:
+                raise ValueError("directory must name the bag's folder (or be None: no bag)")
+        if self.foxglove_port is not None:
+            require_int("foxglove_port", self.foxglove_port, 0, 65535)
+        if self.directory is None and self.foxglove_port is None:
+            raise ValueError("directory and foxglove_port are both None: nothing to record")
+        require_instance("foxglove_host", self.foxglove_host, str)
         require_rate("rate", self.rate)
         require_positive("split_duration", self.split_duration)
         require_choice("stamp_origin", self.stamp_origin, STAMP_ORIGINS)
@@ -196,14 +208,15 @@ def named_signal(topic: str, port: str, names: Sequence[str], units: Sequence[st
     return Signal(Topic(topic, ros_types.NAMED_VECTOR), [port], [len(names)], message)
 
 
-class BagRecorder(LeafSystem):
-    """Writes ``signals`` (``Signal``s) to a rosbag2 folder every 1/``config.rate`` s, starting
+class RosRecorder(LeafSystem):
+    """Writes ``signals`` (``Signal``s) to a rosbag2 folder (``config.directory``) and/or serves
+    them live (``config.foxglove_port``) every 1/``config.rate`` s, starting
     at t = 0, with ``robot_description`` (URDF text, optional) once on the latched topic
     /robot_description, stamped t = 0, when it is built.
 
     .. pydrake_system::
 
-        name: BagRecorder
+        name: RosRecorder
         input_ports:
         - <one per distinct Signal port name>
 
@@ -214,13 +227,13 @@ class BagRecorder(LeafSystem):
 
     def __init__(
         self,
-        config: BagConfig,
+        config: RecordingConfig,
         signals: Sequence[Signal],
         robot_description: Optional[str] = None,
         custom_data: Optional[dict] = None,
     ) -> None:
         LeafSystem.__init__(self)
-        require_instance("config", config, BagConfig)
+        require_instance("config", config, RecordingConfig)
         if not signals:
             raise ValueError("signals must name at least one Signal")
         self.config, self.signals = config, list(signals)
@@ -241,18 +254,37 @@ class BagRecorder(LeafSystem):
         self.origin_ns = time.time_ns() if config.stamp_origin == "wall_clock" else 0
         data = {"simulation_time_origin_ns": str(self.origin_ns), "writer": "continuum_drake"}
         data.update(custom_data or {})
-        self.writer = RosbagWriter(config.directory, topics, config.split_duration, data)
-        if robot_description is not None:  # once, at t = 0
-            message = ros_types.string_message(robot_description)
-            self.writer.write("/robot_description", message, self.origin_ns)
+        self.sinks = []
+        """Where the messages go: a ``RosbagWriter`` and/or a ``FoxgloveLive``."""
+        self.writer = self.live = None
+        try:
+            if config.directory is not None:
+                self.writer = RosbagWriter(config.directory, topics, config.split_duration, data)
+                self.sinks.append(self.writer)
+            if config.foxglove_port is not None:
+                from continuum_drake.data.foxglove_live import FoxgloveLive
+
+                self.live = FoxgloveLive(topics, config.foxglove_port, config.foxglove_host)
+                self.sinks.append(self.live)
+        except BaseException:
+            self.close()
+            raise
+        if robot_description is not None:  # once, at t = 0 (the live view repeats it)
+            self._write("/robot_description", ros_types.string_message(robot_description), 0.0)
         self.DeclarePeriodicPublishEvent(1.0 / config.rate, 0.0, self._publish)
 
+    def _write(self, topic: str, message: dict, t: float) -> None:
+        stamp_ns = self.origin_ns + int(round(t * 1e9))
+        for sink in self.sinks:
+            sink.write(topic, message, stamp_ns)
+
     def _publish(self, context: Context) -> EventStatus:
-        stamp_ns = self.origin_ns + int(round(context.get_time() * 1e9))
+        t = context.get_time()
+        stamp_ns = self.origin_ns + int(round(t * 1e9))
         values = {name: port.Eval(context) for name, port in self._inputs.items()}
         for signal in self.signals:
             message = signal.message([values[p] for p in signal.ports], stamp_ns)
-            self.writer.write(signal.topic.name, message, stamp_ns)
+            self._write(signal.topic.name, message, t)
         return EventStatus.Succeeded()
 
     def input_names(self) -> list[str]:
@@ -260,14 +292,15 @@ class BagRecorder(LeafSystem):
         return list(self._inputs)
 
     def close(self) -> None:
-        """Finish the bag (idempotent)."""
-        self.writer.close()
+        """Finish the bag and stop the live server (idempotent)."""
+        for sink in self.sinks:
+            sink.close()
 
 
 __all__ = [
     "STAMP_ORIGINS",
-    "BagConfig",
-    "BagRecorder",
+    "RecordingConfig",
+    "RosRecorder",
     "Signal",
     "cable_joint_state",
     "contact_wrench",

@@ -11,7 +11,7 @@ from typing import Optional, Union, get_args
 import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from continuum_drake.data.recorder import BagConfig
+from continuum_drake.data.recorder import RecordingConfig
 from continuum_drake.haptoct import DeviceDynamics, ImpedanceParams, OperatorParams, default_scaling
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE, HAPTOCT, OCTARM
@@ -227,8 +227,8 @@ class TeleopConfig:
     the contact estimator of ``estimation``; no loop then reads a simulated contact force)."""
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
     """The sensors and estimators ``sensing: estimated`` runs."""
-    recording: Optional[BagConfig] = None
-    """A rosbag2 recording of the run (``data.BagConfig``; docs/data.md), or none."""
+    recording: Optional[RecordingConfig] = None
+    """A rosbag2 recording of the run (``data.RecordingConfig``; docs/data.md), or none."""
 
     def __post_init__(self):
         require_fields(self, skip=("intent", "channel"))
@@ -253,7 +253,7 @@ class TeleopConfig:
         if self.surface is not None:
             require_instance("surface", self.surface, SurfaceParams)
         if self.recording is not None:
-            require_instance("recording", self.recording, BagConfig)
+            require_instance("recording", self.recording, RecordingConfig)
         if not isinstance(self.extra_surfaces, (list, tuple)):
             raise ValueError(
                 f"extra_surfaces must be a list of SurfaceParams, got {self.extra_surfaces!r:.100}"

@@ -5,8 +5,8 @@ other exported port as a ``continuum_drake_msgs/NamedVector``."""
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from continuum_drake.data.recorder import (
-    BagConfig,
-    BagRecorder,
+    RecordingConfig,
+    RosRecorder,
     Signal,
     cable_joint_state,
     contact_wrench,
@@ -78,15 +78,15 @@ def AddTeleoperationRecorder(
     ports: dict[str, OutputPort],
     model: PccModel,
     master_sections: int,
-    config: BagConfig,
-) -> BagRecorder:
-    """Add a ``BagRecorder`` of ``teleoperation_signals`` to ``builder``, its inputs connected
+    config: RecordingConfig,
+) -> RosRecorder:
+    """Add a ``RosRecorder`` of ``teleoperation_signals`` to ``builder``, its inputs connected
     to ``ports``, with the slave's URDF (``to_urdf(model)``) on /robot_description. Close it
-    when the run ends (``BagRecorder.close``)."""
+    when the run ends (``RosRecorder.close``)."""
     signals = teleoperation_signals(ports, model, master_sections)
     description = to_urdf(model, name="octarm") if "slave_state" in ports else None
     recorder = builder.AddNamedSystem(
-        "bag_recorder", BagRecorder(config, signals, description, {"run": "teleoperation"})
+        "bag_recorder", RosRecorder(config, signals, description, {"run": "teleoperation"})
     )
     for name in recorder.input_names():
         builder.Connect(ports[name], recorder.GetInputPort(name))

@@ -18,7 +18,7 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform
 
 from continuum_drake.data import ros_types as rt
-from continuum_drake.data.recorder import BagConfig, urdf_joint_names
+from continuum_drake.data.recorder import RecordingConfig, urdf_joint_names
 from continuum_drake.experiments.teleoperation import experiment_config
 from continuum_drake.teleop.simulate import simulate_teleoperation
 
@@ -29,7 +29,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 def recorded(tmp_path_factory):
     bag = str(tmp_path_factory.mktemp("recorded") / "bag")
     config = experiment_config("unknown_obstacle", 0.1, duration=1.0)
-    config = replace(config, recording=BagConfig(bag, rate=50.0, stamp_origin="zero"))
+    config = replace(config, recording=RecordingConfig(bag, rate=50.0, stamp_origin="zero"))
     run = simulate_teleoperation(config)
     return bag, run
 
@@ -102,11 +102,11 @@ def test_the_tf_chain_reproduces_the_models_tip(recorded):
 
 def test_bag_settings_are_checked_by_name(tmp_path):
     with pytest.raises(ValueError, match="directory"):
-        BagConfig("")
+        RecordingConfig("")
     with pytest.raises(ValueError, match="rate"):
-        BagConfig(str(tmp_path / "b"), rate=0.0)
+        RecordingConfig(str(tmp_path / "b"), rate=0.0)
     with pytest.raises(ValueError, match="stamp_origin"):
-        BagConfig(str(tmp_path / "b"), stamp_origin="gps")
+        RecordingConfig(str(tmp_path / "b"), stamp_origin="gps")
 
 
 @pytest.mark.slow
