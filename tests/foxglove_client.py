@@ -1,0 +1,58 @@
+"""A minimal client of Foxglove's WebSocket protocol (foxglove.sdk.v1, formerly foxglove.websocket.v1) for the tests: it
+reads the server's channel advertisements, subscribes to every channel and decodes the CDR
+messages with mcap-ros2-support from the advertised ros2msg schemas."""
+
+import json
+import struct
+import time
+
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+from websockets.sync.client import connect
+
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+"""The protocol's names, newest first (foxglove-sdk serves foxglove.sdk.v1)."""
+
+
+def receive(url: str, seconds: float, wanted: int = 1) -> tuple[dict, dict]:
+    """({topic: channel advertisement}, {topic: [(log time [ns], receipt wall time [ns],
+    decoded message)]}) of ``seconds`` of listening to ``url``, or until every channel has
+    ``wanted`` messages."""
+    factory = DecoderFactory()
+    channels, decoders, by_subscription, received = {}, {}, {}, {}
+    with connect(url, subprotocols=SUBPROTOCOLS, open_timeout=10) as socket:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            try:
+                frame = socket.recv(timeout=max(0.01, deadline - time.monotonic()))
+            except TimeoutError:
+                break
+            now = time.time_ns()
+            if isinstance(frame, str):
+                message = json.loads(frame)
+                if message.get("op") != "advertise":
+                    continue
+                subscriptions = []
+                for channel in message["channels"]:
+                    cid = channel["id"]
+                    channels[channel["topic"]] = channel
+                    schema = Schema(
+                        id=cid,
+                        name=channel["schemaName"],
+                        encoding=channel.get("schemaEncoding", "ros2msg"),
+                        data=channel["schema"].encode(),
+                    )
+                    decoders[cid] = factory.decoder_for(channel["encoding"], schema)
+                    by_subscription[cid] = channel
+                    subscriptions.append({"id": cid, "channelId": cid})
+                socket.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+                continue
+            if frame[0] != 0x01:  # message data
+                continue
+            subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+            channel = by_subscription[subscription]
+            decoded = decoders[subscription](frame[13:])
+            received.setdefault(channel["topic"], []).append((log_time, now, decoded))
+            if channels and all(len(received.get(t, [])) >= wanted for t in channels):
+                break
+    return channels, received
