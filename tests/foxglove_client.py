@@ -1,6 +1,7 @@
-"""A minimal client of Foxglove's WebSocket protocol (foxglove.sdk.v1, formerly foxglove.websocket.v1) for the tests: it
-reads the server's channel advertisements, subscribes to every channel and decodes the CDR
-messages with mcap-ros2-support from the advertised ros2msg schemas."""
+"""A minimal client of Foxglove's WebSocket protocol (foxglove.sdk.v1, formerly
+foxglove.websocket.v1) for the tests: it reads the server's channel advertisements, subscribes
+to every channel and decodes the CDR messages with mcap-ros2-support from the advertised ros2msg
+schemas."""
 
 import json
 import struct
