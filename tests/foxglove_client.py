@@ -57,3 +57,24 @@ def receive(url: str, seconds: float, wanted: int = 1) -> tuple[dict, dict]:
             if channels and all(len(received.get(t, [])) >= wanted for t in channels):
                 break
     return channels, received
+
+
+def free_port() -> int:
+    """A TCP port on loopback that nothing listens on now."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def receive_when_up(url: str, seconds: float, wanted: int, process) -> tuple[dict, dict]:
+    """``receive`` once the server of ``process`` (a ``subprocess.Popen``) accepts, trying for
+    up to ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and process.poll() is None:
+        try:
+            return receive(url, seconds=max(1.0, deadline - time.monotonic()), wanted=wanted)
+        except OSError:
+            time.sleep(0.5)  # still starting
+    return {}, {}

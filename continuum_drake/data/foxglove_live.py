@@ -2,7 +2,6 @@
 (``foxglove-sdk``), ROS 2 messages in CDR with their ``ros2msg`` schemas, so Foxglove's panels
 (3D, plots, raw messages) show a running simulation, master or slave (docs/data.md)."""
 
-
 from continuum_drake.data import ros_types
 from continuum_drake.data.rosbag import Topic
 from continuum_drake.validation import require_instance, require_int

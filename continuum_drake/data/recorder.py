@@ -60,6 +60,16 @@ class RecordingConfig:
         require_choice("stamp_origin", self.stamp_origin, STAMP_ORIGINS)
 
 
+def recording_from(bag: str = "", foxglove_port: int = -1) -> Optional[RecordingConfig]:
+    """The ``RecordingConfig`` of a program's flat settings: ``bag`` a rosbag2 folder ("": none)
+    and ``foxglove_port`` a live view's port (-1: none; 0: a free one); None when neither."""
+    require_instance("bag", bag, str)
+    require_int("foxglove_port", foxglove_port, -1, 65535)
+    if not bag and foxglove_port < 0:
+        return None
+    return RecordingConfig(bag or None, foxglove_port if foxglove_port >= 0 else None)
+
+
 @dataclass
 class Signal:
     """One recorded topic: ``topic`` (``Topic``), the sizes of the input ports it reads
@@ -305,6 +315,7 @@ __all__ = [
     "cable_joint_state",
     "contact_wrench",
     "named_signal",
+    "recording_from",
     "robot_joint_state",
     "robot_tf",
     "section_wrenches",

@@ -28,6 +28,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from continuum_drake.browser import SliderIntent
+from continuum_drake.data.recorder import recording_from
 from continuum_drake.distributed import (
     DEFAULT_LCM_URL,
     AddMasterLcmChannel,
@@ -42,6 +43,7 @@ from continuum_drake.experiments.hardware import sensing_summary, wait_for_devic
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
 from continuum_drake.hardware.drivers import HaptOctSerial, OctArmValves
 from continuum_drake.kinematics import tendon_lengths
+from continuum_drake.params import HAPTOCT
 from continuum_drake.sensing import SENSING
 from continuum_drake.simulation import one_blas_thread, run_diagram
 from continuum_drake.teleop import (
@@ -54,6 +56,7 @@ from continuum_drake.teleop import (
     rest_command,
     slave_model,
 )
+from continuum_drake.teleop.recording import AddTeleoperationRecorder
 from continuum_drake.validation import (
     require,
     require_choice,
@@ -182,6 +185,10 @@ class DistributedConfig:
     sensing: str = "ground_truth"
     """Slave: what its loops read (``sensing.SENSING``); "estimated" runs the state and contact
     estimators (on a real OctArm: on its encoders, pressures and IMUs)."""
+    bag: str = ""
+    """Record this program's side as a rosbag2 folder here (MCAP; "": none; docs/data.md)."""
+    foxglove_port: int = -1
+    """Serve the recorded topics live to Foxglove on this port (-1: none; 0: a free one)."""
     clock_offset: float = 0.0
     """Emulated error of this program's wall clock [s], added to every time it sends and
     receives: two programs on one machine then behave as two machines whose clocks differ (to
@@ -224,6 +231,7 @@ class DistributedConfig:
                     f"{self.channel!r}: its regulators measure no section bends or contact forces"
                 )
         require("clock_offset", self.clock_offset, lambda x: abs(x) <= 3600.0, "within 1 hour")
+        recording_from(self.bag, self.foxglove_port)  # checks both
         if self.haptoct and self.operator == "browser":
             raise ValueError(
                 "operator must be 'scripted' with a real HaptOct (haptoct set): "
@@ -247,6 +255,7 @@ class DistributedConfig:
             slave_controller=replace(config.slave_controller, rest_timeout=self.rest_timeout),
             sensing=self.sensing,
             surface=None if self.octarm else config.surface,
+            recording=recording_from(self.bag, self.foxglove_port),
         )
 
 
@@ -368,6 +377,11 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     loggers = {
         name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()
     }
+    recorder = None
+    if teleop.recording is not None:
+        recorder = AddTeleoperationRecorder(
+            builder, ports, slave_model(teleop), HAPTOCT.num_sections, teleop.recording
+        )
     spin = side == "master" and config.master_pacing == "spin"
     # The pacer before the monitor: the monitor times the paced tick.
     pacer = builder.AddNamedSystem("spin_pacer", SpinPacer(rate)) if spin else None
@@ -386,6 +400,8 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
         )
     except (PeerTimeout, ClockSkew):
         receiver.close()
+        if recorder is not None:
+            recorder.close()
         raise
     gc.collect()
     gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
@@ -406,6 +422,8 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     finally:
         gc.unfreeze()
         receiver.close()
+        if recorder is not None:  # an error or Ctrl-C leaves a finished bag
+            recorder.close()
     realtime = monitor.statistics()
     if pacer is not None:
         realtime.update(pacer.statistics())

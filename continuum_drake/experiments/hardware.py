@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from continuum_drake.data.recorder import recording_from
 from continuum_drake.distributed.systems import percentiles_ms
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config
 from continuum_drake.hardware.client import SESSION_STATES, LinkErrors
@@ -27,9 +28,11 @@ from continuum_drake.hardware.emulators import AddHaptOctEmulator, AddOctArmEmul
 from continuum_drake.hardware.endpoint import DeviceEndpoint, FaultSchedule, PtyPort
 from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fault_names
 from continuum_drake.kinematics import tendon_lengths
+from continuum_drake.params import HAPTOCT
 from continuum_drake.sensing import SENSING
 from continuum_drake.simulation import one_blas_thread
 from continuum_drake.teleop import CHANNELS, AddTeleoperation, channel_config, slave_model
+from continuum_drake.teleop.recording import AddTeleoperationRecorder
 from continuum_drake.validation import (
     require_choice,
     require_fields,
@@ -246,6 +249,10 @@ class HardwareTeleopConfig:
     sensing: str = "ground_truth"
     """``sensing.SENSING``: "estimated" runs the state and contact estimators on the OctArm's
     encoders, pressures and IMUs (protocol version 2); the model-mediated channel needs it."""
+    bag: str = ""
+    """Record the run as a rosbag2 folder here (MCAP; "": none; docs/data.md)."""
+    foxglove_port: int = -1
+    """Serve the recorded topics live to Foxglove on this port (-1: none; 0: a free one)."""
 
     def __post_init__(self):
         require_fields(self)
@@ -266,6 +273,7 @@ class HardwareTeleopConfig:
         for name in ("haptoct_rate", "octarm_rate"):
             require_rate(name, getattr(self, name))
         require_int("watchdog_ms", self.watchdog_ms, 10, 1000)
+        recording_from(self.bag, self.foxglove_port)  # checks both
 
 
 def wait_for_devices(
@@ -361,6 +369,7 @@ def run_hardware_teleoperation(
     valves = OctArmValves(
         config.octarm, rest, teleop.muscles, rate=config.octarm_rate, watchdog_ms=config.watchdog_ms
     )
+    recorder = None
     try:
         builder = DiagramBuilder()
         loop = AddTeleoperation(builder, teleop, master_device=master, slave_valves=valves)
@@ -374,6 +383,11 @@ def run_hardware_teleoperation(
         loggers["imu_sequence"] = LogVectorOutput(
             valves.GetOutputPort("imu_sequence"), builder, config.log_period
         )
+        recording = recording_from(config.bag, config.foxglove_port)
+        if recording is not None:
+            recorder = AddTeleoperationRecorder(
+                builder, loop.ports, loop.slave.model, HAPTOCT.num_sections, recording
+            )
         diagram = builder.Build()
         simulator = Simulator(diagram)
         simulator.set_target_realtime_rate(1.0)
@@ -423,3 +437,5 @@ def run_hardware_teleoperation(
     finally:
         master.close()
         valves.close()
+        if recorder is not None:  # an error or Ctrl-C leaves a finished bag
+            recorder.close()

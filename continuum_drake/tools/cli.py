@@ -72,9 +72,24 @@ OPTIONS = {
     "master_pacing": str,
     "cpu": int,
     "clock_offset": float,
+    "bag": str,
+    "foxglove_port": int,
 }
 """DistributedConfig fields that have a command-line option (``--lcm-url`` for ``lcm_url``;
 ``--pacing`` for ``master_pacing``)."""
+
+
+def _add_recording_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--bag", metavar="DIR", help="record the run as a rosbag2 folder (MCAP; docs/data.md)"
+    )
+    parser.add_argument(
+        "--foxglove",
+        dest="foxglove_port",
+        metavar="PORT",
+        type=int,
+        help="serve the recorded topics live to Foxglove on this port (0: a free one)",
+    )
 
 
 def _parser():
@@ -153,6 +168,7 @@ def _parser():
                 help="estimated: the slave's loops read its state and contact estimators "
                 "(default ground_truth)",
             )
+        _add_recording_arguments(sub)
         sub.add_argument(
             "--cpu", type=int, help="run on this CPU only (Linux; default: wherever the OS puts it)"
         )
@@ -219,6 +235,7 @@ def _parser():
         default="ground_truth",
         help="estimated: the estimators on the OctArm's encoders, pressures and IMUs",
     )
+    _add_recording_arguments(hardware)
     hardware.add_argument(
         "--summary", metavar="FILE.json", help="write the run's summary here (atomically)"
     )
@@ -320,6 +337,8 @@ def _device_command(args):
             wait_timeout=args.wait_timeout,
             channel=args.channel,
             sensing=args.sensing,
+            bag=args.bag or "",
+            foxglove_port=-1 if args.foxglove_port is None else args.foxglove_port,
         )
         summary, signals, times = run_hardware_teleoperation(config)
     except TimeoutError as error:

@@ -2,14 +2,13 @@
 subscribes to the server and decodes messages on every advertised topic."""
 
 import os
-import socket
 import subprocess
 import sys
 import threading
 import time
 
 import pytest
-from foxglove_client import receive
+from foxglove_client import free_port, receive, receive_when_up
 
 from continuum_drake.data import Topic
 from continuum_drake.data import ros_types as rt
@@ -55,12 +54,6 @@ def test_a_client_decodes_every_topic_and_gets_the_latched_description():
         live.write("/joint_states", rt.joint_state(0, ["a"], [0]), 0)
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.slow
 def test_a_running_teleoperation_is_served_live(tmp_path):
     """diagrams/teleoperation.py --foxglove PORT in its own process: the client receives the
@@ -86,14 +79,7 @@ def test_a_running_teleoperation_is_served_live(tmp_path):
         stderr=subprocess.PIPE,
     )
     try:
-        deadline = time.monotonic() + 120
-        channels = received = None
-        while time.monotonic() < deadline and process.poll() is None:
-            try:
-                channels, received = receive(f"ws://127.0.0.1:{port}", seconds=30, wanted=2)
-                break
-            except OSError:
-                time.sleep(0.5)  # the program is still starting
+        channels, received = receive_when_up(f"ws://127.0.0.1:{port}", 120, 2, process)
         assert process.poll() is None, process.stderr.read().decode()[-2000:]
     finally:
         process.kill()

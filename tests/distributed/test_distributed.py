@@ -119,6 +119,29 @@ def test_experiment_3_across_two_processes_feels_the_obstacle(session):
         assert 0.0 <= m[key] < 1000.0 and 0.0 <= s[key] < 1000.0
 
 
+def test_each_program_records_its_side_and_the_slave_serves_it_live(session):
+    """--bag on both programs and --foxglove on the slave: each bag holds its side's topics (read
+    back by rosbags), and a Foxglove client decodes the slave's robot while it runs."""
+    from bag_readers import read_with_rosbags
+    from foxglove_client import free_port, receive_when_up
+
+    port = free_port()
+    bags = {side: session.tmp / f"{side}_bag" for side in ("master", "slave")}
+    master = session.start("master", "master", 6, "--bag", str(bags["master"]))
+    time.sleep(1.0)
+    slave = session.start("slave", "slave", 7, "--bag", str(bags["slave"]), "--foxglove", str(port))
+    channels, received = receive_when_up(f"ws://127.0.0.1:{port}", 60, 2, slave)
+    assert session.finish(master) == 0
+    assert session.finish(slave) == 0
+    assert {"/joint_states", "/tf", "/robot_description"} <= set(channels)
+    assert all(received.get(t) for t in ("/joint_states", "/tf", "/robot_description"))
+    master_bag, _ = read_with_rosbags(str(bags["master"]))
+    slave_bag, _ = read_with_rosbags(str(bags["slave"]))
+    assert "/master/cables" in master_bag and "/joint_states" not in master_bag
+    assert {"/joint_states", "/tf", "/robot_description", "/signals/pressures"} <= set(slave_bag)
+    assert len(slave_bag["/joint_states"]) >= 5 * 100  # 100 Hz over the run
+
+
 def test_a_killed_slave_fades_the_master_out_and_a_new_one_is_taken_up(session):
     master = session.start("master", "master", 22)
     first = session.start("slave", "slave_a", 60)
