@@ -5,6 +5,7 @@
     continuum-drake emulate haptoct            # prints the pty it serves, e.g. /dev/pts/3
     continuum-drake emulate octarm
     continuum-drake hardware --haptoct /dev/pts/3 --octarm /dev/pts/4 --duration 20
+    continuum-drake identify --bag lab_run --mapping mapping.yaml --out fitted
 
 ``master`` runs the HaptOct side and ``slave`` the OctArm side of a teleoperation experiment as
 real-time programs over LCM (``continuum_drake.experiments.distributed``); start them in any
@@ -12,7 +13,8 @@ order, in two terminals or on two machines. The shared key comes from ``CONTINUU
 the file named by ``CONTINUUM_DRAKE_KEY_FILE`` or ``--key-file``, never from the command line.
 ``emulate`` serves an emulated device on a pseudo-terminal and ``hardware`` runs the PC between
 a HaptOct and an OctArm on serial lines (``continuum_drake.experiments.hardware``,
-``docs/haptoct_protocol.md``).
+``docs/haptoct_protocol.md``). ``identify`` fits a model's stiffness, damping and torque scale
+to a rosbag2 recording (``data.bag_identification``, ``docs/data.md``).
 Exit status: 0 done, 2 bad arguments or settings, 3 no peer (or device) within the wait timeout,
 4 the two machines' clocks differ by more than the watchdog's margin.
 """
@@ -242,7 +244,52 @@ def _parser():
     hardware.add_argument(
         "--log", metavar="FILE.npz", help="write the logged signals here (atomically)"
     )
+    identify = commands.add_parser(
+        "identify", help="fit a PCC model's stiffness, damping and torque scale to a rosbag2 bag"
+    )
+    identify.add_argument("--bag", required=True, metavar="DIR", help="the rosbag2 folder")
+    identify.add_argument(
+        "--mapping",
+        metavar="FILE.yaml",
+        help="a BagMapping: the robot, its topics and entries (default: this project's bags)",
+    )
+    identify.add_argument("--topic", help="the JointState topic of the coordinates")
+    identify.add_argument("--commands", help="the topic of the commanded generalized forces")
+    identify.add_argument(
+        "--out", default="identified", help="where robot.yaml, identification.json, fit.png go"
+    )
+    identify.add_argument(
+        "--print-mapping", action="store_true", help="print the mapping as YAML and exit"
+    )
     return parser
+
+
+def _identify_command(args) -> int:
+    from continuum_drake.data.bag_identification import (
+        BagMapping,
+        identify_from_bag,
+        write_identification,
+    )
+
+    try:
+        mapping = load_config(BagMapping, filename=args.mapping) if args.mapping else BagMapping()
+        changes = {}
+        if args.topic:
+            changes["state_topic"] = args.topic
+        if args.commands:
+            changes["command_topic"] = args.commands
+        mapping = replace(mapping, **changes) if changes else mapping
+        if args.print_mapping:
+            sys.stdout.write(save_config(mapping))
+            return 0
+        result, log = identify_from_bag(args.bag, mapping)
+        summary = write_identification(args.out, mapping, result, log)
+    except ValueError as error:
+        print(f"continuum-drake identify: error: {error}", file=sys.stderr)
+        return 2
+    print(json.dumps(_json_safe(summary), indent=2))
+    print(f"wrote {os.path.join(args.out, 'robot.yaml')} (a configuration's robot: block)")
+    return 0
 
 
 def settings(args: argparse.Namespace) -> DistributedConfig:
@@ -360,6 +407,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     args = parser.parse_args(argv)
     if args.command in ("emulate", "hardware"):
         return _device_command(args)
+    if args.command == "identify":
+        return _identify_command(args)
     try:
         config = settings(args)
         with warnings.catch_warnings(record=True) as caught:
