@@ -41,6 +41,7 @@ def typestore() -> Typestore:
     return store
 
 
+@lru_cache(maxsize=None)
 def msgdef(typename: str) -> str:
     """The ROS 2 message definition of ``typename`` with its dependencies (the ``ros2msg``
     schema an MCAP file carries)."""
@@ -49,6 +50,7 @@ def msgdef(typename: str) -> str:
     return typestore().generate_msgdef(typename, ros_version=2)[0]
 
 
+@lru_cache(maxsize=None)
 def type_hash(typename: str) -> str:
     """The type's RIHS01 hash (rosbag2 version 9's ``type_description_hash``)."""
     if typename not in TYPES:

@@ -20,6 +20,7 @@ import re
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
@@ -425,6 +426,102 @@ def bench_teleoperation() -> list[dict[str, Any]]:
             best.summary["contact_force_fraction"],
             "fraction",
             "target >= 0.7",
+        ),
+    ]
+
+
+def bench_recording() -> list[dict[str, Any]]:
+    """Experiment 3 (0.1 s delay, 6 s) with a 100 Hz rosbag2 recording over without, best of
+    two each, interleaved; and the live view's latency: a 100 Hz publisher of the recorded
+    teleoperation's topics (each stamped with the wall clock when it is published) to a
+    Foxglove client in another process (``tools.foxglove_probe``), over 10 s."""
+    import subprocess
+    import tempfile
+
+    from continuum_drake.data.foxglove_live import FoxgloveLive
+    from continuum_drake.data.recorder import RecordingConfig
+    from continuum_drake.experiments.teleoperation import experiment_config, run_config
+    from continuum_drake.teleop.recording import teleoperation_signals
+
+    rtf = {"without": 0.0, "with": 0.0}
+    with tempfile.TemporaryDirectory() as scratch:
+        for k in range(2):
+            for name in ("without", "with"):
+                config = experiment_config("unknown_obstacle", 0.1, duration=6.0)
+                if name == "with":
+                    bag = os.path.join(scratch, f"bag{k}")
+                    config = replace(config, recording=RecordingConfig(bag, rate=100.0))
+                rtf[name] = max(rtf[name], run_config(config).real_time_factor)
+        # The live view: the topics a recorded teleoperation serves, with its sizes.
+        config = experiment_config("unknown_obstacle", 0.1)
+        from pydrake.systems.framework import DiagramBuilder
+
+        from continuum_drake.params import HAPTOCT
+        from continuum_drake.teleop import AddTeleoperation
+
+        builder = DiagramBuilder()
+        loop = AddTeleoperation(builder, config)
+        signals = teleoperation_signals(loop.ports, loop.slave.model, HAPTOCT.num_sections)
+        context = builder.Build().CreateDefaultContext()
+        values = {
+            port: loop.ports[port].Eval(loop.ports[port].get_system().GetMyContextFromRoot(context))
+            for signal in signals
+            for port in signal.ports
+        }
+        live = FoxgloveLive([s.topic for s in signals], port=0)
+        out = os.path.join(scratch, "probe.json")
+        probe = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "continuum_drake.tools.foxglove_probe",
+                f"ws://127.0.0.1:{live.port}",
+                "--seconds",
+                "12",
+                "--out",
+                out,
+            ]
+        )
+        try:
+            time.sleep(2.0)  # the client connects and subscribes
+            end = time.monotonic() + 10.0
+            next_tick = time.monotonic()
+            while time.monotonic() < end:
+                for signal in signals:
+                    stamp = time.time_ns()
+                    message = signal.message([values[p] for p in signal.ports], stamp)
+                    live.write(signal.topic.name, message, stamp)
+                next_tick += 0.01
+                time.sleep(max(0.0, next_tick - time.monotonic()))
+            probe.wait(timeout=60)
+        finally:
+            live.close()
+            if probe.poll() is None:
+                probe.kill()
+        with open(out) as stream:
+            received = json.load(stream)
+    latencies = np.array(
+        [now - log for times in received["times"].values() for log, now in times], dtype=float
+    )
+    if latencies.size == 0:
+        raise RuntimeError("the Foxglove probe received no message")
+    p50, p99 = np.percentile(latencies * 1e-6, [50, 99])
+    ratio = rtf["with"] / rtf["without"]
+    return [
+        result(
+            "bag_write_overhead",
+            ratio,
+            "ratio",
+            f"experiment 3 (0.1 s delay, 6 s) with a 100 Hz rosbag2 recording "
+            f"({rtf['with']:.2f} x real time) over without ({rtf['without']:.2f}); target >= 0.9",
+            ratio,
+        ),
+        result(
+            "foxglove_live_latency_ms_p99",
+            p99,
+            "ms",
+            f"publish to a Foxglove client in another process, {len(signals)} topics at 100 Hz "
+            f"for 10 s ({latencies.size} messages; p50 {p50:.2f} ms); target <= 20",
         ),
     ]
 
@@ -1165,6 +1262,7 @@ BENCHMARKS = [
     bench_estimator,
     bench_dynamic_estimator,
     bench_teleoperation,
+    bench_recording,
     bench_stability_map,
     bench_kmf,
     bench_search,

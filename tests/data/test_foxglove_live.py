@@ -8,11 +8,11 @@ import threading
 import time
 
 import pytest
-from foxglove_client import free_port, receive, receive_when_up
 
 from continuum_drake.data import Topic
 from continuum_drake.data import ros_types as rt
 from continuum_drake.data.foxglove_live import FoxgloveLive
+from continuum_drake.tools.foxglove_probe import free_port, receive, receive_when_up
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 

@@ -123,7 +123,8 @@ def test_each_program_records_its_side_and_the_slave_serves_it_live(session):
     """--bag on both programs and --foxglove on the slave: each bag holds its side's topics (read
     back by rosbags), and a Foxglove client decodes the slave's robot while it runs."""
     from bag_readers import read_with_rosbags
-    from foxglove_client import free_port, receive_when_up
+
+    from continuum_drake.tools.foxglove_probe import free_port, receive_when_up
 
     port = free_port()
     bags = {side: session.tmp / f"{side}_bag" for side in ("master", "slave")}

@@ -1,15 +1,16 @@
 """A minimal client of Foxglove's WebSocket protocol (foxglove.sdk.v1, formerly
-foxglove.websocket.v1) for the tests: it reads the server's channel advertisements, subscribes
-to every channel and decodes the CDR messages with mcap-ros2-support from the advertised ros2msg
-schemas."""
+foxglove.websocket.v1): it reads a server's channel advertisements, subscribes to every channel
+and decodes the CDR messages with mcap-ros2-support from the advertised ros2msg schemas. The
+tests and ``make bench`` (the live view's latency, from another process) use it:
 
+    python -m continuum_drake.tools.foxglove_probe ws://127.0.0.1:8765 --seconds 10 --out f.json
+"""
+
+import argparse
 import json
 import struct
 import time
-
-from mcap.records import Schema
-from mcap_ros2.decoder import DecoderFactory
-from websockets.sync.client import connect
+from typing import Any, Optional
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 """The protocol's names, newest first (foxglove-sdk serves foxglove.sdk.v1)."""
@@ -18,7 +19,11 @@ SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 def receive(url: str, seconds: float, wanted: int = 1) -> tuple[dict, dict]:
     """({topic: channel advertisement}, {topic: [(log time [ns], receipt wall time [ns],
     decoded message)]}) of ``seconds`` of listening to ``url``, or until every channel has
-    ``wanted`` messages."""
+    ``wanted`` messages (0: listen the whole time)."""
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+    from websockets.sync.client import connect
+
     factory = DecoderFactory()
     channels, decoders, by_subscription, received = {}, {}, {}, {}
     with connect(url, subprotocols=SUBPROTOCOLS, open_timeout=10) as socket:
@@ -54,7 +59,7 @@ def receive(url: str, seconds: float, wanted: int = 1) -> tuple[dict, dict]:
             channel = by_subscription[subscription]
             decoded = decoders[subscription](frame[13:])
             received.setdefault(channel["topic"], []).append((log_time, now, decoded))
-            if channels and all(len(received.get(t, [])) >= wanted for t in channels):
+            if wanted and channels and all(len(received.get(t, [])) >= wanted for t in channels):
                 break
     return channels, received
 
@@ -68,7 +73,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def receive_when_up(url: str, seconds: float, wanted: int, process) -> tuple[dict, dict]:
+def receive_when_up(url: str, seconds: float, wanted: int, process: Any) -> tuple[dict, dict]:
     """``receive`` once the server of ``process`` (a ``subprocess.Popen``) accepts, trying for
     up to ``seconds``."""
     deadline = time.monotonic() + seconds
@@ -78,3 +83,19 @@ def receive_when_up(url: str, seconds: float, wanted: int, process) -> tuple[dic
         except OSError:
             time.sleep(0.5)  # still starting
     return {}, {}
+
+
+def main(argv: Optional[list[str]] = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("url")
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--out", required=True, help="JSON: per topic, log and receipt times")
+    args = parser.parse_args(argv)
+    channels, received = receive(args.url, args.seconds, wanted=0)
+    times = {t: [[log, now] for log, now, _ in messages] for t, messages in received.items()}
+    with open(args.out, "w") as stream:
+        json.dump({"topics": sorted(channels), "times": times}, stream)
+
+
+if __name__ == "__main__":
+    main()
