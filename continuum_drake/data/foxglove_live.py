@@ -2,7 +2,7 @@
 (``foxglove-sdk``), ROS 2 messages in CDR with their ``ros2msg`` schemas, so Foxglove's panels
 (3D, plots, raw messages) show a running simulation, master or slave (docs/data.md)."""
 
-from continuum_drake.data import ros_types
+from continuum_drake.data import cdr, ros_types
 from continuum_drake.data.rosbag import Topic
 from continuum_drake.validation import require_instance, require_int
 
@@ -21,7 +21,6 @@ class FoxgloveLive:
     ) -> None:
         import foxglove
         from foxglove.websocket import ServerListener
-        from mcap_ros2._dynamic import serialize_dynamic
 
         require_int("port", port, 0, 65535)
         require_instance("host", host, str)
@@ -29,7 +28,7 @@ class FoxgloveLive:
             require_instance("topics[...]", topic, Topic)
         self.context = foxglove.Context()
         self.topics = {t.name: t for t in topics}
-        self.channels, self.encoders = {}, {}
+        self.channels = {}
         for topic in topics:
             definition = ros_types.msgdef(topic.typename)
             schema = foxglove.Schema(
@@ -38,10 +37,6 @@ class FoxgloveLive:
             self.channels[topic.name] = foxglove.Channel(
                 topic.name, schema=schema, message_encoding="cdr", context=self.context
             )
-            if topic.typename not in self.encoders:
-                self.encoders[topic.typename] = serialize_dynamic(topic.typename, definition)[
-                    topic.typename
-                ]
         self._latched: dict[str, tuple[bytes, int]] = {}
         self._repeat_at = None
         live = self
@@ -64,7 +59,7 @@ class FoxgloveLive:
             raise ValueError("the live view is closed")
         if topic not in self.topics:
             raise ValueError(f"topic must be one of {sorted(self.topics)}, got {topic!r}")
-        data = self.encoders[self.topics[topic].typename](message)
+        data = cdr.encode(self.topics[topic].typename, message)
         self.channels[topic].log(data, log_time=int(time_ns))
         if self.topics[topic].latched:
             self._latched[topic] = (data, int(time_ns))

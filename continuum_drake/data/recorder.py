@@ -281,6 +281,7 @@ class RosRecorder(LeafSystem):
             raise
         if robot_description is not None:  # once, at t = 0 (the live view repeats it)
             self._write("/robot_description", ros_types.string_message(robot_description), 0.0)
+        self._busy = [0.0, 0]
         self.DeclarePeriodicPublishEvent(1.0 / config.rate, 0.0, self._publish)
 
     def _write(self, topic: str, message: dict, t: float) -> None:
@@ -289,13 +290,21 @@ class RosRecorder(LeafSystem):
             sink.write(topic, message, stamp_ns)
 
     def _publish(self, context: Context) -> EventStatus:
+        start = time.perf_counter()
         t = context.get_time()
         stamp_ns = self.origin_ns + int(round(t * 1e9))
         values = {name: port.Eval(context) for name, port in self._inputs.items()}
         for signal in self.signals:
             message = signal.message([values[p] for p in signal.ports], stamp_ns)
             self._write(signal.topic.name, message, t)
+        self._busy[0] += time.perf_counter() - start
+        self._busy[1] += 1
         return EventStatus.Succeeded()
+
+    def statistics(self) -> dict[str, float]:
+        """{publishes, busy_s: the wall time spent publishing [s]} so far (diagnostics of the
+        recorder itself, as ``TickMonitor``'s; not simulation state)."""
+        return {"publishes": self._busy[1], "busy_s": self._busy[0]}
 
     def input_names(self) -> list[str]:
         """The names of the input ports, one per distinct port the signals read."""

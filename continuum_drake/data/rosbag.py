@@ -12,9 +12,11 @@ from typing import Optional
 
 import yaml
 
-from continuum_drake.data import ros_types
+from continuum_drake.data import cdr, ros_types
 from continuum_drake.outputs import write_text_atomic
 from continuum_drake.validation import require_instance, require_positive
+
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's when there: 30x faster
 
 ROSBAG_VERSION = 9
 """The rosbag2 metadata version written (ROS 2 Jazzy's; rosbags reads 1-9)."""
@@ -100,35 +102,34 @@ class RosbagWriter:
     # ------------------------------------------------------------------ files
     def _start_file(self, time_ns: int) -> None:
         from mcap.writer import CompressionType, Writer
-        from mcap_ros2._dynamic import serialize_dynamic
 
         path = os.path.join(self.directory, f"{self.name}_{len(self.files)}.mcap")
         stream = open(path, "wb")
         writer = Writer(stream, compression=CompressionType.ZSTD)
         writer.start(profile="ros2", library="continuum_drake")
-        schemas, channels, encoders = {}, {}, {}
+        schemas, channels = {}, {}
         for topic in self.topics.values():
             if topic.typename not in schemas:
                 definition = ros_types.msgdef(topic.typename)
                 schemas[topic.typename] = writer.register_schema(
                     topic.typename, "ros2msg", definition.encode()
                 )
-                encoders[topic.typename] = serialize_dynamic(topic.typename, definition)[
-                    topic.typename
-                ]
             # The channel's metadata as rosbag2 writes it: readers match it with metadata.yaml.
             channels[topic.name] = writer.register_channel(
                 topic.name,
                 "cdr",
                 schemas[topic.typename],
-                {"offered_qos_profiles": yaml.safe_dump(_qos(topic.latched), sort_keys=False)},
+                {
+                    "offered_qos_profiles": yaml.dump(
+                        _qos(topic.latched), Dumper=_DUMPER, sort_keys=False
+                    )
+                },
             )
         self._open = {
             "path": path,
             "stream": stream,
             "writer": writer,
             "channels": channels,
-            "encoders": encoders,
             "start": time_ns,
             "end": time_ns,
             "counts": {name: 0 for name in self.topics},
@@ -137,8 +138,6 @@ class RosbagWriter:
     def _finish_file(self) -> None:
         current, self._open = self._open, None
         current["writer"].finish()
-        current["stream"].flush()
-        os.fsync(current["stream"].fileno())
         current["stream"].close()
         count = sum(current["counts"].values())
         for name, n in current["counts"].items():
@@ -189,7 +188,9 @@ class RosbagWriter:
             "custom_data": self.custom_data,
             "ros_distro": "jazzy",
         }
-        text = yaml.safe_dump({"rosbag2_bagfile_information": information}, sort_keys=False)
+        text = yaml.dump(
+            {"rosbag2_bagfile_information": information}, Dumper=_DUMPER, sort_keys=False
+        )
         write_text_atomic(os.path.join(self.directory, "metadata.yaml"), text)
 
     # ------------------------------------------------------------------ writing
@@ -205,7 +206,7 @@ class RosbagWriter:
         if self._open is None:
             self._start_file(time_ns)
         current = self._open
-        data = current["encoders"][self.topics[topic].typename](message)
+        data = cdr.encode(self.topics[topic].typename, message)
         current["writer"].add_message(
             channel_id=current["channels"][topic],
             log_time=time_ns,

@@ -52,6 +52,8 @@ class TeleopRun:
     wall_time: float
     model: PccModel
     summary: dict = None
+    recorder_statistics: Optional[dict] = None
+    """With ``config.recording``: the recorder's ``statistics()`` (publishes, busy_s)."""
 
     @property
     def real_time_factor(self) -> float:
@@ -115,4 +117,5 @@ def simulate_teleoperation(
         log = logger.FindLog(context)
         times = log.sample_times() if times is None else times
         signals[name] = log.data().T
-    return TeleopRun(config, times, signals, stats.wall_time, model)
+    recorded = recorder.statistics() if recorder is not None else None
+    return TeleopRun(config, times, signals, stats.wall_time, model, None, recorded)

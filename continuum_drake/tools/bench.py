@@ -438,24 +438,28 @@ def bench_recording() -> list[dict[str, Any]]:
     import subprocess
     import tempfile
 
+    from pydrake.systems.framework import DiagramBuilder
+
     from continuum_drake.data.foxglove_live import FoxgloveLive
     from continuum_drake.data.recorder import RecordingConfig
-    from continuum_drake.experiments.teleoperation import experiment_config, run_config
+    from continuum_drake.experiments.teleoperation import experiment_config
     from continuum_drake.teleop.recording import teleoperation_signals
+    from continuum_drake.teleop.simulate import simulate_teleoperation
 
-    rtf = {"without": 0.0, "with": 0.0}
+    rtf, share = {"without": 0.0, "with": 0.0}, 1.0
     with tempfile.TemporaryDirectory() as scratch:
-        for k in range(2):
+        for k in range(3):
             for name in ("without", "with"):
                 config = experiment_config("unknown_obstacle", 0.1, duration=6.0)
                 if name == "with":
                     bag = os.path.join(scratch, f"bag{k}")
                     config = replace(config, recording=RecordingConfig(bag, rate=100.0))
-                rtf[name] = max(rtf[name], run_config(config).real_time_factor)
+                run = simulate_teleoperation(config)
+                rtf[name] = max(rtf[name], run.real_time_factor)
+                if run.recorder_statistics:
+                    share = min(share, run.recorder_statistics["busy_s"] / run.wall_time)
         # The live view: the topics a recorded teleoperation serves, with its sizes.
         config = experiment_config("unknown_obstacle", 0.1)
-        from pydrake.systems.framework import DiagramBuilder
-
         from continuum_drake.params import HAPTOCT
         from continuum_drake.teleop import AddTeleoperation
 
@@ -513,8 +517,17 @@ def bench_recording() -> list[dict[str, Any]]:
             ratio,
             "ratio",
             f"experiment 3 (0.1 s delay, 6 s) with a 100 Hz rosbag2 recording "
-            f"({rtf['with']:.2f} x real time) over without ({rtf['without']:.2f}); target >= 0.9",
+            f"({rtf['with']:.2f} x real time) over without ({rtf['without']:.2f}), best of three "
+            f"each, interleaved; target >= 0.9",
             ratio,
+        ),
+        result(
+            "bag_recorder_share",
+            share,
+            "fraction",
+            "the recorder's own publishing time over the recorded run's wall time (the least of "
+            "three; 1 - share is the ratio a run without its cost would give)",
+            1.0 - share,
         ),
         result(
             "foxglove_live_latency_ms_p99",
