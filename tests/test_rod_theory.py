@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from synthetic_log import multisine_log
 
 from continuum_drake.experiments.rod_validation import (
     LOAD_CASES,
@@ -22,7 +23,7 @@ from continuum_drake.experiments.rod_validation import (
 )
 from continuum_drake.identification import identify_section_parameters
 from continuum_drake.params import OCTARM, OCTARM_CH3
-from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.pcc import PccModel
 from continuum_drake.rod_theory import (
     bending_stiffness,
     cantilever_frequencies,
@@ -128,42 +129,6 @@ def test_pyelastica_and_the_midpoint_chain_agree_in_time_and_pyelastica_converge
     assert np.abs(pcc8 - pcc).max() / SOFT_ROD.length < 0.03  # the chain itself has converged to 3%
 
 
-def _synthetic_log(model, duration=4.0, period=1e-3, seed=0):
-    """A log of ``model`` driven by three sines per coordinate (radau3 at 1e-4)."""
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import Adder, LogVectorOutput, Sine
-
-    rng = np.random.default_rng(seed)
-    builder = DiagramBuilder()
-    plant = builder.AddSystem(PccPlant(model))
-    adder = builder.AddSystem(Adder(3, model.nq))
-    scale = np.where(np.isin(np.arange(model.nq), model.s_index), 20.0, 1.0)  # axial forces [N]
-    for k in range(3):
-        sine = builder.AddSystem(
-            Sine(
-                rng.uniform(0.2, 1.0, model.nq) * scale,
-                2 * np.pi * rng.uniform(0.2, 3.0, model.nq),
-                rng.uniform(0, 6.3, model.nq),
-            )
-        )
-        builder.Connect(sine.get_output_port(0), adder.get_input_port(k))
-    builder.Connect(adder.get_output_port(), plant.GetInputPort("tau"))
-    q_log = LogVectorOutput(plant.GetOutputPort("q"), builder, period)
-    tau_log = LogVectorOutput(adder.get_output_port(), builder, period)
-    simulator = Simulator(builder.Build())
-    ApplySimulatorConfig(
-        SimulatorConfig(integration_scheme="radau3", accuracy=1e-4, max_step_size=1e-2), simulator
-    )
-    simulator.AdvanceTo(duration)
-    context = simulator.get_context()
-    return (
-        q_log.FindLog(context).sample_times(),
-        q_log.FindLog(context).data().T,
-        tau_log.FindLog(context).data().T,
-    )
-
-
 def _truth(section, scale):
     return dict(
         k_u=section.k_u,
@@ -178,7 +143,7 @@ def _truth(section, scale):
 
 def test_identification_recovers_known_parameters_from_a_noisy_log():
     model = PccModel(OCTARM_CH3)  # the hanging two-section model of Table 3.1
-    times, q, tau = _synthetic_log(model)
+    times, q, tau = multisine_log(model)
     noisy = q + np.random.default_rng(1).normal(0.0, 1e-4, q.shape)  # 0.1 mrad of sensor noise
     result = identify_section_parameters(
         model, times, noisy, tau / 1.1, window=101
@@ -195,7 +160,7 @@ def test_identification_recovers_known_parameters_from_a_noisy_log():
 
 def test_identification_of_an_extensible_model_and_its_errors():
     model = PccModel(OCTARM, extensible=True, gravity=(0, 0, 0), joint_placement="midpoint")
-    times, q, tau = _synthetic_log(model, duration=2.0)
+    times, q, tau = multisine_log(model, duration=2.0)
     result = identify_section_parameters(model, times, q, tau, fit_torque_scale=False)
     for section, fit in zip(model.sections, result.sections):
         truth = _truth(section, 1.0)

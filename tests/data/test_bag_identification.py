@@ -8,11 +8,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from synthetic_log import multisine_log
 
 from continuum_drake.config_io import load_config, save_config
 from continuum_drake.data.bag_identification import BagMapping, read_bag_log
 from continuum_drake.params import OCTARM_CH3
-from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.pcc import PccModel
 from continuum_drake.robot import RobotConfig, SectionConfig
 from continuum_drake.tools.cli import main
 
@@ -24,40 +25,6 @@ TRUE_SECTIONS = tuple(
 
 SCALE = 1.1
 """The torque that acts is 1.1 x the commanded one."""
-
-
-def simulated_log(model, duration=4.0, period=2e-3, seed=0):
-    """A run of ``model`` under three sines per coordinate: (times, q, commanded tau)."""
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, Sine
-
-    rng = np.random.default_rng(seed)
-    builder = DiagramBuilder()
-    plant = builder.AddSystem(PccPlant(model))
-    adder = builder.AddSystem(Adder(3, model.nq))
-    for k in range(3):
-        sine = builder.AddSystem(
-            Sine(
-                rng.uniform(0.2, 1.0, model.nq),
-                2 * np.pi * rng.uniform(0.2, 3.0, model.nq),
-                rng.uniform(0, 6.3, model.nq),
-            )
-        )
-        builder.Connect(sine.get_output_port(0), adder.get_input_port(k))
-    gain = builder.AddSystem(Gain(SCALE, model.nq))
-    builder.Connect(adder.get_output_port(), gain.get_input_port())
-    builder.Connect(gain.get_output_port(), plant.GetInputPort("tau"))
-    q_log = LogVectorOutput(plant.GetOutputPort("q"), builder, period)
-    tau_log = LogVectorOutput(adder.get_output_port(), builder, period)
-    simulator = Simulator(builder.Build())
-    ApplySimulatorConfig(
-        SimulatorConfig(integration_scheme="radau3", accuracy=1e-5, max_step_size=1e-2), simulator
-    )
-    simulator.AdvanceTo(duration)
-    context = simulator.get_context()
-    q = q_log.FindLog(context)
-    return q.sample_times(), q.data().T, tau_log.FindLog(context).data().T
 
 
 def write_lab_bag(path, times, q, tau, names):
@@ -92,7 +59,7 @@ def write_lab_bag(path, times, q, tau, names):
 @pytest.fixture(scope="module")
 def lab_bag(tmp_path_factory):
     truth = PccModel(TRUE_SECTIONS)
-    times, q, tau = simulated_log(truth, duration=2.0)
+    times, q, tau = multisine_log(truth, 2.0, 2e-3, torque_scale=SCALE, accuracy=1e-5)
     path = tmp_path_factory.mktemp("lab") / "run"
     names = [f"joint_{k}" for k in range(truth.nq)]
     write_lab_bag(path, times, q, tau, names)

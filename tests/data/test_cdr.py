@@ -22,11 +22,17 @@ def _messages(rng):
     X = RigidTransform(RollPitchYaw(rng.normal(size=3)), rng.normal(size=3))
     yield rt.JOINT_STATE, rt.joint_state(t, names, rng.normal(size=n), rng.normal(size=n))
     yield rt.JOINT_STATE, rt.joint_state(t, names, rng.normal(size=n), (), rng.normal(size=n))
-    yield rt.WRENCH_STAMPED, rt.wrench_stamped(t, _name(rng), rng.normal(size=3), rng.normal(size=3))
+    yield (
+        rt.WRENCH_STAMPED,
+        rt.wrench_stamped(t, _name(rng), rng.normal(size=3), rng.normal(size=3)),
+    )
     transforms = [rt.transform_stamped(t, _name(rng), _name(rng), X) for _ in range(n)]
     yield rt.TF_MESSAGE, rt.tf_message(transforms)
     yield rt.STRING, rt.string_message(_name(rng) * int(rng.integers(0, 40)))
-    yield rt.NAMED_VECTOR, rt.named_vector(t, names, [_name(rng) for _ in names], rng.normal(size=n))
+    yield (
+        rt.NAMED_VECTOR,
+        rt.named_vector(t, names, [_name(rng) for _ in names], rng.normal(size=n)),
+    )
 
 
 @pytest.mark.parametrize("seed", range(20))
