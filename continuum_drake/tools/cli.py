@@ -247,7 +247,7 @@ def _parser():
     identify = commands.add_parser(
         "identify", help="fit a PCC model's stiffness, damping and torque scale to a rosbag2 bag"
     )
-    identify.add_argument("--bag", required=True, metavar="DIR", help="the rosbag2 folder")
+    identify.add_argument("--bag", metavar="DIR", help="the rosbag2 folder (required to fit)")
     identify.add_argument(
         "--mapping",
         metavar="FILE.yaml",
@@ -282,6 +282,8 @@ def _identify_command(args) -> int:
         if args.print_mapping:
             sys.stdout.write(save_config(mapping))
             return 0
+        if not args.bag:
+            raise ValueError("--bag must name the rosbag2 folder to fit")
         result, log = identify_from_bag(args.bag, mapping)
         summary = write_identification(args.out, mapping, result, log)
     except ValueError as error:
