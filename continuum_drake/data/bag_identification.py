@@ -39,7 +39,8 @@ class BagMapping:
 
     * ``state_topic``: a sensor_msgs/JointState topic; ``joints`` names its entries that are the
       model's coordinates q, in q's order [rad, m] (empty: the joints of ``to_urdf(model)``, as
-      this project's own bags name them, mapped back through ``multibody_projection``);
+      this project's bags name them, mapped back through ``multibody_projection``; then
+      ``commands`` must be given: this project's bags record no generalized force);
     * ``command_topic``: the commanded generalized forces tau [N m, N], a JointState's
       ``effort`` or a continuum_drake_msgs/NamedVector's ``values``; ``commands`` names its
       entries in q's order (empty: ``joints``' names);
@@ -100,10 +101,15 @@ class BagLog:
 
 def _series(directory: str, topic: str, names: list[str], field_of: dict) -> tuple:
     """(stamps [ns] (n,), values (n, len(names))) of ``topic``'s entries ``names``."""
-    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel import AnyReader, AnyReaderError
 
     stamps, rows = [], []
-    with AnyReader([Path(directory)], default_typestore=ros_types.typestore()) as reader:
+    try:
+        reader = AnyReader([Path(directory)], default_typestore=ros_types.typestore())
+        reader.open()
+    except (AnyReaderError, OSError) as error:  # a missing folder is a FileNotFoundError
+        raise ValueError(f"bag {directory!r} does not read as a rosbag2 folder: {error}") from None
+    try:
         connections = [c for c in reader.connections if c.topic == topic]
         if not connections:
             topics = sorted({c.topic for c in reader.connections})
@@ -126,6 +132,8 @@ def _series(directory: str, topic: str, names: list[str], field_of: dict) -> tup
             stamp = message.header.stamp
             stamps.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
             rows.append(values[index])
+    finally:
+        reader.close()
     if len(stamps) < 3:
         raise ValueError(f"topic {topic!r} has {len(stamps)} usable messages; at least 3 needed")
     order = np.argsort(stamps, kind="stable")

@@ -267,15 +267,15 @@ class RosRecorder(LeafSystem):
         self.sinks = []
         """Where the messages go: a ``RosbagWriter`` and/or a ``FoxgloveLive``."""
         self.writer = self.live = None
-        try:
-            if config.directory is not None:
-                self.writer = RosbagWriter(config.directory, topics, config.split_duration, data)
-                self.sinks.append(self.writer)
+        try:  # the server first: a port in use leaves no bag folder behind
             if config.foxglove_port is not None:
                 from continuum_drake.data.foxglove_live import FoxgloveLive
 
                 self.live = FoxgloveLive(topics, config.foxglove_port, config.foxglove_host)
                 self.sinks.append(self.live)
+            if config.directory is not None:
+                self.writer = RosbagWriter(config.directory, topics, config.split_duration, data)
+                self.sinks.append(self.writer)
         except BaseException:
             self.close()
             raise
@@ -311,9 +311,16 @@ class RosRecorder(LeafSystem):
         return list(self._inputs)
 
     def close(self) -> None:
-        """Finish the bag and stop the live server (idempotent)."""
+        """Finish the bag and stop the live server (idempotent; every sink is closed, and the
+        first error raised after)."""
+        errors = []
         for sink in self.sinks:
-            sink.close()
+            try:
+                sink.close()
+            except Exception as error:  # the others still close
+                errors.append(error)
+        if errors:
+            raise errors[0]
 
 
 __all__ = [

@@ -1,7 +1,7 @@
 """The ROS 2 message types a recording holds (docs/data.md): their definitions (``msgdef``, from
 rosbags' type store of ROS 2 Humble, plus the project's own ``continuum_drake_msgs``), their
-type hashes, and the messages as dictionaries that ``mcap_ros2`` encodes to CDR
-(``joint_state``, ``wrench_stamped``, ``tf_message``, ``string_message``, ``named_vector``)."""
+type hashes, and the messages as dictionaries (``joint_state``, ``wrench_stamped``,
+``tf_message``, ``string_message``, ``named_vector``) that ``data.cdr`` encodes."""
 
 from collections.abc import Sequence
 from functools import lru_cache

@@ -81,11 +81,11 @@ class RosbagWriter:
         require_positive("split_duration", split_duration)
         if not topics:
             raise ValueError("topics must name at least one Topic")
+        for k, topic in enumerate(topics):
+            require_instance(f"topics[{k}]", topic, Topic)
         names = [t.name for t in topics]
         if len(set(names)) != len(names):
             raise ValueError(f"topics must have distinct names, got {names}")
-        for topic in topics:
-            require_instance("topics[...]", topic, Topic)
         if os.path.exists(directory) and (not os.path.isdir(directory) or os.listdir(directory)):
             raise ValueError(f"directory {directory!r} exists and is not empty: a bag is new")
         os.makedirs(directory, exist_ok=True)
@@ -96,6 +96,7 @@ class RosbagWriter:
         self.files: list[dict] = []  # the finished files' metadata
         self.counts = {name: 0 for name in self.topics}  # in finished files
         self._open = None
+        self._last_ns = -(2**63)
         self.closed = False
         self._write_metadata()
 
@@ -105,8 +106,12 @@ class RosbagWriter:
 
         path = os.path.join(self.directory, f"{self.name}_{len(self.files)}.mcap")
         stream = open(path, "wb")
-        writer = Writer(stream, compression=CompressionType.ZSTD)
-        writer.start(profile="ros2", library="continuum_drake")
+        try:
+            writer = Writer(stream, compression=CompressionType.ZSTD)
+            writer.start(profile="ros2", library="continuum_drake")
+        except BaseException:
+            stream.close()
+            raise
         schemas, channels = {}, {}
         for topic in self.topics.values():
             if topic.typename not in schemas:
@@ -137,8 +142,10 @@ class RosbagWriter:
 
     def _finish_file(self) -> None:
         current, self._open = self._open, None
-        current["writer"].finish()
-        current["stream"].close()
+        try:
+            current["writer"].finish()
+        finally:
+            current["stream"].close()
         count = sum(current["counts"].values())
         for name, n in current["counts"].items():
             self.counts[name] += n
@@ -195,12 +202,19 @@ class RosbagWriter:
 
     # ------------------------------------------------------------------ writing
     def write(self, topic: str, message: dict, time_ns: int) -> None:
-        """Write ``message`` on ``topic`` at ``time_ns`` (non-decreasing within a file)."""
+        """Write ``message`` on ``topic`` at ``time_ns`` (non-decreasing: ``ValueError``
+        otherwise)."""
         if self.closed:
             raise ValueError(f"the bag {self.directory!r} is closed")
         if topic not in self.topics:
             raise ValueError(f"topic must be one of {sorted(self.topics)}, got {topic!r}")
         time_ns = int(time_ns)
+        if time_ns < self._last_ns:
+            raise ValueError(
+                f"time_ns must not decrease within a bag ({time_ns} after {self._last_ns}); "
+                "a simulation run again needs a new bag"
+            )
+        self._last_ns = time_ns
         if self._open is not None and time_ns - self._open["start"] >= self.split_ns:
             self._finish_file()
         if self._open is None:

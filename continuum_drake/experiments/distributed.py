@@ -382,47 +382,49 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
         recorder = AddTeleoperationRecorder(
             builder, ports, slave_model(teleop), HAPTOCT.num_sections, teleop.recording
         )
-    spin = side == "master" and config.master_pacing == "spin"
-    # The pacer before the monitor: the monitor times the paced tick.
-    pacer = builder.AddNamedSystem("spin_pacer", SpinPacer(rate)) if spin else None
-    monitor = builder.AddNamedSystem("tick_monitor", TickMonitor(rate, config.late_threshold))
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    encoder_context = encoder.GetMyContextFromRoot(context)
+    try:  # whatever ends the run (no peer, Ctrl-C, an error) leaves a finished bag
+        spin = side == "master" and config.master_pacing == "spin"
+        # The pacer before the monitor: the monitor times the paced tick.
+        pacer = builder.AddNamedSystem("spin_pacer", SpinPacer(rate)) if spin else None
+        monitor = builder.AddNamedSystem("tick_monitor", TickMonitor(rate, config.late_threshold))
+        diagram = builder.Build()
+        context = diagram.CreateDefaultContext()
+        encoder_context = encoder.GetMyContextFromRoot(context)
 
-    def hello():
-        lcm.Publish(channel=encoder.spec.channel, buffer=encoder.message(encoder_context).encode())
-
-    margin = clock_offset_limit(teleop)
-    try:
-        waited = wait_for_peer(
-            side, receiver, hello, teleop.master_to_slave.period, config, margin, stream
-        )
-    except (PeerTimeout, ClockSkew):
-        receiver.close()
-        if recorder is not None:
-            recorder.close()
-        raise
-    gc.collect()
-    gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
-    try:
-        paced = copy.copy(teleop.simulator_config)
-        paced.target_realtime_rate = 0.0 if spin else 1.0
-        if spin and pinning is not None:
-            # LCM's receive thread would wait for the spinner's time slice there: milliseconds
-            pinning.keep_cpu_to_caller()
-        with one_blas_thread():
-            stats = run_diagram(
-                diagram,
-                teleop.duration,
-                paced,
-                context=context,
-                progress=_Progress(side, receiver, stream),
+        def hello():
+            lcm.Publish(
+                channel=encoder.spec.channel, buffer=encoder.message(encoder_context).encode()
             )
+
+        margin = clock_offset_limit(teleop)
+        try:
+            waited = wait_for_peer(
+                side, receiver, hello, teleop.master_to_slave.period, config, margin, stream
+            )
+        except (PeerTimeout, ClockSkew):
+            receiver.close()
+            raise
+        gc.collect()
+        gc.freeze()  # the objects built so far are never collected: shorter pauses in the run
+        try:
+            paced = copy.copy(teleop.simulator_config)
+            paced.target_realtime_rate = 0.0 if spin else 1.0
+            if spin and pinning is not None:
+                # LCM's receive thread would wait for the spinner's time slice there: milliseconds
+                pinning.keep_cpu_to_caller()
+            with one_blas_thread():
+                stats = run_diagram(
+                    diagram,
+                    teleop.duration,
+                    paced,
+                    context=context,
+                    progress=_Progress(side, receiver, stream),
+                )
+        finally:
+            gc.unfreeze()
+            receiver.close()
     finally:
-        gc.unfreeze()
-        receiver.close()
-        if recorder is not None:  # an error or Ctrl-C leaves a finished bag
+        if recorder is not None:
             recorder.close()
     realtime = monitor.statistics()
     if pacer is not None:

@@ -83,6 +83,12 @@ class EstimationStudy:
             require_int("smoother_experiments", number, 1, 7)
         if self.smoother_duration is not None:
             require_time("smoother_duration", self.smoother_duration)
+            require(
+                "smoother_duration",
+                self.smoother_duration,
+                lambda d: d > SETTLE,
+                f"longer than the {SETTLE:g} s the summaries skip",
+            )
         require_time("duration", self.duration)
         require_time("step_time", self.step_time, zero=True)
         require("perturbation", self.perturbation, lambda x: 0 <= x < 1, "a fraction in [0, 1)")
@@ -113,6 +119,9 @@ class EstimationStudy:
             "softer_heavier": scaled(1 - p, 1 + p),
         }
 
+
+SETTLE = 0.5
+"""The summaries' settling time: errors count from this time on [s]."""
 
 LOG_PERIOD = 0.02
 """Sampling of the compared estimates [s] (a multiple of the filter's and the plant's steps)."""
@@ -148,6 +157,11 @@ def tracking_run(
         "encoders": LogVectorOutput(sensors.measurement("encoders"), builder, LOG_PERIOD),
     }
     h = 1.0 / study.kalman.rate
+    if sensor_log and abs(h / PLANT_STEP - round(h / PLANT_STEP)) > 1e-9:
+        raise ValueError(
+            f"kalman.rate ({study.kalman.rate:g} Hz) must make the filter's period a multiple of "
+            f"the plant's {PLANT_STEP:g} s step to pair its updates with the true state"
+        )
     if sensor_log:
         fine = {
             "tau": LogVectorOutput(torque.get_output_port(0), builder, h),
@@ -230,7 +244,7 @@ def rms_orientation_error(model: PccModel, estimates: np.ndarray, truth: np.ndar
 
 
 def summarize_run(
-    run: dict[str, np.ndarray], model: PccModel, settle: float = 0.5
+    run: dict[str, np.ndarray], model: PccModel, settle: float = SETTLE
 ) -> dict[str, Any]:
     """{rms_q_error_rad, rms_q_rad (the motion), max_q_error_rad, rms_orientation_error_rad,
     mean_nees, nees_dof, nees_within_95 (the share of times whose NEES lies inside the two-sided
@@ -265,7 +279,7 @@ def summarize_run(
 
 
 def smooth_run(
-    study: EstimationStudy, run: dict[str, Any], model: PccModel, settle: float = 0.5
+    study: EstimationStudy, run: dict[str, Any], model: PccModel, settle: float = SETTLE
 ) -> dict[str, Any]:
     """``batch_smooth`` over the first ``study.smoother_duration`` of a ``tracking_run`` with
     ``sensor_log``, from the filter's trajectory, with the filter's ``model``; stores

@@ -158,8 +158,10 @@ class SensorKinematics:
         ``ChainJacobians``. On a chain a point of segment k moves with the joints up to k as
         the same point fixed to the last segment would, so one Jacobian of all the points in
         the last segment's frame, each masked to its segment's joints (``joint_mask``), gives
-        them all."""
-        self._set(scratch, q, qd)
+        them all. ``state_set``: the scratch already holds (q, qd) (its kinematics are
+        reused)."""
+        if not state_set:
+            self._set(scratch, q, qd)
         plant, ctx, world = self.plant, scratch.context, self.plant.world_frame()
         kv = JacobianWrtVariable.kV
         poses = np.array([plant.EvalBodyPoseInWorld(ctx, b).GetAsMatrix34() for b in self.bodies])

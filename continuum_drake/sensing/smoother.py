@@ -205,6 +205,18 @@ def batch_smooth(
     require_positive("tolerance", tolerance)
     if log.tau.shape[1] != kalman.nq:
         raise ValueError(f"log.tau must have {kalman.nq} columns, got {log.tau.shape[1]}")
+    if not np.all(np.isfinite(log.tau)):
+        raise ValueError("log.tau must be finite")
+    for channel, values in log.readings.items():
+        if channel not in kalman.channels:
+            raise ValueError(
+                f"log.readings[{channel!r}] is no channel the filter fuses {kalman.channels}"
+            )
+        size = kalman.GetInputPort(channel).size()
+        if values.shape[1] != size:
+            raise ValueError(
+                f"log.readings[{channel!r}] must have {size} columns, got {values.shape[1]}"
+            )
     if not np.allclose(np.diff(log.times), kalman.h, rtol=1e-6, atol=1e-9):
         raise ValueError(f"log.times must be the filter's updates, {kalman.h:g} s apart")
     prior_x, prior_P = kalman.prior(kalman.CreateDefaultContext())

@@ -88,8 +88,12 @@ def AddTeleoperationRecorder(
     recorder = builder.AddNamedSystem(
         "bag_recorder", RosRecorder(config, signals, description, {"run": "teleoperation"})
     )
-    for name in recorder.input_names():
-        builder.Connect(ports[name], recorder.GetInputPort(name))
+    try:
+        for name in recorder.input_names():
+            builder.Connect(ports[name], recorder.GetInputPort(name))
+    except BaseException:
+        recorder.close()
+        raise
     return recorder
 
 

@@ -105,8 +105,8 @@ def simulate_teleoperation(
         recorder = AddTeleoperationRecorder(
             builder, available, model, HAPTOCT.num_sections, config.recording
         )
-    diagram = builder.Build()
     try:
+        diagram = builder.Build()
         stats = run_diagram(diagram, config.duration, config.simulator_config, progress=progress)
     finally:  # an error or Ctrl-C leaves a finished bag
         if recorder is not None:

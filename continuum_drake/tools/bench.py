@@ -432,7 +432,7 @@ def bench_teleoperation() -> list[dict[str, Any]]:
 
 def bench_recording() -> list[dict[str, Any]]:
     """Experiment 3 (0.1 s delay, 6 s) with a 100 Hz rosbag2 recording over without, best of
-    two each, interleaved; and the live view's latency: a 100 Hz publisher of the recorded
+    three each, interleaved; and the live view's latency: a 100 Hz publisher of the recorded
     teleoperation's topics (each stamped with the wall clock when it is published) to a
     Foxglove client in another process (``tools.foxglove_probe``), over 10 s."""
     import subprocess
@@ -473,20 +473,20 @@ def bench_recording() -> list[dict[str, Any]]:
             for port in signal.ports
         }
         live = FoxgloveLive([s.topic for s in signals], port=0)
-        out = os.path.join(scratch, "probe.json")
-        probe = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "continuum_drake.tools.foxglove_probe",
-                f"ws://127.0.0.1:{live.port}",
-                "--seconds",
-                "12",
-                "--out",
-                out,
-            ]
-        )
+        out, probe = os.path.join(scratch, "probe.json"), None
         try:
+            probe = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "continuum_drake.tools.foxglove_probe",
+                    f"ws://127.0.0.1:{live.port}",
+                    "--seconds",
+                    "12",
+                    "--out",
+                    out,
+                ]
+            )
             time.sleep(2.0)  # the client connects and subscribes
             end = time.monotonic() + 10.0
             next_tick = time.monotonic()
@@ -500,7 +500,7 @@ def bench_recording() -> list[dict[str, Any]]:
             probe.wait(timeout=60)
         finally:
             live.close()
-            if probe.poll() is None:
+            if probe is not None and probe.poll() is None:
                 probe.kill()
         with open(out) as stream:
             received = json.load(stream)

@@ -251,7 +251,7 @@ def _parser():
     identify.add_argument(
         "--mapping",
         metavar="FILE.yaml",
-        help="a BagMapping: the robot, its topics and entries (default: this project's bags)",
+        help="a BagMapping: the robot, its topics and entries (--print-mapping shows one)",
     )
     identify.add_argument("--topic", help="the JointState topic of the coordinates")
     identify.add_argument("--commands", help="the topic of the commanded generalized forces")

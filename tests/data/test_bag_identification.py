@@ -106,4 +106,9 @@ def test_the_mapping_names_what_the_bag_lacks(lab_bag, tmp_path):
         read_bag_log(str(path), replace(mapping, joints=["x"] * len(mapping.joints)))
     with pytest.raises(ValueError, match="joints must name the model's"):
         read_bag_log(str(path), replace(mapping, joints=["joint_0"]))
-    assert main(["identify", "--bag", str(tmp_path / "missing"), "--out", str(tmp_path)]) == 2
+    with pytest.raises(ValueError, match="does not read as a rosbag2 folder"):
+        read_bag_log(str(tmp_path / "missing"), mapping)
+    mapping_file = tmp_path / "mapping.yaml"
+    mapping_file.write_text(save_config(mapping))
+    missing = ["identify", "--bag", str(tmp_path / "missing"), "--mapping", str(mapping_file)]
+    assert main([*missing, "--out", str(tmp_path / "out")]) == 2

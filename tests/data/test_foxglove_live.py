@@ -76,11 +76,11 @@ def test_a_running_teleoperation_is_served_live(tmp_path):
         ],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
+        stderr=open(tmp_path / "stderr.txt", "wb"),  # a file: a pipe left undrained can block
     )
     try:
         channels, received = receive_when_up(f"ws://127.0.0.1:{port}", 120, 2, process)
-        assert process.poll() is None, process.stderr.read().decode()[-2000:]
+        assert process.poll() is None, (tmp_path / "stderr.txt").read_text()[-2000:]
     finally:
         process.kill()
         process.wait(timeout=30)

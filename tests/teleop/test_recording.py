@@ -131,7 +131,7 @@ def test_ctrl_c_leaves_a_finished_bag(tmp_path):
         ],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
+        stderr=open(tmp_path / "stderr.txt", "wb"),  # a file: a pipe left undrained can block
     )
     try:
         deadline = time.monotonic() + 240
@@ -142,14 +142,14 @@ def test_ctrl_c_leaves_a_finished_bag(tmp_path):
                 if info["relative_file_paths"]:
                     break
             time.sleep(0.2)
-        assert process.poll() is None, process.stderr.read().decode()[-2000:]
+        assert process.poll() is None, (tmp_path / "stderr.txt").read_text()[-2000:]
         process.send_signal(signal.SIGINT)
-        _, stderr = process.communicate(timeout=120)
+        process.wait(timeout=120)
     finally:
         if process.poll() is None:
             process.kill()
     assert process.returncode != 0  # interrupted, not finished
-    assert b"KeyboardInterrupt" in stderr
+    assert "KeyboardInterrupt" in (tmp_path / "stderr.txt").read_text()
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     files = sorted(f for f in os.listdir(bag) if f.endswith(".mcap"))
     assert sorted(info["relative_file_paths"]) == files and len(files) >= 2
