@@ -34,3 +34,30 @@ def assert_report_builds(out_root, read=True):
             row.run_text,
         )  # ... without a verdict
     return rows
+
+
+def start_teleoperation(tmp_path, *options):
+    """``diagrams/teleoperation.py unknown_obstacle`` for 60 s with ``options`` in its own
+    process (no replay or block diagram; results under tmp_path/out, stderr in
+    tmp_path/stderr.txt: a file, as a pipe left undrained can block the child)."""
+    import subprocess
+    import sys
+
+    return subprocess.Popen(
+        [
+            sys.executable,
+            os.path.join(ROOT, "diagrams", "teleoperation.py"),
+            "unknown_obstacle",
+            "--duration",
+            "60",
+            *options,
+            "--no-html",
+            "--svg",
+            "",
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=open(tmp_path / "stderr.txt", "wb"),
+    )

@@ -132,33 +132,33 @@ def robot_tf(model: PccModel, port: str = "state", prefix: str = "") -> Signal:
     context = plant.CreateDefaultContext()
     P, p0 = multibody_projection(model)
     nq = model.nq
-    joints = [plant.get_joint(i) for i in plant.GetJointIndices()]
     ends = segment_end_offset(model)
     n = model.segments_per_section
-    sections = [
+    fixed = [  # (parent, child, X): the welds and the section ends, the same every publish
         (f"seg{(i + 1) * n - 1}", f"section{i}", RigidTransform([0.0, 0.0, ends[(i + 1) * n - 1]]))
         for i in range(model.num_sections)
     ]
-
-    def name(body):
-        return prefix + body.name()
+    moving = []  # (parent, child, parent frame, child frame)
+    for joint in (plant.get_joint(i) for i in plant.GetJointIndices()):
+        parent, child = joint.parent_body(), joint.child_body()
+        if joint.num_positions() == 0:
+            X = plant.CalcRelativeTransform(context, parent.body_frame(), child.body_frame())
+            fixed.append((parent.name(), child.name(), X))
+        else:
+            moving.append((parent.name(), child.name(), parent.body_frame(), child.body_frame()))
+    moving = [(prefix + a, prefix + b, fa, fb) for a, b, fa, fb in moving]
+    fixed = [(prefix + a, prefix + b, X) for a, b, X in fixed]
 
     def message(values, stamp_ns):
         plant.SetPositions(context, P @ values[0][:nq] + p0)
         transforms = [
             ros_types.transform_stamped(
-                stamp_ns,
-                name(joint.parent_body()),
-                name(joint.child_body()),
-                plant.CalcRelativeTransform(
-                    context, joint.parent_body().body_frame(), joint.child_body().body_frame()
-                ),
+                stamp_ns, parent, child, plant.CalcRelativeTransform(context, fa, fb)
             )
-            for joint in joints
+            for parent, child, fa, fb in moving
         ]
         transforms += [
-            ros_types.transform_stamped(stamp_ns, prefix + parent, prefix + child, X)
-            for parent, child, X in sections
+            ros_types.transform_stamped(stamp_ns, parent, child, X) for parent, child, X in fixed
         ]
         return ros_types.tf_message(transforms)
 

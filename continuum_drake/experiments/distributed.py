@@ -43,7 +43,6 @@ from continuum_drake.experiments.hardware import sensing_summary, wait_for_devic
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
 from continuum_drake.hardware.drivers import HaptOctSerial, OctArmValves
 from continuum_drake.kinematics import tendon_lengths
-from continuum_drake.params import HAPTOCT
 from continuum_drake.sensing import SENSING
 from continuum_drake.simulation import one_blas_thread, run_diagram
 from continuum_drake.teleop import (
@@ -56,7 +55,7 @@ from continuum_drake.teleop import (
     rest_command,
     slave_model,
 )
-from continuum_drake.teleop.recording import AddTeleoperationRecorder
+from continuum_drake.teleop.recording import teleoperation_recording
 from continuum_drake.validation import (
     require,
     require_choice,
@@ -377,12 +376,8 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
     loggers = {
         name: LogVectorOutput(port, builder, config.log_period) for name, port in ports.items()
     }
-    recorder = None
-    if teleop.recording is not None:
-        recorder = AddTeleoperationRecorder(
-            builder, ports, slave_model(teleop), HAPTOCT.num_sections, teleop.recording
-        )
-    try:  # whatever ends the run (no peer, Ctrl-C, an error) leaves a finished bag
+    # Whatever ends the run (no peer, Ctrl-C, an error) leaves a finished bag.
+    with teleoperation_recording(builder, ports, slave_model(teleop), teleop.recording):
         spin = side == "master" and config.master_pacing == "spin"
         # The pacer before the monitor: the monitor times the paced tick.
         pacer = builder.AddNamedSystem("spin_pacer", SpinPacer(rate)) if spin else None
@@ -423,9 +418,6 @@ def _run(side, builder, ports, receiver, encoder, lcm, rate, config, teleop, str
         finally:
             gc.unfreeze()
             receiver.close()
-    finally:
-        if recorder is not None:
-            recorder.close()
     realtime = monitor.statistics()
     if pacer is not None:
         realtime.update(pacer.statistics())

@@ -28,11 +28,10 @@ from continuum_drake.hardware.emulators import AddHaptOctEmulator, AddOctArmEmul
 from continuum_drake.hardware.endpoint import DeviceEndpoint, FaultSchedule, PtyPort
 from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fault_names
 from continuum_drake.kinematics import tendon_lengths
-from continuum_drake.params import HAPTOCT
 from continuum_drake.sensing import SENSING
 from continuum_drake.simulation import one_blas_thread
 from continuum_drake.teleop import CHANNELS, AddTeleoperation, channel_config, slave_model
-from continuum_drake.teleop.recording import AddTeleoperationRecorder
+from continuum_drake.teleop.recording import teleoperation_recording
 from continuum_drake.validation import (
     require_choice,
     require_fields,
@@ -369,8 +368,9 @@ def run_hardware_teleoperation(
     valves = OctArmValves(
         config.octarm, rest, teleop.muscles, rate=config.octarm_rate, watchdog_ms=config.watchdog_ms
     )
-    recorder = None
-    try:
+    with contextlib.ExitStack() as closing:  # the devices, and the bag first
+        closing.callback(valves.close)
+        closing.callback(master.close)
         builder = DiagramBuilder()
         loop = AddTeleoperation(builder, teleop, master_device=master, slave_valves=valves)
         loggers = {
@@ -384,10 +384,9 @@ def run_hardware_teleoperation(
             valves.GetOutputPort("imu_sequence"), builder, config.log_period
         )
         recording = recording_from(config.bag, config.foxglove_port)
-        if recording is not None:
-            recorder = AddTeleoperationRecorder(
-                builder, loop.ports, loop.slave.model, HAPTOCT.num_sections, recording
-            )
+        closing.enter_context(
+            teleoperation_recording(builder, loop.ports, loop.slave.model, recording)
+        )
         diagram = builder.Build()
         simulator = Simulator(diagram)
         simulator.set_target_realtime_rate(1.0)
@@ -434,8 +433,3 @@ def run_hardware_teleoperation(
         summary.update(_link_summary("haptoct", signals["master_link_status"], master.client))
         summary.update(_link_summary("octarm", signals["slave_link_status"], valves.client))
         return summary, signals, times
-    finally:
-        master.close()
-        valves.close()
-        if recorder is not None:  # an error or Ctrl-C leaves a finished bag
-            recorder.close()

@@ -80,6 +80,7 @@ class _Problem:
                     here.append((channel, 1.0 / np.sqrt(kalman.measurement_variances(channel))))
             self.readings.append(here)
         self.size = self.n * self.N + sum(len(w) for r in self.readings for _, w in r)
+        self.whitened_readings = [self._whitened(k) for k in range(self.N)]
         self._no_gravity_stiffness = np.zeros((kalman.nq, kalman.nq))
 
     def _outputs(self, k: int, x: np.ndarray, linearised: bool):
@@ -98,7 +99,7 @@ class _Problem:
         H = np.vstack(H) if H else np.zeros((0, self.n))
         return step, predictions, F, H
 
-    def _whitened_readings(self, k: int) -> np.ndarray:
+    def _whitened(self, k: int) -> np.ndarray:
         values = [weight * self.log.readings[c][k] for c, weight in self.readings[k]]
         return np.concatenate(values) if values else np.zeros(0)
 
@@ -110,7 +111,7 @@ class _Problem:
             step, predictions, _, _ = self._outputs(k, X[k], linearised=False)
             if step is not None:
                 out.append(self.W @ (X[k + 1] - step))
-            measured.append(predictions - self._whitened_readings(k))
+            measured.append(predictions - self.whitened_readings[k])
         return np.concatenate(out + measured)
 
     def cost(self, X: np.ndarray) -> float:
@@ -124,12 +125,13 @@ class _Problem:
         times qdd, neglected)."""
         blocks = []
         for k in range(self.N):
-            step, predictions, F, H = self._outputs(k, X[k], linearised=True)
+            # Exact blocks need only the residuals, not the linearisation they replace.
+            step, predictions, F, H = self._outputs(k, X[k], linearised=not exact)
             if exact:
                 F, H = self._differences(k, X[k], step, predictions)
             r = None if step is None else self.W @ (X[k + 1] - step)
             B = None if step is None else -self.W @ F
-            blocks.append((r, B, predictions - self._whitened_readings(k), H))
+            blocks.append((r, B, predictions - self.whitened_readings[k], H))
         return blocks
 
     def _differences(self, k, x, step, predictions):

@@ -2,6 +2,10 @@
 slave's joints, TF and URDF, the master's cables, the contact and the hand's wrenches, and every
 other exported port as a ``continuum_drake_msgs/NamedVector``."""
 
+import contextlib
+from collections.abc import Iterator
+from typing import Optional
+
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from continuum_drake.data.recorder import (
@@ -17,20 +21,29 @@ from continuum_drake.data.recorder import (
 )
 from continuum_drake.multibody import to_urdf
 from continuum_drake.network.model_mediated import MODEL_FIELDS
+from continuum_drake.params import HAPTOCT
 from continuum_drake.pcc import PccModel
 
-SECTION_COORDINATES = ("u", "v", "s")
-_SECTION_UNITS = ("rad", "rad", "m")
+PER_SECTION_UNITS = {
+    "master_configuration": ("rad", "rad", "m"),
+    "master_command": ("rad", "rad", "m"),
+    "slave_command": ("rad", "rad", "m"),
+    "master_velocity": ("rad/s", "rad/s", "m/s"),
+}
+"""Ports in section coordinates (u, v, s per section) and the units of each."""
+
+UNITS = {
+    "pressures": "Pa",
+    "measured_pressures": "Pa",
+    "slave_tendon_lengths": "m",
+    "observed_energy": "J",
+}
+"""The unit of every entry of the other ports that have one."""
 
 
-def _per_section(sections: int, names=SECTION_COORDINATES, units=_SECTION_UNITS):
-    return (
-        [f"s{i}_{n}" for i in range(sections) for n in names],
-        [u for _ in range(sections) for u in units],
-    )
-
-
-def teleoperation_signals(ports: dict, model: PccModel, master_sections: int) -> list[Signal]:
+def teleoperation_signals(
+    ports: dict, model: PccModel, master_sections: int = HAPTOCT.num_sections
+) -> list[Signal]:
     """The ``Signal``s of the ``AddTeleoperation`` ports ``ports`` that exist (name ->
     OutputPort), for the slave ``model`` and a master of ``master_sections`` sections."""
     signals = []
@@ -47,28 +60,19 @@ def teleoperation_signals(ports: dict, model: PccModel, master_sections: int) ->
         signals += [contact_wrench("/slave/contact_wrench", "contact_surface", "contact_force")]
     if "hand_force" in ports:
         signals += section_wrenches("/master/hand_wrench", master_sections, "hand_force", "master")
-    known = {"slave_state", "estimated_state", "master_cable_lengths", "contact_force"}
-    known |= {"hand_force", "cable_forces"}
-    units = {
-        "pressures": "Pa",
-        "measured_pressures": "Pa",
-        "slave_tendon_lengths": "m",
-        "cable_forces": "N",
-        "observed_energy": "J",
-    }
+    recorded = {port for signal in signals for port in signal.ports}
     for name, port in sorted(ports.items()):
-        if name in known:
+        if name in recorded:
             continue
         size = port.size()
-        if name in ("master_configuration", "master_command", "slave_command", "master_velocity"):
-            names, unit_list = _per_section(size // 3)
-            if name == "master_velocity":
-                unit_list = [u + "/s" for u in unit_list]
-        elif name in ("environment_model",) and size == len(MODEL_FIELDS):
+        if name in PER_SECTION_UNITS:
+            names = [f"s{i}_{axis}" for i in range(size // 3) for axis in ("u", "v", "s")]
+            unit_list = list(PER_SECTION_UNITS[name]) * (size // 3)
+        elif name == "environment_model" and size == len(MODEL_FIELDS):
             names, unit_list = list(MODEL_FIELDS), [""] * size
         else:
             names = [f"{name}[{k}]" for k in range(size)]
-            unit_list = [units.get(name, "")] * size
+            unit_list = [UNITS.get(name, "")] * size
         signals.append(named_signal(f"/signals/{name}", name, names, unit_list))
     return signals
 
@@ -77,8 +81,8 @@ def AddTeleoperationRecorder(
     builder: DiagramBuilder,
     ports: dict[str, OutputPort],
     model: PccModel,
-    master_sections: int,
     config: RecordingConfig,
+    master_sections: int = HAPTOCT.num_sections,
 ) -> RosRecorder:
     """Add a ``RosRecorder`` of ``teleoperation_signals`` to ``builder``, its inputs connected
     to ``ports``, with the slave's URDF (``to_urdf(model)``) on /robot_description. Close it
@@ -97,4 +101,27 @@ def AddTeleoperationRecorder(
     return recorder
 
 
-__all__ = ["AddTeleoperationRecorder", "teleoperation_signals"]
+@contextlib.contextmanager
+def teleoperation_recording(
+    builder: DiagramBuilder,
+    ports: dict[str, OutputPort],
+    model: PccModel,
+    config: Optional[RecordingConfig],
+) -> Iterator[Optional[RosRecorder]]:
+    """``AddTeleoperationRecorder`` when ``config`` is given (else None), closed when the
+    block ends, however it ends: an error or Ctrl-C still leaves a finished bag."""
+    recorder = None if config is None else AddTeleoperationRecorder(builder, ports, model, config)
+    try:
+        yield recorder
+    finally:
+        if recorder is not None:
+            recorder.close()
+
+
+__all__ = [
+    "PER_SECTION_UNITS",
+    "UNITS",
+    "AddTeleoperationRecorder",
+    "teleoperation_recording",
+    "teleoperation_signals",
+]

@@ -8,13 +8,12 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from continuum_drake.params import HAPTOCT
 from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
 from continuum_drake.teleop.config import TeleopConfig
 from continuum_drake.teleop.loop import AddTeleoperation
 from continuum_drake.teleop.octarm_slave import slave_model
-from continuum_drake.teleop.recording import AddTeleoperationRecorder
+from continuum_drake.teleop.recording import teleoperation_recording
 
 LOGGED_PORTS = (
     "cable_forces",
@@ -100,17 +99,9 @@ def simulate_teleoperation(
         for name, port in available.items()
         if ports is None or name in ports
     }
-    recorder = None
-    if config.recording is not None:
-        recorder = AddTeleoperationRecorder(
-            builder, available, model, HAPTOCT.num_sections, config.recording
-        )
-    try:
+    with teleoperation_recording(builder, available, model, config.recording) as recorder:
         diagram = builder.Build()
         stats = run_diagram(diagram, config.duration, config.simulator_config, progress=progress)
-    finally:  # an error or Ctrl-C leaves a finished bag
-        if recorder is not None:
-            recorder.close()
     context = stats.simulator.get_context()
     signals, times = {}, None
     for name, logger in loggers.items():

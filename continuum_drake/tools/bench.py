@@ -460,12 +460,11 @@ def bench_recording() -> list[dict[str, Any]]:
                     share = min(share, run.recorder_statistics["busy_s"] / run.wall_time)
         # The live view: the topics a recorded teleoperation serves, with its sizes.
         config = experiment_config("unknown_obstacle", 0.1)
-        from continuum_drake.params import HAPTOCT
         from continuum_drake.teleop import AddTeleoperation
 
         builder = DiagramBuilder()
         loop = AddTeleoperation(builder, config)
-        signals = teleoperation_signals(loop.ports, loop.slave.model, HAPTOCT.num_sections)
+        signals = teleoperation_signals(loop.ports, loop.slave.model)
         context = builder.Build().CreateDefaultContext()
         values = {
             port: loop.ports[port].Eval(loop.ports[port].get_system().GetMyContextFromRoot(context))

@@ -1,20 +1,16 @@
 """The live view (``FoxgloveLive``, ``--foxglove``): a WebSocket client of Foxglove's protocol
 subscribes to the server and decodes messages on every advertised topic."""
 
-import os
-import subprocess
-import sys
 import threading
 import time
 
 import pytest
+from scripts import start_teleoperation
 
 from continuum_drake.data import Topic
 from continuum_drake.data import ros_types as rt
 from continuum_drake.data.foxglove_live import FoxgloveLive
 from continuum_drake.tools.foxglove_probe import free_port, receive, receive_when_up
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def test_a_client_decodes_every_topic_and_gets_the_latched_description():
@@ -58,26 +54,8 @@ def test_a_client_decodes_every_topic_and_gets_the_latched_description():
 def test_a_running_teleoperation_is_served_live(tmp_path):
     """diagrams/teleoperation.py --foxglove PORT in its own process: the client receives the
     robot's description, joint states and TF, and every other advertised topic."""
-    port, out = free_port(), tmp_path / "out"
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            os.path.join(ROOT, "diagrams", "teleoperation.py"),
-            "unknown_obstacle",
-            "--duration",
-            "60",
-            "--foxglove",
-            str(port),
-            "--no-html",
-            "--svg",
-            "",
-            "--out",
-            str(out),
-        ],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=open(tmp_path / "stderr.txt", "wb"),  # a file: a pipe left undrained can block
-    )
+    port = free_port()
+    process = start_teleoperation(tmp_path, "--foxglove", str(port))
     try:
         channels, received = receive_when_up(f"ws://127.0.0.1:{port}", 120, 2, process)
         assert process.poll() is None, (tmp_path / "stderr.txt").read_text()[-2000:]

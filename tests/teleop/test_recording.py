@@ -5,8 +5,6 @@ bag."""
 
 import os
 import signal
-import subprocess
-import sys
 import time
 from dataclasses import replace
 
@@ -16,13 +14,12 @@ import yaml
 from bag_readers import read_with_mcap, read_with_rosbags
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform
+from scripts import start_teleoperation
 
 from continuum_drake.data import ros_types as rt
 from continuum_drake.data.recorder import RecordingConfig, urdf_joint_names
 from continuum_drake.experiments.teleoperation import experiment_config
 from continuum_drake.teleop.simulate import simulate_teleoperation
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 @pytest.fixture(scope="module")
@@ -114,25 +111,7 @@ def test_ctrl_c_leaves_a_finished_bag(tmp_path):
     """diagrams/teleoperation.py --bag, interrupted by SIGINT after its first finished file:
     the metadata lists every MCAP file in the folder, and the bag reads."""
     bag = tmp_path / "bag"
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            os.path.join(ROOT, "diagrams", "teleoperation.py"),
-            "unknown_obstacle",
-            "--duration",
-            "60",
-            "--bag",
-            str(bag),
-            "--no-html",
-            "--svg",
-            "",
-            "--out",
-            str(tmp_path / "out"),
-        ],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=open(tmp_path / "stderr.txt", "wb"),  # a file: a pipe left undrained can block
-    )
+    process = start_teleoperation(tmp_path, "--bag", str(bag))
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline and process.poll() is None:
