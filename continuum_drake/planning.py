@@ -27,6 +27,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial, Trajectory
 
+from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.pcc.multibody_chain import chain_links, multibody_projection, to_sdf
 from continuum_drake.simulation import run_diagram
@@ -612,6 +613,13 @@ def execute_path(
     builder.Connect(controller.GetOutputPort("tau"), plant.GetInputPort("tau"))
     state_log = LogVectorOutput(plant.GetOutputPort("state"), builder, log_period)
     desired_log = LogVectorOutput(source.get_output_port(), builder, log_period)
+    AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
+        builder,
+        "computed_torque_execution",
+        model,
+        plant.GetOutputPort("state"),
+        {"tau": controller.GetOutputPort("tau")},
+    )
     diagram = builder.Build()
     q0 = trajectory.value(trajectory.start_time()).ravel()
 

@@ -162,8 +162,9 @@ def run_diagram(
     interpolate them (``RunStats.dense_output``): sampling that needs no periodic logger, whose
     publish events would each end an integrator step. (Drake's own ``StartDenseIntegration`` can
     abort the process in ``PiecewisePolynomial::ConcatenateInTime`` with radau3.) A run paced to
-    the wall clock (``target_realtime_rate`` > 0) runs with ``one_blas_thread``.
-    Returns ``RunStats``.
+    the wall clock (``target_realtime_rate`` > 0) runs with ``one_blas_thread``. The diagram's
+    bag recorders (``data.RosRecorder``) are closed when the run ends: a recorded diagram runs
+    once. Returns ``RunStats``.
     """
     require_positive("duration", duration)
     require_positive("interval", interval)
@@ -183,8 +184,11 @@ def run_diagram(
     simulator.get_mutable_context().SetTime(start_time)  # ApplySimulatorConfig sets the time to 0
     if set_initial is not None:
         set_initial(diagram, simulator.get_mutable_context())
+    from continuum_drake.data.run_recording import closing_recorders
+
     with (
-        one_blas_thread() if simulator.get_target_realtime_rate() > 0 else contextlib.nullcontext()
+        one_blas_thread() if simulator.get_target_realtime_rate() > 0 else contextlib.nullcontext(),
+        closing_recorders(diagram),
     ):
         steps = _StepRecorder(diagram) if dense_output else None
         if steps is not None:

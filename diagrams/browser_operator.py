@@ -21,10 +21,12 @@ from continuum_drake.experiments.browser_operator import (
     run_browser_teleoperation,
     start_meshcat,
 )
+from continuum_drake.experiments.scripting import add_bag_argument, records_runs
 from continuum_drake.experiments.teleoperation import EXPERIMENTS
 from continuum_drake.outputs import write_text_atomic
 
 
+@records_runs
 def main(argv: list[str] | None = None) -> None:
     defaults = BrowserOperatorConfig()
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -59,6 +61,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--print-config", action="store_true", help="print the settings as YAML and exit"
     )
+    add_bag_argument(parser)
     args = parser.parse_args(argv)
     try:
         if args.config:

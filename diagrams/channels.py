@@ -37,7 +37,12 @@ from continuum_drake.experiments.channels import (  # noqa: E402
     update_stability,
     wrong_feel_runs,
 )
-from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.scripting import (
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)  # noqa: E402
 from continuum_drake.experiments.teleoperation import felt_forces, run_config  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 from continuum_drake.validation import validate_config  # noqa: E402
@@ -160,6 +165,7 @@ def run_failures(settings, say):
     return fig, results
 
 
+@records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "channels"))

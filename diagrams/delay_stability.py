@@ -26,7 +26,12 @@ import numpy as np  # noqa: E402
 from continuum_drake.analysis import SEEDED_BLOCKS, SHARED_BLOCKS  # noqa: E402
 from continuum_drake.executors import make_executor  # noqa: E402
 from continuum_drake.experiments.delay_stability import DelayStabilityStudy, run_study  # noqa: E402
-from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.scripting import (
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)  # noqa: E402
 from continuum_drake.network import WaveParams  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 
@@ -126,6 +131,7 @@ def plot_wave_energy(cases, traces, path):
     plt.close(fig)
 
 
+@records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "delay_stability"))

@@ -29,7 +29,12 @@ from continuum_drake.experiments.estimated_teleoperation import (  # noqa: E402
     run_study,
     section_moment,
 )
-from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.scripting import (
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 
 COLUMNS = (
@@ -91,6 +96,7 @@ def plot_contact_estimate(run, path: str) -> None:
     plt.close(fig)
 
 
+@records_runs
 def main(argv: Optional[list] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "estimated_teleoperation"))

@@ -26,7 +26,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from continuum_drake.experiments.estimation_tracking import EstimationStudy, run_study  # noqa: E402
-from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.scripting import (
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 
 LABELS = {
@@ -127,6 +132,7 @@ def plot_errors(summary: dict, path: str) -> None:
     plt.close(fig)
 
 
+@records_runs
 def main(argv: Optional[list] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "estimation"))

@@ -29,7 +29,12 @@ from continuum_drake.experiments.estimator_validation import (  # noqa: E402
     run_estimator_validation,
 )
 from continuum_drake.experiments.pcc_steps import STEP_TIME  # noqa: E402
-from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.scripting import (
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 from continuum_drake.simulation import ProgressPrinter  # noqa: E402
 
@@ -83,6 +88,7 @@ def plot_dynamic(run, path):
     plt.close(fig)
 
 
+@records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "estimator"))

@@ -75,7 +75,7 @@ def save_replay(shapes, path):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_run_arguments(parser, "out")
+    add_run_arguments(parser, "out", bag=False)  # shapes, nothing simulated in time
     args = parser.parse_args(argv)
     try:
         settings = settings_from(args, KinematicsShapes, KinematicsShapes.quick_study)

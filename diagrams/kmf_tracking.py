@@ -23,7 +23,12 @@ import numpy as np  # noqa: E402
 
 from continuum_drake.executors import make_executor  # noqa: E402
 from continuum_drake.experiments.kmf_tracking import KmfStudy, run_kmf_study, summary_table  # noqa: E402
-from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.scripting import (
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 
 
@@ -59,6 +64,7 @@ def plot_run(run, path):
     plt.close(fig)
 
 
+@records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "kmf"))

@@ -33,6 +33,7 @@ from continuum_drake.experiments.mmt_stability import (  # noqa: E402
 from continuum_drake.experiments.scripting import (  # noqa: E402
     add_run_arguments,
     finish_run,
+    records_runs,
     settings_from,
 )
 from continuum_drake.kinematics import tendon_jacobian  # noqa: E402
@@ -80,6 +81,7 @@ def plot_nonlinear_check(traces, path):
     plt.close(fig)
 
 
+@records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "mmt_stability"))

@@ -30,7 +30,12 @@ from continuum_drake.experiments.pcc_steps import (  # noqa: E402
     run_pcc_step_study,
     study_diagram,
 )
-from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.scripting import (
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 from continuum_drake.simulation import ProgressPrinter  # noqa: E402
 from continuum_drake.validation import validate_config  # noqa: E402
@@ -127,6 +132,7 @@ def select_settings(parser, args):
     return settings
 
 
+@records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "pcc"))

@@ -28,7 +28,12 @@ from continuum_drake.experiments.planning_study import (  # noqa: E402
     plan_figure_case,
     run_planning_study,
 )
-from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.scripting import (
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 from continuum_drake.visualization import (  # noqa: E402
     offline_meshcat,
@@ -174,6 +179,7 @@ def rows_csv(rows):
     return buffer.getvalue()
 
 
+@records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "planning"))

@@ -13,6 +13,8 @@ With ``--executor`` (``continuum_drake.executors.make_executor``) the scripts ru
 it, each writing its log file; a line reports each run as it finishes. On a Dask cluster the
 workers need this checkout and ``--out`` at the same paths (a shared file system).
 ``--quick`` passes ``--quick`` to every script (a check run: the report gives no verdicts).
+``--bag DIR`` passes ``--bag DIR/<name>`` to every script that simulates in time (all but
+kinematics and search): a rosbag2 folder of each run (docs/data.md).
 """
 
 import argparse
@@ -23,6 +25,9 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
+
+UNRECORDED = ("kinematics", "search")
+"""The runs whose scripts simulate nothing in time (no ``--bag``)."""
 
 RUNS = (  # (name, script, arguments); the output directory is appended per run
     ("kinematics", "kinematics_demo.py", ["--out", "{out}"]),
@@ -125,6 +130,9 @@ def main(argv=None):
     parser.add_argument(
         "--quick", action="store_true", help="pass --quick to every script (no verdicts)"
     )
+    parser.add_argument(
+        "--bag", metavar="DIR", help="record every run's bags in DIR/<name>/ (docs/data.md)"
+    )
     args = parser.parse_args(argv)
     names = [r[0] for r in RUNS]
     unknown = set(args.only or []) - set(names)
@@ -133,6 +141,13 @@ def main(argv=None):
     runs = [r for r in RUNS if not args.only or r[0] in args.only]
     if args.quick:
         runs = [(name, script, arguments + ["--quick"]) for name, script, arguments in runs]
+    if args.bag:
+        runs = [
+            (name, script, arguments)
+            if name in UNRECORDED
+            else (name, script, arguments + ["--bag", os.path.join(args.bag, name)])
+            for name, script, arguments in runs
+        ]
     logs = os.path.join(args.out, "report", "logs")
     start, failed = time.perf_counter(), []
     if args.executor != "in-process":

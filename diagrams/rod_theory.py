@@ -36,7 +36,12 @@ from continuum_drake.experiments.rod_validation import (  # noqa: E402
     simulate_pcc_step,
     simulate_pyelastica_step,
 )
-from continuum_drake.experiments.scripting import add_run_arguments, finish_run, settings_from  # noqa: E402
+from continuum_drake.experiments.scripting import (
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)  # noqa: E402
 from continuum_drake.identification import identify_section_parameters  # noqa: E402
 from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
 from continuum_drake.rod_theory import bending_stiffness, elastica_cantilever, pcc_static_shape  # noqa: E402
@@ -240,6 +245,7 @@ def run_fit(settings, logs, moment, say):
     return fits
 
 
+@records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_run_arguments(parser, os.path.join("out", "rod_theory"))

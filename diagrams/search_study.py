@@ -260,7 +260,7 @@ def rounded(mapping, digits=3):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_run_arguments(parser, os.path.join("out", "search"))
+    add_run_arguments(parser, os.path.join("out", "search"), bag=False)  # kinematic episodes
     parser.add_argument(
         "--meshcat",
         action="store_true",

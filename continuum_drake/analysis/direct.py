@@ -36,6 +36,7 @@ import numpy as np
 from pydrake.systems.framework import OutputPortSelection
 from pydrake.systems.primitives import Linearize
 
+from continuum_drake.data.run_recording import closing_recorders
 from continuum_drake.haptoct import ImpedanceParams
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE
@@ -45,7 +46,9 @@ from continuum_drake.teleop import (
     MakeTeleoperation,
     TeleopConfig,
     master_hold,
+    slave_model,
 )
+from continuum_drake.teleop.recording import AddTeleoperationRunRecorder
 from continuum_drake.validation import (
     require,
     require_instance,
@@ -520,7 +523,9 @@ def simulate_perturbation(
     builder = DiagramBuilder()
     loop = builder.AddNamedSystem("teleoperation", MakeTeleoperation(config))
     logger = LogVectorOutput(loop.GetOutputPort("master_configuration"), builder, config.log_period)
-    simulator = Simulator(builder.Build())
+    AddTeleoperationRunRecorder(builder, loop, slave_model(config), "perturbation")
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     device = loop.GetSubsystemByName("haptoct_device")
     dc = device.GetMyMutableContextFromRoot(context)
@@ -532,7 +537,8 @@ def simulate_perturbation(
     impedance.GetMyMutableContextFromRoot(context).SetDiscreteState(
         impedance.forces_state, np.full(3 * device.N, config.impedance.pretension)
     )  # start in tension, no jolt
-    simulator.AdvanceTo(config.duration if duration is None else duration)
+    with closing_recorders(diagram):
+        simulator.AdvanceTo(config.duration if duration is None else duration)
     log = logger.FindLog(context)
     deviation = np.abs(log.data().T - q_hold).max(axis=1)
     return log.sample_times(), deviation

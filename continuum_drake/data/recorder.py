@@ -165,6 +165,61 @@ def robot_tf(model: PccModel, port: str = "state", prefix: str = "") -> Signal:
     return Signal(Topic("/tf", ros_types.TF_MESSAGE), [port], [2 * nq], message)
 
 
+MASTER_BASE_OFFSET = (0.0, -0.5, 0.0)
+"""Where ``section_frames_tf`` puts a second robot's base in ``world`` by default [m]: the
+master half a metre beside the slave, so both show in one 3D view."""
+
+
+def section_frames_tf(
+    port: str,
+    sections: int,
+    prefix: str = "master_",
+    base_offset: Sequence[float] = MASTER_BASE_OFFSET,
+) -> Signal:
+    """tf2_msgs/TFMessage on /tf of a robot given in section coordinates (input ``port``:
+    u, v [rad], s [m] per section, such as the HaptOct's ``master_configuration``): frame
+    ``<prefix>base`` at ``base_offset`` [m] in ``world``, and ``<prefix>section<i>`` at the tip
+    of section i, a child of the previous one (``kinematics.allen_transform``)."""
+    from pydrake.math import RigidTransform
+
+    from continuum_drake.kinematics import allen_transform
+
+    require_int("sections", sections, 1, 64)
+    base = RigidTransform([float(x) for x in base_offset])
+    frames = [f"{prefix}base"] + [f"{prefix}section{i}" for i in range(sections)]
+
+    def message(values, stamp_ns):
+        transforms = [ros_types.transform_stamped(stamp_ns, "world", frames[0], base)]
+        q = values[0]
+        for i in range(sections):
+            X = RigidTransform(allen_transform(*q[3 * i : 3 * i + 3]))
+            transforms.append(ros_types.transform_stamped(stamp_ns, frames[i], frames[i + 1], X))
+        return ros_types.tf_message(transforms)
+
+    return Signal(Topic("/tf", ros_types.TF_MESSAGE), [port], [3 * sections], message)
+
+
+def combined(signals: Sequence[Signal]) -> Signal:
+    """One ``Signal`` of several on the same topic whose messages are lists of transforms
+    (/tf): their ports read together and their transforms in one message per publish."""
+    signals = list(signals)
+    if not signals or len({s.topic.name for s in signals}) != 1:
+        raise ValueError("combined needs signals that all publish on one topic")
+    ports, sizes, spans = [], [], []
+    for signal in signals:
+        spans.append((len(ports), len(ports) + len(signal.ports)))
+        ports += list(signal.ports)
+        sizes += list(signal.sizes)
+
+    def message(values, stamp_ns):
+        transforms = []
+        for signal, (a, b) in zip(signals, spans):
+            transforms += signal.message(values[a:b], stamp_ns)["transforms"]
+        return ros_types.tf_message(transforms)
+
+    return Signal(signals[0].topic, ports, sizes, message)
+
+
 def cable_joint_state(
     topic: str, names: Sequence[str], lengths: str, tensions: Optional[str] = None
 ) -> Signal:
@@ -291,15 +346,20 @@ class RosRecorder(LeafSystem):
 
     def _publish(self, context: Context) -> EventStatus:
         start = time.perf_counter()
-        t = context.get_time()
-        stamp_ns = self.origin_ns + int(round(t * 1e9))
         values = {name: port.Eval(context) for name, port in self._inputs.items()}
-        for signal in self.signals:
-            message = signal.message([values[p] for p in signal.ports], stamp_ns)
-            self._write(signal.topic.name, message, t)
+        self.write_sample(context.get_time(), values)
         self._busy[0] += time.perf_counter() - start
         self._busy[1] += 1
         return EventStatus.Succeeded()
+
+    def write_sample(self, t: float, values: dict) -> None:
+        """Write every signal at simulated time ``t`` [s] from ``values`` (input port name ->
+        its value): what a publish does with the inputs, for a trajectory computed elsewhere
+        (``run_recording.record_trajectory``). Times must not decrease."""
+        stamp_ns = self.origin_ns + int(round(t * 1e9))
+        for signal in self.signals:
+            message = signal.message([values[p] for p in signal.ports], stamp_ns)
+            self._write(signal.topic.name, message, t)
 
     def statistics(self) -> dict[str, float]:
         """{publishes, busy_s: the wall time spent publishing [s]} so far (diagnostics of the
@@ -328,12 +388,15 @@ __all__ = [
     "RecordingConfig",
     "RosRecorder",
     "Signal",
+    "MASTER_BASE_OFFSET",
     "cable_joint_state",
+    "combined",
     "contact_wrench",
     "named_signal",
     "recording_from",
     "robot_joint_state",
     "robot_tf",
+    "section_frames_tf",
     "section_wrenches",
     "urdf_joint_names",
 ]

@@ -14,8 +14,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from continuum_drake.browser import MeshcatTeleopView, SliderIntent
+from continuum_drake.data.run_recording import closing_recorders, run_recording
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config
 from continuum_drake.teleop import AddTeleoperation
+from continuum_drake.teleop.recording import AddTeleoperationRecorder
 from continuum_drake.validation import (
     require_choice,
     require_fields,
@@ -108,6 +110,9 @@ def run_browser_teleoperation(
         ports["slave_section_bends"],
         ports["cable_forces"],
     )
+    recording = run_recording(f"browser_{experiment}")  # inside recording_runs (--bag)
+    if recording is not None:
+        AddTeleoperationRecorder(builder, ports, loop.slave.model, recording)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.set_target_realtime_rate(1.0)
@@ -127,15 +132,16 @@ def run_browser_teleoperation(
                     f"no browser opened {meshcat.web_url()} within {wait_timeout:g} s"
                 )
             time.sleep(0.05)
-    simulator.Initialize()  # after the wait: the wall-clock pacing starts here
-    largest, t = 0.0, 0.0
-    start = time.monotonic()
-    while t < duration - 1e-9:
-        t = min(t + 0.5, duration)
-        simulator.AdvanceTo(t)
-        largest = max(largest, float(np.max(_value(ports["cable_forces"], context))))
-        if abs(t - round(t)) < 1e-9:
-            print(f"  browser operator: {t:5.1f} / {duration:g} s", file=stream, flush=True)
+    with closing_recorders(diagram):
+        simulator.Initialize()  # after the wait: the wall-clock pacing starts here
+        largest, t = 0.0, 0.0
+        start = time.monotonic()
+        while t < duration - 1e-9:
+            t = min(t + 0.5, duration)
+            simulator.AdvanceTo(t)
+            largest = max(largest, float(np.max(_value(ports["cable_forces"], context))))
+            if abs(t - round(t)) < 1e-9:
+                print(f"  browser operator: {t:5.1f} / {duration:g} s", file=stream, flush=True)
     return {
         "experiment": experiment,
         "one_way_delay_s": delay,

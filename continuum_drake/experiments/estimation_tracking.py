@@ -12,6 +12,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from continuum_drake.data.run_recording import AddRunRecorder, closing_recorders
 from continuum_drake.estimator import orientation_errors
 from continuum_drake.experiments.pcc_steps import TABLE_3_2, experiment_model, experiment_torques
 from continuum_drake.kinematics import allen_from_tendons
@@ -172,8 +173,17 @@ def tracking_run(
             measurement, sequence = sensors.ports[channel]
             fine[channel] = LogVectorOutput(measurement, builder, h)
             fine[f"{channel}_sequence"] = LogVectorOutput(sequence, builder, h)
-    simulator = Simulator(builder.Build())
-    simulator.AdvanceTo(study.step_time + study.duration)
+    AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
+        builder,
+        f"estimation_experiment{number}",
+        model,
+        plant.GetOutputPort("state"),
+        {"estimated_state": estimator.GetOutputPort("state"), "tau": torque.get_output_port(0)},
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    with closing_recorders(diagram):
+        simulator.AdvanceTo(study.step_time + study.duration)
     context = simulator.get_context()
     # A log at t sees the states before the updates at t: the plant's state at t, the readings
     # taken at t and the filter's estimate fused from them.

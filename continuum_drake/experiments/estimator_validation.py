@@ -143,7 +143,9 @@ def equilibrium(
     """Static equilibrium of the plant under tau [N m], stepped on at STEP_TIME and held for
     settle [s]."""
     diagram, logger = build_experiment_diagram(model, StepTorques(np.asarray(tau, dtype=float)))
-    _, x, _ = simulate(diagram, logger, STEP_TIME + settle, progress=progress)
+    _, x, _ = simulate(
+        diagram, logger, STEP_TIME + settle, progress=progress, recorded_as=("equilibrium", model)
+    )
     q = x[-1, : model.nq]
     residual = np.abs(model.static_residual(q, tau)).max()
     if residual > EQUILIBRIUM_TOLERANCE:

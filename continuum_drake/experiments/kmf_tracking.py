@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.kmf import (
     MAPPINGS,
@@ -143,6 +144,21 @@ def run_config(
     tip_log = LogVectorOutput(loop.GetOutputPort("tip_position"), builder, LOG_PERIOD)
     true_log = LogVectorOutput(loop.GetOutputPort("true_tip_position"), builder, LOG_PERIOD)
     goal_log = LogVectorOutput(loop.GetOutputPort("goal_index"), builder, LOG_PERIOD)
+    AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
+        builder,
+        f"kmf_{config.mapping}_{len(config.goals)}goals",
+        loop.GetSubsystemByName("octarm").model,
+        loop.GetOutputPort("state"),
+        {
+            name: loop.GetOutputPort(name)
+            for name in ("tip_position", "true_tip_position", "goal_index", "pressures")
+        },
+        {
+            "tip_position": ["m"] * 3,
+            "true_tip_position": ["m"] * 3,
+            "pressures": ["Pa"] * loop.GetOutputPort("pressures").size(),
+        },
+    )
     diagram = builder.Build()
     goals = np.asarray(config.goals, dtype=float)
     controller = loop.GetSubsystemByName("kmf")

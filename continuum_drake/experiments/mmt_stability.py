@@ -40,8 +40,10 @@ from continuum_drake.experiments.teleoperation import DISTAL, experiment_config
 from continuum_drake.network import LinkParams
 from continuum_drake.params import HAPTIC_RATE
 from continuum_drake.simulation import run_diagram
-from continuum_drake.teleop import MakeTeleoperation, SweepIntent
+from continuum_drake.teleop import MakeTeleoperation, SweepIntent, slave_model
 from continuum_drake.teleop.config import TeleopConfig
+from continuum_drake.teleop.recording import AddTeleoperationRunRecorder
+from continuum_drake.teleop.simulate import run_label
 from continuum_drake.validation import require, require_fields, require_instance, require_positive
 
 
@@ -180,6 +182,8 @@ def run_loop(
         LogVectorOutput(loop.GetOutputPort(name), builder, log_period)
         for name in ("master_configuration", "cable_forces")
     ]
+    # inside data.run_recording.recording_runs (a script's --bag)
+    AddTeleoperationRunRecorder(builder, loop, slave_model(config), run_label(config))
     diagram = builder.Build()
     root = diagram.CreateDefaultContext()
     context = loop.GetMyMutableContextFromRoot(root)

@@ -20,6 +20,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from pydrake.systems.framework import Diagram, DiagramBuilder, System, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
+from continuum_drake.data.run_recording import record_trajectory
 from continuum_drake.params import HANGING, OCTARM_CH3, SectionParams
 from continuum_drake.pcc import (
     DYNAMICS,
@@ -199,13 +200,16 @@ def simulate(
     simulator_config: Optional[SimulatorConfig] = None,
     q0: Optional[ArrayLike] = None,
     progress: Optional[Callable[[float, float], Any]] = None,
+    recorded_as: Optional[tuple[str, PccModel]] = None,
 ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """Run a ``build_experiment_diagram`` from rest (or from joint angles q0) with
     ``simulator_config`` (default ``pcc.default_simulator_config()``); returns (times, states,
     stats): the state every LOG_PERIOD from the run's dense output (cubic Hermite between
     steps, ``run_diagram``; also put into ``logger``'s log), and stats with the wall time,
     integrator counts (the dense output's one derivative per step not among them) and the
-    real-time factor, the sampling included."""
+    real-time factor, the sampling included. ``recorded_as`` = (label, model): inside
+    ``data.run_recording.recording_runs``, the sampled states are written to a bag ``label``
+    (``record_trajectory``: a periodic recorder would end integrator steps)."""
     require_positive("duration", duration)
     config = default_simulator_config() if simulator_config is None else simulator_config
     if not isinstance(config, SimulatorConfig):
@@ -249,6 +253,8 @@ def simulate(
         "derivative_evaluations": integrator.get_num_derivative_evaluations(),
         "real_time_factor": run.simulated / wall,
     }
+    if recorded_as is not None:
+        record_trajectory(*recorded_as, times, states)
     return times, states, stats
 
 
@@ -267,7 +273,14 @@ def run_experiment(
     diagram, logger = build_experiment_diagram(
         model, experiment_torques(model, experiment), plant, dynamics
     )
-    times, states, stats = simulate(diagram, logger, duration, simulator_config, progress=progress)
+    times, states, stats = simulate(
+        diagram,
+        logger,
+        duration,
+        simulator_config,
+        progress=progress,
+        recorded_as=(f"{experiment.slug}_{plant}", model),
+    )
     return model, times, states, stats
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from pydrake.trajectories import PiecewisePolynomial
 
+from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel
 from continuum_drake.planning import (
@@ -352,6 +353,13 @@ def slave_follows_plan(
             ("contact", slave.surface.GetOutputPort("contact_force")),
         )
     }
+    AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
+        builder,
+        f"planned_slave_seed{seed}",
+        model,
+        slave.octarm.GetOutputPort("state"),
+        {"planned_command": source.get_output_port()},
+    )
     diagram = builder.Build()
 
     def set_initial(diagram, context):

@@ -240,6 +240,7 @@ def simulate_pcc_step(
     from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
+    from continuum_drake.data.run_recording import AddRunRecorder, closing_recorders
     from continuum_drake.pcc import PccPlant
 
     model = rod.model(segments, placement)
@@ -260,7 +261,16 @@ def simulate_pcc_step(
         )
     builder.Connect(source.get_output_port(), plant.GetInputPort("tau"))
     logger = LogVectorOutput(plant.GetOutputPort("tip_position"), builder, log_period)
-    simulator = Simulator(builder.Build())
+    AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
+        builder,
+        f"pcc_rod_{segments}segments_{placement}",
+        model,
+        plant.GetOutputPort("state"),
+        {"tip_position": plant.GetOutputPort("tip_position")},
+        {"tip_position": ["m"] * 3},
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
     step = 1.0 / pcc_bending_frequencies(model, len(model.v_index)).max()
     ApplySimulatorConfig(
         SimulatorConfig(
@@ -270,7 +280,8 @@ def simulate_pcc_step(
     )
     simulator.Initialize()
     start = time.perf_counter()
-    simulator.AdvanceTo(duration)
+    with closing_recorders(diagram):
+        simulator.AdvanceTo(duration)
     wall = time.perf_counter() - start
     log = logger.FindLog(simulator.get_context())
     return log.sample_times(), log.data().T, wall

@@ -1,9 +1,11 @@
-"""What every ``diagrams/`` script shares: ``--config FILE.yaml``, ``--print-config``, ``--quick``
-and ``--out`` (``add_run_arguments``), the settings they select (``settings_from``) and the
-results directory's provenance (``finish_run``: ``run.json``); and ``run_script``, one script as a
-case of an executor (``diagrams/reproduce.py --executor``)."""
+"""What every ``diagrams/`` script shares: ``--config FILE.yaml``, ``--print-config``, ``--quick``,
+``--out`` and ``--bag DIR`` (``add_run_arguments``; ``records_runs`` makes ``--bag`` record every
+run the script simulates), the settings they select (``settings_from``) and the results
+directory's provenance (``finish_run``: ``run.json``); and ``run_script``, one script as a case of
+an executor (``diagrams/reproduce.py --executor``)."""
 
 import argparse
+import functools
 import os
 import subprocess
 import sys
@@ -12,13 +14,15 @@ from collections.abc import Callable, Sequence
 from typing import Any, Optional, TypeVar
 
 from continuum_drake.config_io import load_config, save_config
+from continuum_drake.data.run_recording import recording_runs
 from continuum_drake.experiments.provenance import write_run_record
 
 _Settings = TypeVar("_Settings")
 
 
-def add_run_arguments(parser: argparse.ArgumentParser, out_default: str) -> None:
-    """Add the common options to an ``argparse`` parser."""
+def add_run_arguments(parser: argparse.ArgumentParser, out_default: str, bag: bool = True) -> None:
+    """Add the common options to an ``argparse`` parser (``--bag`` unless ``bag`` is False: a
+    script that simulates nothing in time)."""
     parser.add_argument(
         "--config",
         metavar="FILE.yaml",
@@ -35,6 +39,34 @@ def add_run_arguments(parser: argparse.ArgumentParser, out_default: str) -> None
     parser.add_argument(
         "--out", default=out_default, help=f"results directory (default {out_default})"
     )
+    if bag:
+        add_bag_argument(parser)
+
+
+def add_bag_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--bag DIR`` (read by ``records_runs``) to an ``argparse`` parser."""
+    parser.add_argument(
+        "--bag",
+        metavar="DIR",
+        help="record every simulated run as a rosbag2 folder (MCAP) DIR/<run> (docs/data.md)",
+    )
+    parser.allow_abbrev = False  # records_runs reads --bag spelled out
+
+
+def records_runs(main: Callable[..., Any]) -> Callable[..., Any]:
+    """Decorate a script's ``main(argv=None)``: with ``--bag DIR`` among the arguments, the
+    whole of ``main`` runs inside ``data.run_recording.recording_runs(DIR)``, so every run its
+    experiments build records a bag in DIR/<run>."""
+
+    @functools.wraps(main)
+    def recorded(argv: Optional[Sequence[str]] = None) -> Any:
+        bag = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+        bag.add_argument("--bag")
+        known, _ = bag.parse_known_args(sys.argv[1:] if argv is None else list(argv))
+        with recording_runs(known.bag):
+            return main(argv)
+
+    return recorded
 
 
 def settings_from(

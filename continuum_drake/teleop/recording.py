@@ -6,19 +6,22 @@ import contextlib
 from collections.abc import Iterator
 from typing import Optional
 
-from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 
 from continuum_drake.data.recorder import (
     RecordingConfig,
     RosRecorder,
     Signal,
     cable_joint_state,
+    combined,
     contact_wrench,
     named_signal,
     robot_joint_state,
     robot_tf,
+    section_frames_tf,
     section_wrenches,
 )
+from continuum_drake.data.run_recording import run_recording
 from continuum_drake.multibody import to_urdf
 from continuum_drake.network.model_mediated import MODEL_FIELDS
 from continuum_drake.params import HAPTOCT
@@ -46,10 +49,14 @@ def teleoperation_signals(
 ) -> list[Signal]:
     """The ``Signal``s of the ``AddTeleoperation`` ports ``ports`` that exist (name ->
     OutputPort), for the slave ``model`` and a master of ``master_sections`` sections."""
-    signals = []
+    signals, frames = [], []
     if "slave_state" in ports:
         signals += [robot_joint_state("/joint_states", model, "slave_state")]
-        signals += [robot_tf(model, "slave_state")]
+        frames += [robot_tf(model, "slave_state")]
+    if "master_configuration" in ports:  # the HaptOct beside it (MASTER_BASE_OFFSET)
+        frames += [section_frames_tf("master_configuration", master_sections)]
+    if frames:
+        signals += [combined(frames)]
     if "estimated_state" in ports:
         signals += [robot_joint_state("/estimated/joint_states", model, "estimated_state")]
     cables = [f"cable_s{i}_{k}" for i in range(master_sections) for k in range(3)]
@@ -101,6 +108,23 @@ def AddTeleoperationRecorder(
     return recorder
 
 
+def AddTeleoperationRunRecorder(
+    builder: DiagramBuilder, loop: Diagram, model: PccModel, label: str
+) -> Optional[RosRecorder]:
+    """Inside ``data.run_recording.recording_runs`` (a script's ``--bag``): an
+    ``AddTeleoperationRecorder`` of every exported port of the teleoperation Diagram ``loop``
+    (already in ``builder``; slave ``model``) into the bag of the run ``label``; else None.
+    ``run_diagram`` or ``closing_recorders`` finishes it."""
+    config = run_recording(label)
+    if config is None:
+        return None
+    ports = {
+        loop.get_output_port(i).get_name(): loop.get_output_port(i)
+        for i in range(loop.num_output_ports())
+    }
+    return AddTeleoperationRecorder(builder, ports, model, config)
+
+
 @contextlib.contextmanager
 def teleoperation_recording(
     builder: DiagramBuilder,
@@ -122,6 +146,7 @@ __all__ = [
     "PER_SECTION_UNITS",
     "UNITS",
     "AddTeleoperationRecorder",
+    "AddTeleoperationRunRecorder",
     "teleoperation_recording",
     "teleoperation_signals",
 ]

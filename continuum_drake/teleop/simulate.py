@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from continuum_drake.data.run_recording import run_recording
 from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
 from continuum_drake.teleop.config import TeleopConfig
@@ -60,6 +61,13 @@ class TeleopRun:
         return self.config.duration / self.wall_time
 
 
+def run_label(config: TeleopConfig) -> str:
+    """A run's name for its bag folder: experiment, channel and one-way delay [ms]."""
+    channel = type(config.channel).__name__.removesuffix("ChannelConfig").lower() or "channel"
+    delay_ms = 1000 * config.master_to_slave.delay
+    return f"{config.experiment}_{channel}_delay{delay_ms:g}ms"
+
+
 def simulate_teleoperation(
     config: TeleopConfig,
     progress: Optional[Callable[[float, float], None]] = None,
@@ -69,8 +77,9 @@ def simulate_teleoperation(
     """Simulate the loop of ``config`` (built with ``AddTeleoperation``, or the given
     ``teleoperation`` Diagram made by ``MakeTeleoperation(config)``) for ``config.duration``
     with ``config.simulator_config``, logging the ``ports`` it has (None: every exported port)
-    every ``config.log_period``; ``progress(t, duration)`` every simulated second. Returns
-    ``TeleopRun``."""
+    every ``config.log_period``; ``progress(t, duration)`` every simulated second. It records
+    ``config.recording``, or inside ``data.run_recording.recording_runs`` a bag named
+    ``run_label(config)``. Returns ``TeleopRun``."""
     builder = DiagramBuilder()
     if teleoperation is None:
         handles = AddTeleoperation(builder, config)
@@ -99,7 +108,10 @@ def simulate_teleoperation(
         for name, port in available.items()
         if ports is None or name in ports
     }
-    with teleoperation_recording(builder, available, model, config.recording) as recorder:
+    recording = config.recording
+    if recording is None:  # inside data.run_recording.recording_runs (a script's --bag)
+        recording = run_recording(run_label(config))
+    with teleoperation_recording(builder, available, model, recording) as recorder:
         diagram = builder.Build()
         stats = run_diagram(diagram, config.duration, config.simulator_config, progress=progress)
     context = stats.simulator.get_context()

@@ -4,6 +4,7 @@ import csv
 import json
 
 import pytest
+from bag_readers import read_with_mcap
 from scripts import assert_report_builds, load_script
 
 kmf_tracking = load_script("kmf_tracking")
@@ -12,7 +13,7 @@ kmf_tracking = load_script("kmf_tracking")
 @pytest.mark.slow
 def test_quick_run(tmp_path, capsys):
     root, tmp_path = tmp_path, tmp_path / "kmf"
-    kmf_tracking.main(["--quick", "--out", str(tmp_path)])
+    kmf_tracking.main(["--quick", "--out", str(tmp_path), "--bag", str(root / "bags")])
     assert_report_builds(root)
     out = capsys.readouterr().out
     assert (tmp_path / "3dof_line.png").read_bytes()[:4] == b"\x89PNG"
@@ -22,6 +23,10 @@ def test_quick_run(tmp_path, capsys):
     table = (tmp_path / "results.md").read_text()
     assert "| 3dof line | 1 | 5-5 of 5 |" in table
     assert json.loads((tmp_path / "run.json").read_text())["quick"] is True
+    (bag,) = (root / "bags").iterdir()  # --bag: the one run's bag, read by mcap
+    messages, types = read_with_mcap(bag)
+    assert types["/signals/pressures"] == "continuum_drake_msgs/msg/NamedVector"
+    assert len(messages["/joint_states"]) == len(messages["/signals/goal_index"]) > 100
 
 
 def test_print_config_loads_back_and_bad_values_name_the_field(tmp_path, capsys):

@@ -5,6 +5,7 @@ import csv
 import json
 
 import pytest
+from bag_readers import read_with_rosbags
 from scripts import assert_report_builds, load_script
 
 from continuum_drake.config_io import load_config, save_config
@@ -14,7 +15,8 @@ from continuum_drake.experiments.pcc_steps import PccStepStudy
 @pytest.mark.slow
 def test_quick_run_writes_every_artifact(tmp_path, capsys):
     out = tmp_path / "pcc"
-    load_script("pcc_step_response").main(["--quick", "--out", str(out)])
+    bags = tmp_path / "bags"
+    load_script("pcc_step_response").main(["--quick", "--out", str(out), "--bag", str(bags)])
     assert_report_builds(tmp_path)
     captured = capsys.readouterr()
     for suffix in ("_joints.png", "_backbone.png"):
@@ -29,6 +31,9 @@ def test_quick_run_writes_every_artifact(tmp_path, capsys):
     assert "exp4" in captured.out and "[1/1]" in captured.err
     record = json.loads((out / "run.json").read_text())
     assert record["quick"] is True and record["config"] == save_config(PccStepStudy.quick_study())
+    messages, types = read_with_rosbags(bags / "exp4_pcc")  # --bag: the run's states at 100 Hz
+    assert types["/joint_states"] == "sensor_msgs/msg/JointState"
+    assert len(messages["/tf"]) == len(messages["/joint_states"]) > 100
 
 
 def test_print_config_round_trips_and_bad_values_name_the_field(tmp_path, capsys):

@@ -17,8 +17,9 @@ from pydrake.math import RigidTransform
 from scripts import start_teleoperation
 
 from continuum_drake.data import ros_types as rt
-from continuum_drake.data.recorder import RecordingConfig, urdf_joint_names
+from continuum_drake.data.recorder import MASTER_BASE_OFFSET, RecordingConfig, urdf_joint_names
 from continuum_drake.experiments.teleoperation import experiment_config
+from continuum_drake.kinematics import section_transforms
 from continuum_drake.teleop.simulate import simulate_teleoperation
 
 
@@ -87,6 +88,18 @@ def test_the_tf_chain_reproduces_the_models_tip(recorded):
     q = run.signals["slave_state"][k, :nq]
     np.testing.assert_allclose(X_world_tip.translation(), model.tip_position(q), atol=1e-9)
     assert {f"section{i}" for i in range(model.num_sections)} <= set(parent_of)
+    # The master is the second robot on /tf: its last section's tip, composed back to world,
+    # is the HaptOct's kinematics of the logged configuration beside the slave.
+    frame, X_world_master = "master_section2", RigidTransform()
+    while frame != "world":
+        parent, X = parent_of[frame]
+        X_world_master = X @ X_world_master
+        frame = parent
+    q_master = run.signals["master_configuration"][k].reshape(3, 3)
+    X_expected = section_transforms(q_master)[-1]
+    np.testing.assert_allclose(
+        X_world_master.translation(), X_expected[:3, 3] + MASTER_BASE_OFFSET, atol=1e-9
+    )
     # /robot_description is a URDF Drake parses, with the recorded joints.
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
