@@ -5,6 +5,7 @@ factories say how a port becomes a ROS 2 message: ``robot_joint_state`` and ``ro
 ``PccModel``'s URDF joints, so RViz or Foxglove draw the robot of ``/robot_description``),
 ``cable_joint_state``, ``contact_wrench``, ``section_wrenches`` and ``named_signal``."""
 
+import atexit
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -29,6 +30,10 @@ STAMP_ORIGINS = ("wall_clock", "zero")
 dates), or the epoch (stamps are simulated time)."""
 
 
+WRITERS = ("process", "inline")
+"""Where a recording's messages are built and written (``RecordingConfig.writer``)."""
+
+
 @dataclass
 class RecordingConfig:
     """The logging block of a configuration: record a rosbag2 folder ``directory`` (new or
@@ -43,6 +48,9 @@ class RecordingConfig:
     rate: float = 100.0
     split_duration: float = 1.0
     stamp_origin: str = "wall_clock"
+    writer: str = "process"
+    """Who builds and writes the messages (``WRITERS``): a forked "process" (the loop pays
+    only for reading its ports) or "inline" in the loop's own process."""
 
     def __post_init__(self):
         require_fields(self)
@@ -58,6 +66,7 @@ class RecordingConfig:
         require_rate("rate", self.rate)
         require_positive("split_duration", self.split_duration)
         require_choice("stamp_origin", self.stamp_origin, STAMP_ORIGINS)
+        require_choice("writer", self.writer, WRITERS)
 
 
 def recording_from(bag: str = "", foxglove_port: int = -1) -> Optional[RecordingConfig]:
@@ -273,6 +282,168 @@ def named_signal(topic: str, port: str, names: Sequence[str], units: Sequence[st
     return Signal(Topic(topic, ros_types.NAMED_VECTOR), [port], [len(names)], message)
 
 
+class _Output:
+    """Where a recorder's samples go, in this process: the messages of ``signals`` built from
+    each sample and written to a rosbag2 folder and/or a live view (``config``), with
+    ``robot_description`` once at t = 0."""
+
+    def __init__(self, config, signals, topics, robot_description, data, origin_ns) -> None:
+        self.signals, self.origin_ns, self.sinks = signals, origin_ns, []
+        self.port = None
+        try:  # the server first: a port in use leaves no bag folder behind
+            if config.foxglove_port is not None:
+                from continuum_drake.data.foxglove_live import FoxgloveLive
+
+                live = FoxgloveLive(topics, config.foxglove_port, config.foxglove_host)
+                self.sinks.append(live)
+                self.port = live.port
+            if config.directory is not None:
+                self.sinks.append(
+                    RosbagWriter(config.directory, topics, config.split_duration, data)
+                )
+        except BaseException:
+            self.close()
+            raise
+        if robot_description is not None:  # once, at t = 0 (the live view repeats it)
+            message = ros_types.string_message(robot_description)
+            for sink in self.sinks:
+                sink.write("/robot_description", message, origin_ns)
+
+    def write_sample(self, t: float, values: dict) -> None:
+        stamp_ns = self.origin_ns + int(round(t * 1e9))
+        for signal in self.signals:
+            message = signal.message([values[p] for p in signal.ports], stamp_ns)
+            for sink in self.sinks:
+                sink.write(signal.topic.name, message, stamp_ns)
+
+    def close(self) -> None:
+        errors = []
+        for sink in self.sinks:
+            try:
+                sink.close()
+            except Exception as error:  # the others still close
+                errors.append(error)
+        if errors:
+            raise errors[0]
+
+
+WRITE_TIMEOUT = 60.0
+"""How long [s] a recorder waits for its writer process to start or to finish the bag."""
+
+
+def _serve(connection, recorder_end, make_output) -> None:
+    """The writer process: build the ``_Output``, then write every sample received until the
+    recorder closes it or its process ends (end of file: the bag is finished either way)."""
+    import signal as signals
+
+    recorder_end.close()  # the fork's copy: else the pipe never ends when the recorder dies
+    signals.signal(signals.SIGINT, signals.SIG_IGN)  # Ctrl-C: the recorder's close finishes
+    try:
+        output = make_output()
+    except BaseException as error:
+        connection.send(("error", error))
+        return
+    connection.send(("ready", output.port))
+    failure = None
+    while True:
+        try:
+            item = connection.recv()
+        except (EOFError, OSError):  # the recorder's process is gone
+            item = None
+        if item is None:
+            break
+        if failure is None:
+            try:
+                output.write_sample(*item)
+            except Exception as error:  # reported at the next sample; the bag is kept
+                failure = error
+                connection.send(("error", error))
+    closing = None
+    try:
+        output.close()
+    except Exception as error:
+        closing = error
+    try:
+        connection.send(("closed", closing))
+    except OSError:
+        pass
+
+
+class _WriterProcess:
+    """A ``_Output`` in a child process (forked, so the signals need no pickling): the loop
+    pays only for reading its ports and sending their values; the messages are built,
+    encoded and written on another core. Errors there are raised here, at the next sample or
+    at ``close``."""
+
+    def __init__(self, make_output) -> None:
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        self._connection, child = context.Pipe()
+        self._process = context.Process(
+            target=_serve,
+            args=(child, self._connection, make_output),
+            name="bag-writer",
+            daemon=True,
+        )
+        self._process.start()
+        child.close()
+        self.closed = False
+        kind, value = self._receive("start")
+        if kind == "error":
+            self._process.join(WRITE_TIMEOUT)
+            self.closed = True
+            raise value
+        self.port = value
+        atexit.register(self.close)  # a recording nobody closed is still finished at exit
+
+    def _receive(self, what: str):
+        if not self._connection.poll(WRITE_TIMEOUT):
+            self._process.kill()
+            raise RuntimeError(f"the recorder's writer process did not {what} in {WRITE_TIMEOUT} s")
+        try:
+            return self._connection.recv()
+        except EOFError:
+            raise RuntimeError(
+                f"the recorder's writer process ended (exit code {self._process.exitcode})"
+            ) from None
+
+    def write_sample(self, t: float, values: dict) -> None:
+        if self.closed:
+            raise ValueError("the recording is closed")
+        if self._connection.poll():
+            kind, value = self._connection.recv()
+            if kind == "error":
+                raise value
+        try:
+            self._connection.send((t, values))
+        except OSError:  # a broken pipe: the writer is gone
+            raise RuntimeError(
+                f"the recorder's writer process ended (exit code {self._process.exitcode})"
+            ) from None
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        atexit.unregister(self.close)
+        unreported = None  # a sample's error not yet raised, then the bag's closing error
+        try:
+            self._connection.send(None)
+            while True:
+                kind, value = self._receive("finish the bag")
+                if kind == "error":
+                    unreported = unreported or value
+                elif kind == "closed":
+                    unreported = unreported or value
+                    break
+        finally:
+            self._connection.close()
+            self._process.join(WRITE_TIMEOUT)
+        if unreported is not None:
+            raise unreported
+
+
 class RosRecorder(LeafSystem):
     """Writes ``signals`` (``Signal``s) to a rosbag2 folder (``config.directory``) and/or serves
     them live (``config.foxglove_port``) every 1/``config.rate`` s, starting
@@ -286,9 +457,12 @@ class RosRecorder(LeafSystem):
         - <one per distinct Signal port name>
 
     Each message's stamp and log time are the origin (``config.stamp_origin``) plus the
-    simulated time. The bag is written as the run goes (``RosbagWriter``: finished files every
+    simulated time. With ``config.writer`` "process" (the default) a forked writer process
+    builds, encodes and writes the messages, so a publish costs the loop only its port reads.
+    The bag is written as the run goes (``RosbagWriter``: finished files every
     ``config.split_duration`` s); ``close()`` finishes it, as the functions that run a recorded
-    diagram do in a ``finally`` (an exception or Ctrl-C then leaves a complete bag)."""
+    diagram do in a ``finally`` (an exception or Ctrl-C then leaves a complete bag; so does a
+    killed run with the writer process, which finishes the bag when its pipe closes)."""
 
     def __init__(
         self,
@@ -319,35 +493,20 @@ class RosRecorder(LeafSystem):
         self.origin_ns = time.time_ns() if config.stamp_origin == "wall_clock" else 0
         data = {"simulation_time_origin_ns": str(self.origin_ns), "writer": "continuum_drake"}
         data.update(custom_data or {})
-        self.sinks = []
-        """Where the messages go: a ``RosbagWriter`` and/or a ``FoxgloveLive``."""
-        self.writer = self.live = None
-        try:  # the server first: a port in use leaves no bag folder behind
-            if config.foxglove_port is not None:
-                from continuum_drake.data.foxglove_live import FoxgloveLive
 
-                self.live = FoxgloveLive(topics, config.foxglove_port, config.foxglove_host)
-                self.sinks.append(self.live)
-            if config.directory is not None:
-                self.writer = RosbagWriter(config.directory, topics, config.split_duration, data)
-                self.sinks.append(self.writer)
-        except BaseException:
-            self.close()
-            raise
-        if robot_description is not None:  # once, at t = 0 (the live view repeats it)
-            self._write("/robot_description", ros_types.string_message(robot_description), 0.0)
+        def make_output():
+            return _Output(config, self.signals, topics, robot_description, data, self.origin_ns)
+
+        self._output = _WriterProcess(make_output) if config.writer == "process" else make_output()
+        self.foxglove_port = self._output.port
+        """The live view's port (the one chosen when ``config.foxglove_port`` is 0), or None."""
         self._busy = [0.0, 0]
         self.DeclarePeriodicPublishEvent(1.0 / config.rate, 0.0, self._publish)
-
-    def _write(self, topic: str, message: dict, t: float) -> None:
-        stamp_ns = self.origin_ns + int(round(t * 1e9))
-        for sink in self.sinks:
-            sink.write(topic, message, stamp_ns)
 
     def _publish(self, context: Context) -> EventStatus:
         start = time.perf_counter()
         values = {name: port.Eval(context) for name, port in self._inputs.items()}
-        self.write_sample(context.get_time(), values)
+        self._output.write_sample(context.get_time(), values)
         self._busy[0] += time.perf_counter() - start
         self._busy[1] += 1
         return EventStatus.Succeeded()
@@ -356,14 +515,11 @@ class RosRecorder(LeafSystem):
         """Write every signal at simulated time ``t`` [s] from ``values`` (input port name ->
         its value): what a publish does with the inputs, for a trajectory computed elsewhere
         (``run_recording.record_trajectory``). Times must not decrease."""
-        stamp_ns = self.origin_ns + int(round(t * 1e9))
-        for signal in self.signals:
-            message = signal.message([values[p] for p in signal.ports], stamp_ns)
-            self._write(signal.topic.name, message, t)
+        self._output.write_sample(t, values)
 
     def statistics(self) -> dict[str, float]:
-        """{publishes, busy_s: the wall time spent publishing [s]} so far (diagnostics of the
-        recorder itself, as ``TickMonitor``'s; not simulation state)."""
+        """{publishes, busy_s: the wall time spent publishing in the loop [s]} so far
+        (diagnostics of the recorder itself, as ``TickMonitor``'s; not simulation state)."""
         return {"publishes": self._busy[1], "busy_s": self._busy[0]}
 
     def input_names(self) -> list[str]:
@@ -373,18 +529,12 @@ class RosRecorder(LeafSystem):
     def close(self) -> None:
         """Finish the bag and stop the live server (idempotent; every sink is closed, and the
         first error raised after)."""
-        errors = []
-        for sink in self.sinks:
-            try:
-                sink.close()
-            except Exception as error:  # the others still close
-                errors.append(error)
-        if errors:
-            raise errors[0]
+        self._output.close()
 
 
 __all__ = [
     "STAMP_ORIGINS",
+    "WRITERS",
     "RecordingConfig",
     "RosRecorder",
     "Signal",

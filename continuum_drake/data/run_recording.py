@@ -10,6 +10,7 @@ import contextlib
 import os
 import re
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import replace
 from typing import Optional
 
 import numpy as np
@@ -161,6 +162,7 @@ def record_trajectory(
             raise ValueError(f"{name} has {len(values)} rows, times {len(times)}")
     if states.shape[1] != 2 * model.nq:
         raise ValueError(f"states have {states.shape[1]} columns, the model's state {2 * model.nq}")
+    config = replace(config, writer="inline")  # no loop to spare: write here
     recorder = _run_recorder(
         config, label, model, {name: v.shape[1] for name, v in columns.items()}, units
     )

@@ -430,34 +430,44 @@ def bench_teleoperation() -> list[dict[str, Any]]:
     ]
 
 
+PAIRS = 9
+"""Back-to-back pairs of runs a speed ratio is the median of (``bench_recording``)."""
+
+
 def bench_recording() -> list[dict[str, Any]]:
-    """Experiment 3 (0.1 s delay, 6 s) with a 100 Hz rosbag2 recording over without, best of
-    three each, interleaved; and the live view's latency: a 100 Hz publisher of the recorded
-    teleoperation's topics (each stamped with the wall clock when it is published) to a
-    Foxglove client in another process (``tools.foxglove_probe``), over 10 s."""
+    """Experiment 3 (0.1 s delay, 2 s) with a 100 Hz rosbag2 recording over without: the median
+    ratio of ``PAIRS`` back-to-back pairs, in alternating order (the machine's speed wanders by
+    up to 2x within seconds; a pair's two runs see nearly the same machine);
+    and the live view's latency: a recorder serving the recorded teleoperation's topics,
+    sampled at 100 Hz and each sample stamped with the wall clock when it is taken, through its
+    writer process to a Foxglove client in another process (``tools.foxglove_probe``), 10 s."""
     import subprocess
     import tempfile
 
     from pydrake.systems.framework import DiagramBuilder
 
-    from continuum_drake.data.foxglove_live import FoxgloveLive
-    from continuum_drake.data.recorder import RecordingConfig
+    from continuum_drake.data.recorder import RecordingConfig, RosRecorder
     from continuum_drake.experiments.teleoperation import experiment_config
+    from continuum_drake.multibody import to_urdf
     from continuum_drake.teleop.recording import teleoperation_signals
     from continuum_drake.teleop.simulate import simulate_teleoperation
 
-    rtf, share = {"without": 0.0, "with": 0.0}, 1.0
+    rtf, ratios, shares = {"without": [], "with": []}, [], []
     with tempfile.TemporaryDirectory() as scratch:
-        for k in range(3):
-            for name in ("without", "with"):
-                config = experiment_config("unknown_obstacle", 0.1, duration=6.0)
+        for k in range(PAIRS):
+            pair = {}
+            for name in ("without", "with") if k % 2 == 0 else ("with", "without"):
+                config = experiment_config("unknown_obstacle", 0.1, duration=2.0)
                 if name == "with":
                     bag = os.path.join(scratch, f"bag{k}")
                     config = replace(config, recording=RecordingConfig(bag, rate=100.0))
                 run = simulate_teleoperation(config)
-                rtf[name] = max(rtf[name], run.real_time_factor)
+                pair[name] = run.real_time_factor
+                rtf[name].append(run.real_time_factor)
                 if run.recorder_statistics:
-                    share = min(share, run.recorder_statistics["busy_s"] / run.wall_time)
+                    shares.append(run.recorder_statistics["busy_s"] / run.wall_time)
+            ratios.append(pair["with"] / pair["without"])
+        share = float(np.median(shares))
         # The live view: the topics a recorded teleoperation serves, with its sizes.
         config = experiment_config("unknown_obstacle", 0.1)
         from continuum_drake.teleop import AddTeleoperation
@@ -465,13 +475,18 @@ def bench_recording() -> list[dict[str, Any]]:
         builder = DiagramBuilder()
         loop = AddTeleoperation(builder, config)
         signals = teleoperation_signals(loop.ports, loop.slave.model)
+        description = to_urdf(loop.slave.model, name="octarm")
         context = builder.Build().CreateDefaultContext()
         values = {
             port: loop.ports[port].Eval(loop.ports[port].get_system().GetMyContextFromRoot(context))
             for signal in signals
             for port in signal.ports
         }
-        live = FoxgloveLive([s.topic for s in signals], port=0)
+        # Through the recorder's own path (its writer process builds, encodes and serves),
+        # each sample timed by the wall clock: stamp = the publish's time.time_ns().
+        live = RosRecorder(
+            RecordingConfig(None, foxglove_port=0, stamp_origin="zero"), signals, description
+        )
         out, probe = os.path.join(scratch, "probe.json"), None
         try:
             probe = subprocess.Popen(
@@ -479,7 +494,7 @@ def bench_recording() -> list[dict[str, Any]]:
                     sys.executable,
                     "-m",
                     "continuum_drake.tools.foxglove_probe",
-                    f"ws://127.0.0.1:{live.port}",
+                    f"ws://127.0.0.1:{live.foxglove_port}",
                     "--seconds",
                     "12",
                     "--out",
@@ -490,10 +505,7 @@ def bench_recording() -> list[dict[str, Any]]:
             end = time.monotonic() + 10.0
             next_tick = time.monotonic()
             while time.monotonic() < end:
-                for signal in signals:
-                    stamp = time.time_ns()
-                    message = signal.message([values[p] for p in signal.ports], stamp)
-                    live.write(signal.topic.name, message, stamp)
+                live.write_sample(time.time_ns() * 1e-9, values)
                 next_tick += 0.01
                 time.sleep(max(0.0, next_tick - time.monotonic()))
             probe.wait(timeout=60)
@@ -509,30 +521,34 @@ def bench_recording() -> list[dict[str, Any]]:
     if latencies.size == 0:
         raise RuntimeError("the Foxglove probe received no message")
     p50, p99 = np.percentile(latencies * 1e-6, [50, 99])
-    ratio = rtf["with"] / rtf["without"]
+    ratio = float(np.median(ratios))
+    rtf = {name: float(np.median(values)) for name, values in rtf.items()}
     return [
         result(
             "bag_write_overhead",
             ratio,
             "ratio",
-            f"experiment 3 (0.1 s delay, 6 s) with a 100 Hz rosbag2 recording "
-            f"({rtf['with']:.2f} x real time) over without ({rtf['without']:.2f}), best of three "
-            f"each, interleaved; target >= 0.9",
+            f"experiment 3 (0.1 s delay, 2 s) with a 100 Hz rosbag2 recording, its writer "
+            f"process on the other core (median {rtf['with']:.2f} x real time) over without "
+            f"({rtf['without']:.2f}): the median of {PAIRS} back-to-back pairs' ratios "
+            f"(range {min(ratios):.2f}-{max(ratios):.2f}); target >= 0.9",
             ratio,
         ),
         result(
             "bag_recorder_share",
             share,
             "fraction",
-            "the recorder's own publishing time over the recorded run's wall time (the least of "
-            "three; 1 - share is the ratio a run without its cost would give)",
+            "the recorder's publishing time in the loop (reading its ports, sending them to the "
+            f"writer process) over the recorded run's wall time (median of {PAIRS}; 1 - share is "
+            "the ratio the loop's own cost gives)",
             1.0 - share,
         ),
         result(
             "foxglove_live_latency_ms_p99",
             p99,
             "ms",
-            f"publish to a Foxglove client in another process, {len(signals)} topics at 100 Hz "
+            f"a recorder's sample to a Foxglove client in another process (through the writer "
+            f"process), {len(signals)} topics at 100 Hz "
             f"for 10 s ({latencies.size} messages; p50 {p50:.2f} ms); target <= 20",
         ),
     ]

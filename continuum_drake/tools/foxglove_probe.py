@@ -19,13 +19,14 @@ SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 def receive(url: str, seconds: float, wanted: int = 1) -> tuple[dict, dict]:
     """({topic: channel advertisement}, {topic: [(log time [ns], receipt wall time [ns],
     decoded message)]}) of ``seconds`` of listening to ``url``, or until every channel has
-    ``wanted`` messages (0: listen the whole time)."""
+    ``wanted`` messages (0: listen the whole time). The messages are decoded after listening,
+    so the receipt times measure the link, not this client's decoding."""
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
     from websockets.sync.client import connect
 
     factory = DecoderFactory()
-    channels, decoders, by_subscription, received = {}, {}, {}, {}
+    channels, decoders, by_subscription, raw = {}, {}, {}, {}
     with connect(url, subprotocols=SUBPROTOCOLS, open_timeout=10) as socket:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
@@ -56,11 +57,14 @@ def receive(url: str, seconds: float, wanted: int = 1) -> tuple[dict, dict]:
             if frame[0] != 0x01:  # message data
                 continue
             subscription, log_time = struct.unpack_from("<IQ", frame, 1)
-            channel = by_subscription[subscription]
-            decoded = decoders[subscription](frame[13:])
-            received.setdefault(channel["topic"], []).append((log_time, now, decoded))
-            if wanted and channels and all(len(received.get(t, [])) >= wanted for t in channels):
+            topic = by_subscription[subscription]["topic"]
+            raw.setdefault(topic, []).append((log_time, now, subscription, frame[13:]))
+            if wanted and channels and all(len(raw.get(t, [])) >= wanted for t in channels):
                 break
+    received = {
+        topic: [(log, now, decoders[sub](data)) for log, now, sub, data in frames]
+        for topic, frames in raw.items()
+    }
     return channels, received
 
 
