@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo demo-distributed kinematics-demo test lint bench reproduce report graphviz browser clean
+.PHONY: demo demo-distributed kinematics-demo test lint bench profile reproduce report graphviz browser clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -61,6 +61,12 @@ lint: $(STAMP)
 
 bench: $(STAMP) graphviz
 	$(PY) -m continuum_drake.tools.bench
+
+# Where a diagrams/ run spends its time: out/profile/<script>.html (pyinstrument's call tree and
+# timeline), .txt and _functions.md. EXPERIMENT is the script and its arguments.
+EXPERIMENT ?= teleoperation.py unknown_obstacle --delay 0.1 --duration 6 --no-html --svg ''
+profile: $(STAMP) graphviz
+	$(PY) -m continuum_drake.tools.profile --out out/profile diagrams/$(EXPERIMENT)
 
 # Every diagrams/ script at full length (about 1.5 hours on 2 cores), then out/report/index.html.
 reproduce: $(STAMP) graphviz

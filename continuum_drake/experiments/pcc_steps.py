@@ -180,7 +180,7 @@ def every_section_step(
 
 
 def build_experiment_diagram(
-    model: PccModel, torques: System, plant: str = "pcc", dynamics: str = "multibody"
+    model: PccModel, torques: System, plant: str = "pcc", dynamics: str = "compiled"
 ) -> tuple[Diagram, VectorLogSink]:
     """``MakePccDiagram(model, torques, plant, dynamics)`` and a logger of its ``state``. The
     logger records only forced publishes, so it never ends an integrator step; ``simulate``
@@ -263,7 +263,7 @@ def run_experiment(
     duration: float = DEFAULT_DURATION,
     segments_per_section: int = 2,
     plant: str = "pcc",
-    dynamics: str = "multibody",
+    dynamics: str = "compiled",
     simulator_config: Optional[SimulatorConfig] = None,
     progress: Optional[Callable[[float, float], Any]] = None,
     joint_placement: str = "base",
@@ -328,7 +328,7 @@ class PccStepStudy:
     """``PccModel``'s joint placement: "base" (the dissertation's) or "midpoint"."""
     plant: str = "pcc"
     """``pcc.MakePccDiagram``'s plant: "pcc" (PccPlant) or "multibody"."""
-    dynamics: str = "multibody"
+    dynamics: str = "compiled"
     """PccPlant's dynamics algorithm (``pcc.DYNAMICS``)."""
     simulator: SimulatorConfig = field(default_factory=default_simulator_config)
     """Drake's integrator settings (default ``pcc.default_simulator_config()``)."""

@@ -94,7 +94,7 @@ StepTorques = StepTorques_[None]
 
 
 def MakePccDiagram(
-    model: PccModel, torques: System, plant: str = "pcc", dynamics: str = "multibody"
+    model: PccModel, torques: System, plant: str = "pcc", dynamics: str = "compiled"
 ) -> Diagram:
     """Diagram "pcc_step_response": ``torques`` (a system with one nq output, e.g.
     ``StepTorques``, named "input") -> the robot (named "plant": ``PccPlant(model, dynamics)``, or

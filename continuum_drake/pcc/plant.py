@@ -31,7 +31,7 @@ from continuum_drake.pcc.multibody_chain import (
 )
 from continuum_drake.validation import require
 
-DYNAMICS = ("multibody", "newton_euler", "euler_lagrange")
+DYNAMICS = ("compiled", "multibody", "newton_euler", "euler_lagrange")
 
 MAX_STEP_ROTATION = 0.05
 """Largest joint rotation [rad] (or extension [m]) of one explicit-velocity step of the
@@ -72,10 +72,13 @@ def PccPlant_(T: type) -> type:
         Outputs but the last depend on the state only (no feedthrough).
 
         ``dynamics`` selects how M qdd = tau - C qd - G - E - R is evaluated:
-        "multibody" (default, fastest): M, C qd and G from Drake's MultibodyPlant algebra on
-        an internal context of the same chain (``to_sdf``); "newton_euler": the
-        dissertation's Algorithm 1 for the bias terms; "euler_lagrange": eq. 3.26 with
-        Christoffel symbols. All agree to rounding (tests/pcc/test_pcc.py).
+        "compiled" (default, fastest): for float, ``pcc.compiled`` (the composite-rigid-body
+        mass matrix and Algorithm 1's recursion compiled by numba), and for AutoDiffXd and
+        Expression the "multibody" path; "multibody": M, C qd and G from Drake's
+        MultibodyPlant algebra on an internal context of the same chain (``to_sdf``);
+        "newton_euler": the dissertation's Algorithm 1 for the bias terms in Python;
+        "euler_lagrange": eq. 3.26 with Christoffel symbols. All agree to rounding
+        (tests/pcc/test_pcc.py, tests/pcc/test_compiled.py).
 
         ``time_step`` (default 0: continuous) > 0 makes the plant a discrete system, like
         MultibodyPlant's discrete mode, updated every time_step [s] by a semi-implicit Euler
@@ -94,7 +97,7 @@ def PccPlant_(T: type) -> type:
         input reaches Drake's internal assertions (which would end the process).
         """
 
-        def _construct(self, model, dynamics="multibody", time_step=0.0, converter=None):
+        def _construct(self, model, dynamics="compiled", time_step=0.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(model, PccModel):
                 raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
@@ -106,6 +109,13 @@ def PccPlant_(T: type) -> type:
             )
             self.model = model
             self.dynamics = dynamics
+            self._engine = dynamics if dynamics != "compiled" or T == float else "multibody"
+            """The algorithm this scalar type runs ("compiled" falls back to "multibody")."""
+            self._compiled = None
+            if self._engine == "compiled":
+                from continuum_drake.pcc.compiled import CompiledPccDynamics
+
+                self._compiled = CompiledPccDynamics(model)
             self.time_step = float(time_step)
             nq = model.nq
             # The model vector sets the default state: straight, at rest length.
@@ -162,7 +172,7 @@ def PccPlant_(T: type) -> type:
                 },
             )
             self._fast_derivatives = False
-            if dynamics == "multibody":
+            if self._engine == "multibody":
                 self._setup_multibody()
 
         def _construct_copy(self, other, converter=None):
@@ -265,7 +275,9 @@ def PccPlant_(T: type) -> type:
 
         def _mass_and_bias(self, scratch, q, qd, x):
             """M(q) and C(q, qd) qd + G(q) (springs and dampers excluded)."""
-            if self.dynamics != "multibody":
+            if self._engine == "compiled":
+                return self._compiled.mass_and_bias(q, qd)
+            if self._engine != "multibody":
                 M = self.model.mass_matrix(q)
                 if self.dynamics == "newton_euler":
                     bias = (
@@ -296,7 +308,7 @@ def PccPlant_(T: type) -> type:
                 context, context.get_discrete_state(self.x_state).CopyToVector()
             )
             nq, h, done, substeps = self.model.nq, self.time_step, 0.0, 0
-            scratch = self._scratch(context) if self.dynamics == "multibody" else None
+            scratch = self._scratch(context) if self._engine == "multibody" else None
             if T == Expression:  # symbolic: one step (no speed to choose substeps from)
                 discrete_state.get_mutable_vector(self.x_state).SetFromVector(
                     self._implicit_step(scratch, x, tau, h)
@@ -344,7 +356,14 @@ def PccPlant_(T: type) -> type:
         ) -> np.ndarray:
             """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau (``context``, a
             context of this plant, lends its scratch; without it a fresh one is made)."""
-            if self.dynamics == "multibody":
+            if self._engine == "compiled":
+                nq = self.model.nq
+                x = np.concatenate([np.asarray(q, float), np.asarray(qd, float)])
+                qdd = self._compiled.derivatives(x, np.asarray(tau, dtype=float))[nq:]
+                if not math.isfinite(qdd.sum()):
+                    raise ValueError(f"the mass matrix at q = {x[:nq]} is not positive definite")
+                return qdd
+            if self._engine == "multibody":
                 return self._multibody_accelerations(self._scratch(context), q, qd, tau)
             return self.model.forward_dynamics(q, qd, tau, method=self.dynamics)
 
@@ -355,6 +374,19 @@ def PccPlant_(T: type) -> type:
             if self.time_step > 0:
                 # Discrete mode: no continuous state (other systems in a diagram may have some).
                 return
+            if self._compiled is not None:
+                x = context.get_continuous_state_vector().CopyToVector()
+                tau = self._tau_port.Eval(context)
+                if self._external_port.HasValue(context):
+                    tau = tau + self._external_port.Eval(context)
+                derivative = self._compiled.derivatives(x, tau)
+                if math.isfinite(derivative.sum()):
+                    derivatives.SetFromVector(derivative)
+                    return
+                self._inputs_and_state(context, x)  # names a non-finite input or state
+                raise system_error(
+                    self, "mass matrix is not positive definite", context, str(x[: self.model.nq])
+                )
             if self._fast_derivatives:
                 x = context.get_continuous_state_vector().CopyToVector()
                 tau = self._tau_port.Eval(context)
@@ -374,7 +406,7 @@ def PccPlant_(T: type) -> type:
             )
             nq = self.model.nq
             q, qd = x[:nq], x[nq:]
-            if self.dynamics == "multibody":
+            if self._engine == "multibody":
                 qdd = self._multibody_accelerations(self._scratch(context), q, qd, tau, x)
             else:
                 qdd = self.accelerations(q, qd, tau)
@@ -402,4 +434,4 @@ def PccPlant_(T: type) -> type:
 
 
 PccPlant = PccPlant_[None]
-"""PccPlant(model, dynamics="multibody", time_step=0.0): see ``PccPlant_``."""
+"""PccPlant(model, dynamics="compiled", time_step=0.0): see ``PccPlant_``."""

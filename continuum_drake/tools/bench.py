@@ -709,15 +709,12 @@ def bench_mujoco() -> list[dict[str, Any]]:
     )
     from continuum_drake.multibody import to_mjcf
     from continuum_drake.pcc import PccPlant
+    from continuum_drake.pcc.compiled import CompiledPccDynamics
 
     experiment = TABLE_3_2[3]
     model = experiment_model(experiment)
-    plant = PccPlant(model)
-    context = plant.CreateDefaultContext()
     tau = np.zeros(model.nq)
     tau[model.v_index] = 1.0  # experiment 4: 1 N m on every v joint of both sections
-    plant.GetInputPort("tau").FixValue(context, tau)
-    plant.GetInputPort("external_forces").FixValue(context, np.zeros(model.nq))
     rng = np.random.default_rng(0)
     states = [
         np.concatenate([rng.uniform(-0.5, 0.5, model.nq), rng.normal(size=model.nq)])
@@ -725,9 +722,24 @@ def bench_mujoco() -> list[dict[str, Any]]:
     ]
     counter = iter(range(10**9))
 
-    def derivative():
-        context.SetContinuousState(states[next(counter) % len(states)])
-        plant.EvalTimeDerivatives(context)
+    def plant_derivative(dynamics):
+        plant = PccPlant(model, dynamics)
+        context = plant.CreateDefaultContext()
+        plant.GetInputPort("tau").FixValue(context, tau)
+        plant.GetInputPort("external_forces").FixValue(context, np.zeros(model.nq))
+
+        def derivative():
+            context.SetContinuousState(states[next(counter) % len(states)])
+            plant.EvalTimeDerivatives(context)
+
+        return plant, derivative
+
+    _, derivative = plant_derivative("compiled")
+    multibody_plant, multibody_derivative = plant_derivative("multibody")
+    kernel = CompiledPccDynamics(model)
+
+    def kernel_call():
+        kernel.derivatives(states[next(counter) % len(states)], tau)
 
     mj_model = mujoco.MjModel.from_xml_string(to_mjcf(model))
     mj_data = mujoco.MjData(mj_model)
@@ -741,10 +753,17 @@ def bench_mujoco() -> list[dict[str, Any]]:
         )
         mujoco.mj_forward(mj_model, mj_data)
 
-    pcc_us, mj_us = 1e6 * time_per_call(derivative), 1e6 * time_per_call(forward)
-    floor_us = 1e6 * (
-        _internal_plant_derivative_s(plant, states) + _empty_python_derivative_s(2 * model.nq)
-    )
+    timings = {"pcc": [], "multibody": [], "mujoco": [], "kernel": [], "empty": []}
+    for _ in range(3):  # interleaved, best of three
+        timings["pcc"].append(time_per_call(derivative))
+        timings["multibody"].append(time_per_call(multibody_derivative))
+        timings["mujoco"].append(time_per_call(forward))
+        timings["kernel"].append(time_per_call(kernel_call))
+        timings["empty"].append(_empty_python_derivative_s(2 * model.nq))
+    us = {name: 1e6 * min(values) for name, values in timings.items()}
+    pcc_us, mj_us, multibody_us = us["pcc"], us["mujoco"], us["multibody"]
+    floor_us = us["kernel"] + us["empty"]
+    multibody_floor_us = 1e6 * _internal_plant_derivative_s(multibody_plant, states) + us["empty"]
 
     reference = SimulatorConfig(
         integration_scheme="runge_kutta3", accuracy=1e-8, max_step_size=0.01
@@ -773,17 +792,27 @@ def bench_mujoco() -> list[dict[str, Any]]:
             "pcc_derivative_us",
             pcc_us,
             "us",
-            f"PccPlant (multibody) EvalTimeDerivatives, 8 DoF; ratio over MuJoCo mj_forward "
-            f"({mj_us:.1f} us); target <= 10",
+            f"PccPlant (compiled, the default) EvalTimeDerivatives, 8 DoF, best of three "
+            f"interleaved; ratio over MuJoCo mj_forward ({mj_us:.1f} us); over the MultibodyPlant "
+            f"path ({multibody_us:.1f} us): {pcc_us / multibody_us:.2f}; target <= 10",
             pcc_us / mj_us,
+        ),
+        result(
+            "pcc_derivative_multibody_us",
+            multibody_us,
+            "us",
+            "PccPlant (dynamics='multibody', the previous default) EvalTimeDerivatives; ratio: "
+            "the compiled one over it",
+            pcc_us / multibody_us,
         ),
         result(
             "pcc_derivative_floor_us",
             floor_us,
             "us",
-            "what any Python PccPlant over MultibodyPlant pays: the internal plant's own "
-            "EvalTimeDerivatives with its state set, plus a Python LeafSystem whose derivative "
-            "does nothing; ratio: PccPlant's derivative over it",
+            f"what a Python PccPlant with the compiled kernel pays at least: the kernel called "
+            f"from Python ({us['kernel']:.1f} us) plus a Python LeafSystem whose derivative "
+            f"does nothing ({us['empty']:.1f} us); over MultibodyPlant the floor was "
+            f"{multibody_floor_us:.1f} us; ratio: PccPlant's derivative over it",
             pcc_us / floor_us,
         ),
     ]

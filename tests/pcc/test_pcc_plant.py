@@ -250,7 +250,7 @@ def test_the_derivative_hot_path_equals_the_general_one(segments, placement):
     from continuum_drake.pcc import PccModel, PccPlant
 
     model = PccModel(OCTARM[:2], segments, joint_placement=placement)
-    plant = PccPlant(model)
+    plant = PccPlant(model, dynamics="multibody")
     assert plant._fast_derivatives
     context = plant.CreateDefaultContext()
     rng = np.random.default_rng(3)
@@ -273,7 +273,7 @@ def test_the_multibody_scratch_lives_in_each_context_and_its_clones():
     a second context give the same derivatives in any order, and accelerations() agrees with a
     context lent or without one."""
     model = PccModel(OCTARM, 2, extensible=False)
-    plant = PccPlant(model)
+    plant = PccPlant(model, dynamics="multibody")
     rng = np.random.default_rng(3)
     contexts = []
     for _ in range(2):
