@@ -5,7 +5,7 @@ import pytest
 
 from continuum_drake.tools.profile import main, profile_script
 
-SCRIPT = '''
+SCRIPT = """
 import sys
 import time
 
@@ -18,7 +18,7 @@ def busy(seconds):
 
 busy(0.3)
 sys.exit(int(sys.argv[1]))
-'''
+"""
 
 
 def test_the_function_that_takes_the_time_tops_the_table(tmp_path):
