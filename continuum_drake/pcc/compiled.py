@@ -304,6 +304,50 @@ def _packed_mass_and_bias(ints, floats, q, qd):
     )
 
 
+@njit(cache=True)
+def _packed_implicit_steps(ints, floats, x, tau, h, max_rotation, max_substeps):
+    """``PccPlant``'s discrete update: semi-implicit Euler steps of h [s] in all, each turning
+    a joint by at most ``max_rotation`` (M + dt D + dt^2 K) qd+ = M qd + dt (tau - C qd - G -
+    K (q - q_rest)), q+ = q + dt qd+. Returns (x+, substeps), substeps -1 when more than
+    ``max_substeps`` are needed or the speed is not finite, -2 when the step's matrix is not
+    positive definite (x+ is then the last good state)."""
+    kind, index, weight, b0, body_joint, mass, offset, inertia, gravity, K, D, rest = _unpack(
+        ints, floats
+    )
+    n = K.shape[0]
+    x = x.copy()
+    M, A, L = np.empty((n, n)), np.empty((n, n)), np.zeros((n, n))
+    bias, rhs = np.empty(n), np.empty(n)
+    done, substeps = 0.0, 0
+    while h - done > 1e-12 * h:
+        speed = 0.0
+        for i in range(n):
+            speed = max(speed, abs(x[n + i]))
+        substeps += 1
+        if substeps > max_substeps or not np.isfinite(speed):
+            return x, -1
+        dt = min(h - done, max_rotation / speed) if speed > 0 else h - done
+        _mass_and_bias_into(
+            kind, index, weight, b0, body_joint, mass, offset, inertia, gravity,
+            x[:n], x[n:], M, bias,
+        )  # fmt: skip
+        for i in range(n):
+            t = 0.0
+            for j in range(n):
+                A[i, j] = M[i, j]
+                t += M[i, j] * x[n + j]
+            A[i, i] += dt * D[i] + dt * dt * K[i]
+            rhs[i] = t + dt * (tau[i] - bias[i] - K[i] * (x[i] - rest[i]))
+        _cholesky_solve_into(A, rhs, L)
+        if not np.isfinite(rhs[0]):
+            return x, -2
+        for i in range(n):
+            x[i] += dt * rhs[i]
+            x[n + i] = rhs[i]
+        done += dt
+    return x, substeps
+
+
 class CompiledPccDynamics:
     """The compiled dynamics of ``model`` (float only): ``derivatives(x, tau)`` = [qd; qdd] of
     the state x = [q; qd] under the generalized force tau (springs and dampers included), and
@@ -343,6 +387,16 @@ class CompiledPccDynamics:
         """[qd; qdd] [rad/s, m/s; rad/s^2, m/s^2]; NaN entries if M(q) is not positive
         definite (the caller checks finiteness)."""
         return _packed_derivatives(self._ints, self._floats, x, tau)
+
+    def implicit_steps(
+        self, x: np.ndarray, tau: np.ndarray, h: float, max_rotation: float, max_substeps: int
+    ) -> tuple[np.ndarray, int]:
+        """``PccPlant``'s discrete update of x = [q; qd] over h [s] under tau, in substeps of at
+        most ``max_rotation`` [rad or m]: (x+, substeps); substeps -1: diverged (more than
+        ``max_substeps``), -2: a step's matrix is not positive definite."""
+        return _packed_implicit_steps(
+            self._ints, self._floats, x, tau, float(h), float(max_rotation), int(max_substeps)
+        )
 
     def mass_and_bias(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M(q), C(q, qd) qd + G(q)) [kg m^2 ...; N m, N]; springs and dampers excluded."""

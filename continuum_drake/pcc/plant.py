@@ -308,6 +308,21 @@ def PccPlant_(T: type) -> type:
                 context, context.get_discrete_state(self.x_state).CopyToVector()
             )
             nq, h, done, substeps = self.model.nq, self.time_step, 0.0, 0
+            if self._compiled is not None:
+                x_new, substeps = self._compiled.implicit_steps(
+                    x, tau, h, MAX_STEP_ROTATION, MAX_SUBSTEPS
+                )
+                if substeps < 0:
+                    speed = float(np.abs(x_new[nq:]).max())
+                    problem = (
+                        f"diverged (more than {MAX_SUBSTEPS} substeps of its {h:g} s step; "
+                        f"joint speed {speed:.3g})"
+                        if substeps == -1
+                        else "diverged (its step's matrix is not positive definite)"
+                    )
+                    raise system_error(self, problem, context)
+                discrete_state.get_mutable_vector(self.x_state).SetFromVector(x_new)
+                return
             scratch = self._scratch(context) if self._engine == "multibody" else None
             if T == Expression:  # symbolic: one step (no speed to choose substeps from)
                 discrete_state.get_mutable_vector(self.x_state).SetFromVector(

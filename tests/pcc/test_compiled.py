@@ -7,6 +7,7 @@ back to MultibodyPlant and agrees."""
 import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.analysis import Simulator
 
 from continuum_drake.params import SectionParams
 from continuum_drake.pcc import PccModel, PccPlant
@@ -92,3 +93,30 @@ def test_a_non_finite_state_is_named():
     x[0] = np.nan
     with pytest.raises(ValueError, match="state"):
         _derivatives(plant, x, tau)
+
+
+@pytest.mark.parametrize("name", ["base", "extensible midpoint"])
+def test_the_compiled_discrete_update_matches_multibody_plant(name):
+    """The discrete plant (the teleoperation slave's 2.5 kHz semi-implicit step, substeps
+    included): 50 updates of the compiled plant against the MultibodyPlant one."""
+    model = _model(name, sections=2)
+    runs = []
+    for dynamics in ("compiled", "multibody"):
+        plant = PccPlant(model, dynamics, time_step=0.004)
+        context = plant.CreateDefaultContext()
+        x, tau = next(_states(model, seed=4))
+        plant.get_input_port(0).FixValue(context, 20.0 * tau)  # fast: several substeps a step
+        context.SetDiscreteState(x)
+        Simulator(plant, context).AdvanceTo(0.2)  # 50 updates
+        runs.append(context.get_discrete_state_vector().CopyToVector())
+    assert np.abs(runs[1] - x).max() > 0.1  # it moved
+    np.testing.assert_allclose(runs[0], runs[1], rtol=0, atol=1e-10 * np.abs(runs[1]).max())
+
+
+def test_a_diverging_discrete_step_is_named():
+    model = _model("base", sections=2)
+    plant = PccPlant(model, time_step=0.004)
+    context = plant.CreateDefaultContext()
+    plant.get_input_port(0).FixValue(context, np.full(model.nq, 1e9))
+    with pytest.raises(ValueError, match="diverged"):
+        Simulator(plant, context).AdvanceTo(0.1)
