@@ -28,6 +28,7 @@ recovers it to solver tolerance, and so does "sequential" for planar configurati
 
 import logging
 import math
+import sys
 from typing import Any, Optional
 
 import numpy as np
@@ -400,7 +401,9 @@ def estimate_curvature_distribution(
     return q
 
 
-@TemplateSystem.define("MinimumEnergyEstimator_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define(
+    "MinimumEnergyEstimator_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS
+)
 def MinimumEnergyEstimator_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Section 3.3's estimator as a Drake system.

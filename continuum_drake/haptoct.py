@@ -11,6 +11,7 @@ integrated there by semi-implicit Euler, which is unconditionally stable for the
 """
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Optional
@@ -63,7 +64,7 @@ class DeviceDynamics:
             require_positive(name, getattr(self, name))
 
 
-@TemplateSystem.define("HaptOctDevice_", T_list=SYMBOLIC_SCALARS)
+@TemplateSystem.define("HaptOctDevice_", scope=sys.modules[__name__], T_list=SYMBOLIC_SCALARS)
 def HaptOctDevice_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The HaptOct's 3-section, 9-cable continuum interface.
@@ -279,7 +280,7 @@ class OperatorParams:
             require_nonnegative(name, getattr(self, name))
 
 
-@TemplateSystem.define("Operator_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("Operator_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def Operator_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The operator's hand pulling the device towards an intended configuration trajectory.
@@ -412,7 +413,7 @@ class ImpedanceParams:
             raise ValueError("bounds must be Bound instances")
 
 
-@TemplateSystem.define("HaptOctImpedance_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("HaptOctImpedance_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def HaptOctImpedance_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The impedance display of 2.2.6-2.2.7 at the on-board rate.
@@ -586,7 +587,7 @@ def default_scaling(
     )
 
 
-@TemplateSystem.define("MasterKinematics_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("MasterKinematics_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def MasterKinematics_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Cable lengths -> the slave's commanded configuration (2.2.7).

@@ -6,6 +6,7 @@ experiments is ``KMF_CAMERA``: it puts the dissertation's paths (given in the Ki
 the hanging OctArm's workspace.
 """
 
+import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Optional
 
@@ -29,7 +30,7 @@ KMF_CAMERA = RigidTransform(
 """X_BC: pose of the camera in the arm's base frame."""
 
 
-@TemplateSystem.define("IdealCamera_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("IdealCamera_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def IdealCamera_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Tip position in the camera frame, from the plant's ``tip_position`` (base frame).

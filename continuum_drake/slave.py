@@ -11,6 +11,7 @@ Jacobian d(l1, l2, l3)/d(U, V, s)); the PCC model applies the section torque on 
 """
 
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -186,7 +187,7 @@ class SlaveControllerParams:
             require_time("rest_timeout", self.rest_timeout, zero=True)
 
 
-@TemplateSystem.define("SlaveController_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("SlaveController_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def SlaveController_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Closed-loop control of the slave to the commanded configuration (2.2.8).
@@ -489,7 +490,7 @@ class SurfaceParams:
             raise ValueError("stiffness must be > 0 and damping >= 0")
 
 
-@TemplateSystem.define("PlanarSurface_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("PlanarSurface_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def PlanarSurface_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Compliant unilateral contact between a PCC robot's backbone points and a plane.

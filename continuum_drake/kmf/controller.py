@@ -9,6 +9,7 @@ displacements combine to the desired one (eq. 4.12-4.17). Erratum (docs/errata.m
 a plant that is locally affine in its primitives.
 """
 
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -257,7 +258,7 @@ def saturate_pressures(p: np.ndarray, params: IntegratorParams = IntegratorParam
     return p.ravel()
 
 
-@TemplateSystem.define("PrimitiveIntegrator_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("PrimitiveIntegrator_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def PrimitiveIntegrator_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Integrates the KMF primitive into the 3N muscle pressures (eq. 4.21-4.23).
@@ -402,7 +403,7 @@ class KmfState:
         return self
 
 
-@TemplateSystem.define("KmfController_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("KmfController_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def KmfController_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The KMF controller: every d_p seconds reads the tip and outputs the next primitive.

@@ -6,6 +6,7 @@ outages; the receiver holds the newest sample delivered so far and reports its a
 """
 
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -115,7 +116,7 @@ class _LinkQueue:
     in_flight: list = field(default_factory=list)
 
 
-@TemplateSystem.define("NetworkLink_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("NetworkLink_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def NetworkLink_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Sampled one-way link with delay, jitter, loss and outages.

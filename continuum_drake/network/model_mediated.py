@@ -12,6 +12,7 @@ vector ``MODEL_FIELDS``.
 """
 
 import math
+import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Optional
 
@@ -168,7 +169,7 @@ def _unit(u, v):
     return u / norm, v / norm
 
 
-@TemplateSystem.define("EnvironmentEstimator_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("EnvironmentEstimator_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def EnvironmentEstimator_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The slave's estimate of the environment it touches, as a half-plane in one section's
@@ -320,7 +321,7 @@ def EnvironmentEstimator_(T: type) -> type:
 EnvironmentEstimator = EnvironmentEstimator_[None]
 
 
-@TemplateSystem.define("ModelRenderer_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("ModelRenderer_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def ModelRenderer_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The master's local rendering of a received environment model, at the haptic rate.

@@ -3,6 +3,7 @@ observer and controller: ``WaveMaster``, ``WaveSlave`` and ``WaveVariableLink`` 
 by two ``NetworkLink``s)."""
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Optional
@@ -49,7 +50,7 @@ def _window_mean(context, integral_state, mark_state):
     return (integral[:n] - mark[:n]) / elapsed if elapsed > 0 else np.zeros(n)
 
 
-@TemplateSystem.define("WaveMaster_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("WaveMaster_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def WaveMaster_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Master end of a wave channel with a passivity observer and controller.
@@ -188,7 +189,7 @@ def WaveMaster_(T: type) -> type:
 WaveMaster = WaveMaster_[None]
 
 
-@TemplateSystem.define("WaveSlave_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("WaveSlave_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def WaveSlave_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Slave end of a wave channel: wave in, position command out, matched coupling.
@@ -287,7 +288,7 @@ def WaveSlave_(T: type) -> type:
 WaveSlave = WaveSlave_[None]
 
 
-@TemplateSystem.define("PassivityObserver_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("PassivityObserver_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def PassivityObserver_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Time-domain passivity observer of a one-port (Hannaford and Ryu 2002).

@@ -11,6 +11,8 @@ most 50 ms; ``make bench`` checks it against runge_kutta3 at accuracy 1e-8
 publish events would end a step every period.
 """
 
+import sys
+
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_, System
@@ -33,7 +35,7 @@ def default_simulator_config() -> SimulatorConfig:
     )
 
 
-@TemplateSystem.define("StepTorques_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("StepTorques_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def StepTorques_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """Generalized forces that switch on at ``step_time``: gain + amplitude sin(omega t

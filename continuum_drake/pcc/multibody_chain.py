@@ -16,6 +16,7 @@ plant's applied generalized force input. ``PccPlant``'s "multibody" dynamics use
 ``continuum_drake.multibody`` (URDF, MJCF, Jones) use ``chain_links``.
 """
 
+import sys
 from collections.abc import Sequence
 from typing import Any, Optional
 
@@ -237,7 +238,7 @@ def joint_spring_parameters(model: PccModel) -> tuple[np.ndarray, np.ndarray, np
     return np.array(k), np.array(extra_b), np.zeros(len(k))
 
 
-@TemplateSystem.define("JointSprings_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("JointSprings_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def JointSprings_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The ``jointSpring2`` plugin (Fig. 2.13): torsional springs on every joint axis.

@@ -2,6 +2,7 @@
 system."""
 
 import math
+import sys
 from collections.abc import Sequence
 from typing import Optional, Union
 
@@ -41,7 +42,7 @@ MAX_SUBSTEPS = 2000
 """Most substeps of one discrete update; needing more means the motion has diverged."""
 
 
-@TemplateSystem.define("PccPlant_")
+@TemplateSystem.define("PccPlant_", scope=sys.modules[__name__])
 def PccPlant_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The PCC robot as a continuous-time Drake system, state x = [q, qd].

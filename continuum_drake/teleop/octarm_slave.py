@@ -12,6 +12,7 @@ events would otherwise restart a continuous integrator every 0.4 ms); ``slave_ti
 makes it continuous, integrated as ``TeleopConfig.simulator_config`` says.
 """
 
+import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Optional
 
@@ -199,7 +200,7 @@ def AddOctArmSlave(
     return OctArmSlave(model, plant, controller, saturation, muscles, surface, sensing=sensing)
 
 
-@TemplateSystem.define("SurfaceSum_", T_list=SYSTEM_SCALARS)
+@TemplateSystem.define("SurfaceSum_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def SurfaceSum_(T: type) -> type:
     class Impl(LeafSystem_[T]):
         """The sum of ``count`` ``PlanarSurface``s' outputs, under their port names
