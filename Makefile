@@ -9,6 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q -e '.[dev,rl]'
+	$(PY) -m continuum_drake.pcc.compiled
 	@touch $(STAMP)
 
 # Install a Debian package when its program is missing and we are root; otherwise say how.

@@ -403,4 +403,25 @@ class CompiledPccDynamics:
         return _packed_mass_and_bias(self._ints, self._floats, q, qd)
 
 
-__all__ = ["CompiledPccDynamics"]
+def compile_kernels() -> float:
+    """Compile (or load from the disk cache) every kernel for a small model; returns the
+    seconds it took. ``make``'s install step runs it (``python -m continuum_drake.pcc.compiled``)
+    so that no run pays the compilation."""
+    import time
+
+    from continuum_drake.params import OCTARM
+
+    start = time.perf_counter()
+    dynamics = CompiledPccDynamics(PccModel(OCTARM[:1], 1))
+    n = dynamics.model.nq
+    x, tau = np.zeros(2 * n), np.zeros(n)
+    dynamics.derivatives(x, tau)
+    dynamics.mass_and_bias(x[:n], x[n:])
+    dynamics.implicit_steps(x, tau, 1e-3, 0.05, 10)
+    return time.perf_counter() - start
+
+
+__all__ = ["CompiledPccDynamics", "compile_kernels"]
+
+if __name__ == "__main__":
+    print(f"continuum_drake.pcc.compiled: kernels ready in {compile_kernels():.1f} s")

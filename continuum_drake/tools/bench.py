@@ -430,6 +430,49 @@ def bench_teleoperation() -> list[dict[str, Any]]:
     ]
 
 
+_FIRST_RUN = """
+import json, time
+from continuum_drake.experiments.pcc_steps import TABLE_3_2, run_experiment
+start = time.perf_counter()
+run_experiment(TABLE_3_2[3])
+print(json.dumps({"seconds": time.perf_counter() - start}))
+"""
+
+
+def bench_first_run() -> list[dict[str, Any]]:
+    """A fresh process's first experiment-4 run (20 s simulated) with the compiled plant: with
+    an empty numba cache (``NUMBA_CACHE_DIR`` a new folder: the kernels compile) and again with
+    the cache that run left (they load); each timed inside the process, imports excluded but
+    numba's included (the plant imports it)."""
+    import subprocess
+    import tempfile
+
+    seconds = {}
+    with tempfile.TemporaryDirectory() as cache:
+        environment = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for name in ("cold", "warm"):
+            done = subprocess.run(
+                [sys.executable, "-c", _FIRST_RUN],
+                env=environment,
+                capture_output=True,
+                text=True,
+                timeout=600,
+                check=True,
+            )
+            seconds[name] = json.loads(done.stdout.strip().splitlines()[-1])["seconds"]
+    return [
+        result(
+            "numba_first_run_s",
+            seconds["cold"],
+            "s",
+            f"a fresh process's first experiment-4 run (20 s simulated), its kernels compiled "
+            f"into an empty numba cache; with that cache, the next process's first run took "
+            f"{seconds['warm']:.2f} s (ratio); target <= 5",
+            seconds["warm"] / seconds["cold"],
+        )
+    ]
+
+
 PAIRS = 9
 """Back-to-back pairs of runs a speed ratio is the median of (``bench_recording``)."""
 
@@ -1327,6 +1370,7 @@ BENCHMARKS = [
     bench_planning,
     bench_sweep_executors,
     bench_mujoco,
+    bench_first_run,
     bench_rod_theory,
     bench_model_mediated,
     bench_estimated_teleoperation,
