@@ -204,7 +204,7 @@ def run_diagram(
             if stop is not None and stop(simulator):
                 stopped = t < duration
                 break
-    wall = time.perf_counter() - start
+        wall = time.perf_counter() - start  # the recorders' closing is not the run's
     dense = None
     if steps is not None:
         simulator.clear_monitor()

@@ -6,6 +6,8 @@ factories say how a port becomes a ROS 2 message: ``robot_joint_state`` and ``ro
 ``cable_joint_state``, ``contact_wrench``, ``section_wrenches`` and ``named_signal``."""
 
 import atexit
+import os
+import signal as signals_os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -331,24 +333,45 @@ WRITE_TIMEOUT = 60.0
 """How long [s] a recorder waits for its writer process to start or to finish the bag."""
 
 
+def _portable(error: BaseException) -> BaseException:
+    """``error`` if it pickles (to cross the pipe), else a RuntimeError with its type, message
+    and the writer's traceback."""
+    import pickle
+    import traceback
+
+    try:
+        pickle.loads(pickle.dumps(error))
+        return error
+    except Exception:
+        where = "".join(traceback.format_exception(error)).strip()
+        return RuntimeError(
+            f"the recorder's writer process: {type(error).__name__}: {error}\n{where}"
+        )
+
+
 def _serve(connection, recorder_end, make_output) -> None:
     """The writer process: build the ``_Output``, then write every sample received until the
-    recorder closes it or its process ends (end of file: the bag is finished either way)."""
-    import signal as signals
-
+    recorder closes it or its process ends (end of file, or a message torn by its end: the bag
+    is finished either way)."""
     recorder_end.close()  # the fork's copy: else the pipe never ends when the recorder dies
-    signals.signal(signals.SIGINT, signals.SIG_IGN)  # Ctrl-C: the recorder's close finishes
+    signals_os.signal(
+        signals_os.SIGINT, signals_os.SIG_IGN
+    )  # Ctrl-C: the recorder's close finishes
+    try:  # any core: the recorder's process may be pinned to one (docs/distributed.md)
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+    except (AttributeError, OSError):
+        pass
     try:
         output = make_output()
     except BaseException as error:
-        connection.send(("error", error))
+        connection.send(("error", _portable(error)))
         return
     connection.send(("ready", output.port))
     failure = None
     while True:
         try:
             item = connection.recv()
-        except (EOFError, OSError):  # the recorder's process is gone
+        except Exception:  # the recorder's process is gone, or its last message is torn
             item = None
         if item is None:
             break
@@ -357,16 +380,26 @@ def _serve(connection, recorder_end, make_output) -> None:
                 output.write_sample(*item)
             except Exception as error:  # reported at the next sample; the bag is kept
                 failure = error
-                connection.send(("error", error))
+                connection.send(("error", _portable(error)))
     closing = None
     try:
         output.close()
     except Exception as error:
-        closing = error
+        closing = _portable(error)
     try:
         connection.send(("closed", closing))
     except OSError:
         pass
+
+
+def writer_process_possible() -> bool:
+    """Whether a recorder may fork its writer process here: not in a daemonic process (a
+    ``multiprocessing`` worker may have no children) and not while other Python threads run
+    (a fork copies their locks as they are; Meshcat's or LCM's threads, for example)."""
+    import multiprocessing
+    import threading
+
+    return not multiprocessing.current_process().daemon and threading.active_count() == 1
 
 
 class _WriterProcess:
@@ -389,13 +422,32 @@ class _WriterProcess:
         self._process.start()
         child.close()
         self.closed = False
-        kind, value = self._receive("start")
+        try:
+            kind, value = self._receive("start")
+        except BaseException:
+            self._end()
+            raise
         if kind == "error":
-            self._process.join(WRITE_TIMEOUT)
-            self.closed = True
+            self._end()
             raise value
         self.port = value
         atexit.register(self.close)  # a recording nobody closed is still finished at exit
+
+    def _end(self) -> None:
+        """Close the pipe and reap the process (killed if it does not end)."""
+        self.closed = True
+        self._connection.close()
+        self._process.join(WRITE_TIMEOUT)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join()
+
+    def _ended(self) -> RuntimeError:
+        self._process.join(1.0)
+        code = self._process.exitcode
+        return RuntimeError(
+            "the recorder's writer process ended" + ("" if code is None else f" (exit code {code})")
+        )
 
     def _receive(self, what: str):
         if not self._connection.poll(WRITE_TIMEOUT):
@@ -404,42 +456,45 @@ class _WriterProcess:
         try:
             return self._connection.recv()
         except EOFError:
-            raise RuntimeError(
-                f"the recorder's writer process ended (exit code {self._process.exitcode})"
-            ) from None
+            raise self._ended() from None
 
     def write_sample(self, t: float, values: dict) -> None:
         if self.closed:
             raise ValueError("the recording is closed")
         if self._connection.poll():
-            kind, value = self._connection.recv()
+            try:
+                kind, value = self._connection.recv()
+            except EOFError:
+                raise self._ended() from None
             if kind == "error":
                 raise value
+        # Ctrl-C waits for the message to be whole: a torn one would lose the bag's last file.
+        blocked = signals_os.pthread_sigmask(signals_os.SIG_BLOCK, {signals_os.SIGINT})
         try:
             self._connection.send((t, values))
         except OSError:  # a broken pipe: the writer is gone
-            raise RuntimeError(
-                f"the recorder's writer process ended (exit code {self._process.exitcode})"
-            ) from None
+            raise self._ended() from None
+        finally:
+            signals_os.pthread_sigmask(signals_os.SIG_SETMASK, blocked)
 
     def close(self) -> None:
         if self.closed:
             return
-        self.closed = True
         atexit.unregister(self.close)
         unreported = None  # a sample's error not yet raised, then the bag's closing error
         try:
-            self._connection.send(None)
+            try:
+                self._connection.send(None)
+            except OSError:  # already gone: what it wrote is all there is
+                raise self._ended() from None
             while True:
                 kind, value = self._receive("finish the bag")
-                if kind == "error":
+                if kind in ("error", "closed"):
                     unreported = unreported or value
-                elif kind == "closed":
-                    unreported = unreported or value
+                if kind == "closed":
                     break
         finally:
-            self._connection.close()
-            self._process.join(WRITE_TIMEOUT)
+            self._end()
         if unreported is not None:
             raise unreported
 
@@ -458,7 +513,8 @@ class RosRecorder(LeafSystem):
 
     Each message's stamp and log time are the origin (``config.stamp_origin``) plus the
     simulated time. With ``config.writer`` "process" (the default) a forked writer process
-    builds, encodes and writes the messages, so a publish costs the loop only its port reads.
+    builds, encodes and writes the messages, so a publish costs the loop only its port reads;
+    where no process may be forked (``writer_process_possible``) it writes inline.
     The bag is written as the run goes (``RosbagWriter``: finished files every
     ``config.split_duration`` s); ``close()`` finishes it, as the functions that run a recorded
     diagram do in a ``finally`` (an exception or Ctrl-C then leaves a complete bag; so does a
@@ -497,7 +553,11 @@ class RosRecorder(LeafSystem):
         def make_output():
             return _Output(config, self.signals, topics, robot_description, data, self.origin_ns)
 
-        self._output = _WriterProcess(make_output) if config.writer == "process" else make_output()
+        forked = config.writer == "process" and writer_process_possible()
+        self._output = _WriterProcess(make_output) if forked else make_output()
+        self.writer = "process" if forked else "inline"
+        """Who writes: "process" (a forked writer) or "inline" (``config.writer``, or no fork
+        possible here)."""
         self.foxglove_port = self._output.port
         """The live view's port (the one chosen when ``config.foxglove_port`` is 0), or None."""
         self._busy = [0.0, 0]
@@ -549,4 +609,5 @@ __all__ = [
     "section_frames_tf",
     "section_wrenches",
     "urdf_joint_names",
+    "writer_process_possible",
 ]

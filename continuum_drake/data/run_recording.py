@@ -35,7 +35,7 @@ BAG_ROOT_VARIABLE = "CONTINUUM_DRAKE_BAG"
 @contextlib.contextmanager
 def recording_runs(directory: Optional[str]) -> Iterator[Optional[str]]:
     """Inside the block every run whose builder calls ``AddRunRecorder`` records a bag in
-    ``directory``/<label> (created if missing; None: no recording, the block runs as is).
+    ``directory``/<label> (created by the first run; None: no recording, the block runs as is).
     Yields the folder's absolute path (or None)."""
     if directory is None:
         yield None
@@ -45,8 +45,7 @@ def recording_runs(directory: Optional[str]) -> Iterator[Optional[str]]:
         raise ValueError("directory must name the folder of the runs' bags (or be None)")
     if os.path.exists(directory) and not os.path.isdir(directory):
         raise ValueError(f"directory {directory!r} is a file, not a folder")
-    root = os.path.abspath(directory)
-    os.makedirs(root, exist_ok=True)
+    root = os.path.abspath(directory)  # made by the first run that records
     previous = os.environ.get(BAG_ROOT_VARIABLE)
     os.environ[BAG_ROOT_VARIABLE] = root
     try:
@@ -77,16 +76,11 @@ def run_recording(label: str) -> Optional[RecordingConfig]:
     raise RuntimeError(f"no free bag folder for run {label!r} in {root}")
 
 
-def _run_recorder(
-    config: RecordingConfig,
-    label: str,
-    model: PccModel,
-    sizes: Mapping[str, int],
-    units: Optional[Mapping[str, Sequence[str]]],
-) -> RosRecorder:
-    """The ``RosRecorder`` of ``AddRunRecorder`` (inputs "state" and each of ``sizes``)."""
-    from continuum_drake.multibody import to_urdf
-
+def _run_signals(
+    model: PccModel, sizes: Mapping[str, int], units: Optional[Mapping[str, Sequence[str]]]
+) -> list[Signal]:
+    """The ``Signal``s of ``AddRunRecorder`` (inputs "state" and each of ``sizes``), checked
+    before any folder is reserved."""
     units = dict(units or {})
     unknown = set(units) - set(sizes)
     if unknown:
@@ -101,6 +95,12 @@ def _run_recorder(
             raise ValueError(f"units[{name!r}] has {len(unit_list)} entries, the port {size}")
         names = [f"{name}[{k}]" for k in range(size)]
         signals.append(named_signal(f"/signals/{name}", name, names, unit_list))
+    return signals
+
+
+def _run_recorder(config: RecordingConfig, label: str, model: PccModel, signals) -> RosRecorder:
+    from continuum_drake.multibody import to_urdf
+
     return RosRecorder(config, signals, to_urdf(model), {"run": label})
 
 
@@ -118,14 +118,12 @@ def AddRunRecorder(
     /signals/<name> (``named_signal``, entries ``<name>[k]``, units ``units[name]`` when
     given). Outside it: nothing, returns None. ``closing_recorders`` (and ``run_diagram``)
     finish the bag."""
-    config = run_recording(label)
-    if config is None:
+    if os.environ.get(BAG_ROOT_VARIABLE) is None:
         return None
     ports = dict(ports or {})
-    sizes = {name: port.size() for name, port in ports.items()}
-    recorder = builder.AddNamedSystem(
-        "bag_recorder", _run_recorder(config, label, model, sizes, units)
-    )
+    signals = _run_signals(model, {name: port.size() for name, port in ports.items()}, units)
+    config = run_recording(label)
+    recorder = builder.AddNamedSystem("bag_recorder", _run_recorder(config, label, model, signals))
     try:
         builder.Connect(state, recorder.GetInputPort("state"))
         for name, port in ports.items():
@@ -146,26 +144,27 @@ def record_trajectory(
 ) -> Optional[str]:
     """Inside ``recording_runs``: the bag of a run already computed (a dense-output run, whose
     integrator a periodic publish would stop): the states [q; qd] (T, 2 nq) of ``model`` at
-    ``times`` (T,) [s], and each of ``signals`` (name -> (T, n) samples), at most at the
-    recording's rate, as ``AddRunRecorder`` records them. Returns the bag's folder (None
-    outside ``recording_runs``)."""
-    config = run_recording(label)
-    if config is None:
+    ``times`` (T,) [s, finite, non-decreasing], and each of ``signals`` (name -> (T, n) or (T,)
+    samples), at most at the recording's rate, as ``AddRunRecorder`` records them. Returns the
+    bag's folder (None outside ``recording_runs``)."""
+    if os.environ.get(BAG_ROOT_VARIABLE) is None:
         return None
     times = np.asarray(times, dtype=float)
-    states = np.atleast_2d(np.asarray(states, dtype=float))
+    if times.ndim != 1 or not np.all(np.isfinite(times)) or np.any(np.diff(times) < 0):
+        raise ValueError("times must be a finite, non-decreasing vector [s]")
+    states = np.asarray(states, dtype=float)
     columns = {
-        name: np.atleast_2d(np.asarray(v, dtype=float)) for name, v in (signals or {}).items()
+        name: np.asarray(v, dtype=float).reshape(len(np.asarray(v)), -1)
+        for name, v in (signals or {}).items()
     }
     for name, values in {"states": states, **columns}.items():
         if len(values) != len(times):
             raise ValueError(f"{name} has {len(values)} rows, times {len(times)}")
-    if states.shape[1] != 2 * model.nq:
-        raise ValueError(f"states have {states.shape[1]} columns, the model's state {2 * model.nq}")
-    config = replace(config, writer="inline")  # no loop to spare: write here
-    recorder = _run_recorder(
-        config, label, model, {name: v.shape[1] for name, v in columns.items()}, units
-    )
+    if states.ndim != 2 or states.shape[1] != 2 * model.nq:
+        raise ValueError(f"states must have shape (T, {2 * model.nq}), got {states.shape}")
+    run_signals = _run_signals(model, {name: v.shape[1] for name, v in columns.items()}, units)
+    config = replace(run_recording(label), writer="inline")  # no loop to spare: write here
+    recorder = _run_recorder(config, label, model, run_signals)
     try:
         last = -np.inf
         for k, t in enumerate(times):

@@ -117,22 +117,22 @@ def run_browser_teleoperation(
     simulator = Simulator(diagram)
     simulator.set_target_realtime_rate(1.0)
     context = simulator.get_mutable_context()
-    if ready is not None:
-        ready(meshcat.web_url())
-    if wait_timeout:
-        print(
-            f"browser operator: open {meshcat.web_url()} (waiting up to {wait_timeout:g} s)",
-            file=stream,
-            flush=True,
-        )
-        deadline = time.monotonic() + wait_timeout
-        while meshcat.GetNumActiveConnections() == 0:
-            if time.monotonic() > deadline:
-                raise TimeoutError(
-                    f"no browser opened {meshcat.web_url()} within {wait_timeout:g} s"
-                )
-            time.sleep(0.05)
-    with closing_recorders(diagram):
+    with closing_recorders(diagram):  # a timeout waiting for a browser still closes it
+        if ready is not None:
+            ready(meshcat.web_url())
+        if wait_timeout:
+            print(
+                f"browser operator: open {meshcat.web_url()} (waiting up to {wait_timeout:g} s)",
+                file=stream,
+                flush=True,
+            )
+            deadline = time.monotonic() + wait_timeout
+            while meshcat.GetNumActiveConnections() == 0:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(
+                        f"no browser opened {meshcat.web_url()} within {wait_timeout:g} s"
+                    )
+                time.sleep(0.05)
         simulator.Initialize()  # after the wait: the wall-clock pacing starts here
         largest, t = 0.0, 0.0
         start = time.monotonic()

@@ -282,7 +282,7 @@ def simulate_pcc_step(
     start = time.perf_counter()
     with closing_recorders(diagram):
         simulator.AdvanceTo(duration)
-    wall = time.perf_counter() - start
+        wall = time.perf_counter() - start
     log = logger.FindLog(simulator.get_context())
     return log.sample_times(), log.data().T, wall
 

@@ -5,6 +5,7 @@ directory's provenance (``finish_run``: ``run.json``); and ``run_script``, one s
 an executor (``diagrams/reproduce.py --executor``)."""
 
 import argparse
+import contextlib
 import functools
 import os
 import subprocess
@@ -44,7 +45,8 @@ def add_run_arguments(parser: argparse.ArgumentParser, out_default: str, bag: bo
 
 
 def add_bag_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--bag DIR`` (read by ``records_runs``) to an ``argparse`` parser."""
+    """Add ``--bag DIR`` (read by ``records_runs``) to an ``argparse`` parser. The parser's
+    options can then no longer be abbreviated (``--ba`` would escape ``records_runs``)."""
     parser.add_argument(
         "--bag",
         metavar="DIR",
@@ -63,7 +65,12 @@ def records_runs(main: Callable[..., Any]) -> Callable[..., Any]:
         bag = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
         bag.add_argument("--bag")
         known, _ = bag.parse_known_args(sys.argv[1:] if argv is None else list(argv))
-        with recording_runs(known.bag):
+        with contextlib.ExitStack() as stack:
+            try:
+                stack.enter_context(recording_runs(known.bag))
+            except ValueError as error:  # a usage error, as argparse reports one
+                print(f"{os.path.basename(sys.argv[0])}: error: --bag: {error}", file=sys.stderr)
+                raise SystemExit(2) from None
             return main(argv)
 
     return recorded

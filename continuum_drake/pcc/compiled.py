@@ -13,7 +13,7 @@ tests/pcc/test_compiled.py checks it against MultibodyPlant and the model's own 
 import numpy as np
 from numba import njit
 
-from continuum_drake.pcc.model import ROT_X, SLIDE, PccModel
+from continuum_drake.pcc.model import ROT_X, ROT_Y, SLIDE, PccModel
 
 
 @njit(cache=True)
@@ -365,6 +365,8 @@ class CompiledPccDynamics:
         weight = np.where(index >= 0, B[np.arange(len(B)), np.maximum(index, 0)], 0.0)
         if np.any(np.diff(model.body_joint) < 0):
             raise ValueError("the model's bodies must be ordered base to tip")
+        if not np.all(np.isin(model.full_kind, (ROT_X, ROT_Y, SLIDE))):
+            raise ValueError("the model's full joints must be ROT_X, ROT_Y or SLIDE")
         F, nb, n = len(model.full_kind), model.num_bodies, model.nq
         self._ints = np.concatenate([[F, nb, n], model.full_kind, index, model.body_joint]).astype(
             np.int64
@@ -383,9 +385,24 @@ class CompiledPccDynamics:
             ]
         ).astype(float)
 
+    def _vector(self, name: str, value: np.ndarray, size: int) -> np.ndarray:
+        """``value`` as a contiguous float vector of ``size``; its shape is checked (numba
+        does not check bounds), its finiteness is the caller's."""
+        if (
+            type(value) is not np.ndarray
+            or value.dtype != np.float64
+            or not value.flags.c_contiguous
+        ):
+            value = np.ascontiguousarray(value, dtype=float)
+        if value.shape != (size,):
+            raise ValueError(f"{name} must have shape ({size},), got {value.shape}")
+        return value
+
     def derivatives(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """[qd; qdd] [rad/s, m/s; rad/s^2, m/s^2]; NaN entries if M(q) is not positive
         definite (the caller checks finiteness)."""
+        n = self.model.nq
+        x, tau = self._vector("x", x, 2 * n), self._vector("tau", tau, n)
         return _packed_derivatives(self._ints, self._floats, x, tau)
 
     def implicit_steps(
@@ -394,12 +411,16 @@ class CompiledPccDynamics:
         """``PccPlant``'s discrete update of x = [q; qd] over h [s] under tau, in substeps of at
         most ``max_rotation`` [rad or m]: (x+, substeps); substeps -1: diverged (more than
         ``max_substeps``), -2: a step's matrix is not positive definite."""
+        n = self.model.nq
+        x, tau = self._vector("x", x, 2 * n), self._vector("tau", tau, n)
         return _packed_implicit_steps(
             self._ints, self._floats, x, tau, float(h), float(max_rotation), int(max_substeps)
         )
 
     def mass_and_bias(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M(q), C(q, qd) qd + G(q)) [kg m^2 ...; N m, N]; springs and dampers excluded."""
+        n = self.model.nq
+        q, qd = self._vector("q", q, n), self._vector("qd", qd, n)
         return _packed_mass_and_bias(self._ints, self._floats, q, qd)
 
 

@@ -276,8 +276,6 @@ def PccPlant_(T: type) -> type:
 
         def _mass_and_bias(self, scratch, q, qd, x):
             """M(q) and C(q, qd) qd + G(q) (springs and dampers excluded)."""
-            if self._engine == "compiled":
-                return self._compiled.mass_and_bias(q, qd)
             if self._engine != "multibody":
                 M = self.model.mass_matrix(q)
                 if self.dynamics == "newton_euler":
@@ -373,11 +371,14 @@ def PccPlant_(T: type) -> type:
             """qdd [rad/s^2, m/s^2] for state (q, qd) under generalized force tau (``context``, a
             context of this plant, lends its scratch; without it a fresh one is made)."""
             if self._engine == "compiled":
-                nq = self.model.nq
-                x = np.concatenate([np.asarray(q, float), np.asarray(qd, float)])
-                qdd = self._compiled.derivatives(x, np.asarray(tau, dtype=float))[nq:]
+                check = self.model.check_coordinates
+                q, qd, tau = check("q", q), check("qd", qd), check("tau", tau)
+                x = np.concatenate([q, qd]).astype(float)
+                qdd = self._compiled.derivatives(x, np.asarray(tau, dtype=float))[self.model.nq :]
                 if not math.isfinite(qdd.sum()):
-                    raise ValueError(f"the mass matrix at q = {x[:nq]} is not positive definite")
+                    raise ValueError(
+                        f"qdd is not finite at q = {q} (the mass matrix is not positive definite)"
+                    )
                 return qdd
             if self._engine == "multibody":
                 return self._multibody_accelerations(self._scratch(context), q, qd, tau)
@@ -401,7 +402,11 @@ def PccPlant_(T: type) -> type:
                     return
                 self._inputs_and_state(context, x)  # names a non-finite input or state
                 raise system_error(
-                    self, "mass matrix is not positive definite", context, str(x[: self.model.nq])
+                    self,
+                    "derivative is not finite (the mass matrix is not positive definite, or the "
+                    "state or the inputs overflow)",
+                    context,
+                    str(x[: self.model.nq]),
                 )
             if self._fast_derivatives:
                 x = context.get_continuous_state_vector().CopyToVector()

@@ -55,8 +55,6 @@ def teleoperation_signals(
         frames += [robot_tf(model, "slave_state")]
     if "master_configuration" in ports:  # the HaptOct beside it (MASTER_BASE_OFFSET)
         frames += [section_frames_tf("master_configuration", master_sections)]
-    if frames:
-        signals += [combined(frames)]
     if "estimated_state" in ports:
         signals += [robot_joint_state("/estimated/joint_states", model, "estimated_state")]
     cables = [f"cable_s{i}_{k}" for i in range(master_sections) for k in range(3)]
@@ -67,7 +65,10 @@ def teleoperation_signals(
         signals += [contact_wrench("/slave/contact_wrench", "contact_surface", "contact_force")]
     if "hand_force" in ports:
         signals += section_wrenches("/master/hand_wrench", master_sections, "hand_force", "master")
+    # /tf reads the configurations too; their numbers still get /signals/ topics of their own
     recorded = {port for signal in signals for port in signal.ports}
+    if frames:
+        signals += [combined(frames)]
     for name, port in sorted(ports.items()):
         if name in recorded:
             continue

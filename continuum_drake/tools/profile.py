@@ -3,8 +3,9 @@ the script runs in this process under pyinstrument's sampling profiler and leave
 
 - ``<script>.html``: pyinstrument's interactive view (call tree and timeline: the flame graph);
 - ``<script>.txt``: the call tree as text;
-- ``<script>_functions.md``: where the time goes, per function and per class (a ``LeafSystem``'s
-  methods are one row per system class): self time, its share, and the total time under it.
+- ``<script>_functions.md``: where the time goes, one row per function or method (a
+  ``LeafSystem``'s methods are named by their system's class): self time, its share, and the
+  total time under it.
 
     python -m continuum_drake.tools.profile [--out DIR] [--interval S] SCRIPT [ARGS ...]
 
@@ -78,10 +79,13 @@ def profile_script(script: str, arguments: list[str], out: str, interval: float 
     profiler = Profiler(interval=interval)
     sys.argv = [script, *arguments]
     profiler.start()
+    raised = None
     try:
         runpy.run_path(script, run_name="__main__")
     except SystemExit as exit_:
         status = exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 1)
+    except Exception as error:  # profiled up to the error, which is raised after the files
+        raised = error
     finally:
         profiler.stop()
         sys.argv = argv
@@ -99,6 +103,8 @@ def profile_script(script: str, arguments: list[str], out: str, interval: float 
     command = " ".join([script, *arguments])
     header = f"# Profile of `{command}`\n\n{session.duration:.2f} s wall.\n\n"
     write_text_atomic(paths["functions"], header + functions_table(root))
+    if raised is not None:
+        raise raised
     return {**paths, "seconds": session.duration, "exit": status}
 
 

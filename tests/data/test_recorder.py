@@ -15,7 +15,12 @@ from bag_readers import read_with_mcap, read_with_rosbags
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Sine
 
-from continuum_drake.data.recorder import RecordingConfig, RosRecorder, named_signal
+from continuum_drake.data.recorder import (
+    RecordingConfig,
+    RosRecorder,
+    named_signal,
+    writer_process_possible,
+)
 from continuum_drake.simulation import run_diagram
 
 
@@ -27,10 +32,13 @@ def _recorded_run(directory, writer):
     recorder = builder.AddSystem(RosRecorder(config, [signal], "<robot name='r'/>"))
     builder.Connect(sine.get_output_port(0), recorder.GetInputPort("sine"))
     run_diagram(builder.Build(), 2.5)
+    assert recorder.writer == writer
     return recorder
 
 
 def test_the_writer_process_writes_what_the_inline_writer_writes(tmp_path):
+    if not writer_process_possible():  # another test's thread still runs: forking would be unsafe
+        pytest.skip("other Python threads run in this process; the recorder would write inline")
     _recorded_run(str(tmp_path / "process"), "process")
     _recorded_run(str(tmp_path / "inline"), "inline")
     for read in (read_with_rosbags, read_with_mcap):
@@ -73,7 +81,12 @@ def test_a_killed_recording_process_leaves_a_finished_bag(tmp_path):
         f"""
         import os, signal
         import numpy as np
-        from continuum_drake.data.recorder import RecordingConfig, RosRecorder, named_signal
+        from continuum_drake.data.recorder import (
+    RecordingConfig,
+    RosRecorder,
+    named_signal,
+    writer_process_possible,
+)
         config = RecordingConfig({str(bag)!r}, stamp_origin="zero", writer="process")
         recorder = RosRecorder(config, [named_signal("/v", "v", ["a"], [""])])
         for k in range(251):

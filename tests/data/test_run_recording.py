@@ -47,7 +47,8 @@ def test_a_run_inside_recording_runs_records_its_bag_and_run_diagram_closes_it(t
         assert os.environ[BAG_ROOT_VARIABLE] == root
         diagram, recorder = _diagram(model)
         run_diagram(diagram, 0.5)
-        second, _ = _diagram(model)  # the same label: a folder of its own
+        second, second_recorder = _diagram(model)  # the same label: a folder of its own
+        second_recorder.close()
     assert BAG_ROOT_VARIABLE not in os.environ
     assert recorder is not None and sorted(os.listdir(root)) == ["step_run", "step_run-2"]
     for read in (read_with_rosbags, read_with_mcap):  # complete: metadata and files finished
@@ -86,9 +87,12 @@ def test_a_computed_trajectory_is_written_at_the_recording_rate(tmp_path):
     states = np.zeros((len(times), 2 * model.nq))
     states[:, 0] = times
     with recording_runs(str(tmp_path)):
-        folder = record_trajectory("steps", model, times, states, {"load": times[:, None]})
-        with pytest.raises(ValueError, match="states have 3 columns"):
+        folder = record_trajectory("steps", model, times, states, {"load": times})
+        with pytest.raises(ValueError, match=r"states must have shape \(T, 16\)"):
             record_trajectory("bad", model, times, states[:, :3])
+        with pytest.raises(ValueError, match="times must be"):
+            record_trajectory("bad", model, times[::-1], states)
+    assert sorted(os.listdir(tmp_path)) == ["steps"]  # refused runs reserve no folder
     messages, _ = read_with_mcap(folder)
     assert len(messages["/joint_states"]) == 101 and len(messages["/signals/load"]) == 101
     assert abs(messages["/signals/load"][-1][1].values[0] - 1.0) < 1e-12
@@ -124,3 +128,8 @@ def test_records_runs_reads_bag_from_the_arguments(tmp_path):
     main(["--quick", "--bag", str(tmp_path / "b")])
     main(["--quick"])
     assert seen == [str(tmp_path / "b"), None]
+    assert not (tmp_path / "b").exists()  # made by the first run that records, not before
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(SystemExit) as exit_info:  # a usage error, not a traceback
+        main(["--bag", str(tmp_path / "file")])
+    assert exit_info.value.code == 2 and len(seen) == 2

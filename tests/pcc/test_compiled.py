@@ -120,3 +120,15 @@ def test_a_diverging_discrete_step_is_named():
     plant.get_input_port(0).FixValue(context, np.full(model.nq, 1e9))
     with pytest.raises(ValueError, match="diverged"):
         Simulator(plant, context).AdvanceTo(0.1)
+
+
+def test_accelerations_check_their_arguments():
+    model = _model("base", sections=2)
+    plant = PccPlant(model)
+    zeros = np.zeros(model.nq)
+    with pytest.raises(ValueError, match=r"q must have shape \(8,\)"):
+        plant.accelerations(np.zeros(5), zeros, zeros)
+    with pytest.raises(ValueError, match="qd must be finite"):
+        plant.accelerations(zeros, np.full(model.nq, np.nan), zeros)
+    with pytest.raises(ValueError, match=r"x must have shape \(16,\)"):
+        CompiledPccDynamics(model).derivatives(np.zeros(3), zeros)

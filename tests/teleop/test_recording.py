@@ -45,6 +45,7 @@ def test_the_bag_holds_the_loops_topics_with_their_types_and_stamps(recorded):
             "/master/hand_wrench/section0": rt.WRENCH_STAMPED,
             "/signals/pressures": rt.NAMED_VECTOR,
             "/signals/watchdog": rt.NAMED_VECTOR,
+            "/signals/master_configuration": rt.NAMED_VECTOR,
         }.items():
             assert types[topic] == typename, (read.__name__, topic)
         stamps = [t for t, _ in messages["/joint_states"]]
