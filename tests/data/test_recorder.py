@@ -81,12 +81,7 @@ def test_a_killed_recording_process_leaves_a_finished_bag(tmp_path):
         f"""
         import os, signal
         import numpy as np
-        from continuum_drake.data.recorder import (
-    RecordingConfig,
-    RosRecorder,
-    named_signal,
-    writer_process_possible,
-)
+        from continuum_drake.data.recorder import RecordingConfig, RosRecorder, named_signal
         config = RecordingConfig({str(bag)!r}, stamp_origin="zero", writer="process")
         recorder = RosRecorder(config, [named_signal("/v", "v", ["a"], [""])])
         for k in range(251):
