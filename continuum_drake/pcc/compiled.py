@@ -17,12 +17,13 @@ from continuum_drake.pcc.model import ROT_X, ROT_Y, SLIDE, PccModel
 
 
 @njit(cache=True)
-def _mass_and_bias_into(
-    kind, index, weight, b0, body_joint, body_mass, body_offset, body_inertia, gravity, q, qd, M, h
-):
+def _mass_and_bias_into(ints, floats, q, qd, M, h):
     """M(q) (nq, nq) and h = C(q, qd) qd + G(q) (nq) into M and h; scratch-free scalar loops.
 
     Full joint f is q[index[f]] * weight[f] + b0[f] (index -1: the constant b0[f])."""
+    kind, index, weight, b0, body_joint, body_mass, body_offset, body_inertia, gravity = _unpack(
+        ints, floats
+    )[:9]
     F, nb, n = kind.shape[0], body_joint.shape[0], q.shape[0]
     S = np.empty((F, 6))  # each joint's motion axis [axis; origin x axis] (world, about 0)
     V = np.empty((F, 6))  # the velocity of the body after each joint
@@ -196,76 +197,6 @@ def _cholesky_solve_into(M, rhs, L):
 
 
 @njit(cache=True)
-def _derivatives(
-    kind,
-    index,
-    weight,
-    b0,
-    body_joint,
-    body_mass,
-    body_offset,
-    body_inertia,
-    gravity,
-    K,
-    D,
-    rest,
-    x,
-    tau,
-):
-    n = K.shape[0]
-    q, qd = x[:n], x[n:]
-    M = np.empty((n, n))
-    out = np.empty(2 * n)
-    h = np.empty(n)
-    _mass_and_bias_into(
-        kind,
-        index,
-        weight,
-        b0,
-        body_joint,
-        body_mass,
-        body_offset,
-        body_inertia,
-        gravity,
-        q,
-        qd,
-        M,
-        h,
-    )
-    qdd = out[n:]
-    for i in range(n):
-        out[i] = qd[i]
-        qdd[i] = tau[i] - K[i] * (q[i] - rest[i]) - D[i] * qd[i] - h[i]
-    _cholesky_solve_into(M, qdd, np.zeros((n, n)))
-    return out
-
-
-@njit(cache=True)
-def _mass_and_bias(
-    kind, index, weight, b0, body_joint, body_mass, body_offset, body_inertia, gravity, q, qd
-):
-    n = q.shape[0]
-    M = np.empty((n, n))
-    h = np.empty(n)
-    _mass_and_bias_into(
-        kind,
-        index,
-        weight,
-        b0,
-        body_joint,
-        body_mass,
-        body_offset,
-        body_inertia,
-        gravity,
-        q,
-        qd,
-        M,
-        h,
-    )
-    return M, h
-
-
-@njit(cache=True)
 def _unpack(ints, floats):
     """The chain's constants from the two packed arrays (one array each: a call from Python
     type-checks its arguments one by one)."""
@@ -286,22 +217,25 @@ def _unpack(ints, floats):
 
 @njit(cache=True)
 def _packed_derivatives(ints, floats, x, tau):
-    kind, index, weight, b0, body_joint, mass, offset, inertia, gravity, K, D, rest = _unpack(
-        ints, floats
-    )
-    return _derivatives(
-        kind, index, weight, b0, body_joint, mass, offset, inertia, gravity, K, D, rest, x, tau
-    )
+    K, D, rest = _unpack(ints, floats)[9:]
+    n = K.shape[0]
+    q, qd = x[:n], x[n:]
+    M, h, out = np.empty((n, n)), np.empty(n), np.empty(2 * n)
+    _mass_and_bias_into(ints, floats, q, qd, M, h)
+    qdd = out[n:]
+    for i in range(n):
+        out[i] = qd[i]
+        qdd[i] = tau[i] - K[i] * (q[i] - rest[i]) - D[i] * qd[i] - h[i]
+    _cholesky_solve_into(M, qdd, np.zeros((n, n)))
+    return out
 
 
 @njit(cache=True)
 def _packed_mass_and_bias(ints, floats, q, qd):
-    kind, index, weight, b0, body_joint, mass, offset, inertia, gravity, _, _, _ = _unpack(
-        ints, floats
-    )
-    return _mass_and_bias(
-        kind, index, weight, b0, body_joint, mass, offset, inertia, gravity, q, qd
-    )
+    n = q.shape[0]
+    M, h = np.empty((n, n)), np.empty(n)
+    _mass_and_bias_into(ints, floats, q, qd, M, h)
+    return M, h
 
 
 @njit(cache=True)
@@ -311,9 +245,7 @@ def _packed_implicit_steps(ints, floats, x, tau, h, max_rotation, max_substeps):
     K (q - q_rest)), q+ = q + dt qd+. Returns (x+, substeps), substeps -1 when more than
     ``max_substeps`` are needed or the speed is not finite, -2 when the step's matrix is not
     positive definite (x+ is then the last good state)."""
-    kind, index, weight, b0, body_joint, mass, offset, inertia, gravity, K, D, rest = _unpack(
-        ints, floats
-    )
+    K, D, rest = _unpack(ints, floats)[9:]
     n = K.shape[0]
     x = x.copy()
     M, A, L = np.empty((n, n)), np.empty((n, n)), np.zeros((n, n))
@@ -327,10 +259,7 @@ def _packed_implicit_steps(ints, floats, x, tau, h, max_rotation, max_substeps):
         if substeps > max_substeps or not np.isfinite(speed):
             return x, -1
         dt = min(h - done, max_rotation / speed) if speed > 0 else h - done
-        _mass_and_bias_into(
-            kind, index, weight, b0, body_joint, mass, offset, inertia, gravity,
-            x[:n], x[n:], M, bias,
-        )  # fmt: skip
+        _mass_and_bias_into(ints, floats, x[:n], x[n:], M, bias)
         for i in range(n):
             t = 0.0
             for j in range(n):
