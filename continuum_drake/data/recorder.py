@@ -319,14 +319,20 @@ class _Output:
                 sink.write(signal.topic.name, message, stamp_ns)
 
     def close(self) -> None:
-        errors = []
-        for sink in self.sinks:
-            try:
-                sink.close()
-            except Exception as error:  # the others still close
-                errors.append(error)
-        if errors:
-            raise errors[0]
+        close_all(self.sinks)
+
+
+def close_all(closables: Sequence) -> None:
+    """``close()`` every one of ``closables``, the others still when one raises; then raise
+    the first error."""
+    errors = []
+    for closable in closables:
+        try:
+            closable.close()
+        except Exception as error:
+            errors.append(error)
+    if errors:
+        raise errors[0]
 
 
 WRITE_TIMEOUT = 60.0
@@ -600,6 +606,7 @@ __all__ = [
     "Signal",
     "MASTER_BASE_OFFSET",
     "cable_joint_state",
+    "close_all",
     "combined",
     "contact_wrench",
     "named_signal",

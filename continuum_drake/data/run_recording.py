@@ -21,6 +21,7 @@ from continuum_drake.data.recorder import (
     RecordingConfig,
     RosRecorder,
     Signal,
+    close_all,
     named_signal,
     robot_joint_state,
     robot_tf,
@@ -197,14 +198,7 @@ def closing_recorders(diagram: Diagram) -> Iterator[list[RosRecorder]]:
     try:
         yield recorders
     finally:
-        errors = []
-        for recorder in recorders:
-            try:
-                recorder.close()
-            except Exception as error:  # the others still close
-                errors.append(error)
-        if errors:
-            raise errors[0]
+        close_all(recorders)
 
 
 __all__ = [
