@@ -21,11 +21,11 @@ from continuum_drake.data.recorder import (
     RecordingConfig,
     RosRecorder,
     Signal,
-    close_all,
     named_signal,
     robot_joint_state,
     robot_tf,
 )
+from continuum_drake.data.writer import close_all
 from continuum_drake.pcc import PccModel
 from continuum_drake.validation import require_instance
 

@@ -15,12 +15,8 @@ from bag_readers import read_with_mcap, read_with_rosbags
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Sine
 
-from continuum_drake.data.recorder import (
-    RecordingConfig,
-    RosRecorder,
-    named_signal,
-    writer_process_possible,
-)
+from continuum_drake.data.recorder import RecordingConfig, RosRecorder, named_signal
+from continuum_drake.data.writer import writer_process_possible
 from continuum_drake.simulation import run_diagram
 
 
