@@ -28,6 +28,7 @@ from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.multibody_chain import plant_scratch
 from continuum_drake.validation import (
     require,
+    require_choice,
     require_fields,
     require_nonnegative,
     require_positive,
@@ -118,6 +119,10 @@ def make_pressure_saturation(model: PccModel, muscles: MuscleParams = MusclePara
     return system
 
 
+FEEDFORWARDS = ("none", "reaction_cancelling")
+"""``SlaveControllerParams.feedforward``'s choices."""
+
+
 @dataclass
 class SlaveControllerParams:
     """Gains of the slave's configuration controller in section coordinates (U, V, s)."""
@@ -158,6 +163,10 @@ class SlaveControllerParams:
     """Stale for longer than this [s], the held command returns to rest (straight, rest
     lengths) at the re-engagement rates; None: hold the last good command however long the
     commands stay stale (the in-process experiments' behaviour)."""
+    feedforward: str = "none"
+    """Model feed-forward added to the PD's pressures (``FEEDFORWARDS``): "none", or
+    "reaction_cancelling" (``control.ReactionCancelling``: the proximal section's reaction to
+    the distal ones' motion, from the state the loop's ``sensing`` gives)."""
 
     def __post_init__(self):
         require_fields(self)
@@ -185,6 +194,7 @@ class SlaveControllerParams:
         require_time("watchdog_margin", self.watchdog_margin)
         if self.rest_timeout is not None:
             require_time("rest_timeout", self.rest_timeout, zero=True)
+        require_choice("feedforward", self.feedforward, FEEDFORWARDS)
 
 
 @TemplateSystem.define("SlaveController_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)

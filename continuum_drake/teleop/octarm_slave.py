@@ -18,9 +18,11 @@ from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, LeafSystem_, OutputPort
+from pydrake.systems.primitives import Adder
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
+from continuum_drake.control import ReactionCancelling
 from continuum_drake.params import NO_GRAVITY, SectionParams
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.sensing import (
@@ -165,7 +167,26 @@ def AddOctArmSlave(
     saturation = builder.AddNamedSystem(
         "pressure_saturation", make_pressure_saturation(model, config.muscles)
     )
-    builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
+    cancelling = None
+    if config.slave_controller.feedforward == "reaction_cancelling":
+        # controller + correction -> saturation; the correction predicts the motion from the
+        # controller's own pressures (not its sum with them: that loop would feed back)
+        cancelling = builder.AddNamedSystem(
+            "reaction_cancelling",
+            # at the plant's step: the state it reads changes every step, the PD only at 250 Hz
+            ReactionCancelling(
+                model,
+                config.muscles,
+                1.0 / config.slave_time_step if config.slave_time_step > 0 else 1000.0,
+            ),
+        )
+        total = builder.AddNamedSystem("feedforward_sum", Adder(2, 3 * model.num_sections))
+        builder.Connect(controller.GetOutputPort("pressures"), total.get_input_port(0))
+        builder.Connect(cancelling.GetOutputPort("pressure_correction"), total.get_input_port(1))
+        builder.Connect(total.get_output_port(0), saturation.get_input_port(0))
+        builder.Connect(controller.GetOutputPort("pressures"), cancelling.GetInputPort("pressures"))
+    else:
+        builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
     if valves is not None:
         builder.AddNamedSystem("octarm_valves", valves)
         builder.Connect(saturation.get_output_port(0), valves.GetInputPort("pressures"))
@@ -180,6 +201,13 @@ def AddOctArmSlave(
             )
             lengths = sensing.ports["tendon_lengths"]
         builder.Connect(lengths, controller.GetInputPort("muscle_lengths"))
+        if cancelling is not None:
+            if sensing is None:
+                raise ValueError(
+                    "slave_controller.feedforward 'reaction_cancelling' on a real OctArm needs "
+                    "sensing: estimated (its state is not measured)"
+                )
+            builder.Connect(sensing.ports["state"], cancelling.GetInputPort("state"))
         return OctArmSlave(model, None, controller, saturation, None, None, valves, sensing=sensing)
     model, plant, muscles, surface = AddOctArm(builder, config, model)
     builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
@@ -197,6 +225,9 @@ def AddOctArmSlave(
     else:
         lengths = plant.GetOutputPort("tendon_lengths")
     builder.Connect(lengths, controller.GetInputPort("muscle_lengths"))
+    if cancelling is not None:  # the estimate, or the plant's state by the name ground_truth
+        state = sensing.ports["state"] if sensing is not None else plant.GetOutputPort("state")
+        builder.Connect(state, cancelling.GetInputPort("state"))
     return OctArmSlave(model, plant, controller, saturation, muscles, surface, sensing=sensing)
 
 
