@@ -167,6 +167,10 @@ class SlaveControllerParams:
     """Model feed-forward added to the PD's pressures (``FEEDFORWARDS``): "none", or
     "reaction_cancelling" (``control.ReactionCancelling``: the proximal section's reaction to
     the distal ones' motion, from the state the loop's ``sensing`` gives)."""
+    model_mass_scale: float = 1.0
+    """The feed-forward's model: its section masses over the plant's (1: exact)."""
+    model_stiffness_scale: float = 1.0
+    """The feed-forward's model: its section stiffnesses (bending and axial) over the plant's."""
 
     def __post_init__(self):
         require_fields(self)
@@ -195,6 +199,8 @@ class SlaveControllerParams:
         if self.rest_timeout is not None:
             require_time("rest_timeout", self.rest_timeout, zero=True)
         require_choice("feedforward", self.feedforward, FEEDFORWARDS)
+        require_positive("model_mass_scale", self.model_mass_scale)
+        require_positive("model_stiffness_scale", self.model_stiffness_scale)
 
 
 @TemplateSystem.define("SlaveController_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)

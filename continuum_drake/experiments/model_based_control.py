@@ -23,17 +23,27 @@ def distal_step(
     bend: float = 1.0,
     duration: float = 3.0,
     config: TeleopConfig = None,
+    mass_scale: float = 1.0,
+    stiffness_scale: float = 1.0,
 ) -> dict[str, Any]:
     """The OctArm slave (``AddOctArmSlave``, no surface) holding its proximal section straight
     while the distal section's V command steps by ``bend`` [rad] at ``STEP_TIME`` (the slave
     controller's slew limit ramps it), with the slave controller's ``feedforward``
-    (``FEEDFORWARDS``). Returns {"times" [s], "proximal" (T, 3) and "distal" (T, 3) section
-    bends (U, V [rad], s [m]), "proximal_peak_rad": the largest |U|, |V| of the proximal section
-    after the step, "distal_final_rad": the distal V at the end, "pressures" (T, 3N) [Pa]}."""
+    (``FEEDFORWARDS``), its model's masses and stiffnesses ``mass_scale`` and
+    ``stiffness_scale`` times the plant's. Returns {"times" [s], "proximal" (T, 3) and "distal"
+    (T, 3) section bends (U, V [rad], s [m]), "proximal_peak_rad": the largest |U|, |V| of the
+    proximal section after the step, "distal_final_rad": the distal V at the end, "pressures"
+    (T, 3N) [Pa], "real_time_factor"}."""
     require_choice("feedforward", feedforward, FEEDFORWARDS)
     require_positive("duration", duration)
     base = TeleopConfig(surface=None) if config is None else config
-    config = replace(base, slave_controller=replace(base.slave_controller, feedforward=feedforward))
+    gains = replace(
+        base.slave_controller,
+        feedforward=feedforward,
+        model_mass_scale=mass_scale,
+        model_stiffness_scale=stiffness_scale,
+    )
+    config = replace(base, slave_controller=gains)
     model = slave_model(config)
     before = rest_command(model)
     after = before.copy()

@@ -22,7 +22,7 @@ from pydrake.systems.primitives import Adder
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
-from continuum_drake.control import ReactionCancelling
+from continuum_drake.control import ReactionCancelling, scaled_model
 from continuum_drake.params import NO_GRAVITY, SectionParams
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.sensing import (
@@ -175,7 +175,11 @@ def AddOctArmSlave(
             "reaction_cancelling",
             # at the plant's step: the state it reads changes every step, the PD only at 250 Hz
             ReactionCancelling(
-                model,
+                scaled_model(
+                    model,
+                    config.slave_controller.model_mass_scale,
+                    config.slave_controller.model_stiffness_scale,
+                ),
                 config.muscles,
                 1.0 / config.slave_time_step if config.slave_time_step > 0 else 1000.0,
             ),

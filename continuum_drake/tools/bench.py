@@ -473,6 +473,43 @@ def bench_first_run() -> list[dict[str, Any]]:
     ]
 
 
+def bench_model_based_control() -> list[dict[str, Any]]:
+    """The proximal section's peak bend during a 1 rad distal step of the OctArm slave, with the
+    reaction-cancelling feed-forward over without (``experiments.model_based_control``)."""
+    from continuum_drake.experiments.model_based_control import distal_step
+
+    without, cancelled = distal_step("none"), distal_step("reaction_cancelling")
+    ratio = cancelled["proximal_peak_rad"] / without["proximal_peak_rad"]
+    off = {
+        (mass, stiffness): distal_step(
+            "reaction_cancelling", mass_scale=mass, stiffness_scale=stiffness
+        )["proximal_peak_rad"]
+        / without["proximal_peak_rad"]
+        for mass, stiffness in ((1.2, 0.8), (0.8, 1.2))
+    }
+    return [
+        result(
+            "reaction_cancel_ratio",
+            ratio,
+            "ratio",
+            f"proximal peak bend during a 1 rad distal V step (slew-limited, 3 s): "
+            f"{1e3 * cancelled['proximal_peak_rad']:.2f} mrad with ReactionCancelling over "
+            f"{1e3 * without['proximal_peak_rad']:.2f} mrad with the PD alone (the plant's state, "
+            f"the controller's model exact); target <= 0.2",
+            ratio,
+        ),
+        result(
+            "reaction_cancel_ratio_model_error",
+            max(off.values()),
+            "ratio",
+            "the same with the controller's model 20% off the plant: "
+            + ", ".join(f"mass x{m:g} stiffness x{k:g}: {r:.3f}" for (m, k), r in off.items())
+            + " (the larger shown)",
+            max(off.values()),
+        ),
+    ]
+
+
 PAIRS = 9
 """Back-to-back pairs of runs a speed ratio is the median of (``bench_recording``)."""
 
@@ -1374,6 +1411,7 @@ BENCHMARKS = [
     bench_rod_theory,
     bench_model_mediated,
     bench_estimated_teleoperation,
+    bench_model_based_control,
     bench_serial,
 ]
 
