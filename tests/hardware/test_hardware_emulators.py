@@ -280,7 +280,7 @@ def test_the_slave_program_runs_model_mediation_on_an_emulated_octarm_over_seria
     common += ["--channel", "model_mediated"]
     slave = subprocess.Popen(
         CLI
-        + ["slave", *common, "--octarm", path, "--sensing", "estimated", "--duration", "9"]
+        + ["slave", *common, "--octarm", path, "--sensing", "estimated", "--duration", "11"]
         + ["--summary", str(tmp_path / "slave.json")],
         env=env,
         stdout=subprocess.DEVNULL,
@@ -290,7 +290,7 @@ def test_the_slave_program_runs_model_mediation_on_an_emulated_octarm_over_seria
     try:
         master = subprocess.run(
             CLI
-            + ["master", *common, "--duration", "8", "--summary", str(tmp_path / "master.json")],
+            + ["master", *common, "--duration", "10", "--summary", str(tmp_path / "master.json")],
             env=env,
             capture_output=True,
             text=True,
