@@ -1,9 +1,5 @@
 """Controllers that use the PCC model (3.5, 5.2; docs/control.md): ``ReactionCancelling``."""
 
-from continuum_drake.control.reaction_cancelling import (
-    ReactionCancelling,
-    ReactionCancelling_,
-    scaled_model,
-)
+from continuum_drake.control.reaction_cancelling import ReactionCancelling, ReactionCancelling_
 
-__all__ = ["ReactionCancelling", "ReactionCancelling_", "scaled_model"]
+__all__ = ["ReactionCancelling", "ReactionCancelling_"]

@@ -3,7 +3,6 @@ section's muscle pressures (3.5), through the PCC model's mass matrix and bias t
 (docs/control.md)."""
 
 import sys
-from dataclasses import replace
 from typing import Optional
 
 import numpy as np
@@ -145,32 +144,8 @@ def ReactionCancelling_(T: type) -> type:
     return Impl
 
 
-def scaled_model(model: PccModel, mass: float = 1.0, stiffness: float = 1.0) -> PccModel:
-    """``model`` with every section's mass times ``mass`` and its stiffnesses (k_u, k_v, k_s)
-    times ``stiffness``: a controller's model that is that far from the plant."""
-    require_positive("mass", mass)
-    require_positive("stiffness", stiffness)
-    sections = [
-        replace(
-            s,
-            mass=s.mass * mass,
-            k_u=s.k_u * stiffness,
-            k_v=s.k_v * stiffness,
-            k_s=s.k_s * stiffness,
-        )
-        for s in model.sections
-    ]
-    return PccModel(
-        sections,
-        model.segments_per_section,
-        model.extensible,
-        model.gravity,
-        model.joint_placement,
-    )
-
-
 ReactionCancelling = ReactionCancelling_[None]
 """ReactionCancelling(model, muscles, rate=250, section=0, max_step=p_max/10): see
 ``ReactionCancelling_``."""
 
-__all__ = ["MAX_CORRECTION_FRACTION", "ReactionCancelling", "ReactionCancelling_", "scaled_model"]
+__all__ = ["MAX_CORRECTION_FRACTION", "ReactionCancelling", "ReactionCancelling_"]

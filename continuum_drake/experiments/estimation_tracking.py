@@ -16,7 +16,7 @@ from continuum_drake.data.run_recording import AddRunRecorder, closing_recorders
 from continuum_drake.estimator import orientation_errors
 from continuum_drake.experiments.pcc_steps import TABLE_3_2, experiment_model, experiment_torques
 from continuum_drake.kinematics import allen_from_tendons
-from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.pcc import PccModel, PccPlant, scaled_model
 from continuum_drake.sensing import (
     AddSensors,
     AddStateEstimator,
@@ -103,21 +103,10 @@ class EstimationStudy:
     def models(self) -> dict[str, PccModel]:
         """{name in ``MODELS``: the estimators' model}."""
         p, plant = self.perturbation, experiment_model()
-
-        def scaled(stiffness, mass):
-            return PccModel(
-                [
-                    replace(s, k_u=s.k_u * stiffness, k_v=s.k_v * stiffness, mass=s.mass * mass)
-                    for s in plant.sections
-                ],
-                plant.segments_per_section,
-                gravity=plant.gravity,
-            )
-
         return {
             "plant_model": plant,
-            "stiffer_lighter": scaled(1 + p, 1 - p),
-            "softer_heavier": scaled(1 - p, 1 + p),
+            "stiffer_lighter": scaled_model(plant, mass=1 - p, stiffness=1 + p),
+            "softer_heavier": scaled_model(plant, mass=1 + p, stiffness=1 - p),
         }
 
 

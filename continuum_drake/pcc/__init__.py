@@ -5,7 +5,7 @@ springs: ``multibody_chain``), ``PccPlant`` (the Drake system, ``plant``) and ``
 
 from continuum_drake.params import HANGING
 from continuum_drake.pcc.diagram import MakePccDiagram, StepTorques, default_simulator_config
-from continuum_drake.pcc.model import JOINT_PLACEMENTS, PccModel
+from continuum_drake.pcc.model import JOINT_PLACEMENTS, PccModel, scaled_model
 from continuum_drake.pcc.multibody_chain import (
     JointSprings,
     JointSprings_,
@@ -35,5 +35,6 @@ __all__ = [
     "make_multibody_diagram",
     "make_multibody_plant",
     "multibody_projection",
+    "scaled_model",
     "to_sdf",
 ]

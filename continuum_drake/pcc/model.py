@@ -616,3 +616,28 @@ class PccModel:
     def static_residual(self, q: ScalarVector, tau: ScalarVector) -> np.ndarray:
         """E(q) + G(q) - tau: zero at a static equilibrium under constant tau."""
         return self.elastic_forces(q) + self.gravity_forces(q) - self._check("tau", tau)
+
+
+def scaled_model(model: PccModel, mass: float = 1.0, stiffness: float = 1.0) -> PccModel:
+    """``model`` with every section's mass times ``mass`` and its stiffnesses (k_u, k_v, k_s)
+    times ``stiffness``, the rest as it is: a controller's or an estimator's model that far
+    from the plant."""
+    from dataclasses import replace
+
+    from continuum_drake.validation import require_positive
+
+    require_positive("mass", mass)
+    require_positive("stiffness", stiffness)
+    sections = [
+        replace(
+            s,
+            mass=s.mass * mass,
+            k_u=s.k_u * stiffness,
+            k_v=s.k_v * stiffness,
+            k_s=s.k_s * stiffness,
+        )
+        for s in model.sections
+    ]
+    return PccModel(
+        sections, model.segments_per_section, model.extensible, model.gravity, model.joint_placement
+    )

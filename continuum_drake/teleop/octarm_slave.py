@@ -22,9 +22,9 @@ from pydrake.systems.primitives import Adder
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
-from continuum_drake.control import ReactionCancelling, scaled_model
+from continuum_drake.control import ReactionCancelling
 from continuum_drake.params import NO_GRAVITY, SectionParams
-from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.pcc import PccModel, PccPlant, scaled_model
 from continuum_drake.sensing import (
     AddEstimatedSensing,
     AddEstimators,
