@@ -236,12 +236,17 @@ def PccPlant_(T: type) -> type:
             nq = self.model.nq
             output.SetFromVector(self.accelerations(x[:nq], x[nq:], tau, context))
 
-        def _inputs_and_state(self, context, x):
-            """(tau + external forces, x), checked: a non-finite entry raises ``SimulationError``
-            naming the port or the state (for floats one reduction in the common case)."""
+        def _summed_tau(self, context):
+            """tau + external_forces (the latter zero when unconnected), unchecked."""
             tau = self._tau_port.Eval(context)
             if self._external_port.HasValue(context):
                 tau = tau + self._external_port.Eval(context)
+            return tau
+
+        def _inputs_and_state(self, context, x):
+            """(tau + external forces, x), checked: a non-finite entry raises ``SimulationError``
+            naming the port or the state (for floats one reduction in the common case)."""
+            tau = self._summed_tau(context)
             if T == float:
                 if math.isfinite(tau.sum() + x.sum()):
                     return tau, x
@@ -393,9 +398,7 @@ def PccPlant_(T: type) -> type:
                 return
             if self._compiled is not None:
                 x = context.get_continuous_state_vector().CopyToVector()
-                tau = self._tau_port.Eval(context)
-                if self._external_port.HasValue(context):
-                    tau = tau + self._external_port.Eval(context)
+                tau = self._summed_tau(context)
                 derivative = self._compiled.derivatives(x, tau)
                 if math.isfinite(derivative.sum()):
                     derivatives.SetFromVector(derivative)
@@ -410,9 +413,7 @@ def PccPlant_(T: type) -> type:
                 )
             if self._fast_derivatives:
                 x = context.get_continuous_state_vector().CopyToVector()
-                tau = self._tau_port.Eval(context)
-                if self._external_port.HasValue(context):
-                    tau = tau + self._external_port.Eval(context)
+                tau = self._summed_tau(context)
                 if math.isfinite(tau.sum() + x.sum()):
                     scratch = plant_scratch(self._scratch_entry, context)
                     plant, ctx = self._plant, scratch.context
