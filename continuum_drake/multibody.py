@@ -12,7 +12,7 @@ and how to view the models.
 
 import math
 from collections.abc import Sequence
-from typing import Optional, Union
+from typing import TYPE_CHECKING, Optional, Union
 
 import numpy as np
 
@@ -26,6 +26,10 @@ from continuum_drake.pcc.multibody_chain import (
     multibody_projection,
     segment_end_offset,
 )
+
+if TYPE_CHECKING:
+    from continuum_drake.tendons import TendonGeometry
+
 from continuum_drake.validation import (
     is_number,
     require_bool,
@@ -408,7 +412,12 @@ def stable_timestep(model: PccModel, cap: float = 0.0005, safety: float = 1.25) 
     return min(float(cap), RK4_STABILITY_RADIUS / (safety * fastest)) if fastest > 0 else float(cap)
 
 
-def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: Optional[float] = None) -> str:
+def to_mjcf(
+    model: PccModel,
+    name: str = "pcc_robot",
+    timestep: Optional[float] = None,
+    tendons: Optional["TendonGeometry"] = None,
+) -> str:
     """MJCF (MuJoCo) text of the same rigid-body system as ``to_sdf(model)``.
 
     Body ``seg{j}`` per segment, its frame at the segment's base; joints in that body, applied
@@ -438,10 +447,23 @@ def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: Optional[float] 
         '<flag contact="disable"/></option>',
         "<worldbody>",
     ]
+
+    def holes(disk, z):
+        if tendons is None:
+            return
+        for t in np.flatnonzero(tendons.tendon_end >= disk):
+            x, y = tendons.hole_local[t]
+            parts.append(f'<site name="hole{disk}_{t}" pos="{_f(x)} {_f(y)} {_f(z)}"/>')
+
+    holes(0, 0.0)
     parent_z, depth = 0.0, 0
+    ends = segment_end_offset(model)
     for link, placed in _mjcf_bodies(model):
         parts.append(f'<body name="{link["name"]}" pos="0 0 {_f(link["z"] - parent_z)}">')
         depth += 1
+        if link["name"].startswith("seg"):
+            j = int(link["name"][3:])
+            holes(j + 1, ends[j])
         for kind, joint, axis, stiffness, damping in placed:
             parts.append(
                 f'<joint name="{joint}" type="{kind}" axis="{axis}" '
@@ -462,7 +484,17 @@ def to_mjcf(model: PccModel, name: str = "pcc_robot", timestep: Optional[float] 
         parent_z = link["z"]
     parts.append(f'<site name="tip" pos="0 0 {_f(segment_end_offset(model)[-1])}"/>')
     parts.extend(["</body>"] * depth)
-    parts.extend(["</worldbody>", "</mujoco>", ""])
+    parts.append("</worldbody>")
+    if tendons is not None:
+        parts.append("<tendon>")
+        for t in range(tendons.num_tendons):
+            sites = "".join(f'<site site="hole{d}_{t}"/>' for d in range(tendons.tendon_end[t] + 1))
+            parts.append(f'<spatial name="tendon{t}">{sites}</spatial>')
+        parts.append("</tendon><actuator>")
+        for t in range(tendons.num_tendons):
+            parts.append(f'<motor name="tension{t}" tendon="tendon{t}" gear="-1"/>')
+        parts.append("</actuator>")
+    parts.extend(["</mujoco>", ""])
     return "\n".join(parts)
 
 
