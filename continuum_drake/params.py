@@ -324,6 +324,40 @@ class TendrilParams:
         """Backbone cylinder length of ``section`` [m]."""
         return self.element_length(section) - self.spacer_length
 
+    def sections(self) -> tuple[SectionParams, ...]:
+        """The Tendril's sections for a ``PccModel`` (its dynamic plant, ``tendons.AddTendril``):
+        each section's elements (rod and spacer) as its mass, the spacers' radius for its
+        inertia, and its n joints' springs and dampers in series as one section's stiffness
+        k / n and damping b / n (a ``PccModel`` section has k_u / 2: k_u = 2 k / n); the tendon
+        offset d is 0.75 of the spacer radius (chosen). Not extensible: the carbon-fibre backbone
+        keeps its length."""
+        sections = []
+        for i, n in enumerate(self.segments_per_section):
+            k = 2.0 * self.joint_stiffness[i] / n
+            b = 2.0 * self.joint_damping / n
+            sections.append(
+                SectionParams(
+                    mass=n * (self.rod_mass + self.spacer_mass),
+                    length=self.section_lengths[i],
+                    radius=self.spacer_radius,
+                    k_u=k,
+                    k_v=k,
+                    b_u=b,
+                    b_v=b,
+                    d=0.75 * self.spacer_radius,
+                    name=f"tendril{i}",
+                )
+            )
+        return tuple(sections)
+
 
 TENDRIL = TendrilParams()
 """The two-section Tendril of the search study (4.1)."""
+
+TENDRIL_3SECTION = TendrilParams(
+    section_lengths=(0.4, 0.4, 0.4),
+    segments_per_section=(4, 8, 8),
+    joint_stiffness=(0.08, 0.04, 0.02),
+)
+"""A three-section Tendril (4.1.3: "2 or 3 sections"; lengths, element counts and springs
+chosen): the robot of the tendon-driven runs (``tendons.AddTendril``)."""

@@ -7,13 +7,18 @@ from typing import Optional
 
 import numpy as np
 
-from continuum_drake.params import OCTARM, SectionParams
+from continuum_drake.params import OCTARM, TENDRIL, TENDRIL_3SECTION, SectionParams
 from continuum_drake.pcc.model import JOINT_PLACEMENTS, PccModel
 from continuum_drake.validation import require_choice, require_fields, require_instance, require_int
 
-ROBOT_PRESETS: dict[str, tuple[SectionParams, ...]] = {"octarm": OCTARM}
+ROBOT_PRESETS: dict[str, tuple[SectionParams, ...]] = {
+    "octarm": OCTARM,
+    "tendril": TENDRIL.sections(),
+    "tendril3": TENDRIL_3SECTION.sections(),
+}
 """The robots a configuration can name, base section first: "octarm", the 3-section extensible
-OctArm of 2.2.9 and 4.2 (``params.OCTARM``)."""
+OctArm of 2.2.9 and 4.2 (``params.OCTARM``); "tendril" and "tendril3", the 2- and 3-section
+Tendril (``params.TENDRIL``, ``params.TENDRIL_3SECTION``), tendon-driven (``tendons``)."""
 
 
 @dataclass

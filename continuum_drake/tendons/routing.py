@@ -220,6 +220,42 @@ def routing_kernel(
 _compiled_kernel = njit(cache=True)(routing_kernel)
 
 
+@njit(cache=True)
+def _compiled_evaluate(
+    qf, qdf, kinds, per_segment, disk_joint, tendon_end, hole_local, friction, friction_velocity,
+    mode, command, rest_lengths, stiffness, damping,
+):  # fmt: skip
+    """``routing_kernel`` for float with its arrays allocated here (no Python allocation)."""
+    F, T, S = kinds.shape[0], hole_local.shape[0], disk_joint.shape[0] - 1
+    holes, dl = np.zeros((S + 1, T, 3)), np.zeros((S, T, per_segment))
+    tau_full = np.zeros(F)
+    lengths, rates, tensions, anchors = np.zeros(T), np.zeros(T), np.zeros(T), np.zeros(T)
+    _compiled_kernel(
+        qf, qdf, kinds, per_segment, disk_joint, tendon_end, hole_local, friction,
+        friction_velocity, mode, command, rest_lengths, stiffness, damping,
+        np.zeros((F, 3, 3)), np.zeros((F, 3)), np.zeros((F, 3)), np.zeros((F, 3)), holes,
+        np.zeros((S, T, 4)), dl, tau_full, lengths, rates, tensions, anchors,
+    )  # fmt: skip
+    return holes, dl, tau_full, lengths, rates, tensions, anchors
+
+
+@njit(cache=True)
+def _compiled_forces(
+    B, b0, kinds, per_segment, disk_joint, tendon_end, hole_local, constants, rest_lengths, x,
+    mode, command,
+):  # fmt: skip
+    """(generalized force (nq), lengths, tensions, anchor tensions) for float state x = [q; qd],
+    the projections onto the full chain included."""
+    n = B.shape[1]
+    qf = B @ x[:n] + b0
+    qdf = B @ x[n:]
+    holes, dl, tau_full, lengths, rates, tensions, anchors = _compiled_evaluate(
+        qf, qdf, kinds, per_segment, disk_joint, tendon_end, hole_local, constants[0],
+        constants[1], mode, command, rest_lengths, constants[2], constants[3],
+    )  # fmt: skip
+    return B.T @ tau_full, lengths, tensions, anchors
+
+
 class TendonGeometry:
     """The tendons of ``routing`` on the chain of ``model``: hole layout, path lengths, routing
     Jacobian and generalized forces (float through the compiled kernel, AutoDiffXd through the
@@ -247,10 +283,27 @@ class TendonGeometry:
         self._per_segment = self._kinds.size // model.num_segments
         self._disk_joint = np.concatenate([[-1], model.segment_end_joint]).astype(np.int64)
         self._tendon_end = self.tendon_end.astype(np.int64)
+        self._B = np.ascontiguousarray(model.B, dtype=float)
+        self._b0 = np.ascontiguousarray(model.b0, dtype=float)
+        self._constants = np.array(
+            [routing.friction, routing.friction_velocity, routing.stiffness, routing.damping],
+            dtype=float,
+        )
         self.rest_lengths = np.zeros(self.num_tendons)
         self.rest_lengths = self.evaluate(model.rest_q, np.zeros(model.nq))["lengths"]
         """Path lengths [m] of the straight robot at rest: a motor at position 0 holds its tendon
         just taut there."""
+        self._fixed = (
+            self._B,
+            self._b0,
+            self._kinds,
+            self._per_segment,
+            self._disk_joint,
+            self._tendon_end,
+            self.hole_local,
+            self._constants,
+            self.rest_lengths,
+        )
 
     def evaluate(
         self,
@@ -271,27 +324,7 @@ class TendonGeometry:
             command = command.astype(float)
         qf = m.B @ q + m.b0
         qdf = m.B @ qd
-        F, S, D = self._kinds.size, m.num_segments, m.num_segments + 1
-
-        def empty(*shape):
-            return np.zeros(shape, dtype=scalar)
-
-        out = {
-            "R": empty(F, 3, 3),
-            "o": empty(F, 3),
-            "axes": empty(F, 3),
-            "origins": empty(F, 3),
-            "holes": empty(D, T, 3),
-            "chords": empty(S, T, 4),
-            "dl": empty(S, T, self._per_segment),
-            "tau_full": empty(F),
-            "lengths": empty(T),
-            "rates": empty(T),
-            "tensions": empty(T),
-            "anchor_tensions": empty(T),
-        }
-        kernel = _compiled_kernel if scalar is np.float64 else routing_kernel
-        kernel(
+        args = (
             qf,
             qdf,
             self._kinds,
@@ -306,10 +339,36 @@ class TendonGeometry:
             self.rest_lengths,
             float(self.routing.stiffness),
             float(self.routing.damping),
-            *out.values(),
         )
+        names = ("holes", "dl", "tau_full", "lengths", "rates", "tensions", "anchor_tensions")
+        if scalar is np.float64:
+            out = dict(zip(names, _compiled_evaluate(*args)))
+        else:
+            F, S, D = self._kinds.size, m.num_segments, m.num_segments + 1
+
+            def empty(*shape):
+                return np.zeros(shape, dtype=object)
+
+            frames = (empty(F, 3, 3), empty(F, 3), empty(F, 3), empty(F, 3))
+            shapes = ((D, T, 3), (S, T, self._per_segment), (F,), (T,), (T,), (T,), (T,))
+            out = {name: empty(*shape) for name, shape in zip(names, shapes)}
+            routing_kernel(
+                *args,
+                *frames,
+                out["holes"],
+                empty(S, T, 4),
+                out["dl"],
+                *(out[name] for name in names[2:]),
+            )
         out["generalized_force"] = m.B.T @ out["tau_full"]
         return out
+
+    def forces(
+        self, x: np.ndarray, command: np.ndarray, mode: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The float fast path of ``evaluate`` for x = [q; qd] and ``mode`` an index into
+        ``CONTROL_MODES``: (generalized force, lengths, tensions, anchor tensions)."""
+        return _compiled_forces(*self._fixed, x, mode, command)
 
     def lengths(self, q: np.ndarray) -> np.ndarray:
         """Path length of every tendon [m] at q."""

@@ -1,0 +1,235 @@
+"""``TendonController``: section bends to tendon commands, from the routing model's statics and
+the tendons' own sensors (docs/tendons.md)."""
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+from scipy.optimize import nnls
+
+from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
+from continuum_drake.errors import system_error
+from continuum_drake.pcc.model import PccModel
+from continuum_drake.tendons.actuation import COMMAND_PORTS
+from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry, TendonRouting
+from continuum_drake.validation import (
+    require_choice,
+    require_fields,
+    require_nonnegative,
+    require_positive,
+)
+
+
+@dataclass
+class TendonControllerParams:
+    """Gains and limits of ``TendonController`` (chosen for the Tendril)."""
+
+    rate: float = 250.0
+    """Update rate [Hz]."""
+    pretension: float = 0.5
+    """Least tension every tendon keeps [N], so that none goes slack."""
+    max_tension: float = 40.0
+    """Largest tension commanded [N]."""
+    kp: float = 3.0
+    """Feedback stiffness on each section's bend error, as a multiple of the section's own
+    bending stiffness [-] (beside the statics' feed-forward)."""
+    kd: float = 3.0
+    """Feedback damping on each section's bend rate, as seconds of its bending stiffness [s]:
+    the damping the lightly damped backbone lacks."""
+    max_motor_speed: float = 0.05
+    """Fastest a motor takes up or lets out its tendon under displacement control [m/s]."""
+    rate_filter: float = 0.05
+    """Time constant of the first-order low-pass on the measured bend rate [s] (the sampled
+    difference would feed the light distal joints' fast modes back)."""
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        require_positive("controller.rate", self.rate)
+        require_nonnegative("controller.pretension", self.pretension)
+        require_positive("controller.max_tension", self.max_tension)
+        if self.max_tension <= self.pretension:
+            raise ValueError(
+                f"controller.max_tension must exceed controller.pretension, got "
+                f"{self.max_tension} <= {self.pretension}"
+            )
+        require_nonnegative("controller.kp", self.kp)
+        require_nonnegative("controller.kd", self.kd)
+        require_positive("controller.rate_filter", self.rate_filter)
+        require_positive("controller.max_motor_speed", self.max_motor_speed)
+
+
+def bend_coordinates(model: PccModel, bends: np.ndarray) -> np.ndarray:
+    """The joint coordinates q (nq) of section bends (2N: U_i, V_i per section [rad]) spread
+    evenly over each section's joints (eq. 2.13-2.14), at rest length (not extensible)."""
+    n = model.segments_per_section
+    q = model.rest_q.copy()
+    for j in range(model.num_segments):
+        i = model.segment_section[j]
+        q[model.u_index[j]] = bends[2 * i] / n
+        q[model.v_index[j]] = bends[2 * i + 1] / n
+    return q
+
+
+def section_bend_map(model: PccModel) -> np.ndarray:
+    """(2N, nq) the section bends' dependence on q: each section's U, V the sum of its joints' u,
+    v (its transpose applies a section moment to every joint of the section)."""
+    S = np.zeros((2 * model.num_sections, model.nq))
+    for j in range(model.num_segments):
+        i = model.segment_section[j]
+        S[2 * i, model.u_index[j]] = 1.0
+        S[2 * i + 1, model.v_index[j]] = 1.0
+    return S
+
+
+def holding_tensions(
+    geometry: TendonGeometry, q: np.ndarray, pretension: float = 0.0
+) -> tuple[np.ndarray, float]:
+    """Tensions t >= ``pretension`` [N] whose generalized force -J(q)^T t best holds the robot at
+    q against its springs and gravity (least squares over the joints, ``scipy.optimize.nnls``),
+    and the residual's norm [N m]."""
+    model = geometry.model
+    J = geometry.jacobian(q)
+    hold = model.elastic_forces(q) + model.gravity_forces(q)
+    base = np.full(geometry.num_tendons, float(pretension))
+    extra, residual = nnls(-J.T, hold + J.T @ base)
+    return base + extra, float(residual)
+
+
+@TemplateSystem.define("TendonController_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
+def TendonController_(T: type) -> type:
+    class Impl(LeafSystem_[T]):
+        """Section bends to the commands of a tendon-driven robot's motors.
+
+        .. pydrake_system::
+
+            name: TendonController
+            input_ports:
+            - command
+            - tensions
+            - motor_positions
+            output_ports:
+            - tensions (or motor_positions)
+
+        Every 1/rate s, from the commanded bends (2N: U_i, V_i per section [rad]): the
+        joint coordinates q_c of those bends spread evenly (``bend_coordinates``), their path
+        lengths L_c and the holding tensions t_c (``holding_tensions``: the routing model's
+        statics, >= ``pretension``). The tendons' sensors, the motor-side ``tensions`` t [N]
+        (load cells) and ``motor_positions`` x [m] (encoders), give each tendon's path length
+        L = L_rest - x + t / k (``routing.stiffness``), hence the bend error
+        e = pinv(J S^+) (L - L_c) (J the routing Jacobian at q_c, S^+ the even spread) and its
+        rate (a sampled difference, low-passed with time constant ``rate_filter``). The
+        feedback section moments M = -K_s (kp e + kd de/dt) (K_s each section's
+        bending stiffness, k_u / 2 and k_v / 2 of its ``SectionParams``) become tensions by least
+        squares on -J^T dt = S^T M; each section's tendons are raised together until the least
+        is ``pretension``, and all are held within [pretension, max_tension]. Tension control
+        commands those tensions. Displacement control needs no feedback (the tendons' stiffness
+        holds the shape): it moves each motor towards the position that gives t_c at L_c,
+        x = L_rest - L_c + t_c / k, at most ``max_motor_speed``. The output is held between
+        updates. A non-finite input raises ``SimulationError`` naming the port."""
+
+        def _construct(
+            self,
+            model: PccModel,
+            routing: TendonRouting = TendonRouting(),
+            control: str = "tension",
+            params: TendonControllerParams = TendonControllerParams(),
+            converter=None,
+        ):
+            LeafSystem_[T].__init__(self, converter)
+            require_choice("control", control, CONTROL_MODES)
+            self.model, self.routing, self.control, self.params = model, routing, control, params
+            self.geometry = TendonGeometry(model, routing)
+            N, nt = model.num_sections, self.geometry.num_tendons
+            self._command = self.DeclareVectorInputPort("command", 2 * N)
+            self._tensions = self.DeclareVectorInputPort("tensions", nt)
+            self._positions = self.DeclareVectorInputPort("motor_positions", nt)
+            self._feedforward_key = None
+            self._bend_map = section_bend_map(model)
+            self._section_stiffness = np.array(
+                [k / 2 for s in model.sections for k in (s.k_u, s.k_v)]
+            )
+            rest = np.full(nt, params.pretension)
+            initial = rest if control == "tension" else rest / routing.stiffness
+            # the held output, then the last measured path lengths (for their rate)
+            self.output_state = self.DeclareDiscreteState(BasicVector_[T](initial))
+            self.length_state = self.DeclareDiscreteState(
+                BasicVector_[T](self.geometry.rest_lengths.copy())
+            )
+            self.rate_state = self.DeclareDiscreteState(2 * N)
+            """The low-passed bend rate [rad/s] (2N)."""
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.rate, 0.0, self._update)
+            self.DeclareStateOutputPort(COMMAND_PORTS[control], self.output_state)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self, other.model, other.routing, other.control, other.params, converter=converter
+            )
+
+        def feedforward(self, bends: np.ndarray) -> tuple[np.ndarray, ...]:
+            """(L_c, t_c, E, A) of the bends (2N): the path lengths [m] and holding tensions [N]
+            there, the map E from path-length error to bend error [rad/m] and the map A from
+            section moments to tensions [N/(N m)]."""
+            key = np.asarray(bends, dtype=float).tobytes()
+            if self._feedforward_key != key:
+                q = bend_coordinates(self.model, np.asarray(bends, dtype=float))
+                tensions, _ = holding_tensions(self.geometry, q, self.params.pretension)
+                J = self.geometry.jacobian(q)
+                spread = np.linalg.pinv(self._bend_map)
+                E = np.linalg.pinv(J @ spread)
+                A = np.linalg.pinv(-J.T) @ self._bend_map.T
+                self._feedforward = (self.geometry.lengths(q), tensions, E, A)
+                self._feedforward_key = key
+            return self._feedforward
+
+        def _update(self, context, discrete_state):
+            ports = (self._command, self._tensions, self._positions)
+            command, tensions, positions = (port.Eval(context) for port in ports)
+            for port, value in zip(ports, (command, tensions, positions)):
+                if not all_finite(value):
+                    raise system_error(self, f"input '{port.get_name()}' is not finite", context)
+            p, k = self.params, self.routing.stiffness
+            target, hold, E, A = self.feedforward(values(command))
+            lengths = self.geometry.rest_lengths - positions + tensions / k
+            previous = context.get_discrete_state(self.length_state).CopyToVector()
+            error = E @ (lengths - target)
+            filtered = context.get_discrete_state(self.rate_state).CopyToVector()
+            blend = 1.0 / (1.0 + p.rate * p.rate_filter)
+            rate = filtered + blend * (E @ (lengths - previous) * p.rate - filtered)
+            if self.control == "tension":
+                tension = hold - A @ (self._section_stiffness * (p.kp * error + p.kd * rate))
+            else:  # the tendons' stiffness holds the shape: the statics' tensions only
+                tension = hold.copy()
+            sections = self.geometry.tendon_section
+            for i in range(self.model.num_sections):
+                mine = sections == i
+                low = min(tension[mine])
+                if low < p.pretension:
+                    tension[mine] = tension[mine] + (p.pretension - low)
+            tension = np.clip(tension, p.pretension, p.max_tension)
+            if self.control == "tension":
+                out = tension
+            else:  # towards the position of those tensions at L_c, at most max_motor_speed
+                last = context.get_discrete_state(self.output_state).CopyToVector()
+                step = p.max_motor_speed / p.rate
+                out = last + np.clip(
+                    self.geometry.rest_lengths - target + tension / k - last, -step, step
+                )
+            discrete_state.get_mutable_vector(self.output_state).SetFromVector(out)
+            discrete_state.get_mutable_vector(self.length_state).SetFromVector(lengths)
+            discrete_state.get_mutable_vector(self.rate_state).SetFromVector(rate)
+
+    return Impl
+
+
+TendonController = TendonController_[None]
+
+__all__ = [
+    "TendonController",
+    "TendonController_",
+    "TendonControllerParams",
+    "bend_coordinates",
+    "holding_tensions",
+    "section_bend_map",
+]

@@ -1,0 +1,114 @@
+"""The tendon-driven Tendril (4.1.3) as a dynamic robot: ``TendrilConfig`` (its PCC model, tendon
+routing and control mode), ``AddTendril`` (the ``PccPlant`` pulled by ``TendonActuation``) and
+``AddTendrilSlave`` (with the ``TendonController`` reading the tendons' sensors), beside
+``teleop.AddOctArmSlave``.
+
+What ``AddTendrilSlave`` leaves unconnected is what a loop connects: ``tendril_controller.command``
+(2N section bends U_i, V_i [rad]). The Tendril is a space robot (4.3.3): no gravity by default.
+"""
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from pydrake.systems.framework import DiagramBuilder
+
+from continuum_drake.params import NO_GRAVITY
+from continuum_drake.pcc import PccModel, PccPlant
+from continuum_drake.robot import RobotConfig
+from continuum_drake.tendons.actuation import COMMAND_PORTS, TendonActuation
+from continuum_drake.tendons.controller import TendonController, TendonControllerParams
+from continuum_drake.tendons.routing import CONTROL_MODES, TendonRouting
+from continuum_drake.validation import (
+    require_choice,
+    require_fields,
+    require_instance,
+    require_time,
+    require_vector,
+)
+
+
+@dataclass
+class TendrilConfig:
+    """The tendon-driven Tendril, as a YAML configuration can give it."""
+
+    robot: RobotConfig = field(
+        default_factory=lambda: RobotConfig(preset="tendril3", segments_per_section=4)
+    )
+    """Its sections (a "tendril" preset, or any sections: every one gets tendons) and PCC
+    model."""
+    routing: TendonRouting = field(default_factory=TendonRouting)
+    control: str = "tension"
+    """What the motors are commanded in (``tendons.CONTROL_MODES``): "tension" or
+    "displacement"."""
+    controller: TendonControllerParams = field(default_factory=TendonControllerParams)
+    time_step: float = 0.004
+    """Update period of the discrete ``PccPlant`` [s]; 0 makes it continuous."""
+    gravity: tuple = NO_GRAVITY
+    """Gravitational acceleration in the base frame [m/s^2] (none aboard the ISS)."""
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        require_instance("robot", self.robot, RobotConfig)
+        require_instance("routing", self.routing, TendonRouting)
+        require_instance("controller", self.controller, TendonControllerParams)
+        require_choice("control", self.control, CONTROL_MODES)
+        require_time("time_step", self.time_step, zero=True)
+        require_vector("gravity", self.gravity, 3, accepted="a finite 3-vector [m/s^2]")
+
+    def model(self) -> PccModel:
+        """The Tendril's ``PccModel`` (not extensible)."""
+        return self.robot.model(gravity=tuple(self.gravity), extensible=False)
+
+
+@dataclass(frozen=True)
+class TendrilRobot:
+    """Handles of ``AddTendril`` (``controller`` None) and ``AddTendrilSlave``."""
+
+    model: PccModel
+    plant: PccPlant
+    actuation: TendonActuation
+    controller: Optional[TendonController] = None
+
+    def command_input(self):
+        """The input port the loop drives: the controller's bends (2N) [rad] for a slave, else the
+        actuation's tensions [N] or motor positions [m]."""
+        if self.controller is not None:
+            return self.controller.GetInputPort("command")
+        return self.actuation.GetInputPort(COMMAND_PORTS[self.actuation.control])
+
+
+def AddTendril(
+    builder: DiagramBuilder, config: TendrilConfig, model: Optional[PccModel] = None
+) -> TendrilRobot:
+    """Add the Tendril: the ``PccPlant`` "tendril" of ``model`` (default ``config.model()``) and
+    its ``TendonActuation`` "tendons" (``config.routing``, ``config.control``), the plant's state
+    into the tendons and their generalized force into the plant's ``tau``. The tendons' command
+    input is left for the caller; ``external_forces`` (loads, contact) too."""
+    require_instance("config", config, TendrilConfig)
+    model = config.model() if model is None else model
+    plant = builder.AddNamedSystem("tendril", PccPlant(model, time_step=config.time_step))
+    actuation = builder.AddNamedSystem(
+        "tendons", TendonActuation(model, config.routing, config.control)
+    )
+    builder.Connect(plant.GetOutputPort("state"), actuation.GetInputPort("state"))
+    builder.Connect(actuation.GetOutputPort("generalized_force"), plant.GetInputPort("tau"))
+    return TendrilRobot(model, plant, actuation)
+
+
+def AddTendrilSlave(builder: DiagramBuilder, config: TendrilConfig) -> TendrilRobot:
+    """Add the Tendril of ``AddTendril`` driven by a ``TendonController`` "tendril_controller" that
+    reads the tendons' load cells and motor encoders (nothing else of the robot). Its input
+    ``command`` (2N section bends [rad]) is left for the loop."""
+    robot = AddTendril(builder, config)
+    controller = builder.AddNamedSystem(
+        "tendril_controller",
+        TendonController(robot.model, config.routing, config.control, config.controller),
+    )
+    port = COMMAND_PORTS[config.control]
+    builder.Connect(controller.GetOutputPort(port), robot.actuation.GetInputPort(port))
+    for sensor in ("tensions", "motor_positions"):
+        builder.Connect(robot.actuation.GetOutputPort(sensor), controller.GetInputPort(sensor))
+    return TendrilRobot(robot.model, robot.plant, robot.actuation, controller)
+
+
+__all__ = ["AddTendril", "AddTendrilSlave", "TendrilConfig", "TendrilRobot"]
