@@ -12,7 +12,7 @@ and how to view the models.
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Optional, Union
+from typing import Any, Optional, Union
 
 import numpy as np
 
@@ -26,10 +26,6 @@ from continuum_drake.pcc.multibody_chain import (
     multibody_projection,
     segment_end_offset,
 )
-
-if TYPE_CHECKING:
-    from continuum_drake.tendons import TendonGeometry
-
 from continuum_drake.validation import (
     is_number,
     require_bool,
@@ -416,7 +412,7 @@ def to_mjcf(
     model: PccModel,
     name: str = "pcc_robot",
     timestep: Optional[float] = None,
-    tendons: Optional["TendonGeometry"] = None,
+    tendons: Optional[Any] = None,
 ) -> str:
     """MJCF (MuJoCo) text of the same rigid-body system as ``to_sdf(model)``.
 

@@ -78,7 +78,7 @@ class TendonRouting:
         require_nonnegative("routing.damping", self.damping)
 
 
-def routing_kernel(
+def _routing_kernel(
     qf,
     qdf,
     kinds,
@@ -217,7 +217,7 @@ def routing_kernel(
     return 0
 
 
-_compiled_kernel = njit(cache=True)(routing_kernel)
+_compiled_kernel = njit(cache=True)(_routing_kernel)
 
 
 @njit(cache=True)
@@ -225,7 +225,7 @@ def _compiled_evaluate(
     qf, qdf, kinds, per_segment, disk_joint, tendon_end, hole_local, friction, friction_velocity,
     mode, command, rest_lengths, stiffness, damping,
 ):  # fmt: skip
-    """``routing_kernel`` for float with its arrays allocated here (no Python allocation)."""
+    """``_routing_kernel`` for float with its arrays allocated here (no Python allocation)."""
     F, T, S = kinds.shape[0], hole_local.shape[0], disk_joint.shape[0] - 1
     holes, dl = np.zeros((S + 1, T, 3)), np.zeros((S, T, per_segment))
     tau_full = np.zeros(F)
@@ -352,7 +352,7 @@ class TendonGeometry:
             frames = (empty(F, 3, 3), empty(F, 3), empty(F, 3), empty(F, 3))
             shapes = ((D, T, 3), (S, T, self._per_segment), (F,), (T,), (T,), (T,), (T,))
             out = {name: empty(*shape) for name, shape in zip(names, shapes)}
-            routing_kernel(
+            _routing_kernel(
                 *args,
                 *frames,
                 out["holes"],
@@ -391,4 +391,4 @@ class TendonGeometry:
         return self.evaluate(q, np.zeros(self.model.nq))["holes"]
 
 
-__all__ = ["CONTROL_MODES", "TendonRouting", "TendonGeometry", "routing_kernel"]
+__all__ = ["CONTROL_MODES", "TendonRouting", "TendonGeometry"]

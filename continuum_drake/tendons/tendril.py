@@ -10,7 +10,7 @@ What ``AddTendrilSlave`` leaves unconnected is what a loop connects: ``tendril_c
 from dataclasses import dataclass, field
 from typing import Optional
 
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, InputPort
 
 from continuum_drake.params import NO_GRAVITY
 from continuum_drake.pcc import PccModel, PccPlant
@@ -43,7 +43,7 @@ class TendrilConfig:
     controller: TendonControllerParams = field(default_factory=TendonControllerParams)
     time_step: float = 0.004
     """Update period of the discrete ``PccPlant`` [s]; 0 makes it continuous."""
-    gravity: tuple = NO_GRAVITY
+    gravity: list[float] = field(default_factory=lambda: list(NO_GRAVITY))
     """Gravitational acceleration in the base frame [m/s^2] (none aboard the ISS)."""
 
     def __post_init__(self) -> None:
@@ -69,7 +69,7 @@ class TendrilRobot:
     actuation: TendonActuation
     controller: Optional[TendonController] = None
 
-    def command_input(self):
+    def command_input(self) -> InputPort:
         """The input port the loop drives: the controller's bends (2N) [rad] for a slave, else the
         actuation's tensions [N] or motor positions [m]."""
         if self.controller is not None:

@@ -1,0 +1,91 @@
+"""TendonActuation as a Drake system: its two control modes, slack, scalar conversion, bad
+input."""
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+from continuum_drake.errors import SimulationError
+from continuum_drake.params import OCTARM
+from continuum_drake.pcc import PccModel
+from continuum_drake.tendons import TendonActuation, TendonRouting
+
+MODEL = PccModel(OCTARM[:2], 2, gravity=(0, 0, 0))
+ROUTING = TendonRouting(offset=0.02, stiffness=1000.0, damping=10.0)
+
+
+def _outputs(system, x, command):
+    context = system.CreateDefaultContext()
+    system.GetInputPort("state").FixValue(context, x)
+    system.get_input_port(1).FixValue(context, command)
+    names = ("generalized_force", "tensions", "motor_positions", "path_lengths", "anchor_tensions")
+    return {name: system.GetOutputPort(name).Eval(context) for name in names}
+
+
+def test_tension_control_is_slack_below_zero_and_reports_where_the_motor_went():
+    system = TendonActuation(MODEL, ROUTING, "tension")
+    x = np.concatenate([MODEL.rest_q + 0.05, np.zeros(MODEL.nq)])
+    command = np.array([2.0, -1.0, 0.0, 3.0, 1.0, -5.0])
+    out = _outputs(system, x, command)
+    np.testing.assert_array_equal(out["tensions"], np.maximum(command, 0))
+    geometry = system.geometry
+    np.testing.assert_allclose(out["path_lengths"], geometry.lengths(x[: MODEL.nq]))
+    np.testing.assert_allclose(
+        out["motor_positions"],
+        geometry.rest_lengths - out["path_lengths"] + out["tensions"] / ROUTING.stiffness,
+    )
+    J = geometry.jacobian(x[: MODEL.nq])
+    np.testing.assert_allclose(out["generalized_force"], -J.T @ out["tensions"], atol=1e-14)
+
+
+def test_displacement_control_pulls_through_the_tendon_elasticity():
+    system = TendonActuation(MODEL, ROUTING, "displacement")
+    q = MODEL.rest_q + 0.05
+    qd = np.full(MODEL.nq, 0.1)
+    geometry = system.geometry
+    lengths = geometry.lengths(q)
+    rates = geometry.jacobian(q) @ qd
+    # the first motor takes up 2 mm more than the shortening, the second 2 mm less (slack)
+    command = geometry.rest_lengths - lengths
+    command[0] += 0.002
+    command[1] -= 0.002
+    out = _outputs(system, np.concatenate([q, qd]), command)
+    stretch = lengths - geometry.rest_lengths + command
+    expected = np.where(stretch > 0, ROUTING.stiffness * stretch + ROUTING.damping * rates, 0)
+    np.testing.assert_allclose(out["tensions"], np.maximum(expected, 0), atol=1e-12)
+    assert out["tensions"][0] > 1.0 and out["tensions"][1] == 0.0
+    np.testing.assert_array_equal(out["motor_positions"], command)
+
+
+def test_autodiff_outputs_equal_float_and_differentiate_the_force():
+    system = TendonActuation(MODEL, ROUTING, "tension")
+    ad = system.ToAutoDiffXd()
+    x = np.concatenate([MODEL.rest_q + 0.1, np.zeros(MODEL.nq)])
+    command = np.linspace(1, 3, 6)
+    context = ad.CreateDefaultContext()
+    ad.GetInputPort("state").FixValue(context, InitializeAutoDiff(x))
+    ad.GetInputPort("tensions").FixValue(context, command)
+    force = ad.GetOutputPort("generalized_force").Eval(context)
+    value = np.array([f.value() for f in force])
+    np.testing.assert_allclose(value, _outputs(system, x, command)["generalized_force"], atol=1e-14)
+    gradient = ExtractGradient(force)
+    h = 1e-6
+    for k in (0, 3):
+        e = np.zeros(2 * MODEL.nq)
+        e[k] = h
+        numeric = (
+            _outputs(system, x + e, command)["generalized_force"]
+            - _outputs(system, x - e, command)["generalized_force"]
+        ) / (2 * h)
+        np.testing.assert_allclose(gradient[:, k], numeric, atol=1e-7)
+
+
+def test_bad_input_is_named():
+    system = TendonActuation(MODEL, ROUTING, "tension")
+    x = np.zeros(2 * MODEL.nq)
+    with pytest.raises(SimulationError, match="tensions"):
+        _outputs(system, x, np.array([1.0, np.nan, 0, 0, 0, 0]))
+    with pytest.raises(SimulationError, match="state"):
+        _outputs(system, np.full(2 * MODEL.nq, np.inf), np.zeros(6))
+    with pytest.raises(ValueError, match="control"):
+        TendonActuation(MODEL, ROUTING, "pressure")
