@@ -358,6 +358,9 @@ TENDRIL_3SECTION = TendrilParams(
     section_lengths=(0.4, 0.4, 0.4),
     segments_per_section=(4, 8, 8),
     joint_stiffness=(0.08, 0.04, 0.02),
+    joint_damping=0.02,
 )
-"""A three-section Tendril (4.1.3: "2 or 3 sections"; lengths, element counts and springs
-chosen): the robot of the tendon-driven runs (``tendons.AddTendril``)."""
+"""A three-section Tendril (4.1.3: "2 or 3 sections"; lengths, element counts, springs and
+dampers chosen; the damping ten times the excerpt's, which Gazebo paired with inertias padded a
+hundredfold: with the rods' own inertias it left the arm swinging for tens of seconds): the
+robot of the tendon-driven runs (``tendons.AddTendril``)."""

@@ -510,6 +510,42 @@ def bench_model_based_control() -> list[dict[str, Any]]:
     ]
 
 
+def bench_tendril() -> list[dict[str, Any]]:
+    """The tendon-driven Tendril (3 sections x 4 segments; ``experiments.tendril``): static tips
+    against MuJoCo's spatial tendons over 20 random tension sets, and the real-time factor of
+    10 s under tension control, with and without its controller, over the bare plant."""
+    from continuum_drake.experiments.tendril import real_time_factors, statics_against_mujoco
+
+    statics = statics_against_mujoco(sets=20, max_tension=1.0, seed=0)
+    rates = real_time_factors(duration=10.0)
+    return [
+        result(
+            "tendon_statics_error_vs_mujoco",
+            statics["largest"],
+            "fraction",
+            f"largest static tip difference over the robot's length, 20 tension sets uniform in "
+            f"[0, 1] N (bends up to {statics['largest_bend_rad']:.2f} rad), against MuJoCo's "
+            f"spatial tendons through sites; target <= 0.005",
+        ),
+        result(
+            "tendril_rtf",
+            rates["robot"],
+            "x real time",
+            "10 s of the Tendril under constant tensions (tension control, 4 ms steps), over the "
+            "same PccPlant under the constant generalized force they give (ratio); target >= 20",
+            rates["robot"] / rates["plant"],
+        ),
+        result(
+            "tendril_slave_rtf",
+            rates["slave"],
+            "x real time",
+            "the same with its TendonController (250 Hz) holding a commanded shape, over the bare "
+            "plant (ratio)",
+            rates["slave"] / rates["plant"],
+        ),
+    ]
+
+
 PAIRS = 9
 """Back-to-back pairs of runs a speed ratio is the median of (``bench_recording``)."""
 
@@ -1412,6 +1448,7 @@ BENCHMARKS = [
     bench_model_mediated,
     bench_estimated_teleoperation,
     bench_model_based_control,
+    bench_tendril,
     bench_serial,
 ]
 
