@@ -52,6 +52,7 @@ RUNS = (  # (name, script, arguments); the output directory is appended per run
         "estimated_teleoperation.py",
         ["--out", "{out}/estimated_teleoperation"],
     ),
+    ("tendril", "tendril.py", ["--out", "{out}/tendril"]),
 )
 
 

@@ -12,8 +12,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.pcc.loads import TipForce
 from continuum_drake.robot import RobotConfig
+from continuum_drake.simulation import run_diagram
 from continuum_drake.tendons import (
     AddTendril,
     AddTendrilSlave,
@@ -128,6 +130,21 @@ def tension_sweep(
     }
 
 
+def _record(builder, label, robot):
+    """Inside ``data.run_recording.recording_runs`` (a script's ``--bag``): record the run."""
+    AddRunRecorder(
+        builder,
+        label,
+        robot.model,
+        robot.plant.GetOutputPort("state"),
+        {name: robot.actuation.GetOutputPort(name) for name in ("tensions", "motor_positions")},
+        {
+            "tensions": ["N"] * robot.actuation.geometry.num_tendons,
+            "motor_positions": ["m"] * robot.actuation.geometry.num_tendons,
+        },
+    )
+
+
 def tip_load_response(
     control: str, config: Optional[TendrilConfig] = None, load: float = 0.05, duration: float = 12.0
 ) -> dict[str, Any]:
@@ -154,11 +171,9 @@ def tip_load_response(
     bends = LogVectorOutput(robot.plant.GetOutputPort("section_bends"), builder, period)
     tip = LogVectorOutput(robot.plant.GetOutputPort("tip_position"), builder, period)
     tensions = LogVectorOutput(robot.actuation.GetOutputPort("tensions"), builder, period)
-    simulator = Simulator(builder.Build())
-    wall = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    wall = time.perf_counter() - wall
-    context = simulator.get_context()
+    _record(builder, f"tendril_tip_load_{control}", robot)
+    run = run_diagram(builder.Build(), duration)
+    context = run.simulator.get_context()
     times = bends.FindLog(context).sample_times()
     tips = tip.FindLog(context).data().T
     before = np.searchsorted(times, start) - 1
@@ -168,7 +183,7 @@ def tip_load_response(
         "tip": tips,
         "tensions": tensions.FindLog(context).data().T,
         "tip_deflection_m": float(np.linalg.norm(tips[-1] - tips[before])),
-        "real_time_factor": duration / wall,
+        "real_time_factor": run.real_time_factor,
     }
 
 
@@ -196,9 +211,8 @@ def friction_hysteresis(
     builder.Connect(source.get_output_port(), robot.command_input())
     bends = LogVectorOutput(robot.plant.GetOutputPort("section_bends"), builder, period / 400)
     applied = LogVectorOutput(source.get_output_port(), builder, period / 400)
-    simulator = Simulator(builder.Build())
-    simulator.AdvanceTo(period)
-    context = simulator.get_context()
+    _record(builder, f"tendril_hysteresis_mu{friction:g}", robot)
+    context = run_diagram(builder.Build(), period).simulator.get_context()
     log = bends.FindLog(context)
     # tendon 0 sits on the disk's +x: it bends the section towards +x, a positive V
     return {

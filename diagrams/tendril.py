@@ -1,0 +1,178 @@
+"""The tendon-driven Tendril (4.1.3; docs/tendons.md): statics against MuJoCo, tension against
+shape, displacement against tension control under a tip load, friction hysteresis.
+
+    python diagrams/tendril.py [--quick] [--config FILE.yaml] [--out out/tendril] [--bag DIR]
+
+Writes out/tendril/statics_vs_mujoco.png, tension_shape.png, tip_load.png,
+friction_hysteresis.png, results.md and run.json; prints the results. The settings are
+``continuum_drake.experiments.tendril.TendrilStudy`` (``--print-config``).
+"""
+
+import argparse
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from continuum_drake.experiments.scripting import (  # noqa: E402
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)
+from continuum_drake.experiments.tendril import (  # noqa: E402
+    TendrilStudy,
+    friction_hysteresis,
+    statics_against_mujoco,
+    tension_sweep,
+    tip_load_response,
+)
+from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
+from continuum_drake.visualization import SECTION_COLORS  # noqa: E402
+
+
+def plot_statics(statics, path):
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.bar(np.arange(len(statics["errors"])), statics["errors"], color="tab:blue")
+    ax.axhline(0.005, color="tab:red", ls="--", label="target 0.005")
+    ax.set_yscale("log")
+    ax.set_xlabel("random tension set")
+    ax.set_ylabel("tip difference / robot length [-]")
+    ax.set_title("static tip: routing model against MuJoCo's spatial tendons")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def plot_sweep(sweep, path):
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    t = sweep["tensions"]
+    for i in range(sweep["bends"].shape[1]):
+        color = SECTION_COLORS[i % len(SECTION_COLORS)]
+        axes[0].plot(t, sweep["bends"][:, i, 0], "-", color=color, label=f"section {i} U")
+        axes[0].plot(t, sweep["bends"][:, i, 1], "--", color=color, label=f"section {i} V")
+    axes[0].set_xlabel(f"tension of tendon {sweep['tendon']} (section {sweep['section']}) [N]")
+    axes[0].set_ylabel("section bend [rad]")
+    axes[0].set_title("one tendon bends every section it passes (coupling)")
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[0].grid(alpha=0.3)
+    shades = plt.cm.viridis(np.linspace(0, 1, len(t)))
+    for k in range(0, len(t), max(1, len(t) // 5)):
+        b = sweep["backbones"][k]
+        axes[1].plot(b[:, 1], b[:, 2], "-o", ms=2, color=shades[k], label=f"{t[k]:.2f} N")
+    axes[1].set_aspect("equal")
+    axes[1].set_xlabel("y [m]")
+    axes[1].set_ylabel("z [m]")
+    axes[1].set_title("backbone (side view)")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def plot_load(runs, load, path):
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for control, run in runs.items():
+        start = np.searchsorted(run["times"], run["times"][-1] / 2) - 1
+        deflection = np.linalg.norm(run["tip"] - run["tip"][start], axis=1)
+        axes[0].plot(run["times"], 1e3 * deflection, label=f"{control} control")
+        axes[1].plot(run["times"], run["tensions"].max(axis=1), label=f"{control}: largest")
+    for ax in axes:
+        on = run["times"][-1] / 2
+        ax.axvline(on, color="0.6", lw=0.8, label=f"{load:g} N tip load on")
+        ax.set_xlim(0.6 * on, run["times"][-1])
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("tip displacement from before the load [mm]")
+    axes[0].set_title("holding a shape under a tip load")
+    axes[1].set_ylabel("tension [N]")
+    axes[1].set_title("the largest tendon tension")
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def plot_hysteresis(curves, path):
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for friction, run in curves.items():
+        ax.plot(run["tensions"], run["bends"], label=f"mu = {friction:g}")
+    ax.set_xlabel("tendon 0 tension at the motor [N]")
+    ax.set_ylabel("section bend towards tendon 0 [rad]")
+    ax.set_title("capstan friction: loading and unloading part")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def loop_width(run):
+    """The largest bend difference [rad] between loading and unloading at equal tension."""
+    n = len(run["tensions"]) // 2
+    up_t, up_b = run["tensions"][:n], run["bends"][:n]
+    down_t, down_b = run["tensions"][n:][::-1], run["bends"][n:][::-1]
+    grid = np.linspace(max(up_t.min(), down_t.min()), min(up_t.max(), down_t.max()), 50)
+    return float(np.abs(np.interp(grid, up_t, up_b) - np.interp(grid, down_t, down_b)).max())
+
+
+@records_runs
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_run_arguments(parser, os.path.join("out", "tendril"))
+    args = parser.parse_args(argv)
+    study = settings_from(args, TendrilStudy, TendrilStudy.quick_study)
+    os.makedirs(args.out, exist_ok=True)
+
+    def say(message):
+        print(message, file=sys.stderr, flush=True)
+
+    say(f"statics against MuJoCo: {study.statics_sets} tension sets")
+    statics = statics_against_mujoco(
+        study.tendril, study.statics_sets, study.max_tension, study.seed
+    )
+    plot_statics(statics, os.path.join(args.out, "statics_vs_mujoco.png"))
+    say("tension sweep")
+    sweep = tension_sweep(study.tendril, peak=study.max_tension / 2)
+    plot_sweep(sweep, os.path.join(args.out, "tension_shape.png"))
+    runs = {}
+    for control in ("tension", "displacement"):
+        say(f"tip load, {control} control ({study.load_duration:g} s)")
+        runs[control] = tip_load_response(
+            control, study.tendril, study.tip_load, study.load_duration
+        )
+    plot_load(runs, study.tip_load, os.path.join(args.out, "tip_load.png"))
+    curves = {}
+    for friction in (0.0, study.friction):
+        say(f"friction hysteresis, mu = {friction:g} ({study.hysteresis_period:g} s)")
+        curves[friction] = friction_hysteresis(
+            friction, study.hysteresis_period, study.hysteresis_peak
+        )
+    plot_hysteresis(curves, os.path.join(args.out, "friction_hysteresis.png"))
+    lines = [
+        "| result | value |",
+        "|---|---|",
+        f"| largest static tip difference against MuJoCo / length | {statics['largest']:.2e} |",
+        f"| largest section bend of those sets [rad] | {statics['largest_bend_rad']:.2f} |",
+    ]
+    for control, run in runs.items():
+        lines.append(
+            f"| tip displacement under {study.tip_load:g} N, {control} control [mm] | "
+            f"{1e3 * run['tip_deflection_m']:.1f} |"
+        )
+    for friction, run in curves.items():
+        lines.append(f"| hysteresis loop width, mu = {friction:g} [rad] | {loop_width(run):.4f} |")
+    text = "\n".join(lines) + "\n"
+    write_text_atomic(os.path.join(args.out, "results.md"), text)
+    print(text)
+    finish_run(args.out, study.quick, argv, study)
+    return {"statics": statics, "runs": runs, "curves": curves}
+
+
+if __name__ == "__main__":
+    main()
