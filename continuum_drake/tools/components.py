@@ -126,6 +126,27 @@ def _diagrams():
     yield "KMF", MakeKmfDiagram(KmfConfig(goals=line_path()[:2].tolist()))
     yield "estimator", MinimumEnergyEstimator(PccModel(OCTARM, 2))
     yield "search", TendrilScene().diagram
+    yield "tendril slave", _tendril_slave()
+
+
+def _tendril_slave():
+    """The tendon-driven Tendril slave holding a shape under a tip load."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from continuum_drake.pcc.loads import TipForce
+    from continuum_drake.tendons import AddTendrilSlave, TendrilConfig
+
+    builder = DiagramBuilder()
+    robot = AddTendrilSlave(builder, TendrilConfig())
+    command = builder.AddSystem(ConstantVectorSource([0.0] * 2 * robot.model.num_sections))
+    builder.Connect(command.get_output_port(), robot.command_input())
+    load = builder.AddSystem(TipForce(robot.model, (0.01, 0.0, 0.0)))
+    builder.Connect(robot.plant.GetOutputPort("state"), load.GetInputPort("state"))
+    builder.Connect(
+        load.GetOutputPort("generalized_force"), robot.plant.GetInputPort("external_forces")
+    )
+    return builder.Build()
 
 
 SKIPPED = ("VectorLogSink",)
