@@ -14,6 +14,7 @@ from continuum_drake.experiments.teleoperation import experiment_config
 from continuum_drake.kmf.loop import KmfConfig, MakeKmfDiagram
 from continuum_drake.pcc import MakePccDiagram
 from continuum_drake.teleop import MakeTeleoperation
+from continuum_drake.tools.components import _tendril_slave
 
 
 def leaves(diagram):
@@ -32,6 +33,7 @@ def project_systems():
         MakeKmfDiagram(KmfConfig(goals=line_path()[:3].tolist(), camera="ideal")),
         MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3])),
         MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3]), plant="multibody"),
+        _tendril_slave(),  # TendonActuation, TendonController, TipForce
     ]
     seen = {}
     for diagram in diagrams:
@@ -68,7 +70,7 @@ def nominal_value(system, port):
         return np.full(size, 0.1)
     if name == "device_configuration":
         return np.tile([0.0, 0.0, 0.1], size // 3)
-    if name == "command" and hasattr(system, "model"):
+    if name == "command" and hasattr(system, "model") and size == 3 * system.model.num_sections:
         return np.concatenate([[0.0, 0.0, s.length] for s in system.model.sections])
     return np.zeros(size)
 
@@ -138,5 +140,8 @@ def test_every_project_system_of_the_loop_diagrams_is_fuzzed():
         "IdealCamera",
         "StepTorques",
         "JointSprings",
+        "TendonActuation",
+        "TendonController",
+        "TipForce",
         "MinimumEnergyEstimator",
     } <= names

@@ -11,6 +11,7 @@ from scipy.optimize import nnls
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.errors import system_error
+from continuum_drake.kinematics import MAX_BEND
 from continuum_drake.pcc.model import PccModel
 from continuum_drake.tendons.actuation import COMMAND_PORTS
 from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry, TendonRouting
@@ -127,7 +128,8 @@ def TendonController_(T: type) -> type:
         commands those tensions. Displacement control needs no feedback (the tendons' stiffness
         holds the shape): it moves each motor towards the position that gives t_c at L_c,
         x = L_rest - L_c + t_c / k, at most ``max_motor_speed``. The output is held between
-        updates. A non-finite input raises ``SimulationError`` naming the port."""
+        updates. A non-finite input, or a commanded bend beyond ``kinematics.MAX_BEND``, raises
+        ``SimulationError`` naming the port."""
 
         def _construct(
             self,
@@ -189,6 +191,13 @@ def TendonController_(T: type) -> type:
             for port, value in zip(ports, (command, tensions, positions)):
                 if not all_finite(value):
                     raise system_error(self, f"input '{port.get_name()}' is not finite", context)
+            if np.abs(values(command)).max() > MAX_BEND:
+                raise system_error(
+                    self,
+                    f"input 'command' has a bend beyond +-{MAX_BEND:g} rad",
+                    context,
+                    str(values(command)),
+                )
             p, k = self.params, self.routing.stiffness
             target, hold, E, A = self.feedforward(values(command))
             lengths = self.geometry.rest_lengths - positions + tensions / k
