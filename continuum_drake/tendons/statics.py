@@ -30,8 +30,8 @@ def static_shape(
 ) -> np.ndarray:
     """The joint coordinates q of the static equilibrium under constant, frictionless
     ``tensions`` [N]: the minimum of the potential energy P(q) + sum t L(q) (springs, gravity,
-    tendons; its gradient E + G + J^T t), from ``q0`` (default straight) by BFGS.
-    ``RuntimeError`` if it does not converge."""
+    tendons; its gradient E + G + J^T t), from ``q0`` (default straight) by BFGS, polished by
+    Powell's hybrid method on the gradient. ``RuntimeError`` if it does not converge."""
     model = geometry.model
     tensions = _tensions(geometry, tensions)
     zero = np.zeros(model.nq)

@@ -63,3 +63,21 @@ def test_static_shape_rejects_pushing_tendons(tendril):
         static_shape(geometry, -np.ones(geometry.num_tendons))
     with pytest.raises(ValueError, match="tensions"):
         static_shape(geometry, np.ones(2))
+
+
+def test_the_two_section_tendril_with_four_tendons_equals_mujoco_too():
+    from continuum_drake.robot import RobotConfig
+    from continuum_drake.tendons import TendonRouting
+
+    config = TendrilConfig(
+        robot=RobotConfig(preset="tendril", segments_per_section=3),
+        routing=TendonRouting(tendons_per_section=4),
+    )
+    model = config.model()
+    geometry = TendonGeometry(model, config.routing)
+    assert model.num_sections == 2 and geometry.num_tendons == 8
+    tensions = np.random.default_rng(5).uniform(0, 0.2, geometry.num_tendons)
+    ours = static_shape(geometry, tensions)
+    theirs = MujocoTendonTwin(geometry).static_shape(tensions)
+    assert np.abs(model.section_bends(ours)).max() > 0.1
+    assert tip_difference(model, ours, theirs) < 1e-6
