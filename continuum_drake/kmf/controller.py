@@ -74,14 +74,17 @@ class KmfMemory:
     integer >= 1 (more than the memory holds uses all of it). A prediction is always finite.
     """
 
-    def __init__(self, num_primitives, weight_scale=0.02):
+    def __init__(self, num_primitives, weight_scale=0.02, dimension=3):
         require_int("num_primitives", num_primitives, 1, 10000)
         require_positive("weight_scale [m]", weight_scale)
+        require_int("dimension", dimension, 1, 100)
         self.n = int(num_primitives)
         self.weight_scale = float(weight_scale)
-        self._starts = _frozen(np.empty((0, 3)))
+        self.dimension = m = int(dimension)
+        """Size of a task position (3: the tip; more for tasks that add, e.g., a view)."""
+        self._starts = _frozen(np.empty((0, m)))
         self._primitives = _frozen(np.empty((0, self.n)))
-        self._displacements = _frozen(np.empty((0, 3)))
+        self._displacements = _frozen(np.empty((0, m)))
         self._trust = _frozen(np.empty(0))
         self._tree = None
 
@@ -119,9 +122,9 @@ class KmfMemory:
     ) -> None:
         """Remember that ``primitive`` (n) [Pa/s], started at ``start`` (3) [m], moved the tip by
         ``displacement`` (3) [m]."""
-        start = _vector("add: start", start, 3, MAX_COORDINATE)
+        start = _vector("add: start", start, self.dimension, MAX_COORDINATE)
         primitive = _vector("add: primitive", primitive, self.n)
-        displacement = _vector("add: displacement", displacement, 3, MAX_COORDINATE)
+        displacement = _vector("add: displacement", displacement, self.dimension, MAX_COORDINATE)
         self._starts = _frozen(np.vstack([self._starts, start]))
         self._primitives = _frozen(np.vstack([self._primitives, primitive]))
         self._displacements = _frozen(np.vstack([self._displacements, displacement]))
@@ -146,8 +149,10 @@ class KmfMemory:
         W = diag(w_i), w_i = trust_i exp(-(r_i / weight_scale)^2); the primitive is P W x.
         ``position`` and ``desired_displacement`` are finite 3-vectors [m], ``k`` an integer >= 1.
         """
-        position = _vector("position", position, 3, MAX_COORDINATE)
-        desired = _vector("desired_displacement", desired_displacement, 3, MAX_COORDINATE)
+        position = _vector("position", position, self.dimension, MAX_COORDINATE)
+        desired = _vector(
+            "desired_displacement", desired_displacement, self.dimension, MAX_COORDINATE
+        )
         require_int("k", k, 1)
         if len(self) == 0:
             raise ValueError("the memory is empty: explore first")
@@ -168,7 +173,7 @@ class KmfMemory:
     def forget_mispredicting(self, position: Sequence[float], k: int, factor: float = 0.5) -> None:
         """Scale by ``factor`` in (0, 1] (default: halve) the trust of the k primitives nearest
         ``position``."""
-        position = _vector("position", position, 3, MAX_COORDINATE)
+        position = _vector("position", position, self.dimension, MAX_COORDINATE)
         require_int("k", k, 1)
         require("factor", factor, lambda x: 0 < x <= 1, "a finite number in (0, 1]")
         if len(self):
@@ -418,7 +423,9 @@ def KmfController_(T: type) -> type:
             - goal_index
 
         ``tip_position`` (3) [m] in the camera frame (NaN or missing marks no measurement: the
-        controller then holds still). ``goals`` is the path (G, 3). ``primitive`` (n) [Pa/s];
+        controller then holds still). ``goals`` is the path (G, 3). A task of m coordinates
+        (``goals`` (G, m); ``tip_position`` then m, e.g. the tip and where a target sits in its
+        view) runs the same way in m dimensions. ``primitive`` (n) [Pa/s];
         ``goal_index`` the goal being approached (G when done).
 
         All of the controller's state, including its memory, the state of the random
@@ -441,10 +448,11 @@ def KmfController_(T: type) -> type:
                 np.ones(int(num_primitives)) if scale is None else np.asarray(scale, dtype=float)
             )
             self.goals = np.asarray(goals, dtype=float)
-            if self.goals.ndim != 2 or self.goals.shape[1] != 3:
-                raise ValueError("goals must be a (G, 3) array [m]")
+            if self.goals.ndim != 2 or self.goals.shape[1] < 1:
+                raise ValueError("goals must be a (G, m) array [m] (m = 3: tip positions)")
             self.n = int(num_primitives)
-            self._tip = self.DeclareVectorInputPort("tip_position", 3)
+            self.dimension = self.goals.shape[1]
+            self._tip = self.DeclareVectorInputPort("tip_position", self.dimension)
             self._rest = _frozen(np.zeros(self.n))
             self.state_index = self.DeclareAbstractState(
                 AbstractValue.Make(
@@ -455,7 +463,7 @@ def KmfController_(T: type) -> type:
                         goal=0,
                         explore_left=params.explore_primitives,
                         pause_until=0.0,
-                        memory=KmfMemory(self.n),
+                        memory=KmfMemory(self.n, dimension=self.dimension),
                         rng_state=np.random.default_rng(params.seed).bit_generator.state,
                     )
                 )

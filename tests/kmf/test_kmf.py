@@ -33,6 +33,22 @@ def test_prediction_is_exact_for_a_locally_affine_plant():
     np.testing.assert_allclose(J @ tau_hat + c, desired, atol=1e-10)
 
 
+def test_prediction_is_exact_in_a_five_dimensional_task():
+    """A task of the tip (3) and where a target sits in its view (2): the same inversion."""
+    rng = np.random.default_rng(1)
+    J = rng.standard_normal((5, 6)) * 0.01
+    c = rng.normal(0, 0.001, 5)
+    memory = KmfMemory(6, dimension=5)
+    start = np.array([0.1, 0.9, -0.8, 0.02, -0.01])
+    for _ in range(30):
+        tau = rng.uniform(-1, 1, 6)
+        memory.add(start + rng.normal(0, 0.005, 5), tau, J @ tau + c)
+    desired = np.array([0.01, -0.005, 0.004, -0.02, 0.01])
+    np.testing.assert_allclose(J @ memory.predict(start, desired, k=12) + c, desired, atol=1e-10)
+    with pytest.raises(ValueError, match="position"):
+        memory.predict(np.zeros(3), desired)
+
+
 def test_memory_validation_and_forgetting():
     memory = KmfMemory(2)
     with pytest.raises(ValueError, match="empty"):
