@@ -4,7 +4,7 @@ load, friction hysteresis and the real-time factor."""
 
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -31,6 +31,9 @@ from continuum_drake.validation import (
     require_nonnegative,
     require_positive,
 )
+
+if TYPE_CHECKING:
+    from continuum_drake.kmf.tendril_inspection import TendrilInspectionConfig
 
 HOLD_BENDS = (0.6, 0.0, 0.0, 0.8, -0.5, 0.3)
 """The shape the tip-load runs hold (U, V per section [rad]): the proximal section bent in one
@@ -264,6 +267,7 @@ def real_time_factors(
 
 __all__ = [
     "HOLD_BENDS",
+    "kmf_inspection",
     "TendrilStudy",
     "friction_hysteresis",
     "real_time_factors",
@@ -271,3 +275,93 @@ __all__ = [
     "tension_sweep",
     "tip_load_response",
 ]
+
+
+def kmf_inspection(
+    config: Optional["TendrilInspectionConfig"] = None, count: int = 4, seed: int = 0
+) -> dict[str, Any]:
+    """KMF inspecting with the Tendril (4.3.3): ``count`` reachable inspection points
+    (``kmf.tendril_inspection.inspection_points``, ``seed``) unless ``config`` gives its own.
+    Returns {"points", "reached" (how many), "times" [s], "task" (T, 5), "goal_index" (T,),
+    "tip_errors_mm" and "view_offsets" (each point's tip distance from its viewpoint [mm] and
+    target bearing as a fraction of the image width, settled: at the end of the pause after
+    reaching it; NaN for a point not reached), "backbones" (per reached point, (S + 1, 3) [m]),
+    "median_tip_error_mm", "largest_view_offset", "explorations", "real_time_factor"}."""
+    from pydrake.systems.framework import DiagramBuilder as _Builder
+
+    from continuum_drake.kmf.tendril_inspection import (
+        MakeTendrilInspectionDiagram,
+        TendrilInspectionConfig,
+        inspection_points,
+        tip_pose,
+    )
+
+    config = TendrilInspectionConfig() if config is None else config
+    if not config.points:
+        config = replace(config, points=inspection_points(config.tendril.model(), count, seed))
+    builder = _Builder()
+    loop = builder.AddNamedSystem("tendril_inspection", MakeTendrilInspectionDiagram(config))
+    period = 0.1
+    task = LogVectorOutput(loop.GetOutputPort("task"), builder, period)
+    goal = LogVectorOutput(loop.GetOutputPort("goal_index"), builder, period)
+    state = LogVectorOutput(loop.GetOutputPort("state"), builder, period)
+    model = loop.GetSubsystemByName("tendril").model
+    controller = loop.GetSubsystemByName("kmf")
+    AddRunRecorder(
+        builder,
+        f"tendril_kmf_inspection_{len(config.points)}points",
+        model,
+        loop.GetOutputPort("state"),
+        {name: loop.GetOutputPort(name) for name in ("task", "goal_index", "motor_positions")},
+        {
+            "task": ["m"] * 5,
+            "motor_positions": ["m"] * loop.GetOutputPort("motor_positions").size(),
+        },
+    )
+
+    def done(simulator):
+        context = controller.GetMyContextFromRoot(simulator.get_context())
+        return controller.GetOutputPort("goal_index").Eval(context)[0] >= len(config.points)
+
+    run = run_diagram(builder.Build(), config.duration, stop=done)
+    # one more settle after the last point
+    context = run.simulator.get_context()
+    run.simulator.AdvanceTo(context.get_time() + config.params.settle_time)
+    times = goal.FindLog(context).sample_times()
+    index = goal.FindLog(context).data()[0]
+    tasks = task.FindLog(context).data().T
+    states = state.FindLog(context).data().T
+    width = 2 * np.tan(config.camera.fov_y / 2) * config.camera.width / config.camera.height
+    errors, offsets, backbones = [], [], []
+    for k, point in enumerate(config.points):
+        after = np.flatnonzero(index >= k + 1)
+        if not len(after):
+            errors.append(np.nan)
+            offsets.append(np.nan)
+            continue
+        settled = min(
+            np.searchsorted(times, times[after[0]] + config.params.settle_time), len(times) - 1
+        )
+        q = states[settled, : model.nq]
+        errors.append(1e3 * np.linalg.norm(model.tip_position(q) - np.asarray(point.viewpoint)))
+        # the view of this point's target (the task has moved on to the next one's)
+        R, p = tip_pose(model, q)
+        c = R.T @ (np.asarray(point.target) - p)
+        offsets.append(np.abs(c[:2] / c[2]).max() / width if c[2] > 0 else np.inf)
+        backbones.append(model.backbone_points(q))
+    errors, offsets = np.array(errors), np.array(offsets)
+    reached = int(np.sum(np.isfinite(errors)))
+    return {
+        "points": config.points,
+        "reached": reached,
+        "times": times,
+        "task": tasks,
+        "goal_index": index,
+        "tip_errors_mm": errors,
+        "view_offsets": offsets,
+        "backbones": backbones,
+        "median_tip_error_mm": float(np.nanmedian(errors)) if reached else float("nan"),
+        "largest_view_offset": float(np.nanmax(offsets)) if reached else float("nan"),
+        "explorations": controller.explorations(controller.GetMyContextFromRoot(context)),
+        "real_time_factor": run.real_time_factor,
+    }
