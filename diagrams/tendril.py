@@ -1,11 +1,12 @@
 """The tendon-driven Tendril (4.1.3; docs/tendons.md): statics against MuJoCo, tension against
-shape, displacement against tension control under a tip load, friction hysteresis.
+shape, displacement against tension control under a tip load, friction hysteresis, KMF
+inspection (4.3.3).
 
     python diagrams/tendril.py [--quick] [--config FILE.yaml] [--out out/tendril] [--bag DIR]
 
 Writes out/tendril/statics_vs_mujoco.png, tension_shape.png, tip_load.png,
-friction_hysteresis.png, results.md and run.json; prints the results. The settings are
-``continuum_drake.experiments.tendril.TendrilStudy`` (``--print-config``).
+friction_hysteresis.png, kmf_inspection.png, results.md and run.json; prints the results. The
+settings are ``continuum_drake.experiments.tendril.TendrilStudy`` (``--print-config``).
 """
 
 import argparse
@@ -25,8 +26,10 @@ from continuum_drake.experiments.scripting import (  # noqa: E402
     settings_from,
 )
 from continuum_drake.experiments.tendril import (  # noqa: E402
+    MODULE_RACKS,
     TendrilStudy,
     friction_hysteresis,
+    kmf_inspection,
     statics_against_mujoco,
     tension_sweep,
     tip_load_response,
@@ -112,6 +115,54 @@ def plot_hysteresis(curves, path):
     plt.close(fig)
 
 
+def _box_edges(ax, size, centre):
+    s, c = np.asarray(size) / 2, np.asarray(centre)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * s + c
+    for i in range(8):
+        for j in range(i + 1, 8):
+            if np.sum(np.abs(np.sign(corners[i] - c) - np.sign(corners[j] - c)) > 0) == 1:
+                ax.plot(*zip(corners[i], corners[j]), color="0.6", lw=0.6)
+
+
+def plot_inspection(run, path):
+    fig = plt.figure(figsize=(11, 4.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    for size, centre in MODULE_RACKS:
+        _box_edges(ax, size, centre)
+    for k, (point, backbone) in enumerate(zip(run["points"], run["backbones"])):
+        ax.plot(*backbone.T, "-", color=SECTION_COLORS[k % len(SECTION_COLORS)], lw=1.5)
+        v, t = np.asarray(point.viewpoint), np.asarray(point.target)
+        ax.plot(*zip(v, t), ":", color="k", lw=0.8)
+        ax.scatter(*t, color="tab:red", s=20, label="targets" if k == 0 else None)
+        ax.scatter(*v, color="k", s=8, label="viewpoints" if k == 0 else None)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title("the Tendril at each inspection point (racks: grey)")
+    ax.legend(fontsize=8)
+    ax2 = fig.add_subplot(1, 2, 2)
+    goals = np.array([list(p.viewpoint) for p in run["points"]])
+    index = np.clip(run["goal_index"].astype(int), 0, len(goals) - 1)
+    tip_error = np.linalg.norm(run["task"][:, :3] - goals[index], axis=1)
+    ax2.semilogy(run["times"], 1e3 * tip_error, label="tip to viewpoint [mm]")
+    ax2.semilogy(
+        run["times"], 1e3 * np.abs(run["task"][:, 3:]).max(axis=1), label="view term [mm of task]"
+    )
+    for t in run["times"][np.flatnonzero(np.diff(run["goal_index"]) > 0) + 1]:
+        ax2.axvline(t, color="0.7", lw=0.8)
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("task error")
+    ax2.set_title(
+        f"KMF: {run['reached']}/{len(goals)} points, median tip error "
+        f"{run['median_tip_error_mm']:.1f} mm"
+    )
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
 def loop_width(run):
     """The largest bend difference [rad] between loading and unloading at equal tension."""
     n = len(run["tensions"]) // 2
@@ -154,6 +205,9 @@ def main(argv=None):
             friction, study.hysteresis_period, study.hysteresis_peak
         )
     plot_hysteresis(curves, os.path.join(args.out, "friction_hysteresis.png"))
+    say(f"KMF inspection, {study.inspection_points} points")
+    inspection = kmf_inspection(count=study.inspection_points, seed=study.inspection_seed)
+    plot_inspection(inspection, os.path.join(args.out, "kmf_inspection.png"))
     lines = [
         "| result | value |",
         "|---|---|",
@@ -167,11 +221,22 @@ def main(argv=None):
         )
     for friction, run in curves.items():
         lines.append(f"| hysteresis loop width, mu = {friction:g} [rad] | {loop_width(run):.4f} |")
+    lines.append(
+        f"| KMF inspection: points reached | {inspection['reached']}/{study.inspection_points} |"
+    )
+    lines.append(
+        f"| KMF inspection: median settled tip error [mm] | "
+        f"{inspection['median_tip_error_mm']:.1f} |"
+    )
+    lines.append(
+        f"| KMF inspection: largest view offset [% of image width] | "
+        f"{100 * inspection['largest_view_offset']:.2f} |"
+    )
     text = "\n".join(lines) + "\n"
     write_text_atomic(os.path.join(args.out, "results.md"), text)
     print(text)
     finish_run(args.out, study.quick, argv, study)
-    return {"statics": statics, "runs": runs, "curves": curves}
+    return {"statics": statics, "runs": runs, "curves": curves, "inspection": inspection}
 
 
 if __name__ == "__main__":

@@ -35,6 +35,15 @@ from continuum_drake.validation import (
 if TYPE_CHECKING:
     from continuum_drake.kmf.tendril_inspection import TendrilInspectionConfig
 
+MODULE_RACKS = (
+    ((0.3, 1.6, 0.8), (0.9, 0.0, 0.6)),
+    ((0.3, 1.6, 0.8), (-0.9, 0.0, 0.6)),
+    ((1.6, 0.3, 0.5), (0.0, 0.9, 1.1)),
+    ((1.6, 0.3, 0.5), (0.0, -0.9, 0.3)),
+)
+"""The racks of the inspection figure's module interior, (size, centre) [m] (drawn only: whole-arm
+contact is not simulated here)."""
+
 HOLD_BENDS = (0.6, 0.0, 0.0, 0.8, -0.5, 0.3)
 """The shape the tip-load runs hold (U, V per section [rad]): the proximal section bent in one
 plane, the others out of it."""
@@ -60,6 +69,9 @@ class TendrilStudy:
     """Period of the tension cycle of the hysteresis run [s]."""
     hysteresis_peak: float = 2.0
     """Largest tension of that cycle [N]."""
+    inspection_points: int = 4
+    """Points of the KMF inspection run (``kmf_inspection``)."""
+    inspection_seed: int = 0
     quick: bool = False
 
     def __post_init__(self) -> None:
@@ -72,11 +84,19 @@ class TendrilStudy:
         require_nonnegative("friction", self.friction)
         require_positive("hysteresis_period", self.hysteresis_period)
         require_positive("hysteresis_peak", self.hysteresis_peak)
+        require_int("inspection_points", self.inspection_points, 1)
+        require_int("inspection_seed", self.inspection_seed, 0)
 
     @classmethod
     def quick_study(cls) -> "TendrilStudy":
-        """Three tension sets and short runs."""
-        return cls(statics_sets=3, load_duration=3.0, hysteresis_period=8.0, quick=True)
+        """Three tension sets, short runs and one inspection point."""
+        return cls(
+            statics_sets=3,
+            load_duration=3.0,
+            hysteresis_period=8.0,
+            inspection_points=1,
+            quick=True,
+        )
 
 
 def statics_against_mujoco(
@@ -319,14 +339,17 @@ def kmf_inspection(
         },
     )
 
-    def done(simulator):
+    finished = []
+
+    def done(simulator):  # every point reached, and settled after the last
         context = controller.GetMyContextFromRoot(simulator.get_context())
-        return controller.GetOutputPort("goal_index").Eval(context)[0] >= len(config.points)
+        if controller.GetOutputPort("goal_index").Eval(context)[0] < len(config.points):
+            return False
+        finished.append(context.get_time())
+        return context.get_time() >= finished[0] + config.params.settle_time + 2 * period
 
     run = run_diagram(builder.Build(), config.duration, stop=done)
-    # one more settle after the last point
     context = run.simulator.get_context()
-    run.simulator.AdvanceTo(context.get_time() + config.params.settle_time)
     times = goal.FindLog(context).sample_times()
     index = goal.FindLog(context).data()[0]
     tasks = task.FindLog(context).data().T

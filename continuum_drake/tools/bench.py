@@ -514,10 +514,15 @@ def bench_tendril() -> list[dict[str, Any]]:
     """The tendon-driven Tendril (3 sections x 4 segments; ``experiments.tendril``): static tips
     against MuJoCo's spatial tendons over 20 random tension sets, and the real-time factor of
     10 s under tension control, with and without its controller, over the bare plant."""
-    from continuum_drake.experiments.tendril import real_time_factors, statics_against_mujoco
+    from continuum_drake.experiments.tendril import (
+        kmf_inspection,
+        real_time_factors,
+        statics_against_mujoco,
+    )
 
     statics = statics_against_mujoco(sets=20, max_tension=1.0, seed=0)
     rates = real_time_factors(duration=10.0)
+    inspection = kmf_inspection(count=4, seed=0)
     return [
         result(
             "tendon_statics_error_vs_mujoco",
@@ -542,6 +547,16 @@ def bench_tendril() -> list[dict[str, Any]]:
             "the same with its TendonController (250 Hz) holding a commanded shape, over the bare "
             "plant (ratio)",
             rates["slave"] / rates["plant"],
+        ),
+        result(
+            "tendril_kmf_inspection_error_mm",
+            inspection["median_tip_error_mm"],
+            "mm",
+            f"KMF inspection (4.3.3), 4 reachable points: median settled tip error, "
+            f"{inspection['reached']}/4 reached in {inspection['times'][-1]:.0f} s simulated "
+            f"({inspection['explorations']} explorations); largest view offset "
+            f"{100 * inspection['largest_view_offset']:.1f}% of the image width; targets <= 10 mm "
+            f"and every view within 5%",
         ),
     ]
 

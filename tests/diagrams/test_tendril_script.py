@@ -13,7 +13,13 @@ tendril = load_script("tendril")
 def test_quick_run(tmp_path, capsys):
     out = tmp_path / "tendril"
     results = tendril.main(["--quick", "--out", str(out), "--bag", str(tmp_path / "bags")])
-    for name in ("statics_vs_mujoco", "tension_shape", "tip_load", "friction_hysteresis"):
+    for name in (
+        "statics_vs_mujoco",
+        "tension_shape",
+        "tip_load",
+        "friction_hysteresis",
+        "kmf_inspection",
+    ):
         assert (out / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     table = (out / "results.md").read_text()
     assert "largest static tip difference against MuJoCo" in table
@@ -22,10 +28,14 @@ def test_quick_run(tmp_path, capsys):
     runs = results["runs"]
     assert runs["displacement"]["tip_deflection_m"] < runs["tension"]["tip_deflection_m"]
     assert json.loads((out / "run.json").read_text())["quick"] is True
+    inspection = results["inspection"]
+    assert inspection["reached"] == 1 and inspection["tip_errors_mm"][0] < 10
+    assert inspection["view_offsets"][0] < 0.05
     bags = sorted(p.name for p in (tmp_path / "bags").iterdir())
     assert bags == [
         "tendril_hysteresis_mu0",
         "tendril_hysteresis_mu0.15",
+        "tendril_kmf_inspection_1points",
         "tendril_tip_load_displacement",
         "tendril_tip_load_tension",
     ]
