@@ -310,6 +310,7 @@ def kmf_inspection(
     from pydrake.systems.framework import DiagramBuilder as _Builder
 
     from continuum_drake.kmf.tendril_inspection import (
+        ENDOSCOPE,
         MakeTendrilInspectionDiagram,
         TendrilInspectionConfig,
         inspection_points,
@@ -354,7 +355,8 @@ def kmf_inspection(
     index = goal.FindLog(context).data()[0]
     tasks = task.FindLog(context).data().T
     states = state.FindLog(context).data().T
-    width = 2 * np.tan(config.camera.fov_y / 2) * config.camera.width / config.camera.height
+    camera = ENDOSCOPE
+    width = 2 * np.tan(camera.fov_y / 2) * camera.width / camera.height
     errors, offsets, backbones = [], [], []
     for k, point in enumerate(config.points):
         after = np.flatnonzero(index >= k + 1)

@@ -35,6 +35,10 @@ from continuum_drake.validation import (
     require_vector,
 )
 
+ENDOSCOPE = EndoscopeCamera()
+"""The Tendril's endoscope (``tendril.EndoscopeCamera``, 160 x 120 px, 60 degrees vertical): its
+field of view sets how centred a view is."""
+
 TASK_SIZE = 5
 """Tip position (3) and the target's place in the view (2)."""
 
@@ -84,8 +88,6 @@ class TendrilInspectionConfig:
     view_length: float = 0.15
     """Metres of task per unit of normalised image offset: how much the view weighs beside the
     tip's position."""
-    camera: EndoscopeCamera = field(default_factory=EndoscopeCamera)
-    """The endoscope (its field of view sets how centred is centred)."""
     tracker_noise: float = 0.0
     """Standard deviation of the tracked tip position [m]."""
     duration: float = 2000.0
@@ -95,7 +97,6 @@ class TendrilInspectionConfig:
         require_fields(self)
         require_instance("tendril", self.tendril, TendrilConfig)
         require_instance("params", self.params, KmfParams)
-        require_instance("camera", self.camera, EndoscopeCamera)
         for k, point in enumerate(self.points):
             require_instance(f"points[{k}]", point, InspectionPoint)
         require_positive("view_length", self.view_length)
@@ -109,8 +110,9 @@ class TendrilInspectionConfig:
         return np.array([list(p.viewpoint) + [0.0, 0.0] for p in self.points])
 
     def centred_offset(self) -> float:
-        """The bearing [rad] at which a target's image is 5% of the image width off centre."""
-        c = self.camera
+        """The bearing [rad] at which a target's image is 5% of the image width off centre in
+        the Tendril's endoscope (``ENDOSCOPE``)."""
+        c = ENDOSCOPE
         focal = (c.height / 2) / np.tan(c.fov_y / 2)  # [px]
         return float(np.arctan(0.05 * c.width / focal))
 
@@ -346,6 +348,7 @@ def MakeTendrilInspectionDiagram(config: TendrilInspectionConfig) -> Diagram:
 
 
 __all__ = [
+    "ENDOSCOPE",
     "InspectionPoint",
     "InspectionView",
     "InspectionView_",
