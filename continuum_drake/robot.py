@@ -102,6 +102,17 @@ class RobotConfig:
         sections = ROBOT_PRESETS[self.preset]
         return sections if self.num_sections is None else sections[: self.num_sections]
 
+    def require_extensible(self, name: str = "robot") -> None:
+        """``ValueError`` naming ``name`` unless every section is extensible (the pneumatic
+        loops: slave controller, muscles, KMF's regulators)."""
+        for i, section in enumerate(self.sections()):
+            if not section.extensible:
+                raise ValueError(
+                    f"{name}: section {i} of preset {self.preset!r} is not extensible (no s_min, "
+                    f"s_max): this loop drives the pneumatic OctArm; a tendon-driven robot is "
+                    f"tendons.AddTendrilSlave's"
+                )
+
     def model(self, gravity: np.ndarray | tuple, extensible: bool = True) -> PccModel:
         """The robot's ``PccModel`` under ``gravity`` [m/s^2] (3,), extensible or not."""
         return PccModel(

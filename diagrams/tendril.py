@@ -202,7 +202,7 @@ def main(argv=None):
     for friction in (0.0, study.friction):
         say(f"friction hysteresis, mu = {friction:g} ({study.hysteresis_period:g} s)")
         curves[friction] = friction_hysteresis(
-            friction, study.hysteresis_period, study.hysteresis_peak
+            friction, study.hysteresis_period, study.hysteresis_peak, config=study.tendril
         )
     plot_hysteresis(curves, os.path.join(args.out, "friction_hysteresis.png"))
     say(f"KMF inspection, {study.inspection_points} points")

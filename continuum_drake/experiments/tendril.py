@@ -14,7 +14,6 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.pcc.loads import TipForce
-from continuum_drake.robot import RobotConfig
 from continuum_drake.simulation import run_diagram
 from continuum_drake.tendons import (
     AddTendril,
@@ -211,17 +210,22 @@ def tip_load_response(
 
 
 def friction_hysteresis(
-    friction: float, period: float = 40.0, peak: float = 2.0, pretension: float = 0.2
+    friction: float,
+    period: float = 40.0,
+    peak: float = 2.0,
+    pretension: float = 0.2,
+    config: Optional[TendrilConfig] = None,
 ) -> dict[str, Any]:
-    """One section of the 3-section Tendril (tension control, no controller): tendon 0's tension
-    goes from ``pretension`` up to ``peak`` [N] and back over ``period`` [s] (triangle), the
-    other two held at ``pretension``, with capstan ``friction``. Returns {"tensions" [N],
+    """The first section of ``config``'s Tendril (default ``TendrilConfig()``; its routing and
+    plant step) alone, tension control, no controller: tendon 0's tension goes from
+    ``pretension`` up to ``peak`` [N] and back over ``period`` [s] (triangle), the other
+    tendons held at ``pretension``, with capstan ``friction``. Returns {"tensions" [N],
     "bends" [rad] (the bend towards tendon 0), "times" [s]}: with friction the loading and
     unloading curves part (the tendon slides one way, then the other)."""
     require_nonnegative("friction", friction)
-    robot_config = RobotConfig(preset="tendril3", num_sections=1, segments_per_section=4)
-    base = TendrilConfig(robot=robot_config)
-    config = replace(base, routing=replace(base.routing, friction=friction))
+    base = TendrilConfig() if config is None else config
+    robot_config = replace(base.robot, num_sections=1)
+    config = replace(base, robot=robot_config, routing=replace(base.routing, friction=friction))
     builder = DiagramBuilder()
     robot = AddTendril(builder, config)
     n = robot.actuation.geometry.num_tendons

@@ -108,6 +108,7 @@ class KmfConfig:
         require_instance("params", self.params, KmfParams)
         require_instance("simulator_config", self.simulator_config, SimulatorConfig)
         require_instance("robot", self.robot, RobotConfig)
+        self.robot.require_extensible("robot")
         require_choice("sensing", self.sensing, SENSING)
         require_instance("estimation", self.estimation, EstimationConfig)
         mapping_matrix(

@@ -8,9 +8,10 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from continuum_drake._scalar import SYSTEM_SCALARS, ScalarVector
+from continuum_drake._scalar import SYSTEM_SCALARS, ScalarVector, all_finite, values
+from continuum_drake.errors import system_error
 from continuum_drake.linalg import cross
-from continuum_drake.pcc.model import SLIDE, PccModel
+from continuum_drake.pcc.model import MAX_MAGNITUDE, SLIDE, PccModel
 from continuum_drake.validation import require_time, require_vector
 
 
@@ -40,7 +41,7 @@ def TipForce_(T: type) -> type:
             - generalized_force
 
         Output: J_tip(q)^T force (nq) [N m, N] from the state [q; qd], zero before
-        ``start_time``."""
+        ``start_time``. A non-finite state raises ``SimulationError`` naming the port."""
 
         def _construct(
             self, model: PccModel, force=(0.0, 0.0, 0.0), start_time=0.0, converter=None
@@ -59,7 +60,10 @@ def TipForce_(T: type) -> type:
             if context.get_time() < self.start_time:
                 output.SetFromVector(np.zeros(self.model.nq))
                 return
-            q = self._state.Eval(context)[: self.model.nq]
+            x = self._state.Eval(context)
+            if not all_finite(x) or np.abs(values(x)).max() > MAX_MAGNITUDE:
+                raise system_error(self, "input 'state' is not finite (or beyond range)", context)
+            q = x[: self.model.nq]
             output.SetFromVector(tip_jacobian(self.model, q).T @ self.force)
 
     return Impl

@@ -265,6 +265,7 @@ class TeleopConfig:
         require_choice("sensing", self.sensing, SENSING)
         require_rate("haptic_rate", self.haptic_rate)
         require_time("slave_time_step", self.slave_time_step, zero=True)
+        self.robot.require_extensible("robot")
         if len(self.robot.sections()) != HAPTOCT.num_sections:
             raise ValueError(
                 f"robot.num_sections must equal the HaptOct's {HAPTOCT.num_sections} sections (the "

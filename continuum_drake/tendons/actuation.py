@@ -39,7 +39,8 @@ def TendonActuation_(T: type) -> type:
         first, ``TendonGeometry`` order): with ``control="tension"`` the input ``tensions``
         [N] (a negative one is slack: 0); with ``control="displacement"`` the input
         ``motor_positions`` [m], the tendon taken up by its motor from just taut at rest, the
-        tension then k e + b de/dt while the stretch e = L(q) - L_rest + x > 0 and 0 when slack
+        tension then k e + b dL/dt (dL/dt the path's rate; the motor's own speed is not an
+        input) while the stretch e = L(q) - L_rest + x > 0, and 0 when slack
         (``routing.stiffness``, ``routing.damping``). Outputs: ``generalized_force`` (nq) [N m,
         N] for the plant's ``tau``, after capstan friction hole by hole; the motor-side
         ``tensions`` [N] (load cells) and ``motor_positions`` [m] (encoders; under tension
@@ -56,8 +57,9 @@ def TendonActuation_(T: type) -> type:
         ):
             LeafSystem_[T].__init__(self, converter)
             require_choice("control", control, CONTROL_MODES)
-            self.model, self.routing, self.control = model, routing, control
+            self.model, self.control = model, control
             self.geometry = TendonGeometry(model, routing)
+            self.routing = self.geometry.routing  # the geometry's own copy
             n, nt = model.nq, self.geometry.num_tendons
             self._state = self.DeclareVectorInputPort("state", 2 * n)
             self._command = self.DeclareVectorInputPort(COMMAND_PORTS[control], nt)

@@ -128,8 +128,11 @@ def TendonController_(T: type) -> type:
         commands those tensions. Displacement control needs no feedback (the tendons' stiffness
         holds the shape): it moves each motor towards the position that gives t_c at L_c,
         x = L_rest - L_c + t_c / k, at most ``max_motor_speed``. The output is held between
-        updates. A non-finite input, or a commanded bend beyond ``kinematics.MAX_BEND``, raises
-        ``SimulationError`` naming the port."""
+        updates. A non-finite input, or a commanded section bend hypot(U, V) beyond
+        ``kinematics.MAX_BEND``, raises ``SimulationError`` naming the port. The command's
+        derivatives are dropped (its values set the operating point), so an AutoDiffXd
+        controller is differentiable in its measurements only. Needs an inextensible model and
+        at least 3 tendons per section (``ValueError`` otherwise)."""
 
         def _construct(
             self,
@@ -141,14 +144,26 @@ def TendonController_(T: type) -> type:
         ):
             LeafSystem_[T].__init__(self, converter)
             require_choice("control", control, CONTROL_MODES)
-            self.model, self.routing, self.control, self.params = model, routing, control, params
+            if model.extensible:
+                raise ValueError(
+                    "TendonController needs an inextensible model (its statics hold the rest "
+                    "lengths; tendons would compress an extensible section)"
+                )
+            if routing.tendons_per_section < 3:
+                raise ValueError(
+                    "routing.tendons_per_section must be >= 3 for TendonController: fewer tendons "
+                    "cannot hold a bend in every direction"
+                )
+            self.model, self.control, self.params = model, control, params
             self.geometry = TendonGeometry(model, routing)
+            self.routing = self.geometry.routing  # the geometry's own copy
             N, nt = model.num_sections, self.geometry.num_tendons
             self._command = self.DeclareVectorInputPort("command", 2 * N)
             self._tensions = self.DeclareVectorInputPort("tensions", nt)
             self._positions = self.DeclareVectorInputPort("motor_positions", nt)
             self._feedforward_key = None
             self._bend_map = section_bend_map(model)
+            self._spread = np.linalg.pinv(self._bend_map)
             self._section_stiffness = np.array(
                 [k / 2 for s in model.sections for k in (s.k_u, s.k_v)]
             )
@@ -159,6 +174,8 @@ def TendonController_(T: type) -> type:
             self.length_state = self.DeclareDiscreteState(
                 BasicVector_[T](self.geometry.rest_lengths.copy())
             )
+            self.started_state = self.DeclareDiscreteState(1)
+            """1 once the first measurement has been taken."""
             self.rate_state = self.DeclareDiscreteState(2 * N)
             """The low-passed bend rate [rad/s] (2N)."""
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.rate, 0.0, self._update)
@@ -178,8 +195,7 @@ def TendonController_(T: type) -> type:
                 q = bend_coordinates(self.model, np.asarray(bends, dtype=float))
                 tensions, _ = holding_tensions(self.geometry, q, self.params.pretension)
                 J = self.geometry.jacobian(q)
-                spread = np.linalg.pinv(self._bend_map)
-                E = np.linalg.pinv(J @ spread)
+                E = np.linalg.pinv(J @ self._spread)
                 A = np.linalg.pinv(-J.T) @ self._bend_map.T
                 self._feedforward = (self.geometry.lengths(q), tensions, E, A)
                 self._feedforward_key = key
@@ -191,10 +207,10 @@ def TendonController_(T: type) -> type:
             for port, value in zip(ports, (command, tensions, positions)):
                 if not all_finite(value):
                     raise system_error(self, f"input '{port.get_name()}' is not finite", context)
-            if np.abs(values(command)).max() > MAX_BEND:
+            if np.hypot(*values(command).reshape(-1, 2).T).max() > MAX_BEND:
                 raise system_error(
                     self,
-                    f"input 'command' has a bend beyond +-{MAX_BEND:g} rad",
+                    f"input 'command' has a section bend hypot(U, V) beyond {MAX_BEND:g} rad",
                     context,
                     str(values(command)),
                 )
@@ -202,6 +218,9 @@ def TendonController_(T: type) -> type:
             target, hold, E, A = self.feedforward(values(command))
             lengths = self.geometry.rest_lengths - positions + tensions / k
             previous = context.get_discrete_state(self.length_state).CopyToVector()
+            if not context.get_discrete_state(self.started_state).GetAtIndex(0):
+                previous = lengths  # the first sample: no rate yet
+                discrete_state.get_mutable_vector(self.started_state).SetAtIndex(0, 1.0)
             error = E @ (lengths - target)
             filtered = context.get_discrete_state(self.rate_state).CopyToVector()
             blend = 1.0 / (1.0 + p.rate * p.rate_filter)

@@ -21,13 +21,14 @@ runs uncompiled on AutoDiffXd arrays (``TendonActuation``'s scalar conversion).
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
 
 from continuum_drake.pcc.model import ROT_X, SLIDE, PccModel
 from continuum_drake.validation import (
+    require_choice,
     require_fields,
     require_int,
     require_nonnegative,
@@ -37,6 +38,10 @@ from continuum_drake.validation import (
 CONTROL_MODES = ("tension", "displacement")
 """What a tendon's motor is commanded in: its tension [N] (an ideal force source), or its
 position [m] (the tendon taken up), the tension then coming through the tendon's elasticity."""
+
+MIN_CHORD = 1e-9
+"""Shortest chord [m] the kernel divides by (coincident holes, of a section shrunk to nothing,
+would divide by zero)."""
 
 MAX_TENDONS_PER_SECTION = 64
 """Most tendons a section may route."""
@@ -166,6 +171,8 @@ def _routing_kernel(
             d1 = holes[j + 1, t, 1] - holes[j, t, 1]
             d2 = holes[j + 1, t, 2] - holes[j, t, 2]
             length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            if length < MIN_CHORD:  # coincident holes (an extensible section shrunk to nothing)
+                length = length * 0.0 + MIN_CHORD
             e0, e1, e2 = d0 / length, d1 / length, d2 / length
             chords[j, t, 0], chords[j, t, 1], chords[j, t, 2] = e0, e1, e2
             chords[j, t, 3] = length
@@ -266,7 +273,7 @@ class TendonGeometry:
             raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
         if not isinstance(routing, TendonRouting):
             raise ValueError(f"routing must be a TendonRouting, got {type(routing).__name__}")
-        self.model, self.routing = model, routing
+        self.model, self.routing = model, replace(routing)  # its own copy: changes cannot reach it
         N, n, m = model.num_sections, model.segments_per_section, routing.tendons_per_section
         self.num_tendons = N * m
         self.tendon_section = np.repeat(np.arange(N), m)
@@ -316,12 +323,12 @@ class TendonGeometry:
         ``anchor_tensions`` [N], and the ``generalized_force`` (nq) [N m, N] at (q, qd) under
         ``command`` (tensions [N] or motor positions [m], per ``mode``; default zero)."""
         m, T = self.model, self.num_tendons
-        scalar = q.dtype if isinstance(q, np.ndarray) and q.dtype == object else np.float64
+        require_choice("mode", mode, CONTROL_MODES)
+        q, qd = m.check_coordinates("q", q), m.check_coordinates("qd", qd)
+        scalar = object if q.dtype == object or qd.dtype == object else np.float64
         if scalar is np.float64:
-            q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        command = np.zeros(T) if command is None else np.asarray(command)
-        if scalar is np.float64:
-            command = command.astype(float)
+            q, qd = q.astype(float), qd.astype(float)
+        command = np.zeros(T) if command is None else self._command(command)
         qf = m.B @ q + m.b0
         qdf = m.B @ qd
         args = (
@@ -363,11 +370,32 @@ class TendonGeometry:
         out["generalized_force"] = m.B.T @ out["tau_full"]
         return out
 
+    def _command(self, command):
+        try:
+            command = np.asarray(command)
+        except ValueError:
+            command = None
+        if command is None or command.shape != (self.num_tendons,):
+            raise ValueError(f"command must hold {self.num_tendons} values, one per tendon")
+        if command.dtype != object:
+            command = command.astype(float)
+            if not np.all(np.isfinite(command)):
+                raise ValueError(f"command must be finite, got {command}")
+        return command
+
     def forces(
         self, x: np.ndarray, command: np.ndarray, mode: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The float fast path of ``evaluate`` for x = [q; qd] and ``mode`` an index into
-        ``CONTROL_MODES``: (generalized force, lengths, tensions, anchor tensions)."""
+        """The float fast path of ``evaluate`` for x = [q; qd] (2 nq finite floats, entries
+        within the model's ``MAX_MAGNITUDE``), ``command`` (one finite float per tendon) and
+        ``mode`` an index into ``CONTROL_MODES``: (generalized force, lengths, tensions, anchor
+        tensions). Shapes are checked; values are the caller's to check."""
+        n = self.model.nq
+        if x.shape != (2 * n,) or command.shape != (self.num_tendons,) or mode not in (0, 1):
+            raise ValueError(
+                f"forces needs x of shape ({2 * n},), command of shape ({self.num_tendons},) and "
+                f"mode 0 or 1, got {x.shape}, {command.shape} and {mode!r}"
+            )
         return _compiled_forces(*self._fixed, x, mode, command)
 
     def lengths(self, q: np.ndarray) -> np.ndarray:

@@ -89,3 +89,34 @@ def test_bad_input_is_named():
         _outputs(system, np.full(2 * MODEL.nq, np.inf), np.zeros(6))
     with pytest.raises(ValueError, match="control"):
         TendonActuation(MODEL, ROUTING, "pressure")
+
+
+@pytest.mark.parametrize("control", ["tension", "displacement"])
+def test_autodiff_differentiates_friction_and_elasticity(control):
+    """With capstan friction and either control, the AutoDiffXd force's derivatives in the state
+    (q and qd: friction depends on the sliding speed) are the float's finite differences."""
+    from dataclasses import replace
+
+    routing = replace(ROUTING, friction=0.2, friction_velocity=0.05)
+    system = TendonActuation(MODEL, routing, control)
+    ad = system.ToAutoDiffXd()
+    geometry = system.geometry
+    x = np.concatenate([MODEL.rest_q + 0.1, np.full(MODEL.nq, 0.02)])
+    if control == "tension":
+        command = np.linspace(1, 3, 6)
+    else:  # every tendon taut: 1 mm beyond its shortening
+        command = geometry.rest_lengths - geometry.lengths(x[: MODEL.nq]) + 0.001
+    context = ad.CreateDefaultContext()
+    ad.GetInputPort("state").FixValue(context, InitializeAutoDiff(x))
+    ad.get_input_port(1).FixValue(context, command)
+    gradient = ExtractGradient(ad.GetOutputPort("generalized_force").Eval(context))
+    h = 1e-7
+    for k in (1, MODEL.nq + 1, MODEL.nq + 5):
+        e = np.zeros(2 * MODEL.nq)
+        e[k] = h
+        numeric = (
+            _outputs(system, x + e, command)["generalized_force"]
+            - _outputs(system, x - e, command)["generalized_force"]
+        ) / (2 * h)
+        np.testing.assert_allclose(gradient[:, k], numeric, atol=1e-6)
+    assert np.abs(gradient[:, MODEL.nq :]).max() > 1e-6  # friction and damping feel qd
