@@ -84,6 +84,7 @@ def run(system, bad_port, value):
         if port.get_name() == bad_port:
             x = np.array(x, dtype=float)
             x[len(x) // 2] = value
+            x[0] = value  # a state's q as well as its qd
         port.FixValue(context, x)
     Simulator(system, context).AdvanceTo(0.02)
     outputs = []
