@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from continuum_drake.tendons import AddTendrilSlave, TendrilConfig
 from continuum_drake.tendons.controller import TendonControllerParams
@@ -14,19 +14,30 @@ COMMAND = np.array([0.6, 0.0, 0.0, 0.8, -0.5, 0.3])
 """Section bends (U, V per section) [rad]: the proximal in one plane, the others out of it."""
 
 
-def _slave(config):
+def _slave(config, log=False):
     builder = DiagramBuilder()
     robot = AddTendrilSlave(builder, config)
     source = builder.AddSystem(ConstantVectorSource(COMMAND))
     builder.Connect(source.get_output_port(), robot.command_input())
+    if log:
+        port = robot.controller.get_output_port(0)
+        robot = (robot, LogVectorOutput(port, builder, 1.0 / config.controller.rate))
     return robot, builder.Build()
 
 
 @pytest.mark.parametrize("control, tolerance", [("tension", 0.05), ("displacement", 0.03)])
 def test_the_slave_reaches_commanded_bends(control, tolerance):
-    robot, diagram = _slave(TendrilConfig(control=control))
+    config = TendrilConfig(control=control)
+    (robot, commands), diagram = _slave(config, log=True)
     simulator = Simulator(diagram)
     simulator.AdvanceTo(10.0)
+    output = commands.FindLog(simulator.get_context()).data()
+    p = config.controller
+    if control == "tension":  # within [pretension, max_tension] at every update
+        assert output.min() >= p.pretension - 1e-12 and output.max() <= p.max_tension + 1e-12
+    else:  # no motor faster than max_motor_speed
+        steps = np.abs(np.diff(output, axis=1)).max()
+        assert 0 < steps <= p.max_motor_speed / p.rate + 1e-12
     context = robot.plant.GetMyContextFromRoot(simulator.get_context())
     bends = robot.plant.GetOutputPort("section_bends").Eval(context)
     assert np.abs(bends - COMMAND).max() < tolerance
