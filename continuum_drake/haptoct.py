@@ -554,7 +554,8 @@ class KinematicScaling:
     """Master (u, v, s) -> slave (U, V, s) per section (2.2.7).
 
     Bends map one to one; the master's arc length from ``rest_length`` to ``master_max``
-    maps linearly onto the slave section's [s_min, s_max].
+    maps linearly onto the slave section's [s_min, s_max]. An inextensible slave section has
+    s_min = s_max (its length): the master's extension then maps to nothing (gain 0).
     """
 
     rest_length: float
@@ -574,17 +575,28 @@ class KinematicScaling:
         return G, g0
 
 
+INEXTENSIBLE_MASTER_RANGE = 1.3
+"""Master extension range (as a multiple of its rest length) given to an inextensible slave
+section, whose length it does not change."""
+
+
 def default_scaling(
     slave_sections: Sequence[SectionParams],
     device: HaptOctParams = HAPTOCT,
     master_max: Optional[Sequence[float]] = None,
 ) -> KinematicScaling:
-    """Scaling with the master's extension range matched to the slave's (e.g. 30%: 13 cm)."""
-    if master_max is None:
-        master_max = tuple(device.rest_length * s.s_max / s.s_min for s in slave_sections)
-    return KinematicScaling(
-        device.rest_length, tuple(master_max), tuple((s.s_min, s.s_max) for s in slave_sections)
+    """Scaling with the master's extension range matched to the slave's (e.g. 30%: 13 cm); an
+    inextensible slave section (no s_min, s_max: the Tendril) keeps its length whatever the
+    master's extension."""
+    ranges = tuple(
+        (s.s_min, s.s_max) if s.extensible else (s.length, s.length) for s in slave_sections
     )
+    if master_max is None:
+        master_max = tuple(
+            device.rest_length * (s.s_max / s.s_min if s.extensible else INEXTENSIBLE_MASTER_RANGE)
+            for s in slave_sections
+        )
+    return KinematicScaling(device.rest_length, tuple(master_max), ranges)
 
 
 @TemplateSystem.define("MasterKinematics_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
@@ -657,7 +669,8 @@ def error_to_master_matrix(
     device: HaptOctParams = HAPTOCT,
 ) -> np.ndarray:
     """(3N, 3N) E with e_master = E e_slave: slave per-cable errors (slave muscle units, eq.
-    2.6-2.8 with the slave's d) -> the same configuration error in master cable units."""
+    2.6-2.8 with the slave's d) -> the same configuration error in master cable units. An
+    inextensible slave section (scaling gain 0 on s) passes no error in s (pseudo-inverse)."""
     G, _ = scaling.matrices()
     N = device.num_sections
     E = np.zeros((3 * N, 3 * N))
@@ -665,7 +678,7 @@ def error_to_master_matrix(
     for i, sec in enumerate(slave_sections):
         block = slice(3 * i, 3 * i + 3)
         E[block, block] = (
-            Jm @ np.linalg.inv(G[block, block]) @ np.linalg.inv(tendon_jacobian(sec.d))
+            Jm @ np.linalg.pinv(G[block, block]) @ np.linalg.inv(tendon_jacobian(sec.d))
         )
     return E
 

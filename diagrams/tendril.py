@@ -1,6 +1,6 @@
 """The tendon-driven Tendril (4.1.3; docs/tendons.md): statics against MuJoCo, tension against
 shape, displacement against tension control under a tip load, friction hysteresis, KMF
-inspection (4.3.3).
+inspection (4.3.3), experiment 3 of 2.2.9 with the Tendril as the HaptOct's slave.
 
     python diagrams/tendril.py [--quick] [--config FILE.yaml] [--out out/tendril] [--bag DIR]
 
@@ -31,6 +31,7 @@ from continuum_drake.experiments.tendril import (  # noqa: E402
     friction_hysteresis,
     kmf_inspection,
     statics_against_mujoco,
+    teleoperation_experiment_3,
     tension_sweep,
     tip_load_response,
 )
@@ -232,11 +233,30 @@ def main(argv=None):
         f"| KMF inspection: largest view offset [% of image width] | "
         f"{100 * inspection['largest_view_offset']:.2f} |"
     )
+    teleoperation = {}
+    for control in ("displacement", "tension"):
+        say(f"experiment 3 with the Tendril as the slave, {control} control, 0.1 s delay")
+        teleoperation[control] = summary = teleoperation_experiment_3(
+            control, 0.1, 6.0 if study.quick else None
+        )
+        error = summary.get("obstacle_direction_error_deg", float("nan"))
+        lines.append(
+            f"| experiment 3, Tendril slave, {control} control: obstacle direction error [deg], "
+            f"felt impulse while touching, largest felt force [N] | {error:.1f}, "
+            f"{summary.get('contact_force_fraction', float('nan')):.3f}, "
+            f"{summary['max_cable_force_N']:.2f} |"
+        )
     text = "\n".join(lines) + "\n"
     write_text_atomic(os.path.join(args.out, "results.md"), text)
     print(text)
     finish_run(args.out, study.quick, argv, study)
-    return {"statics": statics, "runs": runs, "curves": curves, "inspection": inspection}
+    return {
+        "statics": statics,
+        "runs": runs,
+        "curves": curves,
+        "inspection": inspection,
+        "teleoperation": teleoperation,
+    }
 
 
 if __name__ == "__main__":

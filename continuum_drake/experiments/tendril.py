@@ -14,6 +14,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.pcc.loads import TipForce
+from continuum_drake.robot import RobotConfig
 from continuum_drake.simulation import run_diagram
 from continuum_drake.tendons import (
     AddTendril,
@@ -292,6 +293,7 @@ def real_time_factors(
 __all__ = [
     "HOLD_BENDS",
     "kmf_inspection",
+    "teleoperation_experiment_3",
     "TendrilStudy",
     "friction_hysteresis",
     "real_time_factors",
@@ -394,3 +396,26 @@ def kmf_inspection(
         "explorations": controller.explorations(controller.GetMyContextFromRoot(context)),
         "real_time_factor": run.real_time_factor,
     }
+
+
+def teleoperation_experiment_3(
+    control: str = "displacement", one_way_delay: float = 0.1, duration: Optional[float] = None
+) -> dict[str, Any]:
+    """Experiment 3 of 2.2.9 (the unknown plane beside the slave; the operator sweeps the
+    master's distal section) with the 3-section Tendril as the slave under ``control``, over the
+    direct channel with ``one_way_delay`` [s] each way (``duration`` [s]: default the
+    experiment's). Returns the run's summary (``experiments.teleoperation.summarize``: the
+    inferred obstacle direction's error, the share of the felt impulse while the slave touches,
+    the largest felt and contact forces) with "real_time_factor"."""
+    from continuum_drake.experiments.teleoperation import experiment_config, run_config
+    from continuum_drake.tendons import TendonDrive
+
+    config = experiment_config(
+        "unknown_obstacle",
+        one_way_delay,
+        duration,
+        slave="tendril",
+        robot=RobotConfig(preset="tendril3", segments_per_section=4),
+        tendons=TendonDrive(control=control),
+    )
+    return dict(run_config(config).summary)

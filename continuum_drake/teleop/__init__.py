@@ -1,7 +1,8 @@
 """Bilateral teleoperation of the OctArm by the HaptOct (Fig. 2.7).
 
 ``MakeTeleoperation(config)`` builds the loop as a Diagram with exported ports (``loop``), from
-``AddHaptOctMaster`` (``haptoct_master``), ``AddOctArmSlave`` (``octarm_slave``) and the channel
+``AddHaptOctMaster`` (``haptoct_master``), ``AddOctArmSlave`` (``octarm_slave``; or, with
+``slave: tendril``, ``AddTendrilTeleopSlave``, ``tendril_slave``) and the channel
 ``config.channel`` builds (``channels``: direct, wave, model-mediated); ``TeleopConfig`` and the
 operator intents are in ``config``; ``simulate_teleoperation`` runs a loop and logs every
 exported port (``simulate``). The experiments of 2.2.9 (``experiment_config``,
@@ -52,6 +53,11 @@ from continuum_drake.teleop.octarm_slave import (
     slave_model,
 )
 from continuum_drake.teleop.simulate import LOGGED_PORTS, TeleopRun, simulate_teleoperation
+from continuum_drake.teleop.tendril_slave import (
+    AddTendrilTeleopSlave,
+    TendrilCommandInterface,
+    TendrilTeleopSlave,
+)
 
 __all__ = [
     "CHANNELS",
@@ -70,6 +76,7 @@ __all__ = [
     "AddOctArm",
     "AddOctArmSlave",
     "AddTeleoperation",
+    "AddTendrilTeleopSlave",
     "AddWaveChannel",
     "ChannelConfig",
     "DirectChannel",
@@ -87,6 +94,8 @@ __all__ = [
     "Teleoperation",
     "TeleopConfig",
     "TeleopRun",
+    "TendrilCommandInterface",
+    "TendrilTeleopSlave",
     "WaveChannel",
     "WaveChannelConfig",
     "channel_config",

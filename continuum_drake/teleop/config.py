@@ -19,6 +19,7 @@ from continuum_drake.robot import RobotConfig
 from continuum_drake.sensing import SENSING, EstimationConfig
 from continuum_drake.slave import MuscleParams, SlaveControllerParams, SurfaceParams
 from continuum_drake.teleop.channels import ChannelConfig, DirectChannelConfig
+from continuum_drake.tendons import TendonDrive
 from continuum_drake.validation import (
     require,
     require_choice,
@@ -169,6 +170,10 @@ Intent = Union[HoldIntent, SweepIntent, ExtensionIntent]
 t -> (q_intent, qd_intent) works."""
 
 
+SLAVES = ("octarm", "tendril")
+"""The kinds of slave a loop can drive: the pneumatic OctArm, the tendon-driven Tendril."""
+
+
 def default_simulator_config() -> SimulatorConfig:
     """Fixed-step semi-explicit Euler at the haptic period: used only when the slave is
     continuous (``slave_time_step = 0``); the default loop is all discrete."""
@@ -214,6 +219,13 @@ class TeleopConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
     """The slave robot: its preset, sections, segments per section and joint placement (its
     ``PccModel`` is built once, by ``AddOctArmSlave``)."""
+    slave: str = "octarm"
+    """Which kind of robot the slave is (``SLAVES``): "octarm", pneumatic (``AddOctArmSlave``;
+    ``robot`` extensible), or "tendril", tendon-driven (``AddTendrilTeleopSlave``; ``robot`` an
+    inextensible one such as the "tendril3" preset, driven as ``tendons`` says; direct channel
+    and ground-truth sensing only)."""
+    tendons: TendonDrive = field(default_factory=TendonDrive)
+    """The tendons of a "tendril" slave: routing, control mode and controller gains."""
     log_period: float = LOG_PERIOD
     """Sampling period of the signals the experiments log [s]."""
     channel: ChannelConfig = field(default_factory=DirectChannelConfig)
@@ -265,7 +277,12 @@ class TeleopConfig:
         require_choice("sensing", self.sensing, SENSING)
         require_rate("haptic_rate", self.haptic_rate)
         require_time("slave_time_step", self.slave_time_step, zero=True)
-        self.robot.require_extensible("robot")
+        require_choice("slave", self.slave, SLAVES)
+        require_instance("tendons", self.tendons, TendonDrive)
+        if self.slave == "octarm":
+            self.robot.require_extensible("robot")
+        else:
+            self._check_tendril_slave()
         if len(self.robot.sections()) != HAPTOCT.num_sections:
             raise ValueError(
                 f"robot.num_sections must equal the HaptOct's {HAPTOCT.num_sections} sections (the "
@@ -288,6 +305,24 @@ class TeleopConfig:
         )
         if self.slave_time_step == 0:
             require_positive("simulator_config.max_step_size", self.simulator_config.max_step_size)
+
+    def _check_tendril_slave(self) -> None:
+        for i, section in enumerate(self.robot.sections()):
+            if section.extensible:
+                raise ValueError(
+                    f"robot: section {i} is extensible: slave 'tendril' needs an inextensible "
+                    f"robot (e.g. robot.preset 'tendril3')"
+                )
+        if not isinstance(self.channel, DirectChannelConfig):
+            raise ValueError(
+                f"channel: slave 'tendril' runs over the direct channel only, got "
+                f"{type(self.channel).__name__}"
+            )
+        if self.sensing != "ground_truth":
+            raise ValueError(
+                "sensing: slave 'tendril' reads its tendons' load cells and encoders; the "
+                "'estimated' sensing is the OctArm's"
+            )
 
     def slave_watchdog_timeout(self) -> float:
         """The command age [s] beyond which the slave holds its last good command: the

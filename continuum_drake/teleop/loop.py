@@ -16,6 +16,7 @@ from continuum_drake.teleop.channels import DirectChannel, ModelMediatedChannel,
 from continuum_drake.teleop.config import TeleopConfig
 from continuum_drake.teleop.haptoct_master import AddHaptOctMaster, HaptOctMaster
 from continuum_drake.teleop.octarm_slave import AddOctArmSlave, OctArmSlave
+from continuum_drake.teleop.tendril_slave import AddTendrilTeleopSlave, TendrilTeleopSlave
 from continuum_drake.validation import validate_config
 
 MASTER_PORTS = (
@@ -46,7 +47,7 @@ class Teleoperation:
     output ports ``MakeTeleoperation`` exports (name -> OutputPort)."""
 
     master: HaptOctMaster
-    slave: Optional[OctArmSlave]
+    slave: Optional[Union[OctArmSlave, TendrilTeleopSlave]]
     channel: Union[DirectChannel, WaveChannel, ModelMediatedChannel]
     ports: dict[str, OutputPort]
 
@@ -68,7 +69,15 @@ def AddTeleoperation(
     ``master_link_status`` / ``slave_link_status`` are."""
     config = validate_config(config)
     master = AddHaptOctMaster(builder, config, master_device)
-    slave = AddOctArmSlave(builder, config, slave_valves) if config.with_slave else None
+    slave = None
+    if config.with_slave and config.slave == "tendril":
+        if slave_valves is not None:
+            raise ValueError(
+                "slave_valves drive an OctArm's regulators: the 'tendril' slave has none"
+            )
+        slave = AddTendrilTeleopSlave(builder, config)
+    elif config.with_slave:
+        slave = AddOctArmSlave(builder, config, slave_valves)
     channel = config.channel.add(builder, master, slave, config)
     device = master.haptoct_device
     ports = dict(channel.ports)
@@ -82,21 +91,7 @@ def AddTeleoperation(
     ports["master_command"] = master.master_kinematics.GetOutputPort("command")
     if slave is not None:
         ports["slave_command"] = channel.slave_command
-        ports["slave_tendon_lengths"] = slave.tendon_lengths()
-        ports["pressures"] = slave.pressure_saturation.get_output_port(0)
-        ports["watchdog"] = slave.slave_controller.GetOutputPort("watchdog")
-        if slave.octarm is not None:
-            ports["slave_state"] = slave.octarm.GetOutputPort("state")
-            ports["slave_section_bends"] = slave.octarm.GetOutputPort("section_bends")
-        else:
-            ports["slave_link_status"] = slave.valves.GetOutputPort("link_status")
-            ports["measured_pressures"] = slave.valves.GetOutputPort("measured_pressures")
-        if slave.surface is not None:
-            ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
-            ports["slave_contact_forces"] = slave.surface.GetOutputPort("generalized_force")
-        if slave.sensing is not None:
-            ports["estimated_state"] = slave.sensing.ports["state"]
-            ports["estimated_contact_forces"] = slave.sensing.ports["contact_forces"]
+        ports.update(slave.ports())
     return Teleoperation(master, slave, channel, ports)
 
 

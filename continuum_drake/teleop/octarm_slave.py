@@ -45,9 +45,10 @@ if TYPE_CHECKING:
 
 
 def slave_model(config: "TeleopConfig") -> PccModel:
-    """The slave's ``PccModel`` from ``config.robot``: extensible, gravity-free (on its table).
+    """The slave's ``PccModel`` from ``config.robot``: gravity-free (on its table), extensible
+    for the OctArm (inextensible for ``slave: tendril``).
     ``AddOctArmSlave`` builds it once and keeps it on its handle (``OctArmSlave.model``)."""
-    return config.robot.model(gravity=NO_GRAVITY, extensible=True)
+    return config.robot.model(gravity=NO_GRAVITY, extensible=config.slave == "octarm")
 
 
 def rest_command(sections: "PccModel | tuple[SectionParams, ...]") -> np.ndarray:
@@ -89,6 +90,28 @@ class OctArmSlave:
                 "use sensing: estimated"
             )
         return self.octarm.GetOutputPort("section_bends")
+
+    def ports(self) -> dict[str, OutputPort]:
+        """The slave's ports ``MakeTeleoperation`` exports (``teleop.loop.SLAVE_PORTS`` and,
+        as the arm has them, its contact, estimate and link ports)."""
+        ports = {
+            "slave_tendon_lengths": self.tendon_lengths(),
+            "pressures": self.pressure_saturation.get_output_port(0),
+            "watchdog": self.slave_controller.GetOutputPort("watchdog"),
+        }
+        if self.octarm is not None:
+            ports["slave_state"] = self.octarm.GetOutputPort("state")
+            ports["slave_section_bends"] = self.octarm.GetOutputPort("section_bends")
+        else:
+            ports["slave_link_status"] = self.valves.GetOutputPort("link_status")
+            ports["measured_pressures"] = self.valves.GetOutputPort("measured_pressures")
+        if self.surface is not None:
+            ports["contact_force"] = self.surface.GetOutputPort("contact_force")
+            ports["slave_contact_forces"] = self.surface.GetOutputPort("generalized_force")
+        if self.sensing is not None:
+            ports["estimated_state"] = self.sensing.ports["state"]
+            ports["estimated_contact_forces"] = self.sensing.ports["contact_forces"]
+        return ports
 
     def contact_forces(self) -> Optional[OutputPort]:
         """The generalized contact force (nq) the loops read: the contact estimator's with
@@ -156,7 +179,14 @@ def AddOctArmSlave(
     pressures go to it and the controller reads its muscle lengths. With ``config.sensing``
     "estimated" the arm is sensed (the simulated one by ``sensing.AddEstimatedSensing``, a real
     one's readings by ``valve_readings``), the estimators run on those readings and the
-    controller reads the state estimator's muscle lengths. Returns ``OctArmSlave``."""
+    controller reads the state estimator's muscle lengths. Returns ``OctArmSlave``. A
+    configuration whose ``slave`` is "tendril" is ``teleop.AddTendrilTeleopSlave``'s."""
+    if config.slave != "octarm":
+        raise ValueError(
+            f"slave {config.slave!r}: AddOctArmSlave adds the OctArm; a 'tendril' slave is "
+            f"AddTendrilTeleopSlave's (AddTeleoperation picks it; the distributed programs and "
+            f"the hardware run the OctArm only)"
+        )
     model = slave_model(config)
     controller = builder.AddNamedSystem(
         "slave_controller",

@@ -86,11 +86,8 @@ def simulate_teleoperation(
         available = handles.ports
         model = handles.slave.model if handles.slave is not None else slave_model(config)
     else:
-        model = (
-            teleoperation.GetSubsystemByName("octarm").model
-            if teleoperation.HasSubsystemNamed("octarm")
-            else slave_model(config)
-        )
+        plants = [n for n in ("octarm", "tendril") if teleoperation.HasSubsystemNamed(n)]
+        model = teleoperation.GetSubsystemByName(plants[0]).model if plants else slave_model(config)
         loop = builder.AddNamedSystem("teleoperation", teleoperation)
         available = {
             loop.get_output_port(i).get_name(): loop.get_output_port(i)

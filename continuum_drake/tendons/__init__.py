@@ -11,7 +11,13 @@ from continuum_drake.tendons.controller import (
     holding_tensions,
 )
 from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry, TendonRouting
-from continuum_drake.tendons.tendril import AddTendril, AddTendrilSlave, TendrilConfig, TendrilRobot
+from continuum_drake.tendons.tendril import (
+    AddTendril,
+    AddTendrilSlave,
+    TendonDrive,
+    TendrilConfig,
+    TendrilRobot,
+)
 
 __all__ = [
     "AddTendril",
@@ -24,6 +30,7 @@ __all__ = [
     "TendonController_",
     "TendonControllerParams",
     "TendonGeometry",
+    "TendonDrive",
     "TendonRouting",
     "TendrilConfig",
     "TendrilRobot",

@@ -112,6 +112,7 @@ def TendonController_(T: type) -> type:
             - motor_positions
             output_ports:
             - tensions (or motor_positions)
+            - estimated_bends
 
         Every 1/rate s, from the commanded bends (2N: U_i, V_i per section [rad]): the
         joint coordinates q_c of those bends spread evenly (``bend_coordinates``), their path
@@ -127,7 +128,8 @@ def TendonController_(T: type) -> type:
         is ``pretension``, and all are held within [pretension, max_tension]. Tension control
         commands those tensions. Displacement control needs no feedback (the tendons' stiffness
         holds the shape): it moves each motor towards the position that gives t_c at L_c,
-        x = L_rest - L_c + t_c / k, at most ``max_motor_speed``. The output is held between
+        x = L_rest - L_c + t_c / k, at most ``max_motor_speed``. Output ``estimated_bends``
+        (2N) [rad] is b_c + e, the bends the sensors give. The outputs are held between
         updates. A non-finite input, or a commanded section bend hypot(U, V) beyond
         ``kinematics.MAX_BEND``, raises ``SimulationError`` naming the port. The command's
         derivatives are dropped (its values set the operating point), so an AutoDiffXd
@@ -180,6 +182,9 @@ def TendonController_(T: type) -> type:
             """The low-passed bend rate [rad/s] (2N)."""
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.rate, 0.0, self._update)
             self.DeclareStateOutputPort(COMMAND_PORTS[control], self.output_state)
+            self.estimate_state = self.DeclareDiscreteState(2 * N)
+            """The section bends the tendons' sensors give, b_c + e [rad] (2N)."""
+            self.DeclareStateOutputPort("estimated_bends", self.estimate_state)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
@@ -247,6 +252,9 @@ def TendonController_(T: type) -> type:
             discrete_state.get_mutable_vector(self.output_state).SetFromVector(out)
             discrete_state.get_mutable_vector(self.length_state).SetFromVector(lengths)
             discrete_state.get_mutable_vector(self.rate_state).SetFromVector(rate)
+            discrete_state.get_mutable_vector(self.estimate_state).SetFromVector(
+                values(command) + error
+            )
 
     return Impl
 

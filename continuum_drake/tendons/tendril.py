@@ -28,6 +28,23 @@ from continuum_drake.validation import (
 
 
 @dataclass
+class TendonDrive:
+    """How a loop drives a tendon robot's tendons (``TeleopConfig.tendons``): their routing,
+    what the motors are commanded in, and the controller's gains."""
+
+    routing: TendonRouting = field(default_factory=TendonRouting)
+    control: str = "tension"
+    """"tension" or "displacement" (``tendons.CONTROL_MODES``)."""
+    controller: TendonControllerParams = field(default_factory=TendonControllerParams)
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        require_instance("tendons.routing", self.routing, TendonRouting)
+        require_instance("tendons.controller", self.controller, TendonControllerParams)
+        require_choice("tendons.control", self.control, CONTROL_MODES)
+
+
+@dataclass
 class TendrilConfig:
     """The tendon-driven Tendril, as a YAML configuration can give it."""
 
@@ -111,4 +128,4 @@ def AddTendrilSlave(builder: DiagramBuilder, config: TendrilConfig) -> TendrilRo
     return TendrilRobot(robot.model, robot.plant, robot.actuation, controller)
 
 
-__all__ = ["AddTendril", "AddTendrilSlave", "TendrilConfig", "TendrilRobot"]
+__all__ = ["AddTendril", "AddTendrilSlave", "TendonDrive", "TendrilConfig", "TendrilRobot"]

@@ -28,17 +28,23 @@ def test_quick_run(tmp_path, capsys):
     runs = results["runs"]
     assert runs["displacement"]["tip_deflection_m"] < runs["tension"]["tip_deflection_m"]
     assert json.loads((out / "run.json").read_text())["quick"] is True
+    for summary in results["teleoperation"].values():
+        assert summary["finite"] and summary["max_cable_force_N"] >= 0
     inspection = results["inspection"]
     assert inspection["reached"] == 1 and inspection["tip_errors_mm"][0] < 10
     assert inspection["view_offsets"][0] < 0.05
     bags = sorted(p.name for p in (tmp_path / "bags").iterdir())
-    assert bags == [
+    assert bags[:5] == [
         "tendril_hysteresis_mu0",
         "tendril_hysteresis_mu0.15",
         "tendril_kmf_inspection_1points",
         "tendril_tip_load_displacement",
         "tendril_tip_load_tension",
     ]
+    # the two experiment-3 runs (the second one's folder numbered by run_recording)
+    assert len(bags) == 7 and all(
+        b.startswith("unknown_obstacle_direct_delay100ms") for b in bags[5:]
+    )
     messages, types = read_with_mcap(tmp_path / "bags" / "tendril_tip_load_tension")
     assert types["/signals/tensions"] == "continuum_drake_msgs/msg/NamedVector"
     assert len(messages["/joint_states"]) > 10
