@@ -22,6 +22,15 @@ def _outputs(system, x, command):
     return {name: system.GetOutputPort(name).Eval(context) for name in names}
 
 
+def _force_difference(system, x, command, k, h):
+    """Central difference of the float system's generalized force in state entry k."""
+    e = np.zeros(2 * MODEL.nq)
+    e[k] = h
+    plus = _outputs(system, x + e, command)["generalized_force"]
+    minus = _outputs(system, x - e, command)["generalized_force"]
+    return (plus - minus) / (2 * h)
+
+
 def test_tension_control_is_slack_below_zero_and_reports_where_the_motor_went():
     system = TendonActuation(MODEL, ROUTING, "tension")
     x = np.concatenate([MODEL.rest_q + 0.05, np.zeros(MODEL.nq)])
@@ -69,14 +78,8 @@ def test_autodiff_outputs_equal_float_and_differentiate_the_force():
     value = np.array([f.value() for f in force])
     np.testing.assert_allclose(value, _outputs(system, x, command)["generalized_force"], atol=1e-14)
     gradient = ExtractGradient(force)
-    h = 1e-6
     for k in (0, 3):
-        e = np.zeros(2 * MODEL.nq)
-        e[k] = h
-        numeric = (
-            _outputs(system, x + e, command)["generalized_force"]
-            - _outputs(system, x - e, command)["generalized_force"]
-        ) / (2 * h)
+        numeric = _force_difference(system, x, command, k, 1e-6)
         np.testing.assert_allclose(gradient[:, k], numeric, atol=1e-7)
 
 
@@ -110,13 +113,7 @@ def test_autodiff_differentiates_friction_and_elasticity(control):
     ad.GetInputPort("state").FixValue(context, InitializeAutoDiff(x))
     ad.get_input_port(1).FixValue(context, command)
     gradient = ExtractGradient(ad.GetOutputPort("generalized_force").Eval(context))
-    h = 1e-7
     for k in (1, MODEL.nq + 1, MODEL.nq + 5):
-        e = np.zeros(2 * MODEL.nq)
-        e[k] = h
-        numeric = (
-            _outputs(system, x + e, command)["generalized_force"]
-            - _outputs(system, x - e, command)["generalized_force"]
-        ) / (2 * h)
+        numeric = _force_difference(system, x, command, k, 1e-7)
         np.testing.assert_allclose(gradient[:, k], numeric, atol=1e-6)
     assert np.abs(gradient[:, MODEL.nq :]).max() > 1e-6  # friction and damping feel qd
