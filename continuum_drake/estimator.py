@@ -122,17 +122,9 @@ class CurvatureEstimator:
         return bends
 
     def constant_curvature(self, bends: np.ndarray) -> np.ndarray:
-        """q with each section's bend split equally over its segments (the seed)."""
-        model = self.model
-        q = model.default_q()
-        n = model.segments_per_section
-        for j in range(model.num_segments):
-            i = model.segment_section[j]
-            q[model.u_index[j]] = bends[i, 0] / n
-            q[model.v_index[j]] = bends[i, 1] / n
-        if model.extensible:
-            q[model.s_index] = bends[:, 2]
-        return q
+        """q with each section's bend split equally over its segments (the seed;
+        ``PccModel.constant_curvature``)."""
+        return self.model.constant_curvature(bends)
 
     def estimate(
         self, section_bends: ArrayLike, warm_start: Optional[ArrayLike] = None

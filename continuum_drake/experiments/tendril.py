@@ -23,7 +23,6 @@ from continuum_drake.tendons import (
     TendrilConfig,
     holding_tensions,
 )
-from continuum_drake.tendons.controller import bend_coordinates
 from continuum_drake.tendons.statics import MujocoTendonTwin, static_shape
 from continuum_drake.validation import (
     require_fields,
@@ -260,7 +259,7 @@ def real_time_factors(
     config = TendrilConfig() if config is None else config
     model = config.model()
     geometry = TendonGeometry(model, config.routing)
-    q = bend_coordinates(model, np.array(HOLD_BENDS))
+    q = model.constant_curvature(np.array(HOLD_BENDS))
     tensions, _ = holding_tensions(geometry, q, 0.5)
     force = geometry.evaluate(q, np.zeros(model.nq), tensions)["generalized_force"]
 
@@ -320,7 +319,6 @@ def kmf_inspection(
         MakeTendrilInspectionDiagram,
         TendrilInspectionConfig,
         inspection_points,
-        tip_pose,
     )
 
     config = TendrilInspectionConfig() if config is None else config
@@ -334,6 +332,7 @@ def kmf_inspection(
     state = LogVectorOutput(loop.GetOutputPort("state"), builder, period)
     model = loop.GetSubsystemByName("tendril").model
     controller = loop.GetSubsystemByName("kmf")
+    view = loop.GetSubsystemByName("inspection_view")
     AddRunRecorder(
         builder,
         f"tendril_kmf_inspection_{len(config.points)}points",
@@ -376,9 +375,9 @@ def kmf_inspection(
         q = states[settled, : model.nq]
         errors.append(1e3 * np.linalg.norm(model.tip_position(q) - np.asarray(point.viewpoint)))
         # the view of this point's target (the task has moved on to the next one's)
-        R, p = tip_pose(model, q)
-        c = R.T @ (np.asarray(point.target) - p)
-        offsets.append(np.abs(c[:2] / c[2]).max() / width if c[2] > 0 else np.inf)
+        bearing = view.view(q, np.asarray(point.target))
+        facing = np.all(np.abs(bearing) < np.pi / 2)
+        offsets.append(np.abs(np.tan(bearing)).max() / width if facing else np.inf)
         backbones.append(model.backbone_points(q))
     errors, offsets = np.array(errors), np.array(offsets)
     reached = int(np.sum(np.isfinite(errors)))

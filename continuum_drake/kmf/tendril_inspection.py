@@ -23,7 +23,6 @@ from continuum_drake.errors import system_error
 from continuum_drake.kmf.controller import KmfController, KmfParams
 from continuum_drake.pcc.model import PccModel
 from continuum_drake.tendons import AddTendril, TendonGeometry, TendrilConfig
-from continuum_drake.tendons.controller import bend_coordinates, section_bend_map
 from continuum_drake.tendril import EndoscopeCamera
 from continuum_drake.validation import (
     require_fields,
@@ -135,7 +134,7 @@ def inspection_points(
     rng = np.random.default_rng(seed)
     points = []
     for _ in range(count):
-        q = bend_coordinates(model, rng.uniform(-bend, bend, 2 * model.num_sections))
+        q = model.constant_curvature(rng.uniform(-bend, bend, (model.num_sections, 2)))
         R, p = tip_pose(model, q)
         points.append(InspectionPoint(p.tolist(), (p + distance * R[:, 2]).tolist()))
     return points
@@ -179,7 +178,9 @@ def TendonPrimitiveIntegrator_(T: type) -> type:
             self.max_bend, self.pretension = max_bend, pretension
             model = geometry.model
             N = model.num_sections
-            self._W = -geometry.jacobian(model.rest_q) @ np.linalg.pinv(section_bend_map(model))
+            if model.extensible:
+                raise ValueError("TendonPrimitiveIntegrator needs an inextensible model")
+            self._W = -geometry.jacobian(model.rest_q) @ np.linalg.pinv(model.bend_map)
             self._x0 = np.full(geometry.num_tendons, pretension / geometry.routing.stiffness)
             self._primitive = self.DeclareVectorInputPort("primitive", 2 * N)
             self.bend_state = self.DeclareDiscreteState(BasicVector_[T](np.zeros(2 * N)))

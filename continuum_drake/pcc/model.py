@@ -390,6 +390,28 @@ class PccModel:
         q = self._check("q", q)
         return (self._bend_map @ q).reshape(self.num_sections, -1)
 
+    def constant_curvature(self, bends: np.ndarray) -> np.ndarray:
+        """q of section bends (N, 2) U, V [rad], or (N, 3) with s [m] for an extensible model,
+        each section's bend spread evenly over its joints (eq. 2.13-2.14); an extensible model
+        given (N, 2) keeps its rest lengths."""
+        bends = np.asarray(bends, dtype=float).reshape(self.num_sections, -1)
+        q = self.default_q()
+        n = self.segments_per_section
+        for j in range(self.num_segments):
+            i = self.segment_section[j]
+            q[self.u_index[j]] = bends[i, 0] / n
+            q[self.v_index[j]] = bends[i, 1] / n
+        if self.extensible and bends.shape[1] == 3:
+            q[self.s_index] = bends[:, 2]
+        return q
+
+    @property
+    def bend_map(self) -> np.ndarray:
+        """(N x 2 or N x 3, nq) d section_bends / d q (a copy): each section's U, V the sum of
+        its joints' u, v (and s its arc length); its transpose puts a section moment on every
+        joint of the section."""
+        return self._bend_map.copy()
+
     def section_arc_lengths(self, q: ScalarVector) -> np.ndarray:
         """Arc length of every section [m]: s_i when extensible, else its fixed length."""
         if self.extensible:

@@ -138,16 +138,25 @@ def AddOctArm(
     plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=config.slave_time_step))
     muscles = builder.AddNamedSystem("muscles", make_muscle_actuation(model, config.muscles))
     builder.Connect(muscles.get_output_port(0), plant.GetInputPort("tau"))
-    surface = None
-    if config.surface is not None:
-        surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
-        builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
-        if config.extra_surfaces:
-            surface = _AddSurfaces(builder, model, plant, surface, config.extra_surfaces)
-        builder.Connect(
-            surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces")
-        )
-    return model, plant, muscles, surface
+    return model, plant, muscles, AddSlaveSurfaces(builder, config, model, plant)
+
+
+def AddSlaveSurfaces(
+    builder: DiagramBuilder, config: "TeleopConfig", model: PccModel, plant: PccPlant
+) -> Optional[LeafSystem]:
+    """The ``PlanarSurface`` "surface" of ``config.surface`` (its ``extra_surfaces`` summed with
+    it) on ``plant``'s state, into its ``external_forces``; None without a surface. Returns the
+    system whose outputs are the contact's (the plane, or the sum)."""
+    if config.surface is None:
+        return None
+    surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
+    builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
+    if config.extra_surfaces:
+        surface = _AddSurfaces(builder, model, plant, surface, config.extra_surfaces)
+    builder.Connect(
+        surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces")
+    )
+    return surface
 
 
 def valve_readings(valves: LeafSystem, suite: SensorSuiteConfig) -> Sensors:

@@ -29,7 +29,6 @@ from continuum_drake.errors import system_error
 from continuum_drake.kinematics import MAX_BEND, block_tendon_jacobian
 from continuum_drake.params import NO_GRAVITY
 from continuum_drake.pcc import PccModel, PccPlant
-from continuum_drake.slave import PlanarSurface
 from continuum_drake.tendons import (
     AddTendrilSlave,
     TendonActuation,
@@ -213,7 +212,7 @@ def AddTendrilTeleopSlave(builder: DiagramBuilder, config: "TeleopConfig") -> Te
     front of it (rate, slew limit and watchdog of ``config.slave_controller``) and the
     ``PlanarSurface`` of ``config.surface`` (and ``extra_surfaces``, summed). What a channel
     connects: ``slave_controller.command``, ``command_age`` and ``error``, as for the OctArm."""
-    from continuum_drake.teleop.octarm_slave import _AddSurfaces
+    from continuum_drake.teleop.octarm_slave import AddSlaveSurfaces
 
     robot = AddTendrilSlave(builder, tendril_slave_config(config))
     model = robot.model
@@ -228,15 +227,7 @@ def AddTendrilTeleopSlave(builder: DiagramBuilder, config: "TeleopConfig") -> Te
     builder.Connect(
         robot.controller.GetOutputPort("estimated_bends"), interface.GetInputPort("estimated_bends")
     )
-    surface = None
-    if config.surface is not None:
-        surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
-        builder.Connect(robot.plant.GetOutputPort("state"), surface.GetInputPort("state"))
-        if config.extra_surfaces:
-            surface = _AddSurfaces(builder, model, robot.plant, surface, config.extra_surfaces)
-        builder.Connect(
-            surface.GetOutputPort("generalized_force"), robot.plant.GetInputPort("external_forces")
-        )
+    surface = AddSlaveSurfaces(builder, config, model, robot.plant)
     return TendrilTeleopSlave(
         model, robot.plant, robot.actuation, robot.controller, interface, surface
     )

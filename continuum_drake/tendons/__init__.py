@@ -7,7 +7,6 @@ from continuum_drake.tendons.controller import (
     TendonController,
     TendonController_,
     TendonControllerParams,
-    bend_coordinates,
     holding_tensions,
 )
 from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry, TendonRouting
@@ -34,6 +33,5 @@ __all__ = [
     "TendonRouting",
     "TendrilConfig",
     "TendrilRobot",
-    "bend_coordinates",
     "holding_tensions",
 ]

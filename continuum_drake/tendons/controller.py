@@ -61,29 +61,6 @@ class TendonControllerParams:
         require_positive("controller.max_motor_speed", self.max_motor_speed)
 
 
-def bend_coordinates(model: PccModel, bends: np.ndarray) -> np.ndarray:
-    """The joint coordinates q (nq) of section bends (2N: U_i, V_i per section [rad]) spread
-    evenly over each section's joints (eq. 2.13-2.14), at rest length (not extensible)."""
-    n = model.segments_per_section
-    q = model.rest_q.copy()
-    for j in range(model.num_segments):
-        i = model.segment_section[j]
-        q[model.u_index[j]] = bends[2 * i] / n
-        q[model.v_index[j]] = bends[2 * i + 1] / n
-    return q
-
-
-def section_bend_map(model: PccModel) -> np.ndarray:
-    """(2N, nq) the section bends' dependence on q: each section's U, V the sum of its joints' u,
-    v (its transpose applies a section moment to every joint of the section)."""
-    S = np.zeros((2 * model.num_sections, model.nq))
-    for j in range(model.num_segments):
-        i = model.segment_section[j]
-        S[2 * i, model.u_index[j]] = 1.0
-        S[2 * i + 1, model.v_index[j]] = 1.0
-    return S
-
-
 def holding_tensions(
     geometry: TendonGeometry, q: np.ndarray, pretension: float = 0.0
 ) -> tuple[np.ndarray, float]:
@@ -115,9 +92,9 @@ def TendonController_(T: type) -> type:
             - estimated_bends
 
         Every 1/rate s, from the commanded bends (2N: U_i, V_i per section [rad]): the
-        joint coordinates q_c of those bends spread evenly (``bend_coordinates``), their path
-        lengths L_c and the holding tensions t_c (``holding_tensions``: the routing model's
-        statics, >= ``pretension``). The tendons' sensors, the motor-side ``tensions`` t [N]
+        joint coordinates q_c of those bends spread evenly (``PccModel.constant_curvature``),
+        their path lengths L_c and the holding tensions t_c (``holding_tensions``: the routing
+        model's statics, >= ``pretension``). The tendons' sensors, the motor-side ``tensions`` t [N]
         (load cells) and ``motor_positions`` x [m] (encoders), give each tendon's path length
         L = L_rest - x + t / k (``routing.stiffness``), hence the bend error
         e = pinv(J S^+) (L - L_c) (J the routing Jacobian at q_c, S^+ the even spread) and its
@@ -164,7 +141,7 @@ def TendonController_(T: type) -> type:
             self._tensions = self.DeclareVectorInputPort("tensions", nt)
             self._positions = self.DeclareVectorInputPort("motor_positions", nt)
             self._feedforward_key = None
-            self._bend_map = section_bend_map(model)
+            self._bend_map = model.bend_map  # (2N, nq): the model is inextensible
             self._spread = np.linalg.pinv(self._bend_map)
             self._section_stiffness = np.array(
                 [k / 2 for s in model.sections for k in (s.k_u, s.k_v)]
@@ -197,7 +174,7 @@ def TendonController_(T: type) -> type:
             section moments to tensions [N/(N m)]."""
             key = np.asarray(bends, dtype=float).tobytes()
             if self._feedforward_key != key:
-                q = bend_coordinates(self.model, np.asarray(bends, dtype=float))
+                q = self.model.constant_curvature(bends)
                 tensions, _ = holding_tensions(self.geometry, q, self.params.pretension)
                 J = self.geometry.jacobian(q)
                 E = np.linalg.pinv(J @ self._spread)
@@ -265,7 +242,5 @@ __all__ = [
     "TendonController",
     "TendonController_",
     "TendonControllerParams",
-    "bend_coordinates",
     "holding_tensions",
-    "section_bend_map",
 ]

@@ -14,7 +14,6 @@ from continuum_drake.kmf.tendril_inspection import (
     inspection_points,
 )
 from continuum_drake.tendons import TendonGeometry, TendrilConfig
-from continuum_drake.tendons.controller import bend_coordinates
 
 CONFIG = TendrilConfig(control="displacement")
 MODEL = CONFIG.model()
@@ -31,7 +30,7 @@ def test_the_integrator_moves_the_motors_as_the_bends_shorten_the_tendons():
     bends = context.get_discrete_state(integrator.bend_state).CopyToVector()
     np.testing.assert_allclose(bends, rate * 1.0, atol=0.011 * np.abs(rate).max())
     x = integrator.GetOutputPort("motor_positions").Eval(context)
-    shortening = GEOMETRY.rest_lengths - GEOMETRY.lengths(bend_coordinates(MODEL, bends))
+    shortening = GEOMETRY.rest_lengths - GEOMETRY.lengths(MODEL.constant_curvature(bends))
     pretension = 0.5 / CONFIG.routing.stiffness
     # first order in the bends: the take-up equals the routed path's shortening
     np.testing.assert_allclose(x - pretension, shortening, atol=2e-6)
@@ -49,7 +48,7 @@ def test_every_drawn_point_has_a_centred_view_and_the_view_sees_it():
     view = InspectionView(MODEL, [p.target for p in points], view_length=0.2)
     context = view.CreateDefaultContext()
     for k, point in enumerate(points):
-        q = bend_coordinates(MODEL, rng.uniform(-0.9, 0.9, 6))  # the draw's own configuration
+        q = MODEL.constant_curvature(rng.uniform(-0.9, 0.9, (3, 2)))  # the draw's own configuration
         view.GetInputPort("state").FixValue(context, np.concatenate([q, np.zeros(MODEL.nq)]))
         view.GetInputPort("goal_index").FixValue(context, [k])
         task = view.GetOutputPort("task").Eval(context)
