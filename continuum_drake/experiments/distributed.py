@@ -503,6 +503,7 @@ def run_master(
             "rendered_model"
         )
         ports["environment_model"] = receiver.GetOutputPort("model")
+        ports["model_forces"] = channel.model_rendering.model_renderer.GetOutputPort("cable_forces")
     if master.operator is not None:
         ports["hand_force"] = master.operator.GetOutputPort("force")
     else:
@@ -548,6 +549,9 @@ def run_master(
             "feedback_stale_s": float(stale.sum() * config.log_period),
         }
     )
+    if "model_forces" in signals:
+        # What the model rendered, before the feedback watchdog faded it.
+        summary["max_model_force_N"] = float(signals["model_forces"].max())
     summary.update(realtime)
     summary.update(links)
     return _round(summary), signals, times

@@ -292,6 +292,7 @@ def test_model_mediated_across_two_processes_renders_the_slave_model(session):
     assert session.finish(master) == 0 and session.finish(slave) == 0
     m = session.summary("master")
     assert m["finite"] and m["messages_rejected"] == 0
+    assert m["max_model_force_N"] > 0.5  # rendered, even where the watchdog faded it (late)
     skip_unless_kept_time(master=m, slave=session.summary("slave"))
     assert m["max_cable_force_N"] > 1.0  # a wall felt as a wall, not 0.18 N spikes
     # In process, the same 20 s give 2.4 degrees and 0.99 (14 s: 36 degrees, before the second

@@ -311,5 +311,8 @@ def test_the_slave_program_runs_model_mediation_on_an_emulated_octarm_over_seria
     # These hold even when the programs fall behind the wall clock (on 2 busy cores they do).
     assert s["final_distance_from_rest"] > 0.1  # the arm followed the sweep
     assert s["max_estimated_contact_moment"] > 0.1  # and its contact was estimated
-    assert s["environment_model_valid_fraction"] > 0.05 and m["max_cable_force_N"] > 0.5
+    # and the master rendered the model it received (before its feedback watchdog, which fades
+    # what it displays whenever the feedback comes late, as it does on a machine behind time).
+    assert s["environment_model_valid_fraction"] > 0.05 and m["max_model_force_N"] > 0.5
     skip_unless_kept_time(master=m, slave=s)
+    assert m["max_cable_force_N"] > 0.5
