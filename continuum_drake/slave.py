@@ -119,7 +119,40 @@ def make_pressure_saturation(model: PccModel, muscles: MuscleParams = MusclePara
     return system
 
 
-FEEDFORWARDS = ("none", "reaction_cancelling")
+@dataclass
+class AdaptiveParams:
+    """Settings of ``AdaptiveFeedforward``: the estimator's memory, its filter and its bounds."""
+
+    memory: float = 10.0
+    """Forgetting time of the recursive least squares [s]: a sample's weight falls by e in it."""
+    filter_time: float = 0.02
+    """Time constant of the first-order low-pass on both sides of the regression [s] (the
+    acceleration is the derivative of the filtered rate: no differentiated noise)."""
+    initial_variance: float = 1.0
+    """Prior variance of every scale estimate (1: the model's value)."""
+    min_scale: float = 0.25
+    """An estimated mass or stiffness below this times the model's has diverged."""
+    max_scale: float = 4.0
+    """An estimated mass or stiffness above this times the model's has diverged."""
+    max_step_fraction: float = 0.02
+    """The pressure correction changes by at most this fraction of p_max per update."""
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        require_time("memory", self.memory)
+        require_time("filter_time", self.filter_time)
+        for name in ("initial_variance", "min_scale", "max_scale", "max_step_fraction"):
+            require_positive(name, getattr(self, name))
+        if not self.min_scale < 1.0 < self.max_scale:
+            raise ValueError(
+                f"min_scale < 1 < max_scale is needed, got {self.min_scale!r} and "
+                f"{self.max_scale!r}"
+            )
+        if self.max_step_fraction > 1.0:
+            raise ValueError(f"max_step_fraction must be at most 1, got {self.max_step_fraction!r}")
+
+
+FEEDFORWARDS = ("none", "reaction_cancelling", "adaptive")
 """``SlaveControllerParams.feedforward``'s choices."""
 
 
@@ -166,11 +199,16 @@ class SlaveControllerParams:
     feedforward: str = "none"
     """Model feed-forward added to the PD's pressures (``FEEDFORWARDS``): "none", or
     "reaction_cancelling" (``control.ReactionCancelling``: the proximal section's reaction to
-    the distal ones' motion, from the state the loop's ``sensing`` gives)."""
+    the distal ones' motion), or "adaptive" (``control.AdaptiveFeedforward``: the spring and
+    weight of masses and stiffnesses estimated online), from the state the loop's ``sensing``
+    gives."""
+    adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
+    """The adaptive feed-forward's estimator (with ``feedforward: adaptive``)."""
     model_mass_scale: float = 1.0
-    """The feed-forward's model: its section masses over the plant's (1: exact)."""
+    """The controller's model (its spring feed-forward and any model feed-forward): its section
+    masses over the plant's (1: exact)."""
     model_stiffness_scale: float = 1.0
-    """The feed-forward's model: its section stiffnesses (bending and axial) over the plant's."""
+    """The controller's model: its section stiffnesses (bending and axial) over the plant's."""
 
     def __post_init__(self):
         require_fields(self)

@@ -2,6 +2,8 @@
 negative values: a clear ``ValueError`` naming the port (or the system), or finite outputs;
 never a ``SystemExit`` (Drake's assertions) or NaN on an output."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -25,11 +27,21 @@ def leaves(diagram):
             yield system
 
 
+def with_feedforward(config, feedforward):
+    return replace(
+        config, slave_controller=replace(config.slave_controller, feedforward=feedforward)
+    )
+
+
 def project_systems():
     model = experiment_model(TABLE_3_2[3])
     diagrams = [
         MakeTeleoperation(experiment_config("unknown_obstacle", 0.1)),
         MakeTeleoperation(experiment_config("unknown_obstacle", 0.1, channel="wave")),
+        MakeTeleoperation(with_feedforward(experiment_config("unknown_obstacle", 0.1), "adaptive")),
+        MakeTeleoperation(
+            with_feedforward(experiment_config("unknown_obstacle", 0.1), "reaction_cancelling")
+        ),
         MakeKmfDiagram(KmfConfig(goals=line_path()[:3].tolist(), camera="ideal")),
         MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3])),
         MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3]), plant="multibody"),
@@ -132,6 +144,8 @@ def test_every_project_system_of_the_loop_diagrams_is_fuzzed():
         "MasterKinematics",
         "NetworkLink",
         "SlaveController",
+        "ReactionCancelling",
+        "AdaptiveFeedforward",
         "PccPlant",
         "PlanarSurface",
         "WaveMaster",

@@ -1,5 +1,19 @@
-"""Controllers that use the PCC model (3.5, 5.2; docs/control.md): ``ReactionCancelling``."""
+"""Controllers that use the PCC model (3.5, 5.2; docs/control.md): ``ReactionCancelling``,
+``AdaptiveFeedforward``."""
 
+from continuum_drake.control.adaptive import (
+    AdaptiveFeedforward,
+    AdaptiveFeedforward_,
+    AdaptiveParams,
+    section_scaled,
+)
 from continuum_drake.control.reaction_cancelling import ReactionCancelling, ReactionCancelling_
 
-__all__ = ["ReactionCancelling", "ReactionCancelling_"]
+__all__ = [
+    "AdaptiveFeedforward",
+    "AdaptiveFeedforward_",
+    "AdaptiveParams",
+    "ReactionCancelling",
+    "ReactionCancelling_",
+    "section_scaled",
+]

@@ -14,6 +14,7 @@ from continuum_drake.errors import system_error
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc import PccModel
+from continuum_drake.pcc.model import MAX_MAGNITUDE
 from continuum_drake.slave import MuscleParams, muscle_actuation_map, section_force_map
 from continuum_drake.validation import require_int, require_positive
 
@@ -132,9 +133,12 @@ def ReactionCancelling_(T: type) -> type:
             x = self._state.Eval(context)
             pressures = self._pressures.Eval(context)
             for name, value in (("state", x), ("pressures", pressures)):
-                if not all_finite(value):
+                if not all_finite(value) or np.abs(values(value)).max() > MAX_MAGNITUDE:
                     raise system_error(
-                        self, f"input port '{name}' is not finite", context, str(values(value))
+                        self,
+                        f"input port '{name}' is not finite or beyond +-{MAX_MAGNITUDE:g}",
+                        context,
+                        str(values(value)),
                     )
             held = context.get_discrete_state(self.correction_state).CopyToVector()
             target = np.clip(self.feedforward(x, pressures), -self._bound, self._bound)

@@ -1,5 +1,6 @@
 """The model-based controllers on the OctArm slave (docs/control.md): ``distal_step``, the
-proximal section's reaction to a distal step with and without ``ReactionCancelling``."""
+proximal section's reaction to a distal step with and without ``ReactionCancelling``;
+``sweep_tracking``, a swept arm's tracking and ``AdaptiveFeedforward``'s estimates."""
 
 from dataclasses import replace
 from typing import Any
@@ -9,6 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
 from continuum_drake.slave import FEEDFORWARDS
 from continuum_drake.teleop import AddOctArmSlave, TeleopConfig, rest_command, slave_model
@@ -82,4 +84,108 @@ def distal_step(
     }
 
 
-__all__ = ["STEP_TIME", "distal_step"]
+SWEEP_AMPLITUDE = 0.8
+"""Bend amplitude of ``sweep_command`` [rad]."""
+SWEEP_FREQUENCIES = (0.35, 0.55, 0.8)
+"""Base frequencies of ``sweep_command``'s sections [Hz] (V runs at 1.3 times U's)."""
+
+
+def sweep_command(model: PccModel, times: np.ndarray) -> np.ndarray:
+    """(3N, T) section commands (U, V, s) sweeping every section: U_i = A sin(2 pi f_i t),
+    V_i = A sin(2 pi 1.3 f_i t + i), s_i = L_i (1 + 0.03 sin(2 pi 0.9 f_i t)), A =
+    ``SWEEP_AMPLITUDE``, f_i = ``SWEEP_FREQUENCIES`` (ramped in over the first second)."""
+    ramp = np.clip(times, 0.0, 1.0)
+    rows = []
+    for i, sec in enumerate(model.sections):
+        f = SWEEP_FREQUENCIES[i % len(SWEEP_FREQUENCIES)]
+        w = 2 * np.pi * f * times
+        rows += [
+            ramp * SWEEP_AMPLITUDE * np.sin(w),
+            ramp * SWEEP_AMPLITUDE * np.sin(1.3 * w + i),
+            sec.length * (1.0 + 0.03 * ramp * np.sin(0.9 * w)),
+        ]
+    return np.array(rows)
+
+
+def sweep_tracking(
+    feedforward: str = "adaptive",
+    duration: float = 20.0,
+    mass_scale: float = 0.7,
+    stiffness_scale: float = 1.0,
+    config: TeleopConfig = None,
+) -> dict[str, Any]:
+    """The OctArm slave (no surface) following ``sweep_command`` for ``duration`` [s] with the
+    slave controller's ``feedforward`` (``FEEDFORWARDS``), its model's masses ``mass_scale`` and
+    stiffnesses ``stiffness_scale`` times the plant's (for "adaptive": its estimator's wrong
+    start). Returns {"times" [s], "tracking_rms_rad": the RMS bend error over the last half,
+    "real_time_factor"} and with "adaptive": "masses" (T, N) estimated [kg], "stiffness" (T, N)
+    estimated stiffness over the plant's, "true_masses" (N) [kg], "mass_error" (T, N) and
+    "stiffness_error" (T, N) relative, "fallback" (T)."""
+    require_choice("feedforward", feedforward, FEEDFORWARDS)
+    require_positive("duration", duration)
+    base = TeleopConfig(surface=None) if config is None else config
+    gains = replace(
+        base.slave_controller,
+        feedforward=feedforward,
+        model_mass_scale=mass_scale,
+        model_stiffness_scale=stiffness_scale,
+    )
+    config = replace(base, slave_controller=gains)
+    model = slave_model(config)
+    N = model.num_sections
+    builder = DiagramBuilder()
+    slave = AddOctArmSlave(builder, config)
+    samples = np.arange(0.0, duration + 1.0, 0.01)
+    command = builder.AddNamedSystem(
+        "command",
+        TrajectorySource(
+            PiecewisePolynomial.FirstOrderHold(samples, sweep_command(model, samples))
+        ),
+    )
+    age = builder.AddNamedSystem("command_age", ConstantVectorSource([0.0]))
+    controller = slave.slave_controller
+    builder.Connect(command.get_output_port(), controller.GetInputPort("command"))
+    builder.Connect(age.get_output_port(0), controller.GetInputPort("command_age"))
+    period = 0.02
+    logged = {
+        "bends": slave.octarm.GetOutputPort("section_bends"),
+        "command": command.get_output_port(),
+    }
+    if feedforward == "adaptive":
+        logged["estimates"] = slave.feedforward.GetOutputPort("estimates")
+        logged["fallback"] = slave.feedforward.GetOutputPort("fallback")
+    logs = {name: LogVectorOutput(port, builder, period) for name, port in logged.items()}
+    run = run_diagram(builder.Build(), duration, config.simulator_config)
+    context = run.simulator.get_context()
+    data = {name: log.FindLog(context).data().T for name, log in logs.items()}
+    times = logs["bends"].FindLog(context).sample_times()
+    late = times >= duration / 2
+    bend_error = (data["command"] - data["bends"]).reshape(len(times), N, 3)[late, :, :2]
+    result = {
+        "times": times,
+        "tracking_rms_rad": float(np.sqrt(np.mean(bend_error**2))),
+        "real_time_factor": run.real_time_factor,
+    }
+    if feedforward == "adaptive":
+        true_masses = np.array([s.mass for s in model.sections])
+        masses = data["estimates"][:, :N]
+        stiffness = data["estimates"][:, N:] * stiffness_scale
+        result.update(
+            masses=masses,
+            stiffness=stiffness,
+            true_masses=true_masses,
+            mass_error=np.abs(masses / true_masses - 1.0),
+            stiffness_error=np.abs(stiffness - 1.0),
+            fallback=data["fallback"][:, 0],
+        )
+    return result
+
+
+__all__ = [
+    "STEP_TIME",
+    "SWEEP_AMPLITUDE",
+    "SWEEP_FREQUENCIES",
+    "distal_step",
+    "sweep_command",
+    "sweep_tracking",
+]

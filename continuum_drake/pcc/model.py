@@ -643,13 +643,15 @@ class PccModel:
 def scaled_model(model: PccModel, mass: float = 1.0, stiffness: float = 1.0) -> PccModel:
     """``model`` with every section's mass times ``mass`` and its stiffnesses (k_u, k_v, k_s)
     times ``stiffness``, the rest as it is: a controller's or an estimator's model that far
-    from the plant."""
+    from the plant (``model`` itself when both are 1)."""
     from dataclasses import replace
 
     from continuum_drake.validation import require_positive
 
     require_positive("mass", mass)
     require_positive("stiffness", stiffness)
+    if mass == 1.0 and stiffness == 1.0:
+        return model
     sections = [
         replace(
             s,

@@ -22,7 +22,7 @@ from pydrake.systems.primitives import Adder
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
-from continuum_drake.control import ReactionCancelling
+from continuum_drake.control import AdaptiveFeedforward, ReactionCancelling
 from continuum_drake.params import NO_GRAVITY, SectionParams
 from continuum_drake.pcc import PccModel, PccPlant, scaled_model
 from continuum_drake.sensing import (
@@ -74,6 +74,9 @@ class OctArmSlave:
     valves: Optional[LeafSystem] = None
     sensing: Optional[EstimatedSensing] = None
     """The sensors and estimators the loops read with ``sensing: estimated`` (else None)."""
+    feedforward: Optional[LeafSystem] = None
+    """The model feed-forward of ``slave_controller.feedforward`` (``ReactionCancelling`` or
+    ``AdaptiveFeedforward``; None with "none")."""
 
     def tendon_lengths(self) -> OutputPort:
         """The output port of the muscle lengths [m] (3N) the encoders would read, exactly."""
@@ -108,6 +111,11 @@ class OctArmSlave:
         if self.surface is not None:
             ports["contact_force"] = self.surface.GetOutputPort("contact_force")
             ports["slave_contact_forces"] = self.surface.GetOutputPort("generalized_force")
+        if self.feedforward is not None:
+            ports["feedforward_correction"] = self.feedforward.GetOutputPort("pressure_correction")
+        if isinstance(self.feedforward, AdaptiveFeedforward):
+            ports["adaptive_estimates"] = self.feedforward.GetOutputPort("estimates")
+            ports["adaptive_fallback"] = self.feedforward.GetOutputPort("fallback")
         if self.sensing is not None:
             ports["estimated_state"] = self.sensing.ports["state"]
             ports["estimated_contact_forces"] = self.sensing.ports["contact_forces"]
@@ -197,37 +205,44 @@ def AddOctArmSlave(
             f"the hardware run the OctArm only)"
         )
     model = slave_model(config)
+    gains = config.slave_controller
+    # The controller's model: the plant's, or that far from it for model-error studies.
+    controller_model = scaled_model(model, gains.model_mass_scale, gains.model_stiffness_scale)
     controller = builder.AddNamedSystem(
         "slave_controller",
-        SlaveController(
-            model, config.muscles, config.slave_controller, config.slave_watchdog_timeout()
-        ),
+        SlaveController(controller_model, config.muscles, gains, config.slave_watchdog_timeout()),
     )
     saturation = builder.AddNamedSystem(
         "pressure_saturation", make_pressure_saturation(model, config.muscles)
     )
-    cancelling = None
-    if config.slave_controller.feedforward == "reaction_cancelling":
-        # controller + correction -> saturation; the correction predicts the motion from the
-        # controller's own pressures (not its sum with them: that loop would feed back)
-        cancelling = builder.AddNamedSystem(
-            "reaction_cancelling",
-            # at the plant's step: the state it reads changes every step, the PD only at 250 Hz
-            ReactionCancelling(
-                scaled_model(
-                    model,
-                    config.slave_controller.model_mass_scale,
-                    config.slave_controller.model_stiffness_scale,
-                ),
-                config.muscles,
-                1.0 / config.slave_time_step if config.slave_time_step > 0 else 1000.0,
-            ),
+    # Model feed-forward at the plant's step (the state it reads changes every step, the PD
+    # only at 250 Hz); controller + correction -> saturation.
+    step_rate = 1.0 / config.slave_time_step if config.slave_time_step > 0 else 1000.0
+    feedforward = None
+    if gains.feedforward == "reaction_cancelling":
+        # It predicts the motion from the controller's own pressures (not its sum with the
+        # correction: that loop would feed back).
+        feedforward = builder.AddNamedSystem(
+            "reaction_cancelling", ReactionCancelling(controller_model, config.muscles, step_rate)
         )
+        builder.Connect(
+            controller.GetOutputPort("pressures"), feedforward.GetInputPort("pressures")
+        )
+    elif gains.feedforward == "adaptive":
+        # It regresses on the pressures applied (its correction's output is held: no loop).
+        feedforward = builder.AddNamedSystem(
+            "adaptive_feedforward",
+            AdaptiveFeedforward(controller_model, config.muscles, step_rate, gains.adaptive),
+        )
+        builder.Connect(saturation.get_output_port(0), feedforward.GetInputPort("pressures"))
+        builder.Connect(
+            controller.GetOutputPort("held_command"), feedforward.GetInputPort("command")
+        )
+    if feedforward is not None:
         total = builder.AddNamedSystem("feedforward_sum", Adder(2, 3 * model.num_sections))
         builder.Connect(controller.GetOutputPort("pressures"), total.get_input_port(0))
-        builder.Connect(cancelling.GetOutputPort("pressure_correction"), total.get_input_port(1))
+        builder.Connect(feedforward.GetOutputPort("pressure_correction"), total.get_input_port(1))
         builder.Connect(total.get_output_port(0), saturation.get_input_port(0))
-        builder.Connect(controller.GetOutputPort("pressures"), cancelling.GetInputPort("pressures"))
     else:
         builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
     if valves is not None:
@@ -244,14 +259,16 @@ def AddOctArmSlave(
             )
             lengths = sensing.ports["tendon_lengths"]
         builder.Connect(lengths, controller.GetInputPort("muscle_lengths"))
-        if cancelling is not None:
+        if feedforward is not None:
             if sensing is None:
                 raise ValueError(
-                    "slave_controller.feedforward 'reaction_cancelling' on a real OctArm needs "
+                    f"slave_controller.feedforward {gains.feedforward!r} on a real OctArm needs "
                     "sensing: estimated (its state is not measured)"
                 )
-            builder.Connect(sensing.ports["state"], cancelling.GetInputPort("state"))
-        return OctArmSlave(model, None, controller, saturation, None, None, valves, sensing=sensing)
+            builder.Connect(sensing.ports["state"], feedforward.GetInputPort("state"))
+        return OctArmSlave(
+            model, None, controller, saturation, None, None, valves, sensing, feedforward
+        )
     model, plant, muscles, surface = AddOctArm(builder, config, model)
     builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
     sensing = None
@@ -268,10 +285,19 @@ def AddOctArmSlave(
     else:
         lengths = plant.GetOutputPort("tendon_lengths")
     builder.Connect(lengths, controller.GetInputPort("muscle_lengths"))
-    if cancelling is not None:  # the estimate, or the plant's state by the name ground_truth
+    if feedforward is not None:  # the estimate, or the plant's state by the name ground_truth
         state = sensing.ports["state"] if sensing is not None else plant.GetOutputPort("state")
-        builder.Connect(state, cancelling.GetInputPort("state"))
-    return OctArmSlave(model, plant, controller, saturation, muscles, surface, sensing=sensing)
+        builder.Connect(state, feedforward.GetInputPort("state"))
+    return OctArmSlave(
+        model,
+        plant,
+        controller,
+        saturation,
+        muscles,
+        surface,
+        sensing=sensing,
+        feedforward=feedforward,
+    )
 
 
 @TemplateSystem.define("SurfaceSum_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
