@@ -475,18 +475,33 @@ def bench_first_run() -> list[dict[str, Any]]:
 
 def bench_model_based_control() -> list[dict[str, Any]]:
     """The proximal section's peak bend during a 1 rad distal step of the OctArm slave, with the
-    reaction-cancelling feed-forward over without (``experiments.model_based_control``)."""
-    from continuum_drake.experiments.model_based_control import distal_step
+    reaction-cancelling feed-forward over without; the adaptive feed-forward's mass estimates
+    20 s into a sweep from a 30 % wrong start (``experiments.model_based_control``)."""
+    from dataclasses import replace
+
+    from continuum_drake.experiments.model_based_control import distal_step, sweep_tracking
+    from continuum_drake.teleop import TeleopConfig
 
     without, cancelled = distal_step("none"), distal_step("reaction_cancelling")
     ratio = cancelled["proximal_peak_rad"] / without["proximal_peak_rad"]
-    off = {
-        (mass, stiffness): distal_step(
-            "reaction_cancelling", mass_scale=mass, stiffness_scale=stiffness
-        )["proximal_peak_rad"]
-        / without["proximal_peak_rad"]
-        for mass, stiffness in ((1.2, 0.8), (0.8, 1.2))
-    }
+    off = {}
+    for mass, stiffness in ((1.2, 0.8), (0.8, 1.2)):
+        peaks = [
+            distal_step(feedforward, mass_scale=mass, stiffness_scale=stiffness)[
+                "proximal_peak_rad"
+            ]
+            for feedforward in ("none", "reaction_cancelling")
+        ]
+        off[(mass, stiffness)] = peaks[1] / peaks[0]
+    adaptive = {}
+    for start, sensing in ((0.7, "ground_truth"), (1.3, "ground_truth"), (0.7, "estimated")):
+        config = replace(TeleopConfig(surface=None), sensing=sensing)
+        run = sweep_tracking("adaptive", 20.0, mass_scale=start, config=config)
+        adaptive[(start, sensing)] = run
+    errors = {key: float(run["mass_error"][-1].max()) for key, run in adaptive.items()}
+    truth = errors[(0.7, "ground_truth")]
+    pd_alone = sweep_tracking("none", 20.0, mass_scale=0.7)["tracking_rms_rad"]
+    tracked = adaptive[(0.7, "ground_truth")]["tracking_rms_rad"]
     return [
         result(
             "reaction_cancel_ratio",
@@ -502,10 +517,34 @@ def bench_model_based_control() -> list[dict[str, Any]]:
             "reaction_cancel_ratio_model_error",
             max(off.values()),
             "ratio",
-            "the same with the controller's model 20% off the plant: "
+            "the same with the controller's model (the PD's spring feed-forward and the "
+            "cancelling) 20% off the plant, over the PD alone with that model: "
             + ", ".join(f"mass x{m:g} stiffness x{k:g}: {r:.3f}" for (m, k), r in off.items())
             + " (the larger shown)",
             max(off.values()),
+        ),
+        result(
+            "adaptive_mass_error_20s",
+            truth,
+            "ratio",
+            "largest relative error of a section's estimated mass 20 s into the OctArm sweep "
+            "(AdaptiveFeedforward, the plant's state), the model's masses 0.7 times the "
+            "plant's at the start; "
+            + ", ".join(
+                f"start x{start:g} ({sensing}): {errors[(start, sensing)]:.3f}"
+                for start, sensing in adaptive
+            )
+            + "; target <= 0.1 (stiffness estimates within "
+            + f"{max(float(r['stiffness_error'][-1].max()) for r in adaptive.values()):.4f})",
+            truth,
+        ),
+        result(
+            "adaptive_tracking_rms_ratio",
+            tracked / pd_alone,
+            "ratio",
+            f"RMS bend error over the sweep's last 10 s: {tracked:.4f} rad with the adaptive "
+            f"feed-forward over {pd_alone:.4f} rad with the PD alone (the model's masses x0.7)",
+            tracked / pd_alone,
         ),
     ]
 

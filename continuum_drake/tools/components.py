@@ -93,6 +93,8 @@ def _hardware(side):
 
 
 def _diagrams():
+    from dataclasses import replace
+
     from continuum_drake.estimator import MinimumEnergyEstimator
     from continuum_drake.experiments.kmf_tracking import line_path
     from continuum_drake.experiments.teleoperation import experiment_config
@@ -119,6 +121,13 @@ def _diagrams():
             )
         ),
     )
+    for feedforward in ("reaction_cancelling", "adaptive"):
+        config = experiment_config("unknown_obstacle", 0.1)
+        gains = replace(config.slave_controller, feedforward=feedforward)
+        yield (
+            f"teleoperation ({feedforward.replace('_', ' ')})",
+            MakeTeleoperation(replace(config, slave_controller=gains)),
+        )
     yield "master program", _distributed("master", experiment_config("unknown_obstacle", 0.1))
     yield "slave program", _distributed("slave", experiment_config("unknown_obstacle", 0.1))
     yield "hardware PC", _hardware("pc")
