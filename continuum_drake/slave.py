@@ -30,6 +30,7 @@ from continuum_drake.validation import (
     require,
     require_choice,
     require_fields,
+    require_int,
     require_nonnegative,
     require_positive,
     require_rate,
@@ -152,6 +153,65 @@ class AdaptiveParams:
             raise ValueError(f"max_step_fraction must be at most 1, got {self.max_step_fraction!r}")
 
 
+@dataclass
+class MpcParams:
+    """Settings of ``control.PredictiveController``: horizon, weights, limits and solver."""
+
+    horizon: int = 10
+    """Prediction steps."""
+    step: float = 0.005
+    """Prediction step [s] (the horizon is horizon x step ahead)."""
+    moves: int = 4
+    """Distinct pressure vectors over the horizon (move blocking): held for 1, 2, 4, ... steps,
+    the last to the horizon's end. Fewer moves, a smaller QP."""
+    target: str = "section"
+    """What it tracks: "section" (each section's U, V, s of the command) or "tip" (the tip
+    position of the command's constant-curvature shape)."""
+    bend_weight: float = 1.0
+    """Weight of a bend error [1/rad^2] (target "section")."""
+    axial_weight: float = 1.0
+    """Weight of an arc-length error, relative to the section's length [1] (target "section")."""
+    tip_weight: float = 100.0
+    """Weight of a tip position error [1/m^2] (target "tip")."""
+    effort_weight: float = 1e-4
+    """Weight of a pressure's departure from the pressures holding the command, over p_max."""
+    terminal_weight: float = 5.0
+    """The last step's tracking weight, times the others'."""
+    max_pressure_rate: float = 2.0e7
+    """The pressures change by at most this [Pa/s] (the regulators' slew: 0 to p_max in
+    27 ms)."""
+    solver: str = "osqp"
+    """The QP solver: "osqp" or "clarabel" (both shipped with Drake)."""
+    max_iterations: int = 4000
+    """The solver's iteration limit; a solve that reaches it has failed."""
+    deadline: Optional[float] = None
+    """A solve slower than this [s] (wall clock) is late, and its result is not used; None: no
+    deadline (simulations, whose solves take what they take). Real-time runs set it to the
+    controller period."""
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        require_int("horizon", self.horizon, 1, 100)
+        require_int("moves", self.moves, 1, self.horizon)
+        require_time("step", self.step)
+        require_choice("target", self.target, ("section", "tip"))
+        require_choice("solver", self.solver, MPC_SOLVERS)
+        for name in ("bend_weight", "axial_weight", "tip_weight", "effort_weight"):
+            require_nonnegative(name, getattr(self, name))
+        require_positive("terminal_weight", self.terminal_weight)
+        require_positive("max_pressure_rate", self.max_pressure_rate)
+        require_int("max_iterations", self.max_iterations, 1, 1_000_000)
+        if self.deadline is not None:
+            require_time("deadline", self.deadline)
+
+
+MPC_SOLVERS = ("osqp", "clarabel")
+"""``MpcParams.solver``'s choices."""
+
+LAWS = ("pd", "mpc")
+"""``SlaveControllerParams.law``'s choices."""
+
+
 FEEDFORWARDS = ("none", "reaction_cancelling", "adaptive")
 """``SlaveControllerParams.feedforward``'s choices."""
 
@@ -202,6 +262,13 @@ class SlaveControllerParams:
     the distal ones' motion), or "adaptive" (``control.AdaptiveFeedforward``: the spring and
     weight of masses and stiffnesses estimated online), from the state the loop's ``sensing``
     gives."""
+    law: str = "pd"
+    """The pressure law (``LAWS``): "pd" (2.2.8: spring feed-forward and PD, the dissertation's)
+    or "mpc" (``control.PredictiveController`` on the model linearised at every update, with
+    the PD's pressures as its fallback). The command handling (watchdog, slew, re-engagement)
+    is the same for both."""
+    mpc: MpcParams = field(default_factory=MpcParams)
+    """The predictive controller's settings (with ``law: mpc``)."""
     adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
     """The adaptive feed-forward's estimator (with ``feedforward: adaptive``)."""
     model_mass_scale: float = 1.0
@@ -237,6 +304,12 @@ class SlaveControllerParams:
         if self.rest_timeout is not None:
             require_time("rest_timeout", self.rest_timeout, zero=True)
         require_choice("feedforward", self.feedforward, FEEDFORWARDS)
+        require_choice("law", self.law, LAWS)
+        if self.law == "mpc" and self.feedforward != "none":
+            raise ValueError(
+                f"feedforward {self.feedforward!r} adds to the PD's pressures; with law 'mpc' the "
+                "predictive controller sets them (use feedforward: none)"
+            )
         require_positive("model_mass_scale", self.model_mass_scale)
         require_positive("model_stiffness_scale", self.model_stiffness_scale)
 

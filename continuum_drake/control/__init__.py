@@ -1,5 +1,5 @@
 """Controllers that use the PCC model (3.5, 5.2; docs/control.md): ``ReactionCancelling``,
-``AdaptiveFeedforward``."""
+``AdaptiveFeedforward``, ``PredictiveController``."""
 
 from continuum_drake.control.adaptive import (
     AdaptiveFeedforward,
@@ -7,12 +7,14 @@ from continuum_drake.control.adaptive import (
     AdaptiveParams,
     section_scaled,
 )
+from continuum_drake.control.predictive import PredictiveController
 from continuum_drake.control.reaction_cancelling import ReactionCancelling, ReactionCancelling_
 
 __all__ = [
     "AdaptiveFeedforward",
     "AdaptiveFeedforward_",
     "AdaptiveParams",
+    "PredictiveController",
     "ReactionCancelling",
     "ReactionCancelling_",
     "section_scaled",

@@ -12,7 +12,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
-from continuum_drake.slave import FEEDFORWARDS
+from continuum_drake.slave import FEEDFORWARDS, LAWS
 from continuum_drake.teleop import AddOctArmSlave, TeleopConfig, rest_command, slave_model
 from continuum_drake.validation import require_choice, require_positive
 
@@ -113,20 +113,25 @@ def sweep_tracking(
     mass_scale: float = 0.7,
     stiffness_scale: float = 1.0,
     config: TeleopConfig = None,
+    law: str = "pd",
 ) -> dict[str, Any]:
     """The OctArm slave (no surface) following ``sweep_command`` for ``duration`` [s] with the
-    slave controller's ``feedforward`` (``FEEDFORWARDS``), its model's masses ``mass_scale`` and
-    stiffnesses ``stiffness_scale`` times the plant's (for "adaptive": its estimator's wrong
-    start). Returns {"times" [s], "tracking_rms_rad": the RMS bend error over the last half,
-    "real_time_factor"} and with "adaptive": "masses" (T, N) estimated [kg], "stiffness" (T, N)
+    slave controller's pressure ``law`` (``LAWS``) and ``feedforward`` (``FEEDFORWARDS``), its
+    model's masses ``mass_scale`` and stiffnesses ``stiffness_scale`` times the plant's (for
+    "adaptive": its estimator's wrong start). Returns {"times" [s], "tracking_rms_rad": the RMS
+    bend error over the last half, "pressures" (K, 3N) [Pa] at the controller's updates,
+    "real_time_factor"}; with "adaptive" also "masses" (T, N) estimated [kg], "stiffness" (T, N)
     estimated stiffness over the plant's, "true_masses" (N) [kg], "mass_error" (T, N) and
-    "stiffness_error" (T, N) relative, "fallback" (T)."""
+    "stiffness_error" (T, N) relative, "fallback" (T); with law "mpc" "solve_times" (K) [s] and
+    "mpc_fallback" (K)."""
     require_choice("feedforward", feedforward, FEEDFORWARDS)
+    require_choice("law", law, LAWS)
     require_positive("duration", duration)
     base = TeleopConfig(surface=None) if config is None else config
     gains = replace(
         base.slave_controller,
         feedforward=feedforward,
+        law=law,
         model_mass_scale=mass_scale,
         model_stiffness_scale=stiffness_scale,
     )
@@ -152,9 +157,19 @@ def sweep_tracking(
         "command": command.get_output_port(),
     }
     if feedforward == "adaptive":
-        logged["estimates"] = slave.feedforward.GetOutputPort("estimates")
-        logged["fallback"] = slave.feedforward.GetOutputPort("fallback")
+        logged["estimates"] = slave.model_based.GetOutputPort("estimates")
+        logged["fallback"] = slave.model_based.GetOutputPort("fallback")
     logs = {name: LogVectorOutput(port, builder, period) for name, port in logged.items()}
+    every_update = {"pressures": slave.pressure_saturation.get_output_port(0)}
+    if law == "mpc":
+        every_update["solve_times"] = slave.model_based.GetOutputPort("solve_time")
+        every_update["mpc_fallback"] = slave.model_based.GetOutputPort("fallback")
+    logs.update(
+        {
+            name: LogVectorOutput(port, builder, 1.0 / gains.rate)
+            for name, port in every_update.items()
+        }
+    )
     run = run_diagram(builder.Build(), duration, config.simulator_config)
     context = run.simulator.get_context()
     data = {name: log.FindLog(context).data().T for name, log in logs.items()}
@@ -164,8 +179,13 @@ def sweep_tracking(
     result = {
         "times": times,
         "tracking_rms_rad": float(np.sqrt(np.mean(bend_error**2))),
+        "pressures": data["pressures"],
         "real_time_factor": run.real_time_factor,
     }
+    if law == "mpc":
+        result.update(
+            solve_times=data["solve_times"][:, 0], mpc_fallback=data["mpc_fallback"][:, 0]
+        )
     if feedforward == "adaptive":
         true_masses = np.array([s.mass for s in model.sections])
         masses = data["estimates"][:, :N]

@@ -22,7 +22,7 @@ from pydrake.systems.primitives import Adder
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
-from continuum_drake.control import AdaptiveFeedforward, ReactionCancelling
+from continuum_drake.control import AdaptiveFeedforward, PredictiveController, ReactionCancelling
 from continuum_drake.params import NO_GRAVITY, SectionParams
 from continuum_drake.pcc import PccModel, PccPlant, scaled_model
 from continuum_drake.sensing import (
@@ -74,9 +74,10 @@ class OctArmSlave:
     valves: Optional[LeafSystem] = None
     sensing: Optional[EstimatedSensing] = None
     """The sensors and estimators the loops read with ``sensing: estimated`` (else None)."""
-    feedforward: Optional[LeafSystem] = None
-    """The model feed-forward of ``slave_controller.feedforward`` (``ReactionCancelling`` or
-    ``AdaptiveFeedforward``; None with "none")."""
+    model_based: Optional[LeafSystem] = None
+    """The model-based controller: the feed-forward of ``slave_controller.feedforward``
+    (``ReactionCancelling`` or ``AdaptiveFeedforward``), or with ``law: mpc`` the
+    ``PredictiveController`` (None for the PD alone)."""
 
     def tendon_lengths(self) -> OutputPort:
         """The output port of the muscle lengths [m] (3N) the encoders would read, exactly."""
@@ -111,11 +112,14 @@ class OctArmSlave:
         if self.surface is not None:
             ports["contact_force"] = self.surface.GetOutputPort("contact_force")
             ports["slave_contact_forces"] = self.surface.GetOutputPort("generalized_force")
-        if self.feedforward is not None:
-            ports["feedforward_correction"] = self.feedforward.GetOutputPort("pressure_correction")
-        if isinstance(self.feedforward, AdaptiveFeedforward):
-            ports["adaptive_estimates"] = self.feedforward.GetOutputPort("estimates")
-            ports["adaptive_fallback"] = self.feedforward.GetOutputPort("fallback")
+        if isinstance(self.model_based, PredictiveController):
+            ports["mpc_solve_time"] = self.model_based.GetOutputPort("solve_time")
+            ports["mpc_fallback"] = self.model_based.GetOutputPort("fallback")
+        elif self.model_based is not None:
+            ports["feedforward_correction"] = self.model_based.GetOutputPort("pressure_correction")
+        if isinstance(self.model_based, AdaptiveFeedforward):
+            ports["adaptive_estimates"] = self.model_based.GetOutputPort("estimates")
+            ports["adaptive_fallback"] = self.model_based.GetOutputPort("fallback")
         if self.sensing is not None:
             ports["estimated_state"] = self.sensing.ports["state"]
             ports["estimated_contact_forces"] = self.sensing.ports["contact_forces"]
@@ -218,32 +222,45 @@ def AddOctArmSlave(
     # Model feed-forward at the plant's step (the state it reads changes every step, the PD
     # only at 250 Hz); controller + correction -> saturation.
     step_rate = 1.0 / config.slave_time_step if config.slave_time_step > 0 else 1000.0
-    feedforward = None
+    model_based = None
     if gains.feedforward == "reaction_cancelling":
         # It predicts the motion from the controller's own pressures (not its sum with the
         # correction: that loop would feed back).
-        feedforward = builder.AddNamedSystem(
+        model_based = builder.AddNamedSystem(
             "reaction_cancelling", ReactionCancelling(controller_model, config.muscles, step_rate)
         )
         builder.Connect(
-            controller.GetOutputPort("pressures"), feedforward.GetInputPort("pressures")
+            controller.GetOutputPort("pressures"), model_based.GetInputPort("pressures")
         )
     elif gains.feedforward == "adaptive":
         # It regresses on the pressures applied (its correction's output is held: no loop).
-        feedforward = builder.AddNamedSystem(
+        model_based = builder.AddNamedSystem(
             "adaptive_feedforward",
             AdaptiveFeedforward(controller_model, config.muscles, step_rate, gains.adaptive),
         )
-        builder.Connect(saturation.get_output_port(0), feedforward.GetInputPort("pressures"))
+        builder.Connect(saturation.get_output_port(0), model_based.GetInputPort("pressures"))
         builder.Connect(
-            controller.GetOutputPort("held_command"), feedforward.GetInputPort("command")
+            controller.GetOutputPort("held_command"), model_based.GetInputPort("command")
         )
-    if feedforward is not None:
+    elif gains.law == "mpc":
+        # The predictive controller sets the pressures; the PD's are its fallback.
+        model_based = builder.AddNamedSystem(
+            "predictive_controller",
+            PredictiveController(controller_model, config.muscles, gains.rate, gains.mpc),
+        )
+        builder.Connect(
+            controller.GetOutputPort("pressures"), model_based.GetInputPort("fallback_pressures")
+        )
+        builder.Connect(
+            controller.GetOutputPort("held_command"), model_based.GetInputPort("command")
+        )
+        builder.Connect(model_based.GetOutputPort("pressures"), saturation.get_input_port(0))
+    if model_based is not None and gains.law == "pd":
         total = builder.AddNamedSystem("feedforward_sum", Adder(2, 3 * model.num_sections))
         builder.Connect(controller.GetOutputPort("pressures"), total.get_input_port(0))
-        builder.Connect(feedforward.GetOutputPort("pressure_correction"), total.get_input_port(1))
+        builder.Connect(model_based.GetOutputPort("pressure_correction"), total.get_input_port(1))
         builder.Connect(total.get_output_port(0), saturation.get_input_port(0))
-    else:
+    elif model_based is None:
         builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
     if valves is not None:
         builder.AddNamedSystem("octarm_valves", valves)
@@ -259,15 +276,15 @@ def AddOctArmSlave(
             )
             lengths = sensing.ports["tendon_lengths"]
         builder.Connect(lengths, controller.GetInputPort("muscle_lengths"))
-        if feedforward is not None:
+        if model_based is not None:
             if sensing is None:
                 raise ValueError(
-                    f"slave_controller.feedforward {gains.feedforward!r} on a real OctArm needs "
-                    "sensing: estimated (its state is not measured)"
+                    f"slave_controller {gains.law!r} with feedforward {gains.feedforward!r} on a "
+                    "real OctArm needs sensing: estimated (its state is not measured)"
                 )
-            builder.Connect(sensing.ports["state"], feedforward.GetInputPort("state"))
+            builder.Connect(sensing.ports["state"], model_based.GetInputPort("state"))
         return OctArmSlave(
-            model, None, controller, saturation, None, None, valves, sensing, feedforward
+            model, None, controller, saturation, None, None, valves, sensing, model_based
         )
     model, plant, muscles, surface = AddOctArm(builder, config, model)
     builder.Connect(saturation.get_output_port(0), muscles.get_input_port(0))
@@ -285,9 +302,9 @@ def AddOctArmSlave(
     else:
         lengths = plant.GetOutputPort("tendon_lengths")
     builder.Connect(lengths, controller.GetInputPort("muscle_lengths"))
-    if feedforward is not None:  # the estimate, or the plant's state by the name ground_truth
+    if model_based is not None:  # the estimate, or the plant's state by the name ground_truth
         state = sensing.ports["state"] if sensing is not None else plant.GetOutputPort("state")
-        builder.Connect(state, feedforward.GetInputPort("state"))
+        builder.Connect(state, model_based.GetInputPort("state"))
     return OctArmSlave(
         model,
         plant,
@@ -296,7 +313,7 @@ def AddOctArmSlave(
         muscles,
         surface,
         sensing=sensing,
-        feedforward=feedforward,
+        model_based=model_based,
     )
 
 
