@@ -14,7 +14,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from continuum_drake.data.recorder import RecordingConfig
 from continuum_drake.haptoct import DeviceDynamics, ImpedanceParams, OperatorParams, default_scaling
 from continuum_drake.network import LinkParams
-from continuum_drake.params import HAPTIC_RATE, HAPTOCT, OCTARM
+from continuum_drake.params import HAPTIC_RATE, HAPTOCT, NO_GRAVITY, OCTARM
 from continuum_drake.robot import RobotConfig
 from continuum_drake.sensing import SENSING, EstimationConfig
 from continuum_drake.slave import MuscleParams, SlaveControllerParams, SurfaceParams
@@ -226,6 +226,9 @@ class TeleopConfig:
     and ground-truth sensing only)."""
     tendons: TendonDrive = field(default_factory=TendonDrive)
     """The tendons of a "tendril" slave: routing, control mode and controller gains."""
+    slave_gravity: list[float] = field(default_factory=lambda: list(NO_GRAVITY))
+    """Gravitational acceleration in the slave's base frame [m/s^2]: none for the arm on its
+    table (2.2.9), ``[0, 0, 9.81]`` for it hanging as in the KMF experiments (4.2.5)."""
     log_period: float = LOG_PERIOD
     """Sampling period of the signals the experiments log [s]."""
     channel: ChannelConfig = field(default_factory=DirectChannelConfig)
@@ -279,6 +282,7 @@ class TeleopConfig:
         require_time("slave_time_step", self.slave_time_step, zero=True)
         require_choice("slave", self.slave, SLAVES)
         require_instance("tendons", self.tendons, TendonDrive)
+        require_vector("slave_gravity", self.slave_gravity, 3)
         if self.slave == "octarm":
             self.robot.require_extensible("robot")
         else:

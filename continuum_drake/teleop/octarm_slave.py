@@ -23,7 +23,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
 from continuum_drake.control import AdaptiveFeedforward, PredictiveController, ReactionCancelling
-from continuum_drake.params import NO_GRAVITY, SectionParams
+from continuum_drake.params import SectionParams
 from continuum_drake.pcc import PccModel, PccPlant, scaled_model
 from continuum_drake.sensing import (
     AddEstimatedSensing,
@@ -45,10 +45,10 @@ if TYPE_CHECKING:
 
 
 def slave_model(config: "TeleopConfig") -> PccModel:
-    """The slave's ``PccModel`` from ``config.robot``: gravity-free (on its table), extensible
-    for the OctArm (inextensible for ``slave: tendril``).
+    """The slave's ``PccModel`` from ``config.robot`` under ``config.slave_gravity`` (none: on
+    its table), extensible for the OctArm (inextensible for ``slave: tendril``).
     ``AddOctArmSlave`` builds it once and keeps it on its handle (``OctArmSlave.model``)."""
-    return config.robot.model(gravity=NO_GRAVITY, extensible=config.slave == "octarm")
+    return config.robot.model(gravity=config.slave_gravity, extensible=config.slave == "octarm")
 
 
 def rest_command(sections: "PccModel | tuple[SectionParams, ...]") -> np.ndarray:

@@ -27,7 +27,6 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.errors import system_error
 from continuum_drake.kinematics import MAX_BEND, block_tendon_jacobian
-from continuum_drake.params import NO_GRAVITY
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.tendons import (
     AddTendrilSlave,
@@ -193,8 +192,8 @@ class TendrilTeleopSlave:
 
 def tendril_slave_config(config: "TeleopConfig") -> TendrilConfig:
     """The ``TendrilConfig`` of the loop's Tendril slave: ``config.robot``, ``config.tendons``'
-    routing, control and controller, the plant at ``slave_time_step``, no gravity (it floats,
-    as aboard the ISS)."""
+    routing, control and controller, the plant at ``slave_time_step`` under ``slave_gravity``
+    (none by default: it floats, as aboard the ISS)."""
     drive = config.tendons
     return TendrilConfig(
         robot=config.robot,
@@ -202,7 +201,7 @@ def tendril_slave_config(config: "TeleopConfig") -> TendrilConfig:
         control=drive.control,
         controller=drive.controller,
         time_step=config.slave_time_step,
-        gravity=list(NO_GRAVITY),
+        gravity=list(config.slave_gravity),
     )
 
 
