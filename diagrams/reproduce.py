@@ -53,6 +53,7 @@ RUNS = (  # (name, script, arguments); the output directory is appended per run
         ["--out", "{out}/estimated_teleoperation"],
     ),
     ("tendril", "tendril.py", ["--out", "{out}/tendril"]),
+    ("model_based_control", "model_based_control.py", ["--out", "{out}/model_based_control"]),
 )
 
 

@@ -39,6 +39,10 @@ def section_scaled(model: PccModel, section: int, mass: float, stiffness: float)
     )
 
 
+WARMUP_FILTER_TIMES = 5.0
+"""The estimates start after this many filter time constants."""
+
+
 @TemplateSystem.define("AdaptiveFeedforward_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def AdaptiveFeedforward_(T: type) -> type:
     class Impl(LeafSystem_[T]):
@@ -63,8 +67,9 @@ def AdaptiveFeedforward_(T: type) -> type:
         section i's part of the mass matrix and of C qd + G, E_i its part of K (q - q_rest),
         tau(p) the muscles' generalized force for the applied ``pressures`` (3N) [Pa]. Every
         1/rate s, from ``state`` [q; qd] (2 nq; the loop's sensing), both sides are low-passed
-        (``filter_time``; qdd is the derivative of the filtered qd) and recursive least squares
-        with forgetting (``memory``) updates theta = (a, b) (2N). The feed-forward at the
+        (``filter_time``; qdd is the derivative of the filtered qd) and, after
+        ``WARMUP_FILTER_TIMES`` filter time constants, recursive least squares with forgetting
+        (``memory``) updates theta = (a, b) (2N). The feed-forward at the
         ``command`` (3N, (U, V, s) per section, the controller's held command) in its
         constant-curvature configuration q_c is tau_ff = sum_i (b_i - 1) E_i(q_c) +
         sum_i a_i G_i(q_c): the spring the PD's feed-forward misses and the weight it does not
@@ -95,6 +100,9 @@ def AdaptiveFeedforward_(T: type) -> type:
             N, nq = model.num_sections, model.nq
             self._h = h = 1.0 / self.rate
             self._alpha = h / (h + params.filter_time)
+            self._warmup = math.ceil(WARMUP_FILTER_TIMES * params.filter_time / h)
+            """Updates before the first estimate: the filters' start (rest values, no
+            acceleration) would otherwise read as a wrong model."""
             self._forget = math.exp(-h / params.memory)
             self._tau_of_pressure = muscle_actuation_map(model, muscles)
             # Section i's share of M and C qd + G: the model with its mass doubled, minus the
@@ -128,7 +136,7 @@ def AdaptiveFeedforward_(T: type) -> type:
             self._command = self.DeclareVectorInputPort("command", 3 * N)
             # Discrete state: theta (2N), information matrix (2N x 2N), filtered qd (nq),
             # filtered h_i and E_i columns (nq x 2N), filtered tau(p) - D qd (nq), correction
-            # (3N), bounded theta (2N), fallback (1), started (1).
+            # (3N), bounded theta (2N), fallback (1), updates so far (1, up to the warm-up).
             n = 2 * N
             self._sizes = [n, n * n, nq, nq * n, nq, 3 * N, n, 1, 1]
             self._offsets = np.cumsum([0] + self._sizes)
@@ -183,7 +191,7 @@ def AdaptiveFeedforward_(T: type) -> type:
             "correction",
             "bounded_theta",
             "fallback",
-            "started",
+            "updates",
         )
         """The blocks of ``adaptive_state``, in order."""
 
@@ -250,13 +258,13 @@ def AdaptiveFeedforward_(T: type) -> type:
             held = s[o[5] : o[6]]
             bounded = s[o[6] : o[7]]
             fallback = values(s[o[7] : o[8]])[0] > 0.5
-            started = values(s[o[8] : o[9]])[0] > 0.5
+            updates = values(s[o[8] : o[9]])[0]
             q, qd = x[:nq], x[nq:]
             Ms, hs, Es = self.section_terms(q, qd)
             D, y0 = self._tau_of_pressure
             y = D @ pressures + y0 - m.damping * qd
             phi = np.stack([*hs, *Es], axis=1)
-            if not started:
+            if updates < 0.5:
                 qd_f, phi_f, y_f = qd, phi, y
             a = self._alpha
             qd_f = qd_f + a * (qd - qd_f)
@@ -266,14 +274,15 @@ def AdaptiveFeedforward_(T: type) -> type:
             regressor = phi_f.copy()
             for i in range(N):
                 regressor[:, i] = regressor[:, i] + Ms[i] @ qdd_f
-            A = self._weight[:, None] * regressor
-            r = self._weight * (y_f - regressor @ theta)
-            info = self._forget * info + A.T @ A
-            # Keep the information bounded below (no wind-up of the gain without excitation).
-            floor = (1.0 - self._forget) / self.params.initial_variance
-            info = info + floor * np.eye(n)
-            theta = theta + solve_spd(info, A.T @ r)
-            info = 0.5 * (info + info.T)
+            if updates >= self._warmup:  # the filters have forgotten their start
+                A = self._weight[:, None] * regressor
+                r = self._weight * (y_f - regressor @ theta)
+                info = self._forget * info + A.T @ A
+                # Keep the information bounded below (no wind-up of the gain without excitation).
+                floor = (1.0 - self._forget) / self.params.initial_variance
+                info = info + floor * np.eye(n)
+                theta = theta + solve_spd(info, A.T @ r)
+                info = 0.5 * (info + info.T)
             scale = values(theta)
             within = bool(
                 np.all(np.isfinite(scale))
@@ -298,7 +307,7 @@ def AdaptiveFeedforward_(T: type) -> type:
                         held + step,
                         bounded,
                         [1.0 if fallback else 0.0],
-                        [1.0],
+                        [min(updates + 1.0, self._warmup)],
                     ]
                 )
             )
@@ -310,4 +319,10 @@ AdaptiveFeedforward = AdaptiveFeedforward_[None]
 """AdaptiveFeedforward(model, muscles, rate=250, params=AdaptiveParams()): see
 ``AdaptiveFeedforward_``."""
 
-__all__ = ["AdaptiveFeedforward", "AdaptiveFeedforward_", "AdaptiveParams", "section_scaled"]
+__all__ = [
+    "WARMUP_FILTER_TIMES",
+    "AdaptiveFeedforward",
+    "AdaptiveFeedforward_",
+    "AdaptiveParams",
+    "section_scaled",
+]

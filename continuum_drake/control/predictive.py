@@ -155,6 +155,7 @@ class PredictiveController(LeafSystem):
             self._options.SetOption(OsqpSolver.id(), "eps_abs", 1e-6)
             self._options.SetOption(OsqpSolver.id(), "eps_rel", 1e-6)
             self._options.SetOption(OsqpSolver.id(), "verbose", 0)
+            self._options.SetOption(OsqpSolver.id(), "polishing", 0)
         else:
             self._options.SetOption(ClarabelSolver.id(), "max_iter", params.max_iterations)
         self._state = self.DeclareVectorInputPort("state", 2 * nq)

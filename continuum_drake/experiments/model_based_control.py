@@ -2,7 +2,7 @@
 proximal section's reaction to a distal step with and without ``ReactionCancelling``;
 ``sweep_tracking``, a swept arm's tracking and ``AdaptiveFeedforward``'s estimates."""
 
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -10,11 +10,13 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from continuum_drake.data.run_recording import AddRunRecorder
+from continuum_drake.params import HANGING
 from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
 from continuum_drake.slave import FEEDFORWARDS, LAWS
 from continuum_drake.teleop import AddOctArmSlave, TeleopConfig, rest_command, slave_model
-from continuum_drake.validation import require_choice, require_positive
+from continuum_drake.validation import require_choice, require_fields, require_positive
 
 STEP_TIME = 0.5
 """When the distal command steps [s]."""
@@ -27,21 +29,24 @@ def distal_step(
     config: TeleopConfig = None,
     mass_scale: float = 1.0,
     stiffness_scale: float = 1.0,
+    law: str = "pd",
 ) -> dict[str, Any]:
     """The OctArm slave (``AddOctArmSlave``, no surface) holding its proximal section straight
     while the distal section's V command steps by ``bend`` [rad] at ``STEP_TIME`` (the slave
     controller's slew limit ramps it), with the slave controller's ``feedforward``
-    (``FEEDFORWARDS``), its model's masses and stiffnesses ``mass_scale`` and
-    ``stiffness_scale`` times the plant's. Returns {"times" [s], "proximal" (T, 3) and "distal"
-    (T, 3) section bends (U, V [rad], s [m]), "proximal_peak_rad": the largest |U|, |V| of the
-    proximal section after the step, "distal_final_rad": the distal V at the end, "pressures"
-    (T, 3N) [Pa], "real_time_factor"}."""
+    (``FEEDFORWARDS``) and pressure ``law`` (``LAWS``), its model's masses and stiffnesses
+    ``mass_scale`` and ``stiffness_scale`` times the plant's. Returns {"times" [s], "proximal"
+    (T, 3) and "distal" (T, 3) section bends (U, V [rad], s [m]), "proximal_peak_rad": the
+    largest |U|, |V| of the proximal section after the step, "distal_final_rad": the distal V
+    at the end, "pressures" (T, 3N) [Pa], "real_time_factor"}."""
     require_choice("feedforward", feedforward, FEEDFORWARDS)
+    require_choice("law", law, LAWS)
     require_positive("duration", duration)
     base = TeleopConfig(surface=None) if config is None else config
     gains = replace(
         base.slave_controller,
         feedforward=feedforward,
+        law=law,
         model_mass_scale=mass_scale,
         model_stiffness_scale=stiffness_scale,
     )
@@ -65,6 +70,14 @@ def distal_step(
     controller = slave.slave_controller
     builder.Connect(command.get_output_port(), controller.GetInputPort("command"))
     builder.Connect(age.get_output_port(0), controller.GetInputPort("command_age"))
+    AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
+        builder,
+        f"distal_step_{law}_{feedforward}",
+        model,
+        slave.octarm.GetOutputPort("state"),
+        {"pressures": slave.pressure_saturation.get_output_port(0)},
+        {"pressures": ["Pa"] * 3 * model.num_sections},
+    )
     bends = LogVectorOutput(slave.octarm.GetOutputPort("section_bends"), builder, 0.004)
     pressures = LogVectorOutput(slave.pressure_saturation.get_output_port(0), builder, 0.004)
     run = run_diagram(builder.Build(), duration, config.simulator_config)
@@ -201,7 +214,298 @@ def sweep_tracking(
     return result
 
 
+CONTROLLERS = {
+    "pd": ("pd", "none"),
+    "reaction_cancelling": ("pd", "reaction_cancelling"),
+    "adaptive": ("pd", "adaptive"),
+    "mpc": ("mpc", "none"),
+}
+"""The study's model-based rows: name -> (``SlaveControllerParams.law``, ``feedforward``)."""
+
+CONDITIONS = ("nominal", "model_error", "sensor_noise")
+"""How a row runs: the exact model on the plant's state; the controller's model
+``MODEL_ERROR`` off the plant; or on the estimated state from the noisy sensors
+(``sensing: estimated``)."""
+
+MODEL_ERROR = (1.2, 0.8)
+"""The controller's masses and stiffnesses over the plant's in the "model_error" condition."""
+
+APPROACH_TIME = 4.0
+"""From rest to the path's first point, then on round it [s]."""
+
+
+def hanging_config(condition: str = "nominal") -> TeleopConfig:
+    """The OctArm slave hanging as in 4.2.5 (no surface) under one of ``CONDITIONS``."""
+    require_choice("condition", condition, CONDITIONS)
+    sensing = "estimated" if condition == "sensor_noise" else "ground_truth"
+    return TeleopConfig(surface=None, slave_gravity=list(HANGING), sensing=sensing)
+
+
+def path_commands(model: PccModel, goals: np.ndarray) -> np.ndarray:
+    """(G, 3N) section commands (U, V, s) whose constant-curvature tips reach ``goals`` (G x 3,
+    base frame [m]) in order: least squares on the tip, each started from (and held near,
+    weight 1e-2) the previous goal's, within the sections' length limits."""
+    from scipy.optimize import least_squares
+
+    lower = np.tile([-np.pi, -np.pi, 0.0], model.num_sections)
+    upper = np.tile([np.pi, np.pi, 0.0], model.num_sections)
+    for i, sec in enumerate(model.sections):
+        lower[3 * i + 2], upper[3 * i + 2] = sec.s_min, sec.s_max
+    previous = rest_command(model)
+    commands = []
+    for goal in np.asarray(goals, dtype=float):
+        start = previous.copy()
+
+        def residual(b, goal=goal, start=start):
+            tip = model.tip_position(model.constant_curvature(b))
+            return np.concatenate([tip - goal, 1e-2 * (b - start)])
+
+        previous = least_squares(residual, start, bounds=(lower, upper), xtol=1e-12).x
+        commands.append(previous)
+    return np.array(commands)
+
+
+def path_error(tips: np.ndarray, path_points: np.ndarray) -> np.ndarray:
+    """Distance [m] from each tip (T x 3) to the polyline through ``path_points`` (G x 3)."""
+    a, b = path_points[:-1], path_points[1:]
+    ab = b - a
+    t = np.einsum("tgk,gk->tg", tips[:, None, :] - a[None], ab) / np.maximum(
+        np.einsum("gk,gk->g", ab, ab), 1e-300
+    )
+    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    return np.linalg.norm(tips[:, None, :] - closest, axis=2).min(axis=1)
+
+
+def tip_path_tracking(
+    controller: str = "pd",
+    path_name: str = "lemniscate",
+    lap_time: float = 20.0,
+    condition: str = "nominal",
+) -> dict[str, Any]:
+    """The hanging OctArm slave driving its tip round a 4.2.5 path (``kmf_tracking.path``,
+    camera frame) with one of ``CONTROLLERS`` under one of ``CONDITIONS``: the path's section
+    commands (``path_commands``) from rest to the first point over ``APPROACH_TIME`` [s], then
+    round the path once in ``lap_time`` [s] (a periodic cubic spline), through the slave
+    controller's command port. Returns {"times" [s], "tips" (T, 3) and "path" (G, 3) [m] in the
+    camera frame, "errors" (T) [m] to the path polyline during the lap, "rms_m", "worst_m",
+    "effort": the RMS of (p - p_rest) / p_max, "solve_ms_p50", "solve_ms_p99" (law "mpc"),
+    "real_time_factor"}."""
+    from scipy.interpolate import CubicSpline
+
+    from continuum_drake.experiments.kmf_tracking import path as kmf_path
+    from continuum_drake.perception import KMF_CAMERA
+
+    require_choice("controller", controller, tuple(CONTROLLERS))
+    require_positive("lap_time", lap_time)
+    law, feedforward = CONTROLLERS[controller]
+    config = hanging_config(condition)
+    scales = MODEL_ERROR if condition == "model_error" else (1.0, 1.0)
+    gains = replace(
+        config.slave_controller,
+        law=law,
+        feedforward=feedforward,
+        model_mass_scale=scales[0],
+        model_stiffness_scale=scales[1],
+    )
+    config = replace(config, slave_controller=gains)
+    model = slave_model(config)
+    goals = kmf_path(path_name)
+    X_BC = KMF_CAMERA
+    commands = path_commands(model, np.array([X_BC.multiply(g) for g in goals]))
+    lap = np.linspace(0.0, lap_time, len(goals))
+    spline = CubicSpline(lap, np.vstack([commands[:-1], commands[:1]]), bc_type="periodic")
+    times = np.concatenate(
+        [
+            np.linspace(0.0, APPROACH_TIME, 41),
+            APPROACH_TIME + np.linspace(0.0, lap_time, 20 * len(goals))[1:],
+        ]
+    )
+    ramp = np.clip(times / (0.75 * APPROACH_TIME), 0.0, 1.0)[:, None]
+    rest = rest_command(model)
+    values = np.where(
+        times[:, None] <= APPROACH_TIME,
+        rest + ramp * (commands[0] - rest),
+        spline(np.clip(times - APPROACH_TIME, 0.0, lap_time)),
+    )
+    builder = DiagramBuilder()
+    slave = AddOctArmSlave(builder, config)
+    source = builder.AddNamedSystem(
+        "command", TrajectorySource(PiecewisePolynomial.CubicShapePreserving(times, values.T))
+    )
+    age = builder.AddNamedSystem("command_age", ConstantVectorSource([0.0]))
+    builder.Connect(source.get_output_port(), slave.slave_controller.GetInputPort("command"))
+    builder.Connect(age.get_output_port(0), slave.slave_controller.GetInputPort("command_age"))
+    AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
+        builder,
+        f"model_based_{controller}_{path_name}_{condition}",
+        model,
+        slave.octarm.GetOutputPort("state"),
+        {
+            "command": source.get_output_port(),
+            "pressures": slave.pressure_saturation.get_output_port(0),
+        },
+        {"pressures": ["Pa"] * 3 * model.num_sections},
+    )
+    tip_log = LogVectorOutput(slave.octarm.GetOutputPort("tip_position"), builder, 0.02)
+    pressure_log = LogVectorOutput(
+        slave.pressure_saturation.get_output_port(0), builder, 1.0 / gains.rate
+    )
+    solve_log = None
+    if law == "mpc":
+        solve_log = LogVectorOutput(
+            slave.model_based.GetOutputPort("solve_time"), builder, 1.0 / gains.rate
+        )
+    run = run_diagram(builder.Build(), APPROACH_TIME + lap_time, config.simulator_config)
+    context = run.simulator.get_context()
+    t = tip_log.FindLog(context).sample_times()
+    X_CB = X_BC.inverse()
+    tips = np.array([X_CB.multiply(p) for p in tip_log.FindLog(context).data().T])
+    on_lap = t >= APPROACH_TIME
+    errors = path_error(tips[on_lap], goals)
+    p = pressure_log.FindLog(context).data().T
+    result = {
+        "times": t,
+        "tips": tips,
+        "path": goals,
+        "errors": errors,
+        "rms_m": float(np.sqrt(np.mean(errors**2))),
+        "worst_m": float(errors.max()),
+        "effort": float(
+            np.sqrt(np.mean(((p - config.muscles.p_rest) / config.muscles.p_max) ** 2))
+        ),
+        "real_time_factor": run.real_time_factor,
+    }
+    if solve_log is not None:
+        solves = solve_log.FindLog(context).data()[0, 1:]  # the first sample precedes any solve
+        result["solve_ms_p50"], result["solve_ms_p99"] = (
+            float(1e3 * np.percentile(solves, q)) for q in (50, 99)
+        )
+    return result
+
+
+def kmf_path_tracking(
+    path_name: str = "lemniscate",
+    mapping: str = "3dof",
+    duration: float = 1500.0,
+    camera: str = "ideal",
+    seed: int = 0,
+) -> dict[str, Any]:
+    """KMF (4.2) on the same path (``kmf_tracking.run_kmf``, ``camera``): the plant's tip and
+    its distance to the path polyline from the first goal reached to the last (or the end).
+    Returns {"times" [s], "tips" (T, 3) and "path" (G, 3) [m], camera frame, "errors" (T) [m],
+    "rms_m", "worst_m", "goals_reached", "simulated_s"}."""
+    from continuum_drake.experiments.kmf_tracking import path as kmf_path
+    from continuum_drake.experiments.kmf_tracking import run_kmf
+    from continuum_drake.kmf import KmfParams
+
+    goals = kmf_path(path_name)
+    run = run_kmf(mapping, goals, duration, KmfParams(seed=seed), camera=camera)
+    index = run.goal_index
+    reached = int(index.max()) if len(index) else 0
+    if reached < 1:
+        raise RuntimeError(f"KMF reached no goal of the {path_name} in {duration:g} s")
+    first = int(np.argmax(index >= 1))
+    last = (
+        int(np.argmax(index >= reached))
+        if reached < len(goals)
+        else int(np.argmax(index >= len(goals)))
+    )
+    last = max(last, first + 1) if reached >= len(goals) else len(index)
+    tips = run.true_tip[first:last]
+    errors = path_error(tips, goals)
+    return {
+        "times": run.times[first:last],
+        "tips": tips,
+        "path": goals,
+        "errors": errors,
+        "rms_m": float(np.sqrt(np.mean(errors**2))),
+        "worst_m": float(errors.max()),
+        "goals_reached": reached,
+        "simulated_s": float(run.times[-1]) if len(run.times) else 0.0,
+    }
+
+
+@dataclass
+class ModelBasedControlStudy:
+    """Settings of ``diagrams/model_based_control.py``: which controllers, conditions and paths
+    it runs side by side."""
+
+    controllers: list[str] = field(default_factory=lambda: list(CONTROLLERS))
+    """Rows (``CONTROLLERS``); KMF is always a row of the path table."""
+    conditions: list[str] = field(default_factory=lambda: list(CONDITIONS))
+    """How each row runs (``CONDITIONS``)."""
+    paths: list[str] = field(default_factory=lambda: ["line", "lemniscate"])
+    """The 4.2.5 paths (``kmf_tracking.PATHS``)."""
+    lap_time: float = 20.0
+    """Time once round a path [s]."""
+    kmf_duration: float = 1500.0
+    """KMF's time limit on a path [s] (simulated)."""
+    step_bend: float = 1.0
+    """The distal V step of experiment 1 [rad]."""
+    step_duration: float = 3.0
+    """Its run length [s]."""
+    quick: bool = False
+    """A short run (the tests' and ``--quick``)."""
+
+    def __post_init__(self) -> None:
+        from continuum_drake.experiments.kmf_tracking import PATHS
+
+        require_fields(self)
+        for name, values, choices in (
+            ("controllers", self.controllers, tuple(CONTROLLERS)),
+            ("conditions", self.conditions, CONDITIONS),
+            ("paths", self.paths, PATHS),
+        ):
+            if not values:
+                raise ValueError(f"{name} must name at least one of {choices}")
+            for value in values:
+                require_choice(name, value, choices)
+        for name in ("lap_time", "kmf_duration", "step_duration"):
+            require_positive(name, getattr(self, name))
+        require_positive("step_bend", self.step_bend)
+
+    @classmethod
+    def quick_study(cls) -> "ModelBasedControlStudy":
+        """Every controller, nominal and with model error, on the lemniscate in 6 s laps."""
+        return cls(
+            conditions=["nominal", "model_error"],
+            paths=["lemniscate"],
+            lap_time=6.0,
+            kmf_duration=60.0,
+            step_duration=1.5,
+            quick=True,
+        )
+
+
+def step_under(controller: str, condition: str, study: ModelBasedControlStudy) -> dict[str, Any]:
+    """``distal_step`` (experiment 1, the arm on its table) with one of ``CONTROLLERS`` under one
+    of ``CONDITIONS``."""
+    law, feedforward = CONTROLLERS[controller]
+    scales = MODEL_ERROR if condition == "model_error" else (1.0, 1.0)
+    sensing = "estimated" if condition == "sensor_noise" else "ground_truth"
+    return distal_step(
+        feedforward,
+        study.step_bend,
+        study.step_duration,
+        TeleopConfig(surface=None, sensing=sensing),
+        scales[0],
+        scales[1],
+        law,
+    )
+
+
 __all__ = [
+    "APPROACH_TIME",
+    "CONDITIONS",
+    "CONTROLLERS",
+    "MODEL_ERROR",
+    "ModelBasedControlStudy",
+    "hanging_config",
+    "kmf_path_tracking",
+    "path_commands",
+    "path_error",
+    "step_under",
+    "tip_path_tracking",
     "STEP_TIME",
     "SWEEP_AMPLITUDE",
     "SWEEP_FREQUENCIES",

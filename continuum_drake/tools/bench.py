@@ -479,7 +479,12 @@ def bench_model_based_control() -> list[dict[str, Any]]:
     20 s into a sweep from a 30 % wrong start (``experiments.model_based_control``)."""
     from dataclasses import replace
 
-    from continuum_drake.experiments.model_based_control import distal_step, sweep_tracking
+    from continuum_drake.experiments.model_based_control import (
+        distal_step,
+        kmf_path_tracking,
+        sweep_tracking,
+        tip_path_tracking,
+    )
     from continuum_drake.teleop import TeleopConfig
 
     without, cancelled = distal_step("none"), distal_step("reaction_cancelling")
@@ -502,6 +507,9 @@ def bench_model_based_control() -> list[dict[str, Any]]:
     truth = errors[(0.7, "ground_truth")]
     pd_alone = sweep_tracking("none", 20.0, mass_scale=0.7)["tracking_rms_rad"]
     tracked = adaptive[(0.7, "ground_truth")]["tracking_rms_rad"]
+    mpc = tip_path_tracking("mpc", "lemniscate", 20.0)
+    pd_path = tip_path_tracking("pd", "lemniscate", 20.0)
+    kmf = kmf_path_tracking("lemniscate")
     return [
         result(
             "reaction_cancel_ratio",
@@ -545,6 +553,24 @@ def bench_model_based_control() -> list[dict[str, Any]]:
             f"RMS bend error over the sweep's last 10 s: {tracked:.4f} rad with the adaptive "
             f"feed-forward over {pd_alone:.4f} rad with the PD alone (the model's masses x0.7)",
             tracked / pd_alone,
+        ),
+        result(
+            "mpc_tip_rms_ratio_vs_kmf",
+            mpc["rms_m"] / kmf["rms_m"],
+            "ratio",
+            f"tip RMS distance to the 4.2.5 lemniscate (the OctArm hanging): "
+            f"{1e3 * mpc['rms_m']:.2f} mm with PredictiveController (one 20 s lap) over "
+            f"{1e3 * kmf['rms_m']:.2f} mm with KMF (3 DoF, ideal camera, "
+            f"{kmf['goals_reached']} of {len(kmf['path'])} goals in {kmf['simulated_s']:.0f} s); "
+            f"the PD: {1e3 * pd_path['rms_m']:.2f} mm; target <= 0.33",
+            mpc["rms_m"] / kmf["rms_m"],
+        ),
+        result(
+            "mpc_solve_ms_p99",
+            mpc["solve_ms_p99"],
+            "ms",
+            f"99th percentile of the QP solve's wall time at 250 Hz on that lap (OSQP; median "
+            f"{mpc['solve_ms_p50']:.2f} ms); target <= 4",
         ),
     ]
 

@@ -1,0 +1,216 @@
+"""The model-based controllers side by side (3.5, 5.2; docs/control.md): today's PD, KMF,
+reaction cancelling, the adaptive feed-forward and model predictive control on the OctArm,
+on the 4.2.5 line and lemniscate (the arm hanging) and on experiment 1's distal step, each with
+the exact model, with the model 20 % off the plant, and on the noisy sensors' estimates.
+
+    python diagrams/model_based_control.py [--quick] [--config FILE.yaml] [--out DIR] [--bag DIR]
+
+Writes out/model_based_control/tip_paths.png, tip_errors.png, distal_step.png, results.md,
+rows.json and run.json; prints the table; with ``--bag`` every run is recorded as a rosbag2.
+The settings are ``continuum_drake.experiments.model_based_control.ModelBasedControlStudy``
+(``--print-config``).
+"""
+
+import argparse
+import json
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from continuum_drake.experiments.model_based_control import (  # noqa: E402
+    STEP_TIME,
+    ModelBasedControlStudy,
+    kmf_path_tracking,
+    step_under,
+    tip_path_tracking,
+)
+from continuum_drake.experiments.scripting import (  # noqa: E402
+    add_run_arguments,
+    finish_run,
+    records_runs,
+    settings_from,
+)
+from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noqa: E402
+
+COLORS = {
+    "pd": "tab:gray",
+    "kmf": "tab:purple",
+    "reaction_cancelling": "tab:orange",
+    "adaptive": "tab:green",
+    "mpc": "tab:blue",
+}
+
+
+def plot_paths(runs, path):
+    names = sorted({name for name, _ in runs})
+    fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 4.5), squeeze=False)
+    for ax, path_name in zip(axes[0], names):
+        goals = None
+        for (name, which), run in runs.items():
+            if name != path_name:
+                continue
+            goals = run["path"]
+            ax.plot(
+                run["tips"][:, 0], run["tips"][:, 1], "-", lw=1, color=COLORS[which], label=which
+            )
+        ax.plot(goals[:, 0], goals[:, 1], "k.--", lw=0.8, ms=5, label="path")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (camera) [m]")
+        ax.set_ylabel("y (camera) [m]")
+        ax.set_title(f"{path_name}: tip paths, nominal model")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def plot_errors(rows, conditions, path):
+    paths = sorted({row["path"] for row in rows if row["path"] != "distal step"})
+    fig, axes = plt.subplots(1, len(paths), figsize=(6 * len(paths), 4), squeeze=False)
+    for ax, path_name in zip(axes[0], paths):
+        mine = [r for r in rows if r["path"] == path_name]
+        names = list(dict.fromkeys(r["controller"] for r in mine))
+        width = 0.8 / len(conditions)
+        for k, condition in enumerate(conditions):
+            values = [
+                next(
+                    (
+                        1e3 * r["rms_m"]
+                        for r in mine
+                        if r["controller"] == n and r["condition"] in (condition, "model-free")
+                    ),
+                    np.nan,
+                )
+                for n in names
+            ]
+            ax.bar(np.arange(len(names)) + k * width, values, width, label=condition)
+        ax.set_xticks(np.arange(len(names)) + 0.4 - width / 2)
+        ax.set_xticklabels(names, rotation=20, fontsize=8)
+        ax.set_yscale("log")
+        ax.set_ylabel("tip RMS distance to the path [mm]")
+        ax.set_title(path_name)
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def plot_step(steps, path):
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for which, run in steps.items():
+        t = run["times"]
+        ax.plot(
+            t,
+            1e3 * np.hypot(run["proximal"][:, 0], run["proximal"][:, 1]),
+            color=COLORS[which],
+            label=which,
+        )
+    ax.axvline(STEP_TIME, color="k", ls=":", lw=0.8)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("proximal section bend |(U, V)| [mrad]")
+    ax.set_title("experiment 1: the proximal section's reaction to a distal step")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def table(rows):
+    lines = [
+        "| path | controller | condition | tip RMS [mm] | worst [mm] | proximal reaction [mrad] "
+        "| effort | solve p99 [ms] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+
+    def cell(value, scale=1.0, digits=2):
+        return "-" if value is None else f"{scale * value:.{digits}f}"
+
+    for r in rows:
+        lines.append(
+            f"| {r['path']} | {r['controller']} | {r['condition']} | {cell(r.get('rms_m'), 1e3)} | "
+            f"{cell(r.get('worst_m'), 1e3)} | {cell(r.get('proximal_peak_rad'), 1e3)} | "
+            f"{cell(r.get('effort'), 1.0, 3)} | {cell(r.get('solve_ms_p99'))} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+@records_runs
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_run_arguments(parser, os.path.join("out", "model_based_control"))
+    args = parser.parse_args(argv)
+    study = settings_from(args, ModelBasedControlStudy, ModelBasedControlStudy.quick_study)
+    os.makedirs(args.out, exist_ok=True)
+
+    def say(message):
+        print(message, file=sys.stderr, flush=True)
+
+    rows, runs, steps = [], {}, {}
+    for path_name in study.paths:
+        say(f"KMF on the {path_name} (at most {study.kmf_duration:g} s)")
+        kmf = kmf_path_tracking(path_name, duration=study.kmf_duration)
+        runs[(path_name, "kmf")] = kmf
+        rows.append(
+            {
+                "path": path_name,
+                "controller": "kmf",
+                "condition": "model-free",
+                "rms_m": kmf["rms_m"],
+                "worst_m": kmf["worst_m"],
+                "goals_reached": kmf["goals_reached"],
+            }
+        )
+        for controller in study.controllers:
+            for condition in study.conditions:
+                say(f"{controller} on the {path_name}, {condition} ({study.lap_time:g} s lap)")
+                run = tip_path_tracking(controller, path_name, study.lap_time, condition)
+                if condition == "nominal":
+                    runs[(path_name, controller)] = run
+                rows.append(
+                    {
+                        "path": path_name,
+                        "controller": controller,
+                        "condition": condition,
+                        **{
+                            k: run[k]
+                            for k in ("rms_m", "worst_m", "effort", "solve_ms_p99")
+                            if k in run
+                        },
+                    }
+                )
+    for controller in study.controllers:
+        for condition in study.conditions:
+            say(f"{controller}, experiment 1 distal step, {condition}")
+            step = step_under(controller, condition, study)
+            if condition == "nominal":
+                steps[controller] = step
+            rows.append(
+                {
+                    "path": "distal step",
+                    "controller": controller,
+                    "condition": condition,
+                    "proximal_peak_rad": step["proximal_peak_rad"],
+                    "distal_final_rad": step["distal_final_rad"],
+                }
+            )
+    plot_paths(runs, os.path.join(args.out, "tip_paths.png"))
+    plot_errors(rows, study.conditions, os.path.join(args.out, "tip_errors.png"))
+    plot_step(steps, os.path.join(args.out, "distal_step.png"))
+    text = table(rows)
+    write_text_atomic(os.path.join(args.out, "results.md"), text)
+    write_text_atomic(os.path.join(args.out, "rows.json"), json.dumps(rows, indent=1) + "\n")
+    print(text)
+    finish_run(args.out, study.quick, argv, study)
+    return rows
+
+
+if __name__ == "__main__":
+    main()
