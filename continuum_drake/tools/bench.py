@@ -570,7 +570,9 @@ def bench_model_based_control() -> list[dict[str, Any]]:
             mpc["solve_ms_p99"],
             "ms",
             f"99th percentile of the QP solve's wall time at 250 Hz on that lap (OSQP; median "
-            f"{mpc['solve_ms_p50']:.2f} ms); target <= 4",
+            f"{mpc['solve_ms_p50']:.2f} ms; the whole loop with MPC ran at "
+            f"{mpc['real_time_factor']:.2f} x real time, with the PD at "
+            f"{pd_path['real_time_factor']:.2f} x); target <= 4",
         ),
     ]
 
