@@ -12,17 +12,13 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
 from continuum_drake.control.reaction_cancelling import MAX_CORRECTION_FRACTION
+from continuum_drake.control_settings import AdaptiveParams
 from continuum_drake.errors import system_error
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.model import MAX_MAGNITUDE
-from continuum_drake.slave import (
-    AdaptiveParams,
-    MuscleParams,
-    muscle_actuation_map,
-    section_force_map,
-)
+from continuum_drake.slave import MuscleParams, muscle_actuation_map, section_force_map
 from continuum_drake.validation import require_positive
 
 

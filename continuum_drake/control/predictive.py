@@ -1,6 +1,7 @@
-"""``PredictiveController``: model predictive control of the OctArm's muscle pressures (5.2) on
-the PCC dynamics linearised at every update, a convex QP solved by OSQP or Clarabel through
-Drake's ``MathematicalProgram``, with the PD's pressures as the fallback (docs/control.md)."""
+"""``PredictiveController``: model predictive control (5.2) of the OctArm's muscle pressures
+(``MuscleInputs``) or a Tendril's tendon tensions (``TensionInputs``) on the PCC dynamics
+linearised at every update, a convex QP solved by OSQP or Clarabel through Drake's
+``MathematicalProgram``, with today's controller's inputs as the fallback (docs/control.md)."""
 
 import time
 
@@ -14,33 +15,38 @@ from pydrake.solvers import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from continuum_drake.control_settings import MpcParams
 from continuum_drake.errors import system_error
 from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.compiled import CompiledPccDynamics
 from continuum_drake.pcc.loads import tip_jacobian
 from continuum_drake.pcc.model import MAX_MAGNITUDE
-from continuum_drake.slave import MpcParams, MuscleParams, muscle_actuation_map
+from continuum_drake.slave import MuscleParams, muscle_actuation_map
 
 LINEARISATION_STEP = 1e-6
 """Forward-difference step of the state Jacobian [rad, m, rad/s, m/s]."""
 
 
 def linearised_dynamics(
-    compiled: CompiledPccDynamics, D: np.ndarray, y0: np.ndarray, x: np.ndarray, u: np.ndarray
+    compiled: CompiledPccDynamics, actuators, x: np.ndarray, u: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(A, B, f) of x' = f(x, u) at (x, u): A = df/dx (2nq, 2nq) by forward differences of the
-    compiled dynamics, B = df/du (2nq, 3N) = [0; M^-1 D] exactly, f = f(x, u); the muscles give
-    tau = D u + y0 for pressures u [Pa] (eq. 3.32)."""
+    """(A, B, f) of x' = f(x, u) at (x, u) for the inputs u of ``actuators`` (``MuscleInputs``,
+    ``TensionInputs``): A = df/dx (2nq, 2nq) by forward differences of the compiled dynamics
+    under the actuators' force at each x, B = df/du = [0; M^-1 dtau/du], f = f(x, u) (eq.
+    3.32)."""
     n = compiled.model.nq
-    tau = D @ u + y0
+    depends_on_x = not isinstance(actuators, MuscleInputs)
+    tau = actuators.force(x, u)
     f = compiled.derivatives(x, tau)
     A = np.empty((2 * n, 2 * n))
     for j in range(2 * n):
         shifted = x.copy()
         shifted[j] += LINEARISATION_STEP
-        A[:, j] = (compiled.derivatives(shifted, tau) - f) / LINEARISATION_STEP
+        force = actuators.force(shifted, u) if depends_on_x else tau
+        A[:, j] = (compiled.derivatives(shifted, force) - f) / LINEARISATION_STEP
     M, _ = compiled.mass_and_bias(x[:n], x[n:])
-    B = np.vstack([np.zeros((n, D.shape[1])), np.linalg.solve(M, D)])
+    F = actuators.force_map(x, u)
+    B = np.vstack([np.zeros((n, F.shape[1])), np.linalg.solve(M, F)])
     return A, B, f
 
 
@@ -58,6 +64,87 @@ def discretised(
     return E[:nx, :nx], E[:nx, nx : nx + nu], E[:nx, -1]
 
 
+class MuscleInputs:
+    """The OctArm's actuators for ``PredictiveController``: its 3N muscle pressures [Pa] in
+    [0, p_max], tau = D p + y0 (``slave.muscle_actuation_map``)."""
+
+    port = "pressures"
+
+    def __init__(self, model: PccModel, muscles: MuscleParams = MuscleParams()) -> None:
+        if not isinstance(model, PccModel) or not model.extensible:
+            raise ValueError("MuscleInputs needs an extensible PccModel (the OctArm's)")
+        self.model, self.muscles = model, muscles
+        self.size = 3 * model.num_sections
+        self.lower, self.upper = 0.0, muscles.p_max
+        self.rest = np.full(self.size, muscles.p_rest)
+        self._D, self._y0 = muscle_actuation_map(model, muscles)
+        self._hold = np.linalg.pinv(self._D)
+
+    def max_rate(self, params: MpcParams) -> float:
+        """Largest change [Pa/s]."""
+        return params.max_pressure_rate
+
+    def force(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The generalized force (nq) of pressures u."""
+        return self._D @ u + self._y0
+
+    def force_map(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """d force / d u (nq, 3N)."""
+        return self._D
+
+    def holding(self, q: np.ndarray, statics: np.ndarray) -> np.ndarray:
+        """The pressures whose force best balances ``statics`` (E + G at q), in the box."""
+        return np.clip(self._hold @ (statics - self._y0), self.lower, self.upper)
+
+
+class TensionInputs:
+    """A tendon-driven robot's actuators for ``PredictiveController``: one tension per tendon
+    [N] in [pretension, max_tension], tau = -J(q)^T t with capstan friction
+    (``tendons.TendonGeometry``)."""
+
+    port = "tensions"
+
+    def __init__(self, geometry, pretension: float, max_tension: float) -> None:
+        from continuum_drake.tendons.routing import TendonGeometry
+
+        if not isinstance(geometry, TendonGeometry):
+            raise ValueError(f"geometry must be a TendonGeometry, got {type(geometry).__name__}")
+        if not 0.0 <= pretension < max_tension:
+            raise ValueError(
+                f"0 <= pretension < max_tension is needed, got {pretension!r} and {max_tension!r}"
+            )
+        self.model, self.geometry = geometry.model, geometry
+        self.size = geometry.num_tendons
+        self.lower, self.upper = float(pretension), float(max_tension)
+        self.rest = np.full(self.size, float(pretension))
+
+    def max_rate(self, params: MpcParams) -> float:
+        """Largest change [N/s]."""
+        return params.max_tension_rate
+
+    def force(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.geometry.forces(x, u, 0)[0]
+
+    def force_map(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """d force / d t (nq, tendons): forward differences (friction makes it depend on t)."""
+        base = self.force(x, u)
+        columns = []
+        for j in range(self.size):
+            shifted = u.copy()
+            shifted[j] += 1e-6
+            columns.append((self.force(x, shifted) - base) / 1e-6)
+        return np.array(columns).T
+
+    def holding(self, q: np.ndarray, statics: np.ndarray) -> np.ndarray:
+        """The tensions whose frictionless force best balances ``statics`` (nnls), in the box."""
+        from scipy.optimize import nnls
+
+        J = self.geometry.jacobian(q)
+        base = np.full(self.size, self.lower)
+        extra, _ = nnls(-J.T, statics + J.T @ base)
+        return np.clip(base + extra, self.lower, self.upper)
+
+
 def move_lengths(horizon: int, moves: int) -> list[int]:
     """Steps each of ``moves`` pressure vectors is held over a ``horizon``: 1, 2, 4, ..., the
     last to the end (e.g. 10 steps, 3 moves: 1, 2, 7)."""
@@ -71,7 +158,7 @@ def move_lengths(horizon: int, moves: int) -> list[int]:
 
 
 class PredictiveController(LeafSystem):
-    """Model predictive control of the muscle pressures to the held command.
+    """Model predictive control of a robot's actuators to the held command.
 
     .. pydrake_system::
 
@@ -79,74 +166,85 @@ class PredictiveController(LeafSystem):
         input_ports:
         - state
         - command
-        - fallback_pressures
+        - fallback_pressures (or fallback_tensions)
         output_ports:
-        - pressures
+        - pressures (or tensions)
         - solve_time
         - fallback
 
-    Every 1/rate s, from ``state`` [q; qd] (2 nq; the loop's sensing), the applied pressures
-    u_prev and the ``command`` (3N, (U, V, s) per section, the slave controller's held command):
+    ``actuators`` says what the robot takes: ``MuscleInputs`` (the OctArm's pressures [Pa]) or
+    ``TensionInputs`` (a Tendril's tendon tensions [N]); ports are named after them. Every
+    1/rate s, from ``state`` [q; qd] (2 nq; the loop's sensing), the applied inputs u_prev and
+    the ``command`` (per section U, V [rad] and, extensible, s [m]; the slave's held command):
     the model's dynamics linearised at (x, u_prev) and held over ``step`` [s] (the matrix
-    exponential), a horizon of ``horizon`` pressure vectors U, and the QP
-    min sum_k w_k |W (y_k - r)|^2 + e sum_k |(u_k - u_ref) / p_max|^2 subject to
-    0 <= u_k <= p_max and |u_k - u_(k-1)| <= max_pressure_rate x (1/rate for k = 0, step after),
-    y the section bends (target "section", W: bend_weight, axial_weight / L) or the tip
-    position (target "tip", linearised; W: tip_weight), r the command's, w_k 1 and
-    terminal_weight at the last step, u_ref the pressures that hold the command statically
-    (least squares). The QP is solved by OSQP or Clarabel (``MathematicalProgram``, built once,
-    its coefficients updated). Its first input is applied. When the solve fails (not optimal,
-    the iteration limit) or exceeds ``deadline``, ``fallback_pressures`` (the PD's) are applied
-    instead, within the same box and rate limit. Outputs (held between updates): ``pressures``
-    (3N) [Pa]; ``solve_time`` (1) [s] of the last solve (wall clock); ``fallback`` (1): 1.0 when
-    the last update used the fallback. float only (an optimiser is not differentiated). A
-    non-finite or huge input raises ``SimulationError`` naming the port."""
+    exponential), a horizon of ``horizon`` input vectors in ``moves`` blocks, and the QP
+    min sum_k w_k |W (y_k - r)|^2 + e sum_k |(u_k - u_ref) / u_max|^2 subject to the
+    actuators' box and |u_k - u_(k-1)| <= their rate (max_pressure_rate or max_tension_rate)
+    x (1/rate for the first move, step after); y the section bends (target "section", W:
+    bend_weight, axial_weight / L) or the tip position (target "tip", linearised; W:
+    tip_weight), r the command's, w_k 1 and terminal_weight at the last step, u_ref the inputs
+    that hold the command statically. The QP is solved by OSQP or Clarabel
+    (``MathematicalProgram``, built once, its coefficients updated). Its first move is applied.
+    When the solve fails (not optimal, the iteration limit) or exceeds ``deadline``, the
+    ``fallback_*`` inputs (today's controller's) are applied instead, within the same box and
+    rate limit. Outputs (held between updates): the inputs; ``solve_time`` (1) [s] of the last
+    solve (wall clock); ``fallback`` (1): 1.0 when the last update used the fallback. float only
+    (an optimiser is not differentiated). A non-finite or huge input raises
+    ``SimulationError`` naming the port."""
 
     def __init__(
         self,
         model: PccModel,
-        muscles: MuscleParams = MuscleParams(),
+        actuators: "MuscleInputs | TensionInputs",
         rate: float = 250.0,
         params: MpcParams = MpcParams(),
     ):
         LeafSystem.__init__(self)
-        if not isinstance(model, PccModel) or not model.extensible:
-            raise ValueError("PredictiveController needs an extensible PccModel (the OctArm's)")
+        if not isinstance(model, PccModel):
+            raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
+        if not isinstance(actuators, (MuscleInputs, TensionInputs)):
+            raise ValueError(
+                f"actuators must be MuscleInputs or TensionInputs, got {type(actuators).__name__}"
+            )
+        if actuators.model.nq != model.nq:
+            raise ValueError("actuators must act on a model of the same coordinates as model")
         if not isinstance(params, MpcParams):
             raise ValueError(f"params must be MpcParams, got {type(params).__name__}")
         if not (np.isfinite(rate) and rate > 0):
             raise ValueError(f"rate must be a positive number [Hz], got {rate!r}")
-        self.model, self.muscles, self.rate, self.params = model, muscles, float(rate), params
+        self.model, self.actuators, self.rate, self.params = model, actuators, float(rate), params
         N, nq = model.num_sections, model.nq
         self._compiled = CompiledPccDynamics(model)
-        self._D, self._y0 = muscle_actuation_map(model, muscles)
-        self._hold = np.linalg.pinv(self._D)  # u_ref = pinv(D) (E + G - y0)
-        p_max, H, nu = muscles.p_max, params.horizon, 3 * N
-        self._p_max, self._nu = p_max, nu
+        H, nu, scale = params.horizon, actuators.size, actuators.upper
+        self._nu, self._scale = nu, scale
         lengths = move_lengths(H, params.moves)
         self._expand = np.kron(
             np.repeat(np.eye(len(lengths)), lengths, axis=0), np.eye(nu)
-        )  # (H nu, moves nu): the pressures of every step from the moves'
+        )  # (H nu, moves nu): the inputs of every step from the moves'
         nm = len(lengths) * nu
-        # The tracked outputs: section bends (3N rows of q) weighted by W.
+        # The tracked outputs: section bends (2N or 3N rows of q) weighted by W.
         bend_map = model.bend_map
-        weights = np.tile([params.bend_weight, params.bend_weight, 0.0], N)
-        for i, sec in enumerate(model.sections):
-            weights[3 * i + 2] = params.axial_weight / sec.length**2
+        width = bend_map.shape[0] // N
+        weights = np.tile([params.bend_weight] * 2 + [0.0] * (width - 2), N)
+        if width == 3:
+            for i, sec in enumerate(model.sections):
+                weights[3 * i + 2] = params.axial_weight / sec.length**2
+        self._command_size = bend_map.shape[0]
         self._section_rows = np.sqrt(weights)[:, None] * np.hstack(
             [bend_map, np.zeros_like(bend_map)]
         )
         self._section_sqrt_weights = np.sqrt(weights)
-        # The QP in normalised pressures (u / p_max): built once, coefficients updated.
+        # The QP in normalised inputs (u / u_max): built once, coefficients updated.
         prog = MathematicalProgram()
         U = prog.NewContinuousVariables(nm, "u")
         self._cost = prog.AddQuadraticCost(np.eye(nm), np.zeros(nm), U, is_convex=True)
-        prog.AddBoundingBoxConstraint(0.0, 1.0, U)
+        prog.AddBoundingBoxConstraint(actuators.lower / scale, 1.0, U)
         difference = np.eye(nm) - np.eye(nm, k=-nu)
         self._rate_limit = prog.AddLinearConstraint(difference, -np.ones(nm), np.ones(nm), U)
         self._prog, self._U = prog, U
-        first = params.max_pressure_rate / self.rate / p_max
-        later = params.max_pressure_rate * params.step / p_max
+        self._max_step = actuators.max_rate(params) / self.rate
+        first = self._max_step / scale
+        later = actuators.max_rate(params) * params.step / scale
         self._rate_bound = np.concatenate([np.full(nu, first), np.full(nm - nu, later)])
         self._solver = OsqpSolver() if params.solver == "osqp" else ClarabelSolver()
         self._options = SolverOptions()
@@ -159,14 +257,15 @@ class PredictiveController(LeafSystem):
         else:
             self._options.SetOption(ClarabelSolver.id(), "max_iter", params.max_iterations)
         self._state = self.DeclareVectorInputPort("state", 2 * nq)
-        self._command = self.DeclareVectorInputPort("command", 3 * N)
-        self._fallback = self.DeclareVectorInputPort("fallback_pressures", 3 * N)
-        initial = np.concatenate([np.full(nu, muscles.p_rest), [0.0, 0.0]])
+        self._command = self.DeclareVectorInputPort("command", self._command_size)
+        self._fallback = self.DeclareVectorInputPort(f"fallback_{actuators.port}", nu)
+        initial = np.concatenate([actuators.rest, [0.0, 0.0]])
         self.mpc_state = self.DeclareDiscreteState(BasicVector(initial))
-        """Discrete state: [pressures (3N) [Pa], last solve time [s], fallback flag]."""
+        """Discrete state: [inputs (pressures [Pa] or tensions [N]), last solve time [s],
+        fallback flag]."""
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate, 0.0, self._update)
         for name, rows in (
-            ("pressures", slice(0, nu)),
+            (actuators.port, slice(0, nu)),
             ("solve_time", slice(nu, nu + 1)),
             ("fallback", slice(nu + 1, nu + 2)),
         ):
@@ -179,14 +278,13 @@ class PredictiveController(LeafSystem):
                 prerequisites_of_calc={self.xd_ticket()},
             )
 
-    def holding_pressures(self, command: np.ndarray) -> np.ndarray:
-        """The pressures (3N) [Pa] whose muscle forces best hold the command's constant-
-        curvature shape at rest (least squares on E + G = D u + y0), within [0, p_max]."""
+    def holding_inputs(self, command: np.ndarray) -> np.ndarray:
+        """The inputs whose forces best hold the command's constant-curvature shape at rest
+        (against E + G), within the actuators' box."""
         m = self.model
         q = m.constant_curvature(command)
         _, gravity = self._compiled.mass_and_bias(q, np.zeros(m.nq))  # C qd + G at rest: G
-        statics = m.elastic_forces(q) + gravity
-        return np.clip(self._hold @ (statics - self._y0), 0.0, self._p_max)
+        return self.actuators.holding(q, m.elastic_forces(q) + gravity)
 
     def _outputs(self, x, command):
         """(C, y_ref): the weighted tracked outputs' rows on x (linearised at x) and their
@@ -204,25 +302,23 @@ class PredictiveController(LeafSystem):
         return C, target - offset
 
     def plan(self, x: np.ndarray, u_prev: np.ndarray, command: np.ndarray):
-        """Solve the QP at state x with applied pressures ``u_prev`` for ``command``: returns
-        (the pressures over the horizon (horizon, 3N) [Pa] or None when the solve failed, the
+        """Solve the QP at state x with applied inputs ``u_prev`` for ``command``: returns (the
+        inputs over the horizon (horizon, size), or None when the solve failed, and the
         solve's wall time [s])."""
-        p, H, nu = self.params, self.params.horizon, self._nu
-        A, B, f = linearised_dynamics(self._compiled, self._D, self._y0, x, u_prev)
-        Ad, Bd, cd = discretised(A, B * self._p_max, f, p.step)  # du in units of p_max
+        p, H, nu, scale = self.params, self.params.horizon, self._nu, self._scale
+        A, B, f = linearised_dynamics(self._compiled, self.actuators, x, u_prev)
+        Ad, Bd, cd = discretised(A, B * scale, f, p.step)  # du in units of u_max
         C, target = self._outputs(x, command)
-        nx = len(x)
-        # Stacked predictions dx_k = Sx_k (free response) + Su_k dU, k = 1..H.
-        G = np.zeros((H * C.shape[0], H * nu))
-        e = np.zeros(H * C.shape[0])
-        free = np.zeros(nx)
-        blocks = []  # Ad^j Bd
-        power = Bd
-        for k in range(H):
+        nx, ny = len(x), C.shape[0]
+        # Stacked predictions dx_k = (free response) + Su_k dU, k = 1..H.
+        G = np.zeros((H * ny, H * nu))
+        e = np.zeros(H * ny)
+        blocks, power = [], Bd  # Ad^j Bd
+        for _ in range(H):
             blocks.append(power)
             power = Ad @ power
         CB = [C @ block for block in blocks]  # the response of y_(k+1) to u_(k-i)
-        ny = C.shape[0]
+        free = np.zeros(nx)
         for k in range(H):
             free = Ad @ free + cd
             w = np.sqrt(p.terminal_weight) if k == H - 1 else 1.0
@@ -233,14 +329,14 @@ class PredictiveController(LeafSystem):
         # The moves V (normalised), U = T V; cost |G (T V - u_prev) + e|^2 + eps |T V - u_ref|^2
         T = self._expand
         GT = G @ T
-        u0 = np.tile(u_prev / self._p_max, H)
-        ref = np.tile(self.holding_pressures(command) / self._p_max, H)
+        u0 = np.tile(u_prev / scale, H)
+        ref = np.tile(self.holding_inputs(command) / scale, H)
         eps = p.effort_weight
         Q = 2.0 * (GT.T @ GT + eps * (T.T @ T))
         b = 2.0 * (GT.T @ (e - G @ u0) - eps * (T.T @ ref))
         self._cost.evaluator().UpdateCoefficients(Q, b)
         start = np.zeros(T.shape[1])
-        start[:nu] = u_prev / self._p_max
+        start[:nu] = u_prev / scale
         self._rate_limit.evaluator().UpdateLowerBound(start - self._rate_bound)
         self._rate_limit.evaluator().UpdateUpperBound(start + self._rate_bound)
         began = time.perf_counter()
@@ -251,17 +347,17 @@ class PredictiveController(LeafSystem):
         U = self._expand @ result.GetSolution(self._U)
         if not np.all(np.isfinite(U)):
             return None, elapsed
-        return U.reshape(H, nu) * self._p_max, elapsed
+        return U.reshape(H, nu) * scale, elapsed
 
     def _update(self, context, discrete_state):
         x = self._state.Eval(context)
         command = self._command.Eval(context)
         fallback = self._fallback.Eval(context)
-        for name, value in (("state", x), ("command", command), ("fallback_pressures", fallback)):
+        for port, value in ((self._state, x), (self._command, command), (self._fallback, fallback)):
             if not np.all(np.isfinite(value)) or np.abs(value).max() > MAX_MAGNITUDE:
                 raise system_error(
                     self,
-                    f"input port '{name}' is not finite or beyond +-{MAX_MAGNITUDE:g}",
+                    f"input port '{port.get_name()}' is not finite or beyond +-{MAX_MAGNITUDE:g}",
                     context,
                     str(value),
                 )
@@ -271,8 +367,12 @@ class PredictiveController(LeafSystem):
         late = self.params.deadline is not None and elapsed > self.params.deadline
         used_fallback = plan is None or late
         target = np.asarray(fallback) if used_fallback else plan[0]
-        step = self.params.max_pressure_rate / self.rate
-        applied = np.clip(np.clip(target, u_prev - step, u_prev + step), 0.0, self._p_max)
+        step = self._max_step
+        applied = np.clip(
+            np.clip(target, u_prev - step, u_prev + step),
+            self.actuators.lower,
+            self.actuators.upper,
+        )
         discrete_state.get_mutable_vector(self.mpc_state).SetFromVector(
             np.concatenate([applied, [elapsed], [1.0 if used_fallback else 0.0]])
         )
@@ -280,7 +380,9 @@ class PredictiveController(LeafSystem):
 
 __all__ = [
     "LINEARISATION_STEP",
+    "MuscleInputs",
     "PredictiveController",
+    "TensionInputs",
     "discretised",
     "linearised_dynamics",
     "move_lengths",

@@ -10,11 +10,12 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from continuum_drake.control_settings import LAWS
 from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.params import HANGING
 from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
-from continuum_drake.slave import FEEDFORWARDS, LAWS
+from continuum_drake.slave import FEEDFORWARDS
 from continuum_drake.teleop import AddOctArmSlave, TeleopConfig, rest_command, slave_model
 from continuum_drake.validation import require_choice, require_fields, require_positive
 

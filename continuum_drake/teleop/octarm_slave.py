@@ -23,6 +23,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
 from continuum_drake.control import AdaptiveFeedforward, PredictiveController, ReactionCancelling
+from continuum_drake.control.predictive import MuscleInputs
 from continuum_drake.params import SectionParams
 from continuum_drake.pcc import PccModel, PccPlant, scaled_model
 from continuum_drake.sensing import (
@@ -246,7 +247,12 @@ def AddOctArmSlave(
         # The predictive controller sets the pressures; the PD's are its fallback.
         model_based = builder.AddNamedSystem(
             "predictive_controller",
-            PredictiveController(controller_model, config.muscles, gains.rate, gains.mpc),
+            PredictiveController(
+                controller_model,
+                MuscleInputs(controller_model, config.muscles),
+                gains.rate,
+                gains.mpc,
+            ),
         )
         builder.Connect(
             controller.GetOutputPort("pressures"), model_based.GetInputPort("fallback_pressures")

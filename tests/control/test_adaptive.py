@@ -12,11 +12,12 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from continuum_drake.control import AdaptiveFeedforward, section_scaled
 from continuum_drake.control.reaction_cancelling import MAX_CORRECTION_FRACTION
+from continuum_drake.control_settings import AdaptiveParams
 from continuum_drake.errors import SimulationError
 from continuum_drake.experiments.model_based_control import sweep_tracking
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel
-from continuum_drake.slave import AdaptiveParams, MuscleParams
+from continuum_drake.slave import MuscleParams
 
 
 def test_the_regressor_is_the_newton_euler_dynamics_of_the_scaled_robot():

@@ -14,16 +14,18 @@ from scipy.integrate import solve_ivp
 
 from continuum_drake.control import PredictiveController
 from continuum_drake.control.predictive import (
+    MuscleInputs,
     discretised,
     linearised_dynamics,
     move_lengths,
 )
+from continuum_drake.control_settings import MpcParams
 from continuum_drake.errors import SimulationError
 from continuum_drake.experiments.model_based_control import sweep_tracking
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.pcc.compiled import CompiledPccDynamics
-from continuum_drake.slave import MpcParams, MuscleParams, SlaveControllerParams
+from continuum_drake.slave import MuscleParams, SlaveControllerParams
 from continuum_drake.teleop import TeleopConfig
 
 MODEL = PccModel(OCTARM, 2, extensible=True, gravity=[0.0, 0.0, -9.81])
@@ -53,7 +55,7 @@ def test_the_linearisation_is_drakes():
         input_port_index=plant.GetInputPort("tau").get_index(),
         output_port_index=plant.GetOutputPort("state").get_index(),
     )
-    A, B, f = linearised_dynamics(CompiledPccDynamics(MODEL), D, y0, x, u)
+    A, B, f = linearised_dynamics(CompiledPccDynamics(MODEL), MuscleInputs(MODEL, MUSCLES), x, u)
     scale = np.abs(drake.A()).max()
     assert np.abs(A - drake.A()).max() < 1e-4 * scale
     np.testing.assert_allclose(B, drake.B() @ D, rtol=1e-8, atol=1e-9 * np.abs(B).max())
@@ -87,7 +89,9 @@ def test_osqp_and_clarabel_find_the_same_plan():
     u = np.full(9, MUSCLES.p_rest)
     command = np.array([[0.6, -0.4, s.length * 1.02] for s in MODEL.sections]).ravel()
     plans = [
-        PredictiveController(MODEL, MUSCLES, params=MpcParams(solver=solver)).plan(x, u, command)[0]
+        PredictiveController(
+            MODEL, MuscleInputs(MODEL, MUSCLES), params=MpcParams(solver=solver)
+        ).plan(x, u, command)[0]
         for solver in ("osqp", "clarabel")
     ]
     assert plans[0] is not None and plans[1] is not None
@@ -126,7 +130,7 @@ def test_a_failed_or_late_solve_falls_back_to_the_pd(mpc, why):
 
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="extensible"):
-        PredictiveController(PccModel(OCTARM, 2))
+        MuscleInputs(PccModel(OCTARM, 2))
     with pytest.raises(ValueError, match="moves"):
         MpcParams(moves=20)
     with pytest.raises(ValueError, match="solver"):
@@ -140,7 +144,7 @@ def test_bad_input_is_named():
     from pydrake.systems.primitives import ConstantVectorSource
 
     builder = DiagramBuilder()
-    mpc = builder.AddSystem(PredictiveController(MODEL, MUSCLES))
+    mpc = builder.AddSystem(PredictiveController(MODEL, MuscleInputs(MODEL, MUSCLES)))
     state = np.concatenate([MODEL.rest_q, np.zeros(MODEL.nq)])
     state[2] = np.nan
     command = np.array([[0.0, 0.0, s.length] for s in MODEL.sections]).ravel()
