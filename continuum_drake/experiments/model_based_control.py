@@ -244,15 +244,18 @@ def hanging_config(condition: str = "nominal") -> TeleopConfig:
 
 def path_commands(model: PccModel, goals: np.ndarray) -> np.ndarray:
     """(G, 3N) section commands (U, V, s) whose constant-curvature tips reach ``goals`` (G x 3,
-    base frame [m]) in order: least squares on the tip, each started from (and held near,
-    weight 1e-2) the previous goal's, within the sections' length limits."""
+    base frame [m]) in order ((G, 2N) U, V for an inextensible model): least squares on the
+    tip, each started from (and held near, weight 1e-2) the previous goal's, within the
+    sections' length limits."""
     from scipy.optimize import least_squares
 
-    lower = np.tile([-np.pi, -np.pi, 0.0], model.num_sections)
-    upper = np.tile([np.pi, np.pi, 0.0], model.num_sections)
-    for i, sec in enumerate(model.sections):
-        lower[3 * i + 2], upper[3 * i + 2] = sec.s_min, sec.s_max
-    previous = rest_command(model)
+    width = 3 if model.extensible else 2
+    lower = np.tile([-np.pi, -np.pi, 0.0][:width], model.num_sections)
+    upper = -lower
+    if model.extensible:
+        for i, sec in enumerate(model.sections):
+            lower[3 * i + 2], upper[3 * i + 2] = sec.s_min, sec.s_max
+    previous = rest_command(model) if model.extensible else np.zeros(2 * model.num_sections)
     commands = []
     for goal in np.asarray(goals, dtype=float):
         start = previous.copy()
@@ -264,6 +267,130 @@ def path_commands(model: PccModel, goals: np.ndarray) -> np.ndarray:
         previous = least_squares(residual, start, bounds=(lower, upper), xtol=1e-12).x
         commands.append(previous)
     return np.array(commands)
+
+
+TENDRIL_PATHS = ("line", "circle")
+"""The Tendril's paths (``tendril_path``)."""
+
+TENDRIL_PATH_BEND = 0.2
+"""Every section's bend on the Tendril's circle [rad] (its radius: the tip's offset there)."""
+
+
+def tendril_path(model: PccModel, name: str) -> np.ndarray:
+    """A Tendril path (base frame [m]): "circle", the tip circle of every section bent by
+    ``TENDRIL_PATH_BEND`` towards a turning direction (25 points, closed); "line", that
+    circle's diameter along x, there and back (17 points)."""
+    require_choice("path", name, TENDRIL_PATHS)
+    N = model.num_sections
+    if name == "circle":
+        angles = np.linspace(0.0, 2 * np.pi, 25)
+        bends = [np.tile(TENDRIL_PATH_BEND * np.array([np.sin(a), np.cos(a)]), N) for a in angles]
+        return np.array([model.tip_position(model.constant_curvature(b)) for b in bends])
+    edge = model.tip_position(model.constant_curvature(np.tile([0.0, TENDRIL_PATH_BEND], N)))
+    xs = np.linspace(edge[0], -edge[0], 9)
+    xs = np.concatenate([xs, xs[-2::-1]])
+    return np.column_stack([xs, np.zeros_like(xs), np.full_like(xs, edge[2])])
+
+
+def _lap_commands(commands, lap_time, rest):
+    """(times, values (T, n)): from ``rest`` to the first command over ``APPROACH_TIME``, then
+    once round the commands in ``lap_time`` [s] (a periodic cubic spline)."""
+    from scipy.interpolate import CubicSpline
+
+    lap = np.linspace(0.0, lap_time, len(commands))
+    spline = CubicSpline(lap, np.vstack([commands[:-1], commands[:1]]), bc_type="periodic")
+    times = np.concatenate(
+        [
+            np.linspace(0.0, APPROACH_TIME, 41),
+            APPROACH_TIME + np.linspace(0.0, lap_time, 20 * len(commands))[1:],
+        ]
+    )
+    ramp = np.clip(times / (0.75 * APPROACH_TIME), 0.0, 1.0)[:, None]
+    values = np.where(
+        times[:, None] <= APPROACH_TIME,
+        rest + ramp * (commands[0] - rest),
+        spline(np.clip(times - APPROACH_TIME, 0.0, lap_time)),
+    )
+    return times, values
+
+
+def tendril_path_tracking(
+    law: str = "pd",
+    path_name: str = "circle",
+    lap_time: float = 20.0,
+    condition: str = "nominal",
+) -> dict[str, Any]:
+    """The tendon-driven Tendril (``tendons.AddTendrilSlave``, tension control, 3 sections)
+    driving its tip round a ``tendril_path`` with its ``TendonController`` (``law`` "pd") or the
+    ``PredictiveController`` of its tensions ("mpc"; ground-truth sensing), the controllers'
+    model ``MODEL_ERROR`` off in the "model_error" condition. The path's bend commands
+    (``path_commands``) as in ``tip_path_tracking``. Returns {"times" [s], "tips" (T, 3),
+    "path" (G, 3) [m] (base frame), "errors" (T) [m] during the lap, "rms_m", "worst_m",
+    "effort": the RMS tension over max_tension, "solve_ms_p50", "solve_ms_p99" (MPC),
+    "real_time_factor"}."""
+    from continuum_drake.tendons import AddTendrilSlave, TendrilConfig
+
+    require_choice("law", law, LAWS)
+    require_choice("condition", condition, ("nominal", "model_error"))
+    require_positive("lap_time", lap_time)
+    scales = MODEL_ERROR if condition == "model_error" else (1.0, 1.0)
+    config = TendrilConfig(
+        law=law,
+        sensing="ground_truth" if law == "mpc" else "tendons",
+        model_mass_scale=scales[0],
+        model_stiffness_scale=scales[1],
+    )
+    model = config.model()
+    goals = tendril_path(model, path_name)
+    commands = path_commands(model, goals)
+    times, values = _lap_commands(commands, lap_time, np.zeros(commands.shape[1]))
+    builder = DiagramBuilder()
+    robot = AddTendrilSlave(builder, config)
+    source = builder.AddNamedSystem(
+        "command", TrajectorySource(PiecewisePolynomial.CubicShapePreserving(times, values.T))
+    )
+    builder.Connect(source.get_output_port(), robot.command_input())
+    AddRunRecorder(
+        builder,
+        f"tendril_{law}_{path_name}_{condition}",
+        model,
+        robot.plant.GetOutputPort("state"),
+        {
+            "command": source.get_output_port(),
+            "tensions": robot.actuation.GetOutputPort("tensions"),
+        },
+        {"tensions": ["N"] * robot.actuation.GetOutputPort("tensions").size()},
+    )
+    rate = config.controller.rate
+    tip_log = LogVectorOutput(robot.plant.GetOutputPort("tip_position"), builder, 0.02)
+    tension_log = LogVectorOutput(robot.actuation.GetOutputPort("tensions"), builder, 1.0 / rate)
+    solve_log = None
+    if robot.predictive is not None:
+        solve_log = LogVectorOutput(
+            robot.predictive.GetOutputPort("solve_time"), builder, 1.0 / rate
+        )
+    run = run_diagram(builder.Build(), APPROACH_TIME + lap_time)
+    context = run.simulator.get_context()
+    t = tip_log.FindLog(context).sample_times()
+    tips = tip_log.FindLog(context).data().T
+    errors = path_error(tips[t >= APPROACH_TIME], goals)
+    tensions = tension_log.FindLog(context).data().T
+    result = {
+        "times": t,
+        "tips": tips,
+        "path": goals,
+        "errors": errors,
+        "rms_m": float(np.sqrt(np.mean(errors**2))),
+        "worst_m": float(errors.max()),
+        "effort": float(np.sqrt(np.mean((tensions / config.controller.max_tension) ** 2))),
+        "real_time_factor": run.real_time_factor,
+    }
+    if solve_log is not None:
+        solves = solve_log.FindLog(context).data()[0, 1:]
+        result["solve_ms_p50"], result["solve_ms_p99"] = (
+            float(1e3 * np.percentile(solves, q)) for q in (50, 99)
+        )
+    return result
 
 
 def path_error(tips: np.ndarray, path_points: np.ndarray) -> np.ndarray:
@@ -291,7 +418,6 @@ def tip_path_tracking(
     camera frame, "errors" (T) [m] to the path polyline during the lap, "rms_m", "worst_m",
     "effort": the RMS of (p - p_rest) / p_max, "solve_ms_p50", "solve_ms_p99" (law "mpc"),
     "real_time_factor"}."""
-    from scipy.interpolate import CubicSpline
 
     from continuum_drake.experiments.kmf_tracking import path as kmf_path
     from continuum_drake.perception import KMF_CAMERA
@@ -313,21 +439,7 @@ def tip_path_tracking(
     goals = kmf_path(path_name)
     X_BC = KMF_CAMERA
     commands = path_commands(model, np.array([X_BC.multiply(g) for g in goals]))
-    lap = np.linspace(0.0, lap_time, len(goals))
-    spline = CubicSpline(lap, np.vstack([commands[:-1], commands[:1]]), bc_type="periodic")
-    times = np.concatenate(
-        [
-            np.linspace(0.0, APPROACH_TIME, 41),
-            APPROACH_TIME + np.linspace(0.0, lap_time, 20 * len(goals))[1:],
-        ]
-    )
-    ramp = np.clip(times / (0.75 * APPROACH_TIME), 0.0, 1.0)[:, None]
-    rest = rest_command(model)
-    values = np.where(
-        times[:, None] <= APPROACH_TIME,
-        rest + ramp * (commands[0] - rest),
-        spline(np.clip(times - APPROACH_TIME, 0.0, lap_time)),
-    )
+    times, values = _lap_commands(commands, lap_time, rest_command(model))
     builder = DiagramBuilder()
     slave = AddOctArmSlave(builder, config)
     source = builder.AddNamedSystem(
@@ -507,6 +619,10 @@ __all__ = [
     "path_error",
     "step_under",
     "tip_path_tracking",
+    "TENDRIL_PATHS",
+    "TENDRIL_PATH_BEND",
+    "tendril_path",
+    "tendril_path_tracking",
     "STEP_TIME",
     "SWEEP_AMPLITUDE",
     "SWEEP_FREQUENCIES",

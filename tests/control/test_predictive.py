@@ -157,3 +157,84 @@ def test_bad_input_is_named():
         builder.Connect(source.get_output_port(0), mpc.GetInputPort(name))
     with pytest.raises(SimulationError, match="'state'"):
         Simulator(builder.Build()).AdvanceTo(0.01)
+
+
+def test_the_tendon_linearisation_is_drakes():
+    from pydrake.systems.framework import DiagramBuilder
+
+    from continuum_drake.control.predictive import TensionInputs
+    from continuum_drake.tendons import TendonActuation, TendrilConfig
+    from continuum_drake.tendons.routing import TendonGeometry, TendonRouting
+
+    config = TendrilConfig(routing=TendonRouting(friction=0.1))
+    model = PccModel(config.model().sections, 2, gravity=[0.0, 0.0, -9.81])
+    inputs = TensionInputs(TendonGeometry(model, config.routing), 0.5, 40.0)
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(PccPlant(model, dynamics="multibody"))
+    tendons = builder.AddSystem(TendonActuation(model, config.routing, "tension"))
+    builder.Connect(plant.GetOutputPort("state"), tendons.GetInputPort("state"))
+    builder.Connect(tendons.GetOutputPort("generalized_force"), plant.GetInputPort("tau"))
+    builder.ExportInput(tendons.GetInputPort("tensions"), "tensions")
+    builder.ExportInput(plant.GetInputPort("external_forces"), "external_forces")
+    builder.ExportOutput(plant.GetOutputPort("state"), "state")
+    diagram = builder.Build()
+    rng = np.random.default_rng(5)
+    q = 0.2 * rng.normal(size=model.nq)
+    x = np.concatenate([q, 0.3 * rng.normal(size=model.nq)])
+    u = rng.uniform(1.0, 10.0, inputs.size)
+    context = diagram.CreateDefaultContext()
+    context.SetContinuousState(x)
+    diagram.GetInputPort("tensions").FixValue(context, u)
+    diagram.GetInputPort("external_forces").FixValue(context, np.zeros(model.nq))
+    drake = FirstOrderTaylorApproximation(
+        diagram,
+        context,
+        input_port_index=diagram.GetInputPort("tensions").get_index(),
+        output_port_index=diagram.GetOutputPort("state").get_index(),
+    )
+    A, B, f = linearised_dynamics(CompiledPccDynamics(model), inputs, x, u)
+    assert np.abs(A - drake.A()).max() < 1e-4 * np.abs(drake.A()).max()
+    assert np.abs(B - drake.B()).max() < 1e-4 * np.abs(drake.B()).max()
+    np.testing.assert_allclose(
+        f, drake.f0() + drake.A() @ x + drake.B() @ u, atol=1e-6 * np.abs(f).max()
+    )
+
+
+def test_the_tendril_mpc_holds_a_bend_within_its_tensions():
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+    from continuum_drake.experiments.tendril import HOLD_BENDS
+    from continuum_drake.simulation import run_diagram
+    from continuum_drake.tendons import AddTendrilSlave, TendrilConfig
+
+    config = TendrilConfig(law="mpc", sensing="ground_truth")
+    builder = DiagramBuilder()
+    robot = AddTendrilSlave(builder, config)
+    command = builder.AddSystem(ConstantVectorSource(np.array(HOLD_BENDS)))
+    builder.Connect(command.get_output_port(), robot.command_input())
+    period = 1.0 / config.controller.rate
+    tensions = LogVectorOutput(robot.actuation.GetOutputPort("tensions"), builder, period)
+    fallback = LogVectorOutput(robot.predictive.GetOutputPort("fallback"), builder, period)
+    bends = LogVectorOutput(robot.plant.GetOutputPort("section_bends"), builder, period)
+    run = run_diagram(builder.Build(), 1.5)
+    context = run.simulator.get_context()
+    t = tensions.FindLog(context).data().T
+    assert t.min() >= config.controller.pretension - 1e-9
+    assert t.max() <= config.controller.max_tension + 1e-9
+    step = config.mpc.max_tension_rate / config.controller.rate
+    assert np.abs(np.diff(t, axis=0)).max() <= step * (1 + 1e-6)
+    assert fallback.FindLog(context).data().max() == 0.0
+    final = bends.FindLog(context).data()[:, -1]
+    assert np.abs(final - np.array(HOLD_BENDS)).max() < 0.05, final  # the TendonController alone is still settling
+
+
+def test_the_tendril_mpc_is_configured_by_name():
+    from continuum_drake.tendons import TendrilConfig
+
+    with pytest.raises(ValueError, match="sensing 'ground_truth'"):
+        TendrilConfig(law="mpc")
+    with pytest.raises(ValueError, match="control 'tension'"):
+        TendrilConfig(law="mpc", sensing="ground_truth", control="displacement")
+    with pytest.raises(ValueError, match="sensing"):
+        TendrilConfig(sensing="camera")
