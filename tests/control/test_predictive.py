@@ -226,7 +226,9 @@ def test_the_tendril_mpc_holds_a_bend_within_its_tensions():
     assert np.abs(np.diff(t, axis=0)).max() <= step * (1 + 1e-6)
     assert fallback.FindLog(context).data().max() == 0.0
     final = bends.FindLog(context).data()[:, -1]
-    assert np.abs(final - np.array(HOLD_BENDS)).max() < 0.05, final  # the TendonController alone is still settling
+    assert np.abs(final - np.array(HOLD_BENDS)).max() < 0.05, (
+        final
+    )  # the TendonController alone is still settling
 
 
 def test_the_tendril_mpc_is_configured_by_name():
