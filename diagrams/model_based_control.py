@@ -1,7 +1,8 @@
 """The model-based controllers side by side (3.5, 5.2; docs/control.md): today's PD, KMF,
 reaction cancelling, the adaptive feed-forward and model predictive control on the OctArm,
 on the 4.2.5 line and lemniscate (the arm hanging) and on experiment 1's distal step, each with
-the exact model, with the model 20 % off the plant, and on the noisy sensors' estimates.
+the exact model, with the model 20 % off the plant, and on the noisy sensors' estimates; the
+tendon-driven Tendril's controller and MPC on a line and a circle.
 
     python diagrams/model_based_control.py [--quick] [--config FILE.yaml] [--out DIR] [--bag DIR]
 
@@ -27,6 +28,7 @@ from continuum_drake.experiments.model_based_control import (  # noqa: E402
     ModelBasedControlStudy,
     kmf_path_tracking,
     step_under,
+    tendril_path_tracking,
     tip_path_tracking,
 )
 from continuum_drake.experiments.scripting import (  # noqa: E402
@@ -39,6 +41,7 @@ from continuum_drake.outputs import save_figure_atomic, write_text_atomic  # noq
 
 COLORS = {
     "pd": "tab:gray",
+    "tendon_controller": "tab:gray",
     "kmf": "tab:purple",
     "reaction_cancelling": "tab:orange",
     "adaptive": "tab:green",
@@ -60,8 +63,9 @@ def plot_paths(runs, path):
             )
         ax.plot(goals[:, 0], goals[:, 1], "k.--", lw=0.8, ms=5, label="path")
         ax.set_aspect("equal")
-        ax.set_xlabel("x (camera) [m]")
-        ax.set_ylabel("y (camera) [m]")
+        frame = "base" if path_name.startswith("tendril") else "camera"
+        ax.set_xlabel(f"x ({frame} frame) [m]")
+        ax.set_ylabel(f"y ({frame} frame) [m]")
         ax.set_title(f"{path_name}: tip paths, nominal model")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
@@ -178,6 +182,29 @@ def main(argv=None):
                     {
                         "path": path_name,
                         "controller": controller,
+                        "condition": condition,
+                        **{
+                            k: run[k]
+                            for k in ("rms_m", "worst_m", "effort", "solve_ms_p99")
+                            if k in run
+                        },
+                    }
+                )
+    for path_name in study.tendril_paths:
+        for law in ("pd", "mpc"):
+            # No sensor-noise row: the Tendril has no state estimator (its MPC reads the state
+            # by the name ground_truth).
+            for condition in [c for c in study.conditions if c != "sensor_noise"]:
+                lap = study.tendril_lap_time
+                say(f"the Tendril, {law}, on the {path_name}, {condition} ({lap:g} s lap)")
+                run = tendril_path_tracking(law, path_name, lap, condition)
+                name = "tendon_controller" if law == "pd" else "mpc"
+                if condition == "nominal":
+                    runs[(f"tendril {path_name}", name)] = run
+                rows.append(
+                    {
+                        "path": f"tendril {path_name}",
+                        "controller": name,
                         "condition": condition,
                         **{
                             k: run[k]

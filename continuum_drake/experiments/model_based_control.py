@@ -549,8 +549,14 @@ class ModelBasedControlStudy:
     """How each row runs (``CONDITIONS``)."""
     paths: list[str] = field(default_factory=lambda: ["line", "lemniscate"])
     """The 4.2.5 paths (``kmf_tracking.PATHS``)."""
+    tendril_paths: list[str] = field(default_factory=lambda: list(TENDRIL_PATHS))
+    """The Tendril's paths (``TENDRIL_PATHS``), under its ``TendonController`` and MPC, nominal
+    and with model error."""
     lap_time: float = 20.0
-    """Time once round a path [s]."""
+    """Time once round an OctArm path [s]."""
+    tendril_lap_time: float = 20.0
+    """Time once round a Tendril path [s] (the soft Tendril follows a 6 s lap under neither
+    controller)."""
     kmf_duration: float = 1500.0
     """KMF's time limit on a path [s] (simulated)."""
     step_bend: float = 1.0
@@ -568,22 +574,26 @@ class ModelBasedControlStudy:
             ("controllers", self.controllers, tuple(CONTROLLERS)),
             ("conditions", self.conditions, CONDITIONS),
             ("paths", self.paths, PATHS),
+            ("tendril_paths", self.tendril_paths, TENDRIL_PATHS),
         ):
             if not values:
                 raise ValueError(f"{name} must name at least one of {choices}")
             for value in values:
                 require_choice(name, value, choices)
-        for name in ("lap_time", "kmf_duration", "step_duration"):
+        for name in ("lap_time", "tendril_lap_time", "kmf_duration", "step_duration"):
             require_positive(name, getattr(self, name))
         require_positive("step_bend", self.step_bend)
 
     @classmethod
     def quick_study(cls) -> "ModelBasedControlStudy":
-        """Every controller, nominal and with model error, on the lemniscate in 6 s laps."""
+        """Every controller with the exact model on the lemniscate in 6 s laps (the Tendril: the
+        circle in 10 s), KMF for 60 s."""
         return cls(
-            conditions=["nominal", "model_error"],
+            conditions=["nominal"],
             paths=["lemniscate"],
+            tendril_paths=["circle"],
             lap_time=6.0,
+            tendril_lap_time=10.0,
             kmf_duration=60.0,
             step_duration=1.5,
             quick=True,

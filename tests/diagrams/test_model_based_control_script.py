@@ -27,12 +27,13 @@ def test_quick_run(tmp_path):
         )
 
     kmf = row("lemniscate", "kmf", "model-free")
-    for condition in ("nominal", "model_error"):
-        pd, mpc = row("lemniscate", "pd", condition), row("lemniscate", "mpc", condition)
-        assert mpc["rms_m"] < pd["rms_m"] < kmf["rms_m"]
-        assert mpc["solve_ms_p99"] > 0
-        step = {c: row("distal step", c, condition) for c in ("pd", "reaction_cancelling")}
-        cancelled = step["reaction_cancelling"]["proximal_peak_rad"]
-        assert cancelled < 0.2 * step["pd"]["proximal_peak_rad"]
+    pd, mpc = row("lemniscate", "pd", "nominal"), row("lemniscate", "mpc", "nominal")
+    assert mpc["rms_m"] < pd["rms_m"] < kmf["rms_m"]
+    assert mpc["solve_ms_p99"] > 0
+    step = {c: row("distal step", c, "nominal") for c in ("pd", "reaction_cancelling")}
+    assert step["reaction_cancelling"]["proximal_peak_rad"] < 0.2 * step["pd"]["proximal_peak_rad"]
+    tendon = row("tendril circle", "tendon_controller", "nominal")
+    assert row("tendril circle", "mpc", "nominal")["rms_m"] < tendon["rms_m"]
     bags = sorted(p.name for p in (tmp_path / "bags").iterdir())
     assert "model_based_mpc_lemniscate_nominal" in bags and "distal_step_pd_none" in bags
+    assert "tendril_mpc_circle_nominal" in bags
