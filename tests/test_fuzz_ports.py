@@ -27,10 +27,9 @@ def leaves(diagram):
             yield system
 
 
-def with_feedforward(config, feedforward):
-    return replace(
-        config, slave_controller=replace(config.slave_controller, feedforward=feedforward)
-    )
+def with_feedforward(config, feedforward, law="pd"):
+    gains = replace(config.slave_controller, feedforward=feedforward, law=law)
+    return replace(config, slave_controller=gains)
 
 
 def project_systems():
@@ -41,6 +40,9 @@ def project_systems():
         MakeTeleoperation(with_feedforward(experiment_config("unknown_obstacle", 0.1), "adaptive")),
         MakeTeleoperation(
             with_feedforward(experiment_config("unknown_obstacle", 0.1), "reaction_cancelling")
+        ),
+        MakeTeleoperation(
+            with_feedforward(experiment_config("unknown_obstacle", 0.1), "none", "mpc")
         ),
         MakeKmfDiagram(KmfConfig(goals=line_path()[:3].tolist(), camera="ideal")),
         MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3])),
@@ -146,6 +148,7 @@ def test_every_project_system_of_the_loop_diagrams_is_fuzzed():
         "SlaveController",
         "ReactionCancelling",
         "AdaptiveFeedforward",
+        "PredictiveController",
         "PccPlant",
         "PlanarSurface",
         "WaveMaster",

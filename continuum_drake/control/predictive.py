@@ -303,11 +303,15 @@ class PredictiveController(LeafSystem):
 
     def plan(self, x: np.ndarray, u_prev: np.ndarray, command: np.ndarray):
         """Solve the QP at state x with applied inputs ``u_prev`` for ``command``: returns (the
-        inputs over the horizon (horizon, size), or None when the solve failed, and the
-        solve's wall time [s])."""
+        inputs over the horizon (horizon, size), or None when the solve failed or the model's
+        linearisation there is not finite, and the solve's wall time [s])."""
         p, H, nu, scale = self.params, self.params.horizon, self._nu, self._scale
-        A, B, f = linearised_dynamics(self._compiled, self.actuators, x, u_prev)
-        Ad, Bd, cd = discretised(A, B * scale, f, p.step)  # du in units of u_max
+        with np.errstate(all="ignore"):  # a state far outside the model's range overflows
+            A, B, f = linearised_dynamics(self._compiled, self.actuators, x, u_prev)
+            finite = all(np.all(np.isfinite(m)) for m in (A, B, f))
+            Ad, Bd, cd = discretised(A, B * scale, f, p.step) if finite else (A, B, f)
+        if not (finite and all(np.all(np.isfinite(m)) for m in (Ad, Bd, cd))):
+            return None, 0.0  # no model to predict with: the fallback
         C, target = self._outputs(x, command)
         nx, ny = len(x), C.shape[0]
         # Stacked predictions dx_k = (free response) + Su_k dU, k = 1..H.

@@ -483,6 +483,7 @@ def bench_model_based_control() -> list[dict[str, Any]]:
         distal_step,
         kmf_path_tracking,
         sweep_tracking,
+        tendril_path_tracking,
         tip_path_tracking,
     )
     from continuum_drake.teleop import TeleopConfig
@@ -510,6 +511,7 @@ def bench_model_based_control() -> list[dict[str, Any]]:
     mpc = tip_path_tracking("mpc", "lemniscate", 20.0)
     pd_path = tip_path_tracking("pd", "lemniscate", 20.0)
     kmf = kmf_path_tracking("lemniscate")
+    tendril = {law: tendril_path_tracking(law, "circle", 20.0) for law in ("pd", "mpc")}
     return [
         result(
             "reaction_cancel_ratio",
@@ -573,6 +575,17 @@ def bench_model_based_control() -> list[dict[str, Any]]:
             f"{mpc['solve_ms_p50']:.2f} ms; the whole loop with MPC ran at "
             f"{mpc['real_time_factor']:.2f} x real time, with the PD at "
             f"{pd_path['real_time_factor']:.2f} x); target <= 4",
+        ),
+        result(
+            "tendril_mpc_tip_rms_ratio",
+            tendril["mpc"]["rms_m"] / tendril["pd"]["rms_m"],
+            "ratio",
+            f"the Tendril's tip RMS distance to its circle (one 20 s lap, tension control): "
+            f"{1e3 * tendril['mpc']['rms_m']:.2f} mm with PredictiveController of the tensions "
+            f"over {1e3 * tendril['pd']['rms_m']:.2f} mm with the TendonController; its QP's "
+            f"p99 {tendril['mpc']['solve_ms_p99']:.2f} ms; effort (RMS tension / max) "
+            f"{tendril['mpc']['effort']:.3f} against {tendril['pd']['effort']:.3f}",
+            tendril["mpc"]["rms_m"] / tendril["pd"]["rms_m"],
         ),
     ]
 
