@@ -121,11 +121,12 @@ def _diagrams():
             )
         ),
     )
-    for feedforward in ("reaction_cancelling", "adaptive"):
+    for law, feedforward in (("pd", "reaction_cancelling"), ("pd", "adaptive"), ("mpc", "none")):
         config = experiment_config("unknown_obstacle", 0.1)
-        gains = replace(config.slave_controller, feedforward=feedforward)
+        gains = replace(config.slave_controller, feedforward=feedforward, law=law)
+        label = feedforward.replace("_", " ") if law == "pd" else law
         yield (
-            f"teleoperation ({feedforward.replace('_', ' ')})",
+            f"teleoperation ({label})",
             MakeTeleoperation(replace(config, slave_controller=gains)),
         )
     yield "master program", _distributed("master", experiment_config("unknown_obstacle", 0.1))

@@ -24,6 +24,7 @@ def test_every_project_component_is_listed_with_its_ports():
         "ModelRenderer",
         "ReactionCancelling",
         "AdaptiveFeedforward",
+        "PredictiveController",
     } <= names
     plant = next(row for row in rows if row[0] == "PccPlant")
     assert "`tau`[15]" in plant[3] and "`state`[30]" in plant[4]
