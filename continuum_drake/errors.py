@@ -23,3 +23,22 @@ def system_error(
     time = numeric_value(context.get_time())
     message = f"{kind} '{system.get_name()}' {what} at t = {time:.6g} s"
     return SimulationError(message + (f": {detail}" if detail else ""))
+
+
+def require_bounded_inputs(
+    system: "SystemBase", context: "ContextBase", inputs: dict, bound: float
+) -> None:
+    """Raise ``system_error`` naming the first of ``inputs`` ({port name: value vector}, any
+    scalar type) that is not finite or has an entry beyond +-``bound``."""
+    import numpy as np
+
+    from continuum_drake._scalar import all_finite, values
+
+    for name, value in inputs.items():
+        if not all_finite(value) or np.abs(values(value)).max() > bound:
+            raise system_error(
+                system,
+                f"input port '{name}' is not finite or beyond +-{bound:g}",
+                context,
+                str(values(value)),
+            )

@@ -127,6 +127,12 @@ def plot_step(steps, path):
     plt.close(fig)
 
 
+def path_row(path_name, controller, condition, run):
+    """One row of the path table: its labels and the run's figures."""
+    figures = {k: run[k] for k in ("rms_m", "worst_m", "effort", "solve_ms_p99") if k in run}
+    return {"path": path_name, "controller": controller, "condition": condition, **figures}
+
+
 def table(rows):
     lines = [
         "| path | controller | condition | tip RMS [mm] | worst [mm] | proximal reaction [mrad] "
@@ -178,18 +184,7 @@ def main(argv=None):
                 run = tip_path_tracking(controller, path_name, study.lap_time, condition)
                 if condition == "nominal":
                     runs[(path_name, controller)] = run
-                rows.append(
-                    {
-                        "path": path_name,
-                        "controller": controller,
-                        "condition": condition,
-                        **{
-                            k: run[k]
-                            for k in ("rms_m", "worst_m", "effort", "solve_ms_p99")
-                            if k in run
-                        },
-                    }
-                )
+                rows.append(path_row(path_name, controller, condition, run))
     for path_name in study.tendril_paths:
         for law in ("pd", "mpc"):
             # No sensor-noise row: the Tendril has no state estimator (its MPC reads the state
@@ -201,18 +196,7 @@ def main(argv=None):
                 name = "tendon_controller" if law == "pd" else "mpc"
                 if condition == "nominal":
                     runs[(f"tendril {path_name}", name)] = run
-                rows.append(
-                    {
-                        "path": f"tendril {path_name}",
-                        "controller": name,
-                        "condition": condition,
-                        **{
-                            k: run[k]
-                            for k in ("rms_m", "worst_m", "effort", "solve_ms_p99")
-                            if k in run
-                        },
-                    }
-                )
+                rows.append(path_row(f"tendril {path_name}", name, condition, run))
     for controller in study.controllers:
         for condition in study.conditions:
             say(f"{controller}, experiment 1 distal step, {condition}")

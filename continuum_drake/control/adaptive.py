@@ -10,10 +10,10 @@ import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
+from continuum_drake._scalar import SYSTEM_SCALARS, values
 from continuum_drake.control.reaction_cancelling import MAX_CORRECTION_FRACTION
 from continuum_drake.control_settings import AdaptiveParams
-from continuum_drake.errors import system_error
+from continuum_drake.errors import require_bounded_inputs
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc import PccModel
@@ -236,14 +236,12 @@ def AdaptiveFeedforward_(T: type) -> type:
             x = self._state.Eval(context)
             pressures = self._pressures.Eval(context)
             command = self._command.Eval(context)
-            for name, value in (("state", x), ("pressures", pressures), ("command", command)):
-                if not all_finite(value) or np.abs(values(value)).max() > MAX_MAGNITUDE:
-                    raise system_error(
-                        self,
-                        f"input port '{name}' is not finite or beyond +-{MAX_MAGNITUDE:g}",
-                        context,
-                        str(values(value)),
-                    )
+            require_bounded_inputs(
+                self,
+                context,
+                {"state": x, "pressures": pressures, "command": command},
+                MAX_MAGNITUDE,
+            )
             s = context.get_discrete_state(self.adaptive_state).CopyToVector()
             o, n = self._offsets, 2 * N
             theta = s[o[0] : o[1]]

@@ -16,7 +16,7 @@ from pydrake.solvers import (
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from continuum_drake.control_settings import MpcParams
-from continuum_drake.errors import system_error
+from continuum_drake.errors import require_bounded_inputs
 from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.compiled import CompiledPccDynamics
 from continuum_drake.pcc.loads import tip_jacobian
@@ -357,14 +357,15 @@ class PredictiveController(LeafSystem):
         x = self._state.Eval(context)
         command = self._command.Eval(context)
         fallback = self._fallback.Eval(context)
-        for port, value in ((self._state, x), (self._command, command), (self._fallback, fallback)):
-            if not np.all(np.isfinite(value)) or np.abs(value).max() > MAX_MAGNITUDE:
-                raise system_error(
-                    self,
-                    f"input port '{port.get_name()}' is not finite or beyond +-{MAX_MAGNITUDE:g}",
-                    context,
-                    str(value),
-                )
+        require_bounded_inputs(
+            self,
+            context,
+            {
+                port.get_name(): port.Eval(context)
+                for port in (self._state, self._command, self._fallback)
+            },
+            MAX_MAGNITUDE,
+        )
         held = context.get_discrete_state(self.mpc_state).get_value()
         u_prev = held[: self._nu].copy()
         plan, elapsed = self.plan(np.array(x), u_prev, np.array(command))

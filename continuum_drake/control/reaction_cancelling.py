@@ -9,8 +9,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from continuum_drake._scalar import SYSTEM_SCALARS, all_finite, values
-from continuum_drake.errors import system_error
+from continuum_drake._scalar import SYSTEM_SCALARS
+from continuum_drake.errors import require_bounded_inputs
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc import PccModel
@@ -132,14 +132,9 @@ def ReactionCancelling_(T: type) -> type:
         def _update(self, context, discrete_state):
             x = self._state.Eval(context)
             pressures = self._pressures.Eval(context)
-            for name, value in (("state", x), ("pressures", pressures)):
-                if not all_finite(value) or np.abs(values(value)).max() > MAX_MAGNITUDE:
-                    raise system_error(
-                        self,
-                        f"input port '{name}' is not finite or beyond +-{MAX_MAGNITUDE:g}",
-                        context,
-                        str(values(value)),
-                    )
+            require_bounded_inputs(
+                self, context, {"state": x, "pressures": pressures}, MAX_MAGNITUDE
+            )
             held = context.get_discrete_state(self.correction_state).CopyToVector()
             target = np.clip(self.feedforward(x, pressures), -self._bound, self._bound)
             step = np.clip(target - held, -self.max_step, self.max_step)

@@ -3,7 +3,7 @@ proximal section's reaction to a distal step with and without ``ReactionCancelli
 ``sweep_tracking``, a swept arm's tracking and ``AdaptiveFeedforward``'s estimates."""
 
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Optional
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -23,6 +23,39 @@ STEP_TIME = 0.5
 """When the distal command steps [s]."""
 
 
+def controlled(
+    config: Optional[TeleopConfig],
+    feedforward: str = "none",
+    law: str = "pd",
+    mass_scale: float = 1.0,
+    stiffness_scale: float = 1.0,
+) -> TeleopConfig:
+    """``config`` (default: the OctArm without a surface) with the slave controller's
+    ``feedforward`` (``FEEDFORWARDS``) and ``law`` (``LAWS``), its model's masses and
+    stiffnesses ``mass_scale`` and ``stiffness_scale`` times the plant's."""
+    require_choice("feedforward", feedforward, FEEDFORWARDS)
+    require_choice("law", law, LAWS)
+    base = TeleopConfig(surface=None) if config is None else config
+    gains = replace(
+        base.slave_controller,
+        feedforward=feedforward,
+        law=law,
+        model_mass_scale=mass_scale,
+        model_stiffness_scale=stiffness_scale,
+    )
+    return replace(base, slave_controller=gains)
+
+
+def drive_slave(builder: DiagramBuilder, slave, trajectory: PiecewisePolynomial):
+    """Drive ``slave``'s controller (``AddOctArmSlave``) by ``trajectory`` (its section
+    commands), always fresh (age 0); returns the ``TrajectorySource`` "command"."""
+    source = builder.AddNamedSystem("command", TrajectorySource(trajectory))
+    age = builder.AddNamedSystem("command_age", ConstantVectorSource([0.0]))
+    builder.Connect(source.get_output_port(), slave.slave_controller.GetInputPort("command"))
+    builder.Connect(age.get_output_port(0), slave.slave_controller.GetInputPort("command_age"))
+    return source
+
+
 def distal_step(
     feedforward: str = "none",
     bend: float = 1.0,
@@ -40,18 +73,8 @@ def distal_step(
     (T, 3) and "distal" (T, 3) section bends (U, V [rad], s [m]), "proximal_peak_rad": the
     largest |U|, |V| of the proximal section after the step, "distal_final_rad": the distal V
     at the end, "pressures" (T, 3N) [Pa], "real_time_factor"}."""
-    require_choice("feedforward", feedforward, FEEDFORWARDS)
-    require_choice("law", law, LAWS)
     require_positive("duration", duration)
-    base = TeleopConfig(surface=None) if config is None else config
-    gains = replace(
-        base.slave_controller,
-        feedforward=feedforward,
-        law=law,
-        model_mass_scale=mass_scale,
-        model_stiffness_scale=stiffness_scale,
-    )
-    config = replace(base, slave_controller=gains)
+    config = controlled(config, feedforward, law, mass_scale, stiffness_scale)
     model = slave_model(config)
     before = rest_command(model)
     after = before.copy()
@@ -59,18 +82,13 @@ def distal_step(
     builder = DiagramBuilder()
     slave = AddOctArmSlave(builder, config)
     end = max(duration, STEP_TIME) + 1.0
-    command = builder.AddNamedSystem(
-        "command",
-        TrajectorySource(
-            PiecewisePolynomial.ZeroOrderHold(
-                [0.0, STEP_TIME, end], np.stack([before, after, after], axis=1)
-            )
+    drive_slave(
+        builder,
+        slave,
+        PiecewisePolynomial.ZeroOrderHold(
+            [0.0, STEP_TIME, end], np.stack([before, after, after], axis=1)
         ),
     )
-    age = builder.AddNamedSystem("command_age", ConstantVectorSource([0.0]))
-    controller = slave.slave_controller
-    builder.Connect(command.get_output_port(), controller.GetInputPort("command"))
-    builder.Connect(age.get_output_port(0), controller.GetInputPort("command_age"))
     AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
         builder,
         f"distal_step_{law}_{feedforward}",
@@ -138,33 +156,17 @@ def sweep_tracking(
     estimated stiffness over the plant's, "true_masses" (N) [kg], "mass_error" (T, N) and
     "stiffness_error" (T, N) relative, "fallback" (T); with law "mpc" "solve_times" (K) [s] and
     "mpc_fallback" (K)."""
-    require_choice("feedforward", feedforward, FEEDFORWARDS)
-    require_choice("law", law, LAWS)
     require_positive("duration", duration)
-    base = TeleopConfig(surface=None) if config is None else config
-    gains = replace(
-        base.slave_controller,
-        feedforward=feedforward,
-        law=law,
-        model_mass_scale=mass_scale,
-        model_stiffness_scale=stiffness_scale,
-    )
-    config = replace(base, slave_controller=gains)
+    config = controlled(config, feedforward, law, mass_scale, stiffness_scale)
+    gains = config.slave_controller
     model = slave_model(config)
     N = model.num_sections
     builder = DiagramBuilder()
     slave = AddOctArmSlave(builder, config)
     samples = np.arange(0.0, duration + 1.0, 0.01)
-    command = builder.AddNamedSystem(
-        "command",
-        TrajectorySource(
-            PiecewisePolynomial.FirstOrderHold(samples, sweep_command(model, samples))
-        ),
+    command = drive_slave(
+        builder, slave, PiecewisePolynomial.FirstOrderHold(samples, sweep_command(model, samples))
     )
-    age = builder.AddNamedSystem("command_age", ConstantVectorSource([0.0]))
-    controller = slave.slave_controller
-    builder.Connect(command.get_output_port(), controller.GetInputPort("command"))
-    builder.Connect(age.get_output_port(0), controller.GetInputPort("command_age"))
     period = 0.02
     logged = {
         "bends": slave.octarm.GetOutputPort("section_bends"),
@@ -425,16 +427,9 @@ def tip_path_tracking(
     require_choice("controller", controller, tuple(CONTROLLERS))
     require_positive("lap_time", lap_time)
     law, feedforward = CONTROLLERS[controller]
-    config = hanging_config(condition)
     scales = MODEL_ERROR if condition == "model_error" else (1.0, 1.0)
-    gains = replace(
-        config.slave_controller,
-        law=law,
-        feedforward=feedforward,
-        model_mass_scale=scales[0],
-        model_stiffness_scale=scales[1],
-    )
-    config = replace(config, slave_controller=gains)
+    config = controlled(hanging_config(condition), feedforward, law, *scales)
+    gains = config.slave_controller
     model = slave_model(config)
     goals = kmf_path(path_name)
     X_BC = KMF_CAMERA
@@ -442,12 +437,7 @@ def tip_path_tracking(
     times, values = _lap_commands(commands, lap_time, rest_command(model))
     builder = DiagramBuilder()
     slave = AddOctArmSlave(builder, config)
-    source = builder.AddNamedSystem(
-        "command", TrajectorySource(PiecewisePolynomial.CubicShapePreserving(times, values.T))
-    )
-    age = builder.AddNamedSystem("command_age", ConstantVectorSource([0.0]))
-    builder.Connect(source.get_output_port(), slave.slave_controller.GetInputPort("command"))
-    builder.Connect(age.get_output_port(0), slave.slave_controller.GetInputPort("command_age"))
+    source = drive_slave(builder, slave, PiecewisePolynomial.CubicShapePreserving(times, values.T))
     AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
         builder,
         f"model_based_{controller}_{path_name}_{condition}",
@@ -619,6 +609,8 @@ def step_under(controller: str, condition: str, study: ModelBasedControlStudy) -
 
 __all__ = [
     "APPROACH_TIME",
+    "controlled",
+    "drive_slave",
     "CONDITIONS",
     "CONTROLLERS",
     "MODEL_ERROR",
