@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from continuum_drake.experiments.model_based_control import (  # noqa: E402
+    APPROACH_TIME,
     STEP_TIME,
     ModelBasedControlStudy,
     kmf_path_tracking,
@@ -50,23 +51,29 @@ COLORS = {
 
 
 def plot_paths(runs, path):
-    names = sorted({name for name, _ in runs})
-    fig, axes = plt.subplots(1, len(names), figsize=(6 * len(names), 4.5), squeeze=False)
-    for ax, path_name in zip(axes[0], names):
-        goals = None
-        for (name, which), run in runs.items():
-            if name != path_name:
-                continue
-            goals = run["path"]
-            ax.plot(
-                run["tips"][:, 0], run["tips"][:, 1], "-", lw=1, color=COLORS[which], label=which
-            )
-        ax.plot(goals[:, 0], goals[:, 1], "k.--", lw=0.8, ms=5, label="path")
-        ax.set_aspect("equal")
+    names = list(dict.fromkeys(name for name, _ in runs))
+    columns = 2
+    rows = (len(names) + columns - 1) // columns
+    fig, axes = plt.subplots(rows, columns, figsize=(6.5 * columns, 4.5 * rows), squeeze=False)
+    for ax in axes.ravel()[len(names) :]:
+        ax.set_visible(False)
+    for ax, path_name in zip(axes.ravel(), names):
+        mine = {which: run for (name, which), run in runs.items() if name == path_name}
+        goals = next(iter(mine.values()))["path"]
+        lap = {
+            which: run["tips"][run["times"] >= (0.0 if which == "kmf" else APPROACH_TIME)]
+            for which, run in mine.items()
+        }
+        # The view: the two axes along which the tips spread most.
+        spread = np.ptp(np.vstack([goals, *lap.values()]), axis=0)
+        i, j = sorted(np.argsort(spread)[-2:])
+        for which, tips in lap.items():
+            ax.plot(tips[:, i], tips[:, j], "-", lw=1, color=COLORS[which], label=which)
+        ax.plot(goals[:, i], goals[:, j], "k.--", lw=0.8, ms=5, label="path")
         frame = "base" if path_name.startswith("tendril") else "camera"
-        ax.set_xlabel(f"x ({frame} frame) [m]")
-        ax.set_ylabel(f"y ({frame} frame) [m]")
-        ax.set_title(f"{path_name}: tip paths, nominal model")
+        ax.set_xlabel(f"{'xyz'[i]} ({frame} frame) [m]")
+        ax.set_ylabel(f"{'xyz'[j]} ({frame} frame) [m]")
+        ax.set_title(f"{path_name}: the tip over the lap, exact model")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     fig.tight_layout()
