@@ -83,9 +83,9 @@ class MpcParams:
     max_iterations: int = 4000
     """The solver's iteration limit; a solve that reaches it has failed."""
     deadline: Optional[float] = None
-    """A solve slower than this [s] (wall clock) is late, and its result is not used; None: no
-    deadline (simulations, whose solves take what they take). Real-time runs set it to the
-    controller period."""
+    """An update (linearisation, condensing and solve) slower than this [s] (wall clock) is
+    late, and its result is not used; None: no deadline (simulations, whose solves take what
+    they take). Real-time runs set it to the controller period."""
 
     def __post_init__(self) -> None:
         require_fields(self)
@@ -94,8 +94,9 @@ class MpcParams:
         require_time("step", self.step)
         require_choice("target", self.target, ("section", "tip"))
         require_choice("solver", self.solver, MPC_SOLVERS)
-        for name in ("bend_weight", "axial_weight", "tip_weight", "effort_weight"):
+        for name in ("bend_weight", "axial_weight", "tip_weight"):
             require_nonnegative(name, getattr(self, name))
+        require_positive("effort_weight", self.effort_weight)  # keeps the QP strictly convex
         require_positive("terminal_weight", self.terminal_weight)
         require_positive("max_pressure_rate", self.max_pressure_rate)
         require_positive("max_tension_rate", self.max_tension_rate)

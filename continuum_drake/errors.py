@@ -5,6 +5,8 @@ a caller can catch, never with the ``SystemExit`` Drake's own assertions give.""
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
     from pydrake.systems.framework import ContextBase, SystemBase
 
 
@@ -26,7 +28,7 @@ def system_error(
 
 
 def require_bounded_inputs(
-    system: "SystemBase", context: "ContextBase", inputs: dict, bound: float
+    system: "SystemBase", context: "ContextBase", inputs: "Mapping[str, object]", bound: float
 ) -> None:
     """Raise ``system_error`` naming the first of ``inputs`` ({port name: value vector}, any
     scalar type) that is not finite or has an entry beyond +-``bound``."""

@@ -69,6 +69,17 @@ def _check_config(config):
             f"sensing must be 'ground_truth' for the linear analysis (the estimators are "
             f"float-only systems), got {config.sensing!r}"
         )
+    gains = config.slave_controller
+    if gains.law != "pd" or gains.feedforward != "none":
+        raise ValueError(
+            f"slave_controller: the linear analysis is of the PD loop (2.2.8); law {gains.law!r} "
+            f"and feedforward {gains.feedforward!r} are not in its model"
+        )
+    if any(g != 0.0 for g in config.slave_gravity):
+        raise ValueError(
+            f"slave_gravity must be zero for the linear analysis (the arm on its table), got "
+            f"{config.slave_gravity}"
+        )
 
 
 LINK_TICKS = 96

@@ -1,9 +1,10 @@
 """``PredictiveController``: model predictive control (5.2) of the OctArm's muscle pressures
-(``MuscleInputs``) or a Tendril's tendon tensions (``TensionInputs``) on the PCC dynamics
+(``MuscleInputs``) or a Tendril's tendon tensions (``tendons.TensionInputs``) on the PCC dynamics
 linearised at every update, a convex QP solved by OSQP or Clarabel through Drake's
 ``MathematicalProgram``, with today's controller's inputs as the fallback (docs/control.md)."""
 
 import time
+from typing import Optional, Protocol, runtime_checkable
 
 import numpy as np
 import scipy.linalg
@@ -22,46 +23,34 @@ from continuum_drake.pcc.compiled import CompiledPccDynamics
 from continuum_drake.pcc.loads import tip_jacobian
 from continuum_drake.pcc.model import MAX_MAGNITUDE
 from continuum_drake.slave import MuscleParams, muscle_actuation_map
+from continuum_drake.validation import require_int
 
 LINEARISATION_STEP = 1e-6
 """Forward-difference step of the state Jacobian [rad, m, rad/s, m/s]."""
 
 
-def linearised_dynamics(
-    compiled: CompiledPccDynamics, actuators, x: np.ndarray, u: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(A, B, f) of x' = f(x, u) at (x, u) for the inputs u of ``actuators`` (``MuscleInputs``,
-    ``TensionInputs``): A = df/dx (2nq, 2nq) by forward differences of the compiled dynamics
-    under the actuators' force at each x, B = df/du = [0; M^-1 dtau/du], f = f(x, u) (eq.
-    3.32)."""
-    n = compiled.model.nq
-    depends_on_x = not isinstance(actuators, MuscleInputs)
-    tau = actuators.force(x, u)
-    f = compiled.derivatives(x, tau)
-    A = np.empty((2 * n, 2 * n))
-    for j in range(2 * n):
-        shifted = x.copy()
-        shifted[j] += LINEARISATION_STEP
-        force = actuators.force(shifted, u) if depends_on_x else tau
-        A[:, j] = (compiled.derivatives(shifted, force) - f) / LINEARISATION_STEP
-    M, _ = compiled.mass_and_bias(x[:n], x[n:])
-    F = actuators.force_map(x, u)
-    B = np.vstack([np.zeros((n, F.shape[1])), np.linalg.solve(M, F)])
-    return A, B, f
+@runtime_checkable
+class ActuatorInputs(Protocol):
+    """What ``PredictiveController`` needs of a robot's actuators: ``port`` (the inputs' name),
+    ``model``, ``size``, the box [``lower``, ``upper``], the ``rest`` inputs, whether the force
+    ``depends_on_state``, and ``max_rate``, ``force``, ``force_map`` and ``holding``
+    (``MuscleInputs``; ``tendons.TensionInputs``)."""
 
+    port: str
+    model: PccModel
+    size: int
+    lower: float
+    upper: float
+    rest: np.ndarray
+    depends_on_state: bool
 
-def discretised(
-    A: np.ndarray, B: np.ndarray, f: np.ndarray, step: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(Ad, Bd, cd): the exact zero-order-hold step of dx' = A dx + B du + f over ``step`` [s]
-    (the matrix exponential of the augmented system), dx_{k+1} = Ad dx_k + Bd du_k + cd."""
-    nx, nu = B.shape
-    augmented = np.zeros((nx + nu + 1, nx + nu + 1))
-    augmented[:nx, :nx] = A
-    augmented[:nx, nx : nx + nu] = B
-    augmented[:nx, -1] = f
-    E = scipy.linalg.expm(augmented * step)
-    return E[:nx, :nx], E[:nx, nx : nx + nu], E[:nx, -1]
+    def max_rate(self, params: MpcParams) -> float: ...
+
+    def force(self, x: np.ndarray, u: np.ndarray) -> np.ndarray: ...
+
+    def force_map(self, x: np.ndarray, u: np.ndarray) -> np.ndarray: ...
+
+    def holding(self, q: np.ndarray, statics: np.ndarray) -> np.ndarray: ...
 
 
 class MuscleInputs:
@@ -69,6 +58,7 @@ class MuscleInputs:
     [0, p_max], tau = D p + y0 (``slave.muscle_actuation_map``)."""
 
     port = "pressures"
+    depends_on_state = False
 
     def __init__(self, model: PccModel, muscles: MuscleParams = MuscleParams()) -> None:
         if not isinstance(model, PccModel) or not model.extensible:
@@ -97,57 +87,50 @@ class MuscleInputs:
         return np.clip(self._hold @ (statics - self._y0), self.lower, self.upper)
 
 
-class TensionInputs:
-    """A tendon-driven robot's actuators for ``PredictiveController``: one tension per tendon
-    [N] in [pretension, max_tension], tau = -J(q)^T t with capstan friction
-    (``tendons.TendonGeometry``)."""
+def linearised_dynamics(
+    compiled: CompiledPccDynamics,
+    actuators: ActuatorInputs,
+    x: np.ndarray,
+    u: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, f) of x' = f(x, u) at (x, u) for the inputs u of ``actuators``
+    (``ActuatorInputs``): A = df/dx (2nq, 2nq) by forward differences of the compiled dynamics
+    under the actuators' force at each x, B = df/du = [0; M^-1 dtau/du], f = f(x, u) (eq.
+    3.32)."""
+    n = compiled.model.nq
+    tau = actuators.force(x, u)
+    f = compiled.derivatives(x, tau)
+    A = np.empty((2 * n, 2 * n))
+    for j in range(2 * n):
+        shifted = x.copy()
+        shifted[j] += LINEARISATION_STEP
+        force = actuators.force(shifted, u) if actuators.depends_on_state else tau
+        A[:, j] = (compiled.derivatives(shifted, force) - f) / LINEARISATION_STEP
+    M, _ = compiled.mass_and_bias(x[:n], x[n:])
+    F = actuators.force_map(x, u)
+    B = np.vstack([np.zeros((n, F.shape[1])), np.linalg.solve(M, F)])
+    return A, B, f
 
-    port = "tensions"
 
-    def __init__(self, geometry, pretension: float, max_tension: float) -> None:
-        from continuum_drake.tendons.routing import TendonGeometry
-
-        if not isinstance(geometry, TendonGeometry):
-            raise ValueError(f"geometry must be a TendonGeometry, got {type(geometry).__name__}")
-        if not 0.0 <= pretension < max_tension:
-            raise ValueError(
-                f"0 <= pretension < max_tension is needed, got {pretension!r} and {max_tension!r}"
-            )
-        self.model, self.geometry = geometry.model, geometry
-        self.size = geometry.num_tendons
-        self.lower, self.upper = float(pretension), float(max_tension)
-        self.rest = np.full(self.size, float(pretension))
-
-    def max_rate(self, params: MpcParams) -> float:
-        """Largest change [N/s]."""
-        return params.max_tension_rate
-
-    def force(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return self.geometry.forces(x, u, 0)[0]
-
-    def force_map(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """d force / d t (nq, tendons): forward differences (friction makes it depend on t)."""
-        base = self.force(x, u)
-        columns = []
-        for j in range(self.size):
-            shifted = u.copy()
-            shifted[j] += 1e-6
-            columns.append((self.force(x, shifted) - base) / 1e-6)
-        return np.array(columns).T
-
-    def holding(self, q: np.ndarray, statics: np.ndarray) -> np.ndarray:
-        """The tensions whose frictionless force best balances ``statics`` (nnls), in the box."""
-        from scipy.optimize import nnls
-
-        J = self.geometry.jacobian(q)
-        base = np.full(self.size, self.lower)
-        extra, _ = nnls(-J.T, statics + J.T @ base)
-        return np.clip(base + extra, self.lower, self.upper)
+def discretised(
+    A: np.ndarray, B: np.ndarray, f: np.ndarray, step: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Ad, Bd, cd): the exact zero-order-hold step of dx' = A dx + B du + f over ``step`` [s]
+    (the matrix exponential of the augmented system), dx_{k+1} = Ad dx_k + Bd du_k + cd."""
+    nx, nu = B.shape
+    augmented = np.zeros((nx + nu + 1, nx + nu + 1))
+    augmented[:nx, :nx] = A
+    augmented[:nx, nx : nx + nu] = B
+    augmented[:nx, -1] = f
+    E = scipy.linalg.expm(augmented * step)
+    return E[:nx, :nx], E[:nx, nx : nx + nu], E[:nx, -1]
 
 
 def move_lengths(horizon: int, moves: int) -> list[int]:
     """Steps each of ``moves`` pressure vectors is held over a ``horizon``: 1, 2, 4, ..., the
     last to the end (e.g. 10 steps, 3 moves: 1, 2, 7)."""
+    require_int("horizon", horizon, 1)
+    require_int("moves", moves, 1, horizon)
     lengths, used = [], 0
     for k in range(moves - 1):
         n = min(2**k, horizon - used - (moves - 1 - k))
@@ -172,42 +155,48 @@ class PredictiveController(LeafSystem):
         - solve_time
         - fallback
 
-    ``actuators`` says what the robot takes: ``MuscleInputs`` (the OctArm's pressures [Pa]) or
-    ``TensionInputs`` (a Tendril's tendon tensions [N]); ports are named after them. Every
-    1/rate s, from ``state`` [q; qd] (2 nq; the loop's sensing), the applied inputs u_prev and
-    the ``command`` (per section U, V [rad] and, extensible, s [m]; the slave's held command):
+    ``actuators`` says what the robot takes (``ActuatorInputs``): ``MuscleInputs`` (the
+    OctArm's pressures [Pa]) or ``tendons.TensionInputs`` (a Tendril's tendon tensions [N]);
+    ports are named after them. Every 1/rate s, from ``state`` [q; qd] (2 nq; the loop's
+    sensing), the applied inputs u_prev and the ``command`` (per section U, V [rad] and,
+    extensible, s [m]; the slave's held command):
     the model's dynamics linearised at (x, u_prev) and held over ``step`` [s] (the matrix
     exponential), a horizon of ``horizon`` input vectors in ``moves`` blocks, and the QP
     min sum_k w_k |W (y_k - r)|^2 + e sum_k |(u_k - u_ref) / u_max|^2 subject to the
     actuators' box and |u_k - u_(k-1)| <= their rate (max_pressure_rate or max_tension_rate)
-    x (1/rate for the first move, step after); y the section bends (target "section", W:
-    bend_weight, axial_weight / L) or the tip position (target "tip", linearised; W:
+    x (1/rate for the first move, step after); y the section bends (target "section", W^2:
+    bend_weight, axial_weight / L^2) or the tip position (target "tip", linearised; W^2:
     tip_weight), r the command's, w_k 1 and terminal_weight at the last step, u_ref the inputs
     that hold the command statically. The QP is solved by OSQP or Clarabel
     (``MathematicalProgram``, built once, its coefficients updated). Its first move is applied.
-    When the solve fails (not optimal, the iteration limit) or exceeds ``deadline``, the
-    ``fallback_*`` inputs (today's controller's) are applied instead, within the same box and
-    rate limit. Outputs (held between updates): the inputs; ``solve_time`` (1) [s] of the last
-    solve (wall clock); ``fallback`` (1): 1.0 when the last update used the fallback. float only
-    (an optimiser is not differentiated). A non-finite or huge input raises
+    When the solve fails (refused, not optimal, the iteration limit) or the update exceeds
+    ``deadline``, the ``fallback_*`` inputs (today's controller's) are applied instead, within
+    the same box and rate limit. Outputs (held between updates): the inputs; ``solve_time`` (1)
+    [s] of the last QP solve (wall clock: the one output that depends on the machine);
+    ``fallback`` (1): 1.0 when the last update used the fallback. The inputs it reads are the
+    other systems' held outputs of the previous update (they update at the same instants): it
+    lags the command and the fallback by one period. float only (an optimiser is not
+    differentiated); its QP is one per system, so one system serves one simulation at a
+    time. A non-finite or huge input raises
     ``SimulationError`` naming the port."""
 
     def __init__(
         self,
         model: PccModel,
-        actuators: "MuscleInputs | TensionInputs",
+        actuators: ActuatorInputs,
         rate: float = 250.0,
         params: MpcParams = MpcParams(),
-    ):
+    ) -> None:
         LeafSystem.__init__(self)
         if not isinstance(model, PccModel):
             raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
-        if not isinstance(actuators, (MuscleInputs, TensionInputs)):
+        if not isinstance(actuators, ActuatorInputs):
             raise ValueError(
-                f"actuators must be MuscleInputs or TensionInputs, got {type(actuators).__name__}"
+                "actuators must be ActuatorInputs (MuscleInputs, tendons.TensionInputs), got "
+                f"{type(actuators).__name__}"
             )
-        if actuators.model.nq != model.nq:
-            raise ValueError("actuators must act on a model of the same coordinates as model")
+        if actuators.model is not model:
+            raise ValueError("actuators must act on model (the same PccModel)")
         if not isinstance(params, MpcParams):
             raise ValueError(f"params must be MpcParams, got {type(params).__name__}")
         if not (np.isfinite(rate) and rate > 0):
@@ -301,7 +290,9 @@ class PredictiveController(LeafSystem):
         target = w * m.tip_position(m.constant_curvature(command))
         return C, target - offset
 
-    def plan(self, x: np.ndarray, u_prev: np.ndarray, command: np.ndarray):
+    def plan(
+        self, x: np.ndarray, u_prev: np.ndarray, command: np.ndarray
+    ) -> tuple[Optional[np.ndarray], float]:
         """Solve the QP at state x with applied inputs ``u_prev`` for ``command``: returns (the
         inputs over the horizon (horizon, size), or None when the solve failed or the model's
         linearisation there is not finite, and the solve's wall time [s])."""
@@ -338,13 +329,16 @@ class PredictiveController(LeafSystem):
         eps = p.effort_weight
         Q = 2.0 * (GT.T @ GT + eps * (T.T @ T))
         b = 2.0 * (GT.T @ (e - G @ u0) - eps * (T.T @ ref))
-        self._cost.evaluator().UpdateCoefficients(Q, b)
+        self._cost.evaluator().UpdateCoefficients(Q, b, 0.0, is_convex=True)  # G^T G + e I
         start = np.zeros(T.shape[1])
         start[:nu] = u_prev / scale
         self._rate_limit.evaluator().UpdateLowerBound(start - self._rate_bound)
         self._rate_limit.evaluator().UpdateUpperBound(start + self._rate_bound)
         began = time.perf_counter()
-        result = self._solver.Solve(self._prog, None, self._options)
+        try:
+            result = self._solver.Solve(self._prog, None, self._options)
+        except (RuntimeError, ValueError):  # the solver refused the problem: the fallback
+            return None, time.perf_counter() - began
         elapsed = time.perf_counter() - began
         if not result.is_success():
             return None, elapsed
@@ -354,22 +348,20 @@ class PredictiveController(LeafSystem):
         return U.reshape(H, nu) * scale, elapsed
 
     def _update(self, context, discrete_state):
-        x = self._state.Eval(context)
-        command = self._command.Eval(context)
-        fallback = self._fallback.Eval(context)
-        require_bounded_inputs(
-            self,
-            context,
-            {
-                port.get_name(): port.Eval(context)
-                for port in (self._state, self._command, self._fallback)
-            },
-            MAX_MAGNITUDE,
-        )
+        inputs = {
+            port.get_name(): np.array(port.Eval(context))
+            for port in (self._state, self._command, self._fallback)
+        }
+        require_bounded_inputs(self, context, inputs, MAX_MAGNITUDE)
+        x, command, fallback = inputs.values()
         held = context.get_discrete_state(self.mpc_state).get_value()
         u_prev = held[: self._nu].copy()
-        plan, elapsed = self.plan(np.array(x), u_prev, np.array(command))
-        late = self.params.deadline is not None and elapsed > self.params.deadline
+        began = time.perf_counter()
+        plan, elapsed = self.plan(x, u_prev, command)
+        # The deadline bounds the whole update (linearisation, condensing and the solve).
+        late = (
+            self.params.deadline is not None and time.perf_counter() - began > self.params.deadline
+        )
         used_fallback = plan is None or late
         target = np.asarray(fallback) if used_fallback else plan[0]
         step = self._max_step
@@ -385,9 +377,9 @@ class PredictiveController(LeafSystem):
 
 __all__ = [
     "LINEARISATION_STEP",
+    "ActuatorInputs",
     "MuscleInputs",
     "PredictiveController",
-    "TensionInputs",
     "discretised",
     "linearised_dynamics",
     "move_lengths",

@@ -16,7 +16,13 @@ from continuum_drake.params import HANGING
 from continuum_drake.pcc import PccModel
 from continuum_drake.simulation import run_diagram
 from continuum_drake.slave import FEEDFORWARDS
-from continuum_drake.teleop import AddOctArmSlave, TeleopConfig, rest_command, slave_model
+from continuum_drake.teleop import (
+    AddOctArmSlave,
+    OctArmSlave,
+    TeleopConfig,
+    rest_command,
+    slave_model,
+)
 from continuum_drake.validation import require_choice, require_fields, require_positive
 
 STEP_TIME = 0.5
@@ -46,7 +52,9 @@ def controlled(
     return replace(base, slave_controller=gains)
 
 
-def drive_slave(builder: DiagramBuilder, slave, trajectory: PiecewisePolynomial):
+def drive_slave(
+    builder: DiagramBuilder, slave: OctArmSlave, trajectory: PiecewisePolynomial
+) -> TrajectorySource:
     """Drive ``slave``'s controller (``AddOctArmSlave``) by ``trajectory`` (its section
     commands), always fresh (age 0); returns the ``TrajectorySource`` "command"."""
     source = builder.AddNamedSystem("command", TrajectorySource(trajectory))
@@ -60,7 +68,7 @@ def distal_step(
     feedforward: str = "none",
     bend: float = 1.0,
     duration: float = 3.0,
-    config: TeleopConfig = None,
+    config: Optional[TeleopConfig] = None,
     mass_scale: float = 1.0,
     stiffness_scale: float = 1.0,
     law: str = "pd",
@@ -144,7 +152,7 @@ def sweep_tracking(
     duration: float = 20.0,
     mass_scale: float = 0.7,
     stiffness_scale: float = 1.0,
-    config: TeleopConfig = None,
+    config: Optional[TeleopConfig] = None,
     law: str = "pd",
 ) -> dict[str, Any]:
     """The OctArm slave (no surface) following ``sweep_command`` for ``duration`` [s] with the
@@ -154,8 +162,8 @@ def sweep_tracking(
     bend error over the last half, "pressures" (K, 3N) [Pa] at the controller's updates,
     "real_time_factor"}; with "adaptive" also "masses" (T, N) estimated [kg], "stiffness" (T, N)
     estimated stiffness over the plant's, "true_masses" (N) [kg], "mass_error" (T, N) and
-    "stiffness_error" (T, N) relative, "fallback" (T); with law "mpc" "solve_times" (K) [s] and
-    "mpc_fallback" (K)."""
+    "stiffness_error" (T, N) relative, "fallback" (T), "correction" (T, 3N) [Pa]; with law
+    "mpc" "solve_times" (K) [s] and "mpc_fallback" (K)."""
     require_positive("duration", duration)
     config = controlled(config, feedforward, law, mass_scale, stiffness_scale)
     gains = config.slave_controller
@@ -175,6 +183,7 @@ def sweep_tracking(
     if feedforward == "adaptive":
         logged["estimates"] = slave.model_based.GetOutputPort("estimates")
         logged["fallback"] = slave.model_based.GetOutputPort("fallback")
+        logged["correction"] = slave.model_based.GetOutputPort("pressure_correction")
     logs = {name: LogVectorOutput(port, builder, period) for name, port in logged.items()}
     every_update = {"pressures": slave.pressure_saturation.get_output_port(0)}
     if law == "mpc":
@@ -213,6 +222,7 @@ def sweep_tracking(
             mass_error=np.abs(masses / true_masses - 1.0),
             stiffness_error=np.abs(stiffness - 1.0),
             fallback=data["fallback"][:, 0],
+            correction=data["correction"],
         )
     return result
 

@@ -327,6 +327,12 @@ class TeleopConfig:
                 "sensing: slave 'tendril' reads its tendons' load cells and encoders; the "
                 "'estimated' sensing is the OctArm's"
             )
+        gains = self.slave_controller
+        if gains.law != "pd" or gains.feedforward != "none":
+            raise ValueError(
+                f"slave_controller: law {gains.law!r} and feedforward {gains.feedforward!r} are "
+                "the OctArm's; slave 'tendril' runs its TendonController (tendons.controller)"
+            )
 
     def slave_watchdog_timeout(self) -> float:
         """The command age [s] beyond which the slave holds its last good command: the

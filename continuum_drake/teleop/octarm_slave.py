@@ -220,6 +220,8 @@ def AddOctArmSlave(
     saturation = builder.AddNamedSystem(
         "pressure_saturation", make_pressure_saturation(model, config.muscles)
     )
+    if valves is not None:
+        builder.AddNamedSystem("octarm_valves", valves)
     # Model feed-forward at the plant's step (the state it reads changes every step, the PD
     # only at 250 Hz); controller + correction -> saturation.
     step_rate = 1.0 / config.slave_time_step if config.slave_time_step > 0 else 1000.0
@@ -234,12 +236,18 @@ def AddOctArmSlave(
             controller.GetOutputPort("pressures"), model_based.GetInputPort("pressures")
         )
     elif gains.feedforward == "adaptive":
-        # It regresses on the pressures applied (its correction's output is held: no loop).
+        # It regresses on the pressures applied: a real OctArm's measured ones, the simulated
+        # one's saturated command (its correction's output is held: no loop).
         model_based = builder.AddNamedSystem(
             "adaptive_feedforward",
             AdaptiveFeedforward(controller_model, config.muscles, step_rate, gains.adaptive),
         )
-        builder.Connect(saturation.get_output_port(0), model_based.GetInputPort("pressures"))
+        applied = (
+            saturation.get_output_port(0)
+            if valves is None
+            else valves.GetOutputPort("measured_pressures")
+        )
+        builder.Connect(applied, model_based.GetInputPort("pressures"))
         builder.Connect(
             controller.GetOutputPort("held_command"), model_based.GetInputPort("command")
         )
@@ -269,7 +277,6 @@ def AddOctArmSlave(
     elif model_based is None:
         builder.Connect(controller.GetOutputPort("pressures"), saturation.get_input_port(0))
     if valves is not None:
-        builder.AddNamedSystem("octarm_valves", valves)
         builder.Connect(saturation.get_output_port(0), valves.GetInputPort("pressures"))
         sensing, lengths = None, valves.GetOutputPort("tendon_lengths")
         if config.sensing == "estimated":

@@ -17,6 +17,7 @@ from continuum_drake.tendons.tendril import (
     TendrilConfig,
     TendrilRobot,
 )
+from continuum_drake.tendons.tension_inputs import TensionInputs
 
 __all__ = [
     "AddTendril",
@@ -31,6 +32,7 @@ __all__ = [
     "TendonGeometry",
     "TendonDrive",
     "TendonRouting",
+    "TensionInputs",
     "TendrilConfig",
     "TendrilRobot",
     "holding_tensions",

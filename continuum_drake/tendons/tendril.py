@@ -13,7 +13,7 @@ from typing import Optional
 from pydrake.systems.framework import DiagramBuilder, InputPort
 from pydrake.systems.primitives import PassThrough
 
-from continuum_drake.control.predictive import PredictiveController, TensionInputs
+from continuum_drake.control.predictive import PredictiveController
 from continuum_drake.control_settings import LAWS, MpcParams
 from continuum_drake.params import NO_GRAVITY
 from continuum_drake.pcc import PccModel, PccPlant, scaled_model
@@ -21,6 +21,7 @@ from continuum_drake.robot import RobotConfig
 from continuum_drake.tendons.actuation import COMMAND_PORTS, TendonActuation
 from continuum_drake.tendons.controller import TendonController, TendonControllerParams
 from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry, TendonRouting
+from continuum_drake.tendons.tension_inputs import TensionInputs
 from continuum_drake.validation import (
     require_choice,
     require_fields,

@@ -66,6 +66,15 @@ def test_diagram_jacobian_rejects_bad_arguments():
         diagram_jacobian(analysis_config(0.1), 0)
     with pytest.raises(ValueError, match="at least one link period"):
         diagram_jacobian(analysis_config(0.02), 10)
+    base = analysis_config(0.1)
+    for gains in (
+        replace(base.slave_controller, law="mpc"),
+        replace(base.slave_controller, feedforward="adaptive"),
+    ):
+        with pytest.raises(ValueError, match="slave_controller"):
+            diagram_jacobian(replace(base, slave_controller=gains), 96)
+    with pytest.raises(ValueError, match="slave_gravity"):
+        diagram_jacobian(replace(base, slave_gravity=[0.0, 0.0, 9.81]), 96)
 
 
 def test_monodromy_is_the_product_of_the_steps():

@@ -15,13 +15,13 @@ from continuum_drake.control.reaction_cancelling import MAX_CORRECTION_FRACTION
 from continuum_drake.control_settings import AdaptiveParams
 from continuum_drake.errors import SimulationError
 from continuum_drake.experiments.model_based_control import sweep_tracking
-from continuum_drake.params import OCTARM
+from continuum_drake.params import HANGING, OCTARM
 from continuum_drake.pcc import PccModel
 from continuum_drake.slave import MuscleParams
 
 
 def test_the_regressor_is_the_newton_euler_dynamics_of_the_scaled_robot():
-    model = PccModel(OCTARM, 2, extensible=True, gravity=[0.0, 0.0, -9.81])
+    model = PccModel(OCTARM, 2, extensible=True, gravity=HANGING)
     system = AdaptiveFeedforward(model, MuscleParams())
     rng = np.random.default_rng(1)
     N = model.num_sections
@@ -53,8 +53,9 @@ def test_a_diverging_estimate_falls_back_to_the_pd_alone():
     run = sweep_tracking("adaptive", duration=6.0, mass_scale=1.0, stiffness_scale=0.1)
     assert run["fallback"][-1] == 1.0
     assert np.all(np.diff(run["fallback"]) >= 0)  # latched
-    estimates = run["stiffness"] / 0.1  # over the controller's model
-    assert estimates.max() <= AdaptiveParams().max_scale + 1e-9
+    tripped = int(np.argmax(run["fallback"] > 0))
+    assert np.abs(run["correction"][tripped - 1]).max() > 1.0  # it was correcting
+    assert np.abs(run["correction"][-1]).max() == 0.0  # and has returned to the PD alone
 
 
 def _alone(system, state, pressures, command, duration):
@@ -69,8 +70,8 @@ def _alone(system, state, pressures, command, duration):
 
 
 def test_the_correction_is_bounded_and_rate_limited():
-    model = PccModel(OCTARM, 2, extensible=True, gravity=[0.0, 0.0, -9.81])
-    muscles = MuscleParams()
+    model = PccModel(OCTARM, 2, extensible=True, gravity=HANGING)
+    muscles = MuscleParams(max_force=[6.0, 4.0, 2.5])  # weak muscles: the bound is reached
     system = AdaptiveFeedforward(model, muscles, rate=250.0)
     command = np.array([[2.5, -2.5, s.length] for s in model.sections]).ravel()
     # The arm hanging straight at rest pressures, its sections stretched by the weight below.
@@ -88,12 +89,13 @@ def test_the_correction_is_bounded_and_rate_limited():
         assert np.abs(now - last).max() <= step + 1e-6
         assert np.abs(now).max() <= MAX_CORRECTION_FRACTION * muscles.p_max + 1e-6
         last = now
-    assert np.abs(last).max() > step  # it did move (the weight at a 2.5 rad bend)
+    bound = MAX_CORRECTION_FRACTION * muscles.p_max
+    assert np.isclose(np.abs(last).max(), bound)  # the weight at a 2.5 rad bend, held at the bound
     assert system.GetOutputPort("fallback").Eval(context)[0] == 0.0
 
 
 def test_it_converts_to_autodiff_and_agrees():
-    model = PccModel(OCTARM[:2], 1, extensible=True, gravity=[0.0, 0.0, -9.81])
+    model = PccModel(OCTARM[:2], 1, extensible=True, gravity=HANGING)
     system = AdaptiveFeedforward(model, MuscleParams())
     ad = system.ToAutoDiffXd()
     q, qd = model.rest_q + 0.1, 0.2 * np.ones(model.nq)

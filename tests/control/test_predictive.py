@@ -22,13 +22,13 @@ from continuum_drake.control.predictive import (
 from continuum_drake.control_settings import MpcParams
 from continuum_drake.errors import SimulationError
 from continuum_drake.experiments.model_based_control import sweep_tracking
-from continuum_drake.params import OCTARM
+from continuum_drake.params import HANGING, OCTARM
 from continuum_drake.pcc import PccModel, PccPlant
 from continuum_drake.pcc.compiled import CompiledPccDynamics
 from continuum_drake.slave import MuscleParams, SlaveControllerParams
 from continuum_drake.teleop import TeleopConfig
 
-MODEL = PccModel(OCTARM, 2, extensible=True, gravity=[0.0, 0.0, -9.81])
+MODEL = PccModel(OCTARM, 2, extensible=True, gravity=HANGING)
 MUSCLES = MuscleParams()
 
 
@@ -133,6 +133,10 @@ def test_bad_input_is_named():
         MuscleInputs(PccModel(OCTARM, 2))
     with pytest.raises(ValueError, match="moves"):
         MpcParams(moves=20)
+    with pytest.raises(ValueError, match="effort_weight"):
+        MpcParams(effort_weight=0.0)
+    with pytest.raises(ValueError, match="moves"):
+        move_lengths(10, 0)
     with pytest.raises(ValueError, match="solver"):
         MpcParams(solver="gurobi")
     with pytest.raises(ValueError, match="law 'mpc'"):
@@ -162,12 +166,12 @@ def test_bad_input_is_named():
 def test_the_tendon_linearisation_is_drakes():
     from pydrake.systems.framework import DiagramBuilder
 
-    from continuum_drake.control.predictive import TensionInputs
     from continuum_drake.tendons import TendonActuation, TendrilConfig
     from continuum_drake.tendons.routing import TendonGeometry, TendonRouting
+    from continuum_drake.tendons.tension_inputs import TensionInputs
 
     config = TendrilConfig(routing=TendonRouting(friction=0.1))
-    model = PccModel(config.model().sections, 2, gravity=[0.0, 0.0, -9.81])
+    model = PccModel(config.model().sections, 2, gravity=HANGING)
     inputs = TensionInputs(TendonGeometry(model, config.routing), 0.5, 40.0)
     builder = DiagramBuilder()
     plant = builder.AddSystem(PccPlant(model, dynamics="multibody"))

@@ -9,6 +9,7 @@ from continuum_drake.errors import SimulationError
 from continuum_drake.experiments.teleoperation import experiment_config
 from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.robot import RobotConfig
+from continuum_drake.slave import SlaveControllerParams
 from continuum_drake.teleop import MakeTeleoperation, TeleopConfig
 from continuum_drake.teleop.tendril_slave import TendrilCommandInterface
 from continuum_drake.tendons import TendonDrive, TendrilConfig
@@ -102,3 +103,7 @@ def test_the_configuration_names_what_a_tendril_slave_cannot_have():
         TeleopConfig(robot=TENDRIL)  # the OctArm's loop
     with pytest.raises(ValueError, match="slave"):
         TeleopConfig(slave="octopus")
+    with pytest.raises(ValueError, match="slave_controller"):
+        TeleopConfig(
+            slave="tendril", robot=TENDRIL, slave_controller=SlaveControllerParams(law="mpc")
+        )

@@ -1,0 +1,59 @@
+"""``TensionInputs``: a tendon-driven robot's tensions as the inputs a
+``control.PredictiveController`` plans (docs/control.md)."""
+
+import numpy as np
+from scipy.optimize import nnls
+
+from continuum_drake.control_settings import MpcParams
+from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry
+
+
+class TensionInputs:
+    """A tendon-driven robot's actuators for ``control.PredictiveController``
+    (``control.predictive.ActuatorInputs``): one tension per tendon
+    [N] in [pretension, max_tension], tau = -J(q)^T t with capstan friction
+    (``tendons.TendonGeometry``)."""
+
+    port = "tensions"
+    depends_on_state = True
+
+    def __init__(self, geometry: TendonGeometry, pretension: float, max_tension: float) -> None:
+        if not isinstance(geometry, TendonGeometry):
+            raise ValueError(f"geometry must be a TendonGeometry, got {type(geometry).__name__}")
+        if not 0.0 <= pretension < max_tension:
+            raise ValueError(
+                f"0 <= pretension < max_tension is needed, got {pretension!r} and {max_tension!r}"
+            )
+        self.model, self.geometry = geometry.model, geometry
+        self._mode = CONTROL_MODES.index("tension")
+        self.size = geometry.num_tendons
+        self.lower, self.upper = float(pretension), float(max_tension)
+        self.rest = np.full(self.size, float(pretension))
+
+    def max_rate(self, params: MpcParams) -> float:
+        """Largest change [N/s]."""
+        return params.max_tension_rate
+
+    def force(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The generalized force (nq) of tensions u at x."""
+        return self.geometry.forces(x, u, self._mode)[0]
+
+    def force_map(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """d force / d t (nq, tendons): forward differences (friction makes it depend on t)."""
+        base = self.force(x, u)
+        columns = []
+        for j in range(self.size):
+            shifted = u.copy()
+            shifted[j] += 1e-6
+            columns.append((self.force(x, shifted) - base) / 1e-6)
+        return np.array(columns).T
+
+    def holding(self, q: np.ndarray, statics: np.ndarray) -> np.ndarray:
+        """The tensions whose frictionless force best balances ``statics`` (nnls), in the box."""
+        J = self.geometry.jacobian(q)
+        base = np.full(self.size, self.lower)
+        extra, _ = nnls(-J.T, statics + J.T @ base)
+        return np.clip(base + extra, self.lower, self.upper)
+
+
+__all__ = ["TensionInputs"]
