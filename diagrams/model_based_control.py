@@ -64,8 +64,10 @@ def plot_paths(runs, path):
             which: run["tips"][run["times"] >= (0.0 if which == "kmf" else APPROACH_TIME)]
             for which, run in mine.items()
         }
-        # The view: the two axes along which the tips spread most.
-        spread = np.ptp(np.vstack([goals, *lap.values()]), axis=0)
+        # The view: the two axes the path spans (a line's second: where the controllers' tips
+        # spread most; KMF's exploration does not choose it).
+        tracked = [tips for which, tips in lap.items() if which != "kmf"]
+        spread = np.ptp(goals, axis=0) + 1e-3 * np.ptp(np.vstack([goals, *tracked]), axis=0)
         i, j = sorted(np.argsort(spread)[-2:])
         for which, tips in lap.items():
             ax.plot(tips[:, i], tips[:, j], "-", lw=1, color=COLORS[which], label=which)

@@ -501,8 +501,10 @@ def bench_model_based_control() -> list[dict[str, Any]]:
         off[(mass, stiffness)] = peaks[1] / peaks[0]
     adaptive = {}
     for start, sensing in ((0.7, "ground_truth"), (1.3, "ground_truth"), (0.7, "estimated")):
+        # The x1.3 start is wrong in the stiffnesses too (x1.3).
         config = replace(TeleopConfig(surface=None), sensing=sensing)
-        run = sweep_tracking("adaptive", 20.0, mass_scale=start, config=config)
+        stiffness = 1.3 if start > 1.0 else 1.0
+        run = sweep_tracking("adaptive", 20.0, start, stiffness, config=config)
         adaptive[(start, sensing)] = run
     errors = {key: float(run["mass_error"][-1].max()) for key, run in adaptive.items()}
     truth = errors[(0.7, "ground_truth")]
@@ -545,7 +547,8 @@ def bench_model_based_control() -> list[dict[str, Any]]:
                 for start, sensing in adaptive
             )
             + "; target <= 0.1 (stiffness estimates within "
-            + f"{max(float(r['stiffness_error'][-1].max()) for r in adaptive.values()):.4f})",
+            + f"{max(float(r['stiffness_error'][-1].max()) for r in adaptive.values()):.4f}, "
+            + "the x1.3 start's stiffnesses 1.3 times the plant's too)",
             truth,
         ),
         result(
@@ -561,7 +564,8 @@ def bench_model_based_control() -> list[dict[str, Any]]:
             mpc["rms_m"] / kmf["rms_m"],
             "ratio",
             f"tip RMS distance to the 4.2.5 lemniscate (the OctArm hanging): "
-            f"{1e3 * mpc['rms_m']:.2f} mm with PredictiveController (one 20 s lap) over "
+            f"{1e3 * mpc['rms_m']:.2f} mm with PredictiveController (one 20 s lap of section "
+            f"commands solved for the path, the exact model on the plant's state) over "
             f"{1e3 * kmf['rms_m']:.2f} mm with KMF (3 DoF, ideal camera, "
             f"{kmf['goals_reached']} of {len(kmf['path'])} goals in {kmf['simulated_s']:.0f} s); "
             f"the PD: {1e3 * pd_path['rms_m']:.2f} mm; target <= 0.33",
