@@ -326,6 +326,30 @@ def _lap_commands(commands, lap_time, rest):
     return times, values
 
 
+def _lap_result(times, tips, goals, effort, run, solve_log) -> dict[str, Any]:
+    """A lap's figures: the tips' distance to the path polyline once on the lap, their RMS and
+    worst, ``effort``, the real-time factor and, with a ``solve_log`` (the MPC's), its QP
+    solve time's median and p99 [ms]."""
+    errors = path_error(tips[times >= APPROACH_TIME], goals)
+    result = {
+        "times": times,
+        "tips": tips,
+        "path": goals,
+        "errors": errors,
+        "rms_m": float(np.sqrt(np.mean(errors**2))),
+        "worst_m": float(errors.max()),
+        "effort": effort,
+        "real_time_factor": run.real_time_factor,
+    }
+    if solve_log is not None:
+        context = run.simulator.get_context()
+        solves = solve_log.FindLog(context).data()[0, 1:]  # the first sample precedes any solve
+        result["solve_ms_p50"], result["solve_ms_p99"] = (
+            float(1e3 * np.percentile(solves, q)) for q in (50, 99)
+        )
+    return result
+
+
 def tendril_path_tracking(
     law: str = "pd",
     path_name: str = "circle",
@@ -384,25 +408,9 @@ def tendril_path_tracking(
     run = run_diagram(builder.Build(), APPROACH_TIME + lap_time)
     context = run.simulator.get_context()
     t = tip_log.FindLog(context).sample_times()
-    tips = tip_log.FindLog(context).data().T
-    errors = path_error(tips[t >= APPROACH_TIME], goals)
     tensions = tension_log.FindLog(context).data().T
-    result = {
-        "times": t,
-        "tips": tips,
-        "path": goals,
-        "errors": errors,
-        "rms_m": float(np.sqrt(np.mean(errors**2))),
-        "worst_m": float(errors.max()),
-        "effort": float(np.sqrt(np.mean((tensions / config.controller.max_tension) ** 2))),
-        "real_time_factor": run.real_time_factor,
-    }
-    if solve_log is not None:
-        solves = solve_log.FindLog(context).data()[0, 1:]
-        result["solve_ms_p50"], result["solve_ms_p99"] = (
-            float(1e3 * np.percentile(solves, q)) for q in (50, 99)
-        )
-    return result
+    effort = float(np.sqrt(np.mean((tensions / config.controller.max_tension) ** 2)))
+    return _lap_result(t, tip_log.FindLog(context).data().T, goals, effort, run, solve_log)
 
 
 def path_error(tips: np.ndarray, path_points: np.ndarray) -> np.ndarray:
@@ -473,27 +481,9 @@ def tip_path_tracking(
     t = tip_log.FindLog(context).sample_times()
     X_CB = X_BC.inverse()
     tips = np.array([X_CB.multiply(p) for p in tip_log.FindLog(context).data().T])
-    on_lap = t >= APPROACH_TIME
-    errors = path_error(tips[on_lap], goals)
     p = pressure_log.FindLog(context).data().T
-    result = {
-        "times": t,
-        "tips": tips,
-        "path": goals,
-        "errors": errors,
-        "rms_m": float(np.sqrt(np.mean(errors**2))),
-        "worst_m": float(errors.max()),
-        "effort": float(
-            np.sqrt(np.mean(((p - config.muscles.p_rest) / config.muscles.p_max) ** 2))
-        ),
-        "real_time_factor": run.real_time_factor,
-    }
-    if solve_log is not None:
-        solves = solve_log.FindLog(context).data()[0, 1:]  # the first sample precedes any solve
-        result["solve_ms_p50"], result["solve_ms_p99"] = (
-            float(1e3 * np.percentile(solves, q)) for q in (50, 99)
-        )
-    return result
+    effort = float(np.sqrt(np.mean(((p - config.muscles.p_rest) / config.muscles.p_max) ** 2)))
+    return _lap_result(t, tips, goals, effort, run, solve_log)
 
 
 def kmf_path_tracking(

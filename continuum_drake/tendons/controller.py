@@ -3,6 +3,7 @@ the tendons' own sensors (docs/tendons.md)."""
 
 import sys
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -62,14 +63,18 @@ class TendonControllerParams:
 
 
 def holding_tensions(
-    geometry: TendonGeometry, q: np.ndarray, pretension: float = 0.0
+    geometry: TendonGeometry,
+    q: np.ndarray,
+    pretension: float = 0.0,
+    statics: Optional[np.ndarray] = None,
 ) -> tuple[np.ndarray, float]:
     """Tensions t >= ``pretension`` [N] whose generalized force -J(q)^T t best holds the robot at
-    q against its springs and gravity (least squares over the joints, ``scipy.optimize.nnls``),
-    and the residual's norm [N m]."""
+    q against its springs and gravity (``statics``, E(q) + G(q) [N m, N], computed when not
+    given; least squares over the joints, ``scipy.optimize.nnls``), and the residual's norm
+    [N m]."""
     model = geometry.model
     J = geometry.jacobian(q)
-    hold = model.elastic_forces(q) + model.gravity_forces(q)
+    hold = model.elastic_forces(q) + model.gravity_forces(q) if statics is None else statics
     base = np.full(geometry.num_tendons, float(pretension))
     extra, residual = nnls(-J.T, hold + J.T @ base)
     return base + extra, float(residual)

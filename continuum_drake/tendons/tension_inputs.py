@@ -2,9 +2,9 @@
 ``control.PredictiveController`` plans (docs/control.md)."""
 
 import numpy as np
-from scipy.optimize import nnls
 
 from continuum_drake.control_settings import MpcParams
+from continuum_drake.tendons.controller import holding_tensions
 from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry
 
 
@@ -49,11 +49,10 @@ class TensionInputs:
         return np.array(columns).T
 
     def holding(self, q: np.ndarray, statics: np.ndarray) -> np.ndarray:
-        """The tensions whose frictionless force best balances ``statics`` (nnls), in the box."""
-        J = self.geometry.jacobian(q)
-        base = np.full(self.size, self.lower)
-        extra, _ = nnls(-J.T, statics + J.T @ base)
-        return np.clip(base + extra, self.lower, self.upper)
+        """The tensions whose frictionless force best balances ``statics`` (``holding_tensions``),
+        in the box."""
+        tensions, _ = holding_tensions(self.geometry, q, self.lower, statics)
+        return np.clip(tensions, self.lower, self.upper)
 
 
 __all__ = ["TensionInputs"]
