@@ -125,7 +125,9 @@ def test_ctrl_c_leaves_a_finished_bag(tmp_path):
     """diagrams/teleoperation.py --bag, interrupted by SIGINT after its first finished file:
     the metadata lists every MCAP file in the folder, and the bag reads."""
     bag = tmp_path / "bag"
-    process = start_teleoperation(tmp_path, "--bag", str(bag))
+    # 600 s simulated (the later --duration wins), so the run is still going when the first
+    # file is finished, however fast the machine and however far the writer lags.
+    process = start_teleoperation(tmp_path, "--bag", str(bag), "--duration", "600")
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline and process.poll() is None:
