@@ -1,24 +1,25 @@
 """``AdaptiveFeedforward``: online estimates of every section's mass and stiffness by recursive
 least squares on the PCC model's linear-in-parameters form (3.5, 5.2), and the feed-forward
-they correct on the OctArm's muscle pressures (docs/control.md)."""
+they correct on the OctArm's muscle pressures or a Tendril's tendon tensions (docs/control.md)."""
 
 import math
 import sys
 from dataclasses import replace
+from typing import Union
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, values
-from continuum_drake.control.reaction_cancelling import MAX_CORRECTION_FRACTION
+from continuum_drake.control.actuator_inputs import ActuatorInputs
+from continuum_drake.control.reaction_cancelling import MAX_CORRECTION_FRACTION, actuator_inputs
 from continuum_drake.control_settings import AdaptiveParams
 from continuum_drake.errors import require_bounded_inputs
-from continuum_drake.kinematics import block_tendon_jacobian
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.model import MAX_MAGNITUDE
-from continuum_drake.slave import MuscleParams, muscle_actuation_map, section_force_map
+from continuum_drake.slave import MuscleParams, section_force_map
 from continuum_drake.validation import require_positive
 
 
@@ -50,10 +51,10 @@ def AdaptiveFeedforward_(T: type) -> type:
             name: AdaptiveFeedforward
             input_ports:
             - state
-            - pressures
+            - pressures (or tensions)
             - command
             output_ports:
-            - pressure_correction
+            - pressure_correction (or tension_correction)
             - estimates
             - fallback
 
@@ -61,27 +62,30 @@ def AdaptiveFeedforward_(T: type) -> type:
         scale b_i over the controller's ``model``:
         tau(p) - D qd = sum_i a_i [M_i(q) qdd + h_i(q, qd)] + sum_i b_i E_i(q), with M_i, h_i
         section i's part of the mass matrix and of C qd + G, E_i its part of K (q - q_rest),
-        tau(p) the muscles' generalized force for the applied ``pressures`` (3N) [Pa]. Every
+        tau(u) the actuators' generalized force for the applied inputs u (``actuators``,
+        ``ActuatorInputs``, name the ports: the muscles' pressures [Pa], ``MuscleParams`` for
+        the OctArm's ``MuscleInputs``, or a Tendril's tendon tensions [N]). Every
         1/rate s, from ``state`` [q; qd] (2 nq; the loop's sensing), both sides are low-passed
         (``filter_time``; qdd is the derivative of the filtered qd) and, after
         ``WARMUP_FILTER_TIMES`` filter time constants, recursive least squares with forgetting
         (``memory``) updates theta = (a, b) (2N). The feed-forward at the
-        ``command`` (3N, (U, V, s) per section, the controller's held command) in its
+        ``command`` ((U, V, s) per section, (U, V) if inextensible: the controller's held
+        command) in its
         constant-curvature configuration q_c is tau_ff = sum_i (b_i - 1) E_i(q_c) +
         sum_i a_i G_i(q_c): the spring the PD's feed-forward misses and the weight it does not
-        carry; as section forces (least squares over each section's joints) and muscle pressures
-        J^-T tau / c_p it is ``pressure_correction`` (3N) [Pa], bounded to
-        +-``MAX_CORRECTION_FRACTION`` p_max and to ``max_step_fraction`` p_max of change per
-        update. ``estimates`` (2N): the masses [kg] and the stiffness scales over the model
-        (k_u, k_v, k_s together). An estimate outside [min_scale, max_scale] (or not finite)
-        has diverged: ``fallback`` latches to 1.0, the correction returns to 0 at the rate limit
-        (today's controller alone) and ``estimates`` hold their last bounded values. A
-        non-finite input raises ``SimulationError`` naming the port."""
+        carry; as the inputs whose force gives it in the least-squares sense
+        (``ActuatorInputs.correction``: the muscles' J^-T tau / c_p per section; tensions >= 0)
+        it is the correction output, bounded to +-``MAX_CORRECTION_FRACTION`` of the inputs'
+        range and to ``max_step_fraction`` of it per update. ``estimates`` (2N): the masses [kg] and
+        the stiffness scales over the model (k_u, k_v, k_s together). An estimate outside
+        [min_scale, max_scale] (or not finite) has diverged: ``fallback`` latches to 1.0, the
+        correction returns to 0 at the rate limit (today's controller alone) and ``estimates`` hold
+        their last bounded values. A non-finite input raises ``SimulationError`` naming the port."""
 
         def _construct(
             self,
             model: PccModel,
-            muscles: MuscleParams = MuscleParams(),
+            actuators: Union[ActuatorInputs, MuscleParams, None] = None,
             rate: float = 250.0,
             params: AdaptiveParams = AdaptiveParams(),
             converter=None,
@@ -91,8 +95,10 @@ def AdaptiveFeedforward_(T: type) -> type:
                 raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
             if not isinstance(params, AdaptiveParams):
                 raise ValueError(f"params must be AdaptiveParams, got {type(params).__name__}")
+            actuators = actuator_inputs(model, actuators)
             require_positive("rate", rate)
-            self.model, self.muscles, self.rate, self.params = model, muscles, float(rate), params
+            self.model, self.actuators = model, actuators
+            self.rate, self.params = float(rate), params
             N, nq = model.num_sections, model.nq
             self._h = h = 1.0 / self.rate
             self._alpha = h / (h + params.filter_time)
@@ -100,7 +106,6 @@ def AdaptiveFeedforward_(T: type) -> type:
             """Updates before the first estimate: the filters' start (rest values, no
             acceleration) would otherwise read as a wrong model."""
             self._forget = math.exp(-h / params.memory)
-            self._tau_of_pressure = muscle_actuation_map(model, muscles)
             # Section i's share of M and C qd + G: the model with its mass doubled, minus the
             # model (both are linear in each body's mass and inertia).
             self._heavier = [section_scaled(model, i, 2.0, 1.0) for i in range(N)]
@@ -120,21 +125,20 @@ def AdaptiveFeedforward_(T: type) -> type:
                 for i, sec in enumerate(model.sections):
                     weight[model.s_index[i]] = sec.length
             self._weight = weight
-            self._section_of_joints = np.linalg.pinv(S)
-            J = block_tendon_jacobian([s.d for s in model.sections])
-            c = np.repeat([muscles.force_per_pressure(i) for i in range(N)], 3)
-            self._pressure_of_force = np.linalg.inv(J.T) / c[:, None]
-            self._bound = MAX_CORRECTION_FRACTION * muscles.p_max
-            self._max_step = params.max_step_fraction * muscles.p_max
+            span = actuators.upper - actuators.lower
+            self._bound = MAX_CORRECTION_FRACTION * span
+            self._max_step = params.max_step_fraction * span
             self._masses = np.array([s.mass for s in model.sections])
+            nu = actuators.size
             self._state = self.DeclareVectorInputPort("state", 2 * nq)
-            self._pressures = self.DeclareVectorInputPort("pressures", 3 * N)
-            self._command = self.DeclareVectorInputPort("command", 3 * N)
+            self._inputs = self.DeclareVectorInputPort(actuators.port, nu)
+            width = 3 if model.extensible else 2
+            self._command = self.DeclareVectorInputPort("command", width * N)
             # Discrete state: theta (2N), information matrix (2N x 2N), filtered qd (nq),
-            # filtered h_i and E_i columns (nq x 2N), filtered tau(p) - D qd (nq), correction
-            # (3N), bounded theta (2N), fallback (1), updates so far (1, up to the warm-up).
+            # filtered h_i and E_i columns (nq x 2N), filtered tau(u) - D qd (nq), correction
+            # (inputs), bounded theta (2N), fallback (1), updates so far (1, up to the warm-up).
             n = 2 * N
-            self._sizes = [n, n * n, nq, nq * n, nq, 3 * N, n, 1, 1]
+            self._sizes = [n, n * n, nq, nq * n, nq, nu, n, 1, 1]
             self._offsets = np.cumsum([0] + self._sizes)
             initial = np.concatenate(
                 [
@@ -143,7 +147,7 @@ def AdaptiveFeedforward_(T: type) -> type:
                     np.zeros(nq),
                     np.zeros(nq * n),
                     np.zeros(nq),
-                    np.zeros(3 * N),
+                    np.zeros(nu),
                     np.ones(n),
                     [0.0],
                     [0.0],
@@ -153,8 +157,8 @@ def AdaptiveFeedforward_(T: type) -> type:
             """The one discrete-state group, laid out as ``state_layout()`` gives."""
             self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._update)
             self.DeclareVectorOutputPort(
-                "pressure_correction",
-                3 * N,
+                actuators.correction_port,
+                nu,
                 lambda c, out: out.SetFromVector(self._block(c, 5)),
                 prerequisites_of_calc={self.xd_ticket()},
             )
@@ -175,7 +179,7 @@ def AdaptiveFeedforward_(T: type) -> type:
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
-                self, other.model, other.muscles, other.rate, other.params, converter=converter
+                self, other.model, other.actuators, other.rate, other.params, converter=converter
             )
 
         STATE_BLOCKS = (
@@ -223,23 +227,24 @@ def AdaptiveFeedforward_(T: type) -> type:
             return Ms, hs, [E * rows for rows in self._section_joints]
 
         def feedforward(self, theta: np.ndarray, command: np.ndarray) -> np.ndarray:
-            """The pressure correction (3N) [Pa] at the (U, V, s) ``command`` for scales
-            ``theta`` (2N), before the bound and the rate limit."""
-            m, N = self.model, self.model.num_sections
+            """The correction of the inputs at the section ``command`` for scales ``theta``
+            (2N), before the bound and the rate limit."""
+            m, N, a = self.model, self.model.num_sections, self.actuators
             q = m.constant_curvature(command)
             _, hs, Es = self.section_terms(q, 0.0 * q)  # at rest, h_i is G_i
             tau = sum(theta[i] * hs[i] + (theta[N + i] - 1.0) * Es[i] for i in range(N))
-            return self._pressure_of_force @ (self._section_of_joints @ tau)
+            x = np.concatenate([q, 0.0 * q])
+            return a.correction(x, a.rest, tau, np.arange(m.nq), np.arange(a.size))
 
         def _update(self, context, discrete_state):
             m, N, nq = self.model, self.model.num_sections, self.model.nq
             x = self._state.Eval(context)
-            pressures = self._pressures.Eval(context)
+            inputs = self._inputs.Eval(context)
             command = self._command.Eval(context)
             require_bounded_inputs(
                 self,
                 context,
-                {"state": x, "pressures": pressures, "command": command},
+                {"state": x, self.actuators.port: inputs, "command": command},
                 MAX_MAGNITUDE,
             )
             s = context.get_discrete_state(self.adaptive_state).CopyToVector()
@@ -255,8 +260,7 @@ def AdaptiveFeedforward_(T: type) -> type:
             updates = values(s[o[8] : o[9]])[0]
             q, qd = x[:nq], x[nq:]
             Ms, hs, Es = self.section_terms(q, qd)
-            D, y0 = self._tau_of_pressure
-            y = D @ pressures + y0 - m.damping * qd
+            y = self.actuators.force(x, inputs) - m.damping * qd
             phi = np.stack([*hs, *Es], axis=1)
             if updates < 0.5:
                 qd_f, phi_f, y_f = qd, phi, y
@@ -310,7 +314,7 @@ def AdaptiveFeedforward_(T: type) -> type:
 
 
 AdaptiveFeedforward = AdaptiveFeedforward_[None]
-"""AdaptiveFeedforward(model, muscles, rate=250, params=AdaptiveParams()): see
+"""AdaptiveFeedforward(model, actuators=MuscleParams(), rate=250, params=AdaptiveParams()): see
 ``AdaptiveFeedforward_``."""
 
 __all__ = [

@@ -4,7 +4,7 @@ linearised at every update, a convex QP solved by OSQP or Clarabel through Drake
 ``MathematicalProgram``, with today's controller's inputs as the fallback (docs/control.md)."""
 
 import time
-from typing import Optional, Protocol, runtime_checkable
+from typing import Optional
 
 import numpy as np
 import scipy.linalg
@@ -16,75 +16,17 @@ from pydrake.solvers import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from continuum_drake.control.actuator_inputs import ActuatorInputs, MuscleInputs
 from continuum_drake.control_settings import MpcParams
 from continuum_drake.errors import require_bounded_inputs
 from continuum_drake.pcc import PccModel
 from continuum_drake.pcc.compiled import CompiledPccDynamics
 from continuum_drake.pcc.loads import tip_jacobian
 from continuum_drake.pcc.model import MAX_MAGNITUDE
-from continuum_drake.slave import MuscleParams, muscle_actuation_map
 from continuum_drake.validation import require_int
 
 LINEARISATION_STEP = 1e-6
 """Forward-difference step of the state Jacobian [rad, m, rad/s, m/s]."""
-
-
-@runtime_checkable
-class ActuatorInputs(Protocol):
-    """What ``PredictiveController`` needs of a robot's actuators: ``port`` (the inputs' name),
-    ``model``, ``size``, the box [``lower``, ``upper``], the ``rest`` inputs, whether the force
-    ``depends_on_state``, and ``max_rate``, ``force``, ``force_map`` and ``holding``
-    (``MuscleInputs``; ``tendons.TensionInputs``)."""
-
-    port: str
-    model: PccModel
-    size: int
-    lower: float
-    upper: float
-    rest: np.ndarray
-    depends_on_state: bool
-
-    def max_rate(self, params: MpcParams) -> float: ...
-
-    def force(self, x: np.ndarray, u: np.ndarray) -> np.ndarray: ...
-
-    def force_map(self, x: np.ndarray, u: np.ndarray) -> np.ndarray: ...
-
-    def holding(self, q: np.ndarray, statics: np.ndarray) -> np.ndarray: ...
-
-
-class MuscleInputs:
-    """The OctArm's actuators for ``PredictiveController``: its 3N muscle pressures [Pa] in
-    [0, p_max], tau = D p + y0 (``slave.muscle_actuation_map``)."""
-
-    port = "pressures"
-    depends_on_state = False
-
-    def __init__(self, model: PccModel, muscles: MuscleParams = MuscleParams()) -> None:
-        if not isinstance(model, PccModel) or not model.extensible:
-            raise ValueError("MuscleInputs needs an extensible PccModel (the OctArm's)")
-        self.model, self.muscles = model, muscles
-        self.size = 3 * model.num_sections
-        self.lower, self.upper = 0.0, muscles.p_max
-        self.rest = np.full(self.size, muscles.p_rest)
-        self._D, self._y0 = muscle_actuation_map(model, muscles)
-        self._hold = np.linalg.pinv(self._D)
-
-    def max_rate(self, params: MpcParams) -> float:
-        """Largest change [Pa/s]."""
-        return params.max_pressure_rate
-
-    def force(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """The generalized force (nq) of pressures u."""
-        return self._D @ u + self._y0
-
-    def force_map(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """d force / d u (nq, 3N)."""
-        return self._D
-
-    def holding(self, q: np.ndarray, statics: np.ndarray) -> np.ndarray:
-        """The pressures whose force best balances ``statics`` (E + G at q), in the box."""
-        return np.clip(self._hold @ (statics - self._y0), self.lower, self.upper)
 
 
 def linearised_dynamics(

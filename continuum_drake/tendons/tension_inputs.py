@@ -1,20 +1,23 @@
-"""``TensionInputs``: a tendon-driven robot's tensions as the inputs a
-``control.PredictiveController`` plans (docs/control.md)."""
+"""``TensionInputs``: a tendon-driven robot's tensions as the inputs the model-based controllers
+of ``control`` command (docs/control.md)."""
 
 import numpy as np
+from scipy.optimize import nnls
 
+from continuum_drake._scalar import values
 from continuum_drake.control_settings import MpcParams
 from continuum_drake.tendons.controller import holding_tensions
 from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry
 
 
 class TensionInputs:
-    """A tendon-driven robot's actuators for ``control.PredictiveController``
-    (``control.predictive.ActuatorInputs``): one tension per tendon
+    """A tendon-driven robot's actuators for the controllers of ``control``
+    (``control.actuator_inputs.ActuatorInputs``): one tension per tendon
     [N] in [pretension, max_tension], tau = -J(q)^T t with capstan friction
-    (``tendons.TendonGeometry``)."""
+    (``tendons.TendonGeometry``). Section i's own inputs are the tendons anchored at its end."""
 
     port = "tensions"
+    correction_port = "tension_correction"
     depends_on_state = True
 
     def __init__(self, geometry: TendonGeometry, pretension: float, max_tension: float) -> None:
@@ -29,6 +32,9 @@ class TensionInputs:
         self.size = geometry.num_tendons
         self.lower, self.upper = float(pretension), float(max_tension)
         self.rest = np.full(self.size, float(pretension))
+        self.section_inputs = [
+            np.flatnonzero(geometry.tendon_section == i) for i in range(self.model.num_sections)
+        ]
 
     def max_rate(self, params: MpcParams) -> float:
         """Largest change [N/s]."""
@@ -53,6 +59,19 @@ class TensionInputs:
         in the box."""
         tensions, _ = holding_tensions(self.geometry, q, self.lower, statics)
         return np.clip(tensions, self.lower, self.upper)
+
+    def correction(
+        self, x: np.ndarray, u: np.ndarray, tau: np.ndarray, joints: np.ndarray, inputs: np.ndarray
+    ) -> np.ndarray:
+        """The tension change (tendons) [N], >= 0 and on ``inputs`` only (a tendon only pulls),
+        whose force at (x, u) best gives ``tau`` on ``joints`` (``scipy.optimize.nnls``; a
+        section's tendons pulled together bend it no way, so any direction is reached).
+        Computed on values: the derivatives of an AutoDiffXd x are dropped."""
+        x, u = np.asarray(values(x), float), np.asarray(values(u), float)
+        F = self.force_map(x, u)[np.ix_(joints, inputs)]
+        du = np.zeros(self.size)
+        du[inputs], _ = nnls(F, np.asarray(values(tau), float)[joints])
+        return du
 
 
 __all__ = ["TensionInputs"]
