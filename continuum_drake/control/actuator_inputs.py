@@ -7,7 +7,16 @@ import numpy as np
 
 from continuum_drake.control_settings import MpcParams
 from continuum_drake.pcc import PccModel
-from continuum_drake.slave import MuscleParams, muscle_actuation_map
+from continuum_drake.slave import MuscleParams, muscle_actuation_map, section_force_map
+
+
+def section_projection(model: PccModel, joints: np.ndarray) -> np.ndarray:
+    """P with P tau the section forces (U, V[, s] of each section acting on ``joints``) that
+    best give the generalized force tau on ``joints`` (least squares, pinv of
+    ``slave.section_force_map``'s rows): a correction matches these, not each joint, which
+    the actuators cannot set one by one."""
+    S = section_force_map(model)[joints]
+    return np.linalg.pinv(S[:, np.any(S != 0, axis=0)])
 
 
 @runtime_checkable
@@ -84,14 +93,16 @@ class MuscleInputs:
         self, x: np.ndarray, u: np.ndarray, tau: np.ndarray, joints: np.ndarray, inputs: np.ndarray
     ) -> np.ndarray:
         """The pressure change (3N) [Pa], on ``inputs`` only, whose force best gives ``tau`` on
-        ``joints`` (least squares; linear, so it keeps AutoDiffXd derivatives)."""
+        ``joints`` as section forces (``section_projection``; least squares; linear, so it keeps
+        AutoDiffXd derivatives)."""
         key = (tuple(joints), tuple(inputs))
         if key not in self._corrections:
-            self._corrections[key] = np.linalg.pinv(self._D[np.ix_(joints, inputs)])
+            P = section_projection(self.model, joints)
+            self._corrections[key] = np.linalg.pinv(P @ self._D[np.ix_(joints, inputs)]) @ P
         tau = np.asarray(tau)
         du = np.zeros(self.size) if tau.dtype != object else np.full(self.size, 0.0 * tau[0])
         du[inputs] = self._corrections[key] @ tau[joints]
         return du
 
 
-__all__ = ["ActuatorInputs", "MuscleInputs"]
+__all__ = ["ActuatorInputs", "MuscleInputs", "section_projection"]

@@ -1,6 +1,7 @@
-"""The model-based controllers on the OctArm slave (docs/control.md): ``distal_step``, the
-proximal section's reaction to a distal step with and without ``ReactionCancelling``;
-``sweep_tracking``, a swept arm's tracking and ``AdaptiveFeedforward``'s estimates."""
+"""The model-based controllers on the OctArm slave and the Tendril (docs/control.md):
+``distal_step``, the proximal section's reaction to a distal step with and without
+``ReactionCancelling``; ``sweep_tracking``, a swept arm's tracking and ``AdaptiveFeedforward``'s
+estimates; the tip paths of both robots (``tip_path_tracking``, ``tendril_path_tracking``)."""
 
 from dataclasses import dataclass, field, replace
 from typing import Any, Optional
@@ -14,6 +15,7 @@ from continuum_drake.control_settings import LAWS
 from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.params import HANGING
 from continuum_drake.pcc import PccModel
+from continuum_drake.sensing.config import SensorConfig
 from continuum_drake.simulation import run_diagram
 from continuum_drake.slave import FEEDFORWARDS
 from continuum_drake.teleop import (
@@ -23,6 +25,7 @@ from continuum_drake.teleop import (
     rest_command,
     slave_model,
 )
+from continuum_drake.tendons import AddTendrilSlave, TendrilConfig
 from continuum_drake.validation import require_choice, require_fields, require_positive
 
 STEP_TIME = 0.5
@@ -350,32 +353,50 @@ def _lap_result(times, tips, goals, effort, run, solve_log) -> dict[str, Any]:
     return result
 
 
+TENDRIL_LOAD_CELLS = SensorConfig(enabled=True, rate=250.0, noise=0.05, quantization=0.01)
+"""The Tendril's load cells in the "sensor_noise" condition [N] (a 40 N range)."""
+
+TENDRIL_MOTOR_ENCODERS = SensorConfig(enabled=True, rate=250.0, noise=2e-6, quantization=1e-6)
+"""Its motor encoders there [m]."""
+
+
+def tendril_config(controller: str = "pd", condition: str = "nominal") -> TendrilConfig:
+    """The Tendril slave (tension control) with one of ``CONTROLLERS`` under one of
+    ``CONDITIONS``: the model-based controllers read the plant's state by name ("nominal",
+    "model_error", where the controllers' model is ``MODEL_ERROR`` off), or, with
+    "sensor_noise", the ``TendonStateEstimator``'s from noisy load cells and encoders
+    (``TENDRIL_LOAD_CELLS``, ``TENDRIL_MOTOR_ENCODERS``), which every controller reads."""
+    require_choice("controller", controller, tuple(CONTROLLERS))
+    require_choice("condition", condition, CONDITIONS)
+    law, feedforward = CONTROLLERS[controller]
+    scales = MODEL_ERROR if condition == "model_error" else (1.0, 1.0)
+    noisy = condition == "sensor_noise"
+    return TendrilConfig(
+        law=law,
+        feedforward=feedforward,
+        sensing="tendons" if noisy else "ground_truth",
+        load_cells=TENDRIL_LOAD_CELLS if noisy else SensorConfig(),
+        motor_encoders=TENDRIL_MOTOR_ENCODERS if noisy else SensorConfig(),
+        model_mass_scale=scales[0],
+        model_stiffness_scale=scales[1],
+    )
+
+
 def tendril_path_tracking(
-    law: str = "pd",
+    controller: str = "pd",
     path_name: str = "circle",
     lap_time: float = 20.0,
     condition: str = "nominal",
 ) -> dict[str, Any]:
     """The tendon-driven Tendril (``tendons.AddTendrilSlave``, tension control, 3 sections)
-    driving its tip round a ``tendril_path`` with its ``TendonController`` (``law`` "pd") or the
-    ``PredictiveController`` of its tensions ("mpc"; ground-truth sensing), the controllers'
-    model ``MODEL_ERROR`` off in the "model_error" condition. The path's bend commands
-    (``path_commands``) as in ``tip_path_tracking``. Returns {"times" [s], "tips" (T, 3),
-    "path" (G, 3) [m] (base frame), "errors" (T) [m] during the lap, "rms_m", "worst_m",
-    "effort": the RMS tension over max_tension, "solve_ms_p50", "solve_ms_p99" (MPC),
-    "real_time_factor"}."""
-    from continuum_drake.tendons import AddTendrilSlave, TendrilConfig
-
-    require_choice("law", law, LAWS)
-    require_choice("condition", condition, ("nominal", "model_error"))
+    driving its tip round a ``tendril_path`` with one of ``CONTROLLERS`` ("pd": its
+    ``TendonController`` alone) under one of ``CONDITIONS`` (``tendril_config``). The path's
+    bend commands (``path_commands``) as in ``tip_path_tracking``. Returns {"times" [s], "tips"
+    (T, 3), "path" (G, 3) [m] (base frame), "errors" (T) [m] during the lap, "rms_m",
+    "worst_m", "effort": the RMS tension over max_tension, "solve_ms_p50", "solve_ms_p99"
+    (MPC), "real_time_factor"}."""
     require_positive("lap_time", lap_time)
-    scales = MODEL_ERROR if condition == "model_error" else (1.0, 1.0)
-    config = TendrilConfig(
-        law=law,
-        sensing="ground_truth" if law == "mpc" else "tendons",
-        model_mass_scale=scales[0],
-        model_stiffness_scale=scales[1],
-    )
+    config = tendril_config(controller, condition)
     model = config.model()
     goals = tendril_path(model, path_name)
     commands = path_commands(model, goals)
@@ -388,7 +409,7 @@ def tendril_path_tracking(
     builder.Connect(source.get_output_port(), robot.command_input())
     AddRunRecorder(
         builder,
-        f"tendril_{law}_{path_name}_{condition}",
+        f"tendril_{controller}_{path_name}_{condition}",
         model,
         robot.plant.GetOutputPort("state"),
         {
@@ -623,6 +644,9 @@ __all__ = [
     "tip_path_tracking",
     "TENDRIL_PATHS",
     "TENDRIL_PATH_BEND",
+    "TENDRIL_LOAD_CELLS",
+    "TENDRIL_MOTOR_ENCODERS",
+    "tendril_config",
     "tendril_path",
     "tendril_path_tracking",
     "STEP_TIME",

@@ -23,7 +23,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
 from continuum_drake.control import AdaptiveFeedforward, PredictiveController, ReactionCancelling
-from continuum_drake.control.predictive import MuscleInputs
+from continuum_drake.control.actuator_inputs import MuscleInputs
 from continuum_drake.params import SectionParams
 from continuum_drake.pcc import PccModel, PccPlant, scaled_model
 from continuum_drake.sensing import (

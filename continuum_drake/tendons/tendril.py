@@ -1,6 +1,7 @@
 """The tendon-driven Tendril (4.1.3) as a dynamic robot: ``TendrilConfig`` (its PCC model, tendon
-routing and control mode), ``AddTendril`` (the ``PccPlant`` pulled by ``TendonActuation``) and
-``AddTendrilSlave`` (with the ``TendonController`` reading the tendons' sensors), beside
+routing, control mode, sensors and control law), ``AddTendril`` (the ``PccPlant`` pulled by
+``TendonActuation``) and ``AddTendrilSlave`` (with the ``TendonController`` reading the tendons'
+sensors, and the model-based controllers of ``control`` beside it), beside
 ``teleop.AddOctArmSlave``.
 
 What ``AddTendrilSlave`` leaves unconnected is what a loop connects: ``tendril_controller.command``
@@ -10,22 +11,29 @@ What ``AddTendrilSlave`` leaves unconnected is what a loop connects: ``tendril_c
 from dataclasses import dataclass, field
 from typing import Optional
 
-from pydrake.systems.framework import DiagramBuilder, InputPort
-from pydrake.systems.primitives import PassThrough
+from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem, OutputPort
+from pydrake.systems.primitives import Adder, PassThrough, Saturation
 
+from continuum_drake.control.adaptive import AdaptiveFeedforward
 from continuum_drake.control.predictive import PredictiveController
-from continuum_drake.control_settings import LAWS, MpcParams
+from continuum_drake.control.reaction_cancelling import ReactionCancelling
+from continuum_drake.control_settings import LAWS, AdaptiveParams, MpcParams
 from continuum_drake.params import NO_GRAVITY
 from continuum_drake.pcc import PccModel, PccPlant, scaled_model
 from continuum_drake.robot import RobotConfig
+from continuum_drake.sensing.config import SensorConfig
+from continuum_drake.sensing.sampled import SampledSensor
+from continuum_drake.slave import FEEDFORWARDS
 from continuum_drake.tendons.actuation import COMMAND_PORTS, TendonActuation
 from continuum_drake.tendons.controller import TendonController, TendonControllerParams
 from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry, TendonRouting
+from continuum_drake.tendons.state_estimator import TendonStateEstimator
 from continuum_drake.tendons.tension_inputs import TensionInputs
 from continuum_drake.validation import (
     require_choice,
     require_fields,
     require_instance,
+    require_int,
     require_positive,
     require_time,
     require_vector,
@@ -72,15 +80,29 @@ class TendrilConfig:
     gravity: list[float] = field(default_factory=lambda: list(NO_GRAVITY))
     """Gravitational acceleration in the base frame [m/s^2] (none aboard the ISS)."""
     law: str = "pd"
-    """``control_settings.LAWS``: "pd", the ``TendonController`` alone (statics' tensions and
-    bend feedback), or "mpc", a ``control.PredictiveController`` of the tensions with the
-    ``TendonController``'s as its fallback (needs tension control and ground-truth sensing)."""
+    """``control_settings.LAWS``: "pd", the ``TendonController`` (statics' tensions and bend
+    feedback), or "mpc", a ``control.PredictiveController`` of the tensions with the
+    ``TendonController``'s as its fallback (needs tension control)."""
+    feedforward: str = "none"
+    """Model feed-forward added to the ``TendonController``'s tensions with law "pd"
+    (``slave.FEEDFORWARDS``): "none", "reaction_cancelling" (``control.ReactionCancelling`` on
+    the proximal section's tendons) or "adaptive" (``control.AdaptiveFeedforward``); needs
+    tension control."""
     mpc: MpcParams = field(default_factory=MpcParams)
     """The predictive controller's settings (with ``law: mpc``)."""
+    adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
+    """The adaptive feed-forward's settings (with ``feedforward: adaptive``)."""
     sensing: str = "tendons"
-    """What the controllers read: "tendons" (the load cells and motor encoders only) or
-    "ground_truth" (also the plant's state, by name: the predictive controller needs it, as
-    the Tendril has no state estimator)."""
+    """The state the model-based controllers read: "tendons", the ``TendonStateEstimator``'s
+    from the load cells and motor encoders (what the robot has), or "ground_truth", the
+    plant's, by name. The ``TendonController`` reads the tendons' sensors either way."""
+    load_cells: SensorConfig = field(default_factory=SensorConfig)
+    """The motor-side tension sensors [N] every controller reads: off (the default) is ideal;
+    on, ``sensing.SampledSensor`` gives them rate, noise, bias and quantisation."""
+    motor_encoders: SensorConfig = field(default_factory=SensorConfig)
+    """The motor position sensors [m], as ``load_cells``."""
+    sensor_seed: int = 0
+    """Seed of the sensors' noise (the load cells stream 0, the encoders 1)."""
     model_mass_scale: float = 1.0
     """The controllers' model: its section masses over the plant's (1: exact)."""
     model_stiffness_scale: float = 1.0
@@ -95,17 +117,31 @@ class TendrilConfig:
         require_time("time_step", self.time_step, zero=True)
         require_vector("gravity", self.gravity, 3, accepted="a finite 3-vector [m/s^2]")
         require_choice("law", self.law, LAWS)
+        require_choice("feedforward", self.feedforward, FEEDFORWARDS)
         require_instance("mpc", self.mpc, MpcParams)
+        require_instance("adaptive", self.adaptive, AdaptiveParams)
         require_choice("sensing", self.sensing, TENDRIL_SENSING)
+        require_instance("load_cells", self.load_cells, SensorConfig)
+        require_instance("motor_encoders", self.motor_encoders, SensorConfig)
+        require_int("sensor_seed", self.sensor_seed, 0, 2**31 - 1)
         require_positive("model_mass_scale", self.model_mass_scale)
         require_positive("model_stiffness_scale", self.model_stiffness_scale)
         if self.law == "mpc" and self.control != "tension":
             raise ValueError("law 'mpc' commands tensions: it needs control 'tension'")
-        if self.law == "mpc" and self.sensing != "ground_truth":
+        if self.feedforward != "none" and self.control != "tension":
             raise ValueError(
-                "law 'mpc' reads the robot's state, which the Tendril's load cells and encoders "
-                "do not give: it needs sensing 'ground_truth' (by name)"
+                f"feedforward {self.feedforward!r} adds tensions: it needs control 'tension'"
             )
+        if self.law == "mpc" and self.feedforward != "none":
+            raise ValueError(
+                "law 'mpc' plans the tensions itself: it takes feedforward 'none', got "
+                f"{self.feedforward!r}"
+            )
+
+    @property
+    def model_based(self) -> bool:
+        """True when a controller of ``control`` runs (law "mpc" or a feed-forward)."""
+        return self.law == "mpc" or self.feedforward != "none"
 
     def model(self) -> PccModel:
         """The Tendril's ``PccModel`` (not extensible)."""
@@ -119,16 +155,26 @@ class TendrilConfig:
 
 @dataclass(frozen=True)
 class TendrilRobot:
-    """Handles of ``AddTendril`` (``controller`` None) and ``AddTendrilSlave`` (``command`` and
-    ``predictive`` with ``law: mpc``)."""
+    """Handles of ``AddTendril`` (``controller`` None) and ``AddTendrilSlave`` (``command``,
+    ``estimator``, ``model_based`` when a model-based controller runs)."""
 
     model: PccModel
     plant: PccPlant
     actuation: TendonActuation
     controller: Optional[TendonController] = None
     command: Optional[PassThrough] = None
-    """The loop's bend command, fanned out to the controller and the predictive controller."""
-    predictive: Optional[PredictiveController] = None
+    """The loop's bend command, fanned out to the controllers."""
+    model_based: Optional[LeafSystem] = None
+    """The ``control.PredictiveController``, ``ReactionCancelling`` or
+    ``AdaptiveFeedforward``."""
+    estimator: Optional[TendonStateEstimator] = None
+    """The state from the tendons' sensors (``sensing: tendons`` with a model-based
+    controller)."""
+
+    @property
+    def predictive(self) -> Optional[PredictiveController]:
+        """The predictive controller (law "mpc"), else None."""
+        return self.model_based if isinstance(self.model_based, PredictiveController) else None
 
     def command_input(self) -> InputPort:
         """The input port the loop drives: the controller's bends (2N) [rad] for a slave, else the
@@ -158,9 +204,45 @@ def AddTendril(
     return TendrilRobot(model, plant, actuation)
 
 
+def _tendon_sensors(builder: DiagramBuilder, config: TendrilConfig, robot) -> dict:
+    """{"tensions", "motor_positions"}: the sensors' output ports, through a ``SampledSensor``
+    each where ``config`` turns it on."""
+    ports = {}
+    channels = (("tensions", config.load_cells, 0), ("motor_positions", config.motor_encoders, 1))
+    for name, sensor, stream in channels:
+        port = robot.actuation.GetOutputPort(name)
+        if sensor.enabled:
+            sampled = builder.AddNamedSystem(
+                f"{name}_sensor", SampledSensor(port.size(), sensor, config.sensor_seed, stream)
+            )
+            builder.Connect(port, sampled.get_input_port(0))
+            port = sampled.GetOutputPort("measurement")
+        ports[name] = port
+    return ports
+
+
+def _state_for_model(
+    builder: DiagramBuilder, config: TendrilConfig, robot, model: PccModel, sensors: dict
+) -> tuple[OutputPort, Optional[TendonStateEstimator]]:
+    """The state the model-based controllers read (``config.sensing``), and its estimator."""
+    if config.sensing == "ground_truth":
+        return robot.plant.GetOutputPort("state"), None
+    estimator = builder.AddNamedSystem(
+        "tendon_state_estimator",
+        TendonStateEstimator(model, config.routing, config.controller.rate),
+    )
+    for name, port in sensors.items():
+        builder.Connect(port, estimator.GetInputPort(name))
+    return estimator.GetOutputPort("state"), estimator
+
+
 def AddTendrilSlave(builder: DiagramBuilder, config: TendrilConfig) -> TendrilRobot:
     """Add the Tendril of ``AddTendril`` driven by a ``TendonController`` "tendril_controller" that
-    reads the tendons' load cells and motor encoders (nothing else of the robot). Its input
+    reads the tendons' load cells and motor encoders (nothing else of the robot), and, when
+    ``config`` asks, a model-based controller of ``control`` on the controllers' model
+    (``controller_model``): law "mpc" plans the tensions with the ``TendonController``'s as the
+    fallback; a feed-forward's tensions are added to the ``TendonController``'s and the sum
+    held within [pretension, max_tension]. They read the state ``config.sensing`` names. Input
     ``command`` (2N section bends [rad]) is left for the loop."""
     robot = AddTendril(builder, config)
     model = config.controller_model(robot.model)
@@ -169,30 +251,54 @@ def AddTendrilSlave(builder: DiagramBuilder, config: TendrilConfig) -> TendrilRo
         TendonController(model, config.routing, config.control, config.controller),
     )
     port = COMMAND_PORTS[config.control]
-    for sensor in ("tensions", "motor_positions"):
-        builder.Connect(robot.actuation.GetOutputPort(sensor), controller.GetInputPort(sensor))
-    if config.law == "pd":
+    sensors = _tendon_sensors(builder, config, robot)
+    for name, sensor in sensors.items():
+        builder.Connect(sensor, controller.GetInputPort(name))
+    if not config.model_based:
         builder.Connect(controller.GetOutputPort(port), robot.actuation.GetInputPort(port))
         return TendrilRobot(robot.model, robot.plant, robot.actuation, controller)
-    # law "mpc": the tensions are the predictive controller's, the TendonController's its
-    # fallback; both follow the loop's command.
     size = controller.GetInputPort("command").size()
     command = builder.AddNamedSystem("tendril_command", PassThrough(size))
-    inputs = TensionInputs(
-        TendonGeometry(model, config.routing),
-        config.controller.pretension,
-        config.controller.max_tension,
-    )
-    predictive = builder.AddNamedSystem(
-        "predictive_controller",
-        PredictiveController(model, inputs, config.controller.rate, config.mpc),
-    )
     builder.Connect(command.get_output_port(), controller.GetInputPort("command"))
-    builder.Connect(command.get_output_port(), predictive.GetInputPort("command"))
-    builder.Connect(robot.plant.GetOutputPort("state"), predictive.GetInputPort("state"))
-    builder.Connect(controller.GetOutputPort(port), predictive.GetInputPort("fallback_tensions"))
-    builder.Connect(predictive.GetOutputPort("tensions"), robot.actuation.GetInputPort(port))
-    return TendrilRobot(robot.model, robot.plant, robot.actuation, controller, command, predictive)
+    state, estimator = _state_for_model(builder, config, robot, model, sensors)
+    p = config.controller
+    inputs = TensionInputs(TendonGeometry(model, config.routing), p.pretension, p.max_tension)
+    applied = robot.actuation.GetInputPort(port)
+    if config.law == "mpc":
+        system = PredictiveController(model, inputs, p.rate, config.mpc)
+        model_based = builder.AddNamedSystem("predictive_controller", system)
+        builder.Connect(
+            controller.GetOutputPort(port), model_based.GetInputPort("fallback_tensions")
+        )
+        builder.Connect(model_based.GetOutputPort("tensions"), applied)
+    else:
+        if config.feedforward == "reaction_cancelling":
+            system = ReactionCancelling(model, inputs, p.rate)
+        else:
+            system = AdaptiveFeedforward(model, inputs, p.rate, config.adaptive)
+        model_based = builder.AddNamedSystem(config.feedforward, system)
+        total = builder.AddNamedSystem("tension_total", Adder(2, inputs.size))
+        limit = builder.AddNamedSystem(
+            "tension_limit",
+            Saturation([p.pretension] * inputs.size, [p.max_tension] * inputs.size),
+        )
+        builder.Connect(controller.GetOutputPort(port), total.get_input_port(0))
+        builder.Connect(model_based.GetOutputPort("tension_correction"), total.get_input_port(1))
+        builder.Connect(total.get_output_port(), limit.get_input_port())
+        builder.Connect(limit.get_output_port(), applied)
+        # Reaction cancelling reads the tensions it adds to; the adaptive law regresses on the
+        # load cells' (what the tendons really pulled).
+        if config.feedforward == "reaction_cancelling":
+            measured = limit.get_output_port()
+        else:
+            measured = sensors["tensions"]
+        builder.Connect(measured, model_based.GetInputPort("tensions"))
+    builder.Connect(state, model_based.GetInputPort("state"))
+    if model_based.HasInputPort("command"):
+        builder.Connect(command.get_output_port(), model_based.GetInputPort("command"))
+    return TendrilRobot(
+        robot.model, robot.plant, robot.actuation, controller, command, model_based, estimator
+    )
 
 
 __all__ = [

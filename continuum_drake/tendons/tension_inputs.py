@@ -5,6 +5,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from continuum_drake._scalar import values
+from continuum_drake.control.actuator_inputs import section_projection
 from continuum_drake.control_settings import MpcParams
 from continuum_drake.tendons.controller import holding_tensions
 from continuum_drake.tendons.routing import CONTROL_MODES, TendonGeometry
@@ -64,13 +65,15 @@ class TensionInputs:
         self, x: np.ndarray, u: np.ndarray, tau: np.ndarray, joints: np.ndarray, inputs: np.ndarray
     ) -> np.ndarray:
         """The tension change (tendons) [N], >= 0 and on ``inputs`` only (a tendon only pulls),
-        whose force at (x, u) best gives ``tau`` on ``joints`` (``scipy.optimize.nnls``; a
-        section's tendons pulled together bend it no way, so any direction is reached).
-        Computed on values: the derivatives of an AutoDiffXd x are dropped."""
+        whose force at (x, u) best gives ``tau`` on ``joints`` as section forces
+        (``control.actuator_inputs.section_projection``; ``scipy.optimize.nnls``: with 3 or more
+        tendons a section any moment is reached, by the fewest tendons). Computed on values:
+        the derivatives of an AutoDiffXd x are dropped."""
         x, u = np.asarray(values(x), float), np.asarray(values(u), float)
-        F = self.force_map(x, u)[np.ix_(joints, inputs)]
+        P = section_projection(self.model, joints)
+        F = P @ self.force_map(x, u)[np.ix_(joints, inputs)]
         du = np.zeros(self.size)
-        du[inputs], _ = nnls(F, np.asarray(values(tau), float)[joints])
+        du[inputs], _ = nnls(F, P @ np.asarray(values(tau), float)[joints])
         return du
 
 

@@ -238,9 +238,34 @@ def test_the_tendril_mpc_holds_a_bend_within_its_tensions():
 def test_the_tendril_mpc_is_configured_by_name():
     from continuum_drake.tendons import TendrilConfig
 
-    with pytest.raises(ValueError, match="sensing 'ground_truth'"):
-        TendrilConfig(law="mpc")
     with pytest.raises(ValueError, match="control 'tension'"):
         TendrilConfig(law="mpc", sensing="ground_truth", control="displacement")
     with pytest.raises(ValueError, match="sensing"):
         TendrilConfig(sensing="camera")
+    with pytest.raises(ValueError, match="feedforward 'none'"):
+        TendrilConfig(law="mpc", feedforward="adaptive")
+    with pytest.raises(ValueError, match="feedforward 'reaction_cancelling'.*control 'tension'"):
+        TendrilConfig(feedforward="reaction_cancelling", control="displacement")
+    with pytest.raises(ValueError, match="feedforward"):
+        TendrilConfig(feedforward="gravity")
+
+
+def test_the_tendril_mpc_reads_the_tendons_state_estimate_unless_ground_truth_is_named():
+    """sensing "tendons" (the default) puts a TendonStateEstimator between the load cells and
+    encoders and the MPC; "ground_truth" wires the plant's state, by name."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from continuum_drake.tendons import AddTendrilSlave, TendrilConfig
+
+    for sensing, source in (("tendons", "tendon_state_estimator"), ("ground_truth", "tendril")):
+        builder = DiagramBuilder()
+        robot = AddTendrilSlave(builder, TendrilConfig(law="mpc", sensing=sensing))
+        assert (robot.estimator is not None) == (sensing == "tendons")
+        diagram = builder.Build()
+        state = robot.predictive.GetInputPort("state")
+        feeders = {
+            (out_sys.get_name(), out_port)
+            for (in_sys, in_port), (out_sys, out_port) in diagram.connection_map().items()
+            if in_sys is robot.predictive and in_port == state.get_index()
+        }
+        assert {name for name, _ in feeders} == {source}
