@@ -32,13 +32,20 @@ class AdaptiveParams:
     max_scale: float = 4.0
     """An estimated mass or stiffness above this times the model's has diverged."""
     max_step_fraction: float = 0.02
-    """The pressure correction changes by at most this fraction of p_max per update."""
+    """The correction changes by at most this fraction of the inputs' range (p_max for a
+    muscle) per update."""
+    force_scale: float = 1.0
+    """The generalized force [N m] the regression is measured in: about the largest spring
+    force of the robot's sections (1 for the OctArm; 0.01 for the Tendril,
+    ``tendons.TendrilConfig``'s default), so that ``initial_variance`` means the same on
+    both."""
 
     def __post_init__(self) -> None:
         require_fields(self)
         require_time("memory", self.memory)
         require_time("filter_time", self.filter_time)
-        for name in ("initial_variance", "min_scale", "max_scale", "max_step_fraction"):
+        names = ("initial_variance", "min_scale", "max_scale", "max_step_fraction", "force_scale")
+        for name in names:
             require_positive(name, getattr(self, name))
         if not self.min_scale < 1.0 < self.max_scale:
             raise ValueError(

@@ -195,14 +195,12 @@ def main(argv=None):
                     runs[(path_name, controller)] = run
                 rows.append(path_row(path_name, controller, condition, run))
     for path_name in study.tendril_paths:
-        for law in ("pd", "mpc"):
-            # No sensor-noise row: the Tendril has no state estimator (its MPC reads the state
-            # by the name ground_truth).
-            for condition in [c for c in study.conditions if c != "sensor_noise"]:
+        for controller in study.controllers:
+            for condition in study.conditions:
                 lap = study.tendril_lap_time
-                say(f"the Tendril, {law}, on the {path_name}, {condition} ({lap:g} s lap)")
-                run = tendril_path_tracking(law, path_name, lap, condition)
-                name = "tendon_controller" if law == "pd" else "mpc"
+                say(f"the Tendril, {controller}, on the {path_name}, {condition} ({lap:g} s lap)")
+                run = tendril_path_tracking(controller, path_name, lap, condition)
+                name = "tendon_controller" if controller == "pd" else controller
                 if condition == "nominal":
                     runs[(f"tendril {path_name}", name)] = run
                 rows.append(path_row(f"tendril {path_name}", name, condition, run))

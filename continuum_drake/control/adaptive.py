@@ -68,9 +68,9 @@ def AdaptiveFeedforward_(T: type) -> type:
         1/rate s, from ``state`` [q; qd] (2 nq; the loop's sensing), both sides are low-passed
         (``filter_time``; qdd is the derivative of the filtered qd) and, after
         ``WARMUP_FILTER_TIMES`` filter time constants, recursive least squares with forgetting
-        (``memory``) updates theta = (a, b) (2N). The feed-forward at the
-        ``command`` ((U, V, s) per section, (U, V) if inextensible: the controller's held
-        command) in its
+        (``memory``; rows in units of ``force_scale``) updates theta = (a, b) (2N). The
+        feed-forward at the ``command`` ((U, V, s) per section, (U, V) if inextensible: the
+        controller's held command) in its
         constant-curvature configuration q_c is tau_ff = sum_i (b_i - 1) E_i(q_c) +
         sum_i a_i G_i(q_c): the spring the PD's feed-forward misses and the weight it does not
         carry; as the inputs whose force gives it in the least-squares sense
@@ -273,8 +273,9 @@ def AdaptiveFeedforward_(T: type) -> type:
             for i in range(N):
                 regressor[:, i] = regressor[:, i] + Ms[i] @ qdd_f
             if updates >= self._warmup:  # the filters have forgotten their start
-                A = self._weight[:, None] * regressor
-                r = self._weight * (y_f - regressor @ theta)
+                w = self._weight / self.params.force_scale
+                A = w[:, None] * regressor
+                r = w * (y_f - regressor @ theta)
                 info = self._forget * info + A.T @ A
                 # Keep the information bounded below (no wind-up of the gain without excitation).
                 floor = (1.0 - self._forget) / self.params.initial_variance

@@ -434,6 +434,110 @@ def tendril_path_tracking(
     return _lap_result(t, tip_log.FindLog(context).data().T, goals, effort, run, solve_log)
 
 
+def _drive_tendril(builder: DiagramBuilder, robot, trajectory) -> TrajectorySource:
+    source = builder.AddNamedSystem("command", TrajectorySource(trajectory))
+    builder.Connect(source.get_output_port(), robot.command_input())
+    return source
+
+
+def tendril_distal_step(
+    controller: str = "pd",
+    bend: float = 0.6,
+    duration: float = 3.0,
+    condition: str = "nominal",
+) -> dict[str, Any]:
+    """Experiment 1 on the Tendril: its proximal section held straight while the distal
+    section's V command steps by ``bend`` [rad] at ``STEP_TIME``, with one of ``CONTROLLERS``
+    under one of ``CONDITIONS`` (``tendril_config``). Returns {"times" [s], "proximal" (T, 2)
+    and "distal" (T, 2) section bends [rad], "proximal_peak_rad": the largest |U|, |V| of the
+    proximal section after the step, "distal_final_rad", "tensions" (T, tendons) [N],
+    "real_time_factor"}."""
+    require_positive("duration", duration)
+    require_positive("bend", bend)
+    config = tendril_config(controller, condition)
+    model = config.model()
+    N = model.num_sections
+    before = np.zeros(2 * N)
+    after = before.copy()
+    after[2 * N - 1] = bend
+    builder = DiagramBuilder()
+    robot = AddTendrilSlave(builder, config)
+    end = max(duration, STEP_TIME) + 1.0
+    _drive_tendril(
+        builder,
+        robot,
+        PiecewisePolynomial.ZeroOrderHold(
+            [0.0, STEP_TIME, end], np.stack([before, after, after], axis=1)
+        ),
+    )
+    tensions = robot.actuation.GetOutputPort("tensions")
+    AddRunRecorder(
+        builder,
+        f"tendril_distal_step_{controller}_{condition}",
+        model,
+        robot.plant.GetOutputPort("state"),
+        {"tensions": tensions},
+        {"tensions": ["N"] * tensions.size()},
+    )
+    bends = LogVectorOutput(robot.plant.GetOutputPort("section_bends"), builder, 0.004)
+    tension_log = LogVectorOutput(tensions, builder, 0.004)
+    run = run_diagram(builder.Build(), duration)
+    context = run.simulator.get_context()
+    times = bends.FindLog(context).sample_times()
+    data = bends.FindLog(context).data().T.reshape(len(times), N, 2)
+    proximal = data[:, 0, :]
+    return {
+        "times": times,
+        "proximal": proximal,
+        "distal": data[:, -1, :],
+        "proximal_peak_rad": float(np.abs(proximal[times >= STEP_TIME]).max()),
+        "distal_final_rad": float(data[-1, -1, 1]),
+        "tensions": tension_log.FindLog(context).data().T,
+        "real_time_factor": run.real_time_factor,
+    }
+
+
+def tendril_sweep_estimates(
+    duration: float = 20.0,
+    mass_scale: float = 0.7,
+    stiffness_scale: float = 1.0,
+    condition: str = "nominal",
+) -> dict[str, Any]:
+    """The Tendril following ``sweep_command``'s bends (U, V) for ``duration`` [s] with the
+    ``AdaptiveFeedforward`` of its tensions, its model's masses ``mass_scale`` and stiffnesses
+    ``stiffness_scale`` times the plant's at the start, under "nominal" (the plant's state) or
+    "sensor_noise" (the ``TendonStateEstimator``'s from noisy sensors). Returns {"times" [s],
+    "mass_error" (T, N) and "stiffness_error" (T, N) relative to the plant's, "fallback" (T),
+    "real_time_factor"}."""
+    require_positive("duration", duration)
+    require_choice("condition", condition, ("nominal", "sensor_noise"))
+    config = replace(
+        tendril_config("adaptive", condition),
+        model_mass_scale=mass_scale,
+        model_stiffness_scale=stiffness_scale,
+    )
+    model = config.model()
+    N = model.num_sections
+    samples = np.arange(0.0, duration + 1.0, 0.01)
+    bends = sweep_command(model, samples).reshape(N, 3, -1)[:, :2].reshape(2 * N, -1)
+    builder = DiagramBuilder()
+    robot = AddTendrilSlave(builder, config)
+    _drive_tendril(builder, robot, PiecewisePolynomial.FirstOrderHold(samples, bends))
+    estimates = LogVectorOutput(robot.model_based.GetOutputPort("estimates"), builder, 0.02)
+    fallback = LogVectorOutput(robot.model_based.GetOutputPort("fallback"), builder, 0.02)
+    run = run_diagram(builder.Build(), duration)
+    context = run.simulator.get_context()
+    data = estimates.FindLog(context).data().T
+    true_masses = np.array([s.mass for s in model.sections])
+    return {
+        "times": estimates.FindLog(context).sample_times(),
+        "mass_error": np.abs(data[:, :N] / true_masses - 1.0),
+        "stiffness_error": np.abs(data[:, N:] * stiffness_scale - 1.0),
+        "fallback": fallback.FindLog(context).data()[0],
+        "real_time_factor": run.real_time_factor,
+    }
+
+
 def path_error(tips: np.ndarray, path_points: np.ndarray) -> np.ndarray:
     """Distance [m] from each tip (T x 3) to the polyline through ``path_points`` (G x 3)."""
     a, b = path_points[:-1], path_points[1:]
@@ -647,6 +751,8 @@ __all__ = [
     "TENDRIL_LOAD_CELLS",
     "TENDRIL_MOTOR_ENCODERS",
     "tendril_config",
+    "tendril_distal_step",
+    "tendril_sweep_estimates",
     "tendril_path",
     "tendril_path_tracking",
     "STEP_TIME",

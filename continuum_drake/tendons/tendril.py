@@ -90,8 +90,9 @@ class TendrilConfig:
     tension control."""
     mpc: MpcParams = field(default_factory=MpcParams)
     """The predictive controller's settings (with ``law: mpc``)."""
-    adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
-    """The adaptive feed-forward's settings (with ``feedforward: adaptive``)."""
+    adaptive: AdaptiveParams = field(default_factory=lambda: AdaptiveParams(force_scale=0.01))
+    """The adaptive feed-forward's settings (with ``feedforward: adaptive``; the Tendril's
+    spring forces are a hundredth of the OctArm's)."""
     sensing: str = "tendons"
     """The state the model-based controllers read: "tendons", the ``TendonStateEstimator``'s
     from the load cells and motor encoders (what the robot has), or "ground_truth", the
