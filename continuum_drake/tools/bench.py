@@ -483,7 +483,9 @@ def bench_model_based_control() -> list[dict[str, Any]]:
         distal_step,
         kmf_path_tracking,
         sweep_tracking,
+        tendril_distal_step,
         tendril_path_tracking,
+        tendril_sweep_estimates,
         tip_path_tracking,
     )
     from continuum_drake.teleop import TeleopConfig
@@ -514,6 +516,17 @@ def bench_model_based_control() -> list[dict[str, Any]]:
     pd_path = tip_path_tracking("pd", "lemniscate", 20.0)
     kmf = kmf_path_tracking("lemniscate")
     tendril = {law: tendril_path_tracking(law, "circle", 20.0) for law in ("pd", "mpc")}
+    tendril_noisy = tendril_path_tracking("mpc", "circle", 20.0, "sensor_noise")
+    tendril_steps = {
+        (c, cond): tendril_distal_step(c, condition=cond)["proximal_peak_rad"]
+        for c in ("pd", "reaction_cancelling")
+        for cond in ("nominal", "model_error", "sensor_noise")
+    }
+    tendril_rc = {
+        cond: tendril_steps[("reaction_cancelling", cond)] / tendril_steps[("pd", cond)]
+        for cond in ("nominal", "model_error", "sensor_noise")
+    }
+    tendril_adaptive = tendril_sweep_estimates(20.0)
     return [
         result(
             "reaction_cancel_ratio",
@@ -590,6 +603,40 @@ def bench_model_based_control() -> list[dict[str, Any]]:
             f"p99 {tendril['mpc']['solve_ms_p99']:.2f} ms; effort (RMS tension / max) "
             f"{tendril['mpc']['effort']:.3f} against {tendril['pd']['effort']:.3f}",
             tendril["mpc"]["rms_m"] / tendril["pd"]["rms_m"],
+        ),
+        result(
+            "tendril_mpc_noisy_tip_rms_ratio",
+            tendril_noisy["rms_m"] / tendril["pd"]["rms_m"],
+            "ratio",
+            f"the same MPC on the TendonStateEstimator's state from noisy load cells (0.05 N) and "
+            f"encoders (2 um): {1e3 * tendril_noisy['rms_m']:.2f} mm over the TendonController's "
+            f"{1e3 * tendril['pd']['rms_m']:.2f} mm (exact sensors); effort "
+            f"{tendril_noisy['effort']:.3f}",
+            tendril_noisy["rms_m"] / tendril["pd"]["rms_m"],
+        ),
+        result(
+            "tendril_reaction_cancel_ratio",
+            tendril_rc["nominal"],
+            "ratio",
+            f"the Tendril's experiment 1 (a 0.6 rad distal V step, 3 s): proximal peak "
+            f"{1e3 * tendril_steps[('reaction_cancelling', 'nominal')]:.2f} mrad with "
+            f"ReactionCancelling on the proximal tendons over "
+            f"{1e3 * tendril_steps[('pd', 'nominal')]:.2f} mrad with the TendonController "
+            f"alone; model 20% off: {tendril_rc['model_error']:.3f}; on the tendons' noisy "
+            f"state estimate: {tendril_rc['sensor_noise']:.3f}",
+            tendril_rc["nominal"],
+        ),
+        result(
+            "tendril_adaptive_mass_error_20s",
+            float(tendril_adaptive["mass_error"][-1].max()),
+            "ratio",
+            "largest relative error of a Tendril section's estimated mass 20 s into its sweep "
+            "(AdaptiveFeedforward on the tensions, the plant's state, a x0.7 start): per "
+            "section "
+            + ", ".join(f"{e:.3f}" for e in tendril_adaptive["mass_error"][-1])
+            + "; stiffnesses within "
+            + f"{float(tendril_adaptive['stiffness_error'][-1].max()):.4f}",
+            float(tendril_adaptive["mass_error"][-1].max()),
         ),
     ]
 
