@@ -32,6 +32,17 @@ def with_feedforward(config, feedforward, law="pd"):
     return replace(config, slave_controller=gains)
 
 
+def _tendril_with(feedforward):
+    from pydrake.systems.framework import DiagramBuilder
+
+    from continuum_drake.tendons import AddTendrilSlave, TendrilConfig
+
+    builder = DiagramBuilder()
+    robot = AddTendrilSlave(builder, TendrilConfig(feedforward=feedforward))
+    builder.ExportInput(robot.command_input(), "command")
+    return builder.Build()
+
+
 def project_systems():
     model = experiment_model(TABLE_3_2[3])
     diagrams = [
@@ -48,6 +59,7 @@ def project_systems():
         MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3])),
         MakePccDiagram(model, experiment_torques(model, TABLE_3_2[3]), plant="multibody"),
         _tendril_slave(),  # TendonActuation, TendonController, TipForce
+        _tendril_with("adaptive"),  # TendonStateEstimator, AdaptiveFeedforward on tensions
     ]
     seen = {}
     for diagram in diagrams:
@@ -160,6 +172,7 @@ def test_every_project_system_of_the_loop_diagrams_is_fuzzed():
         "JointSprings",
         "TendonActuation",
         "TendonController",
+        "TendonStateEstimator",
         "TipForce",
         "MinimumEnergyEstimator",
     } <= names
