@@ -2,7 +2,8 @@
 reaction cancelling, the adaptive feed-forward and model predictive control on the OctArm,
 on the 4.2.5 line and lemniscate (the arm hanging) and on experiment 1's distal step, each with
 the exact model, with the model 20 % off the plant, and on the noisy sensors' estimates; the
-tendon-driven Tendril's controller and MPC on a line and a circle.
+same rows on the tendon-driven Tendril's line and circle (its tensions; its noisy load cells and
+encoders through the TendonStateEstimator).
 
     python diagrams/model_based_control.py [--quick] [--config FILE.yaml] [--out DIR] [--bag DIR]
 
@@ -29,6 +30,7 @@ from continuum_drake.experiments.model_based_control import (  # noqa: E402
     ModelBasedControlStudy,
     kmf_path_tracking,
     step_under,
+    tendril_kmf_path_tracking,
     tendril_path_tracking,
     tip_path_tracking,
 )
@@ -195,6 +197,19 @@ def main(argv=None):
                     runs[(path_name, controller)] = run
                 rows.append(path_row(path_name, controller, condition, run))
     for path_name in study.tendril_paths:
+        say(f"KMF on the Tendril's {path_name} (at most {study.tendril_kmf_duration:g} s)")
+        kmf = tendril_kmf_path_tracking(path_name, study.tendril_kmf_duration)
+        runs[(f"tendril {path_name}", "kmf")] = kmf
+        rows.append(
+            {
+                "path": f"tendril {path_name}",
+                "controller": "kmf",
+                "condition": "model-free",
+                "rms_m": kmf["rms_m"],
+                "worst_m": kmf["worst_m"],
+                "goals_reached": kmf["goals_reached"],
+            }
+        )
         for controller in study.controllers:
             for condition in study.conditions:
                 lap = study.tendril_lap_time

@@ -628,29 +628,90 @@ def kmf_path_tracking(
 
     goals = kmf_path(path_name)
     run = run_kmf(mapping, goals, duration, KmfParams(seed=seed), camera=camera)
-    index = run.goal_index
+    result = _kmf_path_result(run.times, run.goal_index, run.true_tip, goals, path_name, duration)
+    return {**result, "simulated_s": float(run.times[-1]) if len(run.times) else 0.0}
+
+
+def _kmf_path_result(times, index, tips, goals, path_name, duration) -> dict[str, Any]:
+    """The tip's distance to the path polyline from the first goal reached to the last (or the
+    end) of a KMF run."""
     reached = int(index.max()) if len(index) else 0
     if reached < 1:
         raise RuntimeError(f"KMF reached no goal of the {path_name} in {duration:g} s")
     first = int(np.argmax(index >= 1))
-    last = (
-        int(np.argmax(index >= reached))
-        if reached < len(goals)
-        else int(np.argmax(index >= len(goals)))
-    )
-    last = max(last, first + 1) if reached >= len(goals) else len(index)
-    tips = run.true_tip[first:last]
-    errors = path_error(tips, goals)
+    last = int(np.argmax(index >= len(goals))) if reached >= len(goals) else len(index)
+    last = max(last, first + 1)
+    errors = path_error(tips[first:last], goals)
     return {
-        "times": run.times[first:last],
-        "tips": tips,
+        "times": times[first:last],
+        "tips": tips[first:last],
         "path": goals,
         "errors": errors,
         "rms_m": float(np.sqrt(np.mean(errors**2))),
         "worst_m": float(errors.max()),
         "goals_reached": reached,
-        "simulated_s": float(run.times[-1]) if len(run.times) else 0.0,
     }
+
+
+def tendril_kmf_path_tracking(
+    path_name: str = "circle", duration: float = 600.0, seed: int = 0
+) -> dict[str, Any]:
+    """KMF (4.2) driving the Tendril's tip along a ``tendril_path``: the plant's tip position
+    (base frame, an ideal tracker) is KMF's task and its goals are the path's points; the
+    primitives (U, V rates per section) move the motors (``kmf.tendril_inspection``'s
+    ``TendonPrimitiveIntegrator``, displacement control, its KMF settings with ``seed``).
+    Runs until every goal is reached or ``duration`` [s]. Returns ``kmf_path_tracking``'s
+    keys, base frame."""
+    from continuum_drake.kmf import KmfController
+    from continuum_drake.kmf.tendril_inspection import (
+        TendonPrimitiveIntegrator,
+        TendrilInspectionConfig,
+    )
+    from continuum_drake.tendons import AddTendril
+
+    require_positive("duration", duration)
+    inspection = TendrilInspectionConfig()
+    config = inspection.tendril
+    builder = DiagramBuilder()
+    robot = AddTendril(builder, config)
+    goals = tendril_path(robot.model, path_name)
+    integrator = builder.AddNamedSystem(
+        "primitive_integrator",
+        TendonPrimitiveIntegrator(
+            robot.actuation.geometry, period=config.time_step or 0.004, pretension=0.5
+        ),
+    )
+    kmf = builder.AddNamedSystem(
+        "kmf",
+        KmfController(2 * robot.model.num_sections, goals, replace(inspection.params, seed=seed)),
+    )
+    tip = robot.plant.GetOutputPort("tip_position")
+    builder.Connect(kmf.GetOutputPort("primitive"), integrator.GetInputPort("primitive"))
+    builder.Connect(integrator.GetOutputPort("motor_positions"), robot.command_input())
+    builder.Connect(tip, kmf.GetInputPort("tip_position"))
+    AddRunRecorder(
+        builder,
+        f"tendril_kmf_{path_name}",
+        robot.model,
+        robot.plant.GetOutputPort("state"),
+        {"goal_index": kmf.GetOutputPort("goal_index")},
+        {},
+    )
+    tip_log = LogVectorOutput(tip, builder, 0.02)
+    goal_log = LogVectorOutput(kmf.GetOutputPort("goal_index"), builder, 0.02)
+
+    def done(simulator):
+        context = kmf.GetMyContextFromRoot(simulator.get_context())
+        return kmf.GetOutputPort("goal_index").Eval(context)[0] >= len(goals)
+
+    run = run_diagram(builder.Build(), duration, stop=done, interval=5.0)
+    context = run.simulator.get_context()
+    times = tip_log.FindLog(context).sample_times()
+    index = goal_log.FindLog(context).data()[0]
+    result = _kmf_path_result(
+        times, index, tip_log.FindLog(context).data().T, goals, path_name, duration
+    )
+    return {**result, "simulated_s": float(times[-1]) if len(times) else 0.0}
 
 
 @dataclass
@@ -665,8 +726,7 @@ class ModelBasedControlStudy:
     paths: list[str] = field(default_factory=lambda: ["line", "lemniscate"])
     """The 4.2.5 paths (``kmf_tracking.PATHS``)."""
     tendril_paths: list[str] = field(default_factory=lambda: list(TENDRIL_PATHS))
-    """The Tendril's paths (``TENDRIL_PATHS``), under its ``TendonController`` and MPC, nominal
-    and with model error."""
+    """The Tendril's paths (``TENDRIL_PATHS``), under KMF and every controller and condition."""
     lap_time: float = 20.0
     """Time once round an OctArm path [s]."""
     tendril_lap_time: float = 20.0
@@ -674,6 +734,8 @@ class ModelBasedControlStudy:
     controller)."""
     kmf_duration: float = 1500.0
     """KMF's time limit on a path [s] (simulated)."""
+    tendril_kmf_duration: float = 2000.0
+    """KMF's time limit on a Tendril path [s] (simulated; it runs about 16 times real time)."""
     step_bend: float = 1.0
     """The distal V step of experiment 1 [rad]."""
     step_duration: float = 3.0
@@ -695,14 +757,15 @@ class ModelBasedControlStudy:
                 raise ValueError(f"{name} must name at least one of {choices}")
             for value in values:
                 require_choice(name, value, choices)
-        for name in ("lap_time", "tendril_lap_time", "kmf_duration", "step_duration"):
+        names = ("lap_time", "tendril_lap_time", "kmf_duration", "tendril_kmf_duration")
+        for name in (*names, "step_duration"):
             require_positive(name, getattr(self, name))
         require_positive("step_bend", self.step_bend)
 
     @classmethod
     def quick_study(cls) -> "ModelBasedControlStudy":
         """Every controller with the exact model on the lemniscate in 6 s laps (the Tendril: the
-        circle in 10 s), KMF for 60 s."""
+        circle in 10 s), KMF for 60 s (on the Tendril 300 s)."""
         return cls(
             conditions=["nominal"],
             paths=["lemniscate"],
@@ -710,6 +773,7 @@ class ModelBasedControlStudy:
             lap_time=6.0,
             tendril_lap_time=10.0,
             kmf_duration=60.0,
+            tendril_kmf_duration=300.0,
             step_duration=1.5,
             quick=True,
         )
@@ -752,6 +816,7 @@ __all__ = [
     "TENDRIL_MOTOR_ENCODERS",
     "tendril_config",
     "tendril_distal_step",
+    "tendril_kmf_path_tracking",
     "tendril_sweep_estimates",
     "tendril_path",
     "tendril_path_tracking",

@@ -34,6 +34,8 @@ def test_quick_run(tmp_path):
     assert step["reaction_cancelling"]["proximal_peak_rad"] < 0.2 * step["pd"]["proximal_peak_rad"]
     tendon = row("tendril circle", "tendon_controller", "nominal")
     assert row("tendril circle", "mpc", "nominal")["rms_m"] < tendon["rms_m"]
+    assert row("tendril circle", "reaction_cancelling", "nominal")["rms_m"] < tendon["rms_m"]
+    assert row("tendril circle", "kmf", "model-free")["goals_reached"] >= 1
     bags = sorted(p.name for p in (tmp_path / "bags").iterdir())
     assert "model_based_mpc_lemniscate_nominal" in bags and "distal_step_pd_none" in bags
     assert "tendril_mpc_circle_nominal" in bags
