@@ -331,7 +331,8 @@ class TeleopConfig:
         if gains.law != "pd" or gains.feedforward != "none":
             raise ValueError(
                 f"slave_controller: law {gains.law!r} and feedforward {gains.feedforward!r} are "
-                "the OctArm's; slave 'tendril' runs its TendonController (tendons.controller)"
+                "the OctArm's; slave 'tendril' takes its own in tendons.law and "
+                "tendons.feedforward"
             )
 
     def slave_watchdog_timeout(self) -> float:

@@ -168,6 +168,8 @@ class TendrilTeleopSlave:
     tendril_controller: TendonController
     slave_controller: LeafSystem
     surface: Optional[LeafSystem]
+    model_based: Optional[LeafSystem] = None
+    """The model-based controller ``config.tendons`` selects (``tendons.TendrilRobot``)."""
 
     def tendon_lengths(self) -> OutputPort:
         """The routed tendons' path lengths [m]."""
@@ -192,8 +194,8 @@ class TendrilTeleopSlave:
 
 def tendril_slave_config(config: "TeleopConfig") -> TendrilConfig:
     """The ``TendrilConfig`` of the loop's Tendril slave: ``config.robot``, ``config.tendons``'
-    routing, control and controller, the plant at ``slave_time_step`` under ``slave_gravity``
-    (none by default: it floats, as aboard the ISS)."""
+    routing, control, controller and law, the plant at ``slave_time_step`` under
+    ``slave_gravity`` (none by default: it floats, as aboard the ISS)."""
     drive = config.tendons
     return TendrilConfig(
         robot=config.robot,
@@ -202,6 +204,11 @@ def tendril_slave_config(config: "TeleopConfig") -> TendrilConfig:
         controller=drive.controller,
         time_step=config.slave_time_step,
         gravity=list(config.slave_gravity),
+        law=drive.law,
+        feedforward=drive.feedforward,
+        mpc=drive.mpc,
+        adaptive=drive.adaptive,
+        sensing=drive.sensing,
     )
 
 
@@ -228,7 +235,7 @@ def AddTendrilTeleopSlave(builder: DiagramBuilder, config: "TeleopConfig") -> Te
     )
     surface = AddSlaveSurfaces(builder, config, model, robot.plant)
     return TendrilTeleopSlave(
-        model, robot.plant, robot.actuation, robot.controller, interface, surface
+        model, robot.plant, robot.actuation, robot.controller, interface, surface, robot.model_based
     )
 
 

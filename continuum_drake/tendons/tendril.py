@@ -39,26 +39,61 @@ from continuum_drake.validation import (
     require_vector,
 )
 
+TENDRIL_SENSING = ("tendons", "ground_truth")
+"""``TendrilConfig.sensing``'s choices."""
+
+
+def _tendril_adaptive_params() -> AdaptiveParams:
+    return AdaptiveParams(force_scale=0.01)  # the Tendril's spring forces: 1/100 of the OctArm's
+
+
+def check_tendril_law(prefix: str, law: str, feedforward: str, sensing: str, control: str) -> None:
+    """The control law's choices of a ``TendrilConfig`` or ``TendonDrive``, and how they combine
+    (``ValueError`` naming ``prefix``.field)."""
+    require_choice(f"{prefix}law", law, LAWS)
+    require_choice(f"{prefix}feedforward", feedforward, FEEDFORWARDS)
+    require_choice(f"{prefix}sensing", sensing, TENDRIL_SENSING)
+    if law == "mpc" and control != "tension":
+        raise ValueError(f"{prefix}law 'mpc' commands tensions: it needs control 'tension'")
+    if feedforward != "none" and control != "tension":
+        raise ValueError(
+            f"{prefix}feedforward {feedforward!r} adds tensions: it needs control 'tension'"
+        )
+    if law == "mpc" and feedforward != "none":
+        raise ValueError(
+            f"{prefix}law 'mpc' plans the tensions itself: it takes feedforward 'none', got "
+            f"{feedforward!r}"
+        )
+
 
 @dataclass
 class TendonDrive:
     """How a loop drives a tendon robot's tendons (``TeleopConfig.tendons``): their routing,
-    what the motors are commanded in, and the controller's gains."""
+    what the motors are commanded in, the controller's gains and the control law (as
+    ``TendrilConfig``'s)."""
 
     routing: TendonRouting = field(default_factory=TendonRouting)
     control: str = "tension"
     """"tension" or "displacement" (``tendons.CONTROL_MODES``)."""
     controller: TendonControllerParams = field(default_factory=TendonControllerParams)
+    law: str = "pd"
+    """``TendrilConfig.law``: "pd" (the ``TendonController``) or "mpc"."""
+    feedforward: str = "none"
+    """``TendrilConfig.feedforward``: "none", "reaction_cancelling" or "adaptive"."""
+    mpc: MpcParams = field(default_factory=MpcParams)
+    adaptive: AdaptiveParams = field(default_factory=_tendril_adaptive_params)
+    sensing: str = "tendons"
+    """``TendrilConfig.sensing``: the state the model-based controllers read, "tendons" (the
+    ``TendonStateEstimator``'s) or "ground_truth" (the plant's, by name)."""
 
     def __post_init__(self) -> None:
         require_fields(self)
         require_instance("tendons.routing", self.routing, TendonRouting)
         require_instance("tendons.controller", self.controller, TendonControllerParams)
         require_choice("tendons.control", self.control, CONTROL_MODES)
-
-
-TENDRIL_SENSING = ("tendons", "ground_truth")
-"""``TendrilConfig.sensing``'s choices."""
+        require_instance("tendons.mpc", self.mpc, MpcParams)
+        require_instance("tendons.adaptive", self.adaptive, AdaptiveParams)
+        check_tendril_law("tendons.", self.law, self.feedforward, self.sensing, self.control)
 
 
 @dataclass
@@ -90,7 +125,7 @@ class TendrilConfig:
     tension control."""
     mpc: MpcParams = field(default_factory=MpcParams)
     """The predictive controller's settings (with ``law: mpc``)."""
-    adaptive: AdaptiveParams = field(default_factory=lambda: AdaptiveParams(force_scale=0.01))
+    adaptive: AdaptiveParams = field(default_factory=_tendril_adaptive_params)
     """The adaptive feed-forward's settings (with ``feedforward: adaptive``; the Tendril's
     spring forces are a hundredth of the OctArm's)."""
     sensing: str = "tendons"
@@ -117,27 +152,14 @@ class TendrilConfig:
         require_choice("control", self.control, CONTROL_MODES)
         require_time("time_step", self.time_step, zero=True)
         require_vector("gravity", self.gravity, 3, accepted="a finite 3-vector [m/s^2]")
-        require_choice("law", self.law, LAWS)
-        require_choice("feedforward", self.feedforward, FEEDFORWARDS)
         require_instance("mpc", self.mpc, MpcParams)
         require_instance("adaptive", self.adaptive, AdaptiveParams)
-        require_choice("sensing", self.sensing, TENDRIL_SENSING)
         require_instance("load_cells", self.load_cells, SensorConfig)
         require_instance("motor_encoders", self.motor_encoders, SensorConfig)
         require_int("sensor_seed", self.sensor_seed, 0, 2**31 - 1)
         require_positive("model_mass_scale", self.model_mass_scale)
         require_positive("model_stiffness_scale", self.model_stiffness_scale)
-        if self.law == "mpc" and self.control != "tension":
-            raise ValueError("law 'mpc' commands tensions: it needs control 'tension'")
-        if self.feedforward != "none" and self.control != "tension":
-            raise ValueError(
-                f"feedforward {self.feedforward!r} adds tensions: it needs control 'tension'"
-            )
-        if self.law == "mpc" and self.feedforward != "none":
-            raise ValueError(
-                "law 'mpc' plans the tensions itself: it takes feedforward 'none', got "
-                f"{self.feedforward!r}"
-            )
+        check_tendril_law("", self.law, self.feedforward, self.sensing, self.control)
 
     @property
     def model_based(self) -> bool:
@@ -309,4 +331,5 @@ __all__ = [
     "TendonDrive",
     "TendrilConfig",
     "TendrilRobot",
+    "check_tendril_law",
 ]

@@ -107,3 +107,42 @@ def test_the_configuration_names_what_a_tendril_slave_cannot_have():
         TeleopConfig(
             slave="tendril", robot=TENDRIL, slave_controller=SlaveControllerParams(law="mpc")
         )
+
+
+@pytest.mark.parametrize(
+    "drive",
+    [
+        TendonDrive(feedforward="reaction_cancelling"),
+        TendonDrive(law="mpc"),
+    ],
+    ids=["reaction_cancelling", "mpc"],
+)
+def test_the_teleoperated_tendril_runs_a_model_based_law_on_its_tendons_estimate(drive):
+    """tendons.law / tendons.feedforward select the Tendril slave's model-based controller; it
+    reads the TendonStateEstimator (sensing "tendons") and the loop follows the master."""
+    config = experiment_config(
+        "unknown_obstacle", 0.05, duration=3.0, slave="tendril", robot=TENDRIL, tendons=drive
+    )
+    diagram = MakeTeleoperation(config)
+    names = {s.get_name() for s in diagram.GetSystems()}
+    assert "tendon_state_estimator" in names
+    expected = "predictive_controller" if drive.law == "mpc" else drive.feedforward
+    assert expected in names
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(3.0)
+    context = simulator.get_context()
+    bends = diagram.GetOutputPort("slave_section_bends").Eval(context)
+    tensions = diagram.GetOutputPort("tensions").Eval(context)
+    assert np.all(np.isfinite(bends)) and np.all(tensions >= drive.controller.pretension - 1e-9)
+    assert np.all(tensions <= drive.controller.max_tension + 1e-9)
+    command = diagram.GetOutputPort("slave_command").Eval(context)
+    assert np.abs(command[6:8]).max() > 0.05 and np.abs(bends[4:6]).max() > 0.02
+
+
+def test_the_tendon_drive_names_a_law_it_cannot_run():
+    with pytest.raises(ValueError, match="tendons.law 'mpc'.*control 'tension'"):
+        TendonDrive(law="mpc", control="displacement")
+    with pytest.raises(ValueError, match="tendons.feedforward"):
+        TendonDrive(feedforward="gravity")
+    with pytest.raises(ValueError, match="tendons.sensing"):
+        TendonDrive(sensing="camera")
