@@ -12,7 +12,7 @@ Jacobian d(l1, l2, l3)/d(U, V, s)); the PCC model applies the section torque on 
 
 import math
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import numpy as np
@@ -220,6 +220,15 @@ class SlaveControllerParams:
             )
         require_positive("model_mass_scale", self.model_mass_scale)
         require_positive("model_stiffness_scale", self.model_stiffness_scale)
+
+    def for_real_time(self, law: str, feedforward: str) -> "SlaveControllerParams":
+        """These gains with ``law`` and ``feedforward`` for a program paced to the wall clock:
+        the predictive controller's ``deadline``, when unset, becomes the controller period
+        1/rate (a solve that would make the update late is not used: the PD's pressures are)."""
+        mpc = self.mpc
+        if law == "mpc" and mpc.deadline is None:
+            mpc = replace(mpc, deadline=1.0 / self.rate)
+        return replace(self, law=law, feedforward=feedforward, mpc=mpc)
 
 
 @TemplateSystem.define("SlaveController_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)

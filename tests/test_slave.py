@@ -358,3 +358,21 @@ def test_a_valid_command_cannot_step_the_arm_the_slew_limit_always_holds():
     assert held.Eval(context)[6] == pytest.approx(small[6])
     with pytest.raises(ValueError, match="max_bend_rate"):
         SlaveControllerParams(max_bend_rate=0.0)
+
+
+def test_a_real_time_program_sets_the_mpc_deadline_to_the_controller_period():
+    from continuum_drake.control_settings import MpcParams
+    from continuum_drake.experiments.distributed import DistributedConfig
+    from continuum_drake.slave import SlaveControllerParams
+
+    gains = SlaveControllerParams().for_real_time("mpc", "none")
+    assert gains.law == "mpc" and gains.mpc.deadline == pytest.approx(1 / 250)
+    given = SlaveControllerParams(mpc=MpcParams(deadline=0.002)).for_real_time("mpc", "none")
+    assert given.mpc.deadline == 0.002  # a deadline given is kept
+    assert SlaveControllerParams().for_real_time("pd", "adaptive").mpc.deadline is None
+    teleop = DistributedConfig(law="mpc").teleop_config()
+    assert teleop.slave_controller.mpc.deadline == pytest.approx(1 / 250)
+    with pytest.raises(ValueError, match="feedforward"):
+        DistributedConfig(law="mpc", feedforward="adaptive")
+    with pytest.raises(ValueError, match="law"):
+        DistributedConfig(law="lqr")

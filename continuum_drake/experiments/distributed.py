@@ -39,12 +39,13 @@ from continuum_drake.distributed import (
 )
 from continuum_drake.distributed.systems import offset_clock
 from continuum_drake.experiments.browser_operator import AddBrowserView, start_meshcat
-from continuum_drake.experiments.hardware import sensing_summary, wait_for_devices
+from continuum_drake.experiments.hardware import mpc_summary, sensing_summary, wait_for_devices
 from continuum_drake.experiments.teleoperation import EXPERIMENTS, experiment_config, summarize
 from continuum_drake.hardware.drivers import HaptOctSerial, OctArmValves
 from continuum_drake.kinematics import tendon_lengths
 from continuum_drake.sensing import SENSING
 from continuum_drake.simulation import one_blas_thread, run_diagram
+from continuum_drake.slave import SlaveControllerParams
 from continuum_drake.teleop import (
     CHANNEL_CONFIGS,
     AddHaptOctMaster,
@@ -184,6 +185,11 @@ class DistributedConfig:
     sensing: str = "ground_truth"
     """Slave: what its loops read (``sensing.SENSING``); "estimated" runs the state and contact
     estimators (on a real OctArm: on its encoders, pressures and IMUs)."""
+    law: str = "pd"
+    """Slave: the slave controller's law (``control_settings.LAWS``): "pd" or "mpc", whose
+    deadline is the controller period (``SlaveControllerParams.for_real_time``)."""
+    feedforward: str = "none"
+    """Slave: the PD's model feed-forward (``slave.FEEDFORWARDS``)."""
     bag: str = ""
     """Record this program's side as a rosbag2 folder here (MCAP; "": none; docs/data.md)."""
     foxglove_port: int = -1
@@ -223,6 +229,7 @@ class DistributedConfig:
         require_str("haptoct", self.haptoct)
         require_str("octarm", self.octarm)
         require_choice("sensing", self.sensing, SENSING)
+        SlaveControllerParams(law=self.law, feedforward=self.feedforward)  # checks both
         if self.octarm and channel_config(self.channel).renders_locally:
             if self.sensing != "estimated":
                 raise ValueError(
@@ -251,7 +258,9 @@ class DistributedConfig:
             channel=channel_config(self.channel),
             master_to_slave=replace(config.master_to_slave, jitter=self.jitter, loss=self.loss),
             slave_to_master=replace(config.slave_to_master, jitter=self.jitter, loss=self.loss),
-            slave_controller=replace(config.slave_controller, rest_timeout=self.rest_timeout),
+            slave_controller=replace(
+                config.slave_controller, rest_timeout=self.rest_timeout
+            ).for_real_time(self.law, self.feedforward),
             sensing=self.sensing,
             surface=None if self.octarm else config.surface,
             recording=recording_from(self.bag, self.foxglove_port),
@@ -609,6 +618,9 @@ def run_slave(
         ports["environment_model"] = estimator.GetOutputPort("model")
     if slave.surface is not None:
         ports["contact_force"] = slave.surface.GetOutputPort("contact_force")
+    for name in ("mpc_solve_time", "mpc_fallback"):
+        if name in slave.ports():
+            ports[name] = slave.ports()[name]
     try:
         if valves is not None:
             wait_for_devices([valves], config.wait_timeout, stream)
@@ -646,7 +658,9 @@ def run_slave(
         summary["max_contact_force_N"] = float(contact.max())
         summary["contact_time_fraction"] = float((contact > 0).mean())
     summary.update(sensing_summary(signals))
+    summary.update(mpc_summary(signals))
     summary["sensing"] = config.sensing
+    summary["law"], summary["feedforward"] = config.law, config.feedforward
     summary["octarm"] = config.octarm or "simulated"
     summary.update(realtime)
     summary.update(links)

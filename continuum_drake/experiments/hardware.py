@@ -30,6 +30,7 @@ from continuum_drake.hardware.protocol import DEVICE_HAPTOCT, DEVICE_OCTARM, fau
 from continuum_drake.kinematics import tendon_lengths
 from continuum_drake.sensing import SENSING
 from continuum_drake.simulation import one_blas_thread
+from continuum_drake.slave import SlaveControllerParams
 from continuum_drake.teleop import CHANNELS, AddTeleoperation, channel_config, slave_model
 from continuum_drake.teleop.recording import teleoperation_recording
 from continuum_drake.validation import (
@@ -248,6 +249,11 @@ class HardwareTeleopConfig:
     sensing: str = "ground_truth"
     """``sensing.SENSING``: "estimated" runs the state and contact estimators on the OctArm's
     encoders, pressures and IMUs (protocol version 2); the model-mediated channel needs it."""
+    law: str = "pd"
+    """The slave controller's law (``control_settings.LAWS``): "pd" or "mpc", whose deadline is
+    the controller period (``SlaveControllerParams.for_real_time``)."""
+    feedforward: str = "none"
+    """The PD's model feed-forward (``slave.FEEDFORWARDS``)."""
     bag: str = ""
     """Record the run as a rosbag2 folder here (MCAP; "": none; docs/data.md)."""
     foxglove_port: int = -1
@@ -258,6 +264,7 @@ class HardwareTeleopConfig:
         require_choice("experiment", self.experiment, EXPERIMENTS)
         require_choice("channel", self.channel, CHANNELS)
         require_choice("sensing", self.sensing, SENSING)
+        SlaveControllerParams(law=self.law, feedforward=self.feedforward)  # checks both
         if channel_config(self.channel).renders_locally and self.sensing != "estimated":
             raise ValueError(
                 f"sensing must be 'estimated' with channel {self.channel!r}: its environment "
@@ -327,6 +334,18 @@ def sensing_summary(signals: dict[str, np.ndarray]) -> dict[str, Any]:
     return summary
 
 
+def mpc_summary(signals: dict[str, np.ndarray]) -> dict[str, Any]:
+    """With the predictive controller (law "mpc"): the share of logged samples whose last update
+    used the fallback (a failed or late solve) and the logged solve times' 99th percentile [ms]."""
+    if "mpc_fallback" not in signals:
+        return {}
+    solve = signals["mpc_solve_time"][:, 0]
+    return {
+        "mpc_fallback_fraction": float((signals["mpc_fallback"][:, 0] > 0.5).mean()),
+        "mpc_solve_ms_p99": float(1e3 * np.percentile(solve, 99)) if len(solve) else 0.0,
+    }
+
+
 def _link_summary(prefix, status_log, client):
     rt = status_log[:, link_status_index("round_trip")]
     p50, p99 = percentiles_ms(rt[np.isfinite(rt)], 50, 99)
@@ -356,6 +375,10 @@ def run_hardware_teleoperation(
         surface=None,
         channel=config.channel,
         sensing=config.sensing,
+    )
+    teleop = replace(
+        teleop,
+        slave_controller=teleop.slave_controller.for_real_time(config.law, config.feedforward),
     )
     model = slave_model(teleop)
     rest = np.concatenate([tendon_lengths(0.0, 0.0, s.length, s.d) for s in model.sections])
@@ -428,8 +451,11 @@ def run_hardware_teleoperation(
             "slave_travel_m": float(np.ptp(signals["slave_tendon_lengths"], axis=0).max()),
             "channel": config.channel,
             "sensing": config.sensing,
+            "law": config.law,
+            "feedforward": config.feedforward,
         }
         summary.update(sensing_summary(signals))
+        summary.update(mpc_summary(signals))
         summary.update(_link_summary("haptoct", signals["master_link_status"], master.client))
         summary.update(_link_summary("octarm", signals["slave_link_status"], valves.client))
         return summary, signals, times

@@ -33,6 +33,7 @@ from typing import NoReturn, Optional
 import numpy as np
 
 from continuum_drake.config_io import load_config, save_config
+from continuum_drake.control_settings import LAWS
 from continuum_drake.distributed import KEY_FILE_VARIABLE, KEY_VARIABLE, load_key
 from continuum_drake.experiments.distributed import (
     DISTRIBUTED_CHANNELS,
@@ -53,6 +54,7 @@ from continuum_drake.experiments.hardware import (
 from continuum_drake.experiments.teleoperation import EXPERIMENTS
 from continuum_drake.outputs import write_bytes_atomic, write_text_atomic
 from continuum_drake.sensing import SENSING
+from continuum_drake.slave import FEEDFORWARDS
 from continuum_drake.teleop import CHANNELS
 
 OPTIONS = {
@@ -71,6 +73,8 @@ OPTIONS = {
     "haptoct": str,
     "octarm": str,
     "sensing": str,
+    "law": str,
+    "feedforward": str,
     "master_pacing": str,
     "cpu": int,
     "clock_offset": float,
@@ -170,6 +174,17 @@ def _parser():
                 help="estimated: the slave's loops read its state and contact estimators "
                 "(default ground_truth)",
             )
+            sub.add_argument(
+                "--law",
+                choices=LAWS,
+                help="the slave controller's law; mpc runs with its deadline at the controller "
+                "period (default pd)",
+            )
+            sub.add_argument(
+                "--feedforward",
+                choices=FEEDFORWARDS,
+                help="the PD's model feed-forward (default none)",
+            )
         _add_recording_arguments(sub)
         sub.add_argument(
             "--cpu", type=int, help="run on this CPU only (Linux; default: wherever the OS puts it)"
@@ -237,6 +252,13 @@ def _parser():
         default="ground_truth",
         help="estimated: the estimators on the OctArm's encoders, pressures and IMUs",
     )
+    hardware.add_argument(
+        "--law",
+        choices=LAWS,
+        default="pd",
+        help="the slave controller's law; mpc runs with its deadline at the controller period",
+    )
+    hardware.add_argument("--feedforward", choices=FEEDFORWARDS, default="none")
     _add_recording_arguments(hardware)
     hardware.add_argument(
         "--summary", metavar="FILE.json", help="write the run's summary here (atomically)"
@@ -386,6 +408,8 @@ def _device_command(args):
             wait_timeout=args.wait_timeout,
             channel=args.channel,
             sensing=args.sensing,
+            law=args.law,
+            feedforward=args.feedforward,
             bag=args.bag or "",
             foxglove_port=-1 if args.foxglove_port is None else args.foxglove_port,
         )

@@ -303,6 +303,23 @@ def test_model_mediated_across_two_processes_renders_the_slave_model(session):
     assert log["rendered_model"][:, 0].max() > 0.5  # ... and was rendered
 
 
+def test_the_slave_program_runs_mpc_with_its_deadline_at_the_controller_period(session):
+    """``slave --law mpc``: the predictive controller runs in the real-time slave program with
+    its deadline at 1/250 s; a late or failed solve falls back to the PD's pressures. The
+    summary reports how often and the solve times; on a machine that kept time most updates
+    are the MPC's own."""
+    master = session.start("master", "master", 8)
+    slave = session.start("slave", "slave", 9, "--law", "mpc")
+    assert session.finish(master) == 0 and session.finish(slave) == 0
+    s = session.summary("slave")
+    assert s["finite"] and s["law"] == "mpc" and s["messages_rejected"] == 0
+    assert 0.0 <= s["mpc_fallback_fraction"] <= 1.0 and s["mpc_solve_ms_p99"] > 0.0
+    log = session.log("slave")
+    assert np.all(log["pressures"] >= 0.0)
+    skip_unless_kept_time(master=session.summary("master"), slave=s)
+    assert s["mpc_fallback_fraction"] < 0.5
+
+
 def test_the_wave_channel_is_not_offered_across_processes():
     from continuum_drake.experiments.distributed import DistributedConfig
 
