@@ -97,3 +97,27 @@ def test_the_tendril_feedforwards_output_tensions_and_name_their_ports():
         ReactionCancelling(other, INPUTS)
     with pytest.raises(ValueError, match="actuators must be"):
         AdaptiveFeedforward(MODEL, "tendons")
+
+
+def test_the_tension_correction_is_bounded_rate_limited_and_never_negative():
+    """A violent state (every joint at 30 rad/s): the reaction-cancelling tensions rise at most
+    max_step per update, stay within [0, MAX_CORRECTION_FRACTION x range] and hold there."""
+    from pydrake.systems.analysis import Simulator
+
+    from continuum_drake.control.reaction_cancelling import MAX_CORRECTION_FRACTION
+
+    system = ReactionCancelling(MODEL, INPUTS, rate=250.0)
+    context = system.CreateDefaultContext()
+    q = MODEL.constant_curvature(np.array([0.3, -0.2, 1.0, 0.8, -1.2, 0.9]))
+    system.GetInputPort("state").FixValue(context, np.concatenate([q, np.full(MODEL.nq, 30.0)]))
+    system.GetInputPort("tensions").FixValue(context, np.full(INPUTS.size, 5.0))
+    simulator = Simulator(system, context)
+    bound = MAX_CORRECTION_FRACTION * (INPUTS.upper - INPUTS.lower)
+    last = np.zeros(INPUTS.size)
+    for k in range(1, 40):
+        simulator.AdvanceTo(k / 250.0)
+        now = system.GetOutputPort("tension_correction").Eval(context).copy()
+        assert np.all(now >= 0.0) and np.all(now <= bound + 1e-9)
+        assert np.abs(now - last).max() <= system.max_step + 1e-9
+        last = now
+    assert np.isclose(last.max(), bound)  # held at the bound
