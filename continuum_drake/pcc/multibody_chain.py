@@ -148,16 +148,29 @@ def sdf_inertial(inertial: Optional[tuple[float, Sequence[float], float]]) -> st
     return _inertial(mass, ixx, iyy, izz, z)
 
 
-def to_sdf(model: PccModel, name: str = "pcc_robot", joint_damping: bool = True) -> str:
+COLLISION_SHAPES = ("cylinder", "capsule")
+"""``to_sdf``'s collision shapes of a link."""
+
+
+def to_sdf(
+    model: PccModel,
+    name: str = "pcc_robot",
+    joint_damping: bool = True,
+    collision: str = "cylinder",
+) -> str:
     """SDFormat 1.9 text of a ``PccModel``'s chain (fixed to the world at the base).
 
     The links of ``chain_links``: at the base placement link ``seg{j}``'s frame is at segment
     j's base in the straight rest configuration, its centre of mass l0/2 along z (eq. 3.9
     inertia about it); at the midpoint the halves ``low{j}`` and ``seg{j}`` have their frames at
     the joint. With ``joint_damping=False`` the joints carry no damping (for callers that
-    apply it).
+    apply it). ``collision`` ("cylinder" or "capsule", ``COLLISION_SHAPES``) is each link's
+    collision geometry: its visual cylinder, or a capsule of that cylinder's radius and length
+    (rounded ends that reach r beyond it, as contact along the body wants).
     """
     require_xml_name("name", name)
+    if collision not in COLLISION_SHAPES:
+        raise ValueError(f"collision must be one of {COLLISION_SHAPES}, got {collision!r}")
     parts = [f'<?xml version="1.0"?>\n<sdf version="1.9">\n<model name="{name}">']
     parent = "world"
     for link in chain_links(model, joint_damping):
@@ -172,10 +185,11 @@ def to_sdf(model: PccModel, name: str = "pcc_robot", joint_damping: bool = True)
                 "</cylinder></geometry>"
             )
             shade = 0.25 + 0.5 * (section % 2)
+            collides = geometry.replace("cylinder>", collision + ">")
             body += (
                 f'<visual name="visual"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}'
                 f"<material><diffuse>{shade} {shade} 0.8 1</diffuse></material></visual>"
-                f'<collision name="collision"><pose>0 0 {centre:.17g} 0 0 0</pose>{geometry}'
+                f'<collision name="collision"><pose>0 0 {centre:.17g} 0 0 0</pose>{collides}'
                 "</collision>"
             )
         parts.append(body + "</link>")
@@ -435,6 +449,7 @@ def plant_scratch(entry: CacheEntry, context: Context) -> PlantScratch:
 
 
 __all__ = [
+    "COLLISION_SHAPES",
     "JOINT_LIMIT",
     "DeclarePlantScratch",
     "PlantScratch",
