@@ -54,6 +54,7 @@ RUNS = (  # (name, script, arguments); the output directory is appended per run
     ),
     ("tendril", "tendril.py", ["--out", "{out}/tendril"]),
     ("model_based_control", "model_based_control.py", ["--out", "{out}/model_based_control"]),
+    ("contact", "contact.py", ["--out", "{out}/contact"]),
 )
 
 
