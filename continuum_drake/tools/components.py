@@ -137,9 +137,12 @@ def _diagrams():
     yield "estimator", MinimumEnergyEstimator(PccModel(OCTARM, 2))
     yield "search", TendrilScene().diagram
     yield "tendril slave", _tendril_slave()
+    yield "tendril slave (MPC on the tendons' estimate)", _tendril_slave("mpc")
+    yield "tendril slave (adaptive)", _tendril_slave("pd", "adaptive")
+    yield "contact", _contact()
 
 
-def _tendril_slave():
+def _tendril_slave(law="pd", feedforward="none"):
     """The tendon-driven Tendril slave holding a shape under a tip load."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
@@ -148,13 +151,35 @@ def _tendril_slave():
     from continuum_drake.tendons import AddTendrilSlave, TendrilConfig
 
     builder = DiagramBuilder()
-    robot = AddTendrilSlave(builder, TendrilConfig())
+    robot = AddTendrilSlave(builder, TendrilConfig(law=law, feedforward=feedforward))
     command = builder.AddSystem(ConstantVectorSource([0.0] * 2 * robot.model.num_sections))
     builder.Connect(command.get_output_port(), robot.command_input())
     load = builder.AddSystem(TipForce(robot.model, (0.01, 0.0, 0.0)))
     builder.Connect(robot.plant.GetOutputPort("state"), load.GetInputPort("state"))
     builder.Connect(
         load.GetOutputPort("generalized_force"), robot.plant.GetInputPort("external_forces")
+    )
+    return builder.Build()
+
+
+def _contact():
+    """The Tendril pressed into a wall (``experiments.contact``'s scene) with ``BodyContact``."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from continuum_drake.contact import AddBodyContact
+    from continuum_drake.experiments.contact import demo_scene
+    from continuum_drake.pcc import PccPlant
+    from continuum_drake.tendons import TendrilConfig
+
+    model = TendrilConfig().model()
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("tendril", PccPlant(model, time_step=0.002))
+    contact = AddBodyContact(builder, plant, demo_scene("wall"))
+    torque = builder.AddSystem(ConstantVectorSource([0.0] * model.nq))
+    builder.Connect(torque.get_output_port(), plant.GetInputPort("tau"))
+    builder.Connect(
+        contact.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces")
     )
     return builder.Build()
 

@@ -25,6 +25,8 @@ def test_every_project_component_is_listed_with_its_ports():
         "ReactionCancelling",
         "AdaptiveFeedforward",
         "PredictiveController",
+        "TendonStateEstimator",
+        "BodyContact",
     } <= names
     plant = next(row for row in rows if row[0] == "PccPlant")
     assert "`tau`[15]" in plant[3] and "`state`[30]" in plant[4]
