@@ -163,6 +163,18 @@ def table(rows):
     return "\n".join(lines) + "\n"
 
 
+def kmf_row(path_name, kmf):
+    """The table's row of a KMF run on a path."""
+    return {
+        "path": path_name,
+        "controller": "kmf",
+        "condition": "model-free",
+        "rms_m": kmf["rms_m"],
+        "worst_m": kmf["worst_m"],
+        "goals_reached": kmf["goals_reached"],
+    }
+
+
 @records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -179,16 +191,7 @@ def main(argv=None):
         say(f"KMF on the {path_name} (at most {study.kmf_duration:g} s)")
         kmf = kmf_path_tracking(path_name, duration=study.kmf_duration)
         runs[(path_name, "kmf")] = kmf
-        rows.append(
-            {
-                "path": path_name,
-                "controller": "kmf",
-                "condition": "model-free",
-                "rms_m": kmf["rms_m"],
-                "worst_m": kmf["worst_m"],
-                "goals_reached": kmf["goals_reached"],
-            }
-        )
+        rows.append(kmf_row(path_name, kmf))
         for controller in study.controllers:
             for condition in study.conditions:
                 say(f"{controller} on the {path_name}, {condition} ({study.lap_time:g} s lap)")
@@ -200,16 +203,7 @@ def main(argv=None):
         say(f"KMF on the Tendril's {path_name} (at most {study.tendril_kmf_duration:g} s)")
         kmf = tendril_kmf_path_tracking(path_name, study.tendril_kmf_duration)
         runs[(f"tendril {path_name}", "kmf")] = kmf
-        rows.append(
-            {
-                "path": f"tendril {path_name}",
-                "controller": "kmf",
-                "condition": "model-free",
-                "rms_m": kmf["rms_m"],
-                "worst_m": kmf["worst_m"],
-                "goals_reached": kmf["goals_reached"],
-            }
-        )
+        rows.append(kmf_row(f"tendril {path_name}", kmf))
         for controller in study.controllers:
             for condition in study.conditions:
                 lap = study.tendril_lap_time

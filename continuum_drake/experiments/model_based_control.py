@@ -67,6 +67,14 @@ def drive_slave(
     return source
 
 
+def step_trajectory(before: np.ndarray, after: np.ndarray, duration: float) -> PiecewisePolynomial:
+    """The command ``before`` until ``STEP_TIME`` [s], then ``after`` (held past ``duration``)."""
+    end = max(duration, STEP_TIME) + 1.0
+    return PiecewisePolynomial.ZeroOrderHold(
+        [0.0, STEP_TIME, end], np.stack([before, after, after], axis=1)
+    )
+
+
 def distal_step(
     feedforward: str = "none",
     bend: float = 1.0,
@@ -92,14 +100,7 @@ def distal_step(
     after[3 * (model.num_sections - 1) + 1] += bend
     builder = DiagramBuilder()
     slave = AddOctArmSlave(builder, config)
-    end = max(duration, STEP_TIME) + 1.0
-    drive_slave(
-        builder,
-        slave,
-        PiecewisePolynomial.ZeroOrderHold(
-            [0.0, STEP_TIME, end], np.stack([before, after, after], axis=1)
-        ),
-    )
+    drive_slave(builder, slave, step_trajectory(before, after, duration))
     AddRunRecorder(  # inside data.run_recording.recording_runs (a script's --bag)
         builder,
         f"distal_step_{law}_{feedforward}",
@@ -462,14 +463,7 @@ def tendril_distal_step(
     after[2 * N - 1] = bend
     builder = DiagramBuilder()
     robot = AddTendrilSlave(builder, config)
-    end = max(duration, STEP_TIME) + 1.0
-    _drive_tendril(
-        builder,
-        robot,
-        PiecewisePolynomial.ZeroOrderHold(
-            [0.0, STEP_TIME, end], np.stack([before, after, after], axis=1)
-        ),
-    )
+    _drive_tendril(builder, robot, step_trajectory(before, after, duration))
     tensions = robot.actuation.GetOutputPort("tensions")
     AddRunRecorder(
         builder,
@@ -821,6 +815,7 @@ __all__ = [
     "tendril_path",
     "tendril_path_tracking",
     "STEP_TIME",
+    "step_trajectory",
     "SWEEP_AMPLITUDE",
     "SWEEP_FREQUENCIES",
     "distal_step",
