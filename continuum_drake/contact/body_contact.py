@@ -138,6 +138,7 @@ class BodyContact(LeafSystem):
             for g in plant.GetCollisionGeometriesForBody(body):
                 names[g] = name
                 robot.append((name, g))
+        self._friction = {}
         for obstacle in scene.obstacles:
             mu = obstacle.friction
             g = plant.RegisterCollisionGeometry(
@@ -148,6 +149,7 @@ class BodyContact(LeafSystem):
                 CoulombFriction(mu, mu),
             )
             names[g] = obstacle.name
+            self._friction[g] = mu
         plant.Finalize()
         manager = scene_graph.collision_filter_manager()
         ids = [g for _, g in robot]
@@ -156,8 +158,6 @@ class BodyContact(LeafSystem):
         ]
         for i, j in self.excluded_pairs(cylinders, scene.params.self_contact):
             manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet([ids[i], ids[j]])))
-        obstacles = dict(zip([g for g, n in names.items() if n not in links], scene.obstacles))
-        self._friction = {g: obstacle.friction for g, obstacle in obstacles.items()}
         self._robot_geometries = set(ids)
         return builder.Build(), plant, names
 

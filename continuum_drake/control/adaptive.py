@@ -13,7 +13,11 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, values
 from continuum_drake.control.actuator_inputs import ActuatorInputs
-from continuum_drake.control.reaction_cancelling import MAX_CORRECTION_FRACTION, actuator_inputs
+from continuum_drake.control.reaction_cancelling import (
+    MAX_CORRECTION_FRACTION,
+    actuator_inputs,
+    require_scalar_support,
+)
 from continuum_drake.control_settings import AdaptiveParams
 from continuum_drake.errors import require_bounded_inputs
 from continuum_drake.linalg import solve_spd
@@ -96,6 +100,7 @@ def AdaptiveFeedforward_(T: type) -> type:
             if not isinstance(params, AdaptiveParams):
                 raise ValueError(f"params must be AdaptiveParams, got {type(params).__name__}")
             actuators = actuator_inputs(model, actuators)
+            require_scalar_support("AdaptiveFeedforward", actuators, T)
             require_positive("rate", rate)
             self.model, self.actuators = model, actuators
             self.rate, self.params = float(rate), params

@@ -40,6 +40,16 @@ def actuator_inputs(
     return actuators
 
 
+def require_scalar_support(system_name: str, actuators: ActuatorInputs, scalar: type) -> None:
+    """``ValueError`` when ``actuators`` compute in float only and the system is built for
+    another scalar type (a conversion to AutoDiffXd or Expression)."""
+    if scalar is not float and getattr(actuators, "float_only", False):
+        raise ValueError(
+            f"{system_name} on {type(actuators).__name__} runs in float only (their force is a "
+            f"compiled kernel): it does not convert to {scalar.__name__}"
+        )
+
+
 @TemplateSystem.define("ReactionCancelling_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def ReactionCancelling_(T: type) -> type:
     class Impl(LeafSystem_[T]):
@@ -83,6 +93,7 @@ def ReactionCancelling_(T: type) -> type:
             if not isinstance(model, PccModel):
                 raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
             actuators = actuator_inputs(model, actuators)
+            require_scalar_support("ReactionCancelling", actuators, T)
             require_positive("rate", rate)
             require_int("section", section, 0, model.num_sections - 2)
             self.model, self.actuators, self.rate, self.section = model, actuators, rate, section
@@ -168,4 +179,5 @@ __all__ = [
     "ReactionCancelling",
     "ReactionCancelling_",
     "actuator_inputs",
+    "require_scalar_support",
 ]

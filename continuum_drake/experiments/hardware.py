@@ -340,9 +340,11 @@ def mpc_summary(signals: dict[str, np.ndarray]) -> dict[str, Any]:
     if "mpc_fallback" not in signals:
         return {}
     solve = signals["mpc_solve_time"][:, 0]
+    if not len(solve):
+        return {"mpc_fallback_fraction": 0.0, "mpc_solve_ms_p99": 0.0}
     return {
         "mpc_fallback_fraction": float((signals["mpc_fallback"][:, 0] > 0.5).mean()),
-        "mpc_solve_ms_p99": float(1e3 * np.percentile(solve, 99)) if len(solve) else 0.0,
+        "mpc_solve_ms_p99": float(1e3 * np.percentile(solve, 99)),
     }
 
 

@@ -8,7 +8,7 @@ from continuum_drake.errors import system_error
 from continuum_drake.kinematics import MAX_BEND
 from continuum_drake.pcc.model import PccModel
 from continuum_drake.tendons.routing import TendonGeometry, TendonRouting
-from continuum_drake.validation import require_int, require_positive
+from continuum_drake.validation import require_instance, require_int, require_positive
 
 GAUSS_NEWTON_STEPS = 3
 """Gauss-Newton steps per update, each from the last (the bends move little in 1/rate s)."""
@@ -51,6 +51,7 @@ class TendonStateEstimator(LeafSystem):
         LeafSystem.__init__(self)
         if not isinstance(model, PccModel) or model.extensible:
             raise ValueError("TendonStateEstimator needs an inextensible PccModel")
+        require_instance("routing", routing, TendonRouting)
         require_int("routing.tendons_per_section", routing.tendons_per_section, 3)
         require_positive("rate", rate)
         require_positive("rate_filter", rate_filter)

@@ -54,10 +54,10 @@ def check_tendril_law(prefix: str, law: str, feedforward: str, sensing: str, con
     require_choice(f"{prefix}feedforward", feedforward, FEEDFORWARDS)
     require_choice(f"{prefix}sensing", sensing, TENDRIL_SENSING)
     if law == "mpc" and control != "tension":
-        raise ValueError(f"{prefix}law 'mpc' commands tensions: it needs control 'tension'")
+        raise ValueError(f"{prefix}law 'mpc' commands tensions: it needs {prefix}control 'tension'")
     if feedforward != "none" and control != "tension":
         raise ValueError(
-            f"{prefix}feedforward {feedforward!r} adds tensions: it needs control 'tension'"
+            f"{prefix}feedforward {feedforward!r} adds tensions: it needs {prefix}control 'tension'"
         )
     if law == "mpc" and feedforward != "none":
         raise ValueError(
@@ -309,10 +309,11 @@ def AddTendrilSlave(builder: DiagramBuilder, config: TendrilConfig) -> TendrilRo
         builder.Connect(model_based.GetOutputPort("tension_correction"), total.get_input_port(1))
         builder.Connect(total.get_output_port(), limit.get_input_port())
         builder.Connect(limit.get_output_port(), applied)
-        # Reaction cancelling reads the tensions it adds to; the adaptive law regresses on the
-        # load cells' (what the tendons really pulled).
+        # Reaction cancelling reads the TendonController's tensions (as the OctArm's reads the
+        # PD's pressures); the adaptive law regresses on the load cells' (what the tendons
+        # really pulled).
         if config.feedforward == "reaction_cancelling":
-            measured = limit.get_output_port()
+            measured = controller.GetOutputPort(port)
         else:
             measured = sensors["tensions"]
         builder.Connect(measured, model_based.GetInputPort("tensions"))

@@ -19,6 +19,9 @@ class TensionInputs:
 
     port = "tensions"
     correction_port = "tension_correction"
+    float_only = True
+    """The routing's force is a compiled (numba) kernel: the controllers that take these
+    inputs do not convert to AutoDiffXd."""
     depends_on_state = True
 
     def __init__(self, geometry: TendonGeometry, pretension: float, max_tension: float) -> None:
@@ -67,8 +70,8 @@ class TensionInputs:
         """The tension change (tendons) [N], >= 0 and on ``inputs`` only (a tendon only pulls),
         whose force at (x, u) best gives ``tau`` on ``joints`` as section forces
         (``control.actuator_inputs.section_projection``; ``scipy.optimize.nnls``: with 3 or more
-        tendons a section any moment is reached, by the fewest tendons). Computed on values:
-        the derivatives of an AutoDiffXd x are dropped."""
+        tendons a section any moment is reached, by few tendons, a vertex solution). float
+        only."""
         x, u = np.asarray(values(x), float), np.asarray(values(u), float)
         P = section_projection(self.model, joints)
         F = P @ self.force_map(x, u)[np.ix_(joints, inputs)]

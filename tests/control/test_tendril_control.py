@@ -121,3 +121,10 @@ def test_the_tension_correction_is_bounded_rate_limited_and_never_negative():
         assert np.abs(now - last).max() <= system.max_step + 1e-9
         last = now
     assert np.isclose(last.max(), bound)  # held at the bound
+
+
+def test_the_tension_feedforwards_refuse_autodiff_by_name():
+    """TensionInputs' force is a compiled kernel: converting a feed-forward on them says so."""
+    for system in (ReactionCancelling(MODEL, INPUTS), AdaptiveFeedforward(MODEL, INPUTS)):
+        with pytest.raises(ValueError, match="float only"):
+            system.ToAutoDiffXd()
