@@ -30,6 +30,7 @@ from continuum_drake.experiments.model_based_control import (  # noqa: E402
     ModelBasedControlStudy,
     kmf_path_tracking,
     step_under,
+    tendril_distal_step,
     tendril_kmf_path_tracking,
     tendril_path_tracking,
     tip_path_tracking,
@@ -86,7 +87,7 @@ def plot_paths(runs, path):
 
 
 def plot_errors(rows, conditions, path):
-    paths = sorted({row["path"] for row in rows if row["path"] != "distal step"})
+    paths = sorted({row["path"] for row in rows if not row["path"].endswith("distal step")})
     fig, axes = plt.subplots(1, len(paths), figsize=(6 * len(paths), 4), squeeze=False)
     for ax, path_name in zip(axes[0], paths):
         mine = [r for r in rows if r["path"] == path_name]
@@ -140,15 +141,16 @@ def plot_step(steps, path):
 
 def path_row(path_name, controller, condition, run):
     """One row of the path table: its labels and the run's figures."""
-    figures = {k: run[k] for k in ("rms_m", "worst_m", "effort", "solve_ms_p99") if k in run}
+    keys = ("rms_m", "worst_m", "effort", "solve_ms_p99", "real_time_factor")
+    figures = {k: run[k] for k in keys if k in run}
     return {"path": path_name, "controller": controller, "condition": condition, **figures}
 
 
 def table(rows):
     lines = [
         "| path | controller | condition | tip RMS [mm] | worst [mm] | proximal reaction [mrad] "
-        "| effort | solve p99 [ms] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| effort | solve p99 [ms] | x real time |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
 
     def cell(value, scale=1.0, digits=2):
@@ -158,7 +160,8 @@ def table(rows):
         lines.append(
             f"| {r['path']} | {r['controller']} | {r['condition']} | {cell(r.get('rms_m'), 1e3)} | "
             f"{cell(r.get('worst_m'), 1e3)} | {cell(r.get('proximal_peak_rad'), 1e3)} | "
-            f"{cell(r.get('effort'), 1.0, 3)} | {cell(r.get('solve_ms_p99'))} |"
+            f"{cell(r.get('effort'), 1.0, 3)} | {cell(r.get('solve_ms_p99'))} | "
+            f"{cell(r.get('real_time_factor'))} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -226,6 +229,23 @@ def main(argv=None):
                     "condition": condition,
                     "proximal_peak_rad": step["proximal_peak_rad"],
                     "distal_final_rad": step["distal_final_rad"],
+                    "real_time_factor": step["real_time_factor"],
+                }
+            )
+    for controller in study.controllers:
+        for condition in study.conditions:
+            say(f"the Tendril, {controller}, experiment 1 distal step, {condition}")
+            step = tendril_distal_step(
+                controller, study.tendril_step_bend, study.step_duration, condition
+            )
+            rows.append(
+                {
+                    "path": "tendril distal step",
+                    "controller": "tendon_controller" if controller == "pd" else controller,
+                    "condition": condition,
+                    "proximal_peak_rad": step["proximal_peak_rad"],
+                    "distal_final_rad": step["distal_final_rad"],
+                    "real_time_factor": step["real_time_factor"],
                 }
             )
     plot_paths(runs, os.path.join(args.out, "tip_paths.png"))

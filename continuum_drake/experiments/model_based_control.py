@@ -732,6 +732,8 @@ class ModelBasedControlStudy:
     """KMF's time limit on a Tendril path [s] (simulated; it runs about 16 times real time)."""
     step_bend: float = 1.0
     """The distal V step of experiment 1 [rad]."""
+    tendril_step_bend: float = 0.6
+    """The Tendril's distal V step [rad]."""
     step_duration: float = 3.0
     """Its run length [s]."""
     quick: bool = False
@@ -755,6 +757,7 @@ class ModelBasedControlStudy:
         for name in (*names, "step_duration"):
             require_positive(name, getattr(self, name))
         require_positive("step_bend", self.step_bend)
+        require_positive("tendril_step_bend", self.tendril_step_bend)
 
     @classmethod
     def quick_study(cls) -> "ModelBasedControlStudy":

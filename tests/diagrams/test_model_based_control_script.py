@@ -36,6 +36,11 @@ def test_quick_run(tmp_path):
     assert row("tendril circle", "mpc", "nominal")["rms_m"] < tendon["rms_m"]
     assert row("tendril circle", "reaction_cancelling", "nominal")["rms_m"] < tendon["rms_m"]
     assert row("tendril circle", "kmf", "model-free")["goals_reached"] >= 1
+    tendril_step = {
+        c: row("tendril distal step", c, "nominal")["proximal_peak_rad"]
+        for c in ("tendon_controller", "reaction_cancelling")
+    }
+    assert tendril_step["reaction_cancelling"] < 0.3 * tendril_step["tendon_controller"]
     bags = sorted(p.name for p in (tmp_path / "bags").iterdir())
     assert "model_based_mpc_lemniscate_nominal" in bags and "distal_step_pd_none" in bags
     assert "tendril_mpc_circle_nominal" in bags
