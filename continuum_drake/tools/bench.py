@@ -641,6 +641,38 @@ def bench_model_based_control() -> list[dict[str, Any]]:
     ]
 
 
+def bench_control_cost() -> list[dict[str, Any]]:
+    """What each model-based controller costs: the real-time factor of one 20 s lap (the OctArm
+    hanging on the lemniscate, the Tendril round its circle) with it, over the same lap with
+    today's controller, in the same process."""
+    from continuum_drake.experiments.model_based_control import (
+        CONTROLLERS,
+        tendril_path_tracking,
+        tip_path_tracking,
+    )
+
+    results = []
+    for robot, track, path_name in (
+        ("octarm", tip_path_tracking, "lemniscate"),
+        ("tendril", tendril_path_tracking, "circle"),
+    ):
+        rtf = {c: track(c, path_name, 20.0)["real_time_factor"] for c in CONTROLLERS}
+        for controller in ("reaction_cancelling", "adaptive", "mpc"):
+            ratio = rtf[controller] / rtf["pd"]
+            results.append(
+                result(
+                    f"{robot}_{controller}_cost_ratio",
+                    ratio,
+                    "ratio",
+                    f"real-time factor of a 20 s lap ({path_name}) with {controller}: "
+                    f"{rtf[controller]:.2f} x over {rtf['pd']:.2f} x with "
+                    f"{'the PD' if robot == 'octarm' else 'the TendonController'} alone",
+                    ratio,
+                )
+            )
+    return results
+
+
 def bench_tendril() -> list[dict[str, Any]]:
     """The tendon-driven Tendril (3 sections x 4 segments; ``experiments.tendril``): static tips
     against MuJoCo's spatial tendons over 20 random tension sets, and the real-time factor of
@@ -1594,6 +1626,7 @@ BENCHMARKS = [
     bench_model_mediated,
     bench_estimated_teleoperation,
     bench_model_based_control,
+    bench_control_cost,
     bench_tendril,
     bench_serial,
 ]
