@@ -94,12 +94,13 @@ def plot_errors(rows, conditions, path):
         names = list(dict.fromkeys(r["controller"] for r in mine))
         width = 0.8 / len(conditions)
         for k, condition in enumerate(conditions):
+            wanted = "model-free" if condition == "nominal" else condition
             values = [
                 next(
                     (
                         1e3 * r["rms_m"]
                         for r in mine
-                        if r["controller"] == n and r["condition"] in (condition, "model-free")
+                        if r["controller"] == n and r["condition"] in (condition, wanted)
                     ),
                     np.nan,
                 )
@@ -166,12 +167,17 @@ def table(rows):
     return "\n".join(lines) + "\n"
 
 
-def kmf_row(path_name, kmf):
-    """The table's row of a KMF run on a path."""
+def kmf_conditions(study):
+    """The conditions KMF runs under: it has no model for "model_error" to change."""
+    return [c for c in study.conditions if c != "model_error"]
+
+
+def kmf_row(path_name, kmf, condition):
+    """The table's row of a KMF run on a path ("nominal" is labelled model-free)."""
     return {
         "path": path_name,
         "controller": "kmf",
-        "condition": "model-free",
+        "condition": "model-free" if condition == "nominal" else condition,
         "rms_m": kmf["rms_m"],
         "worst_m": kmf["worst_m"],
         "goals_reached": kmf["goals_reached"],
@@ -191,10 +197,12 @@ def main(argv=None):
 
     rows, runs, steps = [], {}, {}
     for path_name in study.paths:
-        say(f"KMF on the {path_name} (at most {study.kmf_duration:g} s)")
-        kmf = kmf_path_tracking(path_name, duration=study.kmf_duration)
-        runs[(path_name, "kmf")] = kmf
-        rows.append(kmf_row(path_name, kmf))
+        for condition in kmf_conditions(study):
+            say(f"KMF on the {path_name}, {condition} (at most {study.kmf_duration:g} s)")
+            kmf = kmf_path_tracking(path_name, duration=study.kmf_duration, condition=condition)
+            if condition == "nominal":
+                runs[(path_name, "kmf")] = kmf
+            rows.append(kmf_row(path_name, kmf, condition))
         for controller in study.controllers:
             for condition in study.conditions:
                 say(f"{controller} on the {path_name}, {condition} ({study.lap_time:g} s lap)")
@@ -203,10 +211,13 @@ def main(argv=None):
                     runs[(path_name, controller)] = run
                 rows.append(path_row(path_name, controller, condition, run))
     for path_name in study.tendril_paths:
-        say(f"KMF on the Tendril's {path_name} (at most {study.tendril_kmf_duration:g} s)")
-        kmf = tendril_kmf_path_tracking(path_name, study.tendril_kmf_duration)
-        runs[(f"tendril {path_name}", "kmf")] = kmf
-        rows.append(kmf_row(f"tendril {path_name}", kmf))
+        for condition in kmf_conditions(study):
+            duration = study.tendril_kmf_duration
+            say(f"KMF on the Tendril's {path_name}, {condition} (at most {duration:g} s)")
+            kmf = tendril_kmf_path_tracking(path_name, duration, condition=condition)
+            if condition == "nominal":
+                runs[(f"tendril {path_name}", "kmf")] = kmf
+            rows.append(kmf_row(f"tendril {path_name}", kmf, condition))
         for controller in study.controllers:
             for condition in study.conditions:
                 lap = study.tendril_lap_time

@@ -201,9 +201,11 @@ def run_kmf(
     leak: float = 0.0,
     camera: str = "rendered",
     progress: Optional[Callable[[float, float], Any]] = None,
+    sensing: str = "ground_truth",
 ) -> KmfRun:
     """Run KMF on ``goals`` (default ``line_path()``) until every goal is reached or ``duration``
-    [s]; returns a ``KmfRun``."""
+    [s], reading the ``camera`` (``sensing`` "ground_truth") or the state estimator's tip from
+    the noisy sensors ("estimated", ``KmfConfig.sensing``); returns a ``KmfRun``."""
     goals = line_path() if goals is None else np.asarray(goals, dtype=float)
     config = KmfConfig(
         mapping=mapping,
@@ -212,6 +214,7 @@ def run_kmf(
         leak=leak,
         camera=camera,
         duration=duration,
+        sensing=sensing,
     )
     return run_config(config, progress)
 

@@ -611,17 +611,23 @@ def kmf_path_tracking(
     duration: float = 1500.0,
     camera: str = "ideal",
     seed: int = 0,
+    condition: str = "nominal",
 ) -> dict[str, Any]:
     """KMF (4.2) on the same path (``kmf_tracking.run_kmf``, ``camera``): the plant's tip and
     its distance to the path polyline from the first goal reached to the last (or the end).
+    Under ``condition`` "sensor_noise" KMF reads the state estimator's tip from the noisy
+    sensors (``KmfConfig.sensing: estimated``) instead of the camera; it has no model for
+    "model_error" to change.
     Returns {"times" [s], "tips" (T, 3) and "path" (G, 3) [m], camera frame, "errors" (T) [m],
     "rms_m", "worst_m", "goals_reached", "simulated_s"}."""
     from continuum_drake.experiments.kmf_tracking import path as kmf_path
     from continuum_drake.experiments.kmf_tracking import run_kmf
     from continuum_drake.kmf import KmfParams
 
+    require_choice("condition", condition, ("nominal", "sensor_noise"))
     goals = kmf_path(path_name)
-    run = run_kmf(mapping, goals, duration, KmfParams(seed=seed), camera=camera)
+    sensing = "estimated" if condition == "sensor_noise" else "ground_truth"
+    run = run_kmf(mapping, goals, duration, KmfParams(seed=seed), camera=camera, sensing=sensing)
     result = _kmf_path_result(run.times, run.goal_index, run.true_tip, goals, path_name, duration)
     return {**result, "simulated_s": float(run.times[-1]) if len(run.times) else 0.0}
 
@@ -647,23 +653,30 @@ def _kmf_path_result(times, index, tips, goals, path_name, duration) -> dict[str
     }
 
 
+TENDRIL_TRACKER = SensorConfig(enabled=True, rate=250.0, noise=0.002)
+"""The Tendril's tip tracker in the "sensor_noise" condition [m] (the OctArm's marker noise)."""
+
+
 def tendril_kmf_path_tracking(
-    path_name: str = "circle", duration: float = 600.0, seed: int = 0
+    path_name: str = "circle", duration: float = 600.0, seed: int = 0, condition: str = "nominal"
 ) -> dict[str, Any]:
     """KMF (4.2) driving the Tendril's tip along a ``tendril_path``: the plant's tip position
     (base frame, an ideal tracker) is KMF's task and its goals are the path's points; the
     primitives (U, V rates per section) move the motors (``kmf.tendril_inspection``'s
-    ``TendonPrimitiveIntegrator``, displacement control, its KMF settings with ``seed``).
+    ``TendonPrimitiveIntegrator``, displacement control, its KMF settings with ``seed``); under
+    ``condition`` "sensor_noise" the tracker is ``TENDRIL_TRACKER`` (a ``SampledSensor``).
     Runs until every goal is reached or ``duration`` [s]. Returns ``kmf_path_tracking``'s
-    keys, base frame."""
+    keys, base frame (the errors of the plant's own tip)."""
     from continuum_drake.kmf import KmfController
     from continuum_drake.kmf.tendril_inspection import (
         TendonPrimitiveIntegrator,
         TendrilInspectionConfig,
     )
+    from continuum_drake.sensing.sampled import SampledSensor
     from continuum_drake.tendons import AddTendril
 
     require_positive("duration", duration)
+    require_choice("condition", condition, ("nominal", "sensor_noise"))
     inspection = TendrilInspectionConfig()
     config = inspection.tendril
     builder = DiagramBuilder()
@@ -682,10 +695,15 @@ def tendril_kmf_path_tracking(
     tip = robot.plant.GetOutputPort("tip_position")
     builder.Connect(kmf.GetOutputPort("primitive"), integrator.GetInputPort("primitive"))
     builder.Connect(integrator.GetOutputPort("motor_positions"), robot.command_input())
-    builder.Connect(tip, kmf.GetInputPort("tip_position"))
+    read = tip
+    if condition == "sensor_noise":
+        tracker = builder.AddNamedSystem("tracker", SampledSensor(3, TENDRIL_TRACKER, seed))
+        builder.Connect(tip, tracker.get_input_port(0))
+        read = tracker.GetOutputPort("measurement")
+    builder.Connect(read, kmf.GetInputPort("tip_position"))
     AddRunRecorder(
         builder,
-        f"tendril_kmf_{path_name}",
+        f"tendril_kmf_{path_name}_{condition}",
         robot.model,
         robot.plant.GetOutputPort("state"),
         {"goal_index": kmf.GetOutputPort("goal_index")},
@@ -811,6 +829,7 @@ __all__ = [
     "TENDRIL_PATH_BEND",
     "TENDRIL_LOAD_CELLS",
     "TENDRIL_MOTOR_ENCODERS",
+    "TENDRIL_TRACKER",
     "tendril_config",
     "tendril_distal_step",
     "tendril_kmf_path_tracking",

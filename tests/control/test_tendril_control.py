@@ -128,3 +128,15 @@ def test_the_tension_feedforwards_refuse_autodiff_by_name():
     for system in (ReactionCancelling(MODEL, INPUTS), AdaptiveFeedforward(MODEL, INPUTS)):
         with pytest.raises(ValueError, match="float only"):
             system.ToAutoDiffXd()
+
+
+def test_kmf_path_runs_name_a_condition_they_cannot_have():
+    from continuum_drake.experiments.model_based_control import (
+        kmf_path_tracking,
+        tendril_kmf_path_tracking,
+    )
+
+    with pytest.raises(ValueError, match="condition"):
+        tendril_kmf_path_tracking("circle", 10.0, condition="model_error")  # KMF has no model
+    with pytest.raises(ValueError, match="condition"):
+        kmf_path_tracking("line", duration=10.0, condition="model_error")
