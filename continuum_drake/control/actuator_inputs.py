@@ -1,7 +1,7 @@
 """What the model-based controllers need of a robot's actuators (``ActuatorInputs``), and the
 OctArm's (``MuscleInputs``); a Tendril's are ``tendons.TensionInputs`` (docs/control.md)."""
 
-from typing import Protocol, runtime_checkable
+from typing import Protocol, Union, runtime_checkable
 
 import numpy as np
 
@@ -105,4 +105,44 @@ class MuscleInputs:
         return du
 
 
-__all__ = ["ActuatorInputs", "MuscleInputs", "section_projection"]
+def actuator_inputs(
+    model: PccModel, actuators: Union[ActuatorInputs, MuscleParams, None]
+) -> ActuatorInputs:
+    """``actuators`` of ``model`` as ``ActuatorInputs``: MuscleParams (or None: the defaults)
+    become the OctArm's ``MuscleInputs``; ``ValueError`` when they act on another model."""
+    if actuators is None or isinstance(actuators, MuscleParams):
+        return MuscleInputs(model, MuscleParams() if actuators is None else actuators)
+    return require_actuator_inputs(model, actuators)
+
+
+def require_actuator_inputs(model: PccModel, actuators: ActuatorInputs) -> ActuatorInputs:
+    """``actuators``, checked: ``ActuatorInputs`` acting on ``model`` (``ValueError``
+    otherwise)."""
+    if not isinstance(actuators, ActuatorInputs):
+        raise ValueError(
+            "actuators must be ActuatorInputs (control.MuscleInputs, tendons.TensionInputs; "
+            f"MuscleParams where a controller takes them), got {type(actuators).__name__}"
+        )
+    if actuators.model is not model:
+        raise ValueError("actuators must act on model (the same PccModel)")
+    return actuators
+
+
+def require_scalar_support(system_name: str, actuators: ActuatorInputs, scalar: type) -> None:
+    """``ValueError`` when ``actuators`` compute in float only and the system is built for
+    another scalar type (a conversion to AutoDiffXd or Expression)."""
+    if scalar is not float and getattr(actuators, "float_only", False):
+        raise ValueError(
+            f"{system_name} on {type(actuators).__name__} runs in float only (their force is a "
+            f"compiled kernel): it does not convert to {scalar.__name__}"
+        )
+
+
+__all__ = [
+    "ActuatorInputs",
+    "MuscleInputs",
+    "actuator_inputs",
+    "require_actuator_inputs",
+    "require_scalar_support",
+    "section_projection",
+]

@@ -12,12 +12,12 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS, values
-from continuum_drake.control.actuator_inputs import ActuatorInputs
-from continuum_drake.control.reaction_cancelling import (
-    MAX_CORRECTION_FRACTION,
+from continuum_drake.control.actuator_inputs import (
+    ActuatorInputs,
     actuator_inputs,
     require_scalar_support,
 )
+from continuum_drake.control.reaction_cancelling import MAX_CORRECTION_FRACTION
 from continuum_drake.control_settings import AdaptiveParams
 from continuum_drake.errors import require_bounded_inputs
 from continuum_drake.linalg import solve_spd

@@ -16,7 +16,11 @@ from pydrake.solvers import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from continuum_drake.control.actuator_inputs import ActuatorInputs, MuscleInputs
+from continuum_drake.control.actuator_inputs import (
+    ActuatorInputs,
+    MuscleInputs,
+    require_actuator_inputs,
+)
 from continuum_drake.control_settings import MpcParams
 from continuum_drake.errors import require_bounded_inputs
 from continuum_drake.pcc import PccModel
@@ -132,13 +136,7 @@ class PredictiveController(LeafSystem):
         LeafSystem.__init__(self)
         if not isinstance(model, PccModel):
             raise ValueError(f"model must be a PccModel, got {type(model).__name__}")
-        if not isinstance(actuators, ActuatorInputs):
-            raise ValueError(
-                "actuators must be ActuatorInputs (MuscleInputs, tendons.TensionInputs), got "
-                f"{type(actuators).__name__}"
-            )
-        if actuators.model is not model:
-            raise ValueError("actuators must act on model (the same PccModel)")
+        require_actuator_inputs(model, actuators)
         if not isinstance(params, MpcParams):
             raise ValueError(f"params must be MpcParams, got {type(params).__name__}")
         if not (np.isfinite(rate) and rate > 0):

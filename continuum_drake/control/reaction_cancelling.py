@@ -10,7 +10,11 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
-from continuum_drake.control.actuator_inputs import ActuatorInputs, MuscleInputs
+from continuum_drake.control.actuator_inputs import (
+    ActuatorInputs,
+    actuator_inputs,
+    require_scalar_support,
+)
 from continuum_drake.errors import require_bounded_inputs
 from continuum_drake.linalg import solve_spd
 from continuum_drake.pcc import PccModel
@@ -21,33 +25,6 @@ from continuum_drake.validation import require_int, require_positive
 MAX_CORRECTION_FRACTION = 0.5
 """The largest correction, as a fraction of the actuators' range (p_max for a muscle); beyond
 it the correction is held at the bound (the feed-forward never drives an actuator alone)."""
-
-
-def actuator_inputs(
-    model: PccModel, actuators: Union[ActuatorInputs, MuscleParams, None]
-) -> ActuatorInputs:
-    """``actuators`` of ``model`` as ``ActuatorInputs``: MuscleParams (or None: the defaults)
-    become the OctArm's ``MuscleInputs``; ``ValueError`` when they act on another model."""
-    if actuators is None or isinstance(actuators, MuscleParams):
-        return MuscleInputs(model, MuscleParams() if actuators is None else actuators)
-    if not isinstance(actuators, ActuatorInputs):
-        raise ValueError(
-            "actuators must be MuscleParams or ActuatorInputs (control.MuscleInputs, "
-            f"tendons.TensionInputs), got {type(actuators).__name__}"
-        )
-    if actuators.model is not model:
-        raise ValueError("actuators must act on model (the same PccModel)")
-    return actuators
-
-
-def require_scalar_support(system_name: str, actuators: ActuatorInputs, scalar: type) -> None:
-    """``ValueError`` when ``actuators`` compute in float only and the system is built for
-    another scalar type (a conversion to AutoDiffXd or Expression)."""
-    if scalar is not float and getattr(actuators, "float_only", False):
-        raise ValueError(
-            f"{system_name} on {type(actuators).__name__} runs in float only (their force is a "
-            f"compiled kernel): it does not convert to {scalar.__name__}"
-        )
 
 
 @TemplateSystem.define("ReactionCancelling_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
@@ -178,6 +155,4 @@ __all__ = [
     "MAX_CORRECTION_FRACTION",
     "ReactionCancelling",
     "ReactionCancelling_",
-    "actuator_inputs",
-    "require_scalar_support",
 ]

@@ -62,6 +62,15 @@ class TendonControllerParams:
         require_positive("controller.max_motor_speed", self.max_motor_speed)
 
 
+def sensed_path_lengths(
+    geometry: TendonGeometry, tensions: np.ndarray, motor_positions: np.ndarray
+) -> np.ndarray:
+    """Each tendon's path length [m] from its sensors: L = L_rest - x + t / k, the motor
+    position x [m] (encoder), the motor-side tension t [N] (load cell), k the routing's
+    stiffness [N/m]."""
+    return geometry.rest_lengths - motor_positions + tensions / geometry.routing.stiffness
+
+
 def holding_tensions(
     geometry: TendonGeometry,
     q: np.ndarray,
@@ -203,7 +212,7 @@ def TendonController_(T: type) -> type:
                 )
             p, k = self.params, self.routing.stiffness
             target, hold, E, A = self.feedforward(values(command))
-            lengths = self.geometry.rest_lengths - positions + tensions / k
+            lengths = sensed_path_lengths(self.geometry, tensions, positions)
             previous = context.get_discrete_state(self.length_state).CopyToVector()
             if not context.get_discrete_state(self.started_state).GetAtIndex(0):
                 previous = lengths  # the first sample: no rate yet
@@ -248,4 +257,5 @@ __all__ = [
     "TendonController_",
     "TendonControllerParams",
     "holding_tensions",
+    "sensed_path_lengths",
 ]

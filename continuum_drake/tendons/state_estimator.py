@@ -7,6 +7,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from continuum_drake.errors import system_error
 from continuum_drake.kinematics import MAX_BEND
 from continuum_drake.pcc.model import PccModel
+from continuum_drake.tendons.controller import sensed_path_lengths
 from continuum_drake.tendons.routing import TendonGeometry, TendonRouting
 from continuum_drake.validation import require_instance, require_int, require_positive
 
@@ -87,10 +88,6 @@ class TendonStateEstimator(LeafSystem):
         q = self.model.constant_curvature(held[: 2 * N])
         output.SetFromVector(np.concatenate([q, self._spread @ held[2 * N : 4 * N]]))
 
-    def path_lengths(self, tensions: np.ndarray, motor_positions: np.ndarray) -> np.ndarray:
-        """The tendons' path lengths [m] their sensors give."""
-        return self.geometry.rest_lengths - motor_positions + tensions / self.routing.stiffness
-
     def bends_of(self, lengths: np.ndarray, start: np.ndarray) -> np.ndarray:
         """The section bends (2N) [rad] whose constant-curvature path lengths best match
         ``lengths``, by Gauss-Newton from ``start``."""
@@ -116,7 +113,7 @@ class TendonStateEstimator(LeafSystem):
                 raise system_error(self, f"input '{port.get_name()}' is not finite", context)
         held = self._held(context)
         last, rate, started = held[: 2 * N], held[2 * N : 4 * N], held[-1] > 0.5
-        bends = self.bends_of(self.path_lengths(tensions, positions), last)
+        bends = self.bends_of(sensed_path_lengths(self.geometry, tensions, positions), last)
         if started:
             blend = 1.0 / (1.0 + self.rate * self.rate_filter)
             rate = rate + blend * ((bends - last) * self.rate - rate)
