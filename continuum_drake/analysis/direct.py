@@ -69,6 +69,11 @@ def _check_config(config):
             f"sensing must be 'ground_truth' for the linear analysis (the estimators are "
             f"float-only systems), got {config.sensing!r}"
         )
+    if config.body_contact is not None:
+        raise ValueError(
+            "config.body_contact must be None: the linear analysis is of free motion (and "
+            "BodyContact is float-only)"
+        )
     gains = config.slave_controller
     if gains.law != "pd" or gains.feedforward != "none":
         raise ValueError(

@@ -12,6 +12,7 @@ from continuum_drake.contact.scene import (
     corridor_scene,
     grasp_scene,
     plane_scene,
+    surface_scene,
     wrap_scene,
 )
 
@@ -27,5 +28,6 @@ __all__ = [
     "corridor_scene",
     "grasp_scene",
     "plane_scene",
+    "surface_scene",
     "wrap_scene",
 ]

@@ -18,6 +18,9 @@ from continuum_drake.errors import system_error
 from continuum_drake.pcc.model import PccModel
 from continuum_drake.pcc.multibody_chain import chain_links, multibody_projection, to_sdf
 
+_TOUCHING = 1e-9
+"""A penetration [m] below which a pair without a defined normal counts as not touching."""
+
 
 @dataclass
 class Contact:
@@ -59,7 +62,7 @@ class BodyContact(LeafSystem):
         - contact_points
         - contact_forces
         - contact_count
-        - total_force
+        - contact_force
 
     Every rigid link of ``model`` carries a capsule (its cylinder's radius and length, rounded
     ends: ``to_sdf(collision="capsule")``) in an internal MultibodyPlant and SceneGraph; the
@@ -74,8 +77,10 @@ class BodyContact(LeafSystem):
     sum_k J_A(c_k)^T f_k - J_B(c_k)^T f_k (Drake's translational Jacobians projected onto q:
     ``PccPlant.external_forces``). ``contact_points`` and ``contact_forces`` (3 x
     ``max_contacts``, base frame [m], [N] on the robot's body A, the largest first, zeros
-    beyond ``contact_count``); ``contact_count`` (1); ``total_force`` (1) the sum of the normal
-    forces [N]. float only. A non-finite state raises ``SimulationError`` naming the port."""
+    beyond ``contact_count``); ``contact_count`` (1); ``contact_force`` (1) the sum of the normal
+    forces [N] (the ports ``generalized_force`` and ``contact_force`` are
+    ``slave.PlanarSurface``'s: a loop takes either). float only. A non-finite state raises
+    ``SimulationError`` naming the port."""
 
     def __init__(self, model: PccModel, scene: ContactScene = ContactScene()) -> None:
         LeafSystem.__init__(self)
@@ -118,7 +123,7 @@ class BodyContact(LeafSystem):
         vector("contact_forces", 3 * m, lambda tau, c: self._stack([x.force for x in c]))
         vector("contact_count", 1, lambda tau, c: [float(len(c))])
         vector(
-            "total_force",
+            "contact_force",
             1,
             lambda tau, c: [float(sum(x.force @ x.normal for x in c))],
         )
@@ -231,6 +236,17 @@ class BodyContact(LeafSystem):
             )
             relative = (J_a - J_b) @ v
             depth = -pair.distance
+            if not np.all(np.isfinite(n)):
+                # SceneGraph leaves the normal undefined for shapes that only just touch.
+                if depth <= _TOUCHING:
+                    continue
+                raise system_error(
+                    self,
+                    f"no contact normal between {self._names[a]!r} and "
+                    f"{self._names[b]!r} at depth {depth:.3g} m",
+                    context,
+                    str(q),
+                )
             normal_speed = relative @ n  # > 0: separating
             f_n = max(0.0, p.stiffness * depth * (1.0 - p.dissipation * normal_speed))
             slide = relative - normal_speed * n

@@ -10,6 +10,7 @@ import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, Cylinder, Shape, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 
+from continuum_drake.slave import SurfaceParams
 from continuum_drake.validation import (
     require_bool,
     require_choice,
@@ -142,6 +143,38 @@ def plane_scene(height: float = -0.05, size: float = 2.0) -> ContactScene:
     return ContactScene([box])
 
 
+def surface_scene(
+    surface: SurfaceParams, offset: float = 0.0, extent: float = 2.0, friction: float = 0.0
+) -> ContactScene:
+    """A teleoperation plane (``slave.SurfaceParams``, its normal along an axis) as a Drake box
+    ``extent`` [m] on a side, its face ``offset`` [m] behind the plane (``PlanarSurface`` pushes
+    the backbone points, ``BodyContact`` the capsules' surfaces: an offset of the segments'
+    radius makes the straight robot touch both alike). The contact law is the plane's:
+    ``stiffness`` k, and ``dissipation`` b / k for its damping b; the plane is frictionless
+    unless ``friction`` is given. A plane that comes or goes (``since``, ``until``) is an
+    error: the obstacles are fixed."""
+    if not isinstance(surface, SurfaceParams):
+        raise ValueError(f"surface must be SurfaceParams, got {type(surface).__name__}")
+    if surface.since is not None or surface.until is not None:
+        raise ValueError("surface: a plane with since or until has no fixed obstacle")
+    require_nonnegative("offset", offset)
+    require_positive("extent", extent)
+    normal = np.asarray(surface.normal, dtype=float)
+    axis = int(np.argmax(np.abs(normal)))
+    if not np.isclose(abs(normal[axis]), 1.0):
+        raise ValueError(f"surface.normal must lie along an axis, got {surface.normal}")
+    centre = np.asarray(surface.point, dtype=float) - normal * (offset + extent / 2)
+    box = ObstacleConfig(
+        "plane", "box", [extent] * 3, position=centre.tolist(), friction=float(friction)
+    )
+    params = ContactParams(
+        stiffness=surface.stiffness,
+        dissipation=surface.damping / surface.stiffness,
+        self_contact=False,
+    )
+    return ContactScene([box], params)
+
+
 def wrap_scene(radius: float = 0.03, distance: float = 0.25) -> ContactScene:
     """A horizontal cylinder of ``radius`` [m] along y, ``distance`` [m] along the base's z and
     beside the straight robot (its axis at x = radius + 0.03): one to wrap the arm around."""
@@ -205,5 +238,6 @@ __all__ = [
     "corridor_scene",
     "grasp_scene",
     "plane_scene",
+    "surface_scene",
     "wrap_scene",
 ]

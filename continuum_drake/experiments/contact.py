@@ -3,17 +3,19 @@ and curled round a cylinder by constant base-side torques, with ``contact.BodyCo
 external forces; ``ContactDemo`` holds the settings of ``diagrams/contact.py``."""
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from continuum_drake.contact import AddBodyContact, ContactScene, ObstacleConfig
+from continuum_drake.contact import AddBodyContact, ContactScene, ObstacleConfig, surface_scene
 from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.pcc import PccPlant
 from continuum_drake.simulation import run_diagram
+from continuum_drake.teleop import TeleopConfig
+from continuum_drake.teleop.octarm_slave import slave_model
 from continuum_drake.tendons import TendrilConfig
 from continuum_drake.validation import require_choice, require_fields, require_positive
 
@@ -106,7 +108,7 @@ def contact_demo(scene_name: str, demo: ContactDemo = ContactDemo()) -> dict[str
     )
     logs = {
         name: LogVectorOutput(contact.GetOutputPort(name), builder, 0.01)
-        for name in ("total_force", "contact_count")
+        for name in ("contact_force", "contact_count")
     }
     run = run_diagram(builder.Build(), demo.duration)
     root = run.simulator.get_context()
@@ -117,12 +119,12 @@ def contact_demo(scene_name: str, demo: ContactDemo = ContactDemo()) -> dict[str
     q = x[: model.nq]
     data = {name: log.FindLog(root).data()[0] for name, log in logs.items()}
     return {
-        "times": logs["total_force"].FindLog(root).sample_times(),
+        "times": logs["contact_force"].FindLog(root).sample_times(),
         "backbone": model.backbone_points(q),
         "radius": float(model.segment_radius[0]),
         "scene": scene,
         "contacts": contacts,
-        "total_force": data["total_force"],
+        "total_force": data["contact_force"],
         "contact_count": data["contact_count"],
         "max_force_N": float(max((np.linalg.norm(k.force) for k in contacts), default=0.0)),
         "final_speed": float(np.abs(x[model.nq :]).max()),
@@ -131,4 +133,16 @@ def contact_demo(scene_name: str, demo: ContactDemo = ContactDemo()) -> dict[str
     }
 
 
-__all__ = ["DEMO_SCENES", "ContactDemo", "contact_demo", "demo_scene"]
+def plane_as_box(config: TeleopConfig) -> TeleopConfig:
+    """``config`` with its plane (``surface``, e.g. experiment 3's) given instead as a Drake box
+    touched by the whole body (``body_contact``, ``contact.surface_scene``): the box's face lies
+    the slave's largest segment radius behind the plane, so the straight robot touches both
+    alike."""
+    if config.surface is None or config.extra_surfaces:
+        raise ValueError("config: plane_as_box needs exactly one surface")
+    radius = float(slave_model(config).segment_radius.max())
+    scene = surface_scene(config.surface, offset=radius)
+    return replace(config, surface=None, body_contact=scene)
+
+
+__all__ = ["DEMO_SCENES", "ContactDemo", "contact_demo", "demo_scene", "plane_as_box"]

@@ -11,6 +11,7 @@ from typing import Optional, Union, get_args
 import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from continuum_drake.contact import ContactScene
 from continuum_drake.data.recorder import RecordingConfig
 from continuum_drake.haptoct import DeviceDynamics, ImpedanceParams, OperatorParams, default_scaling
 from continuum_drake.network import LinkParams
@@ -206,6 +207,10 @@ class TeleopConfig:
     extra_surfaces: list[SurfaceParams] = field(default_factory=list)
     """More planes beside ``surface`` (e.g. one that appears during the run); their contact
     forces add to its."""
+    body_contact: Optional[ContactScene] = None
+    """Obstacles the slave's whole body touches (``contact.BodyContact``: a capsule per link,
+    any Drake shape; ``contact.surface_scene`` gives a plane as a box), or None. Its forces
+    add to the surfaces'."""
     with_slave: bool = True
     """False for the purely virtual experiments (1, 2): the slave error is then zero."""
     haptic_rate: float = HAPTIC_RATE
@@ -267,6 +272,8 @@ class TeleopConfig:
             require_instance(name, getattr(self, name), cls)
         if self.surface is not None:
             require_instance("surface", self.surface, SurfaceParams)
+        if self.body_contact is not None:
+            require_instance("body_contact", self.body_contact, ContactScene)
         if self.recording is not None:
             require_instance("recording", self.recording, RecordingConfig)
         if not isinstance(self.extra_surfaces, (list, tuple)):

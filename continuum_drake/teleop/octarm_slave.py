@@ -22,6 +22,7 @@ from pydrake.systems.primitives import Adder
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from continuum_drake._scalar import SYSTEM_SCALARS
+from continuum_drake.contact import AddBodyContact
 from continuum_drake.control import AdaptiveFeedforward, PredictiveController, ReactionCancelling
 from continuum_drake.control.actuator_inputs import MuscleInputs
 from continuum_drake.params import SectionParams
@@ -36,7 +37,6 @@ from continuum_drake.sensing import (
 from continuum_drake.slave import (
     PlanarSurface,
     SlaveController,
-    SurfaceParams,
     make_muscle_actuation,
     make_pressure_saturation,
 )
@@ -157,19 +157,26 @@ def AddOctArm(
 def AddSlaveSurfaces(
     builder: DiagramBuilder, config: "TeleopConfig", model: PccModel, plant: PccPlant
 ) -> Optional[LeafSystem]:
-    """The ``PlanarSurface`` "surface" of ``config.surface`` (its ``extra_surfaces`` summed with
-    it) on ``plant``'s state, into its ``external_forces``; None without a surface. Returns the
-    system whose outputs are the contact's (the plane, or the sum)."""
-    if config.surface is None:
+    """The slave's contact on ``plant``'s state, into its ``external_forces``: the
+    ``PlanarSurface`` "surface" of ``config.surface`` (and its ``extra_surfaces``) and the
+    ``contact.BodyContact`` "body_contact" of ``config.body_contact``, summed when more than one
+    ("surfaces"). Returns the system whose ``generalized_force`` and ``contact_force`` are the
+    contact's, or None without any."""
+    sources = []
+    planes = ([config.surface] if config.surface is not None else []) + list(config.extra_surfaces)
+    for k, params in enumerate(planes):
+        name = "surface" if k == 0 else f"surface_{k}"
+        sources.append(builder.AddNamedSystem(name, PlanarSurface(model, params)))
+        builder.Connect(plant.GetOutputPort("state"), sources[-1].GetInputPort("state"))
+    if config.body_contact is not None:
+        sources.append(AddBodyContact(builder, plant, config.body_contact, model=model))
+    if not sources:
         return None
-    surface = builder.AddNamedSystem("surface", PlanarSurface(model, config.surface))
-    builder.Connect(plant.GetOutputPort("state"), surface.GetInputPort("state"))
-    if config.extra_surfaces:
-        surface = _AddSurfaces(builder, model, plant, surface, config.extra_surfaces)
+    contact = sources[0] if len(sources) == 1 else _AddSum(builder, model, sources)
     builder.Connect(
-        surface.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces")
+        contact.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces")
     )
-    return surface
+    return contact
 
 
 def valve_readings(valves: LeafSystem, suite: SensorSuiteConfig) -> Sensors:
@@ -333,7 +340,8 @@ def AddOctArmSlave(
 @TemplateSystem.define("SurfaceSum_", scope=sys.modules[__name__], T_list=SYSTEM_SCALARS)
 def SurfaceSum_(T: type) -> type:
     class Impl(LeafSystem_[T]):
-        """The sum of ``count`` ``PlanarSurface``s' outputs, under their port names
+        """The sum of ``count`` contact systems' outputs (``PlanarSurface``, ``BodyContact``),
+        under their port names
         (``generalized_force`` (nq), ``contact_force`` (1))."""
 
         def _construct(self, nq, count, converter=None):
@@ -365,27 +373,12 @@ def SurfaceSum_(T: type) -> type:
 SurfaceSum = SurfaceSum_[None]
 
 
-def _AddSurfaces(
-    builder: DiagramBuilder,
-    model: PccModel,
-    plant: PccPlant,
-    first: LeafSystem,
-    extra: list[SurfaceParams],
-) -> LeafSystem:
-    """``first`` and a ``PlanarSurface`` per ``extra`` SurfaceParams, summed (system "surfaces")."""
-    planes = [first]
-    for k, params in enumerate(extra):
-        plane = builder.AddNamedSystem(f"surface_{k + 1}", PlanarSurface(model, params))
-        builder.Connect(plant.GetOutputPort("state"), plane.GetInputPort("state"))
-        planes.append(plane)
-    total = builder.AddNamedSystem("surfaces", SurfaceSum(model.nq, len(planes)))
-    for k, plane in enumerate(planes):
-        builder.Connect(
-            plane.GetOutputPort("generalized_force"), total.GetInputPort(f"generalized_force_{k}")
-        )
-        builder.Connect(
-            plane.GetOutputPort("contact_force"), total.GetInputPort(f"contact_force_{k}")
-        )
+def _AddSum(builder: DiagramBuilder, model: PccModel, sources: list[LeafSystem]) -> LeafSystem:
+    """The ``SurfaceSum`` "surfaces" of the ``sources``' contact outputs."""
+    total = builder.AddNamedSystem("surfaces", SurfaceSum(model.nq, len(sources)))
+    for k, source in enumerate(sources):
+        for port in ("generalized_force", "contact_force"):
+            builder.Connect(source.GetOutputPort(port), total.GetInputPort(f"{port}_{k}"))
     return total
 
 

@@ -430,6 +430,39 @@ def bench_teleoperation() -> list[dict[str, Any]]:
     ]
 
 
+def bench_contact() -> list[dict[str, Any]]:
+    """Contact along the whole body (docs/contact.md): experiment 3 with its plane as a Drake box
+    through ``contact.BodyContact``, in real-time factor over today's ``PlanarSurface`` run
+    (interleaved, best of two each)."""
+    from continuum_drake.experiments.contact import plane_as_box
+    from continuum_drake.experiments.teleoperation import experiment_config, run_config
+
+    planar_config = experiment_config("unknown_obstacle", 0.1)
+    box_config = plane_as_box(planar_config)
+    planar, box = 0.0, None
+    for _ in range(2):
+        planar = max(planar, run_config(planar_config).real_time_factor)
+        run = run_config(box_config)
+        if box is None or run.real_time_factor > box.real_time_factor:
+            box = run
+    return [
+        result(
+            "contact_rtf",
+            box.real_time_factor,
+            "sim s / wall s",
+            f"experiment 3 (0.1 s delay) with the plane as a box through BodyContact, over the "
+            f"PlanarSurface run ({planar:.3g} x); target ratio >= 0.5",
+            box.real_time_factor / planar,
+        ),
+        result(
+            "contact_box_obstacle_direction_error_deg",
+            box.summary["obstacle_direction_error_deg"],
+            "deg",
+            "experiment 3 through BodyContact; target <= 15 (as the plane's)",
+        ),
+    ]
+
+
 _FIRST_RUN = """
 import json, time
 from continuum_drake.experiments.pcc_steps import TABLE_3_2, run_experiment
@@ -1613,6 +1646,7 @@ BENCHMARKS = [
     bench_estimator,
     bench_dynamic_estimator,
     bench_teleoperation,
+    bench_contact,
     bench_recording,
     bench_stability_map,
     bench_kmf,

@@ -46,7 +46,7 @@ def test_a_sphere_on_the_tip_pushes_by_its_closed_form_penetration():
     tau = system.GetOutputPort("generalized_force").Eval(context)
     np.testing.assert_allclose(tau, 0.0, atol=1e-9)
     assert system.GetOutputPort("contact_count").Eval(context)[0] == 1.0
-    assert system.GetOutputPort("total_force").Eval(context)[0] == pytest.approx(4.0, rel=1e-6)
+    assert system.GetOutputPort("contact_force").Eval(context)[0] == pytest.approx(4.0, rel=1e-6)
 
 
 def test_the_generalized_force_is_minus_the_gradient_of_the_penalty_energy():
