@@ -10,9 +10,21 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from continuum_drake.contact import AddBodyContact, ContactScene, ObstacleConfig, surface_scene
+from continuum_drake.contact import (
+    AddBodyContact,
+    BodyContact,
+    ContactParams,
+    ContactScene,
+    ObstacleConfig,
+    surface_scene,
+)
+from continuum_drake.contact.mujoco_twin import to_mjcf_with_contact
+from continuum_drake.contact.statics import static_contact_equilibrium
 from continuum_drake.data.run_recording import AddRunRecorder
+from continuum_drake.params import NO_GRAVITY
 from continuum_drake.pcc import PccPlant
+from continuum_drake.pcc.model import PccModel
+from continuum_drake.robot import RobotConfig
 from continuum_drake.simulation import run_diagram
 from continuum_drake.teleop import TeleopConfig
 from continuum_drake.teleop.octarm_slave import slave_model
@@ -133,6 +145,87 @@ def contact_demo(scene_name: str, demo: ContactDemo = ContactDemo()) -> dict[str
     }
 
 
+def octarm_wrap_model() -> PccModel:
+    """The OctArm of ``wrap_equilibrium_vs_mujoco``: 3 sections x 4 segments, inextensible
+    (MuJoCo's twin then has the PCC's coordinates), no gravity."""
+    return RobotConfig(segments_per_section=4).model(list(NO_GRAVITY), extensible=False)
+
+
+def wrap_equilibrium_vs_mujoco(
+    torque: float = 2.0,
+    radius: float = 0.03,
+    height: float = 0.30,
+    stiffness: float = 2.0e5,
+    settle: float = 60.0,
+) -> dict[str, Any]:
+    """The OctArm (``octarm_wrap_model``) wrapped round a frictionless horizontal cylinder of
+    ``radius`` [m] (along y, its surface 1 cm beside the straight distal section, its axis at
+    z = ``height`` [m]) by ``torque`` [N m] on every v joint of the middle and distal sections,
+    at rest: ``static_contact_equilibrium`` with ``BodyContact`` (``stiffness`` [N/m]) against
+    MuJoCo's twin (``to_mjcf_with_contact``, stiff contacts, implicit integration at 1 ms with 5x
+    joint damping) run from straight until its joints are still (|qd| < 1e-6 rad/s) or
+    ``settle`` [s]. Returns {"q_drake", "q_mujoco" (nq) [rad], "error_rad" (the largest
+    difference), "residual" [N m], "contacts_drake", "contacts_mujoco" (the touching link
+    names), "forces_drake" [N], "mujoco_speed" [rad/s] at the end, "backbone_drake",
+    "backbone_mujoco" (S + 1, 3) [m], "scene"}."""
+    import mujoco
+
+    for name, value in (("torque", torque), ("radius", radius), ("stiffness", stiffness)):
+        require_positive(name, value)
+    require_positive("settle", settle)
+    model = octarm_wrap_model()
+    cylinder = ObstacleConfig(
+        "cylinder",
+        "cylinder",
+        [radius, 0.4],
+        position=[radius + float(model.segment_radius[-1]) + 0.01, 0.0, height],
+        rpy=[math.pi / 2, 0.0, 0.0],
+        friction=0.0,
+    )
+    scene = ContactScene([cylinder], ContactParams(stiffness=stiffness, self_contact=False))
+    contact = BodyContact(model, scene)
+    tau = np.zeros(model.nq)
+    for j in range(model.num_segments):
+        if model.segment_section[j] >= 1:
+            tau[model.v_index[j]] = torque
+    q_drake, residual = static_contact_equilibrium(contact, tau)
+    context = contact.CreateDefaultContext()
+    contact.GetInputPort("state").FixValue(context, np.concatenate([q_drake, 0 * q_drake]))
+    ours = contact.contacts(context)
+
+    mj = mujoco.MjModel.from_xml_string(to_mjcf_with_contact(model, scene, damping_scale=5.0))
+    mj.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    mj.opt.timestep = 1e-3
+    data = mujoco.MjData(mj)
+    data.qfrc_applied[:] = tau
+    for _ in range(int(settle / mj.opt.timestep)):
+        mujoco.mj_step(mj, data)
+        if data.time > 1.0 and np.abs(data.qvel).max() < 1e-6:
+            break
+    q_mujoco = data.qpos.copy()
+    theirs = sorted(
+        {
+            mj.geom(data.contact[k].geom1).name.removeprefix("capsule_")
+            for k in range(data.ncon)
+            if data.contact[k].dist < 0
+        }
+    )
+    return {
+        "q_drake": q_drake,
+        "q_mujoco": q_mujoco,
+        "error_rad": float(np.abs(q_drake - q_mujoco).max()),
+        "residual": residual,
+        "contacts_drake": sorted(c.body for c in ours),
+        "contacts_mujoco": theirs,
+        "forces_drake": [float(np.linalg.norm(c.force)) for c in ours],
+        "mujoco_speed": float(np.abs(data.qvel).max()),
+        "backbone_drake": model.backbone_points(q_drake),
+        "backbone_mujoco": model.backbone_points(q_mujoco),
+        "scene": scene,
+        "model": model,
+    }
+
+
 def plane_as_box(config: TeleopConfig) -> TeleopConfig:
     """``config`` with its plane (``surface``, e.g. experiment 3's) given instead as a Drake box
     touched by the whole body (``body_contact``, ``contact.surface_scene``): the box's face lies
@@ -145,4 +238,12 @@ def plane_as_box(config: TeleopConfig) -> TeleopConfig:
     return replace(config, surface=None, body_contact=scene)
 
 
-__all__ = ["DEMO_SCENES", "ContactDemo", "contact_demo", "demo_scene", "plane_as_box"]
+__all__ = [
+    "DEMO_SCENES",
+    "ContactDemo",
+    "contact_demo",
+    "demo_scene",
+    "octarm_wrap_model",
+    "plane_as_box",
+    "wrap_equilibrium_vs_mujoco",
+]

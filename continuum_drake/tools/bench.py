@@ -434,7 +434,7 @@ def bench_contact() -> list[dict[str, Any]]:
     """Contact along the whole body (docs/contact.md): experiment 3 with its plane as a Drake box
     through ``contact.BodyContact``, in real-time factor over today's ``PlanarSurface`` run
     (interleaved, best of two each)."""
-    from continuum_drake.experiments.contact import plane_as_box
+    from continuum_drake.experiments.contact import plane_as_box, wrap_equilibrium_vs_mujoco
     from continuum_drake.experiments.teleoperation import experiment_config, run_config
 
     planar_config = experiment_config("unknown_obstacle", 0.1)
@@ -445,6 +445,7 @@ def bench_contact() -> list[dict[str, Any]]:
         run = run_config(box_config)
         if box is None or run.real_time_factor > box.real_time_factor:
             box = run
+    wrap = wrap_equilibrium_vs_mujoco()
     return [
         result(
             "contact_rtf",
@@ -459,6 +460,15 @@ def bench_contact() -> list[dict[str, Any]]:
             box.summary["obstacle_direction_error_deg"],
             "deg",
             "experiment 3 through BodyContact; target <= 15 (as the plane's)",
+        ),
+        result(
+            "wrap_equilibrium_error_vs_mujoco",
+            wrap["error_rad"],
+            "rad",
+            f"OctArm 3 x 4 at rest round a 6 cm cylinder (frictionless, 2 N m per joint), "
+            f"largest joint difference from MuJoCo's twin; contacts "
+            f"{','.join(wrap['contacts_drake'])} vs {','.join(wrap['contacts_mujoco'])}; "
+            "target <= 0.02",
         ),
     ]
 

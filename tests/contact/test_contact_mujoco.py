@@ -1,55 +1,22 @@
 """BodyContact's contacts against MuJoCo's collision detection on the MJCF twin given the same
 capsules and obstacles (an independent engine)."""
 
-import xml.etree.ElementTree as ET
-
 import mujoco
 import numpy as np
 import pytest
 
 from continuum_drake.contact import BodyContact, ContactParams, ContactScene, ObstacleConfig
-from continuum_drake.multibody import to_mjcf
-from continuum_drake.pcc.multibody_chain import chain_links, multibody_projection
+from continuum_drake.contact.mujoco_twin import to_mjcf_with_contact
+from continuum_drake.pcc.multibody_chain import multibody_projection
 from continuum_drake.tendons import TendrilConfig
 
 MODEL = TendrilConfig().model()  # base placement: body seg{j}'s frame at segment j's base
 
 
 def _mujoco_with(scene):
-    """The MJCF twin with a capsule per link (robot-robot pairs off) and the scene's boxes and
-    spheres, contacts on."""
-    root = ET.fromstring(to_mjcf(MODEL))
-    root.find("option").remove(root.find("option").find("flag"))
-    root.find("compiler").set("eulerseq", "XYZ")  # Drake's roll-pitch-yaw: about fixed axes
-    bodies = {b.get("name"): b for b in root.iter("body")}
-    for link in chain_links(MODEL):
-        length, centre, r, _ = link["cylinder"]
-        low, high = centre - length / 2, centre + length / 2
-        ET.SubElement(
-            bodies[link["name"]],
-            "geom",
-            type="capsule",
-            fromto=f"0 0 {low:.17g} 0 0 {high:.17g}",
-            size=f"{r:.17g}",
-            contype="1",
-            conaffinity="2",
-        )
-    world = root.find("worldbody")
-    for o in scene.obstacles:
-        kind = {"box": "box", "sphere": "sphere"}[o.shape]
-        size = [s / 2 for s in o.size] if kind == "box" else o.size
-        ET.SubElement(
-            world,
-            "geom",
-            name=o.name,
-            type=kind,
-            size=" ".join(f"{s:.17g}" for s in size),
-            pos=" ".join(f"{p:.17g}" for p in o.position),
-            euler=" ".join(f"{a:.17g}" for a in o.rpy),
-            contype="2",
-            conaffinity="1",
-        )
-    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    """The MJCF twin with a capsule per link (robot-robot pairs off) and the scene's
+    obstacles, contacts on (``to_mjcf_with_contact``)."""
+    return mujoco.MjModel.from_xml_string(to_mjcf_with_contact(MODEL, scene))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -94,3 +61,9 @@ def test_contact_points_and_depths_agree_with_mujoco(seed):
                 assert abs(abs(closest.normal @ deepest.frame[:3]) - 1.0) < 1e-3
             compared += 1
     assert compared > 0
+
+
+def test_the_twin_refuses_a_mesh():
+    scene = ContactScene([ObstacleConfig("m", "mesh", [1.0], mesh="part.obj")])
+    with pytest.raises(ValueError, match="not 'mesh'"):
+        to_mjcf_with_contact(MODEL, scene)
