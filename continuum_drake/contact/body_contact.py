@@ -8,9 +8,11 @@ from typing import Optional
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, ValueProducer
 
 from continuum_drake.contact.scene import ContactScene
@@ -79,8 +81,13 @@ class BodyContact(LeafSystem):
     ``max_contacts``, base frame [m], [N] on the robot's body A, the largest first, zeros
     beyond ``contact_count``); ``contact_count`` (1); ``contact_force`` (1) the sum of the normal
     forces [N] (the ports ``generalized_force`` and ``contact_force`` are
-    ``slave.PlanarSurface``'s: a loop takes either). float only. A non-finite state raises
-    ``SimulationError`` naming the port."""
+    ``slave.PlanarSurface``'s: a loop takes either). With ``movable`` obstacles (M of them, in
+    the scene's order): input ``obstacle_state`` (6 M: each one's displacement from its
+    configured position [m] and its velocity [m/s], base frame), outputs ``obstacle_forces``
+    (3 M: the robot's force on each [N]) and ``obstacle_friction_slope`` (M: sum mu f_n /
+    sqrt(|v_t|^2 + v_s^2) [N s/m], the regularised friction's slope, for an implicit step of
+    the obstacle's motion). float only. A non-finite input raises ``SimulationError`` naming
+    the port."""
 
     def __init__(self, model: PccModel, scene: ContactScene = ContactScene()) -> None:
         LeafSystem.__init__(self)
@@ -93,6 +100,10 @@ class BodyContact(LeafSystem):
         self._P, self._p0 = multibody_projection(model)
         nq, m = model.nq, self.params.max_contacts
         self._state = self.DeclareVectorInputPort("state", 2 * nq)
+        moving = len(self._movable)
+        self._obstacle_state = (
+            self.DeclareVectorInputPort("obstacle_state", 6 * moving) if moving else None
+        )
         self._scratch = self.DeclareCacheEntry(
             "geometry_scratch",
             ValueProducer(
@@ -104,7 +115,9 @@ class BodyContact(LeafSystem):
         self._contacts = self.DeclareCacheEntry(
             "contacts",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make((np.zeros(nq), [])),
+                allocate=lambda: AbstractValue.Make(
+                    (np.zeros(nq), [], np.zeros(3 * moving), np.zeros(moving))
+                ),
                 calc=self._calc_contacts,
             ),
             prerequisites_of_calc={self.all_input_ports_ticket()},
@@ -114,7 +127,7 @@ class BodyContact(LeafSystem):
             self.DeclareVectorOutputPort(
                 name,
                 size,
-                lambda context, out: out.SetFromVector(fill(*self._value(context))),
+                lambda context, out: out.SetFromVector(fill(*self._value(context)[:2])),
                 prerequisites_of_calc={self._contacts.ticket()},
             )
 
@@ -127,6 +140,14 @@ class BodyContact(LeafSystem):
             1,
             lambda tau, c: [float(sum(x.force @ x.normal for x in c))],
         )
+        if moving:
+            for k, name in ((2, "obstacle_forces"), (3, "obstacle_friction_slope")):
+                self.DeclareVectorOutputPort(
+                    name,
+                    (3 if k == 2 else 1) * moving,
+                    lambda context, out, k=k: out.SetFromVector(self._value(context)[k]),
+                    prerequisites_of_calc={self._contacts.ticket()},
+                )
 
     # ------------------------------------------------------------------ the internal scene
     def _build(self, model, scene):
@@ -143,27 +164,51 @@ class BodyContact(LeafSystem):
             for g in plant.GetCollisionGeometriesForBody(body):
                 names[g] = name
                 robot.append((name, g))
-        self._friction = {}
+        self._friction, self._movable = {}, []
+        instance = (
+            plant.AddModelInstance("obstacles") if any(o.movable for o in scene.obstacles) else None
+        )
         for obstacle in scene.obstacles:
             mu = obstacle.friction
+            body, pose = plant.world_body(), obstacle.pose()
+            if obstacle.movable:  # a free body of its own, placed from obstacle_state
+                body = plant.AddRigidBody(
+                    f"obstacle_{obstacle.name}",
+                    instance,
+                    SpatialInertia.SolidSphereWithMass(1.0, 0.1),
+                )
+                pose = RigidTransform()
             g = plant.RegisterCollisionGeometry(
-                plant.world_body(),
-                obstacle.pose(),
-                obstacle.drake_shape(),
-                obstacle.name,
-                CoulombFriction(mu, mu),
+                body, pose, obstacle.drake_shape(), obstacle.name, CoulombFriction(mu, mu)
             )
             names[g] = obstacle.name
             self._friction[g] = mu
+            if obstacle.movable:
+                self._movable.append((obstacle, body, g))
         plant.Finalize()
+        self._robot_instance = plant.GetBodyByName(links[0]).model_instance()
+        floating = set()
+        for _, body, _ in self._movable:
+            start = body.floating_velocities_start_in_v()
+            floating.update(range(start, start + 6))
+        self._robot_v = np.array([i for i in range(plant.num_velocities()) if i not in floating])
         manager = scene_graph.collision_filter_manager()
         ids = [g for _, g in robot]
         cylinders = [
             link["cylinder"] for link in chain_links(model) if link["cylinder"] is not None
         ]
-        for i, j in self.excluded_pairs(cylinders, scene.params.self_contact):
+        excluded = self.excluded_pairs(cylinders, scene.params.self_contact)
+        for i, j in excluded:
             manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet([ids[i], ids[j]])))
         self._robot_geometries = set(ids)
+        # Every pair the query may touch: for the pair-by-pair fallback (_signed_distances).
+        obstacles = [g for g in names if g not in self._robot_geometries]
+        self._pairs = [(a, b) for a in ids for b in obstacles] + [
+            (ids[i], ids[j])
+            for i in range(len(ids))
+            for j in range(i + 1, len(ids))
+            if (i, j) not in set(excluded)
+        ]
         return builder.Build(), plant, names
 
     @staticmethod
@@ -195,6 +240,23 @@ class BodyContact(LeafSystem):
         """The contacts at ``context``'s state, the largest force first."""
         return self._value(context)[1]
 
+    def _signed_distances(self, query) -> list:
+        """The penetrating pairs' signed distances: SceneGraph's broadphase query or, when its
+        narrow phase (FCL's GJK, e.g. capsule-cylinder) throws at a pair that barely touches,
+        pair by pair, a pair that throws counting as not touching (FCL's error is that the pair
+        should have been found separate)."""
+        try:
+            return query.ComputeSignedDistancePairwiseClosestPoints(0.0)
+        except RuntimeError:
+            pass
+        found = []
+        for a, b in self._pairs:
+            try:
+                found.append(query.ComputeSignedDistancePairClosestPoints(a, b))
+            except RuntimeError:
+                continue
+        return found
+
     def _calc_contacts(self, context, value) -> None:
         x = self._state.Eval(context)
         if not np.all(np.isfinite(x)):
@@ -203,15 +265,32 @@ class BodyContact(LeafSystem):
         q, qd = x[:nq], x[nq:]
         scratch = self._scratch.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
         plant, pc = self._plant, scratch.plant_context
-        v = self._P @ qd
-        plant.SetPositionsAndVelocities(pc, np.concatenate([self._P @ q + self._p0, v]))
+        robot = self._robot_instance
+        plant.SetPositions(pc, robot, self._P @ q + self._p0)
+        plant.SetVelocities(pc, robot, self._P @ qd)
+        moving = {}
+        if self._movable:
+            y = self._obstacle_state.Eval(context)
+            if not np.all(np.isfinite(y)):
+                raise system_error(self, "input 'obstacle_state' is not finite", context, str(y))
+            for k, (obstacle, body, g) in enumerate(self._movable):
+                displacement, velocity = y[6 * k : 6 * k + 3], y[6 * k + 3 : 6 * k + 6]
+                pose = obstacle.pose()
+                plant.SetFreeBodyPose(
+                    pc, body, RigidTransform(pose.rotation(), pose.translation() + displacement)
+                )
+                plant.SetFreeBodySpatialVelocity(pc, body, SpatialVelocity(np.zeros(3), velocity))
+                moving[g] = k
+        v = plant.GetVelocities(pc)
         query = plant.get_geometry_query_input_port().Eval(pc)
         inspector = query.inspector()
         p = self.params
         tau = np.zeros(nq)
+        pushes = np.zeros(3 * len(self._movable))
+        slopes = np.zeros(len(self._movable))
         found = []
         world = plant.world_frame()
-        for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.0):
+        for pair in self._signed_distances(query):
             if pair.distance >= 0.0:
                 continue
             a, b, n = pair.id_A, pair.id_B, np.asarray(pair.nhat_BA_W)
@@ -220,6 +299,18 @@ class BodyContact(LeafSystem):
                 p_a, p_b = pair.p_BCb, pair.p_ACa
             else:
                 p_a, p_b = pair.p_ACa, pair.p_BCb
+            depth = -pair.distance
+            if not np.all(np.isfinite(n)):
+                # SceneGraph leaves the normal undefined for shapes that only just touch.
+                if depth <= _TOUCHING:
+                    continue
+                raise system_error(
+                    self,
+                    f"no contact normal between {self._names[a]!r} and "
+                    f"{self._names[b]!r} at depth {depth:.3g} m",
+                    context,
+                    str(q),
+                )
             frame_a = plant.GetBodyFromFrameId(inspector.GetFrameId(a)).body_frame()
             frame_b = plant.GetBodyFromFrameId(inspector.GetFrameId(b)).body_frame()
             X_WA = plant.CalcRelativeTransform(pc, world, frame_a)
@@ -235,31 +326,23 @@ class BodyContact(LeafSystem):
                 pc, JacobianWrtVariable.kV, frame_b, X_WB.inverse().multiply(c_w), world, world
             )
             relative = (J_a - J_b) @ v
-            depth = -pair.distance
-            if not np.all(np.isfinite(n)):
-                # SceneGraph leaves the normal undefined for shapes that only just touch.
-                if depth <= _TOUCHING:
-                    continue
-                raise system_error(
-                    self,
-                    f"no contact normal between {self._names[a]!r} and "
-                    f"{self._names[b]!r} at depth {depth:.3g} m",
-                    context,
-                    str(q),
-                )
             normal_speed = relative @ n  # > 0: separating
             f_n = max(0.0, p.stiffness * depth * (1.0 - p.dissipation * normal_speed))
             slide = relative - normal_speed * n
             mu = p.self_friction if b in self._robot_geometries else self._friction[b]
-            friction = -mu * f_n * slide / np.sqrt(slide @ slide + p.friction_velocity**2)
-            force = f_n * n + friction
+            scale = 1.0 / np.sqrt(slide @ slide + p.friction_velocity**2)
+            force = f_n * n - mu * f_n * scale * slide
             size = np.linalg.norm(force)
             if size > p.max_force:
                 force *= p.max_force / size
-            tau += self._P.T @ ((J_a - J_b).T @ force)
+            tau += self._P.T @ ((J_a - J_b)[:, self._robot_v].T @ force)
+            if b in moving:
+                k = moving[b]
+                pushes[3 * k : 3 * k + 3] -= force
+                slopes[k] += mu * f_n * scale
             found.append(Contact(c_w, n, depth, force, self._names[a], self._names[b]))
         found.sort(key=lambda c: -float(np.linalg.norm(c.force)))
-        value.set_value((tau, found))
+        value.set_value((tau, found, pushes, slopes))
 
 
 def AddBodyContact(

@@ -46,9 +46,13 @@ class ObstacleConfig:
     """Its orientation, roll-pitch-yaw [rad]."""
     friction: float = 0.5
     """Coulomb friction coefficient with the robot [-]."""
+    movable: bool = False
+    """It translates (keeping its orientation), placed by ``BodyContact``'s ``obstacle_state``
+    input (e.g. from a ``GraspObject``); fixed otherwise."""
 
     def __post_init__(self) -> None:
         require_fields(self)
+        require_bool("movable", self.movable)
         require_str("name", self.name, nonempty=True)
         require_choice("shape", self.shape, OBSTACLE_SHAPES)
         require_vector("size", self.size, SIZES[self.shape], accepted="positive numbers [m]")

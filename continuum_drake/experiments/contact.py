@@ -3,12 +3,15 @@ and curled round a cylinder by constant base-side torques, with ``contact.BodyCo
 external forces; ``ContactDemo`` holds the settings of ``diagrams/contact.py``."""
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from continuum_drake.contact import (
     AddBodyContact,
@@ -18,14 +21,23 @@ from continuum_drake.contact import (
     ObstacleConfig,
     surface_scene,
 )
+from continuum_drake.contact.grasp import (
+    GraspController,
+    GraspParams,
+    curl_circle,
+    grip_pressures,
+)
+from continuum_drake.contact.grasp_object import GraspObject
 from continuum_drake.contact.mujoco_twin import to_mjcf_with_contact
 from continuum_drake.contact.statics import static_contact_equilibrium
+from continuum_drake.control.actuator_inputs import MuscleInputs
 from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.params import NO_GRAVITY
 from continuum_drake.pcc import PccPlant
 from continuum_drake.pcc.model import PccModel
 from continuum_drake.robot import RobotConfig
 from continuum_drake.simulation import run_diagram
+from continuum_drake.slave import make_muscle_actuation
 from continuum_drake.teleop import TeleopConfig
 from continuum_drake.teleop.octarm_slave import slave_model
 from continuum_drake.tendons import TendrilConfig
@@ -226,6 +238,215 @@ def wrap_equilibrium_vs_mujoco(
     }
 
 
+@dataclass
+class GraspStudy:
+    """Settings of ``run_grasp``: the OctArm (3 x 4, on its table) grasping a cylinder whose
+    axis is vertical, released from its support once the grasp has closed, then pulled down
+    ever harder until it slips."""
+
+    grasp: GraspParams = field(default_factory=GraspParams)
+    mass: float = 0.05
+    """The object's mass [kg]."""
+    friction: float = 0.8
+    """Coulomb friction between the arm and the object [-]."""
+    friction_velocity: float = 0.005
+    """The friction's regularisation [m/s] (``ContactParams.friction_velocity``)."""
+    squeeze: float = 0.01
+    """The object's radius beyond the gripping distal section's free curl (the circle inside
+    its surface at the grip pressures) [m]: how far the object keeps the arm from its curl."""
+    release_time: float = 3.0
+    """The support is taken away then [s] (after the grasp's ``close_time``)."""
+    pull_start: float = 4.0
+    """The pull starts then [s]."""
+    pull_rate: float = 0.2
+    """Its growth [N/s], downwards (along the weight)."""
+    duration: float = 20.0
+    """Simulated time [s]: the run stops at the slip, or then."""
+    time_step: float = 0.0005
+    """The plant's and the object's step [s]: the contact's friction is explicit in the plant's
+    step, and its slope mu f_n / v_s needs a short one."""
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        for name in (
+            "mass",
+            "friction",
+            "friction_velocity",
+            "squeeze",
+            "pull_rate",
+            "duration",
+            "time_step",
+        ):
+            require_positive(name, getattr(self, name))
+        if not self.grasp.close_time <= self.release_time <= self.pull_start < self.duration:
+            raise ValueError(
+                "the phases must be in order: grasp.close_time <= release_time <= pull_start "
+                f"< duration, got {self.grasp.close_time}, {self.release_time}, "
+                f"{self.pull_start}, {self.duration}"
+            )
+
+    @classmethod
+    def quick_study(cls) -> "GraspStudy":
+        """A pull that grows 0.5 N/s: the slip within a second of it."""
+        return cls(pull_rate=0.5, duration=8.0)
+
+
+GRAVITY_DOWN = np.array([0.0, -9.81, 0.0])
+"""The grasp's gravity in the base frame [m/s^2]: the arm lies on its table (its bending plane
+x-z horizontal), the object's axis (y) vertical."""
+
+
+def grasp_setup(study: GraspStudy = GraspStudy()) -> tuple[PccModel, ContactScene, np.ndarray]:
+    """The grasp's OctArm (3 x 4, extensible, no gravity on the arm), its scene (a movable
+    cylinder along y, centred on the distal section's free curl at the grip pressures, of the
+    curl's inner radius plus ``study.squeeze``) and the grip pressures [Pa]. ValueError when the
+    object would overlap the straight arm at the start."""
+    model = RobotConfig(segments_per_section=4).model(list(NO_GRAVITY), extensible=True)
+    pressures = grip_pressures(model, study.grasp)
+    free = (
+        np.linalg.solve(np.diag(model.stiffness), MuscleInputs(model).force(None, pressures))
+        + model.rest_q
+    )
+    centre, radius = curl_circle(model, free, model.num_sections - 1)
+    radius = radius - float(model.segment_radius[-1]) + study.squeeze
+    cylinder = ObstacleConfig(
+        "object",
+        "cylinder",
+        [radius, 0.3],
+        position=centre.tolist(),
+        rpy=[math.pi / 2, 0.0, 0.0],
+        friction=study.friction,
+        movable=True,
+    )
+    params = ContactParams(friction_velocity=study.friction_velocity, self_contact=False)
+    scene = ContactScene([cylinder], params)
+    check = BodyContact(model, ContactScene([replace(cylinder, movable=False)], params))
+    context = check.CreateDefaultContext()
+    check.GetInputPort("state").FixValue(context, np.concatenate([model.rest_q, 0 * model.rest_q]))
+    if check.contacts(context):
+        raise ValueError(
+            f"squeeze: a {study.squeeze} m squeeze makes the object overlap the straight arm; "
+            "give a smaller one"
+        )
+    return model, scene, pressures
+
+
+def run_grasp(study: GraspStudy = GraspStudy()) -> dict[str, Any]:
+    """The whole-arm grasp and its slip: ``GraspController`` -> muscles -> ``PccPlant`` (step
+    ``study.time_step``) with ``BodyContact`` against the ``GraspObject`` of ``grasp_setup``
+    (sliding along its vertical axis). A support carries the object's weight until
+    ``release_time``; from ``pull_start`` a pull grows at ``pull_rate`` [N/s]. It slips when its
+    speed first exceeds 10 ``friction_velocity`` (regularised friction creeps below the limit:
+    at 10 v_s the friction is within 0.5 % of mu f_n). Returns {"times" [s], "displacement"
+    [m], "speed" [m/s], "pull" [N] (the pull beyond the weight), "normal_force" [N] (the sum of
+    the normal forces), "contact_count", "slip_time" [s] (None: held), "holding_force_N" (the
+    weight plus the pull at the slip), "normal_force_held" [N] (at the pull's start),
+    "closed_form_N" (mu times the frictionless static wrap's normal force,
+    ``closed_form_normal_force``),
+    "static_normal_force" [N], "weight_N", "radius" [m], "held_against_gravity" (it came to
+    rest, under ``friction_velocity``, in the 0.2 s before the pull), "hold_displacement" [m]
+    (its largest displacement between release and pull: the arm's compliance and creep),
+    "backbone" (S + 1, 3) at the pull's start, "scene", "real_time_factor"}."""
+    model, scene, pressures = grasp_setup(study)
+    h = study.time_step
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("octarm", PccPlant(model, time_step=h))
+    controller = builder.AddNamedSystem("grasp", GraspController(model, study.grasp))
+    muscles = builder.AddNamedSystem("muscles", make_muscle_actuation(model))
+    builder.Connect(controller.GetOutputPort("pressures"), muscles.get_input_port())
+    builder.Connect(muscles.get_output_port(), plant.GetInputPort("tau"))
+    contact = AddBodyContact(builder, plant, scene)
+    builder.Connect(
+        contact.GetOutputPort("generalized_force"), plant.GetInputPort("external_forces")
+    )
+    axis = np.array([0.0, 1.0, 0.0])
+    body = builder.AddNamedSystem(
+        "object", GraspObject(axis, study.mass, GRAVITY_DOWN, time_step=h)
+    )
+    builder.Connect(contact.GetOutputPort("obstacle_forces"), body.GetInputPort("contact_force"))
+    builder.Connect(
+        contact.GetOutputPort("obstacle_friction_slope"), body.GetInputPort("friction_slope")
+    )
+    builder.Connect(body.GetOutputPort("obstacle_state"), contact.GetInputPort("obstacle_state"))
+    weight = study.mass * 9.81
+    end = study.pull_start + (study.duration - study.pull_start)
+    pull = PiecewisePolynomial.FirstOrderHold(
+        [0.0, study.release_time, study.release_time + 1e-3, study.pull_start, end],
+        np.array([[weight, weight, 0.0, 0.0, -study.pull_rate * (end - study.pull_start)]]),
+    )
+    source = builder.AddNamedSystem("pull", TrajectorySource(pull))
+    builder.Connect(source.get_output_port(), body.GetInputPort("pull"))
+    period = 0.01
+    logs = {
+        "axial": LogVectorOutput(body.GetOutputPort("axial_state"), builder, period),
+        "normal": LogVectorOutput(contact.GetOutputPort("contact_force"), builder, period),
+        "count": LogVectorOutput(contact.GetOutputPort("contact_count"), builder, period),
+        "state": LogVectorOutput(plant.GetOutputPort("state"), builder, period),
+    }
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    slip_speed = 10 * study.friction_velocity
+    axial = body.GetOutputPort("axial_state")
+    body_context = body.GetMyContextFromRoot(context)
+    start = time.perf_counter()
+    t = 0.0
+    while t < study.duration - 1e-9:
+        t = min(study.duration, t + 0.05)
+        simulator.AdvanceTo(t)
+        if t > study.pull_start and abs(axial.Eval(body_context)[1]) > slip_speed:
+            break
+    wall = time.perf_counter() - start
+    data = {name: log.FindLog(context) for name, log in logs.items()}
+    times = data["axial"].sample_times()
+    displacement, speed = data["axial"].data()
+    normal = data["normal"].data()[0]
+    pulls = np.array([-min(0.0, pull.value(x)[0, 0]) for x in times])
+    moving = np.flatnonzero((times > study.pull_start) & (np.abs(speed) > slip_speed))
+    slip_time = float(times[moving[0]]) if moving.size else None
+    at_pull = int(np.searchsorted(times, study.pull_start))
+    hold = (times >= study.release_time) & (times <= study.pull_start)
+    settled = (times >= study.pull_start - 0.2) & (times <= study.pull_start)
+    static_normal = closed_form_normal_force(model, scene, pressures)
+    q_pull = data["state"].data()[: model.nq, at_pull]
+    return {
+        "times": times,
+        "displacement": displacement,
+        "speed": speed,
+        "pull": pulls,
+        "normal_force": normal,
+        "contact_count": data["count"].data()[0],
+        "slip_time": slip_time,
+        "holding_force_N": None if slip_time is None else weight + float(pulls[moving[0]]),
+        "normal_force_held": float(normal[at_pull]),
+        "closed_form_N": study.friction * static_normal,
+        "static_normal_force": static_normal,
+        "weight_N": weight,
+        "radius": float(scene.obstacles[0].size[0]),
+        "held_against_gravity": bool(np.abs(speed[settled]).max() < study.friction_velocity),
+        "hold_displacement": float(np.abs(displacement[hold]).max()),
+        "backbone": model.backbone_points(q_pull),
+        "scene": scene,
+        "real_time_factor": float(times[-1]) / wall,
+    }
+
+
+def closed_form_normal_force(model: PccModel, scene: ContactScene, pressures: np.ndarray) -> float:
+    """The belt-friction (capstan-style) bound's normal force [N]: the sum of the normal forces
+    of the static wrap, ``static_contact_equilibrium`` of the muscles' force at ``pressures``
+    against the scene made fixed and frictionless (at rest, before any pull, friction does no
+    work). An axial pull then slips at mu times it: a belt of tension T over an angle theta
+    presses with T theta in all."""
+    fixed = ContactScene(
+        [replace(o, movable=False, friction=0.0) for o in scene.obstacles], scene.params
+    )
+    contact = BodyContact(model, fixed)
+    q, _ = static_contact_equilibrium(contact, MuscleInputs(model).force(None, pressures))
+    context = contact.CreateDefaultContext()
+    contact.GetInputPort("state").FixValue(context, np.concatenate([q, 0 * q]))
+    return float(contact.GetOutputPort("contact_force").Eval(context)[0])
+
+
 def plane_as_box(config: TeleopConfig) -> TeleopConfig:
     """``config`` with its plane (``surface``, e.g. experiment 3's) given instead as a Drake box
     touched by the whole body (``body_contact``, ``contact.surface_scene``): the box's face lies
@@ -240,7 +461,12 @@ def plane_as_box(config: TeleopConfig) -> TeleopConfig:
 
 __all__ = [
     "DEMO_SCENES",
+    "GRAVITY_DOWN",
     "ContactDemo",
+    "GraspStudy",
+    "closed_form_normal_force",
+    "grasp_setup",
+    "run_grasp",
     "contact_demo",
     "demo_scene",
     "octarm_wrap_model",

@@ -434,7 +434,12 @@ def bench_contact() -> list[dict[str, Any]]:
     """Contact along the whole body (docs/contact.md): experiment 3 with its plane as a Drake box
     through ``contact.BodyContact``, in real-time factor over today's ``PlanarSurface`` run
     (interleaved, best of two each)."""
-    from continuum_drake.experiments.contact import plane_as_box, wrap_equilibrium_vs_mujoco
+    from continuum_drake.experiments.contact import (
+        GraspStudy,
+        plane_as_box,
+        run_grasp,
+        wrap_equilibrium_vs_mujoco,
+    )
     from continuum_drake.experiments.teleoperation import experiment_config, run_config
 
     planar_config = experiment_config("unknown_obstacle", 0.1)
@@ -446,6 +451,10 @@ def bench_contact() -> list[dict[str, Any]]:
         if box is None or run.real_time_factor > box.real_time_factor:
             box = run
     wrap = wrap_equilibrium_vs_mujoco()
+    study = GraspStudy()
+    grasp = run_grasp(study)
+    if grasp["holding_force_N"] is None:
+        raise RuntimeError("bench_contact: the grasped object did not slip within the study")
     return [
         result(
             "contact_rtf",
@@ -469,6 +478,15 @@ def bench_contact() -> list[dict[str, Any]]:
             f"largest joint difference from MuJoCo's twin; contacts "
             f"{','.join(wrap['contacts_drake'])} vs {','.join(wrap['contacts_mujoco'])}; "
             "target <= 0.02",
+        ),
+        result(
+            "grasp_holding_force_N",
+            grasp["holding_force_N"],
+            "N",
+            f"the pull (with the weight) at which a {200 * grasp['radius']:.0f} cm cylinder slips "
+            f"from the OctArm's wrap, mu = {study.friction:g}; ratio over the belt-friction "
+            f"closed form mu sum N = {grasp['closed_form_N']:.3g} N; target ratio within 0.8-1.2",
+            grasp["holding_force_N"] / grasp["closed_form_N"],
         ),
     ]
 
