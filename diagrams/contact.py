@@ -1,11 +1,13 @@
 """Contact along the whole body (docs/contact.md): the Tendril pressed into a wall and curled
 round a cylinder, with ``contact.BodyContact`` (a capsule per link, Drake's signed-distance
-queries) on its external forces.
+queries) on its external forces; the OctArm's static wrap against MuJoCo; the OctArm's
+whole-arm grasp, held against gravity and pulled until it slips.
 
     python diagrams/contact.py [--quick] [--config FILE.yaml] [--out DIR] [--bag DIR]
 
 Writes out/contact/contact_shapes.png (the final shapes, obstacles and contact forces),
-contact_forces.png (the total normal force over time), results.json and run.json.
+contact_forces.png (the total normal force over time), contact_wrap_mujoco.png (the wrap in
+both engines), contact_grasp.png (the grasp and its slip), results.json and run.json.
 """
 
 import argparse
@@ -14,11 +16,17 @@ import os
 import sys
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from continuum_drake.experiments.contact import ContactDemo, contact_demo  # noqa: E402
+from continuum_drake.experiments.contact import (  # noqa: E402
+    ContactDemo,
+    contact_demo,
+    run_grasp,
+    wrap_equilibrium_vs_mujoco,
+)
 from continuum_drake.experiments.scripting import (  # noqa: E402
     add_run_arguments,
     finish_run,
@@ -80,6 +88,73 @@ def plot_forces(runs, path):
     plt.close(fig)
 
 
+def draw_body(ax, backbone, radii, label):
+    """The backbone and, as circles at its points, the arm's thickness."""
+    ax.plot(backbone[:, 0], backbone[:, 2], ".-", color="tab:blue", label=label)
+    for point, r in zip(backbone, [radii[0], *radii]):
+        ax.add_patch(plt.Circle((point[0], point[2]), r, color="tab:blue", alpha=0.15, lw=0))
+
+
+def plot_wrap(wrap, path):
+    fig, ax = plt.subplots(figsize=(5, 6))
+    for obstacle in wrap["scene"].obstacles:
+        draw_obstacle(ax, obstacle)
+    draw_body(ax, wrap["backbone_drake"], wrap["model"].segment_radius, "Drake at rest")
+    b = wrap["backbone_mujoco"]
+    ax.plot(b[:, 0], b[:, 2], "--.", color="tab:orange", lw=1.5, label="MuJoCo at rest")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (base frame) [m]")
+    ax.set_ylabel("z (base frame) [m]")
+    ax.set_title(
+        f"OctArm 3 x 4 wrapped round a cylinder\nlargest joint difference "
+        f"{wrap['error_rad']:.1e} rad"
+    )
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def plot_grasp(grasp, path):
+    fig, (shape, slip) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for obstacle in grasp["scene"].obstacles:
+        draw_obstacle(shape, obstacle)
+    draw_body(shape, grasp["backbone"], grasp["radii"], "OctArm at the pull's start")
+    shape.set_aspect("equal")
+    shape.set_xlabel("x (base frame) [m]")
+    shape.set_ylabel("z (base frame) [m]")
+    shape.set_title(f"the grasp: a {200 * grasp['radius']:.0f} cm cylinder, axis vertical")
+    shape.legend(fontsize=8, loc="upper left")
+    shape.grid(alpha=0.3)
+    t = grasp["times"]
+    slip.plot(t, grasp["normal_force"], color="tab:orange", label="sum of normal forces")
+    slip.plot(
+        t,
+        grasp["pull"] + grasp["weight_N"] * (t >= grasp["release_time"]),
+        color="tab:green",
+        label="weight + pull",
+    )
+    slip.axhline(grasp["closed_form_N"], color="tab:red", ls="--", label="closed form mu sum N")
+    if grasp["slip_time"] is not None:
+        slip.axvline(grasp["slip_time"], color="k", ls=":", label="slip")
+    slip.set_xlabel("time [s]")
+    slip.set_ylabel("force [N]")
+    slip.set_ylim(0.0, 1.5 * float(np.max(grasp["normal_force"][t > 1.5])))
+    descent = slip.twinx()
+    descent.plot(t, 1000 * -grasp["displacement"], color="tab:blue", label="object's descent")
+    descent.set_ylabel("object's descent [mm]")
+    descent.set_ylim(0.0, 100.0)
+    lines = slip.get_legend_handles_labels()
+    more = descent.get_legend_handles_labels()
+    slip.legend(lines[0] + more[0], lines[1] + more[1], fontsize=7, loc="upper left")
+    slip.set_title("released at 3 s, held against gravity, pulled until it slips")
+    slip.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
 @records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -100,6 +175,43 @@ def main(argv=None):
         results[name]["final_total_force_N"] = float(run["total_force"][-1])
     plot_shapes(runs, os.path.join(args.out, "contact_shapes.png"))
     plot_forces(runs, os.path.join(args.out, "contact_forces.png"))
+    if demo.wrap_vs_mujoco:
+        print("contact: the OctArm's static wrap, Drake and MuJoCo", file=sys.stderr)
+        wrap = wrap_equilibrium_vs_mujoco()
+        results["wrap_vs_mujoco"] = {
+            key: wrap[key]
+            for key in (
+                "error_rad",
+                "residual",
+                "contacts_drake",
+                "contacts_mujoco",
+                "forces_drake",
+            )
+        }
+        plot_wrap(wrap, os.path.join(args.out, "contact_wrap_mujoco.png"))
+    if demo.grasp is not None:
+        print("contact: the OctArm's whole-arm grasp and its slip", file=sys.stderr)
+        grasp = run_grasp(demo.grasp)
+        results["grasp"] = {
+            key: grasp[key]
+            for key in (
+                "holding_force_N",
+                "closed_form_N",
+                "weight_N",
+                "radius",
+                "slip_time",
+                "normal_force_held",
+                "static_normal_force",
+                "held_against_gravity",
+                "hold_displacement",
+                "real_time_factor",
+            )
+        }
+        if grasp["holding_force_N"] is not None:
+            results["grasp"]["ratio_to_closed_form"] = (
+                grasp["holding_force_N"] / grasp["closed_form_N"]
+            )
+        plot_grasp(grasp, os.path.join(args.out, "contact_grasp.png"))
     text = json.dumps(results, indent=1) + "\n"
     write_text_atomic(os.path.join(args.out, "results.json"), text)
     print(text)

@@ -5,7 +5,7 @@ external forces; ``ContactDemo`` holds the settings of ``diagrams/contact.py``."
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Optional
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -68,6 +68,59 @@ def demo_scene(name: str) -> ContactScene:
 
 
 @dataclass
+class GraspStudy:
+    """Settings of ``run_grasp``: the OctArm (3 x 4, on its table) grasping a cylinder whose
+    axis is vertical, released from its support once the grasp has closed, then pulled down
+    ever harder until it slips."""
+
+    grasp: GraspParams = field(default_factory=GraspParams)
+    mass: float = 0.05
+    """The object's mass [kg]."""
+    friction: float = 0.8
+    """Coulomb friction between the arm and the object [-]."""
+    friction_velocity: float = 0.005
+    """The friction's regularisation [m/s] (``ContactParams.friction_velocity``)."""
+    squeeze: float = 0.01
+    """The object's radius beyond the gripping distal section's free curl (the circle inside
+    its surface at the grip pressures) [m]: how far the object keeps the arm from its curl."""
+    release_time: float = 3.0
+    """The support is taken away then [s] (after the grasp's ``close_time``)."""
+    pull_start: float = 4.0
+    """The pull starts then [s]."""
+    pull_rate: float = 0.2
+    """Its growth [N/s], downwards (along the weight)."""
+    duration: float = 20.0
+    """Simulated time [s]: the run stops at the slip, or then."""
+    time_step: float = 0.0005
+    """The plant's and the object's step [s]: the contact's friction is explicit in the plant's
+    step, and its slope mu f_n / v_s needs a short one."""
+
+    def __post_init__(self) -> None:
+        require_fields(self)
+        for name in (
+            "mass",
+            "friction",
+            "friction_velocity",
+            "squeeze",
+            "pull_rate",
+            "duration",
+            "time_step",
+        ):
+            require_positive(name, getattr(self, name))
+        if not self.grasp.close_time <= self.release_time <= self.pull_start < self.duration:
+            raise ValueError(
+                "the phases must be in order: grasp.close_time <= release_time <= pull_start "
+                f"< duration, got {self.grasp.close_time}, {self.release_time}, "
+                f"{self.pull_start}, {self.duration}"
+            )
+
+    @classmethod
+    def quick_study(cls) -> "GraspStudy":
+        """A pull that grows 0.5 N/s: the slip within a second of it."""
+        return cls(pull_rate=0.5, duration=8.0)
+
+
+@dataclass
 class ContactDemo:
     """Settings of ``diagrams/contact.py``."""
 
@@ -79,10 +132,16 @@ class ContactDemo:
     """Simulated time [s]."""
     time_step: float = 0.002
     """The plant's step [s]."""
+    wrap_vs_mujoco: bool = True
+    """Also the OctArm's static wrap against MuJoCo (``wrap_equilibrium_vs_mujoco``)."""
+    grasp: Optional[GraspStudy] = field(default_factory=lambda: GraspStudy())
+    """The whole-arm grasp and its slip (``run_grasp``), or None."""
     quick: bool = False
 
     def __post_init__(self) -> None:
-        require_fields(self)
+        require_fields(self, skip=("grasp",))
+        if self.grasp is not None and not isinstance(self.grasp, GraspStudy):
+            raise ValueError(f"grasp must be a GraspStudy or None, got {self.grasp!r:.100}")
         if not self.scenes:
             raise ValueError(f"scenes must name at least one of {DEMO_SCENES}")
         for name in self.scenes:
@@ -92,8 +151,8 @@ class ContactDemo:
 
     @classmethod
     def quick_demo(cls) -> "ContactDemo":
-        """Both scenes for 2 s."""
-        return cls(duration=2.0, quick=True)
+        """Both scenes for 2 s, the wrap, and the grasp's quick study."""
+        return cls(duration=2.0, grasp=GraspStudy.quick_study(), quick=True)
 
 
 def contact_demo(scene_name: str, demo: ContactDemo = ContactDemo()) -> dict[str, Any]:
@@ -238,59 +297,6 @@ def wrap_equilibrium_vs_mujoco(
     }
 
 
-@dataclass
-class GraspStudy:
-    """Settings of ``run_grasp``: the OctArm (3 x 4, on its table) grasping a cylinder whose
-    axis is vertical, released from its support once the grasp has closed, then pulled down
-    ever harder until it slips."""
-
-    grasp: GraspParams = field(default_factory=GraspParams)
-    mass: float = 0.05
-    """The object's mass [kg]."""
-    friction: float = 0.8
-    """Coulomb friction between the arm and the object [-]."""
-    friction_velocity: float = 0.005
-    """The friction's regularisation [m/s] (``ContactParams.friction_velocity``)."""
-    squeeze: float = 0.01
-    """The object's radius beyond the gripping distal section's free curl (the circle inside
-    its surface at the grip pressures) [m]: how far the object keeps the arm from its curl."""
-    release_time: float = 3.0
-    """The support is taken away then [s] (after the grasp's ``close_time``)."""
-    pull_start: float = 4.0
-    """The pull starts then [s]."""
-    pull_rate: float = 0.2
-    """Its growth [N/s], downwards (along the weight)."""
-    duration: float = 20.0
-    """Simulated time [s]: the run stops at the slip, or then."""
-    time_step: float = 0.0005
-    """The plant's and the object's step [s]: the contact's friction is explicit in the plant's
-    step, and its slope mu f_n / v_s needs a short one."""
-
-    def __post_init__(self) -> None:
-        require_fields(self)
-        for name in (
-            "mass",
-            "friction",
-            "friction_velocity",
-            "squeeze",
-            "pull_rate",
-            "duration",
-            "time_step",
-        ):
-            require_positive(name, getattr(self, name))
-        if not self.grasp.close_time <= self.release_time <= self.pull_start < self.duration:
-            raise ValueError(
-                "the phases must be in order: grasp.close_time <= release_time <= pull_start "
-                f"< duration, got {self.grasp.close_time}, {self.release_time}, "
-                f"{self.pull_start}, {self.duration}"
-            )
-
-    @classmethod
-    def quick_study(cls) -> "GraspStudy":
-        """A pull that grows 0.5 N/s: the slip within a second of it."""
-        return cls(pull_rate=0.5, duration=8.0)
-
-
 GRAVITY_DOWN = np.array([0.0, -9.81, 0.0])
 """The grasp's gravity in the base frame [m/s^2]: the arm lies on its table (its bending plane
 x-z horizontal), the object's axis (y) vertical."""
@@ -346,7 +352,8 @@ def run_grasp(study: GraspStudy = GraspStudy()) -> dict[str, Any]:
     "static_normal_force" [N], "weight_N", "radius" [m], "held_against_gravity" (it came to
     rest, under ``friction_velocity``, in the 0.2 s before the pull), "hold_displacement" [m]
     (its largest displacement between release and pull: the arm's compliance and creep),
-    "backbone" (S + 1, 3) at the pull's start, "scene", "real_time_factor"}."""
+    "backbone" (S + 1, 3) at the pull's start, "radii" (S) [m], "release_time", "scene",
+    "real_time_factor"}."""
     model, scene, pressures = grasp_setup(study)
     h = study.time_step
     builder = DiagramBuilder()
@@ -426,6 +433,8 @@ def run_grasp(study: GraspStudy = GraspStudy()) -> dict[str, Any]:
         "held_against_gravity": bool(np.abs(speed[settled]).max() < study.friction_velocity),
         "hold_displacement": float(np.abs(displacement[hold]).max()),
         "backbone": model.backbone_points(q_pull),
+        "radii": model.segment_radius.tolist(),
+        "release_time": study.release_time,
         "scene": scene,
         "real_time_factor": float(times[-1]) / wall,
     }
