@@ -35,6 +35,8 @@ LOGGED_PORTS = (
     "slave_contact_forces",
     "estimated_state",
     "estimated_contact_forces",
+    "proximal_model",
+    "predicted_proximal_error",
 )
 """The exported ports ``simulate_teleoperation`` logs by default (those the diagram has). Each
 logged port is evaluated every ``log_period``; logging every port costs about 15% of the run."""

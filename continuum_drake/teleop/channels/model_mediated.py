@@ -24,8 +24,15 @@ from continuum_drake.network import (
     RendererParams,
 )
 from continuum_drake.network.model_mediated import MODEL_SIZE
+from continuum_drake.network.proximal_model import (
+    PROXIMAL_SIZE,
+    ProximalComplianceEstimator,
+    ProximalModelParams,
+    ProximalPrediction,
+)
 from continuum_drake.params import HAPTOCT
 from continuum_drake.teleop.channels.base import ChannelConfigBase
+from continuum_drake.teleop.channels.direct import error_to_master
 from continuum_drake.teleop.haptoct_master import HaptOctMaster
 from continuum_drake.teleop.octarm_slave import OctArmSlave, rest_command, slave_model
 from continuum_drake.validation import require_fields, require_instance
@@ -64,6 +71,16 @@ class EnvironmentEstimation:
     slave_error_inputs: Multiplexer
     slave_error: MatrixGain
     model_message: Multiplexer
+    proximal_estimator: Optional[ProximalComplianceEstimator] = None
+
+
+def message_sizes(config: "TeleopConfig") -> list[int]:
+    """The model message's parts: ``MODEL_FIELDS``, the section's 2 errors and, with
+    ``channel.proximal_model``, ``PROXIMAL_FIELDS``."""
+    sizes = [MODEL_SIZE, 2]
+    if getattr(config.channel, "proximal_model", None) is not None:
+        sizes.append(PROXIMAL_SIZE)
+    return sizes
 
 
 def AddEnvironmentEstimation(
@@ -98,7 +115,7 @@ def AddEnvironmentEstimation(
     difference[0, n + 3 * section], difference[1, n + 3 * section + 1] = -1.0, -1.0
     error_inputs = builder.AddNamedSystem("slave_error_inputs", Multiplexer([n, n]))
     error_bends = builder.AddNamedSystem("slave_error", MatrixGain(difference))
-    message = builder.AddNamedSystem("model_message", Multiplexer([MODEL_SIZE, 2]))
+    message = builder.AddNamedSystem("model_message", Multiplexer(message_sizes(config)))
     builder.Connect(error_inputs.get_output_port(0), error_bends.get_input_port(0))
     builder.Connect(estimator.GetOutputPort("model"), message.get_input_port(0))
     builder.Connect(error_bends.get_output_port(0), message.get_input_port(1))
@@ -109,12 +126,26 @@ def AddEnvironmentEstimation(
     else:
         builder.Connect(command, error_inputs.get_input_port(1))
     contact = None if slave is None else slave.contact_forces()
-    if contact is not None:
-        builder.Connect(contact, estimator.GetInputPort("contact_forces"))
-    else:
+    if contact is None:
         free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
-        builder.Connect(free.get_output_port(0), estimator.GetInputPort("contact_forces"))
-    return EnvironmentEstimation(estimator, error_inputs, error_bends, message)
+        contact = free.get_output_port(0)
+    builder.Connect(contact, estimator.GetInputPort("contact_forces"))
+    proximal = None
+    if len(message_sizes(config)) == 3:
+        proximal = builder.AddNamedSystem(
+            "proximal_estimator",
+            ProximalComplianceEstimator(model, config.channel.proximal_model),
+        )
+        builder.Connect(contact, proximal.GetInputPort("contact_forces"))
+        if slave is not None:
+            slave_error = slave.slave_controller.GetOutputPort("error")
+        else:
+            slave_error = builder.AddNamedSystem(
+                "no_slave_error", ConstantVectorSource(np.zeros(n))
+            ).get_output_port(0)
+        builder.Connect(slave_error, proximal.GetInputPort("slave_error"))
+        builder.Connect(proximal.GetOutputPort("proximal_model"), message.get_input_port(2))
+    return EnvironmentEstimation(estimator, error_inputs, error_bends, message, proximal)
 
 
 @dataclass(frozen=True)
@@ -123,8 +154,9 @@ class ModelRendering:
 
     model_unpack: Demultiplexer
     model_renderer: ModelRenderer
-    no_error: ConstantVectorSource
+    no_error: Optional[ConstantVectorSource]
     cable_force_sum: Optional[Adder]
+    proximal_prediction: Optional[ProximalPrediction] = None
 
 
 def AddModelRendering(
@@ -140,24 +172,40 @@ def AddModelRendering(
     watchdog) are displayed with the impedance's local terms (max length, bounds), and the
     slave error is not displayed. Returns ``ModelRendering``."""
     n = 3 * HAPTOCT.num_sections
-    unpack = builder.AddNamedSystem("model_unpack", Demultiplexer([MODEL_SIZE, 2]))
+    sizes = message_sizes(config)
+    unpack = builder.AddNamedSystem("model_unpack", Demultiplexer(sizes))
     renderer = builder.AddNamedSystem(
         "model_renderer",
         ModelRenderer(
             config.channel.model_renderer, rate=config.haptic_rate, dynamics=config.device
         ),
     )
-    no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
+    lengths = master.haptoct_device.GetOutputPort("cable_lengths")
     builder.Connect(message, unpack.get_input_port(0))
     builder.Connect(unpack.get_output_port(0), renderer.GetInputPort("model"))
     builder.Connect(unpack.get_output_port(1), renderer.GetInputPort("slave_error"))
-    builder.Connect(
-        master.haptoct_device.GetOutputPort("cable_lengths"), renderer.GetInputPort("cable_lengths")
-    )
-    builder.Connect(no_error.get_output_port(0), master.slave_error_input())
+    builder.Connect(lengths, renderer.GetInputPort("cable_lengths"))
+    no_error = prediction = None
+    if len(sizes) == 3:
+        # The proximal model's predicted error, displayed as the direct channel displays one.
+        prediction = builder.AddNamedSystem(
+            "proximal_prediction",
+            ProximalPrediction(config.channel.proximal_model, rate=config.haptic_rate),
+        )
+        to_master = builder.AddNamedSystem(
+            "proximal_error_to_master", MatrixGain(error_to_master(config.robot.sections()))
+        )
+        builder.Connect(unpack.get_output_port(0), prediction.GetInputPort("model"))
+        builder.Connect(unpack.get_output_port(2), prediction.GetInputPort("proximal_model"))
+        builder.Connect(lengths, prediction.GetInputPort("cable_lengths"))
+        builder.Connect(prediction.GetOutputPort("section_error"), to_master.get_input_port(0))
+        builder.Connect(to_master.get_output_port(0), master.slave_error_input())
+    else:
+        no_error = builder.AddNamedSystem("no_error", ConstantVectorSource(np.zeros(n)))
+        builder.Connect(no_error.get_output_port(0), master.slave_error_input())
     forces = renderer.GetOutputPort("cable_forces")
     total = master.display_forces(builder, forces if through is None else through(forces))
-    return ModelRendering(unpack, renderer, no_error, total)
+    return ModelRendering(unpack, renderer, no_error, total, prediction)
 
 
 def AddModelMediatedChannel(
@@ -179,7 +227,7 @@ def AddModelMediatedChannel(
         NetworkLink(n, config.master_to_slave, initial=rest_command(sections)),
     )
     back = builder.AddNamedSystem(
-        "link_slave_to_master", NetworkLink(MODEL_SIZE + 2, config.slave_to_master)
+        "link_slave_to_master", NetworkLink(sum(message_sizes(config)), config.slave_to_master)
     )
     builder.Connect(
         master.master_kinematics.GetOutputPort("command"), forward.GetInputPort("input")
@@ -201,6 +249,11 @@ def AddModelMediatedChannel(
         "environment_model": estimation.environment_estimator.GetOutputPort("model"),
         "rendered_model": renderer.GetOutputPort("rendered_model"),
     }
+    if estimation.proximal_estimator is not None:
+        ports["proximal_model"] = estimation.proximal_estimator.GetOutputPort("proximal_model")
+        ports["predicted_proximal_error"] = rendering.proximal_prediction.GetOutputPort(
+            "section_error"
+        )
     return ModelMediatedChannel(
         forward,
         back,
@@ -232,9 +285,16 @@ class ModelMediatedChannelConfig(ChannelConfigBase):
     """The slave's environment estimator."""
     model_renderer: RendererParams = field(default_factory=RendererParams)
     """The master's model renderer."""
+    proximal_model: Optional[ProximalModelParams] = None
+    """The proximal model (``network.proximal_model``): the slave also fits how its proximal
+    section gives way under the distal contact, and the master displays the predicted proximal
+    error (2.4's unfelt proximal contact); None: the distal half-plane only. One process only:
+    the LCM protocol's model message has no room for it."""
 
     def __post_init__(self) -> None:
-        require_fields(self)
+        require_fields(self, skip=("proximal_model",))
+        if self.proximal_model is not None:
+            require_instance("channel.proximal_model", self.proximal_model, ProximalModelParams)
         require_instance(
             "channel.environment_estimator", self.environment_estimator, EstimatorParams
         )
@@ -259,7 +319,15 @@ class ModelMediatedChannelConfig(ChannelConfigBase):
     ) -> EnvironmentEstimation:
         """The slave program's part: ``AddEnvironmentEstimation`` on the received ``command``;
         its ``model_message`` is what the slave sends."""
+        self._refuse_proximal_model()
         return AddEnvironmentEstimation(builder, slave, config, command)
+
+    def _refuse_proximal_model(self) -> None:
+        if self.proximal_model is not None:
+            raise ValueError(
+                "channel.proximal_model: the two programs' LCM model message has no room for "
+                "the proximal model; run it in one process (simulate_teleoperation)"
+            )
 
     def add_master_half(
         self,
@@ -272,6 +340,7 @@ class ModelMediatedChannelConfig(ChannelConfigBase):
     ) -> ModelRendering:
         """The master program's part: the received ``model`` rendered (``AddModelRendering``),
         its forces through ``fade`` (the feedback watchdog)."""
+        self._refuse_proximal_model()
         return AddModelRendering(builder, master, config, model, through=fade)
 
 
@@ -283,4 +352,5 @@ __all__ = [
     "ModelMediatedChannel",
     "ModelMediatedChannelConfig",
     "ModelRendering",
+    "message_sizes",
 ]
