@@ -54,6 +54,8 @@ class ProximalModelParams:
     """Contact updates before the model is valid."""
     max_error: float = 0.02
     """Largest predicted proximal error displayed [m] (a safety bound)."""
+    error_rate: float = 0.01
+    """Largest rate of change of each displayed error [m/s]: a model update is no jolt."""
 
     def __post_init__(self) -> None:
         require_fields(self)
@@ -67,6 +69,7 @@ class ProximalModelParams:
         require_positive("regularisation", self.regularisation)
         require_int("min_samples", self.min_samples, 1)
         require_positive("max_error", self.max_error)
+        require_positive("error_rate", self.error_rate)
 
 
 def _section_moment(model: PccModel, section: int, tau: np.ndarray) -> np.ndarray:
@@ -152,7 +155,8 @@ class ProximalPrediction(LeafSystem):
     ``contact_section`` bends x (from its ``cable_lengths``, 3N [m], as ``ModelRenderer``
     reads them): the contact moment the slave would feel there, f = -K max(0, n . x - c) n
     [N m]; with a valid ``proximal_model``, ``section_error`` (3N tendon-length errors [m], zero
-    but the ``section``'s) = C f, its norm at most ``max_error``: the slave error the direct
+    but the ``section``'s) moves towards C f (its norm at most ``max_error``) at ``error_rate``
+    at most: the slave error the direct
     channel would bring, without the delay. Route it to the master as the direct channel routes
     a slave error (``error_to_master``). A non-finite input raises ``SimulationError``."""
 
@@ -170,7 +174,7 @@ class ProximalPrediction(LeafSystem):
                     f"{name} {getattr(params, name)} out of range (the device has "
                     f"{device.num_sections} sections)"
                 )
-        self.params = params
+        self.params, self._step = params, params.error_rate / rate
         self._inverse = np.linalg.inv(tendon_jacobian(device.cable_offset))
         n = 3 * device.num_sections
         self._model = self.DeclareVectorInputPort("model", MODEL_SIZE)
@@ -202,6 +206,8 @@ class ProximalPrediction(LeafSystem):
             if size > p.max_error:
                 e *= p.max_error / size
             error[3 * p.section : 3 * p.section + 3] = e
+        previous = context.get_discrete_state(self._error).CopyToVector()
+        error = previous + np.clip(error - previous, -self._step, self._step)
         state.get_mutable_vector(self._error).SetFromVector(error)
 
 
