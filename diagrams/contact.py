@@ -1,13 +1,15 @@
 """Contact along the whole body (docs/contact.md): the Tendril pressed into a wall and curled
 round a cylinder, with ``contact.BodyContact`` (a capsule per link, Drake's signed-distance
 queries) on its external forces; the OctArm's static wrap against MuJoCo; the OctArm's
-whole-arm grasp, held against gravity and pulled until it slips.
+whole-arm grasp, held against gravity and pulled until it slips; 2.4's unfelt proximal contact
+through the direct and model-mediated channels, and with the proximal model.
 
     python diagrams/contact.py [--quick] [--config FILE.yaml] [--out DIR] [--bag DIR]
 
 Writes out/contact/contact_shapes.png (the final shapes, obstacles and contact forces),
 contact_forces.png (the total normal force over time), contact_wrap_mujoco.png (the wrap in
-both engines), contact_grasp.png (the grasp and its slip), results.json and run.json.
+both engines), contact_grasp.png (the grasp and its slip), contact_proximal.png (2.4's
+proximal contact: what the operator feels through each channel), results.json and run.json.
 """
 
 import argparse
@@ -27,6 +29,7 @@ from continuum_drake.experiments.contact import (  # noqa: E402
     run_grasp,
     wrap_equilibrium_vs_mujoco,
 )
+from continuum_drake.experiments.proximal_contact import run_proximal_contact  # noqa: E402
 from continuum_drake.experiments.scripting import (  # noqa: E402
     add_run_arguments,
     finish_run,
@@ -155,6 +158,36 @@ def plot_grasp(grasp, path):
     plt.close(fig)
 
 
+PROXIMAL_TITLES = {
+    "direct": "direct channel",
+    "model_mediated": "model-mediated (distal half-plane)",
+    "proximal_model": "model-mediated with the proximal model",
+}
+
+
+def plot_proximal(runs, path):
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.6 * len(runs)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for ax, (case, run) in zip(axes, runs.items()):
+        t = run["times"]
+        ax.plot(t, run["proximal_deflection"], color="tab:blue", label="slave's proximal error")
+        ax.set_ylabel("proximal error [rad]")
+        felt = ax.twinx()
+        felt.plot(t, run["felt_proximal"], color="tab:orange", label="felt, proximal cables")
+        felt.plot(t, run["felt_distal"] / 20, color="tab:red", label="felt, distal cables / 20")
+        felt.set_ylabel("felt force [N]")
+        felt.set_ylim(0.0, 1.1 * max(0.25, float(run["felt_proximal"].max())))
+        lines, labels = ax.get_legend_handles_labels()
+        more, more_labels = felt.get_legend_handles_labels()
+        ax.legend(lines + more, labels + more_labels, fontsize=7, loc="upper left")
+        ax.set_title(PROXIMAL_TITLES[case], fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s] (the operator presses the distal section into the box)")
+    fig.tight_layout()
+    save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+
+
 @records_runs
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -212,6 +245,16 @@ def main(argv=None):
                 grasp["holding_force_N"] / grasp["closed_form_N"]
             )
         plot_grasp(grasp, os.path.join(args.out, "contact_grasp.png"))
+    if demo.proximal is not None:
+        proximal = {}
+        for case in demo.proximal.cases:
+            print(f"contact: 2.4's proximal contact, {case}", file=sys.stderr)
+            proximal[case] = run_proximal_contact(case, demo.proximal)
+        results["proximal_contact"] = {
+            case: {key: value for key, value in run.items() if not isinstance(value, np.ndarray)}
+            for case, run in proximal.items()
+        }
+        plot_proximal(proximal, os.path.join(args.out, "contact_proximal.png"))
     text = json.dumps(results, indent=1) + "\n"
     write_text_atomic(os.path.join(args.out, "results.json"), text)
     print(text)

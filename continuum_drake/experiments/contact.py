@@ -32,6 +32,7 @@ from continuum_drake.contact.mujoco_twin import to_mjcf_with_contact
 from continuum_drake.contact.statics import static_contact_equilibrium
 from continuum_drake.control.actuator_inputs import MuscleInputs
 from continuum_drake.data.run_recording import AddRunRecorder
+from continuum_drake.experiments.proximal_contact import ProximalContactStudy
 from continuum_drake.params import NO_GRAVITY
 from continuum_drake.pcc import PccPlant
 from continuum_drake.pcc.model import PccModel
@@ -136,12 +137,18 @@ class ContactDemo:
     """Also the OctArm's static wrap against MuJoCo (``wrap_equilibrium_vs_mujoco``)."""
     grasp: Optional[GraspStudy] = field(default_factory=lambda: GraspStudy())
     """The whole-arm grasp and its slip (``run_grasp``), or None."""
+    proximal: Optional[ProximalContactStudy] = field(default_factory=ProximalContactStudy)
+    """2.4's unfelt proximal contact (``experiments.proximal_contact``), or None."""
     quick: bool = False
 
     def __post_init__(self) -> None:
-        require_fields(self, skip=("grasp",))
+        require_fields(self, skip=("grasp", "proximal"))
         if self.grasp is not None and not isinstance(self.grasp, GraspStudy):
             raise ValueError(f"grasp must be a GraspStudy or None, got {self.grasp!r:.100}")
+        if self.proximal is not None and not isinstance(self.proximal, ProximalContactStudy):
+            raise ValueError(
+                f"proximal must be a ProximalContactStudy or None, got {self.proximal!r:.100}"
+            )
         if not self.scenes:
             raise ValueError(f"scenes must name at least one of {DEMO_SCENES}")
         for name in self.scenes:
@@ -151,8 +158,13 @@ class ContactDemo:
 
     @classmethod
     def quick_demo(cls) -> "ContactDemo":
-        """Both scenes for 2 s, the wrap, and the grasp's quick study."""
-        return cls(duration=2.0, grasp=GraspStudy.quick_study(), quick=True)
+        """Both scenes for 2 s, the wrap, and the grasp's and proximal contact's quick studies."""
+        return cls(
+            duration=2.0,
+            grasp=GraspStudy.quick_study(),
+            proximal=ProximalContactStudy.quick_study(),
+            quick=True,
+        )
 
 
 def contact_demo(scene_name: str, demo: ContactDemo = ContactDemo()) -> dict[str, Any]:

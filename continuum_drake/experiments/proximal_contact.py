@@ -96,7 +96,9 @@ def proximal_contact_config(case: str, study: ProximalContactStudy) -> TeleopCon
     press = SweepIntent(
         DISTAL, theta=study.theta, period=1e6, start=study.press_start, ramp=study.ramp
     )
-    config = replace(base, surface=None, channel=channel, intent=press)
+    config = replace(
+        base, experiment="proximal_contact", surface=None, channel=channel, intent=press
+    )
     return replace(config, body_contact=distal_box_scene(config, study.gap))
 
 
