@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from pydrake.geometry import Meshcat
     from pydrake.systems.framework import Diagram
 
+    from continuum_drake.contact.scene import ContactScene
     from continuum_drake.pcc.model import PccModel
 
 SECTION_COLORS = [
@@ -247,6 +248,64 @@ class MeshcatSegmentDrawer:
             )
         for j, position in enumerate(self.model.joint_positions(q)):
             self.meshcat.SetTransform(f"{self.prefix}/joint{j}", RigidTransform(position), **kwargs)
+
+
+class MeshcatContactDrawer:
+    """Draws a ``contact.ContactScene`` in Meshcat: its obstacles (translucent grey) and, per
+    contact, an arrow of the force on the robot (red, ``metres_per_newton`` long per newton).
+
+    ``draw(points, forces, count, time=None)`` takes ``BodyContact``'s ``contact_points`` and
+    ``contact_forces`` (3 x ``max_contacts``, base frame [m], [N]) and ``contact_count``; with
+    ``time`` [s] the arrows go into the current Meshcat recording. Movable obstacles are drawn
+    at their configured place."""
+
+    def __init__(
+        self,
+        meshcat: "Meshcat",
+        scene: "ContactScene",
+        prefix: str = "contact",
+        metres_per_newton: float = 0.02,
+    ) -> None:
+        from pydrake.geometry import Cylinder, Rgba
+
+        self.meshcat, self.prefix = meshcat, prefix
+        self.slots = scene.params.max_contacts
+        self.metres_per_newton = float(metres_per_newton)
+        for obstacle in scene.obstacles:
+            path = f"{prefix}/obstacles/{obstacle.name}"
+            meshcat.SetObject(path, obstacle.drake_shape(), Rgba(0.6, 0.6, 0.6, 0.4))
+            meshcat.SetTransform(path, obstacle.pose())
+        for k in range(self.slots):
+            # A unit-length arrow shaft along its z, scaled to the force.
+            meshcat.SetObject(f"{prefix}/force{k}", Cylinder(0.003, 1.0), Rgba(0.9, 0.1, 0.1, 1.0))
+            meshcat.SetProperty(f"{prefix}/force{k}", "visible", False)
+
+    def draw(
+        self, points: ArrayLike, forces: ArrayLike, count: float, time: Optional[float] = None
+    ) -> None:
+        """Place the arrows of the first ``count`` contacts."""
+        from pydrake.math import RigidTransform, RotationMatrix
+
+        kwargs = {} if time is None else {"time_in_recording": time}
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        forces = np.asarray(forces, dtype=float).reshape(-1, 3)
+        shown = min(int(round(float(count))), self.slots)
+        for k in range(self.slots):
+            path = f"{self.prefix}/force{k}"
+            size = float(np.linalg.norm(forces[k])) if k < shown else 0.0
+            if size <= 0.0:
+                self.meshcat.SetProperty(path, "visible", False, **kwargs)
+                continue
+            direction = forces[k] / size
+            length = size * self.metres_per_newton
+            # The arrow ends at the contact, pointing along the force on the robot.
+            pose = RigidTransform(
+                RotationMatrix.MakeFromOneVector(direction, 2),
+                points[k] - 0.5 * length * direction,
+            )
+            self.meshcat.SetTransform(path, pose, **kwargs)
+            self.meshcat.SetProperty(path, "scale", [1.0, 1.0, length], **kwargs)
+            self.meshcat.SetProperty(path, "visible", True, **kwargs)
 
 
 def record_pcc_replay(

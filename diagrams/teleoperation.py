@@ -195,6 +195,7 @@ def write_replay(result, path, meshcat):
     from pydrake.math import RigidTransform
 
     from continuum_drake.visualization import (
+        MeshcatContactDrawer,
         MeshcatRobotDrawer,
         MeshcatSegmentDrawer,
         save_static_html,
@@ -212,6 +213,11 @@ def write_replay(result, path, meshcat):
     if result.config.surface is not None:
         meshcat.SetObject("plane", Box(0.002, 0.5, 0.8), Rgba(0.5, 0.5, 0.9, 0.4))
         meshcat.SetTransform("plane", RigidTransform([0.001, 0.0, 0.4]))
+    contacts = (
+        MeshcatContactDrawer(meshcat, result.config.body_contact, prefix="slave/contact")
+        if result.config.body_contact is not None and "contact_points" in result.signals
+        else None
+    )
     meshcat.StartRecording(frames_per_second=20.0, set_visualizations_while_recording=False)
     every = max(1, int(round(0.05 / (result.times[1] - result.times[0]))))
     nq = result.model.nq
@@ -220,6 +226,13 @@ def write_replay(result, path, meshcat):
         master.draw(result.signals["master_configuration"][k].reshape(3, 3), time=t)
         if slave is not None:
             slave.draw(result.signals["slave_state"][k, :nq], time=t)
+        if contacts is not None:
+            contacts.draw(
+                result.signals["contact_points"][k],
+                result.signals["contact_forces"][k],
+                result.signals["contact_count"][k, 0],
+                time=t,
+            )
     meshcat.StopRecording()
     meshcat.PublishRecording()
     save_static_html(meshcat, path)

@@ -113,6 +113,9 @@ class OctArmSlave:
         if self.surface is not None:
             ports["contact_force"] = self.surface.GetOutputPort("contact_force")
             ports["slave_contact_forces"] = self.surface.GetOutputPort("generalized_force")
+            if self.surface.HasOutputPort("contact_points"):  # a BodyContact alone
+                for name in ("contact_points", "contact_forces", "contact_count"):
+                    ports[name] = self.surface.GetOutputPort(name)
         if isinstance(self.model_based, PredictiveController):
             ports["mpc_solve_time"] = self.model_based.GetOutputPort("solve_time")
             ports["mpc_fallback"] = self.model_based.GetOutputPort("fallback")

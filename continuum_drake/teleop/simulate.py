@@ -37,6 +37,9 @@ LOGGED_PORTS = (
     "estimated_contact_forces",
     "proximal_model",
     "predicted_proximal_error",
+    "contact_points",
+    "contact_forces",
+    "contact_count",
 )
 """The exported ports ``simulate_teleoperation`` logs by default (those the diagram has). Each
 logged port is evaluated every ``log_period``; logging every port costs about 15% of the run."""

@@ -189,6 +189,9 @@ class TendrilTeleopSlave:
         if self.surface is not None:
             ports["contact_force"] = self.surface.GetOutputPort("contact_force")
             ports["slave_contact_forces"] = self.surface.GetOutputPort("generalized_force")
+            if self.surface.HasOutputPort("contact_points"):  # a BodyContact alone
+                for name in ("contact_points", "contact_forces", "contact_count"):
+                    ports[name] = self.surface.GetOutputPort(name)
         return ports
 
 
