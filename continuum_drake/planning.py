@@ -134,6 +134,9 @@ class PlanningRobot:
     plant by joint rather than by ``P``: ``CollisionScene`` then builds P from the plant."""
     stiffness: tuple = ()
     """Joint spring stiffness per q coordinate [N m/rad] (robots executed on a MultibodyPlant)."""
+    excluded_pairs: tuple = ()
+    """Pairs (i, j) of ``bodies`` never checked against each other besides consecutive ones
+    (capsules whose rounded ends overlap at every bend: ``BodyContact.excluded_pairs``)."""
 
     @property
     def nq(self) -> int:
@@ -146,10 +149,18 @@ class PlanningRobot:
         return len(self.section_joints)
 
     @staticmethod
-    def of(robot: Union[PccModel, "TendrilParams", "PlanningRobot"]) -> "PlanningRobot":
+    def of(
+        robot: Union[PccModel, "TendrilParams", "PlanningRobot"], collision: str = "cylinder"
+    ) -> "PlanningRobot":
         """The description of a ``PccModel`` (q: its coordinates) or of ``TendrilParams`` (q:
-        the Tendril's [u_0, v_0, u_1, ...] joint angles, as ``tendril.joint_positions``)."""
+        the Tendril's [u_0, v_0, u_1, ...] joint angles, as ``tendril.joint_positions``). A
+        ``PccModel``'s links carry ``collision`` geometry: "cylinder", or "capsule" (the
+        geometry ``contact.BodyContact`` touches with, its filtered pairs filtered too)."""
         from continuum_drake.params import TendrilParams
+
+        require_choice("collision", collision, ("cylinder", "capsule"))
+        if collision == "capsule" and not isinstance(robot, PccModel):
+            raise ValueError("collision 'capsule' is for a PccModel's links")
 
         if isinstance(robot, PlanningRobot):
             return robot
@@ -169,14 +180,21 @@ class PlanningRobot:
             P, p0 = multibody_projection(robot)
             # Bodies with geometry, base to tip: consecutive ones share a joint or are welded.
             links = [link for link in chain_links(robot) if link["cylinder"] is not None]
+            excluded = ()
+            if collision == "capsule":
+                from continuum_drake.contact.body_contact import BodyContact
+
+                cylinders = [link["cylinder"] for link in links]
+                excluded = tuple(BodyContact.excluded_pairs(cylinders, self_contact=True))
             return PlanningRobot(
                 "pcc_robot",
-                to_sdf(robot),
+                to_sdf(robot, collision=collision),
                 tuple(link["name"] for link in links),
                 P,
                 p0,
                 joints,
                 arcs,
+                excluded_pairs=excluded,
             )
         if isinstance(robot, TendrilParams):
             from continuum_drake.tendril import tendril_sdf
@@ -212,16 +230,17 @@ class CollisionScene:
     """A robot (a ``PccModel``, or ``TendrilParams`` for the Tendril) and its ``obstacles`` in one
     ``RobotDiagram`` (Drake's planning world), checked by a ``SceneGraphCollisionChecker``.
 
-    Collision geometry is the SDF's cylinders; consecutive bodies (which share a joint, or at
-    the midpoint placement a weld) are not checked against each other, every other pair is
-    (self-collision), and
+    Collision geometry is the SDF's cylinders (``collision="capsule"``: capsules, as
+    ``contact.BodyContact``'s, with its filtered pairs); consecutive bodies (which share a
+    joint, or at the midpoint placement a weld) are not checked against each other, every other
+    pair is (self-collision), and
     every segment against every obstacle, with ``padding`` [m] added to the robot-environment
     distances. Configurations are the robot's q (``PlanningRobot.of``). ``model`` is the
     ``PccModel`` (None for the Tendril), ``robot`` the ``PlanningRobot``.
     """
 
-    def __init__(self, model, obstacles=(), padding=0.0, edge_step=0.02):
-        robot = PlanningRobot.of(model)
+    def __init__(self, model, obstacles=(), padding=0.0, edge_step=0.02, collision="cylinder"):
+        robot = PlanningRobot.of(model, collision)
         obstacles = list(obstacles)
         for i, obstacle in enumerate(obstacles):
             require_instance(f"obstacles[{i}]", obstacle, Obstacle)
@@ -261,6 +280,8 @@ class CollisionScene:
         bodies = [self.plant.GetBodyByName(name, instance) for name in robot.bodies]
         for a, b in zip(bodies[:-1], bodies[1:]):  # consecutive bodies share a joint (or a weld)
             self.checker.SetCollisionFilteredBetween(a, b, True)
+        for i, j in robot.excluded_pairs:
+            self.checker.SetCollisionFilteredBetween(bodies[i], bodies[j], True)
         self._P, self._p0 = robot.P, robot.p0
         if robot.universal_joints:  # q -> plant positions by joint (the plant orders them itself)
             self._P = np.zeros((self.plant.num_positions(), robot.nq))

@@ -238,3 +238,30 @@ def test_a_trajectory_that_would_last_for_ever_is_refused():
         with pytest.raises(ValueError, match=name):
             time_parameterize(waypoints, **{name: 1e-300})
     assert time_parameterize(waypoints).end_time() < 10.0
+
+
+def test_capsule_planning_sees_what_body_contact_touches():
+    """A ball just beyond the straight tip touches its capsule's rounded end, not its
+    cylinder: the capsule scene and ``BodyContact`` agree, the cylinder scene does not."""
+    from continuum_drake.contact import BodyContact, ContactScene, ObstacleConfig
+    from continuum_drake.pcc import PccModel
+
+    model = PccModel(OCTARM, 2, extensible=True)
+    tip = model.tip_position(model.rest_q)
+    ball = Obstacle("sphere", [0.05], (tip + [0.0, 0.0, 0.06]).tolist())
+    capsules = CollisionScene(model, [ball], collision="capsule")
+    cylinders = CollisionScene(model, [ball])
+    contact = BodyContact(
+        model, ContactScene([ObstacleConfig("ball", "sphere", [0.05], position=ball.position)])
+    )
+    context = contact.CreateDefaultContext()
+    contact.GetInputPort("state").FixValue(
+        context, np.concatenate([model.rest_q, 0 * model.rest_q])
+    )
+    assert len(contact.contacts(context)) == 1
+    assert not capsules.is_free(model.rest_q)
+    assert cylinders.is_free(model.rest_q)
+    # Straight and alone, the capsules' overlapping ends are filtered as BodyContact filters them.
+    assert CollisionScene(model, [], collision="capsule").is_free(model.rest_q)
+    with pytest.raises(ValueError, match="collision"):
+        CollisionScene(model, [], collision="mesh")

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from pydrake.trajectories import PiecewisePolynomial
 
+from continuum_drake.contact import ContactParams, ContactScene, ObstacleConfig
 from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel
@@ -305,6 +306,21 @@ class SlaveFollowing:
     tracking_error: float
 
 
+def planning_contact_scene(obstacles: list[Obstacle], law: "SurfaceParams") -> ContactScene:
+    """The planner's ``obstacles`` as a frictionless ``ContactScene`` with ``law``'s contact
+    stiffness and damping (``contact.surface_scene``'s law): what the executed motion touches."""
+    configs = [
+        ObstacleConfig(
+            f"obstacle{k}", o.shape, list(o.size), position=list(o.position), friction=0.0
+        )
+        for k, o in enumerate(obstacles)
+    ]
+    params = ContactParams(
+        stiffness=law.stiffness, dissipation=law.damping / law.stiffness, self_contact=False
+    )
+    return ContactScene(configs, params)
+
+
 def slave_follows_plan(
     start: ArrayLike,
     goal: ArrayLike,
@@ -316,9 +332,12 @@ def slave_follows_plan(
 ) -> SlaveFollowing:
     """Plan, in section space, the experiment-3 slave's motion from ``start`` to ``goal``
     (section coordinates, 9) around the solid behind its plane and a ball placed on the direct
-    path's midway tip; then command the time-parameterised path to ``AddOctArmSlave``'s
-    controller (the muscles and ``PccPlant`` of the teleoperation loop) through a
-    ``TrajectorySource`` and record the contact force. Returns ``SlaveFollowing``."""
+    path's midway tip, with the links as capsules (``CollisionScene(collision="capsule")``);
+    then command the time-parameterised path to ``AddOctArmSlave``'s controller (the muscles
+    and ``PccPlant`` of the teleoperation loop) through a ``TrajectorySource``, the slave
+    touching those same obstacles through the same capsules (``contact.BodyContact``, the
+    plane's contact law: ``planning_contact_scene``), and record the contact force. Returns
+    ``SlaveFollowing``."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 
@@ -326,15 +345,19 @@ def slave_follows_plan(
     from continuum_drake.simulation import run_diagram
     from continuum_drake.teleop import AddOctArmSlave, slave_model
 
-    config = experiment_config("unknown_obstacle")
-    model = slave_model(config)
+    base = experiment_config("unknown_obstacle")
+    model = slave_model(base)
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
     middle = model.tip_position(section_to_joint(model, (start + goal) / 2))
     obstacles = [
-        surface_obstacle(config.surface, offset=float(model.segment_radius.max())),
+        # 1 mm beyond the thickest capsule: the straight robot's base cap would touch at 0.
+        surface_obstacle(base.surface, offset=float(model.segment_radius.max()) + 1e-3),
         Obstacle("sphere", [ball_radius], middle.tolist()),
     ]
-    scene = CollisionScene(model, obstacles)
+    scene = CollisionScene(model, obstacles, collision="capsule")
+    config = replace(
+        base, surface=None, body_contact=planning_contact_scene(obstacles, base.surface)
+    )
     path = plan_path(
         scene, start, goal, PlannerConfig(space="section", seed=seed, max_joint_bend=0.6)
     )
