@@ -5,7 +5,7 @@ through the direct channel, the model-mediated one (a distal half-plane model), 
 model-mediated one with the proximal model (``network.proximal_model``)?"""
 
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Optional
 
 import numpy as np
 
@@ -111,7 +111,7 @@ def run_proximal_contact(case: str, study: ProximalContactStudy) -> dict[str, An
     "felt_proximal_per_rad" (the felt proximal force per radian of proximal deflection, by least
     squares over the contact), "felt_proximal_lag_s" (``onset_lag``: when the felt proximal force
     first reaches half its largest value, less when the deflection first does; positive: felt
-    after; nan: never felt), "real_time_factor"}."""
+    after; None: never felt), "real_time_factor"}."""
     run = run_config(proximal_contact_config(case, study))
     s, t = run.signals, run.times
     k = 3 * PROXIMAL
@@ -149,11 +149,11 @@ def run_proximal_contact(case: str, study: ProximalContactStudy) -> dict[str, An
 
 def onset_lag(
     times: np.ndarray, cause: np.ndarray, effect: np.ndarray, fraction: float = 0.5
-) -> float:
+) -> Optional[float]:
     """When ``effect`` first reaches ``fraction`` of its largest value, less when ``cause`` first
-    does [s] (positive: the effect comes later); nan when either never rises above zero."""
+    does [s] (positive: the effect comes later); None when either never rises above zero."""
     if cause.max() <= 0 or effect.max() <= 0:
-        return float("nan")
+        return None
     first = [times[np.argmax(x >= fraction * x.max())] for x in (cause, effect)]
     return float(first[1] - first[0])
 

@@ -48,4 +48,4 @@ def test_onset_lag_finds_a_shift():
     t = np.arange(0.0, 5.0, 0.01)
     cause = np.clip(t - 1.0, 0.0, 1.0)
     assert onset_lag(t, cause, np.clip(t - 1.3, 0.0, 1.0)) == pytest.approx(0.3, abs=0.011)
-    assert np.isnan(onset_lag(t, cause, np.zeros_like(t)))
+    assert onset_lag(t, cause, np.zeros_like(t)) is None
