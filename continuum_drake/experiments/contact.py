@@ -468,6 +468,53 @@ def closed_form_normal_force(model: PccModel, scene: ContactScene, pressures: np
     return float(contact.GetOutputPort("contact_force").Eval(context)[0])
 
 
+def rod_against_wall_vs_pyelastica(
+    moment: float = 0.5, gap: float = 0.06, segments: int = 10, elements: int = 40
+) -> dict[str, Any]:
+    """The soft rod of the rod studies (``rod_validation.SOFT_ROD``: 1 m, 4 cm across, 16 MPa)
+    bent by an end moment [N m] onto a frictionless wall ``gap`` [m] beyond its straight
+    surface, at rest: its ``segments``-segment PCC model (``Rod.model``, base placement; an end
+    moment is ``moment`` on every v joint) with ``BodyContact`` (``static_contact_equilibrium``)
+    against PyElastica's Cosserat rod of ``elements`` elements with ``RodPlaneContact``
+    (``pyelastica_rod_against_wall``). PyElastica touches with its element centres, ours with the
+    capsules' surfaces (the tip's rounded end). Returns {"tip_drake", "tip_pyelastica" (3) [m],
+    "deflection_error" (the tips' x difference over PyElastica's deflection), "contacts_drake"
+    (the touching links), "contact_elements_pyelastica" (the touching element indices),
+    "force_drake" [N], "residual" [N m], "speed_pyelastica" [m/s]}."""
+    from continuum_drake.experiments.rod_validation import SOFT_ROD, pyelastica_rod_against_wall
+
+    require_positive("moment", moment)
+    require_positive("gap", gap)
+    rod = SOFT_ROD
+    wall = rod.radius + gap
+    model = rod.model(segments, "base")
+    box = ObstacleConfig(
+        "wall", "box", [0.2, 0.5, 1.5], position=[wall + 0.1, 0.0, 0.6], friction=0.0
+    )
+    contact = BodyContact(
+        model, ContactScene([box], ContactParams(stiffness=1.0e4, self_contact=False))
+    )
+    tau = np.zeros(model.nq)
+    tau[model.v_index] = moment
+    q, residual = static_contact_equilibrium(contact, tau)
+    context = contact.CreateDefaultContext()
+    contact.GetInputPort("state").FixValue(context, np.concatenate([q, 0 * q]))
+    ours = contact.contacts(context)
+    theirs = pyelastica_rod_against_wall(rod, elements, moment, wall)
+    tip = model.tip_position(q)
+    touching = np.flatnonzero(theirs["centres"][0] + rod.radius > wall - 1e-4)
+    return {
+        "tip_drake": tip,
+        "tip_pyelastica": theirs["tip"],
+        "deflection_error": float(abs(tip[0] - theirs["tip"][0]) / theirs["tip"][0]),
+        "contacts_drake": [c.body for c in ours],
+        "contact_elements_pyelastica": touching.tolist(),
+        "force_drake": float(sum(np.linalg.norm(c.force) for c in ours)),
+        "residual": residual,
+        "speed_pyelastica": theirs["speed"],
+    }
+
+
 def plane_as_box(config: TeleopConfig) -> TeleopConfig:
     """``config`` with its plane (``surface``, e.g. experiment 3's) given instead as a Drake box
     touched by the whole body (``body_contact``, ``contact.surface_scene``): the box's face lies
@@ -492,5 +539,6 @@ __all__ = [
     "demo_scene",
     "octarm_wrap_model",
     "plane_as_box",
+    "rod_against_wall_vs_pyelastica",
     "wrap_equilibrium_vs_mujoco",
 ]

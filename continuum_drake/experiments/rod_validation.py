@@ -370,6 +370,73 @@ def simulate_pyelastica_step(
     return np.array(times), np.array(tips), wall, np.array(directors)
 
 
+def pyelastica_rod_against_wall(
+    rod: Rod,
+    elements: int,
+    moment: float,
+    wall: float,
+    stiffness: float = 1.0e4,
+    damping: float = 2.0,
+    duration: float = 3.0,
+) -> dict[str, np.ndarray]:
+    """PyElastica's Cosserat rod of ``rod`` (clamped at the origin along +z, ``elements``
+    elements) bent towards +x by an end moment [N m] about y onto a frictionless plane at x =
+    ``wall`` [m] (normal -x; PyElastica's ``RodPlaneContact``, spring ``stiffness`` [N/m] per
+    element, on the element centres at the rod's radius), damped by ``AnalyticalLinearDamper``
+    at ``damping`` and run ``duration`` [s] from straight to rest. Returns {"tip" (3) [m],
+    "centres" (3, elements) [m] (the element centres), "speed" [m/s] (the largest node speed at
+    the end)}."""
+    import elastica as ea
+
+    class EndMoment(ea.NoForces):
+        def __init__(self, moment):
+            super().__init__()
+            self.moment = np.asarray(moment, dtype=float)
+
+        def apply_torques(self, system, time=0.0):
+            system.external_torques[:, -1] += system.director_collection[..., -1] @ self.moment
+
+    class Simulation(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.Contact):
+        pass
+
+    dt = pyelastica_time_step(rod, elements)
+    simulation = Simulation()
+    cosserat = ea.CosseratRod.straight_rod(
+        int(elements),
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        rod.length,
+        rod.radius,
+        rod.density,
+        youngs_modulus=rod.youngs_modulus,
+        shear_modulus=rod.youngs_modulus / 3.0,
+    )
+    plane = ea.Plane(plane_origin=np.array([wall, 0.0, 0.0]), plane_normal=np.array([-1.0, 0, 0]))
+    simulation.append(cosserat)
+    simulation.append(plane)
+    simulation.constrain(cosserat).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+    simulation.add_forcing_to(cosserat).using(EndMoment, moment=[0.0, moment, 0.0])
+    simulation.dampen(cosserat).using(
+        ea.AnalyticalLinearDamper, uniform_damping_constant=damping, time_step=dt
+    )
+    simulation.detect_contact_between(cosserat, plane).using(
+        ea.RodPlaneContact, k=stiffness, nu=1.0
+    )
+    simulation.finalize()
+    stepper, t = ea.PositionVerlet(), np.float64(0.0)
+    for _ in range(int(math.ceil(duration / dt))):
+        t = stepper.step(simulation, t, np.float64(dt))
+    nodes = cosserat.position_collection
+    return {
+        "tip": nodes[:, -1].copy(),
+        "centres": 0.5 * (nodes[:, 1:] + nodes[:, :-1]),
+        "speed": float(np.abs(cosserat.velocity_collection).max()),
+    }
+
+
 def rod_to_pcc_coordinates(model: PccModel, directors: np.ndarray) -> np.ndarray:
     """The midpoint-placement ``model``'s q (T, nq) that matches a rod's shape: joint j turns by
     the rod's rotation from s = j L / n to (j + 1) L / n (segment j's ends), decomposed as
@@ -405,6 +472,7 @@ def rod_to_pcc_coordinates(model: PccModel, directors: np.ndarray) -> np.ndarray
 
 
 __all__ = [
+    "pyelastica_rod_against_wall",
     "Rod",
     "SLENDER_ROD",
     "SOFT_ROD",
