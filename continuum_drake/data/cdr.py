@@ -1,5 +1,5 @@
 """``encode``: the CDR bytes (XCDR1, little endian, as ROS 2 serialises) of the message
-dictionaries of ``ros_types``, written field by field for the five types a recording holds: the
+dictionaries of ``ros_types``, written field by field for the six types a recording holds: the
 hot path of a recording (mcap-ros2-support's general encoder took 7 ms of each 100 Hz tick of a
 teleoperation run; docs/data.md). ``tests/data/test_cdr.py`` checks it byte for byte against
 mcap-ros2-support's encoder."""
@@ -97,6 +97,49 @@ def _string(w: _Writer, m: dict) -> None:
     w.string(m["data"])
 
 
+_IDS = struct.Struct("<iii")
+_COLOR = struct.Struct("<4f")
+
+
+def _bytes(w: _Writer, data: bytes) -> None:
+    w.u32(len(data))
+    w.out += bytes(data)
+
+
+def _marker(w: _Writer, m: dict) -> None:
+    w.header(m["header"])
+    w.string(m["ns"])
+    w.align(4)
+    w.out += _IDS.pack(m["id"], m["type"], m["action"])
+    pose = m["pose"]
+    q = pose["orientation"]
+    w.doubles(_xyz(pose["position"]) + [q["x"], q["y"], q["z"], q["w"]], count=False)
+    w.doubles(_xyz(m["scale"]), count=False)
+    c = m["color"]
+    w.align(4)
+    w.out += _COLOR.pack(c["r"], c["g"], c["b"], c["a"])
+    w.out += _TIME.pack(m["lifetime"]["sec"], m["lifetime"]["nanosec"])
+    w.out += b"\x01" if m["frame_locked"] else b"\x00"
+    w.u32(len(m["points"]))
+    if m["points"]:
+        w.doubles([v for p in m["points"] for v in _xyz(p)], count=False)
+    w.u32(len(m["colors"]))
+    for c in m["colors"]:
+        w.out += _COLOR.pack(c["r"], c["g"], c["b"], c["a"])
+    w.string(m["texture_resource"])
+    w.header(m["texture"]["header"])
+    w.string(m["texture"]["format"])
+    _bytes(w, m["texture"]["data"])
+    w.u32(len(m["uv_coordinates"]))
+    for uv in m["uv_coordinates"]:
+        w.out += struct.pack("<2f", uv["u"], uv["v"])
+    w.string(m["text"])
+    w.string(m["mesh_resource"])
+    w.string(m["mesh_file"]["filename"])
+    _bytes(w, m["mesh_file"]["data"])
+    w.out += b"\x01" if m["mesh_use_embedded_materials"] else b"\x00"
+
+
 def _named_vector(w: _Writer, m: dict) -> None:
     w.header(m["header"])
     w.strings(m["names"])
@@ -110,6 +153,7 @@ _ENCODERS = {
     ros_types.TF_MESSAGE: _tf_message,
     ros_types.STRING: _string,
     ros_types.NAMED_VECTOR: _named_vector,
+    ros_types.MARKER: _marker,
 }
 
 

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Optional
 
+import numpy as np
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
 
 from continuum_drake.data import ros_types
@@ -256,6 +257,32 @@ def contact_wrench(topic: str, frame_id: str, port: str = "contact_force") -> Si
         return ros_types.wrench_stamped(stamp_ns, frame_id, [0.0, 0.0, values[0][0]], [0.0] * 3)
 
     return Signal(Topic(topic, ros_types.WRENCH_STAMPED), [port], [1], message)
+
+
+def contact_markers(
+    topic: str,
+    frame_id: str,
+    slots: int,
+    metres_per_newton: float = 0.02,
+    ports: tuple[str, str, str] = ("contact_points", "contact_forces", "contact_count"),
+) -> Signal:
+    """visualization_msgs/Marker (LINE_LIST, red) of ``BodyContact``'s contacts: for each of the
+    first ``contact_count`` of its ``contact_points`` and ``contact_forces`` (3 x ``slots``, in
+    ``frame_id`` [m], [N]), a segment ending at the point along the force, ``metres_per_newton``
+    long per newton (what ``visualization.MeshcatContactDrawer`` draws in Meshcat)."""
+
+    def message(values, stamp_ns):
+        points = np.asarray(values[0]).reshape(-1, 3)
+        forces = np.asarray(values[1]).reshape(-1, 3)
+        count = min(int(round(float(values[2][0]))), slots)
+        segments = []
+        for point, force in zip(points[:count], forces[:count]):
+            segments += [point - metres_per_newton * force, point]
+        return ros_types.line_list_marker(
+            stamp_ns, frame_id, "contacts", 0, segments, 0.004, (0.9, 0.1, 0.1, 1.0)
+        )
+
+    return Signal(Topic(topic, ros_types.MARKER), list(ports), [3 * slots, 3 * slots, 1], message)
 
 
 def section_wrenches(topic: str, sections: int, port: str, frame_prefix: str) -> list[Signal]:

@@ -1,7 +1,8 @@
 """The ROS 2 message types a recording holds (docs/data.md): their definitions (``msgdef``, from
 rosbags' type store of ROS 2 Humble, plus the project's own ``continuum_drake_msgs``), their
 type hashes, and the messages as dictionaries (``joint_state``, ``wrench_stamped``,
-``tf_message``, ``string_message``, ``named_vector``) that ``data.cdr`` encodes."""
+``tf_message``, ``string_message``, ``named_vector``, ``line_list_marker``) that ``data.cdr``
+encodes."""
 
 from collections.abc import Sequence
 from functools import lru_cache
@@ -26,8 +27,9 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 STRING = "std_msgs/msg/String"
+MARKER = "visualization_msgs/msg/Marker"
 
-TYPES = (JOINT_STATE, WRENCH_STAMPED, TF_MESSAGE, STRING, NAMED_VECTOR)
+TYPES = (JOINT_STATE, WRENCH_STAMPED, TF_MESSAGE, STRING, NAMED_VECTOR, MARKER)
 """Every message type a recording may hold."""
 
 
@@ -166,3 +168,45 @@ __all__ = [
     "typestore",
     "wrench_stamped",
 ]
+
+
+LINE_LIST = 5
+"""visualization_msgs/Marker's type LINE_LIST: each pair of points a segment."""
+
+
+def line_list_marker(
+    nanoseconds: int,
+    frame_id: str,
+    ns: str,
+    marker_id: int,
+    points: Sequence[Sequence[float]],
+    width: float,
+    rgba: Sequence[float],
+) -> dict:
+    """visualization_msgs/Marker of type LINE_LIST: ``points`` (2K x 3 [m] in ``frame_id``, each
+    pair a segment), lines ``width`` [m] wide in colour ``rgba`` (0-1), identity pose, forever."""
+    r, g, b, a = (float(c) for c in rgba)
+    return {
+        "header": header(nanoseconds, frame_id),
+        "ns": ns,
+        "id": int(marker_id),
+        "type": LINE_LIST,
+        "action": 0,
+        "pose": {
+            "position": {"x": 0.0, "y": 0.0, "z": 0.0},
+            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+        },
+        "scale": {"x": float(width), "y": 0.0, "z": 0.0},
+        "color": {"r": r, "g": g, "b": b, "a": a},
+        "lifetime": {"sec": 0, "nanosec": 0},
+        "frame_locked": False,
+        "points": [{"x": float(p[0]), "y": float(p[1]), "z": float(p[2])} for p in points],
+        "colors": [],
+        "texture_resource": "",
+        "texture": {"header": header(0), "format": "", "data": b""},
+        "uv_coordinates": [],
+        "text": "",
+        "mesh_resource": "",
+        "mesh_file": {"filename": "", "data": b""},
+        "mesh_use_embedded_materials": False,
+    }

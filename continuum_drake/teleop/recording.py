@@ -14,6 +14,7 @@ from continuum_drake.data.recorder import (
     Signal,
     cable_joint_state,
     combined,
+    contact_markers,
     contact_wrench,
     named_signal,
     robot_joint_state,
@@ -63,6 +64,9 @@ def teleoperation_signals(
         signals += [cable_joint_state("/master/cables", cables, "master_cable_lengths", tensions)]
     if "contact_force" in ports:
         signals += [contact_wrench("/slave/contact_wrench", "contact_surface", "contact_force")]
+    if {"contact_points", "contact_forces", "contact_count"} <= set(ports):  # a BodyContact
+        slots = ports["contact_points"].size() // 3
+        signals += [contact_markers("/slave/contacts", "world", slots)]
     if "hand_force" in ports:
         signals += section_wrenches("/master/hand_wrench", master_sections, "hand_force", "master")
     # /tf reads the configurations too; their numbers still get /signals/ topics of their own

@@ -33,6 +33,12 @@ def _messages(rng):
         rt.NAMED_VECTOR,
         rt.named_vector(t, names, [_name(rng) for _ in names], rng.normal(size=n)),
     )
+    points = rng.normal(size=(2 * n, 3))
+    marker = rt.line_list_marker(t, _name(rng), _name(rng), n, points, 0.01, rng.random(4))
+    marker["colors"] = [{"r": 0.1, "g": 0.2, "b": 0.3, "a": 1.0}] * int(rng.integers(0, 3))
+    marker["frame_locked"] = bool(rng.integers(0, 2))
+    marker["text"] = _name(rng)
+    yield rt.MARKER, marker
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -154,3 +154,30 @@ def test_ctrl_c_leaves_a_finished_bag(tmp_path):
         for t in info["topics_with_message_count"]
         if t["topic_metadata"]["name"] == "/joint_states"
     )
+
+
+def test_a_body_contact_slave_records_its_contacts_as_markers(tmp_path):
+    """The proximal-contact run's slave touches its box through BodyContact: the bag draws each
+    contact as a red segment ending at the point (visualization_msgs/Marker, LINE_LIST), and
+    both readers decode it."""
+    from continuum_drake.experiments.proximal_contact import (
+        ProximalContactStudy,
+        proximal_contact_config,
+    )
+
+    bag = str(tmp_path / "bag")
+    config = proximal_contact_config("direct", ProximalContactStudy())
+    config = replace(
+        config, duration=2.5, recording=RecordingConfig(bag, rate=20.0, stamp_origin="zero")
+    )
+    run = simulate_teleoperation(config)
+    for read in (read_with_rosbags, read_with_mcap):
+        messages, types = read(bag)
+        assert types["/slave/contacts"] == rt.MARKER
+        last = messages["/slave/contacts"][-1][1]
+        assert last.type == rt.LINE_LIST and last.header.frame_id == "world"
+        count = int(run.signals["contact_count"][-1, 0])
+        assert count >= 1 and len(last.points) == 2 * count
+        end = last.points[1]
+        points = run.signals["contact_points"][-1].reshape(-1, 3)
+        assert min(np.linalg.norm(points[:count] - [end.x, end.y, end.z], axis=1)) < 0.05
