@@ -12,7 +12,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -293,6 +293,45 @@ def pyelastica_time_step(rod: Rod, elements: int) -> float:
     return 0.5 * (rod.length / elements) / math.sqrt(rod.youngs_modulus / rod.density)
 
 
+def _clamped_rod_with_end_moment(
+    simulation: Any, rod: Rod, elements: int, moment: np.ndarray, release: Optional[float] = None
+) -> Any:
+    """Append to PyElastica's ``simulation`` the Cosserat rod of ``rod`` (``elements`` elements,
+    clamped at the origin along +z, shear modulus E / 3) under the end moment ``moment`` (3,
+    [N m], fixed in the base frame, removed at ``release`` [s] if given); returns the rod."""
+    import elastica as ea
+
+    class EndMoment(ea.NoForces):
+        """A moment on the last element, fixed in the base frame."""
+
+        def __init__(self, moment, release):
+            super().__init__()
+            self.moment = np.asarray(moment, dtype=float)
+            self.release = math.inf if release is None else float(release)
+
+        def apply_torques(self, system, time=0.0):
+            if time < self.release:
+                system.external_torques[:, -1] += system.director_collection[..., -1] @ self.moment
+
+    cosserat = ea.CosseratRod.straight_rod(
+        int(elements),
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        rod.length,
+        rod.radius,
+        rod.density,
+        youngs_modulus=rod.youngs_modulus,
+        shear_modulus=rod.youngs_modulus / 3.0,
+    )
+    simulation.append(cosserat)
+    simulation.constrain(cosserat).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+    simulation.add_forcing_to(cosserat).using(EndMoment, moment=moment, release=release)
+    return cosserat
+
+
 def simulate_pyelastica_step(
     rod: Rod,
     elements: int,
@@ -311,41 +350,18 @@ def simulate_pyelastica_step(
     directors (T, 3, 3, elements): each element's rotation, material to base frame)."""
     import elastica as ea
 
-    class EndMoment(ea.NoForces):
-        """A moment on the last element, fixed in the base frame."""
-
-        def __init__(self, moment, release):
-            super().__init__()
-            self.moment = np.asarray(moment, dtype=float)
-            self.release = math.inf if release is None else float(release)
-
-        def apply_torques(self, system, time=0.0):
-            if time < self.release:
-                system.external_torques[:, -1] += system.director_collection[..., -1] @ self.moment
-
     class Simulation(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
         pass
 
     every = int(math.ceil(log_period / pyelastica_time_step(rod, elements) - 1e-9))
     dt = log_period / every  # at most pyelastica_time_step, and logging on the log_period grid
     simulation = Simulation()
-    cosserat = ea.CosseratRod.straight_rod(
-        int(elements),
-        np.zeros(3),
-        np.array([0.0, 0.0, 1.0]),
-        np.array([1.0, 0.0, 0.0]),
-        rod.length,
-        rod.radius,
-        rod.density,
-        youngs_modulus=rod.youngs_modulus,
-        shear_modulus=rod.youngs_modulus / 3.0,
-    )
-    simulation.append(cosserat)
-    simulation.constrain(cosserat).using(
-        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
-    )
-    simulation.add_forcing_to(cosserat).using(
-        EndMoment, moment=moment * np.asarray(moment_axis, dtype=float), release=release_time
+    cosserat = _clamped_rod_with_end_moment(
+        simulation,
+        rod,
+        elements,
+        moment * np.asarray(moment_axis, dtype=float),
+        release_time,
     )
     if damping > 0:
         simulation.dampen(cosserat).using(
@@ -388,37 +404,14 @@ def pyelastica_rod_against_wall(
     the end)}."""
     import elastica as ea
 
-    class EndMoment(ea.NoForces):
-        def __init__(self, moment):
-            super().__init__()
-            self.moment = np.asarray(moment, dtype=float)
-
-        def apply_torques(self, system, time=0.0):
-            system.external_torques[:, -1] += system.director_collection[..., -1] @ self.moment
-
     class Simulation(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.Contact):
         pass
 
     dt = pyelastica_time_step(rod, elements)
     simulation = Simulation()
-    cosserat = ea.CosseratRod.straight_rod(
-        int(elements),
-        np.zeros(3),
-        np.array([0.0, 0.0, 1.0]),
-        np.array([1.0, 0.0, 0.0]),
-        rod.length,
-        rod.radius,
-        rod.density,
-        youngs_modulus=rod.youngs_modulus,
-        shear_modulus=rod.youngs_modulus / 3.0,
-    )
+    cosserat = _clamped_rod_with_end_moment(simulation, rod, elements, np.array([0, moment, 0]))
     plane = ea.Plane(plane_origin=np.array([wall, 0.0, 0.0]), plane_normal=np.array([-1.0, 0, 0]))
-    simulation.append(cosserat)
     simulation.append(plane)
-    simulation.constrain(cosserat).using(
-        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
-    )
-    simulation.add_forcing_to(cosserat).using(EndMoment, moment=[0.0, moment, 0.0])
     simulation.dampen(cosserat).using(
         ea.AnalyticalLinearDamper, uniform_damping_constant=damping, time_step=dt
     )
