@@ -239,7 +239,14 @@ class CollisionScene:
     ``PccModel`` (None for the Tendril), ``robot`` the ``PlanningRobot``.
     """
 
-    def __init__(self, model, obstacles=(), padding=0.0, edge_step=0.02, collision="cylinder"):
+    def __init__(
+        self,
+        model: Union[PccModel, "TendrilParams", PlanningRobot],
+        obstacles: Sequence[Obstacle] = (),
+        padding: float = 0.0,
+        edge_step: float = 0.02,
+        collision: str = "cylinder",
+    ) -> None:
         robot = PlanningRobot.of(model, collision)
         obstacles = list(obstacles)
         for i, obstacle in enumerate(obstacles):

@@ -138,7 +138,9 @@ def plot_grasp(grasp, path):
         color="tab:green",
         label="weight + pull",
     )
-    slip.axhline(grasp["closed_form_N"], color="tab:red", ls="--", label="closed form mu sum N")
+    slip.axhline(
+        grasp["closed_form_N"], color="tab:red", ls="--", label="static wrap's bound mu sum N"
+    )
     if grasp["slip_time"] is not None:
         slip.axvline(grasp["slip_time"], color="k", ls=":", label="slip")
     slip.set_xlabel("time [s]")

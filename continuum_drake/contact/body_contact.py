@@ -20,6 +20,9 @@ from continuum_drake.errors import system_error
 from continuum_drake.pcc.model import PccModel
 from continuum_drake.pcc.multibody_chain import chain_links, multibody_projection, to_sdf
 
+_FCL_SEPARATING = "should already have been identified as separating"
+"""FCL's GJK error for a pair it finds barely apart (``_signed_distances`` skips that pair)."""
+
 _TOUCHING = 1e-9
 """A penetration [m] below which a pair without a defined normal counts as not touching."""
 
@@ -72,22 +75,22 @@ class BodyContact(LeafSystem):
     query (``QueryObject.ComputeSignedDistancePairwiseClosestPoints``) finds every penetrating
     pair: capsule-obstacle, and capsule-capsule between segments that are not neighbours when
     ``params.self_contact``. Each pushes its two bodies apart at the midpoint c of the closest
-    points along the normal n: f_n = max(0, k d (1 + c_d dd/dt)) (Hunt-Crossley; d the
-    penetration, k ``stiffness``, c_d ``dissipation``), plus regularised Coulomb friction
-    -mu f_n v_t / sqrt(|v_t|^2 + v_s^2) on the relative sliding velocity v_t of the two bodies'
-    points at c; the force's norm is at most ``max_force``. ``generalized_force`` (nq) =
+    points along the normal n: f_n = max(0, k d (1 + c_d dd/dt) + b dd/dt) (Hunt-Crossley; d the
+    penetration, k ``stiffness``, c_d ``dissipation``, b ``damping``), plus regularised Coulomb
+    friction -mu f_n v_t / sqrt(|v_t|^2 + v_s^2) on the relative sliding velocity v_t of the two
+    bodies' points at c; the force's norm is at most ``max_force``. ``generalized_force`` (nq) =
     sum_k J_A(c_k)^T f_k - J_B(c_k)^T f_k (Drake's translational Jacobians projected onto q:
     ``PccPlant.external_forces``). ``contact_points`` and ``contact_forces`` (3 x
-    ``max_contacts``, base frame [m], [N] on the robot's body A, the largest first, zeros
-    beyond ``contact_count``); ``contact_count`` (1); ``contact_force`` (1) the sum of the normal
-    forces [N] (the ports ``generalized_force`` and ``contact_force`` are
-    ``slave.PlanarSurface``'s: a loop takes either). With ``movable`` obstacles (M of them, in
-    the scene's order): input ``obstacle_state`` (6 M: each one's displacement from its
-    configured position [m] and its velocity [m/s], base frame), outputs ``obstacle_forces``
-    (3 M: the robot's force on each [N]) and ``obstacle_friction_slope`` (M: sum mu f_n /
-    sqrt(|v_t|^2 + v_s^2) [N s/m], the regularised friction's slope, for an implicit step of
-    the obstacle's motion). float only. A non-finite input raises ``SimulationError`` naming
-    the port."""
+    ``max_contacts``, base frame [m], [N] on the robot's body A, the largest first, zeros beyond
+    ``contact_count``); ``contact_count`` (1); ``contact_force`` (1) the sum of the normal
+    forces from obstacles [N] (self-contact left out). The ports ``generalized_force`` and
+    ``contact_force`` are ``slave.PlanarSurface``'s: a loop takes either. With ``movable``
+    obstacles (M of them, in the scene's order): input ``obstacle_state`` (6 M: each one's
+    displacement from its configured position [m] and its velocity [m/s], base frame), outputs
+    ``obstacle_forces`` (3 M: the robot's force on each [N]) and ``obstacle_friction_slope`` (M:
+    sum mu f_n / sqrt(|v_t|^2 + v_s^2) [N s/m], the regularised friction's slope, for an
+    implicit step of the obstacle's motion). float only. A non-finite input raises
+    ``SimulationError`` naming the port."""
 
     def __init__(self, model: PccModel, scene: ContactScene = ContactScene()) -> None:
         LeafSystem.__init__(self)
@@ -138,7 +141,9 @@ class BodyContact(LeafSystem):
         vector(
             "contact_force",
             1,
-            lambda tau, c: [float(sum(x.force @ x.normal for x in c))],
+            lambda tau, c: [
+                float(sum(x.force @ x.normal for x in c if x.other not in self._robot_names))
+            ],
         )
         if moving:
             for k, name in ((2, "obstacle_forces"), (3, "obstacle_friction_slope")):
@@ -201,6 +206,10 @@ class BodyContact(LeafSystem):
         for i, j in excluded:
             manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet([ids[i], ids[j]])))
         self._robot_geometries = set(ids)
+        self._robot_names = set(links)
+        obstacle_ids = [g for g in names if g not in self._robot_geometries]
+        if len(obstacle_ids) > 1:  # obstacles never touch each other (movable ones would)
+            manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(obstacle_ids)))
         # Every pair the query may touch: for the pair-by-pair fallback (_signed_distances).
         obstacles = [g for g in names if g not in self._robot_geometries]
         self._pairs = [(a, b) for a in ids for b in obstacles] + [
@@ -247,14 +256,19 @@ class BodyContact(LeafSystem):
         should have been found separate)."""
         try:
             return query.ComputeSignedDistancePairwiseClosestPoints(0.0)
-        except RuntimeError:
-            pass
+        except RuntimeError as error:
+            if _FCL_SEPARATING not in str(error):
+                raise
         found = []
         for a, b in self._pairs:
             try:
                 found.append(query.ComputeSignedDistancePairClosestPoints(a, b))
-            except RuntimeError:
-                continue
+            except RuntimeError as error:
+                if _FCL_SEPARATING not in str(error):
+                    raise RuntimeError(
+                        f"BodyContact: the signed distance of {self._names[a]!r} and "
+                        f"{self._names[b]!r} failed: {error}"
+                    ) from error
         return found
 
     def _calc_contacts(self, context, value) -> None:
@@ -294,6 +308,8 @@ class BodyContact(LeafSystem):
             if pair.distance >= 0.0:
                 continue
             a, b, n = pair.id_A, pair.id_B, np.asarray(pair.nhat_BA_W)
+            if a not in self._robot_geometries and b not in self._robot_geometries:
+                continue  # two obstacles (filtered; the pair-by-pair path never asks)
             if a not in self._robot_geometries:  # keep the robot's geometry as A
                 a, b, n = b, a, -n
                 p_a, p_b = pair.p_BCb, pair.p_ACa
@@ -327,19 +343,21 @@ class BodyContact(LeafSystem):
             )
             relative = (J_a - J_b) @ v
             normal_speed = relative @ n  # > 0: separating
-            f_n = max(0.0, p.stiffness * depth * (1.0 - p.dissipation * normal_speed))
+            rate = -normal_speed  # dd/dt
+            f_n = max(0.0, p.stiffness * depth * (1.0 + p.dissipation * rate) + p.damping * rate)
             slide = relative - normal_speed * n
             mu = p.self_friction if b in self._robot_geometries else self._friction[b]
             scale = 1.0 / np.sqrt(slide @ slide + p.friction_velocity**2)
             force = f_n * n - mu * f_n * scale * slide
-            size = np.linalg.norm(force)
+            size, clip = np.linalg.norm(force), 1.0
             if size > p.max_force:
-                force *= p.max_force / size
+                clip = p.max_force / size
+                force *= clip
             tau += self._P.T @ ((J_a - J_b)[:, self._robot_v].T @ force)
             if b in moving:
                 k = moving[b]
                 pushes[3 * k : 3 * k + 3] -= force
-                slopes[k] += mu * f_n * scale
+                slopes[k] += clip * mu * f_n * scale
             found.append(Contact(c_w, n, depth, force, self._names[a], self._names[b]))
         found.sort(key=lambda c: -float(np.linalg.norm(c.force)))
         value.set_value((tau, found, pushes, slopes))

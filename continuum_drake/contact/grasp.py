@@ -98,6 +98,10 @@ def curl_circle(model: PccModel, q: np.ndarray, section: int) -> tuple[np.ndarra
     x-z; a section of equal joint angles has its chain's vertices on one circle): (centre (3)
     [m], radius [m]), from its first, middle and last vertices. ValueError for a straight
     section."""
+    if not (isinstance(section, (int, np.integer)) and 0 <= section < model.num_sections):
+        raise ValueError(f"section must be in [0, {model.num_sections}), got {section!r}")
+    if model.segments_per_section < 2:
+        raise ValueError("curl_circle needs at least 2 segments per section (3 vertices)")
     points = model.backbone_points(q)
     joints = np.flatnonzero(model.segment_section == section)
     a, b, c = points[joints[0]], points[(joints[0] + joints[-1] + 1) // 2], points[joints[-1] + 1]

@@ -91,8 +91,11 @@ class ContactParams:
     stiffness: float = 2000.0
     """Normal stiffness of a contact [N/m]."""
     dissipation: float = 5.0
-    """Hunt-Crossley dissipation [s/m]: the normal force is k d (1 + c dd/dt), d the
+    """Hunt-Crossley dissipation [s/m]: the normal force is k d (1 + c dd/dt) + b dd/dt, d the
     penetration."""
+    damping: float = 0.0
+    """Linear damping b [N s/m] of the normal force (above; never pulling): a
+    ``PlanarSurface``'s law is k d + b dd/dt."""
     friction_velocity: float = 0.005
     """Regularisation of Coulomb friction [m/s]: the friction force is mu f_n v_t /
     sqrt(|v_t|^2 + v_s^2), full Coulomb well above it."""
@@ -112,6 +115,7 @@ class ContactParams:
         for name in ("stiffness", "friction_velocity", "max_force"):
             require_positive(name, getattr(self, name))
         require_nonnegative("dissipation", self.dissipation)
+        require_nonnegative("damping", self.damping)
         require_nonnegative("self_friction", self.self_friction)
         require_bool("self_contact", self.self_contact)
         if not (isinstance(self.max_contacts, int) and 1 <= self.max_contacts <= 1024):
@@ -139,6 +143,15 @@ class ContactScene:
         if not isinstance(self.params, ContactParams):
             raise ValueError("params must be ContactParams")
 
+    def require_fixed(self, name: str) -> None:
+        """ValueError naming ``name`` when an obstacle is movable (where nothing moves it)."""
+        moving = [o.name for o in self.obstacles if o.movable]
+        if moving:
+            raise ValueError(
+                f"{name}: obstacles {moving} are movable, and nothing here gives their "
+                "obstacle_state; make them fixed"
+            )
+
 
 def plane_scene(height: float = -0.05, size: float = 2.0) -> ContactScene:
     """The experiments' plane as a Drake box: its top face at z = ``height`` [m] in the base
@@ -154,7 +167,7 @@ def surface_scene(
     ``extent`` [m] on a side, its face ``offset`` [m] behind the plane (``PlanarSurface`` pushes
     the backbone points, ``BodyContact`` the capsules' surfaces: an offset of the segments'
     radius makes the straight robot touch both alike). The contact law is the plane's:
-    ``stiffness`` k, and ``dissipation`` b / k for its damping b; the plane is frictionless
+    ``stiffness`` k and linear ``damping`` b (no Hunt-Crossley term); the plane is frictionless
     unless ``friction`` is given. A plane that comes or goes (``since``, ``until``) is an
     error: the obstacles are fixed."""
     if not isinstance(surface, SurfaceParams):
@@ -173,7 +186,8 @@ def surface_scene(
     )
     params = ContactParams(
         stiffness=surface.stiffness,
-        dissipation=surface.damping / surface.stiffness,
+        dissipation=0.0,
+        damping=surface.damping,
         self_contact=False,
     )
     return ContactScene([box], params)

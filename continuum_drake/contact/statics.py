@@ -21,7 +21,8 @@ def static_contact_equilibrium(
     energy V = 1/2 (q - q_rest)^T K (q - q_rest) - tau^T q + k/2 sum d^2 (BFGS; its gradient is
     the static residual E(q) - tau - tau_contact(q)), then polishes that residual (trust-region
     least squares). Returns (q, the largest residual entry [N m]). ValueError for a scene with
-    friction (the equilibrium then depends on the path) or a model with gravity (not in V)."""
+    friction (the equilibrium then depends on the path) or movable obstacles, a model with
+    gravity (not in V), or a contact at ``max_force`` (its energy is not the penalty's)."""
     model = contact.model
     tau = np.asarray(require_vector("tau", tau, model.nq), dtype=float)
     q = model.rest_q.copy() if q0 is None else np.asarray(require_vector("q0", q0, model.nq))
@@ -29,6 +30,7 @@ def static_contact_equilibrium(
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     if any(o.friction != 0.0 for o in contact.scene.obstacles):
         raise ValueError("contact.scene: the static equilibrium needs frictionless obstacles")
+    contact.scene.require_fixed("contact.scene")
     if np.any(np.asarray(model.gravity) != 0.0):
         raise ValueError("contact.model: the static equilibrium is of a model without gravity")
     context = contact.CreateDefaultContext()
@@ -52,7 +54,13 @@ def static_contact_equilibrium(
             energy, q, (load,), jac=True, method="BFGS", options={"gtol": 1e-9, "maxiter": 5000}
         )
         q = least_squares(residual, start.x, args=(load,), xtol=1e-14, ftol=1e-14, gtol=1e-14).x
-    return q, float(np.abs(residual(q, tau)).max())
+    final = float(np.abs(residual(q, tau)).max())
+    if any(np.linalg.norm(c.force) >= contact.params.max_force for c in contact.contacts(context)):
+        raise ValueError(
+            "contact.params.max_force: a contact of the equilibrium is held at max_force, where "
+            "the force is no longer the energy's gradient; raise max_force"
+        )
+    return q, final
 
 
 __all__ = ["static_contact_equilibrium"]

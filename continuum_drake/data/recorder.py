@@ -417,6 +417,7 @@ __all__ = [
     "MASTER_BASE_OFFSET",
     "cable_joint_state",
     "combined",
+    "contact_markers",
     "contact_wrench",
     "named_signal",
     "recording_from",

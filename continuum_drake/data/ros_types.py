@@ -148,28 +148,6 @@ def named_vector(
     }
 
 
-__all__ = [
-    "JOINT_STATE",
-    "NAMED_VECTOR",
-    "NAMED_VECTOR_DEFINITION",
-    "STRING",
-    "TF_MESSAGE",
-    "TYPES",
-    "WRENCH_STAMPED",
-    "header",
-    "joint_state",
-    "msgdef",
-    "named_vector",
-    "stamp",
-    "string_message",
-    "tf_message",
-    "transform_stamped",
-    "type_hash",
-    "typestore",
-    "wrench_stamped",
-]
-
-
 LINE_LIST = 5
 """visualization_msgs/Marker's type LINE_LIST: each pair of points a segment."""
 
@@ -210,3 +188,28 @@ def line_list_marker(
         "mesh_file": {"filename": "", "data": b""},
         "mesh_use_embedded_materials": False,
     }
+
+
+__all__ = [
+    "JOINT_STATE",
+    "LINE_LIST",
+    "MARKER",
+    "NAMED_VECTOR",
+    "NAMED_VECTOR_DEFINITION",
+    "STRING",
+    "TF_MESSAGE",
+    "TYPES",
+    "WRENCH_STAMPED",
+    "header",
+    "joint_state",
+    "line_list_marker",
+    "msgdef",
+    "named_vector",
+    "stamp",
+    "string_message",
+    "tf_message",
+    "transform_stamped",
+    "type_hash",
+    "typestore",
+    "wrench_stamped",
+]

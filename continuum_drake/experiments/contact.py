@@ -94,7 +94,7 @@ class GraspStudy:
     """Simulated time [s]: the run stops at the slip, or then."""
     time_step: float = 0.0005
     """The plant's and the object's step [s]: the contact's friction is explicit in the plant's
-    step, and its slope mu f_n / v_s needs a short one."""
+    step, and its slope (mu f_n / v_s at rest) needs a short one."""
 
     def __post_init__(self) -> None:
         require_fields(self)
@@ -108,11 +108,14 @@ class GraspStudy:
             "time_step",
         ):
             require_positive(name, getattr(self, name))
-        if not self.grasp.close_time <= self.release_time <= self.pull_start < self.duration:
+        if not (
+            self.grasp.close_time <= self.release_time < self.pull_start - 1e-3
+            and self.pull_start < self.duration
+        ):
             raise ValueError(
-                "the phases must be in order: grasp.close_time <= release_time <= pull_start "
-                f"< duration, got {self.grasp.close_time}, {self.release_time}, "
-                f"{self.pull_start}, {self.duration}"
+                "the phases must be in order: grasp.close_time <= release_time < pull_start "
+                f"- 1 ms, pull_start < duration; got {self.grasp.close_time}, "
+                f"{self.release_time}, {self.pull_start}, {self.duration}"
             )
 
     @classmethod
@@ -316,16 +319,16 @@ x-z horizontal), the object's axis (y) vertical."""
 
 def grasp_setup(study: GraspStudy = GraspStudy()) -> tuple[PccModel, ContactScene, np.ndarray]:
     """The grasp's OctArm (3 x 4, extensible, no gravity on the arm), its scene (a movable
-    cylinder along y, centred on the distal section's free curl at the grip pressures, of the
-    curl's inner radius plus ``study.squeeze``) and the grip pressures [Pa]. ValueError when the
-    object would overlap the straight arm at the start."""
+    cylinder along y, centred on the free curl of the most distal gripping section at the grip
+    pressures, of the curl's inner radius plus ``study.squeeze``) and the grip pressures [Pa].
+    ValueError when the object would overlap the straight arm at the start."""
     model = RobotConfig(segments_per_section=4).model(list(NO_GRAVITY), extensible=True)
     pressures = grip_pressures(model, study.grasp)
     free = (
         np.linalg.solve(np.diag(model.stiffness), MuscleInputs(model).force(None, pressures))
         + model.rest_q
     )
-    centre, radius = curl_circle(model, free, model.num_sections - 1)
+    centre, radius = curl_circle(model, free, max(study.grasp.sections))
     radius = radius - float(model.segment_radius[-1]) + study.squeeze
     cylinder = ObstacleConfig(
         "object",
@@ -453,11 +456,11 @@ def run_grasp(study: GraspStudy = GraspStudy()) -> dict[str, Any]:
 
 
 def closed_form_normal_force(model: PccModel, scene: ContactScene, pressures: np.ndarray) -> float:
-    """The belt-friction (capstan-style) bound's normal force [N]: the sum of the normal forces
-    of the static wrap, ``static_contact_equilibrium`` of the muscles' force at ``pressures``
+    """The normal force [N] of the static wrap's Coulomb bound (docs/contact.md): the sum of the
+    normal forces of ``static_contact_equilibrium`` of the muscles' force at ``pressures``
     against the scene made fixed and frictionless (at rest, before any pull, friction does no
-    work). An axial pull then slips at mu times it: a belt of tension T over an angle theta
-    presses with T theta in all."""
+    work). An axial pull then slips at mu times it (a belt of tension T over an angle theta
+    presses with T theta in all: mu T theta)."""
     fixed = ContactScene(
         [replace(o, movable=False, friction=0.0) for o in scene.obstacles], scene.params
     )
@@ -522,7 +525,8 @@ def plane_as_box(config: TeleopConfig) -> TeleopConfig:
     alike."""
     if config.surface is None or config.extra_surfaces:
         raise ValueError("config: plane_as_box needs exactly one surface")
-    radius = float(slave_model(config).segment_radius.max())
+    # A plane with backbone radii (SurfaceParams.radius) already keeps the surface off it.
+    radius = 0.0 if config.surface.radius else float(slave_model(config).segment_radius.max())
     scene = surface_scene(config.surface, offset=radius)
     return replace(config, surface=None, body_contact=scene)
 

@@ -316,7 +316,7 @@ def planning_contact_scene(obstacles: list[Obstacle], law: "SurfaceParams") -> C
         for k, o in enumerate(obstacles)
     ]
     params = ContactParams(
-        stiffness=law.stiffness, dissipation=law.damping / law.stiffness, self_contact=False
+        stiffness=law.stiffness, dissipation=0.0, damping=law.damping, self_contact=False
     )
     return ContactScene(configs, params)
 

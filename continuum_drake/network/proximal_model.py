@@ -98,7 +98,9 @@ class ProximalComplianceEstimator(LeafSystem):
     ``min_samples`` such updates. Free motion keeps the model (the compliance is the arm's). A
     non-finite input raises ``SimulationError`` naming the port."""
 
-    def __init__(self, model: PccModel, params: ProximalModelParams = ProximalModelParams()):
+    def __init__(
+        self, model: PccModel, params: ProximalModelParams = ProximalModelParams()
+    ) -> None:
         LeafSystem.__init__(self)
         if not isinstance(model, PccModel):
             raise ValueError(f"model must be a PccModel, got {type(model).__name__}")

@@ -274,6 +274,7 @@ class TeleopConfig:
             require_instance("surface", self.surface, SurfaceParams)
         if self.body_contact is not None:
             require_instance("body_contact", self.body_contact, ContactScene)
+            self.body_contact.require_fixed("body_contact")
         if self.recording is not None:
             require_instance("recording", self.recording, RecordingConfig)
         if not isinstance(self.extra_surfaces, (list, tuple)):

@@ -484,8 +484,8 @@ def bench_contact() -> list[dict[str, Any]]:
             grasp["holding_force_N"],
             "N",
             f"the pull (with the weight) at which a {200 * grasp['radius']:.0f} cm cylinder slips "
-            f"from the OctArm's wrap, mu = {study.friction:g}; ratio over the belt-friction "
-            f"closed form mu sum N = {grasp['closed_form_N']:.3g} N; target ratio within 0.8-1.2",
+            f"from the OctArm's wrap, mu = {study.friction:g}; ratio over the static wrap's "
+            f"Coulomb bound mu sum N = {grasp['closed_form_N']:.3g} N; target ratio within 0.8-1.2",
             grasp["holding_force_N"] / grasp["closed_form_N"],
         ),
     ]

@@ -1,6 +1,6 @@
 """Whole-arm grasping: the OctArm's grip pressures wrap a cylinder that slides along its
-vertical axis, hold it against gravity, and let it slip under a growing pull at the belt-friction
-closed form (mu times the static wrap's normal force)."""
+vertical axis, hold it against gravity, and let it slip under a growing pull at the static wrap's
+Coulomb bound (mu times the frictionless static wrap's normal force)."""
 
 import numpy as np
 import pytest
@@ -56,6 +56,14 @@ def test_the_controller_ramps_from_rest_to_the_grip():
     assert port.Eval(context) == pytest.approx(controller.grip)
 
 
+def test_the_study_checks_its_phases_and_sections():
+    with pytest.raises(ValueError, match="phases"):
+        GraspStudy(release_time=4.0, pull_start=4.0)
+    model, _, _ = grasp_setup(GraspStudy())
+    with pytest.raises(ValueError, match="section"):
+        curl_circle(model, model.rest_q, 3)
+
+
 def test_curl_circle_is_exact_for_an_arc():
     q = MODEL.constant_curvature(
         np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.2, 0.0]])[:, :2]
@@ -109,3 +117,24 @@ def test_a_movable_obstacle_needs_its_state():
     # Moved down onto the tip, it is pushed up (+z) by the robot.
     contact.GetInputPort("obstacle_state").FixValue(context, [0, 0, -0.11, 0, 0, 0])
     assert contact.GetOutputPort("obstacle_forces").Eval(context)[2] > 0
+    # Still, the friction's slope is mu f_n / v_s, summed over its contacts.
+    touches = contact.contacts(context)
+    normal = sum(touch.force @ touch.normal for touch in touches)
+    slope = contact.GetOutputPort("obstacle_friction_slope").Eval(context)[0]
+    mu, v_s = scene.obstacles[0].friction, scene.params.friction_velocity
+    assert slope == pytest.approx(mu * normal / v_s, rel=1e-9)
+
+
+def test_obstacles_never_touch_each_other():
+    from continuum_drake.contact import BodyContact
+
+    ball = ObstacleConfig("ball", "sphere", [0.05], position=[0.3, 0.0, 0.3], movable=True)
+    wall = ObstacleConfig("wall", "box", [0.1, 0.1, 0.1], position=[0.3, 0.0, 0.3])
+    contact = BodyContact(MODEL, ContactScene([ball, wall]))
+    context = contact.CreateDefaultContext()
+    contact.GetInputPort("state").FixValue(
+        context, np.concatenate([MODEL.rest_q, 0 * MODEL.rest_q])
+    )
+    contact.GetInputPort("obstacle_state").FixValue(context, np.zeros(6))
+    assert contact.contacts(context) == []
+    assert np.all(contact.GetOutputPort("obstacle_forces").Eval(context) == 0.0)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from continuum_drake.config_io import load_config, save_config
-from continuum_drake.contact import BodyContact, ContactScene, surface_scene
+from continuum_drake.contact import BodyContact, ContactScene, ObstacleConfig, surface_scene
 from continuum_drake.experiments.contact import plane_as_box
 from continuum_drake.experiments.teleoperation import experiment_config, run_config
 from continuum_drake.slave import SurfaceParams
@@ -20,8 +20,9 @@ def test_surface_scene_places_the_face_behind_the_plane():
     # Its face towards the robot lies at x = 0.05, and it is frictionless with the plane's law.
     assert box.position[0] - box.size[0] / 2 == pytest.approx(0.05)
     assert box.friction == 0.0
+    # The plane's law k d + b dd/dt: linear damping, no Hunt-Crossley term.
     assert scene.params.stiffness == 3000.0
-    assert scene.params.dissipation == pytest.approx(30.0 / 3000.0)
+    assert scene.params.damping == 30.0 and scene.params.dissipation == 0.0
     with pytest.raises(ValueError, match="since or until"):
         surface_scene(SurfaceParams(since=1.0))
     with pytest.raises(ValueError, match="normal must lie along an axis"):
@@ -47,10 +48,23 @@ def test_plane_and_box_sum():
     systems = {s.get_name(): s for s in diagram.GetSystems()}
     assert {"surface", "body_contact", "surfaces"} <= set(systems)
     assert isinstance(systems["body_contact"], BodyContact)
-    # Straight and still, the robot touches the box at zero depth and the plane at none.
+    # Bent towards +x, the robot presses into both: the sum is the plane's plus the box's.
     context = diagram.CreateDefaultContext()
-    total = systems["surfaces"].GetOutputPort("contact_force")
-    assert total.Eval(systems["surfaces"].GetMyContextFromRoot(context))[0] == 0.0
+    plant = systems["octarm"]
+    model = plant.model
+    q = model.constant_curvature(np.array([[0.0, 0.3], [0.0, 0.3], [0.0, 0.3]]))
+    plant.set_configuration(plant.GetMyMutableContextFromRoot(context), q)
+
+    def value(name, port):
+        system = systems[name]
+        return system.GetOutputPort(port).Eval(system.GetMyContextFromRoot(context))
+
+    plane, box = value("surface", "contact_force")[0], value("body_contact", "contact_force")[0]
+    assert plane > 0.0 and box > 0.0
+    assert value("surfaces", "contact_force")[0] == pytest.approx(plane + box)
+    assert value("surfaces", "generalized_force") == pytest.approx(
+        value("surface", "generalized_force") + value("body_contact", "generalized_force")
+    )
 
 
 def test_body_contact_round_trips_yaml():
@@ -59,6 +73,9 @@ def test_body_contact_round_trips_yaml():
     assert loaded.body_contact == config.body_contact
     with pytest.raises(ValueError, match="body_contact"):
         TeleopConfig(body_contact="plane")
+    moving = ContactScene([ObstacleConfig(movable=True)])
+    with pytest.raises(ValueError, match="body_contact: obstacles .* movable"):
+        TeleopConfig(body_contact=moving)
 
 
 def test_the_linear_analysis_refuses_body_contact():

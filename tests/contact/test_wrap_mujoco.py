@@ -16,7 +16,7 @@ def test_the_static_wrap_matches_mujoco():
     assert wrap["contacts_drake"] == wrap["contacts_mujoco"]
     assert wrap["residual"] < 1e-3  # N m, against 2 N m torques
     assert wrap["mujoco_speed"] < 1e-4
-    assert wrap["error_rad"] <= 0.02
+    assert wrap["error_rad"] <= 5e-3  # the bench's target is 0.02; it measures 7.6e-4
     # Not trivially equal: the wrap bends the distal joints far from straight.
     assert np.abs(wrap["q_drake"]).max() > 0.3
 

@@ -38,6 +38,10 @@ def _messages(rng):
     marker["colors"] = [{"r": 0.1, "g": 0.2, "b": 0.3, "a": 1.0}] * int(rng.integers(0, 3))
     marker["frame_locked"] = bool(rng.integers(0, 2))
     marker["text"] = _name(rng)
+    marker["uv_coordinates"] = [{"u": 0.25, "v": 0.5}] * int(rng.integers(0, 3))
+    marker["texture"]["data"] = bytes(rng.integers(0, 256, size=int(rng.integers(0, 7))))
+    marker["mesh_file"] = {"filename": _name(rng), "data": bytes(int(rng.integers(0, 5)))}
+    marker["mesh_use_embedded_materials"] = bool(rng.integers(0, 2))
     yield rt.MARKER, marker
 
 

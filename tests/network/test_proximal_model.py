@@ -82,7 +82,11 @@ def test_the_prediction_is_the_compliance_times_the_modelled_moment():
         slow.GetInputPort(name).FixValue(slow_context, prediction.GetInputPort(name).Eval(context))
     step = slow.EvalUniquePeriodicDiscreteUpdate(slow_context).value()
     assert np.abs(step).max() == pytest.approx(min(4e-6, np.abs(expected).max()))
-    # Outside the modelled wall, or without a proximal model, nothing.
+    # Without a valid proximal model, or outside the modelled wall, nothing.
+    prediction.GetInputPort("proximal_model").FixValue(context, [0.0, *C.ravel()])
+    context.SetDiscreteState(prediction.EvalUniquePeriodicDiscreteUpdate(context))
+    assert np.all(prediction.GetOutputPort("section_error").Eval(context) == 0.0)
+    prediction.GetInputPort("proximal_model").FixValue(context, [1.0, *C.ravel()])
     lengths[6:9] = J @ np.array([0.0, 0.1, 0.0])
     prediction.GetInputPort("cable_lengths").FixValue(context, lengths)
     context.SetDiscreteState(prediction.EvalUniquePeriodicDiscreteUpdate(context))
@@ -104,3 +108,5 @@ def test_the_channel_carries_the_proximal_model_in_one_process_only():
     assert diagram.HasOutputPort("predicted_proximal_error")
     with pytest.raises(ValueError, match="LCM"):
         channel.add_slave_half(None, None, None, None)
+    with pytest.raises(ValueError, match="one section"):
+        ModelMediatedChannelConfig(proximal_model=ProximalModelParams(section=1, contact_section=0))

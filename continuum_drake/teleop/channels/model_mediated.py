@@ -295,6 +295,16 @@ class ModelMediatedChannelConfig(ChannelConfigBase):
         require_fields(self, skip=("proximal_model",))
         if self.proximal_model is not None:
             require_instance("channel.proximal_model", self.proximal_model, ProximalModelParams)
+            sections = {
+                "proximal_model.contact_section": self.proximal_model.contact_section,
+                "environment_estimator.section": self.environment_estimator.section,
+                "model_renderer.section": self.model_renderer.section,
+            }
+            if len(set(sections.values())) > 1:
+                raise ValueError(
+                    f"channel: the proximal model reads the modelled section's contact, so these "
+                    f"must be one section: {sections}"
+                )
         require_instance(
             "channel.environment_estimator", self.environment_estimator, EstimatorParams
         )
