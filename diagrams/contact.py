@@ -211,7 +211,7 @@ def main(argv=None):
         results[name]["final_total_force_N"] = float(run["total_force"][-1])
     plot_shapes(runs, os.path.join(args.out, "contact_shapes.png"))
     plot_forces(runs, os.path.join(args.out, "contact_forces.png"))
-    if demo.wrap_vs_mujoco:
+    if "wrap_vs_mujoco" in demo.studies:
         print("contact: the OctArm's static wrap, Drake and MuJoCo", file=sys.stderr)
         wrap = wrap_equilibrium_vs_mujoco()
         results["wrap_vs_mujoco"] = {
@@ -225,7 +225,7 @@ def main(argv=None):
             )
         }
         plot_wrap(wrap, os.path.join(args.out, "contact_wrap_mujoco.png"))
-    if demo.grasp is not None:
+    if "grasp" in demo.studies:
         print("contact: the OctArm's whole-arm grasp and its slip", file=sys.stderr)
         grasp = run_grasp(demo.grasp)
         results["grasp"] = {
@@ -248,7 +248,7 @@ def main(argv=None):
                 grasp["holding_force_N"] / grasp["closed_form_N"]
             )
         plot_grasp(grasp, os.path.join(args.out, "contact_grasp.png"))
-    if demo.proximal is not None:
+    if "proximal_contact" in demo.studies:
         proximal = {}
         for case in demo.proximal.cases:
             print(f"contact: 2.4's proximal contact, {case}", file=sys.stderr)

@@ -5,7 +5,7 @@ external forces; ``ContactDemo`` holds the settings of ``diagrams/contact.py``."
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -42,10 +42,18 @@ from continuum_drake.slave import make_muscle_actuation
 from continuum_drake.teleop import TeleopConfig
 from continuum_drake.teleop.octarm_slave import slave_model
 from continuum_drake.tendons import TendrilConfig
-from continuum_drake.validation import require_choice, require_fields, require_positive
+from continuum_drake.validation import (
+    require_choice,
+    require_fields,
+    require_instance,
+    require_positive,
+)
 
 DEMO_SCENES = ("wall", "wrap")
 """``contact_demo``'s scenes."""
+
+CONTACT_STUDIES = ("wrap_vs_mujoco", "grasp", "proximal_contact")
+"""``ContactDemo.studies``' choices."""
 
 
 def demo_scene(name: str) -> ContactScene:
@@ -136,22 +144,20 @@ class ContactDemo:
     """Simulated time [s]."""
     time_step: float = 0.002
     """The plant's step [s]."""
-    wrap_vs_mujoco: bool = True
-    """Also the OctArm's static wrap against MuJoCo (``wrap_equilibrium_vs_mujoco``)."""
-    grasp: Optional[GraspStudy] = field(default_factory=lambda: GraspStudy())
-    """The whole-arm grasp and its slip (``run_grasp``), or None."""
-    proximal: Optional[ProximalContactStudy] = field(default_factory=ProximalContactStudy)
-    """2.4's unfelt proximal contact (``experiments.proximal_contact``), or None."""
+    studies: list[str] = field(default_factory=lambda: list(CONTACT_STUDIES))
+    """``CONTACT_STUDIES`` to run beside the scenes: "wrap_vs_mujoco" (the OctArm's static wrap
+    against MuJoCo), "grasp" (``run_grasp`` of ``grasp``), "proximal_contact" (2.4's unfelt
+    proximal contact, ``experiments.proximal_contact`` of ``proximal``)."""
+    grasp: GraspStudy = field(default_factory=GraspStudy)
+    proximal: ProximalContactStudy = field(default_factory=ProximalContactStudy)
     quick: bool = False
 
     def __post_init__(self) -> None:
-        require_fields(self, skip=("grasp", "proximal"))
-        if self.grasp is not None and not isinstance(self.grasp, GraspStudy):
-            raise ValueError(f"grasp must be a GraspStudy or None, got {self.grasp!r:.100}")
-        if self.proximal is not None and not isinstance(self.proximal, ProximalContactStudy):
-            raise ValueError(
-                f"proximal must be a ProximalContactStudy or None, got {self.proximal!r:.100}"
-            )
+        require_fields(self)
+        for name in self.studies:
+            require_choice("studies", name, CONTACT_STUDIES)
+        require_instance("grasp", self.grasp, GraspStudy)
+        require_instance("proximal", self.proximal, ProximalContactStudy)
         if not self.scenes:
             raise ValueError(f"scenes must name at least one of {DEMO_SCENES}")
         for name in self.scenes:
@@ -532,6 +538,7 @@ def plane_as_box(config: TeleopConfig) -> TeleopConfig:
 
 
 __all__ = [
+    "CONTACT_STUDIES",
     "DEMO_SCENES",
     "GRAVITY_DOWN",
     "ContactDemo",
