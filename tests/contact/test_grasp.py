@@ -101,7 +101,7 @@ def test_grasp_object_steps_and_refuses_bad_input():
         GraspObject([1.0, 1.0, 0.0], 1.0)
 
 
-def test_a_movable_obstacle_needs_its_state():
+def test_a_movable_obstacle_moves_with_its_state():
     from continuum_drake.contact import BodyContact
 
     scene = ContactScene(
