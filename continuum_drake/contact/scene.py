@@ -153,13 +153,6 @@ class ContactScene:
             )
 
 
-def plane_scene(height: float = -0.05, size: float = 2.0) -> ContactScene:
-    """The experiments' plane as a Drake box: its top face at z = ``height`` [m] in the base
-    frame, ``size`` [m] wide, 0.1 m thick."""
-    box = ObstacleConfig("plane", "box", [size, size, 0.1], position=[0.0, 0.0, height - 0.05])
-    return ContactScene([box])
-
-
 def surface_scene(
     surface: SurfaceParams, offset: float = 0.0, extent: float = 2.0, friction: float = 0.0
 ) -> ContactScene:
@@ -193,14 +186,22 @@ def surface_scene(
     return ContactScene([box], params)
 
 
+def plane_scene(offset: float = 0.055) -> ContactScene:
+    """Experiment 3's plane (x = 0, the solid at x > 0: ``SurfaceParams(normal=[-1, 0, 0])``)
+    as a frictionless Drake box with the plane's law, its face ``offset`` [m] behind it (the
+    OctArm's thickest radius: the straight arm touches it, as ``plane_as_box``)."""
+    return surface_scene(SurfaceParams(point=[0.0, 0.0, 0.0], normal=[-1.0, 0.0, 0.0]), offset)
+
+
 def wrap_scene(radius: float = 0.03, distance: float = 0.25) -> ContactScene:
     """A horizontal cylinder of ``radius`` [m] along y, ``distance`` [m] along the base's z and
-    beside the straight robot (its axis at x = radius + 0.03): one to wrap the arm around."""
+    beside the straight OctArm (its surface 5 mm from the thickest section's, at x = 0.06 m):
+    one to wrap the arm around."""
     cylinder = ObstacleConfig(
         "cylinder",
         "cylinder",
         [radius, 0.4],
-        position=[radius + 0.03, 0.0, distance],
+        position=[radius + 0.06, 0.0, distance],
         rpy=[math.pi / 2, 0.0, 0.0],
         friction=0.5,
     )
@@ -221,21 +222,24 @@ def corridor_scene(width: float = 0.12, length: float = 0.6) -> ContactScene:
     return ContactScene(walls)
 
 
-def grasp_scene(radius: float = 0.03, distance: float = 0.3) -> ContactScene:
-    """A vertical cylinder of ``radius`` [m] (an object to grasp), its axis along the base's
-    x at ``distance`` [m] along z."""
-    return ContactScene(
-        [
-            ObstacleConfig(
-                "object",
-                "cylinder",
-                [radius, 0.3],
-                position=[0.0, 0.0, distance],
-                rpy=[0.0, math.pi / 2, 0.0],
-                friction=0.8,
-            )
-        ]
+def grasp_scene(
+    radius: float = 0.1114, centre: tuple[float, float] = (0.1611, 0.2385)
+) -> ContactScene:
+    """An object to grasp: a movable cylinder of ``radius`` [m] whose axis is the base's y
+    (perpendicular to the bending plane x-z), through (x, z) = ``centre`` [m], friction 0.8,
+    without self-contact. The defaults are about the OctArm's grasp study's
+    (``experiments.contact.grasp_setup``: centred on its distal section's free curl at the grip
+    pressures)."""
+    cylinder = ObstacleConfig(
+        "object",
+        "cylinder",
+        [radius, 0.3],
+        position=[centre[0], 0.0, centre[1]],
+        rpy=[math.pi / 2, 0.0, 0.0],
+        friction=0.8,
+        movable=True,
     )
+    return ContactScene([cylinder], ContactParams(self_contact=False))
 
 
 SCENES = {
