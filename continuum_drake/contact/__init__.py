@@ -12,6 +12,7 @@ from continuum_drake.contact.scene import (
     corridor_scene,
     grasp_scene,
     plane_scene,
+    surface_contact_params,
     surface_scene,
     wrap_scene,
 )
@@ -28,6 +29,7 @@ __all__ = [
     "corridor_scene",
     "grasp_scene",
     "plane_scene",
+    "surface_contact_params",
     "surface_scene",
     "wrap_scene",
 ]

@@ -3,7 +3,7 @@ with the obstacles of a ``ContactScene`` and between its own non-adjacent segmen
 Drake's signed-distance queries (docs/contact.md)."""
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import NamedTuple, Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -25,6 +25,16 @@ _FCL_SEPARATING = "should already have been identified as separating"
 
 _TOUCHING = 1e-9
 """A penetration [m] below which a pair without a defined normal counts as not touching."""
+
+
+class _ContactsValue(NamedTuple):
+    """``BodyContact``'s cache entry: the generalized force (nq), the contacts, and per movable
+    obstacle the robot's force on it (3 M) and the friction's slope (M)."""
+
+    tau: np.ndarray
+    contacts: list
+    pushes: np.ndarray
+    slopes: np.ndarray
 
 
 @dataclass
@@ -119,7 +129,7 @@ class BodyContact(LeafSystem):
             "contacts",
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(
-                    (np.zeros(nq), [], np.zeros(3 * moving), np.zeros(moving))
+                    _ContactsValue(np.zeros(nq), [], np.zeros(3 * moving), np.zeros(moving))
                 ),
                 calc=self._calc_contacts,
             ),
@@ -146,11 +156,16 @@ class BodyContact(LeafSystem):
             ],
         )
         if moving:
-            for k, name in ((2, "obstacle_forces"), (3, "obstacle_friction_slope")):
+            for name, field, size in (
+                ("obstacle_forces", "pushes", 3 * moving),
+                ("obstacle_friction_slope", "slopes", moving),
+            ):
                 self.DeclareVectorOutputPort(
                     name,
-                    (3 if k == 2 else 1) * moving,
-                    lambda context, out, k=k: out.SetFromVector(self._value(context)[k]),
+                    size,
+                    lambda context, out, field=field: out.SetFromVector(
+                        getattr(self._value(context), field)
+                    ),
                     prerequisites_of_calc={self._contacts.ticket()},
                 )
 
@@ -207,16 +222,16 @@ class BodyContact(LeafSystem):
             manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet([ids[i], ids[j]])))
         self._robot_geometries = set(ids)
         self._robot_names = set(links)
-        obstacle_ids = [g for g in names if g not in self._robot_geometries]
-        if len(obstacle_ids) > 1:  # obstacles never touch each other (movable ones would)
-            manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(obstacle_ids)))
-        # Every pair the query may touch: for the pair-by-pair fallback (_signed_distances).
         obstacles = [g for g in names if g not in self._robot_geometries]
+        if len(obstacles) > 1:  # obstacles never touch each other (movable ones would)
+            manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(obstacles)))
+        # Every pair the query may touch: for the pair-by-pair fallback (_signed_distances).
+        excluded = set(excluded)
         self._pairs = [(a, b) for a in ids for b in obstacles] + [
             (ids[i], ids[j])
             for i in range(len(ids))
             for j in range(i + 1, len(ids))
-            if (i, j) not in set(excluded)
+            if (i, j) not in excluded
         ]
         return builder.Build(), plant, names
 
@@ -247,7 +262,7 @@ class BodyContact(LeafSystem):
 
     def contacts(self, context: Context) -> list[Contact]:
         """The contacts at ``context``'s state, the largest force first."""
-        return self._value(context)[1]
+        return self._value(context).contacts
 
     def _signed_distances(self, query) -> list:
         """The penetrating pairs' signed distances: SceneGraph's broadphase query or, when its
@@ -308,8 +323,6 @@ class BodyContact(LeafSystem):
             if pair.distance >= 0.0:
                 continue
             a, b, n = pair.id_A, pair.id_B, np.asarray(pair.nhat_BA_W)
-            if a not in self._robot_geometries and b not in self._robot_geometries:
-                continue  # two obstacles (filtered; the pair-by-pair path never asks)
             if a not in self._robot_geometries:  # keep the robot's geometry as A
                 a, b, n = b, a, -n
                 p_a, p_b = pair.p_BCb, pair.p_ACa
@@ -360,7 +373,7 @@ class BodyContact(LeafSystem):
                 slopes[k] += clip * mu * f_n * scale
             found.append(Contact(c_w, n, depth, force, self._names[a], self._names[b]))
         found.sort(key=lambda c: -float(np.linalg.norm(c.force)))
-        value.set_value((tau, found, pushes, slopes))
+        value.set_value(_ContactsValue(tau, found, pushes, slopes))
 
 
 def AddBodyContact(

@@ -10,7 +10,7 @@ from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from continuum_drake.control.actuator_inputs import MuscleInputs
 from continuum_drake.pcc.model import PccModel
-from continuum_drake.slave import MuscleParams
+from continuum_drake.slave import MuscleParams, section_force_map
 from continuum_drake.validation import require_fields, require_nonnegative, require_positive
 
 
@@ -53,11 +53,9 @@ def grip_pressures(
         raise ValueError(
             f"sections: the model has {model.num_sections} sections, got {params.sections}"
         )
-    tau = np.zeros(model.nq)
-    for j in range(model.num_segments):
-        section = int(model.segment_section[j])
-        if section in params.sections:
-            tau[model.v_index[j]] = params.moment[params.sections.index(section)]
+    moments = np.zeros((model.num_sections, 3))  # (U, V, s) per section
+    moments[params.sections, 1] = params.moment
+    tau = section_force_map(model) @ moments.ravel()
     gripping = np.concatenate([inputs.section_inputs[i] for i in params.sections])
     change = inputs.correction(None, None, tau, np.arange(model.nq), gripping)
     return np.clip(inputs.rest + change, inputs.lower, inputs.upper)

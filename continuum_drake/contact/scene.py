@@ -153,6 +153,14 @@ class ContactScene:
             )
 
 
+def surface_contact_params(surface: SurfaceParams) -> ContactParams:
+    """A ``PlanarSurface``'s law k d + b dd/dt as ``ContactParams``: its ``stiffness`` k and
+    linear ``damping`` b (no Hunt-Crossley term), without self-contact."""
+    return ContactParams(
+        stiffness=surface.stiffness, dissipation=0.0, damping=surface.damping, self_contact=False
+    )
+
+
 def surface_scene(
     surface: SurfaceParams, offset: float = 0.0, extent: float = 2.0, friction: float = 0.0
 ) -> ContactScene:
@@ -177,13 +185,7 @@ def surface_scene(
     box = ObstacleConfig(
         "plane", "box", [extent] * 3, position=centre.tolist(), friction=float(friction)
     )
-    params = ContactParams(
-        stiffness=surface.stiffness,
-        dissipation=0.0,
-        damping=surface.damping,
-        self_contact=False,
-    )
-    return ContactScene([box], params)
+    return ContactScene([box], surface_contact_params(surface))
 
 
 def plane_scene(offset: float = 0.055) -> ContactScene:
@@ -260,6 +262,7 @@ __all__ = [
     "corridor_scene",
     "grasp_scene",
     "plane_scene",
+    "surface_contact_params",
     "surface_scene",
     "wrap_scene",
 ]

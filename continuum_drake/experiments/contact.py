@@ -3,7 +3,7 @@ and curled round a cylinder by constant base-side torques, with ``contact.BodyCo
 external forces; ``ContactDemo`` holds the settings of ``diagrams/contact.py``."""
 
 import math
-import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -38,7 +38,7 @@ from continuum_drake.pcc import PccPlant
 from continuum_drake.pcc.model import PccModel
 from continuum_drake.robot import RobotConfig
 from continuum_drake.simulation import run_diagram
-from continuum_drake.slave import make_muscle_actuation
+from continuum_drake.slave import make_muscle_actuation, section_force_map
 from continuum_drake.teleop import TeleopConfig
 from continuum_drake.teleop.octarm_slave import slave_model
 from continuum_drake.tendons import TendrilConfig
@@ -190,11 +190,8 @@ def contact_demo(scene_name: str, demo: ContactDemo = ContactDemo()) -> dict[str
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("tendril", PccPlant(model, time_step=demo.time_step))
     contact = AddBodyContact(builder, plant, scene)
-    torque = np.zeros(model.nq)
     pressing = [0] if scene_name == "wall" else list(range(1, model.num_sections))
-    for j in range(model.num_segments):
-        if model.segment_section[j] in pressing:
-            torque[model.v_index[j]] = demo.torque
+    torque = v_torques(model, pressing, demo.torque)
     source = builder.AddNamedSystem("torque", ConstantVectorSource(torque))
     builder.Connect(source.get_output_port(), plant.GetInputPort("tau"))
     builder.Connect(
@@ -237,6 +234,14 @@ def contact_demo(scene_name: str, demo: ContactDemo = ContactDemo()) -> dict[str
     }
 
 
+def v_torques(model: PccModel, sections: Sequence[int], torque: float) -> np.ndarray:
+    """The generalized force (nq) of ``torque`` [N m] on every v joint of ``sections``
+    (``slave.section_force_map``)."""
+    moments = np.zeros((model.num_sections, 3))
+    moments[list(sections), 1] = torque
+    return section_force_map(model) @ moments.ravel()
+
+
 def octarm_wrap_model() -> PccModel:
     """The OctArm of ``wrap_equilibrium_vs_mujoco``: 3 sections x 4 segments, inextensible
     (MuJoCo's twin then has the PCC's coordinates), no gravity."""
@@ -276,10 +281,7 @@ def wrap_equilibrium_vs_mujoco(
     )
     scene = ContactScene([cylinder], ContactParams(stiffness=stiffness, self_contact=False))
     contact = BodyContact(model, scene)
-    tau = np.zeros(model.nq)
-    for j in range(model.num_segments):
-        if model.segment_section[j] >= 1:
-            tau[model.v_index[j]] = torque
+    tau = v_torques(model, range(1, model.num_sections), torque)
     q_drake, residual = static_contact_equilibrium(contact, tau)
     context = contact.CreateDefaultContext()
     contact.GetInputPort("state").FixValue(context, np.concatenate([q_drake, 0 * q_drake]))
@@ -330,10 +332,7 @@ def grasp_setup(study: GraspStudy = GraspStudy()) -> tuple[PccModel, ContactScen
     ValueError when the object would overlap the straight arm at the start."""
     model = RobotConfig(segments_per_section=4).model(list(NO_GRAVITY), extensible=True)
     pressures = grip_pressures(model, study.grasp)
-    free = (
-        np.linalg.solve(np.diag(model.stiffness), MuscleInputs(model).force(None, pressures))
-        + model.rest_q
-    )
+    free = model.rest_q + MuscleInputs(model).force(None, pressures) / model.stiffness
     centre, radius = curl_circle(model, free, max(study.grasp.sections))
     radius = radius - float(model.segment_radius[-1]) + study.squeeze
     cylinder = ObstacleConfig(
@@ -397,10 +396,11 @@ def run_grasp(study: GraspStudy = GraspStudy()) -> dict[str, Any]:
     )
     builder.Connect(body.GetOutputPort("obstacle_state"), contact.GetInputPort("obstacle_state"))
     weight = study.mass * 9.81
-    end = study.pull_start + (study.duration - study.pull_start)
     pull = PiecewisePolynomial.FirstOrderHold(
-        [0.0, study.release_time, study.release_time + 1e-3, study.pull_start, end],
-        np.array([[weight, weight, 0.0, 0.0, -study.pull_rate * (end - study.pull_start)]]),
+        [0.0, study.release_time, study.release_time + 1e-3, study.pull_start, study.duration],
+        np.array(
+            [[weight, weight, 0.0, 0.0, -study.pull_rate * (study.duration - study.pull_start)]]
+        ),
     )
     source = builder.AddNamedSystem("pull", TrajectorySource(pull))
     builder.Connect(source.get_output_port(), body.GetInputPort("pull"))
@@ -411,20 +411,16 @@ def run_grasp(study: GraspStudy = GraspStudy()) -> dict[str, Any]:
         "count": LogVectorOutput(contact.GetOutputPort("contact_count"), builder, period),
         "state": LogVectorOutput(plant.GetOutputPort("state"), builder, period),
     }
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
     slip_speed = 10 * study.friction_velocity
     axial = body.GetOutputPort("axial_state")
-    body_context = body.GetMyContextFromRoot(context)
-    start = time.perf_counter()
-    t = 0.0
-    while t < study.duration - 1e-9:
-        t = min(study.duration, t + 0.05)
-        simulator.AdvanceTo(t)
-        if t > study.pull_start and abs(axial.Eval(body_context)[1]) > slip_speed:
-            break
-    wall = time.perf_counter() - start
+
+    def slipping(simulator: Simulator) -> bool:
+        context = simulator.get_context()
+        speed = axial.Eval(body.GetMyContextFromRoot(context))[1]
+        return context.get_time() > study.pull_start and abs(speed) > slip_speed
+
+    run = run_diagram(builder.Build(), study.duration, interval=0.05, stop=slipping)
+    context = run.simulator.get_context()
     data = {name: log.FindLog(context) for name, log in logs.items()}
     times = data["axial"].sample_times()
     displacement, speed = data["axial"].data()
@@ -457,7 +453,7 @@ def run_grasp(study: GraspStudy = GraspStudy()) -> dict[str, Any]:
         "radii": model.segment_radius.tolist(),
         "release_time": study.release_time,
         "scene": scene,
-        "real_time_factor": float(times[-1]) / wall,
+        "real_time_factor": run.real_time_factor,
     }
 
 

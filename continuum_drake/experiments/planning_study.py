@@ -15,7 +15,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 from pydrake.trajectories import PiecewisePolynomial
 
-from continuum_drake.contact import ContactParams, ContactScene, ObstacleConfig
+from continuum_drake.contact import (
+    ContactScene,
+    ObstacleConfig,
+    surface_contact_params,
+    surface_scene,
+)
 from continuum_drake.data.run_recording import AddRunRecorder
 from continuum_drake.params import OCTARM
 from continuum_drake.pcc import PccModel
@@ -281,13 +286,9 @@ def surface_obstacle(
     """The solid behind a teleoperation ``SurfaceParams`` plane (normal along an axis) as a box
     obstacle ``extent`` [m] on a side, its face ``offset`` [m] behind the plane (the plane's
     contact acts on backbone points, the checker on the segments' cylinders: an offset of the
-    largest radius makes the two agree for the backbone)."""
-    normal = np.asarray(surface.normal, dtype=float)
-    axis = int(np.argmax(np.abs(normal)))
-    if not np.isclose(abs(normal[axis]), 1.0):
-        raise ValueError(f"surface.normal must lie along an axis, got {surface.normal}")
-    centre = np.asarray(surface.point, dtype=float) - normal * (offset + extent / 2)
-    return Obstacle("box", [extent] * 3, centre.tolist())
+    largest radius makes the two agree for the backbone): ``contact.surface_scene``'s box."""
+    (box,) = surface_scene(surface, offset, extent).obstacles
+    return Obstacle("box", list(box.size), list(box.position))
 
 
 @dataclass
@@ -308,17 +309,15 @@ class SlaveFollowing:
 
 def planning_contact_scene(obstacles: list[Obstacle], law: "SurfaceParams") -> ContactScene:
     """The planner's ``obstacles`` as a frictionless ``ContactScene`` with ``law``'s contact
-    stiffness and damping (``contact.surface_scene``'s law): what the executed motion touches."""
+    stiffness and damping (``contact.surface_contact_params``): what the executed motion
+    touches."""
     configs = [
         ObstacleConfig(
             f"obstacle{k}", o.shape, list(o.size), position=list(o.position), friction=0.0
         )
         for k, o in enumerate(obstacles)
     ]
-    params = ContactParams(
-        stiffness=law.stiffness, dissipation=0.0, damping=law.damping, self_contact=False
-    )
-    return ContactScene(configs, params)
+    return ContactScene(configs, surface_contact_params(law))
 
 
 def slave_follows_plan(

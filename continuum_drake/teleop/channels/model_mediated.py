@@ -74,13 +74,16 @@ class EnvironmentEstimation:
     proximal_estimator: Optional[ProximalComplianceEstimator] = None
 
 
+def proximal_model_params(config: "TeleopConfig") -> Optional[ProximalModelParams]:
+    """``config.channel.proximal_model`` (None: no proximal model, or another channel)."""
+    return getattr(config.channel, "proximal_model", None)
+
+
 def message_sizes(config: "TeleopConfig") -> list[int]:
     """The model message's parts: ``MODEL_FIELDS``, the section's 2 errors and, with
     ``channel.proximal_model``, ``PROXIMAL_FIELDS``."""
-    sizes = [MODEL_SIZE, 2]
-    if getattr(config.channel, "proximal_model", None) is not None:
-        sizes.append(PROXIMAL_SIZE)
-    return sizes
+    extra = [PROXIMAL_SIZE] if proximal_model_params(config) is not None else []
+    return [MODEL_SIZE, 2] + extra
 
 
 def AddEnvironmentEstimation(
@@ -130,11 +133,10 @@ def AddEnvironmentEstimation(
         free = builder.AddNamedSystem("no_contact", ConstantVectorSource(np.zeros(model.nq)))
         contact = free.get_output_port(0)
     builder.Connect(contact, estimator.GetInputPort("contact_forces"))
-    proximal = None
-    if len(message_sizes(config)) == 3:
+    proximal, proximal_params = None, proximal_model_params(config)
+    if proximal_params is not None:
         proximal = builder.AddNamedSystem(
-            "proximal_estimator",
-            ProximalComplianceEstimator(model, config.channel.proximal_model),
+            "proximal_estimator", ProximalComplianceEstimator(model, proximal_params)
         )
         builder.Connect(contact, proximal.GetInputPort("contact_forces"))
         if slave is not None:
@@ -172,8 +174,7 @@ def AddModelRendering(
     watchdog) are displayed with the impedance's local terms (max length, bounds), and the
     slave error is not displayed. Returns ``ModelRendering``."""
     n = 3 * HAPTOCT.num_sections
-    sizes = message_sizes(config)
-    unpack = builder.AddNamedSystem("model_unpack", Demultiplexer(sizes))
+    unpack = builder.AddNamedSystem("model_unpack", Demultiplexer(message_sizes(config)))
     renderer = builder.AddNamedSystem(
         "model_renderer",
         ModelRenderer(
@@ -186,11 +187,11 @@ def AddModelRendering(
     builder.Connect(unpack.get_output_port(1), renderer.GetInputPort("slave_error"))
     builder.Connect(lengths, renderer.GetInputPort("cable_lengths"))
     no_error = prediction = None
-    if len(sizes) == 3:
+    proximal_params = proximal_model_params(config)
+    if proximal_params is not None:
         # The proximal model's predicted error, displayed as the direct channel displays one.
         prediction = builder.AddNamedSystem(
-            "proximal_prediction",
-            ProximalPrediction(config.channel.proximal_model, rate=config.haptic_rate),
+            "proximal_prediction", ProximalPrediction(proximal_params, rate=config.haptic_rate)
         )
         to_master = builder.AddNamedSystem(
             "proximal_error_to_master", MatrixGain(error_to_master(config.robot.sections()))
